@@ -1,0 +1,119 @@
+"""The ``geomtrack`` command: parse arguments, call the library, print.
+
+No science lives here. Each verb has a ``_add_<verb>`` that declares its
+arguments and a ``_run_<verb>`` that calls the library; user errors (a bad
+scene, unreadable frames, ...) end with one line naming the culprit and exit
+status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _user_errors():
+    """Exception types that mean bad input, not a bug: reported without a traceback."""
+    from .scene import SceneError
+
+    errors = [SceneError, FileExistsError, FileNotFoundError]
+    try:
+        from model import ModelError
+        errors.append(ModelError)
+    except ImportError:  # pragma: no cover - model still being built
+        pass
+    for modname, clsname in (("frames", "FrameError"), ("measure", "MeasureError"),
+                             ("compare", "CompareError"), ("synth", "RenderError")):
+        try:
+            mod = __import__(f"geomtrack.{modname}", fromlist=[clsname])
+            errors.append(getattr(mod, clsname))
+        except (ImportError, AttributeError):
+            pass
+    return tuple(errors)
+
+
+# --- model -----------------------------------------------------------------
+def _add_model(sub):
+    p = sub.add_parser("model", help="the elasto-geometric model's curves for a scene")
+    p.add_argument("scene", help="scene.toml")
+    p.set_defaults(run=_run_model)
+
+
+def _run_model(args):
+    raise NotImplementedError("geomtrack model is not built yet")
+
+
+# --- render ----------------------------------------------------------------
+def _add_render(sub):
+    p = sub.add_parser("render", help="render a synthetic experiment with ground truth")
+    p.add_argument("scene", help="scene.toml with a [render] section")
+    p.set_defaults(run=_run_render)
+
+
+def _run_render(args):
+    raise NotImplementedError("geomtrack render is not built yet")
+
+
+# --- measure ---------------------------------------------------------------
+def _add_measure(sub):
+    p = sub.add_parser("measure", help="measure L_B, R and theta_c in a frame sequence")
+    p.add_argument("scene", help="scene.toml")
+    p.add_argument("frames", help="folder, glob, TIFF, video, or file.h5:/dataset")
+    p.set_defaults(run=_run_measure)
+
+
+def _run_measure(args):
+    raise NotImplementedError("geomtrack measure is not built yet")
+
+
+# --- compare ---------------------------------------------------------------
+def _add_compare(sub):
+    p = sub.add_parser("compare", help="compare a measurement with the model: report")
+    p.add_argument("result", help="result.h5 written by geomtrack measure")
+    p.add_argument("scene", help="scene.toml")
+    p.set_defaults(run=_run_compare)
+
+
+def _run_compare(args):
+    raise NotImplementedError("geomtrack compare is not built yet")
+
+
+# --- demo ------------------------------------------------------------------
+def _add_demo(sub):
+    p = sub.add_parser("demo", help="render, measure and compare the paper's set-up")
+    p.set_defaults(run=_run_demo)
+
+
+def _run_demo(args):
+    raise NotImplementedError("geomtrack demo is not built yet")
+
+
+def build_parser():
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="geomtrack",
+        description="Measure twisted elastic filament pairs in camera frames and "
+                    "compare them with the elasto-geometric model.")
+    parser.add_argument("--version", action="version", version=f"geomtrack {__version__}")
+    sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
+    for add in (_add_demo, _add_model, _add_render, _add_measure, _add_compare):
+        add(sub)
+    return parser
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args) or 0
+    except _user_errors() as exc:
+        print(f"geomtrack {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"geomtrack {args.verb}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
