@@ -23,7 +23,8 @@ def _user_errors():
     except ImportError:  # pragma: no cover - model still being built
         pass
     for modname, clsname in (("frames", "FrameError"), ("measure", "MeasureError"),
-                             ("compare", "CompareError"), ("synth", "RenderError")):
+                             ("compare", "CompareError"), ("synth", "RenderError"),
+                             ("rods", "RodsError")):
         try:
             mod = __import__(f"geomtrack.{modname}", fromlist=[clsname])
             errors.append(getattr(mod, clsname))
@@ -78,6 +79,17 @@ def _run_compare(args):
     raise NotImplementedError("geomtrack compare is not built yet")
 
 
+# --- rods ------------------------------------------------------------------
+def _add_rods(sub):
+    p = sub.add_parser("rods", help="cross-check with a Cosserat-rod simulation (extra 'rods')")
+    p.add_argument("scene", help="scene.toml")
+    p.set_defaults(run=_run_rods)
+
+
+def _run_rods(args):
+    raise NotImplementedError("geomtrack rods is not built yet")
+
+
 # --- demo ------------------------------------------------------------------
 def _add_demo(sub):
     p = sub.add_parser("demo", help="render, measure and compare the paper's set-up")
@@ -97,7 +109,7 @@ def build_parser():
                     "compare them with the elasto-geometric model.")
     parser.add_argument("--version", action="version", version=f"geomtrack {__version__}")
     sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
-    for add in (_add_demo, _add_model, _add_render, _add_measure, _add_compare):
+    for add in (_add_demo, _add_model, _add_render, _add_measure, _add_compare, _add_rods):
         add(sub)
     return parser
 
