@@ -92,12 +92,29 @@ def _run_rods(args):
 
 # --- demo ------------------------------------------------------------------
 def _add_demo(sub):
-    p = sub.add_parser("demo", help="render, measure and compare the paper's set-up")
+    p = sub.add_parser(
+        "demo", help="render, measure and compare the paper's set-up",
+        description="The main job on the paper's set-up (R0 = 1.27 mm, L = 172 mm, "
+                    "L/L0 = 1.14, W = 40 mm, mu = 1.43 MPa, five turns): render a synthetic "
+                    "experiment and a torque record, measure the frames, compare with the "
+                    "model and write a report.")
+    p.add_argument("--out", default="geomtrack-demo",
+                   help="output folder (default: ./geomtrack-demo; an earlier demo's "
+                        "folder is replaced)")
+    p.add_argument("--workers", type=int, default=1, help="processes for the measurement")
+    p.add_argument("--force", action="store_true",
+                   help="replace a non-empty output folder that is not an earlier demo's")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(run=_run_demo)
 
 
 def _run_demo(args):
-    raise NotImplementedError("geomtrack demo is not built yet")
+    from .demo import run_demo
+
+    summary = run_demo(args.out, workers=args.workers, progress=not args.quiet,
+                       force=args.force)
+    for line in summary.lines():
+        print(line)
 
 
 def build_parser():

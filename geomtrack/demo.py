@@ -1,0 +1,182 @@
+"""The main job on the paper's set-up: render, measure, compare, report.
+
+``geomtrack demo`` runs the whole chain a user runs on their own frames, on a
+synthetic experiment whose truth is known, so a newcomer sees every stage work
+and how close the measurement comes to the truth and to the model.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from dataclasses import dataclass, field
+from importlib.resources import files
+from pathlib import Path
+
+import numpy as np
+
+from .scene import load_scene
+
+__all__ = ["DemoSummary", "demo_scene", "run_demo"]
+
+_MARKER = ".geomtrack-demo"
+
+
+def demo_scene():
+    """The embedded default scene: the paper's set-up with realistic optics.
+
+    Returns
+    -------
+    scene : Scene
+        R0 = 1.27 mm, L = 172 mm, L/L0 = 1.14, W = 40 mm, mu = 1.43 MPa, five
+        turns (``geomtrack/data/paper.toml``).
+    """
+    return load_scene(files("geomtrack") / "data" / "paper.toml")
+
+
+@dataclass(frozen=True)
+class DemoSummary:
+    """What the demo found, in lab units (mm, degrees, N mm)."""
+    out_dir: Path
+    report: Path
+    theta_c_measured_deg: float
+    theta_c_measured_err_deg: float
+    theta_c_model_deg: float
+    theta_c_model_frozen_deg: float
+    theta_c_truth_deg: float
+    L_B_err_truth_mm: tuple  # (median |error|, max |error|)
+    R_err_truth_pct: tuple
+    L_B_err_model_mm: tuple
+    R_err_model_pct: tuple
+    M_peak_Nmm: float
+    theta_peak_deg: float
+    M_min_Nmm: float
+    theta_min_deg: float
+    n_frames: int
+    n_ok: int
+    stages_skipped: tuple = field(default=())
+
+    def lines(self):
+        """The summary as printable lines."""
+        def pair(v, fmt):
+            return f"median {v[0]:{fmt}}, max {v[1]:{fmt}}"
+        return [
+            f"frames measured: {self.n_ok} of {self.n_frames} ok",
+            f"theta_c measured  = {self.theta_c_measured_deg:.2f} +- "
+            f"{self.theta_c_measured_err_deg:.2f} deg",
+            f"theta_c model     = {self.theta_c_model_deg:.2f} deg (consistent radius), "
+            f"{self.theta_c_model_frozen_deg:.2f} deg (frozen radius)",
+            f"theta_c truth     = {self.theta_c_truth_deg:.2f} deg",
+            f"|L_B error| vs truth: {pair(self.L_B_err_truth_mm, '.3f')} mm;"
+            f" vs model: {pair(self.L_B_err_model_mm, '.3f')} mm",
+            f"|R error|   vs truth: {pair(self.R_err_truth_pct, '.2f')} %;"
+            f" vs model: {pair(self.R_err_model_pct, '.2f')} %",
+            f"model torque: peak {self.M_peak_Nmm:.2f} N mm at {self.theta_peak_deg:.1f} deg, "
+            f"minimum after contact {self.M_min_Nmm:.2f} N mm at {self.theta_min_deg:.1f} deg",
+            f"report: {self.report}",
+        ]
+
+
+def _prepare(out_dir, force):
+    out = Path(out_dir)
+    if out.exists():
+        if not out.is_dir():
+            raise FileExistsError(f"{out} exists and is not a folder")
+        is_demo = (out / _MARKER).exists()
+        if any(out.iterdir()) and not (is_demo or force):
+            raise FileExistsError(f"{out} exists and is not empty: choose another --out, "
+                                  "or pass --force to replace it")
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    (out / _MARKER).write_text("written by geomtrack demo; safe to delete\n")
+    return out
+
+
+def _abs_stats(err):
+    err = np.abs(np.asarray(err, dtype=float))
+    err = err[np.isfinite(err)]
+    if err.size == 0:
+        return (math.nan, math.nan)
+    return (float(np.median(err)), float(np.max(err)))
+
+
+def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=1, progress=True, force=False):
+    """Render the paper's set-up, measure it, compare it with the model, write the report.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Folder for ``stack.h5`` (frames and truth), ``torque.csv`` (synthetic
+        torque record), ``result.h5`` / ``result.csv`` (the measurement) and
+        ``report/`` (the comparison). A folder written by an earlier demo is
+        replaced; any other non-empty folder only with ``force``.
+    scene : Scene, optional
+        Defaults to :func:`demo_scene`.
+    workers : int
+        Processes for the measurement.
+    progress : bool
+        Progress bars on standard error.
+    force : bool
+
+    Returns
+    -------
+    summary : DemoSummary
+    """
+    from . import compare as _compare
+    from . import report as _report
+    from . import stack as _stack
+    from . import synth as _synth
+    from .results import write_result
+    from .run import measure_sequence
+
+    import model
+
+    scene = demo_scene() if scene is None else scene
+    out = _prepare(out_dir, force)
+
+    stack_path = out / "stack.h5"
+    _stack.write_stack(scene, stack_path, fmt="h5", progress=progress)
+    truth = _stack.read_truth(stack_path)
+
+    torque_scene = scene.replace(twist_step_deg=1.0, twist_start_deg=0.0,
+                                 twist_count=int(round(scene.angles_deg()[-1])) + 1)
+    theta_t, torque_t = _synth.torque_record(torque_scene, seed=scene.render.seed)
+    torque_path = out / "torque.csv"
+    _synth.write_torque_csv(torque_path, theta_t, torque_t)
+
+    result = measure_sequence(scene, f"{stack_path}:/frames", workers=workers,
+                              progress=progress)
+    write_result(result, out / "result.h5", csv=out / "result.csv", force=True)
+
+    comparison = _compare.compare(result, scene, torque=torque_path, truth=truth)
+    report_md = _report.write_report(comparison, out / "report", force=True)
+
+    pair = scene.pair()
+    theta = np.deg2rad(np.asarray(result.theta_deg, dtype=float))
+    sol = model.solve(pair, theta)
+    contact = np.asarray(result.contact, dtype=bool) & np.asarray(truth["contact"], dtype=bool)
+    L_B = np.asarray(result.L_B_mm, dtype=float)
+    R = np.asarray(result.R_mm, dtype=float)
+    hyst = model.hysteresis(pair)
+    status = np.asarray(result.status).astype(str)
+
+    return DemoSummary(
+        out_dir=out,
+        report=Path(report_md),
+        theta_c_measured_deg=float(result.theta_c_deg),
+        theta_c_measured_err_deg=float(result.theta_c_err_deg),
+        theta_c_model_deg=math.degrees(model.theta_c(pair, radius="consistent")),
+        theta_c_model_frozen_deg=math.degrees(model.theta_c(pair, radius="frozen")),
+        theta_c_truth_deg=float(truth["theta_c_deg"]),
+        L_B_err_truth_mm=_abs_stats((L_B - truth["L_B_mm"])[contact]),
+        R_err_truth_pct=_abs_stats((100 * (R / truth["R_mm"] - 1))[contact]),
+        L_B_err_model_mm=_abs_stats((L_B - 1e3 * sol.L_B)[contact]),
+        R_err_model_pct=_abs_stats((100 * (R / (1e3 * sol.R) - 1))[contact]),
+        M_peak_Nmm=1e3 * hyst.M_peak,
+        theta_peak_deg=math.degrees(hyst.theta_peak),
+        M_min_Nmm=1e3 * hyst.M_min,
+        theta_min_deg=math.degrees(hyst.theta_min),
+        n_frames=int(status.size),
+        n_ok=int(np.sum(status == "ok")),
+        stages_skipped=tuple(result.stages_skipped),
+    )
