@@ -1,0 +1,124 @@
+"""Segmentation on images built here with known edges (blurred bands on a lit background)."""
+
+import numpy as np
+import pytest
+from scipy.special import erf
+
+from geomtrack.segment import (MeasureError, as_gray, detect_polarity, estimate_background,
+                               flatten, otsu_level, row_runs)
+
+
+def band_image(edges, *, H=60, W=400, sigma=1.2, contrast=0.6, polarity="dark",
+               gradient=0.0, noise=0.0, seed=0, dtype=np.uint8):
+    """Rows of bands [a, b) (px, pixel centres at integers), pixel-integrated Gaussian blur."""
+    rng = np.random.default_rng(seed)
+    x = np.arange(W, dtype=float)
+    prof = np.zeros(W)
+    s = np.sqrt(2) * sigma
+    for a, b in edges:
+        # exact pixel integral of a blurred box: integrate the erf step over [x-1/2, x+1/2]
+        def step(u):
+            return u * erf(u / s) + s / np.sqrt(np.pi) * np.exp(-(u / s) ** 2)
+        F = lambda e: (step(x + 0.5 - e) - step(x - 0.5 - e)) / 2 + 0.5
+        prof += F(a) - F(b)
+    bg = 0.7 * (1 + gradient * (x[None, :] / W - 0.5) + gradient * np.linspace(-0.5, 0.5, H)[:, None])
+    img = bg * (1 - contrast * prof[None, :]) if polarity == "dark" else \
+        bg * 0.4 * (1 + contrast * 1.5 * prof[None, :])
+    img = img + noise * rng.standard_normal(img.shape)
+    if dtype == np.uint8:
+        return np.clip(np.round(img * 255), 0, 255).astype(np.uint8)
+    if dtype == np.uint16:
+        return np.clip(np.round(img * 65535), 0, 65535).astype(np.uint16)
+    return img.astype(dtype)
+
+
+def measure_edges(img, feature_px=45):
+    n, pol, _ = flatten(as_gray(img), feature_px=feature_px)
+    return pol, row_runs(n, min_width_px=3)
+
+
+@pytest.mark.parametrize("sigma", [0.7, 1.5, 3.0])
+@pytest.mark.parametrize("polarity", ["dark", "bright"])
+def test_half_level_crossing_is_the_edge_of_a_blurred_band(sigma, polarity):
+    edges = [(100.3, 136.85), (250.61, 287.2)]
+    pol, runs = measure_edges(band_image(edges, sigma=sigma, polarity=polarity,
+                                         dtype=np.float32))
+    assert pol == polarity
+    rows, left, right = runs.on_rows_with(2)
+    assert rows.size == 60
+    # the half level of a pixel-integrated blurred step lies at the step
+    # (pixel centres at integers, pixel c covering [c - 1/2, c + 1/2])
+    truth_l = np.array([e[0] for e in edges])
+    truth_r = np.array([e[1] for e in edges])
+    np.testing.assert_allclose(left.mean(0), truth_l, atol=0.03)
+    np.testing.assert_allclose(right.mean(0), truth_r, atol=0.03)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_edges_are_unbiased_under_noise_gradient_and_8bit(seed):
+    rng = np.random.default_rng(seed)
+    a = 30 + 10 * rng.random()
+    edges = [(a + 60, a + 95.3), (a + 220.2, a + 255.0)]
+    img = band_image(edges, H=200, gradient=0.3, noise=0.02, seed=seed, sigma=1.0)
+    _, runs = measure_edges(img)
+    rows, left, right = runs.on_rows_with(2)
+    assert rows.size > 190
+    centre = 0.5 * (left + right)
+    width = right - left
+    np.testing.assert_allclose(np.median(centre, 0),
+                               [np.mean(e) for e in edges], atol=0.05)
+    np.testing.assert_allclose(np.median(width, 0), [e[1] - e[0] for e in edges], atol=0.08)
+
+
+def test_sixteen_bit_and_colour_frames_give_the_same_edges():
+    edges = [(50.2, 90.7)]
+    e8 = measure_edges(band_image(edges, dtype=np.float32))[1]
+    g16 = band_image(edges, dtype=np.uint16)
+    e16 = measure_edges(g16)[1]
+    col = np.repeat(band_image(edges, dtype=np.uint16)[:, :, None], 3, axis=2)
+    ec = measure_edges(col)[1]
+    for r in (e16, ec):
+        np.testing.assert_allclose(r.left, e8.left, atol=0.01)
+        np.testing.assert_allclose(r.right, e8.right, atol=0.01)
+
+
+def test_narrow_gaps_merge_and_specks_drop():
+    n = np.zeros((3, 50), np.float32)
+    n[:, 5:15] = 1
+    n[:, 16:30] = 1       # one-pixel gap at 15
+    n[1, 40] = 1          # a speck
+    runs = row_runs(n, min_width_px=2.0, min_gap_px=2.0)
+    assert list(runs.count) == [1, 1, 1]
+    np.testing.assert_allclose(runs.left, 4.5)
+    np.testing.assert_allclose(runs.right, 29.5)
+    runs = row_runs(n, min_width_px=2.0)
+    assert list(runs.count) == [2, 2, 2]
+
+
+def test_runs_touching_the_border_are_closed_there():
+    n = np.zeros((2, 20), np.float32)
+    n[:, :4] = 1
+    n[:, 17:] = 1
+    runs = row_runs(n, min_width_px=1)
+    rows, left, right = runs.on_rows_with(2)
+    np.testing.assert_allclose(left[0], [-0.5, 16.5])
+    np.testing.assert_allclose(right[0], [3.5, 19.5])
+
+
+def test_otsu_splits_two_populations():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(0, 0.05, 5000), rng.normal(1, 0.05, 1000)
+    t = otsu_level(np.concatenate([a, b]))
+    # Otsu leans towards the bigger class but must still separate the two
+    assert np.mean(a > t) < 0.01 and np.mean(b < t) < 0.01
+
+
+def test_bad_images_raise_measure_error():
+    with pytest.raises(MeasureError, match="shape"):
+        as_gray(np.zeros((4, 4, 4, 4)))
+    with pytest.raises(MeasureError, match="contrast"):
+        detect_polarity(np.full((50, 50), 0.5, np.float32), feature_px=10)
+    with pytest.raises(MeasureError, match="NaN"):
+        as_gray(np.full((10, 10), np.nan))
+    with pytest.raises(MeasureError, match="polarity"):
+        estimate_background(np.zeros((10, 10), np.float32), feature_px=5, polarity="grey")
