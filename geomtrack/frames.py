@@ -1,0 +1,646 @@
+"""Read a frame sequence lazily, whatever it is stored in.
+
+A *frame source* is any of the sequences of ``shared/SCENE.md``:
+
+- a folder of image files (PNG, TIFF, BMP, JPEG), taken in the natural sort
+  order of their names (``f2.png`` before ``f10.png``);
+- a glob pattern (``"run3/img_*.tif"``), naturally sorted the same way;
+- a multi-page TIFF (one page per frame);
+- a video file that OpenCV reads (``.avi``, ``.mp4``, ...);
+- an HDF5 dataset ``file.h5:/path`` of shape (frames, height, width[, 3]); a
+  bare ``file.h5`` means ``file.h5:/frames``, the layout of
+  :mod:`geomtrack.stack`;
+- an array already in memory, shape (frames, height, width[, 3]).
+
+Every source is *lazy*: it keeps file names or an open file handle, never the
+pixels, and decodes one frame when asked, so memory does not grow with the
+length of the sequence. Sources that live in files carry a :attr:`FrameSource.spec`
+from which a worker process reopens them (:func:`open_frames` of the spec), so
+frames need not be pickled from one process to another.
+
+Frames come back in their native dtype (uint8, uint16 or float) as 2-D grey
+arrays or (H, W, 3) arrays in RGB order; an alpha channel is dropped. For
+measurement :meth:`FrameSource.grey` converts colour to grey with the ITU-R
+BT.601 luma weights, ``Y = 0.299 R + 0.587 G + 0.114 B`` (OpenCV's
+``cvtColor``; rounded to the nearest integer for integer dtypes), the dtype
+unchanged.
+"""
+
+from __future__ import annotations
+
+import glob as _glob
+import os
+import re
+import struct
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+__all__ = ["FrameError", "FrameSource", "open_frames", "to_grey", "natural_key",
+           "IMAGE_SUFFIXES", "HDF5_SUFFIXES"]
+
+#: File suffixes (lower case) taken as frames in a folder.
+IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg")
+#: File suffixes (lower case) taken as HDF5 files in a ``file.h5:/dataset`` spec.
+HDF5_SUFFIXES = (".h5", ".hdf5", ".hdf", ".he5")
+_TIFF_SUFFIXES = (".tif", ".tiff")
+_DEFAULT_DATASET = "/frames"
+
+# BT.601 luma, the weights of cv2.cvtColor(..., COLOR_RGB2GRAY).
+_LUMA_RGB = np.array([0.299, 0.587, 0.114])
+
+
+class FrameError(ValueError):
+    """A frame sequence, or one of its frames, that cannot be read as expected."""
+
+
+def natural_key(name):
+    """Sort key that orders embedded numbers by value: ``f2`` < ``f10``.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    key : tuple
+        Alternating text (lower case) and int parts; ``re.split`` with a
+        capturing group always starts with text, so keys compare part by part.
+    """
+    parts = re.split(r"(\d+)", str(name))
+    return tuple(int(p) if i % 2 else p.lower() for i, p in enumerate(parts))
+
+
+def to_grey(frame, *, order="RGB"):
+    """Convert one frame to grey, keeping its dtype.
+
+    Parameters
+    ----------
+    frame : (H, W) or (H, W, 3) ndarray
+        A 2-D frame is returned unchanged (not copied).
+    order : {"RGB", "BGR"}, keyword-only
+        Channel order of a colour frame.
+
+    Returns
+    -------
+    grey : (H, W) ndarray, same dtype as ``frame``
+        ``0.299 R + 0.587 G + 0.114 B`` (ITU-R BT.601), rounded for integer dtypes.
+    """
+    frame = np.asarray(frame)
+    if frame.ndim == 2:
+        return frame
+    if frame.ndim != 3 or frame.shape[2] != 3:
+        raise FrameError(f"a frame of shape {frame.shape}: expected (H, W) or (H, W, 3)")
+    if order not in ("RGB", "BGR"):
+        raise FrameError(f"order = {order!r}: expected 'RGB' or 'BGR'")
+    if frame.dtype in (np.uint8, np.uint16, np.float32):
+        code = cv2.COLOR_RGB2GRAY if order == "RGB" else cv2.COLOR_BGR2GRAY
+        return cv2.cvtColor(np.ascontiguousarray(frame), code)
+    w = _LUMA_RGB if order == "RGB" else _LUMA_RGB[::-1]
+    grey = frame @ w
+    if np.issubdtype(frame.dtype, np.integer):
+        info = np.iinfo(frame.dtype)
+        grey = np.clip(np.rint(grey), info.min, info.max)
+    return grey.astype(frame.dtype)
+
+
+def _normalise_channels(img, order):
+    """cv2 / user array -> (H, W) or (H, W, 3) in ``order``; alpha dropped."""
+    if img.ndim == 3:
+        c = img.shape[2]
+        if c == 1:
+            img = img[:, :, 0]
+        elif c == 2:  # grey + alpha
+            img = img[:, :, 0]
+        elif c == 4:
+            img = img[:, :, :3]
+        elif c != 3:
+            raise FrameError(f"a frame with {c} channels: expected 1, 3 or 4")
+    return img
+
+
+def _shape_text(shape):
+    if len(shape) == 2:
+        return f"{shape[0]} x {shape[1]} px (rows x columns)"
+    return f"{shape[0]} x {shape[1]} x {shape[2]} (rows x columns x channels)"
+
+
+class FrameSource:
+    """A lazy, indexable sequence of frames.
+
+    Subclasses read from files (folder or glob, multi-page TIFF, video, HDF5)
+    or from an array in memory; build one with :func:`open_frames`.
+
+    Attributes
+    ----------
+    shape : tuple
+        ``(H, W)`` or ``(H, W, 3)``, the shape of every frame (that of frame 0).
+    dtype : numpy.dtype
+        The frames' native dtype.
+    spec : str or None
+        What :func:`open_frames` takes to reopen the same source (in a worker
+        process); None for an in-memory source, whose frames must be sent.
+
+    Notes
+    -----
+    ``source[i]`` decodes frame ``i`` (negative indices count from the end);
+    iteration decodes one frame at a time. A frame that cannot be decoded, or
+    whose shape or dtype differs from frame 0's, raises :class:`FrameError`
+    naming it.
+    """
+
+    spec = None
+    _order = "RGB"  # channel order of _read's colour frames
+
+    def __init__(self):
+        first = self._checked_read(0, check=False)
+        self.shape = first.shape
+        self.dtype = first.dtype
+
+    # --- to be provided by subclasses -------------------------------------
+    def __len__(self):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _read(self, i):  # pragma: no cover - abstract
+        """Frame ``i`` as decoded, channels in ``self._order``; FrameError if unreadable."""
+        raise NotImplementedError
+
+    def name(self, i):
+        """A human name for frame ``i``: its file name, or ``"frame i"``."""
+        return f"frame {self._index(i)}"
+
+    def describe(self):  # pragma: no cover - abstract
+        """One line saying what the source is, for provenance."""
+        raise NotImplementedError
+
+    def _sizes(self):
+        """Yield (index, (H, W)) for frames whose size is known without decoding."""
+        return iter(())
+
+    # --- public -------------------------------------------------------------
+    def __getitem__(self, i):
+        img = self._checked_read(i)
+        if img.ndim == 3 and self._order == "BGR":
+            img = np.ascontiguousarray(img[:, :, ::-1])
+        return img
+
+    def grey(self, i):
+        """Frame ``i`` converted to grey (see :func:`to_grey`), native dtype.
+
+        Returns
+        -------
+        grey : (H, W) ndarray
+        """
+        return to_grey(self._checked_read(i), order=self._order)
+
+    def __iter__(self):
+        for i in range(len(self)):
+            yield self[i]
+
+    def check_shapes(self):
+        """Check that every frame has frame 0's size, before any work.
+
+        Only sizes that can be known cheaply (image file headers, TIFF
+        directories) are checked; an unreadable header is left for the frame's
+        own read to report.
+
+        Raises
+        ------
+        FrameError
+            Naming the first frame of another size, both sizes and frame 0.
+        """
+        hw = tuple(self.shape[:2])
+        for i, size in self._sizes():
+            if tuple(size) != hw:
+                raise FrameError(
+                    f"{self.name(i)} is {size[0]} x {size[1]} px (rows x columns) but "
+                    f"{self.name(0)} is {hw[0]} x {hw[1]} px: every frame of a sequence "
+                    "must have the same size")
+
+    def close(self):
+        """Release any open file handle (reopened on the next read)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self):
+        return f"<{type(self).__name__} {self.describe()}>"
+
+    # --- helpers --------------------------------------------------------
+    def _index(self, i):
+        n = len(self)
+        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):
+            raise TypeError(f"frame index must be an integer, not {i!r}")
+        j = int(i) + n if i < 0 else int(i)
+        if not 0 <= j < n:
+            raise IndexError(f"frame index {i} out of range for {n} frames")
+        return j
+
+    def _checked_read(self, i, *, check=True):
+        j = self._index(i)
+        img = _normalise_channels(self._read(j), self._order)
+        if check and (img.shape != self.shape or img.dtype != self.dtype):
+            raise FrameError(
+                f"{self.name(j)} is {_shape_text(img.shape)} {img.dtype} but {self.name(0)} "
+                f"is {_shape_text(self.shape)} {self.dtype}: every frame of a sequence must "
+                "have the same size and type")
+        return img
+
+
+# --- folder, glob, list of files --------------------------------------------------
+class _FileSequence(FrameSource):
+    _order = "BGR"
+
+    def __init__(self, paths, *, spec, what):
+        self._paths = [str(p) for p in paths]
+        self.spec = spec
+        self._what = what
+        if not self._paths:
+            raise FrameError(f"{what}: no frames (no {', '.join(IMAGE_SUFFIXES)} files)")
+        super().__init__()
+
+    def __len__(self):
+        return len(self._paths)
+
+    def name(self, i):
+        j = self._index(i)
+        return f"frame {j} ({os.path.basename(self._paths[j])})"
+
+    def describe(self):
+        return (f"{self._what}: {len(self)} image files, "
+                f"{os.path.basename(self._paths[0])} ... {os.path.basename(self._paths[-1])}, "
+                f"{_shape_text(self.shape)} {self.dtype}")
+
+    def _read(self, i):
+        path = self._paths[i]
+        try:
+            data = np.fromfile(path, dtype=np.uint8)
+        except OSError as exc:
+            raise FrameError(f"cannot read {self.name(i)}: {exc.strerror or exc}") from None
+        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+        if img is None:
+            raise FrameError(f"cannot decode {self.name(i)} at {path}: not a readable "
+                             "image (corrupt or truncated?)")
+        return img
+
+    def _sizes(self):
+        for i, path in enumerate(self._paths):
+            size = _header_size(path)
+            if size is not None:
+                yield i, size
+
+
+def _folder_files(folder):
+    names = [e.name for e in os.scandir(folder)
+             if e.is_file() and not e.name.startswith(".")
+             and os.path.splitext(e.name)[1].lower() in IMAGE_SUFFIXES]
+    names.sort(key=natural_key)
+    return [os.path.join(folder, n) for n in names]
+
+
+def _glob_files(pattern):
+    paths = [p for p in _glob.glob(pattern) if os.path.isfile(p)]
+    paths.sort(key=natural_key)
+    return paths
+
+
+# --- multi-page TIFF ---------------------------------------------------------
+class _MultiPageTiff(FrameSource):
+    _order = "BGR"
+
+    def __init__(self, path):
+        self._path = str(path)
+        self.spec = self._path
+        n = cv2.imcount(self._path, cv2.IMREAD_UNCHANGED)
+        if n <= 0:
+            raise FrameError(f"{self._path}: not a TIFF file OpenCV can read")
+        self._n = int(n)
+        super().__init__()
+
+    def __len__(self):
+        return self._n
+
+    def name(self, i):
+        return f"page {self._index(i)} of {os.path.basename(self._path)}"
+
+    def describe(self):
+        return (f"multi-page TIFF {self._path}: {len(self)} pages, "
+                f"{_shape_text(self.shape)} {self.dtype}")
+
+    def _read(self, i):
+        # imreadmulti(start, count) skips the pages before `start` without
+        # decoding them, so one page costs about one decode.
+        try:
+            ok, mats = cv2.imreadmulti(self._path, i, 1, flags=cv2.IMREAD_UNCHANGED)
+        except cv2.error as exc:
+            raise FrameError(f"cannot decode {self.name(i)}: {exc}") from None
+        if not ok or not mats:
+            raise FrameError(f"cannot decode {self.name(i)} of {self._path}")
+        return mats[0]
+
+    def _sizes(self):
+        try:
+            sizes = _tiff_sizes(self._path)
+        except (OSError, ValueError, struct.error):
+            return
+        yield from enumerate(sizes[: self._n])
+
+
+# --- video ------------------------------------------------------------------
+class _Video(FrameSource):
+    """A video through cv2.VideoCapture, read sequentially, seeking when asked out of order.
+
+    The frame count is the container's (CAP_PROP_FRAME_COUNT); a frame past
+    the real end of a damaged file raises FrameError when read.
+    """
+    _order = "BGR"
+
+    def __init__(self, path):
+        self._path = str(path)
+        self.spec = self._path
+        self._cap = None
+        cap = self._open()
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        self._fps = float(cap.get(cv2.CAP_PROP_FPS))
+        if n <= 0:
+            self.close()
+            raise FrameError(f"{self._path}: OpenCV reports no frames in this video")
+        self._n = n
+        super().__init__()
+
+    def _open(self):
+        if self._cap is None:
+            cap = cv2.VideoCapture(self._path)
+            if not cap.isOpened():
+                raise FrameError(f"{self._path}: not a video file OpenCV can open")
+            self._cap = cap
+            self._next = 0
+        return self._cap
+
+    def __len__(self):
+        return self._n
+
+    def name(self, i):
+        return f"frame {self._index(i)} of {os.path.basename(self._path)}"
+
+    def describe(self):
+        return (f"video {self._path}: {len(self)} frames at {self._fps:g} frames/s, "
+                f"{_shape_text(self.shape)} {self.dtype}")
+
+    def _read(self, i):
+        cap = self._open()
+        if i != self._next:
+            cap.set(cv2.CAP_PROP_POS_FRAMES, i)
+        ok, img = cap.read()
+        if not ok or img is None:
+            self._next = -1  # position unknown: seek next time
+            raise FrameError(f"cannot decode {self.name(i)} of {self._path}")
+        self._next = i + 1
+        return img
+
+    def close(self):
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_cap"] = None
+        return state
+
+
+# --- HDF5 -------------------------------------------------------------------
+class _HDF5(FrameSource):
+    def __init__(self, path, dataset):
+        self._path = str(path)
+        self._dataset = dataset
+        self.spec = f"{self._path}:{dataset}"
+        self._file = self._ds = None
+        ds = self._open()
+        if ds.ndim not in (3, 4) or (ds.ndim == 4 and ds.shape[3] not in (1, 3, 4)):
+            shape = ds.shape
+            self.close()
+            raise FrameError(f"{self.spec} has shape {shape}: expected (frames, height, "
+                             "width) or (frames, height, width, 3)")
+        self._n = int(ds.shape[0])
+        if self._n == 0:
+            self.close()
+            raise FrameError(f"{self.spec}: no frames (the dataset's first axis is empty)")
+        super().__init__()
+
+    def _open(self):
+        if self._ds is None:
+            import h5py
+
+            try:
+                f = h5py.File(self._path, "r")
+            except OSError as exc:
+                raise FrameError(f"cannot open {self._path} as HDF5: {exc}") from None
+            try:
+                ds = f[self._dataset]
+            except KeyError:
+                f.close()
+                raise FrameError(f"{self._path} has no dataset {self._dataset!r}") from None
+            if not isinstance(ds, h5py.Dataset):
+                f.close()
+                raise FrameError(f"{self.spec} is a group, not a dataset of frames")
+            self._file, self._ds = f, ds
+        return self._ds
+
+    def __len__(self):
+        return self._n
+
+    def describe(self):
+        return (f"HDF5 dataset {self.spec}: {len(self)} frames, "
+                f"{_shape_text(self.shape)} {self.dtype}")
+
+    def _read(self, i):
+        try:
+            return self._open()[i]
+        except (OSError, ValueError) as exc:
+            raise FrameError(f"cannot read {self.name(i)} of {self.spec}: {exc}") from None
+
+    def close(self):
+        if self._file is not None:
+            self._file.close()
+        self._file = self._ds = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_file"] = state["_ds"] = None
+        return state
+
+
+# --- in memory ----------------------------------------------------------------
+class _ArraySource(FrameSource):
+    """Frames already in memory: (N, H, W[, 3]) array or a sequence of equal frames."""
+
+    def __init__(self, frames):
+        if isinstance(frames, np.ndarray):
+            if frames.ndim not in (3, 4):
+                raise FrameError(f"an array of frames of shape {frames.shape}: expected "
+                                 "(frames, height, width) or (frames, height, width, 3)")
+        self._frames = frames
+        if len(frames) == 0:
+            raise FrameError("an empty array: no frames")
+        super().__init__()
+
+    def __len__(self):
+        return len(self._frames)
+
+    def describe(self):
+        return f"{len(self)} frames in memory, {_shape_text(self.shape)} {self.dtype}"
+
+    def _read(self, i):
+        img = np.asarray(self._frames[i])
+        if img.ndim not in (2, 3):
+            raise FrameError(f"{self.name(i)} has shape {img.shape}: expected 2-D or (H, W, 3)")
+        return img
+
+
+# --- dispatch ----------------------------------------------------------------
+_H5_SPEC = re.compile(r"^(?P<file>.+?\.(?:h5|hdf5|hdf|he5))(?::(?P<ds>.*))?$", re.IGNORECASE)
+
+
+def open_frames(spec):
+    """Open a frame sequence lazily.
+
+    Parameters
+    ----------
+    spec : str, path-like, FrameSource, ndarray or sequence of ndarray
+        A folder, a glob pattern (``*``, ``?`` or ``[``), a multi-page TIFF, a
+        single image, a video file, ``file.h5:/dataset`` (``file.h5`` alone
+        means ``file.h5:/frames``), or frames in memory of shape
+        (N, H, W[, 3]). A FrameSource is returned as is.
+
+    Returns
+    -------
+    source : FrameSource
+
+    Raises
+    ------
+    FrameError
+        The spec names nothing readable, or names no frames; the message says
+        which and why.
+    """
+    if isinstance(spec, FrameSource):
+        return spec
+    if isinstance(spec, np.ndarray) or (isinstance(spec, (list, tuple)) and spec
+                                        and isinstance(spec[0], np.ndarray)):
+        return _ArraySource(spec)
+    if isinstance(spec, (list, tuple)):
+        if not spec:
+            raise FrameError("an empty list of frames")
+        return _FileSequence(spec, spec=None, what=f"list of {len(spec)} files")
+    if not isinstance(spec, (str, os.PathLike)):
+        raise FrameError(f"frames = {spec!r}: expected a folder, glob, TIFF, video, "
+                         "file.h5:/dataset or an array")
+    text = os.fspath(spec)
+    m = _H5_SPEC.match(text)
+    if m and os.path.isfile(m["file"]):
+        ds = m["ds"] or _DEFAULT_DATASET
+        return _HDF5(m["file"], ds if ds.startswith("/") else "/" + ds)
+    if os.path.isdir(text):
+        return _FileSequence(_folder_files(text), spec=text, what=f"folder {text}")
+    if os.path.isfile(text):
+        suffix = os.path.splitext(text)[1].lower()
+        if suffix in _TIFF_SUFFIXES:
+            return _MultiPageTiff(text)
+        if suffix in IMAGE_SUFFIXES:
+            return _FileSequence([text], spec=text, what=f"image {text}")
+        return _Video(text)
+    if any(c in text for c in "*?["):
+        return _FileSequence(_glob_files(text), spec=text, what=f"glob {text!r}")
+    if m:
+        raise FrameError(f"frames = {text!r}: HDF5 file {m['file']} does not exist")
+    raise FrameError(f"frames = {text!r}: no such folder or file, and not a glob pattern")
+
+
+# --- image sizes from file headers (for check_shapes, without decoding) ------------
+def _header_size(path):
+    """(H, W) from an image file's header, or None when not known cheaply."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(32)
+            if head.startswith(b"\x89PNG\r\n\x1a\n") and head[12:16] == b"IHDR":
+                w, h = struct.unpack(">II", head[16:24])
+                return h, w
+            if head[:2] == b"BM" and len(head) >= 26:
+                dib = struct.unpack("<I", head[14:18])[0]
+                if dib == 12:
+                    w, h = struct.unpack("<HH", head[18:22])
+                else:
+                    w, h = struct.unpack("<ii", head[18:26])
+                return abs(h), abs(w)
+            if head[:2] == b"\xff\xd8":
+                return _jpeg_size(f)
+            if head[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"):
+                sizes = _tiff_sizes(path, first_only=True)
+                return sizes[0] if sizes else None
+    except (OSError, ValueError, struct.error):
+        return None
+    return None
+
+
+def _jpeg_size(f):
+    f.seek(2)
+    while True:
+        b = f.read(1)
+        while b and b != b"\xff":
+            b = f.read(1)
+        while b == b"\xff":
+            b = f.read(1)
+        if not b:
+            return None
+        marker = b[0]
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            continue  # markers without a length
+        length = struct.unpack(">H", f.read(2))[0]
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            _, h, w = struct.unpack(">BHH", f.read(5))
+            return h, w
+        f.seek(length - 2, 1)
+
+
+def _tiff_sizes(path, *, first_only=False):
+    """(H, W) of every page of a TIFF (classic or BigTIFF), from its directories."""
+    sizes = []
+    with open(path, "rb") as f:
+        head = f.read(16)
+        e = "<" if head[:2] == b"II" else ">"
+        big = struct.unpack(e + "H", head[2:4])[0] == 43
+        if big:
+            offset = struct.unpack(e + "Q", head[8:16])[0]
+            n_fmt, entry, off_fmt = "Q", 20, "Q"
+        else:
+            offset = struct.unpack(e + "I", head[4:8])[0]
+            n_fmt, entry, off_fmt = "H", 12, "I"
+        n_size = struct.calcsize(n_fmt)
+        seen = set()
+        while offset and offset not in seen:
+            seen.add(offset)
+            f.seek(offset)
+            (count,) = struct.unpack(e + n_fmt, f.read(n_size))
+            table = f.read(count * entry)
+            tags = {}
+            for k in range(count):
+                ent = table[k * entry:(k + 1) * entry]
+                tag, typ = struct.unpack(e + "HH", ent[:4])
+                if tag in (256, 257):
+                    value = ent[12:] if big else ent[8:]
+                    if typ == 3:
+                        tags[tag] = struct.unpack(e + "H", value[:2])[0]
+                    elif typ == 4:
+                        tags[tag] = struct.unpack(e + "I", value[:4])[0]
+                    elif typ == 16:
+                        tags[tag] = struct.unpack(e + "Q", value[:8])[0]
+            (offset,) = struct.unpack(e + off_fmt, f.read(struct.calcsize(off_fmt)))
+            if 256 in tags and 257 in tags:
+                sizes.append((tags[257], tags[256]))
+            if first_only:
+                break
+    return sizes

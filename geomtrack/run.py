@@ -1,0 +1,390 @@
+"""Measure a whole frame sequence: the run loop, its workers and its bookkeeping.
+
+:func:`measure_sequence` is the library behind ``geomtrack measure``. In order:
+
+1. open the frames lazily (:func:`geomtrack.frames.open_frames`);
+2. check, before any work, that there are frames, that their number matches
+   the scene (``twist.count`` / ``twist.angles_csv``) and that they all have
+   the same size;
+3. find the view (axis, clamps, scale) once, on frame 0
+   (:func:`geomtrack.view.find_view`);
+4. measure every frame (:func:`geomtrack.measure.measure_frame`), in this
+   process or in a pool of worker processes; a frame that cannot be read or
+   measured gets its reason in ``status`` and NaNs, and the run goes on;
+5. estimate theta_c and R_360 from the frames measured ``ok``
+   (:mod:`geomtrack.sequence`), and record provenance and skipped stages.
+
+Memory stays bounded whatever the length of the sequence: frames are read one
+at a time, in the worker that measures them when the source lives in a file,
+and at most ``2 * workers`` frames are in flight.
+
+Colour frames are converted to grey before measurement with the BT.601 luma
+weights (:meth:`geomtrack.frames.FrameSource.grey`), keeping their dtype.
+"""
+
+from __future__ import annotations
+
+import collections
+import datetime as _dt
+import math
+import multiprocessing
+import platform
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, is_dataclass
+from typing import Callable
+
+import numpy as np
+
+from .frames import FrameError, open_frames
+from .results import FLOAT_COLUMNS, MeasureResult
+
+__all__ = ["measure_sequence", "MeasureResult", "Pipeline", "default_pipeline",
+           "failed_row", "CALIBRATION_STAGE", "DEFAULT_STAGES"]
+
+#: Name of the calibration pass (skipped when ``camera.px_per_mm`` is given).
+CALIBRATION_STAGE = "calibration"
+#: Per-frame stages assumed when the measurement module does not list its own
+#: (``geomtrack.measure.STAGES``); used to report the stages a run skipped.
+DEFAULT_STAGES = ("straight_fit", "helix_search")
+
+_ROW_FLOATS = tuple(c for c in FLOAT_COLUMNS if c != "theta_deg")
+
+
+@dataclass(frozen=True)
+class Pipeline:
+    """The measurement functions a run calls; the default is geomtrack's own.
+
+    Parameters
+    ----------
+    find_view : callable
+        ``find_view(image, scene, *, px_per_mm=None, options=None) -> View``.
+    measure_frame : callable
+        ``measure_frame(image, view, scene, theta_deg, *, options) -> dict``.
+        Must be picklable (a module-level function) for ``workers > 1``.
+    estimate_theta_c : callable
+        ``estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm, scene)``
+        -> (theta_c_deg, theta_c_err_deg, method).
+    radius_at : callable
+        ``radius_at(theta_deg, R_mm, at_deg=360.0)`` -> R_mm there.
+    stages : tuple of str
+        Every per-frame stage name ``measure_frame`` may report, for the list
+        of stages a run skipped.
+    default_options : callable or None
+        Builds the default options (``MeasureOptions``) when none are given.
+    """
+    find_view: Callable
+    measure_frame: Callable
+    estimate_theta_c: Callable
+    radius_at: Callable
+    stages: tuple = DEFAULT_STAGES
+    default_options: Callable | None = None
+
+
+def default_pipeline():
+    """geomtrack's measurement: :mod:`~geomtrack.view`, :mod:`~geomtrack.measure`,
+    :mod:`~geomtrack.sequence`.
+
+    Returns
+    -------
+    pipeline : Pipeline
+    """
+    from . import measure, sequence, view
+
+    return Pipeline(find_view=view.find_view, measure_frame=measure.measure_frame,
+                    estimate_theta_c=sequence.estimate_theta_c,
+                    radius_at=sequence.radius_at,
+                    stages=tuple(getattr(measure, "STAGES", DEFAULT_STAGES)),
+                    default_options=measure.MeasureOptions)
+
+
+def failed_row(reason):
+    """The row of a frame that could not be read or measured: NaNs and ``reason``.
+
+    Parameters
+    ----------
+    reason : str
+
+    Returns
+    -------
+    row : dict
+        The keys of a ``measure_frame`` result.
+    """
+    row = {name: math.nan for name in _ROW_FLOATS}
+    row.update(contact=False, status=str(reason), stages=())
+    return row
+
+
+def _clean_row(row):
+    """Check a measure_frame result and keep its known keys; a bad one becomes a failure."""
+    if not isinstance(row, dict):
+        return failed_row(f"failed: measure_frame returned {type(row).__name__}, not a dict")
+    missing = [k for k in ("contact", "L_B_mm", "R_mm", "status") if k not in row]
+    if missing:
+        return failed_row(f"failed: measure_frame returned no {missing[0]!r}")
+    out = failed_row(str(row["status"]))
+    for name in _ROW_FLOATS:
+        value = row.get(name, math.nan)
+        try:
+            out[name] = float(value)
+        except (TypeError, ValueError):
+            return failed_row(f"failed: measure_frame returned {name} = {value!r}")
+    out["contact"] = bool(row["contact"])
+    out["stages"] = tuple(str(s) for s in row.get("stages", ()))
+    if out["status"] != "ok":
+        # A frame that is not ok carries no measurement, whatever came back.
+        for name in _ROW_FLOATS:
+            out[name] = math.nan
+    return out
+
+
+def _measure_one(measure_frame, image, view, scene, theta, options):
+    try:
+        return _clean_row(measure_frame(image, view, scene, theta, options=options))
+    except Exception as exc:  # noqa: BLE001 - one bad frame must not end the run
+        return failed_row(f"failed: {type(exc).__name__}: {exc}")
+
+
+# --- worker processes ---------------------------------------------------------------
+_WORKER = {}
+
+
+def _init_worker(spec, view, scene, options, measure_frame):
+    # Each process opens the frame source itself (from its spec), so frames
+    # are never pickled through the parent; one OpenCV thread per process
+    # since the processes already share the cores.
+    import cv2
+
+    cv2.setNumThreads(1)
+    _WORKER.update(spec=spec, source=None, view=view, scene=scene, options=options,
+                   measure_frame=measure_frame)
+
+
+def _work(index, theta, image=None):
+    w = _WORKER
+    if image is None:
+        try:
+            if w["source"] is None:
+                w["source"] = open_frames(w["spec"])
+            image = w["source"].grey(index)
+        except FrameError as exc:
+            return failed_row(f"unreadable: {exc}")
+    return _measure_one(w["measure_frame"], image, w["view"], w["scene"], theta,
+                        w["options"])
+
+
+def _rows_serial(source, angles, view, scene, options, measure_frame, bar):
+    for i, theta in enumerate(angles):
+        try:
+            image = source.grey(i)
+        except FrameError as exc:
+            row = failed_row(f"unreadable: {exc}")
+        else:
+            row = _measure_one(measure_frame, image, view, scene, float(theta), options)
+            del image
+        bar.update(1)
+        yield row
+
+
+def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, workers):
+    spec = source.spec
+    ctx = multiprocessing.get_context("spawn")  # safe with threads, h5py and OpenCV
+    window = 2 * workers  # bounded in-flight work: memory independent of the length
+    pending = collections.deque()
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                             initargs=(spec, view, scene, options, measure_frame))
+    try:
+        it = iter(enumerate(angles))
+        for i, theta in it:
+            if spec is None:  # frames in memory: they have to be sent
+                try:
+                    fut = ex.submit(_work, i, float(theta), source.grey(i))
+                except FrameError as exc:
+                    fut = _Done(failed_row(f"unreadable: {exc}"))
+            else:
+                fut = ex.submit(_work, i, float(theta))
+            pending.append(fut)
+            while len(pending) >= window:
+                yield pending.popleft().result()
+                bar.update(1)
+        while pending:
+            yield pending.popleft().result()
+            bar.update(1)
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+class _Done:
+    """A finished future holding a row (a frame the parent could not read)."""
+
+    def __init__(self, row):
+        self._row = row
+
+    def result(self):
+        return self._row
+
+
+# --- the run ---------------------------------------------------------------------
+def _options_dict(options):
+    if options is None:
+        return None
+    if is_dataclass(options):
+        return {"type": type(options).__name__, **asdict(options)}
+    return {"repr": repr(options)}
+
+
+def _versions():
+    import cv2
+
+    from . import __version__
+
+    return {"geomtrack": __version__, "python": platform.python_version(),
+            "numpy": np.__version__, "opencv": cv2.__version__}
+
+
+def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
+                     pipeline=None):
+    """Measure every frame of a sequence and the contact angle of the whole run.
+
+    Parameters
+    ----------
+    scene : geomtrack.scene.Scene
+        The experiment; ``scene.angles_deg(len(frames))`` gives each frame's
+        twist angle, ``scene.camera.px_per_mm`` the scale when known.
+    frames : FrameSource, str, path-like or ndarray
+        Anything :func:`geomtrack.frames.open_frames` takes.
+    workers : int, keyword-only
+        Processes measuring frames; 1 measures in this process.
+    progress : bool, keyword-only
+        Show a tqdm progress bar on standard error.
+    options : MeasureOptions, optional, keyword-only
+        Accuracy and speed knobs of the per-frame measurement; None means the
+        documented defaults of :class:`geomtrack.measure.MeasureOptions`.
+    pipeline : Pipeline, optional, keyword-only
+        The measurement functions; None means geomtrack's own
+        (:func:`default_pipeline`). For tests and alternative measurements.
+
+    Returns
+    -------
+    result : MeasureResult
+        One row per frame in frame order, the sequence values (theta_c, R_360,
+        px_per_mm), calibration, stages skipped and provenance.
+
+    Raises
+    ------
+    FrameError
+        No frames, frames of different sizes, or frame 0 unreadable.
+    geomtrack.scene.SceneError
+        The number of frames does not match ``twist.count`` / ``twist.angles_csv``.
+    MeasureError
+        The view (axis, clamps, scale) cannot be found on frame 0.
+    ValueError
+        ``workers`` is not a whole number >= 1.
+
+    Notes
+    -----
+    Every check that can fail for the whole run happens before the first
+    frame is measured.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers = {workers!r}: expected a whole number >= 1")
+    workers = int(workers)
+    if pipeline is None:
+        pipeline = default_pipeline()
+    if options is None and pipeline.default_options is not None:
+        options = pipeline.default_options()
+
+    source = open_frames(frames)
+    n = len(source)
+    if n == 0:  # pragma: no cover - open_frames refuses empty sources already
+        raise FrameError(f"{source.describe()}: no frames")
+    angles = np.asarray(scene.angles_deg(n), dtype=float)
+    source.check_shapes()
+    px_per_mm = scene.camera.px_per_mm
+
+    from tqdm.auto import tqdm
+
+    with tqdm(total=n, desc="geomtrack measure", unit="frame", disable=not progress,
+              file=sys.stderr, dynamic_ncols=True) as bar:
+        bar.set_postfix_str("finding the view on frame 0")
+        first = source.grey(0)
+        view = pipeline.find_view(first, scene, px_per_mm=px_per_mm, options=options)
+        del first
+        bar.set_postfix_str("")
+        if workers == 1:
+            rows = _rows_serial(source, angles, view, scene, options,
+                                pipeline.measure_frame, bar)
+        else:
+            rows = _rows_parallel(source, angles, view, scene, options,
+                                  pipeline.measure_frame, bar, workers)
+        cols = {name: np.full(n, np.nan) for name in _ROW_FLOATS}
+        contact = np.zeros(n, dtype=bool)
+        status = np.empty(n, dtype=object)
+        stages = np.empty(n, dtype=object)
+        stage_counts = collections.Counter()
+        for i, row in enumerate(rows):
+            for name in _ROW_FLOATS:
+                cols[name][i] = row[name]
+            contact[i] = row["contact"]
+            status[i] = row["status"]
+            stages[i] = "+".join(row["stages"])
+            stage_counts.update(row["stages"])
+
+    ok = status == "ok"
+    theta_c, theta_c_err, method = _theta_c(pipeline, angles, contact, cols, ok, scene)
+    R_360 = _radius_at(pipeline, angles, cols["R_mm"], ok & contact)
+
+    calibration = dict(getattr(view, "calibration", None) or {})
+    view_px = getattr(view, "px_per_mm", px_per_mm)
+    known = (CALIBRATION_STAGE,) + tuple(pipeline.stages)
+    ran = set(stage_counts)
+    if px_per_mm is None:
+        ran.add(CALIBRATION_STAGE)
+    skipped = [s for s in known if s not in ran]
+
+    versions = _versions()
+    provenance = {
+        "geomtrack_version": versions["geomtrack"],
+        "versions": versions,
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "scene": scene.to_dict(),
+        "scene_path": None if scene.path is None else str(scene.path),
+        "frames": source.describe(),
+        "frames_spec": None if source.spec is None else str(source.spec),
+        "n_frames": n,
+        "n_ok": int(ok.sum()),
+        "options": _options_dict(options),
+        "workers": workers,
+        "calibration": calibration,
+        "stages_skipped": skipped,
+        "stages_run": dict(stage_counts),
+        "grey_conversion": "BT.601 luma 0.299 R + 0.587 G + 0.114 B, native dtype",
+    }
+    return MeasureResult(
+        frame=np.arange(n), theta_deg=angles, contact=contact, **cols,
+        status=status.astype(str), stages=stages.astype(str),
+        theta_c_deg=theta_c, theta_c_err_deg=theta_c_err, theta_c_method=method,
+        px_per_mm=float(view_px) if view_px is not None else math.nan,
+        R_360_mm=R_360, calibration=calibration, stages_skipped=tuple(skipped),
+        provenance=provenance)
+
+
+def _theta_c(pipeline, angles, contact, cols, ok, scene):
+    if not ok.any():
+        return math.nan, math.nan, "none: no frame was measured"
+    try:
+        tc, err, method = pipeline.estimate_theta_c(
+            angles[ok], contact[ok], cols["L_B_mm"][ok], L_B_err_mm=cols["L_B_err_mm"][ok],
+            scene=scene)
+    except ValueError as exc:  # MeasureError: the sequence does not show the onset
+        return math.nan, math.nan, f"none: {exc}"
+    return float(tc), float(err), str(method)
+
+
+def _radius_at(pipeline, angles, R_mm, mask):
+    if not mask.any():
+        return math.nan
+    try:
+        return float(pipeline.radius_at(angles[mask], R_mm[mask], at_deg=360.0))
+    except ValueError:  # MeasureError: no radius near 360 degrees
+        return math.nan

@@ -1,0 +1,273 @@
+"""The run loop of measure_sequence: order, workers, failures, checks before work, provenance.
+
+The per-frame measurement is replaced by a small stand-in (:data:`FAKE`) whose
+answer is a known function of the frame's pixels, so each test can tell
+whether the right frame reached the right row. The real measurement is
+exercised by tests/test_measure.py and, end to end, by the slow test at the end.
+"""
+
+import dataclasses
+import math
+import tracemalloc
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+
+from geomtrack.frames import FrameError
+from geomtrack.run import Pipeline, failed_row, measure_sequence
+from geomtrack.scene import SceneError, scene_from_dict
+
+
+# --- the stand-in measurement (module level: picklable for worker processes) --------
+@dataclasses.dataclass(frozen=True)
+class FakeView:
+    px_per_mm: float
+    calibration: dict
+    level0: float
+
+
+def fake_find_view(image, scene, *, px_per_mm=None, options=None):
+    FIND_VIEW_CALLS.append(image.shape)
+    if px_per_mm is None:
+        cal = {"method": "fake self-calibration", "px_per_mm_from_W": 10.1,
+               "px_per_mm_from_D": 9.9}
+        px_per_mm = 10.0
+    else:
+        cal = {"method": "camera.px_per_mm"}
+    return FakeView(px_per_mm=px_per_mm, calibration=cal, level0=float(image.mean()))
+
+
+FIND_VIEW_CALLS = []
+
+
+def fake_measure_frame(image, view, scene, theta_deg, *, options=None):
+    """Reads the frame's mean grey level as L_B_mm; fails on chosen levels."""
+    assert image.ndim == 2, "frames must reach the measurement as grey"
+    level = float(image.mean())
+    if level == 13:
+        raise RuntimeError("a bug on this frame")
+    if level == 17:
+        return {"contact": False, "L_B_mm": math.nan, "R_mm": math.nan,
+                "status": "no filament found", "stages": ("straight_fit",)}
+    contact = theta_deg >= 30.0
+    return {"contact": contact, "L_B_mm": level if contact else 0.0, "L_B_err_mm": 0.1,
+            "R_mm": 1.0 + theta_deg / 1000 if contact else math.nan, "R_err_mm": 0.01,
+            "pitch_mm": math.nan, "z_top_mm": 1.0, "z_bottom_mm": 2.0, "status": "ok",
+            "stages": ("helix_search",) if contact else ("straight_fit",)}
+
+
+def fake_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None):
+    THETA_C_INPUT.append((np.array(theta_deg), np.array(contact)))
+    first = np.flatnonzero(contact)
+    if not first.size:
+        return math.nan, math.nan, "fake: no contact"
+    return float(theta_deg[first[0]]), 0.5, "fake: first contact frame"
+
+
+THETA_C_INPUT = []
+
+
+def fake_radius_at(theta_deg, R_mm, at_deg=360.0):
+    return float(np.interp(at_deg, theta_deg, R_mm))
+
+
+FAKE = Pipeline(find_view=fake_find_view, measure_frame=fake_measure_frame,
+                estimate_theta_c=fake_theta_c, radius_at=fake_radius_at,
+                stages=("straight_fit", "helix_search", "pitch"))
+
+
+def make_scene(*, count=None, px_per_mm=10.0, step=10.0):
+    raw = {"filament": {"radius_mm": 1.27, "relaxed_length_mm": 150.9,
+                        "shear_modulus_MPa": 1.43},
+           "clamps": {"separation_mm": 40.0, "distance_mm": 172.0},
+           "twist": {"start_deg": 0.0, "step_deg": step}}
+    if count is not None:
+        raw["twist"]["count"] = count
+    if px_per_mm is not None:
+        raw["camera"] = {"px_per_mm": px_per_mm}
+    return scene_from_dict(raw)
+
+
+def levels_stack(levels, shape=(24, 32)):
+    return np.stack([np.full(shape, v, dtype=np.uint8) for v in levels])
+
+
+@pytest.fixture(autouse=True)
+def _reset():
+    FIND_VIEW_CALLS.clear()
+    THETA_C_INPUT.clear()
+
+
+# --- rows and order -----------------------------------------------------------------
+def test_rows_follow_frames_in_order_in_process():
+    levels = [5, 50, 7, 90, 3, 60, 40, 20]
+    res = measure_sequence(make_scene(), levels_stack(levels), pipeline=FAKE, progress=False)
+    theta = 10.0 * np.arange(len(levels))
+    np.testing.assert_array_equal(res.frame, np.arange(len(levels)))
+    np.testing.assert_allclose(res.theta_deg, theta)
+    np.testing.assert_array_equal(res.contact, theta >= 30)
+    np.testing.assert_allclose(res.L_B_mm, np.where(theta >= 30, levels, 0.0))
+    assert list(res.status) == ["ok"] * len(levels)
+    assert res.theta_c_deg == 30.0 and res.theta_c_method == "fake: first contact frame"
+    assert res.R_360_mm == pytest.approx(fake_radius_at(theta[3:], 1 + theta[3:] / 1000))
+
+
+@pytest.mark.parametrize("kind", ["hdf5", "memory"])
+def test_workers_give_the_same_rows_in_frame_order(tmp_path, kind):
+    # Varied levels, so a row landing in the wrong place would show.
+    rng = np.random.default_rng(1)
+    levels = rng.permutation(np.r_[1:12, 18:40])
+    stack = levels_stack(levels)
+    frames = stack
+    if kind == "hdf5":
+        with h5py.File(tmp_path / "s.h5", "w") as f:
+            f["frames"] = stack
+        frames = f"{tmp_path / 's.h5'}:/frames"
+    scene = make_scene(step=3.0)
+    serial = measure_sequence(scene, frames, pipeline=FAKE, progress=False)
+    par = measure_sequence(scene, frames, pipeline=FAKE, progress=False, workers=2)
+    for name in ("theta_deg", "L_B_mm", "R_mm", "contact", "status"):
+        np.testing.assert_array_equal(getattr(par, name), getattr(serial, name), err_msg=name)
+    np.testing.assert_allclose(par.L_B_mm[par.contact], levels[par.contact])
+    assert par.provenance["workers"] == 2
+
+
+def test_colour_frames_are_measured_as_bt601_grey():
+    rgb = np.zeros((4, 16, 16, 3), dtype=np.uint8)
+    rgb[..., 0], rgb[..., 1], rgb[..., 2] = 200, 100, 50
+    res = measure_sequence(make_scene(step=20.0), rgb, pipeline=FAKE, progress=False)
+    expected = round(0.299 * 200 + 0.587 * 100 + 0.114 * 50)
+    np.testing.assert_allclose(res.L_B_mm[res.contact], expected)
+
+
+# --- per-frame failures -------------------------------------------------------------
+def test_a_failing_frame_gets_its_reason_and_nans_and_the_run_goes_on():
+    levels = [5, 50, 13, 90, 17, 60]
+    res = measure_sequence(make_scene(), levels_stack(levels), pipeline=FAKE, progress=False)
+    assert res.status[2].startswith("failed: RuntimeError: a bug on this frame")
+    assert res.status[4] == "no filament found"
+    for i in (2, 4):
+        assert all(math.isnan(getattr(res, c)[i]) for c in ("L_B_mm", "R_mm", "L_B_err_mm"))
+    assert list(res.ok) == [True, True, False, True, False, True]
+    np.testing.assert_allclose(res.L_B_mm[[3, 5]], [90, 60])
+    # theta_c is estimated from the frames measured ok only
+    theta_in, _ = THETA_C_INPUT[-1]
+    np.testing.assert_allclose(theta_in, [0, 10, 30, 50])
+
+
+def test_an_unreadable_file_is_a_status_not_a_crash(tmp_path):
+    for i, v in enumerate([5, 50, 60, 70]):
+        cv2.imwrite(str(tmp_path / f"f{i}.png"), np.full((20, 30), v, np.uint8))
+    (tmp_path / "f2.png").write_bytes(b"\x89PNG\r\n\x1a\n truncated")
+    for workers in (1, 2):
+        res = measure_sequence(make_scene(), tmp_path, pipeline=FAKE, progress=False,
+                               workers=workers)
+        assert res.status[2].startswith("unreadable:") and "f2.png" in res.status[2]
+        assert list(res.ok) == [True, True, False, True]
+        assert math.isnan(res.L_B_mm[2]) and res.L_B_mm[3] == 70
+
+
+def test_failed_row_has_every_column_nan():
+    row = failed_row("why")
+    assert row["status"] == "why" and row["contact"] is False
+    assert all(math.isnan(v) for k, v in row.items() if k.endswith("_mm"))
+
+
+# --- errors before any work ---------------------------------------------------------
+def test_count_mismatch_is_an_error_before_any_work():
+    with pytest.raises(SceneError, match=r"twist.count = 5 but the sequence has 4 frames"):
+        measure_sequence(make_scene(count=5), levels_stack([1, 2, 3, 4]), pipeline=FAKE,
+                         progress=False)
+    assert FIND_VIEW_CALLS == []
+
+
+def test_angles_csv_mismatch_is_an_error_before_any_work(tmp_path):
+    (tmp_path / "angles.csv").write_text("0\n5\n10\n")
+    (tmp_path / "scene.toml").write_text(
+        '[filament]\nradius_mm = 1.27\nrelaxed_length_mm = 150.9\nshear_modulus_MPa = 1.43\n'
+        '[clamps]\nseparation_mm = 40.0\ndistance_mm = 172.0\n'
+        '[twist]\nangles_csv = "angles.csv"\n')
+    from geomtrack.scene import load_scene
+    with pytest.raises(SceneError, match="lists 3 angles but the sequence has 4 frames"):
+        measure_sequence(load_scene(tmp_path / "scene.toml"), levels_stack([1, 2, 3, 4]),
+                         pipeline=FAKE, progress=False)
+    assert FIND_VIEW_CALLS == []
+
+
+def test_mixed_frame_sizes_are_an_error_before_any_work(tmp_path):
+    for i in range(5):
+        cv2.imwrite(str(tmp_path / f"f{i}.png"), np.zeros((20, 30) if i != 3 else (21, 30),
+                                                          np.uint8))
+    with pytest.raises(FrameError, match=r"frame 3 \(f3.png\) is 21 x 30 px .* frame 0 "
+                                         r"\(f0.png\) is 20 x 30 px"):
+        measure_sequence(make_scene(), tmp_path, pipeline=FAKE, progress=False)
+    assert FIND_VIEW_CALLS == []
+
+
+def test_an_empty_folder_is_an_error(tmp_path):
+    with pytest.raises(FrameError, match="no frames"):
+        measure_sequence(make_scene(), tmp_path, pipeline=FAKE, progress=False)
+
+
+@pytest.mark.parametrize("workers", [0, -1, 1.5, True])
+def test_bad_worker_count_is_refused(workers):
+    with pytest.raises(ValueError, match="workers"):
+        measure_sequence(make_scene(), levels_stack([1]), pipeline=FAKE, workers=workers)
+
+
+# --- provenance and skipped stages ---------------------------------------------------
+def test_provenance_records_scene_frames_options_and_calibration():
+    scene = make_scene()
+    opts = FakeView(px_per_mm=1.0, calibration={}, level0=0.0)  # any frozen dataclass
+    res = measure_sequence(scene, levels_stack([5, 50, 60, 70]), pipeline=FAKE,
+                           progress=False, options=opts)
+    p = res.provenance
+    import geomtrack
+    assert p["geomtrack_version"] == geomtrack.__version__
+    assert p["scene"] == scene.to_dict()
+    assert "4 frames in memory" in p["frames"]
+    assert p["options"]["type"] == "FakeView" and p["options"]["px_per_mm"] == 1.0
+    assert p["calibration"] == {"method": "camera.px_per_mm"} == res.calibration
+    assert res.px_per_mm == 10.0
+    assert p["n_ok"] == 4 and p["stages_run"] == {"straight_fit": 3, "helix_search": 1}
+
+
+def test_stages_skipped_lists_calibration_when_the_scale_is_given():
+    res = measure_sequence(make_scene(), levels_stack([1, 2]), pipeline=FAKE, progress=False)
+    # all frames before contact: no helix search, and no pitch stage ever
+    assert res.stages_skipped == ("calibration", "helix_search", "pitch")
+    assert list(res.stages) == ["straight_fit", "straight_fit"]
+
+
+def test_calibration_runs_without_a_scale():
+    res = measure_sequence(make_scene(px_per_mm=None), levels_stack([1, 2, 3, 4, 5]),
+                           pipeline=FAKE, progress=False)
+    assert "calibration" not in res.stages_skipped
+    assert res.calibration["method"] == "fake self-calibration" and res.px_per_mm == 10.0
+
+
+# --- memory ------------------------------------------------------------------------
+def _peak_run_bytes(path, n):
+    tracemalloc.start()
+    try:
+        measure_sequence(make_scene(step=360.0 / n), f"{path}:/frames", pipeline=FAKE,
+                         progress=False)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_memory_does_not_grow_with_the_number_of_frames(tmp_path):
+    shape = (200, 250)  # 50 kB per frame
+    frame_bytes = shape[0] * shape[1]
+    peaks = {}
+    for n in (20, 400):
+        with h5py.File(tmp_path / f"s{n}.h5", "w") as f:
+            ds = f.create_dataset("frames", (n, *shape), dtype=np.uint8, chunks=(1, *shape))
+            for i in range(n):
+                ds[i] = (i * 7) % 251
+        peaks[n] = _peak_run_bytes(tmp_path / f"s{n}.h5", n)
+    # 380 more frames (19 MB) must add no more than the per-frame columns and a few frames.
+    assert peaks[400] - peaks[20] < 5 * frame_bytes, peaks
