@@ -1,0 +1,1080 @@
+"""Synthetic experiments: rendered twisted filament pairs with exact ground truth.
+
+In the spirit of :mod:`trackpy.artificial`, this module draws camera frames of a
+twisted pair whose geometry is known exactly, so that the measurement can be
+checked against the truth it is supposed to recover.
+
+Notation and frame of reference (lengths in mm, angles in degrees at the
+interface, radians inside):
+
+* The fixed clamp is the plane z = 0, the turned clamp the plane z = L, the twist
+  axis is the z axis. At theta = 0 filament 1 is clamped at (x, y) = (+W/2, 0),
+  filament 2 at (-W/2, 0). Filament 1 is held at polar angle 0 at the fixed clamp
+  and theta at the turned clamp; filament 2 is filament 1 turned by pi about z.
+* Before contact (theta < theta_c) the filaments are straight, clamp to clamp.
+  After contact the middle is a double helix of radius R and axial length L_B over
+  z in [L_T/2, L_T/2 + L_B] (L_T = L - L_B), along which the polar angle of
+  filament 1 runs linearly from theta_c/2 to theta - theta_c/2; straight segments,
+  tangent to the circle of radius R in the xy projection, join it to the clamps
+  (eqs. (thetac), (LTs), (LBs) of the paper).
+* The camera looks along +y. The fixed clamp is at the top of the image, z grows
+  downwards, and the view is not mirrored: world +x points to the image's *left*
+  (so at theta = 0 filament 1 is the left band). Pixel centres are at integer
+  coordinates (column, row) = array indices.
+
+The filaments are drawn as tubes of radius R by ray casting against a chain of
+capsules (the set of points within R of a finely sampled polyline), with a
+z-buffer for mutual occlusion and the true surface normal at the hit for shading.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["RenderError", "FrameGeometry", "View", "FRAME_TRUTH_KEYS",
+           "SEQUENCE_TRUTH_KEYS", "frame_geometry", "sequence_geometry",
+           "centerlines", "view", "render_frame", "render_sequence",
+           "sequence_truth", "torque_record", "write_torque_csv"]
+
+
+class RenderError(ValueError):
+    """A synthetic experiment that cannot be drawn as asked (bad scene or arguments)."""
+
+
+#: Names of the per-frame truth values, in the order they are stored.
+FRAME_TRUTH_KEYS = ("frame", "theta_deg", "contact", "L_B_mm", "R_mm", "z_top_mm",
+                    "z_bottom_mm", "phase_deg", "lambda")
+#: Names of the per-sequence truth values (attributes of ``/truth``).
+SEQUENCE_TRUTH_KEYS = ("theta_c_deg", "px_per_mm", "axis_x_px", "axis_tilt_deg",
+                       "z0_row_px", "zL_row_px", "camera", "distance_mm", "geometry",
+                       "width_px", "height_px")
+
+_MM = 1e-3
+
+
+# --------------------------------------------------------------------------
+# Geometry
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Dims:
+    """The set-up in mm: relaxed radius R0, relaxed length L0, clamp distance L, separation W."""
+    R0: float
+    L0: float
+    L: float
+    W: float
+
+
+def _dims(pair_or_scene):
+    """Dimensions in mm of a :class:`~geomtrack.scene.Scene` or an SI ``model.FilamentPair``."""
+    if hasattr(pair_or_scene, "filament") and hasattr(pair_or_scene, "clamps"):
+        s = pair_or_scene
+        return _Dims(s.filament.radius_mm, s.filament.relaxed_length_mm,
+                     s.clamps.distance_mm, s.clamps.separation_mm)
+    try:
+        p = pair_or_scene
+        return _Dims(p.R0 / _MM, p.L0 / _MM, p.L / _MM, p.W / _MM)
+    except AttributeError:
+        raise RenderError(f"expected a Scene or a model.FilamentPair, not "
+                          f"{type(pair_or_scene).__name__}") from None
+
+
+def _contact_angle(W, R):
+    """theta_c (rad) from W cos(theta_c/2) = 2R, eq. (thetac), without cancellation."""
+    return 2.0 * np.arctan2(np.sqrt(np.maximum((W - 2 * R) * (W + 2 * R), 0.0)), 2 * R)
+
+
+@dataclass(frozen=True)
+class FrameGeometry:
+    """The shape of the pair at one twist angle (mm, degrees).
+
+    Attributes
+    ----------
+    theta_deg : float
+        Twist angle.
+    contact : bool
+        True when the double helix is present (theta >= theta_c).
+    L_B_mm : float
+        Axial length of the helix, 0 before contact.
+    R_mm : float
+        Filament radius R0/sqrt(lambda); after contact also the helix radius.
+    theta_c_deg : float
+        Contact angle computed with this frame's R, eq. (thetac); the helix starts
+        at polar angle theta_c/2.
+    lam : float
+        Longitudinal stretch lambda.
+    """
+    theta_deg: float
+    contact: bool
+    L_B_mm: float
+    R_mm: float
+    theta_c_deg: float
+    lam: float
+    L_mm: float
+    W_mm: float
+
+    @property
+    def z_top_mm(self):
+        """Axial position of the helix's top end, L_T/2 (NaN before contact)."""
+        return (self.L_mm - self.L_B_mm) / 2 if self.contact else math.nan
+
+    @property
+    def z_bottom_mm(self):
+        """Axial position of the helix's bottom end, L_T/2 + L_B (NaN before contact)."""
+        return (self.L_mm + self.L_B_mm) / 2 if self.contact else math.nan
+
+    @property
+    def phase_deg(self):
+        """Polar angle of filament 1 at the helix's top end, theta_c/2 (NaN before contact)."""
+        return self.theta_c_deg / 2 if self.contact else math.nan
+
+    def truth(self, frame=0):
+        """Per-frame truth as a dict of scalars named as in :data:`FRAME_TRUTH_KEYS`."""
+        return {"frame": int(frame), "theta_deg": float(self.theta_deg),
+                "contact": int(self.contact), "L_B_mm": float(self.L_B_mm),
+                "R_mm": float(self.R_mm), "z_top_mm": float(self.z_top_mm),
+                "z_bottom_mm": float(self.z_bottom_mm), "phase_deg": float(self.phase_deg),
+                "lambda": float(self.lam)}
+
+
+def _closed_form(d, theta):
+    """Closed-form shape with the frozen radius R = R0/sqrt(lambda0).
+
+    Eqs. (lambda1) before contact and (LB), (lambdaa) after; returns arrays
+    (L_B mm, R mm, contact, theta_c rad of R, lambda, sequence theta_c rad).
+    """
+    lam0 = d.L / d.L0
+    R = d.R0 / math.sqrt(lam0)
+    tc = float(_contact_angle(d.W, R))
+    theta = np.asarray(theta, dtype=float)
+    contact = theta >= tc
+    Dq = R * np.maximum(theta - tc, 0.0) / d.L
+    Dw = math.sqrt(max((d.W - 2 * R) * (d.W + 2 * R), 0.0)) / d.L
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lB = np.where(Dw + Dq > 0, Dq / (Dw + Dq), 1.0)  # eq. (LB)
+    lam_after = lam0 * np.sqrt(1 + (Dw + Dq) ** 2)  # eq. (lambdaa)
+    lam_before = lam0 * np.sqrt(1 + (d.W / d.L * np.sin(theta / 2)) ** 2)  # eq. (lambda1)
+    lam = np.where(contact, lam_after, lam_before)
+    L_B = np.where(contact, lB * d.L, 0.0)
+    return L_B, np.full_like(theta, R), contact, np.full_like(theta, tc), lam, tc
+
+
+def _model_shape(pair_or_scene, d, theta):
+    """Shape from ``model.solve`` (consistent radius); None if the model is not there."""
+    try:
+        import model
+        solve = model.solve
+    except (ImportError, AttributeError):
+        return None
+    if hasattr(pair_or_scene, "pair"):
+        pair = pair_or_scene.pair()
+    else:
+        pair = pair_or_scene
+    theta = np.asarray(theta, dtype=float)
+    sol = solve(pair, theta)
+    L_B = np.broadcast_to(np.asarray(sol.L_B, dtype=float) / _MM, theta.shape)
+    contact = np.broadcast_to(np.asarray(sol.contact, dtype=bool), theta.shape)
+    lam = np.broadcast_to(np.asarray(sol.stretch, dtype=float), theta.shape)
+    # Before contact the filament radius is R0/sqrt(lambda) whatever sol.R says.
+    R = np.where(contact, np.asarray(sol.R, dtype=float) / _MM, d.R0 / np.sqrt(lam))
+    tc_frame = _contact_angle(d.W, R)
+    tc_seq = float(np.ravel(np.asarray(sol.theta_c, dtype=float))[0])
+    return np.where(contact, L_B, 0.0), R, contact, tc_frame, lam, tc_seq
+
+
+def sequence_geometry(pair_or_scene, theta_deg, *, geometry="model"):
+    """Shape of the pair at each twist angle, from the model or the closed form.
+
+    Parameters
+    ----------
+    pair_or_scene : Scene or model.FilamentPair
+    theta_deg : (N,) array_like of float, degrees
+    geometry : {"model", "closed_form"}
+        ``"model"``: L_B and R from ``model.solve`` (consistent radius; falls back to
+        the closed form while the model package has no ``solve``). ``"closed_form"``:
+        eq. (LB) with the frozen radius R0/sqrt(lambda0).
+
+    Returns
+    -------
+    frames : list of FrameGeometry, one per angle
+    theta_c_deg : float
+        The sequence's contact angle.
+    used : str
+        ``"model"``, ``"closed_form"``, or ``"closed_form (model.solve unavailable)"``.
+    """
+    d = _dims(pair_or_scene)
+    theta_deg = np.atleast_1d(np.asarray(theta_deg, dtype=float))
+    if not np.all(np.isfinite(theta_deg)):
+        raise RenderError(f"theta_deg = {theta_deg!r}: expected finite angles")
+    theta = np.radians(theta_deg)
+    if geometry == "model":
+        out = _model_shape(pair_or_scene, d, theta)
+        used = "model"
+        if out is None:
+            out = _closed_form(d, theta)
+            used = "closed_form (model.solve unavailable)"
+    elif geometry == "closed_form":
+        out = _closed_form(d, theta)
+        used = "closed_form"
+    else:
+        raise RenderError(f"geometry = {geometry!r}: expected 'model' or 'closed_form'")
+    L_B, R, contact, tc, lam, tc_seq = out
+    frames = [FrameGeometry(float(t), bool(c), float(lb), float(r), math.degrees(float(k)),
+                            float(lm), d.L, d.W)
+              for t, c, lb, r, k, lm in zip(theta_deg, contact, L_B, R, tc, lam)]
+    return frames, math.degrees(tc_seq), used
+
+
+def frame_geometry(pair_or_scene, theta_deg, *, L_B_mm=None, R_mm=None, geometry="model"):
+    """Shape of the pair at one twist angle.
+
+    Parameters
+    ----------
+    pair_or_scene : Scene or model.FilamentPair
+    theta_deg : float, degrees
+    L_B_mm, R_mm : float, optional
+        Explicit helix length and radius (mm). Given together they override
+        ``geometry``; the pair is then in contact iff theta >= theta_c(R) (eq.
+        (thetac) with this R), and lambda is the arc length over L0 (eqs. (LBs),
+        (LTs)). ``R_mm`` alone before contact sets the straight filaments' radius.
+    geometry : {"model", "closed_form"}
+
+    Returns
+    -------
+    FrameGeometry
+    """
+    d = _dims(pair_or_scene)
+    theta_deg = float(theta_deg)
+    if not math.isfinite(theta_deg):
+        raise RenderError(f"theta_deg = {theta_deg!r}: expected a finite angle")
+    if L_B_mm is None and R_mm is None:
+        return sequence_geometry(pair_or_scene, [theta_deg], geometry=geometry)[0][0]
+    if R_mm is None or not (R_mm > 0) or not math.isfinite(R_mm):
+        raise RenderError(f"R_mm = {R_mm!r}: expected a positive radius in mm "
+                          "(give R_mm with L_B_mm)")
+    if 2 * R_mm > d.W:
+        raise RenderError(f"R_mm = {R_mm!r}: the filaments (diameter {2 * R_mm:g} mm) "
+                          f"would overlap at the clamps, W = {d.W:g} mm")
+    theta = math.radians(theta_deg)
+    tc = float(_contact_angle(d.W, R_mm))
+    if L_B_mm is None:
+        L_B_mm = 0.0
+    if not (0 <= L_B_mm <= d.L) or not math.isfinite(L_B_mm):
+        raise RenderError(f"L_B_mm = {L_B_mm!r}: expected a helix length between 0 and "
+                          f"L = {d.L:g} mm")
+    contact = theta >= tc and L_B_mm is not None and (L_B_mm > 0 or theta == tc)
+    if contact:
+        L_Bs = math.hypot(L_B_mm, R_mm * (theta - tc))  # eq. (LBs)
+        L_Ts = math.hypot(d.L - L_B_mm, math.sqrt((d.W - 2 * R_mm) * (d.W + 2 * R_mm)))  # (LTs)
+        lam = (L_Bs + L_Ts) / d.L0
+    else:
+        lam = math.hypot(d.L, d.W * math.sin(theta / 2)) / d.L0  # eq. (lambda1)
+        L_B_mm = 0.0
+    return FrameGeometry(theta_deg, contact, float(L_B_mm), float(R_mm), math.degrees(tc),
+                         lam, d.L, d.W)
+
+
+def _helix_phi(g, s):
+    """Polar angle (rad) of filament 1 at helix parameter s in [0, 1]."""
+    tc = math.radians(g.theta_c_deg)
+    th = math.radians(g.theta_deg)
+    return tc / 2 + (th - tc) * s
+
+
+def _filament1(g, *, n_helix, n_top=2, n_bottom=2):
+    """Polyline (M, 3) of filament 1's centre line in mm: top straight, helix, bottom straight."""
+    L, W, R = g.L_mm, g.W_mm, g.R_mm
+    th = math.radians(g.theta_deg)
+    top = np.array([W / 2, 0.0, 0.0])
+    bottom = np.array([W / 2 * math.cos(th), W / 2 * math.sin(th), L])
+    if not g.contact:
+        s = np.linspace(0.0, 1.0, max(n_top + n_bottom + n_helix - 2, 2))[:, None]
+        return top + s * (bottom - top)
+    s = np.linspace(0.0, 1.0, max(n_helix, 2))
+    phi = _helix_phi(g, s)
+    z = g.z_top_mm + g.L_B_mm * s
+    helix = np.column_stack([R * np.cos(phi), R * np.sin(phi), z])
+    st = np.linspace(0.0, 1.0, max(n_top, 2))[:-1, None]
+    sb = np.linspace(0.0, 1.0, max(n_bottom, 2))[1:, None]
+    return np.vstack([top + st * (helix[0] - top), helix, helix[-1] + sb * (bottom - helix[-1])])
+
+
+def _both(line1):
+    """(2, M, 3): filament 2 is filament 1 turned by pi about the z axis."""
+    line2 = line1 * np.array([-1.0, -1.0, 1.0])
+    return np.stack([line1, line2])
+
+
+def centerlines(pair_or_scene, theta, *, L_B=None, R=None, geometry="model", n=721):
+    """3-D centre lines of both filaments at one twist angle.
+
+    Parameters
+    ----------
+    pair_or_scene : Scene or model.FilamentPair
+    theta : float, degrees
+    L_B, R : float, optional, mm
+        Explicit helix length and radius (see :func:`frame_geometry`).
+    geometry : {"model", "closed_form"}
+    n : int
+        Points per filament (>= 6), shared between the straight segments and the
+        helix in proportion to their axial lengths; the helix ends are points.
+
+    Returns
+    -------
+    lines : (2, n, 3) ndarray of float, mm
+        ``lines[k, i] = (x, y, z)`` of filament k+1, from the fixed clamp (z = 0)
+        to the turned clamp (z = L).
+    geometry : FrameGeometry
+        What was used (L_B, R, contact, theta_c, lambda, helix ends, phase).
+    """
+    if not isinstance(n, (int, np.integer)) or n < 6:
+        raise RenderError(f"n = {n!r}: expected a whole number of points >= 6")
+    g = frame_geometry(pair_or_scene, theta, L_B_mm=L_B, R_mm=R, geometry=geometry)
+    if not g.contact:
+        return _both(_filament1(g, n_helix=n - 2)), g
+    L = g.L_mm
+    zt = g.z_top_mm
+    # Points to each part in proportion to axial length: n = n_top + n_helix + n_bottom - 2.
+    n_h = max(2, int(round((n - 2) * g.L_B_mm / L)) + 2) if g.L_B_mm > 0 else 2
+    n_h = min(n_h, n - 2)
+    rest = n - n_h + 2
+    n_t = max(2, min(rest - 2, int(round(rest * zt / (2 * zt))) if zt > 0 else 2))
+    n_b = rest - n_t
+    if n_b < 2:
+        n_t, n_b = rest - 2, 2
+    line = _filament1(g, n_helix=n_h, n_top=n_t, n_bottom=n_b)
+    return _both(line), g
+
+
+# --------------------------------------------------------------------------
+# Camera
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class View:
+    """Where the set-up lands in the image (pixels, with pixel centres at integers).
+
+    Attributes
+    ----------
+    width_px, height_px : int
+    px_per_mm : float
+        Scale in the plane y = 0 through the axis.
+    axis_x_px : float
+        Column of the axis at the image row of z = L/2 (the pair is centred vertically).
+    center_row_px : float
+        Row of the point z = L/2 on the axis.
+    axis_tilt_deg : float
+        Tilt of the axis in the image plane; positive turns the axis's lower end
+        towards larger columns.
+    camera : {"orthographic", "perspective"}
+    distance_mm : float
+        Distance from the axis to the pinhole (NaN for orthographic).
+    L_mm : float
+    """
+    width_px: int
+    height_px: int
+    px_per_mm: float
+    axis_x_px: float
+    center_row_px: float
+    axis_tilt_deg: float
+    camera: str
+    distance_mm: float
+    L_mm: float
+
+    @property
+    def _cs(self):
+        t = math.radians(self.axis_tilt_deg)
+        return math.cos(t), math.sin(t)
+
+    def project(self, p):
+        """Image coordinates of 3-D points.
+
+        Parameters
+        ----------
+        p : (..., 3) ndarray, mm
+
+        Returns
+        -------
+        col, row : (...) ndarray of float, px
+        scale : (...) ndarray of float, px per mm at each point's depth
+        """
+        p = np.asarray(p, dtype=float)
+        x, y, z = p[..., 0], p[..., 1], p[..., 2]
+        if self.camera == "perspective":
+            s = self.px_per_mm * self.distance_mm / (self.distance_mm + y)
+        else:
+            s = np.full_like(x, self.px_per_mm)
+        xs = -x * s  # world +x is the image's left
+        zs = (z - self.L_mm / 2) * s
+        c, t = self._cs
+        return self.axis_x_px + xs * c + zs * t, self.center_row_px - xs * t + zs * c, s
+
+    def rays(self, col, row):
+        """Rays through image points: origins and unit directions, each a tuple of 3 arrays."""
+        c, t = self._cs
+        du = col - self.axis_x_px
+        dv = row - self.center_row_px
+        xs = (du * c - dv * t) / self.px_per_mm
+        zs = (du * t + dv * c) / self.px_per_mm
+        if self.camera == "perspective":
+            d = self.distance_mm
+            nrm = np.sqrt(xs * xs + d * d + zs * zs)
+            return ((0.0, -d, self.L_mm / 2), (-xs / nrm, d / nrm, zs / nrm))
+        # Orthographic rays start on a plane in front of everything (y = -1e3 L).
+        return ((-xs, -self._y_start, zs + self.L_mm / 2), (0.0, 1.0, 0.0))
+
+    @property
+    def _y_start(self):
+        return 4.0 * self.L_mm
+
+    def row_of(self, z_mm):
+        """Image row of the point at axial position z on the axis."""
+        c, _ = self._cs
+        return self.center_row_px + (z_mm - self.L_mm / 2) * self.px_per_mm * c
+
+    def col_of(self, z_mm):
+        """Image column of the point at axial position z on the axis."""
+        _, t = self._cs
+        return self.axis_x_px + (z_mm - self.L_mm / 2) * self.px_per_mm * t
+
+    def truth(self):
+        """The view's truth values (part of :data:`SEQUENCE_TRUTH_KEYS`)."""
+        return {"px_per_mm": float(self.px_per_mm), "axis_x_px": float(self.axis_x_px),
+                "axis_tilt_deg": float(self.axis_tilt_deg),
+                "z0_row_px": float(self.row_of(0.0)), "zL_row_px": float(self.row_of(self.L_mm)),
+                "camera": self.camera, "distance_mm": float(self.distance_mm),
+                "width_px": int(self.width_px), "height_px": int(self.height_px)}
+
+
+def _render_opts(scene):
+    from .scene import Render
+
+    if scene.render is None:
+        return Render(px_per_mm=scene.true_px_per_mm) if scene.true_px_per_mm else None
+    return scene.render
+
+
+def _clamp_boxes(d):
+    """Half extents (x, y, z) of a clamp block and its visible height, mm."""
+    hx = d.W / 2 + 3 * d.R0 + 2.0
+    hy = 3 * d.R0 + 2.0
+    show = max(3.0, 0.04 * d.L)
+    return hx, hy, 10.0 + show, show
+
+
+def view(scene):
+    """The :class:`View` of a synthetic scene: image size, scale, axis position.
+
+    Without ``render.width_px``/``height_px`` the image holds the pair, the
+    visible part of the clamps and a small margin, for the given tilt and camera.
+    """
+    r = _render_opts(scene)
+    if r is None:
+        raise RenderError("the scene has no [render] section and no camera.px_per_mm: "
+                          "expected a px_per_mm to render at")
+    d = _dims(scene)
+    ppm = scene.true_px_per_mm
+    dist = r.distance_mm if r.camera == "perspective" else math.nan
+    hx, hy, _, show = _clamp_boxes(d)
+    provisional = View(1, 1, ppm, 0.0, 0.0, r.axis_tilt_deg, r.camera,
+                       dist if r.camera == "perspective" else math.nan, d.L)
+    corners = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1)
+                        for z in (-show, d.L + show)])
+    u, v, _ = provisional.project(corners)
+    margin = max(4.0, 1.5 * ppm)
+    width = r.width_px or int(math.ceil(2 * (np.max(np.abs(u)) + margin)))
+    height = r.height_px or int(math.ceil(2 * (np.max(np.abs(v)) + margin)))
+    if r.width_px is None:
+        width += int(math.ceil(2 * abs(r.axis_offset_px)))
+    return View(width, height, ppm, (width - 1) / 2 + r.axis_offset_px, (height - 1) / 2,
+                r.axis_tilt_deg, r.camera, dist, d.L)
+
+
+# --------------------------------------------------------------------------
+# Ray casting
+# --------------------------------------------------------------------------
+def _hit_capsule(o, dr, a, b, r):
+    """Ray parameter of the first hit of rays o + t dr on the capsule [a, b] of radius r.
+
+    ``o`` and ``dr`` are tuples of three arrays (or scalars) broadcasting together,
+    ``dr`` unit vectors; returns t (inf where the ray misses). Analytic: the
+    cylinder body, then the spherical cap on the side the body test fell off.
+    """
+    ox, oy, oz = o
+    dx, dy, dz = dr
+    bax, bay, baz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    oax, oay, oaz = ox - a[0], oy - a[1], oz - a[2]
+    baba = bax * bax + bay * bay + baz * baz
+    bard = bax * dx + bay * dy + baz * dz
+    baoa = bax * oax + bay * oay + baz * oaz
+    rdoa = dx * oax + dy * oay + dz * oaz
+    oaoa = oax * oax + oay * oay + oaz * oaz
+    qa = baba - bard * bard
+    qb = baba * rdoa - baoa * bard
+    qc = baba * oaoa - baoa * baoa - r * r * baba
+    h = qb * qb - qa * qc
+    ok = h >= 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t_body = (-qb - np.sqrt(np.where(ok, h, 0.0))) / qa
+        y = baoa + t_body * bard
+        body = ok & (y > 0) & (y < baba)
+        first = ~(y > 0)  # also true where y is NaN (ray parallel to the axis)
+        ocx = np.where(first, oax, ox - b[0])
+        ocy = np.where(first, oay, oy - b[1])
+        ocz = np.where(first, oaz, oz - b[2])
+        b2 = dx * ocx + dy * ocy + dz * ocz
+        h2 = b2 * b2 - (ocx * ocx + ocy * ocy + ocz * ocz - r * r)
+        t_cap = -b2 - np.sqrt(np.where(h2 > 0, h2, 0.0))
+    return np.where(body, t_body, np.where(ok & (h2 > 0), t_cap, np.inf))
+
+
+def _hit_box(o, dr, half, angle, zc):
+    """First hit t of rays on a box of half extents ``half`` centred on (0, 0, zc),
+    turned by ``angle`` about z; inf where missed. Slab method in the box's frame."""
+    ca, sa = math.cos(angle), math.sin(angle)
+    ox, oy, oz = o
+    dx, dy, dz = dr
+    lo = (ca * ox + sa * oy, -sa * ox + ca * oy, oz - zc)
+    ld = (ca * dx + sa * dy, -sa * dx + ca * dy, dz)
+    tnear = -np.inf
+    tfar = np.inf
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for k in range(3):
+            dk = np.asarray(ld[k], dtype=float)
+            ok = np.asarray(lo[k], dtype=float)
+            inv = 1.0 / dk
+            t1 = (-half[k] - ok) * inv
+            t2 = (half[k] - ok) * inv
+            # A ray parallel to the slab is inside it for all t, or never.
+            inside = np.abs(ok) <= half[k]
+            t1 = np.where(dk == 0, np.where(inside, -np.inf, np.inf), t1)
+            t2 = np.where(dk == 0, np.where(inside, np.inf, -np.inf), t2)
+            tnear = np.maximum(tnear, np.minimum(t1, t2))
+            tfar = np.minimum(tfar, np.maximum(t1, t2))
+    return np.where((tnear <= tfar) & (tfar > 0), tnear, np.inf)
+
+
+def _box_normal(p, half, angle, zc):
+    """Outward normal (world frame) of the box face nearest to surface points p (3 arrays)."""
+    ca, sa = math.cos(angle), math.sin(angle)
+    x, y, z = p
+    lp = np.stack([ca * x + sa * y, -sa * x + ca * y, z - zc])
+    frac = np.abs(lp) / np.asarray(half, dtype=float)[:, None]
+    k = np.argmax(frac, axis=0)
+    sign = np.sign(lp[k, np.arange(lp.shape[1])])
+    n_local = np.zeros_like(lp)
+    n_local[k, np.arange(lp.shape[1])] = sign
+    return (ca * n_local[0] - sa * n_local[1], sa * n_local[0] + ca * n_local[1], n_local[2])
+
+
+@dataclass(frozen=True)
+class _Objects:
+    """Everything the rays can hit: capsules (a[i], b[i], radius r) and clamp boxes."""
+    a: np.ndarray        # (N, 3) mm
+    b: np.ndarray        # (N, 3) mm
+    fil: np.ndarray      # (N,) 1 or 2
+    r: float
+    boxes: tuple         # ((half, angle, zc), ...)
+
+
+def _objects(g, d, r, ppm):
+    """Capsule chain of both filaments plus the clamps, sampled finely enough.
+
+    The helix is sampled so that the chord's sagitta kappa h^2/8 stays below
+    0.02 px (eq. (kappa): kappa = sin^2(beta)/R); long straight segments are cut
+    into pieces a few radii long, which changes nothing in their union but keeps
+    each capsule's bounding box in the image small.
+    """
+    tol = 0.02 / ppm
+    n_helix = 2
+    if g.contact and g.L_B_mm > 0:
+        dth = math.radians(g.theta_deg - g.theta_c_deg)
+        arc = math.hypot(g.L_B_mm, g.R_mm * dth)
+        kappa = (g.R_mm * dth) ** 2 / arc ** 2 / g.R_mm
+        h = math.sqrt(8 * tol / kappa) if kappa > 0 else arc
+        n_helix = max(2, int(math.ceil(arc / h)) + 1)
+    line = _filament1(g, n_helix=n_helix)
+    piece = max(4 * g.R_mm, 24.0 / ppm)
+    pts = [line[0]]
+    for p0, p1 in zip(line[:-1], line[1:]):
+        k = max(1, int(math.ceil(np.linalg.norm(p1 - p0) / piece)))
+        s = np.linspace(0, 1, k + 1)[1:, None]
+        pts.append(p0 + s * (p1 - p0))
+    line = np.vstack([line[:1], *pts[1:]])
+    # The filaments run on, straight, into the clamp blocks (or out of the picture).
+    hx, hy, hz, show = _clamp_boxes(d)
+    ext = show + hz
+    head = line[0] - np.array([0, 0, ext])
+    tail = line[-1] + np.array([0, 0, ext])
+    line = np.vstack([head, line, tail])
+    a1, b1 = line[:-1], line[1:]
+    a = np.vstack([a1, a1 * [-1, -1, 1]])
+    b = np.vstack([b1, b1 * [-1, -1, 1]])
+    fil = np.repeat([1, 2], len(a1))
+    boxes = ()
+    if r.clamps_visible:
+        th = math.radians(g.theta_deg)
+        boxes = (((hx, hy, hz / 2), 0.0, -hz / 2), ((hx, hy, hz / 2), th, d.L + hz / 2))
+    return _Objects(a, b, fil, g.R_mm, boxes)
+
+
+def _bbox(v, pts, pad_mm, h, w, pad_px=1.5):
+    """Pixel bounding box (r0, r1, c0, c1) of points padded by pad_mm at their depth."""
+    u, row, s = v.project(pts)
+    rp = pad_mm * np.max(s) * 1.02 + pad_px
+    c0 = max(0, int(math.floor(np.min(u) - rp)))
+    c1 = min(w, int(math.ceil(np.max(u) + rp)) + 1)
+    r0 = max(0, int(math.floor(np.min(row) - rp)))
+    r1 = min(h, int(math.ceil(np.max(row) + rp)) + 1)
+    return r0, r1, c0, c1
+
+
+class _Buffer:
+    """A z-buffer over a set of samples: nearest t and the object index hit."""
+
+    def __init__(self, shape):
+        self.t = np.full(shape, np.inf)
+        self.k = np.full(shape, -1, dtype=np.int32)
+
+    def update(self, where, t, k):
+        tb = self.t[where]
+        closer = t < tb
+        if np.any(closer):
+            self.t[where] = np.where(closer, t, tb)
+            self.k[where] = np.where(closer, k, self.k[where])
+
+
+def _cast(v, obj, sample_fn, buf, h, w):
+    """Cast the rays of every sample into the scene and fill the z-buffer.
+
+    ``sample_fn(r0, r1, c0, c1)`` returns (where, col, row): an index into
+    ``buf`` and the image coordinates of the samples whose pixels lie in the box,
+    or None when there are none.
+    """
+    n_caps = len(obj.a)
+    for i in range(n_caps):
+        box = _bbox(v, np.stack([obj.a[i], obj.b[i]]), obj.r, h, w)
+        if box[0] >= box[1] or box[2] >= box[3]:
+            continue
+        got = sample_fn(*box)
+        if got is None:
+            continue
+        where, col, row = got
+        o, dr = v.rays(col, row)
+        t = _hit_capsule(o, dr, obj.a[i], obj.b[i], obj.r)
+        buf.update(where, t, i)
+    for j, (half, angle, zc) in enumerate(obj.boxes):
+        ca, sa = math.cos(angle), math.sin(angle)
+        corners = np.array([[ca * sx * half[0] - sa * sy * half[1],
+                             sa * sx * half[0] + ca * sy * half[1], zc + sz * half[2]]
+                            for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        box = _bbox(v, corners, 0.0, h, w)
+        if box[0] >= box[1] or box[2] >= box[3]:
+            continue
+        got = sample_fn(*box)
+        if got is None:
+            continue
+        where, col, row = got
+        o, dr = v.rays(col, row)
+        buf.update(where, _hit_box(o, dr, half, angle, zc), n_caps + j)
+
+
+@dataclass(frozen=True)
+class _Optics:
+    """Radiance levels and lighting of one scene (fractions of full scale)."""
+    bg: float
+    obj: float
+    front: bool
+    light: tuple
+    ambient: float = 0.25
+    specular: float = 0.18
+    shininess: float = 40.0
+
+
+def _optics(r):
+    hi = 0.8
+    lo = hi * (1.0 - r.contrast)
+    bg, ob = (hi, lo) if r.polarity == "dark" else (lo, hi)
+    light = np.array([0.35, -1.0, -0.45])  # towards the lamp: camera side, upper left
+    light = tuple(light / np.linalg.norm(light))
+    return _Optics(bg, ob, r.lighting == "front", light)
+
+
+def _shade(v, obj, opt, col, row, t, k):
+    """Radiance of samples (1-D arrays) given their z-buffer entries."""
+    out = np.full(t.shape, opt.bg)
+    hit = k >= 0
+    if not np.any(hit):
+        return out
+    if not opt.front:
+        out[hit] = opt.obj  # an opaque silhouette against the backlight
+        return out
+    idx = np.nonzero(hit)[0]
+    kk = k[idx]
+    o, dr = v.rays(col[idx], row[idx])
+    o = [np.broadcast_to(np.asarray(c, dtype=float), idx.shape) for c in o]
+    dr = [np.broadcast_to(np.asarray(c, dtype=float), idx.shape) for c in dr]
+    p = [o[m] + t[idx] * dr[m] for m in range(3)]
+    n = [np.zeros(idx.shape) for _ in range(3)]
+    caps = kk < len(obj.a)
+    if np.any(caps):
+        a = obj.a[kk[caps]]
+        ba = obj.b[kk[caps]] - a
+        pa = np.stack([p[m][caps] for m in range(3)], axis=1) - a
+        s = np.clip(np.sum(pa * ba, axis=1) / np.sum(ba * ba, axis=1), 0.0, 1.0)
+        nn = pa - s[:, None] * ba
+        nn /= np.linalg.norm(nn, axis=1, keepdims=True)
+        for m in range(3):
+            n[m][caps] = nn[:, m]
+    for j, (half, angle, zc) in enumerate(obj.boxes):
+        sel = kk == len(obj.a) + j
+        if np.any(sel):
+            nb = _box_normal([p[m][sel] for m in range(3)], half, angle, zc)
+            for m in range(3):
+                n[m][sel] = nb[m]
+    lx, ly, lz = opt.light
+    ndl = np.maximum(n[0] * lx + n[1] * ly + n[2] * lz, 0.0)
+    # Blinn-Phong half vector between the lamp and the viewer (-dr).
+    hx, hy, hz = lx - dr[0], ly - dr[1], lz - dr[2]
+    hn = np.sqrt(hx * hx + hy * hy + hz * hz)
+    ndh = np.maximum((n[0] * hx + n[1] * hy + n[2] * hz) / hn, 0.0)
+    rad = opt.obj * (opt.ambient + (1 - opt.ambient) * ndl) + opt.specular * ndh ** opt.shininess
+    out[idx] = rad
+    return out
+
+
+def _radiance(v, obj, opt, ss):
+    """Noise-free radiance image (H, W) with edge pixels anti-aliased by ss x ss samples."""
+    h, w = v.height_px, v.width_px
+    buf = _Buffer((h, w))
+
+    def dense(r0, r1, c0, c1):
+        row = np.arange(r0, r1, dtype=float)[:, None]
+        col = np.arange(c0, c1, dtype=float)[None, :]
+        return (slice(r0, r1), slice(c0, c1)), col, row
+
+    _cast(v, obj, dense, buf, h, w)
+    rows, cols = np.mgrid[0:h, 0:w]
+    img = _shade(v, obj, opt, cols.ravel().astype(float), rows.ravel().astype(float),
+                 buf.t.ravel(), buf.k.ravel()).reshape(h, w)
+    if ss <= 1:
+        return img
+    # Anti-alias where the 3x3 neighbourhood changes object or radiance: any edge
+    # crossing a pixel separates its centre from a neighbour's.
+    from scipy import ndimage
+
+    cls = np.where(buf.k < 0, 0, np.where(buf.k < len(obj.a), 1, 2)) \
+        + 3 * np.where(buf.k >= 0, obj.fil[np.clip(buf.k, 0, len(obj.a) - 1)], 0)
+    edge = (ndimage.maximum_filter(img, 3) - ndimage.minimum_filter(img, 3) > 1e-3) \
+        | (ndimage.maximum_filter(cls, 3) != ndimage.minimum_filter(cls, 3))
+    er, ec = np.nonzero(edge)
+    if er.size == 0:
+        return img
+    kmap = np.full((h, w), -1, dtype=np.int64)
+    kmap[er, ec] = np.arange(er.size)
+    off = (np.arange(ss) + 0.5) / ss - 0.5
+    du = np.tile(off, ss)
+    dv = np.repeat(off, ss)
+    sub = _Buffer((er.size, ss * ss))
+
+    def sparse(r0, r1, c0, c1):
+        sel = kmap[r0:r1, c0:c1]
+        sel = sel[sel >= 0]
+        if sel.size == 0:
+            return None
+        return sel, ec[sel][:, None] + du[None, :], er[sel][:, None] + dv[None, :]
+
+    _cast(v, obj, sparse, sub, h, w)
+    colf = (ec[:, None] + du[None, :]).ravel()
+    rowf = (er[:, None] + dv[None, :]).ravel()
+    rad = _shade(v, obj, opt, colf, rowf, sub.t.ravel(), sub.k.ravel())
+    img[er, ec] = rad.reshape(er.size, ss * ss).mean(axis=1)
+    return img
+
+
+# --------------------------------------------------------------------------
+# Optics of the camera: illumination, blur, noise, quantisation, JPEG
+# --------------------------------------------------------------------------
+def _illumination(r, h, w):
+    """Relative illumination field (H, W) of the backdrop/lamp, fixed for a scene."""
+    if r.background == "flat":
+        return None
+    yy = (np.arange(h) - (h - 1) / 2)[:, None] / (max(h, w) / 2)
+    xx = (np.arange(w) - (w - 1) / 2)[None, :] / (max(h, w) / 2)
+    if r.background == "gradient":
+        return 1.0 + 0.12 * (0.6 * xx + 0.8 * yy)
+    if r.background == "vignetting":
+        # cos^4 fall-off of a lens whose image corners are at 35 degrees off axis.
+        rr2 = (xx ** 2 + yy ** 2) * math.tan(math.radians(35)) ** 2 / 2
+        return 1.0 / (1.0 + rr2) ** 2
+    # "texture": faint smooth mottling of the backdrop, from the scene's seed only,
+    # so it is the same in every frame of the sequence.
+    from scipy import ndimage
+
+    rng = np.random.default_rng([int(r.seed) & 0xFFFFFFFF, 0x7E57])
+    noise = ndimage.gaussian_filter(rng.standard_normal((h, w)), sigma=max(h, w) / 80)
+    noise /= max(np.std(noise), 1e-12)
+    return 1.0 + 0.03 * noise
+
+
+def _rng(seed, index):
+    """The generator of frame ``index``: regenerable alone, identical across runs."""
+    return np.random.default_rng([int(seed) & 0xFFFFFFFFFFFFFFFF, int(index), 0x6E0])
+
+
+_CHANNEL_GAIN = (1.0, 0.97, 0.91)  # a slightly warm lamp, R G B
+
+
+def _camera_pipeline(rad, r, index):
+    """Radiance (H, W) -> the camera's integer image: blur, noise, quantise, JPEG."""
+    import cv2
+
+    img = rad.astype(np.float64)
+    if r.blur_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), sigmaX=r.blur_px, sigmaY=r.blur_px,
+                               borderType=cv2.BORDER_REFLECT)
+    if r.channels == 3:
+        img = np.stack([img * g for g in _CHANNEL_GAIN], axis=-1)
+    rng = _rng(r.seed, index)
+    if r.photons > 0:
+        img = rng.poisson(np.clip(img, 0, None) * r.photons) / r.photons
+    if r.read_noise > 0:
+        img = img + rng.normal(0.0, r.read_noise, size=img.shape)
+    top = 255 if r.bit_depth == 8 else 65535
+    out = np.clip(np.rint(img * top), 0, top).astype(np.uint8 if r.bit_depth == 8 else np.uint16)
+    if r.jpeg_quality:
+        src = out[..., ::-1] if out.ndim == 3 else out  # cv2 speaks BGR
+        ok, enc = cv2.imencode(".jpg", np.ascontiguousarray(src),
+                               [cv2.IMWRITE_JPEG_QUALITY, int(r.jpeg_quality)])
+        if not ok:  # pragma: no cover - cv2 failure
+            raise RenderError("JPEG encoding failed")
+        dec = cv2.imdecode(enc, cv2.IMREAD_UNCHANGED)
+        out = dec[..., ::-1] if dec.ndim == 3 else dec
+        out = np.ascontiguousarray(out)
+    return out
+
+
+# --------------------------------------------------------------------------
+# Public rendering API
+# --------------------------------------------------------------------------
+def _check_scene(scene):
+    if not (hasattr(scene, "filament") and hasattr(scene, "render")):
+        raise RenderError(f"expected a geomtrack Scene, not {type(scene).__name__}")
+    r = _render_opts(scene)
+    if r is None:
+        raise RenderError("the scene has no [render] section and no camera.px_per_mm: "
+                          "expected a px_per_mm to render at")
+    return r
+
+
+def _render(scene, g, index, v=None, illum=None):
+    r = _check_scene(scene)
+    if v is None:
+        v = view(scene)
+    obj = _objects(g, _dims(scene), r, v.px_per_mm)
+    rad = _radiance(v, obj, _optics(r), r.supersample)
+    if illum is None:
+        illum = _illumination(r, v.height_px, v.width_px)
+    if illum is not None:
+        rad = rad * illum
+    return _camera_pipeline(rad, r, index)
+
+
+def _frame_truth(g, index, v, scene, tc_deg, used):
+    out = g.truth(index)
+    out.update(v.truth())
+    out["theta_c_deg"] = float(tc_deg)
+    out["geometry"] = used
+    return out
+
+
+def render_frame(scene, theta_deg, *, index=0, L_B_mm=None, R_mm=None):
+    """Render one frame of a synthetic experiment and its ground truth.
+
+    Parameters
+    ----------
+    scene : Scene
+        With a ``[render]`` section (or at least ``camera.px_per_mm``).
+    theta_deg : float, degrees
+        Twist angle.
+    index : int
+        Frame index: seeds the noise (with ``render.seed``), so that frame k of a
+        sequence can be regenerated alone, bit for bit.
+    L_B_mm, R_mm : float, optional
+        Explicit helix length and radius instead of ``render.geometry``.
+
+    Returns
+    -------
+    image : (H, W) or (H, W, 3) ndarray of uint8 or uint16
+    truth : dict of scalars
+        :data:`FRAME_TRUTH_KEYS` for this frame, plus the view and
+        ``theta_c_deg`` of :data:`SEQUENCE_TRUTH_KEYS` (for explicit L_B/R, the
+        contact angle of that R).
+    """
+    r = _check_scene(scene)
+    if L_B_mm is None and R_mm is None:
+        frames, tc, used = sequence_geometry(scene, [theta_deg], geometry=r.geometry)
+        g = frames[0]
+    else:
+        g = frame_geometry(scene, theta_deg, L_B_mm=L_B_mm, R_mm=R_mm)
+        tc, used = g.theta_c_deg, "explicit"
+    v = view(scene)
+    return _render(scene, g, index, v), _frame_truth(g, index, v, scene, tc, used)
+
+
+def sequence_truth(scene):
+    """The truth of the whole sequence, without rendering.
+
+    Returns
+    -------
+    truth : dict
+        Per-frame keys (:data:`FRAME_TRUTH_KEYS`) map to (N,) arrays, one entry
+        per angle of ``scene.angles_deg()``; sequence keys
+        (:data:`SEQUENCE_TRUTH_KEYS`) map to scalars (or strings).
+    """
+    r = _check_scene(scene)
+    try:
+        angles = scene.angles_deg()
+    except ValueError as exc:
+        raise RenderError(f"cannot render the sequence: {exc}") from None
+    frames, tc, used = sequence_geometry(scene, angles, geometry=r.geometry)
+    rows = [g.truth(i) for i, g in enumerate(frames)]
+    out = {k: np.array([row[k] for row in rows]) for k in FRAME_TRUTH_KEYS}
+    out["frame"] = out["frame"].astype(np.int64)
+    out["contact"] = out["contact"].astype(np.int8)
+    out.update(view(scene).truth())
+    out["theta_c_deg"] = float(tc)
+    out["geometry"] = used
+    return out
+
+
+def render_sequence(scene, *, progress=False):
+    """Render every frame of ``scene.angles_deg()`` lazily.
+
+    Parameters
+    ----------
+    scene : Scene
+        ``twist.count`` (or ``twist.angles_csv``) fixes the number of frames.
+    progress : bool
+        Show a tqdm progress bar.
+
+    Yields
+    ------
+    image : (H, W) or (H, W, 3) ndarray of uint8 or uint16
+    truth : dict of scalars, as :func:`render_frame` returns
+    """
+    r = _check_scene(scene)
+    try:
+        angles = scene.angles_deg()
+    except ValueError as exc:
+        raise RenderError(f"cannot render the sequence: {exc}") from None
+    frames, tc, used = sequence_geometry(scene, angles, geometry=r.geometry)
+    v = view(scene)
+    illum = _illumination(r, v.height_px, v.width_px)
+    it = enumerate(frames)
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(it, total=len(frames), unit="frame", desc="render")
+    for i, g in it:
+        yield _render(scene, g, i, v, illum), _frame_truth(g, i, v, scene, tc, used)
+
+
+# --------------------------------------------------------------------------
+# Torque records
+# --------------------------------------------------------------------------
+def torque_record(scene, *, noise_Nmm=None, drift_Nmm=None, seed=None):
+    """A synthetic torque record: the model torque, sensor noise and a slow drift.
+
+    Parameters
+    ----------
+    scene : Scene
+    noise_Nmm : float, optional
+        Standard deviation of the white sensor noise, N mm (default 1 % of the
+        record's largest torque).
+    drift_Nmm : float, optional
+        Amplitude of a slow offset drift, N mm: a random smooth curve of a few
+        oscillations over the record (default 0.5 % of the largest torque).
+    seed : int, optional
+        Default ``render.seed``.
+
+    Returns
+    -------
+    theta_deg : (N,) ndarray of float, degrees
+    torque_Nmm : (N,) ndarray of float, N mm
+    """
+    theta_deg = np.asarray(scene.angles_deg(), dtype=float)
+    M = _model_torque_Nmm(scene, np.radians(theta_deg))
+    scale = float(np.max(np.abs(M))) if M.size else 0.0
+    noise = 0.01 * scale if noise_Nmm is None else float(noise_Nmm)
+    drift = 0.005 * scale if drift_Nmm is None else float(drift_Nmm)
+    for name, val in (("noise_Nmm", noise), ("drift_Nmm", drift)):
+        if not (val >= 0) or not math.isfinite(val):
+            raise RenderError(f"{name} = {val!r}: expected a non-negative number of N mm")
+    if seed is None:
+        r = scene.render
+        seed = r.seed if r is not None else 0
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0x70_8C])
+    n = theta_deg.size
+    s = np.linspace(0.0, 1.0, n)
+    # Slow drift: three random low harmonics, zero at the start (the sensor is tared).
+    k = np.arange(1, 4)
+    amp = rng.normal(size=3) / k
+    ph = rng.uniform(0, 2 * np.pi, size=3)
+    curve = np.sum(amp[:, None] * (np.sin(np.pi * k[:, None] * s + ph[:, None])
+                                   - np.sin(ph[:, None])), axis=0)
+    curve = curve / max(np.max(np.abs(curve)), 1e-300)
+    return theta_deg, M + noise * rng.standard_normal(n) + drift * curve
+
+
+def _model_torque_Nmm(scene, theta):
+    """Model torque (N mm) at theta (rad): ``model.solve(...).torque`` if it exists."""
+    try:
+        import model
+
+        sol = model.solve(scene.pair(), theta)
+        M = np.asarray(sol.torque, dtype=float)
+        return M * 1e3  # N m -> N mm
+    except (ImportError, AttributeError):
+        pass
+    # Fallback until the model lands: the Hookean closed forms, eq.
+    # (MHookbeforecontact) and eq. (torque_analin_aftercontact) (with Dq kept).
+    d = _dims(scene)
+    lam0 = d.L / d.L0
+    mu = scene.filament.shear_modulus_MPa  # N/mm^2
+    V = math.pi * d.R0 ** 2 * d.L0  # mm^3, one filament
+    dl = lam0 - 1
+    R = d.R0 / math.sqrt(lam0)
+    tc = float(_contact_angle(d.W, R))
+    Dw = math.sqrt((d.W - 2 * R) * (d.W + 2 * R)) / d.L
+    Dq = R * np.maximum(theta - tc, 0) / d.L
+    q0 = d.R0 * theta / d.L0
+    before = 1.5 * (d.W / d.L0) ** 2 * dl * np.sin(theta) + (d.R0 / d.L0) ** 2 * theta
+    after = (d.R0 / d.L0) * (6 * dl * (Dw + Dq) + q0)
+    return mu * V * np.where(theta >= tc, after, before)
+
+
+def write_torque_csv(path, theta_deg, torque_Nmm):
+    """Write a torque record as the ``[torque]`` CSV of SCENE.md.
+
+    Parameters
+    ----------
+    path : path-like
+    theta_deg, torque_Nmm : (N,) array_like of float
+        Header ``theta_deg,torque_Nmm``, one row per sample, full precision.
+    """
+    from pathlib import Path
+
+    th = np.asarray(theta_deg, dtype=float).ravel()
+    M = np.asarray(torque_Nmm, dtype=float).ravel()
+    if th.shape != M.shape:
+        raise RenderError(f"theta_deg has {th.size} values but torque_Nmm has {M.size}: "
+                          "expected one torque per angle")
+    p = Path(path)
+    tmp = p.with_name(p.name + ".tmp")
+    with open(tmp, "w", newline="") as fh:
+        fh.write("theta_deg,torque_Nmm\n")
+        for a, m in zip(th, M):
+            fh.write(f"{a!r},{m!r}\n")
+    tmp.replace(p)
