@@ -22,8 +22,9 @@ Frames come back in their native dtype (uint8, uint16 or float) as 2-D grey
 arrays or (H, W, 3) arrays in RGB order; an alpha channel is dropped. For
 measurement :meth:`FrameSource.grey` converts colour to grey with the ITU-R
 BT.601 luma weights, ``Y = 0.299 R + 0.587 G + 0.114 B`` (OpenCV's
-``cvtColor``; rounded to the nearest integer for integer dtypes), the dtype
-unchanged.
+``cvtColor``, the dtype unchanged: its fixed-point weights round to within
+half a grey level at 8 bit and within 2 levels of 65535 at 16 bit; float64
+goes through numpy).
 """
 
 from __future__ import annotations
@@ -85,7 +86,10 @@ def to_grey(frame, *, order="RGB"):
     Returns
     -------
     grey : (H, W) ndarray, same dtype as ``frame``
-        ``0.299 R + 0.587 G + 0.114 B`` (ITU-R BT.601), rounded for integer dtypes.
+        ``0.299 R + 0.587 G + 0.114 B`` (ITU-R BT.601). uint8, uint16 and
+        float32 go through ``cv2.cvtColor`` (fixed point: within 0.5 level at
+        8 bit, 2 levels at 16 bit); other dtypes through numpy, rounded for
+        integers.
     """
     frame = np.asarray(frame)
     if frame.ndim == 2:

@@ -1,0 +1,301 @@
+"""Frame sources: every kind of SCENE.md, grey/colour, 8/16 bit, lazy, clear errors."""
+
+import pickle
+import subprocess
+import sys
+import tracemalloc
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+
+from geomtrack.frames import FrameError, natural_key, open_frames, to_grey
+
+
+def _frames(n, shape=(24, 32), dtype=np.uint8, seed=0):
+    """n distinct random frames (RGB when shape has 3 axes)."""
+    rng = np.random.default_rng(seed)
+    hi = np.iinfo(dtype).max
+    return [rng.integers(0, hi, size=shape, endpoint=True).astype(dtype) for _ in range(n)]
+
+
+def _write_bgr(path, frame):
+    img = frame[:, :, ::-1] if frame.ndim == 3 else frame  # cv2 writes BGR
+    assert cv2.imwrite(str(path), np.ascontiguousarray(img))
+
+
+# --- natural sort, folders and globs -------------------------------------------------
+def test_natural_key_orders_numbers_by_value():
+    names = ["f10.png", "f2.png", "F1.png", "f1b.png", "f100.png", "g.png"]
+    assert sorted(names, key=natural_key) == ["F1.png", "f1b.png", "f2.png", "f10.png",
+                                              "f100.png", "g.png"]
+
+
+@pytest.mark.parametrize("suffix,dtype,shape", [
+    (".png", np.uint8, (24, 32)), (".png", np.uint16, (24, 32)),
+    (".png", np.uint8, (24, 32, 3)), (".tif", np.uint16, (24, 32, 3)),
+    (".bmp", np.uint8, (24, 32, 3)), (".tiff", np.uint8, (24, 32))])
+def test_folder_is_read_in_natural_order_losslessly(tmp_path, suffix, dtype, shape):
+    frames = _frames(12, shape, dtype)
+    for i, fr in enumerate(frames):
+        _write_bgr(tmp_path / f"img_{i}{suffix}", fr)
+    (tmp_path / "notes.txt").write_text("not a frame")
+    (tmp_path / ".hidden.png").write_bytes(b"")
+    src = open_frames(tmp_path)
+    assert len(src) == 12 and src.shape == shape and src.dtype == dtype
+    for i, fr in enumerate(src):
+        np.testing.assert_array_equal(fr, frames[i])  # RGB order, exact
+    assert src.name(10) == f"frame 10 (img_10{suffix})"
+    src.check_shapes()
+
+
+def test_jpeg_folder_keeps_its_size_and_content_roughly(tmp_path):
+    y, x = np.mgrid[:40, :60]
+    frames = [((x * 4 + k * 10) % 256).astype(np.uint8) for k in range(3)]
+    for i, fr in enumerate(frames):
+        cv2.imwrite(str(tmp_path / f"{i}.jpg"), fr, [cv2.IMWRITE_JPEG_QUALITY, 95])
+    src = open_frames(tmp_path)
+    assert src.shape == (40, 60) and src.dtype == np.uint8
+    assert np.abs(src[2].astype(int) - frames[2]).mean() < 3
+    src.check_shapes()
+
+
+def test_glob_selects_and_sorts(tmp_path):
+    frames = _frames(11)
+    for i, fr in enumerate(frames):
+        _write_bgr(tmp_path / f"a{i}.png", fr)
+        _write_bgr(tmp_path / f"b{i}.png", fr[::-1])
+    src = open_frames(str(tmp_path / "a*.png"))
+    assert len(src) == 11
+    np.testing.assert_array_equal(src[10], frames[10])
+    np.testing.assert_array_equal(src[-1], frames[10])
+    assert "glob" in src.describe()
+
+
+def test_a_single_image_is_a_sequence_of_one(tmp_path):
+    fr = _frames(1)[0]
+    _write_bgr(tmp_path / "one.png", fr)
+    src = open_frames(tmp_path / "one.png")
+    assert len(src) == 1
+    np.testing.assert_array_equal(src[0], fr)
+
+
+# --- multi-page TIFF, video, HDF5, memory -----------------------------------------------
+@pytest.mark.parametrize("dtype,shape", [(np.uint8, (20, 30)), (np.uint16, (20, 30, 3))])
+def test_multipage_tiff_pages_are_frames(tmp_path, dtype, shape):
+    frames = _frames(9, shape, dtype)
+    assert cv2.imwritemulti(str(tmp_path / "s.tif"),
+                            [f[:, :, ::-1] if f.ndim == 3 else f for f in frames])
+    src = open_frames(tmp_path / "s.tif")
+    assert len(src) == 9 and src.shape == shape and src.dtype == dtype
+    for i in (0, 8, 4):  # out of order on purpose
+        np.testing.assert_array_equal(src[i], frames[i])
+    assert src.name(3) == "page 3 of s.tif"
+    src.check_shapes()
+
+
+def test_multipage_tiff_with_a_page_of_another_size_is_refused(tmp_path):
+    pages = [np.zeros((20, 30), np.uint8)] * 3 + [np.zeros((22, 30), np.uint8)]
+    assert cv2.imwritemulti(str(tmp_path / "s.tif"), pages)
+    src = open_frames(tmp_path / "s.tif")
+    with pytest.raises(FrameError, match=r"page 3 of s.tif is 22 x 30 px .* page 0 of s.tif"
+                                         r" is 20 x 30 px"):
+        src.check_shapes()
+    with pytest.raises(FrameError, match="22 x 30"):
+        src[3]
+
+
+def test_video_frames_are_read_in_order_and_by_seeking(tmp_path):
+    path = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25, (48, 32))
+    assert w.isOpened()
+    levels = [20 * k + 10 for k in range(12)]
+    for v in levels:
+        w.write(np.full((32, 48, 3), v, np.uint8))
+    w.release()
+    src = open_frames(path)
+    assert len(src) == 12 and src.shape == (32, 48, 3)
+    got = [float(to_grey(f).mean()) for f in src]
+    np.testing.assert_allclose(got, levels, atol=3)  # MJPG is lossy
+    assert abs(float(src.grey(7).mean()) - levels[7]) < 3  # seek back
+    assert abs(float(src.grey(2).mean()) - levels[2]) < 3
+    assert "video" in src.describe() and "12 frames" in src.describe()
+
+
+@pytest.mark.parametrize("spec_suffix", [":/grp/frames", ":grp/frames"])
+def test_hdf5_dataset_spec(tmp_path, spec_suffix):
+    frames = np.stack(_frames(7, (16, 20), np.uint16))
+    with h5py.File(tmp_path / "s.h5", "w") as f:
+        f.create_dataset("grp/frames", data=frames)
+    src = open_frames(f"{tmp_path / 's.h5'}{spec_suffix}")
+    assert len(src) == 7 and src.shape == (16, 20) and src.dtype == np.uint16
+    np.testing.assert_array_equal(src[5], frames[5])
+    assert src.spec.endswith("s.h5:/grp/frames")
+
+
+def test_bare_hdf5_file_means_the_frames_dataset(tmp_path):
+    frames = np.stack(_frames(3, (8, 9, 3)))
+    with h5py.File(tmp_path / "stack.h5", "w") as f:
+        f["frames"] = frames
+    src = open_frames(tmp_path / "stack.h5")
+    np.testing.assert_array_equal(src[2], frames[2])  # HDF5 colour is taken as RGB
+
+
+def test_hdf5_errors_name_the_dataset(tmp_path):
+    with h5py.File(tmp_path / "s.h5", "w") as f:
+        f["flat"] = np.zeros((4, 5))
+        f.create_group("g")
+        f["none"] = np.zeros((0, 4, 5))
+    for ds, msg in (("/nope", "no dataset '/nope'"), ("/g", "is a group"),
+                    ("/flat", r"has shape \(4, 5\)"), ("/none", "no frames")):
+        with pytest.raises(FrameError, match=msg):
+            open_frames(f"{tmp_path / 's.h5'}:{ds}")
+    with pytest.raises(FrameError, match="does not exist"):
+        open_frames(f"{tmp_path / 'missing.h5'}:/frames")
+
+
+def test_in_memory_frames():
+    frames = np.stack(_frames(4, (6, 7, 3)))
+    src = open_frames(frames)
+    assert src.spec is None and len(src) == 4
+    np.testing.assert_array_equal(src[1], frames[1])
+
+
+# --- grey conversion ---------------------------------------------------------------
+# OpenCV's fixed-point weights: within half a level at 8 bit, within 2 levels of 65535
+# (3e-5 of full scale) at 16 bit; float32 to its precision; float64 through numpy.
+@pytest.mark.parametrize("dtype,atol", [(np.uint8, 0.51), (np.uint16, 2.0),
+                                        (np.float32, 0.02), (np.float64, 1e-9)])
+def test_grey_is_bt601_luma(dtype, atol):
+    rgb16 = _frames(1, (10, 12, 3), np.uint16, seed=3)[0]
+    rgb = (rgb16 // 257).astype(dtype) if dtype == np.uint8 else rgb16.astype(dtype)
+    expected = 0.299 * rgb[..., 0] + 0.587 * rgb[..., 1] + 0.114 * rgb[..., 2]
+    grey = to_grey(rgb)
+    assert grey.dtype == dtype and grey.shape == (10, 12)
+    np.testing.assert_allclose(grey.astype(float), expected, rtol=0, atol=atol)
+    np.testing.assert_allclose(to_grey(np.ascontiguousarray(rgb[..., ::-1]), order="BGR")
+                               .astype(float), grey.astype(float), rtol=0, atol=atol)
+
+
+def test_source_grey_matches_to_grey_of_the_rgb_frame(tmp_path):
+    fr = _frames(1, (10, 12, 3))[0]
+    _write_bgr(tmp_path / "a.png", fr)
+    src = open_frames(tmp_path)
+    np.testing.assert_array_equal(src.grey(0), to_grey(fr))
+    grey = _frames(1, (10, 12))[0]
+    assert to_grey(grey) is grey
+
+
+def test_alpha_is_dropped(tmp_path):
+    bgra = np.dstack([np.full((5, 6), v, np.uint8) for v in (10, 20, 30, 255)])
+    cv2.imwrite(str(tmp_path / "a.png"), bgra)
+    src = open_frames(tmp_path)
+    assert src.shape == (5, 6, 3)
+    np.testing.assert_array_equal(src[0][0, 0], [30, 20, 10])
+
+
+# --- errors --------------------------------------------------------------------------
+def test_empty_folder_and_empty_glob_are_errors(tmp_path):
+    with pytest.raises(FrameError, match="no frames"):
+        open_frames(tmp_path)
+    with pytest.raises(FrameError, match="no frames"):
+        open_frames(str(tmp_path / "*.png"))
+
+
+def test_missing_path_is_an_error_naming_it(tmp_path):
+    with pytest.raises(FrameError, match="nothere"):
+        open_frames(tmp_path / "nothere")
+
+
+def test_unreadable_frame_names_the_file(tmp_path):
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"f{i}.png"), np.zeros((8, 8), np.uint8))
+    (tmp_path / "f1.png").write_bytes(b"garbage")
+    src = open_frames(tmp_path)
+    with pytest.raises(FrameError, match=r"frame 1 \(f1.png\)"):
+        src[1]
+    np.testing.assert_array_equal(src[2], 0)
+    src.check_shapes()  # an unreadable header is left to the frame's own read
+
+
+def test_mixed_sizes_name_both_sizes(tmp_path):
+    for i, shape in enumerate([(20, 30), (20, 30), (20, 31)]):
+        cv2.imwrite(str(tmp_path / f"f{i}.jpg"), np.zeros(shape, np.uint8))
+    src = open_frames(tmp_path)
+    with pytest.raises(FrameError, match=r"frame 2 \(f2.jpg\) is 20 x 31 px .*frame 0 "
+                                         r"\(f0.jpg\) is 20 x 30 px"):
+        src.check_shapes()
+    with pytest.raises(FrameError, match="20 x 31"):
+        src[2]
+
+
+@pytest.mark.parametrize("suffix", [".png", ".bmp", ".jpg", ".tif"])
+def test_header_sizes_agree_with_decoding(tmp_path, suffix):
+    # check_shapes relies on header parsing; a wrong parser would make it useless.
+    from geomtrack.frames import _header_size
+    for shape in ((17, 29), (33, 8, 3)):
+        p = tmp_path / f"x{len(shape)}{suffix}"
+        cv2.imwrite(str(p), np.zeros(shape, np.uint8))
+        assert _header_size(p) == cv2.imread(str(p), cv2.IMREAD_UNCHANGED).shape[:2]
+
+
+def test_index_errors():
+    src = open_frames(np.zeros((3, 4, 4), np.uint8))
+    with pytest.raises(IndexError):
+        src[3]
+    with pytest.raises(TypeError):
+        src[1.0]
+
+
+# --- laziness and reopening in another process ----------------------------------------
+def _peak_iterating(src):
+    tracemalloc.start()
+    try:
+        for i in range(len(src)):
+            src.grey(i)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.parametrize("kind", ["hdf5", "tiff"])
+def test_reading_is_lazy(tmp_path, kind):
+    shape = (100, 200)  # 20 kB a frame
+    n = 600             # 12 MB in all
+    frame = np.arange(shape[0] * shape[1], dtype=np.uint8).reshape(shape)
+    if kind == "hdf5":
+        with h5py.File(tmp_path / "s.h5", "w") as f:
+            ds = f.create_dataset("frames", (n, *shape), np.uint8, chunks=(1, *shape))
+            for i in range(n):
+                ds[i] = frame
+        spec = f"{tmp_path / 's.h5'}:/frames"
+    else:
+        assert cv2.imwritemulti(str(tmp_path / "s.tif"), [frame] * n)
+        spec = tmp_path / "s.tif"
+    short = _peak_iterating(open_frames(spec))  # the source object is opened untraced
+    src = open_frames(spec)
+    tracemalloc.start()
+    try:
+        for i in range(0, 10):
+            src.grey(i)
+        peak_10 = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert short < 10 * frame.nbytes, short  # all 600 frames: a few frames' worth at most
+    assert short < peak_10 + 5 * frame.nbytes
+
+
+def test_a_source_is_picklable_and_reopens_from_its_spec_in_another_process(tmp_path):
+    frames = np.stack(_frames(5, (6, 7)))
+    with h5py.File(tmp_path / "s.h5", "w") as f:
+        f["frames"] = frames
+    src = open_frames(f"{tmp_path / 's.h5'}:/frames")
+    src[0]  # file now open: pickling must drop the handle
+    again = pickle.loads(pickle.dumps(src))
+    np.testing.assert_array_equal(again[3], frames[3])
+    code = (f"from geomtrack.frames import open_frames; s = open_frames({src.spec!r}); "
+            "print(int(s[4].sum()))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert int(out.stdout) == int(frames[4].sum())
