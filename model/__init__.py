@@ -1,1 +1,19 @@
-"""The elasto-geometric model of a twisted pair of neo-Hookean filaments (SI units)."""
+"""The elasto-geometric model of a twisted pair of neo-Hookean filaments (SI units).
+
+Chopin, Biswas & Kudrolli, "Energetics of twisted elastic filament pairs",
+Phys. Rev. E 109, 025003 (2024). Pure numpy/scipy, no I/O.
+
+>>> import numpy as np, model
+>>> pair = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+>>> sol = model.solve(pair, np.radians(np.arange(0, 1801)))
+>>> sol.theta_c, sol.torque.shape                                   # doctest: +SKIP
+"""
+
+from .params import FilamentPair, ModelError
+from .kinematics import theta_c, stretch_before_contact, helix_state
+from .energy import (TERMS, twist_energy, stretch_energy, bend_energy, contact_energy)
+from .solve import Solution, solve, energy_fractions, energy_at
+
+__all__ = ["ModelError", "FilamentPair", "theta_c", "solve", "Solution",
+           "energy_fractions", "energy_at", "stretch_before_contact", "helix_state",
+           "TERMS", "twist_energy", "stretch_energy", "bend_energy", "contact_energy"]

@@ -1,0 +1,113 @@
+"""Parameters of a clamped filament pair, in SI units, validated once.
+
+Notation (the paper's): R0 relaxed radius, L0 relaxed length, L clamp distance,
+W clamp separation (centre to centre), mu neo-Hookean shear modulus,
+lambda0 = L / L0 the pre-stretch, V = pi R0^2 L0 the volume of ONE filament,
+D0 = 2 R0. ``mu V`` is the natural unit of energy and torque.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["ModelError", "FilamentPair"]
+
+
+class ModelError(ValueError):
+    """Parameters or options that do not describe a valid filament pair or request."""
+
+
+def _check_positive(name, value, unit):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ModelError(f"{name} = {value!r}: expected a real number in {unit}")
+    if not (math.isfinite(value) and value > 0):
+        raise ModelError(f"{name} = {value!r} {unit}: expected a positive finite number")
+
+
+@dataclass(frozen=True)
+class FilamentPair:
+    """Two identical neo-Hookean filaments clamped W apart at clamps L apart.
+
+    Parameters
+    ----------
+    R0 : float
+        Relaxed filament radius, m.
+    L0 : float
+        Relaxed filament length, m.
+    L : float
+        Clamp-to-clamp distance, m; ``L >= L0`` (the filaments are never compressed).
+    W : float
+        Centre-to-centre separation of the filaments at each clamp, m; at least the
+        stretched diameter ``2 R0 / sqrt(L / L0)`` (eq. R), else they would overlap.
+    mu : float
+        Shear modulus, Pa.
+
+    Raises
+    ------
+    ModelError
+        A non-positive or non-finite value, ``L < L0`` or ``W`` below the stretched
+        diameter; the message names the field, its value and what was expected.
+
+    Examples
+    --------
+    >>> pair = FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+    >>> round(pair.lambda0, 2)
+    1.14
+    """
+
+    R0: float
+    L0: float
+    L: float
+    W: float
+    mu: float
+
+    def __post_init__(self):
+        for name, unit in (("R0", "m"), ("L0", "m"), ("L", "m"), ("W", "m"), ("mu", "Pa")):
+            _check_positive(name, getattr(self, name), unit)
+            object.__setattr__(self, name, float(getattr(self, name)))
+        if self.L < self.L0:
+            raise ModelError(f"L = {self.L!r} m is below L0 = {self.L0!r} m: expected "
+                             "L >= L0 (the filaments cannot be compressed)")
+        if self.gap0 < 0:
+            d = 2 * self.R0 / math.sqrt(self.lambda0)
+            raise ModelError(f"W = {self.W!r} m is below the stretched filament diameter "
+                             f"2 R0/sqrt(L/L0) = {d!r} m: the filaments would overlap "
+                             "before any twist")
+
+    # --- derived quantities ---------------------------------------------
+    @property
+    def lambda0(self):
+        """Pre-stretch L / L0 (dimensionless)."""
+        return self.L / self.L0
+
+    @property
+    def strain0(self):
+        """Pre-strain dL / L0 = lambda0 - 1, computed without cancellation."""
+        # L - L0 is exact in floating point when L <= 2 L0 (Sterbenz).
+        return (self.L - self.L0) / self.L0
+
+    @property
+    def V(self):
+        """Volume of ONE relaxed filament, pi R0^2 L0, m^3."""
+        return math.pi * self.R0 ** 2 * self.L0
+
+    @property
+    def D0(self):
+        """Relaxed filament diameter 2 R0, m."""
+        return 2.0 * self.R0
+
+    @property
+    def muV(self):
+        """The natural energy (J) and torque (N m) unit mu V."""
+        return self.mu * self.V
+
+    @property
+    def gap0(self):
+        """W^2 lambda0 - 4 R0^2, m^2: how far from touching the untwisted pair is.
+
+        Zero when the stretched filaments touch at theta = 0 (eq. thetac with
+        R = R0/sqrt(lambda0)). Computed as (W - 2R0)(W + 2R0) + W^2 dL/L0, which is
+        free of cancellation (W - 2 R0 is exact when W is near 2 R0).
+        """
+        return (self.W - 2 * self.R0) * (self.W + 2 * self.R0) + self.W ** 2 * self.strain0

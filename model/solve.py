@@ -1,0 +1,368 @@
+"""Minimise the total energy over the bundle length at every twist angle.
+
+:func:`solve` is the model: for an array of twist angles it returns the equilibrium
+geometry (bundle length, stretch, radius, helix angle, curvature), the energy
+components and the exact torque, as one :class:`Solution` of arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .energy import (bend_energy, check_terms, contact_energy, stretch_energy,
+                     twist_energy)
+from .kinematics import (_solve_s, check_radius, helix_state, stretch_before_contact,
+                         theta_c as _theta_c)
+from .params import FilamentPair, ModelError
+
+__all__ = ["Solution", "solve", "energy_fractions", "energy_at"]
+
+# Complex-step size: far below any angle or fraction of interest, far above underflow.
+_H = 1e-30
+# Bracketing grid over l_B in [0, 1] (both bounds included).
+_GRID = 33
+_EPS = np.finfo(float).eps
+
+
+@dataclass(frozen=True)
+class Solution:
+    """The model's equilibrium at each twist angle (SI units); arrays of theta's shape.
+
+    Attributes
+    ----------
+    theta : ndarray, rad
+    energy : ndarray, J, minimised E_tot = E_twist + E_stretch + E_bend + E_contact
+        (eq. Etot)
+    torque : ndarray, N m, dE_tot/dtheta (exact, envelope theorem)
+    E_twist, E_stretch, E_bend, E_contact : ndarrays, J (0 for a term left out)
+    l_B : ndarray, L_B / L in [0, 1] (0 before contact)
+    L_B : ndarray, m, axial length of the double helix
+    stretch : ndarray, lambda = arc length / L0 (eqs. lambda1, lambdahelix)
+    R : ndarray, m, filament radius, also the helix radius in contact (eq. R); in frozen
+        mode R0/sqrt(lambda0) throughout
+    helix_angle : ndarray, rad, beta with tan(beta) = Dq / l_B (0 before contact)
+    curvature : ndarray, 1/m, kappa = sin^2(beta)/R (eq. kappa; 0 before contact)
+    contact : ndarray of bool, theta > theta_c (or theta_c = 0: in contact from the start)
+    theta_c : float, rad
+    radius, terms, bending_filaments : how the solution was obtained
+    pair : FilamentPair
+    """
+
+    theta: np.ndarray
+    energy: np.ndarray
+    torque: np.ndarray
+    E_twist: np.ndarray
+    E_stretch: np.ndarray
+    E_bend: np.ndarray
+    E_contact: np.ndarray
+    l_B: np.ndarray
+    L_B: np.ndarray
+    stretch: np.ndarray
+    R: np.ndarray
+    helix_angle: np.ndarray
+    curvature: np.ndarray
+    contact: np.ndarray
+    theta_c: float
+    radius: str = "consistent"
+    terms: tuple = ("twist", "stretch", "bend", "contact")
+    bending_filaments: int = 2
+    pair: FilamentPair | None = field(default=None, repr=False)
+
+    def provenance(self):
+        """How the solution was obtained, as a dict of strings (for file headers)."""
+        return {"radius": self.radius, "terms": ",".join(self.terms),
+                "bending_filaments": str(self.bending_filaments),
+                "torque": "exact: envelope theorem, complex-step dE/dtheta at the "
+                          "minimising l_B"}
+
+
+def _components(pair, theta, lam, dlam, Dq, B, terms, nb):
+    z = 0.0 * theta
+    E_t = twist_energy(pair, theta, lam) if "twist" in terms else z
+    E_s = stretch_energy(pair, lam, dlam) if "stretch" in terms else z
+    if Dq is None:
+        E_b = E_c = z
+    else:
+        E_b = bend_energy(pair, lam, Dq, B, bending_filaments=nb) if "bend" in terms else z
+        E_c = contact_energy(pair, lam, dlam, Dq, B) if "contact" in terms else z
+    return E_t, E_s, E_b, E_c
+
+
+def energy_at(pair, theta, l_B, *, radius="consistent", bending_filaments=2,
+              terms=("twist", "stretch", "bend", "contact"), s=None):
+    """Total energy after contact at a GIVEN bundle fraction (not minimised), J.
+
+    Parameters
+    ----------
+    pair : FilamentPair
+    theta : ndarray of float or complex, rad (theta >= theta_c)
+    l_B : ndarray of float or complex, in [0, 1], broadcastable with theta
+    radius, bending_filaments, terms : as for :func:`solve`
+    s : ndarray, optional, the fixed-point root at (theta, l_B) if known
+
+    Returns
+    -------
+    E : ndarray, J, E_t + E_s + E_b + E_c (eq. Etot) on the helix branch
+    """
+    terms = check_terms(terms)
+    st = helix_state(pair, theta, l_B, radius=radius, s=s)
+    return sum(_components(pair, np.asarray(theta), st.lam, st.dlam, st.Dq, st.B, terms,
+                           bending_filaments))
+
+
+def _dE_dl(pair, th, lb, s, radius, terms, nb):
+    """dE/dl_B at fixed theta by complex step (exact to rounding)."""
+    E = energy_at(pair, th, lb + 1j * _H, radius=radius, terms=terms,
+                  bending_filaments=nb, s=s)
+    return np.imag(E) / _H
+
+
+def _s_at(pair, th, lb, radius):
+    if radius == "frozen":
+        return None
+    return _solve_s(pair, th, lb)
+
+
+def _minimise(pair, th, radius, terms, nb):
+    """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th (after contact)."""
+    n = th.size
+    lgrid = np.linspace(0.0, 1.0, _GRID)
+    TH = np.repeat(th[:, None], _GRID, axis=1)
+    LG = np.broadcast_to(lgrid, TH.shape)
+    sg = _s_at(pair, TH, LG, radius)
+    Eg = energy_at(pair, TH, LG, radius=radius, terms=terms, bending_filaments=nb, s=sg)
+    k = np.argmin(Eg, axis=1)
+    rows = np.arange(n)
+
+    def g_at(idx):
+        lb = lgrid[idx]
+        s = None if sg is None else sg[rows, idx]
+        return _dE_dl(pair, th, lb, s, radius, terms, nb)
+
+    gk = g_at(k)
+    kp = np.minimum(k + 1, _GRID - 1)
+    km = np.maximum(k - 1, 0)
+    g_plus = g_at(kp)
+    g_minus = g_at(km)
+    # Bracket a sign change of dE/dl_B, - then +, next to the best grid point.
+    p = np.where(gk < 0, lgrid[k], lgrid[km])
+    q = np.where(gk < 0, lgrid[kp], lgrid[k])
+    gp = np.where(gk < 0, gk, g_minus)
+    gq = np.where(gk < 0, g_plus, gk)
+    at0 = (k == 0) & (gk >= 0)                 # minimum on the lower bound
+    at1 = (k == _GRID - 1) & (gk <= 0)         # minimum on the upper bound
+    ok = (gp < 0) & (gq > 0) & ~at0 & ~at1
+    odd = ~ok & ~at0 & ~at1
+    if np.any(odd):
+        # A second local extremum inside one grid cell: search that cell densely.
+        lo = lgrid[km[odd]]
+        hi = lgrid[kp[odd]]
+        sub = _dense_minimise(pair, th[odd], lo, hi, radius, terms, nb)
+        lstar_odd = sub
+    lb = np.where(at0, 0.0, np.where(at1, 1.0, 0.5 * (p + q)))
+    act = ok.copy()
+    side = np.zeros(n, dtype=int)
+    for _ in range(100):
+        if not act.any():
+            break
+        ia = np.flatnonzero(act)
+        pa, qa, gpa, gqa = p[ia], q[ia], gp[ia], gq[ia]
+        x = qa - gqa * (qa - pa) / (gqa - gpa)
+        badx = ~((x > pa) & (x < qa))
+        x = np.where(badx, 0.5 * (pa + qa), x)
+        s = _s_at(pair, th[ia], x, radius)
+        gx = _dE_dl(pair, th[ia], x, s, radius, terms, nb)
+        neg = gx < 0
+        pos = gx > 0
+        # Illinois: halve the stale end's value when the same side moves twice.
+        gq_new = np.where(neg & (side[ia] == -1), 0.5 * gqa, gqa)
+        gp_new = np.where(pos & (side[ia] == 1), 0.5 * gpa, gpa)
+        p[ia] = np.where(neg, x, pa)
+        gp[ia] = np.where(neg, gx, gp_new)
+        q[ia] = np.where(pos, x, qa)
+        gq[ia] = np.where(pos, gx, gq_new)
+        side[ia] = np.where(neg, -1, np.where(pos, 1, 0))
+        lb[ia] = x
+        done = (gx == 0) | (q[ia] - p[ia] <= 4 * _EPS * np.maximum(q[ia], 1e-300))
+        act[ia[done]] = False
+    if np.any(odd):
+        lb[odd] = lstar_odd
+    # Compare with the bounds (already on the grid): keep the global minimum.
+    s = _s_at(pair, th, lb, radius)
+    E = energy_at(pair, th, lb, radius=radius, terms=terms, bending_filaments=nb, s=s)
+    lb = np.where(Eg[:, 0] < E, 0.0, lb)
+    E = np.minimum(E, Eg[:, 0])
+    lb = np.where(Eg[:, -1] < E, 1.0, lb)
+    return lb
+
+
+def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
+    """Nested dense grids (m points, ``levels`` times) on [lo, hi]: a fallback."""
+    for _ in range(levels):
+        t = np.linspace(0.0, 1.0, m)
+        LG = lo[:, None] + (hi - lo)[:, None] * t[None, :]
+        TH = np.repeat(th[:, None], m, axis=1)
+        s = _s_at(pair, TH, LG, radius)
+        E = energy_at(pair, TH, LG, radius=radius, terms=terms, bending_filaments=nb, s=s)
+        j = np.argmin(E, axis=1)
+        r = np.arange(th.size)
+        new_lo = LG[r, np.maximum(j - 1, 0)]
+        new_hi = LG[r, np.minimum(j + 1, m - 1)]
+        best = LG[r, j]
+        lo, hi = new_lo, new_hi
+    return best
+
+
+def solve(pair, theta, *, radius="consistent", bending_filaments=2,
+          terms=("twist", "stretch", "bend", "contact")):
+    """Equilibrium of the twisted pair at each twist angle.
+
+    Parameters
+    ----------
+    pair : FilamentPair
+    theta : array_like of float, rad, any shape
+        Twist angles; negative angles give the mirror image (same energy, opposite
+        torque).
+    radius : {"consistent", "frozen"}
+        ``"consistent"`` (default): R = R0/sqrt(lambda) everywhere after contact,
+        including inside theta_c, Dq and Dw (a fixed point solved exactly);
+        ``"frozen"``: R = R0/sqrt(lambda0), the paper's closed-form convention.
+    bending_filaments : {1, 2}
+        Count the bending energy (eq. Eb) of both filaments (2, default) or of one, as
+        the paper prints it (1).
+    terms : sequence of {"twist", "stretch", "bend", "contact"}
+        Energy terms included in E_tot (eq. Etot); a term left out is 0.
+
+    Returns
+    -------
+    Solution
+        Arrays of theta's shape (see :class:`Solution`) and the scalar ``theta_c``.
+
+    Raises
+    ------
+    ModelError
+        Non-finite angles, unknown options.
+
+    Notes
+    -----
+    Before contact (theta < theta_c) the filaments are straight: lambda from eq.
+    (lambda1), E = E_t + E_s. After contact, E(l_B) is minimised over l_B in [0, 1]:
+
+    1. E is evaluated on a grid of 33 values of l_B including both bounds;
+    2. next to the best grid point, dE/dl_B (complex step, exact) brackets a sign
+       change - then +, which the Illinois variant of regula falsi refines to rounding;
+       a best grid point on a bound where dE/dl_B points outwards is a bound minimum;
+    3. the refined value is compared with E at both bounds.
+
+    What guarantees the global minimum: for ``terms`` without bend and contact and
+    lambda above (1 + q0^2/4)^(1/3) (true for any pre-stretch at lab twists), E is an
+    increasing convex function of lambda, and lambda(l_B) is convex in frozen mode (a
+    sum of Euclidean norms of affine maps), so E(l_B) is unimodal and the minimum found
+    is global. In general (bend and contact, consistent radius, tens of turns where
+    more twist can lower E by stretching) there is no such proof: the grid resolves
+    any minimum whose basin is wider than 1/32 of l_B, and a narrower competing basin
+    could be missed. The tests compare with a brute-force 20001-point grid plus
+    refinement on every stiff case of the issue.
+
+    The torque is exact by the envelope theorem: at the minimising l_B (interior
+    with dE/dl_B = 0, or a bound that does not move with theta),
+    M = dE/dtheta = (partial E / partial theta) at fixed l_B, evaluated by complex step
+    through the fixed point (no finite difference). M jumps up at theta_c, where the
+    helix is born with a finite curvature, when bend or contact are included.
+    """
+    if not isinstance(pair, FilamentPair):
+        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair")
+    check_radius(radius)
+    terms = check_terms(terms)
+    if bending_filaments not in (1, 2) or isinstance(bending_filaments, bool):
+        raise ModelError(f"bending_filaments = {bending_filaments!r}: expected 1 or 2")
+    try:
+        theta_in = np.asarray(theta, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"theta = {theta!r}: expected an array of angles in rad") from None
+    if not np.all(np.isfinite(theta_in)):
+        bad = theta_in[~np.isfinite(theta_in)].flat[0]
+        raise ModelError(f"theta contains {bad!r}: expected finite angles in rad")
+    shape = theta_in.shape
+    sign = np.where(theta_in < 0, -1.0, 1.0).ravel()
+    th = np.abs(theta_in).ravel()
+    nb = bending_filaments
+    thc = _theta_c(pair, radius=radius)
+    n = th.size
+    out = {k: np.zeros(n) for k in ("energy", "torque", "E_twist", "E_stretch",
+                                    "E_bend", "E_contact", "l_B", "stretch", "R",
+                                    "helix_angle", "curvature")}
+    contact = (th > thc) | (thc == 0.0)
+    R_frozen = pair.R0 / np.sqrt(pair.lambda0)
+
+    # --- before contact: straight filaments -----------------------------------
+    ib = np.flatnonzero(~contact)
+    if ib.size:
+        t = th[ib]
+        lam, dlam = stretch_before_contact(pair, t)
+        comps = _components(pair, t, lam, dlam, None, None, terms, nb)
+        tc = t + 1j * _H
+        lamc, dlamc = stretch_before_contact(pair, tc)
+        Mc = sum(_components(pair, tc, lamc, dlamc, None, None, terms, nb))
+        out["torque"][ib] = np.imag(Mc) / _H
+        for name, E in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps):
+            out[name][ib] = E
+        out["stretch"][ib] = lam
+        out["R"][ib] = pair.R0 / np.sqrt(lam) if radius == "consistent" else R_frozen
+
+    # --- after contact: minimise over l_B --------------------------------------
+    zero = contact & (th == 0.0)            # theta_c = 0 and no twist: no helix yet
+    if zero.any():
+        iz = np.flatnonzero(zero)
+        out["l_B"][iz] = 1.0
+        out["stretch"][iz] = pair.lambda0
+        out["R"][iz] = R_frozen
+    ia = np.flatnonzero(contact & ~zero)
+    if ia.size:
+        t = th[ia]
+        lb = _minimise(pair, t, radius, terms, nb)
+        s = _s_at(pair, t, lb, radius)
+        st = helix_state(pair, t, lb, radius=radius, s=s)
+        comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
+        Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,
+                       bending_filaments=nb, s=s)
+        out["torque"][ia] = np.imag(Ec) / _H
+        for name, E in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps):
+            out[name][ia] = E
+        out["l_B"][ia] = lb
+        out["stretch"][ia] = st.lam
+        out["R"][ia] = st.R
+        out["helix_angle"][ia] = np.arctan2(st.Dq, lb)
+        B2 = st.B * st.B
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out["curvature"][ia] = np.where(B2 > 0, st.Dq * st.Dq / np.where(
+                B2 > 0, B2, 1.0), 0.0) / st.R
+
+    out["energy"] = out["E_twist"] + out["E_stretch"] + out["E_bend"] + out["E_contact"]
+    out["torque"] = out["torque"] * sign
+    arrays = {k: v.reshape(shape) for k, v in out.items()}
+    return Solution(theta=theta_in, L_B=arrays["l_B"] * pair.L,
+                    contact=contact.reshape(shape), theta_c=thc, radius=radius,
+                    terms=terms, bending_filaments=nb, pair=pair, **arrays)
+
+
+def energy_fractions(solution):
+    """Share of each energy term in the total, versus theta (the paper's Fig. 4, 5).
+
+    Parameters
+    ----------
+    solution : Solution
+
+    Returns
+    -------
+    fractions : dict of str to ndarray
+        ``"twist"``, ``"stretch"``, ``"bend"``, ``"contact"``: E_i / E_tot, arrays of
+        theta's shape; NaN where E_tot = 0 (theta = 0).
+    """
+    E = solution.energy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv = np.where(E != 0, 1.0 / np.where(E != 0, E, 1.0), np.nan)
+    return {"twist": solution.E_twist * inv, "stretch": solution.E_stretch * inv,
+            "bend": solution.E_bend * inv, "contact": solution.E_contact * inv}
