@@ -69,25 +69,84 @@ def _run_measure(args):
 
 # --- compare ---------------------------------------------------------------
 def _add_compare(sub):
-    p = sub.add_parser("compare", help="compare a measurement with the model: report")
+    p = sub.add_parser(
+        "compare", help="compare a measurement with the model: report",
+        description="Set a measurement (and a torque record) against the elasto-geometric "
+                    "model of its scene, without fit parameters, and write a report folder: "
+                    "report.md with figures, residuals.csv, per_frame.csv, summary.json.")
     p.add_argument("result", help="result.h5 written by geomtrack measure")
     p.add_argument("scene", help="scene.toml")
+    p.add_argument("--torque", metavar="CSV",
+                   help="torque record, columns theta_deg,torque_Nmm (default: the scene's "
+                        "[torque] csv, if any)")
+    p.add_argument("--truth", metavar="STACK",
+                   help="synthetic stack (HDF5 or folder) whose truth to compare with too")
+    p.add_argument("--out", required=True, metavar="REPORT_DIR", help="report folder")
+    p.add_argument("--force", action="store_true", help="replace an existing report folder")
     p.set_defaults(run=_run_compare)
 
 
 def _run_compare(args):
-    raise NotImplementedError("geomtrack compare is not built yet")
+    from pathlib import Path
+
+    from .compare import compare
+    from .report import write_report
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise FileExistsError(f"{out} exists: choose another --out, or pass --force "
+                              "to replace it")
+    truth = None
+    if args.truth is not None:
+        from .stack import read_truth
+
+        truth = read_truth(args.truth)
+    cmp = compare(args.result, args.scene, torque=args.torque, truth=truth)
+    path = write_report(cmp, out, force=args.force)
+    s = cmp.summary
+    print(f"theta_c_deg = {s['theta_c_measured_deg']:.3f} (model "
+          f"{s['theta_c_model_consistent_deg']:.3f} consistent, "
+          f"{s['theta_c_model_frozen_deg']:.3f} frozen radius)")
+    for r in cmp.residuals:
+        print(f"{r.quantity:>8} vs {r.reference:<26} RMS {r.rms:10.4g} {r.unit:<4} "
+              f"max {r.max_abs:10.4g} {r.unit:<4} n = {r.n}")
+    print(f"report: {path}")
 
 
 # --- rods ------------------------------------------------------------------
 def _add_rods(sub):
-    p = sub.add_parser("rods", help="cross-check with a Cosserat-rod simulation (extra 'rods')")
+    p = sub.add_parser("rods", help="cross-check with a Cosserat-rod simulation (extra 'rods')",
+                       description="Twist the scene's pair as two clamped Cosserat rods "
+                                   "(PyElastica) and write torque, axial force, contact "
+                                   "length and smallest gap per degree of twist.")
     p.add_argument("scene", help="scene.toml")
+    p.add_argument("--turns", type=float, default=3.0, help="final twist, turns (3)")
+    p.add_argument("--elements", type=int, default=100, help="elements per rod (100)")
+    p.add_argument("--rate", type=float, default=5.0, metavar="RAD_PER_S",
+                   help="twist rate after the ramp, rad/s (5)")
+    p.add_argument("--dt", type=float, default=5e-6, metavar="S", help="time step, s (5e-6)")
+    p.add_argument("--out", required=True, help="rods.csv to write")
+    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_rods)
 
 
 def _run_rods(args):
-    raise NotImplementedError("geomtrack rods is not built yet")
+    from pathlib import Path
+
+    from .rods import require_pyelastica, simulate, write_rods_csv
+    from .scene import load_scene
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise FileExistsError(f"{out} exists: pass --force to overwrite it")
+    scene = load_scene(args.scene)
+    require_pyelastica()
+    result = simulate(scene, turns=args.turns, elements=args.elements, rate=args.rate,
+                      dt=args.dt, progress=not args.quiet)
+    write_rods_csv(out, result, force=args.force)
+    print(f"wrote {out}: {result.theta_deg.size} rows, theta_c_deg = "
+          f"{result.theta_c_deg:.1f}, wall time {result.meta['wall_time_s']:.0f} s")
 
 
 # --- demo ------------------------------------------------------------------

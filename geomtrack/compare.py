@@ -1,0 +1,790 @@
+"""Measured against modelled: the numbers behind ``geomtrack compare``.
+
+A measurement (:class:`geomtrack.results.MeasureResult`, per frame: theta, contact,
+L_B, R) and optionally a torque record are set against the elasto-geometric model of
+:mod:`model` evaluated on the same angles, with no fit parameter: the model only knows
+the scene (R0, L0, L, W, mu). Everything here is in lab units -- mm, degrees, N mm,
+mJ -- and every array is indexed like the measurement's frames (or the torque
+record's rows).
+
+What is compared (Chopin, Biswas & Kudrolli, PRE 109, 025003, 2024):
+
+* bundle length L_B versus theta against the full model (consistent radius) and the
+  closed form of eq. (LB);
+* helix radius R, and R/R_360, against R = R0/sqrt(lambda) of the model, eq. (R);
+* the contact angle theta_c against the model's, eq. (thetac), in both radius modes;
+* with a torque record: the torque M(theta) against the model's dE_tot/dtheta and the
+  energy sum M dtheta (trapezoid) against the model's E_tot, eq. (Etot);
+* with synthetic truth (:func:`geomtrack.stack.read_truth`): the measurement against
+  the truth it was rendered from.
+
+:func:`compare` returns a :class:`Comparison`; :mod:`geomtrack.report` draws it.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["CompareError", "Residual", "ModelCurves", "TorqueComparison",
+           "TorqueControl", "Comparison", "read_torque_csv", "residual",
+           "model_curves", "torque_control", "compare", "MODEL_TERMS"]
+
+# SI (model) -> lab units (report).
+_MM = 1e3      # m -> mm
+_NMM = 1e3     # N m -> N mm
+_MJ = 1e3      # J -> mJ
+
+#: The energy terms of eq. (Etot), all on: the comparison is with the full model.
+MODEL_TERMS = ("twist", "stretch", "bend", "contact")
+
+#: How the model's reference curve is labelled in tables and figures.
+REF_MODEL = "model (consistent radius)"
+REF_FROZEN = "model (frozen radius)"
+REF_CLOSED = "closed form eq. (LB)"
+REF_TRUTH = "synthetic truth"
+
+
+class CompareError(ValueError):
+    """Inputs that cannot be compared: a bad torque file, mismatched truth, ..."""
+
+
+# --------------------------------------------------------------------------
+# Residuals
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Residual:
+    """One row of the residual table: measured minus reference for one quantity.
+
+    Attributes
+    ----------
+    quantity : str
+        What is compared, e.g. ``"L_B"``, ``"R/R_360"``, ``"theta_c"``, ``"torque"``.
+    reference : str
+        What it is compared with, e.g. ``"model (consistent radius)"``.
+    unit : str
+        Unit of ``rms``, ``mean`` and ``max_abs`` (mm, %, deg, N mm, mJ).
+    rms, mean, max_abs : float
+        Root mean square, mean (the bias) and largest magnitude of measured minus
+        reference over the ``n`` points used; NaN when ``n == 0``.
+    theta_min_deg, theta_max_deg : float
+        The range of twist angle the points cover, degrees.
+    n : int
+        Number of points (frames, or torque samples) used.
+    note : str
+        Which points were used, in words.
+    """
+    quantity: str
+    reference: str
+    unit: str
+    rms: float
+    mean: float
+    max_abs: float
+    theta_min_deg: float
+    theta_max_deg: float
+    n: int
+    note: str = ""
+
+    def as_dict(self):
+        """The row as a plain dict (for CSV and JSON)."""
+        return {"quantity": self.quantity, "reference": self.reference, "unit": self.unit,
+                "rms": self.rms, "mean": self.mean, "max_abs": self.max_abs,
+                "theta_min_deg": self.theta_min_deg, "theta_max_deg": self.theta_max_deg,
+                "n": self.n, "note": self.note}
+
+
+def residual(quantity, reference, unit, theta_deg, measured, expected, *, note=""):
+    """Statistics of ``measured - expected`` over the points where both are finite.
+
+    Parameters
+    ----------
+    quantity, reference, unit : str
+        Labels of the row (see :class:`Residual`).
+    theta_deg : (N,) array_like of float, degrees
+        Twist angle of each point.
+    measured, expected : (N,) array_like of float, in ``unit``
+    note : str, optional
+        Which points were used, in words.
+
+    Returns
+    -------
+    Residual
+    """
+    theta = np.asarray(theta_deg, dtype=float).ravel()
+    d = np.asarray(measured, dtype=float).ravel() - np.asarray(expected, dtype=float).ravel()
+    if d.shape != theta.shape:
+        raise CompareError(f"residual of {quantity}: {d.size} values for {theta.size} angles")
+    use = np.isfinite(d) & np.isfinite(theta)
+    d, theta = d[use], theta[use]
+    if d.size == 0:
+        nan = float("nan")
+        return Residual(quantity, reference, unit, nan, nan, nan, nan, nan, 0, note)
+    return Residual(quantity, reference, unit,
+                    rms=float(np.sqrt(np.mean(d * d))), mean=float(np.mean(d)),
+                    max_abs=float(np.max(np.abs(d))),
+                    theta_min_deg=float(theta.min()), theta_max_deg=float(theta.max()),
+                    n=int(d.size), note=note)
+
+
+# --------------------------------------------------------------------------
+# The torque record
+# --------------------------------------------------------------------------
+def read_torque_csv(path):
+    """Read a torque record: CSV with a header line naming ``theta_deg`` and ``torque_Nmm``.
+
+    Blank lines and ``#`` comments are skipped; other columns are ignored. The angles
+    must not decrease (the record is a loading ramp: its energy is a running sum).
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    theta_deg : (N,) ndarray of float, degrees
+    torque_Nmm : (N,) ndarray of float, N mm
+
+    Raises
+    ------
+    CompareError
+        The file cannot be read, has no header naming both columns, holds a value that
+        is not a finite number, has fewer than two rows, or its angles decrease; the
+        message names the file, the line and the value.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise CompareError(f"cannot read torque record {p}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise CompareError(f"torque record {p} is not a UTF-8 text file") from None
+    header = None
+    theta, torque, lines = [], [], []
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        cells = [c.strip() for c in next(csv.reader([line]))]
+        if header is None:
+            names = [c.lower() for c in cells]
+            if "theta_deg" not in names or "torque_nmm" not in names:
+                raise CompareError(
+                    f"torque record {p}, line {lineno}: header {line!r} must name the "
+                    "columns 'theta_deg' and 'torque_Nmm'")
+            header = (names.index("theta_deg"), names.index("torque_nmm"))
+            continue
+        row = []
+        for col, name in zip(header, ("theta_deg", "torque_Nmm")):
+            cell = cells[col] if col < len(cells) else ""
+            try:
+                value = float(cell)
+            except ValueError:
+                value = float("nan")
+            if not math.isfinite(value):
+                raise CompareError(f"torque record {p}, line {lineno}: {name} = {cell!r}, "
+                                   "expected a finite number")
+            row.append(value)
+        if theta and row[0] < theta[-1]:
+            raise CompareError(f"torque record {p}, line {lineno}: theta_deg = {row[0]!r} "
+                               f"is below {theta[-1]!r} on line {lines[-1]}: expected "
+                               "non-decreasing angles (one loading ramp)")
+        theta.append(row[0])
+        torque.append(row[1])
+        lines.append(lineno)
+    if header is None:
+        raise CompareError(f"torque record {p} is empty: expected a header line "
+                           "'theta_deg,torque_Nmm' and at least two rows")
+    if len(theta) < 2:
+        raise CompareError(f"torque record {p} has {len(theta)} data row(s): expected at "
+                           "least two")
+    return np.array(theta), np.array(torque)
+
+
+def _torque_arrays(torque):
+    """``(theta_deg, torque_Nmm, source)`` from a path or a pair of arrays."""
+    if isinstance(torque, (str, Path)):
+        theta, m = read_torque_csv(torque)
+        return theta, m, str(torque)
+    try:
+        theta, m = torque
+    except (TypeError, ValueError):
+        raise CompareError(f"torque = {torque!r}: expected a CSV path or a pair "
+                           "(theta_deg, torque_Nmm) of arrays") from None
+    theta = np.asarray(theta, dtype=float).ravel()
+    m = np.asarray(m, dtype=float).ravel()
+    if theta.shape != m.shape or theta.size < 2:
+        raise CompareError(f"torque arrays: {theta.size} angles and {m.size} torques: "
+                           "expected two arrays of the same length, at least two")
+    if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(m))):
+        raise CompareError("torque arrays hold a NaN or infinite value")
+    if np.any(np.diff(theta) < 0):
+        i = int(np.argmax(np.diff(theta) < 0)) + 1
+        raise CompareError(f"torque arrays: theta_deg[{i}] = {theta[i]!r} is below "
+                           f"theta_deg[{i - 1}] = {theta[i - 1]!r}: expected "
+                           "non-decreasing angles")
+    return theta, m, "arrays"
+
+
+# --------------------------------------------------------------------------
+# The model in lab units
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ModelCurves:
+    """The model on a set of twist angles, in lab units; every array has shape (N,).
+
+    Attributes
+    ----------
+    theta_deg : twist angle, degrees
+    contact : bool, the filaments touch (theta >= theta_c)
+    L_B_mm : bundle length, mm (0 before contact)
+    R_mm : filament (and helix) radius R0/sqrt(lambda), mm, eq. (R)
+    stretch : lambda, eq. (lambda1)/(lambdahelix)
+    energy_mJ, E_twist_mJ, E_stretch_mJ, E_bend_mJ, E_contact_mJ : mJ
+        E_tot and its terms, eqs. (Etot), (Et), (Es), (Eb), (Ec), relative to the
+        pre-stretched untwisted state.
+    torque_Nmm : dE_tot/dtheta, N mm
+    L_B_closed_mm : L_B of the closed form, eq. (LB) (frozen radius, no bend/contact), mm
+    theta_c_deg : float, contact angle of this radius mode, degrees
+    radius, terms, bending_filaments : how the curves were obtained
+    """
+    theta_deg: np.ndarray
+    contact: np.ndarray
+    L_B_mm: np.ndarray
+    R_mm: np.ndarray
+    stretch: np.ndarray
+    energy_mJ: np.ndarray
+    E_twist_mJ: np.ndarray
+    E_stretch_mJ: np.ndarray
+    E_bend_mJ: np.ndarray
+    E_contact_mJ: np.ndarray
+    torque_Nmm: np.ndarray
+    L_B_closed_mm: np.ndarray
+    theta_c_deg: float
+    radius: str
+    terms: tuple
+    bending_filaments: int
+
+    def fractions(self):
+        """Energy fractions E_i / E_tot of each term, dict of (N,) arrays (NaN at E_tot = 0)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tot = np.where(self.energy_mJ > 0, self.energy_mJ, np.nan)
+            return {name: getattr(self, f"E_{name}_mJ") / tot
+                    for name in ("twist", "stretch", "bend", "contact")}
+
+
+def _closed_form_L_B_mm(pair, theta_rad):
+    """Bundle length of eq. (LB), mm, from :mod:`model.hookean`."""
+    from model import hookean
+
+    out = hookean.bundle_closed_form(pair, theta_rad)
+    return np.asarray(out.L_B, dtype=float) * _MM
+
+
+def model_curves(pair, theta_deg, *, radius="consistent", terms=MODEL_TERMS,
+                 bending_filaments=2):
+    """Solve the model on the given angles and convert it to lab units.
+
+    Parameters
+    ----------
+    pair : model.FilamentPair
+    theta_deg : (N,) array_like of float, degrees
+    radius : {"consistent", "frozen"}
+        Radius mode of :func:`model.solve`.
+    terms : tuple of str
+        Energy terms of eq. (Etot) to include.
+    bending_filaments : {1, 2}
+        Whether eq. (Eb) counts one filament (the paper's expression) or both.
+
+    Returns
+    -------
+    ModelCurves
+    """
+    import model
+
+    theta_deg = np.asarray(theta_deg, dtype=float).ravel()
+    sol = model.solve(pair, np.deg2rad(theta_deg), radius=radius, terms=tuple(terms),
+                      bending_filaments=bending_filaments)
+    return ModelCurves(
+        theta_deg=theta_deg,
+        contact=np.asarray(sol.contact, dtype=bool),
+        L_B_mm=np.asarray(sol.L_B) * _MM,
+        R_mm=np.asarray(sol.R) * _MM,
+        stretch=np.asarray(sol.stretch, dtype=float),
+        energy_mJ=np.asarray(sol.energy) * _MJ,
+        E_twist_mJ=np.asarray(sol.E_twist) * _MJ,
+        E_stretch_mJ=np.asarray(sol.E_stretch) * _MJ,
+        E_bend_mJ=np.asarray(sol.E_bend) * _MJ,
+        E_contact_mJ=np.asarray(sol.E_contact) * _MJ,
+        torque_Nmm=np.asarray(sol.torque) * _NMM,
+        L_B_closed_mm=_closed_form_L_B_mm(pair, np.deg2rad(theta_deg)),
+        theta_c_deg=float(np.rad2deg(sol.theta_c)),
+        radius=radius, terms=tuple(terms), bending_filaments=int(bending_filaments))
+
+
+# --------------------------------------------------------------------------
+# Torque control (prescribed M): branches and the hysteresis loop
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TorqueControl:
+    """The model's twist angle under prescribed torque, in lab units.
+
+    Attributes
+    ----------
+    theta_deg, torque_Nmm : (K,) ndarray of float
+        The twist-controlled profile M(theta) on a dense grid, read the other way:
+        theta versus M.
+    stable : (K,) ndarray of bool
+        Points on a stable branch (M increases with theta); the others form the
+        unstable branch between theta_peak and theta_min.
+    has_loop : bool
+        False for a monotonic profile (no peak, e.g. W close to D0): then the
+        hysteresis values below are NaN.
+    M_peak_Nmm, theta_peak_deg : the torque peak before contact (jump up at M_peak)
+    M_min_Nmm, theta_min_deg : the minimum near contact (jump down at M_min)
+    theta_jump_up_deg : angle reached on the upper stable branch after the jump at M_peak
+    theta_jump_down_deg : angle reached on the lower stable branch after the jump at M_min
+    area_mJ : energy dissipated by one quasi-static torque cycle (the loop's area), mJ
+    """
+    theta_deg: np.ndarray
+    torque_Nmm: np.ndarray
+    stable: np.ndarray
+    has_loop: bool
+    M_peak_Nmm: float
+    theta_peak_deg: float
+    M_min_Nmm: float
+    theta_min_deg: float
+    theta_jump_up_deg: float
+    theta_jump_down_deg: float
+    area_mJ: float
+
+    def loop_polygon(self):
+        """Vertices (theta_deg, torque_Nmm) of the hysteresis loop, for shading.
+
+        The loop runs up the lower stable branch from theta_jump_down (at M_min) to
+        theta_peak (at M_peak), jumps to theta_jump_up, runs down the upper stable
+        branch to theta_min (at M_min) and jumps back. Empty arrays without a loop.
+        """
+        if not (self.has_loop and np.isfinite(self.theta_jump_up_deg)
+                and np.isfinite(self.theta_jump_down_deg)):
+            return np.empty(0), np.empty(0)
+        th, m = self.theta_deg, self.torque_Nmm
+        low = (th >= self.theta_jump_down_deg) & (th <= self.theta_peak_deg)
+        up = (th >= self.theta_min_deg) & (th <= self.theta_jump_up_deg)
+        t = np.concatenate([[self.theta_jump_down_deg], th[low], [self.theta_peak_deg],
+                            [self.theta_jump_up_deg], th[up][::-1], [self.theta_min_deg]])
+        mm = np.concatenate([[self.M_min_Nmm], m[low], [self.M_peak_Nmm],
+                             [self.M_peak_Nmm], m[up][::-1], [self.M_min_Nmm]])
+        return t, mm
+
+
+def torque_control(pair, theta_max_deg, *, n=2001):
+    """The model under prescribed torque: theta versus M, its branches and the loop.
+
+    Parameters
+    ----------
+    pair : model.FilamentPair
+    theta_max_deg : float
+        Largest angle of the dense grid, degrees; extended if needed so the grid
+        covers the jump up at M_peak.
+    n : int
+        Number of grid points.
+
+    Returns
+    -------
+    TorqueControl
+    """
+    import model
+
+    h = model.hysteresis(pair)
+    has_loop = bool(getattr(h, "has_loop", np.isfinite(getattr(h, "M_peak", np.nan))))
+    deg = np.rad2deg
+    vals = {}
+    for key in ("theta_peak", "theta_min", "theta_jump_up", "theta_jump_down"):
+        vals[key + "_deg"] = float(deg(getattr(h, key))) if has_loop else float("nan")
+    for key in ("M_peak", "M_min"):
+        vals[key + "_Nmm"] = float(getattr(h, key)) * _NMM if has_loop else float("nan")
+    area = float(h.area) * _MJ if has_loop else float("nan")
+    top = float(theta_max_deg)
+    if has_loop and np.isfinite(vals["theta_jump_up_deg"]):
+        top = max(top, 1.25 * vals["theta_jump_up_deg"])
+    theta = np.linspace(0.0, top, int(n))
+    sol = model.solve(pair, np.deg2rad(theta))
+    m = np.asarray(sol.torque) * _NMM
+    if has_loop:
+        stable = ~((theta > vals["theta_peak_deg"]) & (theta < vals["theta_min_deg"]))
+    else:
+        stable = np.ones(theta.shape, dtype=bool)
+    return TorqueControl(theta_deg=theta, torque_Nmm=m, stable=stable, has_loop=has_loop,
+                         area_mJ=area, **vals)
+
+
+# --------------------------------------------------------------------------
+# The torque record against the model
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TorqueComparison:
+    """A torque record set against the model; every array has shape (N,).
+
+    Attributes
+    ----------
+    theta_deg : angle of each sample, degrees
+    torque_Nmm : measured torque, N mm
+    energy_mJ : measured energy, mJ: the trapezoid sum of M dtheta from the first
+        sample, plus the model's E_tot at that sample when the record does not start
+        at theta = 0 (so the two energies share their zero)
+    model_torque_Nmm, model_energy_mJ : the model (consistent radius) at theta_deg
+    source : str, where the record came from
+    energy_offset_mJ : the model energy added at the record's first angle
+    """
+    theta_deg: np.ndarray
+    torque_Nmm: np.ndarray
+    energy_mJ: np.ndarray
+    model_torque_Nmm: np.ndarray
+    model_energy_mJ: np.ndarray
+    source: str
+    energy_offset_mJ: float
+
+
+def _compare_torque(pair, torque):
+    import model
+
+    theta, m, source = _torque_arrays(torque)
+    curves = model_curves(pair, theta)
+    # Energy of the record, eq. (Etot) = sum M dtheta; integrate in SI (N m over rad).
+    e = np.asarray(model.energy_from_torque(np.deg2rad(theta), m / _NMM)) * _MJ
+    offset = float(curves.energy_mJ[0]) if theta[0] != 0 else 0.0
+    return TorqueComparison(theta_deg=theta, torque_Nmm=m, energy_mJ=e + offset,
+                            model_torque_Nmm=curves.torque_Nmm,
+                            model_energy_mJ=curves.energy_mJ, source=source,
+                            energy_offset_mJ=offset)
+
+
+def _record_extremes(tq, control):
+    """Peak and minimum of the measured torque, in the windows the model's loop sets.
+
+    The peak is the largest sample before the model's theta_min; the minimum the
+    smallest sample from the measured peak to as far past the model's theta_min as
+    theta_min is past theta_peak (the model's minimum sits at contact, so this
+    window holds it without reaching far up the after-contact rise). Raw samples, no
+    smoothing: sensor noise biases the peak up and the minimum down.
+    """
+    out = {}
+    if not control.has_loop:
+        return out
+    th, m = tq.theta_deg, tq.torque_Nmm
+    pre = th <= control.theta_min_deg
+    if np.any(pre):
+        i = int(np.argmax(np.where(pre, m, -np.inf)))
+        out["M_peak_measured_Nmm"] = float(m[i])
+        out["theta_peak_measured_deg"] = float(th[i])
+        end = 2 * control.theta_min_deg - control.theta_peak_deg
+        win = (th >= th[i]) & (th <= end)
+        if np.any(win):
+            j = int(np.argmin(np.where(win, m, np.inf)))
+            out["M_min_measured_Nmm"] = float(m[j])
+            out["theta_min_measured_deg"] = float(th[j])
+    return out
+
+
+# --------------------------------------------------------------------------
+# The comparison
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Comparison:
+    """A measurement against the model (and optionally a torque record and the truth).
+
+    Attributes
+    ----------
+    scene : geomtrack.scene.Scene
+    measured : dict of (N,) ndarray
+        The measurement per frame: ``frame, theta_deg, contact`` (bool), ``L_B_mm,
+        L_B_err_mm, R_mm, R_err_mm, status`` (str) and ``ok`` (bool, status "ok").
+    model : ModelCurves
+        The model (consistent radius) on the measured angles.
+    dense : ModelCurves
+        The same on a fine grid over the measured range, for drawing.
+    theta_c : dict
+        ``measured_deg, measured_err_deg, method, consistent_deg, frozen_deg`` and,
+        with truth, ``truth_deg``.
+    R_360 : dict
+        ``measured_mm`` (from the measurement) and ``model_mm`` (model at 360 deg).
+    torque : TorqueComparison or None
+    control : TorqueControl
+    truth : dict of (N,) ndarray or None
+        ``theta_deg, contact, L_B_mm, R_mm`` and the attrs ``theta_c_deg``.
+    residuals : tuple of Residual
+    summary : dict
+        The headline numbers (see :func:`compare`).
+    provenance : dict
+        How everything was obtained: model settings, geomtrack version, the
+        measurement's own provenance, the torque source, the date.
+    """
+    scene: object
+    measured: dict
+    model: ModelCurves
+    dense: ModelCurves
+    theta_c: dict
+    R_360: dict
+    torque: TorqueComparison | None
+    control: TorqueControl
+    truth: dict | None
+    residuals: tuple
+    summary: dict
+    provenance: dict = field(default_factory=dict)
+
+    def residual(self, quantity, reference):
+        """The residual row for ``quantity`` against ``reference`` (KeyError if absent)."""
+        for r in self.residuals:
+            if r.quantity == quantity and r.reference == reference:
+                return r
+        raise KeyError((quantity, reference))
+
+
+_COLUMNS = ("frame", "theta_deg", "contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm",
+            "status")
+
+
+def _measured(result):
+    """The measurement's per-frame columns as plain arrays, checked."""
+    cols = {}
+    for name in _COLUMNS:
+        if not hasattr(result, name):
+            raise CompareError(f"the measurement has no column {name!r}: expected a "
+                               "MeasureResult from geomtrack measure")
+        cols[name] = np.asarray(getattr(result, name))
+    n = cols["theta_deg"].size
+    for name, a in cols.items():
+        if a.shape != (n,):
+            raise CompareError(f"measurement column {name!r} has shape {a.shape}, "
+                               f"expected ({n},) like theta_deg")
+    if n == 0:
+        raise CompareError("the measurement has no frames")
+    out = {k: cols[k].astype(float) for k in ("theta_deg", "L_B_mm", "L_B_err_mm",
+                                              "R_mm", "R_err_mm")}
+    out["frame"] = cols["frame"].astype(int)
+    out["status"] = np.array([s.decode() if isinstance(s, bytes) else str(s)
+                              for s in cols["status"]])
+    out["ok"] = out["status"] == "ok"
+    contact = cols["contact"].astype(float)
+    out["contact"] = np.where(np.isfinite(contact), contact, 0) > 0.5
+    if not np.all(np.isfinite(out["theta_deg"])):
+        raise CompareError("the measurement's theta_deg holds NaN")
+    return out
+
+
+def _truth(truth, measured):
+    """Check a synthetic truth dict against the measured frames; lab-unit arrays."""
+    need = ("theta_deg", "contact", "L_B_mm", "R_mm")
+    for k in need:
+        if k not in truth:
+            raise CompareError(f"the truth has no {k!r}: expected the dict of "
+                               "geomtrack.stack.read_truth")
+    out = {k: np.asarray(truth[k], dtype=float).ravel() for k in need}
+    n = measured["theta_deg"].size
+    if out["theta_deg"].size != n:
+        raise CompareError(f"the truth has {out['theta_deg'].size} frames but the "
+                           f"measurement has {n}")
+    bad = np.abs(out["theta_deg"] - measured["theta_deg"]) > 1e-6
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise CompareError(f"frame {i}: truth theta_deg = {out['theta_deg'][i]!r} but the "
+                           f"measurement's is {measured['theta_deg'][i]!r}")
+    out["contact"] = out["contact"] > 0.5
+    attrs = truth.get("attrs", {}) if isinstance(truth.get("attrs"), dict) else {}
+    tc = truth.get("theta_c_deg", attrs.get("theta_c_deg", float("nan")))
+    out["theta_c_deg"] = float(np.asarray(tc).ravel()[0]) if np.size(tc) else float("nan")
+    return out
+
+
+def _scalar(result, name):
+    v = getattr(result, name, float("nan"))
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def compare(result, scene, *, torque=None, truth=None):
+    """Set a measurement (and a torque record) against the model of its scene.
+
+    No parameter is fitted: the model knows only the scene.
+
+    Parameters
+    ----------
+    result : geomtrack.results.MeasureResult or path-like
+        The measurement, or the ``result.h5`` that ``geomtrack measure`` wrote.
+    scene : geomtrack.scene.Scene or path-like
+        The scene the measurement was made of (or its ``scene.toml``).
+    torque : path-like or (theta_deg, torque_Nmm) pair of (M,) arrays, optional
+        A torque record (degrees, N mm). Without it, the scene's ``[torque] csv``
+        is used if it names one.
+    truth : dict, optional
+        Synthetic truth as returned by :func:`geomtrack.stack.read_truth` (per-frame
+        ``theta_deg, contact, L_B_mm, R_mm`` and ``theta_c_deg``): adds rows against
+        the truth.
+
+    Returns
+    -------
+    Comparison
+        ``summary`` holds, in lab units: ``theta_c_measured_deg``,
+        ``theta_c_model_consistent_deg``, ``theta_c_model_frozen_deg``,
+        ``theta_c_diff_consistent_deg`` and ``theta_c_diff_frozen_deg`` (measured minus
+        model), ``theta_c_modes_diff_deg`` (consistent minus frozen), the RMS of the L_B
+        and R residuals against the model and the truth, ``R_360_measured_mm``,
+        ``R_360_model_mm``, the contact agreement, the model's torque peak and minimum
+        and loop area, and with a record the measured peak and minimum and the torque and
+        energy residuals.
+
+    Raises
+    ------
+    CompareError
+        Mismatched or malformed inputs; the message names the culprit.
+    """
+    import model
+
+    from . import __version__
+    from .scene import Scene, load_scene
+
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene)
+    if isinstance(result, (str, Path)):
+        from .results import read_result
+
+        result = read_result(result)
+    pair = scene.pair()
+    L_mm = scene.clamps.distance_mm
+    meas = _measured(result)
+    th = meas["theta_deg"]
+
+    mod = model_curves(pair, th)
+    lo, hi = min(0.0, float(th.min())), float(th.max())
+    dense = model_curves(pair, np.linspace(lo, max(hi, lo + 1.0), 1201))
+    tc_frozen = float(np.rad2deg(model.theta_c(pair, radius="frozen")))
+    tc_cons = mod.theta_c_deg
+    tc_meas = _scalar(result, "theta_c_deg")
+    theta_c = {"measured_deg": tc_meas, "measured_err_deg": _scalar(result, "theta_c_err_deg"),
+               "method": str(getattr(result, "theta_c_method", "")),
+               "consistent_deg": tc_cons, "frozen_deg": tc_frozen}
+    tru = None if truth is None else _truth(truth, meas)
+    if tru is not None:
+        theta_c["truth_deg"] = tru["theta_c_deg"]
+
+    # R_360: the measurement's own, and the model's at one full turn, eq. (R).
+    r360_meas = _scalar(result, "R_360_mm")
+    r360_model = float(model_curves(pair, [360.0]).R_mm[0])
+    R_360 = {"measured_mm": r360_meas, "model_mm": r360_model}
+
+    ok = meas["ok"]
+    # Frames where either side sees a bundle: a contact disagreement shows up as an
+    # L_B residual instead of being left out.
+    bundle = ok & (meas["contact"] | mod.contact)
+    helix = ok & meas["contact"] & mod.contact
+    rows = []
+    lb = np.where(bundle, meas["L_B_mm"], np.nan)
+    where_bundle = "frames measured ok where the measurement or the model has contact"
+    where_helix = "frames measured ok where both the measurement and the model have contact"
+    rows.append(residual("L_B", REF_MODEL, "mm", th, lb, mod.L_B_mm, note=where_bundle))
+    rows.append(residual("L_B/L", REF_MODEL, "%", th, 100 * lb / L_mm,
+                         100 * mod.L_B_mm / L_mm, note=where_bundle))
+    rows.append(residual("L_B", REF_CLOSED, "mm", th, lb, mod.L_B_closed_mm,
+                         note=where_bundle))
+    r = np.where(helix, meas["R_mm"], np.nan)
+    rows.append(residual("R", REF_MODEL, "mm", th, r, mod.R_mm, note=where_helix))
+    if np.isfinite(r360_meas) and r360_meas > 0:
+        rows.append(residual("R/R_360", REF_MODEL, "%", th, 100 * r / r360_meas,
+                             100 * mod.R_mm / r360_model,
+                             note=where_helix + "; each side normalised by its own R_360"))
+    tc_note = f"measured by {theta_c['method'] or 'the measurement'}"
+    rows.append(residual("theta_c", REF_MODEL, "deg", [tc_meas], [tc_meas], [tc_cons],
+                         note=tc_note))
+    rows.append(residual("theta_c", REF_FROZEN, "deg", [tc_meas], [tc_meas], [tc_frozen],
+                         note=tc_note))
+    if tru is not None:
+        tb = ok & (meas["contact"] | tru["contact"])
+        rows.append(residual("L_B", REF_TRUTH, "mm", th, np.where(tb, meas["L_B_mm"], np.nan),
+                             tru["L_B_mm"],
+                             note="frames measured ok where the measurement or the truth "
+                                  "has contact"))
+        th_ = ok & meas["contact"] & tru["contact"]
+        rows.append(residual("R", REF_TRUTH, "mm", th, np.where(th_, meas["R_mm"], np.nan),
+                             tru["R_mm"],
+                             note="frames measured ok where both the measurement and the "
+                                  "truth have contact"))
+        rows.append(residual("theta_c", REF_TRUTH, "deg", [tc_meas], [tc_meas],
+                             [tru["theta_c_deg"]], note=tc_note))
+
+    if torque is None and scene.torque_csv_path() is not None:
+        torque = scene.torque_csv_path()
+    tq = None if torque is None else _compare_torque(pair, torque)
+    control = torque_control(pair, hi)
+    if tq is not None:
+        rows.append(residual("torque", REF_MODEL, "N mm", tq.theta_deg, tq.torque_Nmm,
+                             tq.model_torque_Nmm, note="every sample of the torque record"))
+        rows.append(residual("energy", REF_MODEL, "mJ", tq.theta_deg, tq.energy_mJ,
+                             tq.model_energy_mJ,
+                             note="trapezoid sum of the record against the model's E_tot"))
+    rows = tuple(rows)
+
+    def rms(q, ref):
+        for row in rows:
+            if row.quantity == q and row.reference == ref:
+                return row.rms
+        return float("nan")
+
+    agree = ok & np.isfinite(th)
+    summary = {
+        "n_frames": int(th.size), "n_ok": int(ok.sum()),
+        "theta_c_measured_deg": tc_meas,
+        "theta_c_measured_err_deg": theta_c["measured_err_deg"],
+        "theta_c_model_consistent_deg": tc_cons,
+        "theta_c_model_frozen_deg": tc_frozen,
+        "theta_c_diff_consistent_deg": tc_meas - tc_cons,
+        "theta_c_diff_frozen_deg": tc_meas - tc_frozen,
+        "theta_c_modes_diff_deg": tc_cons - tc_frozen,
+        "L_B_rms_vs_model_mm": rms("L_B", REF_MODEL),
+        "L_B_rms_vs_closed_form_mm": rms("L_B", REF_CLOSED),
+        "R_rms_vs_model_mm": rms("R", REF_MODEL),
+        "R_360_measured_mm": r360_meas, "R_360_model_mm": r360_model,
+        "contact_agreement": (float(np.mean(meas["contact"][agree] == mod.contact[agree]))
+                              if agree.any() else float("nan")),
+        "has_loop": control.has_loop,
+        "M_peak_model_Nmm": control.M_peak_Nmm, "theta_peak_model_deg": control.theta_peak_deg,
+        "M_min_model_Nmm": control.M_min_Nmm, "theta_min_model_deg": control.theta_min_deg,
+        "hysteresis_area_mJ": control.area_mJ,
+    }
+    if tru is not None:
+        summary.update({"theta_c_truth_deg": tru["theta_c_deg"],
+                        "theta_c_diff_truth_deg": tc_meas - tru["theta_c_deg"],
+                        "L_B_rms_vs_truth_mm": rms("L_B", REF_TRUTH),
+                        "R_rms_vs_truth_mm": rms("R", REF_TRUTH)})
+    if tq is not None:
+        summary.update({"torque_rms_Nmm": rms("torque", REF_MODEL),
+                        "energy_rms_mJ": rms("energy", REF_MODEL),
+                        "energy_final_measured_mJ": float(tq.energy_mJ[-1]),
+                        "energy_final_model_mJ": float(tq.model_energy_mJ[-1])})
+        summary.update(_record_extremes(tq, control))
+
+    provenance = {
+        "geomtrack_version": __version__,
+        "model": {"radius": mod.radius, "theta_c_also": "frozen", "terms": list(mod.terms),
+                  "bending_filaments": mod.bending_filaments,
+                  "closed_form": "eq. (LB) with R frozen at R0/sqrt(lambda0)"},
+        "scene": scene.to_dict(),
+        "scene_path": None if scene.path is None else str(scene.path),
+        "measurement": {"provenance": dict(getattr(result, "provenance", {}) or {}),
+                        "calibration": dict(getattr(result, "calibration", {}) or {}),
+                        "stages_skipped": list(getattr(result, "stages_skipped", []) or []),
+                        "px_per_mm": _scalar(result, "px_per_mm"),
+                        "theta_c_method": theta_c["method"]},
+        "torque_source": None if tq is None else tq.source,
+        "truth": truth is not None,
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
+    return Comparison(scene=scene, measured=meas, model=mod, dense=dense, theta_c=theta_c,
+                      R_360=R_360, torque=tq, control=control, truth=tru, residuals=rows,
+                      summary=summary, provenance=provenance)

@@ -1,0 +1,648 @@
+"""The comparison report: PNG figures, residual tables and ``report.md``.
+
+:func:`write_report` turns a :class:`geomtrack.compare.Comparison` into a folder a
+physicist reads::
+
+    REPORT_DIR/
+        report.md               everything below, in order, with the figures inline
+        bundle_length.png       L_B/L versus theta: measured, model, closed form eq. (LB)
+        radius.png              R/R_360 and R versus theta: measured, model eq. (R)
+        torque.png, energy.png  with a torque record: measured against the model
+        energy_components.png   the model's E_t, E_s, E_b, E_c and their fractions
+        torque_control.png      theta versus prescribed M, branches and hysteresis loop
+        residuals.csv           the residual table
+        per_frame.csv           measured and modelled values frame by frame
+        summary.json            the headline numbers and the provenance
+
+The folder is built beside ``REPORT_DIR`` and renamed into place, so a reader never
+sees half a report. Figures use matplotlib's object API on the Agg canvas (no pyplot,
+no global state).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .compare import REF_CLOSED, REF_FROZEN, REF_MODEL, REF_TRUTH, CompareError
+
+__all__ = ["write_report", "residuals_csv", "residuals_markdown", "FIGURES"]
+
+#: File names of the figures, in the order the report shows them.
+FIGURES = ("bundle_length.png", "radius.png", "torque.png", "energy.png",
+           "energy_components.png", "torque_control.png")
+
+_C = {"measured": "black", "model": "tab:blue", "closed": "tab:orange", "truth": "tab:green",
+      "frozen": "tab:purple", "twist": "tab:blue", "stretch": "tab:red", "bend": "tab:green",
+      "contact": "tab:purple", "total": "black"}
+
+_DPI = 120
+
+
+# --------------------------------------------------------------------------
+# Tables
+# --------------------------------------------------------------------------
+_TABLE_COLUMNS = ("quantity", "reference", "unit", "rms", "mean", "max_abs",
+                  "theta_min_deg", "theta_max_deg", "n", "note")
+
+
+def residuals_csv(residuals):
+    """The residual table as CSV text (header line, one row per :class:`Residual`).
+
+    Numbers are written with full precision (``repr``); NaN as ``nan``.
+    """
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(_TABLE_COLUMNS)
+    for r in residuals:
+        d = r.as_dict()
+        w.writerow([repr(d[k]) if isinstance(d[k], float) else d[k] for k in _TABLE_COLUMNS])
+    return buf.getvalue()
+
+
+def _g(x, digits=3):
+    """A number for a reader: ``digits`` significant figures, "n/a" for NaN/None."""
+    if x is None:
+        return "n/a"
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    if not math.isfinite(x):
+        return "n/a"
+    if x == 0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e5:
+        decimals = max(0, digits - 1 - int(math.floor(math.log10(abs(x)))))
+        return f"{x:.{decimals}f}"
+    return f"{x:.{digits - 1}e}"
+
+
+def residuals_markdown(residuals):
+    """The residual table as a Markdown table (measured minus reference)."""
+    lines = ["| quantity | against | unit | RMS | mean (bias) | max abs | theta range (deg) | n |",
+             "|---|---|---|---:|---:|---:|---|---:|"]
+    for r in residuals:
+        rng = ("n/a" if r.n == 0 else
+               _g(r.theta_min_deg, 4) if r.theta_min_deg == r.theta_max_deg else
+               f"{_g(r.theta_min_deg, 4)} to {_g(r.theta_max_deg, 4)}")
+        lines.append(f"| {r.quantity} | {r.reference} | {r.unit} | {_g(r.rms)} | "
+                     f"{_g(r.mean)} | {_g(r.max_abs)} | {rng} | {r.n} |")
+    return "\n".join(lines) + "\n"
+
+
+def _per_frame_csv(cmp):
+    m, mod = cmp.measured, cmp.model
+    cols = {"frame": m["frame"], "theta_deg": m["theta_deg"], "status": m["status"],
+            "contact_measured": m["contact"].astype(int),
+            "contact_model": mod.contact.astype(int),
+            "L_B_measured_mm": m["L_B_mm"], "L_B_err_mm": m["L_B_err_mm"],
+            "L_B_model_mm": mod.L_B_mm, "L_B_closed_form_mm": mod.L_B_closed_mm,
+            "R_measured_mm": m["R_mm"], "R_err_mm": m["R_err_mm"], "R_model_mm": mod.R_mm}
+    if cmp.truth is not None:
+        cols.update({"contact_truth": cmp.truth["contact"].astype(int),
+                     "L_B_truth_mm": cmp.truth["L_B_mm"], "R_truth_mm": cmp.truth["R_mm"]})
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for i in range(m["theta_deg"].size):
+        w.writerow([repr(float(v[i])) if isinstance(v[i], (float, np.floating)) else v[i]
+                    for v in cols.values()])
+    return buf.getvalue()
+
+
+# --------------------------------------------------------------------------
+# Figures
+# --------------------------------------------------------------------------
+def _figure(nrows=1, ncols=1, *, size=(7.0, 4.5), **kw):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, dpi=_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
+    return fig, axes
+
+
+def _save(fig, path):
+    fig.savefig(path, dpi=_DPI)
+
+
+def _theta_c_lines(ax, cmp, *, vertical=True):
+    tc = cmp.theta_c
+    for value, label, style, color in (
+            (tc["measured_deg"], "theta_c measured", ":", _C["measured"]),
+            (tc["consistent_deg"], "theta_c model", "-.", _C["model"])):
+        if math.isfinite(value):
+            ax.axvline(value, ls=style, lw=0.9, color=color, label=label)
+
+
+def _fig_bundle_length(cmp, path):
+    L = cmp.scene.clamps.distance_mm
+    m, d = cmp.measured, cmp.dense
+    fig, ax = _figure()
+    ax = ax[0, 0]
+    ax.plot(d.theta_deg, d.L_B_mm / L, color=_C["model"], lw=1.8,
+            label="model, consistent radius (energy minimum)")
+    ax.plot(d.theta_deg, d.L_B_closed_mm / L, color=_C["closed"], lw=1.5, ls="--",
+            label="closed form eq. (LB), frozen radius")
+    if cmp.truth is not None:
+        ax.plot(m["theta_deg"], cmp.truth["L_B_mm"] / L, color=_C["truth"], lw=1.0, ls=":",
+                label="synthetic truth")
+    ok = m["ok"]
+    err = np.where(np.isfinite(m["L_B_err_mm"]), m["L_B_err_mm"], 0) / L
+    ax.errorbar(m["theta_deg"][ok], m["L_B_mm"][ok] / L, yerr=err[ok], fmt="o", ms=3.5,
+                mfc="none", mec=_C["measured"], ecolor="0.5", elinewidth=0.8,
+                label="measured")
+    _theta_c_lines(ax, cmp)
+    ax.set_xlabel("twist angle theta (deg)")
+    ax.set_ylabel("bundle length L_B / L (-)")
+    ax.set_title("Helical bundle length")
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=8, loc="upper left")
+    ax.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def _fig_radius(cmp, path):
+    m, d = cmp.measured, cmp.dense
+    r360m, r360 = cmp.R_360["measured_mm"], cmp.R_360["model_mm"]
+    sel = m["ok"] & m["contact"] & np.isfinite(m["R_mm"])
+    fig, axes = _figure(1, 2, size=(10.0, 4.2))
+    a, b = axes[0]
+    after = d.contact
+    a.plot(d.theta_deg[after], d.R_mm[after] / r360, color=_C["model"], lw=1.8,
+           label="model R0/sqrt(lambda) / R_360 (model)")
+    if cmp.truth is not None and math.isfinite(r360m):
+        t = cmp.truth
+        tsel = t["contact"] & np.isfinite(t["R_mm"])
+        a.plot(m["theta_deg"][tsel], t["R_mm"][tsel] / r360, color=_C["truth"], ls=":",
+               lw=1.0, label="synthetic truth / R_360 (model)")
+    if math.isfinite(r360m) and r360m > 0:
+        a.errorbar(m["theta_deg"][sel], m["R_mm"][sel] / r360m,
+                   yerr=np.where(np.isfinite(m["R_err_mm"]), m["R_err_mm"], 0)[sel] / r360m,
+                   fmt="o", ms=3.5, mfc="none", mec=_C["measured"], ecolor="0.5",
+                   elinewidth=0.8, label="measured R / R_360 (measured)")
+    else:
+        a.text(0.5, 0.5, "no measured R_360:\nthe sequence does not reach 360 deg in contact",
+               transform=a.transAxes, ha="center", va="center", fontsize=9)
+    a.axvline(360, color="0.6", lw=0.8, ls="--")
+    a.set_xlabel("twist angle theta (deg)")
+    a.set_ylabel("R / R_360 (-)")
+    a.set_title("Bundle radius, normalised at one turn")
+    a.legend(fontsize=8)
+    a.grid(alpha=0.3)
+
+    b.plot(d.theta_deg, d.R_mm, color=_C["model"], lw=1.8,
+           label="model R0/sqrt(lambda), eq. (R)")
+    if cmp.truth is not None:
+        t = cmp.truth
+        tsel = t["contact"] & np.isfinite(t["R_mm"])
+        b.plot(m["theta_deg"][tsel], t["R_mm"][tsel], color=_C["truth"], ls=":", lw=1.0,
+               label="synthetic truth")
+    b.errorbar(m["theta_deg"][sel], m["R_mm"][sel],
+               yerr=np.where(np.isfinite(m["R_err_mm"]), m["R_err_mm"], 0)[sel],
+               fmt="o", ms=3.5, mfc="none", mec=_C["measured"], ecolor="0.5",
+               elinewidth=0.8, label="measured helix radius")
+    b.axhline(cmp.scene.filament.radius_mm, color="0.5", ls="--", lw=0.8,
+              label="relaxed radius R0")
+    _theta_c_lines(b, cmp)
+    b.set_xlabel("twist angle theta (deg)")
+    b.set_ylabel("radius R (mm)")
+    b.set_title("Bundle radius")
+    b.legend(fontsize=8)
+    b.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def _fig_torque(cmp, path):
+    tq = cmp.torque
+    fig, axes = _figure(2, 1, size=(7.0, 5.5), sharex=True,
+                        gridspec_kw={"height_ratios": (3, 1)})
+    a, b = axes[:, 0]
+    a.plot(tq.theta_deg, tq.torque_Nmm, ".", ms=2.5, color="0.45", label="measured record")
+    a.plot(tq.theta_deg, tq.model_torque_Nmm, color=_C["model"], lw=1.6,
+           label="model dE_tot/dtheta, consistent radius")
+    _theta_c_lines(a, cmp)
+    a.set_ylabel("torque M (N mm)")
+    a.set_title("Torque under prescribed twist")
+    a.legend(fontsize=8)
+    a.grid(alpha=0.3)
+    b.plot(tq.theta_deg, tq.torque_Nmm - tq.model_torque_Nmm, ".", ms=2, color="0.3",
+           label="measured - model")
+    b.axhline(0, color=_C["model"], lw=1)
+    b.set_xlabel("twist angle theta (deg)")
+    b.set_ylabel("residual (N mm)")
+    b.legend(fontsize=8)
+    b.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def _fig_energy(cmp, path):
+    tq = cmp.torque
+    fig, axes = _figure(2, 1, size=(7.0, 5.5), sharex=True,
+                        gridspec_kw={"height_ratios": (3, 1)})
+    a, b = axes[:, 0]
+    a.plot(tq.theta_deg, tq.energy_mJ, color="0.45", lw=2.5,
+           label="measured: trapezoid sum of M dtheta")
+    a.plot(tq.theta_deg, tq.model_energy_mJ, color=_C["model"], lw=1.4, ls="--",
+           label="model E_tot, eq. (Etot)")
+    _theta_c_lines(a, cmp)
+    a.set_ylabel("stored energy E (mJ)")
+    a.set_title("Stored elastic energy")
+    a.legend(fontsize=8)
+    a.grid(alpha=0.3)
+    b.plot(tq.theta_deg, tq.energy_mJ - tq.model_energy_mJ, color="0.3", lw=1,
+           label="measured - model")
+    b.axhline(0, color=_C["model"], lw=1)
+    b.set_xlabel("twist angle theta (deg)")
+    b.set_ylabel("residual (mJ)")
+    b.legend(fontsize=8)
+    b.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def _fig_energy_components(cmp, path):
+    d = cmp.dense
+    fig, axes = _figure(1, 2, size=(11.0, 4.3))
+    a, b = axes[0]
+    for name, eq in (("twist", "Et"), ("stretch", "Es"), ("bend", "Eb"), ("contact", "Ec")):
+        a.plot(d.theta_deg, getattr(d, f"E_{name}_mJ"), color=_C[name], lw=1.5,
+               label=f"{name}, eq. ({eq})")
+    a.plot(d.theta_deg, d.energy_mJ, color=_C["total"], lw=2, ls="--",
+           label="total E_tot, eq. (Etot)")
+    a.set_xlabel("twist angle theta (deg)")
+    a.set_ylabel("energy (mJ)")
+    a.set_title("Model energy components")
+    a.legend(fontsize=8)
+    a.grid(alpha=0.3)
+    frac = d.fractions()
+    floor = 1e-7
+    for name in ("twist", "stretch", "bend", "contact"):
+        f = frac[name]
+        b.plot(d.theta_deg, np.where(f > floor, f, np.nan), color=_C[name], lw=1.5,
+               label=f"E_{name[0]} / E_tot" if name != "contact" else "E_c / E_tot")
+    b.set_yscale("log")
+    b.set_ylim(floor, 1.5)
+    b.set_xlabel("twist angle theta (deg)")
+    b.set_ylabel("fraction of E_tot (-), log scale")
+    b.set_title("Energy fractions")
+    b.legend(fontsize=8, loc="lower right")
+    b.grid(alpha=0.3, which="both")
+    for ax in (a, b):
+        if math.isfinite(d.theta_c_deg):
+            ax.axvline(d.theta_c_deg, color="0.5", lw=0.8, ls="-.", label=None)
+    _save(fig, path)
+
+
+def _runs(mask):
+    """(start, stop) index pairs of the runs of True in ``mask``."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    edges = np.flatnonzero(np.diff(m.astype(int)))
+    return list(zip(edges[::2], edges[1::2]))
+
+
+def _fig_torque_control(cmp, path):
+    c = cmp.control
+    fig, ax = _figure(size=(7.0, 5.0))
+    ax = ax[0, 0]
+    th, m = c.theta_deg, c.torque_Nmm
+    first = True
+    for i, j in _runs(c.stable):
+        ax.plot(m[i:j], th[i:j], color="black", lw=1.8,
+                label="stable branches (dM/dtheta > 0)" if first else None)
+        first = False
+    if c.has_loop:
+        unst = ~c.stable
+        # Join the unstable branch to its neighbours so the curve is unbroken.
+        idx = np.flatnonzero(unst)
+        if idx.size:
+            i, j = max(idx[0] - 1, 0), min(idx[-1] + 2, th.size)
+            ax.plot(m[i:j], th[i:j], color="black", lw=1.4, ls="--",
+                    label="unstable branch")
+        pt, pm = c.loop_polygon()
+        ax.fill(pm, pt, color="0.6", alpha=0.35, lw=0,
+                label=f"hysteresis loop, area {_g(c.area_mJ)} mJ")
+        for mval, name in ((c.M_peak_Nmm, "M_peak"), (c.M_min_Nmm, "M_min")):
+            ax.axvline(mval, color="0.4", lw=0.8, ls=":")
+            ax.annotate(f"{name} = {_g(mval)} N mm", (mval, ax.get_ylim()[1]),
+                        xytext=(3, -12), textcoords="offset points", fontsize=8,
+                        rotation=90, va="top")
+        ax.annotate("", xy=(c.M_peak_Nmm, c.theta_jump_up_deg),
+                    xytext=(c.M_peak_Nmm, c.theta_peak_deg),
+                    arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 1.3})
+        ax.annotate("", xy=(c.M_min_Nmm, c.theta_jump_down_deg),
+                    xytext=(c.M_min_Nmm, c.theta_min_deg),
+                    arrowprops={"arrowstyle": "->", "color": "tab:blue", "lw": 1.3})
+        ax.plot([], [], color="tab:red", label="jump up at M_peak (torque increasing)")
+        ax.plot([], [], color="tab:blue", label="jump down at M_min (torque decreasing)")
+    else:
+        ax.text(0.05, 0.9, "monotonic torque profile: no hysteresis loop",
+                transform=ax.transAxes, fontsize=9)
+    ax.set_xlabel("prescribed torque M (N mm)")
+    ax.set_ylabel("twist angle theta (deg)")
+    ax.set_title("Torque-controlled twist (model, consistent radius)")
+    ax.legend(fontsize=8, loc="lower right")
+    ax.grid(alpha=0.3)
+    _save(fig, path)
+
+
+# --------------------------------------------------------------------------
+# report.md
+# --------------------------------------------------------------------------
+def _md_summary(cmp):
+    s = cmp.summary
+    rows = [("frames measured ok", f"{s['n_ok']} of {s['n_frames']}"),
+            ("theta_c measured", f"{_g(s['theta_c_measured_deg'], 4)} +- "
+                                 f"{_g(s['theta_c_measured_err_deg'], 2)} deg"),
+            ("theta_c model (consistent / frozen radius)",
+             f"{_g(s['theta_c_model_consistent_deg'], 4)} / "
+             f"{_g(s['theta_c_model_frozen_deg'], 4)} deg"),
+            ("theta_c measured - model (consistent / frozen)",
+             f"{_g(s['theta_c_diff_consistent_deg'])} / {_g(s['theta_c_diff_frozen_deg'])} deg")]
+    if "theta_c_truth_deg" in s:
+        rows.append(("theta_c truth; measured - truth",
+                     f"{_g(s['theta_c_truth_deg'], 4)} deg; "
+                     f"{_g(s['theta_c_diff_truth_deg'])} deg"))
+    rows += [("L_B RMS residual vs model / vs closed form eq. (LB)",
+              f"{_g(s['L_B_rms_vs_model_mm'])} / {_g(s['L_B_rms_vs_closed_form_mm'])} mm"),
+             ("R RMS residual vs model", f"{_g(s['R_rms_vs_model_mm'])} mm")]
+    if "L_B_rms_vs_truth_mm" in s:
+        rows.append(("L_B / R RMS residual vs truth",
+                     f"{_g(s['L_B_rms_vs_truth_mm'])} / {_g(s['R_rms_vs_truth_mm'])} mm"))
+    rows += [("R_360 measured / model", f"{_g(s['R_360_measured_mm'], 4)} / "
+                                        f"{_g(s['R_360_model_mm'], 4)} mm"),
+             ("frames where measured and model contact agree",
+              f"{_g(100 * s['contact_agreement'], 4)} %")]
+    if s["has_loop"]:
+        rows += [("model torque peak", f"{_g(s['M_peak_model_Nmm'], 4)} N mm at "
+                                       f"{_g(s['theta_peak_model_deg'], 4)} deg"),
+                 ("model torque minimum (near contact)",
+                  f"{_g(s['M_min_model_Nmm'], 4)} N mm at {_g(s['theta_min_model_deg'], 4)} deg"),
+                 ("hysteresis loop area (torque control)", f"{_g(s['hysteresis_area_mJ'])} mJ")]
+    else:
+        rows.append(("model torque profile", "monotonic: no peak, no hysteresis"))
+    if "torque_rms_Nmm" in s:
+        if "M_peak_measured_Nmm" in s:
+            rows.append(("measured torque peak (raw sample)",
+                         f"{_g(s['M_peak_measured_Nmm'], 4)} N mm at "
+                         f"{_g(s['theta_peak_measured_deg'], 4)} deg"))
+        if "M_min_measured_Nmm" in s:
+            rows.append(("measured torque minimum (raw sample)",
+                         f"{_g(s['M_min_measured_Nmm'], 4)} N mm at "
+                         f"{_g(s['theta_min_measured_deg'], 4)} deg"))
+        rows += [("torque RMS residual", f"{_g(s['torque_rms_Nmm'])} N mm"),
+                 ("energy at the end: measured / model",
+                  f"{_g(s['energy_final_measured_mJ'], 4)} / "
+                  f"{_g(s['energy_final_model_mJ'], 4)} mJ"),
+                 ("energy RMS residual", f"{_g(s['energy_rms_mJ'])} mJ")]
+    out = ["| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
+    return "\n".join(out) + "\n"
+
+
+def _md_theta_c(cmp):
+    tc = cmp.theta_c
+    rows = [("measured", tc["measured_deg"], tc.get("method") or "", float("nan")),
+            ("model, consistent radius", tc["consistent_deg"],
+             "W cos(theta_c/2) = 2 R0/sqrt(lambda(theta_c)), eq. (thetac) with eq. (lambda1)",
+             tc["measured_deg"] - tc["consistent_deg"]),
+            ("model, frozen radius", tc["frozen_deg"],
+             "W cos(theta_c/2) = 2 R0/sqrt(lambda0)", tc["measured_deg"] - tc["frozen_deg"])]
+    if "truth_deg" in tc:
+        rows.append(("synthetic truth", tc["truth_deg"], "as rendered",
+                     tc["measured_deg"] - tc["truth_deg"]))
+    lines = ["| theta_c from | value (deg) | how | measured - this (deg) |",
+             "|---|---:|---|---:|"]
+    for name, v, how, diff in rows:
+        lines.append(f"| {name} | {_g(v, 5)} | {how} | {_g(diff)} |")
+    lines.append("")
+    lines.append(f"Measurement uncertainty: +- {_g(tc['measured_err_deg'], 2)} deg. "
+                 f"The two radius modes differ by "
+                 f"{_g(tc['consistent_deg'] - tc['frozen_deg'])} deg.")
+    return "\n".join(lines) + "\n"
+
+
+def _md_how(cmp):
+    p = cmp.provenance
+    sc = cmp.scene
+    mdl = p["model"]
+    meas = p["measurement"]
+    bf = mdl["bending_filaments"]
+    bend = ("both filaments (twice the paper's eq. (Eb), which counts one)" if bf == 2 else
+            "one filament, the paper's eq. (Eb) verbatim")
+    lines = [
+        f"- geomtrack {p['geomtrack_version']}, report written {p['date']}.",
+        "- No fit parameter: the model knows only the scene, "
+        f"R0 = {_g(sc.filament.radius_mm, 4)} mm, L0 = {_g(sc.filament.relaxed_length_mm, 5)} mm, "
+        f"L = {_g(sc.clamps.distance_mm, 5)} mm (L/L0 = "
+        f"{_g(sc.clamps.distance_mm / sc.filament.relaxed_length_mm, 4)}), "
+        f"W = {_g(sc.clamps.separation_mm, 4)} mm (W/D0 = "
+        f"{_g(sc.clamps.separation_mm / (2 * sc.filament.radius_mm), 3)}), "
+        f"mu = {_g(sc.filament.shear_modulus_MPa, 3)} MPa"
+        + (f" (scene file {p['scene_path']})." if p.get("scene_path") else "."),
+        f"- Model: `model.solve`, radius mode **{mdl['radius']}** (R = R0/sqrt(lambda) with "
+        "the lambda being solved for, eq. (R)); theta_c also in the frozen mode "
+        "(R = R0/sqrt(lambda0)); energy terms "
+        + ", ".join(mdl["terms"]) + f"; bending energy of {bend}. "
+        "L_B minimises E_tot at each theta; the torque is dE_tot/dtheta.",
+        f"- Closed form: {mdl['closed_form']} (the paper's Hookean-section result, which "
+        "leaves out bend and contact).",
+        f"- Measurement: theta_c by {meas.get('theta_c_method') or 'n/a'}; scale "
+        f"{_g(meas.get('px_per_mm'), 5)} px/mm; stages skipped: "
+        + (", ".join(map(str, meas["stages_skipped"])) or "none") + ".",
+    ]
+    mp = meas.get("provenance") or {}
+    for key in ("geomtrack_version", "frames", "date", "options"):
+        if key in mp:
+            lines.append(f"  - measurement {key}: `{_short(mp[key])}`")
+    cal = meas.get("calibration") or {}
+    if cal:
+        lines.append(f"  - calibration: `{_short(cal)}`")
+    if cmp.torque is not None:
+        tq = cmp.torque
+        off = (f"; the record starts at {_g(tq.theta_deg[0], 4)} deg, so the model's "
+               f"E_tot there ({_g(tq.energy_offset_mJ)} mJ) is added"
+               if tq.energy_offset_mJ else "")
+        lines.append(f"- Torque record: {tq.source} ({tq.theta_deg.size} samples, "
+                     f"{_g(tq.theta_deg[0], 4)} to {_g(tq.theta_deg[-1], 4)} deg). Measured "
+                     "energy: cumulative trapezoid of M dtheta (`model.energy_from_torque`)"
+                     + off + ".")
+    if cmp.truth is not None:
+        lines.append("- Synthetic truth given: rows 'against synthetic truth' compare the "
+                     "measurement with what was rendered.")
+    return "\n".join(lines) + "\n"
+
+
+def _short(value, limit=300):
+    text = value if isinstance(value, str) else json.dumps(value, default=str)
+    return text if len(text) <= limit else text[:limit] + " ..."
+
+
+def _markdown(cmp, figures):
+    s = cmp.summary
+    sc = cmp.scene
+    title = sc.path.name if sc.path is not None else "scene"
+    md = [f"# Measured against modelled: {title}", "",
+          "Twisted pair of elastic filaments, measured frame by frame and set against the "
+          "elasto-geometric model of Chopin, Biswas & Kudrolli (PRE 109, 025003, 2024), "
+          "without fit parameters. Residuals are measured minus reference.", "",
+          "## Summary", "", _md_summary(cmp),
+          "## How this was obtained", "", _md_how(cmp),
+          "## Contact angle", "", _md_theta_c(cmp),
+          "## Bundle length", "",
+          "Measured L_B/L (circles, with the measurement's error bars) against the full "
+          "model (consistent radius, solid) and the closed form eq. (LB) (dashed). "
+          "Vertical lines: theta_c measured and modelled.", "",
+          "![L_B/L versus theta](bundle_length.png)", "",
+          "## Bundle radius", "",
+          "Left: measured R/R_360 (each normalised at theta = 360 deg, the measurement by "
+          f"its own R_360 = {_g(cmp.R_360['measured_mm'], 4)} mm, the model by its R_360 = "
+          f"{_g(cmp.R_360['model_mm'], 4)} mm) against R0/sqrt(lambda) from the model, "
+          "eq. (R). Right: the radius in mm.", "",
+          "![R/R_360 versus theta](radius.png)", ""]
+    md += ["## Torque and stored energy", ""]
+    if cmp.torque is not None:
+        md += [f"Torque RMS residual {_g(s['torque_rms_Nmm'])} N mm; energy RMS residual "
+               f"{_g(s['energy_rms_mJ'])} mJ over the record.", "",
+               "![torque versus theta](torque.png)", "",
+               "![energy versus theta](energy.png)", ""]
+    else:
+        md += ["No torque record was given (`--torque torque.csv`, or `[torque] csv` in "
+               "the scene): only the model's torque is shown below.", ""]
+    md += ["## Model energy components", "",
+           "The model's energy split into twist eq. (Et), stretch eq. (Es), bend eq. (Eb) "
+           "and contact eq. (Ec), on the measured range of theta, and each as a fraction of "
+           "E_tot (log scale, so the small contact term shows).", "",
+           "![energy components](energy_components.png)", "",
+           "## Torque control", ""]
+    c = cmp.control
+    if c.has_loop:
+        md += [f"Under a prescribed torque the model's profile is multi-valued between "
+               f"M_min = {_g(c.M_min_Nmm, 4)} N mm (theta = {_g(c.theta_min_deg, 4)} deg) "
+               f"and M_peak = {_g(c.M_peak_Nmm, 4)} N mm (theta = {_g(c.theta_peak_deg, 4)} "
+               f"deg). Increasing the torque past M_peak, theta jumps to "
+               f"{_g(c.theta_jump_up_deg, 4)} deg; decreasing it past M_min, theta jumps "
+               f"back to {_g(c.theta_jump_down_deg, 4)} deg. One quasi-static cycle "
+               f"dissipates the loop's area, {_g(c.area_mJ)} mJ.", ""]
+    else:
+        md += ["The model's torque increases monotonically with theta: a prescribed "
+               "torque gives one twist angle, with no hysteresis.", ""]
+    md += ["![theta versus prescribed torque](torque_control.png)", "",
+           "## Residuals", "",
+           "Measured minus reference; also in [residuals.csv](residuals.csv), frame by "
+           "frame in [per_frame.csv](per_frame.csv).", "",
+           residuals_markdown(cmp.residuals)]
+    notes = [f"- {r.quantity} against {r.reference}: {r.note}." for r in cmp.residuals
+             if r.note]
+    md += ["Points used:", ""] + list(dict.fromkeys(notes)) + [""]
+    missing = [f for f in FIGURES if f not in figures]
+    if missing:
+        md += [f"Figures not drawn (no data for them): {', '.join(missing)}.", ""]
+    return "\n".join(md)
+
+
+def _json_safe(obj):
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    if isinstance(obj, (str, int, bool)) or obj is None:
+        return obj
+    return str(obj)
+
+
+# --------------------------------------------------------------------------
+# The report folder
+# --------------------------------------------------------------------------
+def _build(cmp, folder):
+    folder = Path(folder)
+    figures = []
+    draw = [("bundle_length.png", _fig_bundle_length), ("radius.png", _fig_radius)]
+    if cmp.torque is not None:
+        draw += [("torque.png", _fig_torque), ("energy.png", _fig_energy)]
+    draw += [("energy_components.png", _fig_energy_components),
+             ("torque_control.png", _fig_torque_control)]
+    for name, fn in draw:
+        fn(cmp, folder / name)
+        figures.append(name)
+    (folder / "residuals.csv").write_text(residuals_csv(cmp.residuals))
+    (folder / "per_frame.csv").write_text(_per_frame_csv(cmp))
+    (folder / "summary.json").write_text(json.dumps(
+        _json_safe({"summary": cmp.summary, "theta_c": cmp.theta_c, "R_360": cmp.R_360,
+                    "residuals": [r.as_dict() for r in cmp.residuals],
+                    "provenance": cmp.provenance}), indent=2) + "\n")
+    (folder / "report.md").write_text(_markdown(cmp, figures))
+
+
+def write_report(comparison, out_dir, *, force=False):
+    """Write the comparison report folder: figures, tables and ``report.md``.
+
+    Parameters
+    ----------
+    comparison : geomtrack.compare.Comparison
+    out_dir : path-like
+        The report folder. It is built in a temporary folder beside it and renamed
+        into place, so it is either complete or absent.
+    force : bool
+        Replace an existing ``out_dir``; without it an existing one is an error.
+
+    Returns
+    -------
+    path : pathlib.Path
+        ``out_dir / "report.md"``.
+
+    Raises
+    ------
+    FileExistsError
+        ``out_dir`` exists and ``force`` is false (nothing is written then).
+    CompareError
+        ``comparison`` is not a Comparison.
+    """
+    from .compare import Comparison
+
+    if not isinstance(comparison, Comparison):
+        raise CompareError(f"write_report needs a Comparison, not {type(comparison).__name__}")
+    out = Path(out_dir)
+    if (out.exists() or out.is_symlink()) and not force:
+        raise FileExistsError(f"{out} exists: choose another --out, or pass --force "
+                              "to replace it")
+    parent = out.absolute().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
+    try:
+        _build(comparison, tmp)
+        # mkdtemp makes the folder private; give it the permissions mkdir would.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)
+        if out.exists() or out.is_symlink():
+            if not force:
+                raise FileExistsError(f"{out} appeared while the report was being "
+                                      "written: not replaced")
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=parent))
+            os.replace(out, old / "previous")
+            os.replace(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out / "report.md"

@@ -1,0 +1,376 @@
+"""geomtrack.compare: the residual table reports what was put into the measurement.
+
+A measurement is built from synthetic truth (the model's geometry, which is what the
+renderer draws) and perturbed by known amounts; the comparison must find those
+amounts, against the truth exactly and against the model as an independent numpy
+evaluation of ``model.solve`` says.
+"""
+
+from importlib.resources import files
+
+import numpy as np
+import pytest
+
+import model
+from geomtrack.compare import (REF_CLOSED, REF_FROZEN, REF_MODEL, REF_TRUTH, CompareError,
+                               compare, read_torque_csv, residual)
+from geomtrack.results import MeasureResult
+from geomtrack.scene import load_scene
+
+
+# --------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------
+def paper_scene(**items):
+    scene = load_scene(files("geomtrack") / "data" / "paper.toml")
+    return scene.replace(**items) if items else scene
+
+
+def model_truth(scene):
+    """Per-frame truth of a scene from the model geometry (as the renderer draws it)."""
+    theta = scene.angles_deg()
+    sol = model.solve(scene.pair(), np.deg2rad(theta))
+    contact = np.asarray(sol.contact, bool)
+    return {"theta_deg": theta, "contact": contact, "L_B_mm": 1e3 * sol.L_B,
+            "R_mm": np.where(contact, 1e3 * sol.R, np.nan),
+            "theta_c_deg": float(np.degrees(sol.theta_c))}
+
+
+def result_from(truth, *, L_B_offset=0.0, R_noise=0.0, theta_c_shift=0.0, seed=0,
+                status=None, contact=None):
+    """A MeasureResult that is the truth plus known perturbations."""
+    n = truth["theta_deg"].size
+    rng = np.random.default_rng(seed)
+    c = truth["contact"] if contact is None else contact
+    noise = rng.normal(0.0, R_noise, n) if R_noise else np.zeros(n)
+    L_B = np.where(c, truth["L_B_mm"] + L_B_offset, 0.0)
+    R = np.where(c, np.where(np.isfinite(truth["R_mm"]), truth["R_mm"], 1.2) + noise, np.nan)
+    nan = np.full(n, np.nan)
+    r360 = float(np.interp(360.0, truth["theta_deg"], np.where(c, R, np.nan)))
+    return MeasureResult(
+        frame=np.arange(n), theta_deg=truth["theta_deg"], contact=c, L_B_mm=L_B,
+        L_B_err_mm=np.where(c, 0.3, 0.0), R_mm=R, R_err_mm=np.where(c, 0.01, np.nan),
+        pitch_mm=nan, z_top_mm=nan, z_bottom_mm=nan,
+        status=np.array(["ok"] * n) if status is None else status,
+        stages=np.array(["test"] * n),
+        theta_c_deg=truth["theta_c_deg"] + theta_c_shift, theta_c_err_deg=0.1,
+        theta_c_method="test", px_per_mm=15.0, R_360_mm=r360,
+        provenance={"frames": "built from the model truth in tests/test_compare.py"}), noise
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return paper_scene()
+
+
+@pytest.fixture(scope="module")
+def truth(scene):
+    return model_truth(scene)
+
+
+# --------------------------------------------------------------------------
+# read_torque_csv
+# --------------------------------------------------------------------------
+def test_torque_csv_reads_named_columns_in_any_order(tmp_path):
+    theta = np.linspace(0, 90, 7)
+    torque = np.sin(np.radians(theta)) * 3.25
+    lines = ["# a torque record", "note,torque_Nmm,theta_deg"]
+    lines += [f"x{i}, {float(m)!r}, {float(t)!r}" for i, (t, m) in enumerate(zip(theta, torque))]
+    lines.insert(4, "")
+    p = tmp_path / "t.csv"
+    p.write_text("\n".join(lines) + "\n")
+    th, m = read_torque_csv(p)
+    np.testing.assert_array_equal(th, theta)
+    np.testing.assert_array_equal(m, torque)
+
+
+@pytest.mark.parametrize("body, words", [
+    ("theta_deg,torque_Nmm\n0,1\n1,abc\n", ["line 3", "'abc'", "torque_Nmm"]),
+    ("theta_deg,torque_Nmm\n0,1\n1,nan\n", ["line 3", "'nan'"]),
+    ("theta_deg,torque_Nmm\n0,1\n2\n", ["line 3", "torque_Nmm", "''"]),
+    ("angle,torque\n0,1\n1,2\n", ["line 1", "header", "theta_deg"]),
+    ("0,1\n1,2\n", ["line 1", "header"]),
+    ("theta_deg,torque_Nmm\n0,1\n2,2\n1,3\n", ["line 4", "theta_deg = 1.0", "line 3"]),
+    ("theta_deg,torque_Nmm\n0,1\n", ["1 data row", "at least two"]),
+    ("", ["empty"]),
+])
+def test_torque_csv_errors_name_file_line_and_value(tmp_path, body, words):
+    p = tmp_path / "bad.csv"
+    p.write_text(body)
+    with pytest.raises(CompareError) as exc:
+        read_torque_csv(p)
+    msg = str(exc.value)
+    assert str(p) in msg
+    for w in words:
+        assert w in msg
+
+
+def test_torque_csv_missing_file_is_a_compare_error(tmp_path):
+    with pytest.raises(CompareError, match="cannot read"):
+        read_torque_csv(tmp_path / "nope.csv")
+
+
+def test_torque_csv_reads_what_synth_writes(tmp_path, scene):
+    synth = pytest.importorskip("geomtrack.synth")
+    if not hasattr(synth, "write_torque_csv"):
+        pytest.skip("geomtrack.synth.write_torque_csv not there yet")
+    theta = np.arange(0.0, 50.0)
+    torque = 0.1 * theta + 0.5
+    synth.write_torque_csv(tmp_path / "t.csv", theta, torque)
+    th, m = read_torque_csv(tmp_path / "t.csv")
+    np.testing.assert_allclose(th, theta, rtol=1e-12)
+    np.testing.assert_allclose(m, torque, rtol=1e-9)
+
+
+# --------------------------------------------------------------------------
+# residual
+# --------------------------------------------------------------------------
+def test_residual_statistics_skip_nan_and_report_the_range():
+    theta = np.arange(10.0)
+    expected = np.linspace(1, 2, 10)
+    d = np.array([0.5, -1.0, np.nan, 2.0, 0.0, 0.25, np.nan, -0.5, 1.0, 0.0])
+    r = residual("q", "ref", "mm", theta, expected + d, expected)
+    ok = np.isfinite(d)
+    assert r.n == ok.sum()
+    assert r.rms == pytest.approx(np.sqrt(np.mean(d[ok] ** 2)), rel=1e-12)
+    assert r.mean == pytest.approx(np.mean(d[ok]), rel=1e-12)
+    assert r.max_abs == pytest.approx(2.0, rel=1e-12)
+    assert (r.theta_min_deg, r.theta_max_deg) == (0.0, 9.0)
+    empty = residual("q", "ref", "mm", theta, np.full(10, np.nan), expected)
+    assert empty.n == 0 and np.isnan(empty.rms)
+
+
+# --------------------------------------------------------------------------
+# compare: geometry
+# --------------------------------------------------------------------------
+def test_L_B_offset_appears_as_that_residual(scene, truth):
+    offset = 0.7
+    res, _ = result_from(truth, L_B_offset=offset)
+    cmp = compare(res, scene, truth=truth)
+    c = truth["contact"]
+    r = cmp.residual("L_B", REF_TRUTH)
+    assert r.n == c.sum()
+    assert r.rms == pytest.approx(offset, rel=1e-9)
+    assert r.mean == pytest.approx(offset, rel=1e-9)
+    assert r.max_abs == pytest.approx(offset, rel=1e-9)
+    assert r.theta_min_deg == truth["theta_deg"][c].min()
+    assert r.theta_max_deg == truth["theta_deg"].max()
+    # Against the model: an independent evaluation on the measured frames.
+    sol = model.solve(scene.pair(), np.deg2rad(truth["theta_deg"]))
+    use = c | np.asarray(sol.contact)
+    d = (res.L_B_mm - 1e3 * sol.L_B)[use]
+    rm = cmp.residual("L_B", REF_MODEL)
+    assert rm.n == use.sum()
+    assert rm.rms == pytest.approx(np.sqrt(np.mean(d * d)), rel=1e-9)
+    assert cmp.summary["L_B_rms_vs_model_mm"] == rm.rms
+    # L_B/L in % is the same residual over L.
+    assert cmp.residual("L_B/L", REF_MODEL).rms == pytest.approx(
+        100 * rm.rms / scene.clamps.distance_mm, rel=1e-9)
+
+
+def test_L_B_against_the_closed_form_uses_eq_LB(scene, truth):
+    from model import hookean
+
+    res, _ = result_from(truth)
+    cmp = compare(res, scene)
+    th = np.deg2rad(truth["theta_deg"])
+    closed = 1e3 * np.asarray(hookean.bundle_closed_form(scene.pair(), th).L_B)
+    sol = model.solve(scene.pair(), th)
+    use = truth["contact"] | np.asarray(sol.contact)
+    d = (res.L_B_mm - closed)[use]
+    r = cmp.residual("L_B", REF_CLOSED)
+    assert r.rms == pytest.approx(np.sqrt(np.mean(d * d)), rel=1e-9)
+    # The closed form freezes R and drops bend and contact: it is not the full model.
+    assert r.rms != pytest.approx(cmp.residual("L_B", REF_MODEL).rms, rel=1e-6)
+
+
+def test_R_noise_appears_as_its_rms(scene, truth):
+    sigma = 0.02
+    res, noise = result_from(truth, R_noise=sigma, seed=3)
+    cmp = compare(res, scene, truth=truth)
+    c = truth["contact"]
+    r = cmp.residual("R", REF_TRUTH)
+    assert r.n == c.sum()
+    assert r.rms == pytest.approx(np.sqrt(np.mean(noise[c] ** 2)), rel=1e-9)
+    assert r.max_abs == pytest.approx(np.max(np.abs(noise[c])), rel=1e-9)
+    # R/R_360: each side over its own R_360, in percent.
+    sol = model.solve(scene.pair(), np.deg2rad(truth["theta_deg"]))
+    r360_model = 1e3 * float(model.solve(scene.pair(), np.array([2 * np.pi])).R[0])
+    use = c & np.asarray(sol.contact)
+    d = 100 * (res.R_mm / res.R_360_mm - 1e3 * sol.R / r360_model)[use]
+    rr = cmp.residual("R/R_360", REF_MODEL)
+    assert rr.unit == "%"
+    assert rr.rms == pytest.approx(np.sqrt(np.mean(d * d)), rel=1e-9)
+    assert cmp.R_360["model_mm"] == pytest.approx(r360_model, rel=1e-12)
+
+
+def test_theta_c_shift_appears_as_that_difference(scene, truth):
+    shift = 0.5
+    res, _ = result_from(truth, theta_c_shift=shift)
+    cmp = compare(res, scene, truth=truth)
+    pair = scene.pair()
+    tc_cons = np.degrees(model.theta_c(pair, radius="consistent"))
+    tc_froz = np.degrees(model.theta_c(pair, radius="frozen"))
+    s = cmp.summary
+    assert s["theta_c_diff_truth_deg"] == pytest.approx(shift, abs=1e-9)
+    assert s["theta_c_diff_consistent_deg"] == pytest.approx(
+        truth["theta_c_deg"] + shift - tc_cons, abs=1e-9)
+    assert s["theta_c_diff_frozen_deg"] == pytest.approx(
+        truth["theta_c_deg"] + shift - tc_froz, abs=1e-9)
+    assert s["theta_c_modes_diff_deg"] == pytest.approx(tc_cons - tc_froz, abs=1e-9)
+    # The two radius modes do differ on the paper's set-up (lambda grows before contact).
+    assert abs(tc_cons - tc_froz) > 1e-3
+    assert cmp.residual("theta_c", REF_FROZEN).mean == pytest.approx(
+        s["theta_c_diff_frozen_deg"], abs=1e-12)
+    assert cmp.residual("theta_c", REF_TRUTH).rms == pytest.approx(shift, abs=1e-9)
+
+
+def test_frames_not_measured_are_left_out(scene, truth):
+    n = truth["theta_deg"].size
+    status = np.array(["ok"] * n, dtype=object)
+    bad = np.flatnonzero(truth["contact"])[[3, 10, 20]]
+    status[bad] = "helix not found"
+    res, _ = result_from(truth, status=status.astype(str))
+    # A wild value in a failed frame must not leak into the table.
+    L_B = res.L_B_mm.copy()
+    L_B[bad] = 1e3
+    res = MeasureResult(**{**res.__dict__, "L_B_mm": L_B})
+    cmp = compare(res, scene, truth=truth)
+    r = cmp.residual("L_B", REF_TRUTH)
+    assert r.n == truth["contact"].sum() - bad.size
+    assert r.rms == pytest.approx(0.0, abs=1e-9)
+    assert cmp.summary["n_ok"] == n - bad.size
+
+
+def test_contact_disagreement_counts_in_L_B(scene, truth):
+    c = truth["contact"].copy()
+    first = np.flatnonzero(c)[0]
+    c[first - 1] = True            # measured contact one frame early, with L_B = 2 mm
+    t2 = dict(truth, L_B_mm=np.where(np.arange(c.size) == first - 1, 2.0, truth["L_B_mm"]))
+    res, _ = result_from(t2, contact=c)
+    cmp = compare(res, scene, truth=truth)
+    r = cmp.residual("L_B", REF_TRUTH)
+    assert r.n == c.sum()
+    assert r.max_abs == pytest.approx(2.0, rel=1e-12)
+    assert cmp.summary["contact_agreement"] == pytest.approx((c.size - 1) / c.size)
+
+
+def test_truth_that_does_not_match_the_frames_is_refused(scene, truth):
+    res, _ = result_from(truth)
+    short = {k: (v[:-1] if isinstance(v, np.ndarray) else v) for k, v in truth.items()}
+    with pytest.raises(CompareError, match="frames"):
+        compare(res, scene, truth=short)
+    moved = dict(truth, theta_deg=truth["theta_deg"] + 0.5)
+    with pytest.raises(CompareError, match="frame 0"):
+        compare(res, scene, truth=moved)
+
+
+def test_compare_reads_a_result_file(tmp_path, scene, truth):
+    from geomtrack.results import write_result
+
+    res, _ = result_from(truth, L_B_offset=0.25, R_noise=0.01, seed=1)
+    write_result(res, tmp_path / "r.h5")
+    a = compare(res, scene, truth=truth)
+    b = compare(tmp_path / "r.h5", scene, truth=truth)
+    for ra, rb in zip(a.residuals, b.residuals):
+        assert (ra.quantity, ra.reference, ra.n) == (rb.quantity, rb.reference, rb.n)
+        np.testing.assert_allclose(ra.rms, rb.rms, rtol=1e-12)
+
+
+# --------------------------------------------------------------------------
+# compare: torque and energy
+# --------------------------------------------------------------------------
+def _model_torque_Nmm(scene, theta_deg):
+    return 1e3 * model.solve(scene.pair(), np.deg2rad(theta_deg)).torque
+
+
+def test_torque_offset_appears_in_torque_and_energy(scene, truth):
+    offset = 0.2                                   # N mm, a sensor zero error
+    theta = np.arange(0.0, 721.0)
+    m = _model_torque_Nmm(scene, theta) + offset
+    res, _ = result_from(truth)
+    cmp = compare(res, scene, torque=(theta, m))
+    r = cmp.residual("torque", REF_MODEL)
+    assert r.unit == "N mm" and r.n == theta.size
+    # The model's torque jumps at theta_c; a record sampled on the same angles
+    # still differs from it by the offset alone.
+    assert r.rms == pytest.approx(offset, rel=1e-9)
+    assert r.mean == pytest.approx(offset, rel=1e-9)
+    # Energy: the offset integrates to offset * theta (N mm * rad = mJ); the rest is
+    # the trapezoid error of integrating the model's own torque, computed here.
+    E_model = 1e3 * model.solve(scene.pair(), np.deg2rad(theta)).energy
+    trap = np.concatenate([[0], np.cumsum(np.diff(np.deg2rad(theta))
+                                          * 0.5 * (m[1:] + m[:-1]))])
+    e = cmp.residual("energy", REF_MODEL)
+    assert e.unit == "mJ"
+    assert e.max_abs == pytest.approx(np.max(np.abs(trap - E_model)), rel=1e-9)
+    # and it is dominated by the offset term at the end of the record
+    assert (cmp.torque.energy_mJ - cmp.torque.model_energy_mJ)[-1] == pytest.approx(
+        offset * np.deg2rad(theta[-1]), rel=0.05)
+
+
+def test_record_starting_late_shares_the_model_energy_zero(scene, truth):
+    theta = np.arange(100.0, 400.0, 0.5)
+    m = _model_torque_Nmm(scene, theta)
+    res, _ = result_from(truth)
+    cmp = compare(res, scene, torque=(theta, m))
+    E0 = 1e3 * float(model.solve(scene.pair(), np.deg2rad([100.0])).energy[0])
+    assert cmp.torque.energy_offset_mJ == pytest.approx(E0, rel=1e-12)
+    assert cmp.torque.energy_mJ[0] == pytest.approx(E0, rel=1e-12)
+
+
+def test_torque_from_the_scene_file_is_used(tmp_path, truth):
+    theta = np.arange(0.0, 200.0)
+    scene0 = paper_scene()
+    m = _model_torque_Nmm(scene0, theta) - 0.1
+    (tmp_path / "rec.csv").write_text(
+        "theta_deg,torque_Nmm\n" + "".join(f"{float(t)!r},{float(v)!r}\n"
+                                            for t, v in zip(theta, m)))
+    text = (files("geomtrack") / "data" / "paper.toml").read_text()
+    text = text.replace("[camera]", '[torque]\ncsv = "rec.csv"\n\n[camera]')
+    (tmp_path / "scene.toml").write_text(text)
+    res, _ = result_from(truth)
+    cmp = compare(res, tmp_path / "scene.toml")
+    assert cmp.torque is not None and cmp.torque.source.endswith("rec.csv")
+    assert cmp.residual("torque", REF_MODEL).mean == pytest.approx(-0.1, rel=1e-9)
+
+
+def test_hysteresis_numbers_are_the_models(scene, truth):
+    res, _ = result_from(truth)
+    cmp = compare(res, scene)
+    h = model.hysteresis(scene.pair())
+    s = cmp.summary
+    assert s["has_loop"]
+    assert s["M_peak_model_Nmm"] == pytest.approx(1e3 * h.M_peak, rel=1e-12)
+    assert s["theta_peak_model_deg"] == pytest.approx(np.degrees(h.theta_peak), rel=1e-12)
+    assert s["M_min_model_Nmm"] == pytest.approx(1e3 * h.M_min, rel=1e-12)
+    # Independent check on the dense curve: the peak is its maximum before contact.
+    c = cmp.control
+    pre = c.theta_deg < cmp.theta_c["consistent_deg"]
+    assert s["M_peak_model_Nmm"] == pytest.approx(c.torque_Nmm[pre].max(), rel=1e-3)
+    # Stable points rise, unstable points fall.
+    dm = np.diff(c.torque_Nmm)
+    mid = c.stable[1:] & c.stable[:-1]
+    assert np.all(dm[mid & (c.theta_deg[1:] < c.theta_peak_deg)] > 0)
+    un = ~c.stable[1:] & ~c.stable[:-1]
+    assert un.any() and np.all(dm[un] < 0)
+
+
+def test_measured_peak_and_minimum_are_found_in_the_record(scene, truth):
+    theta = np.arange(0.0, 400.0, 0.25)
+    m = _model_torque_Nmm(scene, theta)
+    res, _ = result_from(truth)
+    cmp = compare(res, scene, torque=(theta, m))
+    s = cmp.summary
+    ip = np.argmax(np.where(theta < cmp.theta_c["consistent_deg"], m, -np.inf))
+    assert s["M_peak_measured_Nmm"] == m[ip]
+    assert s["M_peak_measured_Nmm"] == pytest.approx(s["M_peak_model_Nmm"], rel=1e-3)
+    assert s["M_min_measured_Nmm"] == pytest.approx(s["M_min_model_Nmm"], rel=2e-2)
+
+
+def test_bad_torque_arrays_are_refused(scene, truth):
+    res, _ = result_from(truth)
+    with pytest.raises(CompareError, match="same length"):
+        compare(res, scene, torque=(np.arange(3.0), np.arange(2.0)))
+    with pytest.raises(CompareError, match="non-decreasing"):
+        compare(res, scene, torque=(np.array([0.0, 2.0, 1.0]), np.ones(3)))
