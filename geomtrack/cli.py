@@ -57,14 +57,59 @@ def _run_render(args):
 
 # --- measure ---------------------------------------------------------------
 def _add_measure(sub):
-    p = sub.add_parser("measure", help="measure L_B, R and theta_c in a frame sequence")
+    def positive_int(text):
+        try:
+            value = int(text)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number >= 1")
+        return value
+
+    p = sub.add_parser(
+        "measure", help="measure L_B, R and theta_c in a frame sequence",
+        description="Measure every frame of a sequence (contact, L_B, R, pitch, helix ends) "
+                    "and the contact angle theta_c of the whole run; write them to an HDF5 "
+                    "file (and a CSV) with the scene, the calibration and the provenance.")
     p.add_argument("scene", help="scene.toml")
     p.add_argument("frames", help="folder, glob, TIFF, video, or file.h5:/dataset")
+    p.add_argument("--out", required=True, metavar="RESULT.h5", help="HDF5 result file")
+    p.add_argument("--csv", metavar="RESULT.csv", help="also write the per-frame table as CSV")
+    p.add_argument("--workers", type=positive_int, default=1, metavar="N",
+                   help="processes measuring frames (default 1)")
+    p.add_argument("--force", action="store_true", help="overwrite existing result files")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar on standard error")
     p.set_defaults(run=_run_measure)
 
 
 def _run_measure(args):
-    raise NotImplementedError("geomtrack measure is not built yet")
+    from .results import check_writable, write_result
+    from .run import measure_sequence
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    # Refuse before a long run, not after it.
+    check_writable(args.out, csv=args.csv, force=args.force)
+    result = measure_sequence(scene, args.frames, workers=args.workers,
+                              progress=not args.no_progress)
+    write_result(result, args.out, csv=args.csv, force=args.force)
+    n, n_ok = len(result), int(result.ok.sum())
+    print(f"frames: {result.provenance.get('frames', args.frames)}")
+    print(f"measured: {n_ok} of {n} frames ok")
+    if n_ok < n:
+        reasons = {}
+        for s in result.status[~result.ok]:
+            reasons[s.split(":", 1)[0]] = reasons.get(s.split(":", 1)[0], 0) + 1
+        print("not measured: " + ", ".join(f"{k} ({v})" for k, v in sorted(reasons.items())))
+    print("stages skipped: " + (", ".join(result.stages_skipped) or "none"))
+    print(f"calibration: px_per_mm = {result.px_per_mm:.6g}")
+    for key, value in result.calibration.items():
+        print(f"  {key} = {value:.6g}" if isinstance(value, float) else f"  {key} = {value}")
+    print(f"R_360_mm = {result.R_360_mm:.6g}")
+    print(f"theta_c_deg = {result.theta_c_deg:.6g} +- {result.theta_c_err_deg:.2g} "
+          f"({result.theta_c_method})")
+    print("wrote " + " and ".join(str(p) for p in (args.out, args.csv) if p))
 
 
 # --- compare ---------------------------------------------------------------

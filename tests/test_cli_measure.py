@@ -1,0 +1,144 @@
+"""`geomtrack measure`: arguments, what it prints, what it writes, and user errors.
+
+The measurement itself is the stand-in of tests/test_run.py (injected through
+``geomtrack.run.default_pipeline``), so these tests check the verb's plumbing;
+the slow test at the end runs the real measurement on a rendered sequence.
+"""
+
+import math
+import re
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+
+import geomtrack.run
+from geomtrack.cli import main
+from geomtrack.results import read_result
+
+from test_run import FAKE
+
+SCENE = """
+[filament]
+radius_mm = 1.27
+relaxed_length_mm = 150.9
+shear_modulus_MPa = 1.43
+
+[clamps]
+separation_mm = 40.0
+distance_mm = 172.0
+
+[twist]
+start_deg = 0.0
+step_deg = 10.0
+{count}
+[camera]
+px_per_mm = 12.5
+"""
+
+
+@pytest.fixture
+def fake(monkeypatch):
+    monkeypatch.setattr(geomtrack.run, "default_pipeline", lambda: FAKE)
+
+
+@pytest.fixture
+def case(tmp_path):
+    (tmp_path / "scene.toml").write_text(SCENE.format(count="count = 6"))
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for i, v in enumerate([5, 50, 60, 13, 80, 90]):
+        cv2.imwrite(str(frames / f"img{i}.png"), np.full((20, 30), v, np.uint8))
+    return tmp_path
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_measure_writes_the_result_and_prints_theta_c(case, fake, capsys):
+    out, out_csv = case / "r.h5", case / "r.csv"
+    code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out", out,
+                                "--csv", out_csv, "--no-progress"], capsys)
+    assert code == 0, stderr
+    res = read_result(out)
+    m = re.search(r"^theta_c_deg = (\S+) \+- (\S+) \((.*)\)$", stdout, re.M)
+    # the stand-in's theta_c is the first ok frame in contact: frame 3 (30 deg) failed
+    assert m and float(m[1]) == res.theta_c_deg == 40.0
+    assert m[3] == res.theta_c_method
+    assert re.search(r"^stages skipped: calibration\b", stdout, re.M)
+    assert re.search(r"^calibration: px_per_mm = 12.5$", stdout, re.M)
+    assert "method = camera.px_per_mm" in stdout
+    assert "measured: 5 of 6 frames ok" in stdout
+    assert "not measured: failed (1)" in stdout
+    np.testing.assert_allclose(res.L_B_mm[[4, 5]], [80, 90])
+    assert res.status[3].startswith("failed:")
+    assert out_csv.read_text().splitlines()[0].startswith("frame,theta_deg,contact,L_B_mm")
+    with h5py.File(out) as f:
+        assert "scene" in f.attrs and "provenance" in f.attrs
+    assert stderr == ""
+
+
+def test_progress_bar_goes_to_stderr(case, fake, capsys):
+    code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out",
+                                case / "r.h5"], capsys)
+    assert code == 0
+    assert "geomtrack measure" in stderr and "6/6" in stderr
+    assert "6/6" not in stdout
+
+
+def test_workers_option(case, fake, capsys):
+    code, _, stderr = run(["measure", case / "scene.toml", case / "frames", "--out",
+                           case / "r.h5", "--workers", "2", "--no-progress"], capsys)
+    assert code == 0, stderr
+    res = read_result(case / "r.h5")
+    assert res.provenance["workers"] == 2
+    np.testing.assert_allclose(res.L_B_mm[[4, 5]], [80, 90])
+
+
+def test_existing_result_is_refused_before_the_run_and_force_overwrites(case, fake, capsys,
+                                                                       monkeypatch):
+    out = case / "r.h5"
+    out.write_bytes(b"old")
+    calls = []
+    monkeypatch.setattr(geomtrack.run, "default_pipeline", lambda: calls.append(1) or FAKE)
+    code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out", out,
+                                "--no-progress"], capsys)
+    assert code == 2 and "r.h5 exists" in stderr and "--force" in stderr
+    assert calls == [] and out.read_bytes() == b"old"
+    code, _, _ = run(["measure", case / "scene.toml", case / "frames", "--out", out,
+                      "--force", "--no-progress"], capsys)
+    assert code == 0 and len(read_result(out)) == 6
+
+
+def test_frame_count_mismatch_is_a_user_error(case, fake, capsys):
+    (case / "scene.toml").write_text(SCENE.format(count="count = 7"))
+    code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out",
+                                case / "r.h5", "--no-progress"], capsys)
+    assert code == 2
+    assert "twist.count = 7 but the sequence has 6 frames" in stderr
+    assert not (case / "r.h5").exists()
+
+
+def test_bad_frames_are_a_user_error(case, fake, capsys):
+    code, _, stderr = run(["measure", case / "scene.toml", case / "nowhere", "--out",
+                           case / "r.h5", "--no-progress"], capsys)
+    assert code == 2 and "nowhere" in stderr and "Traceback" not in stderr
+    cv2.imwrite(str(case / "frames" / "img9.png"), np.zeros((21, 30), np.uint8))
+    (case / "scene.toml").write_text(SCENE.format(count=""))
+    code, _, stderr = run(["measure", case / "scene.toml", case / "frames", "--out",
+                           case / "r.h5", "--no-progress"], capsys)
+    assert code == 2 and "img9.png" in stderr and "21 x 30" in stderr
+    assert not (case / "r.h5").exists()
+
+
+@pytest.mark.parametrize("workers", ["0", "two"])
+def test_bad_worker_count_is_refused_by_argparse(case, capsys, workers):
+    with pytest.raises(SystemExit) as exc:
+        main(["measure", str(case / "scene.toml"), str(case / "frames"), "--out",
+              str(case / "r.h5"), "--workers", workers])
+    assert exc.value.code == 2
+    assert "--workers" in capsys.readouterr().err
