@@ -1,0 +1,480 @@
+"""The view geometry of a sequence: axis, tilt, clamps, scale and polarity, found once.
+
+Notation
+--------
+Image coordinates are (column, row) with pixel centres at integers. The twist
+axis runs down the image with a small tilt ``t``; axis coordinates are
+
+* ``v`` (px): along the axis, 0 where the axis meets the fixed clamp plane
+  (image row ``z0_row_px``), ``v = L px_per_mm`` at the turned clamp;
+* ``u`` (px): across the axis, positive towards larger columns.
+
+The image point of (u, v) is
+``col = x0 + u cos t + v sin t``, ``row = z0 + v cos t - u sin t``,
+with ``(x0, z0)`` the axis point on the fixed clamp plane. A positive tilt turns
+the axis's lower end towards larger columns (the convention of
+:mod:`geomtrack.synth`).
+
+What is measured on the first frame (theta = start angle, before contact, where
+each filament is a straight band and the pair is symmetric about the axis):
+
+* the midline between the two bands, fitted over rows, is the axis: position
+  and tilt;
+* the clamps are where the silhouette becomes a wide block; their faces (the
+  clamp planes) are located to sub-pixel by the half-level crossing of the grey
+  profile along the axis;
+* self-calibration: the centre-to-centre separation of the bands at the fixed
+  clamp is W, the band width the stretched diameter 2 R0/sqrt(lambda) (eq. (R),
+  lambda from eq. (lambda1)); both scale estimates are reported and a warning
+  is raised when they disagree by more than 1 %.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .segment import MeasureError, as_gray, flatten, otsu_level, row_runs
+
+__all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
+           "robust_line"]
+
+
+def stretched_radius_mm(scene, theta_deg=0.0):
+    """Radius R0/sqrt(lambda) of a straight (pre-contact) filament, mm.
+
+    Eqs. (R) and (lambda1): lambda = lambda0 sqrt(1 + (W/L)^2 sin^2(theta/2)).
+    """
+    R0 = scene.filament.radius_mm
+    L0 = scene.filament.relaxed_length_mm
+    L = scene.clamps.distance_mm
+    W = scene.clamps.separation_mm
+    lam = L / L0 * math.sqrt(1 + (W / L * math.sin(math.radians(theta_deg) / 2)) ** 2)
+    return R0 / math.sqrt(lam)
+
+
+@dataclass(frozen=True)
+class ViewOptions:
+    """Knobs of :func:`find_view`.
+
+    Attributes
+    ----------
+    clamps : {"auto", "visible", "hidden"}
+        Whether the clamp blocks are in the picture. ``"hidden"`` (or ``"auto"``
+        finding none) places the clamp planes symmetrically about the image's
+        middle row, ``L px_per_mm`` apart, and says so in ``calibration``.
+    disagreement_warn : float
+        Relative disagreement of the two self-calibration estimates above which
+        a warning is raised (issue 4: 1 %).
+    smooth_px : float
+        Gaussian smoothing of the normalised image before edge location, px.
+    """
+    clamps: str = "auto"
+    disagreement_warn: float = 0.01
+    smooth_px: float = 1.0
+
+    def __post_init__(self):
+        if self.clamps not in ("auto", "visible", "hidden"):
+            raise MeasureError(f"clamps = {self.clamps!r}: expected 'auto', 'visible' "
+                               "or 'hidden'")
+        if not self.disagreement_warn > 0:
+            raise MeasureError(f"disagreement_warn = {self.disagreement_warn!r}: expected "
+                               "a positive fraction")
+        if not self.smooth_px >= 0:
+            raise MeasureError(f"smooth_px = {self.smooth_px!r}: expected >= 0 px")
+
+
+@dataclass(frozen=True)
+class View:
+    """Where things are in the image of one sequence (found by :func:`find_view`).
+
+    Attributes
+    ----------
+    axis_x_px : float
+        Column of the axis at the row of z = L/2 (as in :mod:`geomtrack.synth`).
+    axis_tilt_deg : float
+        Tilt of the axis; positive turns its lower end towards larger columns.
+    z0_row_px, zL_row_px : float
+        Image rows where the axis meets the fixed and the turned clamp planes.
+    px_per_mm : float
+        Transverse scale (given, or self-calibrated from W).
+    polarity : {"dark", "bright"}
+    levels : (float, float)
+        Background and filament contrast levels of the first frame.
+    diameter_px : float
+        Width of a straight filament across its axis on the first frame, px.
+    half_width_px : float
+        Half-width of the analysed band around the axis, px (the ROI).
+    image_shape : (int, int)
+    in_contact_at_start : bool
+        True when the first frame shows one band (W ~ D0): no straight segments.
+    clamps_visible : bool
+    calibration : dict
+        How px_per_mm was obtained and both self-calibration estimates.
+    """
+    axis_x_px: float
+    axis_tilt_deg: float
+    z0_row_px: float
+    zL_row_px: float
+    px_per_mm: float
+    polarity: str
+    levels: tuple
+    diameter_px: float
+    half_width_px: float
+    image_shape: tuple
+    in_contact_at_start: bool
+    clamps_visible: bool
+    calibration: dict = field(default_factory=dict)
+
+    @property
+    def L_px(self):
+        """Length of the axis between the clamp planes, px."""
+        t = math.radians(self.axis_tilt_deg)
+        return (self.zL_row_px - self.z0_row_px) / math.cos(t)
+
+    @property
+    def axis_origin(self):
+        """Image (column, row) of the axis point on the fixed clamp plane."""
+        t = math.radians(self.axis_tilt_deg)
+        return self.axis_x_px - 0.5 * self.L_px * math.sin(t), self.z0_row_px
+
+    def to_image(self, u, v):
+        """Image (col, row) of axis coordinates (u, v), px."""
+        t = math.radians(self.axis_tilt_deg)
+        x0, z0 = self.axis_origin
+        u = np.asarray(u, float)
+        v = np.asarray(v, float)
+        return x0 + u * math.cos(t) + v * math.sin(t), z0 + v * math.cos(t) - u * math.sin(t)
+
+
+def robust_line(x, y, *, w=None, clip=3.5, iters=4):
+    """Weighted least-squares line y = a + b x with iterative outlier rejection.
+
+    Parameters
+    ----------
+    x, y : (N,) ndarray of float
+    w : (N,) ndarray of float, optional
+        Weights (inverse variances up to a common factor).
+    clip : float
+        Points further than ``clip`` robust standard deviations (1.4826 MAD) are
+        dropped at each iteration.
+
+    Returns
+    -------
+    a, b : float
+    cov : (2, 2) ndarray
+        Covariance of (a, b) scaled by the residual variance.
+    keep : (N,) ndarray of bool
+        Points used in the final fit.
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    w = np.ones_like(x) if w is None else np.asarray(w, float)
+    keep = np.isfinite(x) & np.isfinite(y) & (w > 0)
+    if keep.sum() < 3:
+        raise MeasureError(f"a line fit needs at least 3 points, got {int(keep.sum())}")
+    a = b = 0.0
+    for _ in range(iters):
+        xs, ys, ws = x[keep], y[keep], w[keep]
+        xm = np.average(xs, weights=ws)
+        A = np.column_stack([np.ones_like(xs), xs - xm])
+        AtW = A.T * ws
+        M = AtW @ A
+        coef = np.linalg.solve(M, AtW @ ys)
+        res = y - (coef[0] + coef[1] * (x - xm))
+        scale = 1.4826 * np.median(np.abs(res[keep])) + 1e-12
+        new = keep & (np.abs(res) <= clip * scale * np.sqrt(np.max(w) / np.maximum(w, 1e-300)))
+        if new.sum() < 3 or np.array_equal(new, keep):
+            break
+        keep = new
+    xs, ys, ws = x[keep], y[keep], w[keep]
+    xm = np.average(xs, weights=ws)
+    A = np.column_stack([np.ones_like(xs), xs - xm])
+    AtW = A.T * ws
+    M = AtW @ A
+    coef = np.linalg.solve(M, AtW @ ys)
+    res = ys - A @ coef
+    dof = max(len(xs) - 2, 1)
+    s2 = float(np.sum(ws * res ** 2) / dof)
+    cov_c = np.linalg.inv(M) * s2
+    # back from the centred parametrisation: a = c0 - c1 xm
+    J = np.array([[1.0, -xm], [0.0, 1.0]])
+    cov = J @ cov_c @ J.T
+    return float(coef[0] - coef[1] * xm), float(coef[1]), cov, keep
+
+
+def deskew(gray, view, *, v_range, downsample=1):
+    """Resample the image on the axis grid: rows along v, columns along u.
+
+    Parameters
+    ----------
+    gray : (H, W) ndarray of float32
+    view : View
+    v_range : (float, float)
+        Axial range (px from the fixed clamp plane) to keep.
+    downsample : int
+        Output pixel = ``downsample`` input pixels (INTER_AREA averaging).
+
+    Returns
+    -------
+    roi : (h, w) ndarray of float32
+        Output pixel (c, r) sits at u = u0 + c * downsample, v = v0 + r * downsample.
+    u0, v0 : float, px
+
+    Notes
+    -----
+    Without tilt this is a crop (no interpolation); with a tilt, one
+    ``cv2.warpAffine`` (bilinear) makes the axis vertical so that every row of the
+    result is a cut across the axis.
+    """
+    t = math.radians(view.axis_tilt_deg)
+    x0, z0 = view.axis_origin
+    hw = view.half_width_px
+    v_lo, v_hi = v_range
+    H, W = gray.shape
+    if abs(math.tan(t)) * max(v_hi - v_lo, 2 * hw) < 0.05:
+        # A crop on whole pixels: u, v offsets keep the fraction of the axis position.
+        c0 = max(0, int(math.floor(x0 - hw)))
+        c1 = min(W, int(math.ceil(x0 + hw)) + 1)
+        r0 = max(0, int(math.floor(z0 + v_lo)))
+        r1 = min(H, int(math.ceil(z0 + v_hi)) + 1)
+        roi = gray[r0:r1, c0:c1]
+        u0, v0 = c0 - x0, r0 - z0
+    else:
+        n_u = int(math.ceil(2 * hw)) + 1
+        n_v = int(math.ceil(v_hi - v_lo)) + 1
+        u0, v0 = -float(int(math.ceil(hw))), float(math.floor(v_lo))
+        c, s = math.cos(t), math.sin(t)
+        # output (cc, rr) -> u = u0 + cc, v = v0 + rr -> image (col, row)
+        M = np.array([[c, s, x0 + u0 * c + v0 * s],
+                      [-s, c, z0 + v0 * c - u0 * s]], dtype=np.float64)
+        roi = cv2.warpAffine(gray, M, (n_u, n_v), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                             borderMode=cv2.BORDER_REPLICATE)
+    if roi.size == 0:
+        raise MeasureError("the region around the axis lies outside the image")
+    if downsample > 1:
+        h, w = roi.shape
+        roi = cv2.resize(roi, (w // downsample, h // downsample), interpolation=cv2.INTER_AREA)
+        # output pixel k averages input k*d .. k*d + d - 1: its centre is (d - 1)/2 further
+        u0 += (downsample - 1) / 2
+        v0 += (downsample - 1) / 2
+    return np.ascontiguousarray(roi), float(u0), float(v0)
+
+
+def _coarse(gray):
+    """Polarity, a coarse mask and its scale factor on a ~1 MP copy."""
+    H, W = gray.shape
+    f = max(1, int(round(math.sqrt(H * W / 1.0e6))))
+    small = cv2.resize(gray, (W // f, H // f), interpolation=cv2.INTER_AREA) if f > 1 else gray
+    t = otsu_level(small.ravel()[:: max(1, small.size // 300_000)])
+    dark = small < t
+    # the filaments and clamps are the minority of the picture
+    polarity = "dark" if dark.mean() < 0.5 else "bright"
+    mask = dark if polarity == "dark" else ~dark
+    return polarity, mask, f
+
+
+def _clamp_rows(mask, f, wide):
+    """Coarse rows (full-resolution units) of the fixed and turned clamp faces, or None."""
+    runs = row_runs(mask.astype(np.float32), min_width_px=2)
+    H = mask.shape[0]
+    wide_row = np.zeros(H, bool)
+    wide_row[runs.row[runs.width > wide]] = True
+    rows = np.flatnonzero(wide_row)
+    if rows.size == 0:
+        return None, None, runs
+    top = rows[rows < H / 2]
+    bot = rows[rows >= H / 2]
+    z0 = (top.max() + 1) * f if top.size else None
+    zL = bot.min() * f if bot.size else None
+    return z0, zL, runs
+
+
+def _face_row(gray, col, row_guess, half_cols, window, polarity):
+    """Sub-pixel row of a clamp face near ``row_guess``: half-level crossing of the
+    grey profile averaged over columns ``col +- half_cols`` (symmetric, so a tilted
+    face is found where it crosses the axis)."""
+    H, W = gray.shape
+    r0 = max(0, int(row_guess - window))
+    r1 = min(H, int(row_guess + window) + 1)
+    c0 = max(0, int(round(col - half_cols)))
+    c1 = min(W, int(round(col + half_cols)) + 1)
+    if r1 - r0 < 6 or c1 - c0 < 1:
+        raise MeasureError(f"clamp face near row {row_guess:.0f} is too close to the image border")
+    p = gray[r0:r1, c0:c1].mean(axis=1).astype(np.float64)
+    if polarity == "bright":
+        p = -p
+    n = len(p)
+    q = max(2, n // 6)
+    lo_side, hi_side = np.median(p[:q]), np.median(p[-q:])
+    half = 0.5 * (lo_side + hi_side)
+    s = np.sign(p - half)
+    cross = np.flatnonzero(s[:-1] * s[1:] <= 0)
+    if cross.size == 0 or abs(hi_side - lo_side) < 1e-4:
+        raise MeasureError(f"no clamp face found near row {row_guess:.0f}")
+    # the crossing nearest the guess
+    k = cross[np.argmin(np.abs(cross + r0 - row_guess))]
+    a, b = p[k], p[k + 1]
+    frac = (half - a) / (b - a) if b != a else 0.5
+    return r0 + k + frac
+
+
+def find_view(image, scene, *, px_per_mm=None, options=None):
+    """Find the axis, the clamps and the scale on the first frame of a sequence.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, 3) ndarray
+        The first frame (theta = ``scene.twist.start_deg``, before contact or with
+        W ~ D0).
+    scene : geomtrack.scene.Scene
+    px_per_mm : float, optional
+        Scale to use; default ``scene.camera.px_per_mm``; when neither is given the
+        scale is self-calibrated from W.
+    options : ViewOptions, optional
+
+    Returns
+    -------
+    View
+
+    Raises
+    ------
+    MeasureError
+        No filament, no pair of bands, or clamps that cannot be located.
+
+    Warns
+    -----
+    UserWarning
+        The self-calibration estimates from W and from the diameter disagree by
+        more than ``options.disagreement_warn``.
+    """
+    opt = ViewOptions() if options is None else options
+    if not isinstance(opt, ViewOptions):
+        raise MeasureError(f"options = {opt!r}: expected a ViewOptions")
+    gray = as_gray(image)
+    H, W = gray.shape
+    Wmm = scene.clamps.separation_mm
+    Lmm = scene.clamps.distance_mm
+    theta0 = float(scene.twist.start_deg) if scene.twist.angles_from_csv is None \
+        else float(scene.twist.angles_from_csv[0])
+    Rmm = stretched_radius_mm(scene, theta0)
+    given = px_per_mm if px_per_mm is not None else scene.camera.px_per_mm
+    if given is not None and not (given > 0 and math.isfinite(given)):
+        raise MeasureError(f"px_per_mm = {given!r}: expected a positive scale")
+
+    polarity, mask, f = _coarse(gray)
+    runs_c = row_runs(mask.astype(np.float32), min_width_px=2)
+    # coarse band width: the commonest narrow run
+    widths = runs_c.width[runs_c.count[runs_c.row] <= 2]
+    if widths.size < 10:
+        raise MeasureError("no filament found in the first frame")
+    d_c = float(np.median(widths))
+    in_contact = Wmm - 2 * Rmm < 0.25 * Rmm
+    wide = 3.0 * d_c if not in_contact else 1.6 * d_c
+    z0c, zLc, _ = _clamp_rows(mask, f, wide) if opt.clamps != "hidden" else (None, None, None)
+    if opt.clamps == "visible" and (z0c is None or zLc is None):
+        raise MeasureError("clamps = 'visible' but no clamp block was found in the first frame")
+    clamps_visible = z0c is not None and zLc is not None
+    if not clamps_visible:
+        z0c, zLc = 0, H - 1
+    d_full = d_c * f
+    margin = int(max(3 * d_full, 8))
+    r0, r1 = int(z0c + margin), int(zLc - margin)
+    if r1 - r0 < 20:
+        raise MeasureError(f"only {r1 - r0} rows between the clamps: cannot find the axis")
+    band = gray[r0:r1]
+    feature = 2.5 * d_full if not in_contact else 1.6 * (Wmm + 2 * Rmm) / (2 * Rmm) * d_full
+    n, polarity, levels = flatten(band, feature_px=feature, polarity=polarity,
+                                  smooth_px=opt.smooth_px)
+    runs = row_runs(n, min_width_px=0.3 * d_full)
+    calib = {}
+    if not in_contact:
+        rows, left, right = runs.on_rows_with(2)
+        if rows.size < 20:
+            raise MeasureError(f"only {rows.size} rows show two separate bands in the first "
+                               "frame: expected two straight filaments")
+        c = 0.5 * (left + right)
+        w = right - left
+        ok = (w > 0.5 * d_full).all(axis=1) & (w < 2 * d_full).all(axis=1)
+        rows, c, w = rows[ok] + r0, c[ok], w[ok]
+        a, b, _, keep = robust_line(rows, 0.5 * (c[:, 0] + c[:, 1]))
+        tilt = math.atan(b)
+        ct = math.cos(tilt)
+        half_sep = 0.5 * (c[:, 1] - c[:, 0]) * ct
+        diam = float(np.median(w[keep]) * ct)
+    else:
+        rows, left, right = runs.on_rows_with(1)
+        if rows.size < 20:
+            raise MeasureError("no band found in the first frame")
+        rows = rows + r0
+        c = 0.5 * (left[:, 0] + right[:, 0])
+        a, b, _, keep = robust_line(rows, c)
+        tilt = math.atan(b)
+        ct = math.cos(tilt)
+        outer = float(np.median((right[:, 0] - left[:, 0])[keep]) * ct)
+    tan_t = math.tan(tilt)
+
+    # clamp faces, sub-pixel, along the axis
+    if clamps_visible:
+        col_at = lambda row: a + b * row  # noqa: E731
+        half_cols = 0.25 * (2 * np.median(half_sep) - d_full) if not in_contact else 0.2 * d_full
+        half_cols = max(1.0, half_cols)
+        win = max(2.5 * d_full, 12)
+        z0 = _face_row(gray, col_at(z0c), z0c, half_cols, win, polarity)
+        zL = _face_row(gray, col_at(zLc), zLc, half_cols, win, polarity)
+    if not in_contact:
+        v_rows = rows[keep]
+        s_line = robust_line(v_rows, half_sep[keep])
+        if clamps_visible:
+            W_px = 2 * (s_line[0] + s_line[1] * z0)
+        else:
+            W_px = 2 * float(np.median(half_sep[keep]))
+        ppm_W = W_px / Wmm
+        ppm_D = diam / (2 * Rmm)
+        calib.update(px_per_mm_from_W=ppm_W, px_per_mm_from_diameter=ppm_D,
+                     disagreement=ppm_D / ppm_W - 1, W_px=W_px, diameter_px=diam)
+        self_ppm = ppm_W
+        diameter_px = diam
+    else:
+        ppm_o = outer / (Wmm + 2 * Rmm)
+        calib.update(px_per_mm_from_outer_width=ppm_o, outer_width_px=outer,
+                     disagreement=0.0)
+        self_ppm = ppm_o
+        diameter_px = outer * 2 * Rmm / (Wmm + 2 * Rmm)
+    if given is not None:
+        ppm = float(given)
+        calib["method"] = "given (camera.px_per_mm)" if px_per_mm is None else "given (argument)"
+    else:
+        ppm = float(self_ppm)
+        calib["method"] = ("self-calibrated from the clamp separation W" if not in_contact
+                           else "self-calibrated from the pair's outer width W + 2R")
+    calib["px_per_mm"] = ppm
+    if not clamps_visible:
+        mid = (H - 1) / 2
+        Lpx = Lmm * ppm * math.cos(tilt)
+        z0, zL = mid - Lpx / 2, mid + Lpx / 2
+        calib["clamps"] = "not visible: clamp planes assumed symmetric about the middle row"
+    else:
+        calib["clamps"] = "visible: faces located on the first frame"
+        calib["px_per_mm_from_L"] = (zL - z0) / math.cos(tilt) / Lmm
+    dis = calib.get("disagreement", 0.0)
+    calib["disagreement"] = float(dis)
+    if given is None and abs(dis) > opt.disagreement_warn:
+        warnings.warn(f"self-calibration: px_per_mm from W = {calib['px_per_mm_from_W']:.4f} "
+                      f"and from the filament diameter = "
+                      f"{calib['px_per_mm_from_diameter']:.4f} disagree by {100 * dis:.2f} % "
+                      f"(more than {100 * opt.disagreement_warn:g} %); using the one from W",
+                      UserWarning, stacklevel=2)
+    calib = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in calib.items()}
+    axis_x = a + b * 0.5 * (z0 + zL)
+    half_width = 0.5 * Wmm * ppm + 3 * diameter_px + 10
+    return View(axis_x_px=float(axis_x), axis_tilt_deg=math.degrees(tilt),
+                z0_row_px=float(z0), zL_row_px=float(zL), px_per_mm=ppm,
+                polarity=polarity, levels=tuple(levels), diameter_px=float(diameter_px),
+                half_width_px=float(half_width), image_shape=(H, W),
+                in_contact_at_start=bool(in_contact), clamps_visible=bool(clamps_visible),
+                calibration=calib)
