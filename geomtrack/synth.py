@@ -36,7 +36,7 @@ import numpy as np
 
 __all__ = ["RenderError", "FrameGeometry", "View", "FRAME_TRUTH_KEYS",
            "SEQUENCE_TRUTH_KEYS", "frame_geometry", "sequence_geometry",
-           "centerlines", "view", "render_frame", "render_sequence",
+           "centerlines", "view", "render_frame", "label_frame", "render_sequence",
            "sequence_truth", "torque_record", "write_torque_csv"]
 
 
@@ -280,7 +280,7 @@ def _helix_phi(g, s):
     """Polar angle (rad) of filament 1 at helix parameter s in [0, 1]."""
     tc = math.radians(g.theta_c_deg)
     th = math.radians(g.theta_deg)
-    return tc / 2 + (th - tc) * s
+    return tc / 2 + max(th - tc, 0.0) * s
 
 
 def _filament1(g, *, n_helix, n_top=2, n_bottom=2):
@@ -589,7 +589,7 @@ def _objects(g, d, r, ppm):
     tol = 0.02 / ppm
     n_helix = 2
     if g.contact and g.L_B_mm > 0:
-        dth = math.radians(g.theta_deg - g.theta_c_deg)
+        dth = math.radians(max(g.theta_deg - g.theta_c_deg, 0.0))
         arc = math.hypot(g.L_B_mm, g.R_mm * dth)
         kappa = (g.R_mm * dth) ** 2 / arc ** 2 / g.R_mm
         h = math.sqrt(8 * tol / kappa) if kappa > 0 else arc
@@ -760,14 +760,21 @@ def _radiance(v, obj, opt, ss):
                  buf.t.ravel(), buf.k.ravel()).reshape(h, w)
     if ss <= 1:
         return img
-    # Anti-alias where the 3x3 neighbourhood changes object or radiance: any edge
-    # crossing a pixel separates its centre from a neighbour's.
+    # Anti-alias the pixels whose 3x3 neighbourhood holds an edge: any edge crossing
+    # a pixel separates its centre from a neighbour's. Backlit, an edge is a change of
+    # radiance; front lit, shading varies smoothly inside a tube, so an edge is a
+    # change of object or a jump in depth (a tube passing in front of itself).
     from scipy import ndimage
 
-    cls = np.where(buf.k < 0, 0, np.where(buf.k < len(obj.a), 1, 2)) \
-        + 3 * np.where(buf.k >= 0, obj.fil[np.clip(buf.k, 0, len(obj.a) - 1)], 0)
-    edge = (ndimage.maximum_filter(img, 3) - ndimage.minimum_filter(img, 3) > 1e-3) \
-        | (ndimage.maximum_filter(cls, 3) != ndimage.minimum_filter(cls, 3))
+    if not opt.front:
+        edge = ndimage.maximum_filter(img, 3) - ndimage.minimum_filter(img, 3) > 1e-6
+    else:
+        n_caps = len(obj.a)
+        cls = np.where(buf.k < 0, 0, np.where(buf.k < n_caps, obj.fil[np.clip(buf.k, 0, n_caps - 1)],
+                                              3 + buf.k - n_caps))
+        tf = np.where(np.isfinite(buf.t), buf.t, 0.0)
+        edge = (ndimage.maximum_filter(cls, 3) != ndimage.minimum_filter(cls, 3)) \
+            | (ndimage.maximum_filter(tf, 3) - ndimage.minimum_filter(tf, 3) > obj.r / 2)
     er, ec = np.nonzero(edge)
     if er.size == 0:
         return img
@@ -923,6 +930,49 @@ def render_frame(scene, theta_deg, *, index=0, L_B_mm=None, R_mm=None):
     return _render(scene, g, index, v), _frame_truth(g, index, v, scene, tc, used)
 
 
+def label_frame(scene, theta_deg, *, L_B_mm=None, R_mm=None):
+    """Which object each pixel centre sees: a segmentation with exact truth.
+
+    Parameters
+    ----------
+    scene : Scene
+    theta_deg : float, degrees
+    L_B_mm, R_mm : float, optional
+        Explicit helix length and radius, as for :func:`render_frame`.
+
+    Returns
+    -------
+    labels : (H, W) ndarray of uint8
+        0 background, 1 filament 1, 2 filament 2, 3 a clamp; the ray through each
+        pixel centre, nearest hit first (no anti-aliasing, blur or noise).
+    depth : (H, W) ndarray of float, mm
+        Distance along the ray from its origin (the pinhole, or a plane in front of
+        the set-up for the orthographic camera) to the hit; inf for background.
+    """
+    r = _check_scene(scene)
+    if L_B_mm is None and R_mm is None:
+        g = sequence_geometry(scene, [theta_deg], geometry=r.geometry)[0][0]
+    else:
+        g = frame_geometry(scene, theta_deg, L_B_mm=L_B_mm, R_mm=R_mm)
+    v = view(scene)
+    obj = _objects(g, _dims(scene), r, v.px_per_mm)
+    h, w = v.height_px, v.width_px
+    buf = _Buffer((h, w))
+
+    def dense(r0, r1, c0, c1):
+        row = np.arange(r0, r1, dtype=float)[:, None]
+        col = np.arange(c0, c1, dtype=float)[None, :]
+        return (slice(r0, r1), slice(c0, c1)), col, row
+
+    _cast(v, obj, dense, buf, h, w)
+    n_caps = len(obj.a)
+    labels = np.zeros((h, w), dtype=np.uint8)
+    caps = (buf.k >= 0) & (buf.k < n_caps)
+    labels[caps] = obj.fil[buf.k[caps]]
+    labels[buf.k >= n_caps] = 3
+    return labels, buf.t
+
+
 def sequence_truth(scene):
     """The truth of the whole sequence, without rendering.
 
@@ -1076,5 +1126,5 @@ def write_torque_csv(path, theta_deg, torque_Nmm):
     with open(tmp, "w", newline="") as fh:
         fh.write("theta_deg,torque_Nmm\n")
         for a, m in zip(th, M):
-            fh.write(f"{a!r},{m!r}\n")
+            fh.write(f"{float(a)!r},{float(m)!r}\n")
     tmp.replace(p)
