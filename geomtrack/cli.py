@@ -46,13 +46,45 @@ def _run_model(args):
 
 # --- render ----------------------------------------------------------------
 def _add_render(sub):
-    p = sub.add_parser("render", help="render a synthetic experiment with ground truth")
-    p.add_argument("scene", help="scene.toml with a [render] section")
+    p = sub.add_parser("render", help="render a synthetic experiment with ground truth",
+                       description="Render every frame of a synthetic scene (its [render] "
+                                   "section) with the ground truth, written frame by frame.")
+    p.add_argument("scene", help="scene.toml with a [render] section and twist.count")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", metavar="STACK.h5",
+                       help="HDF5 stack: /frames and /truth")
+    where.add_argument("--png-dir", metavar="DIR",
+                       help="folder of PNG frames with truth.csv and truth.json")
+    where.add_argument("--tiff", metavar="FILE",
+                       help="multi-page TIFF with FILE.truth.csv and FILE.truth.json")
+    p.add_argument("--torque", metavar="CSV",
+                   help="also write a synthetic torque record (theta_deg,torque_Nmm)")
+    p.add_argument("--force", action="store_true", help="replace existing outputs")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_render)
 
 
 def _run_render(args):
-    raise NotImplementedError("geomtrack render is not built yet")
+    from pathlib import Path
+
+    from .scene import load_scene
+    from .stack import write_stack
+    from .synth import sequence_truth, torque_record, write_torque_csv
+
+    scene = load_scene(args.scene)
+    if args.torque and Path(args.torque).exists() and not args.force:
+        raise FileExistsError(f"{args.torque} exists: not overwritten (use --force)")
+    fmt, out = (("h5", args.out) if args.out else ("png", args.png_dir) if args.png_dir
+                else ("tiff", args.tiff))
+    truth = sequence_truth(scene)
+    path = write_stack(scene, out, fmt=fmt, progress=not args.no_progress, force=args.force)
+    n = truth["frame"].size
+    print(f"wrote {n} frames of {truth['height_px']}x{truth['width_px']} px to {path}")
+    print(f"theta_c_deg = {truth['theta_c_deg']:.6g}")
+    print(f"px_per_mm = {truth['px_per_mm']:.6g}")
+    if args.torque:
+        write_torque_csv(args.torque, *torque_record(scene))
+        print(f"wrote the torque record to {args.torque}")
 
 
 # --- measure ---------------------------------------------------------------
