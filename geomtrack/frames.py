@@ -178,6 +178,16 @@ class FrameSource:
         """One line saying what the source is, for provenance."""
         raise NotImplementedError
 
+    @property
+    def worker_spec(self):
+        """What a worker process passes to :func:`open_frames` to read these very frames.
+
+        The :attr:`spec`, except for file sequences, whose exact file list is
+        sent so that a folder that gains files during a run cannot shift the
+        frames; None for frames in memory.
+        """
+        return self.spec
+
     def _sizes(self):
         """Yield (index, (H, W)) for frames whose size is known without decoding."""
         return iter(())
@@ -269,6 +279,10 @@ class _FileSequence(FrameSource):
 
     def __len__(self):
         return len(self._paths)
+
+    @property
+    def worker_spec(self):
+        return tuple(self._paths)
 
     def name(self, i):
         j = self._index(i)

@@ -187,7 +187,7 @@ def _rows_serial(source, angles, view, scene, options, measure_frame, bar):
 
 
 def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, workers):
-    spec = source.spec
+    spec = source.worker_spec
     ctx = multiprocessing.get_context("spawn")  # safe with threads, h5py and OpenCV
     window = 2 * workers  # bounded in-flight work: memory independent of the length
     pending = collections.deque()
@@ -350,7 +350,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         "scene": scene.to_dict(),
         "scene_path": None if scene.path is None else str(scene.path),
         "frames": source.describe(),
-        "frames_spec": None if source.spec is None else str(source.spec),
+        "frames_spec": source.spec if isinstance(source.spec, str) else None,
         "n_frames": n,
         "n_ok": int(ok.sum()),
         "options": _options_dict(options),

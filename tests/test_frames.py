@@ -299,3 +299,17 @@ def test_a_source_is_picklable_and_reopens_from_its_spec_in_another_process(tmp_
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert int(out.stdout) == int(frames[4].sum())
+
+
+def test_workers_reopen_a_folder_by_its_exact_file_list(tmp_path):
+    frames = _frames(3)
+    for i, fr in enumerate(frames):
+        _write_bgr(tmp_path / f"f{i + 1}.png", fr)
+    src = open_frames(tmp_path)
+    spec = src.worker_spec
+    _write_bgr(tmp_path / "f0.png", frames[2])  # a file that sorts first appears mid-run
+    again = open_frames(spec)
+    assert len(again) == 3
+    for i in range(3):
+        np.testing.assert_array_equal(again[i], frames[i])
+    assert open_frames(np.stack(frames)).worker_spec is None
