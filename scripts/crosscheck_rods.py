@@ -1,0 +1,517 @@
+#!/usr/bin/env python3
+"""Cross-check the reduced elasto-geometric model against Cosserat rods (PyElastica).
+
+Runs two clamped Cosserat rods (:func:`geomtrack.rods.simulate`) for three set-ups -
+the paper's geometry (geomtrack/data/paper.toml), W close to D0, and W = 8 R0 on a
+short pair - plus a convergence series on the paper's geometry (twist rate, elements,
+time step, contact stiffness, damping), sets the model (``model.solve``, full and
+twist + stretch only) beside them, and writes ``docs/crosscheck_rods.md`` with the
+figures ``docs/img/rods_*.png``. Every number in the document is computed here.
+
+The rod runs take minutes each: their tables are kept in ``--data`` (one CSV per run,
+with its settings in the header) and reused when the settings match; ``--rerun``
+forces new runs. Run it with ``nice -n 19`` on a shared machine.
+
+Usage::
+
+    nice -n 19 python scripts/crosscheck_rods.py            # full: ~20-40 CPU minutes
+    nice -n 19 python scripts/crosscheck_rods.py --quick    # a few minutes, no doc
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import model  # noqa: E402
+from geomtrack import load_scene  # noqa: E402
+from geomtrack.rods import (RodSettings, axial_force_at_rest, read_rods_csv,  # noqa: E402
+                            rod_geometry, simulate, write_rods_csv)
+
+PAPER = ROOT / "geomtrack" / "data" / "paper.toml"
+
+
+# --- set-ups -------------------------------------------------------------------
+def scenes():
+    """The three geometries, as scenes, with a one-line description each."""
+    paper = load_scene(PAPER)
+    R0 = paper.filament.radius_mm
+    lam0 = paper.clamps.distance_mm / paper.filament.relaxed_length_mm
+    near = paper.replace(clamps_separation_mm=2 * R0)
+    L_short = 40.0
+    short = paper.replace(clamps_separation_mm=8 * R0, clamps_distance_mm=L_short,
+                          filament_relaxed_length_mm=L_short / lam0)
+    return {
+        "paper": (paper, f"the paper's set-up: R0 = {R0} mm, L = "
+                         f"{paper.clamps.distance_mm:g} mm, L/L0 = {lam0:.3g}, W = "
+                         f"{paper.clamps.separation_mm:g} mm"),
+        "near": (near, f"W = D0 = 2 R0 = {2 * R0:.3g} mm (stretched diameter "
+                       f"{2 * R0 / math.sqrt(lam0):.3g} mm), otherwise the paper's"),
+        "short": (short, f"W = 8 R0 = {8 * R0:.4g} mm on a short pair, L = {L_short:g} mm, "
+                         f"L/L0 = {lam0:.3g}"),
+    }
+
+
+BASE = dict(elements=100, rate=5.0, dt=5e-6, contact_stiffness=2e7, damping=200.0,
+            turns=3.0)
+
+
+def runs(quick):
+    """(run name, scene name, settings) of every rod simulation."""
+    if quick:
+        q = dict(BASE, elements=40, turns=0.75)
+        return [("quick", "paper", q), ("quick_rate", "paper", dict(q, rate=10.0))]
+    # the convergence base is the paper run itself, up to 2 turns; longest runs first
+    conv = dict(BASE, turns=2.0)
+    return [
+        ("conv_rate", "paper", dict(conv, rate=2.5)),
+        ("conv_dt", "paper", dict(conv, dt=2.5e-6)),
+        ("conv_elements", "paper", dict(conv, elements=200)),
+        ("paper", "paper", BASE),
+        ("near", "near", BASE),
+        ("short", "short", dict(BASE, elements=50)),
+        ("conv_stiffness", "paper", dict(conv, contact_stiffness=4e7)),
+        ("conv_damping", "paper", dict(conv, damping=100.0)),
+        ("conv_elements50", "paper", dict(conv, elements=50)),
+    ]
+
+
+CONV_TURNS = 2.0
+
+
+def truncated(res, theta_max_deg):
+    """The rows of a rods table up to ``theta_max_deg``."""
+    from geomtrack.rods import COLUMNS, RodsResult
+
+    keep = res.theta_deg <= theta_max_deg + 1e-6
+    return RodsResult(**{c: getattr(res, c)[keep] for c in COLUMNS},
+                      meta=dict(res.meta, turns=theta_max_deg / 360))
+
+
+def _matches(path, settings):
+    """Whether the table at ``path`` was made with ``settings``."""
+    if not path.exists():
+        return False
+    meta = read_rods_csv(path).meta
+    full = RodSettings(**settings)
+    for key, value in vars(full).items():
+        if key not in meta or not math.isclose(float(meta[key]), float(value),
+                                                rel_tol=1e-12):
+            return False
+    return True
+
+
+def _run_one(job):
+    from geomtrack.rods import RodsError
+
+    name, scene, settings, path = job
+    try:
+        res = simulate(scene, progress=False, **settings)
+    except RodsError as exc:
+        return name, f"failed: {exc}"
+    res.meta["run"] = name
+    write_rods_csv(path, res, force=True)
+    return name, f"{res.meta['wall_time_s']:.0f} s"
+
+
+def run_all(data, quick, jobs, rerun):
+    """Run (or reuse) every simulation; returns {run name: RodsResult}."""
+    sc = scenes()
+    todo = []
+    for name, scene_name, settings in runs(quick):
+        path = data / f"{name}.csv"
+        if rerun or not _matches(path, settings):
+            todo.append((name, sc[scene_name][0], settings, path))
+    if todo:
+        print(f"running {len(todo)} rod simulations on {jobs} processes: "
+              + ", ".join(t[0] for t in todo), flush=True)
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            for name, wall in pool.map(_run_one, todo):
+                print(f"  {name}: {wall}", flush=True)
+    return {name: read_rods_csv(data / f"{name}.csv") for name, _, _ in runs(quick)
+            if (data / f"{name}.csv").exists()}
+
+
+# --- comparison ------------------------------------------------------------------
+def model_curves(scene, theta_deg):
+    """Full model and twist + stretch only at the rods' angles (torque N mm, L_B mm)."""
+    pair = scene.pair()
+    th = np.radians(theta_deg)
+    full = model.solve(pair, th)
+    ts = model.solve(pair, th, terms=("twist", "stretch"))
+    return {"full": (full.torque * 1e3, full.L_B * 1e3, math.degrees(full.theta_c)),
+            "ts": (ts.torque * 1e3, ts.L_B * 1e3, math.degrees(ts.theta_c))}
+
+
+def at(theta, y, deg):
+    return float(np.interp(deg, theta, y))
+
+
+def peak(theta, M, upto):
+    m = theta <= upto
+    i = int(np.argmax(M[m]))
+    return float(M[m][i]), float(theta[m][i])
+
+
+def summarize(res, scene):
+    """Every figure the document quotes for one run."""
+    th = res.theta_deg
+    M = res.torque_Nmm
+    mod = model_curves(scene, th)
+    Mf, LBf, thc_f = mod["full"]
+    Mt, LBt, thc_t = mod["ts"]
+    thc_r = res.theta_c_deg
+    geo = rod_geometry(scene, elements=int(res.meta.get("elements", 100)))
+    f_cos, f_neo = axial_force_at_rest(geo)
+    out = {"theta": th, "M": M, "Mf": Mf, "Mt": Mt, "LB": res.L_B_mm, "LBf": LBf, "LBt": LBt,
+           "thc_r": thc_r, "thc_f": thc_f, "thc_t": thc_t,
+           "F0": float(res.axial_force_N[0]), "F0_cos": f_cos, "F0_neo": f_neo,
+           "clamp_diff": float(np.max(np.abs(res.torque_top_Nmm - res.torque_bottom_Nmm))),
+           "clamp_diff_rel": float(np.max(np.abs(res.torque_top_Nmm - res.torque_bottom_Nmm)
+                                          / np.maximum(np.abs(M), 1e-12)
+                                          * (th > 20))),
+           "min_gap": float(np.min(res.min_gap_mm)),
+           "R": geo.radius * 1e3 / math.sqrt(geo.stretch),
+           "ke_ratio": float(np.max(res.kinetic_energy_mJ[th > 30])
+                             / np.median(res.kinetic_energy_mJ[th > 30])),
+           "wall": res.meta.get("wall_time_s"), "res": res}
+    # energy from the torque record, trapezoid rule (mJ = N mm * rad)
+    out["E_r"] = float(np.trapezoid(M, np.radians(th)))
+    out["E_f"] = float(np.trapezoid(Mf, np.radians(th)))
+    out["E_t"] = float(np.trapezoid(Mt, np.radians(th)))
+    before = th < min(thc_r, thc_f) - 5 if math.isfinite(thc_r) else th > 0
+    after = th > max(thc_r, thc_f) + 20 if math.isfinite(thc_r) else th < 0
+    before &= th > 5
+    for key, mm in (("f", Mf), ("t", Mt)):
+        rel = (mm - M) / np.maximum(np.abs(M), 1e-12)
+        out[f"rel_before_{key}"] = float(np.sqrt(np.mean(rel[before] ** 2))) \
+            if before.any() else math.nan
+        out[f"rel_after_{key}"] = float(np.sqrt(np.mean(rel[after] ** 2))) \
+            if after.any() else math.nan
+        out[f"maxrel_after_{key}"] = float(np.max(np.abs(rel[after]))) \
+            if after.any() else math.nan
+    return out
+
+
+# --- figures ---------------------------------------------------------------------
+def figure(s, title, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    res = s["res"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
+    th = s["theta"]
+    a1.plot(th, res.torque_bottom_Nmm, color="0.7", lw=0.8, label="rods, bottom clamp")
+    a1.plot(th, res.torque_top_Nmm, color="0.45", lw=0.8, label="rods, top clamp")
+    a1.plot(th, s["M"], "k", lw=1.6, label="rods, mean of the clamps")
+    a1.plot(th, s["Mf"], "C0", lw=1.3, label="model, full")
+    a1.plot(th, s["Mt"], "C1--", lw=1.3, label="model, twist + stretch")
+    a1.set_ylabel("torque M (N mm)")
+    a1.legend(fontsize=8)
+    a1.set_title(title, fontsize=10)
+    a2.plot(th, s["LB"], "k", lw=1.6, label="rods")
+    a2.plot(th, s["LBf"], "C0", lw=1.3, label="model, full")
+    a2.plot(th, s["LBt"], "C1--", lw=1.3, label="model, twist + stretch")
+    a2.set_ylabel("contact length L_B (mm)")
+    a2.set_xlabel("twist theta (deg)")
+    a2.legend(fontsize=8)
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def convergence_figure(conv, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    base = conv["conv_base"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for name, s in conv.items():
+        if name == "conv_base":
+            continue
+        th = base["theta"]
+        M = np.interp(th, s["theta"], s["M"])
+        LB = np.interp(th, s["theta"], s["LB"])
+        a1.plot(th, M - base["M"], lw=1, label=LABELS[name])
+        a2.plot(th, LB - base["LB"], lw=1, label=LABELS[name])
+    a1.set_ylabel("M - M(base) (N mm)")
+    a2.set_ylabel("L_B - L_B(base) (mm)")
+    a2.set_xlabel("twist theta (deg)")
+    a1.set_title("convergence, paper's geometry: change against the base run", fontsize=10)
+    a1.legend(fontsize=8)
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+LABELS = {"conv_base": "base", "conv_rate": "rate / 2", "conv_elements": "elements x 2",
+          "conv_elements50": "elements / 2", "conv_dt": "dt / 2",
+          "conv_stiffness": "contact stiffness x 2", "conv_damping": "damping / 2"}
+
+
+# --- document --------------------------------------------------------------------
+def f3(x):
+    return f"{x:.3g}"
+
+
+def pct(x):
+    return f"{100 * x:.1f} %"
+
+
+def setup_table(summaries, results, descr):
+    rows = ["| set-up | elements | rate (rad/s) | dt (s) | wall time (s) |",
+            "|---|---|---|---|---|"]
+    for name, s in summaries.items():
+        m = results[name].meta
+        rows.append(f"| {name}: {descr[name]} | {m['elements']} | {m['rate']} | {m['dt']} | "
+                    f"{m['wall_time_s']} |")
+    return "\n".join(rows)
+
+
+def comparison_table(s, checkpoints):
+    rows = ["| quantity | rods | model, full | model, twist + stretch |", "|---|---|---|---|"]
+    th = s["theta"]
+    Mp, thp = peak(th, s["M"], s["thc_r"] if math.isfinite(s["thc_r"]) else th[-1])
+    Mpf, thpf = peak(th, s["Mf"], s["thc_f"])
+    Mpt, thpt = peak(th, s["Mt"], s["thc_t"])
+    rows.append(f"| peak torque before contact (N mm) | {Mp:.3f} at {thp:.0f} deg | "
+                f"{Mpf:.3f} at {thpf:.0f} deg | {Mpt:.3f} at {thpt:.0f} deg |")
+    rows.append(f"| contact angle theta_c (deg) | {s['thc_r']:.1f} | {s['thc_f']:.1f} | "
+                f"{s['thc_t']:.1f} |")
+    for d in checkpoints:
+        rows.append(f"| torque at {d} deg (N mm) | {at(th, s['M'], d):.3f} | "
+                    f"{at(th, s['Mf'], d):.3f} | {at(th, s['Mt'], d):.3f} |")
+    for d in checkpoints:
+        rows.append(f"| L_B at {d} deg (mm) | {at(th, s['LB'], d):.2f} | "
+                    f"{at(th, s['LBf'], d):.2f} | {at(th, s['LBt'], d):.2f} |")
+    rows.append(f"| energy sum M dtheta to {th[-1]:.0f} deg (mJ) | {s['E_r']:.3f} | "
+                f"{s['E_f']:.3f} | {s['E_t']:.3f} |")
+    rows.append(f"| RMS relative torque difference to the rods, before contact | - | "
+                f"{pct(s['rel_before_f'])} | {pct(s['rel_before_t'])} |")
+    rows.append(f"| RMS (max) relative torque difference, from theta_c + 20 deg | - | "
+                f"{pct(s['rel_after_f'])} ({pct(s['maxrel_after_f'])}) | "
+                f"{pct(s['rel_after_t'])} ({pct(s['maxrel_after_t'])}) |")
+    return "\n".join(rows)
+
+
+def checks_table(summaries):
+    rows = ["| set-up | axial force at theta = 0: rods / Cosserat law / neo-Hookean (N) | "
+            "max top - bottom clamp torque (N mm) | smallest gap (mm; R = stretched radius) | "
+            "max / median kinetic energy after 30 deg |", "|---|---|---|---|---|"]
+    for name, s in summaries.items():
+        rows.append(f"| {name} | {s['F0']:.5f} / {s['F0_cos']:.5f} / {s['F0_neo']:.5f} | "
+                    f"{s['clamp_diff']:.3f} | {s['min_gap']:.4f} ({pct(-s['min_gap'] / s['R'])}"
+                    f" of R) | {s['ke_ratio']:.2f} |")
+    return "\n".join(rows)
+
+
+def convergence_table(conv, results):
+    base = conv["conv_base"]
+    th = base["theta"]
+    Mp, thp = peak(th, base["M"], base["thc_r"])
+    pts = (360, 540, 720)
+    head = ("| run | elements | rate (rad/s) | dt (s) | contact stiffness (N/m^2) | "
+            "damping (1/s) | peak M (N mm) | theta_c (deg) | "
+            + " | ".join(f"M at {d} deg" for d in pts) + " | "
+            + " | ".join(f"L_B at {d} deg" for d in pts)
+            + " | max abs dM over 30-720 deg (% of peak) |")
+    rows = [head, "|" + "---|" * (head.count("|") - 1)]
+    worst = {}
+    for name, s in conv.items():
+        m = results[name].meta
+        Mpk, _ = peak(s["theta"], s["M"], s["thc_r"])
+        Ms = [at(s["theta"], s["M"], d) for d in pts]
+        Ls = [at(s["theta"], s["LB"], d) for d in pts]
+        if name == "conv_base":
+            dM = "-"
+        else:
+            grid = th[(th >= 30) & (th <= 720)]
+            diff = np.interp(grid, s["theta"], s["M"]) - np.interp(grid, th, base["M"])
+            worst[name] = float(np.max(np.abs(diff)) / Mp)
+            dM = pct(worst[name])
+        rows.append(f"| {LABELS[name]} | {m['elements']} | {m['rate']} | {m['dt']} | "
+                    f"{m['contact_stiffness']:g} | {m['damping']} | {Mpk:.3f} | "
+                    f"{s['thc_r']:.1f} | " + " | ".join(f"{v:.3f}" for v in Ms) + " | "
+                    + " | ".join(f"{v:.2f}" for v in Ls) + f" | {dM} |")
+    return "\n".join(rows), worst
+
+
+def write_doc(path, summaries, results, conv, descr, command):
+    img = path.parent / "img"
+    img.mkdir(parents=True, exist_ok=True)
+    for name, s in summaries.items():
+        figure(s, f"{name}: {descr[name]}", img / f"rods_{name}.png")
+    convergence_figure(conv, img / "rods_convergence.png")
+    ctab, worst = convergence_table(conv, results)
+    p = summaries["paper"]
+    n = summaries["near"]
+    sh = summaries["short"]
+    pkr, thr = peak(p["theta"], p["M"], p["thc_r"])
+    pkf, thf = peak(p["theta"], p["Mf"], p["thc_f"])
+    pkt, tht = peak(p["theta"], p["Mt"], p["thc_t"])
+    import importlib.metadata as md
+    lines = [
+        "# Cross-check: the reduced model against Cosserat rods (PyElastica)",
+        "",
+        f"Written by `{command}` (PyElastica {md.version('pyelastica')}, "
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}). Every number below comes "
+        "from the runs of that script; the tables of the runs are in its `--data` folder.",
+        "",
+        "## What is simulated",
+        "",
+        "Two Cosserat rods (`geomtrack.rods.simulate`, the same as `geomtrack rods "
+        "SCENE.toml`), relaxed length L0, radius R0, E = 3 mu, G = mu, density 1100 kg/m^3, "
+        "stretched to the clamp distance L and clamped at both ends (first/last node and "
+        "element). The bottom clamp turns about the axis with a cubic ramp (0.05 s) to a "
+        "constant rate. Uniform velocity damping, PyElastica's Laplace filter of order 5, "
+        "frictionless node-to-segment penalty contact (damping 0.1 of critical). Torque "
+        "and axial force are the clamp reactions; **the rod torque plotted and compared is "
+        "the mean of the two clamps**: the damping drags the rotating rods, so the bottom "
+        "clamp reads the drag torque more than the top one (the difference is listed "
+        "below and it halves with the rate, see the convergence table). L_B is the axial "
+        "length of the region where the surface gap is at most 0 (ends interpolated "
+        "between nodes); the model's L_B is its bundle length.",
+        "",
+        "The model is `model.solve` (consistent radius, bending of both filaments), "
+        "full (twist, stretch, bend, contact) and with twist + stretch only.",
+        "",
+        setup_table(summaries, results, descr),
+        "",
+        "## The paper's geometry",
+        "",
+        f"![paper](img/rods_paper.png)",
+        "",
+        comparison_table(p, (360, 720, 1050)),
+        "",
+        "## W close to D0",
+        "",
+        f"![near](img/rods_near.png)",
+        "",
+        comparison_table(n, (360, 720, 1050)),
+        "",
+        "## W = 8 R0, short pair",
+        "",
+        f"![short](img/rods_short.png)",
+        "",
+        comparison_table(sh, (360, 720, 1050)),
+        "",
+        "## Checks of the rod runs",
+        "",
+        checks_table(summaries),
+        "",
+        "The rods' axial force follows PyElastica's linear stretch law N = E A0 "
+        "(lambda - 1)/lambda, not the neo-Hookean mu A0 (lambda - lambda^-2) of eq. "
+        "(sig_N) that the model uses: that difference "
+        f"({pct(p['F0_neo'] / p['F0_cos'] - 1)} at L/L0 = "
+        f"{results['paper'].meta['L_mm'] / results['paper'].meta['L0_mm']:.3g}) is a "
+        "difference of material law, not of mechanics, and it enters the torque through "
+        "the tension.",
+        "",
+        "## Convergence (paper's geometry, to 2 turns)",
+        "",
+        "Each run changes one setting of the base run.",
+        "",
+        ctab,
+        "",
+        "![convergence](img/rods_convergence.png)",
+        "",
+        "## Where the reduced model agrees, and where it does not",
+        "",
+    ]
+    lines += verdict(p, n, sh, worst, (pkr, thr, pkf, thf, pkt, tht))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def verdict(p, n, sh, worst, peaks):
+    pkr, thr, pkf, thf, pkt, tht = peaks
+    big = max(worst.values()) if worst else math.nan
+    worst_name = max(worst, key=worst.get) if worst else "-"
+    out = [
+        f"- Numerical error of the rods: the largest change of the torque between 30 and "
+        f"720 deg when one setting is changed is {pct(big)} of the peak torque "
+        f"({LABELS.get(worst_name, worst_name)}); differences between model and rods "
+        "larger than that are the model's (or the material law's).",
+        f"- Paper's geometry, before contact: the rods peak at {pkr:.2f} N mm at "
+        f"{thr:.0f} deg, the model at {pkf:.2f} N mm at {thf:.0f} deg "
+        f"({pct(pkf / pkr - 1)}); RMS relative difference before contact "
+        f"{pct(p['rel_before_f'])}. Straight filaments are exact for the rods too, so "
+        "what remains is mostly the material law (the rods' tension is "
+        f"{pct(p['F0_cos'] / p['F0_neo'] - 1)} off the neo-Hookean one at rest).",
+        f"- Paper's geometry, contact: rods at {p['thc_r']:.1f} deg, model "
+        f"{p['thc_f']:.1f} deg.",
+        f"- Paper's geometry, after contact (from theta_c + 20 deg): the full model is "
+        f"off by {pct(p['rel_after_f'])} RMS (at most {pct(p['maxrel_after_f'])}), "
+        f"twist + stretch only by {pct(p['rel_after_t'])} RMS (at most "
+        f"{pct(p['maxrel_after_t'])}). L_B at 720 deg: rods "
+        f"{at(p['theta'], p['LB'], 720):.1f} mm, full model "
+        f"{at(p['theta'], p['LBf'], 720):.1f} mm, twist + stretch "
+        f"{at(p['theta'], p['LBt'], 720):.1f} mm.",
+        f"- W = D0: contact at {n['thc_r']:.1f} deg (rods) against {n['thc_f']:.1f} deg "
+        f"(model); after contact the full model is off by {pct(n['rel_after_f'])} RMS, "
+        f"twist + stretch by {pct(n['rel_after_t'])} RMS.",
+        f"- W = 8 R0, short pair: contact at {sh['thc_r']:.1f} deg (rods) against "
+        f"{sh['thc_f']:.1f} deg (model); before contact the model is off by "
+        f"{pct(sh['rel_before_f'])} RMS; after contact the full model by "
+        f"{pct(sh['rel_after_f'])} RMS, twist + stretch by {pct(sh['rel_after_t'])} RMS.",
+    ]
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true",
+                    help="two short, coarse runs of the paper's geometry; prints a summary, "
+                         "writes no document")
+    ap.add_argument("--data", type=Path, default=None,
+                    help="folder for the rod tables (default out/crosscheck_rods[_quick])")
+    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "crosscheck_rods.md")
+    ap.add_argument("--jobs", type=int, default=2, help="simulations run in parallel")
+    ap.add_argument("--rerun", action="store_true", help="ignore the stored tables")
+    args = ap.parse_args(argv)
+    data = args.data or ROOT / "out" / ("crosscheck_rods_quick" if args.quick
+                                        else "crosscheck_rods")
+    data.mkdir(parents=True, exist_ok=True)
+    results = run_all(data, args.quick, args.jobs, args.rerun)
+    sc = scenes()
+    scene_of = {name: sc[scene_name][0] for name, scene_name, _ in runs(args.quick)}
+    if args.quick:
+        for name, res in results.items():
+            s = summarize(res, scene_of[name])
+            Mp, thp = peak(s["theta"], s["M"], s["thc_r"])
+            Mpf, thpf = peak(s["theta"], s["Mf"], s["thc_f"])
+            print(f"{name}: rate {res.meta['rate']} rad/s, {res.meta['elements']} elements: "
+                  f"peak {Mp:.3f} N mm at {thp:.0f} deg (model {Mpf:.3f} at {thpf:.0f}); "
+                  f"theta_c {s['thc_r']:.1f} deg (model {s['thc_f']:.1f}); RMS rel. diff. "
+                  f"before contact {pct(s['rel_before_f'])}; clamps differ by at most "
+                  f"{s['clamp_diff']:.3f} N mm; axial force at 0: {s['F0']:.5f} N (law "
+                  f"{s['F0_cos']:.5f} N); wall {res.meta['wall_time_s']} s")
+        return 0
+    descr = {k: v[1] for k, v in sc.items()}
+    summaries = {k: summarize(results[k], scene_of[k]) for k in ("paper", "near", "short")}
+    results["conv_base"] = truncated(results["paper"], 360 * CONV_TURNS)
+    scene_of["conv_base"] = scene_of["paper"]
+    conv = {k: summarize(results[k], scene_of[k]) for k in LABELS if k in results}
+    command = "nice -n 19 python scripts/crosscheck_rods.py"
+    path = write_doc(args.doc, summaries, results, conv, descr, command)
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
