@@ -25,6 +25,7 @@ weights (:meth:`geomtrack.frames.FrameSource.grey`), keeping their dtype.
 from __future__ import annotations
 
 import collections
+import contextlib
 import datetime as _dt
 import math
 import multiprocessing
@@ -322,13 +323,16 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         status = np.empty(n, dtype=object)
         stages = np.empty(n, dtype=object)
         stage_counts = collections.Counter()
-        for i, row in enumerate(rows):
-            for name in _ROW_FLOATS:
-                cols[name][i] = row[name]
-            contact[i] = row["contact"]
-            status[i] = row["status"]
-            stages[i] = "+".join(row["stages"])
-            stage_counts.update(row["stages"])
+        # closing: on an error or ^C the worker pool is shut down now, not
+        # whenever the traceback that holds the generator is freed
+        with contextlib.closing(rows):
+            for i, row in enumerate(rows):
+                for name in _ROW_FLOATS:
+                    cols[name][i] = row[name]
+                contact[i] = row["contact"]
+                status[i] = row["status"]
+                stages[i] = "+".join(row["stages"])
+                stage_counts.update(row["stages"])
 
     ok = status == "ok"
     theta_c, theta_c_err, method = _theta_c(pipeline, angles, contact, cols, ok, scene)

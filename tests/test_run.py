@@ -271,3 +271,48 @@ def test_memory_does_not_grow_with_the_number_of_frames(tmp_path):
         peaks[n] = _peak_run_bytes(tmp_path / f"s{n}.h5", n)
     # 380 more frames (19 MB) must add no more than the per-frame columns and a few frames.
     assert peaks[400] - peaks[20] < 5 * frame_bytes, peaks
+
+
+# --- end to end with the real measurement, on a rendered sequence ----------------------
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    pytest.importorskip("geomtrack.measure", reason="the per-frame measurement is not built")
+    from importlib.resources import files
+
+    from geomtrack.scene import load_scene
+    from geomtrack.synth import render_frame
+
+    scene = load_scene(files("geomtrack") / "data" / "paper.toml")
+    scene = scene.replace(render_px_per_mm=8.0, camera_px_per_mm=8.0, twist_step_deg=45.0,
+                          twist_count=10, render_supersample=2)
+    frames, truth = zip(*(render_frame(scene, th, index=k)
+                          for k, th in enumerate(scene.angles_deg())))
+    path = tmp_path_factory.mktemp("rendered") / "stack.h5"
+    with h5py.File(path, "w") as f:
+        f["frames"] = np.stack(frames)
+    return scene, f"{path}:/frames", frames, truth
+
+
+def test_real_measurement_rows_equal_direct_calls_in_any_worker_count(rendered):
+    from geomtrack.measure import measure_frame
+    from geomtrack.run import default_pipeline
+
+    scene, spec, frames, truth = rendered
+    pipe = default_pipeline()
+    opts = pipe.default_options()
+    res1 = measure_sequence(scene, spec, progress=False)
+    res2 = measure_sequence(scene, spec, progress=False, workers=2)
+    view = pipe.find_view(frames[0], scene, px_per_mm=scene.camera.px_per_mm, options=opts)
+    for i, img in enumerate(frames):
+        row = measure_frame(img, view, scene, float(scene.angles_deg()[i]), options=opts)
+        for res in (res1, res2):
+            assert res.status[i] == row["status"]
+            if row["status"] == "ok":
+                assert res.contact[i] == bool(row["contact"])
+                np.testing.assert_allclose(res.L_B_mm[i], row["L_B_mm"])
+                np.testing.assert_allclose(res.R_mm[i], row["R_mm"])
+    assert res1.px_per_mm == 8.0 and "calibration" in res1.stages_skipped
+    # theta_c must fall between the last frame out of contact and the first in contact
+    th = np.array([t["theta_deg"] for t in truth])
+    c = np.array([t["contact"] for t in truth], dtype=bool)
+    assert th[~c].max() - 45 <= res1.theta_c_deg <= th[c].min() + 45, res1.theta_c_deg
