@@ -171,27 +171,34 @@ def _excess(pair, l_T, l_B, Dw, Dq, A, B):
 
 
 def _residual(pair, theta, l_B, s):
-    """F(s) = lambda(s) - lambda0 (A + B) and dF/ds, lambda(s) = 4 R0^2/(W^2 - s^2)."""
-    W, L, lam0 = pair.W, pair.L, pair.lambda0
+    """G(s) = 1/lambda(s) - 1/(lambda0 (A + B)) and dG/ds, lambda(s) = 4 R0^2/(W^2 - s^2).
+
+    The reciprocal form has no pole at s = W (1/lambda(s) is a quadratic in s), so
+    Newton's method converges quadratically for separated filaments (s close to W)
+    as well as for touching ones (s close to 0). Written without cancellation:
+    1/lambda(s) - 1/lambda0 = (g0/lambda0 - s^2)/(4 R0^2) and
+    1/lambda0 - 1/lambda_rhs = d/(lambda0 lambda_rhs), d = lambda_rhs - lambda0.
+    """
+    L, lam0 = pair.L, pair.lambda0
     R, thc, Dq, Dw, l_T, A, B = _helix_terms(pair, theta, l_B, s)
-    D2 = (W - s) * (W + s)
-    # lambda(s) - lambda0 = (lambda0 s^2 - g0) / (W^2 - s^2)
-    F = (lam0 * s * s - pair.gap0) / D2 - _excess(pair, l_T, l_B, Dw, Dq, A, B)
-    dlam = 8.0 * pair.R0 ** 2 * s / (D2 * D2)
+    d = _excess(pair, l_T, l_B, Dw, Dq, A, B)
+    lam_r = lam0 + d
+    c = 0.25 / pair.R0 ** 2
+    G = (pair.gap0 / lam0 - s * s) * c + d / (lam0 * lam_r)
     dA = s / (L * L * A)
     dDq = -(s * (theta - thc) / (4.0 * R) + 1.0) / L   # d(theta_c)/ds = 1/R
     with np.errstate(invalid="ignore", divide="ignore"):
         # at l_B = 0, B = Dq (see _helix_terms), so dB/ds = dDq/ds
         dB = np.where(np.real(l_B) == 0, dDq, Dq * dDq / B)
-    return F, dlam - lam0 * (dA + dB)
+    return G, -2.0 * s * c + lam0 * (dA + dB) / (lam_r * lam_r)
 
 
 def _solve_s(pair, theta, l_B, *, maxiter=60):
     """Real root s of the consistent fixed point, vectorised safeguarded Newton.
 
-    Bracket: at s_lo = sqrt(g0/lambda0) (lambda = lambda0) F <= 0 because
+    Bracket: at s_lo = sqrt(g0/lambda0) (lambda = lambda0) G >= 0 because
     A + B >= l_T + l_B = 1; at lambda_hi = lambda0 (1 + W/L + R0 (theta + pi)/L),
-    an upper bound of lambda0 (A + B) since R <= R0 and theta_c <= pi, F >= 0.
+    an upper bound of lambda0 (A + B) since R <= R0 and theta_c <= pi, G <= 0.
     Newton steps that leave the bracket are replaced by bisection.
     """
     W, L, lam0 = pair.W, pair.L, pair.lambda0
@@ -216,11 +223,11 @@ def _solve_s(pair, theta, l_B, *, maxiter=60):
     s = np.clip(s_of(lam, lam - lam0), lo, hi)
     for _ in range(maxiter):
         F, dF = _residual(pair, theta, l_B, s)
-        lo = np.where(F <= 0, s, lo)
-        hi = np.where(F >= 0, s, hi)
+        lo = np.where(F >= 0, s, lo)
+        hi = np.where(F <= 0, s, hi)
         with np.errstate(invalid="ignore", divide="ignore"):
             new = s - F / dF
-        bad = ~((new > lo) & (new < hi)) | ~np.isfinite(new)
+        bad = ~((new >= lo) & (new <= hi)) | ~np.isfinite(new)
         new = np.where(bad, 0.5 * (lo + hi), new)
         step = np.abs(new - s)
         s = new

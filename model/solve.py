@@ -144,48 +144,60 @@ def _minimise(pair, th, radius, terms, nb):
     gk = g_at(k)
     kp = np.minimum(k + 1, _GRID - 1)
     km = np.maximum(k - 1, 0)
-    g_plus = g_at(kp)
-    g_minus = g_at(km)
-    # Bracket a sign change of dE/dl_B, - then +, next to the best grid point.
-    p = np.where(gk < 0, lgrid[k], lgrid[km])
-    q = np.where(gk < 0, lgrid[kp], lgrid[k])
-    gp = np.where(gk < 0, gk, g_minus)
-    gq = np.where(gk < 0, g_plus, gk)
+    # Bracket a sign change of dE/dl_B, - then +, between the best grid point and the
+    # neighbour its slope points to (one more derivative).
+    up = gk < 0
+    g_next = g_at(np.where(up, kp, km))
+    p = np.where(up, lgrid[k], lgrid[km])
+    q = np.where(up, lgrid[kp], lgrid[k])
+    gp = np.where(up, gk, g_next)
+    gq = np.where(up, g_next, gk)
     at0 = (k == 0) & (gk >= 0)                 # minimum on the lower bound
     at1 = (k == _GRID - 1) & (gk <= 0)         # minimum on the upper bound
-    ok = (gp < 0) & (gq > 0) & ~at0 & ~at1
-    odd = ~ok & ~at0 & ~at1
+    exact = (gk == 0) & ~at0 & ~at1
+    ok = (gp < 0) & (gq > 0) & ~at0 & ~at1 & ~exact
+    odd = ~ok & ~at0 & ~at1 & ~exact
     if np.any(odd):
         # A second local extremum inside one grid cell: search that cell densely.
-        lo = lgrid[km[odd]]
-        hi = lgrid[kp[odd]]
-        sub = _dense_minimise(pair, th[odd], lo, hi, radius, terms, nb)
-        lstar_odd = sub
-    lb = np.where(at0, 0.0, np.where(at1, 1.0, 0.5 * (p + q)))
+        lstar_odd = _dense_minimise(pair, th[odd], lgrid[km[odd]], lgrid[kp[odd]],
+                                    radius, terms, nb)
+    lb = np.where(at0, 0.0, np.where(at1, 1.0, np.where(exact, lgrid[k], 0.5 * (p + q))))
+    # Secant on dE/dl_B through the two latest iterates (superlinear), safeguarded by
+    # the bracket [p, q] (g(p) < 0 < g(q)): a step outside it falls back to regula
+    # falsi on the bracket, and to bisection when that stalls.
     act = ok.copy()
-    side = np.zeros(n, dtype=int)
-    for _ in range(100):
+    x0, g0, x1, g1 = p.copy(), gp.copy(), q.copy(), gq.copy()
+    for it in range(100):
         if not act.any():
             break
         ia = np.flatnonzero(act)
         pa, qa, gpa, gqa = p[ia], q[ia], gp[ia], gq[ia]
-        x = qa - gqa * (qa - pa) / (gqa - gpa)
-        badx = ~((x > pa) & (x < qa))
-        x = np.where(badx, 0.5 * (pa + qa), x)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x = x1[ia] - g1[ia] * (x1[ia] - x0[ia]) / (g1[ia] - g0[ia])
+            xf = qa - gqa * (qa - pa) / (gqa - gpa)
+        width = qa - pa
+        inside = (x > pa) & (x < qa) & np.isfinite(x)
+        x = np.where(inside, x, xf)
+        inside = (x > pa) & (x < qa) & np.isfinite(x)
+        if it >= 8 and it % 3 == 2:   # slow case: force a geometric shrink now and then
+            x = np.where(np.abs(x - 0.5 * (pa + qa)) > 0.25 * width, 0.5 * (pa + qa), x)
+        x = np.where(inside, x, 0.5 * (pa + qa))
         s = _s_at(pair, th[ia], x, radius)
         gx = _dE_dl(pair, th[ia], x, s, radius, terms, nb)
         neg = gx < 0
         pos = gx > 0
-        # Illinois: halve the stale end's value when the same side moves twice.
-        gq_new = np.where(neg & (side[ia] == -1), 0.5 * gqa, gqa)
-        gp_new = np.where(pos & (side[ia] == 1), 0.5 * gpa, gpa)
         p[ia] = np.where(neg, x, pa)
-        gp[ia] = np.where(neg, gx, gp_new)
+        gp[ia] = np.where(neg, gx, gpa)
         q[ia] = np.where(pos, x, qa)
-        gq[ia] = np.where(pos, gx, gq_new)
-        side[ia] = np.where(neg, -1, np.where(pos, 1, 0))
+        gq[ia] = np.where(pos, gx, gqa)
+        step = np.abs(x - x1[ia])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # distance to the root predicted by the latest secant slope
+            nxt = np.abs(gx * (x - x1[ia]) / (gx - g1[ia]))
+        x0[ia], g0[ia] = x1[ia], g1[ia]
+        x1[ia], g1[ia] = x, gx
         lb[ia] = x
-        done = (gx == 0) | (q[ia] - p[ia] <= 4 * _EPS * np.maximum(q[ia], 1e-300))
+        done = (gx == 0) | (q[ia] - p[ia] <= 1e-13) | (step <= 1e-14) | (nxt <= 1e-15)
         act[ia[done]] = False
     if np.any(odd):
         lb[odd] = lstar_odd
