@@ -305,7 +305,7 @@ class RowRuns:
         return rows, self.left[idx], self.right[idx]
 
 
-def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0):
+def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True):
     """Runs of ``n > level`` on every row, with interpolated sub-pixel ends.
 
     Parameters
@@ -318,6 +318,9 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0):
         Runs narrower than this (noise, dust) are dropped.
     min_gap_px : float
         Runs separated by a gap narrower than this are merged.
+    subpixel : bool
+        False places every edge on the pixel boundary of the mask (the binary
+        mask alone, for comparison); True interpolates the crossing.
 
     Returns
     -------
@@ -350,6 +353,9 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0):
     b = n[r_dn[inner], np.minimum(c_dn[inner], W - 1)].astype(np.float64)
     right[inner] = c_dn[inner] - 1 + (a - level) / np.where(a - b > 0, a - b, 1.0)
     right[~inner] = W - 0.5
+    if not subpixel:
+        left = c_up - 0.5
+        right = c_dn - 0.5
     row = r_up
     if min_gap_px > 0 and row.size > 1:
         same = row[1:] == row[:-1]

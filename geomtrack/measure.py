@@ -1,0 +1,473 @@
+"""One frame: contact, L_B, R and the helix pitch, with uncertainties, to sub-pixel accuracy.
+
+Geometry (mm, from the fixed clamp; see :mod:`geomtrack.synth` and the paper's
+Fig. 1(c)): after contact the top straight segment of filament 1 runs from
+(W/2, polar angle 0, z = 0) to the helix at radius R, polar angle theta_c/2,
+z = z_top; the bottom one from (R, theta - theta_c/2, z_bottom) to
+(W/2, theta, L); the helix in between has radius R and its polar angle is linear
+in z. Filament 2 is filament 1 turned by pi. Seen from the side (along y), a
+straight segment is a band whose centre is linear in z, and the half separation
+``s(z)`` of the two bands (half the distance between their centres) is the
+projected x of filament 1:
+
+* top: ``s(z_top) = R cos(theta_c / 2) = 2 R^2 / W`` (eq. (thetac)), whatever theta;
+* bottom: ``s(z_bottom) = R cos(theta - theta_c / 2)``, ``s(L) = (W/2) cos theta``.
+
+The straight segments join the helix tangentially, so nothing marks the
+junction in the image (no kink, and the binary gap between the bands closes
+well before it, at a place that depends on the helix phase). The junction is
+found geometrically instead: fit ``s(z)`` by a straight line on the rows where
+the two bands are separate, and solve ``s(z) = 2 R^2 / W`` (top) and
+``s(z) = R cos(theta - theta_c/2)`` (bottom). Before contact the top line
+reaches ``2 R^2 / W`` only below mid-height (``W cos^2(theta/2) / 2 > 2R^2/W``
+iff theta < theta_c), so ``L - 2 z_top`` changes sign at theta_c: it is the
+contact test, and its smooth crossing is what :mod:`geomtrack.sequence` fits.
+
+The bottom junction is ill-conditioned when the bottom band is nearly vertical
+in projection (``(W/2) cos theta ~ R cos(theta - theta_c/2)``); the two ends are
+therefore combined through the model's symmetry z_top + z_bottom = L (the
+helix is centred; ``MeasureOptions(symmetric=False)`` drops this assumption),
+each weighted by its inverse variance.
+
+R comes from the helix envelope: the silhouette of the bundle spans
+``2 R (1 + |cos phi(z)|)``, 4R where the filaments lie side by side (phi = 0 mod
+pi); at those maxima the outline is exactly 2R from the axis on each side
+(the projected tube is the set of points within R of the projected centre
+line), so a quadratic fit around each maximum gives 4R to sub-pixel, and the
+spacing of the maxima gives half the pitch. R is checked against the straight
+bands' width (2R across the band).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .segment import MeasureError, as_gray, flatten, row_runs
+from .view import View, deskew, robust_line, stretched_radius_mm
+
+__all__ = ["MeasureError", "MeasureOptions", "measure_frame", "STAGES", "RESULT_KEYS"]
+
+#: Every stage :func:`measure_frame` may run, in order.
+STAGES = ("flatten", "straight_fit", "bottom_fit", "helix_search")
+#: Keys of the :func:`measure_frame` result.
+RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
+               "z_top_mm", "z_bottom_mm", "status", "stages")
+
+
+@dataclass(frozen=True)
+class MeasureOptions:
+    """Accuracy and speed knobs of :func:`measure_frame`.
+
+    Attributes
+    ----------
+    downsample : int
+        Average ``downsample`` x ``downsample`` pixels (INTER_AREA) before the
+        analysis; 1 (default) keeps the full resolution. Speed grows about as its
+        square; edge precision degrades roughly in proportion.
+    subpixel : bool
+        True (default): edges from the interpolated half-level crossing of the
+        grey levels. False: edges on the mask's pixel boundaries (for comparison).
+    roi : float or None
+        Half-width (mm) of the band around the axis that is analysed; default
+        W/2 plus three filament diameters.
+    smooth_px : float
+        Gaussian smoothing (px, after downsampling) of the normalised image; a
+        symmetric blur does not move straight edges and keeps noise from
+        splitting them.
+    clamp_margin_mm : float or None
+        Rows this close to a clamp plane are never measured; default two
+        filament diameters (where the filaments leave the clamp blocks).
+    levels : {"frame", "view"}
+        Re-estimate the grey levels on every frame (default, robust to lighting
+        drift) or reuse those of the first frame (faster).
+    symmetric : bool
+        Combine the two helix ends through z_top + z_bottom = L (default True;
+        see the module notes).
+    """
+    downsample: int = 1
+    subpixel: bool = True
+    roi: float | None = None
+    smooth_px: float = 1.0
+    clamp_margin_mm: float | None = None
+    levels: str = "frame"
+    symmetric: bool = True
+
+    def __post_init__(self):
+        if isinstance(self.downsample, bool) or not isinstance(self.downsample, int) \
+                or not 1 <= self.downsample <= 16:
+            raise MeasureError(f"downsample = {self.downsample!r}: expected a whole number "
+                               "from 1 to 16")
+        if self.roi is not None and not (self.roi > 0 and math.isfinite(self.roi)):
+            raise MeasureError(f"roi = {self.roi!r}: expected a positive half-width in mm")
+        if not (self.smooth_px >= 0 and math.isfinite(self.smooth_px)):
+            raise MeasureError(f"smooth_px = {self.smooth_px!r}: expected >= 0 px")
+        if self.clamp_margin_mm is not None and not self.clamp_margin_mm >= 0:
+            raise MeasureError(f"clamp_margin_mm = {self.clamp_margin_mm!r}: expected >= 0 mm")
+        if self.levels not in ("frame", "view"):
+            raise MeasureError(f"levels = {self.levels!r}: expected 'frame' or 'view'")
+
+    def to_dict(self):
+        """The options as a plain dict (for provenance)."""
+        return asdict(self)
+
+
+def _nan_result(status, stages, contact=False):
+    return {"contact": bool(contact), "L_B_mm": math.nan, "L_B_err_mm": math.nan,
+            "R_mm": math.nan, "R_err_mm": math.nan, "pitch_mm": math.nan,
+            "z_top_mm": math.nan, "z_bottom_mm": math.nan, "status": status,
+            "stages": tuple(stages)}
+
+
+def _contact_angle(W, R):
+    """theta_c (rad) of W cos(theta_c/2) = 2R, eq. (thetac), without cancellation."""
+    return 2.0 * math.atan2(math.sqrt(max((W - 2 * R) * (W + 2 * R), 0.0)), 2 * R)
+
+
+def _blocks(z, gap):
+    """Split sorted positions into contiguous blocks: list of index arrays."""
+    if z.size == 0:
+        return []
+    cut = np.flatnonzero(np.diff(z) > gap) + 1
+    return np.split(np.arange(z.size), cut)
+
+
+def _line_root(fit, target, target_var):
+    """z where a + b z = target, and its variance (delta method)."""
+    a, b, cov, _ = fit
+    if b == 0:
+        return math.inf, math.inf
+    z = (target - a) / b
+    var = (cov[0, 0] + z * z * cov[1, 1] + 2 * z * cov[0, 1] + target_var) / (b * b)
+    return z, var
+
+
+def _helix_peaks(z, w, *, z_lo, z_hi, period, dz):
+    """Maxima of the bundle width w(z) with sub-row refinement.
+
+    Parameters
+    ----------
+    z, w : (N,) ndarray of float, mm
+        Rows (sorted, spacing ``dz``) inside the helix and the silhouette width.
+    period : float, mm
+        Expected envelope period pi L_B / (theta - theta_c).
+
+    Returns
+    -------
+    zp, wp, wp_var : (K,) ndarrays
+        Peak positions, peak widths (4R each) and their variances.
+    """
+    from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
+    if z.size < 8 or not np.isfinite(period) or period <= 4 * dz:
+        return np.empty(0), np.empty(0), np.empty(0)
+    # A regular grid over the helix rows (missing rows are gaps, not zeros).
+    idx = np.rint((z - z[0]) / dz).astype(int)
+    grid = np.full(idx[-1] + 1, -np.inf)
+    grid[idx] = w
+    zg = z[0] + dz * np.arange(grid.size)
+    good = np.isfinite(grid)
+    sm = np.where(good, uniform_filter1d(np.where(good, grid, 0.0), 5, mode="nearest")
+                  / np.maximum(uniform_filter1d(good.astype(float), 5, mode="nearest"), 1e-9),
+                  -np.inf)
+    half = max(2, int(0.3 * period / dz))
+    mx = maximum_filter1d(sm, 2 * half + 1, mode="constant", cval=-np.inf)
+    cand = np.flatnonzero((sm == mx) & good)
+    hw = max(3, int(period / 6 / dz))
+    zp, wp, wv = [], [], []
+    for k in cand:
+        lo, hi = k - hw, k + hw + 1
+        if lo < 0 or hi > grid.size or zg[lo] < z_lo or zg[hi - 1] > z_hi:
+            continue
+        sel = good[lo:hi]
+        if sel.sum() < 5:
+            continue
+        x = zg[lo:hi][sel] - zg[k]
+        y = grid[lo:hi][sel]
+        A = np.column_stack([np.ones_like(x), x, x * x])
+        coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+        c0, c1, c2 = coef
+        if not c2 < 0:
+            continue
+        xv = -c1 / (2 * c2)
+        if abs(xv) > hw * dz:
+            continue
+        res = y - A @ coef
+        s2 = float(res @ res) / max(len(y) - 3, 1)
+        cov = np.linalg.inv(A.T @ A) * s2
+        g = np.array([1.0, xv, xv * xv])
+        zp.append(zg[k] + xv)
+        wp.append(c0 + c1 * xv + c2 * xv * xv)
+        wv.append(float(g @ cov @ g))
+    return np.array(zp), np.array(wp), np.array(wv)
+
+
+def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
+    """Measure one frame: contact, L_B, R, pitch and the helix ends, with errors.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, 3) ndarray
+        uint8, uint16 or float; the size of the sequence's first frame.
+    view : View
+        From :func:`geomtrack.view.find_view` on the first frame.
+    scene : geomtrack.scene.Scene
+    theta_deg : float, degrees
+        Twist angle of this frame.
+    options : MeasureOptions
+
+    Returns
+    -------
+    result : dict
+        ``contact`` (bool); ``L_B_mm``, ``L_B_err_mm`` (0 before contact);
+        ``R_mm``, ``R_err_mm`` (NaN before contact); ``pitch_mm`` (axial length
+        of one helix turn, NaN where fewer than two envelope maxima are seen);
+        ``z_top_mm``, ``z_bottom_mm`` (helix ends from the fixed clamp, NaN
+        before contact); ``status`` ("ok" or why the frame could not be
+        measured, with NaNs); ``stages`` (names of the stages that ran, from
+        :data:`STAGES`). Errors are one standard deviation from the fits, with a
+        floor of a tenth of a pixel for the quantisation of the image.
+
+    Notes
+    -----
+    Pure function of its arguments; a frame that cannot be measured returns a
+    reason in ``status`` instead of raising (bad arguments still raise
+    :class:`MeasureError`).
+    """
+    if not isinstance(view, View):
+        raise MeasureError(f"view = {view!r}: expected a geomtrack.view.View")
+    if not isinstance(options, MeasureOptions):
+        raise MeasureError(f"options = {options!r}: expected a MeasureOptions")
+    theta_deg = float(theta_deg)
+    if not math.isfinite(theta_deg):
+        raise MeasureError(f"theta_deg = {theta_deg!r}: expected a finite angle")
+    stages = []
+    try:
+        return _measure(image, view, scene, theta_deg, options, stages)
+    except (MeasureError, np.linalg.LinAlgError) as exc:
+        return _nan_result(str(exc) or type(exc).__name__, stages)
+
+
+def _measure(image, view, scene, theta_deg, opt, stages):
+    gray = as_gray(image)
+    if gray.shape != tuple(view.image_shape):
+        raise MeasureError(f"frame of size {gray.shape[1]} x {gray.shape[0]} px, but the "
+                           f"sequence's first frame is {view.image_shape[1]} x "
+                           f"{view.image_shape[0]} px")
+    W = scene.clamps.separation_mm
+    L = scene.clamps.distance_mm
+    ppm = view.px_per_mm
+    ds = opt.downsample
+    theta = math.radians(theta_deg)
+    d_mm = view.diameter_px / ppm
+    R_pre = stretched_radius_mm(scene, theta_deg)
+    margin = 2 * d_mm if opt.clamp_margin_mm is None else opt.clamp_margin_mm
+    L_px = view.L_px
+    v_mid = 0.5 * L_px
+    if opt.roi is not None:
+        view = _with_half_width(view, opt.roi * ppm)
+    # --- flatten and find the runs --------------------------------------
+    stages.append("flatten")
+    v_lo, v_hi = v_mid + (margin - L / 2) * ppm, v_mid + (L / 2 - margin) * ppm
+    if not v_hi - v_lo > 10:
+        raise MeasureError(f"clamp margin {margin:.3g} mm leaves no rows to measure")
+    roi, u0, v0 = deskew(gray, view, v_range=(v_lo, v_hi), downsample=ds)
+    bundle_px = (view.diameter_px * 2.2 if not view.in_contact_at_start
+                 else view.diameter_px * (W / d_mm + 1.2))
+    n, _, _ = flatten(roi, feature_px=bundle_px / ds, polarity=view.polarity,
+                      levels=view.levels if opt.levels == "view" else None,
+                      smooth_px=opt.smooth_px)
+    runs = row_runs(n, min_width_px=0.3 * view.diameter_px / ds, subpixel=opt.subpixel)
+    dz = ds / ppm
+    to_z = lambda r: L / 2 + (v0 + ds * r - v_mid) / ppm  # noqa: E731
+    to_x = lambda c: (u0 + ds * c) / ppm                    # noqa: E731
+    floor = 0.1 / ppm   # quantisation floor of an edge position, mm
+
+    if view.in_contact_at_start:
+        # W ~ D0: the helix spans clamp to clamp (l_B = 1, eq. (LB)); no straight parts.
+        rows, left, right = runs.on_rows_with(1)
+        z = to_z(rows)
+        w = (right[:, 0] - left[:, 0]) * ds / ppm
+        R, R_err, pitch = _helix_radius(z, w, theta, W, L, 0.0, L, R_pre, dz, stages,
+                                        margin=margin)
+        return {"contact": True, "L_B_mm": L, "L_B_err_mm": 0.0, "R_mm": R,
+                "R_err_mm": R_err, "pitch_mm": pitch, "z_top_mm": 0.0, "z_bottom_mm": L,
+                "status": "ok", "stages": tuple(stages)}
+
+    # --- the top straight segment --------------------------------------
+    stages.append("straight_fit")
+    rows, left, right = runs.on_rows_with(2)
+    z = to_z(rows)
+    c = to_x(0.5 * (left + right))
+    wb = (right - left) * ds / ppm
+    gap = (left[:, 1] - right[:, 0]) * ds / ppm
+    ok = ((wb > 0.6 * d_mm) & (wb < 2.6 * d_mm)).all(axis=1) & (gap > 6.0 / ppm)
+    z, c, wb = z[ok], c[ok], wb[ok]
+    s = 0.5 * (c[:, 1] - c[:, 0])
+    order = np.argsort(z)
+    z, s, wb = z[order], s[order], wb[order]
+    blocks = _blocks(z, max(6 * dz, 0.6))
+    if not blocks or z[blocks[0][0]] > L / 4:
+        raise MeasureError("no pair of straight bands below the fixed clamp")
+    top = blocks[0]
+    if top.size < 10:
+        raise MeasureError(f"only {top.size} rows of the top straight bands: too few to fit")
+    fit_t = robust_line(z[top], s[top])
+    b_t = fit_t[1]
+    # band width across the band: 2R (the horizontal cut is longer by sqrt(1 + b^2))
+    R_band = float(np.median(wb[top]) / 2 / math.sqrt(1 + b_t * b_t))
+    R_band_err = float(1.4826 * np.median(np.abs(wb[top] / 2 - np.median(wb[top]) / 2))
+                       / math.sqrt(top.size)) + floor / 2
+
+    def top_end(R, R_var):
+        J = 2 * R * R / W                      # R cos(theta_c/2), eq. (thetac)
+        return _line_root(fit_t, J, (4 * R / W) ** 2 * R_var)
+
+    z_top, var_t = top_end(R_band, R_band_err ** 2)
+    if not (np.isfinite(z_top) and z_top < L / 2):
+        # before contact: the top line reaches 2R^2/W below mid-height, or never
+        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": 0.0, "R_mm": math.nan,
+                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
+                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+
+    # --- the bottom straight segment -----------------------------------
+    after = np.concatenate(blocks[1:]) if len(blocks) > 1 else np.empty(0, int)
+    after = after[z[after] > L - z_top - 2 * d_mm] if after.size else after
+    rows1, left1, right1 = runs.on_rows_with(1)
+    z1 = to_z(rows1)
+    w1 = (right1[:, 0] - left1[:, 0]) * ds / ppm
+
+    def ends(R, R_var):
+        zt, vt = top_end(R, R_var)
+        zb, vb = math.nan, math.inf
+        if after.size >= 10:
+            zb, vb = _bottom_end(z[after], s[after], theta, W, L, R, R_var, dz)
+        return zt, vt, zb, vb
+
+    if after.size >= 10:
+        stages.append("bottom_fit")
+    R, R_var = R_band, R_band_err ** 2
+    z_t, v_t, z_b, v_b = ends(R, R_var)
+    zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, opt.symmetric)
+    # --- the helix --------------------------------------------------------
+    R_h, R_h_err, pitch = _helix_radius(z1, w1, theta, W, L, zt_c, zb_c, R_band, dz, stages,
+                                        margin=margin)
+    if np.isfinite(R_h):
+        R, R_var = R_h, R_h_err ** 2
+        z_t, v_t, z_b, v_b = ends(R, R_var)
+        zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, opt.symmetric)
+        R_out, R_err_out = R_h, R_h_err
+    else:
+        R_out, R_err_out = R_band, R_band_err
+    LB_err = math.sqrt(LB_var + 2 * floor ** 2)
+    if LB <= 0:
+        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": LB_err, "R_mm": math.nan,
+                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
+                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+    return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
+            "R_mm": float(R_out), "R_err_mm": float(R_err_out), "pitch_mm": float(pitch),
+            "z_top_mm": float(zt_c), "z_bottom_mm": float(zb_c), "status": "ok",
+            "stages": tuple(stages)}
+
+
+def _with_half_width(view, hw):
+    from dataclasses import replace
+    return replace(view, half_width_px=float(hw))
+
+
+def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz):
+    """z_bottom from the bottom bands' half separation |s(z)|, and its variance.
+
+    The measured separation is |x1(z)|: where the bottom bands cross in
+    projection, x1 changes sign. Each contiguous block of rows gets a sign; the
+    sign pattern whose signed values are best fitted by one straight line wins,
+    and the overall sign is the one that puts the line through the known clamp
+    point x1(L) = (W/2) cos theta.
+    """
+    blocks = [b for b in _blocks(z, max(6 * dz, 0.6)) if b.size >= 5]
+    if not blocks:
+        return math.nan, math.inf
+    keep = np.concatenate(blocks)
+    z, s_abs = z[keep], s_abs[keep]
+    blocks = _blocks(z, max(6 * dz, 0.6))[:4]
+    best = None
+    for pattern in range(2 ** (len(blocks) - 1)):
+        sign = np.ones(z.size)
+        for j, blk in enumerate(blocks[1:]):
+            if pattern >> j & 1:
+                sign[blk] = -1.0
+        try:
+            fit = robust_line(z, sign * s_abs)
+        except MeasureError:
+            continue
+        a, b, cov, k = fit
+        rms = float(np.sqrt(np.mean((sign * s_abs - a - b * z)[k] ** 2)))
+        if best is None or rms < best[0]:
+            best = (rms, fit)
+    if best is None:
+        return math.nan, math.inf
+    a, b, cov, k = best[1]
+    clamp = 0.5 * W * math.cos(theta)
+    sgn = 1.0 if abs((a + b * L) - clamp) <= abs(-(a + b * L) - clamp) else -1.0
+    tc = _contact_angle(W, R)
+    J = R * math.cos(theta - tc / 2)
+    dJ = math.cos(theta - tc / 2) + R * math.sin(theta - tc / 2) * (
+        -2.0 / math.sqrt(max(W * W - 4 * R * R, 1e-300)))
+    zb, vb = _line_root((sgn * a, sgn * b, cov, k), J, dJ * dJ * R_var)
+    if not np.isfinite(zb) or not (0 < zb < L + 5):
+        return math.nan, math.inf
+    return zb, vb
+
+
+def _combine(z_t, v_t, z_b, v_b, L, symmetric):
+    """Helix ends and L_B from the two junction estimates (inverse-variance weights)."""
+    h_t = L / 2 - z_t
+    if not np.isfinite(z_b) or not np.isfinite(v_b):
+        return z_t, L - z_t, 2 * h_t, 4 * v_t
+    if not symmetric:
+        return z_t, z_b, z_b - z_t, v_t + v_b
+    h_b = z_b - L / 2
+    wt, wb = 1 / max(v_t, 1e-30), 1 / max(v_b, 1e-30)
+    h = (wt * h_t + wb * h_b) / (wt + wb)
+    var = 1 / (wt + wb)
+    # the two ends disagree more than their errors allow: widen the error to cover both
+    chi = (h_t - h_b) ** 2 / (v_t + v_b)
+    if chi > 9:
+        var = max(var, ((h_t - h_b) / 2) ** 2)
+    return L / 2 - h, L / 2 + h, 2 * h, 4 * var
+
+
+def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, stages, *, margin):
+    """R (mm), its error and the pitch from the maxima of the bundle width."""
+    tc = _contact_angle(W, R_guess)
+    LB = z_bottom - z_top
+    if not (LB > 0) or theta - tc <= 0:
+        return math.nan, math.nan, math.nan
+    stages.append("helix_search")
+    period = math.pi * LB / (theta - tc)    # envelope period, half a helix turn
+    lo, hi = max(z_top, margin), min(z_bottom, L - margin)
+    sel = (z >= lo) & (z <= hi) & (w > 1.2 * R_guess) & (w < 5.0 * R_guess)
+    zs, ws = z[sel], w[sel]
+    order = np.argsort(zs)
+    zp, wp, wv = _helix_peaks(zs[order], ws[order], z_lo=lo, z_hi=hi, period=period, dz=dz)
+    good = (wp > 3.4 * R_guess) & (wp < 4.6 * R_guess)
+    zp, wp, wv = zp[good], wp[good], wv[good]
+    if zp.size == 0:
+        return math.nan, math.nan, math.nan
+    R = float(np.mean(wp) / 4)
+    if zp.size >= 2:
+        R_err = float(np.std(wp, ddof=1) / 4 / math.sqrt(zp.size))
+    else:
+        R_err = float(math.sqrt(wv[0]) / 4)
+    R_err = math.sqrt(R_err ** 2 + (0.1 * dz) ** 2)
+    pitch = math.nan
+    if zp.size >= 2:
+        gaps = np.diff(np.sort(zp))
+        step = np.median(gaps)
+        k = np.rint((np.sort(zp) - zp.min()) / step)
+        if np.unique(k).size >= 2:
+            slope = np.polyfit(k, np.sort(zp), 1)[0]
+            pitch = float(2 * slope)       # the envelope repeats every half turn
+    return R, R_err, pitch
