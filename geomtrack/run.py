@@ -90,13 +90,26 @@ def default_pipeline():
     -------
     pipeline : Pipeline
     """
-    from . import measure, sequence, view
+    from . import measure, sequence
 
-    return Pipeline(find_view=view.find_view, measure_frame=measure.measure_frame,
+    return Pipeline(find_view=_find_view, measure_frame=measure.measure_frame,
                     estimate_theta_c=sequence.estimate_theta_c,
                     radius_at=sequence.radius_at,
                     stages=tuple(getattr(measure, "STAGES", DEFAULT_STAGES)),
                     default_options=measure.MeasureOptions)
+
+
+def _find_view(image, scene, *, px_per_mm=None, options=None):
+    """:func:`geomtrack.view.find_view` with the view options held in the run's options.
+
+    ``find_view`` takes a ``ViewOptions``; a run has one ``MeasureOptions``,
+    whose ``view`` attribute (when it has one) is passed on, else the defaults.
+    """
+    from .view import ViewOptions, find_view
+
+    view_options = options if isinstance(options, ViewOptions) else getattr(options, "view",
+                                                                              None)
+    return find_view(image, scene, px_per_mm=px_per_mm, options=view_options)
 
 
 def failed_row(reason):
@@ -231,6 +244,8 @@ def _options_dict(options):
         return None
     if is_dataclass(options):
         return {"type": type(options).__name__, **asdict(options)}
+    if hasattr(options, "to_dict"):
+        return {"type": type(options).__name__, **options.to_dict()}
     return {"repr": repr(options)}
 
 
