@@ -31,7 +31,7 @@ import math
 import multiprocessing
 import platform
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, is_dataclass
 from typing import Callable
 
@@ -187,17 +187,31 @@ def _work(index, theta, image=None):
                         w["options"])
 
 
+def _read_grey(source, i):
+    try:
+        return source.grey(i), None
+    except FrameError as exc:
+        return None, f"unreadable: {exc}"
+
+
 def _rows_serial(source, angles, view, scene, options, measure_frame, bar):
-    for i, theta in enumerate(angles):
-        try:
-            image = source.grey(i)
-        except FrameError as exc:
-            row = failed_row(f"unreadable: {exc}")
-        else:
-            row = _measure_one(measure_frame, image, view, scene, float(theta), options)
+    # One reader thread decodes frame i + 1 while frame i is measured: OpenCV
+    # and h5py release the GIL while decoding, so reading is almost free next
+    # to the measurement, and only two frames are ever held. The source is
+    # only ever touched by the reader thread (VideoCapture is not thread-safe).
+    n = len(angles)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="geomtrack-read") as reader:
+        nxt = reader.submit(_read_grey, source, 0)
+        for i, theta in enumerate(angles):
+            image, reason = nxt.result()
+            nxt = reader.submit(_read_grey, source, i + 1) if i + 1 < n else None
+            if reason is not None:
+                row = failed_row(reason)
+            else:
+                row = _measure_one(measure_frame, image, view, scene, float(theta), options)
             del image
-        bar.update(1)
-        yield row
+            bar.update(1)
+            yield row
 
 
 def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, workers):
