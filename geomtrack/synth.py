@@ -539,6 +539,7 @@ def _hit_box(o, dr, half, angle, zc):
     ld = (ca * dx + sa * dy, -sa * dx + ca * dy, dz)
     tnear = -np.inf
     tfar = np.inf
+    miss = False
     with np.errstate(invalid="ignore", divide="ignore"):
         for k in range(3):
             dk = np.asarray(ld[k], dtype=float)
@@ -546,13 +547,14 @@ def _hit_box(o, dr, half, angle, zc):
             inv = 1.0 / dk
             t1 = (-half[k] - ok) * inv
             t2 = (half[k] - ok) * inv
-            # A ray parallel to the slab is inside it for all t, or never.
-            inside = np.abs(ok) <= half[k]
-            t1 = np.where(dk == 0, np.where(inside, -np.inf, np.inf), t1)
-            t2 = np.where(dk == 0, np.where(inside, np.inf, -np.inf), t2)
+            # A ray parallel to a slab is inside it for all t, or never.
+            par = dk == 0
+            miss = miss | (par & (np.abs(ok) > half[k]))
+            t1 = np.where(par, -np.inf, t1)
+            t2 = np.where(par, np.inf, t2)
             tnear = np.maximum(tnear, np.minimum(t1, t2))
             tfar = np.minimum(tfar, np.maximum(t1, t2))
-    return np.where((tnear <= tfar) & (tfar > 0), tnear, np.inf)
+    return np.where((tnear <= tfar) & (tfar > 0) & ~miss, tnear, np.inf)
 
 
 def _box_normal(p, half, angle, zc):
@@ -761,20 +763,21 @@ def _radiance(v, obj, opt, ss):
     if ss <= 1:
         return img
     # Anti-alias the pixels whose 3x3 neighbourhood holds an edge: any edge crossing
-    # a pixel separates its centre from a neighbour's. Backlit, an edge is a change of
-    # radiance; front lit, shading varies smoothly inside a tube, so an edge is a
-    # change of object or a jump in depth (a tube passing in front of itself).
+    # a pixel separates its centre from a neighbour's. An edge is a change of
+    # radiance, of object (which also catches a gap between two tubes narrower than
+    # a pixel, which no pixel centre sees), or a jump in depth (a tube passing in
+    # front of itself); front lit, shading varies smoothly inside a tube, so there
+    # only the last two count.
     from scipy import ndimage
 
+    n_caps = len(obj.a)
+    cls = np.where(buf.k < 0, 0, np.where(buf.k < n_caps, obj.fil[np.clip(buf.k, 0, n_caps - 1)],
+                                          3 + buf.k - n_caps))
+    tf = np.where(np.isfinite(buf.t), buf.t, 0.0)
+    edge = (ndimage.maximum_filter(cls, 3) != ndimage.minimum_filter(cls, 3)) \
+        | (ndimage.maximum_filter(tf, 3) - ndimage.minimum_filter(tf, 3) > obj.r / 2)
     if not opt.front:
-        edge = ndimage.maximum_filter(img, 3) - ndimage.minimum_filter(img, 3) > 1e-6
-    else:
-        n_caps = len(obj.a)
-        cls = np.where(buf.k < 0, 0, np.where(buf.k < n_caps, obj.fil[np.clip(buf.k, 0, n_caps - 1)],
-                                              3 + buf.k - n_caps))
-        tf = np.where(np.isfinite(buf.t), buf.t, 0.0)
-        edge = (ndimage.maximum_filter(cls, 3) != ndimage.minimum_filter(cls, 3)) \
-            | (ndimage.maximum_filter(tf, 3) - ndimage.minimum_filter(tf, 3) > obj.r / 2)
+        edge |= ndimage.maximum_filter(img, 3) - ndimage.minimum_filter(img, 3) > 1e-6
     er, ec = np.nonzero(edge)
     if er.size == 0:
         return img

@@ -1,0 +1,460 @@
+"""The synthetic renderer: geometry of the silhouettes against independent computations.
+
+Every expectation comes from the truth the renderer returns and from geometry
+written here independently (2-D unions of disks, skew-line distances, a pinhole
+projection), never from numbers typed into the test.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from geomtrack import synth
+from geomtrack.scene import scene_from_dict
+
+SS = 8  # supersampling of the clean renders: edges are exact to 1/(2 SS) px
+
+
+def _scene(**render):
+    raw = {
+        "filament": {"radius_mm": 1.0, "relaxed_length_mm": 50.0, "shear_modulus_MPa": 1.43},
+        "clamps": {"separation_mm": 8.0, "distance_mm": 55.0},
+        "twist": {"step_deg": 90.0, "count": 5},
+        "render": {"px_per_mm": 10.0, "seed": 7, **render},
+    }
+    return scene_from_dict(raw)
+
+
+def _clean(**render):
+    """No blur, no noise, 16 bit, fine anti-aliasing: intensities are coverage."""
+    opts = dict(blur_px=0.0, photons=0.0, read_noise=0.0, bit_depth=16, supersample=SS)
+    opts.update(render)
+    return _scene(**opts)
+
+
+def _coverage(img):
+    """Fraction of each pixel covered by dark objects, from the two levels present."""
+    img = img.astype(float)
+    bg = img[img.shape[0] // 2, 0]  # left margin, mid-height: backdrop
+    ob = img.min()
+    return (bg - img) / (bg - ob)
+
+
+def _union_length(lo, hi):
+    """Total length of a union of intervals [lo_i, hi_i]."""
+    if lo.size == 0:
+        return 0.0
+    order = np.argsort(lo)
+    lo, hi = lo[order], hi[order]
+    reach = np.maximum.accumulate(hi)
+    prev = np.concatenate([[-np.inf], reach[:-1]])
+    return float(np.sum(np.maximum(0.0, hi - np.maximum(lo, prev))))
+
+
+def _independent_centerline(truth, W, L, n=40001):
+    """Filament 1 from the truth alone, as the kinematics describe it (mm)."""
+    th = math.radians(truth["theta_deg"])
+    R = truth["R_mm"]
+    if not truth["contact"]:
+        s = np.linspace(0, 1, n)[:, None]
+        a = np.array([W / 2, 0, 0])
+        b = np.array([W / 2 * math.cos(th), W / 2 * math.sin(th), L])
+        return a + s * (b - a)
+    zt, zb = truth["z_top_mm"], truth["z_bottom_mm"]
+    ph = math.radians(truth["phase_deg"])
+    z = np.linspace(zt, zb, n)
+    phi = ph + (th - 2 * ph) * (z - zt) / (zb - zt)
+    helix = np.column_stack([R * np.cos(phi), R * np.sin(phi), z])
+    s = np.linspace(0, 1, n // 4)[:, None]
+    top = np.array([W / 2, 0, 0]) + s * (helix[0] - [W / 2, 0, 0])
+    bot = helix[-1] + s * (np.array([W / 2 * math.cos(th), W / 2 * math.sin(th), L]) - helix[-1])
+    return np.vstack([top, helix, bot])
+
+
+def _expected_row_widths(line1, R, z_rows, ppm):
+    """Orthographic silhouette width (px) of both tubes in rows at axial positions z_rows.
+
+    The projection of a tube of radius R about a curve is the union of disks of
+    radius R about the projected curve; each row is averaged over SS sub-rows as
+    the renderer samples it.
+    """
+    x = np.concatenate([line1[:, 0], -line1[:, 0]])
+    z = np.concatenate([line1[:, 2], line1[:, 2]])
+    order = np.argsort(z)
+    x, z = x[order], z[order]
+    offs = ((np.arange(SS) + 0.5) / SS - 0.5) / ppm
+    out = []
+    for z0 in z_rows:
+        acc = 0.0
+        for dz in offs:
+            zz = z0 + dz
+            i0, i1 = np.searchsorted(z, [zz - R, zz + R])
+            h = np.sqrt(np.maximum(R * R - (z[i0:i1] - zz) ** 2, 0.0))
+            acc += _union_length(x[i0:i1] - h, x[i0:i1] + h)
+        out.append(acc / SS * ppm)
+    return np.array(out)
+
+
+# --------------------------------------------------------------------------
+def test_untwisted_pair_is_two_bands_W_apart_and_2R_wide():
+    sc = _clean()
+    img, truth = synth.render_frame(sc, 0.0)
+    cov = _coverage(img)
+    ppm, R, W = truth["px_per_mm"], truth["R_mm"], sc.clamps.separation_mm
+    row = int(round(truth["z0_row_px"] + 0.5 * (truth["zL_row_px"] - truth["z0_row_px"])))
+    c = cov[row]
+    cols = np.arange(c.size)
+    axis = truth["axis_x_px"]
+    left, right = cols < axis, cols > axis
+    for side in (left, right):
+        # Two edges, each exact to 1/(2 SS) px.
+        assert c[side].sum() == pytest.approx(2 * R * ppm, abs=1.0 / SS)
+    cl = np.sum(c[left] * cols[left]) / c[left].sum()
+    cr = np.sum(c[right] * cols[right]) / c[right].sum()
+    assert cr - cl == pytest.approx(W * ppm, abs=0.5 / SS)
+    assert 0.5 * (cl + cr) == pytest.approx(axis, abs=0.5 / SS)
+    # World +x is the image's left: filament 1 (x = +W/2) is the left band.
+    labels, _ = synth.label_frame(sc, 0.0)
+    assert labels[row, int(round(cl))] == 1 and labels[row, int(round(cr))] == 2
+
+
+def test_helix_silhouette_matches_union_of_disks_oscillating_between_2R_and_4R():
+    sc = _clean()
+    theta = 1080.0
+    img, truth = synth.render_frame(sc, theta)
+    assert truth["contact"] == 1
+    cov = _coverage(img)
+    ppm, R = truth["px_per_mm"], truth["R_mm"]
+    L, W = sc.clamps.distance_mm, sc.clamps.separation_mm
+    rows = np.arange(img.shape[0])
+    z_rows = (rows - truth["z0_row_px"]) / ppm
+    line1 = _independent_centerline(truth, W, L)
+    # Every row between the clamps, straight parts, helix ends and all.
+    inside = (z_rows > 2 * R) & (z_rows < L - 2 * R)
+    got = cov[inside].sum(axis=1)
+    want = _expected_row_widths(line1, R, z_rows[inside], ppm)
+    err = got - want
+    assert np.max(np.abs(err)) < 2.5 / SS
+    assert np.mean(np.abs(err)) < 0.5 / SS
+    # In the helix: between 2R/cos(beta) at crossings and 4R side by side.
+    helix = (z_rows > truth["z_top_mm"] + 2 * R) & (z_rows < truth["z_bottom_mm"] - 2 * R)
+    width = cov[helix].sum(axis=1) / ppm
+    dtheta = math.radians(theta - 2 * truth["phase_deg"])
+    tan_beta = R * dtheta / truth["L_B_mm"]
+    assert width.max() == pytest.approx(4 * R, abs=2.0 / SS / ppm)
+    assert 2 * R < width.min() < 2 * R * math.sqrt(1 + tan_beta ** 2) + 2.0 / SS / ppm
+    # Pitch: crossings (width minima) every pi L_B / (theta - theta_c) along z.
+    w = cov[helix].sum(axis=1)
+    zh = z_rows[helix]
+    low = w < 3 * R * ppm  # each crossing is one run of narrow rows
+    edges = np.flatnonzero(np.diff(low.astype(int)))
+    runs = [r for r in np.split(np.arange(w.size), edges + 1) if low[r[0]]]
+    runs = [r for r in runs if r[0] > 0 and r[-1] < w.size - 1]  # whole crossings only
+    centres = np.array([np.sum(zh[r] * (3 * R * ppm - w[r])) / np.sum(3 * R * ppm - w[r])
+                        for r in runs])
+    gaps = np.diff(centres)
+    assert gaps.size >= 3
+    assert np.mean(gaps) == pytest.approx(math.pi * truth["L_B_mm"] / dtheta, rel=0.01)
+
+
+def test_silhouette_before_contact_matches_straight_tubes():
+    sc = _clean()
+    img, truth = synth.render_frame(sc, 120.0)
+    assert truth["contact"] == 0
+    cov = _coverage(img)
+    ppm, R = truth["px_per_mm"], truth["R_mm"]
+    L, W = sc.clamps.distance_mm, sc.clamps.separation_mm
+    z_rows = (np.arange(img.shape[0]) - truth["z0_row_px"]) / ppm
+    inside = (z_rows > 2 * R) & (z_rows < L - 2 * R)
+    want = _expected_row_widths(_independent_centerline(truth, W, L), R, z_rows[inside], ppm)
+    assert np.max(np.abs(cov[inside].sum(axis=1) - want)) < 2.5 / SS
+
+
+@pytest.mark.parametrize("tilt", [0.0, 3.0, -7.0])
+def test_clamp_faces_are_where_the_truth_says(tilt):
+    sc = _scene(axis_tilt_deg=tilt)
+    v = synth.view(sc)
+    labels, _ = synth.label_frame(sc, 0.0)
+    t = v.truth()
+    ppm = t["px_per_mm"]
+    L = sc.clamps.distance_mm
+    for z_face, row_face, inward in ((0.0, t["z0_row_px"], +1), (L, t["zL_row_px"], -1)):
+        for r in range(int(row_face) - 6, int(row_face) + 7):
+            if abs(r - row_face) < 0.15:
+                continue
+            z = z_face + (r - row_face) / (ppm * math.cos(math.radians(tilt)))
+            col = int(round(v.col_of(z)))
+            in_clamp = (r - row_face) * inward < 0
+            assert labels[r, col] == (3 if in_clamp else 0), (z_face, r)
+
+
+def test_clamps_hidden_when_not_visible():
+    sc = _scene(clamps_visible=False)
+    labels, _ = synth.label_frame(sc, 400.0)
+    assert not np.any(labels == 3)
+    # The filaments run on into the picture's edges instead.
+    assert np.any(labels[0] == 1) and np.any(labels[-1] == 2)
+
+
+def test_occlusion_at_crossings_puts_the_nearer_filament_in_front():
+    sc = _scene(width_px=131)  # odd: the axis falls on a pixel column
+    theta = 1080.0
+    labels, depth = synth.label_frame(sc, theta)
+    truth = synth.render_frame(sc, theta)[1]
+    ppm = truth["px_per_mm"]
+    col = int(truth["axis_x_px"])
+    assert col == truth["axis_x_px"]
+    rows = np.arange(labels.shape[0])
+    z = (rows - truth["z0_row_px"]) / ppm
+    zt, zb = truth["z_top_mm"], truth["z_bottom_mm"]
+    ph = math.radians(truth["phase_deg"])
+    sel = (z > zt + truth["R_mm"]) & (z < zb - truth["R_mm"])
+    phi = ph + (math.radians(theta) - 2 * ph) * (z[sel] - zt) / (zb - zt)
+    # Both tubes are |R cos phi| off the axis column; the one at smaller y is nearer.
+    sure = np.abs(np.sin(phi)) > 0.2
+    want = np.where(np.sin(phi) < 0, 1, 2)
+    got = labels[sel, col]
+    assert sure.sum() > 50
+    assert np.array_equal(got[sure], want[sure])
+
+
+def _skew_distance(o, d, a, b):
+    """Distance from rays o + t d (arrays (..., 3)) to the infinite line through a, b."""
+    u = (b - a) / np.linalg.norm(b - a)
+    n = np.cross(d, u)
+    return np.abs(np.sum((o - a) * n, axis=-1)) / np.linalg.norm(n, axis=-1)
+
+
+def test_perspective_magnifies_the_near_filament_by_d_over_d_plus_y():
+    d = 150.0
+    sc = _clean(camera="perspective", distance_mm=d)
+    theta = 60.0
+    img, truth = synth.render_frame(sc, theta)
+    assert truth["contact"] == 0 and truth["camera"] == "perspective"
+    cov = _coverage(img)
+    ppm, R = truth["px_per_mm"], truth["R_mm"]
+    L, W = sc.clamps.distance_mm, sc.clamps.separation_mm
+    th = math.radians(theta)
+    a1, b1 = np.array([W / 2, 0, 0]), np.array([W / 2 * math.cos(th), W / 2 * math.sin(th), L])
+    cx, cy = truth["axis_x_px"], 0.5 * (truth["z0_row_px"] + truth["zL_row_px"])
+    rows = np.arange(int(cy - 0.3 * L * ppm), int(cy + 0.3 * L * ppm), 5)
+    cols = np.arange(img.shape[1])
+    offs = (np.arange(SS) + 0.5) / SS - 0.5
+    # Independent pinhole: the pixel (c, r) looks at (-(c - cx)/ppm, 0, (r - cy)/ppm + L/2).
+    uu = (cols[None, :, None, None] + offs[None, None, :, None])
+    vv = (rows[:, None, None, None] + offs[None, None, None, :])
+    px = -(uu - cx) / ppm + 0 * vv
+    pz = (vv - cy) / ppm + L / 2 + 0 * uu
+    P = np.array([0.0, -d, L / 2])
+    dirs = np.stack([px, np.full_like(px, d), pz - L / 2], axis=-1)
+    dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
+    hit1 = _skew_distance(P, dirs, a1, b1) < R
+    hit2 = _skew_distance(P, dirs, a1 * [-1, -1, 1], b1 * [-1, -1, 1]) < R
+    want = (hit1 | hit2).mean(axis=(2, 3))
+    got = cov[rows]
+    assert np.max(np.abs(got.sum(axis=1) - want.sum(axis=1))) < 2.5 / SS
+    # Filament 2 (y < 0 below the top clamp) is nearer: its band is wider by the
+    # ratio of the distances, (d + y1)/(d + y2) at the same height.
+    left = cols < cx
+    w1 = got[:, left].sum(axis=1)    # filament 1 is on the left
+    w2 = got[:, ~left].sum(axis=1)
+    z = (rows - cy) / ppm + L / 2
+    y1 = a1[1] + (b1[1] - a1[1]) * z / L
+    ratio = (d + y1) / (d - y1)
+    assert np.all(ratio[z > 0.5 * L] > 1.01)
+    # Each width is exact to 1/(2 SS) px per edge: per row to ~1 %, on average better.
+    np.testing.assert_allclose(w2 / w1, ratio, rtol=0.015)
+    assert np.mean(w2 / w1 / ratio) == pytest.approx(1.0, abs=0.002)
+
+
+def test_lambda_is_the_arc_length_of_the_centerlines():
+    sc = _scene()
+    L0 = sc.filament.relaxed_length_mm
+    for theta in (0.0, 100.0, 400.0, 1500.0):
+        lines, g = synth.centerlines(sc, theta, n=200001)
+        arc = np.sum(np.linalg.norm(np.diff(lines[0], axis=0), axis=1))
+        assert arc / L0 == pytest.approx(g.lam, rel=1e-7)
+        np.testing.assert_allclose(lines[1], lines[0] * [-1, -1, 1])
+        assert lines[0, 0] == pytest.approx([4.0, 0, 0])
+        th = math.radians(theta)
+        assert lines[0, -1] == pytest.approx([4 * math.cos(th), 4 * math.sin(th), 55.0])
+
+
+def test_straight_segments_are_tangent_to_the_helix_circle_in_projection():
+    sc = _scene()
+    lines, g = synth.centerlines(sc, 700.0, n=2001)
+    assert g.contact
+    z = lines[0, :, 2]
+    i_top = int(np.argmin(np.abs(z - g.z_top_mm)))
+    i_bot = int(np.argmin(np.abs(z - g.z_bottom_mm)))
+    assert z[i_top] == pytest.approx(g.z_top_mm) and z[i_bot] == pytest.approx(g.z_bottom_mm)
+    top, ht = lines[0, 0, :2], lines[0, i_top, :2]
+    bot, hb = lines[0, -1, :2], lines[0, i_bot, :2]
+    for a, b in ((top, ht), (bot, hb)):
+        # Distance from the axis to the line a-b in the xy plane, and at its foot.
+        dvec = b - a
+        dist = abs(a[0] * dvec[1] - a[1] * dvec[0]) / np.linalg.norm(dvec)
+        assert dist == pytest.approx(g.R_mm, rel=1e-9)
+        assert np.linalg.norm(b) == pytest.approx(g.R_mm, rel=1e-12)
+    assert math.degrees(math.atan2(ht[1], ht[0])) == pytest.approx(g.phase_deg)
+    assert g.z_bottom_mm - g.z_top_mm == pytest.approx(g.L_B_mm)
+
+
+def test_closed_form_geometry_follows_eq_LB():
+    sc = _scene(geometry="closed_form")
+    L0, L, W, R0 = 50.0, 55.0, 8.0, 1.0
+    R = R0 / math.sqrt(L / L0)
+    tc = 2 * math.acos(2 * R / W)
+    truth = synth.sequence_truth(sc.replace(twist_step_deg=300.0))
+    th = np.radians(truth["theta_deg"])
+    Dq = R * (th - tc) / L
+    Dw = math.sqrt(W * W - 4 * R * R) / L
+    after = th >= tc
+    np.testing.assert_allclose(truth["L_B_mm"][after], (L * Dq / (Dw + Dq))[after], rtol=1e-12)
+    np.testing.assert_allclose(truth["lambda"][after],
+                               (L / L0 * np.sqrt(1 + (Dw + Dq) ** 2))[after], rtol=1e-12)
+    assert truth["theta_c_deg"] == pytest.approx(math.degrees(tc), rel=1e-12)
+    assert np.all(truth["L_B_mm"][~after] == 0)
+
+
+def test_model_geometry_agrees_with_model_solve():
+    model = pytest.importorskip("model")
+    if not hasattr(model, "solve"):
+        pytest.skip("model.solve not built yet")
+    sc = _scene()
+    truth = synth.sequence_truth(sc.replace(twist_step_deg=200.0, twist_count=8))
+    sol = model.solve(sc.pair(), np.radians(truth["theta_deg"]))
+    c = np.asarray(sol.contact, dtype=bool)
+    np.testing.assert_array_equal(truth["contact"].astype(bool), c)
+    np.testing.assert_allclose(truth["L_B_mm"][c], np.asarray(sol.L_B)[c] * 1e3, rtol=1e-12)
+    np.testing.assert_allclose(truth["R_mm"], 1.0 / np.sqrt(np.asarray(sol.stretch)), rtol=1e-12)
+    assert truth["theta_c_deg"] == pytest.approx(math.degrees(float(sol.theta_c)))
+    assert np.all(np.isnan(truth["z_top_mm"][~c]))
+    np.testing.assert_allclose(truth["z_top_mm"][c], (55.0 - truth["L_B_mm"][c]) / 2)
+
+
+# --------------------------------------------------------------------------
+def test_rendering_is_deterministic_per_seed_and_frame():
+    sc = _scene(photons=500.0, read_noise=0.01)
+    a, _ = synth.render_frame(sc, 300.0, index=2)
+    b, _ = synth.render_frame(sc, 300.0, index=2)
+    c, _ = synth.render_frame(sc, 300.0, index=3)
+    d, _ = synth.render_frame(sc.replace(render_seed=8), 300.0, index=2)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c) and not np.array_equal(a, d)
+    # Frame k of the sequence is frame k rendered alone.
+    seq = list(synth.render_sequence(sc))
+    for k in (0, 3):
+        img, truth = synth.render_frame(sc, sc.angles_deg()[k], index=k)
+        assert np.array_equal(seq[k][0], img)
+        assert seq[k][1] == truth
+
+
+def test_noise_level_follows_photons_and_read_noise():
+    photons, read = 2000.0, 0.004
+    sc = _scene(photons=photons, read_noise=read, bit_depth=16, blur_px=0.0)
+    img, _ = synth.render_frame(sc, 0.0, index=1)
+    ref, _ = synth.render_frame(sc.replace(render_photons=0.0, render_read_noise=0.0), 0.0)
+    labels, _ = synth.label_frame(sc, 0.0)
+    bg = labels == 0
+    level = ref[bg].astype(float).mean() / 65535
+    resid = (img[bg].astype(float) - ref[bg]) / 65535
+    assert np.std(resid) == pytest.approx(math.sqrt(level / photons + read ** 2), rel=0.05)
+    assert abs(np.mean(resid)) < 3 * np.std(resid) / math.sqrt(resid.size)
+
+
+def test_polarity_lighting_channels_depth_and_jpeg():
+    base = dict(photons=0.0, read_noise=0.0)
+    labels, _ = synth.label_frame(_scene(), 500.0)
+    fil = (labels == 1) | (labels == 2)
+    bg = labels == 0
+    dark, _ = synth.render_frame(_scene(**base), 500.0)
+    bright, _ = synth.render_frame(_scene(polarity="bright", **base), 500.0)
+    assert np.median(dark[fil]) < np.median(dark[bg])
+    assert np.median(bright[fil]) > np.median(bright[bg])
+    front, _ = synth.render_frame(_scene(lighting="front", blur_px=0.0, **base), 500.0)
+    # Front lit: shading varies across the tubes, with a highlight above the diffuse part.
+    assert np.ptp(front[fil]) > 0.3 * np.ptp(dark)
+    deep, _ = synth.render_frame(_scene(bit_depth=16, **base), 500.0)
+    assert deep.dtype == np.uint16 and dark.dtype == np.uint8
+    assert np.abs(deep / 257.0 - dark).max() <= 1.0
+    rgb, _ = synth.render_frame(_scene(channels=3, **base), 500.0)
+    assert rgb.shape == dark.shape + (3,)
+    assert np.abs(rgb[..., 0].astype(int) - dark).max() <= 1
+    jpg, _ = synth.render_frame(_scene(jpeg_quality=60, **base), 500.0)
+    diff = np.abs(jpg.astype(int) - dark)
+    assert jpg.dtype == np.uint8 and diff.max() > 0 and diff.mean() < 3
+
+
+@pytest.mark.parametrize("background", ["gradient", "vignetting", "texture"])
+def test_backgrounds_modulate_the_backdrop_the_same_in_every_frame(background):
+    base = dict(photons=0.0, read_noise=0.0, bit_depth=16)
+    flat, _ = synth.render_frame(_scene(**base), 0.0)
+    sc = _scene(background=background, **base)
+    a, _ = synth.render_frame(sc, 0.0, index=0)
+    b, _ = synth.render_frame(sc, 0.0, index=5)
+    labels, _ = synth.label_frame(sc, 0.0)
+    bg = labels == 0
+    assert np.array_equal(a, b)
+    rel = a[bg] / flat[bg].astype(float)
+    assert 0.005 < np.std(rel) < 0.2
+    if background == "vignetting":
+        h = a.shape[0]
+        assert a[2, 2] < a[h // 2, 2]  # corner darker than the middle of the margin
+
+
+def test_bad_input_raises_render_error_naming_it():
+    sc = _scene()
+    with pytest.raises(synth.RenderError, match="R_mm = 5.0"):
+        synth.render_frame(sc, 300.0, L_B_mm=10.0, R_mm=5.0)
+    with pytest.raises(synth.RenderError, match="L_B_mm = 99.0"):
+        synth.render_frame(sc, 300.0, L_B_mm=99.0, R_mm=0.9)
+    with pytest.raises(synth.RenderError, match="n = 3"):
+        synth.centerlines(sc, 0.0, n=3)
+    with pytest.raises(synth.RenderError, match="geometry = 'magic'"):
+        synth.sequence_geometry(sc, [0.0], geometry="magic")
+    with pytest.raises(synth.RenderError, match="theta_deg"):
+        synth.render_frame(sc, float("nan"))
+    no_render = scene_from_dict({
+        "filament": {"radius_mm": 1.0, "relaxed_length_mm": 50.0, "shear_modulus_MPa": 1.4},
+        "clamps": {"separation_mm": 8.0, "distance_mm": 55.0},
+        "twist": {"step_deg": 10.0}})
+    with pytest.raises(synth.RenderError, match="px_per_mm"):
+        synth.render_frame(no_render, 0.0)
+    with pytest.raises(synth.RenderError, match="count"):
+        list(synth.render_sequence(_scene().replace(twist_count=None)))
+
+
+def test_explicit_geometry_renders_what_it_is_given():
+    sc = _scene()
+    lines, g = synth.centerlines(sc, 900.0, L_B=20.0, R=0.9)
+    assert g.contact and g.L_B_mm == 20.0 and g.R_mm == 0.9
+    assert g.z_top_mm == pytest.approx(17.5)
+    _, truth = synth.render_frame(sc, 900.0, L_B_mm=20.0, R_mm=0.9)
+    assert truth["L_B_mm"] == 20.0 and truth["geometry"] == "explicit"
+
+
+# --------------------------------------------------------------------------
+def test_torque_record_is_model_torque_plus_noise_and_drift(tmp_path):
+    sc = _scene().replace(twist_step_deg=10.0, twist_count=400)
+    th, clean = synth.torque_record(sc, noise_Nmm=0.0, drift_Nmm=0.0)
+    np.testing.assert_array_equal(th, sc.angles_deg())
+    model = pytest.importorskip("model")
+    if hasattr(model, "solve"):
+        M = np.asarray(model.solve(sc.pair(), np.radians(th)).torque) * 1e3
+        np.testing.assert_allclose(clean, M, rtol=1e-12)
+    _, noisy = synth.torque_record(sc, noise_Nmm=0.05, drift_Nmm=0.0, seed=1)
+    assert np.std(noisy - clean) == pytest.approx(0.05, rel=0.15)
+    _, drift = synth.torque_record(sc, noise_Nmm=0.0, drift_Nmm=0.2, seed=1)
+    off = drift - clean
+    assert off[0] == pytest.approx(0.0, abs=1e-12)
+    assert np.max(np.abs(off)) == pytest.approx(0.2)
+    assert np.max(np.abs(np.diff(off))) < 0.02  # slow: no jumps
+    path = tmp_path / "torque.csv"
+    synth.write_torque_csv(path, th, noisy)
+    lines = path.read_text().splitlines()
+    assert lines[0] == "theta_deg,torque_Nmm"
+    back = np.loadtxt(path, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(back[:, 0], th)
+    np.testing.assert_array_equal(back[:, 1], noisy)
