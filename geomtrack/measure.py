@@ -46,7 +46,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .segment import MeasureError, as_gray, flatten, row_runs
-from .view import View, deskew, robust_line, stretched_radius_mm
+from .view import View, ViewOptions, deskew, robust_line, stretched_radius_mm
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "STAGES", "RESULT_KEYS"]
 
@@ -86,6 +86,8 @@ class MeasureOptions:
     symmetric : bool
         Combine the two helix ends through z_top + z_bottom = L (default True;
         see the module notes).
+    view : ViewOptions
+        Options of :func:`geomtrack.view.find_view` for the run's first frame.
     """
     downsample: int = 1
     subpixel: bool = True
@@ -94,6 +96,7 @@ class MeasureOptions:
     clamp_margin_mm: float | None = None
     levels: str = "frame"
     symmetric: bool = True
+    view: ViewOptions = ViewOptions()
 
     def __post_init__(self):
         if isinstance(self.downsample, bool) or not isinstance(self.downsample, int) \
@@ -108,6 +111,8 @@ class MeasureOptions:
             raise MeasureError(f"clamp_margin_mm = {self.clamp_margin_mm!r}: expected >= 0 mm")
         if self.levels not in ("frame", "view"):
             raise MeasureError(f"levels = {self.levels!r}: expected 'frame' or 'view'")
+        if not isinstance(self.view, ViewOptions):
+            raise MeasureError(f"view = {self.view!r}: expected a ViewOptions")
 
     def to_dict(self):
         """The options as a plain dict (for provenance)."""

@@ -336,6 +336,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         Scale to use; default ``scene.camera.px_per_mm``; when neither is given the
         scale is self-calibrated from W.
     options : ViewOptions, optional
+        (or a ``MeasureOptions``, whose ``view`` is used)
 
     Returns
     -------
@@ -353,6 +354,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         more than ``options.disagreement_warn``.
     """
     opt = ViewOptions() if options is None else options
+    if not isinstance(opt, ViewOptions) and isinstance(getattr(opt, "view", None), ViewOptions):
+        opt = opt.view      # a MeasureOptions carries the view options
     if not isinstance(opt, ViewOptions):
         raise MeasureError(f"options = {opt!r}: expected a ViewOptions")
     gray = as_gray(image)

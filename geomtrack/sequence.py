@@ -1,0 +1,206 @@
+"""Sequence values: the contact angle theta_c and the radius at one turn, R_360.
+
+theta_c is estimated from the whole sequence, to a fraction of the frame step,
+by fitting the onset of the bundle length L_B(theta).
+
+Why this method: just after contact the helix grows from zero length, and the
+closed form of the paper (eq. (LB)) gives its shape,
+
+    l_B = Dq / (Dw + Dq),   Dq = R (theta - theta_c) / L,   Dw = sqrt(W^2 - 4R^2) / L,
+
+i.e. ``L_B = L x / (1 + x)`` with ``x = a (theta - theta_c)`` and
+``a = R / (L Dw)``: linear at onset, with a known saturation. The measured
+L_B of :func:`geomtrack.measure.measure_frame` is located geometrically (where
+the straight segments meet the helix), not where a gap closes, so it is
+unbiased down to L_B ~ 0 and the extrapolation to L_B = 0 is well defined.
+The fit keeps ``a`` free (it absorbs the difference between the frozen and the
+self-consistent radius and the bend and contact terms, which change the slope
+but not the zero) and uses only the onset (L_B up to 2 % of L, at least three
+contact frames): on the model's own L_B(theta) for the paper's set-up this
+recovers theta_c to 0.02 degree with 1-degree steps and 0.2 degree with
+30-degree steps, where a wider window would pick up the curvature of the
+model's L_B that the closed form does not have. Points are weighted by
+``1 / L_B_err^2``. The frames before contact bracket the result: it must lie
+between the last frame out of contact and the first in contact (it is clipped
+there otherwise, and the method says so).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .segment import MeasureError
+
+__all__ = ["estimate_theta_c", "radius_at", "ONSET_FRACTION"]
+
+#: L_B / L up to which frames count as "onset" for the theta_c fit.
+ONSET_FRACTION = 0.02
+
+
+def _as_1d(name, a, n=None, dtype=float):
+    a = np.asarray(a, dtype=dtype).ravel()
+    if n is not None and a.size != n:
+        raise MeasureError(f"{name} has {a.size} values: expected {n}, one per frame")
+    return a
+
+
+def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None):
+    """Contact angle of a sequence from the onset of L_B(theta).
+
+    Parameters
+    ----------
+    theta_deg : (N,) array_like of float, degrees
+    contact : (N,) array_like of bool
+    L_B_mm : (N,) array_like of float, mm
+        NaN where a frame was not measured (such frames are ignored).
+    L_B_err_mm : (N,) array_like of float, mm, optional
+        One-sigma errors, used as weights (default: equal weights).
+    scene : Scene, optional
+        Gives L for the closed-form shape and the contact angle of a pair in
+        contact from the first frame (W ~ D0). Without it the onset is fitted by a
+        quadratic in theta.
+
+    Returns
+    -------
+    theta_c_deg : float
+    theta_c_err_deg : float
+        One standard deviation from the fit (residual-scaled).
+    method : str
+        How it was obtained.
+
+    Notes
+    -----
+    See the module docstring for why the closed-form onset (eq. (LB)) is fitted.
+    Without a contact frame, theta_c is NaN ("no contact"); with one contact
+    frame only, theta_c is the middle of the bracket between the last frame out
+    of contact and the first in contact, with the bracket's uniform-distribution
+    error. A sequence in contact from its first frame gets the contact angle
+    computed from the scene, eq. (thetac) with R = R0/sqrt(lambda0).
+    """
+    th = _as_1d("theta_deg", theta_deg)
+    n = th.size
+    c = _as_1d("contact", contact, n, dtype=float)
+    lb = _as_1d("L_B_mm", L_B_mm, n)
+    err = np.ones(n) if L_B_err_mm is None else _as_1d("L_B_err_mm", L_B_err_mm, n)
+    good = np.isfinite(th) & np.isfinite(c) & np.isfinite(lb)
+    order = np.argsort(th[good], kind="stable")
+    th, c, lb, err = th[good][order], c[good][order] > 0.5, lb[good][order], err[good][order]
+    err = np.where(np.isfinite(err) & (err > 0), err, np.nanmedian(np.where(err > 0, err, np.nan))
+                   if np.any(err > 0) else 1.0)
+    if th.size == 0:
+        return math.nan, math.nan, "no measured frame"
+    if not c.any():
+        return math.nan, math.nan, "no contact in the sequence"
+    first = int(np.argmax(c))
+    if first == 0:
+        if scene is None:
+            return math.nan, math.nan, "in contact from the first frame"
+        R0 = scene.filament.radius_mm
+        lam0 = scene.clamps.distance_mm / scene.filament.relaxed_length_mm
+        W = scene.clamps.separation_mm
+        R = R0 / math.sqrt(lam0)
+        tc = 2 * math.degrees(math.atan2(math.sqrt(max((W - 2 * R) * (W + 2 * R), 0.0)), 2 * R))
+        return tc, math.nan, ("in contact from the first frame: computed from the scene, "
+                              "eq. (thetac) with R = R0/sqrt(lambda0)")
+    lo_b, hi_b = th[first - 1], th[first]
+    idx = np.flatnonzero(c & (th >= hi_b) & (lb > 0))
+    if idx.size < 2:
+        step = hi_b - lo_b
+        return 0.5 * (lo_b + hi_b), step / math.sqrt(12), \
+            "bracket between the last frame out of contact and the first in contact"
+    L = scene.clamps.distance_mm if scene is not None else None
+    scale = L if L is not None else float(np.max(lb[idx]))
+    sel = idx[lb[idx] <= ONSET_FRACTION * scale]
+    if sel.size < 3:
+        sel = idx[:3]
+    t, y, s = th[sel], lb[sel], err[sel]
+    tc, tc_err, how = _fit_onset(t, y, s, L)
+    method = f"{how} on {sel.size} frames with L_B <= {max(y):.3g} mm"
+    if not lo_b <= tc <= hi_b:
+        tc = min(max(tc, lo_b), hi_b)
+        tc_err = max(tc_err, (hi_b - lo_b) / math.sqrt(12))
+        method += " (clipped to the bracket of the contact flags)"
+    return float(tc), float(tc_err), method
+
+
+def _fit_onset(t, y, s, L):
+    """Weighted fit of the onset; returns (theta_c, error, description)."""
+    from scipy.optimize import least_squares
+
+    # first guess: a line through the points
+    if t.size >= 2 and np.ptp(t) > 0:
+        k, b = np.polyfit(t, y, 1, w=1 / s)
+        t0 = -b / k if k > 0 else t[0]
+    else:
+        k, t0 = 1.0, t[0]
+    t0 = min(t0, t[0])
+    if L is not None:
+        def res(p):
+            x = p[1] * (t - p[0])
+            return (L * x / (1 + x) - y) / s       # eq. (LB), closed-form shape
+        p0 = [t0, max(k, 1e-9) / L]
+        how = "closed-form onset fit L_B = L x/(1+x), x = a (theta - theta_c) (eq. LB)"
+    else:
+        def res(p):
+            d = t - p[0]
+            return (p[1] * d + (p[2] * d * d if t.size > 2 else 0.0) - y) / s
+        p0 = [t0, max(k, 1e-9), 0.0]
+        how = "quadratic onset fit of L_B(theta)"
+    r = least_squares(res, p0, x_scale="jac")
+    J = r.jac
+    dof = max(t.size - len(p0), 1)
+    chi2 = float(r.fun @ r.fun) / dof
+    try:
+        cov = np.linalg.inv(J.T @ J) * max(chi2, 1.0)
+        err = float(math.sqrt(max(cov[0, 0], 0.0)))
+    except np.linalg.LinAlgError:
+        err = math.nan
+    if t.size <= len(p0):
+        err = math.nan if not np.isfinite(err) else err
+    return float(r.x[0]), err, how
+
+
+def radius_at(theta_deg, R_mm, at_deg=360.0):
+    """Helix radius at a given twist angle (default one full turn, R_360).
+
+    Parameters
+    ----------
+    theta_deg : (N,) array_like of float, degrees
+    R_mm : (N,) array_like of float, mm
+        NaN where not measured (before contact, failed frames).
+    at_deg : float, degrees
+
+    Returns
+    -------
+    R : float, mm
+        A straight-line fit of R(theta) over the frames within 60 degrees (at
+        least three steps) of ``at_deg``, evaluated there; R varies slowly with
+        theta (eq. (R) with the stretch of eq. (lambdaa)), so the fit averages
+        the per-frame noise without bias. NaN when no measured frame lies within
+        that window.
+    """
+    th = _as_1d("theta_deg", theta_deg)
+    R = _as_1d("R_mm", R_mm, th.size)
+    ok = np.isfinite(th) & np.isfinite(R)
+    th, R = th[ok], R[ok]
+    if th.size == 0:
+        return math.nan
+    steps = np.diff(np.unique(th))
+    step = float(np.median(steps)) if steps.size else 0.0
+    half = max(60.0, 3 * step)
+    sel = np.abs(th - at_deg) <= half
+    if not sel.any():
+        return math.nan
+    t, r = th[sel], R[sel]
+    if t.size < 3 or np.ptp(t) == 0:
+        return float(np.mean(r))
+    # robust line: drop points more than 4 MADs off a first fit
+    k, b = np.polyfit(t, r, 1)
+    res = r - (k * t + b)
+    mad = 1.4826 * np.median(np.abs(res)) + 1e-12
+    keep = np.abs(res) <= 4 * mad
+    if keep.sum() >= 3:
+        k, b = np.polyfit(t[keep], r[keep], 1)
+    return float(k * at_deg + b)
