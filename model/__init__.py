@@ -13,7 +13,8 @@ from .params import FilamentPair, ModelError
 from .kinematics import theta_c, stretch_before_contact, helix_state
 from .energy import (TERMS, twist_energy, stretch_energy, bend_energy, contact_energy)
 from .solve import Solution, solve, energy_fractions, energy_at
+from . import hookean
 
 __all__ = ["ModelError", "FilamentPair", "theta_c", "solve", "Solution",
            "energy_fractions", "energy_at", "stretch_before_contact", "helix_state",
-           "TERMS", "twist_energy", "stretch_energy", "bend_energy", "contact_energy"]
+           "hookean", "TERMS", "twist_energy", "stretch_energy", "bend_energy", "contact_energy"]

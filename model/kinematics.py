@@ -156,7 +156,8 @@ def _helix_terms(pair, theta, l_B, s):
     Dq = R * (theta - thc) / L
     Dw = s / L
     l_T = 1.0 - l_B
-    A = np.sqrt(l_T * l_T + Dw * Dw)
+    # Dw = 0 (frozen radius, touching clamps): A = |l_T| = l_T, kept analytic.
+    A = np.where(np.real(Dw) == 0, l_T, np.sqrt(l_T * l_T + Dw * Dw))
     B2 = l_B * l_B + Dq * Dq
     # sqrt(0) is not differentiable: at l_B = 0 use |Dq| (Dq >= 0 after contact).
     B = np.where(np.real(l_B) == 0, Dq, np.sqrt(B2))
@@ -167,7 +168,8 @@ def _excess(pair, l_T, l_B, Dw, Dq, A, B):
     """lambda - lambda0 from eq. (lambdahelix) without cancellation."""
     with np.errstate(invalid="ignore", divide="ignore"):
         tB = np.where(np.real(B + l_B) == 0, 0.0, Dq * Dq / (B + l_B))
-    return pair.lambda0 * (Dw * Dw / (A + l_T) + tB)
+        tA = np.where(np.real(A + l_T) == 0, 0.0, Dw * Dw / (A + l_T))
+    return pair.lambda0 * (tA + tB)
 
 
 def _residual(pair, theta, l_B, s):
@@ -185,7 +187,8 @@ def _residual(pair, theta, l_B, s):
     lam_r = lam0 + d
     c = 0.25 / pair.R0 ** 2
     G = (pair.gap0 / lam0 - s * s) * c + d / (lam0 * lam_r)
-    dA = s / (L * L * A)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dA = np.where(np.real(A) == 0, 0.0, s / (L * L * A))
     dDq = -(s * (theta - thc) / (4.0 * R) + 1.0) / L   # d(theta_c)/ds = 1/R
     with np.errstate(invalid="ignore", divide="ignore"):
         # at l_B = 0, B = Dq (see _helix_terms), so dB/ds = dDq/ds

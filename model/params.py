@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 __all__ = ["ModelError", "FilamentPair"]
 
+_EPS = 2.0 ** -52
+
 
 class ModelError(ValueError):
     """Parameters or options that do not describe a valid filament pair or request."""
@@ -110,4 +112,9 @@ class FilamentPair:
         R = R0/sqrt(lambda0)). Computed as (W - 2R0)(W + 2R0) + W^2 dL/L0, which is
         free of cancellation (W - 2 R0 is exact when W is near 2 R0).
         """
-        return (self.W - 2 * self.R0) * (self.W + 2 * self.R0) + self.W ** 2 * self.strain0
+        g = (self.W - 2 * self.R0) * (self.W + 2 * self.R0) + self.W ** 2 * self.strain0
+        # W = 2 R0/sqrt(lambda0) typed in floating point lands within rounding of 0,
+        # on either side: that is "touching", not "overlapping".
+        if 0 > g >= -16 * _EPS * self.W ** 2 * self.lambda0:
+            return 0.0
+        return g
