@@ -122,9 +122,13 @@ def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression
             raise FileExistsError(f"{t} exists: not overwritten (use force=True, or --force)")
     if not out.parent.exists():
         raise StackError(f"cannot write {out}: the folder {out.parent} does not exist")
+    try:
+        n = len(scene.angles_deg())
+    except ValueError as exc:
+        raise StackError(f"cannot render the sequence: {exc}") from None
     frames = render_sequence(scene, progress=progress)
     writer = {"h5": _write_h5, "png": _write_png, "tiff": _write_tiff}[fmt]
-    return writer(scene, out, frames, compression=compression)
+    return writer(scene, out, frames, n=n, compression=compression)
 
 
 def _collect(rows):
@@ -137,7 +141,7 @@ def _collect(rows):
     return per
 
 
-def _write_h5(scene, out, frames, *, compression):
+def _write_h5(scene, out, frames, *, n, compression):
     import h5py
 
     tmp = _tmp_name(out)
@@ -147,7 +151,6 @@ def _write_h5(scene, out, frames, *, compression):
             ds = None
             for i, (img, truth) in enumerate(frames):
                 if ds is None:
-                    n = len(scene.angles_deg())
                     ds = f.create_dataset("frames", shape=(n,) + img.shape, dtype=img.dtype,
                                           chunks=(1,) + img.shape, compression="gzip",
                                           compression_opts=compression, shuffle=True)
@@ -188,7 +191,7 @@ def _write_truth_files(scene, rows, csv_path, json_path):
         fh.write("\n")
 
 
-def _write_png(scene, out, frames, *, compression):
+def _write_png(scene, out, frames, *, n, compression):
     import cv2
 
     tmp = _tmp_name(out)
@@ -197,7 +200,6 @@ def _write_png(scene, out, frames, *, compression):
     tmp.mkdir()
     rows = []
     try:
-        n = len(scene.angles_deg())
         digits = max(5, len(str(n - 1)))
         for i, (img, truth) in enumerate(frames):
             src = img[..., ::-1] if img.ndim == 3 else img  # cv2 writes BGR
@@ -214,7 +216,7 @@ def _write_png(scene, out, frames, *, compression):
     return out
 
 
-def _write_tiff(scene, out, frames, *, compression):
+def _write_tiff(scene, out, frames, *, n, compression):
     import tifffile
 
     tmp = _tmp_name(out)

@@ -1,0 +1,120 @@
+"""Writing rendered stacks with truth (HDF5, PNG folder, TIFF) and the render verb."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from geomtrack import synth
+from geomtrack.cli import main
+from geomtrack.frames import open_frames
+from geomtrack.scene import scene_from_dict
+from geomtrack.stack import StackError, read_truth, write_stack
+
+_RAW = {
+    "filament": {"radius_mm": 1.0, "relaxed_length_mm": 30.0, "shear_modulus_MPa": 1.43},
+    "clamps": {"separation_mm": 6.0, "distance_mm": 33.0},
+    "twist": {"step_deg": 150.0, "count": 5},
+    "render": {"px_per_mm": 6.0, "seed": 11},
+}
+
+
+def _scene(**render):
+    raw = json.loads(json.dumps(_RAW))
+    raw["render"].update(render)
+    return scene_from_dict(raw)
+
+
+def _same_truth(a, b):
+    assert set(a) == set(b)
+    for k in a:
+        if isinstance(a[k], str):
+            assert a[k] == b[k], k
+        else:
+            np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)
+
+
+@pytest.mark.parametrize("fmt,name", [("h5", "s.h5"), ("png", "frames"), ("tiff", "s.tif")])
+def test_stack_holds_the_rendered_frames_and_truth(tmp_path, fmt, name):
+    sc = _scene(channels=3) if fmt == "png" else _scene()
+    out = write_stack(sc, tmp_path / name, fmt=fmt, progress=False)
+    frames = open_frames(str(out))
+    rendered = list(synth.render_sequence(sc))
+    assert len(frames) == len(rendered)
+    for k, (img, _) in enumerate(rendered):
+        assert np.array_equal(frames[k], img)
+    _same_truth(read_truth(out), synth.sequence_truth(sc))
+    # Nothing temporary left behind.
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("."))  == []
+
+
+def test_hdf5_layout(tmp_path):
+    sc = _scene(bit_depth=16)
+    out = write_stack(sc, tmp_path / "s.h5", progress=False)
+    with h5py.File(out, "r") as f:
+        ds = f["frames"]
+        assert ds.dtype == np.uint16 and ds.shape[0] == 5
+        assert ds.chunks == (1,) + ds.shape[1:]
+        assert ds.compression == "gzip"
+        assert set(f["truth"].keys()) == set(synth.FRAME_TRUTH_KEYS)
+        assert f["truth"].attrs["theta_c_deg"] == synth.sequence_truth(sc)["theta_c_deg"]
+        assert json.loads(f.attrs["scene"]) == sc.to_dict()
+        assert f.attrs["seed"] == 11 and f.attrs["geomtrack_version"]
+    assert len(open_frames(f"{out}:/frames")) == 5
+
+
+def test_existing_output_is_refused_without_force(tmp_path):
+    sc = _scene()
+    out = tmp_path / "s.h5"
+    write_stack(sc, out, progress=False)
+    stamp = out.read_bytes()
+    with pytest.raises(FileExistsError, match="s.h5"):
+        write_stack(sc.replace(render_seed=12), out, progress=False)
+    assert out.read_bytes() == stamp
+    write_stack(sc.replace(render_seed=12), out, progress=False, force=True)
+    assert out.read_bytes() != stamp
+
+
+def test_failed_render_leaves_no_output(tmp_path):
+    sc = _scene().replace(twist_count=None)
+    for fmt, name in (("h5", "s.h5"), ("png", "d"), ("tiff", "s.tif")):
+        with pytest.raises(synth.RenderError, match="count"):
+            write_stack(sc, tmp_path / name, fmt=fmt, progress=False)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(StackError, match="fmt = 'gif'"):
+        write_stack(_scene(), tmp_path / "x.gif", fmt="gif")
+    with pytest.raises(StackError, match="does not exist"):
+        read_truth(tmp_path / "nothing.h5")
+
+
+def test_render_verb_writes_stack_and_torque(tmp_path, capsys):
+    toml = tmp_path / "scene.toml"
+    toml.write_text("""
+[filament]
+radius_mm = 1.0
+relaxed_length_mm = 30.0
+shear_modulus_MPa = 1.43
+[clamps]
+separation_mm = 6.0
+distance_mm = 33.0
+[twist]
+step_deg = 150.0
+count = 5
+[render]
+px_per_mm = 6.0
+seed = 11
+""")
+    out, tq = tmp_path / "s.h5", tmp_path / "torque.csv"
+    assert main(["render", str(toml), "--out", str(out), "--torque", str(tq),
+                 "--no-progress"]) == 0
+    said = capsys.readouterr().out
+    truth = read_truth(out)
+    assert f"theta_c_deg = {truth['theta_c_deg']:.6g}" in said
+    assert tq.read_text().splitlines()[0] == "theta_deg,torque_Nmm"
+    assert len(tq.read_text().splitlines()) == 6
+    # A second run refuses to overwrite; --force replaces.
+    assert main(["render", str(toml), "--out", str(out), "--no-progress"]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert main(["render", str(toml), "--tiff", str(tmp_path / "s.tif"), "--no-progress"]) == 0
+    assert len(open_frames(str(tmp_path / "s.tif"))) == 5
