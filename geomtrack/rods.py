@@ -54,14 +54,16 @@ import numpy as np
 __all__ = ["RodsError", "RodSettings", "RodGeometry", "RodsResult", "rod_geometry",
            "clamp_angle", "clamp_rate", "node_segment_gaps", "contact_length",
            "axial_force_at_rest", "simulate", "write_rods_csv", "read_rods_csv",
-           "require_pyelastica", "COLUMNS"]
+           "require_pyelastica", "COLUMNS", "OPTIONAL"]
 
 INSTALL_HINT = ("PyElastica is not installed: pip install 'geomtrack[rods]' "
                 "(or, in a source tree, pip install '.[rods]')")
 
 #: Columns of a rods table, in the CSV's order, with their units.
 COLUMNS = ("theta_deg", "torque_top_Nmm", "torque_bottom_Nmm", "axial_force_N",
-           "L_B_mm", "min_gap_mm", "kinetic_energy_mJ")
+           "L_B_mm", "min_gap_mm", "kinetic_energy_mJ", "drag_torque_Nmm")
+#: Diagnostic columns a table may lack (read as NaN).
+OPTIONAL = ("kinetic_energy_mJ", "drag_torque_Nmm")
 
 
 class RodsError(ValueError):
@@ -602,6 +604,10 @@ class RodsResult:
         Smallest surface gap between the rods (negative: penetration).
     kinetic_energy_mJ : (N,) ndarray of float, mJ
         Kinetic energy of both rods (rigid rotation included): a check of the run.
+    drag_torque_Nmm : (N,) ndarray of float, N mm
+        Torque about the axis of the uniform damping on the moving rods, sum of
+        ``damping (m r x v + Q^T J omega)_z``: quasi-statically the bottom clamp
+        exceeds the top one by this much.
     meta : dict
         How the run was obtained (PyElastica version, settings, scene, wall time).
     """
@@ -612,6 +618,7 @@ class RodsResult:
     L_B_mm: np.ndarray
     min_gap_mm: np.ndarray
     kinetic_energy_mJ: np.ndarray
+    drag_torque_Nmm: np.ndarray
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -700,10 +707,11 @@ def _classes(elastica):
     class Recorder(CallBackBaseClass):
         """Clamp reactions, contact length and gaps at the steps that close a degree."""
 
-        def __init__(self, *, steps, rows):
+        def __init__(self, *, steps, rows, damping):
             super().__init__()
             self.steps = steps
             self.rows = rows
+            self.damping = damping
             self.k = 0
 
         def make_callback(self, system, time, current_step):
@@ -711,7 +719,7 @@ def _classes(elastica):
                 return
             while self.k < len(self.steps) and current_step >= self.steps[self.k]:
                 self.k += 1
-            self.rows.append(_measure(system, time))
+            self.rows.append(_measure(system, time, self.damping))
 
     return PairClamps, PenaltyContact, Recorder
 
@@ -725,9 +733,9 @@ def _reaction(rod, node, elem):
     return r, f, c
 
 
-def _measure(rods, time):
+def _measure(rods, time, damping):
     """One row of the table (SI), from the state of both rods after a step."""
-    m_bottom = m_top = f_top = ke = 0.0
+    m_bottom = m_top = f_top = ke = drag = 0.0
     for rod in rods:
         r, f, c = _reaction(rod, 0, 0)
         m_bottom += r[0] * f[1] - r[1] * f[0] + c[2]
@@ -740,6 +748,13 @@ def _measure(rods, time):
         w = rod.omega_collection
         jw = np.einsum("ijk,jk->ik", rod.mass_second_moment_of_inertia, w)
         ke += 0.5 * float(np.sum(w * jw))
+        # the clamped node and element are reset by the clamp after damping: no drag
+        x = rod.position_collection[:, 1:-1]
+        vi = v[:, 1:-1]
+        drag += damping * float(np.sum(rod.mass[1:-1] * (x[0] * vi[1] - x[1] * vi[0])))
+        # angular momentum of the elements, lab frame: Q^T (J omega), z part
+        lab = np.einsum("jik,jk->ik", rod.director_collection[:, :, 1:-1], jw[:, 1:-1])
+        drag += damping * float(np.sum(lab[2]))
     a, b = rods
     # full search (the force pass only looks near in z): also the gap far from contact
     ga = node_segment_gaps(a.position_collection, a.radius, b.position_collection,
@@ -749,7 +764,7 @@ def _measure(rods, time):
     lb = 0.5 * (contact_length(a.position_collection[2], ga)
                 + contact_length(b.position_collection[2], gb))
     gmin = min(float(ga.min()), float(gb.min()))
-    return time, m_top, m_bottom, f_top, lb, gmin, ke
+    return time, m_top, m_bottom, f_top, lb, gmin, ke, drag
 
 
 def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0,
@@ -844,7 +859,8 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
                             targets - 1e-12)
     steps = np.maximum(steps, 1).tolist()
     rows = []
-    sim.collect_diagnostics(tuple(rods)).using(Recorder, steps=steps, rows=rows)
+    sim.collect_diagnostics(tuple(rods)).using(Recorder, steps=steps, rows=rows,
+                                               damping=settings.damping)
     sim.finalize()
 
     stepper = PositionVerlet()
@@ -879,7 +895,8 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
     return RodsResult(theta_deg=theta, torque_top_Nmm=data[:, 1] * 1e3,
                       torque_bottom_Nmm=data[:, 2] * 1e3, axial_force_N=data[:, 3],
                       L_B_mm=data[:, 4] * 1e3, min_gap_mm=data[:, 5] * 1e3,
-                      kinetic_energy_mJ=data[:, 6] * 1e3, meta=meta)
+                      kinetic_energy_mJ=data[:, 6] * 1e3,
+                      drag_torque_Nmm=data[:, 7] * 1e3, meta=meta)
 
 
 # --- CSV ---------------------------------------------------------------------------
@@ -901,10 +918,13 @@ def write_rods_csv(path, result, *, force=False):
     path = Path(path)
     if path.exists() and not force:
         raise FileExistsError(f"{path} exists: pass force=True (--force) to overwrite it")
-    lines = ["# geomtrack rods: two clamped Cosserat rods (PyElastica), bottom clamp turned",
-             "# torque = clamp reaction about the axis, positive in the sense of the twist;",
-             "# axial_force = tension at the top clamp; L_B = axial length of the contact",
-             "# region; min_gap = smallest surface gap (negative: penetration)"]
+    # free-text lines carry no '=': the reader takes '# key = value' lines as provenance
+    lines = ["# geomtrack rods: two clamped Cosserat rods (PyElastica), bottom clamp turned.",
+             "# torque_top/bottom: clamp reactions about the axis, positive along the twist;",
+             "# axial_force: tension at the top clamp; L_B: axial length of the contact",
+             "# region; min_gap: smallest surface gap (negative: penetration);",
+             "# drag_torque: torque of the velocity damping (bottom - top, quasi-statically).",
+             "# Units: degrees, N mm, N, mm, mJ. Provenance:"]
     for key, value in result.meta.items():
         lines.append(f"# {key} = {value}")
     lines.append(",".join(COLUMNS))
@@ -947,8 +967,8 @@ def read_rods_csv(path):
     -------
     result : RodsResult
         Plain named arrays in degrees, N mm, N and mm; ``meta`` holds the header's
-        ``key = value`` lines. Columns absent from an older file
-        (``kinetic_energy_mJ``) are NaN.
+        ``key = value`` lines. Diagnostic columns absent from a file
+        (``kinetic_energy_mJ``, ``drag_torque_Nmm``) are NaN.
 
     Raises
     ------
@@ -974,7 +994,7 @@ def read_rods_csv(path):
             continue
         if header is None:
             header = [h.strip() for h in s.split(",")]
-            missing = [c for c in COLUMNS[:-1] if c not in header]
+            missing = [c for c in COLUMNS if c not in header and c not in OPTIONAL]
             if missing:
                 raise RodsError(f"{path}: header line {i} lacks the column {missing[0]!r}; "
                                 f"expected {', '.join(COLUMNS)}")

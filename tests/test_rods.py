@@ -1,0 +1,313 @@
+"""Tests of geomtrack.rods: the Cosserat-rod cross-check.
+
+Everything but the last block runs without PyElastica; the small rod runs at the
+end are skipped when it is not installed.
+"""
+
+import math
+import sys
+
+import numpy as np
+import pytest
+
+from geomtrack import load_scene
+from geomtrack.cli import main as cli_main
+from geomtrack.rods import (COLUMNS, OPTIONAL, RodSettings, RodsError, RodsResult,
+                            axial_force_at_rest, clamp_angle, clamp_rate, contact_length,
+                            node_segment_gaps, read_rods_csv, require_pyelastica,
+                            rod_geometry, simulate, write_rods_csv)
+from geomtrack.scene import scene_from_dict
+from importlib.resources import files
+
+PAPER = files("geomtrack") / "data" / "paper.toml"
+
+
+def small_scene(W=6.0, R0=1.0):
+    return scene_from_dict({
+        "filament": {"radius_mm": R0, "relaxed_length_mm": 30.0, "shear_modulus_MPa": 1.0},
+        "clamps": {"separation_mm": W, "distance_mm": 33.0},
+        "twist": {"step_deg": 1.0}})
+
+
+# --- without PyElastica ----------------------------------------------------------
+@pytest.fixture
+def no_pyelastica(monkeypatch):
+    # a None entry in sys.modules makes `import elastica` raise ImportError
+    monkeypatch.setitem(sys.modules, "elastica", None)
+
+
+def test_missing_pyelastica_says_how_to_install(no_pyelastica):
+    with pytest.raises(RodsError, match=r"pip install 'geomtrack\[rods\]'"):
+        require_pyelastica()
+    with pytest.raises(RodsError, match=r"pip install '\.\[rods\]'"):
+        simulate(load_scene(PAPER), turns=0.01, progress=False)
+
+
+def test_cli_without_pyelastica_exits_2_and_writes_nothing(no_pyelastica, tmp_path, capsys):
+    out = tmp_path / "rods.csv"
+    assert cli_main(["rods", str(PAPER), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "pip install 'geomtrack[rods]'" in err
+    assert not out.exists()
+
+
+def test_cli_refuses_to_overwrite(tmp_path, capsys):
+    out = tmp_path / "rods.csv"
+    out.write_text("precious")
+    assert cli_main(["rods", str(PAPER), "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert out.read_text() == "precious"
+
+
+def fake_result(n=7, seed=0, meta=None):
+    rng = np.random.default_rng(seed)
+    cols = {c: rng.normal(size=n) * 10.0 ** rng.integers(-6, 3) for c in COLUMNS}
+    cols["theta_deg"] = np.arange(n, dtype=float)
+    return RodsResult(**cols, meta=meta or {"pyelastica": "1.0.0", "elements": 100,
+                                            "dt": 5e-6, "contact": "penalty, frictionless"})
+
+
+def test_csv_round_trip_keeps_values_and_provenance(tmp_path):
+    res = fake_result()
+    path = write_rods_csv(tmp_path / "r.csv", res)
+    back = read_rods_csv(path)
+    for c in COLUMNS:
+        np.testing.assert_allclose(getattr(back, c), getattr(res, c), rtol=1e-8, atol=0)
+    assert back.meta == res.meta
+    assert isinstance(back.meta["elements"], int) and isinstance(back.meta["dt"], float)
+    header = path.read_text().splitlines()
+    assert header[0].startswith("#")
+    assert ",".join(COLUMNS) in header
+
+
+def test_csv_refuses_to_overwrite_without_force(tmp_path):
+    path = tmp_path / "r.csv"
+    write_rods_csv(path, fake_result(seed=1))
+    before = path.read_text()
+    with pytest.raises(FileExistsError, match="force"):
+        write_rods_csv(path, fake_result(seed=2))
+    assert path.read_text() == before
+    write_rods_csv(path, fake_result(seed=2), force=True)
+    np.testing.assert_allclose(read_rods_csv(path).torque_top_Nmm,
+                               fake_result(seed=2).torque_top_Nmm, rtol=1e-8)
+
+
+def test_csv_write_is_atomic(tmp_path, monkeypatch):
+    import os
+
+    path = tmp_path / "r.csv"
+    write_rods_csv(path, fake_result(seed=1))
+    before = path.read_text()
+
+    def broken(*args):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", broken)
+    with pytest.raises(OSError):
+        write_rods_csv(path, fake_result(seed=2), force=True)
+    assert path.read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv"]
+
+
+def test_read_accepts_missing_diagnostic_columns(tmp_path):
+    keep = [c for c in COLUMNS if c not in OPTIONAL]
+    lines = ["# pyelastica = 1.0.0", ",".join(keep), ",".join("1.5" for _ in keep)]
+    path = tmp_path / "old.csv"
+    path.write_text("\n".join(lines) + "\n")
+    res = read_rods_csv(path)
+    assert res.torque_top_Nmm.tolist() == [1.5]
+    for c in OPTIONAL:
+        assert np.isnan(getattr(res, c)).all()
+
+
+@pytest.mark.parametrize("text, culprit", [
+    ("theta_deg,torque_top_Nmm\n0,1\n", "torque_bottom_Nmm"),
+    (",".join(COLUMNS) + "\n" + ",".join(["1"] * (len(COLUMNS) - 1)) + ",x\n", "line 2"),
+    (",".join(COLUMNS) + "\n1,2\n", "line 2"),
+    ("# only comments\n", "no header"),
+])
+def test_read_rejects_bad_tables_naming_the_culprit(tmp_path, text, culprit):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(RodsError, match=culprit):
+        read_rods_csv(path)
+
+
+def test_rod_geometry_of_the_paper_scene():
+    scene = load_scene(PAPER)
+    geo = rod_geometry(scene, elements=40)
+    a, b = geo.positions
+    mm = 1e-3
+    W, L = scene.clamps.separation_mm * mm, scene.clamps.distance_mm * mm
+    assert geo.positions.shape == (2, 3, 41)
+    # clamped ends: bottom at z = 0, top at z = L, both W apart, symmetric about the axis
+    for end in (0, -1):
+        assert np.linalg.norm(a[:, end] - b[:, end]) == pytest.approx(W, rel=1e-12)
+        np.testing.assert_allclose(a[:2, end] + b[:2, end], 0, atol=1e-15)
+    assert a[2, 0] == 0 and a[2, -1] == pytest.approx(L, rel=1e-12)
+    # uniform nodes: every element is L / n long, a uniform pre-stretch L / L0
+    seg = np.linalg.norm(np.diff(a, axis=1), axis=0)
+    np.testing.assert_allclose(seg, L / 40, rtol=1e-12)
+    assert geo.stretch == pytest.approx(scene.clamps.distance_mm
+                                        / scene.filament.relaxed_length_mm, rel=1e-12)
+    assert geo.youngs_modulus == pytest.approx(3 * scene.filament.shear_modulus_MPa * 1e6)
+    assert geo.shear_modulus == pytest.approx(scene.filament.shear_modulus_MPa * 1e6)
+    with pytest.raises(RodsError, match="elements = 5"):
+        rod_geometry(scene, elements=5)
+
+
+def test_axial_force_laws_agree_at_small_strain_and_vanish_at_rest():
+    scene = load_scene(PAPER)
+    geo = rod_geometry(scene, elements=20)
+    cos, neo = axial_force_at_rest(geo)
+    lam = geo.stretch
+    A0 = math.pi * geo.radius ** 2
+    mu = geo.shear_modulus
+    assert cos == pytest.approx(2 * 3 * mu * A0 * (lam - 1) / lam, rel=1e-12)
+    assert neo == pytest.approx(2 * mu * A0 * (lam - lam ** -2), rel=1e-12)
+    # at small strain eps both tend to 2 * 3 mu A0 eps, and differ at order eps^2
+    ratios = []
+    for eps in (1e-2, 1e-3):
+        s = scene.replace(clamps_distance_mm=scene.filament.relaxed_length_mm * (1 + eps))
+        c, n = axial_force_at_rest(rod_geometry(s, elements=20))
+        ratios.append(abs(n / c - 1))
+        assert c == pytest.approx(6 * mu * A0 * eps, rel=3 * eps)
+    assert ratios[1] < ratios[0] / 50
+
+
+def test_clamp_angle_is_the_integral_of_the_rate():
+    from scipy.integrate import quad
+
+    rate, ramp = 5.0, 0.05
+    for t in (0.0, 0.01, 0.03, 0.05, 0.08, 1.3):
+        ref, _ = quad(lambda u: float(clamp_rate(u, rate=rate, ramp_time=ramp)), 0, t,
+                      points=[ramp] if t > ramp else None)
+        assert float(clamp_angle(t, rate=rate, ramp_time=ramp)) == pytest.approx(ref, abs=1e-12)
+    assert float(clamp_rate(0.0, rate=rate, ramp_time=ramp)) == 0
+    assert float(clamp_rate(ramp, rate=rate, ramp_time=ramp)) == rate
+
+
+def brute_gaps(xa, ra, xb, rb):
+    """Reference: sample every segment of b finely, take the nearest sample."""
+    na = xa.shape[1]
+    rna = np.concatenate([[ra[0]], 0.5 * (ra[1:] + ra[:-1]), [ra[-1]]])
+    t = np.linspace(0, 1, 2001)
+    pts = (xb[:, :-1, None] * (1 - t) + xb[:, 1:, None] * t)  # (3, nb, T)
+    out = np.empty(na)
+    for i in range(na):
+        d = np.linalg.norm(pts - xa[:, i, None, None], axis=0)
+        out[i] = np.min(d - rb[:, None]) - rna[i]
+    return out
+
+
+def test_node_segment_gaps_match_a_brute_force_search():
+    rng = np.random.default_rng(3)
+    s = np.linspace(0, 1, 15)
+    xa = np.stack([0.01 * np.cos(4 * s), 0.01 * np.sin(4 * s), s]) + 1e-3 * rng.normal(size=(3, 15))
+    xb = np.stack([-0.01 * np.cos(3 * s), 0.005 * np.sin(5 * s), s + 0.01])
+    ra = 1e-3 * (1 + 0.1 * rng.random(14))
+    rb = 1e-3 * (1 + 0.1 * rng.random(14))
+    gap, seg, t, normal = node_segment_gaps(xa, ra, xb, rb)
+    np.testing.assert_allclose(gap, brute_gaps(xa, ra, xb, rb), atol=2e-7)
+    # the normal points from the closest point on b to the node of a
+    closest = xb[:, seg] * (1 - t) + xb[:, seg + 1] * t
+    d = xa - closest
+    np.testing.assert_allclose(normal, d / np.linalg.norm(d, axis=0), atol=1e-12)
+
+
+def test_gaps_of_parallel_rods_are_separation_minus_diameters():
+    z = np.linspace(0, 0.1, 11)
+    xa = np.stack([np.full(11, 1.5e-3), np.zeros(11), z])
+    xb = np.stack([np.full(11, -1.5e-3), np.zeros(11), z + 0.003])
+    r = np.full(10, 1e-3)
+    gap = node_segment_gaps(xa, r, xb, r)[0]
+    np.testing.assert_allclose(gap[1:-1], 3e-3 - 2e-3, atol=1e-15)
+
+
+def test_windowed_search_finds_every_contact_of_the_full_search():
+    from geomtrack.rods import _kernels
+
+    k = _kernels()
+    rng = np.random.default_rng(5)
+    n = 60
+    s = np.linspace(0, 0.1, n + 1)
+    for _ in range(20):
+        phase = rng.uniform(0, 2 * np.pi)
+        amp = rng.uniform(0.8e-3, 0.98e-3)
+        xa = np.stack([amp * np.cos(60 * s + phase), amp * np.sin(60 * s + phase), s])
+        xb = np.stack([-amp * np.cos(60 * s + phase), -amp * np.sin(60 * s + phase),
+                       s + rng.uniform(-1e-3, 1e-3)])
+        r = np.full(n, 1e-3)
+        full = [np.empty(n + 1), np.empty(n + 1, dtype=np.int64), np.empty(n + 1),
+                np.empty((3, n + 1))]
+        win = [np.empty(n + 1), np.empty(n + 1, dtype=np.int64), np.empty(n + 1),
+               np.empty((3, n + 1))]
+        k["gaps"](xa, r, xb, r, *full)
+        k["window"](xa, r, xb, r, *win)
+        touching = full[0] < 0
+        assert touching.any()
+        np.testing.assert_allclose(win[0][touching], full[0][touching], rtol=0, atol=1e-15)
+        # a node the window skips is never closer than a radius sum
+        assert np.all(win[0][~touching] >= full[0][~touching] - 1e-15)
+
+
+def test_contact_length_interpolates_the_gap_crossing():
+    z = np.linspace(0, 0.1, 101)
+    z0, half = 0.0437, 0.0123
+    gap = np.abs(z - z0) - half
+    assert contact_length(z, gap) == pytest.approx(2 * half, rel=1e-12)
+    assert contact_length(z, gap + 1.0) == 0.0
+    # contact running to the end of the rod stops at the last node
+    assert contact_length(z, z - 0.06) == pytest.approx(0.06, rel=1e-12)
+
+
+@pytest.mark.parametrize("kw, culprit", [
+    ({"elements": 3}, "elements = 3"), ({"dt": -1.0}, "dt = -1.0"),
+    ({"rate": 0.0}, "rate = 0.0"), ({"contact_damping": 1.5}, "contact_damping = 1.5"),
+    ({"filter_order": 2.0}, "filter_order = 2.0"), ({"rate": 500.0, "dt": 1e-5}, "rate \\* dt"),
+])
+def test_settings_name_the_bad_value(kw, culprit):
+    with pytest.raises(RodsError, match=culprit):
+        RodSettings(**kw)
+
+
+# --- with PyElastica: small, fast runs -----------------------------------------
+def test_small_run_clamp_balance_and_axial_force():
+    """After the ramp the bottom clamp exceeds the top one by exactly the damping drag.
+
+    That is the axial angular-momentum balance of the pair, and it checks the clamp
+    reactions (lever arms, couples, signs) against the independently summed drag.
+    The axial force at theta = 0 is PyElastica's linear law, exactly.
+    """
+    pytest.importorskip("elastica")
+    scene = small_scene()
+    res = simulate(scene, turns=8 / 360, elements=20, rate=20.0, dt=5e-6, ramp_time=2e-3,
+                   damping=2000.0, progress=False)
+    np.testing.assert_allclose(res.theta_deg, np.arange(9), atol=20.0 * 5e-6 * 180 / np.pi)
+    cos, _ = axial_force_at_rest(rod_geometry(scene, elements=20))
+    assert res.axial_force_N[0] == pytest.approx(cos, rel=1e-9)
+    late = res.theta_deg >= 5
+    diff = res.torque_bottom_Nmm - res.torque_top_Nmm
+    np.testing.assert_allclose(diff[late], res.drag_torque_Nmm[late], rtol=0.03)
+    assert np.all(res.torque_top_Nmm[late] > 0) and np.all(np.diff(res.torque_Nmm) > 0)
+    assert np.all(res.L_B_mm == 0) and np.all(res.min_gap_mm > 0)
+
+
+def test_small_run_touches_where_straight_filaments_meet():
+    """W just above the stretched diameter: contact begins where the straight chords'
+    mid-height distance W cos(theta/2) equals the twisted diameter, and the penalty
+    keeps the penetration within a few per cent of R."""
+    pytest.importorskip("elastica")
+    R0, W = 1.0, 2.0
+    scene = small_scene(W=W, R0=R0)
+    res = simulate(scene, turns=60 / 360, elements=20, rate=20.0, dt=5e-6, ramp_time=2e-3,
+                   damping=2000.0, progress=False)
+    th = np.radians(res.theta_deg)
+    lam0 = 33.0 / 30.0
+    lam = lam0 * np.sqrt(1 + (W / 33.0) ** 2 * np.sin(th / 2) ** 2)   # eq. (lambda1)
+    mid_gap = W * np.cos(th / 2) - 2 * R0 / np.sqrt(lam)
+    expected = res.theta_deg[np.flatnonzero(mid_gap <= 0)[0]]
+    assert abs(res.theta_c_deg - expected) <= 3.0
+    after = res.theta_deg > expected + 10
+    assert np.all(res.L_B_mm[after] > 0)
+    assert res.min_gap_mm.min() > -0.05 * R0 / np.sqrt(lam0)
