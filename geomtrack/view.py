@@ -100,6 +100,10 @@ class View:
         Tilt of the axis; positive turns its lower end towards larger columns.
     z0_row_px, zL_row_px : float
         Image rows where the axis meets the fixed and the turned clamp planes.
+        Through a perspective lens the visible face edges are the clamp blocks'
+        front edges, magnified by d/(d - depth): both rows then move outwards by
+        the same amount, so the measurement uses only their midpoint (the row of
+        z = L/2) and ``px_per_mm``, never their distance.
     px_per_mm : float
         Transverse scale (given, or self-calibrated from W).
     polarity : {"dark", "bright"}
@@ -294,18 +298,26 @@ def _clamp_rows(mask, f, wide):
     return z0, zL, runs
 
 
-def _face_row(gray, col, row_guess, half_cols, window, polarity):
-    """Sub-pixel row of a clamp face near ``row_guess``: half-level crossing of the
-    grey profile averaged over columns ``col +- half_cols`` (symmetric, so a tilted
-    face is found where it crosses the axis)."""
+def _face_row(gray, col, row_guess, strips, window, polarity):
+    """Sub-pixel row of a clamp face near ``row_guess``.
+
+    The grey profile along rows, averaged over the column strips ``strips``
+    (offsets (lo, hi) from the axis column ``col``, used symmetrically on both
+    sides so that a tilted face is found where it crosses the axis), crosses
+    half-way between its two plateaus at the face.
+    """
     H, W = gray.shape
     r0 = max(0, int(row_guess - window))
     r1 = min(H, int(row_guess + window) + 1)
-    c0 = max(0, int(round(col - half_cols)))
-    c1 = min(W, int(round(col + half_cols)) + 1)
-    if r1 - r0 < 6 or c1 - c0 < 1:
+    cols = []
+    for lo, hi in strips:
+        for sgn in (-1, 1):
+            a, b = sorted((col + sgn * lo, col + sgn * hi))
+            cols.append(np.arange(max(0, int(round(a))), min(W, int(round(b)) + 1)))
+    cols = np.unique(np.concatenate(cols)) if cols else np.empty(0, int)
+    if r1 - r0 < 6 or cols.size < 1:
         raise MeasureError(f"clamp face near row {row_guess:.0f} is too close to the image border")
-    p = gray[r0:r1, c0:c1].mean(axis=1).astype(np.float64)
+    p = gray[r0:r1][:, cols].mean(axis=1).astype(np.float64)
     if polarity == "bright":
         p = -p
     n = len(p)
@@ -424,11 +436,17 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     # clamp faces, sub-pixel, along the axis
     if clamps_visible:
         col_at = lambda row: a + b * row  # noqa: E731
-        half_cols = 0.25 * (2 * np.median(half_sep) - d_full) if not in_contact else 0.2 * d_full
-        half_cols = max(1.0, half_cols)
-        win = max(2.5 * d_full, 12)
-        z0 = _face_row(gray, col_at(z0c), z0c, half_cols, win, polarity)
-        zL = _face_row(gray, col_at(zLc), zLc, half_cols, win, polarity)
+        if not in_contact:
+            # between the bands, where only the clamp is dark
+            strips = [(0.0, max(1.0, 0.25 * (2 * np.median(half_sep) - d_full)))]
+            diam_guess = d_full
+        else:
+            # just outside the pair (the axis itself is inside it)
+            diam_guess = outer * 2 * Rmm / (Wmm + 2 * Rmm)
+            strips = [(0.5 * outer + 0.5 * diam_guess, 0.5 * outer + diam_guess)]
+        win = max(2.5 * diam_guess, 12)
+        z0 = _face_row(gray, col_at(z0c), z0c, strips, win, polarity)
+        zL = _face_row(gray, col_at(zLc), zLc, strips, win, polarity)
     if not in_contact:
         v_rows = rows[keep]
         s_line = robust_line(v_rows, half_sep[keep])

@@ -1,0 +1,140 @@
+"""View geometry from the first frame, checked against the renderer's truth."""
+
+import math
+import pickle
+import warnings
+
+import numpy as np
+import pytest
+
+from geomtrack import synth
+from geomtrack.scene import scene_from_dict
+from geomtrack.segment import MeasureError
+from geomtrack.view import View, ViewOptions, deskew, find_view, robust_line
+
+
+def small_scene(camera_ppm=10.0, R0=1.27, **render):
+    r = dict(px_per_mm=10.0, blur_px=0.8, seed=3)
+    r.update(render)
+    cam = {} if camera_ppm is None else {"px_per_mm": camera_ppm}
+    return scene_from_dict({
+        "filament": {"radius_mm": R0, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
+        "clamps": {"separation_mm": 12.0, "distance_mm": 80.0},
+        "twist": {"start_deg": 0.0, "step_deg": 10.0, "count": 100},
+        "camera": cam, "render": r})
+
+
+CASES = [
+    dict(),
+    dict(axis_tilt_deg=3.0, axis_offset_px=7.3, seed=5),
+    dict(axis_tilt_deg=-2.2, polarity="bright", background="vignetting", seed=6),
+    dict(background="gradient", blur_px=2.0, photons=800.0, seed=7),
+    dict(camera="perspective", distance_mm=300.0, seed=8),
+]
+
+
+@pytest.mark.parametrize("render", CASES)
+def test_view_matches_the_rendered_geometry(render):
+    sc = small_scene(**render)
+    img, truth = synth.render_frame(sc, 0.0)
+    v = find_view(img, sc)
+    assert v.axis_x_px == pytest.approx(truth["axis_x_px"], abs=0.1)
+    assert v.axis_tilt_deg == pytest.approx(truth["axis_tilt_deg"], abs=0.02)
+    if sc.render.camera == "orthographic":
+        assert v.z0_row_px == pytest.approx(truth["z0_row_px"], abs=0.3)
+        assert v.zL_row_px == pytest.approx(truth["zL_row_px"], abs=0.3)
+    # through a lens the faces seen are the blocks' front edges, magnified both
+    # ways alike: their midpoint is still the row of z = L/2
+    assert 0.5 * (v.z0_row_px + v.zL_row_px) == pytest.approx(
+        0.5 * (truth["z0_row_px"] + truth["zL_row_px"]), abs=0.3)
+    assert v.polarity == sc.render.polarity
+    assert v.calibration["method"].startswith("given")
+    # the self-calibration estimate from W is reported even when the scale is given
+    assert v.calibration["px_per_mm_from_W"] == pytest.approx(truth["px_per_mm"], rel=2e-3)
+    pickle.loads(pickle.dumps(v))
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_self_calibration_from_W_recovers_the_scale(seed):
+    sc = small_scene(camera_ppm=None, px_per_mm=8.3, seed=seed, axis_tilt_deg=1.0)
+    img, truth = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")     # both estimates agree: no warning
+        v = find_view(img, sc)
+    assert v.calibration["method"].startswith("self-calibrated")
+    assert v.px_per_mm == pytest.approx(truth["px_per_mm"], rel=1e-3)
+    assert v.calibration["px_per_mm_from_diameter"] == pytest.approx(truth["px_per_mm"],
+                                                                      rel=0.01)
+    assert abs(v.calibration["disagreement"]) < 0.01
+
+
+def test_disagreeing_self_calibration_warns():
+    # rendered with R0 = 1.27 mm, measured with a scene that claims 1.35 mm (6 % off)
+    img, _ = synth.render_frame(small_scene(camera_ppm=None), 0.0)
+    wrong = small_scene(camera_ppm=None, R0=1.35)
+    with pytest.warns(UserWarning, match="disagree"):
+        v = find_view(img, wrong)
+    assert v.calibration["disagreement"] < -0.03
+
+
+def test_view_of_a_pair_in_contact_from_the_start():
+    sc = scene_from_dict({
+        "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
+        "clamps": {"separation_mm": 2.45, "distance_mm": 80.0},
+        "twist": {"start_deg": 0.0, "step_deg": 10.0, "count": 10},
+        "camera": {"px_per_mm": 10.0}, "render": {"px_per_mm": 10.0, "seed": 2}})
+    img, truth = synth.render_frame(sc, 0.0)
+    v = find_view(img, sc)
+    assert v.in_contact_at_start
+    assert v.axis_x_px == pytest.approx(truth["axis_x_px"], abs=0.1)
+    assert v.z0_row_px == pytest.approx(truth["z0_row_px"], abs=0.3)
+
+
+def test_deskew_puts_the_axis_on_a_column():
+    sc = small_scene(axis_tilt_deg=2.5, axis_offset_px=-4.2)
+    img, truth = synth.render_frame(sc, 0.0)
+    v = find_view(img, sc)
+    roi, u0, v0 = deskew(img.astype(np.float32), v, v_range=(50.0, v.L_px - 50))
+    # at theta = 0 the two bands are straight and vertical in the deskewed frame,
+    # symmetric about u = 0: the darkest columns lie at u = +-W/2
+    # symmetric about u = 0: the centroids of darkness lie at u = +-W/2
+    dark = np.median(roi) - roi.mean(axis=0)
+    dark = np.clip(dark - 0.2 * dark.max(), 0, None)
+    u = u0 + np.arange(roi.shape[1])
+    left = np.sum((u * dark)[u < 0]) / np.sum(dark[u < 0])
+    right = np.sum((u * dark)[u > 0]) / np.sum(dark[u > 0])
+    W_px = 12.0 * truth["px_per_mm"]
+    assert left == pytest.approx(-W_px / 2, abs=0.1)
+    assert right == pytest.approx(W_px / 2, abs=0.1)
+    # and to_image inverts the grid: the axis point at v maps to the truth's axis
+    col, row = v.to_image(0.0, v.L_px / 2)
+    assert col == pytest.approx(truth["axis_x_px"], abs=0.1)
+
+
+def test_robust_line_ignores_outliers():
+    rng = np.random.default_rng(0)
+    x = np.linspace(0, 10, 200)
+    y = 1.5 + 0.3 * x + rng.normal(0, 0.01, x.size)
+    y[::17] += 5.0
+    a, b, cov, keep = robust_line(x, y)
+    assert a == pytest.approx(1.5, abs=0.01) and b == pytest.approx(0.3, abs=0.002)
+    assert not keep[::17].any()
+    assert math.sqrt(cov[1, 1]) < 0.002
+
+
+def test_find_view_rejects_what_it_cannot_use():
+    sc = small_scene()
+    with pytest.raises(MeasureError, match="contrast|filament"):
+        find_view(np.full((400, 200), 128, np.uint8), sc)
+    with pytest.raises(MeasureError, match="clamps"):
+        ViewOptions(clamps="maybe")
+    with pytest.raises(MeasureError, match="px_per_mm"):
+        img, _ = synth.render_frame(sc, 0.0)
+        find_view(img, sc, px_per_mm=-1.0)
+    # one band only (the other filament masked out): not a pair
+    img, truth = synth.render_frame(sc, 0.0)
+    img = img.copy()
+    c = int(truth["axis_x_px"])
+    img[:, c:] = np.median(img[truth["height_px"] // 2])
+    with pytest.raises(MeasureError):
+        find_view(img, sc)
