@@ -14,7 +14,11 @@ from .kinematics import theta_c, stretch_before_contact, helix_state
 from .energy import (TERMS, twist_energy, stretch_energy, bend_energy, contact_energy)
 from .solve import Solution, solve, energy_fractions, energy_at
 from . import hookean
+from .control import (TorqueRoots, Hysteresis, invert_torque, hysteresis,
+                      energy_from_torque)
+from .material import nominal_stress, fit_shear_modulus
 
 __all__ = ["ModelError", "FilamentPair", "theta_c", "solve", "Solution",
            "energy_fractions", "energy_at", "stretch_before_contact", "helix_state",
-           "hookean", "TERMS", "twist_energy", "stretch_energy", "bend_energy", "contact_energy"]
+           "hookean", "TorqueRoots", "Hysteresis", "invert_torque", "hysteresis",
+           "energy_from_torque", "nominal_stress", "fit_shear_modulus", "TERMS", "twist_energy", "stretch_energy", "bend_energy", "contact_energy"]
