@@ -54,7 +54,7 @@ import numpy as np
 __all__ = ["RodsError", "RodSettings", "RodGeometry", "RodsResult", "rod_geometry",
            "clamp_angle", "clamp_rate", "node_segment_gaps", "contact_length",
            "axial_force_at_rest", "simulate", "write_rods_csv", "read_rods_csv",
-           "require_pyelastica", "COLUMNS", "OPTIONAL"]
+           "require_pyelastica", "COLUMNS", "OPTIONAL", "Residual", "model_residuals"]
 
 INSTALL_HINT = ("PyElastica is not installed: pip install 'geomtrack[rods]' "
                 "(or, in a source tree, pip install '.[rods]')")
@@ -897,6 +897,82 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
                       L_B_mm=data[:, 4] * 1e3, min_gap_mm=data[:, 5] * 1e3,
                       kinetic_energy_mJ=data[:, 6] * 1e3,
                       drag_torque_Nmm=data[:, 7] * 1e3, meta=meta)
+
+
+# --- against the model -------------------------------------------------------------
+@dataclass(frozen=True)
+class Residual:
+    """Model minus rods for one quantity, over the rows where both are defined.
+
+    Attributes
+    ----------
+    quantity : {"torque", "L_B"}
+    model : {"full", "twist+stretch"}
+    unit : str
+        ``"N mm"`` or ``"mm"``.
+    theta_deg : (K,) ndarray of float, degrees
+    rods, predicted : (K,) ndarray of float
+        The rods' value (mean of the clamps for the torque) and the model's.
+    rms, max_abs, mean : float
+        Of ``predicted - rods``, in ``unit``.
+    n : int
+    """
+    quantity: str
+    model: str
+    unit: str
+    theta_deg: np.ndarray
+    rods: np.ndarray
+    predicted: np.ndarray
+    rms: float
+    max_abs: float
+    mean: float
+    n: int
+
+
+_MODELS = {"full": ("twist", "stretch", "bend", "contact"),
+           "twist+stretch": ("twist", "stretch")}
+
+
+def model_residuals(result, scene, *, after_contact_only=False):
+    """The model's torque and L_B beside a rod simulation, and their differences.
+
+    Parameters
+    ----------
+    result : RodsResult
+        From :func:`simulate` or :func:`read_rods_csv`.
+    scene : geomtrack.Scene
+        The scene the rods were run for (its pair feeds ``model.solve``).
+    after_contact_only : bool
+        Keep only the rows where both rods and model are in contact.
+
+    Returns
+    -------
+    residuals : list of Residual
+        Torque and L_B for the full model and for twist + stretch only
+        (``model.solve(..., terms=("twist", "stretch"))``).
+    """
+    import model
+
+    pair = scene.pair()
+    th = np.radians(result.theta_deg)
+    out = []
+    for name, terms in _MODELS.items():
+        sol = model.solve(pair, th, terms=terms)
+        keep = np.isfinite(result.torque_Nmm)
+        if after_contact_only:
+            keep &= (result.min_gap_mm <= 0) & (th >= sol.theta_c)
+        for quantity, unit, rods, pred in (
+                ("torque", "N mm", result.torque_Nmm, sol.torque * 1e3),
+                ("L_B", "mm", result.L_B_mm, sol.L_B * 1e3)):
+            k = keep & np.isfinite(rods)
+            d = pred[k] - rods[k]
+            out.append(Residual(
+                quantity=quantity, model=name, unit=unit, theta_deg=result.theta_deg[k],
+                rods=rods[k], predicted=pred[k],
+                rms=float(np.sqrt(np.mean(d ** 2))) if d.size else math.nan,
+                max_abs=float(np.max(np.abs(d))) if d.size else math.nan,
+                mean=float(np.mean(d)) if d.size else math.nan, n=int(d.size)))
+    return out
 
 
 # --- CSV ---------------------------------------------------------------------------

@@ -311,3 +311,34 @@ def test_small_run_touches_where_straight_filaments_meet():
     after = res.theta_deg > expected + 10
     assert np.all(res.L_B_mm[after] > 0)
     assert res.min_gap_mm.min() > -0.05 * R0 / np.sqrt(lam0)
+
+
+def test_model_residuals_measure_the_offset_from_the_model():
+    """A table made of the model's own curves plus known offsets gives back the offsets."""
+    import model
+
+    scene = load_scene(PAPER)
+    theta = np.arange(0.0, 721.0, 5.0)
+    sol = model.solve(scene.pair(), np.radians(theta))
+    n = theta.size
+    offset = np.linspace(-0.2, 0.3, n)
+    res = RodsResult(theta_deg=theta, torque_top_Nmm=sol.torque * 1e3 - offset - 0.05,
+                     torque_bottom_Nmm=sol.torque * 1e3 - offset + 0.05,
+                     axial_force_N=np.ones(n), L_B_mm=sol.L_B * 1e3 + 1.0,
+                     min_gap_mm=np.where(sol.contact, -0.01, 1.0),
+                     kinetic_energy_mJ=np.zeros(n), drag_torque_Nmm=np.full(n, 0.1))
+    from geomtrack.rods import model_residuals
+
+    got = {(r.quantity, r.model): r for r in model_residuals(res, scene)}
+    t = got["torque", "full"]
+    np.testing.assert_allclose(t.predicted - t.rods, offset, atol=1e-12)
+    assert t.rms == pytest.approx(np.sqrt(np.mean(offset ** 2)), rel=1e-12)
+    assert t.max_abs == pytest.approx(0.3, rel=1e-12) and t.n == n
+    lb = got["L_B", "full"]
+    assert lb.mean == pytest.approx(-1.0, rel=1e-12) and lb.unit == "mm"
+    # twist + stretch only is another model: its residual is not the offset
+    ts = got["torque", "twist+stretch"]
+    assert np.max(np.abs(ts.predicted - ts.rods - offset)) > 0.05
+    after = {(r.quantity, r.model): r for r in model_residuals(res, scene,
+                                                               after_contact_only=True)}
+    assert after["torque", "full"].n == int(np.count_nonzero(sol.contact))
