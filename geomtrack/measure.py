@@ -46,7 +46,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .segment import MeasureError, as_gray, flatten, row_runs
-from .view import View, ViewOptions, deskew, robust_line, stretched_radius_mm
+from .view import MIN_GAP_PX, View, ViewOptions, deskew, robust_line, stretched_radius_mm
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "STAGES", "RESULT_KEYS"]
 
@@ -149,7 +149,7 @@ def _line_root(fit, target, target_var):
     return z, var
 
 
-def _helix_peaks(z, w, *, z_lo, z_hi, period, dz):
+def _helix_peaks(z, w, *, z_lo, z_hi, period, dz, min_curv=0.0):
     """Maxima of the bundle width w(z) with sub-row refinement.
 
     Parameters
@@ -158,6 +158,10 @@ def _helix_peaks(z, w, *, z_lo, z_hi, period, dz):
         Rows (sorted, spacing ``dz``) inside the helix and the silhouette width.
     period : float, mm
         Expected envelope period pi L_B / (theta - theta_c).
+    min_curv : float, 1/mm
+        A maximum must curve down at least this much (the envelope
+        2R(1 + cos phi) curves by R k^2, k = pi/period): flat stretches (straight
+        parts side by side) are not maxima.
 
     Returns
     -------
@@ -194,7 +198,7 @@ def _helix_peaks(z, w, *, z_lo, z_hi, period, dz):
         A = np.column_stack([np.ones_like(x), x, x * x])
         coef, *_ = np.linalg.lstsq(A, y, rcond=None)
         c0, c1, c2 = coef
-        if not c2 < 0:
+        if not c2 < -min_curv / 2:
             continue
         xv = -c1 / (2 * c2)
         if abs(xv) > hw * dz:
@@ -284,22 +288,18 @@ def _measure(image, view, scene, theta_deg, opt, stages):
     n, _, _ = flatten(roi, feature_px=bundle_px / ds, polarity=view.polarity,
                       levels=view.levels if opt.levels == "view" else None,
                       smooth_px=opt.smooth_px)
-    runs = row_runs(n, min_width_px=0.3 * view.diameter_px / ds, subpixel=opt.subpixel)
+    # in contact from the start, a gap of a few pixels between the straight parts is
+    # not a second band: merge it so that every row gives the pair's outer width
+    runs = row_runs(n, min_width_px=0.3 * view.diameter_px / ds, subpixel=opt.subpixel,
+                    min_gap_px=(2 * MIN_GAP_PX / ds) if view.in_contact_at_start else 0.0)
     dz = ds / ppm
     to_z = lambda r: L / 2 + (v0 + ds * r - v_mid) / ppm  # noqa: E731
     to_x = lambda c: (u0 + ds * c) / ppm                    # noqa: E731
     floor = 0.1 / ppm   # quantisation floor of an edge position, mm
 
     if view.in_contact_at_start:
-        # W ~ D0: the helix spans clamp to clamp (l_B = 1, eq. (LB)); no straight parts.
-        rows, left, right = runs.on_rows_with(1)
-        z = to_z(rows)
-        w = (right[:, 0] - left[:, 0]) * ds / ppm
-        R, R_err, pitch = _helix_radius(z, w, theta, W, L, 0.0, L, R_pre, dz, stages,
-                                        margin=margin)
-        return {"contact": True, "L_B_mm": L, "L_B_err_mm": 0.0, "R_mm": R,
-                "R_err_mm": R_err, "pitch_mm": pitch, "z_top_mm": 0.0, "z_bottom_mm": L,
-                "status": "ok", "stages": tuple(stages)}
+        return _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor,
+                                      stages, margin)
 
     # --- the top straight segment --------------------------------------
     stages.append("straight_fit")
@@ -377,6 +377,40 @@ def _measure(image, view, scene, theta_deg, opt, stages):
             "stages": tuple(stages)}
 
 
+def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, stages,
+                           margin):
+    """W ~ D0: no straight-segment fit; L_B from the helix pitch.
+
+    The straight parts (nearly parallel to the axis, the filaments touching side
+    by side) show no junction; the helix shows its phase instead: the polar
+    angle advances by theta - theta_c over L_B (eq. (LBs)), so
+    ``L_B = (theta - theta_c) pitch / (2 pi)``, with theta_c of eq. (thetac) at the
+    measured R (sensitive to R when W ~ 2R: its error is propagated). The ends
+    are placed symmetrically about L/2.
+    """
+    rows, left, right = runs.on_rows_with(1)
+    z = to_z(rows)
+    w = (right[:, 0] - left[:, 0]) * ds / ppm
+    R, R_err, pitch = _helix_radius(z, w, theta, W, L, 0.0, L, R_pre, dz, stages,
+                                    margin=margin, LB_guess=L)
+    if not (np.isfinite(R) and np.isfinite(pitch)):
+        return _nan_result("in contact from the start: too few helix extrema seen, "
+                           "the pitch (hence L_B) is not measurable", stages, contact=True)
+    tc = _contact_angle(W, R)
+    h = 1e-6
+    dtc = (_contact_angle(W, R + h) - _contact_angle(W, max(R - h, 0.0))) / (2 * h)
+    LB = (theta - tc) * pitch / (2 * math.pi)
+    LB_err = math.sqrt((pitch / (2 * math.pi) * dtc * R_err) ** 2 + 2 * floor ** 2)
+    if not 0 < LB <= L * 1.02:
+        return _nan_result(f"in contact from the start: L_B = {LB:.3g} mm from the pitch is "
+                           f"outside (0, L]", stages, contact=True)
+    LB = min(LB, L)
+    return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
+            "R_mm": float(R), "R_err_mm": float(R_err), "pitch_mm": float(pitch),
+            "z_top_mm": float((L - LB) / 2), "z_bottom_mm": float((L + LB) / 2),
+            "status": "ok", "stages": tuple(stages)}
+
+
 def _with_half_width(view, hw):
     from dataclasses import replace
     return replace(view, half_width_px=float(hw))
@@ -444,10 +478,11 @@ def _combine(z_t, v_t, z_b, v_b, L, symmetric):
     return L / 2 - h, L / 2 + h, 2 * h, 4 * var
 
 
-def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, stages, *, margin):
+def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, stages, *, margin,
+                  LB_guess=None):
     """R (mm), its error and the pitch from the maxima of the bundle width."""
     tc = _contact_angle(W, R_guess)
-    LB = z_bottom - z_top
+    LB = z_bottom - z_top if LB_guess is None else LB_guess
     if not (LB > 0) or theta - tc <= 0:
         return math.nan, math.nan, math.nan
     stages.append("helix_search")
@@ -456,7 +491,8 @@ def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, stages, *, ma
     sel = (z >= lo) & (z <= hi) & (w > 1.2 * R_guess) & (w < 5.0 * R_guess)
     zs, ws = z[sel], w[sel]
     order = np.argsort(zs)
-    zp, wp, wv = _helix_peaks(zs[order], ws[order], z_lo=lo, z_hi=hi, period=period, dz=dz)
+    zp, wp, wv = _helix_peaks(zs[order], ws[order], z_lo=lo, z_hi=hi, period=period, dz=dz,
+                              min_curv=0.3 * R_guess * (math.pi / period) ** 2)
     good = (wp > 3.4 * R_guess) & (wp < 4.6 * R_guess)
     zp, wp, wv = zp[good], wp[good], wv[good]
     if zp.size == 0:
@@ -467,12 +503,39 @@ def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, stages, *, ma
     else:
         R_err = float(math.sqrt(wv[0]) / 4)
     R_err = math.sqrt(R_err ** 2 + (0.1 * dz) ** 2)
-    pitch = math.nan
-    if zp.size >= 2:
-        gaps = np.diff(np.sort(zp))
-        step = np.median(gaps)
-        k = np.rint((np.sort(zp) - zp.min()) / step)
-        if np.unique(k).size >= 2:
-            slope = np.polyfit(k, np.sort(zp), 1)[0]
-            pitch = float(2 * slope)       # the envelope repeats every half turn
+    # the crossings (minima of the width) carry the phase too
+    zm, wm, _ = _helix_peaks(zs[order], -ws[order], z_lo=lo, z_hi=hi, period=period, dz=dz)
+    zm = zm[(-wm > 1.6 * R) & (-wm < 3.4 * R)]
+    pitch = _pitch(zp, zm, period)
     return R, R_err, pitch
+
+
+def _pitch(z_max, z_min, period):
+    """Helix pitch (axial length of one turn) from the envelope's extrema.
+
+    Maxima sit at phi = m pi, minima (crossings) at phi = pi/2 + m pi: in units
+    of pi/2 the phase index is even at a maximum and odd at a minimum. Indices
+    are counted from one extremum to the next (the nearest count of the right
+    parity to the spacing over ``period / 2``), and a line z = z0 + psi P/4 through
+    them gives the pitch P = 2 pi / (d phi / dz). NaN with fewer than two extrema
+    or a phase range below pi/2.
+    """
+    z = np.concatenate([z_max, z_min])
+    kind = np.concatenate([np.zeros(z_max.size, int), np.ones(z_min.size, int)])
+    if z.size < 2:
+        return math.nan
+    o = np.argsort(z)
+    z, kind = z[o], kind[o]
+    psi = np.zeros(z.size)
+    for i in range(1, z.size):
+        d = (z[i] - z[i - 1]) / (period / 2)
+        odd = kind[i] != kind[i - 1]
+        n = max(1.0, round(d))
+        if (int(n) % 2 == 1) != odd:
+            n = n + 1 if d > n or n == 1 else n - 1
+            n = max(n, 1.0 if odd else 2.0)
+        psi[i] = psi[i - 1] + n
+    if psi[-1] - psi[0] < 1:
+        return math.nan
+    slope = np.polyfit(psi, z, 1)[0]
+    return float(4 * slope)

@@ -41,7 +41,11 @@ import numpy as np
 from .segment import MeasureError, as_gray, flatten, otsu_level, row_runs
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
-           "robust_line"]
+           "robust_line", "MIN_GAP_PX"]
+
+#: Gap (px) between the two bands at the first frame below which the straight
+#: segments are not fitted (the pair is measured as in contact from the start).
+MIN_GAP_PX = 8.0
 
 
 def stretched_radius_mm(scene, theta_deg=0.0):
@@ -115,7 +119,8 @@ class View:
         Half-width of the analysed band around the axis, px (the ROI).
     image_shape : (int, int)
     in_contact_at_start : bool
-        True when the first frame shows one band (W ~ D0): no straight segments.
+        True when the first frame shows one band (W ~ D0), or two bands less than
+        :data:`MIN_GAP_PX` apart: the straight segments are not fitted.
     clamps_visible : bool
     calibration : dict
         How px_per_mm was obtained and both self-calibration estimates.
@@ -383,12 +388,19 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
 
     polarity, mask, f = _coarse(gray)
     runs_c = row_runs(mask.astype(np.float32), min_width_px=2)
-    # coarse band width: the commonest narrow run
-    widths = runs_c.width[runs_c.count[runs_c.row] <= 2]
-    if widths.size < 10:
+    # Two separate bands on most rows, or one (W ~ D0: in contact from the start)?
+    n2 = int(np.sum(runs_c.count == 2))
+    n1 = int(np.sum(runs_c.count == 1))
+    if n1 + n2 < 10:
         raise MeasureError("no filament found in the first frame")
-    d_c = float(np.median(widths))
-    in_contact = Wmm - 2 * Rmm < 0.25 * Rmm
+    in_contact = n2 < 0.3 * (n1 + n2)
+    per_row = runs_c.count[runs_c.row]
+    widths = runs_c.width[per_row == (1 if in_contact else 2)]
+    d_c = float(np.median(widths))   # a band (or, in contact, the pair's outer width)
+    if in_contact and Wmm > 3 * (2 * Rmm):
+        raise MeasureError(f"the first frame shows one band, but clamps.separation_mm = "
+                           f"{Wmm:g} is {Wmm / (2 * Rmm):.1f} filament diameters: expected "
+                           "two separate straight filaments")
     wide = 3.0 * d_c if not in_contact else 1.6 * d_c
     z0c, zLc, _ = _clamp_rows(mask, f, wide) if opt.clamps != "hidden" else (None, None, None)
     if opt.clamps == "visible" and (z0c is None or zLc is None):
@@ -421,7 +433,12 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         ct = math.cos(tilt)
         half_sep = 0.5 * (c[:, 1] - c[:, 0]) * ct
         diam = float(np.median(w[keep]) * ct)
+        # A gap of a few pixels closes as soon as the pair twists: the straight
+        # segments cannot be told apart, so the pair is measured as in contact.
+        gap_px = 2 * float(np.median(half_sep[keep])) - diam
+        close = gap_px < MIN_GAP_PX
     else:
+        close = False
         rows, left, right = runs.on_rows_with(1)
         if rows.size < 20:
             raise MeasureError("no band found in the first frame")
@@ -490,6 +507,9 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                       f"{calib['px_per_mm_from_diameter']:.4f} disagree by {100 * dis:.2f} % "
                       f"(more than {100 * opt.disagreement_warn:g} %); using the one from W",
                       UserWarning, stacklevel=2)
+    if close:
+        calib["in_contact_at_start"] = (f"the bands are only {gap_px:.1f} px apart (< "
+                                        f"{MIN_GAP_PX:g} px): measured as in contact")
     calib = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in calib.items()}
     axis_x = a + b * 0.5 * (z0 + zL)
     half_width = 0.5 * Wmm * ppm + 3 * diameter_px + 10
@@ -497,5 +517,5 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 z0_row_px=float(z0), zL_row_px=float(zL), px_per_mm=ppm,
                 polarity=polarity, levels=tuple(levels), diameter_px=float(diameter_px),
                 half_width_px=float(half_width), image_shape=(H, W),
-                in_contact_at_start=bool(in_contact), clamps_visible=bool(clamps_visible),
+                in_contact_at_start=bool(in_contact or close), clamps_visible=bool(clamps_visible),
                 calibration=calib)
