@@ -1,0 +1,156 @@
+"""Per-frame measurement against the synthetic truth of geomtrack.synth.
+
+Expectations come from the truth the renderer returns, never from typed numbers;
+tolerances are the issue's targets (L_B within 0.3 mm, R within 1 %), applied to
+every frame rather than to the median, and the reported errors must cover the
+actual ones.
+"""
+
+import math
+import pickle
+
+import numpy as np
+import pytest
+
+from geomtrack import synth
+from geomtrack.measure import STAGES, MeasureError, MeasureOptions, measure_frame
+from geomtrack.scene import scene_from_dict
+from geomtrack.view import find_view
+
+
+def small_scene(W=12.0, camera_ppm=10.0, **render):
+    r = dict(px_per_mm=10.0, blur_px=0.8, seed=3)
+    r.update(render)
+    cam = {} if camera_ppm is None else {"px_per_mm": camera_ppm}
+    return scene_from_dict({
+        "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
+        "clamps": {"separation_mm": W, "distance_mm": 80.0},
+        "twist": {"start_deg": 0.0, "step_deg": 10.0, "count": 200},
+        "camera": cam, "render": r})
+
+
+def measure_at(sc, theta, options=MeasureOptions()):
+    img0, _ = synth.render_frame(sc, sc.twist.start_deg)
+    view = find_view(img0, sc)
+    img, truth = synth.render_frame(sc, theta, index=1)
+    return measure_frame(img, view, sc, theta, options=options), truth, view
+
+
+# realism varied so that nothing is tuned to one image: seed, blur, noise, tilt,
+# polarity, background, helix phase (through theta)
+REALISM = [
+    (dict(seed=1), 230.0),
+    (dict(seed=2, blur_px=1.6, photons=1000.0), 410.0),
+    (dict(seed=3, axis_tilt_deg=2.5, axis_offset_px=5.5), 600.0),
+    (dict(seed=4, polarity="bright", background="gradient"), 777.0),
+    (dict(seed=5, background="vignetting", axis_tilt_deg=-1.5), 1000.0),
+    (dict(seed=6, camera="perspective", distance_mm=800.0), 505.0),
+]
+
+
+@pytest.mark.parametrize("render,theta", REALISM)
+def test_bundle_length_and_radius_match_the_truth(render, theta):
+    r, t, _ = measure_at(small_scene(**render), theta)
+    assert r["status"] == "ok"
+    assert r["contact"] and t["contact"]
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.3
+    assert abs(r["R_mm"] / t["R_mm"] - 1) <= 0.01
+    # ends of the helix, from the fixed clamp
+    assert abs(r["z_top_mm"] - t["z_top_mm"]) <= 0.3
+    assert abs(r["z_bottom_mm"] - t["z_bottom_mm"]) <= 0.3
+    # honest uncertainties: the actual error within three reported sigmas
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 3 * r["L_B_err_mm"]
+    assert abs(r["R_mm"] - t["R_mm"]) <= 3 * r["R_err_mm"] + 0.002 * t["R_mm"]
+    assert set(r["stages"]) >= {"straight_fit", "helix_search"}
+
+
+def test_pitch_is_the_axial_length_of_one_helix_turn():
+    sc = small_scene(seed=8)
+    r, t, _ = measure_at(sc, 900.0)
+    g = synth.frame_geometry(sc, 900.0)
+    # polar angle runs from theta_c/2 to theta - theta_c/2 over L_B (synth conventions)
+    pitch = 2 * math.pi * t["L_B_mm"] / math.radians(900.0 - g.theta_c_deg)
+    assert r["pitch_mm"] == pytest.approx(pitch, rel=0.02)
+
+
+def test_before_contact_no_helix_is_searched():
+    sc = small_scene(seed=9)
+    for theta in (60.0, 140.0):
+        r, t, _ = measure_at(sc, theta)
+        assert not t["contact"]
+        assert r["status"] == "ok" and not r["contact"]
+        assert r["L_B_mm"] == 0.0
+        assert math.isnan(r["R_mm"]) and math.isnan(r["z_top_mm"])
+        assert "helix_search" not in r["stages"]
+
+
+def test_contact_flag_follows_the_truth_near_onset():
+    sc = small_scene(seed=10)
+    tc = synth.sequence_truth(sc.replace(twist_count=2))["theta_c_deg"]
+    for theta in (tc - 3.0, tc + 3.0):
+        r, t, _ = measure_at(sc, theta)
+        assert bool(r["contact"]) == bool(t["contact"])
+        assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.3
+
+
+def test_in_contact_from_the_start_skips_the_straight_fit():
+    sc = small_scene(W=2.45, seed=11)
+    r, t, view = measure_at(sc, 720.0)
+    assert view.in_contact_at_start
+    assert r["status"] == "ok"
+    assert "straight_fit" not in r["stages"]
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 3 * r["L_B_err_mm"]
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 1.0
+    assert abs(r["R_mm"] / t["R_mm"] - 1) <= 0.01
+
+
+def test_subpixel_edges_beat_the_binary_mask():
+    sc = small_scene(seed=12, px_per_mm=6.0, camera_ppm=6.0)
+    errs = {}
+    for sub in (True, False):
+        e = []
+        for theta in (400.0, 650.0, 880.0):
+            r, t, _ = measure_at(sc, theta, MeasureOptions(subpixel=sub))
+            e.append(abs(r["R_mm"] / t["R_mm"] - 1))
+        errs[sub] = np.mean(e)
+    assert errs[True] < errs[False]
+
+
+def test_downsampled_measurement_stays_within_the_low_resolution_targets():
+    # 10 px/mm downsampled by 2 is 5 px/mm: targets L_B within 1 mm, R within 3 %
+    r, t, _ = measure_at(small_scene(seed=13), 700.0, MeasureOptions(downsample=2))
+    assert r["status"] == "ok"
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 1.0
+    assert abs(r["R_mm"] / t["R_mm"] - 1) <= 0.03
+
+
+def test_an_unmeasurable_frame_returns_nans_and_a_reason():
+    sc = small_scene()
+    img0, _ = synth.render_frame(sc, 0.0)
+    view = find_view(img0, sc)
+    r = measure_frame(np.full_like(img0, 200), view, sc, 300.0)
+    assert r["status"] != "ok" and math.isnan(r["L_B_mm"]) and math.isnan(r["R_mm"])
+    r = measure_frame(img0[:-3], view, sc, 300.0)
+    assert str(img0.shape[0] - 3) in r["status"] and str(img0.shape[0]) in r["status"]
+    assert set(r) >= {"contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
+                      "z_top_mm", "z_bottom_mm", "status", "stages"}
+    assert set(r["stages"]) <= set(STAGES)
+
+
+def test_result_and_arguments_are_picklable():
+    sc = small_scene()
+    img, _ = synth.render_frame(sc, 0.0)
+    view = find_view(img, sc)
+    opts = MeasureOptions(downsample=2)
+    r = measure_frame(img, view, sc, 0.0, options=opts)
+    for obj in (r, view, opts, sc):
+        pickle.loads(pickle.dumps(obj))
+
+
+def test_bad_options_name_the_culprit():
+    with pytest.raises(MeasureError, match="downsample"):
+        MeasureOptions(downsample=0)
+    with pytest.raises(MeasureError, match="levels"):
+        MeasureOptions(levels="guess")
+    with pytest.raises(MeasureError, match="roi"):
+        MeasureOptions(roi=-3.0)
