@@ -147,8 +147,12 @@ def model_curves(scene, theta_deg):
     pair = scene.pair()
     th = np.radians(theta_deg)
     full = model.solve(pair, th)
+    one = model.solve(pair, th, bending_filaments=1)
     ts = model.solve(pair, th, terms=("twist", "stretch"))
+    nc = model.solve(pair, th, terms=("twist", "stretch", "bend"))
     return {"full": (full.torque * 1e3, full.L_B * 1e3, math.degrees(full.theta_c)),
+            "nc": (nc.torque * 1e3, nc.L_B * 1e3, math.degrees(nc.theta_c)),
+            "one": (one.torque * 1e3, one.L_B * 1e3, math.degrees(one.theta_c)),
             "ts": (ts.torque * 1e3, ts.L_B * 1e3, math.degrees(ts.theta_c))}
 
 
@@ -169,10 +173,18 @@ def summarize(res, scene):
     mod = model_curves(scene, th)
     Mf, LBf, thc_f = mod["full"]
     Mt, LBt, thc_t = mod["ts"]
+    M1, LB1, _ = mod["one"]
+    Mn, LBn, _ = mod["nc"]
     thc_r = res.theta_c_deg
     geo = rod_geometry(scene, elements=int(res.meta.get("elements", 100)))
     f_cos, f_neo = axial_force_at_rest(geo)
-    out = {"theta": th, "M": M, "Mf": Mf, "Mt": Mt, "LB": res.L_B_mm, "LBf": LBf, "LBt": LBt,
+    # bending boundary layer at the clamps, which the model's straight chords lack:
+    # ell = sqrt(B / T), B = E pi R^4 / 4 at the stretched radius, T the tension per rod
+    R = geo.radius / math.sqrt(geo.stretch)
+    ell = math.sqrt(geo.youngs_modulus * math.pi * R ** 4 / 4 / (f_cos / 2))
+    out = {"theta": th, "M": M, "Mf": Mf, "Mt": Mt, "M1": M1, "Mn": Mn, "LB": res.L_B_mm,
+           "LBf": LBf, "LBt": LBt, "LB1": LB1, "LBn": LBn, "ell": ell * 1e3, "L": geo.distance * 1e3,
+           "lam0": geo.stretch,
            "thc_r": thc_r, "thc_f": thc_f, "thc_t": thc_t,
            "F0": float(res.axial_force_N[0]), "F0_cos": f_cos, "F0_neo": f_neo,
            "clamp_diff": float(np.max(np.abs(res.torque_top_Nmm - res.torque_bottom_Nmm))),
@@ -188,10 +200,16 @@ def summarize(res, scene):
     out["E_r"] = float(np.trapezoid(M, np.radians(th)))
     out["E_f"] = float(np.trapezoid(Mf, np.radians(th)))
     out["E_t"] = float(np.trapezoid(Mt, np.radians(th)))
+    out["E_1"] = float(np.trapezoid(M1, np.radians(th)))
+    out["E_n"] = float(np.trapezoid(Mn, np.radians(th)))
+    a = th > max(thc_r, thc_f) + 20 if math.isfinite(thc_r) else th < 0
+    for key, lb in (("f", LBf), ("t", LBt), ("1", LB1), ("n", LBn)):
+        d = lb[a] - res.L_B_mm[a]
+        out[f"lb_rms_{key}"] = float(np.sqrt(np.mean(d ** 2))) if d.size else math.nan
     before = th < min(thc_r, thc_f) - 5 if math.isfinite(thc_r) else th > 0
     after = th > max(thc_r, thc_f) + 20 if math.isfinite(thc_r) else th < 0
     before &= th > 5
-    for key, mm in (("f", Mf), ("t", Mt)):
+    for key, mm in (("f", Mf), ("t", Mt), ("1", M1), ("n", Mn)):
         rel = (mm - M) / np.maximum(np.abs(M), 1e-12)
         out[f"rel_before_{key}"] = float(np.sqrt(np.mean(rel[before] ** 2))) \
             if before.any() else math.nan
@@ -215,12 +233,16 @@ def figure(s, title, path):
     a1.plot(th, res.torque_top_Nmm, color="0.45", lw=0.8, label="rods, top clamp")
     a1.plot(th, s["M"], "k", lw=1.6, label="rods, mean of the clamps")
     a1.plot(th, s["Mf"], "C0", lw=1.3, label="model, full")
+    a1.plot(th, s["M1"], "C2:", lw=1.3, label="model, full, E_b of one filament")
+    a1.plot(th, s["Mn"], "C3-.", lw=1.1, label="model, no contact term")
     a1.plot(th, s["Mt"], "C1--", lw=1.3, label="model, twist + stretch")
     a1.set_ylabel("torque M (N mm)")
     a1.legend(fontsize=8)
     a1.set_title(title, fontsize=10)
     a2.plot(th, s["LB"], "k", lw=1.6, label="rods")
     a2.plot(th, s["LBf"], "C0", lw=1.3, label="model, full")
+    a2.plot(th, s["LB1"], "C2:", lw=1.3, label="model, full, E_b of one filament")
+    a2.plot(th, s["LBn"], "C3-.", lw=1.1, label="model, no contact term")
     a2.plot(th, s["LBt"], "C1--", lw=1.3, label="model, twist + stretch")
     a2.set_ylabel("contact length L_B (mm)")
     a2.set_xlabel("twist theta (deg)")
@@ -284,28 +306,40 @@ def setup_table(summaries, results, descr):
 
 
 def comparison_table(s, checkpoints):
-    rows = ["| quantity | rods | model, full | model, twist + stretch |", "|---|---|---|---|"]
+    rows = ["| quantity | rods | model, full | model, full, E_b of one filament | "
+            "model, no contact term | model, twist + stretch |", "|---|---|---|---|---|---|"]
     th = s["theta"]
     Mp, thp = peak(th, s["M"], s["thc_r"] if math.isfinite(s["thc_r"]) else th[-1])
     Mpf, thpf = peak(th, s["Mf"], s["thc_f"])
     Mpt, thpt = peak(th, s["Mt"], s["thc_t"])
     rows.append(f"| peak torque before contact (N mm) | {Mp:.3f} at {thp:.0f} deg | "
-                f"{Mpf:.3f} at {thpf:.0f} deg | {Mpt:.3f} at {thpt:.0f} deg |")
+                f"{Mpf:.3f} at {thpf:.0f} deg | same | same | {Mpt:.3f} at {thpt:.0f} deg |")
     rows.append(f"| contact angle theta_c (deg) | {s['thc_r']:.1f} | {s['thc_f']:.1f} | "
-                f"{s['thc_t']:.1f} |")
+                f"same | same | {s['thc_t']:.1f} |")
     for d in checkpoints:
+        if d > th[-1]:
+            continue
         rows.append(f"| torque at {d} deg (N mm) | {at(th, s['M'], d):.3f} | "
-                    f"{at(th, s['Mf'], d):.3f} | {at(th, s['Mt'], d):.3f} |")
+                    f"{at(th, s['Mf'], d):.3f} | {at(th, s['M1'], d):.3f} | "
+                    f"{at(th, s['Mn'], d):.3f} | {at(th, s['Mt'], d):.3f} |")
     for d in checkpoints:
+        if d > th[-1]:
+            continue
         rows.append(f"| L_B at {d} deg (mm) | {at(th, s['LB'], d):.2f} | "
-                    f"{at(th, s['LBf'], d):.2f} | {at(th, s['LBt'], d):.2f} |")
-    rows.append(f"| energy sum M dtheta to {th[-1]:.0f} deg (mJ) | {s['E_r']:.3f} | "
-                f"{s['E_f']:.3f} | {s['E_t']:.3f} |")
-    rows.append(f"| RMS relative torque difference to the rods, before contact | - | "
-                f"{pct(s['rel_before_f'])} | {pct(s['rel_before_t'])} |")
+                    f"{at(th, s['LBf'], d):.2f} | {at(th, s['LB1'], d):.2f} | "
+                    f"{at(th, s['LBn'], d):.2f} | {at(th, s['LBt'], d):.2f} |")
+    rows.append(f"| energy, sum of M dtheta to {th[-1]:.0f} deg (mJ) | {s['E_r']:.3f} | "
+                f"{s['E_f']:.3f} | {s['E_1']:.3f} | {s['E_n']:.3f} | {s['E_t']:.3f} |")
+    rows.append(f"| RMS relative torque difference to the rods, 5 deg to theta_c - 5 deg | - | "
+                f"{pct(s['rel_before_f'])} | same | same | {pct(s['rel_before_t'])} |")
     rows.append(f"| RMS (max) relative torque difference, from theta_c + 20 deg | - | "
                 f"{pct(s['rel_after_f'])} ({pct(s['maxrel_after_f'])}) | "
+                f"{pct(s['rel_after_1'])} ({pct(s['maxrel_after_1'])}) | "
+                f"{pct(s['rel_after_n'])} ({pct(s['maxrel_after_n'])}) | "
                 f"{pct(s['rel_after_t'])} ({pct(s['maxrel_after_t'])}) |")
+    rows.append(f"| RMS L_B difference to the rods, from theta_c + 20 deg (mm) | - | "
+                f"{s['lb_rms_f']:.2f} | {s['lb_rms_1']:.2f} | {s['lb_rms_n']:.2f} | "
+                f"{s['lb_rms_t']:.2f} |")
     return "\n".join(rows)
 
 
@@ -433,42 +467,93 @@ def write_doc(path, summaries, results, conv, descr, command):
         "## Where the reduced model agrees, and where it does not",
         "",
     ]
-    lines += verdict(p, n, sh, worst, (pkr, thr, pkf, thf, pkt, tht))
+    tol = max(0.02, 2 * max(worst.values())) if worst else 0.02
+    lines += verdict(p, n, sh, worst, (pkr, thr, pkf, thf, pkt, tht), tol)
     path.write_text("\n".join(lines) + "\n")
     return path
 
 
-def verdict(p, n, sh, worst, peaks):
+MODEL_NAMES = {"f": "full model", "1": "full model with E_b of one filament",
+               "n": "model without the contact term", "t": "twist + stretch model"}
+
+
+def _closest(s):
+    keys = [k for k in ("f", "1", "n", "t") if math.isfinite(s[f"rel_after_{k}"])]
+    return min(keys, key=lambda k: s[f"rel_after_{k}"]) if keys else None
+
+
+def verdict(p, n, sh, worst, peaks, tol):
+    """Plain statements, every figure computed; ``tol`` is the agreement threshold."""
     pkr, thr, pkf, thf, pkt, tht = peaks
     big = max(worst.values()) if worst else math.nan
     worst_name = max(worst, key=worst.get) if worst else "-"
+
+    def agrees(x):
+        return "agrees" if x <= tol else "does not agree"
+
     out = [
-        f"- Numerical error of the rods: the largest change of the torque between 30 and "
-        f"720 deg when one setting is changed is {pct(big)} of the peak torque "
-        f"({LABELS.get(worst_name, worst_name)}); differences between model and rods "
-        "larger than that are the model's (or the material law's).",
-        f"- Paper's geometry, before contact: the rods peak at {pkr:.2f} N mm at "
-        f"{thr:.0f} deg, the model at {pkf:.2f} N mm at {thf:.0f} deg "
-        f"({pct(pkf / pkr - 1)}); RMS relative difference before contact "
-        f"{pct(p['rel_before_f'])}. Straight filaments are exact for the rods too, so "
-        "what remains is mostly the material law (the rods' tension is "
-        f"{pct(p['F0_cos'] / p['F0_neo'] - 1)} off the neo-Hookean one at rest).",
-        f"- Paper's geometry, contact: rods at {p['thc_r']:.1f} deg, model "
-        f"{p['thc_f']:.1f} deg.",
-        f"- Paper's geometry, after contact (from theta_c + 20 deg): the full model is "
-        f"off by {pct(p['rel_after_f'])} RMS (at most {pct(p['maxrel_after_f'])}), "
-        f"twist + stretch only by {pct(p['rel_after_t'])} RMS (at most "
-        f"{pct(p['maxrel_after_t'])}). L_B at 720 deg: rods "
-        f"{at(p['theta'], p['LB'], 720):.1f} mm, full model "
-        f"{at(p['theta'], p['LBf'], 720):.1f} mm, twist + stretch "
-        f"{at(p['theta'], p['LBt'], 720):.1f} mm.",
-        f"- W = D0: contact at {n['thc_r']:.1f} deg (rods) against {n['thc_f']:.1f} deg "
-        f"(model); after contact the full model is off by {pct(n['rel_after_f'])} RMS, "
-        f"twist + stretch by {pct(n['rel_after_t'])} RMS.",
-        f"- W = 8 R0, short pair: contact at {sh['thc_r']:.1f} deg (rods) against "
-        f"{sh['thc_f']:.1f} deg (model); before contact the model is off by "
-        f"{pct(sh['rel_before_f'])} RMS; after contact the full model by "
-        f"{pct(sh['rel_after_f'])} RMS, twist + stretch by {pct(sh['rel_after_t'])} RMS.",
+        f"Threshold used below: the model *agrees* where its RMS relative torque difference "
+        f"to the rods is at most {pct(tol)}, twice the rods' own numerical uncertainty "
+        f"(largest change between 30 and 720 deg when one setting is changed: {pct(big)} "
+        f"of the peak torque, for {LABELS.get(worst_name, worst_name)}) or 2 %, whichever "
+        "is larger.",
+        "",
+    ]
+    for name, s in (("Paper's geometry", p), ("W = D0", n), ("W = 8 R0, short pair", sh)):
+        best = _closest(s)
+        lines = [f"- **{name}.**"]
+        if math.isfinite(s["rel_before_f"]):
+            lines.append(f"Before contact the model {agrees(s['rel_before_f'])} with the rods "
+                         f"(RMS {pct(s['rel_before_f'])}).")
+        if math.isfinite(s["thc_r"]):
+            lines.append(f"Contact begins at {s['thc_r']:.1f} deg in the rods and "
+                         f"{s['thc_f']:.1f} deg in the model.")
+        if best is not None:
+            lines.append(
+                f"After contact (from theta_c + 20 deg) the full model "
+                f"{agrees(s['rel_after_f'])} (RMS {pct(s['rel_after_f'])}, at most "
+                f"{pct(s['maxrel_after_f'])}), with the paper's one-filament E_b "
+                f"{pct(s['rel_after_1'])}, without the contact term "
+                f"{pct(s['rel_after_n'])}, twist + stretch only "
+                f"{agrees(s['rel_after_t'])} (RMS {pct(s['rel_after_t'])}); the closest is "
+                f"the {MODEL_NAMES[best]}. L_B: RMS difference {s['lb_rms_f']:.2f} mm "
+                f"(full), {s['lb_rms_1']:.2f} mm (one-filament E_b), {s['lb_rms_n']:.2f} mm "
+                f"(no contact term), {s['lb_rms_t']:.2f} mm (twist + stretch).")
+        out.append(" ".join(lines))
+    out += [
+        "",
+        f"- Paper's geometry, peak: rods {pkr:.2f} N mm at {thr:.0f} deg, model "
+        f"{pkf:.2f} N mm at {thf:.0f} deg ({pct(pkf / pkr - 1)} off).",
+        "",
+        "What the rods have and the model does not, before contact, with its size from "
+        "these runs:",
+        "",
+        f"- clamped ends: the directors are held along the axis, so each filament bends in a "
+        f"boundary layer of length sqrt(B/T) = {p['ell']:.2f} mm at each clamp "
+        f"({pct(2 * p['ell'] / p['L'])} of L for the paper's geometry, "
+        f"{pct(2 * sh['ell'] / sh['L'])} for the short pair), where the model has straight "
+        "chords meeting the clamps at a point. This layer is also what the element count "
+        "has to resolve (see elements / 2 and x 2 in the convergence table);",
+        f"- the stretch law: PyElastica's N = E A0 (lambda - 1)/lambda gives a tension "
+        f"{pct(p['F0_cos'] / p['F0_neo'] - 1)} off the neo-Hookean one at the paper's "
+        "pre-stretch, and the before-contact torque is mostly tension times lever arm.",
+        "",
+        "After contact the rods cannot test the model's contact term (eq. Ec): a Cosserat "
+        "rod has a rigid cross-section, and the penalty contact stores almost no energy "
+        "(doubling its stiffness changes little, see the convergence table), whereas eq. "
+        "(Ec) is the energy of the filaments' lateral compression in the bundle. The fair "
+        "comparison for the rods is therefore the model without the contact term; the "
+        "distance between that and the full model is the part of the model's torque that "
+        "only an experiment (or a 3-D continuum simulation) can check.",
+        "",
+        "The bending law differs too, by a factor that follows from the two definitions "
+        "(derived, not fitted): PyElastica's bending stiffness is E pi R^4 / 4 at the "
+        "stretched radius R = R0/sqrt(lambda), i.e. B0/lambda^2 with B0 = (3/4) mu pi "
+        "R0^4, over the current arc length L_Bs; eq. (Eb) takes B0 over the relaxed "
+        "length L_Bs/lambda. Per unit of (kappa R)^2 the model's bending energy is "
+        f"therefore lambda (= {p['lam0']:.3g} at the paper's pre-stretch, more with twist) "
+        "times the rods'. Which of the two describes a neo-Hookean filament under tension "
+        "is a question for the model, not for this cross-check.",
     ]
     return out
 
