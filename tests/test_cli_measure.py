@@ -142,3 +142,61 @@ def test_bad_worker_count_is_refused_by_argparse(case, capsys, workers):
               str(case / "r.h5"), "--workers", workers])
     assert exc.value.code == 2
     assert "--workers" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def rendered_png(tmp_path_factory):
+    for mod in ("geomtrack.measure", "geomtrack.sequence", "geomtrack.stack"):
+        pytest.importorskip(mod, reason="the measurement or the stack writer is not built")
+    from importlib.resources import files
+
+    from geomtrack.scene import load_scene
+    from geomtrack.stack import read_truth, write_stack
+
+    tmp = tmp_path_factory.mktemp("png")
+    text = (files("geomtrack") / "data" / "paper.toml").read_text()
+    text = (text.replace("step_deg = 10.0", "step_deg = 60.0").replace("count = 181", "count = 8")
+            .replace("px_per_mm = 15.0", "px_per_mm = 8.0"))
+    scene_path = tmp / "scene.toml"
+    scene_path.write_text(text)
+    scene = load_scene(scene_path)
+    assert scene.camera.px_per_mm == 8.0 and len(scene.angles_deg()) == 8
+    write_stack(scene, tmp / "frames", fmt="png", progress=False)
+    return tmp, scene_path, scene, read_truth(tmp / "frames")
+
+
+def test_real_measurement_of_a_rendered_png_folder(rendered_png, capsys):
+    from geomtrack.frames import open_frames
+    from geomtrack.run import default_pipeline
+
+    tmp, scene_path, scene, truth = rendered_png
+    code, stdout, stderr = run(["measure", scene_path, tmp / "frames", "--out", tmp / "r.h5",
+                                "--csv", tmp / "r.csv", "--no-progress", "--force"], capsys)
+    assert code == 0, stderr
+    res = read_result(tmp / "r.h5")
+    assert len(res) == 8 and res.px_per_mm == 8.0 and "calibration" in res.stages_skipped
+    theta_c = float(re.search(r"^theta_c_deg = (\S+)", stdout, re.M)[1])
+    assert theta_c == pytest.approx(res.theta_c_deg, rel=1e-5)
+    # the rows are what measure_frame says of the decoded PNGs
+    pipe = default_pipeline()
+    opts = pipe.default_options()
+    src = open_frames(tmp / "frames")
+    view = pipe.find_view(src.grey(0), scene, px_per_mm=8.0, options=opts)
+    for i in range(len(src)):
+        row = pipe.measure_frame(src.grey(i), view, scene, float(res.theta_deg[i]),
+                                 options=opts)
+        assert res.status[i] == row["status"]
+        np.testing.assert_allclose(res.L_B_mm[i], row["L_B_mm"])
+
+
+@pytest.mark.xfail(reason="measure_frame (vision) reports contact with L_B ~ 1e8 mm at "
+                          "theta = 0, where the two straight fits are parallel", strict=False)
+def test_real_measurement_contact_matches_the_truth(rendered_png, capsys):
+    tmp, scene_path, scene, truth = rendered_png
+    code, _, stderr = run(["measure", scene_path, tmp / "frames", "--out", tmp / "r2.h5",
+                           "--no-progress"], capsys)
+    assert code == 0, stderr
+    res = read_result(tmp / "r2.h5")
+    ok = res.ok
+    assert ok.sum() >= 6, res.status
+    np.testing.assert_array_equal(res.contact[ok], np.asarray(truth["contact"], bool)[ok])

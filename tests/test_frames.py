@@ -313,3 +313,11 @@ def test_workers_reopen_a_folder_by_its_exact_file_list(tmp_path):
     for i in range(3):
         np.testing.assert_array_equal(again[i], frames[i])
     assert open_frames(np.stack(frames)).worker_spec is None
+
+
+def test_an_unreadable_first_frame_is_an_error_naming_it(tmp_path):
+    # frame 0 fixes the size and the view of the sequence: without it there is no run
+    (tmp_path / "f0.png").write_bytes(b"not a png")
+    cv2.imwrite(str(tmp_path / "f1.png"), np.zeros((8, 8), np.uint8))
+    with pytest.raises(FrameError, match=r"frame 0 \(f0.png\)"):
+        open_frames(tmp_path)
