@@ -1,0 +1,110 @@
+"""theta_c and R_360 from a sequence, on the model's own L_B(theta) (synth truth) with noise."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from geomtrack import synth
+from geomtrack.scene import load_scene, scene_from_dict
+from geomtrack.segment import MeasureError
+from geomtrack.sequence import estimate_theta_c, radius_at
+
+
+def paper(step, start=0.0, W=40.0, geometry="model"):
+    sc = load_scene(__import__("geomtrack").__path__[0] + "/data/paper.toml")
+    n = int((1800 - start) // step)
+    return sc.replace(twist_step_deg=step, twist_start_deg=start, twist_count=n,
+                      clamps_separation_mm=W, render_geometry=geometry)
+
+
+def noisy_truth(sc, noise, seed):
+    tr = synth.sequence_truth(sc)
+    rng = np.random.default_rng(seed)
+    c = tr["contact"].astype(bool)
+    lb = np.where(c, tr["L_B_mm"] + rng.normal(0, noise, c.size), 0.0)
+    return tr, c, lb
+
+
+@settings(max_examples=6, deadline=None)
+@given(start=st.floats(0.0, 0.99), seed=st.integers(0, 1000))
+def test_theta_c_to_a_fraction_of_a_one_degree_step(start, seed):
+    sc = paper(1.0, start)
+    tr, c, lb = noisy_truth(sc, 0.02, seed)
+    tc, err, method = estimate_theta_c(tr["theta_deg"], c, lb,
+                                       L_B_err_mm=np.full(c.size, 0.02), scene=sc)
+    assert abs(tc - tr["theta_c_deg"]) <= 0.5 * 0.5     # target 0.5 deg; well within
+    assert abs(tc - tr["theta_c_deg"]) <= 4 * err + 0.05
+    assert "eq. LB" in method
+
+
+@settings(max_examples=6, deadline=None)
+@given(start=st.floats(0.0, 29.9), seed=st.integers(0, 1000))
+def test_theta_c_with_thirty_degree_steps(start, seed):
+    # closed-form geometry: model.solve currently returns a constant L_B = 5.375 mm
+    # over theta = 230..251 deg for this set-up (reported), which the 30-degree onset
+    # window reaches
+    sc = paper(30.0, start, geometry="closed_form")
+    tr, c, lb = noisy_truth(sc, 0.05, seed)
+    tc, err, _ = estimate_theta_c(tr["theta_deg"], c, lb, L_B_err_mm=np.full(c.size, 0.05),
+                                  scene=sc)
+    assert abs(tc - tr["theta_c_deg"]) <= 3.0           # the issue's target
+    assert abs(tc - tr["theta_c_deg"]) <= 4 * err
+
+
+@pytest.mark.parametrize("W", [4.0, 10.0])
+def test_theta_c_for_other_separations_and_without_a_scene(W):
+    sc = paper(2.0, 0.3, W=W)
+    tr, c, lb = noisy_truth(sc, 0.02, 1)
+    tc, err, method = estimate_theta_c(tr["theta_deg"], c, lb)
+    assert abs(tc - tr["theta_c_deg"]) <= 0.5
+    assert "quadratic" in method
+
+
+def test_a_single_contact_frame_gives_the_bracket():
+    th = np.array([0.0, 30.0, 60.0, 90.0])
+    tc, err, method = estimate_theta_c(th, [0, 0, 0, 1], [0, 0, 0, 0.4])
+    assert tc == 75.0 and err == pytest.approx(30 / math.sqrt(12))
+    assert "bracket" in method
+
+
+def test_no_contact_and_contact_from_the_start():
+    tc, err, method = estimate_theta_c([0, 10, 20], [0, 0, 0], [0, 0, 0])
+    assert math.isnan(tc) and "no contact" in method
+    sc = scene_from_dict({
+        "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
+        "clamps": {"separation_mm": 2.45, "distance_mm": 80.0},
+        "twist": {"step_deg": 10.0}})
+    tc, err, method = estimate_theta_c([0, 10, 20], [1, 1, 1], [70, 71, 72], scene=sc)
+    R = 1.27 / math.sqrt(80 / 70)
+    assert tc == pytest.approx(2 * math.degrees(math.acos(2 * R / 2.45)))
+    assert "first frame" in method
+
+
+def test_failed_frames_are_ignored():
+    sc = paper(1.0)
+    tr, c, lb = noisy_truth(sc, 0.02, 3)
+    lb = lb.copy()
+    lb[::7] = np.nan
+    tc, _, _ = estimate_theta_c(tr["theta_deg"], c, lb, scene=sc)
+    assert abs(tc - tr["theta_c_deg"]) <= 0.25
+
+
+def test_radius_at_one_turn():
+    sc = paper(5.0)
+    tr = synth.sequence_truth(sc)
+    c = tr["contact"].astype(bool)
+    rng = np.random.default_rng(0)
+    R = np.where(c, tr["R_mm"] * (1 + rng.normal(0, 0.003, c.size)), np.nan)
+    i = np.argmin(np.abs(tr["theta_deg"] - 360.0))
+    assert radius_at(tr["theta_deg"], R) == pytest.approx(tr["R_mm"][i], rel=0.002)
+    assert math.isnan(radius_at(tr["theta_deg"], np.full(c.size, np.nan)))
+    assert math.isnan(radius_at([0.0, 10.0], [1.0, 1.0], at_deg=720.0))
+
+
+def test_mismatched_lengths_raise():
+    with pytest.raises(MeasureError, match="contact"):
+        estimate_theta_c([0, 1, 2], [0, 1], [0, 1, 2])
+    with pytest.raises(MeasureError, match="R_mm"):
+        radius_at([0, 1, 2], [1.0])
