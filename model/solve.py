@@ -125,49 +125,66 @@ def _s_at(pair, th, lb, radius):
     return _solve_s(pair, th, lb)
 
 
+def _boundary_layer_estimate(pair, th, radius):
+    """Closed-form minimiser l_B = Dq/(Dq + Dw) (eq. LB) at the radius of l_B = 0."""
+    st = helix_state(pair, th, 0.0, radius=radius)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        est = np.real(st.Dq / (st.Dq + st.Dw))
+    return np.where(np.isfinite(est), est, 0.5)
+
+
 def _minimise(pair, th, radius, terms, nb):
     """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th (after contact)."""
     n = th.size
-    lgrid = np.linspace(0.0, 1.0, _GRID)
-    TH = np.repeat(th[:, None], _GRID, axis=1)
-    LG = np.broadcast_to(lgrid, TH.shape)
+    rows = np.arange(n)
+    # Uniform grid plus three points around the closed-form minimiser when it falls
+    # inside the first cell: just after contact with bend, nearly touching filaments
+    # have a second basin of width ~ Dq/Dw there, next to a local minimum at l_B = 0.
+    h = 1.0 / (_GRID - 1)
+    est = _boundary_layer_estimate(pair, th, radius)
+    extra = np.clip(est[:, None] * np.array([0.25, 1.0, 4.0]), 1e-300, h)
+    extra = np.where(est[:, None] < h, extra, h)
+    LG = np.sort(np.concatenate([np.broadcast_to(np.linspace(0.0, 1.0, _GRID), (n, _GRID)),
+                                 extra], axis=1), axis=1)
+    N = LG.shape[1]
+    TH = np.repeat(th[:, None], N, axis=1)
     sg = _s_at(pair, TH, LG, radius)
     Eg = energy_at(pair, TH, LG, radius=radius, terms=terms, bending_filaments=nb, s=sg)
     k = np.argmin(Eg, axis=1)
-    rows = np.arange(n)
 
     def g_at(idx):
-        lb = lgrid[idx]
         s = None if sg is None else sg[rows, idx]
-        return _dE_dl(pair, th, lb, s, radius, terms, nb)
+        return _dE_dl(pair, th, LG[rows, idx], s, radius, terms, nb)
 
     gk = g_at(k)
-    kp = np.minimum(k + 1, _GRID - 1)
+    kp = np.minimum(k + 1, N - 1)
     km = np.maximum(k - 1, 0)
     # Bracket a sign change of dE/dl_B, - then +, between the best grid point and the
     # neighbour its slope points to (one more derivative).
     up = gk < 0
     g_next = g_at(np.where(up, kp, km))
-    p = np.where(up, lgrid[k], lgrid[km])
-    q = np.where(up, lgrid[kp], lgrid[k])
+    lk, lkp, lkm = LG[rows, k], LG[rows, kp], LG[rows, km]
+    p = np.where(up, lk, lkm)
+    q = np.where(up, lkp, lk)
     gp = np.where(up, gk, g_next)
     gq = np.where(up, g_next, gk)
     at0 = (k == 0) & (gk >= 0)                 # minimum on the lower bound
-    at1 = (k == _GRID - 1) & (gk <= 0)         # minimum on the upper bound
+    at1 = (k == N - 1) & (gk <= 0)             # minimum on the upper bound
     exact = (gk == 0) & ~at0 & ~at1
-    ok = (gp < 0) & (gq > 0) & ~at0 & ~at1 & ~exact
+    ok = (gp < 0) & (gq > 0) & ~at0 & ~at1 & ~exact & (q > p)
     odd = ~ok & ~at0 & ~at1 & ~exact
     if np.any(odd):
         # A second local extremum inside one grid cell: search that cell densely.
-        lstar_odd = _dense_minimise(pair, th[odd], lgrid[km[odd]], lgrid[kp[odd]],
-                                    radius, terms, nb)
-    lb = np.where(at0, 0.0, np.where(at1, 1.0, np.where(exact, lgrid[k], 0.5 * (p + q))))
+        lstar_odd = _dense_minimise(pair, th[odd], lkm[odd], lkp[odd], radius, terms, nb)
+    lb = np.where(at0, 0.0, np.where(at1, 1.0, np.where(exact, lk, 0.5 * (p + q))))
     # Secant on dE/dl_B through the two latest iterates (superlinear), safeguarded by
     # the bracket [p, q] (g(p) < 0 < g(q)): a step outside it falls back to regula
-    # falsi on the bracket, and to bisection when that stalls.
+    # falsi on the bracket, and every third step after the eighth to bisection, which
+    # is geometric (sqrt(p q), or q/1024 from p = 0) so that a minimiser in the
+    # boundary layer l_B ~ Dq/Dw << 1 just after contact is reached in a few steps.
     act = ok.copy()
     x0, g0, x1, g1 = p.copy(), gp.copy(), q.copy(), gq.copy()
-    for it in range(100):
+    for it in range(200):
         if not act.any():
             break
         ia = np.flatnonzero(act)
@@ -175,13 +192,14 @@ def _minimise(pair, th, radius, terms, nb):
         with np.errstate(invalid="ignore", divide="ignore"):
             x = x1[ia] - g1[ia] * (x1[ia] - x0[ia]) / (g1[ia] - g0[ia])
             xf = qa - gqa * (qa - pa) / (gqa - gpa)
-        width = qa - pa
+            bis = np.where(pa > 0, np.where(qa > 4 * pa, np.sqrt(pa * qa), 0.5 * (pa + qa)),
+                           qa / 1024.0)
         inside = (x > pa) & (x < qa) & np.isfinite(x)
         x = np.where(inside, x, xf)
         inside = (x > pa) & (x < qa) & np.isfinite(x)
-        if it >= 8 and it % 3 == 2:   # slow case: force a geometric shrink now and then
-            x = np.where(np.abs(x - 0.5 * (pa + qa)) > 0.25 * width, 0.5 * (pa + qa), x)
-        x = np.where(inside, x, 0.5 * (pa + qa))
+        x = np.where(inside, x, bis)
+        if it >= 8 and it % 3 == 2:   # slow case: force a bisection now and then
+            x = bis
         s = _s_at(pair, th[ia], x, radius)
         gx = _dE_dl(pair, th[ia], x, s, radius, terms, nb)
         neg = gx < 0
@@ -197,7 +215,8 @@ def _minimise(pair, th, radius, terms, nb):
         x0[ia], g0[ia] = x1[ia], g1[ia]
         x1[ia], g1[ia] = x, gx
         lb[ia] = x
-        done = (gx == 0) | (q[ia] - p[ia] <= 1e-13) | (step <= 1e-14) | (nxt <= 1e-15)
+        tol = 1e-14 * x        # relative: l_B ~ 1e-9 just after contact matters
+        done = ((gx == 0) | (q[ia] - p[ia] <= tol) | (step <= tol) | (nxt <= 0.1 * tol))
         act[ia[done]] = False
     if np.any(odd):
         lb[odd] = lstar_odd
@@ -262,21 +281,26 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     Before contact (theta < theta_c) the filaments are straight: lambda from eq.
     (lambda1), E = E_t + E_s. After contact, E(l_B) is minimised over l_B in [0, 1]:
 
-    1. E is evaluated on a grid of 33 values of l_B including both bounds;
+    1. E is evaluated on a grid of 33 values of l_B including both bounds, plus three
+       points around the closed-form minimiser Dq/(Dq + Dw) (eq. LB) when it lies in
+       the first cell;
     2. next to the best grid point, dE/dl_B (complex step, exact) brackets a sign
-       change - then +, which the Illinois variant of regula falsi refines to rounding;
+       change - then +, which a safeguarded secant refines to ~1e-14 relative;
        a best grid point on a bound where dE/dl_B points outwards is a bound minimum;
     3. the refined value is compared with E at both bounds.
 
-    What guarantees the global minimum: for ``terms`` without bend and contact and
-    lambda above (1 + q0^2/4)^(1/3) (true for any pre-stretch at lab twists), E is an
-    increasing convex function of lambda, and lambda(l_B) is convex in frozen mode (a
-    sum of Euclidean norms of affine maps), so E(l_B) is unimodal and the minimum found
-    is global. In general (bend and contact, consistent radius, tens of turns where
-    more twist can lower E by stretching) there is no such proof: the grid resolves
-    any minimum whose basin is wider than 1/32 of l_B, and a narrower competing basin
-    could be missed. The tests compare with a brute-force 20001-point grid plus
-    refinement on every stiff case of the issue.
+    What guarantees the global minimum: for ``terms`` without bend and contact, in
+    frozen mode, and lambda above (1 + q0^2/4)^(1/3) (any pre-stretch at lab twists),
+    E is an increasing convex function of lambda and lambda(l_B) is convex (a sum of
+    Euclidean norms of affine maps), so E(l_B) is unimodal and the minimum found is
+    global. In general (bend and contact, consistent radius, tens of turns where more
+    twist can lower E by stretching) there is no such proof, and E need not be
+    unimodal: just after contact, for nearly touching filaments, the bend term makes
+    l_B = 0 a local minimum beside the true one at l_B ~ Dq/Dw ~ 1e-8, which is why
+    step 1 adds points there. Any other minimum whose basin is wider than 1/32 in l_B
+    is resolved by the grid; a narrower competing basin elsewhere could be missed.
+    The tests compare with a brute-force 20001-point grid plus golden-section
+    refinement on every stiff case of the issue, and with an mpmath reference.
 
     The torque is exact by the envelope theorem: at the minimising l_B (interior
     with dE/dl_B = 0, or a bound that does not move with theta),
