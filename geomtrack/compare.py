@@ -281,8 +281,8 @@ def _closed_form_L_B_mm(pair, theta_rad):
     """Bundle length of eq. (LB), mm, from :mod:`model.hookean`."""
     from model import hookean
 
-    out = hookean.bundle_closed_form(pair, theta_rad)
-    return np.asarray(out.L_B, dtype=float) * _MM
+    L_B, _ = hookean.bundle_after_contact(pair, theta_rad)  # eq. (LB)
+    return np.asarray(L_B, dtype=float) * _MM
 
 
 def model_curves(pair, theta_deg, *, radius="consistent", terms=MODEL_TERMS,
@@ -339,16 +339,20 @@ class TorqueControl:
         The twist-controlled profile M(theta) on a dense grid, read the other way:
         theta versus M.
     stable : (K,) ndarray of bool
-        Points on a stable branch (M increases with theta); the others form the
-        unstable branch between theta_peak and theta_min.
+        Points on a stable branch (M increases with theta, or the contact kink where
+        M jumps up); the others, between theta_peak and theta_min, form the unstable
+        branch.
     has_loop : bool
         False for a monotonic profile (no peak, e.g. W close to D0): then the
-        hysteresis values below are NaN.
+        hysteresis values below are NaN and the area is 0.
     M_peak_Nmm, theta_peak_deg : the torque peak before contact (jump up at M_peak)
-    M_min_Nmm, theta_min_deg : the minimum near contact (jump down at M_min)
+    M_min_Nmm, theta_min_deg : the lowest torque on the after-contact branch (jump
+        down at M_min); theta_min is just above theta_c when that branch only rises
     theta_jump_up_deg : angle reached on the upper stable branch after the jump at M_peak
     theta_jump_down_deg : angle reached on the lower stable branch after the jump at M_min
     area_mJ : energy dissipated by one quasi-static torque cycle (the loop's area), mJ
+    M_before_contact_Nmm : M(theta_c-), the end of the falling before-contact branch,
+        below which the bend and contact terms make the torque jump at theta_c
     """
     theta_deg: np.ndarray
     torque_Nmm: np.ndarray
@@ -361,6 +365,7 @@ class TorqueControl:
     theta_jump_up_deg: float
     theta_jump_down_deg: float
     area_mJ: float
+    M_before_contact_Nmm: float = float("nan")
 
     def loop_polygon(self):
         """Vertices (theta_deg, torque_Nmm) of the hysteresis loop, for shading.
@@ -401,14 +406,14 @@ def torque_control(pair, theta_max_deg, *, n=2001):
     import model
 
     h = model.hysteresis(pair)
-    has_loop = bool(getattr(h, "has_loop", np.isfinite(getattr(h, "M_peak", np.nan))))
+    has_loop = bool(h.loop)
     deg = np.rad2deg
     vals = {}
     for key in ("theta_peak", "theta_min", "theta_jump_up", "theta_jump_down"):
         vals[key + "_deg"] = float(deg(getattr(h, key))) if has_loop else float("nan")
     for key in ("M_peak", "M_min"):
         vals[key + "_Nmm"] = float(getattr(h, key)) * _NMM if has_loop else float("nan")
-    area = float(h.area) * _MJ if has_loop else float("nan")
+    area = float(h.area) * _MJ if has_loop else 0.0
     top = float(theta_max_deg)
     if has_loop and np.isfinite(vals["theta_jump_up_deg"]):
         top = max(top, 1.25 * vals["theta_jump_up_deg"])
@@ -420,7 +425,8 @@ def torque_control(pair, theta_max_deg, *, n=2001):
     else:
         stable = np.ones(theta.shape, dtype=bool)
     return TorqueControl(theta_deg=theta, torque_Nmm=m, stable=stable, has_loop=has_loop,
-                         area_mJ=area, **vals)
+                         area_mJ=area, M_before_contact_Nmm=float(h.M_before_contact) * _NMM,
+                         **vals)
 
 
 # --------------------------------------------------------------------------
@@ -755,6 +761,7 @@ def compare(result, scene, *, torque=None, truth=None):
         "has_loop": control.has_loop,
         "M_peak_model_Nmm": control.M_peak_Nmm, "theta_peak_model_deg": control.theta_peak_deg,
         "M_min_model_Nmm": control.M_min_Nmm, "theta_min_model_deg": control.theta_min_deg,
+        "M_before_contact_model_Nmm": control.M_before_contact_Nmm,
         "hysteresis_area_mJ": control.area_mJ,
     }
     if tru is not None:

@@ -136,7 +136,7 @@ def _save(fig, path):
     fig.savefig(path, dpi=_DPI)
 
 
-def _theta_c_lines(ax, cmp, *, vertical=True):
+def _theta_c_lines(ax, cmp):
     tc = cmp.theta_c
     for value, label, style, color in (
             (tc["measured_deg"], "theta_c measured", ":", _C["measured"]),
@@ -296,7 +296,7 @@ def _fig_energy_components(cmp, path):
     b.set_ylabel("fraction of E_tot (-), log scale")
     b.set_title("Energy fractions")
     b.legend(fontsize=8, loc="lower right")
-    b.grid(alpha=0.3, which="both")
+    b.grid(alpha=0.3)
     for ax in (a, b):
         if math.isfinite(d.theta_c_deg):
             ax.axvline(d.theta_c_deg, color="0.5", lw=0.8, ls="-.", label=None)
@@ -321,36 +321,40 @@ def _fig_torque_control(cmp, path):
                 label="stable branches (dM/dtheta > 0)" if first else None)
         first = False
     if c.has_loop:
-        unst = ~c.stable
-        # Join the unstable branch to its neighbours so the curve is unbroken.
-        idx = np.flatnonzero(unst)
+        idx = np.flatnonzero(~c.stable)
         if idx.size:
+            # Join the unstable branch to its stable neighbours so the curve is unbroken.
             i, j = max(idx[0] - 1, 0), min(idx[-1] + 2, th.size)
             ax.plot(m[i:j], th[i:j], color="black", lw=1.4, ls="--",
-                    label="unstable branch")
+                    label="unstable branch (dM/dtheta < 0)")
         pt, pm = c.loop_polygon()
-        ax.fill(pm, pt, color="0.6", alpha=0.35, lw=0,
-                label=f"hysteresis loop, area {_g(c.area_mJ)} mJ")
-        for mval, name in ((c.M_peak_Nmm, "M_peak"), (c.M_min_Nmm, "M_min")):
-            ax.axvline(mval, color="0.4", lw=0.8, ls=":")
-            ax.annotate(f"{name} = {_g(mval)} N mm", (mval, ax.get_ylim()[1]),
-                        xytext=(3, -12), textcoords="offset points", fontsize=8,
-                        rotation=90, va="top")
-        ax.annotate("", xy=(c.M_peak_Nmm, c.theta_jump_up_deg),
-                    xytext=(c.M_peak_Nmm, c.theta_peak_deg),
-                    arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 1.3})
-        ax.annotate("", xy=(c.M_min_Nmm, c.theta_jump_down_deg),
-                    xytext=(c.M_min_Nmm, c.theta_min_deg),
-                    arrowprops={"arrowstyle": "->", "color": "tab:blue", "lw": 1.3})
-        ax.plot([], [], color="tab:red", label="jump up at M_peak (torque increasing)")
-        ax.plot([], [], color="tab:blue", label="jump down at M_min (torque decreasing)")
+        if pt.size:
+            ax.fill(pm, pt, color="0.6", alpha=0.35, lw=0,
+                    label=f"hysteresis loop: {_g(c.area_mJ)} mJ per cycle")
+        ax.axvline(c.M_peak_Nmm, color="tab:red", lw=0.8, ls=":",
+                   label=f"M_peak = {_g(c.M_peak_Nmm)} N mm")
+        ax.axvline(c.M_min_Nmm, color="tab:blue", lw=0.8, ls=":",
+                   label=f"M_min = {_g(c.M_min_Nmm)} N mm")
+        arrow = {"arrowstyle": "-|>", "lw": 1.4, "mutation_scale": 12}
+        if np.isfinite(c.theta_jump_up_deg):
+            ax.annotate("", xy=(c.M_peak_Nmm, c.theta_jump_up_deg),
+                        xytext=(c.M_peak_Nmm, c.theta_peak_deg),
+                        arrowprops={**arrow, "color": "tab:red"})
+            ax.plot([], [], color="tab:red", lw=1.4,
+                    label="jump up as M rises past M_peak")
+        if np.isfinite(c.theta_jump_down_deg):
+            ax.annotate("", xy=(c.M_min_Nmm, c.theta_jump_down_deg),
+                        xytext=(c.M_min_Nmm, c.theta_min_deg),
+                        arrowprops={**arrow, "color": "tab:blue"})
+            ax.plot([], [], color="tab:blue", lw=1.4,
+                    label="jump down as M falls past M_min")
     else:
-        ax.text(0.05, 0.9, "monotonic torque profile: no hysteresis loop",
-                transform=ax.transAxes, fontsize=9)
+        ax.text(0.97, 0.05, "monotonic torque profile:\nno hysteresis loop",
+                transform=ax.transAxes, fontsize=9, ha="right")
     ax.set_xlabel("prescribed torque M (N mm)")
     ax.set_ylabel("twist angle theta (deg)")
     ax.set_title("Torque-controlled twist (model, consistent radius)")
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
     _save(fig, path)
 
@@ -385,8 +389,10 @@ def _md_summary(cmp):
     if s["has_loop"]:
         rows += [("model torque peak", f"{_g(s['M_peak_model_Nmm'], 4)} N mm at "
                                        f"{_g(s['theta_peak_model_deg'], 4)} deg"),
-                 ("model torque minimum (near contact)",
-                  f"{_g(s['M_min_model_Nmm'], 4)} N mm at {_g(s['theta_min_model_deg'], 4)} deg"),
+                 ("model torque minimum after contact",
+                  f"{_g(s['M_min_model_Nmm'], 4)} N mm at {_g(s['theta_min_model_deg'], 5)} deg"),
+                 ("model torque just before contact (then the bend and contact terms "
+                  "make it jump up)", f"{_g(s['M_before_contact_model_Nmm'], 4)} N mm"),
                  ("hysteresis loop area (torque control)", f"{_g(s['hysteresis_area_mJ'])} mJ")]
     else:
         rows.append(("model torque profile", "monotonic: no peak, no hysteresis"))

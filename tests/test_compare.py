@@ -1,7 +1,7 @@
 """geomtrack.compare: the residual table reports what was put into the measurement.
 
-A measurement is built from synthetic truth (the model's geometry, which is what the
-renderer draws) and perturbed by known amounts; the comparison must find those
+A measurement is built from synthetic truth (``geomtrack.synth.sequence_truth``: the
+model's geometry, as the renderer draws it) and perturbed by known amounts; the comparison must find those
 amounts, against the truth exactly and against the model as an independent numpy
 evaluation of ``model.solve`` says.
 """
@@ -27,13 +27,14 @@ def paper_scene(**items):
 
 
 def model_truth(scene):
-    """Per-frame truth of a scene from the model geometry (as the renderer draws it)."""
-    theta = scene.angles_deg()
-    sol = model.solve(scene.pair(), np.deg2rad(theta))
-    contact = np.asarray(sol.contact, bool)
-    return {"theta_deg": theta, "contact": contact, "L_B_mm": 1e3 * sol.L_B,
-            "R_mm": np.where(contact, 1e3 * sol.R, np.nan),
-            "theta_c_deg": float(np.degrees(sol.theta_c))}
+    """Per-frame truth of a scene, from the renderer (which draws the model's geometry)."""
+    from geomtrack.synth import sequence_truth
+
+    t = sequence_truth(scene)
+    out = {k: np.asarray(t[k], dtype=float) for k in ("theta_deg", "L_B_mm", "R_mm")}
+    out["contact"] = np.asarray(t["contact"]) > 0
+    out["theta_c_deg"] = float(t["theta_c_deg"])
+    return out
 
 
 def result_from(truth, *, L_B_offset=0.0, R_noise=0.0, theta_c_shift=0.0, seed=0,
@@ -169,19 +170,25 @@ def test_L_B_offset_appears_as_that_residual(scene, truth):
 
 
 def test_L_B_against_the_closed_form_uses_eq_LB(scene, truth):
-    from model import hookean
-
     res, _ = result_from(truth)
     cmp = compare(res, scene)
+    # eq. (LB) written out here, in mm: frozen radius R = R0/sqrt(lambda0).
+    R0, L0 = scene.filament.radius_mm, scene.filament.relaxed_length_mm
+    L, W = scene.clamps.distance_mm, scene.clamps.separation_mm
+    R = R0 / np.sqrt(L / L0)
+    thc = 2 * np.arctan2(np.sqrt(W * W - 4 * R * R), 2 * R)
     th = np.deg2rad(truth["theta_deg"])
-    closed = 1e3 * np.asarray(hookean.bundle_closed_form(scene.pair(), th).L_B)
+    Dq = np.maximum(R * (th - thc) / L, 0)
+    Dw = np.sqrt(W * W - 4 * R * R) / L
+    closed = L * Dq / (Dw + Dq)
+    np.testing.assert_allclose(cmp.model.L_B_closed_mm, closed, rtol=1e-12, atol=1e-12)
     sol = model.solve(scene.pair(), th)
     use = truth["contact"] | np.asarray(sol.contact)
     d = (res.L_B_mm - closed)[use]
     r = cmp.residual("L_B", REF_CLOSED)
     assert r.rms == pytest.approx(np.sqrt(np.mean(d * d)), rel=1e-9)
     # The closed form freezes R and drops bend and contact: it is not the full model.
-    assert r.rms != pytest.approx(cmp.residual("L_B", REF_MODEL).rms, rel=1e-6)
+    assert r.rms > 10 * cmp.residual("L_B", REF_MODEL).rms + 1e-3
 
 
 def test_R_noise_appears_as_its_rms(scene, truth):
@@ -365,7 +372,13 @@ def test_measured_peak_and_minimum_are_found_in_the_record(scene, truth):
     ip = np.argmax(np.where(theta < cmp.theta_c["consistent_deg"], m, -np.inf))
     assert s["M_peak_measured_Nmm"] == m[ip]
     assert s["M_peak_measured_Nmm"] == pytest.approx(s["M_peak_model_Nmm"], rel=1e-3)
-    assert s["M_min_measured_Nmm"] == pytest.approx(s["M_min_model_Nmm"], rel=2e-2)
+    # The record's lowest sample near contact is the model's lowest torque after the
+    # peak -- M(theta_c-) when the bend and contact terms make M jump up at theta_c --
+    # to within one sample's change of M.
+    low = min(s["M_min_model_Nmm"], s["M_before_contact_model_Nmm"])
+    assert s["M_before_contact_model_Nmm"] < s["M_min_model_Nmm"]
+    assert low - 1e-9 <= s["M_min_measured_Nmm"] <= low + np.max(np.abs(np.diff(m)))
+    assert abs(s["theta_min_measured_deg"] - cmp.theta_c["consistent_deg"]) < 0.5
 
 
 def test_bad_torque_arrays_are_refused(scene, truth):

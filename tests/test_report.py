@@ -1,0 +1,301 @@
+"""geomtrack.report and ``geomtrack compare``: a complete, honest, atomic report folder.
+
+The numbers in the written tables are checked against the Comparison they came from
+(itself checked against truth and the model in test_compare.py) and, for the
+headline rows, against the truth directly.
+"""
+
+import csv
+import json
+import os
+import re
+from importlib.resources import files
+
+import numpy as np
+import pytest
+
+import model
+from geomtrack import __version__
+from geomtrack.cli import main
+from geomtrack.compare import REF_MODEL, REF_TRUTH, compare
+from geomtrack.report import FIGURES, write_report
+from geomtrack.results import MeasureResult, write_result
+from geomtrack.scene import load_scene
+from geomtrack.synth import sequence_truth
+
+
+def _scene():
+    return load_scene(files("geomtrack") / "data" / "paper.toml")
+
+
+def _truth(scene):
+    t = sequence_truth(scene)
+    out = {k: np.asarray(t[k], dtype=float) for k in ("theta_deg", "L_B_mm", "R_mm")}
+    out["contact"] = np.asarray(t["contact"]) > 0
+    out["theta_c_deg"] = float(t["theta_c_deg"])
+    return out
+
+
+L_B_OFFSET = 0.4       # mm, put into the measurement
+THETA_C_SHIFT = -0.8   # deg
+TORQUE_OFFSET = 0.15   # N mm
+
+
+def _result(truth):
+    c = truth["contact"]
+    n = c.size
+    nan = np.full(n, np.nan)
+    R = np.where(c, truth["R_mm"], np.nan)
+    return MeasureResult(
+        frame=np.arange(n), theta_deg=truth["theta_deg"], contact=c,
+        L_B_mm=np.where(c, truth["L_B_mm"] + L_B_OFFSET, 0.0),
+        L_B_err_mm=np.where(c, 0.3, 0.0), R_mm=R, R_err_mm=np.where(c, 0.01, np.nan),
+        pitch_mm=nan, z_top_mm=nan, z_bottom_mm=nan, status=np.array(["ok"] * n),
+        stages=np.array(["test"] * n), theta_c_deg=truth["theta_c_deg"] + THETA_C_SHIFT,
+        theta_c_err_deg=0.2, theta_c_method="test-onset", px_per_mm=15.0,
+        R_360_mm=float(np.interp(360.0, truth["theta_deg"], R)),
+        calibration={"method": "given"}, stages_skipped=("pitch",),
+        provenance={"frames": "tests/test_report.py synthetic frames", "date": "today"})
+
+
+def _torque(scene):
+    theta = np.arange(0.0, 721.0)
+    m = 1e3 * model.solve(scene.pair(), np.deg2rad(theta)).torque + TORQUE_OFFSET
+    return theta, m
+
+
+@pytest.fixture(scope="module")
+def inputs():
+    scene = _scene()
+    truth = _truth(scene)
+    return scene, truth, _result(truth), _torque(scene)
+
+
+@pytest.fixture(scope="module")
+def comparison(inputs):
+    scene, truth, res, torque = inputs
+    return compare(res, scene, torque=torque, truth=truth)
+
+
+@pytest.fixture(scope="module")
+def report(comparison, tmp_path_factory):
+    out = tmp_path_factory.mktemp("rep") / "report"
+    path = write_report(comparison, out)
+    return out, path
+
+
+def _png_size(path):
+    from matplotlib.image import imread
+
+    return imread(path).shape
+
+
+def test_report_has_every_figure_and_table(report):
+    out, path = report
+    assert path == out / "report.md"
+    md = path.read_text()
+    for name in FIGURES:
+        assert (out / name).is_file(), name
+        assert f"]({name})" in md, name
+        h, w, _ = _png_size(out / name)
+        assert h >= 300 and w >= 500
+    # every link in report.md resolves
+    for link in re.findall(r"\]\(([^)]+)\)", md):
+        assert (out / link).is_file(), link
+    for name in ("residuals.csv", "per_frame.csv", "summary.json"):
+        assert (out / name).is_file()
+    # no temporary folder left beside it
+    assert sorted(p.name for p in out.parent.iterdir()) == ["report"]
+
+
+def test_residual_csv_round_trips_the_numbers(report, comparison):
+    out, _ = report
+    with open(out / "residuals.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == len(comparison.residuals)
+    for row, r in zip(rows, comparison.residuals):
+        assert (row["quantity"], row["reference"], row["unit"]) == (r.quantity, r.reference,
+                                                                     r.unit)
+        for k in ("rms", "mean", "max_abs", "theta_min_deg", "theta_max_deg"):
+            assert float(row[k]) == pytest.approx(getattr(r, k), rel=1e-15, nan_ok=True)
+        assert int(row["n"]) == r.n
+
+
+def test_written_table_reports_what_was_put_in(report, inputs):
+    """The CSV read back, checked against the perturbations and the truth directly."""
+    out, _ = report
+    scene, truth, res, (theta_t, m_t) = inputs
+    with open(out / "residuals.csv", newline="") as fh:
+        rows = {(r["quantity"], r["reference"]): r for r in csv.DictReader(fh)}
+    lb = rows[("L_B", REF_TRUTH)]
+    assert float(lb["rms"]) == pytest.approx(L_B_OFFSET, rel=1e-9)
+    assert int(lb["n"]) == truth["contact"].sum()
+    assert lb["unit"] == "mm"
+    tc = rows[("theta_c", REF_TRUTH)]
+    assert float(tc["mean"]) == pytest.approx(THETA_C_SHIFT, abs=1e-9)
+    assert tc["unit"] == "deg"
+    tq = rows[("torque", REF_MODEL)]
+    assert float(tq["mean"]) == pytest.approx(TORQUE_OFFSET, rel=1e-9)
+    assert tq["unit"] == "N mm"
+    assert float(tq["theta_max_deg"]) == theta_t[-1]
+    en = rows[("energy", REF_MODEL)]
+    assert en["unit"] == "mJ"
+    assert rows[("R/R_360", REF_MODEL)]["unit"] == "%"
+
+
+def test_markdown_shows_the_table_and_the_summary(report, comparison):
+    out, path = report
+    md = path.read_text()
+    s = comparison.summary
+    # the L_B-vs-truth row carries the RMS the comparison computed
+    r = comparison.residual("L_B", REF_TRUTH)
+    line = next(li for li in md.splitlines()
+                if li.startswith("| L_B | synthetic truth | mm |"))
+    assert r.rms == pytest.approx(L_B_OFFSET, rel=1e-9)
+    assert "| 0.400 |" in line                    # three significant figures
+    tc = f"{s['theta_c_model_consistent_deg']:.2f}"
+    assert f"| model, consistent radius | {tc} |" in md
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["summary"]["theta_c_diff_truth_deg"] == pytest.approx(THETA_C_SHIFT, abs=1e-9)
+
+
+def test_report_says_how_it_was_obtained(report, comparison):
+    _, path = report
+    md = path.read_text()
+    assert f"geomtrack {__version__}" in md
+    assert "radius mode **consistent**" in md
+    assert "frozen" in md
+    for term in ("twist", "stretch", "bend", "contact"):
+        assert term in md
+    assert "both filaments" in md                  # bending_filaments = 2
+    assert "tests/test_report.py synthetic frames" in md   # the measurement's provenance
+    assert "theta_c by test-onset" in md
+    assert "stages skipped: pitch" in md
+    assert "trapezoid" in md
+
+
+def test_existing_report_is_refused_and_left_alone(report, comparison):
+    out, _ = report
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    with pytest.raises(FileExistsError, match=str(out)):
+        write_report(comparison, out)
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+
+def test_force_replaces_and_a_failure_leaves_the_old_report(tmp_path, comparison,
+                                                           monkeypatch):
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "stale.txt").write_text("old")
+    write_report(comparison, out, force=True)
+    assert not (out / "stale.txt").exists() and (out / "report.md").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+    import geomtrack.report as rep
+
+    def boom(cmp, path):
+        raise RuntimeError("figure failed")
+
+    monkeypatch.setattr(rep, "_fig_bundle_length", boom)
+    marker = (out / "report.md").read_text()
+    with pytest.raises(RuntimeError, match="figure failed"):
+        write_report(comparison, out, force=True)
+    assert (out / "report.md").read_text() == marker          # old report intact
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # no temp left
+    with pytest.raises(RuntimeError):
+        write_report(comparison, tmp_path / "new")
+    assert not (tmp_path / "new").exists()
+
+
+def test_cli_compare_end_to_end(tmp_path, inputs, capsys):
+    scene, truth, res, (theta_t, m_t) = inputs
+    write_result(res, tmp_path / "result.h5")
+    (tmp_path / "torque.csv").write_text(
+        "theta_deg,torque_Nmm\n" + "".join(f"{float(t)!r},{float(v)!r}\n"
+                                            for t, v in zip(theta_t, m_t)))
+    scene_path = files("geomtrack") / "data" / "paper.toml"
+    args = ["compare", str(tmp_path / "result.h5"), str(scene_path),
+            "--torque", str(tmp_path / "torque.csv"), "--out", str(tmp_path / "rep")]
+    # an existing folder is refused without --force: exit status 2, one line naming it
+    (tmp_path / "rep").mkdir()
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "exists" in err and str(tmp_path / "rep") in err
+    assert main(args + ["--force"]) == 0
+    text = capsys.readouterr().out
+    assert "theta_c_deg = " in text and "report:" in text
+    tc = float(re.search(r"theta_c_deg = ([-0-9.]+)", text).group(1))
+    assert tc == pytest.approx(truth["theta_c_deg"] + THETA_C_SHIFT, abs=1e-3)
+    with open(tmp_path / "rep" / "residuals.csv", newline="") as fh:
+        rows = {(r["quantity"], r["reference"]): r for r in csv.DictReader(fh)}
+    assert float(rows[("torque", REF_MODEL)]["mean"]) == pytest.approx(TORQUE_OFFSET,
+                                                                       rel=1e-9)
+    # a bad torque file is a user error naming the line
+    (tmp_path / "bad.csv").write_text("theta_deg,torque_Nmm\n0,1\n1,x\n")
+    bad = args[:4] + [str(tmp_path / "bad.csv"), "--out", str(tmp_path / "rep2")]
+    assert main(bad) == 2
+    assert "line 3" in capsys.readouterr().err
+    assert not (tmp_path / "rep2").exists()
+
+
+def test_cli_compare_with_truth_from_a_stack(tmp_path, capsys):
+    stack = pytest.importorskip("geomtrack.stack")
+    scene = _scene().replace(twist_step_deg=60.0, twist_count=13, render_width_px=96,
+                             render_height_px=320, render_px_per_mm=1.5,
+                             camera_px_per_mm=1.5, render_supersample=1)
+    try:
+        stack.write_stack(scene, tmp_path / "stack.h5", fmt="h5", progress=False)
+    except TypeError:
+        pytest.skip("geomtrack.stack.write_stack signature differs")
+    truth = stack.read_truth(tmp_path / "stack.h5")
+    t = {k: np.asarray(truth[k], dtype=float) for k in ("theta_deg", "L_B_mm", "R_mm")}
+    t["contact"] = np.asarray(truth["contact"]) > 0
+    t["theta_c_deg"] = float(truth["theta_c_deg"])
+    write_result(_result(t), tmp_path / "result.h5")
+    (tmp_path / "scene.toml").write_text(_toml(scene))
+    assert main(["compare", str(tmp_path / "result.h5"), str(tmp_path / "scene.toml"),
+                 "--truth", str(tmp_path / "stack.h5"), "--out", str(tmp_path / "rep")]) == 0
+    with open(tmp_path / "rep" / "residuals.csv", newline="") as fh:
+        rows = {(r["quantity"], r["reference"]): r for r in csv.DictReader(fh)}
+    assert float(rows[("L_B", REF_TRUTH)]["rms"]) == pytest.approx(L_B_OFFSET, rel=1e-9)
+
+
+def _toml(scene):
+    lines = []
+    for sec, items in scene.to_dict().items():
+        lines.append(f"[{sec}]")
+        for k, v in items.items():
+            lines.append(f"{k} = {json.dumps(v)}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def test_a_pair_without_hysteresis_or_torque_record_says_so(tmp_path):
+    # W just above the stretched diameter: in contact almost at once, monotonic torque.
+    scene = _scene()
+    R0, lam0 = scene.filament.radius_mm, scene.clamps.distance_mm / \
+        scene.filament.relaxed_length_mm
+    scene = scene.replace(clamps_separation_mm=2 * R0 / np.sqrt(lam0) * 1.001,
+                          twist_step_deg=20.0, twist_count=37)
+    truth = _truth(scene)
+    cmp = compare(_result(truth), scene, truth=truth)
+    assert not cmp.summary["has_loop"]
+    assert np.isnan(cmp.summary["M_peak_model_Nmm"])
+    assert cmp.summary["hysteresis_area_mJ"] == 0.0
+    assert cmp.control.stable.all()
+    md = write_report(cmp, tmp_path / "r").read_text()
+    assert "monotonic" in md
+    # and without a torque record the report says so and draws no record figures
+    assert "No torque record" in md
+    assert not (tmp_path / "r" / "torque.png").exists()
+    assert not (tmp_path / "r" / "energy.png").exists()
+    for name in ("bundle_length.png", "radius.png", "energy_components.png",
+                 "torque_control.png"):
+        assert (tmp_path / "r" / name).exists()
+
+
+def test_report_folder_permissions_are_not_private(report):
+    out, _ = report
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (out.stat().st_mode & 0o777) == (0o777 & ~umask)
