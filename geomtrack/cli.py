@@ -35,13 +35,57 @@ def _user_errors():
 
 # --- model -----------------------------------------------------------------
 def _add_model(sub):
-    p = sub.add_parser("model", help="the elasto-geometric model's curves for a scene")
+    p = sub.add_parser(
+        "model", help="the elasto-geometric model's curves for a scene",
+        description="Evaluate the elasto-geometric model for a scene from 0 to --to-deg "
+                    "and write every column (mm, degrees, N mm, mJ) to CSV or HDF5; "
+                    "or, with --hysteresis, print the torque-control loop.")
     p.add_argument("scene", help="scene.toml")
+    p.add_argument("--out", help="output file, .csv or .h5")
+    p.add_argument("--to-deg", type=float, default=1800.0,
+                   help="last twist angle, degrees (default 1800)")
+    p.add_argument("--step-deg", type=float, default=1.0,
+                   help="angle step, degrees (default 1)")
+    p.add_argument("--radius", choices=("consistent", "frozen"), default="consistent",
+                   help="R = R0/sqrt(lambda) solved consistently (default) or frozen at "
+                        "R0/sqrt(lambda0)")
+    p.add_argument("--terms", default="twist,stretch,bend,contact",
+                   help="energy terms, comma-separated (default all four)")
+    p.add_argument("--bending-filaments", type=int, choices=(1, 2), default=2,
+                   help="bending energy of both filaments (2, default) or one (1, the "
+                        "paper's eq. Eb verbatim)")
+    p.add_argument("--hysteresis", action="store_true",
+                   help="print the hysteresis figures instead of writing curves")
+    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.set_defaults(run=_run_model)
 
 
 def _run_model(args):
-    raise NotImplementedError("geomtrack model is not built yet")
+    from .curves import hysteresis_summary, scene_curves, write_curves
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    opts = dict(radius=args.radius, terms=args.terms,
+                bending_filaments=args.bending_filaments)
+    if args.hysteresis:
+        h = hysteresis_summary(scene.pair(), **opts)
+        print(f"theta_c_deg = {h['theta_c_deg']:.6f}")
+        if not h["loop"]:
+            print("no hysteresis loop: the torque rises monotonically with the twist")
+            return 0
+        for key in ("M_peak_Nmm", "theta_peak_deg", "M_min_Nmm", "theta_min_deg",
+                    "theta_jump_up_deg", "theta_jump_down_deg", "area_mJ"):
+            print(f"{key} = {h[key]:.6g}")
+        return 0
+    if args.out is None:
+        print("geomtrack model: error: --out curve.csv|curve.h5 is required "
+              "(or --hysteresis)", file=sys.stderr)
+        return 2
+    curves = scene_curves(scene, to_deg=args.to_deg, step_deg=args.step_deg, **opts)
+    path = write_curves(curves, args.out, force=args.force)
+    print(f"theta_c_deg = {curves.meta['theta_c_deg']:.6f}")
+    print(f"wrote {len(curves.columns['theta_deg'])} angles to {path}")
+    return 0
 
 
 # --- render ----------------------------------------------------------------
