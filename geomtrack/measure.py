@@ -48,7 +48,8 @@ import numpy as np
 from .segment import MeasureError, as_gray, flatten, row_runs
 from .view import MIN_GAP_PX, View, ViewOptions, deskew, robust_line, stretched_radius_mm
 
-__all__ = ["MeasureError", "MeasureOptions", "measure_frame", "STAGES", "RESULT_KEYS"]
+__all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
+           "RESULT_KEYS"]
 
 #: Every stage :func:`measure_frame` may run, in order.
 STAGES = ("flatten", "straight_fit", "bottom_fit", "helix_search")
@@ -331,7 +332,7 @@ def _measure(image, view, scene, theta_deg, opt, stages):
         return _line_root(fit_t, J, (4 * R / W) ** 2 * R_var)
 
     z_top, var_t = top_end(R_band, R_band_err ** 2)
-    if not (np.isfinite(z_top) and z_top < L / 2):
+    if not (np.isfinite(z_top) and 0 < z_top < L / 2):
         # before contact: the top line reaches 2R^2/W below mid-height, or never
         return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": 0.0, "R_mm": math.nan,
                 "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
@@ -377,34 +378,124 @@ def _measure(image, view, scene, theta_deg, opt, stages):
             "stages": tuple(stages)}
 
 
+def envelope_half_width(z, L_B, *, theta, W, L, R):
+    """Model half-width (mm) of the pair's silhouette at axial positions z.
+
+    Parameters
+    ----------
+    z : (N,) ndarray of float, mm from the fixed clamp
+    L_B : float, mm
+        Helix length (0: straight clamp to clamp), centred on L/2.
+    theta : float, rad
+    W, L, R : float, mm
+
+    Returns
+    -------
+    hw : (N,) ndarray of float, mm
+
+    Notes
+    -----
+    Straight parts: the outer edge of a band whose centre is at x(z) is
+    ``|x| + R sqrt(1 + x'^2)``. Helix: ``R (1 + |cos phi|)`` with phi linear from
+    theta_c/2 to theta - theta_c/2 (eq. (thetac) at this R), exact at the maxima and
+    within R (1/cos(alpha) - 1) ~ 0.5 % at the crossings, where the tube is
+    inclined by alpha.
+    """
+    z = np.asarray(z, float)
+    if L_B <= 0:
+        x1 = 0.5 * W * (1 + (math.cos(theta) - 1) * z / L)
+        slope = 0.5 * W * (math.cos(theta) - 1) / L
+        return np.abs(x1) + R * math.sqrt(1 + slope ** 2)
+    tc = _contact_angle(W, R)
+    zt, zb = (L - L_B) / 2, (L + L_B) / 2
+    hw = np.empty_like(z)
+    top = z < zt
+    bot = z > zb
+    mid = ~top & ~bot
+    if zt > 0:
+        jt = 2 * R * R / W
+        st = (jt - 0.5 * W) / zt
+        hw[top] = np.abs(0.5 * W + st * z[top]) + R * math.sqrt(1 + st * st)
+        jb = R * math.cos(theta - tc / 2)
+        sb = (0.5 * W * math.cos(theta) - jb) / zt
+        hw[bot] = np.abs(jb + sb * (z[bot] - zb)) + R * math.sqrt(1 + sb * sb)
+    else:
+        hw[top | bot] = 2 * R
+    phi = tc / 2 + (theta - tc) * (z[mid] - zt) / L_B
+    hw[mid] = R * (1 + np.abs(np.cos(phi)))
+    return hw
+
+
+def _fit_envelope_LB(z, hw, *, theta, W, L, R):
+    """L_B (mm) and its error by least squares of the silhouette half-width model."""
+    from scipy.optimize import minimize_scalar
+
+    def sse(lb):
+        r = hw - envelope_half_width(z, lb, theta=theta, W=W, L=L, R=R)
+        return float(r @ r)
+
+    grid = np.linspace(0.0, L, 401)
+    vals = np.array([sse(g) for g in grid])
+    k = int(np.argmin(vals))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
+                          options={"xatol": 1e-4})
+    lb = float(res.x)
+    # error from the curvature of the sum of squares, scaled by the residual variance
+    h = max(1e-3, 1e-3 * L)
+    curv = (sse(min(lb + h, L)) - 2 * sse(lb) + sse(max(lb - h, 0.0))) / (h * h)
+    s2 = sse(lb) / max(z.size - 1, 1)
+    err = math.sqrt(2 * s2 / curv) if curv > 0 else math.inf
+    return lb, err
+
+
 def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, stages,
                            margin):
-    """W ~ D0: no straight-segment fit; L_B from the helix pitch.
+    """W ~ D0: no straight-segment fit; L_B from the whole silhouette envelope.
 
-    The straight parts (nearly parallel to the axis, the filaments touching side
-    by side) show no junction; the helix shows its phase instead: the polar
-    angle advances by theta - theta_c over L_B (eq. (LBs)), so
-    ``L_B = (theta - theta_c) pitch / (2 pi)``, with theta_c of eq. (thetac) at the
-    measured R (sensitive to R when W ~ 2R: its error is propagated). The ends
-    are placed symmetrically about L/2.
+    The straight parts are nearly parallel to the axis and touch or nearly touch,
+    so their junction with the helix cannot be told from the bands. The
+    silhouette's half-width along the whole length can: straight parts give a
+    linear outer edge, the helix ``R (1 + |cos phi|)`` with a phase running from
+    theta_c/2 to theta - theta_c/2 over L_B (:func:`envelope_half_width`); the one
+    unknown L_B (centred on L/2, the model's symmetry) is fitted by least squares.
+    R comes from the envelope maxima (4R), theta_c from eq. (thetac) at that R.
+    Before theta_c(R) the filaments cannot touch: no contact.
     """
     rows, left, right = runs.on_rows_with(1)
     z = to_z(rows)
     w = (right[:, 0] - left[:, 0]) * ds / ppm
-    R, R_err, pitch = _helix_radius(z, w, theta, W, L, 0.0, L, R_pre, dz, stages,
-                                    margin=margin, LB_guess=L)
-    if not (np.isfinite(R) and np.isfinite(pitch)):
-        return _nan_result("in contact from the start: too few helix extrema seen, "
-                           "the pitch (hence L_B) is not measurable", stages, contact=True)
+    inside = (z >= margin) & (z <= L - margin)
+    z, w = z[inside], w[inside]
+    if z.size < 20:
+        return _nan_result("in contact from the start: too few rows with one silhouette",
+                           stages, contact=True)
+    R = R_pre
     tc = _contact_angle(W, R)
-    h = 1e-6
-    dtc = (_contact_angle(W, R + h) - _contact_angle(W, max(R - h, 0.0))) / (2 * h)
-    LB = (theta - tc) * pitch / (2 * math.pi)
-    LB_err = math.sqrt((pitch / (2 * math.pi) * dtc * R_err) ** 2 + 2 * floor ** 2)
-    if not 0 < LB <= L * 1.02:
-        return _nan_result(f"in contact from the start: L_B = {LB:.3g} mm from the pitch is "
-                           f"outside (0, L]", stages, contact=True)
-    LB = min(LB, L)
+    if theta < tc:
+        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": 0.0, "R_mm": math.nan,
+                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
+                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+    stages.append("helix_search")
+    LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R)
+    R_h, R_err, pitch = _helix_radius(z, w, theta, W, L, (L - LB) / 2, (L + LB) / 2, R, dz,
+                                      [], margin=margin)
+    if np.isfinite(R_h):
+        R = R_h
+        LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R)
+    else:
+        R_err = math.nan
+    # theta_c depends steeply on R when W ~ 2R: propagate R's error into L_B
+    if np.isfinite(R_err) and R_err > 0:
+        LB2, _ = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R + R_err)
+        LB_sd = math.hypot(LB_sd, LB2 - LB)
+    LB_err = math.sqrt(LB_sd ** 2 + 2 * floor ** 2)
+    if not LB > 0:
+        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": LB_err, "R_mm": math.nan,
+                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
+                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+    if not np.isfinite(R_h):
+        R, R_err = math.nan, math.nan
     return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
             "R_mm": float(R), "R_err_mm": float(R_err), "pitch_mm": float(pitch),
             "z_top_mm": float((L - LB) / 2), "z_bottom_mm": float((L + LB) / 2),
@@ -504,7 +595,8 @@ def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, stages, *, ma
         R_err = float(math.sqrt(wv[0]) / 4)
     R_err = math.sqrt(R_err ** 2 + (0.1 * dz) ** 2)
     # the crossings (minima of the width) carry the phase too
-    zm, wm, _ = _helix_peaks(zs[order], -ws[order], z_lo=lo, z_hi=hi, period=period, dz=dz)
+    zm, wm, _ = _helix_peaks(zs[order], -ws[order], z_lo=lo, z_hi=hi, period=period, dz=dz,
+                             min_curv=0.3 * R_guess * (math.pi / period) ** 2)
     zm = zm[(-wm > 1.6 * R) & (-wm < 3.4 * R)]
     pitch = _pitch(zp, zm, period)
     return R, R_err, pitch
@@ -513,29 +605,28 @@ def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, stages, *, ma
 def _pitch(z_max, z_min, period):
     """Helix pitch (axial length of one turn) from the envelope's extrema.
 
-    Maxima sit at phi = m pi, minima (crossings) at phi = pi/2 + m pi: in units
-    of pi/2 the phase index is even at a maximum and odd at a minimum. Indices
-    are counted from one extremum to the next (the nearest count of the right
-    parity to the spacing over ``period / 2``), and a line z = z0 + psi P/4 through
-    them gives the pitch P = 2 pi / (d phi / dz). NaN with fewer than two extrema
-    or a phase range below pi/2.
+    Maxima sit at phi = m pi, minima (crossings) at phi = pi/2 + m pi: in units of
+    pi/2 the phase index is even at a maximum and odd at a minimum. Each extremum
+    gets the index of its position over a quarter of the expected ``period``,
+    rounded to the right parity, and a line z = z0 + psi P/4 through them gives
+    the pitch P = 2 pi / (d phi / dz). Extrema whose position disagrees with the
+    expected spacing by more than a quarter period are dropped. NaN with fewer
+    than two extrema spanning at least pi/2 of phase.
     """
     z = np.concatenate([z_max, z_min])
     kind = np.concatenate([np.zeros(z_max.size, int), np.ones(z_min.size, int)])
-    if z.size < 2:
+    if z.size < 2 or not np.isfinite(period) or period <= 0:
         return math.nan
     o = np.argsort(z)
     z, kind = z[o], kind[o]
-    psi = np.zeros(z.size)
-    for i in range(1, z.size):
-        d = (z[i] - z[i - 1]) / (period / 2)
-        odd = kind[i] != kind[i - 1]
-        n = max(1.0, round(d))
-        if (int(n) % 2 == 1) != odd:
-            n = n + 1 if d > n or n == 1 else n - 1
-            n = max(n, 1.0 if odd else 2.0)
-        psi[i] = psi[i - 1] + n
-    if psi[-1] - psi[0] < 1:
+    ref = z[kind == 0][0] if np.any(kind == 0) else z[0]
+    ref_kind = 0 if np.any(kind == 0) else 1
+    q = (z - ref) / (period / 2)                 # expected phase index (units of pi/2)
+    psi = np.where((kind - ref_kind) % 2 == 0,
+                   2 * np.round(q / 2), 2 * np.round((q - 1) / 2) + 1)
+    keep = np.abs(q - psi) < 0.5
+    z, psi = z[keep], psi[keep]
+    if z.size < 2 or np.ptp(psi) < 1:
         return math.nan
     slope = np.polyfit(psi, z, 1)[0]
     return float(4 * slope)

@@ -1,0 +1,265 @@
+"""Accuracy of the measurement on the synthetic fixtures, against their ground truth.
+
+For every fixture (``fixtures/<name>/{scene.toml,stack.h5}``): find the view on
+frame 0, measure every frame with :func:`geomtrack.measure.measure_frame`,
+estimate theta_c and R_360 (:mod:`geomtrack.sequence`), and compare with the
+truth stored in the stack (:func:`geomtrack.stack.read_truth`). With ``--extra``
+it also renders, on the fly, the realism variants the issue lists that no
+fixture covers (blur, noise, inverted polarity, JPEG, 16 bit) on the paper's
+set-up.
+
+Prints one table per fixture and a summary against the issue's targets, and
+writes ``docs/accuracy.md``.
+
+Usage::
+
+    python scripts/accuracy_measure.py [--fixtures DIR] [--only NAME ...] [--extra]
+                                       [--out docs/accuracy.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from geomtrack.frames import open_frames  # noqa: E402
+from geomtrack.measure import MeasureOptions, measure_frame  # noqa: E402
+from geomtrack.scene import load_scene  # noqa: E402
+from geomtrack.sequence import estimate_theta_c, radius_at  # noqa: E402
+from geomtrack.view import find_view  # noqa: E402
+
+# Issue 4's targets: (median |dL_B| mm, max |dL_B| mm, median |dR|/R, theta_c deg)
+BASE = dict(LB_med=0.3, LB_max=1.0, R_med=0.01)
+THETA_C = {1.0: 0.5, 30.0: 3.0}
+
+
+def targets(name, scene):
+    """The targets that apply to a fixture (twice the base ones under degraded realism)."""
+    r = scene.render
+    ppm = scene.true_px_per_mm
+    if ppm is not None and ppm < 10:
+        return dict(LB_med=1.0, LB_max=math.inf, R_med=0.03), "5 px/mm"
+    degraded = r is not None and (
+        r.camera == "perspective" or r.lighting == "front" or r.polarity == "bright"
+        or r.jpeg_quality or r.bit_depth == 16 or abs(r.axis_tilt_deg) > 0
+        or r.blur_px > 1.0 or (r.photons and r.photons < 4000))
+    f = 2.0 if degraded else 1.0
+    return ({k: v * f for k, v in BASE.items()},
+            "degraded realism: twice the base" if degraded else "default realism")
+
+
+def measure_stack(scene, frames, *, options):
+    """Measure a sequence in this process; returns per-frame arrays and timings."""
+    n = len(frames)
+    theta = scene.angles_deg(n)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        view = find_view(frames[0], scene, options=options)
+    rows = []
+    t0 = time.perf_counter()
+    for i in range(n):
+        rows.append(measure_frame(frames[i], view, scene, theta[i], options=options))
+    dt = (time.perf_counter() - t0) / max(n, 1)
+    cols = {k: np.array([r[k] for r in rows]) for k in rows[0] if k != "stages"}
+    cols["theta_deg"] = theta
+    return cols, view, dt, [str(w.message) for w in caught]
+
+
+def compare(name, scene, cols, view, truth, dt, warns):
+    """Error figures of one sequence against its truth."""
+    ok = cols["status"] == "ok"
+    tc_true = bool(np.any(truth["contact"]))
+    c_true = truth["contact"].astype(bool)
+    c_meas = cols["contact"].astype(bool)
+    both = ok & c_true
+    dLB = np.abs(cols["L_B_mm"] - truth["L_B_mm"])[both]
+    R_ok = both & np.isfinite(cols["R_mm"])
+    dR = np.abs(cols["R_mm"] / truth["R_mm"] - 1)[R_ok]
+    dzt = np.abs(cols["z_top_mm"] - truth["z_top_mm"])[both]
+    with np.errstate(invalid="ignore"):
+        cover = np.abs(cols["L_B_mm"] - truth["L_B_mm"])[both] <= 3 * cols["L_B_err_mm"][both]
+    tc, tc_err, method = estimate_theta_c(cols["theta_deg"], c_meas & ok,
+                                          np.where(ok, cols["L_B_mm"], np.nan),
+                                          L_B_err_mm=cols["L_B_err_mm"], scene=scene)
+    R360 = radius_at(cols["theta_deg"], np.where(ok, cols["R_mm"], np.nan))
+    tr360 = radius_at(truth["theta_deg"], np.where(c_true, truth["R_mm"], np.nan))
+    ppm_true = float(truth["px_per_mm"])
+    steps = np.diff(cols["theta_deg"])
+    return {
+        "name": name, "frames": int(ok.size), "ok": int(ok.sum()),
+        "contact_agree": int(np.sum((c_true == c_meas) & ok)),
+        "in_contact": int(both.sum()),
+        "LB_med": float(np.median(dLB)) if dLB.size else math.nan,
+        "LB_max": float(np.max(dLB)) if dLB.size else math.nan,
+        "zt_med": float(np.median(dzt)) if dzt.size else math.nan,
+        "R_med": float(np.median(dR)) if dR.size else math.nan,
+        "R_max": float(np.max(dR)) if dR.size else math.nan,
+        "R_n": int(R_ok.sum()),
+        "err_cover": float(np.mean(cover)) if cover.size else math.nan,
+        "theta_c": tc, "theta_c_err": tc_err, "theta_c_true": float(truth["theta_c_deg"]),
+        "dtheta_c": abs(tc - float(truth["theta_c_deg"])) if tc_true else math.nan,
+        "theta_c_method": method,
+        "step": float(np.median(steps)) if steps.size else math.nan,
+        "R360_rel": (R360 / tr360 - 1) if np.isfinite(tr360) else math.nan,
+        "ppm": view.px_per_mm, "ppm_rel": view.px_per_mm / ppm_true - 1,
+        "calibration": view.calibration.get("method", ""),
+        "ms_per_frame": 1e3 * dt, "shape": tuple(view.image_shape), "warnings": warns,
+        "failures": sorted(set(cols["status"][~ok].tolist())),
+    }
+
+
+def verdict(res, tg):
+    """Pass/fail of each applicable target."""
+    out = {}
+    if np.isfinite(res["LB_med"]):
+        out["median |dL_B|"] = (res["LB_med"], tg["LB_med"], res["LB_med"] <= tg["LB_med"])
+    if np.isfinite(res["LB_max"]) and np.isfinite(tg["LB_max"]):
+        out["max |dL_B|"] = (res["LB_max"], tg["LB_max"], res["LB_max"] <= tg["LB_max"])
+    if np.isfinite(res["R_med"]):
+        out["median |dR|/R"] = (res["R_med"], tg["R_med"], res["R_med"] <= tg["R_med"])
+    lim = THETA_C.get(res["step"])
+    if lim is not None and np.isfinite(res["dtheta_c"]):
+        f = tg["LB_med"] / BASE["LB_med"] if tg["LB_med"] <= 2 * BASE["LB_med"] else 1.0
+        out["|dtheta_c|"] = (res["dtheta_c"], lim * f, res["dtheta_c"] <= lim * f)
+    return out
+
+
+def table(res, tg, label):
+    lines = [f"### {res['name']}  ({label}; {res['frames']} frames of "
+             f"{res['shape'][1]} x {res['shape'][0]} px, step {res['step']:g} deg)", "",
+             "| quantity | value |", "|---|---|"]
+    add = lambda k, v: lines.append(f"| {k} | {v} |")  # noqa: E731
+    add("frames measured ok", f"{res['ok']} / {res['frames']}")
+    add("contact flag agrees with truth", f"{res['contact_agree']} / {res['ok']}")
+    add("frames in contact (truth)", res["in_contact"])
+    add("median / max abs L_B error", f"{res['LB_med']:.4f} / {res['LB_max']:.4f} mm")
+    add("median abs z_top error", f"{res['zt_med']:.4f} mm")
+    add("median / max abs R error", f"{100 * res['R_med']:.3f} / {100 * res['R_max']:.3f} % "
+                                    f"({res['R_n']} frames)")
+    add("L_B error within 3 reported sigma", f"{100 * res['err_cover']:.0f} %")
+    add("theta_c measured / true", f"{res['theta_c']:.3f} +- {res['theta_c_err']:.3f} / "
+                                  f"{res['theta_c_true']:.3f} deg")
+    add("abs theta_c error", f"{res['dtheta_c']:.3f} deg")
+    add("theta_c method", res["theta_c_method"])
+    add("R_360 relative error", f"{100 * res['R360_rel']:.3f} %")
+    add("px_per_mm used / relative error", f"{res['ppm']:.4f} / {100 * res['ppm_rel']:.3f} % "
+                                           f"({res['calibration']})")
+    add("measure_frame time", f"{res['ms_per_frame']:.0f} ms/frame")
+    if res["warnings"]:
+        add("warnings", "; ".join(res["warnings"]))
+    if res["failures"]:
+        add("failure reasons", "; ".join(res["failures"]))
+    lines += ["", "| target | measured | limit | met |", "|---|---|---|---|"]
+    for k, (v, lim, ok) in verdict(res, tg).items():
+        fmt = (lambda x: f"{100 * x:.3f} %") if "R" in k else (lambda x: f"{x:.3f}")
+        lines.append(f"| {k} | {fmt(v)} | {fmt(lim)} | {'yes' if ok else 'NO'} |")
+    return "\n".join(lines) + "\n"
+
+
+def extra_variants():
+    """Realism variants no fixture covers, rendered on the fly (paper set-up)."""
+    from geomtrack import synth
+
+    base = load_scene(ROOT / "geomtrack" / "data" / "paper.toml")
+    base = base.replace(twist_start_deg=0.0, twist_step_deg=180.0, twist_count=10)
+    variants = {
+        "extra_blur": dict(render_blur_px=2.0, render_seed=21),
+        "extra_noise": dict(render_photons=300.0, render_read_noise=0.01, render_seed=22),
+        "extra_bright": dict(render_polarity="bright", render_background="vignetting",
+                             render_seed=23),
+        "extra_jpeg": dict(render_jpeg_quality=75, render_seed=24),
+        "extra_16bit": dict(render_bit_depth=16, render_channels=3, render_seed=25),
+    }
+    for name, kw in variants.items():
+        sc = base.replace(**kw)
+        imgs, rows = [], []
+        for img, tr in synth.render_sequence(sc):
+            imgs.append(img)
+            rows.append(tr)
+        truth = {k: np.array([r[k] for r in rows]) for k in synth.FRAME_TRUTH_KEYS}
+        for k in ("px_per_mm", "theta_c_deg"):
+            truth[k] = rows[0][k]
+        yield name, sc, imgs, truth
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--fixtures", default=str(ROOT / "fixtures"))
+    ap.add_argument("--only", nargs="*", default=None)
+    ap.add_argument("--extra", action="store_true",
+                    help="also render and measure the blur/noise/polarity/JPEG/16-bit variants")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "accuracy.md"))
+    ap.add_argument("--downsample", type=int, default=1)
+    args = ap.parse_args(argv)
+    from geomtrack.stack import read_truth
+
+    options = MeasureOptions(downsample=args.downsample)
+    results = []
+    sections = []
+    fx = Path(args.fixtures)
+    names = sorted(p.name for p in fx.iterdir() if (p / "stack.h5").exists()) if fx.exists() else []
+    if args.only:
+        names = [n for n in names if n in args.only]
+    jobs = [(n, None) for n in names]
+    for name, _ in jobs:
+        d = fx / name
+        scene = load_scene(d / "scene.toml")
+        frames = open_frames(f"{d / 'stack.h5'}:/frames")
+        truth = read_truth(d / "stack.h5")
+        cols, view, dt, warns = measure_stack(scene, frames, options=options)
+        res = compare(name, scene, cols, view, truth, dt, warns)
+        tg, label = targets(name, scene)
+        sec = table(res, tg, label)
+        print(sec, flush=True)
+        sections.append(sec)
+        results.append((res, tg))
+    if args.extra:
+        for name, scene, imgs, truth in extra_variants():
+            cols, view, dt, warns = measure_stack(scene, imgs, options=options)
+            res = compare(name, scene, cols, view, truth, dt, warns)
+            tg, label = targets(name, scene)
+            sec = table(res, tg, label)
+            print(sec, flush=True)
+            sections.append(sec)
+            results.append((res, tg))
+    summary = ["| fixture | median dL_B mm | max dL_B mm | median dR % | dtheta_c deg | "
+               "targets met |", "|---|---|---|---|---|---|"]
+    for res, tg in results:
+        v = verdict(res, tg)
+        met = all(ok for *_, ok in v.values())
+        summary.append(f"| {res['name']} | {res['LB_med']:.4f} | {res['LB_max']:.4f} | "
+                       f"{100 * res['R_med']:.3f} | {res['dtheta_c']:.3f} | "
+                       f"{'all' if met else 'NOT all: ' + ', '.join(k for k, (*_, ok) in v.items() if not ok)} |")
+    head = ("# Measurement accuracy on the synthetic fixtures\n\n"
+            "Written by `python scripts/accuracy_measure.py"
+            + (" --extra" if args.extra else "") + "` "
+            f"({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}); errors are measured "
+            "against the ground truth stored with each stack. Targets (issue 4): at >= 15 "
+            "px/mm and default realism, median |L_B error| <= 0.3 mm, max <= 1 mm, median "
+            "|R error| <= 1 %, |theta_c error| <= 0.5 deg with 1-degree steps and <= 3 deg "
+            "with 30-degree steps; twice those under degraded realism (blur, noise, tilt, "
+            "perspective, front lighting, inverted polarity, JPEG, 16 bit); at 5 px/mm "
+            "median |L_B error| <= 1 mm and |R error| <= 3 %. theta_c targets apply only "
+            "to sequences with 1- or 30-degree steps.\n\n## Summary\n\n")
+    text = head + "\n".join(summary) + "\n\n## Per fixture\n\n" + "\n".join(sections)
+    print("\n".join(summary))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(out)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
