@@ -46,7 +46,7 @@ import math
 import os
 import tempfile
 import time as _time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -549,8 +549,11 @@ def contact_length(z, gap, *, tol=0.0):
     """Axial length of the contact region along one rod, m.
 
     The contact region runs from the first to the last node whose gap is at most
-    ``tol``; each end is moved to where the gap, interpolated linearly between
-    that node and its outside neighbour, crosses ``tol``.
+    ``tol``. Where the filaments part, the gap grows quadratically with the distance
+    from the end of contact (they separate tangentially), so each end is placed where
+    the straight line through sqrt(gap) at the first two outside nodes reaches zero,
+    kept between the last touching node and the first outside one. With fewer than
+    two outside nodes the gap is interpolated linearly instead.
 
     Parameters
     ----------
@@ -573,16 +576,20 @@ def contact_length(z, gap, *, tol=0.0):
         return 0.0
     i0, i1 = inside[0], inside[-1]
 
-    def edge(i, j):
-        # zero crossing between touching node i and non-touching neighbour j
+    def edge(i, step):
+        j, k = i + step, i + 2 * step
         if j < 0 or j >= z.size:
             return z[i]
+        if 0 <= k < z.size and g[k] > g[j] > 0:
+            # sqrt(g) is linear in z outside a tangential parting: extrapolate it to 0
+            sj, sk = math.sqrt(g[j]), math.sqrt(g[k])
+            ze = z[j] - sj * (z[k] - z[j]) / (sk - sj)
+            lo, hi = sorted((z[i], z[j]))
+            return min(max(ze, lo), hi)
         w = g[i] / (g[i] - g[j])
         return z[i] + w * (z[j] - z[i])
 
-    lo = edge(i0, i0 - 1)
-    hi = edge(i1, i1 + 1)
-    return float(abs(hi - lo))
+    return float(abs(edge(i1, +1) - edge(i0, -1)))
 
 
 # --- results ---------------------------------------------------------------------

@@ -251,14 +251,37 @@ def test_windowed_search_finds_every_contact_of_the_full_search():
         assert np.all(win[0][~touching] >= full[0][~touching] - 1e-15)
 
 
-def test_contact_length_interpolates_the_gap_crossing():
+def test_contact_length_finds_where_a_tangential_parting_begins():
     z = np.linspace(0, 0.1, 101)
-    z0, half = 0.0437, 0.0123
-    gap = np.abs(z - z0) - half
-    assert contact_length(z, gap) == pytest.approx(2 * half, rel=1e-12)
+    z0, half, depth = 0.0437, 0.0123, 2e-5
+    # penetration inside, gap growing as the square of the distance outside
+    out = np.abs(z - z0) - half
+    gap = np.where(out <= 0, -depth, 3.0 * out ** 2)
+    assert contact_length(z, gap) == pytest.approx(2 * half, rel=1e-9)
     assert contact_length(z, gap + 1.0) == 0.0
-    # contact running to the end of the rod stops at the last node
-    assert contact_length(z, z - 0.06) == pytest.approx(0.06, rel=1e-12)
+    # contact reaching the end of the rod stops at the last node
+    assert contact_length(z, z - 0.06) == pytest.approx(0.06, rel=1e-9)
+
+
+def test_contact_length_of_a_double_helix_converges_with_the_nodes():
+    """Two antipodal helices touching over |z - zc| < Lb/2, parting outside with a
+    radius that grows as the square of the distance: the estimate from the nodes'
+    gaps approaches Lb as the nodes get denser, and is close already at 100 nodes."""
+    R, Lb, zc = 1e-3, 0.03, 0.0517
+    errors = []
+    for n in (50, 100, 200):
+        z = np.linspace(0, 0.1, n + 1)
+        u = np.clip(np.abs(z - zc) - Lb / 2, 0, None)
+        rho = R + 40.0 * u ** 2
+        phi = 200.0 * z
+        xa = np.stack([rho * np.cos(phi), rho * np.sin(phi), z])
+        xb = -xa
+        xb[2] = z
+        r = np.full(n, R * (1 + 1e-9))  # touching, without a penetration to speak of
+        gap = node_segment_gaps(xa, r, xb, r)[0]
+        errors.append(abs(contact_length(z, gap) - Lb))
+    assert errors[2] < errors[1] < errors[0]
+    assert errors[1] < 0.05 * (0.1 / 100)   # a twentieth of a node spacing
 
 
 @pytest.mark.parametrize("kw, culprit", [
