@@ -222,8 +222,7 @@ def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, wor
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(spec, view, scene, options, measure_frame))
     try:
-        it = iter(enumerate(angles))
-        for i, theta in it:
+        for i, theta in enumerate(angles):
             if spec is None:  # frames in memory: they have to be sent
                 try:
                     fut = ex.submit(_work, i, float(theta), source.grey(i))

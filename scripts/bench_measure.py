@@ -280,6 +280,21 @@ def main(argv=None):
     err_base = [abs(base_rows[id(f)] - truth_LB[id(f)]) for f in base_imgs
                 if id(f) in in_contact]
 
+    # The speed knob of MeasureOptions: the same frames analysed at half resolution.
+    fast = None
+    if options is not None and hasattr(options, "downsample"):
+        opt2 = dataclasses.replace(options, downsample=2)
+        rows2 = {}
+
+        def ours2(img, _theta={id(f): a for f, a in zip(frames, angles)}):
+            rows2[id(img)] = measure_frame(img, view, scene, _theta[id(img)], options=opt2)
+
+        rate2, n2_ours, base_rate2, _ = _interleaved_rates(ours2, frames, base, base_imgs[:1],
+                                                           5.0 if quick else 15.0)
+        err2 = [abs(rows2[id(f)]["L_B_mm"] - truth_LB[id(f)]) for f in frames
+                if id(f) in in_contact]
+        fast = (rate2, n2_ours, rate2 / base_rate2, err2)
+
     n1, n2 = args.memory_frames or ((20, 80) if quick else (50, 500))
     with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as tmp:
         print(f"memory: streaming {n1} and {n2} frames from HDF5 ...", file=sys.stderr)
@@ -309,6 +324,11 @@ def main(argv=None):
     print(f"| max abs L_B error in contact, measure_frame / baseline | "
           f"{_max(err_ours):.2f} mm ({len(err_ours)} frames) / {_max(err_base):.2f} mm "
           f"({len(err_base)} frames) |")
+    if fast is not None:
+        rate2, n2_ours, ratio2, err2 = fast
+        print(f"| measure_frame with downsample = 2 | {rate2:.1f} frames/s "
+              f"({1e3 / rate2:.0f} ms/frame, {n2_ours} frames), {ratio2:.0f}x the baseline, "
+              f"max abs L_B error in contact {_max(err2):.2f} mm |")
     for n in (n1, n2):
         m = mem[n]
         print(f"| measure_sequence, {n} frames from HDF5: peak RSS / traced peak | "
