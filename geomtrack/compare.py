@@ -339,9 +339,9 @@ class TorqueControl:
         The twist-controlled profile M(theta) on a dense grid, read the other way:
         theta versus M.
     stable : (K,) ndarray of bool
-        Points on a stable branch (M increases with theta, or the contact kink where
-        M jumps up); the others, between theta_peak and theta_min, form the unstable
-        branch.
+        Points on a stable branch: M increases with theta there (or jumps up, at the
+        contact kink). The others, between theta_peak and theta_min, form the
+        unstable branch.
     has_loop : bool
         False for a monotonic profile (no peak, e.g. W close to D0): then the
         hysteresis values below are NaN and the area is 0.
@@ -387,7 +387,7 @@ class TorqueControl:
         return t, mm
 
 
-def torque_control(pair, theta_max_deg, *, n=2001):
+def torque_control(pair, theta_max_deg, *, n=4001):
     """The model under prescribed torque: theta versus M, its branches and the loop.
 
     Parameters
@@ -420,10 +420,9 @@ def torque_control(pair, theta_max_deg, *, n=2001):
     theta = np.linspace(0.0, top, int(n))
     sol = model.solve(pair, np.deg2rad(theta))
     m = np.asarray(sol.torque) * _NMM
-    if has_loop:
-        stable = ~((theta > vals["theta_peak_deg"]) & (theta < vals["theta_min_deg"]))
-    else:
-        stable = np.ones(theta.shape, dtype=bool)
+    # Stable where M rises with theta (invert_torque's criterion); the upward jump at
+    # theta_c counts as rising, as the kink holds any M inside it.
+    stable = np.gradient(m, theta) >= 0
     return TorqueControl(theta_deg=theta, torque_Nmm=m, stable=stable, has_loop=has_loop,
                          area_mJ=area, M_before_contact_Nmm=float(h.M_before_contact) * _NMM,
                          **vals)

@@ -194,7 +194,7 @@ def _fig_radius(cmp, path):
     else:
         a.text(0.5, 0.5, "no measured R_360:\nthe sequence does not reach 360 deg in contact",
                transform=a.transAxes, ha="center", va="center", fontsize=9)
-    a.axvline(360, color="0.6", lw=0.8, ls="--")
+    a.axvline(360, color="0.6", lw=0.8, ls="--", label="theta = 360 deg (normalisation)")
     a.set_xlabel("twist angle theta (deg)")
     a.set_ylabel("R / R_360 (-)")
     a.set_title("Bundle radius, normalised at one turn")
@@ -320,13 +320,14 @@ def _fig_torque_control(cmp, path):
         ax.plot(m[i:j], th[i:j], color="black", lw=1.8,
                 label="stable branches (dM/dtheta > 0)" if first else None)
         first = False
+    first = True
+    for i, j in _runs(~c.stable):
+        # Join each unstable run to its stable neighbours so the curve is unbroken.
+        i, j = max(i - 1, 0), min(j + 1, th.size)
+        ax.plot(m[i:j], th[i:j], color="black", lw=1.4, ls="--",
+                label="unstable branch (dM/dtheta < 0)" if first else None)
+        first = False
     if c.has_loop:
-        idx = np.flatnonzero(~c.stable)
-        if idx.size:
-            # Join the unstable branch to its stable neighbours so the curve is unbroken.
-            i, j = max(idx[0] - 1, 0), min(idx[-1] + 2, th.size)
-            ax.plot(m[i:j], th[i:j], color="black", lw=1.4, ls="--",
-                    label="unstable branch (dM/dtheta < 0)")
         pt, pm = c.loop_polygon()
         if pt.size:
             ax.fill(pm, pt, color="0.6", alpha=0.35, lw=0,

@@ -69,6 +69,13 @@ def truth(scene):
     return model_truth(scene)
 
 
+@pytest.fixture(scope="module")
+def plain(scene, truth):
+    """The unperturbed measurement (the truth itself) against the model."""
+    res, _ = result_from(truth)
+    return res, compare(res, scene)
+
+
 # --------------------------------------------------------------------------
 # read_torque_csv
 # --------------------------------------------------------------------------
@@ -169,9 +176,8 @@ def test_L_B_offset_appears_as_that_residual(scene, truth):
         100 * rm.rms / scene.clamps.distance_mm, rel=1e-9)
 
 
-def test_L_B_against_the_closed_form_uses_eq_LB(scene, truth):
-    res, _ = result_from(truth)
-    cmp = compare(res, scene)
+def test_L_B_against_the_closed_form_uses_eq_LB(scene, truth, plain):
+    res, cmp = plain
     # eq. (LB) written out here, in mm: frozen radius R = R0/sqrt(lambda0).
     R0, L0 = scene.filament.radius_mm, scene.filament.relaxed_length_mm
     L, W = scene.clamps.distance_mm, scene.clamps.separation_mm
@@ -293,7 +299,8 @@ def _model_torque_Nmm(scene, theta_deg):
 
 def test_torque_offset_appears_in_torque_and_energy(scene, truth):
     offset = 0.2                                   # N mm, a sensor zero error
-    theta = np.arange(0.0, 721.0)
+    # Through the peak and across theta_c, where the model's torque jumps.
+    theta = np.arange(0.0, 221.0)
     m = _model_torque_Nmm(scene, theta) + offset
     res, _ = result_from(truth)
     cmp = compare(res, scene, torque=(theta, m))
@@ -311,9 +318,10 @@ def test_torque_offset_appears_in_torque_and_energy(scene, truth):
     e = cmp.residual("energy", REF_MODEL)
     assert e.unit == "mJ"
     assert e.max_abs == pytest.approx(np.max(np.abs(trap - E_model)), rel=1e-9)
-    # and it is dominated by the offset term at the end of the record
+    # M = dE/dtheta, so what is left at the end is the offset's offset * theta, up to
+    # the trapezoid error (largest across the torque jump at theta_c, < 1e-3 mJ here).
     assert (cmp.torque.energy_mJ - cmp.torque.model_energy_mJ)[-1] == pytest.approx(
-        offset * np.deg2rad(theta[-1]), rel=0.05)
+        offset * np.deg2rad(theta[-1]), abs=2e-3)
 
 
 def test_record_starting_late_shares_the_model_energy_zero(scene, truth):
@@ -342,9 +350,8 @@ def test_torque_from_the_scene_file_is_used(tmp_path, truth):
     assert cmp.residual("torque", REF_MODEL).mean == pytest.approx(-0.1, rel=1e-9)
 
 
-def test_hysteresis_numbers_are_the_models(scene, truth):
-    res, _ = result_from(truth)
-    cmp = compare(res, scene)
+def test_hysteresis_numbers_are_the_models(scene, plain):
+    res, cmp = plain
     h = model.hysteresis(scene.pair())
     s = cmp.summary
     assert s["has_loop"]
@@ -387,3 +394,32 @@ def test_bad_torque_arrays_are_refused(scene, truth):
         compare(res, scene, torque=(np.arange(3.0), np.arange(2.0)))
     with pytest.raises(CompareError, match="non-decreasing"):
         compare(res, scene, torque=(np.array([0.0, 2.0, 1.0]), np.ones(3)))
+
+
+def test_torque_control_branches_agree_with_invert_torque(scene, plain):
+    c = plain[1].control
+    pair = scene.pair()
+    for frac in (0.5, 0.8):
+        M = c.M_min_Nmm + frac * (c.M_peak_Nmm - c.M_min_Nmm)
+        roots = model.invert_torque(pair, M / 1e3)
+        th = np.degrees(roots.theta)
+        # Three roots inside the loop: lower stable, unstable, upper stable.
+        assert list(roots.stable) == [True, False, True]
+        # The dense curve crosses M at the same angles, with the same stability.
+        s = np.sign(c.torque_Nmm - M)
+        cross = np.flatnonzero(s[1:] != s[:-1])
+        assert cross.size == th.size
+        step = np.diff(c.theta_deg).max()
+        for k, (t, st) in zip(cross, zip(th, roots.stable)):
+            assert abs(c.theta_deg[k] - t) <= step
+            assert c.stable[k] == st and c.stable[k + 1] == st
+
+
+def test_shaded_loop_area_is_the_models_dissipated_energy(scene, plain):
+    c = plain[1].control
+    t, m = c.loop_polygon()
+    assert t.size > 10
+    # Shoelace area in (deg, N mm); N mm x rad = mJ.
+    area = 0.5 * abs(np.dot(t, np.roll(m, -1)) - np.dot(m, np.roll(t, -1)))
+    assert np.radians(area) == pytest.approx(c.area_mJ, rel=5e-3)
+    assert c.area_mJ == pytest.approx(1e3 * model.hysteresis(scene.pair()).area, rel=1e-12)
