@@ -153,12 +153,13 @@ def _write_h5(scene, out, frames, *, n, compression):
                 if ds is None:
                     ds = f.create_dataset("frames", shape=(n,) + img.shape, dtype=img.dtype,
                                           chunks=(1,) + img.shape, compression="gzip",
-                                          compression_opts=compression, shuffle=True)
+                                          compression_opts=compression, shuffle=True,
+                                          track_times=False)
                 ds[i] = img
                 rows.append(truth)
             g = f.create_group("truth")
             for k, arr in _collect(rows).items():
-                g.create_dataset(k, data=arr)
+                g.create_dataset(k, data=arr, track_times=False)
             for k, v in _sequence_values(rows[0]).items():
                 g.attrs[k] = v
             f.attrs["scene"] = json.dumps(scene.to_dict())

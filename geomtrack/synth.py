@@ -457,8 +457,8 @@ def _render_opts(scene):
 
 def _clamp_boxes(d):
     """Half extents (x, y, z) of a clamp block and its visible height, mm."""
-    hx = d.W / 2 + 3 * d.R0 + 2.0
-    hy = 3 * d.R0 + 2.0
+    hx = d.W / 2 + 2 * d.R0 + 1.0  # wider than the pair: the measurement must keep it out
+    hy = 2 * d.R0 + 1.5
     show = max(3.0, 0.04 * d.L)
     return hx, hy, 10.0 + show, show
 
@@ -825,7 +825,7 @@ def _illumination(r, h, w):
     rng = np.random.default_rng([int(r.seed) & 0xFFFFFFFF, 0x7E57])
     noise = ndimage.gaussian_filter(rng.standard_normal((h, w)), sigma=max(h, w) / 80)
     noise /= max(np.std(noise), 1e-12)
-    return 1.0 + 0.03 * noise
+    return 1.0 + 0.015 * noise
 
 
 def _rng(seed, index):

@@ -1,0 +1,83 @@
+"""Benchmark the renderer: seconds per frame for a few sizes and options.
+
+Each case renders the paper's set-up (geomtrack/data/paper.toml) at the twist
+angles 0, 360, 1080 and 1800 degrees and reports the median time per frame, the
+megapixels, and the ratio to a baseline measured in the same process (drawing one
+standard normal per pixel of the same image with numpy), so that a loaded machine
+can be told from a slow renderer.
+
+Usage::
+
+    python scripts/bench_render.py [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from importlib.resources import files
+
+import numpy as np
+
+
+def _baseline(h, w, repeat):
+    rng = np.random.default_rng(0)
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        rng.standard_normal((h, w))
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def main(argv=None):
+    from geomtrack import synth
+    from geomtrack.scene import load_scene
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+
+    paper = load_scene(files("geomtrack") / "data" / "paper.toml")
+    # The scale at which the paper's frame is one megapixel.
+    v = synth.view(paper)
+    ppm_1mp = paper.true_px_per_mm * math.sqrt(1e6 / (v.width_px * v.height_px))
+    one = paper.replace(render_px_per_mm=ppm_1mp)
+    cases = [
+        ("1 MP, backlit, supersample 3 (default)", one),
+        ("1 MP, supersample 1", one.replace(render_supersample=1)),
+        ("1 MP, supersample 6", one.replace(render_supersample=6)),
+        ("1 MP, front lit", one.replace(render_lighting="front")),
+        ("1 MP, perspective 800 mm + tilt 3 deg", one.replace(
+            render_camera="perspective", render_distance_mm=800.0, render_axis_tilt_deg=3.0)),
+        ("1 MP, noise + JPEG q=80", one.replace(render_photons=500.0, render_jpeg_quality=80)),
+        ("1 MP, 16 bit, 3 channels", one.replace(render_bit_depth=16, render_channels=3)),
+        ("paper at 15 px/mm", paper),
+        ("paper at 5 px/mm", paper.replace(render_px_per_mm=5.0)),
+    ]
+    angles = (0.0, 360.0, 1080.0, 1800.0)
+    synth.render_frame(one, 1080.0)  # imports and caches out of the timing
+    print(f"{'case':42s} {'size':>11s} {'MP':>5s} {'s/frame':>8s} {'s/MP':>6s} "
+          f"{'x baseline':>10s}")
+    for label, sc in cases:
+        vw = synth.view(sc)
+        h, w = vw.height_px, vw.width_px
+        per = []
+        for _ in range(args.repeat):
+            for th in angles:
+                t = time.perf_counter()
+                synth.render_frame(sc, th)
+                per.append(time.perf_counter() - t)
+        med = statistics.median(per)
+        base = _baseline(h, w, args.repeat)
+        mp = h * w / 1e6
+        print(f"{label:42s} {h:5d}x{w:<5d} {mp:5.2f} {med:8.3f} {med / mp:6.3f} "
+              f"{med / base:10.1f}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
