@@ -402,6 +402,13 @@ class _Video(FrameSource):
     def __len__(self):
         return self._n
 
+    @property
+    def worker_spec(self):
+        # Workers given every other frame would seek on every read, and a seek
+        # in an inter-frame codec decodes from the last key frame: the parent
+        # reads the video once, in order, and sends the frames instead.
+        return None
+
     def name(self, i):
         return f"frame {self._index(i)} of {os.path.basename(self._path)}"
 

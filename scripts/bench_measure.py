@@ -322,13 +322,13 @@ def main(argv=None):
           f"({1e3 / base_rate:.0f} ms/frame, {n_base} frames) |")
     print(f"| speed-up over the baseline | **{rate / base_rate:.0f}x** (target >= 20x) |")
     print(f"| max abs L_B error in contact, measure_frame / baseline | "
-          f"{_max(err_ours):.2f} mm ({len(err_ours)} frames) / {_max(err_base):.2f} mm "
+          f"{_max(err_ours):.3f} mm ({len(err_ours)} frames) / {_max(err_base):.2f} mm "
           f"({len(err_base)} frames) |")
     if fast is not None:
         rate2, n2_ours, ratio2, err2 = fast
         print(f"| measure_frame with downsample = 2 | {rate2:.1f} frames/s "
               f"({1e3 / rate2:.0f} ms/frame, {n2_ours} frames), {ratio2:.0f}x the baseline, "
-              f"max abs L_B error in contact {_max(err2):.2f} mm |")
+              f"max abs L_B error in contact {_max(err2):.3f} mm |")
     for n in (n1, n2):
         m = mem[n]
         print(f"| measure_sequence, {n} frames from HDF5: peak RSS / traced peak | "

@@ -134,6 +134,19 @@ def test_workers_give_the_same_rows_in_frame_order(tmp_path, kind):
     assert par.provenance["workers"] == 2
 
 
+def test_a_video_measured_by_workers_matches_the_serial_run(tmp_path):
+    # the parent reads a video in order and sends the frames (no seeking in workers)
+    path = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25, (32, 24))
+    for v in [5, 50, 7, 90, 3, 60, 40, 20, 70]:
+        w.write(np.full((24, 32, 3), v, np.uint8))
+    w.release()
+    serial = measure_sequence(make_scene(), path, pipeline=FAKE, progress=False)
+    par = measure_sequence(make_scene(), path, pipeline=FAKE, progress=False, workers=2)
+    np.testing.assert_array_equal(par.L_B_mm, serial.L_B_mm)
+    np.testing.assert_allclose(serial.L_B_mm[3:], [90, 3, 60, 40, 20, 70], atol=3)
+
+
 def test_colour_frames_are_measured_as_bt601_grey():
     rgb = np.zeros((4, 16, 16, 3), dtype=np.uint8)
     rgb[..., 0], rgb[..., 1], rgb[..., 2] = 200, 100, 50
