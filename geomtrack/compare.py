@@ -250,7 +250,9 @@ class ModelCurves:
     torque_Nmm : dE_tot/dtheta, N mm
     L_B_closed_mm : L_B of the closed form, eq. (LB) (frozen radius, no bend/contact), mm
     theta_c_deg : float, contact angle of this radius mode, degrees
-    radius, terms, bending_filaments : how the curves were obtained
+    radius, terms, bending_filaments : how the curves were obtained (as
+        :func:`model.solve` records it)
+    energy_fractions : dict of (N,) arrays, E_i / E_tot per term
     """
     theta_deg: np.ndarray
     contact: np.ndarray
@@ -268,13 +270,12 @@ class ModelCurves:
     radius: str
     terms: tuple
     bending_filaments: int
+    energy_fractions: dict = field(default_factory=dict)
 
     def fractions(self):
-        """Energy fractions E_i / E_tot of each term, dict of (N,) arrays (NaN at E_tot = 0)."""
-        with np.errstate(invalid="ignore", divide="ignore"):
-            tot = np.where(self.energy_mJ > 0, self.energy_mJ, np.nan)
-            return {name: getattr(self, f"E_{name}_mJ") / tot
-                    for name in ("twist", "stretch", "bend", "contact")}
+        """Energy fractions E_i / E_tot (``model.energy_fractions``): dict of (N,) arrays
+        keyed ``twist, stretch, bend, contact``, NaN where E_tot = 0."""
+        return self.energy_fractions
 
 
 def _closed_form_L_B_mm(pair, theta_rad):
@@ -323,7 +324,10 @@ def model_curves(pair, theta_deg, *, radius="consistent", terms=MODEL_TERMS,
         torque_Nmm=np.asarray(sol.torque) * _NMM,
         L_B_closed_mm=_closed_form_L_B_mm(pair, np.deg2rad(theta_deg)),
         theta_c_deg=float(np.rad2deg(sol.theta_c)),
-        radius=radius, terms=tuple(terms), bending_filaments=int(bending_filaments))
+        radius=str(sol.radius), terms=tuple(sol.terms),
+        bending_filaments=int(sol.bending_filaments),
+        energy_fractions={k: np.asarray(v, dtype=float)
+                          for k, v in model.energy_fractions(sol).items()})
 
 
 # --------------------------------------------------------------------------

@@ -167,7 +167,8 @@ def _fig_bundle_length(cmp, path):
     ax.set_ylabel("bundle length L_B / L (-)")
     ax.set_title("Helical bundle length")
     ax.set_ylim(bottom=0)
-    ax.legend(fontsize=8, loc="upper left")
+    # L_B rises to the upper right: the lower right corner stays free.
+    ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
     _save(fig, path)
 
@@ -198,7 +199,7 @@ def _fig_radius(cmp, path):
     a.set_xlabel("twist angle theta (deg)")
     a.set_ylabel("R / R_360 (-)")
     a.set_title("Bundle radius, normalised at one turn")
-    a.legend(fontsize=8)
+    a.legend(fontsize=8, loc="best")
     a.grid(alpha=0.3)
 
     b.plot(d.theta_deg, d.R_mm, color=_C["model"], lw=1.8,
@@ -218,7 +219,7 @@ def _fig_radius(cmp, path):
     b.set_xlabel("twist angle theta (deg)")
     b.set_ylabel("radius R (mm)")
     b.set_title("Bundle radius")
-    b.legend(fontsize=8)
+    b.legend(fontsize=8, loc="best")
     b.grid(alpha=0.3)
     _save(fig, path)
 
@@ -350,7 +351,7 @@ def _fig_torque_control(cmp, path):
             ax.plot([], [], color="tab:blue", lw=1.4,
                     label="jump down as M falls past M_min")
     else:
-        ax.text(0.97, 0.05, "monotonic torque profile:\nno hysteresis loop",
+        ax.text(0.97, 0.05, "no torque peak before contact:\nno hysteresis loop",
                 transform=ax.transAxes, fontsize=9, ha="right")
     ax.set_xlabel("prescribed torque M (N mm)")
     ax.set_ylabel("twist angle theta (deg)")

@@ -423,3 +423,22 @@ def test_shaded_loop_area_is_the_models_dissipated_energy(scene, plain):
     area = 0.5 * abs(np.dot(t, np.roll(m, -1)) - np.dot(m, np.roll(t, -1)))
     assert np.radians(area) == pytest.approx(c.area_mJ, rel=5e-3)
     assert c.area_mJ == pytest.approx(1e3 * model.hysteresis(scene.pair()).area, rel=1e-12)
+
+
+def test_model_curves_are_the_model_in_lab_units(scene):
+    from geomtrack.compare import model_curves
+
+    theta = np.linspace(0.0, 900.0, 91)
+    c = model_curves(scene.pair(), theta)
+    sol = model.solve(scene.pair(), np.deg2rad(theta))
+    np.testing.assert_allclose(c.energy_mJ, 1e3 * sol.energy, rtol=1e-12)
+    np.testing.assert_allclose(c.torque_Nmm, 1e3 * sol.torque, rtol=1e-12)
+    np.testing.assert_allclose(c.L_B_mm, 1e3 * sol.L_B, rtol=1e-12)
+    parts = c.E_twist_mJ + c.E_stretch_mJ + c.E_bend_mJ + c.E_contact_mJ
+    np.testing.assert_allclose(parts, c.energy_mJ, rtol=1e-12, atol=1e-15)
+    f = c.fractions()
+    total = f["twist"] + f["stretch"] + f["bend"] + f["contact"]
+    np.testing.assert_allclose(total[1:], 1.0, rtol=1e-12)
+    np.testing.assert_allclose(f["bend"][1:], c.E_bend_mJ[1:] / c.energy_mJ[1:], rtol=1e-12)
+    assert (c.radius, c.terms, c.bending_filaments) == (
+        "consistent", ("twist", "stretch", "bend", "contact"), 2)
