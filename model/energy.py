@@ -76,16 +76,19 @@ def stretch_energy(pair, lam, dlam):
 
 
 def helix_shape_factor(Dq, B):
-    """(kappa R)^2 L_Bs / (L lambda0 ... ) helper: Dq^4 / B^3 with B = sqrt(l_B^2 + Dq^2).
+    """Dq^4 / B^3, the helix factor (kappa R)^2 L_Bs/L of the bend and contact energies.
 
     With kappa R = Dq^2/(Dq^2 + l_B^2) (eq. kappa, never via tan(beta): l_B = 0 at
-    contact) and L_Bs/L_s = lambda0 B / lambda (eqs. LBs, lambda), the bend and contact
-    energies are proportional to (kappa R)^2 B = Dq^4 / B^3, which tends to 0 with B.
+    contact) and L_Bs/L = B = sqrt(l_B^2 + Dq^2) (eq. LBs), (kappa R)^2 B = Dq^4 / B^3,
+    which tends to 0 with B.
     """
-    B3 = B * B * B
+    D2 = Dq * Dq
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(np.real(B) == 0, 0.0, (Dq * Dq) * (Dq * Dq) / np.where(
-            np.real(B) == 0, 1.0, B3))
+        r = D2 * D2 / (B * B * B)
+    zero = np.real(B) == 0
+    if np.any(zero):
+        r = np.where(zero, 0.0, r)
+    return r
 
 
 def bend_energy(pair, lam, Dq, B, *, bending_filaments=2):

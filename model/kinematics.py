@@ -166,10 +166,17 @@ def _helix_terms(pair, theta, l_B, s):
 
 def _excess(pair, l_T, l_B, Dw, Dq, A, B):
     """lambda - lambda0 from eq. (lambdahelix) without cancellation."""
+    return pair.lambda0 * (_safe_ratio(Dw * Dw, A + l_T) + _safe_ratio(Dq * Dq, B + l_B))
+
+
+def _safe_ratio(num, den):
+    """num/den, 0 where den = 0 (there num = 0 too: a length that vanishes with it)."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        tB = np.where(np.real(B + l_B) == 0, 0.0, Dq * Dq / (B + l_B))
-        tA = np.where(np.real(A + l_T) == 0, 0.0, Dw * Dw / (A + l_T))
-    return pair.lambda0 * (tA + tB)
+        r = num / den
+    zero = np.real(den) == 0
+    if np.any(zero):
+        r = np.where(zero, 0.0, r)
+    return r
 
 
 def _residual(pair, theta, l_B, s):
@@ -187,8 +194,7 @@ def _residual(pair, theta, l_B, s):
     lam_r = lam0 + d
     c = 0.25 / pair.R0 ** 2
     G = (pair.gap0 / lam0 - s * s) * c + d / (lam0 * lam_r)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        dA = np.where(np.real(A) == 0, 0.0, s / (L * L * A))
+    dA = _safe_ratio(s, L * L * A)
     dDq = -(s * (theta - thc) / (4.0 * R) + 1.0) / L   # d(theta_c)/ds = 1/R
     with np.errstate(invalid="ignore", divide="ignore"):
         # at l_B = 0, B = Dq (see _helix_terms), so dB/ds = dDq/ds
@@ -196,8 +202,14 @@ def _residual(pair, theta, l_B, s):
     return G, -2.0 * s * c + lam0 * (dA + dB) / (lam_r * lam_r)
 
 
-def _solve_s(pair, theta, l_B, *, maxiter=60):
+def _solve_s(pair, theta, l_B, *, s0=None, maxiter=60):
     """Real root s of the consistent fixed point, vectorised safeguarded Newton.
+
+    ``s0`` is an optional starting guess (e.g. the root at a nearby l_B); by default
+    the frozen-radius stretch is used, within ~1e-4 of the root for lab set-ups.
+    Iteration stops once every element has taken a Newton step below 1e-9 relative
+    (quadratic convergence: the remaining error is then at rounding level) or has
+    collapsed its bracket.
 
     Bracket: at s_lo = sqrt(g0/lambda0) (lambda = lambda0) G >= 0 because
     A + B >= l_T + l_B = 1; at lambda_hi = lambda0 (1 + W/L + R0 (theta + pi)/L),
@@ -215,15 +227,21 @@ def _solve_s(pair, theta, l_B, *, maxiter=60):
     lo = np.full(theta.shape, s_of(lam0, 0.0))
     lam_hi = lam0 * (1.0 + W / L + pair.R0 * (np.abs(theta) + np.pi) / L)
     hi = np.minimum(s_of(lam_hi, lam_hi - lam0), W)
-    # Start from the frozen-radius stretch: within ~1e-4 of the root for lab set-ups.
-    Rf = pair.R0 / math.sqrt(lam0)
-    sf = math.sqrt(pair.gap0 / lam0)
-    thf = 2.0 * math.atan2(sf, 2.0 * Rf)
-    Dq = Rf * (theta - thf) / L
-    A = np.sqrt((1.0 - l_B) ** 2 + (sf / L) ** 2)
-    B = np.sqrt(l_B * l_B + Dq * Dq)
-    lam = lam0 * (A + B)
-    s = np.clip(s_of(lam, lam - lam0), lo, hi)
+    if s0 is None:
+        Rf = pair.R0 / math.sqrt(lam0)
+        sf = math.sqrt(pair.gap0 / lam0)
+        thf = 2.0 * math.atan2(sf, 2.0 * Rf)
+        Dq = Rf * (theta - thf) / L
+        A = np.sqrt((1.0 - l_B) ** 2 + (sf / L) ** 2)
+        B = np.sqrt(l_B * l_B + Dq * Dq)
+        lam = lam0 * (A + B)
+        # one explicit fixed-point pass (R from that stretch, eq. lambdahelix again)
+        # shrinks the ~1e-4 error of the frozen guess about twentyfold for lab set-ups
+        s1 = np.clip(s_of(lam, lam - lam0), lo, hi)
+        R, thc, Dq, Dw, l_T, A, B = _helix_terms(pair, theta, l_B, s1)
+        d = _excess(pair, l_T, l_B, Dw, Dq, A, B)
+        s0 = s_of(lam0 + d, d)
+    s = np.clip(s0, lo, hi)
     for _ in range(maxiter):
         F, dF = _residual(pair, theta, l_B, s)
         lo = np.where(F >= 0, s, lo)
@@ -234,7 +252,8 @@ def _solve_s(pair, theta, l_B, *, maxiter=60):
         new = np.where(bad, 0.5 * (lo + hi), new)
         step = np.abs(new - s)
         s = new
-        if np.all((step <= 8 * _EPS * np.abs(s)) | (hi - lo <= 8 * _EPS * hi) | (F == 0)):
+        if np.all((~bad & (step <= 1e-9 * np.abs(s))) | (hi - lo <= 8 * _EPS * hi)
+                  | (F == 0)):
             break
     return s
 

@@ -119,10 +119,10 @@ def _dE_dl(pair, th, lb, s, radius, terms, nb):
     return np.imag(E) / _H
 
 
-def _s_at(pair, th, lb, radius):
+def _s_at(pair, th, lb, radius, s0=None):
     if radius == "frozen":
         return None
-    return _solve_s(pair, th, lb)
+    return _solve_s(pair, th, lb, s0=s0)
 
 
 def _boundary_layer_estimate(pair, th, radius):
@@ -142,8 +142,9 @@ def _minimise(pair, th, radius, terms, nb):
     # have a second basin of width ~ Dq/Dw there, next to a local minimum at l_B = 0.
     h = 1.0 / (_GRID - 1)
     est = _boundary_layer_estimate(pair, th, radius)
-    extra = np.clip(est[:, None] * np.array([0.25, 1.0, 4.0]), 1e-300, h)
-    extra = np.where(est[:, None] < h, extra, h)
+    extra = est[:, None] * np.array([0.25, 1.0, 4.0])
+    # points that fall outside the first cell refine it instead (no duplicates)
+    extra = np.where((extra > 0) & (extra < h), extra, h * np.array([0.25, 0.5, 0.75]))
     LG = np.sort(np.concatenate([np.broadcast_to(np.linspace(0.0, 1.0, _GRID), (n, _GRID)),
                                  extra], axis=1), axis=1)
     N = LG.shape[1]
@@ -184,6 +185,8 @@ def _minimise(pair, th, radius, terms, nb):
     # boundary layer l_B ~ Dq/Dw << 1 just after contact is reached in a few steps.
     act = ok.copy()
     x0, g0, x1, g1 = p.copy(), gp.copy(), q.copy(), gq.copy()
+    # warm start of the fixed point: the root at the nearest grid point
+    s_cur = None if sg is None else sg[rows, k].copy()
     for it in range(200):
         if not act.any():
             break
@@ -200,7 +203,9 @@ def _minimise(pair, th, radius, terms, nb):
         x = np.where(inside, x, bis)
         if it >= 8 and it % 3 == 2:   # slow case: force a bisection now and then
             x = bis
-        s = _s_at(pair, th[ia], x, radius)
+        s = _s_at(pair, th[ia], x, radius, None if s_cur is None else s_cur[ia])
+        if s is not None:
+            s_cur[ia] = s
         gx = _dE_dl(pair, th[ia], x, s, radius, terms, nb)
         neg = gx < 0
         pos = gx > 0
@@ -221,7 +226,7 @@ def _minimise(pair, th, radius, terms, nb):
     if np.any(odd):
         lb[odd] = lstar_odd
     # Compare with the bounds (already on the grid): keep the global minimum.
-    s = _s_at(pair, th, lb, radius)
+    s = _s_at(pair, th, lb, radius, s_cur)
     E = energy_at(pair, th, lb, radius=radius, terms=terms, bending_filaments=nb, s=s)
     lb = np.where(Eg[:, 0] < E, 0.0, lb)
     E = np.minimum(E, Eg[:, 0])

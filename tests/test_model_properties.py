@@ -58,6 +58,22 @@ def test_solution_is_the_global_minimum_over_the_bundle_length(name):
     np.testing.assert_allclose(sol.energy, E_bf, rtol=0, atol=1e-9 * scale)
 
 
+@pytest.mark.parametrize("pair", [
+    PAPER, model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.01, L=0.172, W=0.04064, mu=MU),
+    STIFF["W=D0, dL/L0=1%"][0]], ids=["paper", "hysteresis figure", "W=D0"])
+def test_global_minimum_on_a_dense_sweep_of_angles(pair):
+    # every regime of the grid: minimiser in the first cell, on a grid node, far out
+    thc = model.theta_c(pair)
+    theta = thc + np.geomspace(1e-6, 30.0, 300)
+    sol = model.solve(pair, theta)
+    E_bf = brute_force_minimum(pair, theta, n=2001)
+    scale = np.abs(sol.energy).max()
+    assert np.all(sol.energy <= E_bf + 1e-12 * scale)
+    np.testing.assert_allclose(sol.energy, E_bf, rtol=0, atol=1e-9 * scale)
+    # and the minimiser moves smoothly: no l_B stuck on a grid node
+    assert np.all(np.diff(sol.l_B) > 0)
+
+
 @pytest.mark.parametrize("name", ["paper", "L/L0=1.4", "R0/L0=0.08", "20 turns"])
 @pytest.mark.parametrize("terms", [("twist", "stretch"), ("twist", "stretch", "bend")])
 def test_global_minimum_holds_for_other_term_sets_and_frozen_radius(name, terms):
