@@ -261,11 +261,11 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
 
 
 def _measure(image, view, scene, theta_deg, opt, stages):
-    gray = as_gray(image)
-    if gray.shape != tuple(view.image_shape):
-        raise MeasureError(f"frame of size {gray.shape[1]} x {gray.shape[0]} px, but the "
-                           f"sequence's first frame is {view.image_shape[1]} x "
-                           f"{view.image_shape[0]} px")
+    image = np.asarray(image)
+    if image.ndim not in (2, 3) or image.shape[:2] != tuple(view.image_shape):
+        h, w = (image.shape[:2] + (0, 0))[:2] if image.ndim >= 2 else (0, 0)
+        raise MeasureError(f"frame of size {w} x {h} px, but the sequence's first frame is "
+                           f"{view.image_shape[1]} x {view.image_shape[0]} px")
     W = scene.clamps.separation_mm
     L = scene.clamps.distance_mm
     ppm = view.px_per_mm
@@ -283,7 +283,7 @@ def _measure(image, view, scene, theta_deg, opt, stages):
     v_lo, v_hi = v_mid + (margin - L / 2) * ppm, v_mid + (L / 2 - margin) * ppm
     if not v_hi - v_lo > 10:
         raise MeasureError(f"clamp margin {margin:.3g} mm leaves no rows to measure")
-    roi, u0, v0 = deskew(gray, view, v_range=(v_lo, v_hi), downsample=ds)
+    roi, u0, v0 = deskew(image, view, v_range=(v_lo, v_hi), downsample=ds)
     bundle_px = (view.diameter_px * 2.2 if not view.in_contact_at_start
                  else view.diameter_px * (W / d_mm + 1.2))
     n, _, _ = flatten(roi, feature_px=bundle_px / ds, polarity=view.polarity,

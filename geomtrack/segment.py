@@ -26,6 +26,7 @@ all rows at once; no Python loop over rows or pixels):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -167,8 +168,9 @@ def otsu_level(values, *, bins=256):
     lo, hi = np.percentile(v, [0.1, 99.9])
     if not hi > lo:
         raise MeasureError("the image has no contrast: cannot split filament from background")
-    hist, edges = np.histogram(np.clip(v, lo, hi), bins=bins, range=(lo, hi))
-    centres = 0.5 * (edges[:-1] + edges[1:])
+    idx = np.clip(((v - lo) * (bins / (hi - lo))).astype(np.int64), 0, bins - 1)
+    hist = np.bincount(idx, minlength=bins).astype(np.float64)
+    centres = lo + (np.arange(bins) + 0.5) * ((hi - lo) / bins)
     w0 = np.cumsum(hist)
     w1 = w0[-1] - w0
     m0 = np.cumsum(hist * centres)
@@ -208,11 +210,11 @@ def normalise(gray, bg, polarity, *, levels=None, edge_px=3):
     """
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = cv2.divide(gray, np.maximum(bg, np.float32(1e-6)))
-    c = (np.float32(1) - ratio) if polarity == "dark" else (ratio - np.float32(1))
+    sign = -1.0 if polarity == "dark" else 1.0
     if levels is None:
         # a regular subsample keeps the cost bounded on large frames
-        step = max(1, int(np.sqrt(c.size / 400_000)))
-        cs = np.ascontiguousarray(c[::step, ::step])
+        step = max(1, int(np.sqrt(ratio.size / 80_000)))
+        cs = sign * (np.ascontiguousarray(ratio[::step, ::step]) - np.float32(1))
         t = otsu_level(cs.ravel())
         mask = (cs > t).astype(np.uint8)
         e = int(np.ceil(edge_px / step))
@@ -227,7 +229,10 @@ def normalise(gray, bg, polarity, *, levels=None, edge_px=3):
     b, f = levels
     if not f - b > 1e-4:
         raise MeasureError(f"filament contrast {f - b:.3g}: too low to segment")
-    n = (c - np.float32(b)) * np.float32(1 / (f - b))
+    # n = (c - b) / (f - b) with c = sign (ratio - 1), as one affine map in OpenCV
+    alpha = sign / (f - b)
+    beta = (-sign - b) / (f - b)
+    n = cv2.addWeighted(ratio, alpha, ratio, 0.0, beta)
     return n, (float(b), float(f))
 
 
@@ -261,7 +266,9 @@ def flatten(gray, *, feature_px, polarity=None, levels=None, smooth_px=1.0):
     bg = estimate_background(gray, feature_px=feature_px, polarity=polarity)
     n, levels = normalise(gray, bg, polarity, levels=levels)
     if smooth_px > 0:
-        n = cv2.GaussianBlur(n, (0, 0), sigmaX=smooth_px)
+        # a kernel truncated at 2.5 sigma: still symmetric, so still unbiased, and faster
+        k = 2 * int(math.ceil(2.5 * smooth_px)) + 1
+        n = cv2.GaussianBlur(n, (k, k), sigmaX=smooth_px, sigmaY=smooth_px)
     return n, polarity, levels
 
 
@@ -335,12 +342,26 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True):
     right image border are closed at the border.
     """
     H, W = n.shape
-    m = n > level
-    pad = np.zeros((H, 1), bool)
-    d = np.diff(np.concatenate([pad, m, pad], axis=1).view(np.int8), axis=1)
-    r_up, c_up = np.nonzero(d == 1)    # first filament pixel at column c_up
-    r_dn, c_dn = np.nonzero(d == -1)   # last filament pixel at column c_dn - 1
-    # np.nonzero is row-major, so ups and downs pair up in order.
+    m = (n > level).view(np.uint8)
+    # transitions inside rows, then the runs that touch the left/right borders
+    d = m[:, 1:].astype(np.int8) - m[:, :-1].astype(np.int8)
+    flat = np.flatnonzero(d)
+    r_t, c_t = np.divmod(flat, W - 1)
+    up = d.ravel()[flat] > 0
+    # an up-transition between columns c and c+1: first filament pixel c+1
+    r_up, c_up = r_t[up], c_t[up] + 1
+    r_dn, c_dn = r_t[~up], c_t[~up] + 1      # first background pixel after a run
+    lb = np.flatnonzero(m[:, 0])
+    rb = np.flatnonzero(m[:, -1])
+    if lb.size or rb.size:
+        r_up = np.concatenate([r_up, lb])
+        c_up = np.concatenate([c_up, np.zeros(lb.size, c_up.dtype)])
+        r_dn = np.concatenate([r_dn, rb])
+        c_dn = np.concatenate([c_dn, np.full(rb.size, W, c_dn.dtype)])
+        ou = np.lexsort((c_up, r_up))
+        od = np.lexsort((c_dn, r_dn))
+        r_up, c_up, r_dn, c_dn = r_up[ou], c_up[ou], r_dn[od], c_dn[od]
+    # row-major order, so ups and downs pair up in order
     left = c_up.astype(np.float64)
     inner = c_up > 0
     a = n[r_up[inner], c_up[inner] - 1].astype(np.float64)

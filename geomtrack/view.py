@@ -221,7 +221,9 @@ def deskew(gray, view, *, v_range, downsample=1):
 
     Parameters
     ----------
-    gray : (H, W) ndarray of float32
+    gray : (H, W) or (H, W, 3) ndarray
+        Any dtype :func:`geomtrack.segment.as_gray` accepts: only the region of
+        interest is converted to float, which keeps the cost of a large frame low.
     view : View
     v_range : (float, float)
         Axial range (px from the fixed clamp plane) to keep.
@@ -230,7 +232,7 @@ def deskew(gray, view, *, v_range, downsample=1):
 
     Returns
     -------
-    roi : (h, w) ndarray of float32
+    roi : (h, w) ndarray of float32, grey levels scaled to [0, 1]
         Output pixel (c, r) sits at u = u0 + c * downsample, v = v0 + r * downsample.
     u0, v0 : float, px
 
@@ -244,7 +246,9 @@ def deskew(gray, view, *, v_range, downsample=1):
     x0, z0 = view.axis_origin
     hw = view.half_width_px
     v_lo, v_hi = v_range
-    H, W = gray.shape
+    H, W = gray.shape[:2]
+    if gray.dtype not in (np.uint8, np.uint16, np.float32):
+        gray = as_gray(gray)
     if abs(math.tan(t)) * max(v_hi - v_lo, 2 * hw) < 0.05:
         # A crop on whole pixels: u, v offsets keep the fraction of the axis position.
         c0 = max(0, int(math.floor(x0 - hw)))
@@ -265,6 +269,7 @@ def deskew(gray, view, *, v_range, downsample=1):
                              borderMode=cv2.BORDER_REPLICATE)
     if roi.size == 0:
         raise MeasureError("the region around the axis lies outside the image")
+    roi = as_gray(roi)
     if downsample > 1:
         h, w = roi.shape
         roi = cv2.resize(roi, (w // downsample, h // downsample), interpolation=cv2.INTER_AREA)
@@ -512,7 +517,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                                         f"{MIN_GAP_PX:g} px): measured as in contact")
     calib = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in calib.items()}
     axis_x = a + b * 0.5 * (z0 + zL)
-    half_width = 0.5 * Wmm * ppm + 3 * diameter_px + 10
+    # the pair never reaches beyond W/2 + R from the axis; 3 % for a lens's magnification
+    half_width = 0.515 * Wmm * ppm + 1.5 * diameter_px + 12
     return View(axis_x_px=float(axis_x), axis_tilt_deg=math.degrees(tilt),
                 z0_row_px=float(z0), zL_row_px=float(zL), px_per_mm=ppm,
                 polarity=polarity, levels=tuple(levels), diameter_px=float(diameter_px),
