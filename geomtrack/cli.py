@@ -219,9 +219,13 @@ def _run_compare(args):
                               "to replace it")
     truth = None
     if args.truth is not None:
+        from .compare import CompareError
         from .stack import read_truth
 
-        truth = read_truth(args.truth)
+        try:
+            truth = read_truth(args.truth)
+        except ValueError as exc:  # the stack module's own error class
+            raise CompareError(f"--truth {args.truth}: {exc}") from None
     cmp = compare(args.result, args.scene, torque=args.torque, truth=truth)
     path = write_report(cmp, out, force=args.force)
     s = cmp.summary
