@@ -652,7 +652,10 @@ def compare(result, scene, *, torque=None, truth=None):
     Raises
     ------
     CompareError
-        Mismatched or malformed inputs; the message names the culprit.
+        Mismatched or malformed inputs, or a result file that cannot be read; the
+        message names the culprit.
+    geomtrack.scene.SceneError
+        A scene file that cannot be read or is invalid.
     """
     import model
 
@@ -662,9 +665,12 @@ def compare(result, scene, *, torque=None, truth=None):
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     if isinstance(result, (str, Path)):
-        from .results import read_result
+        from .results import ResultError, read_result
 
-        result = read_result(result)
+        try:
+            result = read_result(result)
+        except ResultError as exc:
+            raise CompareError(f"result = {str(result)!r}: {exc}") from None
     pair = scene.pair()
     L_mm = scene.clamps.distance_mm
     meas = _measured(result)

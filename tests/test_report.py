@@ -299,3 +299,19 @@ def test_report_folder_permissions_are_not_private(report):
     umask = os.umask(0)
     os.umask(umask)
     assert (out.stat().st_mode & 0o777) == (0o777 & ~umask)
+
+
+def test_cli_compare_bad_inputs_are_one_line_errors(tmp_path, capsys):
+    scene_path = str(files("geomtrack") / "data" / "paper.toml")
+    (tmp_path / "not.h5").write_text("not hdf5")
+    for argv, words in (
+            (["compare", str(tmp_path / "not.h5"), scene_path], ["not.h5"]),
+            (["compare", str(tmp_path / "missing.h5"), scene_path], ["missing.h5"]),
+            (["compare", str(tmp_path / "not.h5"), str(tmp_path / "no.toml")], ["no.toml"]),
+    ):
+        assert main(argv + ["--out", str(tmp_path / "rep")]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("geomtrack compare: error:") and err.count("\n") == 1
+        for w in words:
+            assert w in err
+    assert not (tmp_path / "rep").exists()
