@@ -270,8 +270,10 @@ def _run_rods(args):
     result = simulate(scene, turns=args.turns, elements=args.elements, rate=args.rate,
                       dt=args.dt, progress=not args.quiet)
     write_rods_csv(out, result, force=args.force)
-    print(f"wrote {out}: {result.theta_deg.size} rows, theta_c_deg = "
-          f"{result.theta_c_deg:.1f}, wall time {result.meta['wall_time_s']:.0f} s")
+    contact = (f"contact from {result.theta_c_deg:.0f} deg"
+               if result.theta_c_deg == result.theta_c_deg else "no contact")
+    print(f"wrote {out}: {result.theta_deg.size} rows, {contact}, "
+          f"wall time {result.meta['wall_time_s']:.0f} s")
 
 
 # --- demo ------------------------------------------------------------------

@@ -545,6 +545,24 @@ def _kernels():
     return _KERNELS
 
 
+def _warm_up():
+    """Call every kernel once on a tiny pair of rods (numba compiles on first call)."""
+    k = _kernels()
+    x = np.zeros((3, 3))
+    x[2] = (0.0, 1.0, 2.0)
+    y = x.copy()
+    y[0] = 1.0
+    r = np.full(2, 0.6)
+    n3 = np.zeros(3)
+    bufs = (np.empty(3), np.empty(3, dtype=np.int64), np.empty(3), np.empty((3, 3)))
+    k["gaps"](x, r, y, r, *bufs)
+    k["penalty"](x, r, np.zeros((3, 3)), np.ones(3), np.ones(3), np.zeros((3, 3)),
+                 y, r, np.zeros((3, 3)), np.ones(3), np.zeros((3, 3)), 1.0, 0.1, *bufs)
+    q = np.zeros((3, 3, 2))
+    k["clamp_values"](x.copy(), q, n3, n3, np.eye(3), np.eye(3), 1.0, 0.0)
+    k["clamp_rates"](x, q, np.zeros((3, 3)), np.zeros((3, 2)), 1.0)
+
+
 def contact_length(z, gap, *, tol=0.0):
     """Axial length of the contact region along one rod, m.
 
@@ -870,6 +888,7 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
                                                damping=settings.damping)
     sim.finalize()
 
+    _warm_up()  # compile the kernels now, so that the wall time is the run's
     stepper = PositionVerlet()
     t = 0.0
     last = steps[-1]
@@ -878,8 +897,11 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
     bar = tqdm(total=n_rows, unit="deg", disable=not progress, desc="rods",
                mininterval=1.0)
     check_every = 2000
+    settled = None  # the first steps also compile PyElastica's kernels: time after them
     for step in range(1, last + 1):
         t = stepper.step(sim, t, settings.dt)
+        if step == 1000:
+            settled = _time.perf_counter()
         if step % check_every == 0 or step == last:
             bar.update(len(rows) - bar.n)
             if not np.isfinite(rods[0].position_collection).all() or \
@@ -888,7 +910,9 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
                 raise RodsError(f"the simulation blew up at t = {t:.4g} s (step {step}): "
                                 f"dt = {settings.dt!r} s is too large for these rods")
     bar.close()
-    wall = _time.perf_counter() - wall
+    end = _time.perf_counter()
+    step_us = (end - settled) / (last - 1000) * 1e6 if settled and last > 1000 else math.nan
+    wall = end - wall
     data = np.array(rows, dtype=float)
     times = data[:, 0]
     theta = np.degrees(clamp_angle(times, rate=rate_, ramp_time=ramp))
@@ -898,7 +922,8 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
             "W_mm": geo.separation * 1e3, "L_mm": geo.distance * 1e3,
             "contact": "frictionless node-to-segment penalty",
             "torque": "clamp reaction, (r x F)_z + C_z over both rods",
-            "steps": last, "wall_time_s": round(wall, 2)}
+            "steps": last, "wall_time_s": round(wall, 2),
+            "step_time_us": round(step_us, 1)}
     return RodsResult(theta_deg=theta, torque_top_Nmm=data[:, 1] * 1e3,
                       torque_bottom_Nmm=data[:, 2] * 1e3, axial_force_N=data[:, 3],
                       L_B_mm=data[:, 4] * 1e3, min_gap_mm=data[:, 5] * 1e3,
