@@ -192,6 +192,10 @@ def summarize(res, scene):
                                           / np.maximum(np.abs(M), 1e-12)
                                           * (th > 20))),
            "min_gap": float(np.min(res.min_gap_mm)),
+           "balance": float(np.nanmax(np.abs(res.torque_bottom_Nmm - res.torque_top_Nmm
+                                             - res.drag_torque_Nmm)[th > 10]))
+           if np.isfinite(res.drag_torque_Nmm).any() else math.nan,
+           "drag": float(np.nanmedian(res.drag_torque_Nmm[th > 10])),
            "R": geo.radius * 1e3 / math.sqrt(geo.stretch),
            "ke_ratio": float(np.max(res.kinetic_energy_mJ[th > 30])
                              / np.median(res.kinetic_energy_mJ[th > 30])),
@@ -344,12 +348,15 @@ def comparison_table(s, checkpoints):
 
 
 def checks_table(summaries):
-    rows = ["| set-up | axial force at theta = 0: rods / Cosserat law / neo-Hookean (N) | "
-            "max top - bottom clamp torque (N mm) | smallest gap (mm; R = stretched radius) | "
-            "max / median kinetic energy after 30 deg |", "|---|---|---|---|---|"]
+    rows = ["| run | axial force at theta = 0: rods / Cosserat law / neo-Hookean (N) | "
+            "max bottom - top clamp torque (N mm) | median drag torque (N mm) | "
+            "max abs(bottom - top - drag) after 10 deg (N mm) | "
+            "smallest gap (mm; R = stretched radius) | "
+            "max / median kinetic energy after 30 deg |", "|---|---|---|---|---|---|---|"]
     for name, s in summaries.items():
         rows.append(f"| {name} | {s['F0']:.5f} / {s['F0_cos']:.5f} / {s['F0_neo']:.5f} | "
-                    f"{s['clamp_diff']:.3f} | {s['min_gap']:.4f} ({pct(-s['min_gap'] / s['R'])}"
+                    f"{s['clamp_diff']:.3f} | {s['drag']:.3f} | {s['balance']:.3f} | "
+                    f"{s['min_gap']:.4f} ({pct(-s['min_gap'] / s['R'])}"
                     f" of R) | {s['ke_ratio']:.2f} |")
     return "\n".join(rows)
 
@@ -417,9 +424,10 @@ def write_doc(path, summaries, results, conv, descr, command):
         "and axial force are the clamp reactions; **the rod torque plotted and compared is "
         "the mean of the two clamps**: the damping drags the rotating rods, so the bottom "
         "clamp reads the drag torque more than the top one (the difference is listed "
-        "below and it halves with the rate, see the convergence table). L_B is the axial "
-        "length of the region where the surface gap is at most 0 (ends interpolated "
-        "between nodes); the model's L_B is its bundle length.",
+        "below beside the drag summed independently from the rods' velocities). L_B is "
+        "the axial length of the region where the surface gap is at most 0, each end "
+        "placed where the filaments part tangentially (sqrt(gap) extrapolated to zero "
+        "from the first two nodes outside); the model's L_B is its bundle length.",
         "",
         "The model is `model.solve` (consistent radius, bending of both filaments), "
         "full (twist, stretch, bend, contact) and with twist + stretch only.",
@@ -446,7 +454,8 @@ def write_doc(path, summaries, results, conv, descr, command):
         "",
         "## Checks of the rod runs",
         "",
-        checks_table(summaries),
+        checks_table({**summaries, **{LABELS[k]: v for k, v in conv.items()
+                                      if k != "conv_base"}}),
         "",
         "The rods' axial force follows PyElastica's linear stretch law N = E A0 "
         "(lambda - 1)/lambda, not the neo-Hookean mu A0 (lambda - lambda^-2) of eq. "
