@@ -46,7 +46,7 @@ def _as_1d(name, a, n=None, dtype=float):
     return a
 
 
-def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None):
+def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None, R_mm=None):
     """Contact angle of a sequence from the onset of L_B(theta).
 
     Parameters
@@ -61,6 +61,10 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None)
         Gives L for the closed-form shape and the contact angle of a pair in
         contact from the first frame (W ~ D0). Without it the onset is fitted by a
         quadratic in theta.
+    R_mm : (N,) array_like of float, mm, optional
+        Measured helix radius per frame (NaN before contact). With the scene, it
+        gives the geometric estimate used when the steps are too coarse for the
+        onset fit (see Notes).
 
     Returns
     -------
@@ -73,6 +77,14 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None)
     Notes
     -----
     See the module docstring for why the closed-form onset (eq. (LB)) is fitted.
+    When fewer than two frames fall in the onset window (L_B <= 2 % of L: steps
+    of tens of degrees or more), the extrapolation from far along the curve is
+    no longer reliable (the model's L_B(theta) leaves the closed form), and the
+    contact condition itself is used instead: W cos(theta_c/2) = 2R (eq.
+    (thetac)), with R the measured helix radius extrapolated to the onset by
+    :func:`radius_at`. For W >> D0 this is well conditioned
+    (d theta_c / dR = 4 / (W sin(theta_c/2)), about 0.006 degree per micrometre
+    for the paper's set-up) and does not depend on the frame step at all.
     Without a contact frame, theta_c is NaN ("no contact"); with one contact
     frame only, theta_c is the middle of the bracket between the last frame out
     of contact and the first in contact, with the bracket's uniform-distribution
@@ -113,10 +125,26 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None)
     L = scene.clamps.distance_mm if scene is not None else None
     scale = L if L is not None else float(np.max(lb[idx]))
     sel = idx[lb[idx] <= ONSET_FRACTION * scale]
+    if sel.size < 2 and scene is not None and R_mm is not None:
+        geo = _geometric(th, c, _as_1d("R_mm", R_mm, n)[good][order], scene,
+                         0.5 * (lo_b + hi_b))
+        if geo is not None:
+            tc, tc_err, method = geo
+            if not lo_b <= tc <= hi_b:
+                tc = min(max(tc, lo_b), hi_b)
+                method += " (clipped to the bracket of the contact flags)"
+            return float(tc), float(tc_err), method
     if sel.size < 3:
         sel = idx[:3]
     t, y, s = th[sel], lb[sel], err[sel]
-    tc, tc_err, how = _fit_onset(t, y, s, L)
+    a_fixed = None
+    if sel.size < 3 and scene is not None:
+        # Too few frames to fit the slope too: take it from eq. (LB),
+        # a = R / (L Dw) = R / sqrt(W^2 - 4R^2) per radian, R = R0/sqrt(lambda0).
+        R = scene.filament.radius_mm / math.sqrt(L / scene.filament.relaxed_length_mm)
+        W = scene.clamps.separation_mm
+        a_fixed = R / math.sqrt(max((W - 2 * R) * (W + 2 * R), 1e-300)) * math.pi / 180
+    tc, tc_err, how = _fit_onset(t, y, s, L, a_fixed=a_fixed)
     method = f"{how} on {sel.size} frames with L_B <= {max(y):.3g} mm"
     if not lo_b <= tc <= hi_b:
         tc = min(max(tc, lo_b), hi_b)
@@ -125,9 +153,43 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None)
     return float(tc), float(tc_err), method
 
 
-def _fit_onset(t, y, s, L):
+def _geometric(th, c, R, scene, guess):
+    """theta_c from W cos(theta_c/2) = 2R (eq. (thetac)) with the measured R at onset."""
+    ok = c & np.isfinite(R)
+    if ok.sum() < 1:
+        return None
+    Rc = radius_at(th[ok], R[ok], at_deg=guess)
+    if not np.isfinite(Rc):
+        return None
+    W = scene.clamps.separation_mm
+    d = (W - 2 * Rc) * (W + 2 * Rc)
+    if d <= 0:
+        return None
+    tc = 2 * math.degrees(math.atan2(math.sqrt(d), 2 * Rc))
+    # error from the scatter of R about its trend near the onset
+    near = ok & (np.abs(th - guess) <= max(60.0, 3 * float(np.median(np.diff(th)))))
+    sR = float(np.std(R[near], ddof=1) / math.sqrt(near.sum())) if near.sum() > 2 else 0.002 * Rc
+    dtc = math.degrees(4 / math.sqrt(d)) * sR
+    return tc, dtc, (f"contact condition W cos(theta_c/2) = 2R (eq. thetac) with the measured "
+                     f"R = {Rc:.4f} mm at onset (steps too coarse for the onset fit)")
+
+
+def _fit_onset(t, y, s, L, *, a_fixed=None):
     """Weighted fit of the onset; returns (theta_c, error, description)."""
     from scipy.optimize import least_squares
+
+    if a_fixed is not None:
+        def res1(p):
+            x = a_fixed * (t - p[0])
+            return (L * x / (1 + x) - y) / s
+        # invert the closed form at the first point for a start
+        x0 = y[0] / max(L - y[0], 1e-9)
+        r = least_squares(res1, [t[0] - x0 / a_fixed], x_scale="jac")
+        jj = float(np.sum(r.jac ** 2))
+        chi2 = float(r.fun @ r.fun) / max(t.size - 1, 1)
+        err = math.sqrt(max(chi2, 1.0) / jj) if jj > 0 else math.nan
+        return (float(r.x[0]), err,
+                "closed-form onset fit (eq. LB) with the slope of the scene's geometry")
 
     # first guess: a line through the points
     if t.size >= 2 and np.ptp(t) > 0:

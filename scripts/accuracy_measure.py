@@ -89,7 +89,8 @@ def compare(name, scene, cols, view, truth, dt, warns):
         cover = np.abs(cols["L_B_mm"] - truth["L_B_mm"])[both] <= 3 * cols["L_B_err_mm"][both]
     tc, tc_err, method = estimate_theta_c(cols["theta_deg"], c_meas & ok,
                                           np.where(ok, cols["L_B_mm"], np.nan),
-                                          L_B_err_mm=cols["L_B_err_mm"], scene=scene)
+                                          L_B_err_mm=cols["L_B_err_mm"], scene=scene,
+                                          R_mm=np.where(ok, cols["R_mm"], np.nan))
     R360 = radius_at(cols["theta_deg"], np.where(ok, cols["R_mm"], np.nan))
     tr360 = radius_at(truth["theta_deg"], np.where(c_true, truth["R_mm"], np.nan))
     ppm_true = float(truth["px_per_mm"])

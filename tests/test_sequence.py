@@ -108,3 +108,18 @@ def test_mismatched_lengths_raise():
         estimate_theta_c([0, 1, 2], [0, 1], [0, 1, 2])
     with pytest.raises(MeasureError, match="R_mm"):
         radius_at([0, 1, 2], [1.0])
+
+
+@pytest.mark.parametrize("step,start", [(120.0, 0.0), (45.0, 11.0)])
+def test_coarse_steps_use_the_contact_condition_with_the_measured_radius(step, start):
+    sc = paper(step, start)
+    tr = synth.sequence_truth(sc)
+    c = tr["contact"].astype(bool)
+    rng = np.random.default_rng(4)
+    R = np.where(c, tr["R_mm"] * (1 + rng.normal(0, 0.001, c.size)), np.nan)
+    lb = np.where(c, tr["L_B_mm"], 0.0)
+    tc, err, method = estimate_theta_c(tr["theta_deg"], c, lb, scene=sc, R_mm=R)
+    assert "contact condition" in method
+    # independent: eq. (thetac) with the true radius at onset
+    assert abs(tc - tr["theta_c_deg"]) <= 0.1
+    assert abs(tc - tr["theta_c_deg"]) <= 4 * err + 0.02
