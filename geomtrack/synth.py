@@ -127,8 +127,11 @@ class FrameGeometry:
 
     @property
     def phase_deg(self):
-        """Polar angle of filament 1 at the helix's top end, theta_c/2 (NaN before contact)."""
-        return self.theta_c_deg / 2 if self.contact else math.nan
+        """Polar angle of filament 1 at the helix's top end, theta_c/2 (NaN before contact).
+
+        Negative for a negative twist, whose shape is the mirror image (y -> -y).
+        """
+        return math.copysign(self.theta_c_deg / 2, self.theta_deg) if self.contact else math.nan
 
     def truth(self, frame=0):
         """Per-frame truth as a dict of scalars named as in :data:`FRAME_TRUTH_KEYS`."""
@@ -149,8 +152,8 @@ def _closed_form(d, theta):
     R = d.R0 / math.sqrt(lam0)
     tc = float(_contact_angle(d.W, R))
     theta = np.asarray(theta, dtype=float)
-    contact = theta >= tc
-    Dq = R * np.maximum(theta - tc, 0.0) / d.L
+    contact = np.abs(theta) >= tc  # a negative twist is the mirror image
+    Dq = R * np.maximum(np.abs(theta) - tc, 0.0) / d.L
     Dw = math.sqrt(max((d.W - 2 * R) * (d.W + 2 * R), 0.0)) / d.L
     with np.errstate(invalid="ignore", divide="ignore"):
         lB = np.where(Dw + Dq > 0, Dq / (Dw + Dq), 1.0)  # eq. (LB)
@@ -257,7 +260,7 @@ def frame_geometry(pair_or_scene, theta_deg, *, L_B_mm=None, R_mm=None, geometry
     if 2 * R_mm > d.W:
         raise RenderError(f"R_mm = {R_mm!r}: the filaments (diameter {2 * R_mm:g} mm) "
                           f"would overlap at the clamps, W = {d.W:g} mm")
-    theta = math.radians(theta_deg)
+    theta = abs(math.radians(theta_deg))  # a negative twist is the mirror image
     tc = float(_contact_angle(d.W, R_mm))
     if L_B_mm is None:
         L_B_mm = 0.0
@@ -280,7 +283,7 @@ def _helix_phi(g, s):
     """Polar angle (rad) of filament 1 at helix parameter s in [0, 1]."""
     tc = math.radians(g.theta_c_deg)
     th = math.radians(g.theta_deg)
-    return tc / 2 + max(th - tc, 0.0) * s
+    return math.copysign(1.0, th) * (tc / 2 + max(abs(th) - tc, 0.0) * s)
 
 
 def _filament1(g, *, n_helix, n_top=2, n_bottom=2):
@@ -421,7 +424,7 @@ class View:
             d = self.distance_mm
             nrm = np.sqrt(xs * xs + d * d + zs * zs)
             return ((0.0, -d, self.L_mm / 2), (-xs / nrm, d / nrm, zs / nrm))
-        # Orthographic rays start on a plane in front of everything (y = -1e3 L).
+        # Orthographic rays start on a plane in front of everything (y = -4 L).
         return ((-xs, -self._y_start, zs + self.L_mm / 2), (0.0, 1.0, 0.0))
 
     @property
@@ -591,7 +594,7 @@ def _objects(g, d, r, ppm):
     tol = 0.02 / ppm
     n_helix = 2
     if g.contact and g.L_B_mm > 0:
-        dth = math.radians(max(g.theta_deg - g.theta_c_deg, 0.0))
+        dth = math.radians(max(abs(g.theta_deg) - g.theta_c_deg, 0.0))
         arc = math.hypot(g.L_B_mm, g.R_mm * dth)
         kappa = (g.R_mm * dth) ** 2 / arc ** 2 / g.R_mm
         h = math.sqrt(8 * tol / kappa) if kappa > 0 else arc
@@ -624,7 +627,16 @@ def _objects(g, d, r, ppm):
 def _bbox(v, pts, pad_mm, h, w, pad_px=1.5):
     """Pixel bounding box (r0, r1, c0, c1) of points padded by pad_mm at their depth."""
     u, row, s = v.project(pts)
-    rp = pad_mm * np.max(s) * 1.02 + pad_px
+    grow = 1.02
+    if v.camera == "perspective":
+        # A sphere off the optical axis projects to an ellipse stretched by up to
+        # 1/cos^2 of the off-axis angle (and by 1/sqrt(1 - (r/D)^2) close up).
+        depth = v.distance_mm + pts[:, 1]
+        near = np.maximum(depth - pad_mm, 1e-6 * v.distance_mm)
+        tan2 = np.max((pts[:, 0] ** 2 + (pts[:, 2] - v.L_mm / 2) ** 2) / near ** 2)
+        grow *= (1.0 + tan2) / math.sqrt(max(1.0 - (pad_mm / np.min(near)) ** 2, 1e-6))
+        s = s * depth / near  # the scale at the near side of the sphere
+    rp = pad_mm * np.max(s) * grow + pad_px
     c0 = max(0, int(math.floor(np.min(u) - rp)))
     c1 = min(w, int(math.ceil(np.max(u) + rp)) + 1)
     r0 = max(0, int(math.floor(np.min(row) - rp)))
@@ -1057,7 +1069,10 @@ def torque_record(scene, *, noise_Nmm=None, drift_Nmm=None, seed=None):
     theta_deg : (N,) ndarray of float, degrees
     torque_Nmm : (N,) ndarray of float, N mm
     """
-    theta_deg = np.asarray(scene.angles_deg(), dtype=float)
+    try:
+        theta_deg = np.asarray(scene.angles_deg(), dtype=float)
+    except ValueError as exc:
+        raise RenderError(f"cannot make a torque record: {exc}") from None
     M = _model_torque_Nmm(scene, np.radians(theta_deg))
     scale = float(np.max(np.abs(M))) if M.size else 0.0
     noise = 0.01 * scale if noise_Nmm is None else float(noise_Nmm)

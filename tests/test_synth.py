@@ -458,3 +458,14 @@ def test_torque_record_is_model_torque_plus_noise_and_drift(tmp_path):
     back = np.loadtxt(path, delimiter=",", skiprows=1)
     np.testing.assert_array_equal(back[:, 0], th)
     np.testing.assert_array_equal(back[:, 1], noisy)
+
+
+def test_negative_twist_is_the_mirror_image():
+    sc = _scene()
+    for theta in (100.0, 800.0):
+        a, ga = synth.centerlines(sc, theta, n=301)
+        b, gb = synth.centerlines(sc, -theta, n=301)
+        np.testing.assert_allclose(b, a * [1, -1, 1], atol=1e-12)
+        assert gb.contact == ga.contact and gb.L_B_mm == pytest.approx(ga.L_B_mm)
+        if ga.contact:
+            assert gb.phase_deg == pytest.approx(-ga.phase_deg)

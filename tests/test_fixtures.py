@@ -1,0 +1,101 @@
+"""The fixture set regenerates bit for bit from its scene files, and stays in budget."""
+
+import importlib.util
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from geomtrack import synth
+from geomtrack.scene import load_scene
+from geomtrack.stack import read_truth
+
+ROOT = Path(__file__).resolve().parent.parent
+FIXTURES = ROOT / "fixtures"
+BUDGET = 20_000_000  # bytes
+
+
+def _make_fixtures():
+    spec = importlib.util.spec_from_file_location("make_fixtures",
+                                                  ROOT / "scripts" / "make_fixtures.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+MAKE = _make_fixtures()
+NAMES = sorted(MAKE.FIXTURES)
+
+
+def test_fixture_set_is_complete_and_within_budget():
+    present = sorted(p.parent.name for p in FIXTURES.glob("*/stack.h5"))
+    assert present == NAMES
+    total = sum(p.stat().st_size for p in FIXTURES.rglob("*") if p.is_file())
+    assert total <= BUDGET
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fixture_frames_regenerate_bit_for_bit(name):
+    folder = FIXTURES / name
+    what, raw = MAKE.FIXTURES[name]
+    # The scene file is what the script writes.
+    assert (folder / "scene.toml").read_text() == MAKE.to_toml(
+        raw, comment=f"Fixture {name}: {what}.\n"
+                     "Regenerate with: python scripts/make_fixtures.py --only " + name)
+    scene = load_scene(folder / "scene.toml")
+    truth = read_truth(folder / "stack.h5")
+    n = truth["frame"].size
+    assert n == len(scene.angles_deg())
+    np.testing.assert_array_equal(truth["theta_deg"], scene.angles_deg())
+    with h5py.File(folder / "stack.h5", "r") as f:
+        ds = f["frames"]
+        for k in sorted({n - 1, n // 2}):
+            # Render from the stored geometry: this checks the renderer, whatever
+            # later refinements of the model do to the last bits of L_B and R.
+            img, _ = synth.render_frame(scene, truth["theta_deg"][k], index=k,
+                                        L_B_mm=truth["L_B_mm"][k], R_mm=truth["R_mm"][k])
+            stored = ds[k]
+            assert stored.dtype == img.dtype and stored.shape == img.shape
+            assert np.array_equal(stored, img), f"{name} frame {k} differs"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fixture_truth_is_current(name):
+    """The stored truth is what synth computes now (else: run scripts/make_fixtures.py)."""
+    folder = FIXTURES / name
+    scene = load_scene(folder / "scene.toml")
+    stored = read_truth(folder / "stack.h5")
+    now = synth.sequence_truth(scene)
+    for k in synth.FRAME_TRUTH_KEYS:
+        np.testing.assert_allclose(stored[k], now[k], rtol=1e-9, atol=1e-12,
+                                   err_msg=f"{name}: {k} is stale; run scripts/make_fixtures.py")
+    for k in synth.SEQUENCE_TRUTH_KEYS:
+        if isinstance(now[k], str):
+            assert stored[k] == now[k], k
+        else:
+            np.testing.assert_allclose(stored[k], now[k], rtol=1e-9, err_msg=k)
+
+
+def _regenerates_exactly(name, tmp_path):
+    MAKE.make(name, tmp_path)
+    new, old = tmp_path / name / "stack.h5", FIXTURES / name / "stack.h5"
+    assert (tmp_path / name / "scene.toml").read_bytes() == \
+        (FIXTURES / name / "scene.toml").read_bytes()
+    with h5py.File(new, "r") as a, h5py.File(old, "r") as b:
+        assert a["frames"].shape == b["frames"].shape
+        for k in range(a["frames"].shape[0]):
+            assert a["frames"][k].tobytes() == b["frames"][k].tobytes(), (name, k)
+        for key in b["truth"]:
+            np.testing.assert_array_equal(a["truth"][key][()], b["truth"][key][()])
+        assert dict(a.attrs) == dict(b.attrs)
+
+
+def test_smallest_fixture_regenerates_exactly_from_the_script(tmp_path):
+    _regenerates_exactly("sixteen_bit", tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_every_fixture_regenerates_exactly_from_the_script(name, tmp_path):
+    _regenerates_exactly(name, tmp_path)
