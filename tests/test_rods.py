@@ -365,3 +365,10 @@ def test_model_residuals_measure_the_offset_from_the_model():
     after = {(r.quantity, r.model): r for r in model_residuals(res, scene,
                                                                after_contact_only=True)}
     assert after["torque", "full"].n == int(np.count_nonzero(sol.contact))
+
+
+def test_a_time_step_too_large_is_reported_not_returned():
+    pytest.importorskip("elastica")
+    with pytest.raises(RodsError, match=r"blew up .* dt = 0\.0001"):
+        simulate(small_scene(), turns=20 / 360, elements=20, rate=5.0, dt=1e-4,
+                 ramp_time=2e-3, progress=False)
