@@ -328,11 +328,24 @@ def _glob_files(pattern):
 
 # --- multi-page TIFF ---------------------------------------------------------
 class _MultiPageTiff(FrameSource):
-    _order = "BGR"
+    """Pages of a TIFF file as frames.
+
+    ``cv2.imreadmulti(path, k, 1)`` walks the k directories before page k on
+    every call, which makes a run over N pages cost O(N^2) directory reads
+    (about 0.05 ms each: 100 s over 2,000 pages). Pages that tifffile (a
+    dependency of scikit-image) decodes without extra codecs -- uncompressed,
+    deflate, packbits; grey or RGB, contiguous -- are therefore read through
+    it, from an open file with the directory offsets known: O(1) per page.
+    Others (LZW, JPEG, ... without imagecodecs) go through OpenCV.
+    """
+    _order = "RGB"
+    _TIFFFILE_COMPRESSION = (1, 8, 32946, 32773)  # none, deflate, deflate (old), packbits
+    _TIFFFILE_PHOTOMETRIC = (1, 2)                # min-is-black, RGB
 
     def __init__(self, path):
         self._path = str(path)
         self.spec = self._path
+        self._tf = None
         n = cv2.imcount(self._path, cv2.IMREAD_UNCHANGED)
         if n <= 0:
             raise FrameError(f"{self._path}: not a TIFF file OpenCV can read")
@@ -350,15 +363,43 @@ class _MultiPageTiff(FrameSource):
                 f"{_shape_text(self.shape)} {self.dtype}")
 
     def _read(self, i):
-        # imreadmulti(start, count) skips the pages before `start` without
-        # decoding them, so one page costs about one decode.
+        img = self._read_tifffile(i)
+        if img is not None:
+            return img
         try:
             ok, mats = cv2.imreadmulti(self._path, i, 1, flags=cv2.IMREAD_UNCHANGED)
         except cv2.error as exc:
             raise FrameError(f"cannot decode {self.name(i)}: {exc}") from None
         if not ok or not mats:
             raise FrameError(f"cannot decode {self.name(i)} of {self._path}")
-        return mats[0]
+        img = mats[0]
+        if img.ndim == 3 and img.shape[2] >= 3:  # OpenCV's BGR(A) to RGB
+            img = np.ascontiguousarray(img[:, :, 2::-1])
+        return img
+
+    def _read_tifffile(self, i):
+        """Page i through tifffile, or None when tifffile is missing or cannot decode it."""
+        if self._tf is False:
+            return None
+        try:
+            if self._tf is None:
+                import tifffile
+
+                self._tf = tifffile.TiffFile(self._path)
+                self._tf.pages.cache = False  # keep offsets only: memory flat in N
+            if self._n != len(self._tf.pages):
+                raise ValueError("page counts differ")
+            page = self._tf.pages[i]
+            if (int(page.compression) not in self._TIFFFILE_COMPRESSION
+                    or int(page.photometric) not in self._TIFFFILE_PHOTOMETRIC
+                    or int(page.planarconfig) != 1):
+                return None
+            return page.asarray()
+        except ImportError:
+            self._tf = False
+            return None
+        except Exception:  # noqa: BLE001 - any tifffile trouble: let OpenCV try
+            return None
 
     def _sizes(self):
         try:
@@ -366,6 +407,16 @@ class _MultiPageTiff(FrameSource):
         except (OSError, ValueError, struct.error):
             return
         yield from enumerate(sizes[: self._n])
+
+    def close(self):
+        if self._tf:
+            self._tf.close()
+        self._tf = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_tf"] = None
+        return state
 
 
 # --- video ------------------------------------------------------------------

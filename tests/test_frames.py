@@ -82,11 +82,22 @@ def test_a_single_image_is_a_sequence_of_one(tmp_path):
 
 
 # --- multi-page TIFF, video, HDF5, memory -----------------------------------------------
-@pytest.mark.parametrize("dtype,shape", [(np.uint8, (20, 30)), (np.uint16, (20, 30, 3))])
-def test_multipage_tiff_pages_are_frames(tmp_path, dtype, shape):
+_TIFF_COMPRESSION = {"lzw": cv2.IMWRITE_TIFF_COMPRESSION_LZW,  # OpenCV's default: via cv2
+                     "none": cv2.IMWRITE_TIFF_COMPRESSION_NONE,  # via tifffile
+                     "deflate": cv2.IMWRITE_TIFF_COMPRESSION_ADOBE_DEFLATE}
+
+
+def _write_tiff(path, frames, compression="lzw"):
+    assert cv2.imwritemulti(str(path), [f[:, :, ::-1] if f.ndim == 3 else f for f in frames],
+                            [cv2.IMWRITE_TIFF_COMPRESSION, _TIFF_COMPRESSION[compression]])
+
+
+@pytest.mark.parametrize("compression", ["lzw", "none", "deflate"])
+@pytest.mark.parametrize("dtype,shape", [(np.uint8, (20, 30)), (np.uint16, (20, 30, 3)),
+                                         (np.uint8, (20, 30, 3)), (np.uint16, (20, 30))])
+def test_multipage_tiff_pages_are_frames(tmp_path, dtype, shape, compression):
     frames = _frames(9, shape, dtype)
-    assert cv2.imwritemulti(str(tmp_path / "s.tif"),
-                            [f[:, :, ::-1] if f.ndim == 3 else f for f in frames])
+    _write_tiff(tmp_path / "s.tif", frames, compression)
     src = open_frames(tmp_path / "s.tif")
     assert len(src) == 9 and src.shape == shape and src.dtype == dtype
     for i in (0, 8, 4):  # out of order on purpose
@@ -97,7 +108,7 @@ def test_multipage_tiff_pages_are_frames(tmp_path, dtype, shape):
 
 def test_multipage_tiff_with_a_page_of_another_size_is_refused(tmp_path):
     pages = [np.zeros((20, 30), np.uint8)] * 3 + [np.zeros((22, 30), np.uint8)]
-    assert cv2.imwritemulti(str(tmp_path / "s.tif"), pages)
+    _write_tiff(tmp_path / "s.tif", pages, "none")
     src = open_frames(tmp_path / "s.tif")
     with pytest.raises(FrameError, match=r"page 3 of s.tif is 22 x 30 px .* page 0 of s.tif"
                                          r" is 20 x 30 px"):
@@ -259,10 +270,11 @@ def _peak_iterating(src):
         tracemalloc.stop()
 
 
-@pytest.mark.parametrize("kind", ["hdf5", "tiff"])
+@pytest.mark.parametrize("kind", ["hdf5", "tiff-none", "tiff-lzw"])
 def test_reading_is_lazy(tmp_path, kind):
     shape = (100, 200)  # 20 kB a frame
-    n = 600             # 12 MB in all
+    # 12 MB in all; fewer pages through OpenCV, whose page k costs O(k)
+    n = 250 if kind == "tiff-lzw" else 600
     frame = np.arange(shape[0] * shape[1], dtype=np.uint8).reshape(shape)
     if kind == "hdf5":
         with h5py.File(tmp_path / "s.h5", "w") as f:
@@ -271,7 +283,7 @@ def test_reading_is_lazy(tmp_path, kind):
                 ds[i] = frame
         spec = f"{tmp_path / 's.h5'}:/frames"
     else:
-        assert cv2.imwritemulti(str(tmp_path / "s.tif"), [frame] * n)
+        _write_tiff(tmp_path / "s.tif", [frame] * n, kind.split("-")[1])
         spec = tmp_path / "s.tif"
     short = _peak_iterating(open_frames(spec))  # the source object is opened untraced
     src = open_frames(spec)
@@ -282,7 +294,7 @@ def test_reading_is_lazy(tmp_path, kind):
         peak_10 = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert short < 10 * frame.nbytes, short  # all 600 frames: a few frames' worth at most
+    assert short < 10 * frame.nbytes, short  # all n frames: a few frames' worth at most
     assert short < peak_10 + 5 * frame.nbytes
 
 
@@ -321,3 +333,17 @@ def test_an_unreadable_first_frame_is_an_error_naming_it(tmp_path):
     cv2.imwrite(str(tmp_path / "f1.png"), np.zeros((8, 8), np.uint8))
     with pytest.raises(FrameError, match=r"frame 0 \(f0.png\)"):
         open_frames(tmp_path)
+
+
+def test_uncompressed_tiff_pages_are_read_directly_not_by_walking_pages(tmp_path, monkeypatch):
+    # cv2.imreadmulti(path, k, 1) walks k directories per call: O(N^2) over a run
+    frames = _frames(5, (10, 12, 3), np.uint16)
+    _write_tiff(tmp_path / "s.tif", frames, "none")
+    src = open_frames(tmp_path / "s.tif")
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("cv2.imreadmulti called for an uncompressed page")
+
+    monkeypatch.setattr(cv2, "imreadmulti", refuse)
+    np.testing.assert_array_equal(src[4], frames[4])
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(src))[3], frames[3])
