@@ -80,7 +80,7 @@ def _g(x, digits=3):
         return "n/a"
     if x == 0:
         return "0"
-    if 1e-3 <= abs(x) < 1e5:
+    if 1e-4 <= abs(x) < 1e5:
         decimals = max(0, digits - 1 - int(math.floor(math.log10(abs(x)))))
         return f"{x:.{decimals}f}"
     return f"{x:.{digits - 1}e}"
@@ -497,7 +497,9 @@ def _short(value, limit=300):
 def _markdown(cmp, figures):
     s = cmp.summary
     sc = cmp.scene
-    title = sc.path.name if sc.path is not None else "scene"
+    title = ("scene" if sc.path is None else
+             sc.path.name if sc.path.name != "scene.toml" or not sc.path.parent.name else
+             f"{sc.path.parent.name}/{sc.path.name}")
     md = [f"# Measured against modelled: {title}", "",
           "Twisted pair of elastic filaments, measured frame by frame and set against the "
           "elasto-geometric model of Chopin, Biswas & Kudrolli (PRE 109, 025003, 2024), "

@@ -315,3 +315,25 @@ def test_cli_compare_bad_inputs_are_one_line_errors(tmp_path, capsys):
         for w in words:
             assert w in err
     assert not (tmp_path / "rep").exists()
+
+
+def test_a_sequence_that_never_touches_still_reports(tmp_path):
+    # Ten frames up to 90 deg: no contact, no theta_c, no R_360 in the measurement.
+    scene = _scene().replace(twist_step_deg=10.0, twist_count=10)
+    truth = _truth(scene)
+    assert not truth["contact"].any()
+    n = truth["theta_deg"].size
+    nan = np.full(n, np.nan)
+    res = MeasureResult(frame=np.arange(n), theta_deg=truth["theta_deg"],
+                        contact=np.zeros(n, bool), L_B_mm=np.zeros(n), L_B_err_mm=nan,
+                        R_mm=nan, R_err_mm=nan, pitch_mm=nan, z_top_mm=nan,
+                        z_bottom_mm=nan, status=np.array(["ok"] * n),
+                        stages=np.array([""] * n), theta_c_method="no onset seen")
+    cmp = compare(res, scene, truth=truth)
+    assert cmp.residual("L_B", REF_MODEL).n == 0
+    assert np.isnan(cmp.summary["theta_c_diff_consistent_deg"])
+    with pytest.raises(KeyError):
+        cmp.residual("R/R_360", REF_MODEL)          # no R_360 to normalise by
+    md = write_report(cmp, tmp_path / "r").read_text()
+    assert "| L_B | model (consistent radius) | mm | n/a | n/a | n/a | n/a | 0 |" in md
+    assert (tmp_path / "r" / "radius.png").exists()
