@@ -222,7 +222,8 @@ def _solve_s(pair, theta, l_B, *, s0=None, maxiter=60):
     theta, l_B = np.broadcast_arrays(theta, l_B)
 
     def s_of(lam, dlam):
-        return np.sqrt((pair.gap0 + W * W * dlam) / lam)
+        # rounding can put lambda a hair below lambda0: s is then sqrt(g0/lambda0)
+        return np.sqrt(np.maximum(pair.gap0 + W * W * dlam, 0.0) / lam)
 
     lo = np.full(theta.shape, s_of(lam0, 0.0))
     lam_hi = lam0 * (1.0 + W / L + pair.R0 * (np.abs(theta) + np.pi) / L)

@@ -125,12 +125,15 @@ def _s_at(pair, th, lb, radius, s0=None):
     return _solve_s(pair, th, lb, s0=s0)
 
 
-def _boundary_layer_estimate(pair, th, radius):
-    """Closed-form minimiser l_B = Dq/(Dq + Dw) (eq. LB) at the radius of l_B = 0."""
-    st = helix_state(pair, th, 0.0, radius=radius)
+def _boundary_layer_estimate(pair, th, radius, l_B):
+    """Closed-form l_B = Dq/(Dq + Dw) and l_T = Dw/(Dq + Dw) (eq. LB), evaluated
+    with the radius of the given l_B."""
+    st = helix_state(pair, th, l_B, radius=radius)
     with np.errstate(invalid="ignore", divide="ignore"):
-        est = np.real(st.Dq / (st.Dq + st.Dw))
-    return np.where(np.isfinite(est), est, 0.5)
+        lb = np.real(st.Dq / (st.Dq + st.Dw))
+        lt = np.real(st.Dw / (st.Dq + st.Dw))
+    ok = np.isfinite(lb) & np.isfinite(lt)
+    return np.where(ok, lb, 0.5), np.where(ok, lt, 0.5)
 
 
 def _minimise(pair, th, radius, terms, nb):
@@ -138,15 +141,21 @@ def _minimise(pair, th, radius, terms, nb):
     n = th.size
     rows = np.arange(n)
     # Uniform grid plus three points around the closed-form minimiser when it falls
-    # inside the first cell: just after contact with bend, nearly touching filaments
-    # have a second basin of width ~ Dq/Dw there, next to a local minimum at l_B = 0.
+    # inside the first or the last cell. Just after contact with bend, nearly
+    # touching filaments have a basin of width ~ Dq/Dw next to a local minimum at
+    # l_B = 0; at small twist in contact from the start, the minimum sits in a layer
+    # l_T ~ Dw/Dq next to l_B = 1 over which E(l_B) is flat to 1e-16.
     h = 1.0 / (_GRID - 1)
-    est = _boundary_layer_estimate(pair, th, radius)
-    extra = est[:, None] * np.array([0.25, 1.0, 4.0])
-    # points that fall outside the first cell refine it instead (no duplicates)
-    extra = np.where((extra > 0) & (extra < h), extra, h * np.array([0.25, 0.5, 0.75]))
+    fill = h * np.array([0.25, 0.5, 0.75])
+    est0, _ = _boundary_layer_estimate(pair, th, radius, 0.0)
+    _, est1 = _boundary_layer_estimate(pair, th, radius, 1.0)
+    lo_pts = est0[:, None] * np.array([0.25, 1.0, 4.0])
+    # points outside the cell refine it instead (no duplicate nodes)
+    lo_pts = np.where((lo_pts > 0) & (lo_pts < h), lo_pts, fill)
+    hi_pts = est1[:, None] * np.array([0.25, 1.0, 4.0])
+    hi_pts = 1.0 - np.where((hi_pts > 0) & (hi_pts < h), hi_pts, fill)
     LG = np.sort(np.concatenate([np.broadcast_to(np.linspace(0.0, 1.0, _GRID), (n, _GRID)),
-                                 extra], axis=1), axis=1)
+                                 lo_pts, hi_pts], axis=1), axis=1)
     N = LG.shape[1]
     TH = np.repeat(th[:, None], N, axis=1)
     sg = _s_at(pair, TH, LG, radius)
@@ -195,8 +204,13 @@ def _minimise(pair, th, radius, terms, nb):
         with np.errstate(invalid="ignore", divide="ignore"):
             x = x1[ia] - g1[ia] * (x1[ia] - x0[ia]) / (g1[ia] - g0[ia])
             xf = qa - gqa * (qa - pa) / (gqa - gpa)
-            bis = np.where(pa > 0, np.where(qa > 4 * pa, np.sqrt(pa * qa), 0.5 * (pa + qa)),
-                           qa / 1024.0)
+            # geometric in l_B near 0, in l_T = 1 - l_B near 1
+            bis0 = np.where(pa > 0, np.where(qa > 4 * pa, np.sqrt(pa * qa),
+                                             0.5 * (pa + qa)), qa / 1024.0)
+            up_, uq_ = 1.0 - qa, 1.0 - pa
+            bis1 = 1.0 - np.where(up_ > 0, np.where(uq_ > 4 * up_, np.sqrt(up_ * uq_),
+                                                    0.5 * (up_ + uq_)), uq_ / 1024.0)
+            bis = np.where(pa + qa < 1.0, bis0, bis1)
         inside = (x > pa) & (x < qa) & np.isfinite(x)
         x = np.where(inside, x, xf)
         inside = (x > pa) & (x < qa) & np.isfinite(x)
@@ -214,14 +228,12 @@ def _minimise(pair, th, radius, terms, nb):
         q[ia] = np.where(pos, x, qa)
         gq[ia] = np.where(pos, gx, gqa)
         step = np.abs(x - x1[ia])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            # distance to the root predicted by the latest secant slope
-            nxt = np.abs(gx * (x - x1[ia]) / (gx - g1[ia]))
         x0[ia], g0[ia] = x1[ia], g1[ia]
         x1[ia], g1[ia] = x, gx
         lb[ia] = x
-        tol = 1e-14 * x        # relative: l_B ~ 1e-9 just after contact matters
-        done = ((gx == 0) | (q[ia] - p[ia] <= tol) | (step <= tol) | (nxt <= 0.1 * tol))
+        # relative to the distance from the nearer bound: the layers matter
+        tol = 1e-14 * np.minimum(x, 1.0 - x)
+        done = (gx == 0) | (q[ia] - p[ia] <= tol) | ((step <= tol) & (it > 0))
         act[ia[done]] = False
     if np.any(odd):
         lb[odd] = lstar_odd

@@ -180,3 +180,18 @@ def test_frozen_mode_matches_reference_on_paper_setup():
                                          for a, b, c in map(ref.point, angles)]))
     np.testing.assert_allclose(sol.energy, E_ref, rtol=0, atol=1e-9 * E_ref.max())
     np.testing.assert_allclose(sol.torque, M_ref, rtol=0, atol=1e-7 * np.abs(M_ref).max())
+
+
+@pytest.mark.parametrize("pair, angles", [
+    (PAPER, [1e-7, 1e-4]),
+    (pair_of(1.27e-3, 0.15, 0.15 * (1 + 1e-9), 0.04064), [1e-5, 0.1]),
+    (pair_of(1.27e-3, 0.15, 0.15, 2.54e-3), [1e-4, 1e-2]),
+], ids=["paper, tiny twist", "dL/L0=1e-9", "W=D0, tiny twist in contact"])
+def test_small_twist_and_small_prestretch_keep_relative_precision(pair, angles):
+    # the cancellation-free forms: each value to 1e-9 of ITSELF, not of the maximum
+    ref = Ref(pair)
+    sol = model.solve(pair, np.array(angles))
+    E_ref, M_ref, _ = map(np.array, zip(*[(float(a), float(b), float(c))
+                                         for a, b, c in map(ref.point, angles)]))
+    np.testing.assert_allclose(sol.energy, E_ref, rtol=1e-9)
+    np.testing.assert_allclose(sol.torque, M_ref, rtol=1e-9)
