@@ -27,6 +27,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import datetime as _dt
+import inspect
 import math
 import multiprocessing
 import platform
@@ -65,7 +66,8 @@ class Pipeline:
         Must be picklable (a module-level function) for ``workers > 1``.
     estimate_theta_c : callable
         ``estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm, scene)``
-        -> (theta_c_deg, theta_c_err_deg, method).
+        -> (theta_c_deg, theta_c_err_deg, method); given ``R_mm=`` too when
+        its signature has that keyword.
     radius_at : callable
         ``radius_at(theta_deg, R_mm, at_deg=360.0)`` -> R_mm there.
     stages : tuple of str
@@ -404,13 +406,23 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
 def _theta_c(pipeline, angles, contact, cols, ok, scene):
     if not ok.any():
         return math.nan, math.nan, "none: no frame was measured"
+    kwargs = {"L_B_err_mm": cols["L_B_err_mm"][ok], "scene": scene}
+    if _accepts(pipeline.estimate_theta_c, "R_mm"):
+        # the measured radius gives theta_c via eq. (thetac) when steps are coarse
+        kwargs["R_mm"] = cols["R_mm"][ok]
     try:
-        tc, err, method = pipeline.estimate_theta_c(
-            angles[ok], contact[ok], cols["L_B_mm"][ok], L_B_err_mm=cols["L_B_err_mm"][ok],
-            scene=scene)
+        tc, err, method = pipeline.estimate_theta_c(angles[ok], contact[ok],
+                                                    cols["L_B_mm"][ok], **kwargs)
     except ValueError as exc:  # MeasureError: the sequence does not show the onset
         return math.nan, math.nan, f"none: {exc}"
     return float(tc), float(err), str(method)
+
+
+def _accepts(fn, name):
+    try:
+        return name in inspect.signature(fn).parameters
+    except (TypeError, ValueError):  # a builtin without a signature
+        return False
 
 
 def _radius_at(pipeline, angles, R_mm, mask):

@@ -231,6 +231,21 @@ def test_bad_worker_count_is_refused(workers):
 
 
 # --- provenance and skipped stages ---------------------------------------------------
+def test_theta_c_gets_the_measured_radius_when_it_asks_for_it():
+    seen = {}
+
+    def theta_c_with_R(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
+                       R_mm=None):
+        seen["R_mm"] = np.array(R_mm)
+        return 1.0, 0.1, "with R"
+
+    pipe = dataclasses.replace(FAKE, estimate_theta_c=theta_c_with_R)
+    res = measure_sequence(make_scene(), levels_stack([5, 50, 13, 90, 60]), pipeline=pipe,
+                           progress=False)
+    assert res.theta_c_method == "with R"
+    np.testing.assert_array_equal(seen["R_mm"], res.R_mm[res.ok])  # ok frames only
+
+
 def test_provenance_records_scene_frames_options_and_calibration():
     scene = make_scene()
     opts = FakeView(px_per_mm=1.0, calibration={}, level0=0.0)  # any frozen dataclass
