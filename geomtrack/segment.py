@@ -312,7 +312,8 @@ class RowRuns:
         return rows, self.left[idx], self.right[idx]
 
 
-def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True):
+def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
+             drop_border=False):
     """Runs of ``n > level`` on every row, with interpolated sub-pixel ends.
 
     Parameters
@@ -328,6 +329,9 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True):
     subpixel : bool
         False places every edge on the pixel boundary of the mask (the binary
         mask alone, for comparison); True interpolates the crossing.
+    drop_border : bool
+        Drop the runs cut by the left or right border (their edge there is not
+        an edge of the object).
 
     Returns
     -------
@@ -387,6 +391,8 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True):
         left = left[idx]
         right = np.maximum.reduceat(right, idx)
     keep = (right - left) >= min_width_px
+    if drop_border:
+        keep &= (left > -0.5) & (right < W - 0.5)
     row, left, right = row[keep], left[keep], right[keep]
     count = np.bincount(row, minlength=H)
     first = np.concatenate([[0], np.cumsum(count)[:-1]])

@@ -154,3 +154,32 @@ def test_bad_options_name_the_culprit():
         MeasureOptions(levels="guess")
     with pytest.raises(MeasureError, match="roi"):
         MeasureOptions(roi=-3.0)
+
+
+@pytest.mark.parametrize("options", [
+    MeasureOptions(levels="view"),
+    MeasureOptions(symmetric=False),
+    MeasureOptions(smooth_px=0.0),
+    MeasureOptions(clamp_margin_mm=8.0),
+    MeasureOptions(roi=9.0),
+])
+def test_every_option_keeps_the_targets(options):
+    r, t, _ = measure_at(small_scene(seed=14, axis_tilt_deg=1.0), 640.0, options)
+    assert r["status"] == "ok"
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.3
+    assert abs(r["R_mm"] / t["R_mm"] - 1) <= 0.01
+    if not options.symmetric:
+        # the two ends measured on their own, without z_top + z_bottom = L
+        assert abs(r["z_top_mm"] - t["z_top_mm"]) <= 0.3
+        assert abs(r["z_bottom_mm"] - t["z_bottom_mm"]) <= 0.3
+
+
+@pytest.mark.parametrize("roi", [1.5, 3.0, 4.5])
+def test_a_region_narrower_than_the_pair_never_gives_a_wrong_ok(roi):
+    # bands cut by the region's border are not bands: the frame either fails with a
+    # reason or is measured from what is inside, correctly
+    r, t, _ = measure_at(small_scene(seed=15), 640.0, MeasureOptions(roi=roi))
+    if r["status"] == "ok":
+        assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.3
+    else:
+        assert math.isnan(r["L_B_mm"])
