@@ -4,6 +4,7 @@ import pickle
 import subprocess
 import sys
 import tracemalloc
+from pathlib import Path
 
 import cv2
 import h5py
@@ -347,3 +348,20 @@ def test_uncompressed_tiff_pages_are_read_directly_not_by_walking_pages(tmp_path
     monkeypatch.setattr(cv2, "imreadmulti", refuse)
     np.testing.assert_array_equal(src[4], frames[4])
     np.testing.assert_array_equal(pickle.loads(pickle.dumps(src))[3], frames[3])
+
+
+_FIXTURES = sorted(p.parent for p in
+                   (Path(__file__).parent.parent / "fixtures").glob("*/stack.h5"))
+
+
+@pytest.mark.parametrize("stack", _FIXTURES, ids=[p.name for p in _FIXTURES])
+def test_fixture_stacks_open_as_their_scene_says(stack):
+    from geomtrack.scene import load_scene
+
+    scene = load_scene(stack / "scene.toml")
+    src = open_frames(stack / "stack.h5")
+    r = scene.render
+    assert len(src) == len(scene.angles_deg())
+    assert src.shape[:2] == (r.height_px, r.width_px) or r.height_px is None
+    assert src.dtype == (np.uint16 if r.bit_depth == 16 else np.uint8)
+    assert src.grey(len(src) - 1).shape == src.shape[:2]
