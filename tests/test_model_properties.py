@@ -58,10 +58,13 @@ def test_solution_is_the_global_minimum_over_the_bundle_length(name):
     np.testing.assert_allclose(sol.energy, E_bf, rtol=0, atol=1e-9 * scale)
 
 
-@pytest.mark.parametrize("pair", [
-    PAPER, model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.01, L=0.172, W=0.04064, mu=MU),
-    STIFF["W=D0, dL/L0=1%"][0]], ids=["paper", "hysteresis figure", "W=D0"])
-def test_global_minimum_on_a_dense_sweep_of_angles(pair):
+@pytest.mark.parametrize("pair, monotonic", [
+    (PAPER, True),
+    (model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.01, L=0.172, W=0.04064, mu=MU), True),
+    (STIFF["W=D0, dL/L0=1%"][0], True),
+    (STIFF["W=D0, no pre-stretch"][0], False)],
+    ids=["paper", "hysteresis figure", "W=D0", "W=D0, no pre-stretch"])
+def test_global_minimum_on_a_dense_sweep_of_angles(pair, monotonic):
     # every regime of the grid: minimiser in the first cell, on a grid node, far out
     thc = model.theta_c(pair)
     theta = thc + np.geomspace(1e-6, 30.0, 300)
@@ -71,7 +74,11 @@ def test_global_minimum_on_a_dense_sweep_of_angles(pair):
     assert np.all(sol.energy <= E_bf + 1e-12 * scale)
     np.testing.assert_allclose(sol.energy, E_bf, rtol=0, atol=1e-9 * scale)
     # and the minimiser moves smoothly: no l_B stuck on a grid node
-    assert np.all(np.diff(sol.l_B) > 0)
+    if monotonic:
+        assert np.all(np.diff(sol.l_B) > 0)
+    else:   # in contact from the start l_B stays near 0.993: check no node sticks
+        grid = np.linspace(0, 1, 33)
+        assert not np.any(np.isin(sol.l_B, grid))
 
 
 @pytest.mark.parametrize("name", ["paper", "L/L0=1.4", "R0/L0=0.08", "20 turns"])
