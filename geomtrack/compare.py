@@ -33,7 +33,8 @@ import numpy as np
 
 __all__ = ["CompareError", "Residual", "ModelCurves", "TorqueComparison",
            "TorqueControl", "Comparison", "read_torque_csv", "residual",
-           "model_curves", "torque_control", "compare", "MODEL_TERMS"]
+           "model_curves", "torque_control", "compare", "MODEL_TERMS",
+           "REF_MODEL", "REF_FROZEN", "REF_CLOSED", "REF_TRUTH"]
 
 # SI (model) -> lab units (report).
 _MM = 1e3      # m -> mm

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .compare import REF_CLOSED, REF_FROZEN, REF_MODEL, REF_TRUTH, CompareError
+from .compare import CompareError
 
 __all__ = ["write_report", "residuals_csv", "residuals_markdown", "FIGURES"]
 
@@ -459,7 +459,8 @@ def _md_how(cmp):
         f"- Model: `model.solve`, radius mode **{mdl['radius']}** (R = R0/sqrt(lambda) with "
         "the lambda being solved for, eq. (R)); theta_c also in the frozen mode "
         "(R = R0/sqrt(lambda0)); energy terms "
-        + ", ".join(mdl["terms"]) + f"; bending energy of {bend}. "
+        + ", ".join(mdl["terms"])
+        + f"; bending energy of {bend}, bending_filaments = {bf}. "
         "L_B minimises E_tot at each theta; the torque is dE_tot/dtheta.",
         f"- Closed form: {mdl['closed_form']} (the paper's Hookean-section result, which "
         "leaves out bend and contact).",
@@ -541,7 +542,9 @@ def _markdown(cmp, figures):
                f"deg). Increasing the torque past M_peak, theta jumps to "
                f"{_g(c.theta_jump_up_deg, 4)} deg; decreasing it past M_min, theta jumps "
                f"back to {_g(c.theta_jump_down_deg, 4)} deg. One quasi-static cycle "
-               f"dissipates the loop's area, {_g(c.area_mJ)} mJ.", ""]
+               f"dissipates the loop's area, {_g(c.area_mJ)} mJ. The curve is the model's, "
+               f"drawn from 0 to {_g(c.theta_deg[-1], 4)} deg so that it covers the loop, "
+               "whatever range was measured.", ""]
     else:
         md += ["The model's torque increases monotonically with theta: a prescribed "
                "torque gives one twist angle, with no hysteresis.", ""]

@@ -1,9 +1,9 @@
 """geomtrack.compare: the residual table reports what was put into the measurement.
 
 A measurement is built from synthetic truth (``geomtrack.synth.sequence_truth``: the
-model's geometry, as the renderer draws it) and perturbed by known amounts; the comparison must find those
-amounts, against the truth exactly and against the model as an independent numpy
-evaluation of ``model.solve`` says.
+model's geometry, as the renderer draws it) and perturbed by known amounts; the
+comparison must find those amounts, against the truth exactly and against the model
+as an independent numpy evaluation of ``model.solve`` says.
 """
 
 from importlib.resources import files
