@@ -167,8 +167,14 @@ def _run_measure(args):
     scene = load_scene(args.scene)
     # Refuse before a long run, not after it.
     check_writable(args.out, csv=args.csv, force=args.force)
-    result = measure_sequence(scene, args.frames, workers=args.workers,
-                              progress=not args.no_progress)
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = measure_sequence(scene, args.frames, workers=args.workers,
+                                  progress=not args.no_progress)
+    for w in caught:  # one line each, not Python's file:line form
+        print(f"geomtrack measure: warning: {w.message}", file=sys.stderr)
     write_result(result, args.out, csv=args.csv, force=args.force)
     n, n_ok = len(result), int(result.ok.sum())
     print(f"frames: {result.provenance.get('frames', args.frames)}")

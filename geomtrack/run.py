@@ -32,6 +32,7 @@ import math
 import multiprocessing
 import platform
 import sys
+import warnings
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, is_dataclass
 from typing import Callable
@@ -339,8 +340,14 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
               file=sys.stderr, dynamic_ncols=True) as bar:
         bar.set_postfix_str("finding the view on frame 0")
         first = source.grey(0)
-        view = pipeline.find_view(first, scene, px_per_mm=px_per_mm, options=options)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            view = pipeline.find_view(first, scene, px_per_mm=px_per_mm, options=options)
         del first
+        # kept for the provenance, and passed on to the caller
+        view_warnings = [str(w.message) for w in caught]
+        for w in caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         bar.set_postfix_str("")
         if workers == 1:
             rows = _rows_serial(source, angles, view, scene, options,
@@ -392,6 +399,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         "calibration": calibration,
         "stages_skipped": skipped,
         "stages_run": dict(stage_counts),
+        "warnings": view_warnings,
         "grey_conversion": "BT.601 luma 0.299 R + 0.587 G + 0.114 B, native dtype",
     }
     return MeasureResult(

@@ -114,6 +114,24 @@ def test_existing_result_is_refused_before_the_run_and_force_overwrites(case, fa
     assert code == 0 and len(read_result(out)) == 6
 
 
+def test_warnings_are_one_line_on_stderr(case, capsys, monkeypatch):
+    import dataclasses
+    import warnings
+
+    from test_run import fake_find_view
+
+    def warning_view(image, scene, **kw):
+        warnings.warn("scale estimates disagree by 2 %", UserWarning)
+        return fake_find_view(image, scene, **kw)
+
+    monkeypatch.setattr(geomtrack.run, "default_pipeline",
+                        lambda: dataclasses.replace(FAKE, find_view=warning_view))
+    code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out",
+                                case / "r.h5", "--no-progress"], capsys)
+    assert code == 0
+    assert stderr == "geomtrack measure: warning: scale estimates disagree by 2 %\n"
+
+
 def test_frame_count_mismatch_is_a_user_error(case, fake, capsys):
     (case / "scene.toml").write_text(SCENE.format(count="count = 7"))
     code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out",

@@ -269,6 +269,19 @@ def test_stages_skipped_lists_calibration_when_the_scale_is_given():
     assert list(res.stages) == ["straight_fit", "straight_fit"]
 
 
+def test_a_calibration_warning_reaches_the_caller_and_the_provenance():
+    def warning_view(image, scene, *, px_per_mm=None, options=None):
+        import warnings
+        warnings.warn("the two scale estimates disagree by 3 %", UserWarning)
+        return fake_find_view(image, scene, px_per_mm=px_per_mm, options=options)
+
+    pipe = dataclasses.replace(FAKE, find_view=warning_view)
+    with pytest.warns(UserWarning, match="disagree by 3 %"):
+        res = measure_sequence(make_scene(px_per_mm=None), levels_stack([1, 2]),
+                               pipeline=pipe, progress=False)
+    assert res.provenance["warnings"] == ["the two scale estimates disagree by 3 %"]
+
+
 def test_calibration_runs_without_a_scale():
     res = measure_sequence(make_scene(px_per_mm=None), levels_stack([1, 2, 3, 4, 5]),
                            pipeline=FAKE, progress=False)
