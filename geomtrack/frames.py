@@ -579,7 +579,8 @@ class _ArraySource(FrameSource):
 
 
 # --- dispatch ----------------------------------------------------------------
-_H5_SPEC = re.compile(r"^(?P<file>.+?\.(?:h5|hdf5|hdf|he5))(?::(?P<ds>.*))?$", re.IGNORECASE)
+_H5_SPEC = re.compile(r"^(?P<file>.+?\.(?:" + "|".join(x[1:] for x in HDF5_SUFFIXES)
+                      + r"))(?::(?P<ds>.*))?$", re.IGNORECASE)
 
 
 def open_frames(spec):
