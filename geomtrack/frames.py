@@ -5,7 +5,9 @@ A *frame source* is any of the sequences of ``shared/SCENE.md``:
 - a folder of image files (PNG, TIFF, BMP, JPEG), taken in the natural sort
   order of their names (``f2.png`` before ``f10.png``);
 - a glob pattern (``"run3/img_*.tif"``), naturally sorted the same way;
-- a multi-page TIFF (one page per frame);
+- a multi-page TIFF (one page per frame; uncompressed, deflate and packbits
+  pages are read through tifffile in constant time per page, others through
+  OpenCV, whose page k costs a walk over k directories);
 - a video file that OpenCV reads (``.avi``, ``.mp4``, ...);
 - an HDF5 dataset ``file.h5:/path`` of shape (frames, height, width[, 3]); a
   bare ``file.h5`` means ``file.h5:/frames``, the layout of
