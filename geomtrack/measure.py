@@ -293,7 +293,8 @@ def _measure(image, view, scene, theta_deg, opt, stages):
     # not a second band: merge it so that every row gives the pair's outer width
     runs = row_runs(n, min_width_px=0.3 * view.diameter_px / ds, subpixel=opt.subpixel,
                     min_gap_px=(2 * MIN_GAP_PX / ds) if view.in_contact_at_start else 0.0,
-                    drop_border=True)
+                    drop_border=True,
+                    local_inset_px=(2.5 * view.edge_sigma_px / ds) if view.shaded else 0.0)
     dz = ds / ppm
     to_z = lambda r: L / 2 + (v0 + ds * r - v_mid) / ppm  # noqa: E731
     to_x = lambda c: (u0 + ds * c) / ppm                    # noqa: E731

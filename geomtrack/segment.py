@@ -33,7 +33,8 @@ import cv2
 import numpy as np
 
 __all__ = ["MeasureError", "as_gray", "estimate_background", "detect_polarity",
-           "normalise", "otsu_level", "flatten", "RowRuns", "row_runs"]
+           "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "local_level_edges",
+           "interior_flatness"]
 
 
 class MeasureError(ValueError):
@@ -313,7 +314,7 @@ class RowRuns:
 
 
 def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
-             drop_border=False):
+             drop_border=False, local_inset_px=0.0):
     """Runs of ``n > level`` on every row, with interpolated sub-pixel ends.
 
     Parameters
@@ -332,6 +333,10 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
     drop_border : bool
         Drop the runs cut by the left or right border (their edge there is not
         an edge of the object).
+    local_inset_px : float
+        When > 0, each edge is moved to the half-way crossing between the levels
+        found this far inside and outside it (:func:`local_level_edges`), for
+        shaded (front-lit) filaments whose interior is not flat.
 
     Returns
     -------
@@ -394,6 +399,100 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
     if drop_border:
         keep &= (left > -0.5) & (right < W - 0.5)
     row, left, right = row[keep], left[keep], right[keep]
+    if local_inset_px > 0 and subpixel and row.size:
+        left, right = local_level_edges(n, row, left, right, inset_px=local_inset_px)
     count = np.bincount(row, minlength=H)
     first = np.concatenate([[0], np.cumsum(count)[:-1]])
     return RowRuns(row=row, left=left, right=right, count=count, first=first)
+
+
+def _sample(n, row, x):
+    """Linear interpolation of n along rows at fractional columns x."""
+    W = n.shape[1]
+    x = np.clip(x, 0, W - 1)
+    i = np.minimum(np.floor(x).astype(np.int64), W - 2)
+    f = x - i
+    return (1 - f) * n[row, i].astype(np.float64) + f * n[row, i + 1].astype(np.float64)
+
+
+def _crossing_near(n, row, x_old, base, level, K):
+    """Sub-pixel crossings of ``level`` in windows of K pixels from column ``base``,
+    the one nearest ``x_old`` (NaN where there is none). Vectorised over edges."""
+    H, W = n.shape
+    cols = np.clip(base[:, None] + np.arange(K)[None, :], 0, W - 1)
+    v = n[row[:, None], cols].astype(np.float64)
+    a, b = v[:, :-1], v[:, 1:]
+    lv = level[:, None]
+    hit = ((a - lv) * (b - lv) <= 0) & (a != b)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x = cols[:, :-1] + (lv - a) / (b - a)
+    dist = np.where(hit, np.abs(x - x_old[:, None]), np.inf)
+    j = np.argmin(dist, axis=1)
+    out = x[np.arange(x.shape[0]), j]
+    return np.where(np.isfinite(dist[np.arange(x.shape[0]), j]), out, np.nan)
+
+
+def local_level_edges(n, row, left, right, *, inset_px):
+    """Move edges to the half level between the grey levels on either side of them.
+
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image.
+    row : (K,) ndarray of int
+    left, right : (K,) ndarray of float, px
+        Edges from the global half-level crossing.
+    inset_px : float
+        How far inside (and outside) each edge the two local levels are read;
+        about 2.5 blur standard deviations, so that the blurred step has reached
+        them, and at most a quarter of the run.
+
+    Returns
+    -------
+    left, right : (K,) ndarray of float, px
+
+    Notes
+    -----
+    A blurred step crosses the half-way level between its two sides at the step,
+    whatever the two levels are. Under front lighting a tube is shaded: its
+    silhouette edge is darker or brighter than its middle, so the global half
+    level (between background and the median interior) sits off the edge's own
+    half-way point; the local levels put it back. For a flat backlit silhouette
+    the local levels equal the global ones and nothing moves (beyond noise).
+    """
+    H, W = n.shape
+    w = right - left
+    k = np.minimum(inset_px, 0.25 * w)
+    out = []
+    for x, sgn in ((left, 1.0), (right, -1.0)):
+        # levels read at exactly the same distance on both sides (interpolated), so
+        # that a flat blurred step keeps its half-way point
+        lvl = 0.5 * (_sample(n, row, x + sgn * k) + _sample(n, row, x - sgn * k))
+        K = int(2 * math.ceil(inset_px) + 3)
+        base = np.floor(x).astype(np.int64) - K // 2 + 1
+        xn = _crossing_near(n, row, x, base, lvl, K)
+        out.append(np.where(np.isfinite(xn), xn, x))
+    return out[0], out[1]
+
+
+def interior_flatness(n, runs, *, inset_frac=0.2):
+    """How much a filament's grey level varies across it (0 for a flat silhouette).
+
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image.
+    runs : RowRuns
+
+    Returns
+    -------
+    variation : float
+        Median over runs of max - min of the normalised level at the run's middle
+        and at ``inset_frac`` of its width from each edge.
+    """
+    if runs.row.size == 0:
+        return 0.0
+    W = n.shape[1]
+    pts = [runs.left + f * runs.width for f in (inset_frac, 0.5, 1 - inset_frac)]
+    v = np.stack([n[runs.row, np.clip(np.rint(p), 0, W - 1).astype(np.int64)] for p in pts])
+    return float(np.median(v.max(axis=0) - v.min(axis=0)))

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .segment import MeasureError, as_gray, flatten, otsu_level, row_runs
+from .segment import MeasureError, as_gray, flatten, interior_flatness, otsu_level, row_runs
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
            "robust_line", "MIN_GAP_PX"]
@@ -124,6 +124,12 @@ class View:
     clamps_visible : bool
     calibration : dict
         How px_per_mm was obtained and both self-calibration estimates.
+    shaded : bool
+        The filaments' interior is not flat (front lighting): edges are then
+        placed between local levels (:func:`geomtrack.segment.local_level_edges`).
+    edge_sigma_px : float
+        Blur of the edges (Gaussian standard deviation, px, after the smoothing),
+        from the steepest slope of the normalised profile, 1/(sqrt(2 pi) sigma).
     """
     axis_x_px: float
     axis_tilt_deg: float
@@ -138,6 +144,8 @@ class View:
     in_contact_at_start: bool
     clamps_visible: bool
     calibration: dict = field(default_factory=dict)
+    shaded: bool = False
+    edge_sigma_px: float = 1.0
 
     @property
     def L_px(self):
@@ -423,6 +431,15 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     n, polarity, levels = flatten(band, feature_px=feature, polarity=polarity,
                                   smooth_px=opt.smooth_px)
     runs = row_runs(n, min_width_px=0.3 * d_full)
+    # edge blur from the steepest slope at the crossings, and interior flatness
+    W_n = n.shape[1]
+    cl = np.clip(np.floor(runs.left).astype(np.int64), 0, W_n - 2)
+    slope = np.abs(n[runs.row, cl + 1].astype(float) - n[runs.row, cl].astype(float))
+    slope = float(np.median(slope)) if slope.size else 0.4
+    edge_sigma = float(np.clip(1 / (math.sqrt(2 * math.pi) * max(slope, 1e-3)), 0.3, 20.0))
+    shaded = interior_flatness(n, runs) > 0.15
+    if shaded:
+        runs = row_runs(n, min_width_px=0.3 * d_full, local_inset_px=2.5 * edge_sigma)
     calib = {}
     if not in_contact:
         rows, left, right = runs.on_rows_with(2)
@@ -524,4 +541,4 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 polarity=polarity, levels=tuple(levels), diameter_px=float(diameter_px),
                 half_width_px=float(half_width), image_shape=(H, W),
                 in_contact_at_start=bool(in_contact or close), clamps_visible=bool(clamps_visible),
-                calibration=calib)
+                calibration=calib, shaded=bool(shaded), edge_sigma_px=edge_sigma)

@@ -122,3 +122,43 @@ def test_bad_images_raise_measure_error():
         as_gray(np.full((10, 10), np.nan))
     with pytest.raises(MeasureError, match="polarity"):
         estimate_background(np.zeros((10, 10), np.float32), feature_px=5, polarity="grey")
+
+
+def shaded_band(a, b, *, W=200, H=20, sigma=1.2):
+    """A band [a, b) whose interior level falls from 1.4 at its edges to 1 in its middle
+    (a front-lit tube), blurred: the true edges are a and b."""
+    from scipy.ndimage import gaussian_filter1d
+    x = np.arange(W * 10) / 10.0 - 0.45        # 10x oversampled, pixel centres at integers
+    inside = (x >= a) & (x < b)
+    u = (x - 0.5 * (a + b)) / (0.5 * (b - a))
+    prof = np.where(inside, 1.0 + 0.4 * u ** 2, 0.0)
+    prof = gaussian_filter1d(prof, sigma * 10)
+    prof = prof.reshape(W, 10).mean(axis=1)
+    return np.repeat(prof[None, :].astype(np.float32), H, axis=0)
+
+
+def test_local_levels_put_the_edges_of_a_shaded_band_back():
+    a, b = 60.3, 101.8
+    n = shaded_band(a, b)
+    glob = row_runs(n, min_width_px=3)
+    loc = row_runs(n, min_width_px=3, local_inset_px=3.0)
+    # the global half level (between 0 and the median interior) sits outside the
+    # brighter-edged band's true edges; the local levels put them back to within the
+    # interior's own slope near the edge (0.04 per px here), several times closer
+    e_glob = max(abs(glob.left[0] - a), abs(glob.right[0] - b))
+    e_loc = max(abs(loc.left[0] - a), abs(loc.right[0] - b))
+    assert e_glob > 0.3
+    assert e_loc < 0.1 and e_loc < e_glob / 4
+
+
+def test_local_levels_leave_a_flat_band_alone_and_flatness_tells_them_apart():
+    n = band_image([(60.3, 101.8)], dtype=np.float32, W=200)
+    n, _, _ = flatten(as_gray(n), feature_px=50)
+    flat = row_runs(n, min_width_px=3)
+    loc = row_runs(n, min_width_px=3, local_inset_px=3.0)
+    np.testing.assert_allclose(loc.left, flat.left, atol=0.01)
+    np.testing.assert_allclose(loc.right, flat.right, atol=0.01)
+    from geomtrack.segment import interior_flatness
+    assert interior_flatness(n, flat) < 0.05
+    shaded = shaded_band(60.3, 101.8)
+    assert interior_flatness(shaded, row_runs(shaded, min_width_px=3)) > 0.15
