@@ -299,8 +299,8 @@ def _model_torque_Nmm(scene, theta_deg):
 
 def test_torque_offset_appears_in_torque_and_energy(scene, truth):
     offset = 0.2                                   # N mm, a sensor zero error
-    # Through the peak and across theta_c, where the model's torque jumps.
-    theta = np.arange(0.0, 221.0)
+    # Through the peak, across theta_c (where the torque jumps) and two turns on.
+    theta = np.arange(0.0, 721.0)
     m = _model_torque_Nmm(scene, theta) + offset
     res, _ = result_from(truth)
     cmp = compare(res, scene, torque=(theta, m))
