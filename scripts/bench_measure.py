@@ -183,10 +183,17 @@ def decode_costs(frame, folder, repeats):
     cv2.imwrite(str(folder / "f.png"), frame)
     cv2.imwrite(str(folder / "f.tif"), frame)  # OpenCV's default: LZW
     cv2.imwrite(str(folder / "f.jpg"), frame, [cv2.IMWRITE_JPEG_QUALITY, 95])
+    cv2.imwrite(str(folder / "u.tif"), frame,
+                [cv2.IMWRITE_TIFF_COMPRESSION, cv2.IMWRITE_TIFF_COMPRESSION_NONE])
     with h5py.File(folder / "f.h5", "w") as f:
         f.create_dataset("frames", data=frame[None], chunks=(1, *frame.shape))
-    specs = {"PNG": folder / "f.png", "TIFF (LZW)": folder / "f.tif",
-             "JPEG (q 95)": folder / "f.jpg", "HDF5": f"{folder / 'f.h5'}:/frames"}
+        # geomtrack.stack's layout: gzip level 6
+        f.create_dataset("gzip", data=frame[None], chunks=(1, *frame.shape),
+                         compression="gzip", compression_opts=6)
+    specs = {"PNG": folder / "f.png", "TIFF (LZW, OpenCV)": folder / "f.tif",
+             "TIFF (uncompressed, tifffile)": folder / "u.tif",
+             "JPEG (q 95)": folder / "f.jpg", "HDF5": f"{folder / 'f.h5'}:/frames",
+             "HDF5 (gzip 6)": f"{folder / 'f.h5'}:/gzip"}
     out = {}
     for name, spec in specs.items():
         src = open_frames(spec)
