@@ -24,6 +24,8 @@ _H = 1e-30
 # Bracketing grid over l_B in [0, 1] (both bounds included).
 _GRID = 33
 _EPS = np.finfo(float).eps
+# Angles minimised together (a vectorised block, not a loop per angle).
+_CHUNK = 4096
 
 
 @dataclass(frozen=True)
@@ -375,7 +377,9 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     ia = np.flatnonzero(contact & ~zero)
     if ia.size:
         t = th[ia]
-        lb = _minimise(pair, t, radius, terms, nb)
+        # chunks keep the (angles x grid) work arrays in cache
+        lb = np.concatenate([_minimise(pair, t[i:i + _CHUNK], radius, terms, nb)
+                             for i in range(0, t.size, _CHUNK)])
         s = _s_at(pair, t, lb, radius)
         st = helix_state(pair, t, lb, radius=radius, s=s)
         comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
