@@ -244,3 +244,15 @@ def test_bad_options_raise_model_error(kw, match):
 def test_non_finite_angles_raise_model_error():
     with pytest.raises(model.ModelError, match="inf"):
         model.solve(PAPER, [1.0, np.inf])
+
+
+def test_dense_fallback_search_finds_the_same_minimiser():
+    # the path taken when no derivative sign change brackets the best grid point
+    import importlib
+
+    S = importlib.import_module("model.solve")
+    theta = np.array([4.0, 10.0, 30.0])
+    sol = model.solve(PAPER, theta)
+    lb = S._dense_minimise(PAPER, theta, np.zeros(3), np.ones(3), "consistent",
+                           model.TERMS, 2)
+    np.testing.assert_allclose(lb, sol.l_B, atol=1e-9)
