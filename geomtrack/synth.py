@@ -507,6 +507,8 @@ def _hit_capsule(o, dr, a, b, r):
     ox, oy, oz = o
     dx, dy, dz = dr
     bax, bay, baz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    if np.ndim(dx) == 0 and dx == 0.0 and dy == 1.0 and dz == 0.0 and np.ndim(oy) == 0:
+        return _hit_capsule_y(ox, oy, oz, a, b, (bax, bay, baz), r)
     oax, oay, oaz = ox - a[0], oy - a[1], oz - a[2]
     baba = bax * bax + bay * bay + baz * baz
     bard = bax * dx + bay * dy + baz * dz
@@ -529,6 +531,31 @@ def _hit_capsule(o, dr, a, b, r):
         b2 = dx * ocx + dy * ocy + dz * ocz
         h2 = b2 * b2 - (ocx * ocx + ocy * ocy + ocz * ocz - r * r)
         t_cap = -b2 - np.sqrt(np.where(h2 > 0, h2, 0.0))
+    return np.where(body, t_body, np.where(ok & (h2 > 0), t_cap, np.inf))
+
+
+def _hit_capsule_y(ox, oy, oz, a, b, ba, r):
+    """:func:`_hit_capsule` for rays along +y from the plane y = oy (orthographic)."""
+    bax, bay, baz = ba
+    oax, oay, oaz = ox - a[0], oy - a[1], oz - a[2]
+    baba = bax * bax + bay * bay + baz * baz
+    baoa = bax * oax + baz * oaz + bay * oay
+    oaoa_xz = oax * oax + oaz * oaz
+    qa = baba - bay * bay
+    qb = baba * oay - baoa * bay
+    qc = baba * (oaoa_xz + oay * oay) - baoa * baoa - r * r * baba
+    h = qb * qb - qa * qc
+    ok = h >= 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t_body = (-qb - np.sqrt(np.where(ok, h, 0.0))) / qa
+        y = baoa + t_body * bay
+        body = ok & (y > 0) & (y < baba)
+        first = ~(y > 0)
+        ocx = np.where(first, oax, ox - b[0])
+        ocy = np.where(first, oay, oy - b[1])
+        ocz = np.where(first, oaz, oz - b[2])
+        h2 = r * r - ocx * ocx - ocz * ocz  # b2^2 - |oc|^2 + r^2 with b2 = ocy
+        t_cap = -ocy - np.sqrt(np.where(h2 > 0, h2, 0.0))
     return np.where(body, t_body, np.where(ok & (h2 > 0), t_cap, np.inf))
 
 
@@ -624,23 +651,35 @@ def _objects(g, d, r, ppm):
     return _Objects(a, b, fil, g.R_mm, boxes)
 
 
-def _bbox(v, pts, pad_mm, h, w, pad_px=1.5):
-    """Pixel bounding box (r0, r1, c0, c1) of points padded by pad_mm at their depth."""
+def _bboxes(v, pts, pad_mm, h, w, pad_px=1.5):
+    """Pixel bounding boxes of groups of points padded by pad_mm at their depth.
+
+    Parameters
+    ----------
+    pts : (N, M, 3) ndarray, mm
+        N groups of M points (a capsule's two ends, a box's eight corners).
+
+    Returns
+    -------
+    r0, r1, c0, c1 : (N,) ndarray of int
+        Rows r0:r1 and columns c0:c1 of each group, clipped to the image.
+    """
     u, row, s = v.project(pts)
     grow = 1.02
     if v.camera == "perspective":
         # A sphere off the optical axis projects to an ellipse stretched by up to
         # 1/cos^2 of the off-axis angle (and by 1/sqrt(1 - (r/D)^2) close up).
-        depth = v.distance_mm + pts[:, 1]
+        depth = v.distance_mm + pts[..., 1]
         near = np.maximum(depth - pad_mm, 1e-6 * v.distance_mm)
-        tan2 = np.max((pts[:, 0] ** 2 + (pts[:, 2] - v.L_mm / 2) ** 2) / near ** 2)
-        grow *= (1.0 + tan2) / math.sqrt(max(1.0 - (pad_mm / np.min(near)) ** 2, 1e-6))
+        tan2 = np.max((pts[..., 0] ** 2 + (pts[..., 2] - v.L_mm / 2) ** 2) / near ** 2, axis=1)
+        grow = grow * (1.0 + tan2) / np.sqrt(np.maximum(
+            1.0 - (pad_mm / np.min(near, axis=1)) ** 2, 1e-6))
         s = s * depth / near  # the scale at the near side of the sphere
-    rp = pad_mm * np.max(s) * grow + pad_px
-    c0 = max(0, int(math.floor(np.min(u) - rp)))
-    c1 = min(w, int(math.ceil(np.max(u) + rp)) + 1)
-    r0 = max(0, int(math.floor(np.min(row) - rp)))
-    r1 = min(h, int(math.ceil(np.max(row) + rp)) + 1)
+    rp = pad_mm * np.max(s, axis=1) * grow + pad_px
+    c0 = np.clip(np.floor(np.min(u, axis=1) - rp), 0, w).astype(int)
+    c1 = np.clip(np.ceil(np.max(u, axis=1) + rp) + 1, 0, w).astype(int)
+    r0 = np.clip(np.floor(np.min(row, axis=1) - rp), 0, h).astype(int)
+    r1 = np.clip(np.ceil(np.max(row, axis=1) + rp) + 1, 0, h).astype(int)
     return r0, r1, c0, c1
 
 
@@ -667,23 +706,24 @@ def _cast(v, obj, sample_fn, buf, h, w):
     or None when there are none.
     """
     n_caps = len(obj.a)
-    for i in range(n_caps):
-        box = _bbox(v, np.stack([obj.a[i], obj.b[i]]), obj.r, h, w)
-        if box[0] >= box[1] or box[2] >= box[3]:
+    boxes = np.stack(_bboxes(v, np.stack([obj.a, obj.b], axis=1), obj.r, h, w), axis=1)
+    a_list, b_list = obj.a.tolist(), obj.b.tolist()
+    for i, (r0, r1, c0, c1) in enumerate(boxes.tolist()):
+        if r0 >= r1 or c0 >= c1:
             continue
-        got = sample_fn(*box)
+        got = sample_fn(r0, r1, c0, c1)
         if got is None:
             continue
         where, col, row = got
         o, dr = v.rays(col, row)
-        t = _hit_capsule(o, dr, obj.a[i], obj.b[i], obj.r)
+        t = _hit_capsule(o, dr, a_list[i], b_list[i], obj.r)
         buf.update(where, t, i)
     for j, (half, angle, zc) in enumerate(obj.boxes):
         ca, sa = math.cos(angle), math.sin(angle)
         corners = np.array([[ca * sx * half[0] - sa * sy * half[1],
                              sa * sx * half[0] + ca * sy * half[1], zc + sz * half[2]]
                             for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-        box = _bbox(v, corners, 0.0, h, w)
+        box = [int(q[0]) for q in _bboxes(v, corners[None], 0.0, h, w)]
         if box[0] >= box[1] or box[2] >= box[3]:
             continue
         got = sample_fn(*box)
@@ -715,18 +755,22 @@ def _optics(r):
     return _Optics(bg, ob, r.lighting == "front", light)
 
 
-def _shade(v, obj, opt, col, row, t, k):
-    """Radiance of samples (1-D arrays) given their z-buffer entries."""
-    out = np.full(t.shape, opt.bg)
+def _shade(v, obj, opt, coords, t, k):
+    """Radiance of samples (1-D arrays t, k: their z-buffer entries).
+
+    ``coords(idx)`` gives the image coordinates (col, row) of samples ``idx``;
+    only front lighting needs them.
+    """
     hit = k >= 0
-    if not np.any(hit):
-        return out
     if not opt.front:
-        out[hit] = opt.obj  # an opaque silhouette against the backlight
+        # An opaque silhouette against the backlight.
+        return np.where(hit, opt.obj, opt.bg)
+    out = np.full(t.shape, opt.bg)
+    if not np.any(hit):
         return out
     idx = np.nonzero(hit)[0]
     kk = k[idx]
-    o, dr = v.rays(col[idx], row[idx])
+    o, dr = v.rays(*coords(idx))
     o = [np.broadcast_to(np.asarray(c, dtype=float), idx.shape) for c in o]
     dr = [np.broadcast_to(np.asarray(c, dtype=float), idx.shape) for c in dr]
     p = [o[m] + t[idx] * dr[m] for m in range(3)]
@@ -769,8 +813,7 @@ def _radiance(v, obj, opt, ss):
         return (slice(r0, r1), slice(c0, c1)), col, row
 
     _cast(v, obj, dense, buf, h, w)
-    rows, cols = np.mgrid[0:h, 0:w]
-    img = _shade(v, obj, opt, cols.ravel().astype(float), rows.ravel().astype(float),
+    img = _shade(v, obj, opt, lambda i: ((i % w).astype(float), (i // w).astype(float)),
                  buf.t.ravel(), buf.k.ravel()).reshape(h, w)
     if ss <= 1:
         return img
@@ -780,16 +823,20 @@ def _radiance(v, obj, opt, ss):
     # a pixel, which no pixel centre sees), or a jump in depth (a tube passing in
     # front of itself); front lit, shading varies smoothly inside a tube, so there
     # only the last two count.
-    from scipy import ndimage
+    import cv2
+
+    def spread(a):  # max - min over the 3x3 neighbourhood (edges replicated)
+        kern = np.ones((3, 3), np.uint8)
+        return cv2.dilate(a, kern, borderType=cv2.BORDER_REPLICATE) \
+            - cv2.erode(a, kern, borderType=cv2.BORDER_REPLICATE)
 
     n_caps = len(obj.a)
-    cls = np.where(buf.k < 0, 0, np.where(buf.k < n_caps, obj.fil[np.clip(buf.k, 0, n_caps - 1)],
-                                          3 + buf.k - n_caps))
-    tf = np.where(np.isfinite(buf.t), buf.t, 0.0)
-    edge = (ndimage.maximum_filter(cls, 3) != ndimage.minimum_filter(cls, 3)) \
-        | (ndimage.maximum_filter(tf, 3) - ndimage.minimum_filter(tf, 3) > obj.r / 2)
+    fil = np.concatenate([[0], obj.fil, 3 + np.arange(len(obj.boxes))]).astype(np.uint8)
+    cls = fil[buf.k + 1]
+    tf = np.where(np.isfinite(buf.t), buf.t, 0.0).astype(np.float32)
+    edge = (spread(cls) > 0) | (spread(tf) > obj.r / 2)
     if not opt.front:
-        edge |= ndimage.maximum_filter(img, 3) - ndimage.minimum_filter(img, 3) > 1e-6
+        edge |= spread(img.astype(np.float32)) > 1e-6
     er, ec = np.nonzero(edge)
     if er.size == 0:
         return img
@@ -808,9 +855,12 @@ def _radiance(v, obj, opt, ss):
         return sel, ec[sel][:, None] + du[None, :], er[sel][:, None] + dv[None, :]
 
     _cast(v, obj, sparse, sub, h, w)
-    colf = (ec[:, None] + du[None, :]).ravel()
-    rowf = (er[:, None] + dv[None, :]).ravel()
-    rad = _shade(v, obj, opt, colf, rowf, sub.t.ravel(), sub.k.ravel())
+    n_sub = ss * ss
+
+    def coords(i):
+        return ec[i // n_sub] + du[i % n_sub], er[i // n_sub] + dv[i % n_sub]
+
+    rad = _shade(v, obj, opt, coords, sub.t.ravel(), sub.k.ravel())
     img[er, ec] = rad.reshape(er.size, ss * ss).mean(axis=1)
     return img
 
@@ -852,10 +902,11 @@ def _camera_pipeline(rad, r, index):
     """Radiance (H, W) -> the camera's integer image: blur, noise, quantise, JPEG."""
     import cv2
 
-    img = rad.astype(np.float64)
+    img = rad.astype(np.float32)
     if r.blur_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), sigmaX=r.blur_px, sigmaY=r.blur_px,
                                borderType=cv2.BORDER_REFLECT)
+    img = img.astype(np.float64)
     if r.channels == 3:
         img = np.stack([img * g for g in _CHANNEL_GAIN], axis=-1)
     rng = _rng(r.seed, index)

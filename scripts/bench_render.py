@@ -1,10 +1,11 @@
 """Benchmark the renderer: seconds per frame for a few sizes and options.
 
 Each case renders the paper's set-up (geomtrack/data/paper.toml) at the twist
-angles 0, 360, 1080 and 1800 degrees and reports the median time per frame, the
-megapixels, and the ratio to a baseline measured in the same process (drawing one
-standard normal per pixel of the same image with numpy), so that a loaded machine
-can be told from a slow renderer.
+angles 0, 360, 1080 and 1800 degrees and reports the median time per frame (with
+and without solving the model for that angle), the megapixels, and the ratio of the
+drawing time to a baseline measured in the same process (drawing one standard
+normal per pixel of the same image with numpy), so that a loaded machine can be
+told from a slow renderer.
 
 Usage::
 
@@ -60,22 +61,30 @@ def main(argv=None):
     ]
     angles = (0.0, 360.0, 1080.0, 1800.0)
     synth.render_frame(one, 1080.0)  # imports and caches out of the timing
-    print(f"{'case':42s} {'size':>11s} {'MP':>5s} {'s/frame':>8s} {'s/MP':>6s} "
-          f"{'x baseline':>10s}")
+    print("s/frame: render_frame(scene, theta) with model.solve for the one angle;")
+    print("drawn: the same frame with L_B and R given (what render_sequence does per frame,")
+    print("after one vectorised model.solve for the whole sequence).")
+    print(f"{'case':42s} {'size':>11s} {'MP':>5s} {'s/frame':>8s} {'drawn':>7s} "
+          f"{'drawn/MP':>8s} {'x baseline':>10s}")
     for label, sc in cases:
         vw = synth.view(sc)
         h, w = vw.height_px, vw.width_px
-        per = []
+        geo = synth.sequence_geometry(sc, angles)[0]
+        per, drawn = [], []
         for _ in range(args.repeat):
-            for th in angles:
+            for th, g in zip(angles, geo):
                 t = time.perf_counter()
                 synth.render_frame(sc, th)
-                per.append(time.perf_counter() - t)
-        med = statistics.median(per)
+                t1 = time.perf_counter()
+                synth.render_frame(sc, th, L_B_mm=g.L_B_mm, R_mm=g.R_mm)
+                t2 = time.perf_counter()
+                per.append(t1 - t)
+                drawn.append(t2 - t1)
+        med, dmed = statistics.median(per), statistics.median(drawn)
         base = _baseline(h, w, args.repeat)
         mp = h * w / 1e6
-        print(f"{label:42s} {h:5d}x{w:<5d} {mp:5.2f} {med:8.3f} {med / mp:6.3f} "
-              f"{med / base:10.1f}", flush=True)
+        print(f"{label:42s} {h:5d}x{w:<5d} {mp:5.2f} {med:8.3f} {dmed:7.3f} {dmed / mp:8.3f} "
+              f"{dmed / base:10.1f}", flush=True)
     return 0
 
 
