@@ -79,8 +79,9 @@ class MeasureOptions:
         symmetric blur does not move straight edges and keeps noise from
         splitting them.
     clamp_margin_mm : float or None
-        Rows this close to a clamp plane are never measured; default two
-        filament diameters (where the filaments leave the clamp blocks).
+        Rows this close to a clamp plane are never measured; default one
+        filament diameter (where the filaments leave the clamp blocks and may
+        bend), at least 12 px.
     levels : {"frame", "view"}
         Re-estimate the grey levels on every frame (default, robust to lighting
         drift) or reuse those of the first frame (faster).
@@ -273,7 +274,7 @@ def _measure(image, view, scene, theta_deg, opt, stages):
     theta = math.radians(theta_deg)
     d_mm = view.diameter_px / ppm
     R_pre = stretched_radius_mm(scene, theta_deg)
-    margin = 2 * d_mm if opt.clamp_margin_mm is None else opt.clamp_margin_mm
+    margin = max(d_mm, 12.0 / ppm) if opt.clamp_margin_mm is None else opt.clamp_margin_mm
     L_px = view.L_px
     v_mid = 0.5 * L_px
     if opt.roi is not None:
