@@ -134,6 +134,7 @@ def _figure(nrows=1, ncols=1, *, size=(7.0, 4.5), **kw):
 
 def _save(fig, path):
     fig.savefig(path, dpi=_DPI)
+    return fig
 
 
 def _theta_c_lines(ax, cmp):
@@ -170,7 +171,7 @@ def _fig_bundle_length(cmp, path):
     # L_B rises to the upper right: the lower right corner stays free.
     ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def _fig_radius(cmp, path):
@@ -221,7 +222,7 @@ def _fig_radius(cmp, path):
     b.set_title("Bundle radius")
     b.legend(fontsize=8, loc="best")
     b.grid(alpha=0.3)
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def _fig_torque(cmp, path):
@@ -244,7 +245,7 @@ def _fig_torque(cmp, path):
     b.set_ylabel("residual (N mm)")
     b.legend(fontsize=8)
     b.grid(alpha=0.3)
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def _fig_energy(cmp, path):
@@ -268,7 +269,7 @@ def _fig_energy(cmp, path):
     b.set_ylabel("residual (mJ)")
     b.legend(fontsize=8)
     b.grid(alpha=0.3)
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def _fig_energy_components(cmp, path):
@@ -301,7 +302,7 @@ def _fig_energy_components(cmp, path):
     for ax in (a, b):
         if math.isfinite(d.theta_c_deg):
             ax.axvline(d.theta_c_deg, color="0.5", lw=0.8, ls="-.", label=None)
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def _runs(mask):
@@ -358,7 +359,7 @@ def _fig_torque_control(cmp, path):
     ax.set_title("Torque-controlled twist (model, consistent radius)")
     ax.legend(fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
-    _save(fig, path)
+    return _save(fig, path)
 
 
 # --------------------------------------------------------------------------

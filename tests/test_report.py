@@ -337,3 +337,25 @@ def test_a_sequence_that_never_touches_still_reports(tmp_path):
     md = write_report(cmp, tmp_path / "r").read_text()
     assert "| L_B | model (consistent radius) | mm | n/a | n/a | n/a | n/a | 0 |" in md
     assert (tmp_path / "r" / "radius.png").exists()
+
+
+def test_every_axis_carries_a_unit_and_every_curve_a_legend(tmp_path, comparison):
+    import geomtrack.report as rep
+
+    unit = re.compile(r"\((deg|mm|N mm|mJ|-)\)|\(-\), log scale")
+    for name, fn in (("bundle_length", rep._fig_bundle_length), ("radius", rep._fig_radius),
+                     ("torque", rep._fig_torque), ("energy", rep._fig_energy),
+                     ("energy_components", rep._fig_energy_components),
+                     ("torque_control", rep._fig_torque_control)):
+        fig = fn(comparison, tmp_path / f"{name}.png")
+        for ax in fig.axes:
+            if ax.get_xlabel():           # shared x axes label only the bottom panel
+                assert unit.search(ax.get_xlabel()), (name, ax.get_xlabel())
+            assert unit.search(ax.get_ylabel()), (name, ax.get_ylabel())
+            legend = ax.get_legend()
+            assert legend is not None, name
+            labels = [t.get_text() for t in legend.get_texts()]
+            drawn = [ln.get_label() for ln in ax.get_lines() + ax.collections
+                     if not ln.get_label().startswith("_")]
+            assert labels and set(drawn) <= set(labels), (name, drawn, labels)
+        assert any(ax.get_xlabel() for ax in fig.axes)
