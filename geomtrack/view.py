@@ -487,12 +487,23 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         z0 = _face_row(gray, col_at(z0c), z0c, strips, win, polarity)
         zL = _face_row(gray, col_at(zLc), zLc, strips, win, polarity)
     if not in_contact:
-        v_rows = rows[keep]
-        s_line = robust_line(v_rows, half_sep[keep])
+        # the half separation is linear in z from W/2 at the fixed clamp, but only
+        # down to where the bands cross in projection (theta0 > 90 deg): use the
+        # block of rows nearest the fixed clamp
+        v_rows, hs, wk = rows[keep], half_sep[keep], w[keep]
+        order = np.argsort(v_rows)
+        v_rows, hs, wk = v_rows[order], hs[order], wk[order]
+        cut = np.flatnonzero(np.diff(v_rows) > max(4 * d_full, 20))
+        top = slice(0, cut[0] + 1) if cut.size else slice(None)
+        s_line = robust_line(v_rows[top], hs[top])
+        slope = s_line[1] / ct      # ds/dv along the axis
+        # across the band: a horizontal cut through a band inclined by ds/dz is
+        # longer by sqrt(1 + (ds/dz)^2)
+        diam = float(np.median(wk[top]) * ct / math.sqrt(1 + slope * slope))
         if clamps_visible:
             W_px = 2 * (s_line[0] + s_line[1] * z0)
         else:
-            W_px = 2 * float(np.median(half_sep[keep]))
+            W_px = 2 * float(np.median(hs[top]))
         ppm_W = W_px / Wmm
         ppm_D = diam / (2 * Rmm)
         calib.update(px_per_mm_from_W=ppm_W, px_per_mm_from_diameter=ppm_D,

@@ -13,14 +13,14 @@ from geomtrack.segment import MeasureError
 from geomtrack.view import View, ViewOptions, deskew, find_view, robust_line
 
 
-def small_scene(camera_ppm=10.0, R0=1.27, **render):
+def small_scene(camera_ppm=10.0, R0=1.27, start=0.0, **render):
     r = dict(px_per_mm=10.0, blur_px=0.8, seed=3)
     r.update(render)
     cam = {} if camera_ppm is None else {"px_per_mm": camera_ppm}
     return scene_from_dict({
         "filament": {"radius_mm": R0, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
         "clamps": {"separation_mm": 12.0, "distance_mm": 80.0},
-        "twist": {"start_deg": 0.0, "step_deg": 10.0, "count": 100},
+        "twist": {"start_deg": start, "step_deg": 10.0, "count": 100},
         "camera": cam, "render": r})
 
 
@@ -66,6 +66,21 @@ def test_self_calibration_from_W_recovers_the_scale(seed):
     assert v.calibration["px_per_mm_from_diameter"] == pytest.approx(truth["px_per_mm"],
                                                                       rel=0.01)
     assert abs(v.calibration["disagreement"]) < 0.01
+
+
+@pytest.mark.parametrize("start", [60.0, 150.0])
+def test_self_calibration_from_a_twisted_first_frame(start):
+    # inclined bands that cross in projection below z = L / (1 - cos theta)
+    sc = small_scene(camera_ppm=None, start=start, seed=13, axis_tilt_deg=-1.2)
+    img, truth = synth.render_frame(sc, start)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        v = find_view(img, sc)
+    assert v.px_per_mm == pytest.approx(truth["px_per_mm"], rel=2e-3)
+    assert v.calibration["px_per_mm_from_diameter"] == pytest.approx(truth["px_per_mm"],
+                                                                      rel=0.01)
+    assert v.axis_x_px == pytest.approx(truth["axis_x_px"], abs=0.15)
+    assert v.axis_tilt_deg == pytest.approx(truth["axis_tilt_deg"], abs=0.03)
 
 
 def test_disagreeing_self_calibration_warns():
