@@ -21,4 +21,5 @@ from .material import nominal_stress, fit_shear_modulus
 __all__ = ["ModelError", "FilamentPair", "theta_c", "solve", "Solution",
            "energy_fractions", "energy_at", "stretch_before_contact", "helix_state",
            "hookean", "TorqueRoots", "Hysteresis", "invert_torque", "hysteresis",
-           "energy_from_torque", "nominal_stress", "fit_shear_modulus", "TERMS", "twist_energy", "stretch_energy", "bend_energy", "contact_energy"]
+           "energy_from_torque", "nominal_stress", "fit_shear_modulus", "TERMS",
+           "twist_energy", "stretch_energy", "bend_energy", "contact_energy"]

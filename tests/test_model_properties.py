@@ -12,9 +12,12 @@ MU = 1.43e6
 PAPER = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=MU)
 STIFF = {
     "paper": (PAPER, 31.4),
-    "W=D0, dL/L0=1%": (model.FilamentPair(R0=1.27e-3, L0=0.15, L=0.1515, W=2.54e-3, mu=MU), 31.4),
-    "W=D0, no pre-stretch": (model.FilamentPair(R0=1.27e-3, L0=0.15, L=0.15, W=2.54e-3, mu=MU), 31.4),
-    "W=D0(1+1e-12)": (model.FilamentPair(R0=1.27e-3, L0=0.15, L=0.15, W=2.54e-3 * (1 + 1e-12), mu=MU), 31.4),
+    "W=D0, dL/L0=1%": (model.FilamentPair(R0=1.27e-3, L0=0.15, L=0.1515, W=2.54e-3,
+                                          mu=MU), 31.4),
+    "W=D0, no pre-stretch": (model.FilamentPair(R0=1.27e-3, L0=0.15, L=0.15, W=2.54e-3,
+                                                mu=MU), 31.4),
+    "W=D0(1+1e-12)": (model.FilamentPair(R0=1.27e-3, L0=0.15, L=0.15,
+                                         W=2.54e-3 * (1 + 1e-12), mu=MU), 31.4),
     "L/L0=1.4": (model.FilamentPair(R0=1.27e-3, L0=0.15, L=0.21, W=0.040, mu=MU), 31.4),
     "R0/L0=1e-4": (model.FilamentPair(R0=1.5e-5, L0=0.15, L=0.171, W=4.8e-4, mu=MU), 31.4),
     "R0/L0=0.08": (model.FilamentPair(R0=0.012, L0=0.15, L=0.171, W=0.05, mu=MU), 31.4),

@@ -6,8 +6,6 @@ radius fixed point in lambda (not in the solver's variable) and minimising over 
 a coarse grid plus golden-section search. It shares no code with ``model``.
 """
 
-import math
-
 import mpmath as mp
 import numpy as np
 import pytest
