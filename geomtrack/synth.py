@@ -34,7 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RenderError", "FrameGeometry", "View", "FRAME_TRUTH_KEYS",
+__all__ = ["RenderError", "FrameGeometry", "View", "FRAME_TRUTH_KEYS", "FRONT_LIGHT",
+           "AMBIENT", "SPECULAR", "SHININESS",
            "SEQUENCE_TRUTH_KEYS", "frame_geometry", "sequence_geometry",
            "centerlines", "view", "render_frame", "label_frame", "render_sequence",
            "sequence_truth", "torque_record", "write_torque_csv"]
@@ -53,6 +54,15 @@ SEQUENCE_TRUTH_KEYS = ("theta_c_deg", "px_per_mm", "axis_x_px", "axis_tilt_deg",
                        "width_px", "height_px")
 
 _MM = 1e-3
+
+#: Front lighting: unit vector from a surface towards the lamp (on the camera's side,
+#: above, and to the image's left since world +x is the image's left), the ambient
+#: fraction, and the Blinn-Phong specular strength and exponent.
+FRONT_LIGHT = tuple(float(c) for c in np.array([0.35, -1.0, -0.45])
+                    / np.linalg.norm([0.35, -1.0, -0.45]))
+AMBIENT = 0.25
+SPECULAR = 0.18
+SHININESS = 40.0
 
 
 # --------------------------------------------------------------------------
@@ -741,18 +751,16 @@ class _Optics:
     obj: float
     front: bool
     light: tuple
-    ambient: float = 0.25
-    specular: float = 0.18
-    shininess: float = 40.0
+    ambient: float = AMBIENT
+    specular: float = SPECULAR
+    shininess: float = SHININESS
 
 
 def _optics(r):
     hi = 0.8
     lo = hi * (1.0 - r.contrast)
     bg, ob = (hi, lo) if r.polarity == "dark" else (lo, hi)
-    light = np.array([0.35, -1.0, -0.45])  # towards the lamp: camera side, upper left
-    light = tuple(light / np.linalg.norm(light))
-    return _Optics(bg, ob, r.lighting == "front", light)
+    return _Optics(bg, ob, r.lighting == "front", FRONT_LIGHT)
 
 
 def _shade(v, obj, opt, coords, t, k):

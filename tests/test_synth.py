@@ -469,3 +469,28 @@ def test_negative_twist_is_the_mirror_image():
         assert gb.contact == ga.contact and gb.L_B_mm == pytest.approx(ga.L_B_mm)
         if ga.contact:
             assert gb.phase_deg == pytest.approx(-ga.phase_deg)
+
+
+def test_front_lighting_shades_with_the_true_cylinder_normal():
+    contrast = 0.5
+    sc = _clean(lighting="front", contrast=contrast)
+    img, truth = synth.render_frame(sc, 0.0)
+    ppm, R, W = truth["px_per_mm"], truth["R_mm"], sc.clamps.separation_mm
+    row = int(round(0.5 * (truth["z0_row_px"] + truth["zL_row_px"])))
+    cols = np.arange(img.shape[1])
+    x = -(cols - truth["axis_x_px"]) / ppm  # world +x is the image's left
+    lamp = np.asarray(synth.FRONT_LIGHT)
+    half = lamp + [0.0, -1.0, 0.0]  # towards the lamp plus towards the camera
+    half /= np.linalg.norm(half)
+    level = 0.8 * (1 - contrast)  # the documented object level, polarity dark
+    checked = 0
+    for x0 in (W / 2, -W / 2):
+        q = (x - x0) / R
+        sel = np.abs(q) < 0.75  # 2 px inside the silhouette: no anti-aliasing there
+        n = np.stack([q[sel], -np.sqrt(1 - q[sel] ** 2), np.zeros(sel.sum())], axis=1)
+        want = level * (synth.AMBIENT + (1 - synth.AMBIENT) * np.maximum(n @ lamp, 0)) \
+            + synth.SPECULAR * np.maximum(n @ half, 0) ** synth.SHININESS
+        got = img[row, sel] / 65535.0
+        np.testing.assert_allclose(got, want, atol=0.6 / 65535)
+        checked += sel.sum()
+    assert checked > 20
