@@ -234,6 +234,8 @@ def _run_compare(args):
             raise CompareError(f"--truth {args.truth}: {exc}") from None
     cmp = compare(args.result, args.scene, torque=args.torque, truth=truth)
     path = write_report(cmp, out, force=args.force)
+    for w in cmp.warnings:
+        print(f"geomtrack compare: warning: {w}", file=sys.stderr)
     s = cmp.summary
     print(f"theta_c_deg = {s['theta_c_measured_deg']:.3f} (model "
           f"{s['theta_c_model_consistent_deg']:.3f} consistent, "

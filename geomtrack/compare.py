@@ -533,6 +533,9 @@ class Comparison:
     provenance : dict
         How everything was obtained: model settings, geomtrack version, the
         measurement's own provenance, the torque source, the date.
+    warnings : tuple of str
+        Inconsistencies between the scene and the measurement that do not stop the
+        comparison (the measurement was made with other dimensions, other angles).
     """
     scene: object
     measured: dict
@@ -546,6 +549,7 @@ class Comparison:
     residuals: tuple
     summary: dict
     provenance: dict = field(default_factory=dict)
+    warnings: tuple = ()
 
     def residual(self, quantity, reference):
         """The residual row for ``quantity`` against ``reference`` (KeyError if absent)."""
@@ -609,6 +613,34 @@ def _truth(truth, measured):
     tc = truth.get("theta_c_deg", attrs.get("theta_c_deg", float("nan")))
     out["theta_c_deg"] = float(np.asarray(tc).ravel()[0]) if np.size(tc) else float("nan")
     return out
+
+
+def _consistency(scene, meas, result):
+    """Warnings where the scene differs from the one the measurement was made with."""
+    out = []
+    measured_with = (getattr(result, "provenance", None) or {}).get("scene")
+    if isinstance(measured_with, dict):
+        here = scene.to_dict()
+        for sec in ("filament", "clamps"):
+            for key, value in here.get(sec, {}).items():
+                then = (measured_with.get(sec) or {}).get(key)
+                if isinstance(then, (int, float)) and not math.isclose(
+                        float(then), float(value), rel_tol=1e-9, abs_tol=0.0):
+                    out.append(f"{sec}.{key} = {value!r} in this scene but {then!r} in the "
+                               "scene the frames were measured with: the model is this "
+                               "scene's")
+    th = meas["theta_deg"]
+    try:
+        angles = scene.angles_deg(th.size)
+    except ValueError as exc:
+        out.append(f"the scene's twist angles do not fit the measurement ({exc}): the "
+                   "measurement's angles are used")
+    else:
+        if not np.allclose(angles, th, rtol=0, atol=1e-6):
+            i = int(np.argmax(np.abs(angles - th) > 1e-6))
+            out.append(f"frame {i}: the scene says theta = {angles[i]!r} deg, the "
+                       f"measurement {th[i]!r} deg: the measurement's angles are used")
+    return tuple(out)
 
 
 def _scalar(result, name):
@@ -804,4 +836,5 @@ def compare(result, scene, *, torque=None, truth=None):
     }
     return Comparison(scene=scene, measured=meas, model=mod, dense=dense, theta_c=theta_c,
                       R_360=R_360, torque=tq, control=control, truth=tru, residuals=rows,
-                      summary=summary, provenance=provenance)
+                      summary=summary, provenance=provenance,
+                      warnings=_consistency(scene, meas, result))

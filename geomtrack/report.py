@@ -506,6 +506,7 @@ def _markdown(cmp, figures):
           "Twisted pair of elastic filaments, measured frame by frame and set against the "
           "elasto-geometric model of Chopin, Biswas & Kudrolli (PRE 109, 025003, 2024), "
           "without fit parameters. Residuals are measured minus reference.", "",
+          *([f"**Warning:** {w}." for w in cmp.warnings] + [""] if cmp.warnings else []),
           "## Summary", "", _md_summary(cmp),
           "## How this was obtained", "", _md_how(cmp),
           "## Contact angle", "", _md_theta_c(cmp),
@@ -601,7 +602,8 @@ def _build(cmp, folder):
     (folder / "summary.json").write_text(json.dumps(
         _json_safe({"summary": cmp.summary, "theta_c": cmp.theta_c, "R_360": cmp.R_360,
                     "residuals": [r.as_dict() for r in cmp.residuals],
-                    "provenance": cmp.provenance}), indent=2) + "\n")
+                    "provenance": cmp.provenance, "warnings": list(cmp.warnings)}),
+        indent=2) + "\n")
     (folder / "report.md").write_text(_markdown(cmp, figures))
 
 

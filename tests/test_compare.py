@@ -442,3 +442,16 @@ def test_model_curves_are_the_model_in_lab_units(scene):
     np.testing.assert_allclose(f["bend"][1:], c.E_bend_mJ[1:] / c.energy_mJ[1:], rtol=1e-12)
     assert (c.radius, c.terms, c.bending_filaments) == (
         "consistent", ("twist", "stretch", "bend", "contact"), 2)
+
+
+def test_a_scene_that_differs_from_the_measured_one_is_flagged(scene, truth):
+    res, _ = result_from(truth)
+    assert compare(res, scene).warnings == ()
+    then = scene.to_dict()
+    then["filament"]["radius_mm"] = 1.30
+    res2 = MeasureResult(**{**res.__dict__, "provenance": {"scene": then}})
+    w = compare(res2, scene).warnings
+    assert len(w) == 1 and "filament.radius_mm = 1.27" in w[0] and "1.3" in w[0]
+    moved = MeasureResult(**{**res.__dict__, "theta_deg": res.theta_deg + 0.5})
+    w = compare(moved, scene).warnings
+    assert len(w) == 1 and w[0].startswith("frame 0:")

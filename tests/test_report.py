@@ -162,6 +162,7 @@ def test_markdown_shows_the_table_and_the_summary(report, comparison):
 def test_report_says_how_it_was_obtained(report, comparison):
     _, path = report
     md = path.read_text()
+    assert comparison.warnings == () and "Warning" not in md
     assert f"geomtrack {__version__}" in md
     assert "radius mode **consistent**" in md
     assert "frozen" in md
@@ -328,7 +329,8 @@ def test_a_sequence_that_never_touches_still_reports(tmp_path):
                         contact=np.zeros(n, bool), L_B_mm=np.zeros(n), L_B_err_mm=nan,
                         R_mm=nan, R_err_mm=nan, pitch_mm=nan, z_top_mm=nan,
                         z_bottom_mm=nan, status=np.array(["ok"] * n),
-                        stages=np.array([""] * n), theta_c_method="no onset seen")
+                        stages=np.array([""] * n), theta_c_method="no onset seen",
+                        provenance={"scene": {"clamps": {"separation_mm": 41.0}}})
     cmp = compare(res, scene, truth=truth)
     assert cmp.residual("L_B", REF_MODEL).n == 0
     assert np.isnan(cmp.summary["theta_c_diff_consistent_deg"])
@@ -336,6 +338,8 @@ def test_a_sequence_that_never_touches_still_reports(tmp_path):
         cmp.residual("R/R_360", REF_MODEL)          # no R_360 to normalise by
     md = write_report(cmp, tmp_path / "r").read_text()
     assert "| L_B | model (consistent radius) | mm | n/a | n/a | n/a | n/a | 0 |" in md
+    # measured with W = 41 mm, compared with a W = 40 mm scene: said up front
+    assert "**Warning:** clamps.separation_mm = 40.0 in this scene but 41.0" in md
     assert (tmp_path / "r" / "radius.png").exists()
 
 
