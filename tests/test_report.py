@@ -77,10 +77,23 @@ def comparison(inputs):
     return compare(res, scene, torque=torque, truth=truth)
 
 
+_FIGURES = {}   # file name -> the matplotlib Figure the report fixture saved there
+
+
 @pytest.fixture(scope="module")
 def report(comparison, tmp_path_factory):
+    import geomtrack.report as rep
+
     out = tmp_path_factory.mktemp("rep") / "report"
-    path = write_report(comparison, out)
+    save = rep._save
+
+    def keep(fig, path):
+        _FIGURES[path.name] = fig
+        return save(fig, path)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rep, "_save", keep)
+        path = write_report(comparison, out)
     return out, path
 
 
@@ -343,15 +356,10 @@ def test_a_sequence_that_never_touches_still_reports(tmp_path):
     assert (tmp_path / "r" / "radius.png").exists()
 
 
-def test_every_axis_carries_a_unit_and_every_curve_a_legend(tmp_path, comparison):
-    import geomtrack.report as rep
-
+def test_every_axis_carries_a_unit_and_every_curve_a_legend(report):
     unit = re.compile(r"\((deg|mm|N mm|mJ|-)\)|\(-\), log scale")
-    for name, fn in (("bundle_length", rep._fig_bundle_length), ("radius", rep._fig_radius),
-                     ("torque", rep._fig_torque), ("energy", rep._fig_energy),
-                     ("energy_components", rep._fig_energy_components),
-                     ("torque_control", rep._fig_torque_control)):
-        fig = fn(comparison, tmp_path / f"{name}.png")
+    assert sorted(_FIGURES) == sorted(FIGURES)
+    for name, fig in _FIGURES.items():
         for ax in fig.axes:
             if ax.get_xlabel():           # shared x axes label only the bottom panel
                 assert unit.search(ax.get_xlabel()), (name, ax.get_xlabel())
