@@ -53,6 +53,9 @@ __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_wid
 
 #: Every stage :func:`measure_frame` may run, in order.
 STAGES = ("flatten", "straight_fit", "bottom_fit", "helix_search")
+#: Rows per mm analysed by default (``MeasureOptions.row_step``): plenty for the
+#: line fits and for the helix maxima, whose period is about 10 mm or more.
+ROWS_PER_MM = 10.0
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
                "z_top_mm", "z_bottom_mm", "status", "stages")
@@ -88,6 +91,10 @@ class MeasureOptions:
     symmetric : bool
         Combine the two helix ends through z_top + z_bottom = L (default True;
         see the module notes).
+    row_step : int or None
+        Analyse every ``row_step``-th row; default about :data:`ROWS_PER_MM`
+        rows per mm (every second row at 20 px/mm). Rows are independent cuts
+        across the axis: skipping some only reduces the averaging in the fits.
     view : ViewOptions
         Options of :func:`geomtrack.view.find_view` for the run's first frame.
     """
@@ -98,6 +105,7 @@ class MeasureOptions:
     clamp_margin_mm: float | None = None
     levels: str = "frame"
     symmetric: bool = True
+    row_step: int | None = None
     view: ViewOptions = ViewOptions()
 
     def __post_init__(self):
@@ -113,6 +121,11 @@ class MeasureOptions:
             raise MeasureError(f"clamp_margin_mm = {self.clamp_margin_mm!r}: expected >= 0 mm")
         if self.levels not in ("frame", "view"):
             raise MeasureError(f"levels = {self.levels!r}: expected 'frame' or 'view'")
+        if self.row_step is not None and (isinstance(self.row_step, bool)
+                                          or not isinstance(self.row_step, int)
+                                          or not 1 <= self.row_step <= 16):
+            raise MeasureError(f"row_step = {self.row_step!r}: expected None or a whole "
+                               "number from 1 to 16")
         if not isinstance(self.view, ViewOptions):
             raise MeasureError(f"view = {self.view!r}: expected a ViewOptions")
 
@@ -284,7 +297,8 @@ def _measure(image, view, scene, theta_deg, opt, stages):
     v_lo, v_hi = v_mid + (margin - L / 2) * ppm, v_mid + (L / 2 - margin) * ppm
     if not v_hi - v_lo > 10:
         raise MeasureError(f"clamp margin {margin:.3g} mm leaves no rows to measure")
-    roi, u0, v0 = deskew(image, view, v_range=(v_lo, v_hi), downsample=ds)
+    rs = opt.row_step if opt.row_step is not None else max(1, int(ppm // ROWS_PER_MM))
+    roi, u0, v0 = deskew(image, view, v_range=(v_lo, v_hi), downsample=ds, row_step=rs)
     bundle_px = (view.diameter_px * 2.2 if not view.in_contact_at_start
                  else view.diameter_px * (W / d_mm + 1.2))
     n, _, _ = flatten(roi, feature_px=bundle_px / ds, polarity=view.polarity,
@@ -296,8 +310,8 @@ def _measure(image, view, scene, theta_deg, opt, stages):
                     min_gap_px=(2 * MIN_GAP_PX / ds) if view.in_contact_at_start else 0.0,
                     drop_border=True,
                     local_inset_px=(2.5 * view.edge_sigma_px / ds) if view.shaded else 0.0)
-    dz = ds / ppm
-    to_z = lambda r: L / 2 + (v0 + ds * r - v_mid) / ppm  # noqa: E731
+    dz = ds * rs / ppm
+    to_z = lambda r: L / 2 + (v0 + ds * rs * r - v_mid) / ppm  # noqa: E731
     to_x = lambda c: (u0 + ds * c) / ppm                    # noqa: E731
     floor = 0.1 / ppm   # quantisation floor of an edge position, mm
 

@@ -224,7 +224,7 @@ def robust_line(x, y, *, w=None, clip=3.5, iters=4):
     return float(coef[0] - coef[1] * xm), float(coef[1]), cov, keep
 
 
-def deskew(gray, view, *, v_range, downsample=1):
+def deskew(gray, view, *, v_range, downsample=1, row_step=1):
     """Resample the image on the axis grid: rows along v, columns along u.
 
     Parameters
@@ -237,11 +237,15 @@ def deskew(gray, view, *, v_range, downsample=1):
         Axial range (px from the fixed clamp plane) to keep.
     downsample : int
         Output pixel = ``downsample`` input pixels (INTER_AREA averaging).
+    row_step : int
+        Keep every ``row_step``-th row (rows are independent cuts across the axis,
+        so skipping some costs only their share of the averaging).
 
     Returns
     -------
     roi : (h, w) ndarray of float32, grey levels scaled to [0, 1]
-        Output pixel (c, r) sits at u = u0 + c * downsample, v = v0 + r * downsample.
+        Output pixel (c, r) sits at u = u0 + c * downsample,
+        v = v0 + r * downsample * row_step.
     u0, v0 : float, px
 
     Notes
@@ -263,16 +267,16 @@ def deskew(gray, view, *, v_range, downsample=1):
         c1 = min(W, int(math.ceil(x0 + hw)) + 1)
         r0 = max(0, int(math.floor(z0 + v_lo)))
         r1 = min(H, int(math.ceil(z0 + v_hi)) + 1)
-        roi = gray[r0:r1, c0:c1]
+        roi = gray[r0:r1:row_step, c0:c1]
         u0, v0 = c0 - x0, r0 - z0
     else:
         n_u = int(math.ceil(2 * hw)) + 1
-        n_v = int(math.ceil(v_hi - v_lo)) + 1
+        n_v = int(math.ceil((v_hi - v_lo) / row_step)) + 1
         u0, v0 = -float(int(math.ceil(hw))), float(math.floor(v_lo))
         c, s = math.cos(t), math.sin(t)
-        # output (cc, rr) -> u = u0 + cc, v = v0 + rr -> image (col, row)
-        M = np.array([[c, s, x0 + u0 * c + v0 * s],
-                      [-s, c, z0 + v0 * c - u0 * s]], dtype=np.float64)
+        # output (cc, rr) -> u = u0 + cc, v = v0 + row_step rr -> image (col, row)
+        M = np.array([[c, s * row_step, x0 + u0 * c + v0 * s],
+                      [-s, c * row_step, z0 + v0 * c - u0 * s]], dtype=np.float64)
         roi = cv2.warpAffine(gray, M, (n_u, n_v), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                              borderMode=cv2.BORDER_REPLICATE)
     if roi.size == 0:
@@ -283,7 +287,7 @@ def deskew(gray, view, *, v_range, downsample=1):
         roi = cv2.resize(roi, (w // downsample, h // downsample), interpolation=cv2.INTER_AREA)
         # output pixel k averages input k*d .. k*d + d - 1: its centre is (d - 1)/2 further
         u0 += (downsample - 1) / 2
-        v0 += (downsample - 1) / 2
+        v0 += (downsample - 1) / 2 * row_step
     return np.ascontiguousarray(roi), float(u0), float(v0)
 
 

@@ -154,6 +154,8 @@ def test_bad_options_name_the_culprit():
         MeasureOptions(levels="guess")
     with pytest.raises(MeasureError, match="roi"):
         MeasureOptions(roi=-3.0)
+    with pytest.raises(MeasureError, match="row_step"):
+        MeasureOptions(row_step=0)
 
 
 @pytest.mark.parametrize("options", [
@@ -162,6 +164,7 @@ def test_bad_options_name_the_culprit():
     MeasureOptions(smooth_px=0.0),
     MeasureOptions(clamp_margin_mm=8.0),
     MeasureOptions(roi=9.0),
+    MeasureOptions(row_step=3),
 ])
 def test_every_option_keeps_the_targets(options):
     r, t, _ = measure_at(small_scene(seed=14, axis_tilt_deg=1.0), 640.0, options)
