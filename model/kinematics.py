@@ -156,11 +156,16 @@ def _helix_terms(pair, theta, l_B, s):
     Dq = R * (theta - thc) / L
     Dw = s / L
     l_T = 1.0 - l_B
-    # Dw = 0 (frozen radius, touching clamps): A = |l_T| = l_T, kept analytic.
-    A = np.where(np.real(Dw) == 0, l_T, np.sqrt(l_T * l_T + Dw * Dw))
-    B2 = l_B * l_B + Dq * Dq
-    # sqrt(0) is not differentiable: at l_B = 0 use |Dq| (Dq >= 0 after contact).
-    B = np.where(np.real(l_B) == 0, Dq, np.sqrt(B2))
+    A = np.sqrt(l_T * l_T + Dw * Dw)
+    zero = np.real(Dw) == 0
+    if np.any(zero):
+        # Dw = 0 (touching at the clamps): A = |l_T| = l_T, kept analytic
+        A = np.where(zero, l_T, A)
+    B = np.sqrt(l_B * l_B + Dq * Dq)
+    zero = np.real(l_B) == 0
+    if np.any(zero):
+        # sqrt is not differentiable at 0: at l_B = 0 use |Dq| = Dq (after contact)
+        B = np.where(zero, Dq, B)
     return R, thc, Dq, Dw, l_T, A, B
 
 
@@ -197,8 +202,11 @@ def _residual(pair, theta, l_B, s):
     dA = _safe_ratio(s, L * L * A)
     dDq = -(s * (theta - thc) / (4.0 * R) + 1.0) / L   # d(theta_c)/ds = 1/R
     with np.errstate(invalid="ignore", divide="ignore"):
+        dB = Dq * dDq / B
+    zero = np.real(l_B) == 0
+    if np.any(zero):
         # at l_B = 0, B = Dq (see _helix_terms), so dB/ds = dDq/ds
-        dB = np.where(np.real(l_B) == 0, dDq, Dq * dDq / B)
+        dB = np.where(zero, dDq, dB)
     return G, -2.0 * s * c + lam0 * (dA + dB) / (lam_r * lam_r)
 
 
