@@ -481,21 +481,23 @@ def _record_extremes(tq, control):
     smallest sample from the measured peak to as far past the model's theta_min as
     theta_min is past theta_peak (the model's minimum sits at contact, so this
     window holds it without reaching far up the after-contact rise). Raw samples, no
-    smoothing: sensor noise biases the peak up and the minimum down.
+    smoothing: sensor noise biases the peak up and the minimum down. An extreme on
+    the edge of its window is not one (the record starts or ends there) and is left
+    out.
     """
     out = {}
     if not control.has_loop:
         return out
     th, m = tq.theta_deg, tq.torque_Nmm
-    pre = th <= control.theta_min_deg
-    if np.any(pre):
-        i = int(np.argmax(np.where(pre, m, -np.inf)))
+    pre = np.flatnonzero(th <= control.theta_min_deg)
+    i = int(pre[np.argmax(m[pre])]) if pre.size else -1
+    if 0 < i < pre[-1]:
         out["M_peak_measured_Nmm"] = float(m[i])
         out["theta_peak_measured_deg"] = float(th[i])
         end = 2 * control.theta_min_deg - control.theta_peak_deg
-        win = (th >= th[i]) & (th <= end)
-        if np.any(win):
-            j = int(np.argmin(np.where(win, m, np.inf)))
+        win = np.flatnonzero((th >= th[i]) & (th <= end))
+        j = int(win[np.argmin(m[win])])
+        if j < win[-1]:
             out["M_min_measured_Nmm"] = float(m[j])
             out["theta_min_measured_deg"] = float(th[j])
     return out

@@ -332,6 +332,8 @@ def test_record_starting_late_shares_the_model_energy_zero(scene, truth):
     E0 = 1e3 * float(model.solve(scene.pair(), np.deg2rad([100.0])).energy[0])
     assert cmp.torque.energy_offset_mJ == pytest.approx(E0, rel=1e-12)
     assert cmp.torque.energy_mJ[0] == pytest.approx(E0, rel=1e-12)
+    # The record starts after the torque peak: it shows no peak of its own.
+    assert "M_peak_measured_Nmm" not in cmp.summary
 
 
 def test_torque_from_the_scene_file_is_used(tmp_path, truth):
