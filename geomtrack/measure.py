@@ -58,7 +58,7 @@ STAGES = ("flatten", "straight_fit", "bottom_fit", "helix_search")
 ROWS_PER_MM = 10.0
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
-               "z_top_mm", "z_bottom_mm", "status", "stages")
+               "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm")
 
 
 @dataclass(frozen=True)
@@ -251,8 +251,10 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         ``z_top_mm``, ``z_bottom_mm`` (helix ends from the fixed clamp, NaN
         before contact); ``status`` ("ok" or why the frame could not be
         measured, with NaNs); ``stages`` (names of the stages that ran, from
-        :data:`STAGES`). Errors are one standard deviation from the fits, with a
-        floor of a tenth of a pixel for the quantisation of the image.
+        :data:`STAGES`); ``R_band_mm`` (the radius from the top straight bands'
+        width, 2R across a band: the check on R, NaN where no band was fitted).
+        Errors are one standard deviation from the fits, with a floor of a tenth
+        of a pixel for the quantisation of the image.
 
     Notes
     -----
@@ -268,13 +270,16 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     if not math.isfinite(theta_deg):
         raise MeasureError(f"theta_deg = {theta_deg!r}: expected a finite angle")
     stages = []
+    extra = {}
     try:
-        return _measure(image, view, scene, theta_deg, options, stages)
+        out = _measure(image, view, scene, theta_deg, options, stages, extra)
     except (MeasureError, np.linalg.LinAlgError) as exc:
-        return _nan_result(str(exc) or type(exc).__name__, stages)
+        out = _nan_result(str(exc) or type(exc).__name__, stages)
+    out["R_band_mm"] = float(extra.get("R_band_mm", math.nan))
+    return out
 
 
-def _measure(image, view, scene, theta_deg, opt, stages):
+def _measure(image, view, scene, theta_deg, opt, stages, extra):
     image = np.asarray(image)
     if image.ndim not in (2, 3) or image.shape[:2] != tuple(view.image_shape):
         h, w = (image.shape[:2] + (0, 0))[:2] if image.ndim >= 2 else (0, 0)
@@ -343,6 +348,7 @@ def _measure(image, view, scene, theta_deg, opt, stages):
     R_band = float(np.median(wb[top]) / 2 / math.sqrt(1 + b_t * b_t))
     R_band_err = float(1.4826 * np.median(np.abs(wb[top] / 2 - np.median(wb[top]) / 2))
                        / math.sqrt(top.size)) + floor / 2
+    extra["R_band_mm"] = R_band
 
     def top_end(R, R_var):
         J = 2 * R * R / W                      # R cos(theta_c/2), eq. (thetac)

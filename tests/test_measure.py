@@ -62,6 +62,9 @@ def test_bundle_length_and_radius_match_the_truth(render, theta):
     assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 3 * r["L_B_err_mm"]
     assert abs(r["R_mm"] - t["R_mm"]) <= 3 * r["R_err_mm"] + 0.002 * t["R_mm"]
     assert set(r["stages"]) >= {"straight_fit", "helix_search"}
+    # the check on R: the straight bands' width is 2R too (looser: fewer edges, and
+    # the renderer's 1/3-pixel anti-aliasing weighs more on a 2R band than on 4R)
+    assert abs(r["R_band_mm"] / t["R_mm"] - 1) <= 0.02
 
 
 def test_pitch_is_the_axial_length_of_one_helix_turn():
