@@ -32,9 +32,12 @@ Physics choices (issue 7, measured with PyElastica 1.0.0)
 * Torque is the clamp reaction: minus the internal plus external force at the
   clamped node and minus the internal plus external couple of the clamped
   element, ``(r x F)_z + C_z`` summed over both rods. The damping acts on
-  velocities directly, so it is not in this balance: the two clamps differ by
-  the (small) drag torque of the rotating rods, and their mean is the best
-  estimate of the quasi-static torque.
+  velocities directly, so it is not in this balance: the bottom clamp exceeds
+  the top one by the drag torque of the rotating rods (``drag_torque_Nmm``).
+  The fixed top clamp is the quasi-static estimate (:attr:`RodsResult.torque_Nmm`):
+  for the paper's set-up, halving the rate from 5 to 2.5 rad/s changes it by
+  0.04 % at the peak, against 0.8 % for the bottom clamp, and the linear
+  extrapolations of both clamps to zero rate meet at the top clamp's value.
 
 PyElastica is an optional dependency (``pip install 'geomtrack[rods]'``); it is
 imported only when a simulation runs, and its absence raises :class:`RodsError`.
@@ -657,8 +660,12 @@ class RodsResult:
 
     @property
     def torque_Nmm(self):
-        """Mean of the two clamps' torques, N mm: the quasi-static estimate."""
-        return 0.5 * (self.torque_top_Nmm + self.torque_bottom_Nmm)
+        """Torque at the fixed top clamp, N mm: the quasi-static estimate.
+
+        The bottom clamp also carries the damping drag of the turning rods; the top
+        one is insensitive to the twist rate (see the module notes).
+        """
+        return self.torque_top_Nmm
 
     @property
     def theta_c_deg(self):
@@ -944,7 +951,7 @@ class Residual:
         ``"N mm"`` or ``"mm"``.
     theta_deg : (K,) ndarray of float, degrees
     rods, predicted : (K,) ndarray of float
-        The rods' value (mean of the clamps for the torque) and the model's.
+        The rods' value (top clamp for the torque) and the model's.
     rms, max_abs, mean : float
         Of ``predicted - rods``, in ``unit``.
     n : int

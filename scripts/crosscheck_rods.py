@@ -233,9 +233,9 @@ def figure(s, title, path):
     res = s["res"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
     th = s["theta"]
-    a1.plot(th, res.torque_bottom_Nmm, color="0.7", lw=0.8, label="rods, bottom clamp")
-    a1.plot(th, res.torque_top_Nmm, color="0.45", lw=0.8, label="rods, top clamp")
-    a1.plot(th, s["M"], "k", lw=1.6, label="rods, mean of the clamps")
+    a1.plot(th, res.torque_bottom_Nmm, color="0.65", lw=0.8,
+            label="rods, bottom clamp (with the damping drag)")
+    a1.plot(th, s["M"], "k", lw=1.6, label="rods, top clamp (quasi-static)")
     a1.plot(th, s["Mf"], "C0", lw=1.3, label="model, full")
     a1.plot(th, s["M1"], "C2:", lw=1.3, label="model, full, E_b of one filament")
     a1.plot(th, s["Mn"], "C3-.", lw=1.1, label="model, no contact term")
@@ -392,6 +392,28 @@ def convergence_table(conv, results):
     return "\n".join(rows), worst
 
 
+def rate_table(conv):
+    """Top, bottom and mean clamp torque at two rates, each extrapolated to rate 0."""
+    b, h = conv["conv_base"], conv["conv_rate"]
+    rb, rh = b["res"], h["res"]
+    r1, r2 = rb.meta["rate"], rh.meta["rate"]
+    rows = ["| twist (deg) | estimator | rate " + f"{r1:g} | rate {r2:g} | change | "
+            "linear extrapolation to rate 0 |", "|---|---|---|---|---|---|"]
+    for d in (94, 360, 720):
+        for label, col in (("top clamp", "torque_top_Nmm"), ("bottom clamp",
+                                                             "torque_bottom_Nmm"),
+                           ("mean of the clamps", None)):
+            def val(res):
+                y = (0.5 * (res.torque_top_Nmm + res.torque_bottom_Nmm) if col is None
+                     else getattr(res, col))
+                return at(res.theta_deg, y, d)
+            v1, v2 = val(rb), val(rh)
+            v0 = v2 - (v1 - v2) * r2 / (r1 - r2)
+            rows.append(f"| {d} | {label} | {v1:.3f} | {v2:.3f} | {pct(v2 / v1 - 1)} | "
+                        f"{v0:.3f} |")
+    return "\n".join(rows)
+
+
 def write_doc(path, summaries, results, conv, descr, command):
     img = path.parent / "img"
     img.mkdir(parents=True, exist_ok=True)
@@ -422,9 +444,11 @@ def write_doc(path, summaries, results, conv, descr, command):
         "constant rate. Uniform velocity damping, PyElastica's Laplace filter of order 5, "
         "frictionless node-to-segment penalty contact (damping 0.1 of critical). Torque "
         "and axial force are the clamp reactions; **the rod torque plotted and compared is "
-        "the mean of the two clamps**: the damping drags the rotating rods, so the bottom "
-        "clamp reads the drag torque more than the top one (the difference is listed "
-        "below beside the drag summed independently from the rods' velocities). L_B is "
+        "that of the fixed top clamp**: the damping drags the rotating rods, so the bottom "
+        "clamp reads the drag torque on top of it (the difference is listed below beside "
+        "the drag summed independently from the rods' velocities), and the top clamp is "
+        "the estimator that does not depend on the twist rate (table in the convergence "
+        "section). L_B is "
         "the axial length of the region where the surface gap is at most 0, each end "
         "placed where the filaments part tangentially (sqrt(gap) extrapolated to zero "
         "from the first two nodes outside); the model's L_B is its bundle length.",
@@ -472,6 +496,11 @@ def write_doc(path, summaries, results, conv, descr, command):
         ctab,
         "",
         "![convergence](img/rods_convergence.png)",
+        "",
+        "The damping drags the rotating rods, so the clamp torques depend on the twist "
+        "rate; the fixed top clamp is the estimator that does not:",
+        "",
+        rate_table(conv),
         "",
         "## Where the reduced model agrees, and where it does not",
         "",

@@ -345,8 +345,8 @@ def test_model_residuals_measure_the_offset_from_the_model():
     sol = model.solve(scene.pair(), np.radians(theta))
     n = theta.size
     offset = np.linspace(-0.2, 0.3, n)
-    res = RodsResult(theta_deg=theta, torque_top_Nmm=sol.torque * 1e3 - offset - 0.05,
-                     torque_bottom_Nmm=sol.torque * 1e3 - offset + 0.05,
+    res = RodsResult(theta_deg=theta, torque_top_Nmm=sol.torque * 1e3 - offset,
+                     torque_bottom_Nmm=sol.torque * 1e3 - offset + 0.1,
                      axial_force_N=np.ones(n), L_B_mm=sol.L_B * 1e3 + 1.0,
                      min_gap_mm=np.where(sol.contact, -0.01, 1.0),
                      kinetic_energy_mJ=np.zeros(n), drag_torque_Nmm=np.full(n, 0.1))
