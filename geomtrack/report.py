@@ -368,16 +368,16 @@ def _fig_torque_control(cmp, path):
 def _md_summary(cmp):
     s = cmp.summary
     rows = [("frames measured ok", f"{s['n_ok']} of {s['n_frames']}"),
-            ("theta_c measured", f"{_g(s['theta_c_measured_deg'], 4)} +- "
+            ("theta_c measured", f"{_g(s['theta_c_measured_deg'], 5)} +- "
                                  f"{_g(s['theta_c_measured_err_deg'], 2)} deg"),
             ("theta_c model (consistent / frozen radius)",
-             f"{_g(s['theta_c_model_consistent_deg'], 4)} / "
-             f"{_g(s['theta_c_model_frozen_deg'], 4)} deg"),
+             f"{_g(s['theta_c_model_consistent_deg'], 5)} / "
+             f"{_g(s['theta_c_model_frozen_deg'], 5)} deg"),
             ("theta_c measured - model (consistent / frozen)",
              f"{_g(s['theta_c_diff_consistent_deg'])} / {_g(s['theta_c_diff_frozen_deg'])} deg")]
     if "theta_c_truth_deg" in s:
         rows.append(("theta_c truth; measured - truth",
-                     f"{_g(s['theta_c_truth_deg'], 4)} deg; "
+                     f"{_g(s['theta_c_truth_deg'], 5)} deg; "
                      f"{_g(s['theta_c_diff_truth_deg'])} deg"))
     rows += [("L_B RMS residual vs model / vs closed form eq. (LB)",
               f"{_g(s['L_B_rms_vs_model_mm'])} / {_g(s['L_B_rms_vs_closed_form_mm'])} mm"),
