@@ -156,8 +156,9 @@ def _fig_bundle_length(cmp, path):
     ax.plot(d.theta_deg, d.L_B_closed_mm / L, color=_C["closed"], lw=1.5, ls="--",
             label="closed form eq. (LB), frozen radius")
     if cmp.truth is not None:
-        ax.plot(m["theta_deg"], cmp.truth["L_B_mm"] / L, color=_C["truth"], lw=1.0, ls=":",
-                label="synthetic truth")
+        # on top: it coincides with the model where the renderer drew the model
+        ax.plot(m["theta_deg"], cmp.truth["L_B_mm"] / L, color=_C["truth"], lw=1.6, ls=":",
+                zorder=4, label="synthetic truth")
     ok = m["ok"]
     err = np.where(np.isfinite(m["L_B_err_mm"]), m["L_B_err_mm"], 0) / L
     ax.errorbar(m["theta_deg"][ok], m["L_B_mm"][ok] / L, yerr=err[ok], fmt="o", ms=3.5,
@@ -187,7 +188,7 @@ def _fig_radius(cmp, path):
         t = cmp.truth
         tsel = t["contact"] & np.isfinite(t["R_mm"])
         a.plot(m["theta_deg"][tsel], t["R_mm"][tsel] / r360, color=_C["truth"], ls=":",
-               lw=1.0, label="synthetic truth / R_360 (model)")
+               lw=1.6, zorder=4, label="synthetic truth / R_360 (model)")
     if math.isfinite(r360m) and r360m > 0:
         a.errorbar(m["theta_deg"][sel], m["R_mm"][sel] / r360m,
                    yerr=np.where(np.isfinite(m["R_err_mm"]), m["R_err_mm"], 0)[sel] / r360m,
@@ -208,8 +209,8 @@ def _fig_radius(cmp, path):
     if cmp.truth is not None:
         t = cmp.truth
         tsel = t["contact"] & np.isfinite(t["R_mm"])
-        b.plot(m["theta_deg"][tsel], t["R_mm"][tsel], color=_C["truth"], ls=":", lw=1.0,
-               label="synthetic truth")
+        b.plot(m["theta_deg"][tsel], t["R_mm"][tsel], color=_C["truth"], ls=":", lw=1.6,
+               zorder=4, label="synthetic truth")
     b.errorbar(m["theta_deg"][sel], m["R_mm"][sel],
                yerr=np.where(np.isfinite(m["R_err_mm"]), m["R_err_mm"], 0)[sel],
                fmt="o", ms=3.5, mfc="none", mec=_C["measured"], ecolor="0.5",
