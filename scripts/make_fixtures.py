@@ -153,6 +153,32 @@ def make(name, out_root, *, progress=False):
     return folder
 
 
+def write_readme(out_root):
+    """``out_root/README.md``: what each fixture covers, its frames and size."""
+    import h5py
+
+    rows = ["# Fixtures", "",
+            "Rendered synthetic experiments with exact ground truth, written by",
+            "`python scripts/make_fixtures.py` (bit-identical on regeneration; checked by",
+            "`tests/test_fixtures.py`). Each folder holds `scene.toml` and `stack.h5`",
+            "(`/frames`, `/truth`; see `docs/render.md`).", "",
+            "| fixture | covers | frames | image (px) | px/mm | MB |",
+            "|---------|--------|--------|------------|-------|----|"]
+    total = 0
+    for name, (what, raw) in FIXTURES.items():
+        folder = Path(out_root) / name
+        size = sum(p.stat().st_size for p in folder.iterdir())
+        total += size
+        with h5py.File(folder / "stack.h5", "r") as f:
+            shape = f["frames"].shape
+            dtype = f["frames"].dtype
+        ppm = raw["render"]["px_per_mm"]
+        rows.append(f"| `{name}` | {what} | {shape[0]} | {shape[1]} x {shape[2]} {dtype} "
+                    f"| {ppm:g} | {size / 1e6:.2f} |")
+    rows += ["", f"Total: {total / 1e6:.2f} MB (budget 20 MB)."]
+    (Path(out_root) / "README.md").write_text("\n".join(rows) + "\n")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "fixtures"))
@@ -172,6 +198,7 @@ def main(argv=None):
         print(f"{name:18s} {size / 1e6:7.2f} MB  {folder}", flush=True)
     if not args.only:
         print(f"{'total':18s} {total / 1e6:7.2f} MB")
+    write_readme(args.out)
     return 0
 
 

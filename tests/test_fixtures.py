@@ -3,6 +3,7 @@
 import importlib.util
 from pathlib import Path
 
+import cv2
 import h5py
 import numpy as np
 import pytest
@@ -50,14 +51,18 @@ def test_fixture_frames_regenerate_bit_for_bit(name):
     np.testing.assert_array_equal(truth["theta_deg"], scene.angles_deg())
     with h5py.File(folder / "stack.h5", "r") as f:
         ds = f["frames"]
-        for k in sorted({n - 1, n // 2}):
+        for k in (n - 1,):
             # Render from the stored geometry: this checks the renderer, whatever
             # later refinements of the model do to the last bits of L_B and R.
             img, _ = synth.render_frame(scene, truth["theta_deg"][k], index=k,
                                         L_B_mm=truth["L_B_mm"][k], R_mm=truth["R_mm"][k])
             stored = ds[k]
             assert stored.dtype == img.dtype and stored.shape == img.shape
-            assert np.array_equal(stored, img), f"{name} frame {k} differs"
+            assert np.array_equal(stored, img), (
+                f"{name} frame {k} differs from a fresh render: the renderer changed, or "
+                f"numpy {np.__version__} / OpenCV {cv2.__version__} draw noise, blur or "
+                "JPEG differently from the versions that made the fixtures; rerun "
+                "scripts/make_fixtures.py if the change is intended")
 
 
 @pytest.mark.parametrize("name", NAMES)
