@@ -207,8 +207,6 @@ def test_real_measurement_of_a_rendered_png_folder(rendered_png, capsys):
         np.testing.assert_allclose(res.L_B_mm[i], row["L_B_mm"])
 
 
-@pytest.mark.xfail(reason="measure_frame (vision) reports contact with L_B ~ 1e8 mm at "
-                          "theta = 0, where the two straight fits are parallel", strict=False)
 def test_real_measurement_contact_matches_the_truth(rendered_png, capsys):
     tmp, scene_path, scene, truth = rendered_png
     code, _, stderr = run(["measure", scene_path, tmp / "frames", "--out", tmp / "r2.h5",
