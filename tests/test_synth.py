@@ -494,3 +494,33 @@ def test_front_lighting_shades_with_the_true_cylinder_normal():
         np.testing.assert_allclose(got, want, atol=0.6 / 65535)
         checked += sel.sum()
     assert checked > 20
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(R0=st.floats(0.2, 3.0), stretch=st.floats(1.001, 1.5), w_over_d=st.floats(1.0, 30.0),
+       L=st.floats(20.0, 400.0), theta=st.floats(0.0, 5000.0))
+def test_closed_form_centerlines_have_the_arc_length_of_eq_lambdaa(R0, stretch, w_over_d, L,
+                                                                   theta):
+    # The helix and straight parts drawn with the closed form's L_B and frozen R
+    # are exactly as long as eq. (lambdaa) says: L_Bs + L_Ts = lambda L0.
+    W = max(w_over_d * 2 * R0 / math.sqrt(stretch), 2 * R0 / math.sqrt(stretch))
+    raw = {"filament": {"radius_mm": R0, "relaxed_length_mm": L / stretch,
+                        "shear_modulus_MPa": 1.0},
+           "clamps": {"separation_mm": W, "distance_mm": L},
+           "twist": {"step_deg": 1.0}, "render": {"px_per_mm": 5.0}}
+    sc = scene_from_dict(raw)
+    lines, g = synth.centerlines(sc, theta, geometry="closed_form", n=4001)
+    seg = np.diff(lines[0], axis=0)
+    z = lines[0, :, 2]
+    # Exact length of the straight parts plus the helix's closed-form arc length.
+    if g.contact:
+        ih = (z[:-1] >= g.z_top_mm - 1e-12) & (z[1:] <= g.z_bottom_mm + 1e-12)
+        straight = np.sum(np.linalg.norm(seg[~ih], axis=1))
+        helix = math.hypot(g.L_B_mm, g.R_mm * math.radians(theta - g.theta_c_deg))
+        arc = straight + helix
+    else:
+        arc = np.sum(np.linalg.norm(seg, axis=1))
+    assert arc / sc.filament.relaxed_length_mm == pytest.approx(g.lam, rel=1e-9)
