@@ -194,8 +194,18 @@ class Torque:
 class Render:
     """``[render]``: how :mod:`geomtrack.synth` draws a synthetic experiment.
 
-    Every key has a default; the README documents them. The true scale
-    ``px_per_mm`` defaults to ``camera.px_per_mm``.
+    Every key has a default; ``docs/render.md`` documents each one. The true
+    scale ``px_per_mm`` defaults to ``camera.px_per_mm``. In short: image size
+    (``width_px``, ``height_px``; default: fit the pair and clamps), camera
+    (``"orthographic"`` or ``"perspective"`` at ``distance_mm`` from the axis),
+    ``axis_offset_px`` and ``axis_tilt_deg``, ``lighting`` (``"backlit"`` or
+    ``"front"``), ``polarity`` (``"dark"`` or ``"bright"`` objects),
+    ``clamps_visible``, ``background`` (``"flat"``, ``"gradient"``,
+    ``"vignetting"``, ``"texture"``), ``contrast``, ``blur_px`` (PSF sigma),
+    ``photons`` (at full scale, Poisson) and ``read_noise`` (Gaussian, fraction
+    of full scale), ``bit_depth`` (8 or 16), ``channels`` (1 or 3),
+    ``jpeg_quality`` (0: none), ``supersample`` (anti-aliasing of edge pixels),
+    ``geometry`` (``"model"`` or ``"closed_form"``) and ``seed``.
     """
     px_per_mm: float | None = _f(float, None, _positive)
     width_px: int | None = _f(int, None, lambda k, v: v >= 8 or _raise(
