@@ -45,7 +45,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .segment import MeasureError, as_gray, flatten, row_runs
+from .segment import MeasureError, flatten, row_runs
 from .view import MIN_GAP_PX, View, ViewOptions, deskew, robust_line, stretched_radius_mm
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",

@@ -146,7 +146,8 @@ def detect_polarity(gray, *, feature_px):
     k = int(np.ceil(1.3 * feature_px / f)) | 1
     kernel = np.ones((k, k), np.uint8)
     dark = cv2.morphologyEx(small, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE) - small
-    bright = small - cv2.morphologyEx(small, cv2.MORPH_OPEN, kernel, borderType=cv2.BORDER_REPLICATE)
+    bright = small - cv2.morphologyEx(small, cv2.MORPH_OPEN, kernel,
+                                      borderType=cv2.BORDER_REPLICATE)
     d, b = np.percentile(dark, 99.5), np.percentile(bright, 99.5)
     noise = np.median(np.abs(np.diff(small, axis=1))) + 1e-9
     if max(d, b) < 5 * noise:

@@ -236,10 +236,10 @@ def main(argv=None):
                "targets met |", "|---|---|---|---|---|---|"]
     for res, tg in results:
         v = verdict(res, tg)
-        met = all(ok for *_, ok in v.values())
+        missed = [k for k, (*_, ok) in v.items() if not ok]
+        met = "all" if not missed else "NOT all: " + ", ".join(missed)
         summary.append(f"| {res['name']} | {res['LB_med']:.4f} | {res['LB_max']:.4f} | "
-                       f"{100 * res['R_med']:.3f} | {res['dtheta_c']:.3f} | "
-                       f"{'all' if met else 'NOT all: ' + ', '.join(k for k, (*_, ok) in v.items() if not ok)} |")
+                       f"{100 * res['R_med']:.3f} | {res['dtheta_c']:.3f} | {met} |")
     head = ("# Measurement accuracy on the synthetic fixtures\n\n"
             "Written by `python scripts/accuracy_measure.py"
             + (" --extra" if args.extra else "") + "` "

@@ -21,7 +21,8 @@ def band_image(edges, *, H=60, W=400, sigma=1.2, contrast=0.6, polarity="dark",
             return u * erf(u / s) + s / np.sqrt(np.pi) * np.exp(-(u / s) ** 2)
         F = lambda e: (step(x + 0.5 - e) - step(x - 0.5 - e)) / 2 + 0.5
         prof += F(a) - F(b)
-    bg = 0.7 * (1 + gradient * (x[None, :] / W - 0.5) + gradient * np.linspace(-0.5, 0.5, H)[:, None])
+    bg = 0.7 * (1 + gradient * (x[None, :] / W - 0.5)
+                + gradient * np.linspace(-0.5, 0.5, H)[:, None])
     img = bg * (1 - contrast * prof[None, :]) if polarity == "dark" else \
         bg * 0.4 * (1 + contrast * 1.5 * prof[None, :])
     img = img + noise * rng.standard_normal(img.shape)

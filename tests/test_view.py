@@ -10,7 +10,7 @@ import pytest
 from geomtrack import synth
 from geomtrack.scene import scene_from_dict
 from geomtrack.segment import MeasureError
-from geomtrack.view import View, ViewOptions, deskew, find_view, robust_line
+from geomtrack.view import ViewOptions, deskew, find_view, robust_line
 
 
 def small_scene(camera_ppm=10.0, R0=1.27, start=0.0, **render):
