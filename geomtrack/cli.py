@@ -13,24 +13,22 @@ import sys
 
 
 def _user_errors():
-    """Exception types that mean bad input, not a bug: reported without a traceback."""
-    from .scene import SceneError
+    """Exception types that mean bad input, not a bug: reported without a traceback.
 
-    errors = [SceneError, FileExistsError, FileNotFoundError]
-    try:
-        from model import ModelError
-        errors.append(ModelError)
-    except ImportError:  # pragma: no cover - model still being built
-        pass
-    for modname, clsname in (("frames", "FrameError"), ("measure", "MeasureError"),
-                             ("compare", "CompareError"), ("synth", "RenderError"),
-                             ("rods", "RodsError")):
-        try:
-            mod = __import__(f"geomtrack.{modname}", fromlist=[clsname])
-            errors.append(getattr(mod, clsname))
-        except (ImportError, AttributeError):
-            pass
-    return tuple(errors)
+    Imported only when an exception is on its way out, so ``--help`` stays fast.
+    """
+    from model import ModelError
+
+    from .compare import CompareError
+    from .frames import FrameError
+    from .results import ResultError
+    from .rods import RodsError
+    from .scene import SceneError
+    from .segment import MeasureError
+    from .synth import RenderError
+
+    return (SceneError, ModelError, FrameError, MeasureError, ResultError, RenderError,
+            CompareError, RodsError, FileExistsError, FileNotFoundError)
 
 
 # --- model -----------------------------------------------------------------
