@@ -401,7 +401,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
             "stages": tuple(stages)}
 
 
-def envelope_half_width(z, L_B, *, theta, W, L, R):
+def envelope_half_width(z, L_B, *, theta, W, L, R, theta_c=None):
     """Model half-width (mm) of the pair's silhouette at axial positions z.
 
     Parameters
@@ -411,6 +411,9 @@ def envelope_half_width(z, L_B, *, theta, W, L, R):
         Helix length (0: straight clamp to clamp), centred on L/2.
     theta : float, rad
     W, L, R : float, mm
+    theta_c : float, rad, optional
+        Contact angle setting the helix phase at its ends; default eq. (thetac)
+        at this R.
 
     Returns
     -------
@@ -429,14 +432,14 @@ def envelope_half_width(z, L_B, *, theta, W, L, R):
         x1 = 0.5 * W * (1 + (math.cos(theta) - 1) * z / L)
         slope = 0.5 * W * (math.cos(theta) - 1) / L
         return np.abs(x1) + R * math.sqrt(1 + slope ** 2)
-    tc = _contact_angle(W, R)
+    tc = _contact_angle(W, R) if theta_c is None else theta_c
     zt, zb = (L - L_B) / 2, (L + L_B) / 2
     hw = np.empty_like(z)
     top = z < zt
     bot = z > zb
     mid = ~top & ~bot
     if zt > 0:
-        jt = 2 * R * R / W
+        jt = R * math.cos(tc / 2)
         st = (jt - 0.5 * W) / zt
         hw[top] = np.abs(0.5 * W + st * z[top]) + R * math.sqrt(1 + st * st)
         jb = R * math.cos(theta - tc / 2)
