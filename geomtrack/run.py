@@ -34,6 +34,7 @@ import platform
 import sys
 import warnings
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, is_dataclass
 from typing import Callable
 
@@ -221,9 +222,21 @@ def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, wor
     spec = source.worker_spec
     ctx = multiprocessing.get_context("spawn")  # safe with threads, h5py and OpenCV
     window = 2 * workers  # bounded in-flight work: memory independent of the length
-    pending = collections.deque()
+    pending = collections.deque()  # (frame index, future), in frame order
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(spec, view, scene, options, measure_frame))
+
+    def oldest():
+        i, fut = pending.popleft()
+        try:
+            row = fut.result()
+        except BrokenProcessPool as exc:
+            raise RuntimeError(f"a worker process died while measuring frame {i} or a frame "
+                               "after it (out of memory? a crash in a library?); run with "
+                               "workers=1 to see the frame's own error") from exc
+        bar.update(1)
+        return row
+
     try:
         for i, theta in enumerate(angles):
             if spec is None:  # frames in memory: they have to be sent
@@ -233,13 +246,11 @@ def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, wor
                     fut = _Done(failed_row(f"unreadable: {exc}"))
             else:
                 fut = ex.submit(_work, i, float(theta))
-            pending.append(fut)
+            pending.append((i, fut))
             while len(pending) >= window:
-                yield pending.popleft().result()
-                bar.update(1)
+                yield oldest()
         while pending:
-            yield pending.popleft().result()
-            bar.update(1)
+            yield oldest()
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
 

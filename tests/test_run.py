@@ -48,6 +48,9 @@ def fake_measure_frame(image, view, scene, theta_deg, *, options=None):
     level = float(image.mean())
     if level == 13:
         raise RuntimeError("a bug on this frame")
+    if level == 66 and image.shape == (13, 17):  # only test_a_dying_worker's frames
+        import os
+        os._exit(3)  # a worker dying as in a crash of a C library
     if level == 17:
         return {"contact": False, "L_B_mm": math.nan, "R_mm": math.nan,
                 "status": "no filament found", "stages": ("straight_fit",)}
@@ -180,6 +183,12 @@ def test_an_unreadable_file_is_a_status_not_a_crash(tmp_path):
         assert res.status[2].startswith("unreadable:") and "f2.png" in res.status[2]
         assert list(res.ok) == [True, True, False, True]
         assert math.isnan(res.L_B_mm[2]) and res.L_B_mm[3] == 70
+
+
+def test_a_dying_worker_is_a_clear_error_not_a_hang():
+    with pytest.raises(RuntimeError, match="a worker process died while measuring frame"):
+        measure_sequence(make_scene(), levels_stack([5, 50, 7, 66, 3, 60], shape=(13, 17)),
+                         pipeline=FAKE, progress=False, workers=2)
 
 
 def test_failed_row_has_every_column_nan():
