@@ -14,9 +14,12 @@
 5. estimate theta_c and R_360 from the frames measured ``ok``
    (:mod:`geomtrack.sequence`), and record provenance and skipped stages.
 
-Memory stays bounded whatever the length of the sequence: frames are read one
-at a time, in the worker that measures them when the source lives in a file,
-and at most ``2 * workers`` frames are in flight.
+Memory stays bounded whatever the length of the sequence. In one process a
+reader thread decodes frame i + 1 while frame i is measured (two frames held).
+With workers, each worker process opens the source itself from its spec and
+reads the frames it measures (a video, or frames in memory, are read by the
+parent and sent), and at most ``2 * workers`` frames are in flight; rows come
+back in frame order.
 
 Colour frames are converted to grey before measurement with the BT.601 luma
 weights (:meth:`geomtrack.frames.FrameSource.grey`), keeping their dtype.
@@ -323,6 +326,8 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         The view (axis, clamps, scale) cannot be found on frame 0.
     ValueError
         ``workers`` is not a whole number >= 1.
+    RuntimeError
+        A worker process died (a crash or out of memory), naming the frame.
 
     Notes
     -----
