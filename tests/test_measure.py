@@ -189,3 +189,26 @@ def test_a_region_narrower_than_the_pair_never_gives_a_wrong_ok(roi):
         assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.3
     else:
         assert math.isnan(r["L_B_mm"])
+
+
+def test_envelope_model_matches_the_rendered_silhouette():
+    # independent of the measurement: the renderer's noise-free silhouette half-width
+    # along the axis against envelope_half_width with the truth's L_B and R
+    from geomtrack.measure import envelope_half_width
+    from geomtrack.segment import as_gray, flatten, row_runs
+
+    sc = small_scene(seed=16, photons=0.0, read_noise=0.0, supersample=6)
+    theta = 820.0
+    img, t = synth.render_frame(sc, theta)
+    n, _, _ = flatten(as_gray(img), feature_px=80)
+    runs = row_runs(n, min_width_px=5)
+    rows, left, right = runs.on_rows_with(1)
+    ppm = t["px_per_mm"]
+    z = (rows - t["z0_row_px"]) / ppm
+    inside = (z > t["z_top_mm"] + 1) & (z < t["z_bottom_mm"] - 1)
+    hw = (right[:, 0] - left[:, 0])[inside] / 2 / ppm
+    model = envelope_half_width(z[inside], t["L_B_mm"], theta=math.radians(theta),
+                                W=12.0, L=80.0, R=t["R_mm"])
+    # exact at the maxima (2R), within the tube-inclination term at the crossings
+    assert np.max(np.abs(hw - model)) < 0.01 * 2 * t["R_mm"] + 1.0 / ppm
+    assert np.median(np.abs(hw - model)) < 0.3 / ppm
