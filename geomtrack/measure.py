@@ -35,7 +35,21 @@ pi); at those maxima the outline is exactly 2R from the axis on each side
 (the projected tube is the set of points within R of the projected centre
 line), so a quadratic fit around each maximum gives 4R to sub-pixel, and the
 spacing of the maxima gives half the pitch. R is checked against the straight
-bands' width (2R across the band).
+bands' width (2R across the band, ``R_band_mm``).
+
+A pair in contact from the start (W ~ D0, see :class:`geomtrack.view.View`)
+has straight parts that touch: there L_B is fitted to the whole silhouette
+envelope (:func:`envelope_half_width`), whose phase runs from theta_c/2 to
+theta - theta_c/2 over the helix.
+
+Accuracy on the synthetic fixtures (``scripts/accuracy_measure.py``,
+``docs/accuracy.md``): median |L_B error| below 0.03 mm and median |R error|
+below 0.35 % on every fixture but the W ~ D0 one (0.12 mm, 0.13 %); the
+renderer's 1/3-pixel anti-aliasing accounts for most of what remains there.
+Per frame the cost is dominated by a handful of OpenCV passes over the
+region around the axis (resample, background, normalisation, smoothing) and
+one vectorised pass for the row transitions; about 10 rows per mm are
+analysed (:attr:`MeasureOptions.row_step`).
 """
 
 from __future__ import annotations

@@ -26,7 +26,17 @@ each filament is a straight band and the pair is symmetric about the axis):
 * self-calibration: the centre-to-centre separation of the bands at the fixed
   clamp is W, the band width the stretched diameter 2 R0/sqrt(lambda) (eq. (R),
   lambda from eq. (lambda1)); both scale estimates are reported and a warning
-  is raised when they disagree by more than 1 %.
+  is raised when they disagree by more than 1 %. The separation is a
+  difference of centres, free of edge bias, and W >> D0, so it is the one
+  used; the diameter is the check. When the first frame is twisted past 90
+  degrees the bands cross in projection, and only the block of rows next to
+  the fixed clamp is used.
+* a first frame showing one band, or two bands less than :data:`MIN_GAP_PX`
+  apart (W ~ D0), marks the pair as in contact from the start: the
+  measurement then skips the straight-segment fit. The scale then comes from
+  the pair's outer width W + 2R.
+* the interior flatness (front lighting shades the tubes) and the edge blur,
+  which set how :mod:`geomtrack.measure` places its edges.
 """
 
 from __future__ import annotations
