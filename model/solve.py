@@ -46,7 +46,8 @@ class Solution:
         mode R0/sqrt(lambda0) throughout
     helix_angle : ndarray, rad, beta with tan(beta) = Dq / l_B (0 before contact)
     curvature : ndarray, 1/m, kappa = sin^2(beta)/R (eq. kappa; 0 before contact)
-    contact : ndarray of bool, theta > theta_c (or theta_c = 0: in contact from the start)
+    contact : ndarray of bool, theta > theta_c (or theta_c = 0: in contact from the start;
+        at theta = 0 the geometry is then the limit theta -> 0+)
     theta_c : float, rad
     radius, terms, bending_filaments : how the solution was obtained
     pair : FilamentPair
@@ -163,6 +164,20 @@ def _minimise(pair, th, radius, terms, nb):
     sg = _s_at(pair, TH, LG, radius)
     Eg = energy_at(pair, TH, LG, radius=radius, terms=terms, bending_filaments=nb, s=sg)
     k = np.argmin(Eg, axis=1)
+    # At tiny twist E(l_B) can be flat to rounding over the grid (its l_B-dependence
+    # scales with theta^2 relative to E): energies no longer rank the nodes, but the
+    # complex-step slope keeps full relative precision, so such rows take the node
+    # where dE/dl_B first turns from - to +.
+    Emin = Eg[rows, k]
+    tie = np.abs(Eg - Emin[:, None]) <= 64 * _EPS * np.abs(Emin[:, None])
+    flat = np.flatnonzero(tie.sum(axis=1) > 3)
+    if flat.size:
+        gg = _dE_dl(pair, TH[flat], LG[flat], None if sg is None else sg[flat], radius,
+                    terms, nb)
+        turn = (gg[:, :-1] < 0) & (gg[:, 1:] >= 0)
+        j = np.where(turn.any(axis=1), np.argmax(turn, axis=1) + 1,
+                     np.where(gg[:, 0] >= 0, 0, N - 1))
+        k[flat] = j
 
     def g_at(idx):
         s = None if sg is None else sg[rows, idx]
@@ -242,9 +257,11 @@ def _minimise(pair, th, radius, terms, nb):
     # Compare with the bounds (already on the grid): keep the global minimum.
     s = _s_at(pair, th, lb, radius, s_cur)
     E = energy_at(pair, th, lb, radius=radius, terms=terms, bending_filaments=nb, s=s)
-    lb = np.where(Eg[:, 0] < E, 0.0, lb)
-    E = np.minimum(E, Eg[:, 0])
-    lb = np.where(Eg[:, -1] < E, 1.0, lb)
+    # (a bound wins only by more than rounding: on a flat E the slope decided)
+    margin = 64 * _EPS * np.abs(E)
+    lb = np.where(Eg[:, 0] < E - margin, 0.0, lb)
+    E = np.where(Eg[:, 0] < E - margin, Eg[:, 0], E)
+    lb = np.where(Eg[:, -1] < E - margin, 1.0, lb)
     return lb
 
 
@@ -368,10 +385,15 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
         out["R"][ib] = pair.R0 / np.sqrt(lam) if radius == "consistent" else R_frozen
 
     # --- after contact: minimise over l_B --------------------------------------
-    zero = contact & (th == 0.0)            # theta_c = 0 and no twist: no helix yet
+    zero = contact & (th == 0.0)            # theta_c = 0 and no twist
     if zero.any():
+        # E(l_B) is flat at theta = 0: report the limit theta -> 0+ of the minimiser
+        # (1 in frozen mode; slightly below 1 with the consistent radius, where the
+        # thinning filaments open a sliver of straight part at the clamps)
         iz = np.flatnonzero(zero)
-        out["l_B"][iz] = 1.0
+        tiny = np.array([1e-9])
+        out["l_B"][iz] = 1.0 if radius == "frozen" else _minimise(pair, tiny, radius,
+                                                                  terms, nb)[0]
         out["stretch"][iz] = pair.lambda0
         out["R"][iz] = R_frozen
     ia = np.flatnonzero(contact & ~zero)

@@ -205,6 +205,9 @@ def test_in_contact_from_the_start():
     # consistent radius: the stretched filaments thin, a sliver of straight part opens
     assert np.all(con.contact) and np.all(con.l_B[1:] < 1) and np.all(con.l_B[1:] > 0.98)
     assert fro.energy[0] == con.energy[0] == 0 and fro.torque[0] == 0
+    # at theta = 0 the geometry is the limit theta -> 0+
+    lim = model.solve(pair, np.array([1e-7]))
+    assert abs(con.l_B[0] - lim.l_B[0]) < 1e-6 and con.R[0] == pair.R0
 
 
 def test_consistent_radius_lowers_the_energy_more_as_the_twist_grows():

@@ -193,3 +193,12 @@ def test_small_twist_and_small_prestretch_keep_relative_precision(pair, angles):
                                          for a, b, c in map(ref.point, angles)]))
     np.testing.assert_allclose(sol.energy, E_ref, rtol=1e-9)
     np.testing.assert_allclose(sol.torque, M_ref, rtol=1e-9)
+
+
+def test_bundle_length_at_vanishing_twist_in_contact_tends_to_its_limit():
+    # E(l_B) is flat to rounding at theta ~ 1e-6 (its l_B-dependence ~ theta^2 E):
+    # the minimiser must still follow the slope, to the reference's l_B
+    pair = pair_of(1.27e-3, 0.15, 0.15, 2.54e-3)
+    sol = model.solve(pair, np.array([0.0, 1e-9, 1e-6, 1e-3]))
+    lb_ref = float(Ref(pair).minimise(1e-3)[0])
+    np.testing.assert_allclose(sol.l_B, lb_ref, atol=1e-7)
