@@ -9,6 +9,7 @@ D0 = 2 R0. ``mu V`` is the natural unit of energy and torque.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 __all__ = ["ModelError", "FilamentPair"]
@@ -21,7 +22,7 @@ class ModelError(ValueError):
 
 
 def _check_positive(name, value, unit):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ModelError(f"{name} = {value!r}: expected a real number in {unit}")
     if not (math.isfinite(value) and value > 0):
         raise ModelError(f"{name} = {value!r} {unit}: expected a positive finite number")
