@@ -810,6 +810,42 @@ def _shade(v, obj, opt, coords, t, k):
     return out
 
 
+# Generator a of the rank-1 lattice (k/n, k a/n), n = ss^2, with the smallest rms
+# error of the covered fraction over random straight edges (searched once).
+_LATTICE = {3: 4, 4: 5, 5: 7, 6: 31, 7: 29, 8: 19}
+
+
+def _subpixel_offsets(ss):
+    """Offsets (du, dv), each (ss*ss,), of the anti-aliasing rays from the pixel centre.
+
+    A rank-1 lattice of n = ss^2 points whose columns and rows are all distinct
+    ("n-rooks"): a vertical or horizontal edge is resolved to 1/n of a pixel, not
+    1/ss as on a regular grid (which biases the edges of upright filaments by up
+    to 1/(2 ss) px), for about the same error on edges at other angles. For ss = 2
+    the rotated-grid pattern.
+    """
+    n = ss * ss
+    if ss == 1:
+        return np.zeros(1), np.zeros(1)
+    if ss == 2:
+        return np.array([-3, -1, 1, 3]) / 8, np.array([-1, 3, -3, 1]) / 8
+    k = np.arange(n)
+    return (k + 0.5) / n - 0.5, ((k * _LATTICE[ss]) % n + 0.5) / n - 0.5
+
+
+def _pixel_shifts(rows, cols):
+    """A toroidal shift (su, sv) in [0, 1) of the sample pattern for each pixel.
+
+    A function of the pixel's position (Roberts' R2 sequence), so a render is
+    deterministic, that spreads the pattern's residual error over the pixels
+    along an edge instead of repeating it: no systematic bias of an edge's position.
+    """
+    g1, g2 = 0.7548776662466927, 0.5698402909980532
+    r = rows.astype(np.float64)
+    c = cols.astype(np.float64)
+    return np.modf(g1 * r + g2 * c + 0.5)[0], np.modf(g2 * r + g1 * c + 0.5)[0]
+
+
 def _radiance(v, obj, opt, ss):
     """Noise-free radiance image (H, W) with edge pixels anti-aliased by ss x ss samples."""
     h, w = v.height_px, v.width_px
@@ -850,9 +886,10 @@ def _radiance(v, obj, opt, ss):
         return img
     kmap = np.full((h, w), -1, dtype=np.int64)
     kmap[er, ec] = np.arange(er.size)
-    off = (np.arange(ss) + 0.5) / ss - 0.5
-    du = np.tile(off, ss)
-    dv = np.repeat(off, ss)
+    du0, dv0 = _subpixel_offsets(ss)
+    su, sv = _pixel_shifts(er, ec)
+    du = np.mod(du0[None, :] + 0.5 + su[:, None], 1.0) - 0.5  # (edge pixels, ss^2)
+    dv = np.mod(dv0[None, :] + 0.5 + sv[:, None], 1.0) - 0.5
     sub = _Buffer((er.size, ss * ss))
 
     def sparse(r0, r1, c0, c1):
@@ -860,13 +897,13 @@ def _radiance(v, obj, opt, ss):
         sel = sel[sel >= 0]
         if sel.size == 0:
             return None
-        return sel, ec[sel][:, None] + du[None, :], er[sel][:, None] + dv[None, :]
+        return sel, ec[sel][:, None] + du[sel], er[sel][:, None] + dv[sel]
 
     _cast(v, obj, sparse, sub, h, w)
     n_sub = ss * ss
 
     def coords(i):
-        return ec[i // n_sub] + du[i % n_sub], er[i // n_sub] + dv[i % n_sub]
+        return ec[i // n_sub] + du.ravel()[i], er[i // n_sub] + dv.ravel()[i]
 
     rad = _shade(v, obj, opt, coords, sub.t.ravel(), sub.k.ravel())
     img[er, ec] = rad.reshape(er.size, ss * ss).mean(axis=1)

@@ -76,14 +76,14 @@ def _expected_row_widths(line1, R, z_rows, ppm):
     """Orthographic silhouette width (px) of both tubes in rows at axial positions z_rows.
 
     The projection of a tube of radius R about a curve is the union of disks of
-    radius R about the projected curve; each row is averaged over SS sub-rows as
-    the renderer samples it.
+    radius R about the projected curve; each row is averaged over SS^2 sub-rows
+    (the area a pixel row covers, as finely as the renderer resolves it).
     """
     x = np.concatenate([line1[:, 0], -line1[:, 0]])
     z = np.concatenate([line1[:, 2], line1[:, 2]])
     order = np.argsort(z)
     x, z = x[order], z[order]
-    offs = ((np.arange(SS) + 0.5) / SS - 0.5) / ppm
+    offs = ((np.arange(SS * SS) + 0.5) / (SS * SS) - 0.5) / ppm
     out = []
     for z0 in z_rows:
         acc = 0.0
@@ -92,7 +92,7 @@ def _expected_row_widths(line1, R, z_rows, ppm):
             i0, i1 = np.searchsorted(z, [zz - R, zz + R])
             h = np.sqrt(np.maximum(R * R - (z[i0:i1] - zz) ** 2, 0.0))
             acc += _union_length(x[i0:i1] - h, x[i0:i1] + h)
-        out.append(acc / SS * ppm)
+        out.append(acc / offs.size * ppm)
     return np.array(out)
 
 
