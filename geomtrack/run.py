@@ -201,14 +201,15 @@ def _read_grey(source, i):
         return None, f"unreadable: {exc}"
 
 
-def _rows_serial(source, angles, view, scene, options, measure_frame, bar):
+def _rows_serial(source, angles, view, scene, options, measure_frame, bar, first):
     # One reader thread decodes frame i + 1 while frame i is measured: OpenCV
     # and h5py release the GIL while decoding, so reading is almost free next
     # to the measurement, and only two frames are ever held. The source is
     # only ever touched by the reader thread (VideoCapture is not thread-safe).
     n = len(angles)
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="geomtrack-read") as reader:
-        nxt = reader.submit(_read_grey, source, 0)
+        nxt = _Done((first, None))  # frame 0, decoded already for the view
+        del first
         for i, theta in enumerate(angles):
             image, reason = nxt.result()
             nxt = reader.submit(_read_grey, source, i + 1) if i + 1 < n else None
@@ -359,7 +360,6 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             view = pipeline.find_view(first, scene, px_per_mm=px_per_mm, options=options)
-        del first
         # kept for the provenance, and passed on to the caller
         view_warnings = [str(w.message) for w in caught]
         for w in caught:
@@ -367,10 +367,11 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         bar.set_postfix_str("")
         if workers == 1:
             rows = _rows_serial(source, angles, view, scene, options,
-                                pipeline.measure_frame, bar)
+                                pipeline.measure_frame, bar, first)
         else:
             rows = _rows_parallel(source, angles, view, scene, options,
                                   pipeline.measure_frame, bar, workers)
+        del first
         cols = {name: np.full(n, np.nan) for name in _ROW_FLOATS}
         contact = np.zeros(n, dtype=bool)
         status = np.empty(n, dtype=object)

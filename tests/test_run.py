@@ -57,7 +57,7 @@ def fake_measure_frame(image, view, scene, theta_deg, *, options=None):
     contact = theta_deg >= 30.0
     return {"contact": contact, "L_B_mm": level if contact else 0.0, "L_B_err_mm": 0.1,
             "R_mm": 1.0 + theta_deg / 1000 if contact else math.nan, "R_err_mm": 0.01,
-            "pitch_mm": math.nan, "z_top_mm": 1.0, "z_bottom_mm": 2.0, "status": "ok",
+            "pitch_mm": math.nan, "z_top_mm": level, "z_bottom_mm": 2.0, "status": "ok",
             "stages": ("helix_search",) if contact else ("straight_fit",)}
 
 
@@ -112,6 +112,7 @@ def test_rows_follow_frames_in_order_in_process():
     np.testing.assert_allclose(res.theta_deg, theta)
     np.testing.assert_array_equal(res.contact, theta >= 30)
     np.testing.assert_allclose(res.L_B_mm, np.where(theta >= 30, levels, 0.0))
+    np.testing.assert_allclose(res.z_top_mm, levels)  # every frame, frame 0 included
     assert list(res.status) == ["ok"] * len(levels)
     assert res.theta_c_deg == 30.0 and res.theta_c_method == "fake: first contact frame"
     assert res.R_360_mm == pytest.approx(fake_radius_at(theta[3:], 1 + theta[3:] / 1000))
@@ -131,9 +132,10 @@ def test_workers_give_the_same_rows_in_frame_order(tmp_path, kind):
     scene = make_scene(step=3.0)
     serial = measure_sequence(scene, frames, pipeline=FAKE, progress=False)
     par = measure_sequence(scene, frames, pipeline=FAKE, progress=False, workers=2)
-    for name in ("theta_deg", "L_B_mm", "R_mm", "contact", "status"):
+    for name in ("theta_deg", "L_B_mm", "R_mm", "z_top_mm", "contact", "status"):
         np.testing.assert_array_equal(getattr(par, name), getattr(serial, name), err_msg=name)
     np.testing.assert_allclose(par.L_B_mm[par.contact], levels[par.contact])
+    np.testing.assert_allclose(par.z_top_mm, levels)
     assert par.provenance["workers"] == 2
 
 
