@@ -296,6 +296,8 @@ def _add_demo(sub):
     p.add_argument("--workers", type=int, default=1, help="processes for the measurement")
     p.add_argument("--force", action="store_true",
                    help="replace a non-empty output folder that is not an earlier demo's")
+    p.add_argument("--keep-frames", action="store_true",
+                   help="keep the rendered frames (stack.h5, about 200 MB)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(run=_run_demo)
 
@@ -304,7 +306,7 @@ def _run_demo(args):
     from .demo import run_demo
 
     summary = run_demo(args.out, workers=args.workers, progress=not args.quiet,
-                       force=args.force)
+                       force=args.force, keep_frames=args.keep_frames)
     for line in summary.lines():
         print(line)
 

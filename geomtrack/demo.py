@@ -100,16 +100,18 @@ def _abs_stats(err):
     return (float(np.median(err)), float(np.max(err)))
 
 
-def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=1, progress=True, force=False):
+def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=1, progress=True, force=False,
+             keep_frames=False):
     """Render the paper's set-up, measure it, compare it with the model, write the report.
 
     Parameters
     ----------
     out_dir : path-like
-        Folder for ``stack.h5`` (frames and truth), ``torque.csv`` (synthetic
-        torque record), ``result.h5`` / ``result.csv`` (the measurement) and
-        ``report/`` (the comparison). A folder written by an earlier demo is
-        replaced; any other non-empty folder only with ``force``.
+        Folder for ``torque.csv`` (synthetic torque record), ``result.h5`` /
+        ``result.csv`` (the measurement), ``report/`` (the comparison) and,
+        with ``keep_frames``, ``stack.h5`` (frames and truth). A folder written
+        by an earlier demo is replaced; any other non-empty folder only with
+        ``force``.
     scene : Scene, optional
         Defaults to :func:`demo_scene`.
     workers : int
@@ -117,6 +119,9 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=1, progress=True, 
     progress : bool
         Progress bars on standard error.
     force : bool
+    keep_frames : bool
+        Keep the rendered frames (about 200 MB for the default scene); without
+        it they are deleted once measured, the truth being kept in the report.
 
     Returns
     -------
@@ -148,6 +153,8 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=1, progress=True, 
                               progress=progress)
     write_result(result, out / "result.h5", csv=out / "result.csv", force=True)
 
+    if not keep_frames:
+        stack_path.unlink()
     comparison = _compare.compare(result, scene, torque=torque_path, truth=truth)
     report_md = _report.write_report(comparison, out / "report", force=True)
 

@@ -1,0 +1,76 @@
+"""``geomtrack demo`` end to end, on a reduced version of the paper's set-up."""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+import model
+from geomtrack.cli import main
+from geomtrack.demo import demo_scene, run_demo
+from geomtrack.results import read_result
+
+
+@pytest.fixture(scope="module")
+def small_demo(tmp_path_factory):
+    # The paper's pair, coarser in angle and in pixels so the whole chain runs in seconds.
+    scene = demo_scene().replace(twist_step_deg=30.0, twist_count=25,
+                                 render_px_per_mm=8.0, camera_px_per_mm=8.0)
+    out = tmp_path_factory.mktemp("demo") / "out"
+    summary = run_demo(out, scene=scene, progress=False)
+    return scene, out, summary
+
+
+def test_demo_writes_the_promised_files(small_demo):
+    _, out, summary = small_demo
+    for name in ("torque.csv", "result.h5", "result.csv", "report/report.md",
+                 "report/residuals.csv", "report/bundle_length.png", "report/torque.png"):
+        assert (out / name).is_file(), name
+    assert not (out / "stack.h5").exists()  # frames are dropped unless asked for
+    assert summary.report == out / "report" / "report.md"
+
+
+def test_demo_summary_agrees_with_its_own_files(small_demo):
+    scene, out, summary = small_demo
+    result = read_result(out / "result.h5")
+    assert summary.theta_c_measured_deg == pytest.approx(result.theta_c_deg)
+    assert summary.n_frames == len(result.theta_deg) == scene.twist.count
+    pair = scene.pair()
+    assert summary.theta_c_model_deg == pytest.approx(math.degrees(model.theta_c(pair)))
+    hyst = model.hysteresis(pair)
+    assert summary.M_peak_Nmm == pytest.approx(1e3 * hyst.M_peak)
+    # The report's table says the same as the summary.
+    with open(out / "report" / "residuals.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows, "empty residual table"
+    text = (out / "report" / "report.md").read_text()
+    assert f"{summary.theta_c_measured_deg:.2f}" in text
+
+
+def test_demo_measures_the_rendered_truth(small_demo):
+    scene, _, summary = small_demo
+    # Targets of issue 4 for coarse images (5 px/mm: median |L_B error| <= 1 mm,
+    # |R error| <= 3 %) and 30-degree steps (|theta_c error| <= 3 degrees).
+    assert summary.n_ok == summary.n_frames
+    assert summary.L_B_err_truth_mm[0] <= 1.0
+    assert summary.R_err_truth_pct[0] <= 3.0
+    assert abs(summary.theta_c_measured_deg - summary.theta_c_truth_deg) <= 3.0
+    assert np.isfinite(summary.theta_c_measured_err_deg)
+
+
+def test_demo_refuses_a_folder_that_is_not_its_own(tmp_path, capsys):
+    (tmp_path / "precious.txt").write_text("keep me")
+    assert main(["demo", "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert str(tmp_path) in err and "--force" in err
+    assert (tmp_path / "precious.txt").read_text() == "keep me"
+
+
+def test_demo_replaces_an_earlier_demo(small_demo):
+    scene, out, _ = small_demo
+    (out / "leftover.txt").write_text("from the earlier run")
+    tiny = scene.replace(twist_step_deg=90.0, twist_count=3)
+    run_demo(out, scene=tiny, progress=False)
+    assert not (out / "leftover.txt").exists()
+    assert len(read_result(out / "result.h5").theta_deg) == 3
