@@ -78,7 +78,8 @@ def runs(quick):
         ("conv_elements", "paper", dict(conv, elements=200)),
         ("paper", "paper", BASE),
         ("near", "near", BASE),
-        ("short", "short", dict(BASE, elements=50)),
+        # at dt = 5e-6 s this one blew up at t = 2.99 s (2.4 turns): half the step
+        ("short", "short", dict(BASE, elements=50, dt=2.5e-6)),
         ("conv_stiffness", "paper", dict(conv, contact_stiffness=4e7)),
         ("conv_damping", "paper", dict(conv, damping=100.0)),
         ("conv_elements50", "paper", dict(conv, elements=50)),
@@ -150,8 +151,12 @@ def model_curves(scene, theta_deg):
     one = model.solve(pair, th, bending_filaments=1)
     ts = model.solve(pair, th, terms=("twist", "stretch"))
     nc = model.solve(pair, th, terms=("twist", "stretch", "bend"))
+    # twist term's share of the full model's torque, dE_t/dtheta along the solution
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.gradient(full.E_twist, th) / full.torque
     return {"full": (full.torque * 1e3, full.L_B * 1e3, math.degrees(full.theta_c)),
             "nc": (nc.torque * 1e3, nc.L_B * 1e3, math.degrees(nc.theta_c)),
+            "twist_share": share,
             "one": (one.torque * 1e3, one.L_B * 1e3, math.degrees(one.theta_c)),
             "ts": (ts.torque * 1e3, ts.L_B * 1e3, math.degrees(ts.theta_c))}
 
@@ -174,6 +179,7 @@ def summarize(res, scene):
     Mf, LBf, thc_f = mod["full"]
     Mt, LBt, thc_t = mod["ts"]
     M1, LB1, _ = mod["one"]
+    tw = mod["twist_share"]
     Mn, LBn, _ = mod["nc"]
     thc_r = res.theta_c_deg
     geo = rod_geometry(scene, elements=int(res.meta.get("elements", 100)))
@@ -184,7 +190,7 @@ def summarize(res, scene):
     ell = math.sqrt(geo.youngs_modulus * math.pi * R ** 4 / 4 / (f_cos / 2))
     out = {"theta": th, "M": M, "Mf": Mf, "Mt": Mt, "M1": M1, "Mn": Mn, "LB": res.L_B_mm,
            "LBf": LBf, "LBt": LBt, "LB1": LB1, "LBn": LBn, "ell": ell * 1e3, "L": geo.distance * 1e3,
-           "lam0": geo.stretch,
+           "lam0": geo.stretch, "tw360": at(th, tw, 360.0),
            "thc_r": thc_r, "thc_f": thc_f, "thc_t": thc_t,
            "F0": float(res.axial_force_N[0]), "F0_cos": f_cos, "F0_neo": f_neo,
            "clamp_diff": float(np.max(np.abs(res.torque_top_Nmm - res.torque_bottom_Nmm))),
@@ -383,8 +389,11 @@ def convergence_table(conv, results):
         else:
             grid = th[(th >= 30) & (th <= 720)]
             diff = np.interp(grid, s["theta"], s["M"]) - np.interp(grid, th, base["M"])
-            worst[name] = float(np.max(np.abs(diff)) / Mp)
-            dM = pct(worst[name])
+            change = float(np.max(np.abs(diff)) / Mp)
+            dM = pct(change)
+            # the coarser run shows the trend; the base's uncertainty is from refinements
+            if name != "conv_elements50":
+                worst[name] = change
         rows.append(f"| {LABELS[name]} | {m['elements']} | {m['rate']} | {m['dt']} | "
                     f"{m['contact_stiffness']:g} | {m['damping']} | {Mpk:.3f} | "
                     f"{s['thc_r']:.1f} | " + " | ".join(f"{v:.3f}" for v in Ms) + " | "
@@ -453,8 +462,10 @@ def write_doc(path, summaries, results, conv, descr, command):
         "placed where the filaments part tangentially (sqrt(gap) extrapolated to zero "
         "from the first two nodes outside); the model's L_B is its bundle length.",
         "",
-        "The model is `model.solve` (consistent radius, bending of both filaments), "
-        "full (twist, stretch, bend, contact) and with twist + stretch only.",
+        "The model is `model.solve` (consistent radius): full (twist, stretch, bend of both "
+        "filaments, contact), full with the paper's one-filament eq. (Eb) "
+        "(`bending_filaments=1`), without the contact term (`terms=('twist', 'stretch', "
+        "'bend')`) and twist + stretch only.",
         "",
         setup_table(summaries, results, descr),
         "",
@@ -532,9 +543,13 @@ def verdict(p, n, sh, worst, peaks, tol):
     out = [
         f"Threshold used below: the model *agrees* where its RMS relative torque difference "
         f"to the rods is at most {pct(tol)}, twice the rods' own numerical uncertainty "
-        f"(largest change between 30 and 720 deg when one setting is changed: {pct(big)} "
+        f"(largest change between 30 and 720 deg when one setting is refined: {pct(big)} "
         f"of the peak torque, for {LABELS.get(worst_name, worst_name)}) or 2 %, whichever "
-        "is larger.",
+        "is larger. L_B of the rods moves in steps of one element (the contact region "
+        "grows node by node): its resolution is L/n, "
+        f"{p['L'] / p['res'].meta['elements']:.2f} mm for the paper's geometry and "
+        f"{sh['L'] / sh['res'].meta['elements']:.2f} mm for the short pair, and L_B "
+        "differences of that size are not significant.",
         "",
     ]
     for name, s in (("Paper's geometry", p), ("W = D0", n), ("W = 8 R0, short pair", sh)):
@@ -583,6 +598,18 @@ def verdict(p, n, sh, worst, peaks, tol):
         "comparison for the rods is therefore the model without the contact term; the "
         "distance between that and the full model is the part of the model's torque that "
         "only an experiment (or a 3-D continuum simulation) can check.",
+        "",
+        "The twist law differs, by a factor that follows from the definitions (derived, "
+        "not fitted): the rods' couple is G J0 kappa / e^3 with kappa the twist per relaxed "
+        "length, i.e. a torque mu pi R0^4 theta / (2 lambda^3 L0) per filament, which is the "
+        "neo-Hookean (Rivlin) torsion of a stretched incompressible cylinder (radius "
+        "R0/sqrt(lambda), length lambda L0); eq. (Et), (1/2) mu V q0^2 / lambda for both "
+        "filaments, gives mu pi R0^4 theta / (2 lambda L0), lambda^2 = "
+        f"{p['lam0'] ** 2:.3g} times more at the paper's pre-stretch. The share of the "
+        "twist term in the model's torque (dE_t/dtheta over M, full model) is "
+        f"{pct(p['tw360'])} at 360 deg for the paper's geometry, {pct(n['tw360'])} for "
+        f"W = D0 and {pct(sh['tw360'])} for the short pair: where it is large, this factor "
+        "alone puts the model above the rods.",
         "",
         "The bending law differs too, by a factor that follows from the two definitions "
         "(derived, not fitted): PyElastica's bending stiffness is E pi R^4 / 4 at the "
