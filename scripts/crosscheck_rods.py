@@ -157,6 +157,11 @@ def model_curves(scene, theta_deg):
     return {"full": (full.torque * 1e3, full.L_B * 1e3, math.degrees(full.theta_c)),
             "nc": (nc.torque * 1e3, nc.L_B * 1e3, math.degrees(nc.theta_c)),
             "twist_share": share,
+            # full model with the rods' twist law (E_t / lambda^2), to first order:
+            # the partial derivative of the change at the solution's state
+            "rod_twist": (full.torque - (1 - full.stretch ** -2) * pair.mu * math.pi
+                          * pair.R0 ** 2 * pair.L0 * (pair.R0 / pair.L0) ** 2 * th
+                          / full.stretch) * 1e3,
             "one": (one.torque * 1e3, one.L_B * 1e3, math.degrees(one.theta_c)),
             "ts": (ts.torque * 1e3, ts.L_B * 1e3, math.degrees(ts.theta_c))}
 
@@ -180,6 +185,7 @@ def summarize(res, scene):
     Mt, LBt, thc_t = mod["ts"]
     M1, LB1, _ = mod["one"]
     tw = mod["twist_share"]
+    Mrt = mod["rod_twist"]
     Mn, LBn, _ = mod["nc"]
     thc_r = res.theta_c_deg
     geo = rod_geometry(scene, elements=int(res.meta.get("elements", 100)))
@@ -219,7 +225,7 @@ def summarize(res, scene):
     before = th < min(thc_r, thc_f) - 5 if math.isfinite(thc_r) else th > 0
     after = th > max(thc_r, thc_f) + 20 if math.isfinite(thc_r) else th < 0
     before &= th > 5
-    for key, mm in (("f", Mf), ("t", Mt), ("1", M1), ("n", Mn)):
+    for key, mm in (("f", Mf), ("t", Mt), ("1", M1), ("n", Mn), ("rt", Mrt)):
         rel = (mm - M) / np.maximum(np.abs(M), 1e-12)
         out[f"rel_before_{key}"] = float(np.sqrt(np.mean(rel[before] ** 2))) \
             if before.any() else math.nan
@@ -347,6 +353,9 @@ def comparison_table(s, checkpoints):
                 f"{pct(s['rel_after_1'])} ({pct(s['maxrel_after_1'])}) | "
                 f"{pct(s['rel_after_n'])} ({pct(s['maxrel_after_n'])}) | "
                 f"{pct(s['rel_after_t'])} ({pct(s['maxrel_after_t'])}) |")
+    rows.append(f"| the same, full model with the rods' twist law (E_t / lambda^2, first "
+                f"order): before contact / after contact | - | {pct(s['rel_before_rt'])} / "
+                f"{pct(s['rel_after_rt'])} | | | |")
     rows.append(f"| RMS L_B difference to the rods, from theta_c + 20 deg (mm) | - | "
                 f"{s['lb_rms_f']:.2f} | {s['lb_rms_1']:.2f} | {s['lb_rms_n']:.2f} | "
                 f"{s['lb_rms_t']:.2f} |")
@@ -572,6 +581,10 @@ def verdict(p, n, sh, worst, peaks, tol):
                 f"the {MODEL_NAMES[best]}. L_B: RMS difference {s['lb_rms_f']:.2f} mm "
                 f"(full), {s['lb_rms_1']:.2f} mm (one-filament E_b), {s['lb_rms_n']:.2f} mm "
                 f"(no contact term), {s['lb_rms_t']:.2f} mm (twist + stretch).")
+        if math.isfinite(s["rel_after_rt"]):
+            lines.append(f"Given the rods' twist law (E_t / lambda^2, first order) the full "
+                         f"model is off by {pct(s['rel_before_rt'])} RMS before contact and "
+                         f"{pct(s['rel_after_rt'])} after.")
         out.append(" ".join(lines))
     out += [
         "",
@@ -601,15 +614,16 @@ def verdict(p, n, sh, worst, peaks, tol):
         "",
         "The twist law differs, by a factor that follows from the definitions (derived, "
         "not fitted): the rods' couple is G J0 kappa / e^3 with kappa the twist per relaxed "
-        "length, i.e. a torque mu pi R0^4 theta / (2 lambda^3 L0) per filament, which is the "
-        "neo-Hookean (Rivlin) torsion of a stretched incompressible cylinder (radius "
-        "R0/sqrt(lambda), length lambda L0); eq. (Et), (1/2) mu V q0^2 / lambda for both "
-        "filaments, gives mu pi R0^4 theta / (2 lambda L0), lambda^2 = "
-        f"{p['lam0'] ** 2:.3g} times more at the paper's pre-stretch. The share of the "
-        "twist term in the model's torque (dE_t/dtheta over M, full model) is "
-        f"{pct(p['tw360'])} at 360 deg for the paper's geometry, {pct(n['tw360'])} for "
-        f"W = D0 and {pct(sh['tw360'])} for the short pair: where it is large, this factor "
-        "alone puts the model above the rods.",
+        "length, a torque mu pi R0^4 theta / (2 lambda^3 L0) per filament (a linear rod "
+        "with the thinned cross-section). The neo-Hookean torsion of a stretched "
+        "incompressible cylinder is lambda^2 times more, mu pi R0^4 theta / (2 lambda L0): "
+        "the first invariant gains (r tau)^2 with r = R/sqrt(lambda) and tau = theta/L0 the "
+        "twist per relaxed length, which is eq. (Et). So here it is the rods that are off, "
+        f"by 1/lambda^2 = {1 / p['lam0'] ** 2:.3g} at the paper's pre-stretch, in the twist "
+        "part of the torque. That part (dE_t/dtheta over M, full model) is "
+        f"{pct(p['tw360'])} of the torque at 360 deg for the paper's geometry, "
+        f"{pct(n['tw360'])} for W = D0 and {pct(sh['tw360'])} for the short pair: where it "
+        "is large, this factor alone puts the rods below the model.",
         "",
         "The bending law differs too, by a factor that follows from the two definitions "
         "(derived, not fitted): PyElastica's bending stiffness is E pi R^4 / 4 at the "
