@@ -22,7 +22,11 @@ Physics choices (issue 7, measured with PyElastica 1.0.0)
   uniformly to L before the run, so the rest configuration is the relaxed one.
   PyElastica's stretch law is linear, N = E A0 (lambda - 1)/lambda, not the
   neo-Hookean mu A0 (lambda - lambda^-2) of eq. (sig_N): at lambda = 1.14 the two
-  differ by 0.9 %; :func:`axial_force_at_rest` gives both.
+  differ by 0.6 %; :func:`axial_force_at_rest` gives both. Its twist couple,
+  G J0 kappa / e^3 with kappa per relaxed length, is a torque 1/lambda^2 of the
+  neo-Hookean torsion of eq. (Et), and its bending stiffness is E pi R^4 / 4 at
+  the stretched radius: compare with the model knowing these laws
+  (``docs/crosscheck_rods.md`` quantifies them).
 * Uniform velocity damping (``damping``, 1/s) plus PyElastica's Laplace velocity
   filter (order 5): without the filter contact noise grows beyond two turns.
 * Contact is a frictionless node-to-segment penalty (:class:`PenaltyContact`):
