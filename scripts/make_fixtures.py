@@ -67,16 +67,16 @@ FIXTURES = {
         "the paper's set-up, 30 degree steps over five turns, 15 px/mm, no sensor noise",
         _scene(PAPER, seed=1, render=QUIET)),
     "paper_noisy": (
-        "the paper's set-up with the default sensor noise, 15 px/mm, three frames",
-        _scene(PAPER, seed=2, twist={"step_deg": 900.0, "count": 3})),
+        "the paper's set-up with the default sensor noise, 15 px/mm, at 0 and 5 turns",
+        _scene(PAPER, seed=2, twist={"step_deg": 1800.0, "count": 2})),
     "fine_contact": (
         "1 degree steps through theta_c of the paper's set-up",
-        _scene(PAPER, seed=3, twist={"start_deg": 163.0, "step_deg": 1.0, "count": 22},
+        _scene(PAPER, seed=3, twist={"start_deg": 166.0, "step_deg": 1.0, "count": 16},
                render=QUIET)),
     "touching": (
         "W = 1.02 D0: filaments nearly touching, contact after a small twist",
         _scene(PAPER, seed=4, clamps={"separation_mm": 1.02 * 2 * 1.27},
-               twist={"step_deg": 15.0, "count": 49}, render=QUIET)),
+               twist={"step_deg": 15.0, "count": 37}, render=QUIET)),
     "prestretch_large": (
         "large pre-stretch L/L0 = 1.3 (paper's W and R0)",
         _scene(PAPER, seed=5, filament={"relaxed_length_mm": 172.0 / 1.3},
