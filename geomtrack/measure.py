@@ -60,7 +60,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .segment import MeasureError, flatten, row_runs
-from .view import MIN_GAP_PX, View, ViewOptions, deskew, robust_line, stretched_radius_mm
+from .view import (MIN_GAP_PX, View, ViewOptions, deskew, robust_line, shaded_run_options,
+                   stretched_radius_mm)
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
            "RESULT_KEYS"]
@@ -325,10 +326,15 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
                       smooth_px=opt.smooth_px)
     # in contact from the start, a gap of a few pixels between the straight parts is
     # not a second band: merge it so that every row gives the pair's outer width
-    runs = row_runs(n, min_width_px=0.3 * view.diameter_px / ds, subpixel=opt.subpixel,
-                    min_gap_px=(2 * MIN_GAP_PX / ds) if view.in_contact_at_start else 0.0,
-                    drop_border=True,
-                    local_inset_px=(2.5 * view.edge_sigma_px / ds) if view.shaded else 0.0)
+    if view.shaded:
+        ro = shaded_run_options(view.diameter_px / ds, view.edge_sigma_px / ds)
+    else:
+        ro = dict(min_width_px=0.3 * view.diameter_px / ds)
+    if view.in_contact_at_start:
+        ro["min_gap_px"] = max(ro.get("min_gap_px", 0.0), 2 * MIN_GAP_PX / ds)
+    if not opt.subpixel:
+        ro.pop("local_inset_px", None)
+    runs = row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro)
     dz = ds * rs / ppm
     to_z = lambda r: L / 2 + (v0 + ds * rs * r - v_mid) / ppm  # noqa: E731
     to_x = lambda c: (u0 + ds * c) / ppm                    # noqa: E731

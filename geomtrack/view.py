@@ -51,7 +51,7 @@ import numpy as np
 from .segment import MeasureError, as_gray, flatten, interior_flatness, otsu_level, row_runs
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
-           "robust_line", "MIN_GAP_PX"]
+           "robust_line", "shaded_run_options", "MIN_GAP_PX"]
 
 #: Gap (px) between the two bands at the first frame below which the straight
 #: segments are not fitted (the pair is measured as in contact from the start).
@@ -176,6 +176,19 @@ class View:
         u = np.asarray(u, float)
         v = np.asarray(v, float)
         return x0 + u * math.cos(t) + v * math.sin(t), z0 + v * math.cos(t) - u * math.sin(t)
+
+
+def shaded_run_options(diameter_px, edge_sigma_px):
+    """:func:`~geomtrack.segment.row_runs` options for shaded (front-lit) filaments:
+    each edge is placed between the local levels on its two sides, read 2.5 blur
+    sigmas away (:func:`~geomtrack.segment.local_level_edges`).
+
+    Known limit: a bright filament lit from the front can have a shadow-side rim
+    at about the background's level, where no grey-level method sees the edge
+    well; :func:`find_view` warns when the filament looks much narrower than its
+    stretched diameter.
+    """
+    return dict(min_width_px=0.3 * diameter_px, local_inset_px=2.5 * edge_sigma_px)
 
 
 def robust_line(x, y, *, w=None, clip=3.5, iters=4):
@@ -453,7 +466,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     edge_sigma = float(np.clip(1 / (math.sqrt(2 * math.pi) * max(slope, 1e-3)), 0.3, 20.0))
     shaded = interior_flatness(n, runs) > 0.15
     if shaded:
-        runs = row_runs(n, min_width_px=0.3 * d_full, local_inset_px=2.5 * edge_sigma)
+        runs = row_runs(n, **shaded_run_options(d_full, edge_sigma))
     calib = {}
     if not in_contact:
         rows, left, right = runs.on_rows_with(2)
@@ -548,6 +561,12 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         calib["px_per_mm_from_L"] = (zL - z0) / math.cos(tilt) / Lmm
     dis = calib.get("disagreement", 0.0)
     calib["disagreement"] = float(dis)
+    if given is not None and abs(dis) > 5 * opt.disagreement_warn:
+        warnings.warn(f"the filaments look {abs(100 * dis):.1f} % "
+                      f"{'wider' if dis > 0 else 'narrower'} than the stretched diameter at the "
+                      f"given px_per_mm = {given:g}: the edges found may not be the silhouette "
+                      "(front lighting of bright filaments leaves a shadow-side edge with "
+                      "little contrast), or the scene is wrong", UserWarning, stacklevel=2)
     if given is None and abs(dis) > opt.disagreement_warn:
         warnings.warn(f"self-calibration: px_per_mm from W = {calib['px_per_mm_from_W']:.4f} "
                       f"and from the filament diameter = "

@@ -153,3 +153,16 @@ def test_find_view_rejects_what_it_cannot_use():
     img[:, c:] = np.median(img[truth["height_px"] // 2])
     with pytest.raises(MeasureError):
         find_view(img, sc)
+
+
+def test_front_lit_filaments_are_seen_as_shaded_and_a_lost_edge_warns():
+    img, _ = synth.render_frame(small_scene(lighting="front"), 0.0)
+    assert find_view(img, small_scene(lighting="front")).shaded
+    img, _ = synth.render_frame(small_scene(), 0.0)
+    assert not find_view(img, small_scene()).shaded
+    # bright filaments lit from the front: the shadow-side rim sits at the background's
+    # level and the silhouette looks far too narrow even with the scale given
+    sc = small_scene(lighting="front", polarity="bright")
+    img, _ = synth.render_frame(sc, 0.0)
+    with pytest.warns(UserWarning, match="narrower"):
+        find_view(img, sc)
