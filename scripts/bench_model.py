@@ -6,6 +6,12 @@ function (``model.energy_at``), and the torque by ``np.gradient`` of the energy.
 Both torques are compared with a high-precision reference (mpmath, 30 digits, the
 independent evaluation of ``tests/test_model_solve.py``) at a subset of the angles.
 
+Last run (2 shared cores, load ~7)::
+
+     angles  solve [s]  loop [s]  speed-up  err solve  err loop  err loop*
+       1801     0.0438     5.817       133    2.8e-14   4.8e-05    4.8e-05
+      18001     0.4277    59.659       139    4.5e-14   4.8e-07    4.8e-07
+
 Usage::
 
     python scripts/bench_model.py            # 1801 and 18001 angles
@@ -47,11 +53,12 @@ def loop_baseline(pair, theta):
 
 
 def best_time(f, repeat):
+    """Best CPU time of ``repeat`` runs (process time: fair on a shared machine)."""
     best = math.inf
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         out = f()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.process_time() - t)
     return best, out
 
 
@@ -70,7 +77,8 @@ def main(argv=None):
         if n == 18001 and args.quick:
             t_loop, M_loop = math.nan, None
         else:
-            t_loop, (E_loop, M_loop) = best_time(lambda: loop_baseline(PAPER, theta), 1)
+            t_loop, (E_loop, M_loop) = best_time(lambda: loop_baseline(PAPER, theta),
+                                                 2 if n == 1801 else 1)
         # reference angles: evenly spread over the indices, away from the ends
         idx = np.unique(np.linspace(1, n - 2, args.ref_points).round().astype(int))
         M_ref = np.array([float(ref.point(float(theta[i]))[1]) for i in idx])
@@ -86,6 +94,8 @@ def main(argv=None):
     print("paper set-up (R0 = 1.27 mm, L = 172 mm, L/L0 = 1.14, W = 40 mm), "
           "0 to 1800 deg; torque errors relative to max |M|, mpmath reference at "
           f"{args.ref_points} angles")
+    print("times: best CPU seconds (process time) of 5 runs of solve, 2 (1801) or 1 "
+          "(18001) of the loop")
     print(f"{'angles':>7} {'solve [s]':>10} {'loop [s]':>9} {'speed-up':>9} "
           f"{'err solve':>10} {'err loop':>9} {'err loop*':>10}")
     for n, ts, tl, es, el, ela in rows:
