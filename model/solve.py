@@ -318,8 +318,10 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     (lambda1), E = E_t + E_s. After contact, E(l_B) is minimised over l_B in [0, 1]:
 
     1. E is evaluated on a grid of 33 values of l_B including both bounds, plus three
-       points around the closed-form minimiser Dq/(Dq + Dw) (eq. LB) when it lies in
-       the first cell;
+       points around the closed-form minimiser l_B = Dq/(Dq + Dw) (eq. LB) in the
+       first cell and three around l_T = Dw/(Dq + Dw) in the last (boundary layers);
+       where E is flat to rounding over the grid (vanishing twist) the nodes are
+       ranked by the sign of the exact slope instead of by E;
     2. next to the best grid point, dE/dl_B (complex step, exact) brackets a sign
        change - then +, which a safeguarded secant refines to ~1e-14 relative;
        a best grid point on a bound where dE/dl_B points outwards is a bound minimum;
