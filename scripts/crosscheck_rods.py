@@ -142,6 +142,18 @@ def run_all(data, quick, jobs, rerun):
             if (data / f"{name}.csv").exists()}
 
 
+def quasi_static_limit(res, *, tol=0.1):
+    """Twist (deg) up to which the run is quasi-static: the bottom clamp exceeds the top
+    one by the summed damping drag, within ``tol`` of the torque. Past it (contact
+    chatter) the clamp readings are not a static torque."""
+    th = res.theta_deg
+    bad = np.abs(res.torque_bottom_Nmm - res.torque_top_Nmm - res.drag_torque_Nmm) \
+        > tol * np.abs(res.torque_top_Nmm)
+    bad &= th > 20
+    hit = np.flatnonzero(bad)
+    return float(th[hit[0]]) if hit.size else float(th[-1])
+
+
 # --- comparison ------------------------------------------------------------------
 def model_curves(scene, theta_deg):
     """Full model and twist + stretch only at the rods' angles (torque N mm, L_B mm)."""
@@ -312,12 +324,12 @@ def pct(x):
 
 
 def setup_table(summaries, results, descr):
-    rows = ["| set-up | elements | rate (rad/s) | dt (s) | wall time (s) |",
-            "|---|---|---|---|---|"]
+    rows = ["| set-up | elements | rate (rad/s) | dt (s) | wall time (s) | "
+            "quasi-static up to (deg) |", "|---|---|---|---|---|---|"]
     for name, s in summaries.items():
         m = results[name].meta
         rows.append(f"| {name}: {descr[name]} | {m['elements']} | {m['rate']} | {m['dt']} | "
-                    f"{m['wall_time_s']} |")
+                    f"{m['wall_time_s']} | {s['limit']:.0f} |")
     return "\n".join(rows)
 
 
@@ -477,6 +489,12 @@ def write_doc(path, summaries, results, conv, descr, command):
         "'bend')`) and twist + stretch only.",
         "",
         setup_table(summaries, results, descr),
+        "",
+        "A run is used up to the twist where it stops being quasi-static: where the "
+        "bottom clamp's excess over the top one departs from the independently summed "
+        "damping drag by more than 10 % of the torque (contact chatter; for the short "
+        "pair at dt = 5e-6 s the same chatter blew the run up at 2.4 turns, so it was "
+        "run at 2.5e-6 s). The rows past that are left out of every figure and table.",
         "",
         "## The paper's geometry",
         "",
@@ -667,7 +685,14 @@ def main(argv=None):
                   f"{s['F0_cos']:.5f} N); wall {res.meta['wall_time_s']} s")
         return 0
     descr = {k: v[1] for k, v in sc.items()}
+    limits = {}
+    for k in ("paper", "near", "short"):
+        limits[k] = quasi_static_limit(results[k])
+        if limits[k] < results[k].theta_deg[-1]:
+            results[k] = truncated(results[k], limits[k] - 1)
     summaries = {k: summarize(results[k], scene_of[k]) for k in ("paper", "near", "short")}
+    for k in summaries:
+        summaries[k]["limit"] = limits[k]
     results["conv_base"] = truncated(results["paper"], 360 * CONV_TURNS)
     scene_of["conv_base"] = scene_of["paper"]
     conv = {k: summarize(results[k], scene_of[k]) for k in LABELS if k in results}
