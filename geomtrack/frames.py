@@ -35,7 +35,6 @@ import glob as _glob
 import os
 import re
 import struct
-from pathlib import Path
 
 import cv2
 import numpy as np

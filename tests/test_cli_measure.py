@@ -5,7 +5,6 @@ The measurement itself is the stand-in of tests/test_run.py (injected through
 the slow test at the end runs the real measurement on a rendered sequence.
 """
 
-import math
 import re
 
 import cv2
