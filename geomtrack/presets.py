@@ -108,15 +108,17 @@ class PipelinePreset:
         return _measure_options(**self.options)
 
 
-# The values are chosen from docs/error_vs_runtime.md: "fast" is the knee of the
-# curve (downsampling by 2 and every 8th row cost a few 1e-3 mm in L_B, well inside
-# the measurement's 0.3 mm target, for about a third of the time); "precise" every
-# row at full resolution, grey levels per frame. Model: "fast" the frozen radius at
-# 2 degree steps (the paper's convention: a few per cent from the consistent radius
-# at five turns of the paper's set-up), "precise" the consistent radius at 0.25
-# degrees.
+# The values are chosen from docs/error_vs_runtime.md. Model: the angle step
+# dominates the error of the full model (linear interpolation between angles, error
+# ~ step^2): "fast" 5 degrees (~1e-4 of max E), "precise" 0.25 degrees (~2e-7).
+# The frozen radius is about three times faster per angle but a modelling choice
+# with a floor of a few per cent on the paper's set-up, so no preset uses it.
+# Pipeline: "fast" is the knee of the curve (downsampling by 2, every 4th of those
+# rows, grey levels of the first frame: a few 1e-3 mm in L_B, well inside the 0.3 mm
+# target, for about a tenth of the time per frame); "precise" every row at full
+# resolution (the default already is so at up to 15 px/mm).
 _MODEL = {
-    "fast": ModelPreset("fast", step_deg=2.0, radius="frozen"),
+    "fast": ModelPreset("fast", step_deg=5.0, radius="consistent"),
     "default": ModelPreset("default", step_deg=1.0, radius="consistent"),
     "precise": ModelPreset("precise", step_deg=0.25, radius="consistent"),
 }

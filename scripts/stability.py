@@ -50,8 +50,8 @@ TURN = 2 * math.pi
 R0 = 1.27e-3
 MU = 1.43e6
 # "touching" is W = D0 / sqrt(lambda0): zero gap at theta = 0
-W_OVER_D0 = ("touching", 1.0, 1.0 + 1e-12, 1.02, 1.5, 4.0, 16.0, 100.0)
-L_OVER_L0 = (1.0, 1.0 + 1e-12, 1.01, 1.14, 1.5, 3.0)
+W_OVER_D0 = ("touching", 1.0, 1.0 + 1e-12, 1.02, 4.0, 16.0, 100.0)
+L_OVER_L0 = (1.0, 1.0 + 1e-12, 1.01, 1.14, 3.0)
 R0_OVER_L0 = (1e-5, 1e-3, 1e-2, 0.2)
 QUICK = dict(w=("touching", 1.0 + 1e-12, 100.0), l=(1.0 + 1e-12, 1.14, 3.0),
              r=(1e-5, 0.2))
@@ -297,7 +297,7 @@ def sweep(*, quick=False, progress=True):
         turns, n, samples = 50, 300, 2
     else:
         grid = itertools.product(W_OVER_D0, L_OVER_L0, R0_OVER_L0)
-        turns, n, samples = 50, 1500, 4
+        turns, n, samples = 50, 600, 3
     rows = []
     grid = list(grid)
     for k, (w, l, r) in enumerate(grid):
