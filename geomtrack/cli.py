@@ -171,8 +171,9 @@ def _run_measure(args):
         warnings.simplefilter("always")
         result = measure_sequence(scene, args.frames, workers=args.workers,
                                   progress=not args.no_progress)
-    for w in caught:  # one line each, not Python's file:line form
-        print(f"geomtrack measure: warning: {w.message}", file=sys.stderr)
+    for w in caught:  # the run's own warnings, one line each, not Python's file:line form
+        if issubclass(w.category, UserWarning):
+            print(f"geomtrack measure: warning: {w.message}", file=sys.stderr)
     write_result(result, args.out, csv=args.csv, force=args.force)
     n, n_ok = len(result), int(result.ok.sum())
     print(f"frames: {result.provenance.get('frames', args.frames)}")

@@ -414,6 +414,12 @@ class _MultiPageTiff(FrameSource):
             self._tf.close()
         self._tf = None
 
+    def __del__(self):  # a source dropped unclosed must not leak its file handle
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_tf"] = None
