@@ -463,7 +463,10 @@ def write_doc(path, summaries, results, conv, descr, command):
         "",
         f"Written by `{command}` (PyElastica {md.version('pyelastica')}, "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}). Every number below comes "
-        "from the runs of that script; the tables of the runs are in its `--data` folder.",
+        "from the runs of that script; the tables of the runs (one CSV per run, settings in "
+        "the header) are in its `--data` folder, `out/crosscheck_rods/` by default, and "
+        "are reused when the settings match. Wall times below were taken on a shared "
+        "2-core machine under load, so they are upper bounds.",
         "",
         "## What is simulated",
         "",
