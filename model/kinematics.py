@@ -223,6 +223,10 @@ def _solve_s(pair, theta, l_B, *, s0=None, maxiter=60):
     A + B >= l_T + l_B = 1; at lambda_hi = lambda0 (1 + W/L + R0 (theta + pi)/L),
     an upper bound of lambda0 (A + B) since R <= R0 and theta_c <= pi, G <= 0.
     Newton steps that leave the bracket are replaced by bisection.
+
+    Conditioning: s carries an absolute rounding error ~eps W, so R (from W - s)
+    has a relative error ~eps (W/2R)^2: ~1e-13 for W/D0 = 16, but 1e-10 for
+    W/2R ~ 200, where the energy shows that much noise.
     """
     W, L, lam0 = pair.W, pair.L, pair.lambda0
     theta = np.asarray(theta, dtype=float)

@@ -20,7 +20,8 @@ def make(g):
     L0 = 0.15
     R0 = g["slender"] * L0
     L = L0 * (1 + g["strain"])
-    W = max(g["gap"] * 2 * R0, 2 * R0 / math.sqrt(L / L0))
+    # lab-like: clamps no wider apart than they are long (W <= L)
+    W = max(min(g["gap"] * 2 * R0, L), 2 * R0 / math.sqrt(L / L0))
     return model.FilamentPair(R0=R0, L0=L0, L=L, W=W, mu=1e6)
 
 
@@ -45,7 +46,9 @@ def test_random_geometries_minimum_and_torque(g):
     far = np.abs(theta - thc) > 1e-2
     t = theta[far]
     if t.size:
-        h = 1e-4 * np.minimum(1.0, np.abs(t - thc))
+        # h large enough that rounding in E (relative ~ eps (W/2R)^2, see
+        # kinematics._solve_s) stays below the tolerance, small enough for h^4
+        h = 1e-3 * np.minimum(1.0, np.abs(t - thc))
         E = lambda x: model.solve(pair, x, radius=radius).energy
         D1 = (E(t + h) - E(t - h)) / (2 * h)
         D2 = (E(t + h / 2) - E(t - h / 2)) / h
