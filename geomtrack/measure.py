@@ -351,7 +351,9 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     c = to_x(0.5 * (left + right))
     wb = (right - left) * ds / ppm
     gap = (left[:, 1] - right[:, 0]) * ds / ppm
-    ok = ((wb > 0.6 * d_mm) & (wb < 2.6 * d_mm)).all(axis=1) & (gap > 6.0 / ppm)
+    # the inner edges of two bands closer than a few blur widths pull on each other
+    min_gap = max(6.0, 3.5 * view.edge_sigma_px) / ppm
+    ok = ((wb > 0.6 * d_mm) & (wb < 2.6 * d_mm)).all(axis=1) & (gap > min_gap)
     z, c, wb = z[ok], c[ok], wb[ok]
     s = 0.5 * (c[:, 1] - c[:, 0])
     order = np.argsort(z)
@@ -370,9 +372,18 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
                        / math.sqrt(top.size)) + floor / 2
     extra["R_band_mm"] = R_band
 
+    fit_o = None
+
     def top_end(R, R_var):
         J = 2 * R * R / W                      # R cos(theta_c/2), eq. (thetac)
-        return _line_root(fit_t, J, (4 * R / W) ** 2 * R_var)
+        zc, vc = _line_root(fit_t, J, (4 * R / W) ** 2 * R_var)
+        if fit_o is not None:
+            # the outer edge of the merged bands: |s| + R sqrt(1 + s'^2)
+            q = math.sqrt(1 + fit_o[1] ** 2)
+            zo, vo = _line_root(fit_o, J + R * q, (4 * R / W + q) ** 2 * R_var)
+            if np.isfinite(zo) and 0 < zo < L / 2:
+                return zo, vo
+        return zc, vc
 
     z_top, var_t = top_end(R_band, R_band_err ** 2)
     if not (np.isfinite(z_top) and 0 < z_top < L / 2):
@@ -380,6 +391,15 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": 0.0, "R_mm": math.nan,
                 "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
                 "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+    # Closer to the junction the two bands merge in projection, but the outer
+    # edges of the pair stay straight down to it: fitting them shortens the
+    # extrapolation to the junction (the centre fit needs a visible gap).
+    # Not for shaded (front-lit) filaments: their outer edges carry the shading's
+    # bias, which the centres (differences of edges) do not.
+    if not view.shaded:
+        fit_o = _outer_edge_fit(runs, to_z, ds / ppm, z_first=float(z[top[0]]),
+                                z_last=z_top - max(R_band, 3 * dz), d_mm=d_mm)
+        z_top, var_t = top_end(R_band, R_band_err ** 2)
 
     # --- the bottom straight segment -----------------------------------
     after = np.concatenate(blocks[1:]) if len(blocks) > 1 else np.empty(0, int)
@@ -553,6 +573,35 @@ def _with_half_width(view, hw):
     return replace(view, half_width_px=float(hw))
 
 
+def _outer_edge_fit(runs, to_z, mm_per_px, *, z_first, z_last, d_mm):
+    """Line fit of the pair's outer half-width over the top straight segment, or None.
+
+    Rows with one or two runs between ``z_first`` and ``z_last`` (mm); the
+    half-width is half the distance between the outermost edges, which removes
+    the axis position. Rows whose silhouette is off-centre by more than a third of
+    a diameter (dust, a speck merged in) are left out.
+    """
+    cnt = runs.count
+    r = np.flatnonzero((cnt >= 1) & (cnt <= 2))
+    if r.size < 10:
+        return None
+    lo = runs.first[r]
+    hi = lo + cnt[r] - 1
+    z = to_z(r)
+    left, right = runs.left[lo], runs.right[hi]
+    hw = 0.5 * (right - left) * mm_per_px
+    centre = 0.5 * (right + left)
+    med = np.median(centre)
+    sel = (z >= z_first) & (z <= z_last) & (np.abs(centre - med) * mm_per_px < d_mm / 3)
+    if sel.sum() < 10:
+        return None
+    try:
+        fit = robust_line(z[sel], hw[sel])
+    except MeasureError:
+        return None
+    return fit if fit[1] < 0 else None
+
+
 def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz):
     """z_bottom from the bottom bands' half separation |s(z)|, and its variance.
 
@@ -608,10 +657,13 @@ def _combine(z_t, v_t, z_b, v_b, L, symmetric):
     wt, wb = 1 / max(v_t, 1e-30), 1 / max(v_b, 1e-30)
     h = (wt * h_t + wb * h_b) / (wt + wb)
     var = 1 / (wt + wb)
-    # the two ends disagree more than their errors allow: widen the error to cover both
     chi = (h_t - h_b) ** 2 / (v_t + v_b)
     if chi > 9:
-        var = max(var, ((h_t - h_b) / 2) ** 2)
+        # The two ends disagree more than their errors allow: one fit has failed (or
+        # the helix is not centred). Keep the more precise end rather than a blend,
+        # and widen the error to cover the other.
+        h = h_t if v_t <= v_b else h_b
+        var = max(min(v_t, v_b), ((h_t - h_b) / 2) ** 2)
     return L / 2 - h, L / 2 + h, 2 * h, 4 * var
 
 

@@ -118,14 +118,10 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
                               "eq. (thetac) with R = R0/sqrt(lambda0)")
     lo_b, hi_b = th[first - 1], th[first]
     idx = np.flatnonzero(c & (th >= hi_b) & (lb > 0))
-    if idx.size < 2:
-        step = hi_b - lo_b
-        return 0.5 * (lo_b + hi_b), step / math.sqrt(12), \
-            "bracket between the last frame out of contact and the first in contact"
     L = scene.clamps.distance_mm if scene is not None else None
-    scale = L if L is not None else float(np.max(lb[idx]))
-    sel = idx[lb[idx] <= ONSET_FRACTION * scale]
-    if sel.size < 2 and scene is not None and R_mm is not None:
+    scale = L if L is not None else float(np.max(lb[idx])) if idx.size else 1.0
+    if np.sum(lb[idx] <= ONSET_FRACTION * scale) < 2 and scene is not None \
+            and R_mm is not None:
         geo = _geometric(th, c, _as_1d("R_mm", R_mm, n)[good][order], scene,
                          0.5 * (lo_b + hi_b))
         if geo is not None:
@@ -134,6 +130,12 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
                 tc = min(max(tc, lo_b), hi_b)
                 method += " (clipped to the bracket of the contact flags)"
             return float(tc), float(tc_err), method
+    if idx.size < 2:
+        step = hi_b - lo_b
+        return 0.5 * (lo_b + hi_b), step / math.sqrt(12), \
+            "bracket between the last frame out of contact and the first in contact"
+    scale = L if L is not None else float(np.max(lb[idx]))
+    sel = idx[lb[idx] <= ONSET_FRACTION * scale]
     if sel.size < 3:
         sel = idx[:3]
     t, y, s = th[sel], lb[sel], err[sel]
@@ -159,8 +161,12 @@ def _geometric(th, c, R, scene, guess):
     if ok.sum() < 1:
         return None
     Rc = radius_at(th[ok], R[ok], at_deg=guess)
-    if not np.isfinite(Rc):
-        return None
+    far = not np.isfinite(Rc)
+    if far:
+        # no measured R near the onset: the nearest one, with an error that covers
+        # the slow thinning of the filaments over a run (a few per cent)
+        k = int(np.argmin(np.abs(th[ok] - guess)))
+        Rc = float(R[ok][k])
     W = scene.clamps.separation_mm
     d = (W - 2 * Rc) * (W + 2 * Rc)
     if d <= 0:
@@ -169,6 +175,8 @@ def _geometric(th, c, R, scene, guess):
     # error from the scatter of R about its trend near the onset
     near = ok & (np.abs(th - guess) <= max(60.0, 3 * float(np.median(np.diff(th)))))
     sR = float(np.std(R[near], ddof=1) / math.sqrt(near.sum())) if near.sum() > 2 else 0.002 * Rc
+    if far:
+        sR = 0.03 * Rc
     dtc = math.degrees(4 / math.sqrt(d)) * sR
     return tc, dtc, (f"contact condition W cos(theta_c/2) = 2R (eq. thetac) with the measured "
                      f"R = {Rc:.4f} mm at onset (steps too coarse for the onset fit)")
