@@ -142,13 +142,17 @@ def run_all(data, quick, jobs, rerun):
             if (data / f"{name}.csv").exists()}
 
 
-def quasi_static_limit(res, *, tol=0.1):
-    """Twist (deg) up to which the run is quasi-static: the bottom clamp exceeds the top
-    one by the summed damping drag, within ``tol`` of the torque. Past it (contact
-    chatter) the clamp readings are not a static torque."""
+def quasi_static_limit(res, *, tol=0.1, max_penetration=0.05):
+    """Twist (deg) up to which the run is a quasi-static hard contact: the bottom clamp
+    exceeds the top one by the summed damping drag, within ``tol`` of the torque, and
+    the penetration stays below ``max_penetration`` of the stretched radius. Past it
+    (contact chatter, soft penalty) the clamp readings are not a static torque."""
     th = res.theta_deg
+    R = float(res.meta["R0_mm"]) / math.sqrt(float(res.meta["L_mm"])
+                                             / float(res.meta["L0_mm"]))
     bad = np.abs(res.torque_bottom_Nmm - res.torque_top_Nmm - res.drag_torque_Nmm) \
         > tol * np.abs(res.torque_top_Nmm)
+    bad |= res.min_gap_mm < -max_penetration * R
     bad &= th > 20
     hit = np.flatnonzero(bad)
     return float(th[hit[0]]) if hit.size else float(th[-1])
@@ -495,9 +499,11 @@ def write_doc(path, summaries, results, conv, descr, command):
         "",
         "A run is used up to the twist where it stops being quasi-static: where the "
         "bottom clamp's excess over the top one departs from the independently summed "
-        "damping drag by more than 10 % of the torque (contact chatter; for the short "
-        "pair at dt = 5e-6 s the same chatter blew the run up at 2.4 turns, so it was "
-        "run at 2.5e-6 s). The rows past that are left out of every figure and table.",
+        "damping drag by more than 10 % of the torque, or where the penetration exceeds "
+        "5 % of the radius (contact chatter, and the penalty no longer a hard contact; "
+        "for the short pair at dt = 5e-6 s the same chatter blew the run up at 2.4 turns, "
+        "so it was run at 2.5e-6 s). The rows past that are left out of every figure and "
+        "table.",
         "",
         "## The paper's geometry",
         "",
