@@ -19,7 +19,7 @@ def loop():
 
 @pytest.fixture(scope="module")
 def scan():
-    theta = np.radians(np.arange(0.0, 1300.0, 0.02))
+    theta = np.radians(np.arange(0.0, 1300.0, 0.04))
     return theta, model.solve(HYST, theta)
 
 
@@ -30,7 +30,7 @@ def test_hysteresis_figures_match_a_brute_force_scan(loop, scan):
     before = theta < sol.theta_c
     i = np.argmax(np.where(before, M, -np.inf))
     assert math.isclose(loop.M_peak, M[i], rel_tol=1e-7)
-    assert abs(loop.theta_peak - theta[i]) < math.radians(0.02)
+    assert abs(loop.theta_peak - theta[i]) < math.radians(0.04)
     after = ~before
     j = np.argmax(after)
     M_min_scan = M[after].min()

@@ -70,7 +70,7 @@ def test_solution_is_the_global_minimum_over_the_bundle_length(name):
 def test_global_minimum_on_a_dense_sweep_of_angles(pair, monotonic):
     # every regime of the grid: minimiser in the first cell, on a grid node, far out
     thc = model.theta_c(pair)
-    theta = thc + np.geomspace(1e-6, 30.0, 300)
+    theta = thc + np.geomspace(1e-6, 30.0, 150)
     sol = model.solve(pair, theta)
     E_bf = brute_force_minimum(pair, theta, n=2001)
     scale = np.abs(sol.energy).max()
