@@ -102,6 +102,8 @@ def _add_render(sub):
     p.add_argument("--torque", metavar="CSV",
                    help="also write a synthetic torque record (theta_deg,torque_Nmm)")
     p.add_argument("--force", action="store_true", help="replace existing outputs")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="processes rendering in parallel (frames do not depend on it)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_render)
 
@@ -119,7 +121,8 @@ def _run_render(args):
     fmt, out = (("h5", args.out) if args.out else ("png", args.png_dir) if args.png_dir
                 else ("tiff", args.tiff))
     truth = sequence_truth(scene)
-    path = write_stack(scene, out, fmt=fmt, progress=not args.no_progress, force=args.force)
+    path = write_stack(scene, out, fmt=fmt, progress=not args.no_progress, force=args.force,
+                       workers=args.workers)
     n = truth["frame"].size
     print(f"wrote {n} frames of {truth['height_px']}x{truth['width_px']} px to {path}")
     print(f"theta_c_deg = {truth['theta_c_deg']:.6g}")
@@ -294,7 +297,8 @@ def _add_demo(sub):
     p.add_argument("--out", default="geomtrack-demo",
                    help="output folder (default: ./geomtrack-demo; an earlier demo's "
                         "folder is replaced)")
-    p.add_argument("--workers", type=int, default=1, help="processes for the measurement")
+    p.add_argument("--workers", type=int, default=2,
+                   help="processes for rendering and measuring (default 2)")
     p.add_argument("--force", action="store_true",
                    help="replace a non-empty output folder that is not an earlier demo's")
     p.add_argument("--keep-frames", action="store_true",

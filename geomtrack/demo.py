@@ -100,7 +100,7 @@ def _abs_stats(err):
     return (float(np.median(err)), float(np.max(err)))
 
 
-def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=1, progress=True, force=False,
+def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, force=False,
              keep_frames=False):
     """Render the paper's set-up, measure it, compare it with the model, write the report.
 
@@ -115,7 +115,8 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=1, progress=True, 
     scene : Scene, optional
         Defaults to :func:`demo_scene`.
     workers : int
-        Processes for the measurement.
+        Processes for rendering and measuring (the default uses both cores of a
+        small machine).
     progress : bool
         Progress bars on standard error.
     force : bool
@@ -140,7 +141,7 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=1, progress=True, 
     out = _prepare(out_dir, force)
 
     stack_path = out / "stack.h5"
-    _stack.write_stack(scene, stack_path, fmt="h5", progress=progress)
+    _stack.write_stack(scene, stack_path, fmt="h5", progress=progress, workers=workers)
     truth = _stack.read_truth(stack_path)
 
     torque_scene = scene.replace(twist_step_deg=1.0, twist_start_deg=0.0,

@@ -81,7 +81,8 @@ def _tmp_name(path):
     return path.with_name(f".{path.name}.tmp-{os.getpid()}")
 
 
-def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression=6):
+def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression=6,
+                workers=1):
     """Render every frame of a synthetic scene and write frames plus truth.
 
     Parameters
@@ -98,6 +99,8 @@ def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression
         Replace an existing output; without it an existing output is an error.
     compression : int
         gzip level (0-9) of the HDF5 frames (lossless at any level).
+    workers : int
+        Processes rendering in parallel (the frames do not depend on it).
 
     Returns
     -------
@@ -126,7 +129,7 @@ def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression
         n = len(scene.angles_deg())
     except ValueError as exc:
         raise StackError(f"cannot render the sequence: {exc}") from None
-    frames = render_sequence(scene, progress=progress)
+    frames = render_sequence(scene, progress=progress, workers=workers)
     writer = {"h5": _write_h5, "png": _write_png, "tiff": _write_tiff}[fmt]
     return writer(scene, out, frames, n=n, compression=compression)
 

@@ -1110,7 +1110,7 @@ def sequence_truth(scene):
     return out
 
 
-def render_sequence(scene, *, progress=False):
+def render_sequence(scene, *, progress=False, workers=1):
     """Render every frame of ``scene.angles_deg()`` lazily.
 
     Parameters
@@ -1119,6 +1119,10 @@ def render_sequence(scene, *, progress=False):
         ``twist.count`` (or ``twist.angles_csv``) fixes the number of frames.
     progress : bool
         Show a tqdm progress bar.
+    workers : int
+        Processes rendering frames in parallel. Each frame's noise is seeded by
+        (seed, frame index), so the frames are the same whatever the number of
+        workers; at most ``2 * workers`` frames are in flight.
 
     Yields
     ------
@@ -1126,20 +1130,62 @@ def render_sequence(scene, *, progress=False):
     truth : dict of scalars, as :func:`render_frame` returns
     """
     r = _check_scene(scene)
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise RenderError(f"workers = {workers!r}: expected a whole number >= 1")
     try:
         angles = scene.angles_deg()
     except ValueError as exc:
         raise RenderError(f"cannot render the sequence: {exc}") from None
     frames, tc, used = sequence_geometry(scene, angles, geometry=r.geometry)
     v = view(scene)
-    illum = _illumination(r, v.height_px, v.width_px)
-    it = enumerate(frames)
+    if workers == 1:
+        illum = _illumination(r, v.height_px, v.width_px)
+        images = (_render(scene, g, i, v, illum) for i, g in enumerate(frames))
+    else:
+        images = _render_parallel(scene, frames, int(workers))
+    it = zip(frames, images)
     if progress:
         from tqdm.auto import tqdm
 
         it = tqdm(it, total=len(frames), unit="frame", desc="render")
-    for i, g in it:
-        yield _render(scene, g, i, v, illum), _frame_truth(g, i, v, scene, tc, used)
+    for i, (g, image) in enumerate(it):
+        yield image, _frame_truth(g, i, v, scene, tc, used)
+
+
+_WORKER = {}
+
+
+def _init_render_worker(scene):
+    r = scene.render
+    v = view(scene)
+    _WORKER.update(scene=scene, view=v, illum=_illumination(r, v.height_px, v.width_px))
+
+
+def _render_task(g, index):
+    w = _WORKER
+    return _render(w["scene"], g, index, w["view"], w["illum"])
+
+
+def _render_parallel(scene, frames, workers):
+    """Frames rendered by a pool of processes, in order, with bounded look-ahead."""
+    import collections
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = multiprocessing.get_context("spawn")  # safe with OpenCV's and BLAS's threads
+    pending = collections.deque()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                             initializer=_init_render_worker, initargs=(scene,)) as ex:
+        try:
+            for i, g in enumerate(frames):
+                pending.append(ex.submit(_render_task, g, i))
+                if len(pending) >= 2 * workers:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for fut in pending:
+                fut.cancel()
 
 
 # --------------------------------------------------------------------------

@@ -351,6 +351,18 @@ def test_rendering_is_deterministic_per_seed_and_frame():
         assert seq[k][1] == truth
 
 
+def test_parallel_rendering_gives_the_same_frames_in_order():
+    sc = _scene(photons=500.0, read_noise=0.01)
+    serial = list(synth.render_sequence(sc))
+    parallel = list(synth.render_sequence(sc, workers=2))
+    assert len(parallel) == len(serial) == sc.twist.count
+    for (a, ta), (b, tb) in zip(serial, parallel):
+        assert np.array_equal(a, b)
+        assert ta == tb
+    with pytest.raises(synth.RenderError, match="workers = 0"):
+        next(synth.render_sequence(sc, workers=0))
+
+
 def test_noise_level_follows_photons_and_read_noise():
     photons, read = 2000.0, 0.004
     sc = _scene(photons=photons, read_noise=read, bit_depth=16, blur_px=0.0)
