@@ -23,6 +23,13 @@ model's L_B that the closed form does not have. Points are weighted by
 ``1 / L_B_err^2``. The frames before contact bracket the result: it must lie
 between the last frame out of contact and the first in contact (it is clipped
 there otherwise, and the method says so).
+
+When the steps are too coarse for that (fewer than two frames with L_B below
+2 % of L: steps of tens of degrees), the contact condition itself is used:
+W cos(theta_c/2) = 2R (eq. (thetac)) with the measured helix radius carried
+back to the onset; on the fixtures this gives theta_c to 0.01 degree with
+30-degree steps (``docs/accuracy.md``), because for W >> D0 theta_c depends
+weakly on R. It needs ``R_mm`` and the scene.
 """
 
 from __future__ import annotations
