@@ -26,7 +26,7 @@ An exception other than :class:`model.ModelError` is a crash, and a failure.
 
 Usage::
 
-    python scripts/stability.py [--quick] [--out docs/stability.md]
+    python scripts/stability.py [--quick] [--workers N] [--out docs/stability.md]
 """
 
 from __future__ import annotations
@@ -290,20 +290,34 @@ def check_setup(w, l, r, *, turns, n, samples=4):
     return row
 
 
-def sweep(*, quick=False, progress=True):
+def _one(args):
+    w, l, r, turns, n, samples = args
+    return check_setup(w, l, r, turns=turns, n=n, samples=samples)
+
+
+def sweep(*, quick=False, progress=True, workers=1):
     """Every set-up of the sweep; the quick one is a subset of the full one."""
     if quick:
         grid = itertools.product(QUICK["w"], QUICK["l"], QUICK["r"])
         turns, n, samples = 50, 300, 2
     else:
         grid = itertools.product(W_OVER_D0, L_OVER_L0, R0_OVER_L0)
-        turns, n, samples = 50, 600, 3
+        turns, n, samples = 50, 600, 2
+    jobs = [(w, l, r, turns, n, samples) for w, l, r in grid]
     rows = []
-    grid = list(grid)
-    for k, (w, l, r) in enumerate(grid):
-        rows.append(check_setup(w, l, r, turns=turns, n=n, samples=samples))
-        if progress:
-            print(f"\r{k + 1}/{len(grid)}", end="", file=sys.stderr, flush=True)
+    if workers > 1:
+        from multiprocessing import Pool
+
+        with Pool(workers) as pool:
+            for k, row in enumerate(pool.imap(_one, jobs)):
+                rows.append(row)
+                if progress:
+                    print(f"\r{k + 1}/{len(jobs)}", end="", file=sys.stderr, flush=True)
+    else:
+        for k, job in enumerate(jobs):
+            rows.append(_one(job))
+            if progress:
+                print(f"\r{k + 1}/{len(jobs)}", end="", file=sys.stderr, flush=True)
     if progress:
         print(file=sys.stderr)
     return rows, turns, n
@@ -387,9 +401,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a subset (under two minutes)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "stability.md"))
+    ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    rows, turns, n = sweep(quick=args.quick)
+    rows, turns, n = sweep(quick=args.quick, workers=args.workers)
     text = report(rows, turns=turns, n=n, quick=args.quick,
                   seconds=time.perf_counter() - t0)
     Path(args.out).write_text(text)

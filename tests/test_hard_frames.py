@@ -1,0 +1,190 @@
+"""The pipeline on hard frames: a clear status or a clear error, never a silent wrong number.
+
+Frames are rendered with :mod:`geomtrack.synth` (or rendered and then perturbed), so
+every expectation comes from the renderer's truth. The rule each test checks: the run
+either stops with a :class:`MeasureError` naming the problem, or every frame it reports
+``"ok"`` carries L_B within 0.3 mm and R within 1 % of the truth (issue 4's targets),
+and the frames it cannot measure say why in ``status``.
+"""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from geomtrack import synth
+from geomtrack.measure import MeasureError, measure_frame
+from geomtrack.run import measure_sequence
+from geomtrack.scene import scene_from_dict
+from geomtrack.view import find_view
+
+LB_TOL_MM = 0.3
+R_TOL = 0.01
+THETAS = (0.0, 300.0, 700.0)
+
+
+def small_scene(W=12.0, n=200, step=10.0, **render):
+    r = dict(px_per_mm=10.0, blur_px=0.8, seed=3)
+    r.update(render)
+    return scene_from_dict({
+        "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
+        "clamps": {"separation_mm": W, "distance_mm": 80.0},
+        "twist": {"start_deg": 0.0, "step_deg": step, "count": n},
+        "camera": {"px_per_mm": 10.0}, "render": r})
+
+
+def measure_or_error(sc, *, perturb=None, thetas=THETAS):
+    """Find the view on frame 0 and measure ``thetas``; None when find_view refuses.
+
+    Returns the list of (result, truth) or the MeasureError raised by find_view.
+    """
+    img0, _ = synth.render_frame(sc, 0.0)
+    if perturb is not None:
+        img0 = perturb(img0)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            view = find_view(img0, sc)
+    except MeasureError as exc:
+        return exc
+    out = []
+    for i, th in enumerate(thetas):
+        img, truth = synth.render_frame(sc, th, index=i + 1)
+        if perturb is not None:
+            img = perturb(img)
+        out.append((measure_frame(img, view, sc, th), truth))
+    return out
+
+
+def assert_no_silent_wrong_number(res):
+    """Either a clear error, or every ok frame right and every other one explained."""
+    if isinstance(res, MeasureError):
+        assert str(res).strip(), "a MeasureError must say what is wrong"
+        return
+    for r, t in res:
+        if r["status"] != "ok":
+            assert isinstance(r["status"], str) and len(r["status"]) > 3
+            assert math.isnan(r["L_B_mm"])
+            continue
+        assert bool(r["contact"]) == bool(t["contact"])
+        assert abs(r["L_B_mm"] - t["L_B_mm"]) <= LB_TOL_MM, (r["L_B_mm"], t["L_B_mm"])
+        if t["contact"] and math.isfinite(r["R_mm"]):
+            assert abs(r["R_mm"] / t["R_mm"] - 1) <= R_TOL, (r["R_mm"], t["R_mm"])
+
+
+def _saturate(gain):
+    def f(a):
+        top = np.iinfo(a.dtype).max
+        return np.clip(a.astype(float) * gain, 0, top).astype(a.dtype)
+    return f
+
+
+def test_filaments_touching_the_image_border():
+    # 130 px wide at 10 px/mm: the filaments' outer edges, 12 mm apart plus a
+    # diameter, run into the left and right borders
+    sc = small_scene(width_px=130)
+    res = measure_or_error(sc)
+    assert_no_silent_wrong_number(res)
+
+
+def test_filament_half_outside_the_image():
+    sc = small_scene(axis_offset_px=50, width_px=200)
+    assert_no_silent_wrong_number(measure_or_error(sc))
+
+
+def test_one_filament_out_of_view_is_a_clear_error():
+    sc = small_scene(axis_offset_px=85, width_px=200)
+    res = measure_or_error(sc)
+    assert isinstance(res, MeasureError)
+    assert "one band" in str(res) or "filament" in str(res)
+
+
+def test_one_filament_painted_out_of_later_frames_gives_a_status():
+    sc = small_scene()
+    img0, _ = synth.render_frame(sc, 0.0)
+    view = find_view(img0, sc)
+    for th in (100.0, 700.0):
+        img, truth = synth.render_frame(sc, th, index=1)
+        img = img.copy()
+        img[:, : img.shape[1] // 2] = np.median(img)
+        r = measure_frame(img, view, sc, th)
+        assert_no_silent_wrong_number([(r, truth)])
+        assert r["status"] != "ok"
+
+
+@pytest.mark.parametrize("contrast", [0.03, 0.01])
+def test_very_low_contrast_first_frame_is_a_clear_error_or_right(contrast):
+    assert_no_silent_wrong_number(measure_or_error(small_scene(contrast=contrast)))
+
+
+@pytest.mark.parametrize("contrast", [0.1, 0.03, 0.01])
+def test_contrast_collapsing_in_later_frames(contrast):
+    sc = small_scene()
+    img0, _ = synth.render_frame(sc, 0.0)
+    view = find_view(img0, sc)
+    img, truth = synth.render_frame(sc.replace(render_contrast=contrast), 700.0, index=1)
+    assert_no_silent_wrong_number([(measure_frame(img, view, sc, 700.0), truth)])
+
+
+@pytest.mark.xfail(strict=True, reason="measure: saturated (clipped) backlight narrows the "
+                   "filaments; R comes out 1.5 % (gain 1.5) to 5 % (gain 2.5) low with "
+                   "status 'ok' (vision owner: flag clipped frames)")
+@pytest.mark.parametrize("gain", [1.5, 2.5])
+def test_saturated_frames_are_flagged_or_right(gain):
+    assert_no_silent_wrong_number(measure_or_error(small_scene(), perturb=_saturate(gain)))
+
+
+@pytest.mark.parametrize("tilt", [20.0, 45.0])
+def test_large_tilt_is_measured_right_or_refused(tilt):
+    assert_no_silent_wrong_number(measure_or_error(small_scene(axis_tilt_deg=tilt)))
+
+
+def test_axis_across_the_image_is_a_clear_error():
+    # a tilt of 90 degrees: the camera turned on its side, beyond what find_view models
+    sc = small_scene()
+    img0, _ = synth.render_frame(sc, 0.0)
+    with pytest.raises(MeasureError):
+        find_view(np.ascontiguousarray(np.rot90(img0)), sc)
+
+
+def test_frame_of_another_size_gets_a_status():
+    sc = small_scene()
+    img0, _ = synth.render_frame(sc, 0.0)
+    view = find_view(img0, sc)
+    img, _ = synth.render_frame(sc, 300.0, index=1)
+    r = measure_frame(img[:-7], view, sc, 300.0)
+    assert r["status"] != "ok" and math.isnan(r["L_B_mm"])
+
+
+@pytest.fixture(scope="module")
+def short_sequence():
+    sc = small_scene(n=8, step=100.0)
+    frames = np.stack([synth.render_frame(sc, t, index=i)[0]
+                       for i, t in enumerate(sc.angles_deg(8))])
+    return sc, frames, synth.sequence_truth(sc)
+
+
+def test_frames_in_order_match_the_truth(short_sequence):
+    sc, frames, truth = short_sequence
+    res = measure_sequence(sc, frames, progress=False)
+    ok = res.status == "ok"
+    assert ok.all()
+    assert np.max(np.abs(res.L_B_mm - truth["L_B_mm"])) <= LB_TOL_MM
+
+
+@pytest.mark.xfail(strict=True, reason="run/sequence: frames out of order are measured "
+                   "with the angles of their positions and reported 'ok' with no warning "
+                   "(L_B 29.2 mm for a frame whose truth is 17.0; reversed frames give "
+                   "theta_c = 100 instead of 157 deg); L_B must grow with theta after "
+                   "contact, which a run could check")
+def test_frames_out_of_order_are_flagged(short_sequence):
+    sc, frames, truth = short_sequence
+    order = np.array([0, 1, 2, 5, 4, 3, 6, 7])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = measure_sequence(sc, frames[order], progress=False)
+    ok = res.status == "ok"
+    wrong = ok & (np.abs(res.L_B_mm - truth["L_B_mm"]) > LB_TOL_MM)
+    # a wrong number is acceptable only when the run says something is off
+    assert not wrong.any() or caught

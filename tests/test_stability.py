@@ -1,0 +1,154 @@
+"""A fast subset of the stability sweep (scripts/stability.py) and the presets.
+
+The full sweep and its report are ``python scripts/stability.py``
+(docs/stability.md); here a few of its hardest corners run with fewer angles, and
+the failures the sweep found in the model are pinned as strict xfails until fixed.
+"""
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import model
+from geomtrack import presets
+from geomtrack.measure import MeasureOptions
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+stability = _load("stability")
+
+# (W/D0, L/L0, R0/L0): touching, nearly touching, far apart; no, tiny, large
+# pre-stretch; slender and fat filaments
+CORNERS = [
+    ("touching", 1.14, 1e-3),
+    (1.0 + 1e-12, 1.0 + 1e-12, 1e-5),
+    (1.0, 1.0, 1e-2),
+    (16.0, 1.14, 1e-2),
+    (100.0, 3.0, 0.2),
+]
+
+
+@pytest.mark.parametrize("w,l,r", CORNERS)
+def test_extreme_setup_passes_every_check(w, l, r):
+    row = stability.check_setup(w, l, r, turns=50, n=150, samples=1)
+    assert not row["error"].startswith("CRASH"), row["error"]
+    failed = {k: v for k, v in row["fail"].items() if v}
+    assert not failed, failed
+
+
+def test_the_sweep_detects_a_torque_jump_it_is_not_told_about():
+    # the checker must see the real jump of M at theta_c when it is not excused:
+    # shift theta_c out of the way and the jump must be reported
+    pair = stability.make_pair(16.0, 1.14, 1e-2)
+    theta = stability.angle_grid(pair, 2, 100)
+    sol = model.solve(pair, theta)
+
+    class Shifted:
+        def __init__(self, s):
+            self.__dict__.update({k: getattr(s, k) for k in ("energy", "torque", "l_B")})
+            self.theta_c = -1.0
+
+    jumps = stability._jumps(pair, theta, Shifted(sol), "consistent")
+    assert any(q == "torque" and a <= sol.theta_c <= b for q, a, b, _ in jumps)
+
+
+@pytest.mark.xfail(strict=True, reason="model: for W/D0 = L/L0 = 1 + 1e-12 and R0/L0 = 0.2 "
+                   "the consistent-radius fixed point lands on a second root just after "
+                   "contact (lambda = 1.145 instead of 1 + 3e-13 at 1.001 theta_c): E "
+                   "jumps by 8e-3 J, M < 0; see docs/stability.md")
+def test_fixed_point_stays_on_the_branch_of_lambda0_near_touching():
+    pair = stability.make_pair(1.0 + 1e-12, 1.0 + 1e-12, 0.2)
+    tc = model.theta_c(pair)
+    th = tc * np.array([1.0001, 1.001, 1.003])
+    sol = model.solve(pair, th)
+    assert np.all(np.diff(sol.energy) >= 0)
+    assert np.all(sol.torque >= 0)
+    # the twist-induced stretch is of order theta^2 ~ 1e-11 here
+    assert np.all(sol.stretch - pair.lambda0 < 1e-9)
+
+
+def test_float32_input_agrees_with_float64_to_float32_rounding():
+    p64 = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+    p32 = model.FilamentPair(**{k: np.float32(getattr(p64, k))
+                                for k in ("R0", "L0", "L", "W", "mu")})
+    th = np.radians(np.arange(1.0, 1801.0, 7.0))
+    E64 = model.solve(p64, th).energy
+    E32 = model.solve(p32, th.astype(np.float32)).energy
+    # inputs rounded by 6e-8 relative; energy is a smooth function of them with
+    # condition numbers of a few (E ~ lambda^2, lambda ~ L/L0 with L/L0 - 1 = 0.14)
+    assert np.max(np.abs(E32 / E64 - 1)) < 1e-5
+
+
+def test_float32_touching_is_a_clear_model_error_or_finite():
+    # W = D0/sqrt(lambda0) rounded to float32 may land below the stretched diameter
+    try:
+        pair = stability.make_pair("touching", 1.14, 1e-2, dtype=np.float32)
+    except model.ModelError as exc:
+        assert "W =" in str(exc) and "overlap" in str(exc)
+        return
+    sol = model.solve(pair, np.linspace(0, 10, 50, dtype=np.float32))
+    assert np.all(np.isfinite(sol.energy)) and np.all(sol.torque >= 0)
+
+
+# --- presets ---------------------------------------------------------------------
+def test_every_preset_name_resolves_and_unknown_is_an_error():
+    for n in presets.PRESETS:
+        assert presets.model_preset(n).name == n
+        assert isinstance(presets.pipeline_preset(n).measure_options(), MeasureOptions)
+    with pytest.raises(presets.PresetError, match="turbo"):
+        presets.model_preset("turbo")
+    with pytest.raises(presets.PresetError, match="step_deg"):
+        presets.ModelPreset("x", step_deg=-1.0)
+    with pytest.raises(presets.PresetError, match="workers"):
+        presets.PipelinePreset("x", workers=0)
+
+
+def test_default_preset_is_the_documented_default():
+    assert presets.pipeline_preset("default").measure_options() == MeasureOptions()
+    m = presets.model_preset("default")
+    assert (m.radius, m.closed_form) == ("consistent", False)
+
+
+def test_presets_are_ordered_by_angle_resolution():
+    steps = [presets.model_preset(n).step_deg for n in presets.PRESETS]
+    assert steps == sorted(steps, reverse=True)
+
+
+def test_full_model_curve_is_model_solve():
+    pair = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+    th = np.radians(np.arange(0.0, 1801.0, 10.0))
+    E, M, lb = presets.model_curve(pair, th, preset=presets.model_preset("default"))
+    s = model.solve(pair, th)
+    np.testing.assert_array_equal(E, s.energy)
+    np.testing.assert_array_equal(M, s.torque)
+
+
+def test_closed_form_curve_before_contact_is_the_model_to_trapezoid_order():
+    # before contact the closed-form torque is exact (straight filaments, erratum
+    # corrected) and its energy the trapezoid rule on it: error ~ step^2
+    pair = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+    thc = model.theta_c(pair, radius="frozen")
+    cf = presets.ModelPreset("cf", step_deg=1.0, radius="frozen", closed_form=True)
+
+    def errs(n):
+        th = np.linspace(0.0, 0.95 * thc, n)
+        E, M, lb = presets.model_curve(pair, th, preset=cf)
+        s = model.solve(pair, th, radius="frozen")
+        assert np.all(lb == 0)
+        return (np.max(np.abs(M - s.torque)) / np.max(s.torque),
+                np.max(np.abs(E - s.energy)) / np.max(s.energy))
+
+    (m1, e1), (m2, e2) = errs(41), errs(81)
+    assert m1 < 1e-10 and m2 < 1e-10
+    assert 3.0 < e1 / e2 < 5.0
