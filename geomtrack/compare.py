@@ -16,7 +16,10 @@ What is compared (Chopin, Biswas & Kudrolli, PRE 109, 025003, 2024):
 * with a torque record: the torque M(theta) against the model's dE_tot/dtheta and the
   energy sum M dtheta (trapezoid) against the model's E_tot, eq. (Etot);
 * with synthetic truth (:func:`geomtrack.stack.read_truth`): the measurement against
-  the truth it was rendered from.
+  the truth it was rendered from;
+* with a Cosserat-rod simulation (:mod:`geomtrack.rods`, ``geomtrack rods``): the
+  model's torque and L_B, full and twist + stretch only, against the rods' (model
+  minus rods, :func:`geomtrack.rods.model_residuals`).
 
 :func:`compare` returns a :class:`Comparison`; :mod:`geomtrack.report` draws it.
 """
@@ -34,7 +37,8 @@ import numpy as np
 __all__ = ["CompareError", "Residual", "ModelCurves", "TorqueComparison",
            "TorqueControl", "Comparison", "read_torque_csv", "residual",
            "model_curves", "torque_control", "compare", "MODEL_TERMS",
-           "REF_MODEL", "REF_FROZEN", "REF_CLOSED", "REF_TRUTH"]
+           "REF_MODEL", "REF_FROZEN", "REF_CLOSED", "REF_TRUTH", "RodsComparison",
+           "rods_comparison", "REF_RODS_FULL", "REF_RODS_TWIST_STRETCH"]
 
 # SI (model) -> lab units (report).
 _MM = 1e3      # m -> mm
@@ -49,6 +53,10 @@ REF_MODEL = "model (consistent radius)"
 REF_FROZEN = "model (frozen radius)"
 REF_CLOSED = "closed form eq. (LB)"
 REF_TRUTH = "synthetic truth"
+#: The rods rows are model minus rods (the model is the prediction being checked),
+#: for the full model and for twist + stretch only; the labels say so.
+REF_RODS_FULL = "rods: full model - rods"
+REF_RODS_TWIST_STRETCH = "rods: twist + stretch model - rods"
 
 
 class CompareError(ValueError):
@@ -504,6 +512,192 @@ def _record_extremes(tq, control):
 
 
 # --------------------------------------------------------------------------
+# A Cosserat-rod simulation against the model
+# --------------------------------------------------------------------------
+#: Model variants of :func:`geomtrack.rods.model_residuals`, with their table labels.
+_RODS_MODELS = (("full", REF_RODS_FULL), ("twist+stretch", REF_RODS_TWIST_STRETCH))
+
+#: Scene values a rods table records in its provenance: (meta key, scene -> value).
+_RODS_GEOMETRY = (
+    ("R0_mm", "filament.radius_mm", lambda sc: sc.filament.radius_mm),
+    ("L0_mm", "filament.relaxed_length_mm", lambda sc: sc.filament.relaxed_length_mm),
+    ("W_mm", "clamps.separation_mm", lambda sc: sc.clamps.separation_mm),
+    ("L_mm", "clamps.distance_mm", lambda sc: sc.clamps.distance_mm),
+    ("shear_modulus_Pa", "filament.shear_modulus_MPa",
+     lambda sc: sc.filament.shear_modulus_MPa * 1e6),
+)
+
+
+@dataclass(frozen=True)
+class RodsComparison:
+    """A Cosserat-rod simulation set against the model of the same scene.
+
+    Attributes
+    ----------
+    source : str
+        Where the rods came from (the CSV's path, or ``"RodsResult"``).
+    result : geomtrack.rods.RodsResult
+        The rods table (degrees, N mm, mm); its torque is the top clamp's.
+    series : dict
+        ``(quantity, model) -> geomtrack.rods.Residual`` for quantity ``"torque"`` or
+        ``"L_B"`` and model ``"full"`` or ``"twist+stretch"``: the rods' and the
+        model's values on every row with a finite rods torque, (K,) arrays in N mm or
+        mm, as :func:`geomtrack.rods.model_residuals` returns them. For drawing.
+    residuals : tuple of Residual
+        The rows for the residual table, **model minus rods**: torque over every row,
+        torque after contact, and L_B where either side has contact, for both models.
+    how : str
+        One sentence on how the rods were obtained, from the CSV's provenance header.
+    theta_c_deg : float
+        The rods' first touching row, degrees (NaN if they never touch).
+    warnings : tuple of str
+        Where the rods were run for other dimensions than the scene's.
+    """
+    source: str
+    result: object
+    series: dict
+    residuals: tuple
+    how: str
+    theta_c_deg: float
+    warnings: tuple = ()
+
+
+def _rods_result(rods):
+    """``(RodsResult, source)`` from a path or a RodsResult, checked."""
+    from .rods import RodsError, RodsResult, read_rods_csv
+
+    if isinstance(rods, (str, Path)):
+        try:
+            res = read_rods_csv(rods)
+        except RodsError as exc:
+            text = str(exc)
+            raise CompareError(text if str(rods) in text else
+                               f"rods table {rods}: {text}") from None
+        source = str(rods)
+    elif isinstance(rods, RodsResult):
+        res, source = rods, "RodsResult"
+    else:
+        raise CompareError(f"rods = {rods!r}: expected the path of a rods CSV "
+                           "(geomtrack rods) or a geomtrack.rods.RodsResult")
+    th = res.theta_deg
+    if th.size < 2:
+        raise CompareError(f"rods table {source} has {th.size} data row(s): expected at "
+                           "least two")
+    if not np.all(np.isfinite(th)):
+        i = int(np.argmax(~np.isfinite(th)))
+        raise CompareError(f"rods table {source}: theta_deg of row {i} is {th[i]!r}: "
+                           "expected a finite angle")
+    if np.any(np.diff(th) < 0):
+        i = int(np.argmax(np.diff(th) < 0)) + 1
+        raise CompareError(f"rods table {source}: theta_deg of row {i} = {th[i]!r} is "
+                           f"below the previous {th[i - 1]!r}: expected non-decreasing "
+                           "angles (one twisting run)")
+    return res, source
+
+
+def _rods_how(source, res):
+    """The sentence saying how the rods were obtained, from the provenance header."""
+    meta = res.meta
+    parts = []
+
+    def add(fmt, *keys):
+        if all(k in meta for k in keys):
+            parts.append(fmt.format(*(meta[k] for k in keys)))
+
+    add("{} elements per rod", "elements")
+    add("time step dt = {} s", "dt")
+    add("bottom clamp turned at {} rad/s", "rate")
+    add("after a {} s ramp", "ramp_time")
+    add("to {} turns", "turns")
+    add("uniform damping {} 1/s", "damping")
+    add("Laplace velocity filter of order {}", "filter_order")
+    add("contact: {}", "contact")
+    add("contact stiffness {} N/m^2", "contact_stiffness")
+    add("contact damping {} of critical", "contact_damping")
+    add("density {} kg/m^3", "density")
+    for key, name in (("youngs_modulus_Pa", "E"), ("shear_modulus_Pa", "G")):
+        if isinstance(meta.get(key), (int, float)):
+            parts.append(f"{name} = {meta[key] / 1e6:.6g} MPa")
+    add("{} steps", "steps")
+    add("wall time {} s", "wall_time_s")
+    th = res.theta_deg
+    # to the millidegree: the clamp angle is a float sum, 1e-11 means 0
+    rows = f"{th.size} rows from {round(th[0], 3):.6g} to {round(th[-1], 3):.6g} deg"
+    engine = (f"PyElastica {meta['pyelastica']}" if "pyelastica" in meta else
+              "PyElastica (version not recorded)")
+    if parts:
+        how = f"{engine}, " + ", ".join(parts)
+    else:
+        how = (f"{engine}; the table records no provenance (no '# key = value' header "
+               "lines), so how it was run is unknown")
+    torque = f" ({meta['torque']})" if "torque" in meta else ""
+    return (f"Two clamped Cosserat rods from {source} ({rows}): {how}. The rods' torque "
+            f"is the fixed top clamp's reaction{torque}, the quasi-static estimate.")
+
+
+def rods_comparison(scene, rods):
+    """Set a Cosserat-rod simulation against the model of the scene.
+
+    The differences are those of :func:`geomtrack.rods.model_residuals`: model minus
+    rods, with the model solved (consistent radius, both filaments bending) on the
+    rods' own angles, for the full model and for twist + stretch only
+    (``model.solve(..., terms=("twist", "stretch"))``).
+
+    Parameters
+    ----------
+    scene : geomtrack.scene.Scene
+    rods : path-like or geomtrack.rods.RodsResult
+        A rods table written by ``geomtrack rods`` (degrees, N mm, mm), or one in
+        memory.
+
+    Returns
+    -------
+    RodsComparison
+
+    Raises
+    ------
+    CompareError
+        The table cannot be read or is not a rods table, has fewer than two rows, or
+        its angles are not finite and non-decreasing; the message names the file.
+    """
+    from .rods import model_residuals
+
+    res, source = _rods_result(rods)
+    series = {(r.quantity, r.model): r for r in model_residuals(res, scene)}
+    after = {(r.quantity, r.model): r
+             for r in model_residuals(res, scene, after_contact_only=True)}
+    rows = []
+    for name, ref in _RODS_MODELS:
+        t = series[("torque", name)]
+        rows.append(residual("torque", ref, "N mm", t.theta_deg, t.predicted, t.rods,
+                             note="model minus rods (top clamp), every row of the rods "
+                                  "table"))
+        a = after[("torque", name)]
+        rows.append(residual("torque after contact", ref, "N mm", a.theta_deg, a.predicted,
+                             a.rods, note="model minus rods (top clamp), rows where both "
+                                          "the rods and the model are in contact"))
+        b = series[("L_B", name)]
+        # Either side in contact: a contact-angle disagreement counts, the shared
+        # zeros before contact do not dilute the RMS.
+        use = (b.rods > 0) | (b.predicted > 0)
+        rows.append(residual("L_B", ref, "mm", b.theta_deg[use], b.predicted[use],
+                             b.rods[use], note="model minus rods, rows where the rods or "
+                                               "the model has contact"))
+    warnings = []
+    for key, name, value in _RODS_GEOMETRY:
+        then = res.meta.get(key)
+        now = float(value(scene))
+        if isinstance(then, (int, float)) and not math.isclose(float(then), now,
+                                                               rel_tol=1e-6):
+            warnings.append(f"the rods table {source} was run with {key} = {then!r} but "
+                            f"this scene's {name} gives {now:.9g}: the model is this "
+                            "scene's")
+    return RodsComparison(source=source, result=res, series=series, residuals=tuple(rows),
+                          how=_rods_how(source, res), theta_c_deg=res.theta_c_deg,
+                          warnings=tuple(warnings))
+
+
+# --------------------------------------------------------------------------
 # The comparison
 # --------------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -536,8 +730,11 @@ class Comparison:
         How everything was obtained: model settings, geomtrack version, the
         measurement's own provenance, the torque source, the date.
     warnings : tuple of str
-        Inconsistencies between the scene and the measurement that do not stop the
-        comparison (the measurement was made with other dimensions, other angles).
+        Inconsistencies between the scene and the measurement (or the rods) that do
+        not stop the comparison (made with other dimensions, other angles).
+    rods : RodsComparison or None
+        A Cosserat-rod simulation against the model; its rows are also in
+        ``residuals`` (model minus rods).
     """
     scene: object
     measured: dict
@@ -552,6 +749,7 @@ class Comparison:
     summary: dict
     provenance: dict = field(default_factory=dict)
     warnings: tuple = ()
+    rods: RodsComparison | None = None
 
     def residual(self, quantity, reference):
         """The residual row for ``quantity`` against ``reference`` (KeyError if absent)."""
@@ -653,7 +851,7 @@ def _scalar(result, name):
         return float("nan")
 
 
-def compare(result, scene, *, torque=None, truth=None):
+def compare(result, scene, *, torque=None, truth=None, rods=None):
     """Set a measurement (and a torque record) against the model of its scene.
 
     No parameter is fitted: the model knows only the scene.
@@ -671,6 +869,10 @@ def compare(result, scene, *, torque=None, truth=None):
         Synthetic truth as returned by :func:`geomtrack.stack.read_truth` (per-frame
         ``theta_deg, contact, L_B_mm, R_mm`` and ``theta_c_deg``): adds rows against
         the truth.
+    rods : path-like or geomtrack.rods.RodsResult, optional
+        A Cosserat-rod simulation of the same scene (``geomtrack rods``): adds the
+        rows of :func:`rods_comparison` (model minus rods, torque and L_B, full
+        model and twist + stretch only) and a sentence on how the rods were run.
 
     Returns
     -------
@@ -682,7 +884,10 @@ def compare(result, scene, *, torque=None, truth=None):
         and R residuals against the model and the truth, ``R_360_measured_mm``,
         ``R_360_model_mm``, the contact agreement, the model's torque peak and minimum
         and loop area, and with a record the measured peak and minimum and the torque and
-        energy residuals.
+        energy residuals; with rods, ``rods_<quantity>_rms_<model>`` and
+        ``rods_<quantity>_max_<model>`` for quantity ``torque``, ``torque_after_contact``
+        (N mm) and ``L_B`` (mm), model ``full`` or ``twist_stretch``, and
+        ``theta_c_rods_deg``.
 
     Raises
     ------
@@ -778,6 +983,9 @@ def compare(result, scene, *, torque=None, truth=None):
         rows.append(residual("energy", REF_MODEL, "mJ", tq.theta_deg, tq.energy_mJ,
                              tq.model_energy_mJ,
                              note="trapezoid sum of the record against the model's E_tot"))
+    rc = None if rods is None else rods_comparison(scene, rods)
+    if rc is not None:
+        rows.extend(rc.residuals)
     rows = tuple(rows)
 
     def rms(q, ref):
@@ -819,6 +1027,13 @@ def compare(result, scene, *, torque=None, truth=None):
                         "energy_final_measured_mJ": float(tq.energy_mJ[-1]),
                         "energy_final_model_mJ": float(tq.model_energy_mJ[-1])})
         summary.update(_record_extremes(tq, control))
+    if rc is not None:
+        summary["theta_c_rods_deg"] = rc.theta_c_deg
+        for r in rc.residuals:
+            q = r.quantity.replace(" ", "_")
+            m = "full" if r.reference == REF_RODS_FULL else "twist_stretch"
+            summary[f"rods_{q}_rms_{m}"] = r.rms
+            summary[f"rods_{q}_max_{m}"] = r.max_abs
 
     provenance = {
         "geomtrack_version": __version__,
@@ -836,7 +1051,12 @@ def compare(result, scene, *, torque=None, truth=None):
         "truth": truth is not None,
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
+    if rc is not None:   # without rods the provenance is as before
+        provenance["rods"] = {"source": rc.source, "how": rc.how,
+                              "meta": dict(rc.result.meta)}
     return Comparison(scene=scene, measured=meas, model=mod, dense=dense, theta_c=theta_c,
                       R_360=R_360, torque=tq, control=control, truth=tru, residuals=rows,
                       summary=summary, provenance=provenance,
-                      warnings=_consistency(scene, meas, result))
+                      warnings=_consistency(scene, meas, result)
+                      + (() if rc is None else rc.warnings),
+                      rods=rc)
