@@ -1,0 +1,33 @@
+"""The README's promises: its opening commands and its Python example work."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def _text():
+    return README.read_text()
+
+
+def test_readme_opens_with_the_two_commands():
+    first = "\n".join(_text().splitlines()[:12])
+    assert "pip install . && geomtrack demo" in first
+    assert re.search(r"^pip install '\.\[test\]' && python -m pytest", first, re.M)
+
+
+def test_readme_model_example_runs_and_prints_the_papers_figures(capsys):
+    block = re.search(r"## The model in Python\n\n```python\n(.*?)```", _text(), re.S)
+    assert block, "README has no Python example under 'The model in Python'"
+    namespace = {}
+    exec(compile(block.group(1), "README.md", "exec"), namespace)
+    theta_c_deg, L_B_mm, M_peak_Nmm = map(float, capsys.readouterr().out.split())
+    sol, pair = namespace["sol"], namespace["pair"]
+    # The printed figures are the solution's, in the units the comment promises.
+    assert theta_c_deg == np.degrees(sol.theta_c)
+    assert L_B_mm == 1e3 * sol.L_B[-1]
+    assert M_peak_Nmm == 1e3 * sol.torque.max()
+    assert pair.L / pair.L0 == 1.14 or abs(pair.L / pair.L0 - 1.14) < 1e-12
+    assert namespace["loop"].loop
