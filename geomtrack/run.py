@@ -389,6 +389,9 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                 stage_counts.update(row["stages"])
 
     ok = status == "ok"
+    order_warnings = _order_warnings(angles, contact, cols, ok)
+    for text in order_warnings:
+        warnings.warn(text, RuntimeWarning, stacklevel=2)
     theta_c, theta_c_err, method = _theta_c(pipeline, angles, contact, cols, ok, scene)
     R_360 = _radius_at(pipeline, angles, cols["R_mm"], ok & contact)
 
@@ -416,7 +419,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         "calibration": calibration,
         "stages_skipped": skipped,
         "stages_run": dict(stage_counts),
-        "warnings": view_warnings,
+        "warnings": view_warnings + order_warnings,
         "grey_conversion": "BT.601 luma 0.299 R + 0.587 G + 0.114 B, native dtype",
     }
     return MeasureResult(
@@ -426,6 +429,41 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         px_per_mm=float(view_px) if view_px is not None else math.nan,
         R_360_mm=R_360, calibration=calibration, stages_skipped=tuple(skipped),
         provenance=provenance)
+
+
+#: A fall of L_B between frames larger than this (mm), beyond two combined
+#: standard deviations, is reported (:func:`_order_warnings`).
+ORDER_FLOOR_MM = 0.5
+
+
+def _order_warnings(angles, contact, cols, ok):
+    """Frames whose L_B falls as theta grows: frames out of order or wrong angles.
+
+    After contact the model's bundle grows with the twist (l_B increases with
+    theta), so a fall of L_B from one measured frame to the next in theta, larger
+    than two combined standard deviations plus :data:`ORDER_FLOOR_MM`, means the
+    frames are not at the angles the scene gives them (a frame shown at the wrong
+    angle is measured with the wrong geometry, which also inflates its error: two,
+    not three, standard deviations). Returns one message per run (naming the first
+    such pair and the count), or none.
+    """
+    m = ok & contact & np.isfinite(cols["L_B_mm"])
+    idx = np.flatnonzero(m)
+    if idx.size < 2:
+        return []
+    idx = idx[np.argsort(angles[idx], kind="stable")]
+    L = cols["L_B_mm"][idx]
+    e = np.nan_to_num(cols["L_B_err_mm"][idx], nan=0.0)
+    drop = L[:-1] - L[1:]
+    bad = np.flatnonzero(drop > 2.0 * np.hypot(e[:-1], e[1:]) + ORDER_FLOOR_MM)
+    if not bad.size:
+        return []
+    k = bad[0]
+    i, j = idx[k], idx[k + 1]
+    return [f"L_B falls from {L[k]:.2f} mm (frame {i}, theta {angles[i]:g} deg) to "
+            f"{L[k + 1]:.2f} mm (frame {j}, theta {angles[j]:g} deg), and at "
+            f"{bad.size} such step(s) in all: the bundle can only grow with the twist, "
+            "so frames are out of order or their angles are wrong"]
 
 
 def _theta_c(pipeline, angles, contact, cols, ok, scene):

@@ -173,18 +173,25 @@ def test_frames_in_order_match_the_truth(short_sequence):
     assert np.max(np.abs(res.L_B_mm - truth["L_B_mm"])) <= LB_TOL_MM
 
 
-@pytest.mark.xfail(strict=True, reason="run/sequence: frames out of order are measured "
-                   "with the angles of their positions and reported 'ok' with no warning "
-                   "(L_B 29.2 mm for a frame whose truth is 17.0; reversed frames give "
-                   "theta_c = 100 instead of 157 deg); L_B must grow with theta after "
-                   "contact, which a run could check")
 def test_frames_out_of_order_are_flagged(short_sequence):
+    # frames shown at the wrong angle are measured with the wrong geometry: the run
+    # cannot know the true angle, but it must say that something is off
     sc, frames, truth = short_sequence
-    order = np.array([0, 1, 2, 5, 4, 3, 6, 7])
+    for order in (np.array([0, 1, 2, 5, 4, 3, 6, 7]), np.r_[0, np.arange(7, 0, -1)]):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = measure_sequence(sc, frames[order], progress=False)
+        ok = res.status == "ok"
+        wrong = ok & (np.abs(res.L_B_mm - truth["L_B_mm"]) > LB_TOL_MM)
+        assert wrong.any()          # the case is a real one
+        said = [str(w.message) for w in caught if "out of order" in str(w.message)]
+        assert said, [str(w.message) for w in caught]
+        assert any("out of order" in t for t in res.provenance["warnings"])
+
+
+def test_frames_in_order_raise_no_order_warning(short_sequence):
+    sc, frames, _ = short_sequence
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        res = measure_sequence(sc, frames[order], progress=False)
-    ok = res.status == "ok"
-    wrong = ok & (np.abs(res.L_B_mm - truth["L_B_mm"]) > LB_TOL_MM)
-    # a wrong number is acceptable only when the run says something is off
-    assert not wrong.any() or caught
+        measure_sequence(sc, frames, progress=False)
+    assert not [w for w in caught if "out of order" in str(w.message)]
