@@ -210,6 +210,9 @@ def _add_compare(sub):
                         "[torque] csv, if any)")
     p.add_argument("--truth", metavar="STACK",
                    help="synthetic stack (HDF5 or folder) whose truth to compare with too")
+    p.add_argument("--rods", metavar="CSV",
+                   help="Cosserat-rod table written by geomtrack rods: overlaid on the "
+                        "model's torque and L_B, model minus rods in the residual table")
     p.add_argument("--out", required=True, metavar="REPORT_DIR", help="report folder")
     p.add_argument("--force", action="store_true", help="replace an existing report folder")
     p.set_defaults(run=_run_compare)
@@ -234,7 +237,7 @@ def _run_compare(args):
             truth = read_truth(args.truth)
         except ValueError as exc:  # the stack module's own error class
             raise CompareError(f"--truth {args.truth}: {exc}") from None
-    cmp = compare(args.result, args.scene, torque=args.torque, truth=truth)
+    cmp = compare(args.result, args.scene, torque=args.torque, truth=truth, rods=args.rods)
     path = write_report(cmp, out, force=args.force)
     for w in cmp.warnings:
         print(f"geomtrack compare: warning: {w}", file=sys.stderr)

@@ -10,8 +10,11 @@ physicist reads::
         torque.png, energy.png  with a torque record: measured against the model
         energy_components.png   the model's E_t, E_s, E_b, E_c and their fractions
         torque_control.png      theta versus prescribed M, branches and hysteresis loop
+        rods.png                with a rods table: torque and L_B of the Cosserat rods
+                                against the full model and twist + stretch only
         residuals.csv           the residual table
         per_frame.csv           measured and modelled values frame by frame
+        rods_vs_model.csv       with a rods table: rods and model row by row
         summary.json            the headline numbers and the provenance
 
 The folder is built beside ``REPORT_DIR`` and renamed into place, so a reader never
@@ -34,15 +37,21 @@ import numpy as np
 
 from .compare import CompareError
 
-__all__ = ["write_report", "residuals_csv", "residuals_markdown", "FIGURES"]
+__all__ = ["write_report", "residuals_csv", "residuals_markdown", "FIGURES",
+           "RODS_FIGURE"]
 
 #: File names of the figures, in the order the report shows them.
 FIGURES = ("bundle_length.png", "radius.png", "torque.png", "energy.png",
            "energy_components.png", "torque_control.png")
+#: The figure drawn only with a rods table (``compare(..., rods=...)``), after FIGURES.
+RODS_FIGURE = "rods.png"
 
 _C = {"measured": "black", "model": "tab:blue", "closed": "tab:orange", "truth": "tab:green",
       "frozen": "tab:purple", "twist": "tab:blue", "stretch": "tab:red", "bend": "tab:green",
-      "contact": "tab:purple", "total": "black"}
+      "contact": "tab:purple", "total": "black", "rods": "tab:brown",
+      "twist_stretch": "tab:red"}
+
+_RODS_LABEL = "Cosserat rods (PyElastica), top clamp"
 
 _DPI = 120
 
@@ -90,10 +99,14 @@ def residuals_markdown(residuals):
     """The residual table as a Markdown table (measured minus reference)."""
     lines = ["| quantity | against | unit | RMS | mean (bias) | max abs | theta range (deg) | n |",
              "|---|---|---|---:|---:|---:|---|---:|"]
+    def deg(x):
+        # a simulated clamp angle is a float sum: 1e-11 deg is 0 to a reader
+        return _g(0.0 if abs(x) < 1e-6 else x, 4)
+
     for r in residuals:
         rng = ("n/a" if r.n == 0 else
-               _g(r.theta_min_deg, 4) if r.theta_min_deg == r.theta_max_deg else
-               f"{_g(r.theta_min_deg, 4)} to {_g(r.theta_max_deg, 4)}")
+               deg(r.theta_min_deg) if r.theta_min_deg == r.theta_max_deg else
+               f"{deg(r.theta_min_deg)} to {deg(r.theta_max_deg)}")
         lines.append(f"| {r.quantity} | {r.reference} | {r.unit} | {_g(r.rms)} | "
                      f"{_g(r.mean)} | {_g(r.max_abs)} | {rng} | {r.n} |")
     return "\n".join(lines) + "\n"
@@ -116,6 +129,27 @@ def _per_frame_csv(cmp):
     for i in range(m["theta_deg"].size):
         w.writerow([repr(float(v[i])) if isinstance(v[i], (float, np.floating)) else v[i]
                     for v in cols.values()])
+    return buf.getvalue()
+
+
+def _rods_csv(rc):
+    """Rods and model row by row (model on the rods' angles), lab units."""
+    res = rc.result
+    keep = np.isfinite(res.torque_Nmm)      # the rows model_residuals keeps
+    cols = {"theta_deg": res.theta_deg[keep],
+            "torque_rods_top_Nmm": res.torque_top_Nmm[keep],
+            "torque_rods_bottom_Nmm": res.torque_bottom_Nmm[keep],
+            "torque_model_full_Nmm": rc.series[("torque", "full")].predicted,
+            "torque_model_twist_stretch_Nmm": rc.series[("torque", "twist+stretch")].predicted,
+            "L_B_rods_mm": res.L_B_mm[keep],
+            "L_B_model_full_mm": rc.series[("L_B", "full")].predicted,
+            "L_B_model_twist_stretch_mm": rc.series[("L_B", "twist+stretch")].predicted,
+            "min_gap_rods_mm": res.min_gap_mm[keep]}
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for row in zip(*cols.values()):
+        w.writerow([repr(float(v)) for v in row])
     return buf.getvalue()
 
 
@@ -159,6 +193,13 @@ def _fig_bundle_length(cmp, path):
         # on top: it coincides with the model where the renderer drew the model
         ax.plot(m["theta_deg"], cmp.truth["L_B_mm"] / L, color=_C["truth"], lw=1.6, ls=":",
                 zorder=4, label="synthetic truth")
+    if cmp.rods is not None:
+        r = cmp.rods.result
+        # Only where the figure has the model: the rods' run may go further.
+        sel = (r.theta_deg >= d.theta_deg[0]) & (r.theta_deg <= d.theta_deg[-1])
+        if sel.any():
+            ax.plot(r.theta_deg[sel], r.L_B_mm[sel] / L, color=_C["rods"], lw=1.4,
+                    ls="-.", label="Cosserat rods (PyElastica)")
     ok = m["ok"]
     err = np.where(np.isfinite(m["L_B_err_mm"]), m["L_B_err_mm"], 0) / L
     ax.errorbar(m["theta_deg"][ok], m["L_B_mm"][ok] / L, yerr=err[ok], fmt="o", ms=3.5,
@@ -234,6 +275,12 @@ def _fig_torque(cmp, path):
     a.plot(tq.theta_deg, tq.torque_Nmm, ".", ms=2.5, color="0.45", label="measured record")
     a.plot(tq.theta_deg, tq.model_torque_Nmm, color=_C["model"], lw=1.6,
            label="model dE_tot/dtheta, consistent radius")
+    if cmp.rods is not None:
+        r = cmp.rods.result
+        sel = (r.theta_deg >= tq.theta_deg[0]) & (r.theta_deg <= tq.theta_deg[-1])
+        if sel.any():
+            a.plot(r.theta_deg[sel], r.torque_Nmm[sel], color=_C["rods"], lw=1.4, ls="-.",
+                   label=_RODS_LABEL)
     _theta_c_lines(a, cmp)
     a.set_ylabel("torque M (N mm)")
     a.set_title("Torque under prescribed twist")
@@ -303,6 +350,45 @@ def _fig_energy_components(cmp, path):
     for ax in (a, b):
         if math.isfinite(d.theta_c_deg):
             ax.axvline(d.theta_c_deg, color="0.5", lw=0.8, ls="-.", label=None)
+    return _save(fig, path)
+
+
+def _fig_rods(cmp, path):
+    rc = cmp.rods
+    res = rc.result
+    fig, axes = _figure(2, 2, size=(11.0, 6.5), sharex=True,
+                        gridspec_kw={"height_ratios": (3, 1)})
+    models = (("full", _C["model"], "-", "model, full (twist, stretch, bend, contact)"),
+              ("twist+stretch", _C["twist_stretch"], "--", "model, twist + stretch only"))
+    panels = (("torque", "torque M (N mm)", "N mm", "Torque: model against the rods"),
+              ("L_B", "contact length L_B (mm)", "mm", "Bundle (contact) length"))
+    for col, (q, ylabel, unit, title) in enumerate(panels):
+        a, b = axes[0, col], axes[1, col]
+        first = rc.series[(q, "full")]
+        a.plot(first.theta_deg, first.rods, color=_C["rods"], lw=2.4,
+               label=_RODS_LABEL if q == "torque" else "Cosserat rods (PyElastica)")
+        if q == "torque" and np.isfinite(res.torque_bottom_Nmm).any():
+            # the bottom clamp also carries the damping drag: shown, not compared
+            a.plot(res.theta_deg, res.torque_bottom_Nmm, color=_C["rods"], lw=0.8,
+                   alpha=0.5, label="rods, bottom clamp (includes damping drag)")
+        for name, color, ls, label in models:
+            r = rc.series[(q, name)]
+            a.plot(r.theta_deg, r.predicted, color=color, lw=1.5, ls=ls, label=label)
+            b.plot(r.theta_deg, r.predicted - r.rods, color=color, lw=1.2, ls=ls,
+                   label=("full" if name == "full" else "twist + stretch") + " model - rods")
+        for value, label, style in ((rc.theta_c_deg, "theta_c rods (first touch)", ":"),
+                                    (cmp.model.theta_c_deg, "theta_c model", "-.")):
+            if math.isfinite(value):
+                a.axvline(value, ls=style, lw=0.9, color="0.4", label=label)
+        a.set_ylabel(ylabel)
+        a.set_title(title)
+        a.legend(fontsize=8, loc="upper left" if q == "L_B" else "best")
+        a.grid(alpha=0.3)
+        b.axhline(0, color=_C["rods"], lw=1)
+        b.set_xlabel("twist angle theta (deg)")
+        b.set_ylabel(f"model - rods ({unit})")
+        b.legend(fontsize=8)
+        b.grid(alpha=0.3)
     return _save(fig, path)
 
 
@@ -414,6 +500,18 @@ def _md_summary(cmp):
                   f"{_g(s['energy_final_measured_mJ'], 4)} / "
                   f"{_g(s['energy_final_model_mJ'], 4)} mJ"),
                  ("energy RMS residual", f"{_g(s['energy_rms_mJ'])} mJ")]
+    if "theta_c_rods_deg" in s:
+        rows += [("Cosserat rods: first touch / model theta_c",
+                  f"{_g(s['theta_c_rods_deg'], 5)} / "
+                  f"{_g(s['theta_c_model_consistent_deg'], 5)} deg"),
+                 ("torque RMS (max), model - rods: full / twist + stretch",
+                  f"{_g(s['rods_torque_rms_full'])} ({_g(s['rods_torque_max_full'])}) / "
+                  f"{_g(s['rods_torque_rms_twist_stretch'])} "
+                  f"({_g(s['rods_torque_max_twist_stretch'])}) N mm"),
+                 ("L_B RMS (max), model - rods: full / twist + stretch",
+                  f"{_g(s['rods_L_B_rms_full'])} ({_g(s['rods_L_B_max_full'])}) / "
+                  f"{_g(s['rods_L_B_rms_twist_stretch'])} "
+                  f"({_g(s['rods_L_B_max_twist_stretch'])}) mm")]
     out = ["| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
     return "\n".join(out) + "\n"
 
@@ -489,7 +587,27 @@ def _md_how(cmp):
     if cmp.truth is not None:
         lines.append("- Synthetic truth given: rows 'against synthetic truth' compare the "
                      "measurement with what was rendered.")
+    if cmp.rods is not None:
+        th = cmp.rods.result.theta_deg
+        lines.append(f"- Cosserat rods: {cmp.rods.source} ({th.size} rows, "
+                     f"{_g(round(th[0], 3), 4)} to {_g(th[-1], 4)} deg); how they were run "
+                     "is under 'Cosserat rods' below.")
     return "\n".join(lines) + "\n"
+
+
+def _md_rods(cmp):
+    rc = cmp.rods
+    return ["## Cosserat rods", "",
+            rc.how, "",
+            "The model is solved on the rods' own angles (consistent radius, both "
+            "filaments bending, `geomtrack.rods.model_residuals`): the full model and "
+            "twist + stretch only (`terms=(\"twist\", \"stretch\")`). The differences "
+            "below are **model minus rods**; the torque rows use every row of the rods "
+            "table and, separately, the rows where both are in contact; the L_B rows the "
+            "rows where either has contact. Row by row in "
+            "[rods_vs_model.csv](rods_vs_model.csv).", "",
+            f"![torque and L_B: model against the Cosserat rods]({RODS_FIGURE})", "",
+            residuals_markdown(rc.residuals)]
 
 
 def _short(value, limit=300):
@@ -506,7 +624,9 @@ def _markdown(cmp, figures):
     md = [f"# Measured against modelled: {title}", "",
           "Twisted pair of elastic filaments, measured frame by frame and set against the "
           "elasto-geometric model of Chopin, Biswas & Kudrolli (PRE 109, 025003, 2024), "
-          "without fit parameters. Residuals are measured minus reference.", "",
+          "without fit parameters. Residuals are measured minus reference"
+          + ("; the rows against the Cosserat rods are model minus rods." if cmp.rods
+             is not None else "."), "",
           *([f"**Warning:** {w}." for w in cmp.warnings] + [""] if cmp.warnings else []),
           "## Summary", "", _md_summary(cmp),
           "## How this was obtained", "", _md_how(cmp),
@@ -531,6 +651,8 @@ def _markdown(cmp, figures):
     else:
         md += ["No torque record was given (`--torque torque.csv`, or `[torque] csv` in "
                "the scene): only the model's torque is shown below.", ""]
+    if cmp.rods is not None:
+        md += _md_rods(cmp)
     md += ["## Model energy components", "",
            "The model's energy split into twist eq. (Et), stretch eq. (Es), bend eq. (Eb) "
            "and contact eq. (Ec), on the measured range of theta, and each as a fraction of "
@@ -595,6 +717,9 @@ def _build(cmp, folder):
         draw += [("torque.png", _fig_torque), ("energy.png", _fig_energy)]
     draw += [("energy_components.png", _fig_energy_components),
              ("torque_control.png", _fig_torque_control)]
+    if cmp.rods is not None:
+        draw.append((RODS_FIGURE, _fig_rods))
+        (folder / "rods_vs_model.csv").write_text(_rods_csv(cmp.rods))
     for name, fn in draw:
         fn(cmp, folder / name)
         figures.append(name)
