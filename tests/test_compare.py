@@ -457,3 +457,181 @@ def test_a_scene_that_differs_from_the_measured_one_is_flagged(scene, truth):
     moved = MeasureResult(**{**res.__dict__, "theta_deg": res.theta_deg + 0.5})
     w = compare(moved, scene).warnings
     assert len(w) == 1 and w[0].startswith("frame 0:")
+
+
+# --------------------------------------------------------------------------
+# Cosserat rods (geomtrack.rods tables) against the model
+# --------------------------------------------------------------------------
+ROD_TORQUE_OFFSET = 0.25   # N mm: the rods read this much above the full model
+ROD_L_B_OFFSET = 1.5       # mm: the rods' bundle this much longer where the model touches
+ROD_META = {"pyelastica": "1.0.0", "elements": 40, "dt": 2.5e-6, "rate": 5.0,
+            "ramp_time": 0.05, "turns": 2.0, "damping": 200.0, "filter_order": 5,
+            "contact": "frictionless node-to-segment penalty", "steps": 1234}
+
+
+def rods_table(scene, theta_deg, *, torque_offset=ROD_TORQUE_OFFSET,
+               L_B_offset=ROD_L_B_OFFSET, meta=None):
+    """A RodsResult that is the full model plus known offsets (not a simulation).
+
+    Torque: full model + torque_offset on every row (both clamps). L_B: full model +
+    L_B_offset where the model touches, 0 elsewhere; the gap is negative there.
+    """
+    from geomtrack.rods import RodsResult
+
+    geo = scene.to_dict()
+    sol = model.solve(scene.pair(), np.deg2rad(theta_deg))
+    touch = np.asarray(sol.contact, bool)
+    m = 1e3 * np.asarray(sol.torque) + torque_offset
+    n = theta_deg.size
+    base = {"R0_mm": geo["filament"]["radius_mm"],
+            "L0_mm": geo["filament"]["relaxed_length_mm"],
+            "W_mm": geo["clamps"]["separation_mm"], "L_mm": geo["clamps"]["distance_mm"]}
+    return RodsResult(theta_deg=theta_deg, torque_top_Nmm=m, torque_bottom_Nmm=m + 0.01,
+                      axial_force_N=np.full(n, 0.5),
+                      L_B_mm=np.where(touch, 1e3 * np.asarray(sol.L_B) + L_B_offset, 0.0),
+                      min_gap_mm=np.where(touch, -0.01, 0.5),
+                      kinetic_energy_mJ=np.zeros(n), drag_torque_Nmm=np.full(n, 0.01),
+                      meta={**ROD_META, **base, **(meta or {})})
+
+
+ROD_THETA = np.arange(0.0, 721.0, 4.0)
+
+
+@pytest.fixture(scope="module")
+def rods_csv(scene, tmp_path_factory):
+    from geomtrack.rods import write_rods_csv
+
+    path = tmp_path_factory.mktemp("rods") / "rods.csv"
+    write_rods_csv(path, rods_table(scene, ROD_THETA))
+    return path
+
+
+def test_rods_offset_appears_as_that_rms(scene, plain, rods_csv):
+    from geomtrack.compare import REF_RODS_FULL, REF_RODS_TWIST_STRETCH
+
+    res, _ = plain
+    cmp = compare(res, scene, rods=rods_csv)
+    sol = model.solve(scene.pair(), np.deg2rad(ROD_THETA))
+    touch = np.asarray(sol.contact, bool)
+    t = cmp.residual("torque", REF_RODS_FULL)
+    # model minus rods: the rods read high, so the bias is minus the offset
+    assert t.rms == pytest.approx(ROD_TORQUE_OFFSET, rel=1e-6)
+    assert t.mean == pytest.approx(-ROD_TORQUE_OFFSET, rel=1e-6)
+    assert t.max_abs == pytest.approx(ROD_TORQUE_OFFSET, rel=1e-6)
+    assert t.unit == "N mm" and t.n == ROD_THETA.size
+    assert (t.theta_min_deg, t.theta_max_deg) == (0.0, 720.0)
+    after = cmp.residual("torque after contact", REF_RODS_FULL)
+    assert after.n == int(touch.sum()) and after.rms == pytest.approx(ROD_TORQUE_OFFSET,
+                                                                      rel=1e-6)
+    assert after.theta_min_deg == ROD_THETA[touch][0]
+    lb = cmp.residual("L_B", REF_RODS_FULL)
+    assert lb.unit == "mm" and lb.n == int(touch.sum())
+    assert lb.rms == pytest.approx(ROD_L_B_OFFSET, rel=1e-6)
+    assert lb.mean == pytest.approx(-ROD_L_B_OFFSET, rel=1e-6)
+    # twist + stretch only: against an independent evaluation of the reduced model
+    ts = model.solve(scene.pair(), np.deg2rad(ROD_THETA), terms=("twist", "stretch"))
+    rods_m = 1e3 * np.asarray(sol.torque) + ROD_TORQUE_OFFSET
+    d = 1e3 * np.asarray(ts.torque) - rods_m
+    t2 = cmp.residual("torque", REF_RODS_TWIST_STRETCH)
+    assert t2.rms == pytest.approx(np.sqrt(np.mean(d ** 2)), rel=1e-6)
+    assert t2.max_abs == pytest.approx(np.max(np.abs(d)), rel=1e-6)
+    rods_lb = np.where(touch, 1e3 * np.asarray(sol.L_B) + ROD_L_B_OFFSET, 0.0)
+    ts_lb = 1e3 * np.asarray(ts.L_B)
+    use = (rods_lb > 0) | (ts_lb > 0)
+    d = (ts_lb - rods_lb)[use]
+    lb2 = cmp.residual("L_B", REF_RODS_TWIST_STRETCH)
+    assert lb2.n == int(use.sum()) and lb2.rms == pytest.approx(np.sqrt(np.mean(d ** 2)),
+                                                                rel=1e-6)
+    # bend and contact make the difference: the two models do differ after contact
+    assert abs(t2.rms - t.rms) > 1e-3
+    # summary and provenance carry the same numbers and the CSV's header
+    s = cmp.summary
+    assert s["rods_torque_rms_full"] == t.rms and s["rods_L_B_max_twist_stretch"] == lb2.max_abs
+    assert s["theta_c_rods_deg"] == ROD_THETA[touch][0]
+    assert cmp.provenance["rods"]["meta"]["elements"] == ROD_META["elements"]
+    assert cmp.rods.source == str(rods_csv) and not cmp.warnings
+
+
+def test_rods_rows_are_those_of_model_residuals(scene, plain, rods_csv):
+    from geomtrack.compare import REF_RODS_FULL, REF_RODS_TWIST_STRETCH
+    from geomtrack.rods import model_residuals, read_rods_csv
+
+    res, _ = plain
+    cmp = compare(res, scene, rods=read_rods_csv(rods_csv))    # a RodsResult works too
+    assert cmp.rods.source == "RodsResult"
+    for r in model_residuals(read_rods_csv(rods_csv), scene):
+        if r.quantity != "torque":
+            continue       # L_B rows differ by design: the shared zeros are left out
+        ref = REF_RODS_FULL if r.model == "full" else REF_RODS_TWIST_STRETCH
+        row = cmp.residual("torque", ref)
+        assert (row.rms, row.max_abs, row.mean, row.n) == pytest.approx(
+            (r.rms, r.max_abs, r.mean, r.n), rel=1e-12)
+
+
+def test_rods_how_sentence_comes_from_the_header(scene, plain, rods_csv):
+    res, _ = plain
+    how = compare(res, scene, rods=rods_csv).rods.how
+    for words in ("40 elements per rod", "dt = 2.5e-06 s", "5.0 rad/s", "PyElastica 1.0.0",
+                  "frictionless node-to-segment penalty", str(rods_csv),
+                  f"{ROD_THETA.size} rows from 0 to 720 deg", "top clamp"):
+        assert words in how, words
+
+
+def test_rods_without_provenance_say_so(tmp_path, scene, plain):
+    from geomtrack.rods import write_rods_csv
+
+    r = rods_table(scene, ROD_THETA[:10])
+    object.__setattr__(r, "meta", {})
+    write_rods_csv(tmp_path / "bare.csv", r)
+    how = compare(plain[0], scene, rods=tmp_path / "bare.csv").rods.how
+    assert "records no provenance" in how
+
+
+def test_rods_for_another_geometry_are_flagged(tmp_path, scene, plain):
+    from geomtrack.rods import write_rods_csv
+
+    write_rods_csv(tmp_path / "w41.csv", rods_table(scene, ROD_THETA, meta={"W_mm": 41.0}))
+    cmp = compare(plain[0], scene, rods=tmp_path / "w41.csv")
+    (w,) = cmp.warnings
+    assert "W_mm = 41.0" in w and "clamps.separation_mm" in w and "40" in w
+
+
+def test_without_rods_nothing_is_added(scene, plain):
+    _, cmp = plain
+    assert cmp.rods is None
+    assert not any(r.reference.startswith("rods:") for r in cmp.residuals)
+    assert "rods" not in cmp.provenance
+    assert not any(k.startswith("rods_") or k == "theta_c_rods_deg" for k in cmp.summary)
+
+
+_GOOD_HEADER = ("theta_deg,torque_top_Nmm,torque_bottom_Nmm,axial_force_N,L_B_mm,"
+                "min_gap_mm\n")
+
+
+@pytest.mark.parametrize("body, words", [
+    ("theta_deg,torque_Nmm\n0,1\n1,2\n", ["lacks the column"]),
+    (_GOOD_HEADER + "0,1,1,0.5,0,0.2\n1,x,1,0.5,0,0.2\n", ["line 3"]),
+    (_GOOD_HEADER + "0,1,1,0.5,0,0.2\n1,1,1,0.5\n", ["line 3", "4 values"]),
+    (_GOOD_HEADER + "0,1,1,0.5,0,0.2\n", ["1 data row"]),
+    (_GOOD_HEADER + "0,1,1,0.5,0,0.2\n2,1,1,0.5,0,0.2\n1,1,1,0.5,0,0.2\n",
+     ["row 2", "non-decreasing"]),
+    (_GOOD_HEADER + "0,1,1,0.5,0,0.2\nnan,1,1,0.5,0,0.2\n", ["row 1", "finite"]),
+    ("# only = provenance\n", ["no header line"]),
+])
+def test_bad_rods_csv_is_a_one_line_compare_error_naming_the_file(tmp_path, scene, plain,
+                                                                   body, words):
+    path = tmp_path / "bad_rods.csv"
+    path.write_text(body)
+    with pytest.raises(CompareError) as exc:
+        compare(plain[0], scene, rods=path)
+    msg = str(exc.value)
+    assert str(path) in msg and "\n" not in msg
+    for w in words:
+        assert w in msg, (w, msg)
+
+
+def test_missing_rods_csv_and_wrong_type_are_compare_errors(tmp_path, scene, plain):
+    with pytest.raises(CompareError, match="missing_rods.csv"):
+        compare(plain[0], scene, rods=tmp_path / "missing_rods.csv")
+    with pytest.raises(CompareError, match="RodsResult"):
+        compare(plain[0], scene, rods=[1, 2, 3])
