@@ -291,6 +291,9 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     except (MeasureError, np.linalg.LinAlgError) as exc:
         out = _nan_result(str(exc) or type(exc).__name__, stages)
     out["R_band_mm"] = float(extra.get("R_band_mm", math.nan))
+    suspect = view.calibration.get("suspect")
+    if suspect and out["status"] == "ok":
+        out["status"] = suspect
     return out
 
 

@@ -562,6 +562,10 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     dis = calib.get("disagreement", 0.0)
     calib["disagreement"] = float(dis)
     if given is not None and abs(dis) > 5 * opt.disagreement_warn:
+        # Every frame inherits this: R and L_B from such edges are not to be trusted.
+        calib["suspect"] = (f"suspect: the filaments look {abs(100 * dis):.0f} % "
+                            f"{'wider' if dis > 0 else 'narrower'} than their stretched "
+                            "diameter (edges may not be the silhouette)")
         warnings.warn(f"the filaments look {abs(100 * dis):.1f} % "
                       f"{'wider' if dis > 0 else 'narrower'} than the stretched diameter at the "
                       f"given px_per_mm = {given:g}: the edges found may not be the silhouette "

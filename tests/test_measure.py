@@ -212,3 +212,19 @@ def test_envelope_model_matches_the_rendered_silhouette():
     # exact at the maxima (2R), within the tube-inclination term at the crossings
     assert np.max(np.abs(hw - model)) < 0.01 * 2 * t["R_mm"] + 1.0 / ppm
     assert np.median(np.abs(hw - model)) < 0.3 / ppm
+
+
+def test_front_lit_bright_filaments_are_flagged_not_silently_wrong():
+    # A known limit: the shadow-side rim of a bright, front-lit filament sits near the
+    # background's level, so the edges found are not the silhouette. The numbers
+    # must then carry a reason instead of "ok"; the same optics with dark
+    # filaments stay "ok" and within the targets.
+    bright = small_scene(lighting="front", polarity="bright")
+    with pytest.warns(UserWarning, match="narrower"):
+        r, t, view = measure_at(bright, 600.0)
+    assert "suspect" in view.calibration
+    assert r["status"].startswith("suspect: the filaments look")
+    assert abs(r["R_mm"] / t["R_mm"] - 1) > 0.01  # the limit is real, hence the flag
+    dark, truth, _ = measure_at(small_scene(lighting="front"), 600.0)
+    assert dark["status"] == "ok"
+    assert abs(dark["R_mm"] / truth["R_mm"] - 1) <= 0.01
