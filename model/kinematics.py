@@ -240,6 +240,17 @@ def _solve_s(pair, theta, l_B, *, s0=None, maxiter=60):
     lo = np.full(theta.shape, s_of(lam0, 0.0))
     lam_hi = lam0 * (1.0 + W / L + pair.R0 * (np.abs(theta) + np.pi) / L)
     hi = np.minimum(s_of(lam_hi, lam_hi - lam0), W)
+    # The helix exists only where theta >= theta_c(s) = 2 atan2(s, sqrt(W^2 - s^2)),
+    # i.e. s <= W sin(theta/2) for theta < pi. Beyond it Dq < 0 enters B only through
+    # Dq^2, which gives G spurious roots: just after contact for nearly touching, fat
+    # filaments (W/D0 = L/L0 = 1 + 1e-12, R0/L0 = 0.2) Newton landed on one with
+    # lambda = 1.145 instead of 1 + 3e-13 (docs/stability.md).
+    with np.errstate(invalid="ignore"):
+        s_geo = W * np.sin(0.5 * np.minimum(np.abs(theta), np.pi))
+    # (Not when the pair touches untwisted, g0 = 0: there the thinning filaments open
+    # a sliver at the clamps and the minimum may sit at theta < theta_c(s).)
+    if pair.gap0 > 0:
+        hi = np.where(np.abs(theta) < np.pi, np.maximum(np.minimum(hi, s_geo), lo), hi)
     if s0 is None:
         Rf = pair.R0 / math.sqrt(lam0)
         sf = math.sqrt(pair.gap0 / lam0)

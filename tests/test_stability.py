@@ -63,10 +63,9 @@ def test_the_sweep_detects_a_torque_jump_it_is_not_told_about():
     assert any(q == "torque" and a <= sol.theta_c <= b for q, a, b, _ in jumps)
 
 
-@pytest.mark.xfail(strict=True, reason="model: for W/D0 = L/L0 = 1 + 1e-12 and R0/L0 = 0.2 "
-                   "the consistent-radius fixed point lands on a second root just after "
-                   "contact (lambda = 1.145 instead of 1 + 3e-13 at 1.001 theta_c): E "
-                   "jumps by 8e-3 J, M < 0; see docs/stability.md")
+# Regression: the sweep found the consistent-radius fixed point on a spurious root
+# just after contact (lambda = 1.145 instead of 1 + 3e-13 at 1.001 theta_c, E jumping
+# by 8e-3 J, M < 0); fixed by bounding s <= W sin(theta/2) in model.kinematics.
 def test_fixed_point_stays_on_the_branch_of_lambda0_near_touching():
     pair = stability.make_pair(1.0 + 1e-12, 1.0 + 1e-12, 0.2)
     tc = model.theta_c(pair)
