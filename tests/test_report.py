@@ -371,3 +371,173 @@ def test_every_axis_carries_a_unit_and_every_curve_a_legend(report):
                      if not ln.get_label().startswith("_")]
             assert labels and set(drawn) <= set(labels), (name, drawn, labels)
         assert any(ax.get_xlabel() for ax in fig.axes)
+
+
+# --------------------------------------------------------------------------
+# With a Cosserat-rod table (geomtrack rods)
+# --------------------------------------------------------------------------
+ROD_TORQUE_OFFSET = 0.3    # N mm, rods above the full model
+ROD_L_B_OFFSET = -2.0      # mm, rods' bundle shorter where the model touches
+ROD_THETA = np.arange(0.0, 1081.0, 5.0)
+
+
+def _rods_csv(scene, path):
+    """A rods table that is the full model plus known offsets, as geomtrack rods writes it."""
+    from geomtrack.rods import RodsResult, write_rods_csv
+
+    sol = model.solve(scene.pair(), np.deg2rad(ROD_THETA))
+    touch = np.asarray(sol.contact, bool)
+    m = 1e3 * np.asarray(sol.torque) + ROD_TORQUE_OFFSET
+    n = ROD_THETA.size
+    write_rods_csv(path, RodsResult(
+        theta_deg=ROD_THETA, torque_top_Nmm=m, torque_bottom_Nmm=m + 0.05,
+        axial_force_N=np.full(n, 0.5),
+        L_B_mm=np.where(touch, np.maximum(1e3 * np.asarray(sol.L_B) + ROD_L_B_OFFSET, 0.1),
+                        0.0),
+        min_gap_mm=np.where(touch, -0.01, 0.5), kinetic_energy_mJ=np.zeros(n),
+        drag_torque_Nmm=np.full(n, 0.05),
+        meta={"pyelastica": "1.0.0", "elements": 60, "dt": 5e-6, "rate": 2.5,
+              "R0_mm": scene.filament.radius_mm}))
+    return path, touch, sol
+
+
+_ROD_FIGURES = {}
+
+
+@pytest.fixture(scope="module")
+def rods_report(inputs, tmp_path_factory):
+    import geomtrack.report as rep
+
+    scene, truth, res, torque = inputs
+    tmp = tmp_path_factory.mktemp("rods")
+    path, touch, sol = _rods_csv(scene, tmp / "rods.csv")
+    cmp = compare(res, scene, torque=torque, truth=truth, rods=path)
+    save = rep._save
+
+    def keep(fig, p):
+        _ROD_FIGURES[p.name] = fig
+        return save(fig, p)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rep, "_save", keep)
+        md = write_report(cmp, tmp / "report")
+    return cmp, md.parent, md.read_text(), touch, sol
+
+
+def _check_units_and_legends(figures):
+    unit = re.compile(r"\((deg|mm|N mm|mJ|-)\)|\(-\), log scale")
+    for name, fig in figures.items():
+        for ax in fig.axes:
+            if ax.get_xlabel():           # shared x axes label only the bottom panel
+                assert unit.search(ax.get_xlabel()), (name, ax.get_xlabel())
+            assert unit.search(ax.get_ylabel()), (name, ax.get_ylabel())
+            legend = ax.get_legend()
+            assert legend is not None, name
+            labels = [t.get_text() for t in legend.get_texts()]
+            drawn = [ln.get_label() for ln in ax.get_lines() + ax.collections
+                     if not ln.get_label().startswith("_")]
+            assert labels and set(drawn) <= set(labels), (name, drawn, labels)
+
+
+def _line(ax, label):
+    (ln,) = [ln for ln in ax.get_lines() if ln.get_label() == label]
+    return ln.get_xdata(), ln.get_ydata()
+
+
+def test_rods_figure_carries_the_rods_and_both_models(rods_report):
+    from geomtrack.report import RODS_FIGURE
+
+    cmp, out, md, touch, sol = rods_report
+    assert sorted(_ROD_FIGURES) == sorted(FIGURES + (RODS_FIGURE,))
+    _check_units_and_legends(_ROD_FIGURES)
+    h, w, _ = _png_size(out / RODS_FIGURE)
+    assert h >= 500 and w >= 900
+    (tq, lb), (dtq, dlb) = _ROD_FIGURES[RODS_FIGURE].axes[:2], _ROD_FIGURES[RODS_FIGURE].axes[2:]
+    rods_m = 1e3 * np.asarray(sol.torque) + ROD_TORQUE_OFFSET
+    x, y = _line(tq, "Cosserat rods (PyElastica), top clamp")
+    assert np.array_equal(x, ROD_THETA) and np.allclose(y, rods_m, rtol=1e-8)
+    x, y = _line(tq, "model, full (twist, stretch, bend, contact)")
+    assert np.allclose(y, 1e3 * np.asarray(sol.torque), rtol=1e-9, atol=1e-12)
+    ts = model.solve(cmp.scene.pair(), np.deg2rad(ROD_THETA), terms=("twist", "stretch"))
+    x, y = _line(tq, "model, twist + stretch only")
+    assert np.allclose(y, 1e3 * np.asarray(ts.torque), rtol=1e-9, atol=1e-12)
+    x, y = _line(dtq, "full model - rods")
+    assert np.allclose(y, -ROD_TORQUE_OFFSET, rtol=1e-6)
+    x, y = _line(lb, "Cosserat rods (PyElastica)")
+    assert np.all(y[~touch] == 0) and np.all(y[touch] > 0)
+    x, y = _line(dlb, "full model - rods")
+    assert np.allclose(y[touch & (1e3 * np.asarray(sol.L_B) > 2.1)], -ROD_L_B_OFFSET,
+                       rtol=1e-6)
+    # the existing figures carry the rods too, on their own range
+    x, _ = _line(_ROD_FIGURES["bundle_length.png"].axes[0], "Cosserat rods (PyElastica)")
+    assert x.size and x.max() <= cmp.dense.theta_deg[-1]
+    x, y = _line(_ROD_FIGURES["torque.png"].axes[0], "Cosserat rods (PyElastica), top clamp")
+    assert x.max() <= cmp.torque.theta_deg[-1] and np.allclose(
+        y, np.interp(x, ROD_THETA, rods_m), rtol=1e-8)
+
+
+def test_rods_rows_in_the_written_tables(rods_report):
+    from geomtrack.compare import REF_RODS_FULL, REF_RODS_TWIST_STRETCH
+
+    cmp, out, md, touch, sol = rods_report
+    with open(out / "residuals.csv", newline="") as fh:
+        rows = {(r["quantity"], r["reference"]): r for r in csv.DictReader(fh)}
+    full = rows[("torque", REF_RODS_FULL)]
+    assert float(full["rms"]) == pytest.approx(ROD_TORQUE_OFFSET, rel=1e-6)
+    assert float(full["mean"]) == pytest.approx(-ROD_TORQUE_OFFSET, rel=1e-6)
+    assert (float(full["theta_min_deg"]), float(full["theta_max_deg"])) == (0.0, 1080.0)
+    assert full["unit"] == "N mm" and int(full["n"]) == ROD_THETA.size
+    assert ("L_B", REF_RODS_TWIST_STRETCH) in rows
+    assert rows[("L_B", REF_RODS_FULL)]["unit"] == "mm"
+    # the measured rows are still there, untouched
+    assert float(rows[("L_B", REF_TRUTH)]["mean"]) == pytest.approx(L_B_OFFSET, rel=1e-9)
+    # Markdown: the same row, for a reader, with its theta range
+    assert (f"| torque | {REF_RODS_FULL} | N mm | 0.300 | -0.300 | 0.300 | 0 to 1080 | "
+            f"{ROD_THETA.size} |") in md
+    assert "model minus rods" in md and "](rods.png)" in md
+    # how the rods were obtained, from the CSV's header
+    for words in ("60 elements per rod", "dt = 5e-06 s", "2.5 rad/s", "PyElastica 1.0.0"):
+        assert words in md, words
+    # row by row
+    with open(out / "rods_vs_model.csv", newline="") as fh:
+        per = list(csv.DictReader(fh))
+    assert len(per) == ROD_THETA.size
+    d = [float(r["torque_model_full_Nmm"]) - float(r["torque_rods_top_Nmm"]) for r in per]
+    assert np.allclose(d, -ROD_TORQUE_OFFSET, rtol=1e-6)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["summary"]["rods_torque_rms_full"] == pytest.approx(ROD_TORQUE_OFFSET,
+                                                                      rel=1e-6)
+    assert summary["provenance"]["rods"]["meta"]["elements"] == 60
+
+
+def test_without_rods_the_report_has_no_rods(report):
+    out, path = report
+    md = path.read_text()
+    assert "Cosserat" not in md and "rods" not in md
+    assert not (out / "rods.png").exists() and not (out / "rods_vs_model.csv").exists()
+
+
+def test_cli_compare_with_rods(tmp_path, inputs, capsys):
+    from geomtrack.compare import REF_RODS_FULL
+
+    scene, truth, res, _ = inputs
+    write_result(res, tmp_path / "result.h5")
+    rods, _, _ = _rods_csv(scene, tmp_path / "rods.csv")
+    scene_path = str(files("geomtrack") / "data" / "paper.toml")
+    args = ["compare", str(tmp_path / "result.h5"), scene_path, "--rods", str(rods),
+            "--out", str(tmp_path / "rep")]
+    assert main(args) == 0
+    assert "rods: full model - rods" in capsys.readouterr().out
+    with open(tmp_path / "rep" / "residuals.csv", newline="") as fh:
+        rows = {(r["quantity"], r["reference"]): r for r in csv.DictReader(fh)}
+    assert float(rows[("torque", REF_RODS_FULL)]["rms"]) == pytest.approx(ROD_TORQUE_OFFSET,
+                                                                         rel=1e-6)
+    assert (tmp_path / "rep" / "rods.png").is_file()
+    # a bad rods table: exit status 2, one line naming the file, no report
+    (tmp_path / "bad_rods.csv").write_text("theta_deg,torque_Nmm\n0,1\n")
+    bad = args[:4] + [str(tmp_path / "bad_rods.csv"), "--out", str(tmp_path / "rep2")]
+    assert main(bad) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("geomtrack compare: error:") and err.count("\n") == 1
+    assert str(tmp_path / "bad_rods.csv") in err
+    assert not (tmp_path / "rep2").exists()
