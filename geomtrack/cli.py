@@ -42,11 +42,17 @@ def _add_model(sub):
     p.add_argument("--out", help="output file, .csv or .h5")
     p.add_argument("--to-deg", type=float, default=1800.0,
                    help="last twist angle, degrees (default 1800)")
-    p.add_argument("--step-deg", type=float, default=1.0,
-                   help="angle step, degrees (default 1)")
+    p.add_argument("--step-deg", type=float, default=None,
+                   help="angle step, degrees (default 1; 5 with --fast, 0.25 with "
+                        "--precise)")
     p.add_argument("--radius", choices=("consistent", "frozen"), default="consistent",
                    help="R = R0/sqrt(lambda) solved consistently (default) or frozen at "
                         "R0/sqrt(lambda0)")
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--fast", action="store_true",
+                       help="the fast preset (geomtrack/presets.py, "
+                            "docs/error_vs_runtime.md)")
+    speed.add_argument("--precise", action="store_true", help="the precise preset")
     p.add_argument("--terms", default="twist,stretch,bend,contact",
                    help="energy terms, comma-separated (default all four)")
     p.add_argument("--bending-filaments", type=int, choices=(1, 2), default=2,
@@ -62,7 +68,12 @@ def _run_model(args):
     from .curves import hysteresis_summary, scene_curves, write_curves
     from .scene import load_scene
 
+    from .presets import model_preset
+
     scene = load_scene(args.scene)
+    preset = model_preset("fast" if args.fast else "precise" if args.precise else "default")
+    # an explicit --step-deg wins over the preset's
+    step_deg = preset.step_deg if args.step_deg is None else args.step_deg
     opts = dict(radius=args.radius, terms=args.terms,
                 bending_filaments=args.bending_filaments)
     if args.hysteresis:
@@ -79,7 +90,7 @@ def _run_model(args):
         print("geomtrack model: error: --out curve.csv|curve.h5 is required "
               "(or --hysteresis)", file=sys.stderr)
         return 2
-    curves = scene_curves(scene, to_deg=args.to_deg, step_deg=args.step_deg, **opts)
+    curves = scene_curves(scene, to_deg=args.to_deg, step_deg=step_deg, **opts)
     path = write_curves(curves, args.out, force=args.force)
     print(f"theta_c_deg = {curves.meta['theta_c_deg']:.6f}")
     print(f"wrote {len(curves.columns['theta_deg'])} angles to {path}")
@@ -157,15 +168,25 @@ def _add_measure(sub):
     p.add_argument("--force", action="store_true", help="overwrite existing result files")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar on standard error")
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--fast", action="store_true",
+                       help="the fast preset: downsample 2, every 4th row, grey levels of "
+                            "frame 0 (geomtrack/presets.py, docs/error_vs_runtime.md)")
+    speed.add_argument("--precise", action="store_true",
+                       help="the precise preset: every row at full resolution")
     p.set_defaults(run=_run_measure)
 
 
 def _run_measure(args):
+    from .presets import pipeline_preset
     from .results import check_writable, write_result
     from .run import measure_sequence
     from .scene import load_scene
 
     scene = load_scene(args.scene)
+    name = "fast" if args.fast else "precise" if args.precise else None
+    # no flag: None, the documented defaults of MeasureOptions
+    options = None if name is None else pipeline_preset(name).measure_options()
     # Refuse before a long run, not after it.
     check_writable(args.out, csv=args.csv, force=args.force)
     import warnings
@@ -173,7 +194,7 @@ def _run_measure(args):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = measure_sequence(scene, args.frames, workers=args.workers,
-                                  progress=not args.no_progress)
+                                  progress=not args.no_progress, options=options)
     for w in caught:  # the run's own warnings, one line each, not Python's file:line form
         if issubclass(w.category, UserWarning):
             print(f"geomtrack measure: warning: {w.message}", file=sys.stderr)

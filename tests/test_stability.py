@@ -151,3 +151,42 @@ def test_closed_form_curve_before_contact_is_the_model_to_trapezoid_order():
     (m1, e1), (m2, e2) = errs(41), errs(81)
     assert m1 < 1e-10 and m2 < 1e-10
     assert 3.0 < e1 / e2 < 5.0
+
+
+# --- the presets on the CLI --------------------------------------------------------
+PAPER_SCENE = ROOT / "geomtrack" / "data" / "paper.toml"
+
+
+@pytest.mark.parametrize("flags,step", [([], 1.0), (["--fast"], 5.0), (["--precise"], 0.25),
+                                        (["--fast", "--step-deg", "2"], 2.0)])
+def test_model_cli_presets_set_the_angle_step(tmp_path, flags, step, capsys):
+    from geomtrack.cli import main
+    from geomtrack.curves import read_curves_csv
+
+    out = tmp_path / "c.csv"
+    assert main(["model", str(PAPER_SCENE), "--to-deg", "90", "--out", str(out)]
+                + flags) == 0
+    cols, _ = read_curves_csv(out)
+    np.testing.assert_array_equal(cols["theta_deg"], np.arange(0.0, 90.0 + step / 2, step))
+
+
+def test_model_cli_fast_and_precise_are_exclusive(capsys):
+    from geomtrack.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["model", str(PAPER_SCENE), "--fast", "--precise", "--out", "x.csv"])
+
+
+@pytest.mark.parametrize("flag,name", [("--fast", "fast"), ("--precise", "precise")])
+def test_measure_cli_presets_reach_the_run(tmp_path, flag, name, capsys):
+    from geomtrack.cli import main
+    from geomtrack.results import read_result
+
+    fx = ROOT / "fixtures" / "paper_noisy"
+    out = tmp_path / "r.h5"
+    assert main(["measure", str(fx / "scene.toml"), f"{fx / 'stack.h5'}:/frames",
+                 "--out", str(out), "--no-progress", flag]) == 0
+    opts = read_result(out).provenance["options"]
+    want = presets.pipeline_preset(name).measure_options().to_dict()
+    for k, v in presets.pipeline_preset(name).options.items():
+        assert opts[k] == want[k] == v
