@@ -391,7 +391,8 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     ok = status == "ok"
     order_warnings = _order_warnings(angles, contact, cols, ok)
     for text in order_warnings:
-        warnings.warn(text, RuntimeWarning, stacklevel=2)
+        # a UserWarning: the run's own, which `geomtrack measure` prints
+        warnings.warn(text, UserWarning, stacklevel=2)
     theta_c, theta_c_err, method = _theta_c(pipeline, angles, contact, cols, ok, scene)
     R_360 = _radius_at(pipeline, angles, cols["R_mm"], ok & contact)
 
