@@ -604,8 +604,10 @@ def _md_rods(cmp):
             "twist + stretch only (`terms=(\"twist\", \"stretch\")`). The differences "
             "below are **model minus rods**; the torque rows use every row of the rods "
             "table and, separately, the rows where both are in contact; the L_B rows the "
-            "rows where either has contact. Row by row in "
-            "[rods_vs_model.csv](rods_vs_model.csv).", "",
+            "rows where either has contact. Every row of the table is used: a run "
+            "past its quasi-static range (contact chatter; see "
+            "`scripts/crosscheck_rods.py`) should be cut before it is compared. Row by "
+            "row in [rods_vs_model.csv](rods_vs_model.csv).", "",
             f"![torque and L_B: model against the Cosserat rods]({RODS_FIGURE})", "",
             residuals_markdown(rc.residuals)]
 
