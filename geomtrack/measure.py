@@ -297,12 +297,32 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     return out
 
 
+#: Share of an integer frame's pixels at full scale (or at 0) above which the frame is
+#: not measured: clipping flattens the edge profiles and moves the half-level
+#: crossings, so widths and R come out biased (R 1.5 % low when 74 % of a backlit
+#: frame is clipped, tests/test_hard_frames.py) with nothing else to show it.
+SATURATED_FRACTION = 0.05
+
+
+def _check_saturation(image):
+    if not np.issubdtype(image.dtype, np.integer):
+        return
+    top = np.iinfo(image.dtype).max
+    for value, where in ((top, "full scale"), (0, "zero")):
+        frac = np.count_nonzero(image == value) / image.size
+        if frac > SATURATED_FRACTION:
+            raise MeasureError(f"saturated: {100 * frac:.0f} % of the pixels at {where} "
+                               f"({value}), more than {100 * SATURATED_FRACTION:.0f} %: "
+                               "clipped edges would bias the widths")
+
+
 def _measure(image, view, scene, theta_deg, opt, stages, extra):
     image = np.asarray(image)
     if image.ndim not in (2, 3) or image.shape[:2] != tuple(view.image_shape):
         h, w = (image.shape[:2] + (0, 0))[:2] if image.ndim >= 2 else (0, 0)
         raise MeasureError(f"frame of size {w} x {h} px, but the sequence's first frame is "
                            f"{view.image_shape[1]} x {view.image_shape[0]} px")
+    _check_saturation(image)
     W = scene.clamps.separation_mm
     L = scene.clamps.distance_mm
     ppm = view.px_per_mm

@@ -64,8 +64,9 @@ def assert_no_silent_wrong_number(res):
         return
     for r, t in res:
         if r["status"] != "ok":
+            # a reason ('suspect: ...' keeps its numbers, flagged; others are NaN)
             assert isinstance(r["status"], str) and len(r["status"]) > 3
-            assert math.isnan(r["L_B_mm"])
+            assert r["status"].startswith("suspect") or math.isnan(r["L_B_mm"])
             continue
         assert bool(r["contact"]) == bool(t["contact"])
         assert abs(r["L_B_mm"] - t["L_B_mm"]) <= LB_TOL_MM, (r["L_B_mm"], t["L_B_mm"])
@@ -127,12 +128,14 @@ def test_contrast_collapsing_in_later_frames(contrast):
     assert_no_silent_wrong_number([(measure_frame(img, view, sc, 700.0), truth)])
 
 
-@pytest.mark.xfail(strict=True, reason="measure: saturated (clipped) backlight narrows the "
-                   "filaments; R comes out 1.5 % (gain 1.5) to 5 % (gain 2.5) low with "
-                   "status 'ok' (vision owner: flag clipped frames)")
-@pytest.mark.parametrize("gain", [1.5, 2.5])
+@pytest.mark.parametrize("gain", [1.2, 1.5, 2.5])
 def test_saturated_frames_are_flagged_or_right(gain):
-    assert_no_silent_wrong_number(measure_or_error(small_scene(), perturb=_saturate(gain)))
+    # gain 1.2 clips 0.7 % of the pixels (measured right), 1.5 and 2.5 about 75 %
+    # (R 1.5 % and 5 % low before measure flagged them)
+    res = measure_or_error(small_scene(), perturb=_saturate(gain))
+    assert_no_silent_wrong_number(res)
+    if gain > 1.4 and not isinstance(res, MeasureError):
+        assert all(r["status"].startswith("saturated") for r, _ in res)
 
 
 @pytest.mark.parametrize("tilt", [20.0, 45.0])
