@@ -139,7 +139,7 @@ def _boundary_layer_estimate(pair, th, radius, l_B):
     return np.where(ok, lb, 0.5), np.where(ok, lt, 0.5)
 
 
-def _minimise(pair, th, radius, terms, nb):
+def _minimise(pair, th, radius, terms, nb, tol=1e-14):
     """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th (after contact)."""
     n = th.size
     rows = np.arange(n)
@@ -249,8 +249,8 @@ def _minimise(pair, th, radius, terms, nb):
         x1[ia], g1[ia] = x, gx
         lb[ia] = x
         # relative to the distance from the nearer bound: the layers matter
-        tol = 1e-14 * np.minimum(x, 1.0 - x)
-        done = (gx == 0) | (q[ia] - p[ia] <= tol) | ((step <= tol) & (it > 0))
+        tol_x = tol * np.minimum(x, 1.0 - x)
+        done = (gx == 0) | (q[ia] - p[ia] <= tol_x) | ((step <= tol_x) & (it > 0))
         act[ia[done]] = False
     if np.any(odd):
         lb[odd] = lstar_odd
@@ -283,7 +283,7 @@ def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
 
 
 def solve(pair, theta, *, radius="consistent", bending_filaments=2,
-          terms=("twist", "stretch", "bend", "contact")):
+          terms=("twist", "stretch", "bend", "contact"), tol=1e-14):
     """Equilibrium of the twisted pair at each twist angle.
 
     Parameters
@@ -301,6 +301,11 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
         the paper prints it (1).
     terms : sequence of {"twist", "stretch", "bend", "contact"}
         Energy terms included in E_tot (eq. Etot); a term left out is 0.
+    tol : float
+        Relative tolerance of the minimising l_B (relative to its distance from the
+        nearer bound), in [1e-15, 1e-2]; default 1e-14. A looser one saves secant
+        steps: the energy's error is second order in it, the torque's first order
+        (docs/error_vs_runtime.md).
 
     Returns
     -------
@@ -352,6 +357,9 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     terms = check_terms(terms)
     if bending_filaments not in (1, 2) or isinstance(bending_filaments, bool):
         raise ModelError(f"bending_filaments = {bending_filaments!r}: expected 1 or 2")
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) \
+            or not 1e-15 <= tol <= 1e-2:
+        raise ModelError(f"tol = {tol!r}: expected a relative tolerance from 1e-15 to 1e-2")
     try:
         theta_in = np.asarray(theta, dtype=float)
     except (TypeError, ValueError):
@@ -402,7 +410,7 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     if ia.size:
         t = th[ia]
         # chunks keep the (angles x grid) work arrays in cache
-        lb = np.concatenate([_minimise(pair, t[i:i + _CHUNK], radius, terms, nb)
+        lb = np.concatenate([_minimise(pair, t[i:i + _CHUNK], radius, terms, nb, tol)
                              for i in range(0, t.size, _CHUNK)])
         s = _s_at(pair, t, lb, radius)
         st = helix_state(pair, t, lb, radius=radius, s=s)

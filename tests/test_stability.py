@@ -190,3 +190,23 @@ def test_measure_cli_presets_reach_the_run(tmp_path, flag, name, capsys):
     want = presets.pipeline_preset(name).measure_options().to_dict()
     for k, v in presets.pipeline_preset(name).options.items():
         assert opts[k] == want[k] == v
+
+
+# --- model.solve(tol=...) --------------------------------------------------------
+@pytest.mark.parametrize("tol", [1e-8, 1e-4, 1e-2])
+def test_solve_tol_bounds_the_error_of_l_B(tol):
+    pair = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+    th = np.radians(np.arange(0.0, 1801.0, 5.0))
+    ref = model.solve(pair, th)
+    s = model.solve(pair, th, tol=tol)
+    # the bracket shrinks below tol times the distance to the nearer bound (<= 1/2)
+    assert np.max(np.abs(s.l_B - ref.l_B)) <= tol
+    # E is stationary at the minimum: its error is second order
+    assert np.max(np.abs(s.energy - ref.energy)) <= tol * np.max(ref.energy)
+
+
+@pytest.mark.parametrize("tol", [0.0, 1.0, -1e-6, "1e-6", True])
+def test_solve_tol_out_of_range_is_a_model_error(tol):
+    pair = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+    with pytest.raises(model.ModelError, match="tol"):
+        model.solve(pair, [1.0], tol=tol)
