@@ -104,6 +104,9 @@ def model_settings(quick):
         for radius in ("consistent", "frozen"):
             out.append(presets.ModelPreset(f"{radius} {st:g} deg", step_deg=st,
                                            radius=radius))
+    for tol in ((1e-4,) if quick else (1e-2, 1e-4, 1e-8)):
+        out.append(presets.ModelPreset(f"consistent 1 deg, tol {tol:g}", step_deg=1.0,
+                                       tol=tol))
     for st in ((1.0,) if quick else (1.0, 0.1)):
         out.append(presets.ModelPreset(f"closed form {st:g} deg", step_deg=st,
                                        closed_form=True))
@@ -134,6 +137,7 @@ def model_errors(pair, ref, setting, *, repeats):
     Ei, Mi, li = (np.interp(th_r, th, y) for y in (E, M, lb))
     return {
         "name": setting.name, "step": setting.step_deg, "radius": setting.radius,
+        "tol": setting.tol,
         "closed_form": setting.closed_form, "n": th.size, "seconds": t,
         "E": float(np.max(np.abs(Ei - E_r)) / np.max(np.abs(E_r))),
         "M": float(np.max(np.abs(Mi - M_r)[away]) / np.max(np.abs(M_r))),
@@ -244,7 +248,9 @@ def plot(mrows, prows, path):
                          ("l_B", "^", "l_B (absolute)")):
         for radius, cf, ls in (("consistent", False, "-"), ("frozen", False, "--"),
                                ("consistent", True, ":")):
-            rs = [r for r in mrows if r["radius"] == radius and r["closed_form"] == cf]
+            # the step sweep at the default tolerance (the tol sweep is in the table)
+            rs = [r for r in mrows if r["radius"] == radius and r["closed_form"] == cf
+                  and (cf or r["tol"] == 1e-14)]
             if not rs:
                 continue
             rs.sort(key=lambda r: r["seconds"])
@@ -300,14 +306,16 @@ def report(mrows, prows, refcheck, *, quick, seconds, img):
          "is ~1e-8). Errors: the curve interpolated linearly onto the reference angles; "
          "energy and torque over their maxima, l_B absolute; the cell holding theta_c "
          "(where M and l_B jump) is left out of the torque and l_B errors. "
-         "`model.solve` has no tolerance knob: it always refines l_B to ~1e-14.", "",
+         "`tol` is `model.solve`'s relative tolerance of l_B (default 1e-14).", "",
          "| setting | angles | run time (ms) | energy | torque | l_B | preset |",
          "|---|---|---|---|---|---|---|"]
     for r in mrows:
         L.append(f"| {r['name']} | {r['n']} | {1e3 * r['seconds']:.1f} | {r['E']:.2g} | "
                  f"{r['M']:.2g} | {r['l_B']:.2g} | {r.get('preset', '')} |")
     L += ["", "Reading it: the angle step dominates the error of the full model (linear "
-          "interpolation, error ~ step^2); the frozen radius is a modelling choice, not a "
+          "interpolation, error ~ step^2); a looser `tol` saves only a part of the time "
+          "(the bracketing grid, not the secant, dominates) and costs torque accuracy "
+          "first order in it; the frozen radius is a modelling choice, not a "
           "numerical error, and it sets a floor of a few per cent on the paper's set-up "
           "that no step removes; the Hookean closed forms are cheapest and furthest off "
           "outside their small-strain regime.", "",
@@ -333,8 +341,8 @@ def report(mrows, prows, refcheck, *, quick, seconds, img):
     for n in presets.PRESETS:
         m = presets.model_preset(n)
         p = presets.pipeline_preset(n)
-        mtxt = ("closed form" if m.closed_form else f"radius {m.radius}") + \
-            f", step {m.step_deg:g} deg"
+        mtxt = ("closed form" if m.closed_form else f"radius {m.radius}, tol {m.tol:g}") \
+            + f", step {m.step_deg:g} deg"
         ptxt = ", ".join(f"{k}={v}" for k, v in p.options.items()) or "MeasureOptions()"
         L.append(f"| {n} | {mtxt} | {ptxt}, workers {p.workers} |")
     return "\n".join(L) + "\n"
@@ -356,7 +364,7 @@ def main(argv=None):
     mrows = [model_errors(pair, ref, s, repeats=repeats) for s in model_settings(args.quick)]
     for name, p in _model_preset_rows():
         hit = [r for r in mrows if r["step"] == p.step_deg and r["radius"] == p.radius
-               and r["closed_form"] == p.closed_form]
+               and r["closed_form"] == p.closed_form and r["tol"] == p.tol]
         if hit:
             hit[0]["preset"] = name
         else:

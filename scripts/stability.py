@@ -128,12 +128,15 @@ def _jumps(pair, theta, sol, radius, *, factor=20.0, levels=4):
         scale = np.max(np.abs(y)) if y.size else 0.0
         floor = 1e-9 * scale
         cand = np.flatnonzero((d > factor * ref * dt + floor))
+        # The documented jump at contact, for M (and l_B leaving 0): solve() flags
+        # contact from its theta_c, while each angle's helix uses theta_c(s) of its
+        # own fixed point, which may differ by rounding: the jump can land a few
+        # 1e-9 relative to one side of theta_c.
+        near = lambda a, b: a <= thc * (1 + 1e-8) and b >= thc * (1 - 1e-8)  # noqa: E731
         for i in cand[:40]:
             a, b = theta[i], theta[i + 1]
-            if name == "torque" and a <= thc <= b:
-                continue              # the documented jump at contact
-            if name in ("l_B",) and a <= thc <= b:
-                continue              # the helix is born at theta_c: l_B leaves 0
+            if name in ("torque", "l_B") and near(a, b):
+                continue
             size0 = d[i]
             persist = True
             for _ in range(levels):
@@ -146,7 +149,7 @@ def _jumps(pair, theta, sol, radius, *, factor=20.0, levels=4):
                 else:
                     a = m
                     dv = abs(v[2] - v[1])
-                if name == "torque" and a <= thc <= b:
+                if name in ("torque", "l_B") and near(a, b):
                     persist = False
                     break
                 if dv < 0.3 * size0:   # a smooth change halves; a jump stays
@@ -323,6 +326,36 @@ def sweep(*, quick=False, progress=True, workers=1):
     return rows, turns, n
 
 
+#: What earlier runs of this sweep found, and what was done (kept with the script so
+#: that the regenerated report says it).
+HISTORY = """\
+The first full run (model at commit 9da8375) flagged 30 of 140 set-ups:
+
+1. **Spurious root of the consistent-radius fixed point** (11 set-ups: W/D0 = 1 or
+   1 + 1e-12 with L/L0 = 1, 1 + 1e-12 or 1.01 and R0/L0 = 0.01 or 0.2; W/D0 = 1.02,
+   L/L0 = 1, R0/L0 = 0.2). Just after contact, Newton's method in
+   `model.kinematics._solve_s` landed on a root of the fixed point with
+   theta < theta_c(s), where Dq < 0 enters only through Dq^2: lambda = 1.145 instead
+   of 1 + 3e-13 at 1.001 theta_c (W/D0 = L/L0 = 1 + 1e-12, R0/L0 = 0.2), so E jumped
+   by 8e-3 J, fell again, and M went negative (-0.026 N m). **Fixed** in
+   `model/kinematics.py`: when the pair starts apart (g0 > 0) the root is bracketed
+   by s <= W sin(theta/2), which is theta >= theta_c(s), where the helix exists.
+   Regression test: `tests/test_stability.py::test_fixed_point_stays_on_the_branch_of_lambda0_near_touching`
+   and the sweep's corners in the same file.
+2. **The contact jump a hair away from theta_c** (19 set-ups, jumps of 1e-12 to
+   1e-3 N m inside intervals of 1e-9 rad next to theta_c): `solve` flags contact
+   from its theta_c while each angle's helix uses theta_c(s) of its own fixed
+   point; the two differ by rounding, so the documented torque jump can sit a few
+   1e-9 (relative) to one side. Not a model failure: the check now excuses jumps
+   within 1e-8 relative of theta_c.
+3. **float32 input of a touching pair** (W = D0/sqrt(L/L0)): rounding W to float32
+   can put it below the stretched diameter; `FilamentPair` then raises a clear
+   ModelError naming W and the diameter (listed under "Clear errors" below).
+   Everywhere else float32 input agrees with float64 to about 2e-7 relative,
+   except near touching, where theta_c ~ sqrt(gap) amplifies the input rounding.
+"""
+
+
 def _fmt(v):
     if isinstance(v, str):
         return v
@@ -365,7 +398,7 @@ def report(rows, *, turns, n, quick, seconds):
         v = np.array([r[key] for r in rows], dtype=float)
         v = v[np.isfinite(v)]
         lines.append(f"- {label}: {np.max(v):.3g}" if v.size else f"- {label}: n/a")
-    lines += ["", "## Failures found", ""]
+    lines += ["", "## Found and done", "", HISTORY, "## Failures found by this run", ""]
     if not failing:
         lines.append("None.")
     for r in failing:
