@@ -123,7 +123,7 @@ class PipelinePreset:
 # with a floor of a few per cent on the paper's set-up, so no preset uses it.
 # Pipeline: "fast" is the knee of the curve (downsampling by 2, every 4th of those
 # rows, grey levels of the first frame: a few 1e-3 mm in L_B, well inside the 0.3 mm
-# target, for about a tenth of the time per frame); "precise" every row at full
+# target, for about a sixth of the time per frame); "precise" every row at full
 # resolution (the default already is so at up to 15 px/mm).
 _MODEL = {
     "fast": ModelPreset("fast", step_deg=5.0, radius="consistent", tol=1e-8),

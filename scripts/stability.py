@@ -351,8 +351,9 @@ The first full run (model at commit 9da8375) flagged 30 of 140 set-ups:
 3. **float32 input of a touching pair** (W = D0/sqrt(L/L0)): rounding W to float32
    can put it below the stretched diameter; `FilamentPair` then raises a clear
    ModelError naming W and the diameter (listed under "Clear errors" below).
-   Everywhere else float32 input agrees with float64 to about 2e-7 relative,
-   except near touching, where theta_c ~ sqrt(gap) amplifies the input rounding.
+   Everywhere else float32 input agrees with float64 in energy to 4e-6 relative or
+   better (typically 2e-7, the float32 rounding of the inputs; most where the
+   filaments nearly touch, since theta_c ~ sqrt(gap) amplifies that rounding).
 """
 
 
