@@ -10,14 +10,14 @@ asked; :func:`hysteresis_summary` gives the torque-control loop in the same unit
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 import model
+
+from .atomic import atomic_path
 
 __all__ = ["CurvesError", "COLUMNS", "Curves", "model_curves", "scene_curves",
            "write_curves", "read_curves_csv", "hysteresis_summary"]
@@ -130,33 +130,6 @@ def scene_curves(scene, *, to_deg=1800.0, step_deg=1.0, radius="consistent",
     return curves
 
 
-def _atomic_write(path, write, *, force):
-    """Write via ``write(tmp_path)`` into the target's folder, then move into place."""
-    path = Path(path)
-    if path.exists() and not force:
-        raise FileExistsError(f"{path} exists: pass --force (force=True) to overwrite it")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise FileNotFoundError(f"folder {folder} of {path} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    try:
-        write(tmp)
-        if force:
-            os.replace(tmp, path)
-        else:
-            os.link(tmp, path)         # fails if someone created path meanwhile
-            os.unlink(tmp)
-    except FileExistsError:
-        os.unlink(tmp)
-        raise FileExistsError(f"{path} exists: pass --force (force=True) to overwrite "
-                              "it") from None
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def write_curves(curves, path, *, force=False):
     """Write curves to ``.csv`` (header with units and provenance) or ``.h5``/``.hdf5``.
 
@@ -205,7 +178,8 @@ def write_curves(curves, path, *, force=False):
                 f.attrs[k] = v
             f.attrs["columns"] = ",".join(names)
 
-    _atomic_write(path, write_csv if suffix == ".csv" else write_h5, force=force)
+    with atomic_path(path, force=force) as tmp:
+        (write_csv if suffix == ".csv" else write_h5)(tmp)
     return path
 
 

@@ -26,11 +26,13 @@ import csv as _csv
 import json
 import math
 import os
-import tempfile
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .atomic import atomic_path, commit
 
 __all__ = ["ResultError", "MeasureResult", "write_result", "read_result",
            "check_writable", "to_json", "COLUMNS", "FLOAT_COLUMNS", "UNITS", "FORMAT"]
@@ -230,37 +232,13 @@ def write_result(result, out, *, csv=None, force=False):
     jobs = [(Path(out), _write_hdf5)]
     if csv is not None:
         jobs.append((Path(csv), _write_csv))
-    temps = []
-    try:
-        for path, writer in jobs:
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-            os.close(fd)
-            temps.append((tmp, path))
+    with ExitStack() as stack:
+        temps = [(stack.enter_context(atomic_path(path, force=force, move=False)), path, writer)
+                 for path, writer in jobs]
+        for tmp, _, writer in temps:
             writer(result, tmp)
-        for tmp, path in temps:
-            _commit(tmp, path, force=force)
-    finally:
-        for tmp, _ in temps:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-
-
-def _commit(tmp, path, *, force):
-    if force:
-        os.replace(tmp, path)
-        return
-    try:
-        os.link(tmp, path)  # atomic, and never replaces an existing file
-    except FileExistsError:
-        raise FileExistsError(f"{path} exists: use --force (force=True) to overwrite it") \
-            from None
-    except OSError:  # a file system without hard links
-        if path.exists():
-            raise FileExistsError(f"{path} exists: use --force (force=True) to overwrite it") \
-                from None
-        os.replace(tmp, path)
-        return
-    os.unlink(tmp)
+        for tmp, path, _ in temps:  # both files written: only now move them into place
+            commit(tmp, path, force=force)
 
 
 def _write_hdf5(result, path):

@@ -50,13 +50,13 @@ imported only when a simulation runs, and its absence raises :class:`RodsError`.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import time as _time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .atomic import atomic_path, refuse_existing
 
 __all__ = ["RodsError", "RodSettings", "RodGeometry", "RodsResult", "rod_geometry",
            "clamp_angle", "clamp_rate", "node_segment_gaps", "contact_length",
@@ -1035,8 +1035,7 @@ def write_rods_csv(path, result, *, force=False):
         ``path`` exists and ``force`` is false.
     """
     path = Path(path)
-    if path.exists() and not force:
-        raise FileExistsError(f"{path} exists: pass force=True (--force) to overwrite it")
+    refuse_existing(path, force=force)
     # free-text lines carry no '=': the reader takes '# key = value' lines as provenance
     lines = ["# geomtrack rods: two clamped Cosserat rods (PyElastica), bottom clamp turned.",
              "# torque_top/bottom: clamp reactions about the axis, positive along the twist;",
@@ -1051,17 +1050,9 @@ def write_rods_csv(path, result, *, force=False):
     for row in cols:
         lines.append(",".join(f"{v:.9g}" for v in row))
     text = "\n".join(lines) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "w") as fh:
+    with atomic_path(path, force=force) as tmp:
+        with open(tmp, "w") as fh:
             fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
     return path
 
 
