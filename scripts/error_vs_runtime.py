@@ -344,9 +344,9 @@ def report(mrows, prows, refcheck, *, quick, seconds, img):
                  f"{r['LB']:.4f} | {r['R']:.2e} | {r['theta_c']:.4f} | {r['ok']} |")
     L += ["", "Reading it: `row_step` and `downsample` are the knobs that buy time (the "
           "analysis is per row); `subpixel=False` loses accuracy and saves nothing; "
-          "`levels=view` changes little. At 15 px/mm the default already analyses "
-          "every row (about 10 rows per mm), so `precise` equals the default here; it "
-          "differs at higher resolution."]
+          "`levels=view` changes little. The default row step is px_per_mm // 10 "
+          "(every row below 20 px/mm), so at these fixtures' 15 px/mm `precise` equals "
+          "the default; it differs at higher resolution."]
     over = [r["name"] for r in prows if not (r["LB"] <= 0.3 and r["R"] <= 0.01)]
     L[-1] += (" Outside issue 4's targets (median 0.3 mm in L_B, 1 % in R): "
               + ", ".join(f"`{n}`" for n in over) + "." if over else
