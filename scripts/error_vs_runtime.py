@@ -353,6 +353,10 @@ def report(mrows, prows, refcheck, *, quick, seconds, img):
               " Every setting stays inside issue 4's targets (median 0.3 mm in L_B, 1 % "
               "in R).")
     L += ["", "## Presets", "",
+          "`geomtrack model --fast` / `--precise` and `geomtrack measure --fast` / "
+          "`--precise` select them (an explicit `--step-deg` wins); no flag is the "
+          "default. In Python: `geomtrack.presets.model_preset(name)`, "
+          "`pipeline_preset(name).measure_options()`.", "",
           "| preset | model | pipeline |", "|---|---|---|"]
     for n in presets.PRESETS:
         m = presets.model_preset(n)

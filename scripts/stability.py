@@ -1,4 +1,4 @@
-"""Numerical stability of the model on stiff and extreme set-ups (issue 6).
+"""Numerical stability of the model on extreme set-ups, and the pipeline on hard frames.
 
 Sweeps W/D0 from touching (W = D0/sqrt(lambda0): the stretched filaments touch
 untwisted) and 1, 1 + 1e-12 up to 100; L/L0 from 1 and 1 + 1e-12 up to 3;
@@ -23,6 +23,11 @@ as float64 and as float32. Each set-up is checked for
   ModelError.
 
 An exception other than :class:`model.ModelError` is a crash, and a failure.
+
+Then the pipeline on hard frames (:func:`hard_frames`): filaments touching the
+image border, one out of view, very low contrast, saturation, frames out of
+order, tilts up to and beyond what the pipeline supports; each must end with a
+clear status or error, never an ``ok`` frame with a wrong number.
 
 Usage::
 
@@ -357,6 +362,113 @@ The first full run (model at commit 9da8375) flagged 30 of 140 set-ups:
 """
 
 
+# --- the pipeline on hard frames -------------------------------------------------
+def _small_scene(n=200, step=10.0, **render):
+    from geomtrack.scene import scene_from_dict
+
+    r = dict(px_per_mm=10.0, blur_px=0.8, seed=3)
+    r.update(render)
+    return scene_from_dict({
+        "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
+        "clamps": {"separation_mm": 12.0, "distance_mm": 80.0},
+        "twist": {"start_deg": 0.0, "step_deg": step, "count": n},
+        "camera": {"px_per_mm": 10.0}, "render": r})
+
+
+def _saturate(gain):
+    def f(a):
+        return np.clip(a.astype(float) * gain, 0, np.iinfo(a.dtype).max).astype(a.dtype)
+    return f
+
+
+def _paint_half(a):
+    a = a.copy()
+    a[:, : a.shape[1] // 2] = np.median(a)
+    return a
+
+
+def hard_frame_cases():
+    """(name, scene, perturb of every frame, perturb of later frames only) per case."""
+    sc = _small_scene()
+    return [
+        ("filaments touching the image border (130 px wide)", _small_scene(width_px=130),
+         None, None),
+        ("a filament half outside the image", _small_scene(axis_offset_px=50,
+                                                           width_px=200), None, None),
+        ("one filament out of view", _small_scene(axis_offset_px=85, width_px=200),
+         None, None),
+        ("one filament painted out of later frames", sc, None, _paint_half),
+        ("very low contrast (0.03)", _small_scene(contrast=0.03), None, None),
+        ("very low contrast (0.01)", _small_scene(contrast=0.01), None, None),
+        ("saturation, gain 1.2 (0.7 % clipped)", sc, _saturate(1.2), None),
+        ("saturation, gain 1.5 (74 % clipped)", sc, _saturate(1.5), None),
+        ("saturation, gain 2.5", sc, _saturate(2.5), None),
+        ("tilt 20 degrees", _small_scene(axis_tilt_deg=20.0), None, None),
+        ("tilt 45 degrees (the renderer's limit)", _small_scene(axis_tilt_deg=45.0),
+         None, None),
+        ("axis across the image (frame turned by 90 degrees)", sc,
+         lambda a: np.ascontiguousarray(np.rot90(a)), None),
+    ]
+
+
+def hard_frames(*, thetas=(0.0, 300.0, 700.0)):
+    """Outcome of the pipeline on each hard case: error, statuses, errors of ok frames."""
+    import warnings
+
+    from geomtrack import synth
+    from geomtrack.measure import MeasureError, measure_frame
+    from geomtrack.run import measure_sequence
+    from geomtrack.view import find_view
+
+    out = []
+    for name, sc, every, later in hard_frame_cases():
+        img0, _ = synth.render_frame(sc, 0.0)
+        if every:
+            img0 = every(img0)
+        row = {"case": name, "outcome": "", "silent_wrong": False}
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                view = find_view(img0, sc)
+        except MeasureError as exc:
+            row["outcome"] = f"MeasureError: {exc}"
+            out.append(row)
+            continue
+        parts = [f"view warning: {w.message}" for w in caught]
+        for i, th in enumerate(thetas):
+            img, t = synth.render_frame(sc, th, index=i + 1)
+            img = every(img) if every else (later(img) if later else img)
+            r = measure_frame(img, view, sc, th)
+            if r["status"] == "ok":
+                dL = abs(r["L_B_mm"] - t["L_B_mm"])
+                dR = abs(r["R_mm"] / t["R_mm"] - 1) if t["contact"] else 0.0
+                wrong = (bool(r["contact"]) != bool(t["contact"]) or dL > 0.3
+                         or (np.isfinite(dR) and dR > 0.01))
+                row["silent_wrong"] |= wrong
+                parts.append(f"{th:g} deg ok, dL_B {dL:.3f} mm, dR/R "
+                             f"{100 * dR:.2f} %" + (" **WRONG**" if wrong else ""))
+            else:
+                parts.append(f"{th:g} deg: {r['status']}")
+        row["outcome"] = "; ".join(parts)
+        out.append(row)
+    # frames out of order, through a whole run
+    sc = _small_scene(n=8, step=100.0)
+    frames = np.stack([synth.render_frame(sc, t, index=i)[0]
+                       for i, t in enumerate(sc.angles_deg(8))])
+    truth = synth.sequence_truth(sc)
+    for name, order in (("frames out of order (two swapped)", [0, 1, 2, 5, 4, 3, 6, 7]),
+                        ("frames in reverse order", [0, 7, 6, 5, 4, 3, 2, 1])):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = measure_sequence(sc, frames[np.array(order)], progress=False)
+        said = [str(w.message) for w in caught if "out of order" in str(w.message)]
+        wrong = (res.status == "ok") & (np.abs(res.L_B_mm - truth["L_B_mm"]) > 0.3)
+        out.append({"case": name, "silent_wrong": bool(wrong.any() and not said),
+                    "outcome": f"{int(wrong.sum())} frames off the truth; run warning: "
+                               + (said[0] if said else "none")})
+    return out
+
+
 def _fmt(v):
     if isinstance(v, str):
         return v
@@ -369,7 +481,7 @@ def _g(v):
     return "" if not np.isfinite(v) else f"{v:.2g}"
 
 
-def report(rows, *, turns, n, quick, seconds):
+def report(rows, *, turns, n, quick, seconds, hard=()):
     lines = ["# Numerical stability of the model on extreme set-ups", "",
              f"Generated by `python scripts/stability.py{' --quick' if quick else ''}` "
              f"in {seconds:.0f} s ({len(rows)} set-ups; R0 = 1.27 mm, mu = 1.43 MPa; "
@@ -415,6 +527,22 @@ def report(rows, *, turns, n, quick, seconds):
         for r in f32e:
             lines.append(f"- float32 input, W/D0 = {_fmt(r['w'])}, L/L0 = {_fmt(r['l'])}, "
                          f"R0/L0 = {_fmt(r['r'])}: ModelError: {r['f32_error']}")
+    if hard:
+        lines += ["", "## The pipeline on hard frames", "",
+                  "Rendered with `geomtrack.synth` (80 mm pair at 10 px/mm, frames at 0, 300 "
+                  "and 700 degrees), or rendered and perturbed; the same cases are the tests "
+                  "of `tests/test_hard_frames.py`. A case fails when a frame reports `ok` "
+                  "with L_B off by more than 0.3 mm or R by more than 1 %, or the run says "
+                  "nothing. Found and done: saturated frames were `ok` with R 1.5 % (gain "
+                  "1.5) to 5 % (gain 2.5) low: `measure` now gives them the status "
+                  "`saturated: ...` when more than 5 % of the pixels are clipped; frames out "
+                  "of order were measured silently (L_B 29.2 mm for a frame whose truth is "
+                  "17.0 mm; reversed frames gave theta_c = 100 instead of 157 degrees): "
+                  "`run` now warns when L_B falls as theta grows.", "",
+                  "| case | outcome | silent wrong number |", "|---|---|---|"]
+        for h in hard:
+            lines.append(f"| {h['case']} | {h['outcome'].replace('|', '/')} | "
+                         f"{'**yes**' if h['silent_wrong'] else 'no'} |")
     lines += ["", "## Every set-up", "",
               "| W/D0 | L/L0 | R0/L0 | theta_c (rad) | radius modes: dE / max E "
               "(extra stretch) | round trip theta / M (x tol) | float32 | failed | s |",
@@ -439,11 +567,14 @@ def main(argv=None):
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     rows, turns, n = sweep(quick=args.quick, workers=args.workers)
+    hard = hard_frames()
     text = report(rows, turns=turns, n=n, quick=args.quick,
-                  seconds=time.perf_counter() - t0)
+                  seconds=time.perf_counter() - t0, hard=hard)
     Path(args.out).write_text(text)
     bad = sum(r["error"].startswith("CRASH") or any(r["fail"].values()) for r in rows)
-    print(f"{len(rows)} set-ups, {bad} with a failure; wrote {args.out}")
+    silent = sum(h["silent_wrong"] for h in hard)
+    print(f"{len(rows)} set-ups, {bad} with a failure; {len(hard)} hard-frame cases, "
+          f"{silent} with a silent wrong number; wrote {args.out}")
     return 0
 
 

@@ -6,7 +6,6 @@ the failures the sweep found in the model are pinned as strict xfails until fixe
 """
 
 import importlib.util
-import math
 from pathlib import Path
 
 import numpy as np
