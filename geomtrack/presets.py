@@ -116,17 +116,18 @@ class PipelinePreset:
 
 # The values are chosen from docs/error_vs_runtime.md. Model: the angle step
 # dominates the error of the full model (linear interpolation between angles, error
-# ~ step^2): "fast" 5 degrees (~1e-4 of max E) with tol = 1e-8 (its error, ~1e-10
-# in the torque, is far below the step's; the time it saves is in the report),
-# "precise" 0.25 degrees (~2e-7).
+# ~ step^2): "fast" 5 degrees (~1e-4 of max E), "precise" 0.25 degrees (~2e-7).
+# A looser tol saves too little to be worth its torque error, so every preset keeps
+# the default (and `geomtrack model`, whose curves take no tol, applies the preset
+# exactly).
 # The frozen radius is about three times faster per angle but a modelling choice
 # with a floor of a few per cent on the paper's set-up, so no preset uses it.
 # Pipeline: "fast" is the knee of the curve (downsampling by 2, every 4th of those
 # rows, grey levels of the first frame: a few 1e-3 mm in L_B, well inside the 0.3 mm
 # target, for about a sixth of the time per frame); "precise" every row at full
-# resolution (the default already is so at up to 15 px/mm).
+# resolution (the default already is so below 20 px/mm).
 _MODEL = {
-    "fast": ModelPreset("fast", step_deg=5.0, radius="consistent", tol=1e-8),
+    "fast": ModelPreset("fast", step_deg=5.0, radius="consistent"),
     "default": ModelPreset("default", step_deg=1.0, radius="consistent"),
     "precise": ModelPreset("precise", step_deg=0.25, radius="consistent"),
 }
