@@ -57,6 +57,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import cv2
 import numpy as np
 
 from .segment import MeasureError, flatten, row_runs
@@ -308,8 +309,15 @@ def _check_saturation(image):
     if not np.issubdtype(image.dtype, np.integer):
         return
     top = np.iinfo(image.dtype).max
+    if image.ndim == 2 and image.dtype in (np.uint8, np.uint16):
+        lo, hi = cv2.minMaxLoc(image)[:2]  # one fast pass: most frames clip nowhere
+        if 0 < lo and hi < top:
+            return
+    # Every 4th row and column: the share of clipped pixels to within a few 0.1 %
+    # at a sixteenth of the cost of reading the whole frame twice.
+    sample = image[::4, ::4]
     for value, where in ((top, "full scale"), (0, "zero")):
-        frac = np.count_nonzero(image == value) / image.size
+        frac = np.count_nonzero(sample == value) / sample.size
         if frac > SATURATED_FRACTION:
             raise MeasureError(f"saturated: {100 * frac:.0f} % of the pixels at {where} "
                                f"({value}), more than {100 * SATURATED_FRACTION:.0f} %: "
