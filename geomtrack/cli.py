@@ -21,6 +21,7 @@ def _user_errors():
 
     from .compare import CompareError
     from .frames import FrameError
+    from .presets import PresetError
     from .results import ResultError
     from .rods import RodsError
     from .scene import SceneError
@@ -28,7 +29,7 @@ def _user_errors():
     from .synth import RenderError
 
     return (SceneError, ModelError, FrameError, MeasureError, ResultError, RenderError,
-            CompareError, RodsError, FileExistsError, FileNotFoundError)
+            CompareError, RodsError, PresetError, FileExistsError, FileNotFoundError)
 
 
 # --- model -----------------------------------------------------------------
