@@ -293,8 +293,8 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         out = _nan_result(str(exc) or type(exc).__name__, stages)
     out["R_band_mm"] = float(extra.get("R_band_mm", math.nan))
     suspect = view.calibration.get("suspect")
-    if suspect and out["status"] == "ok":
-        out["status"] = suspect
+    if suspect and (out["status"] == "ok" or out["status"].startswith("suspect")):
+        out["status"] = suspect  # the view's doubt is the root cause of any other
     return out
 
 
@@ -303,6 +303,10 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
 #: crossings, so widths and R come out biased (R 1.5 % low when 74 % of a backlit
 #: frame is clipped, tests/test_hard_frames.py) with nothing else to show it.
 SATURATED_FRACTION = 0.05
+
+#: Disagreement of the two helix-end estimates, in standard deviations, beyond which
+#: a frame is "suspect" rather than "ok" (the ends are then kept apart, not blended).
+SUSPECT_END_SIGMA = 5.0
 
 
 def _check_saturation(image):
@@ -462,13 +466,22 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     else:
         R_out, R_err_out = R_band, R_band_err
     LB_err = math.sqrt(LB_var + 2 * floor ** 2)
+    status = "ok"
+    if opt.symmetric and np.isfinite(z_b) and np.isfinite(v_b):
+        # The helix of the model is centred: ends far apart beyond their errors mean
+        # a wrong frame angle or a pair that is not what the scene says.
+        gap = abs((L / 2 - z_t) - (z_b - L / 2))
+        n_sigma = gap / math.sqrt(v_t + v_b + 2 * floor ** 2)
+        if n_sigma > SUSPECT_END_SIGMA:
+            status = (f"suspect: the helix ends disagree by {gap:.2f} mm "
+                      f"({n_sigma:.0f} sigma); is the frame's angle right?")
     if LB <= 0:
         return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": LB_err, "R_mm": math.nan,
                 "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
                 "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
     return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
             "R_mm": float(R_out), "R_err_mm": float(R_err_out), "pitch_mm": float(pitch),
-            "z_top_mm": float(zt_c), "z_bottom_mm": float(zb_c), "status": "ok",
+            "z_top_mm": float(zt_c), "z_bottom_mm": float(zb_c), "status": status,
             "stages": tuple(stages)}
 
 

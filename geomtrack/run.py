@@ -152,8 +152,9 @@ def _clean_row(row):
             return failed_row(f"failed: measure_frame returned {name} = {value!r}")
     out["contact"] = bool(row["contact"])
     out["stages"] = tuple(str(s) for s in row.get("stages", ()))
-    if out["status"] != "ok":
-        # A frame that is not ok carries no measurement, whatever came back.
+    if out["status"] != "ok" and not out["status"].startswith("suspect"):
+        # A frame that could not be measured carries no measurement, whatever came
+        # back; a suspect one keeps its numbers beside the reason to doubt them.
         for name in _ROW_FLOATS:
             out[name] = math.nan
     return out
@@ -389,7 +390,9 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                 stage_counts.update(row["stages"])
 
     ok = status == "ok"
-    order_warnings = _order_warnings(angles, contact, cols, ok)
+    # suspect frames carry numbers too, and are often exactly the misplaced ones
+    measured = ok | np.char.startswith(status.astype(str), "suspect")
+    order_warnings = _order_warnings(angles, contact, cols, measured)
     for text in order_warnings:
         # a UserWarning: the run's own, which `geomtrack measure` prints
         warnings.warn(text, UserWarning, stacklevel=2)
@@ -448,7 +451,8 @@ def _order_warnings(angles, contact, cols, ok):
     not three, standard deviations). Returns one message per run (naming the first
     such pair and the count), or none.
     """
-    m = ok & contact & np.isfinite(cols["L_B_mm"])
+    # frames without contact count as L_B = 0: losing the helix is a fall too
+    m = ok & np.isfinite(cols["L_B_mm"])
     idx = np.flatnonzero(m)
     if idx.size < 2:
         return []

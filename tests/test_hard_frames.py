@@ -184,12 +184,14 @@ def test_frames_out_of_order_are_flagged(short_sequence):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             res = measure_sequence(sc, frames[order], progress=False)
-        ok = res.status == "ok"
-        wrong = ok & (np.abs(res.L_B_mm - truth["L_B_mm"]) > LB_TOL_MM)
+        wrong = ~(np.abs(res.L_B_mm - truth["L_B_mm"]) <= LB_TOL_MM)
         assert wrong.any()          # the case is a real one
+        # either every wrong frame says so in its status (the helix ends disagree),
+        # or the run warns that the frames are out of order, in the provenance too
+        flagged = all(st != "ok" for st in res.status[wrong])
         said = [str(w.message) for w in caught if "out of order" in str(w.message)]
-        assert said, [str(w.message) for w in caught]
-        assert any("out of order" in t for t in res.provenance["warnings"])
+        recorded = any("out of order" in t for t in res.provenance["warnings"])
+        assert flagged or (said and recorded), (list(res.status), said)
 
 
 def test_frames_in_order_raise_no_order_warning(short_sequence):

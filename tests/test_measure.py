@@ -228,3 +228,20 @@ def test_front_lit_bright_filaments_are_flagged_not_silently_wrong():
     dark, truth, _ = measure_at(small_scene(lighting="front"), 600.0)
     assert dark["status"] == "ok"
     assert abs(dark["R_mm"] / truth["R_mm"] - 1) <= 0.01
+
+
+@pytest.mark.parametrize("claimed", [350.0, 550.0, 650.0, 700.0])
+def test_a_frame_measured_at_the_wrong_angle_is_suspect(claimed):
+    # The bottom junction depends on the frame's angle (x = R cos(theta - theta_c/2)):
+    # told a wrong angle, the two helix ends disagree and the frame must say so.
+    # (Not every wrong angle is caught: where the bottom fit is not possible, or the
+    # cosine happens to agree, only the top end speaks; see the issue note.)
+    sc = small_scene()
+    img0, _ = synth.render_frame(sc, 0.0)
+    view = find_view(img0, sc)
+    img, truth = synth.render_frame(sc, 600.0, index=1)
+    right = measure_frame(img, view, sc, 600.0, options=MeasureOptions())
+    wrong = measure_frame(img, view, sc, claimed, options=MeasureOptions())
+    assert right["status"] == "ok"
+    assert abs(right["L_B_mm"] - truth["L_B_mm"]) <= 0.3
+    assert wrong["status"].startswith("suspect: the helix ends disagree")
