@@ -139,7 +139,8 @@ class Twist:
     render, optional to measure (where a mismatch with the frames is an error).
     """
     start_deg: float = _f(float, 0.0, _finite)
-    step_deg: float | None = _f(float, None, _finite)
+    step_deg: float | None = _f(float, None, lambda k, v: (math.isfinite(v) and v != 0) or _raise(
+        f"{k} = {v!r}: expected a finite, non-zero angle step"))
     angles_csv: str | None = _f(str, None)
     count: int | None = _f(int, None, lambda k, v: v >= 1 or _raise(
         f"{k} = {v!r}: expected a whole number >= 1"))

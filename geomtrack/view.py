@@ -546,6 +546,16 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     if given is not None:
         ppm = float(given)
         calib["method"] = "given (camera.px_per_mm)" if px_per_mm is None else "given (argument)"
+        off = ppm / float(self_ppm) - 1
+        calib["given_vs_image"] = float(off)
+        if abs(off) > 5 * opt.disagreement_warn:
+            # The image measures W (or W + 2R) itself: a scale that contradicts it
+            # makes every length and radius wrong by the same factor.
+            calib["suspect"] = (f"suspect: px_per_mm = {ppm:g} given, but the clamp "
+                                f"separation in the image says {float(self_ppm):.4g}")
+            warnings.warn(f"the given px_per_mm = {ppm:g} disagrees with the image's "
+                          f"{float(self_ppm):.4g} (from W) by {100 * off:+.1f} %: check "
+                          "camera.px_per_mm", UserWarning, stacklevel=2)
     else:
         ppm = float(self_ppm)
         calib["method"] = ("self-calibrated from the clamp separation W" if not in_contact

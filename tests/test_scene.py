@@ -71,6 +71,7 @@ def test_embedded_paper_scene_is_the_papers_setup():
     ("camera__px_per_mm", -3.0, "camera.px_per_mm"),
     ("twist__count", 0, "twist.count"),
     ("twist__step_deg", True, "twist.step_deg"),
+    ("twist__step_deg", 0.0, "twist.step_deg"),
 ])
 def test_bad_value_names_key_and_value(key, value, culprit):
     with pytest.raises(SceneError) as info:

@@ -166,3 +166,29 @@ def test_front_lit_filaments_are_seen_as_shaded_and_a_lost_edge_warns():
     img, _ = synth.render_frame(sc, 0.0)
     with pytest.warns(UserWarning, match="narrower"):
         find_view(img, sc)
+
+
+def test_a_given_scale_that_contradicts_the_image_makes_frames_suspect():
+    # The image measures the clamp separation W itself; a wrong camera.px_per_mm
+    # would scale every length and radius by the same wrong factor.
+    from geomtrack.measure import MeasureOptions, measure_frame
+    from geomtrack.synth import render_frame
+    from geomtrack.scene import scene_from_dict
+
+    raw = {"filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
+           "clamps": {"separation_mm": 12.0, "distance_mm": 80.0},
+           "twist": {"step_deg": 10.0, "count": 100},
+           "camera": {"px_per_mm": 10.0}, "render": {"px_per_mm": 10.0, "seed": 2}}
+    good = scene_from_dict(raw)
+    raw["camera"]["px_per_mm"] = 7.0
+    bad = scene_from_dict(raw)
+    img0, _ = render_frame(good, 0.0)
+    img, _ = render_frame(good, 600.0, index=1)
+    view = find_view(img0, good)
+    assert "suspect" not in view.calibration
+    assert measure_frame(img, view, good, 600.0, options=MeasureOptions())["status"] == "ok"
+    with pytest.warns(UserWarning, match="px_per_mm = 7 disagrees"):
+        wrong = find_view(img0, bad)
+    assert wrong.calibration["given_vs_image"] == pytest.approx(7.0 / 10.0 - 1, abs=0.01)
+    r = measure_frame(img, wrong, bad, 600.0, options=MeasureOptions())
+    assert r["status"].startswith("suspect: px_per_mm = 7 given")
