@@ -12,6 +12,17 @@ import argparse
 import sys
 
 
+def positive_int(text):
+    """argparse type of --workers: a whole number >= 1, checked before any work."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number >= 1")
+    return value
+
+
 def _user_errors():
     """Exception types that mean bad input, not a bug: reported without a traceback.
 
@@ -114,7 +125,7 @@ def _add_render(sub):
     p.add_argument("--torque", metavar="CSV",
                    help="also write a synthetic torque record (theta_deg,torque_Nmm)")
     p.add_argument("--force", action="store_true", help="replace existing outputs")
-    p.add_argument("--workers", type=int, default=1, metavar="N",
+    p.add_argument("--workers", type=positive_int, default=1, metavar="N",
                    help="processes rendering in parallel (frames do not depend on it)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_render)
@@ -130,6 +141,9 @@ def _run_render(args):
     scene = load_scene(args.scene)
     if args.torque and Path(args.torque).exists() and not args.force:
         raise FileExistsError(f"{args.torque} exists: not overwritten (use --force)")
+    if args.torque and not Path(args.torque).parent.is_dir():
+        raise FileNotFoundError(f"cannot write --torque {args.torque}: the folder "
+                                f"{Path(args.torque).parent} does not exist")
     fmt, out = (("h5", args.out) if args.out else ("png", args.png_dir) if args.png_dir
                 else ("tiff", args.tiff))
     truth = sequence_truth(scene)
@@ -146,15 +160,6 @@ def _run_render(args):
 
 # --- measure ---------------------------------------------------------------
 def _add_measure(sub):
-    def positive_int(text):
-        try:
-            value = int(text)
-        except ValueError:
-            value = 0
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number >= 1")
-        return value
-
     p = sub.add_parser(
         "measure", help="measure L_B, R and theta_c in a frame sequence",
         description="Measure every frame of a sequence (contact, L_B, R, pitch, helix ends) "
@@ -322,7 +327,7 @@ def _add_demo(sub):
     p.add_argument("--out", default="geomtrack-demo",
                    help="output folder (default: ./geomtrack-demo; an earlier demo's "
                         "folder is replaced)")
-    p.add_argument("--workers", type=int, default=2,
+    p.add_argument("--workers", type=positive_int, default=2,
                    help="processes for rendering and measuring (default 2)")
     p.add_argument("--force", action="store_true",
                    help="replace a non-empty output folder that is not an earlier demo's")

@@ -137,6 +137,9 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
 
     import model
 
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        # checked before the output folder is touched
+        raise ValueError(f"workers = {workers!r}: expected a whole number >= 1")
     scene = demo_scene() if scene is None else scene
     out = _prepare(out_dir, force)
 

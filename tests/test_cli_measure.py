@@ -163,8 +163,6 @@ def test_bad_worker_count_is_refused_by_argparse(case, capsys, workers):
 
 @pytest.fixture(scope="module")
 def rendered_png(tmp_path_factory):
-    for mod in ("geomtrack.measure", "geomtrack.sequence", "geomtrack.stack"):
-        pytest.importorskip(mod, reason="the measurement or the stack writer is not built")
     from importlib.resources import files
 
     from geomtrack.scene import load_scene

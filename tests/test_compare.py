@@ -119,9 +119,8 @@ def test_torque_csv_missing_file_is_a_compare_error(tmp_path):
 
 
 def test_torque_csv_reads_what_synth_writes(tmp_path, scene):
-    synth = pytest.importorskip("geomtrack.synth")
-    if not hasattr(synth, "write_torque_csv"):
-        pytest.skip("geomtrack.synth.write_torque_csv not there yet")
+    from geomtrack import synth
+
     theta = np.arange(0.0, 50.0)
     torque = 0.1 * theta + 0.5
     synth.write_torque_csv(tmp_path / "t.csv", theta, torque)

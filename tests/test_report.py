@@ -253,14 +253,12 @@ def test_cli_compare_end_to_end(tmp_path, inputs, capsys):
 
 
 def test_cli_compare_with_truth_from_a_stack(tmp_path, capsys):
-    stack = pytest.importorskip("geomtrack.stack")
+    from geomtrack import stack
+
     scene = _scene().replace(twist_step_deg=60.0, twist_count=13, render_width_px=96,
                              render_height_px=320, render_px_per_mm=1.5,
                              camera_px_per_mm=1.5, render_supersample=1)
-    try:
-        stack.write_stack(scene, tmp_path / "stack.h5", fmt="h5", progress=False)
-    except TypeError:
-        pytest.skip("geomtrack.stack.write_stack signature differs")
+    stack.write_stack(scene, tmp_path / "stack.h5", fmt="h5", progress=False)
     truth = stack.read_truth(tmp_path / "stack.h5")
     t = {k: np.asarray(truth[k], dtype=float) for k in ("theta_deg", "L_B_mm", "R_mm")}
     t["contact"] = np.asarray(truth["contact"]) > 0

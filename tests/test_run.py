@@ -328,8 +328,6 @@ def test_memory_does_not_grow_with_the_number_of_frames(tmp_path):
 # --- end to end with the real measurement, on a rendered sequence ----------------------
 @pytest.fixture(scope="module")
 def rendered(tmp_path_factory):
-    for mod in ("geomtrack.measure", "geomtrack.sequence"):
-        pytest.importorskip(mod, reason="the per-frame measurement is not built")
     from importlib.resources import files
 
     from geomtrack.scene import load_scene

@@ -319,9 +319,8 @@ def test_closed_form_geometry_follows_eq_LB():
 
 
 def test_model_geometry_agrees_with_model_solve():
-    model = pytest.importorskip("model")
-    if not hasattr(model, "solve"):
-        pytest.skip("model.solve not built yet")
+    import model
+
     sc = _scene()
     truth = synth.sequence_truth(sc.replace(twist_step_deg=200.0, twist_count=8))
     sol = model.solve(sc.pair(), np.radians(truth["theta_deg"]))
@@ -452,10 +451,10 @@ def test_torque_record_is_model_torque_plus_noise_and_drift(tmp_path):
     sc = _scene().replace(twist_step_deg=10.0, twist_count=400)
     th, clean = synth.torque_record(sc, noise_Nmm=0.0, drift_Nmm=0.0)
     np.testing.assert_array_equal(th, sc.angles_deg())
-    model = pytest.importorskip("model")
-    if hasattr(model, "solve"):
-        M = np.asarray(model.solve(sc.pair(), np.radians(th)).torque) * 1e3
-        np.testing.assert_allclose(clean, M, rtol=1e-12)
+    import model
+
+    M = np.asarray(model.solve(sc.pair(), np.radians(th)).torque) * 1e3
+    np.testing.assert_allclose(clean, M, rtol=1e-12)
     _, noisy = synth.torque_record(sc, noise_Nmm=0.05, drift_Nmm=0.0, seed=1)
     assert np.std(noisy - clean) == pytest.approx(0.05, rel=0.15)
     _, drift = synth.torque_record(sc, noise_Nmm=0.0, drift_Nmm=0.2, seed=1)
