@@ -95,8 +95,8 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
     Without a contact frame, theta_c is NaN ("no contact"); with one contact
     frame only, theta_c is the middle of the bracket between the last frame out
     of contact and the first in contact, with the bracket's uniform-distribution
-    error. A sequence in contact from its first frame gets the contact angle
-    computed from the scene, eq. (thetac) with R = R0/sqrt(lambda0).
+    error. A sequence in contact from its first frame has no measured theta_c
+    (NaN, and the method says why): the frames do not show where contact began.
     """
     th = _as_1d("theta_deg", theta_deg)
     n = th.size
@@ -114,15 +114,10 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
         return math.nan, math.nan, "no contact in the sequence"
     first = int(np.argmax(c))
     if first == 0:
-        if scene is None:
-            return math.nan, math.nan, "in contact from the first frame"
-        R0 = scene.filament.radius_mm
-        lam0 = scene.clamps.distance_mm / scene.filament.relaxed_length_mm
-        W = scene.clamps.separation_mm
-        R = R0 / math.sqrt(lam0)
-        tc = 2 * math.degrees(math.atan2(math.sqrt(max((W - 2 * R) * (W + 2 * R), 0.0)), 2 * R))
-        return tc, math.nan, ("in contact from the first frame: computed from the scene, "
-                              "eq. (thetac) with R = R0/sqrt(lambda0)")
+        # Nothing in the frames says where contact began: a value computed from the
+        # scene here would be the model's, and would agree with it by construction.
+        return math.nan, math.nan, (f"in contact from the first frame (theta = {th[0]:g} "
+                                    "deg): theta_c lies before it and is not measured")
     lo_b, hi_b = th[first - 1], th[first]
     idx = np.flatnonzero(c & (th >= hi_b) & (lb > 0))
     L = scene.clamps.distance_mm if scene is not None else None

@@ -76,10 +76,11 @@ def test_no_contact_and_contact_from_the_start():
         "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
         "clamps": {"separation_mm": 2.45, "distance_mm": 80.0},
         "twist": {"step_deg": 10.0}})
+    # In contact from the first frame: the frames do not show where contact began,
+    # so nothing is reported as measured (the model's value would agree by construction).
     tc, err, method = estimate_theta_c([0, 10, 20], [1, 1, 1], [70, 71, 72], scene=sc)
-    R = 1.27 / math.sqrt(80 / 70)
-    assert tc == pytest.approx(2 * math.degrees(math.acos(2 * R / 2.45)))
-    assert "first frame" in method
+    assert math.isnan(tc) and math.isnan(err)
+    assert "first frame" in method and "not measured" in method
 
 
 def test_failed_frames_are_ignored():
