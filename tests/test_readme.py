@@ -18,7 +18,7 @@ def test_readme_opens_with_the_two_commands():
     assert re.search(r"^pip install '\.\[test\]' && python -m pytest", first, re.M)
 
 
-def test_readme_model_example_runs_and_prints_the_papers_figures(capsys):
+def test_readme_model_example_runs_and_prints_what_its_comment_says(capsys):
     block = re.search(r"## The model in Python\n\n```python\n(.*?)```", _text(), re.S)
     assert block, "README has no Python example under 'The model in Python'"
     namespace = {}
@@ -29,5 +29,9 @@ def test_readme_model_example_runs_and_prints_the_papers_figures(capsys):
     assert theta_c_deg == np.degrees(sol.theta_c)
     assert L_B_mm == 1e3 * sol.L_B[-1]
     assert M_peak_Nmm == 1e3 * sol.torque.max()
-    assert pair.L / pair.L0 == 1.14 or abs(pair.L / pair.L0 - 1.14) < 1e-12
+    assert abs(pair.L / pair.L0 - 1.14) < 1e-12
+    # and the contact angle printed solves eq. (thetac) with eq. (lambda1), written out here
+    tc = np.radians(theta_c_deg)
+    lam = pair.L / pair.L0 * np.sqrt(1 + (pair.W / pair.L * np.sin(tc / 2)) ** 2)
+    assert abs(pair.W * np.cos(tc / 2) - 2 * pair.R0 / np.sqrt(lam)) < 1e-12
     assert namespace["loop"].loop
