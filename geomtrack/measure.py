@@ -59,6 +59,7 @@ from dataclasses import asdict, dataclass
 
 import cv2
 import numpy as np
+from model import contact_angle
 
 from .segment import MeasureError, flatten, row_runs
 from .view import (MIN_GAP_PX, View, ViewOptions, deskew, robust_line, shaded_run_options,
@@ -155,11 +156,6 @@ def _nan_result(status, stages, contact=False):
             "R_mm": math.nan, "R_err_mm": math.nan, "pitch_mm": math.nan,
             "z_top_mm": math.nan, "z_bottom_mm": math.nan, "status": status,
             "stages": tuple(stages)}
-
-
-def _contact_angle(W, R):
-    """theta_c (rad) of W cos(theta_c/2) = 2R, eq. (thetac), without cancellation."""
-    return 2.0 * math.atan2(math.sqrt(max((W - 2 * R) * (W + 2 * R), 0.0)), 2 * R)
 
 
 def _blocks(z, gap):
@@ -516,7 +512,7 @@ def envelope_half_width(z, L_B, *, theta, W, L, R, theta_c=None):
         x1 = 0.5 * W * (1 + (math.cos(theta) - 1) * z / L)
         slope = 0.5 * W * (math.cos(theta) - 1) / L
         return np.abs(x1) + R * math.sqrt(1 + slope ** 2)
-    tc = _contact_angle(W, R) if theta_c is None else theta_c
+    tc = contact_angle(W, R) if theta_c is None else theta_c
     zt, zb = (L - L_B) / 2, (L + L_B) / 2
     hw = np.empty_like(z)
     top = z < zt
@@ -581,7 +577,7 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, s
         return _nan_result("in contact from the start: too few rows with one silhouette",
                            stages, contact=True)
     R = R_pre
-    tc = _contact_angle(W, R)
+    tc = contact_angle(W, R)
     if theta < tc:
         return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": 0.0, "R_mm": math.nan,
                 "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
@@ -680,7 +676,7 @@ def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz):
     a, b, cov, k = best[1]
     clamp = 0.5 * W * math.cos(theta)
     sgn = 1.0 if abs((a + b * L) - clamp) <= abs(-(a + b * L) - clamp) else -1.0
-    tc = _contact_angle(W, R)
+    tc = contact_angle(W, R)
     J = R * math.cos(theta - tc / 2)
     dJ = math.cos(theta - tc / 2) + R * math.sin(theta - tc / 2) * (
         -2.0 / math.sqrt(max(W * W - 4 * R * R, 1e-300)))
@@ -714,7 +710,7 @@ def _combine(z_t, v_t, z_b, v_b, L, symmetric):
 def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, stages, *, margin,
                   LB_guess=None):
     """R (mm), its error and the pitch from the maxima of the bundle width."""
-    tc = _contact_angle(W, R_guess)
+    tc = contact_angle(W, R_guess)
     LB = z_bottom - z_top if LB_guess is None else LB_guess
     if not (LB > 0) or theta - tc <= 0:
         return math.nan, math.nan, math.nan

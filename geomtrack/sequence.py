@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from model import contact_angle
 
 from .segment import MeasureError
 
@@ -173,7 +174,7 @@ def _geometric(th, c, R, scene, guess):
     d = (W - 2 * Rc) * (W + 2 * Rc)
     if d <= 0:
         return None
-    tc = 2 * math.degrees(math.atan2(math.sqrt(d), 2 * Rc))
+    tc = math.degrees(contact_angle(W, Rc))
     # error from the scatter of R about its trend near the onset
     near = ok & (np.abs(th - guess) <= max(60.0, 3 * float(np.median(np.diff(th)))))
     sR = float(np.std(R[near], ddof=1) / math.sqrt(near.sum())) if near.sum() > 2 else 0.002 * Rc

@@ -33,6 +33,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from model import contact_angle
 
 __all__ = ["RenderError", "FrameGeometry", "View", "FRAME_TRUTH_KEYS", "FRONT_LIGHT",
            "AMBIENT", "SPECULAR", "SHININESS",
@@ -89,11 +90,6 @@ def _dims(pair_or_scene):
     except AttributeError:
         raise RenderError(f"expected a Scene or a model.FilamentPair, not "
                           f"{type(pair_or_scene).__name__}") from None
-
-
-def _contact_angle(W, R):
-    """theta_c (rad) from W cos(theta_c/2) = 2R, eq. (thetac), without cancellation."""
-    return 2.0 * np.arctan2(np.sqrt(np.maximum((W - 2 * R) * (W + 2 * R), 0.0)), 2 * R)
 
 
 @dataclass(frozen=True)
@@ -160,7 +156,7 @@ def _closed_form(d, theta):
     """
     lam0 = d.L / d.L0
     R = d.R0 / math.sqrt(lam0)
-    tc = float(_contact_angle(d.W, R))
+    tc = float(contact_angle(d.W, R))
     theta = np.asarray(theta, dtype=float)
     contact = np.abs(theta) >= tc  # a negative twist is the mirror image
     Dq = R * np.maximum(np.abs(theta) - tc, 0.0) / d.L
@@ -192,7 +188,7 @@ def _model_shape(pair_or_scene, d, theta):
     lam = np.broadcast_to(np.asarray(sol.stretch, dtype=float), theta.shape)
     # Before contact the filament radius is R0/sqrt(lambda) whatever sol.R says.
     R = np.where(contact, np.asarray(sol.R, dtype=float) / _MM, d.R0 / np.sqrt(lam))
-    tc_frame = _contact_angle(d.W, R)
+    tc_frame = contact_angle(d.W, R)
     tc_seq = float(np.ravel(np.asarray(sol.theta_c, dtype=float))[0])
     return np.where(contact, L_B, 0.0), R, contact, tc_frame, lam, tc_seq
 
@@ -271,7 +267,7 @@ def frame_geometry(pair_or_scene, theta_deg, *, L_B_mm=None, R_mm=None, geometry
         raise RenderError(f"R_mm = {R_mm!r}: the filaments (diameter {2 * R_mm:g} mm) "
                           f"would overlap at the clamps, W = {d.W:g} mm")
     theta = abs(math.radians(theta_deg))  # a negative twist is the mirror image
-    tc = float(_contact_angle(d.W, R_mm))
+    tc = float(contact_angle(d.W, R_mm))
     if L_B_mm is None:
         L_B_mm = 0.0
     if not (0 <= L_B_mm <= d.L) or not math.isfinite(L_B_mm):
@@ -1256,7 +1252,7 @@ def _model_torque_Nmm(scene, theta):
     V = math.pi * d.R0 ** 2 * d.L0  # mm^3, one filament
     dl = lam0 - 1
     R = d.R0 / math.sqrt(lam0)
-    tc = float(_contact_angle(d.W, R))
+    tc = float(contact_angle(d.W, R))
     Dw = math.sqrt((d.W - 2 * R) * (d.W + 2 * R)) / d.L
     Dq = R * np.maximum(theta - tc, 0) / d.L
     q0 = d.R0 * theta / d.L0

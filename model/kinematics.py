@@ -21,8 +21,8 @@ import numpy as np
 
 from .params import FilamentPair, ModelError
 
-__all__ = ["RADIUS_MODES", "theta_c", "stretch_before_contact", "HelixState",
-           "helix_state", "check_radius"]
+__all__ = ["RADIUS_MODES", "theta_c", "contact_angle", "stretch_before_contact",
+           "HelixState", "helix_state", "check_radius"]
 
 RADIUS_MODES = ("consistent", "frozen")
 
@@ -40,6 +40,31 @@ def check_radius(radius):
 def _check_pair(pair):
     if not isinstance(pair, FilamentPair):
         raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair")
+
+
+def contact_angle(W, R):
+    """Twist angle at which filaments of radius R, clamped W apart, touch.
+
+    Parameters
+    ----------
+    W : float or ndarray, clamp separation (any length unit)
+    R : float or ndarray, filament radius (same unit)
+
+    Returns
+    -------
+    theta_c : float or ndarray, rad; 0 where W <= 2R
+
+    Notes
+    -----
+    W cos(theta_c/2) = 2R, eq. (thetac), as 2 atan2(sqrt((W - 2R)(W + 2R)), 2R):
+    2 arccos(2R/W) loses every digit when W is within 1e-8 of 2R. This is the
+    geometry alone, for a given R; :func:`theta_c` also solves for the R that the
+    twist-induced stretch gives.
+    """
+    W = np.asarray(W, dtype=float)
+    R = np.asarray(R, dtype=float)
+    out = 2.0 * np.arctan2(np.sqrt(np.maximum((W - 2 * R) * (W + 2 * R), 0.0)), 2 * R)
+    return float(out) if out.ndim == 0 else out
 
 
 def theta_c(pair, *, radius="consistent"):
