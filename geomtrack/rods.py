@@ -285,120 +285,16 @@ def clamp_angle(t, *, rate, ramp_time):
 
 
 # --- contact geometry ---------------------------------------------------------
-def _gaps_kernel(xa, ra, xb, rb, gap, seg, par, normal):
+def _gaps_core(xa, ra, xb, rb, cut, gap, seg, par, normal):
     """For every node of rod a, the closest segment of rod b and the surface gap.
 
-    Pure loops so that numba can compile it; see :func:`node_segment_gaps`.
-    """
-    na = xa.shape[1]
-    nb = xb.shape[1] - 1
-    for i in range(na):
-        best = 1e300
-        bj = 0
-        bt = 0.0
-        bn0 = 0.0
-        bn1 = 0.0
-        bn2 = 0.0
-        # node radius: mean of the adjacent elements' radii
-        if i == 0:
-            rai = ra[0]
-        elif i == na - 1:
-            rai = ra[na - 2]
-        else:
-            rai = 0.5 * (ra[i - 1] + ra[i])
-        for j in range(nb):
-            e0 = xb[0, j + 1] - xb[0, j]
-            e1 = xb[1, j + 1] - xb[1, j]
-            e2 = xb[2, j + 1] - xb[2, j]
-            d0 = xa[0, i] - xb[0, j]
-            d1 = xa[1, i] - xb[1, j]
-            d2 = xa[2, i] - xb[2, j]
-            ee = e0 * e0 + e1 * e1 + e2 * e2
-            t = (d0 * e0 + d1 * e1 + d2 * e2) / ee
-            if t < 0.0:
-                t = 0.0
-            elif t > 1.0:
-                t = 1.0
-            c0 = d0 - t * e0
-            c1 = d1 - t * e1
-            c2 = d2 - t * e2
-            dist = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-            g = dist - rai - rb[j]
-            if g < best:
-                best = g
-                bj = j
-                bt = t
-                bn0 = c0 / dist
-                bn1 = c1 / dist
-                bn2 = c2 / dist
-        gap[i] = best
-        seg[i] = bj
-        par[i] = bt
-        normal[0, i] = bn0
-        normal[1, i] = bn1
-        normal[2, i] = bn2
-
-
-def node_segment_gaps(xa, ra, xb, rb):
-    """Surface gap from every node of rod a to the closest segment of rod b.
-
-    Parameters
-    ----------
-    xa : (3, na) ndarray of float, m
-        Node positions of rod a.
-    ra : (na - 1,) ndarray of float, m
-        Element radii of rod a (a node has the mean radius of its elements).
-    xb : (3, nb + 1) ndarray of float, m
-        Node positions of rod b.
-    rb : (nb,) ndarray of float, m
-        Element radii of rod b.
-
-    Returns
-    -------
-    gap : (na,) ndarray of float, m
-        Centre-line distance minus the two radii (negative: penetration).
-    segment : (na,) ndarray of int
-        Index of the closest segment of rod b.
-    t : (na,) ndarray of float
-        Position of the closest point along that segment, in [0, 1].
-    normal : (3, na) ndarray of float
-        Unit vector from the closest point on rod b to the node of rod a.
-    """
-    xa = np.ascontiguousarray(xa, dtype=float)
-    xb = np.ascontiguousarray(xb, dtype=float)
-    ra = np.ascontiguousarray(ra, dtype=float)
-    rb = np.ascontiguousarray(rb, dtype=float)
-    if xa.ndim != 2 or xa.shape[0] != 3 or ra.shape != (xa.shape[1] - 1,):
-        raise RodsError(f"rod a: positions of shape {xa.shape} and radii of shape "
-                        f"{ra.shape}: expected (3, n + 1) and (n,)")
-    if xb.ndim != 2 or xb.shape[0] != 3 or rb.shape != (xb.shape[1] - 1,):
-        raise RodsError(f"rod b: positions of shape {xb.shape} and radii of shape "
-                        f"{rb.shape}: expected (3, n + 1) and (n,)")
-    n = xa.shape[1]
-    gap = np.empty(n)
-    seg = np.empty(n, dtype=np.int64)
-    par = np.empty(n)
-    normal = np.empty((3, n))
-    _kernels()["gaps"](xa, ra, xb, rb, gap, seg, par, normal)
-    return gap, seg, par, normal
-
-
-def _window_gaps_kernel(xa, ra, xb, rb, gap, seg, par, normal):
-    """As :func:`_gaps_kernel`, but only against the segments of rod b near in z.
-
-    When the nodes of rod b rise monotonically in z (always so for a twisted pair
-    under tension) a node of rod a can only touch segments whose z-range comes
-    within the two largest radii of its own z; they are found by bisection. Nodes
-    with no such segment get ``gap = +inf``. Falls back to the full search when
-    rod b is not monotonic.
+    Only segments of rod b whose z-range comes within ``cut`` of the node's z
+    are searched (found by bisection; rod b's nodes must rise in z unless
+    ``cut`` is infinite). Pure loops so that numba can compile it; see
+    :func:`node_segment_gaps`. A node with no segment in reach gets ``gap = +inf``.
     """
     na = xa.shape[1]
     nn = xb.shape[1]
-    for j in range(nn - 1):
-        if xb[2, j + 1] <= xb[2, j]:
-            _gaps_kernel(xa, ra, xb, rb, gap, seg, par, normal)
-            return
-    cut = ra.max() + rb.max()
     for i in range(na):
         zi = xa[2, i]
         # first node of b with z >= zi - cut
@@ -458,6 +354,71 @@ def _window_gaps_kernel(xa, ra, xb, rb, gap, seg, par, normal):
         normal[0, i] = bn0
         normal[1, i] = bn1
         normal[2, i] = bn2
+
+
+def _gaps_kernel(xa, ra, xb, rb, gap, seg, par, normal):
+    """Every segment of rod b against every node of rod a (see :func:`_gaps_core`)."""
+    _gaps_core(xa, ra, xb, rb, np.inf, gap, seg, par, normal)
+
+
+def node_segment_gaps(xa, ra, xb, rb):
+    """Surface gap from every node of rod a to the closest segment of rod b.
+
+    Parameters
+    ----------
+    xa : (3, na) ndarray of float, m
+        Node positions of rod a.
+    ra : (na - 1,) ndarray of float, m
+        Element radii of rod a (a node has the mean radius of its elements).
+    xb : (3, nb + 1) ndarray of float, m
+        Node positions of rod b.
+    rb : (nb,) ndarray of float, m
+        Element radii of rod b.
+
+    Returns
+    -------
+    gap : (na,) ndarray of float, m
+        Centre-line distance minus the two radii (negative: penetration).
+    segment : (na,) ndarray of int
+        Index of the closest segment of rod b.
+    t : (na,) ndarray of float
+        Position of the closest point along that segment, in [0, 1].
+    normal : (3, na) ndarray of float
+        Unit vector from the closest point on rod b to the node of rod a.
+    """
+    xa = np.ascontiguousarray(xa, dtype=float)
+    xb = np.ascontiguousarray(xb, dtype=float)
+    ra = np.ascontiguousarray(ra, dtype=float)
+    rb = np.ascontiguousarray(rb, dtype=float)
+    if xa.ndim != 2 or xa.shape[0] != 3 or ra.shape != (xa.shape[1] - 1,):
+        raise RodsError(f"rod a: positions of shape {xa.shape} and radii of shape "
+                        f"{ra.shape}: expected (3, n + 1) and (n,)")
+    if xb.ndim != 2 or xb.shape[0] != 3 or rb.shape != (xb.shape[1] - 1,):
+        raise RodsError(f"rod b: positions of shape {xb.shape} and radii of shape "
+                        f"{rb.shape}: expected (3, n + 1) and (n,)")
+    n = xa.shape[1]
+    gap = np.empty(n)
+    seg = np.empty(n, dtype=np.int64)
+    par = np.empty(n)
+    normal = np.empty((3, n))
+    _kernels()["gaps"](xa, ra, xb, rb, gap, seg, par, normal)
+    return gap, seg, par, normal
+
+
+def _window_gaps_kernel(xa, ra, xb, rb, gap, seg, par, normal):
+    """As :func:`_gaps_kernel`, but only against the segments of rod b near in z.
+
+    When the nodes of rod b rise monotonically in z (always so for a twisted pair
+    under tension) a node of rod a can only touch segments whose z-range comes
+    within the two largest radii of its own z. Falls back to the full search when
+    rod b is not monotonic.
+    """
+    nn = xb.shape[1]
+    for j in range(nn - 1):
+        if xb[2, j + 1] <= xb[2, j]:
+            _gaps_core(xa, ra, xb, rb, np.inf, gap, seg, par, normal)
+            return
+    _gaps_core(xa, ra, xb, rb, ra.max() + rb.max(), gap, seg, par, normal)
 
 
 def _penalty_kernel(xa, ra, va, ma, la, fa, xb, rb, vb, mb, fb, k, zeta, gap, seg, par,
@@ -534,14 +495,15 @@ def _kernels():
         try:
             from numba import njit
         except ImportError:
-            _KERNELS.update(gaps=_gaps_kernel, window=_window_gaps_kernel,
+            _KERNELS.update(core=_gaps_core, gaps=_gaps_kernel, window=_window_gaps_kernel,
                             penalty=_penalty_kernel, clamp_values=_clamp_values_kernel,
                             clamp_rates=_clamp_rates_kernel)
         else:
             # each kernel calls the previous one: compile it against the jitted one
             ns = {"math": math, "np": np}
             out = {}
-            for key, fn in (("gaps", _gaps_kernel), ("window", _window_gaps_kernel),
+            for key, fn in (("core", _gaps_core), ("gaps", _gaps_kernel),
+                            ("window", _window_gaps_kernel),
                             ("penalty", _penalty_kernel),
                             ("clamp_values", _clamp_values_kernel),
                             ("clamp_rates", _clamp_rates_kernel)):
