@@ -842,17 +842,19 @@ def _pixel_shifts(rows, cols):
     return np.modf(g1 * r + g2 * c + 0.5)[0], np.modf(g2 * r + g1 * c + 0.5)[0]
 
 
+def _dense_rays(r0, r1, c0, c1):
+    """One ray per pixel centre of the block [r0, r1) x [c0, c1): (index, cols, rows)."""
+    row = np.arange(r0, r1, dtype=float)[:, None]
+    col = np.arange(c0, c1, dtype=float)[None, :]
+    return (slice(r0, r1), slice(c0, c1)), col, row
+
+
 def _radiance(v, obj, opt, ss):
     """Noise-free radiance image (H, W) with edge pixels anti-aliased by ss x ss samples."""
     h, w = v.height_px, v.width_px
     buf = _Buffer((h, w))
 
-    def dense(r0, r1, c0, c1):
-        row = np.arange(r0, r1, dtype=float)[:, None]
-        col = np.arange(c0, c1, dtype=float)[None, :]
-        return (slice(r0, r1), slice(c0, c1)), col, row
-
-    _cast(v, obj, dense, buf, h, w)
+    _cast(v, obj, _dense_rays, buf, h, w)
     img = _shade(v, obj, opt, lambda i: ((i % w).astype(float), (i // w).astype(float)),
                  buf.t.ravel(), buf.k.ravel()).reshape(h, w)
     if ss <= 1:
@@ -870,7 +872,6 @@ def _radiance(v, obj, opt, ss):
         return cv2.dilate(a, kern, borderType=cv2.BORDER_REPLICATE) \
             - cv2.erode(a, kern, borderType=cv2.BORDER_REPLICATE)
 
-    n_caps = len(obj.a)
     fil = np.concatenate([[0], obj.fil, 3 + np.arange(len(obj.boxes))]).astype(np.uint8)
     cls = fil[buf.k + 1]
     tf = np.where(np.isfinite(buf.t), buf.t, 0.0).astype(np.float32)
@@ -1066,12 +1067,7 @@ def label_frame(scene, theta_deg, *, L_B_mm=None, R_mm=None):
     h, w = v.height_px, v.width_px
     buf = _Buffer((h, w))
 
-    def dense(r0, r1, c0, c1):
-        row = np.arange(r0, r1, dtype=float)[:, None]
-        col = np.arange(c0, c1, dtype=float)[None, :]
-        return (slice(r0, r1), slice(c0, c1)), col, row
-
-    _cast(v, obj, dense, buf, h, w)
+    _cast(v, obj, _dense_rays, buf, h, w)
     n_caps = len(obj.a)
     labels = np.zeros((h, w), dtype=np.uint8)
     caps = (buf.k >= 0) & (buf.k < n_caps)

@@ -191,6 +191,15 @@ def shaded_run_options(diameter_px, edge_sigma_px):
     return dict(min_width_px=0.3 * diameter_px, local_inset_px=2.5 * edge_sigma_px)
 
 
+def _weighted_line(x, y, w):
+    """Weighted least squares about the weighted mean of x: (coef, A, M, xm)."""
+    xm = np.average(x, weights=w)
+    A = np.column_stack([np.ones_like(x), x - xm])
+    AtW = A.T * w
+    M = AtW @ A
+    return np.linalg.solve(M, AtW @ y), A, M, xm
+
+
 def robust_line(x, y, *, w=None, clip=3.5, iters=4):
     """Weighted least-squares line y = a + b x with iterative outlier rejection.
 
@@ -217,14 +226,8 @@ def robust_line(x, y, *, w=None, clip=3.5, iters=4):
     keep = np.isfinite(x) & np.isfinite(y) & (w > 0)
     if keep.sum() < 3:
         raise MeasureError(f"a line fit needs at least 3 points, got {int(keep.sum())}")
-    a = b = 0.0
     for _ in range(iters):
-        xs, ys, ws = x[keep], y[keep], w[keep]
-        xm = np.average(xs, weights=ws)
-        A = np.column_stack([np.ones_like(xs), xs - xm])
-        AtW = A.T * ws
-        M = AtW @ A
-        coef = np.linalg.solve(M, AtW @ ys)
+        coef, _, _, xm = _weighted_line(x[keep], y[keep], w[keep])
         res = y - (coef[0] + coef[1] * (x - xm))
         scale = 1.4826 * np.median(np.abs(res[keep])) + 1e-12
         new = keep & (np.abs(res) <= clip * scale * np.sqrt(np.max(w) / np.maximum(w, 1e-300)))
@@ -232,11 +235,7 @@ def robust_line(x, y, *, w=None, clip=3.5, iters=4):
             break
         keep = new
     xs, ys, ws = x[keep], y[keep], w[keep]
-    xm = np.average(xs, weights=ws)
-    A = np.column_stack([np.ones_like(xs), xs - xm])
-    AtW = A.T * ws
-    M = AtW @ A
-    coef = np.linalg.solve(M, AtW @ ys)
+    coef, A, M, xm = _weighted_line(xs, ys, ws)
     res = ys - A @ coef
     dof = max(len(xs) - 2, 1)
     s2 = float(np.sum(ws * res ** 2) / dof)
@@ -497,7 +496,6 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         tilt = math.atan(b)
         ct = math.cos(tilt)
         outer = float(np.median((right[:, 0] - left[:, 0])[keep]) * ct)
-    tan_t = math.tan(tilt)
 
     # clamp faces, sub-pixel, along the axis
     if clamps_visible:
