@@ -135,7 +135,6 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
     from .results import write_result
     from .run import measure_sequence
 
-    import model
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         # checked before the output folder is touched
@@ -162,13 +161,11 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
     comparison = _compare.compare(result, scene, torque=torque_path, truth=truth)
     report_md = _report.write_report(comparison, out / "report", force=True)
 
-    pair = scene.pair()
-    theta = np.deg2rad(np.asarray(result.theta_deg, dtype=float))
-    sol = model.solve(pair, theta)
+    # the model at the measured angles and its torque-control figures: the comparison's
+    mod, ctl, tc = comparison.model, comparison.control, comparison.theta_c
     contact = np.asarray(result.contact, dtype=bool) & np.asarray(truth["contact"], dtype=bool)
     L_B = np.asarray(result.L_B_mm, dtype=float)
     R = np.asarray(result.R_mm, dtype=float)
-    hyst = model.hysteresis(pair)
     status = np.asarray(result.status).astype(str)
 
     return DemoSummary(
@@ -176,17 +173,17 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
         report=Path(report_md),
         theta_c_measured_deg=float(result.theta_c_deg),
         theta_c_measured_err_deg=float(result.theta_c_err_deg),
-        theta_c_model_deg=math.degrees(model.theta_c(pair, radius="consistent")),
-        theta_c_model_frozen_deg=math.degrees(model.theta_c(pair, radius="frozen")),
+        theta_c_model_deg=float(tc["consistent_deg"]),
+        theta_c_model_frozen_deg=float(tc["frozen_deg"]),
         theta_c_truth_deg=float(truth["theta_c_deg"]),
         L_B_err_truth_mm=_abs_stats((L_B - truth["L_B_mm"])[contact]),
         R_err_truth_pct=_abs_stats((100 * (R / truth["R_mm"] - 1))[contact]),
-        L_B_err_model_mm=_abs_stats((L_B - 1e3 * sol.L_B)[contact]),
-        R_err_model_pct=_abs_stats((100 * (R / (1e3 * sol.R) - 1))[contact]),
-        M_peak_Nmm=1e3 * hyst.M_peak,
-        theta_peak_deg=math.degrees(hyst.theta_peak),
-        M_min_Nmm=1e3 * hyst.M_min,
-        theta_min_deg=math.degrees(hyst.theta_min),
+        L_B_err_model_mm=_abs_stats((L_B - mod.L_B_mm)[contact]),
+        R_err_model_pct=_abs_stats((100 * (R / mod.R_mm - 1))[contact]),
+        M_peak_Nmm=float(ctl.M_peak_Nmm),
+        theta_peak_deg=float(ctl.theta_peak_deg),
+        M_min_Nmm=float(ctl.M_min_Nmm),
+        theta_min_deg=float(ctl.theta_min_deg),
         n_frames=int(status.size),
         n_ok=int(np.sum(status == "ok")),
         stages_skipped=tuple(result.stages_skipped),

@@ -40,6 +40,12 @@ def test_demo_summary_agrees_with_its_own_files(small_demo):
     assert summary.theta_c_model_deg == pytest.approx(math.degrees(model.theta_c(pair)))
     hyst = model.hysteresis(pair)
     assert summary.M_peak_Nmm == pytest.approx(1e3 * hyst.M_peak)
+    assert summary.M_min_Nmm == pytest.approx(1e3 * hyst.M_min)
+    # the errors against the model, from model.solve here
+    sol = model.solve(pair, np.radians(result.theta_deg))
+    inside = np.asarray(result.contact, bool) & np.asarray(sol.contact, bool)
+    err = np.abs(result.L_B_mm - 1e3 * sol.L_B)[inside]
+    assert summary.L_B_err_model_mm[1] == pytest.approx(np.nanmax(err), rel=1e-9, abs=1e-12)
     # The report's table says the same as the summary.
     with open(out / "report" / "residuals.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
