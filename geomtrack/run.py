@@ -231,26 +231,39 @@ def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, wor
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(spec, view, scene, options, measure_frame))
 
+    def died(i):
+        return RuntimeError(f"a worker process died while measuring frame {i} or a frame "
+                            "after it (out of memory? a crash in a library?); run with "
+                            "workers=1 to see the frame's own error")
+
     def oldest():
         i, fut = pending.popleft()
         try:
             row = fut.result()
         except BrokenProcessPool as exc:
-            raise RuntimeError(f"a worker process died while measuring frame {i} or a frame "
-                               "after it (out of memory? a crash in a library?); run with "
-                               "workers=1 to see the frame's own error") from exc
+            raise died(i) from exc
         bar.update(1)
         return row
+
+    def submit(i, *args):
+        # a pool already broken by an earlier frame refuses new work right here
+        try:
+            return ex.submit(_work, i, *args)
+        except BrokenProcessPool as exc:
+            first = pending[0][0] if pending else i
+            raise died(first) from exc
 
     try:
         for i, theta in enumerate(angles):
             if spec is None:  # frames in memory: they have to be sent
                 try:
-                    fut = ex.submit(_work, i, float(theta), source.grey(i))
+                    image = source.grey(i)
                 except FrameError as exc:
                     fut = _Done(failed_row(f"unreadable: {exc}"))
+                else:
+                    fut = submit(i, float(theta), image)
             else:
-                fut = ex.submit(_work, i, float(theta))
+                fut = submit(i, float(theta))
             pending.append((i, fut))
             while len(pending) >= window:
                 yield oldest()
