@@ -24,23 +24,10 @@ def positive_int(text):
 
 
 def _user_errors():
-    """Exception types that mean bad input, not a bug: reported without a traceback.
+    """Exception types that mean bad input, not a bug: reported without a traceback."""
+    from .errors import GeomtrackError
 
-    Imported only when an exception is on its way out, so ``--help`` stays fast.
-    """
-    from model import ModelError
-
-    from .compare import CompareError
-    from .frames import FrameError
-    from .presets import PresetError
-    from .results import ResultError
-    from .rods import RodsError
-    from .scene import SceneError
-    from .segment import MeasureError
-    from .synth import RenderError
-
-    return (SceneError, ModelError, FrameError, MeasureError, ResultError, RenderError,
-            CompareError, RodsError, PresetError, FileExistsError, FileNotFoundError)
+    return (GeomtrackError, FileExistsError, FileNotFoundError)
 
 
 # --- model -----------------------------------------------------------------
@@ -248,7 +235,7 @@ def _add_compare(sub):
 def _run_compare(args):
     from pathlib import Path
 
-    from .compare import compare
+    from .comparison import compare
     from .report import write_report
 
     out = Path(args.out)
@@ -257,7 +244,7 @@ def _run_compare(args):
                               "to replace it")
     truth = None
     if args.truth is not None:
-        from .compare import CompareError
+        from .comparison import CompareError
         from .stack import read_truth
 
         try:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-import model
+import geomtrack.model as model
 
 from .atomic import atomic_path
 

@@ -128,7 +128,7 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
     -------
     summary : DemoSummary
     """
-    from . import compare as _compare
+    from . import comparison as _compare
     from . import report as _report
     from . import stack as _stack
     from . import synth as _synth

@@ -38,6 +38,7 @@ import struct
 
 import cv2
 import numpy as np
+from .errors import GeomtrackError
 
 __all__ = ["FrameError", "FrameSource", "open_frames", "to_grey", "natural_key",
            "IMAGE_SUFFIXES", "HDF5_SUFFIXES"]
@@ -53,7 +54,7 @@ _DEFAULT_DATASET = "/frames"
 _LUMA_RGB = np.array([0.299, 0.587, 0.114])
 
 
-class FrameError(ValueError):
+class FrameError(GeomtrackError, ValueError):
     """A frame sequence, or one of its frames, that cannot be read as expected."""
 
 

@@ -59,7 +59,7 @@ from dataclasses import asdict, dataclass
 
 import cv2
 import numpy as np
-from model import contact_angle
+from geomtrack.model import contact_angle
 
 from .segment import MeasureError, flatten, row_runs
 from .view import (MIN_GAP_PX, View, ViewOptions, deskew, robust_line, shaded_run_options,

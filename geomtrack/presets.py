@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from .errors import GeomtrackError
 
 __all__ = ["PresetError", "PRESETS", "DEFAULT", "ModelPreset", "PipelinePreset",
            "model_preset", "pipeline_preset", "model_curve"]
@@ -34,7 +35,7 @@ PRESETS = ("fast", "default", "precise")
 DEFAULT = "default"
 
 
-class PresetError(ValueError):
+class PresetError(GeomtrackError, ValueError):
     """An unknown preset name or an invalid preset value."""
 
 
@@ -205,7 +206,7 @@ def model_curve(pair, theta, *, preset):
     on the torque (:func:`model.energy_from_torque`): cheap, and only as good as
     the Hookean limit (small pre-stretch and twist).
     """
-    import model
+    import geomtrack.model as model
 
     if not isinstance(preset, ModelPreset):
         raise PresetError(f"preset = {preset!r}: expected a ModelPreset")
@@ -213,7 +214,7 @@ def model_curve(pair, theta, *, preset):
     if not preset.closed_form:
         sol = model.solve(pair, theta, **preset.solve_kwargs())
         return sol.energy, sol.torque, sol.l_B
-    from model import hookean
+    from geomtrack.model import hookean
 
     thc = model.theta_c(pair, radius="frozen")
     after = theta > thc

@@ -1,6 +1,6 @@
 """The comparison report: PNG figures, residual tables and ``report.md``.
 
-:func:`write_report` turns a :class:`geomtrack.compare.Comparison` into a folder a
+:func:`write_report` turns a :class:`geomtrack.comparison.Comparison` into a folder a
 physicist reads::
 
     REPORT_DIR/
@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .compare import CompareError
+from .comparison import CompareError
 
 __all__ = ["write_report", "residuals_csv", "residuals_markdown", "FIGURES",
            "RODS_FIGURE"]
@@ -740,7 +740,7 @@ def write_report(comparison, out_dir, *, force=False):
 
     Parameters
     ----------
-    comparison : geomtrack.compare.Comparison
+    comparison : geomtrack.comparison.Comparison
     out_dir : path-like
         The report folder. It is built in a temporary folder beside it and renamed
         into place, so it is either complete or absent.
@@ -759,7 +759,7 @@ def write_report(comparison, out_dir, *, force=False):
     CompareError
         ``comparison`` is not a Comparison.
     """
-    from .compare import Comparison
+    from .comparison import Comparison
 
     if not isinstance(comparison, Comparison):
         raise CompareError(f"write_report needs a Comparison, not {type(comparison).__name__}")

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path, commit
+from .errors import GeomtrackError
 
 __all__ = ["ResultError", "MeasureResult", "write_result", "read_result",
            "check_writable", "to_json", "COLUMNS", "FLOAT_COLUMNS", "UNITS", "FORMAT"]
@@ -52,7 +53,7 @@ FORMAT = "geomtrack.measure/1"
 _SEQUENCE = ("theta_c_deg", "theta_c_err_deg", "px_per_mm", "R_360_mm")
 
 
-class ResultError(ValueError):
+class ResultError(GeomtrackError, ValueError):
     """A measurement result (object or file) that is not what it should be."""
 
 

@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path, refuse_existing
+from .errors import GeomtrackError
 
 __all__ = ["RodsError", "RodSettings", "RodGeometry", "RodsResult", "rod_geometry",
            "clamp_angle", "clamp_rate", "node_segment_gaps", "contact_length",
@@ -73,7 +74,7 @@ COLUMNS = ("theta_deg", "torque_top_Nmm", "torque_bottom_Nmm", "axial_force_N",
 OPTIONAL = ("kinetic_energy_mJ", "drag_torque_Nmm")
 
 
-class RodsError(ValueError):
+class RodsError(GeomtrackError, ValueError):
     """Bad settings for a rod simulation, a bad rods table, or PyElastica missing."""
 
 
@@ -956,7 +957,7 @@ def model_residuals(result, scene, *, after_contact_only=False):
         Torque and L_B for the full model and for twist + stretch only
         (``model.solve(..., terms=("twist", "stretch"))``).
     """
-    import model
+    import geomtrack.model as model
 
     pair = scene.pair()
     th = np.radians(result.theta_deg)

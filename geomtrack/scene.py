@@ -17,12 +17,13 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
+from .errors import GeomtrackError
 
 __all__ = ["SceneError", "Scene", "Filament", "Clamps", "Twist", "Camera",
            "Torque", "Render", "load_scene", "scene_from_dict"]
 
 
-class SceneError(ValueError):
+class SceneError(GeomtrackError, ValueError):
     """A scene file (or dictionary) that does not describe a valid experiment."""
 
 
@@ -302,7 +303,7 @@ class Scene:
 
     def pair(self):
         """The filament pair in SI units, as :class:`model.FilamentPair`."""
-        from model import FilamentPair
+        from geomtrack.model import FilamentPair
 
         mm = 1e-3
         return FilamentPair(R0=self.filament.radius_mm * mm,

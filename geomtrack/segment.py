@@ -31,13 +31,14 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from .errors import GeomtrackError
 
 __all__ = ["MeasureError", "as_gray", "estimate_background", "detect_polarity",
            "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "local_level_edges",
            "interior_flatness"]
 
 
-class MeasureError(ValueError):
+class MeasureError(GeomtrackError, ValueError):
     """An image (or its view geometry) that cannot be measured; the message says why."""
 
 

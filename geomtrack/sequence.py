@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from model import contact_angle
+from geomtrack.model import contact_angle
 
 from .segment import MeasureError
 

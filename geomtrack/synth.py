@@ -33,7 +33,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from model import contact_angle
+from geomtrack.model import contact_angle
+from .errors import GeomtrackError
 
 __all__ = ["RenderError", "FrameGeometry", "View", "FRAME_TRUTH_KEYS", "FRONT_LIGHT",
            "AMBIENT", "SPECULAR", "SHININESS",
@@ -42,7 +43,7 @@ __all__ = ["RenderError", "FrameGeometry", "View", "FRAME_TRUTH_KEYS", "FRONT_LI
            "sequence_truth", "torque_record", "write_torque_csv"]
 
 
-class RenderError(ValueError):
+class RenderError(GeomtrackError, ValueError):
     """A synthetic experiment that cannot be drawn as asked (bad scene or arguments)."""
 
 
@@ -173,7 +174,7 @@ def _closed_form(d, theta):
 def _model_shape(pair_or_scene, d, theta):
     """Shape from ``model.solve`` (consistent radius); None if the model is not there."""
     try:
-        import model
+        import geomtrack.model as model
         solve = model.solve
     except (ImportError, AttributeError):
         return None
@@ -1233,7 +1234,7 @@ def torque_record(scene, *, noise_Nmm=None, drift_Nmm=None, seed=None):
 def _model_torque_Nmm(scene, theta):
     """Model torque (N mm) at theta (rad): ``model.solve(...).torque`` if it exists."""
     try:
-        import model
+        import geomtrack.model as model
 
         sol = model.solve(scene.pair(), theta)
         M = np.asarray(sol.torque, dtype=float)

@@ -1,9 +1,11 @@
 """The elasto-geometric model of a twisted pair of neo-Hookean filaments (SI units).
 
 Chopin, Biswas & Kudrolli, "Energetics of twisted elastic filament pairs",
-Phys. Rev. E 109, 025003 (2024). Pure numpy/scipy, no I/O.
+Phys. Rev. E 109, 025003 (2024). Pure numpy/scipy, no I/O. Installed as
+``geomtrack.model``; it imports nothing of geomtrack but the error base.
 
->>> import numpy as np, model
+>>> import numpy as np
+>>> import geomtrack.model as model
 >>> pair = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
 >>> sol = model.solve(pair, np.radians(np.arange(0, 1801)))
 >>> sol.theta_c, sol.torque.shape                                   # doctest: +SKIP

@@ -11,13 +11,14 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
+from geomtrack.errors import GeomtrackError
 
 __all__ = ["ModelError", "FilamentPair"]
 
 _EPS = 2.0 ** -52
 
 
-class ModelError(ValueError):
+class ModelError(GeomtrackError, ValueError):
     """Parameters or options that do not describe a valid filament pair or request."""
 
 

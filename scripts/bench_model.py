@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-import model
+import geomtrack.model as model
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from test_model_solve import Ref  # noqa: E402  (the tests' independent reference)

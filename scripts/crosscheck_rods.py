@@ -32,7 +32,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import model  # noqa: E402
+import geomtrack.model as model  # noqa: E402
 from geomtrack import load_scene  # noqa: E402
 from geomtrack.rods import (RodSettings, axial_force_at_rest, read_rods_csv,  # noqa: E402
                             rod_geometry, simulate, write_rods_csv)

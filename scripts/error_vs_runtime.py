@@ -37,7 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import model  # noqa: E402
+import geomtrack.model as model  # noqa: E402
 from geomtrack import presets  # noqa: E402
 
 FIX = ROOT / "fixtures"

@@ -49,7 +49,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import model  # noqa: E402
+import geomtrack.model as model  # noqa: E402
 
 TURN = 2 * math.pi
 R0 = 1.27e-3

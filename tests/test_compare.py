@@ -1,4 +1,4 @@
-"""geomtrack.compare: the residual table reports what was put into the measurement.
+"""geomtrack.comparison: the residual table reports what was put into the measurement.
 
 A measurement is built from synthetic truth (``geomtrack.synth.sequence_truth``: the
 model's geometry, as the renderer draws it) and perturbed by known amounts; the
@@ -11,8 +11,8 @@ from importlib.resources import files
 import numpy as np
 import pytest
 
-import model
-from geomtrack.compare import (REF_CLOSED, REF_FROZEN, REF_MODEL, REF_TRUTH, CompareError,
+import geomtrack.model as model
+from geomtrack.comparison import (REF_CLOSED, REF_FROZEN, REF_MODEL, REF_TRUTH, CompareError,
                                compare, read_torque_csv, residual)
 from geomtrack.results import MeasureResult
 from geomtrack.scene import load_scene
@@ -427,7 +427,7 @@ def test_shaded_loop_area_is_the_models_dissipated_energy(scene, plain):
 
 
 def test_model_curves_are_the_model_in_lab_units(scene):
-    from geomtrack.compare import model_curves
+    from geomtrack.comparison import model_curves
 
     theta = np.linspace(0.0, 900.0, 91)
     c = model_curves(scene.pair(), theta)
@@ -506,7 +506,7 @@ def rods_csv(scene, tmp_path_factory):
 
 
 def test_rods_offset_appears_as_that_rms(scene, plain, rods_csv):
-    from geomtrack.compare import REF_RODS_FULL, REF_RODS_TWIST_STRETCH
+    from geomtrack.comparison import REF_RODS_FULL, REF_RODS_TWIST_STRETCH
 
     res, _ = plain
     cmp = compare(res, scene, rods=rods_csv)
@@ -552,7 +552,7 @@ def test_rods_offset_appears_as_that_rms(scene, plain, rods_csv):
 
 
 def test_rods_rows_are_those_of_model_residuals(scene, plain, rods_csv):
-    from geomtrack.compare import REF_RODS_FULL, REF_RODS_TWIST_STRETCH
+    from geomtrack.comparison import REF_RODS_FULL, REF_RODS_TWIST_STRETCH
     from geomtrack.rods import model_residuals, read_rods_csv
 
     res, _ = plain

@@ -4,7 +4,7 @@ import mpmath
 import numpy as np
 import pytest
 
-import model
+import geomtrack.model as model
 
 
 @pytest.mark.parametrize("rel", [1e-12, 1e-8, 1e-3, 0.5, 15.0])

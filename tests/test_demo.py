@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-import model
+import geomtrack.model as model
 from geomtrack.cli import main
 from geomtrack.demo import demo_scene, run_demo
 from geomtrack.results import read_result

@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 
-import model
+import geomtrack.model as model
 from geomtrack.cli import main
 from geomtrack.curves import COLUMNS, read_curves_csv, scene_curves, write_curves
 from geomtrack.scene import load_scene

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-import model
+import geomtrack.model as model
 
 # the paper's hysteresis figure: dL/L0 = 1 %, W/D0 = 16
 HYST = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.01, L=0.172, W=16 * 2.54e-3, mu=1.43e6)

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-import model
-from model import hookean as H
+import geomtrack.model as model
+from geomtrack.model import hookean as H
 
 PAPER = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
 TS = ("twist", "stretch")

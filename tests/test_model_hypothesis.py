@@ -5,7 +5,7 @@ import math
 import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-import model
+import geomtrack.model as model
 
 geometry = st.fixed_dictionaries({
     "slender": st.floats(1e-4, 0.1),              # R0 / L0

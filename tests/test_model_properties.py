@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-import model
+import geomtrack.model as model
 
 MU = 1.43e6
 PAPER = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=MU)
@@ -256,7 +256,7 @@ def test_dense_fallback_search_finds_the_same_minimiser():
     # the path taken when no derivative sign change brackets the best grid point
     import importlib
 
-    S = importlib.import_module("model.solve")
+    S = importlib.import_module("geomtrack.model.solve")
     theta = np.array([4.0, 10.0, 30.0])
     sol = model.solve(PAPER, theta)
     lb = S._dense_minimise(PAPER, theta, np.zeros(3), np.ones(3), "consistent",

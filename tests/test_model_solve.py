@@ -10,7 +10,7 @@ import mpmath as mp
 import numpy as np
 import pytest
 
-import model
+import geomtrack.model as model
 
 mp.mp.dps = 30
 

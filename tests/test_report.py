@@ -14,10 +14,10 @@ from importlib.resources import files
 import numpy as np
 import pytest
 
-import model
+import geomtrack.model as model
 from geomtrack import __version__
 from geomtrack.cli import main
-from geomtrack.compare import REF_MODEL, REF_TRUTH, compare
+from geomtrack.comparison import REF_MODEL, REF_TRUTH, compare
 from geomtrack.report import FIGURES, write_report
 from geomtrack.results import MeasureResult, write_result
 from geomtrack.scene import load_scene
@@ -475,7 +475,7 @@ def test_rods_figure_carries_the_rods_and_both_models(rods_report):
 
 
 def test_rods_rows_in_the_written_tables(rods_report):
-    from geomtrack.compare import REF_RODS_FULL, REF_RODS_TWIST_STRETCH
+    from geomtrack.comparison import REF_RODS_FULL, REF_RODS_TWIST_STRETCH
 
     cmp, out, md, touch, sol = rods_report
     with open(out / "residuals.csv", newline="") as fh:
@@ -516,7 +516,7 @@ def test_without_rods_the_report_has_no_rods(report):
 
 
 def test_cli_compare_with_rods(tmp_path, inputs, capsys):
-    from geomtrack.compare import REF_RODS_FULL
+    from geomtrack.comparison import REF_RODS_FULL
 
     scene, truth, res, _ = inputs
     write_result(res, tmp_path / "result.h5")

@@ -338,7 +338,7 @@ def test_small_run_touches_where_straight_filaments_meet():
 
 def test_model_residuals_measure_the_offset_from_the_model():
     """A table made of the model's own curves plus known offsets gives back the offsets."""
-    import model
+    import geomtrack.model as model
 
     scene = load_scene(PAPER)
     theta = np.arange(0.0, 721.0, 5.0)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import model
+import geomtrack.model as model
 from geomtrack import presets
 from geomtrack.measure import MeasureOptions
 

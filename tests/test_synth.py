@@ -319,7 +319,7 @@ def test_closed_form_geometry_follows_eq_LB():
 
 
 def test_model_geometry_agrees_with_model_solve():
-    import model
+    import geomtrack.model as model
 
     sc = _scene()
     truth = synth.sequence_truth(sc.replace(twist_step_deg=200.0, twist_count=8))
@@ -451,7 +451,7 @@ def test_torque_record_is_model_torque_plus_noise_and_drift(tmp_path):
     sc = _scene().replace(twist_step_deg=10.0, twist_count=400)
     th, clean = synth.torque_record(sc, noise_Nmm=0.0, drift_Nmm=0.0)
     np.testing.assert_array_equal(th, sc.angles_deg())
-    import model
+    import geomtrack.model as model
 
     M = np.asarray(model.solve(sc.pair(), np.radians(th)).torque) * 1e3
     np.testing.assert_allclose(clean, M, rtol=1e-12)

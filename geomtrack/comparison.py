@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from .errors import GeomtrackError
 
 __all__ = ["CompareError", "Residual", "ModelCurves", "TorqueComparison",
            "TorqueControl", "Comparison", "read_torque_csv", "residual",
@@ -59,7 +60,7 @@ REF_RODS_FULL = "rods: full model - rods"
 REF_RODS_TWIST_STRETCH = "rods: twist + stretch model - rods"
 
 
-class CompareError(ValueError):
+class CompareError(GeomtrackError, ValueError):
     """Inputs that cannot be compared: a bad torque file, mismatched truth, ..."""
 
 
@@ -289,7 +290,7 @@ class ModelCurves:
 
 def _closed_form_L_B_mm(pair, theta_rad):
     """Bundle length of eq. (LB), mm, from :mod:`model.hookean`."""
-    from model import hookean
+    from geomtrack.model import hookean
 
     L_B, _ = hookean.bundle_after_contact(pair, theta_rad)  # eq. (LB)
     return np.asarray(L_B, dtype=float) * _MM
@@ -314,7 +315,7 @@ def model_curves(pair, theta_deg, *, radius="consistent", terms=MODEL_TERMS,
     -------
     ModelCurves
     """
-    import model
+    import geomtrack.model as model
 
     theta_deg = np.asarray(theta_deg, dtype=float).ravel()
     sol = model.solve(pair, np.deg2rad(theta_deg), radius=radius, terms=tuple(terms),
@@ -416,7 +417,7 @@ def torque_control(pair, theta_max_deg, *, n=4001):
     -------
     TorqueControl
     """
-    import model
+    import geomtrack.model as model
 
     h = model.hysteresis(pair)
     has_loop = bool(h.loop)
@@ -469,7 +470,7 @@ class TorqueComparison:
 
 
 def _compare_torque(pair, torque):
-    import model
+    import geomtrack.model as model
 
     theta, m, source = _torque_arrays(torque)
     curves = model_curves(pair, theta)
@@ -897,7 +898,7 @@ def compare(result, scene, *, torque=None, truth=None, rods=None):
     geomtrack.scene.SceneError
         A scene file that cannot be read or is invalid.
     """
-    import model
+    import geomtrack.model as model
 
     from . import __version__
     from .scene import Scene, load_scene

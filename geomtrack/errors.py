@@ -1,0 +1,14 @@
+"""The one base class of every error that geomtrack raises on purpose.
+
+A :class:`GeomtrackError` means bad input or a run that cannot go on (a scene
+key out of range, an unreadable frame source, an output that would overwrite
+an input), never a bug: the command line reports it in one line, without a
+traceback. Each module's error derives from it and from :class:`ValueError`,
+so code written against the older ``ValueError`` contract still catches it.
+"""
+
+__all__ = ["GeomtrackError"]
+
+
+class GeomtrackError(Exception):
+    """Base class of every error raised by geomtrack and geomtrack.model."""
