@@ -1,9 +1,14 @@
 """Read and validate ``scene.toml``, the description of one experiment.
 
-The format is the contract of ``shared/SCENE.md``: lengths in mm, modulus in MPa,
-angles in degrees. Everything is validated here, once, and a bad file raises
-:class:`SceneError` naming the key, the value and what was expected. The model
-speaks SI; :meth:`Scene.pair` is the one place where units are converted.
+The format is the contract of ``docs/scene_format.md``: lengths in mm, modulus in
+MPa, angles in degrees. Everything is validated here, once, and a bad file raises
+:class:`SceneError` naming the key, the value and what was expected. Values are
+checked in the file's units, before any conversion: finite, positive where they
+must be, and within the ranges the model's float arithmetic is tested for
+(:data:`LIMITS`). A value that is valid but looks like a unit mistake (a radius in
+metres, a filament narrower than 2 px, twist angles in radians) is an error where
+it cannot be real and a :class:`SceneWarning` where it could be. The model speaks
+SI; :meth:`Scene.pair` is the one place where units are converted.
 
 A synthetic scene adds a ``[render]`` section (see :class:`Render`), read by
 :mod:`geomtrack.synth`.
@@ -13,18 +18,78 @@ from __future__ import annotations
 
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
 from .errors import GeomtrackError
 
-__all__ = ["SceneError", "Scene", "Filament", "Clamps", "Twist", "Camera",
-           "Torque", "Render", "load_scene", "scene_from_dict"]
+__all__ = ["SceneError", "SceneWarning", "Scene", "Filament", "Clamps", "Twist",
+           "Camera", "Torque", "Render", "load_scene", "scene_from_dict", "LIMITS",
+           "MIN_FILAMENT_PX"]
 
 
 class SceneError(GeomtrackError, ValueError):
     """A scene file (or dictionary) that does not describe a valid experiment."""
+
+
+class SceneWarning(UserWarning):
+    """A valid scene value that looks like a unit mistake (metres for mm, radians
+    for degrees); the message names the key and the likely mistake."""
+
+
+#: Accepted ranges, in the scene's units, of the values the model computes with:
+#: ``key -> (low, high)``, both inclusive (angles: of the magnitude). Within them,
+#: and with ``clamps.separation_mm`` at most ``LIMITS["separation_over_radius"]``
+#: times ``filament.radius_mm`` and ``LIMITS["separation_over_distance"]`` times
+#: ``clamps.distance_mm``, ``model.solve`` runs in float64 without overflow,
+#: underflow to zero or a division by zero (its contact geometry divides by zero
+#: from W/R0 ~ 1e7, or W/L ~ 1e7: these bounds leave a margin of 10 to 100).
+LIMITS = {
+    "filament.radius_mm": (1e-6, 1e6),
+    "filament.relaxed_length_mm": (1e-6, 1e6),
+    "filament.shear_modulus_MPa": (1e-9, 1e9),
+    "clamps.separation_mm": (1e-6, 1e6),
+    "clamps.distance_mm": (1e-6, 1e6),
+    "camera.px_per_mm": (1e-6, 1e6),
+    "twist.angle_deg": (0.0, 1e7),
+    "separation_over_radius": (0.0, 1e5),
+    "separation_over_distance": (0.0, 1e2),
+}
+
+#: The narrowest filament, in pixels, that the measurement can resolve: its
+#: stretched diameter 2 R0/sqrt(L/L0) times the scale must reach this.
+MIN_FILAMENT_PX = 2.0
+
+#: Below these values a length in mm is more likely a length typed in metres (a
+#: SceneWarning): 10 um for a radius, 2 mm for a filament or the clamp distance,
+#: 0.2 mm for the separation.
+_METRES_BELOW = {"filament.radius_mm": 0.01, "filament.relaxed_length_mm": 2.0,
+                 "clamps.distance_mm": 2.0, "clamps.separation_mm": 0.2}
+
+#: Above this a shear modulus in MPa exceeds any solid's (diamond ~5e5 MPa).
+_MODULUS_ABOVE = 1e6
+
+
+def _in_range(key):
+    """A check: positive, finite and within ``LIMITS[key]``."""
+    lo, hi = LIMITS[key]
+
+    def check(name, value):
+        _positive(name, value)
+        if not lo <= value <= hi:
+            raise SceneError(f"{name} = {value!r}: outside the accepted range "
+                             f"[{lo:g}, {hi:g}] (see docs/scene_format.md)")
+    return check
+
+
+def _angle(name, value):
+    """A check: a finite angle in degrees, within +-LIMITS["twist.angle_deg"]."""
+    _finite(name, value)
+    hi = LIMITS["twist.angle_deg"][1]
+    if abs(value) > hi:
+        raise SceneError(f"{name} = {value!r}: expected an angle within +-{hi:g} degrees")
 
 
 def _positive(key, value):
@@ -61,7 +126,12 @@ def _coerce(section, key, value, kind):
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SceneError(f"{name} = {value!r}: expected a number")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            # a TOML integer has no size limit; a float does
+            raise SceneError(f"{name} = {_short(value)}: expected a number within the "
+                             "range of a float (about 1.8e308)") from None
     if kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise SceneError(f"{name} = {value!r}: expected a whole number")
@@ -75,6 +145,12 @@ def _coerce(section, key, value, kind):
             raise SceneError(f"{name} = {value!r}: expected a string")
         return value
     raise TypeError(kind)  # pragma: no cover
+
+
+def _short(value):
+    """repr of a value, cut to 40 characters (a 400-digit integer stays readable)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} digits)"
 
 
 _REQUIRED = object()
@@ -119,16 +195,16 @@ def _f(kind, default=_REQUIRED, check=None, **meta):
 @dataclass(frozen=True)
 class Filament:
     """``[filament]``: relaxed radius R0 (mm), relaxed length L0 (mm), modulus mu (MPa)."""
-    radius_mm: float = _f(float, check=_positive)
-    relaxed_length_mm: float = _f(float, check=_positive)
-    shear_modulus_MPa: float = _f(float, check=_positive)
+    radius_mm: float = _f(float, check=_in_range("filament.radius_mm"))
+    relaxed_length_mm: float = _f(float, check=_in_range("filament.relaxed_length_mm"))
+    shear_modulus_MPa: float = _f(float, check=_in_range("filament.shear_modulus_MPa"))
 
 
 @dataclass(frozen=True)
 class Clamps:
     """``[clamps]``: centre-to-centre separation W (mm) and clamp distance L (mm)."""
-    separation_mm: float = _f(float, check=_positive)
-    distance_mm: float = _f(float, check=_positive)
+    separation_mm: float = _f(float, check=_in_range("clamps.separation_mm"))
+    distance_mm: float = _f(float, check=_in_range("clamps.distance_mm"))
 
 
 @dataclass(frozen=True)
@@ -139,9 +215,10 @@ class Twist:
     angle in degrees per line). ``count`` is the number of frames: required to
     render, optional to measure (where a mismatch with the frames is an error).
     """
-    start_deg: float = _f(float, 0.0, _finite)
-    step_deg: float | None = _f(float, None, lambda k, v: (math.isfinite(v) and v != 0) or _raise(
-        f"{k} = {v!r}: expected a finite, non-zero angle step"))
+    start_deg: float = _f(float, 0.0, _angle)
+    step_deg: float | None = _f(float, None, lambda k, v: (
+        (math.isfinite(v) and v != 0) or _raise(f"{k} = {v!r}: expected a finite, "
+                                                "non-zero angle step")) and _angle(k, v))
     angles_csv: str | None = _f(str, None)
     count: int | None = _f(int, None, lambda k, v: v >= 1 or _raise(
         f"{k} = {v!r}: expected a whole number >= 1"))
@@ -173,7 +250,17 @@ class Twist:
             n = n_frames
         if n is None:
             raise SceneError("twist.count is needed: the number of frames is not known")
+        _check_last_angle(self.start_deg, self.step_deg, n)
         return self.start_deg + self.step_deg * np.arange(n, dtype=float)
+
+
+def _check_last_angle(start, step, n):
+    """The last angle of a start/step protocol of n frames must stay in range."""
+    last = start + step * (n - 1)
+    hi = LIMITS["twist.angle_deg"][1]
+    if not abs(last) <= hi:
+        raise SceneError(f"twist.step_deg = {step!r} over {n} frames ends at "
+                         f"{last:.6g} degrees: expected angles within +-{hi:g} degrees")
 
 
 def _raise(message):
@@ -183,7 +270,7 @@ def _raise(message):
 @dataclass(frozen=True)
 class Camera:
     """``[camera]``: the image scale ``px_per_mm``; without it the pipeline calibrates."""
-    px_per_mm: float | None = _f(float, None, _positive)
+    px_per_mm: float | None = _f(float, None, _in_range("camera.px_per_mm"))
 
 
 @dataclass(frozen=True)
@@ -288,6 +375,7 @@ class Scene:
             if r.jpeg_quality and r.bit_depth != 8:
                 raise SceneError(f"render.jpeg_quality = {r.jpeg_quality!r} needs "
                                  f"render.bit_depth = 8, not {r.bit_depth!r}")
+        _check_units(self)
 
     # --- derived values -------------------------------------------------
     @property
@@ -351,6 +439,118 @@ class Scene:
                 base = Render()
             new[sec] = replace(base, **{item: value})
         return replace(self, **new)
+
+
+# --- plausibility in the scene's units ---------------------------------------------
+def _check_units(scene):
+    """Errors and warnings for values that are valid one by one but look like a unit
+    mistake, or that together leave the range the model is tested for."""
+    fil, cl = scene.filament, scene.clamps
+    R0, L0 = fil.radius_mm, fil.relaxed_length_mm
+    W, L = cl.separation_mm, cl.distance_mm
+    ratio = W / R0
+    hi = LIMITS["separation_over_radius"][1]
+    if ratio > hi:
+        raise SceneError(f"clamps.separation_mm = {W!r} is {ratio:.3g} times "
+                         f"filament.radius_mm = {R0!r}: expected at most {hi:g} times "
+                         "(the model's contact geometry is not tested beyond; "
+                         f"{_metres_hint('filament.radius_mm', R0)})")
+    hi = LIMITS["separation_over_distance"][1]
+    if W > hi * L:
+        raise SceneError(f"clamps.separation_mm = {W!r} is {W / L:.3g} times "
+                         f"clamps.distance_mm = {L!r}: expected at most {hi:g} times "
+                         "(the model is not tested beyond)")
+    d = 2 * R0 / math.sqrt(L / L0)            # stretched diameter, eq. (R)
+    scales = [("camera.px_per_mm", scene.camera.px_per_mm)]
+    if scene.render is not None:
+        scales.append(("render.px_per_mm", scene.render.px_per_mm))
+    for key, px in scales:
+        if px is not None and d * px < MIN_FILAMENT_PX:
+            raise SceneError(f"filament.radius_mm = {R0!r} with {key} = {px!r} gives a "
+                             f"stretched filament {d * px:.3g} px wide: expected at least "
+                             f"{MIN_FILAMENT_PX:g} px to measure it ("
+                             f"{_metres_hint('filament.radius_mm', R0)}, or {key} wrong?)")
+    for key, value in (("filament.radius_mm", R0), ("filament.relaxed_length_mm", L0),
+                       ("clamps.distance_mm", L), ("clamps.separation_mm", W)):
+        if value < _METRES_BELOW[key]:
+            warnings.warn(f"{key} = {value!r} mm is very small: "
+                          f"{_metres_hint(key, value)}", SceneWarning, stacklevel=4)
+    mu = fil.shear_modulus_MPa
+    if mu > _MODULUS_ABOVE:
+        warnings.warn(f"filament.shear_modulus_MPa = {mu!r} MPa exceeds any solid's "
+                      f"shear modulus: a value in Pa? ({mu!r} Pa = {mu * 1e-6:.6g} MPa)",
+                      SceneWarning, stacklevel=4)
+    _check_twist_units(scene)
+
+
+def _metres_hint(key, value):
+    return f"a length in metres? ({value!r} m would be {key} = {value * 1e3:.6g})"
+
+
+def _round_degrees_in_radians(values):
+    """The whole degrees (to 0.01) that ``values`` are in radians, if they all are.
+
+    Returns None unless every value is k pi/180 to 1e-6 relative, k a multiple of
+    0.01 degrees, and some value is not a short decimal itself (0.5 or 0.25 are
+    degree steps, 0.0174533 is not).
+    """
+    v = np.abs(np.asarray(values, dtype=float))
+    v = v[v > 0]
+    if v.size == 0:
+        return None
+    k = np.degrees(v)
+    near = np.round(k, 2)
+    if np.any(near == 0) or np.any(np.abs(k - near) > 1e-6 * k):
+        return None
+    if np.all(np.abs(v - np.round(v, 3)) <= 1e-12 * np.maximum(v, 1.0)):
+        return None
+    return near
+
+
+def _check_twist_units(scene):
+    """Twist angles that look like radians typed into a degree field."""
+    tw = scene.twist
+    key = "twist.step_deg" if tw.angles_from_csv is None else "twist.angles_csv"
+    if tw.angles_from_csv is None:
+        probe = [tw.step_deg] if tw.step_deg is not None else []
+    else:
+        probe = np.diff(np.asarray(tw.angles_from_csv, dtype=float))
+    k = _round_degrees_in_radians(probe) if len(probe) else None
+    if k is not None:
+        # a degree step of exactly k pi/180 with k a round number is not a choice
+        # anybody makes: it is k degrees converted to radians
+        shown = f"{probe[0]!r}" if key == "twist.step_deg" else "every step"
+        raise SceneError(f"{key}: {shown} is {k[0]:g} degrees in radians; this field "
+                         f"is in degrees (give {k[0]:g} per frame, not "
+                         f"{math.radians(k[0]):.6g})")
+    angles = None
+    if tw.angles_from_csv is not None:
+        angles = np.asarray(tw.angles_from_csv, dtype=float)
+    elif tw.count is not None and tw.step_deg is not None:
+        _check_last_angle(tw.start_deg, tw.step_deg, tw.count)
+        angles = tw.start_deg + tw.step_deg * np.arange(tw.count, dtype=float)
+    if angles is None or angles.size < 2:
+        return
+    top = float(np.max(np.abs(angles)))
+    step = float(np.median(np.abs(np.diff(angles))))
+    tc = math.degrees(_frozen_theta_c(scene))
+    # Radians in a degree field: a span of half a turn to ten turns in radians
+    # (pi to 63) with sub-degree steps (a degree is 0.017 rad) that in degrees
+    # never reaches contact. A short run before contact in degrees can look the
+    # same: a warning, not an error.
+    if step < 0.2 and math.pi <= top <= 63.0 and top < tc:
+        warnings.warn(f"{key}: the twist goes to {top:.6g} degrees in steps of "
+                      f"{step:.3g}, never reaching contact (theta_c = {tc:.2f} degrees): "
+                      f"angles in radians? ({top:.6g} rad = {math.degrees(top):.6g} "
+                      "degrees)", SceneWarning, stacklevel=4)
+
+
+def _frozen_theta_c(scene):
+    """theta_c of the frozen radius, eq. (thetac) with R = R0/sqrt(lambda0), rad."""
+    R0, L0 = scene.filament.radius_mm, scene.filament.relaxed_length_mm
+    W, L = scene.clamps.separation_mm, scene.clamps.distance_mm
+    R = R0 / math.sqrt(L / L0)
+    return 2.0 * math.atan2(math.sqrt(max((W - 2 * R) * (W + 2 * R), 0.0)), 2 * R)
 
 
 def _resolve(base, name):

@@ -11,7 +11,7 @@ Phys. Rev. E 109, 025003 (2024). Pure numpy/scipy, no I/O. Installed as
 >>> sol.theta_c, sol.torque.shape                                   # doctest: +SKIP
 """
 
-from .params import FilamentPair, ModelError
+from .params import FilamentPair, ModelError, ModelWarning
 from .kinematics import theta_c, contact_angle, stretch_before_contact, helix_state
 from .energy import (TERMS, twist_energy, stretch_energy, bend_energy, contact_energy)
 from .solve import Solution, solve, energy_fractions, energy_at
@@ -20,7 +20,7 @@ from .control import (TorqueRoots, Hysteresis, invert_torque, hysteresis,
                       energy_from_torque)
 from .material import nominal_stress, fit_shear_modulus
 
-__all__ = ["ModelError", "FilamentPair", "theta_c", "contact_angle", "solve", "Solution",
+__all__ = ["ModelError", "ModelWarning", "FilamentPair", "theta_c", "contact_angle", "solve", "Solution",
            "energy_fractions", "energy_at", "stretch_before_contact", "helix_state",
            "hookean", "TorqueRoots", "Hysteresis", "invert_torque", "hysteresis",
            "energy_from_torque", "nominal_stress", "fit_shear_modulus", "TERMS",

@@ -19,7 +19,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from .kinematics import theta_c as _theta_c
 from .params import FilamentPair, ModelError
-from .solve import solve
+from .solve import _solve as solve  # no degrees check: these scans are the model's
 
 __all__ = ["TorqueRoots", "Hysteresis", "invert_torque", "hysteresis",
            "energy_from_torque"]

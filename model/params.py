@@ -13,13 +13,17 @@ import numbers
 from dataclasses import dataclass
 from geomtrack.errors import GeomtrackError
 
-__all__ = ["ModelError", "FilamentPair"]
+__all__ = ["ModelError", "ModelWarning", "FilamentPair"]
 
 _EPS = 2.0 ** -52
 
 
 class ModelError(GeomtrackError, ValueError):
     """Parameters or options that do not describe a valid filament pair or request."""
+
+
+class ModelWarning(UserWarning):
+    """A valid request that looks like a mistake, e.g. angles in degrees given as rad."""
 
 
 def _check_positive(name, value, unit):

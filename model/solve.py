@@ -7,6 +7,7 @@ components and the exact torque, as one :class:`Solution` of arrays.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,9 +16,14 @@ from .energy import (bend_energy, check_terms, contact_energy, stretch_energy,
                      twist_energy)
 from .kinematics import (_solve_s, check_radius, helix_state, stretch_before_contact,
                          theta_c as _theta_c)
-from .params import FilamentPair, ModelError
+from .params import FilamentPair, ModelError, ModelWarning
 
-__all__ = ["Solution", "solve", "energy_fractions", "energy_at"]
+__all__ = ["Solution", "solve", "energy_fractions", "energy_at", "DEGREES_SUSPECT_RAD"]
+
+#: Largest |theta| (rad) that :func:`solve` takes without a :class:`ModelWarning`:
+#: 200 rad is 32 turns, beyond any twisting experiment of the paper's kind, while
+#: angles in degrees given as rad (five turns: 1800) exceed it.
+DEGREES_SUSPECT_RAD = 200.0
 
 # Complex-step size: far below any angle or fraction of interest, far above underflow.
 _H = 1e-30
@@ -317,6 +323,12 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     ModelError
         Non-finite angles, unknown options.
 
+    Warns
+    -----
+    ModelWarning
+        The largest |theta| exceeds :data:`DEGREES_SUSPECT_RAD` (200 rad, 32 turns):
+        degrees given as radians? The solution is computed all the same.
+
     Notes
     -----
     Before contact (theta < theta_c) the filaments are straight: lambda from eq.
@@ -351,6 +363,14 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     through the fixed point (no finite difference). M jumps up at theta_c, where the
     helix is born with a finite curvature, when bend or contact are included.
     """
+    return _solve(pair, theta, radius=radius, bending_filaments=bending_filaments,
+                  terms=terms, tol=tol, check_degrees=True)
+
+
+def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
+           terms=("twist", "stretch", "bend", "contact"), tol=1e-14, check_degrees=False):
+    """:func:`solve`, with the degrees check optional: the model's own scans
+    (:mod:`model.control` brackets roots up to 1000 turns) are not a user's angles."""
     if not isinstance(pair, FilamentPair):
         raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair")
     check_radius(radius)
@@ -367,6 +387,12 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     if not np.all(np.isfinite(theta_in)):
         bad = theta_in[~np.isfinite(theta_in)].flat[0]
         raise ModelError(f"theta contains {bad!r}: expected finite angles in rad")
+    top = float(np.max(np.abs(theta_in))) if theta_in.size else 0.0
+    if top > DEGREES_SUSPECT_RAD and check_degrees:
+        warnings.warn(f"theta reaches {top:.6g} rad ({top / (2 * np.pi):.3g} turns), more "
+                      f"than {DEGREES_SUSPECT_RAD:g} rad: degrees given as radians? "
+                      f"(np.radians({top:.6g}) = {np.radians(top):.6g} rad)",
+                      ModelWarning, stacklevel=3)
     shape = theta_in.shape
     sign = np.where(theta_in < 0, -1.0, 1.0).ravel()
     th = np.abs(theta_in).ravel()

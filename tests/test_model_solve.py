@@ -202,3 +202,32 @@ def test_bundle_length_at_vanishing_twist_in_contact_tends_to_its_limit():
     sol = model.solve(pair, np.array([0.0, 1e-9, 1e-6, 1e-3]))
     lb_ref = float(Ref(pair).minimise(1e-3)[0])
     np.testing.assert_allclose(sol.l_B, lb_ref, atol=1e-7)
+
+
+# --- angles that look like degrees -------------------------------------------------
+def test_angles_beyond_200_rad_warn_of_degrees_and_are_still_solved(paper_pair):
+    import warnings
+
+    degrees = np.arange(0.0, 1801.0, 100.0)           # five turns, typed in degrees
+    with pytest.warns(model.ModelWarning, match=r"1800 rad.*degrees given as radians"):
+        sol = model.solve(paper_pair, degrees)
+    # the warning changes nothing: the same numbers as without it
+    quiet = model.solve(paper_pair, degrees[degrees <= 200.0])
+    np.testing.assert_array_equal(sol.energy[degrees <= 200.0], quiet.energy)
+    assert issubclass(model.ModelWarning, UserWarning)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.solve(paper_pair, np.radians(degrees))  # the same run in rad: no warning
+        model.solve(paper_pair, [-200.0, 200.0])      # the threshold itself is accepted
+    with pytest.warns(model.ModelWarning):
+        model.solve(paper_pair, [-200.5])             # the magnitude counts
+
+
+def test_the_models_own_scans_do_not_warn(paper_pair):
+    import warnings
+
+    # invert_torque brackets up to 1000 turns on its own: not the user's angles
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", model.ModelWarning)
+        roots = model.invert_torque(paper_pair, 1.0)
+    assert roots.theta.size and np.max(roots.theta) > 200.0

@@ -1,32 +1,17 @@
-"""The scene file reader: strict validation of shared/SCENE.md."""
+"""The scene file reader: strict validation of the contract of docs/scene_format.md."""
 
 import math
-from importlib.resources import files
+import warnings
 
 import numpy as np
 import pytest
 
-from geomtrack.scene import SceneError, load_scene, scene_from_dict
+from geomtrack.scene import (LIMITS, MIN_FILAMENT_PX, SceneError, SceneWarning, load_scene,
+                             scene_from_dict)
 
 
-def _raw(**over):
-    raw = {
-        "filament": {"radius_mm": 1.27, "relaxed_length_mm": 150.9, "shear_modulus_MPa": 1.43},
-        "clamps": {"separation_mm": 40.0, "distance_mm": 172.0},
-        "twist": {"start_deg": 0.0, "step_deg": 1.0},
-        "camera": {"px_per_mm": 18.0},
-    }
-    for key, value in over.items():
-        section, _, item = key.partition("__")
-        if value is None:
-            raw[section].pop(item)
-        else:
-            raw.setdefault(section, {})[item] = value
-    return raw
-
-
-def test_shared_example_is_accepted(tmp_path):
-    # The example of SCENE.md, verbatim apart from its comments.
+def test_documented_example_is_accepted(tmp_path):
+    # The example of docs/scene_format.md, verbatim apart from its comments.
     path = tmp_path / "scene.toml"
     path.write_text("""
 [filament]
@@ -52,9 +37,8 @@ px_per_mm = 18.0
     np.testing.assert_array_equal(scene.angles_deg(4), [0.0, 1.0, 2.0, 3.0])
 
 
-def test_embedded_paper_scene_is_the_papers_setup():
-    scene = load_scene(files("geomtrack") / "data" / "paper.toml")
-    pair = scene.pair()
+def test_embedded_paper_scene_is_the_papers_setup(paper_scene):
+    pair = paper_scene.pair()
     assert pair.R0 == pytest.approx(1.27e-3)
     assert pair.L == pytest.approx(0.172)
     assert pair.L / pair.L0 == pytest.approx(1.14, rel=1e-12)
@@ -73,50 +57,50 @@ def test_embedded_paper_scene_is_the_papers_setup():
     ("twist__step_deg", True, "twist.step_deg"),
     ("twist__step_deg", 0.0, "twist.step_deg"),
 ])
-def test_bad_value_names_key_and_value(key, value, culprit):
+def test_bad_value_names_key_and_value(key, value, culprit, scene_raw):
     with pytest.raises(SceneError) as info:
-        scene_from_dict(_raw(**{key: value}))
+        scene_from_dict(scene_raw(**{key: value}))
     assert culprit in str(info.value)
     assert repr(value) in str(info.value) or str(value) in str(info.value)
 
 
 @pytest.mark.parametrize("key", ["filament__radius_mm", "filament__relaxed_length_mm",
                                  "clamps__separation_mm", "clamps__distance_mm"])
-def test_missing_required_key_is_named(key):
+def test_missing_required_key_is_named(key, scene_raw):
     with pytest.raises(SceneError, match=key.split("__")[1]):
-        scene_from_dict(_raw(**{key: None}))
+        scene_from_dict(scene_raw(**{key: None}))
 
 
-def test_unknown_key_and_section_are_errors():
+def test_unknown_key_and_section_are_errors(scene_raw):
     with pytest.raises(SceneError, match="'radius'"):
-        scene_from_dict(_raw(filament__radius=1.0))
-    raw = _raw()
+        scene_from_dict(scene_raw(filament__radius=1.0))
+    raw = scene_raw()
     raw["lights"] = {}
     with pytest.raises(SceneError, match=r"\[lights\]"):
         scene_from_dict(raw)
 
 
-def test_missing_twist_protocol_is_an_error():
+def test_missing_twist_protocol_is_an_error(scene_raw):
     with pytest.raises(SceneError, match="step_deg"):
-        scene_from_dict(_raw(twist__step_deg=None))
+        scene_from_dict(scene_raw(twist__step_deg=None))
 
 
-def test_compressed_filaments_are_an_error():
+def test_compressed_filaments_are_an_error(scene_raw):
     with pytest.raises(SceneError, match="clamps.distance_mm = 150.0"):
-        scene_from_dict(_raw(clamps__distance_mm=150.0))
+        scene_from_dict(scene_raw(clamps__distance_mm=150.0))
 
 
-def test_overlapping_filaments_threshold_is_the_stretched_diameter():
+def test_overlapping_filaments_threshold_is_the_stretched_diameter(scene_raw):
     lam0 = 172.0 / 150.9
     d = 2 * 1.27 / math.sqrt(lam0)
-    scene_from_dict(_raw(clamps__separation_mm=d * (1 + 1e-12)))
+    scene_from_dict(scene_raw(clamps__separation_mm=d * (1 + 1e-12)))
     with pytest.raises(SceneError, match="stretched filament diameter"):
-        scene_from_dict(_raw(clamps__separation_mm=d * (1 - 1e-9)))
+        scene_from_dict(scene_raw(clamps__separation_mm=d * (1 - 1e-9)))
 
 
-def test_angles_csv_is_relative_to_the_scene_and_checked_against_frames(tmp_path):
+def test_angles_csv_is_relative_to_the_scene_and_checked_against_frames(tmp_path, scene_raw):
     (tmp_path / "angles.csv").write_text("theta_deg\n0\n1.5\n3.25\n")
-    raw = _raw(twist__step_deg=None, twist__angles_csv="angles.csv")
+    raw = scene_raw(twist__step_deg=None, twist__angles_csv="angles.csv")
     raw["twist"].pop("start_deg")
     scene = scene_from_dict(raw, path=tmp_path / "scene.toml")
     np.testing.assert_array_equal(scene.angles_deg(), [0.0, 1.5, 3.25])
@@ -124,34 +108,202 @@ def test_angles_csv_is_relative_to_the_scene_and_checked_against_frames(tmp_path
         scene.angles_deg(4)
 
 
-def test_unreadable_angles_csv_names_the_file(tmp_path):
-    raw = _raw(twist__step_deg=None, twist__angles_csv="nowhere.csv")
+def test_unreadable_angles_csv_names_the_file(tmp_path, scene_raw):
+    raw = scene_raw(twist__step_deg=None, twist__angles_csv="nowhere.csv")
     with pytest.raises(SceneError, match="nowhere.csv"):
         scene_from_dict(raw, path=tmp_path / "scene.toml")
 
 
-def test_count_mismatch_with_frames_is_an_error():
-    scene = scene_from_dict(_raw(twist__count=10))
+def test_count_mismatch_with_frames_is_an_error(scene_raw):
+    scene = scene_from_dict(scene_raw(twist__count=10))
     assert scene.angles_deg().shape == (10,)
     with pytest.raises(SceneError, match="twist.count = 10 but the sequence has 11 frames"):
         scene.angles_deg(11)
 
 
-def test_perspective_render_needs_a_distance_outside_the_pair():
+def test_perspective_render_needs_a_distance_outside_the_pair(scene_raw):
     with pytest.raises(SceneError, match="render.distance_mm"):
-        scene_from_dict(_raw(render__camera="perspective"))
+        scene_from_dict(scene_raw(render__camera="perspective"))
     with pytest.raises(SceneError, match="inside the filament pair"):
-        scene_from_dict(_raw(render__camera="perspective", render__distance_mm=10.0))
+        scene_from_dict(scene_raw(render__camera="perspective", render__distance_mm=10.0))
 
 
-def test_to_dict_round_trips():
-    scene = scene_from_dict(_raw(render__seed=4, twist__count=7))
+def test_to_dict_round_trips(scene_raw):
+    scene = scene_from_dict(scene_raw(render__seed=4, twist__count=7))
     again = scene_from_dict(scene.to_dict())
     assert again == scene
 
 
-def test_replace_validates_again():
-    scene = scene_from_dict(_raw())
+def test_replace_validates_again(scene_raw):
+    scene = scene_from_dict(scene_raw())
     assert scene.replace(render_seed=3).render.seed == 3
     with pytest.raises(SceneError):
         scene.replace(clamps_distance_mm=100.0)
+
+
+# --- plausibility in the scene's units ------------------------------------------------
+def _quiet(raw):
+    """scene_from_dict with every SceneWarning turned into an error."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SceneWarning)
+        return scene_from_dict(raw)
+
+
+def test_the_paper_scene_raises_no_warning(scene_raw):
+    _quiet(scene_raw(twist__count=1801))
+
+
+def test_a_radius_in_metres_is_an_error_with_a_camera_and_a_warning_without(scene_raw):
+    # 0.8 mm typed in metres: 0.03 px wide at 18 px/mm
+    with pytest.raises(SceneError, match=r"filament\.radius_mm = 0\.0008.*px.*metres"):
+        scene_from_dict(scene_raw(filament__radius_mm=0.0008))
+    with pytest.warns(SceneWarning, match=r"filament\.radius_mm = 0\.0008 .*metres"):
+        scene = scene_from_dict(scene_raw(filament__radius_mm=0.0008, camera__px_per_mm=None))
+    assert scene.filament.radius_mm == 0.0008      # a warning: the value is kept
+
+
+@pytest.mark.parametrize("key, value", [
+    ("filament__relaxed_length_mm", 0.1509), ("clamps__distance_mm", 0.172),
+    ("clamps__separation_mm", 0.04)])
+def test_lengths_in_metres_warn_naming_the_key(scene_raw, key, value):
+    # the whole scene in metres, so that each length is consistent with the others
+    metres = {"filament__radius_mm": 0.00127, "filament__relaxed_length_mm": 0.1509,
+              "clamps__separation_mm": 0.04, "clamps__distance_mm": 0.172,
+              "camera__px_per_mm": None}
+    with pytest.warns(SceneWarning) as record:
+        scene_from_dict(scene_raw(**metres))
+    dotted = key.replace("__", ".")
+    assert any(dotted in str(w.message) and "metres" in str(w.message) for w in record)
+
+
+def test_the_2_px_threshold_is_the_stretched_diameter_times_the_scale(scene_raw):
+    lam0 = 172.0 / 150.9
+    for key in ("camera__px_per_mm", "render__px_per_mm"):
+        px = 3.0
+        # R0 whose stretched diameter 2 R0/sqrt(lambda0) is exactly MIN_FILAMENT_PX / px
+        r_min = MIN_FILAMENT_PX / px * math.sqrt(lam0) / 2
+        over = {key: px} if key == "camera__px_per_mm" else {key: px, "camera__px_per_mm": 50.0}
+        _quiet(scene_raw(filament__radius_mm=r_min * (1 + 1e-9), **over))
+        with pytest.raises(SceneError, match=key.replace("__", ".")):
+            scene_from_dict(scene_raw(filament__radius_mm=r_min * (1 - 1e-9), **over))
+
+
+@pytest.mark.parametrize("key, value, culprit", [
+    # each of these used to crash inside the model or the conversion to SI
+    ("filament__radius_mm", 1e-308, "filament.radius_mm"),        # ZeroDivisionError
+    ("clamps__separation_mm", 1e308, "clamps.separation_mm"),     # OverflowError
+    ("clamps__distance_mm", 10 ** 400, "clamps.distance_mm"),     # int too large
+    ("filament__shear_modulus_MPa", 1e-320, "filament.shear_modulus_MPa"),
+    ("filament__shear_modulus_MPa", 1e308, "filament.shear_modulus_MPa"),
+    ("filament__relaxed_length_mm", 1e-300, "filament.relaxed_length_mm"),
+    ("camera__px_per_mm", 1e300, "camera.px_per_mm"),
+    ("camera__px_per_mm", float("inf"), "camera.px_per_mm"),
+    ("twist__start_deg", 1e308, "twist.start_deg"),
+    ("twist__step_deg", -1e300, "twist.step_deg"),
+    ("twist__step_deg", float("nan"), "twist.step_deg"),
+])
+def test_values_outside_the_float_safe_range_are_scene_errors(scene_raw, key, value,
+                                                              culprit):
+    with pytest.raises(SceneError, match=culprit.replace(".", r"\.")) as info:
+        scene_from_dict(scene_raw(**{key: value}))
+    assert len(str(info.value)) < 400          # a 400-digit value is cut short
+
+
+def test_a_start_step_protocol_that_leaves_the_range_names_step_deg(scene_raw):
+    hi = LIMITS["twist.angle_deg"][1]
+    with pytest.raises(SceneError, match=r"twist\.step_deg"):
+        scene_from_dict(scene_raw(twist__step_deg=hi / 10, twist__count=12))
+    scene = scene_from_dict(scene_raw(twist__step_deg=hi / 10))   # count unknown yet
+    assert scene.angles_deg(11)[-1] == pytest.approx(hi)
+    with pytest.raises(SceneError, match=r"twist\.step_deg"):
+        scene.angles_deg(12)
+
+
+@pytest.mark.parametrize("over, culprit", [
+    ({"filament__radius_mm": 1e-4, "camera__px_per_mm": None}, "clamps.separation_mm"),
+    ({"clamps__distance_mm": 0.3, "filament__relaxed_length_mm": 0.25,
+      "camera__px_per_mm": None}, "clamps.distance_mm"),
+])
+def test_ratios_outside_the_tested_geometry_are_errors(scene_raw, over, culprit):
+    with pytest.raises(SceneError, match=culprit.replace(".", r"\.")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SceneWarning)
+            scene_from_dict(scene_raw(**over))
+
+
+def test_every_scene_within_the_limits_solves_to_finite_numbers():
+    """Corners and random draws of the accepted ranges: model.solve runs without a
+    float warning and gives finite arrays, so the limits are the model's."""
+    import itertools
+
+    import geomtrack.model as model
+
+    lo, hi = LIMITS["filament.radius_mm"]
+    wr_max = LIMITS["separation_over_radius"][1]
+    wl_max = LIMITS["separation_over_distance"][1]
+    rng = np.random.default_rng(7)
+    cases = list(itertools.product([lo, 1.0, hi / 10], [1.0, 1 + 1e-9, wr_max / 2],
+                                   [lo, 1.0, hi], [1.0, 1e3, 1e12],
+                                   [LIMITS["filament.shear_modulus_MPa"][0]]))
+    cases += [(10 ** rng.uniform(-6, 5), 10 ** rng.uniform(0, 4.9), 10 ** rng.uniform(-6, 6),
+               10 ** rng.uniform(0, 6), 10 ** rng.uniform(-9, 9)) for _ in range(40)]
+    theta = np.radians(np.linspace(-1800.0, 1800.0, 21))
+    solved = 0
+    for R0, wr, L0, lam, mu in cases:
+        L = L0 * lam
+        W = 2 * R0 / math.sqrt(lam) * wr
+        if not (L <= hi and lo <= W <= hi and W <= wl_max * L and W <= wr_max * R0):
+            continue
+        raw = {"filament": {"radius_mm": R0, "relaxed_length_mm": L0,
+                            "shear_modulus_MPa": mu},
+               "clamps": {"separation_mm": W, "distance_mm": L}, "twist": {"step_deg": 1.0}}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SceneWarning)
+            warnings.simplefilter("error", RuntimeWarning)
+            sol = model.solve(scene_from_dict(raw).pair(), theta)
+        for name in ("energy", "torque", "L_B", "R", "stretch"):
+            assert np.all(np.isfinite(getattr(sol, name))), (R0, W, L0, L, mu, name)
+        solved += 1
+    assert solved >= 40
+
+
+def test_a_modulus_in_pascals_warns(scene_raw):
+    with pytest.warns(SceneWarning, match=r"filament\.shear_modulus_MPa.*Pa"):
+        scene_from_dict(scene_raw(filament__shear_modulus_MPa=1.43e6))
+
+
+def test_a_step_of_exactly_one_degree_in_radians_is_an_error(scene_raw):
+    for k in (1.0, 0.5, 2.5):
+        with pytest.raises(SceneError, match=rf"twist\.step_deg.*{k:g} degrees in radians"):
+            scene_from_dict(scene_raw(twist__step_deg=math.radians(k)))
+    # rounded to six digits it is still 1 degree in radians
+    with pytest.raises(SceneError, match="radians"):
+        scene_from_dict(scene_raw(twist__step_deg=0.0174533))
+    # short decimal steps are degree steps, however small
+    for step in (0.01, 0.25, 0.001, 0.0175):
+        scene_from_dict(scene_raw(twist__step_deg=step))
+
+
+def test_an_angles_csv_in_radians_is_an_error_or_a_warning(tmp_path, scene_raw):
+    raw = scene_raw(twist__step_deg=None, twist__start_deg=None,
+                    twist__angles_csv="angles.csv")
+    path = tmp_path / "scene.toml"
+    exact = np.radians(np.arange(0.0, 1801.0, 1.0))      # five turns, every degree
+    (tmp_path / "angles.csv").write_text("\n".join(repr(float(a)) for a in exact) + "\n")
+    with pytest.raises(SceneError, match=r"twist\.angles_csv.*1 degrees in radians"):
+        scene_from_dict(raw, path=path)
+    # written with four decimals the steps are no longer exact: a warning, that names
+    # the key and the radians
+    (tmp_path / "angles.csv").write_text("\n".join(f"{a:.4f}" for a in exact) + "\n")
+    with pytest.warns(SceneWarning, match=r"twist\.angles_csv.*31\.41.*radians"):
+        scene_from_dict(raw, path=path)
+
+
+def test_a_short_run_in_degrees_that_could_be_radians_warns_only_below_contact(scene_raw):
+    # 0 to 31.4 in steps of 0.0175: five turns in radians, or 31 degrees
+    with pytest.warns(SceneWarning, match=r"twist\.step_deg.*never reaching contact"):
+        scene_from_dict(scene_raw(twist__step_deg=0.0175, twist__count=1796))
+    # the same steps past theta_c (173 degrees here) are a real fine scan
+    _quiet(scene_raw(twist__start_deg=150.0, twist__step_deg=0.0175, twist__count=1796))
+    # whole-degree frames before contact are an ordinary short run
+    _quiet(scene_raw(twist__count=10))

@@ -1,0 +1,123 @@
+"""Shared builders of the tests: the paper's set-up as a scene, a TOML dict, a file
+and a model pair, and a small scene for quick runs.
+
+Fixtures that return functions (``scene_raw``, ``make_scene``, ``write_scene``)
+build variants: ``make_scene(clamps__separation_mm=10.0)`` is the paper's scene
+with one key replaced (``section__key``; ``None`` removes the key).
+"""
+
+import math
+from importlib.resources import files
+from pathlib import Path
+
+import pytest
+
+import geomtrack.model as model
+from geomtrack.scene import load_scene, scene_from_dict
+
+#: The packaged scene of the paper's set-up (R0 = 1.27 mm, L = 172 mm, L/L0 = 1.14,
+#: W = 40 mm, mu = 1.43 MPa).
+PAPER_TOML = Path(str(files("geomtrack") / "data" / "paper.toml"))
+
+#: The paper's set-up as the tables of a scene.toml (mm, MPa, degrees).
+PAPER_RAW = {
+    "filament": {"radius_mm": 1.27, "relaxed_length_mm": 150.9, "shear_modulus_MPa": 1.43},
+    "clamps": {"separation_mm": 40.0, "distance_mm": 172.0},
+    "twist": {"start_deg": 0.0, "step_deg": 1.0},
+    "camera": {"px_per_mm": 18.0},
+}
+
+
+def build_raw(base=None, **over):
+    """A scene dictionary: ``base`` (default the paper's) with ``section__key=value``
+    items replaced or added, and removed where the value is None."""
+    raw = {k: dict(v) for k, v in (PAPER_RAW if base is None else base).items()}
+    for key, value in over.items():
+        section, _, item = key.partition("__")
+        if not item:
+            raise KeyError(f"{key!r}: expected section__key")
+        if value is None:
+            raw.get(section, {}).pop(item, None)
+        else:
+            raw.setdefault(section, {})[item] = value
+    return raw
+
+
+def toml_text(raw):
+    """TOML text of a scene dictionary of flat tables (numbers, strings, booleans)."""
+    lines = []
+    for section, table in raw.items():
+        lines.append(f"[{section}]")
+        for key, value in table.items():
+            if isinstance(value, bool):
+                text = "true" if value else "false"
+            elif isinstance(value, str):
+                text = '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+            elif isinstance(value, float) and not math.isfinite(value):
+                text = "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+            else:
+                text = repr(value)
+            lines.append(f"{key} = {text}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def small_raw(W=6.0, R0=1.0):
+    """A 33 mm pair of 1 mm filaments (L0 = 30 mm, mu = 1 MPa), W apart: quick to
+    simulate as rods, no camera."""
+    return {"filament": {"radius_mm": R0, "relaxed_length_mm": 30.0,
+                         "shear_modulus_MPa": 1.0},
+            "clamps": {"separation_mm": W, "distance_mm": 33.0},
+            "twist": {"step_deg": 1.0}}
+
+
+@pytest.fixture
+def paper_toml():
+    """Path of the packaged paper scene file."""
+    return PAPER_TOML
+
+
+@pytest.fixture
+def paper_scene():
+    """The packaged paper scene, loaded."""
+    return load_scene(PAPER_TOML)
+
+
+@pytest.fixture
+def paper_pair():
+    """The paper's pair in SI units, as model.FilamentPair."""
+    return model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+
+
+@pytest.fixture
+def scene_raw():
+    """``scene_raw(**over)``: the paper's scene dictionary with items replaced."""
+    return build_raw
+
+
+@pytest.fixture
+def make_scene():
+    """``make_scene(**over, path=None)``: a validated Scene of the paper's set-up
+    with items replaced (see :func:`build_raw`)."""
+    def make(*, path=None, base=None, **over):
+        return scene_from_dict(build_raw(base, **over), path=path)
+    return make
+
+
+@pytest.fixture
+def small_scene():
+    """``small_scene(W=6.0, R0=1.0)``: the quick pair of :func:`small_raw`, validated."""
+    def make(W=6.0, R0=1.0):
+        return scene_from_dict(small_raw(W=W, R0=R0))
+    return make
+
+
+@pytest.fixture
+def write_scene(tmp_path):
+    """``write_scene(raw=None, name="scene.toml", **over)``: write a scene.toml in
+    tmp_path (default the paper's dictionary, with items replaced) and return its path."""
+    def write(raw=None, *, name="scene.toml", **over):
+        path = tmp_path / name
+        path.write_text(toml_text(build_raw(raw, **over)))
+        return path
+    return write
