@@ -15,8 +15,8 @@ The twist axis is z. Filament ``a`` runs from the bottom clamp at
 and directors of the first element of each rod) is turned rigidly through
 theta(t) about z, with a smooth ramp of the rate up to ``rate``.
 
-Physics choices (issue 7, measured with PyElastica 1.0.0)
----------------------------------------------------------
+Physics choices (measured with PyElastica 1.0.0)
+------------------------------------------------
 * Young's modulus E = 3 mu and shear modulus G = mu (incompressible), density
   1100 kg/m^3. The rods are built at their relaxed length L0 and stretched
   uniformly to L before the run, so the rest configuration is the relaxed one.
@@ -32,7 +32,7 @@ Physics choices (issue 7, measured with PyElastica 1.0.0)
 * Contact is a frictionless node-to-segment penalty (:class:`PenaltyContact`):
   line stiffness ``contact_stiffness`` (N/m^2) times the penetration, with a
   damping of ``contact_damping`` times critical on the normal approach speed.
-  PyElastica's own ``RodRodContact`` gained energy after contact (issue 7).
+  PyElastica's own ``RodRodContact``, tried first, gained energy after contact.
 * Torque is the clamp reaction: minus the internal plus external force at the
   clamped node and minus the internal plus external couple of the clamped
   element, ``(r x F)_z + C_z`` summed over both rods. The damping acts on
@@ -45,37 +45,39 @@ Physics choices (issue 7, measured with PyElastica 1.0.0)
 
 PyElastica is an optional dependency (``pip install 'geomtrack[rods]'``); it is
 imported only when a simulation runs, and its absence raises :class:`RodsError`.
+
+Modules
+-------
+This module holds the settings, the set-up, :func:`simulate` and the model side
+(:func:`model_series`, :func:`model_residuals`); the rest is re-exported here:
+:mod:`geomtrack.rods_kernels` (the compiled loops), :mod:`geomtrack.rods_contact`
+(gaps and contact length), :mod:`geomtrack.rods_elastica` (the PyElastica
+classes) and :mod:`geomtrack.rods_table` (:class:`RodsResult` and its CSV).
 """
 
 from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .atomic import atomic_path, refuse_existing
-from .errors import GeomtrackError
+from .comparison import REF_RODS_FULL, REF_RODS_TWIST_STRETCH, residual
+from .rods_contact import contact_length, node_segment_gaps
+from .rods_elastica import elastica_classes
+from .rods_kernels import warm_up
+from .rods_table import (COLUMNS, OPTIONAL, RodsError, RodsResult, read_rods_csv,
+                         write_rods_csv)
 
 __all__ = ["RodsError", "RodSettings", "RodGeometry", "RodsResult", "rod_geometry",
            "clamp_angle", "clamp_rate", "node_segment_gaps", "contact_length",
            "axial_force_at_rest", "simulate", "write_rods_csv", "read_rods_csv",
-           "require_pyelastica", "COLUMNS", "OPTIONAL", "Residual", "model_residuals"]
+           "require_pyelastica", "COLUMNS", "OPTIONAL", "RodsSeries", "model_series",
+           "model_residuals", "MODELS"]
 
 INSTALL_HINT = ("PyElastica is not installed: pip install 'geomtrack[rods]' "
                 "(or, in a source tree, pip install '.[rods]')")
-
-#: Columns of a rods table, in the CSV's order, with their units.
-COLUMNS = ("theta_deg", "torque_top_Nmm", "torque_bottom_Nmm", "axial_force_N",
-           "L_B_mm", "min_gap_mm", "kinetic_energy_mJ", "drag_torque_Nmm")
-#: Diagnostic columns a table may lack (read as NaN).
-OPTIONAL = ("kinetic_energy_mJ", "drag_torque_Nmm")
-
-
-class RodsError(GeomtrackError, ValueError):
-    """Bad settings for a rod simulation, a bad rods table, or PyElastica missing."""
 
 
 def require_pyelastica():
@@ -286,486 +288,6 @@ def clamp_angle(t, *, rate, ramp_time):
 
 
 # --- contact geometry ---------------------------------------------------------
-def _gaps_core(xa, ra, xb, rb, cut, gap, seg, par, normal):
-    """For every node of rod a, the closest segment of rod b and the surface gap.
-
-    Only segments of rod b whose z-range comes within ``cut`` of the node's z
-    are searched (found by bisection; rod b's nodes must rise in z unless
-    ``cut`` is infinite). Pure loops so that numba can compile it; see
-    :func:`node_segment_gaps`. A node with no segment in reach gets ``gap = +inf``.
-    """
-    na = xa.shape[1]
-    nn = xb.shape[1]
-    for i in range(na):
-        zi = xa[2, i]
-        # first node of b with z >= zi - cut
-        lo = 0
-        hi = nn
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if xb[2, mid] < zi - cut:
-                lo = mid + 1
-            else:
-                hi = mid
-        j0 = lo - 1
-        if j0 < 0:
-            j0 = 0
-        if i == 0:
-            rai = ra[0]
-        elif i == na - 1:
-            rai = ra[na - 2]
-        else:
-            rai = 0.5 * (ra[i - 1] + ra[i])
-        best = np.inf
-        bj = 0
-        bt = 0.0
-        bn0 = 0.0
-        bn1 = 0.0
-        bn2 = 0.0
-        j = j0
-        while j < nn - 1 and xb[2, j] <= zi + cut:
-            e0 = xb[0, j + 1] - xb[0, j]
-            e1 = xb[1, j + 1] - xb[1, j]
-            e2 = xb[2, j + 1] - xb[2, j]
-            d0 = xa[0, i] - xb[0, j]
-            d1 = xa[1, i] - xb[1, j]
-            d2 = xa[2, i] - xb[2, j]
-            ee = e0 * e0 + e1 * e1 + e2 * e2
-            t = (d0 * e0 + d1 * e1 + d2 * e2) / ee
-            if t < 0.0:
-                t = 0.0
-            elif t > 1.0:
-                t = 1.0
-            c0 = d0 - t * e0
-            c1 = d1 - t * e1
-            c2 = d2 - t * e2
-            dist = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-            g = dist - rai - rb[j]
-            if g < best:
-                best = g
-                bj = j
-                bt = t
-                bn0 = c0 / dist
-                bn1 = c1 / dist
-                bn2 = c2 / dist
-            j += 1
-        gap[i] = best
-        seg[i] = bj
-        par[i] = bt
-        normal[0, i] = bn0
-        normal[1, i] = bn1
-        normal[2, i] = bn2
-
-
-def _gaps_kernel(xa, ra, xb, rb, gap, seg, par, normal):
-    """Every segment of rod b against every node of rod a (see :func:`_gaps_core`)."""
-    _gaps_core(xa, ra, xb, rb, np.inf, gap, seg, par, normal)
-
-
-def node_segment_gaps(xa, ra, xb, rb):
-    """Surface gap from every node of rod a to the closest segment of rod b.
-
-    Parameters
-    ----------
-    xa : (3, na) ndarray of float, m
-        Node positions of rod a.
-    ra : (na - 1,) ndarray of float, m
-        Element radii of rod a (a node has the mean radius of its elements).
-    xb : (3, nb + 1) ndarray of float, m
-        Node positions of rod b.
-    rb : (nb,) ndarray of float, m
-        Element radii of rod b.
-
-    Returns
-    -------
-    gap : (na,) ndarray of float, m
-        Centre-line distance minus the two radii (negative: penetration).
-    segment : (na,) ndarray of int
-        Index of the closest segment of rod b.
-    t : (na,) ndarray of float
-        Position of the closest point along that segment, in [0, 1].
-    normal : (3, na) ndarray of float
-        Unit vector from the closest point on rod b to the node of rod a.
-    """
-    xa = np.ascontiguousarray(xa, dtype=float)
-    xb = np.ascontiguousarray(xb, dtype=float)
-    ra = np.ascontiguousarray(ra, dtype=float)
-    rb = np.ascontiguousarray(rb, dtype=float)
-    if xa.ndim != 2 or xa.shape[0] != 3 or ra.shape != (xa.shape[1] - 1,):
-        raise RodsError(f"rod a: positions of shape {xa.shape} and radii of shape "
-                        f"{ra.shape}: expected (3, n + 1) and (n,)")
-    if xb.ndim != 2 or xb.shape[0] != 3 or rb.shape != (xb.shape[1] - 1,):
-        raise RodsError(f"rod b: positions of shape {xb.shape} and radii of shape "
-                        f"{rb.shape}: expected (3, n + 1) and (n,)")
-    n = xa.shape[1]
-    gap = np.empty(n)
-    seg = np.empty(n, dtype=np.int64)
-    par = np.empty(n)
-    normal = np.empty((3, n))
-    _kernels()["gaps"](xa, ra, xb, rb, gap, seg, par, normal)
-    return gap, seg, par, normal
-
-
-def _window_gaps_kernel(xa, ra, xb, rb, gap, seg, par, normal):
-    """As :func:`_gaps_kernel`, but only against the segments of rod b near in z.
-
-    When the nodes of rod b rise monotonically in z (always so for a twisted pair
-    under tension) a node of rod a can only touch segments whose z-range comes
-    within the two largest radii of its own z. Falls back to the full search when
-    rod b is not monotonic.
-    """
-    nn = xb.shape[1]
-    for j in range(nn - 1):
-        if xb[2, j + 1] <= xb[2, j]:
-            _gaps_core(xa, ra, xb, rb, np.inf, gap, seg, par, normal)
-            return
-    _gaps_core(xa, ra, xb, rb, ra.max() + rb.max(), gap, seg, par, normal)
-
-
-def _penalty_kernel(xa, ra, va, ma, la, fa, xb, rb, vb, mb, fb, k, zeta, gap, seg, par,
-                    normal):
-    """Frictionless penalty forces of rod b on the nodes of rod a, and the reaction.
-
-    Each node gets the line stiffness ``k`` times half its Voronoi length (the other
-    half comes from the pass with the rods swapped), a normal damping of ``zeta``
-    times critical, and never pulls (no adhesion).
-    """
-    _window_gaps_kernel(xa, ra, xb, rb, gap, seg, par, normal)
-    na = xa.shape[1]
-    for i in range(na):
-        g = gap[i]
-        if g >= 0.0:
-            continue
-        j = seg[i]
-        t = par[i]
-        kn = 0.5 * k * la[i]
-        c = 2.0 * zeta * math.sqrt(kn * ma[i])
-        vn = 0.0
-        for d in range(3):
-            vrel = va[d, i] - ((1.0 - t) * vb[d, j] + t * vb[d, j + 1])
-            vn += vrel * normal[d, i]
-        f = -kn * g - c * vn
-        if f <= 0.0:
-            continue
-        for d in range(3):
-            fd = f * normal[d, i]
-            fa[d, i] += fd
-            fb[d, j] -= (1.0 - t) * fd
-            fb[d, j + 1] -= t * fd
-
-
-def _clamp_values_kernel(pos, q, p_bottom, p_top, q_bottom, q_top, c, s):
-    """Impose both clamps of a rod: the first node and element turned by (c, s) about z,
-    the last node and element fixed."""
-    n = pos.shape[1] - 1
-    m = q.shape[2] - 1
-    pos[0, 0] = c * p_bottom[0] - s * p_bottom[1]
-    pos[1, 0] = s * p_bottom[0] + c * p_bottom[1]
-    pos[2, 0] = p_bottom[2]
-    for d in range(3):
-        pos[d, n] = p_top[d]
-    # director rows are d1, d2, d3, each turned by R_z: Q -> Q R^T
-    for i in range(3):
-        q[i, 0, 0] = c * q_bottom[i, 0] - s * q_bottom[i, 1]
-        q[i, 1, 0] = s * q_bottom[i, 0] + c * q_bottom[i, 1]
-        q[i, 2, 0] = q_bottom[i, 2]
-        for j in range(3):
-            q[i, j, m] = q_top[i, j]
-
-
-def _clamp_rates_kernel(pos, q, vel, omega, w):
-    """Rates of both clamps: rigid rotation at w about z below, at rest above."""
-    n = pos.shape[1] - 1
-    m = q.shape[2] - 1
-    vel[0, 0] = -w * pos[1, 0]
-    vel[1, 0] = w * pos[0, 0]
-    vel[2, 0] = 0.0
-    for d in range(3):
-        vel[d, n] = 0.0
-        # angular velocity lives in the material frame: Q (0, 0, w)
-        omega[d, 0] = w * q[d, 2, 0]
-        omega[d, m] = 0.0
-
-
-_KERNELS = {}
-
-
-def _kernels():
-    """The contact kernels, compiled with numba when it is there (it comes with PyElastica)."""
-    if not _KERNELS:
-        try:
-            from numba import njit
-        except ImportError:
-            _KERNELS.update(core=_gaps_core, gaps=_gaps_kernel, window=_window_gaps_kernel,
-                            penalty=_penalty_kernel, clamp_values=_clamp_values_kernel,
-                            clamp_rates=_clamp_rates_kernel)
-        else:
-            # each kernel calls the previous one: compile it against the jitted one
-            ns = {"math": math, "np": np}
-            out = {}
-            for key, fn in (("core", _gaps_core), ("gaps", _gaps_kernel),
-                            ("window", _window_gaps_kernel),
-                            ("penalty", _penalty_kernel),
-                            ("clamp_values", _clamp_values_kernel),
-                            ("clamp_rates", _clamp_rates_kernel)):
-                jitted = njit(cache=False)(type(fn)(fn.__code__, dict(ns)))
-                ns[fn.__name__] = jitted
-                out[key] = jitted
-            _KERNELS.update(out)
-    return _KERNELS
-
-
-def _warm_up():
-    """Call every kernel once on a tiny pair of rods (numba compiles on first call)."""
-    k = _kernels()
-    x = np.zeros((3, 3))
-    x[2] = (0.0, 1.0, 2.0)
-    y = x.copy()
-    y[0] = 1.0
-    r = np.full(2, 0.6)
-    n3 = np.zeros(3)
-    bufs = (np.empty(3), np.empty(3, dtype=np.int64), np.empty(3), np.empty((3, 3)))
-    k["gaps"](x, r, y, r, *bufs)
-    k["penalty"](x, r, np.zeros((3, 3)), np.ones(3), np.ones(3), np.zeros((3, 3)),
-                 y, r, np.zeros((3, 3)), np.ones(3), np.zeros((3, 3)), 1.0, 0.1, *bufs)
-    q = np.zeros((3, 3, 2))
-    k["clamp_values"](x.copy(), q, n3, n3, np.eye(3), np.eye(3), 1.0, 0.0)
-    k["clamp_rates"](x, q, np.zeros((3, 3)), np.zeros((3, 2)), 1.0)
-
-
-def contact_length(z, gap, *, tol=0.0):
-    """Axial length of the contact region along one rod, m.
-
-    The contact region runs from the first to the last node whose gap is at most
-    ``tol``. Where the filaments part, the gap grows quadratically with the distance
-    from the end of contact (they separate tangentially), so each end is placed where
-    the straight line through sqrt(gap) at the first two outside nodes reaches zero,
-    kept between the last touching node and the first outside one. With fewer than
-    two outside nodes the gap is interpolated linearly instead.
-
-    Parameters
-    ----------
-    z : (n,) ndarray of float, m
-        Axial coordinate of the nodes.
-    gap : (n,) ndarray of float, m
-        Surface gap of each node (:func:`node_segment_gaps`).
-    tol : float, m
-        Gap below which a node counts as touching.
-
-    Returns
-    -------
-    L_B : float, m
-        0 when no node touches.
-    """
-    z = np.asarray(z, dtype=float)
-    g = np.asarray(gap, dtype=float) - tol
-    inside = np.flatnonzero(g <= 0)
-    if inside.size == 0:
-        return 0.0
-    i0, i1 = inside[0], inside[-1]
-
-    def edge(i, step):
-        j, k = i + step, i + 2 * step
-        if j < 0 or j >= z.size:
-            return z[i]
-        if 0 <= k < z.size and g[k] > g[j] > 0:
-            # sqrt(g) is linear in z outside a tangential parting: extrapolate it to 0
-            sj, sk = math.sqrt(g[j]), math.sqrt(g[k])
-            ze = z[j] - sj * (z[k] - z[j]) / (sk - sj)
-            lo, hi = sorted((z[i], z[j]))
-            return min(max(ze, lo), hi)
-        w = g[i] / (g[i] - g[j])
-        return z[i] + w * (z[j] - z[i])
-
-    return float(abs(edge(i1, +1) - edge(i0, -1)))
-
-
-# --- results ---------------------------------------------------------------------
-@dataclass(frozen=True)
-class RodsResult:
-    """A rod simulation, one row per recorded twist angle (units of the CSV).
-
-    Attributes
-    ----------
-    theta_deg : (N,) ndarray of float, degrees
-        Twist angle of the bottom clamp.
-    torque_top_Nmm, torque_bottom_Nmm : (N,) ndarray of float, N mm
-        Torque about the axis held by each clamp, positive in the sense of the twist.
-    axial_force_N : (N,) ndarray of float, N
-        Tension of the pair at the top clamp (both rods).
-    L_B_mm : (N,) ndarray of float, mm
-        Axial length of the contact region (0 before contact).
-    min_gap_mm : (N,) ndarray of float, mm
-        Smallest surface gap between the rods (negative: penetration).
-    kinetic_energy_mJ : (N,) ndarray of float, mJ
-        Kinetic energy of both rods (rigid rotation included): a check of the run.
-    drag_torque_Nmm : (N,) ndarray of float, N mm
-        Torque about the axis of the uniform damping on the moving rods, sum of
-        ``damping (m r x v + Q^T J omega)_z``: quasi-statically the bottom clamp
-        exceeds the top one by this much.
-    meta : dict
-        How the run was obtained (PyElastica version, settings, scene, wall time).
-    """
-    theta_deg: np.ndarray
-    torque_top_Nmm: np.ndarray
-    torque_bottom_Nmm: np.ndarray
-    axial_force_N: np.ndarray
-    L_B_mm: np.ndarray
-    min_gap_mm: np.ndarray
-    kinetic_energy_mJ: np.ndarray
-    drag_torque_Nmm: np.ndarray
-    meta: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        n = None
-        for name in COLUMNS:
-            a = np.asarray(getattr(self, name), dtype=float)
-            if a.ndim != 1 or (n is not None and a.size != n):
-                raise RodsError(f"column {name} has shape {a.shape}: expected ({n},)")
-            n = a.size
-            object.__setattr__(self, name, a)
-
-    @property
-    def torque_Nmm(self):
-        """Torque at the fixed top clamp, N mm: the quasi-static estimate.
-
-        The bottom clamp also carries the damping drag of the turning rods; the top
-        one is insensitive to the twist rate (see the module notes).
-        """
-        return self.torque_top_Nmm
-
-    @property
-    def theta_c_deg(self):
-        """First recorded angle with the rods touching (min gap <= 0), degrees, or NaN."""
-        hit = np.flatnonzero(self.min_gap_mm <= 0)
-        return float(self.theta_deg[hit[0]]) if hit.size else math.nan
-
-
-# --- the simulation --------------------------------------------------------------
-def _classes(elastica):
-    """PyElastica subclasses, defined only once PyElastica is importable."""
-    from elastica.boundary_conditions import ConstraintBase
-    from elastica.callback_functions import CallBackBaseClass
-    from elastica.contact_forces import NoContact
-
-    class PairClamps(ConstraintBase):
-        """Both clamps of one rod: the first node and element turned rigidly about z
-        through ``angle(t)``, the last node and element fixed."""
-
-        def __init__(self, p_bottom, p_top, q_bottom, q_top, *, angle, rate, **kwargs):
-            super().__init__(**kwargs)
-            self.p_bottom = np.array(p_bottom, dtype=float)
-            self.p_top = np.array(p_top, dtype=float)
-            self.q_bottom = np.array(q_bottom, dtype=float)
-            self.q_top = np.array(q_top, dtype=float)
-            self.angle = angle
-            self.rate = rate
-
-        def constrain_values(self, system, time):
-            a = self.angle(time)
-            _kernels()["clamp_values"](system.position_collection,
-                                       system.director_collection, self.p_bottom,
-                                       self.p_top, self.q_bottom, self.q_top,
-                                       math.cos(a), math.sin(a))
-
-        def constrain_rates(self, system, time):
-            _kernels()["clamp_rates"](system.position_collection,
-                                      system.director_collection,
-                                      system.velocity_collection,
-                                      system.omega_collection, self.rate(time))
-
-    class PenaltyContact(NoContact):
-        """Frictionless node-to-segment penalty contact between two rods."""
-
-        def __init__(self, k, zeta):
-            super().__init__()
-            self.k = float(k)
-            self.zeta = float(zeta)
-            self.kernel = _kernels()["penalty"]
-            self.buffers = None
-
-        def apply_contact(self, system_one, system_two, time=0.0):
-            if self.buffers is None:
-                self.buffers = []
-                for rod in (system_one, system_two):
-                    n = rod.position_collection.shape[1]
-                    vor = np.zeros(n)
-                    vor[:-1] += 0.5 * rod.rest_lengths
-                    vor[1:] += 0.5 * rod.rest_lengths
-                    self.buffers.append((vor, np.empty(n), np.empty(n, dtype=np.int64),
-                                         np.empty(n), np.empty((3, n))))
-            for (one, two), buf in zip(((system_one, system_two),
-                                        (system_two, system_one)), self.buffers):
-                vor, gap, seg, par, nrm = buf
-                self.kernel(one.position_collection, one.radius, one.velocity_collection,
-                            one.mass, vor, one.external_forces,
-                            two.position_collection, two.radius, two.velocity_collection,
-                            two.mass, two.external_forces, self.k, self.zeta,
-                            gap, seg, par, nrm)
-
-    class Recorder(CallBackBaseClass):
-        """Clamp reactions, contact length and gaps at the steps that close a degree."""
-
-        def __init__(self, *, steps, rows, damping):
-            super().__init__()
-            self.steps = steps
-            self.rows = rows
-            self.damping = damping
-            self.k = 0
-
-        def make_callback(self, system, time, current_step):
-            if self.k >= len(self.steps) or current_step < self.steps[self.k]:
-                return
-            while self.k < len(self.steps) and current_step >= self.steps[self.k]:
-                self.k += 1
-            self.rows.append(_measure(system, time, self.damping))
-
-    return PairClamps, PenaltyContact, Recorder
-
-
-def _reaction(rod, node, elem):
-    """Force (lab frame) and couple (lab frame) that a clamp applies to a rod end."""
-    f = -(rod.internal_forces[:, node] + rod.external_forces[:, node])
-    q = rod.director_collection[:, :, elem]
-    c = -(q.T @ (rod.internal_torques[:, elem] + rod.external_torques[:, elem]))
-    r = rod.position_collection[:, node]
-    return r, f, c
-
-
-def _measure(rods, time, damping):
-    """One row of the table (SI), from the state of both rods after a step."""
-    m_bottom = m_top = f_top = ke = drag = 0.0
-    for rod in rods:
-        r, f, c = _reaction(rod, 0, 0)
-        m_bottom += r[0] * f[1] - r[1] * f[0] + c[2]
-        r, f, c = _reaction(rod, -1, -1)
-        # the top clamp holds the pair against the twist: its couple is -M
-        m_top -= r[0] * f[1] - r[1] * f[0] + c[2]
-        f_top += f[2]
-        v = rod.velocity_collection
-        ke += 0.5 * float(np.sum(rod.mass * np.sum(v * v, axis=0)))
-        w = rod.omega_collection
-        jw = np.einsum("ijk,jk->ik", rod.mass_second_moment_of_inertia, w)
-        ke += 0.5 * float(np.sum(w * jw))
-        # the clamped node and element are reset by the clamp after damping: no drag
-        x = rod.position_collection[:, 1:-1]
-        vi = v[:, 1:-1]
-        drag += damping * float(np.sum(rod.mass[1:-1] * (x[0] * vi[1] - x[1] * vi[0])))
-        # angular momentum of the elements, lab frame: Q^T (J omega), z part
-        lab = np.einsum("jik,jk->ik", rod.director_collection[:, :, 1:-1], jw[:, 1:-1])
-        drag += damping * float(np.sum(lab[2]))
-    a, b = rods
-    # full search (the force pass only looks near in z): also the gap far from contact
-    ga = node_segment_gaps(a.position_collection, a.radius, b.position_collection,
-                           b.radius)[0]
-    gb = node_segment_gaps(b.position_collection, b.radius, a.position_collection,
-                           a.radius)[0]
-    lb = 0.5 * (contact_length(a.position_collection[2], ga)
-                + contact_length(b.position_collection[2], gb))
-    gmin = min(float(ga.min()), float(gb.min()))
-    return time, m_top, m_bottom, f_top, lb, gmin, ke, drag
-
-
 def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0,
              filter_order=5, contact_stiffness=2e7, contact_damping=0.1, density=1100.0,
              ramp_time=0.05, step_deg=1.0, progress=True):
@@ -802,7 +324,7 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
     from elastica import (AnalyticalLinearDamper, BaseSystemCollection, CallBacks,
                           Constraints, Contact, CosseratRod, Damping,
                           LaplaceDissipationFilter, PositionVerlet)
-    PairClamps, PenaltyContact, Recorder = _classes(elastica)
+    PairClamps, PenaltyContact, Recorder = elastica_classes(elastica)
     geo = rod_geometry(scene, elements=settings.elements)
 
     class Pair(BaseSystemCollection, Constraints, Contact, Damping, CallBacks):
@@ -862,7 +384,7 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
                                                damping=settings.damping)
     sim.finalize()
 
-    _warm_up()  # compile the kernels now, so that the wall time is the run's
+    warm_up()  # compile the kernels now, so that the wall time is the run's
     stepper = PositionVerlet()
     t = 0.0
     last = steps[-1]
@@ -906,9 +428,22 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
 
 
 # --- against the model -------------------------------------------------------------
+def _models():
+    """Model variant -> (energy terms, residual table label)."""
+    import geomtrack.model as model
+
+    return {"full": (model.TERMS, REF_RODS_FULL),
+            "twist+stretch": (("twist", "stretch"), REF_RODS_TWIST_STRETCH)}
+
+
+#: The model variants set against the rods: the full model (every term of
+#: ``geomtrack.model.TERMS``) and twist + stretch only.
+MODELS = ("full", "twist+stretch")
+
+
 @dataclass(frozen=True)
-class Residual:
-    """Model minus rods for one quantity, over the rows where both are defined.
+class RodsSeries:
+    """The rods' and the model's values of one quantity, row by row, for drawing.
 
     Attributes
     ----------
@@ -917,11 +452,10 @@ class Residual:
     unit : str
         ``"N mm"`` or ``"mm"``.
     theta_deg : (K,) ndarray of float, degrees
-    rods, predicted : (K,) ndarray of float
+        The rows kept: a finite rods value (and, with ``after_contact_only``,
+        contact on both sides).
+    rods, predicted : (K,) ndarray of float, in ``unit``
         The rods' value (top clamp for the torque) and the model's.
-    rms, max_abs, mean : float
-        Of ``predicted - rods``, in ``unit``.
-    n : int
     """
     quantity: str
     model: str
@@ -929,18 +463,10 @@ class Residual:
     theta_deg: np.ndarray
     rods: np.ndarray
     predicted: np.ndarray
-    rms: float
-    max_abs: float
-    mean: float
-    n: int
 
 
-_MODELS = {"full": ("twist", "stretch", "bend", "contact"),
-           "twist+stretch": ("twist", "stretch")}
-
-
-def model_residuals(result, scene, *, after_contact_only=False):
-    """The model's torque and L_B beside a rod simulation, and their differences.
+def model_series(result, scene, *, after_contact_only=False):
+    """The model's torque and L_B beside a rod simulation, row by row.
 
     Parameters
     ----------
@@ -953,16 +479,16 @@ def model_residuals(result, scene, *, after_contact_only=False):
 
     Returns
     -------
-    residuals : list of Residual
+    series : list of RodsSeries
         Torque and L_B for the full model and for twist + stretch only
-        (``model.solve(..., terms=("twist", "stretch"))``).
+        (``model.solve(..., terms=("twist", "stretch"))``), in that order.
     """
     import geomtrack.model as model
 
     pair = scene.pair()
     th = np.radians(result.theta_deg)
     out = []
-    for name, terms in _MODELS.items():
+    for name, (terms, _) in _models().items():
         sol = model.solve(pair, th, terms=terms)
         keep = np.isfinite(result.torque_Nmm)
         if after_contact_only:
@@ -971,119 +497,33 @@ def model_residuals(result, scene, *, after_contact_only=False):
                 ("torque", "N mm", result.torque_Nmm, sol.torque * 1e3),
                 ("L_B", "mm", result.L_B_mm, sol.L_B * 1e3)):
             k = keep & np.isfinite(rods)
-            d = pred[k] - rods[k]
-            out.append(Residual(
-                quantity=quantity, model=name, unit=unit, theta_deg=result.theta_deg[k],
-                rods=rods[k], predicted=pred[k],
-                rms=float(np.sqrt(np.mean(d ** 2))) if d.size else math.nan,
-                max_abs=float(np.max(np.abs(d))) if d.size else math.nan,
-                mean=float(np.mean(d)) if d.size else math.nan, n=int(d.size)))
+            out.append(RodsSeries(quantity=quantity, model=name, unit=unit,
+                                  theta_deg=result.theta_deg[k], rods=rods[k],
+                                  predicted=pred[k]))
     return out
 
 
-# --- CSV ---------------------------------------------------------------------------
-def write_rods_csv(path, result, *, force=False):
-    """Write a rods table atomically, with a header comment block of its provenance.
+def model_residuals(result, scene, *, after_contact_only=False):
+    """Model minus rods, as rows of the residual table.
 
     Parameters
     ----------
-    path : path-like
     result : RodsResult
-    force : bool
-        Overwrite an existing file.
-
-    Raises
-    ------
-    FileExistsError
-        ``path`` exists and ``force`` is false.
-    """
-    path = Path(path)
-    refuse_existing(path, force=force)
-    # free-text lines carry no '=': the reader takes '# key = value' lines as provenance
-    lines = ["# geomtrack rods: two clamped Cosserat rods (PyElastica), bottom clamp turned.",
-             "# torque_top/bottom: clamp reactions about the axis, positive along the twist;",
-             "# axial_force: tension at the top clamp; L_B: axial length of the contact",
-             "# region; min_gap: smallest surface gap (negative: penetration);",
-             "# drag_torque: torque of the velocity damping (bottom - top, quasi-statically).",
-             "# Units: degrees, N mm, N, mm, mJ. Provenance:"]
-    for key, value in result.meta.items():
-        lines.append(f"# {key} = {value}")
-    lines.append(",".join(COLUMNS))
-    cols = np.column_stack([getattr(result, c) for c in COLUMNS])
-    for row in cols:
-        lines.append(",".join(f"{v:.9g}" for v in row))
-    text = "\n".join(lines) + "\n"
-    with atomic_path(path, force=force) as tmp:
-        with open(tmp, "w") as fh:
-            fh.write(text)
-    return path
-
-
-def _parse_value(text):
-    text = text.strip()
-    for conv in (int, float):
-        try:
-            return conv(text)
-        except ValueError:
-            pass
-    return text
-
-
-def read_rods_csv(path):
-    """Read a table written by :func:`write_rods_csv` (or ``geomtrack rods``).
-
-    Parameters
-    ----------
-    path : path-like
+    scene : geomtrack.Scene
+    after_contact_only : bool
+        Keep only the rows where both rods and model are in contact.
 
     Returns
     -------
-    result : RodsResult
-        Plain named arrays in degrees, N mm, N and mm; ``meta`` holds the header's
-        ``key = value`` lines. Diagnostic columns absent from a file
-        (``kinetic_energy_mJ``, ``drag_torque_Nmm``) are NaN.
-
-    Raises
-    ------
-    RodsError
-        The file is not a rods table: missing columns, or a value that is not a number.
+    residuals : list of geomtrack.comparison.Residual
+        One per :class:`RodsSeries` of :func:`model_series`, in its order:
+        ``quantity`` ``"torque"`` (N mm) or ``"L_B"`` (mm), ``reference``
+        ``geomtrack.comparison.REF_RODS_FULL`` or ``REF_RODS_TWIST_STRETCH``, and
+        rms, mean and max_abs of ``predicted - rods`` (the model is what is checked).
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise RodsError(f"cannot read rods table {path}: {exc.strerror}") from None
-    meta = {}
-    header = None
-    rows = []
-    for i, line in enumerate(text.splitlines(), 1):
-        s = line.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            key, eq, value = s[1:].partition("=")
-            if eq and header is None:
-                meta[key.strip()] = _parse_value(value)
-            continue
-        if header is None:
-            header = [h.strip() for h in s.split(",")]
-            missing = [c for c in COLUMNS if c not in header and c not in OPTIONAL]
-            if missing:
-                raise RodsError(f"{path}: header line {i} lacks the column {missing[0]!r}; "
-                                f"expected {', '.join(COLUMNS)}")
-            continue
-        parts = s.split(",")
-        if len(parts) != len(header):
-            raise RodsError(f"{path}: line {i} has {len(parts)} values, expected "
-                            f"{len(header)}")
-        try:
-            rows.append([float(p) for p in parts])
-        except ValueError:
-            raise RodsError(f"{path}: line {i} is {s!r}: expected numbers") from None
-    if header is None:
-        raise RodsError(f"{path}: no header line: expected {', '.join(COLUMNS)}")
-    data = np.array(rows, dtype=float).reshape(-1, len(header))
-    cols = {}
-    for c in COLUMNS:
-        cols[c] = data[:, header.index(c)] if c in header else np.full(len(data), np.nan)
-    return RodsResult(**cols, meta=meta)
+    labels = {name: ref for name, (_, ref) in _models().items()}
+    rows = "rows where both are in contact" if after_contact_only else "every row"
+    return [residual(s.quantity, labels[s.model], s.unit, s.theta_deg, s.predicted, s.rods,
+                     note=f"model minus rods ({'top clamp, ' if s.quantity == 'torque' else ''}"
+                          f"{rows} with a finite rods value)")
+            for s in model_series(result, scene, after_contact_only=after_contact_only)]

@@ -10,23 +10,12 @@ import sys
 import numpy as np
 import pytest
 
-from geomtrack import load_scene
 from geomtrack.cli import main as cli_main
 from geomtrack.rods import (COLUMNS, OPTIONAL, RodSettings, RodsError, RodsResult,
                             axial_force_at_rest, clamp_angle, clamp_rate, contact_length,
                             node_segment_gaps, read_rods_csv, require_pyelastica,
                             rod_geometry, simulate, write_rods_csv)
-from geomtrack.scene import scene_from_dict
-from importlib.resources import files
-
-PAPER = files("geomtrack") / "data" / "paper.toml"
-
-
-def small_scene(W=6.0, R0=1.0):
-    return scene_from_dict({
-        "filament": {"radius_mm": R0, "relaxed_length_mm": 30.0, "shear_modulus_MPa": 1.0},
-        "clamps": {"separation_mm": W, "distance_mm": 33.0},
-        "twist": {"step_deg": 1.0}})
+from geomtrack.rods_kernels import compiled_kernels
 
 
 # --- without PyElastica ----------------------------------------------------------
@@ -36,25 +25,26 @@ def no_pyelastica(monkeypatch):
     monkeypatch.setitem(sys.modules, "elastica", None)
 
 
-def test_missing_pyelastica_says_how_to_install(no_pyelastica):
+def test_missing_pyelastica_says_how_to_install(no_pyelastica, paper_scene):
     with pytest.raises(RodsError, match=r"pip install 'geomtrack\[rods\]'"):
         require_pyelastica()
     with pytest.raises(RodsError, match=r"pip install '\.\[rods\]'"):
-        simulate(load_scene(PAPER), turns=0.01, progress=False)
+        simulate(paper_scene, turns=0.01, progress=False)
 
 
-def test_cli_without_pyelastica_exits_2_and_writes_nothing(no_pyelastica, tmp_path, capsys):
+def test_cli_without_pyelastica_exits_2_and_writes_nothing(no_pyelastica, tmp_path, capsys,
+                                                           paper_toml):
     out = tmp_path / "rods.csv"
-    assert cli_main(["rods", str(PAPER), "--out", str(out)]) == 2
+    assert cli_main(["rods", str(paper_toml), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "pip install 'geomtrack[rods]'" in err
     assert not out.exists()
 
 
-def test_cli_refuses_to_overwrite(tmp_path, capsys):
+def test_cli_refuses_to_overwrite(tmp_path, capsys, paper_toml):
     out = tmp_path / "rods.csv"
     out.write_text("precious")
-    assert cli_main(["rods", str(PAPER), "--out", str(out)]) == 2
+    assert cli_main(["rods", str(paper_toml), "--out", str(out)]) == 2
     assert "--force" in capsys.readouterr().err
     assert out.read_text() == "precious"
 
@@ -133,8 +123,8 @@ def test_read_rejects_bad_tables_naming_the_culprit(tmp_path, text, culprit):
         read_rods_csv(path)
 
 
-def test_rod_geometry_of_the_paper_scene():
-    scene = load_scene(PAPER)
+def test_rod_geometry_of_the_paper_scene(paper_scene):
+    scene = paper_scene
     geo = rod_geometry(scene, elements=40)
     a, b = geo.positions
     mm = 1e-3
@@ -156,8 +146,8 @@ def test_rod_geometry_of_the_paper_scene():
         rod_geometry(scene, elements=5)
 
 
-def test_axial_force_laws_agree_at_small_strain_and_vanish_at_rest():
-    scene = load_scene(PAPER)
+def test_axial_force_laws_agree_at_small_strain_and_vanish_at_rest(paper_scene):
+    scene = paper_scene
     geo = rod_geometry(scene, elements=20)
     cos, neo = axial_force_at_rest(geo)
     lam = geo.stretch
@@ -225,9 +215,7 @@ def test_gaps_of_parallel_rods_are_separation_minus_diameters():
 
 
 def test_windowed_search_finds_every_contact_of_the_full_search():
-    from geomtrack.rods import _kernels
-
-    k = _kernels()
+    k = compiled_kernels()
     rng = np.random.default_rng(5)
     n = 60
     s = np.linspace(0, 0.1, n + 1)
@@ -295,7 +283,7 @@ def test_settings_name_the_bad_value(kw, culprit):
 
 
 # --- with PyElastica: small, fast runs -----------------------------------------
-def test_small_run_clamp_balance_and_axial_force():
+def test_small_run_clamp_balance_and_axial_force(small_scene):
     """After the ramp the bottom clamp exceeds the top one by exactly the damping drag.
 
     That is the axial angular-momentum balance of the pair, and it checks the clamp
@@ -316,7 +304,7 @@ def test_small_run_clamp_balance_and_axial_force():
     assert np.all(res.L_B_mm == 0) and np.all(res.min_gap_mm > 0)
 
 
-def test_small_run_touches_where_straight_filaments_meet():
+def test_small_run_touches_where_straight_filaments_meet(small_scene):
     """W just above the stretched diameter: contact begins where the straight chords'
     mid-height distance W cos(theta/2) equals the twisted diameter, and the penalty
     keeps the penetration within a few per cent of R."""
@@ -336,11 +324,13 @@ def test_small_run_touches_where_straight_filaments_meet():
     assert res.min_gap_mm.min() > -0.05 * R0 / np.sqrt(lam0)
 
 
-def test_model_residuals_measure_the_offset_from_the_model():
+def test_model_residuals_measure_the_offset_from_the_model(paper_scene):
     """A table made of the model's own curves plus known offsets gives back the offsets."""
     import geomtrack.model as model
+    from geomtrack.comparison import REF_RODS_FULL, REF_RODS_TWIST_STRETCH, Residual
+    from geomtrack.rods import model_residuals, model_series
 
-    scene = load_scene(PAPER)
+    scene = paper_scene
     theta = np.arange(0.0, 721.0, 5.0)
     sol = model.solve(scene.pair(), np.radians(theta))
     n = theta.size
@@ -350,25 +340,152 @@ def test_model_residuals_measure_the_offset_from_the_model():
                      axial_force_N=np.ones(n), L_B_mm=sol.L_B * 1e3 + 1.0,
                      min_gap_mm=np.where(sol.contact, -0.01, 1.0),
                      kinetic_energy_mJ=np.zeros(n), drag_torque_Nmm=np.full(n, 0.1))
-    from geomtrack.rods import model_residuals
 
-    got = {(r.quantity, r.model): r for r in model_residuals(res, scene)}
-    t = got["torque", "full"]
+    series = {(s.quantity, s.model): s for s in model_series(res, scene)}
+    t = series["torque", "full"]
     np.testing.assert_allclose(t.predicted - t.rods, offset, atol=1e-12)
+    rows = model_residuals(res, scene)
+    assert all(isinstance(r, Residual) for r in rows)      # the comparison's one type
+    got = {(r.quantity, r.reference): r for r in rows}
+    t = got["torque", REF_RODS_FULL]
     assert t.rms == pytest.approx(np.sqrt(np.mean(offset ** 2)), rel=1e-12)
+    assert t.mean == pytest.approx(np.mean(offset), rel=1e-9)       # model minus rods
     assert t.max_abs == pytest.approx(0.3, rel=1e-12) and t.n == n
-    lb = got["L_B", "full"]
+    assert (t.theta_min_deg, t.theta_max_deg) == (0.0, 720.0)
+    lb = got["L_B", REF_RODS_FULL]
     assert lb.mean == pytest.approx(-1.0, rel=1e-12) and lb.unit == "mm"
     # twist + stretch only is another model: its residual is not the offset
-    ts = got["torque", "twist+stretch"]
+    ts = series["torque", "twist+stretch"]
     assert np.max(np.abs(ts.predicted - ts.rods - offset)) > 0.05
-    after = {(r.quantity, r.model): r for r in model_residuals(res, scene,
-                                                               after_contact_only=True)}
-    assert after["torque", "full"].n == int(np.count_nonzero(sol.contact))
+    assert got["torque", REF_RODS_TWIST_STRETCH].rms == pytest.approx(
+        np.sqrt(np.mean((ts.predicted - ts.rods) ** 2)), rel=1e-12)
+    after = {(r.quantity, r.reference): r for r in model_residuals(res, scene,
+                                                                   after_contact_only=True)}
+    assert after["torque", REF_RODS_FULL].n == int(np.count_nonzero(sol.contact))
 
 
-def test_a_time_step_too_large_is_reported_not_returned():
+def test_a_time_step_too_large_is_reported_not_returned(small_scene):
     pytest.importorskip("elastica")
     with pytest.raises(RodsError, match=r"blew up .* dt = 0\.0001"):
         simulate(small_scene(), turns=20 / 360, elements=20, rate=5.0, dt=1e-4,
                  ramp_time=2e-3, progress=False)
+
+
+# --- the kernels and the PyElastica classes, without numba or PyElastica ----------
+def test_kernels_resolve_each_other_in_a_fresh_namespace(monkeypatch):
+    """numba compiles each kernel with globals holding only math, np and the kernels
+    compiled before it: with an identity "njit" the same path runs in Python and
+    must give the plain kernels' numbers."""
+    import types
+
+    import geomtrack.rods_kernels as rk
+
+    fake = types.ModuleType("numba")
+    fake.njit = lambda **kw: (lambda fn: fn)
+    monkeypatch.setitem(sys.modules, "numba", fake)
+    monkeypatch.setattr(rk, "_COMPILED", {})
+    k = rk.compiled_kernels()
+    assert k["window"] is not rk.gaps_window          # rebuilt in its own namespace
+    rk.warm_up()
+    s = np.linspace(0, 0.1, 31)
+    xa = np.stack([1e-3 * np.cos(50 * s), 1e-3 * np.sin(50 * s), s])
+    xb = np.stack([-xa[0], -xa[1], s])
+    r = np.full(30, 1.1e-3)
+    got = [np.empty(31), np.empty(31, dtype=np.int64), np.empty(31), np.empty((3, 31))]
+    ref = [np.empty(31), np.empty(31, dtype=np.int64), np.empty(31), np.empty((3, 31))]
+    k["window"](xa, r, xb, r, *got)
+    rk.gaps_window(xa, r, xb, r, *ref)
+    for a, b in zip(got, ref):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.fixture
+def fake_elastica(monkeypatch):
+    """Stand-ins for the three PyElastica base classes the factory subclasses."""
+    import types
+
+    class Base:
+        def __init__(self, *args, **kwargs):
+            pass
+
+    mods = {}
+    for name, cls in (("boundary_conditions", "ConstraintBase"),
+                      ("callback_functions", "CallBackBaseClass"),
+                      ("contact_forces", "NoContact")):
+        m = types.ModuleType(f"elastica.{name}")
+        setattr(m, cls, type(cls, (Base,), {}))
+        mods[name] = m
+        monkeypatch.setitem(sys.modules, f"elastica.{name}", m)
+    root = types.ModuleType("elastica")
+    root.__dict__.update(mods)
+    monkeypatch.setitem(sys.modules, "elastica", root)
+    return root
+
+
+def test_pair_clamps_turn_the_bottom_end_and_hold_the_top(fake_elastica):
+    from types import SimpleNamespace
+
+    from geomtrack.rods_elastica import elastica_classes
+
+    PairClamps, _, _ = elastica_classes(fake_elastica)
+    n = 6
+    pos = np.zeros((3, n + 1))
+    pos[0], pos[2] = 0.02, np.linspace(0, 0.1, n + 1)
+    q = np.tile(np.eye(3)[:, :, None], (1, 1, n))
+    rod = SimpleNamespace(position_collection=pos.copy(), director_collection=q.copy(),
+                          velocity_collection=np.zeros((3, n + 1)),
+                          omega_collection=np.zeros((3, n)))
+    a, w = 0.7, 3.0
+    clamps = PairClamps(pos[:, 0], pos[:, -1], q[:, :, 0], q[:, :, -1],
+                        angle=lambda t: a, rate=lambda t: w)
+    rod.position_collection[:, -1] += 1.0            # the top end wandered off
+    clamps.constrain_values(rod, 0.0)
+    c, s = math.cos(a), math.sin(a)
+    np.testing.assert_allclose(rod.position_collection[:, 0], [0.02 * c, 0.02 * s, 0.0])
+    np.testing.assert_array_equal(rod.position_collection[:, -1], pos[:, -1])
+    # directors are rows: each turned by R_z(a), so d3 stays along z
+    Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    np.testing.assert_allclose(rod.director_collection[:, :, 0], np.eye(3) @ Rz.T,
+                               atol=1e-15)
+    clamps.constrain_rates(rod, 0.0)
+    # rigid rotation at w about z: v = w z x r
+    r0 = rod.position_collection[:, 0]
+    np.testing.assert_allclose(rod.velocity_collection[:, 0], [-w * r0[1], w * r0[0], 0])
+    np.testing.assert_allclose(rod.omega_collection[:, 0], w * rod.director_collection[:, 2, 0])
+
+
+def test_penalty_contact_pushes_overlapping_rods_apart_and_balances(fake_elastica):
+    from types import SimpleNamespace
+
+    from geomtrack.rods_elastica import elastica_classes
+
+    _, PenaltyContact, _ = elastica_classes(fake_elastica)
+    n = 10
+    z = np.linspace(0, 0.05, n + 1)
+
+    def rod(x):
+        return SimpleNamespace(position_collection=np.stack([np.full(n + 1, x),
+                                                             np.zeros(n + 1), z]),
+                               radius=np.full(n, 1e-3), velocity_collection=np.zeros((3, n + 1)),
+                               mass=np.full(n + 1, 1e-4), rest_lengths=np.full(n, 0.005),
+                               external_forces=np.zeros((3, n + 1)))
+
+    a, b = rod(0.9e-3), rod(-0.9e-3)              # 0.2 mm penetration everywhere
+    PenaltyContact(k=1e6, zeta=0.0).apply_contact(a, b)
+    fa, fb = a.external_forces, b.external_forces
+    assert np.all(fa[0] > 0) and np.all(fb[0] < 0)                     # apart, along x
+    np.testing.assert_allclose(fa.sum(axis=1) + fb.sum(axis=1), 0, atol=1e-12)
+    # line stiffness times penetration over the rod length (half per pass, two passes)
+    assert fa[0].sum() == pytest.approx(1e6 * 0.2e-3 * 0.05, rel=1e-9)
+
+
+def test_recorder_records_once_per_target_step(fake_elastica, monkeypatch):
+    import geomtrack.rods_elastica as re_
+
+    _, _, Recorder = re_.elastica_classes(fake_elastica)
+    monkeypatch.setattr(re_, "measure_row", lambda system, time, damping: (time, damping))
+    rows = []
+    rec = Recorder(steps=[1, 3, 4], rows=rows, damping=2.0)
+    for step in range(1, 8):
+        rec.make_callback(None, step * 0.1, step)
+    assert rows == [(s * 0.1, 2.0) for s in (1, 3, 4)]
