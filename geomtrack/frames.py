@@ -1,6 +1,6 @@
 """Read a frame sequence lazily, whatever it is stored in.
 
-A *frame source* is any of the sequences of ``shared/SCENE.md``:
+A *frame source* is any of the sequences of ``docs/scene_format.md``:
 
 - a folder of image files (PNG, TIFF, BMP, JPEG), taken in the natural sort
   order of their names (``f2.png`` before ``f10.png``);
@@ -41,7 +41,7 @@ import numpy as np
 from .errors import GeomtrackError
 
 __all__ = ["FrameError", "FrameSource", "open_frames", "to_grey", "natural_key",
-           "IMAGE_SUFFIXES", "HDF5_SUFFIXES"]
+           "image_size", "IMAGE_SUFFIXES", "HDF5_SUFFIXES"]
 
 #: File suffixes (lower case) taken as frames in a folder.
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg")
@@ -309,7 +309,7 @@ class _FileSequence(FrameSource):
 
     def _sizes(self):
         for i, path in enumerate(self._paths):
-            size = _header_size(path)
+            size = image_size(path)
             if size is not None:
                 yield i, size
 
@@ -646,8 +646,22 @@ def open_frames(spec):
 
 
 # --- image sizes from file headers (for check_shapes, without decoding) ------------
-def _header_size(path):
-    """(H, W) from an image file's header, or None when not known cheaply."""
+def image_size(path):
+    """Size of an image file from its header, without decoding the pixels.
+
+    What :meth:`FrameSource.check_shapes` compares across a folder, cheaply.
+
+    Parameters
+    ----------
+    path : path-like
+        A PNG, BMP, JPEG or TIFF file (the first page of a multi-page TIFF).
+
+    Returns
+    -------
+    size : (int, int) or None
+        (height, width) in pixels; None for another format, a damaged header or
+        a file that cannot be read.
+    """
     try:
         with open(path, "rb") as f:
             head = f.read(32)

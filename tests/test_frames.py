@@ -1,4 +1,4 @@
-"""Frame sources: every kind of SCENE.md, grey/colour, 8/16 bit, lazy, clear errors."""
+"""Frame sources: every kind docs/scene_format.md lists, grey/colour, 8/16 bit, lazy."""
 
 import pickle
 import subprocess
@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from geomtrack.frames import FrameError, natural_key, open_frames, to_grey
+from geomtrack.frames import FrameError, image_size, natural_key, open_frames, to_grey
 
 
 def _frames(n, shape=(24, 32), dtype=np.uint8, seed=0):
@@ -245,11 +245,13 @@ def test_mixed_sizes_name_both_sizes(tmp_path):
 @pytest.mark.parametrize("suffix", [".png", ".bmp", ".jpg", ".tif"])
 def test_header_sizes_agree_with_decoding(tmp_path, suffix):
     # check_shapes relies on header parsing; a wrong parser would make it useless.
-    from geomtrack.frames import _header_size
     for shape in ((17, 29), (33, 8, 3)):
         p = tmp_path / f"x{len(shape)}{suffix}"
         cv2.imwrite(str(p), np.zeros(shape, np.uint8))
-        assert _header_size(p) == cv2.imread(str(p), cv2.IMREAD_UNCHANGED).shape[:2]
+        assert image_size(p) == cv2.imread(str(p), cv2.IMREAD_UNCHANGED).shape[:2]
+    assert image_size(tmp_path / "missing.png") is None
+    (tmp_path / "text.png").write_text("not an image")
+    assert image_size(tmp_path / "text.png") is None
 
 
 def test_index_errors():
