@@ -1,31 +1,20 @@
-"""A fast subset of the stability sweep (scripts/stability.py) and the presets.
+"""A fast subset of the stability sweep (geomtrack.stability) and the presets.
 
 The full sweep and its report are ``python scripts/stability.py``
 (docs/stability.md); here a few of its hardest corners run with fewer angles, and
-the failures the sweep found in the model are pinned as strict xfails until fixed.
+the failures the sweep found in the model are pinned as regressions.
 """
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import geomtrack.model as model
-from geomtrack import presets
+from geomtrack import presets, stability
 from geomtrack.measure import MeasureOptions
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-stability = _load("stability")
 
 # (W/D0, L/L0, R0/L0): touching, nearly touching, far apart; no, tiny, large
 # pre-stretch; slender and fat filaments
@@ -58,7 +47,7 @@ def test_the_sweep_detects_a_torque_jump_it_is_not_told_about():
             self.__dict__.update({k: getattr(s, k) for k in ("energy", "torque", "l_B")})
             self.theta_c = -1.0
 
-    jumps = stability._jumps(pair, theta, Shifted(sol), "consistent")
+    jumps = stability.jumps(pair, theta, Shifted(sol), "consistent")
     assert any(q == "torque" and a <= sol.theta_c <= b for q, a, b, _ in jumps)
 
 
@@ -76,8 +65,8 @@ def test_fixed_point_stays_on_the_branch_of_lambda0_near_touching():
     assert np.all(sol.stretch - pair.lambda0 < 1e-9)
 
 
-def test_float32_input_agrees_with_float64_to_float32_rounding():
-    p64 = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+def test_float32_input_agrees_with_float64_to_float32_rounding(paper_pair):
+    p64 = paper_pair
     p32 = model.FilamentPair(**{k: np.float32(getattr(p64, k))
                                 for k in ("R0", "L0", "L", "W", "mu")})
     th = np.radians(np.arange(1.0, 1801.0, 7.0))
@@ -123,8 +112,8 @@ def test_presets_are_ordered_by_angle_resolution():
     assert steps == sorted(steps, reverse=True)
 
 
-def test_full_model_curve_is_model_solve():
-    pair = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+def test_full_model_curve_is_model_solve(paper_pair):
+    pair = paper_pair
     th = np.radians(np.arange(0.0, 1801.0, 10.0))
     E, M, lb = presets.model_curve(pair, th, preset=presets.model_preset("default"))
     s = model.solve(pair, th)
@@ -132,10 +121,10 @@ def test_full_model_curve_is_model_solve():
     np.testing.assert_array_equal(M, s.torque)
 
 
-def test_closed_form_curve_before_contact_is_the_model_to_trapezoid_order():
+def test_closed_form_curve_before_contact_is_the_model_to_trapezoid_order(paper_pair):
     # before contact the closed-form torque is exact (straight filaments, erratum
     # corrected) and its energy the trapezoid rule on it: error ~ step^2
-    pair = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+    pair = paper_pair
     thc = model.theta_c(pair, radius="frozen")
     cf = presets.ModelPreset("cf", step_deg=1.0, radius="frozen", closed_form=True)
 
@@ -153,27 +142,24 @@ def test_closed_form_curve_before_contact_is_the_model_to_trapezoid_order():
 
 
 # --- the presets on the CLI --------------------------------------------------------
-PAPER_SCENE = ROOT / "geomtrack" / "data" / "paper.toml"
-
-
 @pytest.mark.parametrize("flags,step", [([], 1.0), (["--fast"], 5.0), (["--precise"], 0.25),
                                         (["--fast", "--step-deg", "2"], 2.0)])
-def test_model_cli_presets_set_the_angle_step(tmp_path, flags, step, capsys):
+def test_model_cli_presets_set_the_angle_step(tmp_path, flags, step, capsys, paper_toml):
     from geomtrack.cli import main
     from geomtrack.curves import read_curves_csv
 
     out = tmp_path / "c.csv"
-    assert main(["model", str(PAPER_SCENE), "--to-deg", "90", "--out", str(out)]
+    assert main(["model", str(paper_toml), "--to-deg", "90", "--out", str(out)]
                 + flags) == 0
     cols, _ = read_curves_csv(out)
     np.testing.assert_array_equal(cols["theta_deg"], np.arange(0.0, 90.0 + step / 2, step))
 
 
-def test_model_cli_fast_and_precise_are_exclusive(capsys):
+def test_model_cli_fast_and_precise_are_exclusive(capsys, paper_toml):
     from geomtrack.cli import main
 
     with pytest.raises(SystemExit):
-        main(["model", str(PAPER_SCENE), "--fast", "--precise", "--out", "x.csv"])
+        main(["model", str(paper_toml), "--fast", "--precise", "--out", "x.csv"])
 
 
 @pytest.mark.parametrize("flag,name", [("--fast", "fast"), ("--precise", "precise")])
@@ -193,8 +179,8 @@ def test_measure_cli_presets_reach_the_run(tmp_path, flag, name, capsys):
 
 # --- model.solve(tol=...) --------------------------------------------------------
 @pytest.mark.parametrize("tol", [1e-8, 1e-4, 1e-2])
-def test_solve_tol_bounds_the_error_of_l_B(tol):
-    pair = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+def test_solve_tol_bounds_the_error_of_l_B(tol, paper_pair):
+    pair = paper_pair
     th = np.radians(np.arange(0.0, 1801.0, 5.0))
     ref = model.solve(pair, th)
     s = model.solve(pair, th, tol=tol)
@@ -205,7 +191,6 @@ def test_solve_tol_bounds_the_error_of_l_B(tol):
 
 
 @pytest.mark.parametrize("tol", [0.0, 1.0, -1e-6, "1e-6", True])
-def test_solve_tol_out_of_range_is_a_model_error(tol):
-    pair = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+def test_solve_tol_out_of_range_is_a_model_error(tol, paper_pair):
     with pytest.raises(model.ModelError, match="tol"):
-        model.solve(pair, [1.0], tol=tol)
+        model.solve(paper_pair, [1.0], tol=tol)
