@@ -20,8 +20,8 @@ from .control import (TorqueRoots, Hysteresis, invert_torque, hysteresis,
                       energy_from_torque)
 from .material import nominal_stress, fit_shear_modulus
 
-__all__ = ["ModelError", "ModelWarning", "FilamentPair", "theta_c", "contact_angle", "solve", "Solution",
-           "energy_fractions", "energy_at", "stretch_before_contact", "helix_state",
+__all__ = ["ModelError", "ModelWarning", "FilamentPair", "theta_c", "contact_angle",
+           "solve", "Solution", "energy_fractions", "energy_at", "stretch_before_contact", "helix_state",
            "hookean", "TorqueRoots", "Hysteresis", "invert_torque", "hysteresis",
            "energy_from_torque", "nominal_stress", "fit_shear_modulus", "TERMS",
            "twist_energy", "stretch_energy", "bend_energy", "contact_energy"]

@@ -13,7 +13,6 @@ import pytest
 import geomtrack.model as model
 from geomtrack.model import hookean as H
 
-PAPER = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
 TS = ("twist", "stretch")
 
 
@@ -21,21 +20,21 @@ def slope(x, y):
     return np.polyfit(np.log(x), np.log(np.abs(y)), 1)[0]
 
 
-def test_general_before_contact_torque_is_the_exact_derivative():
-    theta = np.linspace(0.05, 0.95 * model.theta_c(PAPER), 9)
-    M = model.solve(PAPER, theta).torque
-    np.testing.assert_allclose(H.torque_before_contact(PAPER, theta), M, rtol=1e-12)
+def test_general_before_contact_torque_is_the_exact_derivative(paper_pair):
+    theta = np.linspace(0.05, 0.95 * model.theta_c(paper_pair), 9)
+    M = model.solve(paper_pair, theta).torque
+    np.testing.assert_allclose(H.torque_before_contact(paper_pair, theta), M, rtol=1e-12)
 
 
-def test_printed_before_contact_torque_carries_the_erratum():
+def test_printed_before_contact_torque_carries_the_erratum(paper_pair):
     # The printed factor (1 + (R0/L0)^2/4) differs from (1 + q0^2/4) unless theta = 1.
     theta = np.array([0.3, 2.5])
-    M = model.solve(PAPER, theta).torque
-    lam = model.stretch_before_contact(PAPER, theta)[0]
-    dlam2 = 0.5 * PAPER.lambda0 ** 2 * (PAPER.W / PAPER.L) ** 2 * np.sin(theta)
-    predicted_gap = -PAPER.muV * 0.25 * (PAPER.R0 / PAPER.L0) ** 2 * (theta ** 2 - 1) \
-        * dlam2 / lam ** 3
-    np.testing.assert_allclose(M - H.torque_before_contact_printed(PAPER, theta),
+    M = model.solve(paper_pair, theta).torque
+    lam = model.stretch_before_contact(paper_pair, theta)[0]
+    dlam2 = 0.5 * paper_pair.lambda0 ** 2 * (paper_pair.W / paper_pair.L) ** 2 * np.sin(theta)
+    predicted_gap = -paper_pair.muV * 0.25 * (paper_pair.R0 / paper_pair.L0) ** 2 \
+        * (theta ** 2 - 1) * dlam2 / lam ** 3
+    np.testing.assert_allclose(M - H.torque_before_contact_printed(paper_pair, theta),
                                predicted_gap, rtol=1e-6)
     assert np.all(np.abs(predicted_gap) > 1e-6 * np.abs(M))
 
@@ -86,31 +85,31 @@ def test_hookean_torque_before_contact_is_first_order_in_the_prestrain():
     assert abs(slope(eps, dev) - 1) < 0.1
 
 
-def test_stretch_twist_ratio_is_the_ratio_of_the_two_hookean_terms_at_small_angle():
+def test_stretch_twist_ratio_is_the_ratio_of_the_two_hookean_terms_at_small_angle(paper_pair):
     theta = 1e-4
-    stretch = 1.5 * (PAPER.W / PAPER.L0) ** 2 * PAPER.strain0 * math.sin(theta)
-    twist = (PAPER.R0 / PAPER.L0) ** 2 * theta
-    assert math.isclose(H.stretch_twist_ratio(PAPER), stretch / twist, rel_tol=1e-8)
+    stretch = 1.5 * (paper_pair.W / paper_pair.L0) ** 2 * paper_pair.strain0 * math.sin(theta)
+    twist = (paper_pair.R0 / paper_pair.L0) ** 2 * theta
+    assert math.isclose(H.stretch_twist_ratio(paper_pair), stretch / twist, rel_tol=1e-8)
 
 
-def test_bundle_length_and_stretch_closed_forms_are_exact_without_bend_and_contact():
+def test_bundle_length_and_stretch_closed_forms_are_exact_without_bend_and_contact(paper_pair):
     # frozen radius, E_t + E_s: E is increasing in lambda, so l_B minimises lambda,
     # which eqs. (LB) and (lambdaa) solve exactly.
     theta = np.linspace(3.2, 31.4, 7)
-    sol = model.solve(PAPER, theta, radius="frozen", terms=TS)
-    L_B, R = H.bundle_after_contact(PAPER, theta)
+    sol = model.solve(paper_pair, theta, radius="frozen", terms=TS)
+    L_B, R = H.bundle_after_contact(paper_pair, theta)
     np.testing.assert_allclose(L_B, sol.L_B, rtol=1e-10, atol=1e-13)
-    np.testing.assert_allclose(H.stretch_after_contact(PAPER, theta), sol.stretch,
+    np.testing.assert_allclose(H.stretch_after_contact(paper_pair, theta), sol.stretch,
                                rtol=1e-14)
-    np.testing.assert_allclose(R, PAPER.R0 / np.sqrt(sol.stretch), rtol=1e-14)
+    np.testing.assert_allclose(R, paper_pair.R0 / np.sqrt(sol.stretch), rtol=1e-14)
 
 
-def test_closed_form_bundle_is_zero_before_contact():
+def test_closed_form_bundle_is_zero_before_contact(paper_pair):
     theta = np.array([0.0, 1.0, 3.0])
-    L_B, R = H.bundle_after_contact(PAPER, theta)
+    L_B, R = H.bundle_after_contact(paper_pair, theta)
     assert np.all(L_B == 0)
-    np.testing.assert_allclose(R, PAPER.R0 / np.sqrt(model.stretch_before_contact(
-        PAPER, theta)[0]), rtol=1e-14)
+    np.testing.assert_allclose(R, paper_pair.R0 / np.sqrt(model.stretch_before_contact(
+        paper_pair, theta)[0]), rtol=1e-14)
 
 
 def _after_contact_family(eps):
@@ -149,20 +148,22 @@ def test_printed_after_contact_torque_misses_the_dq_term():
     assert np.all(err_kept < err_printed)
 
 
-def test_angle_after_contact_inverts_the_printed_torque_with_dw_approximated():
+def test_angle_after_contact_inverts_the_printed_torque_with_dw_approximated(paper_pair):
     # eq. (angle_analin_aftercontact) = eq. (torque_analin_aftercontact) inverted with
     # Dw -> W/L0; check that exact relation rather than a number.
     theta = np.array([5.0, 10.0, 20.0])
-    M = H.torque_after_contact_hookean(PAPER, theta)
-    _, Dw, _ = H._frozen(PAPER)
-    shift = 6 * PAPER.strain0 * (PAPER.W / PAPER.L0 - Dw) * PAPER.L0 / PAPER.R0
-    np.testing.assert_allclose(H.angle_after_contact(PAPER, M), theta - shift, rtol=1e-12)
+    M = H.torque_after_contact_hookean(paper_pair, theta)
+    _, Dw, _ = H._frozen(paper_pair)
+    shift = (6 * paper_pair.strain0 * (paper_pair.W / paper_pair.L0 - Dw)
+             * paper_pair.L0 / paper_pair.R0)
+    np.testing.assert_allclose(H.angle_after_contact(paper_pair, M), theta - shift, rtol=1e-12)
 
 
-def test_angle_before_contact_inverts_the_stretch_dominated_torque():
+def test_angle_before_contact_inverts_the_stretch_dominated_torque(paper_pair):
     theta = np.array([0.2, 0.8, 1.3])
-    M = PAPER.muV * 1.5 * (PAPER.W / PAPER.L0) ** 2 * PAPER.strain0 * np.sin(theta)
-    np.testing.assert_allclose(H.angle_before_contact(PAPER, M), theta, rtol=1e-12)
-    assert np.isnan(H.angle_before_contact(PAPER, 10 * M.max()))
+    M = (paper_pair.muV * 1.5 * (paper_pair.W / paper_pair.L0) ** 2 * paper_pair.strain0
+         * np.sin(theta))
+    np.testing.assert_allclose(H.angle_before_contact(paper_pair, M), theta, rtol=1e-12)
+    assert np.isnan(H.angle_before_contact(paper_pair, 10 * M.max()))
     with pytest.raises(model.ModelError, match="pre-stretch"):
         H.angle_before_contact(_touching(0.0), 1e-3)
