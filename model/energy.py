@@ -103,8 +103,8 @@ def bend_energy(pair, lam, Dq, B, *, bending_filaments=2):
     Dq, B : ndarrays, R (theta - theta_c)/L and L_Bs/L
     bending_filaments : {1, 2}
         2 (default) counts both filaments, like E_t and E_s; 1 is the paper's
-        expression verbatim, B/2 (L_Bs/lambda) kappa^2 of ONE filament (see the
-        erratum in MODEL_NOTES.md).
+        expression verbatim, which is B/2 (L_Bs/lambda) kappa^2 of ONE filament
+        while the paper's E_t and E_s count both (an erratum of eq. Eb).
     """
     return bending_filaments * 0.375 * pair.muV * pair.lambda0 * helix_shape_factor(Dq, B)
 
