@@ -153,7 +153,8 @@ def test_angle_after_contact_inverts_the_printed_torque_with_dw_approximated(pap
     # Dw -> W/L0; check that exact relation rather than a number.
     theta = np.array([5.0, 10.0, 20.0])
     M = H.torque_after_contact_hookean(paper_pair, theta)
-    _, Dw, _ = H._frozen(paper_pair)
+    p = paper_pair
+    Dw = math.sqrt(p.W ** 2 - 4 * p.R0 ** 2 / p.lambda0) / p.L     # frozen radius, eq. (R)
     shift = (6 * paper_pair.strain0 * (paper_pair.W / paper_pair.L0 - Dw)
              * paper_pair.L0 / paper_pair.R0)
     np.testing.assert_allclose(H.angle_after_contact(paper_pair, M), theta - shift, rtol=1e-12)

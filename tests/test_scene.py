@@ -307,3 +307,11 @@ def test_a_short_run_in_degrees_that_could_be_radians_warns_only_below_contact(s
     _quiet(scene_raw(twist__start_deg=150.0, twist__step_deg=0.0175, twist__count=1796))
     # whole-degree frames before contact are an ordinary short run
     _quiet(scene_raw(twist__count=10))
+
+
+def test_a_written_scene_file_loads_as_its_dictionary(write_scene, make_scene, tmp_path):
+    path = write_scene(render__seed=5, twist__count=12, torque__csv="torque.csv")
+    scene = load_scene(path)
+    assert scene == make_scene(render__seed=5, twist__count=12, torque__csv="torque.csv",
+                               path=path)
+    assert scene.torque_csv_path() == tmp_path / "torque.csv"
