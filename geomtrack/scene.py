@@ -340,6 +340,7 @@ class Scene:
     path: Path | None = None
 
     def __post_init__(self):
+        _check_fields(self)
         R0 = self.filament.radius_mm
         L0 = self.filament.relaxed_length_mm
         L = self.clamps.distance_mm
@@ -442,6 +443,27 @@ class Scene:
 
 
 # --- plausibility in the scene's units ---------------------------------------------
+def _check_fields(scene):
+    """Each section's per-key checks again, for sections built in Python (a
+    :meth:`Scene.replace`, a dataclass made by hand) rather than read from TOML."""
+    for name in ("filament", "clamps", "twist", "camera", "torque", "render"):
+        sec = getattr(scene, name)
+        if sec is None:
+            continue
+        for f in fields(sec):
+            check = f.metadata.get("check")
+            value = getattr(sec, f.name)
+            if check is None or value is None:
+                continue
+            if f.metadata.get("kind") is float:
+                try:
+                    value = float(value)     # numpy scalars too
+                except (TypeError, ValueError, OverflowError):
+                    raise SceneError(f"{name}.{f.name} = {_short(value)}: expected a "
+                                     "number") from None
+            check(f"{name}.{f.name}", value)
+
+
 def _check_units(scene):
     """Errors and warnings for values that are valid one by one but look like a unit
     mistake, or that together leave the range the model is tested for."""

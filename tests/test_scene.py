@@ -315,3 +315,13 @@ def test_a_written_scene_file_loads_as_its_dictionary(write_scene, make_scene, t
     assert scene == make_scene(render__seed=5, twist__count=12, torque__csv="torque.csv",
                                path=path)
     assert scene.torque_csv_path() == tmp_path / "torque.csv"
+
+
+def test_replace_checks_every_key_again(make_scene):
+    scene = make_scene()
+    for item, value, culprit in (("camera_px_per_mm", -1.0, "camera.px_per_mm"),
+                                 ("filament_shear_modulus_MPa", 1e-320,
+                                  "filament.shear_modulus_MPa"),
+                                 ("twist_step_deg", 1e308, "twist.step_deg")):
+        with pytest.raises(SceneError, match=culprit.replace(".", r"\.")):
+            scene.replace(**{item: value})
