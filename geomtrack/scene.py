@@ -487,11 +487,17 @@ def _check_units(scene):
     if scene.render is not None:
         scales.append(("render.px_per_mm", scene.render.px_per_mm))
     for key, px in scales:
-        if px is not None and d * px < MIN_FILAMENT_PX:
-            raise SceneError(f"filament.radius_mm = {R0!r} with {key} = {px!r} gives a "
-                             f"stretched filament {d * px:.3g} px wide: expected at least "
-                             f"{MIN_FILAMENT_PX:g} px to measure it ("
-                             f"{_metres_hint('filament.radius_mm', R0)}, or {key} wrong?)")
+        if px is None or d * px >= MIN_FILAMENT_PX:
+            continue
+        text = (f"filament.radius_mm = {R0!r} with {key} = {px!r} gives a stretched "
+                f"filament {d * px:.3g} px wide, below the {MIN_FILAMENT_PX:g} px the "
+                f"measurement resolves ({_metres_hint('filament.radius_mm', R0)}, or "
+                f"{key} wrong?)")
+        if key == "camera.px_per_mm":
+            # frames at this scale cannot be measured: nothing useful can follow
+            raise SceneError(text)
+        # a synthetic scene can still be drawn, e.g. to see the measurement fail
+        warnings.warn(text, SceneWarning, stacklevel=4)
     for key, value in (("filament.radius_mm", R0), ("filament.relaxed_length_mm", L0),
                        ("clamps.distance_mm", L), ("clamps.separation_mm", W)):
         if value < _METRES_BELOW[key]:

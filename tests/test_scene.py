@@ -178,14 +178,18 @@ def test_lengths_in_metres_warn_naming_the_key(scene_raw, key, value):
 
 def test_the_2_px_threshold_is_the_stretched_diameter_times_the_scale(scene_raw):
     lam0 = 172.0 / 150.9
-    for key in ("camera__px_per_mm", "render__px_per_mm"):
-        px = 3.0
-        # R0 whose stretched diameter 2 R0/sqrt(lambda0) is exactly MIN_FILAMENT_PX / px
-        r_min = MIN_FILAMENT_PX / px * math.sqrt(lam0) / 2
-        over = {key: px} if key == "camera__px_per_mm" else {key: px, "camera__px_per_mm": 50.0}
-        _quiet(scene_raw(filament__radius_mm=r_min * (1 + 1e-9), **over))
-        with pytest.raises(SceneError, match=key.replace("__", ".")):
-            scene_from_dict(scene_raw(filament__radius_mm=r_min * (1 - 1e-9), **over))
+    px = 3.0
+    # R0 whose stretched diameter 2 R0/sqrt(lambda0) is exactly MIN_FILAMENT_PX / px
+    r_min = MIN_FILAMENT_PX / px * math.sqrt(lam0) / 2
+    # frames at the camera's scale: below the threshold they cannot be measured
+    _quiet(scene_raw(filament__radius_mm=r_min * (1 + 1e-9), camera__px_per_mm=px))
+    with pytest.raises(SceneError, match=r"camera\.px_per_mm"):
+        scene_from_dict(scene_raw(filament__radius_mm=r_min * (1 - 1e-9), camera__px_per_mm=px))
+    # a synthetic scene may still draw them: a warning naming the render scale
+    over = {"render__px_per_mm": px, "camera__px_per_mm": 50.0}
+    _quiet(scene_raw(filament__radius_mm=r_min * (1 + 1e-9), **over))
+    with pytest.warns(SceneWarning, match=r"render\.px_per_mm = 3\.0 .*px wide"):
+        scene_from_dict(scene_raw(filament__radius_mm=r_min * (1 - 1e-9), **over))
 
 
 @pytest.mark.parametrize("key, value, culprit", [
