@@ -649,6 +649,9 @@ def _read_angles(path, name):
         if not math.isfinite(value):
             raise SceneError(f"twist.angles_csv: line {i} of {p} is {line!r}, "
                              "expected a finite angle")
+        if abs(value) > LIMITS["twist.angle_deg"][1]:
+            raise SceneError(f"twist.angles_csv: line {i} of {p} is {line!r}, expected "
+                             f"an angle within +-{LIMITS['twist.angle_deg'][1]:g} degrees")
         angles.append(value)
     if not angles:
         raise SceneError(f"twist.angles_csv: {p} lists no angles")

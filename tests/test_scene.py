@@ -213,6 +213,13 @@ def test_values_outside_the_float_safe_range_are_scene_errors(scene_raw, key, va
     assert len(str(info.value)) < 400          # a 400-digit value is cut short
 
 
+def test_an_angle_of_the_csv_outside_the_range_names_its_line(tmp_path, scene_raw):
+    (tmp_path / "angles.csv").write_text("theta_deg\n0\n1e300\n")
+    raw = scene_raw(twist__step_deg=None, twist__angles_csv="angles.csv")
+    with pytest.raises(SceneError, match=r"twist\.angles_csv: line 3 .*1e300"):
+        scene_from_dict(raw, path=tmp_path / "scene.toml")
+
+
 def test_a_start_step_protocol_that_leaves_the_range_names_step_deg(scene_raw):
     hi = LIMITS["twist.angle_deg"][1]
     with pytest.raises(SceneError, match=r"twist\.step_deg"):
