@@ -515,20 +515,22 @@ def _metres_hint(key, value):
     return f"a length in metres? ({value!r} m would be {key} = {value * 1e3:.6g})"
 
 
-def _round_degrees_in_radians(values):
+def _round_degrees_in_radians(values, rel):
     """The whole degrees (to 0.01) that ``values`` are in radians, if they all are.
 
-    Returns None unless every value is k pi/180 to 1e-6 relative, k a multiple of
-    0.01 degrees, and some value is not a short decimal itself (0.5 or 0.25 are
-    degree steps, 0.0174533 is not).
+    Returns None unless every value is below 1, is k pi/180 to ``rel`` relative, k a
+    multiple of 0.01 degrees, and some value is not a short decimal itself (0.5 or
+    0.25 are degree steps, 0.0174533 is not).
     """
     v = np.abs(np.asarray(values, dtype=float))
     v = v[v > 0]
-    if v.size == 0:
+    # a step of a radian (57 degrees) or more is not a radian step anyone takes, and
+    # above it a tolerance on k would grow towards the 0.01 grid of k itself
+    if v.size == 0 or np.any(v >= 1.0):
         return None
     k = np.degrees(v)
     near = np.round(k, 2)
-    if np.any(near == 0) or np.any(np.abs(k - near) > 1e-6 * k):
+    if np.any(near == 0) or np.any(np.abs(k - near) > rel * k):
         return None
     if np.all(np.abs(v - np.round(v, 3)) <= 1e-12 * np.maximum(v, 1.0)):
         return None
@@ -543,14 +545,21 @@ def _check_twist_units(scene):
         probe = [tw.step_deg] if tw.step_deg is not None else []
     else:
         probe = np.diff(np.asarray(tw.angles_from_csv, dtype=float))
-    k = _round_degrees_in_radians(probe) if len(probe) else None
-    if k is not None:
-        # a degree step of exactly k pi/180 with k a round number is not a choice
-        # anybody makes: it is k degrees converted to radians
-        shown = f"{probe[0]!r}" if key == "twist.step_deg" else "every step"
-        raise SceneError(f"{key}: {shown} is {k[0]:g} degrees in radians; this field "
-                         f"is in degrees (give {k[0]:g} per frame, not "
-                         f"{math.radians(k[0]):.6g})")
+    shown = f"{probe[0]!r}" if key == "twist.step_deg" else "every step"
+    # k pi/180 to 1e-9 (nine digits) with k a round number is not a degree step
+    # anybody chooses: it is k degrees converted to radians. To 1e-6 (six digits
+    # typed) one step in a few hundred of the form 0.abcdef matches by chance.
+    for rel, exact in ((1e-9, True), (1e-6, False)):
+        k = _round_degrees_in_radians(probe, rel) if len(probe) else None
+        if k is None:
+            continue
+        text = (f"{key}: {shown} is {k[0]:g} degrees in radians{'' if exact else ' (to 1e-6)'};"
+                f" this field is in degrees (give {k[0]:g} per frame, not "
+                f"{math.radians(k[0]):.6g})")
+        if exact:
+            raise SceneError(text)
+        warnings.warn(text, SceneWarning, stacklevel=5)
+        break
     angles = None
     if tw.angles_from_csv is not None:
         angles = np.asarray(tw.angles_from_csv, dtype=float)

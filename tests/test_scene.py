@@ -283,15 +283,17 @@ def test_a_modulus_in_pascals_warns(scene_raw):
         scene_from_dict(scene_raw(filament__shear_modulus_MPa=1.43e6))
 
 
-def test_a_step_of_exactly_one_degree_in_radians_is_an_error(scene_raw):
+def test_a_step_of_exactly_round_degrees_in_radians_is_an_error(scene_raw):
     for k in (1.0, 0.5, 2.5):
         with pytest.raises(SceneError, match=rf"twist\.step_deg.*{k:g} degrees in radians"):
             scene_from_dict(scene_raw(twist__step_deg=math.radians(k)))
-    # rounded to six digits it is still 1 degree in radians
-    with pytest.raises(SceneError, match="radians"):
+    # rounded to six digits it is 1 degree in radians to 1e-6 only: a warning, since
+    # a six-digit degree step can match that closely by chance
+    with pytest.warns(SceneWarning, match=r"twist\.step_deg.*1 degrees in radians"):
         scene_from_dict(scene_raw(twist__step_deg=0.0174533))
-    # short decimal steps are degree steps, however small
-    for step in (0.01, 0.25, 0.001, 0.0175):
+    # short decimal steps are degree steps, however small; large steps of many
+    # decimals are degrees too (their k would be within 1e-6 of a 0.01 grid by chance)
+    for step in (0.01, 0.25, 0.001, 0.0175, 123.4567, 36.1234, 7.123456):
         scene_from_dict(scene_raw(twist__step_deg=step))
 
 
