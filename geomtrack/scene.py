@@ -16,7 +16,9 @@ A synthetic scene adds a ``[render]`` section (see :class:`Render`), read by
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import sys
 import tomllib
 import warnings
 from dataclasses import dataclass, field, fields, replace
@@ -497,18 +499,27 @@ def _check_units(scene):
             # frames at this scale cannot be measured: nothing useful can follow
             raise SceneError(text)
         # a synthetic scene can still be drawn, e.g. to see the measurement fail
-        warnings.warn(text, SceneWarning, stacklevel=4)
+        _warn(text)
     for key, value in (("filament.radius_mm", R0), ("filament.relaxed_length_mm", L0),
                        ("clamps.distance_mm", L), ("clamps.separation_mm", W)):
         if value < _METRES_BELOW[key]:
-            warnings.warn(f"{key} = {value!r} mm is very small: "
-                          f"{_metres_hint(key, value)}", SceneWarning, stacklevel=4)
+            _warn(f"{key} = {value!r} mm is very small: {_metres_hint(key, value)}")
     mu = fil.shear_modulus_MPa
     if mu > _MODULUS_ABOVE:
-        warnings.warn(f"filament.shear_modulus_MPa = {mu!r} MPa exceeds any solid's "
-                      f"shear modulus: a value in Pa? ({mu!r} Pa = {mu * 1e-6:.6g} MPa)",
-                      SceneWarning, stacklevel=4)
+        _warn(f"filament.shear_modulus_MPa = {mu!r} MPa exceeds any solid's "
+              f"shear modulus: a value in Pa? ({mu!r} Pa = {mu * 1e-6:.6g} MPa)")
     _check_twist_units(scene)
+
+
+def _warn(text):
+    """A SceneWarning attributed to the first caller outside this module (the line
+    that loaded or built the scene), not to the validation inside it."""
+    level, frame = 2, sys._getframe(1)
+    # "<string>" is the __init__ that dataclasses generate; replace() runs in theirs
+    skip = (__file__, "<string>", dataclasses.__file__)
+    while frame is not None and frame.f_code.co_filename in skip:
+        frame, level = frame.f_back, level + 1
+    warnings.warn(text, SceneWarning, stacklevel=level)
 
 
 def _metres_hint(key, value):
@@ -558,7 +569,7 @@ def _check_twist_units(scene):
                 f"{math.radians(k[0]):.6g})")
         if exact:
             raise SceneError(text)
-        warnings.warn(text, SceneWarning, stacklevel=5)
+        _warn(text)
         break
     angles = None
     if tw.angles_from_csv is not None:
@@ -576,10 +587,9 @@ def _check_twist_units(scene):
     # never reaches contact. A short run before contact in degrees can look the
     # same: a warning, not an error.
     if step < 0.2 and math.pi <= top <= 63.0 and top < tc:
-        warnings.warn(f"{key}: the twist goes to {top:.6g} degrees in steps of "
-                      f"{step:.3g}, never reaching contact (theta_c = {tc:.2f} degrees): "
-                      f"angles in radians? ({top:.6g} rad = {math.degrees(top):.6g} "
-                      "degrees)", SceneWarning, stacklevel=4)
+        _warn(f"{key}: the twist goes to {top:.6g} degrees in steps of {step:.3g}, "
+              f"never reaching contact (theta_c = {tc:.2f} degrees): angles in "
+              f"radians? ({top:.6g} rad = {math.degrees(top):.6g} degrees)")
 
 
 def _frozen_theta_c(scene):

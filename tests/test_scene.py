@@ -157,9 +157,11 @@ def test_a_radius_in_metres_is_an_error_with_a_camera_and_a_warning_without(scen
     # 0.8 mm typed in metres: 0.03 px wide at 18 px/mm
     with pytest.raises(SceneError, match=r"filament\.radius_mm = 0\.0008.*px.*metres"):
         scene_from_dict(scene_raw(filament__radius_mm=0.0008))
-    with pytest.warns(SceneWarning, match=r"filament\.radius_mm = 0\.0008 .*metres"):
+    with pytest.warns(SceneWarning, match=r"filament\.radius_mm = 0\.0008 .*metres") as rec:
         scene = scene_from_dict(scene_raw(filament__radius_mm=0.0008, camera__px_per_mm=None))
     assert scene.filament.radius_mm == 0.0008      # a warning: the value is kept
+    # attributed to the line that built the scene, not to the validation code
+    assert {w.filename for w in rec} == {__file__}
 
 
 @pytest.mark.parametrize("key, value", [
