@@ -1,7 +1,6 @@
 """The result of measuring a sequence, and its files (HDF5 and CSV), written atomically.
 
-Layout of the HDF5 file (``shared/SCENE.md``, plus the extra columns of
-:data:`COLUMNS`):
+Layout of the HDF5 file (the per-frame columns of :data:`COLUMNS`):
 
 - group ``/frames``: one dataset per column, one row per frame; ``contact`` is
   uint8 (1 in contact, 0 not), ``status`` and ``stages`` are UTF-8 strings;
@@ -12,30 +11,34 @@ Layout of the HDF5 file (``shared/SCENE.md``, plus the extra columns of
   with ``h5dump``, the provenance items ``geomtrack_version``, ``date``,
   ``frames``, ``scene`` (JSON) and ``options`` (JSON) on their own.
 
-The CSV has one header line naming the columns, then one line per frame; NaN is
-written as an empty field.
+The format of a file is its extension's: ``.h5``/``.hdf5`` as above, ``.csv``
+a plain table (:mod:`geomtrack.tables`: one header row naming the columns, one
+row per frame, NaN as an empty field, ``contact`` as 0/1) with the sequence
+values (``theta_c_deg``, ``theta_c_err_deg``, ``theta_c_method``,
+``px_per_mm``, ``R_360_mm``, ``n_frames``, ``format``), the units, the
+calibration, the skipped stages and the provenance in its JSON sidecar
+(``r.json`` beside ``r.csv``).
 
-Both files are written to a temporary file in the destination folder and
+Every file is written to a temporary file in the destination folder and
 renamed into place, so a reader never sees half a file and an interrupted run
 leaves nothing behind. An existing file is refused unless ``force=True``.
 """
 
 from __future__ import annotations
 
-import csv as _csv
 import json
 import math
 import os
-from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path, commit
+from .atomic import OutputError, atomic_paths, output_format
 from .errors import GeomtrackError
+from .tables import TableError, read_table, sidecar_path, to_json, write_table_to
 
-__all__ = ["ResultError", "MeasureResult", "write_result", "read_result",
+__all__ = ["ResultError", "OutputError", "MeasureResult", "write_result", "read_result",
            "check_writable", "to_json", "COLUMNS", "FLOAT_COLUMNS", "UNITS", "FORMAT"]
 
 #: Per-frame columns, in file order.
@@ -153,93 +156,98 @@ class MeasureResult:
         return {name: getattr(self, name) for name in COLUMNS}
 
 
-# --- JSON -----------------------------------------------------------------------
-def _jsonable(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (Path, os.PathLike)):
-        return os.fspath(obj)
-    if isinstance(obj, (set, frozenset)):
-        return sorted(obj)
-    if hasattr(obj, "__dataclass_fields__"):
-        from dataclasses import asdict
-
-        return asdict(obj)
-    return repr(obj)
-
-
-def to_json(obj):
-    """JSON text of ``obj``; numpy values, paths and dataclasses converted, NaN kept."""
-    return json.dumps(obj, default=_jsonable, sort_keys=True)
-
-
 # --- writing ----------------------------------------------------------------------
+def _outputs(out, csv):
+    """The files a result is written to: [(path, writer)], the sidecars included."""
+    fmt = output_format(out, what="output")
+    jobs = [(Path(out), "h5")] if fmt == "h5" else [(Path(out), "csv")]
+    if csv is not None:
+        output_format(csv, formats={".csv": "csv"}, what="csv output")
+        jobs.append((Path(csv), "csv"))
+    paths = [p for p, _ in jobs] + [sidecar_path(p) for p, f in jobs if f == "csv"]
+    seen = {}
+    for p in paths:
+        key = os.path.abspath(p)
+        if key in seen:
+            raise FileExistsError(f"two outputs are the same file {p}: the HDF5, the CSV "
+                                  "and the CSV's JSON sidecar must differ")
+        seen[key] = p
+    return jobs, paths
+
+
 def check_writable(out, *, csv=None, force=False):
     """Refuse, before any work, to overwrite existing result files.
 
     Parameters
     ----------
     out : path-like
-        The HDF5 result file.
+        The result file: ``.h5``/``.hdf5`` (HDF5) or ``.csv`` (CSV with its
+        JSON sidecar).
     csv : path-like, optional
+        A second copy of the per-frame table as CSV (with its sidecar).
     force : bool, keyword-only
         Allow overwriting.
 
     Raises
     ------
+    geomtrack.atomic.OutputError
+        An extension other than those above.
     FileExistsError
-        An output exists and ``force`` is False; the message names it.
+        An output (a sidecar included) exists and ``force`` is False, or two
+        outputs are the same file; the message names it.
     FileNotFoundError
         The folder of an output does not exist.
     """
-    for path in (out, csv):
-        if path is None:
-            continue
-        p = Path(path)
-        if p.exists() and not force:
+    _, paths = _outputs(out, csv)
+    for p in paths:
+        if (p.exists() or p.is_symlink()) and not force:
             raise FileExistsError(f"{p} exists: use --force (force=True) to overwrite it")
         if not p.parent.is_dir():
             raise FileNotFoundError(f"cannot write {p}: the folder {p.parent} does not exist")
-    if out is not None and csv is not None and Path(out).resolve() == Path(csv).resolve():
-        raise FileExistsError(f"the HDF5 and the CSV output are the same file {out}")
 
 
 def write_result(result, out, *, csv=None, force=False):
-    """Write a result as HDF5 (and CSV), atomically.
+    """Write a result as HDF5 or CSV (the format from ``out``'s extension), atomically.
 
     Parameters
     ----------
     result : MeasureResult
     out : path-like
-        The HDF5 file.
+        ``.h5``/``.hdf5``: the HDF5 layout of this module. ``.csv``: the
+        per-frame table, plain, with the sequence values, the calibration and
+        the provenance in the JSON sidecar (``r.json`` beside ``r.csv``).
     csv : path-like, optional, keyword-only
-        Also write the per-frame columns as CSV with a header line.
+        Also write the per-frame table as CSV (with its sidecar).
     force : bool, keyword-only
         Overwrite existing files. Without it an existing file is refused
         (FileExistsError naming it) and nothing is written.
 
+    Raises
+    ------
+    TypeError
+        ``result`` is not a MeasureResult.
+    geomtrack.atomic.OutputError
+        An extension other than ``.h5``, ``.hdf5`` or ``.csv``.
+
     Notes
     -----
-    Each file is written to a temporary file in its own folder, flushed to
-    disk, then moved into place (``os.replace`` with ``force``; otherwise a
-    hard link, which fails rather than replace a file that appeared in the
-    meantime). On any error the temporary files are removed.
+    Every file is written to a temporary file in its own folder, flushed to
+    disk, and only once all are written are they moved into place
+    (``os.replace`` with ``force``; otherwise a hard link, which fails rather
+    than replace a file that appeared in the meantime). On any error the
+    temporary files are removed.
     """
     if not isinstance(result, MeasureResult):
-        raise ResultError(f"result is a {type(result).__name__}: expected a MeasureResult")
+        raise TypeError(f"result is a {type(result).__name__}: expected a MeasureResult")
     check_writable(out, csv=csv, force=force)
-    jobs = [(Path(out), _write_hdf5)]
-    if csv is not None:
-        jobs.append((Path(csv), _write_csv))
-    with ExitStack() as stack:
-        temps = [(stack.enter_context(atomic_path(path, force=force, move=False)), path, writer)
-                 for path, writer in jobs]
-        for tmp, _, writer in temps:
-            writer(result, tmp)
-        for tmp, path, _ in temps:  # both files written: only now move them into place
-            commit(tmp, path, force=force)
+    jobs, paths = _outputs(out, csv)
+    with atomic_paths(paths, force=force) as tmps:
+        tmp = dict(zip(paths, tmps))
+        for path, fmt in jobs:
+            if fmt == "h5":
+                _write_hdf5(result, tmp[path])
+            else:
+                _write_csv(result, tmp[path], tmp[sidecar_path(path)])
 
 
 def _write_hdf5(result, path):
@@ -288,32 +296,42 @@ def _fsync(path):
         os.close(fd)
 
 
-def _csv_value(name, v):
-    if name == "contact":
-        return str(int(v))
-    if name in FLOAT_COLUMNS:
-        return "" if not math.isfinite(v) else repr(float(v))
-    return str(v)
+def _sequence(result):
+    """What a CSV's sidecar holds: everything of a result that is not a column."""
+    return {"format": FORMAT, "n_frames": len(result),
+            **{name: getattr(result, name) for name in _SEQUENCE},
+            "theta_c_method": result.theta_c_method, "calibration": result.calibration,
+            "stages_skipped": list(result.stages_skipped), "provenance": result.provenance}
 
 
-def _write_csv(result, path):
+def _write_csv(result, path, sidecar):
     cols = result.columns()
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = _csv.writer(fh)
-        w.writerow(COLUMNS)
-        for i in range(len(result)):
-            w.writerow([_csv_value(name, cols[name][i]) for name in COLUMNS])
-        fh.flush()
-        os.fsync(fh.fileno())
+    cols["contact"] = cols["contact"].astype(np.uint8)
+    write_table_to(path, cols, sidecar=sidecar, meta=_sequence(result), units=UNITS)
 
 
 # --- reading --------------------------------------------------------------------
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _is_hdf5(path):
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(8) == _HDF5_SIGNATURE
+    except OSError:
+        return False
+
+
 def read_result(path):
-    """Read a result file written by :func:`write_result`.
+    """Read a result file written by :func:`write_result` (HDF5, or CSV and its sidecar).
 
     Parameters
     ----------
     path : path-like
+        ``.h5``/``.hdf5``, or ``.csv`` with its JSON sidecar beside it. A CSV
+        without a sidecar is read with the sequence values NaN and no
+        provenance; a ``.csv`` that holds HDF5 (written by earlier versions of
+        ``geomtrack measure --out r.csv``) is read as HDF5.
 
     Returns
     -------
@@ -321,12 +339,56 @@ def read_result(path):
 
     Raises
     ------
+    TypeError
+        ``path`` is not a path.
     ResultError
         The file is not a geomtrack measurement result.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path is a {type(path).__name__}: expected a str or path")
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix in (".h5", ".hdf5") or _is_hdf5(p):
+        return _read_hdf5(p)
+    if suffix == ".csv":
+        return _read_csv(p)
+    raise ResultError(f"{p}: expected a result file ending in .h5, .hdf5 or .csv")
+
+
+def _read_csv(p):
+    try:
+        cols, meta = read_table(p, text=("status", "stages"))
+    except TableError as exc:
+        raise ResultError(str(exc)) from None
+    if meta.get("format", FORMAT) != FORMAT:
+        raise ResultError(f"{p} is not a geomtrack measurement result (format "
+                          f"{meta.get('format')!r} in its sidecar, expected {FORMAT!r})")
+    missing = [name for name in COLUMNS if name not in cols]
+    if missing:
+        raise ResultError(f"{p} is not a geomtrack measurement result: no column "
+                          f"{missing[0]!r}")
+    data = {name: cols[name] for name in COLUMNS}
+    for name in ("frame", "contact"):
+        v = data[name]
+        if not np.all(np.isfinite(v)):
+            raise ResultError(f"{p}: column {name} has an empty or non-numeric cell")
+        data[name] = v.astype(np.int64)
+
+    def num(key):
+        v = meta.get(key)
+        return math.nan if v is None else float(v)
+
+    return MeasureResult(
+        **data, **{name: num(name) for name in _SEQUENCE},
+        theta_c_method=str(meta.get("theta_c_method", "")),
+        calibration=dict(meta.get("calibration") or {}),
+        stages_skipped=tuple(meta.get("stages_skipped") or ()),
+        provenance=dict(meta.get("provenance") or {}))
+
+
+def _read_hdf5(p):
     import h5py
 
-    p = Path(path)
     try:
         f = h5py.File(p, "r")
     except OSError as exc:

@@ -84,7 +84,9 @@ def test_csv_has_a_header_and_one_row_per_frame(tmp_path):
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == COLUMNS and len(rows) == 1 + len(res)
     table = {name: [r[k] for r in rows[1:]] for k, name in enumerate(rows[0])}
-    assert table["status"][1] == res.status[1]
+    # a plain table: the status's commas are made safe in the cell, kept in the sidecar
+    assert table["status"][1] == res.status[1].replace(",", ";")
+    assert read_result(tmp_path / "r.csv").status[1] == res.status[1]
     assert [int(v) for v in table["contact"]] == list(res.contact.astype(int))
     for name in ("theta_deg", "L_B_mm", "R_mm", "pitch_mm", "z_top_mm"):
         got = np.array([float(v) if v else np.nan for v in table[name]])
@@ -111,7 +113,7 @@ def test_a_failing_write_leaves_nothing_behind(tmp_path, monkeypatch):
     write_result(make_result(seed=2), out)
     before = out.read_bytes()
 
-    def broken(result, path):
+    def broken(result, path, *sidecar):
         with open(path, "w") as fh:
             fh.write("half a file")
         raise OSError("disk full")
@@ -145,3 +147,55 @@ def test_reading_something_else_is_an_error(tmp_path):
     (tmp_path / "y.h5").write_text("text")
     with pytest.raises(ResultError, match="cannot open"):
         read_result(tmp_path / "y.h5")
+
+
+def test_csv_result_is_plain_and_its_sidecar_holds_the_sequence_values(tmp_path):
+    res = make_result()
+    write_result(res, tmp_path / "r.csv")
+    assert sorted(os.listdir(tmp_path)) == ["r.csv", "r.json"]
+    with open(tmp_path / "r.csv", "rb") as fh:
+        assert not fh.read(8).startswith(b"\x89HDF")
+    # numpy reads it with no options: one header row, one row per frame, NaN empty
+    t = np.genfromtxt(tmp_path / "r.csv", names=True, delimiter=",")
+    assert t.dtype.names == COLUMNS and t.shape == (len(res),)
+    np.testing.assert_array_equal(t["theta_deg"], res.theta_deg)
+    np.testing.assert_array_equal(t["R_mm"], res.R_mm)        # NaN where NaN
+    np.testing.assert_array_equal(t["contact"], res.contact.astype(float))
+    side = json.loads((tmp_path / "r.json").read_text())
+    assert side["theta_c_deg"] == 14.25 and side["px_per_mm"] == 15.0
+    assert side["R_360_mm"] is None                            # NaN is null in JSON
+    assert side["units"]["L_B_mm"] == "mm" and side["format"] == FORMAT
+    assert side["provenance"]["options"] == {"downsample": 2}
+    assert_same(res, read_result(tmp_path / "r.csv"))
+
+
+def test_the_format_comes_from_the_extension(tmp_path):
+    with pytest.raises(results.OutputError, match=r"r\.txt.*\.csv, \.h5 or \.hdf5"):
+        write_result(make_result(), tmp_path / "r.txt")
+    with pytest.raises(results.OutputError, match="t.h5"):
+        write_result(make_result(), tmp_path / "r.h5", csv=tmp_path / "t.h5")
+    write_result(make_result(), tmp_path / "R.HDF5")
+    with h5py.File(tmp_path / "R.HDF5") as f:
+        assert f.attrs["format"] == FORMAT
+    assert sorted(os.listdir(tmp_path)) == ["R.HDF5"]
+
+
+def test_an_existing_sidecar_is_refused_too(tmp_path):
+    (tmp_path / "r.json").write_text("mine")
+    with pytest.raises(FileExistsError, match="r.json"):
+        write_result(make_result(), tmp_path / "r.h5", csv=tmp_path / "r.csv")
+    assert sorted(os.listdir(tmp_path)) == ["r.json"]
+
+
+def test_an_old_hdf5_file_named_csv_is_still_read(tmp_path):
+    res = make_result()
+    write_result(res, tmp_path / "r.h5")
+    os.rename(tmp_path / "r.h5", tmp_path / "old.csv")
+    assert_same(res, read_result(tmp_path / "old.csv"))
+
+
+def test_wrong_types_are_type_errors(tmp_path):
+    with pytest.raises(TypeError, match="MeasureResult"):
+        write_result({"frame": [0]}, tmp_path / "r.h5")
+    with pytest.raises(TypeError, match="path"):
+        read_result(3)
