@@ -3,7 +3,9 @@
 No science lives here. Each verb has a ``_add_<verb>`` that declares its
 arguments and a ``_run_<verb>`` that calls the library; user errors (a bad
 scene, unreadable frames, ...) end with one line naming the culprit and exit
-status 2.
+status 2. Every verb takes its output format from the extension
+(:func:`geomtrack.atomic.output_format`) and creates missing output folders
+the same way (:func:`geomtrack.atomic.ensure_parent`), before any long work.
 """
 
 from __future__ import annotations
@@ -38,7 +40,9 @@ def _add_model(sub):
                     "and write every column (mm, degrees, N mm, mJ) to CSV or HDF5; "
                     "or, with --hysteresis, print the torque-control loop.")
     p.add_argument("scene", help="scene.toml")
-    p.add_argument("--out", help="output file, .csv or .h5")
+    p.add_argument("--out", help="output file: .csv (with a .json sidecar of the "
+                                 "provenance and units) or .h5/.hdf5; missing folders "
+                                 "are created")
     p.add_argument("--to-deg", type=float, default=1800.0,
                    help="last twist angle, degrees (default 1800)")
     p.add_argument("--step-deg", type=float, default=None,
@@ -64,10 +68,10 @@ def _add_model(sub):
 
 
 def _run_model(args):
+    from .atomic import ensure_parent, output_format
     from .curves import hysteresis_summary, scene_curves, write_curves
-    from .scene import load_scene
-
     from .presets import model_preset
+    from .scene import load_scene
 
     scene = load_scene(args.scene)
     preset = model_preset("fast" if args.fast else "precise" if args.precise else "default")
@@ -89,8 +93,9 @@ def _run_model(args):
         print("geomtrack model: error: --out curve.csv|curve.h5 is required "
               "(or --hysteresis)", file=sys.stderr)
         return 2
+    output_format(args.out, what="--out")     # a bad name fails before the model runs
     curves = scene_curves(scene, to_deg=args.to_deg, step_deg=step_deg, **opts)
-    path = write_curves(curves, args.out, force=args.force)
+    path = write_curves(curves, ensure_parent(args.out), force=args.force)
     print(f"theta_c_deg = {curves.meta['theta_c_deg']:.6f}")
     print(f"wrote {len(curves.columns['theta_deg'])} angles to {path}")
     return 0
@@ -154,8 +159,12 @@ def _add_measure(sub):
                     "file (and a CSV) with the scene, the calibration and the provenance.")
     p.add_argument("scene", help="scene.toml")
     p.add_argument("frames", help="folder, glob, TIFF, video, or file.h5:/dataset")
-    p.add_argument("--out", required=True, metavar="RESULT.h5", help="HDF5 result file")
-    p.add_argument("--csv", metavar="RESULT.csv", help="also write the per-frame table as CSV")
+    p.add_argument("--out", required=True, metavar="RESULT",
+                   help="result file, format from the extension: .h5/.hdf5 (HDF5) or .csv "
+                        "(plain table, with theta_c, the scale and the provenance in the "
+                        "RESULT.json sidecar); missing folders are created")
+    p.add_argument("--csv", metavar="RESULT.csv",
+                   help="also write the per-frame table as CSV (with its .json sidecar)")
     p.add_argument("--workers", type=positive_int, default=1, metavar="N",
                    help="processes measuring frames (default 1)")
     p.add_argument("--force", action="store_true", help="overwrite existing result files")
@@ -171,9 +180,11 @@ def _add_measure(sub):
 
 
 def _run_measure(args):
+    from .atomic import ensure_parent, output_format
     from .presets import pipeline_preset
     from .results import check_writable, write_result
     from .run import measure_sequence
+    from .tables import sidecar_path
     from .scene import load_scene
 
     scene = load_scene(args.scene)
@@ -181,6 +192,12 @@ def _run_measure(args):
     # no flag: None, the documented defaults of MeasureOptions
     options = None if name is None else pipeline_preset(name).measure_options()
     # Refuse before a long run, not after it.
+    output_format(args.out, what="--out")
+    if args.csv is not None:
+        output_format(args.csv, formats={".csv": "csv"}, what="--csv")
+    for path in (args.out, args.csv):
+        if path is not None:
+            ensure_parent(path)
     check_writable(args.out, csv=args.csv, force=args.force)
     import warnings
 
@@ -207,7 +224,9 @@ def _run_measure(args):
     print(f"R_360_mm = {result.R_360_mm:.6g}")
     print(f"theta_c_deg = {result.theta_c_deg:.6g} +- {result.theta_c_err_deg:.2g} "
           f"({result.theta_c_method})")
-    print("wrote " + " and ".join(str(p) for p in (args.out, args.csv) if p))
+    written = [args.out, args.csv] + [str(sidecar_path(p)) for p in (args.out, args.csv)
+                                      if p and str(p).lower().endswith(".csv")]
+    print("wrote " + ", ".join(str(p) for p in written if p))
 
 
 # --- compare ---------------------------------------------------------------
@@ -220,14 +239,25 @@ def _add_compare(sub):
     p.add_argument("result", help="result.h5 written by geomtrack measure")
     p.add_argument("scene", help="scene.toml")
     p.add_argument("--torque", metavar="CSV",
-                   help="torque record, columns theta_deg,torque_Nmm (default: the scene's "
-                        "[torque] csv, if any)")
+                   help="torque record (default: the scene's [torque] csv, if any): a text "
+                        "table, comma, semicolon, tab or whitespace delimited, '#' comments; "
+                        "the header names an angle column (theta, angle, twist) and a torque "
+                        "column (torque, M) with their units (theta_deg, angle (rad), "
+                        "torque [N*mm], M_Nm, torque (mN m)...); unit-less names are read in "
+                        "deg and N mm, and no header as theta_deg,torque_Nmm, with a note")
+    p.add_argument("--torque-columns", metavar="ANGLE,TORQUE",
+                   help="the record's angle and torque columns, by header name or 1-based "
+                        "position (e.g. 'pos,load' or '2,3')")
+    p.add_argument("--torque-units", metavar="ANGLE,TORQUE",
+                   help="the units of those columns, overriding the header: angle deg, rad "
+                        "or turns; torque Nmm, Nm, mNm or Ncm (e.g. 'rad,Nm')")
     p.add_argument("--truth", metavar="STACK",
                    help="synthetic stack (HDF5 or folder) whose truth to compare with too")
     p.add_argument("--rods", metavar="CSV",
                    help="Cosserat-rod table written by geomtrack rods: overlaid on the "
                         "model's torque and L_B, model minus rods in the residual table")
-    p.add_argument("--out", required=True, metavar="REPORT_DIR", help="report folder")
+    p.add_argument("--out", required=True, metavar="REPORT_DIR",
+                   help="report folder (missing parent folders are created)")
     p.add_argument("--force", action="store_true", help="replace an existing report folder")
     p.set_defaults(run=_run_compare)
 
@@ -235,13 +265,13 @@ def _add_compare(sub):
 def _run_compare(args):
     from pathlib import Path
 
+    from .atomic import ensure_parent, refuse_existing
     from .comparison import compare
     from .report import write_report
 
     out = Path(args.out)
-    if out.exists() and not args.force:
-        raise FileExistsError(f"{out} exists: choose another --out, or pass --force "
-                              "to replace it")
+    refuse_existing(out, force=args.force)
+    ensure_parent(out)
     truth = None
     if args.truth is not None:
         from .comparison import CompareError
@@ -251,7 +281,8 @@ def _run_compare(args):
             truth = read_truth(args.truth)
         except ValueError as exc:  # the stack module's own error class
             raise CompareError(f"--truth {args.truth}: {exc}") from None
-    cmp = compare(args.result, args.scene, torque=args.torque, truth=truth, rods=args.rods)
+    cmp = compare(args.result, args.scene, torque=args.torque, truth=truth, rods=args.rods,
+                  torque_columns=args.torque_columns, torque_units=args.torque_units)
     path = write_report(cmp, out, force=args.force)
     for w in cmp.warnings:
         print(f"geomtrack compare: warning: {w}", file=sys.stderr)
@@ -286,12 +317,13 @@ def _add_rods(sub):
 def _run_rods(args):
     from pathlib import Path
 
+    from .atomic import ensure_parent, refuse_existing
     from .rods import require_pyelastica, simulate, write_rods_csv
     from .scene import load_scene
 
     out = Path(args.out)
-    if out.exists() and not args.force:
-        raise FileExistsError(f"{out} exists: pass --force to overwrite it")
+    refuse_existing(out, force=args.force)
+    ensure_parent(out)
     scene = load_scene(args.scene)
     require_pyelastica()
     result = simulate(scene, turns=args.turns, elements=args.elements, rate=args.rate,

@@ -29,25 +29,22 @@ from __future__ import annotations
 import csv
 import datetime as _dt
 import math
+import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .curves import MJ_PER_J, NMM_PER_NM, Curves, model_curves
 from .errors import GeomtrackError
 
-__all__ = ["CompareError", "Residual", "ModelCurves", "TorqueComparison",
-           "TorqueControl", "Comparison", "read_torque_csv", "residual",
-           "model_curves", "torque_control", "compare", "MODEL_TERMS",
+__all__ = ["CompareError", "Residual", "TorqueComparison",
+           "TorqueControl", "Comparison", "TorqueRecord", "read_torque_csv",
+           "read_torque_record", "residual",
+           "torque_control", "compare",
            "REF_MODEL", "REF_FROZEN", "REF_CLOSED", "REF_TRUTH", "RodsComparison",
            "rods_comparison", "REF_RODS_FULL", "REF_RODS_TWIST_STRETCH"]
-
-# SI (model) -> lab units (report).
-_MM = 1e3      # m -> mm
-_NMM = 1e3     # N m -> N mm
-_MJ = 1e3      # J -> mJ
-
-#: The energy terms of eq. (Etot), all on: the comparison is with the full model.
-MODEL_TERMS = ("twist", "stretch", "bend", "contact")
 
 #: How the model's reference curve is labelled in tables and figures.
 REF_MODEL = "model (consistent radius)"
@@ -144,82 +141,326 @@ def residual(quantity, reference, unit, theta_deg, measured, expected, *, note="
 # --------------------------------------------------------------------------
 # The torque record
 # --------------------------------------------------------------------------
-def read_torque_csv(path):
-    """Read a torque record: CSV with a header line naming ``theta_deg`` and ``torque_Nmm``.
+#: Names of the angle column (lower case, without spaces, "_" and "-").
+ANGLE_NAMES = ("theta", "angle", "twist", "twistangle", "rotation", "rotationangle", "phi",
+               "θ")
+#: Names of the torque column.
+TORQUE_NAMES = ("torque", "m", "moment", "tau", "τ")
+#: Angle units, normalised (lower case; spaces, ".", "*", "·" removed), to degrees.
+ANGLE_UNITS = {"deg": 1.0, "degree": 1.0, "degrees": 1.0, "°": 1.0, "rad": 180.0 / math.pi,
+               "radian": 180.0 / math.pi, "radians": 180.0 / math.pi, "turn": 360.0,
+               "turns": 360.0, "rev": 360.0, "revs": 360.0, "revolution": 360.0,
+               "revolutions": 360.0}
+#: Torque units, normalised the same way, to N mm.
+TORQUE_UNITS = {"nmm": 1.0, "nm": 1e3, "mnm": 1.0, "ncm": 10.0, "knm": 1e6, "knmm": 1e3,
+                "µnm": 1e-3, "μnm": 1e-3, "unm": 1e-3, "mnmm": 1e-3}
+_DEFAULT_UNITS = ("deg", "N mm")
 
-    Blank lines and ``#`` comments are skipped; other columns are ignored. The angles
-    must not decrease (the record is a loading ramp: its energy is a running sum).
+
+@dataclass(frozen=True)
+class TorqueRecord:
+    """A torque record read from a file, in degrees and N mm; arrays of shape (N,).
+
+    Attributes
+    ----------
+    theta_deg : twist angle of each sample, degrees, non-decreasing
+    torque_Nmm : torque, N mm
+    source : str, the file
+    columns : (str, str), the header names (or positions) of the two columns read
+    units : (str, str), the units they were read in, as written or assumed
+    notes : tuple of str
+        What was assumed (no header, a column without its unit, a decimal comma):
+        shown as warnings by ``geomtrack compare``.
+    """
+    theta_deg: np.ndarray
+    torque_Nmm: np.ndarray
+    source: str
+    columns: tuple
+    units: tuple
+    notes: tuple = ()
+
+
+def _norm_name(text):
+    return re.sub(r"[\s_\-]+", "", text.strip().lower())
+
+
+def _norm_unit(text):
+    u = text.strip().lower().replace("deg.", "deg")
+    return re.sub(r"[\s.*·⋅×_\-]+", "", u)
+
+
+def _split_header_cell(cell):
+    """``(name, unit or None)`` of one header cell: ``theta (deg)``, ``M [N*mm]``,
+    ``torque_Nmm``, ``angle_rad``, ``theta``..."""
+    c = cell.strip()
+    m = re.match(r"^(.*?)\s*[\(\[]\s*(.*?)\s*[\)\]]\s*$", c)
+    if m:
+        return m.group(1).strip(), m.group(2)
+    m = re.match(r"^(.*?)\s+in\s+(.+)$", c, re.I)
+    if m:
+        return m.group(1).strip(), m.group(2)
+    # a unit glued on with "_" or a space: the longest known unit wins
+    for sep in ("_", " "):
+        parts = c.split(sep)
+        for k in range(1, len(parts)):
+            name, unit = sep.join(parts[:k]), sep.join(parts[k:])
+            u = _norm_unit(unit)
+            if u in ANGLE_UNITS or u in TORQUE_UNITS:
+                return name, unit
+    # an angle or torque name with something else glued on: that is its unit
+    m = re.match(r"^([^\s_]+)[\s_]+(.+)$", c)
+    if m and _kind(m.group(1)) is not None and _kind(c) is None:
+        return m.group(1), m.group(2)
+    return c, None
+
+
+def _kind(name):
+    n = _norm_name(name)
+    if n in ANGLE_NAMES:
+        return "angle"
+    if n in TORQUE_NAMES:
+        return "torque"
+    return None
+
+
+def _unit_factor(kind, unit, column, where):
+    table = ANGLE_UNITS if kind == "angle" else TORQUE_UNITS
+    u = _norm_unit(unit)
+    if u not in table:
+        known = ("deg, rad, turns" if kind == "angle" else "N mm (Nmm, N*mm, N.mm, mN m), "
+                 "N m (Nm), N cm")
+        raise CompareError(f"{where}: column {column!r} has the unit {unit!r}, not an "
+                           f"{'angle' if kind == 'angle' else 'torque'} unit geomtrack "
+                           f"knows ({known}); give --torque-units (torque_units=)")
+    return table[u]
+
+
+def _cells(line, delim):
+    if delim is None:   # whitespace; a bracketed unit stays with its name
+        toks = re.findall(r"[\(\[][^\)\]]*[\)\]]|[^\s\(\[]+", line)
+        out = []
+        for t in toks:
+            if t[0] in "([" and out:
+                out[-1] += " " + t
+            else:
+                out.append(t)
+        return out
+    return [c.strip() for c in next(csv.reader([line], delimiter=delim))]
+
+
+def _number(cell, decimal_comma):
+    t = cell.strip()
+    if decimal_comma:
+        t = t.replace(",", ".")
+    return float(t)
+
+
+def _is_number(cell):
+    try:
+        float(cell.strip().replace(",", "."))
+    except ValueError:
+        return False
+    return True
+
+
+def _pick(cells, spec, kind, where):
+    """Index of the column ``spec`` (a header name, or a 1-based position)."""
+    if re.fullmatch(r"\d+", spec.strip()):
+        i = int(spec) - 1
+        if not 0 <= i < len(cells):
+            raise CompareError(f"{where}: column {spec} asked for the {kind}, but the "
+                               f"record has {len(cells)} column(s)")
+        return i
+    names = [c.strip() for c in cells]
+    if spec.strip() in names:
+        return names.index(spec.strip())
+    lowered = [n.lower() for n in names]
+    if spec.strip().lower() in lowered:
+        return lowered.index(spec.strip().lower())
+    raise CompareError(f"{where}: no column {spec!r} for the {kind}; the header names "
+                       f"{', '.join(repr(n) for n in names)}")
+
+
+def _parse_pair(text, what, where):
+    if text is None:
+        return None
+    items = list(text) if isinstance(text, (list, tuple)) else str(text).split(",")
+    items = [str(i).strip() for i in items]
+    if len(items) != 2 or not all(items):
+        raise CompareError(f"{where}: {what} = {text!r}: expected two comma-separated "
+                           "entries, the angle's then the torque's")
+    return items
+
+
+def read_torque_record(path, *, columns=None, units=None):
+    """Read a torque record (angle and torque per sample) in whatever usual form.
 
     Parameters
     ----------
     path : path-like
+        A text table. Delimiter: comma, semicolon, tab or whitespace (from the
+        first line); ``#`` starts a comment; a UTF-8 byte order mark is ignored;
+        with a semicolon, tab or whitespace delimiter a decimal comma is read too.
+    columns : str or (str, str), optional
+        ``"A,B"``: the angle's and the torque's column, by header name or by
+        1-based position (``"1,2"``). Default: the header's angle column
+        (``theta``, ``angle``, ``twist``, ``rotation``, ``phi``) and torque column
+        (``torque``, ``M``, ``moment``, ``tau``), in any case; without a header
+        the first two columns.
+    units : str or (str, str), optional
+        ``"deg,Nmm"``: the units of the two columns, overriding the header's.
+        Default: the units the header names -- ``theta_deg``, ``angle (rad)``,
+        ``torque [N*mm]``, ``M_mNm``, ``torque in N m``... (angles: deg, rad,
+        turns; torques: N mm, N m, mN m, N cm, with or without ``*``, ``.`` or a
+        space) -- and degrees and N mm for a column whose unit is not written
+        (with a note).
+
+    Returns
+    -------
+    TorqueRecord
+        In degrees and N mm.
+
+    Raises
+    ------
+    CompareError
+        The file cannot be read, has no angle or torque column, a unit that is
+        not known (the message names the column), a value that is not a finite
+        number, fewer than two rows, or decreasing angles; the message names the
+        file, the line and the value.
+    """
+    p = Path(path)
+    where = f"torque record {p}"
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise CompareError(f"cannot read {where}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise CompareError(f"{where} is not a UTF-8 text file") from None
+    col_spec = _parse_pair(columns, "columns", where)
+    unit_spec = _parse_pair(units, "units", where)
+    rows = []
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if line:
+            rows.append((lineno, line))
+    if not rows:
+        raise CompareError(f"{where} is empty: expected a header line "
+                           "'theta_deg,torque_Nmm' and at least two rows")
+    first = rows[0][1]
+    delim = ";" if ";" in first else "\t" if "\t" in first else "," if "," in first else None
+    decimal_comma = delim != ","
+    notes = []
+    head_line, head = rows[0][0], _cells(first, delim)
+    has_header = not all(_is_number(c) for c in head if c)
+    if has_header:
+        rows = rows[1:]
+    if col_spec is not None:
+        if has_header:
+            idx = [_pick(head, col_spec[0], "angle", where),
+                   _pick(head, col_spec[1], "torque", where)]
+        else:
+            if not all(re.fullmatch(r"\d+", c) for c in col_spec):
+                raise CompareError(f"{where} has no header line: give the columns by "
+                                   f"position (1-based, e.g. '1,2'), not {col_spec!r}")
+            idx = [_pick(head, c, k, where) for c, k in zip(col_spec, ("angle", "torque"))]
+    elif has_header:
+        split = [_split_header_cell(c) for c in head]
+        kinds = [_kind(name) for name, _ in split]
+
+        def known(i):
+            unit = split[i][1]
+            return unit is None or _norm_unit(unit) in (ANGLE_UNITS if kinds[i] == "angle"
+                                                        else TORQUE_UNITS)
+        # a column whose unit is known wins over one whose is not (that one's error
+        # is raised only if it is the only candidate)
+        kinds = [k if k is None or known(i) else (k, "unknown") for i, k in enumerate(kinds)]
+        for kind in ("angle", "torque"):
+            if kind not in kinds and (kind, "unknown") in kinds:
+                kinds[kinds.index((kind, "unknown"))] = kind
+        if "angle" not in kinds or "torque" not in kinds:
+            raise CompareError(
+                f"{where}, line {head_line}: header {first!r} must name an angle column "
+                "('theta_deg', or theta/angle/twist with a unit) and a torque column "
+                "('torque_Nmm', or torque/M with a unit); or give the columns with "
+                "--torque-columns (columns=)")
+        idx = [kinds.index("angle"), kinds.index("torque")]
+    else:
+        idx = [0, 1]
+        notes.append(f"{where} has no header line: its first two columns are read as "
+                     "theta_deg and torque_Nmm (degrees, N mm)")
+    names = ([head[i].strip() for i in idx] if has_header else
+             [f"column {i + 1}" for i in idx])
+    used_units, factors = [], []
+    for k, (kind, i, name) in enumerate(zip(("angle", "torque"), idx, names)):
+        written = _split_header_cell(head[i])[1] if has_header else None
+        unit = written
+        if unit_spec is not None:
+            unit = unit_spec[k]
+            if written is not None and _unit_factor(kind, written, name, where) != \
+                    _unit_factor(kind, unit, name, where):
+                notes.append(f"{where}: column {name!r} says {written!r}, read as "
+                             f"{unit!r} as asked")
+        elif unit is None:
+            unit = _DEFAULT_UNITS[k]
+            if has_header:
+                notes.append(f"{where}: column {name!r} does not say its unit: read as "
+                             f"{'degrees' if kind == 'angle' else 'N mm'}")
+        factors.append(_unit_factor(kind, unit, name, where))
+        used_units.append(unit)
+    theta, torque, lines, comma_used = [], [], [], False
+    for lineno, line in rows:
+        cells = _cells(line, delim)
+        row = []
+        for col, name in zip(idx, names):
+            cell = cells[col] if col < len(cells) else ""
+            try:
+                value = _number(cell, decimal_comma)
+            except ValueError:
+                value = float("nan")
+            if not math.isfinite(value):
+                raise CompareError(f"{where}, line {lineno}: {name} = {cell!r}, "
+                                   "expected a finite number")
+            comma_used |= decimal_comma and "," in cell
+            row.append(value)
+        row = [row[0] * factors[0], row[1] * factors[1]]
+        if theta and row[0] < theta[-1]:
+            raise CompareError(f"{where}, line {lineno}: theta_deg = {row[0]!r} is below "
+                               f"{theta[-1]!r} on line {lines[-1]}: expected "
+                               "non-decreasing angles (one loading ramp)")
+        theta.append(row[0])
+        torque.append(row[1])
+        lines.append(lineno)
+    if comma_used:
+        notes.append(f"{where}: decimal commas read as decimal points")
+    if len(theta) < 2:
+        raise CompareError(f"{where} has {len(theta)} data row(s): expected at least two")
+    return TorqueRecord(theta_deg=np.array(theta), torque_Nmm=np.array(torque), source=str(p),
+                        columns=tuple(names), units=tuple(used_units), notes=tuple(notes))
+
+
+def read_torque_csv(path, *, columns=None, units=None):
+    """Read a torque record: ``(theta_deg, torque_Nmm)`` arrays.
+
+    The same as :func:`read_torque_record` (every usual header, delimiter and
+    unit; ``columns`` and ``units`` as there), without the notes.
 
     Returns
     -------
     theta_deg : (N,) ndarray of float, degrees
     torque_Nmm : (N,) ndarray of float, N mm
-
-    Raises
-    ------
-    CompareError
-        The file cannot be read, has no header naming both columns, holds a value that
-        is not a finite number, has fewer than two rows, or its angles decrease; the
-        message names the file, the line and the value.
     """
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise CompareError(f"cannot read torque record {p}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise CompareError(f"torque record {p} is not a UTF-8 text file") from None
-    header = None
-    theta, torque, lines = [], [], []
-    for lineno, raw in enumerate(text.splitlines(), 1):
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        cells = [c.strip() for c in next(csv.reader([line]))]
-        if header is None:
-            names = [c.lower() for c in cells]
-            if "theta_deg" not in names or "torque_nmm" not in names:
-                raise CompareError(
-                    f"torque record {p}, line {lineno}: header {line!r} must name the "
-                    "columns 'theta_deg' and 'torque_Nmm'")
-            header = (names.index("theta_deg"), names.index("torque_nmm"))
-            continue
-        row = []
-        for col, name in zip(header, ("theta_deg", "torque_Nmm")):
-            cell = cells[col] if col < len(cells) else ""
-            try:
-                value = float(cell)
-            except ValueError:
-                value = float("nan")
-            if not math.isfinite(value):
-                raise CompareError(f"torque record {p}, line {lineno}: {name} = {cell!r}, "
-                                   "expected a finite number")
-            row.append(value)
-        if theta and row[0] < theta[-1]:
-            raise CompareError(f"torque record {p}, line {lineno}: theta_deg = {row[0]!r} "
-                               f"is below {theta[-1]!r} on line {lines[-1]}: expected "
-                               "non-decreasing angles (one loading ramp)")
-        theta.append(row[0])
-        torque.append(row[1])
-        lines.append(lineno)
-    if header is None:
-        raise CompareError(f"torque record {p} is empty: expected a header line "
-                           "'theta_deg,torque_Nmm' and at least two rows")
-    if len(theta) < 2:
-        raise CompareError(f"torque record {p} has {len(theta)} data row(s): expected at "
-                           "least two")
-    return np.array(theta), np.array(torque)
+    rec = read_torque_record(path, columns=columns, units=units)
+    return rec.theta_deg, rec.torque_Nmm
 
 
-def _torque_arrays(torque):
-    """``(theta_deg, torque_Nmm, source)`` from a path or a pair of arrays."""
+def _torque_arrays(torque, columns=None, units=None):
+    """``(theta_deg, torque_Nmm, source, notes)`` from a path or a pair of arrays."""
     if isinstance(torque, (str, Path)):
-        theta, m = read_torque_csv(torque)
-        return theta, m, str(torque)
+        rec = read_torque_record(torque, columns=columns, units=units)
+        return rec.theta_deg, rec.torque_Nmm, rec.source, rec.notes
+    if isinstance(torque, (int, float, dict)) or torque is None:
+        raise TypeError(f"torque is a {type(torque).__name__}: expected a path or a pair "
+                        "(theta_deg, torque_Nmm) of arrays")
     try:
         theta, m = torque
     except (TypeError, ValueError):
@@ -237,107 +478,7 @@ def _torque_arrays(torque):
         raise CompareError(f"torque arrays: theta_deg[{i}] = {theta[i]!r} is below "
                            f"theta_deg[{i - 1}] = {theta[i - 1]!r}: expected "
                            "non-decreasing angles")
-    return theta, m, "arrays"
-
-
-# --------------------------------------------------------------------------
-# The model in lab units
-# --------------------------------------------------------------------------
-@dataclass(frozen=True)
-class ModelCurves:
-    """The model on a set of twist angles, in lab units; every array has shape (N,).
-
-    Attributes
-    ----------
-    theta_deg : twist angle, degrees
-    contact : bool, the filaments touch (theta >= theta_c)
-    L_B_mm : bundle length, mm (0 before contact)
-    R_mm : filament (and helix) radius R0/sqrt(lambda), mm, eq. (R)
-    stretch : lambda, eq. (lambda1)/(lambdahelix)
-    energy_mJ, E_twist_mJ, E_stretch_mJ, E_bend_mJ, E_contact_mJ : mJ
-        E_tot and its terms, eqs. (Etot), (Et), (Es), (Eb), (Ec), relative to the
-        pre-stretched untwisted state.
-    torque_Nmm : dE_tot/dtheta, N mm
-    L_B_closed_mm : L_B of the closed form, eq. (LB) (frozen radius, no bend/contact), mm
-    theta_c_deg : float, contact angle of this radius mode, degrees
-    radius, terms, bending_filaments : how the curves were obtained (as
-        :func:`model.solve` records it)
-    energy_fractions : dict of (N,) arrays, E_i / E_tot per term
-    """
-    theta_deg: np.ndarray
-    contact: np.ndarray
-    L_B_mm: np.ndarray
-    R_mm: np.ndarray
-    stretch: np.ndarray
-    energy_mJ: np.ndarray
-    E_twist_mJ: np.ndarray
-    E_stretch_mJ: np.ndarray
-    E_bend_mJ: np.ndarray
-    E_contact_mJ: np.ndarray
-    torque_Nmm: np.ndarray
-    L_B_closed_mm: np.ndarray
-    theta_c_deg: float
-    radius: str
-    terms: tuple
-    bending_filaments: int
-    energy_fractions: dict = field(default_factory=dict)
-
-    def fractions(self):
-        """Energy fractions E_i / E_tot (``model.energy_fractions``): dict of (N,) arrays
-        keyed ``twist, stretch, bend, contact``, NaN where E_tot = 0."""
-        return self.energy_fractions
-
-
-def _closed_form_L_B_mm(pair, theta_rad):
-    """Bundle length of eq. (LB), mm, from :mod:`model.hookean`."""
-    from geomtrack.model import hookean
-
-    L_B, _ = hookean.bundle_after_contact(pair, theta_rad)  # eq. (LB)
-    return np.asarray(L_B, dtype=float) * _MM
-
-
-def model_curves(pair, theta_deg, *, radius="consistent", terms=MODEL_TERMS,
-                 bending_filaments=2):
-    """Solve the model on the given angles and convert it to lab units.
-
-    Parameters
-    ----------
-    pair : model.FilamentPair
-    theta_deg : (N,) array_like of float, degrees
-    radius : {"consistent", "frozen"}
-        Radius mode of :func:`model.solve`.
-    terms : tuple of str
-        Energy terms of eq. (Etot) to include.
-    bending_filaments : {1, 2}
-        Whether eq. (Eb) counts one filament (the paper's expression) or both.
-
-    Returns
-    -------
-    ModelCurves
-    """
-    import geomtrack.model as model
-
-    theta_deg = np.asarray(theta_deg, dtype=float).ravel()
-    sol = model.solve(pair, np.deg2rad(theta_deg), radius=radius, terms=tuple(terms),
-                      bending_filaments=bending_filaments)
-    return ModelCurves(
-        theta_deg=theta_deg,
-        contact=np.asarray(sol.contact, dtype=bool),
-        L_B_mm=np.asarray(sol.L_B) * _MM,
-        R_mm=np.asarray(sol.R) * _MM,
-        stretch=np.asarray(sol.stretch, dtype=float),
-        energy_mJ=np.asarray(sol.energy) * _MJ,
-        E_twist_mJ=np.asarray(sol.E_twist) * _MJ,
-        E_stretch_mJ=np.asarray(sol.E_stretch) * _MJ,
-        E_bend_mJ=np.asarray(sol.E_bend) * _MJ,
-        E_contact_mJ=np.asarray(sol.E_contact) * _MJ,
-        torque_Nmm=np.asarray(sol.torque) * _NMM,
-        L_B_closed_mm=_closed_form_L_B_mm(pair, np.deg2rad(theta_deg)),
-        theta_c_deg=float(np.rad2deg(sol.theta_c)),
-        radius=str(sol.radius), terms=tuple(sol.terms),
-        bending_filaments=int(sol.bending_filaments),
-        energy_fractions={k: np.asarray(v, dtype=float)
-                          for k, v in model.energy_fractions(sol).items()})
+    return theta, m, "arrays", ()
 
 
 # --------------------------------------------------------------------------
@@ -426,19 +567,19 @@ def torque_control(pair, theta_max_deg, *, n=4001):
     for key in ("theta_peak", "theta_min", "theta_jump_up", "theta_jump_down"):
         vals[key + "_deg"] = float(deg(getattr(h, key))) if has_loop else float("nan")
     for key in ("M_peak", "M_min"):
-        vals[key + "_Nmm"] = float(getattr(h, key)) * _NMM if has_loop else float("nan")
-    area = float(h.area) * _MJ if has_loop else 0.0
+        vals[key + "_Nmm"] = float(getattr(h, key)) * NMM_PER_NM if has_loop else float("nan")
+    area = float(h.area) * MJ_PER_J if has_loop else 0.0
     top = float(theta_max_deg)
     if has_loop and np.isfinite(vals["theta_jump_up_deg"]):
         top = max(top, 1.25 * vals["theta_jump_up_deg"])
     theta = np.linspace(0.0, top, int(n))
     sol = model.solve(pair, np.deg2rad(theta))
-    m = np.asarray(sol.torque) * _NMM
+    m = np.asarray(sol.torque) * NMM_PER_NM
     # Stable where M rises with theta (invert_torque's criterion); the upward jump at
     # theta_c counts as rising, as the kink holds any M inside it.
     stable = np.gradient(m, theta) >= 0
     return TorqueControl(theta_deg=theta, torque_Nmm=m, stable=stable, has_loop=has_loop,
-                         area_mJ=area, M_before_contact_Nmm=float(h.M_before_contact) * _NMM,
+                         area_mJ=area, M_before_contact_Nmm=float(h.M_before_contact) * NMM_PER_NM,
                          **vals)
 
 
@@ -459,6 +600,9 @@ class TorqueComparison:
     model_torque_Nmm, model_energy_mJ : the model (consistent radius) at theta_deg
     source : str, where the record came from
     energy_offset_mJ : the model energy added at the record's first angle
+    notes : tuple of str
+        How the record was read (assumed units, no header) and a likely unit
+        mistake (a record about 1000 times the model's or 1/1000 of it).
     """
     theta_deg: np.ndarray
     torque_Nmm: np.ndarray
@@ -467,20 +611,40 @@ class TorqueComparison:
     model_energy_mJ: np.ndarray
     source: str
     energy_offset_mJ: float
+    notes: tuple = ()
 
 
-def _compare_torque(pair, torque):
+def _unit_mistake(source, theta, m, model_m):
+    """A warning when the record is about 1000 (or 1/1000) times the model's torque."""
+    big = np.abs(model_m) > 0.1 * np.max(np.abs(model_m)) if model_m.size else model_m
+    if not np.any(big) or not np.any(m[big] != 0):
+        return ()
+    ratio = float(np.median(np.abs(m[big]) / np.abs(model_m[big])))
+    if 250.0 <= ratio <= 4000.0:
+        return (f"the torque record {source} is about {ratio:.0f} times the model's torque: "
+                "it looks like N mm read as N m or, more likely, a record in mN m or N mm "
+                "read with the wrong unit; if its torque is in N m, name the column "
+                "torque_Nm or pass --torque-units deg,Nm",)
+    if 1 / 4000.0 <= ratio <= 1 / 250.0:
+        return (f"the torque record {source} is about 1/{1 / ratio:.0f} of the model's "
+                "torque: it looks like a torque in N m read as N mm; name the column "
+                "torque_Nm or pass --torque-units deg,Nm",)
+    return ()
+
+
+def _compare_torque(pair, torque, columns=None, units=None):
     import geomtrack.model as model
 
-    theta, m, source = _torque_arrays(torque)
+    theta, m, source, notes = _torque_arrays(torque, columns, units)
     curves = model_curves(pair, theta)
     # Energy of the record, eq. (Etot) = sum M dtheta; integrate in SI (N m over rad).
-    e = np.asarray(model.energy_from_torque(np.deg2rad(theta), m / _NMM)) * _MJ
+    e = np.asarray(model.energy_from_torque(np.deg2rad(theta), m / NMM_PER_NM)) * MJ_PER_J
     offset = float(curves.energy_mJ[0]) if theta[0] != 0 else 0.0
+    notes = tuple(notes) + _unit_mistake(source, theta, m, curves.torque_Nmm)
     return TorqueComparison(theta_deg=theta, torque_Nmm=m, energy_mJ=e + offset,
                             model_torque_Nmm=curves.torque_Nmm,
                             model_energy_mJ=curves.energy_mJ, source=source,
-                            energy_offset_mJ=offset)
+                            energy_offset_mJ=offset, notes=notes)
 
 
 def _record_extremes(tq, control):
@@ -711,9 +875,10 @@ class Comparison:
     measured : dict of (N,) ndarray
         The measurement per frame: ``frame, theta_deg, contact`` (bool), ``L_B_mm,
         L_B_err_mm, R_mm, R_err_mm, status`` (str) and ``ok`` (bool, status "ok").
-    model : ModelCurves
-        The model (consistent radius) on the measured angles.
-    dense : ModelCurves
+    model : geomtrack.curves.Curves
+        The model (consistent radius, every term) on the measured angles, with the
+        closed form's ``L_B_closed_mm``.
+    dense : geomtrack.curves.Curves
         The same on a fine grid over the measured range, for drawing.
     theta_c : dict
         ``measured_deg, measured_err_deg, method, consistent_deg, frozen_deg`` and,
@@ -739,8 +904,8 @@ class Comparison:
     """
     scene: object
     measured: dict
-    model: ModelCurves
-    dense: ModelCurves
+    model: Curves
+    dense: Curves
     theta_c: dict
     R_360: dict
     torque: TorqueComparison | None
@@ -852,7 +1017,8 @@ def _scalar(result, name):
         return float("nan")
 
 
-def compare(result, scene, *, torque=None, truth=None, rods=None):
+def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns=None,
+            torque_units=None):
     """Set a measurement (and a torque record) against the model of its scene.
 
     No parameter is fitted: the model knows only the scene.
@@ -864,8 +1030,12 @@ def compare(result, scene, *, torque=None, truth=None, rods=None):
     scene : geomtrack.scene.Scene or path-like
         The scene the measurement was made of (or its ``scene.toml``).
     torque : path-like or (theta_deg, torque_Nmm) pair of (M,) arrays, optional
-        A torque record (degrees, N mm). Without it, the scene's ``[torque] csv``
-        is used if it names one.
+        A torque record: a file read by :func:`read_torque_record` (any usual
+        header, delimiter and unit), or arrays in degrees and N mm. Without it,
+        the scene's ``[torque] csv`` is used if it names one.
+    torque_columns, torque_units : str or (str, str), optional
+        The ``columns`` and ``units`` of :func:`read_torque_record`, for a record
+        file its header does not describe (``"angle,M"``, ``"deg,Nm"``).
     truth : dict, optional
         Synthetic truth as returned by :func:`geomtrack.stack.read_truth` (per-frame
         ``theta_deg, contact, L_B_mm, R_mm`` and ``theta_c_deg``): adds rows against
@@ -892,6 +1062,9 @@ def compare(result, scene, *, torque=None, truth=None, rods=None):
 
     Raises
     ------
+    TypeError
+        ``result``, ``scene`` or ``torque`` of a type that cannot be any of the
+        above.
     CompareError
         Mismatched or malformed inputs, or a result file that cannot be read; the
         message names the culprit.
@@ -903,9 +1076,15 @@ def compare(result, scene, *, torque=None, truth=None, rods=None):
     from . import __version__
     from .scene import Scene, load_scene
 
+    if not isinstance(scene, (Scene, str, os.PathLike)):
+        raise TypeError(f"scene is a {type(scene).__name__}: expected a Scene or the path "
+                        "of a scene.toml")
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
-    if isinstance(result, (str, Path)):
+    if not isinstance(result, (str, os.PathLike)) and not hasattr(result, "theta_deg"):
+        raise TypeError(f"result is a {type(result).__name__}: expected a MeasureResult or "
+                        "the path of a result file")
+    if isinstance(result, (str, os.PathLike)):
         from .results import ResultError, read_result
 
         try:
@@ -917,9 +1096,10 @@ def compare(result, scene, *, torque=None, truth=None, rods=None):
     meas = _measured(result)
     th = meas["theta_deg"]
 
-    mod = model_curves(pair, th)
+    mod = model_curves(pair, th, with_closed_form=True)
     lo, hi = min(0.0, float(th.min())), float(th.max())
-    dense = model_curves(pair, np.linspace(lo, max(hi, lo + 1.0), 1201))
+    dense = model_curves(pair, np.linspace(lo, max(hi, lo + 1.0), 1201),
+                         with_closed_form=True)
     tc_frozen = float(np.rad2deg(model.theta_c(pair, radius="frozen")))
     tc_cons = mod.theta_c_deg
     tc_meas = _scalar(result, "theta_c_deg")
@@ -976,7 +1156,8 @@ def compare(result, scene, *, torque=None, truth=None, rods=None):
 
     if torque is None and scene.torque_csv_path() is not None:
         torque = scene.torque_csv_path()
-    tq = None if torque is None else _compare_torque(pair, torque)
+    tq = None if torque is None else _compare_torque(pair, torque, torque_columns,
+                                                       torque_units)
     control = torque_control(pair, hi)
     if tq is not None:
         rows.append(residual("torque", REF_MODEL, "N mm", tq.theta_deg, tq.torque_Nmm,
@@ -1059,5 +1240,6 @@ def compare(result, scene, *, torque=None, truth=None, rods=None):
                       R_360=R_360, torque=tq, control=control, truth=tru, residuals=rows,
                       summary=summary, provenance=provenance,
                       warnings=_consistency(scene, meas, result)
+                      + (() if tq is None else tq.notes)
                       + (() if rc is None else rc.warnings),
                       rods=rc)

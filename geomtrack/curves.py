@@ -1,26 +1,44 @@
-"""The model's curves for a scene, in lab units, written to CSV or HDF5.
+"""The model in lab units: the one place the SI model becomes mm, degrees, N mm and mJ.
 
-The library side of ``geomtrack model``: :func:`model_curves` evaluates
-:func:`model.solve` on a grid of twist angles and converts every column to the units
-of the lab (mm, degrees, N mm, mJ); :func:`write_curves` writes them atomically (a
-temporary file in the same folder, then a rename) and refuses to overwrite unless
-asked; :func:`hysteresis_summary` gives the torque-control loop in the same units.
+:func:`model_curves` evaluates :func:`model.solve` on a grid of twist angles and
+converts every column to the units of the lab; :func:`closed_form_curves` does the
+same for the Hookean closed forms of :mod:`model.hookean`. The command line
+(``geomtrack model``), the comparison, the presets and the report all take the
+model from here. :func:`write_curves` writes curves atomically to a plain CSV with
+a JSON sidecar or to HDF5 (the format from the extension) and refuses to overwrite
+unless asked; :func:`hysteresis_summary` gives the torque-control loop in the same
+units.
+
+Unit factors, from the model's SI to the lab's: :data:`MM_PER_M`,
+:data:`NMM_PER_NM`, :data:`MJ_PER_J`, :data:`DEG_PER_RAD`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 import geomtrack.model as model
 
-from .atomic import atomic_path
+from .atomic import atomic_path, output_format
+from .tables import read_table, write_table
 
-__all__ = ["CurvesError", "COLUMNS", "Curves", "model_curves", "scene_curves",
-           "write_curves", "read_curves_csv", "hysteresis_summary"]
+__all__ = ["CurvesError", "COLUMNS", "Curves", "model_curves", "model_curves_rad",
+           "closed_form_curves",
+           "scene_curves", "write_curves", "read_curves_csv", "hysteresis_summary",
+           "MM_PER_M", "NMM_PER_NM", "MJ_PER_J", "DEG_PER_RAD"]
+
+#: mm in a metre (lengths: model m -> lab mm).
+MM_PER_M = 1e3
+#: N mm in a newton metre (torques).
+NMM_PER_NM = 1e3
+#: mJ in a joule (energies).
+MJ_PER_J = 1e3
+#: degrees in a radian (angles).
+DEG_PER_RAD = 180.0 / math.pi
 
 
 class CurvesError(model.ModelError):
@@ -29,73 +47,211 @@ class CurvesError(model.ModelError):
 
 # name, unit, Solution attribute, factor from SI
 COLUMNS = (
-    ("theta_deg", "deg", "theta", 180.0 / math.pi),
+    ("theta_deg", "deg", "theta", DEG_PER_RAD),
     ("contact", "1 if the filaments touch, else 0", "contact", 1),
-    ("L_B_mm", "mm", "L_B", 1e3),
+    ("L_B_mm", "mm", "L_B", MM_PER_M),
     ("l_B", "L_B / L", "l_B", 1.0),
-    ("R_mm", "mm", "R", 1e3),
+    ("R_mm", "mm", "R", MM_PER_M),
     ("stretch", "lambda", "stretch", 1.0),
-    ("helix_angle_deg", "deg", "helix_angle", 180.0 / math.pi),
-    ("curvature_per_mm", "1/mm", "curvature", 1e-3),
-    ("torque_Nmm", "N mm", "torque", 1e3),
-    ("energy_mJ", "mJ", "energy", 1e3),
-    ("E_twist_mJ", "mJ", "E_twist", 1e3),
-    ("E_stretch_mJ", "mJ", "E_stretch", 1e3),
-    ("E_bend_mJ", "mJ", "E_bend", 1e3),
-    ("E_contact_mJ", "mJ", "E_contact", 1e3),
+    ("helix_angle_deg", "deg", "helix_angle", DEG_PER_RAD),
+    ("curvature_per_mm", "1/mm", "curvature", 1 / MM_PER_M),
+    ("torque_Nmm", "N mm", "torque", NMM_PER_NM),
+    ("energy_mJ", "mJ", "energy", MJ_PER_J),
+    ("E_twist_mJ", "mJ", "E_twist", MJ_PER_J),
+    ("E_stretch_mJ", "mJ", "E_stretch", MJ_PER_J),
+    ("E_bend_mJ", "mJ", "E_bend", MJ_PER_J),
+    ("E_contact_mJ", "mJ", "E_contact", MJ_PER_J),
 )
+#: The extra column of ``model_curves(..., with_closed_form=True)``.
+CLOSED_FORM_COLUMN = ("L_B_closed_mm", "mm, closed form eq. (LB), frozen radius")
 
 
 @dataclass(frozen=True)
 class Curves:
-    """Model curves in lab units.
+    """Model curves in lab units; every column has shape (N,).
+
+    Each column is also an attribute (``curves.L_B_mm`` is
+    ``curves.columns["L_B_mm"]``).
 
     Attributes
     ----------
-    columns : dict of str to (N,) ndarray, keyed by the names of :data:`COLUMNS`
+    columns : dict of str to (N,) ndarray
+        Keyed by the names of :data:`COLUMNS` (``contact`` is bool) and, when asked
+        for, ``L_B_closed_mm`` (:data:`CLOSED_FORM_COLUMN`); the closed-form curves
+        hold only the columns their formulas give.
     units : dict of str to str
-    meta : dict of str to str or float: theta_c_deg, radius, terms, bending_filaments,
-        the parameters (mm, MPa) and how the torque was obtained
+    meta : dict of str to str or float
+        theta_c_deg, radius, terms, bending_filaments, the parameters (mm, MPa) and
+        how the torque was obtained: what the files record.
+    theta_c_deg : float, contact angle of this radius mode, degrees
+    radius : {"consistent", "frozen"}
+    terms : tuple of str, energy terms of eq. (Etot) included
+    bending_filaments : {1, 2}
+    energy_fractions : dict of (N,) ndarray
+        E_i / E_tot per term (``model.energy_fractions``), NaN where E_tot = 0.
+    solution : model.Solution or None
+        The SI solution the columns were converted from (None for the closed
+        forms), for callers that need the model's own numbers bit for bit.
     """
 
     columns: dict
     units: dict
     meta: dict
+    theta_c_deg: float = math.nan
+    radius: str = "consistent"
+    terms: tuple = model.TERMS
+    bending_filaments: int = 2
+    energy_fractions: dict = field(default_factory=dict)
+    solution: object = field(default=None, repr=False)
+
+    def __getattr__(self, name):
+        # only called when normal lookup fails: the columns as attributes
+        columns = self.__dict__.get("columns")
+        if columns is not None and name in columns:
+            return columns[name]
+        raise AttributeError(f"Curves has no attribute or column {name!r}")
+
+    def fractions(self):
+        """Energy fractions E_i / E_tot: dict of (N,) arrays keyed ``twist, stretch,
+        bend, contact``, NaN where E_tot = 0."""
+        return self.energy_fractions
+
+
+def _meta(pair, theta_c, sol_provenance, bending_filaments):
+    meta = {"theta_c_deg": math.degrees(theta_c),
+            "R0_mm": pair.R0 * MM_PER_M, "L0_mm": pair.L0 * MM_PER_M,
+            "L_mm": pair.L * MM_PER_M, "W_mm": pair.W * MM_PER_M, "mu_MPa": pair.mu * 1e-6,
+            "model": "elasto-geometric model, Chopin, Biswas & Kudrolli, PRE 109, "
+                     "025003 (2024)"}
+    meta.update(sol_provenance)
+    meta["bending_filaments"] = (f"{bending_filaments} (" + (
+        "both filaments" if bending_filaments == 2 else "one filament, the paper's "
+        "eq. (Eb) verbatim") + ")")
+    return meta
+
+
+def _angles(theta_deg):
+    if isinstance(theta_deg, (str, bytes, dict)) or theta_deg is None:
+        raise TypeError(f"theta_deg is a {type(theta_deg).__name__}: expected an array "
+                        "of angles in degrees")
+    return np.asarray(theta_deg, dtype=float).ravel()
+
+
+def _check_pair(pair):
+    if not isinstance(pair, model.FilamentPair):
+        raise TypeError(f"pair is a {type(pair).__name__}: expected a "
+                        "geomtrack.model.FilamentPair")
 
 
 def model_curves(pair, theta_deg, *, radius="consistent", bending_filaments=2,
-                 terms=model.TERMS):
+                 terms=model.TERMS, tol=1e-14, with_closed_form=False):
     """Evaluate the model at the given angles and convert to lab units.
 
     Parameters
     ----------
     pair : model.FilamentPair (SI)
     theta_deg : (N,) array_like, degrees
-    radius, bending_filaments, terms : as for :func:`model.solve`
+    radius, bending_filaments, terms, tol : as for :func:`model.solve`
+    with_closed_form : bool
+        Also the column ``L_B_closed_mm``: the bundle length of the closed form,
+        eq. (LB) (frozen radius, twist and stretch only), mm.
+
+    Returns
+    -------
+    Curves
+        ``theta_deg`` is exactly the angles asked for; ``contact`` is bool.
+    """
+    theta_deg = _angles(theta_deg)
+    return model_curves_rad(pair, np.radians(theta_deg), theta_deg=theta_deg, radius=radius,
+                            bending_filaments=bending_filaments, terms=terms, tol=tol,
+                            with_closed_form=with_closed_form)
+
+
+def model_curves_rad(pair, theta, *, theta_deg=None, radius="consistent",
+                     bending_filaments=2, terms=model.TERMS, tol=1e-14,
+                     with_closed_form=False):
+    """:func:`model_curves` for angles held in radians (solved at exactly ``theta``).
+
+    Parameters
+    ----------
+    pair : model.FilamentPair (SI)
+    theta : (N,) array_like, rad
+    theta_deg : (N,) array_like, degrees, optional
+        The ``theta_deg`` column (default ``np.degrees(theta)``).
+    radius, bending_filaments, terms, tol, with_closed_form : as for :func:`model_curves`
 
     Returns
     -------
     Curves
     """
-    theta_deg = np.asarray(theta_deg, dtype=float).ravel()
-    sol = model.solve(pair, np.radians(theta_deg), radius=radius,
-                      bending_filaments=bending_filaments, terms=terms)
+    _check_pair(pair)
+    theta = _angles(theta)
+    theta_deg = np.degrees(theta) if theta_deg is None else _angles(theta_deg)
+    sol = model.solve(pair, theta, radius=radius, bending_filaments=bending_filaments,
+                      terms=terms, tol=tol)
     cols, units = {}, {}
     for name, unit, attr, factor in COLUMNS:
-        v = getattr(sol, attr)
-        cols[name] = v.astype(np.int8) if attr == "contact" else v * factor
+        v = np.asarray(getattr(sol, attr))
+        cols[name] = v.astype(bool) if attr == "contact" else v * factor
         units[name] = unit
     cols["theta_deg"] = theta_deg        # exactly the requested angles
-    meta = {"theta_c_deg": math.degrees(sol.theta_c),
-            "R0_mm": pair.R0 * 1e3, "L0_mm": pair.L0 * 1e3, "L_mm": pair.L * 1e3,
-            "W_mm": pair.W * 1e3, "mu_MPa": pair.mu * 1e-6,
-            "model": "elasto-geometric model, Chopin, Biswas & Kudrolli, PRE 109, "
-                     "025003 (2024)"}
-    meta.update(sol.provenance())
-    meta["bending_filaments"] = (f"{bending_filaments} (" + (
-        "both filaments" if bending_filaments == 2 else "one filament, the paper's "
-        "eq. (Eb) verbatim") + ")")
-    return Curves(cols, units, meta)
+    if with_closed_form:
+        from geomtrack.model import hookean
+
+        name, unit = CLOSED_FORM_COLUMN
+        L_B, _ = hookean.bundle_after_contact(pair, theta)  # eq. (LB)
+        cols[name] = np.asarray(L_B, dtype=float) * MM_PER_M
+        units[name] = unit
+    return Curves(cols, units, _meta(pair, sol.theta_c, sol.provenance(), bending_filaments),
+                  theta_c_deg=math.degrees(sol.theta_c), radius=str(sol.radius),
+                  terms=tuple(sol.terms), bending_filaments=int(sol.bending_filaments),
+                  energy_fractions={k: np.asarray(v, dtype=float)
+                                    for k, v in model.energy_fractions(sol).items()},
+                  solution=sol)
+
+
+def closed_form_curves(pair, theta_deg):
+    """The Hookean closed forms at the given angles, in lab units.
+
+    Parameters
+    ----------
+    pair : model.FilamentPair (SI)
+    theta_deg : (N,) array_like, degrees, increasing from 0
+
+    Returns
+    -------
+    Curves
+        Columns ``theta_deg, contact, L_B_mm, l_B, torque_Nmm, energy_mJ`` only;
+        radius ``"frozen"``, terms twist and stretch.
+
+    Notes
+    -----
+    The torque is the neo-Hookean straight-filament torque before contact and eq.
+    (torque_analin_aftercontact) with its 6 (dL/L0) Dq term kept after it, l_B =
+    Dq/(Dq + Dw) (eq. LB), and the energy the trapezoid rule on the torque
+    (:func:`model.energy_from_torque`): cheap, and only as good as the Hookean
+    limit (small pre-stretch and twist).
+    """
+    from geomtrack.model import hookean
+
+    _check_pair(pair)
+    theta_deg = _angles(theta_deg)
+    theta = np.radians(theta_deg)
+    thc = model.theta_c(pair, radius="frozen")
+    after = theta > thc
+    M = np.where(after, hookean.torque_after_contact_hookean(pair, np.where(
+        after, theta, thc), keep_dq=True), hookean.torque_before_contact(pair, theta))
+    L_B, _ = hookean.bundle_after_contact(pair, np.where(after, theta, thc))
+    lb = np.where(after, L_B / pair.L, 0.0)
+    E = np.asarray(model.energy_from_torque(theta, M))
+    cols = {"theta_deg": theta_deg, "contact": np.asarray(after, dtype=bool),
+            "L_B_mm": np.where(after, L_B, 0.0) * MM_PER_M, "l_B": np.asarray(lb, dtype=float),
+            "torque_Nmm": np.asarray(M, dtype=float) * NMM_PER_NM, "energy_mJ": E * MJ_PER_J}
+    units = {n: u for n, u, _, _ in COLUMNS if n in cols}
+    prov = {"radius": "frozen", "terms": "twist,stretch",
+            "torque": "Hookean closed forms of model.hookean; energy by the trapezoid rule"}
+    return Curves(cols, units, _meta(pair, thc, prov, 2), theta_c_deg=math.degrees(thc),
+                  radius="frozen", terms=("twist", "stretch"), bending_filaments=2)
 
 
 def scene_curves(scene, *, to_deg=1800.0, step_deg=1.0, radius="consistent",
@@ -131,7 +287,7 @@ def scene_curves(scene, *, to_deg=1800.0, step_deg=1.0, radius="consistent",
 
 
 def write_curves(curves, path, *, force=False):
-    """Write curves to ``.csv`` (header with units and provenance) or ``.h5``/``.hdf5``.
+    """Write curves to ``.csv`` (plain, JSON sidecar) or ``.h5``/``.hdf5``.
 
     Parameters
     ----------
@@ -140,65 +296,60 @@ def write_curves(curves, path, *, force=False):
     force : bool
         Overwrite an existing file. Without it an existing file is an error.
 
+    Returns
+    -------
+    path : pathlib.Path
+
+    Raises
+    ------
+    TypeError
+        ``curves`` is not a Curves.
+    geomtrack.atomic.OutputError
+        Any other extension.
+
     Notes
     -----
-    CSV: lines starting with ``#`` give ``key = value`` provenance and the units, then
-    one header line of column names, then one row per angle (17 significant digits).
-    HDF5: one dataset per column at the root, each with a ``unit`` attribute; the
+    CSV: one header line of column names, then one row per angle (``repr``:
+    every digit); the provenance (``curves.meta``) and the units in the sidecar
+    ``curve.json`` beside ``curve.csv`` (:mod:`geomtrack.tables`). HDF5: one
+    dataset per column at the root, each with a ``unit`` attribute; the
     provenance as attributes of the root.
     """
+    if not isinstance(curves, Curves):
+        raise TypeError(f"curves is a {type(curves).__name__}: expected a Curves")
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in (".csv", ".h5", ".hdf5"):
-        raise CurvesError(f"output {str(path)!r}: expected a file name ending in .csv, "
-                          ".h5 or .hdf5")
-    names = [c[0] for c in COLUMNS]
+    fmt = output_format(path, what="output")
+    names = list(curves.units)      # every column has its unit: a missing one is a KeyError
 
-    def write_csv(tmp):
-        with open(tmp, "w", newline="") as f:
-            f.write("# geomtrack model curves\n")
-            for k, v in curves.meta.items():
-                f.write(f"# {k} = {v}\n")
-            f.write("# units: " + ", ".join(f"{n} [{curves.units[n]}]" for n in names)
-                    + "\n")
-            f.write(",".join(names) + "\n")
-            data = np.column_stack([curves.columns[n].astype(float) for n in names])
-            fmt = ["%.17g"] * len(names)
-            fmt[names.index("contact")] = "%d"
-            np.savetxt(f, data, delimiter=",", fmt=fmt)
+    if fmt == "csv":
+        cols = {n: (curves.columns[n].astype(np.int8) if n == "contact" else
+                    curves.columns[n]) for n in names}
+        return write_table(path, cols, meta=curves.meta, units=curves.units, force=force)
 
     def write_h5(tmp):
         import h5py
 
         with h5py.File(tmp, "w") as f:
             for n in names:
-                d = f.create_dataset(n, data=curves.columns[n])
+                v = curves.columns[n]
+                d = f.create_dataset(n, data=v.astype(np.int8) if n == "contact" else v)
                 d.attrs["unit"] = curves.units[n]
             for k, v in curves.meta.items():
                 f.attrs[k] = v
             f.attrs["columns"] = ",".join(names)
 
     with atomic_path(path, force=force) as tmp:
-        (write_csv if suffix == ".csv" else write_h5)(tmp)
+        write_h5(tmp)
     return path
 
 
 def read_curves_csv(path):
-    """Read a CSV written by :func:`write_curves`: (columns dict, meta dict of str)."""
-    meta, header, rows = {}, None, []
-    with open(path) as f:
-        for line in f:
-            if line.startswith("#"):
-                k, sep, v = line[1:].strip().partition(" = ")
-                if sep:
-                    meta[k] = v
-                continue
-            if header is None:
-                header = line.strip().split(",")
-                continue
-            rows.append([float(x) for x in line.split(",")])
-    data = np.array(rows, dtype=float).reshape(-1, len(header))
-    return {h: data[:, i] for i, h in enumerate(header)}, meta
+    """Read a CSV written by :func:`write_curves`: (columns dict, meta dict).
+
+    The meta is the sidecar's (numbers as numbers, ``units`` among it); an
+    older CSV with ``# key = value`` header lines is read too.
+    """
+    return read_table(path)
 
 
 def hysteresis_summary(pair, *, radius="consistent", bending_filaments=2,

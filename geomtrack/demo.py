@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import ensure_parent
 from .scene import load_scene
 
 __all__ = ["DemoSummary", "demo_scene", "run_demo"]
@@ -87,7 +88,7 @@ def _prepare(out_dir, force):
             raise FileExistsError(f"{out} exists and is not empty: choose another --out, "
                                   "or pass --force to replace it")
         shutil.rmtree(out)
-    out.mkdir(parents=True)
+    ensure_parent(out).mkdir()
     (out / _MARKER).write_text("written by geomtrack demo; safe to delete\n")
     return out
 

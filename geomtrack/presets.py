@@ -198,29 +198,26 @@ def model_curve(pair, theta, *, preset):
     torque : (N,) ndarray, N m
     l_B : (N,) ndarray, L_B / L (0 before contact)
 
+    Raises
+    ------
+    TypeError
+        ``preset`` is not a ModelPreset.
+
     Notes
     -----
-    With ``closed_form`` the torque is the neo-Hookean straight-filament torque
-    before contact and eq. (torque_analin_aftercontact) with its 6 (dL/L0) Dq term
-    kept after it, l_B = Dq/(Dq + Dw) (eq. LB), and the energy the trapezoid rule
-    on the torque (:func:`model.energy_from_torque`): cheap, and only as good as
-    the Hookean limit (small pre-stretch and twist).
+    The curves are :func:`geomtrack.curves.model_curves_rad` (its SI solution,
+    bit for bit :func:`model.solve`) or, with ``closed_form``,
+    :func:`geomtrack.curves.closed_form_curves` (the Hookean closed forms, cheap
+    and only as good as the Hookean limit), given in SI for the
+    error-versus-run-time study.
     """
-    import geomtrack.model as model
+    from .curves import MJ_PER_J, NMM_PER_NM, closed_form_curves, model_curves_rad
 
     if not isinstance(preset, ModelPreset):
-        raise PresetError(f"preset = {preset!r}: expected a ModelPreset")
+        raise TypeError(f"preset is a {type(preset).__name__}: expected a ModelPreset")
     theta = np.asarray(theta, dtype=float)
     if not preset.closed_form:
-        sol = model.solve(pair, theta, **preset.solve_kwargs())
+        sol = model_curves_rad(pair, theta, **preset.solve_kwargs()).solution
         return sol.energy, sol.torque, sol.l_B
-    from geomtrack.model import hookean
-
-    thc = model.theta_c(pair, radius="frozen")
-    after = theta > thc
-    M = np.where(after, hookean.torque_after_contact_hookean(pair, np.where(
-        after, theta, thc), keep_dq=True), hookean.torque_before_contact(pair, theta))
-    L_B, _ = hookean.bundle_after_contact(pair, np.where(after, theta, thc))
-    lb = np.where(after, L_B / pair.L, 0.0)
-    E = model.energy_from_torque(theta, M)
-    return np.asarray(E), np.asarray(M), np.asarray(lb)
+    c = closed_form_curves(pair, np.degrees(theta))
+    return c.energy_mJ / MJ_PER_J, c.torque_Nmm / NMM_PER_NM, c.l_B

@@ -24,18 +24,15 @@ no global state).
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from .comparison import CompareError
+from .atomic import atomic_folder, ensure_parent, refuse_existing
+from .tables import table_text, to_json, write_table_to
 
 __all__ = ["write_report", "residuals_csv", "residuals_markdown", "FIGURES",
            "RODS_FIGURE"]
@@ -66,15 +63,11 @@ _TABLE_COLUMNS = ("quantity", "reference", "unit", "rms", "mean", "max_abs",
 def residuals_csv(residuals):
     """The residual table as CSV text (header line, one row per :class:`Residual`).
 
-    Numbers are written with full precision (``repr``); NaN as ``nan``.
+    A plain table (:mod:`geomtrack.tables`): numbers with full precision
+    (``repr``), NaN as ``nan``, no comma inside a text cell.
     """
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(_TABLE_COLUMNS)
-    for r in residuals:
-        d = r.as_dict()
-        w.writerow([repr(d[k]) if isinstance(d[k], float) else d[k] for k in _TABLE_COLUMNS])
-    return buf.getvalue()
+    rows = [r.as_dict() for r in residuals]
+    return table_text({k: [d[k] for d in rows] for k in _TABLE_COLUMNS}, na_rep="nan")
 
 
 def _g(x, digits=3):
@@ -112,7 +105,7 @@ def residuals_markdown(residuals):
     return "\n".join(lines) + "\n"
 
 
-def _per_frame_csv(cmp):
+def _per_frame_columns(cmp):
     m, mod = cmp.measured, cmp.model
     cols = {"frame": m["frame"], "theta_deg": m["theta_deg"], "status": m["status"],
             "contact_measured": m["contact"].astype(int),
@@ -123,20 +116,14 @@ def _per_frame_csv(cmp):
     if cmp.truth is not None:
         cols.update({"contact_truth": cmp.truth["contact"].astype(int),
                      "L_B_truth_mm": cmp.truth["L_B_mm"], "R_truth_mm": cmp.truth["R_mm"]})
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(cols)
-    for i in range(m["theta_deg"].size):
-        w.writerow([repr(float(v[i])) if isinstance(v[i], (float, np.floating)) else v[i]
-                    for v in cols.values()])
-    return buf.getvalue()
+    return cols
 
 
-def _rods_csv(rc):
+def _rods_columns(rc):
     """Rods and model row by row (model on the rods' angles), lab units."""
     res = rc.result
     keep = np.isfinite(res.torque_Nmm)      # the rows model_residuals keeps
-    cols = {"theta_deg": res.theta_deg[keep],
+    return {"theta_deg": res.theta_deg[keep],
             "torque_rods_top_Nmm": res.torque_top_Nmm[keep],
             "torque_rods_bottom_Nmm": res.torque_bottom_Nmm[keep],
             "torque_model_full_Nmm": rc.series[("torque", "full")].predicted,
@@ -145,12 +132,6 @@ def _rods_csv(rc):
             "L_B_model_full_mm": rc.series[("L_B", "full")].predicted,
             "L_B_model_twist_stretch_mm": rc.series[("L_B", "twist+stretch")].predicted,
             "min_gap_rods_mm": res.min_gap_mm[keep]}
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(cols)
-    for row in zip(*cols.values()):
-        w.writerow([repr(float(v)) for v in row])
-    return buf.getvalue()
 
 
 # --------------------------------------------------------------------------
@@ -689,25 +670,6 @@ def _markdown(cmp, figures):
     return "\n".join(md)
 
 
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, (str, int, bool)) or obj is None:
-        return obj
-    return str(obj)
-
-
 # --------------------------------------------------------------------------
 # The report folder
 # --------------------------------------------------------------------------
@@ -721,18 +683,18 @@ def _build(cmp, folder):
              ("torque_control.png", _fig_torque_control)]
     if cmp.rods is not None:
         draw.append((RODS_FIGURE, _fig_rods))
-        (folder / "rods_vs_model.csv").write_text(_rods_csv(cmp.rods))
+        write_table_to(folder / "rods_vs_model.csv", _rods_columns(cmp.rods), na_rep="nan")
     for name, fn in draw:
         fn(cmp, folder / name)
         figures.append(name)
-    (folder / "residuals.csv").write_text(residuals_csv(cmp.residuals))
-    (folder / "per_frame.csv").write_text(_per_frame_csv(cmp))
-    (folder / "summary.json").write_text(json.dumps(
-        _json_safe({"summary": cmp.summary, "theta_c": cmp.theta_c, "R_360": cmp.R_360,
-                    "residuals": [r.as_dict() for r in cmp.residuals],
-                    "provenance": cmp.provenance, "warnings": list(cmp.warnings)}),
-        indent=2) + "\n")
-    (folder / "report.md").write_text(_markdown(cmp, figures))
+    (folder / "residuals.csv").write_text(residuals_csv(cmp.residuals), encoding="utf-8")
+    write_table_to(folder / "per_frame.csv", _per_frame_columns(cmp), na_rep="nan")
+    (folder / "summary.json").write_text(to_json(
+        {"summary": cmp.summary, "theta_c": cmp.theta_c, "R_360": cmp.R_360,
+         "residuals": [r.as_dict() for r in cmp.residuals],
+         "provenance": cmp.provenance, "warnings": list(cmp.warnings)},
+        indent=2) + "\n", encoding="utf-8")
+    (folder / "report.md").write_text(_markdown(cmp, figures), encoding="utf-8")
 
 
 def write_report(comparison, out_dir, *, force=False):
@@ -743,7 +705,8 @@ def write_report(comparison, out_dir, *, force=False):
     comparison : geomtrack.comparison.Comparison
     out_dir : path-like
         The report folder. It is built in a temporary folder beside it and renamed
-        into place, so it is either complete or absent.
+        into place (:func:`geomtrack.atomic.atomic_folder`), so it is either
+        complete or absent. Missing parent folders are created.
     force : bool
         Replace an existing ``out_dir``; without it an existing one is an error.
 
@@ -756,37 +719,18 @@ def write_report(comparison, out_dir, *, force=False):
     ------
     FileExistsError
         ``out_dir`` exists and ``force`` is false (nothing is written then).
-    CompareError
-        ``comparison`` is not a Comparison.
+    TypeError
+        ``comparison`` is not a Comparison, or ``out_dir`` not a path.
     """
     from .comparison import Comparison
 
     if not isinstance(comparison, Comparison):
-        raise CompareError(f"write_report needs a Comparison, not {type(comparison).__name__}")
+        raise TypeError(f"write_report needs a Comparison, not {type(comparison).__name__}")
+    if not isinstance(out_dir, (str, os.PathLike)):
+        raise TypeError(f"out_dir is a {type(out_dir).__name__}: expected a str or path")
     out = Path(out_dir)
-    if (out.exists() or out.is_symlink()) and not force:
-        raise FileExistsError(f"{out} exists: choose another --out, or pass --force "
-                              "to replace it")
-    parent = out.absolute().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
-    try:
+    refuse_existing(out, force=force)
+    ensure_parent(out)
+    with atomic_folder(out, force=force) as tmp:
         _build(comparison, tmp)
-        # mkdtemp makes the folder private; give it the permissions mkdir would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)
-        if out.exists() or out.is_symlink():
-            if not force:
-                raise FileExistsError(f"{out} appeared while the report was being "
-                                      "written: not replaced")
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=parent))
-            os.replace(out, old / "previous")
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out / "report.md"

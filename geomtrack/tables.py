@@ -22,6 +22,7 @@ converted.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -35,7 +36,7 @@ from .atomic import atomic_paths
 from .errors import GeomtrackError
 
 __all__ = ["TableError", "json_safe", "to_json", "sidecar_path", "write_table",
-           "write_table_to", "read_table", "format_cell"]
+           "write_table_to", "table_text", "read_table", "format_cell"]
 
 _HEADER_KEYS = ("columns", "units", "text_cells")
 
@@ -154,29 +155,12 @@ def write_table_to(path, columns, *, sidecar=None, meta=None, units=None, na_rep
     named in error messages.
     """
     name = path if name is None else name
-    names = [str(n) for n in columns]
-    cols = [columns[n] if isinstance(columns[n], list) else np.asarray(columns[n]).ravel()
-            for n in columns]
-    n = len(cols[0]) if cols else 0
-    for label, c in zip(names, cols):
-        if len(c) != n:
-            raise TableError(f"table {name}: column {label!r} has {len(c)} values, "
-                             f"expected {n} like {names[0]!r}")
-    changed = {}
+    text, changed = _table_text(columns, na_rep=na_rep, name=name)
     with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(names)
-        for i in range(n):
-            row = []
-            for label, c in zip(names, cols):
-                v = c[i]
-                cell = format_cell(v, na_rep=na_rep)
-                if isinstance(v, (str, np.str_)) and cell != str(v):
-                    changed.setdefault(label, {})[str(i)] = str(v)
-                row.append(cell)
-            w.writerow(row)
+        fh.write(text)
         fh.flush()
         os.fsync(fh.fileno())
+    names = [str(n) for n in columns]
     if sidecar is None:
         return
     side = {"columns": names}
@@ -192,6 +176,37 @@ def write_table_to(path, columns, *, sidecar=None, meta=None, units=None, na_rep
         fh.write(to_json(side, indent=2) + "\n")
         fh.flush()
         os.fsync(fh.fileno())
+
+
+def table_text(columns, *, na_rep=""):
+    """The CSV text :func:`write_table` writes for ``columns`` (no sidecar)."""
+    return _table_text(columns, na_rep=na_rep, name="in memory")[0]
+
+
+def _table_text(columns, *, na_rep, name):
+    """(CSV text, original texts of the cells made safe: {column: {row: text}})."""
+    names = [str(n) for n in columns]
+    cols = [columns[n] if isinstance(columns[n], list) else np.asarray(columns[n]).ravel()
+            for n in columns]
+    n = len(cols[0]) if cols else 0
+    for label, c in zip(names, cols):
+        if len(c) != n:
+            raise TableError(f"table {name}: column {label!r} has {len(c)} values, "
+                             f"expected {n} like {names[0]!r}")
+    changed = {}
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(names)
+    for i in range(n):
+        row = []
+        for label, c in zip(names, cols):
+            v = c[i]
+            cell = format_cell(v, na_rep=na_rep)
+            if isinstance(v, (str, np.str_)) and cell != str(v):
+                changed.setdefault(label, {})[str(i)] = str(v)
+            row.append(cell)
+        w.writerow(row)
+    return buf.getvalue(), changed
 
 
 _NUMBER = re.compile(r"^[+-]?(\d+\.?\d*([eE][+-]?\d+)?|\.\d+([eE][+-]?\d+)?|nan|inf|"

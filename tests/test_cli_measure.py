@@ -213,3 +213,34 @@ def test_real_measurement_contact_matches_the_truth(rendered_png, capsys):
     ok = res.ok
     assert ok.sum() >= 6, res.status
     np.testing.assert_array_equal(res.contact[ok], np.asarray(truth["contact"], bool)[ok])
+
+
+def test_out_csv_writes_a_plain_table_and_its_sidecar_not_hdf5(case, fake, capsys):
+    import json
+
+    out = case / "res" / "r.csv"            # a missing folder is created
+    code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out", out,
+                                "--no-progress"], capsys)
+    assert code == 0, stderr
+    assert not out.read_bytes().startswith(b"\x89HDF")
+    t = np.genfromtxt(out, names=True, delimiter=",")
+    assert t.shape == (6,) and t.dtype.names[:3] == ("frame", "theta_deg", "contact")
+    np.testing.assert_allclose(t["L_B_mm"][[4, 5]], [80, 90])
+    side = json.loads((case / "res" / "r.json").read_text())
+    theta_c = float(re.search(r"^theta_c_deg = (\S+)", stdout, re.M)[1])
+    assert side["theta_c_deg"] == theta_c == 40.0 and side["px_per_mm"] == 12.5
+    assert "scene" in side["provenance"]
+    res = read_result(out)
+    assert res.theta_c_deg == 40.0 and res.status[3].startswith("failed:")
+    assert str(case / "res" / "r.json") in stdout
+
+
+@pytest.mark.parametrize("flag, name", [("--out", "r.txt"), ("--csv", "r.h5")])
+def test_an_unknown_extension_is_refused_before_the_run(case, fake, capsys, flag, name):
+    argv = ["measure", case / "scene.toml", case / "frames", "--no-progress"]
+    argv += ["--out", case / "new" / "r.h5"] if flag == "--csv" else []
+    argv += [flag, case / "new" / name]
+    code, _, stderr = run(argv, capsys)
+    assert code == 2 and name in stderr and ".csv" in stderr and flag in stderr
+    assert len(stderr.strip().splitlines()) == 1
+    assert not (case / "new").exists()

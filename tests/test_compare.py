@@ -96,8 +96,9 @@ def test_torque_csv_reads_named_columns_in_any_order(tmp_path):
     ("theta_deg,torque_Nmm\n0,1\n1,abc\n", ["line 3", "'abc'", "torque_Nmm"]),
     ("theta_deg,torque_Nmm\n0,1\n1,nan\n", ["line 3", "'nan'"]),
     ("theta_deg,torque_Nmm\n0,1\n2\n", ["line 3", "torque_Nmm", "''"]),
-    ("angle,torque\n0,1\n1,2\n", ["line 1", "header", "theta_deg"]),
-    ("0,1\n1,2\n", ["line 1", "header"]),
+    ("time,force\n0,1\n1,2\n", ["line 1", "header", "theta_deg", "--torque-columns"]),
+    ("theta_furlong,torque_Nmm\n0,1\n1,2\n", ["'theta_furlong'", "unit", "'furlong'"]),
+    ("theta_deg,torque (kg)\n0,1\n1,2\n", ["'torque (kg)'", "'kg'", "--torque-units"]),
     ("theta_deg,torque_Nmm\n0,1\n2,2\n1,3\n", ["line 4", "theta_deg = 1.0", "line 3"]),
     ("theta_deg,torque_Nmm\n0,1\n", ["1 data row", "at least two"]),
     ("", ["empty"]),
@@ -111,6 +112,74 @@ def test_torque_csv_errors_name_file_line_and_value(tmp_path, body, words):
     assert str(p) in msg
     for w in words:
         assert w in msg
+
+
+@pytest.mark.parametrize("header, angle_factor, torque_factor", [
+    ("theta_deg,torque_Nmm", 1.0, 1.0),
+    ("Theta (deg),Torque (N mm)", 1.0, 1.0),
+    ("angle [rad],M [N*mm]", 180 / np.pi, 1.0),
+    ("angle_rad,torque_Nm", 180 / np.pi, 1e3),
+    ("twist (turns),torque (mN m)", 360.0, 1.0),
+    ("theta [°],torque [N.mm]", 1.0, 1.0),
+    ("THETA_DEG,TORQUE_N_MM", 1.0, 1.0),
+    ("theta in deg,M in N m", 1.0, 1e3),
+    ("rotation (degrees),moment (N·m)", 1.0, 1e3),
+    ("theta_deg,torque_Ncm", 1.0, 10.0),
+])
+@pytest.mark.parametrize("delimiter", [",", ";", "\t", "  "])
+def test_torque_headers_name_their_units_in_any_usual_spelling(tmp_path, header, angle_factor,
+                                                               torque_factor, delimiter):
+    theta = np.linspace(0.0, 2.0, 9)
+    torque = 0.1 + np.sin(theta)
+    if delimiter.strip() == "":
+        if " " in header.replace(",", ""):
+            pytest.skip("a header with spaces needs a real delimiter")
+    text = "\ufeff# written by a test rig\n" + header.replace(",", delimiter) + "\n"
+    text += "".join(f"{float(t)!r}{delimiter}{float(m)!r}  # sample\n"
+                    for t, m in zip(theta, torque))
+    p = tmp_path / "t.txt"
+    p.write_text(text, encoding="utf-8")
+    from geomtrack.comparison import read_torque_record
+
+    rec = read_torque_record(p)
+    np.testing.assert_allclose(rec.theta_deg, theta * angle_factor, rtol=1e-15)
+    np.testing.assert_allclose(rec.torque_Nmm, torque * torque_factor, rtol=1e-15)
+    assert rec.notes == ()        # every unit was written: nothing assumed
+
+
+def test_torque_without_header_or_units_is_read_in_degrees_and_Nmm_with_a_note(tmp_path):
+    from geomtrack.comparison import read_torque_record
+
+    p = tmp_path / "t.csv"
+    p.write_text("0 1.5\n1 2.5\n2 3.0\n")
+    rec = read_torque_record(p)
+    np.testing.assert_array_equal(rec.theta_deg, [0, 1, 2])
+    np.testing.assert_array_equal(rec.torque_Nmm, [1.5, 2.5, 3.0])
+    assert len(rec.notes) == 1 and "no header" in rec.notes[0] and "theta_deg" in rec.notes[0]
+    p.write_text("angle,torque\n0,1\n1,2\n")
+    rec = read_torque_record(p)
+    np.testing.assert_array_equal(rec.torque_Nmm, [1, 2])
+    assert len(rec.notes) == 2 and "'angle'" in rec.notes[0] and "degrees" in rec.notes[0]
+    assert "'torque'" in rec.notes[1] and "N mm" in rec.notes[1]
+
+
+def test_torque_columns_and_units_can_be_given(tmp_path):
+    from geomtrack.comparison import read_torque_record
+
+    p = tmp_path / "t.csv"
+    p.write_text("time;pos;load\n0;0,5;12\n1;1,5;13\n2;2,5;14\n")
+    rec = read_torque_record(p, columns="pos,load", units="rad,Nm")
+    np.testing.assert_allclose(rec.theta_deg, np.degrees([0.5, 1.5, 2.5]), rtol=1e-15)
+    np.testing.assert_allclose(rec.torque_Nmm, [12e3, 13e3, 14e3], rtol=1e-15)
+    assert any("decimal comma" in n for n in rec.notes)
+    p.write_text("5,0,1\n6,1,2\n")
+    rec = read_torque_record(p, columns="2,3", units=("deg", "mN m"))
+    np.testing.assert_array_equal(rec.theta_deg, [0, 1])
+    np.testing.assert_array_equal(rec.torque_Nmm, [1, 2])
+    with pytest.raises(CompareError, match="'load'"):
+        read_torque_record(p, columns="pos,load")
+    with pytest.raises(CompareError, match="'parsec'"):
+        read_torque_record(p, columns="2,3", units="deg,parsec")
 
 
 def test_torque_csv_missing_file_is_a_compare_error(tmp_path):
@@ -427,7 +496,7 @@ def test_shaded_loop_area_is_the_models_dissipated_energy(scene, plain):
 
 
 def test_model_curves_are_the_model_in_lab_units(scene):
-    from geomtrack.comparison import model_curves
+    from geomtrack.curves import model_curves
 
     theta = np.linspace(0.0, 900.0, 91)
     c = model_curves(scene.pair(), theta)

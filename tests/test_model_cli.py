@@ -1,5 +1,6 @@
 """geomtrack model: the curves in lab units, CSV and HDF5, atomic writes, hysteresis."""
 
+import json
 import math
 
 import h5py
@@ -53,8 +54,31 @@ def test_csv_holds_every_column_in_lab_units(paper, tmp_path, capsys):
     assert math.isclose(float(meta["theta_c_deg"]), math.degrees(sol.theta_c))
     assert meta["radius"] == "consistent" and meta["terms"] == "twist,stretch,bend,contact"
     assert "both filaments" in meta["bending_filaments"]
-    assert "torque_Nmm [N mm]" in out.read_text().split("# units: ")[1].splitlines()[0]
+    assert meta["units"]["torque_Nmm"] == "N mm" and meta["columns"] == list(cols)
+    # a plain table: one header row, numpy reads it with no options
+    t = np.genfromtxt(out, names=True, delimiter=",")
+    assert t.dtype.names == tuple(c[0] for c in COLUMNS)
+    np.testing.assert_array_equal(t["torque_Nmm"], cols["torque_Nmm"])
+    side = json.loads((tmp_path / "curve.json").read_text())
+    assert side["theta_c_deg"] == meta["theta_c_deg"] and side["L_mm"] == 172.0
     assert "theta_c_deg = " in capsys.readouterr().out
+
+
+def test_an_old_hash_header_csv_is_still_read(tmp_path):
+    old = tmp_path / "old.csv"
+    old.write_text("# geomtrack model curves\n# theta_c_deg = 173.5\n# radius = consistent\n"
+                   "# units: theta_deg [deg], torque_Nmm [N mm]\ntheta_deg,torque_Nmm\n"
+                   "0,0\n1,0.25\n")
+    cols, meta = read_curves_csv(old)
+    np.testing.assert_array_equal(cols["torque_Nmm"], [0.0, 0.25])
+    assert meta["theta_c_deg"] == 173.5 and meta["radius"] == "consistent"
+
+
+def test_model_creates_a_missing_output_folder(paper, tmp_path):
+    out = tmp_path / "new" / "deeper" / "curve.h5"
+    assert main(["model", str(paper), "--to-deg", "10", "--out", str(out)]) == 0
+    with h5py.File(out) as f:
+        assert f["theta_deg"].shape == (11,)
 
 
 def test_hdf5_carries_units_and_provenance(paper, tmp_path):
@@ -82,8 +106,9 @@ def test_refuses_to_overwrite_without_force_and_leaves_no_temp_files(paper, tmp_
     assert out.read_text() == "keep me"
     assert "--force" in capsys.readouterr().err
     assert main(["model", str(paper), "--to-deg", "10", "--out", str(out), "--force"]) == 0
-    assert out.read_text().startswith("# geomtrack model curves")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["curve.csv", "scene.toml"]
+    assert out.read_text().startswith("theta_deg,contact,")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["curve.csv", "curve.json",
+                                                           "scene.toml"]
 
 
 def test_a_failing_write_leaves_nothing_behind(paper, tmp_path):
