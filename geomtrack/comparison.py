@@ -622,9 +622,8 @@ def _unit_mistake(source, theta, m, model_m):
     ratio = float(np.median(np.abs(m[big]) / np.abs(model_m[big])))
     if 250.0 <= ratio <= 4000.0:
         return (f"the torque record {source} is about {ratio:.0f} times the model's torque: "
-                "it looks like N mm read as N m or, more likely, a record in mN m or N mm "
-                "read with the wrong unit; if its torque is in N m, name the column "
-                "torque_Nm or pass --torque-units deg,Nm",)
+                "it looks like a torque in N mm (or mN m) read as N m; name the column "
+                "torque_Nmm or pass --torque-units deg,Nmm",)
     if 1 / 4000.0 <= ratio <= 1 / 250.0:
         return (f"the torque record {source} is about 1/{1 / ratio:.0f} of the model's "
                 "torque: it looks like a torque in N m read as N mm; name the column "
@@ -897,7 +896,8 @@ class Comparison:
         measurement's own provenance, the torque source, the date.
     warnings : tuple of str
         Inconsistencies between the scene and the measurement (or the rods) that do
-        not stop the comparison (made with other dimensions, other angles).
+        not stop the comparison (made with other dimensions, other angles), and the
+        torque record's notes (assumed units, a likely unit mistake).
     rods : RodsComparison or None
         A Cosserat-rod simulation against the model; its rows are also in
         ``residuals`` (model minus rods).

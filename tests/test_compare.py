@@ -458,6 +458,55 @@ def test_measured_peak_and_minimum_are_found_in_the_record(scene, truth):
     assert abs(s["theta_min_measured_deg"] - cmp.theta_c["consistent_deg"]) < 0.5
 
 
+@pytest.mark.parametrize("header, scale, words", [
+    ("theta_deg,torque_Nmm", 1e-3, ["1/1000", "N m read as N mm", "--torque-units deg,Nm"]),
+    ("theta_deg,torque_Nm", 1.0, ["1000 times", "N mm (or mN m) read as N m",
+                                  "--torque-units deg,Nmm"]),
+])
+def test_a_record_off_by_a_factor_1000_is_flagged_with_the_likely_unit(tmp_path, scene, truth,
+                                                                       header, scale, words):
+    # the model's torque written in N m under a header that says N mm, and the
+    # model's torque in N mm under a header that says N m
+    theta = np.arange(0.0, 400.0, 2.0)
+    m = _model_torque_Nmm(scene, theta) * scale
+    p = tmp_path / "rec.csv"
+    p.write_text(header + "\n" + "".join(f"{float(t)!r},{float(v)!r}\n"
+                                         for t, v in zip(theta, m)))
+    res, _ = result_from(truth)
+    cmp = compare(res, scene, torque=p)
+    flagged = [w for w in cmp.warnings if str(p) in w]
+    assert len(flagged) == 1, cmp.warnings
+    for w in words:
+        assert w in flagged[0]
+    # the right units, given explicitly, silence it and give the model's torque back
+    right = "deg,Nm" if scale == 1e-3 else "deg,Nmm"
+    cmp = compare(res, scene, torque=p, torque_units=right)
+    assert not [w for w in cmp.warnings if "times" in w or "1/1000" in w]
+    assert cmp.residual("torque", REF_MODEL).max_abs < 1e-9 * np.max(np.abs(m)) / scale * 1e3
+
+
+def test_a_record_in_the_right_units_is_not_flagged(scene, truth):
+    theta = np.arange(0.0, 400.0, 2.0)
+    m = 1.3 * _model_torque_Nmm(scene, theta)     # 30 % off: a bad sensor, not a unit
+    res, _ = result_from(truth)
+    assert compare(res, scene, torque=(theta, m)).warnings == ()
+
+
+def test_wrong_argument_types_are_type_errors(scene, truth, tmp_path):
+    res, _ = result_from(truth)
+    with pytest.raises(TypeError, match="scene"):
+        compare(res, 42)
+    with pytest.raises(TypeError, match="result"):
+        compare([1, 2, 3], scene)
+    with pytest.raises(TypeError, match="torque"):
+        compare(res, scene, torque=3.5)
+    from geomtrack.report import write_report
+
+    with pytest.raises(TypeError, match="Comparison"):
+        write_report({"summary": {}}, tmp_path / "rep")
+    assert not (tmp_path / "rep").exists()
+
+
 def test_bad_torque_arrays_are_refused(scene, truth):
     res, _ = result_from(truth)
     with pytest.raises(CompareError, match="same length"):
