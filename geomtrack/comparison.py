@@ -1076,14 +1076,14 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
     from . import __version__
     from .scene import Scene, load_scene
 
+    if not isinstance(result, (str, os.PathLike)) and not hasattr(result, "theta_deg"):
+        raise TypeError(f"result is a {type(result).__name__}: expected a MeasureResult or "
+                        "the path of a result file")
     if not isinstance(scene, (Scene, str, os.PathLike)):
         raise TypeError(f"scene is a {type(scene).__name__}: expected a Scene or the path "
                         "of a scene.toml")
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
-    if not isinstance(result, (str, os.PathLike)) and not hasattr(result, "theta_deg"):
-        raise TypeError(f"result is a {type(result).__name__}: expected a MeasureResult or "
-                        "the path of a result file")
     if isinstance(result, (str, os.PathLike)):
         from .results import ResultError, read_result
 
