@@ -35,3 +35,35 @@ def test_readme_model_example_runs_and_prints_what_its_comment_says(capsys):
     lam = pair.L / pair.L0 * np.sqrt(1 + (pair.W / pair.L * np.sin(tc / 2)) ** 2)
     assert abs(pair.W * np.cos(tc / 2) - 2 * pair.R0 / np.sqrt(lam)) < 1e-12
     assert namespace["loop"].loop
+
+
+def test_readme_measure_example_runs_and_prints_what_its_comments_say(tmp_path, capsys,
+                                                                      monkeypatch):
+    from importlib.resources import files
+
+    import geomtrack
+    from geomtrack.stack import read_truth, write_stack
+
+    block = re.search(r"## Measure in Python\n\n.*?```python\n(.*?)```", _text(), re.S)
+    assert block, "README has no Python example under 'Measure in Python'"
+    text = (files("geomtrack") / "data" / "paper.toml").read_text()
+    text = (text.replace("step_deg = 10.0", "step_deg = 60.0").replace("count = 181", "count = 8")
+            .replace("px_per_mm = 15.0", "px_per_mm = 8.0"))
+    (tmp_path / "scene.toml").write_text(text)
+    monkeypatch.chdir(tmp_path)
+    scene = geomtrack.load_scene("scene.toml")
+    write_stack(scene, "frames", fmt="png", progress=False)
+    truth = read_truth("frames")
+    namespace = {}
+    exec(compile(block.group(1), "README.md", "exec"), namespace)
+    lines = capsys.readouterr().out.split("\n")
+    theta_c, L_B, R = map(float, lines[0].split())
+    rms = float(lines[1])
+    result, comparison = namespace["result"], namespace["comparison"]
+    assert (theta_c, L_B, R) == (result.theta_c_deg, result.L_B_mm[-1], result.R_mm[-1])
+    # the units the comments promise: L_B in mm against the renderer's truth (0.3 mm target)
+    assert abs(L_B - truth["L_B_mm"][-1]) < 0.3
+    assert abs(R - truth["R_mm"][-1]) < 0.02 * truth["R_mm"][-1]
+    assert rms == comparison.summary["L_B_rms_vs_model_mm"] and 0 <= rms < 0.3
+    assert (tmp_path / "result.csv").is_file() and (tmp_path / "result.json").is_file()
+    assert (tmp_path / "report" / "report.md").is_file()
