@@ -236,7 +236,8 @@ def _add_compare(sub):
         description="Set a measurement (and a torque record) against the elasto-geometric "
                     "model of its scene, without fit parameters, and write a report folder: "
                     "report.md with figures, residuals.csv, per_frame.csv, summary.json.")
-    p.add_argument("result", help="result.h5 written by geomtrack measure")
+    p.add_argument("result", help="result.h5 or result.csv (with its .json) written by "
+                                  "geomtrack measure")
     p.add_argument("scene", help="scene.toml")
     p.add_argument("--torque", metavar="CSV",
                    help="torque record (default: the scene's [torque] csv, if any): a text "

@@ -621,11 +621,12 @@ def _unit_mistake(source, theta, m, model_m):
         return ()
     ratio = float(np.median(np.abs(m[big]) / np.abs(model_m[big])))
     if 250.0 <= ratio <= 4000.0:
-        return (f"the torque record {source} is about {ratio:.0f} times the model's torque: "
+        return (f"the torque record {source} is about {round(ratio, -2):.0f} times the model's "
+                "torque: "
                 "it looks like a torque in N mm (or mN m) read as N m; name the column "
                 "torque_Nmm or pass --torque-units deg,Nmm",)
     if 1 / 4000.0 <= ratio <= 1 / 250.0:
-        return (f"the torque record {source} is about 1/{1 / ratio:.0f} of the model's "
+        return (f"the torque record {source} is about 1/{round(1 / ratio, -2):.0f} of the model's "
                 "torque: it looks like a torque in N m read as N mm; name the column "
                 "torque_Nm or pass --torque-units deg,Nm",)
     return ()
@@ -741,8 +742,8 @@ def _rods_result(rods):
     elif isinstance(rods, RodsResult):
         res, source = rods, "RodsResult"
     else:
-        raise CompareError(f"rods = {rods!r}: expected the path of a rods CSV "
-                           "(geomtrack rods) or a geomtrack.rods.RodsResult")
+        raise TypeError(f"rods is a {type(rods).__name__}: expected the path of a rods CSV "
+                        "(geomtrack rods) or a geomtrack.rods.RodsResult")
     th = res.theta_deg
     if th.size < 2:
         raise CompareError(f"rods table {source} has {th.size} data row(s): expected at "
@@ -1063,8 +1064,8 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
     Raises
     ------
     TypeError
-        ``result``, ``scene`` or ``torque`` of a type that cannot be any of the
-        above.
+        ``result``, ``scene``, ``torque`` or ``rods`` of a type that cannot be any
+        of the above.
     CompareError
         Mismatched or malformed inputs, or a result file that cannot be read; the
         message names the culprit.

@@ -363,6 +363,7 @@ def hysteresis_summary(pair, *, radius="consistent", bending_filaments=2,
         ``M_min_Nmm``, ``theta_min_deg``, ``theta_jump_up_deg``,
         ``theta_jump_down_deg``, ``area_mJ``; always ``theta_c_deg``.
     """
+    _check_pair(pair)
     h = model.hysteresis(pair, radius=radius, bending_filaments=bending_filaments,
                          terms=terms)
     out = {"loop": h.loop, "theta_c_deg": math.degrees(h.theta_c)}

@@ -24,7 +24,6 @@ no global state).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -594,7 +593,7 @@ def _md_rods(cmp):
 
 
 def _short(value, limit=300):
-    text = value if isinstance(value, str) else json.dumps(value, default=str)
+    text = value if isinstance(value, str) else to_json(value, sort_keys=False)
     return text if len(text) <= limit else text[:limit] + " ..."
 
 
@@ -693,7 +692,7 @@ def _build(cmp, folder):
         {"summary": cmp.summary, "theta_c": cmp.theta_c, "R_360": cmp.R_360,
          "residuals": [r.as_dict() for r in cmp.residuals],
          "provenance": cmp.provenance, "warnings": list(cmp.warnings)},
-        indent=2) + "\n", encoding="utf-8")
+        indent=2, sort_keys=False) + "\n", encoding="utf-8")
     (folder / "report.md").write_text(_markdown(cmp, figures), encoding="utf-8")
 
 

@@ -77,9 +77,10 @@ def json_safe(obj):
     return str(obj)
 
 
-def to_json(obj, *, indent=None):
-    """Strict JSON text of ``obj`` (keys sorted, NaN and infinities as ``null``)."""
-    return json.dumps(json_safe(obj), sort_keys=True, indent=indent, allow_nan=False,
+def to_json(obj, *, indent=None, sort_keys=True):
+    """Strict JSON text of ``obj`` (NaN and infinities as ``null``; keys sorted unless
+    ``sort_keys`` is false)."""
+    return json.dumps(json_safe(obj), sort_keys=sort_keys, indent=indent, allow_nan=False,
                       ensure_ascii=False)
 
 

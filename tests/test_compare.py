@@ -747,8 +747,9 @@ def test_bad_rods_csv_is_a_one_line_compare_error_naming_the_file(tmp_path, scen
         assert w in msg, (w, msg)
 
 
-def test_missing_rods_csv_and_wrong_type_are_compare_errors(tmp_path, scene, plain):
+def test_missing_rods_csv_is_a_compare_error_and_a_wrong_type_a_type_error(tmp_path, scene,
+                                                                           plain):
     with pytest.raises(CompareError, match="missing_rods.csv"):
         compare(plain[0], scene, rods=tmp_path / "missing_rods.csv")
-    with pytest.raises(CompareError, match="RodsResult"):
+    with pytest.raises(TypeError, match="RodsResult"):
         compare(plain[0], scene, rods=[1, 2, 3])

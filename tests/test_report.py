@@ -539,3 +539,32 @@ def test_cli_compare_with_rods(tmp_path, inputs, capsys):
     assert err.startswith("geomtrack compare: error:") and err.count("\n") == 1
     assert str(tmp_path / "bad_rods.csv") in err
     assert not (tmp_path / "rep2").exists()
+
+
+def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_path, inputs,
+                                                                            capsys):
+    scene, truth, res, (theta_t, m_t) = inputs
+    write_result(res, tmp_path / "result.csv")
+    # radians and N m, semicolon-delimited with decimal commas, a BOM and a comment
+    body = "".join(f"{float(t):.17g};{float(v) / 1e3:.17g}\n".replace(".", ",")
+                   for t, v in zip(np.deg2rad(theta_t), m_t))
+    (tmp_path / "rig.txt").write_text("\ufeff# rig export\nstep;pos;load\n".replace(
+        "step;", "") + body, encoding="utf-8")
+    scene_path = files("geomtrack") / "data" / "paper.toml"
+    out = tmp_path / "deeper" / "still" / "rep"        # missing folders are created
+    args = ["compare", str(tmp_path / "result.csv"), str(scene_path),
+            "--torque", str(tmp_path / "rig.txt"), "--out", str(out),
+            "--torque-columns", "pos,load", "--torque-units", "rad,Nm"]
+    assert main(args) == 0, capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "decimal comma" in err and "1000" not in err
+    t = np.genfromtxt(out / "residuals.csv", names=True, delimiter=",", dtype=None,
+                      encoding="utf-8")
+    row = t[(t["quantity"] == "torque") & (t["reference"] == REF_MODEL)][0]
+    assert row["mean"] == pytest.approx(TORQUE_OFFSET, rel=1e-6)
+    # the same record read as N mm is 1/1000 of the model: the warning names the fix
+    assert main(args[:-1] + ["rad,Nmm", "--force"]) == 0
+    err = capsys.readouterr().err
+    # (the record's 0.15 N mm offset makes it ~1/950 of the model's, printed to 2 digits)
+    assert re.search(r"about 1/(9|10)\d\d of the model's torque", err), err
+    assert "N m read as N mm" in err and "--torque-units deg,Nm" in err
