@@ -6,9 +6,11 @@ moves it into place with one rename at the end, so a crash or a full disk
 leaves either the old output or none, never a torn one; without ``force`` an
 existing output is refused, also one that appeared while it was being written.
 
-The writers themselves never create folders: a missing folder is an error
+The file writers themselves create no folder: a missing folder is an error
 naming it. Every command-line verb calls :func:`ensure_parent` on each output
-before any work, so all verbs create missing output folders the same way.
+before any work, so all verbs create missing output folders the same way (and
+:func:`geomtrack.report.write_report`, which builds a whole folder, calls it
+too).
 :func:`output_format` picks a file's format from its extension, the one
 convention for every output.
 """

@@ -268,6 +268,8 @@ def scene_curves(scene, *, to_deg=1800.0, step_deg=1.0, radius="consistent",
     -------
     Curves
     """
+    if not callable(getattr(scene, "pair", None)):
+        raise TypeError(f"scene is a {type(scene).__name__}: expected a geomtrack Scene")
     for name, v in (("to_deg", to_deg), ("step_deg", step_deg)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise CurvesError(f"{name} = {v!r}: expected a positive angle in degrees")

@@ -109,7 +109,8 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
     ----------
     out_dir : path-like
         Folder for ``torque.csv`` (synthetic torque record), ``result.h5`` /
-        ``result.csv`` (the measurement), ``report/`` (the comparison) and,
+        ``result.csv`` and its sidecar ``result.json`` (the measurement),
+        ``report/`` (the comparison) and,
         with ``keep_frames``, ``stack.h5`` (frames and truth). A folder written
         by an earlier demo is replaced; any other non-empty folder only with
         ``force``.
