@@ -454,10 +454,11 @@ def read_torque_csv(path, *, columns=None, units=None):
 
 
 def _torque_arrays(torque, columns=None, units=None):
-    """``(theta_deg, torque_Nmm, source, notes)`` from a path or a pair of arrays."""
+    """``(theta_deg, torque_Nmm, source, notes, (columns, units))`` from a path or a pair
+    of arrays."""
     if isinstance(torque, (str, Path)):
         rec = read_torque_record(torque, columns=columns, units=units)
-        return rec.theta_deg, rec.torque_Nmm, rec.source, rec.notes
+        return rec.theta_deg, rec.torque_Nmm, rec.source, rec.notes, (rec.columns, rec.units)
     if isinstance(torque, (int, float, dict)) or torque is None:
         raise TypeError(f"torque is a {type(torque).__name__}: expected a path or a pair "
                         "(theta_deg, torque_Nmm) of arrays")
@@ -478,7 +479,7 @@ def _torque_arrays(torque, columns=None, units=None):
         raise CompareError(f"torque arrays: theta_deg[{i}] = {theta[i]!r} is below "
                            f"theta_deg[{i - 1}] = {theta[i - 1]!r}: expected "
                            "non-decreasing angles")
-    return theta, m, "arrays", ()
+    return theta, m, "arrays", (), (("theta_deg", "torque_Nmm"), _DEFAULT_UNITS)
 
 
 # --------------------------------------------------------------------------
@@ -603,6 +604,8 @@ class TorqueComparison:
     notes : tuple of str
         How the record was read (assumed units, no header) and a likely unit
         mistake (a record about 1000 times the model's or 1/1000 of it).
+    read_as : dict
+        ``columns`` and ``units``: the record's columns read and their units.
     """
     theta_deg: np.ndarray
     torque_Nmm: np.ndarray
@@ -612,6 +615,7 @@ class TorqueComparison:
     source: str
     energy_offset_mJ: float
     notes: tuple = ()
+    read_as: dict = field(default_factory=dict)
 
 
 def _unit_mistake(source, theta, m, model_m):
@@ -635,7 +639,7 @@ def _unit_mistake(source, theta, m, model_m):
 def _compare_torque(pair, torque, columns=None, units=None):
     import geomtrack.model as model
 
-    theta, m, source, notes = _torque_arrays(torque, columns, units)
+    theta, m, source, notes, read_as = _torque_arrays(torque, columns, units)
     curves = model_curves(pair, theta)
     # Energy of the record, eq. (Etot) = sum M dtheta; integrate in SI (N m over rad).
     e = np.asarray(model.energy_from_torque(np.deg2rad(theta), m / NMM_PER_NM)) * MJ_PER_J
@@ -644,7 +648,8 @@ def _compare_torque(pair, torque, columns=None, units=None):
     return TorqueComparison(theta_deg=theta, torque_Nmm=m, energy_mJ=e + offset,
                             model_torque_Nmm=curves.torque_Nmm,
                             model_energy_mJ=curves.energy_mJ, source=source,
-                            energy_offset_mJ=offset, notes=notes)
+                            energy_offset_mJ=offset, notes=notes,
+                            read_as={"columns": list(read_as[0]), "units": list(read_as[1])})
 
 
 def _record_extremes(tq, control):
@@ -1231,6 +1236,7 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
                         "px_per_mm": _scalar(result, "px_per_mm"),
                         "theta_c_method": theta_c["method"]},
         "torque_source": None if tq is None else tq.source,
+        "torque_read_as": None if tq is None else tq.read_as,
         "truth": truth is not None,
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }

@@ -482,6 +482,8 @@ def test_a_record_off_by_a_factor_1000_is_flagged_with_the_likely_unit(tmp_path,
     right = "deg,Nm" if scale == 1e-3 else "deg,Nmm"
     cmp = compare(res, scene, torque=p, torque_units=right)
     assert not [w for w in cmp.warnings if "times" in w or "1/1000" in w]
+    assert cmp.provenance["torque_read_as"] == {"columns": header.split(","),
+                                                "units": right.split(",")}
     assert cmp.residual("torque", REF_MODEL).max_abs < 1e-9 * np.max(np.abs(m)) / scale * 1e3
 
 
