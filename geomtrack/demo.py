@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import ensure_parent
 from .scene import load_scene
 
 __all__ = ["DemoSummary", "demo_scene", "run_demo"]
@@ -87,7 +88,7 @@ def _prepare(out_dir, force):
             raise FileExistsError(f"{out} exists and is not empty: choose another --out, "
                                   "or pass --force to replace it")
         shutil.rmtree(out)
-    out.mkdir(parents=True)
+    ensure_parent(out).mkdir()
     (out / _MARKER).write_text("written by geomtrack demo; safe to delete\n")
     return out
 
@@ -108,7 +109,8 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
     ----------
     out_dir : path-like
         Folder for ``torque.csv`` (synthetic torque record), ``result.h5`` /
-        ``result.csv`` (the measurement), ``report/`` (the comparison) and,
+        ``result.csv`` and its sidecar ``result.json`` (the measurement),
+        ``report/`` (the comparison) and,
         with ``keep_frames``, ``stack.h5`` (frames and truth). A folder written
         by an earlier demo is replaced; any other non-empty folder only with
         ``force``.

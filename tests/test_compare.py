@@ -96,8 +96,9 @@ def test_torque_csv_reads_named_columns_in_any_order(tmp_path):
     ("theta_deg,torque_Nmm\n0,1\n1,abc\n", ["line 3", "'abc'", "torque_Nmm"]),
     ("theta_deg,torque_Nmm\n0,1\n1,nan\n", ["line 3", "'nan'"]),
     ("theta_deg,torque_Nmm\n0,1\n2\n", ["line 3", "torque_Nmm", "''"]),
-    ("angle,torque\n0,1\n1,2\n", ["line 1", "header", "theta_deg"]),
-    ("0,1\n1,2\n", ["line 1", "header"]),
+    ("time,force\n0,1\n1,2\n", ["line 1", "header", "theta_deg", "--torque-columns"]),
+    ("theta_furlong,torque_Nmm\n0,1\n1,2\n", ["'theta_furlong'", "unit", "'furlong'"]),
+    ("theta_deg,torque (kg)\n0,1\n1,2\n", ["'torque (kg)'", "'kg'", "--torque-units"]),
     ("theta_deg,torque_Nmm\n0,1\n2,2\n1,3\n", ["line 4", "theta_deg = 1.0", "line 3"]),
     ("theta_deg,torque_Nmm\n0,1\n", ["1 data row", "at least two"]),
     ("", ["empty"]),
@@ -111,6 +112,74 @@ def test_torque_csv_errors_name_file_line_and_value(tmp_path, body, words):
     assert str(p) in msg
     for w in words:
         assert w in msg
+
+
+@pytest.mark.parametrize("header, angle_factor, torque_factor", [
+    ("theta_deg,torque_Nmm", 1.0, 1.0),
+    ("Theta (deg),Torque (N mm)", 1.0, 1.0),
+    ("angle [rad],M [N*mm]", 180 / np.pi, 1.0),
+    ("angle_rad,torque_Nm", 180 / np.pi, 1e3),
+    ("twist (turns),torque (mN m)", 360.0, 1.0),
+    ("theta [°],torque [N.mm]", 1.0, 1.0),
+    ("THETA_DEG,TORQUE_N_MM", 1.0, 1.0),
+    ("theta in deg,M in N m", 1.0, 1e3),
+    ("rotation (degrees),moment (N·m)", 1.0, 1e3),
+    ("theta_deg,torque_Ncm", 1.0, 10.0),
+])
+@pytest.mark.parametrize("delimiter", [",", ";", "\t", "  "])
+def test_torque_headers_name_their_units_in_any_usual_spelling(tmp_path, header, angle_factor,
+                                                               torque_factor, delimiter):
+    theta = np.linspace(0.0, 2.0, 9)
+    torque = 0.1 + np.sin(theta)
+    if delimiter.strip() == "":
+        if " " in header.replace(",", ""):
+            pytest.skip("a header with spaces needs a real delimiter")
+    text = "\ufeff# written by a test rig\n" + header.replace(",", delimiter) + "\n"
+    text += "".join(f"{float(t)!r}{delimiter}{float(m)!r}  # sample\n"
+                    for t, m in zip(theta, torque))
+    p = tmp_path / "t.txt"
+    p.write_text(text, encoding="utf-8")
+    from geomtrack.comparison import read_torque_record
+
+    rec = read_torque_record(p)
+    np.testing.assert_allclose(rec.theta_deg, theta * angle_factor, rtol=1e-15)
+    np.testing.assert_allclose(rec.torque_Nmm, torque * torque_factor, rtol=1e-15)
+    assert rec.notes == ()        # every unit was written: nothing assumed
+
+
+def test_torque_without_header_or_units_is_read_in_degrees_and_Nmm_with_a_note(tmp_path):
+    from geomtrack.comparison import read_torque_record
+
+    p = tmp_path / "t.csv"
+    p.write_text("0 1.5\n1 2.5\n2 3.0\n")
+    rec = read_torque_record(p)
+    np.testing.assert_array_equal(rec.theta_deg, [0, 1, 2])
+    np.testing.assert_array_equal(rec.torque_Nmm, [1.5, 2.5, 3.0])
+    assert len(rec.notes) == 1 and "no header" in rec.notes[0] and "theta_deg" in rec.notes[0]
+    p.write_text("angle,torque\n0,1\n1,2\n")
+    rec = read_torque_record(p)
+    np.testing.assert_array_equal(rec.torque_Nmm, [1, 2])
+    assert len(rec.notes) == 2 and "'angle'" in rec.notes[0] and "degrees" in rec.notes[0]
+    assert "'torque'" in rec.notes[1] and "N mm" in rec.notes[1]
+
+
+def test_torque_columns_and_units_can_be_given(tmp_path):
+    from geomtrack.comparison import read_torque_record
+
+    p = tmp_path / "t.csv"
+    p.write_text("time;pos;load\n0;0,5;12\n1;1,5;13\n2;2,5;14\n")
+    rec = read_torque_record(p, columns="pos,load", units="rad,Nm")
+    np.testing.assert_allclose(rec.theta_deg, np.degrees([0.5, 1.5, 2.5]), rtol=1e-15)
+    np.testing.assert_allclose(rec.torque_Nmm, [12e3, 13e3, 14e3], rtol=1e-15)
+    assert any("decimal comma" in n for n in rec.notes)
+    p.write_text("5,0,1\n6,1,2\n")
+    rec = read_torque_record(p, columns="2,3", units=("deg", "mN m"))
+    np.testing.assert_array_equal(rec.theta_deg, [0, 1])
+    np.testing.assert_array_equal(rec.torque_Nmm, [1, 2])
+    with pytest.raises(CompareError, match="'load'"):
+        read_torque_record(p, columns="pos,load")
+    with pytest.raises(CompareError, match="'parsec'"):
+        read_torque_record(p, columns="2,3", units="deg,parsec")
 
 
 def test_torque_csv_missing_file_is_a_compare_error(tmp_path):
@@ -389,6 +458,57 @@ def test_measured_peak_and_minimum_are_found_in_the_record(scene, truth):
     assert abs(s["theta_min_measured_deg"] - cmp.theta_c["consistent_deg"]) < 0.5
 
 
+@pytest.mark.parametrize("header, scale, words", [
+    ("theta_deg,torque_Nmm", 1e-3, ["1/1000", "N m read as N mm", "--torque-units deg,Nm"]),
+    ("theta_deg,torque_Nm", 1.0, ["1000 times", "N mm (or mN m) read as N m",
+                                  "--torque-units deg,Nmm"]),
+])
+def test_a_record_off_by_a_factor_1000_is_flagged_with_the_likely_unit(tmp_path, scene, truth,
+                                                                       header, scale, words):
+    # the model's torque written in N m under a header that says N mm, and the
+    # model's torque in N mm under a header that says N m
+    theta = np.arange(0.0, 400.0, 2.0)
+    m = _model_torque_Nmm(scene, theta) * scale
+    p = tmp_path / "rec.csv"
+    p.write_text(header + "\n" + "".join(f"{float(t)!r},{float(v)!r}\n"
+                                         for t, v in zip(theta, m)))
+    res, _ = result_from(truth)
+    cmp = compare(res, scene, torque=p)
+    flagged = [w for w in cmp.warnings if str(p) in w]
+    assert len(flagged) == 1, cmp.warnings
+    for w in words:
+        assert w in flagged[0]
+    # the right units, given explicitly, silence it and give the model's torque back
+    right = "deg,Nm" if scale == 1e-3 else "deg,Nmm"
+    cmp = compare(res, scene, torque=p, torque_units=right)
+    assert not [w for w in cmp.warnings if "times" in w or "1/1000" in w]
+    assert cmp.provenance["torque_read_as"] == {"columns": header.split(","),
+                                                "units": right.split(",")}
+    assert cmp.residual("torque", REF_MODEL).max_abs < 1e-9 * np.max(np.abs(m)) / scale * 1e3
+
+
+def test_a_record_in_the_right_units_is_not_flagged(scene, truth):
+    theta = np.arange(0.0, 400.0, 2.0)
+    m = 1.3 * _model_torque_Nmm(scene, theta)     # 30 % off: a bad sensor, not a unit
+    res, _ = result_from(truth)
+    assert compare(res, scene, torque=(theta, m)).warnings == ()
+
+
+def test_wrong_argument_types_are_type_errors(scene, truth, tmp_path):
+    res, _ = result_from(truth)
+    with pytest.raises(TypeError, match="scene"):
+        compare(res, 42)
+    with pytest.raises(TypeError, match="result"):
+        compare([1, 2, 3], scene)
+    with pytest.raises(TypeError, match="torque"):
+        compare(res, scene, torque=3.5)
+    from geomtrack.report import write_report
+
+    with pytest.raises(TypeError, match="Comparison"):
+        write_report({"summary": {}}, tmp_path / "rep")
+    assert not (tmp_path / "rep").exists()
+
+
 def test_bad_torque_arrays_are_refused(scene, truth):
     res, _ = result_from(truth)
     with pytest.raises(CompareError, match="same length"):
@@ -427,7 +547,7 @@ def test_shaded_loop_area_is_the_models_dissipated_energy(scene, plain):
 
 
 def test_model_curves_are_the_model_in_lab_units(scene):
-    from geomtrack.comparison import model_curves
+    from geomtrack.curves import model_curves
 
     theta = np.linspace(0.0, 900.0, 91)
     c = model_curves(scene.pair(), theta)
@@ -629,8 +749,9 @@ def test_bad_rods_csv_is_a_one_line_compare_error_naming_the_file(tmp_path, scen
         assert w in msg, (w, msg)
 
 
-def test_missing_rods_csv_and_wrong_type_are_compare_errors(tmp_path, scene, plain):
+def test_missing_rods_csv_is_a_compare_error_and_a_wrong_type_a_type_error(tmp_path, scene,
+                                                                           plain):
     with pytest.raises(CompareError, match="missing_rods.csv"):
         compare(plain[0], scene, rods=tmp_path / "missing_rods.csv")
-    with pytest.raises(CompareError, match="RodsResult"):
+    with pytest.raises(TypeError, match="RodsResult"):
         compare(plain[0], scene, rods=[1, 2, 3])
