@@ -830,12 +830,12 @@ def rods_comparison(scene, rods):
         The table cannot be read or is not a rods table, has fewer than two rows, or
         its angles are not finite and non-decreasing; the message names the file.
     """
-    from .rods import model_residuals
+    from .rods import model_series
 
     res, source = _rods_result(rods)
-    series = {(r.quantity, r.model): r for r in model_residuals(res, scene)}
+    series = {(r.quantity, r.model): r for r in model_series(res, scene)}
     after = {(r.quantity, r.model): r
-             for r in model_residuals(res, scene, after_contact_only=True)}
+             for r in model_series(res, scene, after_contact_only=True)}
     rows = []
     for name, ref in _RODS_MODELS:
         t = series[("torque", name)]

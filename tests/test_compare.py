@@ -681,8 +681,8 @@ def test_rods_rows_are_those_of_model_residuals(scene, plain, rods_csv):
     for r in model_residuals(read_rods_csv(rods_csv), scene):
         if r.quantity != "torque":
             continue       # L_B rows differ by design: the shared zeros are left out
-        ref = REF_RODS_FULL if r.model == "full" else REF_RODS_TWIST_STRETCH
-        row = cmp.residual("torque", ref)
+        assert r.reference in (REF_RODS_FULL, REF_RODS_TWIST_STRETCH)
+        row = cmp.residual("torque", r.reference)
         assert (row.rms, row.max_abs, row.mean, row.n) == pytest.approx(
             (r.rms, r.max_abs, r.mean, r.n), rel=1e-12)
 
