@@ -74,6 +74,8 @@ def _coerce(section, key, value, kind):
         if not isinstance(value, str):
             raise SceneError(f"{name} = {value!r}: expected a string")
         return value
+    if callable(kind):  # a converter of its own (lists of the [render] section)
+        return kind(name, value)
     raise TypeError(kind)  # pragma: no cover
 
 
@@ -192,6 +194,64 @@ class Torque:
     csv: str | None = _f(str, None)
 
 
+def _numbers(count):
+    """Converter of a TOML list of ``count`` numbers to a tuple of floats."""
+    def convert(name, value):
+        if (not isinstance(value, (list, tuple)) or len(value) != count
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+            raise SceneError(f"{name} = {value!r}: expected a list of {count} numbers")
+        return tuple(float(v) for v in value)
+    return convert
+
+
+def _names(name, value):
+    """Converter of a TOML list of strings to a tuple."""
+    if not isinstance(value, (list, tuple)) or any(not isinstance(v, str) for v in value):
+        raise SceneError(f"{name} = {value!r}: expected a list of strings")
+    return tuple(value)
+
+
+def _albedo(key, value):
+    if not all(0 <= v <= 1 for v in value):
+        raise SceneError(f"{key} = {list(value)!r}: expected three albedos between 0 and 1")
+
+
+def _window(key, value):
+    lo, hi = value
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise SceneError(f"{key} = {list(value)!r}: expected [start, end] in mm with "
+                         "start < end, both finite")
+
+
+#: Objects that ``render.objects`` can put in the image margins.
+RENDER_OBJECTS = ("ruler", "cable", "label")
+
+
+def _objects_check(key, value):
+    for v in value:
+        if v not in RENDER_OBJECTS:
+            raise SceneError(f"{key} = {list(value)!r}: unknown object {v!r}; expected "
+                             "some of " + ", ".join(repr(o) for o in RENDER_OBJECTS))
+    if len(set(value)) != len(value):
+        raise SceneError(f"{key} = {list(value)!r}: an object is listed twice")
+
+
+def _range(lo, hi, *, open_lo=False):
+    def check(key, value):
+        ok = (lo < value if open_lo else lo <= value) and value <= hi
+        if not ok or not math.isfinite(value):
+            raise SceneError(f"{key} = {value!r}: expected a number "
+                             + (f"above {lo:g}" if open_lo else f"from {lo:g}")
+                             + f" up to {hi:g}")
+    return check
+
+
+#: Direction of the default lamp (``light_azimuth_deg``, ``light_elevation_deg``): the
+#: lamp vector (0.35, -1, -0.45) of the first renderer, up and to the image's left.
+DEFAULT_LIGHT_AZIMUTH_DEG = math.degrees(math.atan2(-0.35, 0.45))
+DEFAULT_LIGHT_ELEVATION_DEG = math.degrees(math.atan2(1.0, math.hypot(0.35, 0.45)))
+
+
 @dataclass(frozen=True)
 class Render:
     """``[render]``: how :mod:`geomtrack.synth` draws a synthetic experiment.
@@ -207,7 +267,12 @@ class Render:
     ``photons`` (at full scale, Poisson) and ``read_noise`` (Gaussian, fraction
     of full scale), ``bit_depth`` (8 or 16), ``channels`` (1 or 3),
     ``jpeg_quality`` (0: none), ``supersample`` (anti-aliasing of edge pixels),
-    ``geometry`` (``"model"`` or ``"closed_form"``) and ``seed``.
+    ``geometry`` (``"model"`` or ``"closed_form"``) and ``seed``. The front lamp's
+    direction (``light_azimuth_deg``, ``light_elevation_deg``) and shading
+    (``ambient``, ``specular``, ``specular_exponent``); colour albedos
+    (``filament_rgb``, ``background_rgb``, with ``channels = 3``); the backdrop
+    texture (``texture_rms``, ``texture_grain``, ``texture_on``); other
+    ``objects`` in the margins; a crop window (``crop_z_mm``, ``crop_x_mm``).
     """
     px_per_mm: float | None = _f(float, None, _positive)
     width_px: int | None = _f(int, None, lambda k, v: v >= 8 or _raise(
@@ -235,6 +300,31 @@ class Render:
         f"{k} = {v!r}: expected a whole number from 1 to 8"))
     geometry: str = _f(str, "model", _choice("model", "closed_form"))
     seed: int = _f(int, 0)
+    light_azimuth_deg: float = _f(float, DEFAULT_LIGHT_AZIMUTH_DEG, _range(-360.0, 360.0))
+    light_elevation_deg: float = _f(float, DEFAULT_LIGHT_ELEVATION_DEG,
+                                    _range(0.0, 90.0, open_lo=True))
+    ambient: float = _f(float, 0.25, _fraction)
+    specular: float = _f(float, 0.18, _fraction)
+    specular_exponent: float = _f(float, 40.0, _range(1.0, 10000.0))
+    filament_rgb: tuple | None = _f(_numbers(3), None, _albedo)
+    background_rgb: tuple | None = _f(_numbers(3), None, _albedo)
+    texture_rms: float = _f(float, 0.015, _range(0.0, 0.3))
+    texture_grain: float = _f(float, 0.0, _range(0.0, 0.3))
+    texture_on: str = _f(str, "image", _choice("image", "backdrop"))
+    objects: tuple = _f(_names, (), _objects_check)
+    crop_z_mm: tuple | None = _f(_numbers(2), None, _window)
+    crop_x_mm: tuple | None = _f(_numbers(2), None, _window)
+
+    def __post_init__(self):
+        for key in ("filament_rgb", "background_rgb"):
+            if getattr(self, key) is not None and self.channels != 3:
+                raise SceneError(f"render.{key} = {list(getattr(self, key))!r} needs "
+                                 f"render.channels = 3, not {self.channels!r}")
+        for key, size in (("crop_z_mm", self.height_px), ("crop_x_mm", self.width_px)):
+            if getattr(self, key) is not None and size is not None:
+                side = "height_px" if key == "crop_z_mm" else "width_px"
+                raise SceneError(f"render.{key} and render.{side} = {size!r} both set the "
+                                 "image size: expected one of them")
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .synth import FRAME_TRUTH_KEYS, SEQUENCE_TRUTH_KEYS, RenderError, render_sequence
+from .synth import (FLAG_TRUTH_KEYS, FRAME_TRUTH_KEYS, SEQUENCE_TRUTH_KEYS, RenderError,
+                    render_sequence)
 
 __all__ = ["StackError", "FORMATS", "write_stack", "read_truth", "truth_paths"]
 
@@ -137,7 +138,8 @@ def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression
 def _collect(rows):
     per = {k: np.array([r[k] for r in rows]) for k in FRAME_TRUTH_KEYS}
     per["frame"] = per["frame"].astype(np.int64)
-    per["contact"] = per["contact"].astype(np.int8)
+    for k in FLAG_TRUTH_KEYS:
+        per[k] = per[k].astype(np.int8)
     for k in FRAME_TRUTH_KEYS:
         if per[k].dtype.kind not in "iu":
             per[k] = per[k].astype(np.float64)
@@ -296,7 +298,7 @@ def _read_truth_files(csv_path, json_path):
     cols = list(zip(*body)) if body else [()] * len(header)
     out = {}
     for k, col in zip(header, cols):
-        if k in ("frame", "contact"):
+        if k == "frame" or k in FLAG_TRUTH_KEYS:
             out[k] = np.array([int(c) for c in col], dtype=np.int64 if k == "frame" else np.int8)
         else:
             out[k] = np.array([float(c) for c in col], dtype=np.float64)

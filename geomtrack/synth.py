@@ -36,7 +36,8 @@ import numpy as np
 from geomtrack.model import contact_angle
 from .errors import GeomtrackError
 
-__all__ = ["RenderError", "FrameGeometry", "View", "FRAME_TRUTH_KEYS", "FRONT_LIGHT",
+__all__ = ["RenderError", "FrameGeometry", "View", "FRAME_TRUTH_KEYS", "FLAG_TRUTH_KEYS",
+           "FRONT_LIGHT", "light_direction",
            "AMBIENT", "SPECULAR", "SHININESS",
            "SEQUENCE_TRUTH_KEYS", "frame_geometry", "sequence_geometry",
            "centerlines", "view", "render_frame", "label_frame", "render_sequence",
@@ -49,11 +50,14 @@ class RenderError(GeomtrackError, ValueError):
 
 #: Names of the per-frame truth values, in the order they are stored.
 FRAME_TRUTH_KEYS = ("frame", "theta_deg", "contact", "L_B_mm", "R_mm", "z_top_mm",
-                    "z_bottom_mm", "phase_deg", "lambda")
+                    "z_bottom_mm", "phase_deg", "lambda", "top_in_view", "bottom_in_view")
 #: Names of the per-sequence truth values (attributes of ``/truth``).
 SEQUENCE_TRUTH_KEYS = ("theta_c_deg", "px_per_mm", "axis_x_px", "axis_tilt_deg",
                        "z0_row_px", "zL_row_px", "camera", "distance_mm", "geometry",
-                       "width_px", "height_px")
+                       "width_px", "height_px", "crop_z0_mm", "crop_z1_mm", "crop_x0_mm",
+                       "crop_x1_mm", "objects")
+#: Per-frame truth keys that are flags (stored as int8 0/1, like ``contact``).
+FLAG_TRUTH_KEYS = ("contact", "top_in_view", "bottom_in_view")
 
 _MM = 1e-3
 
@@ -141,7 +145,10 @@ class FrameGeometry:
         return math.copysign(self.theta_c_deg / 2, self.theta_deg) if self.contact else math.nan
 
     def truth(self, frame=0):
-        """Per-frame truth as a dict of scalars named as in :data:`FRAME_TRUTH_KEYS`."""
+        """Per-frame truth as a dict of scalars named as in :data:`FRAME_TRUTH_KEYS`.
+
+        All but the in-view flags, which depend on the camera (see :func:`render_frame`).
+        """
         return {"frame": int(frame), "theta_deg": float(self.theta_deg),
                 "contact": int(self.contact), "L_B_mm": float(self.L_B_mm),
                 "R_mm": float(self.R_mm), "z_top_mm": float(self.z_top_mm),
@@ -381,6 +388,10 @@ class View:
     distance_mm : float
         Distance from the axis to the pinhole (NaN for orthographic).
     L_mm : float
+    crop_z_mm, crop_x_mm : (2,) tuple of float or None, mm
+        The crop window asked for (``render.crop_z_mm``, ``render.crop_x_mm``).
+    objects : tuple of str
+        The other objects drawn in the margins (``render.objects``).
     """
     width_px: int
     height_px: int
@@ -391,6 +402,9 @@ class View:
     camera: str
     distance_mm: float
     L_mm: float
+    crop_z_mm: tuple | None = None
+    crop_x_mm: tuple | None = None
+    objects: tuple = ()
 
     @property
     def _cs(self):
@@ -448,13 +462,33 @@ class View:
         _, t = self._cs
         return self.axis_x_px + (z_mm - self.L_mm / 2) * self.px_per_mm * t
 
+    def in_view(self, z_mm):
+        """Whether the point at axial position z on the axis lands inside the image.
+
+        Inside means within the pixels' outer edges: columns in [-0.5, width - 0.5]
+        and rows in [-0.5, height - 0.5]. NaN is never in view.
+        """
+        if not math.isfinite(z_mm):
+            return False
+        col, row, _ = self.project(np.array([0.0, 0.0, float(z_mm)]))
+        return bool(-0.5 <= col <= self.width_px - 0.5 and -0.5 <= row <= self.height_px - 0.5)
+
     def truth(self):
-        """The view's truth values (part of :data:`SEQUENCE_TRUTH_KEYS`)."""
+        """The view's truth values (part of :data:`SEQUENCE_TRUTH_KEYS`).
+
+        ``crop_z0_mm``, ``crop_z1_mm``, ``crop_x0_mm``, ``crop_x1_mm`` are NaN without
+        a crop window; ``objects`` is the comma-separated list of margin objects.
+        """
+        cz = self.crop_z_mm or (math.nan, math.nan)
+        cx = self.crop_x_mm or (math.nan, math.nan)
         return {"px_per_mm": float(self.px_per_mm), "axis_x_px": float(self.axis_x_px),
                 "axis_tilt_deg": float(self.axis_tilt_deg),
                 "z0_row_px": float(self.row_of(0.0)), "zL_row_px": float(self.row_of(self.L_mm)),
                 "camera": self.camera, "distance_mm": float(self.distance_mm),
-                "width_px": int(self.width_px), "height_px": int(self.height_px)}
+                "width_px": int(self.width_px), "height_px": int(self.height_px),
+                "crop_z0_mm": float(cz[0]), "crop_z1_mm": float(cz[1]),
+                "crop_x0_mm": float(cx[0]), "crop_x1_mm": float(cx[1]),
+                "objects": ",".join(self.objects)}
 
 
 def _render_opts(scene):
@@ -493,12 +527,36 @@ def view(scene):
                         for z in (-show, d.L + show)])
     u, v, _ = provisional.project(corners)
     margin = max(4.0, 1.5 * ppm)
-    width = r.width_px or int(math.ceil(2 * (np.max(np.abs(u)) + margin)))
-    height = r.height_px or int(math.ceil(2 * (np.max(np.abs(v)) + margin)))
-    if r.width_px is None:
+    c, t = math.cos(math.radians(r.axis_tilt_deg)), math.sin(math.radians(r.axis_tilt_deg))
+    if r.crop_z_mm is not None:
+        z0, z1 = r.crop_z_mm
+        height = max(8, int(math.ceil((z1 - z0) * ppm * c - 1e-9)))
+    else:
+        height = r.height_px or int(math.ceil(2 * (np.max(np.abs(v)) + margin)))
+    if r.crop_x_mm is not None:
+        x0, x1 = r.crop_x_mm
+        width = max(8, int(math.ceil((x1 - x0) * ppm - 1e-9)))
+    else:
+        width = r.width_px or int(math.ceil(2 * (np.max(np.abs(u)) + margin)))
+        if r.width_px is None and r.objects:
+            # Room for the margin objects on both sides, the pair staying centred.
+            outer = _object_bands(d, r, ppm, dist)[1]
+            width = max(width, int(math.ceil(2 * (outer + margin + height / 2 * abs(t)))))
+    if r.width_px is None and r.crop_x_mm is None:
         width += int(math.ceil(2 * abs(r.axis_offset_px)))
-    return View(width, height, ppm, (width - 1) / 2 + r.axis_offset_px, (height - 1) / 2,
-                r.axis_tilt_deg, r.camera, dist, d.L)
+    if r.crop_z_mm is None and r.crop_x_mm is None:
+        return View(width, height, ppm, (width - 1) / 2 + r.axis_offset_px, (height - 1) / 2,
+                    r.axis_tilt_deg, r.camera, dist, d.L, objects=tuple(r.objects))
+    # A crop window: the middle of the image sees the axis point at the window's middle
+    # (or at L/2), shifted across by the middle of crop_x_mm (world +x is the left).
+    zc = 0.5 * (r.crop_z_mm[0] + r.crop_z_mm[1]) if r.crop_z_mm is not None else d.L / 2
+    xc = 0.5 * (r.crop_x_mm[0] + r.crop_x_mm[1]) if r.crop_x_mm is not None else 0.0
+    mid_col = (width - 1) / 2 + r.axis_offset_px + xc * ppm * c
+    mid_row = (height - 1) / 2 - xc * ppm * t
+    dz = (zc - d.L / 2) * ppm
+    return View(width, height, ppm, mid_col - dz * t, mid_row - dz * c, r.axis_tilt_deg,
+                r.camera, dist, d.L, crop_z_mm=r.crop_z_mm, crop_x_mm=r.crop_x_mm,
+                objects=tuple(r.objects))
 
 
 # --------------------------------------------------------------------------
@@ -743,7 +801,10 @@ def _cast(v, obj, sample_fn, buf, h, w):
 
 @dataclass(frozen=True)
 class _Optics:
-    """Radiance levels and lighting of one scene (fractions of full scale)."""
+    """Radiance levels and lighting of one scene (fractions of full scale).
+
+    ``bg`` and ``obj`` are floats (grey) or (3,) arrays (colour albedos).
+    """
     bg: float
     obj: float
     front: bool
@@ -753,11 +814,53 @@ class _Optics:
     shininess: float = SHININESS
 
 
-def _optics(r):
+def light_direction(azimuth_deg, elevation_deg):
+    """Unit vector from a surface towards the front lamp, in world coordinates.
+
+    Parameters
+    ----------
+    azimuth_deg : float, degrees
+        Direction of the lamp about the camera's line of sight, from -z (towards
+        the fixed clamp: the image's top without tilt) towards -x (the image's
+        right).
+    elevation_deg : float, degrees
+        Angle of the lamp above the image plane, towards the camera (90: on the
+        camera's axis).
+
+    Returns
+    -------
+    light : tuple of 3 float
+        (-cos(e) sin(a), -sin(e), -cos(e) cos(a)). The defaults of ``[render]``
+        give :data:`FRONT_LIGHT` exactly.
+    """
+    from .scene import DEFAULT_LIGHT_AZIMUTH_DEG, DEFAULT_LIGHT_ELEVATION_DEG
+
+    if (azimuth_deg, elevation_deg) == (DEFAULT_LIGHT_AZIMUTH_DEG, DEFAULT_LIGHT_ELEVATION_DEG):
+        # The stored vector, not its round trip through the angles (one ulp off),
+        # so that the default lamp renders as it always has, bit for bit.
+        return FRONT_LIGHT
+    a, e = math.radians(azimuth_deg), math.radians(elevation_deg)
+    return (-math.cos(e) * math.sin(a), -math.sin(e), -math.cos(e) * math.cos(a))
+
+
+def _levels(r):
+    """(background, object) radiance levels: grey floats, or (3,) arrays for colour albedo."""
     hi = 0.8
     lo = hi * (1.0 - r.contrast)
     bg, ob = (hi, lo) if r.polarity == "dark" else (lo, hi)
-    return _Optics(bg, ob, r.lighting == "front", FRONT_LIGHT)
+    if r.filament_rgb is None and r.background_rgb is None:
+        return bg, ob
+    # Colour albedo: the lamp makes albedo 1 read 0.8 of full scale, as the grey levels.
+    bg = hi * np.asarray(r.background_rgb) if r.background_rgb is not None else np.full(3, bg)
+    ob = hi * np.asarray(r.filament_rgb) if r.filament_rgb is not None else np.full(3, ob)
+    return bg, ob
+
+
+def _optics(r):
+    bg, ob = _levels(r)
+    return _Optics(bg, ob, r.lighting == "front",
+                   light_direction(r.light_azimuth_deg, r.light_elevation_deg),
+                   r.ambient, r.specular, r.specular_exponent)
 
 
 def _shade(v, obj, opt, coords, t, k):
@@ -767,10 +870,12 @@ def _shade(v, obj, opt, coords, t, k):
     only front lighting needs them.
     """
     hit = k >= 0
+    colour = np.ndim(opt.bg) > 0
     if not opt.front:
         # An opaque silhouette against the backlight.
-        return np.where(hit, opt.obj, opt.bg)
-    out = np.full(t.shape, opt.bg)
+        return np.where(hit[:, None] if colour else hit, opt.obj, opt.bg)
+    out = np.empty(t.shape + np.shape(opt.bg))
+    out[...] = opt.bg
     if not np.any(hit):
         return out
     idx = np.nonzero(hit)[0]
@@ -802,7 +907,12 @@ def _shade(v, obj, opt, coords, t, k):
     hx, hy, hz = lx - dr[0], ly - dr[1], lz - dr[2]
     hn = np.sqrt(hx * hx + hy * hy + hz * hz)
     ndh = np.maximum((n[0] * hx + n[1] * hy + n[2] * hz) / hn, 0.0)
-    rad = opt.obj * (opt.ambient + (1 - opt.ambient) * ndl) + opt.specular * ndh ** opt.shininess
+    if colour:  # a white highlight on a coloured albedo
+        rad = (opt.obj * (opt.ambient + (1 - opt.ambient) * ndl)[:, None]
+               + (opt.specular * ndh ** opt.shininess)[:, None])
+    else:
+        rad = opt.obj * (opt.ambient + (1 - opt.ambient) * ndl) \
+            + opt.specular * ndh ** opt.shininess
     out[idx] = rad
     return out
 
@@ -850,16 +960,22 @@ def _dense_rays(r0, r1, c0, c1):
     return (slice(r0, r1), slice(c0, c1)), col, row
 
 
-def _radiance(v, obj, opt, ss):
-    """Noise-free radiance image (H, W) with edge pixels anti-aliased by ss x ss samples."""
+def _radiance(v, obj, opt, ss, *, miss=False):
+    """Noise-free radiance image (H, W[, 3]) with edge pixels anti-aliased by ss x ss samples.
+
+    With ``miss`` also returns the fraction (H, W) of each pixel's rays that see the
+    backdrop (hit nothing).
+    """
     h, w = v.height_px, v.width_px
     buf = _Buffer((h, w))
+    chan = np.shape(opt.bg)
 
     _cast(v, obj, _dense_rays, buf, h, w)
     img = _shade(v, obj, opt, lambda i: ((i % w).astype(float), (i // w).astype(float)),
-                 buf.t.ravel(), buf.k.ravel()).reshape(h, w)
+                 buf.t.ravel(), buf.k.ravel()).reshape((h, w) + chan)
+    frac = (buf.k < 0).astype(float) if miss else None
     if ss <= 1:
-        return img
+        return (img, frac) if miss else img
     # Anti-alias the pixels whose 3x3 neighbourhood holds an edge: any edge crossing
     # a pixel separates its centre from a neighbour's. An edge is a change of
     # radiance, of object (which also catches a gap between two tubes narrower than
@@ -878,10 +994,11 @@ def _radiance(v, obj, opt, ss):
     tf = np.where(np.isfinite(buf.t), buf.t, 0.0).astype(np.float32)
     edge = (spread(cls) > 0) | (spread(tf) > obj.r / 2)
     if not opt.front:
-        edge |= spread(img.astype(np.float32)) > 1e-6
+        jump = spread(img.astype(np.float32)) > 1e-6
+        edge |= jump.any(axis=-1) if chan else jump
     er, ec = np.nonzero(edge)
     if er.size == 0:
-        return img
+        return (img, frac) if miss else img
     kmap = np.full((h, w), -1, dtype=np.int64)
     kmap[er, ec] = np.arange(er.size)
     du0, dv0 = _subpixel_offsets(ss)
@@ -904,15 +1021,40 @@ def _radiance(v, obj, opt, ss):
         return ec[i // n_sub] + du.ravel()[i], er[i // n_sub] + dv.ravel()[i]
 
     rad = _shade(v, obj, opt, coords, sub.t.ravel(), sub.k.ravel())
-    img[er, ec] = rad.reshape(er.size, ss * ss).mean(axis=1)
+    img[er, ec] = rad.reshape((er.size, ss * ss) + chan).mean(axis=1)
+    if miss:
+        frac[er, ec] = (sub.k < 0).mean(axis=1)
+        return img, frac
     return img
 
 
 # --------------------------------------------------------------------------
-# Optics of the camera: illumination, blur, noise, quantisation, JPEG
+# Optics of the camera: illumination, backdrop, blur, noise, quantisation, JPEG
 # --------------------------------------------------------------------------
+def _texture(r, h, w):
+    """The backdrop's texture field (H, W), mean about 1, fixed for a scene.
+
+    Smooth mottling (Gaussian noise smoothed over max(H, W)/80 px, rms
+    ``texture_rms``) plus, optionally, fine grain (smoothed over 0.7 px, rms
+    ``texture_grain``), from the scene's seed only so that it is the same in every
+    frame of the sequence; clipped at 0 (a strong texture has no negative albedo).
+    """
+    from scipy import ndimage
+
+    rng = np.random.default_rng([int(r.seed) & 0xFFFFFFFF, 0x7E57])
+    noise = ndimage.gaussian_filter(rng.standard_normal((h, w)), sigma=max(h, w) / 80)
+    noise /= max(np.std(noise), 1e-12)
+    field = 1.0 + r.texture_rms * noise
+    if r.texture_grain > 0:
+        rng = np.random.default_rng([int(r.seed) & 0xFFFFFFFF, 0x6A1])
+        grain = ndimage.gaussian_filter(rng.standard_normal((h, w)), sigma=0.7)
+        grain /= max(np.std(grain), 1e-12)
+        field = field + r.texture_grain * grain
+    return np.clip(field, 0.0, None)
+
+
 def _illumination(r, h, w):
-    """Relative illumination field (H, W) of the backdrop/lamp, fixed for a scene."""
+    """Relative illumination field (H, W) multiplying the whole image, or None."""
     if r.background == "flat":
         return None
     yy = (np.arange(h) - (h - 1) / 2)[:, None] / (max(h, w) / 2)
@@ -923,14 +1065,215 @@ def _illumination(r, h, w):
         # cos^4 fall-off of a lens whose image corners are at 35 degrees off axis.
         rr2 = (xx ** 2 + yy ** 2) * math.tan(math.radians(35)) ** 2 / 2
         return 1.0 / (1.0 + rr2) ** 2
-    # "texture": faint smooth mottling of the backdrop, from the scene's seed only,
-    # so it is the same in every frame of the sequence.
-    from scipy import ndimage
+    if r.texture_on == "backdrop":  # "texture" on the backdrop's albedo instead
+        return None
+    # "texture" on the whole image: a mottled light, also on the filaments.
+    return _texture(r, h, w)
 
-    rng = np.random.default_rng([int(r.seed) & 0xFFFFFFFF, 0x7E57])
-    noise = ndimage.gaussian_filter(rng.standard_normal((h, w)), sigma=max(h, w) / 80)
-    noise /= max(np.std(noise), 1e-12)
-    return 1.0 + 0.015 * noise
+
+# Layout of the margin objects across the axis, mm beyond the guard band: the ruler
+# (right of the pair) and the cable and the label (left of it) fit in _BAND_MM.
+_BAND_MM = 14.0
+
+
+def _object_bands(d, r, ppm, dist):
+    """Inner and outer distance (px, across the axis) of the band the objects live in.
+
+    The inner edge clears everything the pair can reach: the turned clamp's corners
+    (radius hypot(hx, hy) about the axis, more than the filaments' W/2 + R), as
+    magnified by a pinhole camera at its nearest, plus 2 mm, three blur sigmas and
+    3 px so that not even the blurred edges meet.
+    """
+    hx, hy, _, _ = _clamp_boxes(d)
+    reach = math.hypot(hx, hy)
+    mag = 1.0
+    if r.camera == "perspective":
+        mag = dist / max(dist - reach, 0.05 * dist)
+    inner = reach * ppm * mag + 2.0 * ppm + 3.0 * r.blur_px + 3.0
+    return inner, inner + _BAND_MM * ppm
+
+
+def _paint_objects(s, z, inner, ppm, z_label):
+    """Which part of which object each sample sees.
+
+    Parameters
+    ----------
+    s : (N,) ndarray of float, px
+        Distance across the axis, positive towards the image's right.
+    z : (N,) ndarray of float, mm
+        Axial position along the axis from the fixed clamp.
+    inner : float, px
+        Inner edge of the objects' band (:func:`_object_bands`).
+    z_label : float, mm
+        Axial position of the label's centre.
+
+    Returns
+    -------
+    part : dict of str -> (N,) bool
+        ``ruler``, ``tick``, ``cable``, ``label``, ``mark``: the sample is on it
+        (later ones drawn over earlier ones).
+    q : (N,) ndarray of float
+        Across the cable, its signed distance from the cable's centre line over the
+        cable's radius, in [-1, 1] on the cable (for its shading).
+    """
+    mm = ppm
+    a = s - inner  # right band: distance beyond the inner edge, px
+    b = -s - inner  # left band
+    ruler = (a >= 0) & (a <= 12.0 * mm)
+    # Ticks every mm from the fixed clamp, on the ruler's edge towards the pair:
+    # 2 mm long, 3.5 mm every 5 mm, 5 mm every 10 mm.
+    k = np.rint(z)
+    length = np.where(k % 10 == 0, 5.0, np.where(k % 5 == 0, 3.5, 2.0)) * mm
+    half_w = max(0.12, 0.6 / ppm)  # mm, at least a pixel wide
+    tick = ruler & (np.abs(z - k) <= half_w) & (a <= length)
+    # A cable hanging in gentle waves (60 mm period, 4 mm amplitude), radius 1.1 mm.
+    phase = 2 * np.pi * z / 60.0 + 0.7
+    centre = 7.0 * mm + 4.0 * mm * np.sin(phase)
+    slope = 4.0 * (2 * np.pi / 60.0) * np.cos(phase)  # d(centre)/dz, px per px
+    q = (b - centre) / np.sqrt(1.0 + slope ** 2) / (1.1 * mm)
+    cable = np.abs(q) <= 1.0
+    # A label 11 mm x 24 mm with four printed lines.
+    label = (b >= 1.5 * mm) & (b <= 12.5 * mm) & (np.abs(z - z_label) <= 12.0)
+    mark = np.zeros_like(label)
+    for j, line_mm in enumerate((8.0, 6.0, 7.5, 4.5)):
+        z0 = z_label - 9.0 + 5.0 * j
+        mark |= label & (z >= z0) & (z <= z0 + 1.5) & (b >= 3.0 * mm) \
+            & (b <= (3.0 + line_mm) * mm)
+    return {"ruler": ruler, "tick": tick, "cable": cable, "label": label, "mark": mark}, q
+
+
+def _object_samples(v, d, r, col, row):
+    """:func:`_paint_objects` at image points (col, row), for the objects ``r`` asks for."""
+    c, t = v._cs
+    du, dv = col - v.axis_x_px, row - v.center_row_px
+    s = du * c - dv * t
+    z = (du * t + dv * c) / v.px_per_mm + v.L_mm / 2
+    inner, _ = _object_bands(d, r, v.px_per_mm, v.distance_mm)
+    z_label = (0.3 * (v.height_px - 1) - v.center_row_px) / (v.px_per_mm * c) + v.L_mm / 2
+    part, q = _paint_objects(s, z, inner, v.px_per_mm, z_label)
+    wanted = set(r.objects)
+    for name, owner in (("ruler", "ruler"), ("tick", "ruler"), ("cable", "cable"),
+                        ("label", "label"), ("mark", "label")):
+        if owner not in wanted:
+            part[name] = np.zeros_like(part[name])
+    return part, q
+
+
+def _object_mask(v, d, r, h, w):
+    """(H, W) bool: the pixel centres that see a margin object (for :func:`label_frame`)."""
+    if not r.objects:
+        return None
+    row, col = np.mgrid[0:h, 0:w].astype(float)
+    part, _ = _object_samples(v, d, r, col.ravel(), row.ravel())
+    hit = part["ruler"] | part["cable"] | part["label"]
+    return hit.reshape(h, w)
+
+
+def _backdrop(r, v, d, opt):
+    """Radiance (H, W[, 3]) of what lies behind the pair where it is not flat, or None.
+
+    The backdrop's level, times its texture when ``texture_on = "backdrop"``, with
+    the margin objects drawn on it, sampled at the pixel centres and, where a part
+    of an object ends within a pixel's 3x3 neighbourhood, as the mean of ss x ss
+    samples on a regular grid (anti-aliased edges). The objects' levels: the ruler
+    has the filaments' level with ticks at the backdrop's; the cable and the label
+    have the opposite polarity (2 bg - obj, within [0.03, 0.95]) with the label's
+    printed lines at the filaments' level; front lit, the cable is shaded as a
+    tube across its width with the filaments' lamp.
+    """
+    h, w = v.height_px, v.width_px
+    textured = r.background == "texture" and r.texture_on == "backdrop"
+    if not textured and not r.objects:
+        return None
+    chan = np.shape(opt.bg)
+    bg = np.asarray(opt.bg, dtype=float)
+    base = np.broadcast_to(bg, (h, w) + chan).copy()
+    if textured:
+        tex = _texture(r, h, w)
+        base = base * (tex[..., None] if chan else tex)
+    if not r.objects:
+        return base
+    inner, _ = _object_bands(d, r, v.px_per_mm, v.distance_mm)
+    c, t = v._cs
+    row, col = np.mgrid[0:h, 0:w].astype(float)
+    s = (col - v.axis_x_px) * c - (row - v.center_row_px) * t
+    near = np.abs(s) >= inner - 2.0  # only pixels that can see an object
+    pr, pc = np.nonzero(near)
+    if pr.size == 0:
+        return base
+    # Every such pixel at its centre, then the pixels at an object's edge (a change
+    # of part within their 3x3 neighbourhood) again with ss x ss samples.
+    plain = base[pr, pc]
+    level, code = _object_levels(v, d, r, opt, pc.astype(float), pr.astype(float), plain)
+    under = base.copy()
+    base[pr, pc] = level
+    ss = max(int(r.supersample), 1)
+    if ss <= 1:
+        return base
+    import cv2
+
+    cmap = np.zeros((h, w), np.uint8)
+    cmap[pr, pc] = code
+    kern = np.ones((3, 3), np.uint8)
+    edge = (cv2.dilate(cmap, kern, borderType=cv2.BORDER_REPLICATE)
+            != cv2.erode(cmap, kern, borderType=cv2.BORDER_REPLICATE)) & near
+    er, ec = np.nonzero(edge)
+    if er.size == 0:
+        return base
+    off = (np.arange(ss) + 0.5) / ss - 0.5
+    du, dv = np.meshgrid(off, off)
+    n_sub = ss * ss
+    cols = (ec[:, None] + du.ravel()[None, :]).ravel()
+    rows = (er[:, None] + dv.ravel()[None, :]).ravel()
+    level, _ = _object_levels(v, d, r, opt, cols, rows, np.repeat(under[er, ec], n_sub, axis=0))
+    base[er, ec] = level.reshape((er.size, n_sub) + chan).mean(axis=1)
+    return base
+
+
+_PARTS = ("ruler", "tick", "cable", "label", "mark")  # drawing order, codes 1 to 5
+
+
+def _object_levels(v, d, r, opt, col, row, under):
+    """Radiance of samples at image points (col, row) over the backdrop levels ``under``.
+
+    Returns the levels (N[, 3]) and the code (N,) of the topmost part seen (0 none,
+    then 1 + the index in :data:`_PARTS`).
+    """
+    part, q = _object_samples(v, d, r, col, row)
+    bg = np.asarray(opt.bg, dtype=float)
+    obj = np.asarray(opt.obj, dtype=float)
+    opp = np.clip(2 * bg - obj, 0.03, 0.95)
+    chan = np.shape(opt.bg)
+    level = np.array(under, dtype=float, copy=True)
+    code = np.zeros(col.shape, np.uint8)
+    for j, (name, lev) in enumerate(zip(_PARTS, (obj, bg, opp, opp, obj))):
+        sel = part[name]
+        if not np.any(sel):
+            continue
+        code[sel] = j + 1
+        if name == "cable" and opt.front:
+            qq = q[sel]
+            nrm = np.stack([-qq, -np.sqrt(np.clip(1 - qq * qq, 0, 1)), np.zeros_like(qq)], axis=1)
+            lamp = np.asarray(opt.light)
+            half = lamp + [0.0, -1.0, 0.0]
+            half = half / np.linalg.norm(half)
+            shade = opt.ambient + (1 - opt.ambient) * np.maximum(nrm @ lamp, 0.0)
+            spec = opt.specular * np.maximum(nrm @ half, 0.0) ** opt.shininess
+            level[sel] = (lev * shade[:, None] + spec[:, None]) if chan else lev * shade + spec
+        else:
+            level[sel] = lev
+    return level, code
+
+
+@dataclass(frozen=True)
+class _Fields:
+    """What is the same in every frame of a scene: the illumination and the backdrop."""
+    illum: np.ndarray | None
+    backdrop: np.ndarray | None
+
+
+def _fields(r, v, d):
+    return _Fields(_illumination(r, v.height_px, v.width_px), _backdrop(r, v, d, _optics(r)))
 
 
 def _rng(seed, index):
@@ -942,7 +1285,7 @@ _CHANNEL_GAIN = (1.0, 0.97, 0.91)  # a slightly warm lamp, R G B
 
 
 def _camera_pipeline(rad, r, index):
-    """Radiance (H, W) -> the camera's integer image: blur, noise, quantise, JPEG."""
+    """Radiance (H, W[, 3]) -> the camera's integer image: blur, noise, quantise, JPEG."""
     import cv2
 
     img = rad.astype(np.float32)
@@ -950,7 +1293,9 @@ def _camera_pipeline(rad, r, index):
         img = cv2.GaussianBlur(img, (0, 0), sigmaX=r.blur_px, sigmaY=r.blur_px,
                                borderType=cv2.BORDER_REFLECT)
     img = img.astype(np.float64)
-    if r.channels == 3:
+    if img.ndim == 3:  # colour albedo: the radiance has its three channels already
+        img = img * np.asarray(_CHANNEL_GAIN)
+    elif r.channels == 3:
         img = np.stack([img * g for g in _CHANNEL_GAIN], axis=-1)
     rng = _rng(r.seed, index)
     if r.photons > 0:
@@ -984,21 +1329,41 @@ def _check_scene(scene):
     return r
 
 
-def _render(scene, g, index, v=None, illum=None):
+def _render(scene, g, index, v=None, fields=None):
     r = _check_scene(scene)
+    d = _dims(scene)
     if v is None:
         v = view(scene)
-    obj = _objects(g, _dims(scene), r, v.px_per_mm)
-    rad = _radiance(v, obj, _optics(r), r.supersample)
-    if illum is None:
-        illum = _illumination(r, v.height_px, v.width_px)
+    if fields is None:
+        fields = _fields(r, v, d)
+    obj = _objects(g, d, r, v.px_per_mm)
+    opt = _optics(r)
+    if fields.backdrop is None:
+        rad = _radiance(v, obj, opt, r.supersample)
+    else:
+        # Where the rays miss the pair and the clamps they see the backdrop's own
+        # radiance instead of the flat level (in proportion, in anti-aliased pixels).
+        rad, miss = _radiance(v, obj, opt, r.supersample, miss=True)
+        rad = rad + (miss[..., None] if rad.ndim == 3 else miss) * (fields.backdrop - opt.bg)
+    illum = fields.illum
     if illum is not None:
-        rad = rad * illum
+        rad = rad * (illum[..., None] if rad.ndim == 3 else illum)
     return _camera_pipeline(rad, r, index)
+
+
+def _in_view_truth(g, v):
+    """``top_in_view``, ``bottom_in_view``: is each helix end's axis point in the image?
+
+    Before contact both refer to the point where the helix will start, the middle
+    z = L/2 of the axis.
+    """
+    zt, zb = (g.z_top_mm, g.z_bottom_mm) if g.contact else (g.L_mm / 2, g.L_mm / 2)
+    return {"top_in_view": int(v.in_view(zt)), "bottom_in_view": int(v.in_view(zb))}
 
 
 def _frame_truth(g, index, v, scene, tc_deg, used):
     out = g.truth(index)
+    out.update(_in_view_truth(g, v))
     out.update(v.truth())
     out["theta_c_deg"] = float(tc_deg)
     out["geometry"] = used
@@ -1052,8 +1417,9 @@ def label_frame(scene, theta_deg, *, L_B_mm=None, R_mm=None):
     Returns
     -------
     labels : (H, W) ndarray of uint8
-        0 background, 1 filament 1, 2 filament 2, 3 a clamp; the ray through each
-        pixel centre, nearest hit first (no anti-aliasing, blur or noise).
+        0 background, 1 filament 1, 2 filament 2, 3 a clamp, 4 a margin object
+        (``render.objects``, on the backdrop); the ray through each pixel centre,
+        nearest hit first (no anti-aliasing, blur or noise).
     depth : (H, W) ndarray of float, mm
         Distance along the ray from its origin (the pinhole, or a plane in front of
         the set-up for the orthographic camera) to the hit; inf for background.
@@ -1074,6 +1440,9 @@ def label_frame(scene, theta_deg, *, L_B_mm=None, R_mm=None):
     caps = (buf.k >= 0) & (buf.k < n_caps)
     labels[caps] = obj.fil[buf.k[caps]]
     labels[buf.k >= n_caps] = 3
+    others = _object_mask(v, _dims(scene), r, h, w)
+    if others is not None:
+        labels[others & (buf.k < 0)] = 4
     return labels, buf.t
 
 
@@ -1093,11 +1462,13 @@ def sequence_truth(scene):
     except ValueError as exc:
         raise RenderError(f"cannot render the sequence: {exc}") from None
     frames, tc, used = sequence_geometry(scene, angles, geometry=r.geometry)
-    rows = [g.truth(i) for i, g in enumerate(frames)]
+    v = view(scene)
+    rows = [{**g.truth(i), **_in_view_truth(g, v)} for i, g in enumerate(frames)]
     out = {k: np.array([row[k] for row in rows]) for k in FRAME_TRUTH_KEYS}
     out["frame"] = out["frame"].astype(np.int64)
-    out["contact"] = out["contact"].astype(np.int8)
-    out.update(view(scene).truth())
+    for k in FLAG_TRUTH_KEYS:
+        out[k] = out[k].astype(np.int8)
+    out.update(v.truth())
     out["theta_c_deg"] = float(tc)
     out["geometry"] = used
     return out
@@ -1132,8 +1503,8 @@ def render_sequence(scene, *, progress=False, workers=1):
     frames, tc, used = sequence_geometry(scene, angles, geometry=r.geometry)
     v = view(scene)
     if workers == 1:
-        illum = _illumination(r, v.height_px, v.width_px)
-        images = (_render(scene, g, i, v, illum) for i, g in enumerate(frames))
+        fields = _fields(r, v, _dims(scene))
+        images = (_render(scene, g, i, v, fields) for i, g in enumerate(frames))
     else:
         images = _render_parallel(scene, frames, int(workers))
     it = zip(frames, images)
@@ -1149,14 +1520,14 @@ _WORKER = {}
 
 
 def _init_render_worker(scene):
-    r = scene.render
+    r = _check_scene(scene)
     v = view(scene)
-    _WORKER.update(scene=scene, view=v, illum=_illumination(r, v.height_px, v.width_px))
+    _WORKER.update(scene=scene, view=v, fields=_fields(r, v, _dims(scene)))
 
 
 def _render_task(g, index):
     w = _WORKER
-    return _render(w["scene"], g, index, w["view"], w["illum"])
+    return _render(w["scene"], g, index, w["view"], w["fields"])
 
 
 def _render_parallel(scene, frames, workers):

@@ -25,8 +25,11 @@ import math
 import sys
 from pathlib import Path
 
-from geomtrack.scene import scene_from_dict
-from geomtrack.stack import write_stack
+# The fixtures are made by this tree's code, not by an installed geomtrack.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from geomtrack.scene import scene_from_dict  # noqa: E402
+from geomtrack.stack import write_stack  # noqa: E402
 
 #: The paper's set-up (Fig. 2): R0 = 1.27 mm, L = 172 mm, L/L0 = 1.14, W = 40 mm.
 PAPER = {
@@ -128,6 +131,8 @@ def _toml_value(v):
         return repr(v)
     if isinstance(v, str):
         return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise TypeError(type(v))
 
 

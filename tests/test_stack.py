@@ -59,7 +59,7 @@ def test_hdf5_layout(tmp_path):
         assert ds.compression == "gzip"
         assert set(f["truth"].keys()) == set(synth.FRAME_TRUTH_KEYS)
         assert f["truth"].attrs["theta_c_deg"] == synth.sequence_truth(sc)["theta_c_deg"]
-        assert json.loads(f.attrs["scene"]) == sc.to_dict()
+        assert json.loads(f.attrs["scene"]) == json.loads(json.dumps(sc.to_dict()))  # tuples: lists
         assert f.attrs["seed"] == 11 and f.attrs["geomtrack_version"]
     assert len(open_frames(f"{out}:/frames")) == 5
 

@@ -535,3 +535,222 @@ def test_closed_form_centerlines_have_the_arc_length_of_eq_lambdaa(R0, stretch, 
     else:
         arc = np.sum(np.linalg.norm(seg, axis=1))
     assert arc / sc.filament.relaxed_length_mm == pytest.approx(g.lam, rel=1e-9)
+
+
+# --------------------------------------------------------------------------
+# Appearances: lamp direction, polarity, colour, texture, objects, crop window
+# --------------------------------------------------------------------------
+def _lamp(az_deg, el_deg):
+    """The documented lamp vector, written out here: azimuth from -z towards -x."""
+    a, e = math.radians(az_deg), math.radians(el_deg)
+    return np.array([-math.cos(e) * math.sin(a), -math.sin(e), -math.cos(e) * math.cos(a)])
+
+
+def test_default_lamp_and_shading_are_the_first_renderers():
+    r = _scene().render
+    assert synth.light_direction(r.light_azimuth_deg, r.light_elevation_deg) == synth.FRONT_LIGHT
+    np.testing.assert_allclose(_lamp(r.light_azimuth_deg, r.light_elevation_deg),
+                               np.array([0.35, -1.0, -0.45]) / np.linalg.norm([0.35, -1.0, -0.45]),
+                               atol=1e-15)
+    assert (r.ambient, r.specular, r.specular_exponent) == (synth.AMBIENT, synth.SPECULAR,
+                                                            synth.SHININESS)
+    assert r.texture_rms == 0.015 and r.objects == () and r.crop_z_mm is None
+    # Stating the defaults changes nothing, bit for bit.
+    a, _ = synth.render_frame(_scene(lighting="front"), 700.0)
+    b, _ = synth.render_frame(_scene(lighting="front", light_azimuth_deg=r.light_azimuth_deg,
+                                     light_elevation_deg=r.light_elevation_deg, ambient=0.25,
+                                     specular=0.18, specular_exponent=40.0, texture_rms=0.015),
+                              700.0)
+    assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("az, el, amb, spec, expo", [(90.0, 30.0, 0.1, 0.3, 12.0),
+                                                     (-150.0, 75.0, 0.4, 0.0, 40.0)])
+def test_front_lit_cylinder_profile_follows_lambert_for_the_lamp_direction(az, el, amb, spec,
+                                                                           expo):
+    contrast = 0.5
+    sc = _clean(lighting="front", contrast=contrast, light_azimuth_deg=az,
+                light_elevation_deg=el, ambient=amb, specular=spec, specular_exponent=expo)
+    img, truth = synth.render_frame(sc, 0.0)
+    ppm, R, W = truth["px_per_mm"], truth["R_mm"], sc.clamps.separation_mm
+    row = int(round(0.5 * (truth["z0_row_px"] + truth["zL_row_px"])))
+    x = -(np.arange(img.shape[1]) - truth["axis_x_px"]) / ppm
+    lamp = _lamp(az, el)
+    half = (lamp + [0.0, -1.0, 0.0]) / np.linalg.norm(lamp + [0.0, -1.0, 0.0])
+    level = 0.8 * (1 - contrast)
+    for x0 in (W / 2, -W / 2):
+        q = (x - x0) / R
+        sel = np.abs(q) < 0.75
+        n = np.stack([q[sel], -np.sqrt(1 - q[sel] ** 2), np.zeros(sel.sum())], axis=1)
+        want = level * (amb + (1 - amb) * np.maximum(n @ lamp, 0)) \
+            + spec * np.maximum(n @ half, 0) ** expo
+        np.testing.assert_allclose(img[row, sel] / 65535.0, want, atol=0.6 / 65535)
+    # A lamp towards the image's right (azimuth 90) lights the right side of a tube.
+    if az == 90.0:
+        band = np.abs((x - W / 2) / R) < 0.75
+        prof = img[row, band].astype(float)
+        assert prof[-1] > prof[0]
+
+
+def test_bright_filaments_front_lit_on_a_dark_backdrop():
+    sc = _scene(lighting="front", polarity="bright", contrast=0.8, photons=0.0, read_noise=0.0)
+    img, _ = synth.render_frame(sc, 900.0)
+    labels, _ = synth.label_frame(sc, 900.0)
+    fil = (labels == 1) | (labels == 2)
+    assert np.median(img[fil]) > 2 * np.median(img[labels == 0])
+
+
+def test_colour_albedo_sets_each_channel():
+    fil_rgb, bg_rgb = (0.5, 0.1, 0.05), (0.9, 0.85, 0.7)
+    sc = _clean(lighting="front", channels=3, specular=0.0, filament_rgb=list(fil_rgb),
+                background_rgb=list(bg_rgb))
+    img, _ = synth.render_frame(sc, 900.0)
+    assert img.shape[-1] == 3 and img.dtype == np.uint16
+    labels, _ = synth.label_frame(sc, 900.0)
+    gain = np.array([1.0, 0.97, 0.91])  # the lamp's documented channel gains
+    bg = labels == 0
+    # The median: edge pixels whose centre sees the backdrop are partly covered.
+    np.testing.assert_allclose(np.median(img[bg], axis=0) / 65535, 0.8 * np.array(bg_rgb) * gain,
+                               atol=1 / 65535)
+    # Matte: every filament pixel is albedo x the same shading in all three channels.
+    inner = (labels == 1) & (np.roll(labels, 1, 1) == 1) & (np.roll(labels, -1, 1) == 1)
+    px = img[inner].astype(float)
+    bright = px[:, 0] > 2000
+    ratio = px[bright] / px[bright, :1]
+    want = np.array(fil_rgb) * gain / (fil_rgb[0] * gain[0])
+    np.testing.assert_allclose(ratio, np.broadcast_to(want, ratio.shape), rtol=0.01, atol=2e-3)
+
+
+def test_texture_rms_grain_and_where_the_texture_lies():
+    base = dict(photons=0.0, read_noise=0.0, bit_depth=16, blur_px=0.0, lighting="front")
+    flat, _ = synth.render_frame(_scene(**base), 900.0)
+    labels, _ = synth.label_frame(_scene(**base), 900.0)
+    bg, fil = labels == 0, (labels == 1) | (labels == 2)
+    for rms in (0.05, 0.2):
+        img, _ = synth.render_frame(_scene(background="texture", texture_rms=rms, **base), 900.0)
+        rel = img[bg] / flat[bg].astype(float)
+        assert np.std(rel) == pytest.approx(rms, rel=0.25)
+    smooth, _ = synth.render_frame(_scene(background="texture", texture_rms=0.1, **base), 900.0)
+    grainy, _ = synth.render_frame(_scene(background="texture", texture_rms=0.1,
+                                          texture_grain=0.05, **base), 900.0)
+
+    def fine(a):  # rms of the pixel-to-pixel differences on the backdrop
+        d = np.diff(a.astype(float) / flat, axis=1)
+        return np.std(d[bg[:, 1:] & bg[:, :-1]])
+    assert fine(grainy) > 3 * fine(smooth)
+    # On the whole image the filaments are mottled too; on the backdrop they are not.
+    whole, _ = synth.render_frame(_scene(background="texture", texture_rms=0.2, **base), 900.0)
+    back, _ = synth.render_frame(_scene(background="texture", texture_rms=0.2,
+                                        texture_on="backdrop", **base), 900.0)
+    deep = fil & (np.roll(labels, 1, 0) == labels) & (np.roll(labels, -1, 0) == labels) \
+        & (np.roll(labels, 1, 1) == labels) & (np.roll(labels, -1, 1) == labels)
+    assert np.array_equal(back[deep], flat[deep])
+    assert np.mean(whole[deep] != flat[deep]) > 0.9
+    assert np.std(back[bg] / flat[bg].astype(float)) == pytest.approx(0.2, rel=0.25)
+
+
+@pytest.mark.parametrize("extra", [dict(), dict(camera="perspective", distance_mm=60.0,
+                                                axis_tilt_deg=6.0, lighting="front",
+                                                polarity="bright")])
+def test_objects_stay_in_the_margins_clear_of_the_pair(extra):
+    import cv2
+
+    plain = _scene(**extra)
+    sc = _scene(objects=["ruler", "cable", "label"], **extra)
+    assert synth.view(sc).width_px > synth.view(plain).width_px
+    guard = 3  # px: the objects' band starts 2 mm + 3 blur sigmas + 3 px beyond reach
+    for theta in (0.0, 150.0, 900.0):
+        labels, _ = synth.label_frame(sc, theta)
+        assert np.any(labels == 4)
+        pair = (labels >= 1) & (labels <= 3)
+        grown = cv2.dilate(pair.astype(np.uint8), np.ones((2 * guard + 1,) * 2, np.uint8)) > 0
+        assert not np.any(grown & (labels == 4)), theta
+    # The objects change nothing of the pair: same image where label_frame sees it.
+    t = synth.view(sc).truth()
+    wide = _scene(width_px=t["width_px"], blur_px=0.0, photons=0.0, read_noise=0.0, **extra)
+    with_obj = _scene(width_px=t["width_px"], blur_px=0.0, photons=0.0, read_noise=0.0,
+                      objects=["ruler", "cable", "label"], **extra)
+    a, _ = synth.render_frame(wide, 900.0)
+    b, _ = synth.render_frame(with_obj, 900.0)
+    labels, _ = synth.label_frame(with_obj, 900.0)
+    keep = labels != 4
+    near_obj = cv2.dilate((labels == 4).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    assert np.array_equal(a[keep & ~near_obj], b[keep & ~near_obj])
+    assert np.mean(a[labels == 4] != b[labels == 4]) > 0.5
+
+
+def test_objects_have_both_polarities_and_sit_where_documented():
+    sc = _scene(objects=["ruler", "cable", "label"], blur_px=0.0, photons=0.0, read_noise=0.0)
+    img, truth = synth.render_frame(sc, 0.0)
+    labels, _ = synth.label_frame(sc, 0.0)
+    obj = labels == 4
+    axis = truth["axis_x_px"]
+    right, left = obj & (np.arange(img.shape[1]) > axis), obj & (np.arange(img.shape[1]) < axis)
+    assert right.any() and left.any()
+    bg_level = np.median(img[labels == 0])
+    fil_level = np.median(img[labels == 1])
+    # The ruler (right) has the filaments' level; on the left the cable and the label
+    # are brighter than the (light) backdrop: the other polarity.
+    assert abs(np.median(img[right]) - fil_level) <= 2
+    assert np.percentile(img[left], 75) > bg_level + 10
+    # The ruler is 12 mm wide in every row.
+    width = right.sum(axis=1)
+    assert np.median(width) == pytest.approx(12.0 * truth["px_per_mm"], abs=1.5)
+
+
+def test_crop_window_shifts_the_image_by_exactly_the_expected_rows_and_columns():
+    base = dict(supersample=1, blur_px=0.0, photons=0.0, read_noise=0.0)
+    full_sc = _scene(**base)
+    full, ft = synth.render_frame(full_sc, 700.0)
+    ppm = ft["px_per_mm"]
+    # A window whose top edge is the top edge of row m of the full image.
+    m, rows, n0, cols = 120, 200, 30, 90
+    z0 = (m - 0.5 - ft["z0_row_px"]) / ppm
+    x_left = (ft["axis_x_px"] - (n0 - 0.5)) / ppm  # world x of the left edge of column n0
+    sc = _scene(crop_z_mm=[z0, z0 + rows / ppm], crop_x_mm=[x_left - cols / ppm, x_left],
+                **base)
+    img, tr = synth.render_frame(sc, 700.0)
+    assert img.shape == (rows, cols)
+    assert tr["z0_row_px"] == pytest.approx(ft["z0_row_px"] - m, abs=1e-9)
+    assert tr["axis_x_px"] == pytest.approx(ft["axis_x_px"] - n0, abs=1e-9)
+    assert np.array_equal(img, full[m:m + rows, n0:n0 + cols])
+    assert tr["crop_z0_mm"] == z0 and np.isnan(ft["crop_z0_mm"])
+
+
+def test_in_view_flags_follow_the_crop_window_and_clamps_leave_the_frame():
+    z0, z1 = 18.0, 37.0
+    sc = _scene(crop_z_mm=[z0, z1]).replace(twist_step_deg=45.0, twist_count=30)
+    truth = synth.sequence_truth(sc)
+    contact = truth["contact"] == 1
+    for key, z in (("top_in_view", truth["z_top_mm"]), ("bottom_in_view", truth["z_bottom_mm"])):
+        zz = np.where(contact, z, sc.clamps.distance_mm / 2)
+        np.testing.assert_array_equal(truth[key], ((zz >= z0) & (zz <= z1)).astype(np.int8))
+    # Both kinds of frames are there: ends in view, ends out of view.
+    assert truth["top_in_view"][contact].min() == 0 and truth["top_in_view"][contact].max() == 1
+    labels, _ = synth.label_frame(sc, 900.0)
+    assert not np.any(labels == 3)
+    full = synth.sequence_truth(_scene().replace(twist_step_deg=45.0, twist_count=30))
+    assert full["top_in_view"].all() and full["bottom_in_view"].all()
+
+
+@pytest.mark.parametrize("key, value, match", [
+    ("light_elevation_deg", 0.0, "light_elevation_deg = 0.0"),
+    ("light_azimuth_deg", 400.0, "light_azimuth_deg = 400.0"),
+    ("ambient", 1.5, "ambient = 1.5"),
+    ("specular_exponent", 0.5, "specular_exponent = 0.5"),
+    ("texture_rms", 0.5, "texture_rms = 0.5"),
+    ("texture_on", "floor", "texture_on = 'floor'"),
+    ("objects", ["chair"], "chair"),
+    ("objects", "ruler", "objects = 'ruler'"),
+    ("crop_z_mm", [30.0, 10.0], r"crop_z_mm = \[30.0, 10.0\]"),
+    ("crop_x_mm", [1.0], r"crop_x_mm = \[1.0\]"),
+    ("filament_rgb", [1.2, 0.0, 0.0], r"filament_rgb = \[1.2, 0.0, 0.0\]"),
+    ("filament_rgb", [0.2, 0.0, 0.0], "channels = 3"),
+])
+def test_bad_appearance_keys_are_scene_errors_naming_key_and_value(key, value, match):
+    from geomtrack.scene import SceneError
+
+    with pytest.raises(SceneError, match=match):
+        _scene(**{key: value})
+    with pytest.raises(SceneError, match="height_px"):
+        _scene(crop_z_mm=[1.0, 20.0], height_px=100)
