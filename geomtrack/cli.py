@@ -122,8 +122,7 @@ def _run_render(args):
     from pathlib import Path
 
     from .scene import load_scene
-    from .stack import write_stack
-    from .synth import sequence_truth, torque_record, write_torque_csv
+    from .synth import sequence_truth, torque_record, write_stack, write_torque_csv
 
     scene = load_scene(args.scene)
     if args.torque and Path(args.torque).exists() and not args.force:

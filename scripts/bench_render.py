@@ -44,7 +44,7 @@ def main(argv=None):
 
     paper = load_scene(files("geomtrack") / "data" / "paper.toml")
     # The scale at which the paper's frame is one megapixel.
-    v = synth.view(paper)
+    v = synth.Camera.from_scene(paper)
     ppm_1mp = paper.true_px_per_mm * math.sqrt(1e6 / (v.width_px * v.height_px))
     one = paper.replace(render_px_per_mm=ppm_1mp)
     cases = [
@@ -67,7 +67,7 @@ def main(argv=None):
     print(f"{'case':42s} {'size':>11s} {'MP':>5s} {'s/frame':>8s} {'drawn':>7s} "
           f"{'drawn/MP':>8s} {'x baseline':>10s}")
     for label, sc in cases:
-        vw = synth.view(sc)
+        vw = synth.Camera.from_scene(sc)
         h, w = vw.height_px, vw.width_px
         geo = synth.sequence_geometry(sc, angles)[0]
         per, drawn = [], []

@@ -10,7 +10,7 @@ import pytest
 
 from geomtrack import synth
 from geomtrack.scene import load_scene
-from geomtrack.stack import read_truth
+from geomtrack.synth import read_truth
 
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "fixtures"

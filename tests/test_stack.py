@@ -10,7 +10,7 @@ from geomtrack import synth
 from geomtrack.cli import main
 from geomtrack.frames import open_frames
 from geomtrack.scene import scene_from_dict
-from geomtrack.stack import StackError, read_truth, write_stack
+from geomtrack.synth import StackError, read_truth, write_stack
 
 _RAW = {
     "filament": {"radius_mm": 1.0, "relaxed_length_mm": 30.0, "shear_modulus_MPa": 1.43},
@@ -118,3 +118,37 @@ seed = 11
     assert "exists" in capsys.readouterr().err
     assert main(["render", str(toml), "--tiff", str(tmp_path / "s.tif"), "--no-progress"]) == 0
     assert len(open_frames(str(tmp_path / "s.tif"))) == 5
+
+
+@pytest.mark.parametrize("fmt,name", [("h5", "s.h5"), ("png", "frames"), ("tiff", "s.tif")])
+def test_a_failure_while_replacing_leaves_the_old_stack_whole(tmp_path, fmt, name, monkeypatch):
+    import geomtrack.synth.stacks as stacks
+
+    sc = _scene()
+    out = write_stack(sc, tmp_path / name, fmt=fmt, progress=False)
+    before = sorted((p.relative_to(tmp_path), p.read_bytes()) for p in tmp_path.rglob("*")
+                    if p.is_file())
+
+    def broken(scene, **kw):  # renders one frame, then the process dies
+        frames = synth.render_sequence(scene, **kw)
+        yield next(frames)
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(stacks, "render_sequence", broken)
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_stack(sc.replace(render_seed=12), out, fmt=fmt, progress=False, force=True)
+    after = sorted((p.relative_to(tmp_path), p.read_bytes()) for p in tmp_path.rglob("*")
+                   if p.is_file())
+    assert after == before  # the old stack, byte for byte, and nothing temporary
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        p.name for p in tmp_path.iterdir() if not p.name.startswith("."))
+
+
+def test_png_folder_is_replaced_whole_with_force(tmp_path):
+    sc = _scene()
+    out = write_stack(sc, tmp_path / "frames", fmt="png", progress=False)
+    (out / "stale.txt").write_text("from an older run")
+    write_stack(sc.replace(render_seed=12), out, fmt="png", progress=False, force=True)
+    assert not (out / "stale.txt").exists()  # a new folder, not files written into the old
+    assert len(open_frames(str(out))) == 5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frames"]

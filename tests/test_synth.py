@@ -174,7 +174,7 @@ def test_silhouette_before_contact_matches_straight_tubes():
 @pytest.mark.parametrize("tilt", [0.0, 3.0, -7.0])
 def test_clamp_faces_are_where_the_truth_says(tilt):
     sc = _scene(axis_tilt_deg=tilt)
-    v = synth.view(sc)
+    v = synth.Camera.from_scene(sc)
     labels, _ = synth.label_frame(sc, 0.0)
     t = v.truth()
     ppm = t["px_per_mm"]
@@ -657,7 +657,7 @@ def test_objects_stay_in_the_margins_clear_of_the_pair(extra):
 
     plain = _scene(**extra)
     sc = _scene(objects=["ruler", "cable", "label"], **extra)
-    assert synth.view(sc).width_px > synth.view(plain).width_px
+    assert synth.Camera.from_scene(sc).width_px > synth.Camera.from_scene(plain).width_px
     guard = 3  # px: the objects' band starts 2 mm + 3 blur sigmas + 3 px beyond reach
     for theta in (0.0, 150.0, 900.0):
         labels, _ = synth.label_frame(sc, theta)
@@ -666,7 +666,7 @@ def test_objects_stay_in_the_margins_clear_of_the_pair(extra):
         grown = cv2.dilate(pair.astype(np.uint8), np.ones((2 * guard + 1,) * 2, np.uint8)) > 0
         assert not np.any(grown & (labels == 4)), theta
     # The objects change nothing of the pair: same image where label_frame sees it.
-    t = synth.view(sc).truth()
+    t = synth.Camera.from_scene(sc).truth()
     wide = _scene(width_px=t["width_px"], blur_px=0.0, photons=0.0, read_noise=0.0, **extra)
     with_obj = _scene(width_px=t["width_px"], blur_px=0.0, photons=0.0, read_noise=0.0,
                       objects=["ruler", "cable", "label"], **extra)

@@ -1,0 +1,327 @@
+"""Centre lines of the twisted pair and the shape of a whole sequence (mm, degrees).
+
+* The fixed clamp is the plane z = 0, the turned clamp the plane z = L, the twist
+  axis is the z axis. At theta = 0 filament 1 is clamped at (x, y) = (+W/2, 0),
+  filament 2 at (-W/2, 0). Filament 1 is held at polar angle 0 at the fixed clamp
+  and theta at the turned clamp; filament 2 is filament 1 turned by pi about z.
+* Before contact (theta < theta_c) the filaments are straight, clamp to clamp.
+  After contact the middle is a double helix of radius R and axial length L_B over
+  z in [L_T/2, L_T/2 + L_B] (L_T = L - L_B), along which the polar angle of
+  filament 1 runs linearly from theta_c/2 to theta - theta_c/2; straight segments,
+  tangent to the circle of radius R in the xy projection, join it to the clamps
+  (eqs. (thetac), (LTs), (LBs) of the paper).
+
+L_B and R come from ``model.solve`` (consistent radius) or from the closed form
+eq. (LB) with the frozen radius R0/sqrt(lambda0), or are given explicitly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from geomtrack.model import contact_angle
+
+from ..errors import GeomtrackError
+
+__all__ = ["RenderError", "FrameGeometry", "frame_geometry", "sequence_geometry",
+           "centerlines"]
+
+
+class RenderError(GeomtrackError, ValueError):
+    """A synthetic experiment that cannot be drawn as asked (bad scene or arguments)."""
+
+
+_MM = 1e-3
+
+
+@dataclass(frozen=True)
+class _Dims:
+    """The set-up in mm: relaxed radius R0, relaxed length L0, clamp distance L, separation W."""
+    R0: float
+    L0: float
+    L: float
+    W: float
+
+
+def _dims(pair_or_scene):
+    """Dimensions in mm of a :class:`~geomtrack.scene.Scene` or an SI ``model.FilamentPair``."""
+    if hasattr(pair_or_scene, "filament") and hasattr(pair_or_scene, "clamps"):
+        s = pair_or_scene
+        return _Dims(s.filament.radius_mm, s.filament.relaxed_length_mm,
+                     s.clamps.distance_mm, s.clamps.separation_mm)
+    try:
+        p = pair_or_scene
+        return _Dims(p.R0 / _MM, p.L0 / _MM, p.L / _MM, p.W / _MM)
+    except AttributeError:
+        raise RenderError(f"expected a Scene or a model.FilamentPair, not "
+                          f"{type(pair_or_scene).__name__}") from None
+
+
+@dataclass(frozen=True)
+class FrameGeometry:
+    """The shape of the pair at one twist angle (mm, degrees).
+
+    Attributes
+    ----------
+    theta_deg : float
+        Twist angle.
+    contact : bool
+        True when the double helix is present (theta >= theta_c).
+    L_B_mm : float
+        Axial length of the helix, 0 before contact.
+    R_mm : float
+        Filament radius R0/sqrt(lambda); after contact also the helix radius.
+    theta_c_deg : float
+        Contact angle computed with this frame's R, eq. (thetac); the helix starts
+        at polar angle theta_c/2.
+    lam : float
+        Longitudinal stretch lambda.
+    """
+    theta_deg: float
+    contact: bool
+    L_B_mm: float
+    R_mm: float
+    theta_c_deg: float
+    lam: float
+    L_mm: float
+    W_mm: float
+
+    @property
+    def z_top_mm(self):
+        """Axial position of the helix's top end, L_T/2 (NaN before contact)."""
+        return (self.L_mm - self.L_B_mm) / 2 if self.contact else math.nan
+
+    @property
+    def z_bottom_mm(self):
+        """Axial position of the helix's bottom end, L_T/2 + L_B (NaN before contact)."""
+        return (self.L_mm + self.L_B_mm) / 2 if self.contact else math.nan
+
+    @property
+    def phase_deg(self):
+        """Polar angle of filament 1 at the helix's top end, theta_c/2 (NaN before contact).
+
+        Negative for a negative twist, whose shape is the mirror image (y -> -y).
+        """
+        return math.copysign(self.theta_c_deg / 2, self.theta_deg) if self.contact else math.nan
+
+    def truth(self, frame=0):
+        """Per-frame truth as a dict of scalars named as in :data:`FRAME_TRUTH_KEYS`.
+
+        All but the in-view flags, which depend on the camera (see :func:`render_frame`).
+        """
+        return {"frame": int(frame), "theta_deg": float(self.theta_deg),
+                "contact": int(self.contact), "L_B_mm": float(self.L_B_mm),
+                "R_mm": float(self.R_mm), "z_top_mm": float(self.z_top_mm),
+                "z_bottom_mm": float(self.z_bottom_mm), "phase_deg": float(self.phase_deg),
+                "lambda": float(self.lam)}
+
+
+def _closed_form(d, theta):
+    """Closed-form shape with the frozen radius R = R0/sqrt(lambda0).
+
+    Eqs. (lambda1) before contact and (LB), (lambdaa) after; returns arrays
+    (L_B mm, R mm, contact, theta_c rad of R, lambda, sequence theta_c rad).
+    """
+    lam0 = d.L / d.L0
+    R = d.R0 / math.sqrt(lam0)
+    tc = float(contact_angle(d.W, R))
+    theta = np.asarray(theta, dtype=float)
+    contact = np.abs(theta) >= tc  # a negative twist is the mirror image
+    Dq = R * np.maximum(np.abs(theta) - tc, 0.0) / d.L
+    Dw = math.sqrt(max((d.W - 2 * R) * (d.W + 2 * R), 0.0)) / d.L
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lB = np.where(Dw + Dq > 0, Dq / (Dw + Dq), 1.0)  # eq. (LB)
+    lam_after = lam0 * np.sqrt(1 + (Dw + Dq) ** 2)  # eq. (lambdaa)
+    lam_before = lam0 * np.sqrt(1 + (d.W / d.L * np.sin(theta / 2)) ** 2)  # eq. (lambda1)
+    lam = np.where(contact, lam_after, lam_before)
+    L_B = np.where(contact, lB * d.L, 0.0)
+    return L_B, np.full_like(theta, R), contact, np.full_like(theta, tc), lam, tc
+
+
+def _model_shape(pair_or_scene, d, theta):
+    """Shape from ``model.solve`` (consistent radius); None if the model is not there."""
+    try:
+        import geomtrack.model as model
+        solve = model.solve
+    except (ImportError, AttributeError):
+        return None
+    if hasattr(pair_or_scene, "pair"):
+        pair = pair_or_scene.pair()
+    else:
+        pair = pair_or_scene
+    theta = np.asarray(theta, dtype=float)
+    sol = solve(pair, theta)
+    L_B = np.broadcast_to(np.asarray(sol.L_B, dtype=float) / _MM, theta.shape)
+    contact = np.broadcast_to(np.asarray(sol.contact, dtype=bool), theta.shape)
+    lam = np.broadcast_to(np.asarray(sol.stretch, dtype=float), theta.shape)
+    # Before contact the filament radius is R0/sqrt(lambda) whatever sol.R says.
+    R = np.where(contact, np.asarray(sol.R, dtype=float) / _MM, d.R0 / np.sqrt(lam))
+    tc_frame = contact_angle(d.W, R)
+    tc_seq = float(np.ravel(np.asarray(sol.theta_c, dtype=float))[0])
+    return np.where(contact, L_B, 0.0), R, contact, tc_frame, lam, tc_seq
+
+
+def sequence_geometry(pair_or_scene, theta_deg, *, geometry="model"):
+    """Shape of the pair at each twist angle, from the model or the closed form.
+
+    Parameters
+    ----------
+    pair_or_scene : Scene or model.FilamentPair
+    theta_deg : (N,) array_like of float, degrees
+    geometry : {"model", "closed_form"}
+        ``"model"``: L_B and R from ``model.solve`` (consistent radius; falls back to
+        the closed form while the model package has no ``solve``). ``"closed_form"``:
+        eq. (LB) with the frozen radius R0/sqrt(lambda0).
+
+    Returns
+    -------
+    frames : list of FrameGeometry, one per angle
+    theta_c_deg : float
+        The sequence's contact angle.
+    used : str
+        ``"model"``, ``"closed_form"``, or ``"closed_form (model.solve unavailable)"``.
+    """
+    d = _dims(pair_or_scene)
+    theta_deg = np.atleast_1d(np.asarray(theta_deg, dtype=float))
+    if not np.all(np.isfinite(theta_deg)):
+        raise RenderError(f"theta_deg = {theta_deg!r}: expected finite angles")
+    theta = np.radians(theta_deg)
+    if geometry == "model":
+        out = _model_shape(pair_or_scene, d, theta)
+        used = "model"
+        if out is None:
+            out = _closed_form(d, theta)
+            used = "closed_form (model.solve unavailable)"
+    elif geometry == "closed_form":
+        out = _closed_form(d, theta)
+        used = "closed_form"
+    else:
+        raise RenderError(f"geometry = {geometry!r}: expected 'model' or 'closed_form'")
+    L_B, R, contact, tc, lam, tc_seq = out
+    frames = [FrameGeometry(float(t), bool(c), float(lb), float(r), math.degrees(float(k)),
+                            float(lm), d.L, d.W)
+              for t, c, lb, r, k, lm in zip(theta_deg, contact, L_B, R, tc, lam)]
+    return frames, math.degrees(tc_seq), used
+
+
+def frame_geometry(pair_or_scene, theta_deg, *, L_B_mm=None, R_mm=None, geometry="model"):
+    """Shape of the pair at one twist angle.
+
+    Parameters
+    ----------
+    pair_or_scene : Scene or model.FilamentPair
+    theta_deg : float, degrees
+    L_B_mm, R_mm : float, optional
+        Explicit helix length and radius (mm). Given together they override
+        ``geometry``; the pair is then in contact iff theta >= theta_c(R) (eq.
+        (thetac) with this R), and lambda is the arc length over L0 (eqs. (LBs),
+        (LTs)). ``R_mm`` alone before contact sets the straight filaments' radius.
+    geometry : {"model", "closed_form"}
+
+    Returns
+    -------
+    FrameGeometry
+    """
+    d = _dims(pair_or_scene)
+    theta_deg = float(theta_deg)
+    if not math.isfinite(theta_deg):
+        raise RenderError(f"theta_deg = {theta_deg!r}: expected a finite angle")
+    if L_B_mm is None and R_mm is None:
+        return sequence_geometry(pair_or_scene, [theta_deg], geometry=geometry)[0][0]
+    if R_mm is None or not (R_mm > 0) or not math.isfinite(R_mm):
+        raise RenderError(f"R_mm = {R_mm!r}: expected a positive radius in mm "
+                          "(give R_mm with L_B_mm)")
+    if 2 * R_mm > d.W:
+        raise RenderError(f"R_mm = {R_mm!r}: the filaments (diameter {2 * R_mm:g} mm) "
+                          f"would overlap at the clamps, W = {d.W:g} mm")
+    theta = abs(math.radians(theta_deg))  # a negative twist is the mirror image
+    tc = float(contact_angle(d.W, R_mm))
+    if L_B_mm is None:
+        L_B_mm = 0.0
+    if not (0 <= L_B_mm <= d.L) or not math.isfinite(L_B_mm):
+        raise RenderError(f"L_B_mm = {L_B_mm!r}: expected a helix length between 0 and "
+                          f"L = {d.L:g} mm")
+    contact = theta >= tc and L_B_mm is not None and (L_B_mm > 0 or theta == tc)
+    if contact:
+        L_Bs = math.hypot(L_B_mm, R_mm * (theta - tc))  # eq. (LBs)
+        L_Ts = math.hypot(d.L - L_B_mm, math.sqrt((d.W - 2 * R_mm) * (d.W + 2 * R_mm)))  # (LTs)
+        lam = (L_Bs + L_Ts) / d.L0
+    else:
+        lam = math.hypot(d.L, d.W * math.sin(theta / 2)) / d.L0  # eq. (lambda1)
+        L_B_mm = 0.0
+    return FrameGeometry(theta_deg, contact, float(L_B_mm), float(R_mm), math.degrees(tc),
+                         lam, d.L, d.W)
+
+
+def _helix_phi(g, s):
+    """Polar angle (rad) of filament 1 at helix parameter s in [0, 1]."""
+    tc = math.radians(g.theta_c_deg)
+    th = math.radians(g.theta_deg)
+    return math.copysign(1.0, th) * (tc / 2 + max(abs(th) - tc, 0.0) * s)
+
+
+def _filament1(g, *, n_helix, n_top=2, n_bottom=2):
+    """Polyline (M, 3) of filament 1's centre line in mm: top straight, helix, bottom straight."""
+    L, W, R = g.L_mm, g.W_mm, g.R_mm
+    th = math.radians(g.theta_deg)
+    top = np.array([W / 2, 0.0, 0.0])
+    bottom = np.array([W / 2 * math.cos(th), W / 2 * math.sin(th), L])
+    if not g.contact:
+        s = np.linspace(0.0, 1.0, max(n_top + n_bottom + n_helix - 2, 2))[:, None]
+        return top + s * (bottom - top)
+    s = np.linspace(0.0, 1.0, max(n_helix, 2))
+    phi = _helix_phi(g, s)
+    z = g.z_top_mm + g.L_B_mm * s
+    helix = np.column_stack([R * np.cos(phi), R * np.sin(phi), z])
+    st = np.linspace(0.0, 1.0, max(n_top, 2))[:-1, None]
+    sb = np.linspace(0.0, 1.0, max(n_bottom, 2))[1:, None]
+    return np.vstack([top + st * (helix[0] - top), helix, helix[-1] + sb * (bottom - helix[-1])])
+
+
+def _both(line1):
+    """(2, M, 3): filament 2 is filament 1 turned by pi about the z axis."""
+    line2 = line1 * np.array([-1.0, -1.0, 1.0])
+    return np.stack([line1, line2])
+
+
+def centerlines(pair_or_scene, theta, *, L_B=None, R=None, geometry="model", n=721):
+    """3-D centre lines of both filaments at one twist angle.
+
+    Parameters
+    ----------
+    pair_or_scene : Scene or model.FilamentPair
+    theta : float, degrees
+    L_B, R : float, optional, mm
+        Explicit helix length and radius (see :func:`frame_geometry`).
+    geometry : {"model", "closed_form"}
+    n : int
+        Points per filament (>= 6), shared between the straight segments and the
+        helix in proportion to their axial lengths; the helix ends are points.
+
+    Returns
+    -------
+    lines : (2, n, 3) ndarray of float, mm
+        ``lines[k, i] = (x, y, z)`` of filament k+1, from the fixed clamp (z = 0)
+        to the turned clamp (z = L).
+    geometry : FrameGeometry
+        What was used (L_B, R, contact, theta_c, lambda, helix ends, phase).
+    """
+    if not isinstance(n, (int, np.integer)) or n < 6:
+        raise RenderError(f"n = {n!r}: expected a whole number of points >= 6")
+    g = frame_geometry(pair_or_scene, theta, L_B_mm=L_B, R_mm=R, geometry=geometry)
+    if not g.contact:
+        return _both(_filament1(g, n_helix=n - 2)), g
+    L = g.L_mm
+    zt = g.z_top_mm
+    # Points to each part in proportion to axial length: n = n_top + n_helix + n_bottom - 2.
+    n_h = max(2, int(round((n - 2) * g.L_B_mm / L)) + 2) if g.L_B_mm > 0 else 2
+    n_h = min(n_h, n - 2)
+    rest = n - n_h + 2
+    n_t = max(2, min(rest - 2, int(round(rest * zt / (2 * zt))) if zt > 0 else 2))
+    n_b = rest - n_t
+    if n_b < 2:
+        n_t, n_b = rest - 2, 2
+    line = _filament1(g, n_helix=n_h, n_top=n_t, n_bottom=n_b)
+    return _both(line), g

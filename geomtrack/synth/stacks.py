@@ -1,0 +1,364 @@
+"""Write a rendered synthetic stack with its ground truth, and read the truth back.
+
+Three layouts, all written frame by frame as :func:`geomtrack.synth.render_sequence`
+yields them (memory does not grow with the number of frames) and atomically through
+:mod:`geomtrack.atomic` (into a temporary file or folder beside the output, moved
+into place with one rename when complete, so a crash never leaves a half-written
+stack under the final name; a TIFF and its two truth files are all complete before
+any of them replaces an old one):
+
+``h5``
+    One HDF5 file. Dataset ``/frames``, shape (frames, height, width[, 3]), uint8 or
+    uint16, one frame per chunk, lossless gzip compression; group ``/truth`` with one
+    1-D array per per-frame quantity (:data:`geomtrack.synth.FRAME_TRUTH_KEYS`) and
+    the sequence values (:data:`geomtrack.synth.SEQUENCE_TRUTH_KEYS`) as its
+    attributes; root attributes ``scene`` (the scene as JSON of
+    :meth:`Scene.to_dict`), ``geomtrack_version`` and ``seed``.
+``png``
+    A folder of ``frame_00000.png``, ... with ``truth.csv`` (one row per frame,
+    header line) and ``truth.json`` (the sequence values, the scene, the version).
+``tiff``
+    A multi-page TIFF, with ``<name>.truth.csv`` and ``<name>.truth.json`` beside it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import tempfile
+from contextlib import ExitStack, contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import atomic_path, commit, refuse_existing
+from .camera import Camera, _check_scene
+from .geometry import RenderError, _dims
+from .optics import _fields
+from .render import _render, render_sequence
+from .truth import FLAG_TRUTH_KEYS, FRAME_TRUTH_KEYS, SEQUENCE_TRUTH_KEYS
+
+__all__ = ["StackError", "FORMATS", "write_stack", "read_truth", "truth_paths"]
+
+#: The layouts :func:`write_stack` writes.
+FORMATS = ("h5", "png", "tiff")
+
+
+class StackError(RenderError):
+    """A stack that cannot be written or whose truth cannot be read."""
+
+
+def _version():
+    from .. import __version__
+
+    return __version__
+
+
+def truth_paths(out, fmt):
+    """Where the truth of a PNG folder or TIFF file goes: (csv path, json path)."""
+    out = Path(out)
+    if fmt == "png":
+        return out / "truth.csv", out / "truth.json"
+    if fmt == "tiff":
+        return out.with_name(out.name + ".truth.csv"), out.with_name(out.name + ".truth.json")
+    raise StackError(f"fmt = {fmt!r}: only 'png' and 'tiff' stacks keep their truth in CSV")
+
+
+def _sequence_values(truth):
+    return {k: truth[k] for k in SEQUENCE_TRUTH_KEYS if k in truth}
+
+
+def _json_value(v):
+    if isinstance(v, (np.floating, float)):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def _csv_value(v):
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return repr(float(v))
+
+
+@contextmanager
+def _atomic_folder(path, *, force=False):
+    """A temporary folder beside ``path``, renamed to ``path`` when the block succeeds.
+
+    The semantics of :func:`geomtrack.atomic.atomic_path` for a folder: an existing
+    ``path`` is refused without ``force`` (before anything is written, and again if
+    one appeared meanwhile); with ``force`` the old one is moved aside (a rename),
+    the new one renamed into place, and the old one deleted after. On an exception
+    the temporary folder is removed and ``path`` left as it was.
+    """
+    path = Path(path)
+    refuse_existing(path, force=force)
+    parent = path.absolute().parent
+    if not parent.is_dir():
+        raise FileNotFoundError(f"folder {parent} of {path} does not exist")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
+    try:
+        yield tmp
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)  # mkdtemp's folder is private; mkdir's is not
+        if path.exists() or path.is_symlink():
+            refuse_existing(path, force=force)
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=parent))
+            os.replace(path, old / "previous")
+            os.replace(tmp, path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression=6,
+                workers=1):
+    """Render every frame of a synthetic scene and write frames plus truth.
+
+    Parameters
+    ----------
+    scene : Scene
+        With a ``[render]`` section and ``twist.count`` (or ``twist.angles_csv``).
+    out : path-like
+        The HDF5 file (``fmt="h5"``), the folder of PNGs (``"png"``), or the
+        multi-page TIFF (``"tiff"``).
+    fmt : {"h5", "png", "tiff"}
+    progress : bool
+        Show a tqdm progress bar while rendering.
+    force : bool
+        Replace an existing output; without it an existing output is an error.
+    compression : int
+        gzip level (0-9) of the HDF5 frames (lossless at any level).
+    workers : int
+        Processes rendering in parallel (the frames do not depend on it).
+
+    Returns
+    -------
+    path : Path
+        The output written.
+
+    Raises
+    ------
+    FileExistsError
+        ``out`` exists and ``force`` is false.
+    StackError
+        Unknown ``fmt`` or a scene that cannot be rendered (message names it).
+    """
+    if fmt not in FORMATS:
+        raise StackError(f"fmt = {fmt!r}: expected one of " + ", ".join(map(repr, FORMATS)))
+    if not (isinstance(compression, int) and 0 <= compression <= 9):
+        raise StackError(f"compression = {compression!r}: expected a gzip level from 0 to 9")
+    out = Path(out)
+    targets = [out] + (list(truth_paths(out, fmt)) if fmt == "tiff" else [])
+    for t in targets:
+        refuse_existing(t, force=force)
+        if fmt != "png" and t.is_dir():
+            raise StackError(f"cannot write {t}: it is a folder")
+    if not out.parent.exists():
+        raise StackError(f"cannot write {out}: the folder {out.parent} does not exist")
+    try:
+        n = len(scene.angles_deg())
+    except ValueError as exc:
+        raise StackError(f"cannot render the sequence: {exc}") from None
+    frames = render_sequence(scene, progress=progress, workers=workers)
+    writer = {"h5": _write_h5, "png": _write_png, "tiff": _write_tiff}[fmt]
+    return writer(scene, out, frames, n=n, compression=compression, force=force)
+
+
+def _collect(rows):
+    per = {k: np.array([r[k] for r in rows]) for k in FRAME_TRUTH_KEYS}
+    per["frame"] = per["frame"].astype(np.int64)
+    for k in FLAG_TRUTH_KEYS:
+        per[k] = per[k].astype(np.int8)
+    for k in FRAME_TRUTH_KEYS:
+        if per[k].dtype.kind not in "iu":
+            per[k] = per[k].astype(np.float64)
+    return per
+
+
+def _write_h5(scene, out, frames, *, n, compression, force):
+    import h5py
+
+    rows = []
+    with atomic_path(out, force=force) as tmp:
+        with h5py.File(tmp, "w") as f:
+            ds = None
+            for i, (img, truth) in enumerate(frames):
+                if ds is None:
+                    ds = f.create_dataset("frames", shape=(n,) + img.shape, dtype=img.dtype,
+                                          chunks=(1,) + img.shape, compression="gzip",
+                                          compression_opts=compression, shuffle=True,
+                                          track_times=False)
+                ds[i] = img
+                rows.append(truth)
+            g = f.create_group("truth")
+            for k, arr in _collect(rows).items():
+                g.create_dataset(k, data=arr, track_times=False)
+            for k, v in _sequence_values(rows[0]).items():
+                g.attrs[k] = v
+            f.attrs["scene"] = json.dumps(scene.to_dict())
+            f.attrs["geomtrack_version"] = _version()
+            f.attrs["seed"] = int(scene.render.seed if scene.render is not None else 0)
+    return out
+
+
+def _write_truth_files(scene, rows, csv_path, json_path):
+    per = _collect(rows)
+    with open(csv_path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(FRAME_TRUTH_KEYS)
+        for i in range(len(rows)):
+            w.writerow([_csv_value(per[k][i]) for k in FRAME_TRUTH_KEYS])
+    meta = {k: _json_value(v) for k, v in _sequence_values(rows[0]).items()}
+    meta.update({"scene": scene.to_dict(), "geomtrack_version": _version(),
+                 "seed": int(scene.render.seed if scene.render is not None else 0)})
+    with open(json_path, "w") as fh:
+        json.dump(meta, fh, indent=2, sort_keys=True)
+        fh.write("\n")
+
+
+def _write_png(scene, out, frames, *, n, compression, force):
+    import cv2
+
+    rows = []
+    with _atomic_folder(out, force=force) as tmp:
+        digits = max(5, len(str(n - 1)))
+        for i, (img, truth) in enumerate(frames):
+            src = img[..., ::-1] if img.ndim == 3 else img  # cv2 writes BGR
+            if not cv2.imwrite(str(tmp / f"frame_{i:0{digits}d}.png"), np.ascontiguousarray(src)):
+                raise StackError(f"cannot write frame {i} into {tmp}")
+            rows.append(truth)
+        _write_truth_files(scene, rows, *truth_paths(tmp, "png"))
+    return out
+
+
+def _write_tiff(scene, out, frames, *, n, compression, force):
+    import tifffile
+
+    targets = [out, *truth_paths(out, "tiff")]
+    rows = []
+    with ExitStack() as stack:
+        # All three complete before any replaces its old version.
+        tmp, tcsv, tjson = (stack.enter_context(atomic_path(p, force=force, move=False))
+                            for p in targets)
+        with tifffile.TiffWriter(tmp) as tw:
+            for img, truth in frames:
+                tw.write(img, photometric="rgb" if img.ndim == 3 else "minisblack",
+                         compression="zlib", contiguous=False)
+                rows.append(truth)
+        _write_truth_files(scene, rows, tcsv, tjson)
+        for t, p in zip((tcsv, tjson, tmp), targets[1:] + targets[:1]):
+            commit(t, p, force=force)
+    return out
+
+
+def read_truth(path):
+    """The ground truth stored with a synthetic stack.
+
+    Parameters
+    ----------
+    path : path-like
+        An HDF5 stack (``file.h5``, optionally ``file.h5:/frames``), a PNG folder,
+        or a multi-page TIFF written by :func:`write_stack`.
+
+    Returns
+    -------
+    truth : dict
+        Per-frame keys map to (N,) arrays, sequence keys to scalars or strings
+        (NaN where a value does not apply, e.g. ``distance_mm`` of an orthographic
+        camera), as :func:`geomtrack.synth.sequence_truth` returns them.
+    """
+    text = str(path)
+    p = Path(text)
+    if not p.exists() and ":" in text:
+        p = Path(text.rsplit(":", 1)[0])
+    if p.is_dir():
+        return _read_truth_files(*truth_paths(p, "png"))
+    if p.suffix.lower() in (".tif", ".tiff"):
+        return _read_truth_files(*truth_paths(p, "tiff"))
+    if not p.exists():
+        raise StackError(f"cannot read truth: {p} does not exist")
+    import h5py
+
+    try:
+        with h5py.File(p, "r") as f:
+            if "truth" not in f:
+                raise StackError(f"{p} has no /truth group: not a synthetic stack")
+            g = f["truth"]
+            out = {k: g[k][()] for k in g.keys()}
+            for k, v in g.attrs.items():
+                out[k] = v.decode() if isinstance(v, bytes) else (
+                    v.item() if isinstance(v, np.generic) else v)
+    except OSError as exc:
+        raise StackError(f"cannot read truth from {p}: {exc}") from None
+    return out
+
+
+def _read_truth_files(csv_path, json_path):
+    for q in (csv_path, json_path):
+        if not q.exists():
+            raise StackError(f"cannot read truth: {q} does not exist")
+    with open(csv_path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], rows[1:]
+    cols = list(zip(*body)) if body else [()] * len(header)
+    out = {}
+    for k, col in zip(header, cols):
+        if k == "frame" or k in FLAG_TRUTH_KEYS:
+            out[k] = np.array([int(c) for c in col], dtype=np.int64 if k == "frame" else np.int8)
+        else:
+            out[k] = np.array([float(c) for c in col], dtype=np.float64)
+    meta = json.loads(json_path.read_text())
+    for k in SEQUENCE_TRUTH_KEYS:
+        if k in meta:
+            out[k] = math.nan if meta[k] is None else meta[k]
+    return out
+
+
+# --------------------------------------------------------------------------
+# Parallel rendering
+# --------------------------------------------------------------------------
+_WORKER = {}
+
+
+def _init_render_worker(scene):
+    """Set a worker process up once: the scene, its camera and its per-scene fields."""
+    r = _check_scene(scene)
+    v = Camera.from_scene(scene)
+    _WORKER.update(scene=scene, view=v, fields=_fields(r, v, _dims(scene)))
+
+
+def _render_task(g, index):
+    w = _WORKER
+    return _render(w["scene"], g, index, w["view"], w["fields"])
+
+
+def _render_parallel(scene, frames, workers):
+    """Frames rendered by a pool of processes, in order, with bounded look-ahead."""
+    import collections
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = multiprocessing.get_context("spawn")  # safe with OpenCV's and BLAS's threads
+    pending = collections.deque()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                             initializer=_init_render_worker, initargs=(scene,)) as ex:
+        try:
+            for i, g in enumerate(frames):
+                pending.append(ex.submit(_render_task, g, i))
+                if len(pending) >= 2 * workers:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for fut in pending:
+                fut.cancel()

@@ -1,0 +1,111 @@
+"""Synthetic torque records: the model torque with sensor noise and a slow drift."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geomtrack.model import contact_angle
+
+from ..atomic import atomic_path
+from .geometry import RenderError, _dims
+
+__all__ = ["torque_record", "write_torque_csv"]
+
+
+def torque_record(scene, *, noise_Nmm=None, drift_Nmm=None, seed=None):
+    """A synthetic torque record: the model torque, sensor noise and a slow drift.
+
+    Parameters
+    ----------
+    scene : Scene
+    noise_Nmm : float, optional
+        Standard deviation of the white sensor noise, N mm (default 1 % of the
+        record's largest torque).
+    drift_Nmm : float, optional
+        Amplitude of a slow offset drift, N mm: a random smooth curve of a few
+        oscillations over the record (default 0.5 % of the largest torque).
+    seed : int, optional
+        Default ``render.seed``.
+
+    Returns
+    -------
+    theta_deg : (N,) ndarray of float, degrees
+    torque_Nmm : (N,) ndarray of float, N mm
+    """
+    try:
+        theta_deg = np.asarray(scene.angles_deg(), dtype=float)
+    except ValueError as exc:
+        raise RenderError(f"cannot make a torque record: {exc}") from None
+    M = _model_torque_Nmm(scene, np.radians(theta_deg))
+    scale = float(np.max(np.abs(M))) if M.size else 0.0
+    noise = 0.01 * scale if noise_Nmm is None else float(noise_Nmm)
+    drift = 0.005 * scale if drift_Nmm is None else float(drift_Nmm)
+    for name, val in (("noise_Nmm", noise), ("drift_Nmm", drift)):
+        if not (val >= 0) or not math.isfinite(val):
+            raise RenderError(f"{name} = {val!r}: expected a non-negative number of N mm")
+    if seed is None:
+        r = scene.render
+        seed = r.seed if r is not None else 0
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0x70_8C])
+    n = theta_deg.size
+    s = np.linspace(0.0, 1.0, n)
+    # Slow drift: three random low harmonics, zero at the start (the sensor is tared).
+    k = np.arange(1, 4)
+    amp = rng.normal(size=3) / k
+    ph = rng.uniform(0, 2 * np.pi, size=3)
+    curve = np.sum(amp[:, None] * (np.sin(np.pi * k[:, None] * s + ph[:, None])
+                                   - np.sin(ph[:, None])), axis=0)
+    curve = curve / max(np.max(np.abs(curve)), 1e-300)
+    return theta_deg, M + noise * rng.standard_normal(n) + drift * curve
+
+
+def _model_torque_Nmm(scene, theta):
+    """Model torque (N mm) at theta (rad): ``model.solve(...).torque`` if it exists."""
+    try:
+        import geomtrack.model as model
+
+        sol = model.solve(scene.pair(), theta)
+        M = np.asarray(sol.torque, dtype=float)
+        return M * 1e3  # N m -> N mm
+    except (ImportError, AttributeError):
+        pass
+    # Fallback until the model lands: the Hookean closed forms, eq.
+    # (MHookbeforecontact) and eq. (torque_analin_aftercontact) (with Dq kept).
+    d = _dims(scene)
+    lam0 = d.L / d.L0
+    mu = scene.filament.shear_modulus_MPa  # N/mm^2
+    V = math.pi * d.R0 ** 2 * d.L0  # mm^3, one filament
+    dl = lam0 - 1
+    R = d.R0 / math.sqrt(lam0)
+    tc = float(contact_angle(d.W, R))
+    Dw = math.sqrt((d.W - 2 * R) * (d.W + 2 * R)) / d.L
+    Dq = R * np.maximum(theta - tc, 0) / d.L
+    q0 = d.R0 * theta / d.L0
+    before = 1.5 * (d.W / d.L0) ** 2 * dl * np.sin(theta) + (d.R0 / d.L0) ** 2 * theta
+    after = (d.R0 / d.L0) * (6 * dl * (Dw + Dq) + q0)
+    return mu * V * np.where(theta >= tc, after, before)
+
+
+def write_torque_csv(path, theta_deg, torque_Nmm):
+    """Write a torque record as the scene's ``[torque]`` CSV, atomically.
+
+    An existing file is replaced (in one rename, never seen half-written).
+
+    Parameters
+    ----------
+    path : path-like
+    theta_deg, torque_Nmm : (N,) array_like of float
+        Header ``theta_deg,torque_Nmm``, one row per sample, full precision.
+    """
+    from pathlib import Path
+
+    th = np.asarray(theta_deg, dtype=float).ravel()
+    M = np.asarray(torque_Nmm, dtype=float).ravel()
+    if th.shape != M.shape:
+        raise RenderError(f"theta_deg has {th.size} values but torque_Nmm has {M.size}: "
+                          "expected one torque per angle")
+    with atomic_path(Path(path), force=True) as tmp, open(tmp, "w", newline="") as fh:
+        fh.write("theta_deg,torque_Nmm\n")
+        for a, m in zip(th, M):
+            fh.write(f"{float(a)!r},{float(m)!r}\n")
