@@ -152,3 +152,19 @@ def test_png_folder_is_replaced_whole_with_force(tmp_path):
     assert not (out / "stale.txt").exists()  # a new folder, not files written into the old
     assert len(open_frames(str(out))) == 5
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frames"]
+
+
+@pytest.mark.parametrize("fmt,name", [("h5", "s.h5"), ("png", "frames"), ("tiff", "s.tif")])
+def test_stacks_get_the_permissions_of_a_plain_file(tmp_path, fmt, name):
+    import os
+    import stat
+
+    mask = os.umask(0o022)
+    try:
+        out = write_stack(_scene(), tmp_path / name, fmt=fmt, progress=False)
+    finally:
+        os.umask(mask)
+    made = [out] + ([out / "truth.csv"] if fmt == "png" else [])
+    for p in made:
+        want = 0o755 if p.is_dir() else 0o644
+        assert stat.S_IMODE(p.stat().st_mode) == want, p

@@ -86,6 +86,20 @@ def _csv_value(v):
     return repr(float(v))
 
 
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _as_created(path, *, folder=False):
+    """Give a temporary file (or folder) the permissions open() (or mkdir) would.
+
+    mkstemp and mkdtemp make them private to the user; a stack is not.
+    """
+    os.chmod(path, (0o777 if folder else 0o666) & ~_umask())
+
+
 @contextmanager
 def _atomic_folder(path, *, force=False):
     """A temporary folder beside ``path``, renamed to ``path`` when the block succeeds.
@@ -104,9 +118,7 @@ def _atomic_folder(path, *, force=False):
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
     try:
         yield tmp
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o777 & ~mask)  # mkdtemp's folder is private; mkdir's is not
+        _as_created(tmp, folder=True)
         if path.exists() or path.is_symlink():
             refuse_existing(path, force=force)
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=parent))
@@ -208,6 +220,7 @@ def _write_h5(scene, out, frames, *, n, compression, force):
             f.attrs["scene"] = json.dumps(scene.to_dict())
             f.attrs["geomtrack_version"] = _version()
             f.attrs["seed"] = int(scene.render.seed if scene.render is not None else 0)
+        _as_created(tmp)
     return out
 
 
@@ -257,6 +270,7 @@ def _write_tiff(scene, out, frames, *, n, compression, force):
                 rows.append(truth)
         _write_truth_files(scene, rows, tcsv, tjson)
         for t, p in zip((tcsv, tjson, tmp), targets[1:] + targets[:1]):
+            _as_created(t)
             commit(t, p, force=force)
     return out
 
