@@ -5,11 +5,12 @@ Every fixture is a synthetic experiment with exact ground truth, rendered by
 running this script again rewrites the same frames byte for byte;
 ``tests/test_fixtures.py`` checks it.
 
-The set must stay under 20 MB. Shot and read noise are incompressible (about 4
+The set must stay under 40 MB. Shot and read noise are incompressible (about 4
 bits per pixel at the default 4000 photons: 1.3 MB per frame of the paper's
 set-up at 15 px/mm), so the long sequences are rendered with the optical blur and
-8-bit quantisation but without sensor noise, and noise lives in the fixtures that
-are about it, with few frames or a shorter set-up.
+8-bit quantisation but without sensor noise or with a good camera's low noise
+(20000 photo-electrons) at 6-10 px/mm, and the default noise lives in the fixtures
+that are about it, with few frames or a shorter set-up.
 
 Usage::
 
@@ -29,7 +30,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from geomtrack.scene import scene_from_dict  # noqa: E402
-from geomtrack.stack import write_stack  # noqa: E402
+from geomtrack.synth import write_stack  # noqa: E402
 
 #: The paper's set-up (Fig. 2): R0 = 1.27 mm, L = 172 mm, L/L0 = 1.14, W = 40 mm.
 PAPER = {
@@ -50,6 +51,10 @@ SHORT = {
     "render": {"px_per_mm": 15.0},
 }
 QUIET = {"photons": 0.0, "read_noise": 0.0}  # blur and 8-bit quantisation only
+#: A good camera's sensor noise: 20000 photo-electrons at full scale, 0.1 % read noise.
+LOW_NOISE = {"photons": 20000.0, "read_noise": 0.001}
+#: W within 10 % of the stretched diameter 2 R0/sqrt(lambda0) of the paper's filament.
+NEAR_W = 1.08 * 2 * 1.27 / math.sqrt(1.14)
 
 
 def _scene(base, *, seed, filament=None, clamps=None, twist=None, render=None, camera=True):
@@ -59,8 +64,10 @@ def _scene(base, *, seed, filament=None, clamps=None, twist=None, render=None, c
         if over:
             raw[sec].update(over)
     raw["render"]["seed"] = seed
-    if not camera:
+    if camera is False:
         raw.pop("camera")
+    elif camera == "true":  # the scene states the true scale: no calibration needed
+        raw["camera"]["px_per_mm"] = raw["render"]["px_per_mm"]
     return raw
 
 
@@ -117,6 +124,52 @@ FIXTURES = {
         "16-bit frames with the default noise, shorter pair",
         _scene(SHORT, seed=13, twist={"step_deg": 720.0, "count": 3},
                render={"bit_depth": 16})),
+    "front_bright": (
+        "front lit bright glossy filaments on a dark backdrop, grey, low sensor noise",
+        _scene(PAPER, seed=14, twist={"start_deg": 110.0, "step_deg": 10.0, "count": 24},
+               render={**LOW_NOISE, "px_per_mm": 7.0, "lighting": "front",
+                       "polarity": "bright", "contrast": 0.85, "specular": 0.35,
+                       "specular_exponent": 60.0}, camera="true")),
+    "front_colour": (
+        "front lit matte dark-red filaments on a light backdrop, colour (3 channels), "
+        "lamp from the upper right",
+        _scene(PAPER, seed=15, twist={"start_deg": 120.0, "step_deg": 10.0, "count": 20},
+               render={**QUIET, "px_per_mm": 6.0, "lighting": "front", "channels": 3,
+                       "filament_rgb": [0.55, 0.08, 0.06],
+                       "background_rgb": [0.93, 0.91, 0.86], "specular": 0.03,
+                       "specular_exponent": 10.0, "ambient": 0.3,
+                       "light_azimuth_deg": 35.0, "light_elevation_deg": 50.0},
+               camera="true")),
+    "clutter": (
+        "front lit on a textured backdrop (texture_rms 0.1) with a ruler, a cable and "
+        "a label in the margins, no sensor noise",
+        _scene(PAPER, seed=16, twist={"start_deg": 130.0, "step_deg": 8.0, "count": 16},
+               render={**QUIET, "px_per_mm": 6.0, "lighting": "front",
+                       "background": "texture", "texture_rms": 0.1, "texture_on": "backdrop", "objects": ["ruler", "cable", "label"]},
+               camera="true")),
+    "cropped": (
+        "close-up at 20 px/mm of the middle, z in [74, 96] mm: clamps out of the frame, "
+        "the helix ends leave it in the late frames (bottom first)",
+        _scene(PAPER, seed=17, twist={"start_deg": 140.0, "step_deg": 10.0, "count": 40},
+               render={**LOW_NOISE, "px_per_mm": 20.0, "crop_z_mm": [74.0, 96.0],
+                       "crop_x_mm": [-10.0, 10.0]}, camera="true")),
+    "near_touching_front": (
+        "W = 1.08 x the stretched diameter, front lit: the filaments nearly touch",
+        _scene(PAPER, seed=18, clamps={"separation_mm": NEAR_W},
+               twist={"step_deg": 4.0, "count": 30},
+               render={**LOW_NOISE, "px_per_mm": 8.0, "lighting": "front"}, camera="true")),
+    "near_touching_backlit": (
+        "W = 1.08 x the stretched diameter, backlit: the filaments nearly touch",
+        _scene(PAPER, seed=19, clamps={"separation_mm": NEAR_W},
+               twist={"step_deg": 4.0, "count": 30},
+               render={**LOW_NOISE, "px_per_mm": 8.0}, camera="true")),
+    "front_perspective_tilt": (
+        "front lit bright on dark, pinhole camera 500 mm from the axis, axis tilted "
+        "by -4 degrees and offset",
+        _scene(PAPER, seed=20, twist={"start_deg": 100.0, "step_deg": 10.0, "count": 24},
+               render={**QUIET, "px_per_mm": 6.0, "lighting": "front", "polarity": "bright",
+                       "contrast": 0.8, "camera": "perspective", "distance_mm": 500.0,
+                       "axis_tilt_deg": -4.0, "axis_offset_px": -6.0}, camera="true")),
 }
 
 
@@ -178,9 +231,10 @@ def write_readme(out_root):
             shape = f["frames"].shape
             dtype = f["frames"].dtype
         ppm = raw["render"]["px_per_mm"]
-        rows.append(f"| `{name}` | {what} | {shape[0]} | {shape[1]} x {shape[2]} {dtype} "
+        size_px = " x ".join(str(k) for k in shape[1:])  # height x width [x channels]
+        rows.append(f"| `{name}` | {what} | {shape[0]} | {size_px} {dtype} "
                     f"| {ppm:g} | {size / 1e6:.2f} |")
-    rows += ["", f"Total: {total / 1e6:.2f} MB (budget 20 MB)."]
+    rows += ["", f"Total: {total / 1e6:.2f} MB (budget 40 MB)."]
     (Path(out_root) / "README.md").write_text("\n".join(rows) + "\n")
 
 

@@ -14,7 +14,7 @@ from geomtrack.synth import read_truth
 
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "fixtures"
-BUDGET = 20_000_000  # bytes
+BUDGET = 40_000_000  # bytes
 
 
 def _make_fixtures():
@@ -104,3 +104,37 @@ def test_smallest_fixture_regenerates_exactly_from_the_script(tmp_path):
 @pytest.mark.parametrize("name", NAMES)
 def test_every_fixture_regenerates_exactly_from_the_script(name, tmp_path):
     _regenerates_exactly(name, tmp_path)
+
+
+#: The fixtures of the appearances a lab camera sees (front light, colour, clutter,
+#: close-ups, nearly touching filaments): each has frames on both sides of theta_c.
+APPEARANCES = ("front_bright", "front_colour", "clutter", "cropped", "near_touching_front",
+               "near_touching_backlit", "front_perspective_tilt")
+
+
+@pytest.mark.parametrize("name", APPEARANCES)
+def test_appearance_fixtures_are_what_they_say(name):
+    scene = load_scene(FIXTURES / name / "scene.toml")
+    truth = read_truth(FIXTURES / name / "stack.h5")
+    steps = np.diff(truth["theta_deg"])
+    assert np.all((steps >= 2) & (steps <= 10)) and 15 <= truth["frame"].size <= 40
+    assert truth["contact"].min() == 0 and truth["contact"].max() == 1  # both sides of theta_c
+    r = scene.render
+    if name.startswith("near_touching"):
+        d = 2 * scene.filament.radius_mm / np.sqrt(scene.clamps.distance_mm
+                                                   / scene.filament.relaxed_length_mm)
+        assert 1.0 < scene.clamps.separation_mm / d <= 1.1
+    if name == "cropped":
+        # The clamps are outside the frame; late frames lose one or both helix ends.
+        assert truth["z0_row_px"] < -0.5 and truth["zL_row_px"] > truth["height_px"] - 0.5
+        late = truth["contact"] == 1
+        assert truth["top_in_view"][late].max() == 1
+        assert truth["bottom_in_view"][late].min() == 0 and truth["bottom_in_view"][-1] == 0
+        assert truth["crop_z0_mm"] == r.crop_z_mm[0]
+    if name == "clutter":
+        assert truth["objects"] == "ruler,cable,label" and r.texture_rms >= 0.1
+    if name == "front_colour":
+        with h5py.File(FIXTURES / name / "stack.h5", "r") as f:
+            assert f["frames"].shape[-1] == 3
+    if name.startswith("front"):
+        assert r.lighting == "front"
