@@ -9,7 +9,7 @@ told from a slow renderer.
 
 Usage::
 
-    python scripts/bench_render.py [--repeat 3]
+    python scripts/bench_render.py [--repeat 3] [--only TEXT]
 """
 
 from __future__ import annotations
@@ -20,8 +20,12 @@ import statistics
 import sys
 import time
 from importlib.resources import files
+from pathlib import Path
 
 import numpy as np
+
+# This tree's geomtrack, not an installed one.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
 def _baseline(h, w, repeat):
@@ -40,6 +44,7 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--only", metavar="TEXT", help="only the cases whose label contains TEXT")
     args = ap.parse_args(argv)
 
     paper = load_scene(files("geomtrack") / "data" / "paper.toml")
@@ -56,6 +61,15 @@ def main(argv=None):
             render_camera="perspective", render_distance_mm=800.0, render_axis_tilt_deg=3.0)),
         ("1 MP, noise + JPEG q=80", one.replace(render_photons=500.0, render_jpeg_quality=80)),
         ("1 MP, 16 bit, 3 channels", one.replace(render_bit_depth=16, render_channels=3)),
+        ("1 MP, front lit, colour albedo", one.replace(
+            render_lighting="front", render_channels=3, render_filament_rgb=(0.55, 0.08, 0.06),
+            render_background_rgb=(0.93, 0.91, 0.86))),
+        ("1 MP + margins, textured backdrop + objects", one.replace(
+            render_lighting="front", render_background="texture", render_texture_rms=0.1,
+            render_texture_on="backdrop", render_objects=("ruler", "cable", "label"))),
+        ("close-up crop, 40 mm at 25 px/mm", paper.replace(
+            render_px_per_mm=25.0, render_crop_z_mm=(66.0, 106.0),
+            render_crop_x_mm=(-12.0, 12.0))),
         ("paper at 15 px/mm", paper),
         ("paper at 5 px/mm", paper.replace(render_px_per_mm=5.0)),
     ]
@@ -67,6 +81,8 @@ def main(argv=None):
     print(f"{'case':42s} {'size':>11s} {'MP':>5s} {'s/frame':>8s} {'drawn':>7s} "
           f"{'drawn/MP':>8s} {'x baseline':>10s}")
     for label, sc in cases:
+        if args.only and args.only not in label:
+            continue
         vw = synth.Camera.from_scene(sc)
         h, w = vw.height_px, vw.width_px
         geo = synth.sequence_geometry(sc, angles)[0]

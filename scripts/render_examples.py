@@ -1,9 +1,11 @@
 """Draw ``docs/img/render_examples.png``: a few rendered frames of synthetic experiments.
 
 Top row: the paper's set-up (geomtrack/data/paper.toml) at five twist angles, with
-the true helix ends marked. Bottom row: one frame under each of several optics
+the true helix ends marked. Middle row: one frame under each of several optics
 (front lighting, inverted polarity, perspective with tilt, strong noise and blur,
-JPEG, 5 px/mm).
+JPEG, 5 px/mm). Bottom row: appearances of a lab camera (bright glossy filaments
+on a dark backdrop, colour albedo, a textured backdrop with a ruler, a cable and a
+label, a low lamp from the right, a cropped close-up, nearly touching filaments).
 
 Usage::
 
@@ -16,6 +18,9 @@ import argparse
 import sys
 from importlib.resources import files
 from pathlib import Path
+
+# This tree's geomtrack, not an installed one.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np
 
@@ -54,7 +59,27 @@ def main(argv=None):
         ("JPEG q=30", dict(render_jpeg_quality=30, render_background="texture")),
         ("5 px/mm", dict(render_px_per_mm=5.0, render_blur_px=0.6)),
     ]
-    fig, axes = plt.subplots(2, max(len(angles), len(variants)), figsize=(13, 11),
+    looks = [
+        ("bright, glossy", dict(render_lighting="front", render_polarity="bright",
+                                render_contrast=0.85, render_specular=0.35,
+                                render_specular_exponent=60.0)),
+        ("colour albedo", dict(render_lighting="front", render_channels=3,
+                               render_filament_rgb=(0.55, 0.08, 0.06),
+                               render_background_rgb=(0.93, 0.91, 0.86),
+                               render_specular=0.03)),
+        ("texture + objects", dict(render_lighting="front", render_background="texture",
+                                   render_texture_rms=0.1, render_texture_on="backdrop",
+                                   render_objects=("ruler", "cable", "label"))),
+        ("lamp right, 25 deg", dict(render_lighting="front", render_light_azimuth_deg=90.0,
+                                    render_light_elevation_deg=25.0)),
+        ("crop z 66-106 mm", dict(render_crop_z_mm=(66.0, 106.0),
+                                  render_crop_x_mm=(-12.0, 12.0), render_px_per_mm=25.0)),
+        ("W = 1.08 D", dict(clamps=paper.clamps.__class__(
+            separation_mm=1.08 * 2 * paper.filament.radius_mm
+            / (paper.clamps.distance_mm / paper.filament.relaxed_length_mm) ** 0.5,
+            distance_mm=paper.clamps.distance_mm), render_lighting="front")),
+    ]
+    fig, axes = plt.subplots(3, max(len(angles), len(variants), len(looks)), figsize=(13, 16),
                              gridspec_kw={"hspace": 0.12, "wspace": 0.05})
     for ax in axes.ravel():
         ax.set_axis_off()
@@ -76,9 +101,21 @@ def main(argv=None):
         ax.imshow(g[int(0.3 * h):int(0.7 * h)], cmap="gray", vmin=0, vmax=top,
                   interpolation="antialiased")
         ax.set_title(label, fontsize=9)
+    for ax, (label, over) in zip(axes[2], looks):
+        sc = paper.replace(**over)
+        theta = 120.0 if label.startswith("W =") else 1080.0
+        img, t = synth.render_frame(sc, theta, index=1)
+        h = img.shape[0]
+        # The middle of the pair, or the whole close-up.
+        part = img if np.isfinite(t["crop_z0_mm"]) else img[int(0.3 * h):int(0.7 * h)]
+        if img.ndim == 3:
+            ax.imshow(part, interpolation="antialiased")
+        else:
+            ax.imshow(part, cmap="gray", vmin=0, vmax=255, interpolation="antialiased")
+        ax.set_title(f"{label}\ntheta = {theta:g} deg", fontsize=9)
     fig.suptitle("geomtrack.synth: the paper's set-up rendered (top: whole frames, true helix "
-                 "ends dashed; bottom: middle of the frame at theta = 1080 deg under other optics)",
-                 fontsize=10)
+                 "ends dashed; middle: middle of the frame at theta = 1080 deg under other "
+                 "optics; bottom: other appearances)", fontsize=10)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110, bbox_inches="tight")
