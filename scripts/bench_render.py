@@ -64,7 +64,7 @@ def main(argv=None):
         ("1 MP, front lit, colour albedo", one.replace(
             render_lighting="front", render_channels=3, render_filament_rgb=(0.55, 0.08, 0.06),
             render_background_rgb=(0.93, 0.91, 0.86))),
-        ("1 MP + margins, textured backdrop + objects", one.replace(
+        ("1 MP+, texture on backdrop + objects", one.replace(
             render_lighting="front", render_background="texture", render_texture_rms=0.1,
             render_texture_on="backdrop", render_objects=("ruler", "cable", "label"))),
         ("close-up crop, 40 mm at 25 px/mm", paper.replace(

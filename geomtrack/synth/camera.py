@@ -129,7 +129,7 @@ class Camera:
         return bool(-0.5 <= col <= self.width_px - 0.5 and -0.5 <= row <= self.height_px - 0.5)
 
     def truth(self):
-        """The view's truth values (part of :data:`SEQUENCE_TRUTH_KEYS`).
+        """The camera's truth values (part of :data:`SEQUENCE_TRUTH_KEYS`).
 
         ``crop_z0_mm``, ``crop_z1_mm``, ``crop_x0_mm``, ``crop_x1_mm`` are NaN without
         a crop window; ``objects`` is the comma-separated list of margin objects.

@@ -9,6 +9,7 @@ quantises to 8 or 16 bits and optionally round-trips through JPEG.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -402,7 +403,20 @@ class _Fields:
 
 
 def _fields(r, v, d):
+    """The :class:`_Fields` of a scene (its render settings, camera and dimensions)."""
+    try:
+        return _fields_cached(r, v, d)
+    except TypeError:  # something unhashable in the settings: no cache
+        return _compute_fields(r, v, d)
+
+
+def _compute_fields(r, v, d):
     return _Fields(_illumination(r, v.height_px, v.width_px), _backdrop(r, v, d, _optics(r)))
+
+
+# The texture and the objects take seconds on a large frame and are the same for every
+# frame of a scene: keep the last two scenes' (read only; nothing writes into them).
+_fields_cached = functools.lru_cache(maxsize=2)(_compute_fields)
 
 
 def _rng(seed, index):
