@@ -32,6 +32,45 @@ def _user_errors():
     return (GeomtrackError, FileExistsError, FileNotFoundError)
 
 
+def scene_inputs(scene, path):
+    """The files a scene reads: ``[(name, path)]`` for :func:`geomtrack.atomic.refuse_inputs`."""
+    from .scene import _resolve
+
+    found = [("scene", path)]
+    if scene.twist.angles_csv is not None:
+        found.append(("twist.angles_csv", _resolve(scene.path, scene.twist.angles_csv)))
+    if scene.torque_csv_path() is not None:
+        found.append(("torque.csv", scene.torque_csv_path()))
+    return found
+
+
+def prepare_outputs(outputs, inputs, *, force, folder=()):
+    """Every check on the outputs of a verb, before any work.
+
+    Each output's folder is created (:func:`geomtrack.atomic.ensure_parent`); an
+    output that is, contains or lies inside an input is refused, ``force`` or
+    not (:func:`geomtrack.atomic.refuse_inputs`); then each is checked for
+    writability with a probe file and, if it exists, for being replaceable
+    (:func:`geomtrack.atomic.check_writable`).
+
+    Parameters
+    ----------
+    outputs : list of (str, path-like or None)
+        ``(option, path)``, sidecars included; None is skipped.
+    inputs : list of (str, path-like or None)
+    force : bool, keyword-only
+    folder : collection of str, keyword-only
+        The options whose output is a folder (a report).
+    """
+    from .atomic import check_writable, ensure_parent, refuse_inputs
+
+    outputs = [(opt, p) for opt, p in outputs if p is not None]
+    refuse_inputs(outputs, inputs)
+    for opt, p in outputs:
+        ensure_parent(p)
+        check_writable(p, force=force, folder=opt in folder)
+
+
 # --- model -----------------------------------------------------------------
 def _add_model(sub):
     p = sub.add_parser(
@@ -63,15 +102,16 @@ def _add_model(sub):
                         "paper's eq. Eb verbatim)")
     p.add_argument("--hysteresis", action="store_true",
                    help="print the hysteresis figures instead of writing curves")
-    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    p.add_argument("--force", action="store_true", help="replace --out if it exists and geomtrack wrote it")
     p.set_defaults(run=_run_model)
 
 
 def _run_model(args):
-    from .atomic import ensure_parent, output_format
+    from .atomic import output_format
     from .curves import hysteresis_summary, scene_curves, write_curves
     from .presets import model_preset
     from .scene import load_scene
+    from .tables import sidecar_path
 
     scene = load_scene(args.scene)
     preset = model_preset("fast" if args.fast else "precise" if args.precise else "default")
@@ -93,9 +133,13 @@ def _run_model(args):
         print("geomtrack model: error: --out curve.csv|curve.h5 is required "
               "(or --hysteresis)", file=sys.stderr)
         return 2
-    output_format(args.out, what="--out")     # a bad name fails before the model runs
+    # a bad name, an input in the way, an unwritable folder fail before the model runs
+    fmt = output_format(args.out, what="--out")
+    outs = [("--out", args.out)] + ([("--out sidecar", sidecar_path(args.out))]
+                                    if fmt == "csv" else [])
+    prepare_outputs(outs, scene_inputs(scene, args.scene), force=args.force)
     curves = scene_curves(scene, to_deg=args.to_deg, step_deg=step_deg, **opts)
-    path = write_curves(curves, ensure_parent(args.out), force=args.force)
+    path = write_curves(curves, args.out, force=args.force)
     print(f"theta_c_deg = {curves.meta['theta_c_deg']:.6f}")
     print(f"wrote {len(curves.columns['theta_deg'])} angles to {path}")
     return 0
@@ -167,7 +211,7 @@ def _add_measure(sub):
                    help="also write the per-frame table as CSV (with its .json sidecar)")
     p.add_argument("--workers", type=positive_int, default=1, metavar="N",
                    help="processes measuring frames (default 1)")
-    p.add_argument("--force", action="store_true", help="overwrite existing result files")
+    p.add_argument("--force", action="store_true", help="replace existing result files that geomtrack wrote")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar on standard error")
     speed = p.add_mutually_exclusive_group()
@@ -180,7 +224,7 @@ def _add_measure(sub):
 
 
 def _run_measure(args):
-    from .atomic import ensure_parent, output_format
+    from .atomic import output_format
     from .presets import pipeline_preset
     from .results import check_writable, write_result
     from .run import measure_sequence
@@ -195,9 +239,11 @@ def _run_measure(args):
     output_format(args.out, what="--out")
     if args.csv is not None:
         output_format(args.csv, formats={".csv": "csv"}, what="--csv")
-    for path in (args.out, args.csv):
-        if path is not None:
-            ensure_parent(path)
+    outs = [("--out", args.out), ("--csv", args.csv)]
+    outs += [(f"{opt} sidecar", sidecar_path(p)) for opt, p in outs
+             if p is not None and str(p).lower().endswith(".csv")]
+    prepare_outputs(outs, scene_inputs(scene, args.scene) + [("frames", args.frames)],
+                    force=args.force)
     check_writable(args.out, csv=args.csv, force=args.force)
     import warnings
 
@@ -259,20 +305,29 @@ def _add_compare(sub):
                         "model's torque and L_B, model minus rods in the residual table")
     p.add_argument("--out", required=True, metavar="REPORT_DIR",
                    help="report folder (missing parent folders are created)")
-    p.add_argument("--force", action="store_true", help="replace an existing report folder")
+    p.add_argument("--force", action="store_true", help="replace an existing report folder that geomtrack wrote (its "
+                        ".geomtrack-folder marker, nothing else in it)")
     p.set_defaults(run=_run_compare)
 
 
 def _run_compare(args):
     from pathlib import Path
 
-    from .atomic import ensure_parent, refuse_existing
     from .comparison import compare
     from .report import write_report
+    from .scene import SceneError, load_scene
+    from .tables import sidecar_path
 
     out = Path(args.out)
-    refuse_existing(out, force=args.force)
-    ensure_parent(out)
+    inputs = [("result", args.result), ("scene", args.scene), ("--torque", args.torque),
+              ("--truth", args.truth), ("--rods", args.rods)]
+    if str(args.result).lower().endswith(".csv"):
+        inputs.append(("result sidecar", sidecar_path(args.result)))
+    try:  # the files the scene names are inputs too; a bad scene is compare's to report
+        inputs += scene_inputs(load_scene(args.scene), args.scene)[1:]
+    except (SceneError, OSError):
+        pass
+    prepare_outputs([("--out", out)], inputs, force=args.force, folder={"--out"})
     truth = None
     if args.truth is not None:
         from .comparison import CompareError
@@ -310,7 +365,7 @@ def _add_rods(sub):
                    help="twist rate after the ramp, rad/s (5)")
     p.add_argument("--dt", type=float, default=5e-6, metavar="S", help="time step, s (5e-6)")
     p.add_argument("--out", required=True, help="rods.csv to write")
-    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    p.add_argument("--force", action="store_true", help="replace --out if it exists and geomtrack wrote it")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_rods)
 
@@ -318,14 +373,12 @@ def _add_rods(sub):
 def _run_rods(args):
     from pathlib import Path
 
-    from .atomic import ensure_parent, refuse_existing
     from .rods import require_pyelastica, simulate, write_rods_csv
     from .scene import load_scene
 
     out = Path(args.out)
-    refuse_existing(out, force=args.force)
-    ensure_parent(out)
     scene = load_scene(args.scene)
+    prepare_outputs([("--out", out)], scene_inputs(scene, args.scene), force=args.force)
     require_pyelastica()
     result = simulate(scene, turns=args.turns, elements=args.elements, rate=args.rate,
                       dt=args.dt, progress=not args.quiet)
@@ -350,7 +403,8 @@ def _add_demo(sub):
     p.add_argument("--workers", type=positive_int, default=2,
                    help="processes for rendering and measuring (default 2)")
     p.add_argument("--force", action="store_true",
-                   help="replace a non-empty output folder that is not an earlier demo's")
+                   help="accepted for compatibility: an earlier demo's folder is replaced "
+                        "without it, and no other non-empty folder is ever replaced")
     p.add_argument("--keep-frames", action="store_true",
                    help="keep the rendered frames (stack.h5, about 200 MB)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -23,7 +23,8 @@ import numpy as np
 
 import geomtrack.model as model
 
-from .atomic import atomic_path, output_format
+from .atomic import (atomic_path, check_writable, hdf5_for_writing, output_format,
+                     write_errors)
 from .tables import read_table, write_table
 
 __all__ = ["CurvesError", "COLUMNS", "Curves", "model_curves", "model_curves_rad",
@@ -307,7 +308,9 @@ def write_curves(curves, path, *, force=False):
     TypeError
         ``curves`` is not a Curves.
     geomtrack.atomic.OutputError
-        Any other extension.
+        Any other extension; ``path`` is a folder or its folder is not writable;
+        ``force`` would replace a file geomtrack did not write; the disk filled
+        up while writing (the old file is then left as it was).
 
     Notes
     -----
@@ -329,9 +332,9 @@ def write_curves(curves, path, *, force=False):
         return write_table(path, cols, meta=curves.meta, units=curves.units, force=force)
 
     def write_h5(tmp):
-        import h5py
+        from . import __version__
 
-        with h5py.File(tmp, "w") as f:
+        with hdf5_for_writing(tmp) as f:
             for n in names:
                 v = curves.columns[n]
                 d = f.create_dataset(n, data=v.astype(np.int8) if n == "contact" else v)
@@ -339,8 +342,11 @@ def write_curves(curves, path, *, force=False):
             for k, v in curves.meta.items():
                 f.attrs[k] = v
             f.attrs["columns"] = ",".join(names)
+            # every HDF5 file of the package says so: what --force may replace
+            f.attrs.setdefault("geomtrack_version", __version__)
 
-    with atomic_path(path, force=force) as tmp:
+    check_writable(path, force=force)
+    with write_errors(path, hdf5=True), atomic_path(path, force=force) as tmp:
         write_h5(tmp)
     return path
 

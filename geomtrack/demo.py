@@ -8,6 +8,7 @@ and how close the measurement comes to the truth and to the model.
 from __future__ import annotations
 
 import math
+import os
 import shutil
 from dataclasses import dataclass, field
 from importlib.resources import files
@@ -15,12 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import ensure_parent
+from .atomic import (OutputError, check_folder_writable, clean_stale, ensure_parent,
+                     folder_is_ours, mark_folder, refuse_inputs)
 from .scene import load_scene
 
 __all__ = ["DemoSummary", "demo_scene", "run_demo"]
 
-_MARKER = ".geomtrack-demo"
+#: The marker of the demo's folders before they listed their files.
+_OLD_MARKER = ".geomtrack-demo"
+#: Everything the demo may write in its folder (the folder marker aside).
+_NAMES = ("torque.csv", "result.h5", "result.csv", "result.json", "report", "stack.h5")
 
 
 def demo_scene():
@@ -78,18 +83,25 @@ class DemoSummary:
         ]
 
 
-def _prepare(out_dir, force):
+def _prepare(out_dir, scene):
     out = Path(out_dir)
-    if out.exists():
+    refuse_inputs([("--out", out)], [("scene", getattr(scene, "path", None))])
+    if out.exists() or out.is_symlink():
         if not out.is_dir():
             raise FileExistsError(f"{out} exists and is not a folder")
-        is_demo = (out / _MARKER).exists()
-        if any(out.iterdir()) and not (is_demo or force):
-            raise FileExistsError(f"{out} exists and is not empty: choose another --out, "
-                                  "or pass --force to replace it")
+        clean_stale(out)
+        names = {e.name for e in os.scandir(out)}
+        old_demo = _OLD_MARKER in names and names <= set(_NAMES) | {_OLD_MARKER}
+        why = folder_is_ours(out, "demo")
+        if names and not old_demo and why is not None:
+            raise OutputError(f"{out} exists and is not replaced, even with --force: {why}; "
+                              "choose another --out, or remove it yourself")
+        check_folder_writable(out.absolute().parent, what=out)
         shutil.rmtree(out)
-    ensure_parent(out).mkdir()
-    (out / _MARKER).write_text("written by geomtrack demo; safe to delete\n")
+    else:
+        check_folder_writable(ensure_parent(out).absolute().parent, what=out)
+    out.mkdir()
+    mark_folder(out, "demo", _NAMES)
     return out
 
 
@@ -111,9 +123,10 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
         Folder for ``torque.csv`` (synthetic torque record), ``result.h5`` /
         ``result.csv`` and its sidecar ``result.json`` (the measurement),
         ``report/`` (the comparison) and,
-        with ``keep_frames``, ``stack.h5`` (frames and truth). A folder written
-        by an earlier demo is replaced; any other non-empty folder only with
-        ``force``.
+        with ``keep_frames``, ``stack.h5`` (frames and truth). An empty folder
+        or one written by an earlier demo (its marker ``.geomtrack-folder``
+        and nothing but the files above) is replaced; any other folder is
+        refused (OutputError), ``force`` or not.
     scene : Scene, optional
         Defaults to :func:`demo_scene`.
     workers : int
@@ -122,6 +135,8 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
     progress : bool
         Progress bars on standard error.
     force : bool
+        Accepted for compatibility: it replaces nothing more (a folder that is
+        not an earlier demo's is never deleted).
     keep_frames : bool
         Keep the rendered frames (about 200 MB for the default scene); without
         it they are deleted once measured, the truth being kept in the report.
@@ -142,7 +157,7 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
         # checked before the output folder is touched
         raise ValueError(f"workers = {workers!r}: expected a whole number >= 1")
     scene = demo_scene() if scene is None else scene
-    out = _prepare(out_dir, force)
+    out = _prepare(out_dir, scene)
 
     stack_path = out / "stack.h5"
     _stack.write_stack(scene, stack_path, fmt="h5", progress=progress, workers=workers)

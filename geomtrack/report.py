@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_folder, ensure_parent, refuse_existing
+from .atomic import (atomic_folder, check_writable, ensure_parent, mark_folder,
+                     write_errors)
 from .tables import table_text, to_json, write_table_to
 
 __all__ = ["write_report", "residuals_csv", "residuals_markdown", "FIGURES",
@@ -694,6 +695,8 @@ def _build(cmp, folder):
          "provenance": cmp.provenance, "warnings": list(cmp.warnings)},
         indent=2, sort_keys=False) + "\n", encoding="utf-8")
     (folder / "report.md").write_text(_markdown(cmp, figures), encoding="utf-8")
+    # the marker lists what the report wrote: --force replaces nothing else
+    mark_folder(folder, "report", [p.name for p in folder.iterdir()])
 
 
 def write_report(comparison, out_dir, *, force=False):
@@ -707,7 +710,10 @@ def write_report(comparison, out_dir, *, force=False):
         into place (:func:`geomtrack.atomic.atomic_folder`), so it is either
         complete or absent. Missing parent folders are created.
     force : bool
-        Replace an existing ``out_dir``; without it an existing one is an error.
+        Replace an existing ``out_dir`` that is an earlier report: one holding
+        the marker ``.geomtrack-folder`` and only the files that report wrote
+        (anything else, and any other folder, is refused: OutputError). Without
+        it an existing one is an error.
 
     Returns
     -------
@@ -718,6 +724,9 @@ def write_report(comparison, out_dir, *, force=False):
     ------
     FileExistsError
         ``out_dir`` exists and ``force`` is false (nothing is written then).
+    geomtrack.atomic.OutputError
+        ``out_dir`` is a file, is not a report folder of geomtrack, its parent
+        is not writable, or the disk filled up (the old report is then kept).
     TypeError
         ``comparison`` is not a Comparison, or ``out_dir`` not a path.
     """
@@ -728,8 +737,8 @@ def write_report(comparison, out_dir, *, force=False):
     if not isinstance(out_dir, (str, os.PathLike)):
         raise TypeError(f"out_dir is a {type(out_dir).__name__}: expected a str or path")
     out = Path(out_dir)
-    refuse_existing(out, force=force)
     ensure_parent(out)
-    with atomic_folder(out, force=force) as tmp:
+    check_writable(out, force=force, folder=True)
+    with write_errors(out), atomic_folder(out, force=force) as tmp:
         _build(comparison, tmp)
     return out / "report.md"

@@ -34,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import OutputError, atomic_paths, output_format
+from .atomic import (OutputError, atomic_paths, check_writable as _check_output,
+                     hdf5_for_writing, output_format, write_errors)
 from .errors import GeomtrackError
 from .tables import TableError, read_table, sidecar_path, to_json, write_table_to
 
@@ -197,13 +198,15 @@ def check_writable(out, *, csv=None, force=False):
         outputs are the same file; the message names it.
     FileNotFoundError
         The folder of an output does not exist.
+    geomtrack.atomic.OutputError
+        Also: an output is a folder, its folder is not writable (a probe file
+        of the writer's temporary name is created and removed there), or
+        ``force`` would replace a file geomtrack did not write
+        (:func:`geomtrack.atomic.refuse_foreign`).
     """
     _, paths = _outputs(out, csv)
     for p in paths:
-        if (p.exists() or p.is_symlink()) and not force:
-            raise FileExistsError(f"{p} exists: use --force (force=True) to overwrite it")
-        if not p.parent.is_dir():
-            raise FileNotFoundError(f"cannot write {p}: the folder {p.parent} does not exist")
+        _check_output(p, force=force)
 
 
 def write_result(result, out, *, csv=None, force=False):
@@ -241,7 +244,7 @@ def write_result(result, out, *, csv=None, force=False):
         raise TypeError(f"result is a {type(result).__name__}: expected a MeasureResult")
     check_writable(out, csv=csv, force=force)
     jobs, paths = _outputs(out, csv)
-    with atomic_paths(paths, force=force) as tmps:
+    with write_errors(out, hdf5=True), atomic_paths(paths, force=force) as tmps:
         tmp = dict(zip(paths, tmps))
         for path, fmt in jobs:
             if fmt == "h5":
@@ -253,7 +256,7 @@ def write_result(result, out, *, csv=None, force=False):
 def _write_hdf5(result, path):
     import h5py
 
-    with h5py.File(path, "w") as f:
+    with hdf5_for_writing(path) as f:
         g = f.create_group("frames")
         for name in COLUMNS:
             values = getattr(result, name)
@@ -277,14 +280,17 @@ def _write_hdf5(result, path):
         a["stages_skipped"] = to_json(list(result.stages_skipped))
         a["provenance"] = to_json(result.provenance)
         prov = result.provenance
-        for key in ("geomtrack_version", "date", "frames"):
+        # every HDF5 file of the package says so: what --force may replace
+        from . import __version__
+
+        a["geomtrack_version"] = str(prov.get("geomtrack_version", __version__))
+        for key in ("date", "frames"):
             if key in prov:
                 a[key] = str(prov[key])
         for key in ("scene", "options"):
             if key in prov:
                 a[key] = to_json(prov[key])
-        f.flush()
-        # h5py closes the file at the end of the block; fsync after, below.
+        # the file is flushed and closed at the end of the block; fsync after, below.
     _fsync(path)
 
 

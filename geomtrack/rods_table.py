@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path, refuse_existing
+from .atomic import atomic_path, check_writable, write_errors
 from .errors import GeomtrackError
 
 __all__ = ["RodsError", "COLUMNS", "OPTIONAL", "RodsResult", "write_rods_csv",
@@ -105,9 +105,12 @@ def write_rods_csv(path, result, *, force=False):
     ------
     FileExistsError
         ``path`` exists and ``force`` is false.
+    geomtrack.atomic.OutputError
+        ``path`` is a folder, its folder is not writable, ``force`` would
+        replace a file geomtrack did not write, or the disk filled up.
     """
     path = Path(path)
-    refuse_existing(path, force=force)
+    check_writable(path, force=force)
     # free-text lines carry no '=': the reader takes '# key = value' lines as provenance
     lines = ["# geomtrack rods: two clamped Cosserat rods (PyElastica), bottom clamp turned.",
              "# torque_top/bottom: clamp reactions about the axis, positive along the twist;",
@@ -122,7 +125,7 @@ def write_rods_csv(path, result, *, force=False):
     for row in cols:
         lines.append(",".join(f"{v:.9g}" for v in row))
     text = "\n".join(lines) + "\n"
-    with atomic_path(path, force=force) as tmp:
+    with write_errors(path), atomic_path(path, force=force) as tmp:
         with open(tmp, "w") as fh:
             fh.write(text)
     return path

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_paths
+from .atomic import atomic_paths, check_writable, write_errors
 from .errors import GeomtrackError
 
 __all__ = ["TableError", "json_safe", "to_json", "sidecar_path", "write_table",
@@ -119,8 +119,9 @@ def write_table(path, columns, *, meta=None, units=None, force=False, na_rep="")
     units : dict of str to str, optional
         The unit of each column, written to the sidecar as ``units``.
     force : bool
-        Replace existing files; without it an existing table or sidecar is
-        refused before anything is written.
+        Replace existing files that geomtrack wrote
+        (:func:`geomtrack.atomic.refuse_foreign`); without it an existing table
+        or sidecar is refused before anything is written.
     na_rep : str
         How NaN is written (default an empty field).
 
@@ -140,7 +141,9 @@ def write_table(path, columns, *, meta=None, units=None, force=False, na_rep="")
     targets = [path]
     if meta is not None or units is not None:
         targets.append(sidecar_path(path))
-    with atomic_paths(targets, force=force) as tmps:
+    for target in targets:
+        check_writable(target, force=force)
+    with write_errors(path), atomic_paths(targets, force=force) as tmps:
         write_table_to(tmps[0], columns, sidecar=tmps[1] if len(tmps) > 1 else None,
                        meta=meta, units=units, na_rep=na_rep, name=path)
     return path

@@ -108,6 +108,15 @@ def test_existing_result_is_refused_before_the_run_and_force_overwrites(case, fa
                                 "--no-progress"], capsys)
     assert code == 2 and "r.h5 exists" in stderr and "--force" in stderr
     assert calls == [] and out.read_bytes() == b"old"
+    # --force replaces only a geomtrack file (changed on purpose): refused before the run
+    code, _, stderr = run(["measure", case / "scene.toml", case / "frames", "--out", out,
+                           "--force", "--no-progress"], capsys)
+    assert code == 2 and "r.h5 is not replaced, even with --force" in stderr
+    assert calls == [] and out.read_bytes() == b"old"
+    out.unlink()
+    code, _, _ = run(["measure", case / "scene.toml", case / "frames", "--out", out,
+                      "--no-progress"], capsys)
+    assert code == 0
     code, _, _ = run(["measure", case / "scene.toml", case / "frames", "--out", out,
                       "--force", "--no-progress"], capsys)
     assert code == 0 and len(read_result(out)) == 6

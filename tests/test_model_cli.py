@@ -105,8 +105,16 @@ def test_refuses_to_overwrite_without_force_and_leaves_no_temp_files(paper, tmp_
     assert main(["model", str(paper), "--to-deg", "10", "--out", str(out)]) == 2
     assert out.read_text() == "keep me"
     assert "--force" in capsys.readouterr().err
+    # --force replaces only a file geomtrack wrote: this one is kept (changed on purpose)
+    assert main(["model", str(paper), "--to-deg", "10", "--out", str(out), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "curve.csv is not replaced, even with --force" in err and len(err.splitlines()) == 1
+    assert out.read_text() == "keep me"
+    out.unlink()
+    assert main(["model", str(paper), "--to-deg", "5", "--out", str(out)]) == 0
     assert main(["model", str(paper), "--to-deg", "10", "--out", str(out), "--force"]) == 0
     assert out.read_text().startswith("theta_deg,contact,")
+    assert len(out.read_text().splitlines()) == 1 + 11      # the new curve, 0..10 deg
     assert sorted(p.name for p in tmp_path.iterdir()) == ["curve.csv", "curve.json",
                                                            "scene.toml"]
 

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import geomtrack.model as model
+from geomtrack.atomic import OutputError
 from geomtrack import __version__
 from geomtrack.cli import main
 from geomtrack.comparison import REF_MODEL, REF_TRUTH, compare
@@ -201,8 +202,17 @@ def test_force_replaces_and_a_failure_leaves_the_old_report(tmp_path, comparison
     out = tmp_path / "r"
     out.mkdir()
     (out / "stale.txt").write_text("old")
-    write_report(comparison, out, force=True)
-    assert not (out / "stale.txt").exists() and (out / "report.md").exists()
+    # a folder geomtrack did not write is not replaced, even with force (changed on purpose)
+    with pytest.raises(OutputError, match="r is not replaced, even with --force"):
+        write_report(comparison, out, force=True)
+    assert sorted(p.name for p in out.iterdir()) == ["stale.txt"]
+    (out / "stale.txt").unlink()
+    out.rmdir()
+    write_report(comparison, out)
+    (out / "report.md").write_text("the earlier report")
+    write_report(comparison, out, force=True)      # an earlier report: replaced
+    assert (out / "report.md").read_text() != "the earlier report"
+    assert (out / ".geomtrack-folder").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
 
     import geomtrack.report as rep

@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
+from geomtrack.atomic import OutputError
 import geomtrack.results as results
 from geomtrack.results import (COLUMNS, FORMAT, MeasureResult, ResultError, read_result,
                                write_result)
@@ -101,6 +102,12 @@ def test_existing_outputs_are_refused_without_force(tmp_path):
         write_result(make_result(), out, csv=out_csv)
     assert not out.exists(), "nothing may be written when one output is refused"
     assert out_csv.read_text() == "precious"
+    # --force replaces only files geomtrack wrote: not this one
+    with pytest.raises(OutputError, match="r.csv is not replaced, even with --force"):
+        write_result(make_result(), out, csv=out_csv, force=True)
+    assert not out.exists() and out_csv.read_text() == "precious"
+    out_csv.unlink()
+    write_result(make_result(), out, csv=out_csv)
     write_result(make_result(seed=1), out, csv=out_csv, force=True)
     assert read_result(out).L_B_mm[3] == make_result(seed=1).L_B_mm[3]
     assert out_csv.read_text().startswith("frame,")
@@ -119,7 +126,7 @@ def test_a_failing_write_leaves_nothing_behind(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(results, "_write_csv", broken)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(OutputError, match="cannot write .*r.h5: disk full"):
         write_result(make_result(), out, csv=tmp_path / "r.csv", force=True)
     assert out.read_bytes() == before, "the old result must survive a failed overwrite"
     assert sorted(os.listdir(tmp_path)) == ["r.h5"], "no temporary or partial file left"
