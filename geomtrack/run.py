@@ -34,7 +34,9 @@ import inspect
 import math
 import multiprocessing
 import platform
+import signal
 import sys
+import threading
 import warnings
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -172,6 +174,9 @@ _WORKER = {}
 
 
 def _init_worker(spec, view, scene, options, measure_frame):
+    # Ctrl-C is the parent's to handle (one line, exit status 130): a worker
+    # ignores it rather than print its own traceback.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Each process opens the frame source itself (from its spec), so frames
     # are never pickled through the parent; one OpenCV thread per process
     # since the processes already share the cores.
@@ -248,7 +253,10 @@ def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, wor
     def submit(i, *args):
         # a pool already broken by an earlier frame refuses new work right here
         try:
-            return ex.submit(_work, i, *args)
+            # a worker spawned now inherits SIGINT ignored, so a Ctrl-C while it
+            # starts (before _init_worker runs) prints no traceback from it either
+            with _sigint_ignored():
+                return ex.submit(_work, i, *args)
         except BrokenProcessPool as exc:
             first = pending[0][0] if pending else i
             raise died(first) from exc
@@ -271,6 +279,18 @@ def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, wor
             yield oldest()
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    if threading.current_thread() is not threading.main_thread():
+        yield      # only the main thread may set handlers (and receives SIGINT)
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 class _Done:
