@@ -38,6 +38,7 @@ import numpy as np
 
 from .curves import MJ_PER_J, NMM_PER_NM, Curves, model_curves
 from .errors import GeomtrackError
+from .scene import LIMITS
 
 __all__ = ["CompareError", "Residual", "TorqueComparison",
            "TorqueControl", "Comparison", "TorqueRecord", "read_torque_csv",
@@ -292,6 +293,10 @@ def _parse_pair(text, what, where):
     return items
 
 
+#: The largest twist angle of a torque record, degrees: the scene's own bound.
+_TWIST_LIMIT_DEG = LIMITS["twist.angle_deg"][1]
+
+
 def read_torque_record(path, *, columns=None, units=None):
     """Read a torque record (angle and torque per sample) in whatever usual form.
 
@@ -325,8 +330,9 @@ def read_torque_record(path, *, columns=None, units=None):
     CompareError
         The file cannot be read, has no angle or torque column, a unit that is
         not known (the message names the column), a value that is not a finite
-        number, fewer than two rows, or decreasing angles; the message names the
-        file, the line and the value.
+        number, an angle beyond +-1e7 degrees (the scene's range; in its unit
+        converted), fewer than two rows, or decreasing angles; the message names
+        the file, the line and the value. No row is ever left out.
     """
     p = Path(path)
     where = f"torque record {p}"
@@ -423,6 +429,14 @@ def read_torque_record(path, *, columns=None, units=None):
             comma_used |= decimal_comma and "," in cell
             row.append(value)
         row = [row[0] * factors[0], row[1] * factors[1]]
+        # a row the model cannot be evaluated at is an error, never silently left out
+        if not (math.isfinite(row[0]) and abs(row[0]) <= _TWIST_LIMIT_DEG):
+            raise CompareError(f"{where}, line {lineno}: {names[0]} = {cells[idx[0]]!r} "
+                               f"is {row[0]!r} deg: expected a twist angle within "
+                               f"+-{_TWIST_LIMIT_DEG:g} deg (the scene's range)")
+        if not math.isfinite(row[1]):
+            raise CompareError(f"{where}, line {lineno}: {names[1]} = {cells[idx[1]]!r} "
+                               "is not a finite torque in N mm")
         if theta and row[0] < theta[-1]:
             raise CompareError(f"{where}, line {lineno}: theta_deg = {row[0]!r} is below "
                                f"{theta[-1]!r} on line {lines[-1]}: expected "
@@ -474,6 +488,10 @@ def _torque_arrays(torque, columns=None, units=None):
                            "expected two arrays of the same length, at least two")
     if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(m))):
         raise CompareError("torque arrays hold a NaN or infinite value")
+    if np.any(np.abs(theta) > _TWIST_LIMIT_DEG):
+        i = int(np.argmax(np.abs(theta) > _TWIST_LIMIT_DEG))
+        raise CompareError(f"torque arrays: theta_deg[{i}] = {theta[i]!r}: expected a twist "
+                           f"angle within +-{_TWIST_LIMIT_DEG:g} deg (the scene's range)")
     if np.any(np.diff(theta) < 0):
         i = int(np.argmax(np.diff(theta) < 0)) + 1
         raise CompareError(f"torque arrays: theta_deg[{i}] = {theta[i]!r} is below "
