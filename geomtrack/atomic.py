@@ -258,10 +258,6 @@ def refuse_inputs(outputs, inputs):
             continue
         real = Path(os.path.realpath(os.fspath(out)))
         for name, spec, paths, pattern in ins:
-            if pattern is not None and fnmatch.fnmatch(str(real),
-                                                       os.path.realpath(pattern)):
-                raise OutputError(f"{opt} {out} matches the input {name} {spec}: "
-                                  "choose an output outside the inputs")
             for p in paths:
                 if real == p:
                     how = "is"
@@ -274,6 +270,10 @@ def refuse_inputs(outputs, inputs):
                 raise OutputError(f"{opt} {out} {how} the input {name} {spec}: "
                                   "choose an output outside the inputs (not replaced, "
                                   "even with --force)")
+            if pattern is not None and fnmatch.fnmatch(str(real),
+                                                       os.path.realpath(pattern)):
+                raise OutputError(f"{opt} {out} matches the input {name} {spec}: "
+                                  "choose an output outside the inputs")
 
 
 # --- what --force may replace -------------------------------------------------------
@@ -442,26 +442,38 @@ def write_errors(path, *, hdf5=False):
 
 @contextmanager
 def hdf5_for_writing(path):
-    """An h5py file open for writing that is closed before the block's end returns.
+    """An h5py file built in memory, written to ``path`` in one go when the block ends.
 
-    A failed flush or close (a full disk) is raised once, after every handle is
-    released, so the temporary can then be removed safely.
+    HDF5 on a full disk fails while flushing its caches, then again while
+    releasing every object, and can end in a segmentation fault; built in
+    memory, the file reaches the disk with one plain write, whose failure is
+    an ordinary ``OSError`` (then turned into one line by :func:`write_errors`).
+    Outputs of the package are tables, small enough for memory.
+
+    Yields
+    ------
+    f : h5py.File
+        Open for writing; nothing reaches ``path`` if the block raises.
     """
+    import io
+
     import h5py
 
-    f = h5py.File(path, "w")
+    buf = io.BytesIO()
+    f = h5py.File(buf, "w")
     try:
         yield f
     except BaseException:
         try:
             f.close()
-        except Exception:
+        except Exception:     # the block's own error is the one to report
             pass
         raise
-    try:
-        f.flush()
-    finally:
-        f.close()
+    f.close()
+    with open(path, "wb") as fh:
+        fh.write(buf.getbuffer())
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def refuse_existing(path, *, force):
