@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import geomtrack.model as model
+from geomtrack.atomic import OutputError
 from geomtrack.cli import main
 from geomtrack.demo import demo_scene, run_demo
 from geomtrack.results import read_result
@@ -75,8 +76,13 @@ def test_demo_refuses_a_folder_that_is_not_its_own(tmp_path, capsys):
 
 def test_demo_replaces_an_earlier_demo(small_demo):
     scene, out, _ = small_demo
-    (out / "leftover.txt").write_text("from the earlier run")
+    # a file the demo did not write makes the folder not the demo's (changed on purpose:
+    # it used to be deleted with the folder)
+    (out / "leftover.txt").write_text("from the user")
     tiny = scene.replace(twist_step_deg=90.0, twist_count=3)
+    with pytest.raises(OutputError, match="leftover.txt"):
+        run_demo(out, scene=tiny, progress=False, force=True)
+    assert (out / "leftover.txt").read_text() == "from the user"
+    (out / "leftover.txt").unlink()
     run_demo(out, scene=tiny, progress=False)
-    assert not (out / "leftover.txt").exists()
     assert len(read_result(out / "result.h5").theta_deg) == 3
