@@ -485,3 +485,16 @@ def test_ctrl_c_while_workers_start_is_one_line_and_status_130(tmp_path, delay):
     assert err.strip().splitlines() == ["geomtrack measure: interrupted"], err
     assert not (tmp_path / "r.h5").exists()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_model_csv_on_a_real_full_disk_is_one_line_and_keeps_the_old_curve(case, mounted,
+                                                                           capsys):
+    disk = mounted("size=64k", "small")
+    out = disk / "c.csv"
+    assert cli(["model", case / "scene.toml", "--to-deg", "10", "--out", out], capsys)[0] == 0
+    before = {p.name: p.read_bytes() for p in disk.iterdir()}
+    # 1801 angles of every column: far more than the 64 kB of the disk
+    code, _, err = cli(["model", case / "scene.toml", "--out", out, "--force"], capsys)
+    assert code == 2
+    one_line_error(err, "No space left on device")
+    assert {p.name: p.read_bytes() for p in disk.iterdir()} == before

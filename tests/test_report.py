@@ -578,3 +578,25 @@ def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_p
     # (the record's 0.15 N mm offset makes it ~1/950 of the model's, printed to 2 digits)
     assert re.search(r"about 1/(9|10)\d\d of the model's torque", err), err
     assert "N m read as N mm" in err and "--torque-units deg,Nm" in err
+
+
+def test_a_full_disk_while_writing_the_report_keeps_the_old_one(tmp_path, comparison,
+                                                                monkeypatch):
+    import errno
+
+    import geomtrack.report as rep
+
+    out = tmp_path / "r"
+    write_report(comparison, out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def full(cmp, figures):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(rep, "_markdown", full)
+    with pytest.raises(OutputError) as info:
+        write_report(comparison, out, force=True)
+    msg = str(info.value)
+    assert "\n" not in msg and str(out) in msg and "No space left on device" in msg
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
