@@ -93,7 +93,9 @@ def test_csv_write_is_atomic(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(os, "replace", broken)
-    with pytest.raises(OSError):
+    from geomtrack.atomic import OutputError  # a write error is one line naming the file
+
+    with pytest.raises(OutputError, match="r.csv: disk full"):
         write_rods_csv(path, fake_result(seed=2), force=True)
     assert path.read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv"]
