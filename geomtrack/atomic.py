@@ -13,11 +13,24 @@ before any work, so all verbs create missing output folders the same way (and
 too).
 :func:`output_format` picks a file's format from its extension, the one
 convention for every output.
+
+Before any long work every verb also checks each output
+(:func:`check_writable`): a folder where a file is expected, an existing
+output without ``force``, an existing output this package did not write
+(:func:`refuse_foreign`: ``force`` replaces only geomtrack's own files and
+marked folders), and a folder where no file can be made (a probe file of the
+writers' temporary name is created and removed there). :func:`refuse_inputs`
+refuses an output that is, contains or lies inside one of the run's inputs,
+``force`` or not. Temporaries are named ``.NAME.geomtrack-tmp-PID-XXXX`` and
+get the mode the umask gives; those of processes that are gone are removed
+by the next writer in that folder (:func:`clean_stale`). An error of the file
+system while writing (a full disk) is one :class:`OutputError` naming the
+output (:func:`write_errors`); HDF5 files are built in memory and written in
+one go (:func:`hdf5_for_writing`), so a full disk cannot crash h5py.
 """
 
 from __future__ import annotations
 
-import errno
 import fnmatch
 import glob
 import json
@@ -35,7 +48,7 @@ __all__ = ["OutputError", "refuse_existing", "commit", "atomic_path", "atomic_pa
            "atomic_folder", "ensure_parent", "output_format", "FORMATS", "TMP_TAG",
            "temp_name", "clean_stale", "check_writable", "check_folder_writable",
            "refuse_inputs", "is_geomtrack_file", "refuse_foreign", "mark_folder",
-           "folder_is_ours", "write_errors"]
+           "folder_is_ours", "write_errors", "hdf5_for_writing", "MARKER"]
 
 #: What every temporary name of the package carries: ``.NAME.geomtrack-tmp-PID-XXXX``.
 TMP_TAG = ".geomtrack-tmp-"

@@ -8,7 +8,6 @@ silently dropped, a worker's traceback on Ctrl-C.
 """
 
 import errno
-import json
 import os
 import shutil
 import signal
@@ -398,19 +397,23 @@ def test_a_killed_run_leaves_nothing_the_next_run_does_not_clean(tmp_path):
 
 @pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o077, 0o600)])
 def test_outputs_have_the_mode_the_umask_gives(tmp_path, mask, mode):
-    from geomtrack.curves import closed_form_curves, write_curves
     from geomtrack.tables import write_table
 
+    from geomtrack.curves import closed_form_curves, write_curves
+    from geomtrack.scene import load_scene
+
+    curves = closed_form_curves(load_scene(F / "scene.toml").pair(), np.arange(5.0))
     old = os.umask(mask)
     try:
         write_result(make_result(), tmp_path / "r.h5", csv=tmp_path / "r.csv")
+        write_curves(curves, tmp_path / "c.h5")
         write_table(tmp_path / "t.csv", {"a": [1.0]}, meta={"k": 1})
         folder = tmp_path / "f"
         with atomic.atomic_folder(folder) as tmp:
             (tmp / "x.txt").write_text("x")
     finally:
         os.umask(old)
-    for name in ("r.h5", "r.csv", "r.json", "t.csv", "t.json", "f/x.txt"):
+    for name in ("r.h5", "r.csv", "r.json", "c.h5", "t.csv", "t.json", "f/x.txt"):
         assert (tmp_path / name).stat().st_mode & 0o777 == mode, name
     assert folder.stat().st_mode & 0o777 == 0o777 & ~mask
 
