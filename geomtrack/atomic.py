@@ -65,6 +65,15 @@ class OutputError(GeomtrackError, ValueError):
 
 
 def _umask():
+    # read where the kernel says it (Linux), so that no other thread ever sees the
+    # umask set to 0 for the instant os.umask needs to read it
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0)
     os.umask(mask)
     return mask

@@ -34,11 +34,14 @@ def _user_errors():
 
 def scene_inputs(scene, path):
     """The files a scene reads: ``[(name, path)]`` for :func:`geomtrack.atomic.refuse_inputs`."""
-    from .scene import _resolve
+    from pathlib import Path
 
     found = [("scene", path)]
     if scene.twist.angles_csv is not None:
-        found.append(("twist.angles_csv", _resolve(scene.path, scene.twist.angles_csv)))
+        angles = Path(scene.twist.angles_csv)   # relative to the scene file, as it is read
+        if not angles.is_absolute() and scene.path is not None:
+            angles = Path(scene.path).parent / angles
+        found.append(("twist.angles_csv", angles))
     if scene.torque_csv_path() is not None:
         found.append(("torque.csv", scene.torque_csv_path()))
     return found
