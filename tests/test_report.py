@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import geomtrack.model as model
+from geomtrack.atomic import OutputError
 from geomtrack import __version__
 from geomtrack.cli import main
 from geomtrack.comparison import REF_MODEL, REF_TRUTH, compare
@@ -201,8 +202,17 @@ def test_force_replaces_and_a_failure_leaves_the_old_report(tmp_path, comparison
     out = tmp_path / "r"
     out.mkdir()
     (out / "stale.txt").write_text("old")
-    write_report(comparison, out, force=True)
-    assert not (out / "stale.txt").exists() and (out / "report.md").exists()
+    # a folder geomtrack did not write is not replaced, even with force (changed on purpose)
+    with pytest.raises(OutputError, match="r is not replaced, even with --force"):
+        write_report(comparison, out, force=True)
+    assert sorted(p.name for p in out.iterdir()) == ["stale.txt"]
+    (out / "stale.txt").unlink()
+    out.rmdir()
+    write_report(comparison, out)
+    (out / "report.md").write_text("the earlier report")
+    write_report(comparison, out, force=True)      # an earlier report: replaced
+    assert (out / "report.md").read_text() != "the earlier report"
+    assert (out / ".geomtrack-folder").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
 
     import geomtrack.report as rep
@@ -568,3 +578,25 @@ def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_p
     # (the record's 0.15 N mm offset makes it ~1/950 of the model's, printed to 2 digits)
     assert re.search(r"about 1/(9|10)\d\d of the model's torque", err), err
     assert "N m read as N mm" in err and "--torque-units deg,Nm" in err
+
+
+def test_a_full_disk_while_writing_the_report_keeps_the_old_one(tmp_path, comparison,
+                                                                monkeypatch):
+    import errno
+
+    import geomtrack.report as rep
+
+    out = tmp_path / "r"
+    write_report(comparison, out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def full(cmp, figures):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(rep, "_markdown", full)
+    with pytest.raises(OutputError) as info:
+        write_report(comparison, out, force=True)
+    msg = str(info.value)
+    assert "\n" not in msg and str(out) in msg and "No space left on device" in msg
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
