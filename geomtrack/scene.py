@@ -362,6 +362,17 @@ class Scene:
         if tw.angles_csv is None and tw.step_deg is None:
             raise SceneError("[twist] is missing the required key 'step_deg' "
                              "(or 'angles_csv')")
+        if tw.angles_from_csv is not None:
+            n = len(tw.angles_from_csv)
+            if tw.count is not None and tw.count != n:
+                raise SceneError(f"twist.count = {tw.count} but twist.angles_csv = "
+                                 f"{tw.angles_csv!r} lists {n} angles: expected the same "
+                                 "number (or no count)")
+            k = _direction_change(tw.angles_from_csv)
+            if k is not None:  # a Twist built in Python, not read by _read_angles
+                raise SceneError(f"twist.angles_csv: angle {k} ({tw.angles_from_csv[k]!r}) "
+                                 f"turns back after {tw.angles_from_csv[k - 1]!r}: expected "
+                                 "angles that only increase or only decrease")
         r = self.render
         if r is not None:
             if r.px_per_mm is None and self.camera.px_per_mm is None:
@@ -645,15 +656,19 @@ def scene_from_dict(raw, *, path=None):
 
 
 def _read_angles(path, name):
+    """The angles of ``twist.angles_csv``: UTF-8 text (a byte-order mark is allowed),
+    one angle in degrees per line, an optional header line, ``#`` comments; the
+    first column of a CSV. Repeated angles are replicates; the list must not change
+    direction."""
     if not isinstance(name, str):
         raise SceneError(f"twist.angles_csv = {name!r}: expected a file name")
     p = _resolve(path, name)
     try:
-        text = p.read_text()
+        text = _utf8_text(p.read_bytes(), f"twist.angles_csv = {name!r}: {p}")
     except OSError as exc:
-        raise SceneError(f"twist.angles_csv = {name!r}: cannot read {p}: {exc.strerror}") \
-            from None
-    angles = []
+        raise SceneError(f"twist.angles_csv = {name!r}: cannot read {p}: "
+                         f"{exc.strerror or exc}") from None
+    angles, lines = [], []
     for i, line in enumerate(text.splitlines(), 1):
         line = line.split("#", 1)[0].strip().rstrip(",")
         if not line:
@@ -672,9 +687,43 @@ def _read_angles(path, name):
             raise SceneError(f"twist.angles_csv: line {i} of {p} is {line!r}, expected "
                              f"an angle within +-{LIMITS['twist.angle_deg'][1]:g} degrees")
         angles.append(value)
+        lines.append(i)
     if not angles:
         raise SceneError(f"twist.angles_csv: {p} lists no angles")
+    k = _direction_change(angles)
+    if k is not None:
+        raise SceneError(f"twist.angles_csv: line {lines[k]} of {p} is {angles[k]!r} after "
+                         f"{angles[k - 1]!r} on line {lines[k - 1]}: the twist changes "
+                         "direction; expected angles that only increase or only decrease "
+                         "(repeated angles are allowed)")
     return tuple(angles)
+
+
+def _direction_change(angles):
+    """Index of the first angle that turns back against the list's direction, or None.
+
+    The direction is that of the first step that is not zero; repeated angles
+    (replicate frames at one angle) never count as a turn.
+    """
+    d = np.diff(np.asarray(angles, dtype=float))
+    moving = np.flatnonzero(d)
+    if moving.size == 0:
+        return None
+    sign = np.sign(d[moving[0]])
+    back = np.flatnonzero(np.sign(d) == -sign)
+    return None if back.size == 0 else int(back[0]) + 1
+
+
+def _utf8_text(data, what):
+    """``data`` decoded as UTF-8 with an optional byte-order mark; SceneError else."""
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        hint = ""
+        if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
+            hint = " (it starts with a UTF-16 byte-order mark: save it as UTF-8)"
+        raise SceneError(f"{what} is not UTF-8 text: byte 0x{data[exc.start]:02x} at "
+                         f"offset {exc.start} cannot be decoded{hint}") from None
 
 
 def load_scene(path):
@@ -699,8 +748,10 @@ def load_scene(path):
         data = p.read_bytes()
     except OSError as exc:
         raise SceneError(f"cannot read scene file {p}: {exc.strerror}") from None
+    # TOML is UTF-8; a byte-order mark (as some Windows editors write) is skipped
+    text = _utf8_text(data, f"scene file {p}")
     try:
-        raw = tomllib.loads(data.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{p} is not valid TOML: {exc}") from None
     return scene_from_dict(raw, path=p)

@@ -1,6 +1,7 @@
 """The scene file reader: strict validation of the contract of docs/scene_format.md."""
 
 import math
+import re
 import warnings
 
 import numpy as np
@@ -340,3 +341,90 @@ def test_replace_checks_every_key_again(make_scene):
                                  ("twist_step_deg", 1e308, "twist.step_deg")):
         with pytest.raises(SceneError, match=culprit.replace(".", r"\.")):
             scene.replace(**{item: value})
+
+
+# --- the text of angles_csv and scene.toml ---------------------------------------
+def _angles_scene(tmp_path, scene_raw, data, **twist):
+    (tmp_path / "angles.csv").write_bytes(data)
+    raw = scene_raw(twist__step_deg=None, twist__start_deg=None,
+                    twist__angles_csv="angles.csv",
+                    **{f"twist__{k}": v for k, v in twist.items()})
+    return scene_from_dict(raw, path=tmp_path / "scene.toml")
+
+
+def test_an_angles_csv_that_is_not_utf8_is_a_scene_error_naming_the_key(tmp_path, scene_raw):
+    with pytest.raises(SceneError, match=r"twist\.angles_csv.*not UTF-8.*0xff at offset 4"):
+        _angles_scene(tmp_path, scene_raw, b"0\n1\n\xff2\n")
+    # UTF-16 (as some spreadsheets save "Unicode text") is named as such
+    with pytest.raises(SceneError, match=r"twist\.angles_csv.*UTF-16"):
+        _angles_scene(tmp_path, scene_raw, "0\n1\n2\n".encode("utf-16"))
+
+
+def test_a_utf8_byte_order_mark_is_not_a_header(tmp_path, scene_raw):
+    # before, the mark made "\ufeff0" unparsable and the first angle was skipped
+    scene = _angles_scene(tmp_path, scene_raw, "\ufeff0\n1.5\n3\n".encode())
+    np.testing.assert_array_equal(scene.angles_deg(), [0.0, 1.5, 3.0])
+    scene = _angles_scene(tmp_path, scene_raw, "\ufefftheta_deg\n0\n1.5\n".encode())
+    np.testing.assert_array_equal(scene.angles_deg(), [0.0, 1.5])
+
+
+@pytest.mark.parametrize("angles, line", [
+    ([0, 1, 2, 1.5], 4), ([0, 1, 1, 2, 2, 0], 6), ([5, 4, 4, 4.5], 4), ([0, 0, 1, 0], 4)])
+def test_an_angle_list_that_changes_direction_names_the_line(tmp_path, scene_raw, angles,
+                                                             line):
+    data = ("theta_deg\n" + "\n".join(repr(float(a)) for a in angles) + "\n").encode()
+    # the header is line 1: angle k (from 0) is on line k + 2
+    with pytest.raises(SceneError, match=rf"twist\.angles_csv: line {line + 1} .*changes "
+                                         "direction"):
+        _angles_scene(tmp_path, scene_raw, data)
+
+
+@pytest.mark.parametrize("angles", [[0, 0, 1, 1, 1, 2], [3, 2, 2, 1], [200, 200, 200], [4]])
+def test_repeated_angles_are_replicates_and_allowed(tmp_path, scene_raw, angles):
+    data = "\n".join(repr(float(a)) for a in angles).encode()
+    scene = _angles_scene(tmp_path, scene_raw, data)
+    np.testing.assert_array_equal(scene.angles_deg(), angles)
+
+
+def test_count_is_checked_against_the_angle_list(tmp_path, scene_raw):
+    data = "\n".join(str(a) for a in range(61)).encode()
+    with pytest.raises(SceneError, match=r"twist\.count = 60 but twist\.angles_csv .*61 "
+                                         "angles"):
+        _angles_scene(tmp_path, scene_raw, data, count=60)
+    assert _angles_scene(tmp_path, scene_raw, data, count=61).angles_deg().size == 61
+
+
+def test_a_twist_built_in_python_that_turns_back_is_refused(make_scene):
+    scene = make_scene()
+    from geomtrack.scene import Twist
+    with pytest.raises(SceneError, match="turns back"):
+        scene.replace(twist=Twist(angles_csv="a.csv", angles_from_csv=(0.0, 2.0, 1.0)))
+
+
+def test_a_scene_file_with_a_byte_order_mark_loads(tmp_path, paper_toml):
+    path = tmp_path / "scene.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + paper_toml.read_bytes())
+    assert load_scene(path).to_dict() == load_scene(paper_toml).to_dict()
+
+
+def test_a_scene_file_that_is_not_utf8_names_the_file_and_byte(tmp_path, paper_toml):
+    path = tmp_path / "scene.toml"
+    path.write_bytes(paper_toml.read_bytes().replace(b"[clamps]", b"[cl\xe4mps]"))
+    with pytest.raises(SceneError, match=r"scene file .*scene\.toml is not UTF-8 text: "
+                                         "byte 0xe4"):
+        load_scene(path)
+
+
+@pytest.mark.parametrize("key", ["filament__radius_mm", "filament__relaxed_length_mm",
+                                 "filament__shear_modulus_MPa", "clamps__separation_mm",
+                                 "clamps__distance_mm", "camera__px_per_mm"])
+@pytest.mark.parametrize("value", [0.0, 5e-324, 1e-308, 1e308, math.inf, 10 ** 400])
+def test_denormal_and_huge_values_name_the_scene_key_not_an_si_quantity(scene_raw, key,
+                                                                      value):
+    name = key.replace("__", ".")
+    with pytest.raises(SceneError) as info:
+        scene_from_dict(scene_raw(**{key: value}))
+    text = str(info.value)
+    assert text.startswith(name + " = "), text
+    # the model's own names (R0 = 0.0 m, mu = inf Pa) never reach the user
+    assert not re.search(r"\b(R0|L0|L|W|mu) = ", text), text
