@@ -21,7 +21,19 @@ from which a worker process reopens them (:func:`open_frames` of the spec), so
 frames need not be pickled from one process to another.
 
 Frames come back in their native dtype (uint8, uint16 or float) as 2-D grey
-arrays or (H, W, 3) arrays in RGB order; an alpha channel is dropped. For
+arrays or (H, W, 3) arrays in RGB order; an alpha channel is dropped. Frames of
+another integer dtype (int64 from numpy, int16 or int32 from HDF5 or TIFF) hold
+grey levels with no bit depth of their own: the source takes the depth from
+frame 0's levels, 8 bit (uint8) when they lie in 0..255, else 16 bit (uint16) when
+they lie in 0..65535, and returns every frame in that dtype with its levels
+unchanged (not rescaled: a level of 200 stays 200, so saturation at 255 is still
+seen). Negative levels, or levels beyond 16 bit, are a :class:`FrameError`; so is
+a later frame whose levels leave the depth frame 0 chose.
+
+A file that was cut short (a partial copy or write) is a :class:`FrameError` for
+that frame, not a frame with a grey band: a JPEG, also each frame of a
+Motion-JPEG video, must have its end-of-image marker (FF D9) after its image data,
+a PNG its IEND chunk, and a decoded image the size its header states. For
 measurement :meth:`FrameSource.grey` converts colour to grey with the ITU-R
 BT.601 luma weights, ``Y = 0.299 R + 0.587 G + 0.114 B`` (OpenCV's
 ``cvtColor``, the dtype unchanged: its fixed-point weights round to within
@@ -31,7 +43,9 @@ goes through numpy).
 
 from __future__ import annotations
 
+import errno
 import glob as _glob
+import io
 import os
 import re
 import struct
@@ -159,10 +173,17 @@ class FrameSource:
     spec = None
     _order = "RGB"  # channel order of _read's colour frames
 
+    _cast = None       # the unsigned dtype other integer frames are returned in
+    _raw_dtype = None  # the dtype such frames are decoded in
+
     def __init__(self):
         first = self._checked_read(0, check=False)
         self.shape = first.shape
         self.dtype = first.dtype
+        if first.dtype.kind in "iu" and first.dtype not in (np.uint8, np.uint16):
+            self._raw_dtype = first.dtype
+            self._cast = _depth_of(first, self.name(0))
+            self.dtype = np.dtype(self._cast)
 
     # --- to be provided by subclasses -------------------------------------
     def __len__(self):  # pragma: no cover - abstract
@@ -259,12 +280,36 @@ class FrameSource:
     def _checked_read(self, i, *, check=True):
         j = self._index(i)
         img = _normalise_channels(self._read(j), self._order)
-        if check and (img.shape != self.shape or img.dtype != self.dtype):
+        if not check:
+            return img
+        dtype = self.dtype if self._cast is None else self._raw_dtype
+        if (img.shape != self.shape or img.dtype != dtype):
             raise FrameError(
                 f"{self.name(j)} is {_shape_text(img.shape)} {img.dtype} but {self.name(0)} "
-                f"is {_shape_text(self.shape)} {self.dtype}: every frame of a sequence must "
+                f"is {_shape_text(self.shape)} {dtype}: every frame of a sequence must "
                 "have the same size and type")
+        if self._cast is not None:
+            top = np.iinfo(self._cast).max
+            lo, hi = (int(img.min()), int(img.max())) if img.size else (0, 0)
+            if lo < 0 or hi > top:
+                raise FrameError(
+                    f"{self.name(j)} has grey levels {lo} to {hi}, outside the "
+                    f"{8 * np.dtype(self._cast).itemsize}-bit range 0..{top} that "
+                    f"{self.name(0)}'s levels set for these {self._raw_dtype} frames")
+            img = img.astype(self._cast)
         return img
+
+
+def _depth_of(first, name):
+    """uint8 or uint16: the depth that holds frame 0's integer grey levels."""
+    lo, hi = (int(first.min()), int(first.max())) if first.size else (0, 0)
+    if lo < 0:
+        raise FrameError(f"{name} is {first.dtype} with grey levels down to {lo}: expected "
+                         "non-negative grey levels (0..255 or 0..65535)")
+    if hi > 65535:
+        raise FrameError(f"{name} is {first.dtype} with grey levels up to {hi}: expected "
+                         "grey levels of at most 16 bit (0..65535)")
+    return np.uint8 if hi <= 255 else np.uint16
 
 
 # --- folder, glob, list of files --------------------------------------------------
@@ -301,10 +346,19 @@ class _FileSequence(FrameSource):
             data = np.fromfile(path, dtype=np.uint8)
         except OSError as exc:
             raise FrameError(f"cannot read {self.name(i)}: {exc.strerror or exc}") from None
+        reason = _truncation(data.tobytes()) if data.size else None
+        if reason is not None:
+            raise FrameError(f"cannot decode {self.name(i)} at {path}: truncated, {reason}")
         img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
         if img is None:
             raise FrameError(f"cannot decode {self.name(i)} at {path}: not a readable "
                              "image (corrupt or truncated?)")
+        size = _size_from(io.BytesIO(data.tobytes()))
+        if size is not None and tuple(size) != img.shape[:2]:
+            # a decoder that filled in part of the image: its header knows better
+            raise FrameError(f"cannot decode {self.name(i)} at {path}: decoded "
+                             f"{img.shape[0]} x {img.shape[1]} px but its header says "
+                             f"{size[0]} x {size[1]} px (truncated?)")
         return img
 
     def _sizes(self):
@@ -315,17 +369,40 @@ class _FileSequence(FrameSource):
 
 
 def _folder_files(folder):
-    names = [e.name for e in os.scandir(folder)
-             if e.is_file() and not e.name.startswith(".")
-             and os.path.splitext(e.name)[1].lower() in IMAGE_SUFFIXES]
+    names = []
+    for e in os.scandir(folder):
+        if e.name.startswith(".") or os.path.splitext(e.name)[1].lower() not in IMAGE_SUFFIXES:
+            continue
+        path = os.path.join(folder, e.name)
+        if e.is_symlink():
+            _check_link(path)
+        if e.is_file():
+            names.append(e.name)
     names.sort(key=natural_key)
     return [os.path.join(folder, n) for n in names]
 
 
 def _glob_files(pattern):
-    paths = [p for p in _glob.glob(pattern) if os.path.isfile(p)]
+    paths = []
+    for p in _glob.glob(pattern):
+        if os.path.islink(p) and os.path.splitext(p)[1].lower() in IMAGE_SUFFIXES:
+            _check_link(p)
+        if os.path.isfile(p):
+            paths.append(p)
     paths.sort(key=natural_key)
     return paths
+
+
+def _check_link(path):
+    """A symbolic link named like a frame must lead to a file: a loop or a dangling
+    link would drop a frame silently and shift every later frame's angle."""
+    try:
+        os.stat(path)
+    except OSError as exc:
+        what = ("a symbolic link loop" if exc.errno == errno.ELOOP
+                else f"a symbolic link that cannot be followed ({exc.strerror})")
+        raise FrameError(f"{path} is {what}: remove it or point it at the frame's "
+                         "image file") from None
 
 
 # --- multi-page TIFF ---------------------------------------------------------
@@ -432,17 +509,24 @@ class _Video(FrameSource):
     """A video through cv2.VideoCapture, read sequentially, seeking when asked out of order.
 
     The frame count is the container's (CAP_PROP_FRAME_COUNT); a frame past
-    the real end of a damaged file raises FrameError when read.
+    the real end of a damaged file raises FrameError when read. A Motion-JPEG
+    frame cut short is decoded by FFmpeg as far as it goes, with the rest made
+    up, and returned as if whole: for these codecs a second capture reads each
+    frame's encoded bytes as they are (CAP_PROP_FORMAT = -1, no decoding) and a
+    frame without its end-of-image marker raises FrameError.
     """
     _order = "BGR"
+    _MJPEG_FOURCC = ("MJPG", "mjpg", "AVI1", "JPEG", "jpeg", "dmb1", "MJPA", "MJPB")
 
     def __init__(self, path):
         self._path = str(path)
         self.spec = self._path
-        self._cap = None
+        self._cap = self._raw = None
         cap = self._open()
         n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
         self._fps = float(cap.get(cv2.CAP_PROP_FPS))
+        code = int(cap.get(cv2.CAP_PROP_FOURCC))
+        self._mjpeg = code.to_bytes(4, "little").decode("latin-1") in self._MJPEG_FOURCC
         if n <= 0:
             self.close()
             raise FrameError(f"{self._path}: OpenCV reports no frames in this video")
@@ -484,16 +568,47 @@ class _Video(FrameSource):
             self._next = -1  # position unknown: seek next time
             raise FrameError(f"cannot decode {self.name(i)} of {self._path}")
         self._next = i + 1
+        reason = self._packet_truncation(i)
+        if reason is not None:
+            raise FrameError(f"cannot decode {self.name(i)} of {self._path}: truncated, "
+                             f"{reason}")
         return img
 
+    def _packet_truncation(self, i):
+        """Why Motion-JPEG frame i's encoded bytes are cut short, or None."""
+        if not self._mjpeg:
+            return None
+        if self._raw is not None and i < self._raw_next:
+            self._raw.release()  # behind: start again (a packet costs no decoding)
+            self._raw = None
+        if self._raw is None:
+            raw = cv2.VideoCapture(self._path)
+            if not raw.isOpened() or not raw.set(cv2.CAP_PROP_FORMAT, -1):
+                raw.release()
+                self._mjpeg = False  # this backend cannot hand out packets: no check
+                return None
+            self._raw, self._raw_next = raw, 0
+        # FFmpeg's seek in this raw mode lands on another packet than asked (tried
+        # with OpenCV 5.1): the packets before i are read and dropped instead
+        while self._raw_next <= i:
+            ok, packet = self._raw.read()
+            if not ok or packet is None:
+                self._raw.release()
+                self._raw = None
+                return None  # the decoded read succeeded: nothing to say against it
+            self._raw_next += 1
+        return _truncation(np.asarray(packet, np.uint8).tobytes())
+
     def close(self):
-        if self._cap is not None:
-            self._cap.release()
-            self._cap = None
+        for name in ("_cap", "_raw"):
+            cap = getattr(self, name, None)
+            if cap is not None:
+                cap.release()
+                setattr(self, name, None)
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        state["_cap"] = None
+        state["_cap"] = state["_raw"] = None
         return state
 
 
@@ -664,24 +779,80 @@ def image_size(path):
     """
     try:
         with open(path, "rb") as f:
-            head = f.read(32)
-            if head.startswith(b"\x89PNG\r\n\x1a\n") and head[12:16] == b"IHDR":
-                w, h = struct.unpack(">II", head[16:24])
-                return h, w
-            if head[:2] == b"BM" and len(head) >= 26:
-                dib = struct.unpack("<I", head[14:18])[0]
-                if dib == 12:
-                    w, h = struct.unpack("<HH", head[18:22])
-                else:
-                    w, h = struct.unpack("<ii", head[18:26])
-                return abs(h), abs(w)
-            if head[:2] == b"\xff\xd8":
-                return _jpeg_size(f)
-            if head[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"):
+            size = _size_from(f)
+            if size is not None:
+                return size
+            f.seek(0)
+            if f.read(4) in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"):
                 sizes = _tiff_sizes(path, first_only=True)
                 return sizes[0] if sizes else None
     except (OSError, ValueError, struct.error):
         return None
+    return None
+
+
+def _size_from(f):
+    """(height, width) from the header of a PNG, BMP or JPEG in the open binary
+    file ``f`` (a file or io.BytesIO), or None for another format or a damaged one."""
+    try:
+        head = f.read(32)
+        if head.startswith(b"\x89PNG\r\n\x1a\n") and head[12:16] == b"IHDR":
+            w, h = struct.unpack(">II", head[16:24])
+            return h, w
+        if head[:2] == b"BM" and len(head) >= 26:
+            dib = struct.unpack("<I", head[14:18])[0]
+            if dib == 12:
+                w, h = struct.unpack("<HH", head[18:22])
+            else:
+                w, h = struct.unpack("<ii", head[18:26])
+            return abs(h), abs(w)
+        if head[:2] == b"\xff\xd8":
+            return _jpeg_size(f)
+    except (OSError, ValueError, struct.error):
+        return None
+    return None
+
+
+def _truncation(data):
+    """Why the encoded image ``data`` (bytes) is cut short, or None if it is whole.
+
+    A JPEG must hold an end-of-image marker FF D9 after its first start-of-scan:
+    FF in the entropy-coded data is always followed by 00 or a restart marker, so
+    FF D9 cannot occur by chance there, and an EXIF thumbnail's own FF D9 lies
+    before the main image's scan. A PNG must hold its IEND chunk. Other formats:
+    None (their decoders fail on a short file).
+    """
+    if data[:2] == b"\xff\xd8":
+        sos = _jpeg_scan_start(data)
+        if sos is None:
+            return "the JPEG ends before its image data"
+        if data.find(b"\xff\xd9", sos) < 0:
+            return ("the JPEG has no end-of-image marker (FF D9): it ends inside its "
+                    "image data")
+        return None
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        if data.rfind(b"IEND") < 16:
+            return "the PNG has no IEND chunk: it ends inside its image data"
+    return None
+
+
+def _jpeg_scan_start(data):
+    """Offset of the first start-of-scan (FF DA) segment's data, or None."""
+    k, n = 2, len(data)
+    while k + 4 <= n:
+        if data[k] != 0xFF:
+            return None                  # not at a marker: a damaged header
+        marker = data[k + 1]
+        if marker == 0xFF:               # fill byte
+            k += 1
+            continue
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            k += 2
+            continue
+        length = struct.unpack(">H", data[k + 2:k + 4])[0]
+        if marker == 0xDA:
+            return k + 2 + length if k + 2 + length <= n else None
+        k += 2 + length
     return None
 
 

@@ -367,3 +367,138 @@ def test_fixture_stacks_open_as_their_scene_says(stack):
     assert src.shape[:2] == (r.height_px, r.width_px) or r.height_px is None
     assert src.dtype == (np.uint16 if r.bit_depth == 16 else np.uint8)
     assert src.grey(len(src) - 1).shape == src.shape[:2]
+
+
+# --- bad inputs: links, integer dtypes, files cut short ------------------------------
+@pytest.mark.parametrize("as_glob", [False, True])
+@pytest.mark.parametrize("target", ["f2.png", "nowhere.png"])
+def test_a_link_loop_or_dangling_link_among_frames_names_its_path(tmp_path, as_glob, target):
+    for i in range(2):
+        _write_bgr(tmp_path / f"f{i}.png", _frames(1)[0])
+    (tmp_path / "f2.png").symlink_to(target)
+    spec = str(tmp_path / "*.png") if as_glob else tmp_path
+    what = "loop" if target == "f2.png" else "cannot be followed"
+    with pytest.raises(FrameError, match=rf"f2\.png is a symbolic link.*{what}"):
+        open_frames(spec)
+    # a link that leads to a frame is a frame; links not named like frames are ignored
+    (tmp_path / "f2.png").unlink()
+    (tmp_path / "f2.png").symlink_to(tmp_path / "f0.png")
+    (tmp_path / "notes.txt").symlink_to("notes.txt")
+    src = open_frames(spec)
+    assert len(src) == 3
+    np.testing.assert_array_equal(src[2], src[0])
+
+
+@pytest.mark.parametrize("dtype, top, expect", [
+    (dtype, top, expect)
+    for dtype in (np.int64, np.int32, np.int16, np.uint32, np.uint64)
+    for top, expect in ((255, np.uint8), (4095, np.uint16), (65535, np.uint16))
+    if top <= np.iinfo(dtype).max])
+def test_integer_frames_of_other_dtypes_keep_their_levels_at_8_or_16_bit(dtype, top, expect):
+    rng = np.random.default_rng(1)
+    frames = rng.integers(0, top, size=(3, 10, 12), endpoint=True)
+    frames[0, 0, 0] = top                       # frame 0 spans the whole range
+    src = open_frames(frames.astype(dtype))
+    assert src.dtype == expect
+    for i in range(3):
+        assert src[i].dtype == expect and src.grey(i).dtype == expect
+        np.testing.assert_array_equal(src[i], frames[i])   # levels unchanged
+
+
+def test_integer_frames_out_of_8_or_16_bit_are_errors_naming_the_frame():
+    with pytest.raises(FrameError, match=r"frame 0 is int64 with grey levels down to -1"):
+        open_frames(np.full((2, 8, 8), -1, np.int64))
+    with pytest.raises(FrameError, match=r"frame 0 is int64 .* up to 70000.*16 bit"):
+        open_frames(np.full((2, 8, 8), 70000, np.int64))
+    frames = np.zeros((3, 8, 8), np.int64)
+    frames[0, 0, 0], frames[2, 0, 0] = 200, 300
+    src = open_frames(frames)
+    np.testing.assert_array_equal(src[1], 0)
+    with pytest.raises(FrameError, match=r"frame 2 has grey levels 0 to 300, outside the "
+                                         r"8-bit range 0\.\.255"):
+        src[2]
+
+
+def test_int64_frames_are_measured_like_the_same_uint8_frames():
+    from geomtrack.segment import as_gray
+    rng = np.random.default_rng(2)
+    frame = rng.integers(0, 255, size=(1, 16, 16), endpoint=True)
+    a, b = open_frames(frame.astype(np.uint8)), open_frames(frame.astype(np.int64))
+    # the measurement's own scaling to [0, 1] sees the same image
+    np.testing.assert_array_equal(as_gray(a.grey(0)), as_gray(b.grey(0)))
+    assert as_gray(b.grey(0)).max() == pytest.approx(frame.max() / 255)
+
+
+def _encoded(suffix, shape=(40, 56)):
+    img = cv2.GaussianBlur(_frames(1, shape)[0], (0, 0), 2)
+    ok, buf = cv2.imencode(suffix, img)
+    assert ok
+    return buf.tobytes()
+
+
+@pytest.mark.parametrize("suffix, cut", [(".jpg", 2), (".jpg", 1), (".jpg", 300),
+                                         (".png", 12), (".png", 40)])
+def test_a_frame_file_cut_short_is_unreadable_and_the_others_are_not(tmp_path, suffix, cut):
+    data = _encoded(suffix)
+    for i in range(3):
+        (tmp_path / f"f{i}{suffix}").write_bytes(data if i != 1 else data[:-cut])
+    src = open_frames(tmp_path)
+    with pytest.raises(FrameError, match=rf"frame 1 \(f1\{suffix}\).*truncated"):
+        src[1]
+    np.testing.assert_array_equal(src[2], src[0])
+
+
+def test_a_whole_jpeg_with_trailing_bytes_or_a_thumbnail_is_not_truncated(tmp_path):
+    data = _encoded(".jpg")
+    thumb = _encoded(".jpg", (8, 8))              # holds an FF D9 of its own
+    app1 = b"\xff\xe1" + (len(thumb) + 2).to_bytes(2, "big") + thumb
+    (tmp_path / "a.jpg").write_bytes(data[:2] + app1 + data[2:])
+    (tmp_path / "b.jpg").write_bytes(data + b"\x00" * 64)
+    src = open_frames(tmp_path)
+    np.testing.assert_array_equal(src[0], src[1])
+    # the same thumbnail in a JPEG whose main image is cut short: its FF D9 does not count
+    (tmp_path / "b.jpg").write_bytes(data[:2] + app1 + data[2:-100])
+    with pytest.raises(FrameError, match="no end-of-image marker"):
+        open_frames(tmp_path)[1]
+
+
+def test_a_decoded_size_other_than_the_header_is_unreadable(tmp_path, monkeypatch):
+    # a decoder that fills in only the rows it could read (older libjpeg builds)
+    for i in range(2):
+        (tmp_path / f"f{i}.png").write_bytes(_encoded(".png"))
+    src = open_frames(tmp_path)
+    real = cv2.imdecode
+    monkeypatch.setattr(cv2, "imdecode", lambda data, flags: real(data, flags)[:30])
+    with pytest.raises(FrameError, match=r"frame 1 .*decoded 30 x 56 px but its header "
+                                         r"says 40 x 56 px"):
+        src[1]
+
+
+def test_a_motion_jpeg_frame_cut_short_is_unreadable_and_the_others_are_read(tmp_path):
+    path = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (64, 48))
+    levels = [30 * k + 20 for k in range(6)]
+    for v in levels:
+        frame = np.full((48, 64, 3), v, np.uint8)
+        frame[::7] = 255 - v                    # some detail to encode
+        w.write(frame)
+    w.release()
+    data = bytearray(path.read_bytes())
+    eoi = [k for k in range(len(data) - 1) if data[k:k + 2] == b"\xff\xd9"]
+    soi = [k for k in range(len(data) - 2) if data[k:k + 3] == b"\xff\xd8\xff"]
+    assert len(eoi) == len(soi) == 6
+    mid = (soi[3] + eoi[3]) // 2
+    data[mid:eoi[3] + 2] = bytes(eoi[3] + 2 - mid)   # frame 3 lost its second half
+    path.write_bytes(bytes(data))
+    src = open_frames(path)
+    for i in (0, 1, 2, 4, 5, 1):                 # in order and by seeking back
+        assert abs(float(src.grey(i)[1:7].mean()) - levels[i]) < 4
+    with pytest.raises(FrameError, match=r"frame 3 .*truncated.*end-of-image"):
+        src[3]
+    path.write_bytes(bytes(data[:mid]))          # the file itself cut in frame 3
+    src = open_frames(path)
+    assert abs(float(src.grey(2)[1:7].mean()) - levels[2]) < 4
+    with pytest.raises(FrameError, match=r"frame 3 .*truncated"):
+        src[3]
+    with pytest.raises(FrameError, match=r"frame 4"):
+        src[4]
