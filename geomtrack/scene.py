@@ -29,7 +29,7 @@ from .errors import GeomtrackError
 
 __all__ = ["SceneError", "SceneWarning", "Scene", "Filament", "Clamps", "Twist",
            "Camera", "Torque", "Render", "load_scene", "scene_from_dict", "LIMITS",
-           "MIN_FILAMENT_PX"]
+           "MIN_FILAMENT_PX", "MAX_COUNT"]
 
 
 class SceneError(GeomtrackError, ValueError):
@@ -59,6 +59,11 @@ LIMITS = {
     "separation_over_radius": (0.0, 1e5),
     "separation_over_distance": (0.0, 1e2),
 }
+
+#: The most frames ``twist.count`` may announce: ten million (a day at over 100
+#: frames/s), which bounds the angle arrays built from it; a TOML integer itself
+#: has no size limit.
+MAX_COUNT = 10_000_000
 
 #: The narrowest filament, in pixels, that the measurement can resolve: its
 #: stretched diameter 2 R0/sqrt(L/L0) times the scale must reach this.
@@ -222,8 +227,8 @@ class Twist:
         (math.isfinite(v) and v != 0) or _raise(f"{k} = {v!r}: expected a finite, "
                                                 "non-zero angle step")) and _angle(k, v))
     angles_csv: str | None = _f(str, None)
-    count: int | None = _f(int, None, lambda k, v: v >= 1 or _raise(
-        f"{k} = {v!r}: expected a whole number >= 1"))
+    count: int | None = _f(int, None, lambda k, v: 1 <= v <= MAX_COUNT or _raise(
+        f"{k} = {_short(v)}: expected a whole number of frames from 1 to {MAX_COUNT:,}"))
     angles_from_csv: tuple | None = field(default=None, metadata={"toml": False})
 
     def angles_deg(self, n_frames=None):

@@ -7,7 +7,8 @@ import warnings
 import numpy as np
 import pytest
 
-from geomtrack.scene import (LIMITS, MIN_FILAMENT_PX, SceneError, SceneWarning, load_scene,
+from geomtrack.scene import (LIMITS, MAX_COUNT, MIN_FILAMENT_PX, SceneError, SceneWarning,
+                             load_scene,
                              scene_from_dict)
 
 
@@ -428,3 +429,13 @@ def test_denormal_and_huge_values_name_the_scene_key_not_an_si_quantity(scene_ra
     assert text.startswith(name + " = "), text
     # the model's own names (R0 = 0.0 m, mu = inf Pa) never reach the user
     assert not re.search(r"\b(R0|L0|L|W|mu) = ", text), text
+
+
+@pytest.mark.parametrize("count", [10 ** 22, 10 ** 400, MAX_COUNT + 1])
+def test_a_huge_count_is_a_scene_error_not_an_overflow(scene_raw, count):
+    # before, 10**22 frames overflowed float() in the check of the last angle
+    with pytest.raises(SceneError, match=r"twist\.count = .*from 1 to 10,000,000") as info:
+        scene_from_dict(scene_raw(twist__count=count, twist__step_deg=1e-9))
+    assert len(str(info.value)) < 200
+    assert scene_from_dict(scene_raw(twist__count=MAX_COUNT,
+                                     twist__step_deg=1e-6)).twist.count == MAX_COUNT
