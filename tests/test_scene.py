@@ -438,4 +438,4 @@ def test_a_huge_count_is_a_scene_error_not_an_overflow(scene_raw, count):
         scene_from_dict(scene_raw(twist__count=count, twist__step_deg=1e-9))
     assert len(str(info.value)) < 200
     assert scene_from_dict(scene_raw(twist__count=MAX_COUNT,
-                                     twist__step_deg=1e-6)).twist.count == MAX_COUNT
+                                     twist__step_deg=1e-5)).twist.count == MAX_COUNT
