@@ -329,3 +329,21 @@ def test_the_valid_scene_measures_its_frames(tmp_path, frames_dir, capsys):
     np.testing.assert_array_equal(r.theta_deg, [0.0, 90.0, 180.0])
     assert int(np.sum(r.ok)) >= 2, list(r.status)
     assert list(np.asarray(r.contact)[np.asarray(r.ok, bool)])[-1] == 1
+
+
+def test_a_frame_cut_short_is_unreadable_and_the_run_goes_on(tmp_path, frames_dir, capsys):
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for p in sorted(frames_dir.glob("*.png")):
+        (frames / p.name).write_bytes(p.read_bytes())
+    last = sorted(frames.glob("*.png"))[1]
+    last.write_bytes(last.read_bytes()[:-40])          # frame 1 lost its last 40 bytes
+    scene = tmp_path / "scene.toml"
+    scene.write_text(toml_of(BASE))
+    code, out, err = _run(["measure", scene, frames, "--out", tmp_path / "r.h5",
+                           "--no-progress"], capsys)
+    assert code == 0, err
+    r = read_result(tmp_path / "r.h5")
+    assert r.status[1].startswith("unreadable:") and "truncated" in r.status[1]
+    assert not r.status[0].startswith("unreadable") and not r.status[2].startswith(
+        "unreadable")
