@@ -61,9 +61,9 @@ import cv2
 import numpy as np
 from geomtrack.model import contact_angle
 
-from .segment import MeasureError, flatten, row_runs
-from .view import (MIN_GAP_PX, View, ViewOptions, deskew, robust_line, shaded_run_options,
-                   stretched_radius_mm)
+from .segment import MeasureError, flatten, limb_edges, row_runs
+from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions, band_limb_offsets,
+                   deskew, limb_sigma_in, robust_line, stretched_radius_mm)
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
            "RESULT_KEYS"]
@@ -294,6 +294,22 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     return out
 
 
+#: Shaded filaments: rows whose half-level bundle width is above this share of
+#: the widest (98th percentile) get fitted limbs for the helix radius. The
+#: envelope 2R (1 + |cos phi|) is above 0.92 of 4R within +-33 degrees of phase
+#: of a maximum, which holds the +-30 degrees the peak fit uses (a sixth of the
+#: period each side).
+HELIX_REFINE_SHARE = 0.92
+#: Shaded filaments: gaps narrower than this share of the diameter inside the
+#: bundle are a dark rim between two filaments side by side, not background.
+SHADED_MERGE_GAP_SHARE = 0.5
+
+#: Rows with two bands further apart than this many analysed rows (or
+#: BLOCK_GAP_MM) start a new block: the top and bottom straight segments, or
+#: the two sides of a crossing in projection.
+BLOCK_GAP_ROWS = 6
+BLOCK_GAP_MM = 0.6
+
 #: Share of an integer frame's pixels at full scale (or at 0) above which the frame is
 #: not measured: clipping flattens the edge profiles and moves the half-level
 #: crossings, so widths and R come out biased (R 1.5 % low when 74 % of a backlit
@@ -357,15 +373,22 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
                       smooth_px=opt.smooth_px)
     # in contact from the start, a gap of a few pixels between the straight parts is
     # not a second band: merge it so that every row gives the pair's outer width
-    if view.shaded:
-        ro = shaded_run_options(view.diameter_px / ds, view.edge_sigma_px / ds)
-    else:
-        ro = dict(min_width_px=0.3 * view.diameter_px / ds)
+    ro = dict(min_width_px=SHADED_MIN_WIDTH_SHARE * view.diameter_px / ds)
     if view.in_contact_at_start:
-        ro["min_gap_px"] = max(ro.get("min_gap_px", 0.0), 2 * MIN_GAP_PX / ds)
-    if not opt.subpixel:
-        ro.pop("local_inset_px", None)
+        ro["min_gap_px"] = 2 * MIN_GAP_PX / ds
     runs = row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro)
+    # shaded filaments: the half-level crossings are moved to the fitted limbs
+    # (per band edge for the straight bands, per row where R is read)
+    limb = None
+    if view.shaded and opt.subpixel:
+        # a bright filament's shadow-side rim dips below the background, which
+        # splits the bundle's run where the two lie side by side: the helix is
+        # read on runs merged across such gaps
+        merge = dict(ro, min_gap_px=max(ro.get("min_gap_px", 0.0),
+                                        SHADED_MERGE_GAP_SHARE * view.diameter_px / ds))
+        merged = row_runs(n, subpixel=True, drop_border=True, **merge)
+        limb = dict(n=n, sigma_px=limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px),
+                    diameter_px=view.diameter_px / ds, merged=merged)
     dz = ds * rs / ppm
     to_z = lambda r: L / 2 + (v0 + ds * rs * r - v_mid) / ppm  # noqa: E731
     to_x = lambda c: (u0 + ds * c) / ppm                    # noqa: E731
@@ -378,6 +401,8 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     # --- the top straight segment --------------------------------------
     stages.append("straight_fit")
     rows, left, right = runs.on_rows_with(2)
+    if limb is not None and rows.size:
+        left, right = _limb_bands(limb, rows, left, right, to_z(rows), dz)
     z = to_z(rows)
     c = to_x(0.5 * (left + right))
     wb = (right - left) * ds / ppm
@@ -389,7 +414,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     s = 0.5 * (c[:, 1] - c[:, 0])
     order = np.argsort(z)
     z, s, wb = z[order], s[order], wb[order]
-    blocks = _blocks(z, max(6 * dz, 0.6))
+    blocks = _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))
     if not blocks or z[blocks[0][0]] > L / 4:
         raise MeasureError("no pair of straight bands below the fixed clamp")
     top = blocks[0]
@@ -435,7 +460,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     # --- the bottom straight segment -----------------------------------
     after = np.concatenate(blocks[1:]) if len(blocks) > 1 else np.empty(0, int)
     after = after[z[after] > L - z_top - 2 * d_mm] if after.size else after
-    rows1, left1, right1 = runs.on_rows_with(1)
+    rows1, left1, right1 = (runs if limb is None else limb["merged"]).on_rows_with(1)
     z1 = to_z(rows1)
     w1 = (right1[:, 0] - left1[:, 0]) * ds / ppm
 
@@ -452,6 +477,9 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     z_t, v_t, z_b, v_b = ends(R, R_var)
     zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, opt.symmetric)
     # --- the helix --------------------------------------------------------
+    if limb is not None:
+        z1, w1 = _limb_widths_near_maxima(limb, rows1, left1[:, 0], right1[:, 0], z1, w1,
+                                          ds / ppm, z_lo=zt_c, z_hi=zb_c)
     R_h, R_h_err, pitch = _helix_radius(z1, w1, theta, W, L, zt_c, zb_c, R_band, dz, stages,
                                         margin=margin)
     if np.isfinite(R_h):
@@ -642,6 +670,58 @@ def _outer_edge_fit(runs, to_z, mm_per_px, *, z_first, z_last, d_mm):
     return fit if fit[1] < 0 else None
 
 
+def _limb_bands(limb, rows, left, right, z, dz):
+    """Shaded filaments: the two bands' edges moved to their fitted limbs, one shift
+    per band edge and per contiguous block of rows (the top and the bottom
+    straight segments are inclined differently, so their shading differs).
+
+    Returns
+    -------
+    left, right : (M, 2) ndarray of float, px
+    """
+    left, right = left.copy(), right.copy()
+    for blk in _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM)):
+        if blk.size < 5:
+            continue
+        off_l, off_r = band_limb_offsets(limb["n"], rows[blk], left[blk], right[blk],
+                                         sigma_px=limb["sigma_px"],
+                                         diameter_px=limb["diameter_px"])
+        left[blk] += off_l
+        right[blk] += off_r
+    return left, right
+
+
+def _limb_widths_near_maxima(limb, rows, left, right, z, w, mm_per_px, *, z_lo, z_hi):
+    """Shaded filaments: the bundle widths of the rows near the envelope's maxima,
+    from fitted limbs (the only rows R is read from); the other rows are dropped.
+
+    Parameters
+    ----------
+    limb : dict
+        ``n``, ``sigma_px``, ``diameter_px`` of the frame (see ``_measure``).
+    rows : (M,) ndarray of int
+    left, right : (M,) ndarray of float, px
+        Half-level edges of the single run on each row.
+    z, w : (M,) ndarray of float, mm
+        Axial positions and half-level widths.
+    z_lo, z_hi : float, mm
+        The helix's extent (its ends so far).
+
+    Returns
+    -------
+    z, w : (M',) ndarray of float, mm
+    """
+    inside = (z >= z_lo) & (z <= z_hi)
+    if not inside.any():
+        return z[:0], w[:0]
+    near = inside & (w >= HELIX_REFINE_SHARE * np.percentile(w[inside], 98))
+    if not near.any():
+        return z[:0], w[:0]
+    fl, fr = limb_edges(limb["n"], rows[near], left[near], right[near],
+                        sigma_px=limb["sigma_px"], diameter_px=limb["diameter_px"])
+    return z[near], (fr - fl) * mm_per_px
+
+
 def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz):
     """z_bottom from the bottom bands' half separation |s(z)|, and its variance.
 
@@ -651,12 +731,12 @@ def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz):
     and the overall sign is the one that puts the line through the known clamp
     point x1(L) = (W/2) cos theta.
     """
-    blocks = [b for b in _blocks(z, max(6 * dz, 0.6)) if b.size >= 5]
+    blocks = [b for b in _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM)) if b.size >= 5]
     if not blocks:
         return math.nan, math.inf
     keep = np.concatenate(blocks)
     z, s_abs = z[keep], s_abs[keep]
-    blocks = _blocks(z, max(6 * dz, 0.6))[:4]
+    blocks = _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))[:4]
     best = None
     for pattern in range(2 ** (len(blocks) - 1)):
         sign = np.ones(z.size)

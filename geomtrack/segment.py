@@ -35,7 +35,7 @@ from .errors import GeomtrackError
 
 __all__ = ["MeasureError", "as_gray", "estimate_background", "detect_polarity",
            "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "local_level_edges",
-           "interior_flatness"]
+           "interior_flatness", "limb_edges", "limb_blur"]
 
 
 class MeasureError(GeomtrackError, ValueError):
@@ -316,7 +316,7 @@ class RowRuns:
 
 
 def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
-             drop_border=False, local_inset_px=0.0):
+             drop_border=False, local_inset_px=0.0, limb_sigma_px=0.0, limb_diameter_px=None):
     """Runs of ``n > level`` on every row, with interpolated sub-pixel ends.
 
     Parameters
@@ -339,6 +339,12 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
         When > 0, each edge is moved to the half-way crossing between the levels
         found this far inside and outside it (:func:`local_level_edges`), for
         shaded (front-lit) filaments whose interior is not flat.
+    limb_sigma_px : float
+        When > 0, each edge is the limb of a fitted model of a round shaded
+        filament's profile blurred by this sigma (:func:`limb_edges`), for
+        front-lit filaments; the background windows stop at the neighbouring run.
+    limb_diameter_px : float, optional
+        The filament diameter expected, which bounds the limb search.
 
     Returns
     -------
@@ -401,7 +407,16 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
     if drop_border:
         keep &= (left > -0.5) & (right < W - 0.5)
     row, left, right = row[keep], left[keep], right[keep]
-    if local_inset_px > 0 and subpixel and row.size:
+    if limb_sigma_px > 0 and subpixel and row.size:
+        same = np.concatenate([[False], row[1:] == row[:-1]])
+        gap = np.full(row.size, np.inf)
+        gap[1:] = np.where(same[1:], left[1:] - right[:-1], np.inf)
+        gap_l = gap.copy()
+        gap_r = np.concatenate([gap[1:], [np.inf]])
+        # half the free space to the neighbour: each edge's background window
+        left, right = limb_edges(n, row, left, right, sigma_px=limb_sigma_px,
+                                 diameter_px=limb_diameter_px, gap_left=0.5 * gap_l, gap_right=0.5 * gap_r)
+    elif local_inset_px > 0 and subpixel and row.size:
         left, right = local_level_edges(n, row, left, right, inset_px=local_inset_px)
     count = np.bincount(row, minlength=H)
     first = np.concatenate([[0], np.cumsum(count)[:-1]])
@@ -498,3 +513,251 @@ def interior_flatness(n, runs, *, inset_frac=0.2):
     pts = [runs.left + f * runs.width for f in (inset_frac, 0.5, 1 - inset_frac)]
     v = np.stack([n[runs.row, np.clip(np.rint(p), 0, W - 1).astype(np.int64)] for p in pts])
     return float(np.median(v.max(axis=0) - v.min(axis=0)))
+
+
+# --- the edge of a round, shaded filament: a fitted limb model ----------------
+#
+# Near its silhouette edge (the limb) a round filament of radius r seen from the
+# side shows the surface at a normal that turns to 90 degrees: with u the
+# distance from the limb inwards, the normal's component towards the camera is
+# sqrt(1 - (1 - u/r)^2) = sqrt(2u/r) (1 - u/(4r) - ...). Any shading that is a
+# smooth function of the normal (Lambert, ambient, a broad highlight, a
+# terminator's flat shadow to first order) is then, over a few pixels inside
+# the limb, a series in powers of sqrt(u): c0 + c1 u^1/2 + c2 u + c3 u^3/2. The
+# background just outside is a constant. Blurred by the optics (a Gaussian of
+# sigma px), the model is linear in its coefficients for a given limb position:
+# the limb is the position whose best linear fit leaves the least squared
+# residual (variable projection), searched on a grid and refined by a parabola.
+# For a flat silhouette (c1 = c2 = c3 = 0) it is the blurred step, whose least
+# squares position is the half-level crossing: backlit frames lose nothing.
+
+#: Powers of the inward distance in the limb model (see the notes above).
+LIMB_POWERS = (0.0, 0.5, 1.0, 1.5)
+#: Pixels of background fitted outside the limb, in blur sigmas (plus 2 px):
+#: enough for the blurred step to have settled on the background level.
+LIMB_OUTSIDE_SIGMAS = 3.0
+#: Pixels of filament fitted inside the limb: at most this share of the run's
+#: width (the far limb must stay out of the window) and at least 4 px.
+LIMB_INSIDE_SHARE = 0.4
+#: Step (px) of the coarse search for the limb, then of the fine one.
+LIMB_COARSE_STEP_PX, LIMB_FINE_STEP_PX = 1.0, 0.2
+#: Farthest a limb may lie outside the half-level crossing, as a share of the
+#: diameter (plus two sigmas): the crossing of a bright filament whose shadow
+#: side is at the background's level lies about a quarter of it inside.
+LIMB_MAX_SHIFT_SHARE = 0.35
+#: Normalised level below which the profile counts as background when the
+#: search range for the limb is set (the outermost pixel still above it bounds
+#: the search); well above the noise of a smoothed normalised frame.
+LIMB_BACKGROUND_LEVEL = 0.1
+
+#: Blur (px) that sizes the windows while the blur itself is estimated: the
+#: windows then hold the blurred step of any sigma up to about this.
+BLUR_WINDOW_SIGMA_PX = 2.5
+#: Background run (blur sigmas, plus 2 px) that ends the outward scan for a limb.
+LIMB_SETTLE_SIGMAS = 1.5
+
+_LIMB_TABLE = {}
+
+
+def _limb_table():
+    """Blurred basis functions T_j(y) = int_0^inf s^p_j phi(y - s) ds on a fine grid.
+
+    y is the inward distance from the limb in blur sigmas (phi: the unit normal
+    density); T_0 is the normal cdf. Computed once by a discrete convolution.
+    """
+    if "T" not in _LIMB_TABLE:
+        h = 0.01
+        y = np.arange(-8.0, 160.0 + h / 2, h)
+        s = np.arange(0.0, 170.0, h)
+        g = np.arange(-8.0, 8.0 + h / 2, h)
+        k = np.exp(-0.5 * g * g) / math.sqrt(2 * math.pi) * h
+        T = []
+        for p in LIMB_POWERS:
+            f = np.concatenate([np.zeros(int(round(8.0 / h))), s ** p if p else np.ones_like(s)])
+            # f on the grid x = -8 + i h; its blur evaluated at the same grid
+            c = np.convolve(f, k, mode="same")
+            T.append(c[: y.size])
+        _LIMB_TABLE["T"] = (y, np.stack(T))
+    return _LIMB_TABLE["T"]
+
+
+def _limb_basis(d_sigma):
+    """Blurred basis (..., len(LIMB_POWERS)) at inward distances d (in sigmas)."""
+    y, T = _limb_table()
+    i = np.clip((d_sigma - y[0]) / (y[1] - y[0]), 0, y.size - 1.001)
+    i0 = i.astype(np.int64)
+    f = i - i0
+    return np.stack([(1 - f) * t[i0] + f * t[i0 + 1] for t in T], axis=-1)
+
+
+def _limb_sse(prof, valid, q, qe, sigma):
+    """Residual sum of squares of the best limb fit for candidate limbs qe.
+
+    prof, valid, q : (K, P) samples, their mask, outward coordinates (px)
+    qe : (K, G) candidate limb positions (outward coordinate, px)
+    Returns (K, G) SSE.
+    """
+    d = (qe[:, :, None] - q[:, None, :]) / sigma          # inward distance, sigmas
+    B = _limb_basis(d)                                     # (K, G, P, J)
+    # scale the powers so that the normal equations stay well conditioned
+    B = B / np.maximum(np.abs(B).max(axis=2, keepdims=True), 1e-12)
+    A = np.concatenate([np.ones(B.shape[:3] + (1,)), B], axis=-1) * valid[:, None, :, None]
+    y = (prof * valid)[:, None, :]
+    M = np.einsum("kgpi,kgpj->kgij", A, A)
+    M += 1e-9 * np.eye(M.shape[-1])
+    v = np.einsum("kgpi,kgp->kgi", A, np.broadcast_to(y, A.shape[:3]))
+    coef = np.linalg.solve(M, v[..., None])[..., 0]
+    yy = np.sum(y * y, axis=-1)
+    return yy - np.einsum("kgi,kgi->kg", coef, v)
+
+
+def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None,
+               gap_right=None, return_residual=False, window_sigma_px=None):
+    """Edges of shaded round filaments from a fitted limb model, vectorised over runs.
+
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image (background 0, filament interior about 1).
+    row : (K,) ndarray of int
+    left, right : (K,) ndarray of float, px
+        Half-level crossings of each run (the starting point: under front
+        lighting they may lie well inside the filament).
+    sigma_px : float
+        Gaussian blur of the edges in ``n`` (optics, pixel and smoothing), px.
+    diameter_px : float, optional
+        Expected filament diameter: bounds the search (a limb lies at most
+        :data:`LIMB_MAX_SHIFT_SHARE` of it outside the crossing) and the window
+        inside; default the run's width.
+    gap_left, gap_right : (K,) ndarray of float, px, optional
+        Free space outside each edge (to the neighbouring run), which bounds the
+        background window; default unbounded.
+    window_sigma_px : float, optional
+        The sigma that sizes the data windows (default ``sigma_px``): fixed while
+        sigma itself is searched (:func:`limb_blur`), so that the residuals of
+        different sigmas are sums over the same pixels.
+
+    Returns
+    -------
+    left, right : (K,) ndarray of float, px
+        The fitted limbs.
+    res_left, res_right : (K,) ndarray of float
+        Only with ``return_residual``: mean squared residual of each fit.
+
+    Notes
+    -----
+    The limb model is described at :data:`LIMB_POWERS`. For each edge the search
+    runs from the half-level crossing outwards to the outermost pixel above
+    :data:`LIMB_BACKGROUND_LEVEL` (plus one px), so a rim darker than the
+    background (a bright filament's shadow side) or at its level is found.
+    """
+    H, Wn = n.shape
+    row = np.asarray(row, np.int64)
+    width = np.asarray(right, float) - np.asarray(left, float)
+    if diameter_px is not None:
+        width = np.minimum(width, float(diameter_px))
+    sigma = max(float(sigma_px), 0.3)
+    wsig = sigma if window_sigma_px is None else max(float(window_sigma_px), 0.3)
+    out_px = LIMB_OUTSIDE_SIGMAS * wsig + 2.0
+    res = []
+    for x_h, sgn, gap in ((np.asarray(left, float), -1.0, gap_left),
+                          (np.asarray(right, float), 1.0, gap_right)):
+        K = x_h.size
+        if K == 0:
+            res.append((x_h.copy(), x_h.copy()))
+            continue
+        # outermost pixel still above the background level, scanning outwards
+        reach = int(math.ceil(out_px + LIMB_MAX_SHIFT_SHARE * np.max(width, initial=4.0) + 4))
+        steps = np.arange(reach + 1)
+        cols = np.rint(x_h)[:, None] + sgn * steps[None, :]
+        inb = (cols >= 0) & (cols <= Wn - 1)
+        vals = np.where(inb, np.abs(n[row[:, None], np.clip(cols, 0, Wn - 1).astype(np.int64)]),
+                        0.0)
+        lim = np.full(K, np.inf) if gap is None else np.asarray(gap, float)
+        above = (vals > LIMB_BACKGROUND_LEVEL) & (steps[None, :] <= np.minimum(lim, reach)[:, None])
+        # the scan stops at the first run of background pixels long enough that the
+        # profile is not merely passing through the background level (a rim darker
+        # than the background crosses it on the way down)
+        below = (~above).astype(np.int32)
+        m = int(math.ceil(LIMB_SETTLE_SIGMAS * wsig)) + 2
+        csum = np.concatenate([np.zeros((K, 1), np.int32), np.cumsum(below, axis=1)], axis=1)
+        stop = (csum[:, m:] - csum[:, :-m]) == m
+        first_stop = np.where(stop.any(axis=1), np.argmax(stop, axis=1), reach)
+        q_out = first_stop.astype(float) + 1.0         # outward coordinate from rint(x_h)
+        q0 = sgn * (x_h - np.rint(x_h))                 # the crossing, same coordinate
+        q_in = np.maximum(LIMB_INSIDE_SHARE * width, 4.0)
+        q_far = np.minimum(q_out + out_px, np.where(np.isfinite(lim), lim, np.inf))
+        q_far = np.maximum(q_far, q0 + 1.0)
+        # samples: outward coordinates from q0 - q_in to q_far
+        P = int(math.ceil(np.max(q_far - (q0 - q_in)))) + 2
+        lo = np.floor(q0 - q_in)
+        q = lo[:, None] + np.arange(P)[None, :]
+        valid = (q >= q0[:, None] - q_in[:, None]) & (q <= q_far[:, None])
+        c = np.rint(x_h)[:, None] + sgn * q
+        valid &= (c >= 0) & (c <= Wn - 1)
+        prof = n[row[:, None], np.clip(c, 0, Wn - 1).astype(np.int64)].astype(np.float64)
+        prof = np.where(valid, prof, 0.0)
+        # coarse search between the crossing and just past the last object pixel
+        q_hi = np.maximum(np.minimum(np.minimum(q_out + 1.0, q_far - 1.0),
+                                     q0 + LIMB_MAX_SHIFT_SHARE * width + 2 * wsig), q0 + 0.5)
+        G = int(math.ceil(np.max(q_hi - q0) / LIMB_COARSE_STEP_PX)) + 1
+        qe = q0[:, None] + LIMB_COARSE_STEP_PX * np.arange(G)[None, :]
+        over = qe > q_hi[:, None] + 1e-9
+        sse = np.empty((K, G))
+        CH = max(1, int(4_000_000 // max(G * P * 5, 1)))
+        for a in range(0, K, CH):
+            b = slice(a, a + CH)
+            sse[b] = _limb_sse(prof[b], valid[b], q[b], qe[b], sigma)
+        sse[over] = np.inf
+        best = qe[np.arange(K), np.argmin(sse, axis=1)]
+        # fine search around the best coarse position, then a parabola
+        F = int(math.ceil(0.5 * LIMB_COARSE_STEP_PX / LIMB_FINE_STEP_PX)) + 1
+        qf = best[:, None] + LIMB_FINE_STEP_PX * np.arange(-F, F + 1)[None, :]
+        sf = np.empty(qf.shape)
+        CH = max(1, int(4_000_000 // max(qf.shape[1] * P * 5, 1)))
+        for a in range(0, K, CH):
+            b = slice(a, a + CH)
+            sf[b] = _limb_sse(prof[b], valid[b], q[b], qf[b], sigma)
+        j = np.clip(np.argmin(sf, axis=1), 1, qf.shape[1] - 2)
+        k = np.arange(K)
+        s0, s1, s2 = sf[k, j - 1], sf[k, j], sf[k, j + 1]
+        den = s0 - 2 * s1 + s2
+        off = np.where(den > 0, 0.5 * (s0 - s2) / np.where(den > 0, den, 1.0), 0.0)
+        qb = qf[k, j] + LIMB_FINE_STEP_PX * np.clip(off, -1, 1)
+        # the residual per sample at the optimum, for the blur estimate
+        sse_b = s1 - np.where(den > 0, 0.125 * (s0 - s2) ** 2 / np.where(den > 0, den, 1.0), 0.0)
+        res.append((np.rint(x_h) + sgn * qb, sse_b / np.maximum(valid.sum(axis=1), 1)))
+    if return_residual:
+        return res[0][0], res[1][0], res[0][1], res[1][1]
+    return res[0][0], res[1][0]
+
+
+def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
+    """The blur sigma (px) of the limbs in ``n``: the one whose limb fits leave the
+    least residual, summed over the edges given (a sample of a first frame's runs).
+
+    The limb model's sqrt(u) term can mimic part of a blurred step, so a wrong
+    sigma moves the fitted limb (by about a pixel for a sigma 40 % off): the blur
+    is estimated once per sequence, jointly with the limbs, rather than assumed.
+
+    Returns
+    -------
+    sigma_px : float
+    """
+    grid = np.geomspace(0.5, 4.0, 19) if sigmas is None else np.asarray(sigmas, float)
+    tot = []
+    for sg in grid:
+        _, _, rl, rr = limb_edges(n, row, left, right, sigma_px=float(sg), return_residual=True,
+                                  window_sigma_px=BLUR_WINDOW_SIGMA_PX,
+                                  diameter_px=diameter_px)
+        tot.append(float(np.nansum(rl) + np.nansum(rr)))
+    tot = np.array(tot)
+    j = int(np.argmin(tot))
+    if 0 < j < grid.size - 1:
+        # parabola in log sigma
+        x = np.log(grid[j - 1: j + 2])
+        c = np.polyfit(x, tot[j - 1: j + 2], 2)
+        if c[0] > 0:
+            return float(np.exp(np.clip(-c[1] / (2 * c[0]), x[0], x[2])))
+    return float(grid[j])
+

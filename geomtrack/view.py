@@ -48,14 +48,31 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .segment import MeasureError, as_gray, flatten, interior_flatness, otsu_level, row_runs
+from .segment import (MeasureError, as_gray, flatten, interior_flatness, limb_blur, limb_edges,
+                      otsu_level, row_runs)
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
-           "robust_line", "shaded_run_options", "MIN_GAP_PX"]
+           "robust_line", "shaded_run_options", "limb_sigma_in", "band_limb_offsets",
+           "MIN_GAP_PX"]
 
 #: Gap (px) between the two bands at the first frame below which the straight
 #: segments are not fitted (the pair is measured as in contact from the start).
 MIN_GAP_PX = 8.0
+#: Variance (px^2) of a pixel's box response, added to the optics' blur.
+PIXEL_BOX_VAR = 1.0 / 12.0
+#: Runs narrower than this share of the diameter are not filament (the
+#: half-level run of a front-lit bright filament is about 3/4 of it).
+SHADED_MIN_WIDTH_SHARE = 0.3
+#: Variation of the normalised level across a band (interior_flatness) above
+#: which the filaments are shaded (front-lit) rather than flat silhouettes:
+#: backlit bands vary by the noise only (< 0.05), shaded ones by 0.3 or more.
+SHADED_FLATNESS = 0.15
+#: Rows of the first frame used to estimate the limbs' blur (a sample is enough:
+#: one sigma for the sequence).
+BLUR_SAMPLE_ROWS = 300
+#: Rows whose limbs are fitted to shift the crossings of straight bands
+#: (:func:`band_limb_offsets`): the median of 80 fits is good to ~0.01 px.
+LIMB_SAMPLE_ROWS = 80
 
 
 def stretched_radius_mm(scene, theta_deg=0.0):
@@ -139,7 +156,11 @@ class View:
         placed between local levels (:func:`geomtrack.segment.local_level_edges`).
     edge_sigma_px : float
         Blur of the edges (Gaussian standard deviation, px, after the smoothing),
-        from the steepest slope of the normalised profile, 1/(sqrt(2 pi) sigma).
+        from the steepest slope of the normalised profile, 1/(sqrt(2 pi) sigma),
+        or, for shaded filaments, from the limb fits (:func:`limb_sigma_in`).
+    psf_sigma_px : float
+        The optics' part of that blur (without the pixel box and the smoothing),
+        px of the full-resolution image.
     """
     axis_x_px: float
     axis_tilt_deg: float
@@ -156,6 +177,7 @@ class View:
     calibration: dict = field(default_factory=dict)
     shaded: bool = False
     edge_sigma_px: float = 1.0
+    psf_sigma_px: float = 0.8
 
     @property
     def L_px(self):
@@ -178,17 +200,76 @@ class View:
         return x0 + u * math.cos(t) + v * math.sin(t), z0 + v * math.cos(t) - u * math.sin(t)
 
 
-def shaded_run_options(diameter_px, edge_sigma_px):
+def shaded_run_options(diameter_px, limb_sigma_px):
     """:func:`~geomtrack.segment.row_runs` options for shaded (front-lit) filaments:
-    each edge is placed between the local levels on its two sides, read 2.5 blur
-    sigmas away (:func:`~geomtrack.segment.local_level_edges`).
+    each edge is the limb of a fitted model of a round filament's shaded profile
+    (:func:`~geomtrack.segment.limb_edges`), blurred by ``limb_sigma_px``.
 
-    Known limit: a bright filament lit from the front can have a shadow-side rim
-    at about the background's level, where no grey-level method sees the edge
-    well; :func:`find_view` warns when the filament looks much narrower than its
-    stretched diameter.
+    The half-level crossing is the edge of a flat silhouette only: a bright
+    filament lit from the front has a shadow-side rim at or below the
+    background's level, and the crossing then lies a quarter of the diameter
+    inside. :func:`find_view` still compares the first frame's width with the
+    stretched diameter and flags a disagreement ("suspect").
     """
-    return dict(min_width_px=0.3 * diameter_px, local_inset_px=2.5 * edge_sigma_px)
+    return dict(min_width_px=SHADED_MIN_WIDTH_SHARE * diameter_px,
+                limb_sigma_px=float(limb_sigma_px), limb_diameter_px=float(diameter_px))
+
+
+def band_limb_offsets(n, rows, left, right, *, sigma_px, diameter_px,
+                      sample=LIMB_SAMPLE_ROWS):
+    """Shift from each band edge's half-level crossing to its fitted limb, px.
+
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image.
+    rows : (M,) ndarray of int
+    left, right : (M, k) ndarray of float, px
+        Half-level edges of the k bands on each of the rows.
+    sigma_px, diameter_px : float
+        Blur and expected diameter (:func:`geomtrack.segment.limb_edges`).
+    sample : int
+        Rows fitted (evenly spread over ``rows``).
+
+    Returns
+    -------
+    off_left, off_right : (k,) ndarray of float, px
+        Median shift of each band's left and right edge (add to the crossings).
+
+    Notes
+    -----
+    A straight filament's shading does not change along it, so the shift from
+    the half-level crossing to the limb is one number per band edge: fitting
+    the limb model on a sample of rows and shifting every row's crossing by the
+    median costs a small share of fitting every row, and its precision is that
+    of the median over the sample.
+    """
+    rows = np.asarray(rows)
+    k = left.shape[1]
+    if rows.size == 0:
+        return np.zeros(k), np.zeros(k)
+    pick = np.unique(np.linspace(0, rows.size - 1, min(sample, rows.size)).astype(int))
+    r = np.repeat(rows[pick], k)
+    lf, rt = left[pick].ravel(), right[pick].ravel()
+    gap = np.full(lf.shape, np.inf)
+    if k > 1:
+        g = (left[pick][:, 1:] - right[pick][:, :-1])
+        gl = np.concatenate([np.full((pick.size, 1), np.inf), g], axis=1).ravel()
+        gr = np.concatenate([g, np.full((pick.size, 1), np.inf)], axis=1).ravel()
+    else:
+        gl = gr = gap
+    fl, fr = limb_edges(n, r, lf, rt, sigma_px=sigma_px, diameter_px=diameter_px,
+                        gap_left=0.5 * gl, gap_right=0.5 * gr)
+    off_l = np.median((fl - lf).reshape(-1, k), axis=0)
+    off_r = np.median((fr - rt).reshape(-1, k), axis=0)
+    return off_l, off_r
+
+
+def limb_sigma_in(view, *, downsample=1, smooth_px=1.0):
+    """Blur sigma (px of an image downsampled by ``downsample`` and smoothed by
+    ``smooth_px``) of the view's edges: the optics' blur scaled, plus the pixel
+    box (1/12 px^2) and the smoothing, added in quadrature."""
+    return math.sqrt((view.psf_sigma_px / downsample) ** 2 + PIXEL_BOX_VAR + smooth_px ** 2)
 
 
 def _weighted_line(x, y, w):
@@ -463,12 +544,24 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     slope = np.abs(n[runs.row, cl + 1].astype(float) - n[runs.row, cl].astype(float))
     slope = float(np.median(slope)) if slope.size else 0.4
     edge_sigma = float(np.clip(1 / (math.sqrt(2 * math.pi) * max(slope, 1e-3)), 0.3, 20.0))
-    shaded = interior_flatness(n, runs) > 0.15
+    shaded = interior_flatness(n, runs) > SHADED_FLATNESS
+    psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
     if shaded:
-        runs = row_runs(n, **shaded_run_options(d_full, edge_sigma))
+        # the blur of the limbs, fitted jointly with them on a sample of rows
+        pick = np.unique(runs.row)
+        pick = pick[:: max(1, pick.size // BLUR_SAMPLE_ROWS)]
+        sel = np.isin(runs.row, pick) & (runs.width >= SHADED_MIN_WIDTH_SHARE * d_full)
+        edge_sigma = limb_blur(n, runs.row[sel], runs.left[sel], runs.right[sel],
+                               diameter_px=d_full)
+        psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
+        runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full)
     calib = {}
     if not in_contact:
         rows, left, right = runs.on_rows_with(2)
+        if shaded and rows.size:
+            off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=edge_sigma,
+                                             diameter_px=d_full)
+            left, right = left + off_l, right + off_r
         if rows.size < 20:
             raise MeasureError(f"only {rows.size} rows show two separate bands in the first "
                                "frame: expected two straight filaments")
@@ -488,6 +581,10 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     else:
         close = False
         rows, left, right = runs.on_rows_with(1)
+        if shaded and rows.size:
+            off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=edge_sigma,
+                                             diameter_px=d_full)
+            left, right = left + off_l, right + off_r
         if rows.size < 20:
             raise MeasureError("no band found in the first frame")
         rows = rows + r0
@@ -597,4 +694,5 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 polarity=polarity, levels=tuple(levels), diameter_px=float(diameter_px),
                 half_width_px=float(half_width), image_shape=(H, W),
                 in_contact_at_start=bool(in_contact or close), clamps_visible=bool(clamps_visible),
-                calibration=calib, shaded=bool(shaded), edge_sigma_px=edge_sigma)
+                calibration=calib, shaded=bool(shaded), edge_sigma_px=edge_sigma,
+                psf_sigma_px=float(psf_sigma))

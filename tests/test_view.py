@@ -10,7 +10,7 @@ import pytest
 from geomtrack import synth
 from geomtrack.scene import scene_from_dict
 from geomtrack.segment import MeasureError
-from geomtrack.view import ViewOptions, deskew, find_view, robust_line
+from geomtrack.view import ViewOptions, deskew, find_view, robust_line, stretched_radius_mm
 
 
 def small_scene(camera_ppm=10.0, R0=1.27, start=0.0, **render):
@@ -155,17 +155,36 @@ def test_find_view_rejects_what_it_cannot_use():
         find_view(img, sc)
 
 
-def test_front_lit_filaments_are_seen_as_shaded_and_a_lost_edge_warns():
-    img, _ = synth.render_frame(small_scene(lighting="front"), 0.0)
-    assert find_view(img, small_scene(lighting="front")).shaded
+@pytest.mark.parametrize("polarity", ["dark", "bright"])
+def test_front_lit_filaments_are_measured_at_their_stretched_diameter(polarity):
+    # Front-lit filaments are shaded; a bright one's shadow-side rim sits at or
+    # below the background's level, where the half-level crossing lies a quarter
+    # of the diameter inside. The fitted limbs give the silhouette back: the width
+    # across the band is the stretched diameter (the renderer's truth) to 3 % at
+    # 10 px/mm (the limb model leaves about a quarter pixel per edge),
+    # with no 'suspect' and no warning.
+    sc = small_scene(lighting="front", polarity=polarity)
+    img, _ = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        v = find_view(img, sc)
+    assert v.shaded
+    d_true = 2 * stretched_radius_mm(sc) * 10.0
+    assert v.diameter_px == pytest.approx(d_true, rel=0.03)
+    assert "suspect" not in v.calibration
     img, _ = synth.render_frame(small_scene(), 0.0)
     assert not find_view(img, small_scene()).shaded
-    # bright filaments lit from the front: the shadow-side rim sits at the background's
-    # level and the silhouette looks far too narrow even with the scale given
-    sc = small_scene(lighting="front", polarity="bright")
+
+
+def test_a_filament_wider_than_the_scene_says_is_suspect_not_corrected():
+    # The diameter check flags a wrong model of the image; it never rescales.
+    sc = small_scene(lighting="front", polarity="bright", R0=1.6)
+    wrong = small_scene(lighting="front", polarity="bright", R0=1.27)
     img, _ = synth.render_frame(sc, 0.0)
-    with pytest.warns(UserWarning, match="narrower"):
-        find_view(img, sc)
+    with pytest.warns(UserWarning, match="wider"):
+        v = find_view(img, wrong)
+    assert v.calibration["suspect"].startswith("suspect: the filaments look")
+    assert v.px_per_mm == 10.0
 
 
 def test_a_given_scale_that_contradicts_the_image_makes_frames_suspect():
