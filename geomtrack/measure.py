@@ -73,6 +73,12 @@ STAGES = ("flatten", "straight_fit", "bottom_fit", "helix_search")
 #: Rows per mm analysed by default (``MeasureOptions.row_step``): plenty for the
 #: line fits and for the helix maxima, whose period is about 10 mm or more.
 ROWS_PER_MM = 10.0
+#: Status of a frame whose helix has an end outside the image (L_B NaN).
+OUT_OF_VIEW = "helix end out of view"
+#: A cropped view's first block of two bands is the top straight segment only
+#: when it starts this close to the top of the view (mm); otherwise the view
+#: starts inside the helix.
+TOP_BLOCK_SLACK_MM = 2.0
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
                "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm")
@@ -156,6 +162,33 @@ def _nan_result(status, stages, contact=False):
             "R_mm": math.nan, "R_err_mm": math.nan, "pitch_mm": math.nan,
             "z_top_mm": math.nan, "z_bottom_mm": math.nan, "status": status,
             "stages": tuple(stages)}
+
+
+def _no_contact(stages, L_B_err_mm=0.0):
+    """The result of a frame before contact (written once: every path uses it)."""
+    return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": float(L_B_err_mm),
+            "R_mm": math.nan, "R_err_mm": math.nan, "pitch_mm": math.nan,
+            "z_top_mm": math.nan, "z_bottom_mm": math.nan, "status": "ok",
+            "stages": tuple(stages)}
+
+
+def _out_of_view(stages, *, z_top=math.nan, z_bottom=math.nan):
+    """A frame in contact whose helix has an end outside the image (a cropped view):
+    status :data:`OUT_OF_VIEW`, L_B NaN, the visible end's z kept."""
+    r = _nan_result(OUT_OF_VIEW, stages, contact=True)
+    r.update(z_top_mm=float(z_top), z_bottom_mm=float(z_bottom))
+    return r
+
+
+def _visible_z(view, L, margin):
+    """Axial range (mm from the fixed clamp) that the image shows on the axis, less
+    ``margin`` at a border of the image (the clamp planes bound it when visible)."""
+    if view.clamps_visible:
+        return 0.0, L
+    H = view.image_shape[0]
+    ct = math.cos(math.radians(view.axis_tilt_deg))
+    z_at = lambda row: (row - view.z0_row_px) / ct / view.px_per_mm  # noqa: E731
+    return max(0.0, z_at(-0.5) + margin), min(L, z_at(H - 0.5) - margin)
 
 
 def _blocks(z, gap):
@@ -300,6 +333,12 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
 #: of a maximum, which holds the +-30 degrees the peak fit uses (a sixth of the
 #: period each side).
 HELIX_REFINE_SHARE = 0.92
+#: Systematic error (px) of a shaded band's centre from the limb model, which
+#: the row averaging does not reduce: the fitted limbs of front-lit bright and
+#: dark filaments (blur 0.8 to 2 px, the renderer's lamp) lie within about half
+#: a pixel of the truth per edge, a third of a pixel on a centre.
+LIMB_SYSTEMATIC_PX = 0.3
+
 #: Shaded filaments: gaps narrower than this share of the diameter inside the
 #: bundle are a dark rim between two filaments side by side, not background.
 SHADED_MERGE_GAP_SHARE = 0.5
@@ -362,6 +401,11 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     # --- flatten and find the runs --------------------------------------
     stages.append("flatten")
     v_lo, v_hi = v_mid + (margin - L / 2) * ppm, v_mid + (L / 2 - margin) * ppm
+    z_vis = _visible_z(view, L, margin)
+    if not view.clamps_visible:
+        # only what the image holds (a tilted resampling would replicate its border)
+        v_lo = max(v_lo, z_vis[0] * ppm)
+        v_hi = min(v_hi, z_vis[1] * ppm)
     if not v_hi - v_lo > 10:
         raise MeasureError(f"clamp margin {margin:.3g} mm leaves no rows to measure")
     rs = opt.row_step if opt.row_step is not None else max(1, int(ppm // ROWS_PER_MM))
@@ -398,6 +442,10 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         return _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor,
                                       stages, margin)
 
+    # the limb model's systematic error on a band centre (shaded views only): it
+    # does not average out over rows, so it enters every junction's variance
+    s_sys_var = (LIMB_SYSTEMATIC_PX / ppm) ** 2 if limb is not None else 0.0
+
     # --- the top straight segment --------------------------------------
     stages.append("straight_fit")
     rows, left, right = runs.on_rows_with(2)
@@ -415,7 +463,11 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     order = np.argsort(z)
     z, s, wb = z[order], s[order], wb[order]
     blocks = _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))
-    if not blocks or z[blocks[0][0]] > L / 4:
+    crop = not view.clamps_visible
+    if crop and (not blocks or z[blocks[0][0]] > z_vis[0] + TOP_BLOCK_SLACK_MM):
+        # the view starts inside the helix: its top end is above the frame
+        return _out_of_view(stages, z_bottom=math.nan)
+    if not blocks or (not crop and z[blocks[0][0]] > L / 4):
         raise MeasureError("no pair of straight bands below the fixed clamp")
     top = blocks[0]
     if top.size < 10:
@@ -432,7 +484,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
 
     def top_end(R, R_var):
         J = 2 * R * R / W                      # R cos(theta_c/2), eq. (thetac)
-        zc, vc = _line_root(fit_t, J, (4 * R / W) ** 2 * R_var)
+        zc, vc = _line_root(fit_t, J, (4 * R / W) ** 2 * R_var + s_sys_var)
         if fit_o is not None:
             # the outer edge of the merged bands: |s| + R sqrt(1 + s'^2)
             q = math.sqrt(1 + fit_o[1] ** 2)
@@ -444,9 +496,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     z_top, var_t = top_end(R_band, R_band_err ** 2)
     if not (np.isfinite(z_top) and 0 < z_top < L / 2):
         # before contact: the top line reaches 2R^2/W below mid-height, or never
-        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": 0.0, "R_mm": math.nan,
-                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
-                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+        return _no_contact(stages)
     # Closer to the junction the two bands merge in projection, but the outer
     # edges of the pair stay straight down to it: fitting them shortens the
     # extrapolation to the junction (the centre fit needs a visible gap).
@@ -468,14 +518,18 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         zt, vt = top_end(R, R_var)
         zb, vb = math.nan, math.inf
         if after.size >= 10:
-            zb, vb = _bottom_end(z[after], s[after], theta, W, L, R, R_var, dz)
+            zb, vb = _bottom_end(z[after], s[after], theta, W, L, R, R_var, dz,
+                                 s_sys_var=s_sys_var)
         return zt, vt, zb, vb
 
     if after.size >= 10:
         stages.append("bottom_fit")
     R, R_var = R_band, R_band_err ** 2
     z_t, v_t, z_b, v_b = ends(R, R_var)
-    zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, opt.symmetric)
+    # a cropped view: L_B from the two ends seen, never from the symmetry with
+    # clamp planes that are out of the frame
+    symmetric = opt.symmetric and not crop
+    zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, symmetric)
     # --- the helix --------------------------------------------------------
     if limb is not None:
         z1, w1 = _limb_widths_near_maxima(limb, rows1, left1[:, 0], right1[:, 0], z1, w1,
@@ -485,13 +539,19 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     if np.isfinite(R_h):
         R, R_var = R_h, R_h_err ** 2
         z_t, v_t, z_b, v_b = ends(R, R_var)
-        zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, opt.symmetric)
+        zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, symmetric)
         R_out, R_err_out = R_h, R_h_err
     else:
         R_out, R_err_out = R_band, R_band_err
     LB_err = math.sqrt(LB_var + 2 * floor ** 2)
     status = "ok"
-    if opt.symmetric and np.isfinite(z_b) and np.isfinite(v_b):
+    if crop and not (np.isfinite(z_b) and z_vis[0] < z_t and z_b < z_vis[1]):
+        # one end is outside the frame: what is seen is kept, L_B is not guessed
+        r = _out_of_view(stages, z_top=z_t if z_vis[0] < z_t < z_vis[1] else math.nan,
+                         z_bottom=z_b if np.isfinite(z_b) and z_b < z_vis[1] else math.nan)
+        r.update(R_mm=float(R_out), R_err_mm=float(R_err_out), pitch_mm=float(pitch))
+        return r
+    if symmetric and np.isfinite(z_b) and np.isfinite(v_b):
         # The helix of the model is centred: ends far apart beyond their errors mean
         # a wrong frame angle or a pair that is not what the scene says.
         gap = abs((L / 2 - z_t) - (z_b - L / 2))
@@ -500,9 +560,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
             status = (f"suspect: the helix ends disagree by {gap:.2f} mm "
                       f"({n_sigma:.0f} sigma); is the frame's angle right?")
     if LB <= 0:
-        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": LB_err, "R_mm": math.nan,
-                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
-                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+        return _no_contact(stages, LB_err)
     return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
             "R_mm": float(R_out), "R_err_mm": float(R_err_out), "pitch_mm": float(pitch),
             "z_top_mm": float(zt_c), "z_bottom_mm": float(zb_c), "status": status,
@@ -722,7 +780,7 @@ def _limb_widths_near_maxima(limb, rows, left, right, z, w, mm_per_px, *, z_lo, 
     return z[near], (fr - fl) * mm_per_px
 
 
-def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz):
+def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz, *, s_sys_var=0.0):
     """z_bottom from the bottom bands' half separation |s(z)|, and its variance.
 
     The measured separation is |x1(z)|: where the bottom bands cross in
@@ -760,7 +818,7 @@ def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz):
     J = R * math.cos(theta - tc / 2)
     dJ = math.cos(theta - tc / 2) + R * math.sin(theta - tc / 2) * (
         -2.0 / math.sqrt(max(W * W - 4 * R * R, 1e-300)))
-    zb, vb = _line_root((sgn * a, sgn * b, cov, k), J, dJ * dJ * R_var)
+    zb, vb = _line_root((sgn * a, sgn * b, cov, k), J, dJ * dJ * R_var + s_sys_var)
     if not np.isfinite(zb) or not (0 < zb < L + 5):
         return math.nan, math.inf
     return zb, vb

@@ -67,6 +67,21 @@ SHADED_MIN_WIDTH_SHARE = 0.3
 #: which the filaments are shaded (front-lit) rather than flat silhouettes:
 #: backlit bands vary by the noise only (< 0.05), shaded ones by 0.3 or more.
 SHADED_FLATNESS = 0.15
+#: Most runs on a row among which the pair's two bands are sought.
+PAIR_MAX_RUNS = 8
+#: Tolerance factor of a pair's width ratio and of its separation over width
+#: against W / D: a front-lit band's half-level run is 3/4 of its width, and
+#: a ruler or a cable next to a filament is rarely within a factor 1.8 of both.
+PAIR_RATIO_TOL = 1.8
+#: Pair midpoints further than this share of the band width from the axis line
+#: are not the pair.
+PAIR_AXIS_TOL_SHARE = 0.5
+#: Share of the rows with any run that must show the pair as two bands; fewer,
+#: and the pair is taken as in contact from the start (one band).
+PAIR_MIN_ROW_SHARE = 0.3
+#: Columns kept either side of the pair's bands, in band widths: the edges,
+#: their blur and a clamp's face, but not the margins where other objects lie.
+PAIR_COLUMN_MARGIN = 1.5
 #: Rows of the first frame used to estimate the limbs' blur (a sample is enough:
 #: one sigma for the sequence).
 BLUR_SAMPLE_ROWS = 300
@@ -407,6 +422,105 @@ def _coarse(gray):
     return polarity, mask, f
 
 
+def _pair_on_rows(runs, ratio, *, max_runs=PAIR_MAX_RUNS):
+    """On every row, the two runs that look most like the pair's two bands.
+
+    Parameters
+    ----------
+    runs : RowRuns
+    ratio : float
+        Expected centre-to-centre separation over band width, W / D (the scene's).
+
+    Returns
+    -------
+    rows : (M,) ndarray of int
+    i, j : (M,) ndarray of int
+        Indices (into the run arrays) of the left and right band on each row.
+
+    Notes
+    -----
+    The pair is what the scene says it is: two bands of about the same width,
+    their centres W apart, W / D their widths. Every pair of runs on a row is
+    scored by how far (in log) its width ratio and its separation over width are
+    from 1 and ``ratio``; the best pair within :data:`PAIR_RATIO_TOL` wins. Other
+    objects (a ruler, a cable, a label, texture specks) rarely make such a pair,
+    and :func:`_consistent_pair` then keeps only the pairs on one straight axis.
+    """
+    cnt = runs.count
+    rows = np.flatnonzero((cnt >= 2) & (cnt <= max_runs))
+    if rows.size == 0:
+        e = np.empty(0, int)
+        return e, e, e
+    k = cnt[rows]
+    first = runs.first[rows]
+    best = np.full(rows.size, np.inf)
+    bi = np.zeros(rows.size, int)
+    bj = np.zeros(rows.size, int)
+    c = 0.5 * (runs.left + runs.right)
+    w = runs.width
+    for a in range(max_runs - 1):
+        for b in range(a + 1, max_runs):
+            ok = b < k
+            if not ok.any():
+                continue
+            ia, ib = first[ok] + a, first[ok] + b
+            wa, wb = w[ia], w[ib]
+            sep = c[ib] - c[ia]
+            wm = 0.5 * (wa + wb)
+            score = (np.abs(np.log(np.maximum(wa, 1e-9) / np.maximum(wb, 1e-9)))
+                     + np.abs(np.log(np.maximum(sep, 1e-9) / np.maximum(wm, 1e-9) / ratio)))
+            score = np.where(score < math.log(PAIR_RATIO_TOL), score, np.inf)
+            idx = np.flatnonzero(ok)
+            better = score < best[idx]
+            best[idx[better]] = score[better]
+            bi[idx[better]] = ia[better]
+            bj[idx[better]] = ib[better]
+    keep = np.isfinite(best)
+    return rows[keep], bi[keep], bj[keep]
+
+
+def _consistent_pair(runs, rows, i, j):
+    """The pairs of :func:`_pair_on_rows` that lie on one straight axis with one
+    width: a robust line through their midpoints and a robust width; returns a
+    mask over ``rows``."""
+    if rows.size < 3:
+        return np.zeros(rows.size, bool)
+    mid = 0.25 * (runs.left[i] + runs.right[i] + runs.left[j] + runs.right[j])
+    wm = 0.5 * (runs.width[i] + runs.width[j])
+    w0 = float(np.median(wm))
+    try:
+        _, _, _, keep = robust_line(rows.astype(float), mid)
+    except MeasureError:
+        return np.zeros(rows.size, bool)
+    a, b, _, _ = robust_line(rows[keep].astype(float), mid[keep])
+    near = np.abs(mid - (a + b * rows)) < max(PAIR_AXIS_TOL_SHARE * w0, 2.0)
+    return near & (np.abs(np.log(wm / w0)) < math.log(PAIR_RATIO_TOL))
+
+
+def _single_on_rows(runs, *, centre=None):
+    """On every row, the run nearest ``centre`` (a column; default the median of
+    all run centres weighted by width): for a pair in contact from the start.
+
+    Returns
+    -------
+    rows, i : (M,) ndarray of int
+    """
+    rows = np.flatnonzero(runs.count >= 1)
+    if rows.size == 0:
+        e = np.empty(0, int)
+        return e, e
+    c = 0.5 * (runs.left + runs.right)
+    if centre is None:
+        centre = float(np.median(c))
+    # the run per row nearest the centre
+    d = np.abs(c - centre)
+    order = np.lexsort((d, runs.row))
+    r_sorted = runs.row[order]
+    first = np.concatenate([[True], r_sorted[1:] != r_sorted[:-1]])
+    pick = order[first]
+    return runs.row[pick], pick
+
+
 def _clamp_rows(mask, f, wide):
     """Coarse rows (full-resolution units) of the fixed and turned clamp faces, or None."""
     runs = row_runs(mask.astype(np.float32), min_width_px=2)
@@ -508,19 +622,34 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
 
     polarity, mask, f = _coarse(gray)
     runs_c = row_runs(mask.astype(np.float32), min_width_px=2)
-    # Two separate bands on most rows, or one (W ~ D0: in contact from the start)?
-    n2 = int(np.sum(runs_c.count == 2))
-    n1 = int(np.sum(runs_c.count == 1))
-    if n1 + n2 < 10:
+    # The pair: two bands W apart on most rows, or one (W ~ D0: in contact from
+    # the start); anything else in the frame is not looked at again.
+    ratio = Wmm / (2 * Rmm)
+    prow, pi, pj = _pair_on_rows(runs_c, ratio)
+    good = _consistent_pair(runs_c, prow, pi, pj)
+    prow, pi, pj = prow[good], pi[good], pj[good]
+    n_any = int(np.sum(runs_c.count >= 1))
+    if n_any < 10:
         raise MeasureError("no filament found in the first frame")
-    in_contact = n2 < 0.3 * (n1 + n2)
-    per_row = runs_c.count[runs_c.row]
-    widths = runs_c.width[per_row == (1 if in_contact else 2)]
-    d_c = float(np.median(widths))   # a band (or, in contact, the pair's outer width)
+    in_contact = prow.size < PAIR_MIN_ROW_SHARE * n_any
+    if not in_contact:
+        d_c = float(np.median(0.5 * (runs_c.width[pi] + runs_c.width[pj])))
+        c_lo = float(np.percentile(runs_c.left[pi], 2))
+        c_hi = float(np.percentile(runs_c.right[pj], 98))
+    else:
+        srow, si = _single_on_rows(runs_c)
+        d_c = float(np.median(runs_c.width[si]))   # the pair's outer width
+        c_lo = float(np.percentile(runs_c.left[si], 2))
+        c_hi = float(np.percentile(runs_c.right[si], 98))
     if in_contact and Wmm > 3 * (2 * Rmm):
         raise MeasureError(f"the first frame shows one band, but clamps.separation_mm = "
                            f"{Wmm:g} is {Wmm / (2 * Rmm):.1f} filament diameters: expected "
                            "two separate straight filaments")
+    # columns of the pair (full resolution), with room for the edges and a tilt
+    d_pair = d_c if not in_contact else d_c * 2 * Rmm / (Wmm + 2 * Rmm)
+    col0 = max(0, int(math.floor((c_lo - PAIR_COLUMN_MARGIN * d_pair) * f)))
+    col1 = min(W, int(math.ceil((c_hi + PAIR_COLUMN_MARGIN * d_pair) * f)) + 1)
+    mask = mask[:, max(0, col0 // f): col1 // f + 1]
     wide = 3.0 * d_c if not in_contact else 1.6 * d_c
     z0c, zLc, _ = _clamp_rows(mask, f, wide) if opt.clamps != "hidden" else (None, None, None)
     if opt.clamps == "visible" and (z0c is None or zLc is None):
@@ -533,7 +662,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     r0, r1 = int(z0c + margin), int(zLc - margin)
     if r1 - r0 < 20:
         raise MeasureError(f"only {r1 - r0} rows between the clamps: cannot find the axis")
-    band = gray[r0:r1]
+    band = gray[r0:r1, col0:col1]
     feature = 2.5 * d_full if not in_contact else 1.6 * (Wmm + 2 * Rmm) / (2 * Rmm) * d_full
     n, polarity, levels = flatten(band, feature_px=feature, polarity=polarity,
                                   smooth_px=opt.smooth_px)
@@ -557,11 +686,16 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full)
     calib = {}
     if not in_contact:
-        rows, left, right = runs.on_rows_with(2)
+        rows, i, j = _pair_on_rows(runs, ratio)
+        good = _consistent_pair(runs, rows, i, j)
+        rows, i, j = rows[good], i[good], j[good]
+        left = np.column_stack([runs.left[i], runs.left[j]])
+        right = np.column_stack([runs.right[i], runs.right[j]])
         if shaded and rows.size:
             off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=edge_sigma,
                                              diameter_px=d_full)
             left, right = left + off_l, right + off_r
+        left, right = left + col0, right + col0
         if rows.size < 20:
             raise MeasureError(f"only {rows.size} rows show two separate bands in the first "
                                "frame: expected two straight filaments")
@@ -580,11 +714,13 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         close = gap_px < MIN_GAP_PX
     else:
         close = False
-        rows, left, right = runs.on_rows_with(1)
+        rows, i = _single_on_rows(runs)
+        left, right = runs.left[i][:, None], runs.right[i][:, None]
         if shaded and rows.size:
             off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=edge_sigma,
                                              diameter_px=d_full)
             left, right = left + off_l, right + off_r
+        left, right = left + col0, right + col0
         if rows.size < 20:
             raise MeasureError("no band found in the first frame")
         rows = rows + r0
