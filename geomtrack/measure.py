@@ -439,8 +439,9 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     floor = 0.1 / ppm   # quantisation floor of an edge position, mm
 
     if view.in_contact_at_start:
-        return _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor,
-                                      stages, margin)
+        return _in_contact_from_start(runs if limb is None else limb["merged"], to_z, theta,
+                                      W, L, R_pre, dz, ds, ppm, floor,
+                                      stages, margin, limb=limb)
 
     # the limb model's systematic error on a band centre (shaded views only): it
     # does not average out over rows, so it enters every junction's variance
@@ -642,7 +643,7 @@ def _fit_envelope_LB(z, hw, *, theta, W, L, R):
 
 
 def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, stages,
-                           margin):
+                           margin, limb=None):
     """W ~ D0: no straight-segment fit; L_B from the whole silhouette envelope.
 
     The straight parts are nearly parallel to the axis and touch or nearly touch,
@@ -655,6 +656,12 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, s
     Before theta_c(R) the filaments cannot touch: no contact.
     """
     rows, left, right = runs.on_rows_with(1)
+    if limb is not None and rows.size:
+        # shaded: the silhouette's outline from fitted limbs on every row (its
+        # shading changes with the helix phase, so no one shift per edge)
+        fl, fr = limb_edges(limb["n"], rows, left[:, 0], right[:, 0],
+                            sigma_px=limb["sigma_px"], diameter_px=limb["diameter_px"])
+        left, right = fl[:, None], fr[:, None]
     z = to_z(rows)
     w = (right[:, 0] - left[:, 0]) * ds / ppm
     inside = (z >= margin) & (z <= L - margin)
