@@ -67,6 +67,13 @@ SHADED_MIN_WIDTH_SHARE = 0.3
 #: which the filaments are shaded (front-lit) rather than flat silhouettes:
 #: backlit bands vary by the noise only (< 0.05), shaded ones by 0.3 or more.
 SHADED_FLATNESS = 0.15
+#: A given px_per_mm further than this from the image's own W makes every frame
+#: suspect (a wrong scale scales every length and radius by the same factor).
+SUSPECT_SCALE_SHARE = 0.05
+#: A first-frame diameter further than this from the stretched diameter makes
+#: every frame suspect: the edges found are then not the silhouette, or the
+#: scene is wrong (a check on the image model, never a correction factor).
+SUSPECT_DIAMETER_SHARE = 0.05
 #: Most runs on a row among which the pair's two bands are sought.
 PAIR_MAX_RUNS = 8
 #: Tolerance factor of a pair's width ratio and of its separation over width
@@ -774,16 +781,17 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                      disagreement=0.0)
         self_ppm = ppm_o
         diameter_px = outer * 2 * Rmm / (Wmm + 2 * Rmm)
+    doubts = []     # every reason to doubt the view, none overwriting another
     if given is not None:
         ppm = float(given)
         calib["method"] = "given (camera.px_per_mm)" if px_per_mm is None else "given (argument)"
         off = ppm / float(self_ppm) - 1
         calib["given_vs_image"] = float(off)
-        if abs(off) > 5 * opt.disagreement_warn:
+        if abs(off) > SUSPECT_SCALE_SHARE:
             # The image measures W (or W + 2R) itself: a scale that contradicts it
             # makes every length and radius wrong by the same factor.
-            calib["suspect"] = (f"suspect: px_per_mm = {ppm:g} given, but the clamp "
-                                f"separation in the image says {float(self_ppm):.4g}")
+            doubts.append(f"px_per_mm = {ppm:g} given, but the clamp separation in the "
+                          f"image says {float(self_ppm):.4g}")
             warnings.warn(f"the given px_per_mm = {ppm:g} disagrees with the image's "
                           f"{float(self_ppm):.4g} (from W) by {100 * off:+.1f} %: check "
                           "camera.px_per_mm", UserWarning, stacklevel=2)
@@ -802,11 +810,11 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         calib["px_per_mm_from_L"] = (zL - z0) / math.cos(tilt) / Lmm
     dis = calib.get("disagreement", 0.0)
     calib["disagreement"] = float(dis)
-    if given is not None and abs(dis) > 5 * opt.disagreement_warn:
+    if given is not None and abs(dis) > SUSPECT_DIAMETER_SHARE:
         # Every frame inherits this: R and L_B from such edges are not to be trusted.
-        calib["suspect"] = (f"suspect: the filaments look {abs(100 * dis):.0f} % "
-                            f"{'wider' if dis > 0 else 'narrower'} than their stretched "
-                            "diameter (edges may not be the silhouette)")
+        doubts.append(f"the filaments look {abs(100 * dis):.0f} % "
+                      f"{'wider' if dis > 0 else 'narrower'} than their stretched "
+                      "diameter (edges may not be the silhouette)")
         warnings.warn(f"the filaments look {abs(100 * dis):.1f} % "
                       f"{'wider' if dis > 0 else 'narrower'} than the stretched diameter at the "
                       f"given px_per_mm = {given:g}: the edges found may not be the silhouette "
@@ -818,6 +826,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                       f"{calib['px_per_mm_from_diameter']:.4f} disagree by {100 * dis:.2f} % "
                       f"(more than {100 * opt.disagreement_warn:g} %); using the one from W",
                       UserWarning, stacklevel=2)
+    if doubts:
+        calib["suspect"] = "suspect: " + "; ".join(doubts)
     if close:
         calib["in_contact_at_start"] = (f"the bands are only {gap_px:.1f} px apart (< "
                                         f"{MIN_GAP_PX:g} px): measured as in contact")

@@ -77,6 +77,10 @@ def measure_stack(scene, frames, *, options):
 def compare(name, scene, cols, view, truth, dt, warns):
     """Error figures of one sequence against its truth."""
     ok = cols["status"] == "ok"
+    in_view = np.ones(ok.size, bool)
+    if "top_in_view" in truth and "bottom_in_view" in truth:
+        in_view = truth["top_in_view"].astype(bool) & truth["bottom_in_view"].astype(bool)
+    out_status = cols["status"] == "helix end out of view"
     tc_true = bool(np.any(truth["contact"]))
     c_true = truth["contact"].astype(bool)
     c_meas = cols["contact"].astype(bool)
@@ -115,6 +119,8 @@ def compare(name, scene, cols, view, truth, dt, warns):
         "calibration": view.calibration.get("method", ""),
         "ms_per_frame": 1e3 * dt, "shape": tuple(view.image_shape), "warnings": warns,
         "failures": sorted(set(cols["status"][~ok].tolist())),
+        "ends_in_view": int(in_view.sum()),
+        "out_of_view_agree": int(np.sum(out_status == (~in_view & c_true))),
     }
 
 
@@ -128,6 +134,13 @@ def verdict(res, tg):
     if np.isfinite(res["R_med"]):
         out["median |dR|/R"] = (res["R_med"], tg["R_med"], res["R_med"] <= tg["R_med"])
     lim = THETA_C.get(res["step"])
+    if tg.get("class"):
+        lim = class_theta_c_limit(res["step"])
+        if np.isfinite(res["dtheta_c"]):
+            out["|dtheta_c|"] = (res["dtheta_c"], lim, res["dtheta_c"] <= lim)
+        elif res["in_contact"]:
+            out["|dtheta_c|"] = (math.nan, lim, False)
+        return out
     if lim is not None and np.isfinite(res["dtheta_c"]):
         f = tg["LB_med"] / BASE["LB_med"] if tg["LB_med"] <= 2 * BASE["LB_med"] else 1.0
         out["|dtheta_c|"] = (res["dtheta_c"], lim * f, res["dtheta_c"] <= lim * f)
@@ -147,6 +160,9 @@ def table(res, tg, label):
     add("median / max abs R error", f"{100 * res['R_med']:.3f} / {100 * res['R_max']:.3f} % "
                                     f"({res['R_n']} frames)")
     add("L_B error within 3 reported sigma", f"{100 * res['err_cover']:.0f} %")
+    add("frames with both helix ends in view (truth)", res["ends_in_view"])
+    add("'helix end out of view' agrees with truth", f"{res['out_of_view_agree']} / "
+                                                     f"{res['frames']}")
     add("theta_c measured / true", f"{res['theta_c']:.3f} +- {res['theta_c_err']:.3f} / "
                                   f"{res['theta_c_true']:.3f} deg")
     add("abs theta_c error", f"{res['dtheta_c']:.3f} deg")
@@ -164,6 +180,64 @@ def table(res, tg, label):
         fmt = (lambda x: f"{100 * x:.3f} %") if "R" in k else (lambda x: f"{x:.3f}")
         lines.append(f"| {k} | {fmt(v)} | {fmt(lim)} | {'yes' if ok else 'NO'} |")
     return "\n".join(lines) + "\n"
+
+
+#: The appearance classes the measurement must handle with no option (each
+#: rendered on the fly on the paper's set-up until fixtures of them exist):
+#: (scene replacements, angles start, step, count).
+CLASSES = {
+    "front_bright": (dict(render_lighting="front", render_polarity="bright",
+                          render_background="gradient", render_seed=31), 0.0, 120.0, 16),
+    "front_colour": (dict(render_lighting="front", render_channels=3,
+                          render_filament_rgb=(0.75, 0.32, 0.18),
+                          render_background_rgb=(0.85, 0.86, 0.8), render_specular=0.35,
+                          render_specular_exponent=120.0, render_light_azimuth_deg=20.0,
+                          render_seed=32), 0.0, 120.0, 16),
+    "clutter": (dict(render_lighting="front", render_polarity="bright",
+                     render_background="texture", render_texture_on="backdrop",
+                     render_texture_rms=0.08, render_texture_grain=0.02,
+                     render_objects=("ruler", "cable", "label"), render_seed=33),
+                0.0, 120.0, 16),
+    "cropped": (dict(render_px_per_mm=40.0, camera_px_per_mm=40.0,
+                     render_crop_z_mm=(60.0, 112.0), render_crop_x_mm=(-24.0, 24.0),
+                     render_seed=34), 0.0, 120.0, 16),
+    "near_touching_front": (dict(clamps_separation_mm=2.6, render_lighting="front",
+                                 render_seed=35), 0.0, 30.0, 19),
+    "near_touching_backlit": (dict(clamps_separation_mm=2.6, render_seed=36),
+                              0.0, 30.0, 19),
+    "front_perspective_tilt": (dict(render_lighting="front", render_camera="perspective",
+                                    render_distance_mm=800.0, render_axis_tilt_deg=3.0,
+                                    render_axis_offset_px=7.0, render_seed=37),
+                               0.0, 120.0, 16),
+}
+#: This issue's targets for the classes (no doubling): theta_c within 0.5 deg at
+#: steps <= 2 deg, within max(1 deg, step / 4) otherwise.
+CLASS_TARGETS = dict(LB_med=0.3, LB_max=1.0, R_med=0.01)
+
+
+def class_theta_c_limit(step):
+    return 0.5 if step <= 2.0 else max(1.0, step / 4)
+
+
+def class_variants(only=None):
+    """The appearance classes of :data:`CLASSES`, rendered on the fly."""
+    from geomtrack import synth
+
+    base = load_scene(ROOT / "geomtrack" / "data" / "paper.toml")
+    for name, (kw, start, step, count) in CLASSES.items():
+        if only and name not in only:
+            continue
+        sc = base.replace(twist_start_deg=start, twist_step_deg=step, twist_count=count, **kw)
+        imgs, rows = [], []
+        for img, tr in synth.render_sequence(sc):
+            imgs.append(img)
+            rows.append(tr)
+        keys = [k for k in rows[0] if np.ndim(rows[0][k]) == 0
+                and isinstance(rows[0][k], (int, float, np.integer, np.floating, bool))]
+        truth = {k: np.array([r[k] for r in rows]) for k in keys}
+        for k in ("px_per_mm", "theta_c_deg"):
+            truth[k] = rows[0][k]
+        yield name, sc, imgs, truth
 
 
 def extra_variants():
@@ -198,6 +272,10 @@ def main(argv=None):
     ap.add_argument("--only", nargs="*", default=None)
     ap.add_argument("--extra", action="store_true",
                     help="also render and measure the blur/noise/polarity/JPEG/16-bit variants")
+    ap.add_argument("--classes", nargs="*", default=None,
+                    help="also render and measure the appearance classes (front_bright, "
+                         "front_colour, clutter, cropped, near_touching_front, "
+                         "near_touching_backlit, front_perspective_tilt); none named: all")
     ap.add_argument("--out", default=str(ROOT / "docs" / "accuracy.md"))
     ap.add_argument("--downsample", type=int, default=1)
     args = ap.parse_args(argv)
@@ -232,6 +310,15 @@ def main(argv=None):
             print(sec, flush=True)
             sections.append(sec)
             results.append((res, tg))
+    if args.classes is not None:
+        for name, scene, imgs, truth in class_variants(args.classes):
+            cols, view, dt, warns = measure_stack(scene, imgs, options=options)
+            res = compare(name, scene, cols, view, truth, dt, warns)
+            tg = dict(CLASS_TARGETS, **{"class": True})
+            sec = table(res, tg, "appearance class, this issue's targets")
+            print(sec, flush=True)
+            sections.append(sec)
+            results.append((res, tg))
     summary = ["| fixture | median dL_B mm | max dL_B mm | median dR % | dtheta_c deg | "
                "targets met |", "|---|---|---|---|---|---|"]
     for res, tg in results:
@@ -242,7 +329,8 @@ def main(argv=None):
                        f"{100 * res['R_med']:.3f} | {res['dtheta_c']:.3f} | {met} |")
     head = ("# Measurement accuracy on the synthetic fixtures\n\n"
             "Written by `python scripts/accuracy_measure.py"
-            + (" --extra" if args.extra else "") + "` "
+            + (" --extra" if args.extra else "")
+            + (" --classes" if args.classes is not None else "") + "` "
             f"({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}); errors are measured "
             "against the ground truth stored with each stack. Targets (issue 4): at >= 15 "
             "px/mm and default realism, median |L_B error| <= 0.3 mm, max <= 1 mm, median "
@@ -250,7 +338,12 @@ def main(argv=None):
             "with 30-degree steps; twice those under degraded realism (blur, noise, tilt, "
             "perspective, front lighting, inverted polarity, JPEG, 16 bit); at 5 px/mm "
             "median |L_B error| <= 1 mm and |R error| <= 3 %. theta_c targets apply only "
-            "to sequences with 1- or 30-degree steps.\n\n## Summary\n\n")
+            "to sequences with 1- or 30-degree steps. The appearance classes (rendered on "
+            "the fly, `--classes`) have the later issue's targets, not doubled: median "
+            "|L_B error| <= 0.3 mm and max <= 1 mm over the frames measured 'ok' (a "
+            "frame whose helix end is out of view is not: it must say so), median |R "
+            "error| <= 1 %, |theta_c error| <= 0.5 deg at steps <= 2 deg and <= max(1 "
+            "deg, step/4) otherwise.\n\n## Summary\n\n")
     text = head + "\n".join(summary) + "\n\n## Per fixture\n\n" + "\n".join(sections)
     print("\n".join(summary))
     out = Path(args.out)
