@@ -79,6 +79,9 @@ OUT_OF_VIEW = "helix end out of view"
 #: when it starts this close to the top of the view (mm); otherwise the view
 #: starts inside the helix.
 TOP_BLOCK_SLACK_MM = 2.0
+#: A cropped view's fixed clamp plane located from the top bands (where their
+#: half separation reaches W/2) is used when its variance is below this (mm^2).
+CROP_ORIGIN_VAR_MM2 = 0.01
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
                "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm")
@@ -527,10 +530,17 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         stages.append("bottom_fit")
     R, R_var = R_band, R_band_err ** 2
     z_t, v_t, z_b, v_b = ends(R, R_var)
-    # a cropped view: L_B from the two ends seen, never from the symmetry with
-    # clamp planes that are out of the frame
-    symmetric = opt.symmetric and not crop
-    zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, symmetric)
+    # A cropped view: the clamp planes are out of the frame, so z is placed by
+    # the view's assumption (the frame centred on L/2). The top bands themselves
+    # say where the fixed clamp is: their half separation is W/2 there (z = 0).
+    # Where that extrapolation is precise the ends are moved to it and the
+    # symmetry z_top + z_bottom = L holds again; otherwise L_B is z_b - z_t.
+    shift, symmetric = 0.0, opt.symmetric and not crop
+    if crop and opt.symmetric:
+        z0_fit, v0_fit = _line_root(fit_t, 0.5 * W, s_sys_var)
+        if np.isfinite(z0_fit) and v0_fit < CROP_ORIGIN_VAR_MM2:
+            shift, symmetric = z0_fit, True
+    zt_c, zb_c, LB, LB_var = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
     # --- the helix --------------------------------------------------------
     if limb is not None:
         z1, w1 = _limb_widths_near_maxima(limb, rows1, left1[:, 0], right1[:, 0], z1, w1,
@@ -540,7 +550,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     if np.isfinite(R_h):
         R, R_var = R_h, R_h_err ** 2
         z_t, v_t, z_b, v_b = ends(R, R_var)
-        zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, symmetric)
+        zt_c, zb_c, LB, LB_var = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
         R_out, R_err_out = R_h, R_h_err
     else:
         R_out, R_err_out = R_band, R_band_err
@@ -548,14 +558,16 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     status = "ok"
     if crop and not (np.isfinite(z_b) and z_vis[0] < z_t and z_b < z_vis[1]):
         # one end is outside the frame: what is seen is kept, L_B is not guessed
-        r = _out_of_view(stages, z_top=z_t if z_vis[0] < z_t < z_vis[1] else math.nan,
-                         z_bottom=z_b if np.isfinite(z_b) and z_b < z_vis[1] else math.nan)
+        r = _out_of_view(stages,
+                         z_top=z_t - shift if z_vis[0] < z_t < z_vis[1] else math.nan,
+                         z_bottom=(z_b - shift if np.isfinite(z_b) and z_b < z_vis[1]
+                                   else math.nan))
         r.update(R_mm=float(R_out), R_err_mm=float(R_err_out), pitch_mm=float(pitch))
         return r
     if symmetric and np.isfinite(z_b) and np.isfinite(v_b):
         # The helix of the model is centred: ends far apart beyond their errors mean
         # a wrong frame angle or a pair that is not what the scene says.
-        gap = abs((L / 2 - z_t) - (z_b - L / 2))
+        gap = abs((L / 2 - (z_t - shift)) - ((z_b - shift) - L / 2))
         n_sigma = gap / math.sqrt(v_t + v_b + 2 * floor ** 2)
         if n_sigma > SUSPECT_END_SIGMA:
             status = (f"suspect: the helix ends disagree by {gap:.2f} mm "

@@ -75,7 +75,9 @@ SUSPECT_SCALE_SHARE = 0.05
 #: scene is wrong (a check on the image model, never a correction factor).
 SUSPECT_DIAMETER_SHARE = 0.05
 #: Most runs on a row among which the pair's two bands are sought.
-PAIR_MAX_RUNS = 8
+PAIR_MAX_RUNS = 12
+#: Gaussian smoothing (px of the ~1 MP copy) before the coarse mask.
+COARSE_SMOOTH_PX = 1.5
 #: Tolerance factor of a pair's width ratio and of its separation over width
 #: against W / D: a front-lit band's half-level run is 3/4 of its width, and
 #: a ruler or a cable next to a filament is rarely within a factor 1.8 of both.
@@ -421,6 +423,9 @@ def _coarse(gray):
     H, W = gray.shape
     f = max(1, int(round(math.sqrt(H * W / 1.0e6))))
     small = cv2.resize(gray, (W // f, H // f), interpolation=cv2.INTER_AREA) if f > 1 else gray
+    # a light smoothing first: at a few % contrast the noise would cut the mask
+    # into specks and the bands into pieces
+    small = cv2.GaussianBlur(small, (0, 0), COARSE_SMOOTH_PX)
     t = otsu_level(small.ravel()[:: max(1, small.size // 300_000)])
     dark = small < t
     # the filaments and clamps are the minority of the picture

@@ -200,3 +200,71 @@ def test_frames_in_order_raise_no_order_warning(short_sequence):
         warnings.simplefilter("always")
         measure_sequence(sc, frames, progress=False)
     assert not [w for w in caught if "out of order" in str(w.message)]
+
+
+def assert_measured(res, *, thetas=THETAS, R_tol=R_TOL):
+    """A measurable frame set: the view is found and every frame is 'ok', with the
+    contact flag, L_B (0.3 mm) and R (1 %) of the truth. A refusal fails."""
+    assert not isinstance(res, MeasureError), f"refused a measurable frame: {res}"
+    assert len(res) == len(thetas)
+    for r, t in res:
+        assert r["status"] == "ok", r["status"]
+        assert bool(r["contact"]) == bool(t["contact"])
+        assert abs(r["L_B_mm"] - t["L_B_mm"]) <= LB_TOL_MM, (r["L_B_mm"], t["L_B_mm"])
+        if t["contact"]:
+            assert abs(r["R_mm"] / t["R_mm"] - 1) <= R_tol, (r["R_mm"], t["R_mm"])
+
+
+@pytest.mark.parametrize("render, R_tol", [
+    # 5 % contrast with the default sensor noise at 10 px/mm: about 10 times the
+    # noise per edge, R to twice the 1 % target (measured 1.1 %)
+    (dict(contrast=0.05), 0.02),
+    (dict(axis_offset_px=50), R_TOL),       # the axis 50 px off the image centre
+    (dict(axis_tilt_deg=20.0), R_TOL),      # a tilted camera
+    # front lit and tilted, at 10 px/mm: the limb model's third of a pixel per
+    # edge is 1.5 % of R here (the 1 % target is for >= 15 px/mm)
+    (dict(axis_tilt_deg=-8.0, lighting="front"), 0.02),
+], ids=["contrast5", "offset50", "tilt20", "tilt-8-front-lit"])
+def test_measurable_hard_frames_are_measured_right(render, R_tol):
+    assert_measured(measure_or_error(small_scene(**render)), R_tol=R_tol)
+
+
+def test_a_refusal_of_every_frame_fails_the_suite():
+    # the check itself: a pipeline that refused every frame would not pass
+    fake = [({"status": "no pair of straight bands", "contact": False,
+              "L_B_mm": math.nan, "R_mm": math.nan}, {"contact": True})]
+    with pytest.raises(AssertionError):
+        assert_measured(fake, thetas=(0.0,))
+
+
+def test_a_cropped_view_measures_what_it_shows_and_says_when_an_end_is_outside():
+    # a close-up of the middle, clamps out of the frame: frames with both helix
+    # ends in view are measured; a frame with an end outside says exactly so,
+    # with L_B NaN, never a number from clamp planes it cannot see
+    sc = small_scene(crop_z_mm=[10.0, 70.0], px_per_mm=20.0)
+    sc = sc.replace(camera_px_per_mm=20.0)
+    img0, _ = synth.render_frame(sc, 0.0)
+    view = find_view(img0, sc)
+    assert not view.clamps_visible
+    seen = set()
+    for i, th in enumerate((300.0, 500.0, 1500.0)):
+        img, t = synth.render_frame(sc, th, index=i + 1)
+        r = measure_frame(img, view, sc, th)
+        both = bool(t["top_in_view"]) and bool(t["bottom_in_view"])
+        seen.add(both)
+        if both:
+            assert r["status"] == "ok", r["status"]
+            assert abs(r["L_B_mm"] - t["L_B_mm"]) <= LB_TOL_MM
+            assert abs(r["R_mm"] / t["R_mm"] - 1) <= R_TOL
+        else:
+            assert r["status"] == "helix end out of view"
+            assert r["contact"] and math.isnan(r["L_B_mm"])
+    assert seen == {True, False}        # both cases were exercised
+
+
+def test_clutter_in_the_margins_is_never_the_pair():
+    # a ruler, a cable and a label beside a textured backdrop: only the pair is
+    # measured, and right
+    sc = small_scene(objects=["ruler", "cable", "label"], background="texture",
+                     texture_on="backdrop", texture_rms=0.08)
+    assert_measured(measure_or_error(sc))
