@@ -73,6 +73,9 @@ STAGES = ("flatten", "straight_fit", "bottom_fit", "helix_search")
 #: Rows per mm analysed by default (``MeasureOptions.row_step``): plenty for the
 #: line fits and for the helix maxima, whose period is about 10 mm or more.
 ROWS_PER_MM = 10.0
+#: Chi-square (one degree of freedom) of the two helix-end estimates above which
+#: they are not blended: 9 is three standard deviations.
+BLEND_MAX_CHI2 = 9.0
 #: Status of a frame whose helix has an end outside the image (L_B NaN).
 OUT_OF_VIEW = "helix end out of view"
 #: A cropped view's first block of two bands is the top straight segment only
@@ -684,9 +687,7 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, s
     R = R_pre
     tc = contact_angle(W, R)
     if theta < tc:
-        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": 0.0, "R_mm": math.nan,
-                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
-                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+        return _no_contact(stages)
     stages.append("helix_search")
     LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R)
     R_h, R_err, pitch = _helix_radius(z, w, theta, W, L, (L - LB) / 2, (L + LB) / 2, R, dz,
@@ -702,9 +703,7 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, s
         LB_sd = math.hypot(LB_sd, LB2 - LB)
     LB_err = math.sqrt(LB_sd ** 2 + 2 * floor ** 2)
     if not LB > 0:
-        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": LB_err, "R_mm": math.nan,
-                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
-                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+        return _no_contact(stages, LB_err)
     if not np.isfinite(R_h):
         R, R_err = math.nan, math.nan
     return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
@@ -855,7 +854,7 @@ def _combine(z_t, v_t, z_b, v_b, L, symmetric):
     h = (wt * h_t + wb * h_b) / (wt + wb)
     var = 1 / (wt + wb)
     chi = (h_t - h_b) ** 2 / (v_t + v_b)
-    if chi > 9:
+    if chi > BLEND_MAX_CHI2:
         # The two ends disagree more than their errors allow: one fit has failed (or
         # the helix is not centred). Keep the more precise end rather than a blend,
         # and widen the error to cover the other.
