@@ -634,12 +634,20 @@ def envelope_half_width(z, L_B, *, theta, W, L, R, theta_c=None):
     return hw
 
 
-def _fit_envelope_LB(z, hw, *, theta, W, L, R):
-    """L_B (mm) and its error by least squares of the silhouette half-width model."""
+def _fit_envelope_LB(z, hw, *, theta, W, L, R, offset=False):
+    """L_B (mm) and its error by least squares of the silhouette half-width model.
+
+    With ``offset`` a constant added to the model half-width is fitted too (by
+    linear least squares at each L_B): the outline of shaded filaments from the
+    limb model may sit a fraction of a pixel off all along, and at W ~ D0 the
+    envelope's whole signal is a few pixels.
+    """
     from scipy.optimize import minimize_scalar
 
     def sse(lb):
         r = hw - envelope_half_width(z, lb, theta=theta, W=W, L=L, R=R)
+        if offset:
+            r = r - np.mean(r)
         return float(r @ r)
 
     grid = np.linspace(0.0, L, 401)
@@ -670,6 +678,7 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, s
     R comes from the envelope maxima (4R), theta_c from eq. (thetac) at that R.
     Before theta_c(R) the filaments cannot touch: no contact.
     """
+    shaded = limb is not None
     rows, left, right = runs.on_rows_with(1)
     if limb is not None and rows.size:
         # shaded: the silhouette's outline from fitted limbs on every row (its
@@ -689,17 +698,17 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, s
     if theta < tc:
         return _no_contact(stages)
     stages.append("helix_search")
-    LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R)
+    LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R, offset=shaded)
     R_h, R_err, pitch = _helix_radius(z, w, theta, W, L, (L - LB) / 2, (L + LB) / 2, R, dz,
                                       [], margin=margin)
     if np.isfinite(R_h):
         R = R_h
-        LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R)
+        LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R, offset=shaded)
     else:
         R_err = math.nan
     # theta_c depends steeply on R when W ~ 2R: propagate R's error into L_B
     if np.isfinite(R_err) and R_err > 0:
-        LB2, _ = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R + R_err)
+        LB2, _ = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R + R_err, offset=shaded)
         LB_sd = math.hypot(LB_sd, LB2 - LB)
     LB_err = math.sqrt(LB_sd ** 2 + 2 * floor ** 2)
     if not LB > 0:
