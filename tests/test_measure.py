@@ -250,3 +250,16 @@ def test_a_frame_measured_at_the_wrong_angle_is_suspect(claimed):
     assert right["status"] == "ok"
     assert abs(right["L_B_mm"] - truth["L_B_mm"]) <= 0.3
     assert wrong["status"].startswith("suspect: the helix ends disagree")
+
+
+@pytest.mark.parametrize("lighting", ["backlit", "front"])
+def test_a_nearly_touching_pair_is_measured_in_both_lightings(lighting):
+    # W = 2.6 mm for a 2.38 mm stretched diameter (within 10 %): in contact from the
+    # start, L_B from the silhouette's envelope; front lit, the outline comes from
+    # fitted limbs and the envelope fit takes their constant offset out
+    sc = small_scene(W=2.6, lighting=lighting)
+    for theta in (120.0, 700.0):
+        r, t, view = measure_at(sc, theta)
+        assert view.in_contact_at_start
+        assert r["status"] == "ok" and r["contact"] == t["contact"]
+        assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.3, (theta, r["L_B_mm"], t["L_B_mm"])
