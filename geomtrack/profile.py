@@ -572,9 +572,16 @@ def _robust_scale(r, mask):
     return 1.4826 * np.nanmedian(np.abs(rr - med), axis=1)
 
 
+#: Largest |alpha| of the Lambert model (rad): beyond 83 deg from the line of
+#: sight the lamp lights a sliver of the filament and its terminator is the edge.
+ALPHA_MAX = 1.45
+
+
 def _clip_theta(th, geometry):
     th = th.copy()
-    if geometry == "band":
+    if geometry == "lambert":
+        th[:, 3] = np.clip(th[:, 3], -ALPHA_MAX, ALPHA_MAX)
+    if geometry in ("band", "lambert"):
         th[:, 1] = np.maximum(th[:, 1], HALF_WIDTH_MIN_PX)
         th[:, 2] = np.clip(th[:, 2], SIGMA_MIN_PX, SIGMA_MAX_PX)
     else:
@@ -661,6 +668,9 @@ def _covariance(G, D, beta, resid, w, mask, free):
     Jw = J * wm[..., None]
     A = np.einsum("nmi,nmj->nij", Jw, J)
     P = J.shape[2]
+    # a parameter the data do not see (the lamp angle of a uniform silhouette)
+    # gets a vanishing ridge, which leaves the others' covariance unchanged
+    A = A + 1e-12 * np.trace(A, axis1=1, axis2=2)[:, None, None] * np.eye(P)
     dof = np.sum(wm, axis=1) - P
     s2 = np.sum(wm * resid ** 2, axis=1) / np.maximum(dof, 1.0)
     with np.errstate(all="ignore"):
@@ -743,7 +753,12 @@ class BandFit:
     background, background_slope : (N,) float
         Backdrop level at the centre guess and its slope per px, in y units.
     interior, interior_slope, interior_round : (N,) float
-        A, B, C of the filament's ``A + B u + C sqrt(1 - u^2)``, in y units.
+        A, B, C of the filament's ``A + B u + C sqrt(1 - u^2)``, in y units
+        (with ``shading="lambert"``: over the lit part, ``B = C' sin(alpha)``,
+        ``C = C' cos(alpha)``).
+    lamp_angle : (N,) float, rad
+        alpha of the Lambert model (NaN with ``shading="linear"``): the lamp's
+        angle from the line of sight, positive towards +x.
     residual_rms : (N,) float
         Weighted residual standard deviation, y units.
     iterations : (N,) int
@@ -767,6 +782,7 @@ class BandFit:
     interior: np.ndarray
     interior_slope: np.ndarray
     interior_round: np.ndarray
+    lamp_angle: np.ndarray
     residual_rms: np.ndarray
     iterations: np.ndarray
     ok: np.ndarray
@@ -814,7 +830,8 @@ class LimbFit:
         return self.edge.shape[0]
 
 
-def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=True):
+def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=True,
+             shading="lambert"):
     """Fit the limbs of a round filament's band in many 1-D profiles at once.
 
     Parameters
@@ -834,6 +851,12 @@ def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=True):
         neighbour further away does not enter the fit.
     robust : bool
         Huber then Tukey weights (True, default), or plain least squares.
+    shading : {"lambert", "linear"}
+        The filament's model: ``"linear"`` is ``A + B u + C sqrt(1 - u^2)``;
+        ``"lambert"`` (default) starts from it and refines with
+        ``A + C max(0, cos(alpha) sqrt(1 - u^2) + sin(alpha) u)``, which also
+        holds when the lamp leaves part of the band in shadow (the terminator at
+        ``u = -+cos(alpha)``); a uniform silhouette is ``C = 0`` in both.
 
     Returns
     -------
@@ -867,9 +890,25 @@ def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=True):
                   axis=1)
     free = np.array([True, True, not fixed])
 
+    if shading not in ("lambert", "linear"):
+        raise ProfileError(f"shading must be 'lambert' or 'linear', got {shading!r}")
     th, beta, G, D, resid, w, conv, iters = _phases(_band_design, x, y, mask, th, free, "band",
                                                     robust, (x0, L))
-    cov, rms, dof = _covariance(G, D, beta, resid, w, mask, free)
+    alpha = np.full(n, np.nan)
+    if shading == "lambert":
+        # the lamp angle from the linear fit: B u + C S = C' (cos a S + sin a u)
+        alpha0 = np.clip(np.arctan2(beta[:, 3], np.maximum(beta[:, 4], 1e-12 * np.abs(beta[:, 3]) + 1e-300)),
+                         -ALPHA_MAX, ALPHA_MAX)
+        th = np.concatenate([th, alpha0[:, None]], axis=1)
+        free = np.append(free, True)
+        th, beta, G, D, resid, w, conv2, it2 = _phases(_lambert_design, x, y, mask, th, free,
+                                                       "lambert", robust, (x0, L))
+        conv, iters = conv2, iters + it2
+        alpha = th[:, 3]
+        # report the lit term as the linear model's B, C over the lit part
+        beta = np.column_stack([beta[:, :3], beta[:, 3] * np.sin(alpha), beta[:, 3] * np.cos(alpha)])
+    cov, rms, dof = _covariance(G, D, beta if shading == "linear" else _unpack(beta, alpha), resid,
+                                w, mask, free)
     with np.errstate(invalid="ignore"):
         vc, vr, ccr = cov[:, 0, 0], cov[:, 1, 1], cov[:, 0, 1]
         left_err = np.sqrt(vc + vr - 2 * ccr)
@@ -893,7 +932,13 @@ def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=True):
                    sigma=s, sigma_err=sig_err,
                    background=beta[:, 0], background_slope=beta[:, 1] / L[:, 0],
                    interior=beta[:, 2], interior_slope=beta[:, 3], interior_round=beta[:, 4],
-                   residual_rms=rms, iterations=iters, ok=ok)
+                   lamp_angle=alpha, residual_rms=rms, iterations=iters, ok=ok)
+
+
+def _unpack(beta5, alpha):
+    """The Lambert model's levels (b0, b1, A, C) back from the reported five."""
+    C = np.hypot(beta5[:, 3], beta5[:, 4]) * np.sign(np.where(np.cos(alpha) != 0, beta5[:, 4] / np.cos(alpha), 1))
+    return np.column_stack([beta5[:, :3], C])
 
 
 #: Default half window of :func:`fit_limb` (px): samples farther than this from
