@@ -416,7 +416,7 @@ def _shadow_remainder(w, a):
     q = np.where(inside, 1.0 - w * w, 1.0)
     S = np.where(inside, np.sqrt(q), 0.0)
     sig, dsig = _sigma_series(1.0 + w)
-    shadow = inside & (w <= -ca)
+    shadow = (w >= -1.0) & (w <= -ca)                   # closed: S(-1) = 0 is the limit
     past = w >= -1.0                                     # H(1 + w)
     with np.errstate(divide="ignore", invalid="ignore"):
         dS = np.where(inside, -w / np.sqrt(q), 0.0)
@@ -427,6 +427,19 @@ def _shadow_remainder(w, a):
     drho = np.where(shadow, -ca * dd, np.where(past, ca * dsig + sa, 0.0))
     da = np.where(shadow, sa * (S - sig), np.where(past, -sa * sig + ca * w, 0.0))
     return rho, drho, da
+
+
+#: Smallest lamp angle (rad) of the terminator's exact ramp: below it the
+#: shadowed sliver (width r (1 - cos a) < 1e-8 r) is left to the quadrature.
+_ALPHA_KINK_MIN = 1e-4
+#: Shadow widths (in units of the blur) between which the narrow-shadow
+#: quadrature hands over to the exact limb and terminator pieces: below 0.05
+#: the sliver's own quadrature error is below 1e-3 of C, above 0.25 the
+#: pieces' remainder is smooth on the blur's scale.
+_SLIVER_LO, _SLIVER_HI = 0.05, 0.25
+#: Where a narrow shadow's area is placed, as a fraction of its width from the
+#: limb: its profile falls like sqrt from the limb to zero at the terminator.
+_SLIVER_AT = 0.3
 
 
 def _lambert_design(x, th, x0, L):
@@ -455,7 +468,10 @@ def _lambert_design(x, th, x0, L):
     col = ca * G5[..., 4] + sa * G5[..., 3]
     dcol = ca[..., None] * D5[..., 4, :] + sa[..., None] * D5[..., 3, :]
     dal = -sa * G5[..., 4] + ca * G5[..., 3]
-    # exact pieces of h at the shadowed limb (left when m = +1, right when -1):
+    g_col, g_dcol, g_dal = col, dcol, dal
+    col, dcol, dal = np.zeros_like(x), np.zeros_like(dcol), np.zeros_like(x)
+    # h = max(0, -g) on the band: a shadow at the limb the lamp does not see.
+    # (i) wide shadows: exact pieces of h at the shadowed limb (left when m = +1, right when -1):
     # -(cA sum_k f_k T_pk(d) + sA (-T0(d) + T1(d) / r))
     left = m > 0
     T = {p: np.where(left, TL[p], TR[p]) for p in TL}
@@ -482,18 +498,67 @@ def _lambert_design(x, th, x0, L):
     dcol[..., 1] += -(cA * (ser_d + ser_r) + sA * (lin_d + lin_r))
     dcol[..., 2] += -(cA * ser_s + sA * lin_s)
     dal += -m * (-sA * ser + cA * lin)
-    # the smooth remainder (with the terminator's kink) by Gauss-Hermite
+    # the terminator's kink, exact: h ~ kappa (w_t - w) H(w_t - w) there, with
+    # w_t = -cos(a), kappa = 1 / sin(a) and d_t = r (w_t - w) px
+    a_k = np.maximum(a, _ALPHA_KINK_MIN)
+    sk, ck = np.sin(a_k), np.cos(a_k)
+    kappa = 1.0 / sk
+    dkappa = np.where(a >= _ALPHA_KINK_MIN, -ck / sk ** 2, 0.0)
+    d_t = -r * ck - m * (x - c)
+    Tt, Ttd, Tts = _powers(d_t, np.broadcast_to(s, x.shape), (1.0,))
+    T1, T1d, T1s = Tt[1.0], Ttd[1.0], Tts[1.0]
+    col += kappa * T1 / r
+    dcol[..., 0] += kappa / r * T1d * m
+    dcol[..., 1] += kappa * (-T1 / r ** 2 - T1d * ck / r)
+    dcol[..., 2] += kappa / r * T1s
+    dal += m * (dkappa * T1 / r + kappa * T1d * np.where(a >= _ALPHA_KINK_MIN, sk, 0.0))
+    # the rest, C^1 with a curvature jump at the terminator, by Gauss-Hermite
     t, wts = _gh()
     se = np.sqrt(s * s + _BOX_VAR)
     dse = s / se
     for tk, wk in zip(t, wts):
         uk = (x + se * tk - c) / r
-        rho, drho, da = _shadow_remainder(m * uk, a)
+        wk_ = m * uk
+        rho, drho, da = _shadow_remainder(wk_, a_k)
+        below = wk_ < -ck
+        ramp = np.where(below, -ck - wk_, 0.0)
+        rho = rho - kappa * ramp
+        drho = drho + np.where(below, kappa, 0.0)
+        da = da - np.where(below, dkappa * ramp + np.where(a >= _ALPHA_KINK_MIN, 1.0, 0.0), 0.0)
         col += wk * rho
         dcol[..., 0] += wk * drho * (-m / r)
         dcol[..., 1] += wk * drho * (-m * uk / r)
         dcol[..., 2] += wk * drho * (m * tk * dse / r)
         dal += wk * da * m
+    # (ii) a shadow much narrower than the blur (a lamp near the line of sight):
+    # the pieces of (i) would leave their sqrt singularity to the quadrature,
+    # so the sliver is taken as its area I_h = r (sin a - a cos a) / 2 (px)
+    # at a point 0.3 of its width inside the limb, blurred and box-averaged
+    wc = -1.0 + _SLIVER_AT * (1.0 - ck)
+    xc = c + m * r * wc
+    Ih = 0.5 * r * (sk - a_k * ck)
+    dIh_da = 0.5 * r * a_k * sk
+    zp = (x - xc + 0.5) / s
+    zm = (x - xc - 0.5) / s
+    ph_p, ph_m = np.exp(-0.5 * zp * zp), np.exp(-0.5 * zm * zm)
+    ph_p, ph_m = ph_p / math.sqrt(2 * math.pi), ph_m / math.sqrt(2 * math.pi)
+    B = special.ndtr(zp) - special.ndtr(zm)
+    dB = (ph_p - ph_m) / s                    # d B / d x
+    dBs = -(ph_p * zp - ph_m * zm) / s
+    n_col = Ih * B
+    n_dcol = np.zeros_like(dcol)
+    n_dcol[..., 0] = -Ih * dB
+    n_dcol[..., 1] = Ih / r * B - Ih * dB * m * wc
+    n_dcol[..., 2] = Ih * dBs
+    n_dal = m * (dIh_da * B - Ih * dB * m * r * _SLIVER_AT * sk)
+    # blend by the shadow's width in units of the blur (the slope of the
+    # blend is left out of the Jacobian: it only steers the iteration)
+    qw = r * (1.0 - ck) / se
+    lam = np.clip((qw - _SLIVER_LO) / (_SLIVER_HI - _SLIVER_LO), 0.0, 1.0)
+    lam = lam * lam * (3.0 - 2.0 * lam)
+    col = g_col + lam * col + (1 - lam) * n_col
+    dcol = g_dcol + lam[..., None] * dcol + (1 - lam[..., None]) * n_dcol
+    dal = g_dal + lam * dal + (1 - lam) * n_dal
     G[..., 3] = col
     D[..., 3, :3] = dcol
     D[..., 3, 3] = dal
@@ -659,7 +724,13 @@ def _lm(design, x, y, mask, th, free, loss, scale, geometry, extra, max_iter=_MA
     return th, beta, G, D, resid, w, converged, iters
 
 
-def _covariance(G, D, beta, resid, w, mask, free):
+#: Floor of the noise variance at the darkest level, relative to the row's
+#: mean residual variance: keeps the weights finite when the fitted Poisson
+#: slope takes all of the variance.
+_VAR_FLOOR = 0.05
+
+
+def _covariance(G, D, beta, resid, w, mask, free, y_model):
     """Covariance (n, P, P) of the free geometry and levels with the residual scale."""
     fidx = np.flatnonzero(free)
     Jth = np.einsum("nmkp,nk->nmp", D[..., fidx], beta)
@@ -672,7 +743,28 @@ def _covariance(G, D, beta, resid, w, mask, free):
     # gets a vanishing ridge, which leaves the others' covariance unchanged
     A = A + 1e-12 * np.trace(A, axis1=1, axis2=2)[:, None, None] * np.eye(P)
     dof = np.sum(wm, axis=1) - P
-    s2 = np.sum(wm * resid ** 2, axis=1) / np.maximum(dof, 1.0)
+    # Poisson + read noise: the residual variance grows with the level, so it
+    # is modelled per row as v0 + v1 (level - lowest level), fitted to the
+    # squared residuals, and the samples weighted by its inverse
+    level = y_model - np.min(np.where(mask, y_model, np.inf), axis=1, keepdims=True)
+    level = np.where(mask, level, 0.0)
+    r2 = resid ** 2
+    S0, S1, S2 = (np.sum(wm * level ** k, axis=1) for k in range(3))
+    R0, R1 = np.sum(wm * r2, axis=1), np.sum(wm * r2 * level, axis=1)
+    det = S0 * S2 - S1 * S1
+    with np.errstate(all="ignore"):
+        v1 = np.where(det > 0, (S0 * R1 - S1 * R0) / det, 0.0)
+        v1 = np.where(np.isfinite(v1), np.maximum(v1, 0.0), 0.0)
+        v0 = (R0 - v1 * S1) / np.maximum(S0, 1e-300)
+        mean_v = R0 / np.maximum(S0, 1e-300)
+        v0 = np.maximum(v0, _VAR_FLOOR * mean_v)
+        var = np.maximum(v0[:, None] + v1[:, None] * level, 1e-300)
+    wv = wm / var
+    Jw = J * wv[..., None]
+    A = np.einsum("nmi,nmj->nij", Jw, J)
+    A = A + 1e-12 * np.trace(A, axis1=1, axis2=2)[:, None, None] * np.eye(P)
+    s2 = np.sum(wv * r2, axis=1) / np.maximum(dof, 1.0)
+    rms = np.sqrt(np.sum(wm * r2, axis=1) / np.maximum(dof, 1.0))
     with np.errstate(all="ignore"):
         try:
             cov = np.linalg.inv(A)
@@ -683,7 +775,7 @@ def _covariance(G, D, beta, resid, w, mask, free):
                     cov[i] = np.linalg.inv(A[i])
                 except np.linalg.LinAlgError:
                     pass
-    return cov * s2[:, None, None], np.sqrt(s2), dof
+    return cov * s2[:, None, None], rms, dof
 
 
 def _prepare(x, y):
@@ -901,14 +993,31 @@ def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=True,
                          -ALPHA_MAX, ALPHA_MAX)
         th = np.concatenate([th, alpha0[:, None]], axis=1)
         free = np.append(free, True)
-        th, beta, G, D, resid, w, conv2, it2 = _phases(_lambert_design, x, y, mask, th, free,
-                                                       "lambert", robust, (x0, L))
-        conv, iters = conv2, iters + it2
+        runs = []
+        # two starts: the linear fit's geometry, and the same with the
+        # shadowed limb moved out by half a radius (a dim shadowed limb lets
+        # the linear fit and a threshold put it at the terminator)
+        th_b = th.copy()
+        m = np.where(alpha0 >= 0, 1.0, -1.0)
+        th_b[:, 1] = th[:, 1] * 1.25
+        th_b[:, 0] = th[:, 0] - m * 0.25 * th[:, 1]
+        for start in (th, th_b):
+            runs.append(_phases(_lambert_design, x, y, mask, start, free, "lambert", robust,
+                                (x0, L)))
+        sc = np.maximum(_robust_scale(runs[0][4], mask), 1e-300)[:, None]
+        costs = [np.sum(np.where(mask, _rho_w(rr[4] / sc, "tukey")[0], 0.0), axis=1) for rr in runs]
+        pick = costs[1] < costs[0]
+        out = []
+        for a_, b_ in zip(runs[0], runs[1]):
+            sel = pick.reshape((-1,) + (1,) * (np.ndim(a_) - 1))
+            out.append(np.where(sel, b_, a_))
+        th, beta, G, D, resid, w, conv2, it2 = out
+        conv, iters = conv2.astype(bool), iters + runs[0][7] + runs[1][7]
         alpha = th[:, 3]
         # report the lit term as the linear model's B, C over the lit part
         beta = np.column_stack([beta[:, :3], beta[:, 3] * np.sin(alpha), beta[:, 3] * np.cos(alpha)])
-    cov, rms, dof = _covariance(G, D, beta if shading == "linear" else _unpack(beta, alpha), resid,
-                                w, mask, free)
+    lv = beta if shading == "linear" else _unpack(beta, alpha)
+    cov, rms, dof = _covariance(G, D, lv, resid, w, mask, free, y - resid)
     with np.errstate(invalid="ignore"):
         vc, vr, ccr = cov[:, 0, 0], cov[:, 1, 1], cov[:, 0, 1]
         left_err = np.sqrt(vc + vr - 2 * ccr)
@@ -1010,7 +1119,7 @@ def fit_limb(x, y, *, edge, side, sigma=None, window=LIMB_WINDOW_PX, inside=None
     free = np.array([True, not fixed])
     th, beta, G, D, resid, w, conv, iters = _phases(_limb_design, x, y, mask, th, free, "limb",
                                                     robust, (x0, L, sd[:, None].astype(float)))
-    cov, rms, dof = _covariance(G, D, beta, resid, w, mask, free)
+    cov, rms, dof = _covariance(G, D, beta, resid, w, mask, free, y - resid)
     with np.errstate(invalid="ignore"):
         e_err = np.sqrt(cov[:, 0, 0])
         s_err = np.sqrt(cov[:, 1, 1]) if not fixed else np.zeros(n)
