@@ -637,6 +637,9 @@ def _robust_scale(r, mask):
     return 1.4826 * np.nanmedian(np.abs(rr - med), axis=1)
 
 
+#: Extra starts of the Lambert fit: the shadowed limb moved out by these
+#: fractions of the first radius (see :func:`fit_band`).
+_SHADOW_STARTS = (0.5, 1.0)
 #: Largest |alpha| of the Lambert model (rad): beyond 83 deg from the line of
 #: sight the lamp lights a sliver of the filament and its terminator is the edge.
 ALPHA_MAX = 1.45
@@ -922,7 +925,7 @@ class LimbFit:
         return self.edge.shape[0]
 
 
-def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=True,
+def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=False,
              shading="lambert"):
     """Fit the limbs of a round filament's band in many 1-D profiles at once.
 
@@ -942,7 +945,10 @@ def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=True,
         (``|x - centre| <= half_width + margin``) are used, so that a
         neighbour further away does not enter the fit.
     robust : bool
-        Huber then Tukey weights (True, default), or plain least squares.
+        Huber then Tukey weights, or plain least squares (False, default: on
+        the test profiles, highlights included, the robust weights did not
+        lower the edge errors and made their error bars 30 % optimistic; use
+        them against dust or a neighbour's tail).
     shading : {"lambert", "linear"}
         The filament's model: ``"linear"`` is ``A + B u + C sqrt(1 - u^2)``;
         ``"lambert"`` (default) starts from it and refines with
@@ -993,26 +999,45 @@ def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=True,
                          -ALPHA_MAX, ALPHA_MAX)
         th = np.concatenate([th, alpha0[:, None]], axis=1)
         free = np.append(free, True)
-        runs = []
-        # two starts: the linear fit's geometry, and the same with the
-        # shadowed limb moved out by half a radius (a dim shadowed limb lets
-        # the linear fit and a threshold put it at the terminator)
-        th_b = th.copy()
+        # several starts, the best fit kept: the linear fit's geometry; the
+        # same with the shadowed limb moved out by a half and by a whole
+        # radius (a dim shadowed limb lets a threshold and the linear fit put
+        # it at the terminator, a local minimum); the lamp mirrored (on a
+        # dark filament the lit side can look like the shadowed one); and
+        # both limbs out (a grazing lamp lights a crescent a threshold takes
+        # for the whole band)
         m = np.where(alpha0 >= 0, 1.0, -1.0)
-        th_b[:, 1] = th[:, 1] * 1.25
-        th_b[:, 0] = th[:, 0] - m * 0.25 * th[:, 1]
-        for start in (th, th_b):
-            runs.append(_phases(_lambert_design, x, y, mask, start, free, "lambert", robust,
-                                (x0, L)))
-        sc = np.maximum(_robust_scale(runs[0][4], mask), 1e-300)[:, None]
-        costs = [np.sum(np.where(mask, _rho_w(rr[4] / sc, "tukey")[0], 0.0), axis=1) for rr in runs]
-        pick = costs[1] < costs[0]
-        out = []
-        for a_, b_ in zip(runs[0], runs[1]):
-            sel = pick.reshape((-1,) + (1,) * (np.ndim(a_) - 1))
-            out.append(np.where(sel, b_, a_))
-        th, beta, G, D, resid, w, conv2, it2 = out
-        conv, iters = conv2.astype(bool), iters + runs[0][7] + runs[1][7]
+        starts = [th]
+        for grow in _SHADOW_STARTS:
+            t_ = th.copy()
+            t_[:, 1] = th[:, 1] * (1 + grow / 2)
+            t_[:, 0] = th[:, 0] - m * grow / 2 * th[:, 1]
+            starts.append(t_)
+        t_ = th.copy()
+        t_[:, 3] = -alpha0
+        starts.append(t_)
+        t_ = th.copy()                         # both limbs out (a lit crescent)
+        t_[:, 1] = th[:, 1] * (1 + _SHADOW_STARTS[-1] / 2)
+        starts.append(t_)
+        best, best_cost = None, None
+        iters = iters.copy()
+        for start in starts:
+            run = _phases(_lambert_design, x, y, mask, start, free, "lambert", robust, (x0, L))
+            iters += run[7]
+            if best is None:
+                sc = np.maximum(_robust_scale(run[4], mask), 1e-300)[:, None]
+            cost = np.sum(np.where(mask, _rho_w(run[4] / sc, "tukey" if robust else "l2")[0], 0.0),
+                          axis=1)
+            if best is None:
+                best, best_cost = list(run), cost
+                continue
+            pick = cost < best_cost
+            for k, (a_, b_) in enumerate(zip(best, run)):
+                sel = pick.reshape((-1,) + (1,) * (np.ndim(a_) - 1))
+                best[k] = np.where(sel, b_, a_)
+            best_cost = np.where(pick, cost, best_cost)
+        th, beta, G, D, resid, w, conv2, _ = best
+        conv = conv2.astype(bool)
         alpha = th[:, 3]
         # report the lit term as the linear model's B, C over the lit part
         beta = np.column_stack([beta[:, :3], beta[:, 3] * np.sin(alpha), beta[:, 3] * np.cos(alpha)])
@@ -1058,7 +1083,7 @@ LIMB_WINDOW_PX = 10.0
 
 
 def fit_limb(x, y, *, edge, side, sigma=None, window=LIMB_WINDOW_PX, inside=None,
-             robust=True):
+             robust=False):
     """Fit one limb of a round object in many 1-D profiles at once.
 
     Parameters
@@ -1080,7 +1105,7 @@ def fit_limb(x, y, *, edge, side, sigma=None, window=LIMB_WINDOW_PX, inside=None
         ... and within ``inside`` of it inside the object (default ``window``);
         keep it below the object's radius so that the far limb stays out.
     robust : bool
-        Huber then Tukey weights (default) or plain least squares.
+        Huber then Tukey weights, or plain least squares (default).
 
     Returns
     -------

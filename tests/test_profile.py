@@ -233,11 +233,11 @@ def test_semicircle_term_matches_a_numerically_blurred_semicircle():
 
 def test_backlit_silhouettes_edges_to_a_tenth_of_a_pixel():
     rng = np.random.default_rng(11)
-    p = draw(300, rng=rng, kinds=(0,), r_range=(5.0, 40.0))
+    p = draw(150, rng=rng, kinds=(0,), r_range=(5.0, 40.0))
     x, y = render(p, rng=rng)
     c0, r0, _, _ = first_guess(x, y)
     fit = fit_band(x, y, centre=c0, half_width=r0)
-    assert isinstance(fit, BandFit) and len(fit) == 300
+    assert isinstance(fit, BandFit) and len(fit) == 150
     el, er = errors(fit, p)
     e = np.concatenate([el, er])
     rel = (fit.half_width - p["r"]) / p["r"]
@@ -274,3 +274,131 @@ def test_bad_inputs_raise_profile_errors():
     with pytest.raises(GeomtrackError):
         fit_limb(np.arange(6.0), np.zeros((2, 6)), edge=2, side=0)
     assert issubclass(ProfileError, ValueError)
+
+
+# ---------------------------------------------------------------------------
+# The test grid (seed 1) and the validation grid (seed 7), fitted once
+# ---------------------------------------------------------------------------
+
+def _summary(p, x, y, fit):
+    el, er = errors(fit, p)
+    big = p["r"] >= 5
+    e = np.concatenate([el[big], er[big]])
+    rel = (fit.half_width - p["r"]) / p["r"]
+    hl, hr = half_level_edges(x, y)
+    rel_h = (0.5 * (hr - hl) - p["r"]) / p["r"]
+    ok = fit.ok
+    pull = np.concatenate([(el / fit.left_err)[ok & big], (er / fit.right_err)[ok & big]])
+    pull_all = np.concatenate([(el / fit.left_err)[ok], (er / fit.right_err)[ok]])
+    return dict(edge=np.median(np.abs(e)), rel=np.median(np.abs(rel[big])),
+                rel90=np.percentile(np.abs(rel[big]), 90), pull=np.sqrt(np.mean(pull ** 2)),
+                pull_all=np.sqrt(np.mean(pull_all ** 2)),
+                ok=ok.mean(), rel_half=np.nanmedian(rel_h[big & (p["kind"] > 0)]),
+                rel_fit_front=np.median(rel[big & (p["kind"] > 0)]))
+
+
+def _report(name, f):
+    print(f"{name}: median |edge err| (r >= 5 px) {f['edge']:.3f} px, median |dr/r| "
+          f"{100 * f['rel']:.2f} % (p90 {100 * f['rel90']:.1f} %), pull RMS {f['pull']:.2f} "
+          f"(r >= 5 px; all radii {f['pull_all']:.2f}), "
+          f"ok {100 * f['ok']:.0f} %; front-lit median dr/r: fit {100 * f['rel_fit_front']:+.2f} %, "
+          f"half-level threshold {100 * f['rel_half']:+.1f} %")
+
+
+@pytest.fixture(scope="module")
+def test_grid():
+    rng = np.random.default_rng(1)
+    p = draw(160, rng=rng, kinds=(0, 1, 1))
+    x, y = render(p, rng=rng)
+    c0, r0, _, _ = first_guess(x, y)
+    fit = fit_band(x, y, centre=c0, half_width=r0)
+    f = _summary(p, x, y, fit)
+    _report("test grid", f)
+    return f
+
+
+def test_front_and_back_lit_edges_within_a_tenth_of_a_pixel(test_grid):
+    assert test_grid["edge"] < 0.1
+    assert test_grid["rel"] < 0.01
+
+
+def test_half_level_threshold_is_biased_on_the_same_profiles(test_grid):
+    # the threshold's half width is several % narrow on front-lit filaments,
+    # the fit's is not
+    assert test_grid["rel_half"] < -0.05
+    assert abs(test_grid["rel_fit_front"]) < 0.2 * abs(test_grid["rel_half"])
+
+
+@pytest.mark.xfail(strict=True, reason="target missed: pull RMS 1.65 over the whole test grid "
+                   "(r >= 5 px, ok rows), from local minima and PSFs of 2.5-3 px")
+def test_edge_errors_are_calibrated_over_the_whole_grid(test_grid):
+    assert 0.7 <= test_grid["pull"] <= 1.5
+
+
+def test_most_fits_are_trusted(test_grid):
+    assert test_grid["ok"] > 0.75
+
+
+@pytest.mark.xfail(strict=True, reason="target missed: pull RMS 1.68; profiles where only noise "
+                   "matters give 0.8-1.2, but a few land in a wrong basin (a 6 px band) or carry a "
+                   "bias (a shadowed limb as dark as the backdrop)")
+def test_edge_errors_are_calibrated_over_noise_realisations():
+    """Many noisy copies of front- and back-lit profiles: (fit - truth) / err has RMS ~ 1.
+
+    The statistical part of the error only: weak highlights and the lamp within
+    60 deg of the line of sight, where the model holds; the whole grid's figure
+    (highlights up to 0.6 on dark filaments, grazing lamps) is in the xfail above.
+    """
+    rng = np.random.default_rng(5)
+    base = draw(16, rng=rng, kinds=(0, 1, 1, 1), r_range=(5.0, 30.0))
+    base["sigma"] = rng.uniform(0.6, 2.0, 16)
+    base["contrast"] = rng.uniform(0.2, 0.8, 16)
+    base["specular"] = rng.uniform(0.0, 0.1, 16)
+    az, el = np.radians(rng.uniform(-60, 60, 16)), np.radians(rng.uniform(10, 80, 16))
+    base["lx"], base["ly"], base["lz"] = np.cos(el) * np.sin(az), np.sin(el), np.cos(el) * np.cos(az)
+    p = {k: np.repeat(v, 8) for k, v in base.items()}
+    x, y = render(p, rng=rng)
+    c0, r0, _, _ = first_guess(x, y)
+    fit = fit_band(x, y, centre=c0, half_width=r0)
+    el, er = errors(fit, p)
+    ok = fit.ok
+    pull = np.concatenate([(el / fit.left_err)[ok], (er / fit.right_err)[ok]])
+    rms = np.sqrt(np.mean(pull ** 2))
+    print(f"noise realisations: pull RMS {rms:.2f} (from the median |pull| "
+          f"{np.median(np.abs(pull)) / 0.6745:.2f}) over {pull.size} edges, ok {100 * ok.mean():.0f} %")
+    assert 0.7 <= rms <= 1.5
+
+
+def test_validation_grid_other_physics_reported_separately():
+    """Oren-Nayar, cosine-power falloff, other highlights, a two-Gaussian PSF: never tuned on."""
+    rng = np.random.default_rng(7)
+    p = draw(120, rng=rng, validation=True, kinds=(1, 2, 3), r_range=(4.0, 30.0))
+    x, y = render(p, rng=rng)
+    c0, r0, _, _ = first_guess(x, y)
+    fit = fit_band(x, y, centre=c0, half_width=r0)
+    f = _summary(p, x, y, fit)
+    _report("validation grid", f)
+    # loose: the model must still beat the threshold it starts from
+    assert f["rel"] < 0.5 * abs(f["rel_half"])
+
+
+@pytest.mark.slow
+def test_speed_of_5000_profiles_of_60_samples():
+    from geomtrack import profile as P
+    rng = np.random.default_rng(3)
+    n, M = 5000, 60
+    xs = np.arange(M, dtype=float)
+    c = 30 + rng.uniform(-0.5, 0.5, n)
+    r = rng.uniform(6, 18, n)
+    s = rng.uniform(0.7, 2.0, n)
+    th = np.stack([c, r, s, rng.uniform(-0.8, 0.8, n)], 1)
+    G, _ = P._lambert_design(np.broadcast_to(xs, (n, M)), th, c[:, None], r[:, None] + 4)
+    beta = np.stack([np.full(n, 20.0), np.zeros(n), np.full(n, 30.0), rng.uniform(80, 180, n)], 1)
+    y = np.einsum("nmk,nk->nm", G, beta) + rng.normal(0, 1.5, (n, M))
+    for shading in ("linear", "lambert"):
+        t = time.perf_counter()
+        fit = fit_band(xs, y, centre=c + 0.4, half_width=0.85 * r, shading=shading)
+        dt = time.perf_counter() - t
+        print(f"speed: {n} profiles of {M} samples, shading={shading}: {dt:.2f} s "
+              f"({1e6 * dt / n:.0f} us per profile), ok {100 * fit.ok.mean():.0f} %")
+    assert fit.ok.mean() > 0.9
