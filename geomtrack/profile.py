@@ -9,13 +9,17 @@ parameter of a model of the whole profile, fitted to the samples.
 Notation
 --------
 Along a line across a filament of centre ``c`` and half width ``r`` (px), with
-``u = (x - c) / r`` and pixel centres at integer ``x``:
+``u = (x - c) / r``, ``S(u) = sqrt(1 - u^2)`` and pixel centres at integer ``x``:
 
 * backdrop (``|u| > 1``): ``b0 + b1 v``, ``v = (x - x0) / L`` a fixed
   normalised coordinate of the row;
-* filament (``|u| < 1``): ``A + B u + C sqrt(1 - u^2)``, which is exact for a
-  Lambert cylinder lit from any direction with ``n.l > 0`` across the band
-  (``n = (u, sqrt(1 - u^2))``) and a uniform silhouette when ``B = C = 0``;
+* filament (``|u| < 1``), ``shading="lambert"`` (default):
+  ``A + C max(0, cos(alpha) S(u) + sin(alpha) u)``, a Lambert cylinder with
+  ambient ``A`` whose lamp makes the angle ``alpha`` with the line of sight in
+  the plane normal to its axis; the part beyond the terminator
+  ``u = -+cos(alpha)`` is in shadow. ``shading="linear"`` is
+  ``A + B u + C S(u)``, the same without a shadow. A uniform (back-lit)
+  silhouette is ``C = 0`` in both;
 * the camera: a Gaussian PSF of standard deviation ``sigma`` (px), then the
   pixel's box of width 1 px.
 
@@ -23,14 +27,17 @@ Near a limb at ``x = e``, with ``d`` the distance inside the object, any
 Lambert-type shading is ``a0 + a1 sqrt(d) + a2 d + ...`` because the normal's
 component towards the camera is ``sqrt(2 d / r - d^2 / r^2)``; a single limb is
 fitted with that expansion (:func:`fit_limb`). Every term of either model is a
-power ``d^p H(d)`` (``H`` the unit step) or a smooth remainder, and the
-Gaussian-blurred, pixel-integrated power has a closed form in the functions
-``F_p(z) = int_0^inf w^p phi(z - w) dw`` (``phi`` the unit normal density;
-parabolic cylinder functions, tabulated once for half-integer ``p``). So the
-model and its analytic Jacobian are computed for all rows at once and fitted by
-a damped Gauss-Newton (Levenberg-Marquardt) iteration over every row in numpy,
-with robust (Huber, then Tukey) weights that discount a specular highlight,
-dust or a neighbour's tail.
+power ``d^p H(d)`` (``H`` the unit step) anchored at a limb or at the
+terminator, or a smooth remainder, and the Gaussian-blurred, pixel-integrated
+power has a closed form in ``F_p(z) = int_0^inf w^p phi(z - w) dw`` (``phi``
+the unit normal density; parabolic cylinder functions, tabulated once for
+half-integer ``p``); the smooth remainders are integrated by Gauss-Hermite
+quadrature. So the model and its analytic Jacobian are computed for all rows at
+once and fitted by a damped Gauss-Newton (Levenberg-Marquardt) iteration over
+every row in numpy (optionally with Huber then Tukey weights against dust or a
+neighbour's tail). The Lambert fit starts from the linear one and from four
+displaced starts (a dim shadowed limb, a lit crescent, a mirrored lamp) and
+keeps the best.
 
 Interface
 ---------
@@ -55,8 +62,11 @@ Interface
     sample ``(N, M)`` profiles along rows or along lines normal to a tilted band.
 
 ``sigma=None`` fits the PSF width per row; a number fixes it (one less free
-parameter, better when it is known from a calibration). Errors are standard
-deviations from the fit's covariance scaled by the residual variance.
+parameter, better when it is known from a calibration: the PSF is one for the
+whole image). Errors are standard deviations from the fit's covariance, with
+the noise variance modelled per row as linear in the level (Poisson and read
+noise) and scaled to the residuals. ``half_level_edges`` gives the threshold
+edges (for first guesses, and to compare).
 """
 
 from __future__ import annotations
@@ -325,9 +335,6 @@ def _gh():
 # Design matrices: basis G (n, M, K) and dG/dtheta (n, M, K, P)
 # ---------------------------------------------------------------------------
 
-BAND_LEVELS = ("background", "background_slope", "interior", "interior_slope", "interior_round")
-
-
 def _band_design(x, th, x0, L):
     """Band basis at geometry th = (c, r, s) for rows of x (n, M)."""
     return _band_parts(x, th, x0, L)[:2]
@@ -563,9 +570,6 @@ def _lambert_design(x, th, x0, L):
     D[..., 3, :3] = dcol
     D[..., 3, 3] = dal
     return G, D
-
-
-LIMB_LEVELS = ("background", "background_slope", "limb", "limb_sqrt", "limb_linear")
 
 
 def _limb_design(x, th, x0, L, side):
@@ -962,12 +966,22 @@ def fit_band(x, y, *, centre, half_width, sigma=None, margin=None, robust=False,
 
     Notes
     -----
-    The model (module docstring) is the backdrop ``b0 + b1 v`` outside, the
-    filament ``A + B u + C sqrt(1 - u^2)`` inside, blurred by the Gaussian PSF
-    and averaged over each pixel. The step and linear pieces are exact
-    blurred powers; the semicircle is the exact blurred series
-    ``sqrt(2 delta)(1 - delta/4 - delta^2/32)`` at each limb plus a C^3
-    remainder integrated by Gauss-Hermite quadrature.
+    The model (module docstring) is the backdrop ``b0 + b1 v`` outside and the
+    filament's shading inside, blurred by the Gaussian PSF and averaged over
+    each pixel. The step and linear pieces are exact blurred powers; the
+    semicircle is the exact blurred series ``sqrt(2 delta)(1 - delta/4 -
+    delta^2/32)`` at each limb plus a C^3 remainder integrated by Gauss-Hermite
+    quadrature; the shadow beyond the terminator has its limb pieces and its
+    kink (a ramp at the terminator) exact, or, narrower than a quarter of the
+    blur, is a blurred sliver of its exact area. With ``shading="lambert"``
+    the linear model's fit is refined from five starts and the best kept, so
+    it costs about six linear fits.
+
+    Measured on the profiles of ``tests/test_profile.py`` (an independent
+    renderer at 50 samples per pixel, 8 bits, Poisson and read noise, front and
+    back lit, both polarities, r = 3-40 px, sigma = 0.5-3 px, threshold first
+    guesses): median edge error 0.05 px and median |r error| 0.3 % for
+    r >= 5 px, against -9 % for the half-level threshold on the front-lit ones.
     """
     x, y, mask = _prepare(x, y)
     n, M = y.shape
