@@ -37,6 +37,18 @@ line), so a quadratic fit around each maximum gives 4R to sub-pixel, and the
 spacing of the maxima gives half the pitch. R is checked against the straight
 bands' width (2R across the band, ``R_band_mm``).
 
+Shaded (front-lit) filaments: edges are fitted limbs of a round filament's
+shaded profile (:func:`geomtrack.segment.limb_edges`) -- one shift per band
+edge and block for the straight bands, every row near the envelope maxima for
+R -- and the limb model's systematic error (:data:`LIMB_SYSTEMATIC_PX`) enters
+the junctions' variances.
+
+A view without the clamps (a close-up): z is first placed by the view (the
+frame centred on L/2); the fixed clamp is then located on the frame from the
+top bands (half separation W/2), and where that is precise the symmetry holds
+again. A frame whose helix end is outside the image gets the status
+:data:`OUT_OF_VIEW` with L_B NaN, the visible end's z and R kept.
+
 A pair in contact from the start (W ~ D0, see :class:`geomtrack.view.View`)
 has straight parts that touch: there L_B is fitted to the whole silhouette
 envelope (:func:`envelope_half_width`), whose phase runs from theta_c/2 to

@@ -31,6 +31,18 @@ each filament is a straight band and the pair is symmetric about the axis):
   used; the diameter is the check. When the first frame is twisted past 90
   degrees the bands cross in projection, and only the block of rows next to
   the fixed clamp is used.
+* the pair is selected by the geometry the scene gives (:func:`_pair_on_rows`,
+  :func:`_consistent_pair`): two bands of one width, their centres W/D widths
+  apart, on one straight axis; only the pair's columns are analysed further,
+  so a ruler, a cable or a label in the margins is never taken for it;
+* shaded (front-lit) filaments: the edges are the limbs of a fitted model of a
+  round filament's profile (:func:`geomtrack.segment.limb_edges`), with the
+  blur fitted jointly on this frame (:func:`geomtrack.segment.limb_blur`); the
+  width found is compared with the stretched diameter as a check ("suspect"
+  beyond :data:`SUSPECT_DIAMETER_SHARE`), never used as a correction;
+* clamps out of the frame (a close-up): the clamp planes are placed
+  symmetrically about the middle row; :mod:`geomtrack.measure` then locates the
+  fixed clamp on each frame from the top bands where it can;
 * a first frame showing one band, or two bands less than :data:`MIN_GAP_PX`
   apart (W ~ D0), marks the pair as in contact from the start: the
   measurement then skips the straight-segment fit. The scale then comes from
