@@ -296,7 +296,11 @@ def main(argv=None):
         truth = read_truth(d / "stack.h5")
         cols, view, dt, warns = measure_stack(scene, frames, options=options)
         res = compare(name, scene, cols, view, truth, dt, warns)
-        tg, label = targets(name, scene)
+        if name in CLASSES:
+            # an appearance class: this targets, whatever the scale
+            tg, label = dict(CLASS_TARGETS, **{"class": True}), "appearance class"
+        else:
+            tg, label = targets(name, scene)
         sec = table(res, tg, label)
         print(sec, flush=True)
         sections.append(sec)
