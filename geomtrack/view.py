@@ -446,14 +446,17 @@ def _coarse(gray):
     return polarity, mask, f
 
 
-def _pair_on_rows(runs, ratio, *, max_runs=PAIR_MAX_RUNS):
+def _pair_on_rows(runs, ratio, *, max_runs=PAIR_MAX_RUNS, axis=None):
     """On every row, the two runs that look most like the pair's two bands.
 
     Parameters
     ----------
     runs : RowRuns
     ratio : float
-        Expected centre-to-centre separation over band width, W / D (the scene's).
+        Largest centre-to-centre separation over band width, W / D (the scene's).
+    axis : (float, float), optional
+        A first estimate of the axis, column = a + b row: pairs centred on it
+        are preferred.
 
     Returns
     -------
@@ -465,8 +468,9 @@ def _pair_on_rows(runs, ratio, *, max_runs=PAIR_MAX_RUNS):
     -----
     The pair is what the scene says it is: two bands of about the same width,
     their centres W apart, W / D their widths. Every pair of runs on a row is
-    scored by how far (in log) its width ratio and its separation over width are
-    from 1 and ``ratio``; the best pair within :data:`PAIR_RATIO_TOL` wins. Other
+    scored by how far (in log) its width ratio is from 1 (and by its midpoint's
+    distance from ``axis``), among the pairs whose separation lies between one
+    width and ``ratio`` widths (within :data:`PAIR_RATIO_TOL`); the best wins. Other
     objects (a ruler, a cable, a label, texture specks) rarely make such a pair,
     and :func:`_consistent_pair` then keeps only the pairs on one straight axis.
     """
@@ -491,9 +495,14 @@ def _pair_on_rows(runs, ratio, *, max_runs=PAIR_MAX_RUNS):
             wa, wb = w[ia], w[ib]
             sep = c[ib] - c[ia]
             wm = 0.5 * (wa + wb)
-            score = (np.abs(np.log(np.maximum(wa, 1e-9) / np.maximum(wb, 1e-9)))
-                     + np.abs(np.log(np.maximum(sep, 1e-9) / np.maximum(wm, 1e-9) / ratio)))
-            score = np.where(score < math.log(PAIR_RATIO_TOL), score, np.inf)
+            wterm = np.abs(np.log(np.maximum(wa, 1e-9) / np.maximum(wb, 1e-9)))
+            # the bands are at most W apart (|s(z)| <= W/2 at any twist: a first
+            # frame past 90 degrees has them crossing in projection)
+            score = np.where((wterm < math.log(PAIR_RATIO_TOL))
+                             & (sep < ratio * PAIR_RATIO_TOL * wm) & (sep > wm), wterm, np.inf)
+            if axis is not None:
+                mid = 0.5 * (c[ia] + c[ib])
+                score = score + np.abs(mid - (axis[0] + axis[1] * runs.row[ia])) / wm
             idx = np.flatnonzero(ok)
             better = score < best[idx]
             best[idx[better]] = score[better]
@@ -519,6 +528,24 @@ def _consistent_pair(runs, rows, i, j):
     a, b, _, _ = robust_line(rows[keep].astype(float), mid[keep])
     near = np.abs(mid - (a + b * rows)) < max(PAIR_AXIS_TOL_SHARE * w0, 2.0)
     return near & (np.abs(np.log(wm / w0)) < math.log(PAIR_RATIO_TOL))
+
+
+def _select_pair(runs, ratio):
+    """The pair's two bands on the rows that show them: :func:`_pair_on_rows`,
+    the axis through the consistent pairs, then the pairs nearest that axis.
+
+    Returns
+    -------
+    rows, i, j : (M,) ndarray of int
+    """
+    rows, i, j = _pair_on_rows(runs, ratio)
+    good = _consistent_pair(runs, rows, i, j)
+    if good.sum() >= 3:
+        mid = 0.25 * (runs.left[i] + runs.right[i] + runs.left[j] + runs.right[j])
+        a, b, _, _ = robust_line(rows[good].astype(float), mid[good])
+        rows, i, j = _pair_on_rows(runs, ratio, axis=(a, b))
+        good = _consistent_pair(runs, rows, i, j)
+    return rows[good], i[good], j[good]
 
 
 def _single_on_rows(runs, *, centre=None):
@@ -649,9 +676,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     # The pair: two bands W apart on most rows, or one (W ~ D0: in contact from
     # the start); anything else in the frame is not looked at again.
     ratio = Wmm / (2 * Rmm)
-    prow, pi, pj = _pair_on_rows(runs_c, ratio)
-    good = _consistent_pair(runs_c, prow, pi, pj)
-    prow, pi, pj = prow[good], pi[good], pj[good]
+    prow, pi, pj = _select_pair(runs_c, ratio)
     n_any = int(np.sum(runs_c.count >= 1))
     if n_any < 10:
         raise MeasureError("no filament found in the first frame")
@@ -710,9 +735,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full)
     calib = {}
     if not in_contact:
-        rows, i, j = _pair_on_rows(runs, ratio)
-        good = _consistent_pair(runs, rows, i, j)
-        rows, i, j = rows[good], i[good], j[good]
+        rows, i, j = _select_pair(runs, ratio)
         left = np.column_stack([runs.left[i], runs.left[j]])
         right = np.column_stack([runs.right[i], runs.right[j]])
         if shaded and rows.size:

@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from geomtrack.frames import open_frames  # noqa: E402
-from geomtrack.measure import MeasureOptions, measure_frame  # noqa: E402
+from geomtrack.measure import MeasureError, MeasureOptions, measure_frame  # noqa: E402
 from geomtrack.scene import load_scene  # noqa: E402
 from geomtrack.sequence import estimate_theta_c, radius_at  # noqa: E402
 from geomtrack.view import find_view  # noqa: E402
@@ -284,6 +284,7 @@ def main(argv=None):
     options = MeasureOptions(downsample=args.downsample)
     results = []
     sections = []
+    refused = []
     fx = Path(args.fixtures)
     names = sorted(p.name for p in fx.iterdir() if (p / "stack.h5").exists()) if fx.exists() else []
     if args.only:
@@ -294,7 +295,15 @@ def main(argv=None):
         scene = load_scene(d / "scene.toml")
         frames = open_frames(f"{d / 'stack.h5'}:/frames")
         truth = read_truth(d / "stack.h5")
-        cols, view, dt, warns = measure_stack(scene, frames, options=options)
+        try:
+            cols, view, dt, warns = measure_stack(scene, frames, options=options)
+        except MeasureError as exc:
+            # the view itself was refused: a row that says so, every target missed
+            msg = f"### {name}\n\nfind_view refused the first frame: {exc}\n"
+            print(msg, flush=True)
+            sections.append(msg)
+            refused.append((name, str(exc)))
+            continue
         res = compare(name, scene, cols, view, truth, dt, warns)
         if name in CLASSES:
             # an appearance class: this targets, whatever the scale
@@ -325,6 +334,8 @@ def main(argv=None):
             results.append((res, tg))
     summary = ["| fixture | median dL_B mm | max dL_B mm | median dR % | dtheta_c deg | "
                "targets met |", "|---|---|---|---|---|---|"]
+    for name, why in refused:
+        summary.append(f"| {name} | - | - | - | - | NOT all: view refused ({why[:60]}) |")
     for res, tg in results:
         v = verdict(res, tg)
         missed = [k for k, (*_, ok) in v.items() if not ok]
