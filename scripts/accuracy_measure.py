@@ -127,6 +127,9 @@ def compare(name, scene, cols, view, truth, dt, warns):
 def verdict(res, tg):
     """Pass/fail of each applicable target."""
     out = {}
+    if tg.get("class") and res["in_contact"] == 0 and res["ok"] < res["frames"]:
+        # no frame in contact measured 'ok': every target is missed, not vacuously met
+        out["frames measured ok"] = (res["ok"], res["frames"], False)
     if np.isfinite(res["LB_med"]):
         out["median |dL_B|"] = (res["LB_med"], tg["LB_med"], res["LB_med"] <= tg["LB_med"])
     if np.isfinite(res["LB_max"]) and np.isfinite(tg["LB_max"]):
