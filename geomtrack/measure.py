@@ -37,6 +37,18 @@ line), so a quadratic fit around each maximum gives 4R to sub-pixel, and the
 spacing of the maxima gives half the pitch. R is checked against the straight
 bands' width (2R across the band, ``R_band_mm``).
 
+Shaded (front-lit) filaments: edges are fitted limbs of a round filament's
+shaded profile (:func:`geomtrack.segment.limb_edges`) -- one shift per band
+edge and block for the straight bands, every row near the envelope maxima for
+R -- and the limb model's systematic error (:data:`LIMB_SYSTEMATIC_PX`) enters
+the junctions' variances.
+
+A view without the clamps (a close-up): z is first placed by the view (the
+frame centred on L/2); the fixed clamp is then located on the frame from the
+top bands (half separation W/2), and where that is precise the symmetry holds
+again. A frame whose helix end is outside the image gets the status
+:data:`OUT_OF_VIEW` with L_B NaN, the visible end's z and R kept.
+
 A pair in contact from the start (W ~ D0, see :class:`geomtrack.view.View`)
 has straight parts that touch: there L_B is fitted to the whole silhouette
 envelope (:func:`envelope_half_width`), whose phase runs from theta_c/2 to
@@ -61,9 +73,9 @@ import cv2
 import numpy as np
 from geomtrack.model import contact_angle
 
-from .segment import MeasureError, flatten, row_runs
-from .view import (MIN_GAP_PX, View, ViewOptions, deskew, robust_line, shaded_run_options,
-                   stretched_radius_mm)
+from .segment import MeasureError, flatten, limb_edges, row_runs
+from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions, band_limb_offsets,
+                   deskew, limb_sigma_in, robust_line, stretched_radius_mm)
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
            "RESULT_KEYS"]
@@ -73,6 +85,18 @@ STAGES = ("flatten", "straight_fit", "bottom_fit", "helix_search")
 #: Rows per mm analysed by default (``MeasureOptions.row_step``): plenty for the
 #: line fits and for the helix maxima, whose period is about 10 mm or more.
 ROWS_PER_MM = 10.0
+#: Chi-square (one degree of freedom) of the two helix-end estimates above which
+#: they are not blended: 9 is three standard deviations.
+BLEND_MAX_CHI2 = 9.0
+#: Status of a frame whose helix has an end outside the image (L_B NaN).
+OUT_OF_VIEW = "helix end out of view"
+#: A cropped view's first block of two bands is the top straight segment only
+#: when it starts this close to the top of the view (mm); otherwise the view
+#: starts inside the helix.
+TOP_BLOCK_SLACK_MM = 2.0
+#: A cropped view's fixed clamp plane located from the top bands (where their
+#: half separation reaches W/2) is used when its variance is below this (mm^2).
+CROP_ORIGIN_VAR_MM2 = 0.01
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
                "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm")
@@ -156,6 +180,33 @@ def _nan_result(status, stages, contact=False):
             "R_mm": math.nan, "R_err_mm": math.nan, "pitch_mm": math.nan,
             "z_top_mm": math.nan, "z_bottom_mm": math.nan, "status": status,
             "stages": tuple(stages)}
+
+
+def _no_contact(stages, L_B_err_mm=0.0):
+    """The result of a frame before contact (written once: every path uses it)."""
+    return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": float(L_B_err_mm),
+            "R_mm": math.nan, "R_err_mm": math.nan, "pitch_mm": math.nan,
+            "z_top_mm": math.nan, "z_bottom_mm": math.nan, "status": "ok",
+            "stages": tuple(stages)}
+
+
+def _out_of_view(stages, *, z_top=math.nan, z_bottom=math.nan):
+    """A frame in contact whose helix has an end outside the image (a cropped view):
+    status :data:`OUT_OF_VIEW`, L_B NaN, the visible end's z kept."""
+    r = _nan_result(OUT_OF_VIEW, stages, contact=True)
+    r.update(z_top_mm=float(z_top), z_bottom_mm=float(z_bottom))
+    return r
+
+
+def _visible_z(view, L, margin):
+    """Axial range (mm from the fixed clamp) that the image shows on the axis, less
+    ``margin`` at a border of the image (the clamp planes bound it when visible)."""
+    if view.clamps_visible:
+        return 0.0, L
+    H = view.image_shape[0]
+    ct = math.cos(math.radians(view.axis_tilt_deg))
+    z_at = lambda row: (row - view.z0_row_px) / ct / view.px_per_mm  # noqa: E731
+    return max(0.0, z_at(-0.5) + margin), min(L, z_at(H - 0.5) - margin)
 
 
 def _blocks(z, gap):
@@ -294,6 +345,28 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     return out
 
 
+#: Shaded filaments: rows whose half-level bundle width is above this share of
+#: the widest (98th percentile) get fitted limbs for the helix radius. The
+#: envelope 2R (1 + |cos phi|) is above 0.92 of 4R within +-33 degrees of phase
+#: of a maximum, which holds the +-30 degrees the peak fit uses (a sixth of the
+#: period each side).
+HELIX_REFINE_SHARE = 0.92
+#: Systematic error (px) of a shaded band's centre from the limb model, which
+#: the row averaging does not reduce: the fitted limbs of front-lit bright and
+#: dark filaments (blur 0.8 to 2 px, the renderer's lamp) lie within about half
+#: a pixel of the truth per edge, a third of a pixel on a centre.
+LIMB_SYSTEMATIC_PX = 0.3
+
+#: Shaded filaments: gaps narrower than this share of the diameter inside the
+#: bundle are a dark rim between two filaments side by side, not background.
+SHADED_MERGE_GAP_SHARE = 0.5
+
+#: Rows with two bands further apart than this many analysed rows (or
+#: BLOCK_GAP_MM) start a new block: the top and bottom straight segments, or
+#: the two sides of a crossing in projection.
+BLOCK_GAP_ROWS = 6
+BLOCK_GAP_MM = 0.6
+
 #: Share of an integer frame's pixels at full scale (or at 0) above which the frame is
 #: not measured: clipping flattens the edge profiles and moves the half-level
 #: crossings, so widths and R come out biased (R 1.5 % low when 74 % of a backlit
@@ -346,6 +419,11 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     # --- flatten and find the runs --------------------------------------
     stages.append("flatten")
     v_lo, v_hi = v_mid + (margin - L / 2) * ppm, v_mid + (L / 2 - margin) * ppm
+    z_vis = _visible_z(view, L, margin)
+    if not view.clamps_visible:
+        # only what the image holds (a tilted resampling would replicate its border)
+        v_lo = max(v_lo, z_vis[0] * ppm)
+        v_hi = min(v_hi, z_vis[1] * ppm)
     if not v_hi - v_lo > 10:
         raise MeasureError(f"clamp margin {margin:.3g} mm leaves no rows to measure")
     rs = opt.row_step if opt.row_step is not None else max(1, int(ppm // ROWS_PER_MM))
@@ -357,27 +435,41 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
                       smooth_px=opt.smooth_px)
     # in contact from the start, a gap of a few pixels between the straight parts is
     # not a second band: merge it so that every row gives the pair's outer width
-    if view.shaded:
-        ro = shaded_run_options(view.diameter_px / ds, view.edge_sigma_px / ds)
-    else:
-        ro = dict(min_width_px=0.3 * view.diameter_px / ds)
+    ro = dict(min_width_px=SHADED_MIN_WIDTH_SHARE * view.diameter_px / ds)
     if view.in_contact_at_start:
-        ro["min_gap_px"] = max(ro.get("min_gap_px", 0.0), 2 * MIN_GAP_PX / ds)
-    if not opt.subpixel:
-        ro.pop("local_inset_px", None)
+        ro["min_gap_px"] = 2 * MIN_GAP_PX / ds
     runs = row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro)
+    # shaded filaments: the half-level crossings are moved to the fitted limbs
+    # (per band edge for the straight bands, per row where R is read)
+    limb = None
+    if view.shaded and opt.subpixel:
+        # a bright filament's shadow-side rim dips below the background, which
+        # splits the bundle's run where the two lie side by side: the helix is
+        # read on runs merged across such gaps
+        merge = dict(ro, min_gap_px=max(ro.get("min_gap_px", 0.0),
+                                        SHADED_MERGE_GAP_SHARE * view.diameter_px / ds))
+        merged = row_runs(n, subpixel=True, drop_border=True, **merge)
+        limb = dict(n=n, sigma_px=limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px),
+                    diameter_px=view.diameter_px / ds, merged=merged)
     dz = ds * rs / ppm
     to_z = lambda r: L / 2 + (v0 + ds * rs * r - v_mid) / ppm  # noqa: E731
     to_x = lambda c: (u0 + ds * c) / ppm                    # noqa: E731
     floor = 0.1 / ppm   # quantisation floor of an edge position, mm
 
     if view.in_contact_at_start:
-        return _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor,
-                                      stages, margin)
+        return _in_contact_from_start(runs if limb is None else limb["merged"], to_z, theta,
+                                      W, L, R_pre, dz, ds, ppm, floor,
+                                      stages, margin, limb=limb)
+
+    # the limb model's systematic error on a band centre (shaded views only): it
+    # does not average out over rows, so it enters every junction's variance
+    s_sys_var = (LIMB_SYSTEMATIC_PX / ppm) ** 2 if limb is not None else 0.0
 
     # --- the top straight segment --------------------------------------
     stages.append("straight_fit")
     rows, left, right = runs.on_rows_with(2)
+    if limb is not None and rows.size:
+        left, right = _limb_bands(limb, rows, left, right, to_z(rows), dz)
     z = to_z(rows)
     c = to_x(0.5 * (left + right))
     wb = (right - left) * ds / ppm
@@ -389,8 +481,12 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     s = 0.5 * (c[:, 1] - c[:, 0])
     order = np.argsort(z)
     z, s, wb = z[order], s[order], wb[order]
-    blocks = _blocks(z, max(6 * dz, 0.6))
-    if not blocks or z[blocks[0][0]] > L / 4:
+    blocks = _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))
+    crop = not view.clamps_visible
+    if crop and (not blocks or z[blocks[0][0]] > z_vis[0] + TOP_BLOCK_SLACK_MM):
+        # the view starts inside the helix: its top end is above the frame
+        return _out_of_view(stages, z_bottom=math.nan)
+    if not blocks or (not crop and z[blocks[0][0]] > L / 4):
         raise MeasureError("no pair of straight bands below the fixed clamp")
     top = blocks[0]
     if top.size < 10:
@@ -407,7 +503,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
 
     def top_end(R, R_var):
         J = 2 * R * R / W                      # R cos(theta_c/2), eq. (thetac)
-        zc, vc = _line_root(fit_t, J, (4 * R / W) ** 2 * R_var)
+        zc, vc = _line_root(fit_t, J, (4 * R / W) ** 2 * R_var + s_sys_var)
         if fit_o is not None:
             # the outer edge of the merged bands: |s| + R sqrt(1 + s'^2)
             q = math.sqrt(1 + fit_o[1] ** 2)
@@ -419,9 +515,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     z_top, var_t = top_end(R_band, R_band_err ** 2)
     if not (np.isfinite(z_top) and 0 < z_top < L / 2):
         # before contact: the top line reaches 2R^2/W below mid-height, or never
-        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": 0.0, "R_mm": math.nan,
-                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
-                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+        return _no_contact(stages)
     # Closer to the junction the two bands merge in projection, but the outer
     # edges of the pair stay straight down to it: fitting them shortens the
     # extrapolation to the junction (the centre fit needs a visible gap).
@@ -435,7 +529,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     # --- the bottom straight segment -----------------------------------
     after = np.concatenate(blocks[1:]) if len(blocks) > 1 else np.empty(0, int)
     after = after[z[after] > L - z_top - 2 * d_mm] if after.size else after
-    rows1, left1, right1 = runs.on_rows_with(1)
+    rows1, left1, right1 = (runs if limb is None else limb["merged"]).on_rows_with(1)
     z1 = to_z(rows1)
     w1 = (right1[:, 0] - left1[:, 0]) * ds / ppm
 
@@ -443,38 +537,58 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         zt, vt = top_end(R, R_var)
         zb, vb = math.nan, math.inf
         if after.size >= 10:
-            zb, vb = _bottom_end(z[after], s[after], theta, W, L, R, R_var, dz)
+            zb, vb = _bottom_end(z[after], s[after], theta, W, L, R, R_var, dz,
+                                 s_sys_var=s_sys_var)
         return zt, vt, zb, vb
 
     if after.size >= 10:
         stages.append("bottom_fit")
     R, R_var = R_band, R_band_err ** 2
     z_t, v_t, z_b, v_b = ends(R, R_var)
-    zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, opt.symmetric)
+    # A cropped view: the clamp planes are out of the frame, so z is placed by
+    # the view's assumption (the frame centred on L/2). The top bands themselves
+    # say where the fixed clamp is: their half separation is W/2 there (z = 0).
+    # Where that extrapolation is precise the ends are moved to it and the
+    # symmetry z_top + z_bottom = L holds again; otherwise L_B is z_b - z_t.
+    shift, symmetric = 0.0, opt.symmetric and not crop
+    if crop and opt.symmetric:
+        z0_fit, v0_fit = _line_root(fit_t, 0.5 * W, s_sys_var)
+        if np.isfinite(z0_fit) and v0_fit < CROP_ORIGIN_VAR_MM2:
+            shift, symmetric = z0_fit, True
+    zt_c, zb_c, LB, LB_var = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
     # --- the helix --------------------------------------------------------
+    if limb is not None:
+        z1, w1 = _limb_widths_near_maxima(limb, rows1, left1[:, 0], right1[:, 0], z1, w1,
+                                          ds / ppm, z_lo=zt_c, z_hi=zb_c)
     R_h, R_h_err, pitch = _helix_radius(z1, w1, theta, W, L, zt_c, zb_c, R_band, dz, stages,
                                         margin=margin)
     if np.isfinite(R_h):
         R, R_var = R_h, R_h_err ** 2
         z_t, v_t, z_b, v_b = ends(R, R_var)
-        zt_c, zb_c, LB, LB_var = _combine(z_t, v_t, z_b, v_b, L, opt.symmetric)
+        zt_c, zb_c, LB, LB_var = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
         R_out, R_err_out = R_h, R_h_err
     else:
         R_out, R_err_out = R_band, R_band_err
     LB_err = math.sqrt(LB_var + 2 * floor ** 2)
     status = "ok"
-    if opt.symmetric and np.isfinite(z_b) and np.isfinite(v_b):
+    if crop and not (np.isfinite(z_b) and z_vis[0] < z_t and z_b < z_vis[1]):
+        # one end is outside the frame: what is seen is kept, L_B is not guessed
+        r = _out_of_view(stages,
+                         z_top=z_t - shift if z_vis[0] < z_t < z_vis[1] else math.nan,
+                         z_bottom=(z_b - shift if np.isfinite(z_b) and z_b < z_vis[1]
+                                   else math.nan))
+        r.update(R_mm=float(R_out), R_err_mm=float(R_err_out), pitch_mm=float(pitch))
+        return r
+    if symmetric and np.isfinite(z_b) and np.isfinite(v_b):
         # The helix of the model is centred: ends far apart beyond their errors mean
         # a wrong frame angle or a pair that is not what the scene says.
-        gap = abs((L / 2 - z_t) - (z_b - L / 2))
+        gap = abs((L / 2 - (z_t - shift)) - ((z_b - shift) - L / 2))
         n_sigma = gap / math.sqrt(v_t + v_b + 2 * floor ** 2)
         if n_sigma > SUSPECT_END_SIGMA:
             status = (f"suspect: the helix ends disagree by {gap:.2f} mm "
                       f"({n_sigma:.0f} sigma); is the frame's angle right?")
     if LB <= 0:
-        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": LB_err, "R_mm": math.nan,
-                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
-                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+        return _no_contact(stages, LB_err)
     return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
             "R_mm": float(R_out), "R_err_mm": float(R_err_out), "pitch_mm": float(pitch),
             "z_top_mm": float(zt_c), "z_bottom_mm": float(zb_c), "status": status,
@@ -532,12 +646,20 @@ def envelope_half_width(z, L_B, *, theta, W, L, R, theta_c=None):
     return hw
 
 
-def _fit_envelope_LB(z, hw, *, theta, W, L, R):
-    """L_B (mm) and its error by least squares of the silhouette half-width model."""
+def _fit_envelope_LB(z, hw, *, theta, W, L, R, offset=False):
+    """L_B (mm) and its error by least squares of the silhouette half-width model.
+
+    With ``offset`` a constant added to the model half-width is fitted too (by
+    linear least squares at each L_B): the outline of shaded filaments from the
+    limb model may sit a fraction of a pixel off all along, and at W ~ D0 the
+    envelope's whole signal is a few pixels.
+    """
     from scipy.optimize import minimize_scalar
 
     def sse(lb):
         r = hw - envelope_half_width(z, lb, theta=theta, W=W, L=L, R=R)
+        if offset:
+            r = r - np.mean(r)
         return float(r @ r)
 
     grid = np.linspace(0.0, L, 401)
@@ -556,7 +678,7 @@ def _fit_envelope_LB(z, hw, *, theta, W, L, R):
 
 
 def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, stages,
-                           margin):
+                           margin, limb=None):
     """W ~ D0: no straight-segment fit; L_B from the whole silhouette envelope.
 
     The straight parts are nearly parallel to the axis and touch or nearly touch,
@@ -568,7 +690,14 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, s
     R comes from the envelope maxima (4R), theta_c from eq. (thetac) at that R.
     Before theta_c(R) the filaments cannot touch: no contact.
     """
+    shaded = limb is not None
     rows, left, right = runs.on_rows_with(1)
+    if limb is not None and rows.size:
+        # shaded: the silhouette's outline from fitted limbs on every row (its
+        # shading changes with the helix phase, so no one shift per edge)
+        fl, fr = limb_edges(limb["n"], rows, left[:, 0], right[:, 0],
+                            sigma_px=limb["sigma_px"], diameter_px=limb["diameter_px"])
+        left, right = fl[:, None], fr[:, None]
     z = to_z(rows)
     w = (right[:, 0] - left[:, 0]) * ds / ppm
     inside = (z >= margin) & (z <= L - margin)
@@ -579,27 +708,23 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, s
     R = R_pre
     tc = contact_angle(W, R)
     if theta < tc:
-        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": 0.0, "R_mm": math.nan,
-                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
-                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+        return _no_contact(stages)
     stages.append("helix_search")
-    LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R)
+    LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R, offset=shaded)
     R_h, R_err, pitch = _helix_radius(z, w, theta, W, L, (L - LB) / 2, (L + LB) / 2, R, dz,
                                       [], margin=margin)
     if np.isfinite(R_h):
         R = R_h
-        LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R)
+        LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R, offset=shaded)
     else:
         R_err = math.nan
     # theta_c depends steeply on R when W ~ 2R: propagate R's error into L_B
     if np.isfinite(R_err) and R_err > 0:
-        LB2, _ = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R + R_err)
+        LB2, _ = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R + R_err, offset=shaded)
         LB_sd = math.hypot(LB_sd, LB2 - LB)
     LB_err = math.sqrt(LB_sd ** 2 + 2 * floor ** 2)
     if not LB > 0:
-        return {"contact": False, "L_B_mm": 0.0, "L_B_err_mm": LB_err, "R_mm": math.nan,
-                "R_err_mm": math.nan, "pitch_mm": math.nan, "z_top_mm": math.nan,
-                "z_bottom_mm": math.nan, "status": "ok", "stages": tuple(stages)}
+        return _no_contact(stages, LB_err)
     if not np.isfinite(R_h):
         R, R_err = math.nan, math.nan
     return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
@@ -642,7 +767,59 @@ def _outer_edge_fit(runs, to_z, mm_per_px, *, z_first, z_last, d_mm):
     return fit if fit[1] < 0 else None
 
 
-def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz):
+def _limb_bands(limb, rows, left, right, z, dz):
+    """Shaded filaments: the two bands' edges moved to their fitted limbs, one shift
+    per band edge and per contiguous block of rows (the top and the bottom
+    straight segments are inclined differently, so their shading differs).
+
+    Returns
+    -------
+    left, right : (M, 2) ndarray of float, px
+    """
+    left, right = left.copy(), right.copy()
+    for blk in _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM)):
+        if blk.size < 5:
+            continue
+        off_l, off_r = band_limb_offsets(limb["n"], rows[blk], left[blk], right[blk],
+                                         sigma_px=limb["sigma_px"],
+                                         diameter_px=limb["diameter_px"])
+        left[blk] += off_l
+        right[blk] += off_r
+    return left, right
+
+
+def _limb_widths_near_maxima(limb, rows, left, right, z, w, mm_per_px, *, z_lo, z_hi):
+    """Shaded filaments: the bundle widths of the rows near the envelope's maxima,
+    from fitted limbs (the only rows R is read from); the other rows are dropped.
+
+    Parameters
+    ----------
+    limb : dict
+        ``n``, ``sigma_px``, ``diameter_px`` of the frame (see ``_measure``).
+    rows : (M,) ndarray of int
+    left, right : (M,) ndarray of float, px
+        Half-level edges of the single run on each row.
+    z, w : (M,) ndarray of float, mm
+        Axial positions and half-level widths.
+    z_lo, z_hi : float, mm
+        The helix's extent (its ends so far).
+
+    Returns
+    -------
+    z, w : (M',) ndarray of float, mm
+    """
+    inside = (z >= z_lo) & (z <= z_hi)
+    if not inside.any():
+        return z[:0], w[:0]
+    near = inside & (w >= HELIX_REFINE_SHARE * np.percentile(w[inside], 98))
+    if not near.any():
+        return z[:0], w[:0]
+    fl, fr = limb_edges(limb["n"], rows[near], left[near], right[near],
+                        sigma_px=limb["sigma_px"], diameter_px=limb["diameter_px"])
+    return z[near], (fr - fl) * mm_per_px
+
+
+def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz, *, s_sys_var=0.0):
     """z_bottom from the bottom bands' half separation |s(z)|, and its variance.
 
     The measured separation is |x1(z)|: where the bottom bands cross in
@@ -651,12 +828,12 @@ def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz):
     and the overall sign is the one that puts the line through the known clamp
     point x1(L) = (W/2) cos theta.
     """
-    blocks = [b for b in _blocks(z, max(6 * dz, 0.6)) if b.size >= 5]
+    blocks = [b for b in _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM)) if b.size >= 5]
     if not blocks:
         return math.nan, math.inf
     keep = np.concatenate(blocks)
     z, s_abs = z[keep], s_abs[keep]
-    blocks = _blocks(z, max(6 * dz, 0.6))[:4]
+    blocks = _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))[:4]
     best = None
     for pattern in range(2 ** (len(blocks) - 1)):
         sign = np.ones(z.size)
@@ -680,7 +857,7 @@ def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz):
     J = R * math.cos(theta - tc / 2)
     dJ = math.cos(theta - tc / 2) + R * math.sin(theta - tc / 2) * (
         -2.0 / math.sqrt(max(W * W - 4 * R * R, 1e-300)))
-    zb, vb = _line_root((sgn * a, sgn * b, cov, k), J, dJ * dJ * R_var)
+    zb, vb = _line_root((sgn * a, sgn * b, cov, k), J, dJ * dJ * R_var + s_sys_var)
     if not np.isfinite(zb) or not (0 < zb < L + 5):
         return math.nan, math.inf
     return zb, vb
@@ -698,7 +875,7 @@ def _combine(z_t, v_t, z_b, v_b, L, symmetric):
     h = (wt * h_t + wb * h_b) / (wt + wb)
     var = 1 / (wt + wb)
     chi = (h_t - h_b) ** 2 / (v_t + v_b)
-    if chi > 9:
+    if chi > BLEND_MAX_CHI2:
         # The two ends disagree more than their errors allow: one fit has failed (or
         # the helix is not centred). Keep the more precise end rather than a blend,
         # and widen the error to cover the other.

@@ -31,6 +31,18 @@ each filament is a straight band and the pair is symmetric about the axis):
   used; the diameter is the check. When the first frame is twisted past 90
   degrees the bands cross in projection, and only the block of rows next to
   the fixed clamp is used.
+* the pair is selected by the geometry the scene gives (:func:`_pair_on_rows`,
+  :func:`_consistent_pair`): two bands of one width, their centres W/D widths
+  apart, on one straight axis; only the pair's columns are analysed further,
+  so a ruler, a cable or a label in the margins is never taken for it;
+* shaded (front-lit) filaments: the edges are the limbs of a fitted model of a
+  round filament's profile (:func:`geomtrack.segment.limb_edges`), with the
+  blur fitted jointly on this frame (:func:`geomtrack.segment.limb_blur`); the
+  width found is compared with the stretched diameter as a check ("suspect"
+  beyond :data:`SUSPECT_DIAMETER_SHARE`), never used as a correction;
+* clamps out of the frame (a close-up): the clamp planes are placed
+  symmetrically about the middle row; :mod:`geomtrack.measure` then locates the
+  fixed clamp on each frame from the top bands where it can;
 * a first frame showing one band, or two bands less than :data:`MIN_GAP_PX`
   apart (W ~ D0), marks the pair as in contact from the start: the
   measurement then skips the straight-segment fit. The scale then comes from
@@ -48,14 +60,55 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .segment import MeasureError, as_gray, flatten, interior_flatness, otsu_level, row_runs
+from .segment import (MeasureError, as_gray, flatten, interior_flatness, limb_blur, limb_edges,
+                      otsu_level, row_runs)
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
-           "robust_line", "shaded_run_options", "MIN_GAP_PX"]
+           "robust_line", "shaded_run_options", "limb_sigma_in", "band_limb_offsets",
+           "MIN_GAP_PX"]
 
 #: Gap (px) between the two bands at the first frame below which the straight
 #: segments are not fitted (the pair is measured as in contact from the start).
 MIN_GAP_PX = 8.0
+#: Variance (px^2) of a pixel's box response, added to the optics' blur.
+PIXEL_BOX_VAR = 1.0 / 12.0
+#: Runs narrower than this share of the diameter are not filament (the
+#: half-level run of a front-lit bright filament is about 3/4 of it).
+SHADED_MIN_WIDTH_SHARE = 0.3
+#: Variation of the normalised level across a band (interior_flatness) above
+#: which the filaments are shaded (front-lit) rather than flat silhouettes:
+#: backlit bands vary by the noise only (< 0.05), shaded ones by 0.3 or more.
+SHADED_FLATNESS = 0.15
+#: A given px_per_mm further than this from the image's own W makes every frame
+#: suspect (a wrong scale scales every length and radius by the same factor).
+SUSPECT_SCALE_SHARE = 0.05
+#: A first-frame diameter further than this from the stretched diameter makes
+#: every frame suspect: the edges found are then not the silhouette, or the
+#: scene is wrong (a check on the image model, never a correction factor).
+SUSPECT_DIAMETER_SHARE = 0.05
+#: Most runs on a row among which the pair's two bands are sought.
+PAIR_MAX_RUNS = 12
+#: Gaussian smoothing (px of the ~1 MP copy) before the coarse mask.
+COARSE_SMOOTH_PX = 1.5
+#: Tolerance factor of a pair's width ratio and of its separation over width
+#: against W / D: a front-lit band's half-level run is 3/4 of its width, and
+#: a ruler or a cable next to a filament is rarely within a factor 1.8 of both.
+PAIR_RATIO_TOL = 1.8
+#: Pair midpoints further than this share of the band width from the axis line
+#: are not the pair.
+PAIR_AXIS_TOL_SHARE = 0.5
+#: Share of the rows with any run that must show the pair as two bands; fewer,
+#: and the pair is taken as in contact from the start (one band).
+PAIR_MIN_ROW_SHARE = 0.3
+#: Columns kept either side of the pair's bands, in band widths: the edges,
+#: their blur and a clamp's face, but not the margins where other objects lie.
+PAIR_COLUMN_MARGIN = 1.5
+#: Rows of the first frame used to estimate the limbs' blur (a sample is enough:
+#: one sigma for the sequence).
+BLUR_SAMPLE_ROWS = 300
+#: Rows whose limbs are fitted to shift the crossings of straight bands
+#: (:func:`band_limb_offsets`): the median of 80 fits is good to ~0.01 px.
+LIMB_SAMPLE_ROWS = 80
 
 
 def stretched_radius_mm(scene, theta_deg=0.0):
@@ -139,7 +192,11 @@ class View:
         placed between local levels (:func:`geomtrack.segment.local_level_edges`).
     edge_sigma_px : float
         Blur of the edges (Gaussian standard deviation, px, after the smoothing),
-        from the steepest slope of the normalised profile, 1/(sqrt(2 pi) sigma).
+        from the steepest slope of the normalised profile, 1/(sqrt(2 pi) sigma),
+        or, for shaded filaments, from the limb fits (:func:`limb_sigma_in`).
+    psf_sigma_px : float
+        The optics' part of that blur (without the pixel box and the smoothing),
+        px of the full-resolution image.
     """
     axis_x_px: float
     axis_tilt_deg: float
@@ -156,6 +213,7 @@ class View:
     calibration: dict = field(default_factory=dict)
     shaded: bool = False
     edge_sigma_px: float = 1.0
+    psf_sigma_px: float = 0.8
 
     @property
     def L_px(self):
@@ -178,17 +236,76 @@ class View:
         return x0 + u * math.cos(t) + v * math.sin(t), z0 + v * math.cos(t) - u * math.sin(t)
 
 
-def shaded_run_options(diameter_px, edge_sigma_px):
+def shaded_run_options(diameter_px, limb_sigma_px):
     """:func:`~geomtrack.segment.row_runs` options for shaded (front-lit) filaments:
-    each edge is placed between the local levels on its two sides, read 2.5 blur
-    sigmas away (:func:`~geomtrack.segment.local_level_edges`).
+    each edge is the limb of a fitted model of a round filament's shaded profile
+    (:func:`~geomtrack.segment.limb_edges`), blurred by ``limb_sigma_px``.
 
-    Known limit: a bright filament lit from the front can have a shadow-side rim
-    at about the background's level, where no grey-level method sees the edge
-    well; :func:`find_view` warns when the filament looks much narrower than its
-    stretched diameter.
+    The half-level crossing is the edge of a flat silhouette only: a bright
+    filament lit from the front has a shadow-side rim at or below the
+    background's level, and the crossing then lies a quarter of the diameter
+    inside. :func:`find_view` still compares the first frame's width with the
+    stretched diameter and flags a disagreement ("suspect").
     """
-    return dict(min_width_px=0.3 * diameter_px, local_inset_px=2.5 * edge_sigma_px)
+    return dict(min_width_px=SHADED_MIN_WIDTH_SHARE * diameter_px,
+                limb_sigma_px=float(limb_sigma_px), limb_diameter_px=float(diameter_px))
+
+
+def band_limb_offsets(n, rows, left, right, *, sigma_px, diameter_px,
+                      sample=LIMB_SAMPLE_ROWS):
+    """Shift from each band edge's half-level crossing to its fitted limb, px.
+
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image.
+    rows : (M,) ndarray of int
+    left, right : (M, k) ndarray of float, px
+        Half-level edges of the k bands on each of the rows.
+    sigma_px, diameter_px : float
+        Blur and expected diameter (:func:`geomtrack.segment.limb_edges`).
+    sample : int
+        Rows fitted (evenly spread over ``rows``).
+
+    Returns
+    -------
+    off_left, off_right : (k,) ndarray of float, px
+        Median shift of each band's left and right edge (add to the crossings).
+
+    Notes
+    -----
+    A straight filament's shading does not change along it, so the shift from
+    the half-level crossing to the limb is one number per band edge: fitting
+    the limb model on a sample of rows and shifting every row's crossing by the
+    median costs a small share of fitting every row, and its precision is that
+    of the median over the sample.
+    """
+    rows = np.asarray(rows)
+    k = left.shape[1]
+    if rows.size == 0:
+        return np.zeros(k), np.zeros(k)
+    pick = np.unique(np.linspace(0, rows.size - 1, min(sample, rows.size)).astype(int))
+    r = np.repeat(rows[pick], k)
+    lf, rt = left[pick].ravel(), right[pick].ravel()
+    gap = np.full(lf.shape, np.inf)
+    if k > 1:
+        g = (left[pick][:, 1:] - right[pick][:, :-1])
+        gl = np.concatenate([np.full((pick.size, 1), np.inf), g], axis=1).ravel()
+        gr = np.concatenate([g, np.full((pick.size, 1), np.inf)], axis=1).ravel()
+    else:
+        gl = gr = gap
+    fl, fr = limb_edges(n, r, lf, rt, sigma_px=sigma_px, diameter_px=diameter_px,
+                        gap_left=0.5 * gl, gap_right=0.5 * gr)
+    off_l = np.median((fl - lf).reshape(-1, k), axis=0)
+    off_r = np.median((fr - rt).reshape(-1, k), axis=0)
+    return off_l, off_r
+
+
+def limb_sigma_in(view, *, downsample=1, smooth_px=1.0):
+    """Blur sigma (px of an image downsampled by ``downsample`` and smoothed by
+    ``smooth_px``) of the view's edges: the optics' blur scaled, plus the pixel
+    box (1/12 px^2) and the smoothing, added in quadrature."""
+    return math.sqrt((view.psf_sigma_px / downsample) ** 2 + PIXEL_BOX_VAR + smooth_px ** 2)
 
 
 def _weighted_line(x, y, w):
@@ -318,12 +435,141 @@ def _coarse(gray):
     H, W = gray.shape
     f = max(1, int(round(math.sqrt(H * W / 1.0e6))))
     small = cv2.resize(gray, (W // f, H // f), interpolation=cv2.INTER_AREA) if f > 1 else gray
+    # a light smoothing first: at a few % contrast the noise would cut the mask
+    # into specks and the bands into pieces
+    small = cv2.GaussianBlur(small, (0, 0), COARSE_SMOOTH_PX)
     t = otsu_level(small.ravel()[:: max(1, small.size // 300_000)])
     dark = small < t
     # the filaments and clamps are the minority of the picture
     polarity = "dark" if dark.mean() < 0.5 else "bright"
     mask = dark if polarity == "dark" else ~dark
     return polarity, mask, f
+
+
+def _pair_on_rows(runs, ratio, *, max_runs=PAIR_MAX_RUNS, axis=None):
+    """On every row, the two runs that look most like the pair's two bands.
+
+    Parameters
+    ----------
+    runs : RowRuns
+    ratio : float
+        Largest centre-to-centre separation over band width, W / D (the scene's).
+    axis : (float, float), optional
+        A first estimate of the axis, column = a + b row: pairs centred on it
+        are preferred.
+
+    Returns
+    -------
+    rows : (M,) ndarray of int
+    i, j : (M,) ndarray of int
+        Indices (into the run arrays) of the left and right band on each row.
+
+    Notes
+    -----
+    The pair is what the scene says it is: two bands of about the same width,
+    their centres W apart, W / D their widths. Every pair of runs on a row is
+    scored by how far (in log) its width ratio is from 1 (and by its midpoint's
+    distance from ``axis``), among the pairs whose separation lies between one
+    width and ``ratio`` widths (within :data:`PAIR_RATIO_TOL`); the best wins. Other
+    objects (a ruler, a cable, a label, texture specks) rarely make such a pair,
+    and :func:`_consistent_pair` then keeps only the pairs on one straight axis.
+    """
+    cnt = runs.count
+    rows = np.flatnonzero((cnt >= 2) & (cnt <= max_runs))
+    if rows.size == 0:
+        e = np.empty(0, int)
+        return e, e, e
+    k = cnt[rows]
+    first = runs.first[rows]
+    best = np.full(rows.size, np.inf)
+    bi = np.zeros(rows.size, int)
+    bj = np.zeros(rows.size, int)
+    c = 0.5 * (runs.left + runs.right)
+    w = runs.width
+    for a in range(max_runs - 1):
+        for b in range(a + 1, max_runs):
+            ok = b < k
+            if not ok.any():
+                continue
+            ia, ib = first[ok] + a, first[ok] + b
+            wa, wb = w[ia], w[ib]
+            sep = c[ib] - c[ia]
+            wm = 0.5 * (wa + wb)
+            wterm = np.abs(np.log(np.maximum(wa, 1e-9) / np.maximum(wb, 1e-9)))
+            # the bands are at most W apart (|s(z)| <= W/2 at any twist: a first
+            # frame past 90 degrees has them crossing in projection)
+            score = np.where((wterm < math.log(PAIR_RATIO_TOL))
+                             & (sep < ratio * PAIR_RATIO_TOL * wm) & (sep > wm), wterm, np.inf)
+            if axis is not None:
+                mid = 0.5 * (c[ia] + c[ib])
+                score = score + np.abs(mid - (axis[0] + axis[1] * runs.row[ia])) / wm
+            idx = np.flatnonzero(ok)
+            better = score < best[idx]
+            best[idx[better]] = score[better]
+            bi[idx[better]] = ia[better]
+            bj[idx[better]] = ib[better]
+    keep = np.isfinite(best)
+    return rows[keep], bi[keep], bj[keep]
+
+
+def _consistent_pair(runs, rows, i, j):
+    """The pairs of :func:`_pair_on_rows` that lie on one straight axis with one
+    width: a robust line through their midpoints and a robust width; returns a
+    mask over ``rows``."""
+    if rows.size < 3:
+        return np.zeros(rows.size, bool)
+    mid = 0.25 * (runs.left[i] + runs.right[i] + runs.left[j] + runs.right[j])
+    wm = 0.5 * (runs.width[i] + runs.width[j])
+    w0 = float(np.median(wm))
+    try:
+        _, _, _, keep = robust_line(rows.astype(float), mid)
+    except MeasureError:
+        return np.zeros(rows.size, bool)
+    a, b, _, _ = robust_line(rows[keep].astype(float), mid[keep])
+    near = np.abs(mid - (a + b * rows)) < max(PAIR_AXIS_TOL_SHARE * w0, 2.0)
+    return near & (np.abs(np.log(wm / w0)) < math.log(PAIR_RATIO_TOL))
+
+
+def _select_pair(runs, ratio):
+    """The pair's two bands on the rows that show them: :func:`_pair_on_rows`,
+    the axis through the consistent pairs, then the pairs nearest that axis.
+
+    Returns
+    -------
+    rows, i, j : (M,) ndarray of int
+    """
+    rows, i, j = _pair_on_rows(runs, ratio)
+    good = _consistent_pair(runs, rows, i, j)
+    if good.sum() >= 3:
+        mid = 0.25 * (runs.left[i] + runs.right[i] + runs.left[j] + runs.right[j])
+        a, b, _, _ = robust_line(rows[good].astype(float), mid[good])
+        rows, i, j = _pair_on_rows(runs, ratio, axis=(a, b))
+        good = _consistent_pair(runs, rows, i, j)
+    return rows[good], i[good], j[good]
+
+
+def _single_on_rows(runs, *, centre=None):
+    """On every row, the run nearest ``centre`` (a column; default the median of
+    all run centres weighted by width): for a pair in contact from the start.
+
+    Returns
+    -------
+    rows, i : (M,) ndarray of int
+    """
+    rows = np.flatnonzero(runs.count >= 1)
+    if rows.size == 0:
+        e = np.empty(0, int)
+        return e, e
+    c = 0.5 * (runs.left + runs.right)
+    if centre is None:
+        centre = float(np.median(c))
+    # the run per row nearest the centre
+    d = np.abs(c - centre)
+    order = np.lexsort((d, runs.row))
+    r_sorted = runs.row[order]
+    first = np.concatenate([[True], r_sorted[1:] != r_sorted[:-1]])
+    pick = order[first]
+    return runs.row[pick], pick
 
 
 def _clamp_rows(mask, f, wide):
@@ -427,19 +673,32 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
 
     polarity, mask, f = _coarse(gray)
     runs_c = row_runs(mask.astype(np.float32), min_width_px=2)
-    # Two separate bands on most rows, or one (W ~ D0: in contact from the start)?
-    n2 = int(np.sum(runs_c.count == 2))
-    n1 = int(np.sum(runs_c.count == 1))
-    if n1 + n2 < 10:
+    # The pair: two bands W apart on most rows, or one (W ~ D0: in contact from
+    # the start); anything else in the frame is not looked at again.
+    ratio = Wmm / (2 * Rmm)
+    prow, pi, pj = _select_pair(runs_c, ratio)
+    n_any = int(np.sum(runs_c.count >= 1))
+    if n_any < 10:
         raise MeasureError("no filament found in the first frame")
-    in_contact = n2 < 0.3 * (n1 + n2)
-    per_row = runs_c.count[runs_c.row]
-    widths = runs_c.width[per_row == (1 if in_contact else 2)]
-    d_c = float(np.median(widths))   # a band (or, in contact, the pair's outer width)
+    in_contact = prow.size < PAIR_MIN_ROW_SHARE * n_any
+    if not in_contact:
+        d_c = float(np.median(0.5 * (runs_c.width[pi] + runs_c.width[pj])))
+        c_lo = float(np.percentile(runs_c.left[pi], 2))
+        c_hi = float(np.percentile(runs_c.right[pj], 98))
+    else:
+        srow, si = _single_on_rows(runs_c)
+        d_c = float(np.median(runs_c.width[si]))   # the pair's outer width
+        c_lo = float(np.percentile(runs_c.left[si], 2))
+        c_hi = float(np.percentile(runs_c.right[si], 98))
     if in_contact and Wmm > 3 * (2 * Rmm):
         raise MeasureError(f"the first frame shows one band, but clamps.separation_mm = "
                            f"{Wmm:g} is {Wmm / (2 * Rmm):.1f} filament diameters: expected "
                            "two separate straight filaments")
+    # columns of the pair (full resolution), with room for the edges and a tilt
+    d_pair = d_c if not in_contact else d_c * 2 * Rmm / (Wmm + 2 * Rmm)
+    col0 = max(0, int(math.floor((c_lo - PAIR_COLUMN_MARGIN * d_pair) * f)))
+    col1 = min(W, int(math.ceil((c_hi + PAIR_COLUMN_MARGIN * d_pair) * f)) + 1)
+    mask = mask[:, max(0, col0 // f): col1 // f + 1]
     wide = 3.0 * d_c if not in_contact else 1.6 * d_c
     z0c, zLc, _ = _clamp_rows(mask, f, wide) if opt.clamps != "hidden" else (None, None, None)
     if opt.clamps == "visible" and (z0c is None or zLc is None):
@@ -452,7 +711,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     r0, r1 = int(z0c + margin), int(zLc - margin)
     if r1 - r0 < 20:
         raise MeasureError(f"only {r1 - r0} rows between the clamps: cannot find the axis")
-    band = gray[r0:r1]
+    band = gray[r0:r1, col0:col1]
     feature = 2.5 * d_full if not in_contact else 1.6 * (Wmm + 2 * Rmm) / (2 * Rmm) * d_full
     n, polarity, levels = flatten(band, feature_px=feature, polarity=polarity,
                                   smooth_px=opt.smooth_px)
@@ -463,12 +722,27 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     slope = np.abs(n[runs.row, cl + 1].astype(float) - n[runs.row, cl].astype(float))
     slope = float(np.median(slope)) if slope.size else 0.4
     edge_sigma = float(np.clip(1 / (math.sqrt(2 * math.pi) * max(slope, 1e-3)), 0.3, 20.0))
-    shaded = interior_flatness(n, runs) > 0.15
+    shaded = interior_flatness(n, runs) > SHADED_FLATNESS
+    psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
     if shaded:
-        runs = row_runs(n, **shaded_run_options(d_full, edge_sigma))
+        # the blur of the limbs, fitted jointly with them on a sample of rows
+        pick = np.unique(runs.row)
+        pick = pick[:: max(1, pick.size // BLUR_SAMPLE_ROWS)]
+        sel = np.isin(runs.row, pick) & (runs.width >= SHADED_MIN_WIDTH_SHARE * d_full)
+        edge_sigma = limb_blur(n, runs.row[sel], runs.left[sel], runs.right[sel],
+                               diameter_px=d_full)
+        psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
+        runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full)
     calib = {}
     if not in_contact:
-        rows, left, right = runs.on_rows_with(2)
+        rows, i, j = _select_pair(runs, ratio)
+        left = np.column_stack([runs.left[i], runs.left[j]])
+        right = np.column_stack([runs.right[i], runs.right[j]])
+        if shaded and rows.size:
+            off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=edge_sigma,
+                                             diameter_px=d_full)
+            left, right = left + off_l, right + off_r
+        left, right = left + col0, right + col0
         if rows.size < 20:
             raise MeasureError(f"only {rows.size} rows show two separate bands in the first "
                                "frame: expected two straight filaments")
@@ -487,7 +761,13 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         close = gap_px < MIN_GAP_PX
     else:
         close = False
-        rows, left, right = runs.on_rows_with(1)
+        rows, i = _single_on_rows(runs)
+        left, right = runs.left[i][:, None], runs.right[i][:, None]
+        if shaded and rows.size:
+            off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=edge_sigma,
+                                             diameter_px=d_full)
+            left, right = left + off_l, right + off_r
+        left, right = left + col0, right + col0
         if rows.size < 20:
             raise MeasureError("no band found in the first frame")
         rows = rows + r0
@@ -541,16 +821,17 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                      disagreement=0.0)
         self_ppm = ppm_o
         diameter_px = outer * 2 * Rmm / (Wmm + 2 * Rmm)
+    doubts = []     # every reason to doubt the view, none overwriting another
     if given is not None:
         ppm = float(given)
         calib["method"] = "given (camera.px_per_mm)" if px_per_mm is None else "given (argument)"
         off = ppm / float(self_ppm) - 1
         calib["given_vs_image"] = float(off)
-        if abs(off) > 5 * opt.disagreement_warn:
+        if abs(off) > SUSPECT_SCALE_SHARE:
             # The image measures W (or W + 2R) itself: a scale that contradicts it
             # makes every length and radius wrong by the same factor.
-            calib["suspect"] = (f"suspect: px_per_mm = {ppm:g} given, but the clamp "
-                                f"separation in the image says {float(self_ppm):.4g}")
+            doubts.append(f"px_per_mm = {ppm:g} given, but the clamp separation in the "
+                          f"image says {float(self_ppm):.4g}")
             warnings.warn(f"the given px_per_mm = {ppm:g} disagrees with the image's "
                           f"{float(self_ppm):.4g} (from W) by {100 * off:+.1f} %: check "
                           "camera.px_per_mm", UserWarning, stacklevel=2)
@@ -569,11 +850,11 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         calib["px_per_mm_from_L"] = (zL - z0) / math.cos(tilt) / Lmm
     dis = calib.get("disagreement", 0.0)
     calib["disagreement"] = float(dis)
-    if given is not None and abs(dis) > 5 * opt.disagreement_warn:
+    if given is not None and abs(dis) > SUSPECT_DIAMETER_SHARE:
         # Every frame inherits this: R and L_B from such edges are not to be trusted.
-        calib["suspect"] = (f"suspect: the filaments look {abs(100 * dis):.0f} % "
-                            f"{'wider' if dis > 0 else 'narrower'} than their stretched "
-                            "diameter (edges may not be the silhouette)")
+        doubts.append(f"the filaments look {abs(100 * dis):.0f} % "
+                      f"{'wider' if dis > 0 else 'narrower'} than their stretched "
+                      "diameter (edges may not be the silhouette)")
         warnings.warn(f"the filaments look {abs(100 * dis):.1f} % "
                       f"{'wider' if dis > 0 else 'narrower'} than the stretched diameter at the "
                       f"given px_per_mm = {given:g}: the edges found may not be the silhouette "
@@ -585,6 +866,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                       f"{calib['px_per_mm_from_diameter']:.4f} disagree by {100 * dis:.2f} % "
                       f"(more than {100 * opt.disagreement_warn:g} %); using the one from W",
                       UserWarning, stacklevel=2)
+    if doubts:
+        calib["suspect"] = "suspect: " + "; ".join(doubts)
     if close:
         calib["in_contact_at_start"] = (f"the bands are only {gap_px:.1f} px apart (< "
                                         f"{MIN_GAP_PX:g} px): measured as in contact")
@@ -597,4 +880,5 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 polarity=polarity, levels=tuple(levels), diameter_px=float(diameter_px),
                 half_width_px=float(half_width), image_shape=(H, W),
                 in_contact_at_start=bool(in_contact or close), clamps_visible=bool(clamps_visible),
-                calibration=calib, shaded=bool(shaded), edge_sigma_px=edge_sigma)
+                calibration=calib, shaded=bool(shaded), edge_sigma_px=edge_sigma,
+                psf_sigma_px=float(psf_sigma))
