@@ -81,6 +81,11 @@ SHADED_MIN_WIDTH_SHARE = 0.3
 SHADED_FLATNESS = 0.15
 #: A given px_per_mm further than this from the image's own W makes every frame
 #: suspect (a wrong scale scales every length and radius by the same factor).
+#: A given scale this many times the image's own (or its inverse) is refused:
+#: crops, kernels and warps are sized from it, and at 1e5 times the image's they
+#: would ask for terapixel arrays; a factor of 4 is no lens or binning mistake
+#: worth measuring through.
+MAX_SCALE_FACTOR = 4.0
 SUSPECT_SCALE_SHARE = 0.05
 #: A first-frame diameter further than this from the stretched diameter makes
 #: every frame suspect: the edges found are then not the silhouette, or the
@@ -827,6 +832,12 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         calib["method"] = "given (camera.px_per_mm)" if px_per_mm is None else "given (argument)"
         off = ppm / float(self_ppm) - 1
         calib["given_vs_image"] = float(off)
+        ratio = ppm / float(self_ppm)
+        if not 1 / MAX_SCALE_FACTOR <= ratio <= MAX_SCALE_FACTOR:
+            raise MeasureError(f"camera.px_per_mm = {ppm:g} is {ratio:.3g} times the "
+                               f"scale the image itself shows ({float(self_ppm):.4g} "
+                               "px/mm from the clamp separation): check "
+                               "camera.px_per_mm, or leave it out to calibrate")
         if abs(off) > SUSPECT_SCALE_SHARE:
             # The image measures W (or W + 2R) itself: a scale that contradicts it
             # makes every length and radius wrong by the same factor.

@@ -195,13 +195,9 @@ CASES = mutations()
 #: camera.px_per_mm = 1e6, the top of its range, on frames drawn at 8 px/mm: the
 #: measurement sizes its crops from the given scale and view.deskew asks for an
 #: image of about 1e7 x 4e7 px (it ran out of memory and took the test run with
-#: it). Run in a child process under a 1.5 GB address-space limit, it ends with exit
-#: status 0 and every frame "failed"; expected: a one-line error naming the key.
+#: it). It runs in a child process under a 1.5 GB address-space limit, and must
+#: end in a one-line error naming the key (the view refuses a scale 4 times off).
 SCALE_CASE = "camera.px_per_mm@1000000.0"
-_SCALE_XFAIL = pytest.mark.xfail(strict=True, reason=(
-    "view.py (not this helper's): a given px_per_mm 125000 times the image's own "
-    "scale is measured anyway and allocates without bound in view.deskew; patch in "
-    "the report refuses a scale more than 4 times off"))
 
 
 def test_there_are_at_least_200_distinct_mutations():
@@ -250,7 +246,7 @@ def _accepted(scene_path):
 
 
 @pytest.mark.parametrize("name, data, files", [
-    pytest.param(*c, id=c[0], marks=[_SCALE_XFAIL] if c[0] == SCALE_CASE else [])
+    pytest.param(*c, id=c[0], marks=[])
     for c in CASES])
 def test_a_mutated_scene_is_one_line_or_finite_results(tmp_path, frames_dir, capsys, name,
                                                        data, files):
