@@ -123,7 +123,9 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
     idx = np.flatnonzero(c & (th >= hi_b) & (lb > 0))
     L = scene.clamps.distance_mm if scene is not None else None
     scale = L if L is not None else float(np.max(lb[idx])) if idx.size else 1.0
-    if np.sum(lb[idx] <= ONSET_FRACTION * scale) < 2 and scene is not None \
+    # Frames at one angle are replicates: what constrains the onset is the number
+    # of distinct angles, not of frames (seven copies of one angle fit no slope).
+    if _distinct(th[idx[lb[idx] <= ONSET_FRACTION * scale]]) < 2 and scene is not None \
             and R_mm is not None:
         geo = _geometric(th, c, _as_1d("R_mm", R_mm, n)[good][order], scene,
                          0.5 * (lo_b + hi_b))
@@ -133,17 +135,17 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
                 tc = min(max(tc, lo_b), hi_b)
                 method += " (clipped to the bracket of the contact flags)"
             return float(tc), float(tc_err), method
-    if idx.size < 2:
+    if _distinct(th[idx]) < 2:
         step = hi_b - lo_b
         return 0.5 * (lo_b + hi_b), step / math.sqrt(12), \
             "bracket between the last frame out of contact and the first in contact"
     scale = L if L is not None else float(np.max(lb[idx]))
     sel = idx[lb[idx] <= ONSET_FRACTION * scale]
-    if sel.size < 3:
-        sel = idx[:3]
+    if _distinct(th[sel]) < 3:
+        sel = idx[np.isin(th[idx], np.unique(th[idx])[:3])]
     t, y, s = th[sel], lb[sel], err[sel]
     a_fixed = None
-    if sel.size < 3 and scene is not None:
+    if _distinct(t) < 3 and scene is not None:
         # Too few frames to fit the slope too: take it from eq. (LB),
         # a = R / (L Dw) = R / sqrt(W^2 - 4R^2) per radian, R = R0/sqrt(lambda0).
         R = scene.filament.radius_mm / math.sqrt(L / scene.filament.relaxed_length_mm)
@@ -156,6 +158,11 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
         tc_err = max(tc_err, (hi_b - lo_b) / math.sqrt(12))
         method += " (clipped to the bracket of the contact flags)"
     return float(tc), float(tc_err), method
+
+
+def _distinct(theta):
+    """Number of distinct angles in ``theta`` (replicate frames count once)."""
+    return int(np.unique(theta).size)
 
 
 def _geometric(th, c, R, scene, guess):
@@ -176,7 +183,9 @@ def _geometric(th, c, R, scene, guess):
         return None
     tc = math.degrees(contact_angle(W, Rc))
     # error from the scatter of R about its trend near the onset
-    near = ok & (np.abs(th - guess) <= max(60.0, 3 * float(np.median(np.diff(th)))))
+    steps = np.diff(np.unique(th))
+    near = ok & (np.abs(th - guess) <= max(60.0, 3 * float(np.median(steps))
+                                           if steps.size else 60.0))
     sR = float(np.std(R[near], ddof=1) / math.sqrt(near.sum())) if near.sum() > 2 else 0.002 * Rc
     if far:
         sR = 0.03 * Rc

@@ -1,6 +1,7 @@
 """theta_c and R_360 from a sequence, on the model's own L_B(theta) (synth truth) with noise."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -124,3 +125,32 @@ def test_coarse_steps_use_the_contact_condition_with_the_measured_radius(step, s
     # independent: eq. (thetac) with the true radius at onset
     assert abs(tc - tr["theta_c_deg"]) <= 0.1
     assert abs(tc - tr["theta_c_deg"]) <= 4 * err + 0.02
+
+
+@pytest.mark.parametrize("step,copies", [(10.0, 7), (2.0, 2), (30.0, 7)])
+def test_replicate_frames_at_one_angle_give_the_theta_c_of_one_frame_per_angle(step, copies):
+    # Several frames at one angle are replicates (each with its own noise): the
+    # estimate must agree with the one-frame-per-angle run within its sigma, not
+    # fit a slope to the copies of a single angle.
+    sc = paper(step)
+    tr = synth.sequence_truth(sc)
+    rng = np.random.default_rng(7)
+    c0 = tr["contact"].astype(bool)
+    noise_L, noise_R = 0.02, 0.002
+
+    def run(k):
+        th = np.repeat(tr["theta_deg"], k)
+        c = np.repeat(c0, k)
+        lb = np.where(c, np.repeat(tr["L_B_mm"], k) + rng.normal(0, noise_L, c.size), 0.0)
+        R = np.where(c, np.repeat(tr["R_mm"], k) + rng.normal(0, noise_R, c.size), np.nan)
+        return estimate_theta_c(th, c, lb, L_B_err_mm=np.full(c.size, noise_L), scene=sc,
+                                R_mm=R)
+
+    tc1, err1, m1 = run(1)
+    tck, errk, mk = run(copies)
+    same = lambda m: re.sub(r"[0-9.]+", "#", m)                 # noqa: E731
+    assert same(m1) == same(mk)                                  # the same method
+    assert abs(tck - tc1) <= 2 * math.hypot(err1, errk) + 1e-9
+    truth = tr["theta_c_deg"]
+    target = 0.5 if step <= 2 else max(1.0, step / 4)
+    assert abs(tc1 - truth) <= target and abs(tck - truth) <= target
