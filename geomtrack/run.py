@@ -514,7 +514,7 @@ def _theta_c(pipeline, angles, contact, cols, ok, scene):
     try:
         tc, err, method = pipeline.estimate_theta_c(angles[ok], contact[ok],
                                                     cols["L_B_mm"][ok], **kwargs)
-    except ValueError as exc:  # MeasureError: the sequence does not show the onset
+    except MeasureError as exc:  # the sequence does not show the onset
         return math.nan, math.nan, f"none: {exc}"
     return float(tc), float(err), str(method)
 
