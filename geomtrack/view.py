@@ -141,7 +141,7 @@ class ViewOptions:
         middle row, ``L px_per_mm`` apart, and says so in ``calibration``.
     disagreement_warn : float
         Relative disagreement of the two self-calibration estimates above which
-        a warning is raised (issue 4: 1 %).
+        a warning is raised (the self-calibration tolerance: 1 %).
     smooth_px : float
         Gaussian smoothing of the normalised image before edge location, px.
     """

@@ -37,7 +37,7 @@ from geomtrack.scene import load_scene  # noqa: E402
 from geomtrack.sequence import estimate_theta_c, radius_at  # noqa: E402
 from geomtrack.view import find_view  # noqa: E402
 
-# Issue 4's targets: (median |dL_B| mm, max |dL_B| mm, median |dR|/R, theta_c deg)
+# The accuracy targets: (median |dL_B| mm, max |dL_B| mm, median |dR|/R, theta_c deg)
 BASE = dict(LB_med=0.3, LB_max=1.0, R_med=0.01)
 THETA_C = {1.0: 0.5, 30.0: 3.0}
 
@@ -350,14 +350,14 @@ def main(argv=None):
             + (" --extra" if args.extra else "")
             + (" --classes" if args.classes is not None else "") + "` "
             f"({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}); errors are measured "
-            "against the ground truth stored with each stack. Targets (issue 4): at >= 15 "
+            "against the ground truth stored with each stack. Targets: at >= 15 "
             "px/mm and default realism, median |L_B error| <= 0.3 mm, max <= 1 mm, median "
             "|R error| <= 1 %, |theta_c error| <= 0.5 deg with 1-degree steps and <= 3 deg "
             "with 30-degree steps; twice those under degraded realism (blur, noise, tilt, "
             "perspective, front lighting, inverted polarity, JPEG, 16 bit); at 5 px/mm "
             "median |L_B error| <= 1 mm and |R error| <= 3 %. theta_c targets apply only "
             "to sequences with 1- or 30-degree steps. The appearance classes (rendered on "
-            "the fly, `--classes`) have the later issue's targets, not doubled: median "
+            "the fly, `--classes`) are held to the targets for real-camera appearances, not doubled: median "
             "|L_B error| <= 0.3 mm and max <= 1 mm over the frames measured 'ok' (a "
             "frame whose helix end is out of view is not: it must say so), median |R "
             "error| <= 1 %, |theta_c error| <= 0.5 deg at steps <= 2 deg and <= max(1 "

@@ -1,4 +1,4 @@
-"""Error against run time of the model's and the pipeline's settings (issue 6).
+"""Error against run time of the model's and the pipeline's settings, the presets and their costs.
 
 Model (the paper's set-up, 0 to 5 turns): every combination of angle step,
 radius mode and closed form instead of the full model. Error of the energy,
@@ -348,9 +348,9 @@ def report(mrows, prows, refcheck, *, quick, seconds, img):
           "(every row below 20 px/mm), so at these fixtures' 15 px/mm `precise` equals "
           "the default; it differs at higher resolution."]
     over = [r["name"] for r in prows if not (r["LB"] <= 0.3 and r["R"] <= 0.01)]
-    L[-1] += (" Outside issue 4's targets (median 0.3 mm in L_B, 1 % in R): "
+    L[-1] += (" Outside the accuracy targets (median 0.3 mm in L_B, 1 % in R): "
               + ", ".join(f"`{n}`" for n in over) + "." if over else
-              " Every setting stays inside issue 4's targets (median 0.3 mm in L_B, 1 % "
+              " Every setting stays inside the accuracy targets (median 0.3 mm in L_B, 1 % "
               "in R).")
     L += ["", "## Presets", "",
           "`geomtrack model --fast` / `--precise` and `geomtrack measure --fast` / "

@@ -57,7 +57,7 @@ def test_demo_summary_agrees_with_its_own_files(small_demo):
 
 def test_demo_measures_the_rendered_truth(small_demo):
     scene, _, summary = small_demo
-    # Targets of issue 4 for coarse images (5 px/mm: median |L_B error| <= 1 mm,
+    # The accuracy targets for coarse images (5 px/mm: median |L_B error| <= 1 mm,
     # |R error| <= 3 %) and 30-degree steps (|theta_c error| <= 3 degrees).
     assert summary.n_ok == summary.n_frames
     assert summary.L_B_err_truth_mm[0] <= 1.0

@@ -3,7 +3,7 @@
 Frames are rendered with :mod:`geomtrack.synth` (or rendered and then perturbed), so
 every expectation comes from the renderer's truth. The rule each test checks: the run
 either stops with a :class:`MeasureError` naming the problem, or every frame it reports
-``"ok"`` carries L_B within 0.3 mm and R within 1 % of the truth (issue 4's targets),
+``"ok"`` carries L_B within 0.3 mm and R within 1 % of the truth (the pipeline's accuracy targets),
 and the frames it cannot measure say why in ``status``.
 """
 
