@@ -47,6 +47,7 @@ import numpy as np
 
 from .frames import FrameError, open_frames
 from .results import FLOAT_COLUMNS, MeasureResult
+from .segment import MeasureError
 
 __all__ = ["measure_sequence", "MeasureResult", "Pipeline", "default_pipeline",
            "failed_row", "CALIBRATION_STAGE", "DEFAULT_STAGES"]
@@ -531,5 +532,5 @@ def _radius_at(pipeline, angles, R_mm, mask):
         return math.nan
     try:
         return float(pipeline.radius_at(angles[mask], R_mm[mask], at_deg=360.0))
-    except ValueError:  # MeasureError: no radius near 360 degrees
+    except MeasureError:  # no radius near 360 degrees
         return math.nan
