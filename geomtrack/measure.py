@@ -168,7 +168,7 @@ class MeasureOptions:
             raise MeasureError(f"row_step = {self.row_step!r}: expected None or a whole "
                                "number from 1 to 16")
         if not isinstance(self.view, ViewOptions):
-            raise MeasureError(f"view = {self.view!r}: expected a ViewOptions")
+            raise TypeError(f"view = {self.view!r}: expected a ViewOptions")
 
     def to_dict(self):
         """The options as a plain dict (for provenance)."""
@@ -322,13 +322,13 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     Notes
     -----
     Pure function of its arguments; a frame that cannot be measured returns a
-    reason in ``status`` instead of raising (bad arguments still raise
-    :class:`MeasureError`).
+    reason in ``status`` instead of raising (bad arguments still raise:
+    :class:`MeasureError` for a bad value, TypeError for a wrong type).
     """
     if not isinstance(view, View):
-        raise MeasureError(f"view = {view!r}: expected a geomtrack.view.View")
+        raise TypeError(f"view = {view!r}: expected a geomtrack.view.View")
     if not isinstance(options, MeasureOptions):
-        raise MeasureError(f"options = {options!r}: expected a MeasureOptions")
+        raise TypeError(f"options = {options!r}: expected a MeasureOptions")
     theta_deg = float(theta_deg)
     if not math.isfinite(theta_deg):
         raise MeasureError(f"theta_deg = {theta_deg!r}: expected a finite angle")

@@ -664,7 +664,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     if not isinstance(opt, ViewOptions) and isinstance(getattr(opt, "view", None), ViewOptions):
         opt = opt.view      # a MeasureOptions carries the view options
     if not isinstance(opt, ViewOptions):
-        raise MeasureError(f"options = {opt!r}: expected a ViewOptions")
+        raise TypeError(f"options = {opt!r}: expected a ViewOptions")
     gray = as_gray(image)
     H, W = gray.shape
     Wmm = scene.clamps.separation_mm

@@ -263,3 +263,15 @@ def test_a_nearly_touching_pair_is_measured_in_both_lightings(lighting):
         assert view.in_contact_at_start
         assert r["status"] == "ok" and r["contact"] == t["contact"]
         assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.3, (theta, r["L_B_mm"], t["L_B_mm"])
+
+
+def test_wrong_types_are_type_errors_not_measure_errors():
+    from geomtrack.view import ViewOptions, find_view
+
+    img = np.zeros((40, 30), np.uint8)
+    with pytest.raises(TypeError, match="geomtrack.view.View"):
+        measure_frame(img, "a view", None, 0.0)
+    with pytest.raises(TypeError, match="ViewOptions"):
+        MeasureOptions(view="fast")
+    with pytest.raises(TypeError, match="ViewOptions"):
+        find_view(img, None, options=3)
