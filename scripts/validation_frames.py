@@ -402,7 +402,9 @@ def centre_lines(shape, *, ds_mm, into_mm=0.0):
         helix = np.column_stack([R * np.cos(phi), R * np.sin(phi), z0 + (z1 - z0) * s])
         f1 = np.vstack([straight(C0, helix[0])[:-1], helix, straight(helix[-1], C1)[1:]])
     # the filaments run on into the clamp blocks, so that their ends stay hidden
-    f1 = np.vstack([C0 - [0.0, 0.0, into_mm], f1, C1 + [0.0, 0.0, into_mm]])
+    if into_mm > 0:
+        ext = np.array([0.0, 0.0, into_mm])
+        f1 = np.vstack([straight(C0 - ext, C0)[:-1], f1, straight(C1, C1 + ext)[1:]])
     f2 = f1 * np.array([-1.0, -1.0, 1.0])
     return [f1, f2]
 
