@@ -12,7 +12,7 @@ Usage::
 
     python scripts/validate_measure.py [--quick] [--only NAME ...] [--out docs/validation.md]
 
-``--quick`` renders 2 + 3 frames around theta_c, frame 0 and one far angle per
+``--quick`` renders 2 + 2 frames around theta_c, frame 0 and one far angle per
 case and does not write the document unless ``--out`` is given.
 """
 
@@ -41,8 +41,12 @@ from geomtrack.scene import load_scene  # noqa: E402
 
 import validation_frames as vf  # noqa: E402
 
+__all__ = ["TARGETS", "FRAMES_OK", "theta_c_target", "evaluate", "table", "main"]
+
 #: The targets the pipeline is held to.
 TARGETS = {"LB_med_mm": 0.3, "LB_max_mm": 1.0, "R_med_pct": 1.0}
+#: Fraction of frames that must be ``ok`` for the error targets to count as met.
+FRAMES_OK = 0.9
 
 
 def theta_c_target(step_deg):
@@ -71,7 +75,22 @@ def _max(x):
 def _short(status):
     """A status without its numbers, for counting: 'failed: no helix (3.2 px)' -> 'failed: no helix'."""
     s = str(status).split("(")[0].strip()
-    return s if len(s) <= 60 else s[:57] + "..."
+    return s if len(s) <= 90 else s[:87] + "..."
+
+
+def _errors(res, truth, use, both):
+    """L_B and R errors (and pulls) over the frames ``use``; L_B where both ends are in view."""
+    sel_L = use & both & np.isfinite(res.L_B_mm)
+    dL = res.L_B_mm[sel_L] - truth["L_B_mm"][sel_L]
+    sel_R = use & truth["contact"] & np.isfinite(res.R_mm)
+    dR = res.R_mm[sel_R] - truth["R_mm"][sel_R]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pull_L = dL / res.L_B_err_mm[sel_L]
+        pull_R = dR / res.R_err_mm[sel_R]
+    return dict(n_L=int(sel_L.sum()), n_R=int(sel_R.sum()),
+                LB_med=_med(np.abs(dL)), LB_max=_max(np.abs(dL)),
+                R_med_pct=_med(100 * np.abs(dR) / truth["R_mm"][sel_R]),
+                pull_L=_rms(pull_L), pull_R=_rms(pull_R))
 
 
 def evaluate(case, *, quick=False):
@@ -100,24 +119,17 @@ def evaluate(case, *, quick=False):
         return row
     status = np.asarray(res.status).astype(str)
     ok = status == "ok"
+    suspect = np.char.startswith(status, "suspect")
     contact_t = truth["contact"]
     both = contact_t & truth["top_in_view"] & truth["bottom_in_view"]
-    sel_L = ok & both & np.isfinite(res.L_B_mm)
-    dL = res.L_B_mm[sel_L] - truth["L_B_mm"][sel_L]
-    sel_R = ok & contact_t & np.isfinite(res.R_mm)
-    dR = res.R_mm[sel_R] - truth["R_mm"][sel_R]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        pull_L = dL / res.L_B_err_mm[sel_L]
-        pull_R = dR / res.R_err_mm[sel_R]
+    row.update(_errors(res, truth, ok, both))
+    row["with_suspect"] = _errors(res, truth, ok | suspect, both)
+    row["with_suspect"]["n_frames"] = int((ok | suspect).sum())
     row.update(
         ok=int(ok.sum()),
-        n_L=int(sel_L.sum()), n_L_possible=int(both.sum()),
-        n_R=int(sel_R.sum()), n_contact=int(contact_t.sum()),
-        LB_med=_med(np.abs(dL)), LB_max=_max(np.abs(dL)),
-        R_med_pct=_med(100 * np.abs(dR) / truth["R_mm"][sel_R]),
+        n_L_possible=int(both.sum()), n_contact=int(contact_t.sum()),
         theta_c=float(res.theta_c_deg), theta_c_err=float(res.theta_c_err_deg),
         dtheta_c=abs(float(res.theta_c_deg) - seq["theta_c_deg"]),
-        pull_L=_rms(pull_L), pull_R=_rms(pull_R),
         contact_wrong=int(np.sum(ok & (np.asarray(res.contact, bool) != contact_t))),
         px_per_mm=float(res.px_per_mm), px_true=seq["px_per_mm"],
         statuses=dict(collections.Counter(_short(s) for s in status)))
@@ -140,6 +152,9 @@ def targets_met(r):
     for name, value, limit in checks:
         if not (math.isfinite(value) and value <= limit):
             fails.append(name)
+    # not a target of the brief, but errors over a few frames say little
+    if r["ok"] < FRAMES_OK * r["n"]:
+        fails.append(f"frames ok < {FRAMES_OK:.0%}")
     return "all" if not fails else "fails " + ", ".join(fails)
 
 
@@ -164,6 +179,22 @@ def table(rows):
             f"| {_f(r['pull_L'], '{:.2f}')} | {_f(r['pull_R'], '{:.2f}')} "
             f"| {r['contact_wrong']} "
             f"| {_f(r['px_per_mm'], '{:.3f}')} ({r['px_true']:g}) | {targets_met(r)} |")
+    return "\n".join(lines)
+
+
+def suspect_table(rows):
+    """The same errors over the frames marked ``ok`` or ``suspect`` (both carry numbers)."""
+    lines = ["| case | frames ok or suspect | median \\|dL_B\\| mm | max \\|dL_B\\| mm "
+             "| median \\|dR\\| % | pull RMS L_B | pull RMS R |", "|" + "---|" * 7]
+    for r in rows:
+        if r["refused"] is not None:
+            continue
+        w = r["with_suspect"]
+        lines.append(f"| {r['case']} | {w['n_frames']} of {r['n']} "
+                     f"| {_f(w['LB_med'], '{:.3f}')} ({w['n_L']} of {r['n_L_possible']}) "
+                     f"| {_f(w['LB_max'], '{:.3f}')} "
+                     f"| {_f(w['R_med_pct'], '{:.2f}')} ({w['n_R']} of {r['n_contact']}) "
+                     f"| {_f(w['pull_L'], '{:.2f}')} | {_f(w['pull_R'], '{:.2f}')} |")
     return "\n".join(lines)
 
 
@@ -217,16 +248,18 @@ scale departs from it by up to 0.25 % at the corners).
 """
 
 
-def document(rows, quick, command, wall):
+def document(rows, quick, command, wall, cpu):
     date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     return f"""# Validation on independent frames
 
-*`{command}`, run {date}, {wall:.0f} s wall time.*
+*`{command}`, run {date}, {wall:.0f} s wall time ({cpu:.0f} s CPU; the 2-core
+machine was shared with other work).*
 
 The measurement (`geomtrack.measure_sequence`) on frames from a generator that
-is not the project's renderer, made so that nobody tunes on it: lighting,
-backdrops, clutter, optics, sensors and framing the pipeline was not developed
-on. Targets: median |L_B error| <= {TARGETS['LB_med_mm']} mm and max <=
+is not the project's renderer: lighting, backdrops, clutter, optics, sensors and
+framing the pipeline was not developed on. It is a test set: do not tune the
+measurement on these frames, or they stop telling how it does on frames it has
+never seen. Targets: median |L_B error| <= {TARGETS['LB_med_mm']} mm and max <=
 {TARGETS['LB_max_mm']} mm (over frames in contact with both helix ends in view),
 median |R error| <= {TARGETS['R_med_pct']} % (frames in contact), |theta_c error|
 <= 0.5 deg at steps <= 2 deg, else <= max(1 deg, step/4).
@@ -238,8 +271,16 @@ both ends in view (how many of how many possible); R errors over `ok` frames in
 contact; theta_c's error and the pipeline's reported sigma; pull RMS =
 RMS of (measured - truth)/(reported uncertainty) (1 for honest error bars);
 `contact wrong` counts `ok` frames whose contact flag disagrees with the truth.
+`targets` lists the targets missed; besides the four above, a case whose
+frames are less than {FRAMES_OK:.0%} `ok` is marked as failing that too (errors
+over a few frames say little).
 
 {table(rows)}
+
+The same errors over the frames marked `ok` or `suspect` (a suspect frame
+carries numbers too; the targets are judged on `ok` frames only):
+
+{suspect_table(rows)}
 
 Status counts (numbers in parentheses removed):
 
@@ -272,6 +313,7 @@ def main(argv=None):
     if unknown:
         p.error(f"unknown case(s) {unknown}; known: {', '.join(vf.CASES)}")
     t0 = time.perf_counter()
+    c0 = time.process_time()
     rows = []
     for name in names:
         r = evaluate(vf.CASES[name], quick=args.quick)
@@ -280,7 +322,10 @@ def main(argv=None):
               f"measure {r['measure_s']:.1f} s"
               + (f", refused: {r['refused'][:200]}" if r["refused"] else ""), file=sys.stderr)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     print(table(rows))
+    print()
+    print(suspect_table(rows))
     print()
     print(status_table(rows))
     out = args.out
@@ -290,8 +335,9 @@ def main(argv=None):
         command = "python scripts/validate_measure.py" + (" --quick" if args.quick else "")
         if args.only:
             command += " --only " + " ".join(args.only)
-        Path(out).write_text(document(rows, args.quick, command, wall))
-        print(f"\nwrote {out} ({wall:.0f} s)", file=sys.stderr)
+        Path(out).write_text(document(rows, args.quick, command, wall, cpu))
+    print(f"\n{wall:.0f} s wall, {cpu:.0f} s CPU" + (f"; wrote {out}" if out else ""),
+          file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -52,8 +52,8 @@ if __package__ in (None, ""):  # run as a script from the repository
 
 import geomtrack.model as model  # noqa: E402
 
-__all__ = ["Case", "Shape", "CASES", "case_angles", "shapes", "centre_lines",
-           "render_case", "write_scene", "sequence_truth"]
+__all__ = ["Case", "Shape", "CASES", "LOOK", "case_angles", "shapes", "centre_lines",
+           "render_case", "sequence_truth", "scene_dict", "write_scene"]
 
 _MM = 1e-3
 
@@ -88,7 +88,7 @@ class Case:
         Axial range (fractions of L) the image covers; None: the whole pair
         and both clamps.
     look : dict
-        Appearance (see :func:`_render_frame`); keys documented in ``LOOK``.
+        Appearance: keys and defaults in :data:`LOOK`.
     seed : int
     """
     name: str
@@ -294,7 +294,7 @@ def case_angles(case, *, quick=False):
 
     Frame 0 is the untwisted pair; then ``before`` consecutive multiples of the
     step below theta_c, ``after`` from theta_c on, and the extra angles (to the
-    nearest multiple of the step). ``quick`` keeps 2 + 3 around theta_c and
+    nearest multiple of the step). ``quick`` keeps 2 + 2 around theta_c and
     the last extra angle.
 
     Returns
@@ -304,7 +304,7 @@ def case_angles(case, *, quick=False):
     s = case.step_deg
     tc = case.theta_c_deg()
     k0 = math.ceil(tc / s)  # first multiple of the step at or after theta_c
-    nb, na = (2, 3) if quick else (case.before, case.after)
+    nb, na = (2, 2) if quick else (case.before, case.after)
     around = [s * k for k in range(k0 - nb, k0 + na)]
     extra = case.extra_deg[-1:] if quick else case.extra_deg
     far = [s * round((tc + e) / s) for e in extra]
@@ -684,7 +684,7 @@ def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _lamp_dirs(lk, rng_fixed):
+def _lamp_dirs(lk):
     """Point lamps (unit direction towards the lamp, RGB power), area lamps spread on a disc."""
     out = []
     for d, rgb, spread, power in lk["lamps"]:
@@ -982,7 +982,7 @@ def _render_linear(case, lk, cam, shape, backdrop, spare, lamps, clamps):
     for pts, r in spare:  # the spare cord lies on the backdrop, far behind the pair
         a, b = cam.to_plane(pts[:, 0], pts[:, 1])
         P = np.column_stack([-a / cam.ppm, np.full(len(a), 60.0), b / cam.ppm + case.L_mm / 2])
-        tubes.append(_Tube(centre_lines_from_points(P, ds), r / cam.ppm, flat))
+        tubes.append(_Tube(_resample(P, ds), r / cam.ppm, flat))
     masks, cmask = _object_mask(tubes, cam, case, spare)
     img = backdrop.copy()
     alpha = np.zeros(img.shape[:2], np.float32)
@@ -1027,7 +1027,7 @@ def _render_linear(case, lk, cam, shape, backdrop, spare, lamps, clamps):
     return img, alpha
 
 
-def centre_lines_from_points(P, ds):
+def _resample(P, ds):
     """Resample a 3-D polyline (M, 3) so that no segment exceeds ds."""
     out = [P[:1]]
     for a, b in zip(P[:-1], P[1:]):
@@ -1202,7 +1202,7 @@ def render_case(case, *, quick=False, only=None):
     cam = _camera(case, lk)
     rng = np.random.default_rng([case.seed, 0])
     backdrop, spare = _backdrop(case, lk, cam, rng)
-    lamps = _lamp_dirs(lk, rng)
+    lamps = _lamp_dirs(lk)
     h, w = cam.height, cam.width
     fixed = {"prnu": (1 + lk["prnu"] * rng.standard_normal((h, w))).astype(np.float32),
              "dsnu": (lk["dsnu_e"] * rng.standard_normal((h, w))).astype(np.float32),

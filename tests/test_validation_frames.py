@@ -88,10 +88,9 @@ def test_drawn_cord_width_is_the_stretched_diameter(name):
     case = vf.CASES[name]
     lk = vf._look(case)
     cam = vf._camera(case, lk)
-    rng = np.random.default_rng(0)
     backdrop = np.zeros((cam.height, cam.width, 3), np.float32)
     shape = vf.shapes(case, [0.0])[0]
-    _, alpha = vf._render_linear(case, lk, cam, shape, backdrop, [], vf._lamp_dirs(lk, rng),
+    _, alpha = vf._render_linear(case, lk, cam, shape, backdrop, [], vf._lamp_dirs(lk),
                                  False)
     rows = np.arange(int(cam.cy) - 60, int(cam.cy) + 60)
     # coverage summed along a row of a band tilted by tau is its width / cos(tau)
