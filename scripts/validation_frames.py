@@ -564,10 +564,17 @@ def _ruler(img, case, lk, cam, rng):
 
 def _put_text(img, text, org, scale, rgb, thickness=1):
     """Anti-aliased text on a float image (OpenCV draws text on 8-bit images only)."""
-    m = np.zeros(img.shape[:2], np.uint8)
-    cv2.putText(m, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, 255, thickness, cv2.LINE_AA)
+    (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, thickness)
+    h, w = img.shape[:2]
+    x0, y0 = max(org[0] - 2, 0), max(org[1] - th - 2, 0)
+    x1, y1 = min(org[0] + tw + 2, w), min(org[1] + base + 2, h)
+    if x1 <= x0 or y1 <= y0:
+        return
+    m = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.putText(m, text, (org[0] - x0, org[1] - y0), cv2.FONT_HERSHEY_SIMPLEX, scale, 255,
+                thickness, cv2.LINE_AA)
     a = (m.astype(np.float32) / 255)[..., None]
-    img[:] = img * (1 - a) + np.array(rgb, np.float32) * a
+    img[y0:y1, x0:x1] = img[y0:y1, x0:x1] * (1 - a) + np.array(rgb, np.float32) * a
 
 
 def _wires(img, case, lk, cam, rng):
@@ -620,11 +627,14 @@ def _screws(img, case, lk, cam, rng):
         if x1 - x0 < 2 * rad + 4:
             continue
         cx, cy = rng.uniform(x0 + rad + 2, x1 - rad - 2), rng.uniform(rad, cam.height - rad)
-        yy, xx = np.mgrid[0:cam.height, 0:cam.width]
+        r0, r1 = max(int(cy - rad - 2), 0), min(int(cy + rad + 3), cam.height)
+        c0, c1 = max(int(cx - rad - 2), 0), min(int(cx + rad + 3), cam.width)
+        yy, xx = np.mgrid[r0:r1, c0:c1]
         d = np.hypot(xx - cx, yy - cy)
         cov = np.clip(rad - d + 0.5, 0, 1)[..., None].astype(np.float32)
         shade = (0.55 + 0.3 * (cx - xx) / rad * 0.5 - 0.2 * (d / rad) ** 4)[..., None]
-        img[:] = img * (1 - cov) + (np.array([0.55, 0.56, 0.6], np.float32) * shade) * cov
+        img[r0:r1, c0:c1] = (img[r0:r1, c0:c1] * (1 - cov)
+                             + (np.array([0.55, 0.56, 0.6], np.float32) * shade) * cov)
         ang = rng.uniform(0, math.pi)
         dx, dy = rad * 0.8 * math.cos(ang), rad * 0.8 * math.sin(ang)
         cv2.line(img, (int((cx - dx) * 16), int((cy - dy) * 16)),
