@@ -354,7 +354,8 @@ def is_geomtrack_file(path):
 
     HDF5 (``.h5``, ``.hdf5``): a root attribute ``geomtrack_version`` (every
     HDF5 writer of the package sets it) or a ``format`` starting with
-    ``geomtrack``. CSV: a first line starting with ``# geomtrack`` (rods
+    ``geomtrack``. TIFF (``.tif``, ``.tiff``): a Software tag starting with
+    ``geomtrack`` on its first page (rendered stacks). CSV: a first line starting with ``# geomtrack`` (rods
     tables), or a JSON sidecar beside it (``NAME.json``) whose ``columns`` are
     the CSV's header. JSON: an object with a ``columns`` list whose CSV
     (``NAME.csv``) is missing or has that header.
@@ -374,6 +375,15 @@ def is_geomtrack_file(path):
                 fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
                 return fmt.startswith("geomtrack")
         except Exception:      # not HDF5, damaged: not ours
+            return False
+    if suffix in (".tif", ".tiff"):
+        try:
+            import tifffile
+
+            with tifffile.TiffFile(path) as tf:
+                tag = tf.pages[0].tags.get("Software")
+                return tag is not None and str(tag.value).startswith("geomtrack")
+        except Exception:      # not TIFF, damaged: not ours
             return False
     if suffix == ".csv":
         try:

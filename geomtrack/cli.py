@@ -171,17 +171,23 @@ def _add_render(sub):
 
 
 def _run_render(args):
-    from pathlib import Path
-
     from .scene import load_scene
-    from .synth import sequence_truth, torque_record, write_stack, write_torque_csv
+    from .synth import (sequence_truth, torque_record, truth_paths, write_stack,
+                        write_torque_csv)
+    from .tables import sidecar_path
 
     scene = load_scene(args.scene)
-    if args.torque and Path(args.torque).exists() and not args.force:
-        raise FileExistsError(f"{args.torque} exists: not overwritten (use --force)")
-    if args.torque and not Path(args.torque).parent.is_dir():
-        raise FileNotFoundError(f"cannot write --torque {args.torque}: the folder "
-                                f"{Path(args.torque).parent} does not exist")
+    # an input in the way, a foreign file, an unwritable folder fail before rendering;
+    # missing folders are created
+    outs = [("--out", args.out), ("--png-dir", args.png_dir), ("--tiff", args.tiff)]
+    if args.tiff is not None:
+        tcsv, tjson = truth_paths(args.tiff, "tiff")
+        outs += [("--tiff truth", tcsv), ("--tiff truth sidecar", tjson)]
+    outs.append(("--torque", args.torque))
+    if args.torque is not None:
+        outs.append(("--torque sidecar", sidecar_path(args.torque)))
+    prepare_outputs(outs, scene_inputs(scene, args.scene), force=args.force,
+                    folder={"--png-dir"})
     fmt, out = (("h5", args.out) if args.out else ("png", args.png_dir) if args.png_dir
                 else ("tiff", args.tiff))
     truth = sequence_truth(scene)
@@ -192,7 +198,7 @@ def _run_render(args):
     print(f"theta_c_deg = {truth['theta_c_deg']:.6g}")
     print(f"px_per_mm = {truth['px_per_mm']:.6g}")
     if args.torque:
-        write_torque_csv(args.torque, *torque_record(scene))
+        write_torque_csv(args.torque, *torque_record(scene), force=args.force)
         print(f"wrote the torque record to {args.torque}")
 
 

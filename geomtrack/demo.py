@@ -25,7 +25,7 @@ __all__ = ["DemoSummary", "demo_scene", "run_demo"]
 #: The marker of the demo's folders before they listed their files.
 _OLD_MARKER = ".geomtrack-demo"
 #: Everything the demo may write in its folder (the folder marker aside).
-_NAMES = ("torque.csv", "result.h5", "result.csv", "result.json", "report", "stack.h5")
+_NAMES = ("torque.csv", "torque.json", "result.h5", "result.csv", "result.json", "report", "stack.h5")
 
 
 def demo_scene():

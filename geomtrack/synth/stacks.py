@@ -27,14 +27,12 @@ import csv
 import json
 import math
 import os
-import shutil
-import tempfile
-from contextlib import ExitStack, contextmanager
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_path, commit, refuse_existing
+from ..atomic import atomic_folder, atomic_path, commit, mark_folder, refuse_existing
 from .camera import Camera, _check_scene
 from .geometry import RenderError, _dims
 from .optics import _fields
@@ -98,38 +96,6 @@ def _as_created(path, *, folder=False):
     mkstemp and mkdtemp make them private to the user; a stack is not.
     """
     os.chmod(path, (0o777 if folder else 0o666) & ~_umask())
-
-
-@contextmanager
-def _atomic_folder(path, *, force=False):
-    """A temporary folder beside ``path``, renamed to ``path`` when the block succeeds.
-
-    The semantics of :func:`geomtrack.atomic.atomic_path` for a folder: an existing
-    ``path`` is refused without ``force`` (before anything is written, and again if
-    one appeared meanwhile); with ``force`` the old one is moved aside (a rename),
-    the new one renamed into place, and the old one deleted after. On an exception
-    the temporary folder is removed and ``path`` left as it was.
-    """
-    path = Path(path)
-    refuse_existing(path, force=force)
-    parent = path.absolute().parent
-    if not parent.is_dir():
-        raise FileNotFoundError(f"folder {parent} of {path} does not exist")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
-    try:
-        yield tmp
-        _as_created(tmp, folder=True)
-        if path.exists() or path.is_symlink():
-            refuse_existing(path, force=force)
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=parent))
-            os.replace(path, old / "previous")
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression=6,
@@ -232,6 +198,9 @@ def _write_truth_files(scene, rows, csv_path, json_path):
         for i in range(len(rows)):
             w.writerow([_csv_value(per[k][i]) for k in FRAME_TRUTH_KEYS])
     meta = {k: _json_value(v) for k, v in _sequence_values(rows[0]).items()}
+    # the CSV's header, so that the pair is recognised as geomtrack's
+    # (geomtrack.atomic.is_geomtrack_file) and --force may replace it
+    meta["columns"] = list(FRAME_TRUTH_KEYS)
     meta.update({"scene": scene.to_dict(), "geomtrack_version": _version(),
                  "seed": int(scene.render.seed if scene.render is not None else 0)})
     with open(json_path, "w") as fh:
@@ -243,14 +212,20 @@ def _write_png(scene, out, frames, *, n, compression, force):
     import cv2
 
     rows = []
-    with _atomic_folder(out, force=force) as tmp:
+    with atomic_folder(out, force=force) as tmp:
         digits = max(5, len(str(n - 1)))
+        names = []
         for i, (img, truth) in enumerate(frames):
             src = img[..., ::-1] if img.ndim == 3 else img  # cv2 writes BGR
-            if not cv2.imwrite(str(tmp / f"frame_{i:0{digits}d}.png"), np.ascontiguousarray(src)):
+            name = f"frame_{i:0{digits}d}.png"
+            if not cv2.imwrite(str(tmp / name), np.ascontiguousarray(src)):
                 raise StackError(f"cannot write frame {i} into {tmp}")
+            names.append(name)
             rows.append(truth)
-        _write_truth_files(scene, rows, *truth_paths(tmp, "png"))
+        truth_files = truth_paths(tmp, "png")
+        _write_truth_files(scene, rows, *truth_files)
+        # the marker lets --force replace this folder (geomtrack.atomic.folder_is_ours)
+        mark_folder(tmp, "frames", names + [p.name for p in truth_files])
     return out
 
 
@@ -265,8 +240,10 @@ def _write_tiff(scene, out, frames, *, n, compression, force):
                             for p in targets)
         with tifffile.TiffWriter(tmp) as tw:
             for img, truth in frames:
+                # the Software tag names geomtrack (geomtrack.atomic.is_geomtrack_file)
                 tw.write(img, photometric="rgb" if img.ndim == 3 else "minisblack",
-                         compression="zlib", contiguous=False)
+                         compression="zlib", contiguous=False,
+                         software=f"geomtrack {_version()}")
                 rows.append(truth)
         _write_truth_files(scene, rows, tcsv, tjson)
         for t, p in zip((tcsv, tjson, tmp), targets[1:] + targets[:1]):

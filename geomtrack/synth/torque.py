@@ -7,7 +7,6 @@ import math
 import numpy as np
 from geomtrack.model import contact_angle
 
-from ..atomic import atomic_path
 from .geometry import RenderError, _dims
 
 __all__ = ["torque_record", "write_torque_csv"]
@@ -87,25 +86,40 @@ def _model_torque_Nmm(scene, theta):
     return mu * V * np.where(theta >= tc, after, before)
 
 
-def write_torque_csv(path, theta_deg, torque_Nmm):
+def write_torque_csv(path, theta_deg, torque_Nmm, *, force=True):
     """Write a torque record as the scene's ``[torque]`` CSV, atomically.
 
-    An existing file is replaced (in one rename, never seen half-written).
+    A plain CSV table (:func:`geomtrack.tables.write_table_to`) with its JSON
+    sidecar (``NAME.json``: the columns, their units, the version), so that
+    the record is recognised as geomtrack's (:func:`geomtrack.atomic.is_geomtrack_file`)
+    and ``--force`` may replace it; the CSV itself is what
+    :func:`geomtrack.comparison.read_torque_record` reads. Both files are moved
+    into place together (never seen half-written).
 
     Parameters
     ----------
     path : path-like
     theta_deg, torque_Nmm : (N,) array_like of float
         Header ``theta_deg,torque_Nmm``, one row per sample, full precision.
+    force : bool, keyword-only
+        Replace existing files (the default, as this function always did); the
+        ``render`` verb checks them first (:func:`geomtrack.cli.prepare_outputs`).
     """
     from pathlib import Path
+
+    from .. import __version__
+    from ..atomic import atomic_paths, write_errors
+    from ..tables import sidecar_path, write_table_to
 
     th = np.asarray(theta_deg, dtype=float).ravel()
     M = np.asarray(torque_Nmm, dtype=float).ravel()
     if th.shape != M.shape:
         raise RenderError(f"theta_deg has {th.size} values but torque_Nmm has {M.size}: "
                           "expected one torque per angle")
-    with atomic_path(Path(path), force=True) as tmp, open(tmp, "w", newline="") as fh:
-        fh.write("theta_deg,torque_Nmm\n")
-        for a, m in zip(th, M):
-            fh.write(f"{float(a)!r},{float(m)!r}\n")
+    path = Path(path)
+    with write_errors(path), atomic_paths([path, sidecar_path(path)], force=force) as tmps:
+        write_table_to(tmps[0], {"theta_deg": th, "torque_Nmm": M}, sidecar=tmps[1],
+                       units={"theta_deg": "deg", "torque_Nmm": "N mm"},
+                       meta={"kind": "synthetic torque record",
+                             "geomtrack_version": __version__}, name=path)
+    return path
