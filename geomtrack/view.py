@@ -84,7 +84,8 @@ SHADED_FLATNESS = 0.15
 #: A given scale this many times the image's own (or its inverse) is refused:
 #: crops, kernels and warps are sized from it, and at 1e5 times the image's they
 #: would ask for terapixel arrays; a factor of 4 is no lens or binning mistake
-#: worth measuring through.
+#: worth measuring through. Only with both clamps in view: without them the
+#: image's own scale comes from bands that need not be W apart.
 MAX_SCALE_FACTOR = 4.0
 SUSPECT_SCALE_SHARE = 0.05
 #: A first-frame diameter further than this from the stretched diameter makes
@@ -833,7 +834,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         off = ppm / float(self_ppm) - 1
         calib["given_vs_image"] = float(off)
         ratio = ppm / float(self_ppm)
-        if not 1 / MAX_SCALE_FACTOR <= ratio <= MAX_SCALE_FACTOR:
+        if clamps_visible and not 1 / MAX_SCALE_FACTOR <= ratio <= MAX_SCALE_FACTOR:
             raise MeasureError(f"camera.px_per_mm = {ppm:g} is {ratio:.3g} times the "
                                f"scale the image itself shows ({float(self_ppm):.4g} "
                                "px/mm from the clamp separation): check "
