@@ -122,8 +122,14 @@ def _memory_child(spec, scene, queue):
                "rss_peak": rss, "seconds": elapsed})
 
 
+def _replicate(i, n, k):
+    """Frame i of n drawn from k rendered ones, each repeated in a run (replicates at
+    one angle): the angle list never turns back, as a scene's must not."""
+    return i * k // n
+
+
 def memory_run(frames, angles, n, folder):
-    """Write n frames (the rendered ones, cycled) to HDF5 and measure them in a new process."""
+    """Write n frames (the rendered ones, each repeated) to HDF5 and measure them in a new process."""
     import h5py
 
     from geomtrack.scene import Twist
@@ -133,8 +139,8 @@ def memory_run(frames, angles, n, folder):
         ds = f.create_dataset("frames", (n, *frames[0].shape), dtype=frames[0].dtype,
                               chunks=(1, *frames[0].shape))
         for i in range(n):
-            ds[i] = frames[i % len(frames)]
-    theta = tuple(float(angles[i % len(angles)]) for i in range(n))
+            ds[i] = frames[_replicate(i, n, len(frames))]
+    theta = tuple(float(angles[_replicate(i, n, len(angles))]) for i in range(n))
     scene = bench_scene(width=frames[0].shape[1], height=frames[0].shape[0])
     scene = scene.replace(twist=dataclasses.replace(
         Twist(), start_deg=0.0, step_deg=None, angles_csv="(bench)", angles_from_csv=theta))
@@ -150,7 +156,7 @@ def memory_run(frames, angles, n, folder):
 
 # --- whole runs from files -----------------------------------------------------------
 def folder_rates(frames, angles, n, folder, workers_list):
-    """measure_sequence over n PNG files (the rendered frames, cycled): frames/s per workers."""
+    """measure_sequence over n PNG files (the rendered frames, each repeated): frames/s per workers."""
     import cv2
 
     from geomtrack.run import measure_sequence
@@ -159,8 +165,8 @@ def folder_rates(frames, angles, n, folder, workers_list):
     d = Path(folder) / "png"
     d.mkdir()
     for i in range(n):
-        cv2.imwrite(str(d / f"frame_{i:04d}.png"), frames[i % len(frames)])
-    theta = tuple(float(angles[i % len(angles)]) for i in range(n))
+        cv2.imwrite(str(d / f"frame_{i:04d}.png"), frames[_replicate(i, n, len(frames))])
+    theta = tuple(float(angles[_replicate(i, n, len(angles))]) for i in range(n))
     scene = bench_scene(width=frames[0].shape[1], height=frames[0].shape[0])
     scene = scene.replace(twist=dataclasses.replace(
         Twist(), step_deg=None, angles_csv="(bench)", angles_from_csv=theta))
