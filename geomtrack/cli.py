@@ -339,7 +339,7 @@ def _run_compare(args):
     truth = None
     if args.truth is not None:
         from .comparison import CompareError
-        from .stack import read_truth
+        from .synth import read_truth
 
         try:
             truth = read_truth(args.truth)

@@ -15,7 +15,7 @@ What is compared (Chopin, Biswas & Kudrolli, PRE 109, 025003, 2024):
 * the contact angle theta_c against the model's, eq. (thetac), in both radius modes;
 * with a torque record: the torque M(theta) against the model's dE_tot/dtheta and the
   energy sum M dtheta (trapezoid) against the model's E_tot, eq. (Etot);
-* with synthetic truth (:func:`geomtrack.stack.read_truth`): the measurement against
+* with synthetic truth (:func:`geomtrack.synth.read_truth`): the measurement against
   the truth it was rendered from;
 * with a Cosserat-rod simulation (:mod:`geomtrack.rods`, ``geomtrack rods``): the
   model's torque and L_B, full and twist + stretch only, against the rods' (model
@@ -987,7 +987,7 @@ def _truth(truth, measured):
     for k in need:
         if k not in truth:
             raise CompareError(f"the truth has no {k!r}: expected the dict of "
-                               "geomtrack.stack.read_truth")
+                               "geomtrack.synth.read_truth")
     out = {k: np.asarray(truth[k], dtype=float).ravel() for k in need}
     n = measured["theta_deg"].size
     if out["theta_deg"].size != n:
@@ -1061,7 +1061,7 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
         The ``columns`` and ``units`` of :func:`read_torque_record`, for a record
         file its header does not describe (``"angle,M"``, ``"deg,Nm"``).
     truth : dict, optional
-        Synthetic truth as returned by :func:`geomtrack.stack.read_truth` (per-frame
+        Synthetic truth as returned by :func:`geomtrack.synth.read_truth` (per-frame
         ``theta_deg, contact, L_B_mm, R_mm`` and ``theta_c_deg``): adds rows against
         the truth.
     rods : path-like or geomtrack.rods.RodsResult, optional

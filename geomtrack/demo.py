@@ -147,7 +147,7 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
     """
     from . import comparison as _compare
     from . import report as _report
-    from . import stack as _stack
+    from . import synth as _stack
     from . import synth as _synth
     from .results import write_result
     from .run import measure_sequence

@@ -11,7 +11,7 @@ A *frame source* is any of the sequences of ``docs/scene_format.md``:
 - a video file that OpenCV reads (``.avi``, ``.mp4``, ...);
 - an HDF5 dataset ``file.h5:/path`` of shape (frames, height, width[, 3]); a
   bare ``file.h5`` means ``file.h5:/frames``, the layout of
-  :mod:`geomtrack.stack`;
+  :mod:`geomtrack.synth`;
 - an array already in memory, shape (frames, height, width[, 3]).
 
 Every source is *lazy*: it keeps file names or an open file handle, never the

@@ -3,7 +3,7 @@
 For every fixture (``fixtures/<name>/{scene.toml,stack.h5}``): find the view on
 frame 0, measure every frame with :func:`geomtrack.measure.measure_frame`,
 estimate theta_c and R_360 (:mod:`geomtrack.sequence`), and compare with the
-truth stored in the stack (:func:`geomtrack.stack.read_truth`). With ``--extra``
+truth stored in the stack (:func:`geomtrack.synth.read_truth`). With ``--extra``
 it also renders, on the fly, the realism variants the issue lists that no
 fixture covers (blur, noise, inverted polarity, JPEG, 16 bit) on the paper's
 set-up.
@@ -282,7 +282,7 @@ def main(argv=None):
     ap.add_argument("--out", default=str(ROOT / "docs" / "accuracy.md"))
     ap.add_argument("--downsample", type=int, default=1)
     args = ap.parse_args(argv)
-    from geomtrack.stack import read_truth
+    from geomtrack.synth import read_truth
 
     options = MeasureOptions(downsample=args.downsample)
     results = []

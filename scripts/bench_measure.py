@@ -193,7 +193,7 @@ def decode_costs(frame, folder, repeats):
                 [cv2.IMWRITE_TIFF_COMPRESSION, cv2.IMWRITE_TIFF_COMPRESSION_NONE])
     with h5py.File(folder / "f.h5", "w") as f:
         f.create_dataset("frames", data=frame[None], chunks=(1, *frame.shape))
-        # geomtrack.stack's layout: gzip level 6
+        # geomtrack.synth's stack layout: gzip level 6
         f.create_dataset("gzip", data=frame[None], chunks=(1, *frame.shape),
                          compression="gzip", compression_opts=6)
     specs = {"PNG": folder / "f.png", "TIFF (LZW, OpenCV)": folder / "f.tif",

@@ -168,7 +168,7 @@ def pipeline_settings(quick):
 def _load(name):
     from geomtrack.frames import open_frames
     from geomtrack.scene import load_scene
-    from geomtrack.stack import read_truth
+    from geomtrack.synth import read_truth
 
     d = FIX / name
     return (load_scene(d / "scene.toml"), open_frames(f"{d / 'stack.h5'}:/frames"),

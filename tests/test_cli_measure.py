@@ -175,7 +175,7 @@ def rendered_png(tmp_path_factory):
     from importlib.resources import files
 
     from geomtrack.scene import load_scene
-    from geomtrack.stack import read_truth, write_stack
+    from geomtrack.synth import read_truth, write_stack
 
     tmp = tmp_path_factory.mktemp("png")
     text = (files("geomtrack") / "data" / "paper.toml").read_text()

@@ -18,7 +18,7 @@ import pytest
 from geomtrack.cli import main
 from geomtrack.results import read_result
 from geomtrack.scene import LIMITS, scene_from_dict
-from geomtrack.stack import write_stack
+from geomtrack.synth import write_stack
 
 #: A small pair (33 mm between the clamps, 1 mm filaments 6 mm apart) that draws
 #: quickly; contact from about 143 degrees, so frames at 0, 90 and 180 degrees

@@ -42,7 +42,7 @@ def test_readme_measure_example_runs_and_prints_what_its_comments_say(tmp_path, 
     from importlib.resources import files
 
     import geomtrack
-    from geomtrack.stack import read_truth, write_stack
+    from geomtrack.synth import read_truth, write_stack
 
     block = re.search(r"## Measure in Python\n\n.*?```python\n(.*?)```", _text(), re.S)
     assert block, "README has no Python example under 'Measure in Python'"

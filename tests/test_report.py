@@ -263,7 +263,7 @@ def test_cli_compare_end_to_end(tmp_path, inputs, capsys):
 
 
 def test_cli_compare_with_truth_from_a_stack(tmp_path, capsys):
-    from geomtrack import stack
+    from geomtrack import synth as stack
 
     scene = _scene().replace(twist_step_deg=60.0, twist_count=13, render_width_px=96,
                              render_height_px=320, render_px_per_mm=1.5,

@@ -1,15 +1,6 @@
 """Centre lines of the twisted pair and the shape of a whole sequence (mm, degrees).
 
-* The fixed clamp is the plane z = 0, the turned clamp the plane z = L, the twist
-  axis is the z axis. At theta = 0 filament 1 is clamped at (x, y) = (+W/2, 0),
-  filament 2 at (-W/2, 0). Filament 1 is held at polar angle 0 at the fixed clamp
-  and theta at the turned clamp; filament 2 is filament 1 turned by pi about z.
-* Before contact (theta < theta_c) the filaments are straight, clamp to clamp.
-  After contact the middle is a double helix of radius R and axial length L_B over
-  z in [L_T/2, L_T/2 + L_B] (L_T = L - L_B), along which the polar angle of
-  filament 1 runs linearly from theta_c/2 to theta - theta_c/2; straight segments,
-  tangent to the circle of radius R in the xy projection, join it to the clamps
-  (eqs. (thetac), (LTs), (LBs) of the paper).
+The notation and frame of reference are those of :mod:`geomtrack.synth`.
 
 L_B and R come from ``model.solve`` (consistent radius) or from the closed form
 eq. (LB) with the frozen radius R0/sqrt(lambda0), or are given explicitly.
