@@ -733,8 +733,9 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
 
 
 def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
-    """The blur sigma (px) of the limbs in ``n``: the one whose limb fits leave the
-    least residual, summed over the edges given (a sample of a first frame's runs).
+    """The blur sigma (px) of the limbs in ``n``: the maximum-likelihood sigma of
+    the limb fits on the edges given (a sample of a first frame's runs), each
+    edge with its own residual variance.
 
     The limb model's sqrt(u) term can mimic part of a blurred step, so a wrong
     sigma moves the fitted limb (by about a pixel for a sigma 40 % off): the blur
@@ -745,13 +746,22 @@ def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
     sigma_px : float
     """
     grid = np.geomspace(0.5, 4.0, 19) if sigmas is None else np.asarray(sigmas, float)
-    tot = []
+    res = []
     for sg in grid:
         _, _, rl, rr = limb_edges(n, row, left, right, sigma_px=float(sg), return_residual=True,
                                   window_sigma_px=BLUR_WINDOW_SIGMA_PX,
                                   diameter_px=diameter_px)
-        tot.append(float(np.nansum(rl) + np.nansum(rr)))
-    tot = np.array(tot)
+        res.append(np.concatenate([rl, rr]))
+    res = np.array(res)
+    # The likelihood of one sigma with each edge's own residual variance (the
+    # misfit of a highlight or a texture speck is that edge's, not the image's):
+    # -sum_e log(res_e), the windows being of one size. A plain sum of the
+    # residuals lets the worst-fitting edges choose, and a highlight in a few
+    # windows then drives sigma to the end of the grid.
+    good = np.all(np.isfinite(res) & (res > 0), axis=0)
+    if not good.any():
+        raise MeasureError("no limb could be fitted to estimate the blur")
+    tot = np.sum(np.log(res[:, good]), axis=1)
     j = int(np.argmin(tot))
     if 0 < j < grid.size - 1:
         # parabola in log sigma
