@@ -198,6 +198,11 @@ def _out_of_view(stages, *, z_top=math.nan, z_bottom=math.nan):
     return r
 
 
+#: Rows kept off an image border that cuts the pair (a close-up), in edge blur
+#: sigmas (plus 2 px): the rows nearer the border mix in what lies beyond it.
+BORDER_BLUR_SIGMAS = 3.0
+
+
 def _visible_z(view, L, margin):
     """Axial range (mm from the fixed clamp) that the image shows on the axis, less
     ``margin`` at a border of the image (the clamp planes bound it when visible)."""
@@ -419,14 +424,18 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     # --- flatten and find the runs --------------------------------------
     stages.append("flatten")
     v_lo, v_hi = v_mid + (margin - L / 2) * ppm, v_mid + (L / 2 - margin) * ppm
-    z_vis = _visible_z(view, L, margin)
+    # at an image border there is no clamp to keep away from, only the blur of
+    # the border rows (and the replicated rows of a tilted resampling)
+    z_vis = _visible_z(view, L, (BORDER_BLUR_SIGMAS * view.edge_sigma_px + 2.0) / ppm)
     if not view.clamps_visible:
         # only what the image holds (a tilted resampling would replicate its border)
         v_lo = max(v_lo, z_vis[0] * ppm)
         v_hi = min(v_hi, z_vis[1] * ppm)
     if not v_hi - v_lo > 10:
         raise MeasureError(f"clamp margin {margin:.3g} mm leaves no rows to measure")
-    rs = opt.row_step if opt.row_step is not None else max(1, int(ppm // ROWS_PER_MM))
+    # a close-up shows a few mm of each straight segment: every row counts there
+    rs = opt.row_step if opt.row_step is not None else (
+        max(1, int(ppm // ROWS_PER_MM)) if view.clamps_visible else 1)
     roi, u0, v0 = deskew(image, view, v_range=(v_lo, v_hi), downsample=ds, row_step=rs)
     bundle_px = (view.diameter_px * 2.2 if not view.in_contact_at_start
                  else view.diameter_px * (W / d_mm + 1.2))
@@ -547,14 +556,16 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     z_t, v_t, z_b, v_b = ends(R, R_var)
     # A cropped view: the clamp planes are out of the frame, so z is placed by
     # the view's assumption (the frame centred on L/2). The top bands themselves
-    # say where the fixed clamp is: their half separation is W/2 there (z = 0).
-    # Where that extrapolation is precise the ends are moved to it and the
-    # symmetry z_top + z_bottom = L holds again; otherwise L_B is z_b - z_t.
+    # say where the fixed clamp is: their half separation is W/2 there (z = 0);
+    # where that extrapolation is precise the reported ends are moved to it.
+    # L_B is z_b - z_t, both ends seen: the symmetry about L/2 would lean on an
+    # extrapolation over the whole unseen half of the pair, whose error (a slope
+    # fitted over a few mm, carried 80 mm) its variance does not hold.
     shift, symmetric = 0.0, opt.symmetric and not crop
-    if crop and opt.symmetric:
+    if crop:
         z0_fit, v0_fit = _line_root(fit_t, 0.5 * W, s_sys_var)
         if np.isfinite(z0_fit) and v0_fit < CROP_ORIGIN_VAR_MM2:
-            shift, symmetric = z0_fit, True
+            shift = z0_fit
     zt_c, zb_c, LB, LB_var = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
     # --- the helix --------------------------------------------------------
     if limb is not None:

@@ -40,7 +40,9 @@ each filament is a straight band and the pair is symmetric about the axis):
   blur fitted jointly on this frame (:func:`geomtrack.segment.limb_blur`); the
   width found is compared with the stretched diameter as a check ("suspect"
   beyond :data:`SUSPECT_DIAMETER_SHARE`), never used as a correction;
-* clamps out of the frame (a close-up): the clamp planes are placed
+* clamps out of the frame (a close-up): the image's own scale is the
+  filaments' diameter (the bands are W apart only at the clamp, out of view),
+  so a given scale is checked against it; the clamp planes are placed
   symmetrically about the middle row; :mod:`geomtrack.measure` then locates the
   fixed clamp on each frame from the top bands where it can;
 * a first frame showing one band, or two bands less than :data:`MIN_GAP_PX`
@@ -631,6 +633,14 @@ def _face_row(gray, col, row_guess, strips, window, polarity):
     return r0 + k + frac
 
 
+def _scale_source(calib):
+    """Which estimate the image's own scale is (the doubt about a given scale is
+    then the diameter check's, not repeated as a clamp-separation one)."""
+    return "px_per_mm_from_W" if "px_per_mm_from_W" in calib else (
+        "px_per_mm_from_outer_width" if "px_per_mm_from_outer_width" in calib
+        else "px_per_mm_from_diameter")
+
+
 def find_view(image, scene, *, px_per_mm=None, options=None):
     """Find the axis, the clamps and the scale on the first frame of a sequence.
 
@@ -811,15 +821,20 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         # across the band: a horizontal cut through a band inclined by ds/dz is
         # longer by sqrt(1 + (ds/dz)^2)
         diam = float(np.median(wk[top]) * ct / math.sqrt(1 + slope * slope))
+        ppm_D = diam / (2 * Rmm)
         if clamps_visible:
             W_px = 2 * (s_line[0] + s_line[1] * z0)
+            ppm_W = W_px / Wmm
+            calib.update(px_per_mm_from_W=ppm_W, px_per_mm_from_diameter=ppm_D,
+                         disagreement=ppm_D / ppm_W - 1, W_px=W_px, diameter_px=diam)
+            self_ppm = ppm_W
         else:
-            W_px = 2 * float(np.median(hs[top]))
-        ppm_W = W_px / Wmm
-        ppm_D = diam / (2 * Rmm)
-        calib.update(px_per_mm_from_W=ppm_W, px_per_mm_from_diameter=ppm_D,
-                     disagreement=ppm_D / ppm_W - 1, W_px=W_px, diameter_px=diam)
-        self_ppm = ppm_W
+            # Without the fixed clamp in view the bands' separation is W only at
+            # a z the image does not show (and the slope of s(z) is scale-free):
+            # the filaments' own diameter is the only scale in the picture.
+            calib.update(px_per_mm_from_diameter=ppm_D, diameter_px=diam,
+                         disagreement=0.0 if given is None else ppm_D / float(given) - 1)
+            self_ppm = ppm_D
         diameter_px = diam
     else:
         ppm_o = outer / (Wmm + 2 * Rmm)
@@ -839,7 +854,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                                f"scale the image itself shows ({float(self_ppm):.4g} "
                                "px/mm from the clamp separation): check "
                                "camera.px_per_mm, or leave it out to calibrate")
-        if abs(off) > SUSPECT_SCALE_SHARE:
+        if abs(off) > SUSPECT_SCALE_SHARE and "px_per_mm_from_diameter" != _scale_source(calib):
             # The image measures W (or W + 2R) itself: a scale that contradicts it
             # makes every length and radius wrong by the same factor.
             doubts.append(f"px_per_mm = {ppm:g} given, but the clamp separation in the "
@@ -849,8 +864,10 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                           "camera.px_per_mm", UserWarning, stacklevel=2)
     else:
         ppm = float(self_ppm)
-        calib["method"] = ("self-calibrated from the clamp separation W" if not in_contact
-                           else "self-calibrated from the pair's outer width W + 2R")
+        calib["method"] = ("self-calibrated from the pair's outer width W + 2R" if in_contact
+                           else "self-calibrated from the clamp separation W" if clamps_visible
+                           else "self-calibrated from the filament diameter (clamps out of "
+                                "view)")
     calib["px_per_mm"] = ppm
     if not clamps_visible:
         mid = (H - 1) / 2
