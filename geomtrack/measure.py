@@ -73,7 +73,7 @@ import cv2
 import numpy as np
 from geomtrack.model import contact_angle
 
-from .segment import MeasureError, flatten, limb_edges, row_runs
+from .segment import MeasureError, flatten, keep_runs, limb_edges, row_runs
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions, band_limb_offsets,
                    deskew, limb_sigma_in, robust_line, stretched_radius_mm)
 
@@ -201,6 +201,28 @@ def _out_of_view(stages, *, z_top=math.nan, z_bottom=math.nan):
 #: Rows kept off an image border that cuts the pair (a close-up), in edge blur
 #: sigmas (plus 2 px): the rows nearer the border mix in what lies beyond it.
 BORDER_BLUR_SIGMAS = 3.0
+
+
+#: Magnification allowance of the pair's reach from the axis: the near
+#: filament of a pair seen through a lens at d/W >= 20 is magnified by < 3 %.
+REACH_LENS_SHARE = 0.03
+
+
+def _within_reach(runs, u0, ds, view, W, R):
+    """The runs that can be the pair's: neither their centre further from the axis
+    than W/2 nor their outer edge further than W/2 + R (and the blur), in any
+    frame, at any twist. A ruler, a cable or a label in the margins is dropped,
+    as are runs that merge the pair with one (a wrong band is worse than none).
+
+    ``u0`` and ``ds`` place the ROI's columns (px, downsampled by ``ds``);
+    ``W``, ``R`` in mm.
+    """
+    ppm = view.px_per_mm
+    reach_c = (0.5 * W * (1 + REACH_LENS_SHARE)) * ppm
+    reach_e = reach_c + R * ppm * (1 + REACH_LENS_SHARE) + 3 * view.edge_sigma_px + 2.0
+    ul, ur = u0 + ds * runs.left, u0 + ds * runs.right
+    keep = (np.abs(0.5 * (ul + ur)) <= reach_c) & (np.maximum(np.abs(ul), np.abs(ur)) <= reach_e)
+    return runs if keep.all() else keep_runs(runs, keep)
 
 
 def _visible_z(view, L, margin):
@@ -447,7 +469,8 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     ro = dict(min_width_px=SHADED_MIN_WIDTH_SHARE * view.diameter_px / ds)
     if view.in_contact_at_start:
         ro["min_gap_px"] = 2 * MIN_GAP_PX / ds
-    runs = row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro)
+    runs = _within_reach(row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro),
+                         u0, ds, view, W, R_pre)
     # shaded filaments: the half-level crossings are moved to the fitted limbs
     # (per band edge for the straight bands, per row where R is read)
     limb = None
@@ -457,7 +480,8 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         # read on runs merged across such gaps
         merge = dict(ro, min_gap_px=max(ro.get("min_gap_px", 0.0),
                                         SHADED_MERGE_GAP_SHARE * view.diameter_px / ds))
-        merged = row_runs(n, subpixel=True, drop_border=True, **merge)
+        merged = _within_reach(row_runs(n, subpixel=True, drop_border=True, **merge),
+                               u0, ds, view, W, R_pre)
         limb = dict(n=n, sigma_px=limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px),
                     diameter_px=view.diameter_px / ds, merged=merged)
     dz = ds * rs / ppm
@@ -517,12 +541,25 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
             # the outer edge of the merged bands: |s| + R sqrt(1 + s'^2)
             q = math.sqrt(1 + fit_o[1] ** 2)
             zo, vo = _line_root(fit_o, J + R * q, (4 * R / W + q) ** 2 * R_var)
-            if np.isfinite(zo) and 0 < zo < L / 2:
+            if np.isfinite(zo) and 0 < zo - shift < L / 2:
                 return zo, vo
         return zc, vc
 
+    # A cropped view: the clamp planes are out of the frame, so z is placed by
+    # the view's assumption (the frame centred on L/2). The top bands themselves
+    # say where the fixed clamp is: their half separation is W/2 there (z = 0);
+    # where that extrapolation is precise the reported ends are moved to it.
+    # L_B is z_b - z_t, both ends seen: the symmetry about L/2 would lean on an
+    # extrapolation over the whole unseen half of the pair, whose error (a slope
+    # fitted over a few mm, carried 80 mm) its variance does not hold.
+    shift, symmetric = 0.0, opt.symmetric and not crop
+    if crop:
+        z0_fit, v0_fit = _line_root(fit_t, 0.5 * W, s_sys_var)
+        if np.isfinite(z0_fit) and v0_fit < CROP_ORIGIN_VAR_MM2:
+            shift = z0_fit
+
     z_top, var_t = top_end(R_band, R_band_err ** 2)
-    if not (np.isfinite(z_top) and 0 < z_top < L / 2):
+    if not (np.isfinite(z_top) and 0 < z_top - shift < L / 2):
         # before contact: the top line reaches 2R^2/W below mid-height, or never
         return _no_contact(stages)
     # Closer to the junction the two bands merge in projection, but the outer
@@ -554,18 +591,6 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         stages.append("bottom_fit")
     R, R_var = R_band, R_band_err ** 2
     z_t, v_t, z_b, v_b = ends(R, R_var)
-    # A cropped view: the clamp planes are out of the frame, so z is placed by
-    # the view's assumption (the frame centred on L/2). The top bands themselves
-    # say where the fixed clamp is: their half separation is W/2 there (z = 0);
-    # where that extrapolation is precise the reported ends are moved to it.
-    # L_B is z_b - z_t, both ends seen: the symmetry about L/2 would lean on an
-    # extrapolation over the whole unseen half of the pair, whose error (a slope
-    # fitted over a few mm, carried 80 mm) its variance does not hold.
-    shift, symmetric = 0.0, opt.symmetric and not crop
-    if crop:
-        z0_fit, v0_fit = _line_root(fit_t, 0.5 * W, s_sys_var)
-        if np.isfinite(z0_fit) and v0_fit < CROP_ORIGIN_VAR_MM2:
-            shift = z0_fit
     zt_c, zb_c, LB, LB_var = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
     # --- the helix --------------------------------------------------------
     if limb is not None:

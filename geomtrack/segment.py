@@ -34,7 +34,7 @@ import numpy as np
 from .errors import GeomtrackError
 
 __all__ = ["MeasureError", "as_gray", "estimate_background", "detect_polarity",
-           "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "local_level_edges",
+           "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "keep_runs", "local_level_edges",
            "interior_flatness", "limb_edges", "limb_blur"]
 
 
@@ -313,6 +313,26 @@ class RowRuns:
         rows = np.flatnonzero(self.count == k)
         idx = self.first[rows][:, None] + np.arange(k)[None, :]
         return rows, self.left[idx], self.right[idx]
+
+
+def keep_runs(runs, keep):
+    """The runs where ``keep`` (a (K,) bool mask over them) holds, as a RowRuns.
+
+    Parameters
+    ----------
+    runs : RowRuns
+    keep : (K,) ndarray of bool
+
+    Returns
+    -------
+    RowRuns
+    """
+    keep = np.asarray(keep, bool)
+    row = runs.row[keep]
+    count = np.bincount(row, minlength=runs.count.size)
+    first = np.concatenate([[0], np.cumsum(count)[:-1]])
+    return RowRuns(row=row, left=runs.left[keep], right=runs.right[keep], count=count,
+                   first=first)
 
 
 def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
