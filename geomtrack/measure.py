@@ -75,7 +75,8 @@ from geomtrack.model import contact_angle
 
 from .segment import MeasureError, flatten, keep_runs, limb_edges, row_runs
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions, band_limb_offsets,
-                   deskew, limb_sigma_in, robust_line, stretched_radius_mm)
+                   correlation_time, deskew, limb_sigma_in, robust_line,
+                   stretched_radius_mm)
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
            "RESULT_KEYS"]
@@ -309,7 +310,7 @@ def _helix_peaks(z, w, *, z_lo, z_hi, period, dz, min_curv=0.0):
         if abs(xv) > hw * dz:
             continue
         res = y - A @ coef
-        s2 = float(res @ res) / max(len(y) - 3, 1)
+        s2 = float(res @ res) / max(len(y) - 3, 1) * correlation_time(res)
         cov = np.linalg.inv(A.T @ A) * s2
         g = np.array([1.0, xv, xv * xv])
         zp.append(zg[k] + xv)
@@ -343,8 +344,10 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         measured, with NaNs); ``stages`` (names of the stages that ran, from
         :data:`STAGES`); ``R_band_mm`` (the radius from the top straight bands'
         width, 2R across a band: the check on R, NaN where no band was fitted).
-        Errors are one standard deviation from the fits, with a floor of a tenth
-        of a pixel for the quantisation of the image.
+        Errors are one standard deviation from the fits: residual variances
+        scaled by the residuals' correlation time along the axis
+        (:func:`geomtrack.view.correlation_time`), plus the edge model's
+        systematic term for shaded filaments (:data:`LIMB_SYSTEMATIC_PX`).
 
     Notes
     -----
@@ -383,6 +386,19 @@ HELIX_REFINE_SHARE = 0.92
 #: dark filaments (blur 0.8 to 2 px, the renderer's lamp) lie within about half
 #: a pixel of the truth per edge, a third of a pixel on a centre.
 LIMB_SYSTEMATIC_PX = 0.3
+#: Systematic error (px) of R from flat (back-lit) silhouettes, which neither the
+#: rows nor the envelope maxima average out: the RMS of R's error over the
+#: back-lit fixtures is 0.0065 to 0.011 px (``scripts/accuracy_measure.py``,
+#: "R error RMS px"), against statistical errors of 0.001 to 0.003 px; it comes
+#: from the half-level crossings' interpolation on the pixel grid. Shaded
+#: filaments: both limbs of a width carry the limb model's error with one sign
+#: (the lamp's), half of it on R = width / 4 per side: LIMB_SYSTEMATIC_PX / 2.
+R_SYSTEMATIC_PX = 0.008
+#: Systematic error (px) of L_B from flat silhouettes, likewise: 0.056 to 0.066 px
+#: RMS over the back-lit fixtures at 15 px/mm, three times the junction fits'
+#: statistical errors (the junction is an extrapolation of lines whose edges
+#: share that grid bias).
+LB_SYSTEMATIC_PX = 0.06
 
 #: Shaded filaments: gaps narrower than this share of the diameter inside the
 #: bundle are a dark rim between two filaments side by side, not background.
@@ -487,16 +503,16 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     dz = ds * rs / ppm
     to_z = lambda r: L / 2 + (v0 + ds * rs * r - v_mid) / ppm  # noqa: E731
     to_x = lambda c: (u0 + ds * c) / ppm                    # noqa: E731
-    floor = 0.1 / ppm   # quantisation floor of an edge position, mm
 
     if view.in_contact_at_start:
         return _in_contact_from_start(runs if limb is None else limb["merged"], to_z, theta,
-                                      W, L, R_pre, dz, ds, ppm, floor,
+                                      W, L, R_pre, dz, ds, ppm,
                                       stages, margin, limb=limb)
 
     # the limb model's systematic error on a band centre (shaded views only): it
     # does not average out over rows, so it enters every junction's variance
     s_sys_var = (LIMB_SYSTEMATIC_PX / ppm) ** 2 if limb is not None else 0.0
+    R_sys = (LIMB_SYSTEMATIC_PX / 2 if limb is not None else R_SYSTEMATIC_PX) / ppm
 
     # --- the top straight segment --------------------------------------
     stages.append("straight_fit")
@@ -528,8 +544,10 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     b_t = fit_t[1]
     # band width across the band: 2R (the horizontal cut is longer by sqrt(1 + b^2))
     R_band = float(np.median(wb[top]) / 2 / math.sqrt(1 + b_t * b_t))
-    R_band_err = float(1.4826 * np.median(np.abs(wb[top] / 2 - np.median(wb[top]) / 2))
-                       / math.sqrt(top.size)) + floor / 2
+    half_w = wb[top] / 2
+    R_band_err = float(1.4826 * np.median(np.abs(half_w - np.median(half_w)))
+                       * math.sqrt(correlation_time(half_w - np.median(half_w)) / top.size))
+    R_band_err = math.hypot(R_band_err, R_sys)
     extra["R_band_mm"] = R_band
 
     fit_o = None
@@ -598,6 +616,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
                                           ds / ppm, z_lo=zt_c, z_hi=zb_c)
     R_h, R_h_err, pitch = _helix_radius(z1, w1, theta, W, L, zt_c, zb_c, R_band, dz, stages,
                                         margin=margin)
+    R_h_err = math.hypot(R_h_err, R_sys)
     if np.isfinite(R_h):
         R, R_var = R_h, R_h_err ** 2
         z_t, v_t, z_b, v_b = ends(R, R_var)
@@ -605,7 +624,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         R_out, R_err_out = R_h, R_h_err
     else:
         R_out, R_err_out = R_band, R_band_err
-    LB_err = math.sqrt(LB_var + 2 * floor ** 2)
+    LB_err = math.sqrt(LB_var + (LB_SYSTEMATIC_PX / ppm) ** 2)
     status = "ok"
     if crop and not (np.isfinite(z_b) and z_vis[0] < z_t and z_b < z_vis[1]):
         # one end is outside the frame: what is seen is kept, L_B is not guessed
@@ -619,7 +638,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         # The helix of the model is centred: ends far apart beyond their errors mean
         # a wrong frame angle or a pair that is not what the scene says.
         gap = abs((L / 2 - (z_t - shift)) - ((z_b - shift) - L / 2))
-        n_sigma = gap / math.sqrt(v_t + v_b + 2 * floor ** 2)
+        n_sigma = gap / math.sqrt(v_t + v_b)
         if n_sigma > SUSPECT_END_SIGMA:
             status = (f"suspect: the helix ends disagree by {gap:.2f} mm "
                       f"({n_sigma:.0f} sigma); is the frame's angle right?")
@@ -709,11 +728,13 @@ def _fit_envelope_LB(z, hw, *, theta, W, L, R, offset=False):
     h = max(1e-3, 1e-3 * L)
     curv = (sse(min(lb + h, L)) - 2 * sse(lb) + sse(max(lb - h, 0.0))) / (h * h)
     s2 = sse(lb) / max(z.size - 1, 1)
+    r = hw - envelope_half_width(z, lb, theta=theta, W=W, L=L, R=R)
+    s2 *= correlation_time(r[np.argsort(z, kind="stable")])
     err = math.sqrt(2 * s2 / curv) if curv > 0 else math.inf
     return lb, err
 
 
-def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, stages,
+def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, stages,
                            margin, limb=None):
     """W ~ D0: no straight-segment fit; L_B from the whole silhouette envelope.
 
@@ -749,6 +770,7 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, s
     LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R, offset=shaded)
     R_h, R_err, pitch = _helix_radius(z, w, theta, W, L, (L - LB) / 2, (L + LB) / 2, R, dz,
                                       [], margin=margin)
+    R_err = math.hypot(R_err, (LIMB_SYSTEMATIC_PX / 2 if shaded else R_SYSTEMATIC_PX) / ppm)
     if np.isfinite(R_h):
         R = R_h
         LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R, offset=shaded)
@@ -758,7 +780,7 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, floor, s
     if np.isfinite(R_err) and R_err > 0:
         LB2, _ = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R + R_err, offset=shaded)
         LB_sd = math.hypot(LB_sd, LB2 - LB)
-    LB_err = math.sqrt(LB_sd ** 2 + 2 * floor ** 2)
+    LB_err = math.hypot(LB_sd, LB_SYSTEMATIC_PX / ppm)
     if not LB > 0:
         return _no_contact(stages, LB_err)
     if not np.isfinite(R_h):
@@ -940,11 +962,12 @@ def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, stages, *, ma
     if zp.size == 0:
         return math.nan, math.nan, math.nan
     R = float(np.mean(wp) / 4)
+    # the larger of the peaks' own fit variance and their scatter: with two or
+    # three peaks the scatter alone is too rough an estimate to trust
+    var = float(np.mean(wv))
     if zp.size >= 2:
-        R_err = float(np.std(wp, ddof=1) / 4 / math.sqrt(zp.size))
-    else:
-        R_err = float(math.sqrt(wv[0]) / 4)
-    R_err = math.sqrt(R_err ** 2 + (0.1 * dz) ** 2)
+        var = max(var, float(np.var(wp, ddof=1)))
+    R_err = math.sqrt(var / zp.size) / 4
     # the crossings (minima of the width) carry the phase too
     zm, wm, _ = _helix_peaks(zs[order], -ws[order], z_lo=lo, z_hi=hi, period=period, dz=dz,
                              min_curv=0.3 * R_guess * (math.pi / period) ** 2)

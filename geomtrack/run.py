@@ -512,6 +512,8 @@ def _theta_c(pipeline, angles, contact, cols, ok, scene):
     if _accepts(pipeline.estimate_theta_c, "R_mm"):
         # the measured radius gives theta_c via eq. (thetac) when steps are coarse
         kwargs["R_mm"] = cols["R_mm"][ok]
+        if _accepts(pipeline.estimate_theta_c, "R_err_mm"):
+            kwargs["R_err_mm"] = cols["R_err_mm"][ok]
     try:
         tc, err, method = pipeline.estimate_theta_c(angles[ok], contact[ok],
                                                     cols["L_B_mm"][ok], **kwargs)

@@ -54,7 +54,8 @@ def _as_1d(name, a, n=None, dtype=float):
     return a
 
 
-def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None, R_mm=None):
+def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None, R_mm=None,
+                     R_err_mm=None):
     """Contact angle of a sequence from the onset of L_B(theta).
 
     Parameters
@@ -73,6 +74,10 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
         Measured helix radius per frame (NaN before contact). With the scene, it
         gives the geometric estimate used when the steps are too coarse for the
         onset fit (see Notes).
+    R_err_mm : (N,) array_like of float, mm, optional
+        The frames' errors of R: their systematic part (the edge model's) is
+        common to every frame and does not average out, so the geometric
+        estimate's error is at least their median.
 
     Returns
     -------
@@ -127,8 +132,10 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
     # of distinct angles, not of frames (seven copies of one angle fit no slope).
     if _distinct(th[idx[lb[idx] <= ONSET_FRACTION * scale]]) < 2 and scene is not None \
             and R_mm is not None:
+        R_err = (None if R_err_mm is None
+                 else _as_1d("R_err_mm", R_err_mm, n)[good][order])
         geo = _geometric(th, c, _as_1d("R_mm", R_mm, n)[good][order], scene,
-                         0.5 * (lo_b + hi_b))
+                         0.5 * (lo_b + hi_b), R_err=R_err)
         if geo is not None:
             tc, tc_err, method = geo
             if not lo_b <= tc <= hi_b:
@@ -165,18 +172,26 @@ def _distinct(theta):
     return int(np.unique(theta).size)
 
 
-def _geometric(th, c, R, scene, guess):
+#: A measured R further than this (degrees) from the onset is carried to it with
+#: an error as large as the carrying: the filaments thin with the twist by up to
+#: a few per cent a turn (eqs. (R), (lambdaa)), and a line through frames a turn
+#: or more away does not know the curve's shape.
+FAR_FROM_ONSET_DEG = 180.0
+
+
+def _geometric(th, c, R, scene, guess, *, R_err=None):
     """theta_c from W cos(theta_c/2) = 2R (eq. (thetac)) with the measured R at onset."""
     ok = c & np.isfinite(R)
     if ok.sum() < 1:
         return None
+    k = int(np.argmin(np.abs(th[ok] - guess)))
+    R_near = float(R[ok][k])
     Rc = radius_at(th[ok], R[ok], at_deg=guess)
     far = not np.isfinite(Rc)
     if far:
         # no measured R near the onset: the nearest one, with an error that covers
         # the slow thinning of the filaments over a run (a few per cent)
-        k = int(np.argmin(np.abs(th[ok] - guess)))
-        Rc = float(R[ok][k])
+        Rc = R_near
     W = scene.clamps.separation_mm
     d = (W - 2 * Rc) * (W + 2 * Rc)
     if d <= 0:
@@ -189,6 +204,13 @@ def _geometric(th, c, R, scene, guess):
     sR = float(np.std(R[near], ddof=1) / math.sqrt(near.sum())) if near.sum() > 2 else 0.002 * Rc
     if far:
         sR = 0.03 * Rc
+    elif abs(th[ok][k] - guess) > FAR_FROM_ONSET_DEG:
+        sR = math.hypot(sR, Rc - R_near)
+    if R_err is not None:
+        e = R_err[ok]
+        e = e[np.isfinite(e) & (e > 0)]
+        if e.size:
+            sR = math.hypot(sR, float(np.median(e)))
     dtc = math.degrees(4 / math.sqrt(d)) * sR
     return tc, dtc, (f"contact condition W cos(theta_c/2) = 2R (eq. thetac) with the measured "
                      f"R = {Rc:.4f} mm at onset (steps too coarse for the onset fit)")

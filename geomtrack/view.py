@@ -66,7 +66,8 @@ from .segment import (MeasureError, as_gray, flatten, interior_flatness, limb_bl
                       otsu_level, row_runs)
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
-           "robust_line", "shaded_run_options", "limb_sigma_in", "band_limb_offsets",
+           "robust_line", "correlation_time", "shaded_run_options", "limb_sigma_in",
+           "band_limb_offsets",
            "MIN_GAP_PX"]
 
 #: Gap (px) between the two bands at the first frame below which the straight
@@ -325,6 +326,52 @@ def _weighted_line(x, y, w):
     return np.linalg.solve(M, AtW @ y), A, M, xm
 
 
+#: Sokal's window for the integrated correlation time: the sum of the residuals'
+#: autocorrelations stops at the first lag M >= CORRELATION_WINDOW * tau(M).
+CORRELATION_WINDOW = 5.0
+
+
+def correlation_time(res):
+    """Integrated autocorrelation time of a residual sequence (>= 1).
+
+    Parameters
+    ----------
+    res : (N,) ndarray of float
+        Residuals in the order of the fit's variable (rows along the axis).
+
+    Returns
+    -------
+    tau : float
+        ``1 + 2 sum_k rho_k`` over lags up to Sokal's automatic window; the
+        variance of a mean (or of a fitted coefficient) of correlated residuals
+        is ``tau`` times that of independent ones. Clipped below at 1: an
+        anticorrelation is not trusted to shrink an error bar.
+
+    Notes
+    -----
+    Neighbouring rows share the blur, the pixel grid's phase and the shading: their
+    edge errors are correlated over several rows, so the residual variance over
+    N rows overstates the information by about tau.
+    """
+    r = np.asarray(res, float)
+    r = r[np.isfinite(r)]
+    n = r.size
+    if n < 8:
+        return 1.0
+    r = r - r.mean()
+    f = np.fft.rfft(r, 2 * n)
+    ac = np.fft.irfft(f * np.conj(f))[:n]
+    if not ac[0] > 0:
+        return 1.0
+    rho = ac / ac[0]
+    tau = 1.0
+    for m in range(1, n // 2):
+        tau += 2.0 * rho[m]
+        if m >= CORRELATION_WINDOW * tau:
+            break
+    return float(max(tau, 1.0))
+
+
 def robust_line(x, y, *, w=None, clip=3.5, iters=4):
     """Weighted least-squares line y = a + b x with iterative outlier rejection.
 
@@ -341,7 +388,8 @@ def robust_line(x, y, *, w=None, clip=3.5, iters=4):
     -------
     a, b : float
     cov : (2, 2) ndarray
-        Covariance of (a, b) scaled by the residual variance.
+        Covariance of (a, b) scaled by the residual variance and by the
+        residuals' correlation time along x (:func:`correlation_time`).
     keep : (N,) ndarray of bool
         Points used in the final fit.
     """
@@ -364,6 +412,7 @@ def robust_line(x, y, *, w=None, clip=3.5, iters=4):
     res = ys - A @ coef
     dof = max(len(xs) - 2, 1)
     s2 = float(np.sum(ws * res ** 2) / dof)
+    s2 *= correlation_time((np.sqrt(ws) * res)[np.argsort(xs, kind="stable")])
     cov_c = np.linalg.inv(M) * s2
     # back from the centred parametrisation: a = c0 - c1 xm
     J = np.array([[1.0, -xm], [0.0, 1.0]])
@@ -777,6 +826,10 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         close = gap_px < MIN_GAP_PX
     else:
         close = False
+        # a gap of a few pixels between the filaments (W ~ D0) that the coarse
+        # mask's smoothing closed is still open here: the pair is one silhouette
+        runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full if shaded
+                        else 0.3 * d_full, min_gap_px=2 * MIN_GAP_PX)
         rows, i = _single_on_rows(runs)
         left, right = runs.left[i][:, None], runs.right[i][:, None]
         if shaded and rows.size:

@@ -74,6 +74,20 @@ def measure_stack(scene, frames, *, options):
     return cols, view, dt, [str(w.message) for w in caught]
 
 
+def _rms(a):
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(np.sqrt(np.mean(a * a))) if a.size else math.nan
+
+
+def _pull_rms(measured, true, err):
+    """RMS of (measured - truth) / reported error over the finite ones (NaN if none)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = (np.asarray(measured) - np.asarray(true)) / np.asarray(err)
+    p = p[np.isfinite(p)]
+    return float(np.sqrt(np.mean(p * p))) if p.size else math.nan
+
+
 def compare(name, scene, cols, view, truth, dt, warns):
     """Error figures of one sequence against its truth."""
     ok = cols["status"] == "ok"
@@ -94,7 +108,8 @@ def compare(name, scene, cols, view, truth, dt, warns):
     tc, tc_err, method = estimate_theta_c(cols["theta_deg"], c_meas & ok,
                                           np.where(ok, cols["L_B_mm"], np.nan),
                                           L_B_err_mm=cols["L_B_err_mm"], scene=scene,
-                                          R_mm=np.where(ok, cols["R_mm"], np.nan))
+                                          R_mm=np.where(ok, cols["R_mm"], np.nan),
+                                          R_err_mm=cols["R_err_mm"])
     R360 = radius_at(cols["theta_deg"], np.where(ok, cols["R_mm"], np.nan))
     tr360 = radius_at(truth["theta_deg"], np.where(c_true, truth["R_mm"], np.nan))
     ppm_true = float(truth["px_per_mm"])
@@ -110,6 +125,11 @@ def compare(name, scene, cols, view, truth, dt, warns):
         "R_max": float(np.max(dR)) if dR.size else math.nan,
         "R_n": int(R_ok.sum()),
         "err_cover": float(np.mean(cover)) if cover.size else math.nan,
+        "pull_LB": _pull_rms(cols["L_B_mm"][both], truth["L_B_mm"][both],
+                             cols["L_B_err_mm"][both]),
+        "R_px_rms": _rms((cols["R_mm"] - truth["R_mm"])[R_ok] * view.px_per_mm),
+        "LB_px_rms": _rms((cols["L_B_mm"] - truth["L_B_mm"])[both] * view.px_per_mm),
+        "pull_R": _pull_rms(cols["R_mm"][R_ok], truth["R_mm"][R_ok], cols["R_err_mm"][R_ok]),
         "theta_c": tc, "theta_c_err": tc_err, "theta_c_true": float(truth["theta_c_deg"]),
         "dtheta_c": abs(tc - float(truth["theta_c_deg"])) if tc_true else math.nan,
         "theta_c_method": method,
@@ -163,6 +183,9 @@ def table(res, tg, label):
     add("median / max abs R error", f"{100 * res['R_med']:.3f} / {100 * res['R_max']:.3f} % "
                                     f"({res['R_n']} frames)")
     add("L_B error within 3 reported sigma", f"{100 * res['err_cover']:.0f} %")
+    add("L_B error RMS px / R error RMS px", f"{res['LB_px_rms']:.4f} / {res['R_px_rms']:.4f}")
+    add("pull RMS of L_B / of R (1 for honest error bars)",
+        f"{res['pull_LB']:.2f} / {res['pull_R']:.2f}")
     add("frames with both helix ends in view (truth)", res["ends_in_view"])
     add("'helix end out of view' agrees with truth", f"{res['out_of_view_agree']} / "
                                                      f"{res['frames']}")
@@ -336,15 +359,20 @@ def main(argv=None):
             sections.append(sec)
             results.append((res, tg))
     summary = ["| fixture | median dL_B mm | max dL_B mm | median dR % | dtheta_c deg | "
-               "targets met |", "|---|---|---|---|---|---|"]
+               "pull RMS L_B | pull RMS R | dtheta_c / sigma | targets met |",
+               "|---|---|---|---|---|---|---|---|---|"]
     for name, why in refused:
-        summary.append(f"| {name} | - | - | - | - | NOT all: view refused ({why[:60]}) |")
+        summary.append(f"| {name} | - | - | - | - | - | - | - | NOT all: view refused "
+                       f"({why[:60]}) |")
     for res, tg in results:
         v = verdict(res, tg)
         missed = [k for k, (*_, ok) in v.items() if not ok]
         met = "all" if not missed else "NOT all: " + ", ".join(missed)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tpull = res["dtheta_c"] / res["theta_c_err"]
         summary.append(f"| {res['name']} | {res['LB_med']:.4f} | {res['LB_max']:.4f} | "
-                       f"{100 * res['R_med']:.3f} | {res['dtheta_c']:.3f} | {met} |")
+                       f"{100 * res['R_med']:.3f} | {res['dtheta_c']:.3f} | "
+                       f"{res['pull_LB']:.2f} | {res['pull_R']:.2f} | {tpull:.2f} | {met} |")
     head = ("# Measurement accuracy on the synthetic fixtures\n\n"
             "Written by `python scripts/accuracy_measure.py"
             + (" --extra" if args.extra else "")

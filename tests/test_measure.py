@@ -252,15 +252,7 @@ def test_a_frame_measured_at_the_wrong_angle_is_suspect(claimed):
     assert wrong["status"].startswith("suspect: the helix ends disagree")
 
 
-@pytest.mark.parametrize("lighting", [
-    pytest.param("backlit", marks=pytest.mark.xfail(strict=True, reason=(
-        "not reached yet: W = 1.09 D, in contact from the first frame, self-calibrates "
-        "4.84 px/mm from the outer width against the given 10, so every frame is "
-        "'suspect'"))),
-    pytest.param("front", marks=pytest.mark.xfail(strict=True, reason=(
-        "not reached yet: front lit, W = 1.09 D, L_B 1.11 mm off the truth at 120 deg "
-        "(target 0.3 mm)"))),
-])
+@pytest.mark.parametrize("lighting", ["backlit", "front"])
 def test_a_nearly_touching_pair_is_measured_in_both_lightings(lighting):
     # W = 2.6 mm for a 2.38 mm stretched diameter (within 10 %): in contact from the
     # start, L_B from the silhouette's envelope; front lit, the outline comes from
