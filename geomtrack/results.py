@@ -6,7 +6,7 @@ Layout of the HDF5 file (the per-frame columns of :data:`COLUMNS`):
   uint8 (1 in contact, 0 not), ``status`` and ``stages`` are UTF-8 strings;
   each dataset has a ``units`` attribute.
 - attributes of ``/``: ``theta_c_deg``, ``theta_c_err_deg``, ``theta_c_method``,
-  ``px_per_mm``, ``R_360_mm``, ``n_frames``; ``calibration``,
+  ``px_per_mm``, ``R_360_mm``, ``n_frames``; ``calibration``, ``view``,
   ``stages_skipped``, ``provenance`` as JSON strings; and for a quick look
   with ``h5dump``, the provenance items ``geomtrack_version``, ``date``,
   ``frames``, ``scene`` (JSON) and ``options`` (JSON) on their own.
@@ -16,7 +16,7 @@ a plain table (:mod:`geomtrack.tables`: one header row naming the columns, one
 row per frame, NaN as an empty field, ``contact`` as 0/1) with the sequence
 values (``theta_c_deg``, ``theta_c_err_deg``, ``theta_c_method``,
 ``px_per_mm``, ``R_360_mm``, ``n_frames``, ``format``), the units, the
-calibration, the skipped stages and the provenance in its JSON sidecar
+calibration, the view, the skipped stages and the provenance in its JSON sidecar
 (``r.json`` beside ``r.csv``).
 
 Every file is written to a temporary file in the destination folder and
@@ -97,6 +97,11 @@ class MeasureResult:
         Helix radius at theta = 360 degrees (NaN when not measured).
     calibration : dict
         How ``px_per_mm`` was obtained (see :func:`geomtrack.view.find_view`).
+    view : dict
+        The fields of the :class:`geomtrack.view.View` every frame was measured
+        with (axis column and tilt, clamp rows, scale, image shape, ...): what
+        :mod:`geomtrack.annotate` draws from. Empty for a result written before
+        it was stored.
     stages_skipped : tuple of str
         Measurement stages that did not run on any frame.
     provenance : dict
@@ -122,6 +127,7 @@ class MeasureResult:
     calibration: dict = field(default_factory=dict)
     stages_skipped: tuple = ()
     provenance: dict = field(default_factory=dict)
+    view: dict = field(default_factory=dict)
 
     def __post_init__(self):
         set_ = object.__setattr__  # frozen: normalise once, here
@@ -143,6 +149,7 @@ class MeasureResult:
             set_(self, name, float(getattr(self, name)))
         set_(self, "theta_c_method", str(self.theta_c_method))
         set_(self, "stages_skipped", tuple(str(s) for s in self.stages_skipped))
+        set_(self, "view", dict(self.view or {}))
 
     def __len__(self):
         return self.frame.size
@@ -277,6 +284,7 @@ def _write_hdf5(result, path):
             a[name] = getattr(result, name)
         a["theta_c_method"] = result.theta_c_method
         a["calibration"] = to_json(result.calibration)
+        a["view"] = to_json(result.view)
         a["stages_skipped"] = to_json(list(result.stages_skipped))
         a["provenance"] = to_json(result.provenance)
         prov = result.provenance
@@ -307,6 +315,7 @@ def _sequence(result):
     return {"format": FORMAT, "n_frames": len(result),
             **{name: getattr(result, name) for name in _SEQUENCE},
             "theta_c_method": result.theta_c_method, "calibration": result.calibration,
+            "view": result.view,
             "stages_skipped": list(result.stages_skipped), "provenance": result.provenance}
 
 
@@ -389,7 +398,8 @@ def _read_csv(p):
         theta_c_method=str(meta.get("theta_c_method", "")),
         calibration=dict(meta.get("calibration") or {}),
         stages_skipped=tuple(meta.get("stages_skipped") or ()),
-        provenance=dict(meta.get("provenance") or {}))
+        provenance=dict(meta.get("provenance") or {}),
+        view=dict(meta.get("view") or {}))
 
 
 def _read_hdf5(p):
@@ -421,4 +431,6 @@ def _read_hdf5(p):
             theta_c_method=str(a["theta_c_method"]),
             calibration=json.loads(a["calibration"]),
             stages_skipped=tuple(json.loads(a["stages_skipped"])),
-            provenance=json.loads(a["provenance"]))
+            provenance=json.loads(a["provenance"]),
+            # results written before the view was stored have none
+            view=json.loads(a["view"]) if "view" in a else {})

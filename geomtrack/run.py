@@ -466,7 +466,21 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         theta_c_deg=theta_c, theta_c_err_deg=theta_c_err, theta_c_method=method,
         px_per_mm=float(view_px) if view_px is not None else math.nan,
         R_360_mm=R_360, calibration=calibration, stages_skipped=tuple(skipped),
-        provenance=provenance)
+        provenance=provenance, view=_view_dict(view))
+
+
+def _view_dict(view):
+    """The view's fields as plain JSON values, for the result file (empty if unknown)."""
+    if not is_dataclass(view):
+        return {}
+    out = {}
+    for key, value in asdict(view).items():
+        if isinstance(value, (tuple, list)):
+            value = [v.item() if isinstance(v, np.generic) else v for v in value]
+        elif isinstance(value, np.generic):
+            value = value.item()
+        out[key] = value
+    return out
 
 
 #: A fall of L_B between frames larger than this (mm), beyond two combined
