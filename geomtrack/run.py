@@ -470,11 +470,16 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
 
 
 def _view_dict(view):
-    """The view's fields as plain JSON values, for the result file (empty if unknown)."""
+    """The view's fields as plain JSON values, for the result file (empty if unknown).
+
+    Its calibration is left out: the result stores it already.
+    """
     if not is_dataclass(view):
         return {}
     out = {}
     for key, value in asdict(view).items():
+        if key == "calibration":
+            continue
         if isinstance(value, (tuple, list)):
             value = [v.item() if isinstance(v, np.generic) else v for v in value]
         elif isinstance(value, np.generic):
