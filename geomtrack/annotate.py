@@ -50,7 +50,7 @@ import numpy as np
 from .errors import GeomtrackError
 
 __all__ = ["AnnotateError", "Overlay", "overlay", "annotate", "annotate_frames",
-           "default_frames", "sheet_frames", "contact_sheet", "parse_frame_list",
+           "default_frames", "sheet_frames", "check_inputs", "contact_sheet", "parse_frame_list",
            "view_from_result", "scene_from_result", "result_row", "frame_file_name",
            "COLOURS", "MAX_SIDE_PX", "DEFAULT_COUNT"]
 
@@ -531,7 +531,8 @@ def sheet_frames(theta_deg, contact, ok, theta_c_deg, residual_mm, *, count=6):
 
     Before contact (the last frame before theta_c), near theta_c (the first at or
     past it), the last frame, the worst residual (largest |measured - model| of
-    L_B among the frames measured ok), then evenly spread frames up to ``count``.
+    L_B among the frames measured ok), then the first and evenly spread frames up
+    to ``count``.
 
     Parameters
     ----------
@@ -570,7 +571,7 @@ def sheet_frames(theta_deg, contact, ok, theta_c_deg, residual_mm, *, count=6):
     for i in _fill([i for i, _ in picks], n, count):
         if i not in seen:
             seen.add(i)
-            picks.append((i, "evenly spread"))
+            picks.append((i, "first frame" if i == 0 else "evenly spread"))
     return sorted(picks[:count])
 
 
@@ -603,6 +604,31 @@ def _open(result, frames):
                             f"{view.image_shape[0]} px")
     source.check_shapes()
     return result, view, scene, source
+
+
+def check_inputs(result, frames):
+    """Check a result and its frames before anything is written; the result, read.
+
+    Parameters
+    ----------
+    result : geomtrack.results.MeasureResult or path-like
+    frames : anything :func:`geomtrack.frames.open_frames` takes
+
+    Returns
+    -------
+    result : geomtrack.results.MeasureResult
+
+    Raises
+    ------
+    AnnotateError
+        The result holds no view or scene, or the frames are not as many or
+        not of the size of those it was measured on.
+    geomtrack.results.ResultError
+        ``result`` is a file that is not a geomtrack result.
+    geomtrack.frames.FrameError
+        The frames cannot be opened.
+    """
+    return _open(result, frames)[0]
 
 
 def _indices(n, indices, every):
@@ -687,16 +713,17 @@ def annotate_frames(result, frames, out_dir, *, indices=None, every=None, force=
     return [out / name for name in names]
 
 
-def contact_sheet(tiles, captions, *, columns=3, tile_side=640):
-    """Tiles side by side with a caption above each: one RGB image.
+def contact_sheet(tiles, captions, *, columns=3, tile_height=720):
+    """Tiles side by side, a caption of one or two lines above each: one RGB image.
 
     Parameters
     ----------
     tiles : sequence of (h, w, 3) ndarray of uint8
     captions : sequence of str
+        One per tile; a newline splits it into two lines.
     columns : int, keyword-only
-    tile_side : int, keyword-only
-        Each tile is reduced to fit a ``tile_side`` x ``tile_side`` px cell.
+    tile_height : int, keyword-only
+        Every tile is scaled to this height (px) and its caption set above it.
 
     Returns
     -------
@@ -704,22 +731,23 @@ def contact_sheet(tiles, captions, *, columns=3, tile_side=640):
     """
     if len(tiles) != len(captions) or not tiles:
         raise AnnotateError("a contact sheet needs one caption per tile, and a tile")
-    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.55
-    cap_h = 26
+    font, scale, cap_h = cv2.FONT_HERSHEY_SIMPLEX, 0.5, 44
+    scaled = []
+    for img in tiles:
+        h, w = img.shape[:2]
+        f = tile_height / h
+        scaled.append(cv2.resize(img, (max(1, round(w * f)), tile_height),
+                                 interpolation=cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR))
+    cell_w = max(max(t.shape[1] for t in scaled), 240) + 8
     cells = []
-    for img, cap in zip(tiles, captions):
-        h, w = img.shape[:2]
-        f = min(1.0, tile_side / max(h, w))
-        if f < 1:
-            img = cv2.resize(img, (max(1, round(w * f)), max(1, round(h * f))),
-                             interpolation=cv2.INTER_AREA)
-        cell = np.full((tile_side + cap_h, tile_side, 3), 255, np.uint8)
-        h, w = img.shape[:2]
-        x0 = (tile_side - w) // 2
-        cell[cap_h:cap_h + h, x0:x0 + w] = img
-        cv2.putText(cell, cap, (4, cap_h - 8), font, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    for img, cap in zip(scaled, captions):
+        cell = np.full((tile_height + cap_h, cell_w, 3), 255, np.uint8)
+        x0 = (cell_w - img.shape[1]) // 2
+        cell[cap_h:, x0:x0 + img.shape[1]] = img
+        for k, line in enumerate(str(cap).split("\n")[:2]):
+            cv2.putText(cell, line, (4, 18 + 20 * k), font, scale, (0, 0, 0), 1, cv2.LINE_AA)
         cells.append(cell)
+    columns = max(1, min(int(columns), len(cells)))
     rows = math.ceil(len(cells) / columns)
-    blank = np.full_like(cells[0], 255)
-    cells += [blank] * (rows * columns - len(cells))
+    cells += [np.full_like(cells[0], 255)] * (rows * columns - len(cells))
     return np.vstack([np.hstack(cells[r * columns:(r + 1) * columns]) for r in range(rows)])

@@ -222,6 +222,9 @@ def _add_measure(sub):
     p.add_argument("--force", action="store_true", help="replace existing result files that geomtrack wrote")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar on standard error")
+    p.add_argument("--annotate", metavar="DIR",
+                   help="also write annotated PNGs of a few frames (first, last, near "
+                        "theta_c, evenly spread; at most 8) to the folder DIR")
     speed = p.add_mutually_exclusive_group()
     speed.add_argument("--fast", action="store_true",
                        help="the fast preset: downsample 2, every 4th row, grey levels of "
@@ -250,8 +253,9 @@ def _run_measure(args):
     outs = [("--out", args.out), ("--csv", args.csv)]
     outs += [(f"{opt} sidecar", sidecar_path(p)) for opt, p in outs
              if p is not None and str(p).lower().endswith(".csv")]
+    outs.append(("--annotate", args.annotate))
     prepare_outputs(outs, scene_inputs(scene, args.scene) + [("frames", args.frames)],
-                    force=args.force)
+                    force=args.force, folder={"--annotate"})
     check_writable(args.out, csv=args.csv, force=args.force)
     import warnings
 
@@ -281,6 +285,55 @@ def _run_measure(args):
     written = [args.out, args.csv] + [str(sidecar_path(p)) for p in (args.out, args.csv)
                                       if p and str(p).lower().endswith(".csv")]
     print("wrote " + ", ".join(str(p) for p in written if p))
+    if args.annotate is not None:
+        from .annotate import annotate_frames
+
+        paths = annotate_frames(result, args.frames, args.annotate, force=args.force)
+        print(f"annotated {len(paths)} frames in {args.annotate}: "
+              + ", ".join(p.name for p in paths))
+
+
+# --- annotate --------------------------------------------------------------
+def _add_annotate(sub):
+    p = sub.add_parser(
+        "annotate", help="draw what was measured on frames: PNGs",
+        description="Write PNGs of chosen frames with what was measured drawn on them: the "
+                    "axis, the clamp faces (or their absence), the straight bands' edges, "
+                    "the helix ends with their error bars, the R envelope and the status. "
+                    "Default frames: first, last, near theta_c and evenly spread (8).")
+    p.add_argument("result", help="result.h5 or result.csv (with its .json) written by "
+                                  "geomtrack measure")
+    p.add_argument("frames", help="the frames it was measured on: folder, glob, TIFF, "
+                                  "video, or file.h5:/dataset")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="folder of the PNGs, frame_NNNNN.png (missing parent folders are "
+                        "created)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--frames", dest="indices", metavar="LIST",
+                       help="frame indices from 0, comma-separated (e.g. 0,40,120)")
+    which.add_argument("--every", type=positive_int, metavar="K",
+                       help="every K-th frame from frame 0")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing folder that geomtrack annotate wrote (its "
+                        ".geomtrack-folder marker, nothing else in it)")
+    p.set_defaults(run=_run_annotate)
+
+
+def _run_annotate(args):
+    from .annotate import annotate_frames, check_inputs, parse_frame_list
+    from .tables import sidecar_path
+
+    inputs = [("result", args.result), ("frames", args.frames)]
+    if str(args.result).lower().endswith(".csv"):
+        inputs.append(("result sidecar", sidecar_path(args.result)))
+    # every input is checked (result, frames, indices) before the output is touched
+    result = check_inputs(args.result, args.frames)
+    indices = (None if args.indices is None
+               else parse_frame_list(args.indices, n_frames=len(result)))
+    prepare_outputs([("--out", args.out)], inputs, force=args.force, folder={"--out"})
+    paths = annotate_frames(result, args.frames, args.out, indices=indices,
+                            every=args.every, force=args.force)
+    print(f"annotated {len(paths)} frames in {args.out}: " + ", ".join(p.name for p in paths))
 
 
 # --- compare ---------------------------------------------------------------
@@ -311,6 +364,10 @@ def _add_compare(sub):
     p.add_argument("--rods", metavar="CSV",
                    help="Cosserat-rod table written by geomtrack rods: overlaid on the "
                         "model's torque and L_B, model minus rods in the residual table")
+    p.add_argument("--frames", metavar="FRAMES",
+                   help="the frames the result was measured on (folder, glob, TIFF, video "
+                        "or file.h5:/dataset): the report then shows six of them annotated "
+                        "(annotated_frames.png)")
     p.add_argument("--out", required=True, metavar="REPORT_DIR",
                    help="report folder (missing parent folders are created)")
     p.add_argument("--force", action="store_true", help="replace an existing report folder that geomtrack wrote (its "
@@ -328,7 +385,7 @@ def _run_compare(args):
 
     out = Path(args.out)
     inputs = [("result", args.result), ("scene", args.scene), ("--torque", args.torque),
-              ("--truth", args.truth), ("--rods", args.rods)]
+              ("--truth", args.truth), ("--rods", args.rods), ("--frames", args.frames)]
     if str(args.result).lower().endswith(".csv"):
         inputs.append(("result sidecar", sidecar_path(args.result)))
     try:  # the files the scene names are inputs too; a bad scene is compare's to report
@@ -347,7 +404,7 @@ def _run_compare(args):
             raise CompareError(f"--truth {args.truth}: {exc}") from None
     cmp = compare(args.result, args.scene, torque=args.torque, truth=truth, rods=args.rods,
                   torque_columns=args.torque_columns, torque_units=args.torque_units)
-    path = write_report(cmp, out, force=args.force)
+    path = write_report(cmp, out, force=args.force, frames=args.frames)
     for w in cmp.warnings:
         print(f"geomtrack compare: warning: {w}", file=sys.stderr)
     s = cmp.summary
@@ -437,7 +494,8 @@ def build_parser():
                     "compare them with the elasto-geometric model.")
     parser.add_argument("--version", action="version", version=f"geomtrack {__version__}")
     sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
-    for add in (_add_demo, _add_model, _add_render, _add_measure, _add_compare, _add_rods):
+    for add in (_add_demo, _add_model, _add_render, _add_measure, _add_annotate, _add_compare,
+                _add_rods):
         add(sub)
     return parser
 

@@ -897,7 +897,8 @@ class Comparison:
     scene : geomtrack.scene.Scene
     measured : dict of (N,) ndarray
         The measurement per frame: ``frame, theta_deg, contact`` (bool), ``L_B_mm,
-        L_B_err_mm, R_mm, R_err_mm, status`` (str) and ``ok`` (bool, status "ok").
+        L_B_err_mm, R_mm, R_err_mm, status`` (str), ``ok`` (bool, status "ok") and
+        the helix ends ``z_top_mm, z_bottom_mm`` (NaN where the measurement has none).
     model : geomtrack.curves.Curves
         The model (consistent radius, every term) on the measured angles, with the
         closed form's ``L_B_closed_mm``.
@@ -974,6 +975,9 @@ def _measured(result):
     out["status"] = np.array([s.decode() if isinstance(s, bytes) else str(s)
                               for s in cols["status"]])
     out["ok"] = out["status"] == "ok"
+    for name in ("z_top_mm", "z_bottom_mm"):   # for annotated frames; optional
+        v = np.asarray(getattr(result, name, np.full(n, np.nan)), dtype=float)
+        out[name] = v if v.shape == (n,) else np.full(n, np.nan)
     contact = cols["contact"].astype(float)
     out["contact"] = np.where(np.isfinite(contact), contact, 0) > 0.5
     if not np.all(np.isfinite(out["theta_deg"])):
@@ -1250,6 +1254,7 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
         "scene_path": None if scene.path is None else str(scene.path),
         "measurement": {"provenance": dict(getattr(result, "provenance", {}) or {}),
                         "calibration": dict(getattr(result, "calibration", {}) or {}),
+                        "view": dict(getattr(result, "view", {}) or {}),
                         "stages_skipped": list(getattr(result, "stages_skipped", []) or []),
                         "px_per_mm": _scalar(result, "px_per_mm"),
                         "theta_c_method": theta_c["method"]},

@@ -12,6 +12,8 @@ physicist reads::
         torque_control.png      theta versus prescribed M, branches and hysteresis loop
         rods.png                with a rods table: torque and L_B of the Cosserat rods
                                 against the full model and twist + stretch only
+        annotated_frames.png    with the frames: six of them with what was measured
+                                drawn on them (geomtrack.annotate)
         residuals.csv           the residual table
         per_frame.csv           measured and modelled values frame by frame
         rods_vs_model.csv       with a rods table: rods and model row by row
@@ -34,14 +36,16 @@ from .atomic import (atomic_folder, check_writable, ensure_parent, mark_folder,
                      write_errors)
 from .tables import table_text, to_json, write_table_to
 
-__all__ = ["write_report", "residuals_csv", "residuals_markdown", "FIGURES",
-           "RODS_FIGURE"]
+__all__ = ["write_report", "residuals_csv", "residuals_markdown", "frames_sheet", "FIGURES",
+           "RODS_FIGURE", "SHEET_FIGURE", "THETA_C_STYLE"]
 
 #: File names of the figures, in the order the report shows them.
 FIGURES = ("bundle_length.png", "radius.png", "torque.png", "energy.png",
            "energy_components.png", "torque_control.png")
 #: The figure drawn only with a rods table (``compare(..., rods=...)``), after FIGURES.
 RODS_FIGURE = "rods.png"
+#: The contact sheet of annotated frames, drawn only when the frames are given.
+SHEET_FIGURE = "annotated_frames.png"
 
 _C = {"measured": "black", "model": "tab:blue", "closed": "tab:orange", "truth": "tab:green",
       "frozen": "tab:purple", "twist": "tab:blue", "stretch": "tab:red", "bend": "tab:green",
@@ -152,24 +156,37 @@ def _save(fig, path):
     return fig
 
 
-def _theta_c_lines(ax, cmp):
+#: How the two theta_c lines are told apart: colour, line style and legend text.
+THETA_C_STYLE = {"measured": {"color": "tab:red", "ls": "--", "lw": 1.3},
+                 "model": {"color": "tab:blue", "ls": ":", "lw": 1.6}}
+
+
+def _theta_c_lines(ax, cmp, *, label=True):
     tc = cmp.theta_c
-    for value, label, style, color in (
-            (tc["measured_deg"], "theta_c measured", ":", _C["measured"]),
-            (tc["consistent_deg"], "theta_c model", "-.", _C["model"])):
+    for key, value in (("measured", tc["measured_deg"]), ("model", tc["consistent_deg"])):
         if math.isfinite(value):
-            ax.axvline(value, ls=style, lw=0.9, color=color, label=label)
+            text = f"theta_c {key} = {_g(value, 5)} deg" if label else None
+            ax.axvline(value, zorder=1.5, label=text, **THETA_C_STYLE[key])
+
+
+def _bundle_residual(cmp):
+    """Measured minus model L_B (mm) where a residual row uses it, NaN elsewhere."""
+    m = cmp.measured
+    use = m["ok"] & (m["contact"] | cmp.model.contact)
+    return np.where(use, m["L_B_mm"] - cmp.model.L_B_mm, np.nan)
 
 
 def _fig_bundle_length(cmp, path):
     L = cmp.scene.clamps.distance_mm
     m, d = cmp.measured, cmp.dense
-    fig, ax = _figure()
-    ax = ax[0, 0]
-    ax.plot(d.theta_deg, d.L_B_mm / L, color=_C["model"], lw=1.8,
+    fig, axes = _figure(2, 1, size=(7.0, 6.0), sharex=True,
+                        gridspec_kw={"height_ratios": (3, 1)})
+    ax, rax = axes[:, 0]
+    # the model above the markers (zorder 3 > 2): where they agree, the line shows
+    ax.plot(d.theta_deg, d.L_B_mm / L, color=_C["model"], lw=1.8, zorder=3,
             label="model, consistent radius (energy minimum)")
     ax.plot(d.theta_deg, d.L_B_closed_mm / L, color=_C["closed"], lw=1.5, ls="--",
-            label="closed form eq. (LB), frozen radius")
+            zorder=2.5, label="closed form eq. (LB), frozen radius")
     if cmp.truth is not None:
         # on top: it coincides with the model where the renderer drew the model
         ax.plot(m["theta_deg"], cmp.truth["L_B_mm"] / L, color=_C["truth"], lw=1.6, ls=":",
@@ -180,42 +197,82 @@ def _fig_bundle_length(cmp, path):
         sel = (r.theta_deg >= d.theta_deg[0]) & (r.theta_deg <= d.theta_deg[-1])
         if sel.any():
             ax.plot(r.theta_deg[sel], r.L_B_mm[sel] / L, color=_C["rods"], lw=1.4,
-                    ls="-.", label="Cosserat rods (PyElastica)")
+                    ls="-.", zorder=3, label="Cosserat rods (PyElastica)")
     ok = m["ok"]
-    err = np.where(np.isfinite(m["L_B_err_mm"]), m["L_B_err_mm"], 0) / L
-    ax.errorbar(m["theta_deg"][ok], m["L_B_mm"][ok] / L, yerr=err[ok], fmt="o", ms=3.5,
-                mfc="none", mec=_C["measured"], ecolor="0.5", elinewidth=0.8,
-                label="measured")
+    err_mm = np.where(np.isfinite(m["L_B_err_mm"]), m["L_B_err_mm"], 0)
+    ax.errorbar(m["theta_deg"][ok], m["L_B_mm"][ok] / L, yerr=err_mm[ok] / L, fmt="o",
+                ms=3.5, mfc="none", mec=_C["measured"], ecolor="0.5", elinewidth=0.8,
+                zorder=2, label="measured")
     _theta_c_lines(ax, cmp)
-    ax.set_xlabel("twist angle theta (deg)")
     ax.set_ylabel("bundle length L_B / L (-)")
     ax.set_title("Helical bundle length")
     ax.set_ylim(bottom=0)
     # L_B rises to the upper right: the lower right corner stays free.
     ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
+
+    res = _bundle_residual(cmp)
+    sel = np.isfinite(res)
+    rax.axhline(0, color=_C["model"], lw=1, zorder=3, label="model (zero residual)")
+    rax.errorbar(m["theta_deg"][sel], res[sel], yerr=err_mm[sel], fmt="o", ms=3, mfc="none",
+                 mec=_C["measured"], ecolor="0.5", elinewidth=0.8, zorder=2,
+                 label="measured - model")
+    _theta_c_lines(rax, cmp, label=False)
+    rax.set_xlabel("twist angle theta (deg)")
+    rax.set_ylabel("residual (mm)")
+    rax.legend(fontsize=8, loc="best")
+    rax.grid(alpha=0.3)
     return _save(fig, path)
+
+
+def _radius_errors(cmp, sel):
+    """The radius error bars (mm): the measurement's own R_err_mm, and their pull RMS
+    against the truth when there is one (1 when the bars are calibrated)."""
+    m = cmp.measured
+    err = m["R_err_mm"]
+    has = sel & np.isfinite(err) & (err > 0)
+    pull = float("nan")
+    if cmp.truth is not None:
+        t = cmp.truth
+        use = has & t["contact"] & np.isfinite(t["R_mm"])
+        if use.any():
+            pull = float(np.sqrt(np.mean(((m["R_mm"][use] - t["R_mm"][use])
+                                          / err[use]) ** 2)))
+    return err, has, pull
 
 
 def _fig_radius(cmp, path):
     m, d = cmp.measured, cmp.dense
     r360m, r360 = cmp.R_360["measured_mm"], cmp.R_360["model_mm"]
     sel = m["ok"] & m["contact"] & np.isfinite(m["R_mm"])
+    err, has, pull = _radius_errors(cmp, sel)
+    bars = "1 sigma bars of the measurement"
+    if math.isfinite(pull):
+        bars += f", pull RMS vs truth {_g(pull)}"
     fig, axes = _figure(1, 2, size=(10.0, 4.2))
     a, b = axes[0]
     after = d.contact
-    a.plot(d.theta_deg[after], d.R_mm[after] / r360, color=_C["model"], lw=1.8,
+    a.plot(d.theta_deg[after], d.R_mm[after] / r360, color=_C["model"], lw=1.8, zorder=3,
            label="model R0/sqrt(lambda) / R_360 (model)")
     if cmp.truth is not None and math.isfinite(r360m):
         t = cmp.truth
         tsel = t["contact"] & np.isfinite(t["R_mm"])
         a.plot(m["theta_deg"][tsel], t["R_mm"][tsel] / r360, color=_C["truth"], ls=":",
                lw=1.6, zorder=4, label="synthetic truth / R_360 (model)")
+
+    def points(ax, scale, label):
+        # frames without an error estimate get no bar, not a bar of zero length
+        ax.errorbar(m["theta_deg"][has], m["R_mm"][has] / scale, yerr=err[has] / scale,
+                    fmt="o", ms=3.5, mfc="none", mec=_C["measured"], ecolor="0.5",
+                    elinewidth=0.8, zorder=2, label=f"{label} ({bars})")
+        none = sel & ~has
+        if none.any():
+            ax.plot(m["theta_deg"][none], m["R_mm"][none] / scale, "x", ms=4,
+                    color=_C["measured"], zorder=2, label=f"{label}, no error estimate")
+
     if math.isfinite(r360m) and r360m > 0:
-        a.errorbar(m["theta_deg"][sel], m["R_mm"][sel] / r360m,
-                   yerr=np.where(np.isfinite(m["R_err_mm"]), m["R_err_mm"], 0)[sel] / r360m,
-                   fmt="o", ms=3.5, mfc="none", mec=_C["measured"], ecolor="0.5",
-                   elinewidth=0.8, label="measured R / R_360 (measured)")
+        # R_360's own error scales every point alike: it is not in the bars
+        points(a, r360m, "measured R / R_360 (measured)")
     else:
         a.text(0.5, 0.5, "no measured R_360:\nthe sequence does not reach 360 deg in contact",
                transform=a.transAxes, ha="center", va="center", fontsize=9)
@@ -226,17 +283,14 @@ def _fig_radius(cmp, path):
     a.legend(fontsize=8, loc="best")
     a.grid(alpha=0.3)
 
-    b.plot(d.theta_deg, d.R_mm, color=_C["model"], lw=1.8,
+    b.plot(d.theta_deg, d.R_mm, color=_C["model"], lw=1.8, zorder=3,
            label="model R0/sqrt(lambda), eq. (R)")
     if cmp.truth is not None:
         t = cmp.truth
         tsel = t["contact"] & np.isfinite(t["R_mm"])
         b.plot(m["theta_deg"][tsel], t["R_mm"][tsel], color=_C["truth"], ls=":", lw=1.6,
                zorder=4, label="synthetic truth")
-    b.errorbar(m["theta_deg"][sel], m["R_mm"][sel],
-               yerr=np.where(np.isfinite(m["R_err_mm"]), m["R_err_mm"], 0)[sel],
-               fmt="o", ms=3.5, mfc="none", mec=_C["measured"], ecolor="0.5",
-               elinewidth=0.8, label="measured helix radius")
+    points(b, 1.0, "measured helix radius")
     b.axhline(cmp.scene.filament.radius_mm, color="0.5", ls="--", lw=0.8,
               label="relaxed radius R0")
     _theta_c_lines(b, cmp)
@@ -310,6 +364,11 @@ def _fig_energy_components(cmp, path):
                label=f"{name}, eq. ({eq})")
     a.plot(d.theta_deg, d.energy_mJ, color=_C["total"], lw=2, ls="--",
            label="total E_tot, eq. (Etot)")
+    # every line is in the legend, the model's contact angle too
+    tc_label = f"theta_c model = {_g(d.theta_c_deg, 5)} deg"
+    for ax in (a, b):
+        if math.isfinite(d.theta_c_deg):
+            ax.axvline(d.theta_c_deg, zorder=1.5, label=tc_label, **THETA_C_STYLE["model"])
     a.set_xlabel("twist angle theta (deg)")
     a.set_ylabel("energy (mJ)")
     a.set_title("Model energy components")
@@ -328,9 +387,6 @@ def _fig_energy_components(cmp, path):
     b.set_title("Energy fractions")
     b.legend(fontsize=8, loc="lower right")
     b.grid(alpha=0.3)
-    for ax in (a, b):
-        if math.isfinite(d.theta_c_deg):
-            ax.axvline(d.theta_c_deg, color="0.5", lw=0.8, ls="-.", label=None)
     return _save(fig, path)
 
 
@@ -598,7 +654,7 @@ def _short(value, limit=300):
     return text if len(text) <= limit else text[:limit] + " ..."
 
 
-def _markdown(cmp, figures):
+def _markdown(cmp, figures, sheet=None):
     s = cmp.summary
     sc = cmp.scene
     title = ("scene" if sc.path is None else
@@ -625,6 +681,18 @@ def _markdown(cmp, figures):
           f"{_g(cmp.R_360['model_mm'], 4)} mm) against R0/sqrt(lambda) from the model, "
           "eq. (R). Right: the radius in mm.", "",
           "![R/R_360 versus theta](radius.png)", ""]
+    md += ["## Annotated frames", ""]
+    if sheet is None:
+        sheet = "the frames were not given"
+    if isinstance(sheet, str):
+        md += [f"No contact sheet of annotated frames: {sheet}.", ""]
+    else:
+        md += ["Six frames with what was measured drawn on them (geomtrack.annotate): the "
+               "axis (blue), the clamp faces (orange), the straight bands' edges (green), "
+               "the helix ends with their error bars (magenta) and the R envelope "
+               "(yellow), in the geometry the measured numbers imply; the status in the "
+               "corner. " + "; ".join(f"frame {i}: {role}" for i, role in sheet[1]) + ".",
+               "", f"![annotated frames]({SHEET_FIGURE})", ""]
     md += ["## Torque and stored energy", ""]
     if cmp.torque is not None:
         md += [f"Torque RMS residual {_g(s['torque_rms_Nmm'])} N mm; energy RMS residual "
@@ -673,7 +741,7 @@ def _markdown(cmp, figures):
 # --------------------------------------------------------------------------
 # The report folder
 # --------------------------------------------------------------------------
-def _build(cmp, folder):
+def _build(cmp, folder, sheet=None):
     folder = Path(folder)
     figures = []
     draw = [("bundle_length.png", _fig_bundle_length), ("radius.png", _fig_radius)]
@@ -687,6 +755,12 @@ def _build(cmp, folder):
     for name, fn in draw:
         fn(cmp, folder / name)
         figures.append(name)
+    if sheet is not None and not isinstance(sheet, str):
+        import cv2
+
+        if not cv2.imwrite(str(folder / SHEET_FIGURE), cv2.cvtColor(sheet[0],
+                                                                    cv2.COLOR_RGB2BGR)):
+            raise OSError(f"could not write {SHEET_FIGURE}")
     (folder / "residuals.csv").write_text(residuals_csv(cmp.residuals), encoding="utf-8")
     write_table_to(folder / "per_frame.csv", _per_frame_columns(cmp), na_rep="nan")
     (folder / "summary.json").write_text(to_json(
@@ -694,12 +768,74 @@ def _build(cmp, folder):
          "residuals": [r.as_dict() for r in cmp.residuals],
          "provenance": cmp.provenance, "warnings": list(cmp.warnings)},
         indent=2, sort_keys=False) + "\n", encoding="utf-8")
-    (folder / "report.md").write_text(_markdown(cmp, figures), encoding="utf-8")
+    (folder / "report.md").write_text(_markdown(cmp, figures, sheet), encoding="utf-8")
     # the marker lists what the report wrote: --force replaces nothing else
     mark_folder(folder, "report", [p.name for p in folder.iterdir()])
 
 
-def write_report(comparison, out_dir, *, force=False):
+def frames_sheet(comparison, frames):
+    """The report's contact sheet: six annotated frames and what each shows.
+
+    Before contact, near theta_c, the last frame, the worst L_B residual and
+    evenly spread ones (:func:`geomtrack.annotate.sheet_frames`), drawn by
+    :func:`geomtrack.annotate.annotate` from the measurement's view and rows.
+
+    Parameters
+    ----------
+    comparison : geomtrack.comparison.Comparison
+    frames : anything :func:`geomtrack.frames.open_frames` takes
+        The frames the measurement was made on.
+
+    Returns
+    -------
+    sheet : (H, W, 3) ndarray of uint8
+    picks : list of (int, str)
+        The frames shown and why.
+
+    Raises
+    ------
+    geomtrack.annotate.AnnotateError
+        The measurement holds no view, or the frames are not as many, or not of
+        the size, of those it was made on.
+    geomtrack.frames.FrameError
+        The frames cannot be read.
+    """
+    from types import SimpleNamespace
+
+    from .annotate import (AnnotateError, annotate, contact_sheet, sheet_frames,
+                           view_from_result)
+    from .frames import FrameError, open_frames
+
+    meas = comparison.provenance.get("measurement", {})
+    view = view_from_result(SimpleNamespace(view=meas.get("view"),
+                                            calibration=meas.get("calibration")))
+    m = comparison.measured
+    n = m["theta_deg"].size
+    source = open_frames(frames)
+    if len(source) != n:
+        raise AnnotateError(f"{source.describe()} holds {len(source)} frames but the "
+                            f"measurement has {n}: expected the frames it was made on")
+    if tuple(source.shape[:2]) != tuple(view.image_shape):
+        raise AnnotateError(f"{source.describe()}: frames of {source.shape[1]} x "
+                            f"{source.shape[0]} px, but the measurement was made on frames "
+                            f"of {view.image_shape[1]} x {view.image_shape[0]} px")
+    picks = sheet_frames(m["theta_deg"], m["contact"], m["ok"],
+                         comparison.theta_c["measured_deg"], _bundle_residual(comparison))
+    tiles, captions = [], []
+    for i, role in picks:
+        try:
+            image = source[i]
+        except FrameError as exc:
+            raise AnnotateError(f"frame {i} cannot be read: {exc}") from None
+        row = {k: (v[i].item() if isinstance(v[i], np.generic) else v[i])
+               for k, v in m.items()}
+        tiles.append(annotate(image, row, view, comparison.scene))
+        captions.append(f"frame {i}, theta {m['theta_deg'][i]:.1f} deg\n{role}")
+    tall = view.image_shape[0] > 1.5 * view.image_shape[1]
+    return contact_sheet(tiles, captions, columns=6 if tall else 3), picks
+
+
+def write_report(comparison, out_dir, *, force=False, frames=None):
     """Write the comparison report folder: figures, tables and ``report.md``.
 
     Parameters
@@ -714,6 +850,10 @@ def write_report(comparison, out_dir, *, force=False):
         the marker ``.geomtrack-folder`` and only the files that report wrote
         (anything else, and any other folder, is refused: OutputError). Without
         it an existing one is an error.
+    frames : anything :func:`geomtrack.frames.open_frames` takes, optional
+        The frames the measurement was made on: the report then shows a contact
+        sheet of six annotated frames (:func:`frames_sheet`). Without them the
+        report says there is none.
 
     Returns
     -------
@@ -729,6 +869,9 @@ def write_report(comparison, out_dir, *, force=False):
         is not writable, or the disk filled up (the old report is then kept).
     TypeError
         ``comparison`` is not a Comparison, or ``out_dir`` not a path.
+    geomtrack.annotate.AnnotateError, geomtrack.frames.FrameError
+        ``frames`` are not those of the measurement, or cannot be read (nothing
+        is written then).
     """
     from .comparison import Comparison
 
@@ -737,8 +880,12 @@ def write_report(comparison, out_dir, *, force=False):
     if not isinstance(out_dir, (str, os.PathLike)):
         raise TypeError(f"out_dir is a {type(out_dir).__name__}: expected a str or path")
     out = Path(out_dir)
+    # the frames are read and drawn before anything is written
+    sheet = ("the frames were not given (`geomtrack compare ... --frames FRAMES`, or "
+             "`write_report(..., frames=...)`)" if frames is None
+             else frames_sheet(comparison, frames))
     ensure_parent(out)
     check_writable(out, force=force, folder=True)
     with write_errors(out), atomic_folder(out, force=force) as tmp:
-        _build(comparison, tmp)
+        _build(comparison, tmp, sheet)
     return out / "report.md"
