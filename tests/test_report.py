@@ -590,7 +590,7 @@ def test_a_full_disk_while_writing_the_report_keeps_the_old_one(tmp_path, compar
     write_report(comparison, out)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
 
-    def full(cmp, figures):
+    def full(*args):        # _markdown(cmp, figures, sheet)
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
     monkeypatch.setattr(rep, "_markdown", full)
@@ -600,3 +600,102 @@ def test_a_full_disk_while_writing_the_report_keeps_the_old_one(tmp_path, compar
     assert "\n" not in msg and str(out) in msg and "No space left on device" in msg
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+# --------------------------------------------------------------------------
+# The figures themselves (matplotlib objects the report saved)
+# --------------------------------------------------------------------------
+def _errorbar(ax, label_part):
+    for c in ax.containers:
+        if label_part in (c.get_label() or ""):
+            return c
+    raise AssertionError(f"no error bars labelled {label_part!r} in {ax.get_title()!r}")
+
+
+def _bar_half_lengths(container):
+    (bars,) = container.lines[2]
+    return np.array([abs(seg[1][1] - seg[0][1]) / 2 for seg in bars.get_segments()])
+
+
+def test_bundle_length_has_a_residual_panel_of_measured_minus_model(report, comparison):
+    fig = _FIGURES["bundle_length.png"]
+    assert len(fig.axes) == 2
+    top, res = fig.axes
+    assert res.get_ylabel() == "residual (mm)"
+    c = _errorbar(res, "measured - model")
+    x, y = c.lines[0].get_data()
+    m, mod = comparison.measured, comparison.model
+    use = m["ok"] & (m["contact"] | mod.contact)
+    # an independent computation of the same residual, frame by frame
+    np.testing.assert_allclose(x, m["theta_deg"][use])
+    np.testing.assert_allclose(y, (m["L_B_mm"] - mod.L_B_mm)[use])
+    # the offset put into the measurement shows where both have contact
+    both = (m["contact"] & mod.contact)[use]
+    assert np.median(y[both]) == pytest.approx(L_B_OFFSET, abs=0.05)
+    np.testing.assert_allclose(_bar_half_lengths(c), m["L_B_err_mm"][use])
+
+
+def test_model_line_is_drawn_above_the_measured_markers(report):
+    top = _FIGURES["bundle_length.png"].axes[0]
+    (model_line,) = [ln for ln in top.get_lines()
+                     if ln.get_label() == "model, consistent radius (energy minimum)"]
+    markers = _errorbar(top, "measured").lines[0]
+    assert model_line.get_zorder() > markers.get_zorder()
+
+
+def _theta_c(ax):
+    lines = {ln.get_label().split(" =")[0]: ln for ln in ax.get_lines()
+             if ln.get_label().startswith("theta_c ")}
+    return lines["theta_c measured"], lines["theta_c model"]
+
+
+@pytest.mark.parametrize("name", ["bundle_length.png", "radius.png", "torque.png",
+                                  "energy.png"])
+def test_measured_and_model_theta_c_lines_are_told_apart(report, comparison, name):
+    from matplotlib.colors import to_rgba
+
+    ax = next(a for a in _FIGURES[name].axes if any(
+        ln.get_label().startswith("theta_c measured") for ln in a.get_lines()))
+    meas, mod = _theta_c(ax)
+    assert to_rgba(meas.get_color()) != to_rgba(mod.get_color())
+    assert meas.get_linestyle() != mod.get_linestyle()
+    assert meas.get_xdata()[0] == pytest.approx(comparison.theta_c["measured_deg"])
+    assert mod.get_xdata()[0] == pytest.approx(comparison.theta_c["consistent_deg"])
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert meas.get_label() in legend and mod.get_label() in legend
+
+
+def test_every_line_of_energy_components_is_in_its_legend(report, comparison):
+    fig = _FIGURES["energy_components.png"]
+    for ax in fig.axes:
+        legend = {t.get_text() for t in ax.get_legend().get_texts()}
+        for ln in ax.get_lines():
+            assert ln.get_label() in legend, (ax.get_title(), ln.get_label())
+        # the contact angle's line too
+        assert any(t.startswith("theta_c model") for t in legend)
+
+
+def test_radius_error_bars_are_the_measured_errors(report, comparison):
+    m = comparison.measured
+    sel = m["ok"] & m["contact"] & np.isfinite(m["R_mm"]) & np.isfinite(m["R_err_mm"])
+    left, right = _FIGURES["radius.png"].axes
+    c = _errorbar(right, "measured helix radius")
+    np.testing.assert_allclose(_bar_half_lengths(c), m["R_err_mm"][sel])
+    # normalised by R_360 on the left, the bars with it
+    c = _errorbar(left, "measured R / R_360")
+    np.testing.assert_allclose(_bar_half_lengths(c),
+                               m["R_err_mm"][sel] / comparison.R_360["measured_mm"])
+    # with a truth the legend says how the bars compare with the errors made
+    t = comparison.truth
+    use = sel & t["contact"]
+    pull = np.sqrt(np.mean(((m["R_mm"] - t["R_mm"])[use] / m["R_err_mm"][use]) ** 2))
+    assert f"pull RMS vs truth {pull:.3g}"[:22] in c.get_label()
+
+
+def test_report_without_frames_says_there_is_no_contact_sheet(report):
+    from geomtrack.report import SHEET_FIGURE
+
+    out, path = report
+    md = path.read_text()
+    assert "No contact sheet of annotated frames: the frames were not given" in md
+    assert not (out / SHEET_FIGURE).exists()
