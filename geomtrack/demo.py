@@ -173,10 +173,14 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
                               progress=progress)
     write_result(result, out / "result.h5", csv=out / "result.csv", force=True)
 
-    if not keep_frames:
-        stack_path.unlink()
-    comparison = _compare.compare(result, scene, torque=torque_path, truth=truth)
-    report_md = _report.write_report(comparison, out / "report", force=True)
+    try:
+        comparison = _compare.compare(result, scene, torque=torque_path, truth=truth)
+        # the frames are still there: the report gets its sheet of annotated frames
+        report_md = _report.write_report(comparison, out / "report", force=True,
+                                         frames=f"{stack_path}:/frames")
+    finally:
+        if not keep_frames:
+            stack_path.unlink()
 
     # the model at the measured angles and its torque-control figures: the comparison's
     mod, ctl, tc = comparison.model, comparison.control, comparison.theta_c
