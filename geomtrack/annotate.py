@@ -31,10 +31,11 @@ as the measurement places them: axis coordinate ``v = L_px / 2 + (z - L/2)
 px_per_mm`` and ``(col, row) = view.to_image(u, v)`` (the notation of
 :mod:`geomtrack.view`).
 
-Frames larger than :data:`MAX_SIDE_PX` on their long side are reduced (area
-averaging) before drawing, so a 9.6-megapixel frame is drawn in milliseconds
-and its PNG stays small; lines are drawn with sub-pixel positions on the
-reduced image.
+Frames larger than :data:`MAX_SIDE_PX` on their long side are reduced by the
+smallest whole factor that brings them within it (block averaging, which maps
+pixel centres exactly) before drawing, so a 9.6-megapixel frame is drawn in
+about 50 ms and its PNG stays small; lines are drawn with sub-pixel positions
+on the reduced image.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ from .errors import GeomtrackError
 __all__ = ["AnnotateError", "Overlay", "overlay", "annotate", "annotate_frames",
            "default_frames", "sheet_frames", "check_inputs", "contact_sheet", "parse_frame_list",
            "view_from_result", "scene_from_result", "result_row", "frame_file_name",
-           "COLOURS", "MAX_SIDE_PX", "DEFAULT_COUNT"]
+           "COLOURS", "MAX_SIDE_PX", "DEFAULT_COUNT", "MIN_TEXT_SCALE"]
 
 #: Longest side (px) of an annotated frame; larger frames are reduced first.
 MAX_SIDE_PX = 2000
@@ -330,17 +331,21 @@ def _display(image, max_side):
     if img.ndim == 3 and img.shape[2] == 4:
         img = img[:, :, :3]
     H, W = img.shape[:2]
-    f = min(1.0, max_side / max(H, W))
-    if f < 1.0:
-        size = (max(1, round(W * f)), max(1, round(H * f)))
-        work = img.astype(np.float32) if img.dtype not in (np.uint8, np.uint16, np.float32) \
-            else img
-        img = cv2.resize(work, size, interpolation=cv2.INTER_AREA)
-        f = size[0] / W      # the factor actually applied (rows alike, to 1/H)
+    k = max(1, math.ceil(max(H, W) / max_side))
+    f = 1.0 / k
+    if k > 1:
+        # an integer factor: OpenCV's fast block average, and pixel centres map
+        # exactly, (x + 0.5) / k - 0.5; the last < k rows and columns are dropped
+        img = img[:H - H % k, :W - W % k]
+        if img.dtype not in (np.uint8, np.uint16, np.float32):
+            img = img.astype(np.float32)
+        img = cv2.resize(img, (img.shape[1] // k, img.shape[0] // k),
+                         interpolation=cv2.INTER_AREA)
     if img.dtype != np.uint8:
         # 16-bit or float frames: the levels between the 0.1 and 99.9 percentiles
         a = img.astype(np.float32)
-        finite = a[np.isfinite(a)]
+        sample = a[::4, ::4]       # the levels of one pixel in 16 are plenty
+        finite = sample[np.isfinite(sample)]
         lo, hi = (np.percentile(finite, [0.1, 99.9]) if finite.size else (0.0, 1.0))
         if not hi > lo:
             hi = lo + 1.0
@@ -375,9 +380,11 @@ def annotate(image, row, view, scene, *, max_side=MAX_SIDE_PX):
 
     Returns
     -------
-    rgb : (h, w, 3) ndarray of uint8
+    rgb : (h, w', 3) ndarray of uint8
         The frame, reduced to at most ``max_side`` px, with the lines of
-        :func:`overlay` and the corner box drawn on it.
+        :func:`overlay` and the corner box drawn on it. A frame too narrow for
+        the box's text gets a dark panel on its right (``w' > w``); the
+        frame's pixels keep their coordinates.
 
     Raises
     ------
@@ -394,7 +401,7 @@ def annotate(image, row, view, scene, *, max_side=MAX_SIDE_PX):
     h, w = rgb.shape[:2]
     t = max(1, int(round(max(h, w) / 1000)))
     # the box first: it dims what is under it, and the lines stay visible across it
-    text = _text_layout(rgb, ov, t)
+    rgb, text = _text_layout(rgb, ov, t)
 
     def poly(p, colour, thick=t):
         cv2.polylines(rgb, [_fix(p, f).reshape(-1, 1, 2)], False, colour, thick,
@@ -423,18 +430,31 @@ _LEGEND = (("axis", "axis"), ("clamp", "clamps"), ("band", "bands"), ("end", "en
            ("envelope", "R envelope"))
 
 
+#: Smallest text scale (cv2 Hershey units) of the corner box: a frame too narrow
+#: for its lines at this size gets a dark panel on its right to hold them.
+MIN_TEXT_SCALE = 0.4
+
+
 def _text_layout(rgb, ov, t):
-    """Dim the corner box and return the putText arguments of its lines."""
+    """Dim the corner box; the image (widened if it is too narrow) and the putText
+    arguments of its lines."""
     h, w = rgb.shape[:2]
     font = cv2.FONT_HERSHEY_SIMPLEX
-    rows = [(line, COLOURS["text"] if ov.ok or i == 0 else COLOURS["bad"])
+    status_at = next((i for i, line in enumerate(ov.lines) if line.startswith("status")), -1)
+    rows = [(line, COLOURS["bad"] if (not ov.ok and i >= status_at >= 0) else COLOURS["text"])
             for i, line in enumerate(ov.lines)]
     legend_text = "  ".join(name for _, name in _LEGEND)
     widest = max(cv2.getTextSize(s, font, 1.0, t)[0][0]
                  for s in [r[0] for r in rows] + [legend_text])
     # as large as a long frame side asks for, as small as a narrow frame needs
     scale = float(min(np.clip(max(h, w) / 1800, 0.35, 1.0), (0.96 * w - 12) / widest))
-    scale = max(scale, 0.25)
+    if scale < MIN_TEXT_SCALE:
+        scale = MIN_TEXT_SCALE
+        need = int(widest * scale) + 16
+        # the frame keeps its pixel coordinates: the panel is added on the right
+        rgb = np.concatenate([rgb, np.zeros((h, need - w, 3), np.uint8)], axis=1) \
+            if need > w else rgb
+        w = rgb.shape[1]
     lh = int(cv2.getTextSize("Ag", font, scale, t)[0][1] * 1.8) + 2
     bw = min(w, int(widest * scale) + 12)
     bh = min(h, lh * (len(rows) + 1) + 8)
@@ -448,7 +468,7 @@ def _text_layout(rgb, ov, t):
     for key, name in _LEGEND:
         out.append((name, (x, y), font, scale, COLOURS[key], t))
         x += cv2.getTextSize(name + "  ", font, scale, t)[0][0]
-    return out
+    return rgb, out
 
 
 # --- choosing frames -----------------------------------------------------------------
