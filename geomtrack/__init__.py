@@ -4,7 +4,8 @@
 >>> scene = geomtrack.load_scene("scene.toml")                      # doctest: +SKIP
 >>> result = geomtrack.measure_sequence(scene, "frames/")           # doctest: +SKIP
 >>> comparison = geomtrack.compare(result, scene)                   # doctest: +SKIP
->>> geomtrack.write_report(comparison, "report/")                   # doctest: +SKIP
+>>> geomtrack.write_report(comparison, "report/", frames="frames/")  # doctest: +SKIP
+>>> geomtrack.annotate_frames(result, "frames/", "annotated/")      # doctest: +SKIP
 
 The measuring side lives here (scene files, frame readers, segmentation,
 measurement, synthetic rendering, comparison); the elasto-geometric model is
@@ -62,12 +63,13 @@ _LAZY = {
     "read_result": ("results", "read_result"),
     "compare": ("comparison", "compare"),
     "write_report": ("report", "write_report"),
+    "annotate_frames": ("annotate", "annotate_frames"),
     "synth": ("synth", None),
 }
 
 __all__ = ["load_scene", "Scene", "SceneError", "open_frames", "measure_sequence",
-           "read_result", "compare", "write_report", "model", "synth", "GeomtrackError",
-           "__version__"]
+           "read_result", "compare", "write_report", "annotate_frames", "model", "synth",
+           "GeomtrackError", "__version__"]
 
 
 def __getattr__(name):
