@@ -340,3 +340,14 @@ def test_colours_tell_the_axis_and_the_ends_apart():
     assert blue_no_red == ["axis"]
     magenta = [k for k, (r, g, b) in COLOURS.items() if r > 150 and b > 150 and g < 110]
     assert magenta == ["end"]
+
+
+def test_cli_out_onto_an_input_is_refused_even_with_force(case, capsys):
+    stack = case["root"] / "stack.h5"
+    before = stack.stat().st_size, stack.stat().st_mtime_ns
+    for out in (stack, case["path"]):
+        code, _, err = _run(["annotate", case["path"], case["spec"], "--out", out, "--force"],
+                            capsys)
+        assert code == 2 and "input" in err, err
+    assert (stack.stat().st_size, stack.stat().st_mtime_ns) == before
+    assert read_result(case["path"]).frame.size == COUNT
