@@ -364,11 +364,13 @@ def _fig_energy_components(cmp, path):
                label=f"{name}, eq. ({eq})")
     a.plot(d.theta_deg, d.energy_mJ, color=_C["total"], lw=2, ls="--",
            label="total E_tot, eq. (Etot)")
-    # every line is in the legend, the model's contact angle too
+    # every line is in the legend, the model's contact angle too; grey here, where
+    # the model's blue is the twist energy's
     tc_label = f"theta_c model = {_g(d.theta_c_deg, 5)} deg"
+    tc_style = {**THETA_C_STYLE["model"], "color": "0.35"}
     for ax in (a, b):
         if math.isfinite(d.theta_c_deg):
-            ax.axvline(d.theta_c_deg, zorder=1.5, label=tc_label, **THETA_C_STYLE["model"])
+            ax.axvline(d.theta_c_deg, zorder=1.5, label=tc_label, **tc_style)
     a.set_xlabel("twist angle theta (deg)")
     a.set_ylabel("energy (mJ)")
     a.set_title("Model energy components")
