@@ -16,6 +16,7 @@ from .energy import (bend_energy, check_terms, contact_energy, stretch_energy,
                      twist_energy)
 from .kinematics import (_solve_s, check_radius, helix_state, stretch_before_contact,
                          theta_c as _theta_c)
+from .minimise import minimise_bundle
 from .params import FilamentPair, ModelError, ModelWarning
 
 __all__ = ["Solution", "solve", "energy_fractions", "energy_at", "DEGREES_SUSPECT_RAD"]
@@ -27,11 +28,6 @@ DEGREES_SUSPECT_RAD = 200.0
 
 # Complex-step size: far below any angle or fraction of interest, far above underflow.
 _H = 1e-30
-# Bracketing grid over l_B in [0, 1] (both bounds included).
-_GRID = 33
-_EPS = np.finfo(float).eps
-# Angles minimised together (a vectorised block, not a loop per angle).
-_CHUNK = 4096
 
 
 @dataclass(frozen=True)
@@ -121,154 +117,17 @@ def energy_at(pair, theta, l_B, *, radius="consistent", bending_filaments=2,
                            bending_filaments))
 
 
-def _dE_dl(pair, th, lb, s, radius, terms, nb):
-    """dE/dl_B at fixed theta by complex step (exact to rounding)."""
-    E = energy_at(pair, th, lb + 1j * _H, radius=radius, terms=terms,
-                  bending_filaments=nb, s=s)
-    return np.imag(E) / _H
-
-
 def _s_at(pair, th, lb, radius, s0=None):
     if radius == "frozen":
         return None
     return _solve_s(pair, th, lb, s0=s0)
 
 
-def _boundary_layer_estimate(pair, th, radius, l_B):
-    """Closed-form l_B = Dq/(Dq + Dw) and l_T = Dw/(Dq + Dw) (eq. LB), evaluated
-    with the radius of the given l_B."""
-    st = helix_state(pair, th, l_B, radius=radius)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        lb = np.real(st.Dq / (st.Dq + st.Dw))
-        lt = np.real(st.Dw / (st.Dq + st.Dw))
-    ok = np.isfinite(lb) & np.isfinite(lt)
-    return np.where(ok, lb, 0.5), np.where(ok, lt, 0.5)
-
-
 def _minimise(pair, th, radius, terms, nb, tol=1e-14):
-    """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th (after contact)."""
-    n = th.size
-    rows = np.arange(n)
-    # Uniform grid plus three points around the closed-form minimiser when it falls
-    # inside the first or the last cell. Just after contact with bend, nearly
-    # touching filaments have a basin of width ~ Dq/Dw next to a local minimum at
-    # l_B = 0; at small twist in contact from the start, the minimum sits in a layer
-    # l_T ~ Dw/Dq next to l_B = 1 over which E(l_B) is flat to 1e-16.
-    h = 1.0 / (_GRID - 1)
-    fill = h * np.array([0.25, 0.5, 0.75])
-    est0, _ = _boundary_layer_estimate(pair, th, radius, 0.0)
-    _, est1 = _boundary_layer_estimate(pair, th, radius, 1.0)
-    lo_pts = est0[:, None] * np.array([0.25, 1.0, 4.0])
-    # points outside the cell refine it instead (no duplicate nodes)
-    lo_pts = np.where((lo_pts > 0) & (lo_pts < h), lo_pts, fill)
-    hi_pts = est1[:, None] * np.array([0.25, 1.0, 4.0])
-    hi_pts = 1.0 - np.where((hi_pts > 0) & (hi_pts < h), hi_pts, fill)
-    LG = np.sort(np.concatenate([np.broadcast_to(np.linspace(0.0, 1.0, _GRID), (n, _GRID)),
-                                 lo_pts, hi_pts], axis=1), axis=1)
-    N = LG.shape[1]
-    TH = np.repeat(th[:, None], N, axis=1)
-    sg = _s_at(pair, TH, LG, radius)
-    Eg = energy_at(pair, TH, LG, radius=radius, terms=terms, bending_filaments=nb, s=sg)
-    k = np.argmin(Eg, axis=1)
-    # At tiny twist E(l_B) can be flat to rounding over the grid (its l_B-dependence
-    # scales with theta^2 relative to E): energies no longer rank the nodes, but the
-    # complex-step slope keeps full relative precision, so such rows take the node
-    # where dE/dl_B first turns from - to +.
-    Emin = Eg[rows, k]
-    tie = np.abs(Eg - Emin[:, None]) <= 64 * _EPS * np.abs(Emin[:, None])
-    flat = np.flatnonzero(tie.sum(axis=1) > 3)
-    if flat.size:
-        gg = _dE_dl(pair, TH[flat], LG[flat], None if sg is None else sg[flat], radius,
-                    terms, nb)
-        turn = (gg[:, :-1] < 0) & (gg[:, 1:] >= 0)
-        j = np.where(turn.any(axis=1), np.argmax(turn, axis=1) + 1,
-                     np.where(gg[:, 0] >= 0, 0, N - 1))
-        k[flat] = j
-
-    def g_at(idx):
-        s = None if sg is None else sg[rows, idx]
-        return _dE_dl(pair, th, LG[rows, idx], s, radius, terms, nb)
-
-    gk = g_at(k)
-    kp = np.minimum(k + 1, N - 1)
-    km = np.maximum(k - 1, 0)
-    # Bracket a sign change of dE/dl_B, - then +, between the best grid point and the
-    # neighbour its slope points to (one more derivative).
-    up = gk < 0
-    g_next = g_at(np.where(up, kp, km))
-    lk, lkp, lkm = LG[rows, k], LG[rows, kp], LG[rows, km]
-    p = np.where(up, lk, lkm)
-    q = np.where(up, lkp, lk)
-    gp = np.where(up, gk, g_next)
-    gq = np.where(up, g_next, gk)
-    at0 = (k == 0) & (gk >= 0)                 # minimum on the lower bound
-    at1 = (k == N - 1) & (gk <= 0)             # minimum on the upper bound
-    exact = (gk == 0) & ~at0 & ~at1
-    ok = (gp < 0) & (gq > 0) & ~at0 & ~at1 & ~exact & (q > p)
-    odd = ~ok & ~at0 & ~at1 & ~exact
-    if np.any(odd):
-        # A second local extremum inside one grid cell: search that cell densely.
-        lstar_odd = _dense_minimise(pair, th[odd], lkm[odd], lkp[odd], radius, terms, nb)
-    lb = np.where(at0, 0.0, np.where(at1, 1.0, np.where(exact, lk, 0.5 * (p + q))))
-    # Secant on dE/dl_B through the two latest iterates (superlinear), safeguarded by
-    # the bracket [p, q] (g(p) < 0 < g(q)): a step outside it falls back to regula
-    # falsi on the bracket, and every third step after the eighth to bisection, which
-    # is geometric (sqrt(p q), or q/1024 from p = 0) so that a minimiser in the
-    # boundary layer l_B ~ Dq/Dw << 1 just after contact is reached in a few steps.
-    act = ok.copy()
-    x0, g0, x1, g1 = p.copy(), gp.copy(), q.copy(), gq.copy()
-    # warm start of the fixed point: the root at the nearest grid point
-    s_cur = None if sg is None else sg[rows, k].copy()
-    for it in range(200):
-        if not act.any():
-            break
-        ia = np.flatnonzero(act)
-        pa, qa, gpa, gqa = p[ia], q[ia], gp[ia], gq[ia]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            x = x1[ia] - g1[ia] * (x1[ia] - x0[ia]) / (g1[ia] - g0[ia])
-            xf = qa - gqa * (qa - pa) / (gqa - gpa)
-            # geometric in l_B near 0, in l_T = 1 - l_B near 1
-            bis0 = np.where(pa > 0, np.where(qa > 4 * pa, np.sqrt(pa * qa),
-                                             0.5 * (pa + qa)), qa / 1024.0)
-            up_, uq_ = 1.0 - qa, 1.0 - pa
-            bis1 = 1.0 - np.where(up_ > 0, np.where(uq_ > 4 * up_, np.sqrt(up_ * uq_),
-                                                    0.5 * (up_ + uq_)), uq_ / 1024.0)
-            bis = np.where(pa + qa < 1.0, bis0, bis1)
-        inside = (x > pa) & (x < qa) & np.isfinite(x)
-        x = np.where(inside, x, xf)
-        inside = (x > pa) & (x < qa) & np.isfinite(x)
-        x = np.where(inside, x, bis)
-        if it >= 8 and it % 3 == 2:   # slow case: force a bisection now and then
-            x = bis
-        s = _s_at(pair, th[ia], x, radius, None if s_cur is None else s_cur[ia])
-        if s is not None:
-            s_cur[ia] = s
-        gx = _dE_dl(pair, th[ia], x, s, radius, terms, nb)
-        neg = gx < 0
-        pos = gx > 0
-        p[ia] = np.where(neg, x, pa)
-        gp[ia] = np.where(neg, gx, gpa)
-        q[ia] = np.where(pos, x, qa)
-        gq[ia] = np.where(pos, gx, gqa)
-        step = np.abs(x - x1[ia])
-        x0[ia], g0[ia] = x1[ia], g1[ia]
-        x1[ia], g1[ia] = x, gx
-        lb[ia] = x
-        # relative to the distance from the nearer bound: the layers matter
-        tol_x = tol * np.minimum(x, 1.0 - x)
-        done = (gx == 0) | (q[ia] - p[ia] <= tol_x) | ((step <= tol_x) & (it > 0))
-        act[ia[done]] = False
-    if np.any(odd):
-        lb[odd] = lstar_odd
-    # Compare with the bounds (already on the grid): keep the global minimum.
-    s = _s_at(pair, th, lb, radius, s_cur)
-    E = energy_at(pair, th, lb, radius=radius, terms=terms, bending_filaments=nb, s=s)
-    # (a bound wins only by more than rounding: on a flat E the slope decided)
-    margin = 64 * _EPS * np.abs(E)
-    lb = np.where(Eg[:, 0] < E - margin, 0.0, lb)
-    E = np.where(Eg[:, 0] < E - margin, Eg[:, 0], E)
-    lb = np.where(Eg[:, -1] < E - margin, 1.0, lb)
-    return lb
+    """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th (after contact),
+    and the fixed-point root there (None when frozen): see :mod:`model.minimise`."""
+    return minimise_bundle(pair, th, radius, terms, nb, tol, dense=lambda t, lo, hi:
+                           _dense_minimise(pair, t, lo, hi, radius, terms, nb))
 
 
 def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
@@ -429,16 +288,13 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
         iz = np.flatnonzero(zero)
         tiny = np.array([1e-9])
         out["l_B"][iz] = 1.0 if radius == "frozen" else _minimise(pair, tiny, radius,
-                                                                  terms, nb)[0]
+                                                                  terms, nb)[0][0]
         out["stretch"][iz] = pair.lambda0
         out["R"][iz] = R_frozen
     ia = np.flatnonzero(contact & ~zero)
     if ia.size:
         t = th[ia]
-        # chunks keep the (angles x grid) work arrays in cache
-        lb = np.concatenate([_minimise(pair, t[i:i + _CHUNK], radius, terms, nb, tol)
-                             for i in range(0, t.size, _CHUNK)])
-        s = _s_at(pair, t, lb, radius)
+        lb, s = _minimise(pair, t, radius, terms, nb, tol)
         st = helix_state(pair, t, lb, radius=radius, s=s)
         comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
         Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,

@@ -1,0 +1,460 @@
+"""The global minimiser of E_tot over the bundle length after contact.
+
+:func:`minimise_bundle` finds, at each twist angle, the l_B in [0, 1] that minimises
+E_tot (grid, bracket, safeguarded secant on dE/dl_B, bound comparison: see the Notes
+of :func:`model.solve`). It works in real arithmetic on the energy, its slope
+dE/dl_B written out by hand (through the consistent-radius fixed point by implicit
+differentiation, dE/dl_B = dE/dl_B|_s + dE/ds ds/dl_B with ds/dl_B = -G_l/G_s) and
+the fixed point's Newton iteration, every quantity that depends on theta alone
+computed once per angle. The grid is swept in blocks of a few thousand values:
+numpy's temporaries then stay small enough to be recycled by the allocator instead
+of being mapped and faulted in afresh for every operation.
+
+The formulas are those of :mod:`model.kinematics` and :mod:`model.energy` (which
+stay the reference and carry the complex-step torque); tests check the two against
+each other and against an independent high-precision evaluation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["GRID", "minimise_bundle"]
+
+#: Uniform nodes of the bracketing grid over l_B in [0, 1] (both bounds included).
+GRID = 33
+_EPS = np.finfo(float).eps
+_TINY = 1e-300
+# Grid values evaluated together: below the allocator's trim threshold (~128 KiB of
+# float64), so that a block's temporaries are reused, not mapped and faulted in anew.
+_BLOCK = 6000
+
+
+class _Const:
+    """The pair's scalars, the options and the derived constants, in one place."""
+
+    def __init__(self, pair, radius, terms, nb):
+        self.pair = pair
+        self.W, self.L, self.R0 = pair.W, pair.L, pair.R0
+        self.lam0, self.b, self.muV = pair.lambda0, pair.strain0, pair.muV
+        self.g0 = pair.gap0
+        self.c = 0.25 / pair.R0 ** 2
+        self.g0l = self.g0 / self.lam0
+        self.frozen = radius == "frozen"
+        self.Rf = pair.R0 / math.sqrt(self.lam0)
+        self.sf = math.sqrt(self.g0 / self.lam0)
+        self.thf = 2.0 * math.atan2(self.sf, 2.0 * self.Rf)
+        self.Dwf = self.sf / self.L
+        self.kt = 0.5 * self.muV * (pair.R0 / pair.L0) ** 2 if "twist" in terms else 0.0
+        self.stretch = "stretch" in terms
+        self.kb = nb * 0.375 * self.muV * self.lam0 if "bend" in terms else 0.0
+        self.kc = 0.5 * self.muV * self.lam0 if "contact" in terms else 0.0
+        self.shape = bool(self.kb or self.kc)
+
+    # --- the consistent fixed point's bracket (kinematics._solve_s) -------------
+    def s_hi(self, th):
+        """Upper end of the fixed point's bracket at each angle (see _solve_s)."""
+        W, L, lam0 = self.W, self.L, self.lam0
+        lam_hi = lam0 * (1.0 + W / L + self.R0 * (th + np.pi) / L)
+        hi = np.minimum(np.sqrt(np.maximum(self.g0 + W * W * (lam_hi - lam0), 0.0)
+                                / lam_hi), W)
+        if self.g0 > 0:
+            s_geo = W * np.sin(0.5 * np.minimum(th, np.pi))
+            hi = np.where(th < np.pi, np.maximum(np.minimum(hi, s_geo), self.sf), hi)
+        return hi
+
+
+def _state(k, th, x, s):
+    """R, theta_c, Dq, Dw, l_T, A, B, lambda - lambda0 at (theta, l_B, s), real."""
+    L = k.L
+    if s is None:
+        R, thc, Dw = k.Rf, k.thf, k.Dwf
+        Dq = (k.Rf / L) * (th - k.thf)
+    else:
+        R = 0.5 * np.sqrt((k.W - s) * (k.W + s))
+        thc = 2.0 * np.arctan(s / (2.0 * R))
+        Dq = R * (th - thc) / L
+        Dw = s / L
+    lT = 1.0 - x
+    Dw2 = Dw * Dw
+    Dq2 = Dq * Dq
+    A = np.sqrt(lT * lT + Dw2)
+    B = np.sqrt(x * x + Dq2)
+    # (a denominator vanishes only with its numerator: Dw = l_T = 0, Dq = l_B = 0)
+    d = k.lam0 * (Dw2 / np.maximum(A + lT, _TINY) + Dq2 / np.maximum(B + x, _TINY))
+    return R, thc, Dq, Dw, lT, A, B, d
+
+
+def _residual(k, th, x, s):
+    """G(s) and dG/ds of kinematics._residual, real, with the state at s."""
+    st = R, thc, Dq, Dw, lT, A, B, d = _state(k, th, x, s)
+    L, lam0 = k.L, k.lam0
+    lam = lam0 + d
+    G = (k.g0l - s * s) * k.c + d / (lam0 * lam)
+    Dqs = -(s * (th - thc) / (4.0 * R) + 1.0) / L
+    As = s / (L * L * np.maximum(A, _TINY))
+    Bs = Dq * Dqs / np.maximum(B, _TINY)
+    Gs = -2.0 * k.c * s + lam0 * (As + Bs) / (lam * lam)
+    return G, Gs, st
+
+
+def _fixed_point(k, th, x, s, hi, *, maxiter=60):
+    """Root s of the consistent fixed point at 1-D (th, x), from s in [lo, hi].
+
+    The iteration of kinematics._solve_s: Newton safeguarded by bisection on the
+    bracket, stopping per value once a step is below 1e-9 relative (the next error
+    is then at rounding) or the bracket has collapsed. Returns s and the state at it.
+    """
+    s = np.array(s, dtype=float)
+    lo = np.full(s.shape, k.sf)
+    hi = np.array(np.broadcast_to(hi, s.shape), dtype=float)
+    idx = None
+    t_, x_, s_, lo_, hi_ = th, x, s, lo, hi
+    for _ in range(maxiter):
+        G, Gs, _st = _residual(k, t_, x_, s_)
+        lo_ = np.where(G >= 0, s_, lo_)
+        hi_ = np.where(G <= 0, s_, hi_)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            new = s_ - G / Gs
+        bad = ~((new >= lo_) & (new <= hi_))          # NaN fails both: bisect
+        new = np.where(bad, 0.5 * (lo_ + hi_), new)
+        done = ((~bad & (np.abs(new - s_) <= 1e-9 * np.abs(new)))
+                | (hi_ - lo_ <= 8 * _EPS * hi_) | (G == 0))
+        if idx is None:
+            s[:] = new
+            lo, hi = lo_, hi_
+        else:
+            s[idx] = new
+            lo[idx], hi[idx] = lo_, hi_
+        if done.all():
+            break
+        keep = np.flatnonzero(~done)
+        idx = keep if idx is None else idx[keep]
+        t_, x_, s_, lo_, hi_ = th[idx], x[idx], s[idx], lo[idx], hi[idx]
+    return s, _state(k, th, x, s)
+
+
+def _guess(k, th, x, hi):
+    """Start of the fixed point: the frozen stretch and one explicit pass (as in
+    kinematics._solve_s), clipped to the bracket."""
+    W, L, lam0 = k.W, k.L, k.lam0
+    Dq = (k.Rf / L) * (th - k.thf)
+    lT = 1.0 - x
+    A = np.sqrt(lT * lT + k.Dwf ** 2)
+    B = np.sqrt(x * x + Dq * Dq)
+    dlam = lam0 * (A + B) - lam0
+    s = np.clip(np.sqrt(np.maximum(k.g0 + W * W * dlam, 0.0) / (lam0 + dlam)), k.sf, hi)
+    d = _state(k, th, x, s)[-1]
+    return np.clip(np.sqrt(np.maximum(k.g0 + W * W * d, 0.0) / (lam0 + d)), k.sf, hi)
+
+
+def _energy(k, th2, st):
+    """E_tot (J) from a state; th2 = theta^2."""
+    R, thc, Dq, Dw, lT, A, B, d = st
+    lam = k.lam0 + d
+    E = k.kt * th2 / lam if k.kt else 0.0
+    if k.stretch:
+        b = k.b
+        a = b + d
+        apb = a + b
+        E = E + k.muV * d * (3.0 * apb + apb * apb + 2.0 * a * b + a * b * apb) \
+            / (lam * k.lam0)
+    if k.shape:
+        D2 = Dq * Dq
+        Phi = D2 * D2 / np.maximum(B * B * B, _TINY)
+        if k.kb:
+            E = E + k.kb * Phi
+        if k.kc:
+            a = k.b + d
+            sig = a * (3.0 + a * (3.0 + a)) / lam
+            E = E + k.kc * sig * sig * Phi / lam
+    return E
+
+
+def _slope(k, th, th2, x, s, st, *, noise=False):
+    """dE/dl_B along the fixed point (J), and ds/dl_B (None when frozen).
+
+    With ``noise`` also a bound of its rounding error: eps times the sum of the
+    magnitudes of the terms it adds (where |dE/dl_B| is below it, the slope is zero
+    to rounding and no iteration can place l_B better).
+    """
+    R, thc, Dq, Dw, lT, A, B, d = st
+    L, lam0 = k.L, k.lam0
+    lam = lam0 + d
+    a = k.b + d
+    lam2 = lam * lam
+    # dE/dlambda, term by term (lambda^3 - 1 and lambda^6 - 1 as a times a sum)
+    El = []
+    if k.kt:
+        El.append(-k.kt * th2 / lam2)
+    if k.stretch:
+        El.append(2.0 * k.muV * a * (lam2 + lam + 1.0) / lam2)
+    Bm = np.maximum(B, _TINY)
+    if k.shape:
+        D2 = Dq * Dq
+        Phi = D2 * D2 / np.maximum(B * B * B, _TINY)
+        EP = k.kb
+        if k.kc:
+            sig = a * (3.0 + a * (3.0 + a)) / lam
+            EP = EP + k.kc * sig * sig / lam
+            El.append(k.kc * Phi * 3.0 * a * (1.0 + lam * (1.0 + lam * (
+                1.0 + lam * (1.0 + lam * (1.0 + lam))))) / (lam2 * lam2))
+        Px = -3.0 * Phi * x / (Bm * Bm)               # dPhi/dl_B at fixed s
+    Elam = El[0] if len(El) == 1 else sum(El)
+    # d lambda/d l_B at fixed s: lambda0 (l_B/B - l_T/A), free of cancellation
+    if k.frozen and k.Dwf == 0.0:
+        lx = -lam0 * Dq * Dq / (Bm * (B + x))          # A = l_T: d|l_T|/dl_B = -1
+    else:
+        xDw, lDq = x * Dw, lT * Dq
+        lx = lam0 * (xDw - lDq) * (xDw + lDq) / np.maximum(A * B * (x * A + lT * B), _TINY)
+    sx = None
+    if not k.frozen:
+        Dqs = -(s * (th - thc) / (4.0 * R) + 1.0) / L
+        lrs = lam0 * (s / (L * L * A) + Dq * Dqs / Bm)     # d lambda/ds at fixed l_B
+        Gs = -2.0 * k.c * s + lrs / lam2
+        sx = -(lx / lam2) / Gs
+        lx_s = lrs * sx
+        lx = lx + lx_s
+        if k.shape:
+            Px_s = Dq * D2 * Dqs * (4.0 * x * x + D2) / np.maximum(B ** 5, _TINY) * sx
+            Px = Px + Px_s
+    g = Elam * lx
+    if k.shape:
+        g = g + EP * Px
+    if not noise:
+        return g, sx
+    mag = sum(np.abs(e) for e in El) * (np.abs(lx) + (0.0 if sx is None else 2 * np.abs(lx_s)))
+    if k.shape:
+        mag = mag + np.abs(EP) * (np.abs(Px) + (0.0 if sx is None else 2 * np.abs(Px_s)))
+    return g, sx, 32 * _EPS * mag
+
+
+def _boundary_estimates(k, th):
+    """Closed-form l_B = Dq/(Dq + Dw) (eq. LB) with the radius of l_B = 0, and
+    l_T = Dw/(Dq + Dw) with the radius of l_B = 1 (solve._boundary_layer_estimate)."""
+    out = []
+    for x0, pick in ((0.0, 0), (1.0, 1)):
+        x = np.full(th.shape, x0)
+        if k.frozen:
+            st = _state(k, th, x, None)
+        else:
+            hi = k.s_hi(th)
+            st = _fixed_point(k, th, x, _guess(k, th, x, hi), hi)[1]
+        Dq, Dw = st[2], st[3]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = (Dq if pick == 0 else Dw) / (Dq + Dw)
+        r = np.broadcast_to(r, th.shape)
+        out.append(np.where(np.isfinite(r), r, 0.5))
+    return out
+
+
+def _nodes(k, th):
+    """The grid's nodes (n, N): GRID uniform values plus three around the closed-form
+    minimiser l_B = Dq/(Dq + Dw) when it falls inside the first cell and three around
+    l_T = Dw/(Dq + Dw) in the last (points outside the cell refine it instead)."""
+    n = th.size
+    h = 1.0 / (GRID - 1)
+    fill = h * np.array([0.25, 0.5, 0.75])
+    est0, est1 = _boundary_estimates(k, th)
+    lo_pts = est0[:, None] * np.array([0.25, 1.0, 4.0])
+    lo_pts = np.sort(np.where((lo_pts > 0) & (lo_pts < h), lo_pts, fill), axis=1)
+    hi_pts = est1[:, None] * np.array([4.0, 1.0, 0.25])
+    hi_pts = 1.0 - np.sort(np.where((hi_pts > 0) & (hi_pts < h), hi_pts, fill[::-1]),
+                           axis=1)[:, ::-1]
+    LG = np.empty((n, GRID + 6))
+    LG[:, 0] = 0.0
+    LG[:, 1:4] = lo_pts
+    LG[:, 4:GRID + 2] = np.linspace(0.0, 1.0, GRID)[1:-1]
+    LG[:, GRID + 2:GRID + 5] = hi_pts
+    LG[:, -1] = 1.0
+    return LG
+
+
+def _grid(k, th, LG):
+    """E on the grid, block by block; per angle the best node (ranked by E, or where
+    E is flat to rounding by the sign of the slope), E and s at both bounds and s at
+    the best node and its neighbours."""
+    n, N = LG.shape
+    best = np.empty(n, dtype=np.intp)
+    E_ends = np.empty((n, 2))
+    s_at = None if k.frozen else np.empty((n, 5))     # nodes 0, k-1, k, k+1, N-1
+    rows = max(1, _BLOCK // N)
+    for i in range(0, n, rows):
+        t = th[i:i + rows, None]
+        x = LG[i:i + rows]
+        if k.frozen:
+            sb = None
+            st = _state(k, t, x, None)
+        else:
+            T = np.repeat(t, N, axis=1).ravel()
+            X = x.ravel()
+            hi = np.repeat(k.s_hi(t), N, axis=1).ravel()
+            sb, st = _fixed_point(k, T, X, _guess(k, T, X, hi), hi)
+            sb = sb.reshape(x.shape)
+            st = tuple(np.reshape(v, x.shape) if np.ndim(v) else v for v in st)
+        Eg = _energy(k, t * t, st)
+        kb = np.argmin(Eg, axis=1)
+        r = np.arange(kb.size)
+        # At tiny twist E(l_B) can be flat to rounding over the grid (its
+        # l_B-dependence scales with theta^2 relative to E): energies no longer rank
+        # the nodes, but the slope keeps full relative precision, so such rows take
+        # the node where dE/dl_B first turns from - to +.
+        Emin = Eg[r, kb]
+        tie = np.abs(Eg - Emin[:, None]) <= 64 * _EPS * np.abs(Emin[:, None])
+        flat = np.flatnonzero(tie.sum(axis=1) > 3)
+        if flat.size:
+            T = np.repeat(t[flat], N, axis=1)
+            X = x[flat]
+            S = None if sb is None else sb[flat]
+            gg = _slope(k, T, T * T, X, S, _state(k, T, X, S))[0]
+            turn = (gg[:, :-1] < 0) & (gg[:, 1:] >= 0)
+            kb[flat] = np.where(turn.any(axis=1), np.argmax(turn, axis=1) + 1,
+                                np.where(gg[:, 0] >= 0, 0, N - 1))
+        best[i:i + rows] = kb
+        E_ends[i:i + rows, 0] = Eg[:, 0]
+        E_ends[i:i + rows, 1] = Eg[:, -1]
+        if sb is not None:
+            s_at[i:i + rows] = np.stack([sb[:, 0], sb[r, np.maximum(kb - 1, 0)], sb[r, kb],
+                                         sb[r, np.minimum(kb + 1, N - 1)], sb[:, -1]],
+                                        axis=1)
+    return best, E_ends, s_at
+
+
+def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
+    """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th after contact.
+
+    Parameters
+    ----------
+    pair : FilamentPair
+    th : (n,) ndarray, rad, angles after contact (theta > theta_c, theta > 0)
+    radius, terms, nb : as for :func:`model.solve` (validated)
+    tol : float, relative tolerance of l_B (relative to its distance from the
+        nearer bound)
+    dense : callable, the fallback search dense(th, lo, hi) -> l_B of a grid cell
+        holding a second extremum
+
+    Returns
+    -------
+    l_B : (n,) ndarray
+    s : (n,) ndarray or None, m, the fixed-point root L Dw at (th, l_B) (None when
+        frozen)
+    """
+    k = _Const(pair, radius, terms, nb)
+    n = th.size
+    rows = np.arange(n)
+    LG = _nodes(k, th)
+    N = LG.shape[1]
+    k_best, E_ends, s_at = _grid(k, th, LG)
+    th2 = th * th
+
+    def g_at(idx, col):
+        x = LG[rows, idx]
+        s = None if s_at is None else s_at[:, col]
+        return _slope(k, th, th2, x, s, _state(k, th, x, s))[0]
+
+    kk = k_best
+    gk = g_at(kk, 2)
+    kp = np.minimum(kk + 1, N - 1)
+    km = np.maximum(kk - 1, 0)
+    # Bracket a sign change of dE/dl_B, - then +, between the best grid point and the
+    # neighbour its slope points to (one more derivative).
+    up = gk < 0
+    nxt = np.where(up, kp, km)
+    if s_at is not None:
+        s_at[:, 1] = np.where(up, s_at[:, 3], s_at[:, 1])
+    g_next = g_at(nxt, 1)
+    lk, lkp, lkm = LG[rows, kk], LG[rows, kp], LG[rows, km]
+    p = np.where(up, lk, lkm)
+    q = np.where(up, lkp, lk)
+    gp = np.where(up, gk, g_next)
+    gq = np.where(up, g_next, gk)
+    at0 = (kk == 0) & (gk >= 0)                 # minimum on the lower bound
+    at1 = (kk == N - 1) & (gk <= 0)             # minimum on the upper bound
+    exact = (gk == 0) & ~at0 & ~at1
+    ok = (gp < 0) & (gq > 0) & ~at0 & ~at1 & ~exact & (q > p)
+    odd = ~ok & ~at0 & ~at1 & ~exact
+    lb = np.where(at0, 0.0, np.where(at1, 1.0, np.where(exact, lk, 0.5 * (p + q))))
+    s_cur = None if s_at is None else s_at[:, 2].copy()
+    sx_cur = None
+    hi_row = None if k.frozen else k.s_hi(th)
+    # Secant on dE/dl_B through the two latest iterates (superlinear), safeguarded by
+    # the bracket [p, q] (g(p) < 0 < g(q)): a step outside it falls back to regula
+    # falsi on the bracket, and every third step after the eighth to bisection, which
+    # is geometric (sqrt(p q), or q/1024 from p = 0) so that a minimiser in the
+    # boundary layer l_B ~ Dq/Dw << 1 just after contact is reached in a few steps.
+    # A value stops once the bracket or the step is below tol (relative to the
+    # distance from the nearer bound) or its slope is zero to rounding.
+    act = np.flatnonzero(ok)
+    x0, g0, x1, g1 = p[act], gp[act], q[act], gq[act]
+    xs_prev = lk[act]                                   # where s_cur was solved
+    for it in range(200):
+        if not act.size:
+            break
+        pa, qa, gpa, gqa = p[act], q[act], gp[act], gq[act]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x = x1 - g1 * (x1 - x0) / (g1 - g0)
+            xf = qa - gqa * (qa - pa) / (gqa - gpa)
+            # geometric in l_B near 0, in l_T = 1 - l_B near 1
+            bis0 = np.where(pa > 0, np.where(qa > 4 * pa, np.sqrt(pa * qa),
+                                             0.5 * (pa + qa)), qa / 1024.0)
+            up_, uq_ = 1.0 - qa, 1.0 - pa
+            bis1 = 1.0 - np.where(up_ > 0, np.where(uq_ > 4 * up_, np.sqrt(up_ * uq_),
+                                                    0.5 * (up_ + uq_)), uq_ / 1024.0)
+            bis = np.where(pa + qa < 1.0, bis0, bis1)
+        inside = (x > pa) & (x < qa)                    # NaN is outside
+        x = np.where(inside, x, xf)
+        inside = (x > pa) & (x < qa)
+        x = np.where(inside, x, bis)
+        if it >= 8 and it % 3 == 2:   # slow case: force a bisection now and then
+            x = bis
+        t = th[act]
+        if k.frozen:
+            s = None
+        else:
+            s0 = s_cur[act]
+            if sx_cur is not None:       # first-order predictor along the fixed point
+                s0 = s0 + sx_cur * (x - xs_prev)
+            hi = hi_row[act]
+            s, st = _fixed_point(k, t, x, np.clip(s0, k.sf, hi), hi)
+            s_cur[act] = s
+        if k.frozen:
+            st = _state(k, t, x, None)
+        gx, sx, noise = _slope(k, t, th2[act], x, s, st, noise=True)
+        neg = gx < 0
+        pos = gx > 0
+        p[act] = np.where(neg, x, pa)
+        gp[act] = np.where(neg, gx, gpa)
+        q[act] = np.where(pos, x, qa)
+        gq[act] = np.where(pos, gx, gqa)
+        step = np.abs(x - x1)
+        lb[act] = x
+        tol_x = tol * np.minimum(x, 1.0 - x)
+        done = ((np.abs(gx) <= noise) | (q[act] - p[act] <= tol_x)
+                | ((step <= tol_x) & (it > 0)))
+        keep = ~done
+        act = act[keep]
+        x0, g0, x1, g1 = x1[keep], g1[keep], x[keep], gx[keep]
+        if sx is not None:
+            sx_cur, xs_prev = sx[keep], x[keep]
+    if np.any(odd):
+        # A second local extremum inside one grid cell: search that cell densely.
+        lb[odd] = dense(th[odd], lkm[odd], lkp[odd])
+    # Compare with the bounds (already on the grid): keep the global minimum.
+    if k.frozen:
+        s = None
+        st = _state(k, th, lb, None)
+    else:
+        s, st = _fixed_point(k, th, lb, np.clip(s_cur, k.sf, hi_row), hi_row)
+    E = _energy(k, th2, st)
+    # (a bound wins only by more than rounding: on a flat E the slope decided)
+    margin = 64 * _EPS * np.abs(E)
+    low = E_ends[:, 0] < E - margin
+    lb = np.where(low, 0.0, lb)
+    E = np.where(low, E_ends[:, 0], E)
+    high = E_ends[:, 1] < E - margin
+    lb = np.where(high, 1.0, lb)
+    if s is not None:
+        s = np.where(low, s_at[:, 0], np.where(high, s_at[:, 4], s))
+    return lb, s
