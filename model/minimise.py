@@ -66,6 +66,13 @@ class _Const:
         return hi
 
 
+def _nz(v):
+    """v with exact zeros replaced by a tiny number of either sign's magnitude: for a
+    denominator that vanishes only with its numerator (and B may be negative: at
+    l_B = 0 it is Dq, the analytic branch)."""
+    return np.where(v == 0, _TINY, v)
+
+
 def _state(k, th, x, s):
     """R, theta_c, Dq, Dw, l_T, A, B, lambda - lambda0 at (theta, l_B, s), real."""
     L = k.L
@@ -82,8 +89,11 @@ def _state(k, th, x, s):
     Dq2 = Dq * Dq
     A = np.sqrt(lT * lT + Dw2)
     B = np.sqrt(x * x + Dq2)
+    if not np.all(x):
+        # at l_B = 0, B = Dq (kinematics._helix_terms: the analytic branch)
+        B = np.where(x == 0, Dq, B)
     # (a denominator vanishes only with its numerator: Dw = l_T = 0, Dq = l_B = 0)
-    d = k.lam0 * (Dw2 / np.maximum(A + lT, _TINY) + Dq2 / np.maximum(B + x, _TINY))
+    d = k.lam0 * (Dw2 / np.maximum(A + lT, _TINY) + Dq2 / _nz(B + x))
     return R, thc, Dq, Dw, lT, A, B, d
 
 
@@ -95,7 +105,7 @@ def _residual(k, th, x, s):
     G = (k.g0l - s * s) * k.c + d / (lam0 * lam)
     Dqs = -(s * (th - thc) / (4.0 * R) + 1.0) / L
     As = s / (L * L * np.maximum(A, _TINY))
-    Bs = Dq * Dqs / np.maximum(B, _TINY)
+    Bs = Dq * Dqs / _nz(B)
     Gs = -2.0 * k.c * s + lam0 * (As + Bs) / (lam * lam)
     return G, Gs, st
 
@@ -163,7 +173,7 @@ def _energy(k, th2, st):
             / (lam * k.lam0)
     if k.shape:
         D2 = Dq * Dq
-        Phi = D2 * D2 / np.maximum(B * B * B, _TINY)
+        Phi = D2 * D2 / _nz(B * B * B)
         if k.kb:
             E = E + k.kb * Phi
         if k.kc:
@@ -191,10 +201,10 @@ def _slope(k, th, th2, x, s, st, *, noise=False):
         El.append(-k.kt * th2 / lam2)
     if k.stretch:
         El.append(2.0 * k.muV * a * (lam2 + lam + 1.0) / lam2)
-    Bm = np.maximum(B, _TINY)
+    Bm = _nz(B)
     if k.shape:
         D2 = Dq * Dq
-        Phi = D2 * D2 / np.maximum(B * B * B, _TINY)
+        Phi = D2 * D2 / _nz(B * B * B)
         EP = k.kb
         if k.kc:
             sig = a * (3.0 + a * (3.0 + a)) / lam
@@ -208,7 +218,7 @@ def _slope(k, th, th2, x, s, st, *, noise=False):
         lx = -lam0 * Dq * Dq / (Bm * (B + x))          # A = l_T: d|l_T|/dl_B = -1
     else:
         xDw, lDq = x * Dw, lT * Dq
-        lx = lam0 * (xDw - lDq) * (xDw + lDq) / np.maximum(A * B * (x * A + lT * B), _TINY)
+        lx = lam0 * (xDw - lDq) * (xDw + lDq) / _nz(A * B * (x * A + lT * B))
     sx = None
     if not k.frozen:
         Dqs = -(s * (th - thc) / (4.0 * R) + 1.0) / L
@@ -218,7 +228,7 @@ def _slope(k, th, th2, x, s, st, *, noise=False):
         lx_s = lrs * sx
         lx = lx + lx_s
         if k.shape:
-            Px_s = Dq * D2 * Dqs * (4.0 * x * x + D2) / np.maximum(B ** 5, _TINY) * sx
+            Px_s = Dq * D2 * Dqs * (4.0 * x * x + D2) / _nz(B ** 5) * sx
             Px = Px + Px_s
     g = Elam * lx
     if k.shape:
@@ -248,6 +258,197 @@ def _boundary_estimates(k, th):
         r = np.broadcast_to(r, th.shape)
         out.append(np.where(np.isfinite(r), r, 0.5))
     return out
+
+
+class _Block:
+    """In-place evaluation of the state and E on one block of grid values.
+
+    The same arithmetic as :func:`_state` and :func:`_energy`, written into buffers
+    allocated once per block: with a fresh temporary for every operation numpy
+    spends three quarters of its time on the allocator here.
+    """
+
+    def __init__(self, k, t, x):
+        self.k = k
+        self.t = t                                   # (rows, 1)
+        self.x = x                                   # (rows, N)
+        sh = x.shape
+        self.lT = 1.0 - x
+        self.x2 = x * x
+        self.lT2 = self.lT * self.lT
+        self.zero = None if np.all(x) else (x == 0)
+        self.R, self.thc, self.Dq, self.Dw, self.A, self.B, self.d = (
+            np.empty(sh) for _ in range(7))
+        self.Dq2, self.Dw2, self.t1, self.t2, self.t3 = (np.empty(sh) for _ in range(5))
+
+    def state(self, s):
+        """Fill R, thc, Dq, Dw, A, B, d (and Dq^2, Dw^2) at s (None: frozen)."""
+        k, t, x, lT = self.k, self.t, self.x, self.lT
+        R, thc, Dq, Dw, A, B, d = self.R, self.thc, self.Dq, self.Dw, self.A, self.B, self.d
+        Dq2, Dw2, t1 = self.Dq2, self.Dw2, self.t1
+        if s is None:
+            Dq[...] = (k.Rf / k.L) * (t - k.thf)
+            Dw[...] = k.Dwf
+        else:
+            np.subtract(k.W, s, out=R)
+            np.add(k.W, s, out=t1)
+            R *= t1
+            np.sqrt(R, out=R)
+            R *= 0.5
+            np.divide(s, R, out=thc)
+            thc *= 0.5
+            np.arctan(thc, out=thc)
+            thc *= 2.0
+            np.subtract(t, thc, out=Dq)
+            Dq *= R
+            Dq *= 1.0 / k.L
+            np.multiply(s, 1.0 / k.L, out=Dw)
+        np.multiply(Dw, Dw, out=Dw2)
+        np.multiply(Dq, Dq, out=Dq2)
+        np.add(self.lT2, Dw2, out=A)
+        np.sqrt(A, out=A)
+        np.add(self.x2, Dq2, out=B)
+        np.sqrt(B, out=B)
+        if self.zero is not None:
+            # at l_B = 0, B = Dq (kinematics._helix_terms: the analytic branch)
+            B[self.zero] = np.broadcast_to(Dq, B.shape)[self.zero]
+        np.add(A, lT, out=t1)
+        np.maximum(t1, _TINY, out=t1)
+        np.divide(Dw2, t1, out=d)
+        np.add(B, x, out=t1)
+        t1[t1 == 0] = _TINY
+        np.divide(Dq2, t1, out=t1)
+        d += t1
+        d *= k.lam0
+
+    def newton(self, s, hi):
+        """One Newton step of the fixed point from the state at s (filled), in place;
+        returns |step| (a buffer)."""
+        k, t = self.k, self.t
+        R, thc, Dq, A, B, d = self.R, self.thc, self.Dq, self.A, self.B, self.d
+        t1, t2, t3 = self.t1, self.t2, self.t3
+        lam = t3
+        np.add(d, k.lam0, out=lam)
+        np.multiply(s, s, out=t1)                      # G
+        np.subtract(k.g0l, t1, out=t1)
+        t1 *= k.c
+        np.divide(d, lam, out=t2)
+        t2 *= 1.0 / k.lam0
+        t1 += t2
+        np.subtract(t, thc, out=t2)                    # -L dDq/ds
+        t2 *= s
+        t2 /= R
+        t2 *= 0.25
+        t2 += 1.0
+        t2 *= Dq
+        R[...] = B                                     # (R is recomputed from s)
+        R[R == 0] = _TINY
+        t2 /= R                                        # -L dB/ds
+        np.maximum(A, _TINY, out=R)
+        np.divide(s, R, out=R)
+        R *= 1.0 / k.L                                 # L dA/ds
+        R -= t2
+        R *= k.lam0 / k.L
+        R /= lam
+        R /= lam
+        np.multiply(s, -2.0 * k.c, out=t2)
+        R += t2                                        # dG/ds
+        np.divide(t1, R, out=t1)                       # the step G / G_s
+        s -= t1
+        _clip(s, k.sf, hi)
+        np.abs(t1, out=t1)
+        return t1
+
+    def energy(self):
+        """E_tot (J) from the state (a new array)."""
+        k, d, t1, t2, t3 = self.k, self.d, self.t1, self.t2, self.t3
+        lam = t3
+        np.add(d, k.lam0, out=lam)
+        E = np.zeros(d.shape)
+        if k.kt:
+            np.divide(k.kt * self.t * self.t, lam, out=E)
+        if k.stretch:
+            b = k.b
+            # P = 3(a + b) + (a + b)^2 + 2ab + ab(a + b), a = b + d (energy.py)
+            np.add(d, 2.0 * b, out=t1)                 # a + b
+            np.add(t1, 3.0, out=t2)
+            t2 *= t1                                   # 3(a+b) + (a+b)^2
+            t1 += 2.0
+            t1 *= b                                    # b (2 + a + b)
+            np.add(d, b, out=self.R)                   # a  (R is free here)
+            t1 *= self.R
+            t1 += t2                                   # P
+            t1 *= d
+            t1 /= lam
+            t1 *= k.muV / k.lam0
+            E += t1
+        if k.shape:
+            Phi = self.t2
+            np.multiply(self.B, self.B, out=Phi)
+            Phi *= self.B
+            Phi[Phi == 0] = _TINY
+            np.divide(self.Dq2, Phi, out=Phi)
+            Phi *= self.Dq2
+            if k.kb:
+                np.multiply(Phi, k.kb, out=t1)
+                E += t1
+            if k.kc:
+                a = self.R
+                np.add(d, k.b, out=a)
+                np.add(a, 3.0, out=t1)                 # sig = a (3 + a (3 + a)) / lam
+                t1 *= a
+                t1 += 3.0
+                t1 *= a
+                t1 /= lam
+                t1 *= t1
+                t1 *= Phi
+                t1 /= lam
+                t1 *= k.kc
+                E += t1
+        return E
+
+
+def _block_energy(k, t, x):
+    """E and the fixed-point roots (None when frozen) on a block of grid values."""
+    blk = _Block(k, t, x)
+    if k.frozen:
+        blk.state(None)
+        return blk.energy(), None
+    hi = k.s_hi(t)
+    # start: the frozen stretch, then one explicit pass of the fixed point
+    # (kinematics._solve_s), then two Newton steps
+    s = _clip(_s_of_stretch(k, k.lam0 * ((np.sqrt(blk.lT2 + k.Dwf ** 2) - 1.0) + np.sqrt(
+        blk.x2 + ((k.Rf / k.L) * (t - k.thf)) ** 2))), k.sf, hi)
+    blk.state(s)
+    s = _clip(_s_of_stretch(k, blk.d), k.sf, hi)
+    for _ in range(2):
+        blk.state(s)
+        step = blk.newton(s, hi)
+    # where the second step was not below 1e-9 relative (quadratic convergence: the
+    # error is then at rounding), the general iteration
+    # (a NaN, from a start on a degenerate bound, fails the test too: bisection)
+    slow = np.flatnonzero(~(step <= 1e-9 * s))
+    if slow.size:
+        T = np.broadcast_to(t, x.shape).ravel()[slow]
+        X = x.ravel()[slow]
+        H = np.broadcast_to(hi, x.shape).ravel()[slow]
+        s0 = s.ravel()[slow]
+        s0 = np.where(np.isfinite(s0), s0, 0.5 * (k.sf + H))
+        s.ravel()[slow] = _fixed_point(k, T, X, s0, H)[0]
+    blk.state(s)
+    return blk.energy(), s
+
+
+def _s_of_stretch(k, dlam):
+    """s = L Dw = sqrt(W^2 - 4 R^2) at lambda = lambda0 + dlam (R = R0/sqrt(lambda))."""
+    return np.sqrt(np.maximum(k.g0 + k.W * k.W * dlam, 0.0) / (k.lam0 + dlam))
+
+
+def _clip(s, lo, hi):
+    """s clipped to [lo, hi] in place (np.clip's checks cost more than the work)."""
+    np.maximum(s, lo, out=s)
+    np.minimum(s, hi, out=s)
+    return s
 
 
 def _nodes(k, th):
@@ -284,17 +485,7 @@ def _grid(k, th, LG):
     for i in range(0, n, rows):
         t = th[i:i + rows, None]
         x = LG[i:i + rows]
-        if k.frozen:
-            sb = None
-            st = _state(k, t, x, None)
-        else:
-            T = np.repeat(t, N, axis=1).ravel()
-            X = x.ravel()
-            hi = np.repeat(k.s_hi(t), N, axis=1).ravel()
-            sb, st = _fixed_point(k, T, X, _guess(k, T, X, hi), hi)
-            sb = sb.reshape(x.shape)
-            st = tuple(np.reshape(v, x.shape) if np.ndim(v) else v for v in st)
-        Eg = _energy(k, t * t, st)
+        Eg, sb = _block_energy(k, t, x)
         kb = np.argmin(Eg, axis=1)
         r = np.arange(kb.size)
         # At tiny twist E(l_B) can be flat to rounding over the grid (its
@@ -395,20 +586,20 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
         pa, qa, gpa, gqa = p[act], q[act], gp[act], gq[act]
         with np.errstate(invalid="ignore", divide="ignore"):
             x = x1 - g1 * (x1 - x0) / (g1 - g0)
-            xf = qa - gqa * (qa - pa) / (gqa - gpa)
-            # geometric in l_B near 0, in l_T = 1 - l_B near 1
-            bis0 = np.where(pa > 0, np.where(qa > 4 * pa, np.sqrt(pa * qa),
-                                             0.5 * (pa + qa)), qa / 1024.0)
-            up_, uq_ = 1.0 - qa, 1.0 - pa
-            bis1 = 1.0 - np.where(up_ > 0, np.where(uq_ > 4 * up_, np.sqrt(up_ * uq_),
-                                                    0.5 * (up_ + uq_)), uq_ / 1024.0)
-            bis = np.where(pa + qa < 1.0, bis0, bis1)
-        inside = (x > pa) & (x < qa)                    # NaN is outside
-        x = np.where(inside, x, xf)
-        inside = (x > pa) & (x < qa)
-        x = np.where(inside, x, bis)
-        if it >= 8 and it % 3 == 2:   # slow case: force a bisection now and then
-            x = bis
+            inside = (x > pa) & (x < qa)                # NaN is outside
+            forced = it >= 8 and it % 3 == 2   # slow case: force a bisection now and then
+            if forced or not inside.all():
+                xf = qa - gqa * (qa - pa) / (gqa - gpa)
+                x = np.where(inside, x, xf)
+                inside = (x > pa) & (x < qa)
+                # geometric in l_B near 0, in l_T = 1 - l_B near 1
+                bis0 = np.where(pa > 0, np.where(qa > 4 * pa, np.sqrt(pa * qa),
+                                                 0.5 * (pa + qa)), qa / 1024.0)
+                up_, uq_ = 1.0 - qa, 1.0 - pa
+                bis1 = 1.0 - np.where(up_ > 0, np.where(uq_ > 4 * up_, np.sqrt(up_ * uq_),
+                                                        0.5 * (up_ + uq_)), uq_ / 1024.0)
+                bis = np.where(pa + qa < 1.0, bis0, bis1)
+                x = bis if forced else np.where(inside, x, bis)
         t = th[act]
         if k.frozen:
             s = None
