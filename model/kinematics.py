@@ -337,8 +337,9 @@ def helix_state(pair, theta, l_B, *, radius="consistent", s=None):
     theta = np.asarray(theta)
     l_B = np.asarray(l_B)
     if radius == "frozen":
+        # (np.sqrt: with a complex step in L the root is complex)
         s = np.full(np.broadcast_shapes(theta.shape, l_B.shape),
-                    math.sqrt(pair.gap0 / pair.lambda0))
+                    np.sqrt(pair.gap0 / pair.lambda0))
     else:
         if s is None:
             s = _solve_s(pair, np.real(theta), np.real(l_B))

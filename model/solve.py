@@ -50,6 +50,13 @@ class Solution:
     curvature : ndarray, 1/m, kappa = sin^2(beta)/R (eq. kappa; 0 before contact)
     contact : ndarray of bool, theta > theta_c (or theta_c = 0: in contact from the start;
         at theta = 0 the geometry is then the limit theta -> 0+)
+    L : ndarray, m, clamp distance at each angle (the pair's L throughout)
+    axial_force : ndarray, N, the reaction on the sliding clamp, d/dL of the elastic
+        energy at fixed theta (exact, envelope theorem: partial at the minimising l_B,
+        complex step in L through the fixed point). It counts the pre-stretch: at
+        theta = 0 it is the tension of the two straight filaments,
+        2 pi R0^2 mu (lambda0 - lambda0^-2) (eq. sig_N); E_tot itself is relative to
+        that state. Positive: the filaments pull the clamps together.
     theta_c : float, rad
     radius, terms, bending_filaments : how the solution was obtained
     pair : FilamentPair
@@ -69,6 +76,8 @@ class Solution:
     helix_angle: np.ndarray
     curvature: np.ndarray
     contact: np.ndarray
+    L: np.ndarray
+    axial_force: np.ndarray
     theta_c: float
     radius: str = "consistent"
     terms: tuple = ("twist", "stretch", "bend", "contact")
@@ -80,7 +89,30 @@ class Solution:
         return {"radius": self.radius, "terms": ",".join(self.terms),
                 "bending_filaments": str(self.bending_filaments),
                 "torque": "exact: envelope theorem, complex-step dE/dtheta at the "
-                          "minimising l_B"}
+                          "minimising l_B",
+                "axial_force": "exact: envelope theorem, complex-step dE/dL at the "
+                               "minimising l_B, pre-stretch tension included"}
+
+
+class _ComplexL:
+    """A pair's parameters with the clamp distance L + i h: a complex step in L through
+    the model's functions (which read only these attributes)."""
+
+    def __init__(self, pair, h):
+        self.R0, self.L0, self.W, self.mu = pair.R0, pair.L0, pair.W, pair.mu
+        self.V, self.muV, self.D0 = pair.V, pair.muV, pair.D0
+        self.L = pair.L + 1j * h
+        self.lambda0 = self.L / pair.L0
+        self.strain0 = pair.strain0 + 1j * h / pair.L0
+        # gap0 = (W - 2 R0)(W + 2 R0) + W^2 (L - L0)/L0: d/dL = W^2 / L0
+        self.gap0 = pair.gap0 + 1j * h * pair.W ** 2 / pair.L0
+
+
+def _prestretch_energy(pair):
+    """mu V f(lambda0), f(x) = x^2 + 2/x - 3 = (x - 1)^2 (x + 2)/x: the stretch energy of
+    the untwisted pair, which E_tot leaves out (J; complex with a complex L)."""
+    a = pair.strain0
+    return pair.muV * a * a * (pair.lambda0 + 2.0) / pair.lambda0
 
 
 def _components(pair, theta, lam, dlam, Dq, B, terms, nb):
@@ -260,9 +292,13 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
     n = th.size
     out = {k: np.zeros(n) for k in ("energy", "torque", "E_twist", "E_stretch",
                                     "E_bend", "E_contact", "l_B", "stretch", "R",
-                                    "helix_angle", "curvature")}
+                                    "helix_angle", "curvature", "axial_force")}
     contact = (th > thc) | (thc == 0.0)
     R_frozen = pair.R0 / np.sqrt(pair.lambda0)
+    # the axial force: complex step in L (the pre-stretch energy, left out of E_tot,
+    # added back: it carries the tension of the untwisted pair)
+    cp = _ComplexL(pair, _H)
+    E0c = _prestretch_energy(cp) if "stretch" in terms else 0.0
 
     # --- before contact: straight filaments -----------------------------------
     ib = np.flatnonzero(~contact)
@@ -274,6 +310,9 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
         lamc, dlamc = stretch_before_contact(pair, tc)
         Mc = sum(_components(pair, tc, lamc, dlamc, None, None, terms, nb))
         out["torque"][ib] = np.imag(Mc) / _H
+        lamc, dlamc = stretch_before_contact(cp, t + 0j)
+        Fc = sum(_components(cp, t + 0j, lamc, dlamc, None, None, terms, nb)) + E0c
+        out["axial_force"][ib] = np.imag(Fc) / _H
         for name, E in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps):
             out[name][ib] = E
         out["stretch"][ib] = lam
@@ -291,6 +330,7 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
                                                                   terms, nb)[0][0]
         out["stretch"][iz] = pair.lambda0
         out["R"][iz] = R_frozen
+        out["axial_force"][iz] = np.imag(E0c) / _H
     ia = np.flatnonzero(contact & ~zero)
     if ia.size:
         t = th[ia]
@@ -300,6 +340,9 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
         Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,
                        bending_filaments=nb, s=s)
         out["torque"][ia] = np.imag(Ec) / _H
+        Fc = energy_at(cp, t + 0j, lb, radius=radius, terms=terms,
+                       bending_filaments=nb, s=s) + E0c
+        out["axial_force"][ia] = np.imag(Fc) / _H
         for name, E in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps):
             out[name][ia] = E
         out["l_B"][ia] = lb
@@ -315,6 +358,7 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
     out["torque"] = out["torque"] * sign
     arrays = {k: v.reshape(shape) for k, v in out.items()}
     return Solution(theta=theta_in, L_B=arrays["l_B"] * pair.L,
+                    L=np.full(shape, pair.L),
                     contact=contact.reshape(shape), theta_c=thc, radius=radius,
                     terms=terms, bending_filaments=nb, pair=pair, **arrays)
 
