@@ -480,6 +480,7 @@ def _grid(k, th, LG):
     n, N = LG.shape
     best = np.empty(n, dtype=np.intp)
     E_ends = np.empty((n, 2))
+    E_nb = np.empty((n, 3))                           # nodes k-1, k, k+1
     s_at = None if k.frozen else np.empty((n, 5))     # nodes 0, k-1, k, k+1, N-1
     rows = max(1, _BLOCK // N)
     for i in range(0, n, rows):
@@ -506,11 +507,13 @@ def _grid(k, th, LG):
         best[i:i + rows] = kb
         E_ends[i:i + rows, 0] = Eg[:, 0]
         E_ends[i:i + rows, 1] = Eg[:, -1]
+        E_nb[i:i + rows] = np.stack([Eg[r, np.maximum(kb - 1, 0)], Eg[r, kb],
+                                     Eg[r, np.minimum(kb + 1, N - 1)]], axis=1)
         if sb is not None:
             s_at[i:i + rows] = np.stack([sb[:, 0], sb[r, np.maximum(kb - 1, 0)], sb[r, kb],
                                          sb[r, np.minimum(kb + 1, N - 1)], sb[:, -1]],
                                         axis=1)
-    return best, E_ends, s_at
+    return best, E_ends, E_nb, s_at
 
 
 def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
@@ -537,7 +540,7 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
     rows = np.arange(n)
     LG = _nodes(k, th)
     N = LG.shape[1]
-    k_best, E_ends, s_at = _grid(k, th, LG)
+    k_best, E_ends, E_nb, s_at = _grid(k, th, LG)
     th2 = th * th
 
     def g_at(idx, col):
@@ -561,6 +564,8 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
     q = np.where(up, lkp, lk)
     gp = np.where(up, gk, g_next)
     gq = np.where(up, g_next, gk)
+    Ep = np.where(up, E_nb[:, 1], E_nb[:, 0])
+    Eq = np.where(up, E_nb[:, 2], E_nb[:, 1])
     at0 = (kk == 0) & (gk >= 0)                 # minimum on the lower bound
     at1 = (kk == N - 1) & (gk <= 0)             # minimum on the upper bound
     exact = (gk == 0) & ~at0 & ~at1
@@ -585,7 +590,14 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
             break
         pa, qa, gpa, gqa = p[act], q[act], gp[act], gq[act]
         with np.errstate(invalid="ignore", divide="ignore"):
-            x = x1 - g1 * (x1 - x0) / (g1 - g0)
+            if it == 0:
+                # first step: the minimiser of the cubic through E and dE/dl_B at both
+                # ends of the bracket (error ~ h^4 against ~ h^2 for regula falsi)
+                d1 = gpa + gqa - 3.0 * (Ep[act] - Eq[act]) / (pa - qa)
+                d2 = np.sqrt(d1 * d1 - gpa * gqa)
+                x = qa - (qa - pa) * (gqa + d2 - d1) / (gqa - gpa + 2.0 * d2)
+            else:
+                x = x1 - g1 * (x1 - x0) / (g1 - g0)
             inside = (x > pa) & (x < qa)                # NaN is outside
             forced = it >= 8 and it % 3 == 2   # slow case: force a bisection now and then
             if forced or not inside.all():

@@ -230,9 +230,12 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
        first cell and three around l_T = Dw/(Dq + Dw) in the last (boundary layers);
        where E is flat to rounding over the grid (vanishing twist) the nodes are
        ranked by the sign of the exact slope instead of by E;
-    2. next to the best grid point, dE/dl_B (complex step, exact) brackets a sign
-       change - then +, which a safeguarded secant refines to ~1e-14 relative;
-       a best grid point on a bound where dE/dl_B points outwards is a bound minimum;
+    2. next to the best grid point, dE/dl_B (written out, through the fixed point by
+       implicit differentiation: exact to rounding) brackets a sign change - then +,
+       which a safeguarded secant, started at the minimiser of the cubic through E
+       and dE/dl_B at the bracket's ends, refines to ~1e-14 relative or until the
+       slope is zero to rounding; a best grid point on a bound where dE/dl_B points
+       outwards is a bound minimum;
     3. the refined value is compared with E at both bounds.
 
     What guarantees the global minimum: for ``terms`` without bend and contact, in
@@ -252,7 +255,9 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     with dE/dl_B = 0, or a bound that does not move with theta),
     M = dE/dtheta = (partial E / partial theta) at fixed l_B, evaluated by complex step
     through the fixed point (no finite difference). M jumps up at theta_c, where the
-    helix is born with a finite curvature, when bend or contact are included.
+    helix is born with a finite curvature, when bend or contact are included. The
+    axial force is exact the same way: dE/dL at fixed theta, partial at the minimising
+    l_B, by complex step in L (with the pre-stretch energy, which E_tot leaves out).
     """
     return _solve(pair, theta, radius=radius, bending_filaments=bending_filaments,
                   terms=terms, tol=tol, check_degrees=True)
