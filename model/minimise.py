@@ -452,25 +452,64 @@ def _clip(s, lo, hi):
 
 
 def _nodes(k, th):
-    """The grid's nodes (n, N): GRID uniform values plus three around the closed-form
-    minimiser l_B = Dq/(Dq + Dw) when it falls inside the first cell and three around
-    l_T = Dw/(Dq + Dw) in the last (points outside the cell refine it instead)."""
-    n = th.size
+    """The grid's nodes: GRID uniform values plus three around the closed-form
+    minimiser l_B = Dq/(Dq + Dw) where it falls inside the first cell and three around
+    l_T = Dw/(Dq + Dw) where it falls inside the last.
+
+    Returns (rows, LG) pairs: the angles (indices) that need no extra point with the
+    uniform nodes (m, GRID), and the others with their (m, GRID + 6) nodes, whose
+    extra points refine the first or last cell where the estimate lies outside it.
+    """
     h = 1.0 / (GRID - 1)
     fill = h * np.array([0.25, 0.5, 0.75])
     est0, est1 = _boundary_estimates(k, th)
     lo_pts = est0[:, None] * np.array([0.25, 1.0, 4.0])
-    lo_pts = np.sort(np.where((lo_pts > 0) & (lo_pts < h), lo_pts, fill), axis=1)
+    lo_in = (lo_pts > 0) & (lo_pts < h)
     hi_pts = est1[:, None] * np.array([4.0, 1.0, 0.25])
-    hi_pts = 1.0 - np.sort(np.where((hi_pts > 0) & (hi_pts < h), hi_pts, fill[::-1]),
-                           axis=1)[:, ::-1]
-    LG = np.empty((n, GRID + 6))
-    LG[:, 0] = 0.0
-    LG[:, 1:4] = lo_pts
-    LG[:, 4:GRID + 2] = np.linspace(0.0, 1.0, GRID)[1:-1]
-    LG[:, GRID + 2:GRID + 5] = hi_pts
-    LG[:, -1] = 1.0
-    return LG
+    hi_in = (hi_pts > 0) & (hi_pts < h)
+    extra = lo_in.any(axis=1) | hi_in.any(axis=1)
+    plain = np.flatnonzero(~extra)
+    out = [(plain, np.broadcast_to(np.linspace(0.0, 1.0, GRID), (plain.size, GRID)))]
+    ie = np.flatnonzero(extra)
+    if ie.size:
+        lo = np.sort(np.where(lo_in[ie], lo_pts[ie], fill), axis=1)
+        hi = 1.0 - np.sort(np.where(hi_in[ie], hi_pts[ie], fill[::-1]), axis=1)[:, ::-1]
+        LG = np.empty((ie.size, GRID + 6))
+        LG[:, 0] = 0.0
+        LG[:, 1:4] = lo
+        LG[:, 4:GRID + 2] = np.linspace(0.0, 1.0, GRID)[1:-1]
+        LG[:, GRID + 2:GRID + 5] = hi
+        LG[:, -1] = 1.0
+        out.append((ie, LG))
+    return out
+
+
+def _grid_all(k, th):
+    """:func:`_grid` over every angle, each with its nodes: per angle l_B at the best
+    node and its two neighbours (n, 3), whether the best node is the first or the last,
+    E at both bounds (n, 2), E at the three nodes (n, 3), s at both bounds and the
+    three nodes (n, 5; None when frozen)."""
+    n = th.size
+    x_nb = np.empty((n, 3))
+    first = np.empty(n, dtype=bool)
+    last = np.empty(n, dtype=bool)
+    E_ends = np.empty((n, 2))
+    E_nb = np.empty((n, 3))
+    s_at = None if k.frozen else np.empty((n, 5))
+    for idx, LG in _nodes(k, th):
+        if not idx.size:
+            continue
+        N = LG.shape[1]
+        kb, Ee, En, sa = _grid(k, th[idx], LG)
+        r = np.arange(idx.size)
+        x_nb[idx] = np.stack([LG[r, np.maximum(kb - 1, 0)], LG[r, kb],
+                              LG[r, np.minimum(kb + 1, N - 1)]], axis=1)
+        first[idx] = kb == 0
+        last[idx] = kb == N - 1
+        E_ends[idx], E_nb[idx] = Ee, En
+        if sa is not None:
+            s_at[idx] = sa
+    return x_nb, first, last, E_ends, E_nb, s_at
 
 
 def _grid(k, th, LG):
@@ -536,38 +575,34 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
         frozen)
     """
     k = _Const(pair, radius, terms, nb)
-    n = th.size
-    rows = np.arange(n)
-    LG = _nodes(k, th)
-    N = LG.shape[1]
-    k_best, E_ends, E_nb, s_at = _grid(k, th, LG)
+    x_nb, first, last, E_ends, E_nb, s_at = _grid_all(k, th)
     th2 = th * th
 
-    def g_at(idx, col):
-        x = LG[rows, idx]
-        s = None if s_at is None else s_at[:, col]
+    def g_at(col):
+        x = x_nb[:, col]
+        s = None if s_at is None else s_at[:, 1 + col]
         return _slope(k, th, th2, x, s, _state(k, th, x, s))[0]
 
-    kk = k_best
-    gk = g_at(kk, 2)
-    kp = np.minimum(kk + 1, N - 1)
-    km = np.maximum(kk - 1, 0)
+    gk = g_at(1)
     # Bracket a sign change of dE/dl_B, - then +, between the best grid point and the
     # neighbour its slope points to (one more derivative).
     up = gk < 0
-    nxt = np.where(up, kp, km)
     if s_at is not None:
         s_at[:, 1] = np.where(up, s_at[:, 3], s_at[:, 1])
-    g_next = g_at(nxt, 1)
-    lk, lkp, lkm = LG[rows, kk], LG[rows, kp], LG[rows, km]
+    x_nb_next = np.where(up, x_nb[:, 2], x_nb[:, 0])
+    x_save = x_nb[:, 0].copy()
+    x_nb[:, 0] = x_nb_next
+    g_next = g_at(0)
+    x_nb[:, 0] = x_save
+    lk, lkp, lkm = x_nb[:, 1], x_nb[:, 2], x_nb[:, 0]
     p = np.where(up, lk, lkm)
     q = np.where(up, lkp, lk)
     gp = np.where(up, gk, g_next)
     gq = np.where(up, g_next, gk)
     Ep = np.where(up, E_nb[:, 1], E_nb[:, 0])
     Eq = np.where(up, E_nb[:, 2], E_nb[:, 1])
-    at0 = (kk == 0) & (gk >= 0)                 # minimum on the lower bound
-    at1 = (kk == N - 1) & (gk <= 0)             # minimum on the upper bound
+    at0 = first & (gk >= 0)                     # minimum on the lower bound
+    at1 = last & (gk <= 0)                      # minimum on the upper bound
     exact = (gk == 0) & ~at0 & ~at1
     ok = (gp < 0) & (gq > 0) & ~at0 & ~at1 & ~exact & (q > p)
     odd = ~ok & ~at0 & ~at1 & ~exact
