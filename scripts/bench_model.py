@@ -3,26 +3,43 @@
 The baseline is what one would write first: for every angle one
 ``scipy.optimize.minimize_scalar`` (bounded Brent) over l_B of the same energy
 function (``model.energy_at``), and the torque by ``np.gradient`` of the energy.
-Both torques are compared with a high-precision reference (mpmath, 30 digits, the
-independent evaluation of ``tests/test_model_solve.py``) at a subset of the angles.
+Both radius modes. Energy, torque and l_B of solve, and the loop's torque, are
+compared with a high-precision reference (mpmath, 30 digits, the independent
+evaluation of ``tests/test_model_solve.py``) at a subset of the angles; each error is
+the largest absolute difference over the largest |reference| value.
 
-Last run (2 shared cores, load ~7)::
+Last run (2 shared cores under a load of ~5 from other jobs, which makes the loop's
+time in particular vary by a factor 4 between runs;
+``python scripts/bench_model.py --quick --against b78e58e``, the main branch before
+model/minimise.py)::
 
-     angles  solve [s]  loop [s]  speed-up  err solve  err loop  err loop*
-       1801     0.0438     5.817       133    2.8e-14   4.8e-05    4.8e-05
-      18001     0.4277    59.659       139    4.5e-14   4.8e-07    4.8e-07
+  radius      angles  solve [s]  loop [s]  speed-up    err E    err M  err l_B err M loop*
+  consistent    1801     0.0533    32.602       612  2.1e-14  3.5e-14  5.4e-14     4.8e-05
+  frozen        1801     0.0248     6.195       250  1.4e-14  1.1e-13  4.1e-14     4.8e-05
+  against model/solve.py of b78e58e (alternating runs, best of 5)
+  radius      angles   now [s]  then [s]  speed-up     diff
+  consistent    1801    0.0532    0.1536       2.9  5.2e-14
+  frozen        1801    0.0241    0.0665       2.8  2.2e-14
+
+"now" includes the axial force, which "then" did not compute. The issue's target, ten
+times the speed of b78e58e, is not reached (docs/model_solver.md says where the time
+goes).
 
 Usage::
 
     python scripts/bench_model.py            # 1801 and 18001 angles
-    python scripts/bench_model.py --quick    # skip the 18001-angle loop (slow)
+    python scripts/bench_model.py --quick    # 1801 angles only
+    python scripts/bench_model.py --quick --against main   # and the main branch's solve
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import math
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -37,17 +54,34 @@ from test_model_solve import Ref  # noqa: E402  (the tests' independent referenc
 PAPER = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
 
 
-def loop_baseline(pair, theta):
+def solver_at(rev):
+    """``solve`` of ``model/solve.py`` as of git revision ``rev``, loaded beside the
+    current package (it must import only what the current model still provides)."""
+    root = Path(__file__).resolve().parent.parent
+    src = subprocess.run(["git", "-C", str(root), "show", f"{rev}:model/solve.py"],
+                         check=True, capture_output=True, text=True).stdout
+    name = "geomtrack.model._solve_at_" + "".join(c for c in rev if c.isalnum())
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "solve.py"
+        path.write_text(src)
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return mod.solve
+
+
+def loop_baseline(pair, theta, radius="consistent"):
     """Energy by one minimize_scalar per angle, torque by np.gradient."""
-    thc = model.theta_c(pair)
+    thc = model.theta_c(pair, radius=radius)
     E = np.empty_like(theta)
     for i, t in enumerate(theta):
         if t <= thc:
             lam, dlam = model.stretch_before_contact(pair, t)
             E[i] = model.twist_energy(pair, t, lam) + model.stretch_energy(pair, lam, dlam)
             continue
-        r = minimize_scalar(lambda l: float(model.energy_at(pair, t, l)), bounds=(0.0, 1.0),
-                            method="bounded", options={"xatol": 1e-10})
+        r = minimize_scalar(lambda l: float(model.energy_at(pair, t, l, radius=radius)),
+                            bounds=(0.0, 1.0), method="bounded", options={"xatol": 1e-10})
         E[i] = r.fun
     return E, np.gradient(E, theta)
 
@@ -64,45 +98,65 @@ def best_time(f, repeat):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="skip the 18001-angle loop")
+    ap.add_argument("--quick", action="store_true", help="1801 angles only")
     ap.add_argument("--ref-points", type=int, default=25,
                     help="angles checked against the mpmath reference (default 25)")
+    ap.add_argument("--against", metavar="REV",
+                    help="also time model/solve.py of this git revision (e.g. the "
+                         "main branch) in the same process, and print the speed-up")
     args = ap.parse_args(argv)
-    ref = Ref(PAPER)
-    thc = model.theta_c(PAPER)
-    rows = []
-    for n in (1801, 18001):
-        theta = np.radians(np.linspace(0.0, 1800.0, n))
-        t_solve, sol = best_time(lambda: model.solve(PAPER, theta), 5)
-        if n == 18001 and args.quick:
-            t_loop, M_loop = math.nan, None
-        else:
-            t_loop, (E_loop, M_loop) = best_time(lambda: loop_baseline(PAPER, theta),
-                                                 2 if n == 1801 else 1)
-        # reference angles: evenly spread over the indices, away from the ends
-        idx = np.unique(np.linspace(1, n - 2, args.ref_points).round().astype(int))
-        M_ref = np.array([float(ref.point(float(theta[i]))[1]) for i in idx])
-        scale = np.abs(M_ref).max()
-        away = np.abs(theta[idx] - thc) > 2 * (theta[1] - theta[0])
-        err_solve = np.abs(sol.torque[idx] - M_ref).max() / scale
-        if M_loop is None:
-            err_loop = err_loop_away = math.nan
-        else:
-            err_loop = np.abs(M_loop[idx] - M_ref).max() / scale
-            err_loop_away = np.abs(M_loop[idx][away] - M_ref[away]).max() / scale
-        rows.append((n, t_solve, t_loop, err_solve, err_loop, err_loop_away))
+    old_solve = solver_at(args.against) if args.against else None
+    rows, versus = [], []
+    for radius in ("consistent", "frozen"):
+        ref = Ref(PAPER, radius)
+        for n in ((1801,) if args.quick else (1801, 18001)):
+            theta = np.radians(np.linspace(0.0, 1800.0, n))
+            t_solve, sol = best_time(lambda: model.solve(PAPER, theta, radius=radius), 5)
+            if old_solve is not None:
+                # alternate the two, best of 5 each: the same load for both
+                t_new = t_old = math.inf
+                for _ in range(5):
+                    t, _ = best_time(lambda: model.solve(PAPER, theta, radius=radius), 1)
+                    t_new = min(t_new, t)
+                    t, old = best_time(lambda: old_solve(PAPER, theta, radius=radius), 1)
+                    t_old = min(t_old, t)
+                diff = max(np.abs(getattr(sol, f) - getattr(old, f)).max()
+                           / np.abs(getattr(old, f)).max() for f in ("energy", "torque", "l_B"))
+                versus.append((radius, n, t_new, t_old, diff))
+            t_loop, (E_loop, M_loop) = best_time(
+                lambda: loop_baseline(PAPER, theta, radius), 2 if n == 1801 else 1)
+            # reference angles: evenly spread over the indices, away from the ends
+            idx = np.unique(np.linspace(1, n - 2, args.ref_points).round().astype(int))
+            got = [ref.point(float(theta[i])) for i in idx]
+            E_ref, M_ref, lb_ref = (np.array([float(g[j]) for g in got]) for j in range(3))
+            thc = model.theta_c(PAPER, radius=radius)
+            away = np.abs(theta[idx] - thc) > 2 * (theta[1] - theta[0])
+
+            def err(x, r, mask=slice(None)):
+                return np.abs(x[mask] - r[mask]).max() / np.abs(r).max()
+
+            rows.append((radius, n, t_solve, t_loop, err(sol.energy[idx], E_ref),
+                         err(sol.torque[idx], M_ref), err(sol.l_B[idx], lb_ref),
+                         err(M_loop[idx], M_ref, away)))
     print("paper set-up (R0 = 1.27 mm, L = 172 mm, L/L0 = 1.14, W = 40 mm), "
-          "0 to 1800 deg; torque errors relative to max |M|, mpmath reference at "
-          f"{args.ref_points} angles")
+          "0 to 1800 deg; errors against the mpmath reference at "
+          f"{args.ref_points} angles, relative to the largest reference value")
     print("times: best CPU seconds (process time) of 5 runs of solve, 2 (1801) or 1 "
           "(18001) of the loop")
-    print(f"{'angles':>7} {'solve [s]':>10} {'loop [s]':>9} {'speed-up':>9} "
-          f"{'err solve':>10} {'err loop':>9} {'err loop*':>10}")
-    for n, ts, tl, es, el, ela in rows:
-        print(f"{n:7d} {ts:10.4f} {tl:9.3f} {tl / ts:9.0f} {es:10.1e} {el:9.1e} "
-              f"{ela:10.1e}")
-    print("err loop*: the loop's error away from theta_c (np.gradient straddles the "
-          "torque jump there)")
+    print(f"{'radius':<11} {'angles':>6} {'solve [s]':>10} {'loop [s]':>9} {'speed-up':>9}"
+          f" {'err E':>8} {'err M':>8} {'err l_B':>8} {'err M loop*':>11}")
+    for radius, n, ts, tl, eE, eM, el, eMl in rows:
+        print(f"{radius:<11} {n:6d} {ts:10.4f} {tl:9.3f} {tl / ts:9.0f} {eE:8.1e} "
+              f"{eM:8.1e} {el:8.1e} {eMl:11.1e}")
+    print("err M loop*: the loop's torque error away from theta_c (np.gradient straddles "
+          "the torque jump there)")
+    if versus:
+        print(f"against model/solve.py of {args.against} (alternating runs, best of 5; "
+              "diff: largest difference in energy, torque, l_B over the largest value)")
+        print(f"{'radius':<11} {'angles':>6} {'now [s]':>9} {'then [s]':>9} {'speed-up':>9}"
+              f" {'diff':>8}")
+        for radius, n, tn, to, d in versus:
+            print(f"{radius:<11} {n:6d} {tn:9.4f} {to:9.4f} {to / tn:9.1f} {d:8.1e}")
 
 
 if __name__ == "__main__":
