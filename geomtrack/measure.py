@@ -386,6 +386,11 @@ HELIX_REFINE_SHARE = 0.92
 #: dark filaments (blur 0.8 to 2 px, the renderer's lamp) lie within about half
 #: a pixel of the truth per edge, a third of a pixel on a centre.
 LIMB_SYSTEMATIC_PX = 0.3
+#: What of it is left on the half separation of the two bands (px): one lamp
+#: shifts both bands' centres alike, and the separation is their difference; the
+#: value is the one that brings the L_B pulls of the shaded fixtures to about 1
+#: (``scripts/accuracy_measure.py``; 0.3 px gave pull RMS 0.05 to 0.36).
+LIMB_SEPARATION_SYSTEMATIC_PX = 0.1
 #: Systematic error (px) of R from flat (back-lit) silhouettes, which neither the
 #: rows nor the envelope maxima average out: the RMS of R's error over the
 #: back-lit fixtures is 0.0065 to 0.011 px (``scripts/accuracy_measure.py``,
@@ -399,6 +404,21 @@ R_SYSTEMATIC_PX = 0.008
 #: statistical errors (the junction is an extrapolation of lines whose edges
 #: share that grid bias).
 LB_SYSTEMATIC_PX = 0.06
+
+
+def _flat_R_systematic_px(view):
+    """R's systematic error (px) for half-level edges of a nearly flat silhouette.
+
+    A band whose level near an edge differs from its median interior by a share f
+    of the contrast moves that edge's half-level crossing by about f/2 of the
+    blurred step's width sqrt(2 pi) sigma; both edges of a width move alike (one
+    lamp), and R is a quarter of a width: f sqrt(2 pi) sigma / 4, with f the
+    first frame's interior variation (``View.flatness``; 0.06 for a dark matte
+    filament under a lamp, below 0.01 back-lit), added to
+    :data:`R_SYSTEMATIC_PX`.
+    """
+    shade = view.flatness * math.sqrt(2 * math.pi) * view.edge_sigma_px / 4
+    return math.hypot(R_SYSTEMATIC_PX, shade)
 
 #: Shaded filaments: gaps narrower than this share of the diameter inside the
 #: bundle are a dark rim between two filaments side by side, not background.
@@ -507,12 +527,13 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     if view.in_contact_at_start:
         return _in_contact_from_start(runs if limb is None else limb["merged"], to_z, theta,
                                       W, L, R_pre, dz, ds, ppm,
-                                      stages, margin, limb=limb)
+                                      stages, margin, limb=limb,
+                                      R_flat_sys_px=_flat_R_systematic_px(view))
 
     # the limb model's systematic error on a band centre (shaded views only): it
     # does not average out over rows, so it enters every junction's variance
-    s_sys_var = (LIMB_SYSTEMATIC_PX / ppm) ** 2 if limb is not None else 0.0
-    R_sys = (LIMB_SYSTEMATIC_PX / 2 if limb is not None else R_SYSTEMATIC_PX) / ppm
+    s_sys_var = (LIMB_SEPARATION_SYSTEMATIC_PX / ppm) ** 2 if limb is not None else 0.0
+    R_sys = (LIMB_SYSTEMATIC_PX / 2 if limb is not None else _flat_R_systematic_px(view)) / ppm
 
     # --- the top straight segment --------------------------------------
     stages.append("straight_fit")
@@ -735,7 +756,7 @@ def _fit_envelope_LB(z, hw, *, theta, W, L, R, offset=False):
 
 
 def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, stages,
-                           margin, limb=None):
+                           margin, limb=None, R_flat_sys_px=R_SYSTEMATIC_PX):
     """W ~ D0: no straight-segment fit; L_B from the whole silhouette envelope.
 
     The straight parts are nearly parallel to the axis and touch or nearly touch,
@@ -770,7 +791,7 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, stages,
     LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R, offset=shaded)
     R_h, R_err, pitch = _helix_radius(z, w, theta, W, L, (L - LB) / 2, (L + LB) / 2, R, dz,
                                       [], margin=margin)
-    R_err = math.hypot(R_err, (LIMB_SYSTEMATIC_PX / 2 if shaded else R_SYSTEMATIC_PX) / ppm)
+    R_err = math.hypot(R_err, (LIMB_SYSTEMATIC_PX / 2 if shaded else R_flat_sys_px) / ppm)
     if np.isfinite(R_h):
         R = R_h
         LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R, offset=shaded)

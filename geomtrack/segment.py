@@ -512,7 +512,7 @@ def local_level_edges(n, row, left, right, *, inset_px):
     return out[0], out[1]
 
 
-def interior_flatness(n, runs, *, inset_frac=0.2):
+def interior_flatness(n, runs, *, inset_frac=0.2, min_inset_px=0.0):
     """How much a filament's grey level varies across it (0 for a flat silhouette).
 
     Parameters
@@ -520,19 +520,31 @@ def interior_flatness(n, runs, *, inset_frac=0.2):
     n : (H, W) ndarray of float32
         Normalised image.
     runs : RowRuns
+    min_inset_px : float
+        The edge places are at least this far inside the edges (about 2.5 blur
+        sigmas, so that they read the interior, not the blurred step); runs too
+        narrow for that count as flat.
 
     Returns
     -------
     variation : float
-        Median over runs of max - min of the normalised level at the run's middle
-        and at ``inset_frac`` of its width from each edge.
+        max - min over three places across the runs (the middle and ``inset_frac``
+        of the width from each edge) of the median normalised level there over
+        all runs: the shading, which every row of a band shares, without the
+        noise, which the medians take out.
     """
     if runs.row.size == 0:
         return 0.0
     W = n.shape[1]
-    pts = [runs.left + f * runs.width for f in (inset_frac, 0.5, 1 - inset_frac)]
-    v = np.stack([n[runs.row, np.clip(np.rint(p), 0, W - 1).astype(np.int64)] for p in pts])
-    return float(np.median(v.max(axis=0) - v.min(axis=0)))
+    inset = np.maximum(inset_frac * runs.width, min_inset_px)
+    wide = runs.width > 2 * inset + 1
+    if not wide.any():
+        return 0.0
+    row, left, right, inset = runs.row[wide], runs.left[wide], runs.right[wide], inset[wide]
+    pts = [left + inset, 0.5 * (left + right), right - inset]
+    v = np.stack([n[row, np.clip(np.rint(p), 0, W - 1).astype(np.int64)] for p in pts])
+    m = np.median(v, axis=1)
+    return float(m.max() - m.min())
 
 
 # --- the edge of a round, shaded filament: a fitted limb model ----------------

@@ -206,6 +206,11 @@ class View:
     psf_sigma_px : float
         The optics' part of that blur (without the pixel box and the smoothing),
         px of the full-resolution image.
+    flatness : float
+        Variation of the normalised level across a straight band of the first
+        frame (:func:`geomtrack.segment.interior_flatness`): 0 for a uniform
+        silhouette; below :data:`SHADED_FLATNESS` the half-level edges are kept,
+        and their shift by that much shading enters R's error.
     """
     axis_x_px: float
     axis_tilt_deg: float
@@ -223,6 +228,7 @@ class View:
     shaded: bool = False
     edge_sigma_px: float = 1.0
     psf_sigma_px: float = 0.8
+    flatness: float = 0.0
 
     @property
     def L_px(self):
@@ -787,7 +793,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     slope = np.abs(n[runs.row, cl + 1].astype(float) - n[runs.row, cl].astype(float))
     slope = float(np.median(slope)) if slope.size else 0.4
     edge_sigma = float(np.clip(1 / (math.sqrt(2 * math.pi) * max(slope, 1e-3)), 0.3, 20.0))
-    shaded = interior_flatness(n, runs) > SHADED_FLATNESS
+    flatness = interior_flatness(n, runs, min_inset_px=2.5 * edge_sigma)
+    shaded = flatness > SHADED_FLATNESS
     psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
     if shaded:
         # the blur of the limbs, fitted jointly with them on a sample of rows
@@ -962,5 +969,6 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 polarity=polarity, levels=tuple(levels), diameter_px=float(diameter_px),
                 half_width_px=float(half_width), image_shape=(H, W),
                 in_contact_at_start=bool(in_contact or close), clamps_visible=bool(clamps_visible),
-                calibration=calib, shaded=bool(shaded), edge_sigma_px=edge_sigma,
+                calibration=calib, shaded=bool(shaded), flatness=float(flatness),
+                edge_sigma_px=edge_sigma,
                 psf_sigma_px=float(psf_sigma))

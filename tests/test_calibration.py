@@ -1,0 +1,55 @@
+"""The reported uncertainties are the standard deviations the errors really have.
+
+Measured on stored fixtures against their ground truth: per fixture, the RMS of
+(measured - truth) / reported error for L_B and R, and theta_c's truth within two
+of its sigmas. A fixture of each kind the calibration rests on: back-lit at 15
+and 5 px/mm, bright on dark, a close-up without clamps, front-lit glossy at
+7 px/mm. (``scripts/accuracy_measure.py`` prints the same over every fixture.)
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geomtrack import load_scene, measure_sequence
+from geomtrack.synth import read_truth
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
+
+#: The band an honest error bar's pull RMS lies in over a fixture's frames.
+PULL_LO, PULL_HI = 0.7, 1.5
+
+
+def _pull_rms(measured, true, err):
+    p = (measured - true) / err
+    p = p[np.isfinite(p)]
+    return float(np.sqrt(np.mean(p * p))), p.size
+
+
+@pytest.fixture(scope="module", params=["prestretch_tiny", "lowres", "inverted", "cropped",
+                                        "front_bright"])
+def measured(request):
+    name = request.param
+    folder = FIXTURES / name
+    scene = load_scene(folder / "scene.toml")
+    result = measure_sequence(scene, str(folder / "stack.h5"), progress=False)
+    return name, result, read_truth(folder / "stack.h5")
+
+
+def test_L_B_and_R_errors_are_standard_deviations(measured):
+    name, res, truth = measured
+    ok = (res.status == "ok") & truth["contact"].astype(bool)
+    assert ok.sum() >= 5, (name, "too few frames in contact measured to judge")
+    for col, err in (("L_B_mm", "L_B_err_mm"), ("R_mm", "R_err_mm")):
+        pull, n = _pull_rms(getattr(res, col)[ok], truth[col][ok], getattr(res, err)[ok])
+        assert n >= 5, (name, col, n)
+        assert PULL_LO <= pull <= PULL_HI, (name, col, round(pull, 2))
+
+
+def test_theta_c_truth_lies_within_two_sigma(measured):
+    name, res, truth = measured
+    assert math.isfinite(res.theta_c_deg) and res.theta_c_err_deg > 0, (name, res.theta_c_method)
+    off = abs(res.theta_c_deg - float(truth["theta_c_deg"])) / res.theta_c_err_deg
+    assert off <= 2.0, (name, res.theta_c_deg, res.theta_c_err_deg, res.theta_c_method)
