@@ -400,9 +400,11 @@ LIMB_SEPARATION_SYSTEMATIC_PX = 0.1
 #: (the lamp's), half of it on R = width / 4 per side: LIMB_SYSTEMATIC_PX / 2.
 R_SYSTEMATIC_PX = 0.008
 #: Systematic error (px) of L_B from flat silhouettes, likewise: 0.056 to 0.066 px
-#: RMS over the back-lit fixtures at 15 px/mm, three times the junction fits'
-#: statistical errors (the junction is an extrapolation of lines whose edges
-#: share that grid bias).
+#: RMS over the back-lit fixtures at 15 px/mm with every row analysed, three
+#: times the junction fits' statistical errors (the junction is an extrapolation
+#: of lines whose edges share that grid bias). Per analysed row spacing: with
+#: every 8th pixel row analysed (the "fast" preset) the ends scatter 0.7 px.
+#: Half its variance goes to each end.
 LB_SYSTEMATIC_PX = 0.06
 
 
@@ -618,13 +620,17 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     z1 = to_z(rows1)
     w1 = (right1[:, 0] - left1[:, 0]) * ds / ppm
 
+    # each end's share of the grid's systematic (independent ends), which scales
+    # with the spacing of the analysed rows
+    end_sys_var = (LB_SYSTEMATIC_PX * ds * rs / ppm) ** 2 / 2
+
     def ends(R, R_var):
         zt, vt = top_end(R, R_var)
         zb, vb = math.nan, math.inf
         if after.size >= 10:
             zb, vb = _bottom_end(z[after], s[after], theta, W, L, R, R_var, dz,
                                  s_sys_var=s_sys_var)
-        return zt, vt, zb, vb
+        return zt, vt + end_sys_var, zb, vb + end_sys_var
 
     if after.size >= 10:
         stages.append("bottom_fit")
@@ -645,7 +651,7 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         R_out, R_err_out = R_h, R_h_err
     else:
         R_out, R_err_out = R_band, R_band_err
-    LB_err = math.sqrt(LB_var + (LB_SYSTEMATIC_PX / ppm) ** 2)
+    LB_err = math.sqrt(LB_var)
     status = "ok"
     if crop and not (np.isfinite(z_b) and z_vis[0] < z_t and z_b < z_vis[1]):
         # one end is outside the frame: what is seen is kept, L_B is not guessed

@@ -485,8 +485,12 @@ def deskew(gray, view, *, v_range, downsample=1, row_step=1):
         raise MeasureError("the region around the axis lies outside the image")
     roi = as_gray(roi)
     if downsample > 1:
+        # whole blocks only: resizing h rows to h // d rows when d does not divide h
+        # stretches the grid (by up to d - 1 rows over the image), and z with it
         h, w = roi.shape
-        roi = cv2.resize(roi, (w // downsample, h // downsample), interpolation=cv2.INTER_AREA)
+        h, w = h - h % downsample, w - w % downsample
+        roi = cv2.resize(roi[:h, :w], (w // downsample, h // downsample),
+                         interpolation=cv2.INTER_AREA)
         # output pixel k averages input k*d .. k*d + d - 1: its centre is (d - 1)/2 further
         u0 += (downsample - 1) / 2
         v0 += (downsample - 1) / 2 * row_step

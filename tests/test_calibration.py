@@ -53,3 +53,20 @@ def test_theta_c_truth_lies_within_two_sigma(measured):
     assert math.isfinite(res.theta_c_deg) and res.theta_c_err_deg > 0, (name, res.theta_c_method)
     off = abs(res.theta_c_deg - float(truth["theta_c_deg"])) / res.theta_c_err_deg
     assert off <= 2.0, (name, res.theta_c_deg, res.theta_c_err_deg, res.theta_c_method)
+
+
+@pytest.mark.parametrize("preset", ["fast", "default", "precise"])
+def test_correct_frames_stay_ok_at_every_preset(preset):
+    # the 'suspect' rule (helix ends further apart than their errors allow) uses
+    # the calibrated errors: frames measured right are not flagged at any preset
+    from geomtrack.presets import pipeline_preset
+
+    folder = FIXTURES / "prestretch_large"
+    scene = load_scene(folder / "scene.toml")
+    truth = read_truth(folder / "stack.h5")
+    res = measure_sequence(scene, str(folder / "stack.h5"), progress=False,
+                           options=pipeline_preset(preset).measure_options())
+    assert list(np.unique(res.status)) == ["ok"], (preset, np.unique(res.status))
+    c = truth["contact"].astype(bool)
+    pull = (res.L_B_mm[c] - truth["L_B_mm"][c]) / res.L_B_err_mm[c]
+    assert np.all(np.abs(pull) < 5), (preset, np.round(pull, 1))
