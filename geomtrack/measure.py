@@ -226,6 +226,15 @@ def _within_reach(runs, u0, ds, view, W, R):
     return runs if keep.all() else keep_runs(runs, keep)
 
 
+def _filament_above(runs, to_z, z_lo, z_first):
+    """Whether most analysed rows between ``z_lo`` and ``z_first`` (mm) hold filament:
+    a helix (the view starts inside it), not a backdrop (the bands start at a
+    clamp that is not in the picture as a block: a clamp of the backdrop's colour)."""
+    z = to_z(np.arange(runs.count.size))
+    sel = (z >= z_lo) & (z < z_first - 1.0)
+    return bool(sel.any() and np.mean(runs.count[sel] > 0) > 0.5)
+
+
 def _visible_z(view, L, margin):
     """Axial range (mm from the fixed clamp) that the image shows on the axis, less
     ``margin`` at a border of the image (the clamp planes bound it when visible)."""
@@ -555,8 +564,10 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     z, s, wb = z[order], s[order], wb[order]
     blocks = _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))
     crop = not view.clamps_visible
-    if crop and (not blocks or z[blocks[0][0]] > z_vis[0] + TOP_BLOCK_SLACK_MM):
-        # the view starts inside the helix: its top end is above the frame
+    if crop and (not blocks or (z[blocks[0][0]] > z_vis[0] + TOP_BLOCK_SLACK_MM
+                                and _filament_above(runs, to_z, z_vis[0], z[blocks[0][0]]))):
+        # the view starts inside the helix: its top end is above the frame (with
+        # nothing above the bands, they start at a clamp the view did not see)
         return _out_of_view(stages, z_bottom=math.nan)
     if not blocks or (not crop and z[blocks[0][0]] > L / 4):
         raise MeasureError("no pair of straight bands below the fixed clamp")

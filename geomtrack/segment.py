@@ -267,7 +267,10 @@ def flatten(gray, *, feature_px, polarity=None, levels=None, smooth_px=1.0):
     if polarity is None:
         polarity = detect_polarity(gray, feature_px=feature_px)
     bg = estimate_background(gray, feature_px=feature_px, polarity=polarity)
-    n, levels = normalise(gray, bg, polarity, levels=levels)
+    # the levels are read from the interiors eroded by about twice the blur, but a
+    # filament a few pixels wide keeps no interior under a 3 px erosion
+    n, levels = normalise(gray, bg, polarity, levels=levels,
+                          edge_px=max(1, min(3, int(feature_px / 10))))
     if smooth_px > 0:
         # a kernel truncated at 2.5 sigma: still symmetric, so still unbiased, and faster
         k = 2 * int(math.ceil(2.5 * smooth_px)) + 1

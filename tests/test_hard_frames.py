@@ -224,9 +224,22 @@ def assert_measured(res, *, thetas=THETAS, R_tol=R_TOL):
     # front lit and tilted, at 10 px/mm: the limb model's third of a pixel per
     # edge is 1.5 % of R here (the 1 % target is for >= 15 px/mm)
     (dict(axis_tilt_deg=-8.0, lighting="front"), 0.02),
-], ids=["contrast5", "offset50", "tilt20", "tilt-8-front-lit"])
+    # the whole pair in view but no clamp block drawn (clamps of the backdrop's
+    # colour): the bands start at clamps the view does not see
+    (dict(clamps_visible=False), R_TOL),
+], ids=["contrast5", "offset50", "tilt20", "tilt-8-front-lit", "no-clamp-blocks"])
 def test_measurable_hard_frames_are_measured_right(render, R_tol):
     assert_measured(measure_or_error(small_scene(**render)), R_tol=R_tol)
+
+
+def test_thin_filaments_of_a_few_pixels_are_measured():
+    # 2.5 px/mm: a 5.6 px diameter keeps no interior under the usual 3 px erosion
+    # of the level estimate; the erosion follows the filaments' size
+    raw = {"filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
+           "clamps": {"separation_mm": 12.0, "distance_mm": 80.0},
+           "twist": {"start_deg": 0.0, "step_deg": 10.0, "count": 200},
+           "camera": {"px_per_mm": 2.5}, "render": {"px_per_mm": 2.5, "blur_px": 0.8, "seed": 3}}
+    assert_measured(measure_or_error(scene_from_dict(raw)))
 
 
 def test_a_refusal_of_every_frame_fails_the_suite():
