@@ -411,8 +411,8 @@ class _MultiPageTiff(FrameSource):
 
     ``cv2.imreadmulti(path, k, 1)`` walks the k directories before page k on
     every call, which makes a run over N pages cost O(N^2) directory reads
-    (about 0.05 ms each: 100 s over 2,000 pages). Pages that tifffile (a
-    dependency of scikit-image) decodes without extra codecs -- uncompressed,
+    (about 0.05 ms each: 100 s over 2,000 pages). Pages that tifffile
+    decodes without extra codecs -- uncompressed,
     deflate, packbits; grey or RGB, contiguous -- are therefore read through
     it, from an open file with the directory offsets known: O(1) per page.
     Others (LZW, JPEG, ... without imagecodecs) go through OpenCV.

@@ -20,6 +20,9 @@ What it measures, all in one run (so the ratios compare like with like):
 
 Prints a Markdown table (for the README) and the command line that made it.
 
+The baseline needs scikit-image, which the package itself does not use:
+``pip install '.[bench]'``.
+
 Usage::
 
     python scripts/bench_measure.py            # full run (several minutes)
