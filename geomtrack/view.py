@@ -62,8 +62,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .segment import (MeasureError, as_gray, flatten, interior_flatness, limb_blur, limb_edges,
-                      otsu_level, row_runs)
+from .segment import (MeasureError, RowRuns, as_gray, flatten, interior_flatness, limb_blur,
+                      limb_edges, otsu_level, row_runs)
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
            "robust_line", "correlation_time", "shaded_run_options", "limb_sigma_in",
@@ -746,12 +746,73 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     if given is not None and not (given > 0 and math.isfinite(given)):
         raise MeasureError(f"px_per_mm = {given!r}: expected a positive scale")
 
+    pair = _locate_pair(gray, Wmm, Rmm, opt)
+    prof = _band_profile(gray, pair, Wmm, Rmm, opt)
+    if not pair.in_contact:
+        geo = _straight_bands(prof, pair, Wmm / (2 * Rmm))
+    else:
+        geo = _one_silhouette(prof, pair)
+    a, b, tilt = geo["a"], geo["b"], geo["tilt"]
+    if pair.clamps_visible:
+        z0, zL = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm)
+    else:
+        z0 = zL = None
+    calib, self_ppm, diameter_px = _self_scale(geo, pair, z0, Wmm, Rmm, given)
+    ppm, doubts = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt)
+    if not pair.clamps_visible:
+        mid = (H - 1) / 2
+        Lpx = Lmm * ppm * math.cos(tilt)
+        z0, zL = mid - Lpx / 2, mid + Lpx / 2
+        calib["clamps"] = "not visible: clamp planes assumed symmetric about the middle row"
+    else:
+        calib["clamps"] = "visible: faces located on the first frame"
+        calib["px_per_mm_from_L"] = (zL - z0) / math.cos(tilt) / Lmm
+    if doubts:
+        calib["suspect"] = "suspect: " + "; ".join(doubts)
+    if geo["close"]:
+        calib["in_contact_at_start"] = (f"the bands are only {geo['gap_px']:.1f} px apart (< "
+                                        f"{MIN_GAP_PX:g} px): measured as in contact")
+    calib = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in calib.items()}
+    axis_x = a + b * 0.5 * (z0 + zL)
+    # the pair never reaches beyond W/2 + R from the axis; 3 % for a lens's magnification
+    half_width = 0.515 * Wmm * ppm + 1.5 * diameter_px + 12
+    return View(axis_x_px=float(axis_x), axis_tilt_deg=math.degrees(tilt),
+                z0_row_px=float(z0), zL_row_px=float(zL), px_per_mm=ppm,
+                polarity=prof.polarity, levels=tuple(prof.levels),
+                diameter_px=float(diameter_px), half_width_px=float(half_width),
+                image_shape=(H, W), in_contact_at_start=bool(pair.in_contact or geo["close"]),
+                clamps_visible=bool(pair.clamps_visible), calibration=calib,
+                shaded=bool(prof.shaded), flatness=float(prof.flatness),
+                edge_sigma_px=prof.edge_sigma, psf_sigma_px=float(prof.psf_sigma))
+
+
+@dataclass(frozen=True)
+class _Pair:
+    """Where the pair is on the coarse mask of the first frame (:func:`_locate_pair`):
+    polarity, whether it shows one silhouette, its width on the coarse copy
+    (``d_c``, px of the copy, ``f`` times smaller), the columns kept (full
+    resolution) and the coarse rows of the clamp faces (the image's first and
+    last rows when no clamp block is seen)."""
+    polarity: str
+    f: int
+    in_contact: bool
+    d_c: float
+    col0: int
+    col1: int
+    z0c: float
+    zLc: float
+    clamps_visible: bool
+
+
+def _locate_pair(gray, Wmm, Rmm, opt):
+    """Stage 1: polarity, the pair's bands (or one silhouette) and the clamp blocks
+    on a ~1 MP copy; anything else in the frame is not looked at again."""
+    H, W = gray.shape
     polarity, mask, f = _coarse(gray)
     runs_c = row_runs(mask.astype(np.float32), min_width_px=2)
     # The pair: two bands W apart on most rows, or one (W ~ D0: in contact from
-    # the start); anything else in the frame is not looked at again.
-    ratio = Wmm / (2 * Rmm)
-    prow, pi, pj = _select_pair(runs_c, ratio)
+    # the start).
+    prow, pi, pj = _select_pair(runs_c, Wmm / (2 * Rmm))
     n_any = int(np.sum(runs_c.count >= 1))
     if n_any < 10:
         raise MeasureError("no filament found in the first frame")
@@ -761,7 +822,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         c_lo = float(np.percentile(runs_c.left[pi], 2))
         c_hi = float(np.percentile(runs_c.right[pj], 98))
     else:
-        srow, si = _single_on_rows(runs_c)
+        _, si = _single_on_rows(runs_c)
         d_c = float(np.median(runs_c.width[si]))   # the pair's outer width
         c_lo = float(np.percentile(runs_c.left[si], 2))
         c_hi = float(np.percentile(runs_c.right[si], 98))
@@ -781,14 +842,41 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     clamps_visible = z0c is not None and zLc is not None
     if not clamps_visible:
         z0c, zLc = 0, H - 1
-    d_full = d_c * f
+    return _Pair(polarity=polarity, f=f, in_contact=in_contact, d_c=d_c, col0=col0, col1=col1,
+                 z0c=z0c, zLc=zLc, clamps_visible=clamps_visible)
+
+
+@dataclass(frozen=True)
+class _Profile:
+    """The normalised band between the clamps (:func:`_band_profile`): ``n`` (rows
+    ``r0`` on, columns ``col0`` on), its runs, levels and polarity, the diameter
+    on the full frame, and how the edges look (blur, flatness, shaded)."""
+    n: np.ndarray
+    runs: RowRuns
+    r0: int
+    polarity: str
+    levels: tuple
+    d_full: float
+    edge_sigma: float
+    psf_sigma: float
+    flatness: float
+    shaded: bool
+    smooth_px: float
+
+
+def _band_profile(gray, pair, Wmm, Rmm, opt):
+    """Stage 2: flatten the pair's columns between the clamps, find the runs, and
+    say how the edges look: blur, flatness and, for shaded filaments, the blur of
+    the fitted limbs."""
+    d_full = pair.d_c * pair.f
     margin = int(max(3 * d_full, 8))
-    r0, r1 = int(z0c + margin), int(zLc - margin)
+    r0, r1 = int(pair.z0c + margin), int(pair.zLc - margin)
     if r1 - r0 < 20:
         raise MeasureError(f"only {r1 - r0} rows between the clamps: cannot find the axis")
-    band = gray[r0:r1, col0:col1]
-    feature = 2.5 * d_full if not in_contact else 1.6 * (Wmm + 2 * Rmm) / (2 * Rmm) * d_full
-    n, polarity, levels = flatten(band, feature_px=feature, polarity=polarity,
+    band = gray[r0:r1, pair.col0:pair.col1]
+    feature = (2.5 * d_full if not pair.in_contact
+               else 1.6 * (Wmm + 2 * Rmm) / (2 * Rmm) * d_full)
+    n, polarity, levels = flatten(band, feature_px=feature, polarity=pair.polarity,
                                   smooth_px=opt.smooth_px)
     runs = row_runs(n, min_width_px=0.3 * d_full)
     # edge blur from the steepest slope at the crossings, and interior flatness
@@ -799,7 +887,6 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     edge_sigma = float(np.clip(1 / (math.sqrt(2 * math.pi) * max(slope, 1e-3)), 0.3, 20.0))
     flatness = interior_flatness(n, runs, min_inset_px=2.5 * edge_sigma)
     shaded = flatness > SHADED_FLATNESS
-    psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
     if shaded:
         # the blur of the limbs, fitted jointly with them on a sample of rows
         pick = np.unique(runs.row)
@@ -807,113 +894,141 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         sel = np.isin(runs.row, pick) & (runs.width >= SHADED_MIN_WIDTH_SHARE * d_full)
         edge_sigma = limb_blur(n, runs.row[sel], runs.left[sel], runs.right[sel],
                                diameter_px=d_full)
-        psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
         runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full)
-    calib = {}
-    if not in_contact:
-        rows, i, j = _select_pair(runs, ratio)
-        left = np.column_stack([runs.left[i], runs.left[j]])
-        right = np.column_stack([runs.right[i], runs.right[j]])
-        if shaded and rows.size:
-            off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=edge_sigma,
-                                             diameter_px=d_full)
-            left, right = left + off_l, right + off_r
-        left, right = left + col0, right + col0
-        if rows.size < 20:
-            raise MeasureError(f"only {rows.size} rows show two separate bands in the first "
-                               "frame: expected two straight filaments")
-        c = 0.5 * (left + right)
-        w = right - left
-        ok = (w > 0.5 * d_full).all(axis=1) & (w < 2 * d_full).all(axis=1)
-        rows, c, w = rows[ok] + r0, c[ok], w[ok]
-        a, b, _, keep = robust_line(rows, 0.5 * (c[:, 0] + c[:, 1]))
-        tilt = math.atan(b)
-        ct = math.cos(tilt)
-        half_sep = 0.5 * (c[:, 1] - c[:, 0]) * ct
-        diam = float(np.median(w[keep]) * ct)
-        # A gap of a few pixels closes as soon as the pair twists: the straight
-        # segments cannot be told apart, so the pair is measured as in contact.
-        gap_px = 2 * float(np.median(half_sep[keep])) - diam
-        close = gap_px < MIN_GAP_PX
-    else:
-        close = False
-        # a gap of a few pixels between the filaments (W ~ D0) that the coarse
-        # mask's smoothing closed is still open here: the pair is one silhouette
-        runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full if shaded
-                        else 0.3 * d_full, min_gap_px=2 * MIN_GAP_PX)
-        rows, i = _single_on_rows(runs)
-        left, right = runs.left[i][:, None], runs.right[i][:, None]
-        if shaded and rows.size:
-            off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=edge_sigma,
-                                             diameter_px=d_full)
-            left, right = left + off_l, right + off_r
-        left, right = left + col0, right + col0
-        if rows.size < 20:
-            raise MeasureError("no band found in the first frame")
-        rows = rows + r0
-        c = 0.5 * (left[:, 0] + right[:, 0])
-        a, b, _, keep = robust_line(rows, c)
-        tilt = math.atan(b)
-        ct = math.cos(tilt)
-        outer = float(np.median((right[:, 0] - left[:, 0])[keep]) * ct)
+    psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
+    return _Profile(n=n, runs=runs, r0=r0, polarity=polarity, levels=tuple(levels),
+                    d_full=d_full, edge_sigma=edge_sigma, psf_sigma=psf_sigma,
+                    flatness=flatness, shaded=shaded, smooth_px=opt.smooth_px)
 
-    # clamp faces, sub-pixel, along the axis
-    if clamps_visible:
-        col_at = lambda row: a + b * row  # noqa: E731
-        if not in_contact:
-            # between the bands, where only the clamp is dark
-            strips = [(0.0, max(1.0, 0.25 * (2 * np.median(half_sep) - d_full)))]
-            diam_guess = d_full
-        else:
-            # just outside the pair (the axis itself is inside it)
-            diam_guess = outer * 2 * Rmm / (Wmm + 2 * Rmm)
-            strips = [(0.5 * outer + 0.5 * diam_guess, 0.5 * outer + diam_guess)]
-        win = max(2.5 * diam_guess, 12)
-        z0 = _face_row(gray, col_at(z0c), z0c, strips, win, polarity)
-        zL = _face_row(gray, col_at(zLc), zLc, strips, win, polarity)
-    if not in_contact:
-        # the half separation is linear in z from W/2 at the fixed clamp, but only
-        # down to where the bands cross in projection (theta0 > 90 deg): use the
-        # block of rows nearest the fixed clamp
-        v_rows, hs, wk = rows[keep], half_sep[keep], w[keep]
-        order = np.argsort(v_rows)
-        v_rows, hs, wk = v_rows[order], hs[order], wk[order]
-        cut = np.flatnonzero(np.diff(v_rows) > max(4 * d_full, 20))
-        top = slice(0, cut[0] + 1) if cut.size else slice(None)
-        s_line = robust_line(v_rows[top], hs[top])
-        slope = s_line[1] / ct      # ds/dv along the axis
-        # across the band: a horizontal cut through a band inclined by ds/dz is
-        # longer by sqrt(1 + (ds/dz)^2)
-        diam = float(np.median(wk[top]) * ct / math.sqrt(1 + slope * slope))
-        ppm_D = diam / (2 * Rmm)
-        if clamps_visible:
-            W_px = 2 * (s_line[0] + s_line[1] * z0)
-            ppm_W = W_px / Wmm
-            calib.update(px_per_mm_from_W=ppm_W, px_per_mm_from_diameter=ppm_D,
-                         disagreement=ppm_D / ppm_W - 1, W_px=W_px, diameter_px=diam)
-            self_ppm = ppm_W
-        else:
-            # Without the fixed clamp in view the bands' separation is W only at
-            # a z the image does not show (and the slope of s(z) is scale-free):
-            # the filaments' own diameter is the only scale in the picture.
-            calib.update(px_per_mm_from_diameter=ppm_D, diameter_px=diam,
-                         disagreement=0.0 if given is None else ppm_D / float(given) - 1)
-            self_ppm = ppm_D
-        diameter_px = diam
+
+def _straight_bands(prof, pair, ratio):
+    """Stage 3, two bands: their edges (fitted limbs when shaded), the axis line
+    ``col = a + b row`` through their midline, the tilt, the half separation and
+    the width per row, and whether the gap is too narrow to fit them apart."""
+    runs, n, d_full = prof.runs, prof.n, prof.d_full
+    rows, i, j = _select_pair(runs, ratio)
+    left = np.column_stack([runs.left[i], runs.left[j]])
+    right = np.column_stack([runs.right[i], runs.right[j]])
+    if prof.shaded and rows.size:
+        off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=prof.edge_sigma,
+                                         diameter_px=d_full)
+        left, right = left + off_l, right + off_r
+    left, right = left + pair.col0, right + pair.col0
+    if rows.size < 20:
+        raise MeasureError(f"only {rows.size} rows show two separate bands in the first "
+                           "frame: expected two straight filaments")
+    c = 0.5 * (left + right)
+    w = right - left
+    ok = (w > 0.5 * d_full).all(axis=1) & (w < 2 * d_full).all(axis=1)
+    rows, c, w = rows[ok] + prof.r0, c[ok], w[ok]
+    a, b, _, keep = robust_line(rows, 0.5 * (c[:, 0] + c[:, 1]))
+    tilt = math.atan(b)
+    ct = math.cos(tilt)
+    half_sep = 0.5 * (c[:, 1] - c[:, 0]) * ct
+    diam = float(np.median(w[keep]) * ct)
+    # A gap of a few pixels closes as soon as the pair twists: the straight
+    # segments cannot be told apart, so the pair is measured as in contact.
+    gap_px = 2 * float(np.median(half_sep[keep])) - diam
+    return dict(a=a, b=b, tilt=tilt, rows=rows, keep=keep, half_sep=half_sep, w=w,
+                gap_px=gap_px, close=gap_px < MIN_GAP_PX, d_full=d_full)
+
+
+def _one_silhouette(prof, pair):
+    """Stage 3, one silhouette (in contact from the start): its edges, the axis line
+    through its middle, the tilt and the pair's outer width W + 2R (px)."""
+    n, d_full = prof.n, prof.d_full
+    # a gap of a few pixels between the filaments (W ~ D0) that the coarse
+    # mask's smoothing closed is still open here: the pair is one silhouette
+    runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full if prof.shaded
+                    else 0.3 * d_full, min_gap_px=2 * MIN_GAP_PX)
+    rows, i = _single_on_rows(runs)
+    left, right = runs.left[i][:, None], runs.right[i][:, None]
+    if prof.shaded and rows.size:
+        off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=prof.edge_sigma,
+                                         diameter_px=d_full)
+        left, right = left + off_l, right + off_r
+    left, right = left + pair.col0, right + pair.col0
+    if rows.size < 20:
+        raise MeasureError("no band found in the first frame")
+    rows = rows + prof.r0
+    c = 0.5 * (left[:, 0] + right[:, 0])
+    a, b, _, keep = robust_line(rows, c)
+    tilt = math.atan(b)
+    outer = float(np.median((right[:, 0] - left[:, 0])[keep]) * math.cos(tilt))
+    return dict(a=a, b=b, tilt=tilt, outer=outer, close=False)
+
+
+def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm):
+    """Stage 4: the clamp faces' rows, sub-pixel, where the axis meets them."""
+    a, b = geo["a"], geo["b"]
+    col_at = lambda row: a + b * row  # noqa: E731
+    if not pair.in_contact:
+        # between the bands, where only the clamp is dark
+        strips = [(0.0, max(1.0, 0.25 * (2 * np.median(geo["half_sep"]) - d_full)))]
+        diam_guess = d_full
     else:
+        # just outside the pair (the axis itself is inside it)
+        outer = geo["outer"]
+        diam_guess = outer * 2 * Rmm / (Wmm + 2 * Rmm)
+        strips = [(0.5 * outer + 0.5 * diam_guess, 0.5 * outer + diam_guess)]
+    win = max(2.5 * diam_guess, 12)
+    z0 = _face_row(gray, col_at(pair.z0c), pair.z0c, strips, win, pair.polarity)
+    zL = _face_row(gray, col_at(pair.zLc), pair.zLc, strips, win, pair.polarity)
+    return z0, zL
+
+
+def _self_scale(geo, pair, z0, Wmm, Rmm, given):
+    """Stage 5: the image's own scale (from W, from the diameter, or from the outer
+    width), the straight filament's diameter (px), and the calibration record."""
+    calib = {}
+    if pair.in_contact:
+        outer = geo["outer"]
         ppm_o = outer / (Wmm + 2 * Rmm)
         calib.update(px_per_mm_from_outer_width=ppm_o, outer_width_px=outer,
                      disagreement=0.0)
-        self_ppm = ppm_o
-        diameter_px = outer * 2 * Rmm / (Wmm + 2 * Rmm)
-    doubts = []     # every reason to doubt the view, none overwriting another
+        return calib, ppm_o, outer * 2 * Rmm / (Wmm + 2 * Rmm)
+    ct = math.cos(geo["tilt"])
+    d_full = geo["d_full"]
+    # the half separation is linear in z from W/2 at the fixed clamp, but only
+    # down to where the bands cross in projection (theta0 > 90 deg): use the
+    # block of rows nearest the fixed clamp
+    keep = geo["keep"]
+    v_rows, hs, wk = geo["rows"][keep], geo["half_sep"][keep], geo["w"][keep]
+    order = np.argsort(v_rows)
+    v_rows, hs, wk = v_rows[order], hs[order], wk[order]
+    cut = np.flatnonzero(np.diff(v_rows) > max(4 * d_full, 20))
+    top = slice(0, cut[0] + 1) if cut.size else slice(None)
+    s_line = robust_line(v_rows[top], hs[top])
+    slope = s_line[1] / ct      # ds/dv along the axis
+    # across the band: a horizontal cut through a band inclined by ds/dz is
+    # longer by sqrt(1 + (ds/dz)^2)
+    diam = float(np.median(wk[top]) * ct / math.sqrt(1 + slope * slope))
+    ppm_D = diam / (2 * Rmm)
+    if pair.clamps_visible:
+        W_px = 2 * (s_line[0] + s_line[1] * z0)
+        ppm_W = W_px / Wmm
+        calib.update(px_per_mm_from_W=ppm_W, px_per_mm_from_diameter=ppm_D,
+                     disagreement=ppm_D / ppm_W - 1, W_px=W_px, diameter_px=diam)
+        return calib, ppm_W, diam
+    # Without the fixed clamp in view the bands' separation is W only at a z the
+    # image does not show (and the slope of s(z) is scale-free): the filaments'
+    # own diameter is the only scale in the picture.
+    calib.update(px_per_mm_from_diameter=ppm_D, diameter_px=diam,
+                 disagreement=0.0 if given is None else ppm_D / float(given) - 1)
+    return calib, ppm_D, diam
+
+
+def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt):
+    """Stage 6: the scale used (given, or the image's own) and every reason to doubt
+    the view, none overwriting another; warns as :func:`find_view` documents."""
+    doubts = []
     if given is not None:
         ppm = float(given)
         calib["method"] = "given (camera.px_per_mm)" if px_per_mm is None else "given (argument)"
         off = ppm / float(self_ppm) - 1
         calib["given_vs_image"] = float(off)
         ratio = ppm / float(self_ppm)
-        if clamps_visible and not 1 / MAX_SCALE_FACTOR <= ratio <= MAX_SCALE_FACTOR:
+        if pair.clamps_visible and not 1 / MAX_SCALE_FACTOR <= ratio <= MAX_SCALE_FACTOR:
             raise MeasureError(f"camera.px_per_mm = {ppm:g} is {ratio:.3g} times the "
                                f"scale the image itself shows ({float(self_ppm):.4g} "
                                "px/mm from the clamp separation): check "
@@ -925,24 +1040,17 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                           f"image says {float(self_ppm):.4g}")
             warnings.warn(f"the given px_per_mm = {ppm:g} disagrees with the image's "
                           f"{float(self_ppm):.4g} (from W) by {100 * off:+.1f} %: check "
-                          "camera.px_per_mm", UserWarning, stacklevel=2)
+                          "camera.px_per_mm", UserWarning, stacklevel=3)
     else:
         ppm = float(self_ppm)
-        calib["method"] = ("self-calibrated from the pair's outer width W + 2R" if in_contact
-                           else "self-calibrated from the clamp separation W" if clamps_visible
+        calib["method"] = ("self-calibrated from the pair's outer width W + 2R" if pair.in_contact
+                           else "self-calibrated from the clamp separation W"
+                           if pair.clamps_visible
                            else "self-calibrated from the filament diameter (clamps out of "
                                 "view)")
     calib["px_per_mm"] = ppm
-    if not clamps_visible:
-        mid = (H - 1) / 2
-        Lpx = Lmm * ppm * math.cos(tilt)
-        z0, zL = mid - Lpx / 2, mid + Lpx / 2
-        calib["clamps"] = "not visible: clamp planes assumed symmetric about the middle row"
-    else:
-        calib["clamps"] = "visible: faces located on the first frame"
-        calib["px_per_mm_from_L"] = (zL - z0) / math.cos(tilt) / Lmm
-    dis = calib.get("disagreement", 0.0)
-    calib["disagreement"] = float(dis)
+    dis = float(calib.get("disagreement", 0.0))
+    calib["disagreement"] = dis
     if given is not None and abs(dis) > SUSPECT_DIAMETER_SHARE:
         # Every frame inherits this: R and L_B from such edges are not to be trusted.
         doubts.append(f"the filaments look {abs(100 * dis):.0f} % "
@@ -952,27 +1060,11 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                       f"{'wider' if dis > 0 else 'narrower'} than the stretched diameter at the "
                       f"given px_per_mm = {given:g}: the edges found may not be the silhouette "
                       "(front lighting of bright filaments leaves a shadow-side edge with "
-                      "little contrast), or the scene is wrong", UserWarning, stacklevel=2)
+                      "little contrast), or the scene is wrong", UserWarning, stacklevel=3)
     if given is None and abs(dis) > opt.disagreement_warn:
         warnings.warn(f"self-calibration: px_per_mm from W = {calib['px_per_mm_from_W']:.4f} "
                       f"and from the filament diameter = "
                       f"{calib['px_per_mm_from_diameter']:.4f} disagree by {100 * dis:.2f} % "
                       f"(more than {100 * opt.disagreement_warn:g} %); using the one from W",
-                      UserWarning, stacklevel=2)
-    if doubts:
-        calib["suspect"] = "suspect: " + "; ".join(doubts)
-    if close:
-        calib["in_contact_at_start"] = (f"the bands are only {gap_px:.1f} px apart (< "
-                                        f"{MIN_GAP_PX:g} px): measured as in contact")
-    calib = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in calib.items()}
-    axis_x = a + b * 0.5 * (z0 + zL)
-    # the pair never reaches beyond W/2 + R from the axis; 3 % for a lens's magnification
-    half_width = 0.515 * Wmm * ppm + 1.5 * diameter_px + 12
-    return View(axis_x_px=float(axis_x), axis_tilt_deg=math.degrees(tilt),
-                z0_row_px=float(z0), zL_row_px=float(zL), px_per_mm=ppm,
-                polarity=polarity, levels=tuple(levels), diameter_px=float(diameter_px),
-                half_width_px=float(half_width), image_shape=(H, W),
-                in_contact_at_start=bool(in_contact or close), clamps_visible=bool(clamps_visible),
-                calibration=calib, shaded=bool(shaded), flatness=float(flatness),
-                edge_sigma_px=edge_sigma,
-                psf_sigma_px=float(psf_sigma))
+                      UserWarning, stacklevel=3)
+    return ppm, doubts
