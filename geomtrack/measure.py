@@ -67,13 +67,13 @@ analysed (:attr:`MeasureOptions.row_step`).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import cv2
 import numpy as np
 from geomtrack.model import contact_angle
 
-from .segment import MeasureError, flatten, keep_runs, limb_edges, row_runs
+from .segment import MeasureError, RowRuns, flatten, keep_runs, limb_edges, row_runs
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions, band_limb_offsets,
                    correlation_time, deskew, limb_sigma_in, robust_line,
                    stretched_radius_mm)
@@ -471,27 +471,65 @@ def _check_saturation(image):
                                "clipped edges would bias the widths")
 
 
-def _measure(image, view, scene, theta_deg, opt, stages, extra):
+@dataclass(frozen=True)
+class _Frame:
+    """One frame resampled on the axis grid, normalised, with its runs
+    (:func:`_prepare`): ``runs`` (and ``limb``: the limb model's inputs, for
+    shaded filaments), the scene's W, L (mm), the scale, the grid's origin
+    (``u0``, ``v0``, px) and steps (``ds``, ``rs``), the twist (rad), the
+    stretched radius before contact, the clamp margin and the visible z range
+    (mm)."""
+    runs: RowRuns
+    limb: dict | None
+    W: float
+    L: float
+    ppm: float
+    ds: int
+    rs: int
+    u0: float
+    v0: float
+    v_mid: float
+    theta: float
+    d_mm: float
+    R_pre: float
+    margin: float
+    z_vis: tuple
+    crop: bool
+
+    @property
+    def dz(self):
+        """Axial spacing of the analysed rows, mm."""
+        return self.ds * self.rs / self.ppm
+
+    def to_z(self, r):
+        """z (mm from the fixed clamp) of analysed rows ``r``."""
+        return self.L / 2 + (self.v0 + self.ds * self.rs * r - self.v_mid) / self.ppm
+
+    def to_x(self, c):
+        """x (mm across the axis) of analysed columns ``c``."""
+        return (self.u0 + self.ds * c) / self.ppm
+
+
+def _prepare(image, view, scene, theta_deg, opt, stages):
+    """Stage "flatten": check the frame, resample the axis region, normalise it and
+    find the runs (dropping what cannot be the pair's)."""
     image = np.asarray(image)
     if image.ndim not in (2, 3) or image.shape[:2] != tuple(view.image_shape):
         h, w = (image.shape[:2] + (0, 0))[:2] if image.ndim >= 2 else (0, 0)
         raise MeasureError(f"frame of size {w} x {h} px, but the sequence's first frame is "
                            f"{view.image_shape[1]} x {view.image_shape[0]} px")
     _check_saturation(image)
+    stages.append("flatten")
     W = scene.clamps.separation_mm
     L = scene.clamps.distance_mm
     ppm = view.px_per_mm
     ds = opt.downsample
-    theta = math.radians(theta_deg)
     d_mm = view.diameter_px / ppm
     R_pre = stretched_radius_mm(scene, theta_deg)
     margin = max(d_mm, 12.0 / ppm) if opt.clamp_margin_mm is None else opt.clamp_margin_mm
-    L_px = view.L_px
-    v_mid = 0.5 * L_px
+    v_mid = 0.5 * view.L_px
     if opt.roi is not None:
         view = _with_half_width(view, opt.roi * ppm)
-    # --- flatten and find the runs --------------------------------------
-    stages.append("flatten")
     v_lo, v_hi = v_mid + (margin - L / 2) * ppm, v_mid + (L / 2 - margin) * ppm
     # at an image border there is no clamp to keep away from, only the blur of
     # the border rows (and the replicated rows of a tilted resampling)
@@ -531,14 +569,79 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
                                u0, ds, view, W, R_pre)
         limb = dict(n=n, sigma_px=limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px),
                     diameter_px=view.diameter_px / ds, merged=merged)
-    dz = ds * rs / ppm
-    to_z = lambda r: L / 2 + (v0 + ds * rs * r - v_mid) / ppm  # noqa: E731
-    to_x = lambda c: (u0 + ds * c) / ppm                    # noqa: E731
+    return _Frame(runs=runs, limb=limb, W=W, L=L, ppm=ppm, ds=ds, rs=rs, u0=u0, v0=v0,
+                  v_mid=v_mid, theta=math.radians(theta_deg), d_mm=d_mm, R_pre=R_pre,
+                  margin=margin, z_vis=z_vis, crop=not view.clamps_visible)
 
+
+def _band_rows(fr, view):
+    """The rows with two separate straight bands: z, half separation s and band
+    width (mm), sorted by z, and their contiguous blocks (top segment first)."""
+    rows, left, right = fr.runs.on_rows_with(2)
+    if fr.limb is not None and rows.size:
+        left, right = _limb_bands(fr.limb, rows, left, right, fr.to_z(rows), fr.dz)
+    z = fr.to_z(rows)
+    c = fr.to_x(0.5 * (left + right))
+    wb = (right - left) * fr.ds / fr.ppm
+    gap = (left[:, 1] - right[:, 0]) * fr.ds / fr.ppm
+    # the inner edges of two bands closer than a few blur widths pull on each other
+    min_gap = max(6.0, 3.5 * view.edge_sigma_px) / fr.ppm
+    ok = ((wb > 0.6 * fr.d_mm) & (wb < 2.6 * fr.d_mm)).all(axis=1) & (gap > min_gap)
+    z, c, wb = z[ok], c[ok], wb[ok]
+    s = 0.5 * (c[:, 1] - c[:, 0])
+    order = np.argsort(z)
+    z, s, wb = z[order], s[order], wb[order]
+    return z, s, wb, _blocks(z, max(BLOCK_GAP_ROWS * fr.dz, BLOCK_GAP_MM))
+
+
+@dataclass(frozen=True)
+class _Junctions:
+    """The fits that place the helix ends: the top bands' half separation
+    (``fit_t``), optionally their merged outer edge (``fit_o``), the bottom
+    bands' rows, the crop's origin ``shift`` (mm) and the systematic variances."""
+    fit_t: tuple
+    fit_o: tuple | None
+    z_after: np.ndarray
+    s_after: np.ndarray
+    shift: float
+    s_sys_var: float
+    end_sys_var: float
+    W: float
+    L: float
+    theta: float
+    dz: float
+
+    def top(self, R, R_var):
+        """z of the top junction and its variance (without the grid's term)."""
+        W = self.W
+        J = 2 * R * R / W                      # R cos(theta_c/2), eq. (thetac)
+        zc, vc = _line_root(self.fit_t, J, (4 * R / W) ** 2 * R_var + self.s_sys_var)
+        if self.fit_o is not None:
+            # the outer edge of the merged bands: |s| + R sqrt(1 + s'^2)
+            q = math.sqrt(1 + self.fit_o[1] ** 2)
+            zo, vo = _line_root(self.fit_o, J + R * q, (4 * R / W + q) ** 2 * R_var)
+            if np.isfinite(zo) and 0 < zo - self.shift < self.L / 2:
+                return zo, vo
+        return zc, vc
+
+    def ends(self, R, R_var):
+        """Both junctions (z, variance; the bottom NaN, inf without bottom bands)."""
+        zt, vt = self.top(R, R_var)
+        zb, vb = math.nan, math.inf
+        if self.z_after.size >= 10:
+            zb, vb = _bottom_end(self.z_after, self.s_after, self.theta, self.W, self.L, R,
+                                 R_var, self.dz, s_sys_var=self.s_sys_var)
+        return zt, vt + self.end_sys_var, zb, vb + self.end_sys_var
+
+
+def _measure(image, view, scene, theta_deg, opt, stages, extra):
+    fr = _prepare(image, view, scene, theta_deg, opt, stages)
+    W, L, ppm, ds, dz, theta, d_mm = fr.W, fr.L, fr.ppm, fr.ds, fr.dz, fr.theta, fr.d_mm
+    runs, limb, z_vis, crop = fr.runs, fr.limb, fr.z_vis, fr.crop
     if view.in_contact_at_start:
-        return _in_contact_from_start(runs if limb is None else limb["merged"], to_z, theta,
-                                      W, L, R_pre, dz, ds, ppm,
-                                      stages, margin, limb=limb,
+        return _in_contact_from_start(runs if limb is None else limb["merged"], fr.to_z, theta,
+                                      W, L, fr.R_pre, dz, ds, ppm,
+                                      stages, fr.margin, limb=limb,
                                       R_flat_sys_px=_flat_R_systematic_px(view))
 
     # the limb model's systematic error on a band centre (shaded views only): it
@@ -548,24 +651,9 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
 
     # --- the top straight segment --------------------------------------
     stages.append("straight_fit")
-    rows, left, right = runs.on_rows_with(2)
-    if limb is not None and rows.size:
-        left, right = _limb_bands(limb, rows, left, right, to_z(rows), dz)
-    z = to_z(rows)
-    c = to_x(0.5 * (left + right))
-    wb = (right - left) * ds / ppm
-    gap = (left[:, 1] - right[:, 0]) * ds / ppm
-    # the inner edges of two bands closer than a few blur widths pull on each other
-    min_gap = max(6.0, 3.5 * view.edge_sigma_px) / ppm
-    ok = ((wb > 0.6 * d_mm) & (wb < 2.6 * d_mm)).all(axis=1) & (gap > min_gap)
-    z, c, wb = z[ok], c[ok], wb[ok]
-    s = 0.5 * (c[:, 1] - c[:, 0])
-    order = np.argsort(z)
-    z, s, wb = z[order], s[order], wb[order]
-    blocks = _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))
-    crop = not view.clamps_visible
+    z, s, wb, blocks = _band_rows(fr, view)
     if crop and (not blocks or (z[blocks[0][0]] > z_vis[0] + TOP_BLOCK_SLACK_MM
-                                and _filament_above(runs, to_z, z_vis[0], z[blocks[0][0]]))):
+                                and _filament_above(runs, fr.to_z, z_vis[0], z[blocks[0][0]]))):
         # the view starts inside the helix: its top end is above the frame (with
         # nothing above the bands, they start at a clamp the view did not see)
         return _out_of_view(stages, z_bottom=math.nan)
@@ -584,19 +672,6 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     R_band_err = math.hypot(R_band_err, R_sys)
     extra["R_band_mm"] = R_band
 
-    fit_o = None
-
-    def top_end(R, R_var):
-        J = 2 * R * R / W                      # R cos(theta_c/2), eq. (thetac)
-        zc, vc = _line_root(fit_t, J, (4 * R / W) ** 2 * R_var + s_sys_var)
-        if fit_o is not None:
-            # the outer edge of the merged bands: |s| + R sqrt(1 + s'^2)
-            q = math.sqrt(1 + fit_o[1] ** 2)
-            zo, vo = _line_root(fit_o, J + R * q, (4 * R / W + q) ** 2 * R_var)
-            if np.isfinite(zo) and 0 < zo - shift < L / 2:
-                return zo, vo
-        return zc, vc
-
     # A cropped view: the clamp planes are out of the frame, so z is placed by
     # the view's assumption (the frame centred on L/2). The top bands themselves
     # say where the fixed clamp is: their half separation is W/2 there (z = 0);
@@ -609,8 +684,14 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
         z0_fit, v0_fit = _line_root(fit_t, 0.5 * W, s_sys_var)
         if np.isfinite(z0_fit) and v0_fit < CROP_ORIGIN_VAR_MM2:
             shift = z0_fit
-
-    z_top, var_t = top_end(R_band, R_band_err ** 2)
+    # each end's share of the grid's systematic (independent ends), which scales
+    # with the spacing of the analysed rows
+    end_sys_var = (LB_SYSTEMATIC_PX * ds * fr.rs / ppm) ** 2 / 2
+    none = np.empty(0)
+    jn = _Junctions(fit_t=fit_t, fit_o=None, z_after=none, s_after=none, shift=shift,
+                    s_sys_var=s_sys_var, end_sys_var=end_sys_var, W=W, L=L, theta=theta,
+                    dz=dz)
+    z_top, _ = jn.top(R_band, R_band_err ** 2)
     if not (np.isfinite(z_top) and 0 < z_top - shift < L / 2):
         # before contact: the top line reaches 2R^2/W below mid-height, or never
         return _no_contact(stages)
@@ -620,48 +701,48 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     # Not for shaded (front-lit) filaments: their outer edges carry the shading's
     # bias, which the centres (differences of edges) do not.
     if not view.shaded:
-        fit_o = _outer_edge_fit(runs, to_z, ds / ppm, z_first=float(z[top[0]]),
+        fit_o = _outer_edge_fit(runs, fr.to_z, ds / ppm, z_first=float(z[top[0]]),
                                 z_last=z_top - max(R_band, 3 * dz), d_mm=d_mm)
-        z_top, var_t = top_end(R_band, R_band_err ** 2)
+        jn = replace(jn, fit_o=fit_o)
+        z_top, _ = jn.top(R_band, R_band_err ** 2)
 
     # --- the bottom straight segment -----------------------------------
     after = np.concatenate(blocks[1:]) if len(blocks) > 1 else np.empty(0, int)
     after = after[z[after] > L - z_top - 2 * d_mm] if after.size else after
-    rows1, left1, right1 = (runs if limb is None else limb["merged"]).on_rows_with(1)
-    z1 = to_z(rows1)
-    w1 = (right1[:, 0] - left1[:, 0]) * ds / ppm
-
-    # each end's share of the grid's systematic (independent ends), which scales
-    # with the spacing of the analysed rows
-    end_sys_var = (LB_SYSTEMATIC_PX * ds * rs / ppm) ** 2 / 2
-
-    def ends(R, R_var):
-        zt, vt = top_end(R, R_var)
-        zb, vb = math.nan, math.inf
-        if after.size >= 10:
-            zb, vb = _bottom_end(z[after], s[after], theta, W, L, R, R_var, dz,
-                                 s_sys_var=s_sys_var)
-        return zt, vt + end_sys_var, zb, vb + end_sys_var
-
+    jn = replace(jn, z_after=z[after], s_after=s[after])
     if after.size >= 10:
         stages.append("bottom_fit")
-    R, R_var = R_band, R_band_err ** 2
-    z_t, v_t, z_b, v_b = ends(R, R_var)
+    z_t, v_t, z_b, v_b = jn.ends(R_band, R_band_err ** 2)
     zt_c, zb_c, LB, LB_var = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
+
     # --- the helix --------------------------------------------------------
+    rows1, left1, right1 = (runs if limb is None else limb["merged"]).on_rows_with(1)
+    z1 = fr.to_z(rows1)
+    w1 = (right1[:, 0] - left1[:, 0]) * ds / ppm
     if limb is not None:
         z1, w1 = _limb_widths_near_maxima(limb, rows1, left1[:, 0], right1[:, 0], z1, w1,
                                           ds / ppm, z_lo=zt_c, z_hi=zb_c)
     R_h, R_h_err, pitch = _helix_radius(z1, w1, theta, W, L, zt_c, zb_c, R_band, dz, stages,
-                                        margin=margin)
+                                        margin=fr.margin)
     R_h_err = math.hypot(R_h_err, R_sys)
     if np.isfinite(R_h):
-        R, R_var = R_h, R_h_err ** 2
-        z_t, v_t, z_b, v_b = ends(R, R_var)
+        z_t, v_t, z_b, v_b = jn.ends(R_h, R_h_err ** 2)
         zt_c, zb_c, LB, LB_var = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
         R_out, R_err_out = R_h, R_h_err
     else:
         R_out, R_err_out = R_band, R_band_err
+    return _frame_result(stages, crop=crop, symmetric=symmetric, shift=shift, z_vis=z_vis,
+                         L=L, ends=(z_t, v_t, z_b, v_b), combined=(zt_c, zb_c, LB, LB_var),
+                         R=(R_out, R_err_out), pitch=pitch)
+
+
+def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R, pitch):
+    """The result dict of a frame in contact, with its status: out of view (a
+    close-up whose helix end left the frame), suspect (ends too far apart for
+    their errors) or ok."""
+    z_t, v_t, z_b, v_b = ends
+    zt_c, zb_c, LB, LB_var = combined
+    R_out, R_err_out = R
     LB_err = math.sqrt(LB_var)
     status = "ok"
     if crop and not (np.isfinite(z_b) and z_vis[0] < z_t and z_b < z_vis[1]):
