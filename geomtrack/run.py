@@ -17,9 +17,13 @@
 Memory stays bounded whatever the length of the sequence. In one process a
 reader thread decodes frame i + 1 while frame i is measured (two frames held).
 With workers, each worker process opens the source itself from its spec and
-reads the frames it measures (a video, or frames in memory, are read by the
-parent and sent), and at most ``2 * workers`` frames are in flight; rows come
-back in frame order.
+reads the frames it measures: the parent sends frame indices, not pixels (a
+video, whose frames are decoded in order, and frames in memory are the
+exceptions: the parent reads and sends them). At most ``2 * workers`` frames
+are in flight; rows come back in frame order, and are the same, bit for bit,
+whatever the number of workers. ``workers="auto"`` picks the number by the
+rule of :mod:`geomtrack.workers`; workers never outlive the parent, even
+after ``kill -9`` (:func:`geomtrack.workers.die_with_parent`).
 
 Colour frames are converted to grey before measurement with the BT.601 luma
 weights (:meth:`geomtrack.frames.FrameSource.grey`), keeping their dtype.
@@ -33,6 +37,7 @@ import datetime as _dt
 import inspect
 import math
 import multiprocessing
+import os
 import platform
 import signal
 import sys
@@ -48,6 +53,7 @@ import numpy as np
 from .frames import FrameError, open_frames
 from .results import FLOAT_COLUMNS, MeasureResult
 from .segment import MeasureError
+from .workers import die_with_parent, resolve_workers
 
 __all__ = ["measure_sequence", "MeasureResult", "Pipeline", "default_pipeline",
            "failed_row", "CALIBRATION_STAGE", "DEFAULT_STAGES"]
@@ -174,10 +180,12 @@ def _measure_one(measure_frame, image, view, scene, theta, options):
 _WORKER = {}
 
 
-def _init_worker(spec, view, scene, options, measure_frame):
+def _init_worker(spec, view, scene, options, measure_frame, parent_pid):
     # Ctrl-C is the parent's to handle (one line, exit status 130): a worker
     # ignores it rather than print its own traceback.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A parent killed outright runs no clean-up: the worker must notice by itself.
+    die_with_parent(parent_pid)
     # Each process opens the frame source itself (from its spec), so frames
     # are never pickled through the parent; one OpenCV thread per process
     # since the processes already share the cores.
@@ -235,7 +243,8 @@ def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, wor
     window = 2 * workers  # bounded in-flight work: memory independent of the length
     pending = collections.deque()  # (frame index, future), in frame order
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(spec, view, scene, options, measure_frame))
+                             initargs=(spec, view, scene, options, measure_frame,
+                                       os.getpid()))
 
     def died(i):
         return RuntimeError(f"a worker process died while measuring frame {i} or a frame "
@@ -335,8 +344,12 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         twist angle, ``scene.camera.px_per_mm`` the scale when known.
     frames : FrameSource, str, path-like or ndarray
         Anything :func:`geomtrack.frames.open_frames` takes.
-    workers : int, keyword-only
-        Processes measuring frames; 1 measures in this process.
+    workers : int or "auto", keyword-only
+        Processes measuring frames; 1 measures in this process. ``"auto"``:
+        one per usable CPU, at most one per
+        :data:`~geomtrack.workers.FRAMES_PER_WORKER` frames, 1 if that leaves
+        fewer than two (:func:`geomtrack.workers.resolve_workers`). The rows
+        do not depend on it.
     progress : bool, keyword-only
         Show a tqdm progress bar on standard error.
     options : MeasureOptions, optional, keyword-only
@@ -361,7 +374,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     MeasureError
         The view (axis, clamps, scale) cannot be found on frame 0.
     ValueError
-        ``workers`` is not a whole number >= 1.
+        ``workers`` is neither ``"auto"`` nor a whole number >= 1.
     RuntimeError
         A worker process died (a crash or out of memory), naming the frame.
 
@@ -370,9 +383,8 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     Every check that can fail for the whole run happens before the first
     frame is measured.
     """
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise ValueError(f"workers = {workers!r}: expected a whole number >= 1")
-    workers = int(workers)
+    requested = workers
+    resolve_workers(workers, n_frames=1)  # a bad value is refused before any work
     if pipeline is None:
         pipeline = default_pipeline()
     if options is None and pipeline.default_options is not None:
@@ -385,6 +397,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     angles = np.asarray(scene.angles_deg(n), dtype=float)
     source.check_shapes()
     px_per_mm = scene.camera.px_per_mm
+    workers = resolve_workers(requested, n_frames=n)
 
     from tqdm.auto import tqdm
 
@@ -454,6 +467,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         "n_ok": int(ok.sum()),
         "options": _options_dict(options),
         "workers": workers,
+        "workers_requested": requested if isinstance(requested, str) else int(requested),
         "calibration": calibration,
         "stages_skipped": skipped,
         "stages_run": dict(stage_counts),

@@ -1,0 +1,146 @@
+"""How many worker processes a run uses, and workers that never outlive their parent.
+
+``workers="auto"`` (the default of ``geomtrack measure`` and ``geomtrack
+demo``) resolves to one worker per usable CPU, but at most one per
+:data:`FRAMES_PER_WORKER` frames, and 1 (measure in this process) when that
+leaves fewer than two. The reasons, measured on 9.6-megapixel frames: a
+worker needs about 1.5 s of CPU to start (Python, NumPy, SciPy, OpenCV and
+geomtrack's imports) while a frame costs 0.1 to 0.2 s to decode and measure,
+so a short sequence is done before the workers would pay for themselves; and
+once the parent no longer decodes (each worker reads its own frames) one
+process per CPU keeps every CPU busy, while more processes only compete for
+them. The usable CPUs are those this process may run on
+(``os.sched_getaffinity``, else ``os.cpu_count()``).
+
+A worker ends when its parent does, even after ``kill -9`` of the parent
+(which runs no clean-up): on Linux the kernel sends it SIGKILL when the
+parent dies (``prctl(PR_SET_PDEATHSIG)``); elsewhere a thread in the worker
+polls its parent's process id. With the workers gone, multiprocessing's
+resource tracker sees its pipe close and exits too.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import signal
+import sys
+import threading
+import time
+
+__all__ = ["FRAMES_PER_WORKER", "usable_cpus", "resolve_workers", "die_with_parent"]
+
+#: A worker is started for every this many frames at most (``workers="auto"``).
+FRAMES_PER_WORKER = 16
+
+#: linux/prctl.h
+_PR_SET_PDEATHSIG = 1
+#: How often the fallback thread looks for its parent, seconds.
+_POLL_S = 0.5
+
+
+def usable_cpus():
+    """The number of CPUs this process may run on (at least 1).
+
+    Returns
+    -------
+    n : int
+        ``len(os.sched_getaffinity(0))`` where it exists (a container or
+        ``taskset`` may allow fewer than the machine has), else
+        ``os.cpu_count()``.
+    """
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        n = os.cpu_count() or 1
+    return max(1, int(n))
+
+
+def resolve_workers(workers, *, n_frames, cpus=None):
+    """The number of worker processes for a run.
+
+    Parameters
+    ----------
+    workers : int or "auto"
+        A whole number >= 1 is returned as is; ``"auto"`` follows the rule of
+        the module's description.
+    n_frames : int, keyword-only
+        Frames in the sequence.
+    cpus : int, optional, keyword-only
+        Usable CPUs; default :func:`usable_cpus`.
+
+    Returns
+    -------
+    workers : int
+        >= 1; 1 means measure in this process.
+
+    Raises
+    ------
+    ValueError
+        ``workers`` is neither ``"auto"`` nor a whole number >= 1.
+    """
+    if isinstance(workers, str) and workers.strip().lower() == "auto":
+        cpus = usable_cpus() if cpus is None else int(cpus)
+        n = min(cpus, int(n_frames) // FRAMES_PER_WORKER)
+        return n if n >= 2 else 1
+    if isinstance(workers, bool) or not _is_int(workers) or workers < 1:
+        raise ValueError(f"workers = {workers!r}: expected \"auto\" or a whole number >= 1")
+    return int(workers)
+
+
+def _is_int(value):
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover - numpy is a dependency
+        return isinstance(value, int)
+    return isinstance(value, (int, np.integer))
+
+
+def _prctl_pdeathsig(sig):
+    """Ask the kernel to send ``sig`` to this process when its parent dies; True if armed."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _poll_parent(parent_pid):
+    while True:
+        time.sleep(_POLL_S)
+        if os.getppid() != parent_pid:
+            os._exit(1)
+
+
+def die_with_parent(parent_pid):
+    """Make this (worker) process end as soon as process ``parent_pid`` ends.
+
+    Parameters
+    ----------
+    parent_pid : int
+        The parent's ``os.getpid()``, taken in the parent (a worker whose
+        parent is already gone sees another ``os.getppid()``).
+
+    Returns
+    -------
+    how : str
+        ``"prctl"`` (the kernel's parent-death signal) or ``"poll"`` (a daemon
+        thread that checks ``os.getppid()`` every 0.5 s).
+
+    Notes
+    -----
+    The parent-death signal is SIGKILL: a worker holds nothing that needs
+    cleaning (it only reads frames), and a library's own SIGTERM handler could
+    otherwise keep it alive.
+    """
+    how = "prctl" if _prctl_pdeathsig(signal.SIGKILL) else "poll"
+    if os.getppid() != parent_pid:
+        # the parent died before the signal was armed: nobody would send it
+        os._exit(1)
+    if how == "poll":
+        threading.Thread(target=_poll_parent, args=(parent_pid,), daemon=True,
+                         name="geomtrack-parent-watch").start()
+    return how
