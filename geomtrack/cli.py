@@ -25,6 +25,27 @@ def positive_int(text):
     return value
 
 
+def workers_count(text):
+    """argparse type of --workers of measure and demo: ``auto`` or a whole number >= 1.
+
+    ``auto`` is resolved by :func:`geomtrack.run.resolve_workers` once the number
+    of frames is known.
+    """
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return positive_int(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected auto or a whole number >= 1") \
+            from None
+
+
+def _frames_per_worker():
+    from .workers import FRAMES_PER_WORKER
+
+    return FRAMES_PER_WORKER
+
+
 def _user_errors():
     """Exception types that mean bad input, not a bug: reported without a traceback."""
     from .errors import GeomtrackError
@@ -204,11 +225,14 @@ def _run_render(args):
 
 # --- measure ---------------------------------------------------------------
 def _add_measure(sub):
+    from .exitstatus import EXIT_STATUS_HELP
+
     p = sub.add_parser(
         "measure", help="measure L_B, R and theta_c in a frame sequence",
         description="Measure every frame of a sequence (contact, L_B, R, pitch, helix ends) "
                     "and the contact angle theta_c of the whole run; write them to an HDF5 "
-                    "file (and a CSV) with the scene, the calibration and the provenance.")
+                    "file (and a CSV) with the scene, the calibration and the provenance.",
+        epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scene", help="scene.toml")
     p.add_argument("frames", help="folder, glob, TIFF, video, or file.h5:/dataset")
     p.add_argument("--out", required=True, metavar="RESULT",
@@ -217,8 +241,10 @@ def _add_measure(sub):
                         "RESULT.json sidecar); missing folders are created")
     p.add_argument("--csv", metavar="RESULT.csv",
                    help="also write the per-frame table as CSV (with its .json sidecar)")
-    p.add_argument("--workers", type=positive_int, default=1, metavar="N",
-                   help="processes measuring frames (default 1)")
+    p.add_argument("--workers", type=workers_count, default="auto", metavar="auto|N",
+                   help="processes measuring frames; each reads its own frames (default "
+                        "auto: one per usable CPU, at most one per "
+                        f"{_frames_per_worker()} frames)")
     p.add_argument("--force", action="store_true", help="replace existing result files that geomtrack wrote")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar on standard error")
@@ -235,6 +261,7 @@ def _run_measure(args):
     from .atomic import output_format
     from .presets import pipeline_preset
     from .results import check_writable, write_result
+    from .exitstatus import run_status
     from .run import measure_sequence
     from .tables import sidecar_path
     from .scene import load_scene
@@ -263,14 +290,11 @@ def _run_measure(args):
         if issubclass(w.category, UserWarning):
             print(f"geomtrack measure: warning: {w.message}", file=sys.stderr)
     write_result(result, args.out, csv=args.csv, force=args.force)
-    n, n_ok = len(result), int(result.ok.sum())
+    status = run_status(result)
     print(f"frames: {result.provenance.get('frames', args.frames)}")
-    print(f"measured: {n_ok} of {n} frames ok")
-    if n_ok < n:
-        reasons = {}
-        for s in result.status[~result.ok]:
-            reasons[s.split(":", 1)[0]] = reasons.get(s.split(":", 1)[0], 0) + 1
-        print("not measured: " + ", ".join(f"{k} ({v})" for k, v in sorted(reasons.items())))
+    print(f"measured: {status.n_ok} of {status.n_frames} frames ok")
+    for line in status.lines():  # how many are not ok and why: the exit status's reason
+        print(line)
     print("stages skipped: " + (", ".join(result.stages_skipped) or "none"))
     print(f"calibration: px_per_mm = {result.px_per_mm:.6g}")
     for key, value in result.calibration.items():
@@ -281,6 +305,7 @@ def _run_measure(args):
     written = [args.out, args.csv] + [str(sidecar_path(p)) for p in (args.out, args.csv)
                                       if p and str(p).lower().endswith(".csv")]
     print("wrote " + ", ".join(str(p) for p in written if p))
+    return status.code
 
 
 # --- compare ---------------------------------------------------------------
@@ -399,17 +424,21 @@ def _run_rods(args):
 
 # --- demo ------------------------------------------------------------------
 def _add_demo(sub):
+    from .exitstatus import DEMO_EXIT_STATUS_HELP
+
     p = sub.add_parser(
         "demo", help="render, measure and compare the paper's set-up",
         description="The main job on the paper's set-up (R0 = 1.27 mm, L = 172 mm, "
                     "L/L0 = 1.14, W = 40 mm, mu = 1.43 MPa, five turns): render a synthetic "
                     "experiment and a torque record, measure the frames, compare with the "
-                    "model and write a report.")
+                    "model and write a report.",
+        epilog=DEMO_EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="geomtrack-demo",
                    help="output folder (default: ./geomtrack-demo; an earlier demo's "
                         "folder is replaced)")
-    p.add_argument("--workers", type=positive_int, default=2,
-                   help="processes for rendering and measuring (default 2)")
+    p.add_argument("--workers", type=workers_count, default="auto", metavar="auto|N",
+                   help="processes for rendering and measuring (default auto: one per "
+                        "usable CPU)")
     p.add_argument("--force", action="store_true",
                    help="accepted for compatibility: an earlier demo's folder is replaced "
                         "without it, and no other non-empty folder is ever replaced")
@@ -426,15 +455,21 @@ def _run_demo(args):
                        force=args.force, keep_frames=args.keep_frames)
     for line in summary.lines():
         print(line)
+    return summary.exit_status
 
 
 def build_parser():
     from . import __version__
 
+    from .exitstatus import EXIT_STATUS_HELP
+
     parser = argparse.ArgumentParser(
         prog="geomtrack",
         description="Measure twisted elastic filament pairs in camera frames and "
-                    "compare them with the elasto-geometric model.")
+                    "compare them with the elasto-geometric model.",
+        epilog=EXIT_STATUS_HELP.replace("exit status:", "exit status of measure (and "
+                                        "demo, which adds 5: see geomtrack demo --help):"),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"geomtrack {__version__}")
     sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
     for add in (_add_demo, _add_model, _add_render, _add_measure, _add_compare, _add_rods):
@@ -443,16 +478,36 @@ def build_parser():
 
 
 def main(argv=None):
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the ``geomtrack`` command.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    status : int
+        The exit status (:mod:`geomtrack.exitstatus`): 0, 3, 4 (and 5 for
+        ``demo``) from the verb's result, 2 for a user error, 130 on Ctrl-C.
+        A usage error exits with 2 from argparse itself (SystemExit).
+    """
+    from .exitstatus import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
+
     try:
-        return args.run(args) or 0
+        parser = build_parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:  # ^C during the imports of the parser
+        print("geomtrack: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    try:
+        return args.run(args) or EXIT_OK
     except _user_errors() as exc:
         print(f"geomtrack {args.verb}: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"geomtrack {args.verb}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

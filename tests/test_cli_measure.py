@@ -59,10 +59,11 @@ def run(argv, capsys):
 
 
 def test_measure_writes_the_result_and_prints_theta_c(case, fake, capsys):
+    # frame 3 fails: the result is written and the exit status is 3 (tests/test_cli_exit.py)
     out, out_csv = case / "r.h5", case / "r.csv"
     code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out", out,
                                 "--csv", out_csv, "--no-progress"], capsys)
-    assert code == 0, stderr
+    assert code == 3, stderr
     res = read_result(out)
     m = re.search(r"^theta_c_deg = (\S+) \+- (\S+) \((.*)\)$", stdout, re.M)
     # the stand-in's theta_c is the first ok frame in contact: frame 3 (30 deg) failed
@@ -72,7 +73,7 @@ def test_measure_writes_the_result_and_prints_theta_c(case, fake, capsys):
     assert re.search(r"^calibration: px_per_mm = 12.5$", stdout, re.M)
     assert "method = camera.px_per_mm" in stdout
     assert "measured: 5 of 6 frames ok" in stdout
-    assert "not measured: failed (1)" in stdout
+    assert "not ok: 1 of 6 frames: failed: RuntimeError (1)" in stdout
     np.testing.assert_allclose(res.L_B_mm[[4, 5]], [80, 90])
     assert res.status[3].startswith("failed:")
     assert out_csv.read_text().splitlines()[0].startswith("frame,theta_deg,contact,L_B_mm")
@@ -84,7 +85,7 @@ def test_measure_writes_the_result_and_prints_theta_c(case, fake, capsys):
 def test_progress_bar_goes_to_stderr(case, fake, capsys):
     code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out",
                                 case / "r.h5"], capsys)
-    assert code == 0
+    assert code == 3
     assert "geomtrack measure" in stderr and "6/6" in stderr
     assert "6/6" not in stdout
 
@@ -92,7 +93,7 @@ def test_progress_bar_goes_to_stderr(case, fake, capsys):
 def test_workers_option(case, fake, capsys):
     code, _, stderr = run(["measure", case / "scene.toml", case / "frames", "--out",
                            case / "r.h5", "--workers", "2", "--no-progress"], capsys)
-    assert code == 0, stderr
+    assert code == 3, stderr
     res = read_result(case / "r.h5")
     assert res.provenance["workers"] == 2
     np.testing.assert_allclose(res.L_B_mm[[4, 5]], [80, 90])
@@ -116,10 +117,10 @@ def test_existing_result_is_refused_before_the_run_and_force_overwrites(case, fa
     out.unlink()
     code, _, _ = run(["measure", case / "scene.toml", case / "frames", "--out", out,
                       "--no-progress"], capsys)
-    assert code == 0
+    assert code == 3
     code, _, _ = run(["measure", case / "scene.toml", case / "frames", "--out", out,
                       "--force", "--no-progress"], capsys)
-    assert code == 0 and len(read_result(out)) == 6
+    assert code == 3 and len(read_result(out)) == 6
 
 
 def test_warnings_are_one_line_on_stderr(case, capsys, monkeypatch):
@@ -136,7 +137,7 @@ def test_warnings_are_one_line_on_stderr(case, capsys, monkeypatch):
                         lambda: dataclasses.replace(FAKE, find_view=warning_view))
     code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out",
                                 case / "r.h5", "--no-progress"], capsys)
-    assert code == 0
+    assert code == 3
     assert stderr == "geomtrack measure: warning: scale estimates disagree by 2 %\n"
 
 
@@ -196,8 +197,8 @@ def test_real_measurement_of_a_rendered_png_folder(rendered_png, capsys):
     tmp, scene_path, scene, truth = rendered_png
     code, stdout, stderr = run(["measure", scene_path, tmp / "frames", "--out", tmp / "r.h5",
                                 "--csv", tmp / "r.csv", "--no-progress", "--force"], capsys)
-    assert code == 0, stderr
     res = read_result(tmp / "r.h5")
+    assert code == (0 if res.ok.all() else 3), stderr  # 3: some frame not ok
     assert len(res) == 8 and res.px_per_mm == 8.0 and "calibration" in res.stages_skipped
     theta_c = float(re.search(r"^theta_c_deg = (\S+)", stdout, re.M)[1])
     assert theta_c == pytest.approx(res.theta_c_deg, rel=1e-5)
@@ -217,8 +218,8 @@ def test_real_measurement_contact_matches_the_truth(rendered_png, capsys):
     tmp, scene_path, scene, truth = rendered_png
     code, _, stderr = run(["measure", scene_path, tmp / "frames", "--out", tmp / "r2.h5",
                            "--no-progress"], capsys)
-    assert code == 0, stderr
     res = read_result(tmp / "r2.h5")
+    assert code == (0 if res.ok.all() else 3), stderr  # 3: some frame not ok
     ok = res.ok
     assert ok.sum() >= 6, res.status
     np.testing.assert_array_equal(res.contact[ok], np.asarray(truth["contact"], bool)[ok])
@@ -230,7 +231,7 @@ def test_out_csv_writes_a_plain_table_and_its_sidecar_not_hdf5(case, fake, capsy
     out = case / "res" / "r.csv"            # a missing folder is created
     code, stdout, stderr = run(["measure", case / "scene.toml", case / "frames", "--out", out,
                                 "--no-progress"], capsys)
-    assert code == 0, stderr
+    assert code == 3, stderr
     assert not out.read_bytes().startswith(b"\x89HDF")
     t = np.genfromtxt(out, names=True, delimiter=",")
     assert t.shape == (6,) and t.dtype.names[:3] == ("frame", "theta_deg", "contact")
