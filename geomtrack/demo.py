@@ -3,6 +3,10 @@
 ``geomtrack demo`` runs the whole chain a user runs on their own frames, on a
 synthetic experiment whose truth is known, so a newcomer sees every stage work
 and how close the measurement comes to the truth and to the model.
+
+The demo holds its own measurement to stated accuracy targets against the
+truth (:func:`demo_targets`) and says in its exit status whether it met them
+(:attr:`DemoSummary.exit_status`; the codes are :mod:`geomtrack.exitstatus`'s).
 """
 
 from __future__ import annotations
@@ -18,9 +22,11 @@ import numpy as np
 
 from .atomic import (OutputError, check_folder_writable, clean_stale, ensure_parent,
                      folder_is_ours, mark_folder, refuse_inputs)
+from .exitstatus import EXIT_DEMO_INACCURATE, EXIT_NOTHING_IN_CONTACT, EXIT_OK, run_status
 from .scene import load_scene
+from .workers import resolve_workers
 
-__all__ = ["DemoSummary", "demo_scene", "run_demo"]
+__all__ = ["DemoSummary", "DemoTargets", "demo_scene", "demo_targets", "run_demo"]
 
 #: The marker of the demo's folders before they listed their files.
 _OLD_MARKER = ".geomtrack-demo"
@@ -38,6 +44,81 @@ def demo_scene():
         turns (``geomtrack/data/paper.toml``).
     """
     return load_scene(files("geomtrack") / "data" / "paper.toml")
+
+
+@dataclass(frozen=True)
+class DemoTargets:
+    """The accuracy the demo's measurement must reach against its rendered truth.
+
+    Attributes
+    ----------
+    L_B_median_mm, L_B_max_mm : float
+        Median and largest |L_B error| over the frames in contact, mm (the
+        largest is not held to at coarse scales: ``inf``).
+    R_median_pct : float
+        Median |R error| over the frames in contact, per cent.
+    theta_c_deg : float
+        |theta_c error|, degrees.
+    basis : str
+        Which rule gave them.
+    """
+    L_B_median_mm: float
+    L_B_max_mm: float
+    R_median_pct: float
+    theta_c_deg: float
+    basis: str
+
+    def describe(self):
+        """The targets as one line of text."""
+        lb_max = "" if math.isinf(self.L_B_max_mm) else f", max <= {self.L_B_max_mm:g} mm"
+        return (f"median |L_B error| <= {self.L_B_median_mm:g} mm{lb_max}, median |R error| "
+                f"<= {self.R_median_pct:g} %, |theta_c error| <= {self.theta_c_deg:g} deg "
+                f"({self.basis})")
+
+
+#: Below this scale (px/mm) the coarse targets apply.
+COARSE_PX_PER_MM = 10.0
+
+
+def demo_targets(scene):
+    """The demo's accuracy targets for a scene: the project's targets for the measurement.
+
+    At >= 10 px/mm: median |L_B error| <= 0.3 mm, max <= 1 mm, median |R error|
+    <= 1 %; coarser: median |L_B error| <= 1 mm and |R error| <= 3 %. theta_c
+    within max(0.5, step/10) degrees (0.5 deg at 1-degree steps, 3 deg at
+    30-degree steps), the step being the median step of the scene's angles.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    targets : DemoTargets
+    """
+    angles = np.asarray(scene.angles_deg(), dtype=float)
+    step = float(np.median(np.diff(angles))) if angles.size > 1 else 1.0
+    theta_c = max(0.5, abs(step) / 10.0)
+    ppm = scene.true_px_per_mm
+    if ppm is not None and ppm < COARSE_PX_PER_MM:
+        return DemoTargets(1.0, math.inf, 3.0, theta_c,
+                           f"below {COARSE_PX_PER_MM:g} px/mm, {step:g}-degree steps")
+    return DemoTargets(0.3, 1.0, 1.0, theta_c, f"{step:g}-degree steps")
+
+
+def _missed(summary_values, targets):
+    """The targets missed: a tuple of 'quantity measured > limit' strings (NaN misses)."""
+    L_B, R, dtheta = summary_values
+    checks = [("median |L_B error|", L_B[0], targets.L_B_median_mm, "mm"),
+              ("max |L_B error|", L_B[1], targets.L_B_max_mm, "mm"),
+              ("median |R error|", R[0], targets.R_median_pct, "%"),
+              ("|theta_c error|", dtheta, targets.theta_c_deg, "deg")]
+    out = []
+    for name, value, limit, unit in checks:
+        if not value <= limit:  # NaN (nothing to judge it on) misses too
+            out.append(f"{name} {value:.3g} {unit} > {limit:g} {unit}"
+                       if np.isfinite(value) else f"{name} not measured")
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -61,13 +142,29 @@ class DemoSummary:
     n_frames: int
     n_ok: int
     stages_skipped: tuple = field(default=())
+    #: The targets the measurement was held to, those it missed, and the exit
+    #: status: 4 (nothing in contact measured, or no theta_c), else 5 (a target
+    #: missed), else 3 (some frame not ok), else 0.
+    targets: DemoTargets | None = None
+    missed: tuple = field(default=())
+    exit_status: int = EXIT_OK
+    #: What the exit status's 3 or 4 means here ('not ok: ...' lines).
+    status_lines: tuple = field(default=())
 
     def lines(self):
         """The summary as printable lines."""
         def pair(v, fmt):
             return f"median {v[0]:{fmt}}, max {v[1]:{fmt}}"
+        if self.targets is None:
+            verdict = []
+        elif self.missed:
+            verdict = [f"accuracy targets: MISSED: {'; '.join(self.missed)} "
+                       f"(targets: {self.targets.describe()})"]
+        else:
+            verdict = [f"accuracy targets: met ({self.targets.describe()})"]
         return [
             f"frames measured: {self.n_ok} of {self.n_frames} ok",
+            *self.status_lines,
             f"theta_c measured  = {self.theta_c_measured_deg:.2f} +- "
             f"{self.theta_c_measured_err_deg:.2f} deg",
             f"theta_c model     = {self.theta_c_model_deg:.2f} deg (consistent radius), "
@@ -79,6 +176,7 @@ class DemoSummary:
             f" vs model: {pair(self.R_err_model_pct, '.2f')} %",
             f"model torque: peak {self.M_peak_Nmm:.2f} N mm at {self.theta_peak_deg:.1f} deg, "
             f"minimum after contact {self.M_min_Nmm:.2f} N mm at {self.theta_min_deg:.1f} deg",
+            *verdict,
             f"report: {self.report}",
         ]
 
@@ -113,8 +211,8 @@ def _abs_stats(err):
     return (float(np.median(err)), float(np.max(err)))
 
 
-def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, force=False,
-             keep_frames=False):
+def run_demo(out_dir="geomtrack-demo", *, scene=None, workers="auto", progress=True,
+             force=False, keep_frames=False, targets=None):
     """Render the paper's set-up, measure it, compare it with the model, write the report.
 
     Parameters
@@ -129,9 +227,9 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
         refused (OutputError), ``force`` or not.
     scene : Scene, optional
         Defaults to :func:`demo_scene`.
-    workers : int
-        Processes for rendering and measuring (the default uses both cores of a
-        small machine).
+    workers : int or "auto"
+        Processes for rendering and measuring; ``"auto"`` (default) resolves by
+        :func:`geomtrack.workers.resolve_workers` on the number of frames.
     progress : bool
         Progress bars on standard error.
     force : bool
@@ -140,10 +238,15 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
     keep_frames : bool
         Keep the rendered frames (about 200 MB for the default scene); without
         it they are deleted once measured, the truth being kept in the report.
+    targets : DemoTargets, optional
+        The accuracy the measurement is held to; default :func:`demo_targets`
+        of the scene.
 
     Returns
     -------
     summary : DemoSummary
+        With the targets of :func:`demo_targets`, those missed, and the exit
+        status for ``geomtrack demo``.
     """
     from . import comparison as _compare
     from . import report as _report
@@ -153,14 +256,13 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
     from .run import measure_sequence
 
 
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        # checked before the output folder is touched
-        raise ValueError(f"workers = {workers!r}: expected a whole number >= 1")
+    resolve_workers(workers, n_frames=1)  # a bad value, before the folder is touched
     scene = demo_scene() if scene is None else scene
     out = _prepare(out_dir, scene)
 
     stack_path = out / "stack.h5"
-    _stack.write_stack(scene, stack_path, fmt="h5", progress=progress, workers=workers)
+    _stack.write_stack(scene, stack_path, fmt="h5", progress=progress,
+                       workers=resolve_workers(workers, n_frames=len(scene.angles_deg())))
     truth = _stack.read_truth(stack_path)
 
     torque_scene = scene.replace(twist_step_deg=1.0, twist_start_deg=0.0,
@@ -185,6 +287,16 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
     R = np.asarray(result.R_mm, dtype=float)
     status = np.asarray(result.status).astype(str)
 
+    L_B_err = _abs_stats((L_B - truth["L_B_mm"])[contact])
+    R_err = _abs_stats((100 * (R / truth["R_mm"] - 1))[contact])
+    targets = demo_targets(scene) if targets is None else targets
+    missed = _missed((L_B_err, R_err, abs(float(result.theta_c_deg)
+                                          - float(truth["theta_c_deg"]))), targets)
+    measured = run_status(result)
+    code = measured.code
+    if missed and code != EXIT_NOTHING_IN_CONTACT:
+        code = EXIT_DEMO_INACCURATE
+
     return DemoSummary(
         out_dir=out,
         report=Path(report_md),
@@ -193,8 +305,8 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
         theta_c_model_deg=float(tc["consistent_deg"]),
         theta_c_model_frozen_deg=float(tc["frozen_deg"]),
         theta_c_truth_deg=float(truth["theta_c_deg"]),
-        L_B_err_truth_mm=_abs_stats((L_B - truth["L_B_mm"])[contact]),
-        R_err_truth_pct=_abs_stats((100 * (R / truth["R_mm"] - 1))[contact]),
+        L_B_err_truth_mm=L_B_err,
+        R_err_truth_pct=R_err,
         L_B_err_model_mm=_abs_stats((L_B - mod.L_B_mm)[contact]),
         R_err_model_pct=_abs_stats((100 * (R / mod.R_mm - 1))[contact]),
         M_peak_Nmm=float(ctl.M_peak_Nmm),
@@ -204,4 +316,8 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers=2, progress=True, 
         n_frames=int(status.size),
         n_ok=int(np.sum(status == "ok")),
         stages_skipped=tuple(result.stages_skipped),
+        targets=targets,
+        missed=missed,
+        exit_status=code,
+        status_lines=tuple(measured.lines()),
     )

@@ -9,7 +9,8 @@ import pytest
 import geomtrack.model as model
 from geomtrack.atomic import OutputError
 from geomtrack.cli import main
-from geomtrack.demo import demo_scene, run_demo
+from geomtrack.demo import DemoTargets, demo_scene, demo_targets, run_demo
+from geomtrack.exitstatus import EXIT_DEMO_INACCURATE, EXIT_OK
 from geomtrack.results import read_result
 
 
@@ -86,3 +87,48 @@ def test_demo_replaces_an_earlier_demo(small_demo):
     (out / "leftover.txt").unlink()
     run_demo(out, scene=tiny, progress=False)
     assert len(read_result(out / "result.h5").theta_deg) == 3
+
+
+def test_demo_meets_its_stated_targets_and_says_so(small_demo):
+    scene, _, summary = small_demo
+    # 8 px/mm and 30-degree steps: the coarse targets, theta_c within 3 degrees
+    assert summary.targets == demo_targets(scene)
+    assert (summary.targets.L_B_median_mm, summary.targets.R_median_pct,
+            summary.targets.theta_c_deg) == (1.0, 3.0, 3.0)
+    assert summary.missed == ()
+    assert summary.exit_status == EXIT_OK
+    assert any(line.startswith("accuracy targets: met") for line in summary.lines())
+
+
+def test_demo_targets_follow_the_scale_and_the_step():
+    paper = demo_targets(demo_scene())          # 15 px/mm, 10-degree steps
+    assert (paper.L_B_median_mm, paper.L_B_max_mm, paper.R_median_pct,
+            paper.theta_c_deg) == (0.3, 1.0, 1.0, 1.0)
+    fine = demo_targets(demo_scene().replace(twist_step_deg=1.0, twist_count=11))
+    assert fine.theta_c_deg == 0.5
+
+
+def test_a_demo_that_misses_its_targets_exits_5_and_names_them(tmp_path, small_demo):
+    scene, _, _ = small_demo
+    tiny = scene.replace(twist_step_deg=30.0, twist_count=9)  # 0 to 240 deg: contact
+    # targets no measurement can meet: the real measurement must be reported as missing them
+    strict = DemoTargets(1e-9, 1e-9, 1e-9, 1e-9, "impossible, for this test")
+    summary = run_demo(tmp_path / "out", scene=tiny, progress=False, targets=strict)
+    assert summary.exit_status == EXIT_DEMO_INACCURATE
+    assert {m.split(" ")[1] for m in summary.missed} >= {"|L_B", "|R"}
+    line = [x for x in summary.lines() if x.startswith("accuracy targets: MISSED")]
+    assert line and "median |L_B error|" in line[0] and "|theta_c error|" in line[0]
+
+
+def test_the_demo_command_exits_with_the_summary_status(monkeypatch, tmp_path, capsys):
+    import geomtrack.demo
+
+    class Summary:
+        exit_status = EXIT_DEMO_INACCURATE
+
+        def lines(self):
+            return ["accuracy targets: MISSED: something"]
+
+    monkeypatch.setattr(geomtrack.demo, "run_demo", lambda *a, **k: Summary())
+    assert main(["demo", "--out", str(tmp_path / "d"), "--quiet"]) == EXIT_DEMO_INACCURATE
+    assert "MISSED" in capsys.readouterr().out
