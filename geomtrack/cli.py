@@ -40,12 +40,6 @@ def workers_count(text):
             from None
 
 
-def _frames_per_worker():
-    from .workers import FRAMES_PER_WORKER
-
-    return FRAMES_PER_WORKER
-
-
 def _user_errors():
     """Exception types that mean bad input, not a bug: reported without a traceback."""
     from .errors import GeomtrackError
@@ -242,9 +236,9 @@ def _add_measure(sub):
     p.add_argument("--csv", metavar="RESULT.csv",
                    help="also write the per-frame table as CSV (with its .json sidecar)")
     p.add_argument("--workers", type=workers_count, default="auto", metavar="auto|N",
-                   help="processes measuring frames; each reads its own frames (default "
-                        "auto: one per usable CPU, at most one per "
-                        f"{_frames_per_worker()} frames)")
+                   help="processes measuring frames, each reading its own (default auto: "
+                        "one per usable CPU, at most one per 150 megapixels of frames, "
+                        "1 below 300)")
     p.add_argument("--force", action="store_true", help="replace existing result files that geomtrack wrote")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar on standard error")

@@ -24,7 +24,7 @@ from .atomic import (OutputError, check_folder_writable, clean_stale, ensure_par
                      folder_is_ours, mark_folder, refuse_inputs)
 from .exitstatus import EXIT_DEMO_INACCURATE, EXIT_NOTHING_IN_CONTACT, EXIT_OK, run_status
 from .scene import load_scene
-from .workers import resolve_workers
+from .workers import resolve_workers, usable_cpus
 
 __all__ = ["DemoSummary", "DemoTargets", "demo_scene", "demo_targets", "run_demo"]
 
@@ -228,8 +228,9 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers="auto", progress=T
     scene : Scene, optional
         Defaults to :func:`demo_scene`.
     workers : int or "auto"
-        Processes for rendering and measuring; ``"auto"`` (default) resolves by
-        :func:`geomtrack.workers.resolve_workers` on the number of frames.
+        Processes for rendering and measuring; ``"auto"`` (default): one per
+        usable CPU to render, and :func:`geomtrack.workers.resolve_workers`'s
+        rule to measure.
     progress : bool
         Progress bars on standard error.
     force : bool
@@ -256,13 +257,16 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers="auto", progress=T
     from .run import measure_sequence
 
 
-    resolve_workers(workers, n_frames=1)  # a bad value, before the folder is touched
+    resolve_workers(workers, n_frames=1, frame_pixels=1)  # before the folder is touched
     scene = demo_scene() if scene is None else scene
     out = _prepare(out_dir, scene)
 
     stack_path = out / "stack.h5"
+    # rendering a frame costs far more than a worker's start: one per CPU
+    n_frames = len(scene.angles_deg())
+    render_workers = min(usable_cpus(), n_frames) if isinstance(workers, str) else workers
     _stack.write_stack(scene, stack_path, fmt="h5", progress=progress,
-                       workers=resolve_workers(workers, n_frames=len(scene.angles_deg())))
+                       workers=max(1, render_workers))
     truth = _stack.read_truth(stack_path)
 
     torque_scene = scene.replace(twist_step_deg=1.0, twist_start_deg=0.0,

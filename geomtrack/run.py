@@ -43,7 +43,7 @@ import signal
 import sys
 import threading
 import warnings
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, TimeoutError
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, is_dataclass
 from typing import Callable
@@ -178,25 +178,40 @@ def _measure_one(measure_frame, image, view, scene, theta, options):
 
 # --- worker processes ---------------------------------------------------------------
 _WORKER = {}
+#: While workers start, the parent measures frames itself (:func:`_rows_parallel`);
+#: tests turn this off to have every frame but none measured by a worker.
+_PARENT_FILLS_IN = True
 
 
-def _init_worker(spec, view, scene, options, measure_frame, parent_pid):
-    # Ctrl-C is the parent's to handle (one line, exit status 130): a worker
-    # ignores it rather than print its own traceback.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _init_worker(spec, scene, options, measure_frame, parent_pid):
     # A parent killed outright runs no clean-up: the worker must notice by itself.
     die_with_parent(parent_pid)
+    # Ctrl-C is the parent's to handle (one line, exit status 130): a worker
+    # ignores it rather than print its own traceback. It was spawned with SIGINT
+    # blocked (_sigint_deferred), so a ^C during its start-up is pending: ignoring
+    # it discards that too, and only then is it unblocked.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     # Each process opens the frame source itself (from its spec), so frames
     # are never pickled through the parent; one OpenCV thread per process
     # since the processes already share the cores.
     import cv2
 
     cv2.setNumThreads(1)
-    _WORKER.update(spec=spec, source=None, view=view, scene=scene, options=options,
+    _WORKER.update(spec=spec, source=None, scene=scene, options=options,
                    measure_frame=measure_frame)
 
 
-def _work(index, theta, image=None):
+def _ready():
+    """A task that does nothing: submitted once per worker, it starts the processes."""
+    return os.getpid(), None
+
+
+def _work(index, theta, view, image=None):
+    """Measure frame ``index``: (this worker's pid, the row)."""
+    # the view (a few hundred bytes) comes with every frame: the workers start
+    # while the parent is still finding it on frame 0
     w = _WORKER
     if image is None:
         try:
@@ -204,9 +219,9 @@ def _work(index, theta, image=None):
                 w["source"] = open_frames(w["spec"])
             image = w["source"].grey(index)
         except FrameError as exc:
-            return failed_row(f"unreadable: {exc}")
-    return _measure_one(w["measure_frame"], image, w["view"], w["scene"], theta,
-                        w["options"])
+            return os.getpid(), failed_row(f"unreadable: {exc}")
+    return os.getpid(), _measure_one(w["measure_frame"], image, view, w["scene"], theta,
+                                     w["options"])
 
 
 def _read_grey(source, i):
@@ -237,70 +252,189 @@ def _rows_serial(source, angles, view, scene, options, measure_frame, bar, first
             yield row
 
 
-def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, workers):
-    spec = source.worker_spec
-    ctx = multiprocessing.get_context("spawn")  # safe with threads, h5py and OpenCV
-    window = 2 * workers  # bounded in-flight work: memory independent of the length
-    pending = collections.deque()  # (frame index, future), in frame order
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(spec, view, scene, options, measure_frame,
-                                       os.getpid()))
+class _Pool:
+    """The worker processes of a run, started as soon as their number is known.
 
-    def died(i):
-        return RuntimeError(f"a worker process died while measuring frame {i} or a frame "
-                            "after it (out of memory? a crash in a library?); run with "
-                            "workers=1 to see the frame's own error")
+    Parameters
+    ----------
+    workers : int
+    spec : str, tuple of str or None
+        :attr:`geomtrack.frames.FrameSource.worker_spec`; None: frames are sent.
+    scene, options, measure_frame
+        What every frame is measured with (sent once, to each worker).
 
-    def oldest():
-        i, fut = pending.popleft()
+    Notes
+    -----
+    Spawned processes (safe with threads, h5py and OpenCV) each need two to
+    three seconds of CPU (imports, first-use caches) before their first frame;
+    they are started here, one no-op task each, so that this overlaps the
+    parent's own work (decoding frame 0, finding the view, and measuring frames
+    itself until the workers are up: :func:`_rows_parallel`). Leaving the
+    ``with`` block ends the pool: workers still starting, or every worker after
+    an error or ^C, are terminated rather than waited for.
+    """
+
+    def __init__(self, workers, spec, scene, options, measure_frame):
+        self.workers = workers
+        self.spec = spec
+        self.up = set()  # pids of the workers that have answered
+        ctx = multiprocessing.get_context("spawn")
+        self._ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                       initializer=_init_worker,
+                                       initargs=(spec, scene, options, measure_frame,
+                                                 os.getpid()))
+        # each submit finds no idle worker and starts one
         try:
-            row = fut.result()
+            self._ready = [self.submit(0, _ready) for _ in range(workers)]
+        except BaseException:  # ^C while they start: do not leave them behind
+            self.__exit__(KeyboardInterrupt)
+            raise
+
+    def submit(self, first, fn, *args):
+        """Submit ``fn(*args)``; ``first`` is the earliest frame still in flight."""
+        try:
+            # a worker spawned now inherits SIGINT blocked, so a Ctrl-C while it
+            # starts (before _init_worker runs) prints no traceback from it either
+            with _sigint_deferred():
+                return self._ex.submit(fn, *args)
         except BrokenProcessPool as exc:
-            raise died(i) from exc
+            raise _died(first) from exc
+
+    def n_up(self, first):
+        """How many workers have answered (a no-op or a frame); raises if one died."""
+        for fut in [f for f in self._ready if f.done()]:
+            self._ready.remove(fut)
+            self.result(fut, first)
+        return len(self.up)
+
+    def result(self, fut, i):
+        """The row of a frame's future (waiting for it), noting which worker answered."""
+        try:
+            pid, row = fut.result()
+        except BrokenProcessPool as exc:
+            raise _died(i) from exc
+        self.up.add(pid)
+        return row
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, *exc):
+        procs = dict(getattr(self._ex, "_processes", None) or {})
+        for pid, proc in procs.items():
+            # after an error or ^C nothing more is wanted of any worker; after a
+            # run, a worker still importing would only be waited for
+            if exc_type is not None or pid not in self.up:
+                with contextlib.suppress(Exception):
+                    proc.terminate()
+        self._ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _died(i):
+    return RuntimeError(f"a worker process died while measuring frame {i} or a frame "
+                        "after it (out of memory? a crash in a library?); run with "
+                        "workers=1 to see the frame's own error")
+
+
+def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, bar, stats):
+    """Rows in frame order, measured by the pool's workers and, while they start, here.
+
+    Frame i goes to a worker when one is up and fewer than two per worker up are
+    in flight; otherwise, while some workers are still starting, this process
+    measures it itself (reading it itself: no pixels are sent) instead of
+    waiting; otherwise it waits for the oldest frame in flight. A row does not
+    depend on who measured it: the same function on the same pixels.
+    ``stats["by_workers"]`` counts the frames the workers measured.
+    """
+    n = len(angles)
+    slots = collections.deque()  # (frame index, _Done or future), in frame order
+    nxt = 0  # the next frame not yet given to anyone
+    stats["by_workers"] = 0
+
+    def ready(slot):
+        return isinstance(slot[1], _Done) or slot[1].done()
+
+    def pop():
+        i, fut = slots.popleft()
+        row = fut.result() if isinstance(fut, _Done) else pool.result(fut, i)
         bar.update(1)
         return row
 
-    def submit(i, *args):
-        # a pool already broken by an earlier frame refuses new work right here
-        try:
-            # a worker spawned now inherits SIGINT ignored, so a Ctrl-C while it
-            # starts (before _init_worker runs) prints no traceback from it either
-            with _sigint_ignored():
-                return ex.submit(_work, i, *args)
-        except BrokenProcessPool as exc:
-            first = pending[0][0] if pending else i
-            raise died(first) from exc
-
-    try:
-        for i, theta in enumerate(angles):
-            if spec is None:  # frames in memory: they have to be sent
-                try:
-                    image = source.grey(i)
-                except FrameError as exc:
-                    fut = _Done(failed_row(f"unreadable: {exc}"))
-                else:
-                    fut = submit(i, float(theta), image)
+    while slots or nxt < n:
+        while slots and ready(slots[0]):
+            yield pop()
+        if not slots and nxt == n:
+            break
+        first = slots[0][0] if slots else nxt
+        up = pool.n_up(first)
+        in_flight = sum(1 for _, f in slots if not isinstance(f, _Done))
+        if nxt < n and up and in_flight < 2 * up:
+            theta = float(angles[nxt])
+            if pool.spec is None:  # a video or frames in memory: they have to be sent
+                image, reason = _read_grey(source, nxt)
+                fut = (_Done(failed_row(reason)) if reason is not None
+                       else pool.submit(first, _work, nxt, theta, view, image))
+                del image  # pickled into the call queue already
             else:
-                fut = submit(i, float(theta))
-            pending.append((i, fut))
-            while len(pending) >= window:
-                yield oldest()
-        while pending:
-            yield oldest()
-    finally:
-        ex.shutdown(wait=True, cancel_futures=True)
+                fut = pool.submit(first, _work, nxt, theta, view)
+            if not isinstance(fut, _Done):
+                stats["by_workers"] += 1
+            slots.append((nxt, fut))
+            nxt += 1
+        elif nxt < n and up < pool.workers and _PARENT_FILLS_IN:
+            # workers still starting: measure here rather than wait for them
+            image, reason = _read_grey(source, nxt)
+            row = (failed_row(reason) if reason is not None else
+                   _measure_one(measure_frame, image, view, scene, float(angles[nxt]),
+                                options))
+            del image
+            slots.append((nxt, _Done(row)))
+            nxt += 1
+        elif slots:
+            i, fut = slots[0]
+            if isinstance(fut, _Done):  # pragma: no cover - popped above
+                continue
+            try:
+                fut.result(timeout=0.2)  # then look again: a worker may have come up
+            except TimeoutError:
+                pass
+            except BrokenProcessPool as exc:
+                raise _died(i) from exc
 
 
 @contextlib.contextmanager
-def _sigint_ignored():
+def _sigint_deferred():
+    """Hold a Ctrl-C back until the block is over (in processes it spawns, for good).
+
+    SIGINT is blocked in this thread, so processes spawned in the block start
+    with it blocked (:func:`_init_worker` then ignores and unblocks it). Another
+    thread (a BLAS pool's) may still receive it, and Python would then raise
+    KeyboardInterrupt here, half-way through spawning a worker (which then
+    prints a traceback of its own); so for the block the Python-level handler
+    only notes it, and the KeyboardInterrupt is raised once the block is over:
+    deferred, never lost. Where signal masks do not exist, SIGINT is ignored
+    for the block instead.
+    """
     if threading.current_thread() is not threading.main_thread():
-        yield      # only the main thread may set handlers (and receives SIGINT)
+        yield      # only the main thread may set handlers (and raises KeyboardInterrupt)
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        return
+    caught = []
+    handler = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(frame))
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        signal.signal(signal.SIGINT, handler)
+    if caught and callable(handler):
+        handler(signal.SIGINT, caught[0])  # Python's default: raise KeyboardInterrupt
 
 
 class _Done:
@@ -346,10 +480,11 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         Anything :func:`geomtrack.frames.open_frames` takes.
     workers : int or "auto", keyword-only
         Processes measuring frames; 1 measures in this process. ``"auto"``:
-        one per usable CPU, at most one per
-        :data:`~geomtrack.workers.FRAMES_PER_WORKER` frames, 1 if that leaves
-        fewer than two (:func:`geomtrack.workers.resolve_workers`). The rows
-        do not depend on it.
+        one per usable CPU, at most one per 150 megapixels of frames
+        (:data:`~geomtrack.workers.PIXELS_PER_WORKER`), 1 if that leaves fewer
+        than two (:func:`geomtrack.workers.resolve_workers`). While workers
+        start, this process measures frames itself. The rows do not depend
+        on it.
     progress : bool, keyword-only
         Show a tqdm progress bar on standard error.
     options : MeasureOptions, optional, keyword-only
@@ -384,7 +519,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     frame is measured.
     """
     requested = workers
-    resolve_workers(workers, n_frames=1)  # a bad value is refused before any work
+    resolve_workers(workers, n_frames=1, frame_pixels=1)  # refused before any work
     if pipeline is None:
         pipeline = default_pipeline()
     if options is None and pipeline.default_options is not None:
@@ -397,12 +532,18 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     angles = np.asarray(scene.angles_deg(n), dtype=float)
     source.check_shapes()
     px_per_mm = scene.camera.px_per_mm
-    workers = resolve_workers(requested, n_frames=n)
+    workers = resolve_workers(requested, n_frames=n,
+                              frame_pixels=int(np.prod(source.shape[:2])))
 
     from tqdm.auto import tqdm
 
-    with tqdm(total=n, desc="geomtrack measure", unit="frame", disable=not progress,
-              file=sys.stderr, dynamic_ncols=True) as bar:
+    with contextlib.ExitStack() as stack:
+        # the workers start now, and import while the parent finds the view
+        pool = None if workers == 1 else stack.enter_context(
+            _Pool(workers, source.worker_spec, scene, options, pipeline.measure_frame))
+        bar = stack.enter_context(tqdm(total=n, desc="geomtrack measure", unit="frame",
+                                       disable=not progress, file=sys.stderr,
+                                       dynamic_ncols=True))
         bar.set_postfix_str("finding the view on frame 0")
         first = source.grey(0)
         with warnings.catch_warnings(record=True) as caught:
@@ -413,12 +554,13 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         for w in caught:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         bar.set_postfix_str("")
-        if workers == 1:
+        stats = {}
+        if pool is None:
             rows = _rows_serial(source, angles, view, scene, options,
                                 pipeline.measure_frame, bar, first)
         else:
-            rows = _rows_parallel(source, angles, view, scene, options,
-                                  pipeline.measure_frame, bar, workers)
+            rows = _rows_parallel(pool, source, angles, view, scene, options,
+                                  pipeline.measure_frame, bar, stats)
         del first
         cols = {name: np.full(n, np.nan) for name in _ROW_FLOATS}
         contact = np.zeros(n, dtype=bool)
@@ -468,6 +610,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         "options": _options_dict(options),
         "workers": workers,
         "workers_requested": requested if isinstance(requested, str) else int(requested),
+        "frames_measured_by_workers": int(stats.get("by_workers", 0)),
         "calibration": calibration,
         "stages_skipped": skipped,
         "stages_run": dict(stage_counts),

@@ -2,15 +2,16 @@
 
 ``workers="auto"`` (the default of ``geomtrack measure`` and ``geomtrack
 demo``) resolves to one worker per usable CPU, but at most one per
-:data:`FRAMES_PER_WORKER` frames, and 1 (measure in this process) when that
-leaves fewer than two. The reasons, measured on 9.6-megapixel frames: a
-worker needs about 1.5 s of CPU to start (Python, NumPy, SciPy, OpenCV and
-geomtrack's imports) while a frame costs 0.1 to 0.2 s to decode and measure,
-so a short sequence is done before the workers would pay for themselves; and
-once the parent no longer decodes (each worker reads its own frames) one
-process per CPU keeps every CPU busy, while more processes only compete for
-them. The usable CPUs are those this process may run on
-(``os.sched_getaffinity``, else ``os.cpu_count()``).
+:data:`PIXELS_PER_WORKER` pixels of frames in the sequence (frames x height x
+width), and 1 (measure in this process) when that leaves fewer than two. The
+reasons, measured on this project's 2-core machine: a worker needs two to
+three seconds of CPU to start (Python, NumPy, SciPy, OpenCV and geomtrack's
+imports, first-use caches), while decoding and measuring cost about 10 to 20
+ns per pixel (0.1 to 0.2 s for a 9.6-megapixel frame), so a sequence of less
+than a few seconds' work is done before workers would pay for themselves;
+and with each worker reading its own frames, one process per CPU keeps every
+CPU busy, while more only compete for them. The usable CPUs are those this
+process may run on (``os.sched_getaffinity``, else ``os.cpu_count()``).
 
 A worker ends when its parent does, even after ``kill -9`` of the parent
 (which runs no clean-up): on Linux the kernel sends it SIGKILL when the
@@ -29,10 +30,11 @@ import sys
 import threading
 import time
 
-__all__ = ["FRAMES_PER_WORKER", "usable_cpus", "resolve_workers", "die_with_parent"]
+__all__ = ["PIXELS_PER_WORKER", "usable_cpus", "resolve_workers", "die_with_parent"]
 
-#: A worker is started for every this many frames at most (``workers="auto"``).
-FRAMES_PER_WORKER = 16
+#: A worker is started for every this many pixels of frames at most
+#: (``workers="auto"``): 150 megapixels, 16 frames of 9.6 megapixels.
+PIXELS_PER_WORKER = 150_000_000
 
 #: linux/prctl.h
 _PR_SET_PDEATHSIG = 1
@@ -57,7 +59,7 @@ def usable_cpus():
     return max(1, int(n))
 
 
-def resolve_workers(workers, *, n_frames, cpus=None):
+def resolve_workers(workers, *, n_frames, frame_pixels, cpus=None):
     """The number of worker processes for a run.
 
     Parameters
@@ -67,6 +69,8 @@ def resolve_workers(workers, *, n_frames, cpus=None):
         the module's description.
     n_frames : int, keyword-only
         Frames in the sequence.
+    frame_pixels : int, keyword-only
+        Pixels in one frame (height x width).
     cpus : int, optional, keyword-only
         Usable CPUs; default :func:`usable_cpus`.
 
@@ -82,7 +86,7 @@ def resolve_workers(workers, *, n_frames, cpus=None):
     """
     if isinstance(workers, str) and workers.strip().lower() == "auto":
         cpus = usable_cpus() if cpus is None else int(cpus)
-        n = min(cpus, int(n_frames) // FRAMES_PER_WORKER)
+        n = min(cpus, int(n_frames) * int(frame_pixels) // PIXELS_PER_WORKER)
         return n if n >= 2 else 1
     if isinstance(workers, bool) or not _is_int(workers) or workers < 1:
         raise ValueError(f"workers = {workers!r}: expected \"auto\" or a whole number >= 1")

@@ -187,7 +187,12 @@ def test_an_unreadable_file_is_a_status_not_a_crash(tmp_path):
         assert math.isnan(res.L_B_mm[2]) and res.L_B_mm[3] == 70
 
 
-def test_a_dying_worker_is_a_clear_error_not_a_hang():
+def test_a_dying_worker_is_a_clear_error_not_a_hang(monkeypatch):
+    import geomtrack.run
+
+    # every frame to a worker: measured here while the workers start, the frame
+    # that kills its process would kill the test's
+    monkeypatch.setattr(geomtrack.run, "_PARENT_FILLS_IN", False)
     with pytest.raises(RuntimeError, match="a worker process died while measuring frame"):
         measure_sequence(make_scene(), levels_stack([5, 50, 7, 66, 3, 60], shape=(13, 17)),
                          pipeline=FAKE, progress=False, workers=2)

@@ -3,6 +3,8 @@
 Speed is measured in scripts/bench_measure.py, never asserted here.
 """
 
+import dataclasses
+import multiprocessing
 import os
 import re
 import signal
@@ -17,37 +19,41 @@ import h5py
 import numpy as np
 import pytest
 
+import geomtrack.run
 from geomtrack.frames import open_frames
 from geomtrack.results import write_result
 from geomtrack.run import measure_sequence
 from geomtrack.scene import load_scene
-from geomtrack.workers import FRAMES_PER_WORKER, resolve_workers, usable_cpus
+from geomtrack.workers import PIXELS_PER_WORKER, resolve_workers, usable_cpus
 
 from test_cli_exit import _children, coarse_case
-from test_run import FAKE, levels_stack, make_scene
+from test_run import FAKE, fake_measure_frame, levels_stack, make_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 LINUX_PROC = pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
 
 
 # --- how many ------------------------------------------------------------------------
-def test_auto_is_one_per_cpu_but_at_most_one_per_frames_per_worker():
-    n = FRAMES_PER_WORKER
-    assert resolve_workers("auto", n_frames=1000, cpus=2) == 2
-    assert resolve_workers("auto", n_frames=1000, cpus=8) == 8
-    assert resolve_workers("auto", n_frames=3 * n, cpus=8) == 3
-    # fewer than two workers' worth of frames, or one CPU: this process
-    assert resolve_workers("auto", n_frames=2 * n - 1, cpus=8) == 1
-    assert resolve_workers("auto", n_frames=1000, cpus=1) == 1
-    assert resolve_workers("AUTO", n_frames=1000, cpus=2) == 2
-    assert resolve_workers(3, n_frames=1) == 3  # a number is taken as given
+def test_auto_is_one_per_cpu_but_at_most_one_per_150_megapixels():
+    mpx = 1_000_000
+    assert PIXELS_PER_WORKER == 150 * mpx
+    big = 9_600_000  # a 9.6-megapixel frame: one worker per 16 frames at most
+    assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=2) == 2
+    assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=8) == 8
+    assert resolve_workers("auto", n_frames=48, frame_pixels=big, cpus=8) == 3
+    # fewer than two workers' worth of pixels, or one CPU: this process
+    assert resolve_workers("auto", n_frames=31, frame_pixels=big, cpus=8) == 1
+    assert resolve_workers("auto", n_frames=10_000, frame_pixels=20 * 30, cpus=8) == 1
+    assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=1) == 1
+    assert resolve_workers("AUTO", n_frames=1000, frame_pixels=big, cpus=2) == 2
+    assert resolve_workers(3, n_frames=1, frame_pixels=1) == 3  # a number is taken as given
     assert 1 <= usable_cpus() <= (os.cpu_count() or 1)
 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True, "two", None])
 def test_a_bad_worker_count_is_refused(bad):
     with pytest.raises(ValueError, match="workers"):
-        resolve_workers(bad, n_frames=100)
+        resolve_workers(bad, n_frames=100, frame_pixels=100)
 
 
 def test_auto_is_recorded_with_the_number_it_chose():
@@ -58,40 +64,75 @@ def test_auto_is_recorded_with_the_number_it_chose():
 
 
 # --- who reads the frames --------------------------------------------------------------
-def test_the_parent_reads_frame_0_only_and_workers_read_the_rest(tmp_path):
+def slow_here(image, view, scene, theta_deg, *, options=None):
+    """The stand-in, half a second per frame in the parent, none in a worker."""
+    if multiprocessing.parent_process() is None:
+        time.sleep(0.5)
+    return fake_measure_frame(image, view, scene, theta_deg, options=options)
+
+
+def _counted_source(tmp_path, levels):
     path = tmp_path / "s.h5"
-    levels = [5, 50, 60, 70, 80, 90]
     with h5py.File(path, "w") as f:
         f["frames"] = levels_stack(levels)
     source = open_frames(f"{path}:/frames")
     read_here = []
     original = source._read
     source._read = lambda i: read_here.append(i) or original(i)  # this process only
+    return source, read_here
+
+
+def test_workers_read_their_own_frames_the_parent_sends_indices(tmp_path, monkeypatch):
+    monkeypatch.setattr(geomtrack.run, "_PARENT_FILLS_IN", False)
+    levels = [5, 50, 60, 70, 80, 90]
+    source, read_here = _counted_source(tmp_path, levels)
     res = measure_sequence(make_scene(), source, pipeline=FAKE, progress=False, workers=2)
-    assert read_here == [0]  # for the view: every other frame was read by a worker
+    assert read_here == [0]  # for the view: every frame was read by a worker
+    assert res.provenance["frames_measured_by_workers"] == len(levels)
     np.testing.assert_array_equal(res.z_top_mm, levels)  # each row from its own frame
+
+
+def test_while_workers_start_the_parent_measures_frames_it_reads_itself(tmp_path):
+    levels = list(range(20, 80))
+    source, read_here = _counted_source(tmp_path, levels)
+    pipe = dataclasses.replace(FAKE, measure_frame=slow_here)
+    res = measure_sequence(make_scene(step=1.0), source, pipeline=pipe, progress=False,
+                           workers=2)
+    by_workers = res.provenance["frames_measured_by_workers"]
+    # frame 0 is read for the view and again by whoever measures it; a frame a
+    # worker measures is read by that worker alone
+    assert 0 < by_workers < len(levels)
+    assert len(read_here) == 1 + len(levels) - by_workers
+    np.testing.assert_array_equal(res.z_top_mm, levels)
 
 
 # --- same rows whatever the number of workers ------------------------------------------
 @pytest.mark.parametrize("fmt", ["png", "h5"])
-def test_real_rows_are_byte_identical_with_one_and_two_workers(tmp_path, fmt):
+def test_real_rows_are_byte_identical_with_one_and_two_workers(tmp_path, fmt, monkeypatch):
     case, spec = coarse_case(tmp_path, 9, fmt=fmt)
     scene = load_scene(case / "scene.toml")
     runs, tables = [], []
-    for workers in (1, 2):
+    # this process alone; two workers alone; two workers and this process while they start
+    for workers, fill_in in ((1, True), (2, False), (2, True)):
+        monkeypatch.setattr(geomtrack.run, "_PARENT_FILLS_IN", fill_in)
         res = measure_sequence(scene, spec, workers=workers, progress=False)
         assert res.provenance["workers"] == workers
-        out = case / f"w{workers}.csv"
+        if not fill_in:
+            assert res.provenance["frames_measured_by_workers"] == 9
+        out = case / f"w{len(runs)}.csv"
         write_result(res, out)
         runs.append(res)
         tables.append(out.read_bytes())
-    one, two = runs
+    one = runs[0]
     assert one.ok.sum() == 9 and one.contact.sum() == 3  # a real measurement, in contact
-    assert tables[0] == tables[1]  # the per-frame table, byte for byte
-    for name in ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
-                 "z_top_mm", "z_bottom_mm", "status", "stages"):
-        np.testing.assert_array_equal(getattr(one, name), getattr(two, name), err_msg=name)
-    assert (one.theta_c_deg, one.theta_c_err_deg) == (two.theta_c_deg, two.theta_c_err_deg)
+    for other, table in zip(runs[1:], tables[1:]):
+        assert table == tables[0]  # the per-frame table, byte for byte
+        for name in ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
+                     "z_top_mm", "z_bottom_mm", "status", "stages"):
+            np.testing.assert_array_equal(getattr(one, name), getattr(other, name),
+                                          err_msg=name)
+        assert (one.theta_c_deg, one.theta_c_err_deg) == (other.theta_c_deg,
+                                                          other.theta_c_err_deg)
 
 
 # --- never outliving the parent -------------------------------------------------------
@@ -102,6 +143,21 @@ def _alive(pid):
     except OSError:
         return False
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _has_open(pid, name):
+    """Whether process ``pid`` has a file called ``name`` open."""
+    try:
+        fds = list(Path(f"/proc/{pid}/fd").iterdir())
+    except OSError:
+        return False
+    for fd in fds:
+        try:
+            if os.readlink(fd).endswith(name):
+                return True
+        except OSError:
+            pass
+    return False
 
 
 def _wait_gone(pids, seconds):
@@ -132,14 +188,17 @@ def test_kill_9_of_a_measuring_parent_leaves_no_worker_and_no_resource_tracker(t
     reader.start()
     children = []
     try:
-        # measuring: the workers have started (a worker killed while it starts
-        # ends as soon as its start-up reaches the check of its parent)
+        # measuring: both workers have opened the frames (a worker does once its
+        # start-up is over; one killed while it starts ends when it gets there)
         deadline = time.monotonic() + 120
-        while (not done or max(done) < 8) and time.monotonic() < deadline:
+        while time.monotonic() < deadline:
             assert proc.poll() is None, "the run ended before it could be killed"
+            children = _children(proc.pid)
+            if sum(_has_open(pid, "frames.h5") for pid in children) == 2:
+                break
             time.sleep(0.05)
-        children = _children(proc.pid)
         assert len(children) == 3, f"expected the resource tracker and two workers: {children}"
+        assert sum(_has_open(pid, "frames.h5") for pid in children) == 2
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
         left = _wait_gone(children, 5.0)
@@ -150,7 +209,7 @@ def test_kill_9_of_a_measuring_parent_leaves_no_worker_and_no_resource_tracker(t
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert max(done) < n, "the run ended before it was killed"
+    assert not done or max(done) < n, "the run ended before it was killed"
     assert left == [], f"still alive 5 s after kill -9 of their parent: {left}"
 
 
