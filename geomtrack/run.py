@@ -270,8 +270,9 @@ class _Pool:
     they are started here, one no-op task each, so that this overlaps the
     parent's own work (decoding frame 0, finding the view, and measuring frames
     itself until the workers are up: :func:`_rows_parallel`). Leaving the
-    ``with`` block ends the pool: workers still starting, or every worker after
-    an error or ^C, are terminated rather than waited for.
+    ``with`` block ends the pool: after an error or ^C every worker is
+    terminated; after a run, workers still starting are left to end by
+    themselves rather than waited for.
     """
 
     def __init__(self, workers, spec, scene, options, measure_frame):
@@ -320,14 +321,18 @@ class _Pool:
         return self
 
     def __exit__(self, exc_type, *exc):
-        procs = dict(getattr(self._ex, "_processes", None) or {})
-        for pid, proc in procs.items():
-            # after an error or ^C nothing more is wanted of any worker; after a
-            # run, a worker still importing would only be waited for
-            if exc_type is not None or pid not in self.up:
+        if exc_type is not None:
+            # after an error or ^C nothing more is wanted of any worker. All or
+            # none: a worker killed while it waits for work holds the queue's lock,
+            # and a survivor would wait for that lock for ever.
+            for proc in list((getattr(self._ex, "_processes", None) or {}).values()):
                 with contextlib.suppress(Exception):
                     proc.terminate()
-        self._ex.shutdown(wait=True, cancel_futures=True)
+            self._ex.shutdown(wait=True, cancel_futures=True)
+        else:
+            # every frame is in; workers still starting end by themselves once
+            # started (each then reads its stop signal): not waited for here
+            self._ex.shutdown(wait=len(self.up) == self.workers, cancel_futures=True)
 
 
 def _died(i):

@@ -17,6 +17,11 @@ What it measures, all in one run (so the ratios compare like with like):
    HDF5 file, each in a fresh process: peak RSS (``ru_maxrss``) and the
    tracemalloc peak of Python/numpy allocations. It must not grow.
 4. **Decoding cost** per frame, separately: PNG, TIFF, JPEG, HDF5.
+5. **Workers**: whole ``measure_sequence`` runs (start-up, decoding and all)
+   over a folder of PNG files and over HDF5 stacks (uncompressed, and gzip as
+   :mod:`geomtrack.synth` writes them), with ``workers=1`` and ``workers=2``
+   in alternating order (1, 2, 2, 1) in this one process; frames per second,
+   their ratio, and a check that the rows are the same.
 
 Prints a Markdown table (for the README) and the command line that made it.
 
@@ -24,6 +29,7 @@ Usage::
 
     python scripts/bench_measure.py            # full run (several minutes)
     python scripts/bench_measure.py --quick    # short run: fewer frames, smaller memory files
+    python scripts/bench_measure.py --workers-only   # part 5 alone
 """
 
 from __future__ import annotations
@@ -39,6 +45,10 @@ from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
+
+# this checkout's geomtrack, not an installed copy (the workers inherit the path)
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 WIDTH, HEIGHT, PX_PER_MM = 2528, 3792, 20.0
 
@@ -154,28 +164,94 @@ def memory_run(frames, angles, n, folder):
     return out
 
 
-# --- whole runs from files -----------------------------------------------------------
-def folder_rates(frames, angles, n, folder, workers_list):
-    """measure_sequence over n PNG files (the rendered frames, each repeated): frames/s per workers."""
-    import cv2
-
-    from geomtrack.run import measure_sequence
+# --- whole runs from files, one and two workers -----------------------------------------
+def _replicated_scene(frames, angles, n):
     from geomtrack.scene import Twist
 
-    d = Path(folder) / "png"
-    d.mkdir()
-    for i in range(n):
-        cv2.imwrite(str(d / f"frame_{i:04d}.png"), frames[_replicate(i, n, len(frames))])
     theta = tuple(float(angles[_replicate(i, n, len(angles))]) for i in range(n))
     scene = bench_scene(width=frames[0].shape[1], height=frames[0].shape[0])
-    scene = scene.replace(twist=dataclasses.replace(
+    return scene.replace(twist=dataclasses.replace(
         Twist(), step_deg=None, angles_csv="(bench)", angles_from_csv=theta))
+
+
+def write_sources(frames, n, folder):
+    """n frames (the rendered ones, each repeated) as a PNG folder and two HDF5 stacks.
+
+    Returns
+    -------
+    sources : dict
+        name -> frame spec for :func:`geomtrack.open_frames`.
+    """
+    import shutil
+
+    import cv2
+    import h5py
+
+    folder = Path(folder)
+    d = folder / "png"
+    d.mkdir()
+    encoded = []
+    for k, img in enumerate(frames):  # each distinct frame encoded once, then copied
+        path = folder / f"distinct_{k}.png"
+        cv2.imwrite(str(path), img)
+        encoded.append(path)
+    for i in range(n):
+        shutil.copyfile(encoded[_replicate(i, n, len(frames))], d / f"frame_{i:04d}.png")
+    sources = {f"{n} PNG files": str(d)}
+    for name, comp in (("HDF5 stack", None), ("HDF5 stack, gzip 6", "gzip")):
+        path = folder / f"{'gzip' if comp else 'plain'}.h5"
+        with h5py.File(path, "w") as f:
+            ds = f.create_dataset("frames", (n, *frames[0].shape), dtype=frames[0].dtype,
+                                  chunks=(1, *frames[0].shape), compression=comp,
+                                  compression_opts=6 if comp else None)
+            for i in range(n):
+                ds[i] = frames[_replicate(i, n, len(frames))]
+        sources[f"{n}-frame {name}"] = f"{path}:/frames"
+    return sources
+
+
+def worker_rates(frames, angles, n, folder, order=(1, 2, 2, 1)):
+    """measure_sequence with 1 and 2 workers on each source: frames/s, ratio, same rows.
+
+    Returns
+    -------
+    rates : dict
+        source name -> {"rates": {workers: [frames/s per run]}, "same": bool,
+        "by_workers": frames the workers measured in the last 2-worker run}.
+    """
+    from geomtrack.run import measure_sequence
+
+    scene = _replicated_scene(frames, angles, n)
     out = {}
-    for workers in workers_list:
-        t = time.perf_counter()
-        measure_sequence(scene, d, workers=workers, progress=False)
-        out[workers] = n / (time.perf_counter() - t)
+    for name, spec in write_sources(frames, n, folder).items():
+        rates, rows, by_workers = {}, {}, None
+        for workers in order:
+            t = time.perf_counter()
+            res = measure_sequence(scene, spec, workers=workers, progress=False)
+            rates.setdefault(workers, []).append(n / (time.perf_counter() - t))
+            rows.setdefault(workers, (tuple(res.status.tolist()), res.L_B_mm.tobytes(),
+                                      res.R_mm.tobytes(), res.contact.tobytes()))
+            if workers > 1:
+                by_workers = res.provenance.get("frames_measured_by_workers")
+        out[name] = {"rates": rates, "same": len(set(rows.values())) == 1,
+                     "by_workers": by_workers}
+        print(f"  {name}: " + ", ".join(f"workers {w}: {np.mean(r):.2f} frames/s"
+                                        for w, r in rates.items()), file=sys.stderr)
     return out
+
+
+def worker_table_rows(rates, n):
+    """Markdown rows of :func:`worker_rates`."""
+    lines = []
+    for name, r in rates.items():
+        one, two = np.mean(r["rates"][1]), np.mean(r["rates"][2])
+        runs = len(r["rates"][1]) + len(r["rates"][2])
+        same = "rows identical" if r["same"] else "ROWS DIFFER"
+        lines.append(f"| measure_sequence, {name} (incl. start-up, decoding), workers 1 / 2 | "
+                     f"{one:.1f} / {two:.1f} frames/s: **{two / one:.2f}x** (target >= 1.7; "
+                     f"{runs} runs alternating, {r['by_workers']} of {n} frames measured by "
+                     f"the workers; {same}) |")
+    return lines
 
 
 # --- decoding ----------------------------------------------------------------------
@@ -247,7 +323,14 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="short run")
     ap.add_argument("--memory-frames", type=int, nargs=2, default=None, metavar=("N1", "N2"),
                     help="frame counts of the memory test (default 50 500; quick: 20 80)")
+    ap.add_argument("--workers-only", action="store_true",
+                    help="only the runs with one and two workers (part 5)")
+    ap.add_argument("--worker-frames", type=int, default=None, metavar="N",
+                    help="frames per source in part 5 (default 96; quick: 24)")
     args = ap.parse_args(argv)
+    n_workers = args.worker_frames or (24 if args.quick else 96)
+    if args.workers_only:
+        return workers_main(args.quick, n_workers)
 
     import cv2
 
@@ -313,9 +396,8 @@ def main(argv=None):
         print(f"memory: streaming {n1} and {n2} frames from HDF5 ...", file=sys.stderr)
         mem = {n: memory_run(frames, angles, n, tmp) for n in (n1, n2)}
         dec = decode_costs(frames[len(frames) // 2], tmp, 3 if quick else 10)
-        print("whole runs from a PNG folder ...", file=sys.stderr)
-        n_png = 8 if quick else 40
-        png = folder_rates(frames, angles, n_png, tmp, (1, 2))
+        print("whole runs with one and two workers ...", file=sys.stderr)
+        wrates = worker_rates(frames, angles, n_workers, tmp)
 
     mb = 1024 ** 2
     cmd = "python scripts/bench_measure.py" + (" --quick" if quick else "")
@@ -350,11 +432,36 @@ def main(argv=None):
     growth = (mem[n2]["rss_peak"] - mem[n1]["rss_peak"]) / mb
     print(f"| peak RSS growth from {n1} to {n2} frames | {growth:+.0f} MB "
           f"(one frame is {frames[0].nbytes / mb:.1f} MB) |")
-    for workers, r in png.items():
-        print(f"| measure_sequence, {n_png} PNG files, workers {workers} (incl. decoding, "
-              f"start-up) | {r:.1f} frames/s |")
+    for line in worker_table_rows(wrates, n_workers):
+        print(line)
     for name, sec in dec.items():
         print(f"| decode one frame to grey: {name} | {sec * 1e3:.0f} ms |")
+
+
+def workers_main(quick, n):
+    """Part 5 alone: render, write the sources, time 1 and 2 workers, print the rows."""
+    angles = [0.0, 200.0, 600.0, 1500.0] if quick else [0.0, 90.0, 200.0, 400.0, 900.0,
+                                                          1500.0]
+    load = os.getloadavg()
+    print(f"rendering {len(angles)} frames {WIDTH} x {HEIGHT} at {PX_PER_MM:g} px/mm ...",
+          file=sys.stderr)
+    frames, _ = render(bench_scene(), angles)
+    with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as tmp:
+        print("whole runs with one and two workers ...", file=sys.stderr)
+        rates = worker_rates(frames, angles, n, tmp)
+    cmd = "python scripts/bench_measure.py --workers-only" + (" --quick" if quick else "")
+    if n != (24 if quick else 96):
+        cmd += f" --worker-frames {n}"
+    print(f"\n<!-- printed by `{cmd}` -->")
+    print(f"Frames {WIDTH} x {HEIGHT} px (9.6 Mpx), 8 bit, angles "
+          f"{', '.join(f'{a:g}' for a in angles)} deg repeated; {os.cpu_count()} CPUs "
+          f"({len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else '?'} "
+          f"usable), load average {load[0]:.1f} at the start, {os.getloadavg()[0]:.1f} at "
+          "the end.\n")
+    print("| quantity | value |")
+    print("|---|---|")
+    for line in worker_table_rows(rates, n):
+        print(line)
 
 
 if __name__ == "__main__":
