@@ -32,6 +32,7 @@ weights (:meth:`geomtrack.frames.FrameSource.grey`), keeping their dtype.
 from __future__ import annotations
 
 import collections
+import concurrent.futures
 import contextlib
 import datetime as _dt
 import inspect
@@ -42,6 +43,7 @@ import platform
 import signal
 import sys
 import threading
+import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, TimeoutError
 from concurrent.futures.process import BrokenProcessPool
@@ -208,11 +210,16 @@ def _ready():
     return os.getpid(), None
 
 
-def _work(index, theta, view, image=None):
+def _work(index, theta, view_key, view, image=None):
     """Measure frame ``index``: (this worker's pid, the row)."""
-    # the view (a few hundred bytes) comes with every frame: the workers start
-    # while the parent is still finding it on frame 0
+    # The view (a few hundred bytes) comes with every frame: the workers start
+    # while the parent is still finding it on frame 0. The first copy of a run's
+    # view is kept and used for every frame, as in one process: a fresh copy per
+    # frame would redo its first-use work every time (three times slower).
     w = _WORKER
+    if w.get("view_key") != view_key:
+        w["view_key"], w["view"] = view_key, view
+    view = w["view"]
     if image is None:
         try:
             if w["source"] is None:
@@ -308,6 +315,12 @@ class _Pool:
             self.result(fut, first)
         return len(self.up)
 
+    def wait_up(self, timeout):
+        """Wait up to ``timeout`` seconds for a worker that has not answered yet."""
+        if self._ready:
+            concurrent.futures.wait(self._ready, timeout=timeout,
+                                    return_when=concurrent.futures.FIRST_COMPLETED)
+
     def result(self, fut, i):
         """The row of a frame's future (waiting for it), noting which worker answered."""
         try:
@@ -352,6 +365,7 @@ def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, ba
     ``stats["by_workers"]`` counts the frames the workers measured.
     """
     n = len(angles)
+    view_key = f"{os.getpid()}-{id(view)}-{time.monotonic_ns()}"  # this run's view
     slots = collections.deque()  # (frame index, _Done or future), in frame order
     nxt = 0  # the next frame not yet given to anyone
     stats["by_workers"] = 0
@@ -378,10 +392,10 @@ def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, ba
             if pool.spec is None:  # a video or frames in memory: they have to be sent
                 image, reason = _read_grey(source, nxt)
                 fut = (_Done(failed_row(reason)) if reason is not None
-                       else pool.submit(first, _work, nxt, theta, view, image))
+                       else pool.submit(first, _work, nxt, theta, view_key, view, image))
                 del image  # pickled into the call queue already
             else:
-                fut = pool.submit(first, _work, nxt, theta, view)
+                fut = pool.submit(first, _work, nxt, theta, view_key, view)
             if not isinstance(fut, _Done):
                 stats["by_workers"] += 1
             slots.append((nxt, fut))
@@ -405,6 +419,8 @@ def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, ba
                 pass
             except BrokenProcessPool as exc:
                 raise _died(i) from exc
+        else:  # nothing in flight, nothing measured here: wait for a worker to come up
+            pool.wait_up(0.2)
 
 
 @contextlib.contextmanager
