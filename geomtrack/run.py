@@ -17,9 +17,13 @@
 Memory stays bounded whatever the length of the sequence. In one process a
 reader thread decodes frame i + 1 while frame i is measured (two frames held).
 With workers, each worker process opens the source itself from its spec and
-reads the frames it measures (a video, or frames in memory, are read by the
-parent and sent), and at most ``2 * workers`` frames are in flight; rows come
-back in frame order.
+reads the frames it measures: the parent sends frame indices, not pixels (a
+video, whose frames are decoded in order, and frames in memory are the
+exceptions: the parent reads and sends them). At most ``2 * workers`` frames
+are in flight; rows come back in frame order, and are the same, bit for bit,
+whatever the number of workers. ``workers="auto"`` picks the number by the
+rule of :mod:`geomtrack.workers`; workers never outlive the parent, even
+after ``kill -9`` (:func:`geomtrack.workers.die_with_parent`).
 
 Colour frames are converted to grey before measurement with the BT.601 luma
 weights (:meth:`geomtrack.frames.FrameSource.grey`), keeping their dtype.
@@ -28,17 +32,20 @@ weights (:meth:`geomtrack.frames.FrameSource.grey`), keeping their dtype.
 from __future__ import annotations
 
 import collections
+import concurrent.futures
 import contextlib
 import datetime as _dt
 import inspect
 import math
 import multiprocessing
+import os
 import platform
 import signal
 import sys
 import threading
+import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, TimeoutError
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, is_dataclass
 from typing import Callable
@@ -48,6 +55,7 @@ import numpy as np
 from .frames import FrameError, open_frames
 from .results import FLOAT_COLUMNS, MeasureResult
 from .segment import MeasureError
+from .workers import die_with_parent, resolve_workers
 
 __all__ = ["measure_sequence", "MeasureResult", "Pipeline", "default_pipeline",
            "failed_row", "CALIBRATION_STAGE", "DEFAULT_STAGES"]
@@ -172,33 +180,55 @@ def _measure_one(measure_frame, image, view, scene, theta, options):
 
 # --- worker processes ---------------------------------------------------------------
 _WORKER = {}
+#: While workers start, the parent measures frames itself (:func:`_rows_parallel`);
+#: tests turn this off to have every frame but none measured by a worker.
+_PARENT_FILLS_IN = True
 
 
-def _init_worker(spec, view, scene, options, measure_frame):
+def _init_worker(spec, scene, options, measure_frame, parent_pid):
+    # A parent killed outright runs no clean-up: the worker must notice by itself.
+    die_with_parent(parent_pid)
     # Ctrl-C is the parent's to handle (one line, exit status 130): a worker
-    # ignores it rather than print its own traceback.
+    # ignores it rather than print its own traceback. It was spawned with SIGINT
+    # blocked (_sigint_deferred), so a ^C during its start-up is pending: ignoring
+    # it discards that too, and only then is it unblocked.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     # Each process opens the frame source itself (from its spec), so frames
     # are never pickled through the parent; one OpenCV thread per process
     # since the processes already share the cores.
     import cv2
 
     cv2.setNumThreads(1)
-    _WORKER.update(spec=spec, source=None, view=view, scene=scene, options=options,
+    _WORKER.update(spec=spec, source=None, scene=scene, options=options,
                    measure_frame=measure_frame)
 
 
-def _work(index, theta, image=None):
+def _ready():
+    """A task that does nothing: submitted once per worker, it starts the processes."""
+    return os.getpid(), None
+
+
+def _work(index, theta, view_key, view, image=None):
+    """Measure frame ``index``: (this worker's pid, the row)."""
+    # The view (a few hundred bytes) comes with every frame: the workers start
+    # while the parent is still finding it on frame 0. The first copy of a run's
+    # view is kept and used for every frame, as in one process: a fresh copy per
+    # frame would redo its first-use work every time (three times slower).
     w = _WORKER
+    if w.get("view_key") != view_key:
+        w["view_key"], w["view"] = view_key, view
+    view = w["view"]
     if image is None:
         try:
             if w["source"] is None:
                 w["source"] = open_frames(w["spec"])
             image = w["source"].grey(index)
         except FrameError as exc:
-            return failed_row(f"unreadable: {exc}")
-    return _measure_one(w["measure_frame"], image, w["view"], w["scene"], theta,
-                        w["options"])
+            return os.getpid(), failed_row(f"unreadable: {exc}")
+    return os.getpid(), _measure_one(w["measure_frame"], image, view, w["scene"], theta,
+                                     w["options"])
 
 
 def _read_grey(source, i):
@@ -229,69 +259,203 @@ def _rows_serial(source, angles, view, scene, options, measure_frame, bar, first
             yield row
 
 
-def _rows_parallel(source, angles, view, scene, options, measure_frame, bar, workers):
-    spec = source.worker_spec
-    ctx = multiprocessing.get_context("spawn")  # safe with threads, h5py and OpenCV
-    window = 2 * workers  # bounded in-flight work: memory independent of the length
-    pending = collections.deque()  # (frame index, future), in frame order
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(spec, view, scene, options, measure_frame))
+class _Pool:
+    """The worker processes of a run, started as soon as their number is known.
 
-    def died(i):
-        return RuntimeError(f"a worker process died while measuring frame {i} or a frame "
-                            "after it (out of memory? a crash in a library?); run with "
-                            "workers=1 to see the frame's own error")
+    Parameters
+    ----------
+    workers : int
+    spec : str, tuple of str or None
+        :attr:`geomtrack.frames.FrameSource.worker_spec`; None: frames are sent.
+    scene, options, measure_frame
+        What every frame is measured with (sent once, to each worker).
 
-    def oldest():
-        i, fut = pending.popleft()
+    Notes
+    -----
+    Spawned processes (safe with threads, h5py and OpenCV) each need two to
+    three seconds of CPU (imports, first-use caches) before their first frame;
+    they are started here, one no-op task each, so that this overlaps the
+    parent's own work (decoding frame 0, finding the view, and measuring frames
+    itself until the workers are up: :func:`_rows_parallel`). Leaving the
+    ``with`` block ends the pool: after an error or ^C every worker is
+    terminated; after a run, workers still starting are left to end by
+    themselves rather than waited for.
+    """
+
+    def __init__(self, workers, spec, scene, options, measure_frame):
+        self.workers = workers
+        self.spec = spec
+        self.up = set()  # pids of the workers that have answered
+        ctx = multiprocessing.get_context("spawn")
+        self._ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                       initializer=_init_worker,
+                                       initargs=(spec, scene, options, measure_frame,
+                                                 os.getpid()))
+        # each submit finds no idle worker and starts one
         try:
-            row = fut.result()
+            self._ready = [self.submit(0, _ready) for _ in range(workers)]
+        except BaseException:  # ^C while they start: do not leave them behind
+            self.__exit__(KeyboardInterrupt)
+            raise
+
+    def submit(self, first, fn, *args):
+        """Submit ``fn(*args)``; ``first`` is the earliest frame still in flight."""
+        try:
+            # a worker spawned now inherits SIGINT blocked, so a Ctrl-C while it
+            # starts (before _init_worker runs) prints no traceback from it either
+            with _sigint_deferred():
+                return self._ex.submit(fn, *args)
         except BrokenProcessPool as exc:
-            raise died(i) from exc
+            raise _died(first) from exc
+
+    def n_up(self, first):
+        """How many workers have answered (a no-op or a frame); raises if one died."""
+        for fut in [f for f in self._ready if f.done()]:
+            self._ready.remove(fut)
+            self.result(fut, first)
+        return len(self.up)
+
+    def wait_up(self, timeout):
+        """Wait up to ``timeout`` seconds for a worker that has not answered yet."""
+        if self._ready:
+            concurrent.futures.wait(self._ready, timeout=timeout,
+                                    return_when=concurrent.futures.FIRST_COMPLETED)
+
+    def result(self, fut, i):
+        """The row of a frame's future (waiting for it), noting which worker answered."""
+        try:
+            pid, row = fut.result()
+        except BrokenProcessPool as exc:
+            raise _died(i) from exc
+        self.up.add(pid)
+        return row
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, *exc):
+        if exc_type is not None:
+            # after an error or ^C nothing more is wanted of any worker. All or
+            # none: a worker killed while it waits for work holds the queue's lock,
+            # and a survivor would wait for that lock for ever.
+            for proc in list((getattr(self._ex, "_processes", None) or {}).values()):
+                with contextlib.suppress(Exception):
+                    proc.terminate()
+            self._ex.shutdown(wait=True, cancel_futures=True)
+        else:
+            # every frame is in; workers still starting end by themselves once
+            # started (each then reads its stop signal): not waited for here
+            self._ex.shutdown(wait=len(self.up) == self.workers, cancel_futures=True)
+
+
+def _died(i):
+    return RuntimeError(f"a worker process died while measuring frame {i} or a frame "
+                        "after it (out of memory? a crash in a library?); run with "
+                        "workers=1 to see the frame's own error")
+
+
+def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, bar, stats):
+    """Rows in frame order, measured by the pool's workers and, while they start, here.
+
+    Frame i goes to a worker when one is up and fewer than two per worker up are
+    in flight; otherwise, while some workers are still starting, this process
+    measures it itself (reading it itself: no pixels are sent) instead of
+    waiting; otherwise it waits for the oldest frame in flight. A row does not
+    depend on who measured it: the same function on the same pixels.
+    ``stats["by_workers"]`` counts the frames the workers measured.
+    """
+    n = len(angles)
+    view_key = f"{os.getpid()}-{id(view)}-{time.monotonic_ns()}"  # this run's view
+    slots = collections.deque()  # (frame index, _Done or future), in frame order
+    nxt = 0  # the next frame not yet given to anyone
+    stats["by_workers"] = 0
+
+    def ready(slot):
+        return isinstance(slot[1], _Done) or slot[1].done()
+
+    def pop():
+        i, fut = slots.popleft()
+        row = fut.result() if isinstance(fut, _Done) else pool.result(fut, i)
         bar.update(1)
         return row
 
-    def submit(i, *args):
-        # a pool already broken by an earlier frame refuses new work right here
-        try:
-            # a worker spawned now inherits SIGINT ignored, so a Ctrl-C while it
-            # starts (before _init_worker runs) prints no traceback from it either
-            with _sigint_ignored():
-                return ex.submit(_work, i, *args)
-        except BrokenProcessPool as exc:
-            first = pending[0][0] if pending else i
-            raise died(first) from exc
-
-    try:
-        for i, theta in enumerate(angles):
-            if spec is None:  # frames in memory: they have to be sent
-                try:
-                    image = source.grey(i)
-                except FrameError as exc:
-                    fut = _Done(failed_row(f"unreadable: {exc}"))
-                else:
-                    fut = submit(i, float(theta), image)
+    while slots or nxt < n:
+        while slots and ready(slots[0]):
+            yield pop()
+        if not slots and nxt == n:
+            break
+        first = slots[0][0] if slots else nxt
+        up = pool.n_up(first)
+        in_flight = sum(1 for _, f in slots if not isinstance(f, _Done))
+        if nxt < n and up and in_flight < 2 * up:
+            theta = float(angles[nxt])
+            if pool.spec is None:  # a video or frames in memory: they have to be sent
+                image, reason = _read_grey(source, nxt)
+                fut = (_Done(failed_row(reason)) if reason is not None
+                       else pool.submit(first, _work, nxt, theta, view_key, view, image))
+                del image  # pickled into the call queue already
             else:
-                fut = submit(i, float(theta))
-            pending.append((i, fut))
-            while len(pending) >= window:
-                yield oldest()
-        while pending:
-            yield oldest()
-    finally:
-        ex.shutdown(wait=True, cancel_futures=True)
+                fut = pool.submit(first, _work, nxt, theta, view_key, view)
+            if not isinstance(fut, _Done):
+                stats["by_workers"] += 1
+            slots.append((nxt, fut))
+            nxt += 1
+        elif nxt < n and up < pool.workers and _PARENT_FILLS_IN:
+            # workers still starting: measure here rather than wait for them
+            image, reason = _read_grey(source, nxt)
+            row = (failed_row(reason) if reason is not None else
+                   _measure_one(measure_frame, image, view, scene, float(angles[nxt]),
+                                options))
+            del image
+            slots.append((nxt, _Done(row)))
+            nxt += 1
+        elif slots:
+            i, fut = slots[0]
+            if isinstance(fut, _Done):  # pragma: no cover - popped above
+                continue
+            try:
+                fut.result(timeout=0.2)  # then look again: a worker may have come up
+            except TimeoutError:
+                pass
+            except BrokenProcessPool as exc:
+                raise _died(i) from exc
+        else:  # nothing in flight, nothing measured here: wait for a worker to come up
+            pool.wait_up(0.2)
 
 
 @contextlib.contextmanager
-def _sigint_ignored():
+def _sigint_deferred():
+    """Hold a Ctrl-C back until the block is over (in processes it spawns, for good).
+
+    SIGINT is blocked in this thread, so processes spawned in the block start
+    with it blocked (:func:`_init_worker` then ignores and unblocks it). Another
+    thread (a BLAS pool's) may still receive it, and Python would then raise
+    KeyboardInterrupt here, half-way through spawning a worker (which then
+    prints a traceback of its own); so for the block the Python-level handler
+    only notes it, and the KeyboardInterrupt is raised once the block is over:
+    deferred, never lost. Where signal masks do not exist, SIGINT is ignored
+    for the block instead.
+    """
     if threading.current_thread() is not threading.main_thread():
-        yield      # only the main thread may set handlers (and receives SIGINT)
+        yield      # only the main thread may set handlers (and raises KeyboardInterrupt)
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        return
+    caught = []
+    handler = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(frame))
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        signal.signal(signal.SIGINT, handler)
+    if caught and callable(handler):
+        handler(signal.SIGINT, caught[0])  # Python's default: raise KeyboardInterrupt
 
 
 class _Done:
@@ -335,8 +499,13 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         twist angle, ``scene.camera.px_per_mm`` the scale when known.
     frames : FrameSource, str, path-like or ndarray
         Anything :func:`geomtrack.frames.open_frames` takes.
-    workers : int, keyword-only
-        Processes measuring frames; 1 measures in this process.
+    workers : int or "auto", keyword-only
+        Processes measuring frames; 1 measures in this process. ``"auto"``:
+        one per usable CPU, at most one per 150 megapixels of frames
+        (:data:`~geomtrack.workers.PIXELS_PER_WORKER`), 1 if that leaves fewer
+        than two (:func:`geomtrack.workers.resolve_workers`). While workers
+        start, this process measures frames itself. The rows do not depend
+        on it.
     progress : bool, keyword-only
         Show a tqdm progress bar on standard error.
     options : MeasureOptions, optional, keyword-only
@@ -361,7 +530,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     MeasureError
         The view (axis, clamps, scale) cannot be found on frame 0.
     ValueError
-        ``workers`` is not a whole number >= 1.
+        ``workers`` is neither ``"auto"`` nor a whole number >= 1.
     RuntimeError
         A worker process died (a crash or out of memory), naming the frame.
 
@@ -370,9 +539,8 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     Every check that can fail for the whole run happens before the first
     frame is measured.
     """
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise ValueError(f"workers = {workers!r}: expected a whole number >= 1")
-    workers = int(workers)
+    requested = workers
+    resolve_workers(workers, n_frames=1, frame_pixels=1)  # refused before any work
     if pipeline is None:
         pipeline = default_pipeline()
     if options is None and pipeline.default_options is not None:
@@ -385,11 +553,18 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     angles = np.asarray(scene.angles_deg(n), dtype=float)
     source.check_shapes()
     px_per_mm = scene.camera.px_per_mm
+    workers = resolve_workers(requested, n_frames=n,
+                              frame_pixels=int(np.prod(source.shape[:2])))
 
     from tqdm.auto import tqdm
 
-    with tqdm(total=n, desc="geomtrack measure", unit="frame", disable=not progress,
-              file=sys.stderr, dynamic_ncols=True) as bar:
+    with contextlib.ExitStack() as stack:
+        # the workers start now, and import while the parent finds the view
+        pool = None if workers == 1 else stack.enter_context(
+            _Pool(workers, source.worker_spec, scene, options, pipeline.measure_frame))
+        bar = stack.enter_context(tqdm(total=n, desc="geomtrack measure", unit="frame",
+                                       disable=not progress, file=sys.stderr,
+                                       dynamic_ncols=True))
         bar.set_postfix_str("finding the view on frame 0")
         first = source.grey(0)
         with warnings.catch_warnings(record=True) as caught:
@@ -400,12 +575,13 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         for w in caught:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         bar.set_postfix_str("")
-        if workers == 1:
+        stats = {}
+        if pool is None:
             rows = _rows_serial(source, angles, view, scene, options,
                                 pipeline.measure_frame, bar, first)
         else:
-            rows = _rows_parallel(source, angles, view, scene, options,
-                                  pipeline.measure_frame, bar, workers)
+            rows = _rows_parallel(pool, source, angles, view, scene, options,
+                                  pipeline.measure_frame, bar, stats)
         del first
         cols = {name: np.full(n, np.nan) for name in _ROW_FLOATS}
         contact = np.zeros(n, dtype=bool)
@@ -454,6 +630,8 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         "n_ok": int(ok.sum()),
         "options": _options_dict(options),
         "workers": workers,
+        "workers_requested": requested if isinstance(requested, str) else int(requested),
+        "frames_measured_by_workers": int(stats.get("by_workers", 0)),
         "calibration": calibration,
         "stages_skipped": skipped,
         "stages_run": dict(stage_counts),
