@@ -371,13 +371,12 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     theta_deg = float(theta_deg)
     if not math.isfinite(theta_deg):
         raise MeasureError(f"theta_deg = {theta_deg!r}: expected a finite angle")
-    stages = []
-    extra = {}
     try:
-        out = _measure(image, view, scene, theta_deg, options, stages, extra)
-    except (MeasureError, np.linalg.LinAlgError) as exc:
-        out = _nan_result(str(exc) or type(exc).__name__, stages)
-    out["R_band_mm"] = float(extra.get("R_band_mm", math.nan))
+        out = _measure(image, view, scene, theta_deg, options)
+    except _StageFailed as exc:
+        out = _nan_result(exc.reason, exc.stages)
+        out["R_band_mm"] = exc.R_band_mm
+    out.setdefault("R_band_mm", math.nan)
     suspect = view.calibration.get("suspect")
     if suspect and (out["status"] == "ok" or out["status"].startswith("suspect")):
         out["status"] = suspect  # the view's doubt is the root cause of any other
@@ -510,16 +509,20 @@ class _Frame:
         return (self.u0 + self.ds * c) / self.ppm
 
 
-def _prepare(image, view, scene, theta_deg, opt, stages):
-    """Stage "flatten": check the frame, resample the axis region, normalise it and
-    find the runs (dropping what cannot be the pair's)."""
+def _check_frame(image, view):
+    """The frame as an array, if it is of the sequence's size and not clipped."""
     image = np.asarray(image)
     if image.ndim not in (2, 3) or image.shape[:2] != tuple(view.image_shape):
         h, w = (image.shape[:2] + (0, 0))[:2] if image.ndim >= 2 else (0, 0)
         raise MeasureError(f"frame of size {w} x {h} px, but the sequence's first frame is "
                            f"{view.image_shape[1]} x {view.image_shape[0]} px")
     _check_saturation(image)
-    stages.append("flatten")
+    return image
+
+
+def _prepare(image, view, scene, theta_deg, opt):
+    """Stage "flatten": resample the axis region, normalise it and find the runs
+    (dropping what cannot be the pair's)."""
     W = scene.clamps.separation_mm
     L = scene.clamps.distance_mm
     ppm = view.px_per_mm
@@ -634,8 +637,29 @@ class _Junctions:
         return zt, vt + self.end_sys_var, zb, vb + self.end_sys_var
 
 
-def _measure(image, view, scene, theta_deg, opt, stages, extra):
-    fr = _prepare(image, view, scene, theta_deg, opt, stages)
+class _StageFailed(Exception):
+    """A stage could not measure the frame: why, the stages that ran, and the
+    straight bands' radius if that far was reached."""
+
+    def __init__(self, reason, stages, R_band_mm=math.nan):
+        super().__init__(reason)
+        self.reason, self.stages, self.R_band_mm = reason, tuple(stages), float(R_band_mm)
+
+
+def _measure(image, view, scene, theta_deg, opt):
+    """The stages on one frame; every failure is a :class:`_StageFailed`."""
+    stages = []     # the stages run so far, for the result (or the failure)
+    try:
+        return _stages(image, view, scene, theta_deg, opt, stages)
+    except (MeasureError, np.linalg.LinAlgError) as exc:
+        raise _StageFailed(str(exc) or type(exc).__name__, stages,
+                           getattr(exc, "R_band_mm", math.nan)) from exc
+
+
+def _stages(image, view, scene, theta_deg, opt, stages):
+    image = _check_frame(image, view)
+    stages.append("flatten")
+    fr = _prepare(image, view, scene, theta_deg, opt)
     W, L, ppm, ds, dz, theta, d_mm = fr.W, fr.L, fr.ppm, fr.ds, fr.dz, fr.theta, fr.d_mm
     runs, limb, z_vis, crop = fr.runs, fr.limb, fr.z_vis, fr.crop
     if view.in_contact_at_start:
@@ -670,7 +694,21 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     R_band_err = float(1.4826 * np.median(np.abs(half_w - np.median(half_w)))
                        * math.sqrt(correlation_time(half_w - np.median(half_w)) / top.size))
     R_band_err = math.hypot(R_band_err, R_sys)
-    extra["R_band_mm"] = R_band
+    try:
+        out = _after_straight_fit(fr, view, opt, stages, z, s, wb, blocks, top, fit_t,
+                                  R_band, R_band_err, R_sys, s_sys_var)
+    except (MeasureError, np.linalg.LinAlgError) as exc:
+        exc.R_band_mm = R_band  # the straight bands were measured: keep their radius
+        raise
+    out["R_band_mm"] = R_band
+    return out
+
+
+def _after_straight_fit(fr, view, opt, stages, z, s, wb, blocks, top, fit_t, R_band,
+                        R_band_err, R_sys, s_sys_var):
+    """Stages "bottom_fit" and "helix_search": the helix ends, L_B and R."""
+    W, L, ppm, ds, dz, theta, d_mm = fr.W, fr.L, fr.ppm, fr.ds, fr.dz, fr.theta, fr.d_mm
+    runs, limb, z_vis, crop = fr.runs, fr.limb, fr.z_vis, fr.crop
 
     # A cropped view: the clamp planes are out of the frame, so z is placed by
     # the view's assumption (the frame centred on L/2). The top bands themselves
@@ -722,7 +760,9 @@ def _measure(image, view, scene, theta_deg, opt, stages, extra):
     if limb is not None:
         z1, w1 = _limb_widths_near_maxima(limb, rows1, left1[:, 0], right1[:, 0], z1, w1,
                                           ds / ppm, z_lo=zt_c, z_hi=zb_c)
-    R_h, R_h_err, pitch = _helix_radius(z1, w1, theta, W, L, zt_c, zb_c, R_band, dz, stages,
+    if helix_searchable(theta, W, R_band, zb_c - zt_c):
+        stages.append("helix_search")
+    R_h, R_h_err, pitch = _helix_radius(z1, w1, theta, W, L, zt_c, zb_c, R_band, dz,
                                         margin=fr.margin)
     R_h_err = math.hypot(R_h_err, R_sys)
     if np.isfinite(R_h):
@@ -885,10 +925,10 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, stages,
     tc = contact_angle(W, R)
     if theta < tc:
         return _no_contact(stages)
-    stages.append("helix_search")
+    stages = tuple(stages) + ("helix_search",)
     LB, LB_sd = _fit_envelope_LB(z, w / 2, theta=theta, W=W, L=L, R=R, offset=shaded)
     R_h, R_err, pitch = _helix_radius(z, w, theta, W, L, (L - LB) / 2, (L + LB) / 2, R, dz,
-                                      [], margin=margin)
+                                      margin=margin)
     R_err = math.hypot(R_err, (LIMB_SYSTEMATIC_PX / 2 if shaded else R_flat_sys_px) / ppm)
     if np.isfinite(R_h):
         R = R_h
@@ -1061,14 +1101,19 @@ def _combine(z_t, v_t, z_b, v_b, L, symmetric):
     return L / 2 - h, L / 2 + h, 2 * h, 4 * var
 
 
-def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, stages, *, margin,
+def helix_searchable(theta, W, R_guess, LB):
+    """Whether the helix's envelope can be searched: a positive length past theta_c."""
+    return LB > 0 and theta - contact_angle(W, R_guess) > 0
+
+
+def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, *, margin,
                   LB_guess=None):
-    """R (mm), its error and the pitch from the maxima of the bundle width."""
+    """R (mm), its error and the pitch from the maxima of the bundle width (NaN
+    where :func:`helix_searchable` says no)."""
     tc = contact_angle(W, R_guess)
     LB = z_bottom - z_top if LB_guess is None else LB_guess
-    if not (LB > 0) or theta - tc <= 0:
+    if not helix_searchable(theta, W, R_guess, LB):
         return math.nan, math.nan, math.nan
-    stages.append("helix_search")
     period = math.pi * LB / (theta - tc)    # envelope period, half a helix turn
     lo, hi = max(z_top, margin), min(z_bottom, L - margin)
     sel = (z >= lo) & (z <= hi) & (w > 1.2 * R_guess) & (w < 5.0 * R_guess)
