@@ -355,9 +355,9 @@ def is_geomtrack_file(path):
     HDF5 (``.h5``, ``.hdf5``): a root attribute ``geomtrack_version`` (every
     HDF5 writer of the package sets it) or a ``format`` starting with
     ``geomtrack``. TIFF (``.tif``, ``.tiff``): a Software tag starting with
-    ``geomtrack`` on its first page (rendered stacks). CSV: a first line starting with ``# geomtrack`` (rods
-    tables), or a JSON sidecar beside it (``NAME.json``) whose ``columns`` are
-    the CSV's header. JSON: an object with a ``columns`` list whose CSV
+    ``geomtrack`` on its first page (rendered stacks). CSV: a JSON sidecar
+    beside it (``NAME.json``) whose ``columns`` are the CSV's header, or a
+    first line starting with ``# geomtrack`` (tables of earlier versions). JSON: an object with a ``columns`` list whose CSV
     (``NAME.csv``) is missing or has that header.
     """
     path = Path(path)
@@ -407,7 +407,7 @@ def is_geomtrack_file(path):
                 return fh.readline().rstrip("\r\n").split(",") == cols
         except (OSError, UnicodeDecodeError):
             return False
-    try:  # any other table of the package starts with '# geomtrack'
+    try:  # any other table of earlier versions started with '# geomtrack'
         with open(path, encoding="utf-8") as fh:
             return fh.readline().startswith("# geomtrack")
     except (OSError, UnicodeDecodeError):

@@ -735,7 +735,7 @@ class RodsComparison:
         The rows for the residual table, **model minus rods**: torque over every row,
         torque after contact, and L_B where either side has contact, for both models.
     how : str
-        One sentence on how the rods were obtained, from the CSV's provenance header.
+        One sentence on how the rods were obtained, from the table's provenance.
     theta_c_deg : float
         The rods' first touching row, degrees (NaN if they never touch).
     warnings : tuple of str
@@ -784,7 +784,7 @@ def _rods_result(rods):
 
 
 def _rods_how(source, res):
-    """The sentence saying how the rods were obtained, from the provenance header."""
+    """The sentence saying how the rods were obtained, from the table's provenance."""
     meta = res.meta
     parts = []
 

@@ -1,7 +1,10 @@
-"""The rods table: :class:`RodsResult` in memory, a CSV on disk.
+"""The rods table: :class:`RodsResult` in memory, a CSV and its sidecar on disk.
 
 One row per recorded twist angle, in degrees, N mm, N, mm and mJ
-(:data:`COLUMNS`), with a header block of ``# key = value`` provenance lines.
+(:data:`COLUMNS`): a plain CSV like every table of the package
+(:mod:`geomtrack.tables`), the units and the provenance in the JSON sidecar
+beside it. Older tables, with ``# key = value`` provenance lines above the
+header, are read too.
 :class:`RodsError`, the error of every rods module, lives here, at the bottom
 of their imports.
 """
@@ -14,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path, check_writable, write_errors
 from .errors import GeomtrackError
+from .tables import _NUMBER, TableError, read_table, write_table
 
-__all__ = ["RodsError", "COLUMNS", "OPTIONAL", "RodsResult", "write_rods_csv",
-           "read_rods_csv"]
+__all__ = ["RodsError", "COLUMNS", "OPTIONAL", "UNITS", "FORMAT", "RodsResult",
+           "write_rods_csv", "read_rods_csv"]
 
 #: Columns of a rods table, in the CSV's order, with their units.
 COLUMNS = ("theta_deg", "torque_top_Nmm", "torque_bottom_Nmm", "axial_force_N",
@@ -91,54 +94,55 @@ class RodsResult:
         return float(self.theta_deg[hit[0]]) if hit.size else math.nan
 
 
+#: Units of the columns, written to the sidecar.
+UNITS = {"theta_deg": "deg", "torque_top_Nmm": "N mm", "torque_bottom_Nmm": "N mm",
+         "axial_force_N": "N", "L_B_mm": "mm", "min_gap_mm": "mm",
+         "kinetic_energy_mJ": "mJ", "drag_torque_Nmm": "N mm"}
+#: The sidecar's ``format``: what the table is.
+FORMAT = "geomtrack rods"
+_DESCRIPTION = ("two clamped Cosserat rods (PyElastica), bottom clamp turned. "
+                "torque_top/bottom: clamp reactions about the axis, positive along the "
+                "twist; axial_force: tension at the top clamp; L_B: axial length of the "
+                "contact region; min_gap: smallest surface gap (negative: penetration); "
+                "drag_torque: torque of the velocity damping (bottom - top, "
+                "quasi-statically).")
+
+
 def write_rods_csv(path, result, *, force=False):
-    """Write a rods table atomically, with a header comment block of its provenance.
+    """Write a rods table atomically: a plain CSV and its JSON sidecar.
 
     Parameters
     ----------
-    path : path-like
+    path : path-like, ending in .csv
     result : RodsResult
     force : bool
-        Overwrite an existing file.
+        Replace existing files that geomtrack wrote.
+
+    Returns
+    -------
+    path : pathlib.Path
 
     Raises
     ------
     FileExistsError
-        ``path`` exists and ``force`` is false.
+        ``path`` or its sidecar exists and ``force`` is false.
     geomtrack.atomic.OutputError
         ``path`` is a folder, its folder is not writable, ``force`` would
         replace a file geomtrack did not write, or the disk filled up.
+
+    Notes
+    -----
+    The CSV holds one header row (:data:`COLUMNS`) and one row per recorded
+    angle, every digit kept, NaN as an empty field
+    (:func:`geomtrack.tables.write_table`). The sidecar ``NAME.json`` beside
+    ``NAME.csv`` holds the units (:data:`UNITS`), ``format`` (:data:`FORMAT`),
+    a description of the columns and the provenance ``result.meta`` under
+    ``provenance``. Both files are moved into place together.
     """
-    path = Path(path)
-    check_writable(path, force=force)
-    # free-text lines carry no '=': the reader takes '# key = value' lines as provenance
-    lines = ["# geomtrack rods: two clamped Cosserat rods (PyElastica), bottom clamp turned.",
-             "# torque_top/bottom: clamp reactions about the axis, positive along the twist;",
-             "# axial_force: tension at the top clamp; L_B: axial length of the contact",
-             "# region; min_gap: smallest surface gap (negative: penetration);",
-             "# drag_torque: torque of the velocity damping (bottom - top, quasi-statically).",
-             "# Units: degrees, N mm, N, mm, mJ. Provenance:"]
-    for key, value in result.meta.items():
-        lines.append(f"# {key} = {value}")
-    lines.append(",".join(COLUMNS))
-    cols = np.column_stack([getattr(result, c) for c in COLUMNS])
-    for row in cols:
-        lines.append(",".join(f"{v:.9g}" for v in row))
-    text = "\n".join(lines) + "\n"
-    with write_errors(path), atomic_path(path, force=force) as tmp:
-        with open(tmp, "w") as fh:
-            fh.write(text)
-    return path
-
-
-def _parse_value(text):
-    text = text.strip()
-    for conv in (int, float):
-        try:
-            return conv(text)
-        except ValueError:
-            pass
-    return text
+    cols = {c: getattr(result, c) for c in COLUMNS}
+    meta = {"format": FORMAT, "description": _DESCRIPTION,
+            "provenance": dict(result.meta)}
+    return write_table(path, cols, meta=meta, units=UNITS, force=force)
 
 
 def read_rods_csv(path):
@@ -147,55 +151,68 @@ def read_rods_csv(path):
     Parameters
     ----------
     path : path-like
+        The CSV; its sidecar ``NAME.json`` is read when it is beside it. An
+        older table, with its provenance in ``# key = value`` comment lines
+        above the header and no sidecar, is read too.
 
     Returns
     -------
     result : RodsResult
-        Plain named arrays in degrees, N mm, N and mm; ``meta`` holds the header's
-        ``key = value`` lines. Diagnostic columns absent from a file
-        (``kinetic_energy_mJ``, ``drag_torque_Nmm``) are NaN.
+        Plain named arrays in degrees, N mm, N and mm; ``meta`` holds the
+        provenance (a NaN, stored as JSON null, reads back as NaN). Diagnostic
+        columns absent from a file (``kinetic_energy_mJ``, ``drag_torque_Nmm``)
+        are NaN, and so is an empty cell.
 
     Raises
     ------
     RodsError
-        The file is not a rods table: missing columns, or a value that is not a number.
+        The file is not a rods table: it cannot be read, a column is missing,
+        a row has the wrong length or a value is not a number; the message
+        names the file and the column or line.
     """
     path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise RodsError(f"cannot read rods table {path}: {exc.strerror}") from None
-    meta = {}
-    header = None
-    rows = []
-    for i, line in enumerate(text.splitlines(), 1):
-        s = line.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            key, eq, value = s[1:].partition("=")
-            if eq and header is None:
-                meta[key.strip()] = _parse_value(value)
-            continue
-        if header is None:
-            header = [h.strip() for h in s.split(",")]
-            missing = [c for c in COLUMNS if c not in header and c not in OPTIONAL]
-            if missing:
-                raise RodsError(f"{path}: header line {i} lacks the column {missing[0]!r}; "
-                                f"expected {', '.join(COLUMNS)}")
-            continue
-        parts = s.split(",")
-        if len(parts) != len(header):
-            raise RodsError(f"{path}: line {i} has {len(parts)} values, expected "
-                            f"{len(header)}")
-        try:
-            rows.append([float(p) for p in parts])
-        except ValueError:
-            raise RodsError(f"{path}: line {i} is {s!r}: expected numbers") from None
-    if header is None:
+        cols, side = read_table(path)
+    except TableError as exc:
+        raise RodsError(str(exc)) from None
+    if not cols:
         raise RodsError(f"{path}: no header line: expected {', '.join(COLUMNS)}")
-    data = np.array(rows, dtype=float).reshape(-1, len(header))
-    cols = {}
+    missing = [c for c in COLUMNS if c not in cols and c not in OPTIONAL]
+    if missing:
+        raise RodsError(f"{path}: the header lacks the column {missing[0]!r}; "
+                        f"expected {', '.join(COLUMNS)}")
+    fmt = side.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise RodsError(f"{path} is not a rods table (format {fmt!r} in its sidecar, "
+                        f"expected {FORMAT!r})")
+    n = len(next(iter(cols.values())))
+    data = {}
     for c in COLUMNS:
-        cols[c] = data[:, header.index(c)] if c in header else np.full(len(data), np.nan)
-    return RodsResult(**cols, meta=meta)
+        if c not in cols:
+            data[c] = np.full(n, np.nan)
+        elif cols[c].dtype.kind != "f":
+            row = next(i for i, v in enumerate(cols[c])
+                       if v.strip() and not _NUMBER.match(v.strip()))
+            raise RodsError(f"{path}: line {_line_of_row(path, row)} has {cols[c][row]!r} "
+                            f"in column {c}: expected numbers")
+        else:
+            data[c] = cols[c]
+    if "provenance" in side or "columns" in side:      # the sidecar's
+        meta = {k: math.nan if v is None else v
+                for k, v in dict(side["provenance"] or {}).items()}
+    else:       # an older table: the '# key = value' lines above its header
+        meta = side
+    return RodsResult(**data, meta=meta)
+
+
+def _line_of_row(path, row):
+    """The line number (from 1) of data row ``row`` (from 0) of a CSV, for messages."""
+    seen = -2       # the header is row -1
+    for i, line in enumerate(path.read_text(encoding="utf-8-sig").splitlines(), 1):
+        s = line.strip()
+        if not s or (seen == -2 and s.startswith("#")):
+            continue
+        seen += 1
+        if seen == row:
+            return i
+    return "?"

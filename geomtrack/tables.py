@@ -278,8 +278,8 @@ def read_table(path, *, text=()):
     body = [r for r in reader[1:] if r]
     for k, r in enumerate(body):
         if len(r) != len(names):
-            raise TableError(f"table {p}, line {start + 2 + k}: {len(r)} fields, expected "
-                             f"{len(names)} like the header")
+            raise TableError(f"table {p}, line {start + 2 + k} has {len(r)} values, "
+                             f"expected {len(names)} like the header")
     side = sidecar_path(p)
     if side != p and side.is_file():
         try:

@@ -9,7 +9,7 @@ twist + stretch only) beside them, and writes ``docs/crosscheck_rods.md`` with t
 figures ``docs/img/rods_*.png``. Every number in the document is computed here.
 
 The rod runs take minutes each: their tables are kept in ``--data`` (one CSV per run,
-with its settings in the header) and reused when the settings match; ``--rerun``
+with its settings in the JSON sidecar) and reused when the settings match; ``--rerun``
 forces new runs. Run it with ``nice -n 19`` on a shared machine.
 
 Usage::
@@ -468,7 +468,7 @@ def write_doc(path, summaries, results, conv, descr, command):
         f"Written by `{command}` (PyElastica {md.version('pyelastica')}, "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}). Every number below comes "
         "from the runs of that script; the tables of the runs (one CSV per run, settings in "
-        "the header) are in its `--data` folder, `out/crosscheck_rods/` by default, and "
+        "its JSON sidecar) are in its `--data` folder, `out/crosscheck_rods/` by default, and "
         "are reused when the settings match. Wall times below were taken on a shared "
         "2-core machine under load, so they are upper bounds.",
         "",

@@ -65,9 +65,63 @@ def test_csv_round_trip_keeps_values_and_provenance(tmp_path):
         np.testing.assert_allclose(getattr(back, c), getattr(res, c), rtol=1e-8, atol=0)
     assert back.meta == res.meta
     assert isinstance(back.meta["elements"], int) and isinstance(back.meta["dt"], float)
-    header = path.read_text().splitlines()
-    assert header[0].startswith("#")
-    assert ",".join(COLUMNS) in header
+
+
+def test_csv_is_plain_with_units_and_provenance_in_the_sidecar(tmp_path):
+    import json
+
+    res = fake_result(meta={"elements": 40, "step_time_us": math.nan})
+    path = write_rods_csv(tmp_path / "r.csv", res)
+    # a plain CSV: numpy reads it with no options, every digit kept
+    table = np.genfromtxt(path, names=True, delimiter=",")
+    assert table.dtype.names == COLUMNS
+    for c in COLUMNS:
+        np.testing.assert_array_equal(table[c], getattr(res, c))
+    side = json.loads((tmp_path / "r.json").read_text())
+    assert side["columns"] == list(COLUMNS)
+    assert side["units"]["torque_top_Nmm"] == "N mm" and side["units"]["theta_deg"] == "deg"
+    assert side["provenance"]["elements"] == 40
+    back = read_rods_csv(path)
+    assert back.meta["elements"] == 40 and math.isnan(back.meta["step_time_us"])
+
+
+OLD_TABLE = """# geomtrack rods: two clamped Cosserat rods (PyElastica), bottom clamp turned.
+# Units: degrees, N mm, N, mm, mJ. Provenance:
+# pyelastica = 1.0.0
+# elements = 40
+# dt = 2.5e-06
+# contact = frictionless node-to-segment penalty
+theta_deg,torque_top_Nmm,torque_bottom_Nmm,axial_force_N,L_B_mm,min_gap_mm,kinetic_energy_mJ,drag_torque_Nmm
+0,0,0,0.5,0,0.5,0,0
+1,0.125,0.25,0.5,0,-0.01,1e-09,0.125
+"""
+
+
+def test_an_old_hash_header_table_is_read_and_replaced_with_force(tmp_path):
+    path = tmp_path / "old.csv"
+    path.write_text(OLD_TABLE)
+    res = read_rods_csv(path)
+    assert res.meta == {"pyelastica": "1.0.0", "elements": 40, "dt": 2.5e-06,
+                        "contact": "frictionless node-to-segment penalty"}
+    assert res.torque_bottom_Nmm.tolist() == [0.0, 0.25]
+    assert res.kinetic_energy_mJ.tolist() == [0.0, 1e-09]
+    assert res.theta_c_deg == 1.0
+    with pytest.raises(FileExistsError, match="force"):
+        write_rods_csv(path, fake_result(seed=3))
+    # geomtrack wrote it (its first line says so): --force replaces it
+    write_rods_csv(path, fake_result(seed=3), force=True)
+    np.testing.assert_array_equal(read_rods_csv(path).min_gap_mm,
+                                  fake_result(seed=3).min_gap_mm)
+
+
+def test_force_keeps_a_foreign_file_where_the_sidecar_goes(tmp_path):
+    from geomtrack.atomic import OutputError
+
+    path = tmp_path / "r.csv"
+    (tmp_path / "r.json").write_text('{"mine": true}')
+    with pytest.raises(OutputError, match="r.json"):
+        write_rods_csv(path, fake_result(), force=True)
+    assert not path.exists() and (tmp_path / "r.json").read_text() == '{"mine": true}'
 
 
 def test_csv_refuses_to_overwrite_without_force(tmp_path):
@@ -88,6 +142,7 @@ def test_csv_write_is_atomic(tmp_path, monkeypatch):
     path = tmp_path / "r.csv"
     write_rods_csv(path, fake_result(seed=1))
     before = path.read_text()
+    side_before = (tmp_path / "r.json").read_text()
 
     def broken(*args):
         raise OSError("disk full")
@@ -98,7 +153,8 @@ def test_csv_write_is_atomic(tmp_path, monkeypatch):
     with pytest.raises(OutputError, match="r.csv: disk full"):
         write_rods_csv(path, fake_result(seed=2), force=True)
     assert path.read_text() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv"]
+    assert (tmp_path / "r.json").read_text() == side_before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv", "r.json"]
 
 
 def test_read_accepts_missing_diagnostic_columns(tmp_path):
