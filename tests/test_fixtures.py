@@ -1,6 +1,5 @@
 """The fixture set regenerates bit for bit from its scene files, and stays in budget."""
 
-import importlib.util
 from pathlib import Path
 
 import cv2
@@ -10,40 +9,28 @@ import pytest
 
 from geomtrack import synth
 from geomtrack.scene import load_scene
-from geomtrack.synth import read_truth
+from geomtrack.synth import fixtures, read_truth
 
 ROOT = Path(__file__).resolve().parent.parent
-FIXTURES = ROOT / "fixtures"
+FIXTURE_DIR = ROOT / "fixtures"
 BUDGET = 40_000_000  # bytes
-
-
-def _make_fixtures():
-    spec = importlib.util.spec_from_file_location("make_fixtures",
-                                                  ROOT / "scripts" / "make_fixtures.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-MAKE = _make_fixtures()
-NAMES = sorted(MAKE.FIXTURES)
+NAMES = sorted(fixtures.FIXTURES)
 
 
 def test_fixture_set_is_complete_and_within_budget():
-    present = sorted(p.parent.name for p in FIXTURES.glob("*/stack.h5"))
+    present = sorted(p.parent.name for p in FIXTURE_DIR.glob("*/stack.h5"))
     assert present == NAMES
-    total = sum(p.stat().st_size for p in FIXTURES.rglob("*") if p.is_file())
+    total = sum(p.stat().st_size for p in FIXTURE_DIR.rglob("*") if p.is_file())
     assert total <= BUDGET
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_fixture_frames_regenerate_bit_for_bit(name):
-    folder = FIXTURES / name
-    what, raw = MAKE.FIXTURES[name]
-    # The scene file is what the script writes.
-    assert (folder / "scene.toml").read_text() == MAKE.to_toml(
-        raw, comment=f"Fixture {name}: {what}.\n"
-                     "Regenerate with: python scripts/make_fixtures.py --only " + name)
+    folder = FIXTURE_DIR / name
+    # The scene file is what geomtrack.synth.fixtures writes, and says what it covers.
+    text = (folder / "scene.toml").read_text()
+    assert text == fixtures.fixture_toml(name)
+    assert text.startswith(f"# Fixture {name}: {fixtures.FIXTURES[name].description}.\n")
     scene = load_scene(folder / "scene.toml")
     truth = read_truth(folder / "stack.h5")
     n = truth["frame"].size
@@ -68,7 +55,7 @@ def test_fixture_frames_regenerate_bit_for_bit(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_fixture_truth_is_current(name):
     """The stored truth is what synth computes now (else: run scripts/make_fixtures.py)."""
-    folder = FIXTURES / name
+    folder = FIXTURE_DIR / name
     scene = load_scene(folder / "scene.toml")
     stored = read_truth(folder / "stack.h5")
     now = synth.sequence_truth(scene)
@@ -83,10 +70,10 @@ def test_fixture_truth_is_current(name):
 
 
 def _regenerates_exactly(name, tmp_path):
-    MAKE.make(name, tmp_path)
-    new, old = tmp_path / name / "stack.h5", FIXTURES / name / "stack.h5"
+    fixtures.write_fixture(name, tmp_path)
+    new, old = tmp_path / name / "stack.h5", FIXTURE_DIR / name / "stack.h5"
     assert (tmp_path / name / "scene.toml").read_bytes() == \
-        (FIXTURES / name / "scene.toml").read_bytes()
+        (FIXTURE_DIR / name / "scene.toml").read_bytes()
     with h5py.File(new, "r") as a, h5py.File(old, "r") as b:
         assert a["frames"].shape == b["frames"].shape
         for k in range(a["frames"].shape[0]):
@@ -96,13 +83,13 @@ def _regenerates_exactly(name, tmp_path):
         assert dict(a.attrs) == dict(b.attrs)
 
 
-def test_smallest_fixture_regenerates_exactly_from_the_script(tmp_path):
+def test_smallest_fixture_regenerates_exactly(tmp_path):
     _regenerates_exactly("sixteen_bit", tmp_path)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
-def test_every_fixture_regenerates_exactly_from_the_script(name, tmp_path):
+def test_every_fixture_regenerates_exactly(name, tmp_path):
     _regenerates_exactly(name, tmp_path)
 
 
@@ -114,8 +101,8 @@ APPEARANCES = ("front_bright", "front_colour", "clutter", "cropped", "near_touch
 
 @pytest.mark.parametrize("name", APPEARANCES)
 def test_appearance_fixtures_are_what_they_say(name):
-    scene = load_scene(FIXTURES / name / "scene.toml")
-    truth = read_truth(FIXTURES / name / "stack.h5")
+    scene = load_scene(FIXTURE_DIR / name / "scene.toml")
+    truth = read_truth(FIXTURE_DIR / name / "stack.h5")
     steps = np.diff(truth["theta_deg"])
     assert np.all((steps >= 2) & (steps <= 10)) and 15 <= truth["frame"].size <= 40
     assert truth["contact"].min() == 0 and truth["contact"].max() == 1  # both sides of theta_c
@@ -134,7 +121,20 @@ def test_appearance_fixtures_are_what_they_say(name):
     if name == "clutter":
         assert truth["objects"] == "ruler,cable,label" and r.texture_rms >= 0.1
     if name == "front_colour":
-        with h5py.File(FIXTURES / name / "stack.h5", "r") as f:
+        with h5py.File(FIXTURE_DIR / name / "stack.h5", "r") as f:
             assert f["frames"].shape[-1] == 3
     if name.startswith("front"):
         assert r.lighting == "front"
+
+
+def test_the_script_is_a_command_line_over_the_package_module(tmp_path):
+    import subprocess
+    import sys
+
+    script = ROOT / "scripts" / "make_fixtures.py"
+    out = subprocess.run([sys.executable, str(script), "--list"], capture_output=True,
+                         text=True, timeout=120, check=True).stdout
+    listed = [line.split()[0] for line in out.splitlines()]
+    assert listed == list(fixtures.FIXTURES)
+    for name, fx in fixtures.FIXTURES.items():
+        assert fx.description in out and fx.name == name

@@ -16,6 +16,9 @@ import pytest
 from scipy.spatial import cKDTree
 
 ROOT = Path(__file__).resolve().parents[1]
+# The generator is loaded from scripts/ by path on purpose: it is an independent
+# check of geomtrack.synth (its own geometry and drawing), so it stays out of the
+# package it checks.
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import geomtrack.model as model  # noqa: E402

@@ -32,12 +32,14 @@ Modules: :mod:`~geomtrack.synth.geometry` (centre lines, the shape of a sequence
 :mod:`~geomtrack.synth.optics` (shading, backdrop and objects, PSF, noise,
 quantisation, JPEG), :mod:`~geomtrack.synth.render` (frames, segmentation,
 sequences), :mod:`~geomtrack.synth.truth` (ground truth),
-:mod:`~geomtrack.synth.stacks` (HDF5, PNG and TIFF stacks, parallel rendering) and
-:mod:`~geomtrack.synth.torque` (torque records).
+:mod:`~geomtrack.synth.stacks` (HDF5, PNG and TIFF stacks, parallel rendering),
+:mod:`~geomtrack.synth.torque` (torque records) and
+:mod:`~geomtrack.synth.fixtures` (the rendered fixture set: names, scenes, writer).
 """
 
 from __future__ import annotations
 
+from . import fixtures
 from .camera import Camera
 from .geometry import (FrameGeometry, RenderError, centerlines, frame_geometry,
                        sequence_geometry)
@@ -52,4 +54,4 @@ __all__ = ["RenderError", "FrameGeometry", "Camera", "FRAME_TRUTH_KEYS", "FLAG_T
            "light_direction", "frame_geometry", "sequence_geometry", "centerlines",
            "render_frame", "label_frame", "render_sequence", "sequence_truth",
            "torque_record", "write_torque_csv", "StackError", "FORMATS", "write_stack",
-           "read_truth", "truth_paths"]
+           "read_truth", "truth_paths", "fixtures"]
