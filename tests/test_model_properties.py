@@ -252,13 +252,26 @@ def test_non_finite_angles_raise_model_error():
         model.solve(PAPER, [1.0, np.inf])
 
 
-def test_dense_fallback_search_finds_the_same_minimiser():
-    # the path taken when no derivative sign change brackets the best grid point
-    import importlib
+def nested_grid_minimum(pair, theta, *, levels=6, m=65, radius="consistent", **kw):
+    """Nested grids of m points on [0, 1], each ``levels`` times narrowed to the best
+    point's two neighbours: a derivative-free search of min E(theta, l_B) (the kind of
+    fallback the solver takes for a grid cell with a second extremum)."""
+    lo, hi = np.zeros(theta.size), np.ones(theta.size)
+    r = np.arange(theta.size)
+    for _ in range(levels):
+        LG = lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, m)[None, :]
+        E = model.energy_at(pair, np.repeat(theta[:, None], m, axis=1), LG, radius=radius,
+                            **kw)
+        j = np.argmin(E, axis=1)
+        best = LG[r, j]
+        lo, hi = LG[r, np.maximum(j - 1, 0)], LG[r, np.minimum(j + 1, m - 1)]
+    return best
 
-    S = importlib.import_module("geomtrack.model.solve")
+
+@pytest.mark.parametrize("radius", ["consistent", "frozen"])
+def test_a_derivative_free_nested_grid_finds_the_same_minimiser(radius):
+    # independent of the solver's bracket and secant on dE/dl_B: energies only
     theta = np.array([4.0, 10.0, 30.0])
-    sol = model.solve(PAPER, theta)
-    lb = S._dense_minimise(PAPER, theta, np.zeros(3), np.ones(3), "consistent",
-                           model.TERMS, 2)
+    sol = model.solve(PAPER, theta, radius=radius)
+    lb = nested_grid_minimum(PAPER, theta, radius=radius)
     np.testing.assert_allclose(lb, sol.l_B, atol=1e-9)
