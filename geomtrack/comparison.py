@@ -39,6 +39,7 @@ import numpy as np
 from .curves import MJ_PER_J, NMM_PER_NM, Curves, model_curves
 from .errors import GeomtrackError
 from .scene import LIMITS
+from .tables import read_text
 
 __all__ = ["CompareError", "Residual", "TorqueComparison",
            "TorqueControl", "Comparison", "TorqueRecord", "read_torque_csv",
@@ -336,12 +337,7 @@ def read_torque_record(path, *, columns=None, units=None):
     """
     p = Path(path)
     where = f"torque record {p}"
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise CompareError(f"cannot read {where}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise CompareError(f"{where} is not a UTF-8 text file") from None
+    text = read_text(p, what=where, error=CompareError)
     col_spec = _parse_pair(columns, "columns", where)
     unit_spec = _parse_pair(units, "units", where)
     rows = []

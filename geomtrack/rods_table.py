@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import GeomtrackError
-from .tables import _NUMBER, TableError, read_table, write_table
+from .tables import _NUMBER, TableError, read_table, read_text, write_table
 
 __all__ = ["RodsError", "COLUMNS", "OPTIONAL", "UNITS", "FORMAT", "RodsResult",
            "write_rods_csv", "read_rods_csv"]
@@ -208,7 +208,8 @@ def read_rods_csv(path):
 def _line_of_row(path, row):
     """The line number (from 1) of data row ``row`` (from 0) of a CSV, for messages."""
     seen = -2       # the header is row -1
-    for i, line in enumerate(path.read_text(encoding="utf-8-sig").splitlines(), 1):
+    for i, line in enumerate(read_text(path, what=f"table {path}", error=RodsError)
+                             .splitlines(), 1):
         s = line.strip()
         if not s or (seen == -2 and s.startswith("#")):
             continue

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 from .errors import GeomtrackError
+from .tables import read_text
 
 __all__ = ["SceneError", "SceneWarning", "Scene", "Filament", "Clamps", "Twist",
            "Camera", "Torque", "Render", "load_scene", "scene_from_dict", "LIMITS",
@@ -758,11 +759,7 @@ def _read_angles(path, name):
     if not isinstance(name, str):
         raise SceneError(f"twist.angles_csv = {name!r}: expected a file name")
     p = _resolve(path, name)
-    try:
-        text = _utf8_text(p.read_bytes(), f"twist.angles_csv = {name!r}: {p}")
-    except OSError as exc:
-        raise SceneError(f"twist.angles_csv = {name!r}: cannot read {p}: "
-                         f"{exc.strerror or exc}") from None
+    text = read_text(p, what=f"twist.angles_csv = {name!r} ({p})", error=SceneError)
     angles, lines = [], []
     for i, line in enumerate(text.splitlines(), 1):
         line = line.split("#", 1)[0].strip().rstrip(",")
@@ -809,18 +806,6 @@ def _direction_change(angles):
     return None if back.size == 0 else int(back[0]) + 1
 
 
-def _utf8_text(data, what):
-    """``data`` decoded as UTF-8 with an optional byte-order mark; SceneError else."""
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        hint = ""
-        if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
-            hint = " (it starts with a UTF-16 byte-order mark: save it as UTF-8)"
-        raise SceneError(f"{what} is not UTF-8 text: byte 0x{data[exc.start]:02x} at "
-                         f"offset {exc.start} cannot be decoded{hint}") from None
-
-
 def load_scene(path):
     """Read and validate a ``scene.toml`` file.
 
@@ -839,12 +824,8 @@ def load_scene(path):
         the message names the key and the value.
     """
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise SceneError(f"cannot read scene file {p}: {exc.strerror}") from None
     # TOML is UTF-8; a byte-order mark (as some Windows editors write) is skipped
-    text = _utf8_text(data, f"scene file {p}")
+    text = read_text(p, what=f"scene file {p}", error=SceneError)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -36,7 +36,7 @@ from .atomic import atomic_paths, check_writable, write_errors
 from .errors import GeomtrackError
 
 __all__ = ["TableError", "json_safe", "to_json", "sidecar_path", "write_table",
-           "write_table_to", "table_text", "read_table", "format_cell"]
+           "write_table_to", "table_text", "read_table", "read_text", "format_cell"]
 
 _HEADER_KEYS = ("columns", "units", "text_cells")
 
@@ -82,6 +82,50 @@ def to_json(obj, *, indent=None, sort_keys=True):
     ``sort_keys`` is false)."""
     return json.dumps(json_safe(obj), sort_keys=sort_keys, indent=indent, allow_nan=False,
                       ensure_ascii=False)
+
+
+# --- text files ---------------------------------------------------------------
+def read_text(path, *, what, error=None):
+    """The text of a UTF-8 file; a UTF-8 byte-order mark at its start is skipped.
+
+    The one way the package reads a text input (scene files, angle lists,
+    tables, torque records), so that every one gives the same message for a
+    file that is not UTF-8: the byte and its offset, and a hint for UTF-16.
+
+    Parameters
+    ----------
+    path : path-like
+    what : str, keyword-only
+        How the file is named in messages (``"scene file PATH"``...).
+    error : type, keyword-only
+        The exception raised, a subclass of :class:`geomtrack.errors.GeomtrackError`
+        taking one message (default :class:`TableError`).
+
+    Returns
+    -------
+    text : str
+        Line ends as in the file (``str.splitlines`` splits them all).
+
+    Raises
+    ------
+    error
+        ``cannot read WHAT: REASON`` when the file cannot be read, or ``WHAT is
+        not UTF-8 text: byte 0xNN at offset K cannot be decoded`` (K counted
+        in bytes from the start of the file).
+    """
+    error = TableError if error is None else error
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise error(f"cannot read {what}: {exc.strerror or exc}") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        hint = ""
+        if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
+            hint = " (it starts with a UTF-16 byte-order mark: save it as UTF-8)"
+        raise error(f"{what} is not UTF-8 text: byte 0x{data[exc.start]:02x} at "
+                    f"offset {exc.start} cannot be decoded{hint}") from None
 
 
 # --- CSV ----------------------------------------------------------------------
@@ -253,16 +297,12 @@ def read_table(path, *, text=()):
     Raises
     ------
     TableError
-        The file cannot be read, has no header, or a row of the wrong length;
-        the message names the file and the line.
+        The file cannot be read or is not UTF-8 (:func:`read_text`), has no
+        header, or a row of the wrong length; the message names the file and the
+        line.
     """
     p = Path(path)
-    try:
-        content = p.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise TableError(f"cannot read table {p}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise TableError(f"table {p} is not a UTF-8 text file") from None
+    content = read_text(p, what=f"table {p}")
     meta = {}
     lines = content.splitlines()
     start = 0
@@ -282,10 +322,13 @@ def read_table(path, *, text=()):
                              f"expected {len(names)} like the header")
     side = sidecar_path(p)
     if side != p and side.is_file():
+        what = f"the sidecar {side} of table {p}"
         try:
-            meta = json.loads(side.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise TableError(f"cannot read the sidecar {side} of table {p}: {exc}") from None
+            meta = json.loads(read_text(side, what=what))
+        except ValueError as exc:       # TableError names the file already
+            if isinstance(exc, TableError):
+                raise
+            raise TableError(f"cannot read {what}: {exc}") from None
         if not isinstance(meta, dict):
             raise TableError(f"the sidecar {side} of table {p} is not a JSON object")
     restore = meta.pop("text_cells", {}) or {}

@@ -187,6 +187,20 @@ def test_torque_csv_missing_file_is_a_compare_error(tmp_path):
         read_torque_csv(tmp_path / "nope.csv")
 
 
+def test_torque_record_not_utf8_names_the_file_and_byte_and_a_bom_is_skipped(tmp_path):
+    from geomtrack.comparison import read_torque_record
+
+    p = tmp_path / "t.csv"
+    data = b"theta_deg,torque_Nmm\n0,1\n1,\xb52\n"
+    p.write_bytes(data)
+    with pytest.raises(CompareError, match=r"torque record .*t\.csv is not UTF-8 text: "
+                                           rf"byte 0xb5 at offset {data.index(0xb5)}\b"):
+        read_torque_record(p)
+    p.write_bytes(b"\xef\xbb\xbftheta_deg,torque_Nmm\n0,1\n1,2\n")
+    rec = read_torque_record(p)
+    np.testing.assert_array_equal(rec.torque_Nmm, [1.0, 2.0])
+
+
 def test_torque_csv_reads_what_synth_writes(tmp_path, scene):
     from geomtrack import synth
 

@@ -82,3 +82,35 @@ def test_an_old_hash_header_table_is_read_with_its_values(tmp_path):
     cols, meta = read_table(p)
     assert meta == {"elements": 40, "dt": 2.5e-06, "contact": "penalty"}
     np.testing.assert_array_equal(cols["torque_Nmm"], [0.5, 0.75])
+
+
+def test_read_text_skips_a_byte_order_mark_and_names_a_bad_byte(tmp_path):
+    from geomtrack.errors import GeomtrackError
+    from geomtrack.tables import read_text
+
+    p = tmp_path / "t.txt"
+    p.write_bytes(b"\xef\xbb\xbfa,b\r\n1,2\n")
+    assert read_text(p, what="x") == "a,b\r\n1,2\n"
+    data = "a,b\n1,\u00e9\n".encode("utf-8") + b"\xe9\n"     # a good e-acute, then a bad one
+    bad = data.rindex(0xe9)
+    p.write_bytes(data)
+    with pytest.raises(TableError, match=rf"^my file is not UTF-8 text: byte 0xe9 at offset "
+                                         rf"{bad} cannot be decoded$"):
+        read_text(p, what="my file")
+    p.write_bytes("a\n".encode("utf-16"))
+    with pytest.raises(TableError, match="UTF-16 byte-order mark"):
+        read_text(p, what="my file")
+
+    class MyError(GeomtrackError, ValueError):
+        pass
+
+    with pytest.raises(MyError, match=r"^cannot read the missing file: "):
+        read_text(tmp_path / "missing.txt", what="the missing file", error=MyError)
+
+
+def test_a_table_that_is_not_utf8_names_the_file_and_offset(tmp_path):
+    p = tmp_path / "bad.csv"
+    p.write_bytes(b"a,b\n1,2\n3,\xff\n")
+    with pytest.raises(TableError, match=r"table .*bad\.csv is not UTF-8 text: byte 0xff "
+                                         "at offset 10"):
+        read_table(p)
