@@ -43,21 +43,26 @@ def build_raw(base=None, **over):
     return raw
 
 
+def _toml_value(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
 def toml_text(raw):
-    """TOML text of a scene dictionary of flat tables (numbers, strings, booleans)."""
+    """TOML text of a scene dictionary of flat tables (numbers, strings, booleans and
+    lists of them): ``Scene.to_dict()`` round-trips through it."""
     lines = []
     for section, table in raw.items():
         lines.append(f"[{section}]")
         for key, value in table.items():
-            if isinstance(value, bool):
-                text = "true" if value else "false"
-            elif isinstance(value, str):
-                text = '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-            elif isinstance(value, float) and not math.isfinite(value):
-                text = "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
-            else:
-                text = repr(value)
-            lines.append(f"{key} = {text}")
+            lines.append(f"{key} = {_toml_value(value)}")
         lines.append("")
     return "\n".join(lines)
 

@@ -6,8 +6,6 @@ comparison must find those amounts, against the truth exactly and against the mo
 as an independent numpy evaluation of ``model.solve`` says.
 """
 
-from importlib.resources import files
-
 import numpy as np
 import pytest
 
@@ -17,15 +15,12 @@ from geomtrack.comparison import (REF_CLOSED, REF_FROZEN, REF_MODEL, REF_TRUTH, 
 from geomtrack.results import MeasureResult
 from geomtrack.scene import load_scene
 
+from conftest import PAPER_TOML
+
 
 # --------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------
-def paper_scene(**items):
-    scene = load_scene(files("geomtrack") / "data" / "paper.toml")
-    return scene.replace(**items) if items else scene
-
-
 def model_truth(scene):
     """Per-frame truth of a scene, from the renderer (which draws the model's geometry)."""
     from geomtrack.synth import sequence_truth
@@ -61,7 +56,7 @@ def result_from(truth, *, L_B_offset=0.0, R_noise=0.0, theta_c_shift=0.0, seed=0
 
 @pytest.fixture(scope="module")
 def scene():
-    return paper_scene()
+    return load_scene(PAPER_TOML)
 
 
 @pytest.fixture(scope="module")
@@ -418,18 +413,15 @@ def test_record_starting_late_shares_the_model_energy_zero(scene, truth):
     assert "M_peak_measured_Nmm" not in cmp.summary
 
 
-def test_torque_from_the_scene_file_is_used(tmp_path, truth):
+def test_torque_from_the_scene_file_is_used(tmp_path, truth, scene, write_scene):
     theta = np.arange(0.0, 200.0)
-    scene0 = paper_scene()
-    m = _model_torque_Nmm(scene0, theta) - 0.1
+    m = _model_torque_Nmm(scene, theta) - 0.1
     (tmp_path / "rec.csv").write_text(
         "theta_deg,torque_Nmm\n" + "".join(f"{float(t)!r},{float(v)!r}\n"
                                             for t, v in zip(theta, m)))
-    text = (files("geomtrack") / "data" / "paper.toml").read_text()
-    text = text.replace("[camera]", '[torque]\ncsv = "rec.csv"\n\n[camera]')
-    (tmp_path / "scene.toml").write_text(text)
+    path = write_scene(scene.to_dict(), torque__csv="rec.csv")
     res, _ = result_from(truth)
-    cmp = compare(res, tmp_path / "scene.toml")
+    cmp = compare(res, path)
     assert cmp.torque is not None and cmp.torque.source.endswith("rec.csv")
     assert cmp.residual("torque", REF_MODEL).mean == pytest.approx(-0.1, rel=1e-9)
 

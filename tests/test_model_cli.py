@@ -12,26 +12,10 @@ from geomtrack.cli import main
 from geomtrack.curves import COLUMNS, read_curves_csv, scene_curves, write_curves
 from geomtrack.scene import load_scene
 
-SCENE = """
-[filament]
-radius_mm = 1.27
-relaxed_length_mm = {L0}
-shear_modulus_MPa = 1.43
-
-[clamps]
-separation_mm = {W}
-distance_mm = 172.0
-
-[twist]
-step_deg = 1.0
-"""
-
-
 @pytest.fixture
-def paper(tmp_path):
-    p = tmp_path / "scene.toml"
-    p.write_text(SCENE.format(L0=172 / 1.14, W=40.0))
-    return p
+def paper(write_scene):
+    """The paper's scene.toml with L0 = L/1.14 exactly, in tmp_path."""
+    return write_scene(filament__relaxed_length_mm=172 / 1.14)
 
 
 def test_csv_holds_every_column_in_lab_units(paper, tmp_path, capsys):
@@ -142,9 +126,8 @@ def test_bad_requests_end_with_one_line_and_status_2(paper, tmp_path, capsys, ar
     assert not (tmp_path / "c.csv").exists()
 
 
-def test_hysteresis_prints_the_loop_in_lab_units(tmp_path, capsys):
-    p = tmp_path / "scene.toml"
-    p.write_text(SCENE.format(L0=172 / 1.01, W=16 * 2.54))
+def test_hysteresis_prints_the_loop_in_lab_units(write_scene, capsys):
+    p = write_scene(filament__relaxed_length_mm=172 / 1.01, clamps__separation_mm=16 * 2.54)
     assert main(["model", "--hysteresis", str(p)]) == 0
     out = dict(line.split(" = ") for line in capsys.readouterr().out.strip().splitlines())
     h = model.hysteresis(load_scene(p).pair())
@@ -154,8 +137,7 @@ def test_hysteresis_prints_the_loop_in_lab_units(tmp_path, capsys):
     assert math.isclose(float(out["area_mJ"]), h.area * 1e3, rel_tol=1e-5)
 
 
-def test_hysteresis_says_there_is_no_loop_for_touching_filaments(tmp_path, capsys):
-    p = tmp_path / "scene.toml"
-    p.write_text(SCENE.format(L0=172 / 1.01, W=2.54))
+def test_hysteresis_says_there_is_no_loop_for_touching_filaments(write_scene, capsys):
+    p = write_scene(filament__relaxed_length_mm=172 / 1.01, clamps__separation_mm=2.54)
     assert main(["model", "--hysteresis", str(p)]) == 0
     assert "no hysteresis loop" in capsys.readouterr().out

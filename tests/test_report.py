@@ -9,7 +9,6 @@ import csv
 import json
 import os
 import re
-from importlib.resources import files
 
 import numpy as np
 import pytest
@@ -24,9 +23,12 @@ from geomtrack.results import MeasureResult, write_result
 from geomtrack.scene import load_scene
 from geomtrack.synth import sequence_truth
 
+from conftest import PAPER_TOML
+
 
 def _scene():
-    return load_scene(files("geomtrack") / "data" / "paper.toml")
+    """The packaged paper scene (a plain function: module-scoped fixtures call it)."""
+    return load_scene(PAPER_TOML)
 
 
 def _truth(scene):
@@ -237,7 +239,7 @@ def test_cli_compare_end_to_end(tmp_path, inputs, capsys):
     (tmp_path / "torque.csv").write_text(
         "theta_deg,torque_Nmm\n" + "".join(f"{float(t)!r},{float(v)!r}\n"
                                             for t, v in zip(theta_t, m_t)))
-    scene_path = files("geomtrack") / "data" / "paper.toml"
+    scene_path = PAPER_TOML
     args = ["compare", str(tmp_path / "result.h5"), str(scene_path),
             "--torque", str(tmp_path / "torque.csv"), "--out", str(tmp_path / "rep")]
     # an existing folder is refused without --force: exit status 2, one line naming it
@@ -262,7 +264,7 @@ def test_cli_compare_end_to_end(tmp_path, inputs, capsys):
     assert not (tmp_path / "rep2").exists()
 
 
-def test_cli_compare_with_truth_from_a_stack(tmp_path, capsys):
+def test_cli_compare_with_truth_from_a_stack(tmp_path, capsys, write_scene):
     from geomtrack import synth as stack
 
     scene = _scene().replace(twist_step_deg=60.0, twist_count=13, render_width_px=96,
@@ -274,22 +276,12 @@ def test_cli_compare_with_truth_from_a_stack(tmp_path, capsys):
     t["contact"] = np.asarray(truth["contact"]) > 0
     t["theta_c_deg"] = float(truth["theta_c_deg"])
     write_result(_result(t), tmp_path / "result.h5")
-    (tmp_path / "scene.toml").write_text(_toml(scene))
-    assert main(["compare", str(tmp_path / "result.h5"), str(tmp_path / "scene.toml"),
+    scene_path = write_scene(scene.to_dict())
+    assert main(["compare", str(tmp_path / "result.h5"), str(scene_path),
                  "--truth", str(tmp_path / "stack.h5"), "--out", str(tmp_path / "rep")]) == 0
     with open(tmp_path / "rep" / "residuals.csv", newline="") as fh:
         rows = {(r["quantity"], r["reference"]): r for r in csv.DictReader(fh)}
     assert float(rows[("L_B", REF_TRUTH)]["rms"]) == pytest.approx(L_B_OFFSET, rel=1e-9)
-
-
-def _toml(scene):
-    lines = []
-    for sec, items in scene.to_dict().items():
-        lines.append(f"[{sec}]")
-        for k, v in items.items():
-            lines.append(f"{k} = {json.dumps(v)}")
-        lines.append("")
-    return "\n".join(lines)
 
 
 def test_a_pair_without_hysteresis_or_torque_record_says_so(tmp_path):
@@ -324,7 +316,7 @@ def test_report_folder_permissions_are_not_private(report):
 
 
 def test_cli_compare_bad_inputs_are_one_line_errors(tmp_path, capsys):
-    scene_path = str(files("geomtrack") / "data" / "paper.toml")
+    scene_path = str(PAPER_TOML)
     (tmp_path / "not.h5").write_text("not hdf5")
     for argv, words in (
             (["compare", str(tmp_path / "not.h5"), scene_path], ["not.h5"]),
@@ -531,7 +523,7 @@ def test_cli_compare_with_rods(tmp_path, inputs, capsys):
     scene, truth, res, _ = inputs
     write_result(res, tmp_path / "result.h5")
     rods, _, _ = _rods_csv(scene, tmp_path / "rods.csv")
-    scene_path = str(files("geomtrack") / "data" / "paper.toml")
+    scene_path = str(PAPER_TOML)
     args = ["compare", str(tmp_path / "result.h5"), scene_path, "--rods", str(rods),
             "--out", str(tmp_path / "rep")]
     assert main(args) == 0
@@ -560,7 +552,7 @@ def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_p
                    for t, v in zip(np.deg2rad(theta_t), m_t))
     (tmp_path / "rig.txt").write_text("\ufeff# rig export\nstep;pos;load\n".replace(
         "step;", "") + body, encoding="utf-8")
-    scene_path = files("geomtrack") / "data" / "paper.toml"
+    scene_path = PAPER_TOML
     out = tmp_path / "deeper" / "still" / "rep"        # missing folders are created
     args = ["compare", str(tmp_path / "result.csv"), str(scene_path),
             "--torque", str(tmp_path / "rig.txt"), "--out", str(out),

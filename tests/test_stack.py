@@ -9,21 +9,21 @@ import pytest
 from geomtrack import synth
 from geomtrack.cli import main
 from geomtrack.frames import open_frames
-from geomtrack.scene import scene_from_dict
 from geomtrack.synth import StackError, read_truth, write_stack
 
-_RAW = {
-    "filament": {"radius_mm": 1.0, "relaxed_length_mm": 30.0, "shear_modulus_MPa": 1.43},
-    "clamps": {"separation_mm": 6.0, "distance_mm": 33.0},
-    "twist": {"step_deg": 150.0, "count": 5},
-    "render": {"px_per_mm": 6.0, "seed": 11},
-}
+from conftest import small_raw
+
+#: The small pair of conftest, five frames 150 degrees apart at 6 px/mm.
+STACK = dict(twist__step_deg=150.0, twist__count=5, render__px_per_mm=6.0, render__seed=11)
 
 
-def _scene(**render):
-    raw = json.loads(json.dumps(_RAW))
-    raw["render"].update(render)
-    return scene_from_dict(raw)
+@pytest.fixture
+def stack_scene(make_scene):
+    """``stack_scene(**render)``: the scene of :data:`STACK`, render items replaced."""
+    def make(**render):
+        return make_scene(base=small_raw(), **STACK,
+                          **{f"render__{k}": v for k, v in render.items()})
+    return make
 
 
 def _same_truth(a, b):
@@ -36,8 +36,8 @@ def _same_truth(a, b):
 
 
 @pytest.mark.parametrize("fmt,name", [("h5", "s.h5"), ("png", "frames"), ("tiff", "s.tif")])
-def test_stack_holds_the_rendered_frames_and_truth(tmp_path, fmt, name):
-    sc = _scene(channels=3) if fmt == "png" else _scene()
+def test_stack_holds_the_rendered_frames_and_truth(stack_scene, tmp_path, fmt, name):
+    sc = stack_scene(channels=3) if fmt == "png" else stack_scene()
     out = write_stack(sc, tmp_path / name, fmt=fmt, progress=False)
     frames = open_frames(str(out))
     rendered = list(synth.render_sequence(sc))
@@ -49,8 +49,8 @@ def test_stack_holds_the_rendered_frames_and_truth(tmp_path, fmt, name):
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("."))  == []
 
 
-def test_hdf5_layout(tmp_path):
-    sc = _scene(bit_depth=16)
+def test_hdf5_layout(stack_scene, tmp_path):
+    sc = stack_scene(bit_depth=16)
     out = write_stack(sc, tmp_path / "s.h5", progress=False)
     with h5py.File(out, "r") as f:
         ds = f["frames"]
@@ -64,8 +64,8 @@ def test_hdf5_layout(tmp_path):
     assert len(open_frames(f"{out}:/frames")) == 5
 
 
-def test_existing_output_is_refused_without_force(tmp_path):
-    sc = _scene()
+def test_existing_output_is_refused_without_force(stack_scene, tmp_path):
+    sc = stack_scene()
     out = tmp_path / "s.h5"
     write_stack(sc, out, progress=False)
     stamp = out.read_bytes()
@@ -76,35 +76,20 @@ def test_existing_output_is_refused_without_force(tmp_path):
     assert out.read_bytes() != stamp
 
 
-def test_failed_render_leaves_no_output(tmp_path):
-    sc = _scene().replace(twist_count=None)
+def test_failed_render_leaves_no_output(stack_scene, tmp_path):
+    sc = stack_scene().replace(twist_count=None)
     for fmt, name in (("h5", "s.h5"), ("png", "d"), ("tiff", "s.tif")):
         with pytest.raises(synth.RenderError, match="count"):
             write_stack(sc, tmp_path / name, fmt=fmt, progress=False)
     assert list(tmp_path.iterdir()) == []
     with pytest.raises(StackError, match="fmt = 'gif'"):
-        write_stack(_scene(), tmp_path / "x.gif", fmt="gif")
+        write_stack(stack_scene(), tmp_path / "x.gif", fmt="gif")
     with pytest.raises(StackError, match="does not exist"):
         read_truth(tmp_path / "nothing.h5")
 
 
-def test_render_verb_writes_stack_and_torque(tmp_path, capsys):
-    toml = tmp_path / "scene.toml"
-    toml.write_text("""
-[filament]
-radius_mm = 1.0
-relaxed_length_mm = 30.0
-shear_modulus_MPa = 1.43
-[clamps]
-separation_mm = 6.0
-distance_mm = 33.0
-[twist]
-step_deg = 150.0
-count = 5
-[render]
-px_per_mm = 6.0
-seed = 11
-""")
+def test_render_verb_writes_stack_and_torque(tmp_path, capsys, write_scene):
+    toml = write_scene(small_raw(), **STACK)
     out, tq = tmp_path / "s.h5", tmp_path / "torque.csv"
     assert main(["render", str(toml), "--out", str(out), "--torque", str(tq),
                  "--no-progress"]) == 0
@@ -121,10 +106,11 @@ seed = 11
 
 
 @pytest.mark.parametrize("fmt,name", [("h5", "s.h5"), ("png", "frames"), ("tiff", "s.tif")])
-def test_a_failure_while_replacing_leaves_the_old_stack_whole(tmp_path, fmt, name, monkeypatch):
+def test_a_failure_while_replacing_leaves_the_old_stack_whole(stack_scene, tmp_path, fmt, name,
+                                                              monkeypatch):
     import geomtrack.synth.stacks as stacks
 
-    sc = _scene()
+    sc = stack_scene()
     out = write_stack(sc, tmp_path / name, fmt=fmt, progress=False)
     before = sorted((p.relative_to(tmp_path), p.read_bytes()) for p in tmp_path.rglob("*")
                     if p.is_file())
@@ -144,8 +130,8 @@ def test_a_failure_while_replacing_leaves_the_old_stack_whole(tmp_path, fmt, nam
         p.name for p in tmp_path.iterdir() if not p.name.startswith("."))
 
 
-def test_png_folder_is_replaced_whole_with_force(tmp_path):
-    sc = _scene()
+def test_png_folder_is_replaced_whole_with_force(stack_scene, tmp_path):
+    sc = stack_scene()
     out = write_stack(sc, tmp_path / "frames", fmt="png", progress=False)
     (out / "stale.txt").write_text("from an older run")
     write_stack(sc.replace(render_seed=12), out, fmt="png", progress=False, force=True)
@@ -155,13 +141,13 @@ def test_png_folder_is_replaced_whole_with_force(tmp_path):
 
 
 @pytest.mark.parametrize("fmt,name", [("h5", "s.h5"), ("png", "frames"), ("tiff", "s.tif")])
-def test_stacks_get_the_permissions_of_a_plain_file(tmp_path, fmt, name):
+def test_stacks_get_the_permissions_of_a_plain_file(stack_scene, tmp_path, fmt, name):
     import os
     import stat
 
     mask = os.umask(0o022)
     try:
-        out = write_stack(_scene(), tmp_path / name, fmt=fmt, progress=False)
+        out = write_stack(stack_scene(), tmp_path / name, fmt=fmt, progress=False)
     finally:
         os.umask(mask)
     made = [out] + ([out / "truth.csv"] if fmt == "png" else [])

@@ -13,17 +13,22 @@ import pytest
 from geomtrack import synth
 from geomtrack.scene import scene_from_dict
 
+from conftest import build_raw, small_raw
+
 SS = 8  # supersampling of the clean renders: edges are exact to 1/(2 SS) px
 
 
+#: conftest's small pair of 1 mm filaments, here 8 mm apart, L0 = 50 mm, L = 55 mm.
+PAIR = build_raw(small_raw(W=8.0), filament__relaxed_length_mm=50.0,
+                 filament__shear_modulus_MPa=1.43, clamps__distance_mm=55.0)
+
+
 def _scene(**render):
-    raw = {
-        "filament": {"radius_mm": 1.0, "relaxed_length_mm": 50.0, "shear_modulus_MPa": 1.43},
-        "clamps": {"separation_mm": 8.0, "distance_mm": 55.0},
-        "twist": {"step_deg": 90.0, "count": 5},
-        "render": {"px_per_mm": 10.0, "seed": 7, **render},
-    }
-    return scene_from_dict(raw)
+    """:data:`PAIR` in five frames 90 degrees apart at 10 px/mm, render items replaced
+    (a plain function, not a fixture: hypothesis tests call it too)."""
+    return scene_from_dict(build_raw(PAIR, twist__step_deg=90.0, twist__count=5,
+                                     render__px_per_mm=10.0, render__seed=7,
+                                     **{f"render__{k}": v for k, v in render.items()}))
 
 
 def _clean(**render):
@@ -427,10 +432,7 @@ def test_bad_input_raises_render_error_naming_it():
         synth.sequence_geometry(sc, [0.0], geometry="magic")
     with pytest.raises(synth.RenderError, match="theta_deg"):
         synth.render_frame(sc, float("nan"))
-    no_render = scene_from_dict({
-        "filament": {"radius_mm": 1.0, "relaxed_length_mm": 50.0, "shear_modulus_MPa": 1.4},
-        "clamps": {"separation_mm": 8.0, "distance_mm": 55.0},
-        "twist": {"step_deg": 10.0}})
+    no_render = scene_from_dict(PAIR)
     with pytest.raises(synth.RenderError, match="px_per_mm"):
         synth.render_frame(no_render, 0.0)
     with pytest.raises(synth.RenderError, match="count"):
@@ -518,11 +520,9 @@ def test_closed_form_centerlines_have_the_arc_length_of_eq_lambdaa(R0, stretch, 
     # The helix and straight parts drawn with the closed form's L_B and frozen R
     # are exactly as long as eq. (lambdaa) says: L_Bs + L_Ts = lambda L0.
     W = max(w_over_d * 2 * R0 / math.sqrt(stretch), 2 * R0 / math.sqrt(stretch))
-    raw = {"filament": {"radius_mm": R0, "relaxed_length_mm": L / stretch,
-                        "shear_modulus_MPa": 1.0},
-           "clamps": {"separation_mm": W, "distance_mm": L},
-           "twist": {"step_deg": 1.0}, "render": {"px_per_mm": 5.0}}
-    sc = scene_from_dict(raw)
+    sc = scene_from_dict(build_raw(small_raw(W=W, R0=R0), clamps__distance_mm=L,
+                                   filament__relaxed_length_mm=L / stretch,
+                                   render__px_per_mm=5.0))
     lines, g = synth.centerlines(sc, theta, geometry="closed_form", n=4001)
     seg = np.diff(lines[0], axis=0)
     z = lines[0, :, 2]
