@@ -249,7 +249,8 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     step 1 adds points there. Any other minimum whose basin is wider than 1/32 in l_B
     is resolved by the grid; a narrower competing basin elsewhere could be missed.
     The tests compare with a brute-force 20001-point grid plus golden-section
-    refinement on every stiff case of the issue, and with an mpmath reference.
+    refinement on a set of stiff geometries (W close to D0, no and large
+    pre-stretch, extreme R0/L0, twenty turns), and with an mpmath reference.
 
     The torque is exact by the envelope theorem: at the minimising l_B (interior
     with dE/dl_B = 0, or a bound that does not move with theta),

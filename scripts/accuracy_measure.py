@@ -4,11 +4,10 @@ For every fixture (``fixtures/<name>/{scene.toml,stack.h5}``): find the view on
 frame 0, measure every frame with :func:`geomtrack.measure.measure_frame`,
 estimate theta_c and R_360 (:mod:`geomtrack.sequence`), and compare with the
 truth stored in the stack (:func:`geomtrack.synth.read_truth`). With ``--extra``
-it also renders, on the fly, the realism variants the issue lists that no
-fixture covers (blur, noise, inverted polarity, JPEG, 16 bit) on the paper's
-set-up.
+it also renders, on the fly, the realism variants that no fixture covers (blur,
+noise, inverted polarity, JPEG, 16 bit) on the paper's set-up.
 
-Prints one table per fixture and a summary against the issue's targets, and
+Prints one table per fixture and a summary against the accuracy targets, and
 writes ``docs/accuracy.md``.
 
 Usage::
@@ -236,7 +235,7 @@ CLASSES = {
                                     render_axis_offset_px=7.0, render_seed=37),
                                0.0, 120.0, 16),
 }
-#: This issue's targets for the classes (no doubling): theta_c within 0.5 deg at
+#: The targets for the appearance classes (no doubling): theta_c within 0.5 deg at
 #: steps <= 2 deg, within max(1 deg, step / 4) otherwise.
 CLASS_TARGETS = dict(LB_med=0.3, LB_max=1.0, R_med=0.01)
 
@@ -332,7 +331,7 @@ def main(argv=None):
             continue
         res = compare(name, scene, cols, view, truth, dt, warns)
         if name in CLASSES:
-            # an appearance class: this issue's targets, whatever the scale
+            # an appearance class: the class targets, whatever the scale
             tg, label = dict(CLASS_TARGETS, **{"class": True}), "appearance class"
         else:
             tg, label = targets(name, scene)
@@ -354,7 +353,7 @@ def main(argv=None):
             cols, view, dt, warns = measure_stack(scene, imgs, options=options)
             res = compare(name, scene, cols, view, truth, dt, warns)
             tg = dict(CLASS_TARGETS, **{"class": True})
-            sec = table(res, tg, "appearance class, this issue's targets")
+            sec = table(res, tg, "appearance class, class targets")
             print(sec, flush=True)
             sections.append(sec)
             results.append((res, tg))

@@ -21,8 +21,8 @@ model/minimise.py)::
   consistent    1801    0.0532    0.1536       2.9  5.2e-14
   frozen        1801    0.0241    0.0665       2.8  2.2e-14
 
-"now" includes the axial force, which "then" did not compute. The issue's target, ten
-times the speed of b78e58e, is not reached (docs/model_solver.md says where the time
+"now" includes the axial force, which "then" did not compute. The target, ten times
+the speed of b78e58e, is not reached (docs/model_solver.md says where the time
 goes).
 
 Usage::

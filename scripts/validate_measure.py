@@ -152,7 +152,7 @@ def targets_met(r):
     for name, value, limit in checks:
         if not (math.isfinite(value) and value <= limit):
             fails.append(name)
-    # not a target of the brief, but errors over a few frames say little
+    # not one of the accuracy targets, but errors over a few frames say little
     if r["ok"] < FRAMES_OK * r["n"]:
         fails.append(f"frames ok < {FRAMES_OK:.0%}")
     return "all" if not fails else "fails " + ", ".join(fails)
