@@ -230,8 +230,7 @@ def to_toml(raw, *, comment=""):
     Raises
     ------
     ValueError
-        A float that is not finite (TOML's ``nan`` and ``inf`` are refused by
-        the scene reader).
+        A float that is not finite (no fixture scene holds one).
     TypeError
         A value of any other type.
     """
@@ -304,7 +303,7 @@ def write_fixture(name, out_root, *, progress=False):
     -----
     The stack is rendered from the scene alone
     (:func:`geomtrack.synth.write_stack`, gzip level 9), so the same code and
-    library versions write the same bytes.
+    library versions write the same frames, truth and attributes.
     """
     from .stacks import write_stack
 
