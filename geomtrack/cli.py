@@ -460,9 +460,14 @@ def _run_rods(args):
     from .rods import require_pyelastica, simulate, write_rods_csv
     from .scene import load_scene
 
+    from .tables import sidecar_path
+
     out = Path(args.out)
     scene = load_scene(args.scene)
-    prepare_outputs([("--out", out)], scene_inputs(scene, args.scene), force=args.force)
+    # the table's JSON sidecar is an output too: a foreign one is refused before
+    # the long simulation, not after it
+    prepare_outputs([("--out", out), ("--out sidecar", sidecar_path(out))],
+                    scene_inputs(scene, args.scene), force=args.force)
     require_pyelastica()
     result = simulate(scene, turns=args.turns, elements=args.elements, rate=args.rate,
                       dt=args.dt, progress=not args.quiet)

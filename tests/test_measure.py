@@ -1,7 +1,7 @@
 """Per-frame measurement against the synthetic truth of geomtrack.synth.
 
 Expectations come from the truth the renderer returns, never from typed numbers;
-tolerances are the issue's targets (L_B within 0.3 mm, R within 1 %), applied to
+tolerances are the accuracy targets (L_B within 0.3 mm, R within 1 %), applied to
 every frame rather than to the median, and the reported errors must cover the
 actual ones.
 """
@@ -240,7 +240,7 @@ def test_a_frame_measured_at_the_wrong_angle_is_suspect(claimed):
     # The bottom junction depends on the frame's angle (x = R cos(theta - theta_c/2)):
     # told a wrong angle, the two helix ends disagree and the frame must say so.
     # (Not every wrong angle is caught: where the bottom fit is not possible, or the
-    # cosine happens to agree, only the top end speaks; see the issue note.)
+    # cosine happens to agree, only the top end speaks.)
     sc = small_scene()
     img0, _ = synth.render_frame(sc, 0.0)
     view = find_view(img0, sc)

@@ -50,7 +50,7 @@ def test_theta_c_with_thirty_degree_steps(start, seed):
     tr, c, lb = noisy_truth(sc, 0.05, seed)
     tc, err, _ = estimate_theta_c(tr["theta_deg"], c, lb, L_B_err_mm=np.full(c.size, 0.05),
                                   scene=sc)
-    assert abs(tc - tr["theta_c_deg"]) <= 3.0           # the target
+    assert abs(tc - tr["theta_c_deg"]) <= 3.0           # the accuracy target at 30-degree steps
     assert abs(tc - tr["theta_c_deg"]) <= 4 * err
 
 
