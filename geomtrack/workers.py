@@ -1,9 +1,7 @@
 """How many worker processes a run uses, and workers that never outlive their parent.
 
 ``workers="auto"`` (the default of ``geomtrack measure`` and ``geomtrack
-demo``) resolves to one worker per usable CPU but one (the parent's: it
-decodes in a reader thread and measures frames itself while workers start),
-and at most one per
+demo``) resolves to one worker per usable CPU, but at most one per
 :data:`PIXELS_PER_WORKER` pixels of frames in the sequence (frames x height x
 width), and 1 (measure in this process) when that leaves fewer than two. The
 reasons, measured on this project's 2-core machine: a worker needs two to
@@ -12,10 +10,11 @@ imports, first-use caches), while decoding and measuring cost about 10 to 20
 ns per pixel (0.1 to 0.2 s for a 9.6-megapixel frame), so a sequence of less
 than a few seconds' work is done before workers would pay for themselves;
 and with each worker reading its own frames, one process per CPU keeps every
-CPU busy, while more only compete for them. On 2 CPUs this leaves 1: measured
-there (``scripts/bench_measure.py --workers-only``, 32 frames of 9.6
-megapixels, load 0.6), 2 workers gave 0.73 (PNG files) and 0.50 (HDF5) times
-the frames per second of 1. The usable CPUs are those this
+CPU busy, while more only compete for them. Measured on 2 CPUs
+(``scripts/bench_measure.py``, frames of 9.6 megapixels): over 32 frames (310
+megapixels) 2 workers gave 0.73 (PNG files) and 0.50 (HDF5) times the frames
+per second of 1; over 96 frames (920 megapixels), 1.01 and 1.19 times. Hence
+one worker per 300 megapixels at most: 2 from about 62 such frames on. The usable CPUs are those this
 process may run on (``os.sched_getaffinity``, else ``os.cpu_count()``).
 
 A worker ends when its parent does, even after ``kill -9`` of the parent
@@ -38,8 +37,8 @@ import time
 __all__ = ["PIXELS_PER_WORKER", "usable_cpus", "resolve_workers", "die_with_parent"]
 
 #: A worker is started for every this many pixels of frames at most
-#: (``workers="auto"``): 150 megapixels, 16 frames of 9.6 megapixels.
-PIXELS_PER_WORKER = 150_000_000
+#: (``workers="auto"``): 300 megapixels, 31 frames of 9.6 megapixels.
+PIXELS_PER_WORKER = 300_000_000
 
 #: linux/prctl.h
 _PR_SET_PDEATHSIG = 1
@@ -91,7 +90,7 @@ def resolve_workers(workers, *, n_frames, frame_pixels, cpus=None):
     """
     if isinstance(workers, str) and workers.strip().lower() == "auto":
         cpus = usable_cpus() if cpus is None else int(cpus)
-        n = min(cpus - 1, int(n_frames) * int(frame_pixels) // PIXELS_PER_WORKER)
+        n = min(cpus, int(n_frames) * int(frame_pixels) // PIXELS_PER_WORKER)
         return n if n >= 2 else 1
     if isinstance(workers, bool) or not _is_int(workers) or workers < 1:
         raise ValueError(f"workers = {workers!r}: expected \"auto\" or a whole number >= 1")

@@ -34,19 +34,18 @@ LINUX_PROC = pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="ne
 
 
 # --- how many ------------------------------------------------------------------------
-def test_auto_is_one_per_cpu_but_at_most_one_per_150_megapixels():
+def test_auto_is_one_per_cpu_but_at_most_one_per_300_megapixels():
     mpx = 1_000_000
-    assert PIXELS_PER_WORKER == 150 * mpx
-    big = 9_600_000  # a 9.6-megapixel frame: one worker per 16 frames at most
-    assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=2) == 1
-    assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=3) == 2
-    assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=8) == 7
-    assert resolve_workers("auto", n_frames=48, frame_pixels=big, cpus=8) == 3
+    assert PIXELS_PER_WORKER == 300 * mpx
+    big = 9_600_000  # a 9.6-megapixel frame: one worker per 31 frames at most
+    assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=2) == 2
+    assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=8) == 8
+    assert resolve_workers("auto", n_frames=96, frame_pixels=big, cpus=8) == 3
     # fewer than two workers' worth of pixels, or one CPU: this process
-    assert resolve_workers("auto", n_frames=31, frame_pixels=big, cpus=8) == 1
+    assert resolve_workers("auto", n_frames=62, frame_pixels=big, cpus=8) == 1
     assert resolve_workers("auto", n_frames=10_000, frame_pixels=20 * 30, cpus=8) == 1
     assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=1) == 1
-    assert resolve_workers("AUTO", n_frames=1000, frame_pixels=big, cpus=3) == 2
+    assert resolve_workers("AUTO", n_frames=1000, frame_pixels=big, cpus=2) == 2
     assert resolve_workers(3, n_frames=1, frame_pixels=1) == 3  # a number is taken as given
     assert 1 <= usable_cpus() <= (os.cpu_count() or 1)
 
