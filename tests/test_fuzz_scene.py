@@ -294,7 +294,9 @@ def test_a_mutated_scene_is_one_line_or_finite_results(tmp_path, frames_dir, cap
             return
         code, out, err = _run(argv, capsys)
     assert "Traceback" not in out + err
-    assert code in (0, 2), err
+    # 0: every frame ok; 3: written, some frames not ok; 4: written, nothing in
+    # contact measured or no theta_c; 2: refused before any work
+    assert code in (0, 2, 3, 4), err
     errors = [ln for ln in err.splitlines() if ln.startswith("geomtrack measure: error")]
     if code == 2:
         assert len(errors) == 1, err
@@ -308,6 +310,7 @@ def test_a_mutated_scene_is_one_line_or_finite_results(tmp_path, frames_dir, cap
     # theta_c is a number or NaN (not measured), never infinite
     assert not math.isinf(r.theta_c_deg)
     ok = np.asarray(r.ok, bool)
+    assert (code == 0) == bool(ok.all()) or code == 4, (code, list(r.status))
     assert np.all(np.isfinite(np.asarray(r.L_B_mm)[ok]))
     touching = ok & (np.asarray(r.contact) == 1)
     assert np.all(np.isfinite(np.asarray(r.R_mm)[touching]))
@@ -338,7 +341,8 @@ def test_a_frame_cut_short_is_unreadable_and_the_run_goes_on(tmp_path, frames_di
     scene.write_text(toml_of(BASE))
     code, out, err = _run(["measure", scene, frames, "--out", tmp_path / "r.h5",
                            "--no-progress"], capsys)
-    assert code == 0, err
+    assert code == 3, err       # written, one frame not ok
+    assert "not ok: 1 of 3 frames: unreadable" in out, out
     r = read_result(tmp_path / "r.h5")
     assert r.status[1].startswith("unreadable:") and "truncated" in r.status[1]
     assert not r.status[0].startswith("unreadable") and not r.status[2].startswith(
