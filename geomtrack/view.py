@@ -901,19 +901,25 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
                     flatness=flatness, shaded=shaded, smooth_px=opt.smooth_px)
 
 
+def _frame_edges(prof, pair, rows, left, right):
+    """Band edges (M, k) in full-frame columns: the half-level crossings, moved to
+    the fitted limbs for shaded filaments."""
+    if prof.shaded and rows.size:
+        off_l, off_r = band_limb_offsets(prof.n, rows, left, right, sigma_px=prof.edge_sigma,
+                                         diameter_px=prof.d_full)
+        left, right = left + off_l, right + off_r
+    return left + pair.col0, right + pair.col0
+
+
 def _straight_bands(prof, pair, ratio):
     """Stage 3, two bands: their edges (fitted limbs when shaded), the axis line
     ``col = a + b row`` through their midline, the tilt, the half separation and
     the width per row, and whether the gap is too narrow to fit them apart."""
-    runs, n, d_full = prof.runs, prof.n, prof.d_full
+    runs, d_full = prof.runs, prof.d_full
     rows, i, j = _select_pair(runs, ratio)
     left = np.column_stack([runs.left[i], runs.left[j]])
     right = np.column_stack([runs.right[i], runs.right[j]])
-    if prof.shaded and rows.size:
-        off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=prof.edge_sigma,
-                                         diameter_px=d_full)
-        left, right = left + off_l, right + off_r
-    left, right = left + pair.col0, right + pair.col0
+    left, right = _frame_edges(prof, pair, rows, left, right)
     if rows.size < 20:
         raise MeasureError(f"only {rows.size} rows show two separate bands in the first "
                            "frame: expected two straight filaments")
@@ -943,11 +949,7 @@ def _one_silhouette(prof, pair):
                     else 0.3 * d_full, min_gap_px=2 * MIN_GAP_PX)
     rows, i = _single_on_rows(runs)
     left, right = runs.left[i][:, None], runs.right[i][:, None]
-    if prof.shaded and rows.size:
-        off_l, off_r = band_limb_offsets(n, rows, left, right, sigma_px=prof.edge_sigma,
-                                         diameter_px=d_full)
-        left, right = left + off_l, right + off_r
-    left, right = left + pair.col0, right + pair.col0
+    left, right = _frame_edges(prof, pair, rows, left, right)
     if rows.size < 20:
         raise MeasureError("no band found in the first frame")
     rows = rows + prof.r0
