@@ -367,7 +367,9 @@ class Render:
     (``ambient``, ``specular``, ``specular_exponent``); colour albedos
     (``filament_rgb``, ``background_rgb``, with ``channels = 3``); the backdrop
     texture (``texture_rms``, ``texture_grain``, ``texture_on``); other
-    ``objects`` in the margins; a crop window (``crop_z_mm``, ``crop_x_mm``).
+    ``objects`` in the margins; a crop window (``crop_z_mm``, ``crop_x_mm``);
+    the front lamp's shadow on a backdrop ``shadow_distance_mm`` behind the axis
+    (``shadow_softness_mm``, ``shadow_strength``; 0 mm: no shadow).
     """
     px_per_mm: float | None = _f(float, None, _positive)
     width_px: int | None = _f(int, None, lambda k, v: v >= 8 or _raise(
@@ -409,8 +411,15 @@ class Render:
     objects: tuple = _f(_names, (), _objects_check)
     crop_z_mm: tuple | None = _f(_numbers(2), None, _window)
     crop_x_mm: tuple | None = _f(_numbers(2), None, _window)
+    shadow_distance_mm: float = _f(float, 0.0, _range(0.0, 10000.0))
+    shadow_softness_mm: float = _f(float, 1.0, _non_negative)
+    shadow_strength: float = _f(float, 0.5, _fraction)
 
     def __post_init__(self):
+        if self.shadow_distance_mm > 0 and self.lighting != "front":
+            raise SceneError(f"render.shadow_distance_mm = {self.shadow_distance_mm!r} casts "
+                             "the front lamp's shadow on the backdrop: expected "
+                             f'render.lighting = "front", not {self.lighting!r}')
         for key in ("filament_rgb", "background_rgb"):
             if getattr(self, key) is not None and self.channels != 3:
                 raise SceneError(f"render.{key} = {list(getattr(self, key))!r} needs "

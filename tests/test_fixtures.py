@@ -95,7 +95,7 @@ def test_every_fixture_regenerates_exactly(name, tmp_path):
 
 #: The fixtures of the appearances a lab camera sees (front light, colour, clutter,
 #: close-ups, nearly touching filaments): each has frames on both sides of theta_c.
-APPEARANCES = ("front_bright", "front_colour", "clutter", "cropped", "near_touching_front",
+APPEARANCES = ("front_bright", "front_colour", "front_shadow", "clutter", "cropped", "near_touching_front",
                "near_touching_backlit", "front_perspective_tilt")
 
 
@@ -123,6 +123,8 @@ def test_appearance_fixtures_are_what_they_say(name):
     if name == "front_colour":
         with h5py.File(FIXTURE_DIR / name / "stack.h5", "r") as f:
             assert f["frames"].shape[-1] == 3
+    if name == "front_shadow":
+        assert r.shadow_distance_mm > 0 and r.shadow_strength > 0
     if name.startswith("front"):
         assert r.lighting == "front"
 

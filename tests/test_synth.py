@@ -746,6 +746,8 @@ def test_in_view_flags_follow_the_crop_window_and_clamps_leave_the_frame():
     ("crop_x_mm", [1.0], r"crop_x_mm = \[1.0\]"),
     ("filament_rgb", [1.2, 0.0, 0.0], r"filament_rgb = \[1.2, 0.0, 0.0\]"),
     ("filament_rgb", [0.2, 0.0, 0.0], "channels = 3"),
+    ("shadow_strength", 1.5, "shadow_strength = 1.5"),
+    ("shadow_distance_mm", -3.0, "shadow_distance_mm = -3.0"),
 ])
 def test_bad_appearance_keys_are_scene_errors_naming_key_and_value(key, value, match):
     from geomtrack.scene import SceneError
@@ -754,3 +756,44 @@ def test_bad_appearance_keys_are_scene_errors_naming_key_and_value(key, value, m
         _scene(**{key: value})
     with pytest.raises(SceneError, match="height_px"):
         _scene(crop_z_mm=[1.0, 20.0], height_px=100)
+
+
+def test_cast_shadow_falls_away_from_the_lamp_by_D_cot_elevation():
+    # A sharp shadow (no penumbra, no blur) of the upright straight pair at theta = 0:
+    # the backdrop beside each filament is darkened by shadow_strength exactly, over a
+    # band shifted by D cot(e) away from a lamp on the image's right (azimuth 90).
+    D, el, k = 3.0, 45.0, 0.4
+    base = dict(lighting="front", light_azimuth_deg=90.0, light_elevation_deg=el,
+                supersample=1)
+    plain, truth = synth.render_frame(_clean(**base), 0.0)
+    shade, _ = synth.render_frame(_clean(shadow_distance_mm=D, shadow_softness_mm=0.0,
+                                         shadow_strength=k, **base), 0.0)
+    ppm, R = truth["px_per_mm"], truth["R_mm"]
+    row = int(round(0.5 * (truth["z0_row_px"] + truth["zL_row_px"])))
+    a, b = plain[row].astype(float), shade[row].astype(float)
+    bg = a[2]
+    cols = np.arange(a.size)
+    x = -(cols - truth["axis_x_px"]) / ppm          # world x; the image's left is +x
+    reach = D / math.tan(math.radians(el))          # mm, towards +x (the image's left)
+    W = 8.0  # PAIR's separation
+    for x0 in (-W / 2, W / 2):
+        inside = np.abs(x - x0 - reach) < R - 1.5 / ppm      # in the shadow's core
+        seen = np.abs(x - x0) > R + 1.5 / ppm                 # not the filament itself
+        sel = inside & seen
+        assert sel.sum() >= 5
+        np.testing.assert_allclose(b[sel], (1 - k) * bg, rtol=2e-4)
+        # the filament itself keeps its shading, and the side towards the lamp is lit
+        own = np.abs(x - x0) < R - 1.5 / ppm
+        assert np.array_equal(a[own], b[own])
+        right = (x < x0 - R - 1.5 / ppm) & (x > x0 - R - 1.5 / ppm - 5.0 / ppm)
+        np.testing.assert_allclose(b[right], bg, rtol=2e-4)
+    # no distance, no shadow: bit for bit the plain frame
+    zero, _ = synth.render_frame(_clean(shadow_distance_mm=0.0, shadow_strength=k, **base), 0.0)
+    assert np.array_equal(zero, plain)
+
+
+def test_a_shadow_needs_a_front_lamp():
+    from geomtrack.scene import SceneError
+
+    with pytest.raises(SceneError, match="shadow_distance_mm.*lighting"):
+        _scene(shadow_distance_mm=5.0)

@@ -211,3 +211,22 @@ def test_a_given_scale_that_contradicts_the_image_makes_frames_suspect():
     assert wrong.calibration["given_vs_image"] == pytest.approx(7.0 / 10.0 - 1, abs=0.01)
     r = measure_frame(img, wrong, bad, 600.0, options=MeasureOptions())
     assert r["status"].startswith("suspect: px_per_mm = 7 given")
+
+
+@pytest.mark.xfail(strict=True, reason="not solved: the soft shadow that the lamp casts "
+                   "beside a front-lit filament is taken for part of it (first-frame "
+                   "diameter 2.5 times the truth on the front_shadow fixture)")
+def test_a_cast_shadow_beside_the_filament_is_not_taken_for_it():
+    import h5py
+    from pathlib import Path
+
+    from geomtrack.scene import load_scene
+
+    folder = Path(__file__).resolve().parents[1] / "fixtures" / "front_shadow"
+    with h5py.File(folder / "stack.h5", "r") as f:
+        frame0 = f["frames"][0]
+        R_true = float(f["truth/R_mm"][0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(frame0, load_scene(folder / "scene.toml"))
+    assert v.diameter_px == pytest.approx(2 * R_true * v.px_per_mm, rel=0.02)

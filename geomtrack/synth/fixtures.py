@@ -163,6 +163,15 @@ _TABLE = {
                        "specular_exponent": 10.0, "ambient": 0.3,
                        "light_azimuth_deg": 35.0, "light_elevation_deg": 50.0},
                camera="true")),
+    "front_shadow": (
+        "front lit dark filaments 8 mm in front of a light backdrop: the lamp (upper "
+        "right, 70 degrees up) casts their soft shadow beside them",
+        _scene(PAPER, seed=24, twist={"start_deg": 120.0, "step_deg": 10.0, "count": 16},
+               render={**LOW_NOISE, "px_per_mm": 6.0, "lighting": "front",
+                       "contrast": 0.7, "specular": 0.1, "light_azimuth_deg": 60.0,
+                       "light_elevation_deg": 70.0, "shadow_distance_mm": 8.0,
+                       "shadow_softness_mm": 0.8, "shadow_strength": 0.6},
+               camera="true")),
     "clutter": (
         "front lit on a textured backdrop (texture_rms 0.1) with a ruler, a cable and "
         "a label in the margins, no sensor noise",

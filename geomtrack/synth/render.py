@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .camera import Camera, _check_scene
@@ -22,17 +24,54 @@ def _render(scene, g, index, v=None, fields=None):
         fields = _fields(r, v, d)
     obj = _solids(g, d, r, v.px_per_mm)
     opt = _optics(r)
-    if fields.backdrop is None:
+    shadow = r.shadow_distance_mm > 0 and r.shadow_strength > 0
+    if fields.backdrop is None and not shadow:
         rad = _radiance(v, obj, opt, r.supersample)
     else:
         # Where the rays miss the pair and the clamps they see the backdrop's own
         # radiance instead of the flat level (in proportion, in anti-aliased pixels).
         rad, miss = _radiance(v, obj, opt, r.supersample, miss=True)
-        rad = rad + (miss[..., None] if rad.ndim == 3 else miss) * (fields.backdrop - opt.bg)
+        back = opt.bg if fields.backdrop is None else fields.backdrop
+        if shadow:
+            lit = 1.0 - _shadow(r, v, miss)       # (H, W)
+            back = (np.multiply.outer(lit, back) if np.ndim(back) <= 1
+                    else back * (lit[..., None] if np.ndim(back) == 3 else lit))
+        rad = rad + (miss[..., None] if rad.ndim == 3 else miss) * (back - opt.bg)
     illum = fields.illum
     if illum is not None:
         rad = rad * (illum[..., None] if rad.ndim == 3 else illum)
     return _camera_pipeline(rad, r, index)
+
+
+def _shadow(r, v, miss):
+    """Share (H, W) of the backdrop's light that the pair and the clamps block.
+
+    The front lamp (direction :func:`~geomtrack.synth.optics.light_direction`)
+    casts the objects' outline on a backdrop plane ``shadow_distance_mm`` behind
+    the axis, shifted by D cot(elevation) along the lamp's azimuth and softened by
+    a Gaussian penumbra of ``shadow_softness_mm``; every object point is taken at
+    the axis' depth, so the shadow of a twisted pair is that of its outline (an
+    appearance, not a measured quantity). Only the backdrop is darkened: pixels
+    that see an object keep their own shading.
+    """
+    import cv2
+
+    a, e = math.radians(r.light_azimuth_deg), math.radians(r.light_elevation_deg)
+    reach = r.shadow_distance_mm / math.tan(e)          # mm on the backdrop
+    dx, dz = reach * math.sin(a), reach * math.cos(a)   # world x, z
+    xs, zs = -dx * v.px_per_mm, dz * v.px_per_mm        # world +x is the image's left
+    c, t = math.cos(math.radians(v.axis_tilt_deg)), math.sin(math.radians(v.axis_tilt_deg))
+    d_col, d_row = xs * c + zs * t, -xs * t + zs * c
+    cover = (1.0 - miss).astype(np.float32)
+    h, w = cover.shape
+    M = np.float32([[1, 0, d_col], [0, 1, d_row]])
+    out = cv2.warpAffine(cover, M, (w, h), flags=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+    soft = r.shadow_softness_mm * v.px_per_mm
+    if soft > 0:
+        out = cv2.GaussianBlur(out, (0, 0), sigmaX=soft, sigmaY=soft,
+                               borderType=cv2.BORDER_REPLICATE)
+    return r.shadow_strength * np.clip(out, 0.0, 1.0).astype(np.float64)
 
 
 def render_frame(scene, theta_deg, *, index=0, L_B_mm=None, R_mm=None):
