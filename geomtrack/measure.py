@@ -647,40 +647,76 @@ class _StageFailed(Exception):
 
 
 def _measure(image, view, scene, theta_deg, opt):
-    """The stages on one frame; every failure is a :class:`_StageFailed`."""
-    stages = []     # the stages run so far, for the result (or the failure)
+    """The stages on one frame, in order; every failure is a :class:`_StageFailed`.
+
+    Each stage is a function of what the earlier ones found. The names of the
+    stages that ran go into the result (its ``stages``) and into a failure, with
+    the straight bands' radius once they were measured.
+    """
+    ran = ()
+    R_band = math.nan
     try:
-        return _stages(image, view, scene, theta_deg, opt, stages)
+        image = _check_frame(image, view)
+        ran += ("flatten",)
+        fr = _prepare(image, view, scene, theta_deg, opt)
+        if view.in_contact_at_start:
+            return _in_contact_from_start(fr, ran, R_flat_sys_px=_flat_R_systematic_px(view))
+        ran += ("straight_fit",)
+        top = _top_bands(fr, view)
+        if top is None:
+            # the view starts inside the helix: its top end is above the frame
+            return _out_of_view(ran, z_bottom=math.nan)
+        R_band = top.R_band
+        ends = _helix_ends(fr, view, opt, top)
+        if ends is None:
+            out = _no_contact(ran)
+        else:
+            if ends.bottom_seen:
+                ran += ("bottom_fit",)
+            zt_c, zb_c = ends.combined[:2]
+            if helix_searchable(fr.theta, fr.W, top.R_band, zb_c - zt_c):
+                ran += ("helix_search",)
+            ends, R, pitch = _helix(fr, top, ends)
+            out = _frame_result(ran, crop=fr.crop, symmetric=ends.symmetric,
+                                shift=ends.shift, z_vis=fr.z_vis, L=fr.L, ends=ends.ends,
+                                combined=ends.combined, R=R, pitch=pitch)
     except (MeasureError, np.linalg.LinAlgError) as exc:
-        raise _StageFailed(str(exc) or type(exc).__name__, stages,
-                           getattr(exc, "R_band_mm", math.nan)) from exc
+        raise _StageFailed(str(exc) or type(exc).__name__, ran, R_band) from exc
+    out["R_band_mm"] = R_band
+    return out
 
 
-def _stages(image, view, scene, theta_deg, opt, stages):
-    image = _check_frame(image, view)
-    stages.append("flatten")
-    fr = _prepare(image, view, scene, theta_deg, opt)
-    W, L, ppm, ds, dz, theta, d_mm = fr.W, fr.L, fr.ppm, fr.ds, fr.dz, fr.theta, fr.d_mm
-    runs, limb, z_vis, crop = fr.runs, fr.limb, fr.z_vis, fr.crop
-    if view.in_contact_at_start:
-        return _in_contact_from_start(runs if limb is None else limb["merged"], fr.to_z, theta,
-                                      W, L, fr.R_pre, dz, ds, ppm,
-                                      stages, fr.margin, limb=limb,
-                                      R_flat_sys_px=_flat_R_systematic_px(view))
+@dataclass(frozen=True)
+class _TopBands:
+    """The top straight bands (:func:`_top_bands`): the two-band rows (z, half
+    separation ``s``, band width ``wb``, mm) and their blocks, the rows of the top
+    block, the line fit of ``s`` on them, the bands' radius and its error (mm), the
+    edge model's systematic error on R (mm) and on a band centre (variance, mm^2)."""
+    z: np.ndarray
+    s: np.ndarray
+    wb: np.ndarray
+    blocks: list
+    top: np.ndarray
+    fit_t: tuple
+    R_band: float
+    R_band_err: float
+    R_sys: float
+    s_sys_var: float
 
+
+def _top_bands(fr, view):
+    """Stage "straight_fit": the top straight bands, their line and their radius;
+    None when a close-up starts inside the helix (its top end above the frame)."""
+    runs, z_vis, crop, L, ppm = fr.runs, fr.z_vis, fr.crop, fr.L, fr.ppm
     # the limb model's systematic error on a band centre (shaded views only): it
     # does not average out over rows, so it enters every junction's variance
-    s_sys_var = (LIMB_SEPARATION_SYSTEMATIC_PX / ppm) ** 2 if limb is not None else 0.0
-    R_sys = (LIMB_SYSTEMATIC_PX / 2 if limb is not None else _flat_R_systematic_px(view)) / ppm
-
-    # --- the top straight segment --------------------------------------
-    stages.append("straight_fit")
+    s_sys_var = (LIMB_SEPARATION_SYSTEMATIC_PX / ppm) ** 2 if fr.limb is not None else 0.0
+    R_sys = (LIMB_SYSTEMATIC_PX / 2 if fr.limb is not None else _flat_R_systematic_px(view)) / ppm
     z, s, wb, blocks = _band_rows(fr, view)
     if crop and (not blocks or (z[blocks[0][0]] > z_vis[0] + TOP_BLOCK_SLACK_MM
                                 and _filament_above(runs, fr.to_z, z_vis[0], z[blocks[0][0]]))):
-        # the view starts inside the helix: its top end is above the frame (with
-        # nothing above the bands, they start at a clamp the view did not see)
-        return _out_of_view(stages, z_bottom=math.nan)
+        # with nothing above the bands, they start at a clamp the view did not see
+        return None
     if not blocks or (not crop and z[blocks[0][0]] > L / 4):
         raise MeasureError("no pair of straight bands below the fixed clamp")
     top = blocks[0]
@@ -694,22 +730,30 @@ def _stages(image, view, scene, theta_deg, opt, stages):
     R_band_err = float(1.4826 * np.median(np.abs(half_w - np.median(half_w)))
                        * math.sqrt(correlation_time(half_w - np.median(half_w)) / top.size))
     R_band_err = math.hypot(R_band_err, R_sys)
-    try:
-        out = _after_straight_fit(fr, view, opt, stages, z, s, wb, blocks, top, fit_t,
-                                  R_band, R_band_err, R_sys, s_sys_var)
-    except (MeasureError, np.linalg.LinAlgError) as exc:
-        exc.R_band_mm = R_band  # the straight bands were measured: keep their radius
-        raise
-    out["R_band_mm"] = R_band
-    return out
+    return _TopBands(z=z, s=s, wb=wb, blocks=blocks, top=top, fit_t=fit_t, R_band=R_band,
+                     R_band_err=R_band_err, R_sys=R_sys, s_sys_var=s_sys_var)
 
 
-def _after_straight_fit(fr, view, opt, stages, z, s, wb, blocks, top, fit_t, R_band,
-                        R_band_err, R_sys, s_sys_var):
-    """Stages "bottom_fit" and "helix_search": the helix ends, L_B and R."""
-    W, L, ppm, ds, dz, theta, d_mm = fr.W, fr.L, fr.ppm, fr.ds, fr.dz, fr.theta, fr.d_mm
-    runs, limb, z_vis, crop = fr.runs, fr.limb, fr.z_vis, fr.crop
+@dataclass(frozen=True)
+class _Ends:
+    """The helix ends (:func:`_helix_ends`): the junction fits, the crop's origin
+    ``shift`` (mm), whether L_B leans on the symmetry about L/2, whether bottom
+    bands were fitted, the two ends with their variances ``(z_t, v_t, z_b, v_b)``
+    and the combined ``(z_top, z_bottom, L_B, L_B variance)``."""
+    jn: _Junctions
+    shift: float
+    symmetric: bool
+    bottom_seen: bool
+    ends: tuple
+    combined: tuple
 
+
+def _helix_ends(fr, view, opt, tb):
+    """Stage "bottom_fit": the helix ends from the straight bands at the bands'
+    radius; None before contact."""
+    W, L, dz, d_mm, crop = fr.W, fr.L, fr.dz, fr.d_mm, fr.crop
+    z, s, blocks, top = tb.z, tb.s, tb.blocks, tb.top
+    R_band, R_var = tb.R_band, tb.R_band_err ** 2
     # A cropped view: the clamp planes are out of the frame, so z is placed by
     # the view's assumption (the frame centred on L/2). The top bands themselves
     # say where the fixed clamp is: their half separation is W/2 there (z = 0);
@@ -719,61 +763,58 @@ def _after_straight_fit(fr, view, opt, stages, z, s, wb, blocks, top, fit_t, R_b
     # fitted over a few mm, carried 80 mm) its variance does not hold.
     shift, symmetric = 0.0, opt.symmetric and not crop
     if crop:
-        z0_fit, v0_fit = _line_root(fit_t, 0.5 * W, s_sys_var)
+        z0_fit, v0_fit = _line_root(tb.fit_t, 0.5 * W, tb.s_sys_var)
         if np.isfinite(z0_fit) and v0_fit < CROP_ORIGIN_VAR_MM2:
             shift = z0_fit
     # each end's share of the grid's systematic (independent ends), which scales
     # with the spacing of the analysed rows
-    end_sys_var = (LB_SYSTEMATIC_PX * ds * fr.rs / ppm) ** 2 / 2
+    end_sys_var = (LB_SYSTEMATIC_PX * fr.ds * fr.rs / fr.ppm) ** 2 / 2
     none = np.empty(0)
-    jn = _Junctions(fit_t=fit_t, fit_o=None, z_after=none, s_after=none, shift=shift,
-                    s_sys_var=s_sys_var, end_sys_var=end_sys_var, W=W, L=L, theta=theta,
-                    dz=dz)
-    z_top, _ = jn.top(R_band, R_band_err ** 2)
+    jn = _Junctions(fit_t=tb.fit_t, fit_o=None, z_after=none, s_after=none, shift=shift,
+                    s_sys_var=tb.s_sys_var, end_sys_var=end_sys_var, W=W, L=L,
+                    theta=fr.theta, dz=dz)
+    z_top, _ = jn.top(R_band, R_var)
     if not (np.isfinite(z_top) and 0 < z_top - shift < L / 2):
         # before contact: the top line reaches 2R^2/W below mid-height, or never
-        return _no_contact(stages)
+        return None
     # Closer to the junction the two bands merge in projection, but the outer
     # edges of the pair stay straight down to it: fitting them shortens the
     # extrapolation to the junction (the centre fit needs a visible gap).
     # Not for shaded (front-lit) filaments: their outer edges carry the shading's
     # bias, which the centres (differences of edges) do not.
     if not view.shaded:
-        fit_o = _outer_edge_fit(runs, fr.to_z, ds / ppm, z_first=float(z[top[0]]),
+        fit_o = _outer_edge_fit(fr.runs, fr.to_z, fr.ds / fr.ppm, z_first=float(z[top[0]]),
                                 z_last=z_top - max(R_band, 3 * dz), d_mm=d_mm)
         jn = replace(jn, fit_o=fit_o)
-        z_top, _ = jn.top(R_band, R_band_err ** 2)
-
-    # --- the bottom straight segment -----------------------------------
+        z_top, _ = jn.top(R_band, R_var)
     after = np.concatenate(blocks[1:]) if len(blocks) > 1 else np.empty(0, int)
     after = after[z[after] > L - z_top - 2 * d_mm] if after.size else after
     jn = replace(jn, z_after=z[after], s_after=s[after])
-    if after.size >= 10:
-        stages.append("bottom_fit")
-    z_t, v_t, z_b, v_b = jn.ends(R_band, R_band_err ** 2)
-    zt_c, zb_c, LB, LB_var = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
+    z_t, v_t, z_b, v_b = jn.ends(R_band, R_var)
+    combined = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
+    return _Ends(jn=jn, shift=shift, symmetric=symmetric, bottom_seen=after.size >= 10,
+                 ends=(z_t, v_t, z_b, v_b), combined=combined)
 
-    # --- the helix --------------------------------------------------------
-    rows1, left1, right1 = (runs if limb is None else limb["merged"]).on_rows_with(1)
+
+def _helix(fr, tb, e):
+    """Stage "helix_search": R (and the pitch) from the helix between the ends,
+    and the ends again at that R; returns (ends, (R, R_err), pitch)."""
+    limb, ds, ppm = fr.limb, fr.ds, fr.ppm
+    zt_c, zb_c = e.combined[:2]
+    rows1, left1, right1 = (fr.runs if limb is None else limb["merged"]).on_rows_with(1)
     z1 = fr.to_z(rows1)
     w1 = (right1[:, 0] - left1[:, 0]) * ds / ppm
     if limb is not None:
         z1, w1 = _limb_widths_near_maxima(limb, rows1, left1[:, 0], right1[:, 0], z1, w1,
                                           ds / ppm, z_lo=zt_c, z_hi=zb_c)
-    if helix_searchable(theta, W, R_band, zb_c - zt_c):
-        stages.append("helix_search")
-    R_h, R_h_err, pitch = _helix_radius(z1, w1, theta, W, L, zt_c, zb_c, R_band, dz,
-                                        margin=fr.margin)
-    R_h_err = math.hypot(R_h_err, R_sys)
-    if np.isfinite(R_h):
-        z_t, v_t, z_b, v_b = jn.ends(R_h, R_h_err ** 2)
-        zt_c, zb_c, LB, LB_var = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
-        R_out, R_err_out = R_h, R_h_err
-    else:
-        R_out, R_err_out = R_band, R_band_err
-    return _frame_result(stages, crop=crop, symmetric=symmetric, shift=shift, z_vis=z_vis,
-                         L=L, ends=(z_t, v_t, z_b, v_b), combined=(zt_c, zb_c, LB, LB_var),
-                         R=(R_out, R_err_out), pitch=pitch)
+    R_h, R_h_err, pitch = _helix_radius(z1, w1, fr.theta, fr.W, fr.L, zt_c, zb_c, tb.R_band,
+                                        fr.dz, margin=fr.margin)
+    R_h_err = math.hypot(R_h_err, tb.R_sys)
+    if not np.isfinite(R_h):
+        return e, (tb.R_band, tb.R_band_err), pitch
+    z_t, v_t, z_b, v_b = e.jn.ends(R_h, R_h_err ** 2)
+    combined = _combine(z_t - e.shift, v_t, z_b - e.shift, v_b, fr.L, e.symmetric)
+    return replace(e, ends=(z_t, v_t, z_b, v_b), combined=combined), (R_h, R_h_err), pitch
 
 
 def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R, pitch):
@@ -893,9 +934,9 @@ def _fit_envelope_LB(z, hw, *, theta, W, L, R, offset=False):
     return lb, err
 
 
-def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, stages,
-                           margin, limb=None, R_flat_sys_px=R_SYSTEMATIC_PX):
-    """W ~ D0: no straight-segment fit; L_B from the whole silhouette envelope.
+def _in_contact_from_start(fr, stages, *, R_flat_sys_px=R_SYSTEMATIC_PX):
+    """Stage "helix_search" when W ~ D0: no straight-segment fit; L_B from the whole
+    silhouette envelope of the frame ``fr`` (:class:`_Frame`).
 
     The straight parts are nearly parallel to the axis and touch or nearly touch,
     so their junction with the helix cannot be told from the bands. The
@@ -906,6 +947,10 @@ def _in_contact_from_start(runs, to_z, theta, W, L, R_pre, dz, ds, ppm, stages,
     R comes from the envelope maxima (4R), theta_c from eq. (thetac) at that R.
     Before theta_c(R) the filaments cannot touch: no contact.
     """
+    limb = fr.limb
+    runs = fr.runs if limb is None else limb["merged"]
+    to_z, theta, W, L, R_pre = fr.to_z, fr.theta, fr.W, fr.L, fr.R_pre
+    dz, ds, ppm, margin = fr.dz, fr.ds, fr.ppm, fr.margin
     shaded = limb is not None
     rows, left, right = runs.on_rows_with(1)
     if limb is not None and rows.size:
