@@ -555,6 +555,8 @@ def _prepare(image, view, scene, theta_deg, opt):
     # in contact from the start, a gap of a few pixels between the straight parts is
     # not a second band: merge it so that every row gives the pair's outer width
     ro = dict(min_width_px=SHADED_MIN_WIDTH_SHARE * view.diameter_px / ds)
+    if view.shadow_cut:
+        ro["sharp_sigma_px"] = limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px)
     if view.in_contact_at_start:
         ro["min_gap_px"] = 2 * MIN_GAP_PX / ds
     runs = _within_reach(row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro),

@@ -34,7 +34,7 @@ import numpy as np
 from .errors import GeomtrackError
 
 __all__ = ["MeasureError", "as_gray", "estimate_background", "detect_polarity",
-           "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "keep_runs", "local_level_edges",
+           "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "keep_runs", "local_level_edges", "sharp_edges",
            "interior_flatness", "limb_edges", "limb_blur"]
 
 
@@ -339,7 +339,8 @@ def keep_runs(runs, keep):
 
 
 def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
-             drop_border=False, local_inset_px=0.0, limb_sigma_px=0.0, limb_diameter_px=None):
+             drop_border=False, local_inset_px=0.0, limb_sigma_px=0.0, limb_diameter_px=None,
+             sharp_sigma_px=0.0):
     """Runs of ``n > level`` on every row, with interpolated sub-pixel ends.
 
     Parameters
@@ -368,6 +369,11 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
         front-lit filaments; the background windows stop at the neighbouring run.
     limb_diameter_px : float, optional
         The filament diameter expected, which bounds the limb search.
+    sharp_sigma_px : float
+        When > 0, the optics' blur sigma: an edge whose run starts with a soft,
+        lower-contrast part (a cast shadow beside a front-lit filament) is moved
+        to the sharp step inside it (:func:`sharp_edges`), before the other
+        edge models.
 
     Returns
     -------
@@ -430,6 +436,8 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
     if drop_border:
         keep &= (left > -0.5) & (right < W - 0.5)
     row, left, right = row[keep], left[keep], right[keep]
+    if sharp_sigma_px > 0 and subpixel and row.size:
+        left, right = sharp_edges(n, row, left, right, sigma_px=sharp_sigma_px)
     if limb_sigma_px > 0 and subpixel and row.size:
         same = np.concatenate([[False], row[1:] == row[:-1]])
         gap = np.full(row.size, np.inf)
@@ -512,6 +520,113 @@ def local_level_edges(n, row, left, right, *, inset_px):
         base = np.floor(x).astype(np.int64) - K // 2 + 1
         xn = _crossing_near(n, row, x, base, lvl, K)
         out.append(np.where(np.isfinite(xn), xn, x))
+    return out[0], out[1]
+
+
+#: A run's edge moves to a sharper step inside it only when that step's steepest
+#: point is more than this many blur sigmas inside the half-level crossing: a
+#: blurred step's own steepest point lies within about a sigma of its crossing.
+SHARP_STEP_INSET_SIGMAS = 2.5
+
+
+def sharp_edges(n, row, left, right, *, sigma_px):
+    """Move edges past a soft, lower-contrast outer part of a run to the sharp step.
+
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image (background 0, filament about 1).
+    row : (K,) ndarray of int
+    left, right : (K,) ndarray of float, px
+        Half-level crossings of each run.
+    sigma_px : float
+        The optics' blur sigma, px: the sharpest an edge can be.
+
+    Returns
+    -------
+    left, right : (K,) ndarray of float, px
+        Each edge, or, where its run starts with a soft part, the half-way
+        crossing of the sharp step inside it.
+
+    Notes
+    -----
+    A filament is in focus: its silhouette edge is a step blurred by the optics
+    alone, whose steepest point (the gradient at the blur's scale) lies at its
+    half-level crossing. A lamp's shadow on the backdrop beside it is blurred by
+    its penumbra too, and darkens the backdrop by less than the filament's
+    contrast; where it is deep enough to cross the half level it joins the
+    filament's run, and the run's edge is then the shadow's soft outer edge. The
+    run's steepest point (of the edge's sign) then lies well inside the
+    crossing, at the filament's own step, and the profile between the two stays
+    below the level beyond that step: the edge is moved to the step's steepest
+    point (sub-pixel), which the levels on its two sides do not move. Where the
+    shadow's own penumbra runs on under the filament the level beside the step
+    slopes, and the edge is off by a fraction of a pixel (0.15-0.3 px for a
+    penumbra of 4 px ending 4 px inside the filament). Where the steepest point is at the
+    crossing (a silhouette, a shaded limb, whose steepest point is at the limb) or
+    the outer part reaches the filament's level (a shaded filament's interior,
+    a highlight), nothing moves.
+    """
+    row = np.asarray(row, np.int64)
+    left = np.asarray(left, float)
+    right = np.asarray(right, float)
+    if row.size == 0:
+        return left, right
+    H, Wn = n.shape
+    s = max(float(sigma_px), 0.5)
+    rows_u, inv = np.unique(row, return_inverse=True)
+    sub = np.asarray(n[rows_u], np.float32)
+    k = 2 * int(math.ceil(3.0 * s)) + 1
+    sm = cv2.GaussianBlur(sub, (k, 1), sigmaX=s, sigmaY=0.0, borderType=cv2.BORDER_REPLICATE)
+    grad = np.gradient(sm.astype(np.float64), axis=1)
+    # the gradient at the blur's scale less that at three times it: a step as
+    # sharp as the optics keeps most of its peak, one softened by a penumbra of a
+    # few sigmas almost none, whatever the two steps' contrasts
+    k3 = 2 * int(math.ceil(9.0 * s)) + 1
+    sm3 = cv2.GaussianBlur(sub, (k3, 1), sigmaX=3 * s, sigmaY=0.0,
+                           borderType=cv2.BORDER_REPLICATE)
+    sharpness = grad - np.gradient(sm3.astype(np.float64), axis=1)
+    width = right - left
+    m = int(math.ceil(SHARP_STEP_INSET_SIGMAS * s))
+    T = int(math.ceil(np.max(width))) + 2
+    t = np.arange(-1, T + 1)
+    out = []
+    for x, sgn in ((left, 1), (right, -1)):
+        x0 = np.rint(x).astype(np.int64)
+        cols = x0[:, None] + sgn * t[None, :]
+        # anywhere in the run short of the far edge's own step at the coarse scale
+        valid = (t[None, :] <= (width - 9 * s)[:, None]) & (cols >= 0) & (cols <= Wn - 1)
+        cc = np.clip(cols, 0, Wn - 1)
+        g = np.where(valid, sgn * sharpness[inv[:, None], cc], -np.inf)
+        j = np.argmax(g, axis=1)
+        K = np.arange(row.size)
+        # the steepest point at the blur's scale, within a pixel of the sharpest
+        jj = np.clip(j[:, None] + np.arange(-1, 2)[None, :], 0, t.size - 1)
+        j = jj[K, np.argmax(np.where(valid[K[:, None], jj],
+                                     sgn * grad[inv[:, None], cc[K[:, None], jj]], -np.inf),
+                            axis=1)]
+        p = cc[K, j]
+        inset = t[j]
+        lv = sm[inv[:, None], cc]                         # smoothed levels along the scan
+        p_in = np.clip(p + sgn * m, 0, Wn - 1)
+        p_out = np.clip(p - sgn * m, 0, Wn - 1)
+        inside = sm[inv, p_in]
+        outside = sm[inv, p_out]
+        outer = np.where(valid & (t[None, :] >= 0) & (t[None, :] <= (inset - m)[:, None]),
+                         lv, -np.inf).max(axis=1)
+        move = (inset > SHARP_STEP_INSET_SIGMAS * s) & (sgn * grad[inv, p] > 0) & (outer < inside) \
+            & (outside < inside)
+        if not move.any():
+            out.append(x)
+            continue
+        # the step is where the blurred profile is steepest, whatever the levels on
+        # its two sides: a parabola through the gradient at the pixels around it
+        gm = grad[inv, np.clip(p - 1, 0, Wn - 1)]
+        g0 = grad[inv, p]
+        gp = grad[inv, np.clip(p + 1, 0, Wn - 1)]
+        den = gm - 2 * g0 + gp
+        off = np.where(den != 0, 0.5 * (gm - gp) / np.where(den != 0, den, 1.0), 0.0)
+        out.append(np.where(move, p + np.clip(off, -0.5, 0.5), x))
     return out[0], out[1]
 
 
@@ -735,6 +850,19 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         # coarse search between the crossing and just past the last object pixel
         q_hi = np.maximum(np.minimum(np.minimum(q_out + 1.0, q_far - 1.0),
                                      q0 + LIMB_MAX_SHIFT_SHARE * width + 2 * wsig), q0 + 0.5)
+        # A limb against the backdrop is steepest within a sigma of itself (a
+        # blurred step at the step, the sqrt(u) rise of a limb at the background's
+        # level 0.77 sigma inside it) and has settled on the background three
+        # sigmas farther out. A profile still above the background's level there
+        # is a step between the filament and something on the backdrop (a cast
+        # shadow), and that step is the edge: the crossing, not a limb beyond it.
+        fall = np.where(valid[:, :-1] & valid[:, 1:], prof[:, :-1] - prof[:, 1:], -np.inf)
+        qm = 0.5 * (q[:, :-1] + q[:, 1:])
+        fall = np.where((qm >= q0[:, None] - 2 * sigma) & (qm <= q_hi[:, None]), fall, -np.inf)
+        q_steep = qm[np.arange(K), np.argmax(fall, axis=1)]
+        jb = np.clip(np.rint(q_steep + 3 * sigma - q[:, 0]).astype(np.int64), 0, P - 1)
+        beyond = np.where(valid[np.arange(K), jb], prof[np.arange(K), jb], 0.0)
+        stepped = beyond > LIMB_BACKGROUND_LEVEL
         G = int(math.ceil(np.max(q_hi - q0) / LIMB_COARSE_STEP_PX)) + 1
         qe = q0[:, None] + LIMB_COARSE_STEP_PX * np.arange(G)[None, :]
         over = qe > q_hi[:, None] + 1e-9
@@ -759,6 +887,7 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         den = s0 - 2 * s1 + s2
         off = np.where(den > 0, 0.5 * (s0 - s2) / np.where(den > 0, den, 1.0), 0.0)
         qb = qf[k, j] + LIMB_FINE_STEP_PX * np.clip(off, -1, 1)
+        qb = np.where(stepped, q0, qb)
         # the residual per sample at the optimum, for the blur estimate
         sse_b = s1 - np.where(den > 0, 0.125 * (s0 - s2) ** 2 / np.where(den > 0, den, 1.0), 0.0)
         res.append((np.rint(x_h) + sgn * qb, sse_b / np.maximum(valid.sum(axis=1), 1)))

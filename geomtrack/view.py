@@ -211,6 +211,10 @@ class View:
         frame (:func:`geomtrack.segment.interior_flatness`): 0 for a uniform
         silhouette; below :data:`SHADED_FLATNESS` the half-level edges are kept,
         and their shift by that much shading enters R's error.
+    shadow_cut : bool
+        One side of the first frame's bands was soft and cut at the sharp step
+        inside it (a cast shadow joined to the filaments,
+        :func:`geomtrack.segment.sharp_edges`): every frame's runs are cut alike.
     """
     axis_x_px: float
     axis_tilt_deg: float
@@ -229,6 +233,7 @@ class View:
     edge_sigma_px: float = 1.0
     psf_sigma_px: float = 0.8
     flatness: float = 0.0
+    shadow_cut: bool = False
 
     @property
     def L_px(self):
@@ -783,7 +788,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 image_shape=(H, W), in_contact_at_start=bool(pair.in_contact or geo["close"]),
                 clamps_visible=bool(pair.clamps_visible), calibration=calib,
                 shaded=bool(prof.shaded), flatness=float(prof.flatness),
-                edge_sigma_px=prof.edge_sigma, psf_sigma_px=float(prof.psf_sigma))
+                edge_sigma_px=prof.edge_sigma, psf_sigma_px=float(prof.psf_sigma),
+                shadow_cut=prof.shadow_cut)
 
 
 @dataclass(frozen=True)
@@ -862,6 +868,24 @@ class _Profile:
     flatness: float
     shaded: bool
     smooth_px: float
+    shadow_cut: bool = False
+
+
+def _edge_sigma(n, runs, *, side):
+    """Blur sigma (px) of the runs' edges from the median slope at their crossings
+    (a unit step blurred by sigma has the slope 1 / (sqrt(2 pi) sigma)): of the left
+    edges, or of whichever side is sharper."""
+    W_n = n.shape[1]
+
+    def sigma(x, sgn):
+        c = np.clip(np.floor(x).astype(np.int64), 0, W_n - 2)
+        sl = sgn * (n[runs.row, c + 1].astype(float) - n[runs.row, c].astype(float))
+        sl = float(np.median(np.abs(sl))) if sl.size else 0.4
+        return float(np.clip(1 / (math.sqrt(2 * math.pi) * max(sl, 1e-3)), 0.3, 20.0))
+
+    if side == "left":
+        return sigma(runs.left, 1.0)
+    return min(sigma(runs.left, 1.0), sigma(runs.right, -1.0))
 
 
 def _band_profile(gray, pair, Wmm, Rmm, opt):
@@ -879,12 +903,19 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
     n, polarity, levels = flatten(band, feature_px=feature, polarity=pair.polarity,
                                   smooth_px=opt.smooth_px)
     runs = row_runs(n, min_width_px=0.3 * d_full)
-    # edge blur from the steepest slope at the crossings, and interior flatness
-    W_n = n.shape[1]
-    cl = np.clip(np.floor(runs.left).astype(np.int64), 0, W_n - 2)
-    slope = np.abs(n[runs.row, cl + 1].astype(float) - n[runs.row, cl].astype(float))
-    slope = float(np.median(slope)) if slope.size else 0.4
-    edge_sigma = float(np.clip(1 / (math.sqrt(2 * math.pi) * max(slope, 1e-3)), 0.3, 20.0))
+    # The optics blur every edge alike; a cast shadow joined to one side of the
+    # bands softens that side only: the sharper side's slope is the blur's, and
+    # the runs are found again with their soft outer parts cut at the sharp step.
+    sharp = _edge_sigma(n, runs, side="sharper")
+    cut = row_runs(n, min_width_px=0.3 * d_full, sharp_sigma_px=sharp)
+    # edge blur from the steepest slope at the crossings (the sharper side's where
+    # a soft side was cut), and interior flatness
+    if np.array_equal(cut.left, runs.left) and np.array_equal(cut.right, runs.right):
+        edge_sigma, sharp = _edge_sigma(n, runs, side="left"), 0.0
+    else:
+        # the coarse mask's width held the shadow too
+        runs, edge_sigma = cut, sharp
+        d_full = float(np.median(cut.width))
     flatness = interior_flatness(n, runs, min_inset_px=2.5 * edge_sigma)
     shaded = flatness > SHADED_FLATNESS
     if shaded:
@@ -894,11 +925,11 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         sel = np.isin(runs.row, pick) & (runs.width >= SHADED_MIN_WIDTH_SHARE * d_full)
         edge_sigma = limb_blur(n, runs.row[sel], runs.left[sel], runs.right[sel],
                                diameter_px=d_full)
-        runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full)
+        runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full, sharp_sigma_px=sharp)
     psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
     return _Profile(n=n, runs=runs, r0=r0, polarity=polarity, levels=tuple(levels),
                     d_full=d_full, edge_sigma=edge_sigma, psf_sigma=psf_sigma,
-                    flatness=flatness, shaded=shaded, smooth_px=opt.smooth_px)
+                    flatness=flatness, shaded=shaded, smooth_px=opt.smooth_px, shadow_cut=bool(sharp > 0))
 
 
 def _frame_edges(prof, pair, rows, left, right):

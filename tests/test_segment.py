@@ -1,5 +1,6 @@
 """Segmentation on images built here with known edges (blurred bands on a lit background)."""
 
+import math
 import numpy as np
 import pytest
 from scipy.special import erf
@@ -163,3 +164,47 @@ def test_local_levels_leave_a_flat_band_alone_and_flatness_tells_them_apart():
     assert interior_flatness(n, flat) < 0.05
     shaded = shaded_band(60.3, 101.8)
     assert interior_flatness(shaded, row_runs(shaded, min_width_px=3)) > 0.15
+
+
+def _shadowed_profiles(shadow_depth, *, highlight=0.0, sigma=1.0, pen=4.0, width=300):
+    """Rows of a dark filament (flat, contrast 0.8, edges at 100 and 116, blurred by
+    sigma) beside its soft cast shadow on the left (a multiplicative darkening of the
+    backdrop over [84, 112], penumbra pen), optionally with a bright highlight inside;
+    returned normalised (backdrop 0, filament 1) as n = 1 - image / backdrop, / 0.8."""
+    from scipy.special import erf
+
+    x = np.arange(width, dtype=float)
+    step = lambda a, s: 0.5 * (1 + erf((x - a) / (math.sqrt(2) * s)))  # noqa: E731
+    shadow = shadow_depth * (step(84.0, pen) - step(112.0, pen))
+    fil = step(100.0, sigma) - step(116.0, sigma)
+    img = (1 - shadow) * (1 - fil) + 0.2 * fil
+    if highlight:
+        img = img + highlight * np.exp(-0.5 * ((x - 109.0) / 1.2) ** 2) * fil
+    n = (1 - img) / 0.8
+    return np.tile(n.astype(np.float32), (4, 1))
+
+
+@pytest.mark.parametrize("depth", [0.45, 0.6])
+def test_a_cast_shadow_joined_to_a_filament_is_cut_at_its_sharp_step(depth):
+    from geomtrack.segment import sharp_edges
+
+    n = _shadowed_profiles(depth)
+    runs = row_runs(n, min_width_px=3.0)
+    assert np.all(runs.left < 92)          # the shadow joined the run: a soft edge far out
+    left, right = sharp_edges(n, runs.row, runs.left, runs.right, sigma_px=1.0)
+    # cut at the filament's own step (where the shadow meets it the step is between
+    # two levels whose half-way point is the step), the far edge untouched
+    np.testing.assert_allclose(left, 100.0, atol=0.15)
+    np.testing.assert_array_equal(right, runs.right)
+
+
+@pytest.mark.parametrize("depth, highlight", [(0.0, 0.0), (0.0, 0.5), (0.2, 0.0)])
+def test_sharp_edges_leave_a_silhouette_a_highlight_and_a_shallow_shadow_alone(depth,
+                                                                                highlight):
+    from geomtrack.segment import sharp_edges
+
+    n = _shadowed_profiles(depth, highlight=highlight)
+    runs = row_runs(n, min_width_px=3.0)
+    left, right = sharp_edges(n, runs.row, runs.left, runs.right, sigma_px=1.0)
+    np.testing.assert_array_equal(left, runs.left)
+    np.testing.assert_array_equal(right, runs.right)
