@@ -262,7 +262,8 @@ def _solve_s(pair, theta, l_B, *, s0=None, maxiter=60):
         # rounding can put lambda a hair below lambda0: s is then sqrt(g0/lambda0)
         return np.sqrt(np.maximum(pair.gap0 + W * W * dlam, 0.0) / lam)
 
-    lo = np.full(theta.shape, s_of(lam0, 0.0))
+    per_angle = np.ndim(lam0) > 0          # one clamp distance per angle (load mode)
+    lo = np.array(np.broadcast_to(s_of(lam0, 0.0), theta.shape), dtype=float)
     lam_hi = lam0 * (1.0 + W / L + pair.R0 * (np.abs(theta) + np.pi) / L)
     hi = np.minimum(s_of(lam_hi, lam_hi - lam0), W)
     # The helix exists only where theta >= theta_c(s) = 2 atan2(s, sqrt(W^2 - s^2)),
@@ -274,12 +275,20 @@ def _solve_s(pair, theta, l_B, *, s0=None, maxiter=60):
         s_geo = W * np.sin(0.5 * np.minimum(np.abs(theta), np.pi))
     # (Not when the pair touches untwisted, g0 = 0: there the thinning filaments open
     # a sliver at the clamps and the minimum may sit at theta < theta_c(s).)
-    if pair.gap0 > 0:
+    if per_angle:
+        hi = np.where((np.abs(theta) < np.pi) & (pair.gap0 > 0),
+                      np.maximum(np.minimum(hi, s_geo), lo), hi)
+    elif pair.gap0 > 0:
         hi = np.where(np.abs(theta) < np.pi, np.maximum(np.minimum(hi, s_geo), lo), hi)
-    if s0 is None:
+    if s0 is None and per_angle:
+        Rf = pair.R0 / np.sqrt(lam0)
+        sf = np.sqrt(np.maximum(pair.gap0, 0.0) / lam0)
+        thf = 2.0 * np.arctan2(sf, 2.0 * Rf)
+    elif s0 is None:
         Rf = pair.R0 / math.sqrt(lam0)
         sf = math.sqrt(pair.gap0 / lam0)
         thf = 2.0 * math.atan2(sf, 2.0 * Rf)
+    if s0 is None:
         Dq = Rf * (theta - thf) / L
         A = np.sqrt((1.0 - l_B) ** 2 + (sf / L) ** 2)
         B = np.sqrt(l_B * l_B + Dq * Dq)

@@ -17,6 +17,7 @@ each other and against an independent high-precision evaluation.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -33,7 +34,16 @@ _BLOCK = 6000
 
 
 class _Const:
-    """The pair's scalars, the options and the derived constants, in one place."""
+    """The pair's scalars, the options and the derived constants, in one place.
+
+    The clamp distance may be one per angle (``pair.L`` an (n,) array, the
+    prescribed-load mode): the constants that depend on it are then arrays aligned
+    with the angles, and every function that takes a subset of the angles takes the
+    same subset of them (:meth:`take`). With a scalar L nothing changes.
+    """
+
+    #: the constants that depend on the clamp distance
+    _VARY = ("L", "lam0", "b", "g0", "g0l", "Rf", "sf", "thf", "Dwf", "kb", "kc")
 
     def __init__(self, pair, radius, terms, nb):
         self.pair = pair
@@ -43,15 +53,37 @@ class _Const:
         self.c = 0.25 / pair.R0 ** 2
         self.g0l = self.g0 / self.lam0
         self.frozen = radius == "frozen"
-        self.Rf = pair.R0 / math.sqrt(self.lam0)
-        self.sf = math.sqrt(self.g0 / self.lam0)
-        self.thf = 2.0 * math.atan2(self.sf, 2.0 * self.Rf)
+        self.per_angle = np.ndim(pair.L) > 0
+        if self.per_angle:
+            # (under a load the clamps can come closer than the untwisted pair would
+            # touch, g0 < 0; the fixed point's bracket then starts at s = 0)
+            self.Rf = pair.R0 / np.sqrt(self.lam0)
+            self.sf = np.sqrt(np.maximum(self.g0, 0.0) / self.lam0)
+            self.thf = 2.0 * np.arctan2(self.sf, 2.0 * self.Rf)
+        else:
+            self.Rf = pair.R0 / math.sqrt(self.lam0)
+            self.sf = math.sqrt(self.g0 / self.lam0)
+            self.thf = 2.0 * math.atan2(self.sf, 2.0 * self.Rf)
         self.Dwf = self.sf / self.L
         self.kt = 0.5 * self.muV * (pair.R0 / pair.L0) ** 2 if "twist" in terms else 0.0
         self.stretch = "stretch" in terms
-        self.kb = nb * 0.375 * self.muV * self.lam0 if "bend" in terms else 0.0
-        self.kc = 0.5 * self.muV * self.lam0 if "contact" in terms else 0.0
-        self.shape = bool(self.kb or self.kc)
+        self.has_bend = "bend" in terms
+        self.has_contact = "contact" in terms
+        self.kb = nb * 0.375 * self.muV * self.lam0 if self.has_bend else 0.0
+        self.kc = 0.5 * self.muV * self.lam0 if self.has_contact else 0.0
+        self.shape = self.has_bend or self.has_contact
+
+    def take(self, f):
+        """The constants for a subset (or reshape) of the angles: ``f`` applied to each
+        per-angle array (f(a) = a[idx], a[i:j, None], ...); self when L is a scalar."""
+        if not self.per_angle:
+            return self
+        new = copy.copy(self)
+        for name in self._VARY:
+            v = getattr(self, name)
+            if np.ndim(v):
+                setattr(new, name, f(v))
+        return new
 
     # --- the consistent fixed point's bracket (kinematics._solve_s) -------------
     def s_hi(self, th):
@@ -60,7 +92,11 @@ class _Const:
         lam_hi = lam0 * (1.0 + W / L + self.R0 * (th + np.pi) / L)
         hi = np.minimum(np.sqrt(np.maximum(self.g0 + W * W * (lam_hi - lam0), 0.0)
                                 / lam_hi), W)
-        if self.g0 > 0:
+        if self.per_angle:
+            s_geo = W * np.sin(0.5 * np.minimum(th, np.pi))
+            hi = np.where((th < np.pi) & (self.g0 > 0),
+                          np.maximum(np.minimum(hi, s_geo), self.sf), hi)
+        elif self.g0 > 0:
             s_geo = W * np.sin(0.5 * np.minimum(th, np.pi))
             hi = np.where(th < np.pi, np.maximum(np.minimum(hi, s_geo), self.sf), hi)
         return hi
@@ -118,12 +154,12 @@ def _fixed_point(k, th, x, s, hi, *, maxiter=60):
     is then at rounding) or the bracket has collapsed. Returns s and the state at it.
     """
     s = np.array(s, dtype=float)
-    lo = np.full(s.shape, k.sf)
+    lo = np.array(np.broadcast_to(k.sf, s.shape), dtype=float)
     hi = np.array(np.broadcast_to(hi, s.shape), dtype=float)
     idx = None
-    t_, x_, s_, lo_, hi_ = th, x, s, lo, hi
+    t_, x_, s_, lo_, hi_, k_ = th, x, s, lo, hi, k
     for _ in range(maxiter):
-        G, Gs, _st = _residual(k, t_, x_, s_)
+        G, Gs, _st = _residual(k_, t_, x_, s_)
         lo_ = np.where(G >= 0, s_, lo_)
         hi_ = np.where(G <= 0, s_, hi_)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -143,6 +179,7 @@ def _fixed_point(k, th, x, s, hi, *, maxiter=60):
         keep = np.flatnonzero(~done)
         idx = keep if idx is None else idx[keep]
         t_, x_, s_, lo_, hi_ = th[idx], x[idx], s[idx], lo[idx], hi[idx]
+        k_ = k.take(lambda a: a[idx])
     return s, _state(k, th, x, s)
 
 
@@ -174,9 +211,9 @@ def _energy(k, th2, st):
     if k.shape:
         D2 = Dq * Dq
         Phi = D2 * D2 / _nz(B * B * B)
-        if k.kb:
+        if k.has_bend:
             E = E + k.kb * Phi
-        if k.kc:
+        if k.has_contact:
             a = k.b + d
             sig = a * (3.0 + a * (3.0 + a)) / lam
             E = E + k.kc * sig * sig * Phi / lam
@@ -206,7 +243,7 @@ def _slope(k, th, th2, x, s, st, *, noise=False):
         D2 = Dq * Dq
         Phi = D2 * D2 / _nz(B * B * B)
         EP = k.kb
-        if k.kc:
+        if k.has_contact:
             sig = a * (3.0 + a * (3.0 + a)) / lam
             EP = EP + k.kc * sig * sig / lam
             El.append(k.kc * Phi * 3.0 * a * (1.0 + lam * (1.0 + lam * (
@@ -214,11 +251,13 @@ def _slope(k, th, th2, x, s, st, *, noise=False):
         Px = -3.0 * Phi * x / (Bm * Bm)               # dPhi/dl_B at fixed s
     Elam = El[0] if len(El) == 1 else sum(El)
     # d lambda/d l_B at fixed s: lambda0 (l_B/B - l_T/A), free of cancellation
-    if k.frozen and k.Dwf == 0.0:
+    if k.frozen and not k.per_angle and k.Dwf == 0.0:
         lx = -lam0 * Dq * Dq / (Bm * (B + x))          # A = l_T: d|l_T|/dl_B = -1
     else:
         xDw, lDq = x * Dw, lT * Dq
         lx = lam0 * (xDw - lDq) * (xDw + lDq) / _nz(A * B * (x * A + lT * B))
+        if k.frozen and np.any(k.Dwf == 0.0):
+            lx = np.where(k.Dwf == 0.0, -lam0 * Dq * Dq / (Bm * (B + x)), lx)
     sx = None
     if not k.frozen:
         Dqs = -(s * (th - thc) / (4.0 * R) + 1.0) / L
@@ -389,10 +428,10 @@ class _Block:
             Phi[Phi == 0] = _TINY
             np.divide(self.Dq2, Phi, out=Phi)
             Phi *= self.Dq2
-            if k.kb:
+            if k.has_bend:
                 np.multiply(Phi, k.kb, out=t1)
                 E += t1
-            if k.kc:
+            if k.has_contact:
                 a = self.R
                 np.add(d, k.b, out=a)
                 np.add(a, 3.0, out=t1)                 # sig = a (3 + a (3 + a)) / lam
@@ -432,9 +471,10 @@ def _block_energy(k, t, x):
         T = np.broadcast_to(t, x.shape).ravel()[slow]
         X = x.ravel()[slow]
         H = np.broadcast_to(hi, x.shape).ravel()[slow]
+        ks = k.take(lambda a: np.broadcast_to(a, x.shape).ravel()[slow])
         s0 = s.ravel()[slow]
-        s0 = np.where(np.isfinite(s0), s0, 0.5 * (k.sf + H))
-        s.ravel()[slow] = _fixed_point(k, T, X, s0, H)[0]
+        s0 = np.where(np.isfinite(s0), s0, 0.5 * (ks.sf + H))
+        s.ravel()[slow] = _fixed_point(ks, T, X, s0, H)[0]
     blk.state(s)
     return blk.energy(), s
 
@@ -500,7 +540,7 @@ def _grid_all(k, th):
         if not idx.size:
             continue
         N = LG.shape[1]
-        kb, Ee, En, sa = _grid(k, th[idx], LG)
+        kb, Ee, En, sa = _grid(k.take(lambda a: a[idx]), th[idx], LG)
         r = np.arange(idx.size)
         x_nb[idx] = np.stack([LG[r, np.maximum(kb - 1, 0)], LG[r, kb],
                               LG[r, np.minimum(kb + 1, N - 1)]], axis=1)
@@ -525,7 +565,8 @@ def _grid(k, th, LG):
     for i in range(0, n, rows):
         t = th[i:i + rows, None]
         x = LG[i:i + rows]
-        Eg, sb = _block_energy(k, t, x)
+        kk = k.take(lambda a: a[i:i + rows, None])
+        Eg, sb = _block_energy(kk, t, x)
         kb = np.argmin(Eg, axis=1)
         r = np.arange(kb.size)
         # At tiny twist E(l_B) can be flat to rounding over the grid (its
@@ -539,7 +580,8 @@ def _grid(k, th, LG):
             T = np.repeat(t[flat], N, axis=1)
             X = x[flat]
             S = None if sb is None else sb[flat]
-            gg = _slope(k, T, T * T, X, S, _state(k, T, X, S))[0]
+            kf = kk.take(lambda a: a[flat])
+            gg = _slope(kf, T, T * T, X, S, _state(kf, T, X, S))[0]
             turn = (gg[:, :-1] < 0) & (gg[:, 1:] >= 0)
             kb[flat] = np.where(turn.any(axis=1), np.argmax(turn, axis=1) + 1,
                                 np.where(gg[:, 0] >= 0, 0, N - 1))
@@ -565,8 +607,8 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
     radius, terms, nb : as for :func:`model.solve` (validated)
     tol : float, relative tolerance of l_B (relative to its distance from the
         nearer bound)
-    dense : callable, the fallback search dense(th, lo, hi) -> l_B of a grid cell
-        holding a second extremum
+    dense : callable, the fallback search dense(th, lo, hi, idx) -> l_B of a grid
+        cell holding a second extremum (idx: the angles' indices in th)
 
     Returns
     -------
@@ -648,6 +690,7 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
                 bis = np.where(pa + qa < 1.0, bis0, bis1)
                 x = bis if forced else np.where(inside, x, bis)
         t = th[act]
+        ka = k.take(lambda a: a[act])
         if k.frozen:
             s = None
         else:
@@ -655,11 +698,11 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
             if sx_cur is not None:       # first-order predictor along the fixed point
                 s0 = s0 + sx_cur * (x - xs_prev)
             hi = hi_row[act]
-            s, st = _fixed_point(k, t, x, np.clip(s0, k.sf, hi), hi)
+            s, st = _fixed_point(ka, t, x, np.clip(s0, ka.sf, hi), hi)
             s_cur[act] = s
         if k.frozen:
-            st = _state(k, t, x, None)
-        gx, sx, noise = _slope(k, t, th2[act], x, s, st, noise=True)
+            st = _state(ka, t, x, None)
+        gx, sx, noise = _slope(ka, t, th2[act], x, s, st, noise=True)
         neg = gx < 0
         pos = gx > 0
         p[act] = np.where(neg, x, pa)
@@ -678,7 +721,7 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
             sx_cur, xs_prev = sx[keep], x[keep]
     if np.any(odd):
         # A second local extremum inside one grid cell: search that cell densely.
-        lb[odd] = dense(th[odd], lkm[odd], lkp[odd])
+        lb[odd] = dense(th[odd], lkm[odd], lkp[odd], np.flatnonzero(odd))
     # Compare with the bounds (already on the grid): keep the global minimum.
     if k.frozen:
         s = None

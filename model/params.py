@@ -11,6 +11,9 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
+
+import numpy as np
+
 from geomtrack.errors import GeomtrackError
 
 __all__ = ["ModelError", "ModelWarning", "FilamentPair"]
@@ -124,3 +127,37 @@ class FilamentPair:
         if 0 > g >= -16 * _EPS * self.W ** 2 * self.lambda0:
             return 0.0
         return g
+
+
+class PairAt:
+    """A pair's filaments with one clamp distance per angle (the prescribed-load mode).
+
+    Duck-types the attributes of :class:`FilamentPair` that the model's functions
+    read, with ``L`` (and everything derived from it) an array aligned with the
+    angles. Not validated: under a load the clamps may come closer than L0 (the
+    twisted filaments are still stretched) and closer than the untwisted pair would
+    touch (``gap0 < 0``). Internal.
+
+    Parameters
+    ----------
+    pair : FilamentPair, the filaments (R0, L0, W, mu); its own L is not used
+    L : ndarray, m, clamp distance per angle, positive
+    """
+
+    def __init__(self, pair, L):
+        self.base = pair
+        self.R0, self.L0, self.W, self.mu = pair.R0, pair.L0, pair.W, pair.mu
+        self.V, self.muV, self.D0 = pair.V, pair.muV, pair.D0
+        self.L = np.asarray(L, dtype=float)
+        self.strain0 = (self.L - self.L0) / self.L0
+        self.lambda0 = self.L / self.L0
+        self.gap0 = ((self.W - 2 * self.R0) * (self.W + 2 * self.R0)
+                     + self.W ** 2 * self.strain0)
+
+    def take(self, idx):
+        """The same filaments at the clamp distances ``L[idx]``."""
+        return PairAt(self.base, self.L[idx])
+
+    def column(self):
+        """The same with L as a column (n, 1), to broadcast against (n, m) grids."""
+        return PairAt(self.base, self.L.reshape(-1, 1))

@@ -149,6 +149,12 @@ def energy_at(pair, theta, l_B, *, radius="consistent", bending_filaments=2,
                            bending_filaments))
 
 
+def _take(pair, idx):
+    """The pair for a subset of the angles: itself, or the per-angle clamp distances
+    of a :class:`~model.params.PairAt` taken at ``idx``."""
+    return pair if isinstance(pair, FilamentPair) else pair.take(idx)
+
+
 def _s_at(pair, th, lb, radius, s0=None):
     if radius == "frozen":
         return None
@@ -158,12 +164,15 @@ def _s_at(pair, th, lb, radius, s0=None):
 def _minimise(pair, th, radius, terms, nb, tol=1e-14):
     """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th (after contact),
     and the fixed-point root there (None when frozen): see :mod:`model.minimise`."""
-    return minimise_bundle(pair, th, radius, terms, nb, tol, dense=lambda t, lo, hi:
-                           _dense_minimise(pair, t, lo, hi, radius, terms, nb))
+    return minimise_bundle(pair, th, radius, terms, nb, tol, dense=lambda t, lo, hi, idx:
+                           _dense_minimise(_take(pair, idx), t, lo, hi, radius, terms,
+                                           nb))
 
 
 def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
     """Nested dense grids (m points, ``levels`` times) on [lo, hi]: a fallback."""
+    if not isinstance(pair, FilamentPair):
+        pair = pair.column()                 # one L per angle: broadcast along rows
     for _ in range(levels):
         t = np.linspace(0.0, 1.0, m)
         LG = lo[:, None] + (hi - lo)[:, None] * t[None, :]
@@ -295,21 +304,39 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
     th = np.abs(theta_in).ravel()
     nb = bending_filaments
     thc = _theta_c(pair, radius=radius)
+    contact = (th > thc) | (thc == 0.0)
+    out = _equilibrium(pair, th, contact, radius, terms, nb, tol)
+    out["torque"] = out["torque"] * sign
+    arrays = {k: v.reshape(shape) for k, v in out.items()}
+    return Solution(theta=theta_in, L_B=arrays["l_B"] * pair.L,
+                    L=np.full(shape, pair.L),
+                    contact=contact.reshape(shape), theta_c=thc, radius=radius,
+                    terms=terms, bending_filaments=nb, pair=pair, **arrays)
+
+
+def _equilibrium(pair, th, contact, radius, terms, nb, tol):
+    """The equilibrium at each angle, as a dict of (n,) arrays (the fields of
+    :class:`Solution` but theta, L_B, L, contact): straight filaments where
+    ``contact`` is False, the minimised helix where it is True.
+
+    ``pair`` is a :class:`FilamentPair` or a :class:`~model.params.PairAt` with one
+    clamp distance per angle of the 1-D array ``th`` (>= 0); options validated.
+    """
     n = th.size
     out = {k: np.zeros(n) for k in ("energy", "torque", "E_twist", "E_stretch",
                                     "E_bend", "E_contact", "l_B", "stretch", "R",
                                     "helix_angle", "curvature", "axial_force")}
-    contact = (th > thc) | (thc == 0.0)
-    R_frozen = pair.R0 / np.sqrt(pair.lambda0)
-    # the axial force: complex step in L (the pre-stretch energy, left out of E_tot,
-    # added back: it carries the tension of the untwisted pair)
-    cp = _ComplexL(pair, _H)
-    E0c = _prestretch_energy(cp) if "stretch" in terms else 0.0
+    # The axial force is a complex step in L (cp); the pre-stretch energy E0c, left
+    # out of E_tot, is added back: it carries the tension of the untwisted pair.
 
     # --- before contact: straight filaments -----------------------------------
     ib = np.flatnonzero(~contact)
     if ib.size:
         t = th[ib]
+        pair_ = pair
+        pair = _take(pair_, ib)
+        cp = _ComplexL(pair, _H)
+        E0c = _prestretch_energy(cp) if "stretch" in terms else 0.0
         lam, dlam = stretch_before_contact(pair, t)
         comps = _components(pair, t, lam, dlam, None, None, terms, nb)
         tc = t + 1j * _H
@@ -322,7 +349,8 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
         for name, E in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps):
             out[name][ib] = E
         out["stretch"][ib] = lam
-        out["R"][ib] = pair.R0 / np.sqrt(lam) if radius == "consistent" else R_frozen
+        out["R"][ib] = pair.R0 / np.sqrt(lam if radius == "consistent" else pair.lambda0)
+        pair = pair_
 
     # --- after contact: minimise over l_B --------------------------------------
     zero = contact & (th == 0.0)            # theta_c = 0 and no twist
@@ -331,15 +359,21 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
         # (1 in frozen mode; slightly below 1 with the consistent radius, where the
         # thinning filaments open a sliver of straight part at the clamps)
         iz = np.flatnonzero(zero)
-        tiny = np.array([1e-9])
-        out["l_B"][iz] = 1.0 if radius == "frozen" else _minimise(pair, tiny, radius,
-                                                                  terms, nb)[0][0]
-        out["stretch"][iz] = pair.lambda0
-        out["R"][iz] = R_frozen
-        out["axial_force"][iz] = np.imag(E0c) / _H
+        pz = _take(pair, iz)
+        tiny = np.full(iz.size, 1e-9)
+        out["l_B"][iz] = 1.0 if radius == "frozen" else _minimise(pz, tiny, radius,
+                                                                  terms, nb)[0]
+        out["stretch"][iz] = pz.lambda0
+        out["R"][iz] = pz.R0 / np.sqrt(pz.lambda0)
+        cp = _ComplexL(pz, _H)
+        out["axial_force"][iz] = np.imag(_prestretch_energy(cp)) / _H if "stretch" in \
+            terms else 0.0
     ia = np.flatnonzero(contact & ~zero)
     if ia.size:
         t = th[ia]
+        pair = _take(pair, ia)
+        cp = _ComplexL(pair, _H)
+        E0c = _prestretch_energy(cp) if "stretch" in terms else 0.0
         lb, s = _minimise(pair, t, radius, terms, nb, tol)
         st = helix_state(pair, t, lb, radius=radius, s=s)
         comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
@@ -361,12 +395,7 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
                 B2 > 0, B2, 1.0), 0.0) / st.R
 
     out["energy"] = out["E_twist"] + out["E_stretch"] + out["E_bend"] + out["E_contact"]
-    out["torque"] = out["torque"] * sign
-    arrays = {k: v.reshape(shape) for k, v in out.items()}
-    return Solution(theta=theta_in, L_B=arrays["l_B"] * pair.L,
-                    L=np.full(shape, pair.L),
-                    contact=contact.reshape(shape), theta_c=thc, radius=radius,
-                    terms=terms, bending_filaments=nb, pair=pair, **arrays)
+    return out
 
 
 def energy_fractions(solution):
