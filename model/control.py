@@ -78,8 +78,16 @@ class Hysteresis:
     M_before_contact: float
 
 
-def _opts(radius, bending_filaments, terms):
-    return {"radius": radius, "bending_filaments": bending_filaments, "terms": terms}
+def _opts(radius, bending_filaments, terms, load=None):
+    return {"radius": radius, "bending_filaments": bending_filaments, "terms": terms,
+            "load": load}
+
+
+def _contact_angle(pair, opts):
+    """theta_c at fixed distance, or where the filaments first touch under the load."""
+    if opts["load"] is None:
+        return _theta_c(pair, radius=opts["radius"])
+    return float(solve(pair, np.array([0.0]), **opts).theta_c)
 
 
 def _M(pair, theta, opts):
@@ -99,7 +107,7 @@ def _right_of(thc):
     return thc + 1e-7 * max(thc, 1.0)
 
 
-def invert_torque(pair, M, *, theta_max=None, step=None, radius="consistent",
+def invert_torque(pair, M, *, theta_max=None, step=None, load=None, radius="consistent",
                   bending_filaments=2, terms=("twist", "stretch", "bend", "contact")):
     """Every twist angle at which the torque equals M, flagged stable or unstable.
 
@@ -114,7 +122,8 @@ def invert_torque(pair, M, *, theta_max=None, step=None, radius="consistent",
     step : float, rad, optional
         Scan spacing used to bracket the roots (default theta_max / 4000, at most
         1 degree); roots closer together than this may be missed.
-    radius, bending_filaments, terms : as for :func:`model.solve`
+    load, radius, bending_filaments, terms : as for :func:`model.solve` (with a
+        load, the torque at that prescribed axial force)
 
     Returns
     -------
@@ -127,7 +136,7 @@ def invert_torque(pair, M, *, theta_max=None, step=None, radius="consistent",
     contact are included; a prescribed M inside that jump is held at theta_c itself.
     """
     _check_pair(pair)
-    opts = _opts(radius, bending_filaments, terms)
+    opts = _opts(radius, bending_filaments, terms, load)
     try:
         M = float(M)
     except (TypeError, ValueError):
@@ -137,7 +146,7 @@ def invert_torque(pair, M, *, theta_max=None, step=None, radius="consistent",
     if M < 0:
         r = invert_torque(pair, -M, theta_max=theta_max, step=step, **opts)
         return TorqueRoots(M, -r.theta[::-1], r.stable[::-1], r.at_contact[::-1])
-    thc = _theta_c(pair, radius=radius)
+    thc = _contact_angle(pair, opts)
     if theta_max is None:
         theta_max = max(2.0 * thc, _TURN)
         while _M(pair, theta_max, opts) <= M:
@@ -179,14 +188,16 @@ def invert_torque(pair, M, *, theta_max=None, step=None, radius="consistent",
                        np.array(kink, dtype=bool))
 
 
-def hysteresis(pair, *, radius="consistent", bending_filaments=2,
+def hysteresis(pair, *, load=None, radius="consistent", bending_filaments=2,
                terms=("twist", "stretch", "bend", "contact"), step=None):
     """The hysteresis loop of a quasi-static torque cycle, or a clear "no loop".
 
     Parameters
     ----------
     pair : FilamentPair
-    radius, bending_filaments, terms : as for :func:`model.solve`
+    load, radius, bending_filaments, terms : as for :func:`model.solve`; with a load
+        the cycle is one of torque at that prescribed axial force (the clamp
+        distance free), ``area`` the energy it dissipates (of E_el - load L)
     step : float, rad, optional
         Scan spacing (default theta_c / 2000, at most 0.1 degree).
 
@@ -207,8 +218,8 @@ def hysteresis(pair, *, radius="consistent", bending_filaments=2,
     which equals the area between the two stable branches, with E the model's energy.
     """
     _check_pair(pair)
-    opts = _opts(radius, bending_filaments, terms)
-    thc = _theta_c(pair, radius=radius)
+    opts = _opts(radius, bending_filaments, terms, load)
+    thc = _contact_angle(pair, opts)
     nan = float("nan")
 
     def none():

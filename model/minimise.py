@@ -102,6 +102,11 @@ class _Const:
         return hi
 
 
+def _take_pair(pair, idx):
+    """The pair for a subset of the angles (itself when its L is a scalar)."""
+    return pair.take(idx) if np.ndim(pair.L) else pair
+
+
 def _nz(v):
     """v with exact zeros replaced by a tiny number of either sign's magnitude: for a
     denominator that vanishes only with its numerator (and B may be negative: at
@@ -597,7 +602,16 @@ def _grid(k, th, LG):
     return best, E_ends, E_nb, s_at
 
 
-def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
+def _near_nodes(near):
+    """Five nodes per angle for a search that starts from a known minimiser ``near``
+    (0 < near < 1): both bounds and near - h, near, near + h, h = 1e-2 min(near,
+    1 - near)."""
+    h = 1e-2 * np.minimum(near, 1.0 - near)
+    return np.stack([np.zeros_like(near), near - h, near, near + h, np.ones_like(near)],
+                    axis=1)
+
+
+def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=None):
     """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th after contact.
 
     Parameters
@@ -605,10 +619,16 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
     pair : FilamentPair
     th : (n,) ndarray, rad, angles after contact (theta > theta_c, theta > 0)
     radius, terms, nb : as for :func:`model.solve` (validated)
-    tol : float, relative tolerance of l_B (relative to its distance from the
-        nearer bound)
+    tol : float or (n,) ndarray, relative tolerance of l_B (relative to its distance
+        from the nearer bound)
     dense : callable, the fallback search dense(th, lo, hi, idx) -> l_B of a grid
         cell holding a second extremum (idx: the angles' indices in th)
+    near : (n,) ndarray, optional
+        A minimiser at nearby parameters (the previous clamp distance of the
+        prescribed-load iteration): the grid is then the bounds and three nodes
+        around it (:func:`_near_nodes`) instead of GRID uniform ones, so the search
+        follows that basin and does not look for others. Angles where near is on
+        a bound, or where the local bracket fails, take the full search.
 
     Returns
     -------
@@ -617,7 +637,32 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
         frozen)
     """
     k = _Const(pair, radius, terms, nb)
-    x_nb, first, last, E_ends, E_nb, s_at = _grid_all(k, th)
+    if near is not None:
+        near = np.asarray(near, dtype=float)
+        local = (near > 1e-6) & (near < 1.0 - 1e-6)
+        if not local.all():
+            lb = np.empty(th.size)
+            s = None if k.frozen else np.empty(th.size)
+            for sel, nr in ((local, near), (~local, None)):
+                idx = np.flatnonzero(sel)
+                if idx.size:
+                    l_, s_ = minimise_bundle(_take_pair(pair, idx), th[idx], radius,
+                                             terms, nb, tol[idx] if np.ndim(tol) else tol,
+                                             dense=dense, near=None if
+                                             nr is None else nr[idx])
+                    lb[idx] = l_
+                    if s is not None:
+                        s[idx] = s_
+            return lb, s
+        LG = _near_nodes(near)
+        kb, E_ends, E_nb3, s_at5 = _grid(k, th, LG)
+        r = np.arange(th.size)
+        N = LG.shape[1]
+        x_nb = np.stack([LG[r, np.maximum(kb - 1, 0)], LG[r, kb],
+                         LG[r, np.minimum(kb + 1, N - 1)]], axis=1)
+        first, last, E_nb, s_at = kb == 0, kb == N - 1, E_nb3, s_at5
+    else:
+        x_nb, first, last, E_ends, E_nb, s_at = _grid_all(k, th)
     th2 = th * th
 
     def g_at(col):
@@ -711,7 +756,7 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
         gq[act] = np.where(pos, gx, gqa)
         step = np.abs(x - x1)
         lb[act] = x
-        tol_x = tol * np.minimum(x, 1.0 - x)
+        tol_x = (tol[act] if np.ndim(tol) else tol) * np.minimum(x, 1.0 - x)
         done = ((np.abs(gx) <= noise) | (q[act] - p[act] <= tol_x)
                 | ((step <= tol_x) & (it > 0)))
         keep = ~done
@@ -719,6 +764,16 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None):
         x0, g0, x1, g1 = x1[keep], g1[keep], x[keep], gx[keep]
         if sx is not None:
             sx_cur, xs_prev = sx[keep], x[keep]
+    if np.any(odd) and near is not None:
+        # the local bracket failed: the full search for those angles
+        io = np.flatnonzero(odd)
+        l_, s_ = minimise_bundle(_take_pair(pair, io), th[io], radius, terms, nb,
+                                 tol[io] if np.ndim(tol) else tol,
+                                 dense=dense)
+        lb[io] = l_
+        if s_cur is not None:
+            s_cur[io] = s_
+        odd = np.zeros_like(odd)
     if np.any(odd):
         # A second local extremum inside one grid cell: search that cell densely.
         lb[odd] = dense(th[odd], lkm[odd], lkp[odd], np.flatnonzero(odd))

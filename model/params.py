@@ -141,14 +141,16 @@ class PairAt:
     Parameters
     ----------
     pair : FilamentPair, the filaments (R0, L0, W, mu); its own L is not used
-    L : ndarray, m, clamp distance per angle, positive
+    L : ndarray, m, clamp distance per angle, positive (complex: a complex step)
     """
 
     def __init__(self, pair, L):
         self.base = pair
         self.R0, self.L0, self.W, self.mu = pair.R0, pair.L0, pair.W, pair.mu
         self.V, self.muV, self.D0 = pair.V, pair.muV, pair.D0
-        self.L = np.asarray(L, dtype=float)
+        self.L = np.asarray(L)
+        if not np.iscomplexobj(self.L):
+            self.L = self.L.astype(float)
         self.strain0 = (self.L - self.L0) / self.L0
         self.lambda0 = self.L / self.L0
         self.gap0 = ((self.W - 2 * self.R0) * (self.W + 2 * self.R0)

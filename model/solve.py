@@ -50,16 +50,31 @@ class Solution:
     curvature : ndarray, 1/m, kappa = sin^2(beta)/R (eq. kappa; 0 before contact)
     contact : ndarray of bool, theta > theta_c (or theta_c = 0: in contact from the start;
         at theta = 0 the geometry is then the limit theta -> 0+)
-    L : ndarray, m, clamp distance at each angle (the pair's L throughout)
+    L : ndarray, m, clamp distance at each angle (the pair's L throughout at fixed
+        distance; the equilibrium distance under a load)
     axial_force : ndarray, N, the reaction on the sliding clamp, d/dL of the elastic
         energy at fixed theta (exact, envelope theorem: partial at the minimising l_B,
         complex step in L through the fixed point). It counts the pre-stretch: at
         theta = 0 it is the tension of the two straight filaments,
         2 pi R0^2 mu (lambda0 - lambda0^-2) (eq. sig_N); E_tot itself is relative to
-        that state. Positive: the filaments pull the clamps together.
-    theta_c : float, rad
+        that state. Positive: the filaments pull the clamps together. Under a load
+        it equals the load (to ~1e-13 relative, computed the same way at L; the
+        load itself where the clamp is held at contact).
+    theta_c : float, rad (under a load: where the filaments first touch under it)
     radius, terms, bending_filaments : how the solution was obtained
     pair : FilamentPair
+    load : float or None, N, the prescribed load (None: fixed clamp distance)
+    contraction : ndarray or None, m, under a load: L at zero twist under the same
+        load minus L (None at fixed distance)
+    E_load : ndarray, J, the load's potential energy counted from zero twist,
+        load * contraction (0 at fixed distance); ``energy`` includes it
+    held : ndarray of bool or None, under a load: the clamp held at the contact
+        distance, the filaments touching at one point (None at fixed distance)
+
+    Under a load, ``energy`` is the potential Pi = E_el - load L counted from the
+    untwisted pair under the same load, so that ``torque`` = d energy/d theta as at
+    fixed distance; E_stretch is counted from that pair's stretch too, E_twist,
+    E_bend and E_contact are as at fixed distance.
     """
 
     theta: np.ndarray
@@ -83,11 +98,17 @@ class Solution:
     terms: tuple = ("twist", "stretch", "bend", "contact")
     bending_filaments: int = 2
     pair: FilamentPair | None = field(default=None, repr=False)
+    load: float | None = None
+    contraction: np.ndarray | None = None
+    E_load: np.ndarray | None = None
+    held: np.ndarray | None = None
 
     def provenance(self):
         """How the solution was obtained, as a dict of strings (for file headers)."""
         return {"radius": self.radius, "terms": ",".join(self.terms),
                 "bending_filaments": str(self.bending_filaments),
+                "clamp": ("fixed distance" if self.load is None else
+                          f"prescribed load {self.load!r} N (distance free)"),
                 "torque": "exact: envelope theorem, complex-step dE/dtheta at the "
                           "minimising l_B",
                 "axial_force": "exact: envelope theorem, complex-step dE/dL at the "
@@ -113,6 +134,16 @@ def _prestretch_energy(pair):
     the untwisted pair, which E_tot leaves out (J; complex with a complex L)."""
     a = pair.strain0
     return pair.muV * a * a * (pair.lambda0 + 2.0) / pair.lambda0
+
+
+def _straight_energy(pair, theta, opts):
+    """Elastic energy of the straight (before-contact) filaments counted from the
+    relaxed ones, E_tot + mu V f(L/L0), J; complex-capable in theta and L."""
+    terms = opts["terms"]
+    lam, dlam = stretch_before_contact(pair, theta)
+    E = sum(_components(pair, theta, lam, dlam, None, None, terms,
+                        opts["bending_filaments"]))
+    return E + (_prestretch_energy(pair) if "stretch" in terms else 0.0)
 
 
 def _components(pair, theta, lam, dlam, Dq, B, terms, nb):
@@ -161,12 +192,12 @@ def _s_at(pair, th, lb, radius, s0=None):
     return _solve_s(pair, th, lb, s0=s0)
 
 
-def _minimise(pair, th, radius, terms, nb, tol=1e-14):
+def _minimise(pair, th, radius, terms, nb, tol=1e-14, near=None):
     """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th (after contact),
     and the fixed-point root there (None when frozen): see :mod:`model.minimise`."""
     return minimise_bundle(pair, th, radius, terms, nb, tol, dense=lambda t, lo, hi, idx:
                            _dense_minimise(_take(pair, idx), t, lo, hi, radius, terms,
-                                           nb))
+                                           nb), near=near)
 
 
 def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
@@ -188,7 +219,7 @@ def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
     return best
 
 
-def solve(pair, theta, *, radius="consistent", bending_filaments=2,
+def solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
           terms=("twist", "stretch", "bend", "contact"), tol=1e-14):
     """Equilibrium of the twisted pair at each twist angle.
 
@@ -198,6 +229,12 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     theta : array_like of float, rad, any shape
         Twist angles; negative angles give the mirror image (same energy, opposite
         torque).
+    load : float, optional
+        N, a prescribed axial force on the sliding clamp (positive: pulling the clamps
+        apart). None (default): the clamp distance is the pair's L. With a load the
+        distance is free: at each angle L and l_B minimise E_el - load L, E_el the
+        elastic energy from the relaxed filaments, and the pair's own L is not used
+        (docs/model_load.md). Needs the stretch term.
     radius : {"consistent", "frozen"}
         ``"consistent"`` (default): R = R0/sqrt(lambda) everywhere after contact,
         including inside theta_c, Dq and Dw (a fixed point solved exactly);
@@ -221,7 +258,9 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     Raises
     ------
     ModelError
-        Non-finite angles, unknown options.
+        Non-finite angles, unknown options; a load that is not positive and finite
+        (at zero or negative load the filaments would buckle), under which the
+        untwisted filaments would overlap, or without the stretch term.
 
     Warns
     -----
@@ -269,11 +308,12 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     axial force is exact the same way: dE/dL at fixed theta, partial at the minimising
     l_B, by complex step in L (with the pre-stretch energy, which E_tot leaves out).
     """
-    return _solve(pair, theta, radius=radius, bending_filaments=bending_filaments,
-                  terms=terms, tol=tol, check_degrees=True)
+    return _solve(pair, theta, load=load, radius=radius,
+                  bending_filaments=bending_filaments, terms=terms, tol=tol,
+                  check_degrees=True)
 
 
-def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
+def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
            terms=("twist", "stretch", "bend", "contact"), tol=1e-14, check_degrees=False):
     """:func:`solve`, with the degrees check optional: the model's own scans
     (:mod:`model.control` brackets roots up to 1000 turns) are not a user's angles."""
@@ -303,24 +343,43 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
     sign = np.where(theta_in < 0, -1.0, 1.0).ravel()
     th = np.abs(theta_in).ravel()
     nb = bending_filaments
-    thc = _theta_c(pair, radius=radius)
-    contact = (th > thc) | (thc == 0.0)
-    out = _equilibrium(pair, th, contact, radius, terms, nb, tol)
+    extra = {}
+    if load is not None:
+        from .load import check_load, equilibrium_under_load
+        load = check_load(pair, load)
+        if "stretch" not in terms:
+            raise ModelError(f"terms = {terms!r} with load = {load!r} N: expected the "
+                             "'stretch' term (without it nothing resists the load)")
+        opts = {"radius": radius, "terms": terms, "bending_filaments": nb, "tol": tol}
+        out, contact, thc = equilibrium_under_load(pair, th, load, opts)
+        L = out.pop("L")
+        extra = {"load": load, "contraction": out.pop("contraction").reshape(shape),
+                 "E_load": out.pop("E_load").reshape(shape),
+                 "held": out.pop("held").reshape(shape)}
+    else:
+        thc = _theta_c(pair, radius=radius)
+        contact = (th > thc) | (thc == 0.0)
+        out = _equilibrium(pair, th, contact, radius, terms, nb, tol)
+        L = np.full(th.size, pair.L)
+        extra = {"E_load": np.zeros(shape)}
     out["torque"] = out["torque"] * sign
     arrays = {k: v.reshape(shape) for k, v in out.items()}
-    return Solution(theta=theta_in, L_B=arrays["l_B"] * pair.L,
-                    L=np.full(shape, pair.L),
+    return Solution(theta=theta_in, L_B=arrays["l_B"] * L.reshape(shape),
+                    L=L.reshape(shape),
                     contact=contact.reshape(shape), theta_c=thc, radius=radius,
-                    terms=terms, bending_filaments=nb, pair=pair, **arrays)
+                    terms=terms, bending_filaments=nb, pair=pair, **arrays, **extra)
 
 
-def _equilibrium(pair, th, contact, radius, terms, nb, tol):
+def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None):
     """The equilibrium at each angle, as a dict of (n,) arrays (the fields of
     :class:`Solution` but theta, L_B, L, contact): straight filaments where
     ``contact`` is False, the minimised helix where it is True.
 
     ``pair`` is a :class:`FilamentPair` or a :class:`~model.params.PairAt` with one
     clamp distance per angle of the 1-D array ``th`` (>= 0); options validated.
+    ``near`` (per angle, optional): minimisers at nearby clamp distances, from which
+    the helix's minimisation starts (see :func:`model.minimise.minimise_bundle`);
+    ``tol`` may be per angle too.
     """
     n = th.size
     out = {k: np.zeros(n) for k in ("energy", "torque", "E_twist", "E_stretch",
@@ -374,7 +433,8 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol):
         pair = _take(pair, ia)
         cp = _ComplexL(pair, _H)
         E0c = _prestretch_energy(cp) if "stretch" in terms else 0.0
-        lb, s = _minimise(pair, t, radius, terms, nb, tol)
+        lb, s = _minimise(pair, t, radius, terms, nb, tol[ia] if np.ndim(tol) else tol,
+                          near=None if near is None else near[ia])
         st = helix_state(pair, t, lb, radius=radius, s=s)
         comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
         Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,

@@ -25,11 +25,20 @@ model/minimise.py)::
 the speed of b78e58e, is not reached (docs/model_solver.md says where the time
 goes).
 
+The prescribed-load mode (``solve(pair, theta, load=...)``, the load being the
+pair's pre-stretch tension) is timed against the fixed-distance solve in the same
+process, alternating, best of 5 each; the target is at most 3 times the
+fixed-distance time. Last run (``python scripts/bench_model.py --load-only``, 2 shared
+cores, other jobs running)::
+
+  see docs/model_load.md ("Cost")
+
 Usage::
 
     python scripts/bench_model.py            # 1801 and 18001 angles
     python scripts/bench_model.py --quick    # 1801 angles only
     python scripts/bench_model.py --quick --against main   # and the main branch's solve
+    python scripts/bench_model.py --load-only  # the load mode against fixed distance
 """
 
 from __future__ import annotations
@@ -46,7 +55,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-import geomtrack.model as model
+# this checkout's geomtrack, not an installed copy
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+import geomtrack.model as model  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from test_model_solve import Ref  # noqa: E402  (the tests' independent reference)
@@ -96,15 +107,55 @@ def best_time(f, repeat):
     return best, out
 
 
+def load_rows(n=1801, repeat=5):
+    """Fixed-distance and load-mode solve times on the paper's set-up, alternating."""
+    rows = []
+    theta = np.radians(np.linspace(0.0, 1800.0, n))
+    load = float(model.solve(PAPER, [0.0]).axial_force[0])
+    for radius in ("consistent", "frozen"):
+        t_fix = t_load = math.inf
+        for _ in range(repeat):
+            t, _ = best_time(lambda: model.solve(PAPER, theta, radius=radius), 1)
+            t_fix = min(t_fix, t)
+            t, sol = best_time(lambda: model.solve(PAPER, theta, radius=radius,
+                                                   load=load), 1)
+            t_load = min(t_load, t)
+        # self-consistency at the load mode's distances: a sample of angles
+        worst = 0.0
+        for i in np.linspace(1, n - 1, 7).round().astype(int):
+            q = model.FilamentPair(R0=PAPER.R0, L0=PAPER.L0, L=float(sol.L[i]),
+                                   W=PAPER.W, mu=PAPER.mu)
+            F = model.solve(q, [theta[i]], radius=radius).axial_force[0]
+            worst = max(worst, abs(F / load - 1))
+        rows.append((radius, n, t_fix, t_load, worst, float(sol.contraction[-1])))
+    return load, rows
+
+
+def print_load(load, rows):
+    print(f"prescribed load = {load:.6g} N (the pair's pre-stretch tension), 0 to 1800 "
+          "deg; best CPU seconds of 5 alternating runs each")
+    print(f"{'radius':<11} {'angles':>6} {'fixed [s]':>10} {'load [s]':>9} {'ratio':>6}"
+          f" {'|F/load-1|*':>11} {'contraction at 5 turns':>23}")
+    for radius, n, tf, tl, w, c in rows:
+        print(f"{radius:<11} {n:6d} {tf:10.4f} {tl:9.4f} {tl / tf:6.2f} {w:11.1e} "
+              f"{c * 1e3:20.3f} mm")
+    print("*: fixed-distance solves at the load mode's L(theta), 7 angles")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="1801 angles only")
+    ap.add_argument("--load-only", action="store_true",
+                    help="only the prescribed-load mode against fixed distance")
     ap.add_argument("--ref-points", type=int, default=25,
                     help="angles checked against the mpmath reference (default 25)")
     ap.add_argument("--against", metavar="REV",
                     help="also time model/solve.py of this git revision (e.g. the "
                          "main branch) in the same process, and print the speed-up")
     args = ap.parse_args(argv)
+    if args.load_only:
+        print_load(*load_rows())
+        return
     old_solve = solver_at(args.against) if args.against else None
     rows, versus = [], []
     for radius in ("consistent", "frozen"):
@@ -157,6 +208,7 @@ def main(argv=None):
               f" {'diff':>8}")
         for radius, n, tn, to, d in versus:
             print(f"{radius:<11} {n:6d} {tn:9.4f} {to:9.4f} {to / tn:9.1f} {d:8.1e}")
+    print_load(*load_rows())
 
 
 if __name__ == "__main__":

@@ -1,0 +1,414 @@
+"""Prescribed axial load: the clamp distance free, a force on the sliding clamp.
+
+Under a load F (N) pulling the sliding clamp away from the fixed one, the pair at
+twist theta sits at the clamp distance L and bundle fraction l_B that minimise the
+potential
+
+    Pi(theta; L, l_B) = E_el(theta, L, l_B) - F L,
+
+E_el = E_tot + mu V f(L/L0) the elastic energy counted from the relaxed filaments
+(E_tot is counted from the untwisted pair at the same L; f(x) = x^2 + 2/x - 3). The
+2-D minimisation is nested: for each L the fixed-distance minimisation over l_B
+(:func:`model.solve`), whose ``axial_force`` is dE_el/dL at the minimising l_B
+(envelope theorem), then a 1-D root of axial_force(L) = F. For a stable state the
+axial force increases with L (Pi convex in L), so the root is unique on each
+branch (docs/model_load.md says what is and is not guaranteed).
+
+Three states per angle:
+
+- straight (before contact): L > L_c(theta), the clamp distance at which the
+  filaments would just touch at that twist (closed form, :func:`contact_length`);
+- helix (after contact): L < L_c(theta);
+- held at contact: with bend or contact energy the axial force jumps UP as L
+  crosses L_c(theta) from below (the helix is born with a finite curvature), and a
+  load inside the jump holds the clamp at L = L_c(theta) exactly, the filaments
+  touching at one point. Pi has a corner there; its derivative along the contact
+  curve is the torque.
+
+The torque at fixed load is dPi/dtheta = (partial E_el / partial theta) at the
+equilibrium (L, l_B) by the envelope theorem (both are stationary), which is the
+fixed-distance torque at L(theta); on the held stretch it is the derivative along
+L = L_c(theta), by complex step through the closed form.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .params import FilamentPair, ModelError, PairAt
+from .energy import stretch_energy
+
+__all__ = ["check_load", "untwisted_length", "contact_length", "theta_c_under_load",
+           "equilibrium_under_load"]
+
+_EPS = np.finfo(float).eps
+_H = 1e-30
+# relative distance below L_c(theta) where the helix branch's axial force is taken
+# as its limit at contact (the held test)
+_BELOW = 1e-9
+
+
+def _tension_unit(pair):
+    """2 pi R0^2 mu, N: the two filaments' tension per unit of lambda - lambda^-2."""
+    return 2.0 * math.pi * pair.R0 ** 2 * pair.mu
+
+
+def check_load(pair, load):
+    """Validate a ``load=`` option for this pair; return it as a float (N).
+
+    The model's filaments are straight or helical under tension. A load <= 0 leaves
+    the untwisted filaments slack (0) or compressed (< 0): they would buckle or coil
+    into plectonemes, which the model does not describe, so only a positive load is
+    accepted. Under the load the untwisted filaments thin to R0/sqrt(lambda_u): W
+    must be at least twice that.
+    """
+    if isinstance(load, bool) or not isinstance(load, numbers.Real):
+        raise ModelError(f"load = {load!r}: expected a real axial force in N")
+    load = float(load)
+    if not math.isfinite(load):
+        raise ModelError(f"load = {load!r}: expected a finite axial force in N")
+    if load <= 0:
+        raise ModelError(
+            f"load = {load!r} N: expected a positive tension on the sliding clamp (at "
+            "zero load the untwisted filaments are slack and under a negative one "
+            "compressed: they buckle, which the model does not describe)")
+    lam_u = untwisted_length(pair, load) / pair.L0
+    if pair.W * pair.W * lam_u < 4.0 * pair.R0 ** 2 * (1.0 - 16 * _EPS):
+        d = 2.0 * pair.R0 / math.sqrt(lam_u)
+        raise ModelError(
+            f"W = {pair.W!r} m is below the diameter 2 R0/sqrt(lambda_u) = {d!r} m of "
+            f"the filaments stretched by load = {load!r} N (lambda_u = {lam_u!r}): "
+            "expected W at least that (the untwisted filaments would overlap)")
+    return load
+
+
+def untwisted_length(pair, load):
+    """Clamp distance of the untwisted pair under a load, L_u = lambda_u L0, m.
+
+    lambda_u solves 2 pi R0^2 mu (lambda - lambda^-2) = load (eq. sig_N, two
+    filaments), written for a = lambda - 1 as a (3 + 3a + a^2) = tau (1 + a)^2,
+    tau = load / (2 pi R0^2 mu), free of cancellation at small loads; Newton's
+    method on the bracket [0, tau] (the polynomial is -tau at 0, tau (2 + tau) at tau).
+    """
+    tau = load / _tension_unit(pair)
+    lo, hi = 0.0, tau
+    a = tau / 3.0 if tau < 1.0 else tau
+    for _ in range(200):
+        f = a * (3.0 + a * (3.0 + a)) - tau * (1.0 + a) ** 2
+        if f == 0.0:
+            break
+        if f < 0:
+            lo = a
+        else:
+            hi = a
+        df = 3.0 + a * (6.0 + 3.0 * a) - 2.0 * tau * (1.0 + a)
+        new = a - f / df if df > 0 else 0.5 * (lo + hi)
+        if not lo <= new <= hi:
+            new = 0.5 * (lo + hi)
+        if abs(new - a) <= 2 * _EPS * abs(new) or hi - lo <= 2 * _EPS * hi:
+            a = new
+            break
+        a = new
+    return pair.L0 * (1.0 + a)
+
+
+def contact_length(pair, theta, *, radius="consistent"):
+    """Clamp distance at which straight filaments twisted by theta just touch, m.
+
+    Parameters
+    ----------
+    pair : FilamentPair (its own L is not used)
+    theta : ndarray of float or complex, rad, >= 0
+    radius : {"consistent", "frozen"}
+
+    Returns
+    -------
+    L_c : ndarray, m; the filaments touch for L <= L_c. inf for theta >= pi (the
+        straight state has met the axis), 0 where they never touch at that twist.
+
+    Notes
+    -----
+    Contact is W cos(theta/2) = 2R (eq. thetac). Consistent radius, R = R0/sqrt(lambda1)
+    with lambda1 = sqrt(L^2 + W^2 sin^2(theta/2))/L0 (eq. lambda1):
+    L_c^2 = (4 R0^2 L0 / (W^2 cos^2(theta/2)))^2 - W^2 sin^2(theta/2).
+    Frozen radius R = R0 sqrt(L0/L): L_c = 4 R0^2 L0 / (W^2 cos^2(theta/2)).
+    Complex theta is carried through (the torque on the held stretch).
+    """
+    th = np.asarray(theta)
+    c = np.cos(0.5 * th)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Lf = 4.0 * pair.R0 ** 2 * pair.L0 / (pair.W ** 2 * c * c)
+        if radius == "frozen":
+            Lc = Lf
+        else:
+            sn = np.sin(0.5 * th)
+            q = Lf * Lf - (pair.W * sn) ** 2
+            Lc = np.sqrt(np.where(np.real(q) > 0, q, 0.0))
+    return np.where(np.real(th) >= np.pi, np.inf, Lc)
+
+
+def _axial(pair, th, L, contact, opts, near=None, tol=None):
+    """The fixed-distance equilibrium at per-angle L: the dict of solve._equilibrium
+    (``near``: minimisers l_B at nearby distances, to start from; ``tol``: per-angle
+    tolerances of l_B, default the option's)."""
+    from .solve import _equilibrium
+    return _equilibrium(PairAt(pair, L), th, np.broadcast_to(contact, th.shape).copy(),
+                        opts["radius"], opts["terms"], opts["bending_filaments"],
+                        opts["tol"] if tol is None else tol, near=near)
+
+
+def theta_c_under_load(pair, load, *, radius="consistent",
+                       terms=("twist", "stretch", "bend", "contact"), bending_filaments=2,
+                       tol=1e-14):
+    """Twist angle at which the filaments first touch under a prescribed load, rad.
+
+    The root of F_straight(theta, L_c(theta)) = load: at theta_c the straight
+    filaments' equilibrium clamp distance is the contact distance L_c(theta)
+    (:func:`contact_length`). 0 when the untwisted filaments touch under the load.
+    """
+    opts = {"radius": radius, "terms": terms, "bending_filaments": bending_filaments,
+            "tol": tol}
+
+    def g(t):
+        Lc = contact_length(pair, np.array([t]), radius=radius)
+        if not Lc[0] > 0:
+            return -load                 # no contact at any distance at this twist
+        return float(_axial(pair, np.array([t]), Lc, False, opts)["axial_force"][0]) - load
+
+    if g(0.0) >= 0:
+        return 0.0
+    hi = math.pi * (1.0 - 1e-12)
+    if g(hi) <= 0:                       # cannot happen for a positive load
+        return math.pi
+    return brentq(g, 0.0, hi, xtol=1e-15, rtol=4 * _EPS)
+
+
+def _helix_predictor(pair, th, load, lam_u):
+    """A first clamp distance after contact, and the helices' lateral length c, m.
+
+    The closed forms after contact (eqs. LB and lambdaa: lambda L0 = sqrt(L^2 + c^2),
+    c = s + R (theta - theta_c), s = sqrt(W^2 - 4R^2), R = R0/sqrt(lambda)) with the
+    energy of twist and stretch only, E = mu V (q0^2/(2 lambda) + f(lambda)), whose
+    axial force mu V f_q'(lambda) L/(L0^2 lambda) is set to the load by bisection in
+    lambda (it increases with lambda). Bend, contact and the straight segments'
+    slope are left out: the model's own iteration corrects for them.
+    """
+    q2 = (pair.R0 * th / pair.L0) ** 2
+    L0, W = pair.L0, pair.W
+
+    def geo(lam):
+        R = pair.R0 / np.sqrt(lam)
+        s = np.sqrt(np.maximum(W * W - 4 * R * R, 0.0))
+        return s + R * np.maximum(th - 2.0 * np.arctan2(s, 2 * R), 0.0)
+
+    def force(lam):
+        c = geo(lam)
+        L = np.sqrt(np.maximum((L0 * lam) ** 2 - c * c, 0.0))
+        g = 2.0 * lam - (2.0 + 0.5 * q2) / (lam * lam)
+        return pair.muV * g * L / (L0 * L0 * lam) - load
+
+    lo = np.full(th.shape, max(lam_u, 1.0) * (1.0 - 1e-3))
+    lo = np.minimum(lo, np.maximum(geo(lo) / L0, 1e-3))
+    hi = np.full(th.shape, max(lam_u, 1.0))
+    for _ in range(60):
+        up = force(hi) < 0
+        if not up.any():
+            break
+        hi = np.where(up, 2.0 * hi, hi)
+    for _ in range(30):              # a start: 1e-9 relative is plenty
+        mid = 0.5 * (lo + hi)
+        neg = force(mid) < 0
+        lo, hi = np.where(neg, mid, lo), np.where(neg, hi, mid)
+    lam = 0.5 * (lo + hi)
+    c = geo(lam)
+    L = np.sqrt(np.maximum((L0 * lam) ** 2 - c * c, (1e-3 * L0) ** 2))
+    return L, c
+
+
+def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60):
+    """Per-angle root of F(idx, L) = load, F increasing in L, L in (0, hi).
+
+    ``F(idx, L, prev, tol)`` evaluates the angles idx at L; ``prev`` is the previous
+    evaluation's dict at those angles (None the first time), ``tol`` the tolerance
+    of l_B per angle: 1e-6 for the first evaluation (from the predictor, far from
+    the root), ``tol`` for the others, and an angle stops only on an evaluation at
+    the full ``tol``. (A loose tolerance at later steps, tied to the residual, made
+    the iteration stall on stiff filaments, where F depends strongly on l_B.)
+    Secant from the predictor ``L_a`` (first step Newton with the stiffness estimate
+    ``k_est``, N/m), safeguarded by the bracket once both signs are seen (regula
+    falsi, every third step from the sixth bisection) and by steps of at most a
+    factor 2 while one side is unknown. ``hi`` is an upper end with F(hi) - load =
+    ``fhi`` (>= 0; inf: not evaluated, and hi may be inf). Stops where
+    |F - load| <= 1e-13 load or the step is at rounding.
+
+    Returns L and the last evaluation's dict at L.
+    """
+    n = L_a.size
+    L = np.empty(n)
+    lo = np.zeros(n)
+    hi = np.array(hi, dtype=float)
+    fhi = np.array(fhi, dtype=float)
+    flo = np.full(n, -np.inf)
+    x = np.where(np.isfinite(hi), np.minimum(L_a, 0.5 * (L_a + hi)), L_a)
+    xp = fp = None
+    res = None
+    act = np.arange(n)
+    tk = np.full(n, max(tol, 1e-6))
+    for it in range(maxiter):
+        ev = F(act, x, None if res is None else {k: v[act] for k, v in res.items()}, tk)
+        f = ev["axial_force"] - load
+        if res is None:
+            res = {k: v.copy() for k, v in ev.items()}
+        else:
+            for k, v in ev.items():
+                res[k][act] = v
+        L[act] = x
+        below = f < 0
+        lo[act] = np.where(below, x, lo[act])
+        flo[act] = np.where(below, f, flo[act])
+        hi[act] = np.where(~below, x, hi[act])
+        fhi[act] = np.where(~below, f, fhi[act])
+        done = (np.abs(f) <= 1e-13 * load) & (tk <= tol)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if xp is None:
+                new = x - f / k_est[act]
+            else:
+                new = x - f * (x - xp) / (f - fp)
+            la, ha, fla, fha = lo[act], hi[act], flo[act], fhi[act]
+            both = np.isfinite(fla) & np.isfinite(fha)
+            rf = ha - fha * (ha - la) / (fha - fla)
+        rf = np.where(np.isfinite(rf) & (rf > la) & (rf < ha), rf, 0.5 * (la + ha))
+        if it >= 6 and it % 3 == 0:
+            rf = 0.5 * (la + ha)
+            bad = np.ones(act.size, dtype=bool)
+        else:
+            bad = ~((new > la) & (new < ha))            # NaN is bad too
+        new = np.where(both & bad, rf, new)
+        # one side unknown: at most a factor 2, and inside the known end
+        up = np.where(np.isfinite(ha), 0.5 * (x + ha), 2.0 * x)
+        dn = np.where(np.isfinite(fla), 0.5 * (x + la), 0.5 * x)
+        new = np.where(~both, np.clip(np.where(np.isfinite(new), new,
+                                               np.where(f > 0, dn, up)), dn, up), new)
+        done |= (np.abs(new - x) <= 4 * _EPS * x) & (tk <= tol)
+        keep = ~done
+        tk = np.full(keep.sum(), tol)
+        xp, fp = x[keep], f[keep]
+        act, x = act[keep], new[keep]
+        if not act.size:
+            break
+    return L, res
+
+
+def equilibrium_under_load(pair, th, load, opts):
+    """The equilibrium under a load at each angle th (1-D, >= 0; options validated).
+
+    Returns the dict of solve._equilibrium (at each angle's L) with ``L``,
+    ``contraction``, ``E_load`` and ``held`` added, E_stretch and energy counted from
+    the untwisted pair under the same load (see :func:`model.solve`); the contact
+    mask; theta_c (rad).
+    """
+    from .solve import _straight_energy
+    radius = opts["radius"]
+    n = th.size
+    L_u = untwisted_length(pair, load)
+    lam_u = L_u / pair.L0
+    thc = theta_c_under_load(pair, load, **opts)
+    Lc = contact_length(pair, th, radius=radius)
+    # before contact where the straight filaments' equilibrium lies above L_c(theta),
+    # i.e. their axial force at L_c is below the load (it increases with L)
+    finite = np.isfinite(Lc) & (Lc > 0)
+    straight = Lc == 0
+    ifin = np.flatnonzero(finite)
+    if ifin.size:
+        Fc = _axial(pair, th[ifin], Lc[ifin], False, opts)["axial_force"]
+        straight[ifin] = Fc < load
+    # stiffness estimate for the first step: two filaments of tension T = load at
+    # the inclination cos = L/(lambda L0) of a segment of length lambda L0
+    kT = _tension_unit(pair) * (1.0 + 2.0 / lam_u ** 3)
+
+    def stiffness(Lp, c):
+        lam = np.sqrt(Lp * Lp + c * c) / pair.L0
+        cs = Lp / (lam * pair.L0)
+        return kT * cs * cs / pair.L0 + load * c * c / (lam * pair.L0) ** 3
+
+    L = np.empty(n)
+    held = np.zeros(n, dtype=bool)
+    parts = []
+    # --- straight ------------------------------------------------------------
+    ib = np.flatnonzero(straight)
+    if ib.size:
+        t = th[ib]
+        c = pair.W * np.sin(0.5 * t)
+        # predictor: inextensible at lambda_u (eq. lambda1), above L_c
+        Lp = np.sqrt(np.maximum((lam_u * pair.L0) ** 2 - c * c, (0.1 * L_u) ** 2))
+        Lp = np.maximum(Lp, Lc[ib] * (1.0 + 1e-9))
+        Lb, rb = _root_L(lambda idx, x, prev, tk: _axial(pair, t[idx], x, False, opts), Lp,
+                         np.full(ib.size, np.inf), np.full(ib.size, np.inf),
+                         stiffness(Lp, c), load, opts["tol"])
+        L[ib] = Lb
+        parts.append((ib, rb))
+    # --- in contact: helix, or held at L_c -------------------------------------
+    ia = np.flatnonzero(~straight)
+    if ia.size:
+        t = th[ia]
+        Lmax = Lc[ia] * (1.0 - _BELOW)
+        fmax = np.full(ia.size, np.inf)
+        fin = np.flatnonzero(np.isfinite(Lmax))
+        if fin.size:
+            # the helix branch's axial force at contact: below the load, held there
+            fmax[fin] = _axial(pair, t[fin], Lmax[fin], True, opts)["axial_force"] - load
+        pinned = fmax < 0
+        ih = ia[pinned]
+        R_u = pair.R0 / math.sqrt(lam_u)
+        s_u = math.sqrt(max(pair.W ** 2 - 4 * R_u ** 2, 0.0))
+        th_u = 2.0 * math.atan2(s_u, 2 * R_u)
+        free = ~pinned
+        if free.any():
+            tf = t[free]
+            Lp, c = _helix_predictor(pair, tf, load, lam_u)
+            Lp = np.minimum(Lp, Lmax[free])
+            # the first evaluation searches l_B globally (full grid); the next ones
+            # follow the basin it found (docs/model_load.md: what that guarantees)
+            La, ra = _root_L(lambda idx, x, prev, tk: _axial(
+                pair, tf[idx], x, True, opts, near=None if prev is None else prev["l_B"],
+                tol=tk), Lp,
+                             Lmax[free], fmax[free], stiffness(Lp, c), load,
+                             opts["tol"])
+            L[ia[free]] = La
+            parts.append((ia[free], ra))
+        if ih.size:
+            held[ih] = True
+            L[ih] = Lc[ih]
+            rh = _axial(pair, th[ih], Lc[ih], False, opts)
+            # the torque along L = L_c(theta): complex step through the closed form
+            tc = th[ih] + 1j * _H
+            Lcc = contact_length(pair, tc, radius=radius)
+            Pc = _straight_energy(PairAt(pair, Lcc), tc, opts) - load * Lcc
+            rh["torque"] = np.imag(Pc) / _H
+            rh["axial_force"] = np.full(ih.size, load)
+            parts.append((ih, rh))
+    if radius == "frozen" and np.any(PairAt(pair, L).gap0 < 0):
+        i = int(np.argmax(PairAt(pair, L).gap0 < 0))
+        raise ModelError(
+            f"radius = 'frozen' with load = {load!r} N: at theta = {th[i]!r} rad the "
+            f"clamps come to L = {L[i]!r} m, where the frozen radius R0/sqrt(L/L0) "
+            "exceeds W/2 (the filaments would overlap): expected radius='consistent' "
+            "for a contraction this large")
+    out = {}
+    for idx, r in parts:
+        for k_, v in r.items():
+            out.setdefault(k_, np.zeros(n))[idx] = v
+    # energies counted from the untwisted pair under the same load
+    lam = out["stretch"]
+    out["E_stretch"] = stretch_energy(PairAt(pair, np.full(n, L_u)), lam, lam - lam_u)
+    out["contraction"] = L_u - L
+    out["E_load"] = load * out["contraction"]
+    out["energy"] = (out["E_twist"] + out["E_stretch"] + out["E_bend"] + out["E_contact"]
+                     + out["E_load"])
+    out["L"] = L
+    out["held"] = held
+    return out, ~straight, thc
