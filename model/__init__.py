@@ -12,6 +12,7 @@ Phys. Rev. E 109, 025003 (2024). Pure numpy/scipy, no I/O. Installed as
 """
 
 from .params import FilamentPair, ModelError, ModelWarning
+from .bundle import FilamentBundle, straight_gap, straight_contact_angle, helix_gap
 from .kinematics import theta_c, contact_angle, stretch_before_contact, helix_state
 from .energy import (TERMS, twist_energy, stretch_energy, bend_energy, contact_energy)
 from .solve import Solution, solve, energy_fractions, energy_at
@@ -20,7 +21,8 @@ from .control import (TorqueRoots, Hysteresis, invert_torque, hysteresis,
                       energy_from_torque)
 from .material import nominal_stress, fit_shear_modulus
 
-__all__ = ["ModelError", "ModelWarning", "FilamentPair", "theta_c", "contact_angle",
+__all__ = ["ModelError", "ModelWarning", "FilamentPair", "FilamentBundle", "straight_gap",
+           "straight_contact_angle", "helix_gap", "theta_c", "contact_angle",
            "solve", "Solution", "energy_fractions", "energy_at", "stretch_before_contact", "helix_state",
            "hookean", "TorqueRoots", "Hysteresis", "invert_torque", "hysteresis",
            "energy_from_torque", "nominal_stress", "fit_shear_modulus", "TERMS",

@@ -18,6 +18,7 @@ from scipy.integrate import cumulative_trapezoid
 from scipy.optimize import brentq, minimize_scalar
 
 from .kinematics import theta_c as _theta_c
+from .bundle import FilamentBundle
 from .params import FilamentPair, ModelError
 from .solve import _solve as solve  # no degrees check: these scans are the model's
 
@@ -85,7 +86,7 @@ def _opts(radius, bending_filaments, terms, load=None):
 
 def _contact_angle(pair, opts):
     """theta_c at fixed distance, or where the filaments first touch under the load."""
-    if opts["load"] is None:
+    if opts["load"] is None and isinstance(pair, FilamentPair):
         return _theta_c(pair, radius=opts["radius"])
     return float(solve(pair, np.array([0.0]), **opts).theta_c)
 
@@ -99,8 +100,9 @@ def _E(pair, theta, opts):
 
 
 def _check_pair(pair):
-    if not isinstance(pair, FilamentPair):
-        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair")
+    if not isinstance(pair, (FilamentPair, FilamentBundle)):
+        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair or "
+                         "model.FilamentBundle")
 
 
 def _right_of(thc):

@@ -611,7 +611,8 @@ def _near_nodes(near):
                     axis=1)
 
 
-def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=None):
+def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=None,
+                    weights=None):
     """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th after contact.
 
     Parameters
@@ -635,8 +636,16 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
     l_B : (n,) ndarray
     s : (n,) ndarray or None, m, the fixed-point root L Dw at (th, l_B) (None when
         frozen)
+
+    ``weights`` (w_twist, w_bend_contact), optional: factors on the twist and on the
+    bend and contact coefficients (the ring bundle's energy on its equivalent pair:
+    model.bundle).
     """
     k = _Const(pair, radius, terms, nb)
+    if weights is not None:
+        k.kt *= weights[0]
+        k.kb = k.kb * weights[1]
+        k.kc = k.kc * weights[1]
     if near is not None:
         near = np.asarray(near, dtype=float)
         local = (near > 1e-6) & (near < 1.0 - 1e-6)
@@ -649,7 +658,7 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
                     l_, s_ = minimise_bundle(_take_pair(pair, idx), th[idx], radius,
                                              terms, nb, tol[idx] if np.ndim(tol) else tol,
                                              dense=dense, near=None if
-                                             nr is None else nr[idx])
+                                             nr is None else nr[idx], weights=weights)
                     lb[idx] = l_
                     if s is not None:
                         s[idx] = s_
@@ -769,7 +778,7 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
         io = np.flatnonzero(odd)
         l_, s_ = minimise_bundle(_take_pair(pair, io), th[io], radius, terms, nb,
                                  tol[io] if np.ndim(tol) else tol,
-                                 dense=dense)
+                                 dense=dense, weights=weights)
         lb[io] = l_
         if s_cur is not None:
             s_cur[io] = s_

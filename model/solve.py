@@ -17,6 +17,7 @@ from .energy import (bend_energy, check_terms, contact_energy, stretch_energy,
 from .kinematics import (_solve_s, check_radius, helix_state, stretch_before_contact,
                          theta_c as _theta_c)
 from .minimise import minimise_bundle
+from .bundle import FilamentBundle
 from .params import FilamentPair, ModelError, ModelWarning
 
 __all__ = ["Solution", "solve", "energy_fractions", "energy_at", "DEGREES_SUSPECT_RAD"]
@@ -70,6 +71,10 @@ class Solution:
         load * contraction (0 at fixed distance); ``energy`` includes it
     held : ndarray of bool or None, under a load: the clamp held at the contact
         distance, the filaments touching at one point (None at fixed distance)
+    helix_radius : ndarray or None, m, a ring bundle of n >= 3 filaments: the radius
+        r = R/sin(pi/n) of the helices (0 before contact); R is then the filaments'
+        radius and ``pair`` the FilamentBundle (None for a pair, whose helix radius
+        is R)
 
     Under a load, ``energy`` is the potential Pi = E_el - load L counted from the
     untwisted pair under the same load, so that ``torque`` = d energy/d theta as at
@@ -102,6 +107,7 @@ class Solution:
     contraction: np.ndarray | None = None
     E_load: np.ndarray | None = None
     held: np.ndarray | None = None
+    helix_radius: np.ndarray | None = None
 
     def provenance(self):
         """How the solution was obtained, as a dict of strings (for file headers)."""
@@ -144,6 +150,13 @@ def _straight_energy(pair, theta, opts):
     E = sum(_components(pair, theta, lam, dlam, None, None, terms,
                         opts["bending_filaments"]))
     return E + (_prestretch_energy(pair) if "stretch" in terms else 0.0)
+
+
+def _scaled(comps, scale):
+    """sum of the components (E_t, E_s, E_b, E_c) weighted by scale = (a_twist,
+    a_stretch, a_bend_contact): a ring bundle's energy from its equivalent pair."""
+    return (scale[0] * comps[0] + scale[1] * comps[1]
+            + scale[2] * (comps[2] + comps[3]))
 
 
 def _components(pair, theta, lam, dlam, Dq, B, terms, nb):
@@ -192,15 +205,16 @@ def _s_at(pair, th, lb, radius, s0=None):
     return _solve_s(pair, th, lb, s0=s0)
 
 
-def _minimise(pair, th, radius, terms, nb, tol=1e-14, near=None):
+def _minimise(pair, th, radius, terms, nb, tol=1e-14, near=None, scale=None):
     """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th (after contact),
     and the fixed-point root there (None when frozen): see :mod:`model.minimise`."""
+    weights = None if scale is None else (scale[0] / scale[1], scale[2] / scale[1])
     return minimise_bundle(pair, th, radius, terms, nb, tol, dense=lambda t, lo, hi, idx:
                            _dense_minimise(_take(pair, idx), t, lo, hi, radius, terms,
-                                           nb), near=near)
+                                           nb, scale=scale), near=near, weights=weights)
 
 
-def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
+def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65, scale=None):
     """Nested dense grids (m points, ``levels`` times) on [lo, hi]: a fallback."""
     if not isinstance(pair, FilamentPair):
         pair = pair.column()                 # one L per angle: broadcast along rows
@@ -209,7 +223,13 @@ def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
         LG = lo[:, None] + (hi - lo)[:, None] * t[None, :]
         TH = np.repeat(th[:, None], m, axis=1)
         s = _s_at(pair, TH, LG, radius)
-        E = energy_at(pair, TH, LG, radius=radius, terms=terms, bending_filaments=nb, s=s)
+        if scale is None:
+            E = energy_at(pair, TH, LG, radius=radius, terms=terms, bending_filaments=nb,
+                          s=s)
+        else:
+            st = helix_state(pair, TH, LG, radius=radius, s=s)
+            E = _scaled(_components(pair, TH, st.lam, st.dlam, st.Dq, st.B, terms, nb),
+                        scale)
         j = np.argmin(E, axis=1)
         r = np.arange(th.size)
         new_lo = LG[r, np.maximum(j - 1, 0)]
@@ -219,13 +239,16 @@ def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
     return best
 
 
-def solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
+def solve(system, theta, *, load=None, radius="consistent", bending_filaments=2,
           terms=("twist", "stretch", "bend", "contact"), tol=1e-14):
-    """Equilibrium of the twisted pair at each twist angle.
+    """Equilibrium of the twisted pair (or ring bundle) at each twist angle.
 
     Parameters
     ----------
-    pair : FilamentPair
+    system : FilamentPair or FilamentBundle
+        The filaments and clamps. A bundle of n = 2 is solved as its pair (the same
+        Solution); n = 3 to 6 as its equivalent pair of radius R0/sin(pi/n), the
+        helices' plane-section contact condition (docs/ring_bundles.md).
     theta : array_like of float, rad, any shape
         Twist angles; negative angles give the mirror image (same energy, opposite
         torque).
@@ -308,7 +331,7 @@ def solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
     axial force is exact the same way: dE/dL at fixed theta, partial at the minimising
     l_B, by complex step in L (with the pre-stretch energy, which E_tot leaves out).
     """
-    return _solve(pair, theta, load=load, radius=radius,
+    return _solve(system, theta, load=load, radius=radius,
                   bending_filaments=bending_filaments, terms=terms, tol=tol,
                   check_degrees=True)
 
@@ -317,8 +340,19 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
            terms=("twist", "stretch", "bend", "contact"), tol=1e-14, check_degrees=False):
     """:func:`solve`, with the degrees check optional: the model's own scans
     (:mod:`model.control` brackets roots up to 1000 turns) are not a user's angles."""
+    bundle = None
+    if isinstance(pair, FilamentBundle):
+        if pair.n == 2:
+            pair = pair.pair                 # the same numbers: the pair's solution
+        else:
+            bundle, pair = pair, pair.equivalent_pair
+            if load is not None:
+                raise ModelError(f"load = {load!r} N with a bundle of n = {bundle.n}: "
+                                 "expected load=None (the prescribed load is "
+                                 "implemented for pairs only)")
     if not isinstance(pair, FilamentPair):
-        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair")
+        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair or "
+                         "model.FilamentBundle")
     check_radius(radius)
     terms = check_terms(terms)
     if bending_filaments not in (1, 2) or isinstance(bending_filaments, bool):
@@ -359,9 +393,16 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
     else:
         thc = _theta_c(pair, radius=radius)
         contact = (th > thc) | (thc == 0.0)
-        out = _equilibrium(pair, th, contact, radius, terms, nb, tol)
+        out = _equilibrium(pair, th, contact, radius, terms, nb, tol,
+                           scale=None if bundle is None else bundle.scale())
         L = np.full(th.size, pair.L)
         extra = {"E_load": np.zeros(shape)}
+        if bundle is not None:
+            # the equivalent pair's radius is the helices' r = R/sin(pi/n)
+            r = out["R"]
+            out["R"] = r * bundle.sigma
+            extra["helix_radius"] = np.where(contact, r, 0.0).reshape(shape)
+            pair = bundle
     out["torque"] = out["torque"] * sign
     arrays = {k: v.reshape(shape) for k, v in out.items()}
     return Solution(theta=theta_in, L_B=arrays["l_B"] * L.reshape(shape),
@@ -370,7 +411,7 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
                     terms=terms, bending_filaments=nb, pair=pair, **arrays, **extra)
 
 
-def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None):
+def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=None):
     """The equilibrium at each angle, as a dict of (n,) arrays (the fields of
     :class:`Solution` but theta, L_B, L, contact): straight filaments where
     ``contact`` is False, the minimised helix where it is True.
@@ -379,8 +420,16 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None):
     clamp distance per angle of the 1-D array ``th`` (>= 0); options validated.
     ``near`` (per angle, optional): minimisers at nearby clamp distances, from which
     the helix's minimisation starts (see :func:`model.minimise.minimise_bundle`);
-    ``tol`` may be per angle too.
+    ``tol`` may be per angle too. ``scale`` (a_twist, a_stretch, a_bend_contact):
+    the components are those of ``pair`` times these factors (model.bundle: a ring
+    bundle on its equivalent pair); None: the pair itself.
     """
+    if scale is None:
+        comb, sc = sum, (1.0, 1.0, 1.0, 1.0)
+    else:
+        def comb(c):
+            return _scaled(c, scale)
+        sc = (scale[0], scale[1], scale[2], scale[2])
     n = th.size
     out = {k: np.zeros(n) for k in ("energy", "torque", "E_twist", "E_stretch",
                                     "E_bend", "E_contact", "l_B", "stretch", "R",
@@ -395,18 +444,18 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None):
         pair_ = pair
         pair = _take(pair_, ib)
         cp = _ComplexL(pair, _H)
-        E0c = _prestretch_energy(cp) if "stretch" in terms else 0.0
+        E0c = _prestretch_energy(cp) * sc[1] if "stretch" in terms else 0.0
         lam, dlam = stretch_before_contact(pair, t)
         comps = _components(pair, t, lam, dlam, None, None, terms, nb)
         tc = t + 1j * _H
         lamc, dlamc = stretch_before_contact(pair, tc)
-        Mc = sum(_components(pair, tc, lamc, dlamc, None, None, terms, nb))
+        Mc = comb(_components(pair, tc, lamc, dlamc, None, None, terms, nb))
         out["torque"][ib] = np.imag(Mc) / _H
         lamc, dlamc = stretch_before_contact(cp, t + 0j)
-        Fc = sum(_components(cp, t + 0j, lamc, dlamc, None, None, terms, nb)) + E0c
+        Fc = comb(_components(cp, t + 0j, lamc, dlamc, None, None, terms, nb)) + E0c
         out["axial_force"][ib] = np.imag(Fc) / _H
-        for name, E in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps):
-            out[name][ib] = E
+        for name, E, a in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps, sc):
+            out[name][ib] = E if scale is None else a * E
         out["stretch"][ib] = lam
         out["R"][ib] = pair.R0 / np.sqrt(lam if radius == "consistent" else pair.lambda0)
         pair = pair_
@@ -421,30 +470,39 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None):
         pz = _take(pair, iz)
         tiny = np.full(iz.size, 1e-9)
         out["l_B"][iz] = 1.0 if radius == "frozen" else _minimise(pz, tiny, radius,
-                                                                  terms, nb)[0]
+                                                                  terms, nb,
+                                                                  scale=scale)[0]
         out["stretch"][iz] = pz.lambda0
         out["R"][iz] = pz.R0 / np.sqrt(pz.lambda0)
         cp = _ComplexL(pz, _H)
-        out["axial_force"][iz] = np.imag(_prestretch_energy(cp)) / _H if "stretch" in \
-            terms else 0.0
+        out["axial_force"][iz] = np.imag(_prestretch_energy(cp)) * sc[1] / _H if \
+            "stretch" in terms else 0.0
     ia = np.flatnonzero(contact & ~zero)
     if ia.size:
         t = th[ia]
         pair = _take(pair, ia)
         cp = _ComplexL(pair, _H)
-        E0c = _prestretch_energy(cp) if "stretch" in terms else 0.0
+        E0c = _prestretch_energy(cp) * sc[1] if "stretch" in terms else 0.0
         lb, s = _minimise(pair, t, radius, terms, nb, tol[ia] if np.ndim(tol) else tol,
-                          near=None if near is None else near[ia])
+                          near=None if near is None else near[ia], scale=scale)
         st = helix_state(pair, t, lb, radius=radius, s=s)
         comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
-        Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,
-                       bending_filaments=nb, s=s)
+        if scale is None:
+            Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,
+                           bending_filaments=nb, s=s)
+            Fc = energy_at(cp, t + 0j, lb, radius=radius, terms=terms,
+                           bending_filaments=nb, s=s) + E0c
+        else:
+            tc = t + 1j * _H
+            sc_ = helix_state(pair, tc, lb, radius=radius, s=s)
+            Ec = comb(_components(pair, tc, sc_.lam, sc_.dlam, sc_.Dq, sc_.B, terms, nb))
+            sc_ = helix_state(cp, t + 0j, lb, radius=radius, s=s)
+            Fc = comb(_components(cp, t + 0j, sc_.lam, sc_.dlam, sc_.Dq, sc_.B, terms,
+                                  nb)) + E0c
         out["torque"][ia] = np.imag(Ec) / _H
-        Fc = energy_at(cp, t + 0j, lb, radius=radius, terms=terms,
-                       bending_filaments=nb, s=s) + E0c
         out["axial_force"][ia] = np.imag(Fc) / _H
-        for name, E in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps):
-            out[name][ia] = E
+        for name, E, a in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps, sc):
+            out[name][ia] = E if scale is None else a * E
         out["l_B"][ia] = lb
         out["stretch"][ia] = st.lam
         out["R"][ia] = st.R

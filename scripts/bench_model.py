@@ -39,6 +39,7 @@ Usage::
     python scripts/bench_model.py --quick    # 1801 angles only
     python scripts/bench_model.py --quick --against main   # and the main branch's solve
     python scripts/bench_model.py --load-only  # the load mode against fixed distance
+    python scripts/bench_model.py --bundles    # ring bundles: the contact conditions
 """
 
 from __future__ import annotations
@@ -142,11 +143,40 @@ def print_load(load, rows):
     print("*: fixed-distance solves at the load mode's L(theta), 7 angles")
 
 
+def print_bundles():
+    """The ring bundles' two contact conditions on the paper's set-up: the straight
+    filaments' exact contact against the plane-section theta_c, and the exact gap of
+    the plane-section helices (docs/ring_bundles.md)."""
+    from scipy.optimize import brentq
+    theta = np.radians([360.0, 900.0, 1800.0])
+    print("ring bundles, paper set-up; helices at 1, 2.5, 5 turns: beta, exact gap/2R - 1,"
+          " r for exact contact/r - 1")
+    for n in range(2, 7):
+        b = model.FilamentBundle(n=n, R0=PAPER.R0, L0=PAPER.L0, L=PAPER.L, W=PAPER.W,
+                                 mu=PAPER.mu)
+        sol = model.solve(b, theta)
+        cells = []
+        for i, t in enumerate(theta):
+            R = sol.R[i]
+            r = R if n == 2 else sol.helix_radius[i]
+            k = (t - 2 * math.atan2(math.sqrt(b.W ** 2 - 4 * r * r), 2 * r)) / sol.L_B[i]
+            r_ex = brentq(lambda x: model.helix_gap(x, k, n) - 2 * R, r * (1 - 1e-6),
+                          1.5 * r, xtol=1e-16)
+            cells.append(f"{math.degrees(math.atan(r * k)):5.1f} deg "
+                         f"{model.helix_gap(r, k, n) / (2 * R) - 1:+.2e} "
+                         f"{r_ex / r - 1:+.2e}")
+        tc, ts = math.degrees(sol.theta_c), math.degrees(model.straight_contact_angle(b))
+        print(f"n = {n}: theta_c {tc:.3f} deg, straight contact {ts:.3f} deg "
+              f"(diff {tc - ts:.3f}); " + "; ".join(cells))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="1801 angles only")
     ap.add_argument("--load-only", action="store_true",
                     help="only the prescribed-load mode against fixed distance")
+    ap.add_argument("--bundles", action="store_true",
+                    help="only the ring bundles' contact conditions")
     ap.add_argument("--ref-points", type=int, default=25,
                     help="angles checked against the mpmath reference (default 25)")
     ap.add_argument("--against", metavar="REV",
@@ -155,6 +185,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.load_only:
         print_load(*load_rows())
+        return
+    if args.bundles:
+        print_bundles()
         return
     old_solve = solver_at(args.against) if args.against else None
     rows, versus = [], []
