@@ -37,6 +37,7 @@ import math
 import numbers
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
 from .params import FilamentPair, ModelError, PairAt
@@ -229,13 +230,71 @@ def _helix_predictor(pair, th, load, lam_u):
     return L, c
 
 
-def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60):
+#: Angles above which the helix branch is first solved on every SUBSAMPLE-th one,
+#: whose L(theta) interpolated then starts the others
+_MANY, _SUBSAMPLE = 64, 8
+
+
+def _helix_roots(pair, th, Lp, Lmax, fmax, k_est, load, opts):
+    """The helix branch's roots L(theta) at the angles th (1-D), from predictor Lp.
+
+    The first evaluation searches l_B globally (the full grid); the next ones follow
+    the basin it found (docs/model_load.md: what that guarantees). With many angles,
+    every _SUBSAMPLE-th one (in order of theta) is solved first and a cubic spline
+    of its L(theta) starts the others, whose residual is then far smaller than the
+    closed-form predictor's: fewer steps.
+    """
+    def solve_at(sel, start, tol_first=1e-6):
+        ts = th[sel]
+        return _root_L(lambda idx, x, prev, tk: _axial(
+            pair, ts[idx], x, True, opts, near=None if prev is None else _near(prev),
+            tol=tk), start, Lmax[sel], fmax[sel], k_est[sel], load, opts["tol"],
+            tol_first=tol_first)
+
+    n = th.size
+    if n <= _MANY:
+        return solve_at(np.arange(n), Lp)
+    order = np.argsort(th, kind="stable")
+    first = order[::_SUBSAMPLE]
+    if first[-1] != order[-1]:
+        first = np.append(first, order[-1])
+    # distinct angles only (a spline needs increasing abscissae)
+    first = first[np.concatenate([[True], np.diff(th[first]) > 0])]
+    L1, r1 = solve_at(first, Lp[first])
+    rest = np.setdiff1d(np.arange(n), first)
+    L = np.empty(n)
+    L[first] = L1
+    res = {k: np.empty(n) for k in r1}
+    for k, v in r1.items():
+        res[k][first] = v
+    if rest.size:
+        start = CubicSpline(th[first], L1)(th[rest]) if first.size >= 4 else Lp[rest]
+        start = np.where(np.isfinite(start) & (start > 0), start, Lp[rest])
+        start = np.minimum(start, Lmax[rest])
+        # (a start this close needs l_B exact from the first evaluation on)
+        L2, r2 = solve_at(rest, start, tol_first=0.0)
+        L[rest] = L2
+        for k, v in r2.items():
+            res[k][rest] = v
+    return L, res
+
+
+def _near(prev):
+    """The local search's (centre, half-width) from the root iteration's prediction;
+    the default half-width where the prediction is not known yet."""
+    c = np.clip(prev["near"], 0.0, 1.0)
+    d = np.minimum(c, 1.0 - c)
+    w = np.where(np.isfinite(prev["width"]), np.maximum(prev["width"], 1e-3 * d), 1e-2 * d)
+    return c, w
+
+
+def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
     """Per-angle root of F(idx, L) = load, F increasing in L, L in (0, hi).
 
     ``F(idx, L, prev, tol)`` evaluates the angles idx at L; ``prev`` is the previous
     evaluation's dict at those angles (None the first time), ``tol`` the tolerance
-    of l_B per angle: 1e-6 for the first evaluation (from the predictor, far from
-    the root), ``tol`` for the others, and an angle stops only on an evaluation at
+    of l_B per angle: ``tol_first`` for the first evaluation (from a predictor far
+    from the root), ``tol`` for the others, and an angle stops only on an evaluation at
     the full ``tol``. (A loose tolerance at later steps, tied to the residual, made
     the iteration stall on stiff filaments, where F depends strongly on l_B.)
     Secant from the predictor ``L_a`` (first step Newton with the stiffness estimate
@@ -257,9 +316,21 @@ def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60):
     xp = fp = None
     res = None
     act = np.arange(n)
-    tk = np.full(n, max(tol, 1e-6))
+    tk = np.full(n, max(tol, tol_first))
+    lb_rate = np.full(n, np.nan)                 # d l_B / d L from the last two steps
     for it in range(maxiter):
-        ev = F(act, x, None if res is None else {k: v[act] for k, v in res.items()}, tk)
+        if res is None:
+            prev = None
+        else:
+            prev = {k: v[act] for k, v in res.items()}
+            # where l_B is expected: the last one moved along its rate of change
+            dl = lb_rate[act] * (x - L[act])
+            prev["near"] = prev["l_B"] + np.where(np.isfinite(dl), dl, 0.0)
+            prev["width"] = np.where(np.isfinite(dl), 4.0 * np.abs(dl), np.nan)
+        ev = F(act, x, prev, tk)
+        if res is not None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lb_rate[act] = (ev["l_B"] - res["l_B"][act]) / (x - L[act])
         f = ev["axial_force"] - load
         if res is None:
             res = {k: v.copy() for k, v in ev.items()}
@@ -371,13 +442,8 @@ def equilibrium_under_load(pair, th, load, opts):
             tf = t[free]
             Lp, c = _helix_predictor(pair, tf, load, lam_u)
             Lp = np.minimum(Lp, Lmax[free])
-            # the first evaluation searches l_B globally (full grid); the next ones
-            # follow the basin it found (docs/model_load.md: what that guarantees)
-            La, ra = _root_L(lambda idx, x, prev, tk: _axial(
-                pair, tf[idx], x, True, opts, near=None if prev is None else prev["l_B"],
-                tol=tk), Lp,
-                             Lmax[free], fmax[free], stiffness(Lp, c), load,
-                             opts["tol"])
+            La, ra = _helix_roots(pair, tf, Lp, Lmax[free], fmax[free],
+                                  stiffness(Lp, c), load, opts)
             L[ia[free]] = La
             parts.append((ia[free], ra))
         if ih.size:

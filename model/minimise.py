@@ -602,11 +602,12 @@ def _grid(k, th, LG):
     return best, E_ends, E_nb, s_at
 
 
-def _near_nodes(near):
+def _near_nodes(near, h=None):
     """Five nodes per angle for a search that starts from a known minimiser ``near``
-    (0 < near < 1): both bounds and near - h, near, near + h, h = 1e-2 min(near,
-    1 - near)."""
-    h = 1e-2 * np.minimum(near, 1.0 - near)
+    (0 < near < 1): both bounds and near - h, near, near + h; h defaults to
+    1e-2 min(near, 1 - near) and is kept within [1e-12, 0.5] times that distance."""
+    d = np.minimum(near, 1.0 - near)
+    h = 1e-2 * d if h is None else np.clip(h, 1e-12 * d, 0.5 * d)
     return np.stack([np.zeros_like(near), near - h, near, near + h, np.ones_like(near)],
                     axis=1)
 
@@ -624,10 +625,11 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
         from the nearer bound)
     dense : callable, the fallback search dense(th, lo, hi, idx) -> l_B of a grid
         cell holding a second extremum (idx: the angles' indices in th)
-    near : (n,) ndarray, optional
+    near : (n,) ndarray or a tuple of two, optional
         A minimiser at nearby parameters (the previous clamp distance of the
-        prescribed-load iteration): the grid is then the bounds and three nodes
-        around it (:func:`_near_nodes`) instead of GRID uniform ones, so the search
+        prescribed-load iteration), or (centre, half-width) of the expected one:
+        the grid is then the bounds and three nodes around it (:func:`_near_nodes`)
+        instead of GRID uniform ones, so the search
         follows that basin and does not look for others. Angles where near is on
         a bound, or where the local bracket fails, take the full search.
 
@@ -646,6 +648,9 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
         k.kt *= weights[0]
         k.kb = k.kb * weights[1]
         k.kc = k.kc * weights[1]
+    near_h = None
+    if isinstance(near, tuple):
+        near, near_h = (np.asarray(v, dtype=float) for v in near)
     if near is not None:
         near = np.asarray(near, dtype=float)
         local = (near > 1e-6) & (near < 1.0 - 1e-6)
@@ -658,12 +663,14 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
                     l_, s_ = minimise_bundle(_take_pair(pair, idx), th[idx], radius,
                                              terms, nb, tol[idx] if np.ndim(tol) else tol,
                                              dense=dense, near=None if
-                                             nr is None else nr[idx], weights=weights)
+                                             nr is None else (nr[idx] if near_h is None
+                                                              else (nr[idx], near_h[idx])),
+                                             weights=weights)
                     lb[idx] = l_
                     if s is not None:
                         s[idx] = s_
             return lb, s
-        LG = _near_nodes(near)
+        LG = _near_nodes(near, near_h)
         kb, E_ends, E_nb3, s_at5 = _grid(k, th, LG)
         r = np.arange(th.size)
         N = LG.shape[1]

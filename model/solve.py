@@ -484,7 +484,9 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
         cp = _ComplexL(pair, _H)
         E0c = _prestretch_energy(cp) * sc[1] if "stretch" in terms else 0.0
         lb, s = _minimise(pair, t, radius, terms, nb, tol[ia] if np.ndim(tol) else tol,
-                          near=None if near is None else near[ia], scale=scale)
+                          near=None if near is None else (
+                              tuple(v[ia] for v in near) if isinstance(near, tuple)
+                              else near[ia]), scale=scale)
         st = helix_state(pair, t, lb, radius=radius, s=s)
         comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
         if scale is None:
