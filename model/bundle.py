@@ -234,10 +234,3 @@ def helix_gap(r, k, n):
     res = minimize_scalar(d2, bounds=(-span, span), method="bounded",
                           options={"xatol": 1e-15 * max(span, r)})
     return math.sqrt(min(res.fun, d2(0.0)))
-
-
-def check_system(system):
-    """A FilamentPair, or a FilamentBundle with n = 2 as its pair; None for n >= 3."""
-    if isinstance(system, FilamentBundle) and system.n == 2:
-        return system.pair
-    return system

@@ -35,12 +35,13 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
-from .params import FilamentPair, ModelError, PairAt
+from .params import ModelError, ModelWarning, PairAt
 from .energy import stretch_energy
 
 __all__ = ["check_load", "untwisted_length", "contact_length", "theta_c_under_load",
@@ -434,9 +435,6 @@ def equilibrium_under_load(pair, th, load, opts):
             fmax[fin] = _axial(pair, t[fin], Lmax[fin], True, opts)["axial_force"] - load
         pinned = fmax < 0
         ih = ia[pinned]
-        R_u = pair.R0 / math.sqrt(lam_u)
-        s_u = math.sqrt(max(pair.W ** 2 - 4 * R_u ** 2, 0.0))
-        th_u = 2.0 * math.atan2(s_u, 2 * R_u)
         free = ~pinned
         if free.any():
             tf = t[free]
@@ -468,6 +466,15 @@ def equilibrium_under_load(pair, th, load, opts):
     for idx, r in parts:
         for k_, v in r.items():
             out.setdefault(k_, np.zeros(n))[idx] = v
+    miss = np.abs(out["axial_force"] / load - 1.0)
+    if np.any(~(miss <= 1e-9)):
+        i = int(np.argmax(np.where(np.isfinite(miss), miss, np.inf)))
+        warnings.warn(f"load = {load!r} N: at theta = {float(th[i])!r} rad the clamp "
+                      f"distance was not converged (axial force "
+                      f"{float(out['axial_force'][i])!r} N, "
+                      f"{miss[i]:.2g} off the load): filaments this stiff against the "
+                      "load make the axial force change by the whole load over a "
+                      "rounding-level change of L", ModelWarning, stacklevel=4)
     # energies counted from the untwisted pair under the same load
     lam = out["stretch"]
     out["E_stretch"] = stretch_energy(PairAt(pair, np.full(n, L_u)), lam, lam - lam_u)

@@ -529,10 +529,14 @@ def energy_fractions(solution):
     -------
     fractions : dict of str to ndarray
         ``"twist"``, ``"stretch"``, ``"bend"``, ``"contact"``: E_i / E_tot, arrays of
-        theta's shape; NaN where E_tot = 0 (theta = 0).
+        theta's shape; NaN where E_tot = 0 (theta = 0). Under a prescribed load also
+        ``"load"``, E_load / E_tot (the five then sum to 1).
     """
     E = solution.energy
     with np.errstate(invalid="ignore", divide="ignore"):
         inv = np.where(E != 0, 1.0 / np.where(E != 0, E, 1.0), np.nan)
-    return {"twist": solution.E_twist * inv, "stretch": solution.E_stretch * inv,
-            "bend": solution.E_bend * inv, "contact": solution.E_contact * inv}
+    out = {"twist": solution.E_twist * inv, "stretch": solution.E_stretch * inv,
+           "bend": solution.E_bend * inv, "contact": solution.E_contact * inv}
+    if solution.load is not None:
+        out["load"] = solution.E_load * inv
+    return out

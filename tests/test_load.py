@@ -130,6 +130,15 @@ def test_twisted_string_limit_of_inextensible_filaments_touching_from_the_start(
     assert np.abs(limit - L_ts).max() <= 1e-6 * L0
 
 
+def test_an_unconverged_clamp_distance_is_reported():
+    # 1e6 times the paper's mu: the axial force changes by the whole load over a
+    # rounding-level change of L, and the outer iteration does not converge
+    R0, L0 = 1.27e-3, 0.15
+    pair = model.FilamentPair(R0=R0, L0=L0, L=L0 * 1.001, W=2 * R0, mu=MU * 1e6)
+    with pytest.warns(model.ModelWarning, match="not converged"):
+        model.solve(pair, np.linspace(0.0, 40.0, 11), load=5.0, terms=("stretch",))
+
+
 def test_contact_under_load_the_clamp_is_held_while_the_torque_rises():
     load = tension(PAPER, PAPER.L)
     thc = model.solve(PAPER, [0.0], load=load).theta_c
@@ -235,3 +244,14 @@ def test_fixed_distance_solution_has_no_load_fields():
     assert sol.load is None and sol.contraction is None and sol.held is None
     assert np.all(sol.E_load == 0)
     np.testing.assert_array_equal(sol.L, PAPER.L)
+
+
+def test_energy_fractions_under_load_include_the_load_and_sum_to_one(paper_load):
+    radius, load, sol = paper_load
+    fr = model.energy_fractions(sol)
+    assert set(fr) == {"twist", "stretch", "bend", "contact", "load"}
+    np.testing.assert_allclose(sum(fr.values()), 1.0, rtol=1e-12)
+    assert set(model.energy_fractions(model.solve(PAPER, ANGLES))) == {
+        "twist", "stretch", "bend", "contact"}
+    # the provenance says which clamp
+    assert "prescribed load" in sol.provenance()["clamp"]
