@@ -111,14 +111,16 @@ class Solution:
 
     def provenance(self):
         """How the solution was obtained, as a dict of strings (for file headers)."""
-        return {"radius": self.radius, "terms": ",".join(self.terms),
-                "bending_filaments": str(self.bending_filaments),
-                "clamp": ("fixed distance" if self.load is None else
-                          f"prescribed load {self.load!r} N (distance free)"),
-                "torque": "exact: envelope theorem, complex-step dE/dtheta at the "
-                          "minimising l_B",
-                "axial_force": "exact: envelope theorem, complex-step dE/dL at the "
-                               "minimising l_B, pre-stretch tension included"}
+        out = {"radius": self.radius, "terms": ",".join(self.terms),
+               "bending_filaments": str(self.bending_filaments),
+               "torque": "exact: envelope theorem, complex-step dE/dtheta at the "
+                         "minimising l_B",
+               "axial_force": "exact: envelope theorem, complex-step dE/dL at the "
+                              "minimising l_B, pre-stretch tension included"}
+        if self.load is not None:
+            # (only under a load: fixed-distance headers stay as they were)
+            out["clamp"] = f"prescribed load {self.load!r} N (distance free)"
+        return out
 
 
 class _ComplexL:
