@@ -165,9 +165,24 @@ def print_bundles():
             cells.append(f"{math.degrees(math.atan(r * k)):5.1f} deg "
                          f"{model.helix_gap(r, k, n) / (2 * R) - 1:+.2e} "
                          f"{r_ex / r - 1:+.2e}")
-        tc, ts = math.degrees(sol.theta_c), math.degrees(model.straight_contact_angle(b))
+        te = model.straight_contact_angle(b)
+        tc, ts = math.degrees(sol.theta_c), math.degrees(te)
         print(f"n = {n}: theta_c {tc:.3f} deg, straight contact {ts:.3f} deg "
               f"(diff {tc - ts:.3f}); " + "; ".join(cells))
+        if n > 2:
+            # at the straight filaments' exact contact: the helix radius that would be
+            # born there, (W/2) cos(theta/2), and the exact helix condition's radius
+            # at the birth helix angle tan(beta) = Dw, against R/sin(pi/n)
+            lam = model.stretch_before_contact(b.equivalent_pair, np.array([te]))[0][0]
+            R = b.R0 / math.sqrt(lam)
+            r_pl = R / b.sigma
+            Dw = math.sqrt(b.W ** 2 - 4 * r_pl ** 2) / b.L
+            r_ex = brentq(lambda x: model.helix_gap(x, Dw / x, n) - 2 * R, r_pl,
+                          1.5 * r_pl, xtol=1e-16)
+            print(f"       at the straight contact: (W/2) cos(theta/2) / r_plane - 1 = "
+                  f"{0.5 * b.W * math.cos(te / 2) / r_pl - 1:.4f}, exact helix r at "
+                  f"beta = {math.degrees(math.atan(Dw)):.1f} deg / r_plane - 1 = "
+                  f"{r_ex / r_pl - 1:.4f}")
 
 
 def main(argv=None):
