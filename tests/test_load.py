@@ -114,7 +114,7 @@ def test_twisted_string_limit_of_inextensible_filaments_touching_from_the_start(
     # at fixed load makes the filaments inextensible (strain ~ load/mu): L must
     # tend to sqrt(L0^2 - (theta R0)^2), the error falling as 1/mu.
     R0, L0, load = 1.27e-3, 0.15, 5.0
-    theta = np.linspace(0.0, 40.0, 11)            # up to 6.4 turns, 20 % contraction
+    theta = np.linspace(0.0, 40.0, 11)            # up to 6.4 turns, 6 % contraction
     L_ts = np.sqrt(L0 ** 2 - (theta * R0) ** 2)
     L, err = {}, {}
     for fac in (1e3, 1e4):
