@@ -54,12 +54,14 @@ _H = 1e-30
 _BELOW = 1e-9
 
 
-def _tension_unit(pair):
-    """2 pi R0^2 mu, N: the two filaments' tension per unit of lambda - lambda^-2."""
-    return 2.0 * math.pi * pair.R0 ** 2 * pair.mu
+def _tension_unit(pair, scale=None):
+    """2 pi R0^2 mu, N: the two filaments' tension per unit of lambda - lambda^-2
+    (times the stretch weight a_stretch of a ring bundle on its equivalent pair:
+    n pi R0^2 mu for its n filaments)."""
+    return 2.0 * math.pi * pair.R0 ** 2 * pair.mu * (1.0 if scale is None else scale[1])
 
 
-def check_load(pair, load):
+def check_load(pair, load, scale=None):
     """Validate a ``load=`` option for this pair; return it as a float (N).
 
     The model's filaments are straight or helical under tension. A load <= 0 leaves
@@ -78,7 +80,7 @@ def check_load(pair, load):
             f"load = {load!r} N: expected a positive tension on the sliding clamp (at "
             "zero load the untwisted filaments are slack and under a negative one "
             "compressed: they buckle, which the model does not describe)")
-    lam_u = untwisted_length(pair, load) / pair.L0
+    lam_u = untwisted_length(pair, load, scale=scale) / pair.L0
     if pair.W * pair.W * lam_u < 4.0 * pair.R0 ** 2 * (1.0 - 16 * _EPS):
         d = 2.0 * pair.R0 / math.sqrt(lam_u)
         raise ModelError(
@@ -88,15 +90,16 @@ def check_load(pair, load):
     return load
 
 
-def untwisted_length(pair, load):
+def untwisted_length(pair, load, *, scale=None):
     """Clamp distance of the untwisted pair under a load, L_u = lambda_u L0, m.
 
     lambda_u solves 2 pi R0^2 mu (lambda - lambda^-2) = load (eq. sig_N, two
     filaments), written for a = lambda - 1 as a (3 + 3a + a^2) = tau (1 + a)^2,
     tau = load / (2 pi R0^2 mu), free of cancellation at small loads; Newton's
     method on the bracket [0, tau] (the polynomial is -tau at 0, tau (2 + tau) at tau).
+    ``scale``: a ring bundle's weights on its equivalent pair (model.bundle).
     """
-    tau = load / _tension_unit(pair)
+    tau = load / _tension_unit(pair, scale)
     lo, hi = 0.0, tau
     a = tau / 3.0 if tau < 1.0 else tau
     for _ in range(200):
@@ -160,12 +163,13 @@ def _axial(pair, th, L, contact, opts, near=None, tol=None):
     from .solve import _equilibrium
     return _equilibrium(PairAt(pair, L), th, np.broadcast_to(contact, th.shape).copy(),
                         opts["radius"], opts["terms"], opts["bending_filaments"],
-                        opts["tol"] if tol is None else tol, near=near)
+                        opts["tol"] if tol is None else tol, near=near,
+                        scale=opts.get("scale"))
 
 
 def theta_c_under_load(pair, load, *, radius="consistent",
                        terms=("twist", "stretch", "bend", "contact"), bending_filaments=2,
-                       tol=1e-14):
+                       tol=1e-14, scale=None):
     """Twist angle at which the filaments first touch under a prescribed load, rad.
 
     The root of F_straight(theta, L_c(theta)) = load: at theta_c the straight
@@ -173,7 +177,7 @@ def theta_c_under_load(pair, load, *, radius="consistent",
     (:func:`contact_length`). 0 when the untwisted filaments touch under the load.
     """
     opts = {"radius": radius, "terms": terms, "bending_filaments": bending_filaments,
-            "tol": tol}
+            "tol": tol, "scale": scale}
 
     def g(t):
         Lc = contact_length(pair, np.array([t]), radius=radius)
@@ -189,7 +193,7 @@ def theta_c_under_load(pair, load, *, radius="consistent",
     return brentq(g, 0.0, hi, xtol=1e-15, rtol=4 * _EPS)
 
 
-def _helix_predictor(pair, th, load, lam_u):
+def _helix_predictor(pair, th, load, lam_u, scale=None):
     """A first clamp distance after contact, and the helices' lateral length c, m.
 
     The closed forms after contact (eqs. LB and lambdaa: lambda L0 = sqrt(L^2 + c^2),
@@ -200,6 +204,10 @@ def _helix_predictor(pair, th, load, lam_u):
     slope are left out: the model's own iteration corrects for them.
     """
     q2 = (pair.R0 * th / pair.L0) ** 2
+    muV = pair.muV
+    if scale is not None:           # a ring bundle on its equivalent pair
+        q2 = q2 * scale[0] / scale[1]
+        muV = muV * scale[1]
     L0, W = pair.L0, pair.W
 
     def geo(lam):
@@ -211,7 +219,7 @@ def _helix_predictor(pair, th, load, lam_u):
         c = geo(lam)
         L = np.sqrt(np.maximum((L0 * lam) ** 2 - c * c, 0.0))
         g = 2.0 * lam - (2.0 + 0.5 * q2) / (lam * lam)
-        return pair.muV * g * L / (L0 * L0 * lam) - load
+        return muV * g * L / (L0 * L0 * lam) - load
 
     lo = np.full(th.shape, max(lam_u, 1.0) * (1.0 - 1e-3))
     lo = np.minimum(lo, np.maximum(geo(lo) / L0, 1e-3))
@@ -385,8 +393,9 @@ def equilibrium_under_load(pair, th, load, opts):
     """
     from .solve import _straight_energy
     radius = opts["radius"]
+    scale = opts.get("scale")
     n = th.size
-    L_u = untwisted_length(pair, load)
+    L_u = untwisted_length(pair, load, scale=scale)
     lam_u = L_u / pair.L0
     thc = theta_c_under_load(pair, load, **opts)
     Lc = contact_length(pair, th, radius=radius)
@@ -400,7 +409,7 @@ def equilibrium_under_load(pair, th, load, opts):
         straight[ifin] = Fc < load
     # stiffness estimate for the first step: two filaments of tension T = load at
     # the inclination cos = L/(lambda L0) of a segment of length lambda L0
-    kT = _tension_unit(pair) * (1.0 + 2.0 / lam_u ** 3)
+    kT = _tension_unit(pair, scale) * (1.0 + 2.0 / lam_u ** 3)
 
     def stiffness(Lp, c):
         lam = np.sqrt(Lp * Lp + c * c) / pair.L0
@@ -438,7 +447,7 @@ def equilibrium_under_load(pair, th, load, opts):
         free = ~pinned
         if free.any():
             tf = t[free]
-            Lp, c = _helix_predictor(pair, tf, load, lam_u)
+            Lp, c = _helix_predictor(pair, tf, load, lam_u, scale)
             Lp = np.minimum(Lp, Lmax[free])
             La, ra = _helix_roots(pair, tf, Lp, Lmax[free], fmax[free],
                                   stiffness(Lp, c), load, opts)
@@ -477,7 +486,8 @@ def equilibrium_under_load(pair, th, load, opts):
                       "rounding-level change of L", ModelWarning, stacklevel=4)
     # energies counted from the untwisted pair under the same load
     lam = out["stretch"]
-    out["E_stretch"] = stretch_energy(PairAt(pair, np.full(n, L_u)), lam, lam - lam_u)
+    out["E_stretch"] = stretch_energy(PairAt(pair, np.full(n, L_u)), lam, lam - lam_u) \
+        * (1.0 if scale is None else scale[1])
     out["contraction"] = L_u - L
     out["E_load"] = load * out["contraction"]
     out["energy"] = (out["E_twist"] + out["E_stretch"] + out["E_bend"] + out["E_contact"]

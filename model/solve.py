@@ -146,12 +146,14 @@ def _prestretch_energy(pair):
 
 def _straight_energy(pair, theta, opts):
     """Elastic energy of the straight (before-contact) filaments counted from the
-    relaxed ones, E_tot + mu V f(L/L0), J; complex-capable in theta and L."""
-    terms = opts["terms"]
+    relaxed ones, E_tot + mu V f(L/L0), J; complex-capable in theta and L
+    (``opts["scale"]``: a ring bundle's weights on its equivalent pair)."""
+    terms, scale = opts["terms"], opts.get("scale")
     lam, dlam = stretch_before_contact(pair, theta)
-    E = sum(_components(pair, theta, lam, dlam, None, None, terms,
-                        opts["bending_filaments"]))
-    return E + (_prestretch_energy(pair) if "stretch" in terms else 0.0)
+    c = _components(pair, theta, lam, dlam, None, None, terms, opts["bending_filaments"])
+    E = sum(c) if scale is None else _scaled(c, scale)
+    E0 = _prestretch_energy(pair) if "stretch" in terms else 0.0
+    return E + (E0 if scale is None else scale[1] * E0)
 
 
 def _scaled(comps, scale):
@@ -348,10 +350,6 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
             pair = pair.pair                 # the same numbers: the pair's solution
         else:
             bundle, pair = pair, pair.equivalent_pair
-            if load is not None:
-                raise ModelError(f"load = {load!r} N with a bundle of n = {bundle.n}: "
-                                 "expected load=None (the prescribed load is "
-                                 "implemented for pairs only)")
     if not isinstance(pair, FilamentPair):
         raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair or "
                          "model.FilamentBundle")
@@ -382,11 +380,13 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
     extra = {}
     if load is not None:
         from .load import check_load, equilibrium_under_load
-        load = check_load(pair, load)
+        scale = None if bundle is None else bundle.scale()
+        load = check_load(pair, load, scale)
         if "stretch" not in terms:
             raise ModelError(f"terms = {terms!r} with load = {load!r} N: expected the "
                              "'stretch' term (without it nothing resists the load)")
-        opts = {"radius": radius, "terms": terms, "bending_filaments": nb, "tol": tol}
+        opts = {"radius": radius, "terms": terms, "bending_filaments": nb, "tol": tol,
+                "scale": scale}
         out, contact, thc = equilibrium_under_load(pair, th, load, opts)
         L = out.pop("L")
         extra = {"load": load, "contraction": out.pop("contraction").reshape(shape),
@@ -399,12 +399,12 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
                            scale=None if bundle is None else bundle.scale())
         L = np.full(th.size, pair.L)
         extra = {"E_load": np.zeros(shape)}
-        if bundle is not None:
-            # the equivalent pair's radius is the helices' r = R/sin(pi/n)
-            r = out["R"]
-            out["R"] = r * bundle.sigma
-            extra["helix_radius"] = np.where(contact, r, 0.0).reshape(shape)
-            pair = bundle
+    if bundle is not None:
+        # the equivalent pair's radius is the helices' r = R/sin(pi/n)
+        r = out["R"]
+        out["R"] = r * bundle.sigma
+        extra["helix_radius"] = np.where(contact, r, 0.0).reshape(shape)
+        pair = bundle
     out["torque"] = out["torque"] * sign
     arrays = {k: v.reshape(shape) for k, v in out.items()}
     return Solution(theta=theta_in, L_B=arrays["l_B"] * L.reshape(shape),

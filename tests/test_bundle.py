@@ -187,6 +187,32 @@ def test_neighbours_that_overlap_at_the_clamps_are_refused():
         model.FilamentBundle(n=6, R0=1.27e-3, L0=0.15, L=0.15 * 1.01, W=W * 0.9, mu=MU)
 
 
-def test_a_load_on_a_larger_bundle_is_refused():
-    with pytest.raises(model.ModelError, match="load"):
-        model.solve(model.FilamentBundle(n=3, **ARGS), [1.0], load=5.0)
+def test_a_bundle_of_two_under_load_is_the_pair_under_load():
+    a = model.solve(model.FilamentPair(**ARGS), THETA[::4], load=5.0)
+    b = model.solve(model.FilamentBundle(n=2, **ARGS), THETA[::4], load=5.0)
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            np.testing.assert_array_equal(x, y)
+        else:
+            assert x == y, f.name
+
+
+@pytest.mark.parametrize("n", [3, 6])
+def test_bundle_under_load_matches_the_fixed_bundle_at_its_distance(n):
+    b = model.FilamentBundle(n=n, **ARGS)
+    load = model.solve(b, [0.0]).axial_force[0]          # its pre-stretch tension
+    lam = b.lambda0
+    assert math.isclose(load, n * math.pi * b.R0 ** 2 * MU * (lam - lam ** -2),
+                        rel_tol=1e-13)
+    theta = np.radians([30.0, 150.0, 175.0, 400.0, 1500.0])
+    sol = model.solve(b, theta, load=load)
+    # untwisted under its own pre-stretch tension: at its own clamp distance
+    assert math.isclose(model.solve(b, [0.0], load=load).L[0], b.L, rel_tol=1e-13)
+    for i, t in enumerate(theta):
+        ref = model.solve(dataclasses.replace(b, L=float(sol.L[i])), [t])
+        assert abs(ref.axial_force[0] / load - 1) <= 1e-9
+        assert abs(ref.torque[0] - sol.torque[i]) <= 1e-9 * abs(ref.torque[0])
+        assert abs(ref.l_B[0] - sol.l_B[i]) <= 1e-9
+        assert math.isclose(ref.R[0], sol.R[i], rel_tol=1e-12)
+    assert np.all(sol.contraction[1:] > 0)
