@@ -17,6 +17,7 @@ from .energy import (bend_energy, check_terms, contact_energy, stretch_energy,
 from .kinematics import (_solve_s, check_radius, helix_state, stretch_before_contact,
                          theta_c as _theta_c)
 from .minimise import minimise_bundle
+from .bundle import FilamentBundle
 from .params import FilamentPair, ModelError, ModelWarning
 
 __all__ = ["Solution", "solve", "energy_fractions", "energy_at", "DEGREES_SUSPECT_RAD"]
@@ -50,16 +51,35 @@ class Solution:
     curvature : ndarray, 1/m, kappa = sin^2(beta)/R (eq. kappa; 0 before contact)
     contact : ndarray of bool, theta > theta_c (or theta_c = 0: in contact from the start;
         at theta = 0 the geometry is then the limit theta -> 0+)
-    L : ndarray, m, clamp distance at each angle (the pair's L throughout)
+    L : ndarray, m, clamp distance at each angle (the pair's L throughout at fixed
+        distance; the equilibrium distance under a load)
     axial_force : ndarray, N, the reaction on the sliding clamp, d/dL of the elastic
         energy at fixed theta (exact, envelope theorem: partial at the minimising l_B,
         complex step in L through the fixed point). It counts the pre-stretch: at
         theta = 0 it is the tension of the two straight filaments,
         2 pi R0^2 mu (lambda0 - lambda0^-2) (eq. sig_N); E_tot itself is relative to
-        that state. Positive: the filaments pull the clamps together.
-    theta_c : float, rad
+        that state. Positive: the filaments pull the clamps together. Under a load
+        it equals the load (to ~1e-13 relative, computed the same way at L; the
+        load itself where the clamp is held at contact).
+    theta_c : float, rad (under a load: where the filaments first touch under it)
     radius, terms, bending_filaments : how the solution was obtained
     pair : FilamentPair
+    load : float or None, N, the prescribed load (None: fixed clamp distance)
+    contraction : ndarray or None, m, under a load: L at zero twist under the same
+        load minus L (None at fixed distance)
+    E_load : ndarray, J, the load's potential energy counted from zero twist,
+        load * contraction (0 at fixed distance); ``energy`` includes it
+    held : ndarray of bool or None, under a load: the clamp held at the contact
+        distance, the filaments touching at one point (None at fixed distance)
+    helix_radius : ndarray or None, m, a ring bundle of n >= 3 filaments: the radius
+        r = R/sin(pi/n) of the helices (0 before contact); R is then the filaments'
+        radius and ``pair`` the FilamentBundle (None for a pair, whose helix radius
+        is R)
+
+    Under a load, ``energy`` is the potential Pi = E_el - load L counted from the
+    untwisted pair under the same load, so that ``torque`` = d energy/d theta as at
+    fixed distance; E_stretch is counted from that pair's stretch too, E_twist,
+    E_bend and E_contact are as at fixed distance.
     """
 
     theta: np.ndarray
@@ -83,15 +103,24 @@ class Solution:
     terms: tuple = ("twist", "stretch", "bend", "contact")
     bending_filaments: int = 2
     pair: FilamentPair | None = field(default=None, repr=False)
+    load: float | None = None
+    contraction: np.ndarray | None = None
+    E_load: np.ndarray | None = None
+    held: np.ndarray | None = None
+    helix_radius: np.ndarray | None = None
 
     def provenance(self):
         """How the solution was obtained, as a dict of strings (for file headers)."""
-        return {"radius": self.radius, "terms": ",".join(self.terms),
-                "bending_filaments": str(self.bending_filaments),
-                "torque": "exact: envelope theorem, complex-step dE/dtheta at the "
-                          "minimising l_B",
-                "axial_force": "exact: envelope theorem, complex-step dE/dL at the "
-                               "minimising l_B, pre-stretch tension included"}
+        out = {"radius": self.radius, "terms": ",".join(self.terms),
+               "bending_filaments": str(self.bending_filaments),
+               "torque": "exact: envelope theorem, complex-step dE/dtheta at the "
+                         "minimising l_B",
+               "axial_force": "exact: envelope theorem, complex-step dE/dL at the "
+                              "minimising l_B, pre-stretch tension included"}
+        if self.load is not None:
+            # (only under a load: fixed-distance headers stay as they were)
+            out["clamp"] = f"prescribed load {self.load!r} N (distance free)"
+        return out
 
 
 class _ComplexL:
@@ -113,6 +142,25 @@ def _prestretch_energy(pair):
     the untwisted pair, which E_tot leaves out (J; complex with a complex L)."""
     a = pair.strain0
     return pair.muV * a * a * (pair.lambda0 + 2.0) / pair.lambda0
+
+
+def _straight_energy(pair, theta, opts):
+    """Elastic energy of the straight (before-contact) filaments counted from the
+    relaxed ones, E_tot + mu V f(L/L0), J; complex-capable in theta and L
+    (``opts["scale"]``: a ring bundle's weights on its equivalent pair)."""
+    terms, scale = opts["terms"], opts.get("scale")
+    lam, dlam = stretch_before_contact(pair, theta)
+    c = _components(pair, theta, lam, dlam, None, None, terms, opts["bending_filaments"])
+    E = sum(c) if scale is None else _scaled(c, scale)
+    E0 = _prestretch_energy(pair) if "stretch" in terms else 0.0
+    return E + (E0 if scale is None else scale[1] * E0)
+
+
+def _scaled(comps, scale):
+    """sum of the components (E_t, E_s, E_b, E_c) weighted by scale = (a_twist,
+    a_stretch, a_bend_contact): a ring bundle's energy from its equivalent pair."""
+    return (scale[0] * comps[0] + scale[1] * comps[1]
+            + scale[2] * (comps[2] + comps[3]))
 
 
 def _components(pair, theta, lam, dlam, Dq, B, terms, nb):
@@ -149,27 +197,43 @@ def energy_at(pair, theta, l_B, *, radius="consistent", bending_filaments=2,
                            bending_filaments))
 
 
+def _take(pair, idx):
+    """The pair for a subset of the angles: itself, or the per-angle clamp distances
+    of a :class:`~model.params.PairAt` taken at ``idx``."""
+    return pair if isinstance(pair, FilamentPair) else pair.take(idx)
+
+
 def _s_at(pair, th, lb, radius, s0=None):
     if radius == "frozen":
         return None
     return _solve_s(pair, th, lb, s0=s0)
 
 
-def _minimise(pair, th, radius, terms, nb, tol=1e-14):
+def _minimise(pair, th, radius, terms, nb, tol=1e-14, near=None, scale=None):
     """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th (after contact),
     and the fixed-point root there (None when frozen): see :mod:`model.minimise`."""
-    return minimise_bundle(pair, th, radius, terms, nb, tol, dense=lambda t, lo, hi:
-                           _dense_minimise(pair, t, lo, hi, radius, terms, nb))
+    weights = None if scale is None else (scale[0] / scale[1], scale[2] / scale[1])
+    return minimise_bundle(pair, th, radius, terms, nb, tol, dense=lambda t, lo, hi, idx:
+                           _dense_minimise(_take(pair, idx), t, lo, hi, radius, terms,
+                                           nb, scale=scale), near=near, weights=weights)
 
 
-def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
+def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65, scale=None):
     """Nested dense grids (m points, ``levels`` times) on [lo, hi]: a fallback."""
+    if not isinstance(pair, FilamentPair):
+        pair = pair.column()                 # one L per angle: broadcast along rows
     for _ in range(levels):
         t = np.linspace(0.0, 1.0, m)
         LG = lo[:, None] + (hi - lo)[:, None] * t[None, :]
         TH = np.repeat(th[:, None], m, axis=1)
         s = _s_at(pair, TH, LG, radius)
-        E = energy_at(pair, TH, LG, radius=radius, terms=terms, bending_filaments=nb, s=s)
+        if scale is None:
+            E = energy_at(pair, TH, LG, radius=radius, terms=terms, bending_filaments=nb,
+                          s=s)
+        else:
+            st = helix_state(pair, TH, LG, radius=radius, s=s)
+            E = _scaled(_components(pair, TH, st.lam, st.dlam, st.Dq, st.B, terms, nb),
+                        scale)
         j = np.argmin(E, axis=1)
         r = np.arange(th.size)
         new_lo = LG[r, np.maximum(j - 1, 0)]
@@ -179,16 +243,25 @@ def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65):
     return best
 
 
-def solve(pair, theta, *, radius="consistent", bending_filaments=2,
+def solve(system, theta, *, load=None, radius="consistent", bending_filaments=2,
           terms=("twist", "stretch", "bend", "contact"), tol=1e-14):
-    """Equilibrium of the twisted pair at each twist angle.
+    """Equilibrium of the twisted pair (or ring bundle) at each twist angle.
 
     Parameters
     ----------
-    pair : FilamentPair
+    system : FilamentPair or FilamentBundle
+        The filaments and clamps. A bundle of n = 2 is solved as its pair (the same
+        Solution); n = 3 to 6 as its equivalent pair of radius R0/sin(pi/n), the
+        helices' plane-section contact condition (docs/ring_bundles.md).
     theta : array_like of float, rad, any shape
         Twist angles; negative angles give the mirror image (same energy, opposite
         torque).
+    load : float, optional
+        N, a prescribed axial force on the sliding clamp (positive: pulling the clamps
+        apart). None (default): the clamp distance is the pair's L. With a load the
+        distance is free: at each angle L and l_B minimise E_el - load L, E_el the
+        elastic energy from the relaxed filaments, and the pair's own L is not used
+        (docs/model_load.md). Needs the stretch term.
     radius : {"consistent", "frozen"}
         ``"consistent"`` (default): R = R0/sqrt(lambda) everywhere after contact,
         including inside theta_c, Dq and Dw (a fixed point solved exactly);
@@ -212,7 +285,9 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     Raises
     ------
     ModelError
-        Non-finite angles, unknown options.
+        Non-finite angles, unknown options; a load that is not positive and finite
+        (at zero or negative load the filaments would buckle), under which the
+        untwisted filaments would overlap, or without the stretch term.
 
     Warns
     -----
@@ -260,16 +335,24 @@ def solve(pair, theta, *, radius="consistent", bending_filaments=2,
     axial force is exact the same way: dE/dL at fixed theta, partial at the minimising
     l_B, by complex step in L (with the pre-stretch energy, which E_tot leaves out).
     """
-    return _solve(pair, theta, radius=radius, bending_filaments=bending_filaments,
-                  terms=terms, tol=tol, check_degrees=True)
+    return _solve(system, theta, load=load, radius=radius,
+                  bending_filaments=bending_filaments, terms=terms, tol=tol,
+                  check_degrees=True)
 
 
-def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
+def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
            terms=("twist", "stretch", "bend", "contact"), tol=1e-14, check_degrees=False):
     """:func:`solve`, with the degrees check optional: the model's own scans
     (:mod:`model.control` brackets roots up to 1000 turns) are not a user's angles."""
+    bundle = None
+    if isinstance(pair, FilamentBundle):
+        if pair.n == 2:
+            pair = pair.pair                 # the same numbers: the pair's solution
+        else:
+            bundle, pair = pair, pair.equivalent_pair
     if not isinstance(pair, FilamentPair):
-        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair")
+        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair or "
+                         "model.FilamentBundle")
     check_radius(radius)
     terms = check_terms(terms)
     if bending_filaments not in (1, 2) or isinstance(bending_filaments, bool):
@@ -294,35 +377,90 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
     sign = np.where(theta_in < 0, -1.0, 1.0).ravel()
     th = np.abs(theta_in).ravel()
     nb = bending_filaments
-    thc = _theta_c(pair, radius=radius)
+    extra = {}
+    if load is not None:
+        from .load import check_load, equilibrium_under_load
+        scale = None if bundle is None else bundle.scale()
+        load = check_load(pair, load, scale)
+        if "stretch" not in terms:
+            raise ModelError(f"terms = {terms!r} with load = {load!r} N: expected the "
+                             "'stretch' term (without it nothing resists the load)")
+        opts = {"radius": radius, "terms": terms, "bending_filaments": nb, "tol": tol,
+                "scale": scale}
+        out, contact, thc = equilibrium_under_load(pair, th, load, opts)
+        L = out.pop("L")
+        extra = {"load": load, "contraction": out.pop("contraction").reshape(shape),
+                 "E_load": out.pop("E_load").reshape(shape),
+                 "held": out.pop("held").reshape(shape)}
+    else:
+        thc = _theta_c(pair, radius=radius)
+        contact = (th > thc) | (thc == 0.0)
+        out = _equilibrium(pair, th, contact, radius, terms, nb, tol,
+                           scale=None if bundle is None else bundle.scale())
+        L = np.full(th.size, pair.L)
+        extra = {"E_load": np.zeros(shape)}
+    if bundle is not None:
+        # the equivalent pair's radius is the helices' r = R/sin(pi/n)
+        r = out["R"]
+        out["R"] = r * bundle.sigma
+        extra["helix_radius"] = np.where(contact, r, 0.0).reshape(shape)
+        pair = bundle
+    out["torque"] = out["torque"] * sign
+    arrays = {k: v.reshape(shape) for k, v in out.items()}
+    return Solution(theta=theta_in, L_B=arrays["l_B"] * L.reshape(shape),
+                    L=L.reshape(shape),
+                    contact=contact.reshape(shape), theta_c=thc, radius=radius,
+                    terms=terms, bending_filaments=nb, pair=pair, **arrays, **extra)
+
+
+def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=None):
+    """The equilibrium at each angle, as a dict of (n,) arrays (the fields of
+    :class:`Solution` but theta, L_B, L, contact): straight filaments where
+    ``contact`` is False, the minimised helix where it is True.
+
+    ``pair`` is a :class:`FilamentPair` or a :class:`~model.params.PairAt` with one
+    clamp distance per angle of the 1-D array ``th`` (>= 0); options validated.
+    ``near`` (per angle, optional): minimisers at nearby clamp distances, from which
+    the helix's minimisation starts (see :func:`model.minimise.minimise_bundle`);
+    ``tol`` may be per angle too. ``scale`` (a_twist, a_stretch, a_bend_contact):
+    the components are those of ``pair`` times these factors (model.bundle: a ring
+    bundle on its equivalent pair); None: the pair itself.
+    """
+    if scale is None:
+        comb, sc = sum, (1.0, 1.0, 1.0, 1.0)
+    else:
+        def comb(c):
+            return _scaled(c, scale)
+        sc = (scale[0], scale[1], scale[2], scale[2])
     n = th.size
     out = {k: np.zeros(n) for k in ("energy", "torque", "E_twist", "E_stretch",
                                     "E_bend", "E_contact", "l_B", "stretch", "R",
                                     "helix_angle", "curvature", "axial_force")}
-    contact = (th > thc) | (thc == 0.0)
-    R_frozen = pair.R0 / np.sqrt(pair.lambda0)
-    # the axial force: complex step in L (the pre-stretch energy, left out of E_tot,
-    # added back: it carries the tension of the untwisted pair)
-    cp = _ComplexL(pair, _H)
-    E0c = _prestretch_energy(cp) if "stretch" in terms else 0.0
+    # The axial force is a complex step in L (cp); the pre-stretch energy E0c, left
+    # out of E_tot, is added back: it carries the tension of the untwisted pair.
 
     # --- before contact: straight filaments -----------------------------------
     ib = np.flatnonzero(~contact)
     if ib.size:
         t = th[ib]
+        pair_ = pair
+        pair = _take(pair_, ib)
+        cp = _ComplexL(pair, _H)
+        E0c = _prestretch_energy(cp) * sc[1] if "stretch" in terms else 0.0
         lam, dlam = stretch_before_contact(pair, t)
         comps = _components(pair, t, lam, dlam, None, None, terms, nb)
         tc = t + 1j * _H
         lamc, dlamc = stretch_before_contact(pair, tc)
-        Mc = sum(_components(pair, tc, lamc, dlamc, None, None, terms, nb))
+        Mc = comb(_components(pair, tc, lamc, dlamc, None, None, terms, nb))
         out["torque"][ib] = np.imag(Mc) / _H
         lamc, dlamc = stretch_before_contact(cp, t + 0j)
-        Fc = sum(_components(cp, t + 0j, lamc, dlamc, None, None, terms, nb)) + E0c
+        Fc = comb(_components(cp, t + 0j, lamc, dlamc, None, None, terms, nb)) + E0c
         out["axial_force"][ib] = np.imag(Fc) / _H
-        for name, E in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps):
-            out[name][ib] = E
+        for name, E, a in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps, sc):
+            out[name][ib] = E if scale is None else a * E
         out["stretch"][ib] = lam
-        out["R"][ib] = pair.R0 / np.sqrt(lam) if radius == "consistent" else R_frozen
+        out["R"][ib] = pair.R0 / np.sqrt(lam if radius == "consistent" else pair.lambda0)
+        pair = pair_
 
     # --- after contact: minimise over l_B --------------------------------------
     zero = contact & (th == 0.0)            # theta_c = 0 and no twist
@@ -331,26 +469,44 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
         # (1 in frozen mode; slightly below 1 with the consistent radius, where the
         # thinning filaments open a sliver of straight part at the clamps)
         iz = np.flatnonzero(zero)
-        tiny = np.array([1e-9])
-        out["l_B"][iz] = 1.0 if radius == "frozen" else _minimise(pair, tiny, radius,
-                                                                  terms, nb)[0][0]
-        out["stretch"][iz] = pair.lambda0
-        out["R"][iz] = R_frozen
-        out["axial_force"][iz] = np.imag(E0c) / _H
+        pz = _take(pair, iz)
+        tiny = np.full(iz.size, 1e-9)
+        out["l_B"][iz] = 1.0 if radius == "frozen" else _minimise(pz, tiny, radius,
+                                                                  terms, nb,
+                                                                  scale=scale)[0]
+        out["stretch"][iz] = pz.lambda0
+        out["R"][iz] = pz.R0 / np.sqrt(pz.lambda0)
+        cp = _ComplexL(pz, _H)
+        out["axial_force"][iz] = np.imag(_prestretch_energy(cp)) * sc[1] / _H if \
+            "stretch" in terms else 0.0
     ia = np.flatnonzero(contact & ~zero)
     if ia.size:
         t = th[ia]
-        lb, s = _minimise(pair, t, radius, terms, nb, tol)
+        pair = _take(pair, ia)
+        cp = _ComplexL(pair, _H)
+        E0c = _prestretch_energy(cp) * sc[1] if "stretch" in terms else 0.0
+        lb, s = _minimise(pair, t, radius, terms, nb, tol[ia] if np.ndim(tol) else tol,
+                          near=None if near is None else (
+                              tuple(v[ia] for v in near) if isinstance(near, tuple)
+                              else near[ia]), scale=scale)
         st = helix_state(pair, t, lb, radius=radius, s=s)
         comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
-        Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,
-                       bending_filaments=nb, s=s)
+        if scale is None:
+            Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,
+                           bending_filaments=nb, s=s)
+            Fc = energy_at(cp, t + 0j, lb, radius=radius, terms=terms,
+                           bending_filaments=nb, s=s) + E0c
+        else:
+            tc = t + 1j * _H
+            sc_ = helix_state(pair, tc, lb, radius=radius, s=s)
+            Ec = comb(_components(pair, tc, sc_.lam, sc_.dlam, sc_.Dq, sc_.B, terms, nb))
+            sc_ = helix_state(cp, t + 0j, lb, radius=radius, s=s)
+            Fc = comb(_components(cp, t + 0j, sc_.lam, sc_.dlam, sc_.Dq, sc_.B, terms,
+                                  nb)) + E0c
         out["torque"][ia] = np.imag(Ec) / _H
-        Fc = energy_at(cp, t + 0j, lb, radius=radius, terms=terms,
-                       bending_filaments=nb, s=s) + E0c
         out["axial_force"][ia] = np.imag(Fc) / _H
-        for name, E in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps):
-            out[name][ia] = E
+        for name, E, a in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps, sc):
+            out[name][ia] = E if scale is None else a * E
         out["l_B"][ia] = lb
         out["stretch"][ia] = st.lam
         out["R"][ia] = st.R
@@ -361,12 +517,7 @@ def _solve(pair, theta, *, radius="consistent", bending_filaments=2,
                 B2 > 0, B2, 1.0), 0.0) / st.R
 
     out["energy"] = out["E_twist"] + out["E_stretch"] + out["E_bend"] + out["E_contact"]
-    out["torque"] = out["torque"] * sign
-    arrays = {k: v.reshape(shape) for k, v in out.items()}
-    return Solution(theta=theta_in, L_B=arrays["l_B"] * pair.L,
-                    L=np.full(shape, pair.L),
-                    contact=contact.reshape(shape), theta_c=thc, radius=radius,
-                    terms=terms, bending_filaments=nb, pair=pair, **arrays)
+    return out
 
 
 def energy_fractions(solution):
@@ -380,10 +531,14 @@ def energy_fractions(solution):
     -------
     fractions : dict of str to ndarray
         ``"twist"``, ``"stretch"``, ``"bend"``, ``"contact"``: E_i / E_tot, arrays of
-        theta's shape; NaN where E_tot = 0 (theta = 0).
+        theta's shape; NaN where E_tot = 0 (theta = 0). Under a prescribed load also
+        ``"load"``, E_load / E_tot (the five then sum to 1).
     """
     E = solution.energy
     with np.errstate(invalid="ignore", divide="ignore"):
         inv = np.where(E != 0, 1.0 / np.where(E != 0, E, 1.0), np.nan)
-    return {"twist": solution.E_twist * inv, "stretch": solution.E_stretch * inv,
-            "bend": solution.E_bend * inv, "contact": solution.E_contact * inv}
+    out = {"twist": solution.E_twist * inv, "stretch": solution.E_stretch * inv,
+           "bend": solution.E_bend * inv, "contact": solution.E_contact * inv}
+    if solution.load is not None:
+        out["load"] = solution.E_load * inv
+    return out
