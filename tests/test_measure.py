@@ -6,6 +6,7 @@ every frame rather than to the median, and the reported errors must cover the
 actual ones.
 """
 
+import functools
 import math
 import warnings
 import pickle
@@ -30,9 +31,25 @@ def small_scene(W=12.0, camera_ppm=10.0, **render):
         "camera": cam, "render": r})
 
 
+@functools.lru_cache(maxsize=None)
+def _first_frame_view(sc):
+    """The view found on a scene's first frame, and the warnings finding it gave.
+
+    Rendering and find_view are deterministic, and find_view takes seconds on
+    front-lit or touching pairs: it runs once per scene, and the tests measuring
+    other angles of the same scene share it (the warnings are given again to each).
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        img0, _ = synth.render_frame(sc, sc.twist.start_deg)
+        view = find_view(img0, sc)
+    return view, tuple(caught)
+
+
 def measure_at(sc, theta, options=MeasureOptions()):
-    img0, _ = synth.render_frame(sc, sc.twist.start_deg)
-    view = find_view(img0, sc)
+    view, caught = _first_frame_view(sc)
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     img, truth = synth.render_frame(sc, theta, index=1)
     return measure_frame(img, view, sc, theta, options=options), truth, view
 
