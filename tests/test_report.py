@@ -9,6 +9,7 @@ import csv
 import json
 import os
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -199,7 +200,7 @@ def test_existing_report_is_refused_and_left_alone(report, comparison):
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
 
 
-def test_force_replaces_and_a_failure_leaves_the_old_report(tmp_path, comparison,
+def test_force_replaces_and_a_failure_leaves_the_old_report(tmp_path, comparison, report,
                                                            monkeypatch):
     out = tmp_path / "r"
     out.mkdir()
@@ -210,7 +211,9 @@ def test_force_replaces_and_a_failure_leaves_the_old_report(tmp_path, comparison
     assert sorted(p.name for p in out.iterdir()) == ["stale.txt"]
     (out / "stale.txt").unlink()
     out.rmdir()
-    write_report(comparison, out)
+    # an earlier report: a copy of the module's (the same folder write_report writes
+    # for this comparison, without drawing its figures a second time)
+    shutil.copytree(report[0], out)
     (out / "report.md").write_text("the earlier report")
     write_report(comparison, out, force=True)      # an earlier report: replaced
     assert (out / "report.md").read_text() != "the earlier report"
@@ -572,14 +575,14 @@ def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_p
     assert "N m read as N mm" in err and "--torque-units deg,Nm" in err
 
 
-def test_a_full_disk_while_writing_the_report_keeps_the_old_one(tmp_path, comparison,
+def test_a_full_disk_while_writing_the_report_keeps_the_old_one(tmp_path, comparison, report,
                                                                 monkeypatch):
     import errno
 
     import geomtrack.report as rep
 
     out = tmp_path / "r"
-    write_report(comparison, out)
+    shutil.copytree(report[0], out)     # the old report: the module's, copied
     before = {p.name: p.read_bytes() for p in out.iterdir()}
 
     def full(*args):        # _markdown(cmp, figures, sheet)
