@@ -2,6 +2,7 @@
 
 import csv
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -22,6 +23,22 @@ def small_demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo") / "out"
     summary = run_demo(out, scene=scene, progress=False)
     return scene, out, summary
+
+
+#: Targets no measurement can meet.
+STRICT = DemoTargets(1e-9, 1e-9, 1e-9, 1e-9, "impossible, for this test")
+
+
+@pytest.fixture(scope="module")
+def strict_demo(small_demo, tmp_path_factory):
+    # One short run serves two tests: it replaces an earlier demo (a copy of the
+    # module's folder) and it is held to targets no measurement can meet.
+    scene, earlier, _ = small_demo
+    out = tmp_path_factory.mktemp("again") / "out"
+    shutil.copytree(earlier, out)
+    tiny = scene.replace(twist_step_deg=90.0, twist_count=3)  # 0 to 180 deg: contact at 180
+    summary = run_demo(out, scene=tiny, progress=False, targets=STRICT)
+    return tiny, out, summary
 
 
 def test_demo_writes_the_promised_files(small_demo):
@@ -75,7 +92,7 @@ def test_demo_refuses_a_folder_that_is_not_its_own(tmp_path, capsys):
     assert (tmp_path / "precious.txt").read_text() == "keep me"
 
 
-def test_demo_replaces_an_earlier_demo(small_demo):
+def test_demo_replaces_an_earlier_demo(small_demo, strict_demo):
     scene, out, _ = small_demo
     # a file the demo did not write makes the folder not the demo's (changed on purpose:
     # it used to be deleted with the folder)
@@ -85,7 +102,9 @@ def test_demo_replaces_an_earlier_demo(small_demo):
         run_demo(out, scene=tiny, progress=False, force=True)
     assert (out / "leftover.txt").read_text() == "from the user"
     (out / "leftover.txt").unlink()
-    run_demo(out, scene=tiny, progress=False)
+    # the run over an earlier demo (without the leftover): strict_demo's, over a copy
+    # of this module's demo folder
+    _, out, _ = strict_demo
     assert len(read_result(out / "result.h5").theta_deg) == 3
 
 
@@ -108,12 +127,9 @@ def test_demo_targets_follow_the_scale_and_the_step():
     assert fine.theta_c_deg == 0.5
 
 
-def test_a_demo_that_misses_its_targets_exits_5_and_names_them(tmp_path, small_demo):
-    scene, _, _ = small_demo
-    tiny = scene.replace(twist_step_deg=30.0, twist_count=9)  # 0 to 240 deg: contact
+def test_a_demo_that_misses_its_targets_exits_5_and_names_them(strict_demo):
     # targets no measurement can meet: the real measurement must be reported as missing them
-    strict = DemoTargets(1e-9, 1e-9, 1e-9, 1e-9, "impossible, for this test")
-    summary = run_demo(tmp_path / "out", scene=tiny, progress=False, targets=strict)
+    _, _, summary = strict_demo
     assert summary.exit_status == EXIT_DEMO_INACCURATE
     assert {m.split(" ")[1] for m in summary.missed} >= {"|L_B", "|R"}
     line = [x for x in summary.lines() if x.startswith("accuracy targets: MISSED")]
