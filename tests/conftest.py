@@ -126,3 +126,26 @@ def write_scene(tmp_path):
         path.write_text(toml_text(build_raw(raw, **over)))
         return path
     return write
+
+
+def coarse_paper_toml():
+    """The packaged paper scene's text at 60-degree steps (8 frames) and 8 px/mm."""
+    text = (files("geomtrack") / "data" / "paper.toml").read_text()
+    return (text.replace("step_deg = 10.0", "step_deg = 60.0").replace("count = 181", "count = 8")
+            .replace("px_per_mm = 15.0", "px_per_mm = 8.0"))
+
+
+@pytest.fixture(scope="session")
+def coarse_paper_png(tmp_path_factory):
+    """Folder of the rendered PNG frames (and their truth) of :func:`coarse_paper_toml`.
+
+    Rendered once per session for every test that measures real frames of it;
+    read-only: a test that writes beside the frames copies the folder first.
+    """
+    from geomtrack.synth import write_stack
+
+    tmp = tmp_path_factory.mktemp("coarse_paper")
+    (tmp / "scene.toml").write_text(coarse_paper_toml())
+    write_stack(load_scene(tmp / "scene.toml"), tmp / "frames", fmt="png", progress=False)
+    return tmp / "frames"
+

@@ -6,6 +6,7 @@ the slow test at the end runs the real measurement on a rendered sequence.
 """
 
 import re
+import shutil
 
 import cv2
 import h5py
@@ -16,6 +17,7 @@ import geomtrack.run
 from geomtrack.cli import main
 from geomtrack.results import read_result
 
+from conftest import coarse_paper_toml
 from test_run import FAKE
 
 SCENE = """
@@ -172,21 +174,17 @@ def test_bad_worker_count_is_refused_by_argparse(case, capsys, workers):
 
 
 @pytest.fixture(scope="module")
-def rendered_png(tmp_path_factory):
-    from importlib.resources import files
-
+def rendered_png(tmp_path_factory, coarse_paper_png):
     from geomtrack.scene import load_scene
-    from geomtrack.synth import read_truth, write_stack
+    from geomtrack.synth import read_truth
 
     tmp = tmp_path_factory.mktemp("png")
-    text = (files("geomtrack") / "data" / "paper.toml").read_text()
-    text = (text.replace("step_deg = 10.0", "step_deg = 60.0").replace("count = 181", "count = 8")
-            .replace("px_per_mm = 15.0", "px_per_mm = 8.0"))
     scene_path = tmp / "scene.toml"
-    scene_path.write_text(text)
+    scene_path.write_text(coarse_paper_toml())
     scene = load_scene(scene_path)
     assert scene.camera.px_per_mm == 8.0 and len(scene.angles_deg()) == 8
-    write_stack(scene, tmp / "frames", fmt="png", progress=False)
+    # the session's rendering of this scene (write_stack(scene, tmp / "frames", fmt="png"))
+    shutil.copytree(coarse_paper_png, tmp / "frames")
     return tmp, scene_path, scene, read_truth(tmp / "frames")
 
 

@@ -1,9 +1,12 @@
 """The README's promises: its opening commands and its Python example work."""
 
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
+
+from conftest import coarse_paper_toml
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -38,21 +41,16 @@ def test_readme_model_example_runs_and_prints_what_its_comment_says(capsys):
 
 
 def test_readme_measure_example_runs_and_prints_what_its_comments_say(tmp_path, capsys,
-                                                                      monkeypatch):
-    from importlib.resources import files
-
-    import geomtrack
-    from geomtrack.synth import read_truth, write_stack
+                                                                      monkeypatch,
+                                                                      coarse_paper_png):
+    from geomtrack.synth import read_truth
 
     block = re.search(r"## Measure in Python\n\n.*?```python\n(.*?)```", _text(), re.S)
     assert block, "README has no Python example under 'Measure in Python'"
-    text = (files("geomtrack") / "data" / "paper.toml").read_text()
-    text = (text.replace("step_deg = 10.0", "step_deg = 60.0").replace("count = 181", "count = 8")
-            .replace("px_per_mm = 15.0", "px_per_mm = 8.0"))
-    (tmp_path / "scene.toml").write_text(text)
+    (tmp_path / "scene.toml").write_text(coarse_paper_toml())
     monkeypatch.chdir(tmp_path)
-    scene = geomtrack.load_scene("scene.toml")
-    write_stack(scene, "frames", fmt="png", progress=False)
+    # the scene's frames rendered once per session (write_stack(scene, "frames", fmt="png"))
+    shutil.copytree(coarse_paper_png, "frames")
     truth = read_truth("frames")
     namespace = {}
     exec(compile(block.group(1), "README.md", "exec"), namespace)
