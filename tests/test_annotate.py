@@ -313,10 +313,6 @@ def test_report_with_frames_has_a_contact_sheet_of_six(case, tmp_path):
     # six tiles side by side: the frames are tall
     h, w = case["frames"][0].shape[:2]
     assert sheet.shape[1] >= 6 * 720 * w / h
-    # without the frames: no sheet, and the report says why
-    md = write_report(cmp, tmp_path / "rep2").read_text()
-    assert "No contact sheet of annotated frames: the frames were not given" in md
-    assert not (tmp_path / "rep2" / SHEET_FIGURE).exists()
     # frames of another size: an error, nothing written
     small = tmp_path / "small.h5"
     with h5py.File(small, "w") as f:
@@ -324,6 +320,19 @@ def test_report_with_frames_has_a_contact_sheet_of_six(case, tmp_path):
     with pytest.raises(AnnotateError, match="px"):
         write_report(cmp, tmp_path / "rep3", frames=f"{small}:/frames")
     assert not (tmp_path / "rep3").exists()
+
+
+@pytest.mark.slow
+def test_report_without_frames_has_no_contact_sheet(case, tmp_path):
+    # (slow: a second full report; test_report.py checks the same on its report)
+    from geomtrack.comparison import compare
+    from geomtrack.report import SHEET_FIGURE, write_report
+
+    cmp = compare(case["result"], case["scene"])
+    # without the frames: no sheet, and the report says why
+    md = write_report(cmp, tmp_path / "rep2").read_text()
+    assert "No contact sheet of annotated frames: the frames were not given" in md
+    assert not (tmp_path / "rep2" / SHEET_FIGURE).exists()
 
 
 def test_cli_compare_with_frames(case, tmp_path, capsys):
