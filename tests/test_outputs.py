@@ -457,7 +457,10 @@ def children(pid):
         return []
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.3, 1.0])
+# 0.3 s is the fast representative (test_cli_exit.py interrupts earlier still, while
+# the first worker imports); the other delays are more cases of it, run with -m slow
+@pytest.mark.parametrize("delay", [pytest.param(0.0, marks=pytest.mark.slow), 0.3,
+                                   pytest.param(1.0, marks=pytest.mark.slow)])
 def test_ctrl_c_while_workers_start_is_one_line_and_status_130(tmp_path, delay):
     code = "import sys; from geomtrack.cli import main; sys.exit(main())"
     p = subprocess.Popen([sys.executable, "-c", code, "measure", str(F / "scene.toml"),
