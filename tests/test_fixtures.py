@@ -24,7 +24,14 @@ def test_fixture_set_is_complete_and_within_budget():
     assert total <= BUDGET
 
 
-@pytest.mark.parametrize("name", NAMES)
+#: Fixtures whose last frame is drawn by the same renderer path as paper_coarse's at
+#: the same size, the geometry aside: more cases of the check, run with -m slow (and
+#: regenerated whole by test_every_fixture_regenerates_exactly there).
+SAME_PATH_AS_PAPER_COARSE = ("prestretch_large", "prestretch_tiny")
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow)
+                                  if n in SAME_PATH_AS_PAPER_COARSE else n for n in NAMES])
 def test_fixture_frames_regenerate_bit_for_bit(name):
     folder = FIXTURE_DIR / name
     # The scene file is what geomtrack.synth.fixtures writes, and says what it covers.
