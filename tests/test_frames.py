@@ -276,8 +276,9 @@ def _peak_iterating(src):
 @pytest.mark.parametrize("kind", ["hdf5", "tiff-none", "tiff-lzw"])
 def test_reading_is_lazy(tmp_path, kind):
     shape = (100, 200)  # 20 kB a frame
-    # 12 MB in all; fewer pages through OpenCV, whose page k costs O(k)
-    n = 250 if kind == "tiff-lzw" else 600
+    # 12 MB in all; fewer pages through OpenCV, whose page k costs O(k): 120 pages
+    # (2.4 MB) are still 12 times the bound below, and a quarter of 250's time
+    n = 120 if kind == "tiff-lzw" else 600
     frame = np.arange(shape[0] * shape[1], dtype=np.uint8).reshape(shape)
     if kind == "hdf5":
         with h5py.File(tmp_path / "s.h5", "w") as f:
