@@ -148,4 +148,3 @@ def coarse_paper_png(tmp_path_factory):
     (tmp / "scene.toml").write_text(coarse_paper_toml())
     write_stack(load_scene(tmp / "scene.toml"), tmp / "frames", fmt="png", progress=False)
     return tmp / "frames"
-
