@@ -546,8 +546,9 @@ def test_cli_compare_with_rods(tmp_path, inputs, capsys):
     assert not (tmp_path / "rep2").exists()
 
 
-def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_path, inputs,
-                                                                            capsys):
+def _rig_record_args(tmp_path, inputs):
+    """A CSV result and a rig's torque record in radians and N m (semicolons, decimal
+    commas, a BOM and a comment), and the compare arguments that read them."""
     scene, truth, res, (theta_t, m_t) = inputs
     write_result(res, tmp_path / "result.csv")
     # radians and N m, semicolon-delimited with decimal commas, a BOM and a comment
@@ -560,6 +561,12 @@ def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_p
     args = ["compare", str(tmp_path / "result.csv"), str(scene_path),
             "--torque", str(tmp_path / "rig.txt"), "--out", str(out),
             "--torque-columns", "pos,load", "--torque-units", "rad,Nm"]
+    return args, out
+
+
+def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_path, inputs,
+                                                                            capsys):
+    args, out = _rig_record_args(tmp_path, inputs)
     assert main(args) == 0, capsys.readouterr().err
     err = capsys.readouterr().err
     assert "decimal comma" in err and "1000" not in err
@@ -567,6 +574,14 @@ def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_p
                       encoding="utf-8")
     row = t[(t["quantity"] == "torque") & (t["reference"] == REF_MODEL)][0]
     assert row["mean"] == pytest.approx(TORQUE_OFFSET, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_cli_compare_warns_of_a_torque_record_read_in_the_wrong_unit(tmp_path, inputs, capsys):
+    # (slow: a second report; the warning's words are test_compare.py's
+    # test_a_record_off_by_a_factor_1000_is_flagged_with_the_likely_unit, and the
+    # verb's printing of warnings the decimal-comma note of the test above)
+    args, _ = _rig_record_args(tmp_path, inputs)
     # the same record read as N mm is 1/1000 of the model: the warning names the fix
     assert main(args[:-1] + ["rad,Nmm", "--force"]) == 0
     err = capsys.readouterr().err
