@@ -9,6 +9,7 @@ import csv
 import json
 import os
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -199,7 +200,7 @@ def test_existing_report_is_refused_and_left_alone(report, comparison):
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
 
 
-def test_force_replaces_and_a_failure_leaves_the_old_report(tmp_path, comparison,
+def test_force_replaces_and_a_failure_leaves_the_old_report(tmp_path, comparison, report,
                                                            monkeypatch):
     out = tmp_path / "r"
     out.mkdir()
@@ -210,7 +211,9 @@ def test_force_replaces_and_a_failure_leaves_the_old_report(tmp_path, comparison
     assert sorted(p.name for p in out.iterdir()) == ["stale.txt"]
     (out / "stale.txt").unlink()
     out.rmdir()
-    write_report(comparison, out)
+    # an earlier report: a copy of the module's (the same folder write_report writes
+    # for this comparison, without drawing its figures a second time)
+    shutil.copytree(report[0], out)
     (out / "report.md").write_text("the earlier report")
     write_report(comparison, out, force=True)      # an earlier report: replaced
     assert (out / "report.md").read_text() != "the earlier report"
@@ -543,8 +546,9 @@ def test_cli_compare_with_rods(tmp_path, inputs, capsys):
     assert not (tmp_path / "rep2").exists()
 
 
-def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_path, inputs,
-                                                                            capsys):
+def _rig_record_args(tmp_path, inputs):
+    """A CSV result and a rig's torque record in radians and N m (semicolons, decimal
+    commas, a BOM and a comment), and the compare arguments that read them."""
     scene, truth, res, (theta_t, m_t) = inputs
     write_result(res, tmp_path / "result.csv")
     # radians and N m, semicolon-delimited with decimal commas, a BOM and a comment
@@ -557,6 +561,12 @@ def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_p
     args = ["compare", str(tmp_path / "result.csv"), str(scene_path),
             "--torque", str(tmp_path / "rig.txt"), "--out", str(out),
             "--torque-columns", "pos,load", "--torque-units", "rad,Nm"]
+    return args, out
+
+
+def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_path, inputs,
+                                                                            capsys):
+    args, out = _rig_record_args(tmp_path, inputs)
     assert main(args) == 0, capsys.readouterr().err
     err = capsys.readouterr().err
     assert "decimal comma" in err and "1000" not in err
@@ -564,6 +574,14 @@ def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_p
                       encoding="utf-8")
     row = t[(t["quantity"] == "torque") & (t["reference"] == REF_MODEL)][0]
     assert row["mean"] == pytest.approx(TORQUE_OFFSET, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_cli_compare_warns_of_a_torque_record_read_in_the_wrong_unit(tmp_path, inputs, capsys):
+    # (slow: a second report; the warning's words are test_compare.py's
+    # test_a_record_off_by_a_factor_1000_is_flagged_with_the_likely_unit, and the
+    # verb's printing of warnings the decimal-comma note of the test above)
+    args, _ = _rig_record_args(tmp_path, inputs)
     # the same record read as N mm is 1/1000 of the model: the warning names the fix
     assert main(args[:-1] + ["rad,Nmm", "--force"]) == 0
     err = capsys.readouterr().err
@@ -572,14 +590,14 @@ def test_cli_compare_reads_a_csv_result_and_a_torque_record_in_other_units(tmp_p
     assert "N m read as N mm" in err and "--torque-units deg,Nm" in err
 
 
-def test_a_full_disk_while_writing_the_report_keeps_the_old_one(tmp_path, comparison,
+def test_a_full_disk_while_writing_the_report_keeps_the_old_one(tmp_path, comparison, report,
                                                                 monkeypatch):
     import errno
 
     import geomtrack.report as rep
 
     out = tmp_path / "r"
-    write_report(comparison, out)
+    shutil.copytree(report[0], out)     # the old report: the module's, copied
     before = {p.name: p.read_bytes() for p in out.iterdir()}
 
     def full(*args):        # _markdown(cmp, figures, sheet)
