@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import csv
 import datetime as _dt
+import functools
 import math
 import os
 import re
@@ -558,6 +559,15 @@ class TorqueControl:
 
 
 def torque_control(pair, theta_max_deg, *, n=4001):
+    """The torque-control branches and loop of ``pair`` (see :func:`_torque_control`);
+    the last few are kept, read only: the hysteresis costs a second per pair."""
+    try:
+        return _torque_control_cached(pair, float(theta_max_deg), int(n))
+    except TypeError:   # an unhashable pair-like object: no cache
+        return _torque_control(pair, theta_max_deg, n=n)
+
+
+def _torque_control(pair, theta_max_deg, *, n=4001):
     """The model under prescribed torque: theta versus M, its branches and the loop.
 
     Parameters
@@ -593,9 +603,16 @@ def torque_control(pair, theta_max_deg, *, n=4001):
     # Stable where M rises with theta (invert_torque's criterion); the upward jump at
     # theta_c counts as rising, as the kink holds any M inside it.
     stable = np.gradient(m, theta) >= 0
+    for a in (theta, m, stable):
+        a.setflags(write=False)
     return TorqueControl(theta_deg=theta, torque_Nmm=m, stable=stable, has_loop=has_loop,
                          area_mJ=area, M_before_contact_Nmm=float(h.M_before_contact) * NMM_PER_NM,
                          **vals)
+
+
+@functools.lru_cache(maxsize=8)
+def _torque_control_cached(pair, theta_max_deg, n):
+    return _torque_control(pair, theta_max_deg, n=n)
 
 
 # --------------------------------------------------------------------------
