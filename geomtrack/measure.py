@@ -558,7 +558,9 @@ def _prepare(image, view, scene, theta_deg, opt):
                       smooth_px=opt.smooth_px)
     # in contact from the start, a gap of a few pixels between the straight parts is
     # not a second band: merge it so that every row gives the pair's outer width
-    ro = dict(min_width_px=SHADED_MIN_WIDTH_SHARE * view.diameter_px / ds)
+    # a glossy filament's highlight can split its run in two: merged back
+    ro = dict(min_width_px=SHADED_MIN_WIDTH_SHARE * view.diameter_px / ds,
+              split_width_px=view.diameter_px / ds)
     if view.shadow_cut:
         ro["sharp_sigma_px"] = limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px)
     if view.in_contact_at_start:

@@ -340,7 +340,7 @@ def keep_runs(runs, keep):
 
 def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
              drop_border=False, local_inset_px=0.0, limb_sigma_px=0.0, limb_diameter_px=None,
-             sharp_sigma_px=0.0):
+             sharp_sigma_px=0.0, split_width_px=0.0):
     """Runs of ``n > level`` on every row, with interpolated sub-pixel ends.
 
     Parameters
@@ -353,6 +353,11 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
         Runs narrower than this (noise, dust) are dropped.
     min_gap_px : float
         Runs separated by a gap narrower than this are merged.
+    split_width_px : float
+        When > 0, the width of one filament: neighbouring runs whose gap is
+        narrower than half of it and whose union is no wider than
+        :data:`SPLIT_UNION_SHARE` of it are one filament split by a highlight
+        brighter than the half level (a glossy filament), and are merged.
     subpixel : bool
         False places every edge on the pixel boundary of the mask (the binary
         mask alone, for comparison); True interpolates the crossing.
@@ -427,6 +432,15 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
     if min_gap_px > 0 and row.size > 1:
         same = row[1:] == row[:-1]
         merge = same & (left[1:] - right[:-1] < min_gap_px)
+        start = np.concatenate([[True], ~merge])
+        idx = np.flatnonzero(start)
+        row = row[idx]
+        left = left[idx]
+        right = np.maximum.reduceat(right, idx)
+    if split_width_px > 0 and row.size > 1:
+        same = row[1:] == row[:-1]
+        merge = same & (left[1:] - right[:-1] < 0.5 * split_width_px) \
+            & (right[1:] - left[:-1] <= SPLIT_UNION_SHARE * split_width_px)
         start = np.concatenate([[True], ~merge])
         idx = np.flatnonzero(start)
         row = row[idx]
@@ -522,6 +536,12 @@ def local_level_edges(n, row, left, right, *, inset_px):
         out.append(np.where(np.isfinite(xn), xn, x))
     return out[0], out[1]
 
+
+#: Widest union (share of a filament's width) of two runs that are one filament
+#: split by a highlight: its own width with the blur of the split's two edges and
+#: a near filament's magnification through a pinhole lens to spare, and well short
+#: of two filaments side by side (twice the width).
+SPLIT_UNION_SHARE = 1.3
 
 #: A run's edge moves to a sharper step inside it only when that step's steepest
 #: point is more than this many blur sigmas inside the half-level crossing: a

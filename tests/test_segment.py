@@ -208,3 +208,22 @@ def test_sharp_edges_leave_a_silhouette_a_highlight_and_a_shallow_shadow_alone(d
     left, right = sharp_edges(n, runs.row, runs.left, runs.right, sigma_px=1.0)
     np.testing.assert_array_equal(left, runs.left)
     np.testing.assert_array_equal(right, runs.right)
+
+
+def test_a_band_split_by_a_highlight_is_merged_but_two_filaments_side_by_side_are_not():
+    from scipy.ndimage import gaussian_filter1d
+
+    x = np.arange(200, dtype=float)
+    n = np.zeros(200)
+    n[(x >= 40) & (x < 56)] = 1.0                  # a glossy filament, 16 px wide,
+    n[(x >= 47) & (x < 50)] = -0.6                 # its highlight brighter than the backdrop
+    n[(x >= 100) & (x < 116)] = 1.0                # two filaments 2 px apart
+    n[(x >= 118) & (x < 134)] = 1.0
+    n = np.tile(gaussian_filter1d(n, 1.0).astype(np.float32), (3, 1))
+    plain = row_runs(n, min_width_px=3.0)
+    assert plain.count[0] == 4                     # the highlight splits the first band
+    runs = row_runs(n, min_width_px=3.0, split_width_px=16.0)
+    assert runs.count[0] == 3
+    # the merged band has the filament's own edges; the two filaments stay two
+    np.testing.assert_allclose([runs.left[0], runs.right[0]], [39.5, 55.5], atol=0.05)
+    np.testing.assert_allclose([runs.left[1], runs.right[2]], [99.5, 133.5], atol=0.05)
