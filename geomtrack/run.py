@@ -180,9 +180,10 @@ def _measure_one(measure_frame, image, view, scene, theta, options):
 
 # --- worker processes ---------------------------------------------------------------
 _WORKER = {}
-#: While workers start, the parent measures frames itself (:func:`_rows_parallel`);
-#: tests turn this off to have every frame but none measured by a worker.
-_PARENT_FILLS_IN = True
+#: The parent measures frames too, as one of a run's ``workers`` processes
+#: (:func:`_rows_parallel`); tests turn this off to have every frame measured
+#: by a worker process.
+_PARENT_MEASURES = True
 
 
 def _init_worker(spec, scene, options, measure_frame, parent_pid):
@@ -272,11 +273,11 @@ class _Pool:
 
     Notes
     -----
-    Spawned processes (safe with threads, h5py and OpenCV) each need two to
-    three seconds of CPU (imports, first-use caches) before their first frame;
+    Spawned processes (safe with threads, h5py and OpenCV) each need about
+    two seconds of CPU (imports, first-use caches) before their first frame;
     they are started here, one no-op task each, so that this overlaps the
-    parent's own work (decoding frame 0, finding the view, and measuring frames
-    itself until the workers are up: :func:`_rows_parallel`). Leaving the
+    parent's own work (decoding frame 0, finding the view, and measuring
+    frames: :func:`_rows_parallel`). Leaving the
     ``with`` block ends the pool: after an error or ^C every worker is
     terminated; after a run, workers still starting are left to end by
     themselves rather than waited for.
@@ -355,13 +356,17 @@ def _died(i):
 
 
 def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, bar, stats):
-    """Rows in frame order, measured by the pool's workers and, while they start, here.
+    """Rows in frame order, measured here and by the pool's worker processes.
 
-    Frame i goes to a worker when one is up and fewer than two per worker up are
-    in flight; otherwise, while some workers are still starting, this process
-    measures it itself (reading it itself: no pixels are sent) instead of
-    waiting; otherwise it waits for the oldest frame in flight. A row does not
-    depend on who measured it: the same function on the same pixels.
+    This process is one of the run's measuring processes: it keeps every
+    worker that is up fed (two frames in flight per worker, so that a worker
+    finishing one frame has the next one waiting) and measures the next frame
+    itself whenever they are, reading it itself (no pixels are sent); while
+    the workers start, it measures every frame. Were it only to hand out
+    frames, a run of ``workers`` processes would have ``workers + 1`` busy on
+    ``workers`` CPUs while the workers start (each needs seconds of CPU to
+    import), and one more start-up to pay. A row does not depend on who
+    measured it: the same function on the same pixels with the same view.
     ``stats["by_workers"]`` counts the frames the workers measured.
     """
     n = len(angles)
@@ -400,8 +405,8 @@ def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, ba
                 stats["by_workers"] += 1
             slots.append((nxt, fut))
             nxt += 1
-        elif nxt < n and up < pool.workers and _PARENT_FILLS_IN:
-            # workers still starting: measure here rather than wait for them
+        elif nxt < n and _PARENT_MEASURES:
+            # the workers are fed (or still starting): measure the next frame here
             image, reason = _read_grey(source, nxt)
             row = (failed_row(reason) if reason is not None else
                    _measure_one(measure_frame, image, view, scene, float(angles[nxt]),
@@ -559,9 +564,10 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     from tqdm.auto import tqdm
 
     with contextlib.ExitStack() as stack:
-        # the workers start now, and import while the parent finds the view
+        # this process measures too: workers - 1 others, started now to import
+        # while this one finds the view
         pool = None if workers == 1 else stack.enter_context(
-            _Pool(workers, source.worker_spec, scene, options, pipeline.measure_frame))
+            _Pool(workers - 1, source.worker_spec, scene, options, pipeline.measure_frame))
         bar = stack.enter_context(tqdm(total=n, desc="geomtrack measure", unit="frame",
                                        disable=not progress, file=sys.stderr,
                                        dynamic_ncols=True))

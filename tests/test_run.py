@@ -192,7 +192,7 @@ def test_a_dying_worker_is_a_clear_error_not_a_hang(monkeypatch):
 
     # every frame to a worker: measured here while the workers start, the frame
     # that kills its process would kill the test's
-    monkeypatch.setattr(geomtrack.run, "_PARENT_FILLS_IN", False)
+    monkeypatch.setattr(geomtrack.run, "_PARENT_MEASURES", False)
     with pytest.raises(RuntimeError, match="a worker process died while measuring frame"):
         measure_sequence(make_scene(), levels_stack([5, 50, 7, 66, 3, 60], shape=(13, 17)),
                          pipeline=FAKE, progress=False, workers=2)

@@ -65,10 +65,13 @@ def test_auto_is_recorded_with_the_number_it_chose():
 
 # --- who reads the frames --------------------------------------------------------------
 def slow_here(image, view, scene, theta_deg, *, options=None):
-    """The stand-in, half a second per frame in the parent, none in a worker."""
-    if multiprocessing.parent_process() is None:
+    """The stand-in, half a second per frame in the parent, none in a worker;
+    ``pitch_mm`` says who measured the frame (1: a worker process)."""
+    in_worker = multiprocessing.parent_process() is not None
+    if not in_worker:
         time.sleep(0.5)
-    return fake_measure_frame(image, view, scene, theta_deg, options=options)
+    row = fake_measure_frame(image, view, scene, theta_deg, options=options)
+    return {**row, "pitch_mm": float(in_worker)}
 
 
 def _counted_source(tmp_path, levels):
@@ -83,7 +86,7 @@ def _counted_source(tmp_path, levels):
 
 
 def test_workers_read_their_own_frames_the_parent_sends_indices(tmp_path, monkeypatch):
-    monkeypatch.setattr(geomtrack.run, "_PARENT_FILLS_IN", False)
+    monkeypatch.setattr(geomtrack.run, "_PARENT_MEASURES", False)
     levels = [5, 50, 60, 70, 80, 90]
     source, read_here = _counted_source(tmp_path, levels)
     res = measure_sequence(make_scene(), source, pipeline=FAKE, progress=False, workers=2)
@@ -92,18 +95,24 @@ def test_workers_read_their_own_frames_the_parent_sends_indices(tmp_path, monkey
     np.testing.assert_array_equal(res.z_top_mm, levels)  # each row from its own frame
 
 
-def test_while_workers_start_the_parent_measures_frames_it_reads_itself(tmp_path):
+def test_the_parent_measures_frames_it_reads_itself_beside_its_worker(tmp_path):
     levels = list(range(20, 80))
     source, read_here = _counted_source(tmp_path, levels)
     pipe = dataclasses.replace(FAKE, measure_frame=slow_here)
     res = measure_sequence(make_scene(step=1.0), source, pipeline=pipe, progress=False,
                            workers=2)
     by_workers = res.provenance["frames_measured_by_workers"]
+    by_worker = res.pitch_mm == 1.0
+    assert by_workers == by_worker.sum()
     # frame 0 is read for the view and again by whoever measures it; a frame a
     # worker measures is read by that worker alone
     assert 0 < by_workers < len(levels)
     assert len(read_here) == 1 + len(levels) - by_workers
     np.testing.assert_array_equal(res.z_top_mm, levels)
+    # the parent measured frames while the worker started, and went on once it was
+    # up: two measuring processes for workers=2, not a parent that only hands out
+    first = int(np.argmax(by_worker))
+    assert first > 0 and not by_worker[first:].all()
 
 
 # --- same rows whatever the number of workers ------------------------------------------
@@ -112,12 +121,13 @@ def test_real_rows_are_byte_identical_with_one_and_two_workers(tmp_path, fmt, mo
     case, spec = coarse_case(tmp_path, 9, fmt=fmt)
     scene = load_scene(case / "scene.toml")
     runs, tables = [], []
-    # this process alone; two workers alone; two workers and this process while they start
-    for workers, fill_in in ((1, True), (2, False), (2, True)):
-        monkeypatch.setattr(geomtrack.run, "_PARENT_FILLS_IN", fill_in)
+    # this process alone; one worker process alone; two worker processes alone,
+    # frames interleaved between them; two worker processes and this one
+    for workers, here in ((1, True), (2, False), (3, False), (3, True)):
+        monkeypatch.setattr(geomtrack.run, "_PARENT_MEASURES", here)
         res = measure_sequence(scene, spec, workers=workers, progress=False)
         assert res.provenance["workers"] == workers
-        if not fill_in:
+        if not here:
             assert res.provenance["frames_measured_by_workers"] == 9
         out = case / f"w{len(runs)}.csv"
         write_result(res, out)
@@ -174,8 +184,9 @@ def _wait_gone(pids, seconds):
 def test_kill_9_of_a_measuring_parent_leaves_no_worker_and_no_resource_tracker(tmp_path):
     n = 40
     case, spec = coarse_case(tmp_path, n)
+    # three measuring processes: this one and two worker processes
     cmd = [sys.executable, "-m", "geomtrack.cli", "measure", str(case / "scene.toml"), spec,
-           "--out", str(case / "r.h5"), "--workers", "2"]
+           "--out", str(case / "r.h5"), "--workers", "3"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
     done = []  # frames done, from the progress bar on standard error
