@@ -20,8 +20,12 @@ What it measures, all in one run (so the ratios compare like with like):
 5. **Workers**: whole ``measure_sequence`` runs (start-up, decoding and all)
    over a folder of PNG files and over HDF5 stacks (uncompressed, and gzip as
    :mod:`geomtrack.synth` writes them), with ``workers=1`` and ``workers=2``
-   in alternating order (1, 2, 2, 1) in this one process; frames per second,
-   their ratio, and a check that the rows are the same.
+   (this process and one worker process) in alternating rounds (1 2, 2 1,
+   ...) in this one process after an untimed warm-up run; frames per second,
+   the median and range of the rounds' ratios, the CPUs a run with one
+   worker uses (its CPU time over its wall time: the reader thread decodes
+   beside the measurement), a check that the rows are the same, and how long
+   one worker process takes to start.
 
 Prints a Markdown table (for the README) and the command line that made it.
 
@@ -33,12 +37,14 @@ Usage::
     python scripts/bench_measure.py            # full run (several minutes)
     python scripts/bench_measure.py --quick    # short run: fewer frames, smaller memory files
     python scripts/bench_measure.py --workers-only   # part 5 alone
+    python scripts/bench_measure.py --workers-only --worker-frames 32 96 --worker-rounds 5
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import multiprocessing
 import os
 import sys
@@ -177,8 +183,9 @@ def _replicated_scene(frames, angles, n):
         Twist(), step_deg=None, angles_csv="(bench)", angles_from_csv=theta))
 
 
-def write_sources(frames, n, folder):
-    """n frames (the rendered ones, each repeated) as a PNG folder and two HDF5 stacks.
+def write_sources(frames, n, folder, kinds=("png", "h5", "gzip")):
+    """n frames (the rendered ones, each repeated) as a PNG folder and two HDF5 stacks
+    (those of ``kinds``).
 
     Returns
     -------
@@ -190,18 +197,23 @@ def write_sources(frames, n, folder):
     import cv2
     import h5py
 
-    folder = Path(folder)
-    d = folder / "png"
-    d.mkdir()
-    encoded = []
-    for k, img in enumerate(frames):  # each distinct frame encoded once, then copied
-        path = folder / f"distinct_{k}.png"
-        cv2.imwrite(str(path), img)
-        encoded.append(path)
-    for i in range(n):
-        shutil.copyfile(encoded[_replicate(i, n, len(frames))], d / f"frame_{i:04d}.png")
-    sources = {f"{n} PNG files": str(d)}
+    folder = Path(folder) / f"n{n}"
+    folder.mkdir()
+    sources = {}
+    if "png" in kinds:
+        d = folder / "png"
+        d.mkdir()
+        encoded = []
+        for k, img in enumerate(frames):  # each distinct frame encoded once, then copied
+            path = folder / f"distinct_{k}.png"
+            cv2.imwrite(str(path), img)
+            encoded.append(path)
+        for i in range(n):
+            shutil.copyfile(encoded[_replicate(i, n, len(frames))], d / f"frame_{i:04d}.png")
+        sources[f"{n} PNG files"] = str(d)
     for name, comp in (("HDF5 stack", None), ("HDF5 stack, gzip 6", "gzip")):
+        if ("gzip" if comp else "h5") not in kinds:
+            continue
         path = folder / f"{'gzip' if comp else 'plain'}.h5"
         with h5py.File(path, "w") as f:
             ds = f.create_dataset("frames", (n, *frames[0].shape), dtype=frames[0].dtype,
@@ -213,47 +225,177 @@ def write_sources(frames, n, folder):
     return sources
 
 
-def worker_rates(frames, angles, n, folder, order=(1, 2, 2, 1)):
-    """measure_sequence with 1 and 2 workers on each source: frames/s, ratio, same rows.
+def _busy_cpu_s():
+    """CPU seconds the whole machine has spent busy (all processes), or None."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)  # idle + iowait
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+def wait_quiet(*, busy_below=0.2, seconds=1.0, timeout=300.0):
+    """Wait until other jobs use fewer than ``busy_below`` CPUs over ``seconds``.
+
+    Returns the CPUs they used over the last such look (None without /proc).
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        b0, t0 = _busy_cpu_s(), time.monotonic()
+        if b0 is None:
+            return None
+        time.sleep(seconds)
+        busy = (_busy_cpu_s() - b0) / (time.monotonic() - t0)
+        if busy < busy_below or time.monotonic() > deadline:
+            return busy
+
+
+def _timed_run(scene, spec, workers):
+    """One measure_sequence run.
+
+    Returns
+    -------
+    wall, cpu, cpu_children, others : float
+        Seconds: wall time, this process's CPU, its reaped children's CPU (the
+        workers are reaped when the run ends), and the CPU that other processes
+        used meanwhile (the machine's busy time minus the first two; NaN
+        without /proc).
+    res : MeasureResult
+    """
+    from geomtrack.run import measure_sequence
+
+    t0, c0, b0 = time.perf_counter(), os.times(), _busy_cpu_s()
+    res = measure_sequence(scene, spec, workers=workers, progress=False)
+    t1, c1, b1 = time.perf_counter(), os.times(), _busy_cpu_s()
+    cpu = c1.user + c1.system - c0.user - c0.system
+    cpu_children = (c1.children_user + c1.children_system - c0.children_user
+                    - c0.children_system)
+    others = math.nan if b0 is None else max(0.0, b1 - b0 - cpu - cpu_children)
+    return t1 - t0, cpu, cpu_children, others, res
+
+
+def worker_rates(frames, angles, n, folder, *, repeats=3, many=2,
+                 kinds=("png", "h5", "gzip"), quiet=False):
+    """measure_sequence with 1 and ``many`` workers on each source, interleaved.
+
+    Each round is a run with one worker and one with ``many``, in alternating
+    order (1 2, 2 1, 1 2, ...), after one untimed run that warms this process's
+    caches: another job on the machine slows a round's two runs alike, so the
+    ratio taken round by round is steadier than either rate. With ``quiet``,
+    each round waits until other jobs leave the CPUs idle (:func:`wait_quiet`).
 
     Returns
     -------
     rates : dict
-        source name -> {"rates": {workers: [frames/s per run]}, "same": bool,
-        "by_workers": frames the workers measured in the last 2-worker run}.
+        source name -> {"runs": {workers: [(wall s, CPU s here, CPU s in workers,
+        CPU s of other jobs meanwhile)]},
+        "ratios": [per round], "same": bool, "by_workers": frames the workers
+        measured in each run with ``many``}.
     """
     from geomtrack.run import measure_sequence
 
     scene = _replicated_scene(frames, angles, n)
     out = {}
-    for name, spec in write_sources(frames, n, folder).items():
-        rates, rows, by_workers = {}, {}, None
-        for workers in order:
-            t = time.perf_counter()
-            res = measure_sequence(scene, spec, workers=workers, progress=False)
-            rates.setdefault(workers, []).append(n / (time.perf_counter() - t))
-            rows.setdefault(workers, (tuple(res.status.tolist()), res.L_B_mm.tobytes(),
-                                      res.R_mm.tobytes(), res.contact.tobytes()))
-            if workers > 1:
-                by_workers = res.provenance.get("frames_measured_by_workers")
-        out[name] = {"rates": rates, "same": len(set(rows.values())) == 1,
-                     "by_workers": by_workers}
-        print(f"  {name}: " + ", ".join(f"workers {w}: {np.mean(r):.2f} frames/s"
-                                        for w, r in rates.items()), file=sys.stderr)
+    for name, spec in write_sources(frames, n, folder, kinds).items():
+        measure_sequence(scene, spec, workers=1, progress=False)  # warm-up, untimed
+        runs, rows, by_workers, ratios = {1: [], many: []}, {}, [], []
+        for r in range(repeats):
+            walls = {}
+            if quiet:
+                wait_quiet()
+            for workers in ((1, many) if r % 2 == 0 else (many, 1)):
+                wall, cpu, cpu_children, others, res = _timed_run(scene, spec, workers)
+                runs[workers].append((wall, cpu, cpu_children, others))
+                walls[workers] = wall
+                rows.setdefault(workers, (tuple(res.status.tolist()), res.L_B_mm.tobytes(),
+                                          res.R_mm.tobytes(), res.contact.tobytes(),
+                                          res.R_err_mm.tobytes(), res.L_B_err_mm.tobytes()))
+                if workers > 1:
+                    by_workers.append(res.provenance.get("frames_measured_by_workers"))
+            ratios.append(walls[1] / walls[many])
+        out[name] = {"runs": runs, "ratios": ratios, "same": len(set(rows.values())) == 1,
+                     "by_workers": by_workers, "many": many}
+        print(f"  {name}: workers 1 / {many}: " + ", ".join(f"{x:.2f}" for x in ratios)
+              + f" times the frames per second (load {os.getloadavg()[0]:.1f})",
+              file=sys.stderr)
     return out
 
 
-def worker_table_rows(rates, n):
-    """Markdown rows of :func:`worker_rates`."""
+def worker_startup(frames, angles, folder, repeats=3):
+    """How long one worker process takes to start: spawn, imports, its first frame.
+
+    Returns
+    -------
+    startup : dict
+        "up_s": wall s until it answered a no-op (median), "first_s": then wall s
+        for its first frame, "cpu_s": its CPU s over both (from the reaped
+        process), "frame_cpu_s": CPU s of one frame measured in this process.
+    """
+    import cv2
+
+    from geomtrack.run import _Pool, _work, default_pipeline
+
+    scene = _replicated_scene(frames, angles, 8)
+    path = Path(folder) / "startup.png"
+    cv2.imwrite(str(path), frames[len(frames) // 2])
+    spec = (str(path),)
+    pipe = default_pipeline()
+    options = pipe.default_options()
+    view = pipe.find_view(frames[0], scene, px_per_mm=scene.camera.px_per_mm, options=options)
+    theta = float(angles[len(angles) // 2])
+    c0 = os.times()
+    for _ in range(3):
+        pipe.measure_frame(frames[len(frames) // 2], view, scene, theta, options=options)
+    c1 = os.times()
+    frame_cpu = (c1.user + c1.system - c0.user - c0.system) / 3
+    up, first, cpu = [], [], []
+    for _ in range(repeats):
+        c0, t0 = os.times(), time.perf_counter()
+        with _Pool(1, spec, scene, options, pipe.measure_frame) as pool:
+            while not pool.n_up(0):
+                pool.wait_up(0.01)
+            t1 = time.perf_counter()
+            pool.result(pool.submit(0, _work, 0, theta, "startup", view), 0)
+            t2 = time.perf_counter()
+        c1 = os.times()
+        up.append(t1 - t0)
+        first.append(t2 - t1)
+        cpu.append(c1.children_user + c1.children_system - c0.children_user
+                   - c0.children_system)
+    return {"up_s": float(np.median(up)), "first_s": float(np.median(first)),
+            "cpu_s": float(np.median(cpu)), "frame_cpu_s": frame_cpu}
+
+
+def worker_table_rows(rates, n, startup=None):
+    """Markdown rows of :func:`worker_rates` (and :func:`worker_startup`)."""
     lines = []
     for name, r in rates.items():
-        one, two = np.mean(r["rates"][1]), np.mean(r["rates"][2])
-        runs = len(r["rates"][1]) + len(r["rates"][2])
+        many = r["many"]
+        one = [n / run[0] for run in r["runs"][1]]
+        two = [n / run[0] for run in r["runs"][many]]
+        # CPU per wall second of a run with one worker: above 1, the reader thread
+        # decoding beside the measurement already uses a second CPU
+        cores = [(run[1] + run[2]) / run[0] for run in r["runs"][1]]
+        ratio = np.median(r["ratios"])
         same = "rows identical" if r["same"] else "ROWS DIFFER"
-        lines.append(f"| measure_sequence, {name} (incl. start-up, decoding), workers 1 / 2 | "
-                     f"{one:.1f} / {two:.1f} frames/s: **{two / one:.2f}x** (target >= 1.7; "
-                     f"{runs} runs alternating, {r['by_workers']} of {n} frames measured by "
-                     f"the workers; {same}) |")
+        walls = [run[0] for w in r["runs"] for run in r["runs"][w]]
+        others = sum(run[3] for w in r["runs"] for run in r["runs"][w]) / sum(walls)
+        lines.append(
+            f"| measure_sequence, {name} (incl. start-up, decoding), workers 1 / {many} | "
+            f"{np.median(one):.1f} / {np.median(two):.1f} frames/s: **{ratio:.2f}x** "
+            f"(median of {len(r['ratios'])} alternating rounds, range "
+            f"{min(r['ratios']):.2f}-{max(r['ratios']):.2f}; target >= 1.7; workers 1 uses "
+            f"{np.median(cores):.2f} CPUs; {int(np.median(r['by_workers']))} of {n} frames "
+            f"measured by the worker processes; other jobs used {others:.2f} CPUs "
+            f"meanwhile; {same}) |")
+    if startup is not None:
+        lines.append(
+            f"| a worker process's start-up (spawn, imports, view, first frame) | "
+            f"{startup['up_s']:.1f} s to answer + {startup['first_s']:.2f} s for its first "
+            f"frame, {startup['cpu_s']:.1f} s of CPU in all (one frame measured in a warm "
+            f"process: {startup['frame_cpu_s'] * 1e3:.0f} ms of CPU) |")
     return lines
 
 
@@ -328,12 +470,23 @@ def main(argv=None):
                     help="frame counts of the memory test (default 50 500; quick: 20 80)")
     ap.add_argument("--workers-only", action="store_true",
                     help="only the runs with one and two workers (part 5)")
-    ap.add_argument("--worker-frames", type=int, default=None, metavar="N",
-                    help="frames per source in part 5 (default 96; quick: 24)")
+    ap.add_argument("--worker-frames", type=int, nargs="+", default=None, metavar="N",
+                    help="frames per source in part 5 (default 96; quick: 24); several "
+                         "numbers: each in turn")
+    ap.add_argument("--worker-rounds", type=int, default=3, metavar="R",
+                    help="alternating rounds (a run with 1 worker and one with 2) per "
+                         "source in part 5 (default 3)")
+    ap.add_argument("--worker-sources", default="png,h5,gzip", metavar="LIST",
+                    help="sources of part 5, of png, h5, gzip (default all three)")
+    ap.add_argument("--worker-quiet", action="store_true",
+                    help="part 5: start each round once other jobs leave the CPUs idle "
+                         "(waits up to 5 minutes a round)")
     args = ap.parse_args(argv)
-    n_workers = args.worker_frames or (24 if args.quick else 96)
+    counts = args.worker_frames or [24 if args.quick else 96]
+    kinds = tuple(k.strip() for k in args.worker_sources.split(","))
     if args.workers_only:
-        return workers_main(args.quick, n_workers)
+        return workers_main(args.quick, counts, args.worker_rounds, kinds, args.worker_quiet)
+    n_workers = counts[0]
 
     import cv2
 
@@ -400,7 +553,9 @@ def main(argv=None):
         mem = {n: memory_run(frames, angles, n, tmp) for n in (n1, n2)}
         dec = decode_costs(frames[len(frames) // 2], tmp, 3 if quick else 10)
         print("whole runs with one and two workers ...", file=sys.stderr)
-        wrates = worker_rates(frames, angles, n_workers, tmp)
+        wrates = worker_rates(frames, angles, n_workers, tmp, repeats=args.worker_rounds,
+                              kinds=kinds, quiet=args.worker_quiet)
+        startup = worker_startup(frames, angles, tmp)
 
     mb = 1024 ** 2
     cmd = "python scripts/bench_measure.py" + (" --quick" if quick else "")
@@ -435,13 +590,13 @@ def main(argv=None):
     growth = (mem[n2]["rss_peak"] - mem[n1]["rss_peak"]) / mb
     print(f"| peak RSS growth from {n1} to {n2} frames | {growth:+.0f} MB "
           f"(one frame is {frames[0].nbytes / mb:.1f} MB) |")
-    for line in worker_table_rows(wrates, n_workers):
+    for line in worker_table_rows(wrates, n_workers, startup):
         print(line)
     for name, sec in dec.items():
         print(f"| decode one frame to grey: {name} | {sec * 1e3:.0f} ms |")
 
 
-def workers_main(quick, n):
+def workers_main(quick, counts, rounds=3, kinds=("png", "h5", "gzip"), quiet=False):
     """Part 5 alone: render, write the sources, time 1 and 2 workers, print the rows."""
     angles = [0.0, 200.0, 600.0, 1500.0] if quick else [0.0, 90.0, 200.0, 400.0, 900.0,
                                                           1500.0]
@@ -450,11 +605,20 @@ def workers_main(quick, n):
           file=sys.stderr)
     frames, _ = render(bench_scene(), angles)
     with tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR")) as tmp:
+        startup = worker_startup(frames, angles, tmp)
         print("whole runs with one and two workers ...", file=sys.stderr)
-        rates = worker_rates(frames, angles, n, tmp)
+        rates = {n: worker_rates(frames, angles, n, tmp, repeats=rounds, kinds=kinds,
+                                 quiet=quiet)
+                 for n in counts}
     cmd = "python scripts/bench_measure.py --workers-only" + (" --quick" if quick else "")
-    if n != (24 if quick else 96):
-        cmd += f" --worker-frames {n}"
+    if counts != [24 if quick else 96]:
+        cmd += " --worker-frames " + " ".join(str(n) for n in counts)
+    if rounds != 3:
+        cmd += f" --worker-rounds {rounds}"
+    if kinds != ("png", "h5", "gzip"):
+        cmd += " --worker-sources " + ",".join(kinds)
+    if quiet:
+        cmd += " --worker-quiet"
     print(f"\n<!-- printed by `{cmd}` -->")
     print(f"Frames {WIDTH} x {HEIGHT} px (9.6 Mpx), 8 bit, angles "
           f"{', '.join(f'{a:g}' for a in angles)} deg repeated; {os.cpu_count()} CPUs "
@@ -463,8 +627,9 @@ def workers_main(quick, n):
           "the end.\n")
     print("| quantity | value |")
     print("|---|---|")
-    for line in worker_table_rows(rates, n):
-        print(line)
+    for k, n in enumerate(counts):
+        for line in worker_table_rows(rates[n], n, startup if k == len(counts) - 1 else None):
+            print(line)
 
 
 if __name__ == "__main__":
