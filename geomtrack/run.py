@@ -16,14 +16,16 @@
 
 Memory stays bounded whatever the length of the sequence. In one process a
 reader thread decodes frame i + 1 while frame i is measured (two frames held).
-With workers, each worker process opens the source itself from its spec and
-reads the frames it measures: the parent sends frame indices, not pixels (a
-video, whose frames are decoded in order, and frames in memory are the
-exceptions: the parent reads and sends them). At most ``2 * workers`` frames
-are in flight; rows come back in frame order, and are the same, bit for bit,
-whatever the number of workers. ``workers="auto"`` picks the number by the
-rule of :mod:`geomtrack.workers`; workers never outlive the parent, even
-after ``kill -9`` (:func:`geomtrack.workers.die_with_parent`).
+``workers=N`` is N measuring processes: this one and N - 1 worker processes.
+Each worker process opens the source itself from its spec and reads the
+frames it measures: the parent sends frame indices, not pixels (a video,
+whose frames are decoded in order, and frames in memory are the exceptions:
+the parent reads and sends them); the parent measures the frames it keeps
+itself. At most two frames per worker process are in flight; rows come back
+in frame order, and are the same, bit for bit, whatever the number of
+workers. ``workers="auto"`` picks the number by the rule of
+:mod:`geomtrack.workers`; workers never outlive the parent, even after
+``kill -9`` (:func:`geomtrack.workers.die_with_parent`).
 
 Colour frames are converted to grey before measurement with the BT.601 luma
 weights (:meth:`geomtrack.frames.FrameSource.grey`), keeping their dtype.
@@ -505,12 +507,12 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     frames : FrameSource, str, path-like or ndarray
         Anything :func:`geomtrack.frames.open_frames` takes.
     workers : int or "auto", keyword-only
-        Processes measuring frames; 1 measures in this process. ``"auto"``:
-        one per usable CPU, at most one per 150 megapixels of frames
-        (:data:`~geomtrack.workers.PIXELS_PER_WORKER`), 1 if that leaves fewer
-        than two (:func:`geomtrack.workers.resolve_workers`). While workers
-        start, this process measures frames itself. The rows do not depend
-        on it.
+        Processes measuring frames: this one and ``workers - 1`` worker
+        processes; 1 measures in this process alone. ``"auto"``: one per
+        usable CPU, at most one per 150 megapixels of frames
+        (:data:`~geomtrack.workers.PIXELS_PER_WORKER`), 1 if that leaves
+        fewer than two (:func:`geomtrack.workers.resolve_workers`). The rows
+        do not depend on it.
     progress : bool, keyword-only
         Show a tqdm progress bar on standard error.
     options : MeasureOptions, optional, keyword-only

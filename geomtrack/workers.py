@@ -1,21 +1,27 @@
-"""How many worker processes a run uses, and workers that never outlive their parent.
+"""How many processes measure a run, and workers that never outlive their parent.
 
+``workers`` counts the processes that measure frames: the run's own process
+and ``workers - 1`` worker processes (:func:`geomtrack.run.measure_sequence`).
 ``workers="auto"`` (the default of ``geomtrack measure`` and ``geomtrack
-demo``) resolves to one worker per usable CPU, but at most one per
+demo``) resolves to one per usable CPU, but at most one per
 :data:`PIXELS_PER_WORKER` pixels of frames in the sequence (frames x height x
-width), and 1 (measure in this process) when that leaves fewer than two. The
-reasons, measured on this project's 2-core machine: a worker needs two to
-three seconds of CPU to start (Python, NumPy, SciPy, OpenCV and geomtrack's
-imports, first-use caches), while decoding and measuring cost about 10 to 20
-ns per pixel (0.1 to 0.2 s for a 9.6-megapixel frame), so a sequence of less
-than a few seconds' work is done before workers would pay for themselves;
-and with each worker reading its own frames, one process per CPU keeps every
-CPU busy, while more only compete for them. Measured on 2 CPUs
-(``scripts/bench_measure.py``, frames of 9.6 megapixels): over 32 frames (310
-megapixels) 2 workers gave 0.73 (PNG files) and 0.50 (HDF5) times the frames
-per second of 1; over 96 frames (920 megapixels), 1.01 and 1.19 times. Hence
-one worker per 300 megapixels at most: 2 from about 62 such frames on. The usable CPUs are those this
-process may run on (``os.sched_getaffinity``, else ``os.cpu_count()``).
+width), and 1 (no worker process) when that leaves fewer than two.
+
+The reasons, measured on this project's 2-core machine with 9.6-megapixel
+frames (``scripts/bench_measure.py``): a worker process needs about two
+seconds of CPU before it measures (spawning Python, the imports of NumPy,
+SciPy, OpenCV and geomtrack, its first frame's first-use work), while a frame
+costs 0.1 to 0.2 s (10 to 20 ns a pixel) to decode and measure. Meanwhile
+the run's own process measures, so a worker pays for itself once the
+sequence holds more work than its start-up: from about 20 (PNG) to 25
+(uncompressed HDF5) such frames, 200 to 250 megapixels; at 300 megapixels, 2
+processes are predicted 1.1 to 1.2 times as fast as 1, the 1.5 times of a
+long sequence at 900 megapixels. Beyond one process per CPU they would only
+compete for the CPUs, and each holds its own frames and buffers (a few
+hundred megabytes for such frames). Hence one process per 150 megapixels at
+most: 2 from 300 megapixels, 32 frames of 9.6 megapixels. The usable CPUs
+are those this process may run on (``os.sched_getaffinity``, else
+``os.cpu_count()``).
 
 A worker ends when its parent does, even after ``kill -9`` of the parent
 (which runs no clean-up): on Linux the kernel sends it SIGKILL when the
@@ -36,9 +42,9 @@ import time
 
 __all__ = ["PIXELS_PER_WORKER", "usable_cpus", "resolve_workers", "die_with_parent"]
 
-#: A worker is started for every this many pixels of frames at most
-#: (``workers="auto"``): 300 megapixels, 31 frames of 9.6 megapixels.
-PIXELS_PER_WORKER = 300_000_000
+#: One measuring process for every this many pixels of frames at most
+#: (``workers="auto"``): 150 megapixels, 16 frames of 9.6 megapixels.
+PIXELS_PER_WORKER = 150_000_000
 
 #: linux/prctl.h
 _PR_SET_PDEATHSIG = 1
@@ -64,7 +70,7 @@ def usable_cpus():
 
 
 def resolve_workers(workers, *, n_frames, frame_pixels, cpus=None):
-    """The number of worker processes for a run.
+    """The number of processes that measure a run (the run's own included).
 
     Parameters
     ----------
@@ -81,7 +87,8 @@ def resolve_workers(workers, *, n_frames, frame_pixels, cpus=None):
     Returns
     -------
     workers : int
-        >= 1; 1 means measure in this process.
+        >= 1; 1 means measure in this process alone, N that it starts N - 1
+        worker processes.
 
     Raises
     ------
