@@ -276,13 +276,18 @@ class _Pool:
     Notes
     -----
     Spawned processes (safe with threads, h5py and OpenCV) each need about
-    two seconds of CPU (imports, first-use caches) before their first frame;
-    they are started here, one no-op task each, so that this overlaps the
+    two seconds of CPU (imports, first-use caches) before their first frame.
+    Forked ones would need almost none, but are not safe: once this process
+    has used OpenCV's thread pool, ``cv2.setNumThreads`` in a forked child
+    hangs (seen with OpenCV's pthreads pool, still stuck after 10 s; the
+    pool's threads are not forked with the process), and any library lock
+    another thread holds at the fork stays held in the child. The workers are
+    started here, one no-op task each, so that their start overlaps the
     parent's own work (decoding frame 0, finding the view, and measuring
-    frames: :func:`_rows_parallel`). Leaving the
-    ``with`` block ends the pool: after an error or ^C every worker is
-    terminated; after a run, workers still starting are left to end by
-    themselves rather than waited for.
+    frames: :func:`_rows_parallel`). Leaving the ``with`` block ends the
+    pool: after an error or ^C every worker is terminated; after a run,
+    workers still starting are left to end by themselves rather than waited
+    for.
     """
 
     def __init__(self, workers, spec, scene, options, measure_frame):
