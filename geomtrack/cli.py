@@ -237,8 +237,8 @@ def _add_measure(sub):
                    help="also write the per-frame table as CSV (with its .json sidecar)")
     p.add_argument("--workers", type=workers_count, default="auto", metavar="auto|N",
                    help="processes measuring frames, each reading its own (default auto: "
-                        "one per usable CPU, at most one per 200 megapixels of frames, "
-                        "1 below 400)")
+                        "one per usable CPU, at most one per 450 megapixels of frames, "
+                        "1 below 900)")
     p.add_argument("--force", action="store_true", help="replace existing result files that geomtrack wrote")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar on standard error")

@@ -514,7 +514,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     workers : int or "auto", keyword-only
         Processes measuring frames: this one and ``workers - 1`` worker
         processes; 1 measures in this process alone. ``"auto"``: one per
-        usable CPU, at most one per 200 megapixels of frames
+        usable CPU, at most one per 450 megapixels of frames
         (:data:`~geomtrack.workers.PIXELS_PER_WORKER`), 1 if that leaves
         fewer than two (:func:`geomtrack.workers.resolve_workers`). The rows
         do not depend on it.

@@ -8,20 +8,20 @@ demo``) resolves to one per usable CPU, but at most one per
 width), and 1 (no worker process) when that leaves fewer than two.
 
 The reasons, measured on this project's 2-core machine with 9.6-megapixel
-frames (``scripts/bench_measure.py``): a second process costs 2 to 3 s of
-CPU more than measuring in one (a worker process spawns Python and imports
-NumPy, SciPy, OpenCV and geomtrack, about 2 s, then does its first frame's
-first-use work), while a frame costs 0.07 to 0.2 s of CPU to decode and
-measure. Meanwhile the run's own process measures, but one process alone
-already uses more than one CPU (a reader thread decodes the next frame while
-one is measured: 1.35 CPUs on PNG files, 1.08 on an HDF5 stack), so a second
-one saves less than half of the time: it pays for itself from about 27 (PNG)
-to 40 (uncompressed HDF5) such frames, 260 to 380 megapixels, and can at
-best make a run 1.5 (PNG) to 1.85 (HDF5) times as fast. More processes than
-CPUs would only compete for them, and each holds its own frames and buffers
-(a few hundred megabytes for such frames). Hence one process per 200
-megapixels at most: 2 from 400 megapixels, 42 frames of 9.6 megapixels. The
-usable CPUs are those this process may run on (``os.sched_getaffinity``, else
+frames (``scripts/bench_measure.py``, rounds run while the CPUs were
+otherwise idle): a worker process needs about two seconds of CPU before it
+measures (spawning Python, the imports of NumPy, SciPy, OpenCV and
+geomtrack, its first frame's first-use work), and one process alone already
+uses 1.4 (HDF5 stack) to 1.6 (PNG files) CPUs, its reader thread decoding
+the next frame while one is measured. So a second process gains little: 2
+processes measured 0.94 times the frames per second of 1 over 32 frames of
+an HDF5 stack and 1.31 times over 96, and 1.03 times over 96 PNG files (the
+break-even: about 37 such frames from HDF5, 85 from PNG files). More
+processes than CPUs would only compete for them, and each holds its own
+frames and buffers (a few hundred megabytes for such frames). Hence one
+process per 450 megapixels at most: 2 from 900 megapixels, 94 frames of 9.6
+megapixels, where 2 were never measured slower than 1. The usable CPUs are
+those this process may run on (``os.sched_getaffinity``, else
 ``os.cpu_count()``).
 
 A worker ends when its parent does, even after ``kill -9`` of the parent
@@ -44,8 +44,8 @@ import time
 __all__ = ["PIXELS_PER_WORKER", "usable_cpus", "resolve_workers", "die_with_parent"]
 
 #: One measuring process for every this many pixels of frames at most
-#: (``workers="auto"``): 200 megapixels, 21 frames of 9.6 megapixels.
-PIXELS_PER_WORKER = 200_000_000
+#: (``workers="auto"``): 450 megapixels, 47 frames of 9.6 megapixels.
+PIXELS_PER_WORKER = 450_000_000
 
 #: linux/prctl.h
 _PR_SET_PDEATHSIG = 1

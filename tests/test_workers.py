@@ -34,16 +34,16 @@ LINUX_PROC = pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="ne
 
 
 # --- how many ------------------------------------------------------------------------
-def test_auto_is_one_per_cpu_but_at_most_one_per_200_megapixels():
+def test_auto_is_one_per_cpu_but_at_most_one_per_450_megapixels():
     mpx = 1_000_000
-    assert PIXELS_PER_WORKER == 200 * mpx
-    big = 9_600_000  # a 9.6-megapixel frame: one process per 21 frames at most
+    assert PIXELS_PER_WORKER == 450 * mpx
+    big = 9_600_000  # a 9.6-megapixel frame: one process per 47 frames at most
     assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=2) == 2
     assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=8) == 8
-    assert resolve_workers("auto", n_frames=96, frame_pixels=big, cpus=8) == 4
-    assert resolve_workers("auto", n_frames=42, frame_pixels=big, cpus=2) == 2
+    assert resolve_workers("auto", n_frames=300, frame_pixels=big, cpus=8) == 6
+    assert resolve_workers("auto", n_frames=94, frame_pixels=big, cpus=2) == 2
     # fewer than two processes' worth of pixels, or one CPU: this process alone
-    assert resolve_workers("auto", n_frames=41, frame_pixels=big, cpus=8) == 1
+    assert resolve_workers("auto", n_frames=93, frame_pixels=big, cpus=8) == 1
     assert resolve_workers("auto", n_frames=10_000, frame_pixels=20 * 30, cpus=8) == 1
     assert resolve_workers("auto", n_frames=1000, frame_pixels=big, cpus=1) == 1
     assert resolve_workers("AUTO", n_frames=1000, frame_pixels=big, cpus=2) == 2
