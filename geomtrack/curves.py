@@ -57,6 +57,8 @@ COLUMNS = (
     ("helix_angle_deg", "deg", "helix_angle", DEG_PER_RAD),
     ("curvature_per_mm", "1/mm", "curvature", 1 / MM_PER_M),
     ("torque_Nmm", "N mm", "torque", NMM_PER_NM),
+    ("L_mm", "mm, clamp distance", "L", MM_PER_M),
+    ("axial_force_N", "N, on the turned clamp (dE/dL at fixed twist)", "axial_force", 1.0),
     ("energy_mJ", "mJ", "energy", MJ_PER_J),
     ("E_twist_mJ", "mJ", "E_twist", MJ_PER_J),
     ("E_stretch_mJ", "mJ", "E_stretch", MJ_PER_J),
