@@ -94,7 +94,8 @@ def _add_model(sub):
     p = sub.add_parser(
         "model", help="the elasto-geometric model's curves for a scene",
         description="Evaluate the elasto-geometric model for a scene from 0 to --to-deg "
-                    "and write every column (mm, degrees, N mm, N, mJ; the clamp distance L and the axial force on the turned clamp among them) to CSV or HDF5; "
+                    "and write every column (mm, degrees, N mm, N, mJ; the clamp distance "
+                    "L and the axial force on the turned clamp among them) to CSV or HDF5; "
                     "or, with --hysteresis, print the torque-control loop.")
     p.add_argument("scene", help="scene.toml")
     p.add_argument("--out", help="output file: .csv (with a .json sidecar of the "

@@ -561,6 +561,9 @@ def test_model_curves_are_the_model_in_lab_units(scene):
     np.testing.assert_allclose(c.energy_mJ, 1e3 * sol.energy, rtol=1e-12)
     np.testing.assert_allclose(c.torque_Nmm, 1e3 * sol.torque, rtol=1e-12)
     np.testing.assert_allclose(c.L_B_mm, 1e3 * sol.L_B, rtol=1e-12)
+    # the clamp distance is the scene's, and the axial force its reaction
+    np.testing.assert_allclose(c.L_mm, scene.clamps.distance_mm, rtol=1e-15)
+    np.testing.assert_allclose(c.axial_force_N, sol.axial_force, rtol=1e-12)
     parts = c.E_twist_mJ + c.E_stretch_mJ + c.E_bend_mJ + c.E_contact_mJ
     np.testing.assert_allclose(parts, c.energy_mJ, rtol=1e-12, atol=1e-15)
     f = c.fractions()
