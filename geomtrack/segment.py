@@ -723,9 +723,6 @@ LIMB_BACKGROUND_LEVEL = 0.1
 #: Blur (px) that sizes the windows while the blur itself is estimated: the
 #: windows then hold the blurred step of any sigma up to about this.
 BLUR_WINDOW_SIGMA_PX = 2.5
-#: The blur's grid is searched at every this many points first, then around the
-#: best of them (:func:`limb_blur`).
-BLUR_COARSE_STRIDE = 3
 #: Background run (blur sigmas, plus 2 px) that ends the outward scan for a limb.
 LIMB_SETTLE_SIGMAS = 1.5
 
@@ -933,51 +930,27 @@ def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
     sigma_px : float
     """
     grid = np.geomspace(0.5, 4.0, 19) if sigmas is None else np.asarray(sigmas, float)
-    res = {}
-
-    def residuals(i):
-        if i not in res:
-            _, _, rl, rr = limb_edges(n, row, left, right, sigma_px=float(grid[i]),
-                                      return_residual=True,
-                                      window_sigma_px=BLUR_WINDOW_SIGMA_PX,
-                                      diameter_px=diameter_px)
-            res[i] = np.concatenate([rl, rr])
-        return res[i]
-
-    # Every third sigma of the grid first, then the grid's points around the best
-    # of those: the likelihood is one smooth valley in log sigma, so this finds
-    # the grid's own minimum with 11 fits instead of 19.
-    coarse = list(range(0, grid.size, BLUR_COARSE_STRIDE))
-    if coarse[-1] != grid.size - 1:
-        coarse.append(grid.size - 1)
-    for i in coarse:
-        residuals(i)
-
-    def likelihood():
-        # The likelihood of one sigma with each edge's own residual variance (the
-        # misfit of a highlight or a texture speck is that edge's, not the
-        # image's): -sum_e log(res_e), the windows being of one size. A plain sum
-        # of the residuals lets the worst-fitting edges choose, and a highlight in
-        # a few windows then drives sigma to the end of the grid.
-        idx = sorted(res)
-        r = np.array([res[i] for i in idx])
-        good = np.all(np.isfinite(r) & (r > 0), axis=0)
-        if not good.any():
-            raise MeasureError("no limb could be fitted to estimate the blur")
-        return idx, np.sum(np.log(r[:, good]), axis=1), good
-
-    idx, tot, good = likelihood()
-    best = idx[int(np.argmin(tot))]
-    for i in range(max(0, best - BLUR_COARSE_STRIDE + 1),
-                   min(grid.size, best + BLUR_COARSE_STRIDE)):
-        residuals(i)
-    idx, tot, good = likelihood()
-    at = dict(zip(idx, tot))
-    j = idx[int(np.argmin(tot))]
-    if 0 < j < grid.size - 1 and j - 1 in at and j + 1 in at:
+    res = []
+    for sg in grid:
+        _, _, rl, rr = limb_edges(n, row, left, right, sigma_px=float(sg), return_residual=True,
+                                  window_sigma_px=BLUR_WINDOW_SIGMA_PX,
+                                  diameter_px=diameter_px)
+        res.append(np.concatenate([rl, rr]))
+    res = np.array(res)
+    # The likelihood of one sigma with each edge's own residual variance (the
+    # misfit of a highlight or a texture speck is that edge's, not the image's):
+    # -sum_e log(res_e), the windows being of one size. A plain sum of the
+    # residuals lets the worst-fitting edges choose, and a highlight in a few
+    # windows then drives sigma to the end of the grid.
+    good = np.all(np.isfinite(res) & (res > 0), axis=0)
+    if not good.any():
+        raise MeasureError("no limb could be fitted to estimate the blur")
+    tot = np.sum(np.log(res[:, good]), axis=1)
+    j = int(np.argmin(tot))
+    if 0 < j < grid.size - 1:
         # parabola in log sigma
         x = np.log(grid[j - 1: j + 2])
-        c = np.polyfit(x, [at[j - 1], at[j], at[j + 1]], 2)
+        c = np.polyfit(x, tot[j - 1: j + 2], 2)
         if c[0] > 0:
             return float(np.exp(np.clip(-c[1] / (2 * c[0]), x[0], x[2])))
     return float(grid[j])
