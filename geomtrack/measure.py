@@ -98,10 +98,6 @@ TOP_BLOCK_SLACK_MM = 2.0
 #: A cropped view's fixed clamp plane located from the top bands (where their
 #: half separation reaches W/2) is used when its variance is below this (mm^2).
 CROP_ORIGIN_VAR_MM2 = 0.01
-#: Fits of a close-up's merged bottom bands (:func:`_bottom_outer_end`) before the
-#: end they place and the rows they start from must agree (each moves the rows
-#: by the previous fit's error: two or three suffice when the fit is sound).
-BOTTOM_OUTER_ITERATIONS = 6
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
                "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm")
@@ -746,16 +742,14 @@ def _top_bands(fr, view):
 class _Ends:
     """The helix ends (:func:`_helix_ends`): the junction fits, the crop's origin
     ``shift`` (mm), whether L_B leans on the symmetry about L/2, whether bottom
-    bands were fitted, the two ends with their variances ``(z_t, v_t, z_b, v_b)``,
-    the combined ``(z_top, z_bottom, L_B, L_B variance)``, and whether the bottom
-    end came from the merged bottom bands' outer edge (:func:`_bottom_outer_end`)."""
+    bands were fitted, the two ends with their variances ``(z_t, v_t, z_b, v_b)``
+    and the combined ``(z_top, z_bottom, L_B, L_B variance)``."""
     jn: _Junctions
     shift: float
     symmetric: bool
     bottom_seen: bool
     ends: tuple
     combined: tuple
-    bottom_outer: bool = False
 
 
 def _helix_ends(fr, view, opt, tb):
@@ -801,59 +795,9 @@ def _helix_ends(fr, view, opt, tb):
     after = after[z[after] > L - z_top - 2 * d_mm] if after.size else after
     jn = replace(jn, z_after=z[after], s_after=s[after])
     z_t, v_t, z_b, v_b = jn.ends(R_band, R_var)
-    bottom_seen, outer = after.size >= 10, False
-    if crop and not np.isfinite(z_b):
-        # the bottom bands overlap in projection all the way to the frame's edge:
-        # their outer edge still places the bottom end
-        z_b, v_b = _bottom_outer_end(fr, z_t, R_band, R_var, jn.end_sys_var)
-        bottom_seen = outer = bool(np.isfinite(z_b))
     combined = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
-    return _Ends(jn=jn, shift=shift, symmetric=symmetric, bottom_seen=bottom_seen,
-                 ends=(z_t, v_t, z_b, v_b), combined=combined, bottom_outer=outer)
-
-
-def _bottom_outer_end(fr, z_t, R, R_var, end_sys_var):
-    """The bottom end of a close-up whose bottom bands overlap in projection, from
-    the outer edge of their merged silhouette; (NaN, inf) where it cannot be placed.
-
-    Two straight bands centred at +-s(z) show an outer half-width |s(z)| + R q
-    (q = sqrt(1 + s'^2), the horizontal cut through an inclined band), a line in
-    z down from the bottom end, where s = R cos(theta - theta_c/2) (the helix's
-    last phase), to the frame's edge. The rows fitted start below the end that
-    the helix's symmetry about L/2 gives (a first guess: the view's z origin is
-    only assumed), then below the end each fit places, until the two agree; a
-    fit whose end lies outside the rows' reach, or that the helix's lobes bend
-    (a residual beyond the edges' own scatter), places nothing.
-    """
-    W, L, theta, dz = fr.W, fr.L, fr.theta, fr.dz
-    runs = fr.runs if fr.limb is None else fr.limb["merged"]
-    rows = np.flatnonzero(runs.count == 1)
-    if rows.size < 10:
-        return math.nan, math.inf
-    i = runs.first[rows]
-    z = fr.to_z(rows)
-    hw = 0.5 * (runs.right[i] - runs.left[i]) * fr.ds / fr.ppm
-    tc = contact_angle(W, R)
-    J = abs(R * math.cos(theta - tc / 2))
-    margin = max(R, 3 * dz)
-    z_hi = fr.z_vis[1]
-    start = L - z_t
-    for _ in range(BOTTOM_OUTER_ITERATIONS):
-        sel = (z >= start + margin) & (z <= z_hi)
-        if sel.sum() < 10:
-            return math.nan, math.inf
-        try:
-            a, b, cov, keep = robust_line(z[sel], hw[sel])
-        except MeasureError:
-            return math.nan, math.inf
-        q = math.sqrt(1 + b * b)
-        zb, vb = _line_root((a, b, cov, keep), J + R * q, (1 + q) ** 2 * R_var)
-        if not (np.isfinite(zb) and z_t < zb < z_hi):
-            return math.nan, math.inf
-        if abs(zb - start) < dz:
-            return zb, vb + end_sys_var
-        start = zb
-    return math.nan, math.inf
+    return _Ends(jn=jn, shift=shift, symmetric=symmetric, bottom_seen=after.size >= 10,
+                 ends=(z_t, v_t, z_b, v_b), combined=combined)
 
 
 def _helix(fr, tb, e):
@@ -873,8 +817,6 @@ def _helix(fr, tb, e):
     if not np.isfinite(R_h):
         return e, (tb.R_band, tb.R_band_err), pitch
     z_t, v_t, z_b, v_b = e.jn.ends(R_h, R_h_err ** 2)
-    if e.bottom_outer:
-        z_b, v_b = _bottom_outer_end(fr, z_t, R_h, R_h_err ** 2, e.jn.end_sys_var)
     combined = _combine(z_t - e.shift, v_t, z_b - e.shift, v_b, fr.L, e.symmetric)
     return replace(e, ends=(z_t, v_t, z_b, v_b), combined=combined), (R_h, R_h_err), pitch
 

@@ -292,33 +292,3 @@ def test_wrong_types_are_type_errors_not_measure_errors():
         MeasureOptions(view="fast")
     with pytest.raises(TypeError, match="ViewOptions"):
         find_view(img, None, options=3)
-
-
-def test_a_close_up_whose_bottom_bands_overlap_places_the_bottom_end_from_their_outer_edge():
-    # The `cropped` fixture (20 px/mm, z in [74, 96] mm) from 260 to 300 degrees: both
-    # helix ends are in the frame, but below the helix the two straight bands overlap
-    # in projection down to the frame's edge, so no row shows them apart. Their
-    # merged outline still places the bottom end: L_B is measured, not refused.
-    import h5py
-    from pathlib import Path
-
-    from geomtrack.scene import load_scene
-
-    folder = Path(__file__).resolve().parents[1] / "fixtures" / "cropped"
-    scene = load_scene(folder / "scene.toml")
-    with h5py.File(folder / "stack.h5", "r") as f:
-        theta = f["truth/theta_deg"][:]
-        pick = np.flatnonzero((theta >= 260) & (theta <= 300))
-        frames = f["frames"][:]
-        LB = f["truth/L_B_mm"][:]
-        inview = f["truth/bottom_in_view"][:] & f["truth/top_in_view"][:]
-    assert pick.size == 5 and inview[pick].all()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        view = find_view(frames[0], scene)
-        rows = [measure_frame(frames[k], view, scene, float(theta[k])) for k in pick]
-    assert all(r["status"] == "ok" and "bottom_fit" in r["stages"] for r in rows)
-    err = np.array([r["L_B_mm"] for r in rows]) - LB[pick]
-    sig = np.array([r["L_B_err_mm"] for r in rows])
-    assert np.median(np.abs(err)) < 0.05 and np.max(np.abs(err)) < 0.3
-    assert np.all(np.abs(err) < 4 * sig)
