@@ -338,6 +338,14 @@ def keep_runs(runs, keep):
                    first=first)
 
 
+def _merge_runs(row, left, right, join):
+    """Runs (sorted by row, then column) with each run merged into the one before it
+    where ``join`` (K - 1,) says so and both lie on the same row."""
+    merge = (row[1:] == row[:-1]) & join
+    idx = np.flatnonzero(np.concatenate([[True], ~merge]))
+    return row[idx], left[idx], np.maximum.reduceat(right, idx)
+
+
 def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
              drop_border=False, local_inset_px=0.0, limb_sigma_px=0.0, limb_diameter_px=None,
              sharp_sigma_px=0.0, split_width_px=0.0):
@@ -430,22 +438,11 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
         right = c_dn - 0.5
     row = r_up
     if min_gap_px > 0 and row.size > 1:
-        same = row[1:] == row[:-1]
-        merge = same & (left[1:] - right[:-1] < min_gap_px)
-        start = np.concatenate([[True], ~merge])
-        idx = np.flatnonzero(start)
-        row = row[idx]
-        left = left[idx]
-        right = np.maximum.reduceat(right, idx)
+        row, left, right = _merge_runs(row, left, right, left[1:] - right[:-1] < min_gap_px)
     if split_width_px > 0 and row.size > 1:
-        same = row[1:] == row[:-1]
-        merge = same & (left[1:] - right[:-1] < 0.5 * split_width_px) \
-            & (right[1:] - left[:-1] <= SPLIT_UNION_SHARE * split_width_px)
-        start = np.concatenate([[True], ~merge])
-        idx = np.flatnonzero(start)
-        row = row[idx]
-        left = left[idx]
-        right = np.maximum.reduceat(right, idx)
+        row, left, right = _merge_runs(
+            row, left, right, (left[1:] - right[:-1] < 0.5 * split_width_px)
+            & (right[1:] - left[:-1] <= SPLIT_UNION_SHARE * split_width_px))
     keep = (right - left) >= min_width_px
     if drop_border:
         keep &= (left > -0.5) & (right < W - 0.5)
@@ -547,6 +544,9 @@ SPLIT_UNION_SHARE = 1.3
 #: point is more than this many blur sigmas inside the half-level crossing: a
 #: blurred step's own steepest point lies within about a sigma of its crossing.
 SHARP_STEP_INSET_SIGMAS = 2.5
+#: The coarse scale (in blur sigmas) whose gradient is taken from the fine one's to
+#: tell a step as sharp as the optics from one softened by a penumbra.
+SHARP_COARSE_SCALE = 3.0
 
 
 def sharp_edges(n, row, left, right, *, sigma_px):
@@ -602,8 +602,9 @@ def sharp_edges(n, row, left, right, *, sigma_px):
     # the gradient at the blur's scale less that at three times it: a step as
     # sharp as the optics keeps most of its peak, one softened by a penumbra of a
     # few sigmas almost none, whatever the two steps' contrasts
-    k3 = 2 * int(math.ceil(9.0 * s)) + 1
-    sm3 = cv2.GaussianBlur(sub, (k3, 1), sigmaX=3 * s, sigmaY=0.0,
+    s3 = SHARP_COARSE_SCALE * s
+    k3 = 2 * int(math.ceil(3.0 * s3)) + 1
+    sm3 = cv2.GaussianBlur(sub, (k3, 1), sigmaX=s3, sigmaY=0.0,
                            borderType=cv2.BORDER_REPLICATE)
     sharpness = grad - np.gradient(sm3.astype(np.float64), axis=1)
     width = right - left
@@ -615,7 +616,7 @@ def sharp_edges(n, row, left, right, *, sigma_px):
         x0 = np.rint(x).astype(np.int64)
         cols = x0[:, None] + sgn * t[None, :]
         # anywhere in the run short of the far edge's own step at the coarse scale
-        valid = (t[None, :] <= (width - 9 * s)[:, None]) & (cols >= 0) & (cols <= Wn - 1)
+        valid = (t[None, :] <= (width - 3 * s3)[:, None]) & (cols >= 0) & (cols <= Wn - 1)
         cc = np.clip(cols, 0, Wn - 1)
         g = np.where(valid, sgn * sharpness[inv[:, None], cc], -np.inf)
         j = np.argmax(g, axis=1)

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from .params import FilamentPair, ModelError, _check_positive
+from .params import FilamentPair, ModelError, _positive_fields
 
 __all__ = ["FilamentBundle", "straight_gap", "straight_contact_angle", "helix_gap"]
 
@@ -86,9 +86,7 @@ class FilamentBundle:
             raise ModelError(f"n = {n!r}: expected an integer number of filaments from 2 "
                              f"to {N_MAX}")
         object.__setattr__(self, "n", int(n))
-        for name, unit in (("R0", "m"), ("L0", "m"), ("L", "m"), ("W", "m"), ("mu", "Pa")):
-            _check_positive(name, getattr(self, name), unit)
-            object.__setattr__(self, name, float(getattr(self, name)))
+        _positive_fields(self)
         try:
             self.equivalent_pair
         except ModelError as e:

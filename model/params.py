@@ -36,6 +36,14 @@ def _check_positive(name, value, unit):
         raise ModelError(f"{name} = {value!r} {unit}: expected a positive finite number")
 
 
+def _positive_fields(obj):
+    """Check a frozen parameter record's R0, L0, L, W (m) and mu (Pa), and store them
+    as floats."""
+    for name, unit in (("R0", "m"), ("L0", "m"), ("L", "m"), ("W", "m"), ("mu", "Pa")):
+        _check_positive(name, getattr(obj, name), unit)
+        object.__setattr__(obj, name, float(getattr(obj, name)))
+
+
 @dataclass(frozen=True)
 class FilamentPair:
     """Two identical neo-Hookean filaments clamped W apart at clamps L apart.
@@ -74,9 +82,7 @@ class FilamentPair:
     mu: float
 
     def __post_init__(self):
-        for name, unit in (("R0", "m"), ("L0", "m"), ("L", "m"), ("W", "m"), ("mu", "Pa")):
-            _check_positive(name, getattr(self, name), unit)
-            object.__setattr__(self, name, float(getattr(self, name)))
+        _positive_fields(self)
         if self.L < self.L0:
             raise ModelError(f"L = {self.L!r} m is below L0 = {self.L0!r} m: expected "
                              "L >= L0 (the filaments cannot be compressed)")

@@ -10,6 +10,7 @@ import math
 from importlib.resources import files
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import geomtrack.model as model
@@ -148,3 +149,24 @@ def coarse_paper_png(tmp_path_factory):
     (tmp / "scene.toml").write_text(coarse_paper_toml())
     write_stack(load_scene(tmp / "scene.toml"), tmp / "frames", fmt="png", progress=False)
     return tmp / "frames"
+
+
+def jump_down_bracket(loop, theta, M):
+    """The scan's two angles around the torque-control loop's jump down: where the
+    lower stable branch (rising, before the peak) reaches M_min."""
+    lower = np.flatnonzero(theta < loop.theta_peak)
+    k = lower[np.searchsorted(M[lower], loop.M_min)]
+    return theta[k - 1], theta[k]
+
+
+def scan_loop_area(loop, theta, M):
+    """Area of the loop polygon drawn from a torque scan (shoelace; independent of
+    the energy): up the lower branch to the peak, across to the jump up, back down
+    the upper branch to M_min."""
+    lo = np.flatnonzero((theta > loop.theta_jump_down) & (theta < loop.theta_peak))
+    hi = np.flatnonzero((theta > loop.theta_min) & (theta < loop.theta_jump_up))
+    x = np.concatenate([[loop.theta_jump_down], theta[lo], [loop.theta_peak],
+                        [loop.theta_jump_up], theta[hi][::-1], [loop.theta_min]])
+    y = np.concatenate([[loop.M_min], M[lo], [loop.M_peak], [loop.M_peak], M[hi][::-1],
+                        [loop.M_min]])
+    return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))

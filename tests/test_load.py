@@ -14,7 +14,10 @@ import numpy as np
 import pytest
 
 import geomtrack.model as model
+
 from geomtrack.model.load import contact_length, untwisted_length
+
+from conftest import jump_down_bracket, scan_loop_area
 
 MU = 1.43e6
 PAPER = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=MU)
@@ -190,16 +193,9 @@ def test_hysteresis_under_load_matches_a_brute_force_scan(loaded_loop):
     assert math.isclose(loop.theta_c, sol.theta_c, rel_tol=1e-12)
     m = np.flatnonzero(~before & (M >= loop.M_peak))[0]
     assert theta[m - 1] <= loop.theta_jump_up <= theta[m]
-    lower = np.flatnonzero(theta < loop.theta_peak)
-    k = lower[np.searchsorted(M[lower], loop.M_min)]
-    assert theta[k - 1] <= loop.theta_jump_down <= theta[k]
-    lo = np.flatnonzero((theta > loop.theta_jump_down) & (theta < loop.theta_peak))
-    hi = np.flatnonzero((theta > loop.theta_min) & (theta < loop.theta_jump_up))
-    x = np.concatenate([[loop.theta_jump_down], theta[lo], [loop.theta_peak],
-                        [loop.theta_jump_up], theta[hi][::-1], [loop.theta_min]])
-    y = np.concatenate([[loop.M_min], M[lo], [loop.M_peak], [loop.M_peak], M[hi][::-1],
-                        [loop.M_min]])
-    shoelace = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    t0, t1 = jump_down_bracket(loop, theta, M)
+    assert t0 <= loop.theta_jump_down <= t1
+    shoelace = scan_loop_area(loop, theta, M)
     assert math.isclose(loop.area, shoelace, rel_tol=1e-4)
     # the clamp giving way lowers the peak against the fixed-distance pair's
     assert loop.M_peak < model.hysteresis(HYST).M_peak

@@ -7,6 +7,8 @@ import pytest
 
 import geomtrack.model as model
 
+from conftest import jump_down_bracket, scan_loop_area
+
 # the paper's hysteresis figure: dL/L0 = 1 %, W/D0 = 16
 HYST = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.01, L=0.172, W=16 * 2.54e-3, mu=1.43e6)
 TOUCH = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.01, L=0.172, W=2.54e-3, mu=1.43e6)
@@ -37,20 +39,13 @@ def test_hysteresis_figures_match_a_brute_force_scan(loop, scan):
     # the after-contact branch rises from theta_c: its lowest value is at its start
     assert loop.M_min <= M_min_scan + 1e-12 and math.isclose(loop.M_min, M[j], rel_tol=1e-4)
     # jump down: the lower stable branch (rising, before the peak) at M_min
-    lower = np.flatnonzero(theta < loop.theta_peak)
-    k = lower[np.searchsorted(M[lower], loop.M_min)]
-    assert theta[k - 1] <= loop.theta_jump_down <= theta[k]
+    t0, t1 = jump_down_bracket(loop, theta, M)
+    assert t0 <= loop.theta_jump_down <= t1
     # jump up: the first after-contact angle with M >= M_peak
     m = np.flatnonzero(after & (M >= loop.M_peak))[0]
     assert theta[m - 1] <= loop.theta_jump_up <= theta[m]
     # area: shoelace over the loop polygon drawn from the scan (independent of E)
-    lo = np.flatnonzero((theta > loop.theta_jump_down) & (theta < loop.theta_peak))
-    hi = np.flatnonzero((theta > loop.theta_min) & (theta < loop.theta_jump_up))
-    x = np.concatenate([[loop.theta_jump_down], theta[lo], [loop.theta_peak],
-                        [loop.theta_jump_up], theta[hi][::-1], [loop.theta_min]])
-    y = np.concatenate([[loop.M_min], M[lo], [loop.M_peak], [loop.M_peak], M[hi][::-1],
-                        [loop.M_min]])
-    shoelace = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    shoelace = scan_loop_area(loop, theta, M)
     assert math.isclose(loop.area, shoelace, rel_tol=1e-5)
     assert loop.area > 0
 
