@@ -66,6 +66,10 @@ _DEFAULT_DATASET = "/frames"
 
 # BT.601 luma, the weights of cv2.cvtColor(..., COLOR_RGB2GRAY).
 _LUMA_RGB = np.array([0.299, 0.587, 0.114])
+#: What :func:`to_grey` can make of a colour frame: the luma, or one of the
+#: camera's own channels (the one in which the filaments stand out best, chosen
+#: on the first frame by :func:`geomtrack.view.find_view`).
+CHANNELS = ("luma", "red", "green", "blue")
 
 
 class FrameError(GeomtrackError, ValueError):
@@ -89,7 +93,7 @@ def natural_key(name):
     return tuple(int(p) if i % 2 else p.lower() for i, p in enumerate(parts))
 
 
-def to_grey(frame, *, order="RGB"):
+def to_grey(frame, *, order="RGB", channel="luma"):
     """Convert one frame to grey, keeping its dtype.
 
     Parameters
@@ -98,15 +102,19 @@ def to_grey(frame, *, order="RGB"):
         A 2-D frame is returned unchanged (not copied).
     order : {"RGB", "BGR"}, keyword-only
         Channel order of a colour frame.
+    channel : {"luma", "red", "green", "blue"}, keyword-only
+        What grey is: the luma, or one colour channel (a copy).
 
     Returns
     -------
     grey : (H, W) ndarray, same dtype as ``frame``
-        ``0.299 R + 0.587 G + 0.114 B`` (ITU-R BT.601). uint8, uint16 and
-        float32 go through ``cv2.cvtColor`` (fixed point: within 0.5 level at
-        8 bit, 2 levels at 16 bit); other dtypes through numpy, rounded for
-        integers.
+        ``0.299 R + 0.587 G + 0.114 B`` (ITU-R BT.601) for the luma. uint8,
+        uint16 and float32 go through ``cv2.cvtColor`` (fixed point: within 0.5
+        level at 8 bit, 2 levels at 16 bit); other dtypes through numpy, rounded
+        for integers.
     """
+    if channel not in CHANNELS:
+        raise FrameError(f"channel = {channel!r}: expected one of {', '.join(CHANNELS)}")
     frame = np.asarray(frame)
     if frame.ndim == 2:
         return frame
@@ -114,6 +122,9 @@ def to_grey(frame, *, order="RGB"):
         raise FrameError(f"a frame of shape {frame.shape}: expected (H, W) or (H, W, 3)")
     if order not in ("RGB", "BGR"):
         raise FrameError(f"order = {order!r}: expected 'RGB' or 'BGR'")
+    if channel != "luma":
+        k = CHANNELS.index(channel) - 1
+        return np.ascontiguousarray(frame[:, :, k if order == "RGB" else 2 - k])
     if frame.dtype in (np.uint8, np.uint16, np.float32):
         code = cv2.COLOR_RGB2GRAY if order == "RGB" else cv2.COLOR_BGR2GRAY
         return cv2.cvtColor(np.ascontiguousarray(frame), code)
@@ -222,14 +233,20 @@ class FrameSource:
             img = np.ascontiguousarray(img[:, :, ::-1])
         return img
 
-    def grey(self, i):
+    def grey(self, i, *, channel="luma"):
         """Frame ``i`` converted to grey (see :func:`to_grey`), native dtype.
+
+        Parameters
+        ----------
+        i : int
+        channel : {"luma", "red", "green", "blue"}, keyword-only
+            See :func:`to_grey`; a grey frame is the same whatever the channel.
 
         Returns
         -------
         grey : (H, W) ndarray
         """
-        return to_grey(self._checked_read(i), order=self._order)
+        return to_grey(self._checked_read(i), order=self._order, channel=channel)
 
     def __iter__(self):
         for i in range(len(self)):

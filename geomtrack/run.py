@@ -54,7 +54,7 @@ from typing import Callable
 
 import numpy as np
 
-from .frames import FrameError, open_frames
+from .frames import FrameError, open_frames, to_grey
 from .results import FLOAT_COLUMNS, MeasureResult
 from .segment import MeasureError
 from .workers import die_with_parent, resolve_workers
@@ -227,16 +227,21 @@ def _work(index, theta, view_key, view, image=None):
         try:
             if w["source"] is None:
                 w["source"] = open_frames(w["spec"])
-            image = w["source"].grey(index)
+            image = w["source"].grey(index, channel=_channel(view))
         except FrameError as exc:
             return os.getpid(), failed_row(f"unreadable: {exc}")
     return os.getpid(), _measure_one(w["measure_frame"], image, view, w["scene"], theta,
                                      w["options"])
 
 
-def _read_grey(source, i):
+def _channel(view):
+    """The grey a view measures colour frames in (a stand-in view may not say)."""
+    return getattr(view, "channel", "luma")
+
+
+def _read_grey(source, i, channel):
     try:
-        return source.grey(i), None
+        return source.grey(i, channel=channel), None
     except FrameError as exc:
         return None, f"unreadable: {exc}"
 
@@ -252,7 +257,7 @@ def _rows_serial(source, angles, view, scene, options, measure_frame, bar, first
         del first
         for i, theta in enumerate(angles):
             image, reason = nxt.result()
-            nxt = reader.submit(_read_grey, source, i + 1) if i + 1 < n else None
+            nxt = reader.submit(_read_grey, source, i + 1, _channel(view)) if i + 1 < n else None
             if reason is not None:
                 row = failed_row(reason)
             else:
@@ -402,7 +407,7 @@ def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, ba
         if nxt < n and up and in_flight < 2 * up:
             theta = float(angles[nxt])
             if pool.spec is None:  # a video or frames in memory: they have to be sent
-                image, reason = _read_grey(source, nxt)
+                image, reason = _read_grey(source, nxt, _channel(view))
                 fut = (_Done(failed_row(reason)) if reason is not None
                        else pool.submit(first, _work, nxt, theta, view_key, view, image))
                 del image  # pickled into the call queue already
@@ -414,7 +419,7 @@ def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, ba
             nxt += 1
         elif nxt < n and _PARENT_MEASURES:
             # the workers are fed (or still starting): measure the next frame here
-            image, reason = _read_grey(source, nxt)
+            image, reason = _read_grey(source, nxt, _channel(view))
             row = (failed_row(reason) if reason is not None else
                    _measure_one(measure_frame, image, view, scene, float(angles[nxt]),
                                 options))
@@ -579,10 +584,12 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                                        disable=not progress, file=sys.stderr,
                                        dynamic_ncols=True))
         bar.set_postfix_str("finding the view on frame 0")
-        first = source.grey(0)
+        # in colour: the view picks the channel the pair stands out in
+        first = source[0]
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             view = pipeline.find_view(first, scene, px_per_mm=px_per_mm, options=options)
+        first = to_grey(first, channel=_channel(view))
         # kept for the provenance, and passed on to the caller
         view_warnings = [str(w.message) for w in caught]
         for w in caught:

@@ -62,6 +62,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from .frames import CHANNELS, to_grey
 from .segment import (MeasureError, RowRuns, as_gray, flatten, interior_flatness, limb_blur,
                       limb_edges, otsu_level, row_runs)
 
@@ -215,6 +216,11 @@ class View:
         One side of the first frame's bands was soft and cut at the sharp step
         inside it (a cast shadow joined to the filaments,
         :func:`geomtrack.segment.sharp_edges`): every frame's runs are cut alike.
+    channel : {"luma", "red", "green", "blue"}
+        What grey a colour frame is measured in (:func:`geomtrack.frames.to_grey`):
+        its luma, or, where the first frame's luma shows no pair, the channel in
+        which the pair stands out most against its surroundings
+        (:func:`pair_contrast`); "luma" for grey frames.
     """
     axis_x_px: float
     axis_tilt_deg: float
@@ -234,6 +240,7 @@ class View:
     psf_sigma_px: float = 0.8
     flatness: float = 0.0
     shadow_cut: bool = False
+    channel: str = "luma"
 
     @property
     def L_px(self):
@@ -439,6 +446,7 @@ def deskew(gray, view, *, v_range, downsample=1, row_step=1):
     gray : (H, W) or (H, W, 3) ndarray
         Any dtype :func:`geomtrack.segment.as_gray` accepts: only the region of
         interest is converted to float, which keeps the cost of a large frame low.
+        A colour frame (RGB) is taken in ``view.channel``.
     view : View
     v_range : (float, float)
         Axial range (px from the fixed clamp plane) to keep.
@@ -466,6 +474,8 @@ def deskew(gray, view, *, v_range, downsample=1, row_step=1):
     hw = view.half_width_px
     v_lo, v_hi = v_range
     H, W = gray.shape[:2]
+    if gray.ndim == 3:
+        gray = to_grey(gray, channel=view.channel)
     if gray.dtype not in (np.uint8, np.uint16, np.float32):
         gray = as_gray(gray)
     if abs(math.tan(t)) * max(v_hi - v_lo, 2 * hw) < 0.05:
@@ -712,7 +722,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     ----------
     image : (H, W) or (H, W, 3) ndarray
         The first frame (theta = ``scene.twist.start_deg``, before contact or with
-        W ~ D0).
+        W ~ D0); a colour frame in RGB order is measured in the channel (or luma)
+        where its pair stands out most (``View.channel``).
     scene : geomtrack.scene.Scene
     px_per_mm : float, optional
         Scale to use; default ``scene.camera.px_per_mm``; when neither is given the
@@ -740,8 +751,6 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         opt = opt.view      # a MeasureOptions carries the view options
     if not isinstance(opt, ViewOptions):
         raise TypeError(f"options = {opt!r}: expected a ViewOptions")
-    gray = as_gray(image)
-    H, W = gray.shape
     Wmm = scene.clamps.separation_mm
     Lmm = scene.clamps.distance_mm
     theta0 = float(scene.twist.start_deg) if scene.twist.angles_from_csv is None \
@@ -751,7 +760,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     if given is not None and not (given > 0 and math.isfinite(given)):
         raise MeasureError(f"px_per_mm = {given!r}: expected a positive scale")
 
-    pair = _locate_pair(gray, Wmm, Rmm, opt)
+    channel, gray, pair = _pick_channel(image, Wmm, Rmm, opt)
+    H, W = gray.shape
     prof = _band_profile(gray, pair, Wmm, Rmm, opt)
     if not pair.in_contact:
         geo = _straight_bands(prof, pair, Wmm / (2 * Rmm))
@@ -789,7 +799,102 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 clamps_visible=bool(pair.clamps_visible), calibration=calib,
                 shaded=bool(prof.shaded), flatness=float(prof.flatness),
                 edge_sigma_px=prof.edge_sigma, psf_sigma_px=float(prof.psf_sigma),
-                shadow_cut=prof.shadow_cut)
+                shadow_cut=prof.shadow_cut, channel=channel)
+
+
+def _has_colour(image):
+    """Whether an (H, W, 3) frame's channels differ anywhere (a grey picture stored
+    in three channels is measured in luma, as a grey frame)."""
+    a = np.asarray(image)
+    step = max(1, int(math.sqrt(a.shape[0] * a.shape[1] / 250_000)))
+    s = a[::step, ::step]
+    return bool(np.any(s[..., 0] != s[..., 1]) or np.any(s[..., 1] != s[..., 2]))
+
+
+def _pick_channel(image, Wmm, Rmm, opt):
+    """Stage 0: the grey to measure in, and the pair located in it.
+
+    A grey frame is its own grey, and a colour frame is measured in its luma
+    (the broadband response the edge models are made for) wherever the luma
+    shows the pair. A filament whose luma matches its backdrop's (tan cords on a
+    light card) may stand out in one of the camera's channels only: then each
+    channel is tried, and the one whose located pair has the largest
+    contrast-to-noise ratio (:func:`pair_contrast`) is kept. (Taking that
+    channel whenever its ratio beats the luma's was tried and made the radius of
+    red cords under coloured lamps 30 times worse: a single channel carries the
+    lens's lateral colour and the albedo's spectrum, which the luma averages.)
+
+    Returns
+    -------
+    channel : str
+    gray : (H, W) ndarray of float32
+    pair : _Pair
+    """
+    a = np.asarray(image)
+    colour = a.ndim == 3 and a.shape[2] == 3
+    gray = as_gray(to_grey(a) if colour else a)
+    try:
+        return "luma", gray, _locate_pair(gray, Wmm, Rmm, opt)
+    except MeasureError as exc:
+        if not (colour and _has_colour(a)):
+            raise
+        luma_error = exc
+    best = None
+    for channel in CHANNELS[1:]:
+        gray = as_gray(to_grey(a, channel=channel))
+        try:
+            pair = _locate_pair(gray, Wmm, Rmm, opt)
+        except MeasureError:
+            continue
+        score = pair_contrast(gray, pair)
+        if best is None or score > best[0]:
+            best = (score, channel, gray, pair)
+    if best is None:
+        raise luma_error
+    return best[1], best[2], best[3]
+
+
+def pair_contrast(gray, pair):
+    """Contrast-to-noise ratio of a located pair against its surroundings.
+
+    Parameters
+    ----------
+    gray : (H, W) ndarray of float32
+    pair : _Pair
+        From :func:`_locate_pair` on ``gray``.
+
+    Returns
+    -------
+    cnr : float
+        ``|median(filament) - median(surroundings)|`` over the robust standard
+        deviation (1.4826 MAD) of the surroundings, on the smoothed coarse copy
+        between the clamp rows and within the pair's columns: the surroundings'
+        texture, shading and shadows count as noise, since they are what the
+        bands have to be told from. Pixels within two coarse pixels of the mask's
+        edges are left out, so the blur does not count as either.
+    """
+    _, mask, f = _coarse(gray)
+    if pair.polarity != ("dark" if mask.mean() < 0.5 else "bright"):
+        return 0.0
+    H, W = gray.shape
+    small = cv2.resize(gray, (W // f, H // f), interpolation=cv2.INTER_AREA) if f > 1 else gray
+    small = cv2.GaussianBlur(small, (0, 0), COARSE_SMOOTH_PX)
+    margin = int(math.ceil(3 * pair.d_c))
+    r0 = int(pair.z0c // f) + margin
+    r1 = int(pair.zLc // f) - margin
+    c0, c1 = pair.col0 // f, pair.col1 // f + 1
+    if r1 - r0 < 4:
+        return 0.0
+    win = small[r0:r1, c0:c1]
+    m = mask[r0:r1, c0:c1].astype(np.uint8)
+    k = np.ones((5, 5), np.uint8)
+    fg = win[cv2.erode(m, k).astype(bool)]
+    bg = win[cv2.erode(1 - m, k).astype(bool)]
+    if fg.size < 10 or bg.size < 10:
+        return 0.0
+    b = float(np.median(bg))
+    noise = 1.4826 * float(np.median(np.abs(bg - b))) + 1e-6
+    return abs(float(np.median(fg)) - b) / noise
 
 
 @dataclass(frozen=True)

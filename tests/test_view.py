@@ -256,3 +256,67 @@ def test_a_pair_with_cast_shadows_is_measured_to_the_targets():
     assert use.sum() >= 5
     assert np.median(np.abs(res.L_B_mm[use] - truth["L_B_mm"][use])) <= 0.3
     assert np.median(np.abs(res.R_mm[use] / truth["R_mm"][use] - 1)) <= 0.01
+
+
+def _luma_free_colour(gray, chroma):
+    """An RGB frame whose BT.601 luma is ``gray`` everywhere while the filaments
+    (dark in ``gray``) are coloured: the colour offset (0.114, 0, -0.299) has no
+    luma, so in luma the pair shows only at ``1 - chroma`` of its contrast."""
+    g = gray.astype(np.float64) / 255.0
+    ink = 1.0 - g / np.median(g)                 # 0 on the backdrop, ~1 on a filament
+    lum = np.median(g) + (g - np.median(g)) * (1.0 - chroma)
+    off = np.array([0.114, 0.0, -0.299]) * chroma * np.median(g) / 0.299
+    rgb = lum[..., None] + ink[..., None] * off
+    return np.clip(np.rint(rgb * 255.0), 0, 255).astype(np.uint8)
+
+
+def test_colour_frame_whose_luma_hides_the_pair_is_measured_in_a_channel():
+    sc = small_scene()
+    img, truth = synth.render_frame(sc, 0.0)
+    grey_view = find_view(img, sc)
+    rgb = _luma_free_colour(img, chroma=1.0)
+    from geomtrack.frames import to_grey
+    lum = to_grey(rgb)
+    # the luma is flat to within the rounding: no pair can be found in it
+    assert np.ptp(lum[lum.shape[0] // 2].astype(int)) <= 2
+    with pytest.raises(MeasureError):
+        find_view(lum, sc)
+    v = find_view(rgb, sc)
+    assert v.channel in ("red", "blue")
+    assert v.axis_x_px == pytest.approx(truth["axis_x_px"], abs=0.1)
+    assert v.z0_row_px == pytest.approx(truth["z0_row_px"], abs=0.5)
+    assert v.zL_row_px == pytest.approx(truth["zL_row_px"], abs=0.5)
+    assert v.diameter_px == pytest.approx(grey_view.diameter_px, rel=0.02)
+    assert v.calibration["px_per_mm_from_W"] == pytest.approx(truth["px_per_mm"], rel=3e-3)
+    # every frame is read in that channel: deskew of the colour frame is the channel's
+    roi, _, _ = deskew(rgb, v, v_range=(10.0, 60.0))
+    want, _, _ = deskew(to_grey(rgb, channel=v.channel), v, v_range=(10.0, 60.0))
+    np.testing.assert_array_equal(roi, want)
+
+
+def test_colour_frame_with_a_visible_luma_keeps_the_luma():
+    sc = small_scene()
+    img, _ = synth.render_frame(sc, 0.0)
+    rgb = _luma_free_colour(img, chroma=0.5)   # half the contrast left in the luma
+    v = find_view(rgb, sc)
+    assert v.channel == "luma"
+    grey3 = np.repeat(img[..., None], 3, axis=2)   # a grey picture in three channels
+    assert find_view(grey3, sc).channel == "luma"
+
+
+def test_a_sequence_in_luma_free_colour_measures_as_its_grey_original():
+    import geomtrack
+    from dataclasses import replace as _replace
+    sc = small_scene()
+    sc = _replace(sc, twist=_replace(sc.twist, step_deg=420.0, count=2))
+    grey = np.stack([synth.render_frame(sc, th)[0] for th in (0.0, 420.0)])
+    rgb = np.stack([_luma_free_colour(g, chroma=1.0) for g in grey])
+    want = geomtrack.measure_sequence(sc, grey, progress=False, workers=1)
+    got = geomtrack.measure_sequence(sc, rgb, progress=False, workers=1)
+    assert got.view["channel"] in ("red", "blue") and want.view["channel"] == "luma"
+    assert list(got.status) == list(want.status) == ["ok", "ok"]
+    assert got.contact[1] and got.L_B_mm[1] > 1.0
+    # the channel holds the same edges, rounded to 8 bits at a contrast 0.3 times
+    # the grey's: the same numbers within their reported errors
+    assert abs(got.L_B_mm[1] - want.L_B_mm[1]) < 2 * math.hypot(got.L_B_err_mm[1], want.L_B_err_mm[1])
+    assert abs(got.R_mm[1] - want.R_mm[1]) < 2 * math.hypot(got.R_err_mm[1], want.R_err_mm[1])
