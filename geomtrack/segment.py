@@ -946,10 +946,23 @@ def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
     good = np.all(np.isfinite(res) & (res > 0), axis=0)
     if not good.any():
         raise MeasureError("no limb could be fitted to estimate the blur")
-    tot = np.sum(np.log(res[:, good]), axis=1)
+    # The optics blur both sides alike, but a cast shadow joined to one side is
+    # fitted there as a limb of ever wider blur: that side's own estimate runs to
+    # the grid's end (no limb explains it), its tail then outweighs the other
+    # side, and the other side alone is kept.
+    side = np.arange(res.shape[1]) < np.size(row)
+    tot = {k: np.sum(np.log(res[:, good & m]), axis=1)
+           for k, m in (("left", side), ("right", ~side)) if np.any(good & m)}
+    at_end = {k: int(np.argmin(t)) == grid.size - 1 for k, t in tot.items()}
+    if len(tot) == 2 and at_end["left"] != at_end["right"]:
+        return _ml_sigma(grid, tot["right" if at_end["left"] else "left"])
+    return _ml_sigma(grid, np.sum(np.log(res[:, good]), axis=1))
+
+
+def _ml_sigma(grid, tot):
+    """The sigma of the grid minimising ``tot``, refined by a parabola in log sigma."""
     j = int(np.argmin(tot))
     if 0 < j < grid.size - 1:
-        # parabola in log sigma
         x = np.log(grid[j - 1: j + 2])
         c = np.polyfit(x, tot[j - 1: j + 2], 2)
         if c[0] > 0:
