@@ -356,7 +356,9 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         Errors are one standard deviation from the fits: residual variances
         scaled by the residuals' correlation time along the axis
         (:func:`geomtrack.view.correlation_time`), plus the edge model's
-        systematic term for shaded filaments (:data:`LIMB_SYSTEMATIC_PX`).
+        systematic term for shaded filaments (:data:`LIMB_SYSTEMATIC_PX`) and,
+        on L_B, that of a scale taken from a filament's width
+        (:func:`scale_systematic`).
 
     Notes
     -----
@@ -377,6 +379,11 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         out = _nan_result(exc.reason, exc.stages)
         out["R_band_mm"] = exc.R_band_mm
     out.setdefault("R_band_mm", math.nan)
+    scale = scale_systematic(view)
+    if scale > 0 and math.isfinite(out["L_B_mm"]) and math.isfinite(out["L_B_err_mm"]):
+        # every length scales with px_per_mm; R does not get it, since its own
+        # edges carry the same bias as the diameter the scale came from
+        out["L_B_err_mm"] = math.hypot(out["L_B_err_mm"], scale * out["L_B_mm"])
     suspect = view.calibration.get("suspect")
     if suspect and (out["status"] == "ok" or out["status"].startswith("suspect")):
         out["status"] = suspect  # the view's doubt is the root cause of any other
@@ -414,6 +421,37 @@ R_SYSTEMATIC_PX = 0.008
 #: every 8th pixel row analysed (the "fast" preset) the ends scatter 0.7 px.
 #: Half its variance goes to each end.
 LB_SYSTEMATIC_PX = 0.06
+
+
+def scale_systematic(view):
+    """Relative systematic error of a scale the image took from a filament's width.
+
+    Parameters
+    ----------
+    view : View
+
+    Returns
+    -------
+    share : float
+        0 for a given scale or one from the clamp separation W (hundreds of
+        pixels long); for a scale from the straight filament's diameter (clamps
+        out of view) or the pair's outer width W + 2R (in contact from the
+        start), the edge model's error on that width over the width: both edges
+        move alike (one lamp), each by twice R's systematic error
+        (:data:`LIMB_SYSTEMATIC_PX` / 2 per side for shaded filaments,
+        :func:`_flat_R_systematic_px` for silhouettes, since R is a quarter of a
+        width).
+    """
+    cal = view.calibration or {}
+    method = str(cal.get("method", ""))
+    if "diameter" in method:
+        width = float(cal.get("diameter_px", view.diameter_px))
+    elif "outer width" in method:
+        width = float(cal.get("outer_width_px", math.nan))
+    else:
+        return 0.0
+    r_sys = LIMB_SYSTEMATIC_PX / 2 if view.shaded else _flat_R_systematic_px(view)
+    return 4 * r_sys / width if width > 0 else 0.0
 
 
 def _flat_R_systematic_px(view):
