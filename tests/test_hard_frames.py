@@ -281,3 +281,29 @@ def test_clutter_in_the_margins_is_never_the_pair():
     sc = small_scene(objects=["ruler", "cable", "label"], background="texture",
                      texture_on="backdrop", texture_rms=0.08)
     assert_measured(measure_or_error(sc))
+
+
+def test_a_scale_from_the_filament_width_enters_L_B_error():
+    # a close-up without clamps or a given scale: px_per_mm is the straight
+    # filaments' diameter over their stretched value, and its edge model's error
+    # (both edges alike) scales every length
+    import dataclasses
+    from geomtrack.measure import _flat_R_systematic_px, scale_systematic
+    sc = small_scene(crop_z_mm=[10.0, 70.0])
+    own = sc.replace(camera_px_per_mm=None)
+    img0, _ = synth.render_frame(own, 0.0)
+    view = find_view(img0, own)
+    assert "diameter" in view.calibration["method"] and not view.shaded
+    share = scale_systematic(view)
+    assert share == pytest.approx(4 * _flat_R_systematic_px(view) / view.diameter_px)
+    given = dataclasses.replace(view, calibration={**view.calibration,
+                                                   "method": "given (camera.px_per_mm)"})
+    assert scale_systematic(given) == 0.0
+    img, t = synth.render_frame(own, 300.0, index=1)
+    r = measure_frame(img, view, own, 300.0)
+    r_given = measure_frame(img, given, own, 300.0)
+    assert r["status"] == "ok" and t["top_in_view"] and t["bottom_in_view"]
+    assert r["L_B_err_mm"] == pytest.approx(math.hypot(r_given["L_B_err_mm"],
+                                                       share * r["L_B_mm"]))
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 3 * r["L_B_err_mm"]
+    assert abs(view.px_per_mm / 10.0 - 1) <= 3 * share    # the scale is that good
