@@ -265,6 +265,7 @@ def _run_measure(args):
     from .scene import load_scene
 
     scene = load_scene(args.scene)
+    scene.require_pair("measurement")     # refused before any output is prepared
     name = "fast" if args.fast else "precise" if args.precise else None
     # no flag: None, the documented defaults of MeasureOptions
     options = None if name is None else pipeline_preset(name).measure_options()

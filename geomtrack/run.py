@@ -538,7 +538,8 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     FrameError
         No frames, frames of different sizes, or frame 0 unreadable.
     geomtrack.scene.SceneError
-        The number of frames does not match ``twist.count`` / ``twist.angles_csv``.
+        The number of frames does not match ``twist.count`` / ``twist.angles_csv``;
+        the scene has ``filament.count`` other than 2 (measurement is for pairs).
     MeasureError
         The view (axis, clamps, scale) cannot be found on frame 0.
     ValueError
@@ -551,6 +552,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     Every check that can fail for the whole run happens before the first
     frame is measured.
     """
+    scene.require_pair("measurement")     # a ring is modelled and rendered, not measured
     requested = workers
     resolve_workers(workers, n_frames=1, frame_pixels=1)  # refused before any work
     if pipeline is None:

@@ -30,7 +30,7 @@ from .tables import read_text
 
 __all__ = ["SceneError", "SceneWarning", "Scene", "Filament", "Clamps", "Twist",
            "Camera", "Torque", "Render", "load_scene", "scene_from_dict", "LIMITS",
-           "MIN_FILAMENT_PX", "MAX_COUNT"]
+           "MIN_FILAMENT_PX", "MAX_COUNT", "MAX_FILAMENTS"]
 
 
 class SceneError(GeomtrackError, ValueError):
@@ -65,6 +65,10 @@ LIMITS = {
 #: frames/s), which bounds the angle arrays built from it; a TOML integer itself
 #: has no size limit.
 MAX_COUNT = 10_000_000
+
+#: The most filaments ``filament.count`` may give: a ring of 2 to 6
+#: (``model.FilamentBundle``); the measurement takes pairs only.
+MAX_FILAMENTS = 6
 
 #: The narrowest filament, in pixels, that the measurement can resolve: its
 #: stretched diameter 2 R0/sqrt(L/L0) times the scale must reach this.
@@ -202,19 +206,57 @@ def _f(kind, default=_REQUIRED, check=None, **meta):
     return field(default=default, metadata=md)
 
 
+def _count(key, value):
+    if not 2 <= value <= MAX_FILAMENTS:
+        raise SceneError(f"{key} = {_short(value)}: expected a whole number of filaments "
+                         f"from 2 to {MAX_FILAMENTS} (a pair, or a ring of up to "
+                         f"{MAX_FILAMENTS})")
+
+
+def _load(key, value):
+    """A check of ``clamps.load_N``: what ``model.solve(..., load=)`` accepts."""
+    _finite(key, value)
+    if value <= 0:
+        raise SceneError(
+            f"{key} = {value!r}: expected a positive tension on the sliding clamp, N (at "
+            "zero load the untwisted filaments are slack and under a negative one "
+            "compressed: they buckle or coil, which the model does not describe)")
+
+
 @dataclass(frozen=True)
 class Filament:
-    """``[filament]``: relaxed radius R0 (mm), relaxed length L0 (mm), modulus mu (MPa)."""
+    """``[filament]``: relaxed radius R0 (mm), relaxed length L0 (mm), modulus mu (MPa)
+    and the number of filaments ``count`` (2, the default: a pair; 3 to 6: a ring
+    bundle, ``model.FilamentBundle``)."""
     radius_mm: float = _f(float, check=_in_range("filament.radius_mm"))
     relaxed_length_mm: float = _f(float, check=_in_range("filament.relaxed_length_mm"))
     shear_modulus_MPa: float = _f(float, check=_in_range("filament.shear_modulus_MPa"))
+    count: int = _f(int, 2, _count)
 
 
 @dataclass(frozen=True)
 class Clamps:
-    """``[clamps]``: centre-to-centre separation W (mm) and clamp distance L (mm)."""
+    """``[clamps]``: separation W (mm) and exactly one of the clamp distance L (mm) and
+    the load on the sliding clamp (N).
+
+    ``distance_mm``: the sliding clamp held at L (fixed distance). ``load_N``: the
+    sliding clamp free, pulled away from the fixed one by a constant force; its
+    distance then follows the twist, L(theta). In load mode ``distance_mm`` holds,
+    once the scene is built, the clamp distance of the *untwisted* filaments under
+    that load, L_u = lambda_u L0 (``model.untwisted_length``): the only clamp
+    distance the model's parameters need there (the first frame's, at zero twist),
+    derived and never written back (:meth:`Scene.to_dict` leaves it out).
+    ``distance_from_load`` is then the (load, L_u) pair it was derived from.
+    """
     separation_mm: float = _f(float, check=_in_range("clamps.separation_mm"))
-    distance_mm: float = _f(float, check=_in_range("clamps.distance_mm"))
+    distance_mm: float | None = _f(float, None, _in_range("clamps.distance_mm"))
+    load_N: float | None = _f(float, None, _load)
+    distance_from_load: tuple | None = field(default=None, metadata={"toml": False})
+
+    @property
+    def load_mode(self):
+        """True when the sliding clamp is under a prescribed load (``load_N``)."""
+        return self.load_N is not None
 
 
 @dataclass(frozen=True)
@@ -448,19 +490,29 @@ class Scene:
 
     def __post_init__(self):
         _check_fields(self)
+        _clamp_mode(self)
         R0 = self.filament.radius_mm
         L0 = self.filament.relaxed_length_mm
         L = self.clamps.distance_mm
         W = self.clamps.separation_mm
+        n = self.filament.count
         if L < L0:
             raise SceneError(f"clamps.distance_mm = {L!r} is below "
                              f"filament.relaxed_length_mm = {L0!r}: expected L >= L0 "
                              "(the filaments cannot be compressed)")
         d = 2 * R0 / math.sqrt(L / L0)
-        if W < d:
+        where = "at the untwisted clamp distance under clamps.load_N, " \
+            if self.clamps.load_mode else ""
+        if n == 2 and W < d:
             raise SceneError(f"clamps.separation_mm = {W!r} is below the stretched filament "
-                             f"diameter 2 R0/sqrt(L/L0) = {d:.6g} mm: the filaments would "
-                             "overlap before any twist")
+                             f"diameter 2 R0/sqrt(L/L0) = {d:.6g} mm {where}L = {L:.6g} mm: "
+                             "the filaments would overlap before any twist")
+        if n > 2 and W * math.sin(math.pi / n) < d:
+            raise SceneError(f"clamps.separation_mm = {W!r} with filament.count = {n} puts "
+                             f"neighbouring filaments W sin(pi/{n}) = "
+                             f"{W * math.sin(math.pi / n):.6g} mm apart, below the stretched "
+                             f"filament diameter 2 R0/sqrt(L/L0) = {d:.6g} mm {where}L = "
+                             f"{L:.6g} mm: the filaments would overlap before any twist")
         tw = self.twist
         if tw.angles_csv is not None and tw.step_deg is not None:
             raise SceneError("[twist] gives both step_deg and angles_csv: expected one of them")
@@ -508,16 +560,52 @@ class Scene:
         """Twist angle of each frame, degrees; see :meth:`Twist.angles_deg`."""
         return self.twist.angles_deg(n_frames)
 
+    @property
+    def load_N(self):
+        """The prescribed load on the sliding clamp, N, or None (fixed distance)."""
+        return self.clamps.load_N
+
+    @property
+    def count(self):
+        """The number of filaments, 2 to :data:`MAX_FILAMENTS`."""
+        return self.filament.count
+
     def pair(self):
-        """The filament pair in SI units, as :class:`model.FilamentPair`."""
-        from geomtrack.model import FilamentPair
+        """The filaments in SI units: a :class:`model.FilamentPair` for two, a
+        :class:`model.FilamentBundle` for a ring of three or more.
+
+        Its L is ``clamps.distance_mm``: under a load, the untwisted filaments'
+        clamp distance, which ``model.solve(..., load=)`` does not use (the pair only
+        has to be valid); pass :meth:`solve_options` to the model for the load.
+        """
+        from geomtrack.model import FilamentBundle, FilamentPair
 
         mm = 1e-3
-        return FilamentPair(R0=self.filament.radius_mm * mm,
-                            L0=self.filament.relaxed_length_mm * mm,
-                            L=self.clamps.distance_mm * mm,
-                            W=self.clamps.separation_mm * mm,
-                            mu=self.filament.shear_modulus_MPa * 1e6)
+        kw = dict(R0=self.filament.radius_mm * mm, L0=self.filament.relaxed_length_mm * mm,
+                  L=self.clamps.distance_mm * mm, W=self.clamps.separation_mm * mm,
+                  mu=self.filament.shear_modulus_MPa * 1e6)
+        if self.filament.count == 2:
+            return FilamentPair(**kw)
+        return FilamentBundle(n=self.filament.count, **kw)
+
+    def solve_options(self):
+        """The clamp condition as keywords of ``model.solve``: ``{"load": F}`` (N) in
+        load mode, ``{}`` at fixed distance."""
+        return {} if self.clamps.load_N is None else {"load": float(self.clamps.load_N)}
+
+    def require_pair(self, what="measurement"):
+        """Raise :class:`SceneError` unless the scene has two filaments.
+
+        The measurement's geometry (two bands symmetric about the axis, one double
+        helix) is that of a pair; a ring of three or more can be modelled and
+        rendered, not measured.
+        """
+        n = self.filament.count
+        if n != 2:
+            raise SceneError(f"filament.count = {n}: {what} is for pairs of filaments "
+                             "(filament.count = 2); a ring of three or more can be "
+                             "modelled (geomtrack model) and rendered (geomtrack render), "
+                             "not measured")
 
     def torque_csv_path(self):
         """Absolute path of the torque record, or None."""
@@ -534,6 +622,10 @@ class Scene:
                 continue
             d = {f.name: getattr(sec, f.name) for f in fields(sec)
                  if f.metadata.get("toml", True) and getattr(sec, f.name) is not None}
+            if name == "filament" and d.get("count") == 2:
+                del d["count"]          # the default: a pair's dict is as it always was
+            if name == "clamps" and sec.load_N is not None:
+                d.pop("distance_mm", None)  # derived from the load, not the file's
             if d or name in ("filament", "clamps", "twist"):
                 out[name] = d
         return out
@@ -558,6 +650,71 @@ class Scene:
                 base = Render()
             new[sec] = replace(base, **{item: value})
         return replace(self, **new)
+
+
+# --- the clamp condition ------------------------------------------------------------
+def _clamp_mode(scene):
+    """Exactly one of ``clamps.distance_mm`` and ``clamps.load_N``; in load mode put
+    the untwisted clamp distance under the load into ``clamps.distance_mm``.
+
+    A distance derived from an earlier load (``clamps.distance_from_load``, as a
+    :meth:`Scene.replace` of the load carries it) is derived again; a distance that
+    differs from the derived one was given alongside the load: both, an error.
+    """
+    cl = scene.clamps
+    derived = cl.distance_from_load
+    given = cl.distance_mm is not None and not (
+        derived is not None and cl.load_N is not None and cl.distance_mm == derived[1])
+    if given and cl.load_N is not None:
+        raise SceneError(f"[clamps] gives both distance_mm = {cl.distance_mm!r} and load_N "
+                         f"= {cl.load_N!r}: expected exactly one of 'distance_mm' (the "
+                         "sliding clamp held at that distance) and 'load_N' (the sliding "
+                         "clamp free under that load)")
+    if cl.load_N is None:
+        if cl.distance_mm is None:
+            raise SceneError("[clamps] needs exactly one of 'distance_mm' (the sliding clamp "
+                             "held at that distance, mm) and 'load_N' (the sliding clamp "
+                             "free under that load, N); neither is given")
+        if derived is not None:
+            object.__setattr__(scene, "clamps", replace(cl, distance_from_load=None))
+        return
+    L_u = _untwisted_distance_mm(scene.filament, cl)
+    object.__setattr__(scene, "clamps", replace(cl, distance_mm=L_u,
+                                                distance_from_load=(cl.load_N, L_u)))
+
+
+def _untwisted_distance_mm(fil, cl):
+    """L_u = lambda_u L0, mm: the clamp distance of the untwisted filaments under
+    ``clamps.load_N`` (``model.untwisted_length``; a ring of n filaments carries the
+    load with n of them)."""
+    from geomtrack.model import FilamentBundle, FilamentPair, ModelError, untwisted_length
+
+    mm = 1e-3
+    R0, L0, mu = fil.radius_mm * mm, fil.relaxed_length_mm * mm, fil.shear_modulus_MPa * 1e6
+    n = fil.count
+    # the model's lambda_u lies in [1, 1 + tau], tau = F / (n pi R0^2 mu): a pair
+    # stretched to the top of that bracket is valid whenever the untwisted
+    # filaments under the load do not overlap (checked on L_u afterwards)
+    tau = cl.load_N / (n * math.pi * R0 * R0 * mu)
+    L_top = L0 * (1.0 + tau)
+    try:
+        if n == 2:
+            pair, scale = FilamentPair(R0=R0, L0=L0, L=L_top, W=cl.separation_mm * mm, mu=mu), None
+        else:
+            b = FilamentBundle(n=n, R0=R0, L0=L0, L=L_top, W=cl.separation_mm * mm, mu=mu)
+            pair, scale = b.equivalent_pair, b.scale()
+    except ModelError:
+        raise SceneError(f"clamps.separation_mm = {cl.separation_mm!r} with filament.count = "
+                         f"{n}: the filaments overlap at the clamps even stretched by "
+                         f"clamps.load_N = {cl.load_N!r}") from None
+    L_u = untwisted_length(pair, cl.load_N, scale=scale) / mm if math.isfinite(L_top) \
+        else math.inf
+    hi = LIMITS["clamps.distance_mm"][1]
+    if not L_u <= hi:
+        raise SceneError(f"clamps.load_N = {cl.load_N!r} stretches the untwisted filaments "
+                         f"to a clamp distance of {L_u:.6g} mm: expected at most {hi:g} mm "
+                         "(the accepted range of clamps.distance_mm)")
+    return L_u
 
 
 # --- plausibility in the scene's units ---------------------------------------------
@@ -712,7 +869,9 @@ def _frozen_theta_c(scene):
     """theta_c of the frozen radius, eq. (thetac) with R = R0/sqrt(lambda0), rad."""
     R0, L0 = scene.filament.radius_mm, scene.filament.relaxed_length_mm
     W, L = scene.clamps.separation_mm, scene.clamps.distance_mm
-    R = R0 / math.sqrt(L / L0)
+    # a ring's helices touch at radius r = R/sin(pi/n) (plane section)
+    n = scene.filament.count
+    R = R0 / math.sqrt(L / L0) / (1.0 if n == 2 else math.sin(math.pi / n))
     return 2.0 * math.atan2(math.sqrt(max((W - 2 * R) * (W + 2 * R), 0.0)), 2 * R)
 
 
