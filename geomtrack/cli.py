@@ -93,10 +93,13 @@ def prepare_outputs(outputs, inputs, *, force, folder=()):
 def _add_model(sub):
     p = sub.add_parser(
         "model", help="the elasto-geometric model's curves for a scene",
-        description="Evaluate the elasto-geometric model for a scene from 0 to --to-deg "
-                    "and write every column (mm, degrees, N mm, N, mJ; the clamp distance "
-                    "L and the axial force on the turned clamp among them) to CSV or HDF5; "
-                    "or, with --hysteresis, print the torque-control loop.")
+        description="Evaluate the elasto-geometric model for a scene (a pair or a ring of "
+                    "filament.count filaments; fixed clamp distance or, with clamps.load_N, "
+                    "the sliding clamp under a load) from 0 to --to-deg and write every "
+                    "column (mm, degrees, N mm, N, mJ; the clamp distance L_mm, the axial "
+                    "force axial_force_N on the turned clamp and the contraction_mm of the "
+                    "clamp distance under the load, 0 at fixed distance, among them) to CSV "
+                    "or HDF5; or, with --hysteresis, print the torque-control loop.")
     p.add_argument("scene", help="scene.toml")
     p.add_argument("--out", help="output file: .csv (with a .json sidecar of the "
                                  "provenance and units) or .h5/.hdf5; missing folders "
@@ -126,6 +129,8 @@ def _add_model(sub):
 
 
 def _run_model(args):
+    import numpy as np
+
     from .atomic import output_format
     from .curves import hysteresis_summary, scene_curves, write_curves
     from .presets import model_preset
@@ -139,7 +144,7 @@ def _run_model(args):
     opts = dict(radius=args.radius, terms=args.terms,
                 bending_filaments=args.bending_filaments)
     if args.hysteresis:
-        h = hysteresis_summary(scene.pair(), **opts)
+        h = hysteresis_summary(scene.pair(), **opts, **scene.solve_options())
         print(f"theta_c_deg = {h['theta_c_deg']:.6f}")
         if not h["loop"]:
             print("no hysteresis loop: the torque rises monotonically with the twist")
@@ -160,6 +165,11 @@ def _run_model(args):
     curves = scene_curves(scene, to_deg=args.to_deg, step_deg=step_deg, **opts)
     path = write_curves(curves, args.out, force=args.force)
     print(f"theta_c_deg = {curves.meta['theta_c_deg']:.6f}")
+    if scene.load_N is not None:     # (fixed-distance output as it always was)
+        c = curves.columns
+        print(f"load_N = {scene.load_N:.6g}: L_mm from {c['L_mm'][0]:.6g} to "
+              f"{c['L_mm'][-1]:.6g}, axial_force_N = {c['axial_force_N'][-1]:.6g}, "
+              f"contraction_mm up to {np.nanmax(c['contraction_mm']):.6g}")
     print(f"wrote {len(curves.columns['theta_deg'])} angles to {path}")
     return 0
 

@@ -2,7 +2,11 @@
 
 :func:`model_curves` evaluates :func:`model.solve` on a grid of twist angles and
 converts every column to the units of the lab; :func:`closed_form_curves` does the
-same for the Hookean closed forms of :mod:`model.hookean`. The command line
+same for the Hookean closed forms of :mod:`model.hookean`; both take a ring bundle
+(``model.FilamentBundle``) like a pair, and :func:`model_curves` the load mode
+(``load=F``, N: the sliding clamp free, its distance ``L_mm`` and ``contraction_mm``
+the model's). :func:`twisted_string_contraction` is the kinematic formula of a
+twisted string, set against the load mode's contraction. The command line
 (``geomtrack model``), the comparison, the presets and the report all take the
 model from here. :func:`write_curves` writes curves atomically to a plain CSV with
 a JSON sidecar or to HDF5 (the format from the extension) and refuses to overwrite
@@ -28,7 +32,7 @@ from .atomic import (atomic_path, check_writable, hdf5_for_writing, output_forma
 from .tables import read_table, write_table
 
 __all__ = ["CurvesError", "COLUMNS", "Curves", "model_curves", "model_curves_rad",
-           "closed_form_curves",
+           "closed_form_curves", "twisted_string_contraction",
            "scene_curves", "write_curves", "read_curves_csv", "hysteresis_summary",
            "MM_PER_M", "NMM_PER_NM", "MJ_PER_J", "DEG_PER_RAD"]
 
@@ -59,6 +63,8 @@ COLUMNS = (
     ("torque_Nmm", "N mm", "torque", NMM_PER_NM),
     ("L_mm", "mm, clamp distance", "L", MM_PER_M),
     ("axial_force_N", "N, on the turned clamp (dE/dL at fixed twist)", "axial_force", 1.0),
+    ("contraction_mm", "mm, untwisted clamp distance under the load minus L (0 at fixed "
+                       "distance: the clamp does not move)", "contraction", MM_PER_M),
     ("energy_mJ", "mJ", "energy", MJ_PER_J),
     ("E_twist_mJ", "mJ", "E_twist", MJ_PER_J),
     ("E_stretch_mJ", "mJ", "E_stretch", MJ_PER_J),
@@ -120,12 +126,18 @@ class Curves:
         return self.energy_fractions
 
 
-def _meta(pair, theta_c, sol_provenance, bending_filaments):
+def _meta(pair, theta_c, sol_provenance, bending_filaments, load=None):
     meta = {"theta_c_deg": math.degrees(theta_c),
             "R0_mm": pair.R0 * MM_PER_M, "L0_mm": pair.L0 * MM_PER_M,
             "L_mm": pair.L * MM_PER_M, "W_mm": pair.W * MM_PER_M, "mu_MPa": pair.mu * 1e-6,
             "model": "elasto-geometric model, Chopin, Biswas & Kudrolli, PRE 109, "
                      "025003 (2024)"}
+    # (a pair at fixed distance records what it always did)
+    if isinstance(pair, model.FilamentBundle):
+        meta["filaments"] = pair.n
+    if load is not None:
+        meta["load_N"] = float(load)
+        meta["L_mm_means"] = "untwisted clamp distance under the load (L_u)"
     meta.update(sol_provenance)
     meta["bending_filaments"] = (f"{bending_filaments} (" + (
         "both filaments" if bending_filaments == 2 else "one filament, the paper's "
@@ -140,24 +152,33 @@ def _angles(theta_deg):
     return np.asarray(theta_deg, dtype=float).ravel()
 
 
-def _check_pair(pair):
-    if not isinstance(pair, model.FilamentPair):
+def _check_pair(pair, *, bundles=True):
+    kinds = (model.FilamentPair, model.FilamentBundle) if bundles else model.FilamentPair
+    if not isinstance(pair, kinds):
         raise TypeError(f"pair is a {type(pair).__name__}: expected a "
-                        "geomtrack.model.FilamentPair")
+                        "geomtrack.model.FilamentPair"
+                        + (" or FilamentBundle" if bundles else ""))
 
 
-def model_curves(pair, theta_deg, *, radius="consistent", bending_filaments=2,
+def model_curves(pair, theta_deg, *, load=None, radius="consistent", bending_filaments=2,
                  terms=model.TERMS, tol=1e-14, with_closed_form=False):
     """Evaluate the model at the given angles and convert to lab units.
 
     Parameters
     ----------
-    pair : model.FilamentPair (SI)
+    pair : model.FilamentPair or model.FilamentBundle (SI)
     theta_deg : (N,) array_like, degrees
+    load : float, optional, keyword-only
+        N, a prescribed load on the sliding clamp (``model.solve(load=)``): the
+        clamp distance ``L_mm`` then follows the twist and ``contraction_mm`` is the
+        untwisted distance under the load minus it. None: fixed distance, L_mm the
+        pair's L and contraction_mm 0.
     radius, bending_filaments, terms, tol : as for :func:`model.solve`
     with_closed_form : bool
         Also the column ``L_B_closed_mm``: the bundle length of the closed form,
-        eq. (LB) (frozen radius, twist and stretch only), mm.
+        eq. (LB) (frozen radius, twist and stretch only), mm. A pair at fixed
+        distance only (a :class:`CurvesError` otherwise: the closed form is the
+        pair's at fixed distance).
 
     Returns
     -------
@@ -165,23 +186,24 @@ def model_curves(pair, theta_deg, *, radius="consistent", bending_filaments=2,
         ``theta_deg`` is exactly the angles asked for; ``contact`` is bool.
     """
     theta_deg = _angles(theta_deg)
-    return model_curves_rad(pair, np.radians(theta_deg), theta_deg=theta_deg, radius=radius,
-                            bending_filaments=bending_filaments, terms=terms, tol=tol,
-                            with_closed_form=with_closed_form)
+    return model_curves_rad(pair, np.radians(theta_deg), theta_deg=theta_deg, load=load,
+                            radius=radius, bending_filaments=bending_filaments, terms=terms,
+                            tol=tol, with_closed_form=with_closed_form)
 
 
-def model_curves_rad(pair, theta, *, theta_deg=None, radius="consistent",
+def model_curves_rad(pair, theta, *, theta_deg=None, load=None, radius="consistent",
                      bending_filaments=2, terms=model.TERMS, tol=1e-14,
                      with_closed_form=False):
     """:func:`model_curves` for angles held in radians (solved at exactly ``theta``).
 
     Parameters
     ----------
-    pair : model.FilamentPair (SI)
+    pair : model.FilamentPair or model.FilamentBundle (SI)
     theta : (N,) array_like, rad
     theta_deg : (N,) array_like, degrees, optional
         The ``theta_deg`` column (default ``np.degrees(theta)``).
-    radius, bending_filaments, terms, tol, with_closed_form : as for :func:`model_curves`
+    load, radius, bending_filaments, terms, tol, with_closed_form : as for
+        :func:`model_curves`
 
     Returns
     -------
@@ -190,11 +212,18 @@ def model_curves_rad(pair, theta, *, theta_deg=None, radius="consistent",
     _check_pair(pair)
     theta = _angles(theta)
     theta_deg = np.degrees(theta) if theta_deg is None else _angles(theta_deg)
-    sol = model.solve(pair, theta, radius=radius, bending_filaments=bending_filaments,
-                      terms=terms, tol=tol)
+    if with_closed_form and (load is not None or not isinstance(pair, model.FilamentPair)):
+        raise CurvesError("with_closed_form: eq. (LB) is the closed form of a pair at fixed "
+                          "distance, not of " + ("a load mode" if load is not None else
+                                                 f"a ring of {pair.n} filaments"))
+    sol = model.solve(pair, theta, load=load, radius=radius,
+                      bending_filaments=bending_filaments, terms=terms, tol=tol)
     cols, units = {}, {}
     for name, unit, attr, factor in COLUMNS:
-        v = np.asarray(getattr(sol, attr))
+        v = getattr(sol, attr)
+        if attr == "contraction" and v is None:
+            v = np.zeros(theta.shape)    # fixed distance: the clamp does not move
+        v = np.asarray(v)
         cols[name] = v.astype(bool) if attr == "contact" else v * factor
         units[name] = unit
     cols["theta_deg"] = theta_deg        # exactly the requested angles
@@ -205,7 +234,8 @@ def model_curves_rad(pair, theta, *, theta_deg=None, radius="consistent",
         L_B, _ = hookean.bundle_after_contact(pair, theta)  # eq. (LB)
         cols[name] = np.asarray(L_B, dtype=float) * MM_PER_M
         units[name] = unit
-    return Curves(cols, units, _meta(pair, sol.theta_c, sol.provenance(), bending_filaments),
+    return Curves(cols, units, _meta(pair, sol.theta_c, sol.provenance(), bending_filaments,
+                                     load=sol.load),
                   theta_c_deg=math.degrees(sol.theta_c), radius=str(sol.radius),
                   terms=tuple(sol.terms), bending_filaments=int(sol.bending_filaments),
                   energy_fractions={k: np.asarray(v, dtype=float)
@@ -237,7 +267,7 @@ def closed_form_curves(pair, theta_deg):
     """
     from geomtrack.model import hookean
 
-    _check_pair(pair)
+    _check_pair(pair, bundles=False)
     theta_deg = _angles(theta_deg)
     theta = np.radians(theta_deg)
     thc = model.theta_c(pair, radius="frozen")
@@ -285,7 +315,8 @@ def scene_curves(scene, *, to_deg=1800.0, step_deg=1.0, radius="consistent",
                           f"{step_deg!r}: expected at most 10 million")
     theta = step_deg * np.arange(n, dtype=float)
     curves = model_curves(scene.pair(), theta, radius=radius,
-                          bending_filaments=bending_filaments, terms=terms)
+                          bending_filaments=bending_filaments, terms=terms,
+                          **scene.solve_options())
     if scene.path is not None:
         curves.meta["scene"] = str(scene.path)
     return curves
@@ -362,9 +393,12 @@ def read_curves_csv(path):
     return read_table(path)
 
 
-def hysteresis_summary(pair, *, radius="consistent", bending_filaments=2,
+def hysteresis_summary(pair, *, load=None, radius="consistent", bending_filaments=2,
                        terms=model.TERMS):
     """The torque-control hysteresis figures in N mm, degrees and mJ.
+
+    ``pair`` may be a ring bundle; ``load`` (N) a prescribed load on the sliding
+    clamp (``model.hysteresis(load=)``), None at fixed distance.
 
     Returns
     -------
@@ -375,7 +409,7 @@ def hysteresis_summary(pair, *, radius="consistent", bending_filaments=2,
     """
     _check_pair(pair)
     h = model.hysteresis(pair, radius=radius, bending_filaments=bending_filaments,
-                         terms=terms)
+                         terms=terms, **({} if load is None else {"load": load}))
     out = {"loop": h.loop, "theta_c_deg": math.degrees(h.theta_c)}
     if h.loop:
         out.update(M_peak_Nmm=h.M_peak * 1e3, theta_peak_deg=math.degrees(h.theta_peak),
@@ -384,3 +418,40 @@ def hysteresis_summary(pair, *, radius="consistent", bending_filaments=2,
                    theta_jump_down_deg=math.degrees(h.theta_jump_down),
                    area_mJ=h.area * 1e3)
     return out
+
+
+def twisted_string_contraction(theta_deg, L_s_mm, R_mm, *, n=2):
+    """Contraction of a twisted string by the kinematic formula, mm.
+
+    Parameters
+    ----------
+    theta_deg : (N,) array_like, degrees, twist angle
+    L_s_mm : float, mm, the string's zero-twist length (the clamp distance at zero
+        twist: in load mode the untwisted distance under the load, L_u)
+    R_mm : float, mm, the filament radius (at zero twist: R0/sqrt(L_s/L0))
+    n : int, keyword-only, filaments in the string (2: a pair; 3 to 6: a ring)
+
+    Returns
+    -------
+    contraction : (N,) ndarray, mm, L_s - L with L = sqrt(L_s^2 - (theta r)^2);
+        NaN where theta r > L_s (the formula has no length left)
+
+    Notes
+    -----
+    The twisted-string actuator's kinematics: n inextensible strands of radius R
+    touching from zero twist (W = 2R for a pair), wound on a helix of radius
+    r = R/sin(pi/n) (r = R for the pair: each strand's centre line is R from the
+    axis) over their whole length L_s. A strand's length is conserved, so unrolling
+    the helix, L_s^2 = L^2 + (theta r)^2. Assumed: no stretch (mu -> infinity under
+    the load), no thinning, no straight segments (the strands touch from the
+    clamps), no bending or contact energy. ``model.solve(..., load=)`` of
+    inextensible filaments touching from the start, stretch energy only, tends to it
+    (docs/model_load.md, "Limits"); with separated clamps (W > 2R) the straight
+    filaments shorten by the chord W sin(theta/2) before contact instead, which this
+    formula does not describe.
+    """
+    th = np.radians(_angles(theta_deg))
+    r = R_mm / (1.0 if n == 2 else math.sin(math.pi / n))
+    q = L_s_mm * L_s_mm - (th * r) ** 2
+    with np.errstate(invalid="ignore"):
+        return np.where(q >= 0, L_s_mm - np.sqrt(np.where(q >= 0, q, 0.0)), np.nan)

@@ -183,14 +183,17 @@ def pipeline_preset(name=DEFAULT):
     return _PIPELINE[_check(name)]
 
 
-def model_curve(pair, theta, *, preset):
+def model_curve(pair, theta, *, preset, load=None):
     """Energy, torque and bundle fraction of a pair under one model setting.
 
     Parameters
     ----------
-    pair : model.FilamentPair
+    pair : model.FilamentPair or model.FilamentBundle
     theta : (N,) ndarray of float, rad, increasing from 0
     preset : ModelPreset
+    load : float, optional, N
+        A prescribed load on the sliding clamp (``model.solve(load=)``); the
+        closed forms are a pair's at fixed distance and refuse it.
 
     Returns
     -------
@@ -217,7 +220,10 @@ def model_curve(pair, theta, *, preset):
         raise TypeError(f"preset is a {type(preset).__name__}: expected a ModelPreset")
     theta = np.asarray(theta, dtype=float)
     if not preset.closed_form:
-        sol = model_curves_rad(pair, theta, **preset.solve_kwargs()).solution
+        sol = model_curves_rad(pair, theta, load=load, **preset.solve_kwargs()).solution
         return sol.energy, sol.torque, sol.l_B
+    if load is not None:
+        raise PresetError(f"preset {preset.name!r} is the Hookean closed forms, a pair's at "
+                          f"fixed distance: not for load = {load!r} N")
     c = closed_form_curves(pair, np.degrees(theta))
     return c.energy_mJ / MJ_PER_J, c.torque_Nmm / NMM_PER_NM, c.l_B
