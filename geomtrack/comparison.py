@@ -13,6 +13,9 @@ What is compared (Chopin, Biswas & Kudrolli, PRE 109, 025003, 2024):
   closed form of eq. (LB);
 * helix radius R, and R/R_360, against R = R0/sqrt(lambda) of the model, eq. (R);
 * the contact angle theta_c against the model's, eq. (thetac), in both radius modes;
+* in load mode (``[clamps] load_N``: the sliding clamp free under a constant force),
+  the contraction of the clamp distance against the model's and against the
+  twisted-string kinematic formula (:func:`geomtrack.curves.twisted_string_contraction`);
 * with a torque record: the torque M(theta) against the model's dE_tot/dtheta and the
   energy sum M dtheta (trapezoid) against the model's E_tot, eq. (Etot);
 * with synthetic truth (:func:`geomtrack.synth.read_truth`): the measurement against
@@ -37,7 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .curves import MJ_PER_J, NMM_PER_NM, Curves, model_curves
+from .curves import (MJ_PER_J, NMM_PER_NM, Curves, model_curves,
+                     twisted_string_contraction)
 from .errors import GeomtrackError
 from .scene import LIMITS
 from .tables import read_text
@@ -46,7 +50,8 @@ __all__ = ["CompareError", "Residual", "TorqueComparison",
            "TorqueControl", "Comparison", "TorqueRecord", "read_torque_csv",
            "read_torque_record", "residual",
            "torque_control", "compare",
-           "REF_MODEL", "REF_FROZEN", "REF_CLOSED", "REF_TRUTH", "RodsComparison",
+           "REF_MODEL", "REF_FROZEN", "REF_CLOSED", "REF_TRUTH", "REF_KINEMATIC",
+           "RodsComparison",
            "rods_comparison", "REF_RODS_FULL", "REF_RODS_TWIST_STRETCH"]
 
 #: How the model's reference curve is labelled in tables and figures.
@@ -54,6 +59,8 @@ REF_MODEL = "model (consistent radius)"
 REF_FROZEN = "model (frozen radius)"
 REF_CLOSED = "closed form eq. (LB)"
 REF_TRUTH = "synthetic truth"
+#: The twisted-string kinematic formula of the contraction (load mode).
+REF_KINEMATIC = "twisted-string kinematics"
 #: The rods rows are model minus rods (the model is the prediction being checked),
 #: for the full model and for twist + stretch only; the labels say so.
 REF_RODS_FULL = "rods: full model - rods"
@@ -558,26 +565,29 @@ class TorqueControl:
         return t, mm
 
 
-def torque_control(pair, theta_max_deg, *, n=4001):
+def torque_control(pair, theta_max_deg, *, n=4001, load=None):
     """The torque-control branches and loop of ``pair`` (see :func:`_torque_control`);
     the last few are kept, read only: the hysteresis costs a second per pair."""
     try:
-        return _torque_control_cached(pair, float(theta_max_deg), int(n))
+        return _torque_control_cached(pair, float(theta_max_deg), int(n), load)
     except TypeError:   # an unhashable pair-like object: no cache
-        return _torque_control(pair, theta_max_deg, n=n)
+        return _torque_control(pair, theta_max_deg, n=n, load=load)
 
 
-def _torque_control(pair, theta_max_deg, *, n=4001):
+def _torque_control(pair, theta_max_deg, *, n=4001, load=None):
     """The model under prescribed torque: theta versus M, its branches and the loop.
 
     Parameters
     ----------
-    pair : model.FilamentPair
+    pair : model.FilamentPair or model.FilamentBundle
     theta_max_deg : float
         Largest angle of the dense grid, degrees; extended if needed so the grid
         covers the jump up at M_peak.
     n : int
         Number of grid points.
+    load : float, optional
+        N, a prescribed load on the sliding clamp: the torque cycle at constant
+        axial force (``model.hysteresis(load=)``); None at fixed distance.
 
     Returns
     -------
@@ -585,7 +595,8 @@ def _torque_control(pair, theta_max_deg, *, n=4001):
     """
     import geomtrack.model as model
 
-    h = model.hysteresis(pair)
+    so = {} if load is None else {"load": load}
+    h = model.hysteresis(pair, **so)
     has_loop = bool(h.loop)
     deg = np.rad2deg
     vals = {}
@@ -598,7 +609,7 @@ def _torque_control(pair, theta_max_deg, *, n=4001):
     if has_loop and np.isfinite(vals["theta_jump_up_deg"]):
         top = max(top, 1.25 * vals["theta_jump_up_deg"])
     theta = np.linspace(0.0, top, int(n))
-    sol = model.solve(pair, np.deg2rad(theta))
+    sol = model.solve(pair, np.deg2rad(theta), **so)
     m = np.asarray(sol.torque) * NMM_PER_NM
     # Stable where M rises with theta (invert_torque's criterion); the upward jump at
     # theta_c counts as rising, as the kink holds any M inside it.
@@ -611,8 +622,8 @@ def _torque_control(pair, theta_max_deg, *, n=4001):
 
 
 @functools.lru_cache(maxsize=8)
-def _torque_control_cached(pair, theta_max_deg, n):
-    return _torque_control(pair, theta_max_deg, n=n)
+def _torque_control_cached(pair, theta_max_deg, n, load):
+    return _torque_control(pair, theta_max_deg, n=n, load=load)
 
 
 # --------------------------------------------------------------------------
@@ -667,11 +678,11 @@ def _unit_mistake(source, theta, m, model_m):
     return ()
 
 
-def _compare_torque(pair, torque, columns=None, units=None):
+def _compare_torque(pair, torque, columns=None, units=None, load=None):
     import geomtrack.model as model
 
     theta, m, source, notes, read_as = _torque_arrays(torque, columns, units)
-    curves = model_curves(pair, theta)
+    curves = model_curves(pair, theta, load=load)
     # Energy of the record, eq. (Etot) = sum M dtheta; integrate in SI (N m over rad).
     e = np.asarray(model.energy_from_torque(np.deg2rad(theta), m / NMM_PER_NM)) * MJ_PER_J
     offset = float(curves.energy_mJ[0]) if theta[0] != 0 else 0.0
@@ -939,6 +950,14 @@ class Comparison:
     rods : RodsComparison or None
         A Cosserat-rod simulation against the model; its rows are also in
         ``residuals`` (model minus rods).
+    contraction : dict or None
+        Load mode only (None at fixed distance): per frame ``theta_deg``,
+        ``measured_mm`` (the measurement's ``contraction_mm``, NaN where it has
+        none), ``model_mm``, ``kinematic_mm`` (the twisted-string formula),
+        ``truth_mm`` (with truth that has it); on the dense grid ``dense_theta_deg``,
+        ``dense_model_mm``, ``dense_kinematic_mm``; and the formula's inputs
+        ``L_s_mm`` (the untwisted clamp distance under the load), ``R_mm`` (the
+        filament radius there), ``n`` and ``load_N``.
     """
     scene: object
     measured: dict
@@ -954,6 +973,7 @@ class Comparison:
     provenance: dict = field(default_factory=dict)
     warnings: tuple = ()
     rods: RodsComparison | None = None
+    contraction: dict | None = None
 
     def residual(self, quantity, reference):
         """The residual row for ``quantity`` against ``reference`` (KeyError if absent)."""
@@ -988,7 +1008,8 @@ def _measured(result):
     out["status"] = np.array([s.decode() if isinstance(s, bytes) else str(s)
                               for s in cols["status"]])
     out["ok"] = out["status"] == "ok"
-    for name in ("z_top_mm", "z_bottom_mm"):   # for annotated frames; optional
+    # for annotated frames, and the sliding clamp in load mode; optional
+    for name in ("z_top_mm", "z_bottom_mm", "L_mm", "contraction_mm"):
         v = np.asarray(getattr(result, name, np.full(n, np.nan)), dtype=float)
         out[name] = v if v.shape == (n,) else np.full(n, np.nan)
     contact = cols["contact"].astype(float)
@@ -1016,6 +1037,10 @@ def _truth(truth, measured):
         raise CompareError(f"frame {i}: truth theta_deg = {out['theta_deg'][i]!r} but the "
                            f"measurement's is {measured['theta_deg'][i]!r}")
     out["contact"] = out["contact"] > 0.5
+    if "contraction_mm" in truth:           # a load-mode stack's truth
+        c = np.asarray(truth["contraction_mm"], dtype=float).ravel()
+        if c.size == n:
+            out["contraction_mm"] = c
     attrs = truth.get("attrs", {}) if isinstance(truth.get("attrs"), dict) else {}
     tc = truth.get("theta_c_deg", attrs.get("theta_c_deg", float("nan")))
     out["theta_c_deg"] = float(np.asarray(tc).ravel()[0]) if np.size(tc) else float("nan")
@@ -1133,15 +1158,26 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
         except ResultError as exc:
             raise CompareError(f"result = {str(result)!r}: {exc}") from None
     pair = scene.pair()
+    so = scene.solve_options()              # {"load": F} in load mode, else {}
+    load = so.get("load")
+    # eq. (LB) is a pair's closed form at fixed distance: not drawn otherwise
+    closed = load is None and isinstance(pair, model.FilamentPair)
     L_mm = scene.clamps.distance_mm
     meas = _measured(result)
     th = meas["theta_deg"]
 
-    mod = model_curves(pair, th, with_closed_form=True)
+    mod = model_curves(pair, th, with_closed_form=closed, **so)
     lo, hi = min(0.0, float(th.min())), float(th.max())
     dense = model_curves(pair, np.linspace(lo, max(hi, lo + 1.0), 1201),
-                         with_closed_form=True)
-    tc_frozen = float(np.rad2deg(model.theta_c(pair, radius="frozen")))
+                         with_closed_form=closed, **so)
+    if closed:
+        tc_frozen = float(np.rad2deg(model.theta_c(pair, radius="frozen")))
+    else:   # under the load, or the ring's helices (plane section): the model's own
+        tc_frozen = float(np.rad2deg(model.solve(pair, np.zeros(1), radius="frozen",
+                                                 **so).theta_c))
+    if load is not None:
+        # L_B/L at the clamp distance of each frame (the model's: the clamp moves)
+        L_mm = mod.L_mm
     tc_cons = mod.theta_c_deg
     tc_meas = _scalar(result, "theta_c_deg")
     theta_c = {"measured_deg": tc_meas, "measured_err_deg": _scalar(result, "theta_c_err_deg"),
@@ -1153,7 +1189,7 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
 
     # R_360: the measurement's own, and the model's at one full turn, eq. (R).
     r360_meas = _scalar(result, "R_360_mm")
-    r360_model = float(model_curves(pair, [360.0]).R_mm[0])
+    r360_model = float(model_curves(pair, [360.0], **so).R_mm[0])
     R_360 = {"measured_mm": r360_meas, "model_mm": r360_model}
 
     ok = meas["ok"]
@@ -1168,8 +1204,9 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
     rows.append(residual("L_B", REF_MODEL, "mm", th, lb, mod.L_B_mm, note=where_bundle))
     rows.append(residual("L_B/L", REF_MODEL, "%", th, 100 * lb / L_mm,
                          100 * mod.L_B_mm / L_mm, note=where_bundle))
-    rows.append(residual("L_B", REF_CLOSED, "mm", th, lb, mod.L_B_closed_mm,
-                         note=where_bundle))
+    if closed:
+        rows.append(residual("L_B", REF_CLOSED, "mm", th, lb, mod.L_B_closed_mm,
+                             note=where_bundle))
     r = np.where(helix, meas["R_mm"], np.nan)
     rows.append(residual("R", REF_MODEL, "mm", th, r, mod.R_mm, note=where_helix))
     if np.isfinite(r360_meas) and r360_meas > 0:
@@ -1198,14 +1235,31 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
     if torque is None and scene.torque_csv_path() is not None:
         torque = scene.torque_csv_path()
     tq = None if torque is None else _compare_torque(pair, torque, torque_columns,
-                                                       torque_units)
-    control = torque_control(pair, hi)
+                                                       torque_units, load=load)
+    control = torque_control(pair, hi, load=load)
+    con = None
+    if load is not None:
+        con = _contraction(scene, meas, mod, dense, tru)
+        cm = np.where(ok, con["measured_mm"], np.nan)
+        note = "frames measured ok with a measured contraction"
+        rows.append(residual("contraction", REF_MODEL, "mm", th, cm, con["model_mm"],
+                             note=note))
+        rows.append(residual("contraction", REF_KINEMATIC, "mm", th, cm,
+                             con["kinematic_mm"], note=note + "; " + con["formula"]))
+        if "truth_mm" in con:
+            rows.append(residual("contraction", REF_TRUTH, "mm", th, cm, con["truth_mm"],
+                                 note=note))
     if tq is not None:
         rows.append(residual("torque", REF_MODEL, "N mm", tq.theta_deg, tq.torque_Nmm,
                              tq.model_torque_Nmm, note="every sample of the torque record"))
         rows.append(residual("energy", REF_MODEL, "mJ", tq.theta_deg, tq.energy_mJ,
                              tq.model_energy_mJ,
                              note="trapezoid sum of the record against the model's E_tot"))
+    if rods is not None and not closed:
+        raise CompareError("rods: the Cosserat-rod simulation is a pair's at fixed clamp "
+                           "distance; this scene has " + (f"a load ({load!r} N)" if load
+                                                          is not None else
+                                                          f"{pair.n} filaments"))
     rc = None if rods is None else rods_comparison(scene, rods)
     if rc is not None:
         rows.extend(rc.residuals)
@@ -1244,6 +1298,16 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
                         "theta_c_diff_truth_deg": tc_meas - tru["theta_c_deg"],
                         "L_B_rms_vs_truth_mm": rms("L_B", REF_TRUTH),
                         "R_rms_vs_truth_mm": rms("R", REF_TRUTH)})
+    if con is not None:
+        last = int(np.argmax(th))
+        summary.update({"load_N": load,
+                        "contraction_rms_vs_model_mm": rms("contraction", REF_MODEL),
+                        "contraction_rms_vs_kinematic_mm": rms("contraction", REF_KINEMATIC),
+                        "contraction_final_model_mm": float(con["model_mm"][last]),
+                        "contraction_final_kinematic_mm": float(con["kinematic_mm"][last]),
+                        "contraction_final_measured_mm": float(con["measured_mm"][last])})
+        if "truth_mm" in con:
+            summary["contraction_rms_vs_truth_mm"] = rms("contraction", REF_TRUTH)
     if tq is not None:
         summary.update({"torque_rms_Nmm": rms("torque", REF_MODEL),
                         "energy_rms_mJ": rms("energy", REF_MODEL),
@@ -1276,6 +1340,13 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
         "truth": truth is not None,
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
+    if con is not None:  # at fixed distance the provenance is as before
+        provenance["model"]["clamp"] = f"prescribed load {load!r} N (distance free)"
+        provenance["model"]["kinematic_formula"] = con["formula"]
+        provenance["model"].pop("closed_form")
+    if not isinstance(pair, model.FilamentPair):
+        provenance["model"]["filaments"] = pair.n
+        provenance["model"].pop("closed_form", None)
     if rc is not None:   # without rods the provenance is as before
         provenance["rods"] = {"source": rc.source, "how": rc.how,
                               "meta": dict(rc.result.meta)}
@@ -1285,4 +1356,30 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
                       warnings=_consistency(scene, meas, result)
                       + (() if tq is None else tq.notes)
                       + (() if rc is None else rc.warnings),
-                      rods=rc)
+                      rods=rc, contraction=con)
+
+
+def _contraction(scene, meas, mod, dense, tru):
+    """The load mode's contraction per frame: measured, model, kinematic formula.
+
+    The formula (:func:`geomtrack.curves.twisted_string_contraction`) takes the
+    string's zero-twist length L_s = the untwisted clamp distance under the load
+    (``scene.clamps.distance_mm`` in load mode) and the filament radius there,
+    R = R0/sqrt(L_s/L0) (eq. R at the untwisted stretch).
+    """
+    n = scene.filament.count
+    L_s = float(scene.clamps.distance_mm)
+    R = scene.filament.radius_mm / math.sqrt(L_s / scene.filament.relaxed_length_mm)
+    formula = (f"L = sqrt(L_s^2 - (theta r)^2), L_s = {L_s:.6g} mm (untwisted clamp "
+               f"distance under the load), r = R/sin(pi/n) with R = R0/sqrt(L_s/L0) = "
+               f"{R:.6g} mm, n = {n}: inextensible strands touching from zero twist")
+    out = {"theta_deg": meas["theta_deg"], "measured_mm": meas["contraction_mm"],
+           "model_mm": np.asarray(mod.contraction_mm, dtype=float),
+           "kinematic_mm": twisted_string_contraction(meas["theta_deg"], L_s, R, n=n),
+           "dense_theta_deg": np.asarray(dense.theta_deg, dtype=float),
+           "dense_model_mm": np.asarray(dense.contraction_mm, dtype=float),
+           "dense_kinematic_mm": twisted_string_contraction(dense.theta_deg, L_s, R, n=n),
+           "L_s_mm": L_s, "R_mm": R, "n": n, "load_N": scene.load_N, "formula": formula}
+    if tru is not None and "contraction_mm" in tru:
+        out["truth_mm"] = tru["contraction_mm"]
+    return out

@@ -12,6 +12,8 @@ physicist reads::
         torque_control.png      theta versus prescribed M, branches and hysteresis loop
         rods.png                with a rods table: torque and L_B of the Cosserat rods
                                 against the full model and twist + stretch only
+        contraction.png         load mode only: the contraction of the clamp distance,
+                                measured, model and twisted-string kinematics
         annotated_frames.png    with the frames: six of them with what was measured
                                 drawn on them (geomtrack.annotate)
         residuals.csv           the residual table
@@ -37,7 +39,7 @@ from .atomic import (atomic_folder, check_writable, ensure_parent, mark_folder,
 from .tables import table_text, to_json, write_table_to
 
 __all__ = ["write_report", "residuals_csv", "residuals_markdown", "frames_sheet", "FIGURES",
-           "RODS_FIGURE", "SHEET_FIGURE", "THETA_C_STYLE"]
+           "RODS_FIGURE", "SHEET_FIGURE", "CONTRACTION_FIGURE", "THETA_C_STYLE"]
 
 #: File names of the figures, in the order the report shows them.
 FIGURES = ("bundle_length.png", "radius.png", "torque.png", "energy.png",
@@ -46,11 +48,13 @@ FIGURES = ("bundle_length.png", "radius.png", "torque.png", "energy.png",
 RODS_FIGURE = "rods.png"
 #: The contact sheet of annotated frames, drawn only when the frames are given.
 SHEET_FIGURE = "annotated_frames.png"
+#: The contraction figure, drawn only in load mode (``[clamps] load_N``).
+CONTRACTION_FIGURE = "contraction.png"
 
 _C = {"measured": "black", "model": "tab:blue", "closed": "tab:orange", "truth": "tab:green",
       "frozen": "tab:purple", "twist": "tab:blue", "stretch": "tab:red", "bend": "tab:green",
       "contact": "tab:purple", "total": "black", "rods": "tab:brown",
-      "twist_stretch": "tab:red"}
+      "twist_stretch": "tab:red", "kinematic": "tab:orange"}
 
 _RODS_LABEL = "Cosserat rods (PyElastica), top clamp"
 
@@ -115,11 +119,22 @@ def _per_frame_columns(cmp):
             "contact_measured": m["contact"].astype(int),
             "contact_model": mod.contact.astype(int),
             "L_B_measured_mm": m["L_B_mm"], "L_B_err_mm": m["L_B_err_mm"],
-            "L_B_model_mm": mod.L_B_mm, "L_B_closed_form_mm": mod.L_B_closed_mm,
-            "R_measured_mm": m["R_mm"], "R_err_mm": m["R_err_mm"], "R_model_mm": mod.R_mm}
+            "L_B_model_mm": mod.L_B_mm}
+    if "L_B_closed_mm" in mod.columns:        # a pair at fixed distance
+        cols["L_B_closed_form_mm"] = mod.L_B_closed_mm
+    cols.update({"R_measured_mm": m["R_mm"], "R_err_mm": m["R_err_mm"],
+                 "R_model_mm": mod.R_mm})
     if cmp.truth is not None:
         cols.update({"contact_truth": cmp.truth["contact"].astype(int),
                      "L_B_truth_mm": cmp.truth["L_B_mm"], "R_truth_mm": cmp.truth["R_mm"]})
+    con = cmp.contraction
+    if con is not None:                       # load mode: the sliding clamp
+        cols.update({"L_measured_mm": m["L_mm"], "L_model_mm": mod.L_mm,
+                     "contraction_measured_mm": con["measured_mm"],
+                     "contraction_model_mm": con["model_mm"],
+                     "contraction_kinematic_mm": con["kinematic_mm"]})
+        if "truth_mm" in con:
+            cols["contraction_truth_mm"] = con["truth_mm"]
     return cols
 
 
@@ -179,14 +194,19 @@ def _bundle_residual(cmp):
 def _fig_bundle_length(cmp, path):
     L = cmp.scene.clamps.distance_mm
     m, d = cmp.measured, cmp.dense
+    # in load mode each frame's L is the model's at that twist (the clamp moves)
+    Ld = L if cmp.contraction is None else d.L_mm
+    if cmp.contraction is not None:
+        L = cmp.model.L_mm
     fig, axes = _figure(2, 1, size=(7.0, 6.0), sharex=True,
                         gridspec_kw={"height_ratios": (3, 1)})
     ax, rax = axes[:, 0]
     # the model above the markers (zorder 3 > 2): where they agree, the line shows
-    ax.plot(d.theta_deg, d.L_B_mm / L, color=_C["model"], lw=1.8, zorder=3,
+    ax.plot(d.theta_deg, d.L_B_mm / Ld, color=_C["model"], lw=1.8, zorder=3,
             label="model, consistent radius (energy minimum)")
-    ax.plot(d.theta_deg, d.L_B_closed_mm / L, color=_C["closed"], lw=1.5, ls="--",
-            zorder=2.5, label="closed form eq. (LB), frozen radius")
+    if "L_B_closed_mm" in d.columns:
+        ax.plot(d.theta_deg, d.L_B_closed_mm / Ld, color=_C["closed"], lw=1.5, ls="--",
+                zorder=2.5, label="closed form eq. (LB), frozen radius")
     if cmp.truth is not None:
         # on top: it coincides with the model where the renderer drew the model
         ax.plot(m["theta_deg"], cmp.truth["L_B_mm"] / L, color=_C["truth"], lw=1.6, ls=":",
@@ -200,6 +220,7 @@ def _fig_bundle_length(cmp, path):
                     ls="-.", zorder=3, label="Cosserat rods (PyElastica)")
     ok = m["ok"]
     err_mm = np.where(np.isfinite(m["L_B_err_mm"]), m["L_B_err_mm"], 0)
+    L = L[ok] if np.ndim(L) else L
     ax.errorbar(m["theta_deg"][ok], m["L_B_mm"][ok] / L, yerr=err_mm[ok] / L, fmt="o",
                 ms=3.5, mfc="none", mec=_C["measured"], ecolor="0.5", elinewidth=0.8,
                 zorder=2, label="measured")
@@ -223,6 +244,65 @@ def _fig_bundle_length(cmp, path):
     rax.legend(fontsize=8, loc="best")
     rax.grid(alpha=0.3)
     return _save(fig, path)
+
+
+def _fig_contraction(cmp, path):
+    """Load mode: the clamp distance's contraction against the model and the
+    twisted-string kinematics, with the residual against the model below."""
+    con = cmp.contraction
+    m = cmp.measured
+    fig, axes = _figure(2, 1, size=(7.0, 6.0), sharex=True,
+                        gridspec_kw={"height_ratios": (3, 1)})
+    ax, rax = axes[:, 0]
+    ax.plot(con["dense_theta_deg"], con["dense_model_mm"], color=_C["model"], lw=1.8,
+            zorder=3, label=f"model under load_N = {_g(con['load_N'], 4)} N")
+    ax.plot(con["dense_theta_deg"], con["dense_kinematic_mm"], color=_C["kinematic"],
+            lw=1.5, ls="--", zorder=2.5,
+            label="twisted-string kinematics L = sqrt(L_s^2 - (theta r)^2)")
+    if "truth_mm" in con:
+        ax.plot(con["theta_deg"], con["truth_mm"], color=_C["truth"], lw=1.6, ls=":",
+                zorder=4, label="synthetic truth")
+    meas = m["ok"] & np.isfinite(con["measured_mm"])
+    if meas.any():
+        ax.plot(con["theta_deg"][meas], con["measured_mm"][meas], "o", ms=3.5, mfc="none",
+                mec=_C["measured"], zorder=2, label="measured")
+    else:
+        ax.text(0.5, 0.9, "the measurement has no contraction_mm column",
+                transform=ax.transAxes, ha="center", fontsize=9)
+    _theta_c_lines(ax, cmp)
+    ax.set_ylabel("contraction L_u - L (mm)")
+    ax.set_title("Contraction of the clamp distance under the load")
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=8, loc="upper left")
+    ax.grid(alpha=0.3)
+    rax.axhline(0, color=_C["model"], lw=1, zorder=3, label="model (zero residual)")
+    if meas.any():
+        rax.plot(con["theta_deg"][meas], (con["measured_mm"] - con["model_mm"])[meas], "o",
+                 ms=3, mfc="none", mec=_C["measured"], zorder=2, label="measured - model")
+    _theta_c_lines(rax, cmp, label=False)
+    rax.set_xlabel("twist angle theta (deg)")
+    rax.set_ylabel("residual (mm)")
+    rax.legend(fontsize=8, loc="best")
+    rax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def _md_contraction(cmp):
+    con, s = cmp.contraction, cmp.summary
+    return ["## Contraction (load mode)", "",
+            f"The sliding clamp is free under a constant load of {_g(con['load_N'], 4)} N: "
+            f"its distance starts at L_u = {_g(con['L_s_mm'], 6)} mm (the untwisted "
+            "filaments under the load) and shortens as they twist. The contraction "
+            "L_u - L(theta), measured, against the model (`model.solve(..., load=)`) and "
+            f"against the twisted-string kinematic formula: {con['formula']} (no "
+            "stretch, no thinning, no straight segments; with the clamps W apart the "
+            "straight filaments shorten by the chord instead, before they touch). At "
+            f"the last frame: model {_g(s['contraction_final_model_mm'], 4)} mm, "
+            f"kinematics {_g(s['contraction_final_kinematic_mm'], 4)} mm, measured "
+            f"{_g(s['contraction_final_measured_mm'], 4)} mm; RMS residual vs model "
+            f"{_g(s['contraction_rms_vs_model_mm'])} mm, vs kinematics "
+            f"{_g(s['contraction_rms_vs_kinematic_mm'])} mm.", "",
+            f"![contraction versus theta]({CONTRACTION_FIGURE})", ""]
 
 
 def _radius_errors(cmp, sel):
@@ -505,9 +585,17 @@ def _md_summary(cmp):
         rows.append(("theta_c truth; measured - truth",
                      f"{_g(s['theta_c_truth_deg'], 5)} deg; "
                      f"{_g(s['theta_c_diff_truth_deg'])} deg"))
-    rows += [("L_B RMS residual vs model / vs closed form eq. (LB)",
-              f"{_g(s['L_B_rms_vs_model_mm'])} / {_g(s['L_B_rms_vs_closed_form_mm'])} mm"),
-             ("R RMS residual vs model", f"{_g(s['R_rms_vs_model_mm'])} mm")]
+    if cmp.model.columns.get("L_B_closed_mm") is not None:
+        rows.append(("L_B RMS residual vs model / vs closed form eq. (LB)",
+                     f"{_g(s['L_B_rms_vs_model_mm'])} / "
+                     f"{_g(s['L_B_rms_vs_closed_form_mm'])} mm"))
+    else:       # load mode, or a ring: eq. (LB) is a pair's at fixed distance
+        rows.append(("L_B RMS residual vs model", f"{_g(s['L_B_rms_vs_model_mm'])} mm"))
+    if "contraction_rms_vs_model_mm" in s:
+        rows.append(("contraction RMS residual vs model / vs twisted-string kinematics",
+                     f"{_g(s['contraction_rms_vs_model_mm'])} / "
+                     f"{_g(s['contraction_rms_vs_kinematic_mm'])} mm"))
+    rows.append(("R RMS residual vs model", f"{_g(s['R_rms_vs_model_mm'])} mm"))
     if "L_B_rms_vs_truth_mm" in s:
         rows.append(("L_B / R RMS residual vs truth",
                      f"{_g(s['L_B_rms_vs_truth_mm'])} / {_g(s['R_rms_vs_truth_mm'])} mm"))
@@ -585,12 +673,20 @@ def _md_how(cmp):
     bf = mdl["bending_filaments"]
     bend = ("both filaments (twice the paper's eq. (Eb), which counts one)" if bf == 2 else
             "one filament, the paper's eq. (Eb) verbatim")
+    if sc.clamps.load_N is None:
+        clamp = (f"L = {_g(sc.clamps.distance_mm, 5)} mm (L/L0 = "
+                 f"{_g(sc.clamps.distance_mm / sc.filament.relaxed_length_mm, 4)}), ")
+    else:
+        clamp = (f"a load of {_g(sc.clamps.load_N, 4)} N on the free sliding clamp (L_u = "
+                 f"{_g(sc.clamps.distance_mm, 6)} mm untwisted, L_u/L0 = "
+                 f"{_g(sc.clamps.distance_mm / sc.filament.relaxed_length_mm, 4)}), ")
+    if sc.filament.count != 2:
+        clamp += f"{sc.filament.count} filaments on a ring, "
     lines = [
         f"- geomtrack {p['geomtrack_version']}, report written {p['date']}.",
         "- No fit parameter: the model knows only the scene, "
         f"R0 = {_g(sc.filament.radius_mm, 4)} mm, L0 = {_g(sc.filament.relaxed_length_mm, 5)} mm, "
-        f"L = {_g(sc.clamps.distance_mm, 5)} mm (L/L0 = "
-        f"{_g(sc.clamps.distance_mm / sc.filament.relaxed_length_mm, 4)}), "
+        + clamp +
         f"W = {_g(sc.clamps.separation_mm, 4)} mm (W/D0 = "
         f"{_g(sc.clamps.separation_mm / (2 * sc.filament.radius_mm), 3)}), "
         f"mu = {_g(sc.filament.shear_modulus_MPa, 3)} MPa"
@@ -601,8 +697,9 @@ def _md_how(cmp):
         + ", ".join(mdl["terms"])
         + f"; bending energy of {bend}, bending_filaments = {bf}. "
         "L_B minimises E_tot at each theta; the torque is dE_tot/dtheta.",
-        f"- Closed form: {mdl['closed_form']} (the paper's Hookean-section result, which "
-        "leaves out bend and contact).",
+        (f"- Closed form: {mdl['closed_form']} (the paper's Hookean-section result, which "
+         "leaves out bend and contact)." if "closed_form" in mdl else
+         "- Closed form eq. (LB): not drawn (it is a pair's at fixed distance)."),
         f"- Measurement: theta_c by {meas.get('theta_c_method') or 'n/a'}; scale "
         f"{_g(meas.get('px_per_mm'), 5)} px/mm; stages skipped: "
         + (", ".join(map(str, meas["stages_skipped"])) or "none") + ".",
@@ -674,9 +771,14 @@ def _markdown(cmp, figures, sheet=None):
           "## Contact angle", "", _md_theta_c(cmp),
           "## Bundle length", "",
           "Measured L_B/L (circles, with the measurement's error bars) against the full "
-          "model (consistent radius, solid) and the closed form eq. (LB) (dashed). "
-          "Vertical lines: theta_c measured and modelled.", "",
+          "model (consistent radius, solid)"
+          + (" and the closed form eq. (LB) (dashed)" if "L_B_closed_mm" in cmp.model.columns
+             else "") + "."
+          + (" L is each frame's clamp distance in the model (the clamp moves under the "
+             "load)." if cmp.contraction is not None else "")
+          + " Vertical lines: theta_c measured and modelled.", "",
           "![L_B/L versus theta](bundle_length.png)", "",
+          *(_md_contraction(cmp) if cmp.contraction is not None else []),
           "## Bundle radius", "",
           "Left: measured R/R_360 (each normalised at theta = 360 deg, the measurement by "
           f"its own R_360 = {_g(cmp.R_360['measured_mm'], 4)} mm, the model by its R_360 = "
@@ -751,6 +853,8 @@ def _build(cmp, folder, sheet=None):
         draw += [("torque.png", _fig_torque), ("energy.png", _fig_energy)]
     draw += [("energy_components.png", _fig_energy_components),
              ("torque_control.png", _fig_torque_control)]
+    if cmp.contraction is not None:
+        draw.append((CONTRACTION_FIGURE, _fig_contraction))
     if cmp.rods is not None:
         draw.append((RODS_FIGURE, _fig_rods))
         write_table_to(folder / "rods_vs_model.csv", _rods_columns(cmp.rods), na_rep="nan")
