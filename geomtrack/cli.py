@@ -178,7 +178,11 @@ def _run_model(args):
 def _add_render(sub):
     p = sub.add_parser("render", help="render a synthetic experiment with ground truth",
                        description="Render every frame of a synthetic scene (its [render] "
-                                   "section) with the ground truth, written frame by frame.")
+                                   "section) with the ground truth, written frame by frame: "
+                                   "a pair or a ring (filament.count), at fixed distance or "
+                                   "in load mode (clamps.load_N: the sliding clamp moves to "
+                                   "the model's L(theta) frame by frame; truth L_mm and "
+                                   "contraction_mm).")
     p.add_argument("scene", help="scene.toml with a [render] section and twist.count")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", metavar="STACK.h5",
@@ -223,6 +227,10 @@ def _run_render(args):
     print(f"wrote {n} frames of {truth['height_px']}x{truth['width_px']} px to {path}")
     print(f"theta_c_deg = {truth['theta_c_deg']:.6g}")
     print(f"px_per_mm = {truth['px_per_mm']:.6g}")
+    if "contraction_mm" in truth:        # load mode: the sliding clamp moves
+        print(f"load_N = {scene.load_N:.6g}: L_mm from {truth['L_mm'][0]:.6g} to "
+              f"{truth['L_mm'][-1]:.6g} (contraction up to "
+              f"{float(max(truth['contraction_mm'])):.6g} mm)")
     if args.torque:
         write_torque_csv(args.torque, *torque_record(scene), force=args.force)
         print(f"wrote the torque record to {args.torque}")

@@ -30,7 +30,7 @@ def test_load_mode_columns_are_the_solution_under_the_load(write_scene, tmp_path
     np.testing.assert_allclose(cols["axial_force_N"], LOAD, rtol=1e-9)
     # the clamp really moves: L falls by millimetres over 2.5 turns
     assert cols["L_mm"][0] - cols["L_mm"][-1] > 1.0
-    assert cols["contraction_mm"][0] == 0 and np.all(np.diff(cols["contraction_mm"]) > 0)
+    assert abs(cols["contraction_mm"][0]) < 1e-9 and np.all(np.diff(cols["contraction_mm"]) > 0)
     assert meta["load_N"] == LOAD and "prescribed load" in meta["clamp"]
     printed = capsys.readouterr().out
     assert "load_N = 5.37" in printed and "contraction_mm up to" in printed

@@ -47,10 +47,12 @@ from .optics import AMBIENT, FRONT_LIGHT, SHININESS, SPECULAR, light_direction
 from .render import label_frame, render_frame, render_sequence
 from .stacks import FORMATS, StackError, read_truth, truth_paths, write_stack
 from .torque import torque_record, write_torque_csv
-from .truth import FLAG_TRUTH_KEYS, FRAME_TRUTH_KEYS, SEQUENCE_TRUTH_KEYS, sequence_truth
+from .truth import (FLAG_TRUTH_KEYS, FRAME_TRUTH_KEYS, LOAD_TRUTH_KEYS, RING_TRUTH_KEYS,
+                    SEQUENCE_TRUTH_KEYS, frame_truth_keys, sequence_truth)
 
 __all__ = ["RenderError", "FrameGeometry", "Camera", "FRAME_TRUTH_KEYS", "FLAG_TRUTH_KEYS",
-           "SEQUENCE_TRUTH_KEYS", "FRONT_LIGHT", "AMBIENT", "SPECULAR", "SHININESS",
+           "SEQUENCE_TRUTH_KEYS", "LOAD_TRUTH_KEYS", "RING_TRUTH_KEYS", "frame_truth_keys",
+           "FRONT_LIGHT", "AMBIENT", "SPECULAR", "SHININESS",
            "light_direction", "frame_geometry", "sequence_geometry", "centerlines",
            "render_frame", "label_frame", "render_sequence", "sequence_truth",
            "torque_record", "write_torque_csv", "StackError", "FORMATS", "write_stack",

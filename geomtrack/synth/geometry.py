@@ -4,6 +4,13 @@ The notation and frame of reference are those of :mod:`geomtrack.synth`.
 
 L_B and R come from ``model.solve`` (consistent radius) or from the closed form
 eq. (LB) with the frozen radius R0/sqrt(lambda0), or are given explicitly.
+
+A scene in load mode (``[clamps] load_N``) is drawn from ``model.solve(..., load=)``:
+each frame has its own clamp distance L(theta), the sliding clamp's face. A ring of
+n = 3 to 6 filaments (``[filament] count``) is n copies of filament 1 turned by
+2 pi k/n about the axis, with helices of radius r = R/sin(pi/n) after contact
+(``Solution.helix_radius``). Both come from the model only (the closed form and
+explicit L_B, R are a pair's at fixed distance).
 """
 
 from __future__ import annotations
@@ -29,22 +36,28 @@ _MM = 1e-3
 
 @dataclass(frozen=True)
 class _Dims:
-    """The set-up in mm: relaxed radius R0, relaxed length L0, clamp distance L, separation W."""
+    """The set-up in mm: relaxed radius R0, relaxed length L0, clamp distance L, separation W;
+    the number of filaments n and the load on the sliding clamp (N, None: fixed distance;
+    L is then the untwisted clamp distance under it)."""
     R0: float
     L0: float
     L: float
     W: float
+    n: int = 2
+    load: float | None = None
 
 
 def _dims(pair_or_scene):
-    """Dimensions in mm of a :class:`~geomtrack.scene.Scene` or an SI ``model.FilamentPair``."""
+    """Dimensions in mm of a :class:`~geomtrack.scene.Scene` or an SI ``model.FilamentPair``
+    (or ``model.FilamentBundle``)."""
     if hasattr(pair_or_scene, "filament") and hasattr(pair_or_scene, "clamps"):
         s = pair_or_scene
         return _Dims(s.filament.radius_mm, s.filament.relaxed_length_mm,
-                     s.clamps.distance_mm, s.clamps.separation_mm)
+                     s.clamps.distance_mm, s.clamps.separation_mm,
+                     getattr(s.filament, "count", 2), getattr(s.clamps, "load_N", None))
     try:
         p = pair_or_scene
-        return _Dims(p.R0 / _MM, p.L0 / _MM, p.L / _MM, p.W / _MM)
+        return _Dims(p.R0 / _MM, p.L0 / _MM, p.L / _MM, p.W / _MM, getattr(p, "n", 2))
     except AttributeError:
         raise RenderError(f"expected a Scene or a model.FilamentPair, not "
                           f"{type(pair_or_scene).__name__}") from None
@@ -69,6 +82,17 @@ class FrameGeometry:
         at polar angle theta_c/2.
     lam : float
         Longitudinal stretch lambda.
+    L_mm, W_mm : float
+        Clamp distance (in load mode this frame's, the sliding clamp's face) and
+        separation (for a ring, the diameter of the filaments' circle).
+    n : int
+        Number of filaments (2: a pair).
+    helix_radius_mm : float or None
+        A ring's helix radius r = R/sin(pi/n) (0 before contact); None for a pair,
+        whose helix radius is R.
+    contraction_mm : float or None
+        Load mode: the untwisted clamp distance under the load minus L_mm; None at
+        fixed distance.
     """
     theta_deg: float
     contact: bool
@@ -78,6 +102,14 @@ class FrameGeometry:
     lam: float
     L_mm: float
     W_mm: float
+    n: int = 2
+    helix_radius_mm: float | None = None
+    contraction_mm: float | None = None
+
+    @property
+    def r_mm(self):
+        """Radius of the helices about the axis: R for a pair, r for a ring."""
+        return self.R_mm if self.helix_radius_mm is None else self.helix_radius_mm
 
     @property
     def z_top_mm(self):
@@ -102,11 +134,18 @@ class FrameGeometry:
 
         All but the in-view flags, which depend on the camera (see :func:`render_frame`).
         """
-        return {"frame": int(frame), "theta_deg": float(self.theta_deg),
-                "contact": int(self.contact), "L_B_mm": float(self.L_B_mm),
-                "R_mm": float(self.R_mm), "z_top_mm": float(self.z_top_mm),
-                "z_bottom_mm": float(self.z_bottom_mm), "phase_deg": float(self.phase_deg),
-                "lambda": float(self.lam)}
+        out = {"frame": int(frame), "theta_deg": float(self.theta_deg),
+               "contact": int(self.contact), "L_B_mm": float(self.L_B_mm),
+               "R_mm": float(self.R_mm), "z_top_mm": float(self.z_top_mm),
+               "z_bottom_mm": float(self.z_bottom_mm), "phase_deg": float(self.phase_deg),
+               "lambda": float(self.lam)}
+        # (a pair at fixed distance has exactly the keys it always had)
+        if self.contraction_mm is not None:
+            out["L_mm"] = float(self.L_mm)
+            out["contraction_mm"] = float(self.contraction_mm)
+        if self.helix_radius_mm is not None:
+            out["helix_radius_mm"] = float(self.helix_radius_mm)
+        return out
 
 
 def _closed_form(d, theta):
@@ -128,7 +167,7 @@ def _closed_form(d, theta):
     lam_before = lam0 * np.sqrt(1 + (d.W / d.L * np.sin(theta / 2)) ** 2)  # eq. (lambda1)
     lam = np.where(contact, lam_after, lam_before)
     L_B = np.where(contact, lB * d.L, 0.0)
-    return L_B, np.full_like(theta, R), contact, np.full_like(theta, tc), lam, tc
+    return L_B, np.full_like(theta, R), contact, np.full_like(theta, tc), lam, tc, {}
 
 
 def _model_shape(pair_or_scene, d, theta):
@@ -143,15 +182,25 @@ def _model_shape(pair_or_scene, d, theta):
     else:
         pair = pair_or_scene
     theta = np.asarray(theta, dtype=float)
-    sol = solve(pair, theta)
+    sol = solve(pair, theta) if d.load is None else solve(pair, theta, load=d.load)
     L_B = np.broadcast_to(np.asarray(sol.L_B, dtype=float) / _MM, theta.shape)
     contact = np.broadcast_to(np.asarray(sol.contact, dtype=bool), theta.shape)
     lam = np.broadcast_to(np.asarray(sol.stretch, dtype=float), theta.shape)
     # Before contact the filament radius is R0/sqrt(lambda) whatever sol.R says.
     R = np.where(contact, np.asarray(sol.R, dtype=float) / _MM, d.R0 / np.sqrt(lam))
-    tc_frame = contact_angle(d.W, R)
+    extra = {}
+    if d.n == 2:
+        tc_frame = contact_angle(d.W, R)
+    else:
+        # the helices' radius takes the pair's R in the contact geometry
+        r = np.where(contact, np.asarray(sol.helix_radius, dtype=float) / _MM, 0.0)
+        tc_frame = contact_angle(d.W, np.where(contact, r, R / math.sin(math.pi / d.n)))
+        extra["helix_radius_mm"] = r
+    if d.load is not None:
+        extra["L_mm"] = np.asarray(sol.L, dtype=float) / _MM
+        extra["contraction_mm"] = np.asarray(sol.contraction, dtype=float) / _MM
     tc_seq = float(np.ravel(np.asarray(sol.theta_c, dtype=float))[0])
-    return np.where(contact, L_B, 0.0), R, contact, tc_frame, lam, tc_seq
+    return np.where(contact, L_B, 0.0), R, contact, tc_frame, lam, tc_seq, extra
 
 
 def sequence_geometry(pair_or_scene, theta_deg, *, geometry="model"):
@@ -179,6 +228,10 @@ def sequence_geometry(pair_or_scene, theta_deg, *, geometry="model"):
     if not np.all(np.isfinite(theta_deg)):
         raise RenderError(f"theta_deg = {theta_deg!r}: expected finite angles")
     theta = np.radians(theta_deg)
+    if geometry == "closed_form" and (d.n != 2 or d.load is not None):
+        raise RenderError("render.geometry = 'closed_form' is eq. (LB), a pair's at fixed "
+                          "distance: expected 'model' for "
+                          + ("a load mode" if d.load is not None else f"{d.n} filaments"))
     if geometry == "model":
         out = _model_shape(pair_or_scene, d, theta)
         used = "model"
@@ -190,10 +243,21 @@ def sequence_geometry(pair_or_scene, theta_deg, *, geometry="model"):
         used = "closed_form"
     else:
         raise RenderError(f"geometry = {geometry!r}: expected 'model' or 'closed_form'")
-    L_B, R, contact, tc, lam, tc_seq = out
-    frames = [FrameGeometry(float(t), bool(c), float(lb), float(r), math.degrees(float(k)),
-                            float(lm), d.L, d.W)
-              for t, c, lb, r, k, lm in zip(theta_deg, contact, L_B, R, tc, lam)]
+    L_B, R, contact, tc, lam, tc_seq, extra = out
+    if not extra:
+        frames = [FrameGeometry(float(t), bool(c), float(lb), float(r), math.degrees(float(k)),
+                                float(lm), d.L, d.W)
+                  for t, c, lb, r, k, lm in zip(theta_deg, contact, L_B, R, tc, lam)]
+        return frames, math.degrees(tc_seq), used
+    n = theta_deg.size
+    Ls = extra.get("L_mm", np.full(n, d.L))
+    hr = extra.get("helix_radius_mm")
+    cn = extra.get("contraction_mm")
+    frames = [FrameGeometry(float(theta_deg[i]), bool(contact[i]), float(L_B[i]), float(R[i]),
+                            math.degrees(float(tc[i])), float(lam[i]), float(Ls[i]), d.W,
+                            n=d.n, helix_radius_mm=None if hr is None else float(hr[i]),
+                            contraction_mm=None if cn is None else float(cn[i]))
+              for i in range(n)]
     return frames, math.degrees(tc_seq), used
 
 
@@ -221,6 +285,9 @@ def frame_geometry(pair_or_scene, theta_deg, *, L_B_mm=None, R_mm=None, geometry
         raise RenderError(f"theta_deg = {theta_deg!r}: expected a finite angle")
     if L_B_mm is None and R_mm is None:
         return sequence_geometry(pair_or_scene, [theta_deg], geometry=geometry)[0][0]
+    if d.n != 2 or d.load is not None:
+        raise RenderError("explicit L_B_mm and R_mm draw a pair at fixed distance: not "
+                          + ("a load mode" if d.load is not None else f"{d.n} filaments"))
     if R_mm is None or not (R_mm > 0) or not math.isfinite(R_mm):
         raise RenderError(f"R_mm = {R_mm!r}: expected a positive radius in mm "
                           "(give R_mm with L_B_mm)")
@@ -255,7 +322,7 @@ def _helix_phi(g, s):
 
 def _filament1(g, *, n_helix, n_top=2, n_bottom=2):
     """Polyline (M, 3) of filament 1's centre line in mm: top straight, helix, bottom straight."""
-    L, W, R = g.L_mm, g.W_mm, g.R_mm
+    L, W, R = g.L_mm, g.W_mm, g.r_mm
     th = math.radians(g.theta_deg)
     top = np.array([W / 2, 0.0, 0.0])
     bottom = np.array([W / 2 * math.cos(th), W / 2 * math.sin(th), L])
@@ -277,6 +344,20 @@ def _both(line1):
     return np.stack([line1, line2])
 
 
+def _turned(line1, n):
+    """(n, M, 3): filament k + 1 is filament 1 turned by 2 pi k/n about the z axis (for
+    n = 2 exactly :func:`_both`)."""
+    if n == 2:
+        return _both(line1)
+    out = [line1]
+    for k in range(1, n):
+        a = 2.0 * math.pi * k / n
+        c, s = math.cos(a), math.sin(a)
+        x, y = line1[..., 0], line1[..., 1]
+        out.append(np.stack([c * x - s * y, s * x + c * y, line1[..., 2]], axis=-1))
+    return np.stack(out)
+
+
 def centerlines(pair_or_scene, theta, *, L_B=None, R=None, geometry="model", n=721):
     """3-D centre lines of both filaments at one twist angle.
 
@@ -293,9 +374,10 @@ def centerlines(pair_or_scene, theta, *, L_B=None, R=None, geometry="model", n=7
 
     Returns
     -------
-    lines : (2, n, 3) ndarray of float, mm
-        ``lines[k, i] = (x, y, z)`` of filament k+1, from the fixed clamp (z = 0)
-        to the turned clamp (z = L).
+    lines : (F, n, 3) ndarray of float, mm
+        ``lines[k, i] = (x, y, z)`` of filament k+1 (F = 2 for a pair, the scene's
+        ``filament.count`` for a ring), from the fixed clamp (z = 0) to the turned
+        clamp (z = L, this frame's in load mode).
     geometry : FrameGeometry
         What was used (L_B, R, contact, theta_c, lambda, helix ends, phase).
     """
@@ -303,7 +385,7 @@ def centerlines(pair_or_scene, theta, *, L_B=None, R=None, geometry="model", n=7
         raise RenderError(f"n = {n!r}: expected a whole number of points >= 6")
     g = frame_geometry(pair_or_scene, theta, L_B_mm=L_B, R_mm=R, geometry=geometry)
     if not g.contact:
-        return _both(_filament1(g, n_helix=n - 2)), g
+        return _turned(_filament1(g, n_helix=n - 2), g.n), g
     L = g.L_mm
     zt = g.z_top_mm
     # Points to each part in proportion to axial length: n = n_top + n_helix + n_bottom - 2.
@@ -315,4 +397,4 @@ def centerlines(pair_or_scene, theta, *, L_B=None, R=None, geometry="model", n=7
     if n_b < 2:
         n_t, n_b = rest - 2, 2
     line = _filament1(g, n_helix=n_h, n_top=n_t, n_bottom=n_b)
-    return _both(line), g
+    return _turned(line, g.n), g

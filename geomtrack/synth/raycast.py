@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import _clamp_boxes
-from .geometry import _filament1
+from .geometry import _filament1, _turned
 from .optics import _shade
 
 __all__ = []
@@ -133,8 +133,8 @@ def _solids(g, d, r, ppm):
     n_helix = 2
     if g.contact and g.L_B_mm > 0:
         dth = math.radians(max(abs(g.theta_deg) - g.theta_c_deg, 0.0))
-        arc = math.hypot(g.L_B_mm, g.R_mm * dth)
-        kappa = (g.R_mm * dth) ** 2 / arc ** 2 / g.R_mm
+        arc = math.hypot(g.L_B_mm, g.r_mm * dth)
+        kappa = (g.r_mm * dth) ** 2 / arc ** 2 / g.r_mm
         h = math.sqrt(8 * tol / kappa) if kappa > 0 else arc
         n_helix = max(2, int(math.ceil(arc / h)) + 1)
     line = _filament1(g, n_helix=n_helix)
@@ -152,13 +152,18 @@ def _solids(g, d, r, ppm):
     tail = line[-1] + np.array([0, 0, ext])
     line = np.vstack([head, line, tail])
     a1, b1 = line[:-1], line[1:]
-    a = np.vstack([a1, a1 * [-1, -1, 1]])
-    b = np.vstack([b1, b1 * [-1, -1, 1]])
-    fil = np.repeat([1, 2], len(a1))
+    if g.n == 2:
+        a = np.vstack([a1, a1 * [-1, -1, 1]])
+        b = np.vstack([b1, b1 * [-1, -1, 1]])
+    else:               # a ring: filament k + 1 is filament 1 turned by 2 pi k/n
+        a = np.vstack(list(_turned(a1, g.n)))
+        b = np.vstack(list(_turned(b1, g.n)))
+    fil = np.repeat(np.arange(1, g.n + 1), len(a1))
     boxes = ()
     if r.clamps_visible:
         th = math.radians(g.theta_deg)
-        boxes = (((hx, hy, hz / 2), 0.0, -hz / 2), ((hx, hy, hz / 2), th, d.L + hz / 2))
+        # the turned clamp's block sits at this frame's L (it slides under a load)
+        boxes = (((hx, hy, hz / 2), 0.0, -hz / 2), ((hx, hy, hz / 2), th, g.L_mm + hz / 2))
     return _Solids(a, b, fil, g.R_mm, boxes)
 
 
@@ -317,7 +322,8 @@ def _radiance(v, obj, opt, ss, *, miss=False):
         return cv2.dilate(a, kern, borderType=cv2.BORDER_REPLICATE) \
             - cv2.erode(a, kern, borderType=cv2.BORDER_REPLICATE)
 
-    fil = np.concatenate([[0], obj.fil, 3 + np.arange(len(obj.boxes))]).astype(np.uint8)
+    n_fil = int(obj.fil.max()) if len(obj.fil) else 2
+    fil = np.concatenate([[0], obj.fil, n_fil + 1 + np.arange(len(obj.boxes))]).astype(np.uint8)
     cls = fil[buf.k + 1]
     tf = np.where(np.isfinite(buf.t), buf.t, 0.0).astype(np.float32)
     edge = (spread(cls) > 0) | (spread(tf) > obj.r / 2)

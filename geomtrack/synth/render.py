@@ -122,8 +122,9 @@ def label_frame(scene, theta_deg, *, L_B_mm=None, R_mm=None):
     -------
     labels : (H, W) ndarray of uint8
         0 background, 1 filament 1, 2 filament 2, 3 a clamp, 4 a margin object
-        (``render.objects``, on the backdrop); the ray through each pixel centre,
-        nearest hit first (no anti-aliasing, blur or noise).
+        (``render.objects``, on the backdrop); for a ring of n filaments, 1 to n the
+        filaments, n + 1 a clamp, n + 2 a margin object. The ray through each pixel
+        centre, nearest hit first (no anti-aliasing, blur or noise).
     depth : (H, W) ndarray of float, mm
         Distance along the ray from its origin (the pinhole, or a plane in front of
         the set-up for the orthographic camera) to the hit; inf for background.
@@ -143,10 +144,11 @@ def label_frame(scene, theta_deg, *, L_B_mm=None, R_mm=None):
     labels = np.zeros((h, w), dtype=np.uint8)
     caps = (buf.k >= 0) & (buf.k < n_caps)
     labels[caps] = obj.fil[buf.k[caps]]
-    labels[buf.k >= n_caps] = 3
+    n_fil = g.n
+    labels[buf.k >= n_caps] = n_fil + 1
     others = _object_mask(v, _dims(scene), r, h, w)
     if others is not None:
-        labels[others & (buf.k < 0)] = 4
+        labels[others & (buf.k < 0)] = n_fil + 2
     return labels, buf.t
 
 

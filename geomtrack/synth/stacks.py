@@ -37,7 +37,7 @@ from .camera import Camera, _check_scene
 from .geometry import RenderError, _dims
 from .optics import _fields
 from .render import _render, render_sequence
-from .truth import FLAG_TRUTH_KEYS, FRAME_TRUTH_KEYS, SEQUENCE_TRUTH_KEYS
+from .truth import FLAG_TRUTH_KEYS, FRAME_TRUTH_KEYS, SEQUENCE_TRUTH_KEYS, frame_truth_keys
 
 __all__ = ["StackError", "FORMATS", "write_stack", "read_truth", "truth_paths"]
 
@@ -152,12 +152,12 @@ def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression
     return writer(scene, out, frames, n=n, compression=compression, force=force)
 
 
-def _collect(rows):
-    per = {k: np.array([r[k] for r in rows]) for k in FRAME_TRUTH_KEYS}
+def _collect(rows, keys=FRAME_TRUTH_KEYS):
+    per = {k: np.array([r[k] for r in rows]) for k in keys}
     per["frame"] = per["frame"].astype(np.int64)
     for k in FLAG_TRUTH_KEYS:
         per[k] = per[k].astype(np.int8)
-    for k in FRAME_TRUTH_KEYS:
+    for k in keys:
         if per[k].dtype.kind not in "iu":
             per[k] = per[k].astype(np.float64)
     return per
@@ -179,7 +179,7 @@ def _write_h5(scene, out, frames, *, n, compression, force):
                 ds[i] = img
                 rows.append(truth)
             g = f.create_group("truth")
-            for k, arr in _collect(rows).items():
+            for k, arr in _collect(rows, frame_truth_keys(scene)).items():
                 g.create_dataset(k, data=arr, track_times=False)
             for k, v in _sequence_values(rows[0]).items():
                 g.attrs[k] = v
@@ -191,16 +191,17 @@ def _write_h5(scene, out, frames, *, n, compression, force):
 
 
 def _write_truth_files(scene, rows, csv_path, json_path):
-    per = _collect(rows)
+    keys = frame_truth_keys(scene)
+    per = _collect(rows, keys)
     with open(csv_path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(FRAME_TRUTH_KEYS)
+        w.writerow(keys)
         for i in range(len(rows)):
-            w.writerow([_csv_value(per[k][i]) for k in FRAME_TRUTH_KEYS])
+            w.writerow([_csv_value(per[k][i]) for k in keys])
     meta = {k: _json_value(v) for k, v in _sequence_values(rows[0]).items()}
     # the CSV's header, so that the pair is recognised as geomtrack's
     # (geomtrack.atomic.is_geomtrack_file) and --force may replace it
-    meta["columns"] = list(FRAME_TRUTH_KEYS)
+    meta["columns"] = list(keys)
     meta.update({"scene": scene.to_dict(), "geomtrack_version": _version(),
                  "seed": int(scene.render.seed if scene.render is not None else 0)})
     with open(json_path, "w") as fh:

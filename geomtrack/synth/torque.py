@@ -64,7 +64,8 @@ def _model_torque_Nmm(scene, theta):
     try:
         import geomtrack.model as model
 
-        sol = model.solve(scene.pair(), theta)
+        # the torque of the scene's clamp condition (under its load, if any)
+        sol = model.solve(scene.pair(), theta, **scene.solve_options())
         M = np.asarray(sol.torque, dtype=float)
         return M * 1e3  # N m -> N mm
     except (ImportError, AttributeError):

@@ -7,7 +7,8 @@ import numpy as np
 from .camera import Camera, _check_scene
 from .geometry import RenderError, sequence_geometry
 
-__all__ = ["FRAME_TRUTH_KEYS", "FLAG_TRUTH_KEYS", "SEQUENCE_TRUTH_KEYS", "sequence_truth"]
+__all__ = ["FRAME_TRUTH_KEYS", "FLAG_TRUTH_KEYS", "SEQUENCE_TRUTH_KEYS", "LOAD_TRUTH_KEYS",
+           "RING_TRUTH_KEYS", "frame_truth_keys", "sequence_truth"]
 
 #: Names of the per-frame truth values, in the order they are stored.
 FRAME_TRUTH_KEYS = ("frame", "theta_deg", "contact", "L_B_mm", "R_mm", "z_top_mm",
@@ -19,6 +20,26 @@ SEQUENCE_TRUTH_KEYS = ("theta_c_deg", "px_per_mm", "axis_x_px", "axis_tilt_deg",
                        "crop_x1_mm", "objects")
 #: Per-frame truth keys that are flags (stored as int8 0/1, like ``contact``).
 FLAG_TRUTH_KEYS = ("contact", "top_in_view", "bottom_in_view")
+#: Per-frame truth keys added in load mode (``[clamps] load_N``): the clamp distance
+#: of the frame (the sliding clamp's face, mm from the fixed clamp's) and the
+#: contraction, the untwisted distance under the load minus it (mm).
+LOAD_TRUTH_KEYS = ("L_mm", "contraction_mm")
+#: Per-frame truth key added for a ring of 3 to 6 filaments: the helix radius
+#: r = R/sin(pi/n), mm (0 before contact).
+RING_TRUTH_KEYS = ("helix_radius_mm",)
+
+
+def frame_truth_keys(scene):
+    """The per-frame truth keys of a scene, in the order they are stored:
+    :data:`FRAME_TRUTH_KEYS`, then :data:`LOAD_TRUTH_KEYS` in load mode and
+    :data:`RING_TRUTH_KEYS` for a ring (a pair at fixed distance: exactly
+    FRAME_TRUTH_KEYS)."""
+    keys = FRAME_TRUTH_KEYS
+    if getattr(scene.clamps, "load_N", None) is not None:
+        keys = keys + LOAD_TRUTH_KEYS
+    if getattr(scene.filament, "count", 2) != 2:
+        keys = keys + RING_TRUTH_KEYS
+    return keys
 
 
 def _in_view_truth(g, v):
@@ -46,7 +67,7 @@ def sequence_truth(scene):
     Returns
     -------
     truth : dict
-        Per-frame keys (:data:`FRAME_TRUTH_KEYS`) map to (N,) arrays, one entry
+        Per-frame keys (:func:`frame_truth_keys`) map to (N,) arrays, one entry
         per angle of ``scene.angles_deg()``; sequence keys
         (:data:`SEQUENCE_TRUTH_KEYS`) map to scalars (or strings).
     """
@@ -58,7 +79,7 @@ def sequence_truth(scene):
     frames, tc, used = sequence_geometry(scene, angles, geometry=r.geometry)
     v = Camera.from_scene(scene)
     rows = [{**g.truth(i), **_in_view_truth(g, v)} for i, g in enumerate(frames)]
-    out = {k: np.array([row[k] for row in rows]) for k in FRAME_TRUTH_KEYS}
+    out = {k: np.array([row[k] for row in rows]) for k in frame_truth_keys(scene)}
     out["frame"] = out["frame"].astype(np.int64)
     for k in FLAG_TRUTH_KEYS:
         out[k] = out[k].astype(np.int8)
