@@ -318,6 +318,14 @@ def _run_measure(args):
     for key, value in result.calibration.items():
         print(f"  {key} = {value:.6g}" if isinstance(value, float) else f"  {key} = {value}")
     print(f"R_360_mm = {result.R_360_mm:.6g}")
+    if result.contraction_mm is not None:    # load mode: the sliding clamp's face
+        import numpy as np
+
+        c, L = result.contraction_mm, result.L_mm
+        found = np.isfinite(L)
+        print(f"sliding clamp: face found in {int(found.sum())} of {L.size} frames"
+              + (f", L_mm from {L[found][0]:.6g} to {L[found][-1]:.6g}, contraction_mm up "
+                 f"to {np.nanmax(c):.6g}" if found.any() else ""))
     print(f"theta_c_deg = {result.theta_c_deg:.6g} +- {result.theta_c_err_deg:.2g} "
           f"({result.theta_c_method})")
     written = [args.out, args.csv] + [str(sidecar_path(p)) for p in (args.out, args.csv)

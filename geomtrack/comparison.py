@@ -1240,8 +1240,10 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
     con = None
     if load is not None:
         con = _contraction(scene, meas, mod, dense, tru)
-        cm = np.where(ok, con["measured_mm"], np.nan)
-        note = "frames measured ok with a measured contraction"
+        # the sliding clamp's face is tracked apart from the helix (geomtrack.clamp_track):
+        # every frame where it was found counts, whatever the frame's status
+        cm = con["measured_mm"]
+        note = "frames where the sliding clamp's face was found"
         rows.append(residual("contraction", REF_MODEL, "mm", th, cm, con["model_mm"],
                              note=note))
         rows.append(residual("contraction", REF_KINEMATIC, "mm", th, cm,

@@ -262,7 +262,7 @@ def _fig_contraction(cmp, path):
     if "truth_mm" in con:
         ax.plot(con["theta_deg"], con["truth_mm"], color=_C["truth"], lw=1.6, ls=":",
                 zorder=4, label="synthetic truth")
-    meas = m["ok"] & np.isfinite(con["measured_mm"])
+    meas = np.isfinite(con["measured_mm"])
     if meas.any():
         ax.plot(con["theta_deg"][meas], con["measured_mm"][meas], "o", ms=3.5, mfc="none",
                 mec=_C["measured"], zorder=2, label="measured")

@@ -40,7 +40,8 @@ from .errors import GeomtrackError
 from .tables import TableError, read_table, sidecar_path, to_json, write_table_to
 
 __all__ = ["ResultError", "OutputError", "MeasureResult", "write_result", "read_result",
-           "check_writable", "to_json", "COLUMNS", "FLOAT_COLUMNS", "UNITS", "FORMAT"]
+           "check_writable", "to_json", "COLUMNS", "FLOAT_COLUMNS", "LOAD_COLUMNS", "UNITS",
+           "FORMAT"]
 
 #: Per-frame columns, in file order.
 COLUMNS = ("frame", "theta_deg", "contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm",
@@ -48,10 +49,16 @@ COLUMNS = ("frame", "theta_deg", "contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_e
 #: The per-frame columns that are floats (NaN where not measured).
 FLOAT_COLUMNS = ("theta_deg", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
                  "z_top_mm", "z_bottom_mm")
+#: Per-frame columns of a load-mode measurement only (``[clamps] load_N``), after
+#: :data:`COLUMNS`: the clamp distance from the fixed clamp's face to the sliding
+#: clamp's face tracked in the frame, and the untwisted distance under the load
+#: minus it (NaN where the face was not found).
+LOAD_COLUMNS = ("L_mm", "contraction_mm")
 #: Units of each column, stored as the ``units`` attribute of its dataset.
 UNITS = {"frame": "1", "theta_deg": "degree", "contact": "1", "L_B_mm": "mm",
          "L_B_err_mm": "mm", "R_mm": "mm", "R_err_mm": "mm", "pitch_mm": "mm",
-         "z_top_mm": "mm", "z_bottom_mm": "mm", "status": "", "stages": ""}
+         "z_top_mm": "mm", "z_bottom_mm": "mm", "status": "", "stages": "",
+         "L_mm": "mm", "contraction_mm": "mm"}
 #: Value of the root attribute ``format`` of a result file.
 FORMAT = "geomtrack.measure/1"
 _SEQUENCE = ("theta_c_deg", "theta_c_err_deg", "px_per_mm", "R_360_mm")
@@ -128,6 +135,8 @@ class MeasureResult:
     stages_skipped: tuple = ()
     provenance: dict = field(default_factory=dict)
     view: dict = field(default_factory=dict)
+    L_mm: np.ndarray | None = None
+    contraction_mm: np.ndarray | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__  # frozen: normalise once, here
@@ -140,7 +149,10 @@ class MeasureResult:
             set_(self, name, np.asarray(getattr(self, name), dtype=float))
         for name in ("status", "stages"):
             set_(self, name, np.asarray(getattr(self, name), dtype=str))
-        for name in COLUMNS:
+        for name in LOAD_COLUMNS:
+            if getattr(self, name) is not None:
+                set_(self, name, np.asarray(getattr(self, name), dtype=float))
+        for name in self._names():
             shape = getattr(self, name).shape
             if shape != n:
                 raise ResultError(f"column {name} has shape {shape} but frame has {n}: "
@@ -159,9 +171,14 @@ class MeasureResult:
         """(N,) ndarray of bool: the frames whose ``status`` is ``"ok"``."""
         return self.status == "ok"
 
+    def _names(self):
+        """:data:`COLUMNS`, and :data:`LOAD_COLUMNS` when the result has them."""
+        return COLUMNS + tuple(n for n in LOAD_COLUMNS if getattr(self, n) is not None)
+
     def columns(self):
-        """The per-frame columns as a dict of arrays, in :data:`COLUMNS` order."""
-        return {name: getattr(self, name) for name in COLUMNS}
+        """The per-frame columns as a dict of arrays, in :data:`COLUMNS` order (then
+        :data:`LOAD_COLUMNS` in load mode)."""
+        return {name: getattr(self, name) for name in self._names()}
 
 
 # --- writing ----------------------------------------------------------------------
@@ -265,7 +282,7 @@ def _write_hdf5(result, path):
 
     with hdf5_for_writing(path) as f:
         g = f.create_group("frames")
-        for name in COLUMNS:
+        for name in result._names():
             values = getattr(result, name)
             if name == "contact":
                 values = values.astype(np.uint8)
@@ -382,7 +399,7 @@ def _read_csv(p):
     if missing:
         raise ResultError(f"{p} is not a geomtrack measurement result: no column "
                           f"{missing[0]!r}")
-    data = {name: cols[name] for name in COLUMNS}
+    data = {name: cols[name] for name in COLUMNS + LOAD_COLUMNS if name in cols}
     for name in ("frame", "contact"):
         v = data[name]
         if not np.all(np.isfinite(v)):
@@ -424,6 +441,9 @@ def _read_hdf5(p):
                 cols[name] = np.array(ds.asstr()[()], dtype=str)
             else:
                 cols[name] = ds[()]
+        for name in LOAD_COLUMNS:           # a load-mode measurement's
+            if name in g:
+                cols[name] = g[name][()]
         a = f.attrs
         seq = {name: float(a[name]) for name in _SEQUENCE}
         return MeasureResult(

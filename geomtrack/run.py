@@ -614,6 +614,9 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                 stages[i] = "+".join(row["stages"])
                 stage_counts.update(row["stages"])
 
+    # load mode: the sliding clamp moves; its face is tracked frame by frame
+    clamp = _sliding_clamp(source, view, scene, angles)
+
     ok = status == "ok"
     # suspect frames carry numbers too, and are often exactly the misplaced ones
     measured = ok | np.char.startswith(status.astype(str), "suspect")
@@ -653,13 +656,40 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         "warnings": view_warnings + order_warnings,
         "grey_conversion": "BT.601 luma 0.299 R + 0.587 G + 0.114 B, native dtype",
     }
+    if clamp is not None:       # (a fixed-distance provenance is as it was)
+        provenance["sliding_clamp"] = clamp[2]
     return MeasureResult(
         frame=np.arange(n), theta_deg=angles, contact=contact, **cols,
         status=status.astype(str), stages=stages.astype(str),
         theta_c_deg=theta_c, theta_c_err_deg=theta_c_err, theta_c_method=method,
         px_per_mm=float(view_px) if view_px is not None else math.nan,
         R_360_mm=R_360, calibration=calibration, stages_skipped=tuple(skipped),
-        provenance=provenance, view=_view_dict(view))
+        provenance=provenance, view=_view_dict(view),
+        **({} if clamp is None else {"L_mm": clamp[0], "contraction_mm": clamp[1]}))
+
+
+def _sliding_clamp(source, view, scene, angles):
+    """Load mode: (L_mm, contraction_mm, provenance) of the sliding clamp's face
+    tracked in every frame (:mod:`geomtrack.clamp_track`); None at fixed distance.
+
+    Without visible clamps (or a view that says nothing of them) there is no face to
+    track: both columns are NaN and the provenance says why.
+    """
+    if getattr(scene.clamps, "load_N", None) is None:
+        return None
+    n = len(angles)
+    if not getattr(view, "clamps_visible", False):
+        nan = np.full(n, np.nan)
+        return nan, nan.copy(), {"tracked": False, "reason": "the clamps are not visible: "
+                                 "the sliding clamp's face cannot be tracked"}
+    from .clamp_track import track_sliding_clamp
+
+    tr = track_sliding_clamp(source, view, scene, angles)
+    return tr.L_mm, tr.contraction_mm, {
+        "tracked": True, "L_ref_mm": tr.L_ref_mm, "reference": tr.reference,
+        "n_found": int(np.isfinite(tr.L_mm).sum()),
+        "how": "the sliding clamp's face near the previous frame's, with the view's "
+               "face model (geomtrack.clamp_track); L from the fixed clamp's face"}
 
 
 def _view_dict(view):

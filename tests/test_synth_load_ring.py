@@ -145,11 +145,24 @@ def test_ring_centre_lines_are_turned_copies():
     np.testing.assert_allclose(rad, g.helix_radius_mm, rtol=1e-12)
 
 
-def test_closed_form_and_explicit_geometry_are_refused_for_load_and_rings():
+def test_closed_form_and_explicit_ring_geometry_are_refused():
     with pytest.raises(synth.RenderError, match="load mode"):
         synth.sequence_truth(_load_scene(render__geometry="closed_form"))
     with pytest.raises(synth.RenderError, match="4 filaments"):
         synth.render_frame(_ring_scene(4), 10.0, L_B_mm=1.0, R_mm=0.9)
+
+
+def test_explicit_helix_in_load_mode_is_drawn_at_the_models_L():
+    # explicit L_B and R (how the fixture test re-renders a stored frame): the
+    # clamp distance is still the model's under the load at that twist
+    sc = _load_scene()
+    t = synth.sequence_truth(sc)
+    k = 3
+    img, tr = synth.render_frame(sc, t["theta_deg"][k], index=k, L_B_mm=t["L_B_mm"][k],
+                                 R_mm=t["R_mm"][k])
+    assert tr["L_mm"] == pytest.approx(t["L_mm"][k], rel=1e-12)
+    same, _ = synth.render_frame(sc, t["theta_deg"][k], index=k)
+    assert np.abs(img.astype(int) - same.astype(int)).max() <= 1
 
 
 def test_render_cli_in_load_mode_and_for_a_ring(write_scene, tmp_path, capsys):

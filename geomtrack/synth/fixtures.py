@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
-__all__ = ["Fixture", "FIXTURES", "PAPER", "SHORT", "QUIET", "LOW_NOISE", "NEAR_W",
+__all__ = ["Fixture", "FIXTURES", "PAPER", "SHORT", "SHORT_LOAD", "QUIET", "LOW_NOISE", "NEAR_W",
            "to_toml", "fixture_toml", "fixture_scene", "write_fixture"]
 
 
@@ -73,6 +73,9 @@ SHORT = {
     "camera": {"px_per_mm": 15.0},
     "render": {"px_per_mm": 15.0},
 }
+#: The shorter pair in load mode: the sliding clamp free under its pre-stretch
+#: tension, 2 pi R0^2 mu (lambda0 - lambda0^-2) = 5.37 N at L/L0 = 1.14.
+SHORT_LOAD = {**SHORT, "clamps": {"separation_mm": 12.0, "load_N": 5.37}}
 QUIET = {"photons": 0.0, "read_noise": 0.0}  # blur and 8-bit quantisation only
 #: A good camera's sensor noise: 20000 photo-electrons at full scale, 0.1 % read noise.
 LOW_NOISE = {"photons": 20000.0, "read_noise": 0.001}
@@ -202,6 +205,11 @@ _TABLE = {
                render={**QUIET, "px_per_mm": 6.0, "lighting": "front", "polarity": "bright",
                        "contrast": 0.8, "camera": "perspective", "distance_mm": 500.0,
                        "axis_tilt_deg": -4.0, "axis_offset_px": -6.0}, camera="true")),
+    "load_short": (
+        "load mode: the shorter pair under a 5.37 N load on the free sliding clamp, "
+        "which moves up frame by frame as the pair contracts, 10 px/mm, low sensor noise",
+        _scene(SHORT_LOAD, seed=25, twist={"step_deg": 150.0, "count": 13},
+               render={**LOW_NOISE, "px_per_mm": 10.0}, camera="true")),
 }
 
 

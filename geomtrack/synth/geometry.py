@@ -9,8 +9,9 @@ A scene in load mode (``[clamps] load_N``) is drawn from ``model.solve(..., load
 each frame has its own clamp distance L(theta), the sliding clamp's face. A ring of
 n = 3 to 6 filaments (``[filament] count``) is n copies of filament 1 turned by
 2 pi k/n about the axis, with helices of radius r = R/sin(pi/n) after contact
-(``Solution.helix_radius``). Both come from the model only (the closed form and
-explicit L_B, R are a pair's at fixed distance).
+(``Solution.helix_radius``). Both come from the model only: the closed form is a
+pair's at fixed distance, explicit L_B and R a pair's (in load mode at the model's
+clamp distance for that twist).
 """
 
 from __future__ import annotations
@@ -285,9 +286,18 @@ def frame_geometry(pair_or_scene, theta_deg, *, L_B_mm=None, R_mm=None, geometry
         raise RenderError(f"theta_deg = {theta_deg!r}: expected a finite angle")
     if L_B_mm is None and R_mm is None:
         return sequence_geometry(pair_or_scene, [theta_deg], geometry=geometry)[0][0]
-    if d.n != 2 or d.load is not None:
-        raise RenderError("explicit L_B_mm and R_mm draw a pair at fixed distance: not "
-                          + ("a load mode" if d.load is not None else f"{d.n} filaments"))
+    if d.n != 2:
+        raise RenderError(f"explicit L_B_mm and R_mm draw a pair: not {d.n} filaments")
+    contraction = None
+    if d.load is not None:
+        # load mode: the clamp distance at this twist is the model's under the load
+        # (with L_B and R given, only where the sliding clamp is comes from the model)
+        import geomtrack.model as model
+
+        sol = model.solve(pair_or_scene.pair() if hasattr(pair_or_scene, "pair")
+                          else pair_or_scene, np.radians([theta_deg]), load=d.load)
+        contraction = float(sol.contraction[0]) / _MM
+        d = _Dims(d.R0, d.L0, float(sol.L[0]) / _MM, d.W, d.n, d.load)
     if R_mm is None or not (R_mm > 0) or not math.isfinite(R_mm):
         raise RenderError(f"R_mm = {R_mm!r}: expected a positive radius in mm "
                           "(give R_mm with L_B_mm)")
@@ -310,7 +320,7 @@ def frame_geometry(pair_or_scene, theta_deg, *, L_B_mm=None, R_mm=None, geometry
         lam = math.hypot(d.L, d.W * math.sin(theta / 2)) / d.L0  # eq. (lambda1)
         L_B_mm = 0.0
     return FrameGeometry(theta_deg, contact, float(L_B_mm), float(R_mm), math.degrees(tc),
-                         lam, d.L, d.W)
+                         lam, d.L, d.W, contraction_mm=contraction)
 
 
 def _helix_phi(g, s):

@@ -1,0 +1,188 @@
+"""The sliding clamp's face, frame by frame: the clamp distance in load mode.
+
+Under a prescribed load (``[clamps] load_N``) the sliding clamp is free and moves
+towards the fixed one as the filaments twist. :func:`track_sliding_clamp` finds its
+face in every frame near where it was in the previous one, with the face model the
+view uses on the first frame (:func:`geomtrack.view._face_row`: the grey profile
+along rows, averaged over column strips either side of the axis, crosses half-way
+between its two plateaus at the face), and turns the rows into the clamp distance
+``L_mm`` (face to face along the axis) and the contraction ``contraction_mm``.
+
+Which columns: the clamp always covers the axis, but the filaments run into it at
+columns that change with the twist (the turned clamp's holes are at
++-(W/2) cos(theta) in projection), and the clamp block itself turns, so its
+projected width changes too. The strips are chosen per frame from the image: the
+column pairs (symmetric about the axis, as the pair is) up to W/2 + R + 2R from the
+axis whose rows above the face are at the background's level. A column crossed by
+a filament above the face is left out (it would be dark on both sides of the face);
+a column beyond the clamp's edge stays at the background's level on both sides and
+only dilutes the step, not its position.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .view import _face_row
+
+__all__ = ["ClampTrack", "track_sliding_clamp", "BACKGROUND_SHARE"]
+
+#: A column is background above the face when its mean there is within this share of
+#: the clamp-to-background step from the background's level.
+BACKGROUND_SHARE = 0.25
+
+
+@dataclass(frozen=True)
+class ClampTrack:
+    """The sliding clamp tracked over a sequence.
+
+    Attributes
+    ----------
+    face_row_px : (N,) ndarray of float
+        Sub-pixel image row where the axis meets the sliding clamp's face (NaN where
+        no face was found).
+    L_mm : (N,) ndarray of float, mm
+        Clamp distance: from the fixed clamp's face (the view's, found on the first
+        frame; it does not move) to the sliding clamp's, along the axis.
+    contraction_mm : (N,) ndarray of float, mm
+        ``L_ref_mm - L_mm``.
+    L_ref_mm : float, mm
+        The untwisted clamp distance: the mean measured L of the frames at zero
+        twist when the sequence has any; otherwise the scene's (the untwisted
+        distance under the load that the scene derives from the model, not a
+        measurement), as ``reference`` says.
+    reference : str
+        Where ``L_ref_mm`` came from.
+    """
+    face_row_px: np.ndarray
+    L_mm: np.ndarray
+    contraction_mm: np.ndarray
+    L_ref_mm: float
+    reference: str
+
+
+#: Rows (px) left out just above the face when the columns are chosen: the edge's
+#: blur, and the face's move since the last estimate.
+_GAP_PX = 3
+
+
+def _strips(gray, view, scene, col, row, window, gap):
+    """Column offsets (lo, hi) = (o, o) from the axis whose rows from ``window``
+    above the face ``row`` down to ``gap`` above it are background on both sides
+    (see the module's notes), or None."""
+    H, W = gray.shape
+    ppm = view.px_per_mm
+    R = view.diameter_px / 2
+    reach = scene.clamps.separation_mm / 2 * ppm + 3 * R
+    offs = np.arange(0, int(math.ceil(reach)) + 1)
+    top0, top1 = max(0, int(row - window)), max(0, int(math.floor(row - gap)))
+    bot0, bot1 = min(H, int(row + window / 3) + 1), min(H, int(row + window) + 1)
+    if top1 - top0 < 2 or bot1 - bot0 < 2:
+        return None
+    c0 = int(round(col))
+    # the farthest from background over those rows, column by column: one dark
+    # row (a filament crossing) is enough to leave a column out
+    block = gray[top0:top1]
+    med = np.median(block, axis=0)
+    dev = np.max(np.abs(block - med), axis=0)
+    below = gray[bot0:bot1].mean(axis=0)
+    # the clamp covers the axis: its level below the face; the background the
+    # median above it beyond the pair's reach (no filament, no clamp there)
+    far = np.concatenate([np.arange(max(0, c0 - int(reach) - 4 * int(R) - 2),
+                                    max(0, c0 - int(reach))),
+                          np.arange(min(W, c0 + int(reach) + 1),
+                                    min(W, c0 + int(reach) + 4 * int(R) + 3))])
+    if far.size == 0:
+        return None
+    bg = float(np.median(block[:, far]))
+    clamp = float(np.median(below[np.clip(c0 + np.arange(-1, 2), 0, W - 1)]))
+    step = abs(clamp - bg)
+    if step <= 0:
+        return None
+    tol = BACKGROUND_SHARE * step
+    worst = np.maximum(np.abs(med - bg), 0) + dev
+    keep = []
+    for o in offs:
+        a, b = c0 - o, c0 + o
+        if a < 0 or b >= W:
+            break
+        if worst[a] <= tol and worst[b] <= tol:
+            keep.append((float(o), float(o)))
+    return keep or None
+
+
+def track_sliding_clamp(frames, view, scene, angles_deg):
+    """Find the sliding clamp's face in every frame and the clamp distance.
+
+    Parameters
+    ----------
+    frames : FrameSource or (N, H, W) array_like
+        The sequence (``frames.grey(i)`` or ``frames[i]`` gives frame i in grey).
+    view : geomtrack.view.View
+        Found on the first frame: the axis, the fixed clamp's face, the scale, the
+        polarity; its ``zL_row_px`` starts the search.
+    scene : geomtrack.scene.Scene
+        ``clamps.separation_mm`` bounds the strips; ``clamps.distance_mm`` is the
+        reference distance when no frame is at zero twist.
+    angles_deg : (N,) array_like of float, degrees
+
+    Returns
+    -------
+    ClampTrack
+
+    Notes
+    -----
+    Frame k is searched within the view's face window (2.5 filament diameters, at
+    least 12 px) about frame k - 1's face (the last one found), so the clamp may
+    move by up to about a third of that between frames. A frame whose face is not
+    found (no step, the image border) gets NaN and the next one is searched about
+    the last face found. Through a perspective lens the faces' visible edges are
+    the blocks' front edges, magnified: L_mm then holds that bias (the contraction,
+    a difference of rows of the same block, much less).
+    """
+    from .errors import GeomtrackError
+
+    angles = np.asarray(angles_deg, dtype=float)
+    n = angles.size
+    grey = getattr(frames, "grey", None)
+    t = math.radians(view.axis_tilt_deg)
+    x0, z0 = view.axis_origin
+    col_at = lambda r: x0 + (r - z0) * math.tan(t)  # noqa: E731 - the axis' column
+    window = max(2.5 * view.diameter_px, 12.0)
+    rows = np.full(n, np.nan)
+    guess = float(view.zL_row_px)
+    for k in range(n):
+        image = grey(k) if grey is not None else np.asarray(frames[k])
+        gray = np.asarray(image, dtype=np.float64)
+        if gray.ndim == 3:
+            gray = gray @ np.array([0.299, 0.587, 0.114])[: gray.shape[2]]
+        # twice: columns clear above the last face, the face; then columns clear
+        # above this face (a filament just above it would move the crossing)
+        row = guess
+        for gap in (_GAP_PX + window / 3, _GAP_PX):
+            col = col_at(row)
+            strips = _strips(gray, view, scene, col, row, window, gap)
+            if strips is None:
+                row = math.nan
+                break
+            try:
+                row = _face_row(gray, col, row, strips, window, view.polarity)
+            except GeomtrackError:
+                row = math.nan
+                break
+        if math.isfinite(row):
+            rows[k] = guess = row
+    L = (rows - view.z0_row_px) / math.cos(t) / view.px_per_mm
+    zero = (angles == 0) & np.isfinite(L)
+    if zero.any():
+        ref, how = float(np.mean(L[zero])), (f"measured: the mean clamp distance of the "
+                                             f"{int(zero.sum())} frame(s) at zero twist")
+    else:
+        ref = float(scene.clamps.distance_mm)
+        how = ("the scene's untwisted clamp distance under the load (no frame at zero "
+               "twist): from the model, not measured")
+    return ClampTrack(face_row_px=rows, L_mm=L, contraction_mm=ref - L, L_ref_mm=ref,
+                      reference=how)

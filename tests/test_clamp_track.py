@@ -1,0 +1,68 @@
+"""The sliding clamp's face in load mode (geomtrack.clamp_track through
+run.measure_sequence): L_mm and contraction_mm against the rendered truth of the
+load_short fixture, the 0.1 mm median target; fixed-distance results unchanged."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geomtrack.results import LOAD_COLUMNS, read_result, write_result
+from geomtrack.run import measure_sequence
+from geomtrack.scene import load_scene
+from geomtrack.synth import read_truth
+
+ROOT = Path(__file__).resolve().parent.parent / "fixtures"
+TARGET_MM = 0.1
+
+
+@pytest.fixture(scope="module")
+def load_run():
+    folder = ROOT / "load_short"
+    sc = load_scene(folder / "scene.toml")
+    res = measure_sequence(sc, f"{folder / 'stack.h5'}:/frames", workers=1, progress=False)
+    return sc, res, read_truth(folder / "stack.h5")
+
+
+def test_sliding_clamp_distance_median_within_target(load_run):
+    sc, res, truth = load_run
+    assert np.all(np.isfinite(res.L_mm))
+    err_L = np.abs(res.L_mm - truth["L_mm"])
+    err_c = np.abs(res.contraction_mm - truth["contraction_mm"])
+    assert np.median(err_L) <= TARGET_MM and np.median(err_c) <= TARGET_MM
+    # the clamp really moves, by far more than the target over the run
+    assert truth["contraction_mm"][-1] > 30 * TARGET_MM
+    # and a fixed clamp (the first frame's face every frame) would miss it
+    assert np.median(np.abs(truth["L_mm"][0] - truth["L_mm"])) > 10 * TARGET_MM
+    prov = res.provenance["sliding_clamp"]
+    assert prov["tracked"] and "zero twist" in prov["reference"]
+
+
+def test_load_columns_round_trip(load_run, tmp_path):
+    _, res, _ = load_run
+    for name in ("r.h5", "r.csv"):
+        write_result(res, tmp_path / name)
+        back = read_result(tmp_path / name)
+        for c in LOAD_COLUMNS:
+            np.testing.assert_array_equal(getattr(back, c), getattr(res, c))
+    assert list(back.columns())[-2:] == list(LOAD_COLUMNS)
+
+
+def test_a_fixed_distance_result_has_no_load_columns():
+    folder = ROOT / "sixteen_bit"
+    res = measure_sequence(load_scene(folder / "scene.toml"),
+                           f"{folder / 'stack.h5'}:/frames", workers=1, progress=False)
+    assert res.L_mm is None and res.contraction_mm is None
+    assert "sliding_clamp" not in res.provenance
+    assert not set(LOAD_COLUMNS) & set(res.columns())
+
+
+def test_compare_uses_the_tracked_contraction(load_run):
+    from geomtrack.comparison import REF_MODEL, REF_TRUTH, compare
+
+    sc, res, truth = load_run
+    cmp = compare(res, sc, truth=truth)
+    r = cmp.residual("contraction", REF_TRUTH)
+    assert r.n == len(res) and r.max_abs < 0.05
+    # the renderer drew the model: against the model the same
+    assert cmp.residual("contraction", REF_MODEL).max_abs < 0.05
