@@ -103,7 +103,7 @@ def _strips(gray, view, scene, col, row, window, gap):
     if step <= 0:
         return None
     tol = BACKGROUND_SHARE * step
-    worst = np.maximum(np.abs(med - bg), 0) + dev
+    worst = np.abs(med - bg) + dev
     keep = []
     for o in offs:
         a, b = c0 - o, c0 + o

@@ -5,7 +5,6 @@
 import csv
 import json
 import math
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -43,17 +42,15 @@ def cmp(scene, solution):
     L_B = np.where(c, solution.L_B * 1e3, 0.0)
     R = np.where(c, solution.R * 1e3, np.nan)
     contraction = solution.contraction * 1e3 + OFFSET
+    # with the load mode's per-frame columns of the sliding clamp
     res = MeasureResult(
         frame=np.arange(n), theta_deg=th, contact=c, L_B_mm=L_B,
         L_B_err_mm=np.where(c, 0.3, 0.0), R_mm=R, R_err_mm=np.where(c, 0.01, np.nan),
         pitch_mm=nan, z_top_mm=nan, z_bottom_mm=nan, status=np.array(["ok"] * n),
         stages=np.array(["test"] * n), theta_c_deg=math.degrees(solution.theta_c),
         theta_c_err_deg=0.1, theta_c_method="test", px_per_mm=18.0,
-        R_360_mm=float(np.interp(360.0, th, R)), provenance={})
-    # with the load mode's per-frame columns of the sliding clamp
-    fields = {f: getattr(res, f) for f in res.__dataclass_fields__}
-    res = SimpleNamespace(**fields, L_mm=solution.L * 1e3 - OFFSET,
-                          contraction_mm=contraction)
+        R_360_mm=float(np.interp(360.0, th, R)), provenance={},
+        L_mm=solution.L * 1e3 - OFFSET, contraction_mm=contraction)
     return compare(res, scene)
 
 
