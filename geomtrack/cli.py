@@ -93,10 +93,13 @@ def prepare_outputs(outputs, inputs, *, force, folder=()):
 def _add_model(sub):
     p = sub.add_parser(
         "model", help="the elasto-geometric model's curves for a scene",
-        description="Evaluate the elasto-geometric model for a scene from 0 to --to-deg "
-                    "and write every column (mm, degrees, N mm, N, mJ; the clamp distance "
-                    "L and the axial force on the turned clamp among them) to CSV or HDF5; "
-                    "or, with --hysteresis, print the torque-control loop.")
+        description="Evaluate the elasto-geometric model for a scene (a pair or a ring of "
+                    "filament.count filaments; fixed clamp distance or, with clamps.load_N, "
+                    "the sliding clamp under a load) from 0 to --to-deg and write every "
+                    "column (mm, degrees, N mm, N, mJ; the clamp distance L_mm, the axial "
+                    "force axial_force_N on the turned clamp and the contraction_mm of the "
+                    "clamp distance under the load, 0 at fixed distance, among them) to CSV "
+                    "or HDF5; or, with --hysteresis, print the torque-control loop.")
     p.add_argument("scene", help="scene.toml")
     p.add_argument("--out", help="output file: .csv (with a .json sidecar of the "
                                  "provenance and units) or .h5/.hdf5; missing folders "
@@ -126,6 +129,8 @@ def _add_model(sub):
 
 
 def _run_model(args):
+    import numpy as np
+
     from .atomic import output_format
     from .curves import hysteresis_summary, scene_curves, write_curves
     from .presets import model_preset
@@ -139,7 +144,7 @@ def _run_model(args):
     opts = dict(radius=args.radius, terms=args.terms,
                 bending_filaments=args.bending_filaments)
     if args.hysteresis:
-        h = hysteresis_summary(scene.pair(), **opts)
+        h = hysteresis_summary(scene.pair(), **opts, **scene.solve_options())
         print(f"theta_c_deg = {h['theta_c_deg']:.6f}")
         if not h["loop"]:
             print("no hysteresis loop: the torque rises monotonically with the twist")
@@ -160,6 +165,11 @@ def _run_model(args):
     curves = scene_curves(scene, to_deg=args.to_deg, step_deg=step_deg, **opts)
     path = write_curves(curves, args.out, force=args.force)
     print(f"theta_c_deg = {curves.meta['theta_c_deg']:.6f}")
+    if scene.load_N is not None:     # (fixed-distance output as it always was)
+        c = curves.columns
+        print(f"load_N = {scene.load_N:.6g}: L_mm from {c['L_mm'][0]:.6g} to "
+              f"{c['L_mm'][-1]:.6g}, axial_force_N = {c['axial_force_N'][-1]:.6g}, "
+              f"contraction_mm up to {np.nanmax(c['contraction_mm']):.6g}")
     print(f"wrote {len(curves.columns['theta_deg'])} angles to {path}")
     return 0
 
@@ -168,7 +178,11 @@ def _run_model(args):
 def _add_render(sub):
     p = sub.add_parser("render", help="render a synthetic experiment with ground truth",
                        description="Render every frame of a synthetic scene (its [render] "
-                                   "section) with the ground truth, written frame by frame.")
+                                   "section) with the ground truth, written frame by frame: "
+                                   "a pair or a ring (filament.count), at fixed distance or "
+                                   "in load mode (clamps.load_N: the sliding clamp moves to "
+                                   "the model's L(theta) frame by frame; truth L_mm and "
+                                   "contraction_mm).")
     p.add_argument("scene", help="scene.toml with a [render] section and twist.count")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", metavar="STACK.h5",
@@ -213,6 +227,10 @@ def _run_render(args):
     print(f"wrote {n} frames of {truth['height_px']}x{truth['width_px']} px to {path}")
     print(f"theta_c_deg = {truth['theta_c_deg']:.6g}")
     print(f"px_per_mm = {truth['px_per_mm']:.6g}")
+    if "contraction_mm" in truth:        # load mode: the sliding clamp moves
+        print(f"load_N = {scene.load_N:.6g}: L_mm from {truth['L_mm'][0]:.6g} to "
+              f"{truth['L_mm'][-1]:.6g} (contraction up to "
+              f"{float(max(truth['contraction_mm'])):.6g} mm)")
     if args.torque:
         write_torque_csv(args.torque, *torque_record(scene), force=args.force)
         print(f"wrote the torque record to {args.torque}")
@@ -265,6 +283,7 @@ def _run_measure(args):
     from .scene import load_scene
 
     scene = load_scene(args.scene)
+    scene.require_pair("measurement")     # refused before any output is prepared
     name = "fast" if args.fast else "precise" if args.precise else None
     # no flag: None, the documented defaults of MeasureOptions
     options = None if name is None else pipeline_preset(name).measure_options()
@@ -299,6 +318,14 @@ def _run_measure(args):
     for key, value in result.calibration.items():
         print(f"  {key} = {value:.6g}" if isinstance(value, float) else f"  {key} = {value}")
     print(f"R_360_mm = {result.R_360_mm:.6g}")
+    if result.contraction_mm is not None:    # load mode: the sliding clamp's face
+        import numpy as np
+
+        c, L = result.contraction_mm, result.L_mm
+        found = np.isfinite(L)
+        print(f"sliding clamp: face found in {int(found.sum())} of {L.size} frames"
+              + (f", L_mm from {L[found][0]:.6g} to {L[found][-1]:.6g}, contraction_mm up "
+                 f"to {np.nanmax(c):.6g}" if found.any() else ""))
     print(f"theta_c_deg = {result.theta_c_deg:.6g} +- {result.theta_c_err_deg:.2g} "
           f"({result.theta_c_method})")
     written = [args.out, args.csv] + [str(sidecar_path(p)) for p in (args.out, args.csv)
