@@ -49,11 +49,13 @@ import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, TimeoutError
 from concurrent.futures.process import BrokenProcessPool
+import dataclasses
 from dataclasses import asdict, dataclass, is_dataclass
 from typing import Callable
 
 import numpy as np
 
+from .errors import GeomtrackError
 from .frames import FrameError, open_frames, to_grey
 from .results import FLOAT_COLUMNS, MeasureResult
 from .segment import MeasureError
@@ -246,7 +248,8 @@ def _read_grey(source, i, channel):
         return None, f"unreadable: {exc}"
 
 
-def _rows_serial(source, angles, view, scene, options, measure_frame, bar, first):
+def _rows_serial(source, angles, view, scene, options, measure_frame, bar, first, *,
+                 per_frame=None):
     # One reader thread decodes frame i + 1 while frame i is measured: OpenCV
     # and h5py release the GIL while decoding, so reading is almost free next
     # to the measurement, and only two frames are ever held. The source is
@@ -261,7 +264,9 @@ def _rows_serial(source, angles, view, scene, options, measure_frame, bar, first
             if reason is not None:
                 row = failed_row(reason)
             else:
-                row = _measure_one(measure_frame, image, view, scene, float(theta), options)
+                v_i, s_i = (view, scene) if per_frame is None else per_frame(i)
+                row = (failed_row(s_i) if v_i is None
+                       else _measure_one(measure_frame, image, v_i, s_i, float(theta), options))
             del image
             bar.update(1)
             yield row
@@ -574,6 +579,10 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     px_per_mm = scene.camera.px_per_mm
     workers = resolve_workers(requested, n_frames=n,
                               frame_pixels=int(np.prod(source.shape[:2])))
+    if scene.clamps.load_N is not None:
+        # each frame is measured at its own tracked clamp distance, known only
+        # once the track has run over the sequence: in this process
+        workers = 1
 
     from tqdm.auto import tqdm
 
@@ -596,11 +605,17 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         view_warnings = [str(w.message) for w in caught]
         for w in caught:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        # load mode: the sliding clamp moves; its face is tracked frame by frame
+        # first, and every frame is measured at its own clamp distance
+        if scene.clamps.load_N is not None:
+            bar.set_postfix_str("tracking the sliding clamp")
+        clamp = _sliding_clamp(source, view, scene, angles)
         bar.set_postfix_str("")
         stats = {}
         if pool is None:
             rows = _rows_serial(source, angles, view, scene, options,
-                                pipeline.measure_frame, bar, first)
+                                pipeline.measure_frame, bar, first,
+                                per_frame=None if clamp is None else clamp[3])
         else:
             rows = _rows_parallel(pool, source, angles, view, scene, options,
                                   pipeline.measure_frame, bar, stats)
@@ -621,8 +636,6 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                 stages[i] = "+".join(row["stages"])
                 stage_counts.update(row["stages"])
 
-    # load mode: the sliding clamp moves; its face is tracked frame by frame
-    clamp = _sliding_clamp(source, view, scene, angles)
 
     ok = status == "ok"
     # suspect frames carry numbers too, and are often exactly the misplaced ones
@@ -688,15 +701,32 @@ def _sliding_clamp(source, view, scene, angles):
     if not getattr(view, "clamps_visible", False):
         nan = np.full(n, np.nan)
         return nan, nan.copy(), {"tracked": False, "reason": "the clamps are not visible: "
-                                 "the sliding clamp's face cannot be tracked"}
+                                 "the sliding clamp's face cannot be tracked; every frame "
+                                 "measured at the untwisted clamp distance"}, \
+            lambda i: (view, scene)
     from .clamp_track import track_sliding_clamp
 
     tr = track_sliding_clamp(source, view, scene, angles)
+
+    def per_frame(i):
+        # the frame as a fixed-distance scene at its tracked distance, and the
+        # view with the sliding face where the track found it
+        if not (np.isfinite(tr.face_row_px[i]) and np.isfinite(tr.L_mm[i])):
+            return None, "the sliding clamp's face was not found"
+        held = dataclasses.replace(scene.clamps, distance_mm=float(tr.L_mm[i]), load_N=None,
+                                   distance_from_load=None)
+        try:
+            return (dataclasses.replace(view, zL_row_px=float(tr.face_row_px[i])),
+                    dataclasses.replace(scene, clamps=held))
+        except GeomtrackError as exc:
+            return None, f"the tracked clamp distance {tr.L_mm[i]:.3f} mm: {exc}"
+
     return tr.L_mm, tr.contraction_mm, {
         "tracked": True, "L_ref_mm": tr.L_ref_mm, "reference": tr.reference,
         "n_found": int(np.isfinite(tr.L_mm).sum()),
         "how": "the sliding clamp's face near the previous frame's, with the view's "
-               "face model (geomtrack.clamp_track); L from the fixed clamp's face"}
+               "face model (geomtrack.clamp_track); L from the fixed clamp's face; each "
+               "frame measured at its tracked clamp distance"}, per_frame
 
 
 def _view_dict(view):

@@ -66,3 +66,14 @@ def test_compare_uses_the_tracked_contraction(load_run):
     assert r.n == len(res) and r.max_abs < 0.05
     # the renderer drew the model: against the model the same
     assert cmp.residual("contraction", REF_MODEL).max_abs < 0.05
+
+
+def test_each_frame_is_measured_at_its_tracked_clamp_distance(load_run):
+    # the helix between a clamp that slides: L_B and R within the targets on
+    # every frame measured ok, and (almost) every frame in contact measured
+    sc, res, truth = load_run
+    ok = (res.status == "ok") & truth["contact"].astype(bool)
+    assert ok.sum() >= truth["contact"].sum() - 1
+    assert np.max(np.abs(res.L_B_mm[ok] - truth["L_B_mm"][ok])) <= 0.3
+    assert np.max(np.abs(res.R_mm[ok] / truth["R_mm"][ok] - 1)) <= 0.01
+    assert "its tracked clamp distance" in res.provenance["sliding_clamp"]["how"]
