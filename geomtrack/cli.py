@@ -206,7 +206,11 @@ def _run_render(args):
                         write_torque_csv)
     from .tables import sidecar_path
 
+    from .atomic import output_format
+
     scene = load_scene(args.scene)
+    if args.out is not None:        # the format is the extension's, as for every verb
+        output_format(args.out, formats={".h5": "h5", ".hdf5": "h5"}, what="--out")
     # an input in the way, a foreign file, an unwritable folder fail before rendering;
     # missing folders are created
     outs = [("--out", args.out), ("--png-dir", args.png_dir), ("--tiff", args.tiff)]

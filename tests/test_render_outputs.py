@@ -148,3 +148,12 @@ def test_the_torque_record_is_a_table_with_sidecar_the_reader_reads(tmp_path):
     # the library function replaces its own record, as it always did
     synth.write_torque_csv(path, theta[:2], torque[:2])
     assert len(read_torque_record(path).theta_deg) == 2
+
+
+@pytest.mark.parametrize("name", ["frames", "frames.tif", "frames.csv"])
+def test_render_out_takes_its_format_from_the_extension(capsys, scene, tmp_path, name):
+    # --out is an HDF5 stack: any other extension (or none) is a usage error,
+    # before any rendering, and nothing is written
+    code, err = render(capsys, scene, "--out", tmp_path / name)
+    assert code == 2 and "--out" in err and ".h5" in err
+    assert not (tmp_path / name).exists()
