@@ -674,7 +674,10 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         "stages_skipped": skipped,
         "stages_run": dict(stage_counts),
         "warnings": view_warnings + order_warnings,
-        "grey_conversion": "BT.601 luma 0.299 R + 0.587 G + 0.114 B, native dtype",
+        "grey_conversion": ("BT.601 luma 0.299 R + 0.587 G + 0.114 B, native dtype"
+                            if _channel(view) == "luma" else
+                            f"the {_channel(view)} channel alone (the luma of the first "
+                            "frame showed no pair), native dtype"),
     }
     if clamp is not None:       # (a fixed-distance provenance is as it was)
         provenance["sliding_clamp"] = clamp[2]

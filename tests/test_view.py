@@ -314,6 +314,8 @@ def test_a_sequence_in_luma_free_colour_measures_as_its_grey_original():
     want = geomtrack.measure_sequence(sc, grey, progress=False, workers=1)
     got = geomtrack.measure_sequence(sc, rgb, progress=False, workers=1)
     assert got.view["channel"] in ("red", "blue") and want.view["channel"] == "luma"
+    assert got.view["channel"] in got.provenance["grey_conversion"]
+    assert want.provenance["grey_conversion"].startswith("BT.601 luma")
     assert list(got.status) == list(want.status) == ["ok", "ok"]
     assert got.contact[1] and got.L_B_mm[1] > 1.0
     # the channel holds the same edges, rounded to 8 bits at a contrast 0.3 times
