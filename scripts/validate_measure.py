@@ -45,7 +45,9 @@ __all__ = ["TARGETS", "FRAMES_OK", "theta_c_target", "evaluate", "table", "main"
 
 #: The targets the pipeline is held to.
 TARGETS = {"LB_med_mm": 0.3, "LB_max_mm": 1.0, "R_med_pct": 1.0}
-#: Fraction of frames that must be ``ok`` for the error targets to count as met.
+#: Fraction of frames that must be ``ok`` (or rightly say ``helix end out of
+#: view``, where the truth has an end outside the frame) for the error targets to
+#: count as met.
 FRAMES_OK = 0.9
 
 
@@ -115,7 +117,7 @@ def evaluate(case, *, quick=False):
                               + traceback.extract_tb(exc.__traceback__)[-1].name)
         row["measure_s"] = time.perf_counter() - t1
     if row["refused"] is not None:
-        row.update(ok=0, statuses={"refused": n})
+        row.update(ok=0, out_right=0, statuses={"refused": n})
         return row
     status = np.asarray(res.status).astype(str)
     ok = status == "ok"
@@ -127,6 +129,9 @@ def evaluate(case, *, quick=False):
     row["with_suspect"]["n_frames"] = int((ok | suspect).sum())
     row.update(
         ok=int(ok.sum()),
+        # "helix end out of view" is the right answer where an end truly is
+        out_right=int(np.sum((status == "helix end out of view") & contact_t
+                             & ~(truth["top_in_view"] & truth["bottom_in_view"]))),
         n_L_possible=int(both.sum()), n_contact=int(contact_t.sum()),
         theta_c=float(res.theta_c_deg), theta_c_err=float(res.theta_c_err_deg),
         dtheta_c=abs(float(res.theta_c_deg) - seq["theta_c_deg"]),
@@ -153,7 +158,7 @@ def targets_met(r):
         if not (math.isfinite(value) and value <= limit):
             fails.append(name)
     # not one of the accuracy targets, but errors over a few frames say little
-    if r["ok"] < FRAMES_OK * r["n"]:
+    if r["ok"] + r["out_right"] < FRAMES_OK * r["n"]:
         fails.append(f"frames ok < {FRAMES_OK:.0%}")
     return "all" if not fails else "fails " + ", ".join(fails)
 
@@ -170,7 +175,8 @@ def table(rows):
                          f"{r['refused'][:160].replace('|', '/')} |" + " |" * 9 + " refused |")
             continue
         lines.append(
-            f"| {r['case']} | {r['ok']} of {r['n']} "
+            f"| {r['case']} | {r['ok']} of {r['n']}"
+            + (f" (+{r['out_right']} rightly out of view)" if r["out_right"] else "") + " "
             f"| {_f(r['LB_med'], '{:.3f}')} ({r['n_L']} of {r['n_L_possible']}) "
             f"| {_f(r['LB_max'], '{:.3f}')} "
             f"| {_f(r['R_med_pct'], '{:.2f}')} ({r['n_R']} of {r['n_contact']}) "
