@@ -201,6 +201,8 @@ def _add_render(sub):
 
 
 def _run_render(args):
+    from pathlib import Path
+
     from .scene import load_scene
     from .synth import (sequence_truth, torque_record, truth_paths, write_stack,
                         write_torque_csv)
@@ -209,7 +211,11 @@ def _run_render(args):
     from .atomic import output_format
 
     scene = load_scene(args.scene)
-    if args.out is not None:        # the format is the extension's, as for every verb
+    inputs = scene_inputs(scene, args.scene)
+    # the format is the extension's, as for every verb (an input named as the
+    # output is refused below, as such)
+    if args.out is not None and not any(
+            Path(args.out).resolve() == Path(p).resolve() for _, p in inputs):
         output_format(args.out, formats={".h5": "h5", ".hdf5": "h5"}, what="--out")
     # an input in the way, a foreign file, an unwritable folder fail before rendering;
     # missing folders are created
@@ -220,8 +226,7 @@ def _run_render(args):
     outs.append(("--torque", args.torque))
     if args.torque is not None:
         outs.append(("--torque sidecar", sidecar_path(args.torque)))
-    prepare_outputs(outs, scene_inputs(scene, args.scene), force=args.force,
-                    folder={"--png-dir"})
+    prepare_outputs(outs, inputs, force=args.force, folder={"--png-dir"})
     fmt, out = (("h5", args.out) if args.out else ("png", args.png_dir) if args.png_dir
                 else ("tiff", args.tiff))
     truth = sequence_truth(scene)
