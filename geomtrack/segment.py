@@ -752,13 +752,22 @@ def _limb_table():
     return _LIMB_TABLE["T"]
 
 
-def _limb_basis(d_sigma):
-    """Blurred basis (..., len(LIMB_POWERS)) at inward distances d (in sigmas)."""
+def _limb_basis(d_sigma, out=None):
+    """Blurred basis (len(LIMB_POWERS), ...) at inward distances d (in sigmas),
+    linearly interpolated in the table of :func:`_limb_table` (into ``out`` if
+    given)."""
     y, T = _limb_table()
     i = np.clip((d_sigma - y[0]) / (y[1] - y[0]), 0, y.size - 1.001)
     i0 = i.astype(np.int64)
+    i1 = i0 + 1
     f = i - i0
-    return np.stack([(1 - f) * t[i0] + f * t[i0 + 1] for t in T], axis=-1)
+    g = 1 - f
+    if out is None:
+        out = np.empty((len(T),) + np.shape(d_sigma))
+    for t, o in zip(T, out):
+        np.multiply(g, t[i0], out=o)
+        o += f * t[i1]
+    return out
 
 
 def _limb_sse(prof, valid, q, qe, sigma):
@@ -768,16 +777,47 @@ def _limb_sse(prof, valid, q, qe, sigma):
     qe : (K, G) candidate limb positions (outward coordinate, px)
     Returns (K, G) SSE.
     """
-    d = (qe[:, :, None] - q[:, None, :]) / sigma          # inward distance, sigmas
-    B = _limb_basis(d)                                     # (K, G, P, J)
+    # One sample p at a time, on (K, G) arrays that stay in cache: a first pass
+    # for the scale of each power over the samples, a second that adds each
+    # sample's products to the normal equations. The sums run over p in order,
+    # one product at a time, as a plain einsum over p does, so the results are
+    # the same bits; the matrix is symmetric (each product formed once) and its
+    # first column is the mask, 1 or 0 (its products are the other column).
+    K, P = prof.shape
+    J = len(LIMB_POWERS)
+    qT = np.ascontiguousarray(q.T)[:, :, None]             # (P, K, 1)
+    w = valid.T.astype(np.float64)[:, :, None]             # (P, K, 1): 1 or 0
+    yv = prof * valid
+    yT = np.ascontiguousarray(yv.T)[:, :, None]            # (P, K, 1)
+    b = np.empty((J,) + qe.shape)                          # (J, K, G)
     # scale the powers so that the normal equations stay well conditioned
-    B = B / np.maximum(np.abs(B).max(axis=2, keepdims=True), 1e-12)
-    A = np.concatenate([np.ones(B.shape[:3] + (1,)), B], axis=-1) * valid[:, None, :, None]
-    y = (prof * valid)[:, None, :]
-    M = np.einsum("kgpi,kgpj->kgij", A, A)
-    M += 1e-9 * np.eye(M.shape[-1])
-    v = np.einsum("kgpi,kgp->kgi", A, np.broadcast_to(y, A.shape[:3]))
+    scale = np.zeros_like(b)
+    for p in range(P):
+        _limb_basis((qe - qT[p]) / sigma, out=b)           # inward distance, sigmas
+        np.maximum(scale, np.abs(b), out=scale)
+    np.maximum(scale, 1e-12, out=scale)
+    M = np.zeros((J + 1, J + 1) + qe.shape)
+    v = np.zeros((J + 1,) + qe.shape)
+    tmp = np.empty_like(b)
+    for p in range(P):
+        _limb_basis((qe - qT[p]) / sigma, out=b)
+        b /= scale
+        b *= w[p]
+        M[0, 0] += w[p]
+        M[0, 1:] += b
+        for i in range(J):
+            np.multiply(b[i], b[i:], out=tmp[: J - i])
+            M[i + 1, i + 1:] += tmp[: J - i]
+        v[0] += yT[p]
+        np.multiply(b, yT[p], out=tmp)
+        v[1:] += tmp
+    up = np.triu_indices(J + 1, 1)
+    M[up[1], up[0]] = M[up]
+    M = np.ascontiguousarray(M.transpose(2, 3, 0, 1))     # (K, G, J + 1, J + 1)
+    M += 1e-9 * np.eye(J + 1)
+    v = np.ascontiguousarray(v.transpose(1, 2, 0))        # (K, G, J + 1)
     coef = np.linalg.solve(M, v[..., None])[..., 0]
+    y = yv[:, None, :]
     yy = np.sum(y * y, axis=-1)
     return yy - np.einsum("kgi,kgi->kg", coef, v)
 
