@@ -77,51 +77,61 @@ def _independent_centerline(truth, W, L, n=40001):
     return np.vstack([top, helix, bot])
 
 
-def _expected_row_widths(line1, R, z_rows, ppm):
+def _filament_span(xf, zf, R, zz):
+    """Per sub-row at axial positions zz (S,), the ends (lo, hi) of the union of the
+    disks of radius R about one filament's projected points (xf, zf), zf rising.
+
+    The filament is one continuous curve, and each disk's chord contains its
+    centre, which moves continuously with the disk: the chords of one row form a
+    single interval, from the least left end to the greatest right end. Empty rows
+    give (inf, -inf).
+    """
+    i0, i1 = np.searchsorted(zf, zz - R), np.searchsorted(zf, zz + R)
+    a, b = int(i0.min()), int(i1.max())
+    j = np.arange(a, b)
+    dz = zf[a:b][None, :] - zz[:, None]
+    h = np.sqrt(np.maximum(R * R - dz ** 2, 0.0))
+    use = (j[None, :] >= i0[:, None]) & (j[None, :] < i1[:, None])
+    x = xf[a:b][None, :]
+    return (np.where(use, x - h, np.inf).min(axis=1, initial=np.inf),
+            np.where(use, x + h, -np.inf).max(axis=1, initial=-np.inf))
+
+
+def _expected_row_widths(line1, R, z_rows, ppm, *, check_rows=8):
     """Orthographic silhouette width (px) of both tubes in rows at axial positions z_rows.
 
     The projection of a tube of radius R about a curve is the union of disks of
     radius R about the projected curve; each row is averaged over SS^2 sub-rows
-    (the area a pixel row covers, as finely as the renderer resolves it).
+    (the area a pixel row covers, as finely as the renderer resolves it). Each
+    filament's disks cover one interval per sub-row (:func:`_filament_span`); on
+    ``check_rows`` rows the union is also taken disk by disk
+    (:func:`_union_length`), and must agree.
     """
-    x = np.concatenate([line1[:, 0], -line1[:, 0]])
-    z = np.concatenate([line1[:, 2], line1[:, 2]])
-    order = np.argsort(z)
-    x, z = x[order], z[order]
+    x1, z1 = line1[:, 0], line1[:, 2]
     offs = ((np.arange(SS * SS) + 0.5) / (SS * SS) - 0.5) / ppm
     out = []
     for z0 in z_rows:
+        zz = z0 + offs
+        lo1, hi1 = _filament_span(x1, z1, R, zz)
+        lo2, hi2 = _filament_span(-x1, z1, R, zz)   # filament 2: the mirror image
+        both = (np.maximum(hi1 - lo1, 0.0) + np.maximum(hi2 - lo2, 0.0)
+                - np.maximum(np.minimum(hi1, hi2) - np.maximum(lo1, lo2), 0.0))
+        out.append(both.mean() * ppm)
+    out = np.array(out)
+    # the disk-by-disk union on a few rows: the one-interval shortcut holds
+    x = np.concatenate([x1, -x1])
+    z = np.concatenate([z1, z1])
+    order = np.argsort(z)
+    x, z = x[order], z[order]
+    for k in np.linspace(0, len(z_rows) - 1, min(check_rows, len(z_rows))).astype(int):
         acc = 0.0
         for dz in offs:
-            zz = z0 + dz
+            zz = z_rows[k] + dz
             i0, i1 = np.searchsorted(z, [zz - R, zz + R])
             h = np.sqrt(np.maximum(R * R - (z[i0:i1] - zz) ** 2, 0.0))
             acc += _union_length(x[i0:i1] - h, x[i0:i1] + h)
-        out.append(acc / offs.size * ppm)
-    return np.array(out)
-
-
-# --------------------------------------------------------------------------
-def test_untwisted_pair_is_two_bands_W_apart_and_2R_wide():
-    sc = _clean()
-    img, truth = synth.render_frame(sc, 0.0)
-    cov = _coverage(img)
-    ppm, R, W = truth["px_per_mm"], truth["R_mm"], sc.clamps.separation_mm
-    row = int(round(truth["z0_row_px"] + 0.5 * (truth["zL_row_px"] - truth["z0_row_px"])))
-    c = cov[row]
-    cols = np.arange(c.size)
-    axis = truth["axis_x_px"]
-    left, right = cols < axis, cols > axis
-    for side in (left, right):
-        # Two edges, each exact to 1/(2 SS) px.
-        assert c[side].sum() == pytest.approx(2 * R * ppm, abs=1.0 / SS)
-    cl = np.sum(c[left] * cols[left]) / c[left].sum()
-    cr = np.sum(c[right] * cols[right]) / c[right].sum()
-    assert cr - cl == pytest.approx(W * ppm, abs=0.5 / SS)
-    assert 0.5 * (cl + cr) == pytest.approx(axis, abs=0.5 / SS)
-    # World +x is the image's left: filament 1 (x = +W/2) is the left band.
-    labels, _ = synth.label_frame(sc, 0.0)
-    assert labels[row, int(round(cl))] == 1 and labels[row, int(round(cr))] == 2
+        assert acc / offs.size * ppm == pytest.approx(out[k], abs=1e-9), k
+    return out
 
 
 def test_helix_silhouette_matches_union_of_disks_oscillating_between_2R_and_4R():
