@@ -752,22 +752,25 @@ def _limb_table():
     return _LIMB_TABLE["T"]
 
 
-def _limb_basis(d_sigma, out=None):
+def _limb_basis(d_sigma):
     """Blurred basis (len(LIMB_POWERS), ...) at inward distances d (in sigmas),
-    linearly interpolated in the table of :func:`_limb_table` (into ``out`` if
-    given)."""
+    linearly interpolated in the table of :func:`_limb_table`."""
     y, T = _limb_table()
     i = np.clip((d_sigma - y[0]) / (y[1] - y[0]), 0, y.size - 1.001)
     i0 = i.astype(np.int64)
     i1 = i0 + 1
     f = i - i0
     g = 1 - f
-    if out is None:
-        out = np.empty((len(T),) + np.shape(d_sigma))
+    out = np.empty((len(T),) + np.shape(d_sigma))
     for t, o in zip(T, out):
         np.multiply(g, t[i0], out=o)
         o += f * t[i1]
     return out
+
+
+#: Elements (samples x candidates x rows) of one block of :func:`_limb_sse`: its
+#: arrays then stay in the processor's cache (a speed knob, not a result's).
+LIMB_SSE_BLOCK = 48_000
 
 
 def _limb_sse(prof, valid, q, qe, sigma):
@@ -777,45 +780,53 @@ def _limb_sse(prof, valid, q, qe, sigma):
     qe : (K, G) candidate limb positions (outward coordinate, px)
     Returns (K, G) SSE.
     """
-    # One sample p at a time, on (K, G) arrays that stay in cache: a first pass
-    # for the scale of each power over the samples, a second that adds each
-    # sample's products to the normal equations. The sums run over p in order,
-    # one product at a time, as a plain einsum over p does, so the results are
-    # the same bits; the matrix is symmetric (each product formed once) and its
-    # first column is the mask, 1 or 0 (its products are the other column).
     K, P = prof.shape
+    G = qe.shape[1]
+    step = max(1, LIMB_SSE_BLOCK // max(P * G, 1))
+    if K <= step:
+        return _limb_sse_block(prof, valid, q, qe, sigma)
+    out = np.empty((K, G))
+    for a in range(0, K, step):
+        b = slice(a, a + step)
+        out[b] = _limb_sse_block(prof[b], valid[b], q[b], qe[b], sigma)
+    return out
+
+
+def _limb_sse_block(prof, valid, q, qe, sigma):
+    # Each row's fits are its own, so rows go in blocks. The normal equations are
+    # sums over the samples p, each one a reduction over the leading (sample) axis,
+    # which NumPy adds in order, one term at a time: the same sums, to the bit, as
+    # an einsum over a (K, G, P, 5) design matrix, without building one. The matrix
+    # is symmetric, and its first column is the mask (1 or 0): its products are
+    # the other columns' own values, its corner the count of samples.
+    K, P = prof.shape
+    G = qe.shape[1]
     J = len(LIMB_POWERS)
-    qT = np.ascontiguousarray(q.T)[:, :, None]             # (P, K, 1)
-    w = valid.T.astype(np.float64)[:, :, None]             # (P, K, 1): 1 or 0
-    yv = prof * valid
-    yT = np.ascontiguousarray(yv.T)[:, :, None]            # (P, K, 1)
-    b = np.empty((J,) + qe.shape)                          # (J, K, G)
+    d = (qe[None, :, :] - np.ascontiguousarray(q.T)[:, :, None]) / sigma   # (P, K, G), sigmas
+    B = _limb_basis(d)                                                    # (J, P, K, G)
     # scale the powers so that the normal equations stay well conditioned
-    scale = np.zeros_like(b)
-    for p in range(P):
-        _limb_basis((qe - qT[p]) / sigma, out=b)           # inward distance, sigmas
-        np.maximum(scale, np.abs(b), out=scale)
-    np.maximum(scale, 1e-12, out=scale)
-    M = np.zeros((J + 1, J + 1) + qe.shape)
-    v = np.zeros((J + 1,) + qe.shape)
-    tmp = np.empty_like(b)
-    for p in range(P):
-        _limb_basis((qe - qT[p]) / sigma, out=b)
-        b /= scale
-        b *= w[p]
-        M[0, 0] += w[p]
-        M[0, 1:] += b
-        for i in range(J):
-            np.multiply(b[i], b[i:], out=tmp[: J - i])
-            M[i + 1, i + 1:] += tmp[: J - i]
-        v[0] += yT[p]
-        np.multiply(b, yT[p], out=tmp)
-        v[1:] += tmp
-    up = np.triu_indices(J + 1, 1)
-    M[up[1], up[0]] = M[up]
-    M = np.ascontiguousarray(M.transpose(2, 3, 0, 1))     # (K, G, J + 1, J + 1)
+    B /= np.maximum(np.abs(B).max(axis=1, keepdims=True), 1e-12)
+    B *= valid.T[:, :, None]
+    yv = prof * valid
+    yT = np.ascontiguousarray(yv.T)[:, :, None]                           # (P, K, 1)
+    M = np.empty((J + 1, J + 1, K, G))
+    v = np.empty((J + 1, K, G))
+    M[0, 0] = valid.sum(axis=1)[:, None]
+    # + 0.0: a sum of signed zeros is +0, as when adding up from zero
+    v[0] = np.add.reduce(yT, axis=0) + 0.0
+    tmp = np.empty((P, K, G))
+    for i in range(J):
+        np.add.reduce(B[i], axis=0, out=M[0, i + 1])
+        for j in range(i, J):
+            np.multiply(B[i], B[j], out=tmp)
+            np.add.reduce(tmp, axis=0, out=M[i + 1, j + 1])
+        np.multiply(B[i], yT, out=tmp)
+        v[i + 1] = np.add.reduce(tmp, axis=0) + 0.0
+    low = np.tril_indices(J + 1, -1)
+    M[low] = M[low[1], low[0]]
+    M = np.ascontiguousarray(M.transpose(2, 3, 0, 1))                    # (K, G, J+1, J+1)
     M += 1e-9 * np.eye(J + 1)
-    v = np.ascontiguousarray(v.transpose(1, 2, 0))        # (K, G, J + 1)
+    v = np.ascontiguousarray(v.transpose(1, 2, 0))                       # (K, G, J+1)
     coef = np.linalg.solve(M, v[..., None])[..., 0]
     y = yv[:, None, :]
     yy = np.sum(y * y, axis=-1)
