@@ -152,7 +152,14 @@ def _figure(nrows=1, ncols=1, *, size=(7.0, 4.5), **kw):
 
 
 def _save(fig, path):
-    fig.savefig(path, dpi=_DPI)
+    # One layout and one rendering: Figure.savefig lays a constrained-layout
+    # figure out in a dry-run draw and then draws it again; the canvas's own draw
+    # lays it out and renders it once, and its pixels are written as savefig
+    # writes them (the same PNG).
+    from matplotlib.image import imsave
+
+    fig.canvas.draw()
+    imsave(path, fig.canvas.buffer_rgba(), format="png", origin="upper", dpi=_DPI)
     return fig
 
 
