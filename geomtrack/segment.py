@@ -770,7 +770,7 @@ def _limb_basis(d_sigma):
 
 #: Elements (samples x candidates x rows) of one block of :func:`_limb_sse`: its
 #: arrays then stay in the processor's cache (a speed knob, not a result's).
-LIMB_SSE_BLOCK = 48_000
+_LIMB_SSE_BLOCK = 48_000
 
 
 def _limb_sse(prof, valid, q, qe, sigma):
@@ -782,7 +782,7 @@ def _limb_sse(prof, valid, q, qe, sigma):
     """
     K, P = prof.shape
     G = qe.shape[1]
-    step = max(1, LIMB_SSE_BLOCK // max(P * G, 1))
+    step = max(1, _LIMB_SSE_BLOCK // max(P * G, 1))
     if K <= step:
         return _limb_sse_block(prof, valid, q, qe, sigma)
     out = np.empty((K, G))
