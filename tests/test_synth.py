@@ -134,6 +134,29 @@ def _expected_row_widths(line1, R, z_rows, ppm, *, check_rows=8):
     return out
 
 
+# --------------------------------------------------------------------------
+def test_untwisted_pair_is_two_bands_W_apart_and_2R_wide():
+    sc = _clean()
+    img, truth = synth.render_frame(sc, 0.0)
+    cov = _coverage(img)
+    ppm, R, W = truth["px_per_mm"], truth["R_mm"], sc.clamps.separation_mm
+    row = int(round(truth["z0_row_px"] + 0.5 * (truth["zL_row_px"] - truth["z0_row_px"])))
+    c = cov[row]
+    cols = np.arange(c.size)
+    axis = truth["axis_x_px"]
+    left, right = cols < axis, cols > axis
+    for side in (left, right):
+        # Two edges, each exact to 1/(2 SS) px.
+        assert c[side].sum() == pytest.approx(2 * R * ppm, abs=1.0 / SS)
+    cl = np.sum(c[left] * cols[left]) / c[left].sum()
+    cr = np.sum(c[right] * cols[right]) / c[right].sum()
+    assert cr - cl == pytest.approx(W * ppm, abs=0.5 / SS)
+    assert 0.5 * (cl + cr) == pytest.approx(axis, abs=0.5 / SS)
+    # World +x is the image's left: filament 1 (x = +W/2) is the left band.
+    labels, _ = synth.label_frame(sc, 0.0)
+    assert labels[row, int(round(cl))] == 1 and labels[row, int(round(cr))] == 2
+
+
 def test_helix_silhouette_matches_union_of_disks_oscillating_between_2R_and_4R():
     sc = _clean()
     theta = 1080.0
