@@ -753,12 +753,24 @@ def _limb_table():
 
 
 def _limb_basis(d_sigma):
-    """Blurred basis (..., len(LIMB_POWERS)) at inward distances d (in sigmas)."""
+    """Blurred basis (len(LIMB_POWERS), ...) at inward distances d (in sigmas),
+    linearly interpolated in the table of :func:`_limb_table`."""
     y, T = _limb_table()
     i = np.clip((d_sigma - y[0]) / (y[1] - y[0]), 0, y.size - 1.001)
     i0 = i.astype(np.int64)
+    i1 = i0 + 1
     f = i - i0
-    return np.stack([(1 - f) * t[i0] + f * t[i0 + 1] for t in T], axis=-1)
+    g = 1 - f
+    out = np.empty((len(T),) + np.shape(d_sigma))
+    for t, o in zip(T, out):
+        np.multiply(g, t[i0], out=o)
+        o += f * t[i1]
+    return out
+
+
+#: Elements (samples x candidates x rows) of one block of :func:`_limb_sse`: its
+#: arrays then stay in the processor's cache (a speed knob, not a result's).
+_LIMB_SSE_BLOCK = 48_000
 
 
 def _limb_sse(prof, valid, q, qe, sigma):
@@ -768,16 +780,55 @@ def _limb_sse(prof, valid, q, qe, sigma):
     qe : (K, G) candidate limb positions (outward coordinate, px)
     Returns (K, G) SSE.
     """
-    d = (qe[:, :, None] - q[:, None, :]) / sigma          # inward distance, sigmas
-    B = _limb_basis(d)                                     # (K, G, P, J)
+    K, P = prof.shape
+    G = qe.shape[1]
+    step = max(1, _LIMB_SSE_BLOCK // max(P * G, 1))
+    if K <= step:
+        return _limb_sse_block(prof, valid, q, qe, sigma)
+    out = np.empty((K, G))
+    for a in range(0, K, step):
+        b = slice(a, a + step)
+        out[b] = _limb_sse_block(prof[b], valid[b], q[b], qe[b], sigma)
+    return out
+
+
+def _limb_sse_block(prof, valid, q, qe, sigma):
+    # Each row's fits are its own, so rows go in blocks. The normal equations are
+    # sums over the samples p, each one a reduction over the leading (sample) axis,
+    # which NumPy adds in order, one term at a time: the same sums, to the bit, as
+    # an einsum over a (K, G, P, 5) design matrix, without building one. The matrix
+    # is symmetric, and its first column is the mask (1 or 0): its products are
+    # the other columns' own values, its corner the count of samples.
+    K, P = prof.shape
+    G = qe.shape[1]
+    J = len(LIMB_POWERS)
+    d = (qe[None, :, :] - np.ascontiguousarray(q.T)[:, :, None]) / sigma   # (P, K, G), sigmas
+    B = _limb_basis(d)                                                    # (J, P, K, G)
     # scale the powers so that the normal equations stay well conditioned
-    B = B / np.maximum(np.abs(B).max(axis=2, keepdims=True), 1e-12)
-    A = np.concatenate([np.ones(B.shape[:3] + (1,)), B], axis=-1) * valid[:, None, :, None]
-    y = (prof * valid)[:, None, :]
-    M = np.einsum("kgpi,kgpj->kgij", A, A)
-    M += 1e-9 * np.eye(M.shape[-1])
-    v = np.einsum("kgpi,kgp->kgi", A, np.broadcast_to(y, A.shape[:3]))
+    B /= np.maximum(np.abs(B).max(axis=1, keepdims=True), 1e-12)
+    B *= valid.T[:, :, None]
+    yv = prof * valid
+    yT = np.ascontiguousarray(yv.T)[:, :, None]                           # (P, K, 1)
+    M = np.empty((J + 1, J + 1, K, G))
+    v = np.empty((J + 1, K, G))
+    M[0, 0] = valid.sum(axis=1)[:, None]
+    # + 0.0: a sum of signed zeros is +0, as when adding up from zero
+    v[0] = np.add.reduce(yT, axis=0) + 0.0
+    tmp = np.empty((P, K, G))
+    for i in range(J):
+        np.add.reduce(B[i], axis=0, out=M[0, i + 1])
+        for j in range(i, J):
+            np.multiply(B[i], B[j], out=tmp)
+            np.add.reduce(tmp, axis=0, out=M[i + 1, j + 1])
+        np.multiply(B[i], yT, out=tmp)
+        v[i + 1] = np.add.reduce(tmp, axis=0) + 0.0
+    low = np.tril_indices(J + 1, -1)
+    M[low] = M[low[1], low[0]]
+    M = np.ascontiguousarray(M.transpose(2, 3, 0, 1))                    # (K, G, J+1, J+1)
+    M += 1e-9 * np.eye(J + 1)
+    v = np.ascontiguousarray(v.transpose(1, 2, 0))                       # (K, G, J+1)
     coef = np.linalg.solve(M, v[..., None])[..., 0]
+    y = yv[:, None, :]
     yy = np.sum(y * y, axis=-1)
     return yy - np.einsum("kgi,kgi->kg", coef, v)
 
