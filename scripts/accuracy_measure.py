@@ -60,6 +60,8 @@ def measure_stack(scene, frames, *, options):
     """Measure a sequence in this process; returns per-frame arrays and timings."""
     n = len(frames)
     theta = scene.angles_deg(n)
+    if scene.clamps.load_N is not None:
+        return _measure_load_stack(scene, frames, options=options)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         view = find_view(frames[0], scene, options=options)
@@ -70,6 +72,27 @@ def measure_stack(scene, frames, *, options):
     dt = (time.perf_counter() - t0) / max(n, 1)
     cols = {k: np.array([r[k] for r in rows]) for k in rows[0] if k != "stages"}
     cols["theta_deg"] = theta
+    return cols, view, dt, [str(w.message) for w in caught]
+
+
+def _measure_load_stack(scene, frames, *, options):
+    """Load mode: each frame at its own tracked clamp distance, as ``geomtrack
+    measure`` does it (the sliding clamp is tracked over the sequence first)."""
+    import geomtrack
+    from geomtrack.view import View
+
+    n = len(frames)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        t0 = time.perf_counter()
+        res = geomtrack.measure_sequence(scene, frames, options=options, workers=1,
+                                         progress=False)
+        dt = (time.perf_counter() - t0) / max(n, 1)
+    cols = {k: np.asarray(getattr(res, k)) for k in ("contact", "L_B_mm", "L_B_err_mm", "R_mm",
+                                                     "R_err_mm", "pitch_mm", "z_top_mm",
+                                                     "z_bottom_mm", "status")}
+    cols["theta_deg"] = np.asarray(res.theta_deg)
+    view = View(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in res.view.items()})
     return cols, view, dt, [str(w.message) for w in caught]
 
 
