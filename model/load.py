@@ -161,10 +161,20 @@ def _axial(pair, th, L, contact, opts, near=None, tol=None):
     (``near``: minimisers l_B at nearby distances, to start from; ``tol``: per-angle
     tolerances of l_B, default the option's)."""
     from .solve import _equilibrium
-    return _equilibrium(PairAt(pair, L), th, np.broadcast_to(contact, th.shape).copy(),
-                        opts["radius"], opts["terms"], opts["bending_filaments"],
-                        opts["tol"] if tol is None else tol, near=near,
-                        scale=opts.get("scale"))
+    r = _equilibrium(PairAt(pair, L), th, np.broadcast_to(contact, th.shape).copy(),
+                     opts["radius"], opts["terms"], opts["bending_filaments"],
+                     opts["tol"] if tol is None else tol, near=near,
+                     scale=opts.get("scale"))
+    if opts["radius"] == "consistent" and np.isrealobj(L):
+        # Shorter than the filaments allow: stretched less than lambda_min = (2 R0/W)^2
+        # they would be thicker than W and overlap at the clamps. The fixed point then
+        # holds R at W/2 and returns a meaningless force (1e29 times a load, found by
+        # a stability scan of pairs touching under their load at small twist): mark
+        # it as below any load, so the root search moves up.
+        short = r["stretch"] * pair.W ** 2 < 4.0 * pair.R0 ** 2 * (1.0 - 16 * _EPS)
+        if np.any(short):
+            r["axial_force"] = np.where(short, -np.inf, r["axial_force"])
+    return r
 
 
 def theta_c_under_load(pair, load, *, radius="consistent",
@@ -348,16 +358,22 @@ def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
                 res[k][act] = v
         L[act] = x
         below = f < 0
-        lo[act] = np.where(below, x, lo[act])
-        flo[act] = np.where(below, f, flo[act])
-        hi[act] = np.where(~below, x, hi[act])
-        fhi[act] = np.where(~below, f, fhi[act])
+        # Only an evaluation at the full tolerance may bound the root: at a loose
+        # one (the first, l_B to 1e-6) the force is off by far more than a small
+        # load, and a wrong end would trap the iteration there.
+        sure = tk <= tol
+        lo[act] = np.where(below & sure, x, lo[act])
+        flo[act] = np.where(below & sure, f, flo[act])
+        hi[act] = np.where(~below & sure, x, hi[act])
+        fhi[act] = np.where(~below & sure, f, fhi[act])
         done = (np.abs(f) <= 1e-13 * load) & (tk <= tol)
         with np.errstate(divide="ignore", invalid="ignore"):
             if xp is None:
                 new = x - f / k_est[act]
             else:
-                new = x - f * (x - xp) / (f - fp)
+                # (no secant through a point marked -inf, too short: Newton instead)
+                new = np.where(np.isfinite(fp), x - f * (x - xp) / (f - fp),
+                               x - f / k_est[act])
             la, ha, fla, fha = lo[act], hi[act], flo[act], fhi[act]
             both = np.isfinite(fla) & np.isfinite(fha)
             rf = ha - fha * (ha - la) / (fha - fla)
@@ -371,8 +387,14 @@ def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
         # one side unknown: at most a factor 2, and inside the known end
         up = np.where(np.isfinite(ha), 0.5 * (x + ha), 2.0 * x)
         dn = np.where(np.isfinite(fla), 0.5 * (x + la), 0.5 * x)
-        new = np.where(~both, np.clip(np.where(np.isfinite(new), new,
-                                               np.where(f > 0, dn, up)), dn, up), new)
+        # The root lies above x where f < 0. A secant through a stretch where F
+        # falls with L (far below the root after many turns) points down; clipped
+        # to x it would stop the iteration there as if converged: expand upwards
+        # instead (a longer distance stretches the filaments: always a valid state,
+        # while a shorter one can thicken them until they overlap at the clamps).
+        new = np.where(~np.isfinite(new), np.where(f > 0, dn, up),
+                       np.where((f < 0) & (new <= x), up, new))
+        new = np.where(~both, np.clip(new, dn, up), new)
         done |= (np.abs(new - x) <= 4 * _EPS * x) & (tk <= tol)
         keep = ~done
         tk = np.full(keep.sum(), tol)
@@ -476,6 +498,19 @@ def equilibrium_under_load(pair, th, load, opts):
         for k_, v in r.items():
             out.setdefault(k_, np.zeros(n))[idx] = v
     miss = np.abs(out["axial_force"] / load - 1.0)
+    if radius == "frozen" and np.any(~(miss <= 1e-9)):
+        # The frozen radius is valid only while R0/sqrt(L/L0) <= W/2: below that
+        # distance its axial force is meaningless, and an iteration that does not
+        # converge has been there (a stability scan found clamp distances of 100 L0
+        # and forces 1e5 times the load after such excursions): refuse, as for a
+        # contraction that ends below it.
+        i = int(np.argmax(np.where(np.isfinite(miss), miss, np.inf)))
+        raise ModelError(
+            f"radius = 'frozen' with load = {load!r} N: at theta = {float(th[i])!r} rad "
+            f"no clamp distance balances the load (axial force "
+            f"{float(out['axial_force'][i])!r} N at L = {float(L[i])!r} m): the frozen "
+            "radius R0/sqrt(L/L0) holds only while it stays below W/2; expected "
+            "radius='consistent'")
     if np.any(~(miss <= 1e-9)):
         i = int(np.argmax(np.where(np.isfinite(miss), miss, np.inf)))
         warnings.warn(f"load = {load!r} N: at theta = {float(th[i])!r} rad the clamp "
