@@ -170,7 +170,8 @@ def _axial(pair, th, L, contact, opts, near=None, tol=None):
         # they would be thicker than W and overlap at the clamps. The fixed point then
         # holds R at W/2 and returns a meaningless force (1e29 times a load, found by
         # a stability scan of pairs touching under their load at small twist): mark
-        # it as below any load, so the root search moves up.
+        # it as below any load, so that the root search moves up (and an angle
+        # left there is refused below, never returned).
         short = r["stretch"] * pair.W ** 2 < 4.0 * pair.R0 ** 2 * (1.0 - 16 * _EPS)
         if np.any(short):
             r["axial_force"] = np.where(short, -np.inf, r["axial_force"])
@@ -498,6 +499,23 @@ def equilibrium_under_load(pair, th, load, opts):
         for k_, v in r.items():
             out.setdefault(k_, np.zeros(n))[idx] = v
     miss = np.abs(out["axial_force"] / load - 1.0)
+    # What rounding L to a few ulps costs in force: the filaments' stiffness along
+    # their length times 8 eps L (at a load of 1e-9 mu pi R0^2, ~1e-6 of the load)
+    lam = out["stretch"]
+    slack = (_tension_unit(pair, scale) * (1.0 + 2.0 / lam ** 3) / pair.L0
+             * 8 * _EPS * np.abs(L) / load)
+    gross = ~(miss <= 1e-3 + slack) & ~held
+    if np.any(gross):
+        # not the equilibrium under this load in any useful sense: refuse rather
+        # than return it (a stability scan found forces 1e16 times the load off,
+        # with torques of the wrong sign, behind a mere warning)
+        i = int(np.argmax(np.where(gross, np.nan_to_num(miss, nan=np.inf), -1.0)))
+        raise ModelError(
+            f"load = {load!r} N: at theta = {float(th[i])!r} rad no clamp distance was "
+            f"found that balances the load (axial force {float(out['axial_force'][i])!r} N "
+            f"at L = {float(L[i])!r} m, {miss[i]:.2g} off; {int(np.sum(gross))} angles "
+            "so): the axial force changes too abruptly with L here (filaments very "
+            "stiff against the load, or touching at the clamps)")
     if radius == "frozen" and np.any(~(miss <= 1e-9)):
         # The frozen radius is valid only while R0/sqrt(L/L0) <= W/2: below that
         # distance its axial force is meaningless, and an iteration that does not

@@ -135,11 +135,16 @@ def test_twisted_string_limit_of_inextensible_filaments_touching_from_the_start(
 
 def test_an_unconverged_clamp_distance_is_reported():
     # 1e6 times the paper's mu: the axial force changes by the whole load over a
-    # rounding-level change of L, and the outer iteration does not converge
+    # rounding-level change of L, and the outer iteration does not converge. Off by
+    # more than 1e-3 of the load (here up to 3e3 times it) it is refused; a smaller
+    # miss is a warning
     R0, L0 = 1.27e-3, 0.15
     pair = model.FilamentPair(R0=R0, L0=L0, L=L0 * 1.001, W=2 * R0, mu=MU * 1e6)
-    with pytest.warns(model.ModelWarning, match="not converged"):
+    with pytest.raises(model.ModelError, match="no clamp distance was found"):
         model.solve(pair, np.linspace(0.0, 40.0, 11), load=5.0, terms=("stretch",))
+    with pytest.warns(model.ModelWarning, match="not converged"):
+        sol = model.solve(pair, [0.0, 4.0], load=5.0, terms=("stretch",))
+    assert np.all(np.abs(sol.axial_force / 5.0 - 1) < 1e-3)
 
 
 def test_contact_under_load_the_clamp_is_held_while_the_torque_rises():
