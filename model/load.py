@@ -504,19 +504,7 @@ def equilibrium_under_load(pair, th, load, opts):
     lam = out["stretch"]
     slack = (_tension_unit(pair, scale) * (1.0 + 2.0 / lam ** 3) / pair.L0
              * 8 * _EPS * np.abs(L) / load)
-    gross = ~(miss <= 1e-3 + slack) & ~held
-    if np.any(gross):
-        # not the equilibrium under this load in any useful sense: refuse rather
-        # than return it (a stability scan found forces 1e16 times the load off,
-        # with torques of the wrong sign, behind a mere warning)
-        i = int(np.argmax(np.where(gross, np.nan_to_num(miss, nan=np.inf), -1.0)))
-        raise ModelError(
-            f"load = {load!r} N: at theta = {float(th[i])!r} rad no clamp distance was "
-            f"found that balances the load (axial force {float(out['axial_force'][i])!r} N "
-            f"at L = {float(L[i])!r} m, {miss[i]:.2g} off; {int(np.sum(gross))} angles "
-            "so): the axial force changes too abruptly with L here (filaments very "
-            "stiff against the load, or touching at the clamps)")
-    if radius == "frozen" and np.any(~(miss <= 1e-9)):
+    if radius == "frozen" and np.any(~(miss <= 1e-9 + slack) & ~held):
         # The frozen radius is valid only while R0/sqrt(L/L0) <= W/2: below that
         # distance its axial force is meaningless, and an iteration that does not
         # converge has been there (a stability scan found clamp distances of 100 L0
@@ -529,6 +517,18 @@ def equilibrium_under_load(pair, th, load, opts):
             f"{float(out['axial_force'][i])!r} N at L = {float(L[i])!r} m): the frozen "
             "radius R0/sqrt(L/L0) holds only while it stays below W/2; expected "
             "radius='consistent'")
+    gross = ~(miss <= 1e-3 + slack) & ~held
+    if np.any(gross):
+        # not the equilibrium under this load in any useful sense: refuse rather
+        # than return it (a stability scan found forces 1e16 times the load off,
+        # with torques of the wrong sign, behind a mere warning)
+        i = int(np.argmax(np.where(gross, np.nan_to_num(miss, nan=np.inf), -1.0)))
+        raise ModelError(
+            f"load = {load!r} N: at theta = {float(th[i])!r} rad no clamp distance was "
+            f"found that balances the load (axial force {float(out['axial_force'][i])!r} N "
+            f"at L = {float(L[i])!r} m, {miss[i]:.2g} off; {int(np.sum(gross))} angles "
+            "so): the axial force changes too abruptly with L here (filaments very "
+            "stiff against the load, or touching at the clamps)")
     if np.any(~(miss <= 1e-9)):
         i = int(np.argmax(np.where(np.isfinite(miss), miss, np.inf)))
         warnings.warn(f"load = {load!r} N: at theta = {float(th[i])!r} rad the clamp "

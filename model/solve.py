@@ -287,13 +287,15 @@ def solve(system, theta, *, load=None, radius="consistent", bending_filaments=2,
     ModelError
         Non-finite angles, unknown options; a load that is not positive and finite
         (at zero or negative load the filaments would buckle), under which the
-        untwisted filaments would overlap, or without the stretch term.
+        untwisted filaments would overlap, or without the stretch term; a load that
+        no clamp distance found balances to 1e-3 at some angle (docs/model_load.md).
 
     Warns
     -----
     ModelWarning
         The largest |theta| exceeds :data:`DEGREES_SUSPECT_RAD` (200 rad, 32 turns):
-        degrees given as radians? The solution is computed all the same.
+        degrees given as radians? The solution is computed all the same. Under a
+        load, an angle whose axial force ends 1e-9 to 1e-3 off the load.
 
     Notes
     -----
