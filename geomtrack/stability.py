@@ -34,7 +34,10 @@ import geomtrack.model as model
 
 __all__ = ["TURN", "R0", "MU", "W_OVER_D0", "L_OVER_L0", "R0_OVER_L0", "QUICK", "CHECKS",
            "FIELDS", "make_pair", "angle_grid", "bad_fields", "jumps", "round_trip",
-           "check_setup"]
+           "check_setup", "F_NAT", "LOAD_FACTORS", "LOAD_W", "LOAD_R0_OVER_L0",
+           "BUNDLE_N", "BUNDLE_W", "BUNDLE_L_OVER_L0", "BUNDLE_R0_OVER_L0", "LOAD_CHECKS",
+           "BUNDLE_CHECKS", "make_loaded_pair", "make_bundle", "check_load_setup",
+           "check_bundle_setup", "refusals", "force_excess"]
 
 TURN = 2 * math.pi
 R0 = 1.27e-3
@@ -97,10 +100,12 @@ def bad_fields(sol):
     return [f for f in FIELDS if not np.all(np.isfinite(getattr(sol, f)))]
 
 
-def jumps(pair, theta, sol, radius, *, factor=20.0, levels=4):
+def jumps(pair, theta, sol, radius, *, factor=20.0, levels=4, load=None):
     """Intervals of theta with a jump in E, M or l_B other than M's at theta_c.
 
-    Returns a list of (quantity, theta_lo, theta_hi, size) for the persisting ones.
+    ``pair`` may be a FilamentBundle; ``load`` (N) bisects the intervals under that
+    prescribed axial force. Returns a list of (quantity, theta_lo, theta_hi, size)
+    for the persisting ones.
     """
     thc = sol.theta_c
     found = []
@@ -131,7 +136,8 @@ def jumps(pair, theta, sol, radius, *, factor=20.0, levels=4):
             persist = True
             for _ in range(levels):
                 m = 0.5 * (a + b)
-                v = getattr(model.solve(pair, np.array([a, m, b]), radius=radius), name)
+                v = getattr(model.solve(pair, np.array([a, m, b]), radius=radius,
+                                        load=load), name)
                 # keep the half with the larger change
                 if abs(v[1] - v[0]) >= abs(v[2] - v[1]):
                     b = m
@@ -289,3 +295,322 @@ def _check(row, w, l, r, *, turns, n, samples):
         row["error"] = f"CRASH {type(exc).__name__}: {exc}"
         row["fail"]["finite"] = "crash: " + traceback.format_exc(limit=3).replace("\n", " ")
     return row
+
+
+# --- load mode and ring bundles ----------------------------------------------------
+#: The natural force scale mu pi R0^2, N (the paper's pre-stretch tension is 0.74 of it)
+F_NAT = MU * math.pi * R0 ** 2
+#: Loads of the load-mode scan, in units of F_NAT: tiny to huge
+LOAD_FACTORS = (1e-9, 1e-6, 1e-3, 1.0, 1e3)
+#: W over the untwisted diameter under the load, D0/sqrt(lambda_u): 1 touches
+LOAD_W = (1.0, 1.0 + 1e-12, 1.02, 16.0, 100.0)
+LOAD_R0_OVER_L0 = (1e-5, 1e-2, 0.2)
+BUNDLE_N = (3, 4, 5, 6)
+#: W over the ring's touching diameter D0/(sin(pi/n) sqrt(L/L0)): 1 touches untwisted
+BUNDLE_W = (1.0, 1.0 + 1e-12, 1.02, 100.0)
+BUNDLE_L_OVER_L0 = (1.14, 3.0)
+BUNDLE_R0_OVER_L0 = (1e-5, 1e-2, 0.2)
+LOAD_CHECKS = ("finite", "energy_monotone", "torque_sign", "continuity", "force_balance")
+BUNDLE_CHECKS = ("finite", "energy_monotone", "torque_sign", "continuity", "radius_modes",
+                 "helix_radius", "load_mode")
+LOAD_FIELDS = FIELDS + ("L", "axial_force", "contraction", "E_load")
+
+
+def make_loaded_pair(w, r, f):
+    """The pair and load (N) of one load-mode set-up.
+
+    Parameters
+    ----------
+    w : float, W over D0/sqrt(lambda_u), the diameter of the untwisted filaments
+        stretched by the load (1: they touch untwisted)
+    r : float, R0/L0
+    f : float, load over F_NAT = mu pi R0^2
+
+    Returns
+    -------
+    pair : model.FilamentPair, its L the untwisted distance under the load (load
+        mode does not use it; the pair must still be valid)
+    load : float, N
+    """
+    L0 = R0 / r
+    load = f * F_NAT
+    probe = model.FilamentPair(R0=R0, L0=L0, L=L0, W=2 * R0, mu=MU)
+    L_u = model.untwisted_length(probe, load)
+    W = w * 2 * R0 / math.sqrt(L_u / L0)
+    return model.FilamentPair(R0=R0, L0=L0, L=max(L_u, L0), W=W, mu=MU), load
+
+
+def make_bundle(n, w, l, r):
+    """The FilamentBundle of one set-up: n filaments, W over the ring's touching
+    diameter D0/(sin(pi/n) sqrt(L/L0)), L/L0 and R0/L0 (R0 = 1.27 mm)."""
+    L0 = R0 / r
+    L = L0 + L0 * 1e-12 if l == 1.0 + 1e-12 else L0 * l
+    W = w * 2 * R0 / (math.sin(math.pi / n) * math.sqrt(L / L0))
+    return model.FilamentBundle(n=n, R0=R0, L0=L0, L=L, W=W, mu=MU)
+
+
+def _grid(tcs, turns, n):
+    base = np.linspace(0.0, turns * TURN, n)
+    pts = [base, np.geomspace(1e-9, 1e-1, 25)]
+    for tc in tcs:
+        if tc > 0:
+            off = tc * np.geomspace(1e-10, 0.3, 20)
+            pts += [tc - off, tc + off, [tc]]
+        else:
+            pts.append(np.geomspace(1e-12, 1e-2, 20))
+    th = np.unique(np.concatenate(pts))
+    return th[(th >= 0) & (th <= turns * TURN)]
+
+
+def _curve(row, theta, sols, system, fields, load=None):
+    """finite, energy_monotone, torque_sign and continuity of solutions by mode."""
+    for m, s in sols.items():
+        bad = [f for f in fields if getattr(s, f) is not None
+               and not np.all(np.isfinite(getattr(s, f)))]
+        if bad:
+            row["fail"]["finite"] += f"{m}: non-finite {', '.join(bad)}; "
+            continue
+        E, M = s.energy, s.torque
+        scale = np.max(np.abs(E))
+        dE = np.diff(E)
+        dec = np.flatnonzero(dE < -64 * EPS * np.maximum(np.abs(E[1:]), scale * 1e-3))
+        if dec.size:
+            i = dec[0]
+            row["fail"]["energy_monotone"] += (
+                f"{m}: E falls by {-dE[i]:.3g} J at theta = {theta[i + 1]:.6g} rad "
+                f"({dec.size} intervals); ")
+        neg = np.flatnonzero(M[1:] < -64 * EPS * np.max(np.abs(M))) + 1
+        if neg.size:
+            i = neg[0]
+            row["fail"]["torque_sign"] += (f"{m}: M = {M[i]:.3g} N m at theta = "
+                                           f"{theta[i]:.6g} rad; ")
+        for q, a, b, size in jumps(system, theta, s, m, load=load):
+            row["fail"]["continuity"] += (f"{m}: {q} jumps by {size:.3g} in "
+                                          f"[{a:.9g}, {b:.9g}] rad; ")
+
+
+def force_excess(sol, load, unit):
+    """|F - load| over its tolerance at each angle (0 where held at contact).
+
+    The tolerance is 1e-9 load plus what rounding L to 8 eps relative costs: the
+    filaments' stiffness along their length, unit (1 + 2/lambda^3) / L0 with
+    ``unit`` the tension per unit of lambda - lambda^-2 (2 pi R0^2 mu for a pair),
+    times 8 eps L. At a load of 1e-9 mu pi R0^2 that second term is ~1e-6 of the
+    load: no double-precision L balances it better.
+    """
+    lam = sol.stretch
+    L0 = sol.pair.L0
+    k = unit * (1.0 + 2.0 / lam ** 3) / L0
+    tol = 1e-9 * load + k * 8 * EPS * np.abs(sol.L)
+    return np.where(sol.held, 0.0, np.abs(sol.axial_force - load) / tol)
+
+
+def _solve_recording(system, theta, **kw):
+    """model.solve, with the ModelWarnings it raised (other than the degrees one)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", model.ModelWarning)
+        s = model.solve(system, theta, **kw)
+    said = [str(w.message) for w in caught if issubclass(w.category, model.ModelWarning)
+            and "degrees given as radians" not in str(w.message)]
+    return s, said
+
+
+def check_load_setup(w, r, f, *, turns, n, radii=("consistent", "frozen")):
+    """Every load-mode check on one set-up (:func:`make_loaded_pair`).
+
+    Checks ``finite`` (every array of the Solution, L, axial force, contraction and
+    E_load included), ``energy_monotone`` (the potential counted from the untwisted
+    pair under the load never falls), ``torque_sign``, ``continuity`` (as at fixed
+    distance; the torque is continuous at contact under a load, its held stretch
+    ~1e-8 wide lies inside the excused neighbourhood of theta_c) and
+    ``force_balance`` (the axial force equals the load at every angle not held at
+    contact, to 1e-9 relative plus the rounding of L: :func:`force_excess`; the
+    model's ModelWarnings are kept in ``warned``). A radius mode that raises a
+    ModelError is listed with its message, not failed.
+
+    Returns
+    -------
+    row : dict, like :func:`check_setup`'s, with ``refused`` (mode -> message),
+        ``miss`` (worst :func:`force_excess`), ``L_range`` (min, max of L/L0)
+    """
+    row = {"w": w, "r": r, "f": f, "fail": {c: "" for c in LOAD_CHECKS}, "error": "",
+           "refused": {}, "theta_c": math.nan, "miss": math.nan,
+           "L_range": (math.nan, math.nan), "seconds": 0.0}
+    t0 = time.perf_counter()
+    try:
+        pair, load = make_loaded_pair(w, r, f)
+        tcs = []
+        for m in radii:
+            try:
+                tcs.append(model.solve(pair, [0.0], load=load, radius=m).theta_c)
+            except model.ModelError:
+                pass
+        theta = _grid(tcs, turns, n)
+        sols = {}
+        for m in radii:
+            try:
+                s, said = _solve_recording(pair, theta, load=load, radius=m)
+            except model.ModelError as exc:
+                row["refused"][m] = str(exc)
+                continue
+            sols[m] = s
+            excess = force_excess(s, load, 2 * math.pi * R0 ** 2 * MU)
+            worst = float(np.max(excess))
+            row["miss"] = worst if not np.isfinite(row["miss"]) else max(row["miss"], worst)
+            if said:
+                row["warned"] = row.get("warned", "") + f"{m}: {said[0]}; "
+            if not worst <= 1:
+                i = int(np.argmax(np.nan_to_num(excess, nan=np.inf)))
+                miss = abs(s.axial_force[i] / load - 1.0)
+                row["fail"]["force_balance"] += (
+                    f"{m}: axial force {miss:.2g} off the load at theta = "
+                    f"{theta[i]:.6g} rad ({int(np.sum(~(excess <= 1)))} angles beyond "
+                    "the tolerance)" + (", with a ModelWarning; " if said else "; "))
+        if "consistent" in sols:
+            s = sols["consistent"]
+            row["theta_c"] = s.theta_c
+            row["L_range"] = (float(np.min(s.L) / pair.L0), float(np.max(s.L) / pair.L0))
+        _curve(row, theta, sols, pair, LOAD_FIELDS, load=load)
+    except model.ModelError as exc:
+        row["error"] = f"ModelError: {exc}"
+    except Exception as exc:                                     # noqa: BLE001
+        row["error"] = f"CRASH {type(exc).__name__}: {exc}"
+        row["fail"]["finite"] = "crash: " + traceback.format_exc(limit=3).replace("\n", " ")
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def check_bundle_setup(nf, w, l, r, *, turns, n):
+    """Every ring-bundle check on one set-up (:func:`make_bundle`).
+
+    At fixed distance, both radius modes: ``finite`` (helix_radius included),
+    ``energy_monotone``, ``torque_sign``, ``continuity``, ``radius_modes`` (as
+    :func:`check_setup`), ``helix_radius`` (after contact the helices' radius is
+    R/sin(pi/n) to 1e-12, 0 before); ``load_mode``: under the bundle's own
+    pre-stretch tension n pi R0^2 mu (lambda0 - lambda0^-2) (consistent radius)
+    every output finite, the axial force the load (:func:`force_excess`), the
+    torque non-negative and at theta = 0 the clamp distance L to 1e-9.
+    """
+    row = {"n": nf, "w": w, "l": l, "r": r, "fail": {c: "" for c in BUNDLE_CHECKS},
+           "error": "", "theta_c": math.nan, "radius_diff": math.nan,
+           "extra_stretch": math.nan, "miss": math.nan, "seconds": 0.0}
+    t0 = time.perf_counter()
+    try:
+        b = make_bundle(nf, w, l, r)
+        tcs = [model.solve(b, [0.0], radius=m).theta_c for m in ("consistent", "frozen")]
+        theta = _grid(tcs, turns, n)
+        sols = {m: model.solve(b, theta, radius=m) for m in ("consistent", "frozen")}
+        row["theta_c"] = sols["consistent"].theta_c
+        _curve(row, theta, sols, b, FIELDS + ("helix_radius",))
+        for m, s in sols.items():
+            want = np.where(s.contact, s.R / b.sigma, 0.0)
+            dr = np.max(np.abs(s.helix_radius - want) / np.maximum(want, R0 * 1e-300))
+            if not dr <= 1e-12:
+                row["fail"]["helix_radius"] += f"{m}: off R/sin(pi/n) by {dr:.3g}; "
+        c, f = sols["consistent"], sols["frozen"]
+        straight = ~c.contact & ~f.contact
+        if np.any(straight):
+            dd = np.max(np.abs(c.energy[straight] - f.energy[straight])
+                        / np.maximum(np.abs(c.energy[straight]), 1e-300))
+            if dd > 1e-12:
+                row["fail"]["radius_modes"] += f"differ by {dd:.3g} before contact; "
+        both = c.contact | f.contact
+        if np.any(both) and np.max(c.energy) > 0:
+            rel = np.max(np.abs(f.energy[both] - c.energy[both])) / np.max(c.energy)
+            extra = np.max(c.stretch / b.lambda0 - 1)
+            row["radius_diff"], row["extra_stretch"] = float(rel), float(extra)
+            if extra < 0.1 and not rel <= 5 * extra + 1e-10:
+                row["fail"]["radius_modes"] += (
+                    f"energies differ by {rel:.3g} of max E after contact, "
+                    f"more than 5 (lambda/lambda0 - 1) = {5 * extra:.3g}; ")
+        lam0 = b.lambda0
+        load = nf * math.pi * R0 ** 2 * MU * (lam0 - lam0 ** -2)
+        if load > 0:
+            try:
+                s, said = _solve_recording(b, theta, load=load)
+                bad = [k for k in LOAD_FIELDS + ("helix_radius",)
+                       if not np.all(np.isfinite(getattr(s, k)))]
+                row["miss"] = float(np.max(force_excess(s, load,
+                                                       nf * math.pi * R0 ** 2 * MU)))
+                msg = ""
+                if bad:
+                    msg += f"non-finite {', '.join(bad)}; "
+                if not row["miss"] <= 1:
+                    msg += (f"axial force off the load by {row['miss']:.2g} times the "
+                            "tolerance; ")
+                if np.any(s.torque < -64 * EPS * np.max(np.abs(s.torque))):
+                    msg += "negative torque; "
+                if not abs(s.L[0] / b.L - 1) <= 1e-9:
+                    msg += f"L(0) = {s.L[0]!r} m, not the clamp distance {b.L!r} m; "
+                row["fail"]["load_mode"] = msg
+            except model.ModelError as exc:
+                row["fail"]["load_mode"] = f"ModelError: {exc}"
+    except model.ModelError as exc:
+        row["error"] = f"ModelError: {exc}"
+    except Exception as exc:                                     # noqa: BLE001
+        row["error"] = f"CRASH {type(exc).__name__}: {exc}"
+        row["fail"]["finite"] = "crash: " + traceback.format_exc(limit=3).replace("\n", " ")
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def refusals():
+    """Set-ups without a solution, each of which must raise a ModelError naming its
+    culprit.
+
+    Returns
+    -------
+    rows : list of dict, ``case``, ``culprit`` (a string the message must contain),
+        ``error`` (the message, or what happened instead), ``ok``
+    """
+    paper = model.FilamentPair(R0=R0, L0=0.172 / 1.14, L=0.172, W=0.040, mu=MU)
+    L0 = paper.L0
+    th = np.linspace(0.0, 10.0, 5)
+    wt3 = 2 * R0 / (math.sin(math.pi / 3) * math.sqrt(1.14))
+    cases = [
+        ("load = 0", "load = 0.0", lambda: model.solve(paper, th, load=0.0)),
+        ("load = -F_NAT", "load = -", lambda: model.solve(paper, th, load=-F_NAT)),
+        ("load = NaN", "load = nan", lambda: model.solve(paper, th, load=math.nan)),
+        ("load = inf", "load = inf", lambda: model.solve(paper, th, load=math.inf)),
+        ("load = True", "load = True", lambda: model.solve(paper, th, load=True)),
+        ("load without the stretch term", "'stretch'",
+         lambda: model.solve(paper, th, load=1.0, terms=("twist", "bend", "contact"))),
+        ("W/D0 = 1 - 1e-6 under a tiny load (1e-9 F_NAT): the untwisted filaments "
+         "overlap", "W =",
+         lambda: model.solve(model.FilamentPair(R0=R0, L0=L0, L=3 * L0,
+                                                W=2 * R0 * (1 - 1e-6), mu=MU),
+                             th, load=1e-9 * F_NAT)),
+        ("frozen radius, W = D0, load 1e-3 F_NAT, R0/L0 = 0.2: the clamps contract "
+         "until R0/sqrt(L/L0) > W/2", "radius = 'frozen'",
+         lambda: model.solve(model.FilamentPair(R0=R0, L0=R0 / 0.2, L=1.14 * R0 / 0.2,
+                                                W=2 * R0, mu=MU),
+                             np.linspace(0, 20, 21), load=1e-3 * F_NAT, radius="frozen")),
+        ("bundle n = 7", "n = 7",
+         lambda: model.FilamentBundle(n=7, R0=R0, L0=L0, L=0.172, W=0.04, mu=MU)),
+        ("bundle n = 1", "n = 1",
+         lambda: model.FilamentBundle(n=1, R0=R0, L0=L0, L=0.172, W=0.04, mu=MU)),
+        ("bundle n = 3.0 (not an integer)", "n = 3.0",
+         lambda: model.FilamentBundle(n=3.0, R0=R0, L0=L0, L=0.172, W=0.04, mu=MU)),
+        ("bundle n = 3, W 1e-9 below the ring's touching diameter", "W =",
+         lambda: model.FilamentBundle(n=3, R0=R0, L0=L0, L=0.172, W=wt3 * (1 - 1e-9),
+                                      mu=MU)),
+        ("bundle n = 6 touching at L/L0 = 1.14, under a load 1e-9 F_NAT (less "
+         "stretched, the filaments overlap)", "W =",
+         lambda: model.solve(model.FilamentBundle(
+             n=6, R0=R0, L0=L0, L=0.172, W=2 * R0 / (0.5 * math.sqrt(1.14)), mu=MU),
+             th, load=1e-9 * F_NAT)),
+    ]
+    out = []
+    for name, culprit, call in cases:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", model.ModelWarning)
+                call()
+            out.append({"case": name, "culprit": culprit, "error": "no error", "ok": False})
+        except model.ModelError as exc:
+            out.append({"case": name, "culprit": culprit, "error": f"ModelError: {exc}",
+                        "ok": culprit in str(exc)})
+        except Exception as exc:                                 # noqa: BLE001
+            out.append({"case": name, "culprit": culprit,
+                        "error": f"CRASH {type(exc).__name__}: {exc}", "ok": False})
+    return out

@@ -24,6 +24,17 @@ as float64 and as float32. Each set-up is checked for
 
 An exception other than :class:`model.ModelError` is a crash, and a failure.
 
+Load mode (``model.solve(pair, theta, load=F)``, :func:`sweep_load`): W from
+touching (under the load) to 100 diameters, R0/L0 from 1e-5 to 0.2, loads from
+1e-9 to 1e3 times mu pi R0^2, both radius modes, 50 turns; checked for finite
+outputs, a potential that never falls, a non-negative torque, continuity and the
+axial force equal to the load (:func:`geomtrack.stability.check_load_setup`).
+Ring bundles of n = 3 to 6 (:func:`sweep_bundles`): W from the ring's touching
+diameter to 100 times it, at fixed distance and under their pre-stretch tension
+(:func:`geomtrack.stability.check_bundle_setup`). Set-ups without a solution
+(zero, negative, non-finite loads, overlapping filaments, n out of range, ...:
+:func:`geomtrack.stability.refusals`) must raise a ModelError naming the culprit.
+
 Then the pipeline on hard frames (:func:`hard_frames`): filaments touching the
 image border, one out of view, very low contrast, saturation, frames out of
 order, tilts up to and beyond what the pipeline supports; each must end with a
@@ -32,6 +43,7 @@ clear status or error, never an ``ok`` frame with a wrong number.
 Usage::
 
     python scripts/stability.py [--quick] [--workers N] [--out docs/stability.md]
+        [--parts pairs,load,bundles,refusals,frames]
 """
 
 from __future__ import annotations
@@ -48,13 +60,70 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from geomtrack.stability import (CHECKS, L_OVER_L0, QUICK, R0_OVER_L0,  # noqa: E402
-                                 W_OVER_D0, check_setup)
+from geomtrack.stability import (F_NAT as F_NAT_N, BUNDLE_CHECKS, BUNDLE_L_OVER_L0,  # noqa: E402
+                                 BUNDLE_N, BUNDLE_R0_OVER_L0, BUNDLE_W, CHECKS,
+                                 L_OVER_L0, LOAD_CHECKS, LOAD_FACTORS,
+                                 LOAD_R0_OVER_L0, LOAD_W, QUICK, R0_OVER_L0,
+                                 W_OVER_D0, check_bundle_setup, check_load_setup,
+                                 check_setup, refusals)
 
 
 def _one(args):
-    w, l, r, turns, n, samples = args
+    kind = args[0]
+    if kind == "load":
+        _, w, r, f, turns, n = args
+        return check_load_setup(w, r, f, turns=turns, n=n)
+    if kind == "bundle":
+        _, nf, w, l, r, turns, n = args
+        return check_bundle_setup(nf, w, l, r, turns=turns, n=n)
+    _, w, l, r, turns, n, samples = args
     return check_setup(w, l, r, turns=turns, n=n, samples=samples)
+
+
+def _run(jobs, *, workers, progress, label):
+    rows = []
+    if workers > 1:
+        from multiprocessing import Pool
+
+        with Pool(workers) as pool:
+            for k, row in enumerate(pool.imap(_one, jobs)):
+                rows.append(row)
+                if progress:
+                    print(f"\r{label} {k + 1}/{len(jobs)}", end="", file=sys.stderr,
+                          flush=True)
+    else:
+        for k, job in enumerate(jobs):
+            rows.append(_one(job))
+            if progress:
+                print(f"\r{label} {k + 1}/{len(jobs)}", end="", file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    return rows
+
+
+#: Load-mode and bundle sweeps: 50 turns on LB_ANGLES uniform angles (plus the
+#: points around theta_c and at small twist)
+LB_TURNS, LB_ANGLES = 50, 80
+QUICK_LOAD = dict(w=(1.0, 16.0), r=(1e-5, 1e-2), f=(1e-9, 1.0, 1e3))
+QUICK_BUNDLE = dict(n=(3, 6), w=(1.0 + 1e-12, 100.0), l=(1.14,), r=(1e-2,))
+
+
+def sweep_load(*, quick=False, progress=True, workers=1):
+    """The load-mode set-ups: W over the untwisted diameter under the load, R0/L0,
+    load over mu pi R0^2."""
+    g = QUICK_LOAD if quick else dict(w=LOAD_W, r=LOAD_R0_OVER_L0, f=LOAD_FACTORS)
+    jobs = [("load", w, r, f, LB_TURNS, LB_ANGLES)
+            for w, r, f in itertools.product(g["w"], g["r"], g["f"])]
+    return _run(jobs, workers=workers, progress=progress, label="load")
+
+
+def sweep_bundles(*, quick=False, progress=True, workers=1):
+    """The ring-bundle set-ups: n, W over the ring's touching diameter, L/L0, R0/L0."""
+    g = QUICK_BUNDLE if quick else dict(n=BUNDLE_N, w=BUNDLE_W, l=BUNDLE_L_OVER_L0,
+                                        r=BUNDLE_R0_OVER_L0)
+    jobs = [("bundle", nf, w, l, r, LB_TURNS, LB_ANGLES)
+            for nf, w, l, r in itertools.product(g["n"], g["w"], g["l"], g["r"])]
+    return _run(jobs, workers=workers, progress=progress, label="bundles")
 
 
 def sweep(*, quick=False, progress=True, workers=1):
@@ -65,23 +134,8 @@ def sweep(*, quick=False, progress=True, workers=1):
     else:
         grid = itertools.product(W_OVER_D0, L_OVER_L0, R0_OVER_L0)
         turns, n, samples = 50, 600, 2
-    jobs = [(w, l, r, turns, n, samples) for w, l, r in grid]
-    rows = []
-    if workers > 1:
-        from multiprocessing import Pool
-
-        with Pool(workers) as pool:
-            for k, row in enumerate(pool.imap(_one, jobs)):
-                rows.append(row)
-                if progress:
-                    print(f"\r{k + 1}/{len(jobs)}", end="", file=sys.stderr, flush=True)
-    else:
-        for k, job in enumerate(jobs):
-            rows.append(_one(job))
-            if progress:
-                print(f"\r{k + 1}/{len(jobs)}", end="", file=sys.stderr, flush=True)
-    if progress:
-        print(file=sys.stderr)
+    jobs = [("pair", w, l, r, turns, n, samples) for w, l, r in grid]
+    rows = _run(jobs, workers=workers, progress=progress, label="pairs")
     return rows, turns, n
 
 
@@ -115,6 +169,46 @@ The first full run (model at commit 9da8375) flagged 30 of 140 set-ups:
    filaments nearly touch, since theta_c ~ sqrt(gap) amplifies that rounding).
 """
 
+
+
+#: What the first runs of the load-mode and bundle scans found, and what was done.
+LOAD_HISTORY = """\
+The first runs of this scan (model at commit e199fdf) found, and `model/load.py` now
+does:
+
+1. **A root search that stopped on the wrong side** (fat filaments after many turns
+   under a tension: R0/L0 = 0.01, W/D_u = 16, 0.74 mu pi R0^2, 260 rad): the axial
+   force falls with L far below the root, the secant pointed down and, clipped to
+   the known lower end, stopped there as converged: L = 1.02 L0 with the axial force
+   -1.56 times the load, behind a ModelWarning, instead of the root at 1.873 L0.
+   **Fixed**: where F < load the step now expands upwards. Regression test:
+   `tests/test_stability.py::test_load_mode_after_many_turns_finds_the_root_above_a_falling_force`.
+2. **A bracket end from a loose evaluation**: the first evaluation of each angle takes
+   l_B to 1e-6 only, which at loads of 1e-9 mu pi R0^2 gives the force's sign wrong
+   (-633 instead of +382 times the load); taken as a bracket end it trapped the
+   iteration. **Fixed**: only evaluations at the full tolerance bound the root.
+3. **Distances shorter than the filaments allow** (pairs and rings of 3 touching
+   untwisted under their own pre-stretch tension, theta_c = 0, at 1e-9 to 1e-6 rad
+   of twist): the iteration stepped below L_u, where R0/sqrt(lambda) > W/2 and the
+   fixed point holds R at W/2: axial forces 1e29 to 1e54 times the load, torques of
+   +-3.5e30 N m, NaN over a ring of 3. **Fixed**: such a distance counts as below
+   any load. Regression test:
+   `tests/test_stability.py::test_touching_under_load_small_twist_balances_the_load`.
+4. **Results far off the load behind a warning**: wherever the iteration does not
+   converge, `solve` returned the last iterate with a ModelWarning, with forces up to
+   1e16 times the load off and torques of the wrong sign. **Now** an angle off by
+   more than 1e-3 of the load (plus what rounding L to 8 ulps costs at the
+   filaments' stiffness) is a ModelError naming the angle, the force and L; smaller
+   misses still warn. The frozen radius refuses any unbalanced angle (after fix 1
+   it had wandered to L = 100 L0, 2e5 times the load off, where before the
+   contraction check refused it). Those set-ups are listed as refused below: a
+   clear error, not a result.
+
+The `force_balance` tolerance is 1e-9 of the load plus the force that rounding L to
+8 ulps costs at the filaments' stiffness 2 pi R0^2 mu (1 + 2/lambda^3)/L0: at a load
+of 1e-9 mu pi R0^2 that term is about 1e-6 of the load, and no double-precision L
+does better.
+"""
 
 # --- the pipeline on hard frames -------------------------------------------------
 def _small_scene(n=200, step=10.0, **render):
@@ -235,14 +329,22 @@ def _g(v):
     return "" if not np.isfinite(v) else f"{v:.2g}"
 
 
-def report(rows, *, turns, n, quick, seconds, hard=()):
+def report(rows, *, turns, n, quick, seconds, hard=(), load_rows=(), bundle_rows=(),
+           refused=(), command="python scripts/stability.py", date=""):
+    parts = ", ".join(p for p, on in (("pairs at fixed distance", rows),
+                                       ("load mode", load_rows),
+                                       ("ring bundles", bundle_rows),
+                                       ("set-ups without a solution", refused),
+                                       ("the pipeline on hard frames", hard)) if on)
     lines = ["# Numerical stability of the model on extreme set-ups", "",
-             f"Generated by `python scripts/stability.py{' --quick' if quick else ''}` "
-             f"in {seconds:.0f} s ({len(rows)} set-ups; R0 = 1.27 mm, mu = 1.43 MPa; "
-             f"0 to {turns} turns on {n} uniform angles plus 81 around theta_c and at "
-             "small twist; both radius modes). "
-             "The checks are described in the script's docstring. W/D0 = `touching` "
-             "is W = D0/sqrt(L/L0): the stretched filaments touch untwisted.", ""]
+             f"Generated by `{command}` on {date} in {seconds:.0f} s of wall time "
+             "(2 shared cores); sections: " + parts + ".", ""]
+    if rows:
+        lines += [f"Pairs at fixed distance: {len(rows)} set-ups; R0 = 1.27 mm, mu = 1.43 "
+                  f"MPa; 0 to {turns} turns on {n} uniform angles plus 81 around theta_c "
+                  "and at small twist; both radius modes. "
+                  "The checks are described in the script's docstring. W/D0 = `touching` "
+                  "is W = D0/sqrt(L/L0): the stretched filaments touch untwisted.", ""]
     failing = [r for r in rows if r["error"].startswith("CRASH")
                or any(r["fail"].values())]
     errors = [r for r in rows if r["error"].startswith("ModelError")]
@@ -297,6 +399,18 @@ def report(rows, *, turns, n, quick, seconds, hard=()):
         for h in hard:
             lines.append(f"| {h['case']} | {h['outcome'].replace('|', '/')} | "
                          f"{'**yes**' if h['silent_wrong'] else 'no'} |")
+    if load_rows:
+        lines += _load_section(load_rows)
+    if bundle_rows:
+        lines += _bundle_section(bundle_rows)
+    if refused:
+        lines += ["", "## Set-ups without a solution: a clear ModelError", "",
+                  "Each must raise a ModelError whose message names the culprit (the "
+                  "string in the second column).", "",
+                  "| set-up | culprit named | outcome |", "|---|---|---|"]
+        for c in refused:
+            lines.append(f"| {c['case']} | `{c['culprit']}` {'yes' if c['ok'] else '**no**'} "
+                         f"| {c['error'].replace('|', '/')} |")
     lines += ["", "## Every set-up", "",
               "| W/D0 | L/L0 | R0/L0 | theta_c (rad) | radius modes: dE / max E "
               "(extra stretch) | round trip theta / M (x tol) | float32 | failed | s |",
@@ -313,21 +427,125 @@ def report(rows, *, turns, n, quick, seconds, hard=()):
     return "\n".join(lines) + "\n"
 
 
+def _tc(r):
+    return "" if not np.isfinite(r["theta_c"]) else f"{r['theta_c']:.6g}"
+
+
+def _summary(rows, checks):
+    out = ["| check | set-ups failing |", "|---|---|"]
+    for c in checks:
+        out.append(f"| {c} | {sum(bool(r['fail'][c]) for r in rows)} / {len(rows)} |")
+    out.append(f"| crash (exception other than ModelError) | "
+               f"{sum(r['error'].startswith('CRASH') for r in rows)} |")
+    return out
+
+
+def _load_section(rows):
+    lines = ["", "## Load mode", "",
+             f"`model.solve(pair, theta, load=F)` on {len(rows)} set-ups: W over the "
+             "untwisted diameter under the load D0/sqrt(lambda_u) (1: touching "
+             "untwisted), R0/L0, F over mu pi R0^2 = "
+             f"{F_NAT_N:.4g} N (the paper's pre-stretch tension is 0.74 of it); 0 to "
+             f"{LB_TURNS} turns on {LB_ANGLES} uniform angles plus 81 around theta_c and "
+             "at small twist; both radius modes. Checks: every output finite (L, axial "
+             "force, contraction, E_load included), the potential never falls, the "
+             "torque never negative, no jump (as for pairs), the axial force equal to the "
+             "load to 1e-9 at every angle not held at contact (`force_balance`; a "
+             "ModelWarning saying otherwise counts as a failure: flagged, not silent). "
+             "A radius mode refused with a ModelError is listed, not failed.", "",
+             "### Found and done", "", LOAD_HISTORY, "### This run", ""]
+    lines += _summary(rows, LOAD_CHECKS)
+    lines += ["", "| W/D_u | R0/L0 | F/(mu pi R0^2) | theta_c (rad) | L/L0 min, max | "
+              "worst F/load - 1 | frozen | failed | s |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        failed = ", ".join(c for c, m in r["fail"].items() if m) or (
+            "error" if r["error"] else "-")
+        lo, hi = r["L_range"]
+        fz = "refused" if "frozen" in r["refused"] else "ok"
+        lines.append(f"| {_fmt(r['w'])} | {_fmt(r['r'])} | {_fmt(r['f'])} | "
+                     f"{_tc(r)} | "
+                     f"{_g(lo)}, {_g(hi)} | {_g(r['miss'])} | {fz} | {failed} | "
+                     f"{r['seconds']:.1f} |")
+    bad = [r for r in rows if any(r["fail"].values()) or r["error"]]
+    if bad:
+        lines += ["", "Failures:", ""]
+        for r in bad:
+            lines.append(f"- W/D_u = {_fmt(r['w'])}, R0/L0 = {_fmt(r['r'])}, F = "
+                         f"{_fmt(r['f'])} mu pi R0^2: " + " ".join(
+                             f"**{c}**: {m[:300]}" for c, m in r["fail"].items() if m)
+                         + (f" {r['error'][:300]}" if r["error"] else ""))
+    ref = [(r, m, e) for r in rows for m, e in r["refused"].items()]
+    if ref:
+        lines += ["", "Radius modes refused (ModelError):", ""]
+        for r, m, e in ref:
+            lines.append(f"- W/D_u = {_fmt(r['w'])}, R0/L0 = {_fmt(r['r'])}, F = "
+                         f"{_fmt(r['f'])} mu pi R0^2, {m}: {e[:200]}")
+    return lines
+
+
+def _bundle_section(rows):
+    lines = ["", "## Ring bundles, n = 3 to 6", "",
+             f"`model.FilamentBundle` on {len(rows)} set-ups: n, W over the ring's "
+             "touching diameter D0/(sin(pi/n) sqrt(L/L0)) (1: neighbours touch "
+             "untwisted), L/L0, R0/L0; 0 to "
+             f"{LB_TURNS} turns on {LB_ANGLES} uniform angles plus the points around "
+             "theta_c; both radius modes at fixed distance (the pair's checks, and the "
+             "helices' radius R/sin(pi/n)), and the consistent radius under the bundle's "
+             "own pre-stretch tension n pi R0^2 mu (lambda0 - lambda0^-2) (`load_mode`: "
+             "finite, force balance to 1e-9, torque >= 0, L(0) = L).", ""]
+    lines += _summary(rows, BUNDLE_CHECKS)
+    lines += ["", "| n | W/W_touch | L/L0 | R0/L0 | theta_c (rad) | radius modes: dE / max E "
+              "(extra stretch) | load mode: worst F/load - 1 | failed | s |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        failed = ", ".join(c for c, m in r["fail"].items() if m) or (
+            "error" if r["error"] else "-")
+        tc = "" if not np.isfinite(r["theta_c"]) else f"{r['theta_c']:.6g}"
+        lines.append(f"| {r['n']} | {_fmt(r['w'])} | {_fmt(r['l'])} | {_fmt(r['r'])} | {tc} | "
+                     f"{_g(r['radius_diff'])} ({_g(r['extra_stretch'])}) | {_g(r['miss'])} | "
+                     f"{failed} | {r['seconds']:.1f} |")
+    bad = [r for r in rows if any(r["fail"].values()) or r["error"]]
+    if bad:
+        lines += ["", "Failures:", ""]
+        for r in bad:
+            lines.append(f"- n = {r['n']}, W/W_touch = {_fmt(r['w'])}, L/L0 = {_fmt(r['l'])}, "
+                         f"R0/L0 = {_fmt(r['r'])}: " + " ".join(
+                             f"**{c}**: {m[:300]}" for c, m in r["fail"].items() if m)
+                         + (f" {r['error'][:300]}" if r["error"] else ""))
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a subset (under two minutes)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "stability.md"))
     ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    ap.add_argument("--parts", default="pairs,load,bundles,refusals,frames",
+                    help="comma-separated: pairs, load, bundles, refusals, frames (default all)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    rows, turns, n = sweep(quick=args.quick, workers=args.workers)
-    hard = hard_frames()
+    parts = set(args.parts.split(","))
+    rows, turns, n = sweep(quick=args.quick, workers=args.workers) if "pairs" in parts \
+        else ([], 50, 600)
+    load_rows = sweep_load(quick=args.quick, workers=args.workers) if "load" in parts else []
+    bundle_rows = sweep_bundles(quick=args.quick, workers=args.workers) \
+        if "bundles" in parts else []
+    refused = refusals() if "refusals" in parts else []
+    hard = hard_frames() if "frames" in parts else []
     text = report(rows, turns=turns, n=n, quick=args.quick,
-                  seconds=time.perf_counter() - t0, hard=hard)
+                  seconds=time.perf_counter() - t0, hard=hard, load_rows=load_rows,
+                  bundle_rows=bundle_rows, refused=refused,
+                  command="python scripts/stability.py"
+                  + "".join(f" {a}" for a in (argv if argv is not None else sys.argv[1:])
+                            if not a.startswith("--out")),
+                  date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
     Path(args.out).write_text(text)
-    bad = sum(r["error"].startswith("CRASH") or any(r["fail"].values()) for r in rows)
+    bad = sum(r["error"].startswith("CRASH") or any(r["fail"].values())
+              for r in list(rows) + list(load_rows) + list(bundle_rows))
     silent = sum(h["silent_wrong"] for h in hard)
-    print(f"{len(rows)} set-ups, {bad} with a failure; {len(hard)} hard-frame cases, "
+    print(f"{len(rows)} pair, {len(load_rows)} load-mode, {len(bundle_rows)} bundle set-ups, "
+          f"{bad} with a failure; {sum(not c['ok'] for c in refused)} of {len(refused)} "
+          f"refusals unclear; {len(hard)} hard-frame cases, "
           f"{silent} with a silent wrong number; wrote {args.out}")
     return 0
 

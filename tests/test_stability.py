@@ -5,6 +5,7 @@ The full sweep and its report are ``python scripts/stability.py``
 the failures the sweep found in the model are pinned as regressions.
 """
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -194,3 +195,86 @@ def test_solve_tol_bounds_the_error_of_l_B(tol, paper_pair):
 def test_solve_tol_out_of_range_is_a_model_error(tol, paper_pair):
     with pytest.raises(model.ModelError, match="tol"):
         model.solve(paper_pair, [1.0], tol=tol)
+
+
+# --- load mode and ring bundles (geomtrack.stability's load and bundle scans) --------
+# (W/D_u, R0/L0, load / mu pi R0^2): near the paper (its tension is 0.74), fat
+# filaments, slender ones under a small load
+LOAD_CORNERS = [(16.0, 1e-2, 1.0), (1.02, 0.2, 1.0), (100.0, 1e-5, 1e-3)]
+
+
+@pytest.mark.parametrize("w,r,f", LOAD_CORNERS)
+def test_load_mode_corner_passes_every_check(w, r, f):
+    row = stability.check_load_setup(w, r, f, turns=50, n=30)
+    assert not row["error"], row["error"]
+    failed = {k: v for k, v in row["fail"].items() if v}
+    assert not failed, failed
+
+
+@pytest.mark.parametrize("nf,w,l,r", [(3, 1.0 + 1e-12, 1.14, 1e-2), (6, 1.02, 3.0, 0.2)])
+def test_bundle_corner_passes_every_check(nf, w, l, r):
+    row = stability.check_bundle_setup(nf, w, l, r, turns=50, n=30)
+    assert not row["error"], row["error"]
+    failed = {k: v for k, v in row["fail"].items() if v}
+    assert not failed, failed
+
+
+def test_every_set_up_without_a_solution_is_a_model_error_naming_its_culprit():
+    rows = stability.refusals()
+    assert len(rows) >= 10
+    bad = [(c["case"], c["error"]) for c in rows if not c["ok"]]
+    assert not bad, bad
+
+
+def _fixed_force(pair, theta, L):
+    """The fixed-distance reaction at clamp distance L: an independent evaluation."""
+    p = model.FilamentPair(R0=pair.R0, L0=pair.L0, L=L, W=pair.W, mu=pair.mu)
+    return model.solve(p, [theta]).axial_force[0]
+
+
+# Regression: after many turns a fat pair's axial force falls with L far below the
+# root; the secant pointed down and, clipped to the known lower end, stopped there
+# (L = 1.02 L0 with F = -1.6 times the load, only a ModelWarning) instead of 1.87 L0.
+def test_load_mode_after_many_turns_finds_the_root_above_a_falling_force():
+    pair, load = stability.make_loaded_pair(16.0, 1e-2, 0.74)
+    th = 260.0
+    sol = model.solve(pair, [th], load=load)
+    L = sol.L[0]
+    assert abs(sol.axial_force[0] / load - 1) < 1e-9
+    # independent: the fixed-distance pair there has the load as its reaction,
+    # and the reaction brackets the load around it (a root, not a stall)
+    assert abs(_fixed_force(pair, th, L) / load - 1) < 1e-9
+    assert _fixed_force(pair, th, 0.99 * L) < load < _fixed_force(pair, th, 1.01 * L)
+    assert _fixed_force(pair, th, 1.02 * pair.L0) < 0      # where it used to stop
+
+
+# Regression: pairs and rings touching untwisted under their load (theta_c = 0): at
+# small twist the iteration stepped to distances shorter than the filaments allow,
+# where the fixed point returned forces ~1e29 times the load and torques of 1e30 N m
+# (NaN for a ring of 3).
+@pytest.mark.parametrize("nf", [2, 3])
+def test_touching_under_load_small_twist_balances_the_load(nf):
+    R0, MU = stability.R0, stability.MU
+    L0, lam0 = R0 / 1e-2, 1.14
+    b = model.FilamentBundle(n=nf, R0=R0, L0=L0, L=lam0 * L0,
+                             W=2 * R0 / (math.sin(math.pi / nf) * math.sqrt(lam0)), mu=MU)
+    load = nf * math.pi * R0 ** 2 * MU * (lam0 - lam0 ** -2)     # its own pre-stretch
+    th = np.array([1e-9, 1e-6, 1e-3])
+    sol = model.solve(b, th, load=load)
+    for k in ("torque", "axial_force", "L", "energy"):
+        assert np.all(np.isfinite(getattr(sol, k))), k
+    assert np.all(np.abs(sol.axial_force / load - 1) < 1e-9)
+    # independent: the clamps stay at the untwisted distance L to O(theta^2), and the
+    # torque is the fixed-distance bundle's there (envelope theorem)
+    np.testing.assert_allclose(sol.L, b.L, rtol=1e-6)
+    fixed = model.solve(b, th).torque
+    np.testing.assert_allclose(sol.torque, fixed, rtol=1e-5)
+
+
+def test_frozen_radius_without_a_balancing_distance_is_a_model_error():
+    # (it had wandered to L = 100 L0 with the force 2e5 times the load off)
+    R0, MU = stability.R0, stability.MU
+    pair = model.FilamentPair(R0=R0, L0=R0 / 0.2, L=1.14 * R0 / 0.2, W=2 * R0, mu=MU)
+    with pytest.raises(model.ModelError, match="radius = 'frozen'"):
+        model.solve(pair, np.linspace(0, 20, 21), load=1e-3 * stability.F_NAT,
+                    radius="frozen")
