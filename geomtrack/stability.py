@@ -105,7 +105,10 @@ def jumps(pair, theta, sol, radius, *, factor=20.0, levels=4, load=None):
 
     ``pair`` may be a FilamentBundle; ``load`` (N) bisects the intervals under that
     prescribed axial force. Returns a list of (quantity, theta_lo, theta_hi, size)
-    for the persisting ones.
+    for the persisting ones. Under a load l_B may also jump where the clamp stops
+    being held at contact (l_B = 0 there by definition, the helix's value after;
+    energy and torque stay continuous): an interval whose ends differ in ``held``
+    is no jump of l_B.
     """
     thc = sol.theta_c
     found = []
@@ -132,6 +135,9 @@ def jumps(pair, theta, sol, radius, *, factor=20.0, levels=4, load=None):
             a, b = theta[i], theta[i + 1]
             if name in ("torque", "l_B") and near(a, b):
                 continue
+            held = getattr(sol, "held", None)
+            if name == "l_B" and held is not None and held[i] != held[i + 1]:
+                continue
             size0 = d[i]
             persist = True
             for _ in range(levels):
@@ -148,6 +154,11 @@ def jumps(pair, theta, sol, radius, *, factor=20.0, levels=4, load=None):
                 if name in ("torque", "l_B") and near(a, b):
                     persist = False
                     break
+                if name == "l_B" and load is not None:
+                    h = model.solve(pair, np.array([a, b]), radius=radius, load=load).held
+                    if h[0] != h[1]:
+                        persist = False
+                        break
                 if dv < 0.3 * size0:   # a smooth change halves; a jump stays
                     persist = False
                     break
@@ -373,7 +384,11 @@ def _curve(row, theta, sols, system, fields, load=None):
         E, M = s.energy, s.torque
         scale = np.max(np.abs(E))
         dE = np.diff(E)
-        dec = np.flatnonzero(dE < -64 * EPS * np.maximum(np.abs(E[1:]), scale * 1e-3))
+        # rounding of E itself (64 eps |E|) is not a decrease; under a load E holds
+        # load * (L_u - L), whose rounding is eps load L per operation
+        floor = 64 * EPS * load * np.max(np.abs(s.L)) if load is not None else 0.0
+        dec = np.flatnonzero(dE < -(64 * EPS * np.maximum(np.abs(E[1:]), scale * 1e-3)
+                                    + floor))
         if dec.size:
             i = dec[0]
             row["fail"]["energy_monotone"] += (
