@@ -204,6 +204,19 @@ does:
    contraction check refused it). Those set-ups are listed as refused below: a
    clear error, not a result.
 
+Not fixed (the run below lists each): loads of 1e-9 to 1e-3 mu pi R0^2 on
+touching, fat (R0/L0 = 0.2) or far-apart filaments, where the iteration does not
+balance the load to 1e-3 at some angle, are now refused with a ModelError (25 of
+the 75 set-ups in the consistent radius, every one at such a load); misses between
+1e-9 (plus rounding) and 1e-3 of the load remain a ModelWarning (force_balance);
+at 1e3 mu pi R0^2 on slender filaments (L0 = 127 m, L_u = 63.5 km) the potential
+holds load * L ~ 5e8 J against elastic energies of 1e-9 J, so E and the held
+stretch's torque are at rounding (a falling E, a torque of -1.2e-8 N m at theta_c);
+and small l_B jumps (1e-5) of touching fat pairs near 1e-4 rad are not explained.
+For rings, the bundles' load mode misses the load by up to 4e-5 relative (behind a
+ModelWarning) for fat filaments, and the contact torque jump of nearly touching fat
+rings (n = 4 to 6) lands 1e-9 outside the 1e-8 window the check excuses.
+
 The `force_balance` tolerance is 1e-9 of the load plus the force that rounding L to
 8 ulps costs at the filaments' stiffness 2 pi R0^2 mu (1 + 2/lambda^3)/L0: at a load
 of 1e-9 mu pi R0^2 that term is about 1e-6 of the load, and no double-precision L
@@ -456,12 +469,13 @@ def _load_section(rows):
              "### Found and done", "", LOAD_HISTORY, "### This run", ""]
     lines += _summary(rows, LOAD_CHECKS)
     lines += ["", "| W/D_u | R0/L0 | F/(mu pi R0^2) | theta_c (rad) | L/L0 min, max | "
-              "worst F/load - 1 | frozen | failed | s |", "|---|---|---|---|---|---|---|---|---|"]
+              "worst F - load over its tolerance | refused (ModelError) | failed | s |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         failed = ", ".join(c for c, m in r["fail"].items() if m) or (
             "error" if r["error"] else "-")
         lo, hi = r["L_range"]
-        fz = "refused" if "frozen" in r["refused"] else "ok"
+        fz = ", ".join(r["refused"]) or "-"
         lines.append(f"| {_fmt(r['w'])} | {_fmt(r['r'])} | {_fmt(r['f'])} | "
                      f"{_tc(r)} | "
                      f"{_g(lo)}, {_g(hi)} | {_g(r['miss'])} | {fz} | {failed} | "
@@ -492,10 +506,11 @@ def _bundle_section(rows):
              "theta_c; both radius modes at fixed distance (the pair's checks, and the "
              "helices' radius R/sin(pi/n)), and the consistent radius under the bundle's "
              "own pre-stretch tension n pi R0^2 mu (lambda0 - lambda0^-2) (`load_mode`: "
-             "finite, force balance to 1e-9, torque >= 0, L(0) = L).", ""]
+             "finite, force balance to 1e-9 plus the rounding of L, torque >= 0, "
+             "L(0) = L).", ""]
     lines += _summary(rows, BUNDLE_CHECKS)
     lines += ["", "| n | W/W_touch | L/L0 | R0/L0 | theta_c (rad) | radius modes: dE / max E "
-              "(extra stretch) | load mode: worst F/load - 1 | failed | s |",
+              "(extra stretch) | load mode: worst F - load over its tolerance | failed | s |",
               "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         failed = ", ".join(c for c, m in r["fail"].items() if m) or (
