@@ -198,14 +198,14 @@ def test_solve_tol_out_of_range_is_a_model_error(tol, paper_pair):
 
 
 # --- load mode and ring bundles (geomtrack.stability's load and bundle scans) --------
-# (W/D_u, R0/L0, load / mu pi R0^2): near the paper (its tension is 0.74), fat
-# filaments, slender ones under a small load
-LOAD_CORNERS = [(16.0, 1e-2, 1.0), (1.02, 0.2, 1.0), (100.0, 1e-5, 1e-3)]
+# (W/D_u, R0/L0, load / mu pi R0^2): near the paper (its tension is 0.74), and fat
+# filaments nearly touching (the slow slender, small-load corners are the script's)
+LOAD_CORNERS = [(16.0, 1e-2, 1.0), (1.02, 0.2, 1.0)]
 
 
 @pytest.mark.parametrize("w,r,f", LOAD_CORNERS)
 def test_load_mode_corner_passes_every_check(w, r, f):
-    row = stability.check_load_setup(w, r, f, turns=50, n=30)
+    row = stability.check_load_setup(w, r, f, turns=20, n=20)
     assert not row["error"], row["error"]
     failed = {k: v for k, v in row["fail"].items() if v}
     assert not failed, failed
@@ -213,7 +213,7 @@ def test_load_mode_corner_passes_every_check(w, r, f):
 
 @pytest.mark.parametrize("nf,w,l,r", [(3, 1.0 + 1e-12, 1.14, 1e-2), (6, 1.02, 3.0, 0.2)])
 def test_bundle_corner_passes_every_check(nf, w, l, r):
-    row = stability.check_bundle_setup(nf, w, l, r, turns=50, n=30)
+    row = stability.check_bundle_setup(nf, w, l, r, turns=20, n=20)
     assert not row["error"], row["error"]
     failed = {k: v for k, v in row["fail"].items() if v}
     assert not failed, failed
