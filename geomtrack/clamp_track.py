@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .frames import to_grey
 from .view import _face_row
 
 __all__ = ["ClampTrack", "track_sliding_clamp", "BACKGROUND_SHARE"]
@@ -154,11 +155,12 @@ def track_sliding_clamp(frames, view, scene, angles_deg):
     window = max(2.5 * view.diameter_px, 12.0)
     rows = np.full(n, np.nan)
     guess = float(view.zL_row_px)
+    # the grey the frames are measured in (a colour sequence's channel, if the
+    # view chose one)
+    channel = getattr(view, "channel", "luma")
     for k in range(n):
-        image = grey(k) if grey is not None else np.asarray(frames[k])
-        gray = np.asarray(image, dtype=np.float64)
-        if gray.ndim == 3:
-            gray = gray @ np.array([0.299, 0.587, 0.114])[: gray.shape[2]]
+        image = grey(k, channel=channel) if grey is not None else np.asarray(frames[k])
+        gray = np.asarray(to_grey(image, channel=channel), dtype=np.float64)
         # twice: columns clear above the last face, the face; then columns clear
         # above this face (a filament just above it would move the crossing)
         row = guess
