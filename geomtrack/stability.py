@@ -254,29 +254,7 @@ def _check(row, w, l, r, *, turns, n, samples):
             for q, a, b, size in jumps(pair, theta, s, m):
                 row["fail"]["continuity"] += (f"{m}: {q} jumps by {size:.3g} in "
                                               f"[{a:.9g}, {b:.9g}] rad; ")
-        # radius modes: identical where both are straight, close after contact
-        c, f = sols["consistent"], sols["frozen"]
-        straight = ~c.contact & ~f.contact
-        if np.any(straight):
-            dd = np.max(np.abs(c.energy[straight] - f.energy[straight])
-                        / np.maximum(np.abs(c.energy[straight]), 1e-300))
-            if dd > 1e-12:
-                row["fail"]["radius_modes"] += f"differ by {dd:.3g} before contact; "
-        both = c.contact | f.contact
-        if np.any(both) and np.max(c.energy) > 0:
-            # relative to the curve's scale: E itself starts from 0 at contact
-            rel = np.max(np.abs(f.energy[both] - c.energy[both])) / np.max(c.energy)
-            extra = np.max(c.stretch / pair.lambda0 - 1)
-            row["radius_diff"] = float(rel)
-            row["extra_stretch"] = float(extra)
-            # The modes differ only through R = R0/sqrt(lambda) against
-            # R0/sqrt(lambda0): they must converge as the twist-induced stretch
-            # vanishes. Past 10 % extra stretch they describe different physics (the
-            # frozen radius is outside its validity), which is reported, not failed.
-            if extra < 0.1 and not rel <= 5 * extra + 1e-10:
-                row["fail"]["radius_modes"] += (
-                    f"energies differ by {rel:.3g} of max E after contact, "
-                    f"more than 5 (lambda/lambda0 - 1) = {5 * extra:.3g}; ")
+        _radius_modes(row, sols, pair.lambda0)
         if samples:
             wt, wm = round_trip(pair, sol, samples=samples)
             row["trip_theta"], row["trip_M"] = wt, wm
@@ -371,6 +349,32 @@ def _grid(tcs, turns, n):
             pts.append(np.geomspace(1e-12, 1e-2, 20))
     th = np.unique(np.concatenate(pts))
     return th[(th >= 0) & (th <= turns * TURN)]
+
+
+def _radius_modes(row, sols, lambda0):
+    """The ``radius_modes`` check of one set-up's two solutions, into ``row``:
+    identical where both are straight, close after contact."""
+    c, f = sols["consistent"], sols["frozen"]
+    straight = ~c.contact & ~f.contact
+    if np.any(straight):
+        dd = np.max(np.abs(c.energy[straight] - f.energy[straight])
+                    / np.maximum(np.abs(c.energy[straight]), 1e-300))
+        if dd > 1e-12:
+            row["fail"]["radius_modes"] += f"differ by {dd:.3g} before contact; "
+    both = c.contact | f.contact
+    if np.any(both) and np.max(c.energy) > 0:
+        # relative to the curve's scale: E itself starts from 0 at contact
+        rel = np.max(np.abs(f.energy[both] - c.energy[both])) / np.max(c.energy)
+        extra = np.max(c.stretch / lambda0 - 1)
+        row["radius_diff"], row["extra_stretch"] = float(rel), float(extra)
+        # The modes differ only through R = R0/sqrt(lambda) against
+        # R0/sqrt(lambda0): they must converge as the twist-induced stretch
+        # vanishes. Past 10 % extra stretch they describe different physics (the
+        # frozen radius is outside its validity), which is reported, not failed.
+        if extra < 0.1 and not rel <= 5 * extra + 1e-10:
+            row["fail"]["radius_modes"] += (
+                f"energies differ by {rel:.3g} of max E after contact, "
+                f"more than 5 (lambda/lambda0 - 1) = {5 * extra:.3g}; ")
 
 
 def _curve(row, theta, sols, system, fields, load=None):
@@ -522,22 +526,7 @@ def check_bundle_setup(nf, w, l, r, *, turns, n):
             dr = np.max(np.abs(s.helix_radius - want) / np.maximum(want, R0 * 1e-300))
             if not dr <= 1e-12:
                 row["fail"]["helix_radius"] += f"{m}: off R/sin(pi/n) by {dr:.3g}; "
-        c, f = sols["consistent"], sols["frozen"]
-        straight = ~c.contact & ~f.contact
-        if np.any(straight):
-            dd = np.max(np.abs(c.energy[straight] - f.energy[straight])
-                        / np.maximum(np.abs(c.energy[straight]), 1e-300))
-            if dd > 1e-12:
-                row["fail"]["radius_modes"] += f"differ by {dd:.3g} before contact; "
-        both = c.contact | f.contact
-        if np.any(both) and np.max(c.energy) > 0:
-            rel = np.max(np.abs(f.energy[both] - c.energy[both])) / np.max(c.energy)
-            extra = np.max(c.stretch / b.lambda0 - 1)
-            row["radius_diff"], row["extra_stretch"] = float(rel), float(extra)
-            if extra < 0.1 and not rel <= 5 * extra + 1e-10:
-                row["fail"]["radius_modes"] += (
-                    f"energies differ by {rel:.3g} of max E after contact, "
-                    f"more than 5 (lambda/lambda0 - 1) = {5 * extra:.3g}; ")
+        _radius_modes(row, sols, b.lambda0)
         lam0 = b.lambda0
         load = nf * math.pi * R0 ** 2 * MU * (lam0 - lam0 ** -2)
         if load > 0:

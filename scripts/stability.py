@@ -429,8 +429,7 @@ def report(rows, *, turns, n, quick, seconds, hard=(), load_rows=(), bundle_rows
               "(extra stretch) | round trip theta / M (x tol) | float32 | failed | s |",
               "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        failed = ", ".join(c for c, m in r["fail"].items() if m) or (
-            "error" if r["error"] else "-")
+        failed = _failed(r)
         tc = "" if not np.isfinite(r["theta_c"]) else f"{r['theta_c']:.6g}"
         f32 = "refused" if r.get("f32_error") else _g(r["f32_diff"])
         lines.append(f"| {_fmt(r['w'])} | {_fmt(r['l'])} | {_fmt(r['r'])} | {tc} | "
@@ -472,22 +471,15 @@ def _load_section(rows):
               "worst F - load over its tolerance | refused (ModelError) | failed | s |",
               "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        failed = ", ".join(c for c, m in r["fail"].items() if m) or (
-            "error" if r["error"] else "-")
+        failed = _failed(r)
         lo, hi = r["L_range"]
         fz = ", ".join(r["refused"]) or "-"
         lines.append(f"| {_fmt(r['w'])} | {_fmt(r['r'])} | {_fmt(r['f'])} | "
                      f"{_tc(r)} | "
                      f"{_g(lo)}, {_g(hi)} | {_g(r['miss'])} | {fz} | {failed} | "
                      f"{r['seconds']:.1f} |")
-    bad = [r for r in rows if any(r["fail"].values()) or r["error"]]
-    if bad:
-        lines += ["", "Failures:", ""]
-        for r in bad:
-            lines.append(f"- W/D_u = {_fmt(r['w'])}, R0/L0 = {_fmt(r['r'])}, F = "
-                         f"{_fmt(r['f'])} mu pi R0^2: " + " ".join(
-                             f"**{c}**: {m[:300]}" for c, m in r["fail"].items() if m)
-                         + (f" {r['error'][:300]}" if r["error"] else ""))
+    lines += _failures(rows, lambda r: f"W/D_u = {_fmt(r['w'])}, R0/L0 = {_fmt(r['r'])}, "
+                                      f"F = {_fmt(r['f'])} mu pi R0^2")
     ref = [(r, m, e) for r in rows for m, e in r["refused"].items()]
     if ref:
         lines += ["", "Radius modes refused (ModelError):", ""]
@@ -495,6 +487,21 @@ def _load_section(rows):
             lines.append(f"- W/D_u = {_fmt(r['w'])}, R0/L0 = {_fmt(r['r'])}, F = "
                          f"{_fmt(r['f'])} mu pi R0^2, {m}: {e[:200]}")
     return lines
+
+
+def _failed(r):
+    """The table cell naming a set-up's failed checks."""
+    return ", ".join(c for c, m in r["fail"].items() if m) or ("error" if r["error"] else "-")
+
+
+def _failures(rows, where):
+    """The "Failures:" list of the rows that failed, each named by ``where(row)``."""
+    bad = [r for r in rows if any(r["fail"].values()) or r["error"]]
+    if not bad:
+        return []
+    return ["", "Failures:", ""] + [
+        f"- {where(r)}: " + " ".join(f"**{c}**: {m[:300]}" for c, m in r["fail"].items() if m)
+        + (f" {r['error'][:300]}" if r["error"] else "") for r in bad]
 
 
 def _bundle_section(rows):
@@ -513,20 +520,13 @@ def _bundle_section(rows):
               "(extra stretch) | load mode: worst F - load over its tolerance | failed | s |",
               "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        failed = ", ".join(c for c, m in r["fail"].items() if m) or (
-            "error" if r["error"] else "-")
+        failed = _failed(r)
         tc = "" if not np.isfinite(r["theta_c"]) else f"{r['theta_c']:.6g}"
         lines.append(f"| {r['n']} | {_fmt(r['w'])} | {_fmt(r['l'])} | {_fmt(r['r'])} | {tc} | "
                      f"{_g(r['radius_diff'])} ({_g(r['extra_stretch'])}) | {_g(r['miss'])} | "
                      f"{failed} | {r['seconds']:.1f} |")
-    bad = [r for r in rows if any(r["fail"].values()) or r["error"]]
-    if bad:
-        lines += ["", "Failures:", ""]
-        for r in bad:
-            lines.append(f"- n = {r['n']}, W/W_touch = {_fmt(r['w'])}, L/L0 = {_fmt(r['l'])}, "
-                         f"R0/L0 = {_fmt(r['r'])}: " + " ".join(
-                             f"**{c}**: {m[:300]}" for c, m in r["fail"].items() if m)
-                         + (f" {r['error'][:300]}" if r["error"] else ""))
+    lines += _failures(rows, lambda r: f"n = {r['n']}, W/W_touch = {_fmt(r['w'])}, "
+                                      f"L/L0 = {_fmt(r['l'])}, R0/L0 = {_fmt(r['r'])}")
     return lines
 
 
