@@ -79,7 +79,7 @@ def _measure_load_stack(scene, frames, *, options):
     """Load mode: each frame at its own tracked clamp distance, as ``geomtrack
     measure`` does it (the sliding clamp is tracked over the sequence first)."""
     import geomtrack
-    from geomtrack.view import View
+    from geomtrack.annotate import view_from_result
 
     n = len(frames)
     with warnings.catch_warnings(record=True) as caught:
@@ -92,7 +92,7 @@ def _measure_load_stack(scene, frames, *, options):
                                                      "R_err_mm", "pitch_mm", "z_top_mm",
                                                      "z_bottom_mm", "status")}
     cols["theta_deg"] = np.asarray(res.theta_deg)
-    view = View(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in res.view.items()})
+    view = view_from_result(res)
     return cols, view, dt, [str(w.message) for w in caught]
 
 
