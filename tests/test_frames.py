@@ -503,3 +503,16 @@ def test_a_motion_jpeg_frame_cut_short_is_unreadable_and_the_others_are_read(tmp
         src[3]
     with pytest.raises(FrameError, match=r"frame 4"):
         src[4]
+
+
+def test_to_grey_takes_one_channel_or_names_the_bad_one():
+    from geomtrack.frames import FrameError, to_grey
+    rgb = np.zeros((4, 5, 3), np.uint8)
+    rgb[..., 0], rgb[..., 1], rgb[..., 2] = 10, 20, 30
+    for ch, v in (("red", 10), ("green", 20), ("blue", 30)):
+        assert np.all(to_grey(rgb, channel=ch) == v)
+        assert np.all(to_grey(rgb[..., ::-1], order="BGR", channel=ch) == v)
+    grey = rgb[..., 0]
+    assert to_grey(grey, channel="blue") is grey          # a grey frame is itself
+    with pytest.raises(FrameError, match="channel = 'purple'"):
+        to_grey(rgb, channel="purple")

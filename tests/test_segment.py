@@ -227,3 +227,26 @@ def test_a_band_split_by_a_highlight_is_merged_but_two_filaments_side_by_side_ar
     # the merged band has the filament's own edges; the two filaments stay two
     np.testing.assert_allclose([runs.left[0], runs.right[0]], [39.5, 55.5], atol=0.05)
     np.testing.assert_allclose([runs.left[1], runs.right[2]], [99.5, 133.5], atol=0.05)
+
+
+def test_limb_blur_leaves_out_a_side_that_no_limb_explains(monkeypatch):
+    # One side's fits prefer a blur of 1.3 px; the other side's residual keeps
+    # falling to the grid's end (a shadow joined to it, fitted as ever wider
+    # limbs) and falls by more: jointly it would choose 4 px; the rule keeps the
+    # side that a limb explains. With both sides at 1.3 the joint estimate stays.
+    from geomtrack import segment as seg
+
+    def fake(shadow):
+        def limb_edges(n, row, left, right, *, sigma_px, **kw):
+            k = len(row)
+            good = np.full(k, 1e-4 * (1 + np.log(sigma_px / 1.3) ** 2))
+            bad = np.full(k, 1e-2 / sigma_px ** 4) if shadow else good
+            return left, right, good, bad
+        return limb_edges
+
+    rows = np.arange(20)
+    edges = np.zeros(20), np.full(20, 10.0)
+    monkeypatch.setattr(seg, "limb_edges", fake(True))
+    assert seg.limb_blur(None, rows, *edges) == pytest.approx(1.3, rel=0.02)
+    monkeypatch.setattr(seg, "limb_edges", fake(False))
+    assert seg.limb_blur(None, rows, *edges) == pytest.approx(1.3, rel=0.02)
