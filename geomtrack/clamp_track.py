@@ -29,7 +29,8 @@ import numpy as np
 from .frames import to_grey
 from .view import _face_row
 
-__all__ = ["ClampTrack", "track_sliding_clamp", "BACKGROUND_SHARE"]
+__all__ = ["ClampTrack", "track_sliding_clamp", "face_row_in", "clamp_track_from_rows",
+           "BACKGROUND_SHARE"]
 
 #: A column is background above the face when its mean there is within this share of
 #: the clamp-to-background step from the background's level.
@@ -144,40 +145,78 @@ def track_sliding_clamp(frames, view, scene, angles_deg):
     the blocks' front edges, magnified: L_mm then holds that bias (the contraction,
     a difference of rows of the same block, much less).
     """
-    from .errors import GeomtrackError
-
     angles = np.asarray(angles_deg, dtype=float)
-    n = angles.size
     grey = getattr(frames, "grey", None)
-    t = math.radians(view.axis_tilt_deg)
-    x0, z0 = view.axis_origin
-    col_at = lambda r: x0 + (r - z0) * math.tan(t)  # noqa: E731 - the axis' column
-    window = max(2.5 * view.diameter_px, 12.0)
-    rows = np.full(n, np.nan)
-    guess = float(view.zL_row_px)
     # the grey the frames are measured in (a colour sequence's channel, if the
     # view chose one)
     channel = getattr(view, "channel", "luma")
-    for k in range(n):
+    rows = np.full(angles.size, np.nan)
+    guess = float(view.zL_row_px)
+    for k in range(angles.size):
         image = grey(k, channel=channel) if grey is not None else np.asarray(frames[k])
-        gray = np.asarray(to_grey(image, channel=channel), dtype=np.float64)
-        # twice: columns clear above the last face, the face; then columns clear
-        # above this face (a filament just above it would move the crossing)
-        row = guess
-        for gap in (_GAP_PX + window / 3, _GAP_PX):
-            col = col_at(row)
-            strips = _strips(gray, view, scene, col, row, window, gap)
-            if strips is None:
-                row = math.nan
-                break
-            try:
-                row = _face_row(gray, col, row, strips, window, view.polarity)
-            except GeomtrackError:
-                row = math.nan
-                break
-        if math.isfinite(row):
-            rows[k] = guess = row
-    L = (rows - view.z0_row_px) / math.cos(t) / view.px_per_mm
+        rows[k] = face_row_in(image, view, scene, guess)
+        if math.isfinite(rows[k]):
+            guess = rows[k]
+    return clamp_track_from_rows(rows, view, scene, angles)
+
+
+def face_row_in(image, view, scene, guess):
+    """The sliding clamp's face row in one frame, searched about ``guess``.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, 3) ndarray
+        The frame (colour is taken in ``view.channel``).
+    view : geomtrack.view.View
+    scene : geomtrack.scene.Scene
+    guess : float
+        Image row of the last face found, px.
+
+    Returns
+    -------
+    row : float
+        Sub-pixel image row where the axis meets the face, px; NaN where no face is
+        found (no step, the image border).
+    """
+    from .errors import GeomtrackError
+
+    gray = np.asarray(to_grey(image, channel=getattr(view, "channel", "luma")),
+                      dtype=np.float64)
+    t = math.radians(view.axis_tilt_deg)
+    x0, z0 = view.axis_origin
+    window = max(2.5 * view.diameter_px, 12.0)
+    # twice: columns clear above the last face, the face; then columns clear
+    # above this face (a filament just above it would move the crossing)
+    row = float(guess)
+    for gap in (_GAP_PX + window / 3, _GAP_PX):
+        col = x0 + (row - z0) * math.tan(t)          # the axis' column
+        strips = _strips(gray, view, scene, col, row, window, gap)
+        if strips is None:
+            return math.nan
+        try:
+            row = _face_row(gray, col, row, strips, window, view.polarity)
+        except GeomtrackError:
+            return math.nan
+    return row
+
+
+def clamp_track_from_rows(rows, view, scene, angles_deg):
+    """The :class:`ClampTrack` of the face rows found frame by frame.
+
+    Parameters
+    ----------
+    rows : (N,) array_like of float
+        :func:`face_row_in` of every frame, px (NaN where not found).
+    view, scene, angles_deg
+        As for :func:`track_sliding_clamp`.
+
+    Returns
+    -------
+    ClampTrack
+    """
+    rows = np.asarray(rows, dtype=float)
+    angles = np.asarray(angles_deg, dtype=float)
+    L = (rows - view.z0_row_px) / math.cos(math.radians(view.axis_tilt_deg)) / view.px_per_mm
     zero = (angles == 0) & np.isfinite(L)
     if zero.any():
         ref, how = float(np.mean(L[zero])), (f"measured: the mean clamp distance of the "
