@@ -264,7 +264,7 @@ def _rows_serial(source, angles, view, scene, options, measure_frame, bar, first
             if reason is not None:
                 row = failed_row(reason)
             else:
-                v_i, s_i = (view, scene) if per_frame is None else per_frame(i)
+                v_i, s_i = (view, scene) if per_frame is None else per_frame(i, image)
                 row = (failed_row(s_i) if v_i is None
                        else _measure_one(measure_frame, image, v_i, s_i, float(theta), options))
             del image
@@ -580,8 +580,8 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     workers = resolve_workers(requested, n_frames=n,
                               frame_pixels=int(np.prod(source.shape[:2])))
     if scene.clamps.load_N is not None:
-        # each frame is measured at its own tracked clamp distance, known only
-        # once the track has run over the sequence: in this process
+        # each frame is measured at its own tracked clamp distance, found near
+        # the previous frame's: in this process, in order
         workers = 1
 
     from tqdm.auto import tqdm
@@ -605,17 +605,15 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         view_warnings = [str(w.message) for w in caught]
         for w in caught:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-        # load mode: the sliding clamp moves; its face is tracked frame by frame
-        # first, and every frame is measured at its own clamp distance
-        if scene.clamps.load_N is not None:
-            bar.set_postfix_str("tracking the sliding clamp")
-        clamp = _sliding_clamp(source, view, scene, angles)
+        # load mode: the sliding clamp moves; its face is tracked frame by frame,
+        # and every frame is measured at its own clamp distance
+        clamp = None if scene.clamps.load_N is None else _SlidingClamp(view, scene, n)
         bar.set_postfix_str("")
         stats = {}
         if pool is None:
             rows = _rows_serial(source, angles, view, scene, options,
                                 pipeline.measure_frame, bar, first,
-                                per_frame=None if clamp is None else clamp[3])
+                                per_frame=None if clamp is None else clamp.at)
         else:
             rows = _rows_parallel(pool, source, angles, view, scene, options,
                                   pipeline.measure_frame, bar, stats)
@@ -680,6 +678,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                             "frame showed no pair), native dtype"),
     }
     if clamp is not None:       # (a fixed-distance provenance is as it was)
+        clamp = clamp.result(angles)
         provenance["sliding_clamp"] = clamp[2]
     return MeasureResult(
         frame=np.arange(n), theta_deg=angles, contact=contact, **cols,
@@ -691,45 +690,59 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         **({} if clamp is None else {"L_mm": clamp[0], "contraction_mm": clamp[1]}))
 
 
-def _sliding_clamp(source, view, scene, angles):
-    """Load mode: (L_mm, contraction_mm, provenance) of the sliding clamp's face
-    tracked in every frame (:mod:`geomtrack.clamp_track`); None at fixed distance.
+class _SlidingClamp:
+    """Load mode: the sliding clamp's face tracked frame by frame as the frames are
+    measured (:mod:`geomtrack.clamp_track`), each frame then measured at its own
+    clamp distance; :meth:`result` gives (L_mm, contraction_mm, provenance).
 
-    Without visible clamps (or a view that says nothing of them) there is no face to
-    track: both columns are NaN and the provenance says why.
+    Without visible clamps there is no face to track: every frame is measured at
+    the untwisted distance, both columns are NaN and the provenance says why.
     """
-    if getattr(scene.clamps, "load_N", None) is None:
-        return None
-    n = len(angles)
-    if not getattr(view, "clamps_visible", False):
-        nan = np.full(n, np.nan)
-        return nan, nan.copy(), {"tracked": False, "reason": "the clamps are not visible: "
-                                 "the sliding clamp's face cannot be tracked; every frame "
-                                 "measured at the untwisted clamp distance"}, \
-            lambda i: (view, scene)
-    from .clamp_track import track_sliding_clamp
 
-    tr = track_sliding_clamp(source, view, scene, angles)
+    def __init__(self, view, scene, n):
+        self.view, self.scene = view, scene
+        self.tracked = bool(getattr(view, "clamps_visible", False))
+        self.rows = np.full(n, np.nan)
+        self.guess = float(view.zL_row_px)
 
-    def per_frame(i):
-        # the frame as a fixed-distance scene at its tracked distance, and the
-        # view with the sliding face where the track found it
-        if not (np.isfinite(tr.face_row_px[i]) and np.isfinite(tr.L_mm[i])):
+    def at(self, i, image):
+        """(view, scene) to measure frame ``i`` with, or (None, the reason)."""
+        if not self.tracked:
+            return self.view, self.scene
+        from .clamp_track import face_row_in
+
+        row = face_row_in(image, self.view, self.scene, self.guess)
+        if not math.isfinite(row):
             return None, "the sliding clamp's face was not found"
-        held = dataclasses.replace(scene.clamps, distance_mm=float(tr.L_mm[i]), load_N=None,
+        self.rows[i] = self.guess = row
+        t = math.radians(self.view.axis_tilt_deg)
+        L = (row - self.view.z0_row_px) / math.cos(t) / self.view.px_per_mm
+        # the frame as a pair held at its tracked distance, the view's sliding
+        # face where it was found
+        held = dataclasses.replace(self.scene.clamps, distance_mm=float(L), load_N=None,
                                    distance_from_load=None)
         try:
-            return (dataclasses.replace(view, zL_row_px=float(tr.face_row_px[i])),
-                    dataclasses.replace(scene, clamps=held))
+            return (dataclasses.replace(self.view, zL_row_px=float(row)),
+                    dataclasses.replace(self.scene, clamps=held))
         except GeomtrackError as exc:
-            return None, f"the tracked clamp distance {tr.L_mm[i]:.3f} mm: {exc}"
+            return None, f"the tracked clamp distance {L:.3f} mm: {exc}"
 
-    return tr.L_mm, tr.contraction_mm, {
-        "tracked": True, "L_ref_mm": tr.L_ref_mm, "reference": tr.reference,
-        "n_found": int(np.isfinite(tr.L_mm).sum()),
-        "how": "the sliding clamp's face near the previous frame's, with the view's "
-               "face model (geomtrack.clamp_track); L from the fixed clamp's face; each "
-               "frame measured at its tracked clamp distance"}, per_frame
+    def result(self, angles):
+        if not self.tracked:
+            nan = np.full(len(angles), np.nan)
+            return nan, nan.copy(), {
+                "tracked": False, "reason": "the clamps are not visible: the sliding "
+                "clamp's face cannot be tracked; every frame measured at the untwisted "
+                "clamp distance"}
+        from .clamp_track import clamp_track_from_rows
+
+        tr = clamp_track_from_rows(self.rows, self.view, self.scene, angles)
+        return tr.L_mm, tr.contraction_mm, {
+            "tracked": True, "L_ref_mm": tr.L_ref_mm, "reference": tr.reference,
+            "n_found": int(np.isfinite(tr.L_mm).sum()),
+            "how": "the sliding clamp's face near the previous frame's, with the view's "
+                   "face model (geomtrack.clamp_track); L from the fixed clamp's face; "
+                   "each frame measured at its tracked clamp distance"}
 
 
 def _view_dict(view):
