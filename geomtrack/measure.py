@@ -96,7 +96,8 @@ OUT_OF_VIEW = "helix end out of view"
 #: starts inside the helix.
 TOP_BLOCK_SLACK_MM = 2.0
 #: A cropped view's fixed clamp plane located from the top bands (where their
-#: half separation reaches W/2) is used when its variance is below this (mm^2).
+#: half separation reaches W/2) places the ends, and mirrors an unfitted bottom
+#: end about L/2, when its variance is below this (mm^2).
 CROP_ORIGIN_VAR_MM2 = 0.01
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
@@ -805,12 +806,16 @@ def _top_bands(fr, view):
 @dataclass(frozen=True)
 class _Ends:
     """The helix ends (:func:`_helix_ends`): the junction fits, the crop's origin
-    ``shift`` (mm), whether L_B leans on the symmetry about L/2, whether bottom
-    bands were fitted, the two ends with their variances ``(z_t, v_t, z_b, v_b)``
-    and the combined ``(z_top, z_bottom, L_B, L_B variance)``."""
+    ``shift`` (mm), whether L_B leans on the symmetry about L/2, the variance of
+    the fixed clamp plane ``(z, variance)`` (frame coordinates, mm) about whose
+    L/2 an unfitted bottom end is mirrored in a cropped view (None where not),
+    whether bottom bands were fitted, the two ends with their
+    variances ``(z_t, v_t, z_b, v_b)`` and the combined ``(z_top, z_bottom, L_B,
+    L_B variance)``."""
     jn: _Junctions
     shift: float
     symmetric: bool
+    mirror: tuple | None
     bottom_seen: bool
     ends: tuple
     combined: tuple
@@ -829,11 +834,14 @@ def _helix_ends(fr, view, opt, tb):
     # L_B is z_b - z_t, both ends seen: the symmetry about L/2 would lean on an
     # extrapolation over the whole unseen half of the pair, whose error (a slope
     # fitted over a few mm, carried 80 mm) its variance does not hold.
-    shift, symmetric = 0.0, opt.symmetric and not crop
+    shift, symmetric, mirror = 0.0, opt.symmetric and not crop, None
     if crop:
         z0_fit, v0_fit = _line_root(tb.fit_t, 0.5 * W, tb.s_sys_var)
         if np.isfinite(z0_fit) and v0_fit < CROP_ORIGIN_VAR_MM2:
             shift = z0_fit
+            # an imprecise plane is a slope of a few mm carried over the unseen
+            # half: its delta-method variance does not hold, so it mirrors nothing
+            mirror = (z0_fit, v0_fit) if opt.symmetric else None
     # each end's share of the grid's systematic (independent ends), which scales
     # with the spacing of the analysed rows
     end_sys_var = (LB_SYSTEMATIC_PX * fr.ds * fr.rs / fr.ppm) ** 2 / 2
@@ -858,10 +866,33 @@ def _helix_ends(fr, view, opt, tb):
     after = np.concatenate(blocks[1:]) if len(blocks) > 1 else np.empty(0, int)
     after = after[z[after] > L - z_top - 2 * d_mm] if after.size else after
     jn = replace(jn, z_after=z[after], s_after=s[after])
-    z_t, v_t, z_b, v_b = jn.ends(R_band, R_var)
-    combined = _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
-    return _Ends(jn=jn, shift=shift, symmetric=symmetric, bottom_seen=after.size >= 10,
-                 ends=(z_t, v_t, z_b, v_b), combined=combined)
+    ends, combined = _ends_combined(jn.ends(R_band, R_var), shift=shift, L=L,
+                                    symmetric=symmetric, mirror=mirror)
+    return _Ends(jn=jn, shift=shift, symmetric=symmetric, mirror=mirror,
+                 bottom_seen=after.size >= 10, ends=ends, combined=combined)
+
+
+def _ends_combined(ends, *, shift, L, symmetric, mirror):
+    """The two ends ``(z_t, v_t, z_b, v_b)`` (frame coordinates, mm) and their
+    combination (:func:`_combine`; coordinates from ``shift``).
+
+    A cropped view whose bottom bands were not fitted -- where the turned
+    clamp's pair plane is near the line of sight the two bottom segments
+    overlap in projection -- has its bottom end as the top end's mirror image
+    about L/2, as a full view has, with the fixed clamp plane located by the
+    top bands (``mirror``: its z and variance). L_B = L - 2 (z_t - z_0) then
+    rests on the top bands alone; z_t and z_0 are roots of one line, so the
+    error of their difference is bounded by the sum of their standard
+    deviations. A mirrored end below the frame leaves the frame out of view.
+    """
+    z_t, v_t, z_b, v_b = ends
+    if np.isfinite(z_b) or mirror is None or not (np.isfinite(z_t) and np.isfinite(v_t)):
+        return ends, _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
+    z0, v0 = mirror
+    v_h = (math.sqrt(v_t) + math.sqrt(v0)) ** 2
+    h = L / 2 - (z_t - z0)
+    z_b = z0 + L - (z_t - z0)
+    return (z_t, v_t, z_b, v_h), (z_t - shift, z_b - shift, 2 * h, 4 * v_h)
 
 
 def _helix(fr, tb, e):
@@ -880,9 +911,9 @@ def _helix(fr, tb, e):
     R_h_err = math.hypot(R_h_err, tb.R_sys)
     if not np.isfinite(R_h):
         return e, (tb.R_band, tb.R_band_err), pitch
-    z_t, v_t, z_b, v_b = e.jn.ends(R_h, R_h_err ** 2)
-    combined = _combine(z_t - e.shift, v_t, z_b - e.shift, v_b, fr.L, e.symmetric)
-    return replace(e, ends=(z_t, v_t, z_b, v_b), combined=combined), (R_h, R_h_err), pitch
+    ends, combined = _ends_combined(e.jn.ends(R_h, R_h_err ** 2), shift=e.shift, L=fr.L,
+                                    symmetric=e.symmetric, mirror=e.mirror)
+    return replace(e, ends=ends, combined=combined), (R_h, R_h_err), pitch
 
 
 def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R, pitch):

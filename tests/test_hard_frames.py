@@ -275,6 +275,25 @@ def test_a_cropped_view_measures_what_it_shows_and_says_when_an_end_is_outside()
     assert seen == {True, False}        # both cases were exercised
 
 
+def test_a_cropped_view_mirrors_a_bottom_end_whose_bands_overlap():
+    # Near theta = 270 and 450 degrees the turned clamp's pair plane is near the
+    # line of sight: the bottom straight segments overlap in projection and no
+    # bottom bands can be fitted. The ends are in view, and the top bands place
+    # the fixed clamp plane precisely: the bottom end is the top end's mirror
+    # about L/2 (as in a full view), within its stated error, not "out of view".
+    sc = small_scene(crop_z_mm=[10.0, 70.0], px_per_mm=20.0).replace(camera_px_per_mm=20.0)
+    img0, _ = synth.render_frame(sc, 0.0)
+    view = find_view(img0, sc)
+    for i, th in enumerate((270.0, 450.0)):
+        img, t = synth.render_frame(sc, th, index=i + 1)
+        assert t["top_in_view"] and t["bottom_in_view"]
+        r = measure_frame(img, view, sc, th)
+        assert "bottom_fit" not in r["stages"]          # no bottom bands were fitted
+        assert r["status"] == "ok", r["status"]
+        assert abs(r["L_B_mm"] - t["L_B_mm"]) <= min(LB_TOL_MM, 3 * r["L_B_err_mm"])
+        assert abs(r["z_bottom_mm"] - t["z_bottom_mm"]) <= LB_TOL_MM
+
+
 def test_clutter_in_the_margins_is_never_the_pair():
     # a ruler, a cable and a label beside a textured backdrop: only the pair is
     # measured, and right
