@@ -386,8 +386,13 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         # edges carry the same bias as the diameter the scale came from
         out["L_B_err_mm"] = math.hypot(out["L_B_err_mm"], scale * out["L_B_mm"])
     suspect = view.calibration.get("suspect")
-    if suspect and (out["status"] == "ok" or out["status"].startswith("suspect")):
-        out["status"] = suspect  # the view's doubt is the root cause of any other
+    if suspect and out["status"] == "ok":
+        out["status"] = suspect
+    elif suspect and out["status"].startswith("suspect"):
+        # the view's doubt comes first (it may be the cause of the frame's own);
+        # the frame's own stays, so that a frame doubted by the view alone is told
+        # from one that failed its own check too
+        out["status"] = f"{suspect}; {out['status'][len('suspect: '):]}"
     return out
 
 

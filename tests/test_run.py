@@ -190,6 +190,42 @@ def test_a_failing_frame_gets_its_reason_and_nans_and_the_run_goes_on():
     np.testing.assert_allclose(theta_in, [0, 10, 30, 50])
 
 
+DOUBT = ("suspect: the filaments look 7 % wider than their stretched diameter (edges "
+         "may not be the silhouette)")
+
+
+def doubted_find_view(image, scene, *, px_per_mm=None, options=None):
+    view = fake_find_view(image, scene, px_per_mm=px_per_mm, options=options)
+    return dataclasses.replace(view, calibration={**view.calibration, "suspect": DOUBT})
+
+
+def doubted_measure_frame(image, view, scene, theta_deg, *, options=None):
+    # as measure_frame does: the view's doubt on every frame, a frame's own after it
+    out = fake_measure_frame(image, view, scene, theta_deg, options=options)
+    if out["status"] == "ok":
+        own = "; the helix ends disagree by 2.00 mm (9 sigma)" if image.mean() == 60 else ""
+        out["status"] = DOUBT + own
+    return out
+
+
+def test_a_view_doubted_as_a_whole_gives_theta_c_from_the_frames_doubted_by_it_alone():
+    # the first frame's check doubts every frame alike (no frame is ok), which
+    # says nothing of where contact begins: theta_c comes from the frames with
+    # no doubt of their own, and its method says what they were marked
+    pipe = dataclasses.replace(FAKE, find_view=doubted_find_view,
+                               measure_frame=doubted_measure_frame)
+    levels = [5, 50, 7, 60, 3, 90]
+    res = measure_sequence(make_scene(), levels_stack(levels), pipeline=pipe, progress=False)
+    assert not res.ok.any()
+    theta_in, _ = THETA_C_INPUT[-1]
+    np.testing.assert_allclose(theta_in, [0, 10, 20, 40, 50])   # not 30: its own doubt
+    assert res.theta_c_deg == 40.0
+    assert res.theta_c_method.startswith("fake: first contact frame") and DOUBT in res.theta_c_method
+    # a view without doubt: theta_c from the frames measured ok, as before
+    res = measure_sequence(make_scene(), levels_stack(levels), pipeline=FAKE, progress=False)
+    assert res.theta_c_deg == 30.0 and res.theta_c_method == "fake: first contact frame"
+
+
 def test_an_unreadable_file_is_a_status_not_a_crash(tmp_path):
     for i, v in enumerate([5, 50, 60, 70]):
         cv2.imwrite(str(tmp_path / f"f{i}.png"), np.full((20, 30), v, np.uint8))
