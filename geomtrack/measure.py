@@ -99,9 +99,17 @@ TOP_BLOCK_SLACK_MM = 2.0
 #: half separation reaches W/2) places the ends, and mirrors an unfitted bottom
 #: end about L/2, when its variance is below this (mm^2).
 CROP_ORIGIN_VAR_MM2 = 0.01
+#: Status of a cropped view's frame whose top end is seen and whose bottom end
+#: lies inside the frame by the top bands' (imprecise) extrapolation, but is not
+#: measured: the bottom straight bands overlap in projection or are too short.
+BOTTOM_NOT_MEASURED = ("bottom helix end not measured: too few separate straight bands "
+                       "below the helix in view")
+#: Standard deviations by which that extrapolated bottom end must lie inside the
+#: frame for the frame not to be called out of view.
+BOTTOM_INSIDE_SIGMAS = 3.0
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
-               "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm")
+               "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm", "partial")
 
 
 @dataclass(frozen=True)
@@ -196,7 +204,7 @@ def _out_of_view(stages, *, z_top=math.nan, z_bottom=math.nan):
     """A frame in contact whose helix has an end outside the image (a cropped view):
     status :data:`OUT_OF_VIEW`, L_B NaN, the visible end's z kept."""
     r = _nan_result(OUT_OF_VIEW, stages, contact=True)
-    r.update(z_top_mm=float(z_top), z_bottom_mm=float(z_bottom))
+    r.update(z_top_mm=float(z_top), z_bottom_mm=float(z_bottom), partial=True)
     return r
 
 
@@ -353,7 +361,11 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         before contact); ``status`` ("ok" or why the frame could not be
         measured, with NaNs); ``stages`` (names of the stages that ran, from
         :data:`STAGES`); ``R_band_mm`` (the radius from the top straight bands'
-        width, 2R across a band: the check on R, NaN where no band was fitted).
+        width, 2R across a band: the check on R, NaN where no band was fitted);
+        ``partial`` (True where the frame is not measured as a whole but what
+        it shows is: a close-up's :data:`OUT_OF_VIEW` or
+        :data:`BOTTOM_NOT_MEASURED`, with L_B NaN and the visible end's z and R
+        kept).
         Errors are one standard deviation from the fits: residual variances
         scaled by the residuals' correlation time along the axis
         (:func:`geomtrack.view.correlation_time`), plus the edge model's
@@ -380,6 +392,7 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         out = _nan_result(exc.reason, exc.stages)
         out["R_band_mm"] = exc.R_band_mm
     out.setdefault("R_band_mm", math.nan)
+    out.setdefault("partial", False)
     scale = scale_systematic(view)
     if scale > 0 and math.isfinite(out["L_B_mm"]) and math.isfinite(out["L_B_err_mm"]):
         # every length scales with px_per_mm; R does not get it, since its own
@@ -752,7 +765,8 @@ def _measure(image, view, scene, theta_deg, opt):
             ends, R, pitch = _helix(fr, top, ends)
             out = _frame_result(ran, crop=fr.crop, symmetric=ends.symmetric,
                                 shift=ends.shift, z_vis=fr.z_vis, L=fr.L, ends=ends.ends,
-                                combined=ends.combined, R=R, pitch=pitch)
+                                combined=ends.combined, R=R, pitch=pitch,
+                                origin=ends.origin)
     except (MeasureError, np.linalg.LinAlgError) as exc:
         raise _StageFailed(str(exc) or type(exc).__name__, ran, R_band) from exc
     out["R_band_mm"] = R_band
@@ -814,13 +828,15 @@ class _Ends:
     ``shift`` (mm), whether L_B leans on the symmetry about L/2, the variance of
     the fixed clamp plane ``(z, variance)`` (frame coordinates, mm) about whose
     L/2 an unfitted bottom end is mirrored in a cropped view (None where not),
-    whether bottom bands were fitted, the two ends with their
+    that plane however imprecise (``origin``, None where the top bands give
+    none), whether bottom bands were fitted, the two ends with their
     variances ``(z_t, v_t, z_b, v_b)`` and the combined ``(z_top, z_bottom, L_B,
     L_B variance)``."""
     jn: _Junctions
     shift: float
     symmetric: bool
     mirror: tuple | None
+    origin: tuple | None
     bottom_seen: bool
     ends: tuple
     combined: tuple
@@ -839,9 +855,11 @@ def _helix_ends(fr, view, opt, tb):
     # L_B is z_b - z_t, both ends seen: the symmetry about L/2 would lean on an
     # extrapolation over the whole unseen half of the pair, whose error (a slope
     # fitted over a few mm, carried 80 mm) its variance does not hold.
-    shift, symmetric, mirror = 0.0, opt.symmetric and not crop, None
+    shift, symmetric, mirror, origin = 0.0, opt.symmetric and not crop, None, None
     if crop:
         z0_fit, v0_fit = _line_root(tb.fit_t, 0.5 * W, tb.s_sys_var)
+        if np.isfinite(z0_fit) and np.isfinite(v0_fit):
+            origin = (z0_fit, v0_fit)
         if np.isfinite(z0_fit) and v0_fit < CROP_ORIGIN_VAR_MM2:
             shift = z0_fit
             # an imprecise plane is a slope of a few mm carried over the unseen
@@ -873,7 +891,7 @@ def _helix_ends(fr, view, opt, tb):
     jn = replace(jn, z_after=z[after], s_after=s[after])
     ends, combined = _ends_combined(jn.ends(R_band, R_var), shift=shift, L=L,
                                     symmetric=symmetric, mirror=mirror)
-    return _Ends(jn=jn, shift=shift, symmetric=symmetric, mirror=mirror,
+    return _Ends(jn=jn, shift=shift, symmetric=symmetric, mirror=mirror, origin=origin,
                  bottom_seen=after.size >= 10, ends=ends, combined=combined)
 
 
@@ -921,21 +939,32 @@ def _helix(fr, tb, e):
     return replace(e, ends=ends, combined=combined), (R_h, R_h_err), pitch
 
 
-def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R, pitch):
+def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R, pitch,
+                  origin=None):
     """The result dict of a frame in contact, with its status: out of view (a
-    close-up whose helix end left the frame), suspect (ends too far apart for
-    their errors) or ok."""
+    close-up whose helix end left the frame), bottom end not measured (a
+    close-up whose bottom end is in the frame by the top bands' extrapolation
+    ``origin``, but has no bands to fit), suspect (ends too far apart for their
+    errors) or ok."""
     z_t, v_t, z_b, v_b = ends
     zt_c, zb_c, LB, LB_var = combined
     R_out, R_err_out = R
     LB_err = math.sqrt(LB_var)
     status = "ok"
     if crop and not (np.isfinite(z_b) and z_vis[0] < z_t and z_b < z_vis[1]):
-        # one end is outside the frame: what is seen is kept, L_B is not guessed
+        # one end is outside the frame (or not measured): what is seen is kept,
+        # L_B is not guessed
+        top_seen = bool(z_vis[0] < z_t < z_vis[1])
         r = _out_of_view(stages,
-                         z_top=z_t - shift if z_vis[0] < z_t < z_vis[1] else math.nan,
+                         z_top=z_t - shift if top_seen else math.nan,
                          z_bottom=(z_b - shift if np.isfinite(z_b) and z_b < z_vis[1]
                                    else math.nan))
+        if top_seen and not np.isfinite(z_b) and origin is not None and np.isfinite(v_t):
+            z0, v0 = origin
+            reach = z0 + L - (z_t - z0) + BOTTOM_INSIDE_SIGMAS * (2 * math.sqrt(v0)
+                                                                + math.sqrt(v_t))
+            if reach < z_vis[1]:
+                r["status"] = BOTTOM_NOT_MEASURED
         r.update(R_mm=float(R_out), R_err_mm=float(R_err_out), pitch_mm=float(pitch))
         return r
     if symmetric and np.isfinite(z_b) and np.isfinite(v_b):

@@ -168,9 +168,11 @@ def _clean_row(row):
             return failed_row(f"failed: measure_frame returned {name} = {value!r}")
     out["contact"] = bool(row["contact"])
     out["stages"] = tuple(str(s) for s in row.get("stages", ()))
-    if out["status"] != "ok" and not out["status"].startswith("suspect"):
+    if (out["status"] != "ok" and not out["status"].startswith("suspect")
+            and row.get("partial") is not True):
         # A frame that could not be measured carries no measurement, whatever came
-        # back; a suspect one keeps its numbers beside the reason to doubt them.
+        # back; a suspect one keeps its numbers beside the reason to doubt them,
+        # and a partial one (a close-up's helix end out of view) what it shows.
         for name in _ROW_FLOATS:
             out[name] = math.nan
     return out

@@ -294,6 +294,36 @@ def test_a_cropped_view_mirrors_a_bottom_end_whose_bands_overlap():
         assert abs(r["z_bottom_mm"] - t["z_bottom_mm"]) <= LB_TOL_MM
 
 
+def test_a_cropped_view_says_when_a_bottom_end_in_view_is_not_measured():
+    # The stored close-up (22 mm of the middle at 20 px/mm): at 270-300 deg the
+    # top bands show for 2 mm only, too little to place the fixed clamp plane
+    # for a mirror, and the bottom bands overlap in projection. The bottom end
+    # is in the frame all the same: the frame says it was not measured (not
+    # that it is out of view) and keeps its top end; a frame whose bottom end
+    # did leave the frame says so.
+    from pathlib import Path
+    import h5py
+    from geomtrack.measure import BOTTOM_NOT_MEASURED, OUT_OF_VIEW
+    from geomtrack.scene import load_scene
+    d = Path(__file__).resolve().parents[1] / "fixtures" / "cropped"
+    sc = load_scene(d / "scene.toml")
+    with h5py.File(d / "stack.h5") as f:
+        frames = f["frames"][[0, 13, 15, 27]]
+        truth = {k: f["truth"][k][[0, 13, 15, 27]] for k in ("theta_deg", "bottom_in_view",
+                                                             "z_top_mm")}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        view = find_view(frames[0], sc)
+    for k in (1, 2):
+        r = measure_frame(frames[k], view, sc, float(truth["theta_deg"][k]))
+        assert truth["bottom_in_view"][k] and r["status"] == BOTTOM_NOT_MEASURED
+        assert r["partial"] and math.isnan(r["L_B_mm"])
+        # z from the view's framing (its middle row at L/2, 1 mm off here)
+        assert abs(r["z_top_mm"] - truth["z_top_mm"][k]) < 1.5
+    r = measure_frame(frames[3], view, sc, float(truth["theta_deg"][3]))
+    assert not truth["bottom_in_view"][3] and r["status"] == OUT_OF_VIEW
+
+
 def test_clutter_in_the_margins_is_never_the_pair():
     # a ruler, a cable and a label beside a textured backdrop: only the pair is
     # measured, and right

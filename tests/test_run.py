@@ -249,6 +249,17 @@ def test_a_dying_worker_is_a_clear_error_not_a_hang(monkeypatch):
                          pipeline=FAKE, progress=False, workers=2)
 
 
+def test_a_partial_frame_keeps_what_it_shows_and_a_failed_one_nothing():
+    from geomtrack.run import _clean_row
+    shown = {"contact": True, "L_B_mm": math.nan, "R_mm": 1.2, "z_top_mm": 80.5,
+             "status": "helix end out of view", "stages": ("straight_fit",)}
+    kept = _clean_row({**shown, "partial": True})
+    assert kept["z_top_mm"] == 80.5 and kept["R_mm"] == 1.2 and math.isnan(kept["L_B_mm"])
+    # the same numbers with a failure's status are not trusted
+    wiped = _clean_row(shown)
+    assert math.isnan(wiped["z_top_mm"]) and math.isnan(wiped["R_mm"])
+
+
 def test_failed_row_has_every_column_nan():
     row = failed_row("why")
     assert row["status"] == "why" and row["contact"] is False
