@@ -60,6 +60,7 @@ from .frames import FrameError, open_frames, to_grey
 from .frames import _grey_args
 from .results import FLOAT_COLUMNS, MeasureResult
 from .segment import MeasureError
+from .sequence import theta_c_frames
 from .workers import die_with_parent, resolve_workers
 
 __all__ = ["measure_sequence", "MeasureResult", "Pipeline", "default_pipeline",
@@ -651,16 +652,10 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     for text in order_warnings:
         # a UserWarning: the run's own, which `geomtrack measure` prints
         warnings.warn(text, UserWarning, stacklevel=2)
-    view_doubt = (getattr(view, "calibration", None) or {}).get("suspect")
-    theta_c, theta_c_err, method = _theta_c(pipeline, angles, contact, cols, ok, scene)
-    if view_doubt and not ok.any():
-        # The view's check doubts every frame alike (the edges may not be the
-        # silhouette), which says nothing of where contact begins: theta_c from
-        # the frames doubted by the view alone, with the doubt in its method.
-        alone = status.astype(str) == view_doubt
-        theta_c, theta_c_err, method = _theta_c(pipeline, angles, contact, cols, alone, scene)
-        if alone.any():
-            method = f"{method}, from frames marked '{view_doubt}'"
+    use, note = theta_c_frames(status, view_doubt=(getattr(view, "calibration", None)
+                                                   or {}).get("suspect"))
+    theta_c, theta_c_err, method = _theta_c(pipeline, angles, contact, cols, use, scene)
+    method += note
     R_360 = _radius_at(pipeline, angles, cols["R_mm"], ok & contact)
 
     calibration = dict(getattr(view, "calibration", None) or {})

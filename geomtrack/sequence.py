@@ -41,7 +41,7 @@ from geomtrack.model import contact_angle
 
 from .segment import MeasureError
 
-__all__ = ["estimate_theta_c", "radius_at", "ONSET_FRACTION"]
+__all__ = ["estimate_theta_c", "theta_c_frames", "radius_at", "ONSET_FRACTION"]
 
 #: L_B / L up to which frames count as "onset" for the theta_c fit.
 ONSET_FRACTION = 0.02
@@ -165,6 +165,36 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
         tc_err = max(tc_err, (hi_b - lo_b) / math.sqrt(12))
         method += " (clipped to the bracket of the contact flags)"
     return float(tc), float(tc_err), method
+
+
+def theta_c_frames(status, *, view_doubt=None):
+    """The frames theta_c is estimated from, and what the method should say of them.
+
+    Parameters
+    ----------
+    status : (N,) array_like of str
+        The frames' status.
+    view_doubt : str, optional
+        The status the first frame's check gives every frame when it doubts the
+        view as a whole (``calibration["suspect"]``).
+
+    Returns
+    -------
+    use : (N,) ndarray of bool
+        The frames measured ``ok``; where there is none and the view is doubted,
+        the frames doubted by that check alone (no doubt of their own): the
+        check says the edges may not be the silhouette, which says nothing of
+        where contact begins.
+    note : str
+        "" or, for those frames, ", from frames marked '<doubt>'" (to append
+        to the method).
+    """
+    status = np.asarray(status).astype(str)
+    ok = status == "ok"
+    if ok.any() or not view_doubt:
+        return ok, ""
+    alone = status == view_doubt
+    return alone, (f", from frames marked '{view_doubt}'" if alone.any() else "")
 
 
 def _distinct(theta):

@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 from geomtrack.frames import open_frames  # noqa: E402
 from geomtrack.measure import MeasureError, MeasureOptions, measure_frame  # noqa: E402
 from geomtrack.scene import load_scene  # noqa: E402
-from geomtrack.sequence import estimate_theta_c, radius_at  # noqa: E402
+from geomtrack.sequence import estimate_theta_c, radius_at, theta_c_frames  # noqa: E402
 from geomtrack.view import find_view  # noqa: E402
 
 # The accuracy targets: (median |dL_B| mm, max |dL_B| mm, median |dR|/R, theta_c deg)
@@ -127,11 +127,15 @@ def compare(name, scene, cols, view, truth, dt, warns):
     dzt = np.abs(cols["z_top_mm"] - truth["z_top_mm"])[both]
     with np.errstate(invalid="ignore"):
         cover = np.abs(cols["L_B_mm"] - truth["L_B_mm"])[both] <= 3 * cols["L_B_err_mm"][both]
-    tc, tc_err, method = estimate_theta_c(cols["theta_deg"], c_meas & ok,
-                                          np.where(ok, cols["L_B_mm"], np.nan),
+    # the frames measure_sequence takes theta_c from (ok, or those doubted by the
+    # view's check alone)
+    use, note = theta_c_frames(cols["status"], view_doubt=(view.calibration or {}).get("suspect"))
+    tc, tc_err, method = estimate_theta_c(cols["theta_deg"], c_meas & use,
+                                          np.where(use, cols["L_B_mm"], np.nan),
                                           L_B_err_mm=cols["L_B_err_mm"], scene=scene,
-                                          R_mm=np.where(ok, cols["R_mm"], np.nan),
+                                          R_mm=np.where(use, cols["R_mm"], np.nan),
                                           R_err_mm=cols["R_err_mm"])
+    method += note
     R360 = radius_at(cols["theta_deg"], np.where(ok, cols["R_mm"], np.nan))
     tr360 = radius_at(truth["theta_deg"], np.where(c_true, truth["R_mm"], np.nan))
     ppm_true = float(truth["px_per_mm"])

@@ -154,3 +154,17 @@ def test_replicate_frames_at_one_angle_give_the_theta_c_of_one_frame_per_angle(s
     truth = tr["theta_c_deg"]
     target = 0.5 if step <= 2 else max(1.0, step / 4)
     assert abs(tc1 - truth) <= target and abs(tck - truth) <= target
+
+
+def test_theta_c_frames_are_the_ok_ones_or_those_doubted_by_the_view_alone():
+    from geomtrack.sequence import theta_c_frames
+    doubt = "suspect: the filaments look 7 % wider than their stretched diameter"
+    status = np.array([doubt, doubt + "; the helix ends disagree by 2 mm", "failed: x", doubt])
+    use, note = theta_c_frames(status, view_doubt=doubt)
+    assert list(use) == [True, False, False, True] and doubt in note
+    # one frame ok: the ok frames only, whatever the view
+    use, note = theta_c_frames(np.array(["ok", doubt]), view_doubt=doubt)
+    assert list(use) == [True, False] and note == ""
+    # no doubt of the view: the ok frames (here none)
+    use, note = theta_c_frames(status, view_doubt=None)
+    assert not use.any() and note == ""
