@@ -89,6 +89,56 @@ ROWS_PER_MM = 10.0
 #: Chi-square (one degree of freedom) of the two helix-end estimates above which
 #: they are not blended: 9 is three standard deviations.
 BLEND_MAX_CHI2 = 9.0
+#: Least clamp margin (px): rows this close to a clamp face hold the face's
+#: blur and the filament's flare where it leaves the clamp.
+CLAMP_MARGIN_PX = 12.0
+#: Fewest pixel rows between the two clamp margins for a frame to be measured.
+MIN_ROWS_PX = 10
+#: Scale of the background estimate of a frame (``flatten``'s feature size), in
+#: stretched diameters: wider than two filaments side by side (the bundle), so
+#: that the bundle is kept as foreground. In contact from the start the pair's
+#: outer width W + D plus this share of a diameter.
+BUNDLE_FEATURE_DIAMETERS = 2.2
+BUNDLE_FEATURE_EXTRA_DIAMETERS = 1.2
+#: The inner edges of two bands closer than a few blur widths pull on each
+#: other: rows whose gap is below max(px, sigmas x edge blur) are left out.
+BAND_MIN_GAP_PX, BAND_MIN_GAP_SIGMAS = 6.0, 3.5
+#: A row's band width, in stretched diameters, outside which it is not one
+#: straight filament's (a speck, or two bands merged): the horizontal cut of a
+#: segment inclined by up to 67 degrees is 2.6 diameters.
+BAND_WIDTH_RANGE = (0.6, 2.6)
+#: Fewest rows of straight bands a line is fitted to (the top segment's, the
+#: bottom segment's).
+MIN_BAND_ROWS = 10
+#: A full view's top straight bands start in this share of the clamp distance
+#: below the fixed clamp; bands that start lower are not the top segment's.
+TOP_BANDS_MAX_SHARE = 0.25
+#: The outer-edge fit of the top segment stops at least this many analysed rows
+#: (or a radius) short of the junction, where the helix begins to bend it.
+JUNCTION_CLEAR_ROWS = 3
+#: Rows of two bands below the helix count as the bottom segment's from this
+#: many diameters above the top end's mirror image L - z_top.
+BOTTOM_SLACK_DIAMETERS = 2.0
+#: Fewest rows of one silhouette for the envelope fit of a pair in contact from
+#: the start, and for the straight bands or the silhouette of a first frame.
+MIN_SILHOUETTE_ROWS = 20
+#: Bottom bands: blocks of fewer rows are dropped, and at most this many blocks
+#: get a sign each (2^4 sign patterns are tried).
+BOTTOM_MIN_BLOCK_ROWS, BOTTOM_MAX_BLOCKS = 5, 4
+#: The bottom junction's root must lie between the clamps, or this far (mm)
+#: beyond the turned clamp (a line fitted close to it).
+BOTTOM_END_SLACK_MM = 5.0
+#: Helix rows whose silhouette width (in R) is outside this range are neither
+#: the envelope (2R at a crossing, 4R side by side) nor close to it.
+HELIX_WIDTH_RANGE = (1.2, 5.0)
+#: An envelope maximum must curve down at least this share of the envelope's
+#: own curvature R k^2 (flat stretches of straight parts are no maxima).
+HELIX_MIN_CURVATURE_SHARE = 0.3
+#: Widths at the envelope's maxima (in R) accepted as 4R (side by side, within
+#: 15 %), and at its minima as a crossing (2R / cos alpha for a tube inclined by
+#: alpha: 0.8 to 1.7 times 2R, the blur's rounding of the cusp included).
+HELIX_MAX_WIDTH_RANGE = (3.4, 4.6)
+HELIX_MIN_WIDTH_RANGE = (1.6, 3.4)
 #: Status of a frame whose helix has an end outside the image (L_B NaN).
 OUT_OF_VIEW = "helix end out of view"
 #: A cropped view's first block of two bands is the top straight segment only
@@ -209,8 +259,10 @@ def _out_of_view(stages, *, z_top=math.nan, z_bottom=math.nan):
 
 
 #: Rows kept off an image border that cuts the pair (a close-up), in edge blur
-#: sigmas (plus 2 px): the rows nearer the border mix in what lies beyond it.
+#: sigmas plus ``BORDER_EXTRA_PX``: the rows nearer the border mix in what lies
+#: beyond it.
 BORDER_BLUR_SIGMAS = 3.0
+BORDER_EXTRA_PX = 2.0
 
 
 #: Magnification allowance of the pair's reach from the axis: the near
@@ -611,26 +663,28 @@ def _prepare(image, view, scene, theta_deg, opt):
     ds = opt.downsample
     d_mm = view.diameter_px / ppm
     R_pre = stretched_radius_mm(scene, theta_deg)
-    margin = max(d_mm, 12.0 / ppm) if opt.clamp_margin_mm is None else opt.clamp_margin_mm
+    margin = (max(d_mm, CLAMP_MARGIN_PX / ppm) if opt.clamp_margin_mm is None
+              else opt.clamp_margin_mm)
     v_mid = 0.5 * view.L_px
     if opt.roi is not None:
         view = _with_half_width(view, opt.roi * ppm)
     v_lo, v_hi = v_mid + (margin - L / 2) * ppm, v_mid + (L / 2 - margin) * ppm
     # at an image border there is no clamp to keep away from, only the blur of
     # the border rows (and the replicated rows of a tilted resampling)
-    z_vis = _visible_z(view, L, (BORDER_BLUR_SIGMAS * view.edge_sigma_px + 2.0) / ppm)
+    z_vis = _visible_z(view, L, (BORDER_BLUR_SIGMAS * view.edge_sigma_px + BORDER_EXTRA_PX)
+                      / ppm)
     if not view.clamps_visible:
         # only what the image holds (a tilted resampling would replicate its border)
         v_lo = max(v_lo, z_vis[0] * ppm)
         v_hi = min(v_hi, z_vis[1] * ppm)
-    if not v_hi - v_lo > 10:
+    if not v_hi - v_lo > MIN_ROWS_PX:
         raise MeasureError(f"clamp margin {margin:.3g} mm leaves no rows to measure")
     # a close-up shows a few mm of each straight segment: every row counts there
     rs = opt.row_step if opt.row_step is not None else (
         max(1, int(ppm // ROWS_PER_MM)) if view.clamps_visible else 1)
     roi, u0, v0 = deskew(image, view, v_range=(v_lo, v_hi), downsample=ds, row_step=rs)
-    bundle_px = (view.diameter_px * 2.2 if not view.in_contact_at_start
-                 else view.diameter_px * (W / d_mm + 1.2))
+    bundle_px = (view.diameter_px * BUNDLE_FEATURE_DIAMETERS if not view.in_contact_at_start
+                 else view.diameter_px * (W / d_mm + BUNDLE_FEATURE_EXTRA_DIAMETERS))
     n, _, _ = flatten(roi, feature_px=bundle_px / ds, polarity=view.polarity,
                       levels=view.levels if opt.levels == "view" else None,
                       smooth_px=opt.smooth_px)
@@ -674,8 +728,9 @@ def _band_rows(fr, view):
     wb = (right - left) * fr.ds / fr.ppm
     gap = (left[:, 1] - right[:, 0]) * fr.ds / fr.ppm
     # the inner edges of two bands closer than a few blur widths pull on each other
-    min_gap = max(6.0, 3.5 * view.edge_sigma_px) / fr.ppm
-    ok = ((wb > 0.6 * fr.d_mm) & (wb < 2.6 * fr.d_mm)).all(axis=1) & (gap > min_gap)
+    min_gap = max(BAND_MIN_GAP_PX, BAND_MIN_GAP_SIGMAS * view.edge_sigma_px) / fr.ppm
+    w_lo, w_hi = BAND_WIDTH_RANGE
+    ok = ((wb > w_lo * fr.d_mm) & (wb < w_hi * fr.d_mm)).all(axis=1) & (gap > min_gap)
     z, c, wb = z[ok], c[ok], wb[ok]
     s = 0.5 * (c[:, 1] - c[:, 0])
     order = np.argsort(z)
@@ -717,7 +772,7 @@ class _Junctions:
         """Both junctions (z, variance; the bottom NaN, inf without bottom bands)."""
         zt, vt = self.top(R, R_var)
         zb, vb = math.nan, math.inf
-        if self.z_after.size >= 10:
+        if self.z_after.size >= MIN_BAND_ROWS:
             zb, vb = _bottom_end(self.z_after, self.s_after, self.theta, self.W, self.L, R,
                                  R_var, self.dz, s_sys_var=self.s_sys_var)
         return zt, vt + self.end_sys_var, zb, vb + self.end_sys_var
@@ -803,10 +858,10 @@ def _top_bands(fr, view):
                                 and _filament_above(runs, fr.to_z, z_vis[0], z[blocks[0][0]]))):
         # with nothing above the bands, they start at a clamp the view did not see
         return None
-    if not blocks or (not crop and z[blocks[0][0]] > L / 4):
+    if not blocks or (not crop and z[blocks[0][0]] > TOP_BANDS_MAX_SHARE * L):
         raise MeasureError("no pair of straight bands below the fixed clamp")
     top = blocks[0]
-    if top.size < 10:
+    if top.size < MIN_BAND_ROWS:
         raise MeasureError(f"only {top.size} rows of the top straight bands: too few to fit")
     fit_t = robust_line(z[top], s[top])
     b_t = fit_t[1]
@@ -883,16 +938,17 @@ def _helix_ends(fr, view, opt, tb):
     # bias, which the centres (differences of edges) do not.
     if not view.shaded:
         fit_o = _outer_edge_fit(fr.runs, fr.to_z, fr.ds / fr.ppm, z_first=float(z[top[0]]),
-                                z_last=z_top - max(R_band, 3 * dz), d_mm=d_mm)
+                                z_last=z_top - max(R_band, JUNCTION_CLEAR_ROWS * dz),
+                                d_mm=d_mm)
         jn = replace(jn, fit_o=fit_o)
         z_top, _ = jn.top(R_band, R_var)
     after = np.concatenate(blocks[1:]) if len(blocks) > 1 else np.empty(0, int)
-    after = after[z[after] > L - z_top - 2 * d_mm] if after.size else after
+    after = after[z[after] > L - z_top - BOTTOM_SLACK_DIAMETERS * d_mm] if after.size else after
     jn = replace(jn, z_after=z[after], s_after=s[after])
     ends, combined = _ends_combined(jn.ends(R_band, R_var), shift=shift, L=L,
                                     symmetric=symmetric, mirror=mirror)
     return _Ends(jn=jn, shift=shift, symmetric=symmetric, mirror=mirror, origin=origin,
-                 bottom_seen=after.size >= 10, ends=ends, combined=combined)
+                 bottom_seen=after.size >= MIN_BAND_ROWS, ends=ends, combined=combined)
 
 
 def _ends_combined(ends, *, shift, L, symmetric, mirror):
@@ -1096,7 +1152,7 @@ def _in_contact_from_start(fr, stages, *, R_flat_sys_px=R_SYSTEMATIC_PX):
     w = (right[:, 0] - left[:, 0]) * ds / ppm
     inside = (z >= margin) & (z <= L - margin)
     z, w = z[inside], w[inside]
-    if z.size < 20:
+    if z.size < MIN_SILHOUETTE_ROWS:
         return _nan_result("in contact from the start: too few rows with one silhouette",
                            stages, contact=True)
     R = R_pre
@@ -1223,12 +1279,13 @@ def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz, *, s_sys_var=0.0):
     and the overall sign is the one that puts the line through the known clamp
     point x1(L) = (W/2) cos theta.
     """
-    blocks = [b for b in _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM)) if b.size >= 5]
+    blocks = [b for b in _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))
+              if b.size >= BOTTOM_MIN_BLOCK_ROWS]
     if not blocks:
         return math.nan, math.inf
     keep = np.concatenate(blocks)
     z, s_abs = z[keep], s_abs[keep]
-    blocks = _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))[:4]
+    blocks = _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))[:BOTTOM_MAX_BLOCKS]
     best = None
     for pattern in range(2 ** (len(blocks) - 1)):
         sign = np.ones(z.size)
@@ -1253,7 +1310,7 @@ def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz, *, s_sys_var=0.0):
     dJ = math.cos(theta - tc / 2) + R * math.sin(theta - tc / 2) * (
         -2.0 / math.sqrt(max(W * W - 4 * R * R, 1e-300)))
     zb, vb = _line_root((sgn * a, sgn * b, cov, k), J, dJ * dJ * R_var + s_sys_var)
-    if not np.isfinite(zb) or not (0 < zb < L + 5):
+    if not np.isfinite(zb) or not (0 < zb < L + BOTTOM_END_SLACK_MM):
         return math.nan, math.inf
     return zb, vb
 
@@ -1294,12 +1351,13 @@ def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, *, margin,
         return math.nan, math.nan, math.nan
     period = math.pi * LB / (theta - tc)    # envelope period, half a helix turn
     lo, hi = max(z_top, margin), min(z_bottom, L - margin)
-    sel = (z >= lo) & (z <= hi) & (w > 1.2 * R_guess) & (w < 5.0 * R_guess)
+    sel = ((z >= lo) & (z <= hi) & (w > HELIX_WIDTH_RANGE[0] * R_guess)
+           & (w < HELIX_WIDTH_RANGE[1] * R_guess))
     zs, ws = z[sel], w[sel]
     order = np.argsort(zs)
     zp, wp, wv = _helix_peaks(zs[order], ws[order], z_lo=lo, z_hi=hi, period=period, dz=dz,
-                              min_curv=0.3 * R_guess * (math.pi / period) ** 2)
-    good = (wp > 3.4 * R_guess) & (wp < 4.6 * R_guess)
+                              min_curv=HELIX_MIN_CURVATURE_SHARE * R_guess * (math.pi / period) ** 2)
+    good = (wp > HELIX_MAX_WIDTH_RANGE[0] * R_guess) & (wp < HELIX_MAX_WIDTH_RANGE[1] * R_guess)
     zp, wp, wv = zp[good], wp[good], wv[good]
     if zp.size == 0:
         return math.nan, math.nan, math.nan
@@ -1312,8 +1370,8 @@ def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, *, margin,
     R_err = math.sqrt(var / zp.size) / 4
     # the crossings (minima of the width) carry the phase too
     zm, wm, _ = _helix_peaks(zs[order], -ws[order], z_lo=lo, z_hi=hi, period=period, dz=dz,
-                             min_curv=0.3 * R_guess * (math.pi / period) ** 2)
-    zm = zm[(-wm > 1.6 * R) & (-wm < 3.4 * R)]
+                             min_curv=HELIX_MIN_CURVATURE_SHARE * R_guess * (math.pi / period) ** 2)
+    zm = zm[(-wm > HELIX_MIN_WIDTH_RANGE[0] * R) & (-wm < HELIX_MIN_WIDTH_RANGE[1] * R)]
     pitch = _pitch(zp, zm, period)
     return R, R_err, pitch
 
