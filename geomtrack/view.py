@@ -134,6 +134,58 @@ BLUR_SAMPLE_ROWS = 300
 LIMB_SAMPLE_ROWS = 80
 
 
+#: The pair's reach from the axis in the view's region of interest: W/2 times
+#: this (3 % for a lens's magnification of the near filament), plus
+#: ``ROI_EXTRA_DIAMETERS`` diameters and ``ROI_EXTRA_PX`` px for the edges' blur.
+ROI_HALF_W_SHARE = 0.515
+ROI_EXTRA_DIAMETERS = 1.5
+ROI_EXTRA_PX = 12
+#: Narrowest run (px of the coarse copy) that can be a band there.
+COARSE_MIN_WIDTH_PX = 2
+#: Fewest rows of the coarse copy with a run, below which no filament is in the
+#: frame.
+MIN_FILAMENT_ROWS = 10
+#: Percentiles of the bands' outer edges over the rows that bound the pair's
+#: columns (a stray row from a speck does not widen them).
+EDGE_PERCENTILES = (2, 98)
+#: A first frame showing one band is a pair in contact from the start only if
+#: W is at most this many filament diameters; a wider W with one band is a
+#: wrong scene or frame.
+ONE_BAND_MAX_DIAMETERS = 3.0
+#: How wide (in the coarse width d_c) a row must be to be a clamp block: three
+#: diameters for two separate bands; for one silhouette (W + D wide) 1.6 times it.
+CLAMP_WIDE_SHARE, CLAMP_WIDE_SHARE_CONTACT = 3.0, 1.6
+#: The median edge slope assumed where no edge was sampled, the smallest slope
+#: taken as a slope, and the range (px) of the blur sigma the slope may give.
+EDGE_SLOPE_DEFAULT, EDGE_SLOPE_MIN = 0.4, 1e-3
+EDGE_SIGMA_RANGE_PX = (0.3, 20.0)
+#: Rows kept off each clamp face in the first frame's band profile: this many
+#: diameters, and at least ``BAND_MARGIN_PX`` px.
+BAND_MARGIN_DIAMETERS, BAND_MARGIN_PX = 3.0, 8
+#: Fewest rows between the clamps, and fewest rows showing two separate bands
+#: (or one silhouette), for the first frame's fits.
+MIN_VIEW_ROWS = 20
+#: Background scale of the first frame's flattening, in diameters: separate
+#: bands 2.5; one silhouette 1.6 times the pair's outer width in diameters.
+BAND_FEATURE_DIAMETERS, CONTACT_FEATURE_SHARE = 2.5, 1.6
+#: Narrowest run, as a share of the diameter, that is a band in the first frame.
+MIN_RUN_SHARE = 0.3
+#: The interior whose flatness is read starts this many edge sigmas inside each edge.
+FLATNESS_INSET_SIGMAS = 2.5
+#: A row's band width, in diameters, outside which it is not one straight
+#: filament's in the first frame.
+VIEW_BAND_WIDTH_RANGE = (0.5, 2.0)
+#: Clamp faces: the strip between the bands that is read (this share of the
+#: gap, at least 1 px), and the window searched around the coarse row (this many
+#: diameters, at least ``FACE_WINDOW_PX``).
+FACE_STRIP_SHARE = 0.25
+FACE_WINDOW_DIAMETERS, FACE_WINDOW_PX = 2.5, 12
+#: Rows of two bands further apart than this (diameters, at least
+#: ``TOP_BLOCK_GAP_PX``) start another block: the self-calibration uses the
+#: block nearest the fixed clamp.
+TOP_BLOCK_GAP_DIAMETERS, TOP_BLOCK_GAP_PX = 4.0, 20
+
+
 def stretched_radius_mm(scene, theta_deg=0.0):
     """Radius R0/sqrt(lambda) of a straight (pre-contact) filament, mm.
 
@@ -804,7 +856,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     # flat 8-bit silhouette (dark ones narrower), for the warning's hint
     hint = (None if tone != "linear" or prof.shaded or np.asarray(image).dtype != np.uint8
             else (-1 if prof.polarity == "dark" else 1))
-    ppm, doubts = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, hint)
+    ppm, doubts, calib = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, hint)
     if not pair.clamps_visible:
         mid = (H - 1) / 2
         Lpx = Lmm * ppm * math.cos(tilt)
@@ -821,7 +873,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     calib = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in calib.items()}
     axis_x = a + b * 0.5 * (z0 + zL)
     # the pair never reaches beyond W/2 + R from the axis; 3 % for a lens's magnification
-    half_width = 0.515 * Wmm * ppm + 1.5 * diameter_px + 12
+    half_width = ROI_HALF_W_SHARE * Wmm * ppm + ROI_EXTRA_DIAMETERS * diameter_px + ROI_EXTRA_PX
     return View(axis_x_px=float(axis_x), axis_tilt_deg=math.degrees(tilt),
                 z0_row_px=float(z0), zL_row_px=float(zL), px_per_mm=ppm,
                 polarity=prof.polarity, levels=tuple(prof.levels),
@@ -885,6 +937,16 @@ def _pick_channel(image, Wmm, Rmm, opt, tone="linear"):
     return best[1], best[2], best[3]
 
 
+#: The contrast of a located pair is read between the clamp rows less this many
+#: coarse widths, on at least ``CONTRAST_MIN_ROWS`` rows, away from the mask's
+#: edges (an erosion by ``CONTRAST_ERODE_PX``), on at least
+#: ``CONTRAST_MIN_PIXELS`` pixels of each side.
+CONTRAST_MARGIN_DIAMETERS = 3
+CONTRAST_MIN_ROWS = 4
+CONTRAST_ERODE_PX = 5
+CONTRAST_MIN_PIXELS = 10
+
+
 def pair_contrast(gray, pair):
     """Contrast-to-noise ratio of a located pair against its surroundings.
 
@@ -910,18 +972,18 @@ def pair_contrast(gray, pair):
     H, W = gray.shape
     small = cv2.resize(gray, (W // f, H // f), interpolation=cv2.INTER_AREA) if f > 1 else gray
     small = cv2.GaussianBlur(small, (0, 0), COARSE_SMOOTH_PX)
-    margin = int(math.ceil(3 * pair.d_c))
+    margin = int(math.ceil(CONTRAST_MARGIN_DIAMETERS * pair.d_c))
     r0 = int(pair.z0c // f) + margin
     r1 = int(pair.zLc // f) - margin
     c0, c1 = pair.col0 // f, pair.col1 // f + 1
-    if r1 - r0 < 4:
+    if r1 - r0 < CONTRAST_MIN_ROWS:
         return 0.0
     win = small[r0:r1, c0:c1]
     m = mask[r0:r1, c0:c1].astype(np.uint8)
-    k = np.ones((5, 5), np.uint8)
+    k = np.ones((CONTRAST_ERODE_PX, CONTRAST_ERODE_PX), np.uint8)
     fg = win[cv2.erode(m, k).astype(bool)]
     bg = win[cv2.erode(1 - m, k).astype(bool)]
-    if fg.size < 10 or bg.size < 10:
+    if fg.size < CONTRAST_MIN_PIXELS or bg.size < CONTRAST_MIN_PIXELS:
         return 0.0
     b = float(np.median(bg))
     noise = 1.4826 * float(np.median(np.abs(bg - b))) + 1e-6
@@ -951,24 +1013,24 @@ def _locate_pair(gray, Wmm, Rmm, opt):
     on a ~1 MP copy; anything else in the frame is not looked at again."""
     H, W = gray.shape
     polarity, mask, f = _coarse(gray)
-    runs_c = row_runs(mask.astype(np.float32), min_width_px=2)
+    runs_c = row_runs(mask.astype(np.float32), min_width_px=COARSE_MIN_WIDTH_PX)
     # The pair: two bands W apart on most rows, or one (W ~ D0: in contact from
     # the start).
     prow, pi, pj = _select_pair(runs_c, Wmm / (2 * Rmm))
     n_any = int(np.sum(runs_c.count >= 1))
-    if n_any < 10:
+    if n_any < MIN_FILAMENT_ROWS:
         raise MeasureError("no filament found in the first frame")
     in_contact = prow.size < PAIR_MIN_ROW_SHARE * n_any
     if not in_contact:
         d_c = float(np.median(0.5 * (runs_c.width[pi] + runs_c.width[pj])))
-        c_lo = float(np.percentile(runs_c.left[pi], 2))
-        c_hi = float(np.percentile(runs_c.right[pj], 98))
+        c_lo = float(np.percentile(runs_c.left[pi], EDGE_PERCENTILES[0]))
+        c_hi = float(np.percentile(runs_c.right[pj], EDGE_PERCENTILES[1]))
     else:
         _, si = _single_on_rows(runs_c)
         d_c = float(np.median(runs_c.width[si]))   # the pair's outer width
-        c_lo = float(np.percentile(runs_c.left[si], 2))
-        c_hi = float(np.percentile(runs_c.right[si], 98))
-    if in_contact and Wmm > 3 * (2 * Rmm):
+        c_lo = float(np.percentile(runs_c.left[si], EDGE_PERCENTILES[0]))
+        c_hi = float(np.percentile(runs_c.right[si], EDGE_PERCENTILES[1]))
+    if in_contact and Wmm > ONE_BAND_MAX_DIAMETERS * (2 * Rmm):
         raise MeasureError(f"the first frame shows one band, but clamps.separation_mm = "
                            f"{Wmm:g} is {Wmm / (2 * Rmm):.1f} filament diameters: expected "
                            "two separate straight filaments")
@@ -977,7 +1039,7 @@ def _locate_pair(gray, Wmm, Rmm, opt):
     col0 = max(0, int(math.floor((c_lo - PAIR_COLUMN_MARGIN * d_pair) * f)))
     col1 = min(W, int(math.ceil((c_hi + PAIR_COLUMN_MARGIN * d_pair) * f)) + 1)
     mask = mask[:, max(0, col0 // f): col1 // f + 1]
-    wide = 3.0 * d_c if not in_contact else 1.6 * d_c
+    wide = CLAMP_WIDE_SHARE * d_c if not in_contact else CLAMP_WIDE_SHARE_CONTACT * d_c
     z0c, zLc, _ = _clamp_rows(mask, f, wide) if opt.clamps != "hidden" else (None, None, None)
     if opt.clamps == "visible" and (z0c is None or zLc is None):
         raise MeasureError("clamps = 'visible' but no clamp block was found in the first frame")
@@ -1016,8 +1078,9 @@ def _edge_sigma(n, runs, *, side):
     def sigma(x, sgn):
         c = np.clip(np.floor(x).astype(np.int64), 0, W_n - 2)
         sl = sgn * (n[runs.row, c + 1].astype(float) - n[runs.row, c].astype(float))
-        sl = float(np.median(np.abs(sl))) if sl.size else 0.4
-        return float(np.clip(1 / (math.sqrt(2 * math.pi) * max(sl, 1e-3)), 0.3, 20.0))
+        sl = float(np.median(np.abs(sl))) if sl.size else EDGE_SLOPE_DEFAULT
+        return float(np.clip(1 / (math.sqrt(2 * math.pi) * max(sl, EDGE_SLOPE_MIN)),
+                             *EDGE_SIGMA_RANGE_PX))
 
     if side == "left":
         return sigma(runs.left, 1.0)
@@ -1029,21 +1092,21 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
     say how the edges look: blur, flatness and, for shaded filaments, the blur of
     the fitted limbs."""
     d_full = pair.d_c * pair.f
-    margin = int(max(3 * d_full, 8))
+    margin = int(max(BAND_MARGIN_DIAMETERS * d_full, BAND_MARGIN_PX))
     r0, r1 = int(pair.z0c + margin), int(pair.zLc - margin)
-    if r1 - r0 < 20:
+    if r1 - r0 < MIN_VIEW_ROWS:
         raise MeasureError(f"only {r1 - r0} rows between the clamps: cannot find the axis")
     band = gray[r0:r1, pair.col0:pair.col1]
-    feature = (2.5 * d_full if not pair.in_contact
-               else 1.6 * (Wmm + 2 * Rmm) / (2 * Rmm) * d_full)
+    feature = (BAND_FEATURE_DIAMETERS * d_full if not pair.in_contact
+               else CONTACT_FEATURE_SHARE * (Wmm + 2 * Rmm) / (2 * Rmm) * d_full)
     n, polarity, levels = flatten(band, feature_px=feature, polarity=pair.polarity,
                                   smooth_px=opt.smooth_px)
-    runs = row_runs(n, min_width_px=0.3 * d_full)
+    runs = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full)
     # The optics blur every edge alike; a cast shadow joined to one side of the
     # bands softens that side only: the sharper side's slope is the blur's, and
     # the runs are found again with their soft outer parts cut at the sharp step.
     sharp = _edge_sigma(n, runs, side="sharper")
-    cut = row_runs(n, min_width_px=0.3 * d_full, sharp_sigma_px=sharp)
+    cut = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, sharp_sigma_px=sharp)
     # edge blur from the steepest slope at the crossings (the sharper side's where
     # a soft side was cut), and interior flatness
     if np.array_equal(cut.left, runs.left) and np.array_equal(cut.right, runs.right):
@@ -1052,7 +1115,7 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         # the coarse mask's width held the shadow too
         runs, edge_sigma = cut, sharp
         d_full = float(np.median(cut.width))
-    flatness = interior_flatness(n, runs, min_inset_px=2.5 * edge_sigma)
+    flatness = interior_flatness(n, runs, min_inset_px=FLATNESS_INSET_SIGMAS * edge_sigma)
     shaded = flatness > SHADED_FLATNESS
     limb_sigma = None
     if not shaded and d_full < SOFT_EDGE_WIDTHS * edge_sigma:
@@ -1104,12 +1167,13 @@ def _straight_bands(prof, pair, ratio):
     left = np.column_stack([runs.left[i], runs.left[j]])
     right = np.column_stack([runs.right[i], runs.right[j]])
     left, right = _frame_edges(prof, pair, rows, left, right)
-    if rows.size < 20:
+    if rows.size < MIN_VIEW_ROWS:
         raise MeasureError(f"only {rows.size} rows show two separate bands in the first "
                            "frame: expected two straight filaments")
     c = 0.5 * (left + right)
     w = right - left
-    ok = (w > 0.5 * d_full).all(axis=1) & (w < 2 * d_full).all(axis=1)
+    ok = ((w > VIEW_BAND_WIDTH_RANGE[0] * d_full).all(axis=1)
+          & (w < VIEW_BAND_WIDTH_RANGE[1] * d_full).all(axis=1))
     rows, c, w = rows[ok] + prof.r0, c[ok], w[ok]
     a, b, _, keep = robust_line(rows, 0.5 * (c[:, 0] + c[:, 1]))
     tilt = math.atan(b)
@@ -1130,11 +1194,11 @@ def _one_silhouette(prof, pair):
     # a gap of a few pixels between the filaments (W ~ D0) that the coarse
     # mask's smoothing closed is still open here: the pair is one silhouette
     runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full if prof.shaded
-                    else 0.3 * d_full, min_gap_px=2 * MIN_GAP_PX)
+                    else MIN_RUN_SHARE * d_full, min_gap_px=2 * MIN_GAP_PX)
     rows, i = _single_on_rows(runs)
     left, right = runs.left[i][:, None], runs.right[i][:, None]
     left, right = _frame_edges(prof, pair, rows, left, right)
-    if rows.size < 20:
+    if rows.size < MIN_VIEW_ROWS:
         raise MeasureError("no band found in the first frame")
     rows = rows + prof.r0
     c = 0.5 * (left[:, 0] + right[:, 0])
@@ -1150,14 +1214,14 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm):
     col_at = lambda row: a + b * row  # noqa: E731
     if not pair.in_contact:
         # between the bands, where only the clamp is dark
-        strips = [(0.0, max(1.0, 0.25 * (2 * np.median(geo["half_sep"]) - d_full)))]
+        strips = [(0.0, max(1.0, FACE_STRIP_SHARE * (2 * np.median(geo["half_sep"]) - d_full)))]
         diam_guess = d_full
     else:
         # just outside the pair (the axis itself is inside it)
         outer = geo["outer"]
         diam_guess = outer * 2 * Rmm / (Wmm + 2 * Rmm)
         strips = [(0.5 * outer + 0.5 * diam_guess, 0.5 * outer + diam_guess)]
-    win = max(2.5 * diam_guess, 12)
+    win = max(FACE_WINDOW_DIAMETERS * diam_guess, FACE_WINDOW_PX)
     z0 = _face_row(gray, col_at(pair.z0c), pair.z0c, strips, win, pair.polarity)
     zL = _face_row(gray, col_at(pair.zLc), pair.zLc, strips, win, pair.polarity)
     return z0, zL
@@ -1182,7 +1246,7 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given):
     v_rows, hs, wk = geo["rows"][keep], geo["half_sep"][keep], geo["w"][keep]
     order = np.argsort(v_rows)
     v_rows, hs, wk = v_rows[order], hs[order], wk[order]
-    cut = np.flatnonzero(np.diff(v_rows) > max(4 * d_full, 20))
+    cut = np.flatnonzero(np.diff(v_rows) > max(TOP_BLOCK_GAP_DIAMETERS * d_full, TOP_BLOCK_GAP_PX))
     top = slice(0, cut[0] + 1) if cut.size else slice(None)
     s_line = robust_line(v_rows[top], hs[top])
     slope = s_line[1] / ct      # ds/dv along the axis
@@ -1205,8 +1269,10 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given):
 
 
 def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=None):
-    """Stage 6: the scale used (given, or the image's own) and every reason to doubt
-    the view, none overwriting another; warns as :func:`find_view` documents."""
+    """Stage 6: the scale used (given, or the image's own), every reason to doubt
+    the view, none overwriting another, and the calibration record with the
+    scale's method (a new dict); warns as :func:`find_view` documents."""
+    calib = dict(calib)
     doubts = []
     if given is not None:
         ppm = float(given)
@@ -1258,4 +1324,4 @@ def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=No
                       f"{calib['px_per_mm_from_diameter']:.4f} disagree by {100 * dis:.2f} % "
                       f"(more than {100 * opt.disagreement_warn:g} %); using the one from W",
                       UserWarning, stacklevel=3)
-    return ppm, doubts
+    return ppm, doubts, calib
