@@ -524,7 +524,7 @@ def scale_systematic(view):
         start), the edge model's error on that width over the width: both edges
         move alike (one lamp), each by twice R's systematic error
         (:data:`LIMB_SYSTEMATIC_PX` / 2 per side for shaded filaments,
-        :func:`_flat_R_systematic_px` for silhouettes, since R is a quarter of a
+        :func:`flat_R_systematic_px` for silhouettes, since R is a quarter of a
         width).
     """
     cal = view.calibration or {}
@@ -535,11 +535,11 @@ def scale_systematic(view):
         width = float(cal.get("outer_width_px", math.nan))
     else:
         return 0.0
-    r_sys = LIMB_SYSTEMATIC_PX / 2 if view.shaded else _flat_R_systematic_px(view)
+    r_sys = LIMB_SYSTEMATIC_PX / 2 if view.shaded else flat_R_systematic_px(view)
     return 4 * r_sys / width if width > 0 else 0.0
 
 
-def _shaded_R_systematic_px(view, R_px):
+def shaded_R_systematic_px(view, R_px):
     """R's systematic error (px) for fitted limbs of shaded filaments of radius
     ``R_px``: :data:`LIMB_SYSTEMATIC_PX` / 2 per side, or more where the first
     frame's diameter disagreement measured a larger error of the edge model on
@@ -550,7 +550,7 @@ def _shaded_R_systematic_px(view, R_px):
     return max(LIMB_SYSTEMATIC_PX / 2, EDGE_BIAS_R_SHARE * dis * R_px)
 
 
-def _flat_R_systematic_px(view):
+def flat_R_systematic_px(view):
     """R's systematic error (px) for half-level edges of a nearly flat silhouette.
 
     A band whose level near an edge differs from its median interior by a share f
@@ -801,7 +801,7 @@ def _measure(image, view, scene, theta_deg, opt):
         ran += ("flatten",)
         fr = _prepare(image, view, scene, theta_deg, opt)
         if view.in_contact_at_start:
-            return _in_contact_from_start(fr, ran, R_flat_sys_px=_flat_R_systematic_px(view))
+            return _in_contact_from_start(fr, ran, R_flat_sys_px=flat_R_systematic_px(view))
         ran += ("straight_fit",)
         top = _top_bands(fr, view)
         if top is None:
@@ -867,8 +867,8 @@ def _top_bands(fr, view):
     b_t = fit_t[1]
     # band width across the band: 2R (the horizontal cut is longer by sqrt(1 + b^2))
     R_band = float(np.median(wb[top]) / 2 / math.sqrt(1 + b_t * b_t))
-    R_sys = (_shaded_R_systematic_px(view, R_band * ppm) if fr.limb is not None
-             else _flat_R_systematic_px(view)) / ppm
+    R_sys = (shaded_R_systematic_px(view, R_band * ppm) if fr.limb is not None
+             else flat_R_systematic_px(view)) / ppm
     half_w = wb[top] / 2
     R_band_err = float(1.4826 * np.median(np.abs(half_w - np.median(half_w)))
                        * math.sqrt(correlation_time(half_w - np.median(half_w)) / top.size))

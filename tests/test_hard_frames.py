@@ -337,14 +337,14 @@ def test_a_scale_from_the_filament_width_enters_L_B_error():
     # filaments' diameter over their stretched value, and its edge model's error
     # (both edges alike) scales every length
     import dataclasses
-    from geomtrack.measure import _flat_R_systematic_px, scale_systematic
+    from geomtrack.measure import flat_R_systematic_px, scale_systematic
     sc = small_scene(crop_z_mm=[10.0, 70.0])
     own = sc.replace(camera_px_per_mm=None)
     img0, _ = synth.render_frame(own, 0.0)
     view = find_view(img0, own)
     assert "diameter" in view.calibration["method"] and not view.shaded
     share = scale_systematic(view)
-    assert share == pytest.approx(4 * _flat_R_systematic_px(view) / view.diameter_px)
+    assert share == pytest.approx(4 * flat_R_systematic_px(view) / view.diameter_px)
     given = dataclasses.replace(view, calibration={**view.calibration,
                                                    "method": "given (camera.px_per_mm)"})
     assert scale_systematic(given) == 0.0

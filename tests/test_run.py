@@ -249,15 +249,24 @@ def test_a_dying_worker_is_a_clear_error_not_a_hang(monkeypatch):
                          pipeline=FAKE, progress=False, workers=2)
 
 
+def partial_measure_frame(image, view, scene, theta_deg, *, options=None):
+    # frames of level 60 are a close-up's partial answer, of level 70 a failure
+    # that came back with numbers anyway
+    out = fake_measure_frame(image, view, scene, theta_deg, options=options)
+    if image.mean() in (60, 70):
+        out.update(L_B_mm=math.nan, R_mm=1.2, z_top_mm=80.5, status="helix end out of view",
+                   partial=bool(image.mean() == 60))
+    return out
+
+
 def test_a_partial_frame_keeps_what_it_shows_and_a_failed_one_nothing():
-    from geomtrack.run import _clean_row
-    shown = {"contact": True, "L_B_mm": math.nan, "R_mm": 1.2, "z_top_mm": 80.5,
-             "status": "helix end out of view", "stages": ("straight_fit",)}
-    kept = _clean_row({**shown, "partial": True})
-    assert kept["z_top_mm"] == 80.5 and kept["R_mm"] == 1.2 and math.isnan(kept["L_B_mm"])
-    # the same numbers with a failure's status are not trusted
-    wiped = _clean_row(shown)
-    assert math.isnan(wiped["z_top_mm"]) and math.isnan(wiped["R_mm"])
+    pipe = dataclasses.replace(FAKE, measure_frame=partial_measure_frame)
+    res = measure_sequence(make_scene(), levels_stack([5, 50, 60, 70]), pipeline=pipe,
+                           progress=False)
+    assert res.z_top_mm[2] == 80.5 and res.R_mm[2] == 1.2 and math.isnan(res.L_B_mm[2])
+    # the same numbers without the partial mark are not trusted
+    assert math.isnan(res.z_top_mm[3]) and math.isnan(res.R_mm[3])
+    assert list(res.status[2:]) == ["helix end out of view"] * 2
 
 
 def test_failed_row_has_every_column_nan():
