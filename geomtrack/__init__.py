@@ -61,6 +61,7 @@ _LAZY = {
     "open_frames": ("frames", "open_frames"),
     "measure_sequence": ("run", "measure_sequence"),
     "read_result": ("results", "read_result"),
+    "write_result": ("results", "write_result"),
     "compare": ("comparison", "compare"),
     "write_report": ("report", "write_report"),
     "annotate_frames": ("annotate", "annotate_frames"),
@@ -68,8 +69,8 @@ _LAZY = {
 }
 
 __all__ = ["load_scene", "Scene", "SceneError", "open_frames", "measure_sequence",
-           "read_result", "compare", "write_report", "annotate_frames", "model", "synth",
-           "GeomtrackError", "__version__"]
+           "read_result", "write_result", "compare", "write_report", "annotate_frames",
+           "model", "synth", "GeomtrackError"]
 
 
 def __getattr__(name):

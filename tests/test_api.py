@@ -1,7 +1,6 @@
 """``import geomtrack`` is enough: render, measure, write, read, compare, report.
 
-Only ``geomtrack.`` names are used (plus ``geomtrack.results.write_result``, the
-writer), and every figure is checked against the truth the renderer returns or
+Only ``geomtrack.`` names are used, and every figure is checked against the truth the renderer returns or
 against the model solved here.
 """
 
@@ -41,7 +40,7 @@ seed = 1
 
 def test_the_public_names_are_all_there():
     for name in ("load_scene", "Scene", "open_frames", "measure_sequence", "read_result",
-                 "compare", "write_report", "model", "synth", "GeomtrackError"):
+                 "write_result", "compare", "write_report", "model", "synth", "GeomtrackError"):
         assert name in geomtrack.__all__ and getattr(geomtrack, name) is not None, name
     assert issubclass(geomtrack.SceneError, geomtrack.GeomtrackError)
     assert callable(geomtrack.model.solve) and callable(geomtrack.synth.render_sequence)
@@ -78,7 +77,7 @@ def test_render_measure_write_read_compare_report(rendered):
     assert np.max(np.abs(result.L_B_mm[both] - L_B[both])) < 0.3     # mm, the target
 
     for name in ("r.h5", "r.csv"):
-        geomtrack.results.write_result(result, tmp / name)
+        geomtrack.write_result(result, tmp / name)
         back = geomtrack.read_result(tmp / name)
         np.testing.assert_array_equal(back.L_B_mm, result.L_B_mm)
         np.testing.assert_array_equal(back.status, result.status)
