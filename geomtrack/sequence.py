@@ -124,7 +124,20 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
         # scene here would be the model's, and would agree with it by construction.
         return math.nan, math.nan, (f"in contact from the first frame (theta = {th[0]:g} "
                                     "deg): theta_c lies before it and is not measured")
-    lo_b, hi_b = th[first - 1], th[first]
+    # Contact persists as the twist grows: the flags' step from out of contact to
+    # in contact is where the fewest flags disagree with it. Where several steps
+    # tie (a lone contact flag followed by one out of contact), the bracket spans
+    # them all and the onset is fitted on the contact frames after the last one.
+    k = np.arange(1, th.size + 1)
+    wrong = np.concatenate([[0], np.cumsum(c)])[k - 1] + (np.sum(~c) - np.cumsum(~c)[k - 1]
+                                                            + (~c)[k - 1])
+    steps = k[wrong == wrong.min()] - 1         # index of the first frame in contact
+    steps = steps[(steps > 0) & (steps < th.size)]
+    if steps.size:
+        first, last = int(steps.min()), int(steps.max())
+    else:
+        last = first
+    lo_b, hi_b = th[first - 1], th[last]
     idx = np.flatnonzero(c & (th >= hi_b) & (lb > 0))
     L = scene.clamps.distance_mm if scene is not None else None
     scale = L if L is not None else float(np.max(lb[idx])) if idx.size else 1.0

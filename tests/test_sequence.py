@@ -168,3 +168,20 @@ def test_theta_c_frames_are_the_ok_ones_or_those_doubted_by_the_view_alone():
     # no doubt of the view: the ok frames (here none)
     use, note = theta_c_frames(status, view_doubt=None)
     assert not use.any() and note == ""
+
+
+def test_a_lone_contact_flag_contradicted_by_the_next_frame_changes_nothing():
+    # contact persists as the twist grows: a frame flagged in contact (a speck,
+    # clutter) before a frame out of contact is outvoted by the flags after it,
+    # and theta_c is what it is without that frame
+    th = np.arange(130.0, 172.0, 2.0)
+    a = 0.01
+    x = np.clip(a * (th - 147.0), 0, None)
+    lb = 172.0 * x / (1 + x) + 0.02 * np.sin(th)          # a little noise
+    lb[th < 147.0] = 0.0
+    c = lb > 0
+    clean = estimate_theta_c(th, c, lb)
+    c_bad, lb_bad = c.copy(), lb.copy()
+    c_bad[th == 144.0], lb_bad[th == 144.0] = True, 0.4
+    assert estimate_theta_c(th, c_bad, lb_bad) == clean
+    assert abs(clean[0] - 147.0) < 1.0
