@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from geomtrack.model import TERMS
+
 from .atomic import (atomic_folder, check_writable, ensure_parent, mark_folder,
                      write_errors)
 from .tables import table_text, to_json, write_table_to
@@ -465,7 +467,7 @@ def _fig_energy_components(cmp, path):
     a.grid(alpha=0.3)
     frac = d.fractions()
     floor = 1e-7
-    for name in ("twist", "stretch", "bend", "contact"):
+    for name in TERMS:
         f = frac[name]
         b.plot(d.theta_deg, np.where(f > floor, f, np.nan), color=_C[name], lw=1.5,
                label=f"E_{name[0]} / E_tot" if name != "contact" else "E_c / E_tot")

@@ -21,6 +21,7 @@ import numpy as np
 
 from .kinematics import theta_c as _theta_c
 from .bundle import FilamentBundle
+from .energy import TERMS
 from .params import FilamentPair, ModelError
 from .solve import _solve as solve  # no degrees check: these scans are the model's
 
@@ -112,7 +113,7 @@ def _right_of(thc):
 
 
 def invert_torque(pair, M, *, theta_max=None, step=None, load=None, radius="consistent",
-                  bending_filaments=2, terms=("twist", "stretch", "bend", "contact")):
+                  bending_filaments=2, terms=TERMS):
     """Every twist angle at which the torque equals M, flagged stable or unstable.
 
     Parameters
@@ -194,7 +195,7 @@ def invert_torque(pair, M, *, theta_max=None, step=None, load=None, radius="cons
 
 
 def hysteresis(pair, *, load=None, radius="consistent", bending_filaments=2,
-               terms=("twist", "stretch", "bend", "contact"), step=None):
+               terms=TERMS, step=None):
     """The hysteresis loop of a quasi-static torque cycle, or a clear "no loop".
 
     Parameters

@@ -44,7 +44,7 @@ import numpy as np
 # contact angle alone.
 
 from .params import ModelError, ModelWarning, PairAt
-from .energy import stretch_energy
+from .energy import TERMS, stretch_energy
 
 __all__ = ["check_load", "untwisted_length", "contact_length", "theta_c_under_load",
            "equilibrium_under_load"]
@@ -181,7 +181,7 @@ def _axial(pair, th, L, contact, opts, near=None, tol=None):
 
 
 def theta_c_under_load(pair, load, *, radius="consistent",
-                       terms=("twist", "stretch", "bend", "contact"), bending_filaments=2,
+                       terms=TERMS, bending_filaments=2,
                        tol=1e-14, scale=None):
     """Twist angle at which the filaments first touch under a prescribed load, rad.
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .energy import (bend_energy, check_terms, contact_energy, stretch_energy,
+from .energy import (TERMS, bend_energy, check_terms, contact_energy, stretch_energy,
                      twist_energy)
 from .kinematics import (_solve_s, check_radius, helix_state, stretch_before_contact,
                          theta_c as _theta_c)
@@ -100,7 +100,7 @@ class Solution:
     axial_force: np.ndarray
     theta_c: float
     radius: str = "consistent"
-    terms: tuple = ("twist", "stretch", "bend", "contact")
+    terms: tuple = TERMS
     bending_filaments: int = 2
     pair: FilamentPair | None = field(default=None, repr=False)
     load: float | None = None
@@ -176,7 +176,7 @@ def _components(pair, theta, lam, dlam, Dq, B, terms, nb):
 
 
 def energy_at(pair, theta, l_B, *, radius="consistent", bending_filaments=2,
-              terms=("twist", "stretch", "bend", "contact"), s=None):
+              terms=TERMS, s=None):
     """Total energy after contact at a GIVEN bundle fraction (not minimised), J.
 
     Parameters
@@ -244,7 +244,7 @@ def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65, scal
 
 
 def solve(system, theta, *, load=None, radius="consistent", bending_filaments=2,
-          terms=("twist", "stretch", "bend", "contact"), tol=1e-14):
+          terms=TERMS, tol=1e-14):
     """Equilibrium of the twisted pair (or ring bundle) at each twist angle.
 
     Parameters
@@ -343,7 +343,7 @@ def solve(system, theta, *, load=None, radius="consistent", bending_filaments=2,
 
 
 def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
-           terms=("twist", "stretch", "bend", "contact"), tol=1e-14, check_degrees=False):
+           terms=TERMS, tol=1e-14, check_degrees=False):
     """:func:`solve`, with the degrees check optional: the model's own scans
     (:mod:`model.control` brackets roots up to 1000 turns) are not a user's angles."""
     bundle = None
