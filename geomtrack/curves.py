@@ -412,11 +412,11 @@ def hysteresis_summary(pair, *, load=None, radius="consistent", bending_filament
                          terms=terms, **({} if load is None else {"load": load}))
     out = {"loop": h.loop, "theta_c_deg": math.degrees(h.theta_c)}
     if h.loop:
-        out.update(M_peak_Nmm=h.M_peak * 1e3, theta_peak_deg=math.degrees(h.theta_peak),
-                   M_min_Nmm=h.M_min * 1e3, theta_min_deg=math.degrees(h.theta_min),
+        out.update(M_peak_Nmm=h.M_peak * NMM_PER_NM, theta_peak_deg=math.degrees(h.theta_peak),
+                   M_min_Nmm=h.M_min * NMM_PER_NM, theta_min_deg=math.degrees(h.theta_min),
                    theta_jump_up_deg=math.degrees(h.theta_jump_up),
                    theta_jump_down_deg=math.degrees(h.theta_jump_down),
-                   area_mJ=h.area * 1e3)
+                   area_mJ=h.area * MJ_PER_J)
     return out
 
 

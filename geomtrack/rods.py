@@ -68,6 +68,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .curves import MM_PER_M, NMM_PER_NM
 from .comparison import REF_RODS_FULL, REF_RODS_TWIST_STRETCH, residual
 from .rods_contact import contact_length, node_segment_gaps
 from .rods_elastica import elastica_classes
@@ -579,8 +580,8 @@ def model_series(result, scene, *, after_contact_only=False):
         if after_contact_only:
             keep &= (result.min_gap_mm <= 0) & (th >= sol.theta_c)
         for quantity, unit, rods, pred in (
-                ("torque", "N mm", result.torque_Nmm, sol.torque * 1e3),
-                ("L_B", "mm", result.L_B_mm, sol.L_B * 1e3)):
+                ("torque", "N mm", result.torque_Nmm, sol.torque * NMM_PER_NM),
+                ("L_B", "mm", result.L_B_mm, sol.L_B * MM_PER_M)):
             k = keep & np.isfinite(rods)
             out.append(RodsSeries(quantity=quantity, model=name, unit=unit,
                                   theta_deg=result.theta_deg[k], rods=rods[k],
