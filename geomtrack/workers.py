@@ -41,11 +41,18 @@ import sys
 import threading
 import time
 
-__all__ = ["PIXELS_PER_WORKER", "usable_cpus", "resolve_workers", "die_with_parent"]
+from .errors import GeomtrackError
+
+__all__ = ["PIXELS_PER_WORKER", "WorkersError", "usable_cpus", "resolve_workers",
+           "die_with_parent"]
 
 #: One measuring process for every this many pixels of frames at most
 #: (``workers="auto"``): 450 megapixels, 47 frames of 9.6 megapixels.
 PIXELS_PER_WORKER = 450_000_000
+
+class WorkersError(GeomtrackError, ValueError):
+    """A worker count that is neither ``"auto"`` nor a whole number >= 1."""
+
 
 #: linux/prctl.h
 _PR_SET_PDEATHSIG = 1
@@ -93,15 +100,16 @@ def resolve_workers(workers, *, n_frames, frame_pixels, cpus=None):
 
     Raises
     ------
-    ValueError
-        ``workers`` is neither ``"auto"`` nor a whole number >= 1.
+    WorkersError
+        ``workers`` is neither ``"auto"`` nor a whole number >= 1 (a
+        :class:`~geomtrack.errors.GeomtrackError` and a ValueError).
     """
     if isinstance(workers, str) and workers.strip().lower() == "auto":
         cpus = usable_cpus() if cpus is None else int(cpus)
         n = min(cpus, int(n_frames) * int(frame_pixels) // PIXELS_PER_WORKER)
         return n if n >= 2 else 1
     if isinstance(workers, bool) or not _is_int(workers) or workers < 1:
-        raise ValueError(f"workers = {workers!r}: expected \"auto\" or a whole number >= 1")
+        raise WorkersError(f"workers = {workers!r}: expected \"auto\" or a whole number >= 1")
     return int(workers)
 
 

@@ -24,7 +24,8 @@ from geomtrack.frames import open_frames
 from geomtrack.results import write_result
 from geomtrack.run import measure_sequence
 from geomtrack.scene import load_scene
-from geomtrack.workers import PIXELS_PER_WORKER, resolve_workers, usable_cpus
+from geomtrack.errors import GeomtrackError
+from geomtrack.workers import PIXELS_PER_WORKER, WorkersError, resolve_workers, usable_cpus
 
 from test_cli_exit import _children, coarse_case
 from test_run import FAKE, fake_measure_frame, levels_stack, make_scene
@@ -53,8 +54,13 @@ def test_auto_is_one_per_cpu_but_at_most_one_per_450_megapixels():
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True, "two", None])
 def test_a_bad_worker_count_is_refused(bad):
-    with pytest.raises(ValueError, match="workers"):
+    # the package's error (so the CLI reports it as bad input), still a ValueError,
+    # naming the value given and what is expected
+    with pytest.raises(WorkersError, match="workers") as info:
         resolve_workers(bad, n_frames=100, frame_pixels=100)
+    assert isinstance(info.value, GeomtrackError) and isinstance(info.value, ValueError)
+    msg = str(info.value)
+    assert repr(bad) in msg and "auto" in msg and ">= 1" in msg
 
 
 def test_auto_is_recorded_with_the_number_it_chose():
