@@ -452,11 +452,12 @@ def _run_compare(args):
     truth = None
     if args.truth is not None:
         from .comparison import CompareError
+        from .errors import GeomtrackError
         from .synth import read_truth
 
         try:
             truth = read_truth(args.truth)
-        except ValueError as exc:  # the stack module's own error class
+        except GeomtrackError as exc:  # bad input only: any other error is a bug to show
             raise CompareError(f"--truth {args.truth}: {exc}") from None
     cmp = compare(args.result, args.scene, torque=args.torque, truth=truth, rods=args.rods,
                   torque_columns=args.torque_columns, torque_units=args.torque_units)

@@ -19,6 +19,7 @@ from geomtrack.atomic import OutputError
 from geomtrack import __version__
 from geomtrack.cli import main
 from geomtrack.comparison import REF_MODEL, REF_TRUTH, compare
+from geomtrack.errors import GeomtrackError
 from geomtrack.report import FIGURES, RODS_FIGURE, write_report
 from geomtrack.results import MeasureResult, write_result
 from geomtrack.scene import load_scene
@@ -286,6 +287,34 @@ def test_cli_compare_with_truth_from_a_stack(tmp_path, capsys, write_scene,
     with open(tmp_path / "rep" / "residuals.csv", newline="") as fh:
         rows = {(r["quantity"], r["reference"]): r for r in csv.DictReader(fh)}
     assert float(rows[("L_B", REF_TRUTH)]["rms"]) == pytest.approx(L_B_OFFSET, rel=1e-9)
+
+
+def test_cli_compare_reports_only_the_packages_truth_errors_as_bad_input(
+        tmp_path, inputs, capsys, monkeypatch, unrendered_reports):
+    import geomtrack.synth
+    from geomtrack.synth.stacks import StackError
+
+    scene, truth, res, _ = inputs
+    write_result(res, tmp_path / "result.h5")
+    (tmp_path / "stack.h5").write_bytes(b"")  # read_truth is replaced below
+    args = ["compare", str(tmp_path / "result.h5"), str(PAPER_TOML),
+            "--truth", str(tmp_path / "stack.h5"), "--out", str(tmp_path / "rep")]
+
+    def bad_input(path):
+        raise StackError(f"{path} has no /truth group: not a synthetic stack")
+
+    monkeypatch.setattr(geomtrack.synth, "read_truth", bad_input)
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "--truth" in err and "no /truth group" in err
+
+    def bug(path):  # a plain ValueError is a bug of the code, not bad input
+        raise ValueError("operands could not be broadcast together")
+
+    monkeypatch.setattr(geomtrack.synth, "read_truth", bug)
+    with pytest.raises(ValueError, match="broadcast") as info:
+        main(args)
+    assert not isinstance(info.value, GeomtrackError)
 
 
 def test_a_pair_without_hysteresis_or_torque_record_says_so(tmp_path):
