@@ -757,6 +757,8 @@ def open_frames(spec):
     FrameError
         The spec names nothing readable, or names no frames; the message says
         which and why.
+    TypeError
+        ``spec`` is none of the types above (a number, None...).
     """
     if isinstance(spec, FrameSource):
         return spec
@@ -768,8 +770,9 @@ def open_frames(spec):
             raise FrameError("an empty list of frames")
         return _FileSequence(spec, spec=None, what=f"list of {len(spec)} files")
     if not isinstance(spec, (str, os.PathLike)):
-        raise FrameError(f"frames = {spec!r}: expected a folder, glob, TIFF, video, "
-                         "file.h5:/dataset or an array")
+        raise TypeError(f"frames is a {type(spec).__name__} ({spec!r}): expected a str or "
+                        "path-like (folder, glob, TIFF, video, file.h5:/dataset), a "
+                        "FrameSource, an ndarray or a sequence of ndarrays")
     text = os.fspath(spec)
     m = _H5_SPEC.match(text)
     if m and os.path.isfile(m["file"]):

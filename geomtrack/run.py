@@ -59,6 +59,7 @@ from .errors import GeomtrackError
 from .frames import FrameError, open_frames, to_grey
 from .frames import _grey_args
 from .results import FLOAT_COLUMNS, MeasureResult
+from .scene import Scene
 from .segment import MeasureError
 from .sequence import theta_c_frames
 from .workers import die_with_parent, resolve_workers
@@ -562,8 +563,11 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         the scene has ``filament.count`` other than 2 (measurement is for pairs).
     MeasureError
         The view (axis, clamps, scale) cannot be found on frame 0.
-    ValueError
+    geomtrack.workers.WorkersError
         ``workers`` is neither ``"auto"`` nor a whole number >= 1.
+    TypeError
+        ``scene`` is not a Scene, or ``frames`` none of the types
+        :func:`~geomtrack.frames.open_frames` takes.
     RuntimeError
         A worker process died (a crash or out of memory), naming the frame.
 
@@ -572,6 +576,9 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     Every check that can fail for the whole run happens before the first
     frame is measured.
     """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene is a {type(scene).__name__}: expected a geomtrack.Scene "
+                        "(from geomtrack.load_scene)")
     scene.require_pair("measurement")     # a ring is modelled and rendered, not measured
     requested = workers
     resolve_workers(workers, n_frames=1, frame_pixels=1)  # refused before any work

@@ -104,8 +104,8 @@ def _E(pair, theta, opts):
 
 def _check_pair(pair):
     if not isinstance(pair, (FilamentPair, FilamentBundle)):
-        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair or "
-                         "model.FilamentBundle")
+        raise TypeError(f"pair is a {type(pair).__name__}: expected a model.FilamentPair or "
+                        "model.FilamentBundle")
 
 
 def _right_of(thc):

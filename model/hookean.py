@@ -24,7 +24,7 @@ __all__ = ["torque_in_contact", "torque_before_contact", "torque_before_contact_
 
 def _pair(pair):
     if not isinstance(pair, FilamentPair):
-        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair")
+        raise TypeError(f"pair is a {type(pair).__name__}: expected a model.FilamentPair")
     return pair
 
 

@@ -39,7 +39,7 @@ def check_radius(radius):
 
 def _check_pair(pair):
     if not isinstance(pair, FilamentPair):
-        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair")
+        raise TypeError(f"pair is a {type(pair).__name__}: expected a model.FilamentPair")
 
 
 def contact_angle(W, R):

@@ -31,7 +31,8 @@ class ModelWarning(UserWarning):
 
 def _check_positive(name, value, unit):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ModelError(f"{name} = {value!r}: expected a real number in {unit}")
+        raise TypeError(f"{name} is a {type(value).__name__} ({value!r}): expected a real "
+                        f"number in {unit}")
     if not (math.isfinite(value) and value > 0):
         raise ModelError(f"{name} = {value!r} {unit}: expected a positive finite number")
 
@@ -67,6 +68,8 @@ class FilamentPair:
     ModelError
         A non-positive or non-finite value, ``L < L0`` or ``W`` below the stretched
         diameter; the message names the field, its value and what was expected.
+    TypeError
+        A field that is not a real number (a string, None, a bool).
 
     Examples
     --------

@@ -289,6 +289,8 @@ def solve(system, theta, *, load=None, radius="consistent", bending_filaments=2,
         (at zero or negative load the filaments would buckle), under which the
         untwisted filaments would overlap, or without the stretch term; a load that
         no clamp distance found balances to 1e-3 at some angle (docs/model_load.md).
+    TypeError
+        ``pair`` is neither a FilamentPair nor a FilamentBundle.
 
     Warns
     -----
@@ -353,8 +355,8 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
         else:
             bundle, pair = pair, pair.equivalent_pair
     if not isinstance(pair, FilamentPair):
-        raise ModelError(f"pair = {pair!r}: expected a model.FilamentPair or "
-                         "model.FilamentBundle")
+        raise TypeError(f"pair is a {type(pair).__name__}: expected a model.FilamentPair or "
+                        "model.FilamentBundle")
     check_radius(radius)
     terms = check_terms(terms)
     if bending_filaments not in (1, 2) or isinstance(bending_filaments, bool):

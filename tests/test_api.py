@@ -115,3 +115,31 @@ def test_errors_are_package_errors_and_wrong_types_are_type_errors(tmp_path):
         geomtrack.write_report("not a comparison", tmp_path / "rep")
     with pytest.raises(TypeError):
         geomtrack.compare(None, tmp_path / "scene.toml")
+
+
+PAIR = dict(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
+
+
+@pytest.mark.parametrize("call, names", [
+    (lambda: geomtrack.open_frames(123), ("frames", "int")),
+    (lambda: geomtrack.open_frames(None), ("frames", "NoneType")),
+    (lambda: geomtrack.measure_sequence(1, 2), ("scene", "int", "Scene")),
+    (lambda: geomtrack.model.solve("pair", [1.0]), ("pair", "str", "FilamentPair")),
+    (lambda: geomtrack.model.theta_c("pair"), ("pair", "str", "FilamentPair")),
+    (lambda: geomtrack.model.FilamentPair(**{**PAIR, "R0": "a"}), ("R0", "str", "real")),
+    (lambda: geomtrack.model.FilamentPair(**{**PAIR, "mu": None}), ("mu", "NoneType")),
+    (lambda: geomtrack.model.FilamentPair(**{**PAIR, "W": True}), ("W", "bool")),
+])
+def test_a_wrong_type_is_a_type_error_naming_the_argument_and_the_type(call, names):
+    with pytest.raises(TypeError) as info:
+        call()
+    assert not isinstance(info.value, geomtrack.GeomtrackError)  # not bad input: a bug
+    for name in names:
+        assert name in str(info.value)
+
+
+def test_a_bad_value_of_the_right_type_stays_a_value_error(tmp_path):
+    with pytest.raises(geomtrack.model.ModelError, match="R0 = -0.001"):
+        geomtrack.model.FilamentPair(**{**PAIR, "R0": -1e-3})
+    with pytest.raises(geomtrack.GeomtrackError, match="no such folder"):
+        geomtrack.open_frames(str(tmp_path / "nowhere"))
