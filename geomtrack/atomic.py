@@ -45,7 +45,8 @@ from pathlib import Path
 from .errors import GeomtrackError
 
 __all__ = ["OutputError", "refuse_existing", "commit", "atomic_path", "atomic_paths",
-           "atomic_folder", "ensure_parent", "output_format", "FORMATS", "TMP_TAG",
+           "atomic_folder", "ensure_parent", "output_format", "FORMATS", "CSV_ONLY",
+           "TMP_TAG",
            "temp_name", "clean_stale", "check_writable", "check_folder_writable",
            "refuse_inputs", "is_geomtrack_file", "refuse_foreign", "mark_folder",
            "folder_is_ours", "write_errors", "hdf5_for_writing", "MARKER"]
@@ -58,6 +59,10 @@ _STARTED = time.time()
 
 #: Output format by file extension (lower case, with the dot): the one convention.
 FORMATS = {".h5": "h5", ".hdf5": "h5", ".csv": "csv"}
+#: The ``formats`` of :func:`output_format` for the outputs that are CSV only
+#: (rods tables, torque records): any other name, ``rods.h5`` included, is refused
+#: rather than given CSV text under it.
+CSV_ONLY = {".csv": "csv"}
 
 
 class OutputError(GeomtrackError, ValueError):

@@ -208,15 +208,20 @@ def _run_render(args):
                         write_torque_csv)
     from .tables import sidecar_path
 
-    from .atomic import output_format
+    from .atomic import CSV_ONLY, output_format
 
     scene = load_scene(args.scene)
     inputs = scene_inputs(scene, args.scene)
-    # the format is the extension's, as for every verb (an input named as the
+    # the format is the extension's, as for every verb (an input named as an
     # output is refused below, as such)
-    if args.out is not None and not any(
-            Path(args.out).resolve() == Path(p).resolve() for _, p in inputs):
+    def named(path):
+        return path is not None and not any(
+            Path(path).resolve() == Path(p).resolve() for _, p in inputs)
+
+    if named(args.out):
         output_format(args.out, formats={".h5": "h5", ".hdf5": "h5"}, what="--out")
+    if named(args.torque):            # CSV text only, so only under a .csv name
+        output_format(args.torque, formats=CSV_ONLY, what="--torque")
     # an input in the way, a foreign file, an unwritable folder fail before rendering;
     # missing folders are created
     outs = [("--out", args.out), ("--png-dir", args.png_dir), ("--tiff", args.tiff)]
@@ -501,9 +506,11 @@ def _run_rods(args):
     from .rods import require_pyelastica, simulate, write_rods_csv
     from .scene import load_scene
 
+    from .atomic import CSV_ONLY, output_format
     from .tables import sidecar_path
 
     out = Path(args.out)
+    output_format(out, formats=CSV_ONLY, what="--out")   # a CSV table: only a .csv name
     scene = load_scene(args.scene)
     # the table's JSON sidecar is an output too: a foreign one is refused before
     # the long simulation, not after it

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_paths, check_writable, write_errors
+from .atomic import CSV_ONLY, atomic_paths, check_writable, output_format, write_errors
 from .errors import GeomtrackError
 
 __all__ = ["TableError", "json_safe", "to_json", "sidecar_path", "write_table",
@@ -173,6 +173,12 @@ def write_table(path, columns, *, meta=None, units=None, force=False, na_rep="")
     -------
     path : pathlib.Path
 
+    Raises
+    ------
+    geomtrack.atomic.OutputError
+        ``path`` does not end in ``.csv`` (checked before anything is written),
+        or it cannot be written (:func:`geomtrack.atomic.check_writable`).
+
     Notes
     -----
     The table and the sidecar are written to temporary files beside them and
@@ -182,6 +188,7 @@ def write_table(path, columns, *, meta=None, units=None, force=False, na_rep="")
     every key of ``meta``. Without ``meta`` and ``units`` no sidecar is written.
     """
     path = Path(path)
+    output_format(path, formats=CSV_ONLY, what="table")   # CSV text only under a .csv name
     targets = [path]
     if meta is not None or units is not None:
         targets.append(sidecar_path(path))

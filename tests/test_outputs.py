@@ -504,3 +504,49 @@ def test_model_csv_on_a_real_full_disk_is_one_line_and_keeps_the_old_curve(case,
     assert code == 2
     one_line_error(err, "No space left on device")
     assert {p.name: p.read_bytes() for p in disk.iterdir()} == before
+
+
+# --------------------------------------------------------------------------
+# the format from the extension: outputs that are CSV only refuse any other name
+@pytest.mark.parametrize("name", ["rods.h5", "rods.txt", "rods"])
+def test_rods_out_not_csv_is_refused_before_the_simulation(case, capsys, monkeypatch, name):
+    import geomtrack.rods
+
+    def started(*a, **kw):
+        raise AssertionError("the simulation started")
+
+    monkeypatch.setattr(geomtrack.rods, "simulate", started)
+    before = snapshot(case)
+    code, out, err = cli(["rods", case / "scene.toml", "--out", case / "sub" / name], capsys)
+    assert code == 2
+    one_line_error(err, "--out", name, ".csv")
+    assert snapshot(case) == before          # not even the missing folder is created
+
+
+@pytest.mark.parametrize("name", ["torque.h5", "torque.txt"])
+def test_render_torque_not_csv_is_refused_before_rendering(case, capsys, monkeypatch, name):
+    import geomtrack.synth
+
+    def started(*a, **kw):
+        raise AssertionError("the rendering started")
+
+    monkeypatch.setattr(geomtrack.synth, "write_stack", started)
+    before = snapshot(case)
+    code, out, err = cli(["render", case / "scene.toml", "--out", case / "new.h5",
+                          "--torque", case / name], capsys)
+    assert code == 2
+    one_line_error(err, "--torque", name, ".csv")
+    assert snapshot(case) == before
+
+
+def test_the_csv_writers_refuse_other_extensions_and_write_nothing(tmp_path):
+    from geomtrack.synth import write_torque_csv
+    from geomtrack.tables import write_table
+
+    with pytest.raises(OutputError, match=r"t\.h5.*\.csv"):
+        write_table(tmp_path / "t.h5", {"a": [1.0]}, meta={"k": 1})
+    with pytest.raises(OutputError, match=r"m\.hdf5.*\.csv"):
+        write_torque_csv(tmp_path / "m.hdf5", [0.0, 1.0], [0.0, 2.0])
+    assert list(tmp_path.iterdir()) == []
+    # a .csv name (any case) is still written
+    assert write_torque_csv(tmp_path / "m.CSV", [0.0, 1.0], [0.0, 2.0]).is_file()

@@ -99,7 +99,8 @@ def write_torque_csv(path, theta_deg, torque_Nmm, *, force=True):
 
     Parameters
     ----------
-    path : path-like
+    path : path-like, ending in .csv
+        Any other extension is a :class:`geomtrack.atomic.OutputError`.
     theta_deg, torque_Nmm : (N,) array_like of float
         Header ``theta_deg,torque_Nmm``, one row per sample, full precision.
     force : bool, keyword-only
@@ -109,9 +110,10 @@ def write_torque_csv(path, theta_deg, torque_Nmm, *, force=True):
     from pathlib import Path
 
     from .. import __version__
-    from ..atomic import atomic_paths, write_errors
+    from ..atomic import CSV_ONLY, atomic_paths, output_format, write_errors
     from ..tables import sidecar_path, write_table_to
 
+    output_format(path, formats=CSV_ONLY, what="torque record")  # CSV text: a .csv name
     th = np.asarray(theta_deg, dtype=float).ravel()
     M = np.asarray(torque_Nmm, dtype=float).ravel()
     if th.shape != M.shape:
