@@ -13,15 +13,14 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import (OutputError, check_folder_writable, clean_stale, ensure_parent,
-                     folder_is_ours, mark_folder, refuse_inputs)
+from .atomic import (OutputError, atomic_folder, check_folder_writable, clean_stale,
+                     ensure_parent, folder_is_ours, mark_folder, refuse_inputs)
 from .exitstatus import EXIT_DEMO_INACCURATE, EXIT_NOTHING_IN_CONTACT, EXIT_OK, run_status
 from .scene import load_scene
 from .workers import resolve_workers, usable_cpus
@@ -182,6 +181,11 @@ class DemoSummary:
 
 
 def _prepare(out_dir, scene):
+    """Check the demo's folder before any work; (the folder, whether it is replaced).
+
+    Nothing is deleted or created here but missing parents: the folder is written
+    whole in a temporary sibling and renamed into place (:func:`run_demo`).
+    """
     out = Path(out_dir)
     refuse_inputs([("--out", out)], [("scene", getattr(scene, "path", None))])
     if out.exists() or out.is_symlink():
@@ -195,12 +199,22 @@ def _prepare(out_dir, scene):
             raise OutputError(f"{out} exists and is not replaced, even with --force: {why}; "
                               "choose another --out, or remove it yourself")
         check_folder_writable(out.absolute().parent, what=out)
-        shutil.rmtree(out)
-    else:
-        check_folder_writable(ensure_parent(out).absolute().parent, what=out)
-    out.mkdir()
-    mark_folder(out, "demo", _NAMES)
-    return out
+        return out, True
+    check_folder_writable(ensure_parent(out).absolute().parent, what=out)
+    return out, False
+
+
+def _relocate(value, tmp, out):
+    """``value`` with the temporary folder's name replaced by the final one in every
+    string (dicts, lists and tuples walked): what the files record names the folder
+    the user asked for, as if it had been written there directly."""
+    if isinstance(value, str):
+        return value.replace(str(tmp), str(out))
+    if isinstance(value, dict):
+        return {k: _relocate(v, tmp, out) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_relocate(v, tmp, out) for v in value)
+    return value
 
 
 def _abs_stats(err):
@@ -209,6 +223,50 @@ def _abs_stats(err):
     if err.size == 0:
         return (math.nan, math.nan)
     return (float(np.median(err)), float(np.max(err)))
+
+
+def _render_measure_compare(tmp, out, scene, *, workers, progress, keep_frames):
+    """Render, measure, compare and report into the folder ``tmp`` (which becomes
+    ``out``); (result, truth, comparison), their recorded paths naming ``out``."""
+    from . import comparison as _compare
+    from . import report as _report
+    from . import synth as _stack
+    from . import synth as _synth
+    from .results import write_result
+    from .run import measure_sequence
+
+    stack_path = tmp / "stack.h5"
+    # rendering a frame costs far more than a worker's start: one per CPU
+    n_frames = len(scene.angles_deg())
+    render_workers = min(usable_cpus(), n_frames) if isinstance(workers, str) else workers
+    _stack.write_stack(scene, stack_path, fmt="h5", progress=progress,
+                       workers=max(1, render_workers))
+    truth = _stack.read_truth(stack_path)
+
+    torque_scene = scene.replace(twist_step_deg=1.0, twist_start_deg=0.0,
+                                 twist_count=int(round(scene.angles_deg()[-1])) + 1)
+    theta_t, torque_t = _synth.torque_record(torque_scene, seed=scene.render.seed)
+    torque_path = tmp / "torque.csv"
+    _synth.write_torque_csv(torque_path, theta_t, torque_t)
+
+    result = measure_sequence(scene, f"{stack_path}:/frames", workers=workers,
+                              progress=progress)
+    result = replace(result, provenance=_relocate(result.provenance, tmp, out))
+    write_result(result, tmp / "result.h5", csv=tmp / "result.csv", force=True)
+
+    try:
+        comparison = _compare.compare(result, scene, torque=torque_path, truth=truth)
+        comparison = replace(
+            comparison, provenance=_relocate(comparison.provenance, tmp, out),
+            torque=replace(comparison.torque,
+                           source=_relocate(comparison.torque.source, tmp, out)))
+        # the frames are still there: the report gets its sheet of annotated frames
+        _report.write_report(comparison, tmp / "report", force=True,
+                             frames=f"{stack_path}:/frames")
+    finally:
+        if not keep_frames:
+            stack_path.unlink()
+    return result, truth, comparison
 
 
 def run_demo(out_dir="geomtrack-demo", *, scene=None, workers="auto", progress=True,
@@ -224,7 +282,10 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers="auto", progress=T
         with ``keep_frames``, ``stack.h5`` (frames and truth). An empty folder
         or one written by an earlier demo (its marker ``.geomtrack-folder``
         and nothing but the files above) is replaced; any other folder is
-        refused (OutputError), ``force`` or not.
+        refused (OutputError), ``force`` or not. The folder is written whole
+        in a temporary sibling and renamed into place
+        (:func:`geomtrack.atomic.atomic_folder`): an error or Ctrl-C leaves the
+        earlier folder, or none, as it was.
     scene : Scene, optional
         Defaults to :func:`demo_scene`.
     workers : int or "auto"
@@ -249,44 +310,16 @@ def run_demo(out_dir="geomtrack-demo", *, scene=None, workers="auto", progress=T
         With the targets of :func:`demo_targets`, those missed, and the exit
         status for ``geomtrack demo``.
     """
-    from . import comparison as _compare
-    from . import report as _report
-    from . import synth as _stack
-    from . import synth as _synth
-    from .results import write_result
-    from .run import measure_sequence
-
-
     resolve_workers(workers, n_frames=1, frame_pixels=1)  # before the folder is touched
     scene = demo_scene() if scene is None else scene
-    out = _prepare(out_dir, scene)
-
-    stack_path = out / "stack.h5"
-    # rendering a frame costs far more than a worker's start: one per CPU
-    n_frames = len(scene.angles_deg())
-    render_workers = min(usable_cpus(), n_frames) if isinstance(workers, str) else workers
-    _stack.write_stack(scene, stack_path, fmt="h5", progress=progress,
-                       workers=max(1, render_workers))
-    truth = _stack.read_truth(stack_path)
-
-    torque_scene = scene.replace(twist_step_deg=1.0, twist_start_deg=0.0,
-                                 twist_count=int(round(scene.angles_deg()[-1])) + 1)
-    theta_t, torque_t = _synth.torque_record(torque_scene, seed=scene.render.seed)
-    torque_path = out / "torque.csv"
-    _synth.write_torque_csv(torque_path, theta_t, torque_t)
-
-    result = measure_sequence(scene, f"{stack_path}:/frames", workers=workers,
-                              progress=progress)
-    write_result(result, out / "result.h5", csv=out / "result.csv", force=True)
-
-    try:
-        comparison = _compare.compare(result, scene, torque=torque_path, truth=truth)
-        # the frames are still there: the report gets its sheet of annotated frames
-        report_md = _report.write_report(comparison, out / "report", force=True,
-                                         frames=f"{stack_path}:/frames")
-    finally:
-        if not keep_frames:
-            stack_path.unlink()
+    out, existing = _prepare(out_dir, scene)
+    # everything is written in a temporary sibling renamed to ``out`` at the end: a
+    # crash or ^C leaves the earlier folder (or none) as it was, never half a demo
+    with atomic_folder(out, force=existing) as tmp:
+        mark_folder(tmp, "demo", _NAMES)
+        result, truth, comparison = _render_measure_compare(
+            tmp, out, scene, workers=workers, progress=progress, keep_frames=keep_frames)
+    report_md = out / "report" / "report.md"
 
     # the model at the measured angles and its torque-control figures: the comparison's
     mod, ctl, tc = comparison.model, comparison.control, comparison.theta_c

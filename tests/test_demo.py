@@ -185,3 +185,41 @@ def test_the_demo_command_exits_with_the_summary_status(monkeypatch, tmp_path, c
     monkeypatch.setattr(geomtrack.demo, "run_demo", lambda *a, **k: Summary())
     assert main(["demo", "--out", str(tmp_path / "d"), "--quiet"]) == EXIT_DEMO_INACCURATE
     assert "MISSED" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("stop", [KeyboardInterrupt, RuntimeError])
+def test_a_demo_stopped_midway_leaves_the_earlier_folder_or_none(small_demo, tmp_path,
+                                                                 monkeypatch, stop):
+    import geomtrack.run
+
+    scene, earlier, _ = small_demo
+    tiny = scene.replace(twist_step_deg=90.0, twist_count=3)
+
+    def stopped(*a, **kw):  # after the frames and the torque record are written
+        raise stop("stopped while measuring")
+
+    monkeypatch.setattr(geomtrack.run, "measure_sequence", stopped)
+    # a new folder: none at all, and no temporary left beside it
+    with pytest.raises(stop):
+        run_demo(tmp_path / "new", scene=tiny, progress=False, workers=1)
+    assert list(tmp_path.iterdir()) == []
+    # an earlier demo: left byte for byte as it was
+    out = tmp_path / "again"
+    shutil.copytree(earlier, out)
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    with pytest.raises(stop):
+        run_demo(out, scene=tiny, progress=False, workers=1)
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert after == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["again"]
+
+
+def test_the_demo_records_the_folder_it_was_asked_for(small_demo):
+    # written in a temporary sibling, it names the final folder in what it records
+    _, out, summary = small_demo
+    assert summary.out_dir == out and summary.report == out / "report" / "report.md"
+    for name in ("result.json", "report/report.md", "report/summary.json"):
+        text = (out / name).read_text()
+        assert "geomtrack-tmp" not in text, name
+    assert f"{out}/stack.h5:/frames" in (out / "result.json").read_text()
+    assert f"{out}/torque.csv" in (out / "report" / "report.md").read_text()
