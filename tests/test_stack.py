@@ -64,6 +64,38 @@ def test_hdf5_layout(stack_scene, tmp_path):
     assert len(open_frames(f"{out}:/frames")) == 5
 
 
+@pytest.mark.parametrize("fmt,name", [("png", "frames"), ("tiff", "s.tif")])
+def test_truth_files_are_a_plain_table_and_its_sidecar(stack_scene, tmp_path, fmt, name):
+    from geomtrack.tables import read_table
+
+    sc = stack_scene()
+    out = write_stack(sc, tmp_path / name, fmt=fmt, progress=False)
+    tcsv, tjson = synth.truth_paths(out, fmt)
+    truth = synth.sequence_truth(sc)
+    raw = tcsv.read_bytes()
+    assert b"\r" not in raw and not raw.startswith(b"#")     # one header row, LF ends
+    t = np.genfromtxt(tcsv, names=True, delimiter=",")        # no options needed
+    np.testing.assert_array_equal(t["theta_deg"], truth["theta_deg"])
+    np.testing.assert_array_equal(t["R_mm"], truth["R_mm"])   # repr: every bit back
+    side = json.loads(tjson.read_text())                        # strict JSON: NaN is null
+    assert side["columns"] == list(t.dtype.names)
+    assert side["theta_c_deg"] == truth["theta_c_deg"] and side["seed"] == 11
+    assert side["scene"] == json.loads(json.dumps(sc.to_dict()))
+    cols, meta = read_table(tcsv)                               # the package's one reader
+    assert list(cols) == side["columns"] and meta["seed"] == 11
+    # a truth table of the earlier writer (CRLF line ends, csv's default) reads the same
+    new = read_truth(out)
+    tcsv.write_bytes(raw.replace(b"\n", b"\r\n"))
+    _same_truth(read_truth(out), new)
+    for k in ("frame", "contact"):
+        assert read_truth(out)[k].dtype == new[k].dtype == (np.int64 if k == "frame"
+                                                            else np.int8)
+    # a damaged table is the package's error, naming the file and the column
+    tcsv.write_text(raw.decode().replace(",1,", ",x,", 1))
+    with pytest.raises(StackError, match="truth.csv"):
+        read_truth(out)
+
+
 def test_existing_output_is_refused_without_force(stack_scene, tmp_path):
     sc = stack_scene()
     out = tmp_path / "s.h5"

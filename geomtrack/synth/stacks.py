@@ -23,8 +23,6 @@ any of them replaces an old one):
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 import os
 from contextlib import ExitStack
@@ -33,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_folder, atomic_path, commit, mark_folder, refuse_existing
+from ..tables import TableError, read_table, to_json, write_table_to
 from .camera import Camera, _check_scene
 from .geometry import RenderError, _dims
 from .optics import _fields
@@ -67,21 +66,6 @@ def truth_paths(out, fmt):
 
 def _sequence_values(truth):
     return {k: truth[k] for k in SEQUENCE_TRUTH_KEYS if k in truth}
-
-
-def _json_value(v):
-    if isinstance(v, (np.floating, float)):
-        v = float(v)
-        return v if math.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
-
-
-def _csv_value(v):
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    return repr(float(v))
 
 
 def _umask():
@@ -183,7 +167,8 @@ def _write_h5(scene, out, frames, *, n, compression, force):
                 g.create_dataset(k, data=arr, track_times=False)
             for k, v in _sequence_values(rows[0]).items():
                 g.attrs[k] = v
-            f.attrs["scene"] = json.dumps(scene.to_dict())
+            # in the scene's own key order, as the stored fixtures have it
+            f.attrs["scene"] = to_json(scene.to_dict(), sort_keys=False)
             f.attrs["geomtrack_version"] = _version()
             f.attrs["seed"] = int(scene.render.seed if scene.render is not None else 0)
         _as_created(tmp)
@@ -191,22 +176,18 @@ def _write_h5(scene, out, frames, *, n, compression, force):
 
 
 def _write_truth_files(scene, rows, csv_path, json_path):
+    """The truth of a PNG folder or TIFF: a plain table and its JSON sidecar
+    (:func:`geomtrack.tables.write_table_to`), written to the paths given."""
     keys = frame_truth_keys(scene)
-    per = _collect(rows, keys)
-    with open(csv_path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(keys)
-        for i in range(len(rows)):
-            w.writerow([_csv_value(per[k][i]) for k in keys])
-    meta = {k: _json_value(v) for k, v in _sequence_values(rows[0]).items()}
-    # the CSV's header, so that the pair is recognised as geomtrack's
-    # (geomtrack.atomic.is_geomtrack_file) and --force may replace it
-    meta["columns"] = list(keys)
+    meta = dict(_sequence_values(rows[0]))
+    # the sidecar lists the table's columns (written by write_table_to), so the pair
+    # is recognised as geomtrack's (geomtrack.atomic.is_geomtrack_file) and --force
+    # may replace it
     meta.update({"scene": scene.to_dict(), "geomtrack_version": _version(),
                  "seed": int(scene.render.seed if scene.render is not None else 0)})
-    with open(json_path, "w") as fh:
-        json.dump(meta, fh, indent=2, sort_keys=True)
-        fh.write("\n")
+    # NaN (a height where nothing is in contact) written "nan", as it always was
+    write_table_to(csv_path, _collect(rows, keys), sidecar=json_path, meta=meta,
+                   na_rep="nan", name=csv_path)
 
 
 def _write_png(scene, out, frames, *, n, compression, force):
@@ -296,20 +277,25 @@ def read_truth(path):
 
 
 def _read_truth_files(csv_path, json_path):
+    """Read the truth table and its sidecar (:func:`geomtrack.tables.read_table`);
+    files of earlier versions (CRLF line ends) read the same."""
     for q in (csv_path, json_path):
         if not q.exists():
             raise StackError(f"cannot read truth: {q} does not exist")
-    with open(csv_path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    header, body = rows[0], rows[1:]
-    cols = list(zip(*body)) if body else [()] * len(header)
+    try:
+        cols, meta = read_table(csv_path)
+    except TableError as exc:
+        raise StackError(f"cannot read truth: {exc}") from None
     out = {}
-    for k, col in zip(header, cols):
-        if k == "frame" or k in FLAG_TRUTH_KEYS:
-            out[k] = np.array([int(c) for c in col], dtype=np.int64 if k == "frame" else np.int8)
+    for k, col in cols.items():
+        whole = k == "frame" or k in FLAG_TRUTH_KEYS
+        if col.dtype.kind != "f" or (whole and not np.all(np.isfinite(col))):
+            raise StackError(f"cannot read truth: {csv_path}, column {k!r} holds "
+                             f"{'a cell that is not a whole number' if whole else 'text'}")
+        if whole:
+            out[k] = col.astype(np.int64 if k == "frame" else np.int8)
         else:
-            out[k] = np.array([float(c) for c in col], dtype=np.float64)
-    meta = json.loads(json_path.read_text())
+            out[k] = np.asarray(col, dtype=np.float64)
     for k in SEQUENCE_TRUTH_KEYS:
         if k in meta:
             out[k] = math.nan if meta[k] is None else meta[k]
