@@ -192,7 +192,8 @@ def _add_render(sub):
     where.add_argument("--tiff", metavar="FILE",
                        help="multi-page TIFF with FILE.truth.csv and FILE.truth.json")
     p.add_argument("--torque", metavar="CSV",
-                   help="also write a synthetic torque record (theta_deg,torque_Nmm)")
+                   help="also write a synthetic torque record (theta_deg,torque_Nmm) to "
+                        "this .csv (with a .json sidecar)")
     p.add_argument("--force", action="store_true", help="replace existing outputs")
     p.add_argument("--workers", type=positive_int, default=1, metavar="N",
                    help="processes rendering in parallel (frames do not depend on it)")
@@ -494,7 +495,8 @@ def _add_rods(sub):
     p.add_argument("--rate", type=float, default=5.0, metavar="RAD_PER_S",
                    help="twist rate after the ramp, rad/s (5)")
     p.add_argument("--dt", type=float, default=5e-6, metavar="S", help="time step, s (5e-6)")
-    p.add_argument("--out", required=True, help="rods.csv to write")
+    p.add_argument("--out", required=True,
+                   help="rods.csv to write (a .csv name, with a .json sidecar)")
     p.add_argument("--force", action="store_true", help="replace --out if it exists and geomtrack wrote it")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_rods)
