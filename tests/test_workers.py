@@ -254,14 +254,18 @@ def test_kill_9_of_a_measuring_parent_leaves_no_worker_and_no_resource_tracker(t
     assert left == [], f"still alive 5 s after kill -9 of their parent: {left}"
 
 
-# The module is loaded from its file alone (it imports only the standard library):
-# through the package, each of the two processes would first import NumPy, SciPy and
+# The module is loaded from its file alone (it imports only the standard library and
+# geomtrack.errors, found through a bare package whose __init__ is not run): through
+# the package, each of the two processes would first import NumPy, SciPy and
 # OpenCV, seconds of CPU for nothing the property needs. Workers with all of those
 # loaded die with their parent too: test_kill_9_of_a_measuring_parent_leaves_no_worker_...
 _ORPHAN = textwrap.dedent("""
-    import importlib.util, multiprocessing, os, sys, time
+    import importlib.util, multiprocessing, os, sys, time, types
+    pkg = types.ModuleType("geomtrack")
+    pkg.__path__ = [os.path.join({root!r}, "geomtrack")]
+    sys.modules["geomtrack"] = pkg
     spec = importlib.util.spec_from_file_location(
-        "geomtrack_workers", os.path.join({root!r}, "geomtrack", "workers.py"))
+        "geomtrack.workers", os.path.join({root!r}, "geomtrack", "workers.py"))
     w = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(w)
 
