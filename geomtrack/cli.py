@@ -192,7 +192,8 @@ def _add_render(sub):
     where.add_argument("--tiff", metavar="FILE",
                        help="multi-page TIFF with FILE.truth.csv and FILE.truth.json")
     p.add_argument("--torque", metavar="CSV",
-                   help="also write a synthetic torque record (theta_deg,torque_Nmm)")
+                   help="also write a synthetic torque record (theta_deg,torque_Nmm) to "
+                        "this .csv (with a .json sidecar)")
     p.add_argument("--force", action="store_true", help="replace existing outputs")
     p.add_argument("--workers", type=positive_int, default=1, metavar="N",
                    help="processes rendering in parallel (frames do not depend on it)")
@@ -208,15 +209,20 @@ def _run_render(args):
                         write_torque_csv)
     from .tables import sidecar_path
 
-    from .atomic import output_format
+    from .atomic import CSV_ONLY, output_format
 
     scene = load_scene(args.scene)
     inputs = scene_inputs(scene, args.scene)
-    # the format is the extension's, as for every verb (an input named as the
+    # the format is the extension's, as for every verb (an input named as an
     # output is refused below, as such)
-    if args.out is not None and not any(
-            Path(args.out).resolve() == Path(p).resolve() for _, p in inputs):
+    def named(path):
+        return path is not None and not any(
+            Path(path).resolve() == Path(p).resolve() for _, p in inputs)
+
+    if named(args.out):
         output_format(args.out, formats={".h5": "h5", ".hdf5": "h5"}, what="--out")
+    if named(args.torque):            # CSV text only, so only under a .csv name
+        output_format(args.torque, formats=CSV_ONLY, what="--torque")
     # an input in the way, a foreign file, an unwritable folder fail before rendering;
     # missing folders are created
     outs = [("--out", args.out), ("--png-dir", args.png_dir), ("--tiff", args.tiff)]
@@ -452,11 +458,12 @@ def _run_compare(args):
     truth = None
     if args.truth is not None:
         from .comparison import CompareError
+        from .errors import GeomtrackError
         from .synth import read_truth
 
         try:
             truth = read_truth(args.truth)
-        except ValueError as exc:  # the stack module's own error class
+        except GeomtrackError as exc:  # bad input only: any other error is a bug to show
             raise CompareError(f"--truth {args.truth}: {exc}") from None
     cmp = compare(args.result, args.scene, torque=args.torque, truth=truth, rods=args.rods,
                   torque_columns=args.torque_columns, torque_units=args.torque_units)
@@ -488,7 +495,8 @@ def _add_rods(sub):
     p.add_argument("--rate", type=float, default=5.0, metavar="RAD_PER_S",
                    help="twist rate after the ramp, rad/s (5)")
     p.add_argument("--dt", type=float, default=5e-6, metavar="S", help="time step, s (5e-6)")
-    p.add_argument("--out", required=True, help="rods.csv to write")
+    p.add_argument("--out", required=True,
+                   help="rods.csv to write (a .csv name, with a .json sidecar)")
     p.add_argument("--force", action="store_true", help="replace --out if it exists and geomtrack wrote it")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_rods)
@@ -500,9 +508,11 @@ def _run_rods(args):
     from .rods import require_pyelastica, simulate, write_rods_csv
     from .scene import load_scene
 
+    from .atomic import CSV_ONLY, output_format
     from .tables import sidecar_path
 
     out = Path(args.out)
+    output_format(out, formats=CSV_ONLY, what="--out")   # a CSV table: only a .csv name
     scene = load_scene(args.scene)
     # the table's JSON sidecar is an output too: a foreign one is refused before
     # the long simulation, not after it

@@ -24,7 +24,8 @@ from geomtrack.frames import open_frames
 from geomtrack.results import write_result
 from geomtrack.run import measure_sequence
 from geomtrack.scene import load_scene
-from geomtrack.workers import PIXELS_PER_WORKER, resolve_workers, usable_cpus
+from geomtrack.errors import GeomtrackError
+from geomtrack.workers import PIXELS_PER_WORKER, WorkersError, resolve_workers, usable_cpus
 
 from test_cli_exit import _children, coarse_case
 from test_run import FAKE, fake_measure_frame, levels_stack, make_scene
@@ -53,8 +54,13 @@ def test_auto_is_one_per_cpu_but_at_most_one_per_450_megapixels():
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True, "two", None])
 def test_a_bad_worker_count_is_refused(bad):
-    with pytest.raises(ValueError, match="workers"):
+    # the package's error (so the CLI reports it as bad input), still a ValueError,
+    # naming the value given and what is expected
+    with pytest.raises(WorkersError, match="workers") as info:
         resolve_workers(bad, n_frames=100, frame_pixels=100)
+    assert isinstance(info.value, GeomtrackError) and isinstance(info.value, ValueError)
+    msg = str(info.value)
+    assert repr(bad) in msg and "auto" in msg and ">= 1" in msg
 
 
 def test_auto_is_recorded_with_the_number_it_chose():
@@ -248,14 +254,18 @@ def test_kill_9_of_a_measuring_parent_leaves_no_worker_and_no_resource_tracker(t
     assert left == [], f"still alive 5 s after kill -9 of their parent: {left}"
 
 
-# The module is loaded from its file alone (it imports only the standard library):
-# through the package, each of the two processes would first import NumPy, SciPy and
+# The module is loaded from its file alone (it imports only the standard library and
+# geomtrack.errors, found through a bare package whose __init__ is not run): through
+# the package, each of the two processes would first import NumPy, SciPy and
 # OpenCV, seconds of CPU for nothing the property needs. Workers with all of those
 # loaded die with their parent too: test_kill_9_of_a_measuring_parent_leaves_no_worker_...
 _ORPHAN = textwrap.dedent("""
-    import importlib.util, multiprocessing, os, sys, time
+    import importlib.util, multiprocessing, os, sys, time, types
+    pkg = types.ModuleType("geomtrack")
+    pkg.__path__ = [os.path.join({root!r}, "geomtrack")]
+    sys.modules["geomtrack"] = pkg
     spec = importlib.util.spec_from_file_location(
-        "geomtrack_workers", os.path.join({root!r}, "geomtrack", "workers.py"))
+        "geomtrack.workers", os.path.join({root!r}, "geomtrack", "workers.py"))
     w = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(w)
 
