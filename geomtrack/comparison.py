@@ -40,8 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .curves import (MJ_PER_J, NMM_PER_NM, Curves, model_curves,
-                     twisted_string_contraction)
+from .curves import (MJ_PER_J, NMM_PER_NM, Curves, contact_angle_deg, hysteresis_summary,
+                     model_curves, model_curves_rad, twisted_string_contraction)
 from .errors import GeomtrackError
 from .scene import LIMITS
 from .tables import read_text
@@ -593,31 +593,25 @@ def _torque_control(pair, theta_max_deg, *, n=4001, load=None):
     -------
     TorqueControl
     """
-    import geomtrack.model as model
-
-    so = {} if load is None else {"load": load}
-    h = model.hysteresis(pair, **so)
-    has_loop = bool(h.loop)
-    deg = np.rad2deg
-    vals = {}
-    for key in ("theta_peak", "theta_min", "theta_jump_up", "theta_jump_down"):
-        vals[key + "_deg"] = float(deg(getattr(h, key))) if has_loop else float("nan")
-    for key in ("M_peak", "M_min"):
-        vals[key + "_Nmm"] = float(getattr(h, key)) * NMM_PER_NM if has_loop else float("nan")
-    area = float(h.area) * MJ_PER_J if has_loop else 0.0
+    summary = hysteresis_summary(pair, load=load)
+    has_loop = bool(summary["loop"])
+    nan = float("nan")
+    vals = {key: float(summary.get(key, nan)) for key in (
+        "theta_peak_deg", "theta_min_deg", "theta_jump_up_deg", "theta_jump_down_deg",
+        "M_peak_Nmm", "M_min_Nmm")}
+    area = float(summary.get("area_mJ", 0.0))
     top = float(theta_max_deg)
     if has_loop and np.isfinite(vals["theta_jump_up_deg"]):
         top = max(top, 1.25 * vals["theta_jump_up_deg"])
     theta = np.linspace(0.0, top, int(n))
-    sol = model.solve(pair, np.deg2rad(theta), **so)
-    m = np.asarray(sol.torque) * NMM_PER_NM
+    m = model_curves_rad(pair, np.deg2rad(theta), theta_deg=theta, load=load).torque_Nmm
     # Stable where M rises with theta (invert_torque's criterion); the upward jump at
     # theta_c counts as rising, as the kink holds any M inside it.
     stable = np.gradient(m, theta) >= 0
     for a in (theta, m, stable):
         a.setflags(write=False)
     return TorqueControl(theta_deg=theta, torque_Nmm=m, stable=stable, has_loop=has_loop,
-                         area_mJ=area, M_before_contact_Nmm=float(h.M_before_contact) * NMM_PER_NM,
+                         area_mJ=area, M_before_contact_Nmm=summary["M_before_contact_Nmm"],
                          **vals)
 
 
@@ -1171,10 +1165,9 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
     dense = model_curves(pair, np.linspace(lo, max(hi, lo + 1.0), 1201),
                          with_closed_form=closed, **so)
     if closed:
-        tc_frozen = float(np.rad2deg(model.theta_c(pair, radius="frozen")))
+        tc_frozen = contact_angle_deg(pair, radius="frozen")
     else:   # under the load, or the ring's helices (plane section): the model's own
-        tc_frozen = float(np.rad2deg(model.solve(pair, np.zeros(1), radius="frozen",
-                                                 **so).theta_c))
+        tc_frozen = model_curves(pair, [0.0], radius="frozen", **so).theta_c_deg
     if load is not None:
         # L_B/L at the clamp distance of each frame (the model's: the clamp moves)
         L_mm = mod.L_mm

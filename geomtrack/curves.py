@@ -34,6 +34,7 @@ from .tables import read_table, write_table
 __all__ = ["CurvesError", "COLUMNS", "Curves", "model_curves", "model_curves_rad",
            "closed_form_curves", "twisted_string_contraction",
            "scene_curves", "write_curves", "read_curves_csv", "hysteresis_summary",
+           "contact_angle_deg",
            "MM_PER_M", "NMM_PER_NM", "MJ_PER_J", "DEG_PER_RAD"]
 
 #: mm in a metre (lengths: model m -> lab mm).
@@ -405,12 +406,14 @@ def hysteresis_summary(pair, *, load=None, radius="consistent", bending_filament
     summary : dict
         ``loop`` (bool) and, when there is a loop, ``M_peak_Nmm``, ``theta_peak_deg``,
         ``M_min_Nmm``, ``theta_min_deg``, ``theta_jump_up_deg``,
-        ``theta_jump_down_deg``, ``area_mJ``; always ``theta_c_deg``.
+        ``theta_jump_down_deg``, ``area_mJ``; always ``theta_c_deg`` and
+        ``M_before_contact_Nmm`` (the torque just before contact).
     """
     _check_pair(pair)
     h = model.hysteresis(pair, radius=radius, bending_filaments=bending_filaments,
                          terms=terms, **({} if load is None else {"load": load}))
-    out = {"loop": h.loop, "theta_c_deg": math.degrees(h.theta_c)}
+    out = {"loop": h.loop, "theta_c_deg": math.degrees(h.theta_c),
+           "M_before_contact_Nmm": float(h.M_before_contact) * NMM_PER_NM}
     if h.loop:
         out.update(M_peak_Nmm=h.M_peak * NMM_PER_NM, theta_peak_deg=math.degrees(h.theta_peak),
                    M_min_Nmm=h.M_min * NMM_PER_NM, theta_min_deg=math.degrees(h.theta_min),
@@ -418,6 +421,13 @@ def hysteresis_summary(pair, *, load=None, radius="consistent", bending_filament
                    theta_jump_down_deg=math.degrees(h.theta_jump_down),
                    area_mJ=h.area * MJ_PER_J)
     return out
+
+
+def contact_angle_deg(pair, *, radius="frozen"):
+    """The pair's contact angle of eq. (thetac), degrees, at its frozen radius
+    R0/sqrt(L/L0) (or, with ``radius="consistent"``, the stretched one)."""
+    _check_pair(pair, bundles=False)
+    return math.degrees(model.theta_c(pair, radius=radius))
 
 
 def twisted_string_contraction(theta_deg, L_s_mm, R_mm, *, n=2):

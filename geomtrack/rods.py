@@ -68,7 +68,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .curves import MM_PER_M, NMM_PER_NM
+from .curves import model_curves_rad
 from .comparison import REF_RODS_FULL, REF_RODS_TWIST_STRETCH, residual
 from .rods_contact import contact_length, node_segment_gaps
 from .rods_elastica import elastica_classes
@@ -569,19 +569,18 @@ def model_series(result, scene, *, after_contact_only=False):
         Torque and L_B for the full model and for twist + stretch only
         (``model.solve(..., terms=("twist", "stretch"))``), in that order.
     """
-    import geomtrack.model as model
-
     pair = scene.pair()
     th = np.radians(result.theta_deg)
     out = []
     for name, (terms, _) in _models().items():
-        sol = model.solve(pair, th, terms=terms, **scene.solve_options())
+        c = model_curves_rad(pair, th, theta_deg=result.theta_deg, terms=terms,
+                             **scene.solve_options())
         keep = np.isfinite(result.torque_Nmm)
         if after_contact_only:
-            keep &= (result.min_gap_mm <= 0) & (th >= sol.theta_c)
+            keep &= (result.min_gap_mm <= 0) & (th >= c.solution.theta_c)
         for quantity, unit, rods, pred in (
-                ("torque", "N mm", result.torque_Nmm, sol.torque * NMM_PER_NM),
-                ("L_B", "mm", result.L_B_mm, sol.L_B * MM_PER_M)):
+                ("torque", "N mm", result.torque_Nmm, c.torque_Nmm),
+                ("L_B", "mm", result.L_B_mm, c.L_B_mm)):
             k = keep & np.isfinite(rods)
             out.append(RodsSeries(quantity=quantity, model=name, unit=unit,
                                   theta_deg=result.theta_deg[k], rods=rods[k],
