@@ -322,11 +322,13 @@ def write_fixture(name, out_root, *, progress=False):
     (:func:`geomtrack.synth.write_stack`, gzip level 9), so the same code and
     library versions write the same frames, truth and attributes.
     """
+    from ..atomic import atomic_path
     from .stacks import write_stack
 
     folder = Path(out_root) / name
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "scene.toml").write_text(fixture_toml(name))
+    with atomic_path(folder / "scene.toml", force=True) as tmp:
+        Path(tmp).write_text(fixture_toml(name))
     scene = fixture_scene(name, path=folder / "scene.toml")
     write_stack(scene, folder / "stack.h5", progress=progress, force=True, compression=9)
     return folder

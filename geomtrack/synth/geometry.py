@@ -32,7 +32,8 @@ class RenderError(GeomtrackError, ValueError):
     """A synthetic experiment that cannot be drawn as asked (bad scene or arguments)."""
 
 
-_MM = 1e-3
+#: Metres in a millimetre: the model is SI, the scene and the truth in mm.
+_M_PER_MM = 1e-3
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ def _dims(pair_or_scene):
                      getattr(s.filament, "count", 2), getattr(s.clamps, "load_N", None))
     try:
         p = pair_or_scene
-        return _Dims(p.R0 / _MM, p.L0 / _MM, p.L / _MM, p.W / _MM, getattr(p, "n", 2))
+        return _Dims(p.R0 / _M_PER_MM, p.L0 / _M_PER_MM, p.L / _M_PER_MM, p.W / _M_PER_MM, getattr(p, "n", 2))
     except AttributeError:
         raise RenderError(f"expected a Scene or a model.FilamentPair, not "
                           f"{type(pair_or_scene).__name__}") from None
@@ -184,22 +185,22 @@ def _model_shape(pair_or_scene, d, theta):
         pair = pair_or_scene
     theta = np.asarray(theta, dtype=float)
     sol = solve(pair, theta) if d.load is None else solve(pair, theta, load=d.load)
-    L_B = np.broadcast_to(np.asarray(sol.L_B, dtype=float) / _MM, theta.shape)
+    L_B = np.broadcast_to(np.asarray(sol.L_B, dtype=float) / _M_PER_MM, theta.shape)
     contact = np.broadcast_to(np.asarray(sol.contact, dtype=bool), theta.shape)
     lam = np.broadcast_to(np.asarray(sol.stretch, dtype=float), theta.shape)
     # Before contact the filament radius is R0/sqrt(lambda) whatever sol.R says.
-    R = np.where(contact, np.asarray(sol.R, dtype=float) / _MM, d.R0 / np.sqrt(lam))
+    R = np.where(contact, np.asarray(sol.R, dtype=float) / _M_PER_MM, d.R0 / np.sqrt(lam))
     extra = {}
     if d.n == 2:
         tc_frame = contact_angle(d.W, R)
     else:
         # the helices' radius takes the pair's R in the contact geometry
-        r = np.where(contact, np.asarray(sol.helix_radius, dtype=float) / _MM, 0.0)
+        r = np.where(contact, np.asarray(sol.helix_radius, dtype=float) / _M_PER_MM, 0.0)
         tc_frame = contact_angle(d.W, np.where(contact, r, R / math.sin(math.pi / d.n)))
         extra["helix_radius_mm"] = r
     if d.load is not None:
-        extra["L_mm"] = np.asarray(sol.L, dtype=float) / _MM
-        extra["contraction_mm"] = np.asarray(sol.contraction, dtype=float) / _MM
+        extra["L_mm"] = np.asarray(sol.L, dtype=float) / _M_PER_MM
+        extra["contraction_mm"] = np.asarray(sol.contraction, dtype=float) / _M_PER_MM
     tc_seq = float(np.ravel(np.asarray(sol.theta_c, dtype=float))[0])
     return np.where(contact, L_B, 0.0), R, contact, tc_frame, lam, tc_seq, extra
 
@@ -296,8 +297,8 @@ def frame_geometry(pair_or_scene, theta_deg, *, L_B_mm=None, R_mm=None, geometry
 
         sol = model.solve(pair_or_scene.pair() if hasattr(pair_or_scene, "pair")
                           else pair_or_scene, np.radians([theta_deg]), load=d.load)
-        contraction = float(sol.contraction[0]) / _MM
-        d = _Dims(d.R0, d.L0, float(sol.L[0]) / _MM, d.W, d.n, d.load)
+        contraction = float(sol.contraction[0]) / _M_PER_MM
+        d = _Dims(d.R0, d.L0, float(sol.L[0]) / _M_PER_MM, d.W, d.n, d.load)
     if R_mm is None or not (R_mm > 0) or not math.isfinite(R_mm):
         raise RenderError(f"R_mm = {R_mm!r}: expected a positive radius in mm "
                           "(give R_mm with L_B_mm)")
