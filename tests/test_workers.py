@@ -65,12 +65,22 @@ def test_auto_is_recorded_with_the_number_it_chose():
 
 
 # --- who reads the frames --------------------------------------------------------------
+#: Environment variable naming the file a worker creates once it has measured a frame.
+_WORKER_MEASURED = "GEOMTRACK_TEST_WORKER_MEASURED"
+
+
 def slow_here(image, view, scene, theta_deg, *, options=None):
-    """The stand-in, half a second per frame in the parent, none in a worker;
+    """The stand-in: in the parent, half a second per frame until a worker process
+    has measured one, a twentieth of a second after; none in a worker.
     ``pitch_mm`` says who measured the frame (1: a worker process)."""
     in_worker = multiprocessing.parent_process() is not None
-    if not in_worker:
-        time.sleep(0.5)
+    marker = Path(os.environ[_WORKER_MEASURED])
+    if in_worker:
+        marker.touch()
+    else:
+        # slow while the worker starts, so that it comes up with frames left; once
+        # it measures, slow enough that it is handed frames between the parent's
+        time.sleep(0.05 if marker.exists() else 0.5)
     row = fake_measure_frame(image, view, scene, theta_deg, options=options)
     return {**row, "pitch_mm": float(in_worker)}
 
@@ -96,7 +106,8 @@ def test_workers_read_their_own_frames_the_parent_sends_indices(tmp_path, monkey
     np.testing.assert_array_equal(res.z_top_mm, levels)  # each row from its own frame
 
 
-def test_the_parent_measures_frames_it_reads_itself_beside_its_worker(tmp_path):
+def test_the_parent_measures_frames_it_reads_itself_beside_its_worker(tmp_path, monkeypatch):
+    monkeypatch.setenv(_WORKER_MEASURED, str(tmp_path / "a_worker_measured"))
     levels = list(range(20, 80))
     source, read_here = _counted_source(tmp_path, levels)
     pipe = dataclasses.replace(FAKE, measure_frame=slow_here)
