@@ -6,6 +6,12 @@ build variants: ``make_scene(clamps__separation_mm=10.0)`` is the paper's scene
 with one key replaced (``section__key``; ``None`` removes the key).
 ``unrendered_reports`` (and the context manager ``unrendered_figures``) lets a test
 write reports without rendering their figures, where the pixels are not its subject.
+
+Under pytest-xdist (``--dist loadgroup``, the project's default), tests that share a
+module- or session-scoped fixture of this folder, or a module's own cache
+(:data:`SHARED_MODULE_STATE`), are given one ``xdist_group``, so the fixture is
+built once; every other test is handed to whichever worker is free
+(:func:`pytest_collection_modifyitems`).
 """
 
 import contextlib
@@ -209,3 +215,95 @@ def scan_loop_area(loop, theta, M):
     y = np.concatenate([[loop.M_min], M[lo], [loop.M_peak], [loop.M_peak], M[hi][::-1],
                         [loop.M_min]])
     return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+# --- one xdist worker per shared fixture ---------------------------------------------
+#: Test files whose tests share state that is not a fixture (a cache at module level,
+#: filled by one test and read by the next): all of a file's tests run on one worker.
+SHARED_MODULE_STATE = frozenset({
+    "test_measure.py",   # _first_frame_view: find_view once per scene
+})
+
+_TESTS_DIR = Path(__file__).resolve().parent
+
+
+def _shared_keys(item):
+    """What ``item`` shares with other tests: its non-function fixtures defined in
+    this folder (with their parameter's index), or its file if listed in
+    :data:`SHARED_MODULE_STATE`."""
+    path = Path(str(item.fspath))
+    keys = {("file", path.name)} if path.name in SHARED_MODULE_STATE else set()
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:                   # pytest without it: keep the whole file together
+        return {("file", path.name)}
+    callspec = getattr(item, "callspec", None)
+    for name in item.fixturenames:
+        defs = info.name2fixturedefs.get(name)
+        if not defs:
+            continue
+        fdef = defs[-1]
+        scope = getattr(fdef.scope, "value", fdef.scope)
+        if scope == "function":
+            continue
+        try:
+            where = Path(fdef.func.__code__.co_filename).resolve()
+        except AttributeError:
+            continue
+        if where.parent != _TESTS_DIR:  # pytest's own (tmp_path_factory...): cheap
+            continue
+        index = callspec.indices.get(name) if callspec is not None else None
+        owner = where.name if scope == "module" and where.name == "conftest.py" else ""
+        keys.add((scope, owner or (path.name if scope == "module" else ""), name, index))
+    return keys
+
+
+def pytest_collection_modifyitems(config, items):
+    """Give the tests that share an expensive fixture one ``xdist_group``.
+
+    A module-scoped fixture is built once per worker that runs one of its
+    tests; a session-scoped one (the rendered coarse paper frames) likewise.
+    Tests linked through any such fixture (or through a file in
+    :data:`SHARED_MODULE_STATE`) form one group, which xdist's ``loadgroup``
+    gives to a single worker; tests that share nothing are spread one by one.
+    Without xdist the marks are inert.
+    """
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    parent = {}
+
+    def find(k):
+        while parent.setdefault(k, k) != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    item_keys = []
+    for item in items:
+        # a test's own xdist_group marks link it to the other tests that carry them
+        keys = _shared_keys(item) | {("mark", _mark_name(m))
+                                      for m in item.iter_markers("xdist_group")}
+        keys = sorted(keys, key=repr)
+        item_keys.append(keys)
+        for a, b in zip(keys, keys[1:]):
+            parent[find(a)] = find(b)
+    # xdist names an item's group after all of its xdist_group marks: every test of
+    # a group gets the same set, the group's own name and the marks any of them has
+    group_marks = {}
+    for keys in item_keys:
+        for k in keys:
+            if k[0] == "mark":
+                group_marks.setdefault(find(k), set()).add(k[1])
+    for item, keys in zip(items, item_keys):
+        if not keys:
+            continue
+        root = find(keys[0])
+        have = {_mark_name(m) for m in item.iter_markers("xdist_group")}
+        for name in sorted(group_marks.get(root, set()) - have):
+            item.add_marker(pytest.mark.xdist_group(name))
+        item.add_marker(pytest.mark.xdist_group(
+            "-".join(str(k) for k in root if k not in ("", None))))
+
+
+def _mark_name(mark):
+    """The group an ``xdist_group`` mark names (as xdist reads it)."""
+    return str(mark.args[0] if mark.args else mark.kwargs.get("name", "default"))

@@ -217,7 +217,10 @@ def _wait_gone(pids, seconds):
 
 @LINUX_PROC
 def test_kill_9_of_a_measuring_parent_leaves_no_worker_and_no_resource_tracker(tmp_path):
-    n = 40
+    # all of paper_coarse's frames: the run is killed as soon as both workers
+    # measure, and until they do the parent measures alone (slower still when the
+    # suite's other processes share the cores): every frame gives them more time
+    n = 61
     case, spec = coarse_case(tmp_path, n)
     # three measuring processes: this one and two worker processes
     cmd = [sys.executable, "-m", "geomtrack.cli", "measure", str(case / "scene.toml"), spec,
