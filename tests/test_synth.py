@@ -57,8 +57,14 @@ def _union_length(lo, hi):
     return float(np.sum(np.maximum(0.0, hi - np.maximum(lo, prev))))
 
 
-def _independent_centerline(truth, W, L, n=40001):
-    """Filament 1 from the truth alone, as the kinematics describe it (mm)."""
+def _independent_centerline(truth, W, L, n=8001):
+    """Filament 1 from the truth alone, as the kinematics describe it (mm).
+
+    ``n`` points on the helix (a quarter as many on each straight part): the union
+    of disks about them, the silhouettes' reference, is then within 1e-4 px of
+    the one about 40001 (on both silhouette tests' frames), three orders below
+    their 2.5/SS px bound and 0.5/SS px mean, in a fifth of the time.
+    """
     th = math.radians(truth["theta_deg"])
     R = truth["R_mm"]
     if not truth["contact"]:
