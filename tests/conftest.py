@@ -228,32 +228,31 @@ _TESTS_DIR = Path(__file__).resolve().parent
 
 
 def _shared_keys(item):
-    """What ``item`` shares with other tests: its non-function fixtures defined in
-    this folder (with their parameter's index), or its file if listed in
-    :data:`SHARED_MODULE_STATE`."""
-    path = Path(str(item.fspath))
+    """What ``item`` shares with other tests: its module- and session-scoped
+    fixtures defined in this folder (a module's per test file; each with its
+    parameter's index), and its file if listed in :data:`SHARED_MODULE_STATE`."""
+    path = Path(str(item.path))
     keys = {("file", path.name)} if path.name in SHARED_MODULE_STATE else set()
     info = getattr(item, "_fixtureinfo", None)
-    if info is None:                   # pytest without it: keep the whole file together
+    if info is None:  # not a test function as pytest makes them: keep its file together
         return {("file", path.name)}
     callspec = getattr(item, "callspec", None)
     for name in item.fixturenames:
         defs = info.name2fixturedefs.get(name)
         if not defs:
             continue
-        fdef = defs[-1]
+        fdef = defs[-1]  # the definition that applies to this test
         scope = getattr(fdef.scope, "value", fdef.scope)
-        if scope == "function":
+        if scope not in ("module", "session"):
             continue
         try:
             where = Path(fdef.func.__code__.co_filename).resolve()
         except AttributeError:
             continue
-        if where.parent != _TESTS_DIR:  # pytest's own (tmp_path_factory...): cheap
+        if where.parent != _TESTS_DIR:  # pytest's own (tmp_path_factory): nothing to share
             continue
         index = callspec.indices.get(name) if callspec is not None else None
-        owner = where.name if scope == "module" and where.name == "conftest.py" else ""
-        keys.add((scope, owner or (path.name if scope == "module" else ""), name, index))
+        keys.add((scope, path.name if scope == "module" else "", name, index))
     return keys
 
 
@@ -265,7 +264,7 @@ def pytest_collection_modifyitems(config, items):
     Tests linked through any such fixture (or through a file in
     :data:`SHARED_MODULE_STATE`) form one group, which xdist's ``loadgroup``
     gives to a single worker; tests that share nothing are spread one by one.
-    Without xdist the marks are inert.
+    Nothing is marked where xdist is not loaded.
     """
     if not config.pluginmanager.hasplugin("xdist"):
         return
