@@ -218,10 +218,14 @@ def scan_loop_area(loop, theta, M):
 
 
 # --- one xdist worker per shared fixture ---------------------------------------------
-#: Test files whose tests share state that is not a fixture (a cache at module level,
-#: filled by one test and read by the next): all of a file's tests run on one worker.
+#: Test files whose tests share what is not a fixture (a cache at module level, filled
+#: by one test and read by the next; a cost paid once per process): all of a file's
+#: tests run on one worker.
 SHARED_MODULE_STATE = frozenset({
     "test_measure.py",   # _first_frame_view: find_view once per scene
+    # Numba compiles PyElastica's kernels (and geomtrack.rods_kernels) once per
+    # process: on two workers test_rods.py took 114 s from a cold cache, 98 s on one
+    "test_rods.py",
 })
 
 _TESTS_DIR = Path(__file__).resolve().parent
