@@ -77,6 +77,23 @@ def toml_text(raw):
     return "\n".join(lines)
 
 
+def short_pair_raw(*, W=12.0, R0=1.27, start_deg=0.0, step_deg=10.0, count=None,
+                   px_per_mm=None, render=None):
+    """The measurement tests' quick pair as a scene dictionary: filaments of radius R0
+    (L0 = 70 mm, mu = 1.43 MPa) clamped 80 mm and W apart, a camera scale and a
+    ``[render]`` table where given."""
+    raw = {"filament": {"radius_mm": R0, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
+           "clamps": {"separation_mm": W, "distance_mm": 80.0},
+           "twist": {"start_deg": start_deg, "step_deg": step_deg}}
+    if count is not None:
+        raw["twist"]["count"] = count
+    if px_per_mm is not None:
+        raw["camera"] = {"px_per_mm": px_per_mm}
+    if render is not None:
+        raw["render"] = dict(render)
+    return raw
+
+
 def small_raw(W=6.0, R0=1.0):
     """A 33 mm pair of 1 mm filaments (L0 = 30 mm, mu = 1 MPa), W apart: quick to
     simulate as rods, no camera."""

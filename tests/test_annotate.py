@@ -23,20 +23,16 @@ from geomtrack.run import measure_sequence
 from geomtrack.scene import scene_from_dict
 from geomtrack.view import find_view
 
-from conftest import toml_text
+from conftest import short_pair_raw, toml_text
 
 STEP = 40.0
 COUNT = 14
 
 
 def _raw():
-    return {"filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0,
-                         "shear_modulus_MPa": 1.43},
-            "clamps": {"separation_mm": 12.0, "distance_mm": 80.0},
-            "twist": {"start_deg": 0.0, "step_deg": STEP, "count": COUNT},
-            "camera": {"px_per_mm": 10.0},
-            "render": {"px_per_mm": 10.0, "blur_px": 0.8, "seed": 3, "axis_tilt_deg": 2.5,
-                       "axis_offset_px": 5.5, "supersample": 2}}
+    return short_pair_raw(step_deg=STEP, count=COUNT, px_per_mm=10.0,
+                          render={"px_per_mm": 10.0, "blur_px": 0.8, "seed": 3,
+                                  "axis_tilt_deg": 2.5, "axis_offset_px": 5.5, "supersample": 2})
 
 
 @pytest.fixture(scope="module")

@@ -19,6 +19,8 @@ from geomtrack.run import measure_sequence
 from geomtrack.scene import scene_from_dict
 from geomtrack.view import find_view
 
+from conftest import short_pair_raw
+
 LB_TOL_MM = 0.3
 R_TOL = 0.01
 THETAS = (0.0, 300.0, 700.0)
@@ -27,11 +29,8 @@ THETAS = (0.0, 300.0, 700.0)
 def small_scene(W=12.0, n=200, step=10.0, **render):
     r = dict(px_per_mm=10.0, blur_px=0.8, seed=3)
     r.update(render)
-    return scene_from_dict({
-        "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
-        "clamps": {"separation_mm": W, "distance_mm": 80.0},
-        "twist": {"start_deg": 0.0, "step_deg": step, "count": n},
-        "camera": {"px_per_mm": 10.0}, "render": r})
+    return scene_from_dict(short_pair_raw(W=W, step_deg=step, count=n, px_per_mm=10.0,
+                                          render=r))
 
 
 def measure_or_error(sc, *, perturb=None, thetas=THETAS):
@@ -235,10 +234,8 @@ def test_measurable_hard_frames_are_measured_right(render, R_tol):
 def test_thin_filaments_of_a_few_pixels_are_measured():
     # 2.5 px/mm: a 5.6 px diameter keeps no interior under the usual 3 px erosion
     # of the level estimate; the erosion follows the filaments' size
-    raw = {"filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
-           "clamps": {"separation_mm": 12.0, "distance_mm": 80.0},
-           "twist": {"start_deg": 0.0, "step_deg": 10.0, "count": 200},
-           "camera": {"px_per_mm": 2.5}, "render": {"px_per_mm": 2.5, "blur_px": 0.8, "seed": 3}}
+    raw = short_pair_raw(count=200, px_per_mm=2.5,
+                         render={"px_per_mm": 2.5, "blur_px": 0.8, "seed": 3})
     assert_measured(measure_or_error(scene_from_dict(raw)))
 
 

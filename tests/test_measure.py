@@ -19,16 +19,13 @@ from geomtrack.measure import STAGES, MeasureError, MeasureOptions, measure_fram
 from geomtrack.scene import scene_from_dict
 from geomtrack.view import find_view
 
+from conftest import short_pair_raw
+
 
 def small_scene(W=12.0, camera_ppm=10.0, **render):
     r = dict(px_per_mm=10.0, blur_px=0.8, seed=3)
     r.update(render)
-    cam = {} if camera_ppm is None else {"px_per_mm": camera_ppm}
-    return scene_from_dict({
-        "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
-        "clamps": {"separation_mm": W, "distance_mm": 80.0},
-        "twist": {"start_deg": 0.0, "step_deg": 10.0, "count": 200},
-        "camera": cam, "render": r})
+    return scene_from_dict(short_pair_raw(W=W, count=200, px_per_mm=camera_ppm, render=r))
 
 
 @functools.lru_cache(maxsize=None)

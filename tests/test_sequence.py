@@ -12,6 +12,8 @@ from geomtrack.scene import load_scene, scene_from_dict
 from geomtrack.segment import MeasureError
 from geomtrack.sequence import estimate_theta_c, radius_at
 
+from conftest import short_pair_raw
+
 
 def paper(step, start=0.0, W=40.0, geometry="model"):
     sc = load_scene(__import__("geomtrack").__path__[0] + "/data/paper.toml")
@@ -73,10 +75,7 @@ def test_a_single_contact_frame_gives_the_bracket():
 def test_no_contact_and_contact_from_the_start():
     tc, err, method = estimate_theta_c([0, 10, 20], [0, 0, 0], [0, 0, 0])
     assert math.isnan(tc) and "no contact" in method
-    sc = scene_from_dict({
-        "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
-        "clamps": {"separation_mm": 2.45, "distance_mm": 80.0},
-        "twist": {"step_deg": 10.0}})
+    sc = scene_from_dict(short_pair_raw(W=2.45))
     # In contact from the first frame: the frames do not show where contact began,
     # so nothing is reported as measured (the model's value would agree by construction).
     tc, err, method = estimate_theta_c([0, 10, 20], [1, 1, 1], [70, 71, 72], scene=sc)

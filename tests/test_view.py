@@ -12,16 +12,14 @@ from geomtrack.scene import scene_from_dict
 from geomtrack.segment import MeasureError
 from geomtrack.view import ViewOptions, deskew, find_view, robust_line, stretched_radius_mm
 
+from conftest import short_pair_raw
+
 
 def small_scene(camera_ppm=10.0, R0=1.27, start=0.0, **render):
     r = dict(px_per_mm=10.0, blur_px=0.8, seed=3)
     r.update(render)
-    cam = {} if camera_ppm is None else {"px_per_mm": camera_ppm}
-    return scene_from_dict({
-        "filament": {"radius_mm": R0, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
-        "clamps": {"separation_mm": 12.0, "distance_mm": 80.0},
-        "twist": {"start_deg": start, "step_deg": 10.0, "count": 100},
-        "camera": cam, "render": r})
+    return scene_from_dict(short_pair_raw(R0=R0, start_deg=start, count=100,
+                                          px_per_mm=camera_ppm, render=r))
 
 
 CASES = [
@@ -93,11 +91,8 @@ def test_disagreeing_self_calibration_warns():
 
 
 def test_view_of_a_pair_in_contact_from_the_start():
-    sc = scene_from_dict({
-        "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
-        "clamps": {"separation_mm": 2.45, "distance_mm": 80.0},
-        "twist": {"start_deg": 0.0, "step_deg": 10.0, "count": 10},
-        "camera": {"px_per_mm": 10.0}, "render": {"px_per_mm": 10.0, "seed": 2}})
+    sc = scene_from_dict(short_pair_raw(W=2.45, count=10, px_per_mm=10.0,
+                                        render={"px_per_mm": 10.0, "seed": 2}))
     img, truth = synth.render_frame(sc, 0.0)
     v = find_view(img, sc)
     assert v.in_contact_at_start
@@ -194,10 +189,7 @@ def test_a_given_scale_that_contradicts_the_image_makes_frames_suspect():
     from geomtrack.synth import render_frame
     from geomtrack.scene import scene_from_dict
 
-    raw = {"filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
-           "clamps": {"separation_mm": 12.0, "distance_mm": 80.0},
-           "twist": {"step_deg": 10.0, "count": 100},
-           "camera": {"px_per_mm": 10.0}, "render": {"px_per_mm": 10.0, "seed": 2}}
+    raw = short_pair_raw(count=100, px_per_mm=10.0, render={"px_per_mm": 10.0, "seed": 2})
     good = scene_from_dict(raw)
     raw["camera"]["px_per_mm"] = 7.0
     bad = scene_from_dict(raw)
