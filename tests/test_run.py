@@ -19,6 +19,8 @@ from geomtrack.frames import FrameError
 from geomtrack.run import Pipeline, failed_row, measure_sequence
 from geomtrack.scene import SceneError, scene_from_dict
 
+from conftest import build_raw
+
 
 # --- the stand-in measurement (module level: picklable for worker processes) --------
 @dataclasses.dataclass(frozen=True)
@@ -82,15 +84,9 @@ FAKE = Pipeline(find_view=fake_find_view, measure_frame=fake_measure_frame,
 
 
 def make_scene(*, count=None, px_per_mm=10.0, step=10.0):
-    raw = {"filament": {"radius_mm": 1.27, "relaxed_length_mm": 150.9,
-                        "shear_modulus_MPa": 1.43},
-           "clamps": {"separation_mm": 40.0, "distance_mm": 172.0},
-           "twist": {"start_deg": 0.0, "step_deg": step}}
-    if count is not None:
-        raw["twist"]["count"] = count
-    if px_per_mm is not None:
-        raw["camera"] = {"px_per_mm": px_per_mm}
-    return scene_from_dict(raw)
+    # the paper's set-up (conftest.PAPER_RAW) at this step, count and scale
+    return scene_from_dict(build_raw(twist__step_deg=step, twist__count=count,
+                                     camera__px_per_mm=px_per_mm))
 
 
 def levels_stack(levels, shape=(24, 32)):
