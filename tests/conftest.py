@@ -7,11 +7,9 @@ with one key replaced (``section__key``; ``None`` removes the key).
 ``unrendered_reports`` (and the context manager ``unrendered_figures``) lets a test
 write reports without rendering their figures, where the pixels are not its subject.
 
-Under pytest-xdist (``--dist loadgroup``, the project's default), tests that share a
-module- or session-scoped fixture of this folder, or a module's own cache
-(:data:`SHARED_MODULE_STATE`), are given one ``xdist_group``, so the fixture is
-built once; every other test is handed to whichever worker is free
-(:func:`pytest_collection_modifyitems`).
+Under pytest-xdist (``--dist loadfile``, the project's default) each test file runs on
+one worker, so a file's module-scoped fixtures and module-level caches are built
+once; a session-scoped fixture is built at most once per worker.
 """
 
 import contextlib
@@ -233,97 +231,3 @@ def scan_loop_area(loop, theta, M):
                         [loop.M_min]])
     return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
-
-# --- one xdist worker per shared fixture ---------------------------------------------
-#: Test files whose tests share what is not a fixture (a cache at module level, filled
-#: by one test and read by the next; a cost paid once per process): all of a file's
-#: tests run on one worker.
-SHARED_MODULE_STATE = frozenset({
-    "test_measure.py",   # _first_frame_view: find_view once per scene
-    # Numba compiles PyElastica's kernels (and geomtrack.rods_kernels) once per
-    # process: on two workers test_rods.py took 114 s from a cold cache, 98 s on one
-    "test_rods.py",
-})
-
-_TESTS_DIR = Path(__file__).resolve().parent
-
-
-def _shared_keys(item):
-    """What ``item`` shares with other tests: its module- and session-scoped
-    fixtures defined in this folder (a module's per test file; each with its
-    parameter's index), and its file if listed in :data:`SHARED_MODULE_STATE`."""
-    path = Path(str(item.path))
-    keys = {("file", path.name)} if path.name in SHARED_MODULE_STATE else set()
-    info = getattr(item, "_fixtureinfo", None)
-    if info is None:  # not a test function as pytest makes them: keep its file together
-        return {("file", path.name)}
-    callspec = getattr(item, "callspec", None)
-    for name in item.fixturenames:
-        defs = info.name2fixturedefs.get(name)
-        if not defs:
-            continue
-        fdef = defs[-1]  # the definition that applies to this test
-        scope = getattr(fdef.scope, "value", fdef.scope)
-        if scope not in ("module", "session"):
-            continue
-        try:
-            where = Path(fdef.func.__code__.co_filename).resolve()
-        except AttributeError:
-            continue
-        if where.parent != _TESTS_DIR:  # pytest's own (tmp_path_factory): nothing to share
-            continue
-        index = callspec.indices.get(name) if callspec is not None else None
-        keys.add((scope, path.name if scope == "module" else "", name, index))
-    return keys
-
-
-def pytest_collection_modifyitems(config, items):
-    """Give the tests that share an expensive fixture one ``xdist_group``.
-
-    A module-scoped fixture is built once per worker that runs one of its
-    tests; a session-scoped one (the rendered coarse paper frames) likewise.
-    Tests linked through any such fixture (or through a file in
-    :data:`SHARED_MODULE_STATE`) form one group, which xdist's ``loadgroup``
-    gives to a single worker; tests that share nothing are spread one by one.
-    Nothing is marked where xdist is not loaded.
-    """
-    if not config.pluginmanager.hasplugin("xdist"):
-        return
-    parent = {}
-
-    def find(k):
-        while parent.setdefault(k, k) != k:
-            parent[k] = parent[parent[k]]
-            k = parent[k]
-        return k
-
-    item_keys = []
-    for item in items:
-        # a test's own xdist_group marks link it to the other tests that carry them
-        keys = _shared_keys(item) | {("mark", _mark_name(m))
-                                      for m in item.iter_markers("xdist_group")}
-        keys = sorted(keys, key=repr)
-        item_keys.append(keys)
-        for a, b in zip(keys, keys[1:]):
-            parent[find(a)] = find(b)
-    # xdist names an item's group after all of its xdist_group marks: every test of
-    # a group gets the same set, the group's own name and the marks any of them has
-    group_marks = {}
-    for keys in item_keys:
-        for k in keys:
-            if k[0] == "mark":
-                group_marks.setdefault(find(k), set()).add(k[1])
-    for item, keys in zip(items, item_keys):
-        if not keys:
-            continue
-        root = find(keys[0])
-        have = {_mark_name(m) for m in item.iter_markers("xdist_group")}
-        for name in sorted(group_marks.get(root, set()) - have):
-            item.add_marker(pytest.mark.xdist_group(name))
-        item.add_marker(pytest.mark.xdist_group(
-            "-".join(str(k) for k in root if k not in ("", None))))
-
-
-def _mark_name(mark):
-    """The group an ``xdist_group`` mark names (as xdist reads it)."""
-    return str(mark.args[0] if mark.args else mark.kwargs.get("name", "default"))
