@@ -969,9 +969,13 @@ def _ends_combined(ends, *, shift, L, symmetric, mirror):
         return ends, _combine(z_t - shift, v_t, z_b - shift, v_b, L, symmetric)
     z0, v0 = mirror
     v_h = (math.sqrt(v_t) + math.sqrt(v0)) ** 2
-    h = L / 2 - (z_t - z0)
-    z_b = z0 + L - (z_t - z0)
-    return (z_t, v_t, z_b, v_h), (z_t - shift, z_b - shift, 2 * h, 4 * v_h)
+    z_b = _mirrored(z_t, z0, L)
+    return (z_t, v_t, z_b, v_h), (z_t - shift, z_b - shift, 2 * (L / 2 - (z_t - z0)), 4 * v_h)
+
+
+def _mirrored(z_t, z0, L):
+    """The image of the top end z_t about L/2 from the clamp plane z0 (mm)."""
+    return z0 + L - (z_t - z0)
 
 
 def _helix(fr, tb, e):
@@ -1017,8 +1021,8 @@ def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R
                                    else math.nan))
         if top_seen and not np.isfinite(z_b) and origin is not None and np.isfinite(v_t):
             z0, v0 = origin
-            reach = z0 + L - (z_t - z0) + BOTTOM_INSIDE_SIGMAS * (2 * math.sqrt(v0)
-                                                                + math.sqrt(v_t))
+            reach = _mirrored(z_t, z0, L) + BOTTOM_INSIDE_SIGMAS * (2 * math.sqrt(v0)
+                                                                   + math.sqrt(v_t))
             if reach < z_vis[1]:
                 r["status"] = BOTTOM_NOT_MEASURED
         r.update(R_mm=float(R_out), R_err_mm=float(R_err_out), pitch_mm=float(pitch))

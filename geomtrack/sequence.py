@@ -128,11 +128,10 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
     # in contact is where the fewest flags disagree with it. Where several steps
     # tie (a lone contact flag followed by one out of contact), the bracket spans
     # them all and the onset is fitted on the contact frames after the last one.
-    k = np.arange(1, th.size + 1)
-    wrong = np.concatenate([[0], np.cumsum(c)])[k - 1] + (np.sum(~c) - np.cumsum(~c)[k - 1]
-                                                            + (~c)[k - 1])
-    steps = k[wrong == wrong.min()] - 1         # index of the first frame in contact
-    steps = steps[(steps > 0) & (steps < th.size)]
+    # a step before frame j: the contact flags before j and the others from j on
+    wrong = np.cumsum(np.concatenate([[False], c[:-1]])) + np.cumsum((~c)[::-1])[::-1]
+    steps = np.flatnonzero(wrong == wrong.min())        # first frame in contact
+    steps = steps[steps > 0]
     if steps.size:
         first, last = int(steps.min()), int(steps.max())
     else:
