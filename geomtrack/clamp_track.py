@@ -192,7 +192,8 @@ def face_row_in(image, view, scene, guess):
         if strips is None:
             return math.nan
         try:
-            row = _face_row(gray, col, row, strips, window, view.polarity)
+            row = _face_row(gray, col, row, strips, window, view.polarity,
+                            psf_sigma_px=view.psf_sigma_px)
         except GeomtrackError:
             return math.nan
     return row

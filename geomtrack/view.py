@@ -748,13 +748,28 @@ def _clamp_rows(mask, f, wide):
     return z0, zL, runs
 
 
-def _face_row(gray, col, row_guess, strips, window, polarity):
+def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px):
     """Sub-pixel row of a clamp face near ``row_guess``.
 
     The grey profile along rows, averaged over the column strips ``strips``
     (offsets (lo, hi) from the axis column ``col``, used symmetrically on both
     sides so that a tilted face is found where it crosses the axis), crosses
-    half-way between its two plateaus at the face.
+    half-way between its two plateaus at the face. Where the step is wider than
+    a face in focus can be (a clamp's cast shadow on the backdrop beside it), the
+    face is the step of the camera's own blur nearest the clamp
+    (:func:`_face_beside_shadow`).
+
+    Parameters
+    ----------
+    gray : (H, W) ndarray
+    col, row_guess : float
+        The axis' column and the coarse face row, px.
+    strips : list of (float, float)
+    window : float
+        Rows searched on either side of ``row_guess``.
+    polarity : {"dark", "bright"}
+    psf_sigma_px : float
+        The camera's blur (Gaussian sigma, px), from the filaments' edges.
     """
     H, W = gray.shape
     r0 = max(0, int(row_guess - window))
@@ -782,7 +797,91 @@ def _face_row(gray, col, row_guess, strips, window, polarity):
     k = cross[np.argmin(np.abs(cross + r0 - row_guess))]
     a, b = p[k], p[k + 1]
     frac = (half - a) / (b - a) if b != a else 0.5
-    return r0 + k + frac
+    row = r0 + k + frac
+    # the clamp is the darker side once the polarity is undone
+    clamp_first = lo_side < hi_side
+    beside = _face_beside_shadow(p if clamp_first else p[::-1], psf_sigma_px)
+    if beside is not None:
+        row = r0 + (beside if clamp_first else n - 1 - beside)
+    return row
+
+
+#: Clamp faces beside a cast shadow. A clamp face in focus is a step as wide as
+#: the camera's blur (with the pixel's box); the penumbra of a shadow the clamp
+#: casts on the backdrop is wider (the lamp's size, the backdrop's distance), and
+#: where it adjoins the face the half level falls in the penumbra. A step whose
+#: width (amplitude over the steepest slope) exceeds this many such widths is not
+#: one face in focus.
+FACE_SOFT_WIDTHS = 2.0
+#: The face step of the two-step model may be this much narrower or wider than the
+#: camera's blur (a face seen slightly tilted, a blur that is not Gaussian); a
+#: fitted face outside the range is not a face in focus and the half level stays.
+FACE_WIDTH_RANGE = (0.5, 1.5)
+#: The two-step model must beat one step by this F ratio (3 more parameters; at
+#: 40 rows, a chance of about 1e-5 for a single step with Gaussian noise).
+FACE_SHADOW_F = 10.0
+
+
+def _face_beside_shadow(p, psf_sigma_px):
+    """The face's index in a clamp-first profile beside a soft shadow, or None.
+
+    Parameters
+    ----------
+    p : (n,) ndarray
+        The face profile from the clamp's plateau (low) to the backdrop (high).
+    psf_sigma_px : float
+        The camera's blur, px.
+
+    Returns
+    -------
+    float or None
+        Sub-pixel index of the face: the sharp step (the camera's width) of a fit of
+        two blurred steps, the other one wider and on the backdrop's side; None
+        where the profile is one step as sharp as a face in focus, or where the
+        two steps do not fit markedly better than one.
+    """
+    n = len(p)
+    q = max(2, n // 6)
+    lo, hi = float(np.median(p[:q])), float(np.median(p[-q:]))
+    amp = hi - lo
+    sig = math.sqrt(psf_sigma_px ** 2 + PIXEL_BOX_VAR)
+    slope = float(np.max(np.diff(p)))
+    if amp <= 0 or slope <= 0 or amp / (slope * math.sqrt(2 * math.pi)) <= FACE_SOFT_WIDTHS * sig:
+        return None
+    from scipy.optimize import least_squares
+    from scipy.special import ndtr
+
+    r = np.arange(n, dtype=np.float64)
+    mid = float(np.argmin(np.abs(p - 0.5 * (lo + hi))))
+    w_mid = amp / (slope * math.sqrt(2 * math.pi))
+
+    def one(x):
+        return x[0] + x[1] * ndtr((r - x[2]) / math.exp(x[3])) - p
+
+    def two(x):
+        return (x[0] + x[1] * ndtr((r - x[2]) / (sig * math.exp(x[3])))
+                + x[4] * ndtr((r - x[5]) / math.exp(x[6])) - p)
+
+    cost1 = 2 * least_squares(one, [lo, amp, mid, math.log(w_mid)]).cost
+    lw = math.log(FACE_WIDTH_RANGE[0]), math.log(FACE_WIDTH_RANGE[1])
+    lb = [-np.inf, -np.inf, 0.0, lw[0], -np.inf, 0.0, math.log(sig)]
+    ub = [np.inf, np.inf, n - 1.0, lw[1], np.inf, n - 1.0, math.log(n)]
+    best = None
+    # the face somewhere on the clamp's side of the half level, a share of the step
+    for share in (0.15, 0.4, 0.7):
+        for back in (1.0, 2.0, 3.0):
+            x0 = np.clip([lo, share * amp, mid - back * w_mid, 0.0, (1 - share) * amp,
+                          mid + 0.3 * w_mid, math.log(max(w_mid, 1.5 * sig))], lb, ub)
+            fit = least_squares(two, x0, bounds=(lb, ub))
+            if best is None or fit.cost < best.cost:
+                best = fit
+    x = best.x
+    cost2 = 2 * best.cost
+    w_face, w_soft = sig * math.exp(x[3]), math.exp(x[6])
+    F = (cost1 - cost2) / 3 / max(cost2 / max(n - 7, 1), 1e-300)
+    ok = (F > FACE_SHADOW_F and x[1] > 0 and x[4] > 0 and x[2] < x[5] and w_soft > w_face
+          and lw[0] + 1e-6 < x[3] < lw[1] - 1e-6)
+    return float(x[2]) if ok else None
 
 
 def _scale_source(calib):
@@ -848,7 +947,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         geo = _one_silhouette(prof, pair)
     a, b, tilt = geo["a"], geo["b"], geo["tilt"]
     if pair.clamps_visible:
-        z0, zL = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm)
+        z0, zL = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma)
     else:
         z0 = zL = None
     calib, self_ppm, diameter_px = _self_scale(geo, pair, z0, Wmm, Rmm, given)
@@ -1208,7 +1307,7 @@ def _one_silhouette(prof, pair):
     return dict(a=a, b=b, tilt=tilt, outer=outer, close=False)
 
 
-def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm):
+def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):
     """Stage 4: the clamp faces' rows, sub-pixel, where the axis meets them."""
     a, b = geo["a"], geo["b"]
     col_at = lambda row: a + b * row  # noqa: E731
@@ -1222,8 +1321,10 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm):
         diam_guess = outer * 2 * Rmm / (Wmm + 2 * Rmm)
         strips = [(0.5 * outer + 0.5 * diam_guess, 0.5 * outer + diam_guess)]
     win = max(FACE_WINDOW_DIAMETERS * diam_guess, FACE_WINDOW_PX)
-    z0 = _face_row(gray, col_at(pair.z0c), pair.z0c, strips, win, pair.polarity)
-    zL = _face_row(gray, col_at(pair.zLc), pair.zLc, strips, win, pair.polarity)
+    z0 = _face_row(gray, col_at(pair.z0c), pair.z0c, strips, win, pair.polarity,
+                   psf_sigma_px=psf_sigma)
+    zL = _face_row(gray, col_at(pair.zLc), pair.zLc, strips, win, pair.polarity,
+                   psf_sigma_px=psf_sigma)
     return z0, zL
 
 

@@ -233,10 +233,57 @@ def test_a_cast_shadow_beside_the_filament_is_not_taken_for_it():
                                           rel=SUSPECT_DIAMETER_SHARE)
 
 
+def test_a_clamp_face_beside_its_cast_shadow_is_found_at_the_face():
+    # The fixture's lamp throws the fixed clamp's shadow onto the backdrop just
+    # below its face: the half level of the face profile lies 8.3 px down the
+    # penumbra; the step of the camera's own blur lies at the face.
+    import h5py
+    from pathlib import Path
+
+    scene, frames, _ = _front_shadow()
+    folder = Path(__file__).resolve().parents[1] / "fixtures" / "front_shadow"
+    with h5py.File(folder / "stack.h5", "r") as f:
+        attrs = dict(f["truth"].attrs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(frames[0], scene)
+    assert abs(v.z0_row_px - attrs["z0_row_px"]) < 1.0
+    assert abs(v.zL_row_px - attrs["zL_row_px"]) < 1.0
+
+
+def _step_profile(rows, steps, noise, seed=0):
+    """Blurred steps (amplitude, centre, sigma) on a level 0.2, with noise."""
+    from scipy.special import ndtr
+
+    p = 0.2 + sum(a * ndtr((rows - c) / s) for a, c, s in steps)
+    return p + np.random.default_rng(seed).normal(0, noise, rows.size)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_face_beside_a_soft_shadow_is_the_sharp_step(seed):
+    from geomtrack.view import PIXEL_BOX_VAR, _face_beside_shadow
+
+    psf = 0.8
+    sig = np.sqrt(psf ** 2 + PIXEL_BOX_VAR)
+    rows = np.arange(60.0)
+    p = _step_profile(rows, [(0.08, 20.3, sig), (0.45, 28.0, 4.0)], 0.002, seed)
+    assert _face_beside_shadow(p, psf) == pytest.approx(20.3, abs=0.25)
+
+
+@pytest.mark.parametrize("sigma", [0.9, 3.0])
+def test_one_step_keeps_the_half_level(sigma):
+    # a face in focus, and a defocused clamp (one wide step, no sharp one in it)
+    from geomtrack.view import _face_beside_shadow
+
+    rows = np.arange(60.0)
+    p = _step_profile(rows, [(0.5, 30.0, sigma)], 0.002)
+    assert _face_beside_shadow(p, 0.8) is None
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not solved: with the shadow cut off the bands, "
-                   "the front_shadow fixture's helix ends are still 0.7 mm off each "
-                   "(median |dL_B| 1.4 mm, R 3.1 % high, theta_c 6.7 deg late)")
+@pytest.mark.xfail(strict=True, reason="not solved: with the shadow cut off the bands and "
+                   "the clamp face found beside its shadow, L_B meets the targets "
+                   "(median |dL_B| 0.12 mm) but R is 3.1 % high")
 def test_a_pair_with_cast_shadows_is_measured_to_the_targets():
     import geomtrack
 
