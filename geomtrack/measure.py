@@ -474,8 +474,10 @@ HELIX_REFINE_SHARE = 0.92
 LIMB_SYSTEMATIC_PX = 0.3
 #: What of it is left on the half separation of the two bands (px): one lamp
 #: shifts both bands' centres alike, and the separation is their difference; the
-#: value is the one that brings the L_B pulls of the shaded fixtures to about 1
-#: (``scripts/accuracy_measure.py``; 0.3 px gave pull RMS 0.05 to 0.36).
+#: value brought the L_B pulls of the shaded fixtures to about 1 with the series
+#: limb model (``scripts/accuracy_measure.py``; 0.3 px gave pull RMS 0.05 to
+#: 0.36). With the exact cylinder it gives 0.35 (front_lit) to 1.48
+#: (front_perspective_tilt); 0.05 px would put the latter at 2.5, so it stays.
 LIMB_SEPARATION_SYSTEMATIC_PX = 0.1
 #: Systematic error (px) of R from flat (back-lit) silhouettes, which neither the
 #: rows nor the envelope maxima average out: the RMS of R's error over the
@@ -494,10 +496,12 @@ R_SYSTEMATIC_PX = 0.008
 #: followed it in sign on every shaded fixture, larger by 0.8 to 2.8 times (the
 #: helix's limbs are seen at another inclination to the lamp): the RMS of
 #: (R error / R) / disagreement over the shaded fixtures front_lit, front_bright,
-#: front_shadow, front_perspective_tilt and clutter is 1.7
-#: (``scripts/accuracy_measure.py``). Not a correction (the ratio is not one
-#: number): the size of what the check found, where it exceeds the limb model's
-#: usual error (:data:`LIMB_SYSTEMATIC_PX`).
+#: front_shadow, front_perspective_tilt and clutter was 1.7 with the series limb
+#: model; with the exact cylinder (:data:`geomtrack.segment.LIMB_TERMS`) the
+#: ratios are 0.15, 0.82, 2.1, -0.29 and 1.9 (RMS 1.3), and the larger value is
+#: kept so that the largest of them stay within their error bars. Not a
+#: correction (the ratio is not one number): the size of what the check found,
+#: where it exceeds the limb model's usual error (:data:`LIMB_SYSTEMATIC_PX`).
 EDGE_BIAS_R_SHARE = 1.7
 #: Systematic error (px) of L_B from flat silhouettes, likewise: 0.056 to 0.066 px
 #: RMS over the back-lit fixtures at 15 px/mm with every row analysed, three

@@ -688,22 +688,28 @@ def interior_flatness(n, runs, *, inset_frac=0.2, min_inset_px=0.0):
 
 # --- the edge of a round, shaded filament: a fitted limb model ----------------
 #
-# Near its silhouette edge (the limb) a round filament of radius r seen from the
-# side shows the surface at a normal that turns to 90 degrees: with u the
-# distance from the limb inwards, the normal's component towards the camera is
-# sqrt(1 - (1 - u/r)^2) = sqrt(2u/r) (1 - u/(4r) - ...). Any shading that is a
-# smooth function of the normal (Lambert, ambient, a broad highlight, a
-# terminator's flat shadow to first order) is then, over a few pixels inside
-# the limb, a series in powers of sqrt(u): c0 + c1 u^1/2 + c2 u + c3 u^3/2. The
-# background just outside is a constant. Blurred by the optics (a Gaussian of
-# sigma px), the model is linear in its coefficients for a given limb position:
-# the limb is the position whose best linear fit leaves the least squared
-# residual (variable projection), searched on a grid and refined by a parabola.
-# For a flat silhouette (c1 = c2 = c3 = 0) it is the blurred step, whose least
-# squares position is the half-level crossing: backlit frames lose nothing.
+# A round filament of radius r seen from the side shows, at a distance u inwards
+# from its silhouette edge (the limb), the surface whose normal has the
+# components 1 - u/r across the image and sqrt(u (2r - u))/r towards the camera.
+# Lambert shading from a lamp that lights the whole visible face, with ambient
+# light, is linear in the normal: the profile inside the limb is exactly
+# c0 + c1 u/r + c2 sqrt(u (2r - u))/r, and the backdrop just outside is a
+# constant. Blurred by the optics (a Gaussian of sigma px), the model is linear
+# in its coefficients for a given limb position: the limb is the position whose
+# best linear fit leaves the least squared residual (variable projection),
+# searched on a grid and refined by a parabola. For a flat silhouette
+# (c1 = c2 = 0) it is the blurred step, whose least squares position is the
+# half-level crossing: backlit frames lose nothing.
+#
+# The radius is the filament's expected one (the diameter the caller gives, else
+# the runs' median width). A series in powers of sqrt(u) (the same normal
+# expanded about the limb, with a free fourth term) fits any smooth shading, but
+# its extra freedom trades with the limb's position: on a 6 px/mm render of
+# filaments 15 px wide with a faint highlight it put each limb 0.3 px outside
+# (diameter +4.4 %, R +5 %), where this model is within 0.2 %.
 
-#: Powers of the inward distance in the limb model (see the notes above).
-LIMB_POWERS = (0.0, 0.5, 1.0, 1.5)
+#: Shading terms of the limb model (step, across, towards the camera).
+LIMB_TERMS = 3
 #: Pixels of background fitted outside the limb, in blur sigmas (plus 2 px):
 #: enough for the blurred step to have settled on the background level.
 LIMB_OUTSIDE_SIGMAS = 3.0
@@ -728,34 +734,55 @@ BLUR_WINDOW_SIGMA_PX = 2.5
 LIMB_SETTLE_SIGMAS = 1.5
 
 _LIMB_TABLE = {}
+#: Tables of :func:`_limb_table` kept (one per radius in sigmas, to 0.01).
+_LIMB_TABLE_MAX = 256
 
 
-def _limb_table():
-    """Blurred basis functions T_j(y) = int_0^inf s^p_j phi(y - s) ds on a fine grid.
+def _limb_table(rho):
+    """Blurred basis functions of a limb on a fine grid of inward distances.
 
-    y is the inward distance from the limb in blur sigmas (phi: the unit normal
-    density); T_0 is the normal cdf. Computed once by a discrete convolution.
+    Parameters
+    ----------
+    rho : float
+        The filament's radius in blur sigmas.
+
+    Returns
+    -------
+    y : (M,) ndarray
+        Inward distance from the limb, blur sigmas.
+    T : (LIMB_TERMS, M) ndarray
+        int phi(y - s) f_j(s) ds for f = 1, s/rho and sqrt(s (2 rho - s))/rho on
+        0 <= s <= 2 rho (phi: the unit normal density): the step (the normal
+        cdf) and the first in closed form, the last by a discrete convolution.
     """
-    if "T" not in _LIMB_TABLE:
+    from scipy.signal import fftconvolve
+    from scipy.special import ndtr
+
+    rho = round(float(rho), 2)
+    if rho not in _LIMB_TABLE:
+        if len(_LIMB_TABLE) >= _LIMB_TABLE_MAX:
+            _LIMB_TABLE.clear()
         h = 0.01
-        y = np.arange(-8.0, 160.0 + h / 2, h)
-        s = np.arange(0.0, 170.0, h)
+        y = np.arange(-8.0, 2 * rho + 8.0 + h / 2, h)
+        phi = np.exp(-0.5 * y * y) / math.sqrt(2 * math.pi)
+        s = np.arange(0.0, 2 * rho + h / 2, h)
         g = np.arange(-8.0, 8.0 + h / 2, h)
         k = np.exp(-0.5 * g * g) / math.sqrt(2 * math.pi) * h
-        T = []
-        for p in LIMB_POWERS:
-            f = np.concatenate([np.zeros(int(round(8.0 / h))), s ** p if p else np.ones_like(s)])
-            # f on the grid x = -8 + i h; its blur evaluated at the same grid
-            c = np.convolve(f, k, mode="same")
-            T.append(c[: y.size])
-        _LIMB_TABLE["T"] = (y, np.stack(T))
-    return _LIMB_TABLE["T"]
+        w = np.sqrt(np.clip(s * (2 * rho - s), 0.0, None)) / rho
+        # w on s = i h, blurred: at y = s_i + g_j, the full convolution's index i + j
+        c = fftconvolve(w, k)                    # y from -8 to 2 rho + 8
+        T2 = np.zeros_like(y)
+        T2[: min(c.size, y.size)] = c[: y.size]
+        T = np.stack([ndtr(y), (y * ndtr(y) + phi) / rho, T2])
+        _LIMB_TABLE[rho] = (y, T)
+    return _LIMB_TABLE[rho]
 
 
-def _limb_basis(d_sigma):
-    """Blurred basis (len(LIMB_POWERS), ...) at inward distances d (in sigmas),
-    linearly interpolated in the table of :func:`_limb_table`."""
-    y, T = _limb_table()
+def _limb_basis(d_sigma, rho):
+    """Blurred basis (LIMB_TERMS, ...) at inward distances d (in sigmas) of a
+    filament of radius ``rho`` sigmas, linearly interpolated in the table of
+    :func:`_limb_table`."""
+    y, T = _limb_table(rho)
     i = np.clip((d_sigma - y[0]) / (y[1] - y[0]), 0, y.size - 1.001)
     i0 = i.astype(np.int64)
     i1 = i0 + 1
@@ -765,6 +792,11 @@ def _limb_basis(d_sigma):
     for t, o in zip(T, out):
         np.multiply(g, t[i0], out=o)
         o += f * t[i1]
+    # the linear term grows on past the table's end (beyond the far limb the
+    # window never reaches; the others are constant there)
+    far = d_sigma > y[-1]
+    if np.any(far):
+        out[1][far] = d_sigma[far] / rho
     return out
 
 
@@ -773,7 +805,7 @@ def _limb_basis(d_sigma):
 _LIMB_SSE_BLOCK = 48_000
 
 
-def _limb_sse(prof, valid, q, qe, sigma):
+def _limb_sse(prof, valid, q, qe, sigma, rho):
     """Residual sum of squares of the best limb fit for candidate limbs qe.
 
     prof, valid, q : (K, P) samples, their mask, outward coordinates (px)
@@ -784,27 +816,27 @@ def _limb_sse(prof, valid, q, qe, sigma):
     G = qe.shape[1]
     step = max(1, _LIMB_SSE_BLOCK // max(P * G, 1))
     if K <= step:
-        return _limb_sse_block(prof, valid, q, qe, sigma)
+        return _limb_sse_block(prof, valid, q, qe, sigma, rho)
     out = np.empty((K, G))
     for a in range(0, K, step):
         b = slice(a, a + step)
-        out[b] = _limb_sse_block(prof[b], valid[b], q[b], qe[b], sigma)
+        out[b] = _limb_sse_block(prof[b], valid[b], q[b], qe[b], sigma, rho)
     return out
 
 
-def _limb_sse_block(prof, valid, q, qe, sigma):
+def _limb_sse_block(prof, valid, q, qe, sigma, rho):
     # Each row's fits are its own, so rows go in blocks. The normal equations are
     # sums over the samples p, each one a reduction over the leading (sample) axis,
     # which NumPy adds in order, one term at a time: the same sums, to the bit, as
-    # an einsum over a (K, G, P, 5) design matrix, without building one. The matrix
+    # an einsum over a (K, G, P, 4) design matrix, without building one. The matrix
     # is symmetric, and its first column is the mask (1 or 0): its products are
     # the other columns' own values, its corner the count of samples.
     K, P = prof.shape
     G = qe.shape[1]
-    J = len(LIMB_POWERS)
+    J = LIMB_TERMS
     d = (qe[None, :, :] - np.ascontiguousarray(q.T)[:, :, None]) / sigma   # (P, K, G), sigmas
-    B = _limb_basis(d)                                                    # (J, P, K, G)
-    # scale the powers so that the normal equations stay well conditioned
+    B = _limb_basis(d, rho)                                                  # (J, P, K, G)
+    # scale the terms so that the normal equations stay well conditioned
     B /= np.maximum(np.abs(B).max(axis=1, keepdims=True), 1e-12)
     B *= valid.T[:, :, None]
     yv = prof * valid
@@ -850,7 +882,8 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
     diameter_px : float, optional
         Expected filament diameter: bounds the search (a limb lies at most
         :data:`LIMB_MAX_SHIFT_SHARE` of it outside the crossing) and the window
-        inside; default the run's width.
+        inside; its half is the radius of the shading model. Default the runs'
+        width (each run's for the bounds, the median for the radius).
     gap_left, gap_right : (K,) ndarray of float, px, optional
         Free space outside each edge (to the neighbouring run), which bounds the
         background window; default unbounded.
@@ -868,7 +901,7 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
 
     Notes
     -----
-    The limb model is described at :data:`LIMB_POWERS`. For each edge the search
+    The limb model is described at :data:`LIMB_TERMS`. For each edge the search
     runs from the half-level crossing outwards to the outermost pixel above
     :data:`LIMB_BACKGROUND_LEVEL` (plus one px), so a rim darker than the
     background (a bright filament's shadow side) or at its level is found.
@@ -880,6 +913,10 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         width = np.minimum(width, float(diameter_px))
     sigma = max(float(sigma_px), 0.3)
     wsig = sigma if window_sigma_px is None else max(float(window_sigma_px), 0.3)
+    # the filament's radius in sigmas, for the shape of its shading
+    d_exp = float(diameter_px) if diameter_px is not None else (
+        float(np.median(width)) if width.size else 0.0)
+    rho = max(0.5 * d_exp, 1.0) / sigma
     out_px = LIMB_OUTSIDE_SIGMAS * wsig + 2.0
     res = []
     for x_h, sgn, gap in ((np.asarray(left, float), -1.0, gap_left),
@@ -942,7 +979,7 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         CH = max(1, int(4_000_000 // max(G * P * 5, 1)))
         for a in range(0, K, CH):
             b = slice(a, a + CH)
-            sse[b] = _limb_sse(prof[b], valid[b], q[b], qe[b], sigma)
+            sse[b] = _limb_sse(prof[b], valid[b], q[b], qe[b], sigma, rho)
         sse[over] = np.inf
         best = qe[np.arange(K), np.argmin(sse, axis=1)]
         # fine search around the best coarse position, then a parabola
@@ -952,7 +989,7 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         CH = max(1, int(4_000_000 // max(qf.shape[1] * P * 5, 1)))
         for a in range(0, K, CH):
             b = slice(a, a + CH)
-            sf[b] = _limb_sse(prof[b], valid[b], q[b], qf[b], sigma)
+            sf[b] = _limb_sse(prof[b], valid[b], q[b], qf[b], sigma, rho)
         j = np.clip(np.argmin(sf, axis=1), 1, qf.shape[1] - 2)
         k = np.arange(K)
         s0, s1, s2 = sf[k, j - 1], sf[k, j], sf[k, j + 1]
@@ -973,8 +1010,8 @@ def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
     the limb fits on the edges given (a sample of a first frame's runs), each
     edge with its own residual variance.
 
-    The limb model's sqrt(u) term can mimic part of a blurred step, so a wrong
-    sigma moves the fitted limb (by about a pixel for a sigma 40 % off): the blur
+    The limb model's term towards the camera (a sqrt(u) rise at the limb) can
+    mimic part of a blurred step, so a wrong sigma moves the fitted limb (by about a pixel for a sigma 40 % off): the blur
     is estimated once per sequence, jointly with the limbs, rather than assumed.
 
     Returns

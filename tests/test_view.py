@@ -233,6 +233,30 @@ def test_a_cast_shadow_beside_the_filament_is_not_taken_for_it():
                                           rel=SUSPECT_DIAMETER_SHARE)
 
 
+def test_small_front_lit_filaments_with_a_faint_highlight_keep_their_diameter(tmp_path):
+    # front_shadow's lamp (60 degrees round, 70 up) and faint highlight, its
+    # shadow switched off: at 6 px/mm the filaments are 15 px wide. A limb model
+    # with a free fourth shading term put each limb 0.3 px out (+4.4 %); the
+    # exact cylinder's three terms hold the width to 1 %.
+    from pathlib import Path
+
+    from geomtrack.scene import load_scene
+
+    folder = Path(__file__).resolve().parents[1] / "fixtures" / "front_shadow"
+    text = (folder / "scene.toml").read_text().replace("shadow_strength = 0.6",
+                                                        "shadow_strength = 0.0")
+    assert "shadow_strength = 0.0" in text
+    (tmp_path / "scene.toml").write_text(text)
+    sc = load_scene(tmp_path / "scene.toml")
+    img, _ = synth.render_frame(sc, sc.twist.start_deg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # not suspect
+        v = find_view(img, sc)
+    assert v.shaded
+    d_true = 2 * stretched_radius_mm(sc, sc.twist.start_deg) * v.px_per_mm
+    assert v.diameter_px == pytest.approx(d_true, rel=0.01)
+
+
 def test_a_clamp_face_beside_its_cast_shadow_is_found_at_the_face():
     # The fixture's lamp throws the fixed clamp's shadow onto the backdrop just
     # below its face: the half level of the face profile lies 8.3 px down the
