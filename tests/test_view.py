@@ -211,11 +211,12 @@ def _front_shadow():
 
     from geomtrack.scene import load_scene
 
+    from geomtrack.synth import read_truth
+
     folder = Path(__file__).resolve().parents[1] / "fixtures" / "front_shadow"
     with h5py.File(folder / "stack.h5", "r") as f:
         frames = f["frames"][:]
-        truth = {k: f["truth"][k][:] for k in f["truth"]}
-    return load_scene(folder / "scene.toml"), frames, truth
+    return load_scene(folder / "scene.toml"), frames, read_truth(folder / "stack.h5")
 
 
 def test_a_cast_shadow_beside_the_filament_is_not_taken_for_it():
@@ -305,9 +306,6 @@ def test_one_step_keeps_the_half_level(sigma):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not solved: with the shadow cut off the bands and "
-                   "the clamp face found beside its shadow, L_B meets the targets "
-                   "(median |dL_B| 0.12 mm) but R is 3.1 % high")
 def test_a_pair_with_cast_shadows_is_measured_to_the_targets():
     import geomtrack
 
@@ -317,8 +315,12 @@ def test_a_pair_with_cast_shadows_is_measured_to_the_targets():
         res = geomtrack.measure_sequence(scene, frames, progress=False)
     use = (res.status == "ok") & (truth["contact"] == 1) & res.contact
     assert use.sum() >= 5
-    assert np.median(np.abs(res.L_B_mm[use] - truth["L_B_mm"][use])) <= 0.3
+    both = use & truth["top_in_view"].astype(bool) & truth["bottom_in_view"].astype(bool)
+    dL = np.abs(res.L_B_mm[both] - truth["L_B_mm"][both])
+    assert np.median(dL) <= 0.3 and dL.max() <= 1.0
     assert np.median(np.abs(res.R_mm[use] / truth["R_mm"][use] - 1)) <= 0.01
+    # 10-degree steps: within max(1, step / 4) degrees
+    assert abs(res.theta_c_deg - float(truth["theta_c_deg"])) <= 2.5
 
 
 def _luma_free_colour(gray, chroma):
