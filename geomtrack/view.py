@@ -953,8 +953,9 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     calib, self_ppm, diameter_px = _self_scale(geo, pair, z0, Wmm, Rmm, given)
     # the sign of the width error an sRGB curve taken as linear would make on a
     # flat 8-bit silhouette (dark ones narrower), for the warning's hint
-    hint = (None if tone != "linear" or prof.shaded or np.asarray(image).dtype != np.uint8
-            else (-1 if prof.polarity == "dark" else 1))
+    # (0 for shaded ones: the curve moves their fitted limbs either way)
+    hint = (None if tone != "linear" or np.asarray(image).dtype != np.uint8
+            else 0 if prof.shaded else (-1 if prof.polarity == "dark" else 1))
     ppm, doubts, calib = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, hint)
     if not pair.clamps_visible:
         mid = (H - 1) / 2
@@ -1414,7 +1415,11 @@ def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=No
                       f"given px_per_mm = {given:g}: the edges found may not be the silhouette "
                       "(front lighting of bright filaments leaves a shadow-side edge with "
                       "little contrast), or the scene is wrong"
-                      + ("" if tone_hint is None or tone_hint * dis <= 0 else
+                      + ("" if tone_hint is None or tone_hint * dis < 0 else
+                         "; 8-bit frames from most cameras are sRGB-encoded, and these are "
+                         "read as linear light, which moves a shaded filament's fitted "
+                         "limbs: if this camera's are, set camera.tone = 'srgb'"
+                         if tone_hint == 0 else
                          "; 8-bit frames from most cameras are sRGB-encoded, which makes "
                          f"{'dark' if tone_hint < 0 else 'bright'} filaments look "
                          f"{'narrower' if tone_hint < 0 else 'wider'}: if this camera's "

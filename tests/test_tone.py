@@ -96,3 +96,23 @@ def test_srgb_frames_taken_as_light_look_narrow_and_the_warning_says_why(srgb_se
     # a dark silhouette's half-level in encoded values lies inside the edge
     assert res.calibration["disagreement"] < -0.02
     assert res.R_mm[1] / R_true[1] - 1 < -0.015
+
+
+def test_shaded_srgb_frames_taken_as_light_get_the_tone_hint():
+    # front-lit dark filaments 16 px wide, written through the sRGB curve: read
+    # as light, the fitted limbs lie inside the silhouette, and the check's
+    # warning names the tone; told the tone, the width is right
+    from geomtrack.view import find_view
+
+    raw = _raw("srgb", lighting="front", contrast=0.95, px_per_mm=8.0)
+    raw["camera"]["px_per_mm"] = 8.0
+    img, _ = synth.render_frame(scene_from_dict(raw), 0.0)
+    raw["camera"]["tone"] = "linear"
+    with pytest.warns(UserWarning, match="camera.tone = 'srgb'"):
+        v = find_view(img, scene_from_dict(raw))
+    assert v.shaded and v.calibration["disagreement"] < -0.05
+    raw["camera"]["tone"] = "srgb"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        v = find_view(img, scene_from_dict(raw))
+    assert abs(v.calibration["disagreement"]) < 0.02
