@@ -171,6 +171,23 @@ def test_front_lit_filaments_are_measured_at_their_stretched_diameter(polarity):
     assert not find_view(img, small_scene()).shaded
 
 
+@pytest.mark.xfail(strict=True, reason="not solved: bright matte front-lit filaments 16 px "
+                   "wide read as flat (flatness 0.10 under SHADED_FLATNESS, and their limb "
+                   "blur is not under LIMB_BLUR_SHARE of their slope's): their half-level "
+                   "width is 27 % narrow")
+def test_narrow_bright_matte_front_lit_filaments_are_measured_at_their_diameter():
+    # R0 1 mm at 8 px/mm: the filaments are 16 px wide; at 15 px/mm the same
+    # scene is found shaded and its width is within 1 %
+    sc = small_scene(camera_ppm=8.0, R0=1.0, lighting="front", polarity="bright",
+                     px_per_mm=8.0, specular=0.0)
+    img, _ = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(img, sc)
+    d_true = 2 * stretched_radius_mm(sc) * 8.0
+    assert v.diameter_px == pytest.approx(d_true, rel=0.03)
+
+
 def test_a_filament_wider_than_the_scene_says_is_suspect_not_corrected():
     # The diameter check flags a wrong model of the image; it never rescales.
     sc = small_scene(lighting="front", polarity="bright", R0=1.6)
