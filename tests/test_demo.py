@@ -193,7 +193,8 @@ def test_a_demo_stopped_midway_leaves_the_earlier_folder_or_none(small_demo, tmp
     import geomtrack.run
 
     scene, earlier, _ = small_demo
-    tiny = scene.replace(twist_step_deg=90.0, twist_count=3)
+    # one frame: the stop comes after the frames are written, however many there are
+    tiny = scene.replace(twist_step_deg=90.0, twist_count=1)
 
     def stopped(*a, **kw):  # after the frames and the torque record are written
         raise stop("stopped while measuring")

@@ -406,8 +406,10 @@ def rendered(tmp_path_factory):
     from geomtrack.synth import render_frame
 
     scene = load_scene(files("geomtrack") / "data" / "paper.toml")
+    # 0 to 225 deg in 45-degree steps: four frames apart, two in contact (theta_c
+    # is 173 deg), three for each of two workers
     scene = scene.replace(render_px_per_mm=8.0, camera_px_per_mm=8.0, twist_step_deg=45.0,
-                          twist_count=10, render_supersample=2)
+                          twist_count=6, render_supersample=2)
     frames, truth = zip(*(render_frame(scene, th, index=k)
                           for k, th in enumerate(scene.angles_deg())))
     path = tmp_path_factory.mktemp("rendered") / "stack.h5"
@@ -425,7 +427,7 @@ def test_real_measurement_rows_equal_direct_calls_in_any_worker_count(rendered, 
     pipe = default_pipeline()
     opts = pipe.default_options()
     res1 = measure_sequence(scene, spec, progress=False)
-    # every frame to the worker: this process alone measured all 10 before it was up
+    # every frame to the workers: this process alone measured them all before one was up
     monkeypatch.setattr(geomtrack.run, "_PARENT_MEASURES", False)
     res2 = measure_sequence(scene, spec, progress=False, workers=2)
     assert res2.provenance["frames_measured_by_workers"] == len(frames)

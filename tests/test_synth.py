@@ -5,6 +5,7 @@ written here independently (2-D unions of disks, skew-line distances, a pinhole
 projection), never from numbers typed into the test.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -378,8 +379,22 @@ def test_model_geometry_agrees_with_model_solve():
 
 
 # --------------------------------------------------------------------------
+def _noisy():
+    return _scene(photons=500.0, read_noise=0.01)
+
+
+@functools.cache
+def _noisy_sequence():
+    """The serial render_sequence of :func:`_noisy`, rendered once for the two tests
+    that compare with it (the frames read-only)."""
+    seq = tuple(synth.render_sequence(_noisy()))
+    for img, _ in seq:
+        img.setflags(write=False)
+    return seq
+
+
 def test_rendering_is_deterministic_per_seed_and_frame():
-    sc = _scene(photons=500.0, read_noise=0.01)
+    sc = _noisy()
     a, _ = synth.render_frame(sc, 300.0, index=2)
     b, _ = synth.render_frame(sc, 300.0, index=2)
     c, _ = synth.render_frame(sc, 300.0, index=3)
@@ -387,7 +402,7 @@ def test_rendering_is_deterministic_per_seed_and_frame():
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c) and not np.array_equal(a, d)
     # Frame k of the sequence is frame k rendered alone.
-    seq = list(synth.render_sequence(sc))
+    seq = _noisy_sequence()
     for k in (0, 3):
         img, truth = synth.render_frame(sc, sc.angles_deg()[k], index=k)
         assert np.array_equal(seq[k][0], img)
@@ -395,8 +410,8 @@ def test_rendering_is_deterministic_per_seed_and_frame():
 
 
 def test_parallel_rendering_gives_the_same_frames_in_order():
-    sc = _scene(photons=500.0, read_noise=0.01)
-    serial = list(synth.render_sequence(sc))
+    sc = _noisy()
+    serial = _noisy_sequence()
     parallel = list(synth.render_sequence(sc, workers=2))
     assert len(parallel) == len(serial) == sc.twist.count
     for (a, ta), (b, tb) in zip(serial, parallel):
