@@ -9,11 +9,16 @@ write reports without rendering their figures, where the pixels are not its subj
 
 Under pytest-xdist (``--dist loadfile``, the project's default) each test file runs on
 one worker, so a file's module-scoped fixtures and module-level caches are built
-once; a session-scoped fixture is built at most once per worker.
+once; a session-scoped fixture is built at most once per worker, or once per run
+where it goes through :func:`built_once`. The longest files are handed out first
+(:data:`LONGEST_FIRST`), so that no long file starts when the others are done.
 """
 
 import contextlib
+import fcntl
 import math
+import os
+import shutil
 from importlib.resources import files
 from pathlib import Path
 
@@ -160,19 +165,46 @@ def coarse_paper_toml():
             .replace("px_per_mm = 15.0", "px_per_mm = 8.0"))
 
 
+def built_once(tmp_path_factory, name, build):
+    """A folder ``name`` filled by ``build(folder)`` once per test run, however many
+    xdist workers ask for it.
+
+    The workers' temporary folders share a parent (the run's own, new each run):
+    the first worker to ask builds the folder there under a lock, the others wait
+    for it and reuse it; without xdist it is built in the session's folder. The
+    folder is read-only to its users.
+    """
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent
+    folder = root / name
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)          # released when the file is closed
+        if not (root / f"{name}.done").exists():
+            if folder.exists():                  # a build that failed part way
+                shutil.rmtree(folder)
+            folder.mkdir()
+            build(folder)
+            (root / f"{name}.done").touch()
+    return folder
+
+
 @pytest.fixture(scope="session")
 def coarse_paper_png(tmp_path_factory):
     """Folder of the rendered PNG frames (and their truth) of :func:`coarse_paper_toml`.
 
-    Rendered once per session for every test that measures real frames of it;
-    read-only: a test that writes beside the frames copies the folder first.
+    Rendered once per test run (:func:`built_once`) for every test that measures
+    real frames of it; read-only: a test that writes beside the frames copies the
+    folder first.
     """
     from geomtrack.synth import write_stack
 
-    tmp = tmp_path_factory.mktemp("coarse_paper")
-    (tmp / "scene.toml").write_text(coarse_paper_toml())
-    write_stack(load_scene(tmp / "scene.toml"), tmp / "frames", fmt="png", progress=False)
-    return tmp / "frames"
+    def build(tmp):
+        (tmp / "scene.toml").write_text(coarse_paper_toml())
+        write_stack(load_scene(tmp / "scene.toml"), tmp / "frames", fmt="png",
+                    progress=False)
+
+    return built_once(tmp_path_factory, "coarse_paper", build) / "frames"
 
 
 @contextlib.contextmanager
@@ -231,3 +263,30 @@ def scan_loop_area(loop, theta, M):
                         [loop.M_min]])
     return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
+
+
+# --------------------------------------------------------------------------
+# Scheduling under pytest-xdist
+# --------------------------------------------------------------------------
+#: The test files that take longest (seconds of setup and calls, most first), handed
+#: to the xdist workers before all others: with ``--dist loadfile`` a file runs whole
+#: on one worker, so a long file started last keeps one worker busy while the other
+#: has nothing left to do. The rest follow in collection order and fill in at the end.
+#: An out-of-date list costs balance, never a test.
+LONGEST_FIRST = ("test_calibration.py", "test_view.py", "test_demo.py", "test_measure.py",
+                 "test_hard_frames.py", "test_report.py", "test_workers.py",
+                 "test_synth.py", "test_fixtures.py", "test_model_solve.py",
+                 "test_stack.py", "test_compare_load.py", "test_fuzz_scene.py",
+                 "test_annotate.py", "test_cli_measure.py", "test_model_properties.py")
+
+
+def pytest_configure(config):
+    # xdist (3.6 and later) otherwise hands out files by their number of tests, most
+    # first: the longest files here have few, slow tests and would start last
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable

@@ -26,6 +26,34 @@ def stack_scene(make_scene):
     return make
 
 
+_RENDERED = {}
+
+
+def _render_once(scene, **kw):
+    """``render_sequence`` with each scene's frames rendered once in this module and
+    handed out again as copies: the same frames bit for bit (a render depends on
+    the scene and the frame index alone: test_synth.py's
+    test_rendering_is_deterministic_per_seed_and_frame)."""
+    from geomtrack.tables import to_json
+
+    key = to_json(scene.to_dict())
+    if key not in _RENDERED:
+        _RENDERED[key] = list(synth.render_sequence(scene, **kw))
+    for img, truth in _RENDERED[key]:
+        yield img.copy(), dict(truth)
+
+
+@pytest.fixture
+def rendered_once(monkeypatch):
+    """write_stack renders each scene once in this module, in tests whose subject is
+    the files written (layout, truth tables, replacing, refusing, permissions, the
+    render verb's arguments), not the rendering: test_stack_holds_the_rendered_frames_and_truth
+    renders afresh."""
+    import geomtrack.synth.stacks as stacks
+
+    monkeypatch.setattr(stacks, "render_sequence", _render_once)
+
+
 def _same_truth(a, b):
     assert set(a) == set(b)
     for k in a:
@@ -49,7 +77,7 @@ def test_stack_holds_the_rendered_frames_and_truth(stack_scene, tmp_path, fmt, n
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("."))  == []
 
 
-def test_hdf5_layout(stack_scene, tmp_path):
+def test_hdf5_layout(stack_scene, tmp_path, rendered_once):
     sc = stack_scene(bit_depth=16)
     out = write_stack(sc, tmp_path / "s.h5", progress=False)
     with h5py.File(out, "r") as f:
@@ -65,7 +93,7 @@ def test_hdf5_layout(stack_scene, tmp_path):
 
 
 @pytest.mark.parametrize("fmt,name", [("png", "frames"), ("tiff", "s.tif")])
-def test_truth_files_are_a_plain_table_and_its_sidecar(stack_scene, tmp_path, fmt, name):
+def test_truth_files_are_a_plain_table_and_its_sidecar(stack_scene, tmp_path, fmt, name, rendered_once):
     from geomtrack.tables import read_table
 
     sc = stack_scene()
@@ -96,7 +124,7 @@ def test_truth_files_are_a_plain_table_and_its_sidecar(stack_scene, tmp_path, fm
         read_truth(out)
 
 
-def test_existing_output_is_refused_without_force(stack_scene, tmp_path):
+def test_existing_output_is_refused_without_force(stack_scene, tmp_path, rendered_once):
     sc = stack_scene()
     out = tmp_path / "s.h5"
     write_stack(sc, out, progress=False)
@@ -120,7 +148,7 @@ def test_failed_render_leaves_no_output(stack_scene, tmp_path):
         read_truth(tmp_path / "nothing.h5")
 
 
-def test_render_verb_writes_stack_and_torque(tmp_path, capsys, write_scene):
+def test_render_verb_writes_stack_and_torque(tmp_path, capsys, write_scene, rendered_once):
     toml = write_scene(small_raw(), **STACK)
     out, tq = tmp_path / "s.h5", tmp_path / "torque.csv"
     assert main(["render", str(toml), "--out", str(out), "--torque", str(tq),
@@ -139,7 +167,7 @@ def test_render_verb_writes_stack_and_torque(tmp_path, capsys, write_scene):
 
 @pytest.mark.parametrize("fmt,name", [("h5", "s.h5"), ("png", "frames"), ("tiff", "s.tif")])
 def test_a_failure_while_replacing_leaves_the_old_stack_whole(stack_scene, tmp_path, fmt, name,
-                                                              monkeypatch):
+                                                              rendered_once, monkeypatch):
     import geomtrack.synth.stacks as stacks
 
     sc = stack_scene()
@@ -162,7 +190,7 @@ def test_a_failure_while_replacing_leaves_the_old_stack_whole(stack_scene, tmp_p
         p.name for p in tmp_path.iterdir() if not p.name.startswith("."))
 
 
-def test_png_folder_is_replaced_whole_with_force(stack_scene, tmp_path):
+def test_png_folder_is_replaced_whole_with_force(stack_scene, tmp_path, rendered_once):
     sc = stack_scene()
     out = write_stack(sc, tmp_path / "frames", fmt="png", progress=False)
     (out / "stale.txt").write_text("from an older run")
@@ -173,7 +201,7 @@ def test_png_folder_is_replaced_whole_with_force(stack_scene, tmp_path):
 
 
 @pytest.mark.parametrize("fmt,name", [("h5", "s.h5"), ("png", "frames"), ("tiff", "s.tif")])
-def test_stacks_get_the_permissions_of_a_plain_file(stack_scene, tmp_path, fmt, name):
+def test_stacks_get_the_permissions_of_a_plain_file(stack_scene, tmp_path, fmt, name, rendered_once):
     import os
     import stat
 
