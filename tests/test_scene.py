@@ -437,5 +437,9 @@ def test_a_huge_count_is_a_scene_error_not_an_overflow(scene_raw, count):
     with pytest.raises(SceneError, match=r"twist\.count = .*from 1 to 10,000,000") as info:
         scene_from_dict(scene_raw(twist__count=count, twist__step_deg=1e-9))
     assert len(str(info.value)) < 200
+
+
+def test_the_largest_count_is_a_scene(scene_raw):
+    # (once: a scene of 10 million angles takes a second to check)
     assert scene_from_dict(scene_raw(twist__count=MAX_COUNT,
                                      twist__step_deg=1e-5)).twist.count == MAX_COUNT
