@@ -245,8 +245,19 @@ def _accepted(scene_path):
         return None
 
 
+#: The random combinations run in the fast suite (the first ones drawn); the rest
+#: run with -m slow. Every listed mutation runs in both.
+FAST_RANDOM = 10
+
+
+def _marks(name):
+    if name.startswith("random-") and int(name.split("-")[1]) >= FAST_RANDOM:
+        return [pytest.mark.slow]
+    return []
+
+
 @pytest.mark.parametrize("name, data, files", [
-    pytest.param(*c, id=c[0], marks=[])
+    pytest.param(*c, id=c[0], marks=_marks(c[0]))
     for c in CASES])
 def test_a_mutated_scene_is_one_line_or_finite_results(tmp_path, frames_dir, capsys, name,
                                                        data, files):

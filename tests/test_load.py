@@ -140,8 +140,9 @@ def test_an_unconverged_clamp_distance_is_reported():
     # miss is a warning
     R0, L0 = 1.27e-3, 0.15
     pair = model.FilamentPair(R0=R0, L0=L0, L=L0 * 1.001, W=2 * R0, mu=MU * 1e6)
+    # (three angles: the first that fails raises; 11 took twice as long)
     with pytest.raises(model.ModelError, match="no clamp distance was found"):
-        model.solve(pair, np.linspace(0.0, 40.0, 11), load=5.0, terms=("stretch",))
+        model.solve(pair, np.linspace(0.0, 40.0, 3), load=5.0, terms=("stretch",))
     with pytest.warns(model.ModelWarning, match="not converged"):
         sol = model.solve(pair, [0.0, 4.0], load=5.0, terms=("stretch",))
     assert np.all(np.abs(sol.axial_force / 5.0 - 1) < 1e-3)
