@@ -208,23 +208,31 @@ def coarse_paper_png(tmp_path_factory):
 
 
 @contextlib.contextmanager
-def unrendered_figures():
-    """Reports written inside the block build every figure but do not render it.
+def unrendered_figures(*, except_for=()):
+    """Reports written inside the block build every figure but do not render it
+    (those named in ``except_for``, file names such as ``"torque.png"``, are rendered).
 
     Rendering (constrained layout and Agg) is nine tenths of a report's time. A
     test whose property is not the figures' pixels (a verb's arguments and exit
     status, a folder replaced or kept, a table's numbers, a figure's absence)
     still runs every figure function, whose Figure must hold axes, and gets an
     empty file in place of each PNG; reading one as an image fails loudly. The
-    rendered figures are checked by test_report.py's ``report`` and
-    ``rods_report`` (the figures that draw the rods), by the no-loop and
-    no-contact reports there, by
-    test_compare_load.py's contraction figure and by test_demo.py.
+    rendered figures are checked by test_report.py's ``report`` (every figure) and
+    ``rods_report`` (the figures that draw the rods), by the no-loop and no-contact
+    reports there (every figure), by test_compare_load.py's load-mode report (the
+    figures that draw the sliding clamp) and by test_demo.py (the two figures of
+    the README, from real measured frames).
     """
     import geomtrack.report as rep
 
+    save = rep._save
+    keep = frozenset(except_for)
+
+    def some(fig, path):
+        return save(fig, path) if path.name in keep else unrendered_save(fig, path)
+
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(rep, "_save", unrendered_save)
+        mp.setattr(rep, "_save", some if keep else unrendered_save)
         yield
 
 

@@ -89,11 +89,22 @@ def test_load_mode_model_curves_are_the_load_solution(cmp, solution):
     assert math.isclose(cmp.theta_c["consistent_deg"], math.degrees(solution.theta_c))
 
 
+#: The figures that draw the sliding clamp (the contraction, and the bundle length
+#: against the model at each frame's clamp distance): rendered here. The others do
+#: not read it; they are test_report.py's, rendered there, and are built here.
+LOAD_DRAWN = (CONTRACTION_FIGURE, "bundle_length.png")
+
+
 def test_report_draws_the_contraction_figure(cmp, tmp_path):
-    path = write_report(cmp, tmp_path / "rep")
+    from conftest import unrendered_figures
+
+    with unrendered_figures(except_for=LOAD_DRAWN):
+        path = write_report(cmp, tmp_path / "rep")
     out = path.parent
     md = path.read_text()
     assert (out / CONTRACTION_FIGURE).is_file() and f"]({CONTRACTION_FIGURE})" in md
+    for name in LOAD_DRAWN:      # rendered: a PNG image, not the stand-in's empty file
+        assert (out / name).read_bytes().startswith(b"\x89PNG\r\n\x1a\n"), name
     assert "## Contraction (load mode)" in md and "sqrt(L_s^2 - (theta r)^2)" in md
     for name in FIGURES:
         if name not in ("torque.png", "energy.png"):

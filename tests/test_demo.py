@@ -28,9 +28,16 @@ def small_demo(tmp_path_factory):
     # rendered and measured in this process: two render workers' start-ups cost
     # more than their 13 small frames (the frames are the same whoever renders
     # them: test_synth.py; the default "auto" asks for one render process per CPU:
-    # test_the_demo_renders_with_a_process_per_cpu_by_default)
-    summary = run_demo(out, scene=scene, progress=False, workers=1)
+    # test_the_demo_renders_with_a_process_per_cpu_by_default). The README's two
+    # figures are rendered; the others are built (test_report.py renders them all)
+    with unrendered_figures(except_for=DEMO_DRAWN):
+        summary = run_demo(out, scene=scene, progress=False, workers=1)
     return scene, out, summary
+
+
+#: The figures of the README (bundle length and torque), rendered from the demo's
+#: real measurement.
+DEMO_DRAWN = ("bundle_length.png", "torque.png")
 
 
 #: Targets no measurement can meet.
@@ -45,8 +52,8 @@ def strict_demo(small_demo, tmp_path_factory):
     out = tmp_path_factory.mktemp("again") / "out"
     shutil.copytree(earlier, out)
     tiny = scene.replace(twist_step_deg=90.0, twist_count=3)  # 0 to 180 deg: contact at 180
-    # its figures are built, not rendered: small_demo's are, and neither test here
-    # looks at this report's pixels; in this process, as small_demo
+    # its figures are built, not rendered: small_demo renders the README's two, and
+    # neither test here looks at this report's pixels; in this process, as small_demo
     with unrendered_figures():
         summary = run_demo(out, scene=tiny, progress=False, targets=STRICT, workers=1)
     return tiny, out, summary
@@ -57,6 +64,8 @@ def test_demo_writes_the_promised_files(small_demo):
     for name in ("torque.csv", "result.h5", "result.csv", "report/report.md",
                  "report/residuals.csv", "report/bundle_length.png", "report/torque.png"):
         assert (out / name).is_file(), name
+    for name in DEMO_DRAWN:      # rendered: a PNG image, not the stand-in's empty file
+        assert (out / "report" / name).read_bytes().startswith(b"\x89PNG\r\n\x1a\n"), name
     assert not (out / "stack.h5").exists()  # frames are dropped unless asked for
     assert summary.report == out / "report" / "report.md"
 
