@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import geomtrack.model as model
@@ -25,9 +26,26 @@ def make(g):
     return model.FilamentPair(R0=R0, L0=L0, L=L, W=W, mu=1e6)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+#: Random geometries drawn in the fast suite; FULL_EXAMPLES with -m slow.
+FAST_EXAMPLES, FULL_EXAMPLES = 10, 25
+
+
+@settings(max_examples=FAST_EXAMPLES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(geometry)
 def test_random_geometries_minimum_and_torque(g):
+    check_minimum_and_torque(g)
+
+
+@pytest.mark.slow
+@settings(max_examples=FULL_EXAMPLES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(geometry)
+def test_random_geometries_minimum_and_torque_full(g):
+    check_minimum_and_torque(g)
+
+
+def check_minimum_and_torque(g):
     pair = make(g)
     radius = g["radius"]
     theta = np.linspace(0.0, 2 * math.pi * g["turns"], 7)[1:]
