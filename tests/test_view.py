@@ -236,16 +236,25 @@ def _front_shadow():
     return load_scene(folder / "scene.toml"), frames, read_truth(folder / "stack.h5")
 
 
-def test_a_cast_shadow_beside_the_filament_is_not_taken_for_it():
+@pytest.fixture(scope="module")
+def front_shadow_view():
+    """front_shadow's scene, frames, truth, the view of its first frame and the
+    messages of the warnings that view gave."""
+    scene, frames, truth = _front_shadow()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        v = find_view(frames[0], scene)
+    return scene, frames, truth, v, [str(w.message) for w in caught]
+
+
+def test_a_cast_shadow_beside_the_filament_is_not_taken_for_it(front_shadow_view):
     # The shadow joined to each filament's run makes it 2.5 times as wide; cut at
     # the filament's own sharp step, the width is the filament's, within the share
     # that the view's own plausibility check allows (a wider one would be suspect).
     from geomtrack.view import SUSPECT_DIAMETER_SHARE
 
-    scene, frames, truth = _front_shadow()
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")     # not suspect: no warning
-        v = find_view(frames[0], scene)
+    scene, frames, truth, v, caught = front_shadow_view
+    assert caught == []                 # not suspect: no warning
     assert v.shadow_cut
     assert v.diameter_px == pytest.approx(2 * truth["R_mm"][0] * v.px_per_mm,
                                           rel=SUSPECT_DIAMETER_SHARE)
@@ -275,22 +284,13 @@ def test_small_front_lit_filaments_with_a_faint_highlight_keep_their_diameter(tm
     assert v.diameter_px == pytest.approx(d_true, rel=0.01)
 
 
-def test_a_clamp_face_beside_its_cast_shadow_is_found_at_the_face():
+def test_a_clamp_face_beside_its_cast_shadow_is_found_at_the_face(front_shadow_view):
     # The fixture's lamp throws the fixed clamp's shadow onto the backdrop just
     # below its face: the half level of the face profile lies 8.3 px down the
     # penumbra; the step of the camera's own blur lies at the face.
-    import h5py
-    from pathlib import Path
-
-    scene, frames, _ = _front_shadow()
-    folder = Path(__file__).resolve().parents[1] / "fixtures" / "front_shadow"
-    with h5py.File(folder / "stack.h5", "r") as f:
-        attrs = dict(f["truth"].attrs)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        v = find_view(frames[0], scene)
-    assert abs(v.z0_row_px - attrs["z0_row_px"]) < 1.0
-    assert abs(v.zL_row_px - attrs["zL_row_px"]) < 1.0
+    _, _, truth, v, _ = front_shadow_view
+    assert abs(v.z0_row_px - truth["z0_row_px"]) < 1.0
+    assert abs(v.zL_row_px - truth["zL_row_px"]) < 1.0
 
 
 def _step_profile(rows, steps, noise, seed=0):
