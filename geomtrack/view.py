@@ -1405,11 +1405,14 @@ def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=No
     calib["px_per_mm"] = ppm
     dis = float(calib.get("disagreement", 0.0))
     calib["disagreement"] = dis
-    if given is not None and abs(dis) > SUSPECT_DIAMETER_SHARE:
-        # Every frame inherits this: R and L_B from such edges are not to be trusted.
+    if abs(dis) > SUSPECT_DIAMETER_SHARE:
+        # Every frame inherits this, whichever scale is used (given, or W's: the
+        # same comparison of the width with the diameter): R and L_B from such
+        # edges are not to be trusted.
         doubts.append(f"the filaments look {abs(100 * dis):.0f} % "
                       f"{'wider' if dis > 0 else 'narrower'} than their stretched "
                       "diameter (edges may not be the silhouette)")
+    if given is not None and abs(dis) > SUSPECT_DIAMETER_SHARE:
         warnings.warn(f"the filaments look {abs(100 * dis):.1f} % "
                       f"{'wider' if dis > 0 else 'narrower'} than the stretched diameter at the "
                       f"given px_per_mm = {given:g}: the edges found may not be the silhouette "

@@ -188,6 +188,20 @@ def test_narrow_bright_matte_front_lit_filaments_are_measured_at_their_diameter(
     assert v.diameter_px == pytest.approx(d_true, rel=0.03)
 
 
+def test_a_width_that_contradicts_the_clamp_separation_is_suspect_when_self_calibrated():
+    # No scale given: the image's own from W. The same narrow bright matte
+    # filaments as above measure 27 % narrower than the stretched diameter at
+    # that scale: the view is doubted, as with a given scale, not only warned of
+    sc = small_scene(camera_ppm=None, R0=1.0, lighting="front", polarity="bright",
+                     px_per_mm=8.0, specular=0.0)
+    img, _ = synth.render_frame(sc, 0.0)
+    with pytest.warns(UserWarning, match="self-calibration"):
+        v = find_view(img, sc)
+    assert v.calibration["method"].startswith("self-calibrated from the clamp separation")
+    assert v.calibration["disagreement"] < -0.2
+    assert "narrower than their stretched diameter" in v.calibration["suspect"]
+
+
 def test_a_filament_wider_than_the_scene_says_is_suspect_not_corrected():
     # The diameter check flags a wrong model of the image; it never rescales.
     sc = small_scene(lighting="front", polarity="bright", R0=1.6)
