@@ -1011,8 +1011,9 @@ def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
     edge with its own residual variance.
 
     The limb model's term towards the camera (a sqrt(u) rise at the limb) can
-    mimic part of a blurred step, so a wrong sigma moves the fitted limb (by about a pixel for a sigma 40 % off): the blur
-    is estimated once per sequence, jointly with the limbs, rather than assumed.
+    mimic part of a blurred step, so a wrong sigma moves the fitted limb (by about
+    a pixel for a sigma 40 % off): the blur is estimated once per sequence,
+    jointly with the limbs, rather than assumed.
 
     Returns
     -------

@@ -846,14 +846,17 @@ def _face_beside_shadow(p, psf_sigma_px):
     amp = hi - lo
     sig = math.sqrt(psf_sigma_px ** 2 + PIXEL_BOX_VAR)
     slope = float(np.max(np.diff(p)))
-    if amp <= 0 or slope <= 0 or amp / (slope * math.sqrt(2 * math.pi)) <= FACE_SOFT_WIDTHS * sig:
+    if amp <= 0 or slope <= 0:
+        return None
+    # the step's width: a Gaussian-blurred step of this amplitude and slope
+    w_mid = amp / (slope * math.sqrt(2 * math.pi))
+    if w_mid <= FACE_SOFT_WIDTHS * sig:
         return None
     from scipy.optimize import least_squares
     from scipy.special import ndtr
 
     r = np.arange(n, dtype=np.float64)
     mid = float(np.argmin(np.abs(p - 0.5 * (lo + hi))))
-    w_mid = amp / (slope * math.sqrt(2 * math.pi))
 
     def one(x):
         return x[0] + x[1] * ndtr((r - x[2]) / math.exp(x[3])) - p
@@ -1370,6 +1373,24 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given):
     return calib, ppm_D, diam
 
 
+def _tone_hint_text(tone_hint, dis):
+    """The diameter warning's words on the tone curve: ``tone_hint`` None (no
+    hint: the tone is stated, or the frames are not 8-bit), 0 (shaded filaments:
+    the curve moves fitted limbs either way) or the sign of the width error an
+    sRGB curve read as light makes on a flat silhouette (-1 dark, 1 bright),
+    given only where the disagreement ``dis`` has that sign."""
+    if tone_hint is None or tone_hint * dis < 0:
+        return ""
+    if tone_hint == 0:
+        return ("; 8-bit frames from most cameras are sRGB-encoded, and these are read as "
+                "linear light, which moves a shaded filament's fitted limbs: if this "
+                "camera's are, set camera.tone = 'srgb'")
+    return ("; 8-bit frames from most cameras are sRGB-encoded, which makes "
+            f"{'dark' if tone_hint < 0 else 'bright'} filaments look "
+            f"{'narrower' if tone_hint < 0 else 'wider'}: if this camera's are, set "
+            "camera.tone = 'srgb'")
+
+
 def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=None):
     """Stage 6: the scale used (given, or the image's own), every reason to doubt
     the view, none overwriting another, and the calibration record with the
@@ -1412,21 +1433,13 @@ def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=No
         doubts.append(f"the filaments look {abs(100 * dis):.0f} % "
                       f"{'wider' if dis > 0 else 'narrower'} than their stretched "
                       "diameter (edges may not be the silhouette)")
-    if given is not None and abs(dis) > SUSPECT_DIAMETER_SHARE:
-        warnings.warn(f"the filaments look {abs(100 * dis):.1f} % "
-                      f"{'wider' if dis > 0 else 'narrower'} than the stretched diameter at the "
-                      f"given px_per_mm = {given:g}: the edges found may not be the silhouette "
-                      "(front lighting of bright filaments leaves a shadow-side edge with "
-                      "little contrast), or the scene is wrong"
-                      + ("" if tone_hint is None or tone_hint * dis < 0 else
-                         "; 8-bit frames from most cameras are sRGB-encoded, and these are "
-                         "read as linear light, which moves a shaded filament's fitted "
-                         "limbs: if this camera's are, set camera.tone = 'srgb'"
-                         if tone_hint == 0 else
-                         "; 8-bit frames from most cameras are sRGB-encoded, which makes "
-                         f"{'dark' if tone_hint < 0 else 'bright'} filaments look "
-                         f"{'narrower' if tone_hint < 0 else 'wider'}: if this camera's "
-                         "are, set camera.tone = 'srgb'"), UserWarning, stacklevel=3)
+        if given is not None:
+            warnings.warn(f"the filaments look {abs(100 * dis):.1f} % "
+                          f"{'wider' if dis > 0 else 'narrower'} than the stretched diameter "
+                          f"at the given px_per_mm = {given:g}: the edges found may not be "
+                          "the silhouette (front lighting of bright filaments leaves a "
+                          "shadow-side edge with little contrast), or the scene is wrong"
+                          + _tone_hint_text(tone_hint, dis), UserWarning, stacklevel=3)
     if given is None and abs(dis) > opt.disagreement_warn:
         warnings.warn(f"self-calibration: px_per_mm from W = {calib['px_per_mm_from_W']:.4f} "
                       f"and from the filament diameter = "
