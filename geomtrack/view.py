@@ -93,9 +93,15 @@ LIMB_BLUR_SHARE = 0.6
 #: half-level run of a front-lit bright filament is about 3/4 of it).
 SHADED_MIN_WIDTH_SHARE = 0.3
 #: Variation of the normalised level across a band (interior_flatness) above
-#: which the filaments are shaded (front-lit) rather than flat silhouettes:
-#: backlit bands vary by the noise only (< 0.05), shaded ones by 0.3 or more.
-SHADED_FLATNESS = 0.15
+#: which the filaments are shaded (front-lit) rather than flat silhouettes.
+#: Backlit bands vary by the noise only (below 0.01 on every backlit fixture).
+#: Both edge models are biased by a share of the blur sigma: the half-level
+#: crossing of a shaded band by about 3 sigma F per edge for a variation F
+#: (0.27 px at F = 0.083, sigma 1.22 px: front-lit red filaments on a pale
+#: backdrop), the limb model on a flat silhouette by 0.06 to 0.2 sigma (the
+#: low-resolution and the blurred backlit fixtures forced through it). The
+#: crossing is the better edge below F of 0.02 to 0.06, the limb above.
+SHADED_FLATNESS = 0.05
 #: A given px_per_mm further than this from the image's own W makes every frame
 #: suspect (a wrong scale scales every length and radius by the same factor).
 #: A given scale this many times the image's own (or its inverse) is refused:

@@ -171,34 +171,35 @@ def test_front_lit_filaments_are_measured_at_their_stretched_diameter(polarity):
     assert not find_view(img, small_scene()).shaded
 
 
-@pytest.mark.xfail(strict=True, reason="not solved: bright matte front-lit filaments 16 px "
-                   "wide read as flat (flatness 0.10 under SHADED_FLATNESS, and their limb "
-                   "blur is not under LIMB_BLUR_SHARE of their slope's): their half-level "
-                   "width is 27 % narrow")
 def test_narrow_bright_matte_front_lit_filaments_are_measured_at_their_diameter():
-    # R0 1 mm at 8 px/mm: the filaments are 16 px wide; at 15 px/mm the same
-    # scene is found shaded and its width is within 1 %
+    # R0 1 mm at 8 px/mm: the filaments are 16 px wide and their interior varies
+    # by 0.10 of the contrast, too little for the soft-edge test and once read
+    # as flat: the half-level width was 27 % narrow. The limb model reads them.
     sc = small_scene(camera_ppm=8.0, R0=1.0, lighting="front", polarity="bright",
                      px_per_mm=8.0, specular=0.0)
     img, _ = synth.render_frame(sc, 0.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         v = find_view(img, sc)
+    assert v.shaded
     d_true = 2 * stretched_radius_mm(sc) * 8.0
     assert v.diameter_px == pytest.approx(d_true, rel=0.03)
 
 
 def test_a_width_that_contradicts_the_clamp_separation_is_suspect_when_self_calibrated():
-    # No scale given: the image's own from W. The same narrow bright matte
-    # filaments as above measure 27 % narrower than the stretched diameter at
-    # that scale: the view is doubted, as with a given scale, not only warned of
+    # No scale given: the image's own from W. Filaments of R0 1 mm, a scene that
+    # says 1.27 mm: at that scale they measure about 21 % narrower than the
+    # stretched diameter, and the view is doubted, as with a given scale, not
+    # only warned of
     sc = small_scene(camera_ppm=None, R0=1.0, lighting="front", polarity="bright",
                      px_per_mm=8.0, specular=0.0)
+    wrong = small_scene(camera_ppm=None, R0=1.27, lighting="front", polarity="bright",
+                        px_per_mm=8.0, specular=0.0)
     img, _ = synth.render_frame(sc, 0.0)
     with pytest.warns(UserWarning, match="self-calibration"):
-        v = find_view(img, sc)
+        v = find_view(img, wrong)
     assert v.calibration["method"].startswith("self-calibrated from the clamp separation")
-    assert v.calibration["disagreement"] < -0.2
+    assert v.calibration["disagreement"] < -0.15
     assert "narrower than their stretched diameter" in v.calibration["suspect"]
 
 
