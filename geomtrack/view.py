@@ -1224,7 +1224,11 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         # the coarse mask's width held the shadow too
         runs, edge_sigma = cut, sharp
         d_full = float(np.median(cut.width))
-    flatness = interior_flatness(n, runs, min_inset_px=FLATNESS_INSET_SIGMAS * edge_sigma)
+    # one silhouette of two filaments: the flatness of each, not of the line
+    # between them (light through a gap of a pixel or two is not shading)
+    own = (runs if not pair.in_contact
+           else _filaments_of_pair(runs, d_full * 2 * Rmm / (Wmm + 2 * Rmm)))
+    flatness = interior_flatness(n, own, min_inset_px=FLATNESS_INSET_SIGMAS * edge_sigma)
     shaded = flatness > SHADED_FLATNESS
     limb_sigma = None
     if not shaded and d_full < SOFT_EDGE_WIDTHS * edge_sigma:
@@ -1247,6 +1251,25 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
     return _Profile(n=n, runs=runs, r0=r0, polarity=polarity, levels=tuple(levels),
                     d_full=d_full, edge_sigma=edge_sigma, psf_sigma=psf_sigma,
                     flatness=flatness, shaded=shaded, smooth_px=opt.smooth_px, shadow_cut=bool(sharp > 0))
+
+
+def _filaments_of_pair(runs, d_px):
+    """The runs of each filament of a pair seen as one silhouette: from each outer
+    edge, ``d_px`` (one filament's diameter) inwards and never past the middle.
+    Runs narrower than 1.5 diameters (one filament, or the pair already split)
+    are kept as they are."""
+    pair = runs.width > 1.5 * d_px
+    mid = 0.5 * (runs.left + runs.right)
+    row = np.concatenate([runs.row[~pair], runs.row[pair], runs.row[pair]])
+    left = np.concatenate([runs.left[~pair], runs.left[pair],
+                           np.maximum(runs.right - d_px, mid)[pair]])
+    right = np.concatenate([runs.right[~pair], np.minimum(runs.left + d_px, mid)[pair],
+                            runs.right[pair]])
+    order = np.lexsort((left, row))
+    row, left, right = row[order], left[order], right[order]
+    count = np.bincount(row, minlength=runs.count.size)
+    first = np.concatenate([[0], np.cumsum(count)[:-1]])
+    return RowRuns(row=row, left=left, right=right, count=count, first=first)
 
 
 def _limb_sigma(n, runs, d_full):

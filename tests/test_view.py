@@ -186,6 +186,26 @@ def test_narrow_bright_matte_front_lit_filaments_are_measured_at_their_diameter(
     assert v.diameter_px == pytest.approx(d_true, rel=0.03)
 
 
+@pytest.mark.parametrize("lighting", ["backlit", "front"])
+def test_a_nearly_touching_pair_is_shaded_only_when_front_lit(lighting):
+    # W 2.6 mm for a stretched diameter of about 2.4 mm: the first frame shows one
+    # silhouette with a pixel or two of backlight through the middle. That line
+    # is not shading: once it was read as such, backlit pairs went through the
+    # limb model and the first frame in contact was 1.5 mm off in L_B.
+    # at 8 px/mm the gap is blurred into one run per row (at 10 px/mm it splits)
+    raw = short_pair_raw(W=2.6, R0=1.27, count=10, px_per_mm=8.0,
+                         render=dict(px_per_mm=8.0, blur_px=0.8, seed=3, lighting=lighting))
+    sc = scene_from_dict(raw)
+    img, _ = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(img, sc)
+    assert v.in_contact_at_start
+    assert v.shaded == (lighting == "front")
+    if lighting == "backlit":
+        assert v.flatness < 0.02
+
+
 def test_a_width_that_contradicts_the_clamp_separation_is_suspect_when_self_calibrated():
     # No scale given: the image's own from W. Filaments of R0 1 mm, a scene that
     # says 1.27 mm: at that scale they measure about 21 % narrower than the
