@@ -715,7 +715,8 @@ def _prepare(image, view, scene, theta_deg, opt):
         merged = _within_reach(row_runs(n, subpixel=True, drop_border=True, **merge),
                                u0, ds, view, W, R_pre)
         limb = dict(n=n, sigma_px=limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px),
-                    diameter_px=view.diameter_px / ds, merged=merged)
+                    diameter_px=view.diameter_px / ds, merged=merged,
+                    cast_shadows=view.polarity == "dark")
     return _Frame(runs=runs, limb=limb, W=W, L=L, ppm=ppm, ds=ds, rs=rs, u0=u0, v0=v0,
                   v_mid=v_mid, theta=math.radians(theta_deg), d_mm=d_mm, R_pre=R_pre,
                   margin=margin, z_vis=z_vis, crop=not view.clamps_visible)
@@ -1154,7 +1155,8 @@ def _in_contact_from_start(fr, stages, *, R_flat_sys_px=R_SYSTEMATIC_PX):
         # shaded: the silhouette's outline from fitted limbs on every row (its
         # shading changes with the helix phase, so no one shift per edge)
         fl, fr = limb_edges(limb["n"], rows, left[:, 0], right[:, 0],
-                            sigma_px=limb["sigma_px"], diameter_px=limb["diameter_px"])
+                            sigma_px=limb["sigma_px"], diameter_px=limb["diameter_px"],
+                            cast_shadows=limb["cast_shadows"])
         left, right = fl[:, None], fr[:, None]
     z = to_z(rows)
     w = (right[:, 0] - left[:, 0]) * ds / ppm
@@ -1241,7 +1243,8 @@ def _limb_bands(limb, rows, left, right, z, dz):
             continue
         off_l, off_r = band_limb_offsets(limb["n"], rows[blk], left[blk], right[blk],
                                          sigma_px=limb["sigma_px"],
-                                         diameter_px=limb["diameter_px"])
+                                         diameter_px=limb["diameter_px"],
+                                         cast_shadows=limb["cast_shadows"])
         left[blk] += off_l
         right[blk] += off_r
     return left, right
@@ -1274,7 +1277,8 @@ def _limb_widths_near_maxima(limb, rows, left, right, z, w, mm_per_px, *, z_lo, 
     if not near.any():
         return z[:0], w[:0]
     fl, fr = limb_edges(limb["n"], rows[near], left[near], right[near],
-                        sigma_px=limb["sigma_px"], diameter_px=limb["diameter_px"])
+                        sigma_px=limb["sigma_px"], diameter_px=limb["diameter_px"],
+                        cast_shadows=limb["cast_shadows"])
     return z[near], (fr - fl) * mm_per_px
 
 

@@ -719,9 +719,12 @@ LIMB_INSIDE_SHARE = 0.4
 #: Step (px) of the coarse search for the limb, then of the fine one.
 LIMB_COARSE_STEP_PX, LIMB_FINE_STEP_PX = 1.0, 0.2
 #: Farthest a limb may lie outside the half-level crossing, as a share of the
-#: diameter (plus two sigmas): the crossing of a bright filament whose shadow
-#: side is at the background's level lies about a quarter of it inside.
-LIMB_MAX_SHIFT_SHARE = 0.35
+#: run's width (plus two sigmas). Where the shaded side of a filament is darker
+#: than half its lit level, the crossing lies at the terminator, as far in as
+#: the middle under a lamp from the side: the run is then half the diameter and
+#: the limb one run width outside (bright filaments lit from 58 degrees aside
+#: measured 43 % narrow with a bound of 0.35, 2 % wide with this one).
+LIMB_MAX_SHIFT_SHARE = 1.0
 #: Normalised level below which the profile counts as background when the
 #: search range for the limb is set (the outermost pixel still above it bounds
 #: the search); well above the noise of a smoothed normalised frame.
@@ -866,7 +869,7 @@ def _limb_sse_block(prof, valid, q, qe, sigma, rho):
 
 
 def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None,
-               gap_right=None, return_residual=False, window_sigma_px=None):
+               gap_right=None, return_residual=False, window_sigma_px=None, cast_shadows=True):
     """Edges of shaded round filaments from a fitted limb model, vectorised over runs.
 
     Parameters
@@ -891,6 +894,14 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         The sigma that sizes the data windows (default ``sigma_px``): fixed while
         sigma itself is searched (:func:`limb_blur`), so that the residuals of
         different sigmas are sums over the same pixels.
+    cast_shadows : bool
+        Whether a step from the filament onto a plateau between its level and
+        the background's can be a shadow cast on the backdrop, the step then
+        being the edge (True: dark filaments on a light backdrop, which a shadow
+        darkens towards their level). A shadow darkens a dark backdrop away
+        from bright filaments' level, so for them (False) such a plateau is the
+        filament's own side in its attached shadow, lit by the ambient light,
+        and the limb is searched beyond it.
 
     Returns
     -------
@@ -971,7 +982,7 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         q_steep = qm[np.arange(K), np.argmax(fall, axis=1)]
         jb = np.clip(np.rint(q_steep + 3 * sigma - q[:, 0]).astype(np.int64), 0, P - 1)
         beyond = np.where(valid[np.arange(K), jb], prof[np.arange(K), jb], 0.0)
-        stepped = beyond > LIMB_BACKGROUND_LEVEL
+        stepped = (beyond > LIMB_BACKGROUND_LEVEL) & cast_shadows
         G = int(math.ceil(np.max(q_hi - q0) / LIMB_COARSE_STEP_PX)) + 1
         qe = q0[:, None] + LIMB_COARSE_STEP_PX * np.arange(G)[None, :]
         over = qe > q_hi[:, None] + 1e-9

@@ -352,7 +352,7 @@ def shaded_run_options(diameter_px, limb_sigma_px):
 
 
 def band_limb_offsets(n, rows, left, right, *, sigma_px, diameter_px,
-                      sample=LIMB_SAMPLE_ROWS):
+                      sample=LIMB_SAMPLE_ROWS, cast_shadows=True):
     """Shift from each band edge's half-level crossing to its fitted limb, px.
 
     Parameters
@@ -364,6 +364,9 @@ def band_limb_offsets(n, rows, left, right, *, sigma_px, diameter_px,
         Half-level edges of the k bands on each of the rows.
     sigma_px, diameter_px : float
         Blur and expected diameter (:func:`geomtrack.segment.limb_edges`).
+    cast_shadows : bool
+        Whether a plateau beside a band can be a cast shadow
+        (:func:`geomtrack.segment.limb_edges`; False for bright filaments).
     sample : int
         Rows fitted (evenly spread over ``rows``).
 
@@ -395,7 +398,7 @@ def band_limb_offsets(n, rows, left, right, *, sigma_px, diameter_px,
     else:
         gl = gr = gap
     fl, fr = limb_edges(n, r, lf, rt, sigma_px=sigma_px, diameter_px=diameter_px,
-                        gap_left=0.5 * gl, gap_right=0.5 * gr)
+                        gap_left=0.5 * gl, gap_right=0.5 * gr, cast_shadows=cast_shadows)
     off_l = np.median((fl - lf).reshape(-1, k), axis=0)
     off_r = np.median((fr - rt).reshape(-1, k), axis=0)
     return off_l, off_r
@@ -1234,14 +1237,18 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
     if not shaded and d_full < SOFT_EDGE_WIDTHS * edge_sigma:
         # Edges this soft leave no interior to read the flatness on, and a round
         # filament's limb falling to a dark backdrop's level (a bright filament lit
-        # from the front) is as soft as a blur of several pixels. The limb model
-        # tells them apart: its blur is the optics', that of a blurred step its slope's.
+        # from the front) is as soft as a blur of several pixels. A bright filament
+        # on a dark backdrop is lit from the camera's side (a backlit silhouette is
+        # dark), so wherever a limb fits, it is shaded. A dark one may be either:
+        # the limb model tells them apart, its blur being the optics', that of a
+        # blurred step its slope's.
         try:
             limb_sigma = _limb_sigma(n, runs, d_full)
         except MeasureError:
             # no limb fits (a defocused disc's edge): nothing says it is shaded
             limb_sigma = math.inf
-        shaded = limb_sigma < LIMB_BLUR_SHARE * edge_sigma
+        shaded = (math.isfinite(limb_sigma) if polarity == "bright"
+                  else limb_sigma < LIMB_BLUR_SHARE * edge_sigma)
         limb_sigma = limb_sigma if shaded else None
     if shaded:
         # the blur of the limbs, fitted jointly with them on a sample of rows
@@ -1285,7 +1292,8 @@ def _frame_edges(prof, pair, rows, left, right):
     the fitted limbs for shaded filaments."""
     if prof.shaded and rows.size:
         off_l, off_r = band_limb_offsets(prof.n, rows, left, right, sigma_px=prof.edge_sigma,
-                                         diameter_px=prof.d_full)
+                                         diameter_px=prof.d_full,
+                                         cast_shadows=prof.polarity == "dark")
         left, right = left + off_l, right + off_r
     return left + pair.col0, right + pair.col0
 

@@ -206,6 +206,48 @@ def test_a_nearly_touching_pair_is_shaded_only_when_front_lit(lighting):
         assert v.flatness < 0.02
 
 
+BRIGHT_FRONT_LIT = {
+    # 12 px across at 5 px/mm with soft limbs: no interior to read the
+    # flatness on, and the limb blur not far enough under the slope's (read as a
+    # flat silhouette, 36 % narrow)
+    "narrow": dict(px=5.0, light_azimuth_deg=12.0, light_elevation_deg=38.0, ambient=0.12,
+                   specular=0.3, specular_exponent=40.0),
+    # a lamp 58 degrees aside: the shaded half, lit by the ambient light, is a
+    # plateau above the dark backdrop, not a cast shadow (43 % narrow). The
+    # half-level runs are then half the diameter: on the short pair (W = 12 mm)
+    # their separation is 9 run widths, past what the pair's selection allows
+    # (W / D x PAIR_RATIO_TOL), so this one is the paper's set-up. (With the
+    # backdrop at 0.4 of the lit level, contrast 0.6, the shaded side is darker
+    # than the backdrop and the width is 21 % short: not solved.)
+    "side_lit": dict(px=10.0, light_azimuth_deg=-58.0, light_elevation_deg=21.0,
+                     ambient=0.35, specular=0.0, contrast=0.75),
+}
+
+
+@pytest.mark.parametrize("case", list(BRIGHT_FRONT_LIT), ids=list(BRIGHT_FRONT_LIT))
+def test_bright_front_lit_filaments_are_measured_at_their_diameter(case, paper_scene):
+    # A bright filament on a dark backdrop is lit from the camera's side: its
+    # edges are limbs of a shaded round filament, whatever the lamp's direction
+    kw = dict(BRIGHT_FRONT_LIT[case])
+    px = kw.pop("px")
+    if case == "narrow":
+        sc = small_scene(camera_ppm=px, lighting="front", polarity="bright", px_per_mm=px,
+                         blur_px=0.75, **kw)
+    else:
+        sc = paper_scene.replace(camera_px_per_mm=px, render_px_per_mm=px, render_blur_px=0.75,
+                                 render_seed=3, render_lighting="front",
+                                 render_polarity="bright",
+                                 **{f"render_{k}": v for k, v in kw.items()})
+    img, _ = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(img, sc)
+    assert v.shaded
+    d_true = 2 * stretched_radius_mm(sc) * px
+    assert v.diameter_px == pytest.approx(d_true, rel=0.03)
+    assert "suspect" not in v.calibration
+
+
 def test_a_width_that_contradicts_the_clamp_separation_is_suspect_when_self_calibrated():
     # No scale given: the image's own from W. Filaments of R0 1 mm, a scene that
     # says 1.27 mm: at that scale they measure about 21 % narrower than the
