@@ -1389,7 +1389,12 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given):
     order = np.argsort(v_rows)
     v_rows, hs, wk = v_rows[order], hs[order], wk[order]
     cut = np.flatnonzero(np.diff(v_rows) > max(TOP_BLOCK_GAP_DIAMETERS * d_full, TOP_BLOCK_GAP_PX))
-    top = slice(0, cut[0] + 1) if cut.size else slice(None)
+    # the first block long enough to fit (a few rows cut off by a gap near the
+    # clamp are not the straight segment)
+    starts, ends = np.r_[0, cut + 1], np.r_[cut + 1, v_rows.size]
+    long = np.flatnonzero(ends - starts >= MIN_VIEW_ROWS)
+    first = long[0] if long.size else int(np.argmax(ends - starts))
+    top = slice(starts[first], ends[first])
     s_line = robust_line(v_rows[top], hs[top])
     slope = s_line[1] / ct      # ds/dv along the axis
     # across the band: a horizontal cut through a band inclined by ds/dz is

@@ -248,6 +248,29 @@ def test_bright_front_lit_filaments_are_measured_at_their_diameter(case, paper_s
     assert "suspect" not in v.calibration
 
 
+def test_a_few_rows_cut_off_near_the_clamp_do_not_stop_the_scale_fit(paper_scene):
+    # Bright filaments under a broad highlight, 10 px/mm: the first block of
+    # two-band rows is one row long, cut off from the rest by a gap. That row
+    # alone was fitted, and the whole sequence refused ("a line fit needs at
+    # least 3 points"); the first block long enough to fit is the segment. The
+    # edges are still wrong here (26 % narrow, the axis 3 px off: not solved),
+    # and the view says so: every frame is suspect.
+    # (case 20 of scripts/appearance_sweep.py)
+    sc = paper_scene.replace(camera_px_per_mm=10.0, render_px_per_mm=10.0, render_seed=520,
+                             render_lighting="front", render_polarity="bright",
+                             render_light_azimuth_deg=-25.958966245415816,
+                             render_light_elevation_deg=14.541566698319038,
+                             render_ambient=0.2974384599769971, render_specular=0.3,
+                             render_specular_exponent=10.0, render_blur_px=1.0643535524899208,
+                             render_contrast=0.6957876462976285, render_background="vignetting")
+    img, truth = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(img, sc)
+    assert v.axis_tilt_deg == pytest.approx(truth["axis_tilt_deg"], abs=0.05)
+    assert "narrower than their stretched diameter" in v.calibration["suspect"]
+
+
 def test_a_width_that_contradicts_the_clamp_separation_is_suspect_when_self_calibrated():
     # No scale given: the image's own from W. Filaments of R0 1 mm, a scene that
     # says 1.27 mm: at that scale they measure about 21 % narrower than the
