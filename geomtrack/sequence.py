@@ -151,7 +151,7 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
         if geo is not None:
             tc, tc_err, method = geo
             if not lo_b <= tc <= hi_b:
-                tc = min(max(tc, lo_b), hi_b)
+                tc, tc_err = _clipped(tc, tc_err, lo_b, hi_b)
                 method += " (clipped to the bracket of the contact flags)"
             return float(tc), float(tc_err), method
     if _distinct(th[idx]) < 2:
@@ -173,8 +173,7 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
     tc, tc_err, how = _fit_onset(t, y, s, L, a_fixed=a_fixed)
     method = f"{how} on {sel.size} frames with L_B <= {max(y):.3g} mm"
     if not lo_b <= tc <= hi_b:
-        tc = min(max(tc, lo_b), hi_b)
-        tc_err = max(tc_err, (hi_b - lo_b) / math.sqrt(12))
+        tc, tc_err = _clipped(tc, tc_err, lo_b, hi_b)
         method += " (clipped to the bracket of the contact flags)"
     return float(tc), float(tc_err), method
 
@@ -219,6 +218,18 @@ def _distinct(theta):
 #: a few per cent a turn (eqs. (R), (lambdaa)), and a line through frames a turn
 #: or more away does not know the curve's shape.
 FAR_FROM_ONSET_DEG = 180.0
+
+
+def _clipped(tc, tc_err, lo, hi):
+    """theta_c moved into the contact flags' bracket [lo, hi], and its error.
+
+    An estimate outside the bracket disagrees with the flags: one of them is
+    wrong (a frame in contact measured without it moves the bracket), and which
+    one is not known. The error then covers both: at least the distance the
+    estimate was moved, and at least the bracket's own spread (width / sqrt 12).
+    """
+    moved = min(max(tc, lo), hi)
+    return moved, max(tc_err, abs(tc - moved), (hi - lo) / math.sqrt(12))
 
 
 def _geometric(th, c, R, scene, guess, *, R_err=None):

@@ -126,6 +126,25 @@ def test_coarse_steps_use_the_contact_condition_with_the_measured_radius(step, s
     assert abs(tc - tr["theta_c_deg"]) <= 4 * err + 0.02
 
 
+def test_an_estimate_clipped_to_a_wrong_bracket_says_how_unsure_it_is():
+    # 30-degree steps on the paper's pair: the first frame in contact (210 deg,
+    # L_B 3.5 mm) measured as out of contact moves the contact flags' bracket to
+    # [210, 240] deg, past the truth (173.3). The contact condition still puts
+    # theta_c near the truth, and clipping it to the bracket is then 37 deg
+    # off: its error must say so (it was the contact condition's 0.3 deg).
+    sc = paper(30.0, 0.0)
+    tr = synth.sequence_truth(sc)
+    c = tr["contact"].astype(bool)
+    R = np.where(c, tr["R_mm"], np.nan)
+    lb = np.where(c, tr["L_B_mm"], 0.0)
+    first = int(np.argmax(c))
+    c[first], lb[first], R[first] = False, 0.0, np.nan
+    tc, err, method = estimate_theta_c(tr["theta_deg"], c, lb, scene=sc, R_mm=R)
+    assert "clipped" in method
+    assert tc == pytest.approx(tr["theta_deg"][first])
+    assert abs(tc - tr["theta_c_deg"]) <= err
+
+
 @pytest.mark.parametrize("step,copies", [(10.0, 7), (2.0, 2), (30.0, 7)])
 def test_replicate_frames_at_one_angle_give_the_theta_c_of_one_frame_per_angle(step, copies):
     # Several frames at one angle are replicates (each with its own noise): the
