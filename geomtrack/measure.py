@@ -814,8 +814,8 @@ def _measure(image, view, scene, theta_deg, opt):
             return _out_of_view(ran, z_bottom=math.nan)
         R_band = top.R_band
         ends = _helix_ends(fr, view, opt, top)
-        if ends is None:
-            out = _no_contact(ran)
+        if isinstance(ends, _BeforeContact):
+            out = ends.result(ran)
         else:
             if ends.bottom_seen:
                 ran += ("bottom_fit",)
@@ -902,6 +902,30 @@ class _Ends:
     combined: tuple
 
 
+#: A frame whose bands meet below mid-height is out of contact; where the L_B
+#: that meeting point gives (negative) is within this many of its sigmas of 0,
+#: contact is not ruled out and the frame is suspect.
+BEFORE_CONTACT_SIGMAS = 1.0
+
+
+@dataclass(frozen=True)
+class _BeforeContact:
+    """Stage "bottom_fit" found no contact: the L_B (mm, <= 0, NaN where the
+    top bands' line never reaches the junction) and the variance (mm^2) that the
+    meeting point of the top bands gives."""
+    L_B: float
+    L_B_var: float
+
+    def result(self, stages):
+        sd = math.sqrt(self.L_B_var) if np.isfinite(self.L_B_var) else math.inf
+        if not np.isfinite(self.L_B) or self.L_B + BEFORE_CONTACT_SIGMAS * sd <= 0:
+            return _no_contact(stages)
+        out = _no_contact(stages, sd)
+        out["status"] = (f"suspect: no contact found, but the top bands give L_B = "
+                         f"{self.L_B:.2f} +- {sd:.2f} mm, which does not rule it out")
+        return out
+
+
 def _helix_ends(fr, view, opt, tb):
     """Stage "bottom_fit": the helix ends from the straight bands at the bands'
     radius; None before contact."""
@@ -932,10 +956,14 @@ def _helix_ends(fr, view, opt, tb):
     jn = _Junctions(fit_t=tb.fit_t, fit_o=None, z_after=none, s_after=none, shift=shift,
                     s_sys_var=tb.s_sys_var, end_sys_var=end_sys_var, W=W, L=L,
                     theta=fr.theta, dz=dz)
-    z_top, _ = jn.top(R_band, R_var)
+    z_top, v_top = jn.top(R_band, R_var)
     if not (np.isfinite(z_top) and 0 < z_top - shift < L / 2):
         # before contact: the top line reaches 2R^2/W below mid-height, or never
-        return None
+        # (a meeting point further than L below the middle is a line nearly
+        # parallel to the axis, far from contact whatever its variance says)
+        near = np.isfinite(z_top) and L / 2 <= z_top - shift < 1.5 * L
+        return _BeforeContact(L_B=L - 2 * (z_top - shift) if near else math.nan,
+                              L_B_var=4 * v_top)
     # Closer to the junction the two bands merge in projection, but the outer
     # edges of the pair stay straight down to it: fitting them shortens the
     # extrapolation to the junction (the centre fit needs a visible gap).

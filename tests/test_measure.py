@@ -289,3 +289,28 @@ def test_wrong_types_are_type_errors_not_measure_errors():
         MeasureOptions(view="fast")
     with pytest.raises(TypeError, match="ViewOptions"):
         find_view(img, None, options=3)
+
+
+def test_a_frame_whose_contact_the_bands_cannot_rule_out_is_suspect_not_ok(paper_scene):
+    # Bright filaments at 8 px/mm (case 25 of scripts/appearance_sweep.py), 210
+    # deg: truly in contact (L_B 3.6 mm), but the top bands' line meets the
+    # junction 0.2 mm below mid-height with a sigma of 2.4 mm. That frame was
+    # 'ok' with L_B = 0 +- 0, and moved theta_c's bracket 37 deg off the truth.
+    sc = paper_scene.replace(
+        render_px_per_mm=8.0, camera_px_per_mm=8.0, render_seed=525, render_lighting="front",
+        render_polarity="bright", render_light_azimuth_deg=15.480899391026469,
+        render_light_elevation_deg=19.7286969143554, render_ambient=0.14020499707493306,
+        render_specular=0.1, render_specular_exponent=10.0, render_blur_px=1.336530316325788,
+        render_contrast=0.7605559849393004, render_background="gradient",
+        render_texture_rms=0.01, render_texture_on="backdrop",
+        twist_start_deg=0.0, twist_step_deg=30.0, twist_count=14)
+    frames = {i: img for i, (img, _) in enumerate(synth.render_sequence(sc)) if i in (0, 7)}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(frames[0], sc)
+        r = measure_frame(frames[7], v, sc, 210.0)
+    assert not (r["status"] == "ok" and not r["contact"])
+    if not r["contact"]:
+        # what it does say leaves room for the truth
+        assert r["status"].startswith("suspect: no contact found")
+        assert r["L_B_err_mm"] > 3.6 / 2
