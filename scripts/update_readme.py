@@ -116,6 +116,16 @@ def section_validation(*flags):
             + _markdown_tables(m.group(1)))
 
 
+def section_appearance_sweep():
+    cmd = [PY, "scripts/appearance_sweep.py"]
+    _, seconds = _run(cmd)
+    text = (ROOT / "docs" / "appearance_sweep.md").read_text()
+    m = re.search(r"^## Summary\n(.*?)(?=^## )", text, re.S | re.M)
+    if m is None:
+        raise SystemExit("docs/appearance_sweep.md has no '## Summary' section")
+    return _stamp("python scripts/appearance_sweep.py", seconds) + m.group(1).strip()
+
+
 def _script_section(script, *args):
     cmd = [PY, f"scripts/{script}", *args]
     text, seconds = _run(cmd)
@@ -129,6 +139,7 @@ SECTIONS = {
     "accuracy": section_accuracy,
     "validation": section_validation,
     "validation_tone": lambda: section_validation("--state-tone"),
+    "appearance_sweep": section_appearance_sweep,
     "bench_measure": lambda: _script_section("bench_measure.py"),
     "bench_model": lambda: _script_section("bench_model.py"),
     "bench_render": lambda: _script_section("bench_render.py"),

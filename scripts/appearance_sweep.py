@@ -1,0 +1,192 @@
+"""Measure random front-lit appearances of the paper's pair and report the errors.
+
+The fixtures fix one appearance each; this draws many, to show where the
+measurement stops working rather than where it was made to work. Each case
+renders the paper scene (``geomtrack/data/paper.toml``) front-lit with a
+randomly drawn scale, filament polarity, lamp direction, ambient share,
+Blinn-Phong highlight, blur, contrast and backdrop (flat, gradient, vignetting
+or a texture), twisted from 0 to 390 degrees in 30-degree steps, measures it
+with ``geomtrack.measure_sequence`` (no option) and compares with the render's
+truth. The draws come from fixed seeds, so every run measures the same cases.
+Cases 0 to 13 were looked at while the edge model was changed (the bright
+filaments' fixes of 2026-12-17 came from them); 14 to 27 were first run after
+those changes (case 20 then showed a refusal that was a bug, since fixed).
+
+Usage::
+
+    python scripts/appearance_sweep.py [--cases 28] [--out docs/appearance_sweep.md]
+
+Targets as for the fixtures' appearance classes: median |L_B error| <= 0.3 mm,
+max <= 1 mm (frames in contact measured ``ok``), median |R error| <= 1 %,
+|theta_c error| <= max(1 deg, step / 4) = 7.5 deg at these 30-degree steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import math
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import geomtrack  # noqa: E402
+from geomtrack import synth  # noqa: E402
+from geomtrack.errors import GeomtrackError  # noqa: E402
+from geomtrack.scene import load_scene  # noqa: E402
+
+__all__ = ["draw", "measure_case", "main"]
+
+STEP_DEG, COUNT = 30.0, 14
+TARGETS = dict(LB_med=0.3, LB_max=1.0, R_med=1.0, theta_c=max(1.0, STEP_DEG / 4))
+
+
+def draw(k):
+    """The scene replacements of case ``k`` (a fixed seed per case)."""
+    rng = np.random.default_rng(1000 + k)
+    ppm = float(rng.choice([5.0, 6.0, 8.0, 10.0]))
+    return dict(render_px_per_mm=ppm, camera_px_per_mm=ppm, render_seed=int(500 + k),
+                render_lighting="front", render_polarity=str(rng.choice(["dark", "bright"])),
+                render_light_azimuth_deg=float(rng.uniform(-60, 60)),
+                render_light_elevation_deg=float(rng.uniform(10, 70)),
+                render_ambient=float(rng.uniform(0.05, 0.4)),
+                render_specular=float(rng.choice([0.0, 0.1, 0.3, 0.6])),
+                render_specular_exponent=float(rng.choice([10.0, 40.0, 120.0])),
+                render_blur_px=float(rng.uniform(0.5, 1.8)),
+                render_contrast=float(rng.uniform(0.5, 0.9)),
+                render_background=str(rng.choice(["flat", "gradient", "vignetting", "texture"])),
+                render_texture_rms=float(rng.choice([0.01, 0.03, 0.06])),
+                render_texture_on="backdrop",
+                twist_start_deg=0.0, twist_step_deg=STEP_DEG, twist_count=COUNT)
+
+
+def measure_case(base, k):
+    """Render and measure case ``k``; a dict of its set-up and errors."""
+    kw = draw(k)
+    sc = base.replace(**kw)
+    imgs, rows = [], []
+    for img, tr in synth.render_sequence(sc):
+        imgs.append(img)
+        rows.append(tr)
+    truth = {q: np.array([r[q] for r in rows]) for q in ("L_B_mm", "R_mm", "contact")}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            res = geomtrack.measure_sequence(sc, imgs, progress=False)
+        except GeomtrackError as exc:
+            return dict(k=k, setup=kw, ok=0, n=len(imgs), shaded=None, LB_med=math.nan,
+                        LB_max=math.nan, R_med=math.nan, theta_c=math.nan,
+                        disagreement=math.nan, others=[f"refused: {exc}"])
+    status = np.array(res.status)
+    ok = status == "ok"
+    m = ok & truth["contact"].astype(bool) & np.isfinite(res.L_B_mm)
+    dL = np.abs(res.L_B_mm - truth["L_B_mm"])[m]
+    dR = (100 * np.abs(res.R_mm - truth["R_mm"]) / truth["R_mm"])[m]
+    dR = dR[np.isfinite(dR)]
+    tc = rows[0]["theta_c_deg"]
+    others = sorted({s.split(":")[0] + (": " + s.split(":")[1].split(" by ")[0].strip()
+                                        if ":" in s else "") for s in status if s != "ok"})
+    return dict(k=k, setup=kw, ok=int(ok.sum()), n=int(ok.size),
+                shaded=bool(res.view.get("shaded")),
+                LB_med=float(np.median(dL)) if dL.size else math.nan,
+                LB_max=float(np.max(dL)) if dL.size else math.nan,
+                R_med=float(np.median(dR)) if dR.size else math.nan,
+                theta_c=float(abs(res.theta_c_deg - tc)),
+                disagreement=100 * float(res.calibration.get("disagreement", math.nan)),
+                others=others)
+
+
+def missed(row):
+    """The targets a case misses (a case with fewer than 90 % of frames ok misses all)."""
+    if row["ok"] < 0.9 * row["n"]:
+        return ["frames ok < 90%"]
+    return [k for k, lim in TARGETS.items() if not row[k] <= lim]
+
+
+def table(rows):
+    lines = ["| case | px/mm | filaments | lamp az / el deg | ambient | highlight | blur px "
+             "| backdrop | frames ok | median / max \\|dL_B\\| mm | median \\|dR\\| % "
+             "| \\|dtheta_c\\| deg | diameter check % | misses |",
+             "|" + "---|" * 14]
+    for r in rows:
+        s = r["setup"]
+        bg = s["render_background"] + (f" {s['render_texture_rms']:g}"
+                                       if s["render_background"] == "texture" else "")
+        lines.append(
+            f"| {r['k']} | {s['render_px_per_mm']:g} | {s['render_polarity']} "
+            f"| {s['render_light_azimuth_deg']:.0f} / {s['render_light_elevation_deg']:.0f} "
+            f"| {s['render_ambient']:.2f} | {s['render_specular']:g} / "
+            f"{s['render_specular_exponent']:g} | {s['render_blur_px']:.2f} | {bg} "
+            f"| {r['ok']} of {r['n']} | {r['LB_med']:.3f} / {r['LB_max']:.3f} "
+            f"| {r['R_med']:.2f} | {r['theta_c']:.2f} | {r['disagreement']:+.1f} "
+            f"| {', '.join(missed(r)) or 'none'} |")
+    return "\n".join(lines)
+
+
+def summary(rows):
+    out = []
+    for pol in ("dark", "bright"):
+        sel = [r for r in rows if r["setup"]["render_polarity"] == pol]
+        if not sel:
+            continue
+        meets = sum(not missed(r) for r in sel)
+        okf = sum(r["ok"] >= 0.9 * r["n"] for r in sel)
+        R_only = sum(missed(r) == ["R_med"] for r in sel)
+        out.append(f"* {pol} filaments: {len(sel)} cases; {okf} with >= 90 % of frames `ok`; "
+                   f"{meets} meeting every target; {R_only} missing the R target alone.")
+    return "\n".join(out)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--cases", type=int, default=28, help="number of cases (seeds 0 on)")
+    p.add_argument("--out", default=str(ROOT / "docs" / "appearance_sweep.md"),
+                   help="Markdown output ('' for none)")
+    args = p.parse_args(argv)
+    base = load_scene(ROOT / "geomtrack" / "data" / "paper.toml")
+    t0, c0 = time.perf_counter(), time.process_time()
+    rows = []
+    for k in range(args.cases):
+        rows.append(measure_case(base, k))
+        r = rows[-1]
+        print(f"case {k}: {r['ok']}/{r['n']} ok, misses: {', '.join(missed(r)) or 'none'}",
+              flush=True)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    doc = "\n".join([
+        "# Random front-lit appearances",
+        "",
+        f"*`python scripts/appearance_sweep.py --cases {args.cases}`, run {stamp}, "
+        f"{wall:.0f} s wall time ({cpu:.0f} s CPU).*",
+        "",
+        __doc__.split("\n\n", 1)[1].split("Usage::")[0].strip(),
+        "",
+        "Targets: " + __doc__.split("Targets as for")[1].strip().split(":", 1)[1].strip(),
+        "A case with fewer than 90 % of its frames `ok` misses every target. The "
+        "diameter check is the first frame's apparent diameter against the stretched "
+        "one (beyond 5 % every frame is `suspect`).",
+        "",
+        "## Summary",
+        "",
+        summary(rows),
+        "",
+        "## Cases",
+        "",
+        table(rows),
+        "",
+    ])
+    print()
+    print(summary(rows))
+    if args.out:
+        Path(args.out).write_text(doc)
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
