@@ -983,16 +983,22 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         jb = np.clip(np.rint(q_steep + 3 * sigma - q[:, 0]).astype(np.int64), 0, P - 1)
         beyond = np.where(valid[np.arange(K), jb], prof[np.arange(K), jb], 0.0)
         stepped = (beyond > LIMB_BACKGROUND_LEVEL) & cast_shadows
-        G = int(math.ceil(np.max(q_hi - q0) / LIMB_COARSE_STEP_PX)) + 1
-        qe = q0[:, None] + LIMB_COARSE_STEP_PX * np.arange(G)[None, :]
-        over = qe > q_hi[:, None] + 1e-9
-        sse = np.empty((K, G))
-        CH = max(1, int(4_000_000 // max(G * P * 5, 1)))
-        for a in range(0, K, CH):
-            b = slice(a, a + CH)
-            sse[b] = _limb_sse(prof[b], valid[b], q[b], qe[b], sigma, rho)
-        sse[over] = np.inf
-        best = qe[np.arange(K), np.argmin(sse, axis=1)]
+        # Rows go in order of their search range, each block with as many
+        # candidates as its widest row needs: a few rows with a long range
+        # (a shaded side reaching far out) do not widen every row's search.
+        span = np.ceil((q_hi - q0) / LIMB_COARSE_STEP_PX).astype(np.int64) + 1
+        order = np.argsort(span, kind="stable")
+        best = np.empty(K)
+        a = 0
+        while a < K:
+            CH = min(256, max(1, int(4_000_000 // max(int(span[order[min(a + 255, K - 1)]]) * P * 5, 1))))
+            blk = order[a:a + CH]
+            G = int(span[blk[-1]])
+            qe = q0[blk, None] + LIMB_COARSE_STEP_PX * np.arange(G)[None, :]
+            sse = _limb_sse(prof[blk], valid[blk], q[blk], qe, sigma, rho)
+            sse[qe > q_hi[blk, None] + 1e-9] = np.inf
+            best[blk] = qe[np.arange(blk.size), np.argmin(sse, axis=1)]
+            a += CH
         # fine search around the best coarse position, then a parabola
         F = int(math.ceil(0.5 * LIMB_COARSE_STEP_PX / LIMB_FINE_STEP_PX)) + 1
         qf = best[:, None] + LIMB_FINE_STEP_PX * np.arange(-F, F + 1)[None, :]
