@@ -304,7 +304,7 @@ def test_a_frame_whose_contact_the_bands_cannot_rule_out_is_suspect_not_ok(paper
         render_contrast=0.7605559849393004, render_background="gradient",
         render_texture_rms=0.01, render_texture_on="backdrop",
         twist_start_deg=0.0, twist_step_deg=30.0, twist_count=14)
-    frames = {i: img for i, (img, _) in enumerate(synth.render_sequence(sc)) if i in (0, 7)}
+    frames = {i: synth.render_frame(sc, 30.0 * i, index=i)[0] for i in (0, 7)}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         v = find_view(frames[0], sc)
