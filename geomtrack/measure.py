@@ -928,7 +928,7 @@ class _BeforeContact:
 
 def _helix_ends(fr, view, opt, tb):
     """Stage "bottom_fit": the helix ends from the straight bands at the bands'
-    radius; None before contact."""
+    radius; a :class:`_BeforeContact` before contact."""
     W, L, dz, d_mm, crop = fr.W, fr.L, fr.dz, fr.d_mm, fr.crop
     z, s, blocks, top = tb.z, tb.s, tb.blocks, tb.top
     R_band, R_var = tb.R_band, tb.R_band_err ** 2

@@ -300,6 +300,13 @@ class RowRuns:
     count: np.ndarray
     first: np.ndarray
 
+    @classmethod
+    def from_rows(cls, row, left, right, *, n_rows):
+        """Runs given by their rows (sorted) and edges, on an image of ``n_rows`` rows."""
+        count = np.bincount(row, minlength=n_rows)
+        first = np.concatenate([[0], np.cumsum(count)[:-1]])
+        return cls(row=row, left=left, right=right, count=count, first=first)
+
     @property
     def width(self):
         """(K,) run widths, px."""
@@ -331,11 +338,8 @@ def keep_runs(runs, keep):
     RowRuns
     """
     keep = np.asarray(keep, bool)
-    row = runs.row[keep]
-    count = np.bincount(row, minlength=runs.count.size)
-    first = np.concatenate([[0], np.cumsum(count)[:-1]])
-    return RowRuns(row=row, left=runs.left[keep], right=runs.right[keep], count=count,
-                   first=first)
+    return RowRuns.from_rows(runs.row[keep], runs.left[keep], runs.right[keep],
+                             n_rows=runs.count.size)
 
 
 def _merge_runs(row, left, right, join):
@@ -460,9 +464,7 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
                                  diameter_px=limb_diameter_px, gap_left=0.5 * gap_l, gap_right=0.5 * gap_r)
     elif local_inset_px > 0 and subpixel and row.size:
         left, right = local_level_edges(n, row, left, right, inset_px=local_inset_px)
-    count = np.bincount(row, minlength=H)
-    first = np.concatenate([[0], np.cumsum(count)[:-1]])
-    return RowRuns(row=row, left=left, right=right, count=count, first=first)
+    return RowRuns.from_rows(row, left, right, n_rows=H)
 
 
 def _sample(n, row, x):
@@ -803,6 +805,9 @@ def _limb_basis(d_sigma, rho):
     return out
 
 
+#: Rows of one block of the coarse limb search, the rows taken in order of their
+#: search range (a block's candidates are its widest row's).
+LIMB_SPAN_BLOCK_ROWS = 256
 #: Elements (samples x candidates x rows) of one block of :func:`_limb_sse`: its
 #: arrays then stay in the processor's cache (a speed knob, not a result's).
 _LIMB_SSE_BLOCK = 48_000
@@ -986,27 +991,20 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         # Rows go in order of their search range, each block with as many
         # candidates as its widest row needs: a few rows with a long range
         # (a shaded side reaching far out) do not widen every row's search.
+        # (_limb_sse bounds the memory of each block itself)
         span = np.ceil((q_hi - q0) / LIMB_COARSE_STEP_PX).astype(np.int64) + 1
         order = np.argsort(span, kind="stable")
         best = np.empty(K)
-        a = 0
-        while a < K:
-            CH = min(256, max(1, int(4_000_000 // max(int(span[order[min(a + 255, K - 1)]]) * P * 5, 1))))
-            blk = order[a:a + CH]
-            G = int(span[blk[-1]])
-            qe = q0[blk, None] + LIMB_COARSE_STEP_PX * np.arange(G)[None, :]
+        for a in range(0, K, LIMB_SPAN_BLOCK_ROWS):
+            blk = order[a:a + LIMB_SPAN_BLOCK_ROWS]
+            qe = q0[blk, None] + LIMB_COARSE_STEP_PX * np.arange(span[blk[-1]])[None, :]
             sse = _limb_sse(prof[blk], valid[blk], q[blk], qe, sigma, rho)
             sse[qe > q_hi[blk, None] + 1e-9] = np.inf
             best[blk] = qe[np.arange(blk.size), np.argmin(sse, axis=1)]
-            a += CH
         # fine search around the best coarse position, then a parabola
         F = int(math.ceil(0.5 * LIMB_COARSE_STEP_PX / LIMB_FINE_STEP_PX)) + 1
         qf = best[:, None] + LIMB_FINE_STEP_PX * np.arange(-F, F + 1)[None, :]
-        sf = np.empty(qf.shape)
-        CH = max(1, int(4_000_000 // max(qf.shape[1] * P * 5, 1)))
-        for a in range(0, K, CH):
-            b = slice(a, a + CH)
-            sf[b] = _limb_sse(prof[b], valid[b], q[b], qf[b], sigma, rho)
+        sf = _limb_sse(prof, valid, q, qf, sigma, rho)
         j = np.clip(np.argmin(sf, axis=1), 1, qf.shape[1] - 2)
         k = np.arange(K)
         s0, s1, s2 = sf[k, j - 1], sf[k, j], sf[k, j + 1]

@@ -1273,10 +1273,7 @@ def _filaments_of_pair(runs, d_px):
     right = np.concatenate([runs.right[~pair], np.minimum(runs.left + d_px, mid)[pair],
                             runs.right[pair]])
     order = np.lexsort((left, row))
-    row, left, right = row[order], left[order], right[order]
-    count = np.bincount(row, minlength=runs.count.size)
-    first = np.concatenate([[0], np.cumsum(count)[:-1]])
-    return RowRuns(row=row, left=left, right=right, count=count, first=first)
+    return RowRuns.from_rows(row[order], left[order], right[order], n_rows=runs.count.size)
 
 
 def _limb_sigma(n, runs, d_full):

@@ -149,6 +149,8 @@ def main(argv=None):
     p.add_argument("--out", default=str(ROOT / "docs" / "appearance_sweep.md"),
                    help="Markdown output ('' for none)")
     args = p.parse_args(argv)
+    if args.cases < 1:
+        p.error(f"--cases {args.cases}: expected at least 1 case")
     base = load_scene(ROOT / "geomtrack" / "data" / "paper.toml")
     t0, c0 = time.perf_counter(), time.process_time()
     rows = []

@@ -94,14 +94,14 @@ def section_render_keys():
     return "The `[render]` keys (from [`docs/render.md`](docs/render.md)):\n" + m.group(1).rstrip()
 
 
-def section_accuracy():
-    cmd = [PY, "scripts/accuracy_measure.py", "--extra"]
-    _, seconds = _run(cmd)
-    text = (ROOT / "docs" / "accuracy.md").read_text()
+def _summary_section(script, *args, doc):
+    """Run a script that writes ``docs/<doc>``; its '## Summary' section, stamped."""
+    _, seconds = _run([PY, f"scripts/{script}", *args])
+    text = (ROOT / "docs" / doc).read_text()
     m = re.search(r"^## Summary\n(.*?)(?=^## )", text, re.S | re.M)
     if m is None:
-        raise SystemExit("docs/accuracy.md has no '## Summary' section")
-    return _stamp("python scripts/accuracy_measure.py --extra", seconds) + m.group(1).strip()
+        raise SystemExit(f"docs/{doc} has no '## Summary' section")
+    return _stamp(" ".join(["python", f"scripts/{script}", *args]), seconds) + m.group(1).strip()
 
 
 def section_validation(*flags):
@@ -116,16 +116,6 @@ def section_validation(*flags):
             + _markdown_tables(m.group(1)))
 
 
-def section_appearance_sweep():
-    cmd = [PY, "scripts/appearance_sweep.py"]
-    _, seconds = _run(cmd)
-    text = (ROOT / "docs" / "appearance_sweep.md").read_text()
-    m = re.search(r"^## Summary\n(.*?)(?=^## )", text, re.S | re.M)
-    if m is None:
-        raise SystemExit("docs/appearance_sweep.md has no '## Summary' section")
-    return _stamp("python scripts/appearance_sweep.py", seconds) + m.group(1).strip()
-
-
 def _script_section(script, *args):
     cmd = [PY, f"scripts/{script}", *args]
     text, seconds = _run(cmd)
@@ -136,10 +126,11 @@ def _script_section(script, *args):
 SECTIONS = {
     "demo": section_demo,
     "render_keys": section_render_keys,
-    "accuracy": section_accuracy,
+    "accuracy": lambda: _summary_section("accuracy_measure.py", "--extra", doc="accuracy.md"),
     "validation": section_validation,
     "validation_tone": lambda: section_validation("--state-tone"),
-    "appearance_sweep": section_appearance_sweep,
+    "appearance_sweep": lambda: _summary_section("appearance_sweep.py",
+                                                 doc="appearance_sweep.md"),
     "bench_measure": lambda: _script_section("bench_measure.py"),
     "bench_model": lambda: _script_section("bench_model.py"),
     "bench_render": lambda: _script_section("bench_render.py"),

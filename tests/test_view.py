@@ -171,19 +171,12 @@ def test_front_lit_filaments_are_measured_at_their_stretched_diameter(polarity):
     assert not find_view(img, small_scene()).shaded
 
 
-def test_narrow_bright_matte_front_lit_filaments_are_measured_at_their_diameter():
-    # R0 1 mm at 8 px/mm: the filaments are 16 px wide and their interior varies
-    # by 0.10 of the contrast, too little for the soft-edge test and once read
-    # as flat: the half-level width was 27 % narrow. The limb model reads them.
-    sc = small_scene(camera_ppm=8.0, R0=1.0, lighting="front", polarity="bright",
-                     px_per_mm=8.0, specular=0.0)
-    img, _ = synth.render_frame(sc, 0.0)
+def first_view(sc):
+    """The view of a scene's first rendered frame (warnings ignored) and its truth."""
+    img, truth = synth.render_frame(sc, 0.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        v = find_view(img, sc)
-    assert v.shaded
-    d_true = 2 * stretched_radius_mm(sc) * 8.0
-    assert v.diameter_px == pytest.approx(d_true, rel=0.03)
+        return find_view(img, sc), truth
 
 
 @pytest.mark.parametrize("lighting", ["backlit", "front"])
@@ -195,11 +188,7 @@ def test_a_nearly_touching_pair_is_shaded_only_when_front_lit(lighting):
     # at 8 px/mm the gap is blurred into one run per row (at 10 px/mm it splits)
     raw = short_pair_raw(W=2.6, R0=1.27, count=10, px_per_mm=8.0,
                          render=dict(px_per_mm=8.0, blur_px=0.8, seed=3, lighting=lighting))
-    sc = scene_from_dict(raw)
-    img, _ = synth.render_frame(sc, 0.0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        v = find_view(img, sc)
+    v, _ = first_view(scene_from_dict(raw))
     assert v.in_contact_at_start
     assert v.shaded == (lighting == "front")
     if lighting == "backlit":
@@ -207,11 +196,16 @@ def test_a_nearly_touching_pair_is_shaded_only_when_front_lit(lighting):
 
 
 BRIGHT_FRONT_LIT = {
+    # R0 1 mm at 8 px/mm: the filaments are 16 px wide and their interior varies
+    # by 0.10 of the contrast, too little for the soft-edge test and once read
+    # as flat: the half-level width was 27 % narrow
+    "matte": dict(pair="short", px=8.0, R0=1.0, render=dict(specular=0.0)),
     # 12 px across at 5 px/mm with soft limbs: no interior to read the
     # flatness on, and the limb blur not far enough under the slope's (read as a
     # flat silhouette, 36 % narrow)
-    "narrow": dict(px=5.0, light_azimuth_deg=12.0, light_elevation_deg=38.0, ambient=0.12,
-                   specular=0.3, specular_exponent=40.0),
+    "narrow": dict(pair="short", px=5.0, render=dict(
+        blur_px=0.75, light_azimuth_deg=12.0, light_elevation_deg=38.0, ambient=0.12,
+        specular=0.3, specular_exponent=40.0)),
     # a lamp 58 degrees aside: the shaded half, lit by the ambient light, is a
     # plateau above the dark backdrop, not a cast shadow (43 % narrow). The
     # half-level runs are then half the diameter: on the short pair (W = 12 mm)
@@ -219,8 +213,9 @@ BRIGHT_FRONT_LIT = {
     # (W / D x PAIR_RATIO_TOL), so this one is the paper's set-up. (With the
     # backdrop at 0.4 of the lit level, contrast 0.6, the shaded side is darker
     # than the backdrop and the width is 21 % short: not solved.)
-    "side_lit": dict(px=10.0, light_azimuth_deg=-58.0, light_elevation_deg=21.0,
-                     ambient=0.35, specular=0.0, contrast=0.75),
+    "side_lit": dict(pair="paper", px=10.0, render=dict(
+        blur_px=0.75, seed=3, light_azimuth_deg=-58.0, light_elevation_deg=21.0,
+        ambient=0.35, specular=0.0, contrast=0.75)),
 }
 
 
@@ -228,20 +223,14 @@ BRIGHT_FRONT_LIT = {
 def test_bright_front_lit_filaments_are_measured_at_their_diameter(case, paper_scene):
     # A bright filament on a dark backdrop is lit from the camera's side: its
     # edges are limbs of a shaded round filament, whatever the lamp's direction
-    kw = dict(BRIGHT_FRONT_LIT[case])
-    px = kw.pop("px")
-    if case == "narrow":
-        sc = small_scene(camera_ppm=px, lighting="front", polarity="bright", px_per_mm=px,
-                         blur_px=0.75, **kw)
+    c = BRIGHT_FRONT_LIT[case]
+    px, render = c["px"], dict(c["render"], lighting="front", polarity="bright")
+    if c["pair"] == "short":
+        sc = small_scene(camera_ppm=px, R0=c.get("R0", 1.27), px_per_mm=px, **render)
     else:
-        sc = paper_scene.replace(camera_px_per_mm=px, render_px_per_mm=px, render_blur_px=0.75,
-                                 render_seed=3, render_lighting="front",
-                                 render_polarity="bright",
-                                 **{f"render_{k}": v for k, v in kw.items()})
-    img, _ = synth.render_frame(sc, 0.0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        v = find_view(img, sc)
+        sc = paper_scene.replace(camera_px_per_mm=px, render_px_per_mm=px,
+                                 **{f"render_{k}": v for k, v in render.items()})
+    v, _ = first_view(sc)
     assert v.shaded
     d_true = 2 * stretched_radius_mm(sc) * px
     assert v.diameter_px == pytest.approx(d_true, rel=0.03)
@@ -263,10 +252,7 @@ def test_a_few_rows_cut_off_near_the_clamp_do_not_stop_the_scale_fit(paper_scene
                              render_ambient=0.2974384599769971, render_specular=0.3,
                              render_specular_exponent=10.0, render_blur_px=1.0643535524899208,
                              render_contrast=0.6957876462976285, render_background="vignetting")
-    img, truth = synth.render_frame(sc, 0.0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        v = find_view(img, sc)
+    v, truth = first_view(sc)
     assert v.axis_tilt_deg == pytest.approx(truth["axis_tilt_deg"], abs=0.05)
     assert "narrower than their stretched diameter" in v.calibration["suspect"]
 
