@@ -1009,11 +1009,14 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         k = np.arange(K)
         s0, s1, s2 = sf[k, j - 1], sf[k, j], sf[k, j + 1]
         den = s0 - 2 * s1 + s2
-        off = np.where(den > 0, 0.5 * (s0 - s2) / np.where(den > 0, den, 1.0), 0.0)
-        qb = qf[k, j] + LIMB_FINE_STEP_PX * np.clip(off, -1, 1)
+        off = np.clip(np.where(den > 0, 0.5 * (s0 - s2) / np.where(den > 0, den, 1.0), 0.0),
+                      -1, 1)
+        qb = qf[k, j] + LIMB_FINE_STEP_PX * off
         qb = np.where(stepped, q0, qb)
-        # the residual per sample at the optimum, for the blur estimate
-        sse_b = s1 - np.where(den > 0, 0.125 * (s0 - s2) ** 2 / np.where(den > 0, den, 1.0), 0.0)
+        # the residual per sample at the optimum, for the blur estimate: the
+        # parabola's value where the limb was put (its vertex beyond the three
+        # points, with a nearly flat parabola, extrapolates to a negative sum)
+        sse_b = s1 + 0.5 * off * (s2 - s0) + 0.5 * off * off * den
         res.append((np.rint(x_h) + sgn * qb, sse_b / np.maximum(valid.sum(axis=1), 1)))
     if return_residual:
         return res[0][0], res[1][0], res[0][1], res[1][1]
@@ -1030,37 +1033,91 @@ def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
     a pixel for a sigma 40 % off): the blur is estimated once per sequence,
     jointly with the limbs, rather than assumed.
 
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image (background 0, filament interior about 1).
+    row : (K,) ndarray of int
+    left, right : (K,) ndarray of float, px
+        Half-level crossings of the runs whose limbs are fitted.
+    sigmas : (G,) array_like of float, px, optional
+        The grid of sigmas searched (default 19 from 0.5 to 4 px, evenly in log).
+    diameter_px : float, optional
+        Expected filament diameter, as for :func:`limb_edges`.
+
     Returns
     -------
     sigma_px : float
+
+    Notes
+    -----
+    The likelihood is searched downhill on the grid from its middle, and at the
+    grid's two largest sigmas, each sigma's fits made once (a fit costs as much
+    as a whole frame's limbs): the minimum of the whole grid wherever the
+    likelihood has at most one minimum besides one at the grid's end, which
+    holds on the first frames of the fixtures and of the random appearances of
+    the sweep, in about 6 fits instead of 19.
     """
     grid = np.geomspace(0.5, 4.0, 19) if sigmas is None else np.asarray(sigmas, float)
-    res = []
-    for sg in grid:
-        _, _, rl, rr = limb_edges(n, row, left, right, sigma_px=float(sg), return_residual=True,
-                                  window_sigma_px=BLUR_WINDOW_SIGMA_PX,
-                                  diameter_px=diameter_px)
-        res.append(np.concatenate([rl, rr]))
-    res = np.array(res)
-    # The likelihood of one sigma with each edge's own residual variance (the
-    # misfit of a highlight or a texture speck is that edge's, not the image's):
-    # -sum_e log(res_e), the windows being of one size. A plain sum of the
-    # residuals lets the worst-fitting edges choose, and a highlight in a few
-    # windows then drives sigma to the end of the grid.
-    good = np.all(np.isfinite(res) & (res > 0), axis=0)
-    if not good.any():
+    res = {}
+
+    def fit(j):
+        if j not in res:
+            _, _, rl, rr = limb_edges(n, row, left, right, sigma_px=float(grid[j]),
+                                      return_residual=True,
+                                      window_sigma_px=BLUR_WINDOW_SIGMA_PX,
+                                      diameter_px=diameter_px)
+            res[j] = np.concatenate([rl, rr])
+
+    side = np.arange(2 * np.size(row)) < np.size(row)
+
+    def totals(mask):
+        # The likelihood of one sigma with each edge's own residual variance (the
+        # misfit of a highlight or a texture speck is that edge's, not the
+        # image's): -sum_e log(res_e), the windows being of one size. A plain sum
+        # of the residuals lets the worst-fitting edges choose, and a highlight in
+        # a few windows then drives sigma to the end of the grid. Unfitted sigmas
+        # count as +inf.
+        done = sorted(res)
+        r = np.array([res[j] for j in done])
+        good = np.all(np.isfinite(r) & (r > 0), axis=0) & mask
+        tot = np.full(grid.size, np.inf)
+        tot[done] = np.sum(np.log(r[:, good]), axis=1)
+        return tot, bool(good.any())
+
+    def descend(mask, j):
+        while True:
+            for i in (j - 1, j, j + 1):
+                if 0 <= i < grid.size:
+                    fit(i)
+            tot, any_good = totals(mask)
+            k = int(np.argmin(tot))
+            if k == j:
+                return tot, any_good
+            j = k
+
+    def minimum(mask):
+        # downhill from the middle, then the grid's end too: the one other
+        # minimum a likelihood shows is there (a side that no limb explains,
+        # below), and it must be seen to be told
+        descend(mask, grid.size // 2)
+        fit(grid.size - 2)
+        fit(grid.size - 1)
+        return descend(mask, int(np.argmin(totals(mask)[0])))
+
+    tot, any_good = minimum(np.ones(side.size, bool))
+    if not any_good:
         raise MeasureError("no limb could be fitted to estimate the blur")
     # The optics blur both sides alike, but a cast shadow joined to one side is
     # fitted there as a limb of ever wider blur: that side's own estimate runs to
     # the grid's end (no limb explains it), its tail then outweighs the other
     # side, and the other side alone is kept.
-    side = np.arange(res.shape[1]) < np.size(row)
-    tot = {k: np.sum(np.log(res[:, good & m]), axis=1)
-           for k, m in (("left", side), ("right", ~side)) if np.any(good & m)}
-    at_end = {k: int(np.argmin(t)) == grid.size - 1 for k, t in tot.items()}
-    if len(tot) == 2 and at_end["left"] != at_end["right"]:
-        return _ml_sigma(grid, tot["right" if at_end["left"] else "left"])
-    return _ml_sigma(grid, np.sum(np.log(res[:, good]), axis=1))
+    sides = {k: minimum(m) for k, m in (("left", side), ("right", ~side))}
+    sides = {k: t for k, (t, g) in sides.items() if g}
+    at_end = {k: int(np.argmin(t)) == grid.size - 1 for k, t in sides.items()}
+    if len(sides) == 2 and at_end["left"] != at_end["right"]:
+        return _ml_sigma(grid, sides["right" if at_end["left"] else "left"])
+    return _ml_sigma(grid, minimum(np.ones(side.size, bool))[0])
 
 
 def _ml_sigma(grid, tot):

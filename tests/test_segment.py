@@ -250,3 +250,24 @@ def test_limb_blur_leaves_out_a_side_that_no_limb_explains(monkeypatch):
     assert seg.limb_blur(None, rows, *edges) == pytest.approx(1.3, rel=0.02)
     monkeypatch.setattr(seg, "limb_edges", fake(False))
     assert seg.limb_blur(None, rows, *edges) == pytest.approx(1.3, rel=0.02)
+
+
+def test_limb_fit_residuals_are_mean_squares_at_every_blur_of_the_search():
+    # limb_blur weighs each edge by its own residual and leaves out an edge whose
+    # residual is not positive at some sigma of its grid. The residual at the
+    # refined limb once came from the fine search's parabola at its vertex, which
+    # a nearly flat parabola puts far beyond its three points: a negative "sum
+    # of squares", and on the front_lit fixture 1339 of its 1352 edges left out.
+    from geomtrack.segment import limb_edges
+
+    rng = np.random.default_rng(0)
+    for a in np.linspace(40.0, 41.0, 6):
+        n = shaded_band(a, a + 16.3, H=60, sigma=1.2)
+        n = n + rng.normal(0.0, 0.01, n.shape).astype(np.float32)
+        runs = row_runs(n, min_width_px=3)
+        for sigma in np.geomspace(0.5, 4.0, 19):
+            *_, res_l, res_r = limb_edges(n, runs.row, runs.left, runs.right,
+                                          sigma_px=float(sigma), return_residual=True,
+                                          window_sigma_px=2.5)
+            # the noise alone leaves about 1e-4 per sample
+            assert np.all(res_l > 0) and np.all(res_r > 0), sigma
