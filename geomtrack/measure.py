@@ -1281,6 +1281,10 @@ def _limb_bands(limb, rows, left, right, z, dz):
 def _limb_widths_near_maxima(limb, rows, left, right, z, w, mm_per_px, *, z_lo, z_hi):
     """Shaded filaments: the bundle widths of the rows near the envelope's maxima,
     from fitted limbs (the only rows R is read from); the other rows are dropped.
+    Each side's limbs there are fitted with one shading shape (the same side of
+    a filament at the same phase of the helix, under the same lamp:
+    ``limb_edges(..., group=...)``), which keeps the noise of each row's own
+    fit from biasing R.
 
     Parameters
     ----------
@@ -1306,7 +1310,8 @@ def _limb_widths_near_maxima(limb, rows, left, right, z, w, mm_per_px, *, z_lo, 
         return z[:0], w[:0]
     fl, fr = limb_edges(limb["n"], rows[near], left[near], right[near],
                         sigma_px=limb["sigma_px"], diameter_px=limb["diameter_px"],
-                        cast_shadows=limb["cast_shadows"])
+                        cast_shadows=limb["cast_shadows"],
+                        group=np.zeros(np.count_nonzero(near), int))
     return z[near], (fr - fl) * mm_per_px
 
 

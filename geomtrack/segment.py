@@ -732,6 +732,14 @@ LIMB_MAX_SHIFT_SHARE = 1.0
 #: the search); well above the noise of a smoothed normalised frame.
 LIMB_BACKGROUND_LEVEL = 0.1
 
+#: Edges of one group (one side of a straight band, one side of the helix at
+#: its widest) fitted with one shading shape when there are at least this many:
+#: fewer, and each edge's own fit is kept.
+LIMB_SHARED_MIN_ROWS = 8
+#: Range (blur sigmas, plus 1 px) of the group's common shift searched from the
+#: edges' own fits, and the passes of shift and realignment at most.
+LIMB_SHARED_RANGE_SIGMAS, LIMB_SHARED_PASSES = 2.0, 6
+
 #: Blur (px) that sizes the windows while the blur itself is estimated: the
 #: windows then hold the blurred step of any sigma up to about this.
 BLUR_WINDOW_SIGMA_PX = 2.5
@@ -873,8 +881,99 @@ def _limb_sse_block(prof, valid, q, qe, sigma, rho):
     return yy - np.einsum("kgi,kgi->kg", coef, v)
 
 
+def _shared_shape(prof, valid, q, qb, sigma, rho):
+    """One shading shape for a group of edges at limbs ``qb`` (outward, px):
+    the least-squares shape coefficients (across, towards the camera) shared by
+    every edge, each edge with its own backdrop level and step; returns
+    ``(c, sse)``, c of shape (2,) and the group's residual sum of squares."""
+    y = np.where(valid, prof, 0.0)
+    B = _limb_basis((qb[:, None] - q) / sigma, rho) * valid          # (3, K, P)
+    X = np.stack([valid.astype(float), B[0]])                         # each edge's own
+    Z = B[1:]                                                         # the shared ones
+    XX = np.einsum("akp,bkp->kab", X, X) + 1e-9 * np.eye(2)
+    XZ = np.einsum("akp,bkp->kab", X, Z)
+    Xy = np.einsum("akp,kp->ka", X, y)
+    Zy = np.einsum("akp,kp->a", Z, y)
+    XXi = np.linalg.inv(XX)
+    # the edges' own coefficients eliminated (Schur complement)
+    S = np.einsum("akp,bkp->ab", Z, Z) - np.einsum("kba,kbc,kcd->ad", XZ, XXi, XZ)
+    r = Zy - np.einsum("kba,kbc,kc->a", XZ, XXi, Xy)
+    c = np.linalg.solve(S + 1e-12 * np.trace(S) * np.eye(2), r)
+    own = np.einsum("kab,kb->ka", XXi, Xy - XZ @ c)
+    return c, float(np.sum(y * y) - np.sum(own * Xy) - c @ Zy)
+
+
+def _aligned(prof, valid, q, qb, sigma, rho, c, *, half_px=1.0, step_px=0.1):
+    """Each edge's limb (outward, px) within ``half_px`` of ``qb`` for the shading
+    shape ``c``: a least-squares backdrop level and step per candidate, refined
+    by a parabola."""
+    K, _ = prof.shape
+    y = np.where(valid, prof, 0.0)
+    G = int(round(2 * half_px / step_px)) + 1
+    qe = qb[:, None] + step_px * (np.arange(G) - (G - 1) / 2)[None, :]
+    B = _limb_basis((qe[:, :, None] - q[:, None, :]) / sigma, rho) * valid[:, None, :]
+    yr = y[:, None, :] - c[0] * B[1] - c[1] * B[2]                     # (K, G, P)
+    n1 = valid.sum(axis=1)[:, None]
+    s0, s00 = B[0].sum(axis=-1), (B[0] * B[0]).sum(axis=-1)
+    sy, s0y, syy = yr.sum(axis=-1), (B[0] * yr).sum(axis=-1), (yr * yr).sum(axis=-1)
+    det = np.maximum(n1 * s00 - s0 * s0, 1e-12)
+    sse = syy - (s00 * sy * sy - 2 * s0 * sy * s0y + n1 * s0y * s0y) / det
+    j, best = _parabola_argmin(sse, value=True)
+    return qe[np.arange(K), 0] + step_px * j, best
+
+
+def _parabola_argmin(sse, *, value=False):
+    """Index (float) of each row's least value of ``sse`` (K, G), refined by a
+    parabola through it and its neighbours (kept within one step); with
+    ``value``, also the parabola's value there."""
+    K, G = sse.shape
+    j = np.clip(np.argmin(sse, axis=1), 1, G - 2)
+    k = np.arange(K)
+    s0, s1, s2 = sse[k, j - 1], sse[k, j], sse[k, j + 1]
+    den = s0 - 2 * s1 + s2
+    off = np.clip(np.where(den > 0, 0.5 * (s0 - s2) / np.where(den > 0, den, 1.0), 0.0), -1, 1)
+    if value:
+        return j + off, s1 + 0.5 * off * (s2 - s0) + 0.5 * off * off * den
+    return j + off
+
+
+def _shared_limbs(prof, valid, q, qb, sigma, rho):
+    """Limbs (outward, px) of a group of edges that share one shading shape, from
+    their own fits ``qb``, and each edge's residual sum of squares; None where
+    the data do not locate the group's shift.
+
+    Each edge's own fit trades its limb's position against the shading terms,
+    which at a few blur sigmas from the limb look alike, and noise then spreads
+    the limbs and biases them (outwards, by 4 % of the width for a dark filament
+    14 px across at a blur of 1.8 px and 2 % noise: the fit is not linear in the
+    position). Edges that share the shading share those terms: with one shape
+    for the group, each edge keeps only its position, backdrop level and step.
+    The common shift, which the shape trades with, is searched for the group as
+    a whole (a coarse grid, then a fine one) and each edge realigned to the
+    shape, in turn, until the shift is below 0.01 px.
+    """
+    reach = LIMB_SHARED_RANGE_SIGMAS * sigma + 1.0
+    for _ in range(LIMB_SHARED_PASSES):
+        c, _ = _shared_shape(prof, valid, q, qb, sigma, rho)
+        qb, _ = _aligned(prof, valid, q, qb, sigma, rho, c)
+        shift = 0.0
+        for half, step in ((reach, 0.25), (0.25, 0.025)):
+            cand = shift + np.arange(-half, half + step / 2, step)
+            sse = np.array([[_shared_shape(prof, valid, q, qb + d, sigma, rho)[1] for d in cand]])
+            j = _parabola_argmin(sse)[0]
+            if half == reach and not 1 <= j <= cand.size - 2:
+                return None            # the group's shift runs to the range's end
+            shift = float(np.interp(j, np.arange(cand.size), cand))
+        qb = qb + shift
+        if abs(shift) < 0.01:
+            break
+    c, _ = _shared_shape(prof, valid, q, qb, sigma, rho)
+    return _aligned(prof, valid, q, qb, sigma, rho, c)
+
+
 def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None,
-               gap_right=None, return_residual=False, window_sigma_px=None, cast_shadows=True):
+               gap_right=None, return_residual=False, window_sigma_px=None, cast_shadows=True,
+               group=None):
     """Edges of shaded round filaments from a fitted limb model, vectorised over runs.
 
     Parameters
@@ -907,6 +1006,11 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         from bright filaments' level, so for them (False) such a plateau is the
         filament's own side in its attached shadow, lit by the ambient light,
         and the limb is searched beyond it.
+    group : (K,) ndarray of int, optional
+        Runs whose filaments are shaded alike (one straight band; the helix
+        where it is widest): the limbs of each side of a group of at least
+        :data:`LIMB_SHARED_MIN_ROWS` runs are fitted with one shading shape
+        (:func:`_shared_limbs`). Default: each run on its own.
 
     Returns
     -------
@@ -1012,11 +1116,18 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         off = np.clip(np.where(den > 0, 0.5 * (s0 - s2) / np.where(den > 0, den, 1.0), 0.0),
                       -1, 1)
         qb = qf[k, j] + LIMB_FINE_STEP_PX * off
-        qb = np.where(stepped, q0, qb)
         # the residual per sample at the optimum, for the blur estimate: the
         # parabola's value where the limb was put (its vertex beyond the three
         # points, with a nearly flat parabola, extrapolates to a negative sum)
         sse_b = s1 + 0.5 * off * (s2 - s0) + 0.5 * off * off * den
+        if group is not None:
+            for g in np.unique(group):
+                m = np.flatnonzero((np.asarray(group) == g) & ~stepped)
+                if m.size >= LIMB_SHARED_MIN_ROWS:
+                    fit = _shared_limbs(prof[m], valid[m], q[m], qb[m], sigma, rho)
+                    if fit is not None:
+                        qb[m], sse_b[m] = fit
+        qb = np.where(stepped, q0, qb)
         res.append((np.rint(x_h) + sgn * qb, sse_b / np.maximum(valid.sum(axis=1), 1)))
     if return_residual:
         return res[0][0], res[1][0], res[0][1], res[1][1]

@@ -80,14 +80,18 @@ def test_correct_frames_stay_ok_at_every_preset(preset):
 
 def test_R_error_bar_holds_the_edge_error_the_diameter_check_found():
     # clutter: on a textured backdrop the first frame's straight filaments look
-    # 2.5 % wider than their stretched diameter, and R in the helix comes out
-    # about 5 % high. The limb model's usual systematic term (0.15 px, 2 % of R
+    # about 2 % wider than their stretched diameter, and R in the helix comes out
+    # about 3.5 % high. The limb model's usual systematic term (0.15 px, 2 % of R
     # here) cannot hold that; the view's own check sets the error bar.
+    from geomtrack.measure import EDGE_BIAS_R_SHARE, LIMB_SYSTEMATIC_PX
+
     folder = FIXTURES / "clutter"
     truth = read_truth(folder / "stack.h5")
     res = measure_sequence(load_scene(folder / "scene.toml"), str(folder / "stack.h5"),
                            progress=False)
-    assert res.calibration["disagreement"] > 0.02, res.calibration["disagreement"]
+    R_px = np.nanmedian(truth["R_mm"]) * res.view["px_per_mm"]
+    dis = res.calibration["disagreement"]
+    assert EDGE_BIAS_R_SHARE * dis * R_px > LIMB_SYSTEMATIC_PX / 2, dis
     c = (res.status == "ok") & truth["contact"].astype(bool) & np.isfinite(res.R_mm)
     assert c.sum() >= 5, c.sum()
     rel = (res.R_mm[c] - truth["R_mm"][c]) / truth["R_mm"][c]

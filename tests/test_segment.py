@@ -271,3 +271,48 @@ def test_limb_fit_residuals_are_mean_squares_at_every_blur_of_the_search():
                                           window_sigma_px=2.5)
             # the noise alone leaves about 1e-4 per sample
             assert np.all(res_l > 0) and np.all(res_r > 0), sigma
+
+
+def _lambert_rows(D, sigma, *, noise, rows=80, seed=1):
+    """Rows of a dark round filament (diameter D px, edges at 60.3 -+ D/2) lit by
+    a Lambert lamp 20 degrees aside and 40 up, ambient 0.2, albedo 0.2, on a
+    backdrop facing the camera, blurred by sigma and the pixel box; normalised
+    (backdrop 0, filament's middle about 1), with Gaussian noise."""
+    from scipy.ndimage import gaussian_filter1d
+
+    ss, W, c = 20, 120, 60.3
+    x = (np.arange(W * ss) + 0.5) / ss - 0.5
+    u = (x - c) / (D / 2)
+    inside = np.abs(u) < 1
+    nz = np.sqrt(np.clip(1 - u * u, 0, 1))
+    az, el = np.radians(20.0), np.radians(40.0)
+    lx, lz = np.sin(az) * np.cos(el), np.cos(az) * np.cos(el)
+    shade = 0.2 * (0.2 + 0.8 * np.clip(u * lx + nz * lz, 0, None))
+    bg = 0.2 + 0.8 * lz
+    img = gaussian_filter1d(np.where(inside, shade, bg), sigma * ss).reshape(W, ss).mean(axis=1)
+    n = 1 - img / bg
+    n = n / np.median(n[int(c - D / 4):int(c + D / 4)])
+    rng = np.random.default_rng(seed)
+    return (np.tile(n, (rows, 1)) + rng.normal(0.0, noise, (rows, W))).astype(np.float32)
+
+
+@pytest.mark.parametrize("D, sigma, noise", [(14, 1.8, 0.02), (20, 1.6, 0.05), (10, 1.0, 0.05)])
+def test_limbs_shaded_alike_are_fitted_without_the_noise_bias_of_each_rows_fit(D, sigma, noise):
+    from geomtrack.segment import limb_edges
+
+    # Each row's own fit trades its limb against the shading terms; with noise
+    # the limbs spread by a pixel or more and their median lies outside the
+    # truth (2.4 % of the width at D = 14 px, blur 1.8 px, noise 0.02; 13 % at
+    # D = 10 px, noise 0.05). Rows shaded alike fitted with one shape: within
+    # 0.5 % and 0.25 px of scatter.
+    n = _lambert_rows(D, sigma, noise=noise)
+    runs = row_runs(n, min_width_px=3)
+    assert np.all(runs.count == 1)
+    kw = dict(sigma_px=math.hypot(sigma, 1 / math.sqrt(12)), diameter_px=D)
+    own_l, own_r = limb_edges(n, runs.row, runs.left, runs.right, **kw)
+    l, r = limb_edges(n, runs.row, runs.left, runs.right, group=np.zeros(runs.row.size, int),
+                      **kw)
+    own_bias, bias = np.median(own_r - own_l) / D - 1, np.median(r - l) / D - 1
+    assert abs(bias) < 0.005, bias
+    assert np.std(r - l) < 0.25
+    assert own_bias > 0.008 and np.std(own_r - own_l) > 0.4     # the case is a hard one
