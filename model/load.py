@@ -188,23 +188,66 @@ def theta_c_under_load(pair, load, *, radius="consistent",
     The root of F_straight(theta, L_c(theta)) = load: at theta_c the straight
     filaments' equilibrium clamp distance is the contact distance L_c(theta)
     (:func:`contact_length`). 0 when the untwisted filaments touch under the load.
+
+    Notes
+    -----
+    Safeguarded Newton's method on g(theta) = F_straight(theta, L_c(theta)) - load,
+    from the contact angle of filaments stretched to the untwisted pair's lambda_u.
+    Each step evaluates g at the iterate and at a point 1e-7 rad above it in one
+    vectorised call (the slope by that difference: it only steers the iteration,
+    the root is g's), keeping a bracket [lo, hi] with g(lo) < 0 < g(hi) and
+    bisecting where a step leaves it. It stops when a step is below
+    1e-15 + 4 eps theta (the tolerance of a Brent root over single-angle
+    evaluations, which took about 17 calls where this takes 4 or 5).
     """
-    from scipy.optimize import brentq
     opts = {"radius": radius, "terms": terms, "bending_filaments": bending_filaments,
             "tol": tol, "scale": scale}
 
     def g(t):
-        Lc = contact_length(pair, np.array([t]), radius=radius)
-        if not Lc[0] > 0:
-            return -load                 # no contact at any distance at this twist
-        return float(_axial(pair, np.array([t]), Lc, False, opts)["axial_force"][0]) - load
+        t = np.asarray(t, dtype=float)
+        Lc = contact_length(pair, t, radius=radius)
+        out = np.full(t.shape, -load)    # no contact at any distance at this twist
+        ok = np.flatnonzero(Lc > 0)
+        if ok.size:
+            out[ok] = _axial(pair, t[ok], Lc[ok], False, opts)["axial_force"] - load
+        return out
 
-    if g(0.0) >= 0:
-        return 0.0
     hi = math.pi * (1.0 - 1e-12)
-    if g(hi) <= 0:                       # cannot happen for a positive load
+    # start: W cos(theta/2) = 2 R0/sqrt(lambda_u), the contact of filaments at the
+    # untwisted pair's stretch under the load
+    lam_u = untwisted_length(pair, load, scale=scale) / pair.L0
+    cos_h = min(2.0 * pair.R0 / (pair.W * math.sqrt(lam_u)), 1.0)
+    t = min(max(2.0 * math.acos(cos_h), 1e-3), 0.999 * hi)
+    dt = 1e-7
+    g0, ghi, gt, gt2 = g(np.array([0.0, hi, t, t + dt]))
+    if g0 >= 0:
+        return 0.0
+    if ghi <= 0:                         # cannot happen for a positive load
         return math.pi
-    return brentq(g, 0.0, hi, xtol=1e-15, rtol=4 * _EPS)
+    lo = 0.0
+    slope = (gt2 - gt) / dt
+    for _ in range(100):
+        if gt == 0.0:
+            return float(t)
+        if gt < 0:
+            lo = t
+        else:
+            hi = t
+        new = t - gt / slope if slope > 0 else math.nan
+        if abs(new - t) <= 1e-15 + 4 * _EPS * t:
+            # (a step below the tolerance can land on t or beyond the bracket's end
+            # by rounding: converged all the same)
+            return float(min(max(new, lo), hi))
+        if not lo < new < hi:            # (NaN too)
+            new = 0.5 * (lo + hi)
+        if hi - lo <= 1e-15 + 4 * _EPS * hi:
+            return float(new)
+        t = new
+        # (the difference below t near pi, where L_c grows without bound)
+        h = dt if t + dt < hi else -dt
+        gt, gt2 = g(np.array([t, t + h]))
+        slope = (gt2 - gt) / h
+    return float(t)
 
 
 def _helix_predictor(pair, th, load, lam_u, scale=None):
