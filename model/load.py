@@ -301,49 +301,36 @@ def _helix_predictor(pair, th, load, lam_u, scale=None):
 _MANY, _SUBSAMPLE = 64, 8
 
 
-def _helix_roots(pair, th, Lp, Lmax, fmax, k_est, load, opts):
-    """The helix branch's roots L(theta) at the angles th (1-D), from predictor Lp.
-
-    The first evaluation searches l_B globally (the full grid); the next ones follow
-    the basin it found (docs/model_load.md: what that guarantees). With many angles,
-    every _SUBSAMPLE-th one (in order of theta) is solved first and a cubic spline
-    of its L(theta) starts the others, whose residual is then far smaller than the
-    closed-form predictor's: fewer steps.
-    """
-    from scipy.interpolate import CubicSpline
-    def solve_at(sel, start, tol_first=1e-6):
-        ts = th[sel]
-        return _root_L(lambda idx, x, prev, tk: _axial(
-            pair, ts[idx], x, True, opts, near=None if prev is None else _near(prev),
-            tol=tk), start, Lmax[sel], fmax[sel], k_est[sel], load, opts["tol"],
-            tol_first=tol_first)
-
+def _subsample(th):
+    """Indices of the angles th (1-D) solved first: all of them up to _MANY, else
+    every _SUBSAMPLE-th in order of theta and the largest, distinct angles only (a
+    spline of their L(theta) starts the others)."""
     n = th.size
     if n <= _MANY:
-        return solve_at(np.arange(n), Lp)
+        return np.arange(n)
     order = np.argsort(th, kind="stable")
     first = order[::_SUBSAMPLE]
     if first[-1] != order[-1]:
         first = np.append(first, order[-1])
-    # distinct angles only (a spline needs increasing abscissae)
-    first = first[np.concatenate([[True], np.diff(th[first]) > 0])]
-    L1, r1 = solve_at(first, Lp[first])
-    rest = np.setdiff1d(np.arange(n), first)
-    L = np.empty(n)
-    L[first] = L1
-    res = {k: np.empty(n) for k in r1}
-    for k, v in r1.items():
-        res[k][first] = v
-    if rest.size:
-        start = CubicSpline(th[first], L1)(th[rest]) if first.size >= 4 else Lp[rest]
-        start = np.where(np.isfinite(start) & (start > 0), start, Lp[rest])
-        start = np.minimum(start, Lmax[rest])
-        # (a start this close needs l_B exact from the first evaluation on)
-        L2, r2 = solve_at(rest, start, tol_first=0.0)
-        L[rest] = L2
-        for k, v in r2.items():
-            res[k][rest] = v
-    return L, res
+    # (a spline needs increasing abscissae)
+    return first[np.concatenate([[True], np.diff(th[first]) > 0])]
+
+
+def _evaluator(pair, th, contact, opts):
+    """F(idx, L, prev, tol) for :func:`_root_L` at the angles th (1-D) with their
+    branch ``contact`` (False: straight, True: helix): one vectorised fixed-distance
+    evaluation whatever the mix (each angle's result is that of its own call). A helix
+    angle with a previous evaluation follows the basin it found."""
+    def F(idx, x, prev, tk):
+        return _axial(pair, th[idx], x, contact[idx], opts,
+                      near=None if prev is None else _near(prev), tol=tk)
+    return F
+
+
+def _start(L_a, hi):
+    """The first clamp distance :func:`_root_L` evaluates, from the predictor L_a
+    below the upper end hi."""
+    return np.where(np.isfinite(hi), np.minimum(L_a, 0.5 * (L_a + hi)), L_a)
 
 
 def _near(prev):
@@ -355,7 +342,8 @@ def _near(prev):
     return c, w
 
 
-def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
+def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6,
+            first=None):
     """Per-angle root of F(idx, L) = load, F increasing in L, L in (0, hi).
 
     ``F(idx, L, prev, tol)`` evaluates the angles idx at L; ``prev`` is the previous
@@ -371,6 +359,9 @@ def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
     ``fhi`` (>= 0; inf: not evaluated, and hi may be inf). Stops where
     |F - load| <= 1e-13 load or the step is at rounding.
 
+    ``first``: the first evaluation, F(all, _start(L_a, hi), None, max(tol, tol_first)),
+    when the caller made it (in one call with other angles' evaluations).
+
     Returns L and the last evaluation's dict at L.
     """
     n = L_a.size
@@ -379,7 +370,7 @@ def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
     hi = np.array(hi, dtype=float)
     fhi = np.array(fhi, dtype=float)
     flo = np.full(n, -np.inf)
-    x = np.where(np.isfinite(hi), np.minimum(L_a, 0.5 * (L_a + hi)), L_a)
+    x = _start(L_a, hi)
     xp = fp = None
     res = None
     act = np.arange(n)
@@ -394,7 +385,7 @@ def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
             dl = lb_rate[act] * (x - L[act])
             prev["near"] = prev["l_B"] + np.where(np.isfinite(dl), dl, 0.0)
             prev["width"] = np.where(np.isfinite(dl), 4.0 * np.abs(dl), np.nan)
-        ev = F(act, x, prev, tk)
+        ev = F(act, x, prev, tk) if it or first is None else first
         if res is not None:
             with np.errstate(divide="ignore", invalid="ignore"):
                 lb_rate[act] = (ev["l_B"] - res["l_B"][act]) / (x - L[act])
@@ -489,51 +480,87 @@ def equilibrium_under_load(pair, th, load, opts):
     L = np.empty(n)
     held = np.zeros(n, dtype=bool)
     parts = []
-    # --- straight ------------------------------------------------------------
+    tol = opts["tol"]
+    tol1 = max(tol, 1e-6)                 # _root_L's first evaluation (tol_first)
+    # Few calls, each on many angles: a vectorised evaluation costs about as much on
+    # ten angles as on a thousand. The first call holds the straight angles' first
+    # step, the helix subsample's (full grid) and the helix branch's axial force at
+    # contact (the held test); the next ones continue the straight and subsample
+    # roots together; then the other helix angles from the subsample's spline.
+    # --- straight: predictor inextensible at lambda_u (eq. lambda1), above L_c ---
     ib = np.flatnonzero(straight)
-    if ib.size:
-        t = th[ib]
-        c = pair.W * np.sin(0.5 * t)
-        # predictor: inextensible at lambda_u (eq. lambda1), above L_c
-        Lp = np.sqrt(np.maximum((lam_u * pair.L0) ** 2 - c * c, (0.1 * L_u) ** 2))
-        Lp = np.maximum(Lp, Lc[ib] * (1.0 + 1e-9))
-        Lb, rb = _root_L(lambda idx, x, prev, tk: _axial(pair, t[idx], x, False, opts), Lp,
-                         np.full(ib.size, np.inf), np.full(ib.size, np.inf),
-                         stiffness(Lp, c), load, opts["tol"])
-        L[ib] = Lb
-        parts.append((ib, rb))
-    # --- in contact: helix, or held at L_c -------------------------------------
+    c_b = pair.W * np.sin(0.5 * th[ib])
+    Lp_b = np.sqrt(np.maximum((lam_u * pair.L0) ** 2 - c_b * c_b, (0.1 * L_u) ** 2))
+    Lp_b = np.maximum(Lp_b, Lc[ib] * (1.0 + 1e-9))
+    k_b = stiffness(Lp_b, c_b)
+    # --- in contact: helix, or held at L_c --------------------------------------
     ia = np.flatnonzero(~straight)
+    t_a = th[ia]
+    Lmax = Lc[ia] * (1.0 - _BELOW)
+    fmax = np.full(ia.size, np.inf)
+    fin = np.flatnonzero(np.isfinite(Lmax))
     if ia.size:
-        t = th[ia]
-        Lmax = Lc[ia] * (1.0 - _BELOW)
-        fmax = np.full(ia.size, np.inf)
-        fin = np.flatnonzero(np.isfinite(Lmax))
-        if fin.size:
-            # the helix branch's axial force at contact: below the load, held there
-            fmax[fin] = _axial(pair, t[fin], Lmax[fin], True, opts)["axial_force"] - load
-        pinned = fmax < 0
-        ih = ia[pinned]
-        free = ~pinned
-        if free.any():
-            tf = t[free]
-            Lp, c = _helix_predictor(pair, tf, load, lam_u, scale)
-            Lp = np.minimum(Lp, Lmax[free])
-            La, ra = _helix_roots(pair, tf, Lp, Lmax[free], fmax[free],
-                                  stiffness(Lp, c), load, opts)
-            L[ia[free]] = La
-            parts.append((ia[free], ra))
-        if ih.size:
-            held[ih] = True
-            L[ih] = Lc[ih]
-            rh = _axial(pair, th[ih], Lc[ih], False, opts)
-            # the torque along L = L_c(theta): complex step through the closed form
-            tc = th[ih] + 1j * _H
-            Lcc = contact_length(pair, tc, radius=radius)
-            Pc = _straight_energy(PairAt(pair, Lcc), tc, opts) - load * Lcc
-            rh["torque"] = np.imag(Pc) / _H
-            rh["axial_force"] = np.full(ih.size, load)
-            parts.append((ih, rh))
+        Lp_a, c_a = _helix_predictor(pair, t_a, load, lam_u, scale)
+        Lp_a = np.minimum(Lp_a, Lmax)
+        k_a = stiffness(Lp_a, c_a)
+    first = _subsample(t_a)
+    # the first call
+    nb, ns = ib.size, first.size
+    ev = _axial(pair, np.concatenate([th[ib], t_a[first], t_a[fin]]),
+                np.concatenate([Lp_b, _start(Lp_a[first], Lmax[first]) if ns else [],
+                                Lmax[fin]]),
+                np.concatenate([np.zeros(nb, dtype=bool), np.ones(ns + fin.size,
+                                                                  dtype=bool)]),
+                opts, tol=np.concatenate([np.full(nb + ns, tol1), np.full(fin.size, tol)]))
+    # the helix branch's axial force at contact: below the load, held there
+    fmax[fin] = ev["axial_force"][nb + ns:] - load
+    pinned = fmax < 0
+    keep = first[~pinned[first]]
+    ev1 = {k: np.concatenate([v[:nb], v[nb:nb + ns][~pinned[first]]]) for k, v in ev.items()}
+    # --- straight and the helix subsample, together ------------------------------
+    th_j = np.concatenate([th[ib], t_a[keep]])
+    cont_j = np.concatenate([np.zeros(nb, dtype=bool), np.ones(keep.size, dtype=bool)])
+    if th_j.size:
+        L_j, r_j = _root_L(_evaluator(pair, th_j, cont_j, opts),
+                           np.concatenate([Lp_b, Lp_a[keep] if keep.size else []]),
+                           np.concatenate([np.full(nb, np.inf), Lmax[keep]]),
+                           np.concatenate([np.full(nb, np.inf), fmax[keep]]),
+                           np.concatenate([k_b, k_a[keep] if keep.size else []]),
+                           load, tol, first=ev1)
+        L[ib] = L_j[:nb]
+        parts.append((ib, {k: v[:nb] for k, v in r_j.items()}))
+        parts.append((ia[keep], {k: v[nb:] for k, v in r_j.items()}))
+    # --- the other helix angles, from the spline of the subsample's L(theta) ------
+    L_a = np.empty(ia.size)
+    L_a[keep] = L_j[nb:] if keep.size else []
+    rest = np.setdiff1d(np.flatnonzero(~pinned), keep)
+    if rest.size:
+        from scipy.interpolate import CubicSpline
+        start = (CubicSpline(t_a[keep], L_a[keep])(t_a[rest]) if keep.size >= 4
+                 else Lp_a[rest])
+        start = np.where(np.isfinite(start) & (start > 0), start, Lp_a[rest])
+        start = np.minimum(start, Lmax[rest])
+        # (a start this close needs l_B exact from the first evaluation on)
+        L_r, r_r = _root_L(_evaluator(pair, t_a[rest], np.ones(rest.size, dtype=bool),
+                                      opts),
+                           start, Lmax[rest], fmax[rest], k_a[rest], load, tol,
+                           tol_first=0.0)
+        L_a[rest] = L_r
+        parts.append((ia[rest], r_r))
+    free = ~pinned
+    L[ia[free]] = L_a[free]
+    ih = ia[pinned]
+    if ih.size:
+        held[ih] = True
+        L[ih] = Lc[ih]
+        rh = _axial(pair, th[ih], Lc[ih], False, opts)
+        # the torque along L = L_c(theta): complex step through the closed form
+        tc = th[ih] + 1j * _H
+        Lcc = contact_length(pair, tc, radius=radius)
+        Pc = _straight_energy(PairAt(pair, Lcc), tc, opts) - load * Lcc
+        rh["torque"] = np.imag(Pc) / _H
+        rh["axial_force"] = np.full(ih.size, load)
+        parts.append((ih, rh))
     if radius == "frozen" and np.any(PairAt(pair, L).gap0 < 0):
         i = int(np.argmax(PairAt(pair, L).gap0 < 0))
         raise ModelError(
