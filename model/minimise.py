@@ -749,6 +749,19 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
                 bis1 = 1.0 - np.where(up_ > 0, np.where(uq_ > 4 * up_, np.sqrt(up_ * uq_),
                                                         0.5 * (up_ + uq_)), uq_ / 1024.0)
                 bis = np.where(pa + qa < 1.0, bis0, bis1)
+                if near is not None and not forced:
+                    # A local search often starts with the minimiser within rounding
+                    # of a bracket end: the secant and regula falsi then land on or
+                    # beyond that end, and bisection alone took up to 35 halvings
+                    # of the bracket (a prescribed-load step near its root). Step
+                    # half the tolerance inside from that end instead: its slope
+                    # either closes the bracket to the tolerance or moves the end.
+                    tb = 0.5 * (tol[act] if np.ndim(tol) else tol)
+                    dp = tb * np.minimum(pa, 1.0 - pa)
+                    dq = tb * np.minimum(qa, 1.0 - qa)
+                    at_p = (xf <= pa) & (pa + dp < qa)
+                    at_q = (xf >= qa) & (qa - dq > pa) & ~at_p
+                    bis = np.where(at_p, pa + dp, np.where(at_q, qa - dq, bis))
                 x = bis if forced else np.where(inside, x, bis)
         t = th[act]
         ka = k.take(lambda a: a[act])
