@@ -195,10 +195,14 @@ def theta_c_under_load(pair, load, *, radius="consistent",
     from the contact angle of filaments stretched to the untwisted pair's lambda_u.
     Each step evaluates g at the iterate and at a point 1e-7 rad above it in one
     vectorised call (the slope by that difference: it only steers the iteration,
-    the root is g's), keeping a bracket [lo, hi] with g(lo) < 0 < g(hi) and
+    the root is g's), keeping a bracket [lo, hi] with g(lo) < 0 <= g(hi) and
     bisecting where a step leaves it. It stops when a step is below
-    1e-15 + 4 eps theta (the tolerance of a Brent root over single-angle
-    evaluations, which took about 17 calls where this takes 4 or 5).
+    1e-15 + 4 eps theta (the tolerance of the Brent root over single-angle
+    evaluations it replaces, which took about 17 calls where this takes 3 to 5).
+    The angle returned is one where g < 0 (evaluated), within a few of those
+    tolerances of the root: the straight filaments do not touch there yet, so the
+    angle-by-angle contact test of :func:`model.solve` (g >= 0) agrees with
+    theta > theta_c down to g's rounding.
     """
     opts = {"radius": radius, "terms": terms, "bending_filaments": bending_filaments,
             "tol": tol, "scale": scale}
@@ -227,27 +231,35 @@ def theta_c_under_load(pair, load, *, radius="consistent",
     lo = 0.0
     slope = (gt2 - gt) / dt
     for _ in range(100):
-        if gt == 0.0:
-            return float(t)
         if gt < 0:
             lo = t
         else:
             hi = t
         new = t - gt / slope if slope > 0 else math.nan
-        if abs(new - t) <= 1e-15 + 4 * _EPS * t:
-            # (a step below the tolerance can land on t or beyond the bracket's end
-            # by rounding: converged all the same)
-            return float(min(max(new, lo), hi))
+        tol_t = 1e-15 + 4 * _EPS * t
+        if abs(new - t) <= tol_t or hi - lo <= tol_t:
+            break
         if not lo < new < hi:            # (NaN too)
             new = 0.5 * (lo + hi)
-        if hi - lo <= 1e-15 + 4 * _EPS * hi:
-            return float(new)
         t = new
         # (the difference below t near pi, where L_c grows without bound)
         h = dt if t + dt < hi else -dt
         gt, gt2 = g(np.array([t, t + h]))
         slope = (gt2 - gt) / h
-    return float(t)
+    # Return an angle at which the straight filaments do not touch yet (g < 0), so
+    # that the contact mask (g >= 0, angle by angle) is theta > theta_c there: the
+    # root estimate or a few tolerances below it, else the bracket's lower end.
+    if lo == t and abs(new - t) <= tol_t:
+        return float(t)                  # (g(t) < 0 evaluated, within tol of the root)
+    if not math.isfinite(new) or abs(new - t) > tol_t:
+        new = 0.5 * (lo + hi)
+    cand = np.array([new, new - tol_t, new - 4 * tol_t, new - 16 * tol_t])
+    cand = cand[cand > lo]
+    if cand.size:
+        below = cand[g(cand) < 0]
+        if below.size:
+            return float(below[0])
+    return float(lo)
 
 
 def _helix_predictor(pair, th, load, lam_u, scale=None):
