@@ -511,11 +511,18 @@ def equilibrium_under_load(pair, th, load, opts):
     Lmax = Lc[ia] * (1.0 - _BELOW)
     fmax = np.full(ia.size, np.inf)
     fin = np.flatnonzero(np.isfinite(Lmax))
-    if ia.size:
-        Lp_a, c_a = _helix_predictor(pair, t_a, load, lam_u, scale)
-        Lp_a = np.minimum(Lp_a, Lmax)
-        k_a = stiffness(Lp_a, c_a)
     first = _subsample(t_a)
+    # the closed-form predictor and its stiffness: on the subsample (the others
+    # start from its spline, and take the stiffness interpolated from it)
+    Lp_a, k_a = np.full(ia.size, np.nan), np.full(ia.size, np.nan)
+
+    def predict(sel):
+        Lp, c = _helix_predictor(pair, t_a[sel], load, lam_u, scale)
+        Lp_a[sel] = np.minimum(Lp, Lmax[sel])
+        k_a[sel] = stiffness(Lp_a[sel], c)
+
+    if first.size:
+        predict(first)
     # the first call
     nb, ns = ib.size, first.size
     ev = _axial(pair, np.concatenate([th[ib], t_a[first], t_a[fin]]),
@@ -549,8 +556,13 @@ def equilibrium_under_load(pair, th, load, opts):
     if rest.size:
         from scipy.interpolate import CubicSpline
         start = (CubicSpline(t_a[keep], L_a[keep])(t_a[rest]) if keep.size >= 4
-                 else Lp_a[rest])
-        start = np.where(np.isfinite(start) & (start > 0), start, Lp_a[rest])
+                 else np.full(rest.size, np.nan))
+        # (the subsample is in order of theta; its stiffness is smooth in theta)
+        k_a[rest] = np.interp(t_a[rest], t_a[first], k_a[first])
+        bad = ~(np.isfinite(start) & (start > 0))
+        if bad.any():
+            predict(rest[bad])
+            start[bad] = Lp_a[rest[bad]]
         start = np.minimum(start, Lmax[rest])
         # (a start this close needs l_B exact from the first evaluation on)
         L_r, r_r = _root_L(_evaluator(pair, t_a[rest], np.ones(rest.size, dtype=bool),
