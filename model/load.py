@@ -158,15 +158,16 @@ def contact_length(pair, theta, *, radius="consistent"):
     return np.where(np.real(th) >= np.pi, np.inf, Lc)
 
 
-def _axial(pair, th, L, contact, opts, near=None, tol=None):
+def _axial(pair, th, L, contact, opts, near=None, tol=None, hint=None):
     """The fixed-distance equilibrium at per-angle L: the dict of solve._equilibrium
     (``near``: minimisers l_B at nearby distances, to start from; ``tol``: per-angle
-    tolerances of l_B, default the option's)."""
+    tolerances of l_B, default the option's; ``hint``: estimates of l_B for the full
+    search's refinement)."""
     from .solve import _equilibrium
     r = _equilibrium(PairAt(pair, L), th, np.broadcast_to(contact, th.shape).copy(),
                      opts["radius"], opts["terms"], opts["bending_filaments"],
                      opts["tol"] if tol is None else tol, near=near,
-                     scale=opts.get("scale"))
+                     scale=opts.get("scale"), hint=hint)
     if opts["radius"] == "consistent" and np.isrealobj(L):
         # Shorter than the filaments allow: stretched less than lambda_min = (2 R0/W)^2
         # they would be thicker than W and overlap at the clamps. The fixed point then
@@ -328,14 +329,16 @@ def _subsample(th):
     return first[np.concatenate([[True], np.diff(th[first]) > 0])]
 
 
-def _evaluator(pair, th, contact, opts):
+def _evaluator(pair, th, contact, opts, hint=None):
     """F(idx, L, prev, tol) for :func:`_root_L` at the angles th (1-D) with their
     branch ``contact`` (False: straight, True: helix): one vectorised fixed-distance
     evaluation whatever the mix (each angle's result is that of its own call). A helix
-    angle with a previous evaluation follows the basin it found."""
+    angle with a previous evaluation follows the basin it found; its first, full
+    search refines from ``hint`` (estimates of l_B, optional)."""
     def F(idx, x, prev, tk):
         return _axial(pair, th[idx], x, contact[idx], opts,
-                      near=None if prev is None else _near(prev), tol=tk)
+                      near=None if prev is None else _near(prev), tol=tk,
+                      hint=None if prev is not None or hint is None else hint[idx])
     return F
 
 
@@ -565,8 +568,13 @@ def equilibrium_under_load(pair, th, load, opts):
             start[bad] = Lp_a[rest[bad]]
         start = np.minimum(start, Lmax[rest])
         # (a start this close needs l_B exact from the first evaluation on)
+        # l_B from the subsample's spline too: it speeds up the full search's
+        # refinement (the grid still chooses the basin)
+        lb_s = r_j["l_B"][nb:] if keep.size else np.empty(0)
+        hint = (CubicSpline(t_a[keep], lb_s)(t_a[rest]) if keep.size >= 4
+                else np.full(rest.size, np.nan))
         L_r, r_r = _root_L(_evaluator(pair, t_a[rest], np.ones(rest.size, dtype=bool),
-                                      opts),
+                                      opts, hint=hint),
                            start, Lmax[rest], fmax[rest], k_a[rest], load, tol,
                            tol_first=0.0)
         L_a[rest] = L_r

@@ -612,8 +612,43 @@ def _near_nodes(near, h=None):
                     axis=1)
 
 
+def _narrow(k, th, th2, hint, ok, p, q, gp, gq, Ep, Eq, s_cur, xs, hi_row):
+    """The grid's brackets [p, q] (g(p) < 0 < g(q)) narrowed around a hint of the
+    minimiser: the slope (and E) at hint -+ 1e-9 times its distance to the nearer
+    bound, each end replacing the bracket's where its sign allows. Angles whose hint
+    is not inside their bracket keep it. Returns the new p, q, gp, gq, Ep, Eq, the
+    fixed-point roots to start from and where they were solved."""
+    w = 1e-9 * np.minimum(hint, 1.0 - hint)
+    sel = np.flatnonzero(ok & (hint - w > p) & (hint + w < q))
+    if not sel.size:
+        return p, q, gp, gq, Ep, Eq, s_cur, xs
+    p, q, gp, gq, Ep, Eq = (np.array(v, dtype=float) for v in (p, q, gp, gq, Ep, Eq))
+    xs = np.array(xs, dtype=float)
+    ks = k.take(lambda a: a[sel])
+    t, t2 = th[sel], th2[sel]
+    for x, lower in ((hint[sel] - w[sel], True), (hint[sel] + w[sel], False)):
+        if k.frozen:
+            s = None
+            st = _state(ks, t, x, None)
+        else:
+            hi = hi_row[sel]
+            s, st = _fixed_point(ks, t, x, np.clip(s_cur[sel], ks.sf, hi), hi)
+        g = _slope(ks, t, t2, x, s, st)[0]
+        E = _energy(ks, t2, st)
+        use = (g < 0) if lower else (g > 0)
+        i = sel[use]
+        if lower:
+            p[i], gp[i], Ep[i] = x[use], g[use], E[use]
+        else:
+            q[i], gq[i], Eq[i] = x[use], g[use], E[use]
+        if s is not None:
+            s_cur[i] = s[use]
+            xs[i] = x[use]
+    return p, q, gp, gq, Ep, Eq, s_cur, xs
+
+
 def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=None,
-                    weights=None):
+                    weights=None, hint=None):
     """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th after contact.
 
     Parameters
@@ -642,6 +677,13 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
     ``weights`` (w_twist, w_bend_contact), optional: factors on the twist and on the
     bend and contact coefficients (the ring bundle's energy on its equivalent pair:
     model.bundle).
+
+    ``hint`` : (n,) ndarray, optional (NaN: none), with the full search only
+        An estimate of the minimiser (the prescribed-load iteration's interpolation
+        from neighbouring angles). The grid still chooses the basin; where the hint
+        lies inside the bracket the grid found, the slope at hint -+ 1e-9 times its
+        distance to the nearer bound narrows that bracket before the secant, which
+        then needs a step or two instead of six to ten.
     """
     k = _Const(pair, radius, terms, nb)
     if weights is not None:
@@ -713,6 +755,11 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
     s_cur = None if s_at is None else s_at[:, 2].copy()
     sx_cur = None
     hi_row = None if k.frozen else k.s_hi(th)
+    xs_start = lk                                       # where s_cur was solved
+    if hint is not None and near is None:
+        p, q, gp, gq, Ep, Eq, s_cur, xs_start = _narrow(
+            k, th, th2, np.asarray(hint, dtype=float), ok, p, q, gp, gq, Ep, Eq, s_cur,
+            lk, hi_row)
     # Secant on dE/dl_B through the two latest iterates (superlinear), safeguarded by
     # the bracket [p, q] (g(p) < 0 < g(q)): a step outside it falls back to regula
     # falsi on the bracket, and every third step after the eighth to bisection, which
@@ -722,7 +769,7 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
     # distance from the nearer bound) or its slope is zero to rounding.
     act = np.flatnonzero(ok)
     x0, g0, x1, g1 = p[act], gp[act], q[act], gq[act]
-    xs_prev = lk[act]                                   # where s_cur was solved
+    xs_prev = xs_start[act]                             # where s_cur was solved
     for it in range(200):
         if not act.size:
             break

@@ -209,13 +209,14 @@ def _s_at(pair, th, lb, radius, s0=None):
     return _solve_s(pair, th, lb, s0=s0)
 
 
-def _minimise(pair, th, radius, terms, nb, tol=1e-14, near=None, scale=None):
+def _minimise(pair, th, radius, terms, nb, tol=1e-14, near=None, scale=None, hint=None):
     """Global minimiser l_B in [0, 1] of E(th, l_B) for a 1-D array th (after contact),
     and the fixed-point root there (None when frozen): see :mod:`model.minimise`."""
     weights = None if scale is None else (scale[0] / scale[1], scale[2] / scale[1])
     return minimise_bundle(pair, th, radius, terms, nb, tol, dense=lambda t, lo, hi, idx:
                            _dense_minimise(_take(pair, idx), t, lo, hi, radius, terms,
-                                           nb, scale=scale), near=near, weights=weights)
+                                           nb, scale=scale), near=near, weights=weights,
+                           hint=hint)
 
 
 def _dense_minimise(pair, th, lo, hi, radius, terms, nb, *, levels=6, m=65, scale=None):
@@ -417,7 +418,8 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
                     terms=terms, bending_filaments=nb, pair=pair, **arrays, **extra)
 
 
-def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=None):
+def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=None,
+                 hint=None):
     """The equilibrium at each angle, as a dict of (n,) arrays (the fields of
     :class:`Solution` but theta, L_B, L, contact): straight filaments where
     ``contact`` is False, the minimised helix where it is True.
@@ -428,7 +430,10 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
     the helix's minimisation starts (see :func:`model.minimise.minimise_bundle`);
     ``tol`` may be per angle too. ``scale`` (a_twist, a_stretch, a_bend_contact):
     the components are those of ``pair`` times these factors (model.bundle: a ring
-    bundle on its equivalent pair); None: the pair itself.
+    bundle on its equivalent pair); None: the pair itself. ``hint`` (per angle,
+    optional, with ``near`` None): estimates of the minimisers that speed up the
+    full search's refinement without changing its choice of basin
+    (:func:`model.minimise.minimise_bundle`).
     """
     if scale is None:
         comb, sc = sum, (1.0, 1.0, 1.0, 1.0)
@@ -492,7 +497,8 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
         lb, s = _minimise(pair, t, radius, terms, nb, tol[ia] if np.ndim(tol) else tol,
                           near=None if near is None else (
                               tuple(v[ia] for v in near) if isinstance(near, tuple)
-                              else near[ia]), scale=scale)
+                              else near[ia]), scale=scale,
+                          hint=None if hint is None else hint[ia])
         st = helix_state(pair, t, lb, radius=radius, s=s)
         comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
         if scale is None:
