@@ -158,16 +158,20 @@ def contact_length(pair, theta, *, radius="consistent"):
     return np.where(np.real(th) >= np.pi, np.inf, Lc)
 
 
-def _axial(pair, th, L, contact, opts, near=None, tol=None, hint=None):
+def _axial(pair, th, L, contact, opts, near=None, tol=None, hint=None, lean=True,
+           given=None):
     """The fixed-distance equilibrium at per-angle L: the dict of solve._equilibrium
     (``near``: minimisers l_B at nearby distances, to start from; ``tol``: per-angle
     tolerances of l_B, default the option's; ``hint``: estimates of l_B for the full
-    search's refinement)."""
+    search's refinement). ``lean`` (default): only l_B, stretch, axial_force and the
+    fixed-point root s, what a trial distance needs; ``given`` = (l_B, s): the full
+    dict at those minimisers (the returned distances' outputs, computed once)."""
     from .solve import _equilibrium
     r = _equilibrium(PairAt(pair, L), th, np.broadcast_to(contact, th.shape).copy(),
                      opts["radius"], opts["terms"], opts["bending_filaments"],
                      opts["tol"] if tol is None else tol, near=near,
-                     scale=opts.get("scale"), hint=hint)
+                     scale=opts.get("scale"), hint=hint,
+                     lean=lean and given is None, given=given)
     if opts["radius"] == "consistent" and np.isrealobj(L):
         # Shorter than the filaments allow: stretched less than lambda_min = (2 R0/W)^2
         # they would be thicker than W and overlap at the clamps. The fixed point then
@@ -550,8 +554,6 @@ def equilibrium_under_load(pair, th, load, opts):
                            np.concatenate([k_b, k_a[keep] if keep.size else []]),
                            load, tol, first=ev1)
         L[ib] = L_j[:nb]
-        parts.append((ib, {k: v[:nb] for k, v in r_j.items()}))
-        parts.append((ia[keep], {k: v[nb:] for k, v in r_j.items()}))
     # --- the other helix angles, from the spline of the subsample's L(theta) ------
     L_a = np.empty(ia.size)
     L_a[keep] = L_j[nb:] if keep.size else []
@@ -578,14 +580,29 @@ def equilibrium_under_load(pair, th, load, opts):
                            start, Lmax[rest], fmax[rest], k_a[rest], load, tol,
                            tol_first=0.0)
         L_a[rest] = L_r
-        parts.append((ia[rest], r_r))
     free = ~pinned
     L[ia[free]] = L_a[free]
+    # The outputs at the returned distances, in one call: the iteration evaluated
+    # only what it needed (l_B, the axial force); the same numbers as its last
+    # evaluation at each angle, with the torque and energies.
+    done = [(ib, np.zeros(nb, dtype=bool), {k: v[:nb] for k, v in r_j.items()})
+            if th_j.size else None,
+            (ia[keep], np.ones(keep.size, dtype=bool), {k: v[nb:] for k, v in r_j.items()})
+            if th_j.size else None,
+            (ia[rest], np.ones(rest.size, dtype=bool), r_r) if rest.size else None]
+    done = [d for d in done if d is not None and d[0].size]
+    if done:
+        idx = np.concatenate([d[0] for d in done])
+        lb = np.concatenate([d[2]["l_B"] for d in done])
+        sr = np.concatenate([d[2]["s"] for d in done])
+        cont = np.concatenate([d[1] for d in done])
+        parts.append((idx, _axial(pair, th[idx], L[idx], cont, opts,
+                                  given=(lb, None if radius == "frozen" else sr))))
     ih = ia[pinned]
     if ih.size:
         held[ih] = True
         L[ih] = Lc[ih]
-        rh = _axial(pair, th[ih], Lc[ih], False, opts)
+        rh = _axial(pair, th[ih], Lc[ih], False, opts, lean=False)
         # the torque along L = L_c(theta): complex step through the closed form
         tc = th[ih] + 1j * _H
         Lcc = contact_length(pair, tc, radius=radius)

@@ -419,7 +419,7 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
 
 
 def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=None,
-                 hint=None):
+                 hint=None, lean=False, given=None):
     """The equilibrium at each angle, as a dict of (n,) arrays (the fields of
     :class:`Solution` but theta, L_B, L, contact): straight filaments where
     ``contact`` is False, the minimised helix where it is True.
@@ -434,6 +434,12 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
     optional, with ``near`` None): estimates of the minimisers that speed up the
     full search's refinement without changing its choice of basin
     (:func:`model.minimise.minimise_bundle`).
+
+    ``lean``: only what the prescribed-load iteration needs at a trial distance,
+    ``l_B``, ``stretch``, ``axial_force`` and ``s`` (the fixed-point root, NaN where
+    there is none), computed as in the full dict. ``given`` = (l_B, s) per angle (s
+    None when frozen): the full dict at those minimisers, without minimising again
+    (the same numbers as the evaluation that found them).
     """
     if scale is None:
         comb, sc = sum, (1.0, 1.0, 1.0, 1.0)
@@ -442,9 +448,12 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
             return _scaled(c, scale)
         sc = (scale[0], scale[1], scale[2], scale[2])
     n = th.size
-    out = {k: np.zeros(n) for k in ("energy", "torque", "E_twist", "E_stretch",
-                                    "E_bend", "E_contact", "l_B", "stretch", "R",
-                                    "helix_angle", "curvature", "axial_force")}
+    keys = (("l_B", "stretch", "axial_force", "s") if lean else
+            ("energy", "torque", "E_twist", "E_stretch", "E_bend", "E_contact", "l_B",
+             "stretch", "R", "helix_angle", "curvature", "axial_force"))
+    out = {k: np.zeros(n) for k in keys}
+    if lean:
+        out["s"][:] = np.nan
     # The axial force is a complex step in L (cp); the pre-stretch energy E0c, left
     # out of E_tot, is added back: it carries the tension of the untwisted pair.
 
@@ -457,18 +466,22 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
         cp = _ComplexL(pair, _H)
         E0c = _prestretch_energy(cp) * sc[1] if "stretch" in terms else 0.0
         lam, dlam = stretch_before_contact(pair, t)
-        comps = _components(pair, t, lam, dlam, None, None, terms, nb)
-        tc = t + 1j * _H
-        lamc, dlamc = stretch_before_contact(pair, tc)
-        Mc = comb(_components(pair, tc, lamc, dlamc, None, None, terms, nb))
-        out["torque"][ib] = np.imag(Mc) / _H
+        if not lean:
+            comps = _components(pair, t, lam, dlam, None, None, terms, nb)
+            tc = t + 1j * _H
+            lamc, dlamc = stretch_before_contact(pair, tc)
+            Mc = comb(_components(pair, tc, lamc, dlamc, None, None, terms, nb))
+            out["torque"][ib] = np.imag(Mc) / _H
         lamc, dlamc = stretch_before_contact(cp, t + 0j)
         Fc = comb(_components(cp, t + 0j, lamc, dlamc, None, None, terms, nb)) + E0c
         out["axial_force"][ib] = np.imag(Fc) / _H
-        for name, E, a in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps, sc):
-            out[name][ib] = E if scale is None else a * E
+        if not lean:
+            for name, E, a in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps,
+                                  sc):
+                out[name][ib] = E if scale is None else a * E
+            out["R"][ib] = pair.R0 / np.sqrt(lam if radius == "consistent"
+                                             else pair.lambda0)
         out["stretch"][ib] = lam
-        out["R"][ib] = pair.R0 / np.sqrt(lam if radius == "consistent" else pair.lambda0)
         pair = pair_
 
     # --- after contact: minimise over l_B --------------------------------------
@@ -480,11 +493,15 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
         iz = np.flatnonzero(zero)
         pz = _take(pair, iz)
         tiny = np.full(iz.size, 1e-9)
-        out["l_B"][iz] = 1.0 if radius == "frozen" else _minimise(pz, tiny, radius,
-                                                                  terms, nb,
-                                                                  scale=scale)[0]
+        if given is not None:
+            out["l_B"][iz] = given[0][iz]
+        else:
+            out["l_B"][iz] = 1.0 if radius == "frozen" else _minimise(pz, tiny, radius,
+                                                                      terms, nb,
+                                                                      scale=scale)[0]
         out["stretch"][iz] = pz.lambda0
-        out["R"][iz] = pz.R0 / np.sqrt(pz.lambda0)
+        if not lean:
+            out["R"][iz] = pz.R0 / np.sqrt(pz.lambda0)
         cp = _ComplexL(pz, _H)
         out["axial_force"][iz] = np.imag(_prestretch_energy(cp)) * sc[1] / _H if \
             "stretch" in terms else 0.0
@@ -494,39 +511,54 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
         pair = _take(pair, ia)
         cp = _ComplexL(pair, _H)
         E0c = _prestretch_energy(cp) * sc[1] if "stretch" in terms else 0.0
-        lb, s = _minimise(pair, t, radius, terms, nb, tol[ia] if np.ndim(tol) else tol,
-                          near=None if near is None else (
-                              tuple(v[ia] for v in near) if isinstance(near, tuple)
-                              else near[ia]), scale=scale,
-                          hint=None if hint is None else hint[ia])
+        if given is not None:
+            lb = given[0][ia]
+            s = None if given[1] is None else given[1][ia]
+        else:
+            lb, s = _minimise(pair, t, radius, terms, nb,
+                              tol[ia] if np.ndim(tol) else tol,
+                              near=None if near is None else (
+                                  tuple(v[ia] for v in near) if isinstance(near, tuple)
+                                  else near[ia]), scale=scale,
+                              hint=None if hint is None else hint[ia])
         st = helix_state(pair, t, lb, radius=radius, s=s)
-        comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
         if scale is None:
-            Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,
-                           bending_filaments=nb, s=s)
+            if not lean:
+                Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,
+                               bending_filaments=nb, s=s)
             Fc = energy_at(cp, t + 0j, lb, radius=radius, terms=terms,
                            bending_filaments=nb, s=s) + E0c
         else:
-            tc = t + 1j * _H
-            sc_ = helix_state(pair, tc, lb, radius=radius, s=s)
-            Ec = comb(_components(pair, tc, sc_.lam, sc_.dlam, sc_.Dq, sc_.B, terms, nb))
+            if not lean:
+                tc = t + 1j * _H
+                sc_ = helix_state(pair, tc, lb, radius=radius, s=s)
+                Ec = comb(_components(pair, tc, sc_.lam, sc_.dlam, sc_.Dq, sc_.B, terms,
+                                      nb))
             sc_ = helix_state(cp, t + 0j, lb, radius=radius, s=s)
             Fc = comb(_components(cp, t + 0j, sc_.lam, sc_.dlam, sc_.Dq, sc_.B, terms,
                                   nb)) + E0c
-        out["torque"][ia] = np.imag(Ec) / _H
         out["axial_force"][ia] = np.imag(Fc) / _H
-        for name, E, a in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps, sc):
-            out[name][ia] = E if scale is None else a * E
         out["l_B"][ia] = lb
         out["stretch"][ia] = st.lam
-        out["R"][ia] = st.R
-        out["helix_angle"][ia] = np.arctan2(st.Dq, lb)
-        B2 = st.B * st.B
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out["curvature"][ia] = np.where(B2 > 0, st.Dq * st.Dq / np.where(
-                B2 > 0, B2, 1.0), 0.0) / st.R
+        if lean:
+            if s is not None:
+                out["s"][ia] = s
+        else:
+            comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
+            out["torque"][ia] = np.imag(Ec) / _H
+            for name, E, a in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps,
+                                  sc):
+                out[name][ia] = E if scale is None else a * E
+            out["R"][ia] = st.R
+            out["helix_angle"][ia] = np.arctan2(st.Dq, lb)
+            B2 = st.B * st.B
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out["curvature"][ia] = np.where(B2 > 0, st.Dq * st.Dq / np.where(
+                    B2 > 0, B2, 1.0), 0.0) / st.R
 
-    out["energy"] = out["E_twist"] + out["E_stretch"] + out["E_bend"] + out["E_contact"]
+    if not lean:
+        out["energy"] = (out["E_twist"] + out["E_stretch"] + out["E_bend"]
+                         + out["E_contact"])
     return out
 
 
