@@ -314,8 +314,11 @@ def _helix_predictor(pair, th, load, lam_u, scale=None):
 
 
 #: Angles above which the helix branch is first solved on every SUBSAMPLE-th one,
-#: whose L(theta) interpolated then starts the others
-_MANY, _SUBSAMPLE = 64, 8
+#: whose L(theta) interpolated then starts the others. Every fourth: the spline's
+#: error (~4e-15 of L on the paper's pair at 1801 angles, 16 times below every
+#: eighth's) then meets the stopping test at the first evaluation for almost all
+#: the others, and a call on twice the subsample costs little more.
+_MANY, _SUBSAMPLE = 64, 4
 
 
 def _subsample(th):
@@ -560,8 +563,13 @@ def equilibrium_under_load(pair, th, load, opts):
     rest = np.setdiff1d(np.flatnonzero(~pinned), keep)
     if rest.size:
         from scipy.interpolate import CubicSpline
-        start = (CubicSpline(t_a[keep], L_a[keep])(t_a[rest]) if keep.size >= 4
-                 else np.full(rest.size, np.nan))
+        # the subsample's L(theta), and its l_B(theta) to speed up the full search's
+        # refinement (the grid still chooses the basin): one spline of both
+        if keep.size >= 4:
+            start, hint = CubicSpline(t_a[keep], np.stack([L_a[keep], r_j["l_B"][nb:]],
+                                                          axis=1))(t_a[rest]).T
+        else:
+            start, hint = np.full(rest.size, np.nan), np.full(rest.size, np.nan)
         # (the subsample is in order of theta; its stiffness is smooth in theta)
         k_a[rest] = np.interp(t_a[rest], t_a[first], k_a[first])
         bad = ~(np.isfinite(start) & (start > 0))
@@ -570,11 +578,6 @@ def equilibrium_under_load(pair, th, load, opts):
             start[bad] = Lp_a[rest[bad]]
         start = np.minimum(start, Lmax[rest])
         # (a start this close needs l_B exact from the first evaluation on)
-        # l_B from the subsample's spline too: it speeds up the full search's
-        # refinement (the grid still chooses the basin)
-        lb_s = r_j["l_B"][nb:] if keep.size else np.empty(0)
-        hint = (CubicSpline(t_a[keep], lb_s)(t_a[rest]) if keep.size >= 4
-                else np.full(rest.size, np.nan))
         L_r, r_r = _root_L(_evaluator(pair, t_a[rest], np.ones(rest.size, dtype=bool),
                                       opts, hint=hint),
                            start, Lmax[rest], fmax[rest], k_a[rest], load, tol,
