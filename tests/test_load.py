@@ -257,3 +257,105 @@ def test_energy_fractions_under_load_include_the_load_and_sum_to_one(paper_load)
         "twist", "stretch", "bend", "contact"}
     # the provenance says which clamp
     assert "prescribed load" in sol.provenance()["clamp"]
+
+
+def _random_pairs(seed, n):
+    """Random stretched pairs and loads (lab-like to fat, far apart to nearly touching)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        R0 = 10 ** rng.uniform(-3.5, -2.7)
+        L0 = 10 ** rng.uniform(-1.2, -0.5)
+        lam0 = 1 + 10 ** rng.uniform(-2.5, -0.7)
+        W = 2 * R0 * 10 ** rng.uniform(0.05, 1.3)
+        mu = 10 ** rng.uniform(5.5, 7)
+        pair = model.FilamentPair(R0=R0, L0=L0, L=L0 * lam0, W=W, mu=mu)
+        load = 2 * math.pi * R0 ** 2 * mu * 10 ** rng.uniform(-2.5, -0.5)
+        out.append((pair, load))
+    return out
+
+
+@pytest.mark.parametrize("radius", ["consistent", "frozen"])
+def test_theta_c_under_load_is_the_root_of_the_contact_condition(radius):
+    # Independent of the load mode's machinery: a fixed-distance pair at the contact
+    # distance L_c(theta) (public solve) has straight filaments that just touch at
+    # theta; theta_c under the load is where their axial force equals the load.
+    # Brent's root of that, on random set-ups, against the load mode's theta_c, and
+    # the contact mask on either side of it.
+    from scipy.optimize import brentq
+
+    checked = 0
+    for pair, load in _random_pairs(7, 12):
+        thc = model.solve(pair, [0.0], load=load, radius=radius).theta_c
+        if not 0 < thc < math.pi:
+            continue
+
+        def g(t):
+            Lc = float(contact_length(pair, np.array([t]), radius=radius)[0])
+            q = at(pair, Lc)
+            return model.solve(q, [t * (1 - 1e-13)], radius=radius).axial_force[0] - load
+
+        # (a fixed-distance pair needs L >= L0: only where the contact distance allows)
+        lo, hi = thc * (1 - 1e-6), min(thc * (1 + 1e-6), math.pi * (1 - 1e-9))
+        if float(contact_length(pair, np.array([hi]), radius=radius)[0]) < pair.L0 or \
+                float(contact_length(pair, np.array([lo]), radius=radius)[0]) < pair.L0:
+            continue
+        assert g(lo) < 0 < g(hi)
+        ref = brentq(g, lo, hi, xtol=1e-15, rtol=1e-15)
+        assert abs(thc - ref) <= 1e-10 * ref
+        sol = model.solve(pair, [thc * (1 - 1e-9), thc, thc * (1 + 1e-9)], load=load,
+                          radius=radius)
+        assert list(sol.contact) == [False, False, True]
+        checked += 1
+    assert checked >= 9
+
+
+@pytest.mark.parametrize("radius", ["consistent", "frozen"])
+def test_many_angles_fixed_distance_at_the_load_modes_distance_gives_the_load(radius):
+    # More than 64 angles after contact: the subsample, the spline of L(theta) and
+    # l_B(theta) that starts the others and hints their minimisation, the straight
+    # and subsample roots in shared calls, and the outputs computed once at the end.
+    load = tension(PAPER, PAPER.L)
+    theta = np.radians(np.linspace(0.0, 1800.0, 301))
+    sol = model.solve(PAPER, theta, load=load, radius=radius)
+    np.testing.assert_allclose(sol.axial_force, load, rtol=1e-12)
+    # every seventh angle (subsample members and others), and those next to contact
+    idx = np.unique(np.concatenate([np.arange(1, theta.size, 7),
+                                    np.flatnonzero(sol.contact)[:3]]))
+    for i in idx:
+        ref = model.solve(at(PAPER, sol.L[i]), [theta[i]], radius=radius)
+        assert abs(ref.axial_force[0] - load) <= 1e-9 * load
+        assert abs(ref.torque[0] - sol.torque[i]) <= 1e-9 * abs(ref.torque[0])
+        assert abs(ref.l_B[0] - sol.l_B[i]) <= 1e-9
+        for f in ("E_twist", "E_bend", "E_contact"):     # as at fixed distance
+            a, b = getattr(ref, f)[0], getattr(sol, f)[i]
+            assert abs(a - b) <= 1e-9 * abs(ref.energy[0])
+        assert ref.contact[0] == sol.contact[i]
+    # the same angles alone (no subsample: every angle from the closed-form predictor)
+    few = model.solve(PAPER, theta[idx], load=load, radius=radius)
+    np.testing.assert_allclose(few.L, sol.L[idx], rtol=1e-12)
+    np.testing.assert_allclose(few.torque, sol.torque[idx], rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("radius", ["consistent", "frozen"])
+def test_the_minimiser_hint_and_a_local_start_at_the_minimiser_change_nothing(radius):
+    # The full search with a hint (right, off by a little, or in the wrong place)
+    # and the local search started exactly at the minimiser (its secant then lands
+    # on a bracket end) find the full search's minimiser.
+    from geomtrack.model.params import PairAt
+    from geomtrack.model.solve import _minimise
+
+    rng = np.random.default_rng(3)
+    th = np.radians(rng.uniform(200.0, 3000.0, 40))
+    L = PAPER.L * rng.uniform(0.9, 1.0, th.size)
+    pair = PairAt(PAPER, L)
+    ref, _ = _minimise(pair, th, radius, model.TERMS, 2)
+    d = np.minimum(ref, 1 - ref)
+    assert np.all(d > 1e-3)
+    for hint in (ref, ref + 1e-10 * d, ref - 3e-7 * d, rng.uniform(0, 1, th.size),
+                 np.full(th.size, np.nan)):
+        got, _ = _minimise(pair, th, radius, model.TERMS, 2, hint=hint)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13)
+    for width in (1e-3 * d, 1e-12 * d):
+        got, _ = _minimise(pair, th, radius, model.TERMS, 2, near=(ref, width))
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13)
