@@ -545,7 +545,8 @@ def equilibrium_under_load(pair, th, load, opts):
     fmax[fin] = ev["axial_force"][nb + ns:] - load
     pinned = fmax < 0
     keep = first[~pinned[first]]
-    ev1 = {k: np.concatenate([v[:nb], v[nb:nb + ns][~pinned[first]]]) for k, v in ev.items()}
+    ev1 = {k: np.concatenate([v[:nb], v[nb:nb + ns][~pinned[first]]])
+           for k, v in ev.items()}
     # --- straight and the helix subsample, together ------------------------------
     th_j = np.concatenate([th[ib], t_a[keep]])
     cont_j = np.concatenate([np.zeros(nb, dtype=bool), np.ones(keep.size, dtype=bool)])
@@ -557,10 +558,16 @@ def equilibrium_under_load(pair, th, load, opts):
                            np.concatenate([k_b, k_a[keep] if keep.size else []]),
                            load, tol, first=ev1)
         L[ib] = L_j[:nb]
+        solved = [(ib, False, {k: v[:nb] for k, v in r_j.items()}),
+                  (ia[keep], True, {k: v[nb:] for k, v in r_j.items()})]
+    else:
+        solved = []
     # --- the other helix angles, from the spline of the subsample's L(theta) ------
     L_a = np.empty(ia.size)
     L_a[keep] = L_j[nb:] if keep.size else []
-    rest = np.setdiff1d(np.flatnonzero(~pinned), keep)
+    todo = ~pinned
+    todo[keep] = False
+    rest = np.flatnonzero(todo)
     if rest.size:
         from scipy.interpolate import CubicSpline
         # the subsample's L(theta), and its l_B(theta) to speed up the full search's
@@ -583,22 +590,17 @@ def equilibrium_under_load(pair, th, load, opts):
                            start, Lmax[rest], fmax[rest], k_a[rest], load, tol,
                            tol_first=0.0)
         L_a[rest] = L_r
+        solved.append((ia[rest], True, r_r))
     free = ~pinned
     L[ia[free]] = L_a[free]
     # The outputs at the returned distances, in one call: the iteration evaluated
     # only what it needed (l_B, the axial force); the same numbers as its last
     # evaluation at each angle, with the torque and energies.
-    done = [(ib, np.zeros(nb, dtype=bool), {k: v[:nb] for k, v in r_j.items()})
-            if th_j.size else None,
-            (ia[keep], np.ones(keep.size, dtype=bool), {k: v[nb:] for k, v in r_j.items()})
-            if th_j.size else None,
-            (ia[rest], np.ones(rest.size, dtype=bool), r_r) if rest.size else None]
-    done = [d for d in done if d is not None and d[0].size]
-    if done:
-        idx = np.concatenate([d[0] for d in done])
-        lb = np.concatenate([d[2]["l_B"] for d in done])
-        sr = np.concatenate([d[2]["s"] for d in done])
-        cont = np.concatenate([d[1] for d in done])
+    solved = [d for d in solved if d[0].size]
+    if solved:
+        idx = np.concatenate([d[0] for d in solved])
+        cont = np.concatenate([np.full(d[0].size, d[1]) for d in solved])
+        lb, sr = (np.concatenate([d[2][k] for d in solved]) for k in ("l_B", "s"))
         parts.append((idx, _axial(pair, th[idx], L[idx], cont, opts,
                                   given=(lb, None if radius == "frozen" else sr))))
     ih = ia[pinned]
