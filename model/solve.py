@@ -436,8 +436,9 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
     (:func:`model.minimise.minimise_bundle`).
 
     ``lean``: only what the prescribed-load iteration needs at a trial distance,
-    ``l_B``, ``stretch``, ``axial_force`` and ``s`` (the fixed-point root, NaN where
-    there is none), computed as in the full dict. ``given`` = (l_B, s) per angle (s
+    ``l_B``, ``stretch`` (NaN after contact in frozen mode, where it needs none),
+    ``axial_force`` and ``s`` (the fixed-point root, NaN where there is none),
+    computed as in the full dict. ``given`` = (l_B, s) per angle (s
     None when frozen): the full dict at those minimisers, without minimising again
     (the same numbers as the evaluation that found them).
     """
@@ -521,7 +522,9 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
                                   tuple(v[ia] for v in near) if isinstance(near, tuple)
                                   else near[ia]), scale=scale,
                               hint=None if hint is None else hint[ia])
-        st = helix_state(pair, t, lb, radius=radius, s=s)
+        # (a lean evaluation in frozen mode needs no stretch: NaN, as for s)
+        st = None if lean and radius == "frozen" else helix_state(pair, t, lb,
+                                                                  radius=radius, s=s)
         if scale is None:
             if not lean:
                 Ec = energy_at(pair, t + 1j * _H, lb, radius=radius, terms=terms,
@@ -539,7 +542,7 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
                                   nb)) + E0c
         out["axial_force"][ia] = np.imag(Fc) / _H
         out["l_B"][ia] = lb
-        out["stretch"][ia] = st.lam
+        out["stretch"][ia] = np.nan if st is None else st.lam
         if lean:
             if s is not None:
                 out["s"][ia] = s
