@@ -31,6 +31,10 @@ _TINY = 1e-300
 # Grid values evaluated together: below the allocator's trim threshold (~128 KiB of
 # float64), so that a block's temporaries are reused, not mapped and faulted in anew.
 _BLOCK = 6000
+# Half-width of the bracket a hint of the minimiser opens, relative to its distance
+# from the nearer bound: a few hundred times the prescribed-load iteration's spline
+# error of l_B (median 4e-13 on the paper's pair)
+_HINT_WIDTH = 1e-11
 
 
 class _Const:
@@ -614,11 +618,11 @@ def _near_nodes(near, h=None):
 
 def _narrow(k, th, th2, hint, ok, p, q, gp, gq, Ep, Eq, s_cur, xs, hi_row):
     """The grid's brackets [p, q] (g(p) < 0 < g(q)) narrowed around a hint of the
-    minimiser: the slope (and E) at hint -+ 1e-9 times its distance to the nearer
+    minimiser: the slope (and E) at hint -+ 1e-11 times its distance to the nearer
     bound, each end replacing the bracket's where its sign allows. Angles whose hint
     is not inside their bracket keep it. Returns the new p, q, gp, gq, Ep, Eq, the
     fixed-point roots to start from and where they were solved."""
-    w = 1e-9 * np.minimum(hint, 1.0 - hint)
+    w = _HINT_WIDTH * np.minimum(hint, 1.0 - hint)
     sel = np.flatnonzero(ok & (hint - w > p) & (hint + w < q))
     if not sel.size:
         return p, q, gp, gq, Ep, Eq, s_cur, xs
@@ -681,7 +685,7 @@ def minimise_bundle(pair, th, radius, terms, nb, tol=1e-14, *, dense=None, near=
     ``hint`` : (n,) ndarray, optional (NaN: none), with the full search only
         An estimate of the minimiser (the prescribed-load iteration's interpolation
         from neighbouring angles). The grid still chooses the basin; where the hint
-        lies inside the bracket the grid found, the slope at hint -+ 1e-9 times its
+        lies inside the bracket the grid found, the slope at hint -+ 1e-11 times its
         distance to the nearer bound narrows that bracket before the secant, which
         then needs a step or two instead of six to ten.
     """
