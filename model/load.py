@@ -158,15 +158,20 @@ def contact_length(pair, theta, *, radius="consistent"):
     return np.where(np.real(th) >= np.pi, np.inf, Lc)
 
 
-def _axial(pair, th, L, contact, opts, near=None, tol=None):
+def _axial(pair, th, L, contact, opts, near=None, tol=None, hint=None, lean=True,
+           given=None):
     """The fixed-distance equilibrium at per-angle L: the dict of solve._equilibrium
     (``near``: minimisers l_B at nearby distances, to start from; ``tol``: per-angle
-    tolerances of l_B, default the option's)."""
+    tolerances of l_B, default the option's; ``hint``: estimates of l_B for the full
+    search's refinement). ``lean`` (default): only l_B, stretch, axial_force and the
+    fixed-point root s, what a trial distance needs; ``given`` = (l_B, s): the full
+    dict at those minimisers (the returned distances' outputs, computed once)."""
     from .solve import _equilibrium
     r = _equilibrium(PairAt(pair, L), th, np.broadcast_to(contact, th.shape).copy(),
                      opts["radius"], opts["terms"], opts["bending_filaments"],
                      opts["tol"] if tol is None else tol, near=near,
-                     scale=opts.get("scale"))
+                     scale=opts.get("scale"), hint=hint,
+                     lean=lean and given is None, given=given)
     if opts["radius"] == "consistent" and np.isrealobj(L):
         # Shorter than the filaments allow: stretched less than lambda_min = (2 R0/W)^2
         # they would be thicker than W and overlap at the clamps. The fixed point then
@@ -188,23 +193,78 @@ def theta_c_under_load(pair, load, *, radius="consistent",
     The root of F_straight(theta, L_c(theta)) = load: at theta_c the straight
     filaments' equilibrium clamp distance is the contact distance L_c(theta)
     (:func:`contact_length`). 0 when the untwisted filaments touch under the load.
+
+    Notes
+    -----
+    Safeguarded Newton's method on g(theta) = F_straight(theta, L_c(theta)) - load,
+    from the contact angle of filaments stretched to the untwisted pair's lambda_u.
+    Each step evaluates g at the iterate and at a point 1e-7 rad above it in one
+    vectorised call (the slope by that difference: it only steers the iteration,
+    the root is g's), keeping a bracket [lo, hi] with g(lo) < 0 <= g(hi) and
+    bisecting where a step leaves it. It stops when a step is below
+    1e-15 + 4 eps theta (the tolerance of the Brent root over single-angle
+    evaluations it replaces, which took about 17 calls where this takes 3 to 5).
+    The angle returned is one where g < 0 (evaluated), within a few of those
+    tolerances of the root: the straight filaments do not touch there yet, so the
+    angle-by-angle contact test of :func:`model.solve` (g >= 0) agrees with
+    theta > theta_c down to g's rounding.
     """
-    from scipy.optimize import brentq
     opts = {"radius": radius, "terms": terms, "bending_filaments": bending_filaments,
             "tol": tol, "scale": scale}
 
     def g(t):
-        Lc = contact_length(pair, np.array([t]), radius=radius)
-        if not Lc[0] > 0:
-            return -load                 # no contact at any distance at this twist
-        return float(_axial(pair, np.array([t]), Lc, False, opts)["axial_force"][0]) - load
+        t = np.asarray(t, dtype=float)
+        Lc = contact_length(pair, t, radius=radius)
+        out = np.full(t.shape, -load)    # no contact at any distance at this twist
+        ok = np.flatnonzero(Lc > 0)
+        if ok.size:
+            out[ok] = _axial(pair, t[ok], Lc[ok], False, opts)["axial_force"] - load
+        return out
 
-    if g(0.0) >= 0:
-        return 0.0
     hi = math.pi * (1.0 - 1e-12)
-    if g(hi) <= 0:                       # cannot happen for a positive load
+    # start: W cos(theta/2) = 2 R0/sqrt(lambda_u), the contact of filaments at the
+    # untwisted pair's stretch under the load
+    lam_u = untwisted_length(pair, load, scale=scale) / pair.L0
+    cos_h = min(2.0 * pair.R0 / (pair.W * math.sqrt(lam_u)), 1.0)
+    t = min(max(2.0 * math.acos(cos_h), 1e-3), 0.999 * hi)
+    dt = 1e-7
+    g0, ghi, gt, gt2 = g(np.array([0.0, hi, t, t + dt]))
+    if g0 >= 0:
+        return 0.0
+    if ghi <= 0:                         # cannot happen for a positive load
         return math.pi
-    return brentq(g, 0.0, hi, xtol=1e-15, rtol=4 * _EPS)
+    lo = 0.0
+    slope = (gt2 - gt) / dt
+    for _ in range(100):
+        if gt < 0:
+            lo = t
+        else:
+            hi = t
+        new = t - gt / slope if slope > 0 else math.nan
+        tol_t = 1e-15 + 4 * _EPS * t
+        if abs(new - t) <= tol_t or hi - lo <= tol_t:
+            break
+        if not lo < new < hi:            # (NaN too)
+            new = 0.5 * (lo + hi)
+        t = new
+        # (the difference below t near pi, where L_c grows without bound)
+        h = dt if t + dt < hi else -dt
+        gt, gt2 = g(np.array([t, t + h]))
+        slope = (gt2 - gt) / h
+    # Return an angle at which the straight filaments do not touch yet (g < 0), so
+    # that the contact mask (g >= 0, angle by angle) is theta > theta_c there: the
+    # root estimate or a few tolerances below it, else the bracket's lower end.
+    if lo == t and abs(new - t) <= tol_t:
+        return float(t)                  # (g(t) < 0 evaluated, within tol of the root)
+    if not math.isfinite(new) or abs(new - t) > tol_t:
+        new = 0.5 * (lo + hi)
+    cand = np.array([new, new - tol_t, new - 4 * tol_t, new - 16 * tol_t])
+    cand = cand[cand > lo]
+    if cand.size:
+        below = cand[g(cand) < 0]
+        if below.size:
+            return float(below[0])
+    return float(lo)
 
 
 def _helix_predictor(pair, th, load, lam_u, scale=None):
@@ -254,53 +314,45 @@ def _helix_predictor(pair, th, load, lam_u, scale=None):
 
 
 #: Angles above which the helix branch is first solved on every SUBSAMPLE-th one,
-#: whose L(theta) interpolated then starts the others
-_MANY, _SUBSAMPLE = 64, 8
+#: whose L(theta) interpolated then starts the others. Every fourth: the spline's
+#: error (~4e-15 of L on the paper's pair at 1801 angles, 16 times below every
+#: eighth's) then meets the stopping test at the first evaluation for almost all
+#: the others, and a call on twice the subsample costs little more.
+_MANY, _SUBSAMPLE = 64, 4
 
 
-def _helix_roots(pair, th, Lp, Lmax, fmax, k_est, load, opts):
-    """The helix branch's roots L(theta) at the angles th (1-D), from predictor Lp.
-
-    The first evaluation searches l_B globally (the full grid); the next ones follow
-    the basin it found (docs/model_load.md: what that guarantees). With many angles,
-    every _SUBSAMPLE-th one (in order of theta) is solved first and a cubic spline
-    of its L(theta) starts the others, whose residual is then far smaller than the
-    closed-form predictor's: fewer steps.
-    """
-    from scipy.interpolate import CubicSpline
-    def solve_at(sel, start, tol_first=1e-6):
-        ts = th[sel]
-        return _root_L(lambda idx, x, prev, tk: _axial(
-            pair, ts[idx], x, True, opts, near=None if prev is None else _near(prev),
-            tol=tk), start, Lmax[sel], fmax[sel], k_est[sel], load, opts["tol"],
-            tol_first=tol_first)
-
+def _subsample(th):
+    """Indices of the angles th (1-D) solved first: all of them up to _MANY, else
+    every _SUBSAMPLE-th in order of theta and the largest, distinct angles only (a
+    spline of their L(theta) starts the others)."""
     n = th.size
     if n <= _MANY:
-        return solve_at(np.arange(n), Lp)
+        return np.arange(n)
     order = np.argsort(th, kind="stable")
     first = order[::_SUBSAMPLE]
     if first[-1] != order[-1]:
         first = np.append(first, order[-1])
-    # distinct angles only (a spline needs increasing abscissae)
-    first = first[np.concatenate([[True], np.diff(th[first]) > 0])]
-    L1, r1 = solve_at(first, Lp[first])
-    rest = np.setdiff1d(np.arange(n), first)
-    L = np.empty(n)
-    L[first] = L1
-    res = {k: np.empty(n) for k in r1}
-    for k, v in r1.items():
-        res[k][first] = v
-    if rest.size:
-        start = CubicSpline(th[first], L1)(th[rest]) if first.size >= 4 else Lp[rest]
-        start = np.where(np.isfinite(start) & (start > 0), start, Lp[rest])
-        start = np.minimum(start, Lmax[rest])
-        # (a start this close needs l_B exact from the first evaluation on)
-        L2, r2 = solve_at(rest, start, tol_first=0.0)
-        L[rest] = L2
-        for k, v in r2.items():
-            res[k][rest] = v
-    return L, res
+    # (a spline needs increasing abscissae)
+    return first[np.concatenate([[True], np.diff(th[first]) > 0])]
+
+
+def _evaluator(pair, th, contact, opts, hint=None):
+    """F(idx, L, prev, tol) for :func:`_root_L` at the angles th (1-D) with their
+    branch ``contact`` (False: straight, True: helix): one vectorised fixed-distance
+    evaluation whatever the mix (each angle's result is that of its own call). A helix
+    angle with a previous evaluation follows the basin it found; its first, full
+    search refines from ``hint`` (estimates of l_B, optional)."""
+    def F(idx, x, prev, tk):
+        return _axial(pair, th[idx], x, contact[idx], opts,
+                      near=None if prev is None else _near(prev), tol=tk,
+                      hint=None if prev is not None or hint is None else hint[idx])
+    return F
+
+
+def _start(L_a, hi):
+    """The first clamp distance :func:`_root_L` evaluates, from the predictor L_a
+    below the upper end hi."""
+    return np.where(np.isfinite(hi), np.minimum(L_a, 0.5 * (L_a + hi)), L_a)
 
 
 def _near(prev):
@@ -312,7 +364,8 @@ def _near(prev):
     return c, w
 
 
-def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
+def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6,
+            first=None):
     """Per-angle root of F(idx, L) = load, F increasing in L, L in (0, hi).
 
     ``F(idx, L, prev, tol)`` evaluates the angles idx at L; ``prev`` is the previous
@@ -328,6 +381,9 @@ def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
     ``fhi`` (>= 0; inf: not evaluated, and hi may be inf). Stops where
     |F - load| <= 1e-13 load or the step is at rounding.
 
+    ``first``: the first evaluation, F(all, _start(L_a, hi), None, max(tol, tol_first)),
+    when the caller made it (in one call with other angles' evaluations).
+
     Returns L and the last evaluation's dict at L.
     """
     n = L_a.size
@@ -336,7 +392,7 @@ def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
     hi = np.array(hi, dtype=float)
     fhi = np.array(fhi, dtype=float)
     flo = np.full(n, -np.inf)
-    x = np.where(np.isfinite(hi), np.minimum(L_a, 0.5 * (L_a + hi)), L_a)
+    x = _start(L_a, hi)
     xp = fp = None
     res = None
     act = np.arange(n)
@@ -351,7 +407,7 @@ def _root_L(F, L_a, hi, fhi, k_est, load, tol, *, maxiter=60, tol_first=1e-6):
             dl = lb_rate[act] * (x - L[act])
             prev["near"] = prev["l_B"] + np.where(np.isfinite(dl), dl, 0.0)
             prev["width"] = np.where(np.isfinite(dl), 4.0 * np.abs(dl), np.nan)
-        ev = F(act, x, prev, tk)
+        ev = F(act, x, prev, tk) if it or first is None else first
         if res is not None:
             with np.errstate(divide="ignore", invalid="ignore"):
                 lb_rate[act] = (ev["l_B"] - res["l_B"][act]) / (x - L[act])
@@ -446,51 +502,119 @@ def equilibrium_under_load(pair, th, load, opts):
     L = np.empty(n)
     held = np.zeros(n, dtype=bool)
     parts = []
-    # --- straight ------------------------------------------------------------
+    tol = opts["tol"]
+    tol1 = max(tol, 1e-6)                 # _root_L's first evaluation (tol_first)
+    # Few calls, each on many angles: a vectorised evaluation costs about as much on
+    # ten angles as on a thousand. The first call holds the straight angles' first
+    # step, the helix subsample's (full grid) and the helix branch's axial force at
+    # contact (the held test); the next ones continue the straight and subsample
+    # roots together; then the other helix angles from the subsample's spline.
+    # --- straight: predictor inextensible at lambda_u (eq. lambda1), above L_c ---
     ib = np.flatnonzero(straight)
-    if ib.size:
-        t = th[ib]
-        c = pair.W * np.sin(0.5 * t)
-        # predictor: inextensible at lambda_u (eq. lambda1), above L_c
-        Lp = np.sqrt(np.maximum((lam_u * pair.L0) ** 2 - c * c, (0.1 * L_u) ** 2))
-        Lp = np.maximum(Lp, Lc[ib] * (1.0 + 1e-9))
-        Lb, rb = _root_L(lambda idx, x, prev, tk: _axial(pair, t[idx], x, False, opts), Lp,
-                         np.full(ib.size, np.inf), np.full(ib.size, np.inf),
-                         stiffness(Lp, c), load, opts["tol"])
-        L[ib] = Lb
-        parts.append((ib, rb))
-    # --- in contact: helix, or held at L_c -------------------------------------
+    c_b = pair.W * np.sin(0.5 * th[ib])
+    Lp_b = np.sqrt(np.maximum((lam_u * pair.L0) ** 2 - c_b * c_b, (0.1 * L_u) ** 2))
+    Lp_b = np.maximum(Lp_b, Lc[ib] * (1.0 + 1e-9))
+    k_b = stiffness(Lp_b, c_b)
+    # --- in contact: helix, or held at L_c --------------------------------------
     ia = np.flatnonzero(~straight)
-    if ia.size:
-        t = th[ia]
-        Lmax = Lc[ia] * (1.0 - _BELOW)
-        fmax = np.full(ia.size, np.inf)
-        fin = np.flatnonzero(np.isfinite(Lmax))
-        if fin.size:
-            # the helix branch's axial force at contact: below the load, held there
-            fmax[fin] = _axial(pair, t[fin], Lmax[fin], True, opts)["axial_force"] - load
-        pinned = fmax < 0
-        ih = ia[pinned]
-        free = ~pinned
-        if free.any():
-            tf = t[free]
-            Lp, c = _helix_predictor(pair, tf, load, lam_u, scale)
-            Lp = np.minimum(Lp, Lmax[free])
-            La, ra = _helix_roots(pair, tf, Lp, Lmax[free], fmax[free],
-                                  stiffness(Lp, c), load, opts)
-            L[ia[free]] = La
-            parts.append((ia[free], ra))
-        if ih.size:
-            held[ih] = True
-            L[ih] = Lc[ih]
-            rh = _axial(pair, th[ih], Lc[ih], False, opts)
-            # the torque along L = L_c(theta): complex step through the closed form
-            tc = th[ih] + 1j * _H
-            Lcc = contact_length(pair, tc, radius=radius)
-            Pc = _straight_energy(PairAt(pair, Lcc), tc, opts) - load * Lcc
-            rh["torque"] = np.imag(Pc) / _H
-            rh["axial_force"] = np.full(ih.size, load)
-            parts.append((ih, rh))
+    t_a = th[ia]
+    Lmax = Lc[ia] * (1.0 - _BELOW)
+    fmax = np.full(ia.size, np.inf)
+    fin = np.flatnonzero(np.isfinite(Lmax))
+    first = _subsample(t_a)
+    # the closed-form predictor and its stiffness: on the subsample (the others
+    # start from its spline, and take the stiffness interpolated from it)
+    Lp_a, k_a = np.full(ia.size, np.nan), np.full(ia.size, np.nan)
+
+    def predict(sel):
+        Lp, c = _helix_predictor(pair, t_a[sel], load, lam_u, scale)
+        Lp_a[sel] = np.minimum(Lp, Lmax[sel])
+        k_a[sel] = stiffness(Lp_a[sel], c)
+
+    if first.size:
+        predict(first)
+    # the first call
+    nb, ns = ib.size, first.size
+    ev = _axial(pair, np.concatenate([th[ib], t_a[first], t_a[fin]]),
+                np.concatenate([Lp_b, _start(Lp_a[first], Lmax[first]) if ns else [],
+                                Lmax[fin]]),
+                np.concatenate([np.zeros(nb, dtype=bool), np.ones(ns + fin.size,
+                                                                  dtype=bool)]),
+                opts, tol=np.concatenate([np.full(nb + ns, tol1), np.full(fin.size, tol)]))
+    # the helix branch's axial force at contact: below the load, held there
+    fmax[fin] = ev["axial_force"][nb + ns:] - load
+    pinned = fmax < 0
+    keep = first[~pinned[first]]
+    ev1 = {k: np.concatenate([v[:nb], v[nb:nb + ns][~pinned[first]]])
+           for k, v in ev.items()}
+    # --- straight and the helix subsample, together ------------------------------
+    th_j = np.concatenate([th[ib], t_a[keep]])
+    cont_j = np.concatenate([np.zeros(nb, dtype=bool), np.ones(keep.size, dtype=bool)])
+    if th_j.size:
+        L_j, r_j = _root_L(_evaluator(pair, th_j, cont_j, opts),
+                           np.concatenate([Lp_b, Lp_a[keep] if keep.size else []]),
+                           np.concatenate([np.full(nb, np.inf), Lmax[keep]]),
+                           np.concatenate([np.full(nb, np.inf), fmax[keep]]),
+                           np.concatenate([k_b, k_a[keep] if keep.size else []]),
+                           load, tol, first=ev1)
+        L[ib] = L_j[:nb]
+        solved = [(ib, False, {k: v[:nb] for k, v in r_j.items()}),
+                  (ia[keep], True, {k: v[nb:] for k, v in r_j.items()})]
+    else:
+        solved = []
+    # --- the other helix angles, from the spline of the subsample's L(theta) ------
+    L_a = np.empty(ia.size)
+    L_a[keep] = L_j[nb:] if keep.size else []
+    todo = ~pinned
+    todo[keep] = False
+    rest = np.flatnonzero(todo)
+    if rest.size:
+        from scipy.interpolate import CubicSpline
+        # the subsample's L(theta), and its l_B(theta) to speed up the full search's
+        # refinement (the grid still chooses the basin): one spline of both
+        if keep.size >= 4:
+            start, hint = CubicSpline(t_a[keep], np.stack([L_a[keep], r_j["l_B"][nb:]],
+                                                          axis=1))(t_a[rest]).T
+        else:
+            start, hint = np.full(rest.size, np.nan), np.full(rest.size, np.nan)
+        # (the subsample is in order of theta; its stiffness is smooth in theta)
+        k_a[rest] = np.interp(t_a[rest], t_a[first], k_a[first])
+        bad = ~(np.isfinite(start) & (start > 0))
+        if bad.any():
+            predict(rest[bad])
+            start[bad] = Lp_a[rest[bad]]
+        start = np.minimum(start, Lmax[rest])
+        # (a start this close needs l_B exact from the first evaluation on)
+        L_r, r_r = _root_L(_evaluator(pair, t_a[rest], np.ones(rest.size, dtype=bool),
+                                      opts, hint=hint),
+                           start, Lmax[rest], fmax[rest], k_a[rest], load, tol,
+                           tol_first=0.0)
+        L_a[rest] = L_r
+        solved.append((ia[rest], True, r_r))
+    free = ~pinned
+    L[ia[free]] = L_a[free]
+    # The outputs at the returned distances, in one call: the iteration evaluated
+    # only what it needed (l_B, the axial force); the same numbers as its last
+    # evaluation at each angle, with the torque and energies.
+    solved = [d for d in solved if d[0].size]
+    if solved:
+        idx = np.concatenate([d[0] for d in solved])
+        cont = np.concatenate([np.full(d[0].size, d[1]) for d in solved])
+        lb, sr = (np.concatenate([d[2][k] for d in solved]) for k in ("l_B", "s"))
+        parts.append((idx, _axial(pair, th[idx], L[idx], cont, opts,
+                                  given=(lb, None if radius == "frozen" else sr))))
+    ih = ia[pinned]
+    if ih.size:
+        held[ih] = True
+        L[ih] = Lc[ih]
+        rh = _axial(pair, th[ih], Lc[ih], False, opts, lean=False)
+        # the torque along L = L_c(theta): complex step through the closed form
+        tc = th[ih] + 1j * _H
+        Lcc = contact_length(pair, tc, radius=radius)
+        Pc = _straight_energy(PairAt(pair, Lcc), tc, opts) - load * Lcc
+        rh["torque"] = np.imag(Pc) / _H
+        rh["axial_force"] = np.full(ih.size, load)
+        parts.append((ih, rh))
     if radius == "frozen" and np.any(PairAt(pair, L).gap0 < 0):
         i = int(np.argmax(PairAt(pair, L).gap0 < 0))
         raise ModelError(
