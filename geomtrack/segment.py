@@ -881,26 +881,31 @@ def _limb_sse_block(prof, valid, q, qe, sigma, rho):
     return yy - np.einsum("kgi,kgi->kg", coef, v)
 
 
-def _shared_shape(prof, valid, q, qb, sigma, rho):
-    """One shading shape for a group of edges at limbs ``qb`` (outward, px):
-    the least-squares shape coefficients (across, towards the camera) shared by
-    every edge, each edge with its own backdrop level and step; returns
-    ``(c, sse)``, c of shape (2,) and the group's residual sum of squares."""
+def _shared_shape(prof, valid, q, qb, sigma, rho, shifts=(0.0,)):
+    """One shading shape for a group of edges at limbs ``qb + shift`` (outward,
+    px) for each of ``shifts``: the least-squares shape coefficients (across,
+    towards the camera) shared by every edge, each edge with its own backdrop
+    level and step; returns ``(c, sse)``, c of shape (G, 2) and the group's
+    residual sums of squares (G,)."""
     y = np.where(valid, prof, 0.0)
-    B = _limb_basis((qb[:, None] - q) / sigma, rho) * valid          # (3, K, P)
-    X = np.stack([valid.astype(float), B[0]])                         # each edge's own
-    Z = B[1:]                                                         # the shared ones
-    XX = np.einsum("akp,bkp->kab", X, X) + 1e-9 * np.eye(2)
-    XZ = np.einsum("akp,bkp->kab", X, Z)
-    Xy = np.einsum("akp,kp->ka", X, y)
-    Zy = np.einsum("akp,kp->a", Z, y)
+    Q = qb[None, :] + np.asarray(shifts, float)[:, None]                  # (G, K)
+    B = _limb_basis((Q[:, :, None] - q[None]) / sigma, rho) * valid        # (3, G, K, P)
+    X = np.stack([np.broadcast_to(valid.astype(float), B[0].shape), B[0]])  # each edge's own
+    Z = B[1:]                                                              # the shared ones
+    XX = np.einsum("agkp,bgkp->gkab", X, X) + 1e-9 * np.eye(2)
+    XZ = np.einsum("agkp,bgkp->gkab", X, Z)
+    Xy = np.einsum("agkp,kp->gka", X, y)
+    Zy = np.einsum("agkp,kp->ga", Z, y)
     XXi = np.linalg.inv(XX)
     # the edges' own coefficients eliminated (Schur complement)
-    S = np.einsum("akp,bkp->ab", Z, Z) - np.einsum("kba,kbc,kcd->ad", XZ, XXi, XZ)
-    r = Zy - np.einsum("kba,kbc,kc->a", XZ, XXi, Xy)
-    c = np.linalg.solve(S + 1e-12 * np.trace(S) * np.eye(2), r)
-    own = np.einsum("kab,kb->ka", XXi, Xy - XZ @ c)
-    return c, float(np.sum(y * y) - np.sum(own * Xy) - c @ Zy)
+    S = (np.einsum("agkp,bgkp->gab", Z, Z)
+         - np.einsum("gkba,gkbc,gkcd->gad", XZ, XXi, XZ))
+    r = Zy - np.einsum("gkba,gkbc,gkc->ga", XZ, XXi, Xy)
+    tr = np.trace(S, axis1=1, axis2=2)[:, None, None]
+    c = np.linalg.solve(S + 1e-12 * tr * np.eye(2), r[..., None])[..., 0]
+    own = np.einsum("gkab,gkb->gka", XXi, Xy - np.einsum("gkab,gb->gka", XZ, c))
+    sse = np.sum(y * y) - np.einsum("gka,gka->g", own, Xy) - np.einsum("ga,ga->g", c, Zy)
+    return c, sse
 
 
 def _aligned(prof, valid, q, qb, sigma, rho, c, *, half_px=1.0, step_px=0.1):
@@ -953,22 +958,29 @@ def _shared_limbs(prof, valid, q, qb, sigma, rho):
     shape, in turn, until the shift is below 0.01 px.
     """
     reach = LIMB_SHARED_RANGE_SIGMAS * sigma + 1.0
-    for _ in range(LIMB_SHARED_PASSES):
+    grids = ((reach, 0.25), (0.25, 0.025))
+    for k in range(LIMB_SHARED_PASSES):
         c, _ = _shared_shape(prof, valid, q, qb, sigma, rho)
-        qb, _ = _aligned(prof, valid, q, qb, sigma, rho, c)
+        qb, _ = _aligned(prof, valid, q, qb, sigma, rho, c[0])
         shift = 0.0
-        for half, step in ((reach, 0.25), (0.25, 0.025)):
+        # after the first pass the shift is a few hundredths of a pixel: the
+        # fine grid alone, unless its least value is at its end
+        for i, (half, step) in enumerate(grids if k == 0 else grids[1:] + grids):
             cand = shift + np.arange(-half, half + step / 2, step)
-            sse = np.array([[_shared_shape(prof, valid, q, qb + d, sigma, rho)[1] for d in cand]])
-            j = _parabola_argmin(sse)[0]
-            if half == reach and not 1 <= j <= cand.size - 2:
+            j = _parabola_argmin(_shared_shape(prof, valid, q, qb, sigma, rho, cand)[1][None])[0]
+            inside = 1 <= j <= cand.size - 2
+            if half == reach and not inside:
                 return None            # the group's shift runs to the range's end
+            if k > 0 and i == 0 and not inside:
+                continue               # the wide search after all
             shift = float(np.interp(j, np.arange(cand.size), cand))
+            if k > 0 and i == 0:
+                break
         qb = qb + shift
         if abs(shift) < 0.01:
             break
     c, _ = _shared_shape(prof, valid, q, qb, sigma, rho)
-    return _aligned(prof, valid, q, qb, sigma, rho, c)
+    return _aligned(prof, valid, q, qb, sigma, rho, c[0])
 
 
 def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None,
