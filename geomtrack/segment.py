@@ -923,23 +923,23 @@ def _aligned(prof, valid, q, qb, sigma, rho, c, *, half_px=1.0, step_px=0.1):
     sy, s0y, syy = yr.sum(axis=-1), (B[0] * yr).sum(axis=-1), (yr * yr).sum(axis=-1)
     det = np.maximum(n1 * s00 - s0 * s0, 1e-12)
     sse = syy - (s00 * sy * sy - 2 * s0 * sy * s0y + n1 * s0y * s0y) / det
-    j, best = _parabola_argmin(sse, value=True)
-    return qe[np.arange(K), 0] + step_px * j, best
+    j, off, best = _parabola_min(sse)
+    return qe[np.arange(K), 0] + step_px * (j + off), best
 
 
-def _parabola_argmin(sse, *, value=False):
-    """Index (float) of each row's least value of ``sse`` (K, G), refined by a
-    parabola through it and its neighbours (kept within one step); with
-    ``value``, also the parabola's value there."""
+def _parabola_min(sse):
+    """Each row's least value of ``sse`` (K, G), refined by a parabola through
+    it and its neighbours: the index j (kept off the ends), the offset from it
+    (within one step) and the parabola's value there (its vertex beyond the
+    three points, with a nearly flat parabola, would extrapolate to a negative
+    sum of squares)."""
     K, G = sse.shape
     j = np.clip(np.argmin(sse, axis=1), 1, G - 2)
     k = np.arange(K)
     s0, s1, s2 = sse[k, j - 1], sse[k, j], sse[k, j + 1]
     den = s0 - 2 * s1 + s2
     off = np.clip(np.where(den > 0, 0.5 * (s0 - s2) / np.where(den > 0, den, 1.0), 0.0), -1, 1)
-    if value:
-        return j + off, s1 + 0.5 * off * (s2 - s0) + 0.5 * off * off * den
-    return j + off
+    return j, off, s1 + 0.5 * off * (s2 - s0) + 0.5 * off * off * den
 
 
 def _shared_limbs(prof, valid, q, qb, sigma, rho):
@@ -967,7 +967,8 @@ def _shared_limbs(prof, valid, q, qb, sigma, rho):
         # fine grid alone, unless its least value is at its end
         for i, (half, step) in enumerate(grids if k == 0 else grids[1:] + grids):
             cand = shift + np.arange(-half, half + step / 2, step)
-            j = _parabola_argmin(_shared_shape(prof, valid, q, qb, sigma, rho, cand)[1][None])[0]
+            j, off, _ = _parabola_min(_shared_shape(prof, valid, q, qb, sigma, rho, cand)[1][None])
+            j = j[0] + off[0]
             inside = 1 <= j <= cand.size - 2
             if half == reach and not inside:
                 return None            # the group's shift runs to the range's end
@@ -1120,18 +1121,9 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         # fine search around the best coarse position, then a parabola
         F = int(math.ceil(0.5 * LIMB_COARSE_STEP_PX / LIMB_FINE_STEP_PX)) + 1
         qf = best[:, None] + LIMB_FINE_STEP_PX * np.arange(-F, F + 1)[None, :]
-        sf = _limb_sse(prof, valid, q, qf, sigma, rho)
-        j = np.clip(np.argmin(sf, axis=1), 1, qf.shape[1] - 2)
-        k = np.arange(K)
-        s0, s1, s2 = sf[k, j - 1], sf[k, j], sf[k, j + 1]
-        den = s0 - 2 * s1 + s2
-        off = np.clip(np.where(den > 0, 0.5 * (s0 - s2) / np.where(den > 0, den, 1.0), 0.0),
-                      -1, 1)
-        qb = qf[k, j] + LIMB_FINE_STEP_PX * off
-        # the residual per sample at the optimum, for the blur estimate: the
-        # parabola's value where the limb was put (its vertex beyond the three
-        # points, with a nearly flat parabola, extrapolates to a negative sum)
-        sse_b = s1 + 0.5 * off * (s2 - s0) + 0.5 * off * off * den
+        # (the residual at the limb, per sample, is for the blur estimate)
+        j, off, sse_b = _parabola_min(_limb_sse(prof, valid, q, qf, sigma, rho))
+        qb = qf[np.arange(K), j] + LIMB_FINE_STEP_PX * off
         if group is not None:
             for g in np.unique(group):
                 m = np.flatnonzero((np.asarray(group) == g) & ~stepped)
