@@ -392,7 +392,16 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
                              "'stretch' term (without it nothing resists the load)")
         opts = {"radius": radius, "terms": terms, "bending_filaments": nb, "tol": tol,
                 "scale": scale}
-        out, contact, thc = equilibrium_under_load(pair, th, load, opts)
+        if th.size:
+            out, contact, thc = equilibrium_under_load(pair, th, load, opts)
+        else:
+            # no angle: the fields of a fixed-distance call, empty, and theta_c
+            from .load import theta_c_under_load
+            thc = theta_c_under_load(pair, load, **opts)
+            contact = np.zeros(0, bool)
+            out = _equilibrium(pair, th, contact, radius, terms, nb, tol, scale=scale)
+            out.update({k: np.zeros(0) for k in ("L", "contraction", "E_load")},
+                       held=np.zeros(0, bool))
         L = out.pop("L")
         extra = {"load": load, "contraction": out.pop("contraction").reshape(shape),
                  "E_load": out.pop("E_load").reshape(shape),

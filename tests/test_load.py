@@ -359,3 +359,15 @@ def test_the_minimiser_hint_and_a_local_start_at_the_minimiser_change_nothing(ra
     for width in (1e-3 * d, 1e-12 * d):
         got, _ = _minimise(pair, th, radius, model.TERMS, 2, near=(ref, width))
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13)
+
+
+def test_no_angle_under_load_gives_the_empty_fields_of_a_fixed_distance_call(paper_load):
+    # once a KeyError ('axial_force'): an empty list of angles is a valid sweep
+    radius, load, sol = paper_load
+    empty = model.solve(PAPER, [], load=load, radius=radius)
+    fixed = model.solve(PAPER, [], radius=radius)
+    for name in ("L", "L_B", "l_B", "torque", "axial_force", "contraction", "E_load", "held",
+                 "contact", "energy"):
+        assert np.shape(getattr(empty, name)) == (0,), name
+    assert empty.theta_c == sol.theta_c
+    assert np.shape(fixed.L) == (0,)
