@@ -732,9 +732,9 @@ LIMB_MAX_SHIFT_SHARE = 1.0
 #: the search); well above the noise of a smoothed normalised frame.
 LIMB_BACKGROUND_LEVEL = 0.1
 
-#: Edges of one group (one side of a straight band, one side of the helix at
-#: its widest) fitted with one shading shape when there are at least this many:
-#: fewer, and each edge's own fit is kept.
+#: Edges of one group (one side of the helix where it is widest) fitted with
+#: one shading shape when there are at least this many: fewer, and each edge's
+#: own fit is kept.
 LIMB_SHARED_MIN_ROWS = 8
 #: Range (blur sigmas, plus 1 px) of the group's common shift searched from the
 #: edges' own fits, and the passes of shift and realignment at most.
@@ -949,9 +949,9 @@ def _shared_limbs(prof, valid, q, qb, sigma, rho):
 
     Each edge's own fit trades its limb's position against the shading terms,
     which at a few blur sigmas from the limb look alike, and noise then spreads
-    the limbs and biases them (outwards, by 4 % of the width for a dark filament
-    14 px across at a blur of 1.8 px and 2 % noise: the fit is not linear in the
-    position). Edges that share the shading share those terms: with one shape
+    the limbs and biases them (outwards: the median width 2.4 % wide, the mean
+    7 %, for a dark filament 14 px across at a blur of 1.8 px and 2 % noise; the
+    fit is not linear in the position). Edges that share the shading share those terms: with one shape
     for the group, each edge keeps only its position, backdrop level and step.
     The common shift, which the shape trades with, is searched for the group as
     a whole (a coarse grid, then a fine one) and each edge realigned to the
@@ -1020,8 +1020,8 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         filament's own side in its attached shadow, lit by the ambient light,
         and the limb is searched beyond it.
     group : (K,) ndarray of int, optional
-        Runs whose filaments are shaded alike (one straight band; the helix
-        where it is widest): the limbs of each side of a group of at least
+        Runs whose filaments are shaded alike (the helix where it is widest):
+        the limbs of each side of a group of at least
         :data:`LIMB_SHARED_MIN_ROWS` runs are fitted with one shading shape
         (:func:`_shared_limbs`). Default: each run on its own.
 
@@ -1170,8 +1170,8 @@ def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
     grid's two largest sigmas, each sigma's fits made once (a fit costs as much
     as a whole frame's limbs): the minimum of the whole grid wherever the
     likelihood has at most one minimum besides one at the grid's end, which
-    holds on the first frames of the fixtures and of the random appearances of
-    the sweep, in about 6 fits instead of 19.
+    holds on the first frames of the shaded fixtures and of the random
+    appearances of the sweep, in about 6 fits instead of 19.
     """
     grid = np.geomspace(0.5, 4.0, 19) if sigmas is None else np.asarray(sigmas, float)
     res = {}
