@@ -958,25 +958,26 @@ def _shared_limbs(prof, valid, q, qb, sigma, rho):
     shape, in turn, until the shift is below 0.01 px.
     """
     reach = LIMB_SHARED_RANGE_SIGMAS * sigma + 1.0
-    grids = ((reach, 0.25), (0.25, 0.025))
+
+    def best_shift(half, step, centre=0.0):
+        # the group's least sum of squares on a grid of common shifts, and
+        # whether it lies inside the grid
+        cand = centre + np.arange(-half, half + step / 2, step)
+        j, off, _ = _parabola_min(_shared_shape(prof, valid, q, qb, sigma, rho, cand)[1][None])
+        j = j[0] + off[0]
+        return float(np.interp(j, np.arange(cand.size), cand)), 1 <= j <= cand.size - 2
+
     for k in range(LIMB_SHARED_PASSES):
         c, _ = _shared_shape(prof, valid, q, qb, sigma, rho)
         qb, _ = _aligned(prof, valid, q, qb, sigma, rho, c[0])
-        shift = 0.0
-        # after the first pass the shift is a few hundredths of a pixel: the
-        # fine grid alone, unless its least value is at its end
-        for i, (half, step) in enumerate(grids if k == 0 else grids[1:] + grids):
-            cand = shift + np.arange(-half, half + step / 2, step)
-            j, off, _ = _parabola_min(_shared_shape(prof, valid, q, qb, sigma, rho, cand)[1][None])
-            j = j[0] + off[0]
-            inside = 1 <= j <= cand.size - 2
-            if half == reach and not inside:
+        # after the first pass the shift is a few hundredths of a pixel: the fine
+        # grid alone, unless its least value is at its end
+        shift, inside = best_shift(0.25, 0.025) if k else (0.0, False)
+        if not inside:
+            coarse, inside = best_shift(reach, 0.25)
+            if not inside:
                 return None            # the group's shift runs to the range's end
-            if k > 0 and i == 0 and not inside:
-                continue               # the wide search after all
-            shift = float(np.interp(j, np.arange(cand.size), cand))
-            if k > 0 and i == 0:
-                break
+            shift, _ = best_shift(0.25, 0.025, coarse)
         qb = qb + shift
         if abs(shift) < 0.01:
             break
@@ -1150,15 +1151,10 @@ def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
 
     Parameters
     ----------
-    n : (H, W) ndarray of float32
-        Normalised image (background 0, filament interior about 1).
-    row : (K,) ndarray of int
-    left, right : (K,) ndarray of float, px
-        Half-level crossings of the runs whose limbs are fitted.
+    n, row, left, right, diameter_px
+        The image and the runs whose limbs are fitted, as for :func:`limb_edges`.
     sigmas : (G,) array_like of float, px, optional
         The grid of sigmas searched (default 19 from 0.5 to 4 px, evenly in log).
-    diameter_px : float, optional
-        Expected filament diameter, as for :func:`limb_edges`.
 
     Returns
     -------
