@@ -1043,6 +1043,11 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
     H, Wn = n.shape
     row = np.asarray(row, np.int64)
     width = np.asarray(right, float) - np.asarray(left, float)
+    if group is not None:
+        group = np.asarray(group)
+        if group.shape != row.shape:
+            raise MeasureError(f"group has shape {group.shape}: expected one group per run, "
+                               f"shape {row.shape}")
     if diameter_px is not None:
         width = np.minimum(width, float(diameter_px))
     sigma = max(float(sigma_px), 0.3)
@@ -1127,7 +1132,7 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         qb = qf[np.arange(K), j] + LIMB_FINE_STEP_PX * off
         if group is not None:
             for g in np.unique(group):
-                m = np.flatnonzero((np.asarray(group) == g) & ~stepped)
+                m = np.flatnonzero((group == g) & ~stepped)
                 if m.size >= LIMB_SHARED_MIN_ROWS:
                     fit = _shared_limbs(prof[m], valid[m], q[m], qb[m], sigma, rho)
                     if fit is not None:

@@ -316,3 +316,12 @@ def test_limbs_shaded_alike_are_fitted_without_the_noise_bias_of_each_rows_fit(D
     assert abs(bias) < 0.005, bias
     assert np.std(r - l) < 0.25
     assert own_bias > 0.008 and np.std(own_r - own_l) > 0.4     # the case is a hard one
+
+
+def test_a_group_of_the_wrong_length_is_named():
+    from geomtrack.segment import limb_edges
+
+    n = _lambert_rows(14, 1.2, noise=0.0, rows=10)
+    runs = row_runs(n, min_width_px=3)
+    with pytest.raises(MeasureError, match=r"group has shape \(3,\).*shape \(10,\)"):
+        limb_edges(n, runs.row, runs.left, runs.right, sigma_px=1.3, group=np.zeros(3, int))
