@@ -727,6 +727,9 @@ LIMB_COARSE_STEP_PX, LIMB_FINE_STEP_PX = 1.0, 0.2
 #: the limb one run width outside (bright filaments lit from 58 degrees aside
 #: measured 43 % narrow with a bound of 0.35, 2 % wide with this one).
 LIMB_MAX_SHIFT_SHARE = 1.0
+#: How far (blur sigmas) from the profile's steepest fall a dark filament's
+#: limb is searched, inwards and outwards.
+LIMB_STEEP_RANGE_SIGMAS = 2.5
 #: Normalised level below which the profile counts as background when the
 #: search range for the limb is set (the outermost pixel still above it bounds
 #: the search); well above the noise of a smoothed normalised frame.
@@ -791,17 +794,22 @@ def _limb_table(rho):
     return _LIMB_TABLE[rho]
 
 
-def _limb_basis(d_sigma, rho):
+def _limb_basis(d_sigma, rho, slope=False):
     """Blurred basis (LIMB_TERMS, ...) at inward distances d (in sigmas) of a
     filament of radius ``rho`` sigmas, linearly interpolated in the table of
-    :func:`_limb_table`."""
+    :func:`_limb_table`; with ``slope``, a last term for the backdrop's slope
+    outside the limb (max(-d, 0) blurred, in closed form)."""
     y, T = _limb_table(rho)
     i = np.clip((d_sigma - y[0]) / (y[1] - y[0]), 0, y.size - 1.001)
     i0 = i.astype(np.int64)
     i1 = i0 + 1
     f = i - i0
     g = 1 - f
-    out = np.empty((len(T),) + np.shape(d_sigma))
+    out = np.empty((len(T) + bool(slope),) + np.shape(d_sigma))
+    if slope:
+        from scipy.special import ndtr
+        np.multiply(-d_sigma, ndtr(-d_sigma), out=out[-1])
+        out[-1] += np.exp(-0.5 * d_sigma * d_sigma) / math.sqrt(2 * math.pi)
     for t, o in zip(T, out):
         np.multiply(g, t[i0], out=o)
         o += f * t[i1]
@@ -821,26 +829,27 @@ LIMB_SPAN_BLOCK_ROWS = 256
 _LIMB_SSE_BLOCK = 48_000
 
 
-def _limb_sse(prof, valid, q, qe, sigma, rho):
+def _limb_sse(prof, valid, q, qe, sigma, rho, slope=False):
     """Residual sum of squares of the best limb fit for candidate limbs qe.
 
     prof, valid, q : (K, P) samples, their mask, outward coordinates (px)
     qe : (K, G) candidate limb positions (outward coordinate, px)
+    slope : whether the backdrop has a slope (:func:`_limb_basis`)
     Returns (K, G) SSE.
     """
     K, P = prof.shape
     G = qe.shape[1]
     step = max(1, _LIMB_SSE_BLOCK // max(P * G, 1))
     if K <= step:
-        return _limb_sse_block(prof, valid, q, qe, sigma, rho)
+        return _limb_sse_block(prof, valid, q, qe, sigma, rho, slope)
     out = np.empty((K, G))
     for a in range(0, K, step):
         b = slice(a, a + step)
-        out[b] = _limb_sse_block(prof[b], valid[b], q[b], qe[b], sigma, rho)
+        out[b] = _limb_sse_block(prof[b], valid[b], q[b], qe[b], sigma, rho, slope)
     return out
 
 
-def _limb_sse_block(prof, valid, q, qe, sigma, rho):
+def _limb_sse_block(prof, valid, q, qe, sigma, rho, slope):
     # Each row's fits are its own, so rows go in blocks. The normal equations are
     # sums over the samples p, each one a reduction over the leading (sample) axis,
     # which NumPy adds in order, one term at a time: the same sums, to the bit, as
@@ -849,9 +858,9 @@ def _limb_sse_block(prof, valid, q, qe, sigma, rho):
     # the other columns' own values, its corner the count of samples.
     K, P = prof.shape
     G = qe.shape[1]
-    J = LIMB_TERMS
+    J = LIMB_TERMS + bool(slope)
     d = (qe[None, :, :] - np.ascontiguousarray(q.T)[:, :, None]) / sigma   # (P, K, G), sigmas
-    B = _limb_basis(d, rho)                                                  # (J, P, K, G)
+    B = _limb_basis(d, rho, slope)                                           # (J, P, K, G)
     # scale the terms so that the normal equations stay well conditioned
     B /= np.maximum(np.abs(B).max(axis=1, keepdims=True), 1e-12)
     B *= valid.T[:, :, None]
@@ -881,15 +890,15 @@ def _limb_sse_block(prof, valid, q, qe, sigma, rho):
     return yy - np.einsum("kgi,kgi->kg", coef, v)
 
 
-def _shared_shape(prof, valid, q, qb, sigma, rho, shifts=(0.0,)):
+def _shared_shape(prof, valid, q, qb, sigma, rho, shifts=(0.0,), slope=False):
     """One shading shape for a group of edges at limbs ``qb + shift`` (outward,
     px) for each of ``shifts``: the least-squares shape coefficients (across,
-    towards the camera) shared by every edge, each edge with its own backdrop
-    level and step; returns ``(c, sse)``, c of shape (G, 2) and the group's
-    residual sums of squares (G,)."""
+    towards the camera, and with ``slope`` the backdrop's slope) shared by every
+    edge, each edge with its own backdrop level and step; returns ``(c, sse)``,
+    c of shape (G, 2 or 3) and the group's residual sums of squares (G,)."""
     y = np.where(valid, prof, 0.0)
     Q = qb[None, :] + np.asarray(shifts, float)[:, None]                  # (G, K)
-    B = _limb_basis((Q[:, :, None] - q[None]) / sigma, rho) * valid        # (3, G, K, P)
+    B = _limb_basis((Q[:, :, None] - q[None]) / sigma, rho, slope) * valid  # (J, G, K, P)
     X = np.stack([np.broadcast_to(valid.astype(float), B[0].shape), B[0]])  # each edge's own
     Z = B[1:]                                                              # the shared ones
     XX = np.einsum("agkp,bgkp->gkab", X, X) + 1e-9 * np.eye(2)
@@ -902,22 +911,22 @@ def _shared_shape(prof, valid, q, qb, sigma, rho, shifts=(0.0,)):
          - np.einsum("gkba,gkbc,gkcd->gad", XZ, XXi, XZ))
     r = Zy - np.einsum("gkba,gkbc,gkc->ga", XZ, XXi, Xy)
     tr = np.trace(S, axis1=1, axis2=2)[:, None, None]
-    c = np.linalg.solve(S + 1e-12 * tr * np.eye(2), r[..., None])[..., 0]
+    c = np.linalg.solve(S + 1e-12 * tr * np.eye(len(Z)), r[..., None])[..., 0]
     own = np.einsum("gkab,gkb->gka", XXi, Xy - np.einsum("gkab,gb->gka", XZ, c))
     sse = np.sum(y * y) - np.einsum("gka,gka->g", own, Xy) - np.einsum("ga,ga->g", c, Zy)
     return c, sse
 
 
-def _aligned(prof, valid, q, qb, sigma, rho, c, *, half_px=1.0, step_px=0.1):
+def _aligned(prof, valid, q, qb, sigma, rho, c, *, half_px=1.0, step_px=0.1, slope=False):
     """Each edge's limb (outward, px) within ``half_px`` of ``qb`` for the shading
-    shape ``c``: a least-squares backdrop level and step per candidate, refined
-    by a parabola."""
+    shape ``c``: a least-squares backdrop level and step (and slope) per
+    candidate, refined by a parabola."""
     K, _ = prof.shape
     y = np.where(valid, prof, 0.0)
     G = int(round(2 * half_px / step_px)) + 1
     qe = qb[:, None] + step_px * (np.arange(G) - (G - 1) / 2)[None, :]
-    B = _limb_basis((qe[:, :, None] - q[:, None, :]) / sigma, rho) * valid[:, None, :]
-    yr = y[:, None, :] - c[0] * B[1] - c[1] * B[2]                     # (K, G, P)
+    B = _limb_basis((qe[:, :, None] - q[:, None, :]) / sigma, rho, slope) * valid[:, None, :]
+    yr = y[:, None, :] - np.einsum("j,jkgp->kgp", c, B[1:])             # (K, G, P)
     n1 = valid.sum(axis=1)[:, None]
     s0, s00 = B[0].sum(axis=-1), (B[0] * B[0]).sum(axis=-1)
     sy, s0y, syy = yr.sum(axis=-1), (B[0] * yr).sum(axis=-1), (yr * yr).sum(axis=-1)
@@ -942,7 +951,7 @@ def _parabola_min(sse):
     return j, off, s1 + 0.5 * off * (s2 - s0) + 0.5 * off * off * den
 
 
-def _shared_limbs(prof, valid, q, qb, sigma, rho):
+def _shared_limbs(prof, valid, q, qb, sigma, rho, slope=False):
     """Limbs (outward, px) of a group of edges that share one shading shape, from
     their own fits ``qb``, and each edge's residual sum of squares; None where
     the data do not locate the group's shift.
@@ -963,13 +972,14 @@ def _shared_limbs(prof, valid, q, qb, sigma, rho):
         # the group's least sum of squares on a grid of common shifts, and
         # whether it lies inside the grid
         cand = centre + np.arange(-half, half + step / 2, step)
-        j, off, _ = _parabola_min(_shared_shape(prof, valid, q, qb, sigma, rho, cand)[1][None])
+        j, off, _ = _parabola_min(
+            _shared_shape(prof, valid, q, qb, sigma, rho, cand, slope)[1][None])
         j = j[0] + off[0]
         return float(np.interp(j, np.arange(cand.size), cand)), 1 <= j <= cand.size - 2
 
     for k in range(LIMB_SHARED_PASSES):
-        c, _ = _shared_shape(prof, valid, q, qb, sigma, rho)
-        qb, _ = _aligned(prof, valid, q, qb, sigma, rho, c[0])
+        c, _ = _shared_shape(prof, valid, q, qb, sigma, rho, slope=slope)
+        qb, _ = _aligned(prof, valid, q, qb, sigma, rho, c[0], slope=slope)
         # after the first pass the shift is a few hundredths of a pixel: the fine
         # grid alone, unless its least value is at its end
         shift, inside = best_shift(0.25, 0.025) if k else (0.0, False)
@@ -981,8 +991,8 @@ def _shared_limbs(prof, valid, q, qb, sigma, rho):
         qb = qb + shift
         if abs(shift) < 0.01:
             break
-    c, _ = _shared_shape(prof, valid, q, qb, sigma, rho)
-    return _aligned(prof, valid, q, qb, sigma, rho, c[0])
+    c, _ = _shared_shape(prof, valid, q, qb, sigma, rho, slope=slope)
+    return _aligned(prof, valid, q, qb, sigma, rho, c[0], slope=slope)
 
 
 def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None,
@@ -1013,13 +1023,15 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         sigma itself is searched (:func:`limb_blur`), so that the residuals of
         different sigmas are sums over the same pixels.
     cast_shadows : bool
-        Whether a step from the filament onto a plateau between its level and
-        the background's can be a shadow cast on the backdrop, the step then
-        being the edge (True: dark filaments on a light backdrop, which a shadow
-        darkens towards their level). A shadow darkens a dark backdrop away
-        from bright filaments' level, so for them (False) such a plateau is the
-        filament's own side in its attached shadow, lit by the ambient light,
-        and the limb is searched beyond it.
+        Whether the backdrop beside the limb may be a cast shadow's penumbra
+        (True: dark filaments on a light backdrop, which a shadow darkens
+        towards their level): the limb is then the steepest fall give or take
+        :data:`LIMB_STEEP_RANGE_SIGMAS`, and the backdrop outside it a level
+        and a slope over a window that ends where the blurred limb has settled.
+        A shadow darkens a dark backdrop away from bright filaments' level, so
+        for them (False) a plateau beside the filament is its own side in its
+        attached shadow, lit by the ambient light: the limb is searched beyond
+        it, and the backdrop is a constant.
     group : (K,) ndarray of int, optional
         Runs whose filaments are shaded alike (the helix where it is widest):
         the limbs of each side of a group of at least
@@ -1098,53 +1110,65 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         # coarse search between the crossing and just past the last object pixel
         q_hi = np.maximum(np.minimum(np.minimum(q_out + 1.0, q_far - 1.0),
                                      q0 + LIMB_MAX_SHIFT_SHARE * width + 2 * wsig), q0 + 0.5)
-        # A limb against the backdrop is steepest within a sigma of itself (a
-        # blurred step at the step, the sqrt(u) rise of a limb at the background's
-        # level 0.77 sigma inside it) and has settled on the background three
-        # sigmas farther out. A profile still above the background's level there
-        # is a step between the filament and something on the backdrop (a cast
-        # shadow), and that step is the edge: the crossing, not a limb beyond it.
-        fall = np.where(valid[:, :-1] & valid[:, 1:], prof[:, :-1] - prof[:, 1:], -np.inf)
-        qm = 0.5 * (q[:, :-1] + q[:, 1:])
-        fall = np.where((qm >= q0[:, None] - 2 * sigma) & (qm <= q_hi[:, None]), fall, -np.inf)
-        q_steep = qm[np.arange(K), np.argmax(fall, axis=1)]
-        jb = np.clip(np.rint(q_steep + 3 * sigma - q[:, 0]).astype(np.int64), 0, P - 1)
-        beyond = np.where(valid[np.arange(K), jb], prof[np.arange(K), jb], 0.0)
-        stepped = (beyond > LIMB_BACKGROUND_LEVEL) & cast_shadows
+        q_lo = q0
+        if cast_shadows:
+            # A dark filament's limb is its steepest fall (its lit side stays
+            # darker than the backdrop), within a sigma of it (a blurred step at
+            # the step, the sqrt(u) rise of a limb at the background's level
+            # 0.77 sigma inside it), and the half-level crossing may lie on
+            # either side: outside where the filament is darker near its limb
+            # than in the middle that normalises it (its shaded side), or against
+            # a shadow whose level is a fair share of the filament's. So the limb
+            # is searched within LIMB_STEEP_RANGE_SIGMAS of the steepest fall.
+            # Beyond it a cast shadow's penumbra, far softer than the optics, or
+            # a vignetted or textured backdrop, is a level and a slope over the
+            # blurred limb's few pixels, not a constant: the model gains the
+            # slope, and the window ends where the limb has settled (the
+            # penumbra farther out is no line).
+            fall = np.where(valid[:, :-1] & valid[:, 1:], prof[:, :-1] - prof[:, 1:], -np.inf)
+            qm = 0.5 * (q[:, :-1] + q[:, 1:])
+            fall = np.where((qm >= q0[:, None] - 2 * sigma) & (qm <= q_hi[:, None]), fall,
+                            -np.inf)
+            q_steep = qm[np.arange(K), np.argmax(fall, axis=1)]
+            reach_in = LIMB_STEEP_RANGE_SIGMAS * sigma
+            q_lo = np.minimum(q0, q_steep - reach_in)
+            q_hi = np.maximum(np.minimum(q_hi, q_steep + reach_in), q_lo + 1.0)
+            valid &= q <= (q_steep + out_px)[:, None]
+            prof = np.where(valid, prof, 0.0)
         # Rows go in order of their search range, each block with as many
         # candidates as its widest row needs: a few rows with a long range
         # (a shaded side reaching far out) do not widen every row's search.
         # (_limb_sse bounds the memory of each block itself)
-        span = np.ceil((q_hi - q0) / LIMB_COARSE_STEP_PX).astype(np.int64) + 1
+        span = np.ceil((q_hi - q_lo) / LIMB_COARSE_STEP_PX).astype(np.int64) + 1
         order = np.argsort(span, kind="stable")
         best = np.empty(K)
         for a in range(0, K, LIMB_SPAN_BLOCK_ROWS):
             blk = order[a:a + LIMB_SPAN_BLOCK_ROWS]
-            qe = q0[blk, None] + LIMB_COARSE_STEP_PX * np.arange(span[blk[-1]])[None, :]
-            sse = _limb_sse(prof[blk], valid[blk], q[blk], qe, sigma, rho)
+            qe = q_lo[blk, None] + LIMB_COARSE_STEP_PX * np.arange(span[blk[-1]])[None, :]
+            sse = _limb_sse(prof[blk], valid[blk], q[blk], qe, sigma, rho, cast_shadows)
             sse[qe > q_hi[blk, None] + 1e-9] = np.inf
             best[blk] = qe[np.arange(blk.size), np.argmin(sse, axis=1)]
         # fine search around the best coarse position, then a parabola
         F = int(math.ceil(0.5 * LIMB_COARSE_STEP_PX / LIMB_FINE_STEP_PX)) + 1
         qf = best[:, None] + LIMB_FINE_STEP_PX * np.arange(-F, F + 1)[None, :]
         # (the residual at the limb, per sample, is for the blur estimate)
-        j, off, sse_b = _parabola_min(_limb_sse(prof, valid, q, qf, sigma, rho))
+        j, off, sse_b = _parabola_min(_limb_sse(prof, valid, q, qf, sigma, rho, cast_shadows))
         qb = qf[np.arange(K), j] + LIMB_FINE_STEP_PX * off
         if group is not None:
             for g in np.unique(group):
-                m = np.flatnonzero((group == g) & ~stepped)
+                m = np.flatnonzero(group == g)
                 if m.size >= LIMB_SHARED_MIN_ROWS:
-                    fit = _shared_limbs(prof[m], valid[m], q[m], qb[m], sigma, rho)
+                    fit = _shared_limbs(prof[m], valid[m], q[m], qb[m], sigma, rho,
+                                        cast_shadows)
                     if fit is not None:
                         qb[m], sse_b[m] = fit
-        qb = np.where(stepped, q0, qb)
         res.append((np.rint(x_h) + sgn * qb, sse_b / np.maximum(valid.sum(axis=1), 1)))
     if return_residual:
         return res[0][0], res[1][0], res[0][1], res[1][1]
     return res[0][0], res[1][0]
 
 
-def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
+def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None, cast_shadows=True):
     """The blur sigma (px) of the limbs in ``n``: the maximum-likelihood sigma of
     the limb fits on the edges given (a sample of a first frame's runs), each
     edge with its own residual variance.
@@ -1156,8 +1180,9 @@ def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
 
     Parameters
     ----------
-    n, row, left, right, diameter_px
-        The image and the runs whose limbs are fitted, as for :func:`limb_edges`.
+    n, row, left, right, diameter_px, cast_shadows
+        The image and the runs whose limbs are fitted, and the limb model, as
+        for :func:`limb_edges`.
     sigmas : (G,) array_like of float, px, optional
         The grid of sigmas searched (default 19 from 0.5 to 4 px, evenly in log).
 
@@ -1182,7 +1207,7 @@ def limb_blur(n, row, left, right, *, sigmas=None, diameter_px=None):
             _, _, rl, rr = limb_edges(n, row, left, right, sigma_px=float(grid[j]),
                                       return_residual=True,
                                       window_sigma_px=BLUR_WINDOW_SIGMA_PX,
-                                      diameter_px=diameter_px)
+                                      diameter_px=diameter_px, cast_shadows=cast_shadows)
             res[j] = np.concatenate([rl, rr])
 
     side = np.arange(2 * np.size(row)) < np.size(row)

@@ -1243,7 +1243,7 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         # the limb model tells them apart, its blur being the optics', that of a
         # blurred step its slope's.
         try:
-            limb_sigma = _limb_sigma(n, runs, d_full)
+            limb_sigma = _limb_sigma(n, runs, d_full, polarity)
         except MeasureError:
             # no limb fits (a defocused disc's edge): nothing says it is shaded
             limb_sigma = math.inf
@@ -1252,7 +1252,8 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         limb_sigma = limb_sigma if shaded else None
     if shaded:
         # the blur of the limbs, fitted jointly with them on a sample of rows
-        edge_sigma = _limb_sigma(n, runs, d_full) if limb_sigma is None else limb_sigma
+        edge_sigma = (_limb_sigma(n, runs, d_full, polarity) if limb_sigma is None
+                      else limb_sigma)
         runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full, sharp_sigma_px=sharp)
     psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
     return _Profile(n=n, runs=runs, r0=r0, polarity=polarity, levels=tuple(levels),
@@ -1276,12 +1277,14 @@ def _filaments_of_pair(runs, d_px):
     return RowRuns.from_rows(row[order], left[order], right[order], n_rows=runs.count.size)
 
 
-def _limb_sigma(n, runs, d_full):
-    """The limbs' blur (px), fitted jointly with them on a sample of the runs' rows."""
+def _limb_sigma(n, runs, d_full, polarity):
+    """The limbs' blur (px), fitted jointly with them on a sample of the runs' rows
+    (with the limb model of filaments of that polarity)."""
     pick = np.unique(runs.row)
     pick = pick[:: max(1, pick.size // BLUR_SAMPLE_ROWS)]
     sel = np.isin(runs.row, pick) & (runs.width >= SHADED_MIN_WIDTH_SHARE * d_full)
-    return limb_blur(n, runs.row[sel], runs.left[sel], runs.right[sel], diameter_px=d_full)
+    return limb_blur(n, runs.row[sel], runs.left[sel], runs.right[sel], diameter_px=d_full,
+                     cast_shadows=polarity == "dark")
 
 
 def _frame_edges(prof, pair, rows, left, right):

@@ -5,16 +5,19 @@ measurement stops working rather than where it was made to work. Each case
 renders the paper scene (``geomtrack/data/paper.toml``) front-lit with a
 randomly drawn scale, filament polarity, lamp direction, ambient share,
 Blinn-Phong highlight, blur, contrast and backdrop (flat, gradient, vignetting
-or a texture), twisted from 0 to 390 degrees in 30-degree steps, measures it
+or a texture), and from case 28 on the lamp's soft shadow on a backdrop a few
+mm behind the pair (distance, penumbra and depth drawn too), twisted from 0 to 390 degrees in 30-degree steps, measures it
 with ``geomtrack.measure_sequence`` (no option) and compares with the render's
 truth. The draws come from fixed seeds, so every run measures the same cases.
 Cases 0 to 13 were looked at while the edge model was changed (the bright
 filaments' fixes of 2026-12-17 came from them); 14 to 27 were first run after
 those changes (case 20 then showed a refusal that was a bug, since fixed).
+Cases 28 to 41 (cast shadows) were added and looked at while the edge against
+a shadow's penumbra was changed (2026-12-17, later).
 
 Usage::
 
-    python scripts/appearance_sweep.py [--cases 28] [--out docs/appearance_sweep.md]
+    python scripts/appearance_sweep.py [--cases 42] [--out docs/appearance_sweep.md]
 
 Targets as for the fixtures' appearance classes: median |L_B error| <= 0.3 mm,
 max <= 1 mm (frames in contact measured ``ok``), median |R error| <= 1 %,
@@ -44,6 +47,8 @@ from geomtrack.scene import load_scene  # noqa: E402
 __all__ = ["draw", "measure_case", "main"]
 
 STEP_DEG, COUNT = 30.0, 14
+#: The first case drawn with a cast shadow (the earlier cases' draws are kept).
+FIRST_SHADOW_CASE = 28
 TARGETS = dict(LB_med=0.3, LB_max=1.0, R_med=1.0, theta_c=max(1.0, STEP_DEG / 4))
 
 
@@ -63,7 +68,16 @@ def draw(k):
                 render_background=str(rng.choice(["flat", "gradient", "vignetting", "texture"])),
                 render_texture_rms=float(rng.choice([0.01, 0.03, 0.06])),
                 render_texture_on="backdrop",
-                twist_start_deg=0.0, twist_step_deg=STEP_DEG, twist_count=COUNT)
+                twist_start_deg=0.0, twist_step_deg=STEP_DEG, twist_count=COUNT,
+                **(_shadow(k) if k >= FIRST_SHADOW_CASE else {}))
+
+
+def _shadow(k):
+    # a stream of its own, so that the other draws of a case do not depend on it
+    rng = np.random.default_rng(3000 + k)
+    return dict(render_shadow_distance_mm=float(rng.uniform(1.0, 8.0)),
+                render_shadow_softness_mm=float(rng.uniform(0.3, 1.5)),
+                render_shadow_strength=float(rng.uniform(0.2, 0.6)))
 
 
 def measure_case(base, k):
@@ -111,18 +125,21 @@ def missed(row):
 
 def table(rows):
     lines = ["| case | px/mm | filaments | lamp az / el deg | ambient | highlight | blur px "
-             "| backdrop | frames ok | median / max \\|dL_B\\| mm | median \\|dR\\| % "
+             "| backdrop | shadow mm / mm / depth | frames ok | median / max \\|dL_B\\| mm | median \\|dR\\| % "
              "| \\|dtheta_c\\| deg | diameter check % | misses |",
-             "|" + "---|" * 14]
+             "|" + "---|" * 15]
     for r in rows:
         s = r["setup"]
         bg = s["render_background"] + (f" {s['render_texture_rms']:g}"
                                        if s["render_background"] == "texture" else "")
+        sh = ("none" if "render_shadow_distance_mm" not in s else
+              f"{s['render_shadow_distance_mm']:.1f} / {s['render_shadow_softness_mm']:.1f} / "
+              f"{s['render_shadow_strength']:.2f}")
         lines.append(
             f"| {r['k']} | {s['render_px_per_mm']:g} | {s['render_polarity']} "
             f"| {s['render_light_azimuth_deg']:.0f} / {s['render_light_elevation_deg']:.0f} "
             f"| {s['render_ambient']:.2f} | {s['render_specular']:g} / "
-            f"{s['render_specular_exponent']:g} | {s['render_blur_px']:.2f} | {bg} "
+            f"{s['render_specular_exponent']:g} | {s['render_blur_px']:.2f} | {bg} | {sh} "
             f"| {r['ok']} of {r['n']} | {r['LB_med']:.3f} / {r['LB_max']:.3f} "
             f"| {r['R_med']:.2f} | {r['theta_c']:.2f} | {r['disagreement']:+.1f} "
             f"| {', '.join(missed(r)) or 'none'} |")
@@ -145,7 +162,7 @@ def summary(rows):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--cases", type=int, default=28, help="number of cases (seeds 0 on)")
+    p.add_argument("--cases", type=int, default=42, help="number of cases (seeds 0 on)")
     p.add_argument("--out", default=str(ROOT / "docs" / "appearance_sweep.md"),
                    help="Markdown output ('' for none)")
     args = p.parse_args(argv)

@@ -78,23 +78,42 @@ def test_correct_frames_stay_ok_at_every_preset(preset):
     assert np.all(np.abs(pull) < 5), (preset, np.round(pull, 1))
 
 
-def test_R_error_bar_holds_the_edge_error_the_diameter_check_found():
-    # clutter: on a textured backdrop the first frame's straight filaments look
-    # about 2 % wider than their stretched diameter, and R in the helix comes out
-    # about 3.5 % high. The limb model's usual systematic term (0.15 px, 2 % of R
-    # here) cannot hold that; the view's own check sets the error bar.
-    from geomtrack.measure import EDGE_BIAS_R_SHARE, LIMB_SYSTEMATIC_PX
-
-    folder = FIXTURES / "clutter"
+def _R_rel_and_pull(name):
+    folder = FIXTURES / name
     truth = read_truth(folder / "stack.h5")
     res = measure_sequence(load_scene(folder / "scene.toml"), str(folder / "stack.h5"),
                            progress=False)
-    R_px = np.nanmedian(truth["R_mm"]) * res.view["px_per_mm"]
-    dis = res.calibration["disagreement"]
-    assert EDGE_BIAS_R_SHARE * dis * R_px > LIMB_SYSTEMATIC_PX / 2, dis
     c = (res.status == "ok") & truth["contact"].astype(bool) & np.isfinite(res.R_mm)
     assert c.sum() >= 5, c.sum()
     rel = (res.R_mm[c] - truth["R_mm"][c]) / truth["R_mm"][c]
-    assert np.median(np.abs(rel)) > 0.02, np.round(rel, 3)
-    pull, n = _pull_rms(res.R_mm[c], truth["R_mm"][c], res.R_err_mm[c])
+    R_px = np.nanmedian(truth["R_mm"]) * res.view["px_per_mm"]
+    return res, rel, _pull_rms(res.R_mm[c], truth["R_mm"][c], res.R_err_mm[c])[0], R_px
+
+
+def test_R_error_bar_holds_the_limb_models_systematic_error():
+    # clutter: on a textured backdrop R in the helix comes out about 2.3 % high
+    # (7 px/mm), though the first frame's width agrees with the stretched
+    # diameter; the limb model's systematic term (0.15 px, 2.0 % of R here) holds it
+    from geomtrack.measure import EDGE_BIAS_R_SHARE, LIMB_SYSTEMATIC_PX
+
+    res, rel, pull, R_px = _R_rel_and_pull("clutter")
+    assert EDGE_BIAS_R_SHARE * abs(res.calibration["disagreement"]) * R_px \
+        < LIMB_SYSTEMATIC_PX / 2
+    assert np.median(np.abs(rel)) > 0.015, np.round(rel, 3)
     assert PULL_LO <= pull <= PULL_HI, round(pull, 2)
+
+
+def test_R_error_bar_holds_the_edge_error_the_diameter_check_found():
+    # front_bright: glossy bright filaments whose broad highlight pulls the
+    # fitted limbs in: the first frame's filaments look 3.3 % narrower than
+    # their stretched diameter and R comes out 2.7 % low. The limb model's usual
+    # systematic term (0.15 px, 1.8 % of R here) cannot hold that; the view's
+    # own check sets the error bar. (It covers the error twice over, pull 0.5:
+    # the check's share of the disagreement is a bound, not a measurement.)
+    from geomtrack.measure import EDGE_BIAS_R_SHARE, LIMB_SYSTEMATIC_PX
+
+    res, rel, pull, R_px = _R_rel_and_pull("front_bright")
+    dis = res.calibration["disagreement"]
+    assert EDGE_BIAS_R_SHARE * abs(dis) * R_px > LIMB_SYSTEMATIC_PX / 2, dis
+    assert np.median(np.abs(rel)) > 0.02, np.round(rel, 3)
+    assert pull <= PULL_HI, round(pull, 2)

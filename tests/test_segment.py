@@ -273,10 +273,12 @@ def test_limb_fit_residuals_are_mean_squares_at_every_blur_of_the_search():
             assert np.all(res_l > 0) and np.all(res_r > 0), sigma
 
 
-def _lambert_rows(D, sigma, *, noise, rows=80, seed=1):
+def _lambert_rows(D, sigma, *, noise, rows=80, seed=1, shadow=None):
     """Rows of a dark round filament (diameter D px, edges at 60.3 -+ D/2) lit by
     a Lambert lamp 20 degrees aside and 40 up, ambient 0.2, albedo 0.2, on a
-    backdrop facing the camera, blurred by sigma and the pixel box; normalised
+    backdrop facing the camera, blurred by sigma and the pixel box (``shadow``:
+    the filament's shadow on the backdrop, (offset px, penumbra sigma px,
+    depth), its outline shifted across and softened); normalised
     (backdrop 0, filament's middle about 1), with Gaussian noise."""
     from scipy.ndimage import gaussian_filter1d
 
@@ -289,7 +291,12 @@ def _lambert_rows(D, sigma, *, noise, rows=80, seed=1):
     lx, lz = np.sin(az) * np.cos(el), np.cos(az) * np.cos(el)
     shade = 0.2 * (0.2 + 0.8 * np.clip(u * lx + nz * lz, 0, None))
     bg = 0.2 + 0.8 * lz
-    img = gaussian_filter1d(np.where(inside, shade, bg), sigma * ss).reshape(W, ss).mean(axis=1)
+    back = np.full_like(x, bg)
+    if shadow is not None:
+        off, soft, depth = shadow
+        back = bg * (1 - depth * gaussian_filter1d(
+            (np.abs((x - c - off) / (D / 2)) < 1).astype(float), soft * ss))
+    img = gaussian_filter1d(np.where(inside, shade, back), sigma * ss).reshape(W, ss).mean(axis=1)
     n = 1 - img / bg
     n = n / np.median(n[int(c - D / 4):int(c + D / 4)])
     rng = np.random.default_rng(seed)
@@ -301,10 +308,10 @@ def test_limbs_shaded_alike_are_fitted_without_the_noise_bias_of_each_rows_fit(D
     from geomtrack.segment import limb_edges
 
     # Each row's own fit trades its limb against the shading terms; with noise
-    # the limbs spread by a pixel or more and their median lies outside the
-    # truth (2.4 % of the width at D = 14 px, blur 1.8 px, noise 0.02; 13 % at
-    # D = 10 px, noise 0.05). Rows shaded alike fitted with one shape: within
-    # 0.5 % and 0.25 px of scatter.
+    # the limbs spread by a pixel or more and their median lies off the truth
+    # (4.5 % of the width at D = 14 px, blur 1.8 px, noise 0.02; 14 % at D = 10
+    # px, noise 0.05). Rows shaded alike fitted with one shape: within 0.5 %
+    # and 0.25 px of scatter.
     n = _lambert_rows(D, sigma, noise=noise)
     runs = row_runs(n, min_width_px=3)
     assert np.all(runs.count == 1)
@@ -315,7 +322,7 @@ def test_limbs_shaded_alike_are_fitted_without_the_noise_bias_of_each_rows_fit(D
     own_bias, bias = np.median(own_r - own_l) / D - 1, np.median(r - l) / D - 1
     assert abs(bias) < 0.005, bias
     assert np.std(r - l) < 0.25
-    assert own_bias > 0.008 and np.std(own_r - own_l) > 0.4     # the case is a hard one
+    assert np.std(own_r - own_l) > 0.4 and np.std(r - l) < 0.5 * np.std(own_r - own_l)
 
 
 def test_a_group_of_the_wrong_length_is_named():
@@ -325,3 +332,28 @@ def test_a_group_of_the_wrong_length_is_named():
     runs = row_runs(n, min_width_px=3)
     with pytest.raises(MeasureError, match=r"group has shape \(3,\).*shape \(10,\)"):
         limb_edges(n, runs.row, runs.left, runs.right, sigma_px=1.3, group=np.zeros(3, int))
+
+
+@pytest.mark.parametrize("offset, soft, depth", [(8.0, 6.0, 0.3), (3.0, 3.0, 0.5),
+                                                 (12.0, 4.0, 0.4), (-6.0, 4.0, 0.4)])
+def test_dark_limb_beside_a_soft_cast_shadow(offset, soft, depth):
+    from geomtrack.segment import limb_edges
+
+    # A lamp's shadow on a backdrop close behind the filament hugs one side: a
+    # penumbra far softer than the optics, at a fair share of the filament's
+    # level, so the half-level crossing lies outside the limb. That side's edge
+    # was kept at the crossing: 12 px wide at blur 1.2 px, the width was 6 to 14 %
+    # too wide on these four; the limb model with the backdrop's level and
+    # slope: within 0.7 to 3 % (the tightest penumbra, 3 px from the limb with
+    # a sigma of 3 px, is the worst: no line over the window).
+    D, sigma = 12, 1.2
+    n = _lambert_rows(D, sigma, noise=0.0, rows=4, shadow=(offset, soft, depth))
+    runs = row_runs(n, min_width_px=3)
+    assert np.all(runs.count == 1)
+    l, r = limb_edges(n, runs.row, runs.left, runs.right,
+                      sigma_px=math.hypot(sigma, 1 / math.sqrt(12)), diameter_px=D)
+    cross_off = max(runs.right[0] - (60.3 + D / 2), (60.3 - D / 2) - runs.left[0])
+    assert cross_off > 0.5                       # the crossing is well outside
+    assert np.all(np.abs(l - (60.3 - D / 2)) < 0.3), l
+    assert np.all(np.abs(r - (60.3 + D / 2)) < 0.3), r
+    assert np.all(np.abs((r - l) / D - 1) < 0.035), (r - l) / D - 1
