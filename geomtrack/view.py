@@ -119,10 +119,15 @@ SUSPECT_DIAMETER_SHARE = 0.05
 PAIR_MAX_RUNS = 12
 #: Gaussian smoothing (px of the ~1 MP copy) before the coarse mask.
 COARSE_SMOOTH_PX = 1.5
-#: Tolerance factor of a pair's width ratio and of its separation over width
-#: against W / D: a front-lit band's half-level run is 3/4 of its width, and
-#: a ruler or a cable next to a filament is rarely within a factor 1.8 of both.
+#: Tolerance factor of a pair's width ratio against 1: a ruler or a cable next
+#: to a filament is rarely within a factor 1.8 of its width.
 PAIR_RATIO_TOL = 1.8
+#: Largest separation of a pair's two runs in the coarse mask, in their widths,
+#: over W / D: a front-lit filament's run there may be a small share of its
+#: width (a bright one lit from the side shows its lit half, 0.47 of it on a
+#: random appearance at 8 px/mm, so a pair 40 mm apart looked like no pair),
+#: down to the share below which a run is not filament at all.
+PAIR_SEPARATION_TOL = 1 / SHADED_MIN_WIDTH_SHARE
 #: Pair midpoints further than this share of the band width from the axis line
 #: are not the pair.
 PAIR_AXIS_TOL_SHARE = 0.5
@@ -178,8 +183,8 @@ BAND_FEATURE_DIAMETERS, CONTACT_FEATURE_SHARE = 2.5, 1.6
 MIN_RUN_SHARE = 0.3
 #: The interior whose flatness is read starts this many edge sigmas inside each edge.
 FLATNESS_INSET_SIGMAS = 2.5
-#: A row's band width, in diameters, outside which it is not one straight
-#: filament's in the first frame.
+#: A row's band width, in the bands' median width, outside which it is not one
+#: straight filament's in the first frame.
 VIEW_BAND_WIDTH_RANGE = (0.5, 2.0)
 #: Clamp faces: the strip between the bands that is read (this share of the
 #: gap, at least 1 px), and the window searched around the coarse row (this many
@@ -668,7 +673,8 @@ def _pair_on_rows(runs, ratio, *, max_runs=PAIR_MAX_RUNS, axis=None):
             # the bands are at most W apart (|s(z)| <= W/2 at any twist: a first
             # frame past 90 degrees has them crossing in projection)
             score = np.where((wterm < math.log(PAIR_RATIO_TOL))
-                             & (sep < ratio * PAIR_RATIO_TOL * wm) & (sep > wm), wterm, np.inf)
+                             & (sep < ratio * PAIR_SEPARATION_TOL * wm) & (sep > wm), wterm,
+                             np.inf)
             if axis is not None:
                 mid = 0.5 * (c[ia] + c[ib])
                 score = score + np.abs(mid - (axis[0] + axis[1] * runs.row[ia])) / wm
@@ -1312,8 +1318,11 @@ def _straight_bands(prof, pair, ratio):
                            "frame: expected two straight filaments")
     c = 0.5 * (left + right)
     w = right - left
-    ok = ((w > VIEW_BAND_WIDTH_RANGE[0] * d_full).all(axis=1)
-          & (w < VIEW_BAND_WIDTH_RANGE[1] * d_full).all(axis=1))
+    # against the bands' own median: a side-lit bright filament's limbs are
+    # twice as far apart as its half-level run (d_full) is wide
+    d_med = float(np.median(w)) if w.size else d_full
+    ok = ((w > VIEW_BAND_WIDTH_RANGE[0] * d_med).all(axis=1)
+          & (w < VIEW_BAND_WIDTH_RANGE[1] * d_med).all(axis=1))
     rows, c, w = rows[ok] + prof.r0, c[ok], w[ok]
     a, b, _, keep = robust_line(rows, 0.5 * (c[:, 0] + c[:, 1]))
     tilt = math.atan(b)

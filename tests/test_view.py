@@ -208,11 +208,10 @@ BRIGHT_FRONT_LIT = {
         specular=0.3, specular_exponent=40.0)),
     # a lamp 58 degrees aside: the shaded half, lit by the ambient light, is a
     # plateau above the dark backdrop, not a cast shadow (43 % narrow). The
-    # half-level runs are then half the diameter: on the short pair (W = 12 mm)
-    # their separation is 9 run widths, past what the pair's selection allows
-    # (W / D x PAIR_RATIO_TOL), so this one is the paper's set-up. (With the
-    # backdrop at 0.4 of the lit level, contrast 0.6, the shaded side is darker
-    # than the backdrop and the width is 21 % short: not solved.)
+    # half-level runs are then half the diameter (the pair's selection allows
+    # for it: view.PAIR_SEPARATION_TOL). (With the backdrop at 0.4 of the lit
+    # level, contrast 0.6, the shaded side is darker than the backdrop and the
+    # width is 21 % short: not solved.)
     "side_lit": dict(pair="paper", px=10.0, render=dict(
         blur_px=0.75, seed=3, light_azimuth_deg=-58.0, light_elevation_deg=21.0,
         ambient=0.35, specular=0.0, contrast=0.75)),
@@ -536,3 +535,19 @@ def test_a_backlit_band_with_soft_edges_stays_a_flat_silhouette(monkeypatch):
     # 12 px wide with a 1.3 px blur: the limb model is asked, and says blur
     assert v.diameter_px < view_mod.SOFT_EDGE_WIDTHS * v.edge_sigma_px
     assert not v.shaded and abs(v.calibration["disagreement"]) < 0.01
+
+
+def test_a_pair_whose_coarse_runs_are_a_small_share_of_its_width_is_found(paper_scene):
+    # A bright filament lit from low on the side shows only its lit part in the
+    # first frame's coarse mask: here 9 of 19 px, so the two runs 320 px apart
+    # are 36 run widths apart, past W / D = 17 times 1.8, and the pair was
+    # taken for one band ("the first frame shows one band"); measured since.
+    sc = paper_scene.replace(
+        camera_px_per_mm=8.0, render_px_per_mm=8.0, render_lighting="front",
+        render_polarity="bright", render_light_azimuth_deg=38.75,
+        render_light_elevation_deg=12.95, render_ambient=0.11, render_specular=0.6,
+        render_specular_exponent=40.0, render_blur_px=1.14, render_contrast=0.71, render_seed=528)
+    v, _ = first_view(sc)
+    assert not v.in_contact_at_start
+    assert abs(v.px_per_mm / 8.0 - 1) < 0.01
+    assert abs(v.diameter_px / (2 * stretched_radius_mm(sc) * 8.0) - 1) < 0.05
