@@ -63,8 +63,8 @@ import cv2
 import numpy as np
 
 from .frames import CHANNELS, _grey_args, to_grey
-from .segment import (MeasureError, RowRuns, as_gray, flatten, interior_flatness, limb_blur,
-                      limb_edges, otsu_level, row_runs)
+from .segment import (LIMB_BACKGROUND_LEVEL, MeasureError, RowRuns, as_gray, flatten,
+                      interior_flatness, limb_blur, limb_edges, otsu_level, row_runs)
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
            "robust_line", "correlation_time", "shaded_run_options", "limb_sigma_in",
@@ -181,6 +181,12 @@ MIN_VIEW_ROWS = 20
 BAND_FEATURE_DIAMETERS, CONTACT_FEATURE_SHARE = 2.5, 1.6
 #: Narrowest run, as a share of the diameter, that is a band in the first frame.
 MIN_RUN_SHARE = 0.3
+#: Blur sigmas (plus 1 px) outside a flat silhouette's outer edges where the
+#: level says whether a cast shadow lies beside it (:func:`_cast_shadow_beside`).
+#: Beside the first frames of the flat fixtures the median level there is within
+#: 0.01 of the backdrop's; beside a lamp's shadow on a backdrop close behind,
+#: 0.13 to 0.19.
+SHADOW_PROBE_SIGMAS = 3.0
 #: The interior whose flatness is read starts this many edge sigmas inside each edge.
 FLATNESS_INSET_SIGMAS = 2.5
 #: A row's band width, in the bands' median width, outside which it is not one
@@ -1239,6 +1245,11 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
            else _filaments_of_pair(runs, d_full * 2 * Rmm / (Wmm + 2 * Rmm)))
     flatness = interior_flatness(n, own, min_inset_px=FLATNESS_INSET_SIGMAS * edge_sigma)
     shaded = flatness > SHADED_FLATNESS
+    if not shaded and polarity == "dark":
+        # A flat dark silhouette beside a lamp's soft shadow: the half-level
+        # crossing keeps part of the shadow (the limb model, with the backdrop's
+        # slope, does not)
+        shaded = _cast_shadow_beside(n, runs, edge_sigma)
     limb_sigma = None
     if not shaded and d_full < SOFT_EDGE_WIDTHS * edge_sigma:
         # Edges this soft leave no interior to read the flatness on, and a round
@@ -1281,6 +1292,26 @@ def _filaments_of_pair(runs, d_px):
                             runs.right[pair]])
     order = np.lexsort((left, row))
     return RowRuns.from_rows(row[order], left[order], right[order], n_rows=runs.count.size)
+
+
+def _cast_shadow_beside(n, runs, sigma):
+    """Whether a cast shadow lies beside the pair: the normalised level
+    :data:`SHADOW_PROBE_SIGMAS` blur sigmas (plus 1 px) outside the outermost
+    crossing of each row, its median over the rows on either side, above
+    :data:`geomtrack.segment.LIMB_BACKGROUND_LEVEL` (a blurred step has settled
+    on the backdrop there; a shadow's penumbra, far softer, has not)."""
+    W = n.shape[1]
+    rows = np.flatnonzero(runs.count > 0)
+    if rows.size == 0:
+        return False
+    first = runs.first[rows]
+    last = first + runs.count[rows] - 1
+    for x, sgn in ((runs.left[first], -1.0), (runs.right[last], 1.0)):
+        c = np.clip(np.rint(x + sgn * (SHADOW_PROBE_SIGMAS * sigma + 1)).astype(np.int64), 0,
+                    W - 1)
+        if float(np.median(n[rows, c])) > LIMB_BACKGROUND_LEVEL:
+            return True
+    return False
 
 
 def _limb_sigma(n, runs, d_full, polarity):

@@ -551,3 +551,27 @@ def test_a_pair_whose_coarse_runs_are_a_small_share_of_its_width_is_found(paper_
     assert not v.in_contact_at_start
     assert abs(v.px_per_mm / 8.0 - 1) < 0.01
     assert abs(v.diameter_px / (2 * stretched_radius_mm(sc) * 8.0) - 1) < 0.05
+
+
+@pytest.mark.parametrize("distance, softness, strength", [(2.0, 1.0, 0.35), (1.5, 0.8, 0.3),
+                                                          (3.0, 1.2, 0.4)])
+def test_a_flat_silhouette_beside_its_soft_shadow_is_measured_at_its_diameter(
+        paper_scene, distance, softness, strength):
+    # Uniform dark filaments (no shading to read) whose lamp casts a soft
+    # shadow on a backdrop 1.5 to 3 mm behind them, hugging one side: the
+    # half-level crossing kept part of the shadow (first-frame diameter 11 to
+    # 14 % wide, every frame 'suspect'); the limb model with the backdrop's
+    # slope is within 4 % (0.9 to 3.7 % on these)
+    sc = paper_scene.replace(
+        camera_px_per_mm=5.0, render_px_per_mm=5.0, render_lighting="front",
+        render_ambient=1.0, render_specular=0.0, render_light_azimuth_deg=-40.0,
+        render_light_elevation_deg=45.0, render_shadow_distance_mm=distance,
+        render_shadow_softness_mm=softness, render_shadow_strength=strength,
+        render_blur_px=0.8, render_seed=4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v, _ = first_view(sc)
+    assert v.flatness < 0.05                      # nothing says it is shaded...
+    d_true = 2 * stretched_radius_mm(sc) * 5.0
+    assert abs(v.diameter_px / d_true - 1) < 0.04, v.diameter_px / d_true
+    assert "suspect" not in v.calibration
