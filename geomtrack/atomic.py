@@ -42,7 +42,7 @@ import time
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
-from .errors import GeomtrackError
+from .errors import GeomtrackError, OutputExistsError, OutputFolderNotFoundError
 
 __all__ = ["OutputError", "refuse_existing", "commit", "atomic_path", "atomic_paths",
            "atomic_folder", "ensure_parent", "output_format", "FORMATS", "CSV_ONLY",
@@ -227,7 +227,7 @@ def check_writable(path, *, force=False, folder=False):
         raise OutputError(f"{path} is a file: expected a folder for this output")
     refuse_existing(path, force=force)
     if not parent.is_dir():
-        raise FileNotFoundError(f"cannot write {path}: the folder {parent} does not exist")
+        raise OutputFolderNotFoundError(f"cannot write {path}: the folder {parent} does not exist")
     if path.exists() or path.is_symlink():
         refuse_foreign(path)
     check_folder_writable(parent, what=path)
@@ -517,7 +517,7 @@ def refuse_existing(path, *, force):
     """Raise FileExistsError naming ``path`` if it exists and ``force`` is false."""
     path = Path(path)
     if not force and (path.exists() or path.is_symlink()):
-        raise FileExistsError(f"{path} exists: use --force (force=True) to overwrite it")
+        raise OutputExistsError(f"{path} exists: use --force (force=True) to overwrite it")
 
 
 def commit(tmp, path, *, force):
@@ -534,7 +534,7 @@ def commit(tmp, path, *, force):
     try:
         os.link(tmp, path)
     except FileExistsError:
-        raise FileExistsError(f"{path} exists: use --force (force=True) to overwrite it") \
+        raise OutputExistsError(f"{path} exists: use --force (force=True) to overwrite it") \
             from None
     except OSError:  # a file system without hard links
         refuse_existing(path, force=False)
@@ -571,7 +571,7 @@ def atomic_path(path, *, force=False, move=True):
         raise OutputError(f"{path} is a folder: expected a file name for this output")
     folder = path.parent
     if not folder.is_dir():
-        raise FileNotFoundError(f"folder {folder} of {path} does not exist")
+        raise OutputFolderNotFoundError(f"folder {folder} of {path} does not exist")
     clean_stale(folder)
     fd, tmp = tempfile.mkstemp(prefix=temp_name(path), dir=folder)
     os.close(fd)
@@ -652,7 +652,7 @@ def atomic_folder(path, *, force=False):
     refuse_existing(path, force=force)
     parent = path.absolute().parent
     if not parent.is_dir():
-        raise FileNotFoundError(f"folder {parent} of {path} does not exist")
+        raise OutputFolderNotFoundError(f"folder {parent} of {path} does not exist")
     clean_stale(parent)
     tmp = Path(tempfile.mkdtemp(prefix=temp_name(path), dir=parent))
     try:
@@ -661,7 +661,7 @@ def atomic_folder(path, *, force=False):
         os.chmod(tmp, 0o777 & ~_umask())
         if path.exists() or path.is_symlink():
             if not force:
-                raise FileExistsError(f"{path} appeared while it was being written: "
+                raise OutputExistsError(f"{path} appeared while it was being written: "
                                       "not replaced (use --force, force=True)")
             old = Path(tempfile.mkdtemp(prefix=temp_name(path), dir=parent))
             os.replace(path, old / "previous")

@@ -44,7 +44,7 @@ def _user_errors():
     """Exception types that mean bad input, not a bug: reported without a traceback."""
     from .errors import GeomtrackError
 
-    return (GeomtrackError, FileExistsError, FileNotFoundError)
+    return (GeomtrackError,)
 
 
 def scene_inputs(scene, path):

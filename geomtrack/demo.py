@@ -21,6 +21,7 @@ import numpy as np
 
 from .atomic import (OutputError, atomic_folder, check_folder_writable, clean_stale,
                      ensure_parent, folder_is_ours, mark_folder, refuse_inputs)
+from .errors import OutputExistsError
 from .exitstatus import EXIT_DEMO_INACCURATE, EXIT_NOTHING_IN_CONTACT, EXIT_OK, run_status
 from .scene import load_scene
 from .workers import resolve_workers, usable_cpus
@@ -190,7 +191,7 @@ def _prepare(out_dir, scene):
     refuse_inputs([("--out", out)], [("scene", getattr(scene, "path", None))])
     if out.exists() or out.is_symlink():
         if not out.is_dir():
-            raise FileExistsError(f"{out} exists and is not a folder")
+            raise OutputExistsError(f"{out} exists and is not a folder")
         clean_stale(out)
         names = {e.name for e in os.scandir(out)}
         old_demo = _OLD_MARKER in names and names <= set(_NAMES) | {_OLD_MARKER}

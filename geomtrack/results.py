@@ -36,7 +36,7 @@ import numpy as np
 
 from .atomic import (OutputError, atomic_paths, check_writable as _check_output,
                      hdf5_for_writing, output_format, write_errors)
-from .errors import GeomtrackError
+from .errors import GeomtrackError, OutputExistsError
 from .tables import TableError, read_table, sidecar_path, to_json, write_table_to
 
 __all__ = ["ResultError", "OutputError", "MeasureResult", "write_result", "read_result",
@@ -194,7 +194,7 @@ def _outputs(out, csv):
     for p in paths:
         key = os.path.abspath(p)
         if key in seen:
-            raise FileExistsError(f"two outputs are the same file {p}: the HDF5, the CSV "
+            raise OutputExistsError(f"two outputs are the same file {p}: the HDF5, the CSV "
                                   "and the CSV's JSON sidecar must differ")
         seen[key] = p
     return jobs, paths

@@ -291,7 +291,8 @@ def solve(system, theta, *, load=None, radius="consistent", bending_filaments=2,
         untwisted filaments would overlap, or without the stretch term; a load that
         no clamp distance found balances to 1e-3 at some angle (docs/model_load.md).
     TypeError
-        ``pair`` is neither a FilamentPair nor a FilamentBundle.
+        ``pair`` is neither a FilamentPair nor a FilamentBundle, or ``theta`` is
+        not an array of numbers (None, a string).
 
     Warns
     -----
@@ -365,10 +366,16 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
     if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) \
             or not 1e-15 <= tol <= 1e-2:
         raise ModelError(f"tol = {tol!r}: expected a relative tolerance from 1e-15 to 1e-2")
+    # a wrong type (None, a string, a list holding one) is a TypeError, as
+    # elsewhere in the package; a number out of range is a ModelError
+    if theta is None or isinstance(theta, (str, bytes)):
+        raise TypeError(f"theta = {theta!r} ({type(theta).__name__}): expected an array "
+                        "of angles in rad")
     try:
         theta_in = np.asarray(theta, dtype=float)
     except (TypeError, ValueError):
-        raise ModelError(f"theta = {theta!r}: expected an array of angles in rad") from None
+        raise TypeError(f"theta = {theta!r} ({type(theta).__name__}): expected an array "
+                        "of angles in rad") from None
     if not np.all(np.isfinite(theta_in)):
         bad = theta_in[~np.isfinite(theta_in)].flat[0]
         raise ModelError(f"theta contains {bad!r}: expected finite angles in rad")

@@ -114,6 +114,16 @@ def test_errors_are_package_errors_and_wrong_types_are_type_errors(tmp_path):
         geomtrack.write_report("not a comparison", tmp_path / "rep")
     with pytest.raises(TypeError):
         geomtrack.compare(None, tmp_path / "scene.toml")
+    # the writers' file errors are package errors too, and still the built-in ones
+    from geomtrack.atomic import atomic_path
+
+    (tmp_path / "out.csv").write_text("old")
+    for target, builtin in ((tmp_path / "out.csv", FileExistsError),
+                            (tmp_path / "nowhere" / "out.csv", FileNotFoundError)):
+        with pytest.raises(geomtrack.GeomtrackError) as info:
+            with atomic_path(target):
+                pass  # pragma: no cover
+        assert isinstance(info.value, builtin)
 
 
 PAIR = dict(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
@@ -125,6 +135,10 @@ PAIR = dict(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
     (lambda: geomtrack.measure_sequence(1, 2), ("scene", "int", "Scene")),
     (lambda: geomtrack.model.solve("pair", [1.0]), ("pair", "str", "FilamentPair")),
     (lambda: geomtrack.model.theta_c("pair"), ("pair", "str", "FilamentPair")),
+    (lambda: geomtrack.model.solve(geomtrack.model.FilamentPair(**PAIR), "abc"),
+     ("theta", "str")),
+    (lambda: geomtrack.model.solve(geomtrack.model.FilamentPair(**PAIR), None),
+     ("theta", "NoneType")),
     (lambda: geomtrack.model.FilamentPair(**{**PAIR, "R0": "a"}), ("R0", "str", "real")),
     (lambda: geomtrack.model.FilamentPair(**{**PAIR, "mu": None}), ("mu", "NoneType")),
     (lambda: geomtrack.model.FilamentPair(**{**PAIR, "W": True}), ("W", "bool")),
