@@ -502,14 +502,16 @@ class Scene:
         if L < L0:
             raise SceneError(f"clamps.distance_mm = {L!r} is below "
                              f"filament.relaxed_length_mm = {L0!r}: expected L >= L0 "
-                             "(the filaments cannot be compressed)")
+                             "(the filaments cannot be compressed)"
+                             + _small_lengths_hint(("clamps.distance_mm", L)))
         d = 2 * R0 / math.sqrt(L / L0)
         where = "at the untwisted clamp distance under clamps.load_N, " \
             if self.clamps.load_mode else ""
         if n == 2 and W < d:
             raise SceneError(f"clamps.separation_mm = {W!r} is below the stretched filament "
                              f"diameter 2 R0/sqrt(L/L0) = {d:.6g} mm {where}L = {L:.6g} mm: "
-                             "the filaments would overlap before any twist")
+                             "the filaments would overlap before any twist"
+                             + _small_lengths_hint(("clamps.separation_mm", W)))
         if n > 2 and W * math.sin(math.pi / n) < d:
             raise SceneError(f"clamps.separation_mm = {W!r} with filament.count = {n} puts "
                              f"neighbouring filaments W sin(pi/{n}) = "
@@ -769,10 +771,15 @@ def _check_units(scene):
     for key, px in scales:
         if px is None or d * px >= MIN_FILAMENT_PX:
             continue
-        text = (f"filament.radius_mm = {R0!r} with {key} = {px!r} gives a stretched "
-                f"filament {d * px:.3g} px wide, below the {MIN_FILAMENT_PX:g} px the "
-                f"measurement resolves ({_metres_hint('filament.radius_mm', R0)}, or "
-                f"{key} wrong?)")
+        # the diameter shrinks with the stretch too: a relaxed length in metres
+        # (L/L0 of a thousand) is the likelier culprit when it is the small one
+        culprit = (("filament.relaxed_length_mm", L0)
+                   if L0 < _METRES_BELOW["filament.relaxed_length_mm"] <= R0 * 1e3
+                   else ("filament.radius_mm", R0))
+        text = (f"filament.radius_mm = {R0!r} and L/L0 = {L / L0:.4g} with {key} = {px!r} "
+                f"give a stretched filament {d * px:.3g} px wide, below the "
+                f"{MIN_FILAMENT_PX:g} px the measurement resolves "
+                f"({_metres_hint(*culprit)}, or {key} wrong?)")
         if key == "camera.px_per_mm":
             # frames at this scale cannot be measured: nothing useful can follow
             raise SceneError(text)
@@ -802,6 +809,13 @@ def _warn(text):
 
 def _metres_hint(key, value):
     return f"a length in metres? ({value!r} m would be {key} = {value * 1e3:.6g})"
+
+
+def _small_lengths_hint(*items):
+    """``"; "`` and the metres hint of each (key, value) below its
+    :data:`_METRES_BELOW` (an error's likely cause), or ``""``."""
+    hints = [_metres_hint(k, v) for k, v in items if v < _METRES_BELOW[k]]
+    return "".join(f"; {h}" for h in hints)
 
 
 def _round_degrees_in_radians(values, rel):

@@ -443,3 +443,20 @@ def test_the_largest_count_is_a_scene(scene_raw):
     # (once: a scene of 10 million angles takes a second to check)
     assert scene_from_dict(scene_raw(twist__count=MAX_COUNT,
                                      twist__step_deg=1e-5)).twist.count == MAX_COUNT
+
+
+@pytest.mark.parametrize("key, value, named", [
+    ("clamps_separation_mm", 0.04, "clamps.separation_mm = 40"),
+    ("clamps_distance_mm", 0.172, "clamps.distance_mm = 172"),
+    ("filament_relaxed_length_mm", 0.172 / 1.14, "filament.relaxed_length_mm = 150.877"),
+])
+def test_a_single_length_in_metres_is_named_as_the_likely_mistake(key, value, named,
+                                                                paper_toml):
+    # each of these fails a check of its own (overlap, compression, a filament
+    # under 2 px), whose message named no unit mistake, or blamed the radius
+    base = load_scene(paper_toml)
+    with pytest.raises(SceneError) as info:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            base.replace(**{key: value})
+    assert "metres?" in str(info.value) and named in str(info.value), str(info.value)
