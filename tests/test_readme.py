@@ -66,3 +66,28 @@ def test_readme_measure_example_runs_and_prints_what_its_comments_say(tmp_path, 
     assert rms == comparison.summary["L_B_rms_vs_model_mm"] and 0 <= rms < 0.3
     assert (tmp_path / "result.csv").is_file() and (tmp_path / "result.json").is_file()
     assert (tmp_path / "report" / "report.md").is_file()
+
+
+def test_readme_model_and_synth_example_runs(capsys):
+    # the second block under 'Measure in Python': the model and the synthetic frames
+    # from the same namespace, on the scene of the first block
+    import math
+
+    import geomtrack
+
+    block = re.search(r"to try the chain without a camera:\n\n```python\n(.*?)```", _text(), re.S)
+    assert block, "README has no model/synth example under 'Measure in Python'"
+    namespace = {"scene": _two_frame_scene()}
+    exec(compile(block.group(1), "README.md", "exec"), namespace)
+    theta_c = float(capsys.readouterr().out.split()[0])
+    assert math.isclose(theta_c, geomtrack.model.theta_c(namespace["pair"]))
+    assert 2.9 < theta_c < 3.1                       # rad: the paper's 173 degrees
+    assert len(namespace["frames"]) == 2 and namespace["frames"][0].ndim >= 2
+    assert {"theta_deg", "L_B_mm", "R_mm"} <= set(namespace["truth"][0])
+
+
+def _two_frame_scene():
+    import geomtrack
+
+    root = Path(__file__).resolve().parents[1]
+    return geomtrack.load_scene(root / "fixtures" / "lowres" / "scene.toml").replace(twist_count=2)
