@@ -448,7 +448,7 @@ def _fig_energy_components(cmp, path):
     d = cmp.dense
     fig, axes = _figure(1, 2, size=(11.0, 4.3))
     a, b = axes[0]
-    for name, eq in (("twist", "Et"), ("stretch", "Es"), ("bend", "Eb"), ("contact", "Ec")):
+    for name, eq in zip(TERMS, ("Et", "Es", "Eb", "Ec")):
         a.plot(d.theta_deg, getattr(d, f"E_{name}_mJ"), color=_C[name], lw=1.5,
                label=f"{name}, eq. ({eq})")
     a.plot(d.theta_deg, d.energy_mJ, color=_C["total"], lw=2, ls="--",

@@ -51,7 +51,7 @@ QUICK = dict(w=("touching", 1.0 + 1e-12, 100.0), l=(1.0 + 1e-12, 1.14, 3.0),
 CHECKS = ("finite", "energy_monotone", "torque_sign", "continuity", "round_trip",
           "radius_modes", "float32")
 FIELDS = ("energy", "torque", "l_B", "stretch", "R", "helix_angle", "curvature",
-          "E_twist", "E_stretch", "E_bend", "E_contact")
+          *(f"E_{t}" for t in model.TERMS))
 EPS = np.finfo(float).eps
 
 

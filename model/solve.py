@@ -20,6 +20,9 @@ from .minimise import minimise_bundle
 from .bundle import FilamentBundle
 from .params import FilamentPair, ModelError, ModelWarning
 
+#: The output field of each energy term, in the order of :data:`TERMS`.
+_TERM_FIELDS = tuple(f"E_{t}" for t in TERMS)
+
 __all__ = ["Solution", "solve", "energy_fractions", "energy_at", "DEGREES_SUSPECT_RAD"]
 
 #: Largest |theta| (rad) that :func:`solve` takes without a :class:`ModelWarning`:
@@ -466,8 +469,8 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
         sc = (scale[0], scale[1], scale[2], scale[2])
     n = th.size
     keys = (("l_B", "stretch", "axial_force", "s") if lean else
-            ("energy", "torque", "E_twist", "E_stretch", "E_bend", "E_contact", "l_B",
-             "stretch", "R", "helix_angle", "curvature", "axial_force"))
+            ("energy", "torque", *_TERM_FIELDS, "l_B", "stretch", "R", "helix_angle",
+             "curvature", "axial_force"))
     out = {k: np.zeros(n) for k in keys}
     if lean:
         out["s"][:] = np.nan
@@ -493,8 +496,7 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
         Fc = comb(_components(cp, t + 0j, lamc, dlamc, None, None, terms, nb)) + E0c
         out["axial_force"][ib] = np.imag(Fc) / _H
         if not lean:
-            for name, E, a in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps,
-                                  sc):
+            for name, E, a in zip(_TERM_FIELDS, comps, sc):
                 out[name][ib] = E if scale is None else a * E
             out["R"][ib] = pair.R0 / np.sqrt(lam if radius == "consistent"
                                              else pair.lambda0)
@@ -565,8 +567,7 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
         else:
             comps = _components(pair, t, st.lam, st.dlam, st.Dq, st.B, terms, nb)
             out["torque"][ia] = np.imag(Ec) / _H
-            for name, E, a in zip(("E_twist", "E_stretch", "E_bend", "E_contact"), comps,
-                                  sc):
+            for name, E, a in zip(_TERM_FIELDS, comps, sc):
                 out[name][ia] = E if scale is None else a * E
             out["R"][ia] = st.R
             out["helix_angle"][ia] = np.arctan2(st.Dq, lb)
@@ -576,8 +577,7 @@ def _equilibrium(pair, th, contact, radius, terms, nb, tol, near=None, scale=Non
                     B2 > 0, B2, 1.0), 0.0) / st.R
 
     if not lean:
-        out["energy"] = (out["E_twist"] + out["E_stretch"] + out["E_bend"]
-                         + out["E_contact"])
+        out["energy"] = sum(out[name] for name in _TERM_FIELDS)
     return out
 
 
