@@ -236,6 +236,8 @@ class MeasureOptions:
 
 
 def _nan_result(status, stages, contact=False):
+    """A frame's result dict with nothing measured: every value NaN, the given
+    status, the stages run and whether the frame is in contact."""
     return {"contact": bool(contact), "L_B_mm": math.nan, "L_B_err_mm": math.nan,
             "R_mm": math.nan, "R_err_mm": math.nan, "pitch_mm": math.nan,
             "z_top_mm": math.nan, "z_bottom_mm": math.nan, "status": status,
@@ -346,7 +348,7 @@ def _helix_peaks(z, w, *, z_lo, z_hi, period, dz, min_curv=0.0):
     """
     from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
-    if z.size < 8 or not np.isfinite(period) or period <= 4 * dz:
+    if z.size < HELIX_PEAK_MIN_ROWS or not np.isfinite(period) or period <= 4 * dz:
         return np.empty(0), np.empty(0), np.empty(0)
     # A regular grid over the helix rows (missing rows are gaps, not zeros).
     idx = np.rint((z - z[0]) / dz).astype(int)
@@ -367,7 +369,7 @@ def _helix_peaks(z, w, *, z_lo, z_hi, period, dz, min_curv=0.0):
         if lo < 0 or hi > grid.size or zg[lo] < z_lo or zg[hi - 1] > z_hi:
             continue
         sel = good[lo:hi]
-        if sel.sum() < 5:
+        if sel.sum() < PEAK_FIT_MIN_ROWS:
             continue
         x = zg[lo:hi][sel] - zg[k]
         y = grid[lo:hi][sel]
@@ -467,6 +469,19 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
 #: of a maximum, which holds the +-30 degrees the peak fit uses (a sixth of the
 #: period each side).
 HELIX_REFINE_SHARE = 0.92
+#: The envelope's maximum 4R, as the rows' width at this percentile: a few rows
+#: widened by something crossing the pair do not set it.
+HELIX_WIDTH_PERCENTILE = 98
+#: Fewest helix rows a search for the envelope's maxima runs on, and fewest
+#: rows of one maximum's parabola (three coefficients, two degrees of freedom
+#: left for its variance).
+HELIX_PEAK_MIN_ROWS, PEAK_FIT_MIN_ROWS = 8, 5
+#: Candidate L_B on [0, L] from which the envelope fit refines its minimum
+#: (L/400 apart: the bounded search then needs only the neighbours).
+ENVELOPE_LB_GRID = 401
+#: Fewest rows of one straight-band block whose limb offsets are fitted; a
+#: shorter block keeps its half-level edges.
+LIMB_BLOCK_MIN_ROWS = 5
 #: Systematic error (px) of a shaded band's centre from the limb model, which
 #: the row averaging does not reduce: the fitted limbs of front-lit bright and
 #: dark filaments (blur 0.8 to 2 px, the renderer's lamp) lie within about half
@@ -590,6 +605,9 @@ SUSPECT_END_SIGMA = 5.0
 
 
 def _check_saturation(image):
+    """Raise MeasureError where more than :data:`SATURATED_FRACTION` of an integer
+    frame's pixels sit at full scale or at zero (clipped edges bias the widths);
+    float frames are not checked."""
     if not np.issubdtype(image.dtype, np.integer):
         return
     top = np.iinfo(image.dtype).max
@@ -917,6 +935,8 @@ class _BeforeContact:
     L_B_var: float
 
     def result(self, stages):
+        """The frame's result: out of contact, or suspect where the L_B the top
+        bands give is within :data:`BEFORE_CONTACT_SIGMAS` of its sigmas of 0."""
         sd = math.sqrt(self.L_B_var) if np.isfinite(self.L_B_var) else math.inf
         if not np.isfinite(self.L_B) or self.L_B + BEFORE_CONTACT_SIGMAS * sd <= 0:
             return _no_contact(stages)
@@ -1143,7 +1163,7 @@ def _fit_envelope_LB(z, hw, *, theta, W, L, R, offset=False):
             r = r - np.mean(r)
         return float(r @ r)
 
-    grid = np.linspace(0.0, L, 401)
+    grid = np.linspace(0.0, L, ENVELOPE_LB_GRID)
     vals = np.array([sse(g) for g in grid])
     k = int(np.argmin(vals))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
@@ -1223,6 +1243,7 @@ def _in_contact_from_start(fr, stages, *, R_flat_sys_px=R_SYSTEMATIC_PX):
 
 
 def _with_half_width(view, hw):
+    """A copy of ``view`` whose ROI is ``hw`` px either side of the axis."""
     from dataclasses import replace
     return replace(view, half_width_px=float(hw))
 
@@ -1267,7 +1288,7 @@ def _limb_bands(limb, rows, left, right, z, dz):
     """
     left, right = left.copy(), right.copy()
     for blk in _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM)):
-        if blk.size < 5:
+        if blk.size < LIMB_BLOCK_MIN_ROWS:
             continue
         off_l, off_r = band_limb_offsets(limb["n"], rows[blk], left[blk], right[blk],
                                          sigma_px=limb["sigma_px"],
@@ -1305,7 +1326,7 @@ def _limb_widths_near_maxima(limb, rows, left, right, z, w, mm_per_px, *, z_lo, 
     inside = (z >= z_lo) & (z <= z_hi)
     if not inside.any():
         return z[:0], w[:0]
-    near = inside & (w >= HELIX_REFINE_SHARE * np.percentile(w[inside], 98))
+    near = inside & (w >= HELIX_REFINE_SHARE * np.percentile(w[inside], HELIX_WIDTH_PERCENTILE))
     if not near.any():
         return z[:0], w[:0]
     fl, fr = limb_edges(limb["n"], rows[near], left[near], right[near],

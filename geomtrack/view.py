@@ -187,6 +187,15 @@ MIN_RUN_SHARE = 0.3
 #: 0.01 of the backdrop's; beside a lamp's shadow on a backdrop close behind,
 #: 0.13 to 0.19.
 SHADOW_PROBE_SIGMAS = 3.0
+#: A tilted axis that moves by less than this (px) over the crop is cropped on
+#: whole pixels (the sub-pixel shear would change nothing measurable).
+WHOLE_PIXEL_CROP_PX = 0.05
+#: Starts of the two-step fit of a clamp face beside its shadow: the face's
+#: step as these shares of the whole step, placed these many step widths on
+#: the clamp's side of the half level (the fit has several minima; the least
+#: of the nine is kept).
+FACE_START_SHARES = (0.15, 0.4, 0.7)
+FACE_START_BACK_WIDTHS = (1.0, 2.0, 3.0)
 #: The interior whose flatness is read starts this many edge sigmas inside each edge.
 FLATNESS_INSET_SIGMAS = 2.5
 #: A row's band width, in the bands' median width, outside which it is not one
@@ -576,7 +585,7 @@ def deskew(gray, view, *, v_range, downsample=1, row_step=1):
     gray = _frame_grey(gray, view)
     if gray.dtype not in (np.uint8, np.uint16, np.float32):
         gray = as_gray(gray)
-    if abs(math.tan(t)) * max(v_hi - v_lo, 2 * hw) < 0.05:
+    if abs(math.tan(t)) * max(v_hi - v_lo, 2 * hw) < WHOLE_PIXEL_CROP_PX:
         # A crop on whole pixels: u, v offsets keep the fraction of the axis position.
         c0 = max(0, int(math.floor(x0 - hw)))
         c1 = min(W, int(math.ceil(x0 + hw)) + 1)
@@ -892,8 +901,8 @@ def _face_beside_shadow(p, psf_sigma_px):
     ub = [np.inf, np.inf, n - 1.0, lw[1], np.inf, n - 1.0, math.log(n)]
     best = None
     # the face somewhere on the clamp's side of the half level, a share of the step
-    for share in (0.15, 0.4, 0.7):
-        for back in (1.0, 2.0, 3.0):
+    for share in FACE_START_SHARES:
+        for back in FACE_START_BACK_WIDTHS:
             x0 = np.clip([lo, share * amp, mid - back * w_mid, 0.0, (1 - share) * amp,
                           mid + 0.3 * w_mid, math.log(max(w_mid, 1.5 * sig))], lb, ub)
             fit = least_squares(two, x0, bounds=(lb, ub))
