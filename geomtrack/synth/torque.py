@@ -5,9 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from geomtrack.model import contact_angle
 
-from .geometry import RenderError, _dims
+from .geometry import RenderError
 
 __all__ = ["torque_record", "write_torque_csv"]
 
@@ -60,31 +59,12 @@ def torque_record(scene, *, noise_Nmm=None, drift_Nmm=None, seed=None):
 
 
 def _model_torque_Nmm(scene, theta):
-    """Model torque (N mm) at theta (rad): ``model.solve(...).torque`` if it exists."""
-    try:
-        import geomtrack.model as model
+    """Model torque (N mm) at theta (rad), under the scene's clamp condition (its
+    load, if any): ``model.solve(...).torque`` in lab units (:mod:`geomtrack.curves`)."""
+    from ..curves import model_curves_rad
 
-        # the torque of the scene's clamp condition (under its load, if any)
-        sol = model.solve(scene.pair(), theta, **scene.solve_options())
-        M = np.asarray(sol.torque, dtype=float)
-        return M * 1e3  # N m -> N mm
-    except (ImportError, AttributeError):
-        pass
-    # Fallback until the model lands: the Hookean closed forms, eq.
-    # (MHookbeforecontact) and eq. (torque_analin_aftercontact) (with Dq kept).
-    d = _dims(scene)
-    lam0 = d.L / d.L0
-    mu = scene.filament.shear_modulus_MPa  # N/mm^2
-    V = math.pi * d.R0 ** 2 * d.L0  # mm^3, one filament
-    dl = lam0 - 1
-    R = d.R0 / math.sqrt(lam0)
-    tc = float(contact_angle(d.W, R))
-    Dw = math.sqrt((d.W - 2 * R) * (d.W + 2 * R)) / d.L
-    Dq = R * np.maximum(theta - tc, 0) / d.L
-    q0 = d.R0 * theta / d.L0
-    before = 1.5 * (d.W / d.L0) ** 2 * dl * np.sin(theta) + (d.R0 / d.L0) ** 2 * theta
-    after = (d.R0 / d.L0) * (6 * dl * (Dw + Dq) + q0)
-    return mu * V * np.where(theta >= tc, after, before)
+    return np.asarray(model_curves_rad(scene.pair(), theta, **scene.solve_options()).torque_Nmm,
+                      dtype=float)
 
 
 def write_torque_csv(path, theta_deg, torque_Nmm, *, force=True):
