@@ -31,15 +31,17 @@ twist axis z; at theta = 0 filament 1 is clamped at (+W/2, 0), filament 2 at
 (-W/2, 0). The camera looks along +y from y < 0, the fixed clamp at the top of
 the image, z growing downwards, image right = world -x.
 
-Run as a script to save one PNG per case::
+It lives in the package because tests need it; it imports nothing of
+:mod:`geomtrack.synth` (only its tests compare the two). Save one PNG per
+case::
 
     python scripts/validation_frames.py --png /tmp/validation_png
+    python -m geomtrack.validation_frames --png /tmp/validation_png
 """
 
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -47,10 +49,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-if __package__ in (None, ""):  # run as a script from the repository
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import geomtrack.model as model  # noqa: E402
+import geomtrack.model as model
 
 __all__ = ["Case", "Shape", "CASES", "LOOK", "case_angles", "shapes", "centre_lines",
            "render_case", "sequence_truth", "scene_dict", "write_scene"]

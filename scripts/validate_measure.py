@@ -1,6 +1,6 @@
 """Run the measurement on the independent validation frames and report its errors.
 
-Renders every case of ``scripts/validation_frames.py`` in memory (nothing is
+Renders every case of :mod:`geomtrack.validation_frames` in memory (nothing is
 stored), measures it with ``geomtrack.measure_sequence(scene, frames,
 progress=False)`` on a scene written to a temporary folder, compares with the
 ground truth, prints a Markdown table and writes ``docs/validation.md``.
@@ -33,13 +33,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "scripts"))
 
 import geomtrack  # noqa: E402
 from geomtrack.errors import GeomtrackError  # noqa: E402
 from geomtrack.scene import load_scene  # noqa: E402
 
-import validation_frames as vf  # noqa: E402
+from geomtrack import validation_frames as vf  # noqa: E402
 
 __all__ = ["TARGETS", "FRAMES_OK", "theta_c_target", "evaluate", "table", "main"]
 
@@ -228,7 +227,7 @@ def cases_section(quick):
 
 
 DIFFERENCES = """\
-The generator (`scripts/validation_frames.py`) shares no appearance code with
+The generator (`geomtrack/validation_frames.py`) shares no appearance code with
 `geomtrack.synth`. It takes L_B, R and lambda from `geomtrack.model.solve` and
 theta_c from `geomtrack.model.theta_c`, and builds the centre lines itself from
 the paper's kinematics (a tangent straight segment from each clamp to the helix,

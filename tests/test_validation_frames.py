@@ -1,4 +1,4 @@
-"""The independent validation frames' geometry (scripts/validation_frames.py).
+"""The independent validation frames' geometry (geomtrack.validation_frames).
 
 These check the generator, not the measurement: its centre lines against
 geomtrack.synth's (derived independently), the tangency its derivation rests
@@ -7,25 +7,16 @@ its determinism.
 """
 
 import math
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-ROOT = Path(__file__).resolve().parents[1]
-# The generator is loaded from scripts/ by path on purpose: it is an independent
-# check of geomtrack.synth (its own geometry and drawing), so it stays out of the
-# package it checks.
-sys.path.insert(0, str(ROOT / "scripts"))
-
-import geomtrack.model as model  # noqa: E402
-from geomtrack import synth  # noqa: E402
-from geomtrack.scene import load_scene, scene_from_dict  # noqa: E402
-
-import validation_frames as vf  # noqa: E402
+import geomtrack.model as model
+from geomtrack import synth
+from geomtrack import validation_frames as vf
+from geomtrack.scene import load_scene, scene_from_dict
 
 
 def _scene(case):
