@@ -319,8 +319,10 @@ def mark_folder(folder, kind, names):
     names : iterable of str
         Every entry the writer put in the folder (the marker excepted).
     """
-    text = json.dumps({"written_by": "geomtrack", "kind": kind,
-                       "names": sorted(set(names))}, indent=1) + "\n"
+    from .tables import to_json   # the package's one JSON encoder (tables imports this module)
+
+    text = to_json({"written_by": "geomtrack", "kind": kind, "names": sorted(set(names))},
+                   indent=1) + "\n"
     (Path(folder) / MARKER).write_text(text, encoding="utf-8")
 
 
@@ -420,6 +422,9 @@ def is_geomtrack_file(path):
 
 
 def _sidecar_columns(path):
+    """The ``columns`` a table sidecar lists, or None: a tolerant peek that decides
+    whether a file is ours (it must never raise on a stranger's file), not a
+    reading of its metadata, which is :func:`geomtrack.tables.read_table`'s."""
     try:
         meta = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, ValueError, UnicodeDecodeError):
