@@ -36,7 +36,7 @@ import numpy as np
 
 from geomtrack.model import TERMS
 
-from .atomic import (atomic_folder, check_writable, ensure_parent, mark_folder,
+from .atomic import (OutputError, atomic_folder, check_writable, ensure_parent, mark_folder,
                      write_errors)
 from .tables import table_text, to_json, write_table_to
 
@@ -875,7 +875,7 @@ def _build(cmp, folder, sheet=None):
 
         if not cv2.imwrite(str(folder / SHEET_FIGURE), cv2.cvtColor(sheet[0],
                                                                     cv2.COLOR_RGB2BGR)):
-            raise OSError(f"could not write {SHEET_FIGURE}")
+            raise OutputError(f"could not write {folder / SHEET_FIGURE} (cv2.imwrite failed)")
     (folder / "residuals.csv").write_text(residuals_csv(cmp.residuals), encoding="utf-8")
     write_table_to(folder / "per_frame.csv", _per_frame_columns(cmp), na_rep="nan")
     (folder / "summary.json").write_text(to_json(

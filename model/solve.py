@@ -375,6 +375,8 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
         raise TypeError(f"theta = {theta!r} ({type(theta).__name__}): expected an array "
                         "of angles in rad")
     try:
+        if np.asarray(theta).dtype == object:
+            raise TypeError       # None among numbers would become NaN
         theta_in = np.asarray(theta, dtype=float)
     except (TypeError, ValueError):
         raise TypeError(f"theta = {theta!r} ({type(theta).__name__}): expected an array "

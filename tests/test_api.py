@@ -139,6 +139,8 @@ PAIR = dict(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
      ("theta", "str")),
     (lambda: geomtrack.model.solve(geomtrack.model.FilamentPair(**PAIR), None),
      ("theta", "NoneType")),
+    (lambda: geomtrack.model.solve(geomtrack.model.FilamentPair(**PAIR), [1.0, None]),
+     ("theta", "list")),
     (lambda: geomtrack.model.FilamentPair(**{**PAIR, "R0": "a"}), ("R0", "str", "real")),
     (lambda: geomtrack.model.FilamentPair(**{**PAIR, "mu": None}), ("mu", "NoneType")),
     (lambda: geomtrack.model.FilamentPair(**{**PAIR, "W": True}), ("W", "bool")),
@@ -156,3 +158,14 @@ def test_a_bad_value_of_the_right_type_stays_a_value_error(tmp_path):
         geomtrack.model.FilamentPair(**{**PAIR, "R0": -1e-3})
     with pytest.raises(geomtrack.GeomtrackError, match="no such folder"):
         geomtrack.open_frames(str(tmp_path / "nowhere"))
+
+
+def test_an_unknown_fixture_is_a_package_error_and_writes_nothing(tmp_path):
+    from geomtrack.synth import fixtures
+
+    with pytest.raises(geomtrack.GeomtrackError, match="no fixture named 'nope'") as info:
+        fixtures.fixture_scene("nope")
+    assert isinstance(info.value, KeyError)          # a lookup in FIXTURES, as before
+    with pytest.raises(geomtrack.GeomtrackError):
+        fixtures.write_fixture("nope", tmp_path)
+    assert list(tmp_path.iterdir()) == []

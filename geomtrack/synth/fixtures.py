@@ -31,7 +31,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
-__all__ = ["Fixture", "FIXTURES", "PAPER", "SHORT", "SHORT_LOAD", "QUIET", "LOW_NOISE", "NEAR_W",
+from .geometry import RenderError
+
+__all__ = ["Fixture", "FixtureError", "FIXTURES", "PAPER", "SHORT", "SHORT_LOAD", "QUIET",
+           "LOW_NOISE", "NEAR_W",
            "to_toml", "fixture_toml", "fixture_scene", "write_fixture"]
 
 
@@ -264,12 +267,19 @@ FIXTURES = MappingProxyType({name: Fixture(name, what, raw)
 del _TABLE
 
 
+class FixtureError(RenderError, KeyError):
+    """No fixture of that name (a KeyError too, as a lookup in :data:`FIXTURES`)."""
+
+    def __str__(self):
+        return str(self.args[0]) if self.args else ""
+
+
 def _fixture(name):
     try:
         return FIXTURES[name]
     except KeyError:
-        raise KeyError(f"no fixture named {name!r}: expected one of "
-                       f"{', '.join(FIXTURES)}") from None
+        raise FixtureError(f"no fixture named {name!r}: expected one of "
+                           f"{', '.join(FIXTURES)}") from None
 
 
 def fixture_toml(name):
@@ -325,6 +335,7 @@ def write_fixture(name, out_root, *, progress=False):
     from ..atomic import atomic_path
     from .stacks import write_stack
 
+    _fixture(name)                       # an unknown name creates no folder
     folder = Path(out_root) / name
     folder.mkdir(parents=True, exist_ok=True)
     with atomic_path(folder / "scene.toml", force=True) as tmp:
