@@ -348,7 +348,8 @@ def _helix_peaks(z, w, *, z_lo, z_hi, period, dz, min_curv=0.0):
     """
     from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
-    if z.size < HELIX_PEAK_MIN_ROWS or not np.isfinite(period) or period <= 4 * dz:
+    if (z.size < HELIX_PEAK_MIN_ROWS or not np.isfinite(period)
+            or period <= HELIX_PEAK_MIN_PERIOD_ROWS * dz):
         return np.empty(0), np.empty(0), np.empty(0)
     # A regular grid over the helix rows (missing rows are gaps, not zeros).
     idx = np.rint((z - z[0]) / dz).astype(int)
@@ -356,13 +357,14 @@ def _helix_peaks(z, w, *, z_lo, z_hi, period, dz, min_curv=0.0):
     grid[idx] = w
     zg = z[0] + dz * np.arange(grid.size)
     good = np.isfinite(grid)
-    sm = np.where(good, uniform_filter1d(np.where(good, grid, 0.0), 5, mode="nearest")
-                  / np.maximum(uniform_filter1d(good.astype(float), 5, mode="nearest"), 1e-9),
+    k = HELIX_PEAK_SMOOTH_ROWS
+    sm = np.where(good, uniform_filter1d(np.where(good, grid, 0.0), k, mode="nearest")
+                  / np.maximum(uniform_filter1d(good.astype(float), k, mode="nearest"), 1e-9),
                   -np.inf)
-    half = max(2, int(0.3 * period / dz))
+    half = max(2, int(HELIX_PEAK_SEPARATION_PERIODS * period / dz))
     mx = maximum_filter1d(sm, 2 * half + 1, mode="constant", cval=-np.inf)
     cand = np.flatnonzero((sm == mx) & good)
-    hw = max(3, int(period / 6 / dz))
+    hw = max(3, int(period / HELIX_PEAK_FIT_DIVISOR / dz))
     zp, wp, wv = [], [], []
     for k in cand:
         lo, hi = k - hw, k + hw + 1
@@ -476,6 +478,21 @@ HELIX_WIDTH_PERCENTILE = 98
 #: rows of one maximum's parabola (three coefficients, two degrees of freedom
 #: left for its variance).
 HELIX_PEAK_MIN_ROWS, PEAK_FIT_MIN_ROWS = 8, 5
+#: The envelope's maxima are searched on the width profile smoothed over this
+#: many grid rows, at least HELIX_PEAK_SEPARATION_PERIODS of the pitch period
+#: apart (maxima are half a period apart), each fitted by a parabola over
+#: period / HELIX_PEAK_FIT_DIVISOR either side; a period under
+#: HELIX_PEAK_MIN_PERIOD_ROWS grid rows is not resolved.
+HELIX_PEAK_SMOOTH_ROWS = 5
+HELIX_PEAK_SEPARATION_PERIODS = 0.3
+HELIX_PEAK_FIT_DIVISOR = 6
+HELIX_PEAK_MIN_PERIOD_ROWS = 4
+#: Before contact, a meeting point of the top bands' line further than this
+#: many L below the fixed clamp is a line nearly parallel to the axis (no L_B).
+BEFORE_CONTACT_REACH_L = 1.5
+#: Rows of the pair's outer edges whose centre lies within a diameter over this
+#: of the median centre (one straight, symmetric silhouette).
+OUTER_EDGE_CENTRE_TOL_DIVISOR = 3
 #: Candidate L_B on [0, L] from which the envelope fit refines its minimum
 #: (L/400 apart: the bounded search then needs only the neighbours).
 ENVELOPE_LB_GRID = 401
@@ -981,7 +998,7 @@ def _helix_ends(fr, view, opt, tb):
         # before contact: the top line reaches 2R^2/W below mid-height, or never
         # (a meeting point further than L below the middle is a line nearly
         # parallel to the axis, far from contact whatever its variance says)
-        near = np.isfinite(z_top) and L / 2 <= z_top - shift < 1.5 * L
+        near = np.isfinite(z_top) and L / 2 <= z_top - shift < BEFORE_CONTACT_REACH_L * L
         return _BeforeContact(L_B=L - 2 * (z_top - shift) if near else math.nan,
                               L_B_var=4 * v_top)
     # Closer to the junction the two bands merge in projection, but the outer
@@ -1258,7 +1275,7 @@ def _outer_edge_fit(runs, to_z, mm_per_px, *, z_first, z_last, d_mm):
     """
     cnt = runs.count
     r = np.flatnonzero((cnt >= 1) & (cnt <= 2))
-    if r.size < 10:
+    if r.size < MIN_BAND_ROWS:
         return None
     lo = runs.first[r]
     hi = lo + cnt[r] - 1
@@ -1267,8 +1284,9 @@ def _outer_edge_fit(runs, to_z, mm_per_px, *, z_first, z_last, d_mm):
     hw = 0.5 * (right - left) * mm_per_px
     centre = 0.5 * (right + left)
     med = np.median(centre)
-    sel = (z >= z_first) & (z <= z_last) & (np.abs(centre - med) * mm_per_px < d_mm / 3)
-    if sel.sum() < 10:
+    sel = ((z >= z_first) & (z <= z_last)
+           & (np.abs(centre - med) * mm_per_px < d_mm / OUTER_EDGE_CENTRE_TOL_DIVISOR))
+    if sel.sum() < MIN_BAND_ROWS:
         return None
     try:
         fit = robust_line(z[sel], hw[sel])
