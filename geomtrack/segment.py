@@ -1050,7 +1050,9 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
     The limb model is described at :data:`LIMB_TERMS`. For each edge the search
     runs from the half-level crossing outwards to the outermost pixel above
     :data:`LIMB_BACKGROUND_LEVEL` (plus one px), so a rim darker than the
-    background (a bright filament's shadow side) or at its level is found.
+    background (a bright filament's shadow side) or at its level is found; with
+    ``cast_shadows`` it spans :data:`LIMB_STEEP_RANGE_SIGMAS` either side of the
+    steepest fall instead.
     """
     H, Wn = n.shape
     row = np.asarray(row, np.int64)

@@ -375,9 +375,10 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
         raise TypeError(f"theta = {theta!r} ({type(theta).__name__}): expected an array "
                         "of angles in rad")
     try:
-        if np.asarray(theta).dtype == object:
+        theta_in = np.asarray(theta)
+        if theta_in.dtype == object:
             raise TypeError       # None among numbers would become NaN
-        theta_in = np.asarray(theta, dtype=float)
+        theta_in = theta_in.astype(float, copy=False)
     except (TypeError, ValueError):
         raise TypeError(f"theta = {theta!r} ({type(theta).__name__}): expected an array "
                         "of angles in rad") from None
