@@ -573,9 +573,13 @@ def test_closed_form_centerlines_have_the_arc_length_of_eq_lambdaa(R0, stretch, 
                                                                    theta):
     # The helix and straight parts drawn with the closed form's L_B and frozen R
     # are exactly as long as eq. (lambdaa) says: L_Bs + L_Ts = lambda L0.
-    W = max(w_over_d * 2 * R0 / math.sqrt(stretch), 2 * R0 / math.sqrt(stretch))
+    # the stretched diameter as the scene computes it, so that W = d passes its
+    # overlap check (2 R0/sqrt(stretch) can be an ulp above it)
+    L0 = L / stretch
+    d = 2 * R0 / math.sqrt(L / L0)
+    W = max(w_over_d * d, d)
     sc = scene_from_dict(build_raw(small_raw(W=W, R0=R0), clamps__distance_mm=L,
-                                   filament__relaxed_length_mm=L / stretch,
+                                   filament__relaxed_length_mm=L0,
                                    render__px_per_mm=5.0))
     lines, g = synth.centerlines(sc, theta, geometry="closed_form", n=4001)
     seg = np.diff(lines[0], axis=0)
