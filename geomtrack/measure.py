@@ -71,7 +71,8 @@ from dataclasses import asdict, dataclass, replace
 
 import cv2
 import numpy as np
-from geomtrack.model import contact_angle
+
+import geomtrack.model as model
 
 from .segment import MeasureError, RowRuns, flatten, keep_runs, limb_edges, row_runs
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions, band_limb_offsets,
@@ -86,6 +87,9 @@ STAGES = ("flatten", "straight_fit", "bottom_fit", "helix_search")
 #: Rows per mm analysed by default (``MeasureOptions.row_step``): plenty for the
 #: line fits and for the helix maxima, whose period is about 10 mm or more.
 ROWS_PER_MM = 10.0
+#: Largest ``downsample`` and ``row_step``: at 16, a 2.4 mm filament filmed at
+#: 20 px/mm is 3 px wide; coarser leaves too few pixels across it to fit an edge.
+MAX_SUBSAMPLE = 16
 #: Chi-square (one degree of freedom) of the two helix-end estimates above which
 #: they are not blended: 9 is three standard deviations.
 BLEND_MAX_CHI2 = 9.0
@@ -211,9 +215,9 @@ class MeasureOptions:
 
     def __post_init__(self):
         if isinstance(self.downsample, bool) or not isinstance(self.downsample, int) \
-                or not 1 <= self.downsample <= 16:
+                or not 1 <= self.downsample <= MAX_SUBSAMPLE:
             raise MeasureError(f"downsample = {self.downsample!r}: expected a whole number "
-                               "from 1 to 16")
+                               f"from 1 to {MAX_SUBSAMPLE}")
         if self.roi is not None and not (self.roi > 0 and math.isfinite(self.roi)):
             raise MeasureError(f"roi = {self.roi!r}: expected a positive half-width in mm")
         if not (self.smooth_px >= 0 and math.isfinite(self.smooth_px)):
@@ -224,9 +228,9 @@ class MeasureOptions:
             raise MeasureError(f"levels = {self.levels!r}: expected 'frame' or 'view'")
         if self.row_step is not None and (isinstance(self.row_step, bool)
                                           or not isinstance(self.row_step, int)
-                                          or not 1 <= self.row_step <= 16):
+                                          or not 1 <= self.row_step <= MAX_SUBSAMPLE):
             raise MeasureError(f"row_step = {self.row_step!r}: expected None or a whole "
-                               "number from 1 to 16")
+                               f"number from 1 to {MAX_SUBSAMPLE}")
         if not isinstance(self.view, ViewOptions):
             raise TypeError(f"view = {self.view!r}: expected a ViewOptions")
 
@@ -1144,7 +1148,7 @@ def envelope_half_width(z, L_B, *, theta, W, L, R, theta_c=None):
         x1 = 0.5 * W * (1 + (math.cos(theta) - 1) * z / L)
         slope = 0.5 * W * (math.cos(theta) - 1) / L
         return np.abs(x1) + R * math.sqrt(1 + slope ** 2)
-    tc = contact_angle(W, R) if theta_c is None else theta_c
+    tc = model.contact_angle(W, R) if theta_c is None else theta_c
     zt, zb = (L - L_B) / 2, (L + L_B) / 2
     hw = np.empty_like(z)
     top = z < zt
@@ -1231,7 +1235,7 @@ def _in_contact_from_start(fr, stages, *, R_flat_sys_px=R_SYSTEMATIC_PX):
         return _nan_result("in contact from the start: too few rows with one silhouette",
                            stages, contact=True)
     R = R_pre
-    tc = contact_angle(W, R)
+    tc = model.contact_angle(W, R)
     if theta < tc:
         return _no_contact(stages)
     stages = tuple(stages) + ("helix_search",)
@@ -1389,7 +1393,7 @@ def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz, *, s_sys_var=0.0):
     a, b, cov, k = best[1]
     clamp = 0.5 * W * math.cos(theta)
     sgn = 1.0 if abs((a + b * L) - clamp) <= abs(-(a + b * L) - clamp) else -1.0
-    tc = contact_angle(W, R)
+    tc = model.contact_angle(W, R)
     J = R * math.cos(theta - tc / 2)
     dJ = math.cos(theta - tc / 2) + R * math.sin(theta - tc / 2) * (
         -2.0 / math.sqrt(max(W * W - 4 * R * R, 1e-300)))
@@ -1422,14 +1426,14 @@ def _combine(z_t, v_t, z_b, v_b, L, symmetric):
 
 def helix_searchable(theta, W, R_guess, LB):
     """Whether the helix's envelope can be searched: a positive length past theta_c."""
-    return LB > 0 and theta - contact_angle(W, R_guess) > 0
+    return LB > 0 and theta - model.contact_angle(W, R_guess) > 0
 
 
 def _helix_radius(z, w, theta, W, L, z_top, z_bottom, R_guess, dz, *, margin,
                   LB_guess=None):
     """R (mm), its error and the pitch from the maxima of the bundle width (NaN
     where :func:`helix_searchable` says no)."""
-    tc = contact_angle(W, R_guess)
+    tc = model.contact_angle(W, R_guess)
     LB = z_bottom - z_top if LB_guess is None else LB_guess
     if not helix_searchable(theta, W, R_guess, LB):
         return math.nan, math.nan, math.nan

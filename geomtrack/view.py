@@ -205,6 +205,28 @@ VIEW_BAND_WIDTH_RANGE = (0.5, 2.0)
 #: gap, at least 1 px), and the window searched around the coarse row (this many
 #: diameters, at least ``FACE_WINDOW_PX``).
 FACE_STRIP_SHARE = 0.25
+#: Pixels of the coarse copy the pair is first found on: enough for bands a few
+#: pixels wide at any sensor size, and a fixed cost per frame however large it is.
+COARSE_PIXELS = 1.0e6
+#: Pixels sampled for Otsu's level: a histogram of 256 bins is settled long before.
+OTSU_SAMPLE_PIXELS = 300_000
+#: Pixels sampled to tell a colour frame from grey stored in three channels: a
+#: colour picture differs between channels nearly everywhere.
+COLOUR_SAMPLE_PIXELS = 250_000
+#: Rows a clamp-face profile needs: its two levels come from the first and last
+#: 1/FACE_LEVEL_PARTS of it, at least two rows each, with the step between.
+FACE_MIN_ROWS = 6
+FACE_LEVEL_PARTS = 6
+#: A clamp-to-backdrop step smaller than this (grey levels on a 0-1 scale) is no
+#: face: below 8-bit quantisation, the crossing would be noise.
+FACE_MIN_STEP = 1e-4
+#: The two-step face fit's start for the second (shadow or bevel) step: this many
+#: half-level widths on the backdrop's side, and at least this many blur sigmas wide
+#: (it is the softer of the two).
+FACE_START_SHADOW_OFFSET = 0.3
+FACE_START_SHADOW_SIGMAS = 1.5
+#: A run wider than this many filament diameters is both filaments seen as one.
+PAIR_RUN_MIN_DIAMETERS = 1.5
 FACE_WINDOW_DIAMETERS, FACE_WINDOW_PX = 2.5, 12
 #: Rows of two bands further apart than this (diameters, at least
 #: ``TOP_BLOCK_GAP_PX``) start another block: the self-calibration uses the
@@ -443,6 +465,9 @@ def _weighted_line(x, y, w):
 #: Sokal's window for the integrated correlation time: the sum of the residuals'
 #: autocorrelations stops at the first lag M >= CORRELATION_WINDOW * tau(M).
 CORRELATION_WINDOW = 5.0
+#: Fewer residuals than this give an autocorrelation that is mostly its own noise:
+#: the correlation time is taken as 1 (independent rows) rather than estimated.
+CORRELATION_MIN_RESIDUALS = 8
 
 
 def correlation_time(res):
@@ -470,7 +495,7 @@ def correlation_time(res):
     r = np.asarray(res, float)
     r = r[np.isfinite(r)]
     n = r.size
-    if n < 8:
+    if n < CORRELATION_MIN_RESIDUALS:
         return 1.0
     r = r - r.mean()
     f = np.fft.rfft(r, 2 * n)
@@ -622,12 +647,12 @@ def deskew(gray, view, *, v_range, downsample=1, row_step=1):
 def _coarse(gray):
     """Polarity, a coarse mask and its scale factor on a ~1 MP copy."""
     H, W = gray.shape
-    f = max(1, int(round(math.sqrt(H * W / 1.0e6))))
+    f = max(1, int(round(math.sqrt(H * W / COARSE_PIXELS))))
     small = cv2.resize(gray, (W // f, H // f), interpolation=cv2.INTER_AREA) if f > 1 else gray
     # a light smoothing first: at a few % contrast the noise would cut the mask
     # into specks and the bands into pieces
     small = cv2.GaussianBlur(small, (0, 0), COARSE_SMOOTH_PX)
-    t = otsu_level(small.ravel()[:: max(1, small.size // 300_000)])
+    t = otsu_level(small.ravel()[:: max(1, small.size // OTSU_SAMPLE_PIXELS)])
     dark = small < t
     # the filaments and clamps are the minority of the picture
     polarity = "dark" if dark.mean() < 0.5 else "bright"
@@ -810,18 +835,18 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px):
             a, b = sorted((col + sgn * lo, col + sgn * hi))
             cols.append(np.arange(max(0, int(round(a))), min(W, int(round(b)) + 1)))
     cols = np.unique(np.concatenate(cols)) if cols else np.empty(0, int)
-    if r1 - r0 < 6 or cols.size < 1:
+    if r1 - r0 < FACE_MIN_ROWS or cols.size < 1:
         raise MeasureError(f"clamp face near row {row_guess:.0f} is too close to the image border")
     p = gray[r0:r1][:, cols].mean(axis=1).astype(np.float64)
     if polarity == "bright":
         p = -p
     n = len(p)
-    q = max(2, n // 6)
+    q = max(2, n // FACE_LEVEL_PARTS)
     lo_side, hi_side = np.median(p[:q]), np.median(p[-q:])
     half = 0.5 * (lo_side + hi_side)
     s = np.sign(p - half)
     cross = np.flatnonzero(s[:-1] * s[1:] <= 0)
-    if cross.size == 0 or abs(hi_side - lo_side) < 1e-4:
+    if cross.size == 0 or abs(hi_side - lo_side) < FACE_MIN_STEP:
         raise MeasureError(f"no clamp face found near row {row_guess:.0f}")
     # the crossing nearest the guess
     k = cross[np.argmin(np.abs(cross + r0 - row_guess))]
@@ -871,7 +896,7 @@ def _face_beside_shadow(p, psf_sigma_px):
         two steps do not fit markedly better than one.
     """
     n = len(p)
-    q = max(2, n // 6)
+    q = max(2, n // FACE_LEVEL_PARTS)
     lo, hi = float(np.median(p[:q])), float(np.median(p[-q:]))
     amp = hi - lo
     sig = math.sqrt(psf_sigma_px ** 2 + PIXEL_BOX_VAR)
@@ -904,7 +929,8 @@ def _face_beside_shadow(p, psf_sigma_px):
     for share in FACE_START_SHARES:
         for back in FACE_START_BACK_WIDTHS:
             x0 = np.clip([lo, share * amp, mid - back * w_mid, 0.0, (1 - share) * amp,
-                          mid + 0.3 * w_mid, math.log(max(w_mid, 1.5 * sig))], lb, ub)
+                          mid + FACE_START_SHADOW_OFFSET * w_mid,
+                          math.log(max(w_mid, FACE_START_SHADOW_SIGMAS * sig))], lb, ub)
             fit = least_squares(two, x0, bounds=(lb, ub))
             if best is None or fit.cost < best.cost:
                 best = fit
@@ -1022,7 +1048,7 @@ def _has_colour(image):
     """Whether an (H, W, 3) frame's channels differ anywhere (a grey picture stored
     in three channels is measured in luma, as a grey frame)."""
     a = np.asarray(image)
-    step = max(1, int(math.sqrt(a.shape[0] * a.shape[1] / 250_000)))
+    step = max(1, int(math.sqrt(a.shape[0] * a.shape[1] / COLOUR_SAMPLE_PIXELS)))
     s = a[::step, ::step]
     return bool(np.any(s[..., 0] != s[..., 1]) or np.any(s[..., 1] != s[..., 2]))
 
@@ -1290,9 +1316,9 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
 def _filaments_of_pair(runs, d_px):
     """The runs of each filament of a pair seen as one silhouette: from each outer
     edge, ``d_px`` (one filament's diameter) inwards and never past the middle.
-    Runs narrower than 1.5 diameters (one filament, or the pair already split)
-    are kept as they are."""
-    pair = runs.width > 1.5 * d_px
+    Runs narrower than :data:`PAIR_RUN_MIN_DIAMETERS` diameters (one filament, or
+    the pair already split) are kept as they are."""
+    pair = runs.width > PAIR_RUN_MIN_DIAMETERS * d_px
     mid = 0.5 * (runs.left + runs.right)
     row = np.concatenate([runs.row[~pair], runs.row[pair], runs.row[pair]])
     left = np.concatenate([runs.left[~pair], runs.left[pair],
