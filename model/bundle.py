@@ -40,7 +40,8 @@ import numpy as np
 # takes about a second, which every process that measures frames would pay for a
 # contact angle alone.
 
-from .params import FilamentPair, ModelError, _positive_fields
+from .params import (_PAIR_FIELDS, FilamentPair, ModelError, _check_attrs, _check_numbers,
+                     _positive_fields)
 
 __all__ = ["FilamentBundle", "straight_gap", "straight_contact_angle", "helix_gap"]
 
@@ -67,6 +68,8 @@ class FilamentBundle:
     ModelError
         n not an integer from 2 to 6, a non-positive or non-finite value, L < L0, or
         neighbours that overlap at the clamps; the message names the field.
+    TypeError
+        R0, L0, L, W or mu not a real number (a string, None, a bool).
 
     Examples
     --------
@@ -140,6 +143,10 @@ class FilamentBundle:
         return (h * s2 * s2, h * s2, h * s2 * s2)
 
 
+def _check_bundle(bundle):
+    _check_attrs("bundle", bundle, ("n", *_PAIR_FIELDS), "a model.FilamentBundle")
+
+
 def _ends(b, theta):
     """Clamp points of filament 0 and its neighbour, (..., 3) arrays, m."""
     th = np.asarray(theta, dtype=float)
@@ -168,6 +175,8 @@ def straight_gap(bundle, theta):
         segments, else an end point's distance). For n = 2 it is W cos(theta/2), the
         mid-height chord.
     """
+    _check_bundle(bundle)
+    _check_numbers("theta", theta, "an array of angles in rad")
     A1, B1, A2, B2 = _ends(bundle, theta)
     u, v, w = B1 - A1, B2 - A2, A1 - A2
     a = np.sum(u * u, -1)
@@ -195,6 +204,7 @@ def straight_contact_angle(bundle, *, radius="consistent"):
     """
     from scipy.optimize import brentq
     from .kinematics import stretch_before_contact
+    _check_bundle(bundle)
     p = bundle.equivalent_pair
 
     def f(t):
@@ -225,6 +235,8 @@ def helix_gap(r, k, n):
         plane-section value, delta = 0, is 2 r sin(pi/n).
     """
     from scipy.optimize import minimize_scalar
+    for name, value in (("r", r), ("k", k), ("n", n)):
+        _check_numbers(name, value, "a number")
     a = 2.0 * math.pi / n
 
     def d2(dz):

@@ -22,7 +22,7 @@ import numpy as np
 from .kinematics import theta_c as _theta_c
 from .bundle import FilamentBundle
 from .energy import TERMS
-from .params import FilamentPair, ModelError
+from .params import FilamentPair, ModelError, _check_numbers, _wrong_type
 from .solve import _solve as solve  # no degrees check: these scans are the model's
 
 __all__ = ["TorqueRoots", "Hysteresis", "invert_torque", "hysteresis",
@@ -104,8 +104,7 @@ def _E(pair, theta, opts):
 
 def _check_pair(pair):
     if not isinstance(pair, (FilamentPair, FilamentBundle)):
-        raise TypeError(f"pair is a {type(pair).__name__}: expected a model.FilamentPair or "
-                        "model.FilamentBundle")
+        raise _wrong_type("pair", pair, "a model.FilamentPair or model.FilamentBundle")
 
 
 def _right_of(thc):
@@ -142,6 +141,10 @@ def invert_torque(pair, M, *, theta_max=None, step=None, load=None, radius="cons
     """
     from scipy.optimize import brentq
     _check_pair(pair)
+    _check_numbers("M", M, "a torque in N m")
+    for name, value in (("theta_max", theta_max), ("step", step)):
+        if value is not None:
+            _check_numbers(name, value, "an angle in rad")
     opts = _opts(radius, bending_filaments, terms, load)
     try:
         M = float(M)
@@ -225,6 +228,8 @@ def hysteresis(pair, *, load=None, radius="consistent", bending_filaments=2,
     """
     from scipy.optimize import brentq, minimize_scalar
     _check_pair(pair)
+    if step is not None:
+        _check_numbers("step", step, "an angle in rad")
     opts = _opts(radius, bending_filaments, terms, load)
     thc = _contact_angle(pair, opts)
     nan = float("nan")
@@ -292,8 +297,10 @@ def energy_from_torque(theta, torque):
     E : (N,) ndarray, J, E[0] = 0
     """
     from scipy.integrate import cumulative_trapezoid
-    theta = np.asarray(theta, dtype=float)
-    torque = np.asarray(torque, dtype=float)
+    theta = np.asarray(_check_numbers("theta", theta, "an array of angles in rad"),
+                       dtype=float)
+    torque = np.asarray(_check_numbers("torque", torque, "an array of torques in N m"),
+                        dtype=float)
     if theta.ndim != 1 or torque.shape != theta.shape:
         raise ModelError(f"theta has shape {theta.shape} and torque {torque.shape}: "
                          "expected two 1-D arrays of the same length")

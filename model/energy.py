@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import ModelError
+from .params import ModelError, _check_args
 
 __all__ = ["TERMS", "check_terms", "twist_energy", "stretch_energy", "bend_energy",
            "contact_energy", "helix_shape_factor"]
@@ -51,6 +51,7 @@ def twist_energy(pair, theta, lam):
     -------
     E_t : ndarray, J
     """
+    _check_args(pair, theta=theta, lam=lam)
     q0 = pair.R0 * theta / pair.L0
     return 0.5 * pair.muV * q0 * q0 / lam
 
@@ -68,6 +69,7 @@ def stretch_energy(pair, lam, dlam):
     pair : FilamentPair
     lam, dlam : ndarrays, lambda and lambda - lambda0
     """
+    _check_args(pair, lam=lam, dlam=dlam)
     b = pair.strain0
     a = b + dlam
     apb = a + b
@@ -106,6 +108,7 @@ def bend_energy(pair, lam, Dq, B, *, bending_filaments=2):
         expression verbatim, which is B/2 (L_Bs/lambda) kappa^2 of ONE filament
         while the paper's E_t and E_s count both (an erratum of eq. Eb).
     """
+    _check_args(pair, lam=lam, Dq=Dq, B=B)
     return bending_filaments * 0.375 * pair.muV * pair.lambda0 * helix_shape_factor(Dq, B)
 
 
@@ -115,6 +118,7 @@ def contact_energy(pair, lam, dlam, Dq, B):
     E_c = (1/2) mu V (lambda^2 - 1/lambda)^2 (kappa R)^2 L_Bs/L_s, with
     lambda^2 - 1/lambda = a (3 + 3a + a^2)/lambda, a = lambda - 1 (no cancellation).
     """
+    _check_args(pair, lam=lam, dlam=dlam, Dq=Dq, B=B)
     a = pair.strain0 + dlam
     sig = a * (3.0 + a * (3.0 + a)) / lam
     return 0.5 * pair.muV * sig * sig * pair.lambda0 * helix_shape_factor(Dq, B) / lam

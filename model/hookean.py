@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .params import FilamentPair, ModelError
+from .params import FilamentPair, ModelError, _check_args, _wrong_type
 
 __all__ = ["torque_in_contact", "torque_before_contact", "torque_before_contact_printed",
            "torque_before_contact_hookean", "stretch_twist_ratio", "bundle_after_contact",
@@ -22,10 +22,11 @@ __all__ = ["torque_in_contact", "torque_before_contact", "torque_before_contact_
            "angle_in_contact", "angle_before_contact", "angle_after_contact"]
 
 
-def _pair(pair):
+def _pair(pair, **arrays):
+    """``pair``, checked to be a FilamentPair; each keyword an array of numbers."""
     if not isinstance(pair, FilamentPair):
-        raise TypeError(f"pair is a {type(pair).__name__}: expected a model.FilamentPair")
-    return pair
+        raise _wrong_type("pair", pair, "a model.FilamentPair")
+    return _check_args(pair, **arrays)
 
 
 def _frozen(pair):
@@ -52,7 +53,7 @@ def torque_in_contact(pair, theta):
     (R0/L0)^2 (1 + 5 eps + O(eps^2)) theta (the 1/lambda0 of the twist term gives -eps),
     so eq. (M2R) is exact at leading order and its O(eps) term is approximate.
     """
-    p = _pair(pair)
+    p = _pair(pair, theta=theta)
     return p.muV * (p.R0 / p.L0) ** 2 * (1.0 + 6.0 * p.strain0) * np.asarray(theta)
 
 
@@ -77,7 +78,7 @@ def torque_before_contact(pair, theta):
     pair : FilamentPair
     theta : ndarray, rad (theta <= theta_c)
     """
-    p = _pair(pair)
+    p = _pair(pair, theta=theta)
     theta, lam, dlam2 = _before_parts(p, theta)
     q0 = p.R0 * theta / p.L0
     # 1 - c/lam^3 with c = 1 + q0^2/4, written as ((lam^3 - 1) - q0^2/4)/lam^3
@@ -94,7 +95,7 @@ def torque_before_contact_printed(pair, theta):
     Kept to show the erratum: it differs from :func:`torque_before_contact` by
     mu V ((R0/L0)^2/4) (theta^2 - 1) d(lambda^2)/dtheta / lambda^3.
     """
-    p = _pair(pair)
+    p = _pair(pair, theta=theta)
     theta, lam, dlam2 = _before_parts(p, theta)
     c = 1.0 + 0.25 * (p.R0 / p.L0) ** 2
     return p.muV * ((1.0 - c / lam ** 3) * dlam2 + (p.R0 / p.L0) ** 2 * theta / lam)
@@ -107,7 +108,7 @@ def torque_before_contact_hookean(pair, theta):
     Valid for eps = dL/L0 << 1 and a twist-induced stretch (W/L)^2 sin^2(theta/2)/2
     small against eps; the relative error is O(eps) + O((W/L)^2/eps).
     """
-    p = _pair(pair)
+    p = _pair(pair, theta=theta)
     theta = np.asarray(theta, dtype=float)
     return p.muV * (1.5 * (p.W / p.L0) ** 2 * p.strain0 * np.sin(theta)
                     + (p.R0 / p.L0) ** 2 * theta)
@@ -139,7 +140,7 @@ def bundle_after_contact(pair, theta):
     L_B : ndarray, m, axial length of the helix (theta's shape)
     R : ndarray, m, filament radius
     """
-    p = _pair(pair)
+    p = _pair(pair, theta=theta)
     theta = np.abs(np.asarray(theta, dtype=float))
     Rf, Dw, thc = _frozen(p)
     Dq = np.maximum(Rf * (theta - thc) / p.L, 0.0)
@@ -154,7 +155,7 @@ def bundle_after_contact(pair, theta):
 
 def stretch_after_contact(pair, theta):
     """Closed-form stretch after contact, lambda0 sqrt(1 + (Dw + Dq)^2) (eq. lambdaa)."""
-    p = _pair(pair)
+    p = _pair(pair, theta=theta)
     Rf, Dw, thc = _frozen(p)
     Dq = Rf * (np.asarray(theta, dtype=float) - thc) / p.L
     return p.lambda0 * np.sqrt(1.0 + (Dw + Dq) ** 2)
@@ -176,7 +177,7 @@ def torque_after_contact_hookean(pair, theta, *, keep_dq=False):
     theta : ndarray, rad (theta >= theta_c)
     keep_dq : bool
     """
-    p = _pair(pair)
+    p = _pair(pair, theta=theta)
     theta = np.asarray(theta, dtype=float)
     Rf, Dw, thc = _frozen(p)
     eps = p.strain0
@@ -190,7 +191,7 @@ def angle_in_contact(pair, M):
 
     theta = (M / mu V) (L0/R0)^2 / (1 + 6 dL/L0): eq. (M2R) inverted.
     """
-    p = _pair(pair)
+    p = _pair(pair, M=M)
     return np.asarray(M, dtype=float) / p.muV * (p.L0 / p.R0) ** 2 / (1.0 + 6.0 * p.strain0)
 
 
@@ -201,7 +202,7 @@ def angle_before_contact(pair, M):
     Valid for (D0/W)^2 << dL/L0 << 1 (stretch-dominated torque). NaN where the
     argument exceeds 1: no angle on the before-contact branch carries that torque.
     """
-    p = _pair(pair)
+    p = _pair(pair, M=M)
     dL = p.L - p.L0
     if dL == 0:
         raise ModelError("angle_before_contact needs a pre-stretch: L = L0 = "
@@ -217,6 +218,6 @@ def angle_after_contact(pair, M):
 
     Uses Dw ~ W/L0 (W >> D0) as the paper does.
     """
-    p = _pair(pair)
+    p = _pair(pair, M=M)
     return (np.asarray(M, dtype=float) / p.muV * (p.L0 / p.R0) ** 2
             - 6.0 * p.strain0 * p.W / p.R0)

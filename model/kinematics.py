@@ -19,7 +19,8 @@ import math
 
 import numpy as np
 
-from .params import FilamentPair, ModelError
+from .params import (FilamentPair, ModelError, _check_numbers, _check_pair_like,
+                     _wrong_type)
 
 __all__ = ["RADIUS_MODES", "theta_c", "contact_angle", "stretch_before_contact",
            "HelixState", "helix_state", "check_radius"]
@@ -39,7 +40,7 @@ def check_radius(radius):
 
 def _check_pair(pair):
     if not isinstance(pair, FilamentPair):
-        raise TypeError(f"pair is a {type(pair).__name__}: expected a model.FilamentPair")
+        raise _wrong_type("pair", pair, "a model.FilamentPair")
 
 
 def contact_angle(W, R):
@@ -61,8 +62,10 @@ def contact_angle(W, R):
     geometry alone, for a given R; :func:`theta_c` also solves for the R that the
     twist-induced stretch gives.
     """
-    W = np.asarray(W, dtype=float)
-    R = np.asarray(R, dtype=float)
+    W = np.asarray(_check_numbers("W", W, "a clamp separation (number or array)"),
+                   dtype=float)
+    R = np.asarray(_check_numbers("R", R, "a filament radius (number or array)"),
+                   dtype=float)
     out = 2.0 * np.arctan2(np.sqrt(np.maximum((W - 2 * R) * (W + 2 * R), 0.0)), 2 * R)
     return float(out) if out.ndim == 0 else out
 
@@ -148,6 +151,8 @@ def stretch_before_contact(pair, theta):
         lambda - lambda0 = lambda0 a^2/(sqrt(1 + a^2) + 1), a = (W/L) sin(theta/2),
         the second free of cancellation at small twist.
     """
+    _check_pair_like(pair)
+    _check_numbers("theta", theta, "an array of angles in rad")
     a = (pair.W / pair.L) * np.sin(0.5 * np.asarray(theta))
     S = np.sqrt(1.0 + a * a)
     dlam = pair.lambda0 * a * a / (S + 1.0)
@@ -343,8 +348,11 @@ def helix_state(pair, theta, l_B, *, radius="consistent", s=None):
     lambda itself, where Dw has a square-root branch point when W = 2R).
     """
     check_radius(radius)
-    theta = np.asarray(theta)
-    l_B = np.asarray(l_B)
+    _check_pair_like(pair)
+    theta = np.asarray(_check_numbers("theta", theta, "an array of angles in rad"))
+    l_B = np.asarray(_check_numbers("l_B", l_B, "an array of bundle fractions"))
+    if s is not None:
+        _check_numbers("s", s, "an array of fixed-point roots in m")
     if radius == "frozen":
         # (np.sqrt: with a complex step in L the root is complex)
         s = np.full(np.broadcast_shapes(theta.shape, l_B.shape),

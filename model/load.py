@@ -43,7 +43,7 @@ import numpy as np
 # takes about a second, which every process that measures frames would pay for a
 # contact angle alone.
 
-from .params import ModelError, ModelWarning, PairAt
+from .params import ModelError, ModelWarning, PairAt, _check_args
 from .energy import TERMS, stretch_energy
 
 __all__ = ["check_load", "untwisted_length", "contact_length", "theta_c_under_load",
@@ -101,6 +101,7 @@ def untwisted_length(pair, load, *, scale=None):
     method on the bracket [0, tau] (the polynomial is -tau at 0, tau (2 + tau) at tau).
     ``scale``: a ring bundle's weights on its equivalent pair (model.bundle).
     """
+    _check_args(pair, load=load)
     tau = load / _tension_unit(pair, scale)
     lo, hi = 0.0, tau
     a = tau / 3.0 if tau < 1.0 else tau
@@ -145,6 +146,7 @@ def contact_length(pair, theta, *, radius="consistent"):
     Frozen radius R = R0 sqrt(L0/L): L_c = 4 R0^2 L0 / (W^2 cos^2(theta/2)).
     Complex theta is carried through (the torque on the held stretch).
     """
+    _check_args(pair, theta=theta)
     th = np.asarray(theta)
     c = np.cos(0.5 * th)
     with np.errstate(divide="ignore", invalid="ignore"):

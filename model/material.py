@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .params import ModelError
+from .params import ModelError, _check_numbers
 
 __all__ = ["nominal_stress", "fit_shear_modulus"]
 
@@ -26,7 +26,9 @@ def nominal_stress(stretch, mu):
     -------
     sigma_N : ndarray, Pa (force over the relaxed cross-section)
     """
-    lam = np.asarray(stretch, dtype=float)
+    lam = np.asarray(_check_numbers("stretch", stretch, "an array of stretches"),
+                     dtype=float)
+    _check_numbers("mu", mu, "a shear modulus in Pa")
     if np.any(~(lam > 0)):
         raise ModelError(f"stretch contains {lam[~(lam > 0)].flat[0]!r}: expected "
                          "positive stretches")
@@ -50,8 +52,10 @@ def fit_shear_modulus(stretch, nominal_stress):
     mu : float, Pa, sum(x sigma) / sum(x^2)
     se : float, Pa, standard error sqrt(s^2 / sum(x^2)), s^2 = sum(residual^2)/(N - 1)
     """
-    lam = np.asarray(stretch, dtype=float).ravel()
-    sig = np.asarray(nominal_stress, dtype=float).ravel()
+    lam = np.asarray(_check_numbers("stretch", stretch, "an array of stretches"),
+                     dtype=float).ravel()
+    sig = np.asarray(_check_numbers("nominal_stress", nominal_stress,
+                                    "an array of stresses in Pa"), dtype=float).ravel()
     if lam.size != sig.size:
         raise ModelError(f"stretch has {lam.size} values and nominal_stress {sig.size}: "
                          "expected one stress per stretch")

@@ -29,6 +29,56 @@ class ModelWarning(UserWarning):
     """A valid request that looks like a mistake, e.g. angles in degrees given as rad."""
 
 
+def _wrong_type(name, value, expected):
+    """The TypeError for an argument of the wrong type, naming it and what was expected."""
+    return TypeError(f"{name} is a {type(value).__name__}: expected {expected}")
+
+
+# What the model's functions read of a pair. Checked by attribute, not by class:
+# the solver passes its own parameter records (per-angle clamp distances, a
+# complex step in L) through the same functions.
+_PAIR_FIELDS = ("R0", "L0", "L", "W", "mu")
+
+
+def _check_attrs(name, value, attrs, expected):
+    """Raise :func:`_wrong_type` unless ``value`` has every attribute in ``attrs``."""
+    for a in attrs:
+        if not hasattr(value, a):
+            raise _wrong_type(name, value, expected)
+    return value
+
+
+def _check_pair_like(pair, name="pair"):
+    """``pair`` if it has a FilamentPair's fields, else a TypeError naming ``name``."""
+    return _check_attrs(name, pair, _PAIR_FIELDS, "a model.FilamentPair")
+
+
+def _check_numbers(name, value, expected="a number or an array of numbers"):
+    """Raise :func:`_wrong_type` unless ``value`` is a number or array_like of numbers.
+
+    Real, complex (the complex-step derivatives) and bool all pass; a string,
+    bytes, None, a dict or any object numpy can only hold as an object does not.
+    """
+    if isinstance(value, np.ndarray):
+        kind = value.dtype.kind
+    elif isinstance(value, numbers.Number):
+        return value
+    else:
+        kind = np.asarray(value).dtype.kind
+    if kind not in "biufc":
+        raise _wrong_type(name, value, expected)
+    return value
+
+
+def _check_args(pair, **arrays):
+    """``pair`` after :func:`_check_pair_like` on it and :func:`_check_numbers` on
+    each keyword (named by it)."""
+    _check_pair_like(pair)
+    for name, value in arrays.items():
+        _check_numbers(name, value)
+    return pair
+
+
 def _check_positive(name, value, unit):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} is a {type(value).__name__} ({value!r}): expected a real "

@@ -18,7 +18,8 @@ from .kinematics import (_solve_s, check_radius, helix_state, stretch_before_con
                          theta_c as _theta_c)
 from .minimise import minimise_bundle
 from .bundle import FilamentBundle
-from .params import FilamentPair, ModelError, ModelWarning
+from .params import (FilamentPair, ModelError, ModelWarning, _check_attrs, _check_numbers,
+                     _wrong_type)
 
 #: The output field of each energy term, in the order of :data:`TERMS`.
 _TERM_FIELDS = tuple(f"E_{t}" for t in TERMS)
@@ -294,8 +295,8 @@ def solve(system, theta, *, load=None, radius="consistent", bending_filaments=2,
         untwisted filaments would overlap, or without the stretch term; a load that
         no clamp distance found balances to 1e-3 at some angle (docs/model_load.md).
     TypeError
-        ``pair`` is neither a FilamentPair nor a FilamentBundle, or ``theta`` is
-        not an array of numbers (None, a string).
+        ``pair`` is neither a FilamentPair nor a FilamentBundle, ``theta`` is
+        not an array of numbers (None, a string), or ``tol`` is not a number.
 
     Warns
     -----
@@ -360,12 +361,12 @@ def _solve(pair, theta, *, load=None, radius="consistent", bending_filaments=2,
         else:
             bundle, pair = pair, pair.equivalent_pair
     if not isinstance(pair, FilamentPair):
-        raise TypeError(f"pair is a {type(pair).__name__}: expected a model.FilamentPair or "
-                        "model.FilamentBundle")
+        raise _wrong_type("pair", pair, "a model.FilamentPair or model.FilamentBundle")
     check_radius(radius)
     terms = check_terms(terms)
     if bending_filaments not in (1, 2) or isinstance(bending_filaments, bool):
         raise ModelError(f"bending_filaments = {bending_filaments!r}: expected 1 or 2")
+    _check_numbers("tol", tol, "a relative tolerance (a number)")
     if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) \
             or not 1e-15 <= tol <= 1e-2:
         raise ModelError(f"tol = {tol!r}: expected a relative tolerance from 1e-15 to 1e-2")
@@ -598,6 +599,8 @@ def energy_fractions(solution):
         theta's shape; NaN where E_tot = 0 (theta = 0). Under a prescribed load also
         ``"load"``, E_load / E_tot (the five then sum to 1).
     """
+    _check_attrs("solution", solution, ("energy", *_TERM_FIELDS, "load"),
+                 "a model.Solution")
     E = solution.energy
     with np.errstate(invalid="ignore", divide="ignore"):
         inv = np.where(E != 0, 1.0 / np.where(E != 0, E, 1.0), np.nan)
