@@ -131,6 +131,10 @@ PAIR_SEPARATION_TOL = 1 / SHADED_MIN_WIDTH_SHARE
 #: Pair midpoints further than this share of the band width from the axis line
 #: are not the pair.
 PAIR_AXIS_TOL_SHARE = 0.5
+#: Midpoints (evenly spread over the rows) through whose pairs the candidate axes
+#: of :func:`_consistent_pair` are drawn: 276 lines, of which some pass through two
+#: of the pair's own midpoints even where other objects won a third of the rows.
+AXIS_CONSENSUS_POINTS = 24
 #: Share of the rows with any run that must show the pair as two bands; fewer,
 #: and the pair is taken as in contact from the start (one band).
 PAIR_MIN_ROW_SHARE = 0.3
@@ -729,20 +733,48 @@ def _pair_on_rows(runs, ratio, *, max_runs=PAIR_MAX_RUNS, axis=None):
 
 def _consistent_pair(runs, rows, i, j):
     """The pairs of :func:`_pair_on_rows` that lie on one straight axis with one
-    width: a robust line through their midpoints and a robust width; returns a
-    mask over ``rows``."""
+    width: the line through the most midpoints (:func:`_axis_consensus`), refined by
+    a robust line through those, and a robust width; returns a mask over ``rows``.
+
+    A least-squares start would not do: an object beside one band (a ruler's
+    edge as wide as a filament) wins the rows where it pairs as well as the other
+    band does, and those midpoints lie on a second line, half a separation away,
+    that pulls a fit through all of them between the two."""
     if rows.size < 3:
         return np.zeros(rows.size, bool)
     mid = 0.25 * (runs.left[i] + runs.right[i] + runs.left[j] + runs.right[j])
     wm = 0.5 * (runs.width[i] + runs.width[j])
     w0 = float(np.median(wm))
+    tol = max(PAIR_AXIS_TOL_SHARE * w0, 2.0)
+    keep = _axis_consensus(rows.astype(float), mid, tol)
     try:
-        _, _, _, keep = robust_line(rows.astype(float), mid)
+        a, b, _, _ = robust_line(rows[keep].astype(float), mid[keep])
     except MeasureError:
         return np.zeros(rows.size, bool)
-    a, b, _, _ = robust_line(rows[keep].astype(float), mid[keep])
-    near = np.abs(mid - (a + b * rows)) < max(PAIR_AXIS_TOL_SHARE * w0, 2.0)
+    near = np.abs(mid - (a + b * rows)) < tol
     return near & (np.abs(np.log(wm / w0)) < math.log(PAIR_RATIO_TOL))
+
+
+def _axis_consensus(x, y, tol):
+    """The points within ``tol`` of the line through two of them that has the most
+    such points (a deterministic RANSAC over :data:`AXIS_CONSENSUS_POINTS` points
+    spread evenly in order); a mask over ``x``."""
+    n = x.size
+    pick = np.unique(np.linspace(0, n - 1, min(n, AXIS_CONSENSUS_POINTS)).round().astype(int))
+    p, q = np.triu_indices(pick.size, 1)
+    p, q = pick[p], pick[q]
+    ok = x[q] != x[p]
+    if not ok.any():
+        return np.ones(n, bool)
+    p, q = p[ok], q[ok]
+    b = (y[q] - y[p]) / (x[q] - x[p])
+    a = y[p] - b * x[p]
+    best = None
+    for k in range(a.size):
+        inl = np.abs(y - (a[k] + b[k] * x)) < tol
+        if best is None or inl.sum() > best.sum():
+            best = inl
+    return best
 
 
 def _select_pair(runs, ratio):
@@ -1058,13 +1090,17 @@ def _pick_channel(image, Wmm, Rmm, opt, tone="linear"):
 
     A grey frame is its own grey, and a colour frame is measured in its luma
     (the broadband response the edge models are made for) wherever the luma
-    shows the pair. A filament whose luma matches its backdrop's (tan cords on a
-    light card) may stand out in one of the camera's channels only: then each
-    channel is tried, and the one whose located pair has the largest
-    contrast-to-noise ratio (:func:`pair_contrast`) is kept. (Taking that
-    channel whenever its ratio beats the luma's was tried and made the radius of
-    red cords under coloured lamps 30 times worse: a single channel carries the
-    lens's lateral colour and the albedo's spectrum, which the luma averages.)
+    shows the whole filament. A filament whose luma matches its backdrop's (tan
+    cords on a light card) may stand out in one of the camera's channels only,
+    or show in the luma only where its shading darkens it (the limbs, a few px
+    of a 12 px cord): then each channel is tried, and among those whose located
+    pair is a silhouette (bands wider than the luma's by more than
+    :data:`PAIR_RATIO_TOL`, the spread of one object's widths; any, where the
+    luma shows no pair) the one with the largest contrast-to-noise ratio
+    (:func:`pair_contrast`) is kept. (Taking a channel whenever its ratio beats
+    the luma's was tried and made the radius of red cords under coloured lamps
+    30 times worse: a single channel carries the lens's lateral colour and the
+    albedo's spectrum, which the luma averages.)
 
     Returns
     -------
@@ -1075,12 +1111,15 @@ def _pick_channel(image, Wmm, Rmm, opt, tone="linear"):
     a = np.asarray(image)
     colour = a.ndim == 3 and a.shape[2] == 3
     gray = as_gray(to_grey(a, tone=tone))
+    luma, luma_error = None, None
     try:
-        return "luma", gray, _locate_pair(gray, Wmm, Rmm, opt)
+        luma = "luma", gray, _locate_pair(gray, Wmm, Rmm, opt)
     except MeasureError as exc:
-        if not (colour and _has_colour(a)):
-            raise
         luma_error = exc
+    if not (colour and _has_colour(a)):
+        if luma is None:
+            raise luma_error
+        return luma
     best = None
     for channel in CHANNELS[1:]:
         gray = as_gray(to_grey(a, channel=channel, tone=tone))
@@ -1088,11 +1127,15 @@ def _pick_channel(image, Wmm, Rmm, opt, tone="linear"):
             pair = _locate_pair(gray, Wmm, Rmm, opt)
         except MeasureError:
             continue
+        if luma is not None and not pair.d_c > PAIR_RATIO_TOL * luma[2].d_c:
+            continue
         score = pair_contrast(gray, pair)
         if best is None or score > best[0]:
             best = (score, channel, gray, pair)
     if best is None:
-        raise luma_error
+        if luma is None:
+            raise luma_error
+        return luma
     return best[1], best[2], best[3]
 
 

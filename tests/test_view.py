@@ -575,3 +575,52 @@ def test_a_flat_silhouette_beside_its_soft_shadow_is_measured_at_its_diameter(
     d_true = 2 * stretched_radius_mm(sc) * 5.0
     assert abs(v.diameter_px / d_true - 1) < 0.04, v.diameter_px / d_true
     assert "suspect" not in v.calibration
+
+
+@pytest.mark.parametrize("elevation, azimuth", [(90.0, 0.0), (60.0, 30.0)])
+def test_a_cord_whose_luma_shows_only_its_limbs_is_measured_in_its_channel(
+        paper_scene, elevation, azimuth):
+    # Yellow-tan cords front lit on a grey card of the same luma: in luma their
+    # lit middle is at the card's level and only the shaded limbs show (a few
+    # px of a 19 px cord; the old choice kept the luma, found the axis at a
+    # limb line and the diameter 60-77 % narrow); in blue they are a silhouette
+    sc = paper_scene.replace(
+        camera_px_per_mm=8.0, render_px_per_mm=8.0, render_lighting="front",
+        render_channels=3, render_filament_rgb=[0.95, 0.80, 0.25],
+        render_background_rgb=[0.78, 0.78, 0.78], render_ambient=0.25,
+        render_specular=0.0, render_light_elevation_deg=elevation,
+        render_light_azimuth_deg=azimuth, render_photons=0.0, render_read_noise=0.0)
+    v, truth = first_view(sc)
+    assert v.channel == "blue"
+    assert v.axis_x_px == pytest.approx(truth["axis_x_px"], abs=0.2)
+    d_true = 2 * stretched_radius_mm(sc) * 8.0
+    assert abs(v.diameter_px / d_true - 1) < 0.02, v.diameter_px / d_true
+    assert "suspect" not in v.calibration
+
+
+@pytest.mark.parametrize("share", [0.3, 0.45])
+def test_a_strip_as_wide_as_a_filament_beside_the_pair_does_not_move_the_axis(
+        paper_scene, share):
+    # A dark strip of the filaments' width (a ruler's edge, a cable) in the
+    # margin on a share of the rows: there it pairs with the near band as well
+    # as the far band does, and those midpoints lie on a second line; a fit
+    # through all midpoints fell between the two and no pair was found
+    # ("the first frame shows one band")
+    import cv2
+    sc = paper_scene.replace(camera_px_per_mm=8.0, render_px_per_mm=8.0,
+                             render_axis_tilt_deg=2.0, render_photons=0.0,
+                             render_read_noise=0.0)
+    img, truth = synth.render_frame(sc, 0.0)
+    H = img.shape[0]
+    d = 2 * stretched_radius_mm(sc) * 8.0
+    pad = 80
+    frame = np.pad(img.astype(np.float32), ((0, 0), (pad, 0)), mode="edge")
+    strip = np.zeros_like(frame)
+    strip[int(0.2 * H):int((0.2 + share) * H), 20:20 + int(round(d))] = 1.0
+    strip = cv2.GaussianBlur(strip, (0, 0), 1.0)
+    frame = frame * (1 - strip) + float(img[H // 2].min()) * strip
+    frame = np.clip(np.rint(frame), 0, 255).astype(img.dtype)
+    v = find_view(frame, sc)
+    assert v.axis_x_px == pytest.approx(truth["axis_x_px"] + pad, abs=0.2)
+    assert v.diameter_px == pytest.approx(d, rel=0.01)
+    assert v.calibration["px_per_mm_from_W"] == pytest.approx(8.0, rel=3e-3)
