@@ -48,6 +48,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+import geomtrack.model as model
+
 from .errors import GeomtrackError
 
 __all__ = ["AnnotateError", "Overlay", "overlay", "annotate", "annotate_frames",
@@ -212,8 +214,6 @@ def overlay(row, view, scene):
     -------
     Overlay
     """
-    from geomtrack.model import contact_angle
-
     from .measure import envelope_half_width
     from .view import stretched_radius_mm
 
@@ -280,7 +280,7 @@ def overlay(row, view, scene):
         if math.isfinite(zt) and math.isfinite(zb):
             lines.append(f"helix ends: z = {zt:.2f} and {zb:.2f} mm")
         have_R = math.isfinite(R) and R > 0
-        tc = contact_angle(W, R) if have_R else math.nan
+        tc = model.contact_angle(W, R) if have_R else math.nan
         if have_R and not view.in_contact_at_start:
             if math.isfinite(zt) and zt > 0:
                 band(0.0, 0.5 * W, zt, 2 * R * R / W, R)

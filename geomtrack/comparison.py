@@ -40,11 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .curves import (MJ_PER_J, NMM_PER_NM, Curves, contact_angle_deg, hysteresis_summary,
-                     model_curves, model_curves_rad, twisted_string_contraction)
+from .curves import (Curves, contact_angle_deg, hysteresis_summary, model_curves,
+                     model_curves_rad, twisted_string_contraction)
 from .errors import GeomtrackError
 from .scene import LIMITS
 from .tables import read_text
+from .units import DEG_PER_RAD, MJ_PER_J, NMM_PER_NM, PA_PER_MPA
 
 __all__ = ["CompareError", "Residual", "TorqueComparison",
            "TorqueControl", "Comparison", "TorqueRecord", "read_torque_csv",
@@ -157,8 +158,8 @@ ANGLE_NAMES = ("theta", "angle", "twist", "twistangle", "rotation", "rotationang
 #: Names of the torque column.
 TORQUE_NAMES = ("torque", "m", "moment", "tau", "τ")
 #: Angle units, normalised (lower case; spaces, ".", "*", "·" removed), to degrees.
-ANGLE_UNITS = {"deg": 1.0, "degree": 1.0, "degrees": 1.0, "°": 1.0, "rad": 180.0 / math.pi,
-               "radian": 180.0 / math.pi, "radians": 180.0 / math.pi, "turn": 360.0,
+ANGLE_UNITS = {"deg": 1.0, "degree": 1.0, "degrees": 1.0, "°": 1.0, "rad": DEG_PER_RAD,
+               "radian": DEG_PER_RAD, "radians": DEG_PER_RAD, "turn": 360.0,
                "turns": 360.0, "rev": 360.0, "revs": 360.0, "revolution": 360.0,
                "revolutions": 360.0}
 #: Torque units, normalised the same way, to N mm.
@@ -730,7 +731,7 @@ _RODS_GEOMETRY = (
     ("W_mm", "clamps.separation_mm", lambda sc: sc.clamps.separation_mm),
     ("L_mm", "clamps.distance_mm", lambda sc: sc.clamps.distance_mm),
     ("shear_modulus_Pa", "filament.shear_modulus_MPa",
-     lambda sc: sc.filament.shear_modulus_MPa * 1e6),
+     lambda sc: sc.filament.shear_modulus_MPa * PA_PER_MPA),
 )
 
 
@@ -823,7 +824,7 @@ def _rods_how(source, res):
     add("density {} kg/m^3", "density")
     for key, name in (("youngs_modulus_Pa", "E"), ("shear_modulus_Pa", "G")):
         if isinstance(meta.get(key), (int, float)):
-            parts.append(f"{name} = {meta[key] / 1e6:.6g} MPa")
+            parts.append(f"{name} = {meta[key] / PA_PER_MPA:.6g} MPa")
     add("{} steps", "steps")
     add("wall time {} s", "wall_time_s")
     th = res.theta_deg

@@ -14,7 +14,8 @@ unless asked; :func:`hysteresis_summary` gives the torque-control loop in the sa
 units.
 
 Unit factors, from the model's SI to the lab's: :data:`MM_PER_M`,
-:data:`NMM_PER_NM`, :data:`MJ_PER_J`, :data:`DEG_PER_RAD`.
+:data:`NMM_PER_NM`, :data:`MJ_PER_J`, :data:`DEG_PER_RAD` (those of
+:mod:`geomtrack.units`, importable from here too).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import geomtrack.model as model
 from .atomic import (atomic_path, check_writable, hdf5_for_writing, output_format,
                      write_errors)
 from .tables import read_table, write_table
+from .units import DEG_PER_RAD, MJ_PER_J, MM_PER_M, MPA_PER_PA, NMM_PER_NM
 
 __all__ = ["CurvesError", "COLUMNS", "Curves", "model_curves", "model_curves_rad",
            "closed_form_curves", "twisted_string_contraction",
@@ -37,14 +39,6 @@ __all__ = ["CurvesError", "COLUMNS", "Curves", "model_curves", "model_curves_rad
            "contact_angle_deg",
            "MM_PER_M", "NMM_PER_NM", "MJ_PER_J", "DEG_PER_RAD"]
 
-#: mm in a metre (lengths: model m -> lab mm).
-MM_PER_M = 1e3
-#: N mm in a newton metre (torques).
-NMM_PER_NM = 1e3
-#: mJ in a joule (energies).
-MJ_PER_J = 1e3
-#: degrees in a radian (angles).
-DEG_PER_RAD = 180.0 / math.pi
 
 
 class CurvesError(model.ModelError):
@@ -67,10 +61,8 @@ COLUMNS = (
     ("contraction_mm", "mm, untwisted clamp distance under the load minus L (0 at fixed "
                        "distance: the clamp does not move)", "contraction", MM_PER_M),
     ("energy_mJ", "mJ", "energy", MJ_PER_J),
-    ("E_twist_mJ", "mJ", "E_twist", MJ_PER_J),
-    ("E_stretch_mJ", "mJ", "E_stretch", MJ_PER_J),
-    ("E_bend_mJ", "mJ", "E_bend", MJ_PER_J),
-    ("E_contact_mJ", "mJ", "E_contact", MJ_PER_J),
+    # from the model's list of terms, so that a term it gains or renames has its column
+    *((f"E_{term}_mJ", "mJ", f"E_{term}", MJ_PER_J) for term in model.TERMS),
 )
 #: The extra column of ``model_curves(..., with_closed_form=True)``.
 CLOSED_FORM_COLUMN = ("L_B_closed_mm", "mm, closed form eq. (LB), frozen radius")
@@ -130,7 +122,8 @@ class Curves:
 def _meta(pair, theta_c, sol_provenance, bending_filaments, load=None):
     meta = {"theta_c_deg": math.degrees(theta_c),
             "R0_mm": pair.R0 * MM_PER_M, "L0_mm": pair.L0 * MM_PER_M,
-            "L_mm": pair.L * MM_PER_M, "W_mm": pair.W * MM_PER_M, "mu_MPa": pair.mu * 1e-6,
+            "L_mm": pair.L * MM_PER_M, "W_mm": pair.W * MM_PER_M,
+            "mu_MPa": pair.mu * MPA_PER_PA,
             "model": "elasto-geometric model, Chopin, Biswas & Kudrolli, PRE 109, "
                      "025003 (2024)"}
     # (a pair at fixed distance records what it always did)
@@ -229,10 +222,8 @@ def model_curves_rad(pair, theta, *, theta_deg=None, load=None, radius="consiste
         units[name] = unit
     cols["theta_deg"] = theta_deg        # exactly the requested angles
     if with_closed_form:
-        from geomtrack.model import hookean
-
         name, unit = CLOSED_FORM_COLUMN
-        L_B, _ = hookean.bundle_after_contact(pair, theta)  # eq. (LB)
+        L_B, _ = model.hookean.bundle_after_contact(pair, theta)  # eq. (LB)
         cols[name] = np.asarray(L_B, dtype=float) * MM_PER_M
         units[name] = unit
     return Curves(cols, units, _meta(pair, sol.theta_c, sol.provenance(), bending_filaments,
@@ -266,16 +257,14 @@ def closed_form_curves(pair, theta_deg):
     (:func:`model.energy_from_torque`): cheap, and only as good as the Hookean
     limit (small pre-stretch and twist).
     """
-    from geomtrack.model import hookean
-
     _check_pair(pair, bundles=False)
     theta_deg = _angles(theta_deg)
     theta = np.radians(theta_deg)
     thc = model.theta_c(pair, radius="frozen")
     after = theta > thc
-    M = np.where(after, hookean.torque_after_contact_hookean(pair, np.where(
-        after, theta, thc), keep_dq=True), hookean.torque_before_contact(pair, theta))
-    L_B, _ = hookean.bundle_after_contact(pair, np.where(after, theta, thc))
+    M = np.where(after, model.hookean.torque_after_contact_hookean(pair, np.where(
+        after, theta, thc), keep_dq=True), model.hookean.torque_before_contact(pair, theta))
+    L_B, _ = model.hookean.bundle_after_contact(pair, np.where(after, theta, thc))
     lb = np.where(after, L_B / pair.L, 0.0)
     E = np.asarray(model.energy_from_torque(theta, M))
     cols = {"theta_deg": theta_deg, "contact": np.asarray(after, dtype=bool),

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from .errors import GeomtrackError
+from .units import MJ_PER_J, NMM_PER_NM
 
 __all__ = ["PresetError", "PRESETS", "DEFAULT", "ModelPreset", "PipelinePreset",
            "model_preset", "pipeline_preset", "model_curve"]
@@ -214,7 +215,7 @@ def model_curve(pair, theta, *, preset, load=None):
     and only as good as the Hookean limit), given in SI for the
     error-versus-run-time study.
     """
-    from .curves import MJ_PER_J, NMM_PER_NM, closed_form_curves, model_curves_rad
+    from .curves import closed_form_curves, model_curves_rad
 
     if not isinstance(preset, ModelPreset):
         raise TypeError(f"preset is a {type(preset).__name__}: expected a ModelPreset")

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geomtrack.model import TERMS
+import geomtrack.model as model
 
 from .atomic import (OutputError, atomic_folder, check_writable, ensure_parent, mark_folder,
                      write_errors)
@@ -53,10 +53,13 @@ SHEET_FIGURE = "annotated_frames.png"
 #: The contraction figure, drawn only in load mode (``[clamps] load_N``).
 CONTRACTION_FIGURE = "contraction.png"
 
+#: Colours of the energy terms, in the order of ``model.TERMS``.
+_TERM_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:purple")
+# strict: a term the model gains or loses stops the import here, not a figure later
 _C = {"measured": "black", "model": "tab:blue", "closed": "tab:orange", "truth": "tab:green",
-      "frozen": "tab:purple", "twist": "tab:blue", "stretch": "tab:red", "bend": "tab:green",
-      "contact": "tab:purple", "total": "black", "rods": "tab:brown",
-      "twist_stretch": "tab:red", "kinematic": "tab:orange"}
+      "frozen": "tab:purple", **dict(zip(model.TERMS, _TERM_COLOURS, strict=True)),
+      "total": "black", "rods": "tab:brown", "twist_stretch": "tab:red",
+      "kinematic": "tab:orange"}
 
 _RODS_LABEL = "Cosserat rods (PyElastica), top clamp"
 
@@ -448,7 +451,7 @@ def _fig_energy_components(cmp, path):
     d = cmp.dense
     fig, axes = _figure(1, 2, size=(11.0, 4.3))
     a, b = axes[0]
-    for name, eq in zip(TERMS, ("Et", "Es", "Eb", "Ec")):
+    for name, eq in zip(model.TERMS, ("Et", "Es", "Eb", "Ec")):
         a.plot(d.theta_deg, getattr(d, f"E_{name}_mJ"), color=_C[name], lw=1.5,
                label=f"{name}, eq. ({eq})")
     a.plot(d.theta_deg, d.energy_mJ, color=_C["total"], lw=2, ls="--",
@@ -467,7 +470,7 @@ def _fig_energy_components(cmp, path):
     a.grid(alpha=0.3)
     frac = d.fractions()
     floor = 1e-7
-    for name in TERMS:
+    for name in model.TERMS:
         f = frac[name]
         b.plot(d.theta_deg, np.where(f > floor, f, np.nan), color=_C[name], lw=1.5,
                label=f"E_{name[0]} / E_tot" if name != "contact" else "E_c / E_tot")

@@ -25,8 +25,12 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
+
+import geomtrack.model as model
+
 from .errors import GeomtrackError
 from .tables import read_text
+from .units import M_PER_MM, MM_PER_M, MPA_PER_PA, PA_PER_MPA
 
 __all__ = ["SceneError", "SceneWarning", "Scene", "Filament", "Clamps", "Twist",
            "Camera", "Torque", "Render", "load_scene", "scene_from_dict", "LIMITS",
@@ -583,15 +587,13 @@ class Scene:
         clamp distance, which ``model.solve(..., load=)`` does not use (the pair only
         has to be valid); pass :meth:`solve_options` to the model for the load.
         """
-        from geomtrack.model import FilamentBundle, FilamentPair
-
-        mm = 1e-3
-        kw = dict(R0=self.filament.radius_mm * mm, L0=self.filament.relaxed_length_mm * mm,
-                  L=self.clamps.distance_mm * mm, W=self.clamps.separation_mm * mm,
-                  mu=self.filament.shear_modulus_MPa * 1e6)
+        kw = dict(R0=self.filament.radius_mm * M_PER_MM,
+                  L0=self.filament.relaxed_length_mm * M_PER_MM,
+                  L=self.clamps.distance_mm * M_PER_MM, W=self.clamps.separation_mm * M_PER_MM,
+                  mu=self.filament.shear_modulus_MPa * PA_PER_MPA)
         if self.filament.count == 2:
-            return FilamentPair(**kw)
-        return FilamentBundle(n=self.filament.count, **kw)
+            return model.FilamentPair(**kw)
+        return model.FilamentBundle(n=self.filament.count, **kw)
 
     def solve_options(self):
         """The clamp condition as keywords of ``model.solve``: ``{"load": F}`` (N) in
@@ -694,10 +696,8 @@ def _untwisted_distance_mm(fil, cl):
     """L_u = lambda_u L0, mm: the clamp distance of the untwisted filaments under
     ``clamps.load_N`` (``model.untwisted_length``; a ring of n filaments carries the
     load with n of them)."""
-    from geomtrack.model import FilamentBundle, FilamentPair, ModelError, untwisted_length
-
-    mm = 1e-3
-    R0, L0, mu = fil.radius_mm * mm, fil.relaxed_length_mm * mm, fil.shear_modulus_MPa * 1e6
+    R0, L0 = fil.radius_mm * M_PER_MM, fil.relaxed_length_mm * M_PER_MM
+    mu = fil.shear_modulus_MPa * PA_PER_MPA
     n = fil.count
     # the model's lambda_u lies in [1, 1 + tau], tau = F / (n pi R0^2 mu): a pair
     # stretched to the top of that bracket is valid whenever the untwisted
@@ -706,15 +706,18 @@ def _untwisted_distance_mm(fil, cl):
     L_top = L0 * (1.0 + tau)
     try:
         if n == 2:
-            pair, scale = FilamentPair(R0=R0, L0=L0, L=L_top, W=cl.separation_mm * mm, mu=mu), None
+            pair = model.FilamentPair(R0=R0, L0=L0, L=L_top, W=cl.separation_mm * M_PER_MM,
+                                      mu=mu)
+            scale = None
         else:
-            b = FilamentBundle(n=n, R0=R0, L0=L0, L=L_top, W=cl.separation_mm * mm, mu=mu)
+            b = model.FilamentBundle(n=n, R0=R0, L0=L0, L=L_top, W=cl.separation_mm * M_PER_MM,
+                                     mu=mu)
             pair, scale = b.equivalent_pair, b.scale()
-    except ModelError:
+    except model.ModelError:
         raise SceneError(f"clamps.separation_mm = {cl.separation_mm!r} with filament.count = "
                          f"{n}: the filaments overlap at the clamps even stretched by "
                          f"clamps.load_N = {cl.load_N!r}") from None
-    L_u = untwisted_length(pair, cl.load_N, scale=scale) / mm if math.isfinite(L_top) \
+    L_u = model.untwisted_length(pair, cl.load_N, scale=scale) / M_PER_MM if math.isfinite(L_top) \
         else math.inf
     hi = LIMITS["clamps.distance_mm"][1]
     if not L_u <= hi:
@@ -774,7 +777,7 @@ def _check_units(scene):
         # the diameter shrinks with the stretch too: a relaxed length in metres
         # (L/L0 of a thousand) is the likelier culprit when it is the small one
         culprit = (("filament.relaxed_length_mm", L0)
-                   if L0 < _METRES_BELOW["filament.relaxed_length_mm"] <= R0 * 1e3
+                   if L0 < _METRES_BELOW["filament.relaxed_length_mm"] <= R0 * MM_PER_M
                    else ("filament.radius_mm", R0))
         text = (f"filament.radius_mm = {R0!r} and L/L0 = {L / L0:.4g} with {key} = {px!r} "
                 f"give a stretched filament {d * px:.3g} px wide, below the "
@@ -792,7 +795,7 @@ def _check_units(scene):
     mu = fil.shear_modulus_MPa
     if mu > _MODULUS_ABOVE:
         _warn(f"filament.shear_modulus_MPa = {mu!r} MPa exceeds any solid's "
-              f"shear modulus: a value in Pa? ({mu!r} Pa = {mu * 1e-6:.6g} MPa)")
+              f"shear modulus: a value in Pa? ({mu!r} Pa = {mu * MPA_PER_PA:.6g} MPa)")
     _check_twist_units(scene)
 
 
@@ -808,7 +811,7 @@ def _warn(text):
 
 
 def _metres_hint(key, value):
-    return f"a length in metres? ({value!r} m would be {key} = {value * 1e3:.6g})"
+    return f"a length in metres? ({value!r} m would be {key} = {value * MM_PER_M:.6g})"
 
 
 def _small_lengths_hint(*items):

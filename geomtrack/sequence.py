@@ -37,7 +37,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from geomtrack.model import contact_angle
+
+import geomtrack.model as model
 
 from .segment import MeasureError
 
@@ -249,7 +250,7 @@ def _geometric(th, c, R, scene, guess, *, R_err=None):
     d = (W - 2 * Rc) * (W + 2 * Rc)
     if d <= 0:
         return None
-    tc = math.degrees(contact_angle(W, Rc))
+    tc = math.degrees(model.contact_angle(W, Rc))
     # error from the scatter of R about its trend near the onset
     steps = np.diff(np.unique(th))
     near = ok & (np.abs(th - guess) <= max(60.0, 3 * float(np.median(steps))

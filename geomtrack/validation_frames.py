@@ -51,10 +51,10 @@ from scipy.spatial import cKDTree
 
 import geomtrack.model as model
 
+from .units import M_PER_MM, PA_PER_MPA
+
 __all__ = ["Case", "Shape", "CASES", "LOOK", "case_angles", "shapes", "centre_lines",
            "render_case", "sequence_truth", "scene_dict", "write_scene"]
-
-_MM = 1e-3
 
 
 # --------------------------------------------------------------------------
@@ -110,9 +110,9 @@ class Case:
 
     def pair(self):
         """The SI ``model.FilamentPair`` of this set-up."""
-        return model.FilamentPair(R0=self.R0_mm * _MM, L0=self.L0_mm * _MM,
-                                  L=self.L_mm * _MM, W=self.W_mm * _MM,
-                                  mu=self.mu_MPa * 1e6)
+        return model.FilamentPair(R0=self.R0_mm * M_PER_MM, L0=self.L0_mm * M_PER_MM,
+                                  L=self.L_mm * M_PER_MM, W=self.W_mm * M_PER_MM,
+                                  mu=self.mu_MPa * PA_PER_MPA)
 
     def theta_c_deg(self):
         """Contact angle of the sequence, ``model.theta_c`` (consistent radius), degrees."""
@@ -344,8 +344,8 @@ def shapes(case, angles_deg):
     sol = model.solve(case.pair(), theta)
     lam = np.asarray(sol.stretch, dtype=float)
     contact = np.asarray(sol.contact, dtype=bool)
-    R = np.where(contact, np.asarray(sol.R) / _MM, case.R0_mm / np.sqrt(lam))
-    L_B = np.where(contact, np.asarray(sol.L_B) / _MM, 0.0)
+    R = np.where(contact, np.asarray(sol.R) / M_PER_MM, case.R0_mm / np.sqrt(lam))
+    L_B = np.where(contact, np.asarray(sol.L_B) / M_PER_MM, 0.0)
     return [Shape(float(t), bool(c), float(lb), float(r), float(lm), case.L_mm, case.W_mm)
             for t, c, lb, r, lm in zip(angles_deg, contact, L_B, R, lam)]
 

@@ -8,9 +8,6 @@ import numpy as np
 import pytest
 
 import geomtrack.model as model
-from geomtrack.model import minimise as mm
-from geomtrack.model.energy import contact_energy, stretch_energy, twist_energy
-from geomtrack.model.kinematics import helix_state
 
 MU = 1.43e6
 # Thin filaments with a heavily weighted twist and contact (the weights a ring
@@ -24,9 +21,10 @@ WEIGHTS = (39.0, 150.0)
 
 def _energy(theta, l_B):
     theta, l_B = np.broadcast_arrays(np.asarray(theta, float), np.asarray(l_B, float))
-    st = helix_state(TWO, theta, l_B, radius="consistent")
-    return (WEIGHTS[0] * twist_energy(TWO, theta, st.lam) + stretch_energy(TWO, st.lam, st.dlam)
-            + WEIGHTS[1] * contact_energy(TWO, st.lam, st.dlam, st.Dq, st.B))
+    st = model.kinematics.helix_state(TWO, theta, l_B, radius="consistent")
+    return (WEIGHTS[0] * model.energy.twist_energy(TWO, theta, st.lam)
+            + model.energy.stretch_energy(TWO, st.lam, st.dlam)
+            + WEIGHTS[1] * model.energy.contact_energy(TWO, st.lam, st.dlam, st.Dq, st.B))
 
 
 def _dense_minimum(theta, n=4001):
@@ -52,6 +50,6 @@ def _dense_minimum(theta, n=4001):
 def test_the_minimiser_finds_the_lower_of_two_competing_basins():
     theta = np.linspace(model.theta_c(TWO) + 0.5, 40.0, 300)
     E_bf, lb_bf = _dense_minimum(theta)
-    lb, _ = mm.minimise_bundle(TWO, theta, "consistent", TERMS, 2, weights=WEIGHTS)
+    lb, _ = model.minimise.minimise_bundle(TWO, theta, "consistent", TERMS, 2, weights=WEIGHTS)
     E = _energy(theta, lb)
     assert np.all(E <= E_bf + 1e-12 * np.abs(E_bf).max())

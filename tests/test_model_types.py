@@ -14,7 +14,6 @@ import pytest
 
 import geomtrack
 import geomtrack.model as model
-from geomtrack.model import hookean
 
 PAIR = model.FilamentPair(R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040, mu=1.43e6)
 RING = model.FilamentBundle(n=3, R0=1.27e-3, L0=0.172 / 1.14, L=0.172, W=0.040,
@@ -48,12 +47,12 @@ CASES = [
     (model.bend_energy, dict(pair=PAIR, lam=LAM, Dq=TH, B=TH), ("pair", "lam", "Dq", "B")),
     (model.contact_energy, dict(pair=PAIR, lam=LAM, dlam=LAM - 1, Dq=TH, B=TH),
      ("pair", "lam", "dlam", "Dq", "B")),
-] + [(getattr(hookean, name), dict(pair=PAIR, theta=TH), ("theta",))
+] + [(getattr(model.hookean, name), dict(pair=PAIR, theta=TH), ("theta",))
      for name in ("torque_in_contact", "torque_before_contact",
                   "torque_before_contact_printed", "torque_before_contact_hookean",
                   "bundle_after_contact", "stretch_after_contact",
                   "torque_after_contact_hookean")] \
-  + [(getattr(hookean, name), dict(pair=PAIR, M=1e-5), ("M",))
+  + [(getattr(model.hookean, name), dict(pair=PAIR, M=1e-5), ("M",))
      for name in ("angle_in_contact", "angle_before_contact", "angle_after_contact")]
 
 WRONG = ["abc", None]

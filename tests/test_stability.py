@@ -191,10 +191,15 @@ def test_solve_tol_bounds_the_error_of_l_B(tol, paper_pair):
     assert np.max(np.abs(s.energy - ref.energy)) <= tol * np.max(ref.energy)
 
 
-@pytest.mark.parametrize("tol", [0.0, 1.0, -1e-6, "1e-6", True])
+@pytest.mark.parametrize("tol", [0.0, 1.0, -1e-6, True])
 def test_solve_tol_out_of_range_is_a_model_error(tol, paper_pair):
     with pytest.raises(model.ModelError, match="tol"):
         model.solve(paper_pair, [1.0], tol=tol)
+
+
+def test_solve_tol_of_the_wrong_type_is_a_type_error(paper_pair):
+    with pytest.raises(TypeError, match="^tol is a str"):
+        model.solve(paper_pair, [1.0], tol="1e-6")
 
 
 # --- load mode and ring bundles (geomtrack.stability's load and bundle scans) --------

@@ -20,9 +20,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from geomtrack.model import contact_angle
+
+import geomtrack.model as model
 
 from ..errors import GeomtrackError
+from ..units import M_PER_MM
 
 __all__ = ["RenderError", "FrameGeometry", "frame_geometry", "sequence_geometry",
            "centerlines"]
@@ -30,10 +32,6 @@ __all__ = ["RenderError", "FrameGeometry", "frame_geometry", "sequence_geometry"
 
 class RenderError(GeomtrackError, ValueError):
     """A synthetic experiment that cannot be drawn as asked (bad scene or arguments)."""
-
-
-#: Metres in a millimetre: the model is SI, the scene and the truth in mm.
-_M_PER_MM = 1e-3
 
 
 @dataclass(frozen=True)
@@ -59,7 +57,8 @@ def _dims(pair_or_scene):
                      getattr(s.filament, "count", 2), getattr(s.clamps, "load_N", None))
     try:
         p = pair_or_scene
-        return _Dims(p.R0 / _M_PER_MM, p.L0 / _M_PER_MM, p.L / _M_PER_MM, p.W / _M_PER_MM, getattr(p, "n", 2))
+        return _Dims(p.R0 / M_PER_MM, p.L0 / M_PER_MM, p.L / M_PER_MM, p.W / M_PER_MM,
+                     getattr(p, "n", 2))
     except AttributeError:
         raise RenderError(f"expected a Scene or a model.FilamentPair, not "
                           f"{type(pair_or_scene).__name__}") from None
@@ -158,7 +157,7 @@ def _closed_form(d, theta):
     """
     lam0 = d.L / d.L0
     R = d.R0 / math.sqrt(lam0)
-    tc = float(contact_angle(d.W, R))
+    tc = float(model.contact_angle(d.W, R))
     theta = np.asarray(theta, dtype=float)
     contact = np.abs(theta) >= tc  # a negative twist is the mirror image
     Dq = R * np.maximum(np.abs(theta) - tc, 0.0) / d.L
@@ -173,11 +172,10 @@ def _closed_form(d, theta):
 
 
 def _model_shape(pair_or_scene, d, theta):
-    """Shape from ``model.solve`` (consistent radius); None if the model is not there."""
+    """Shape from ``model.solve`` (consistent radius); None if the model has no ``solve``."""
     try:
-        import geomtrack.model as model
         solve = model.solve
-    except (ImportError, AttributeError):
+    except AttributeError:
         return None
     if hasattr(pair_or_scene, "pair"):
         pair = pair_or_scene.pair()
@@ -185,22 +183,22 @@ def _model_shape(pair_or_scene, d, theta):
         pair = pair_or_scene
     theta = np.asarray(theta, dtype=float)
     sol = solve(pair, theta) if d.load is None else solve(pair, theta, load=d.load)
-    L_B = np.broadcast_to(np.asarray(sol.L_B, dtype=float) / _M_PER_MM, theta.shape)
+    L_B = np.broadcast_to(np.asarray(sol.L_B, dtype=float) / M_PER_MM, theta.shape)
     contact = np.broadcast_to(np.asarray(sol.contact, dtype=bool), theta.shape)
     lam = np.broadcast_to(np.asarray(sol.stretch, dtype=float), theta.shape)
     # Before contact the filament radius is R0/sqrt(lambda) whatever sol.R says.
-    R = np.where(contact, np.asarray(sol.R, dtype=float) / _M_PER_MM, d.R0 / np.sqrt(lam))
+    R = np.where(contact, np.asarray(sol.R, dtype=float) / M_PER_MM, d.R0 / np.sqrt(lam))
     extra = {}
     if d.n == 2:
-        tc_frame = contact_angle(d.W, R)
+        tc_frame = model.contact_angle(d.W, R)
     else:
         # the helices' radius takes the pair's R in the contact geometry
-        r = np.where(contact, np.asarray(sol.helix_radius, dtype=float) / _M_PER_MM, 0.0)
-        tc_frame = contact_angle(d.W, np.where(contact, r, R / math.sin(math.pi / d.n)))
+        r = np.where(contact, np.asarray(sol.helix_radius, dtype=float) / M_PER_MM, 0.0)
+        tc_frame = model.contact_angle(d.W, np.where(contact, r, R / math.sin(math.pi / d.n)))
         extra["helix_radius_mm"] = r
     if d.load is not None:
-        extra["L_mm"] = np.asarray(sol.L, dtype=float) / _M_PER_MM
-        extra["contraction_mm"] = np.asarray(sol.contraction, dtype=float) / _M_PER_MM
+        extra["L_mm"] = np.asarray(sol.L, dtype=float) / M_PER_MM
+        extra["contraction_mm"] = np.asarray(sol.contraction, dtype=float) / M_PER_MM
     tc_seq = float(np.ravel(np.asarray(sol.theta_c, dtype=float))[0])
     return np.where(contact, L_B, 0.0), R, contact, tc_frame, lam, tc_seq, extra
 
@@ -293,12 +291,10 @@ def frame_geometry(pair_or_scene, theta_deg, *, L_B_mm=None, R_mm=None, geometry
     if d.load is not None:
         # load mode: the clamp distance at this twist is the model's under the load
         # (with L_B and R given, only where the sliding clamp is comes from the model)
-        import geomtrack.model as model
-
         sol = model.solve(pair_or_scene.pair() if hasattr(pair_or_scene, "pair")
                           else pair_or_scene, np.radians([theta_deg]), load=d.load)
-        contraction = float(sol.contraction[0]) / _M_PER_MM
-        d = _Dims(d.R0, d.L0, float(sol.L[0]) / _M_PER_MM, d.W, d.n, d.load)
+        contraction = float(sol.contraction[0]) / M_PER_MM
+        d = _Dims(d.R0, d.L0, float(sol.L[0]) / M_PER_MM, d.W, d.n, d.load)
     if R_mm is None or not (R_mm > 0) or not math.isfinite(R_mm):
         raise RenderError(f"R_mm = {R_mm!r}: expected a positive radius in mm "
                           "(give R_mm with L_B_mm)")
@@ -306,7 +302,7 @@ def frame_geometry(pair_or_scene, theta_deg, *, L_B_mm=None, R_mm=None, geometry
         raise RenderError(f"R_mm = {R_mm!r}: the filaments (diameter {2 * R_mm:g} mm) "
                           f"would overlap at the clamps, W = {d.W:g} mm")
     theta = abs(math.radians(theta_deg))  # a negative twist is the mirror image
-    tc = float(contact_angle(d.W, R_mm))
+    tc = float(model.contact_angle(d.W, R_mm))
     if L_B_mm is None:
         L_B_mm = 0.0
     if not (0 <= L_B_mm <= d.L) or not math.isfinite(L_B_mm):
