@@ -896,14 +896,14 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px):
 #: Clamp faces beside a cast shadow. A clamp face in focus is a step as wide as
 #: the camera's blur (with the pixel's box); the penumbra of a shadow the clamp
 #: casts on the backdrop is wider (the lamp's size, the backdrop's distance), and
-#: where it adjoins the face the half level falls in the penumbra. A step whose
-#: width (amplitude over the steepest slope) exceeds this many such widths is not
-#: one face in focus.
-FACE_SOFT_WIDTHS = 2.0
+#: where it adjoins the face the half level falls in the penumbra.
 #: The face step of the two-step model may be this much narrower or wider than the
 #: camera's blur (a face seen slightly tilted, a blur that is not Gaussian); a
 #: fitted face outside the range is not a face in focus and the half level stays.
+#: A whole step (amplitude over the steepest slope) wider than the upper bound is
+#: therefore not one face in focus, and the two steps are tried.
 FACE_WIDTH_RANGE = (0.5, 1.5)
+FACE_SOFT_WIDTHS = FACE_WIDTH_RANGE[1]
 #: The two-step model must beat one step by this F ratio (3 more parameters; at
 #: 40 rows, a chance of about 1e-5 for a single step with Gaussian noise).
 FACE_SHADOW_F = 10.0
@@ -957,10 +957,14 @@ def _face_beside_shadow(p, psf_sigma_px):
     lb = [-np.inf, -np.inf, 0.0, lw[0], -np.inf, 0.0, math.log(sig)]
     ub = [np.inf, np.inf, n - 1.0, lw[1], np.inf, n - 1.0, math.log(n)]
     best = None
-    # the face somewhere on the clamp's side of the half level, a share of the step
+    # the face somewhere on the clamp's side of the half level, a share of the step,
+    # or at the steepest slope (the sharp step is steeper than any penumbra, which
+    # may hold the half level many face widths away)
+    faces = [mid - back * w_mid for back in FACE_START_BACK_WIDTHS]
+    faces.append(float(np.argmax(np.diff(p))) + 0.5)
     for share in FACE_START_SHARES:
-        for back in FACE_START_BACK_WIDTHS:
-            x0 = np.clip([lo, share * amp, mid - back * w_mid, 0.0, (1 - share) * amp,
+        for face in faces:
+            x0 = np.clip([lo, share * amp, face, 0.0, (1 - share) * amp,
                           mid + FACE_START_SHADOW_OFFSET * w_mid,
                           math.log(max(w_mid, FACE_START_SHADOW_SIGMAS * sig))], lb, ub)
             fit = least_squares(two, x0, bounds=(lb, ub))

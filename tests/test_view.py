@@ -624,3 +624,53 @@ def test_a_strip_as_wide_as_a_filament_beside_the_pair_does_not_move_the_axis(
     assert v.axis_x_px == pytest.approx(truth["axis_x_px"] + pad, abs=0.2)
     assert v.diameter_px == pytest.approx(d, rel=0.01)
     assert v.calibration["px_per_mm_from_W"] == pytest.approx(8.0, rel=3e-3)
+
+
+def _tan_cords(paper_scene, softness):
+    """Tan cords and clamps front lit on a light card, the lamp's soft shadow 7 mm
+    behind them: the clamps' shadow holds the backdrop at 0.7 of its light below
+    the fixed face, under the half level between clamp and card."""
+    return paper_scene.replace(
+        camera_px_per_mm=5.0, render_px_per_mm=5.0, render_lighting="front",
+        render_channels=3, render_filament_rgb=[0.62, 0.45, 0.22],
+        render_background_rgb=[0.92, 0.92, 0.9], render_ambient=0.25,
+        render_specular=0.12, render_light_elevation_deg=50.0,
+        render_light_azimuth_deg=-30.0, render_shadow_distance_mm=7.0,
+        render_shadow_softness_mm=softness, render_shadow_strength=0.3)
+
+
+@pytest.mark.parametrize("softness", [0.5, 1.0, 2.0])
+def test_a_clamp_face_whose_shadow_holds_the_half_level_is_found_at_the_face(
+        paper_scene, softness):
+    # The half-level crossing lay in the penumbra, 8 to 18 px below the fixed
+    # face; the one-step pre-test then took the whole step for a face in focus
+    # (1.8 blur widths, under the old limit of 2), or the two-step fit started
+    # too far from the face
+    sc = _tan_cords(paper_scene, softness)
+    f0, t0 = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(f0, sc)
+    assert v.z0_row_px == pytest.approx(t0["z0_row_px"], abs=0.1)
+    assert v.zL_row_px == pytest.approx(t0["zL_row_px"], abs=0.1)
+
+
+@pytest.mark.parametrize("softness", [
+    pytest.param(0.5, marks=pytest.mark.xfail(
+        strict=True, reason="a sharp shadow hugging each band leaves two separate "
+        "bands on only 10 mm of the top segment: the helix ends come out 2.6 mm "
+        "outward each")),
+    1.0, 2.0])
+def test_tan_cords_beside_their_shadow_give_the_helix_length(paper_scene, softness):
+    # every z is measured from the faces: with the fixed face found in the
+    # penumbra L_B was 1.55 mm long on every frame in contact, those 'suspect'
+    from geomtrack.measure import measure_frame
+    sc = _tan_cords(paper_scene, softness)
+    (f0, _), (f1, t1) = list(synth.render_sequence(
+        sc.replace(twist_start_deg=0.0, twist_step_deg=300.0, twist_count=2)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(f0, sc)
+        r = measure_frame(f1, v, sc, 300.0)
+    assert r["status"] == "ok"
+    assert r["L_B_mm"] == pytest.approx(t1["L_B_mm"], abs=0.1)
