@@ -75,6 +75,7 @@ from .rods_elastica import elastica_classes
 from .rods_kernels import warm_up
 from .rods_table import (COLUMNS, OPTIONAL, RodsError, RodsResult, read_rods_csv,
                          write_rods_csv)
+from .units import M_PER_MM, MJ_PER_J, MM_PER_M, NMM_PER_NM, PA_PER_MPA
 
 __all__ = ["RodsError", "RodSettings", "RodGeometry", "RodsResult", "rod_geometry",
            "clamp_angle", "clamp_rate", "node_segment_gaps", "contact_length",
@@ -254,15 +255,14 @@ def rod_geometry(scene, *, elements=100):
     """
     if isinstance(elements, bool) or not isinstance(elements, int) or elements < 10:
         raise RodsError(f"elements = {elements!r}: expected a whole number >= 10")
-    mm = 1e-3
-    R0 = scene.filament.radius_mm * mm
-    L0 = scene.filament.relaxed_length_mm * mm
-    mu = scene.filament.shear_modulus_MPa * 1e6
-    W = scene.clamps.separation_mm * mm
+    R0 = scene.filament.radius_mm * M_PER_MM
+    L0 = scene.filament.relaxed_length_mm * M_PER_MM
+    mu = scene.filament.shear_modulus_MPa * PA_PER_MPA
+    W = scene.clamps.separation_mm * M_PER_MM
     n_rods = int(scene.filament.count)
     load = scene.clamps.load_N
     if load is None:
-        L = scene.clamps.distance_mm * mm
+        L = scene.clamps.distance_mm * M_PER_MM
     else:
         # per rod N = E A0 (lambda - 1) / lambda: lambda = 1 / (1 - N / (E A0))
         strain = float(load) / (n_rods * 3 * mu * math.pi * R0 ** 2)
@@ -486,8 +486,8 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
     theta = np.degrees(clamp_angle(times, rate=rate_, ramp_time=ramp))
     meta = {"pyelastica": version, **asdict(settings),
             "youngs_modulus_Pa": geo.youngs_modulus, "shear_modulus_Pa": geo.shear_modulus,
-            "R0_mm": geo.radius * 1e3, "L0_mm": geo.relaxed_length * 1e3,
-            "W_mm": geo.separation * 1e3, "L_mm": geo.distance * 1e3,
+            "R0_mm": geo.radius * MM_PER_M, "L0_mm": geo.relaxed_length * MM_PER_M,
+            "W_mm": geo.separation * MM_PER_M, "L_mm": geo.distance * MM_PER_M,
             "contact": "frictionless node-to-segment penalty",
             "torque": "clamp reaction, (r x F)_z + C_z over both rods",
             "steps": last, "wall_time_s": round(wall, 2),
@@ -503,13 +503,13 @@ def simulate(scene, *, turns=3.0, elements=100, rate=5.0, dt=5e-6, damping=200.0
         meta["top_clamp"] = ("rigid plate sliding along the axis under load_N, held "
                              "in rotation and laterally; L_mm is its untwisted distance "
                              "under the load (the rods' stretch law)")
-        load_cols = {"clamp_distance_mm": data[:, 8] * 1e3,
-                     "contraction_mm": (geo.distance - data[:, 8]) * 1e3}
-    return RodsResult(theta_deg=theta, torque_top_Nmm=data[:, 1] * 1e3,
-                      torque_bottom_Nmm=data[:, 2] * 1e3, axial_force_N=data[:, 3],
-                      L_B_mm=data[:, 4] * 1e3, min_gap_mm=data[:, 5] * 1e3,
-                      kinetic_energy_mJ=data[:, 6] * 1e3,
-                      drag_torque_Nmm=data[:, 7] * 1e3, meta=meta, **load_cols)
+        load_cols = {"clamp_distance_mm": data[:, 8] * MM_PER_M,
+                     "contraction_mm": (geo.distance - data[:, 8]) * MM_PER_M}
+    return RodsResult(theta_deg=theta, torque_top_Nmm=data[:, 1] * NMM_PER_NM,
+                      torque_bottom_Nmm=data[:, 2] * NMM_PER_NM, axial_force_N=data[:, 3],
+                      L_B_mm=data[:, 4] * MM_PER_M, min_gap_mm=data[:, 5] * MM_PER_M,
+                      kinetic_energy_mJ=data[:, 6] * MJ_PER_J,
+                      drag_torque_Nmm=data[:, 7] * NMM_PER_NM, meta=meta, **load_cols)
 
 
 # --- against the model -------------------------------------------------------------
