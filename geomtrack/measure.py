@@ -755,7 +755,7 @@ def _prepare(image, view, scene, theta_deg, opt):
                                u0, ds, view, W, R_pre)
         limb = dict(n=n, sigma_px=limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px),
                     diameter_px=view.diameter_px / ds, merged=merged,
-                    cast_shadows=view.polarity == "dark")
+                    cast_shadows=view.cast_shadows)
     return _Frame(runs=runs, limb=limb, W=W, L=L, ppm=ppm, ds=ds, rs=rs, u0=u0, v0=v0,
                   v_mid=v_mid, theta=math.radians(theta_deg), d_mm=d_mm, R_pre=R_pre,
                   margin=margin, z_vis=z_vis, crop=not view.clamps_visible)

@@ -338,7 +338,15 @@ class View:
         What grey a colour frame is measured in (:func:`geomtrack.frames.to_grey`):
         its luma, or, where the first frame's luma shows no pair, the channel in
         which the pair stands out most against its surroundings
-        (:func:`pair_contrast`); "luma" for grey frames.
+        (:func:`pair_contrast`), or where a channel shows the bands markedly
+        wider (the whole silhouette, where the luma shows only the shaded limbs);
+        "luma" for grey frames.
+    cast_shadows : bool
+        The limbs are fitted against a backdrop that may slope (a lamp's soft
+        shadow, vignetting) and searched about the profile's steepest fall
+        (``cast_shadows`` of :func:`geomtrack.segment.limb_edges`): for dark
+        filaments always, for bright ones where the first frame shows a cast
+        shadow beside the bands (:func:`_soft_shadow_beside`).
     """
     axis_x_px: float
     axis_tilt_deg: float
@@ -360,6 +368,7 @@ class View:
     shadow_cut: bool = False
     channel: str = "luma"
     tone: str = "linear"
+    cast_shadows: bool = True
 
     @property
     def L_px(self):
@@ -1077,7 +1086,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 clamps_visible=bool(pair.clamps_visible), calibration=calib,
                 shaded=bool(prof.shaded), flatness=float(prof.flatness),
                 edge_sigma_px=prof.edge_sigma, psf_sigma_px=float(prof.psf_sigma),
-                shadow_cut=prof.shadow_cut, channel=channel, tone=tone)
+                shadow_cut=prof.shadow_cut, channel=channel, tone=tone,
+                cast_shadows=bool(prof.cast_shadows))
 
 
 def _has_colour(image):
@@ -1273,6 +1283,7 @@ class _Profile:
     shaded: bool
     smooth_px: float
     shadow_cut: bool = False
+    cast_shadows: bool = True
 
 
 def _edge_sigma(n, runs, *, side):
@@ -1327,6 +1338,12 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
            else _filaments_of_pair(runs, d_full * 2 * Rmm / (Wmm + 2 * Rmm)))
     flatness = interior_flatness(n, own, min_inset_px=FLATNESS_INSET_SIGMAS * edge_sigma)
     shaded = flatness > SHADED_FLATNESS
+    # Dark filaments' limbs are always fitted against a sloping backdrop; a bright
+    # filament's own shading falls to the backdrop's level at its limb, and a
+    # shadow beside it, darker than the backdrop, is taken for that fall unless
+    # the model has the slope too
+    cast = polarity == "dark" or _soft_shadow_beside(
+        n, runs, _edge_sigma(n, runs, side="sharper"), reach_px=SHADOW_REACH_DIAMETERS * d_full)
     if not shaded and polarity == "dark":
         # A flat dark silhouette beside a lamp's soft shadow: the half-level
         # crossing keeps part of the shadow (the limb model, with the backdrop's
@@ -1342,7 +1359,7 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         # the limb model tells them apart, its blur being the optics', that of a
         # blurred step its slope's.
         try:
-            limb_sigma = _limb_sigma(n, runs, d_full, polarity)
+            limb_sigma = _limb_sigma(n, runs, d_full, cast)
         except MeasureError:
             # no limb fits (a defocused disc's edge): nothing says it is shaded
             limb_sigma = math.inf
@@ -1351,13 +1368,14 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         limb_sigma = limb_sigma if shaded else None
     if shaded:
         # the blur of the limbs, fitted jointly with them on a sample of rows
-        edge_sigma = (_limb_sigma(n, runs, d_full, polarity) if limb_sigma is None
+        edge_sigma = (_limb_sigma(n, runs, d_full, cast) if limb_sigma is None
                       else limb_sigma)
         runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full, sharp_sigma_px=sharp)
     psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
     return _Profile(n=n, runs=runs, r0=r0, polarity=polarity, levels=tuple(levels),
                     d_full=d_full, edge_sigma=edge_sigma, psf_sigma=psf_sigma,
-                    flatness=flatness, shaded=shaded, smooth_px=opt.smooth_px, shadow_cut=bool(sharp > 0))
+                    flatness=flatness, shaded=shaded, smooth_px=opt.smooth_px,
+                    shadow_cut=bool(sharp > 0), cast_shadows=cast)
 
 
 def _filaments_of_pair(runs, d_px):
@@ -1396,14 +1414,51 @@ def _cast_shadow_beside(n, runs, sigma):
     return False
 
 
-def _limb_sigma(n, runs, d_full, polarity):
+#: How far beyond the bands' outer crossings (in their widths) a bright
+#: filament's shadow is looked for: the lamp's offset of a shadow on a backdrop a
+#: few mm behind is a diameter or two.
+SHADOW_REACH_DIAMETERS = 3.0
+
+
+def _soft_shadow_beside(n, runs, sigma, *, reach_px):
+    """Whether bright filaments have a cast shadow beside them: outside either
+    outer crossing, the rows' median profile dips below the backdrop by
+    :data:`geomtrack.segment.LIMB_BACKGROUND_LEVEL` of the contrast and rises
+    back to it more softly than a face in focus (:data:`FACE_SOFT_WIDTHS` blur
+    widths, ``sigma`` px: the sharpest edges' blur).
+
+    A bright filament lit from low on one side shows only its lit part in the
+    runs; its unlit part, darker than the backdrop where the ambient light is
+    weak, dips as deep, but its limb returns to the backdrop as sharply as any
+    edge in focus. A shadow's far side is its penumbra, wider than the blur."""
+    W = n.shape[1]
+    rows = np.flatnonzero(runs.count > 0)
+    if rows.size == 0:
+        return False
+    first = runs.first[rows]
+    last = first + runs.count[rows] - 1
+    k = np.arange(int(math.ceil(reach_px)) + 1)
+    for x, sgn in ((runs.left[first], -1.0), (runs.right[last], 1.0)):
+        c = np.clip(np.rint(x)[:, None].astype(np.int64) + int(sgn) * k[None, :], 0, W - 1)
+        p = np.median(n[rows[:, None], c], axis=0)
+        j = int(np.argmin(p))
+        far = float(np.median(p[-max(2, p.size // FACE_LEVEL_PARTS):]))
+        if not (far - p[j] > LIMB_BACKGROUND_LEVEL and p[j] < -LIMB_BACKGROUND_LEVEL):
+            continue
+        slope = float(np.max(np.diff(p[j:]), initial=0.0))
+        if slope > 0 and (far - p[j]) / (slope * math.sqrt(2 * math.pi)) > FACE_SOFT_WIDTHS * sigma:
+            return True
+    return False
+
+
+def _limb_sigma(n, runs, d_full, cast_shadows):
     """The limbs' blur (px), fitted jointly with them on a sample of the runs' rows
-    (with the limb model of filaments of that polarity)."""
+    (with the limb model ``cast_shadows`` says, :class:`View`)."""
     pick = np.unique(runs.row)
     pick = pick[:: max(1, pick.size // BLUR_SAMPLE_ROWS)]
     sel = np.isin(runs.row, pick) & (runs.width >= SHADED_MIN_WIDTH_SHARE * d_full)
     return limb_blur(n, runs.row[sel], runs.left[sel], runs.right[sel], diameter_px=d_full,
-                     cast_shadows=polarity == "dark")
+                     cast_shadows=cast_shadows)
 
 
 def _frame_edges(prof, pair, rows, left, right):
@@ -1412,7 +1467,7 @@ def _frame_edges(prof, pair, rows, left, right):
     if prof.shaded and rows.size:
         off_l, off_r = band_limb_offsets(prof.n, rows, left, right, sigma_px=prof.edge_sigma,
                                          diameter_px=prof.d_full,
-                                         cast_shadows=prof.polarity == "dark")
+                                         cast_shadows=prof.cast_shadows)
         left, right = left + off_l, right + off_r
     return left + pair.col0, right + pair.col0
 

@@ -674,3 +674,37 @@ def test_tan_cords_beside_their_shadow_give_the_helix_length(paper_scene, softne
         r = measure_frame(f1, v, sc, 300.0)
     assert r["status"] == "ok"
     assert r["L_B_mm"] == pytest.approx(t1["L_B_mm"], abs=0.1)
+
+
+@pytest.mark.parametrize("azimuth, elevation, ambient, distance, softness, strength", [
+    (45.0, 65.0, 0.27, 4.8, 0.7, 0.5), (-30.0, 55.0, 0.2, 3.0, 0.5, 0.4),
+    (20.0, 45.0, 0.3, 5.0, 1.0, 0.5), (-45.0, 60.0, 0.25, 2.0, 0.4, 0.6)])
+def test_bright_filaments_beside_their_shadow_are_not_widened_by_it(
+        paper_scene, azimuth, elevation, ambient, distance, softness, strength):
+    # Bright filaments front lit over a dark backdrop on which the lamp casts
+    # their shadow: a bright limb's own shading falls to the backdrop's level,
+    # and the limb model without the backdrop's slope took the shadow, darker
+    # still, for that fall (first-frame diameter 50 to 58 % wide). With the
+    # shadow seen beside the bands the slope is fitted: 3 to 7 % narrow on these
+    sc = paper_scene.replace(
+        camera_px_per_mm=8.0, render_px_per_mm=8.0, render_lighting="front",
+        render_polarity="bright", render_ambient=ambient, render_specular=0.0,
+        render_light_azimuth_deg=azimuth, render_light_elevation_deg=elevation,
+        render_shadow_distance_mm=distance, render_shadow_softness_mm=softness,
+        render_shadow_strength=strength, render_blur_px=1.2, render_seed=5)
+    v, _ = first_view(sc)
+    assert v.cast_shadows
+    d_true = 2 * stretched_radius_mm(sc) * 8.0
+    assert abs(v.diameter_px / d_true - 1) < 0.08, v.diameter_px / d_true
+
+
+def test_bright_filaments_without_a_shadow_keep_the_level_backdrop_model(paper_scene):
+    sc = paper_scene.replace(
+        camera_px_per_mm=8.0, render_px_per_mm=8.0, render_lighting="front",
+        render_polarity="bright", render_ambient=0.25, render_specular=0.0,
+        render_light_azimuth_deg=30.0, render_light_elevation_deg=55.0,
+        render_blur_px=1.2, render_seed=5)
+    v, _ = first_view(sc)
+    assert v.shaded and not v.cast_shadows
+    d_true = 2 * stretched_radius_mm(sc) * 8.0
+    assert abs(v.diameter_px / d_true - 1) < 0.05, v.diameter_px / d_true
