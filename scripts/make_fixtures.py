@@ -1,9 +1,11 @@
 """Regenerate the rendered fixtures in ``fixtures/<name>/`` (scene.toml + stack.h5).
 
 A command line over :mod:`geomtrack.synth.fixtures`, which holds the set (names,
-scenes, what each covers) and writes one fixture; running this again rewrites the
-same frames byte for byte (``tests/test_fixtures.py`` checks it). It also writes
-``fixtures/README.md``, the table of the set with its frames and sizes.
+scenes, what each covers) and writes one fixture; running this again rewrites them,
+frames bit for bit, truth to within a few ulp (CPU-dependent last bits of libm), as
+``tests/test_fixtures.py`` checks. It also writes ``README.md`` in the
+output folder, the table of the set with its frames and sizes, when that folder holds
+every fixture (``--only`` into a new folder writes no README).
 
 Usage::
 
@@ -22,14 +24,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from geomtrack.synth.fixtures import FIXTURES, write_fixture  # noqa: E402
 
 
+def holds_every_fixture(out_root):
+    """Whether ``out_root`` has the ``stack.h5`` of every fixture of the set."""
+    return all((Path(out_root) / name / "stack.h5").is_file() for name in FIXTURES)
+
+
 def write_readme(out_root):
-    """``out_root/README.md``: what each fixture covers, its frames and size."""
+    """``out_root/README.md``: what each fixture covers, its frames and size.
+
+    ``out_root`` must hold every fixture (:func:`holds_every_fixture`).
+    """
     import h5py
 
     rows = ["# Fixtures", "",
             "Rendered synthetic experiments with exact ground truth, written by",
-            "`python scripts/make_fixtures.py` (bit-identical on regeneration; checked by",
-            "`tests/test_fixtures.py`). Each folder holds `scene.toml` and `stack.h5`",
+            "`python scripts/make_fixtures.py`, which regenerates them with the frames bit",
+            "for bit, truth to within a few ulp (CPU-dependent last bits of libm), as",
+            "`tests/test_fixtures.py` checks. Each folder holds `scene.toml` and `stack.h5`",
             "(`/frames`, `/truth`; see `docs/render.md`).", "",
             "| fixture | covers | frames | image (px) | px/mm | MB |",
             "|---------|--------|--------|------------|-------|----|"]
@@ -69,7 +80,12 @@ def main(argv=None):
         print(f"{name:18s} {size / 1e6:7.2f} MB  {folder}", flush=True)
     if not args.only:
         print(f"{'total':18s} {total / 1e6:7.2f} MB")
-    write_readme(args.out)
+    # The README is the table of the whole set: written where the set is complete
+    # (--only into the set's own folder rewrites it), not beside a part of it.
+    if holds_every_fixture(args.out):
+        write_readme(args.out)
+    else:
+        print(f"no README.md written: {args.out} does not hold every fixture")
     return 0
 
 

@@ -1,4 +1,5 @@
-"""The fixture set regenerates bit for bit from its scene files, and stays in budget."""
+"""The fixture set regenerates from its scene files (frames bit for bit, truth to
+within a few ulp: CPU-dependent last bits of libm), and stays in budget."""
 
 from pathlib import Path
 
@@ -15,6 +16,28 @@ ROOT = Path(__file__).resolve().parent.parent
 FIXTURE_DIR = ROOT / "fixtures"
 BUDGET = 40_000_000  # bytes
 NAMES = sorted(fixtures.FIXTURES)
+
+#: How far a regenerated (or recomputed) float of the truth may be from the stored
+#: one. The truth holds results of libm functions such as arctan2 (model.contact_angle,
+#: phase_deg, L_B_mm, z_top_mm, theta_c_deg), whose last bit depends on the CPU's
+#: vector kernels: numpy's AVX-512 SVML arctan2 is 1 ulp off where the scalar one is
+#: correctly rounded. The pixels do not depend on it, so frames compare bit for bit.
+TRUTH_MAXULP = 4
+
+
+def _assert_same_truth_value(new, old, what):
+    """Floats to within TRUTH_MAXULP ulp (NaN equal to NaN); ints, bools, strings exactly."""
+    new, old = np.asarray(new), np.asarray(old)
+    assert new.shape == old.shape, (what, new.shape, old.shape)
+    if old.dtype.kind in "fc" or new.dtype.kind in "fc":
+        assert new.dtype == old.dtype, (what, new.dtype, old.dtype)
+        try:
+            np.testing.assert_array_max_ulp(new, old, maxulp=TRUTH_MAXULP)
+        except AssertionError as exc:
+            raise AssertionError(f"{what}: {exc}") from None
+    else:
+        assert new.dtype.kind == old.dtype.kind, (what, new.dtype, old.dtype)
+        np.testing.assert_array_equal(new, old, err_msg=what)
 
 
 def test_fixture_set_is_complete_and_within_budget():
@@ -61,32 +84,39 @@ def test_fixture_frames_regenerate_bit_for_bit(name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_fixture_truth_is_current(name):
-    """The stored truth is what synth computes now (else: run scripts/make_fixtures.py)."""
+    """The stored truth is what synth computes now, floats to within TRUTH_MAXULP ulp as
+    test_every_fixture_regenerates_exactly compares them (else: run
+    scripts/make_fixtures.py)."""
     folder = FIXTURE_DIR / name
     scene = load_scene(folder / "scene.toml")
     stored = read_truth(folder / "stack.h5")
     now = synth.sequence_truth(scene)
-    for k in synth.FRAME_TRUTH_KEYS:
-        np.testing.assert_allclose(stored[k], now[k], rtol=1e-9, atol=1e-12,
-                                   err_msg=f"{name}: {k} is stale; run scripts/make_fixtures.py")
-    for k in synth.SEQUENCE_TRUTH_KEYS:
-        if isinstance(now[k], str):
-            assert stored[k] == now[k], k
-        else:
-            np.testing.assert_allclose(stored[k], now[k], rtol=1e-9, err_msg=k)
+    for k in synth.FRAME_TRUTH_KEYS + synth.SEQUENCE_TRUTH_KEYS:
+        _assert_same_truth_value(stored[k], now[k],
+                                 f"{name}: {k} is stale; run scripts/make_fixtures.py")
 
 
 def _regenerates_exactly(name, tmp_path):
+    """What the project promises of a regeneration: scene.toml and every frame bit for
+    bit, the file's attributes exactly, the truth's floats to within TRUTH_MAXULP ulp
+    (see there: libm's last bit is the CPU's) and its other values exactly."""
     fixtures.write_fixture(name, tmp_path)
     new, old = tmp_path / name / "stack.h5", FIXTURE_DIR / name / "stack.h5"
     assert (tmp_path / name / "scene.toml").read_bytes() == \
         (FIXTURE_DIR / name / "scene.toml").read_bytes()
     with h5py.File(new, "r") as a, h5py.File(old, "r") as b:
         assert a["frames"].shape == b["frames"].shape
+        assert a["frames"].dtype == b["frames"].dtype
         for k in range(a["frames"].shape[0]):
             assert a["frames"][k].tobytes() == b["frames"][k].tobytes(), (name, k)
+        assert sorted(a["truth"]) == sorted(b["truth"])
         for key in b["truth"]:
-            np.testing.assert_array_equal(a["truth"][key][()], b["truth"][key][()])
+            _assert_same_truth_value(a["truth"][key][()], b["truth"][key][()],
+                                     f"{name}: /truth/{key}")
+        assert sorted(a["truth"].attrs) == sorted(b["truth"].attrs)
+        for key in b["truth"].attrs:
+            _assert_same_truth_value(a["truth"].attrs[key], b["truth"].attrs[key],
+                                     f"{name}: /truth attribute {key}")
         assert dict(a.attrs) == dict(b.attrs)
 
 
@@ -147,3 +177,46 @@ def test_the_script_is_a_command_line_over_the_package_module(tmp_path):
     assert listed == list(fixtures.FIXTURES)
     for name, fx in fixtures.FIXTURES.items():
         assert fx.description in out and fx.name == name
+
+
+def _make_fixtures_script(monkeypatch):
+    """scripts/make_fixtures.py as a module (it is no part of the package; its import
+    puts the tree on sys.path, undone after the test)."""
+    import importlib.util
+    import sys
+
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    spec = importlib.util.spec_from_file_location("make_fixtures_script",
+                                                  ROOT / "scripts" / "make_fixtures.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    return script
+
+
+#: The quickest fixture to write whole: 3 frames of 1035 x 332 px (paper_noisy has 2,
+#: but of 2832 x 752 px).
+SMALLEST = "sixteen_bit"
+
+
+def test_the_script_writes_one_fixture_into_another_folder(tmp_path, monkeypatch):
+    # --only into a folder without the rest of the set: the stack is written and no
+    # README, which would be the table of the whole set (it crashed on the first
+    # fixture missing there before).
+    script = _make_fixtures_script(monkeypatch)
+    assert script.main(["--only", SMALLEST, "--out", str(tmp_path)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [SMALLEST]
+    with h5py.File(tmp_path / SMALLEST / "stack.h5", "r") as a, \
+            h5py.File(FIXTURE_DIR / SMALLEST / "stack.h5", "r") as b:
+        assert a["frames"].shape == b["frames"].shape and a["frames"].dtype == b["frames"].dtype
+        for k in range(b["frames"].shape[0]):
+            assert a["frames"][k].tobytes() == b["frames"][k].tobytes(), k
+
+
+def test_the_script_writes_the_readme_of_a_whole_set(tmp_path, monkeypatch):
+    # A folder holding every fixture (here: links to the committed ones) gets the
+    # table, and fixtures/README.md is that table.
+    script = _make_fixtures_script(monkeypatch)
+    for name in NAMES:
+        (tmp_path / name).symlink_to(FIXTURE_DIR / name, target_is_directory=True)
+    script.write_readme(tmp_path)
+    assert (tmp_path / "README.md").read_text() == (FIXTURE_DIR / "README.md").read_text()
