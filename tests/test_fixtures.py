@@ -179,31 +179,21 @@ def test_the_script_is_a_command_line_over_the_package_module(tmp_path):
         assert fx.description in out and fx.name == name
 
 
-def _make_fixtures_script(monkeypatch):
-    """scripts/make_fixtures.py as a module (it is no part of the package; its import
-    puts the tree on sys.path, undone after the test)."""
-    import importlib.util
-    import sys
-
-    monkeypatch.setattr(sys, "path", list(sys.path))
-    spec = importlib.util.spec_from_file_location("make_fixtures_script",
-                                                  ROOT / "scripts" / "make_fixtures.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
-    return script
-
-
 #: The quickest fixture to write whole: 3 frames of 1035 x 332 px (paper_noisy has 2,
 #: but of 2832 x 752 px).
 SMALLEST = "sixteen_bit"
 
 
-def test_the_script_writes_one_fixture_into_another_folder(tmp_path, monkeypatch):
+def test_the_script_writes_one_fixture_into_another_folder(tmp_path):
     # --only into a folder without the rest of the set: the stack is written and no
     # README, which would be the table of the whole set (it crashed on the first
     # fixture missing there before).
-    script = _make_fixtures_script(monkeypatch)
-    assert script.main(["--only", SMALLEST, "--out", str(tmp_path)]) == 0
+    import subprocess
+    import sys
+
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "make_fixtures.py"), "--only",
+                    SMALLEST, "--out", str(tmp_path)], check=True, timeout=600,
+                   capture_output=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == [SMALLEST]
     with h5py.File(tmp_path / SMALLEST / "stack.h5", "r") as a, \
             h5py.File(FIXTURE_DIR / SMALLEST / "stack.h5", "r") as b:
@@ -212,11 +202,12 @@ def test_the_script_writes_one_fixture_into_another_folder(tmp_path, monkeypatch
             assert a["frames"][k].tobytes() == b["frames"][k].tobytes(), k
 
 
-def test_the_script_writes_the_readme_of_a_whole_set(tmp_path, monkeypatch):
+def test_the_readme_of_a_whole_set_is_the_committed_one(tmp_path):
     # A folder holding every fixture (here: links to the committed ones) gets the
     # table, and fixtures/README.md is that table.
-    script = _make_fixtures_script(monkeypatch)
     for name in NAMES:
         (tmp_path / name).symlink_to(FIXTURE_DIR / name, target_is_directory=True)
-    script.write_readme(tmp_path)
+    assert fixtures.holds_every_fixture(tmp_path)
+    assert not fixtures.holds_every_fixture(FIXTURE_DIR / SMALLEST)
+    fixtures.write_readme(tmp_path)
     assert (tmp_path / "README.md").read_text() == (FIXTURE_DIR / "README.md").read_text()

@@ -35,7 +35,8 @@ from .geometry import RenderError
 
 __all__ = ["Fixture", "FixtureError", "FIXTURES", "PAPER", "SHORT", "SHORT_LOAD", "QUIET",
            "LOW_NOISE", "NEAR_W",
-           "to_toml", "fixture_toml", "fixture_scene", "write_fixture"]
+           "to_toml", "fixture_toml", "fixture_scene", "write_fixture",
+           "holds_every_fixture", "write_readme"]
 
 
 @dataclass(frozen=True)
@@ -343,3 +344,43 @@ def write_fixture(name, out_root, *, progress=False):
     scene = fixture_scene(name, path=folder / "scene.toml")
     write_stack(scene, folder / "stack.h5", progress=progress, force=True, compression=9)
     return folder
+
+
+def holds_every_fixture(out_root):
+    """Whether ``out_root`` has the ``stack.h5`` of every fixture of the set."""
+    return all((Path(out_root) / name / "stack.h5").is_file() for name in FIXTURES)
+
+
+def write_readme(out_root):
+    """``out_root/README.md``: what each fixture covers, its frames and size.
+
+    ``out_root`` must hold every fixture (:func:`holds_every_fixture`).
+    """
+    import h5py
+
+    rows = ["# Fixtures", "",
+            "Rendered synthetic experiments with exact ground truth, written by",
+            "`python scripts/make_fixtures.py`, which regenerates them with the frames bit",
+            "for bit, truth to within a few ulp (CPU-dependent last bits of libm), as",
+            "`tests/test_fixtures.py` checks. Each folder holds `scene.toml` and `stack.h5`",
+            "(`/frames`, `/truth`; see `docs/render.md`).", "",
+            "| fixture | covers | frames | image (px) | px/mm | MB |",
+            "|---------|--------|--------|------------|-------|----|"]
+    total = 0
+    for name, fx in FIXTURES.items():
+        what, raw = fx.description, fx.scene
+        folder = Path(out_root) / name
+        size = sum(p.stat().st_size for p in folder.iterdir())
+        total += size
+        with h5py.File(folder / "stack.h5", "r") as f:
+            shape = f["frames"].shape
+            dtype = f["frames"].dtype
+        ppm = raw["render"]["px_per_mm"]
+        size_px = " x ".join(str(k) for k in shape[1:])  # height x width [x channels]
+        rows.append(f"| `{name}` | {what} | {shape[0]} | {size_px} {dtype} "
+                    f"| {ppm:g} | {size / 1e6:.2f} |")
+    rows += ["", f"Total: {total / 1e6:.2f} MB (budget 40 MB)."]
+    from ..atomic import atomic_path
+
+    with atomic_path(Path(out_root) / "README.md", force=True) as tmp:
+        Path(tmp).write_text("\n".join(rows) + "\n")
