@@ -75,9 +75,10 @@ import numpy as np
 import geomtrack.model as model
 
 from .segment import MeasureError, RowRuns, flatten, keep_runs, limb_edges, row_runs
-from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions, band_limb_offsets,
-                   correlation_time, deskew, limb_sigma_in, robust_line,
-                   stretched_radius_mm)
+from .scene import Scene
+from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions, _check_real,
+                   _wrong_type, band_limb_offsets, correlation_time, deskew, limb_sigma_in,
+                   robust_line, stretched_radius_mm)
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
            "RESULT_KEYS"]
@@ -264,9 +265,10 @@ def _out_of_view(stages, *, z_top=math.nan, z_bottom=math.nan):
     return r
 
 
-#: Rows kept off an image border that cuts the pair (a close-up), in edge blur
-#: sigmas plus ``BORDER_EXTRA_PX``: the rows nearer the border mix in what lies
-#: beyond it.
+#: Reach of an edge's blur, in edge blur sigmas plus ``BORDER_EXTRA_PX``: rows
+#: are kept this far off an image border that cuts the pair (a close-up), since
+#: the rows nearer the border mix in what lies beyond it; and a run's outer edge
+#: may lie this far beyond the pair's reach (:func:`_within_reach`).
 BORDER_BLUR_SIGMAS = 3.0
 BORDER_EXTRA_PX = 2.0
 
@@ -287,7 +289,8 @@ def _within_reach(runs, u0, ds, view, W, R):
     """
     ppm = view.px_per_mm
     reach_c = (0.5 * W * (1 + REACH_LENS_SHARE)) * ppm
-    reach_e = reach_c + R * ppm * (1 + REACH_LENS_SHARE) + 3 * view.edge_sigma_px + 2.0
+    reach_e = (reach_c + R * ppm * (1 + REACH_LENS_SHARE)
+               + BORDER_BLUR_SIGMAS * view.edge_sigma_px + BORDER_EXTRA_PX)
     ul, ur = u0 + ds * runs.left, u0 + ds * runs.right
     keep = (np.abs(0.5 * (ul + ur)) <= reach_c) & (np.maximum(np.abs(ul), np.abs(ur)) <= reach_e)
     return runs if keep.all() else keep_runs(runs, keep)
@@ -368,7 +371,7 @@ def _helix_peaks(z, w, *, z_lo, z_hi, period, dz, min_curv=0.0):
     half = max(2, int(HELIX_PEAK_SEPARATION_PERIODS * period / dz))
     mx = maximum_filter1d(sm, 2 * half + 1, mode="constant", cval=-np.inf)
     cand = np.flatnonzero((sm == mx) & good)
-    hw = max(3, int(period / HELIX_PEAK_FIT_DIVISOR / dz))
+    hw = max(HELIX_PEAK_FIT_MIN_HALF_ROWS, int(period / HELIX_PEAK_FIT_DIVISOR / dz))
     zp, wp, wv = [], [], []
     for k in cand:
         lo, hi = k - hw, k + hw + 1
@@ -440,10 +443,12 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     :class:`MeasureError` for a bad value, TypeError for a wrong type).
     """
     if not isinstance(view, View):
-        raise TypeError(f"view = {view!r}: expected a geomtrack.view.View")
+        raise _wrong_type("view", view, "a geomtrack.view.View (from find_view)")
+    if not isinstance(scene, Scene):
+        raise _wrong_type("scene", scene, "a geomtrack.Scene (from geomtrack.load_scene)")
     if not isinstance(options, MeasureOptions):
-        raise TypeError(f"options = {options!r}: expected a MeasureOptions")
-    theta_deg = float(theta_deg)
+        raise _wrong_type("options", options, "a MeasureOptions")
+    theta_deg = float(_check_real("theta_deg", theta_deg, "a twist angle in degrees"))
     if not math.isfinite(theta_deg):
         raise MeasureError(f"theta_deg = {theta_deg!r}: expected a finite angle")
     try:
@@ -491,6 +496,10 @@ HELIX_PEAK_SMOOTH_ROWS = 5
 HELIX_PEAK_SEPARATION_PERIODS = 0.3
 HELIX_PEAK_FIT_DIVISOR = 6
 HELIX_PEAK_MIN_PERIOD_ROWS = 4
+#: Fewest grid rows either side of a maximum that its parabola is fitted over
+#: (where period / HELIX_PEAK_FIT_DIVISOR is fewer): a window of 7 rows, which
+#: still holds PEAK_FIT_MIN_ROWS with two of its rows missing.
+HELIX_PEAK_FIT_MIN_HALF_ROWS = 3
 #: Before contact, a meeting point of the top bands' line further than this
 #: many L below the fixed clamp is a line nearly parallel to the axis (no L_B).
 BEFORE_CONTACT_REACH_L = 1.5
@@ -500,6 +509,16 @@ OUTER_EDGE_CENTRE_TOL_DIVISOR = 3
 #: Candidate L_B on [0, L] from which the envelope fit refines its minimum
 #: (L/400 apart: the bounded search then needs only the neighbours).
 ENVELOPE_LB_GRID = 401
+#: Tolerance (mm) of the bounded search for the envelope fit's L_B: 0.1 um, far
+#: below a pixel (50 um at 20 px/mm, the finest fixture) and the fit's error, so
+#: that where the search stops does not show in L_B.
+ENVELOPE_LB_XATOL_MM = 1e-4
+#: Step of the second difference of the sum of squares at the fitted L_B (its
+#: curvature, hence the error): this share of L, and at least
+#: ENVELOPE_CURV_MIN_STEP_MM (ten times ENVELOPE_LB_XATOL_MM, so that the search's
+#: tolerance does not set the difference); well inside the grid's L/400 spacing.
+ENVELOPE_CURV_STEP_SHARE = 1e-3
+ENVELOPE_CURV_MIN_STEP_MM = 1e-3
 #: Fewest rows of one straight-band block whose limb offsets are fitted; a
 #: shorter block keeps its half-level edges.
 LIMB_BLOCK_MIN_ROWS = 5
@@ -619,6 +638,9 @@ BLOCK_GAP_MM = 0.6
 #: crossings, so widths and R come out biased (R 1.5 % low when 74 % of a backlit
 #: frame is clipped, tests/test_hard_frames.py) with nothing else to show it.
 SATURATED_FRACTION = 0.05
+#: The clipped share is counted on every 4th row and column: to within a few 0.1 %
+#: of the whole frame's, at a sixteenth of the cost of reading the whole frame twice.
+SATURATION_SAMPLE_STRIDE = 4
 
 #: Disagreement of the two helix-end estimates, in standard deviations, beyond which
 #: a frame is "suspect" rather than "ok" (the ends are then kept apart, not blended).
@@ -636,9 +658,8 @@ def _check_saturation(image):
         lo, hi = cv2.minMaxLoc(image)[:2]  # one fast pass: most frames clip nowhere
         if 0 < lo and hi < top:
             return
-    # Every 4th row and column: the share of clipped pixels to within a few 0.1 %
-    # at a sixteenth of the cost of reading the whole frame twice.
-    sample = image[::4, ::4]
+    s = SATURATION_SAMPLE_STRIDE
+    sample = image[::s, ::s]
     for value, where in ((top, "full scale"), (0, "zero")):
         frac = np.count_nonzero(sample == value) / sample.size
         if frac > SATURATED_FRACTION:
@@ -1189,10 +1210,10 @@ def _fit_envelope_LB(z, hw, *, theta, W, L, R, offset=False):
     k = int(np.argmin(vals))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
     res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
-                          options={"xatol": 1e-4})
+                          options={"xatol": ENVELOPE_LB_XATOL_MM})
     lb = float(res.x)
     # error from the curvature of the sum of squares, scaled by the residual variance
-    h = max(1e-3, 1e-3 * L)
+    h = max(ENVELOPE_CURV_MIN_STEP_MM, ENVELOPE_CURV_STEP_SHARE * L)
     curv = (sse(min(lb + h, L)) - 2 * sse(lb) + sse(max(lb - h, 0.0))) / (h * h)
     s2 = sse(lb) / max(z.size - 1, 1)
     r = hw - envelope_half_width(z, lb, theta=theta, W=W, L=L, R=R)

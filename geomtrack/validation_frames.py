@@ -51,6 +51,7 @@ from scipy.spatial import cKDTree
 
 import geomtrack.model as model
 
+from .atomic import atomic_path, atomic_paths
 from .units import M_PER_MM, PA_PER_MPA
 
 __all__ = ["Case", "Shape", "CASES", "LOOK", "case_angles", "shapes", "centre_lines",
@@ -1264,11 +1265,14 @@ def scene_dict(case, *, state_tone=False):
 
 def write_scene(case, folder, *, quick=False, state_tone=False):
     """Write ``scene.toml`` and ``angles.csv`` of a case into ``folder``; return the TOML
-    path (``state_tone``: see :func:`scene_dict`)."""
+    path (``state_tone``: see :func:`scene_dict`).
+
+    Both files are written beside their targets and moved into place together
+    (:func:`geomtrack.atomic.atomic_paths`), replacing earlier ones.
+    """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     angles = case_angles(case, quick=quick)
-    (folder / "angles.csv").write_text("theta_deg\n" + "".join(f"{a:.6f}\n" for a in angles))
     lines = []
     for sec, kv in scene_dict(case, state_tone=state_tone).items():
         lines.append(f"[{sec}]")
@@ -1276,7 +1280,9 @@ def write_scene(case, folder, *, quick=False, state_tone=False):
             lines.append(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v!r}")
         lines.append("")
     path = folder / "scene.toml"
-    path.write_text("\n".join(lines))
+    with atomic_paths([folder / "angles.csv", path], force=True) as (tmp_angles, tmp_scene):
+        Path(tmp_angles).write_text("theta_deg\n" + "".join(f"{a:.6f}\n" for a in angles))
+        Path(tmp_scene).write_text("\n".join(lines))
     return path
 
 
@@ -1303,7 +1309,13 @@ def _main(argv=None):
             img = (img >> 8).astype(np.uint8)
         if img.ndim == 3:
             img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
-        cv2.imwrite(str(out / f"{name}.png"), img)
+        # encoded in memory (the same bytes cv2.imwrite writes) and written beside
+        # the PNG, then moved into place: the temporary's name has no .png for cv2
+        ok, png = cv2.imencode(".png", img)
+        if not ok:
+            raise RuntimeError(f"cannot encode {name}.png")
+        with atomic_path(out / f"{name}.png", force=True) as tmp:
+            Path(tmp).write_bytes(png.tobytes())
         print(f"{name}: {frames.shape} {frames.dtype}, {time.perf_counter() - t:.1f} s, "
               f"theta_c {seq['theta_c_deg']:.2f} deg, frame {k} at "
               f"{fr['theta_deg'][k]:g} deg")

@@ -56,6 +56,7 @@ each filament is a straight band and the pair is symmetric about the axis):
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from dataclasses import dataclass, field
 
@@ -63,6 +64,7 @@ import cv2
 import numpy as np
 
 from .frames import CHANNELS, _grey_args, to_grey
+from .scene import Scene
 from .segment import (LIMB_BACKGROUND_LEVEL, MeasureError, RowRuns, as_gray, flatten,
                       interior_flatness, limb_blur, limb_edges, otsu_level, row_runs)
 
@@ -102,14 +104,15 @@ SHADED_MIN_WIDTH_SHARE = 0.3
 #: low-resolution and the blurred backlit fixtures forced through it). The
 #: crossing is the better edge below F of 0.02 to 0.06, the limb above.
 SHADED_FLATNESS = 0.05
-#: A given px_per_mm further than this from the image's own W makes every frame
-#: suspect (a wrong scale scales every length and radius by the same factor).
 #: A given scale this many times the image's own (or its inverse) is refused:
 #: crops, kernels and warps are sized from it, and at 1e5 times the image's they
 #: would ask for terapixel arrays; a factor of 4 is no lens or binning mistake
 #: worth measuring through. Only with both clamps in view: without them the
 #: image's own scale comes from bands that need not be W apart.
 MAX_SCALE_FACTOR = 4.0
+#: A given px_per_mm further than this share from the image's own (from W) makes
+#: every frame suspect: a wrong scale scales every length and radius by the same
+#: factor. Not checked where the image's own scale comes from a diameter.
 SUSPECT_SCALE_SHARE = 0.05
 #: A first-frame diameter further than this from the stretched diameter makes
 #: every frame suspect: the edges found are then not the silhouette, or the
@@ -996,6 +999,23 @@ def _scale_source(calib):
         else "px_per_mm_from_diameter")
 
 
+def _wrong_type(name, value, expected):
+    """The TypeError for an argument of the wrong type, naming it and what was expected."""
+    return TypeError(f"{name} is a {type(value).__name__}: expected {expected}")
+
+
+def _check_real(name, value, expected="a number"):
+    """``value`` if it is a real number (an int, a float, a numpy scalar or 0-d array
+    of them), else :func:`_wrong_type`: a str, bytes, None or a bool is refused."""
+    if isinstance(value, (bool, np.bool_)):
+        raise _wrong_type(name, value, expected)
+    if isinstance(value, numbers.Real):
+        return value
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
+        return value
+    raise _wrong_type(name, value, expected)
+
+
 def find_view(image, scene, *, px_per_mm=None, options=None):
     """Find the axis, the clamps and the scale on the first frame of a sequence.
 
@@ -1020,6 +1040,9 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     ------
     MeasureError
         No filament, no pair of bands, or clamps that cannot be located.
+    TypeError
+        ``scene`` is not a Scene, ``px_per_mm`` not a number (or None), or
+        ``options`` neither a ViewOptions nor a MeasureOptions.
 
     Warns
     -----
@@ -1031,7 +1054,11 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     if not isinstance(opt, ViewOptions) and isinstance(getattr(opt, "view", None), ViewOptions):
         opt = opt.view      # a MeasureOptions carries the view options
     if not isinstance(opt, ViewOptions):
-        raise TypeError(f"options = {opt!r}: expected a ViewOptions")
+        raise _wrong_type("options", opt, "a ViewOptions (or a MeasureOptions)")
+    if not isinstance(scene, Scene):
+        raise _wrong_type("scene", scene, "a geomtrack.Scene (from geomtrack.load_scene)")
+    if px_per_mm is not None:
+        _check_real("px_per_mm", px_per_mm, "a scale in px/mm, or None")
     Wmm = scene.clamps.separation_mm
     Lmm = scene.clamps.distance_mm
     theta0 = float(scene.twist.start_deg) if scene.twist.angles_from_csv is None \

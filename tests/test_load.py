@@ -9,13 +9,12 @@ inextensible limit, and against a brute-force scan for the hysteresis loop.
 """
 
 import math
+import sys
 
 import numpy as np
 import pytest
 
 import geomtrack.model as model
-
-from geomtrack.model.load import contact_length, untwisted_length
 
 from conftest import jump_down_bracket, scan_loop_area
 
@@ -67,7 +66,7 @@ def test_fixed_distance_at_the_load_modes_distance_gives_the_load_and_the_same_t
 def test_energy_is_the_potential_at_fixed_load_counted_from_zero_twist(paper_load):
     # Pi = E_el - load L, rebuilt from fixed-distance solves at the same distances
     radius, load, sol = paper_load
-    L_u = untwisted_length(PAPER, load)
+    L_u = model.load.untwisted_length(PAPER, load)
     assert math.isclose(tension(PAPER, L_u), load, rel_tol=1e-14)
     Pi0 = PAPER.muV * ((L_u / PAPER.L0) ** 2 + 2 * PAPER.L0 / L_u - 3) - load * L_u
     for i, t in enumerate(ANGLES):
@@ -84,7 +83,7 @@ def test_energy_is_the_potential_at_fixed_load_counted_from_zero_twist(paper_loa
 
 def test_untwisted_pair_under_load_sits_at_the_tension_of_the_load():
     for load in (0.1, 5.0, 40.0):
-        L_u = untwisted_length(PAPER, load)
+        L_u = model.load.untwisted_length(PAPER, load)
         sol = model.solve(PAPER, [0.0], load=load)
         assert math.isclose(sol.L[0], L_u, rel_tol=1e-13)
         assert math.isclose(tension(PAPER, L_u), load, rel_tol=1e-13)
@@ -108,7 +107,7 @@ def test_torque_is_the_derivative_of_the_energy_at_fixed_load():
     np.testing.assert_allclose(sol.torque, rich, rtol=1e-7)
     # and the load mode's torque differs from the fixed-distance one at the same
     # initial distance (the clamp gives way): the check is not vacuous
-    fixed = model.solve(at(PAPER, untwisted_length(PAPER, load)), theta).torque
+    fixed = model.solve(at(PAPER, model.load.untwisted_length(PAPER, load)), theta).torque
     assert np.all(np.abs(fixed - sol.torque) > 1e-3 * np.abs(sol.torque))
 
 
@@ -154,7 +153,7 @@ def test_contact_under_load_the_clamp_is_held_while_the_torque_rises():
     # the straight filaments' distance at theta_c is the contact distance, and a
     # fixed-distance pair there touches at theta_c (independent root: kinematics)
     L_at = model.solve(PAPER, [thc * (1 - 1e-12)], load=load).L[0]
-    assert math.isclose(L_at, float(contact_length(PAPER, np.array([thc]))[0]),
+    assert math.isclose(L_at, float(model.load.contact_length(PAPER, np.array([thc]))[0]),
                         rel_tol=1e-10)
     assert math.isclose(model.theta_c(at(PAPER, L_at)), thc, rel_tol=1e-10)
     # fine scan across contact: straight, held at L_c(theta), helix
@@ -163,7 +162,7 @@ def test_contact_under_load_the_clamp_is_held_while_the_torque_rises():
     held = sol.held
     assert held.any() and not held[0] and not held[-1]
     assert np.all(sol.contact == (theta > thc))
-    Lc = contact_length(PAPER, theta)
+    Lc = model.load.contact_length(PAPER, theta)
     np.testing.assert_allclose(sol.L[held], Lc[held], rtol=1e-15)
     assert np.all(sol.l_B[held] == 0)
     free = ~held
@@ -291,14 +290,14 @@ def test_theta_c_under_load_is_the_root_of_the_contact_condition(radius):
             continue
 
         def g(t):
-            Lc = float(contact_length(pair, np.array([t]), radius=radius)[0])
+            Lc = float(model.load.contact_length(pair, np.array([t]), radius=radius)[0])
             q = at(pair, Lc)
             return model.solve(q, [t * (1 - 1e-13)], radius=radius).axial_force[0] - load
 
         # (a fixed-distance pair needs L >= L0: only where the contact distance allows)
         lo, hi = thc * (1 - 1e-6), min(thc * (1 + 1e-6), math.pi * (1 - 1e-9))
-        if float(contact_length(pair, np.array([hi]), radius=radius)[0]) < pair.L0 or \
-                float(contact_length(pair, np.array([lo]), radius=radius)[0]) < pair.L0:
+        if float(model.load.contact_length(pair, np.array([hi]), radius=radius)[0]) < pair.L0 or \
+                float(model.load.contact_length(pair, np.array([lo]), radius=radius)[0]) < pair.L0:
             continue
         assert g(lo) < 0 < g(hi)
         ref = brentq(g, lo, hi, xtol=1e-15, rtol=1e-15)
@@ -342,22 +341,23 @@ def test_the_minimiser_hint_and_a_local_start_at_the_minimiser_change_nothing(ra
     # The full search with a hint (right, off by a little, or in the wrong place)
     # and the local search started exactly at the minimiser (its secant then lands
     # on a bracket end) find the full search's minimiser.
-    from geomtrack.model.params import PairAt
-    from geomtrack.model.solve import _minimise
+    # model/solve.py: the package's attribute "solve" is the solver function, which
+    # hides the module of that name, so it is reached through the function
+    solve_module = sys.modules[model.solve.__module__]
 
     rng = np.random.default_rng(3)
     th = np.radians(rng.uniform(200.0, 3000.0, 40))
     L = PAPER.L * rng.uniform(0.9, 1.0, th.size)
-    pair = PairAt(PAPER, L)
-    ref, _ = _minimise(pair, th, radius, model.TERMS, 2)
+    pair = model.params.PairAt(PAPER, L)
+    ref, _ = solve_module._minimise(pair, th, radius, model.TERMS, 2)
     d = np.minimum(ref, 1 - ref)
     assert np.all(d > 1e-3)
     for hint in (ref, ref + 1e-10 * d, ref - 3e-7 * d, rng.uniform(0, 1, th.size),
                  np.full(th.size, np.nan)):
-        got, _ = _minimise(pair, th, radius, model.TERMS, 2, hint=hint)
+        got, _ = solve_module._minimise(pair, th, radius, model.TERMS, 2, hint=hint)
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13)
     for width in (1e-3 * d, 1e-12 * d):
-        got, _ = _minimise(pair, th, radius, model.TERMS, 2, near=(ref, width))
+        got, _ = solve_module._minimise(pair, th, radius, model.TERMS, 2, near=(ref, width))
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13)
 
 

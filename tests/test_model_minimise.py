@@ -6,15 +6,10 @@ path (energy_at, helix_state, kinematics._solve_s), whose slope is a complex-ste
 derivative: separate code, the same equations.
 """
 
-import importlib
-
 import numpy as np
 import pytest
 
 import geomtrack.model as model
-
-M = importlib.import_module("geomtrack.model.minimise")
-K = importlib.import_module("geomtrack.model.kinematics")
 
 MU = 1.43e6
 PAIRS = {
@@ -37,12 +32,12 @@ def angles(pair, radius):
 @pytest.mark.parametrize("radius", ["consistent", "frozen"])
 def test_grid_energy_and_fixed_point_match_the_reference_path(name, radius):
     pair = PAIRS[name]
-    k = M._Const(pair, radius, model.TERMS, 2)
+    k = model.minimise._Const(pair, radius, model.TERMS, 2)
     t = angles(pair, radius)[:, None]
     x = np.broadcast_to(np.linspace(0.0, 1.0, 41), (t.size, 41)).copy()
-    E, s = M._block_energy(k, t, x)
+    E, s = model.minimise._block_energy(k, t, x)
     T = np.broadcast_to(t, x.shape)
-    s_ref = None if radius == "frozen" else K._solve_s(pair, T, x)
+    s_ref = None if radius == "frozen" else model.kinematics._solve_s(pair, T, x)
     if s_ref is not None:
         np.testing.assert_allclose(s, s_ref, rtol=1e-14)
     # the energy at the same root; the reference takes R from W - s, which carries
@@ -59,12 +54,13 @@ def test_grid_energy_and_fixed_point_match_the_reference_path(name, radius):
 @pytest.mark.parametrize("terms", TERMSETS, ids=["all", "twist+stretch", "no contact"])
 def test_slope_matches_a_complex_step_through_the_reference_path(name, radius, terms):
     pair = PAIRS[name]
-    k = M._Const(pair, radius, terms, 1)
+    k = model.minimise._Const(pair, radius, terms, 1)
     t = angles(pair, radius)[:, None]
     x = np.broadcast_to(np.linspace(0.0, 1.0, 21)[1:-1], (t.size, 19)).copy()
     T = np.broadcast_to(t, x.shape).copy()
-    s = None if radius == "frozen" else K._solve_s(pair, T, x)
-    g, _, noise = M._slope(k, T, T * T, x, s, M._state(k, T, x, s), noise=True)
+    s = None if radius == "frozen" else model.kinematics._solve_s(pair, T, x)
+    g, _, noise = model.minimise._slope(k, T, T * T, x, s, model.minimise._state(k, T, x, s),
+                                        noise=True)
     h = 1e-30
     g_ref = np.imag(model.energy_at(pair, T, x + 1j * h, radius=radius, terms=terms,
                                     bending_filaments=1, s=s)) / h
@@ -74,7 +70,7 @@ def test_slope_matches_a_complex_step_through_the_reference_path(name, radius, t
         # only where s is a root: just after contact a long bundle has none, s is
         # pinned at the bracket's end theta = theta_c(s), and the reference's Newton
         # step from it moves the point it differentiates at
-        G, Gs, _ = M._residual(k, T, x, s)
+        G, Gs, _ = model.minimise._residual(k, T, x, s)
         root = np.abs(G) <= 1e-12 * np.abs(Gs * s)
         err = np.where(root, err, 0.0)
     assert err.max() <= 1e-11, f"slope off by {err.max():.2e} of its row's scale"

@@ -228,9 +228,13 @@ def _clamp_boxes(d):
 
 
 def _check_scene(scene):
-    """The [render] settings of a scene that can be rendered; RenderError otherwise."""
-    if not (hasattr(scene, "filament") and hasattr(scene, "render")):
-        raise RenderError(f"expected a geomtrack Scene, not {type(scene).__name__}")
+    """The [render] settings of a scene that can be rendered: TypeError for an
+    argument that is not a Scene, RenderError for a Scene that cannot be rendered."""
+    from ..scene import Scene
+
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene is a {type(scene).__name__}: expected a geomtrack.Scene "
+                        "(from geomtrack.load_scene)")
     r = _render_opts(scene)
     if r is None:
         raise RenderError("the scene has no [render] section and no camera.px_per_mm: "
