@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+import geomtrack.model as model
+
 
 def positive_int(text):
     """argparse type of --workers: a whole number >= 1, checked before any work."""
@@ -117,8 +119,10 @@ def _add_model(sub):
                        help="the fast preset (geomtrack/presets.py, "
                             "docs/error_vs_runtime.md)")
     speed.add_argument("--precise", action="store_true", help="the precise preset")
-    p.add_argument("--terms", default="twist,stretch,bend,contact",
-                   help="energy terms, comma-separated (default all four)")
+    # the model's own list, so a term added there is on by default here too
+    p.add_argument("--terms", default=",".join(model.TERMS),
+                   help="energy terms, comma-separated (default all: "
+                        + ", ".join(model.TERMS) + ")")
     p.add_argument("--bending-filaments", type=int, choices=(1, 2), default=2,
                    help="bending energy of both filaments (2, default) or one (1, the "
                         "paper's eq. Eb verbatim)")
@@ -189,8 +193,9 @@ def _add_render(sub):
                        help="HDF5 stack: /frames and /truth")
     where.add_argument("--png-dir", metavar="DIR",
                        help="folder of PNG frames with truth.csv and truth.json")
-    where.add_argument("--tiff", metavar="FILE",
-                       help="multi-page TIFF with FILE.truth.csv and FILE.truth.json")
+    where.add_argument("--tiff", metavar="FILE.tif",
+                       help="multi-page TIFF (.tif or .tiff) with FILE.tif.truth.csv and "
+                            "FILE.tif.truth.json")
     p.add_argument("--torque", metavar="CSV",
                    help="also write a synthetic torque record (theta_deg,torque_Nmm) to "
                         "this .csv (with a .json sidecar)")
@@ -207,6 +212,7 @@ def _run_render(args):
     from .scene import load_scene
     from .synth import (sequence_truth, torque_record, truth_paths, write_stack,
                         write_torque_csv)
+    from .synth.stacks import STACK_FORMATS
     from .tables import sidecar_path
 
     from .atomic import CSV_ONLY, output_format
@@ -220,7 +226,9 @@ def _run_render(args):
             Path(path).resolve() == Path(p).resolve() for _, p in inputs)
 
     if named(args.out):
-        output_format(args.out, formats={".h5": "h5", ".hdf5": "h5"}, what="--out")
+        output_format(args.out, formats=STACK_FORMATS["h5"], what="--out")
+    if named(args.tiff):              # TIFF pages, so only under a TIFF name
+        output_format(args.tiff, formats=STACK_FORMATS["tiff"], what="--tiff")
     if named(args.torque):            # CSV text only, so only under a .csv name
         output_format(args.torque, formats=CSV_ONLY, what="--torque")
     # an input in the way, a foreign file, an unwritable folder fail before rendering;

@@ -575,6 +575,30 @@ def torque_control(pair, theta_max_deg, *, n=4001, load=None):
         return _torque_control(pair, theta_max_deg, n=n, load=load)
 
 
+def _small_radius_error(scene):
+    """A failure of the model on ``scene`` as a CompareError naming
+    ``filament.radius_mm``, when the radius looks typed in metres (the scene's own
+    rule, :func:`geomtrack.scene._small_lengths_hint`); None otherwise.
+
+    Such a radius is a valid scene (a warning only, as a fine fibre may be that
+    thin), but against a clamp separation and distance tens of thousands of times
+    larger the model's torque inversion cannot converge.
+    """
+    from .scene import _small_lengths_hint
+
+    R0 = scene.filament.radius_mm
+    hint = _small_lengths_hint(("filament.radius_mm", R0))
+    if not hint:
+        return None
+    W, L = scene.clamps.separation_mm, scene.clamps.distance_mm
+    where = f"scene {scene.path}: " if scene.path is not None else ""
+    return CompareError(
+        f"{where}filament.radius_mm = {R0!r} mm is {W / R0:.0f} times smaller than "
+        f"clamps.separation_mm = {W!r} mm and {L / R0:.0f} times smaller than "
+        f"clamps.distance_mm = {L:.6g} mm: the model's torque control cannot be solved "
+        f"for filaments that thin{hint}; expected the radius in mm")
+
+
 def _torque_control(pair, theta_max_deg, *, n=4001, load=None):
     """The model under prescribed torque: theta versus M, its branches and the loop.
 
@@ -655,22 +679,69 @@ class TorqueComparison:
     read_as: dict = field(default_factory=dict)
 
 
-def _unit_mistake(source, theta, m, model_m):
-    """A warning when the record is about 1000 (or 1/1000) times the model's torque."""
+#: Torque units by their factor to N mm, for the unit-mistake hint: (the name to
+#: print, another name of the same unit or None, the spelling for a header or
+#: --torque-units that :data:`TORQUE_UNITS` reads).
+_TORQUE_UNIT_NAMES = {1e-3: ("µN m", "mN mm", "uNm"), 1.0: ("N mm", "mN m", "Nmm"),
+                      10.0: ("N cm", None, "Ncm"), 1e3: ("N m", None, "Nm"),
+                      1e6: ("kN m", None, "kNm")}
+
+
+def _unit_name(factor):
+    """The ``_TORQUE_UNIT_NAMES`` entry of a factor to N mm, or None."""
+    for f, names in _TORQUE_UNIT_NAMES.items():
+        if math.isclose(f, factor, rel_tol=1e-9):
+            return names
+    return None
+
+
+def _unit_mistake(source, theta, m, model_m, read_as=None, asked=False):
+    """A warning when the record is about 1000 (or 1/1000) times the model's torque.
+
+    The hint names the unit the values look like they are in, worked out from
+    the unit they were read in (``read_as``: the record's ``(columns, units)``),
+    since the column may already be named in N mm and the mistake be elsewhere.
+    With ``asked`` (the units came from ``--torque-units``, which wins over the
+    header) renaming the column would change nothing, so only the units are named.
+    """
     big = np.abs(model_m) > 0.1 * np.max(np.abs(model_m)) if model_m.size else model_m
     if not np.any(big) or not np.any(m[big] != 0):
         return ()
     ratio = float(np.median(np.abs(m[big]) / np.abs(model_m[big])))
     if 250.0 <= ratio <= 4000.0:
-        return (f"the torque record {source} is about {round(ratio, -2):.0f} times the model's "
-                "torque: "
-                "it looks like a torque in N mm (or mN m) read as N m; name the column "
-                "torque_Nmm or pass --torque-units deg,Nmm",)
-    if 1 / 4000.0 <= ratio <= 1 / 250.0:
-        return (f"the torque record {source} is about 1/{round(1 / ratio, -2):.0f} of the model's "
-                "torque: it looks like a torque in N m read as N mm; name the column "
-                "torque_Nm or pass --torque-units deg,Nm",)
-    return ()
+        size = f"about {round(ratio, -2):.0f} times the model's torque"
+        # each number is 1000 times too large: its unit is 1000 times smaller
+        shift = 1e-3
+    elif 1 / 4000.0 <= ratio <= 1 / 250.0:
+        size = f"about 1/{round(1 / ratio, -2):.0f} of the model's torque"
+        shift = 1e3
+    else:
+        return ()
+    (_, column), (angle_unit, unit) = read_as or (("theta_deg", "torque_Nmm"),
+                                                  _DEFAULT_UNITS)
+    declared = TORQUE_UNITS.get(_norm_unit(unit), 1.0)
+    known = _unit_name(declared)
+    # the declared unit by its usual name, or as written when that is its other name
+    said = (unit if known is None or (known[1] and _norm_unit(known[1]) == _norm_unit(unit))
+            else known[0])
+    likely = _unit_name(declared * shift)
+    head = f"the torque record {source} is {size}: "
+    if likely is None:
+        return (head + f"it looks like a torque in {said} {'/' if shift < 1 else 'x'} 1000 "
+                f"read as {said}, a unit geomtrack does not know; convert the record to "
+                "N mm",)
+    name, other, spelt = likely
+    also = f" (or {other})" if other else ""
+    if source == "arrays":
+        fix = f"pass torque_Nmm in N mm (the values {'/' if shift < 1 else 'x'} 1000)"
+    else:
+        angles = re.sub(r"\s+", "", angle_unit)
+        rename = (f"give it the header theta_{angles},torque_{spelt}"
+                  if column.startswith("column ") else
+                  f"rename the column {column!r} to torque_{spelt}")
+        fix = (f"pass --torque-units {angles},{spelt}" if asked else
+               f"{rename} or pass --torque-units {angles},{spelt}")
+    return (head + f"it looks like a torque in {name}{also} read as {said}; {fix}",)
 
 
 def _compare_torque(pair, torque, columns=None, units=None, load=None):
@@ -681,7 +752,8 @@ def _compare_torque(pair, torque, columns=None, units=None, load=None):
     # Energy of the record, eq. (Etot) = sum M dtheta; integrate in SI (N m over rad).
     e = np.asarray(model.energy_from_torque(np.deg2rad(theta), m / NMM_PER_NM)) * MJ_PER_J
     offset = float(curves.energy_mJ[0]) if theta[0] != 0 else 0.0
-    notes = tuple(notes) + _unit_mistake(source, theta, m, curves.torque_Nmm)
+    notes = tuple(notes) + _unit_mistake(source, theta, m, curves.torque_Nmm, read_as,
+                                          asked=units is not None)
     return TorqueComparison(theta_deg=theta, torque_Nmm=m, energy_mJ=e + offset,
                             model_torque_Nmm=curves.torque_Nmm,
                             model_energy_mJ=curves.energy_mJ, source=source,
@@ -1128,7 +1200,9 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
         of the above.
     CompareError
         Mismatched or malformed inputs, or a result file that cannot be read; the
-        message names the culprit.
+        message names the culprit. Also a scene the model cannot be solved for
+        under torque control whose ``filament.radius_mm`` looks typed in metres
+        (the message names the key and the mm it would be).
     geomtrack.scene.SceneError
         A scene file that cannot be read or is invalid.
     """
@@ -1230,7 +1304,15 @@ def compare(result, scene, *, torque=None, truth=None, rods=None, torque_columns
         torque = scene.torque_csv_path()
     tq = None if torque is None else _compare_torque(pair, torque, torque_columns,
                                                        torque_units, load=load)
-    control = torque_control(pair, hi, load=load)
+    try:
+        control = torque_control(pair, hi, load=load)
+    except model.ModelError:
+        # the model's own words are in SI and name no scene key: a radius typed in
+        # metres is the likely cause, and the key to fix is the scene's
+        err = _small_radius_error(scene)
+        if err is None:
+            raise
+        raise err from None
     con = None
     if load is not None:
         con = _contraction(scene, meas, mod, dense, tru)

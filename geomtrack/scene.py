@@ -764,9 +764,12 @@ def _check_units(scene):
                          f"{_metres_hint('filament.radius_mm', R0)})")
     hi = LIMITS["separation_over_distance"][1]
     if W > hi * L:
+        # lengths in metres beside a separation in mm are the usual way to get here
         raise SceneError(f"clamps.separation_mm = {W!r} is {W / L:.3g} times "
                          f"clamps.distance_mm = {L!r}: expected at most {hi:g} times "
-                         "(the model is not tested beyond)")
+                         "(the model is not tested beyond)"
+                         + _small_lengths_hint(("filament.relaxed_length_mm", L0),
+                                               ("clamps.distance_mm", L)))
     d = 2 * R0 / math.sqrt(L / L0)            # stretched diameter, eq. (R)
     scales = [("camera.px_per_mm", scene.camera.px_per_mm)]
     if scene.render is not None:
@@ -779,10 +782,15 @@ def _check_units(scene):
         culprit = (("filament.relaxed_length_mm", L0)
                    if L0 < _METRES_BELOW["filament.relaxed_length_mm"] <= R0 * MM_PER_M
                    else ("filament.radius_mm", R0))
+        # metres only where the length looks it (the rule of every metres hint);
+        # a filament of a plausible size is simply too thin for the scale
+        cause = (f"{_metres_hint(*culprit)}, or {key} wrong?"
+                 if culprit[1] < _METRES_BELOW[culprit[0]] else
+                 f"{key} = {px!r} px/mm is too coarse a scale for this filament: "
+                 f"expected at least {MIN_FILAMENT_PX / d:.3g} px/mm")
         text = (f"filament.radius_mm = {R0!r} and L/L0 = {L / L0:.4g} with {key} = {px!r} "
                 f"give a stretched filament {d * px:.3g} px wide, below the "
-                f"{MIN_FILAMENT_PX:g} px the measurement resolves "
-                f"({_metres_hint(*culprit)}, or {key} wrong?)")
+                f"{MIN_FILAMENT_PX:g} px the measurement resolves ({cause})")
         if key == "camera.px_per_mm":
             # frames at this scale cannot be measured: nothing useful can follow
             raise SceneError(text)

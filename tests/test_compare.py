@@ -736,6 +736,65 @@ _GOOD_HEADER = ("theta_deg,torque_top_Nmm,torque_bottom_Nmm,axial_force_N,L_B_mm
                 "min_gap_mm\n")
 
 
+@pytest.mark.parametrize("header, unit_Nmm, said, likely, right", [
+    # unit_Nmm: N mm in one unit of the numbers written. Declared N mm: numbers 1000
+    # times too large are in a unit 1000 times smaller, 1/1000 in one 1000 larger
+    ("theta_deg,torque_Nmm", 1e-3, "read as N mm", "µN m (or mN mm)", "uNm"),
+    ("theta_deg,torque_Nmm", 1e3, "read as N mm", "N m", "Nm"),
+    # declared N m: the same two directions, from the other unit
+    ("theta_deg,torque_Nm", 1.0, "read as N m", "N mm (or mN m)", "Nmm"),
+    ("theta_deg,torque_Nm", 1e6, "read as N m", "kN m", "kNm"),
+])
+def test_the_factor_1000_hint_names_the_unit_the_values_are_in(tmp_path, scene, truth,
+                                                               header, unit_Nmm, said,
+                                                               likely, right):
+    theta = np.arange(0.0, 400.0, 2.0)
+    values = _model_torque_Nmm(scene, theta) / unit_Nmm
+    p = tmp_path / "rec.csv"
+    p.write_text(header + "\n" + "".join(f"{float(t)!r},{float(v)!r}\n"
+                                         for t, v in zip(theta, values)))
+    res, _ = result_from(truth)
+    flagged = [w for w in compare(res, scene, torque=p).warnings if str(p) in w]
+    assert len(flagged) == 1, flagged
+    w = flagged[0]
+    assert f"a torque in {likely} {said};" in w, w
+    column = header.split(",")[1]
+    assert f"rename the column {column!r} to torque_{right}" in w, w
+    assert f"--torque-units deg,{right}" in w, w
+    assert f"to {column} " not in w                 # never the header's own name
+    # the same unit given with --torque-units wins over any header: no renaming offered
+    declared = "deg," + column.split("_")[1]
+    asked = [x for x in compare(res, scene, torque=p, torque_units=declared).warnings
+             if str(p) in x and "read as" in x]
+    assert len(asked) == 1 and "rename" not in asked[0], asked
+    assert asked[0].endswith(f"{said}; pass --torque-units deg,{right}"), asked[0]
+    # the unit the hint names reads the record as the model's torque: no warning
+    cmp = compare(res, scene, torque=p, torque_units=f"deg,{right}")
+    assert not [x for x in cmp.warnings if "times" in x or "1/1000" in x], cmp.warnings
+    assert cmp.residual("torque", REF_MODEL).max_abs < 1e-9 * np.max(np.abs(values)) \
+        * unit_Nmm
+
+
+def test_a_radius_in_metres_without_a_camera_fails_compare_naming_the_key(truth):
+    # a valid scene (a warning only, without a camera scale to make it an error),
+    # but the model's torque control cannot be solved for it: the error names the
+    # scene key and the metres, not the model's SI internals
+    from geomtrack.scene import SceneWarning, scene_from_dict
+
+    from conftest import build_raw
+
+    with pytest.warns(SceneWarning, match="metres"):
+        thin = scene_from_dict(build_raw(filament__radius_mm=0.0008, camera__px_per_mm=None))
+    res, _ = result_from(truth)
+    with pytest.raises(CompareError) as exc:
+        compare(res, thin)
+    msg = str(exc.value)
+    for w in ("filament.radius_mm = 0.0008", "metres", "filament.radius_mm = 0.8",
+              "clamps.separation_mm"):
+        assert w in msg, msg
+    assert "N m is not reached" not in msg and "\n" not in msg
+
+
 @pytest.mark.parametrize("body, words", [
     ("theta_deg,torque_Nmm\n0,1\n1,2\n", ["lacks the column"]),
     (_GOOD_HEADER + "0,1,1,0.5,0,0.2\n1,x,1,0.5,0,0.2\n", ["line 3"]),

@@ -157,3 +157,13 @@ def test_render_out_takes_its_format_from_the_extension(capsys, scene, tmp_path,
     code, err = render(capsys, scene, "--out", tmp_path / name)
     assert code == 2 and "--out" in err and ".h5" in err
     assert not (tmp_path / name).exists()
+
+
+@pytest.mark.parametrize("name", ["s.h5", "s.png", "s.csv", "stack"])
+def test_render_tiff_takes_its_format_from_the_extension(capsys, scene, tmp_path, name):
+    # --tiff writes TIFF pages: under any name but .tif/.tiff it is a usage error
+    # naming the option, the path and the extensions, before any rendering
+    code, err = render(capsys, scene, "--tiff", tmp_path / name)
+    assert code == 2, err
+    assert "--tiff" in err and str(tmp_path / name) in err and ".tif or .tiff" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml"]

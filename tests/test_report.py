@@ -624,7 +624,7 @@ def test_cli_compare_warns_of_a_torque_record_read_in_the_wrong_unit(tmp_path, i
     err = capsys.readouterr().err
     # (the record's 0.15 N mm offset makes it ~1/950 of the model's, printed to 2 digits)
     assert re.search(r"about 1/(9|10)\d\d of the model's torque", err), err
-    assert "N m read as N mm" in err and "--torque-units deg,Nm" in err
+    assert "N m read as N mm" in err and "--torque-units rad,Nm" in err
 
 
 def test_a_full_disk_while_writing_the_report_keeps_the_old_one(tmp_path, comparison, report,

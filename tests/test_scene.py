@@ -196,6 +196,44 @@ def test_the_2_px_threshold_is_the_stretched_diameter_times_the_scale(scene_raw)
         scene_from_dict(scene_raw(filament__radius_mm=r_min * (1 - 1e-9), **over))
 
 
+def test_a_coarse_camera_is_named_as_such_not_as_metres(scene_raw):
+    # the paper's 1.27 mm radius is a plausible length: at 0.5 px/mm the scale is the
+    # problem, and no "1.27 m would be 1270 mm" is offered
+    with pytest.raises(SceneError) as exc:
+        scene_from_dict(scene_raw(camera__px_per_mm=0.5))
+    msg = str(exc.value)
+    assert "camera.px_per_mm = 0.5 px/mm is too coarse" in msg, msg
+    need = MIN_FILAMENT_PX / (2 * 1.27 / math.sqrt(172.0 / 150.9))
+    assert f"at least {need:.3g} px/mm" in msg, msg
+    assert "metres" not in msg and "1270" not in msg
+    # the render's scale alike, as a warning
+    with pytest.warns(SceneWarning, match=r"render\.px_per_mm = 0\.5 px/mm is too coarse") \
+            as rec:
+        scene_from_dict(scene_raw(render__px_per_mm=0.5))
+    assert not [w for w in rec if "metres" in str(w.message) and "px wide" in str(w.message)]
+    # a radius that does look like metres keeps its hint
+    with pytest.raises(SceneError, match=r"0\.0008 m would be filament\.radius_mm = 0\.8"):
+        scene_from_dict(scene_raw(filament__radius_mm=0.0008))
+
+
+def test_lengths_in_metres_beside_a_separation_in_mm_get_the_metres_hint(scene_raw):
+    # L0 and L typed in metres, W in mm: W/L = 233, beyond the tested geometry; the
+    # likely mistake is named with the mm each would be
+    with pytest.raises(SceneError) as exc:
+        scene_from_dict(scene_raw(filament__relaxed_length_mm=0.1509,
+                                  clamps__distance_mm=0.172))
+    msg = str(exc.value)
+    assert "233 times" in msg and "not tested beyond" in msg, msg
+    assert "0.1509 m would be filament.relaxed_length_mm = 150.9" in msg, msg
+    assert "0.172 m would be clamps.distance_mm = 172" in msg, msg
+    # lengths of a plausible size beyond the ratio get no metres hint
+    with pytest.raises(SceneError) as exc:
+        scene_from_dict(scene_raw(filament__radius_mm=0.1, filament__relaxed_length_mm=3.0,
+                                  clamps__distance_mm=3.2, clamps__separation_mm=400.0,
+                                  camera__px_per_mm=None))
+    assert "not tested beyond" in str(exc.value) and "metres" not in str(exc.value)
+
+
 @pytest.mark.parametrize("key, value, culprit", [
     # each of these used to crash inside the model or the conversion to SI
     ("filament__radius_mm", 1e-308, "filament.radius_mm"),        # ZeroDivisionError

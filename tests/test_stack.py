@@ -148,6 +148,29 @@ def test_failed_render_leaves_no_output(stack_scene, tmp_path):
         read_truth(tmp_path / "nothing.h5")
 
 
+def test_the_stack_format_follows_the_extension(stack_scene, tmp_path, rendered_once):
+    from geomtrack.atomic import OutputError
+
+    sc = stack_scene()
+    # no format given: HDF5 only under an HDF5 name, a TIFF under a TIFF name
+    for name in ("a.csv", "s.png", "stack"):
+        with pytest.raises(OutputError) as exc:
+            write_stack(sc, tmp_path / name, progress=False)
+        msg = str(exc.value)
+        assert str(tmp_path / name) in msg and ".h5" in msg and ".tif" in msg, msg
+        assert "fmt='png'" in msg               # the folder layout has no extension
+    # a format given must agree with the name
+    for fmt, name, expected in (("h5", "a.csv", ".hdf5"), ("h5", "s.tif", ".h5"),
+                                ("tiff", "s.h5", ".tiff")):
+        with pytest.raises(OutputError, match=rf"{fmt} stack .*{name}.*{expected}"):
+            write_stack(sc, tmp_path / name, fmt=fmt, progress=False)
+    assert list(tmp_path.iterdir()) == []        # refused before anything is written
+    out = write_stack(sc, tmp_path / "s.TIFF", progress=False)
+    assert len(open_frames(str(out))) == 5 and synth.truth_paths(out, "tiff")[0].exists()
+    with h5py.File(write_stack(sc, tmp_path / "s.hdf5", progress=False), "r") as f:
+        assert f["frames"].shape[0] == 5
+
+
 def test_render_verb_writes_stack_and_torque(tmp_path, capsys, write_scene, rendered_once):
     toml = write_scene(small_raw(), **STACK)
     out, tq = tmp_path / "s.h5", tmp_path / "torque.csv"

@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_folder, atomic_path, commit, mark_folder, refuse_existing
+from ..atomic import (OutputError, atomic_folder, atomic_path, commit, mark_folder,
+                      output_format, refuse_existing)
 from ..tables import TableError, read_table, to_json, write_table_to
 from .camera import Camera, _check_scene
 from .geometry import RenderError, _dims
@@ -38,10 +39,14 @@ from .optics import _fields
 from .render import _render, render_sequence
 from .truth import FLAG_TRUTH_KEYS, FRAME_TRUTH_KEYS, SEQUENCE_TRUTH_KEYS, frame_truth_keys
 
-__all__ = ["StackError", "FORMATS", "write_stack", "read_truth", "truth_paths"]
+__all__ = ["StackError", "FORMATS", "STACK_FORMATS", "stack_format", "write_stack",
+           "read_truth", "truth_paths"]
 
 #: The layouts :func:`write_stack` writes.
 FORMATS = ("h5", "png", "tiff")
+#: The file names of the two single-file layouts, as ``formats`` of
+#: :func:`geomtrack.atomic.output_format` (a PNG stack is a folder: any name).
+STACK_FORMATS = {"h5": {".h5": "h5", ".hdf5": "h5"}, "tiff": {".tif": "tiff", ".tiff": "tiff"}}
 
 
 class StackError(RenderError):
@@ -82,7 +87,42 @@ def _as_created(path, *, folder=False):
     os.chmod(path, (0o777 if folder else 0o666) & ~_umask())
 
 
-def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression=6,
+def stack_format(out, fmt=None):
+    """The layout of a stack written to ``out``: the extension's, as for every output.
+
+    Parameters
+    ----------
+    out : path-like
+    fmt : {"h5", "png", "tiff"} or None
+        None: from the extension (``.h5``/``.hdf5`` or ``.tif``/``.tiff``); a
+        folder of PNGs has no extension to tell it, so it is asked for by name.
+
+    Returns
+    -------
+    fmt : str
+
+    Raises
+    ------
+    StackError
+        ``fmt`` is not a layout.
+    OutputError
+        The name's extension is not the one of ``fmt`` (HDF5 under ``a.csv``, a
+        TIFF under ``s.h5``), or, without ``fmt``, not a stack's.
+    """
+    if fmt is not None and fmt not in FORMATS:
+        raise StackError(f"fmt = {fmt!r}: expected one of " + ", ".join(map(repr, FORMATS)))
+    if fmt == "png":
+        return fmt
+    if fmt is not None:
+        return output_format(out, formats=STACK_FORMATS[fmt], what=f"{fmt} stack")
+    try:
+        return output_format(out, formats={**STACK_FORMATS["h5"], **STACK_FORMATS["tiff"]},
+                             what="stack")
+    except OutputError as exc:
+        raise OutputError(f"{exc}, or fmt='png' for a folder of PNGs") from None
+
+
+def write_stack(scene, out, *, fmt=None, progress=True, force=False, compression=6,
                 workers=1):
     """Render every frame of a synthetic scene and write frames plus truth.
 
@@ -91,9 +131,11 @@ def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression
     scene : Scene
         With a ``[render]`` section and ``twist.count`` (or ``twist.angles_csv``).
     out : path-like
-        The HDF5 file (``fmt="h5"``), the folder of PNGs (``"png"``), or the
-        multi-page TIFF (``"tiff"``).
-    fmt : {"h5", "png", "tiff"}
+        The HDF5 file (``.h5``/``.hdf5``), the multi-page TIFF (``.tif``/``.tiff``),
+        or the folder of PNGs (``fmt="png"``, any name).
+    fmt : {"h5", "png", "tiff"}, optional
+        The layout; default the extension's (:func:`stack_format`). Given, it
+        must agree with the extension, so a name never holds another format.
     progress : bool
         Show a tqdm progress bar while rendering.
     force : bool
@@ -114,9 +156,11 @@ def write_stack(scene, out, *, fmt="h5", progress=True, force=False, compression
         ``out`` exists and ``force`` is false.
     StackError
         Unknown ``fmt`` or a scene that cannot be rendered (message names it).
+    OutputError
+        An extension that is not the layout's (:func:`stack_format`), before any
+        rendering.
     """
-    if fmt not in FORMATS:
-        raise StackError(f"fmt = {fmt!r}: expected one of " + ", ".join(map(repr, FORMATS)))
+    fmt = stack_format(out, fmt)
     if not (isinstance(compression, int) and 0 <= compression <= 9):
         raise StackError(f"compression = {compression!r}: expected a gzip level from 0 to 9")
     out = Path(out)
