@@ -37,7 +37,10 @@ __all__ = ["TURN", "R0", "MU", "W_OVER_D0", "L_OVER_L0", "R0_OVER_L0", "QUICK", 
            "check_setup", "F_NAT", "LOAD_FACTORS", "LOAD_W", "LOAD_R0_OVER_L0",
            "BUNDLE_N", "BUNDLE_W", "BUNDLE_L_OVER_L0", "BUNDLE_R0_OVER_L0", "LOAD_CHECKS",
            "BUNDLE_CHECKS", "make_loaded_pair", "make_bundle", "check_load_setup",
-           "check_bundle_setup", "refusals", "force_excess"]
+           "check_bundle_setup", "refusals", "force_excess", "BUNDLE_LOAD_N",
+           "BUNDLE_LOAD_W", "BUNDLE_LOAD_FACTORS", "BUNDLE_LOAD_TURNS",
+           "BUNDLE_LOAD_ANGLES", "BUNDLE_LOAD_CHECKS", "PAPER_L0", "PAPER_W",
+           "make_loaded_bundle", "check_bundle_load_setup"]
 
 TURN = 2 * math.pi
 R0 = 1.27e-3
@@ -281,6 +284,20 @@ LOAD_CHECKS = ("finite", "energy_monotone", "torque_sign", "continuity", "force_
 BUNDLE_CHECKS = ("finite", "energy_monotone", "torque_sign", "continuity", "radius_modes",
                  "helix_radius", "load_mode")
 LOAD_FIELDS = FIELDS + ("L", "axial_force", "contraction", "E_load")
+#: Ring bundles under a prescribed load (:func:`check_bundle_load_setup`): n, W over
+#: the touching diameter of the untwisted ring under the load (or ``"paper"``: the
+#: paper's W = 40 mm; 0.99: no solution, a ModelError), load over F_NAT from the
+#: pair's tiny to its huge, and 10
+BUNDLE_LOAD_N = (3, 4, 5, 6)
+BUNDLE_LOAD_W = (0.99, 1.02, 1.5, "paper")
+BUNDLE_LOAD_FACTORS = (1e-9, 1e-6, 1e-3, 1.0, 10.0, 1e3)
+#: 0 to 6 turns on 13 uniform angles (every half turn), plus 1e-6 rad and theta_c
+#: (1 -+ 1e-3): straight, the contact transition and large twist
+BUNDLE_LOAD_TURNS, BUNDLE_LOAD_ANGLES = 6, 13
+BUNDLE_LOAD_CHECKS = ("finite", "energy_monotone", "torque_sign", "force_balance",
+                      "untwisted", "fixed_distance", "refusal")
+#: The paper's slender filaments: L = 172 mm at L/L0 = 1.14, W = 40 mm (R0/L0 = 0.0084)
+PAPER_L0, PAPER_W = 0.172 / 1.14, 0.040
 
 
 def make_loaded_pair(w, r, f):
@@ -529,6 +546,156 @@ def check_bundle_setup(nf, w, l, r, *, turns, n):
                 row["fail"]["load_mode"] = f"ModelError: {exc}"
     except model.ModelError as exc:
         row["error"] = f"ModelError: {exc}"
+    except Exception as exc:                                     # noqa: BLE001
+        row["error"] = f"CRASH {type(exc).__name__}: {exc}"
+        row["fail"]["finite"] = "crash: " + traceback.format_exc(limit=3).replace("\n", " ")
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def make_loaded_bundle(n, w, f, *, L0=PAPER_L0):
+    """The ring bundle and load (N) of one load-mode set-up (R0 = 1.27 mm).
+
+    Parameters
+    ----------
+    n : int, 3 to 6
+    w : float, W over the touching diameter 2 R0/(sin(pi/n) sqrt(lambda_u)) of the
+        untwisted ring stretched by the load (1: neighbours touch untwisted), or
+        ``"paper"``: W = :data:`PAPER_W`; below 1 the untwisted ring under the load
+        would overlap (load mode must refuse it)
+    f : float, load over F_NAT = mu pi R0^2
+    L0 : float, m (default the paper's, R0/L0 = 0.0084)
+
+    Returns
+    -------
+    bundle : model.FilamentBundle, its L the untwisted distance under the load (not
+        below L0, nor below the distance at which its neighbours touch untwisted:
+        load mode does not use it, the bundle must still be valid)
+    load : float, N
+    """
+    load = f * F_NAT
+    probe = model.FilamentBundle(n=n, R0=R0, L0=L0, L=L0, W=1.0, mu=MU)
+    L_u = model.untwisted_length(probe.equivalent_pair, load, scale=probe.scale())
+    if w == "paper":
+        W = PAPER_W
+    else:
+        W = w * 2 * R0 / (math.sin(math.pi / n) * math.sqrt(L_u / L0))
+    L = max(L_u, L0)
+    need = L0 * (2 * R0 / (W * math.sin(math.pi / n))) ** 2
+    if need > L:
+        L = need * (1 + 1e-9)
+    return model.FilamentBundle(n=n, R0=R0, L0=L0, L=L, W=W, mu=MU), load
+
+
+def check_bundle_load_setup(nf, w, f, *, turns=BUNDLE_LOAD_TURNS, n=BUNDLE_LOAD_ANGLES):
+    """``model.solve(bundle, theta, load=F)`` (consistent radius) on one set-up of
+    :func:`make_loaded_bundle`, checked for
+
+    * ``finite``: every output (energy, torque, l_B, L, axial_force, contraction,
+      E_load, stretch, R, helix_radius, ...) finite;
+    * ``energy_monotone``, ``torque_sign``: the potential never falls, the torque
+      is never negative (as :func:`check_load_setup`);
+    * ``force_balance``: the axial force the load at every angle not held at contact,
+      to 1e-9 relative plus the rounding of L (:func:`force_excess`);
+    * ``untwisted``: at theta = 0 the clamp distance is L_u (contraction 0 to 1e-12 L0);
+    * ``fixed_distance``: independently, the fixed-distance bundle at the solution's
+      L at the largest angle not held where a FilamentBundle at that L is valid
+      (L >= L0, neighbours apart untwisted) has the load as its reaction (1e-9 plus
+      the rounding of L) and the same torque (1e-9);
+    * ``refusal``: W below the touching diameter under the load (w < 1) has no
+      solution and must raise a ModelError naming W.
+
+    A set-up without a solution must raise a ModelError: it is recorded in
+    ``error`` (not a failure); any other exception is a crash (``finite`` fails).
+    The contraction L_u - L is not required to be >= 0: the twist energy
+    mu V q0^2/(2 lambda) falls with the stretch, so under a large load (where the
+    filaments barely shorten geometrically) the twisted ring is longer than the
+    untwisted one; ``c_min`` reports the smallest contraction over L0.
+
+    Returns
+    -------
+    row : dict, ``fail`` (check -> message), ``error``, ``warned``, ``theta_c``,
+        ``miss`` (worst relative |F/load - 1|), ``excess`` (worst
+        :func:`force_excess`), ``L_range``, ``c_min``, ``seconds``
+    """
+    row = {"n": nf, "w": w, "f": f, "fail": {c: "" for c in BUNDLE_LOAD_CHECKS},
+           "error": "", "warned": "", "theta_c": math.nan, "miss": math.nan,
+           "excess": math.nan, "L_range": (math.nan, math.nan), "c_min": math.nan,
+           "seconds": 0.0}
+    t0 = time.perf_counter()
+    fields = LOAD_FIELDS + ("helix_radius",)
+    try:
+        b, load = make_loaded_bundle(nf, w, f)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", model.ModelWarning)
+            tc = model.solve(b, [0.0], load=load).theta_c
+        th = [np.linspace(0.0, turns * TURN, n), [1e-6]]
+        if tc > 0:
+            th.append(tc * np.array([1 - 1e-3, 1 + 1e-3]))
+        theta = np.unique(np.concatenate(th))
+        s, said = _solve_recording(b, theta, load=load)
+        row["warned"] = said[0] if said else ""
+        row["theta_c"] = s.theta_c
+        L0 = b.L0
+        bad = [k for k in fields if not np.all(np.isfinite(getattr(s, k)))]
+        if bad:
+            row["fail"]["finite"] = f"non-finite {', '.join(bad)}"
+        else:
+            row["L_range"] = (float(np.min(s.L) / L0), float(np.max(s.L) / L0))
+            row["c_min"] = float(np.min(s.contraction) / L0)
+            row["miss"] = float(np.max(np.abs(s.axial_force / load - 1.0)))
+            excess = force_excess(s, load, nf * math.pi * R0 ** 2 * MU)
+            row["excess"] = float(np.max(excess))
+            if not row["excess"] <= 1:
+                i = int(np.argmax(excess))
+                row["fail"]["force_balance"] = (
+                    f"axial force {row['miss']:.2g} off the load at theta = "
+                    f"{theta[i]:.6g} rad ({int(np.sum(excess > 1))} angles beyond the "
+                    "tolerance)" + (", with a ModelWarning" if said else ""))
+            scale = np.max(np.abs(s.energy))
+            floor = 64 * EPS * load * np.max(np.abs(s.L))
+            dE = np.diff(s.energy)
+            dec = np.flatnonzero(dE < -(64 * EPS * np.maximum(np.abs(s.energy[1:]),
+                                                               scale * 1e-3) + floor))
+            if dec.size:
+                i = dec[0]
+                row["fail"]["energy_monotone"] = (f"E falls by {-dE[i]:.3g} J at theta = "
+                                                  f"{theta[i + 1]:.6g} rad")
+            neg = np.flatnonzero(s.torque < -64 * EPS * np.max(np.abs(s.torque)))
+            if neg.size:
+                i = neg[0]
+                row["fail"]["torque_sign"] = (f"M = {s.torque[i]:.3g} N m at theta = "
+                                              f"{theta[i]:.6g} rad")
+            if not abs(s.contraction[0]) <= 1e-12 * L0:
+                row["fail"]["untwisted"] = (f"contraction {s.contraction[0]!r} m at "
+                                            "theta = 0")
+            # a FilamentBundle at L: L >= L0, neighbours apart untwisted there
+            valid = (s.L >= L0) & (b.W * b.sigma * np.sqrt(s.L / L0) >= 2 * R0 * (1 + 1e-12))
+            ok = np.flatnonzero(~s.held & valid & (theta > 0))
+            if ok.size:
+                k = ok[-1]
+                bk = model.FilamentBundle(n=nf, R0=R0, L0=L0, L=float(s.L[k]), W=b.W,
+                                          mu=MU)
+                fx = model.solve(bk, [theta[k]])
+                # the tolerance of force_excess: 1e-9 plus the rounding of L
+                lam = fx.stretch[0]
+                slack = (nf * math.pi * R0 ** 2 * MU * (1.0 + 2.0 / lam ** 3) / L0
+                         * 8 * EPS * bk.L / load)
+                dF = abs(fx.axial_force[0] / load - 1.0)
+                dM = abs(fx.torque[0] - s.torque[k]) / max(abs(s.torque[k]), 1e-300)
+                if not (dF <= 1e-9 + slack and dM <= 1e-9):
+                    row["fail"]["fixed_distance"] = (
+                        f"at theta = {theta[k]:.6g} rad the fixed-distance bundle at L "
+                        f"has F/load - 1 = {dF:.2g} (tolerance {1e-9 + slack:.2g}), "
+                        f"torque off by {dM:.2g}")
+        if w != "paper" and w < 1:
+            row["fail"]["refusal"] = "no ModelError: solved a ring that overlaps untwisted"
+    except model.ModelError as exc:
+        row["error"] = f"ModelError: {exc}"
+        if w == "paper" or w >= 1:
+            row["fail"]["refusal"] = "ModelError where a solution exists"
+        elif "W =" not in str(exc):
+            row["fail"]["refusal"] = "the ModelError does not name W"
     except Exception as exc:                                     # noqa: BLE001
         row["error"] = f"CRASH {type(exc).__name__}: {exc}"
         row["fail"]["finite"] = "crash: " + traceback.format_exc(limit=3).replace("\n", " ")

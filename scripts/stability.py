@@ -31,7 +31,14 @@ outputs, a potential that never falls, a non-negative torque, continuity and the
 axial force equal to the load (:func:`geomtrack.stability.check_load_setup`).
 Ring bundles of n = 3 to 6 (:func:`sweep_bundles`): W from the ring's touching
 diameter to 100 times it, at fixed distance and under their pre-stretch tension
-(:func:`geomtrack.stability.check_bundle_setup`). Set-ups without a solution
+(:func:`geomtrack.stability.check_bundle_setup`). Ring bundles of n = 3 to 6 in
+load mode (``model.solve(bundle, theta, load=F)``, :func:`sweep_bundle_load`): loads
+from 1e-9 to 1e3 times mu pi R0^2 (and 10), W at 1.02 and 1.5 times the touching
+diameter of the untwisted ring under the load and the paper's W = 40 mm, the paper's
+slender R0/L0 = 0.0084, 0 to 6 turns; checked for finite outputs, the potential and
+the torque, the axial force equal to the load, L(0) = L_u and, independently, the
+fixed-distance bundle at the solution's L
+(:func:`geomtrack.stability.check_bundle_load_setup`). Set-ups without a solution
 (zero, negative, non-finite loads, overlapping filaments, n out of range, ...:
 :func:`geomtrack.stability.refusals`) must raise a ModelError naming the culprit.
 
@@ -43,7 +50,7 @@ clear status or error, never an ``ok`` frame with a wrong number.
 Usage::
 
     python scripts/stability.py [--quick] [--workers N] [--out docs/stability.md]
-        [--parts pairs,load,bundles,refusals,frames]
+        [--parts pairs,load,bundles,bundle_load,refusals,frames]
 """
 
 from __future__ import annotations
@@ -61,11 +68,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from geomtrack.stability import (F_NAT as F_NAT_N, BUNDLE_CHECKS, BUNDLE_L_OVER_L0,  # noqa: E402
-                                 BUNDLE_N, BUNDLE_R0_OVER_L0, BUNDLE_W, CHECKS,
-                                 L_OVER_L0, LOAD_CHECKS, LOAD_FACTORS,
-                                 LOAD_R0_OVER_L0, LOAD_W, QUICK, R0_OVER_L0,
-                                 W_OVER_D0, check_bundle_setup, check_load_setup,
-                                 check_setup, refusals)
+                                 BUNDLE_LOAD_ANGLES, BUNDLE_LOAD_CHECKS,
+                                 BUNDLE_LOAD_FACTORS, BUNDLE_LOAD_N, BUNDLE_LOAD_TURNS,
+                                 BUNDLE_LOAD_W, BUNDLE_N, BUNDLE_R0_OVER_L0, BUNDLE_W,
+                                 CHECKS, L_OVER_L0, LOAD_CHECKS, LOAD_FACTORS,
+                                 LOAD_R0_OVER_L0, LOAD_W, PAPER_L0, PAPER_W, QUICK,
+                                 R0_OVER_L0, W_OVER_D0, check_bundle_load_setup,
+                                 check_bundle_setup, check_load_setup, check_setup,
+                                 refusals)
 
 
 def _one(args):
@@ -76,6 +86,9 @@ def _one(args):
     if kind == "bundle":
         _, nf, w, l, r, turns, n = args
         return check_bundle_setup(nf, w, l, r, turns=turns, n=n)
+    if kind == "bundle_load":
+        _, nf, w, f, turns, n = args
+        return check_bundle_load_setup(nf, w, f, turns=turns, n=n)
     _, w, l, r, turns, n, samples = args
     return check_setup(w, l, r, turns=turns, n=n, samples=samples)
 
@@ -124,6 +137,16 @@ def sweep_bundles(*, quick=False, progress=True, workers=1):
     jobs = [("bundle", nf, w, l, r, LB_TURNS, LB_ANGLES)
             for nf, w, l, r in itertools.product(g["n"], g["w"], g["l"], g["r"])]
     return _run(jobs, workers=workers, progress=progress, label="bundles")
+
+
+def sweep_bundle_load(*, quick=False, progress=True, workers=1):
+    """Ring bundles of n = 3 to 6 in load mode: n, W over the touching diameter of
+    the untwisted ring under the load (or the paper's 40 mm), load over mu pi R0^2.
+    The quick sweep is the same (about 20 s)."""
+    jobs = [("bundle_load", nf, w, f, BUNDLE_LOAD_TURNS, BUNDLE_LOAD_ANGLES)
+            for nf, w, f in itertools.product(BUNDLE_LOAD_N, BUNDLE_LOAD_W,
+                                              BUNDLE_LOAD_FACTORS)]
+    return _run(jobs, workers=workers, progress=progress, label="bundle load")
 
 
 def sweep(*, quick=False, progress=True, workers=1):
@@ -343,10 +366,12 @@ def _g(v):
 
 
 def report(rows, *, turns, n, quick, seconds, hard=(), load_rows=(), bundle_rows=(),
-           refused=(), command="python scripts/stability.py", date=""):
+           refused=(), bundle_load_rows=(), bundle_load_seconds=0.0,
+           command="python scripts/stability.py", date=""):
     parts = ", ".join(p for p, on in (("pairs at fixed distance", rows),
                                        ("load mode", load_rows),
                                        ("ring bundles", bundle_rows),
+                                       ("ring bundles in load mode", bundle_load_rows),
                                        ("set-ups without a solution", refused),
                                        ("the pipeline on hard frames", hard)) if on)
     lines = ["# Numerical stability of the model on extreme set-ups", "",
@@ -416,6 +441,9 @@ def report(rows, *, turns, n, quick, seconds, hard=(), load_rows=(), bundle_rows
         lines += _load_section(load_rows)
     if bundle_rows:
         lines += _bundle_section(bundle_rows)
+    if bundle_load_rows:
+        lines += bundle_load_section(bundle_load_rows, seconds=bundle_load_seconds,
+                                     command=command, date=date)
     if refused:
         lines += ["", "## Set-ups without a solution: a clear ModelError", "",
                   "Each must raise a ModelError whose message names the culprit (the "
@@ -530,14 +558,92 @@ def _bundle_section(rows):
     return lines
 
 
+def bundle_load_section(rows, *, seconds, command="", date=""):
+    """The report's section on ring bundles in load mode (its own heading, run time
+    and command, so that it can stand inside a report made by another run)."""
+    lines = ["", "## Ring bundles in load mode, n = 3 to 6", "",
+             f"`model.solve(bundle, theta, load=F)` (consistent radius) on {len(rows)} "
+             f"set-ups, in {seconds:.0f} s of wall time"
+             + (f" (`{command}`, {date})" if command else "") + ": R0 = 1.27 mm, mu = "
+             f"1.43 MPa, the paper's L0 = {PAPER_L0 * 1e3:.4g} mm (R0/L0 = "
+             f"{1.27e-3 / PAPER_L0:.2g}); W over the touching diameter of the untwisted "
+             "ring under the load, 2 R0/(sin(pi/n) sqrt(lambda_u)) (neighbours 2 R apart "
+             f"on the circle), or `paper`: W = {PAPER_W * 1e3:g} mm; 0.99: the untwisted "
+             "ring would overlap under the load, no solution (`refusal`: a ModelError "
+             "naming W is required); F over mu pi R0^2 = "
+             f"{F_NAT_N:.4g} N. Angles: 0 to {BUNDLE_LOAD_TURNS} turns on "
+             f"{BUNDLE_LOAD_ANGLES} uniform angles, 1e-6 rad and theta_c (1 -+ 1e-3). "
+             "Checks: every output finite (energy, torque, l_B, L, axial_force, "
+             "contraction, E_load, stretch, R, helix_radius), the potential never falls, "
+             "the torque never negative, the axial force the load to 1e-9 plus the "
+             "rounding of L (`force_balance`), L(0) = L_u (`untwisted`), and the "
+             "fixed-distance bundle at the solution's L (at the largest angle not held "
+             "where such a bundle is valid: L >= L0, neighbours apart untwisted) giving "
+             "back the load (1e-9 plus the rounding of L) and the torque (1e-9) "
+             "(`fixed_distance`; at W/W_touch = 1.02 and F = 1 the rings of 4 to 6 "
+             "contract below the distance where they would touch untwisted: checked at "
+             "a smaller angle). A ModelError where a solution exists is a failure.",
+             "",
+             "The contraction L_u - L is not required to be >= 0: the twist energy "
+             "mu V q0^2/(2 lambda) falls with the stretch, so under large loads the "
+             "twisted ring ends longer than the untwisted one (c_min < 0: the "
+             "fixed-distance ring at L_u twisted pulls on its clamps less than the load). "
+             "Under small loads the geometric shortening wins and L falls below L0.", ""]
+    lines += _summary(rows, BUNDLE_LOAD_CHECKS)
+    refused = sum(r["error"].startswith("ModelError") and not r["fail"]["refusal"]
+                  for r in rows)
+    lines.append(f"| clear ModelError (set-up without a solution refused) | {refused} |")
+    lines += ["", "| n | W/W_touch | F/(mu pi R0^2) | theta_c (rad) | L/L0 min, max | "
+              "min contraction / L0 | worst \\|F/load - 1\\| (x tolerance) | "
+              "ModelWarning | failed | s |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lo, hi = r["L_range"]
+        warned = "yes" if r["warned"] else "-"
+        failed = ", ".join(c for c, m in r["fail"].items() if m) or (
+            "- (ModelError)" if r["error"] else "-")
+        if r["error"] and not any(r["fail"].values()):
+            lines.append(f"| {r['n']} | {_fmt(r['w'])} | {_fmt(r['f'])} | refused | | | | "
+                         f"| {failed} | {r['seconds']:.2f} |")
+            continue
+        lines.append(f"| {r['n']} | {_fmt(r['w'])} | {_fmt(r['f'])} | {_tc(r)} | "
+                     f"{_g(lo)}, {_g(hi)} | {_g(r['c_min'])} | {_g(r['miss'])} "
+                     f"({_g(r['excess'])}) | {warned} | {failed} | "
+                     f"{r['seconds']:.2f} |")
+    bad = [r for r in rows if any(r["fail"].values())]
+    def where(r):
+        return f"n = {r['n']}, W/W_touch = {_fmt(r['w'])}, F = {_fmt(r['f'])} mu pi R0^2"
+
+    if bad:
+        lines += ["", "Failures:", ""] + [
+            f"- {where(r)}: " + " ".join(f"**{c}**: {m[:300]}" for c, m in r["fail"].items()
+                                         if m) + (f" {r['error'][:300]}" if r["error"] else "")
+            for r in bad]
+    ref = [r for r in rows if r["error"] and not any(r["fail"].values())]
+    if ref:
+        lines += ["", "Set-ups refused with a ModelError (its message):", ""]
+        lines += [f"- {where(r)}: {r['error'][:400]}" for r in ref]
+    said = [r for r in rows if r["warned"]]
+    if said:
+        lines += ["", "ModelWarnings (the first of each set-up):", ""]
+        lines += [f"- n = {r['n']}, W/W_touch = {_fmt(r['w'])}, F = {_fmt(r['f'])} "
+                  f"mu pi R0^2: {r['warned'][:300]}" for r in said]
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a subset (under two minutes)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "stability.md"))
     ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    ap.add_argument("--parts", default="pairs,load,bundles,refusals,frames",
-                    help="comma-separated: pairs, load, bundles, refusals, frames (default all)")
+    ap.add_argument("--parts", default="pairs,load,bundles,bundle_load,refusals,frames",
+                    help="comma-separated: pairs, load, bundles, bundle_load, refusals, "
+                         "frames (default all)")
     args = ap.parse_args(argv)
+    given = list(argv if argv is not None else sys.argv[1:])
+    # the command line the report names, without --out and its value
+    shown = [a for i, a in enumerate(given) if not a.startswith("--out")
+             and not (i and given[i - 1] == "--out")]
     t0 = time.perf_counter()
     parts = set(args.parts.split(","))
     rows, turns, n = sweep(quick=args.quick, workers=args.workers) if "pairs" in parts \
@@ -545,20 +651,27 @@ def main(argv=None):
     load_rows = sweep_load(quick=args.quick, workers=args.workers) if "load" in parts else []
     bundle_rows = sweep_bundles(quick=args.quick, workers=args.workers) \
         if "bundles" in parts else []
+    t1 = time.perf_counter()
+    bundle_load_rows = sweep_bundle_load(quick=args.quick, workers=args.workers) \
+        if "bundle_load" in parts else []
+    bundle_load_seconds = time.perf_counter() - t1
     refused = refusals() if "refusals" in parts else []
     hard = hard_frames() if "frames" in parts else []
     text = report(rows, turns=turns, n=n, quick=args.quick,
                   seconds=time.perf_counter() - t0, hard=hard, load_rows=load_rows,
                   bundle_rows=bundle_rows, refused=refused,
+                  bundle_load_rows=bundle_load_rows,
+                  bundle_load_seconds=bundle_load_seconds,
                   command="python scripts/stability.py"
-                  + "".join(f" {a}" for a in (argv if argv is not None else sys.argv[1:])
-                            if not a.startswith("--out")),
+                  + "".join(f" {a}" for a in shown),
                   date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
     Path(args.out).write_text(text)
     bad = sum(r["error"].startswith("CRASH") or any(r["fail"].values())
-              for r in list(rows) + list(load_rows) + list(bundle_rows))
+              for r in list(rows) + list(load_rows) + list(bundle_rows)
+              + list(bundle_load_rows))
     silent = sum(h["silent_wrong"] for h in hard)
-    print(f"{len(rows)} pair, {len(load_rows)} load-mode, {len(bundle_rows)} bundle set-ups, "
+    print(f"{len(rows)} pair, {len(load_rows)} load-mode, {len(bundle_rows)} bundle, "
+          f"{len(bundle_load_rows)} bundle load-mode set-ups, "
           f"{bad} with a failure; {sum(not c['ok'] for c in refused)} of {len(refused)} "
           f"refusals unclear; {len(hard)} hard-frame cases, "
           f"{silent} with a silent wrong number; wrote {args.out}")

@@ -283,3 +283,61 @@ def test_frozen_radius_without_a_balancing_distance_is_a_model_error():
     with pytest.raises(model.ModelError, match="radius = 'frozen'"):
         model.solve(pair, np.linspace(0, 20, 21), load=1e-3 * stability.F_NAT,
                     radius="frozen")
+
+
+# --- ring bundles in load mode (geomtrack.stability.check_bundle_load_setup) ---------
+def _loaded_ring(nf, w, f):
+    b, load = stability.make_loaded_bundle(nf, w, f)
+    L_u = model.untwisted_length(b.equivalent_pair, load, scale=b.scale())
+    return b, load, L_u
+
+
+@pytest.mark.parametrize("nf,w,f", [(6, 1.02, 1e3), (3, 1.02, 1e-3)])
+def test_ring_under_extreme_load_near_touching_is_finite_and_balances_the_load(nf, w, f):
+    # a ring of 6 at 1.02 times its touching diameter under 1e3 mu pi R0^2
+    # (lambda_u = 167), and a ring of 3 under 1e-3 mu pi R0^2; 0 to 6 turns
+    b, load, L_u = _loaded_ring(nf, w, f)
+    th = np.r_[0.0, 0.2, np.linspace(1, 6, 6) * stability.TURN]     # 0.2 rad: straight
+    sol = model.solve(b, th, load=load)
+    for k in ("energy", "torque", "l_B", "L", "axial_force", "contraction", "E_load",
+              "stretch", "R", "helix_radius"):
+        assert np.all(np.isfinite(getattr(sol, k))), k
+    assert np.all(np.abs(sol.axial_force / load - 1) < 1e-9)
+    assert np.all(sol.torque >= 0) and np.all(np.diff(sol.energy) >= 0)
+    assert not sol.contact[1] and np.all(sol.contact[2:])   # theta_c = 0.4 rad
+    np.testing.assert_allclose(sol.L[0], L_u, rtol=1e-12)
+    np.testing.assert_allclose(sol.contraction, L_u - sol.L, rtol=0, atol=1e-12 * L_u)
+    # independent: the fixed-distance ring at the solution's L has the load as its
+    # reaction and the same torque (envelope theorem); and the sign of the
+    # contraction is the sign of (its reaction at L_u, twisted) - load. (A bundle
+    # needs L >= L0: under the small load only the straight 0.2 rad qualifies.)
+    k = np.flatnonzero(sol.L >= b.L0)[-1]
+    assert th[k] >= 0.2
+    fx = model.solve(model.FilamentBundle(n=nf, R0=b.R0, L0=b.L0, L=float(sol.L[k]),
+                                          W=b.W, mu=b.mu), [th[k]])
+    assert abs(fx.axial_force[0] / load - 1) < 1e-9
+    np.testing.assert_allclose(fx.torque[0], sol.torque[k], rtol=1e-9)
+    at_Lu = model.solve(model.FilamentBundle(n=nf, R0=b.R0, L0=b.L0, L=L_u, W=b.W,
+                                             mu=b.mu), th[1:]).axial_force
+    assert np.all(np.sign(sol.contraction[1:]) == np.sign(at_Lu - load))
+    if f <= 1e-3:
+        # small load: the geometric shortening wins, the clamps come together
+        assert np.all(sol.contraction[1:] > 0) and sol.L[-1] < b.L0
+    else:
+        # huge load: the twist energy mu V q0^2/(2 lambda) falls with the stretch
+        # and wins: the twisted ring is longer than the untwisted one
+        assert np.all(sol.contraction[1:] < 0)
+
+
+def test_ring_below_its_touching_diameter_under_load_is_a_model_error_naming_w():
+    b, load, L_u = _loaded_ring(5, 0.99, 1e3)
+    with pytest.raises(model.ModelError, match=r"^W = .* below the diameter"):
+        model.solve(b, [0.0, 1.0], load=load)
+
+
+def test_ring_load_scan_corner_passes_every_check():
+    row = stability.check_bundle_load_setup(4, 1.02, 10.0)
+    assert not row["error"], row["error"]
+    failed = {k: v for k, v in row["fail"].items() if v}
+    assert not failed, failed
+    assert row["miss"] < 1e-12 and row["c_min"] < 0
