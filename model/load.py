@@ -86,9 +86,9 @@ def check_load(pair, load, scale=None):
     if pair.W * pair.W * lam_u < 4.0 * pair.R0 ** 2 * (1.0 - 16 * _EPS):
         d = 2.0 * pair.R0 / math.sqrt(lam_u)
         raise ModelError(
-            f"W = {pair.W!r} m is below the diameter 2 R0/sqrt(lambda_u) = {d!r} m of "
-            f"the filaments stretched by load = {load!r} N (lambda_u = {lam_u!r}): "
-            "expected W at least that (the untwisted filaments would overlap)")
+            f"W = {pair.W!r} m is below the diameter {d!r} m at which the untwisted "
+            f"filaments, stretched by load = {load!r} N (lambda_u = {lam_u!r}), touch "
+            "each other: expected W at least that (they would overlap)")
     return load
 
 
