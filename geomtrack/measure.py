@@ -74,10 +74,11 @@ import numpy as np
 
 import geomtrack.model as model
 
+from .errors import check_real, wrong_type
 from .segment import MeasureError, RowRuns, flatten, keep_runs, limb_edges, row_runs
 from .scene import Scene
-from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions, _check_real,
-                   _wrong_type, band_limb_offsets, correlation_time, deskew, limb_sigma_in,
+from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions,
+                   band_limb_offsets, correlation_time, deskew, limb_sigma_in,
                    robust_line, stretched_radius_mm)
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
@@ -443,12 +444,12 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     :class:`MeasureError` for a bad value, TypeError for a wrong type).
     """
     if not isinstance(view, View):
-        raise _wrong_type("view", view, "a geomtrack.view.View (from find_view)")
+        raise wrong_type("view", view, "a geomtrack.view.View (from find_view)")
     if not isinstance(scene, Scene):
-        raise _wrong_type("scene", scene, "a geomtrack.Scene (from geomtrack.load_scene)")
+        raise wrong_type("scene", scene, "a geomtrack.Scene (from geomtrack.load_scene)")
     if not isinstance(options, MeasureOptions):
-        raise _wrong_type("options", options, "a MeasureOptions")
-    theta_deg = float(_check_real("theta_deg", theta_deg, "a twist angle in degrees"))
+        raise wrong_type("options", options, "a MeasureOptions")
+    theta_deg = float(check_real("theta_deg", theta_deg, "a twist angle in degrees"))
     if not math.isfinite(theta_deg):
         raise MeasureError(f"theta_deg = {theta_deg!r}: expected a finite angle")
     try:

@@ -56,13 +56,13 @@ each filament is a straight band and the pair is symmetric about the axis):
 from __future__ import annotations
 
 import math
-import numbers
 import warnings
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
+from .errors import check_real, wrong_type
 from .frames import CHANNELS, _grey_args, to_grey
 from .scene import Scene
 from .segment import (LIMB_BACKGROUND_LEVEL, MeasureError, RowRuns, as_gray, flatten,
@@ -999,23 +999,6 @@ def _scale_source(calib):
         else "px_per_mm_from_diameter")
 
 
-def _wrong_type(name, value, expected):
-    """The TypeError for an argument of the wrong type, naming it and what was expected."""
-    return TypeError(f"{name} is a {type(value).__name__}: expected {expected}")
-
-
-def _check_real(name, value, expected="a number"):
-    """``value`` if it is a real number (an int, a float, a numpy scalar or 0-d array
-    of them), else :func:`_wrong_type`: a str, bytes, None or a bool is refused."""
-    if isinstance(value, (bool, np.bool_)):
-        raise _wrong_type(name, value, expected)
-    if isinstance(value, numbers.Real):
-        return value
-    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
-        return value
-    raise _wrong_type(name, value, expected)
-
-
 def find_view(image, scene, *, px_per_mm=None, options=None):
     """Find the axis, the clamps and the scale on the first frame of a sequence.
 
@@ -1054,11 +1037,11 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     if not isinstance(opt, ViewOptions) and isinstance(getattr(opt, "view", None), ViewOptions):
         opt = opt.view      # a MeasureOptions carries the view options
     if not isinstance(opt, ViewOptions):
-        raise _wrong_type("options", opt, "a ViewOptions (or a MeasureOptions)")
+        raise wrong_type("options", opt, "a ViewOptions (or a MeasureOptions)")
     if not isinstance(scene, Scene):
-        raise _wrong_type("scene", scene, "a geomtrack.Scene (from geomtrack.load_scene)")
+        raise wrong_type("scene", scene, "a geomtrack.Scene (from geomtrack.load_scene)")
     if px_per_mm is not None:
-        _check_real("px_per_mm", px_per_mm, "a scale in px/mm, or None")
+        check_real("px_per_mm", px_per_mm, "a scale in px/mm, or None")
     Wmm = scene.clamps.separation_mm
     Lmm = scene.clamps.distance_mm
     theta0 = float(scene.twist.start_deg) if scene.twist.angles_from_csv is None \
@@ -1421,6 +1404,18 @@ def _filaments_of_pair(runs, d_px):
     return RowRuns.from_rows(row[order], left[order], right[order], n_rows=runs.count.size)
 
 
+def _outer_crossings(runs):
+    """The rows holding runs, and per side ``(crossings, outward sign)``: the first
+    run's left edges (-1) and the last run's right edges (+1) on those rows; no
+    side where no row holds a run."""
+    rows = np.flatnonzero(runs.count > 0)
+    if rows.size == 0:
+        return rows, ()
+    first = runs.first[rows]
+    last = first + runs.count[rows] - 1
+    return rows, ((runs.left[first], -1.0), (runs.right[last], 1.0))
+
+
 def _cast_shadow_beside(n, runs, sigma):
     """Whether a cast shadow lies beside the pair: the normalised level
     :data:`SHADOW_PROBE_SIGMAS` blur sigmas (plus 1 px) outside the outermost
@@ -1428,12 +1423,8 @@ def _cast_shadow_beside(n, runs, sigma):
     :data:`geomtrack.segment.LIMB_BACKGROUND_LEVEL` (a blurred step has settled
     on the backdrop there; a shadow's penumbra, far softer, has not)."""
     W = n.shape[1]
-    rows = np.flatnonzero(runs.count > 0)
-    if rows.size == 0:
-        return False
-    first = runs.first[rows]
-    last = first + runs.count[rows] - 1
-    for x, sgn in ((runs.left[first], -1.0), (runs.right[last], 1.0)):
+    rows, sides = _outer_crossings(runs)
+    for x, sgn in sides:
         c = np.clip(np.rint(x + sgn * (SHADOW_PROBE_SIGMAS * sigma + 1)).astype(np.int64), 0,
                     W - 1)
         if float(np.median(n[rows, c])) > LIMB_BACKGROUND_LEVEL:
@@ -1459,13 +1450,9 @@ def _soft_shadow_beside(n, runs, sigma, *, reach_px):
     weak, dips as deep, but its limb returns to the backdrop as sharply as any
     edge in focus. A shadow's far side is its penumbra, wider than the blur."""
     W = n.shape[1]
-    rows = np.flatnonzero(runs.count > 0)
-    if rows.size == 0:
-        return False
-    first = runs.first[rows]
-    last = first + runs.count[rows] - 1
+    rows, sides = _outer_crossings(runs)
     k = np.arange(int(math.ceil(reach_px)) + 1)
-    for x, sgn in ((runs.left[first], -1.0), (runs.right[last], 1.0)):
+    for x, sgn in sides:
         c = np.clip(np.rint(x)[:, None].astype(np.int64) + int(sgn) * k[None, :], 0, W - 1)
         p = np.median(n[rows[:, None], c], axis=0)
         j = int(np.argmin(p))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from geomtrack.errors import GeomtrackError
+from geomtrack.errors import wrong_type as _wrong_type  # one wording for the package
 
 __all__ = ["ModelError", "ModelWarning", "FilamentPair"]
 
@@ -27,11 +28,6 @@ class ModelError(GeomtrackError, ValueError):
 
 class ModelWarning(UserWarning):
     """A valid request that looks like a mistake, e.g. angles in degrees given as rad."""
-
-
-def _wrong_type(name, value, expected):
-    """The TypeError for an argument of the wrong type, naming it and what was expected."""
-    return TypeError(f"{name} is a {type(value).__name__}: expected {expected}")
 
 
 # What the model's functions read of a pair. Checked by attribute, not by class:

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import math
-import numbers
 
 import numpy as np
 
+from ..errors import check_real
 from .camera import Camera, _check_scene
 from .geometry import RenderError, _dims, frame_geometry, sequence_geometry
 from .optics import _camera_pipeline, _fields, _object_mask, _optics
@@ -75,18 +75,6 @@ def _shadow(r, v, miss):
     return r.shadow_strength * np.clip(out, 0.0, 1.0).astype(np.float64)
 
 
-def _check_angle(theta_deg):
-    """``theta_deg`` if it is a real number (an int, a float, a numpy scalar or 0-d
-    array of them); a TypeError naming it otherwise (a str, bytes, None, a bool)."""
-    if (not isinstance(theta_deg, (bool, np.bool_))
-            and (isinstance(theta_deg, numbers.Real)
-                 or (isinstance(theta_deg, np.ndarray) and theta_deg.ndim == 0
-                     and theta_deg.dtype.kind in "iuf"))):
-        return theta_deg
-    raise TypeError(f"theta_deg is a {type(theta_deg).__name__}: expected a twist angle "
-                    "in degrees")
-
-
 def render_frame(scene, theta_deg, *, index=0, L_B_mm=None, R_mm=None):
     """Render one frame of a synthetic experiment and its ground truth.
 
@@ -118,7 +106,7 @@ def render_frame(scene, theta_deg, *, index=0, L_B_mm=None, R_mm=None):
         A scene that cannot be rendered, or a bad value (message names it).
     """
     r = _check_scene(scene)
-    _check_angle(theta_deg)
+    check_real("theta_deg", theta_deg, "a twist angle in degrees")
     if L_B_mm is None and R_mm is None:
         frames, tc, used = sequence_geometry(scene, [theta_deg], geometry=r.geometry)
         g = frames[0]
@@ -151,7 +139,7 @@ def label_frame(scene, theta_deg, *, L_B_mm=None, R_mm=None):
         the set-up for the orthographic camera) to the hit; inf for background.
     """
     r = _check_scene(scene)
-    _check_angle(theta_deg)
+    check_real("theta_deg", theta_deg, "a twist angle in degrees")
     if L_B_mm is None and R_mm is None:
         g = sequence_geometry(scene, [theta_deg], geometry=r.geometry)[0][0]
     else:
