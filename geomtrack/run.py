@@ -246,10 +246,12 @@ def _grey_conversion(view):
     g = _grey_args(view)
     what = ("BT.601 luma 0.299 R + 0.587 G + 0.114 B" if g["channel"] == "luma" else
             f"the {g['channel']} channel alone (the luma of the first frame showed no pair)")
+    how = view.calibration.get("tone", g["tone"]) if hasattr(view, "calibration") else g["tone"]
+    how = f"camera.tone = '{g['tone']}'" if how == g["tone"] else how
     if g["tone"] == "srgb":
         return (what + ", of the light: every channel decoded from sRGB first "
-                "(camera.tone = 'srgb'), float32")
-    return what + ", native dtype (camera.tone = 'linear': values taken as light)"
+                f"({how}), float32")
+    return what + f", native dtype ({how}: values taken as light)"
 
 
 def _read_grey(source, i, grey_args):

@@ -327,9 +327,10 @@ def _raise(message):
 class Camera:
     """``[camera]``: the image scale ``px_per_mm`` (without it the pipeline
     calibrates) and the ``tone`` curve the camera writes its values with
-    (``"linear"``, the default, or ``"srgb"``: :mod:`geomtrack.tone`)."""
+    (``"linear"`` or ``"srgb"``; ``"auto"``, the default, takes 8-bit frames as
+    sRGB and any other type as linear: :func:`geomtrack.tone.resolve`)."""
     px_per_mm: float | None = _f(float, None, _in_range("camera.px_per_mm"))
-    tone: str = _f(str, "linear", _choice("linear", "srgb"))
+    tone: str = _f(str, "auto", _choice("auto", "linear", "srgb"))
 
 
 @dataclass(frozen=True)
@@ -631,8 +632,8 @@ class Scene:
                  if f.metadata.get("toml", True) and getattr(sec, f.name) is not None}
             if name == "filament" and d.get("count") == 2:
                 del d["count"]          # the default: a pair's dict is as it always was
-            if name == "camera" and d.get("tone") == "linear":
-                del d["tone"]           # the default: as it always was, too
+            if name == "camera" and d.get("tone") == "auto":
+                del d["tone"]           # the default: a file that leaves it out
             if name == "clamps" and sec.load_N is not None:
                 d.pop("distance_mm", None)  # derived from the load, not the file's
             if d or name in ("filament", "clamps", "twist"):

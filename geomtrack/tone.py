@@ -11,10 +11,13 @@ bright one on a dark backdrop wider. Machine-vision cameras with gamma off and
 16-bit scientific cameras write linear values.
 
 ``[camera] tone`` says which the frames are (``docs/scene_format.md``):
-``"linear"`` (the values are proportional to light; the default, and what
-:mod:`geomtrack.synth` renders unless told otherwise) or ``"srgb"`` (decoded
-with :func:`decode` before anything is measured). The renderer applies
-:func:`encode` with the same key, so a scene renders what its camera writes.
+``"linear"`` (the values are proportional to light) or ``"srgb"`` (decoded
+with :func:`decode` before anything is measured). Left out (``"auto"``, the
+default), :func:`resolve` takes it from the frames' type, as image files
+conventionally mean it: 8-bit frames are sRGB-encoded (the PNG and JPEG
+conventions, and what cameras write), 16-bit and floating-point ones linear.
+The renderer applies :func:`encode` with the same key and the same rule, so a
+scene renders what its camera writes.
 """
 
 from __future__ import annotations
@@ -25,10 +28,12 @@ import numpy as np
 
 from .errors import GeomtrackError
 
-__all__ = ["TONES", "decode", "encode"]
+__all__ = ["AUTO", "TONES", "decode", "encode", "resolve"]
 
 #: The tone curves a frame can be written with.
 TONES = ("linear", "srgb")
+#: ``camera.tone`` left out: the curve follows from the frames' type (:func:`resolve`).
+AUTO = "auto"
 
 # IEC 61966-2-1: the linear toe below 0.0031308 (light) / 0.04045 (encoded)
 _TOE_LIGHT, _TOE_CODE, _SLOPE, _GAMMA, _OFFSET = 0.0031308, 0.04045, 12.92, 2.4, 0.055
@@ -41,6 +46,29 @@ class ToneError(GeomtrackError, ValueError):
 def _check(tone):
     if tone not in TONES:
         raise ToneError(f"tone = {tone!r}: expected one of {', '.join(map(repr, TONES))}")
+
+
+def resolve(tone, dtype):
+    """The tone curve of frames of ``dtype`` whose camera's ``tone`` is as stated.
+
+    Parameters
+    ----------
+    tone : {"auto", "linear", "srgb"}
+    dtype : numpy dtype (or anything :class:`numpy.dtype` takes)
+        The frames' type, as read from the file.
+
+    Returns
+    -------
+    str
+        ``tone`` itself where stated; for ``"auto"``, ``"srgb"`` for 8-bit
+        frames (an 8-bit PNG, JPEG or video frame is sRGB-encoded unless it says
+        otherwise) and ``"linear"`` for any other type (16-bit scientific
+        cameras and floating-point stacks hold light).
+    """
+    if tone != AUTO:
+        _check(tone)
+        return tone
+    return "srgb" if np.dtype(dtype) == np.uint8 else "linear"
 
 
 def _unit(frame):

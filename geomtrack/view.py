@@ -64,6 +64,8 @@ import numpy as np
 
 from .errors import check_real, wrong_type
 from .frames import CHANNELS, _grey_args, to_grey
+from .tone import AUTO as AUTO_TONE
+from .tone import resolve as resolve_tone
 from .scene import Scene
 from .segment import (LIMB_BACKGROUND_LEVEL, MeasureError, RowRuns, as_gray, flatten,
                       interior_flatness, limb_blur, limb_edges, otsu_level, row_runs)
@@ -1051,7 +1053,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     if given is not None and not (given > 0 and math.isfinite(given)):
         raise MeasureError(f"px_per_mm = {given!r}: expected a positive scale")
 
-    tone = scene.camera.tone
+    stated = scene.camera.tone
+    tone = resolve_tone(stated, np.asarray(image).dtype)
     channel, gray, pair = _pick_channel(image, Wmm, Rmm, opt, tone)
     H, W = gray.shape
     prof = _band_profile(gray, pair, Wmm, Rmm, opt)
@@ -1065,12 +1068,18 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     else:
         z0 = zL = None
     calib, self_ppm, diameter_px = _self_scale(geo, pair, z0, Wmm, Rmm, given)
-    # the sign of the width error an sRGB curve taken as linear would make on a
-    # flat 8-bit silhouette (dark ones narrower), for the warning's hint
-    # (0 for shaded ones: the curve moves their fitted limbs either way)
-    hint = (None if tone != "linear" or np.asarray(image).dtype != np.uint8
-            else 0 if prof.shaded else (-1 if prof.polarity == "dark" else 1))
+    # the sign of the width error the other tone curve would explain on a flat
+    # 8-bit silhouette, for the warning's hint (0 for shaded ones: the curve
+    # moves their fitted limbs either way): sRGB values taken as light make dark
+    # ones narrower, linear values decoded as sRGB make them wider
+    hint = None
+    if np.asarray(image).dtype == np.uint8 and stated in ("linear", AUTO_TONE):
+        sign = 0 if prof.shaded else (-1 if prof.polarity == "dark" else 1)
+        hint = (sign, "srgb") if tone == "linear" else (-sign, "linear")
     ppm, doubts, calib = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, hint)
+    calib["tone"] = (tone if stated != AUTO_TONE else
+                     f"{tone}: camera.tone not stated, and {np.asarray(image).dtype} frames "
+                     f"are taken as {'sRGB-encoded' if tone == 'srgb' else 'linear light'}")
     if not pair.clamps_visible:
         mid = (H - 1) / 2
         Lpx = Lmm * ppm * math.cos(tilt)
@@ -1608,20 +1617,25 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given):
 
 def _tone_hint_text(tone_hint, dis):
     """The diameter warning's words on the tone curve: ``tone_hint`` None (no
-    hint: the tone is stated, or the frames are not 8-bit), 0 (shaded filaments:
-    the curve moves fitted limbs either way) or the sign of the width error an
-    sRGB curve read as light makes on a flat silhouette (-1 dark, 1 bright),
-    given only where the disagreement ``dis`` has that sign."""
-    if tone_hint is None or tone_hint * dis < 0:
+    hint: the frames are not 8-bit, or their tone is stated as sRGB) or (sign,
+    curve): the sign of the width error that reading the frames with the other
+    ``curve`` would undo on a flat silhouette (0 for shaded filaments, where
+    the curve moves fitted limbs either way), given only where the disagreement
+    ``dis`` has that sign."""
+    if tone_hint is None or tone_hint[0] * dis < 0:
         return ""
-    if tone_hint == 0:
-        return ("; 8-bit frames from most cameras are sRGB-encoded, and these are read as "
-                "linear light, which moves a shaded filament's fitted limbs: if this "
-                "camera's are, set camera.tone = 'srgb'")
-    return ("; 8-bit frames from most cameras are sRGB-encoded, which makes "
-            f"{'dark' if tone_hint < 0 else 'bright'} filaments look "
-            f"{'narrower' if tone_hint < 0 else 'wider'}: if this camera's are, set "
-            "camera.tone = 'srgb'")
+    sign, curve = tone_hint
+    if curve == "srgb":
+        why, then = ("8-bit frames from most cameras are sRGB-encoded, and these are read "
+                     "as linear light, which "), "if this camera's are, set"
+    else:
+        why, then = ("these 8-bit frames are decoded as sRGB (camera.tone not stated), "
+                     "and if the camera wrote linear values (gamma off) that "), "then set"
+    if sign == 0:
+        return f"; {why}moves a shaded filament's fitted limbs: {then} camera.tone = '{curve}'"
+    dark = (sign < 0) == (curve == "srgb")
+    return (f"; {why}makes {'dark' if dark else 'bright'} filaments look "
+            f"{'narrower' if sign < 0 else 'wider'}: {then} camera.tone = '{curve}'")
 
 
 def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=None):

@@ -56,7 +56,10 @@ def draw(k):
     """The scene replacements of case ``k`` (a fixed seed per case)."""
     rng = np.random.default_rng(1000 + k)
     ppm = float(rng.choice([5.0, 6.0, 8.0, 10.0]))
-    return dict(render_px_per_mm=ppm, camera_px_per_mm=ppm, render_seed=int(500 + k),
+    # camera_tone linear: the cases were drawn before the renderer wrote 8-bit
+    # frames through the sRGB curve by default, and keep their frames
+    return dict(render_px_per_mm=ppm, camera_px_per_mm=ppm, camera_tone="linear",
+                render_seed=int(500 + k),
                 render_lighting="front", render_polarity=str(rng.choice(["dark", "bright"])),
                 render_light_azimuth_deg=float(rng.uniform(-60, 60)),
                 render_light_elevation_deg=float(rng.uniform(10, 70)),

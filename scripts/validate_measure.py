@@ -254,10 +254,10 @@ scale departs from it by up to 0.25 % at the corners).
 
 
 _TONE_NOTE = {
-    False: "The scenes say nothing of the camera's tone curve (`camera.tone`, default "
-           "linear), as a user who does not know it would write them; every 8-bit case "
-           "is written through the sRGB curve (the 16-bit one is linear). "
-           "`--state-tone` states it: docs/validation_tone.md.",
+    False: "The scenes say nothing of the camera's tone curve (`camera.tone` left out: "
+           "8-bit frames taken as sRGB, 16-bit ones as linear), as a user who does not "
+           "know it would write them; every 8-bit case is written through the sRGB curve "
+           "(the 16-bit one is linear). `--state-tone` states it: docs/validation_tone.md.",
     True: "The scenes state how each camera wrote its frames (`camera.tone`: sRGB for "
           "every 8-bit case, linear for the 16-bit one), as a user who knows the camera "
           "would; without it: docs/validation.md.",

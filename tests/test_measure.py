@@ -297,7 +297,8 @@ def test_a_frame_whose_contact_the_bands_cannot_rule_out_is_suspect_not_ok(paper
     # junction 0.2 mm below mid-height with a sigma of 2.4 mm. That frame was
     # 'ok' with L_B = 0 +- 0, and moved theta_c's bracket 37 deg off the truth.
     sc = paper_scene.replace(
-        render_px_per_mm=8.0, camera_px_per_mm=8.0, render_seed=525, render_lighting="front",
+        render_px_per_mm=8.0, camera_px_per_mm=8.0, camera_tone="linear", render_seed=525,
+        render_lighting="front",
         render_polarity="bright", render_light_azimuth_deg=15.480899391026469,
         render_light_elevation_deg=19.7286969143554, render_ambient=0.14020499707493306,
         render_specular=0.1, render_specular_exponent=10.0, render_blur_px=1.336530316325788,

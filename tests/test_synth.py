@@ -13,6 +13,7 @@ import pytest
 
 from geomtrack import synth
 from geomtrack.scene import scene_from_dict
+from geomtrack.tone import decode
 
 from conftest import build_raw, small_raw
 
@@ -448,7 +449,10 @@ def test_polarity_lighting_channels_depth_and_jpeg():
     assert np.ptp(front[fil]) > 0.3 * np.ptp(dark)
     deep, _ = synth.render_frame(_scene(bit_depth=16, **base), 500.0)
     assert deep.dtype == np.uint16 and dark.dtype == np.uint8
-    assert np.abs(deep / 257.0 - dark).max() <= 1.0
+    # the same light at both depths, each written as its camera writes it
+    # (camera.tone left out: 8-bit sRGB-encoded, 16-bit linear); within half an
+    # 8-bit level at the sRGB curve's steepest slope in light (2.3) plus half a 16-bit one
+    assert np.abs(deep / 65535.0 - decode(dark, "srgb")).max() <= (0.5 * 2.3 + 0.5 / 257) / 255
     rgb, _ = synth.render_frame(_scene(channels=3, **base), 500.0)
     assert rgb.shape == dark.shape + (3,)
     assert np.abs(rgb[..., 0].astype(int) - dark).max() <= 1
@@ -655,7 +659,8 @@ def test_bright_filaments_front_lit_on_a_dark_backdrop():
     img, _ = synth.render_frame(sc, 900.0)
     labels, _ = synth.label_frame(sc, 900.0)
     fil = (labels == 1) | (labels == 2)
-    assert np.median(img[fil]) > 2 * np.median(img[labels == 0])
+    light = decode(img, "srgb")     # 8-bit, tone left out: written through the sRGB curve
+    assert np.median(light[fil]) > 2 * np.median(light[labels == 0])
 
 
 def test_colour_albedo_sets_each_channel():

@@ -116,3 +116,61 @@ def test_shaded_srgb_frames_taken_as_light_get_the_tone_hint():
         warnings.simplefilter("error")
         v = find_view(img, scene_from_dict(raw))
     assert abs(v.calibration["disagreement"]) < 0.02
+
+
+def _raw_untold(**render):
+    raw = _raw("linear", **render)
+    del raw["camera"]["tone"]
+    return raw
+
+
+def test_a_tone_left_out_follows_from_the_frames_type():
+    from geomtrack.tone import resolve
+    assert resolve("auto", np.uint8) == "srgb"
+    assert resolve("auto", np.uint16) == resolve("auto", np.float32) == "linear"
+    assert resolve("linear", np.uint8) == "linear" and resolve("srgb", np.uint16) == "srgb"
+    with pytest.raises(GeomtrackError, match="'gamma'"):
+        resolve("gamma", np.uint8)
+    sc = scene_from_dict(_raw_untold())
+    assert sc.camera.tone == "auto"
+    # a file that leaves it out round-trips without it; a stated linear stays stated
+    assert "tone" not in sc.to_dict().get("camera", {})
+    assert scene_from_dict(_raw("linear")).to_dict()["camera"]["tone"] == "linear"
+
+
+def test_the_renderer_writes_8_bit_frames_through_srgb_and_16_bit_as_light():
+    untold, _ = synth.render_frame(scene_from_dict(_raw_untold()), 300.0)
+    srgb, _ = synth.render_frame(scene_from_dict(_raw("srgb")), 300.0)
+    np.testing.assert_array_equal(untold, srgb)
+    deep, _ = synth.render_frame(scene_from_dict(_raw_untold(bit_depth=16)), 300.0)
+    deep_lin, _ = synth.render_frame(scene_from_dict(_raw("linear", bit_depth=16)), 300.0)
+    np.testing.assert_array_equal(deep, deep_lin)
+
+
+def test_untold_8_bit_frames_are_decoded_and_the_provenance_says_why(srgb_sequence):
+    frames, R_true = srgb_sequence
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")      # nothing to warn about: the guess is right
+        res = measure_sequence(scene_from_dict(_raw_untold()), frames, progress=False)
+    assert res.view["tone"] == "srgb"
+    assert "not stated" in res.provenance["grey_conversion"]
+    assert "sRGB" in res.provenance["grey_conversion"]
+    assert list(res.status) == ["ok", "ok"]
+    assert abs(res.R_mm[1] / R_true[1] - 1) < 0.01
+
+
+def test_linear_8_bit_frames_left_untold_look_wide_and_the_warning_says_why():
+    # a camera with gamma off, its tone not stated: decoded as sRGB, a dark
+    # silhouette's half level moves out into the backdrop
+    lin = list(synth.render_sequence(scene_from_dict(_raw("linear"))))
+    frames = np.stack([o[0] for o in lin])
+    with pytest.warns(UserWarning, match="camera.tone = 'linear'"):
+        res = measure_sequence(scene_from_dict(_raw_untold()), frames, progress=False)
+    assert res.view["tone"] == "srgb"
+    assert res.calibration["disagreement"] > 0.02
+    # stated, the same frames measure right
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = measure_sequence(scene_from_dict(_raw("linear")), frames, progress=False)
+    assert abs(res.calibration["disagreement"]) < 0.01
+    assert abs(res.R_mm[1] / lin[1][1]["R_mm"] - 1) < 0.01

@@ -95,9 +95,13 @@ def _scene(base, *, seed, filament=None, clamps=None, twist=None, render=None, c
             raw[sec].update(over)
     raw["render"]["seed"] = seed
     if camera is False:
-        raw.pop("camera")
+        raw["camera"].pop("px_per_mm")
     elif camera == "true":  # the scene states the true scale: no calibration needed
         raw["camera"]["px_per_mm"] = raw["render"]["px_per_mm"]
+    # Rendered as a camera with gamma off writes (the fixtures predate the
+    # renderer's sRGB default for 8-bit frames): stated, since a scene that
+    # leaves the tone out takes 8-bit frames as sRGB-encoded.
+    raw["camera"]["tone"] = "linear"
     return raw
 
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from .camera import _clamp_boxes
 from .geometry import RenderError
-from ..tone import encode
+from ..tone import encode, resolve
 
 __all__ = ["FRONT_LIGHT", "AMBIENT", "SPECULAR", "SHININESS", "light_direction"]
 
@@ -428,11 +428,13 @@ def _rng(seed, index):
 _CHANNEL_GAIN = (1.0, 0.97, 0.91)  # a slightly warm lamp, R G B
 
 
-def _camera_pipeline(rad, r, index, *, tone="linear"):
+def _camera_pipeline(rad, r, index, *, tone="auto"):
     """Radiance (H, W[, 3]) -> the camera's integer image: blur, noise, tone curve
-    (``camera.tone``: the noise is the sensor's, in light, before it), quantise, JPEG."""
+    (``camera.tone``, "auto" resolved by the bit depth as the measurement resolves
+    it: the noise is the sensor's, in light, before it), quantise, JPEG."""
     import cv2
 
+    tone = resolve(tone, np.uint8 if r.bit_depth == 8 else np.uint16)
     img = rad.astype(np.float32)
     if r.blur_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), sigmaX=r.blur_px, sigmaY=r.blur_px,
