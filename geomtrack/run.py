@@ -62,6 +62,7 @@ from .results import FLOAT_COLUMNS, MeasureResult
 from .scene import Scene
 from .segment import MeasureError
 from .sequence import theta_c_frames
+from .view import SUSPECT_DIAMETER_SHARE
 from .workers import die_with_parent, resolve_workers
 
 __all__ = ["measure_sequence", "MeasureResult", "Pipeline", "default_pipeline",
@@ -170,6 +171,10 @@ def _clean_row(row):
             return failed_row(f"failed: measure_frame returned {name} = {value!r}")
     out["contact"] = bool(row["contact"])
     out["stages"] = tuple(str(s) for s in row.get("stages", ()))
+    try:    # the straight bands' radius, for the first frame's check against the view
+        out["R_band_mm"] = float(row.get("R_band_mm", math.nan))
+    except (TypeError, ValueError):
+        out["R_band_mm"] = math.nan
     if (out["status"] != "ok" and not out["status"].startswith("suspect")
             and row.get("partial") is not True):
         # A frame that could not be measured carries no measurement, whatever came
@@ -644,8 +649,11 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         stage_counts = collections.Counter()
         # closing: on an error or ^C the worker pool is shut down now, not
         # whenever the traceback that holds the generator is freed
+        band0 = math.nan
         with contextlib.closing(rows):
             for i, row in enumerate(rows):
+                if i == 0:
+                    band0 = float(row.get("R_band_mm", math.nan))
                 for name in _ROW_FLOATS:
                     cols[name][i] = row[name]
                 contact[i] = row["contact"]
@@ -654,6 +662,11 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                 stage_counts.update(row["stages"])
 
 
+    view_doubt = (getattr(view, "calibration", None) or {}).get("suspect")
+    band_share, band_doubt = _bands_against_view(view, band0)
+    if band_doubt:
+        status = np.array([band_doubt if s == "ok" else s for s in status], dtype=object)
+        view_doubt = view_doubt or band_doubt
     ok = status == "ok"
     # suspect frames carry numbers too, and are often exactly the misplaced ones
     measured = ok | np.char.startswith(status.astype(str), "suspect")
@@ -661,13 +674,16 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     for text in order_warnings:
         # a UserWarning: the run's own, which `geomtrack measure` prints
         warnings.warn(text, UserWarning, stacklevel=2)
-    use, note = theta_c_frames(status, view_doubt=(getattr(view, "calibration", None)
-                                                   or {}).get("suspect"))
+    use, note = theta_c_frames(status, view_doubt=view_doubt)
     theta_c, theta_c_err, method = _theta_c(pipeline, angles, contact, cols, use, scene)
     method += note
     R_360 = _radius_at(pipeline, angles, cols["R_mm"], ok & contact)
 
     calibration = dict(getattr(view, "calibration", None) or {})
+    if math.isfinite(band_share):
+        calibration["bands_vs_view"] = band_share
+    if band_doubt:
+        calibration["suspect_bands"] = band_doubt
     view_px = getattr(view, "px_per_mm", px_per_mm)
     known = (CALIBRATION_STAGE,) + tuple(pipeline.stages)
     ran = set(stage_counts)
@@ -707,6 +723,26 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         R_360_mm=R_360, calibration=calibration, stages_skipped=tuple(skipped),
         provenance=provenance, view=_view_dict(view),
         **({} if clamp is None else {"L_mm": clamp[0], "contraction_mm": clamp[1]}))
+
+
+def _bands_against_view(view, R_band_mm):
+    """The first frame's straight bands (``R_band_mm``, measure's limb fits, per
+    block, in its own normalised region) against the view's diameter (its own
+    fits of the same edges, on the first frame): (their relative difference,
+    the status for every frame otherwise ``ok`` where it exceeds the share the
+    diameter check allows, else None). Two fits of one set of edges that
+    disagree that much say the edge model does not describe them, whichever is
+    nearer the truth (on the validation's tilted_ruler: the view 3.3 % narrow,
+    the bands 3.3 % wide, the helix 7-9 % wide); on every fixture they agree
+    within 3 %."""
+    d_view = float(getattr(view, "diameter_px", math.nan) or math.nan)
+    ppm = float(getattr(view, "px_per_mm", math.nan) or math.nan)
+    share = 2 * R_band_mm * ppm / d_view - 1 if d_view > 0 else math.nan
+    if not (math.isfinite(share) and abs(share) > SUSPECT_DIAMETER_SHARE):
+        return share, None
+    return share, (f"suspect: the first frame's straight bands are {abs(100 * share):.0f} % "
+                   f"{'wider' if share > 0 else 'narrower'} than the view's fit of the same "
+                   "edges (the edge model does not describe them)")
 
 
 class _SlidingClamp:

@@ -719,3 +719,40 @@ def test_bright_filaments_without_a_shadow_keep_the_level_backdrop_model(paper_s
     assert v.shaded and not v.cast_shadows
     d_true = 2 * stretched_radius_mm(sc) * 8.0
     assert abs(v.diameter_px / d_true - 1) < 0.05, v.diameter_px / d_true
+
+
+def _ring_light(paper_scene, polarity):
+    # A lamp on the camera's axis (a ring light): the shadow lies right behind
+    # each filament, its 3 mm penumbra a halo beside both limbs
+    return paper_scene.replace(
+        camera_px_per_mm=5.0, render_px_per_mm=5.0, render_lighting="front",
+        render_polarity=polarity, render_ambient=0.25, render_specular=0.1,
+        render_light_elevation_deg=88.0, render_light_azimuth_deg=0.0,
+        render_shadow_distance_mm=7.0, render_shadow_softness_mm=3.0,
+        render_shadow_strength=0.4, twist_start_deg=0.0, twist_step_deg=300.0,
+        twist_count=2)
+
+
+def test_bands_that_disagree_with_the_view_make_every_frame_suspect(paper_scene):
+    # Bright filaments in a ring light's halo: the view's limb fits on the first
+    # frame and measure's (per block of rows, in its own normalised region) put
+    # the same edges 14 % apart, and the helix's R is 6-8 % wide: no frame is
+    # 'ok'. Dark filaments in the same halo agree within 1 % and measure within
+    # 3 %: they stay 'ok'.
+    import geomtrack
+    for polarity, doubted in (("bright", True), ("dark", False)):
+        out = list(synth.render_sequence(_ring_light(paper_scene, polarity)))
+        frames = np.stack([o[0] for o in out])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = geomtrack.measure_sequence(_ring_light(paper_scene, polarity), frames,
+                                             progress=False)
+        R_err = abs(res.R_mm[1] / out[1][1]["R_mm"] - 1)
+        share = res.calibration["bands_vs_view"]
+        if doubted:
+            assert abs(share) > 0.05 and R_err > 0.05
+            assert all(s.startswith("suspect: the first frame's straight bands") for s in res.status)
+            assert "suspect_bands" in res.calibration
+        else:
+            assert abs(share) < 0.02 and R_err < 0.03
+            assert list(res.status) == ["ok", "ok"]
