@@ -1067,7 +1067,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         z0, zL = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma)
     else:
         z0 = zL = None
-    calib, self_ppm, diameter_px = _self_scale(geo, pair, z0, Wmm, Rmm, given)
+    calib, self_ppm, diameter_px = _self_scale(geo, pair, z0, Wmm, Rmm, given,
+                                               untwisted=theta0 % 360.0 == 0.0)
     # the sign of the width error the other tone curve would explain on a flat
     # 8-bit silhouette, for the warning's hint (0 for shaded ones: the curve
     # moves their fitted limbs either way): sRGB values taken as light make dark
@@ -1569,9 +1570,11 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):
     return z0, zL
 
 
-def _self_scale(geo, pair, z0, Wmm, Rmm, given):
+def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):
     """Stage 5: the image's own scale (from W, from the diameter, or from the outer
-    width), the straight filament's diameter (px), and the calibration record."""
+    width), the straight filament's diameter (px), and the calibration record.
+    ``untwisted``: the first frame is at a twist of 0 (mod 360 degrees), where the
+    bands are parallel at the separation W whether the clamps are in view or not."""
     calib = {}
     if pair.in_contact:
         outer = geo["outer"]
@@ -1601,15 +1604,22 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given):
     # longer by sqrt(1 + (ds/dz)^2)
     diam = float(np.median(wk[top]) * ct / math.sqrt(1 + slope * slope))
     ppm_D = diam / (2 * Rmm)
-    if pair.clamps_visible:
-        W_px = 2 * (s_line[0] + s_line[1] * z0)
+    if pair.clamps_visible or untwisted:
+        # Untwisted, the half separation is W/2 at every z (s_line's slope is the
+        # tilt's residue): the middle of the rows fitted stands for the clamp the
+        # image may not show. Two filaments under one lamp are shaded alike, so
+        # their centre lines move less than their widths (a front-lit bright
+        # pair's close-up: W 0.7 % off, its diameter 1.3 %; on the validation's
+        # velvet cords the diameter's scale was 2.2 % off).
+        v_ref = z0 if pair.clamps_visible else float(np.median(v_rows[top]))
+        W_px = 2 * (s_line[0] + s_line[1] * v_ref)
         ppm_W = W_px / Wmm
         calib.update(px_per_mm_from_W=ppm_W, px_per_mm_from_diameter=ppm_D,
                      disagreement=ppm_D / ppm_W - 1, W_px=W_px, diameter_px=diam)
         return calib, ppm_W, diam
-    # Without the fixed clamp in view the bands' separation is W only at a z the
-    # image does not show (and the slope of s(z) is scale-free): the filaments'
-    # own diameter is the only scale in the picture.
+    # Without the fixed clamp in view the twisted bands' separation is W only at
+    # a z the image does not show (and the slope of s(z) is scale-free): the
+    # filaments' own diameter is the only scale in the picture.
     calib.update(px_per_mm_from_diameter=ppm_D, diameter_px=diam,
                  disagreement=0.0 if given is None else ppm_D / float(given) - 1)
     return calib, ppm_D, diam
@@ -1668,6 +1678,8 @@ def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=No
         calib["method"] = ("self-calibrated from the pair's outer width W + 2R" if pair.in_contact
                            else "self-calibrated from the clamp separation W"
                            if pair.clamps_visible
+                           else "self-calibrated from the untwisted bands' separation W "
+                                "(clamps out of view)" if "px_per_mm_from_W" in calib
                            else "self-calibrated from the filament diameter (clamps out of "
                                 "view)")
     calib["px_per_mm"] = ppm

@@ -13,11 +13,14 @@ Cases 0 to 13 were looked at while the edge model was changed (the bright
 filaments' fixes of 2026-12-17 came from them); 14 to 27 were first run after
 those changes (case 20 then showed a refusal that was a bug, since fixed).
 Cases 28 to 41 (cast shadows) were added and looked at while the edge against
-a shadow's penumbra was changed (2026-12-17, later).
+a shadow's penumbra was changed (2026-12-17, later). Cases 42 to 49 (a lamp
+within 10 degrees of the camera's axis, its shadow a halo behind the pair, and
+the camera's tone drawn: linear, or left out and written through the sRGB
+curve) were added on 2026-12-17 (the next session) and not tuned on.
 
 Usage::
 
-    python scripts/appearance_sweep.py [--cases 42] [--out docs/appearance_sweep.md]
+    python scripts/appearance_sweep.py [--cases 50] [--out docs/appearance_sweep.md]
 
 Targets as for the fixtures' appearance classes: median |L_B error| <= 0.3 mm,
 max <= 1 mm (frames in contact measured ``ok``), median |R error| <= 1 %,
@@ -49,6 +52,9 @@ __all__ = ["draw", "measure_case", "main"]
 STEP_DEG, COUNT = 30.0, 14
 #: The first case drawn with a cast shadow (the earlier cases' draws are kept).
 FIRST_SHADOW_CASE = 28
+#: The first case lit by a lamp near the camera's axis (a ring light: the shadow
+#: right behind the filaments, a halo beside both limbs), its camera's tone drawn too.
+FIRST_RING_CASE = 42
 TARGETS = dict(LB_med=0.3, LB_max=1.0, R_med=1.0, theta_c=max(1.0, STEP_DEG / 4))
 
 
@@ -56,9 +62,10 @@ def draw(k):
     """The scene replacements of case ``k`` (a fixed seed per case)."""
     rng = np.random.default_rng(1000 + k)
     ppm = float(rng.choice([5.0, 6.0, 8.0, 10.0]))
-    # camera_tone linear: the cases were drawn before the renderer wrote 8-bit
-    # frames through the sRGB curve by default, and keep their frames
-    return dict(render_px_per_mm=ppm, camera_px_per_mm=ppm, camera_tone="linear",
+    # camera_tone linear: the cases before the ring lights were drawn before the
+    # renderer wrote 8-bit frames through the sRGB curve by default, and keep
+    # their frames
+    kw = dict(render_px_per_mm=ppm, camera_px_per_mm=ppm, camera_tone="linear",
                 render_seed=int(500 + k),
                 render_lighting="front", render_polarity=str(rng.choice(["dark", "bright"])),
                 render_light_azimuth_deg=float(rng.uniform(-60, 60)),
@@ -73,6 +80,21 @@ def draw(k):
                 render_texture_on="backdrop",
                 twist_start_deg=0.0, twist_step_deg=STEP_DEG, twist_count=COUNT,
                 **(_shadow(k) if k >= FIRST_SHADOW_CASE else {}))
+    if k >= FIRST_RING_CASE:
+        kw.update(_ring(k))
+    return kw
+
+
+def _ring(k):
+    # a stream of its own: the lamp within 10 degrees of the camera's axis, the
+    # shadow behind the pair a halo of 1 to 6 mm, and the camera's tone (left
+    # out: these 8-bit frames are written through the sRGB curve)
+    rng = np.random.default_rng(5000 + k)
+    return dict(render_light_elevation_deg=float(rng.uniform(80, 90)),
+                render_shadow_distance_mm=float(rng.uniform(2.0, 8.0)),
+                render_shadow_softness_mm=float(rng.uniform(1.0, 6.0)),
+                render_shadow_strength=float(rng.uniform(0.2, 0.6)),
+                camera_tone=str(rng.choice(["linear", "auto"])))
 
 
 def _shadow(k):
@@ -128,9 +150,9 @@ def missed(row):
 
 def table(rows):
     lines = ["| case | px/mm | filaments | lamp az / el deg | ambient | highlight | blur px "
-             "| backdrop | shadow mm / mm / depth | frames ok | median / max \\|dL_B\\| mm | median \\|dR\\| % "
-             "| \\|dtheta_c\\| deg | diameter check % | misses |",
-             "|" + "---|" * 15]
+             "| backdrop | shadow mm / mm / depth | tone | frames ok | median / max \\|dL_B\\| mm "
+             "| median \\|dR\\| % | \\|dtheta_c\\| deg | diameter check % | misses |",
+             "|" + "---|" * 16]
     for r in rows:
         s = r["setup"]
         bg = s["render_background"] + (f" {s['render_texture_rms']:g}"
@@ -143,6 +165,7 @@ def table(rows):
             f"| {s['render_light_azimuth_deg']:.0f} / {s['render_light_elevation_deg']:.0f} "
             f"| {s['render_ambient']:.2f} | {s['render_specular']:g} / "
             f"{s['render_specular_exponent']:g} | {s['render_blur_px']:.2f} | {bg} | {sh} "
+            f"| {'srgb (not stated)' if s['camera_tone'] == 'auto' else s['camera_tone']} "
             f"| {r['ok']} of {r['n']} | {r['LB_med']:.3f} / {r['LB_max']:.3f} "
             f"| {r['R_med']:.2f} | {r['theta_c']:.2f} | {r['disagreement']:+.1f} "
             f"| {', '.join(missed(r)) or 'none'} |")
@@ -151,21 +174,24 @@ def table(rows):
 
 def summary(rows):
     out = []
-    for pol in ("dark", "bright"):
-        sel = [r for r in rows if r["setup"]["render_polarity"] == pol]
+    groups = [(f"{pol} filaments", [r for r in rows if r["setup"]["render_polarity"] == pol
+                                    and r["k"] < FIRST_RING_CASE]) for pol in ("dark", "bright")]
+    groups.append((f"ring light (cases {FIRST_RING_CASE} on, either polarity)",
+                   [r for r in rows if r["k"] >= FIRST_RING_CASE]))
+    for what, sel in groups:
         if not sel:
             continue
         meets = sum(not missed(r) for r in sel)
         okf = sum(r["ok"] >= 0.9 * r["n"] for r in sel)
         R_only = sum(missed(r) == ["R_med"] for r in sel)
-        out.append(f"* {pol} filaments: {len(sel)} cases; {okf} with >= 90 % of frames `ok`; "
+        out.append(f"* {what}: {len(sel)} cases; {okf} with >= 90 % of frames `ok`; "
                    f"{meets} meeting every target; {R_only} missing the R target alone.")
     return "\n".join(out)
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--cases", type=int, default=42, help="number of cases (seeds 0 on)")
+    p.add_argument("--cases", type=int, default=50, help="number of cases (seeds 0 on)")
     p.add_argument("--out", default=str(ROOT / "docs" / "appearance_sweep.md"),
                    help="Markdown output ('' for none)")
     args = p.parse_args(argv)

@@ -330,14 +330,15 @@ def test_clutter_in_the_margins_is_never_the_pair():
 
 
 def test_a_scale_from_the_filament_width_enters_L_B_error():
-    # a close-up without clamps or a given scale: px_per_mm is the straight
-    # filaments' diameter over their stretched value, and its edge model's error
-    # (both edges alike) scales every length
+    # a close-up without clamps or a given scale, its first frame twisted (the
+    # bands' separation is W only at the clamp, out of view): px_per_mm is the
+    # straight filaments' diameter over their stretched value, and its edge
+    # model's error (both edges alike) scales every length
     import dataclasses
     from geomtrack.measure import flat_R_systematic_px, scale_systematic
     sc = small_scene(crop_z_mm=[10.0, 70.0])
-    own = sc.replace(camera_px_per_mm=None)
-    img0, _ = synth.render_frame(own, 0.0)
+    own = sc.replace(camera_px_per_mm=None, twist_start_deg=60.0)
+    img0, _ = synth.render_frame(own, 60.0)
     view = find_view(img0, own)
     assert "diameter" in view.calibration["method"] and not view.shaded
     share = scale_systematic(view)

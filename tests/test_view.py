@@ -756,3 +756,36 @@ def test_bands_that_disagree_with_the_view_make_every_frame_suspect(paper_scene)
         else:
             assert abs(share) < 0.02 and R_err < 0.03
             assert list(res.status) == ["ok", "ok"]
+
+
+@pytest.mark.parametrize("render", [
+    dict(),
+    dict(lighting="front", polarity="bright", light_azimuth_deg=-50.0,
+         light_elevation_deg=30.0, ambient=0.15, blur_px=1.2, seed=9),
+    dict(axis_tilt_deg=2.0, camera="perspective", distance_mm=300.0, seed=8)])
+def test_a_close_up_of_untwisted_bands_takes_its_scale_from_W(render):
+    # clamps out of the frame, no px_per_mm given: untwisted, the bands are W
+    # apart at every z, and two filaments under one lamp are shaded alike, so
+    # their centre lines move less than their widths (the front-lit bright
+    # pair: W 0.7 % off, its diameter 1.3 %; silhouettes: W within 0.01 %)
+    sc = small_scene(camera_ppm=None, crop_z_mm=[15.0, 45.0], **render)
+    img, truth = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(img, sc)
+    assert not v.clamps_visible
+    assert "untwisted bands' separation W" in v.calibration["method"]
+    off_W = v.px_per_mm / truth["px_per_mm"] - 1
+    off_D = v.calibration["px_per_mm_from_diameter"] / truth["px_per_mm"] - 1
+    assert abs(off_W) < (1e-2 if render.get("lighting") == "front" else 2e-3)
+    assert abs(off_W) < abs(off_D)
+    # the diameter is now checked against W, as with the clamps in view: the
+    # disagreement is the diameter's error less the scale's
+    assert v.calibration["disagreement"] == pytest.approx(off_D - off_W, abs=5e-4)
+    # twisted, the separation is W only at the clamp, out of view: the diameter
+    sc60 = small_scene(camera_ppm=None, crop_z_mm=[15.0, 45.0], start=60.0, **render)
+    img60, _ = synth.render_frame(sc60, 60.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v60 = find_view(img60, sc60)
+    assert "filament diameter" in v60.calibration["method"]
