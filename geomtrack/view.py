@@ -1668,8 +1668,10 @@ def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=No
         if abs(off) > SUSPECT_SCALE_SHARE and "px_per_mm_from_diameter" != _scale_source(calib):
             # The image measures W (or W + 2R) itself: a scale that contradicts it
             # makes every length and radius wrong by the same factor.
-            doubts.append(f"px_per_mm = {ppm:g} given, but the clamp separation in the "
-                          f"image says {float(self_ppm):.4g}")
+            what = ("the clamp separation" if pair.clamps_visible
+                    else "the untwisted bands' separation")
+            doubts.append(f"px_per_mm = {ppm:g} given, but {what} in the image says "
+                          f"{float(self_ppm):.4g}")
             warnings.warn(f"the given px_per_mm = {ppm:g} disagrees with the image's "
                           f"{float(self_ppm):.4g} (from W) by {100 * off:+.1f} %: check "
                           "camera.px_per_mm", UserWarning, stacklevel=3)

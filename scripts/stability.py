@@ -256,7 +256,9 @@ def _small_scene(n=200, step=10.0, **render):
         "filament": {"radius_mm": 1.27, "relaxed_length_mm": 70.0, "shear_modulus_MPa": 1.43},
         "clamps": {"separation_mm": 12.0, "distance_mm": 80.0},
         "twist": {"start_deg": 0.0, "step_deg": step, "count": n},
-        "camera": {"px_per_mm": 10.0}, "render": r})
+        # tone stated: the cases (the saturation gains' clipped shares among
+        # them) were made on frames written as light
+        "camera": {"px_per_mm": 10.0, "tone": "linear"}, "render": r})
 
 
 def _saturate(gain):
