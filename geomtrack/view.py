@@ -583,10 +583,14 @@ def _frame_grey(image, view):
     :meth:`geomtrack.frames.FrameSource.grey` gives with the view's tone). A
     stand-in view without these fields is linear luma."""
     image = np.asarray(image)
-    args = _grey_args(view)
-    if image.ndim == 3 or (args["tone"] != "linear" and image.dtype.kind in "iu"):
-        return to_grey(image, **args)
-    return image
+    return to_grey(image, **_grey_args(view)) if _converted(image, view) else image
+
+
+def _converted(image, view):
+    """Whether :func:`_frame_grey` converts ``image`` (colour, or integer levels
+    of an sRGB camera) rather than taking it as it is."""
+    return image.ndim == 3 or (_grey_args(view)["tone"] != "linear"
+                               and image.dtype.kind in "iu")
 
 
 def deskew(gray, view, *, v_range, downsample=1, row_step=1):
@@ -624,9 +628,13 @@ def deskew(gray, view, *, v_range, downsample=1, row_step=1):
     x0, z0 = view.axis_origin
     hw = view.half_width_px
     v_lo, v_hi = v_range
+    gray = np.asarray(gray)
     H, W = gray.shape[:2]
-    gray = _frame_grey(gray, view)
-    if gray.dtype not in (np.uint8, np.uint16, np.float32):
+    # Colour, and an sRGB camera's levels, are converted pixel by pixel: only
+    # the pixels the region needs are (the whole of a 9.6-megapixel frame
+    # decoded cost more than the rest of the frame's measurement)
+    convert = _converted(gray, view)
+    if not convert and gray.dtype not in (np.uint8, np.uint16, np.float32):
         gray = as_gray(gray)
     if abs(math.tan(t)) * max(v_hi - v_lo, 2 * hw) < WHOLE_PIXEL_CROP_PX:
         # A crop on whole pixels: u, v offsets keep the fraction of the axis position.
@@ -635,6 +643,8 @@ def deskew(gray, view, *, v_range, downsample=1, row_step=1):
         r0 = max(0, int(math.floor(z0 + v_lo)))
         r1 = min(H, int(math.ceil(z0 + v_hi)) + 1)
         roi = gray[r0:r1:row_step, c0:c1]
+        if convert:
+            roi = _frame_grey(roi, view)
         u0, v0 = c0 - x0, r0 - z0
     else:
         n_u = int(math.ceil(2 * hw)) + 1
@@ -644,6 +654,20 @@ def deskew(gray, view, *, v_range, downsample=1, row_step=1):
         # output (cc, rr) -> u = u0 + cc, v = v0 + row_step rr -> image (col, row)
         M = np.array([[c, s * row_step, x0 + u0 * c + v0 * s],
                       [-s, c * row_step, z0 + v0 * c - u0 * s]], dtype=np.float64)
+        if convert:
+            # the source pixels the output grid reaches (bilinear: one more on
+            # each side), converted, with the map shifted onto them
+            cc = np.array([0, n_u - 1, 0, n_u - 1], float)
+            rr = np.array([0, 0, n_v - 1, n_v - 1], float)
+            xs = M[0, 0] * cc + M[0, 1] * rr + M[0, 2]
+            ys = M[1, 0] * cc + M[1, 1] * rr + M[1, 2]
+            bx0 = min(max(int(math.floor(xs.min())) - 2, 0), W - 1)
+            by0 = min(max(int(math.floor(ys.min())) - 2, 0), H - 1)
+            bx1 = max(min(int(math.ceil(xs.max())) + 3, W), bx0 + 1)
+            by1 = max(min(int(math.ceil(ys.max())) + 3, H), by0 + 1)
+            gray = _frame_grey(gray[by0:by1, bx0:bx1], view)
+            M[0, 2] -= bx0
+            M[1, 2] -= by0
         roi = cv2.warpAffine(gray, M, (n_u, n_v), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                              borderMode=cv2.BORDER_REPLICATE)
     if roi.size == 0:

@@ -789,3 +789,24 @@ def test_a_close_up_of_untwisted_bands_takes_its_scale_from_W(render):
         warnings.simplefilter("ignore")
         v60 = find_view(img60, sc60)
     assert "filament diameter" in v60.calibration["method"]
+
+
+@pytest.mark.parametrize("render", [dict(), dict(axis_tilt_deg=3.0),
+                                    dict(channels=3, axis_tilt_deg=2.0), dict(channels=3)])
+def test_deskew_converts_only_the_region_and_gives_the_whole_frames_values(render):
+    # an sRGB camera's levels (tone left out, 8-bit) and colour are converted on
+    # the pixels the region needs, cropped or warped: the same values, bit for
+    # bit, as the whole frame converted first
+    from geomtrack.view import _frame_grey
+    sc = small_scene(camera_ppm=None, **render)
+    assert sc.camera.tone == "auto"
+    img, _ = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(img, sc)
+    assert v.tone == "srgb"
+    frame, _ = synth.render_frame(sc, 300.0, index=1)
+    a, ua, va = deskew(frame, v, v_range=(20.0, 700.0))
+    b, ub, vb = deskew(_frame_grey(frame, v), v, v_range=(20.0, 700.0))
+    assert (ua, va) == (ub, vb)
+    np.testing.assert_array_equal(a, b)
