@@ -239,7 +239,7 @@ def _work(index, theta, view_key, view, image=None):
         try:
             if w["source"] is None:
                 w["source"] = open_frames(w["spec"])
-            image = w["source"].grey(index, **_grey_args(view))
+            image = w["source"].grey(index, **_read_args(view, w["source"]))
         except FrameError as exc:
             return os.getpid(), failed_row(f"unreadable: {exc}")
     return os.getpid(), _measure_one(w["measure_frame"], image, view, w["scene"], theta,
@@ -257,6 +257,18 @@ def _grey_conversion(view):
         return (what + ", of the light: every channel decoded from sRGB first "
                 f"({how}), float32")
     return what + f", native dtype ({how}: values taken as light)"
+
+
+def _read_args(view, source):
+    """How the readers convert frames: as the view measures them, except that a
+    grey sRGB frame keeps its integer levels. measure_frame decodes only the
+    region it measures (a whole 9.6-megapixel frame decoded to float32 is four
+    times its bytes in every frame held), and checks the levels for clipping,
+    which it does not on floats."""
+    g = _grey_args(view)
+    if g["tone"] != "linear" and len(getattr(source, "shape", ())) == 2:
+        g = dict(g, tone="linear")
+    return g
 
 
 def _read_grey(source, i, grey_args):
@@ -278,7 +290,8 @@ def _rows_serial(source, angles, view, scene, options, measure_frame, bar, first
         del first
         for i, theta in enumerate(angles):
             image, reason = nxt.result()
-            nxt = reader.submit(_read_grey, source, i + 1, _grey_args(view)) if i + 1 < n else None
+            nxt = (reader.submit(_read_grey, source, i + 1, _read_args(view, source))
+                   if i + 1 < n else None)
             if reason is not None:
                 row = failed_row(reason)
             else:
@@ -430,7 +443,7 @@ def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, ba
         if nxt < n and up and in_flight < 2 * up:
             theta = float(angles[nxt])
             if pool.spec is None:  # a video or frames in memory: they have to be sent
-                image, reason = _read_grey(source, nxt, _grey_args(view))
+                image, reason = _read_grey(source, nxt, _read_args(view, source))
                 fut = (_Done(failed_row(reason)) if reason is not None
                        else pool.submit(first, _work, nxt, theta, view_key, view, image))
                 del image  # pickled into the call queue already
@@ -442,7 +455,7 @@ def _rows_parallel(pool, source, angles, view, scene, options, measure_frame, ba
             nxt += 1
         elif nxt < n and _PARENT_MEASURES:
             # the workers are fed (or still starting): measure the next frame here
-            image, reason = _read_grey(source, nxt, _grey_args(view))
+            image, reason = _read_grey(source, nxt, _read_args(view, source))
             row = (failed_row(reason) if reason is not None else
                    _measure_one(measure_frame, image, view, scene, float(angles[nxt]),
                                 options))
@@ -624,7 +637,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             view = pipeline.find_view(first, scene, px_per_mm=px_per_mm, options=options)
-        first = to_grey(first, **_grey_args(view))
+        first = to_grey(first, **_read_args(view, source))
         # kept for the provenance, and passed on to the caller
         view_warnings = [str(w.message) for w in caught]
         for w in caught:

@@ -174,3 +174,25 @@ def test_linear_8_bit_frames_left_untold_look_wide_and_the_warning_says_why():
         res = measure_sequence(scene_from_dict(_raw("linear")), frames, progress=False)
     assert abs(res.calibration["disagreement"]) < 0.01
     assert abs(res.R_mm[1] / lin[1][1]["R_mm"] - 1) < 0.01
+
+
+def test_an_srgb_sequence_is_read_in_its_levels_and_clipping_is_caught(srgb_sequence):
+    # the reader keeps a grey sRGB frame's integer levels (measure_frame decodes
+    # the region it measures): the same numbers as the frames decoded first,
+    # and a frame clipped at full scale is caught, as it is not among floats
+    frames, _ = srgb_sequence
+    sc = scene_from_dict(_raw_untold())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = measure_sequence(sc, frames, progress=False)
+        lin = scene_from_dict(_raw("linear"))
+        light = np.stack([decode(f, "srgb") for f in frames])   # floats: taken as light
+        ref = measure_sequence(lin, light, progress=False)
+    np.testing.assert_array_equal(res.R_mm, ref.R_mm)
+    np.testing.assert_array_equal(res.L_B_mm, ref.L_B_mm)
+    clipped = frames.copy()
+    clipped[1] = np.clip(clipped[1].astype(int) * 2, 0, 255).astype(np.uint8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = measure_sequence(sc, clipped, progress=False)
+    assert res.status[1].startswith("saturated")
