@@ -251,7 +251,7 @@ def _grey_conversion(view):
     g = _grey_args(view)
     what = ("BT.601 luma 0.299 R + 0.587 G + 0.114 B" if g["channel"] == "luma" else
             f"the {g['channel']} channel alone (the luma of the first frame showed no pair)")
-    how = view.calibration.get("tone", g["tone"]) if hasattr(view, "calibration") else g["tone"]
+    how = (getattr(view, "calibration", None) or {}).get("tone", g["tone"])
     how = f"camera.tone = '{g['tone']}'" if how == g["tone"] else how
     if g["tone"] == "srgb":
         return (what + ", of the light: every channel decoded from sRGB first "

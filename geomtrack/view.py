@@ -1078,7 +1078,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         raise MeasureError(f"px_per_mm = {given!r}: expected a positive scale")
 
     stated = scene.camera.tone
-    tone = resolve_tone(stated, np.asarray(image).dtype)
+    dtype = np.asarray(image).dtype
+    tone = resolve_tone(stated, dtype)
     channel, gray, pair = _pick_channel(image, Wmm, Rmm, opt, tone)
     H, W = gray.shape
     prof = _band_profile(gray, pair, Wmm, Rmm, opt)
@@ -1093,18 +1094,16 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         z0 = zL = None
     calib, self_ppm, diameter_px = _self_scale(geo, pair, z0, Wmm, Rmm, given,
                                                untwisted=theta0 % 360.0 == 0.0)
-    # the sign of the width error the other tone curve would explain on a flat
-    # 8-bit silhouette, for the warning's hint (0 for shaded ones: the curve
-    # moves their fitted limbs either way): sRGB values taken as light make dark
-    # ones narrower, linear values decoded as sRGB make them wider
+    # for the warning's hint: the other curve, where the tone was not stated as
+    # sRGB on 8-bit frames, and what the filaments look like
     hint = None
-    if np.asarray(image).dtype == np.uint8 and stated in ("linear", AUTO_TONE):
-        sign = 0 if prof.shaded else (-1 if prof.polarity == "dark" else 1)
-        hint = (sign, "srgb") if tone == "linear" else (-sign, "linear")
+    if dtype == np.uint8 and stated in ("linear", AUTO_TONE):
+        hint = ("shaded" if prof.shaded else prof.polarity,
+                "srgb" if tone == "linear" else "linear")
     ppm, doubts, calib = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, hint)
     calib["tone"] = (tone if stated != AUTO_TONE else
-                     f"{tone}: camera.tone not stated, and {np.asarray(image).dtype} frames "
-                     f"are taken as {'sRGB-encoded' if tone == 'srgb' else 'linear light'}")
+                     f"{tone}: camera.tone not stated, and {dtype} frames are taken as "
+                     f"{'sRGB-encoded' if tone == 'srgb' else 'linear light'}")
     if not pair.clamps_visible:
         mid = (H - 1) / 2
         Lpx = Lmm * ppm * math.cos(tilt)
@@ -1651,14 +1650,18 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):
 
 def _tone_hint_text(tone_hint, dis):
     """The diameter warning's words on the tone curve: ``tone_hint`` None (no
-    hint: the frames are not 8-bit, or their tone is stated as sRGB) or (sign,
-    curve): the sign of the width error that reading the frames with the other
-    ``curve`` would undo on a flat silhouette (0 for shaded filaments, where
-    the curve moves fitted limbs either way), given only where the disagreement
-    ``dis`` has that sign."""
-    if tone_hint is None or tone_hint[0] * dis < 0:
+    hint: the frames are not 8-bit, or their tone is stated as sRGB) or (what
+    the filaments look like: "dark", "bright" or "shaded"; the other ``curve``).
+    sRGB values read as light make a flat dark silhouette narrower and a bright
+    one wider, linear values decoded as sRGB the opposite; the hint is given
+    only where the disagreement ``dis`` has that sign (for shaded filaments,
+    whose fitted limbs the curve moves either way, always)."""
+    if tone_hint is None:
         return ""
-    sign, curve = tone_hint
+    look, curve = tone_hint
+    sign = 0 if look == "shaded" else (-1 if (look == "dark") == (curve == "srgb") else 1)
+    if sign * dis < 0:
+        return ""
     if curve == "srgb":
         why, then = ("8-bit frames from most cameras are sRGB-encoded, and these are read "
                      "as linear light, which "), "if this camera's are, set"
@@ -1667,9 +1670,8 @@ def _tone_hint_text(tone_hint, dis):
                      "and if the camera wrote linear values (gamma off) that "), "then set"
     if sign == 0:
         return f"; {why}moves a shaded filament's fitted limbs: {then} camera.tone = '{curve}'"
-    dark = (sign < 0) == (curve == "srgb")
-    return (f"; {why}makes {'dark' if dark else 'bright'} filaments look "
-            f"{'narrower' if sign < 0 else 'wider'}: {then} camera.tone = '{curve}'")
+    return (f"; {why}makes {look} filaments look {'narrower' if sign < 0 else 'wider'}: "
+            f"{then} camera.tone = '{curve}'")
 
 
 def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=None):
