@@ -788,7 +788,8 @@ def _band_rows(fr, view):
     width (mm), sorted by z, and their contiguous blocks (top segment first)."""
     rows, left, right = fr.runs.on_rows_with(2)
     if fr.limb is not None and rows.size:
-        left, right = _limb_bands(fr.limb, rows, left, right, fr.to_z(rows), fr.dz)
+        left, right = _limb_bands(fr.limb, rows, left, right, fr.to_z(rows), fr.dz,
+                                  fr.ds / fr.ppm)
     z = fr.to_z(rows)
     c = fr.to_x(0.5 * (left + right))
     wb = (right - left) * fr.ds / fr.ppm
@@ -1321,10 +1322,15 @@ def _outer_edge_fit(runs, to_z, mm_per_px, *, z_first, z_last, d_mm):
     return fit if fit[1] < 0 else None
 
 
-def _limb_bands(limb, rows, left, right, z, dz):
+def _limb_bands(limb, rows, left, right, z, dz, mm_per_col):
     """Shaded filaments: the two bands' edges moved to their fitted limbs, one shift
     per band edge and per contiguous block of rows (the top and the bottom
     straight segments are inclined differently, so their shading differs).
+
+    A row crosses a band inclined by alpha to the axis obliquely: along the row
+    the band's shading profile and its blur are both 1/cos(alpha) wider than
+    across it, so the limb model is fitted with the diameter and the sigma
+    stretched by that factor (sqrt(1 + b^2), b the bands' mean |dx/dz|).
 
     Returns
     -------
@@ -1334,9 +1340,13 @@ def _limb_bands(limb, rows, left, right, z, dz):
     for blk in _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM)):
         if blk.size < LIMB_BLOCK_MIN_ROWS:
             continue
+        centre = 0.5 * (left[blk] + right[blk]) * mm_per_col
+        b = np.mean([abs(np.polyfit(z[blk], centre[:, j], 1)[0])
+                     for j in range(centre.shape[1])])
+        stretch = math.sqrt(1 + b * b)
         off_l, off_r = band_limb_offsets(limb["n"], rows[blk], left[blk], right[blk],
-                                         sigma_px=limb["sigma_px"],
-                                         diameter_px=limb["diameter_px"],
+                                         sigma_px=limb["sigma_px"] * stretch,
+                                         diameter_px=limb["diameter_px"] * stretch,
                                          cast_shadows=limb["cast_shadows"])
         left[blk] += off_l
         right[blk] += off_r

@@ -315,3 +315,36 @@ def test_a_frame_whose_contact_the_bands_cannot_rule_out_is_suspect_not_ok(paper
         # what it does say leaves room for the truth
         assert r["status"].startswith("suspect: no contact found")
         assert r["L_B_err_mm"] > 3.6 / 2
+
+
+@pytest.mark.parametrize("alpha_deg", [0.0, 25.0])
+def test_an_inclined_shaded_band_is_fitted_along_its_rows(alpha_deg):
+    # A row crosses a band inclined by alpha obliquely: along it the band's shading
+    # and its blur are 1/cos(alpha) wider than across it. Two Lambert-shaded bands
+    # (eq. of the limb model: a + b n_x + c n_y) inclined by +-alpha, blurred by a
+    # known sigma: their limbs, fitted along the rows, give the true width 2r/cos.
+    import cv2
+    from geomtrack.measure import _limb_bands
+
+    H, W, ss, r, sigma = 160, 160, 8, 7.0, 1.3
+    ta, ca = math.tan(math.radians(alpha_deg)), math.cos(math.radians(alpha_deg))
+    yy, xx = np.mgrid[0:H * ss, 0:W * ss] / ss + 0.5 / ss - 0.5
+    img = np.zeros((H * ss, W * ss))
+    centres = []
+    for x0, sgn in ((50.3, 1.0), (110.6, -1.0)):
+        t = ((xx - x0) - sgn * ta * (yy - H / 2)) * ca / r
+        img += np.where(np.abs(t) < 1, 0.55 + 0.35 * t + 0.5 * np.sqrt(np.clip(1 - t * t, 0, 1)),
+                        0.0)
+        centres.append((x0, sgn))
+    n = cv2.GaussianBlur(img.reshape(H, ss, W, ss).mean(axis=(1, 3)).astype(np.float32),
+                         (0, 0), sigma)
+    rows = np.arange(40, 120)
+    xc = np.column_stack([x0 + sgn * ta * (rows - H / 2) for x0, sgn in centres])
+    hw = r / ca
+    # the half-level crossings of a shaded band lie inside its limbs
+    left, right = xc - hw + 0.7, xc + hw - 0.7
+    limb = dict(n=n, sigma_px=math.hypot(sigma, math.sqrt(1 / 12)), diameter_px=2 * r,
+                cast_shadows=True)
+    fl, fr = _limb_bands(limb, rows, left, right, rows.astype(float), 1.0, 1.0)
+    width = np.median(fr - fl, axis=0)
+    assert np.all(np.abs(width / (2 * hw) - 1) < 0.005), width / (2 * hw) - 1
