@@ -78,8 +78,8 @@ from .errors import check_real, wrong_type
 from .segment import MeasureError, RowRuns, flatten, keep_runs, limb_edges, row_runs
 from .scene import Scene
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions,
-                   band_limb_offsets, correlation_time, deskew, limb_sigma_in,
-                   robust_line, stretched_radius_mm)
+                   band_limb_offsets, correlation_time, deskew, deskew_resamples,
+                   limb_sigma_in, robust_line, stretched_radius_mm)
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
            "RESULT_KEYS"]
@@ -748,6 +748,7 @@ def _prepare(image, view, scene, theta_deg, opt):
     rs = opt.row_step if opt.row_step is not None else (
         max(1, int(ppm // ROWS_PER_MM)) if view.clamps_visible else 1)
     roi, u0, v0 = deskew(image, view, v_range=(v_lo, v_hi), downsample=ds, row_step=rs)
+    resampled = deskew_resamples(view, v_range=(v_lo, v_hi))
     bundle_px = (view.diameter_px * BUNDLE_FEATURE_DIAMETERS if not view.in_contact_at_start
                  else view.diameter_px * (W / d_mm + BUNDLE_FEATURE_EXTRA_DIAMETERS))
     n, _, _ = flatten(roi, feature_px=bundle_px / ds, polarity=view.polarity,
@@ -759,7 +760,8 @@ def _prepare(image, view, scene, theta_deg, opt):
     ro = dict(min_width_px=SHADED_MIN_WIDTH_SHARE * view.diameter_px / ds,
               split_width_px=view.diameter_px / ds)
     if view.shadow_cut:
-        ro["sharp_sigma_px"] = limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px)
+        ro["sharp_sigma_px"] = limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px,
+                                             resampled=resampled)
     if view.in_contact_at_start:
         ro["min_gap_px"] = 2 * MIN_GAP_PX / ds
     runs = _within_reach(row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro),
@@ -775,7 +777,8 @@ def _prepare(image, view, scene, theta_deg, opt):
                                         SHADED_MERGE_GAP_SHARE * view.diameter_px / ds))
         merged = _within_reach(row_runs(n, subpixel=True, drop_border=True, **merge),
                                u0, ds, view, W, R_pre)
-        limb = dict(n=n, sigma_px=limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px),
+        limb = dict(n=n, sigma_px=limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px,
+                                                resampled=resampled),
                     diameter_px=view.diameter_px / ds, merged=merged,
                     cast_shadows=view.cast_shadows)
     return _Frame(runs=runs, limb=limb, W=W, L=L, ppm=ppm, ds=ds, rs=rs, u0=u0, v0=v0,

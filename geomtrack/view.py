@@ -72,7 +72,7 @@ from .segment import (LIMB_BACKGROUND_LEVEL, MeasureError, RowRuns, as_gray, fla
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
            "robust_line", "correlation_time", "shaded_run_options", "limb_sigma_in",
-           "band_limb_offsets",
+           "band_limb_offsets", "deskew_resamples",
            "MIN_GAP_PX"]
 
 #: Gap (px) between the two bands at the first frame below which the straight
@@ -199,6 +199,9 @@ SHADOW_PROBE_SIGMAS = 3.0
 #: A tilted axis that moves by less than this (px) over the crop is cropped on
 #: whole pixels (the sub-pixel shear would change nothing measurable).
 WHOLE_PIXEL_CROP_PX = 0.05
+#: Variance (input px^2) that a bilinear resampling adds to every edge: f (1 - f)
+#: for a sample at sub-pixel phase f, 1/6 over the phases a rotation visits.
+BILINEAR_VAR = 1.0 / 6.0
 #: Starts of the two-step fit of a clamp face beside its shadow: the face's
 #: step as these shares of the whole step, placed these many step widths on
 #: the clamp's side of the half level (the fit has several minima; the least
@@ -464,11 +467,30 @@ def band_limb_offsets(n, rows, left, right, *, sigma_px, diameter_px,
     return off_l, off_r
 
 
-def limb_sigma_in(view, *, downsample=1, smooth_px=1.0):
+def limb_sigma_in(view, *, downsample=1, smooth_px=1.0, resampled=False):
     """Blur sigma (px of an image downsampled by ``downsample`` and smoothed by
     ``smooth_px``) of the view's edges: the optics' blur scaled, plus the pixel
-    box (1/12 px^2) and the smoothing, added in quadrature."""
-    return math.sqrt((view.psf_sigma_px / downsample) ** 2 + PIXEL_BOX_VAR + smooth_px ** 2)
+    box (1/12 px^2) and the smoothing, added in quadrature; with ``resampled``
+    (a tilted axis: :func:`deskew` interpolates, :func:`deskew_resamples`), the
+    bilinear interpolation's :data:`BILINEAR_VAR` too.
+
+    The view fits the first frame's limbs and blur on the frame as it is; the
+    frames are measured resampled, and a limb model blurred less than the
+    resampled edges puts shaded limbs outwards (a dark front-lit pair at 5 px/mm
+    tilted by 1 to 8 degrees: R from the straight bands 2.5 % wider than
+    untilted before the interpolation was counted, ``tests/test_measure.py``)."""
+    var = (view.psf_sigma_px / downsample) ** 2 + PIXEL_BOX_VAR + smooth_px ** 2
+    if resampled:
+        var += BILINEAR_VAR / downsample ** 2
+    return math.sqrt(var)
+
+
+def deskew_resamples(view, *, v_range):
+    """Whether :func:`deskew` interpolates the frame for ``v_range`` (a tilted axis)
+    rather than cropping it on whole pixels."""
+    t = math.radians(view.axis_tilt_deg)
+    return abs(math.tan(t)) * max(v_range[1] - v_range[0], 2 * view.half_width_px) \
+        >= WHOLE_PIXEL_CROP_PX
 
 
 def _weighted_line(x, y, w):
@@ -636,7 +658,7 @@ def deskew(gray, view, *, v_range, downsample=1, row_step=1):
     convert = _converted(gray, view)
     if not convert and gray.dtype not in (np.uint8, np.uint16, np.float32):
         gray = as_gray(gray)
-    if abs(math.tan(t)) * max(v_hi - v_lo, 2 * hw) < WHOLE_PIXEL_CROP_PX:
+    if not deskew_resamples(view, v_range=v_range):
         # A crop on whole pixels: u, v offsets keep the fraction of the axis position.
         c0 = max(0, int(math.floor(x0 - hw)))
         c1 = min(W, int(math.ceil(x0 + hw)) + 1)

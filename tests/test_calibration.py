@@ -91,19 +91,22 @@ def _R_rel_and_pull(name):
 
 
 def test_R_error_bar_holds_the_limb_models_systematic_error():
-    # clutter: on a textured backdrop R in the helix comes out about 1.3 % high
-    # (7 px/mm), though the first frame's width agrees with the stretched
-    # diameter; the limb model's systematic term (0.15 px, 1.8 % of R here) holds
-    # it. It holds it with room to spare (pull 0.6, below PULL_LO): the term is
-    # sized for the edge errors of appearances this renderer does not make (the
+    # clutter: shaded filaments on a textured backdrop, the axis tilted. R in the
+    # helix came out 2.3 % high while the limbs of the resampled (tilted) frames
+    # were fitted with the unresampled frame's blur; with the interpolation's
+    # blur counted it is within the 1 % target. The first frame's width agrees
+    # with the stretched diameter, so the limb model's usual systematic term
+    # (0.15 px, 1.8 % of R here) sets R's error bar, and it holds the error.
+    # It holds it many times over (pull far below PULL_LO): the term is sized
+    # for the edge errors of appearances this renderer does not make (the
     # validation set's shaded cases, R 2 to 5 % off), not for this fixture's.
     from geomtrack.measure import EDGE_BIAS_R_SHARE, LIMB_SYSTEMATIC_PX
 
     res, rel, pull, R_px = _R_rel_and_pull("clutter")
     assert EDGE_BIAS_R_SHARE * abs(res.calibration["disagreement"]) * R_px \
         < LIMB_SYSTEMATIC_PX / 2
-    assert np.median(np.abs(rel)) > 0.01, np.round(rel, 3)
-    assert 0.5 <= pull <= PULL_HI, round(pull, 2)
+    assert np.median(np.abs(rel)) < 0.01, np.round(rel, 3)
+    assert pull <= PULL_HI, round(pull, 2)
 
 
 def test_R_error_bar_holds_the_edge_error_the_diameter_check_found():
