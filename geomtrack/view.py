@@ -1141,6 +1141,11 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                                         f"{MIN_GAP_PX:g} px): measured as in contact")
     calib = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in calib.items()}
     axis_x = a + b * 0.5 * (z0 + zL)
+    # The edges' blur was read along the frame's rows, which cross bands tilted by
+    # `tilt` obliquely: every part of it (optics, pixel box, smoothing) is 1/cos
+    # wider there than across the band, where the frames are measured (deskew)
+    edge_sigma = prof.edge_sigma * math.cos(tilt)
+    psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
     # the pair never reaches beyond W/2 + R from the axis; 3 % for a lens's magnification
     half_width = ROI_HALF_W_SHARE * Wmm * ppm + ROI_EXTRA_DIAMETERS * diameter_px + ROI_EXTRA_PX
     return View(axis_x_px=float(axis_x), axis_tilt_deg=math.degrees(tilt),
@@ -1150,7 +1155,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 image_shape=(H, W), in_contact_at_start=bool(pair.in_contact or geo["close"]),
                 clamps_visible=bool(pair.clamps_visible), calibration=calib,
                 shaded=bool(prof.shaded), flatness=float(prof.flatness),
-                edge_sigma_px=prof.edge_sigma, psf_sigma_px=float(prof.psf_sigma),
+                edge_sigma_px=float(edge_sigma), psf_sigma_px=float(psf_sigma),
                 shadow_cut=prof.shadow_cut, channel=channel, tone=tone,
                 cast_shadows=bool(prof.cast_shadows))
 

@@ -350,16 +350,19 @@ def test_an_inclined_shaded_band_is_fitted_along_its_rows(alpha_deg):
     assert np.all(np.abs(width / (2 * hw) - 1) < 0.005), width / (2 * hw) - 1
 
 
-def test_a_tilted_front_lit_pair_is_fitted_with_the_resamplings_blur(paper_scene):
+@pytest.mark.parametrize("tilt_deg", [3.5, 25.0])
+def test_a_tilted_front_lit_pair_is_fitted_with_the_resamplings_blur(paper_scene, tilt_deg):
     # With the axis tilted, the frames are resampled (bilinear) onto the axis grid
     # before their limbs are fitted, and the interpolation blurs every edge by
     # another 1/6 px^2 on average; a limb model blurred only as much as the first
     # frame (fitted unresampled) put the straight bands' limbs outwards: R_band
-    # 2.8 % high at a 3.5 degree tilt, 0.4 % untilted. The issue's R target, 1 %.
+    # 2.8 % high at a 3.5 degree tilt, 0.4 % untilted. And the first frame's blur
+    # is read along its rows, 1/cos(tilt) wider than across the tilted bands:
+    # taken as it is, R_band came out 7 % low at 25 degrees. The R target, 1 %.
     sc = paper_scene.replace(render_px_per_mm=5.0, camera_px_per_mm=5.0, camera_tone="linear",
                              render_lighting="front", render_ambient=0.2, render_specular=0.2,
                              render_light_azimuth_deg=-30.0, render_light_elevation_deg=45.0,
-                             render_blur_px=1.2, render_axis_tilt_deg=3.5, render_seed=7)
+                             render_blur_px=1.2, render_axis_tilt_deg=tilt_deg, render_seed=7)
     img, _ = synth.render_frame(sc, 0.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
