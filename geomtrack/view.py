@@ -485,6 +485,12 @@ def limb_sigma_in(view, *, downsample=1, smooth_px=1.0, resampled=False):
     return math.sqrt(var)
 
 
+def _psf_of(edge_sigma_px, smooth_px):
+    """The optics' blur (px) in an edge blurred by ``edge_sigma_px``: what is left
+    without the pixel box and the smoothing (the inverse of :func:`limb_sigma_in`)."""
+    return math.sqrt(max(edge_sigma_px ** 2 - PIXEL_BOX_VAR - smooth_px ** 2, 0.0))
+
+
 def deskew_resamples(view, *, v_range):
     """Whether :func:`deskew` interpolates the frame for ``v_range`` (a tilted axis)
     rather than cropping it on whole pixels."""
@@ -1145,7 +1151,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     # `tilt` obliquely: every part of it (optics, pixel box, smoothing) is 1/cos
     # wider there than across the band, where the frames are measured (deskew)
     edge_sigma = prof.edge_sigma * math.cos(tilt)
-    psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
+    psf_sigma = _psf_of(edge_sigma, opt.smooth_px)
     # the pair never reaches beyond W/2 + R from the axis; 3 % for a lens's magnification
     half_width = ROI_HALF_W_SHARE * Wmm * ppm + ROI_EXTRA_DIAMETERS * diameter_px + ROI_EXTRA_PX
     return View(axis_x_px=float(axis_x), axis_tilt_deg=math.degrees(tilt),
@@ -1441,7 +1447,7 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         edge_sigma = (_limb_sigma(n, runs, d_full, cast) if limb_sigma is None
                       else limb_sigma)
         runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full, sharp_sigma_px=sharp)
-    psf_sigma = math.sqrt(max(edge_sigma ** 2 - PIXEL_BOX_VAR - opt.smooth_px ** 2, 0.0))
+    psf_sigma = _psf_of(edge_sigma, opt.smooth_px)
     return _Profile(n=n, runs=runs, r0=r0, polarity=polarity, levels=tuple(levels),
                     d_full=d_full, edge_sigma=edge_sigma, psf_sigma=psf_sigma,
                     flatness=flatness, shaded=shaded, smooth_px=opt.smooth_px,
