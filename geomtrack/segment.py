@@ -715,11 +715,25 @@ LIMB_TERMS = 3
 #: Pixels of background fitted outside the limb, in blur sigmas (plus 2 px):
 #: enough for the blurred step to have settled on the background level.
 LIMB_OUTSIDE_SIGMAS = 3.0
-#: Pixels of filament fitted inside the limb: at most this share of the run's
-#: width (the far limb must stay out of the window) and at least 4 px.
+#: Pixels of filament fitted inside the half-level crossing while the limb is
+#: searched: at most this share of the run's width (the far limb must stay out
+#: of the window) and at least 4 px.
 LIMB_INSIDE_SHARE = 0.4
-#: Step (px) of the coarse search for the limb, then of the fine one.
-LIMB_COARSE_STEP_PX, LIMB_FINE_STEP_PX = 1.0, 0.2
+#: Pixels of filament fitted inside a bright filament's limb once it is found
+#: (the fine search), as a share of the diameter. Measured from the crossing,
+#: the window reached as deep as the crossing lies inside the limb (a quarter
+#: of the diameter on a shadow side), into the middle, where a lamp near the
+#: camera's axis puts its highlight, which the model lacks: a bright filament
+#: lit on the camera's axis with a Blinn-Phong highlight (0.35, exponent 60) had
+#: its limbs 0.4 px inside (diameter -4.5 %), 0.1 px with this window from the
+#: limb. A dark filament's crossing lies at its limb already.
+LIMB_FIT_INSIDE_SHARE = 0.3
+#: Step (px) of the coarse search for the limb, then of the fine one. The sum of
+#: squares can have its least value in a basin a quarter of a pixel wide beside
+#: a shallow false one a pixel and a half out (a lit limb's step traded for the
+#: rise of its shading): a coarse step of 1 px straddled the true basin (a
+#: bright filament's lit limb 1.35 px out at a blur of 1.3 px).
+LIMB_COARSE_STEP_PX, LIMB_FINE_STEP_PX = 0.25, 0.2
 #: Farthest a limb may lie outside the half-level crossing, as a share of the
 #: run's width (plus two sigmas). Where the shaded side of a filament is darker
 #: than half its lit level, the crossing lies at the terminator, as far in as
@@ -1100,15 +1114,19 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         q_in = np.maximum(LIMB_INSIDE_SHARE * width, 4.0)
         q_far = np.minimum(q_out + out_px, np.where(np.isfinite(lim), lim, np.inf))
         q_far = np.maximum(q_far, q0 + 1.0)
-        # samples: outward coordinates from q0 - q_in to q_far
-        P = int(math.ceil(np.max(q_far - (q0 - q_in)))) + 2
-        lo = np.floor(q0 - q_in)
+        # samples: outward coordinates from q0 - q_in (a bright filament's: from a
+        # window's depth inside the innermost limb searched, the crossing) to q_far
+        q_first = q0 - q_in if cast_shadows else q0 - np.maximum(q_in,
+                                                                  LIMB_FIT_INSIDE_SHARE * d_exp)
+        P = int(math.ceil(np.max(q_far - q_first))) + 2
+        lo = np.floor(q_first)
         q = lo[:, None] + np.arange(P)[None, :]
-        valid = (q >= q0[:, None] - q_in[:, None]) & (q <= q_far[:, None])
+        inb = (q <= q_far[:, None])
         c = np.rint(x_h)[:, None] + sgn * q
-        valid &= (c >= 0) & (c <= Wn - 1)
-        prof = n[row[:, None], np.clip(c, 0, Wn - 1).astype(np.int64)].astype(np.float64)
-        prof = np.where(valid, prof, 0.0)
+        inb &= (c >= 0) & (c <= Wn - 1)
+        valid = inb & (q >= q0[:, None] - q_in[:, None])
+        raw = n[row[:, None], np.clip(c, 0, Wn - 1).astype(np.int64)].astype(np.float64)
+        prof = np.where(valid, raw, 0.0)
         # coarse search between the crossing and just past the last object pixel
         q_hi = np.maximum(np.minimum(np.minimum(q_out + 1.0, q_far - 1.0),
                                      q0 + LIMB_MAX_SHIFT_SHARE * width + 2 * wsig), q0 + 0.5)
@@ -1136,7 +1154,7 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
             q_lo = np.minimum(q0, q_steep - reach_in)
             q_hi = np.maximum(np.minimum(q_hi, q_steep + reach_in), q_lo + 1.0)
             valid &= q <= (q_steep + out_px)[:, None]
-            prof = np.where(valid, prof, 0.0)
+            inb &= q <= (q_steep + out_px)[:, None]
         # Rows go in order of their search range, each block with as many
         # candidates as its widest row needs: a few rows with a long range
         # (a shaded side reaching far out) do not widen every row's search.
@@ -1150,6 +1168,9 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
             sse = _limb_sse(prof[blk], valid[blk], q[blk], qe, sigma, rho, cast_shadows)
             sse[qe > q_hi[blk, None] + 1e-9] = np.inf
             best[blk] = qe[np.arange(blk.size), np.argmin(sse, axis=1)]
+        if not cast_shadows:
+            valid = inb & (q >= (best - LIMB_FIT_INSIDE_SHARE * d_exp)[:, None])
+            prof = np.where(valid, raw, 0.0)
         # fine search around the best coarse position, then a parabola
         F = int(math.ceil(0.5 * LIMB_COARSE_STEP_PX / LIMB_FINE_STEP_PX)) + 1
         qf = best[:, None] + LIMB_FINE_STEP_PX * np.arange(-F, F + 1)[None, :]
