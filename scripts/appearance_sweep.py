@@ -16,7 +16,11 @@ Cases 28 to 41 (cast shadows) were added and looked at while the edge against
 a shadow's penumbra was changed (2026-12-17, later). Cases 42 to 49 (a lamp
 within 10 degrees of the camera's axis, its shadow a halo behind the pair, and
 the camera's tone drawn: linear, or left out and written through the sRGB
-curve) were added on 2026-12-17 (the next session) and not tuned on.
+curve) were added on 2026-12-17 (the next session) and not tuned on. Since
+then the whole sweep has been compared between versions: the limb search's
+grid and a bright filament's window (2026-12-17, last) were chosen on variants
+of the front_bright fixture and then run on all 50 cases (a window from the
+limb for the dark filaments too, worse on the dark cases, was not kept).
 
 Usage::
 
