@@ -1121,9 +1121,10 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
         P = int(math.ceil(np.max(q_far - q_first))) + 2
         lo = np.floor(q_first)
         q = lo[:, None] + np.arange(P)[None, :]
-        inb = (q <= q_far[:, None])
         c = np.rint(x_h)[:, None] + sgn * q
-        inb &= (c >= 0) & (c <= Wn - 1)
+        # in the frame and in the window's outer bound; the inner bound is the
+        # crossing's while the limb is searched (a bright filament's is moved later)
+        inb = (q <= q_far[:, None]) & (c >= 0) & (c <= Wn - 1)
         valid = inb & (q >= q0[:, None] - q_in[:, None])
         raw = n[row[:, None], np.clip(c, 0, Wn - 1).astype(np.int64)].astype(np.float64)
         prof = np.where(valid, raw, 0.0)
@@ -1154,7 +1155,6 @@ def limb_edges(n, row, left, right, *, sigma_px, diameter_px=None, gap_left=None
             q_lo = np.minimum(q0, q_steep - reach_in)
             q_hi = np.maximum(np.minimum(q_hi, q_steep + reach_in), q_lo + 1.0)
             valid &= q <= (q_steep + out_px)[:, None]
-            inb &= q <= (q_steep + out_px)[:, None]
         # Rows go in order of their search range, each block with as many
         # candidates as its widest row needs: a few rows with a long range
         # (a shaded side reaching far out) do not widen every row's search.

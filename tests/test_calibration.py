@@ -99,7 +99,7 @@ def test_R_error_bar_holds_the_limb_models_systematic_error():
     # (0.15 px, 1.8 % of R here) sets R's error bar, and it holds the error.
     # It holds it many times over (pull far below PULL_LO): the term is sized
     # for the edge errors of appearances this renderer does not make (the
-    # validation set's shaded cases, R 2 to 5 % off), not for this fixture's.
+    # validation set's shaded cases, R up to 3 % off), not for this fixture's.
     from geomtrack.measure import EDGE_BIAS_R_SHARE, LIMB_SYSTEMATIC_PX
 
     res, rel, pull, R_px = _R_rel_and_pull("clutter")

@@ -379,9 +379,9 @@ def test_a_bright_filaments_limbs_are_fitted_at_the_silhouette(paper_scene, spec
     # 7 px/mm (16.7 px across), the limbs fitted with the true blur. Two faults
     # put them off by more than the 3 % allowed here: a coarse search in steps of
     # 1 px straddled the sum of squares' narrow basin at the true limb (matte,
-    # blur 2 px: the lit limbs 1.5 px out, widths +10.3 %), and a window measured
+    # blur 2 px: the lit limbs 1.5 px out, widths +10.4 %), and a window measured
     # from the half-level crossing reached the highlight (lamp on the axis: widths
-    # -4.4 %); with the window measured from the limb they are -2.6 %, and
+    # -4.3 %); with the window measured from the limb they are -2.6 %, and
     # within 1.4 % in the other cases.
     from geomtrack import synth
     from geomtrack.segment import limb_edges
