@@ -537,12 +537,13 @@ LIMB_SYSTEMATIC_PX = 0.3
 LIMB_SEPARATION_SYSTEMATIC_PX = 0.1
 #: Systematic error (px) of R from flat (back-lit) silhouettes, which neither the
 #: rows nor the envelope maxima average out: the RMS of R's error over the
-#: back-lit fixtures is 0.0065 to 0.011 px (``scripts/accuracy_measure.py``,
-#: "R error RMS px"), against statistical errors of 0.001 to 0.003 px; it comes
-#: from the half-level crossings' interpolation on the pixel grid. Shaded
+#: back-lit fixtures at 15 px/mm is 0.0025 to 0.0057 px (``scripts/accuracy_measure.py``,
+#: "R error RMS px"; 0.0065 to 0.011 px while the renderer's chords lay inside
+#: the helix, which made the truth's silhouette 0.01 px narrow), against
+#: statistical errors of 0.001 to 0.003 px. Shaded
 #: filaments: both limbs of a width carry the limb model's error with one sign
 #: (the lamp's), half of it on R = width / 4 per side: LIMB_SYSTEMATIC_PX / 2.
-R_SYSTEMATIC_PX = 0.008
+R_SYSTEMATIC_PX = 0.005
 #: Shaded filaments, where the first frame measured the edge model's error on
 #: this view (its straight filament's width against the stretched diameter at a
 #: scale from elsewhere: the clamp separation W, or a given px_per_mm with the
@@ -559,13 +560,18 @@ R_SYSTEMATIC_PX = 0.008
 #: correction (the ratio is not one number): the size of what the check found,
 #: where it exceeds the limb model's usual error (:data:`LIMB_SYSTEMATIC_PX`).
 EDGE_BIAS_R_SHARE = 1.7
-#: Systematic error (px) of L_B from flat silhouettes, likewise: 0.056 to 0.066 px
-#: RMS over the back-lit fixtures at 15 px/mm with every row analysed, three
-#: times the junction fits' statistical errors (the junction is an extrapolation
-#: of lines whose edges share that grid bias). Per analysed row spacing: with
-#: every 8th pixel row analysed (the "fast" preset) the ends scatter 0.7 px.
-#: Half its variance goes to each end.
-LB_SYSTEMATIC_PX = 0.06
+#: Systematic error (px) of L_B from flat silhouettes, likewise: the RMS of L_B's
+#: error over the back-lit fixtures at 15 px/mm with every row analysed is 0.027
+#: to 0.045 px (0.056 to 0.066 px while the renderer's chords lay inside the
+#: helix), and with this floor their pull RMS is 0.78 to 1.1 (the rest is the
+#: junction fits' statistical error: the junction is an extrapolation of lines
+#: whose edges share the grid's bias). Half its variance goes to each end.
+LB_SYSTEMATIC_PX = 0.02
+#: ... and where fewer rows are analysed, this much more per analysed row
+#: spacing beyond the first (px, added in quadrature): with every 8th pixel row
+#: analysed (the "fast" preset) the ends scatter 0.7 px, and 0.42 px keeps its
+#: correctly measured frames 'ok' (tests/test_calibration.py).
+LB_SPARSE_ROWS_PX = 0.06
 
 
 def scale_systematic(view):
@@ -1016,9 +1022,11 @@ def _helix_ends(fr, view, opt, tb):
             # an imprecise plane is a slope of a few mm carried over the unseen
             # half: its delta-method variance does not hold, so it mirrors nothing
             mirror = (z0_fit, v0_fit) if opt.symmetric else None
-    # each end's share of the grid's systematic (independent ends), which scales
+    # each end's share of the grid's systematic (independent ends), which grows
     # with the spacing of the analysed rows
-    end_sys_var = (LB_SYSTEMATIC_PX * fr.ds * fr.rs / fr.ppm) ** 2 / 2
+    spacing = fr.ds * fr.rs
+    end_sys_var = (math.hypot(LB_SYSTEMATIC_PX, LB_SPARSE_ROWS_PX * (spacing - 1))
+                   / fr.ppm) ** 2 / 2
     none = np.empty(0)
     jn = _Junctions(fit_t=tb.fit_t, fit_o=None, z_after=none, s_after=none, shift=shift,
                     s_sys_var=tb.s_sys_var, end_sys_var=end_sys_var, W=W, L=L,

@@ -860,3 +860,28 @@ def test_a_shadow_needs_a_front_lamp():
 
     with pytest.raises(SceneError, match="shadow_distance_mm.*lighting"):
         _scene(shadow_distance_mm=5.0)
+
+
+def test_the_helix_chords_lie_on_the_helix_on_average(paper_scene):
+    # The tubes are capsules along chords of the helix. Inscribed, each chord lies
+    # inside it by 2/3 of its sagitta on average, and the truth's widest rows were
+    # 0.01 px narrower than the helix they stand for (R 0.006 px small on
+    # paper_coarse). The interior vertices are moved out: over the helix's chords
+    # the mean distance from the axis is R to within a tenth of the sagitta, and
+    # the ends stay on the helix, where the straight segments join it.
+    from geomtrack.synth.raycast import _solids
+    from geomtrack.synth.render import _check_scene, _dims
+    sc = paper_scene.replace(render_px_per_mm=15.0, camera_px_per_mm=15.0)
+    g = synth.frame_geometry(sc, 1800.0)
+    obj = _solids(g, _dims(sc), _check_scene(sc), 15.0)
+    a, b = obj.a[obj.fil == 1], obj.b[obj.fil == 1]
+    z_lo, z_hi = g.z_top_mm, g.z_top_mm + g.L_B_mm
+    hel = (a[:, 2] >= z_lo - 1e-9) & (b[:, 2] <= z_hi + 1e-9)
+    t = np.linspace(0.0, 1.0, 101)[:, None, None]
+    pts = a[hel][None] + t * (b[hel] - a[hel])[None]
+    rho = np.hypot(pts[..., 0], pts[..., 1])
+    sag = 0.02 / 15.0                       # the sampling's bound, mm
+    assert abs(rho.mean() - g.R_mm) < 0.1 * sag, (rho.mean() - g.R_mm) / sag
+    assert np.all(np.abs(rho - g.R_mm) < sag)
+    ends = np.hypot(*a[hel][0, :2]), np.hypot(*b[hel][-1, :2])
+    assert ends == pytest.approx((g.R_mm, g.R_mm), abs=1e-12)
