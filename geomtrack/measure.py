@@ -537,8 +537,9 @@ LIMB_SYSTEMATIC_PX = 0.3
 LIMB_SEPARATION_SYSTEMATIC_PX = 0.1
 #: Systematic error (px) of R from flat (back-lit) silhouettes, which neither the
 #: rows nor the envelope maxima average out: the RMS of R's error over the
-#: back-lit fixtures at 15 px/mm is 0.0025 to 0.0057 px (``scripts/accuracy_measure.py``,
-#: "R error RMS px"; 0.0065 to 0.011 px while the renderer's chords lay inside
+#: back-lit fixtures at 15 px/mm without JPEG or strong noise is 0.0025 to 0.0088 px
+#: (``scripts/accuracy_measure.py``, "R error RMS px"; jpeg and noisy_blurry
+#: 0.013; 0.0065 to 0.011 px while the renderer's chords lay inside
 #: the helix, which made the truth's silhouette 0.01 px narrow), against
 #: statistical errors of 0.001 to 0.003 px. Shaded
 #: filaments: both limbs of a width carry the limb model's error with one sign
