@@ -562,16 +562,17 @@ R_SYSTEMATIC_PX = 0.005
 #: where it exceeds the limb model's usual error (:data:`LIMB_SYSTEMATIC_PX`).
 EDGE_BIAS_R_SHARE = 1.7
 #: Systematic error (px) of L_B from flat silhouettes, likewise: the RMS of L_B's
-#: error over the back-lit fixtures at 15 px/mm with every row analysed is 0.027
-#: to 0.045 px (0.056 to 0.066 px while the renderer's chords lay inside the
-#: helix), and with this floor their pull RMS is 0.78 to 1.1 (the rest is the
+#: error over the back-lit fixtures at 15 px/mm with every row analysed is 0.030
+#: to 0.046 px (0.056 to 0.066 px while the renderer's chords lay inside the
+#: helix), and with this floor their pull RMS is 0.84 to 1.06 (the rest is the
 #: junction fits' statistical error: the junction is an extrapolation of lines
 #: whose edges share the grid's bias). Half its variance goes to each end.
 LB_SYSTEMATIC_PX = 0.02
 #: ... and where fewer rows are analysed, this much more per analysed row
 #: spacing beyond the first (px, added in quadrature): with every 8th pixel row
-#: analysed (the "fast" preset) the ends scatter 0.7 px, and 0.42 px keeps its
-#: correctly measured frames 'ok' (tests/test_calibration.py).
+#: analysed (the "fast" preset) the ends scattered 0.7 px (measured against the
+#: inscribed chords, not since), and 0.42 px keeps its correctly measured frames
+#: 'ok' (tests/test_calibration.py).
 LB_SPARSE_ROWS_PX = 0.06
 
 

@@ -296,10 +296,8 @@ def test_a_cropped_view_says_when_a_bottom_end_in_view_is_not_measured():
     # top bands show for 2 mm only, too little to place the fixed clamp plane
     # for a mirror, and the bottom bands overlap in projection. The bottom end
     # is in the frame all the same: the frame says it was not measured (not
-    # that it is out of view) and keeps its top end, or, where enough of the
-    # bottom bands is told apart (270 deg, since the renderer's chords lie on
-    # the helix on average), measures L_B to within its error and the targets;
-    # a frame whose bottom end did leave the frame says so.
+    # that it is out of view) and keeps its top end; a frame whose bottom end
+    # did leave the frame says so.
     from pathlib import Path
     import h5py
     from geomtrack.measure import BOTTOM_NOT_MEASURED, OUT_OF_VIEW
@@ -309,24 +307,16 @@ def test_a_cropped_view_says_when_a_bottom_end_in_view_is_not_measured():
     with h5py.File(d / "stack.h5") as f:
         frames = f["frames"][[0, 13, 15, 27]]
         truth = {k: f["truth"][k][[0, 13, 15, 27]] for k in ("theta_deg", "bottom_in_view",
-                                                             "z_top_mm", "L_B_mm")}
+                                                             "z_top_mm")}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         view = find_view(frames[0], sc)
-    not_measured = 0
     for k in (1, 2):
         r = measure_frame(frames[k], view, sc, float(truth["theta_deg"][k]))
-        assert truth["bottom_in_view"][k]
-        if r["status"] == "ok":
-            err = r["L_B_mm"] - truth["L_B_mm"][k]
-            assert abs(err) < min(3 * r["L_B_err_mm"], 1.0), (err, r["L_B_err_mm"])
-            continue
-        not_measured += 1
-        assert r["status"] == BOTTOM_NOT_MEASURED
+        assert truth["bottom_in_view"][k] and r["status"] == BOTTOM_NOT_MEASURED
         assert r["partial"] and math.isnan(r["L_B_mm"])
         # z from the view's framing (its middle row at L/2, 1 mm off here)
         assert abs(r["z_top_mm"] - truth["z_top_mm"][k]) < 1.5
-    assert not_measured     # 290 deg: the bands overlap
     r = measure_frame(frames[3], view, sc, float(truth["theta_deg"][3]))
     assert not truth["bottom_in_view"][3] and r["status"] == OUT_OF_VIEW
 

@@ -311,14 +311,10 @@ def test_a_frame_whose_contact_the_bands_cannot_rule_out_is_suspect_not_ok(paper
         v = find_view(frames[0], sc)
         r = measure_frame(frames[7], v, sc, 210.0)
     assert not (r["status"] == "ok" and not r["contact"])
-    if not r["contact"] and r["status"] != "no pair of straight bands below the fixed clamp":
-        # what it does say leaves room for the truth (a refusal says nothing: the
-        # frame's bottom bands, at the edge of being found, are lost since the
-        # renderer's chords lie on the helix on average, 0.01 px further out)
+    if not r["contact"]:
+        # what it does say leaves room for the truth
         assert r["status"].startswith("suspect: no contact found")
         assert r["L_B_err_mm"] > 3.6 / 2
-    if r["status"] == "no pair of straight bands below the fixed clamp":
-        assert math.isnan(r["L_B_mm"])
 
 
 @pytest.mark.parametrize("alpha_deg", [0.0, 25.0])
@@ -376,4 +372,3 @@ def test_a_tilted_front_lit_pair_is_fitted_with_the_resamplings_blur(paper_scene
             img, truth = synth.render_frame(sc, theta)
             r = measure_frame(img, v, sc, theta)
             assert r["R_band_mm"] == pytest.approx(truth["R_mm"], rel=0.01), theta
-

@@ -745,9 +745,7 @@ def test_bands_that_disagree_with_the_view_make_every_frame_suspect(paper_scene)
     # 'ok'. Dark filaments in the same halo agree within 1 % and measure within
     # 3 %: they stay 'ok'. (Since the limb search's finer grid the bright pair's
     # first frame is itself 18 % wide, which flags every frame before the bands
-    # are compared, 5 % apart now. Its R, 9 % wide then, is 3 % wide since the
-    # renderer's chords lie on the helix on average: a wrong model of the image
-    # gives numbers that jump with the pixels, and what is asserted is the flag.)
+    # are compared, 5 % apart now; R is 9 % wide.)
     import geomtrack
     for polarity, doubted in (("bright", True), ("dark", False)):
         out = list(synth.render_sequence(_ring_light(paper_scene, polarity)))
@@ -759,6 +757,7 @@ def test_bands_that_disagree_with_the_view_make_every_frame_suspect(paper_scene)
         R_err = abs(res.R_mm[1] / out[1][1]["R_mm"] - 1)
         share = res.calibration["bands_vs_view"]
         if doubted:
+            assert R_err > 0.05
             assert all(s.startswith("suspect:") for s in res.status)
             if abs(share) > 0.05:
                 assert "suspect_bands" in res.calibration

@@ -131,24 +131,24 @@ def _solids(g, d, r, ppm):
     each capsule's bounding box in the image small.
     """
     tol = 0.02 / ppm
-    n_helix = 2
+    n_helix, out = 2, 1.0
     if g.contact and g.L_B_mm > 0:
         dth = math.radians(max(abs(g.theta_deg) - g.theta_c_deg, 0.0))
         arc = math.hypot(g.L_B_mm, g.r_mm * dth)
         kappa = (g.r_mm * dth) ** 2 / arc ** 2 / g.r_mm
         h = math.sqrt(8 * tol / kappa) if kappa > 0 else arc
         n_helix = max(2, int(math.ceil(arc / h)) + 1)
-    line = _filament1(g, n_helix=n_helix)
-    if n_helix > 2:
-        # Each chord lies inside the helix, towards its axis, by up to its sagitta
-        # s = kappa h^2 / 8 and by 2 s / 3 on average: the vertices are moved out
-        # by that much, so that the tube's mean distance from the axis is the
-        # helix's, but for the two ends, where the straight segments join it
-        # tangentially (moved, they put a kink there). Inscribed, the silhouette's widest rows were 0.01 px narrow
-        # on average (R -0.006 px on paper_coarse, where R's whole error was
-        # 0.008 px RMS), which the truth does not have.
+        # Each chord lies inside the helix, towards its axis, by up to its
+        # sagitta s = kappa h^2 / 8 and by 2 s / 3 on average: the vertices are
+        # moved out by that much, so that the tube's mean distance from the axis
+        # is the helix's, but for the two ends, where the straight segments join
+        # it tangentially (moved, they put a kink there). Inscribed, the
+        # silhouette's widest rows were 0.01 px narrow on average (R -0.006 px on
+        # paper_coarse, where R's whole error was 0.008 px RMS).
         h = arc / (n_helix - 1)
-        line[2:n_helix, :2] *= 1.0 + (2.0 / 3.0) * kappa * h * h / 8.0 / g.r_mm
+        out = 1.0 + (2.0 / 3.0) * kappa * h * h / 8.0 / g.r_mm
+    line = _filament1(g, n_helix=n_helix)
+    line[2:n_helix, :2] *= out
     piece = max(4 * g.R_mm, 24.0 / ppm)
     pts = [line[0]]
     for p0, p1 in zip(line[:-1], line[1:]):
