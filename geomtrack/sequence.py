@@ -24,8 +24,16 @@ model's L_B that the closed form does not have. Points are weighted by
 between the last frame out of contact and the first in contact (it is clipped
 there otherwise, and the method says so).
 
-When the steps are too coarse for that (fewer than two frames with L_B below
-2 % of L: steps of tens of degrees), the contact condition itself is used:
+With the measured helix radius and the scene, the onset fit is weighted with an
+independent estimate, the contact condition below, by their errors: a bias of
+L_B common to the onset frames (a helix end located a fraction of a pixel off on
+a shaded filament) moves the onset fit's zero by bias / (dL_B/dtheta), a degree
+for 0.1 mm on the paper's pair, while the contact condition turns a micrometre
+of R into 0.006 degree there (and into degrees for a nearly touching pair, where
+the weights leave theta_c to the onset fit).
+
+When the steps are too coarse for the onset fit (fewer than two frames with L_B below
+2 % of L: steps of tens of degrees), the contact condition alone is used:
 W cos(theta_c/2) = 2R (eq. (thetac)) with the measured helix radius carried
 back to the onset; on the fixtures this gives theta_c to 0.01 degree with
 30-degree steps (``docs/accuracy.md``), because for W >> D0 theta_c depends
@@ -173,6 +181,13 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
         a_fixed = R / math.sqrt(max((W - 2 * R) * (W + 2 * R), 1e-300)) * math.pi / 180
     tc, tc_err, how = _fit_onset(t, y, s, L, a_fixed=a_fixed)
     method = f"{how} on {sel.size} frames with L_B <= {max(y):.3g} mm"
+    if scene is not None and R_mm is not None:
+        R_err = (None if R_err_mm is None
+                 else _as_1d("R_err_mm", R_err_mm, n)[good][order])
+        geo = _geometric(th, c, _as_1d("R_mm", R_mm, n)[good][order], scene,
+                         0.5 * (lo_b + hi_b), R_err=R_err)
+        if geo is not None:
+            tc, tc_err, method = _combined((tc, tc_err, method), geo)
     if not lo_b <= tc <= hi_b:
         tc, tc_err = _clipped(tc, tc_err, lo_b, hi_b)
         method += " (clipped to the bracket of the contact flags)"
@@ -240,7 +255,7 @@ def _geometric(th, c, R, scene, guess, *, R_err=None):
         return None
     k = int(np.argmin(np.abs(th[ok] - guess)))
     R_near = float(R[ok][k])
-    Rc = radius_at(th[ok], R[ok], at_deg=guess)
+    Rc, sR = _radius_line(th[ok], R[ok], guess)
     far = not np.isfinite(Rc)
     if far:
         # no measured R near the onset: the nearest one, with an error that covers
@@ -251,11 +266,16 @@ def _geometric(th, c, R, scene, guess, *, R_err=None):
     if d <= 0:
         return None
     tc = math.degrees(model.contact_angle(W, Rc))
-    # error from the scatter of R about its trend near the onset
+    # The line's error at the onset (its scatter and a parabola's departure from
+    # it) is honest where many frames follow contact; with a few frames far apart
+    # (steps of tens of degrees) neither shows how R bends just after contact,
+    # and the spread of R over the window, its trend included, bounds that.
     steps = np.diff(np.unique(th))
     near = ok & (np.abs(th - guess) <= max(60.0, 3 * float(np.median(steps))
                                            if steps.size else 60.0))
-    sR = float(np.std(R[near], ddof=1) / math.sqrt(near.sum())) if near.sum() > 2 else 0.002 * Rc
+    spread = (float(np.std(R[near], ddof=1) / math.sqrt(near.sum())) if near.sum() > 2
+              else 0.002 * Rc)
+    sR = max(sR, spread) if np.isfinite(sR) else spread
     if far:
         sR = 0.03 * Rc
     elif abs(th[ok][k] - guess) > FAR_FROM_ONSET_DEG:
@@ -268,6 +288,35 @@ def _geometric(th, c, R, scene, guess, *, R_err=None):
     dtc = math.degrees(4 / math.sqrt(d)) * sR
     return tc, dtc, (f"contact condition W cos(theta_c/2) = 2R (eq. thetac) with the measured "
                      f"R = {Rc:.4f} mm at onset (steps too coarse for the onset fit)")
+
+
+def _combined(onset, geo):
+    """The onset fit and the contact condition, weighted by their errors.
+
+    The two are independent: one is the extrapolation of L_B(theta) to zero, the
+    other the measured R put into eq. (thetac). A bias of L_B common to the onset
+    frames (a helix end located a fraction of a pixel inward on a shaded filament)
+    moves the first by bias / (dL_B/dtheta), about 11 degrees per mm on the paper's
+    pair, while a bias of R moves the second by 4/sqrt(W^2 - 4R^2) rad per mm,
+    0.006 degree per micrometre there: which is better depends on the set-up
+    (W near 2R makes eq. (thetac) ill-conditioned) and on the frames, and the
+    errors say which. Where the two disagree beyond their errors, the error is
+    scaled up by sqrt(chi^2) (one degree of freedom), as for any weighted mean of
+    inconsistent measurements.
+    """
+    (t1, s1, m1), (t2, s2, m2) = onset, geo
+    if not (math.isfinite(s1) and s1 > 0):
+        return t2, s2, m2
+    if not (math.isfinite(s2) and s2 > 0):
+        return t1, s1, m1
+    w1, w2 = 1.0 / s1 ** 2, 1.0 / s2 ** 2
+    tc = (w1 * t1 + w2 * t2) / (w1 + w2)
+    err = 1.0 / math.sqrt(w1 + w2)
+    chi2 = (t1 - t2) ** 2 / (s1 ** 2 + s2 ** 2)
+    err *= math.sqrt(max(chi2, 1.0))
+    m2 = m2.replace(" (steps too coarse for the onset fit)", "")
+    return tc, err, (f"weighted mean of the {m1} ({t1:.3f} +- {s1:.3g} deg) and the "
+                     f"{m2} ({t2:.3f} +- {s2:.3g} deg)")
 
 
 def _fit_onset(t, y, s, L, *, a_fixed=None):
@@ -340,25 +389,46 @@ def radius_at(theta_deg, R_mm, at_deg=360.0):
         that window.
     """
     th = _as_1d("theta_deg", theta_deg)
-    R = _as_1d("R_mm", R_mm, th.size)
+    return _radius_line(th, _as_1d("R_mm", R_mm, th.size), at_deg)[0]
+
+
+def _radius_line(th, R, at_deg):
+    """radius_at's value and its standard error (from the line's scatter: the
+    error of a line evaluated at the end of its data, where the onset lies, is
+    twice that of the mean); NaN, NaN without a frame in the window."""
     ok = np.isfinite(th) & np.isfinite(R)
     th, R = th[ok], R[ok]
     if th.size == 0:
-        return math.nan
+        return math.nan, math.nan
     steps = np.diff(np.unique(th))
     step = float(np.median(steps)) if steps.size else 0.0
     half = max(60.0, 3 * step)
     sel = np.abs(th - at_deg) <= half
     if not sel.any():
-        return math.nan
+        return math.nan, math.nan
     t, r = th[sel], R[sel]
-    if t.size < 3 or np.ptp(t) == 0:
-        return float(np.mean(r))
+    if _distinct(t) < 3:
+        return (float(np.mean(r)),
+                float(np.std(r, ddof=1) / math.sqrt(r.size)) if r.size > 1 else math.nan)
     # robust line: drop points more than 4 MADs off a first fit
     k, b = np.polyfit(t, r, 1)
     res = r - (k * t + b)
     mad = 1.4826 * np.median(np.abs(res)) + 1e-12
     keep = np.abs(res) <= 4 * mad
-    if keep.sum() >= 3:
-        k, b = np.polyfit(t[keep], r[keep], 1)
-    return float(k * at_deg + b)
+    if keep.sum() >= 3 and _distinct(t[keep]) >= 2:
+        t, r = t[keep], r[keep]
+        k, b = np.polyfit(t, r, 1)
+    value = float(k * at_deg + b)
+    # the line's own error, from its scatter
+    dof = t.size - 2
+    sxx = float(np.sum((t - t.mean()) ** 2))
+    se = 0.0
+    if dof >= 1 and sxx > 0:
+        s2 = float(np.sum((r - (k * t + b)) ** 2)) / dof
+        se = math.sqrt(s2 * (1 / t.size + (at_deg - t.mean()) ** 2 / sxx))
+    # and its model error: R(theta) bends most just after contact (the stretch
+    # changes fastest there), which a line's scatter does not show when the
+    # frames are few and far apart; a parabola's value at the same angle tells
+    # how far a line can be from the curve there
+    bend = abs(float(np.polyval(np.polyfit(t, r, 2), at_deg)) - value)
+    return value, math.hypot(se, bend)

@@ -203,3 +203,44 @@ def test_a_lone_contact_flag_contradicted_by_the_next_frame_changes_nothing():
     c_bad[th == 144.0], lb_bad[th == 144.0] = True, 0.4
     assert estimate_theta_c(th, c_bad, lb_bad) == clean
     assert abs(clean[0] - 147.0) < 1.0
+
+
+@pytest.mark.parametrize("bias", [-0.1, 0.1])
+def test_a_common_bias_of_L_B_is_outweighed_by_the_radius(bias):
+    # A helix end located a fraction of a pixel off on every frame (shaded
+    # filaments) shifts L_B by a constant, which the onset fit cannot see and
+    # turns into theta_c off by bias / (dL_B/dtheta): about 1.1 deg for 0.1 mm on
+    # the paper's pair. The measured R (eq. thetac) is far better conditioned
+    # there, and the estimate must be within the 2-degree-step target and honest.
+    sc = paper(2.0, 0.7)
+    tr = synth.sequence_truth(sc)
+    c = tr["contact"].astype(bool)
+    rng = np.random.default_rng(11)
+    lb = np.where(c, tr["L_B_mm"] + bias + rng.normal(0, 0.02, c.size), 0.0)
+    R = np.where(c, tr["R_mm"] * (1 + rng.normal(0, 0.002, c.size)), np.nan)
+    err_R = np.full(c.size, 0.002 * 1.2)
+    onset = estimate_theta_c(tr["theta_deg"], c, lb, L_B_err_mm=np.full(c.size, 0.03), scene=sc)
+    assert abs(onset[0] - tr["theta_c_deg"]) > 0.5            # what the onset alone gives
+    tc, err, method = estimate_theta_c(tr["theta_deg"], c, lb, L_B_err_mm=np.full(c.size, 0.03),
+                                       scene=sc, R_mm=R, R_err_mm=err_R)
+    assert "weighted mean" in method and "eq. LB" in method and "eq. thetac" in method
+    assert abs(tc - tr["theta_c_deg"]) <= 0.5
+    assert abs(tc - tr["theta_c_deg"]) <= 2 * err
+
+
+def test_a_nearly_touching_pair_keeps_the_onset_fit_where_the_radius_says_little():
+    # W within 10 % of the stretched diameter: eq. (thetac) turns a 1 % error of R
+    # into degrees, and the weights must leave theta_c to the onset fit.
+    sc = scene_from_dict(short_pair_raw(W=2.6, step_deg=0.25, count=400, px_per_mm=15.0))
+    tr = synth.sequence_truth(sc)
+    c = tr["contact"].astype(bool)
+    assert 0 < np.argmax(c) < c.size - 10
+    rng = np.random.default_rng(5)
+    lb = np.where(c, tr["L_B_mm"] + rng.normal(0, 0.02, c.size), 0.0)
+    R = np.where(c, tr["R_mm"] * 1.01, np.nan)                  # 1 % too large
+    kw = dict(L_B_err_mm=np.full(c.size, 0.02), scene=sc)
+    alone = estimate_theta_c(tr["theta_deg"], c, lb, **kw)
+    tc, err, _ = estimate_theta_c(tr["theta_deg"], c, lb, R_mm=R,
+                                  R_err_mm=np.full(c.size, 0.012), **kw)
+    assert abs(tc - tr["theta_c_deg"]) <= 0.5
+    assert abs(tc - alone[0]) <= max(alone[1], 0.1)
