@@ -236,6 +236,11 @@ def _distinct(theta):
 FAR_FROM_ONSET_DEG = 180.0
 
 
+#: Fewer distinct angles than this near the onset cannot show how R(theta) bends
+#: there (a parabola through three or four points follows their noise).
+FEW_ANGLES = 5
+
+
 def _clipped(tc, tc_err, lo, hi):
     """theta_c moved into the contact flags' bracket [lo, hi], and its error.
 
@@ -273,9 +278,10 @@ def _geometric(th, c, R, scene, guess, *, R_err=None):
     steps = np.diff(np.unique(th))
     near = ok & (np.abs(th - guess) <= max(60.0, 3 * float(np.median(steps))
                                            if steps.size else 60.0))
-    spread = (float(np.std(R[near], ddof=1) / math.sqrt(near.sum())) if near.sum() > 2
-              else 0.002 * Rc)
-    sR = max(sR, spread) if np.isfinite(sR) else spread
+    if _distinct(th[near]) < FEW_ANGLES or not np.isfinite(sR):
+        spread = (float(np.std(R[near], ddof=1) / math.sqrt(near.sum())) if near.sum() > 2
+                  else 0.002 * Rc)
+        sR = max(sR, spread) if np.isfinite(sR) else spread
     if far:
         sR = 0.03 * Rc
     elif abs(th[ok][k] - guess) > FAR_FROM_ONSET_DEG:
@@ -393,9 +399,10 @@ def radius_at(theta_deg, R_mm, at_deg=360.0):
 
 
 def _radius_line(th, R, at_deg):
-    """radius_at's value and its standard error (from the line's scatter: the
-    error of a line evaluated at the end of its data, where the onset lies, is
-    twice that of the mean); NaN, NaN without a frame in the window."""
+    """radius_at's value and its standard error there (a line's error at the end
+    of its data, where an onset lies, is twice that of the mean; with fewer than
+    four distinct angles, the line's scatter alone); NaN, NaN without a frame in
+    the window."""
     ok = np.isfinite(th) & np.isfinite(R)
     th, R = th[ok], R[ok]
     if th.size == 0:
@@ -419,16 +426,23 @@ def _radius_line(th, R, at_deg):
         t, r = t[keep], r[keep]
         k, b = np.polyfit(t, r, 1)
     value = float(k * at_deg + b)
-    # the line's own error, from its scatter
-    dof = t.size - 2
-    sxx = float(np.sum((t - t.mean()) ** 2))
-    se = 0.0
-    if dof >= 1 and sxx > 0:
-        s2 = float(np.sum((r - (k * t + b)) ** 2)) / dof
-        se = math.sqrt(s2 * (1 / t.size + (at_deg - t.mean()) ** 2 / sxx))
-    # and its model error: R(theta) bends most just after contact (the stretch
-    # changes fastest there), which a line's scatter does not show when the
-    # frames are few and far apart; a parabola's value at the same angle tells
-    # how far a line can be from the curve there
-    bend = abs(float(np.polyval(np.polyfit(t, r, 2), at_deg)) - value)
-    return value, math.hypot(se, bend)
+    # The line's error at the onset from its scatter, and its bias there: R(theta)
+    # bends most just after contact (the stretch changes fastest there). A
+    # parabola's value at the onset minus the line's estimates that bias; its
+    # square, less the part the noise alone gives it (var q - var l, the line
+    # being the parabola's nested fit), is an unbiased estimate of the squared bias.
+    d = t - at_deg
+    if _distinct(t) < 4:
+        # no parabola to compare with: the line's scatter alone
+        if t.size < 3:
+            return value, math.nan
+        X = np.stack([np.ones_like(d), d], axis=1)
+        s2 = float(np.sum((r - (k * t + b)) ** 2)) / (t.size - 2)
+        return value, math.sqrt(s2 * float(np.linalg.inv(X.T @ X)[0, 0]))
+    X = np.stack([np.ones_like(d), d, d * d], axis=1)
+    (q0, *_), rss, *_ = np.linalg.lstsq(X, r, rcond=None)
+    s2 = float(rss[0]) / (t.size - 3) if rss.size and t.size > 3 else 0.0
+    var_q = s2 * float(np.linalg.inv(X.T @ X)[0, 0])
+    var_l = s2 * float(np.linalg.inv(X[:, :2].T @ X[:, :2])[0, 0])
+    bias2 = max((float(q0) - value) ** 2 - (var_q - var_l), 0.0)
+    return value, math.sqrt(var_l + bias2)

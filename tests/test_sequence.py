@@ -244,3 +244,28 @@ def test_a_nearly_touching_pair_keeps_the_onset_fit_where_the_radius_says_little
                                   R_err_mm=np.full(c.size, 0.012), **kw)
     assert abs(tc - tr["theta_c_deg"]) <= 0.5
     assert abs(tc - alone[0]) <= max(alone[1], 0.1)
+
+
+@pytest.mark.parametrize("step,frame_errors", [(2.0, False), (10.0, False), (60.0, True),
+                                               (180.0, True)])
+def test_the_contact_conditions_error_is_the_scatter_it_has(step, frame_errors):
+    # eq. (thetac) with the measured R carried to the onset: over noisy copies of
+    # the model's R(theta), its error bar must be the standard deviation its
+    # error has (a pull RMS near 1), at fine steps from the frames' scatter and
+    # at coarse ones, where three frames cannot show their noise, with the
+    # frames' own errors (which the pipeline always gives)
+    from geomtrack.sequence import _geometric
+    pulls = []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        sc = paper(step, start=float(rng.uniform(0, min(step, 30))))
+        tr = synth.sequence_truth(sc)
+        c = tr["contact"].astype(bool)
+        R = np.where(c, tr["R_mm"] + rng.normal(0, 0.002, c.size), np.nan)
+        th = tr["theta_deg"]
+        k = int(np.argmax(c))
+        tc, err, _ = _geometric(th, c, R, sc, 0.5 * (th[k - 1] + th[k]),
+                                R_err=np.full(c.size, 0.002) if frame_errors else None)
+        pulls.append((tc - tr["theta_c_deg"]) / err)
+    rms = float(np.sqrt(np.mean(np.square(pulls))))
+    assert 0.6 <= rms <= 1.6, rms
