@@ -1120,7 +1120,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         z0, zL = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma)
     else:
         z0 = zL = None
-    calib, self_ppm, diameter_px = _self_scale(geo, pair, z0, Wmm, Rmm, given,
+    calib, self_ppm, diameter_px, across = _self_scale(geo, pair, z0, Wmm, Rmm, given,
                                                untwisted=theta0 % 360.0 == 0.0)
     # for the warning's hint: the other curve, where the tone was not stated as
     # sRGB on 8-bit frames, and what the filaments look like
@@ -1147,10 +1147,14 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                                         f"{MIN_GAP_PX:g} px): measured as in contact")
     calib = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in calib.items()}
     axis_x = a + b * 0.5 * (z0 + zL)
-    # The edges' blur was read along the frame's rows, which cross bands tilted by
-    # `tilt` obliquely: every part of it (optics, pixel box, smoothing) is 1/cos
-    # wider there than across the band, where the frames are measured (deskew)
-    edge_sigma = prof.edge_sigma * math.cos(tilt)
+    # The edges' blur was read along the frame's rows, which cross the bands
+    # obliquely (the axis's tilt, and the bands' own slope to it once twisted):
+    # every part of it (optics, pixel box, smoothing) is wider there than across
+    # the band by the factor the diameter is (`across`), and the frames' limbs
+    # are fitted where the filaments run along the axis (the helix at its widest)
+    # or across their bands' own slope. (Twisted 110 degrees, the paper's bands
+    # lean 8.9 degrees: a blur 1.2 % wide, R 0.4 % narrow in every frame.)
+    edge_sigma = prof.edge_sigma * across
     psf_sigma = _psf_of(edge_sigma, opt.smooth_px)
     # the pair never reaches beyond W/2 + R from the axis; 3 % for a lens's magnification
     half_width = ROI_HALF_W_SHARE * Wmm * ppm + ROI_EXTRA_DIAMETERS * diameter_px + ROI_EXTRA_PX
@@ -1628,7 +1632,8 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):
 
 def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):
     """Stage 5: the image's own scale (from W, from the diameter, or from the outer
-    width), the straight filament's diameter (px), and the calibration record.
+    width), the straight filament's diameter (px), the calibration record, and
+    the factor from a length along the rows to one across the bands.
     ``untwisted``: the first frame is at a twist of 0 (mod 360 degrees), where the
     bands are parallel at the separation W whether the clamps are in view or not."""
     calib = {}
@@ -1637,7 +1642,7 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):
         ppm_o = outer / (Wmm + 2 * Rmm)
         calib.update(px_per_mm_from_outer_width=ppm_o, outer_width_px=outer,
                      disagreement=0.0)
-        return calib, ppm_o, outer * 2 * Rmm / (Wmm + 2 * Rmm)
+        return calib, ppm_o, outer * 2 * Rmm / (Wmm + 2 * Rmm), math.cos(geo["tilt"])
     ct = math.cos(geo["tilt"])
     d_full = geo["d_full"]
     # the half separation is linear in z from W/2 at the fixed clamp, but only
@@ -1672,13 +1677,13 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):
         ppm_W = W_px / Wmm
         calib.update(px_per_mm_from_W=ppm_W, px_per_mm_from_diameter=ppm_D,
                      disagreement=ppm_D / ppm_W - 1, W_px=W_px, diameter_px=diam)
-        return calib, ppm_W, diam
+        return calib, ppm_W, diam, ct / math.sqrt(1 + slope * slope)
     # Without the fixed clamp in view the twisted bands' separation is W only at
     # a z the image does not show (and the slope of s(z) is scale-free): the
     # filaments' own diameter is the only scale in the picture.
     calib.update(px_per_mm_from_diameter=ppm_D, diameter_px=diam,
                  disagreement=0.0 if given is None else ppm_D / float(given) - 1)
-    return calib, ppm_D, diam
+    return calib, ppm_D, diam, ct / math.sqrt(1 + slope * slope)
 
 
 def _tone_hint_text(tone_hint, dis):

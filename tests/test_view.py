@@ -10,7 +10,8 @@ import pytest
 from geomtrack import synth
 from geomtrack.scene import scene_from_dict
 from geomtrack.segment import MeasureError
-from geomtrack.view import ViewOptions, deskew, find_view, robust_line, stretched_radius_mm
+from geomtrack.view import (PIXEL_BOX_VAR, ViewOptions, deskew, find_view, robust_line,
+                            stretched_radius_mm)
 
 from conftest import short_pair_raw
 
@@ -822,3 +823,27 @@ def test_deskew_converts_only_the_region_and_gives_the_whole_frames_values(rende
     b, ub, vb = deskew(_frame_grey(frame, v), v, v_range=(20.0, 700.0))
     assert (ua, va) == (ub, vb)
     np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("theta0", [110.0, 150.0])
+def test_the_blur_of_twisted_bands_is_read_across_them(paper_scene, theta0):
+    # A first frame twisted by theta0 shows bands leaning 9 to 12 degrees to the
+    # axis: along a row their edges are 1/cos wider than across them, where the
+    # frames' limbs are fitted (the helix at its widest runs along the axis).
+    # Matte filaments lit from the camera's axis (no terminator, no highlight):
+    # the blur must be the optics' (with the pixel and the smoothing) whatever
+    # the first frame's twist. Measured: +1.0 and +1.2 %; +2.2 and +3.5 % before
+    # the bands' slope was taken out. (Untwisted, every row shares one sub-pixel
+    # phase, and the renderer's point-sampled shading moves that one estimate by
+    # +-3 % between phases: no reference for a 1 % comparison.)
+    sc = paper_scene.replace(
+        camera_px_per_mm=7.0, render_px_per_mm=7.0, render_lighting="front",
+        render_polarity="bright", render_contrast=0.85, render_specular=0.0,
+        render_light_elevation_deg=90.0, render_blur_px=0.8, render_seed=3,
+        twist_start_deg=theta0)
+    img, _ = synth.render_frame(sc, theta0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sig = find_view(img, sc).edge_sigma_px
+    true = math.sqrt(0.8 ** 2 + PIXEL_BOX_VAR + 1.0)          # optics, pixel, smoothing
+    assert abs(sig / true - 1) < 0.015, (sig, true)
