@@ -46,6 +46,20 @@ def demo_scene():
     return load_scene(files("geomtrack") / "data" / "paper.toml")
 
 
+
+def _decimals(err):
+    """Decimal places that give ``err`` two significant figures (at least two)."""
+    if not (math.isfinite(err) and err > 0):
+        return 2
+    return max(2, 1 - math.floor(math.log10(err)))
+
+
+def _value_err(value, err):
+    """``value +- err`` with the error to two significant figures and the value to
+    the same decimal place: a 0.003-degree error is not "0.00"."""
+    d = _decimals(err)
+    return f"{value:.{d}f} +- {err:.{d}f}"
+
 @dataclass(frozen=True)
 class DemoTargets:
     """The accuracy the demo's measurement must reach against its rendered truth.
@@ -162,14 +176,15 @@ class DemoSummary:
                        f"(targets: {self.targets.describe()})"]
         else:
             verdict = [f"accuracy targets: met ({self.targets.describe()})"]
+        d = _decimals(self.theta_c_measured_err_deg)     # every theta_c to those places
         return [
             f"frames measured: {self.n_ok} of {self.n_frames} ok",
             *self.status_lines,
-            f"theta_c measured  = {self.theta_c_measured_deg:.2f} +- "
-            f"{self.theta_c_measured_err_deg:.2f} deg",
-            f"theta_c model     = {self.theta_c_model_deg:.2f} deg (consistent radius), "
-            f"{self.theta_c_model_frozen_deg:.2f} deg (frozen radius)",
-            f"theta_c truth     = {self.theta_c_truth_deg:.2f} deg",
+            f"theta_c measured  = {_value_err(self.theta_c_measured_deg, self.theta_c_measured_err_deg)}"
+            " deg",
+            f"theta_c model     = {self.theta_c_model_deg:.{d}f} deg (consistent radius), "
+            f"{self.theta_c_model_frozen_deg:.{d}f} deg (frozen radius)",
+            f"theta_c truth     = {self.theta_c_truth_deg:.{d}f} deg",
             f"|L_B error| vs truth: {pair(self.L_B_err_truth_mm, '.3f')} mm;"
             f" vs model: {pair(self.L_B_err_model_mm, '.3f')} mm",
             f"|R error|   vs truth: {pair(self.R_err_truth_pct, '.2f')} %;"

@@ -233,3 +233,11 @@ def test_the_demo_records_the_folder_it_was_asked_for(small_demo):
         assert "geomtrack-tmp" not in text, name
     assert f"{out}/stack.h5:/frames" in (out / "result.json").read_text()
     assert f"{out}/torque.csv" in (out / "report" / "report.md").read_text()
+
+
+def test_theta_c_is_printed_with_the_digits_of_its_error():
+    # a 0.003-degree error printed to two decimals read "+- 0.00"
+    from geomtrack.demo import _value_err
+    assert _value_err(173.27124, 0.0035) == "173.2712 +- 0.0035"
+    assert _value_err(173.3, 0.06) == "173.300 +- 0.060"
+    assert _value_err(170.0, 1.28) == "170.00 +- 1.28"
