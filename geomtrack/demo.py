@@ -46,12 +46,12 @@ def demo_scene():
     return load_scene(files("geomtrack") / "data" / "paper.toml")
 
 
-
 def _decimals(err):
     """Decimal places that give ``err`` two significant figures (at least two)."""
     if not (math.isfinite(err) and err > 0):
         return 2
-    return max(2, 1 - math.floor(math.log10(err)))
+    # from the rounded error: 0.0996 is 0.10, not 0.100
+    return max(2, 1 - math.floor(math.log10(float(f"{err:.2g}"))))
 
 
 def _value_err(value, err):
@@ -59,6 +59,7 @@ def _value_err(value, err):
     the same decimal place: a 0.003-degree error is not "0.00"."""
     d = _decimals(err)
     return f"{value:.{d}f} +- {err:.{d}f}"
+
 
 @dataclass(frozen=True)
 class DemoTargets:
@@ -180,8 +181,8 @@ class DemoSummary:
         return [
             f"frames measured: {self.n_ok} of {self.n_frames} ok",
             *self.status_lines,
-            f"theta_c measured  = {_value_err(self.theta_c_measured_deg, self.theta_c_measured_err_deg)}"
-            " deg",
+            "theta_c measured  = "
+            f"{_value_err(self.theta_c_measured_deg, self.theta_c_measured_err_deg)} deg",
             f"theta_c model     = {self.theta_c_model_deg:.{d}f} deg (consistent radius), "
             f"{self.theta_c_model_frozen_deg:.{d}f} deg (frozen radius)",
             f"theta_c truth     = {self.theta_c_truth_deg:.{d}f} deg",

@@ -873,7 +873,8 @@ def _theta_c(pipeline, angles, contact, cols, ok, scene):
         return math.nan, math.nan, "none: no frame was measured"
     kwargs = {"L_B_err_mm": cols["L_B_err_mm"][ok], "scene": scene}
     if _accepts(pipeline.estimate_theta_c, "R_mm"):
-        # the measured radius gives theta_c via eq. (thetac) when steps are coarse
+        # the measured radius gives theta_c via eq. (thetac): alone when the steps
+        # are coarse, weighted with the onset fit otherwise
         kwargs["R_mm"] = cols["R_mm"][ok]
         if _accepts(pipeline.estimate_theta_c, "R_err_mm"):
             kwargs["R_err_mm"] = cols["R_err_mm"][ok]

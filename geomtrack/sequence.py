@@ -81,8 +81,9 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
         quadratic in theta.
     R_mm : (N,) array_like of float, mm, optional
         Measured helix radius per frame (NaN before contact). With the scene, it
-        gives the geometric estimate used when the steps are too coarse for the
-        onset fit (see Notes).
+        gives the contact condition's estimate: alone when the steps are too
+        coarse for the onset fit, and weighted with the onset fit otherwise
+        (with ``L_B_err_mm``, which the weights need; see Notes).
     R_err_mm : (N,) array_like of float, mm, optional
         The frames' errors of R: their systematic part (the edge model's) is
         common to every frame and does not average out, so the geometric
@@ -92,7 +93,8 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
     -------
     theta_c_deg : float
     theta_c_err_deg : float
-        One standard deviation from the fit (residual-scaled).
+        One standard deviation: the onset fit's (residual-scaled), the contact
+        condition's (from R's), or their weighted mean's.
     method : str
         How it was obtained.
 
@@ -103,10 +105,12 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
     of tens of degrees or more), the extrapolation from far along the curve is
     no longer reliable (the model's L_B(theta) leaves the closed form), and the
     contact condition itself is used instead: W cos(theta_c/2) = 2R (eq.
-    (thetac)), with R the measured helix radius extrapolated to the onset by
-    :func:`radius_at`. For W >> D0 this is well conditioned
+    (thetac)), with R the measured helix radius carried to the onset by a line
+    through the contact frames near it. For W >> D0 this is well conditioned
     (d theta_c / dR = 4 / (W sin(theta_c/2)), about 0.006 degree per micrometre
-    for the paper's set-up) and does not depend on the frame step at all.
+    for the paper's set-up) and does not depend on the frame step at all. At
+    finer steps the two estimates are independent, and their weighted mean is
+    returned (the module docstring says why).
     Without a contact frame, theta_c is NaN ("no contact"); with one contact
     frame only, theta_c is the middle of the bracket between the last frame out
     of contact and the first in contact, with the bracket's uniform-distribution
@@ -159,6 +163,7 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
                          0.5 * (lo_b + hi_b), R_err=R_err)
         if geo is not None:
             tc, tc_err, method = geo
+            method += " (steps too coarse for the onset fit)"
             if not lo_b <= tc <= hi_b:
                 tc, tc_err = _clipped(tc, tc_err, lo_b, hi_b)
                 method += " (clipped to the bracket of the contact flags)"
@@ -181,7 +186,8 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
         a_fixed = R / math.sqrt(max((W - 2 * R) * (W + 2 * R), 1e-300)) * math.pi / 180
     tc, tc_err, how = _fit_onset(t, y, s, L, a_fixed=a_fixed)
     method = f"{how} on {sel.size} frames with L_B <= {max(y):.3g} mm"
-    if scene is not None and R_mm is not None:
+    if scene is not None and R_mm is not None and L_B_err_mm is not None:
+        # (the weights need the onset fit's error, which unit weights do not give)
         R_err = (None if R_err_mm is None
                  else _as_1d("R_err_mm", R_err_mm, n)[good][order])
         geo = _geometric(th, c, _as_1d("R_mm", R_mm, n)[good][order], scene,
@@ -236,9 +242,9 @@ def _distinct(theta):
 FAR_FROM_ONSET_DEG = 180.0
 
 
-#: Fewer distinct angles than this near the onset cannot show how R(theta) bends
-#: there (a parabola through three or four points follows their noise).
-FEW_ANGLES = 5
+# Fewer distinct angles than this near the onset cannot show how R(theta) bends
+# there (a parabola through three or four points follows their noise).
+_FEW_ANGLES = 5
 
 
 def _clipped(tc, tc_err, lo, hi):
@@ -278,7 +284,7 @@ def _geometric(th, c, R, scene, guess, *, R_err=None):
     steps = np.diff(np.unique(th))
     near = ok & (np.abs(th - guess) <= max(60.0, 3 * float(np.median(steps))
                                            if steps.size else 60.0))
-    if _distinct(th[near]) < FEW_ANGLES or not np.isfinite(sR):
+    if _distinct(th[near]) < _FEW_ANGLES or not np.isfinite(sR):
         spread = (float(np.std(R[near], ddof=1) / math.sqrt(near.sum())) if near.sum() > 2
                   else 0.002 * Rc)
         sR = max(sR, spread) if np.isfinite(sR) else spread
@@ -293,7 +299,7 @@ def _geometric(th, c, R, scene, guess, *, R_err=None):
             sR = math.hypot(sR, float(np.median(e)))
     dtc = math.degrees(4 / math.sqrt(d)) * sR
     return tc, dtc, (f"contact condition W cos(theta_c/2) = 2R (eq. thetac) with the measured "
-                     f"R = {Rc:.4f} mm at onset (steps too coarse for the onset fit)")
+                     f"R = {Rc:.4f} mm at onset")
 
 
 def _combined(onset, geo):
@@ -308,7 +314,9 @@ def _combined(onset, geo):
     (W near 2R makes eq. (thetac) ill-conditioned) and on the frames, and the
     errors say which. Where the two disagree beyond their errors, the error is
     scaled up by sqrt(chi^2) (one degree of freedom), as for any weighted mean of
-    inconsistent measurements.
+    inconsistent measurements, and is at least half their difference (the
+    scaled error shrinks with the smaller of the two errors, while one estimate
+    is off by the difference).
     """
     (t1, s1, m1), (t2, s2, m2) = onset, geo
     if not (math.isfinite(s1) and s1 > 0):
@@ -320,7 +328,10 @@ def _combined(onset, geo):
     err = 1.0 / math.sqrt(w1 + w2)
     chi2 = (t1 - t2) ** 2 / (s1 ** 2 + s2 ** 2)
     err *= math.sqrt(max(chi2, 1.0))
-    m2 = m2.replace(" (steps too coarse for the onset fit)", "")
+    if chi2 > 1.0:
+        # with one error far below the other the scaled error still shrinks with
+        # it, while one of the two is off by their difference: cover both
+        err = max(err, 0.5 * abs(t1 - t2))
     return tc, err, (f"weighted mean of the {m1} ({t1:.3f} +- {s1:.3g} deg) and the "
                      f"{m2} ({t2:.3f} +- {s2:.3g} deg)")
 
@@ -391,18 +402,22 @@ def radius_at(theta_deg, R_mm, at_deg=360.0):
         A straight-line fit of R(theta) over the frames within 60 degrees (at
         least three steps) of ``at_deg``, evaluated there; R varies slowly with
         theta (eq. (R) with the stretch of eq. (lambdaa)), so the fit averages
-        the per-frame noise without bias. NaN when no measured frame lies within
-        that window.
+        the per-frame noise; the curve's bend across the window is small a turn
+        from contact (near the onset, where R bends most, the contact
+        condition's error estimates it). The mean, with fewer than three frames
+        or one angle. NaN when no measured frame lies within that window.
     """
     th = _as_1d("theta_deg", theta_deg)
     return _radius_line(th, _as_1d("R_mm", R_mm, th.size), at_deg)[0]
 
 
 def _radius_line(th, R, at_deg):
-    """radius_at's value and its standard error there (a line's error at the end
-    of its data, where an onset lies, is twice that of the mean; with fewer than
-    four distinct angles, the line's scatter alone); NaN, NaN without a frame in
-    the window."""
+    """radius_at's value and its standard error there: the line's error from its
+    scatter (at the end of its data, where an onset lies, twice that of the
+    mean) and its bias against a parabola, with four distinct angles or more;
+    the line's scatter alone with two or three; the mean's scatter with fewer
+    than three frames or one angle (NaN for one frame); NaN, NaN without a frame
+    in the window."""
     ok = np.isfinite(th) & np.isfinite(R)
     th, R = th[ok], R[ok]
     if th.size == 0:
@@ -414,7 +429,7 @@ def _radius_line(th, R, at_deg):
     if not sel.any():
         return math.nan, math.nan
     t, r = th[sel], R[sel]
-    if _distinct(t) < 3:
+    if t.size < 3 or np.ptp(t) == 0:
         return (float(np.mean(r)),
                 float(np.std(r, ddof=1) / math.sqrt(r.size)) if r.size > 1 else math.nan)
     # robust line: drop points more than 4 MADs off a first fit
@@ -434,11 +449,10 @@ def _radius_line(th, R, at_deg):
     d = t - at_deg
     if _distinct(t) < 4:
         # no parabola to compare with: the line's scatter alone
-        if t.size < 3:
-            return value, math.nan
         X = np.stack([np.ones_like(d), d], axis=1)
         s2 = float(np.sum((r - (k * t + b)) ** 2)) / (t.size - 2)
-        return value, math.sqrt(s2 * float(np.linalg.inv(X.T @ X)[0, 0]))
+        return value, (math.sqrt(s2 * float(np.linalg.inv(X.T @ X)[0, 0])) if t.size > 2
+                       else math.nan)
     X = np.stack([np.ones_like(d), d, d * d], axis=1)
     (q0, *_), rss, *_ = np.linalg.lstsq(X, r, rcond=None)
     s2 = float(rss[0]) / (t.size - 3) if rss.size and t.size > 3 else 0.0

@@ -1121,7 +1121,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     else:
         z0 = zL = None
     calib, self_ppm, diameter_px, across = _self_scale(geo, pair, z0, Wmm, Rmm, given,
-                                               untwisted=theta0 % 360.0 == 0.0)
+                                                       untwisted=theta0 % 360.0 == 0.0)
     # for the warning's hint: the other curve, where the tone was not stated as
     # sRGB on 8-bit frames, and what the filaments look like
     hint = None

@@ -240,4 +240,5 @@ def test_theta_c_is_printed_with_the_digits_of_its_error():
     from geomtrack.demo import _value_err
     assert _value_err(173.27124, 0.0035) == "173.2712 +- 0.0035"
     assert _value_err(173.3, 0.06) == "173.300 +- 0.060"
+    assert _value_err(1.0, 0.0996) == "1.00 +- 0.10"          # two figures, once rounded
     assert _value_err(170.0, 1.28) == "170.00 +- 1.28"

@@ -256,7 +256,7 @@ def test_the_contact_conditions_error_is_the_scatter_it_has(step, frame_errors):
     # frames' own errors (which the pipeline always gives)
     from geomtrack.sequence import _geometric
     pulls = []
-    for seed in range(20):
+    for seed in range(60):
         rng = np.random.default_rng(seed)
         sc = paper(step, start=float(rng.uniform(0, min(step, 30))))
         tr = synth.sequence_truth(sc)
@@ -268,4 +268,4 @@ def test_the_contact_conditions_error_is_the_scatter_it_has(step, frame_errors):
                                 R_err=np.full(c.size, 0.002) if frame_errors else None)
         pulls.append((tc - tr["theta_c_deg"]) / err)
     rms = float(np.sqrt(np.mean(np.square(pulls))))
-    assert 0.6 <= rms <= 1.6, rms
+    assert 0.7 <= rms <= 1.4, rms            # 0.87, 1.11, 0.95, 0.93 here
