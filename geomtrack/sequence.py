@@ -153,14 +153,17 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
     idx = np.flatnonzero(c & (th >= hi_b) & (lb > 0))
     L = scene.clamps.distance_mm if scene is not None else None
     scale = L if L is not None else float(np.max(lb[idx])) if idx.size else 1.0
-    # Frames at one angle are replicates: what constrains the onset is the number
-    # of distinct angles, not of frames (seven copies of one angle fit no slope).
-    if _distinct(th[idx[lb[idx] <= ONSET_FRACTION * scale]]) < 2 and scene is not None \
-            and R_mm is not None:
+    # the contact condition's estimate (eq. thetac) from the measured R: alone at
+    # coarse steps, weighted with the onset fit at fine ones
+    geo = None
+    if scene is not None and R_mm is not None:
         R_err = (None if R_err_mm is None
                  else _as_1d("R_err_mm", R_err_mm, n)[good][order])
         geo = _geometric(th, c, _as_1d("R_mm", R_mm, n)[good][order], scene,
                          0.5 * (lo_b + hi_b), R_err=R_err)
+    # Frames at one angle are replicates: what constrains the onset is the number
+    # of distinct angles, not of frames (seven copies of one angle fit no slope).
+    if _distinct(th[idx[lb[idx] <= ONSET_FRACTION * scale]]) < 2:
         if geo is not None:
             tc, tc_err, method = geo
             method += " (steps too coarse for the onset fit)"
@@ -186,14 +189,9 @@ def estimate_theta_c(theta_deg, contact, L_B_mm, *, L_B_err_mm=None, scene=None,
         a_fixed = R / math.sqrt(max((W - 2 * R) * (W + 2 * R), 1e-300)) * math.pi / 180
     tc, tc_err, how = _fit_onset(t, y, s, L, a_fixed=a_fixed)
     method = f"{how} on {sel.size} frames with L_B <= {max(y):.3g} mm"
-    if scene is not None and R_mm is not None and L_B_err_mm is not None:
+    if geo is not None and L_B_err_mm is not None:
         # (the weights need the onset fit's error, which unit weights do not give)
-        R_err = (None if R_err_mm is None
-                 else _as_1d("R_err_mm", R_err_mm, n)[good][order])
-        geo = _geometric(th, c, _as_1d("R_mm", R_mm, n)[good][order], scene,
-                         0.5 * (lo_b + hi_b), R_err=R_err)
-        if geo is not None:
-            tc, tc_err, method = _combined((tc, tc_err, method), geo)
+        tc, tc_err, method = _combined((tc, tc_err, method), geo)
     if not lo_b <= tc <= hi_b:
         tc, tc_err = _clipped(tc, tc_err, lo_b, hi_b)
         method += " (clipped to the bracket of the contact flags)"

@@ -1664,6 +1664,7 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):
     # across the band: a horizontal cut through a band inclined by ds/dz is
     # longer by sqrt(1 + (ds/dz)^2)
     diam = float(np.median(wk[top]) * ct / math.sqrt(1 + slope * slope))
+    across = ct / math.sqrt(1 + slope * slope)     # the same factor, for the blur
     ppm_D = diam / (2 * Rmm)
     if pair.clamps_visible or untwisted:
         # Untwisted, the half separation is W/2 at every z (s_line's slope is the
@@ -1677,13 +1678,13 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):
         ppm_W = W_px / Wmm
         calib.update(px_per_mm_from_W=ppm_W, px_per_mm_from_diameter=ppm_D,
                      disagreement=ppm_D / ppm_W - 1, W_px=W_px, diameter_px=diam)
-        return calib, ppm_W, diam, ct / math.sqrt(1 + slope * slope)
+        return calib, ppm_W, diam, across
     # Without the fixed clamp in view the twisted bands' separation is W only at
     # a z the image does not show (and the slope of s(z) is scale-free): the
     # filaments' own diameter is the only scale in the picture.
     calib.update(px_per_mm_from_diameter=ppm_D, diameter_px=diam,
                  disagreement=0.0 if given is None else ppm_D / float(given) - 1)
-    return calib, ppm_D, diam, ct / math.sqrt(1 + slope * slope)
+    return calib, ppm_D, diam, across
 
 
 def _tone_hint_text(tone_hint, dis):
