@@ -292,6 +292,13 @@ def _within_reach(runs, u0, ds, view, W, R):
     reach_c = (0.5 * W * (1 + REACH_LENS_SHARE)) * ppm
     reach_e = (reach_c + R * ppm * (1 + REACH_LENS_SHARE)
                + BORDER_BLUR_SIGMAS * view.edge_sigma_px + BORDER_EXTRA_PX)
+    if view.shaded and view.polarity == "bright":
+        # a bright filament's run may be its lit part alone, as narrow as
+        # SHADED_MIN_WIDTH_SHARE of it and at either limb: its centre then lies
+        # up to the rest of the radius from the filament's. (A dark filament's
+        # cast shadow is a run of its own beside it, which this would let in; a
+        # bright one's is darker than the backdrop, never a run.)
+        reach_c += (1 - SHADED_MIN_WIDTH_SHARE) * R * ppm * (1 + REACH_LENS_SHARE)
     ul, ur = u0 + ds * runs.left, u0 + ds * runs.right
     keep = (np.abs(0.5 * (ul + ur)) <= reach_c) & (np.maximum(np.abs(ul), np.abs(ur)) <= reach_e)
     return runs if keep.all() else keep_runs(runs, keep)

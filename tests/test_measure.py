@@ -317,6 +317,36 @@ def test_a_frame_whose_contact_the_bands_cannot_rule_out_is_suspect_not_ok(paper
         assert r["L_B_err_mm"] > 3.6 / 2
 
 
+def test_a_band_whose_lit_part_alone_shows_is_kept_as_the_pairs(paper_scene):
+    # Bright filaments lit from 13 degrees above the backdrop's plane (case 29 of
+    # scripts/appearance_sweep.py): each band's run is its lit part, a third of
+    # it, and the right band's lies at its outer limb, its centre 0.6 mm beyond
+    # W/2 from the axis. That run was dropped as out of the pair's reach, and the
+    # untwisted frame came out 'helix end out of view'.
+    sc = paper_scene.replace(
+        render_px_per_mm=8.0, camera_px_per_mm=8.0, camera_tone="linear", render_seed=529,
+        render_lighting="front", render_polarity="bright",
+        render_light_azimuth_deg=38.752334680101555,
+        render_light_elevation_deg=12.95179216998713, render_ambient=0.11440556144887928,
+        render_specular=0.6, render_specular_exponent=40.0,
+        render_blur_px=1.1374787987516966, render_contrast=0.7148707083512045,
+        render_background="flat", render_texture_rms=0.01, render_texture_on="backdrop",
+        render_shadow_distance_mm=5.652335995712026,
+        render_shadow_softness_mm=0.42213152372784674,
+        render_shadow_strength=0.2565111674603621, twist_start_deg=0.0, twist_step_deg=30.0,
+        twist_count=14)
+    img, truth = synth.render_frame(sc, 0.0, index=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(img, sc)
+        r = measure_frame(img, v, sc, 0.0)
+    assert v.shaded
+    assert r["status"] == "ok" and not r["contact"] and r["L_B_mm"] == 0.0
+    # both bands measured: their radius within the run's reach of the truth
+    assert r["R_band_mm"] == pytest.approx(truth["R_mm"] if math.isfinite(truth["R_mm"])
+                                           else 1.27 / math.sqrt(1.14), rel=0.1)
+
+
 @pytest.mark.parametrize("alpha_deg", [0.0, 25.0])
 def test_an_inclined_shaded_band_is_fitted_along_its_rows(alpha_deg):
     # A row crosses a band inclined by alpha obliquely: along it the band's shading
