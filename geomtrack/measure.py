@@ -281,8 +281,9 @@ REACH_LENS_SHARE = 0.03
 
 def _within_reach(runs, u0, ds, view, W, R):
     """The runs that can be the pair's: neither their centre further from the axis
-    than W/2 nor their outer edge further than W/2 + R (and the blur), in any
-    frame, at any twist. A ruler, a cable or a label in the margins is dropped,
+    than W/2 (W/2 + (1 - SHADED_MIN_WIDTH_SHARE) R in a bright shaded view, whose
+    run may be its lit part alone, at one limb) nor their outer edge further than
+    W/2 + R (and the blur), in any frame, at any twist. A ruler, a cable or a label in the margins is dropped,
     as are runs that merge the pair with one (a wrong band is worse than none).
 
     ``u0`` and ``ds`` place the ROI's columns (px, downsampled by ``ds``);

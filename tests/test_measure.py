@@ -342,9 +342,29 @@ def test_a_band_whose_lit_part_alone_shows_is_kept_as_the_pairs(paper_scene):
         r = measure_frame(img, v, sc, 0.0)
     assert v.shaded
     assert r["status"] == "ok" and not r["contact"] and r["L_B_mm"] == 0.0
-    # both bands measured: their radius within the run's reach of the truth
-    assert r["R_band_mm"] == pytest.approx(truth["R_mm"] if math.isfinite(truth["R_mm"])
-                                           else 1.27 / math.sqrt(1.14), rel=0.1)
+    # both bands measured from their fitted limbs (0.35 % off): the targets' 1 %, twice
+    assert r["R_band_mm"] == pytest.approx(truth["R_mm"], rel=0.02)
+
+
+@pytest.mark.parametrize("shaded, polarity, kept", [
+    (True, "bright", True), (True, "dark", False), (False, "bright", False)])
+def test_only_a_bright_shaded_run_may_lie_beyond_half_the_separation(shaded, polarity, kept):
+    # A run 0.3 R wide at a limb of the right filament, its centre 0.55 R beyond
+    # W/2: a bright filament's lit part (kept); beside a dark filament it is its
+    # cast shadow (dropped), and a flat silhouette's run is the whole filament.
+    from types import SimpleNamespace
+    from geomtrack.measure import _within_reach
+    from geomtrack.segment import RowRuns
+
+    ppm, W, R = 8.0, 40.0, 1.19
+    view = SimpleNamespace(px_per_mm=ppm, edge_sigma_px=1.3, shaded=shaded, polarity=polarity)
+    u0 = -200.0                                      # the ROI's column 0, px from the axis
+    left = np.array([-0.5 * W * ppm - R * ppm, (0.5 * W + 0.4 * R) * ppm]) - u0
+    right = np.array([-0.5 * W * ppm + R * ppm, (0.5 * W + 0.7 * R) * ppm]) - u0
+    runs = RowRuns.from_rows(np.array([0, 0]), left, right, n_rows=1)
+    out = _within_reach(runs, u0, 1, view, W, R)
+    assert out.count[0] == (2 if kept else 1)
+    assert out.left[0] == pytest.approx(left[0])
 
 
 @pytest.mark.parametrize("alpha_deg", [0.0, 25.0])
