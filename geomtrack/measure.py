@@ -557,18 +557,21 @@ R_SYSTEMATIC_PX = 0.005
 #: this view (its straight filament's width against the stretched diameter at a
 #: scale from elsewhere: the clamp separation W, or a given px_per_mm with the
 #: clamps out of view): R's systematic error is at least this share of that
-#: relative disagreement, times R. The limb model's error on a width comes from
-#: the lamp, the blur and the backdrop of this very view, and R's error has
-#: followed it in sign on every shaded fixture, larger by 0.8 to 2.8 times (the
-#: helix's limbs are seen at another inclination to the lamp): the RMS of
-#: (R error / R) / disagreement over the shaded fixtures front_lit, front_bright,
-#: front_shadow, front_perspective_tilt and clutter was 1.7 with the series limb
-#: model; with the exact cylinder (:data:`geomtrack.segment.LIMB_TERMS`) the
-#: ratios are 0.15, 0.82, 2.1, -0.29 and 1.9 (RMS 1.3), and the larger value is
-#: kept so that the largest of them stay within their error bars. Not a
-#: correction (the ratio is not one number): the size of what the check found,
-#: where it exceeds the limb model's usual error (:data:`LIMB_SYSTEMATIC_PX`).
-EDGE_BIAS_R_SHARE = 1.7
+#: relative disagreement, times R. Until the helix is longer than a period of its
+#: envelope, a frame's R is its straight bands' half width (:func:`_helix`), read
+#: with the same limb model, lamp and blur as the first frame's width: its
+#: relative error is the width's, a share of 1 by the geometry. Measured (R error
+#: / R over the disagreement, 2026-12-18, after the blur was read across the
+#: bands): 0.74 on front_bright and 0.90 on front_perspective_tilt (disagreements
+#: of 3.1 and 3.2 %, the only fixtures where the term exceeds
+#: LIMB_SYSTEMATIC_PX / 2), 1.01 on front_shadow, 1.15 on front_colour, -0.06 on
+#: front_lit. (It was 1.7 while the helix's R came out 0.8 to 2.8 times the
+#: disagreement: R pulls 0.43 and 0.53 on those two fixtures, 0.74 and 0.90 at 1;
+#: on the validation set, which sets the floor, R pulls 0.37 -> 0.57, 0.45 ->
+#: 0.75 and 0.27 -> 0.43 on the three cases where it acts, none above 1.5.) Not a
+#: correction: the size of what the check found, where it exceeds the limb model's
+#: usual error (:data:`LIMB_SYSTEMATIC_PX`).
+EDGE_BIAS_R_SHARE = 1.0
 #: Systematic error (px) of L_B from flat silhouettes, likewise: the RMS of L_B's
 #: error over the back-lit fixtures at 15 px/mm with every row analysed is 0.030
 #: to 0.046 px (0.056 to 0.066 px while the renderer's chords lay inside the

@@ -111,11 +111,11 @@ def test_R_error_bar_holds_the_limb_models_systematic_error():
 
 def test_R_error_bar_holds_the_edge_error_the_diameter_check_found():
     # front_bright: glossy bright filaments whose broad highlight pulls the
-    # fitted limbs in: the first frame's filaments look 3.3 % narrower than
-    # their stretched diameter and R comes out 2.7 % low. The limb model's usual
+    # fitted limbs in: the first frame's filaments look 3.1 % narrower than
+    # their stretched diameter and R comes out 2.3 % low. The limb model's usual
     # systematic term (0.15 px, 1.8 % of R here) cannot hold that; the view's
-    # own check sets the error bar. (It covers the error twice over, pull 0.5:
-    # the check's share of the disagreement is a bound, not a measurement.)
+    # own check sets the error bar: R's error is the straight bands' width error,
+    # which the check measured (pull 0.74).
     from geomtrack.measure import EDGE_BIAS_R_SHARE, LIMB_SYSTEMATIC_PX
 
     res, rel, pull, R_px = _R_rel_and_pull("front_bright")
