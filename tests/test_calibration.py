@@ -115,11 +115,11 @@ def test_R_error_bar_holds_the_edge_error_the_diameter_check_found():
     # their stretched diameter and R comes out 2.3 % low. The limb model's usual
     # systematic term (0.15 px, 1.8 % of R here) cannot hold that; the view's
     # own check sets the error bar: R's error is the straight bands' width error,
-    # which the check measured (pull 0.74).
+    # which the check measured (pull 0.74; 0.43 while the bar was 1.7 times it).
     from geomtrack.measure import EDGE_BIAS_R_SHARE, LIMB_SYSTEMATIC_PX
 
     res, rel, pull, R_px = _R_rel_and_pull("front_bright")
     dis = res.calibration["disagreement"]
     assert EDGE_BIAS_R_SHARE * abs(dis) * R_px > LIMB_SYSTEMATIC_PX / 2, dis
     assert np.median(np.abs(rel)) > 0.02, np.round(rel, 3)
-    assert pull <= PULL_HI, round(pull, 2)
+    assert PULL_LO <= pull <= PULL_HI, round(pull, 2)
