@@ -283,8 +283,9 @@ def _within_reach(runs, u0, ds, view, W, R):
     """The runs that can be the pair's: neither their centre further from the axis
     than W/2 (W/2 + (1 - SHADED_MIN_WIDTH_SHARE) R in a bright shaded view, whose
     run may be its lit part alone, at one limb) nor their outer edge further than
-    W/2 + R (and the blur), in any frame, at any twist. A ruler, a cable or a label in the margins is dropped,
-    as are runs that merge the pair with one (a wrong band is worse than none).
+    W/2 + R (and the blur), in any frame, at any twist. A ruler, a cable or a
+    label in the margins is dropped, as are runs that merge the pair with one (a
+    wrong band is worse than none).
 
     ``u0`` and ``ds`` place the ROI's columns (px, downsampled by ``ds``);
     ``W``, ``R`` in mm.
@@ -559,18 +560,13 @@ R_SYSTEMATIC_PX = 0.005
 #: clamps out of view): R's systematic error is at least this share of that
 #: relative disagreement, times R. Until the helix is longer than a period of its
 #: envelope, a frame's R is its straight bands' half width (:func:`_helix`), read
-#: with the same limb model, lamp and blur as the first frame's width: its
-#: relative error is the width's, a share of 1 by the geometry. Measured (R error
-#: / R over the disagreement, 2026-12-18, after the blur was read across the
-#: bands): 0.74 on front_bright and 0.90 on front_perspective_tilt (disagreements
-#: of 3.1 and 3.2 %, the only fixtures where the term exceeds
-#: LIMB_SYSTEMATIC_PX / 2), 1.01 on front_shadow, 1.15 on front_colour, -0.06 on
-#: front_lit. (It was 1.7 while the helix's R came out 0.8 to 2.8 times the
-#: disagreement: R pulls 0.43 and 0.53 on those two fixtures, 0.74 and 0.90 at 1;
-#: on the validation set, which sets the floor, R pulls 0.37 -> 0.57, 0.45 ->
-#: 0.75 and 0.27 -> 0.43 on the three cases where it acts, none above 1.5.) Not a
-#: correction: the size of what the check found, where it exceeds the limb model's
-#: usual error (:data:`LIMB_SYSTEMATIC_PX`).
+#: with the first frame's limb model, lamp and blur: its relative error is the
+#: checked width's, a share of 1 by the geometry. Measured (R error / R over the
+#: disagreement): 0.74 on front_bright and 0.90 on front_perspective_tilt (the
+#: fixtures where the term exceeds LIMB_SYSTEMATIC_PX / 2), 1.01 on front_shadow,
+#: 1.15 on front_colour, -0.06 on front_lit (docs/uncertainties.md). Not a
+#: correction: the size of what the check found, where it exceeds the limb
+#: model's usual error (:data:`LIMB_SYSTEMATIC_PX`).
 EDGE_BIAS_R_SHARE = 1.0
 #: Systematic error (px) of L_B from flat silhouettes, likewise: the RMS of L_B's
 #: error over the back-lit fixtures at 15 px/mm with every row analysed is 0.030

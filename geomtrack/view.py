@@ -94,7 +94,8 @@ SOFT_EDGE_WIDTHS = 10.0
 #: band 12 px wide too, by 12 % of its width.)
 LIMB_BLUR_SHARE = 0.6
 #: Runs narrower than this share of the diameter are not filament (the
-#: half-level run of a front-lit bright filament is about 3/4 of it).
+#: half-level run of a front-lit bright filament is about 3/4 of it, a third
+#: where a lamp low beside the backdrop lights one side only).
 SHADED_MIN_WIDTH_SHARE = 0.3
 #: Variation of the normalised level across a band (interior_flatness) above
 #: which the filaments are shaded (front-lit) rather than flat silhouettes.
