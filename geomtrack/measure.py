@@ -75,11 +75,12 @@ import numpy as np
 import geomtrack.model as model
 
 from .errors import check_real, wrong_type
-from .segment import MeasureError, RowRuns, flatten, keep_runs, limb_edges, row_runs
+from .segment import (MeasureError, RowRuns, flatten, keep_runs, level_erosion_px, limb_edges,
+                      plateau_reached, row_runs)
 from .scene import Scene
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions,
                    band_limb_offsets, correlation_time, deskew, deskew_resamples,
-                   limb_sigma_in, robust_line, stretched_radius_mm)
+                   limb_sigma_in, narrow_flat_levels, robust_line, stretched_radius_mm)
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
            "RESULT_KEYS"]
@@ -634,10 +635,18 @@ def flat_R_systematic_px(view):
     lamp), and R is a quarter of a width: f sqrt(2 pi) sigma / 4, with f the
     first frame's interior variation (``View.flatness``; 0.06 for a dark matte
     filament under a lamp, below 0.01 back-lit), added to
-    :data:`R_SYSTEMATIC_PX`.
+    :data:`R_SYSTEMATIC_PX`. Where the levels came from fitted blurred bars (a
+    silhouette too narrow for its interior's median, ``View.bar_levels``), the
+    edges rest on that fit's model of the blur, and the first frame's diameter
+    check measured its error on this view: that relative disagreement times
+    the radius is added too (:data:`EDGE_BIAS_R_SHARE`, as for shaded limbs).
     """
     shade = view.flatness * math.sqrt(2 * math.pi) * view.edge_sigma_px / 4
-    return math.hypot(R_SYSTEMATIC_PX, shade)
+    bar = 0.0
+    if view.bar_levels:
+        dis = abs(float((view.calibration or {}).get("disagreement", 0.0)))
+        bar = EDGE_BIAS_R_SHARE * dis * view.diameter_px / 2
+    return math.hypot(R_SYSTEMATIC_PX, shade, bar)
 
 #: Shaded filaments: gaps narrower than this share of the diameter inside the
 #: bundle are a dark rim between two filaments side by side, not background.
@@ -781,6 +790,17 @@ def _prepare(image, view, scene, theta_deg, opt):
         ro["min_gap_px"] = 2 * MIN_GAP_PX / ds
     runs = _within_reach(row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro),
                          u0, ds, view, W, R_pre)
+    sigma = limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px, resampled=resampled)
+    if (not view.shaded and opt.levels == "frame" and opt.subpixel
+            and not plateau_reached(view.diameter_px / ds, sigma,
+                                    level_erosion_px(bundle_px / ds))):
+        # this frame's levels, like the first frame's, from fitted blurred bars: the
+        # median of a narrow silhouette's interior lies below its plateau
+        n, _, runs, _ = narrow_flat_levels(
+            n, (0.0, 1.0), runs, sigma_px=sigma,
+            run_options=dict(subpixel=True, drop_border=True, **ro),
+            rows_with=1 if view.in_contact_at_start else 2)
+        runs = _within_reach(runs, u0, ds, view, W, R_pre)
     # shaded filaments: the half-level crossings are moved to the fitted limbs
     # (per band edge for the straight bands, per row where R is read)
     limb = None

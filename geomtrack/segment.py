@@ -35,7 +35,8 @@ from .errors import GeomtrackError
 
 __all__ = ["MeasureError", "as_gray", "estimate_background", "detect_polarity",
            "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "keep_runs", "local_level_edges", "sharp_edges",
-           "interior_flatness", "limb_edges", "limb_blur"]
+           "interior_flatness", "limb_edges", "limb_blur", "level_erosion_px", "plateau_reached",
+           "bar_levels", "bar_edges", "run_gaps"]
 
 
 class MeasureError(GeomtrackError, ValueError):
@@ -239,6 +240,13 @@ def normalise(gray, bg, polarity, *, levels=None, edge_px=3):
     return n, (float(b), float(f))
 
 
+def level_erosion_px(feature_px):
+    """Erosion (px) of the two classes whose medians are :func:`flatten`'s levels:
+    about twice the blur, but a filament a few pixels wide keeps no interior under
+    a 3 px erosion, so at most a tenth of the widest feature ``feature_px``."""
+    return max(1, min(3, int(feature_px / 10)))
+
+
 def flatten(gray, *, feature_px, polarity=None, levels=None, smooth_px=1.0):
     """The whole flattening step: polarity, background, normalisation, smoothing.
 
@@ -267,10 +275,8 @@ def flatten(gray, *, feature_px, polarity=None, levels=None, smooth_px=1.0):
     if polarity is None:
         polarity = detect_polarity(gray, feature_px=feature_px)
     bg = estimate_background(gray, feature_px=feature_px, polarity=polarity)
-    # the levels are read from the interiors eroded by about twice the blur, but a
-    # filament a few pixels wide keeps no interior under a 3 px erosion
     n, levels = normalise(gray, bg, polarity, levels=levels,
-                          edge_px=max(1, min(3, int(feature_px / 10))))
+                          edge_px=level_erosion_px(feature_px))
     if smooth_px > 0:
         # a kernel truncated at 2.5 sigma: still symmetric, so still unbiased, and faster
         k = 2 * int(math.ceil(2.5 * smooth_px)) + 1
@@ -651,6 +657,214 @@ def sharp_edges(n, row, left, right, *, sigma_px):
         off = np.where(den != 0, 0.5 * (gm - gp) / np.where(den != 0, den, 1.0), 0.0)
         out.append(np.where(move, p + np.clip(off, -0.5, 0.5), x))
     return out[0], out[1]
+
+
+#: A filament's level from :func:`normalise` is the median of its interior eroded
+#: by :func:`level_erosion_px`: its plateau where those pixels lie at least this
+#: many blur sigmas inside both edges (a blurred step is within 0.14 % of its
+#: plateau there); a narrower flat silhouette never reaches its plateau, and the
+#: median, below it, moves the half level outwards (a back-lit filament 4.5 px
+#: across, blurred by 1.5 px: level 13 % low, diameter 12 % wide).
+PLATEAU_SIGMAS = 3.0
+#: Runs whose profiles :func:`bar_levels` fits (evenly spaced over those that
+#: qualify): enough for the two levels to a few parts in a thousand.
+BAR_SAMPLE_RUNS = 48
+#: Fewest runs on which the levels are fitted (two levels and a blur in common).
+BAR_MIN_RUNS = 8
+#: How far beyond each edge a run's profile is fitted, in blur sigmas: the
+#: blurred bar has settled on the backdrop there.
+BAR_WINDOW_SIGMAS = 4.0
+
+
+def plateau_reached(width_px, sigma_px, erosion_px):
+    """Whether the eroded interior of a flat run ``width_px`` wide, blurred by
+    ``sigma_px``, lies on its plateau (:data:`PLATEAU_SIGMAS`)."""
+    return width_px / 2 - erosion_px >= PLATEAU_SIGMAS * sigma_px
+
+
+def run_gaps(row, left, right):
+    """Free space (px) from each run to its neighbour on the same row, on its left
+    and on its right (inf where there is none)."""
+    same_prev = np.concatenate([[False], row[1:] == row[:-1]])
+    same_next = np.concatenate([row[:-1] == row[1:], [False]])
+    gap_l = np.where(same_prev, left - np.concatenate([[-np.inf], right[:-1]]), np.inf)
+    gap_r = np.where(same_next, np.concatenate([left[1:], [np.inf]]) - right, np.inf)
+    return gap_l, gap_r
+
+
+def _bar_windows(n, row, left, right, reach_l, reach_r):
+    """Pixels of each run's profile from ``reach_l`` px left of its left edge to
+    ``reach_r`` px right of its right edge, inside the image: columns, values and
+    a validity mask, (K, M) each."""
+    W = n.shape[1]
+    lo = np.maximum(np.ceil(left - reach_l), 0).astype(np.int64)
+    hi = np.minimum(np.floor(right + reach_r), W - 1).astype(np.int64)
+    m = int(np.max(hi - lo)) + 1
+    cols = lo[:, None] + np.arange(m)[None, :]
+    valid = cols <= hi[:, None]
+    cols = np.minimum(cols, W - 1)
+    return cols.astype(np.float64), n[row[:, None], cols].astype(np.float64), valid
+
+
+def _bar(x, a, c, s):
+    """A unit bar from a to c blurred by a Gaussian of sigma s, at x, and its
+    derivatives in a, c and s."""
+    u, w = (x - a) / s, (x - c) / s
+    pu = np.exp(-0.5 * u * u) / _RT2PI
+    pw = np.exp(-0.5 * w * w) / _RT2PI
+    return (_ndtr(u) - _ndtr(w), -pu / s, pw / s, (-pu * u + pw * w) / s)
+
+
+def _ndtr(u):
+    from scipy.special import ndtr
+    return ndtr(u)
+
+
+_RT2PI = math.sqrt(2 * math.pi)
+
+
+def bar_levels(n, runs, *, sigma_px):
+    """Backdrop and filament levels of a flat silhouette from fitted blurred bars.
+
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image (the levels it was normalised with may be off).
+    runs : RowRuns
+        The silhouette's runs: their half-level edges start the fit.
+    sigma_px : float
+        Blur sigma (px) to start from; it is fitted.
+
+    Returns
+    -------
+    levels : (float, float) or None
+        Backdrop and filament levels in the units of ``n`` (0 and 1 where its
+        levels were right); None where fewer than :data:`BAR_MIN_RUNS` runs
+        can be fitted or the fit is not a bar (no positive contrast, a blur
+        outside 0.3 to 3 times the start).
+    sigma : float
+        The fitted blur sigma (px; optics, pixel and smoothing together), NaN
+        with None.
+
+    Notes
+    -----
+    A flat silhouette of width D blurred by a Gaussian of sigma s is, across a
+    row, ``b + A (Phi((x - a) / s) - Phi((x - c) / s))`` with edges a and c,
+    c - a = D: the model of a back-lit filament of any width. Narrower than
+    about 2 (3 s + erosion) its median interior lies below the plateau A
+    (:data:`PLATEAU_SIGMAS`); the fit has every run's two edges and the common
+    b, A and s as unknowns (least squares over up to :data:`BAR_SAMPLE_RUNS`
+    runs, each fitted :data:`BAR_WINDOW_SIGMAS` sigmas beyond its edges and
+    clear of its neighbours).
+    """
+    from scipy.optimize import least_squares
+
+    if runs.row.size == 0 or not sigma_px > 0:
+        return None, math.nan
+    W = n.shape[1]
+    h = BAR_WINDOW_SIGMAS * sigma_px + 1.0
+    row, left, right = runs.row, runs.left, runs.right
+    gap_l, gap_r = run_gaps(row, left, right)
+    # the window is cut at the image's border, but keeps half of it outside each edge
+    clear = ((gap_l > 2 * h) & (gap_r > 2 * h) & (left - h / 2 >= 0)
+             & (right + h / 2 <= W - 1) & (right - left > 1.0))
+    idx = np.flatnonzero(clear)
+    if idx.size < BAR_MIN_RUNS:
+        return None, math.nan
+    idx = idx[np.unique(np.linspace(0, idx.size - 1, min(BAR_SAMPLE_RUNS, idx.size))
+                        .round().astype(np.int64))]
+    x, v, valid = _bar_windows(n, row[idx], left[idx], right[idx], h, h)
+    k, m = x.shape
+
+    def fun(p):
+        f = _bar(x, p[3:3 + k, None], p[3 + k:, None], p[2])[0]
+        return np.where(valid, p[0] + p[1] * f - v, 0.0).ravel()
+
+    def jac(p):
+        f, da, dc, ds = _bar(x, p[3:3 + k, None], p[3 + k:, None], p[2])
+        A = p[1]
+        J = np.zeros((k, m, 3 + 2 * k))
+        J[:, :, 0] = 1.0
+        J[:, :, 1] = f
+        J[:, :, 2] = A * ds
+        j = np.arange(k)
+        J[j, :, 3 + j] = A * da
+        J[j, :, 3 + k + j] = A * dc
+        J *= valid[:, :, None]
+        return J.reshape(k * m, -1)
+
+    p0 = np.concatenate([[0.0, 1.0, sigma_px], left[idx], right[idx]])
+    fit = least_squares(fun, p0, jac=jac, method="lm", x_scale="jac")
+    b, A, s = fit.x[:3]
+    if not (fit.success and A > 0 and 0.3 * sigma_px < s < 3 * sigma_px):
+        return None, math.nan
+    return (float(b), float(b + A)), float(s)
+
+
+#: Gauss-Newton steps of :func:`bar_edges` (from the half-level crossings, which
+#: are within a few tenths of a pixel: it has converged to 1e-4 px by then).
+BAR_EDGE_STEPS = 6
+
+
+def bar_edges(n, row, left, right, *, sigma_px, gap_left=None, gap_right=None):
+    """Edges of a flat silhouette's runs from a fitted blurred bar, per run.
+
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image at the silhouette's levels (backdrop 0, filament 1:
+        :func:`bar_levels`).
+    row : (K,) ndarray of int
+    left, right : (K,) ndarray of float, px
+        The runs' half-level crossings, where the fit starts.
+    sigma_px : float
+        Blur sigma (px) of the edges along the rows.
+    gap_left, gap_right : (K,) ndarray of float, optional
+        Free space (px) on either side of each run; its profile is fitted up to
+        the middle of it.
+
+    Returns
+    -------
+    left, right : (K,) ndarray of float, px
+        The fitted edges (the crossings where a fit fails or moves an edge by
+        more than a sigma).
+
+    Notes
+    -----
+    A bar narrower than a few sigmas is not two blurred steps: each edge's
+    profile carries the other's tail, and its half-level crossing, read by
+    linear interpolation between pixels on a curved profile, lies inside the
+    edge (a back-lit filament 4.5 px across blurred by 1.6 px: 2 % narrow, the
+    bar's own fitted width within 1 %). Both edges are fitted with the levels
+    and the blur fixed, :data:`BAR_EDGE_STEPS` Gauss-Newton steps vectorised
+    over the runs.
+    """
+    left = np.asarray(left, np.float64)
+    right = np.asarray(right, np.float64)
+    if row.size == 0 or not sigma_px > 0:
+        return left, right
+    h = BAR_WINDOW_SIGMAS * sigma_px + 1.0
+    inf = np.full(row.size, np.inf)
+    gl = inf if gap_left is None else np.asarray(gap_left, float)
+    gr = inf if gap_right is None else np.asarray(gap_right, float)
+    x, v, valid = _bar_windows(n, row, left, right, np.minimum(h, 0.5 * gl),
+                               np.minimum(h, 0.5 * gr))
+    a, c = left[:, None].copy(), right[:, None].copy()
+    for _ in range(BAR_EDGE_STEPS):
+        f, da, dc, _ = _bar(x, a, c, sigma_px)
+        r = np.where(valid, v - f, 0.0)
+        da, dc = np.where(valid, da, 0.0), np.where(valid, dc, 0.0)
+        aa, ac, cc = (da * da).sum(1), (da * dc).sum(1), (dc * dc).sum(1)
+        ra, rc = (da * r).sum(1), (dc * r).sum(1)
+        det = aa * cc - ac * ac
+        ok = det > 1e-12
+        det = np.where(ok, det, 1.0)
+        a = a + np.where(ok, (cc * ra - ac * rc) / det, 0.0)[:, None]
+        c = c + np.where(ok, (aa * rc - ac * ra) / det, 0.0)[:, None]
+    a, c = a[:, 0], c[:, 0]
+    good = (np.isfinite(a) & np.isfinite(c) & (np.abs(a - left) < sigma_px)
+            & (np.abs(c - right) < sigma_px) & (c > a))
+    return np.where(good, a, left), np.where(good, c, right)
 
 
 def interior_flatness(n, runs, *, inset_frac=0.2, min_inset_px=0.0):

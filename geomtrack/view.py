@@ -67,8 +67,9 @@ from .frames import CHANNELS, _grey_args, to_grey
 from .tone import AUTO as AUTO_TONE
 from .tone import resolve as resolve_tone
 from .scene import Scene
-from .segment import (LIMB_BACKGROUND_LEVEL, MeasureError, RowRuns, as_gray, flatten,
-                      interior_flatness, limb_blur, limb_edges, otsu_level, row_runs)
+from .segment import (LIMB_BACKGROUND_LEVEL, MeasureError, RowRuns, as_gray, bar_edges,
+                      bar_levels, flatten, interior_flatness, keep_runs, level_erosion_px,
+                      limb_blur, limb_edges, otsu_level, plateau_reached, row_runs, run_gaps)
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
            "robust_line", "correlation_time", "shaded_run_options", "limb_sigma_in",
@@ -356,6 +357,12 @@ class View:
         (``cast_shadows`` of :func:`geomtrack.segment.limb_edges`): for dark
         filaments always, for bright ones where the first frame shows a cast
         shadow beside the bands (:func:`_soft_shadow_beside`).
+    bar_levels : bool
+        The first frame's levels came from fitted blurred bars
+        (:func:`narrow_flat_levels`): a flat silhouette too narrow for its eroded
+        interior to reach its plateau. Its edges then rest on that fit, whose
+        error the diameter check measures (R's systematic term,
+        :func:`geomtrack.measure.flat_R_systematic_px`).
     """
     axis_x_px: float
     axis_tilt_deg: float
@@ -378,6 +385,7 @@ class View:
     channel: str = "luma"
     tone: str = "linear"
     cast_shadows: bool = True
+    bar_levels: bool = False
 
     @property
     def L_px(self):
@@ -1168,7 +1176,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 shaded=bool(prof.shaded), flatness=float(prof.flatness),
                 edge_sigma_px=float(edge_sigma), psf_sigma_px=float(psf_sigma),
                 shadow_cut=prof.shadow_cut, channel=channel, tone=tone,
-                cast_shadows=bool(prof.cast_shadows))
+                cast_shadows=bool(prof.cast_shadows), bar_levels=bool(prof.bar_levels))
 
 
 def _has_colour(image):
@@ -1365,6 +1373,7 @@ class _Profile:
     smooth_px: float
     shadow_cut: bool = False
     cast_shadows: bool = True
+    bar_levels: bool = False
 
 
 def _edge_sigma(n, runs, *, side):
@@ -1452,11 +1461,71 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         edge_sigma = (_limb_sigma(n, runs, d_full, cast) if limb_sigma is None
                       else limb_sigma)
         runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full, sharp_sigma_px=sharp)
+    bar = False
+    if not shaded and not plateau_reached(d_full, edge_sigma, level_erosion_px(feature)):
+        # a flat silhouette too narrow for its eroded interior to reach the plateau:
+        # the levels from fitted blurred bars, and the runs at their half level
+        fitted = narrow_flat_levels(
+            n, levels, runs, sigma_px=edge_sigma,
+            run_options=dict(min_width_px=MIN_RUN_SHARE * d_full, sharp_sigma_px=sharp))
+        bar = fitted[1] != tuple(levels)
+        n, levels, runs, edge_sigma = fitted
     psf_sigma = _psf_of(edge_sigma, opt.smooth_px)
     return _Profile(n=n, runs=runs, r0=r0, polarity=polarity, levels=tuple(levels),
                     d_full=d_full, edge_sigma=edge_sigma, psf_sigma=psf_sigma,
                     flatness=flatness, shaded=shaded, smooth_px=opt.smooth_px,
-                    shadow_cut=bool(sharp > 0), cast_shadows=cast)
+                    shadow_cut=bool(sharp > 0), cast_shadows=cast, bar_levels=bar)
+
+
+def narrow_flat_levels(n, levels, runs, *, sigma_px, run_options, rows_with=None):
+    """Normalise a narrow flat silhouette again at the levels of fitted blurred bars.
+
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image (:func:`geomtrack.segment.flatten`) at ``levels``.
+    levels : (float, float)
+        Its backdrop and filament contrast levels.
+    runs : RowRuns
+        Its runs.
+    sigma_px : float
+        Blur sigma (px) of its edges, where the fit starts.
+    run_options : dict
+        Keywords of :func:`geomtrack.segment.row_runs` to find the runs again.
+    rows_with : int, optional
+        Fit only the runs of rows with this many runs, and give only those the
+        bars' edges (2: a twisted pair's straight bands, whose rows cross both at
+        one inclination and so one blur along the row; the helix's strands lean
+        by the pitch angle and are softer along a row, and where the pair's
+        outline is widest, two filaments across, its crossings need no bar).
+
+    Returns
+    -------
+    n, levels, runs, sigma_px
+        As given where no bar fits (:func:`geomtrack.segment.bar_levels`); else
+        ``n`` mapped to the fitted levels (an affine map, which commutes with the
+        smoothing already applied), those levels as contrast levels, the runs
+        found again, with the edges of fitted bars
+        (:func:`geomtrack.segment.bar_edges`), and the fitted blur.
+    """
+    fit_runs = runs if rows_with is None else keep_runs(runs, runs.count[runs.row] == rows_with)
+    fit, s = bar_levels(n, fit_runs, sigma_px=sigma_px)
+    if fit is None:
+        return n, levels, runs, sigma_px
+    b1, f1 = fit
+    b0, f0 = levels
+    n = ((n - np.float32(b1)) / np.float32(f1 - b1)).astype(np.float32)
+    levels = (b0 + b1 * (f0 - b0), b0 + f1 * (f0 - b0))
+    runs = row_runs(n, **run_options)
+    bars = np.ones(runs.row.size, bool) if rows_with is None else runs.count[runs.row] == rows_with
+    if bars.any():
+        gap_l, gap_r = run_gaps(runs.row, runs.left, runs.right)
+        left, right = runs.left.copy(), runs.right.copy()
+        left[bars], right[bars] = bar_edges(n, runs.row[bars], left[bars], right[bars],
+                                            sigma_px=s, gap_left=gap_l[bars],
+                                            gap_right=gap_r[bars])
+        runs = RowRuns.from_rows(runs.row, left, right, n_rows=runs.count.size)
+    return n, levels, runs, s
 
 
 def _filaments_of_pair(runs, d_px):

@@ -305,6 +305,10 @@ def extra_variants():
                              render_seed=23),
         "extra_jpeg": dict(render_jpeg_quality=75, render_seed=24),
         "extra_16bit": dict(render_bit_depth=16, render_channels=3, render_seed=25),
+        # back-lit filaments a few blur sigmas across (6.7 px, blur 1.6 px with the
+        # smoothing): levels and edges from fitted blurred bars
+        "extra_thin": dict(filament_radius_mm=0.6, render_px_per_mm=6.0, render_blur_px=1.2,
+                           render_seed=26),
     }
     for name, kw in variants.items():
         sc = base.replace(**kw)
@@ -323,7 +327,7 @@ def main(argv=None):
     ap.add_argument("--fixtures", default=str(ROOT / "fixtures"))
     ap.add_argument("--only", nargs="*", default=None)
     ap.add_argument("--extra", action="store_true",
-                    help="also render and measure the blur/noise/polarity/JPEG/16-bit variants")
+                    help="also render and measure the blur/noise/polarity/JPEG/16-bit/thin variants")
     ap.add_argument("--classes", nargs="*", default=None,
                     help="also render and measure the appearance classes (front_bright, "
                          "front_colour, clutter, cropped, near_touching_front, "

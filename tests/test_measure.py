@@ -422,3 +422,28 @@ def test_a_tilted_front_lit_pair_is_fitted_with_the_resamplings_blur(paper_scene
             img, truth = synth.render_frame(sc, theta)
             r = measure_frame(img, v, sc, theta)
             assert r["R_band_mm"] == pytest.approx(truth["R_mm"], rel=0.01), theta
+
+
+def test_thin_backlit_filaments_keep_R_and_every_contact_frame(paper_scene):
+    # Back-lit filaments 6.7 px across, blurred by 1.6 px with the smoothing: each
+    # frame's levels were the median of an interior below its plateau, R came out
+    # up to 2.5 % wide (median 1.6 %) and 3 of the 8 frames in contact 'suspect'.
+    # With every frame's levels and its straight bands' edges from fitted blurred
+    # bars: R within 0.9 %, every frame 'ok'.
+    import geomtrack
+    sc = paper_scene.replace(filament_radius_mm=0.6, camera_px_per_mm=6.0, render_px_per_mm=6.0,
+                             render_blur_px=1.2, camera_tone="linear", render_seed=3,
+                             twist_start_deg=0.0, twist_step_deg=30.0, twist_count=14)
+    imgs, rows = zip(*synth.render_sequence(sc))
+    contact = np.array([r["contact"] for r in rows], bool)
+    R_true = np.array([r["R_mm"] for r in rows])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = geomtrack.measure_sequence(sc, list(imgs), progress=False)
+    assert res.view["bar_levels"]
+    assert contact.sum() >= 8
+    assert np.all(res.status[contact] == "ok"), res.status[contact]
+    dR = (res.R_mm - R_true)[contact]
+    assert np.median(np.abs(dR) / R_true[contact]) < 0.006
+    assert np.max(np.abs(dR) / R_true[contact]) < 0.01
+    assert np.sqrt(np.mean((dR / res.R_err_mm[contact]) ** 2)) < 1.5

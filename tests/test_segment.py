@@ -411,3 +411,38 @@ def test_a_bright_filaments_limbs_are_fitted_at_the_silhouette(paper_scene, spec
         # and each limb on its own, within 0.25 px
         assert np.median(fl[band]) == pytest.approx(c - d / 2, abs=0.25)
         assert np.median(fr[band]) == pytest.approx(c + d / 2, abs=0.25)
+
+
+def _blurred_bars(width, sigma, *, rows=120, level=0.97, backdrop=0.01, noise=0.01, seed=0):
+    """Rows crossing one flat bar ``width`` px wide at a random sub-pixel phase,
+    blurred by a Gaussian of ``sigma`` px and averaged over each pixel; the edges."""
+    rng = np.random.default_rng(seed)
+    x = np.arange(60)[None, :, None] + (np.arange(8)[None, None, :] + 0.5) / 8 - 0.5
+    a = 20 + rng.uniform(0, 1, rows)[:, None, None]
+    bar = 0.5 * (erf((x - a) / (math.sqrt(2) * sigma)) - erf((x - a - width) / (math.sqrt(2) * sigma)))
+    img = backdrop + level * bar.mean(axis=2) + rng.normal(0, noise, (rows, 60))
+    return img.astype(np.float32), a[:, 0, 0], a[:, 0, 0] + width
+
+
+@pytest.mark.parametrize("width, sigma", [(4.5, 1.56), (6.7, 1.56), (4.5, 1.2)])
+def test_a_narrow_flat_bars_levels_and_edges_are_fitted(width, sigma):
+    # A bar a few sigmas wide never reaches its plateau: the median of its eroded
+    # interior (normalise's level) lies below it and the half level outside the
+    # edges. The fitted bar gives both levels, and then each row's edges.
+    from geomtrack.segment import bar_edges, bar_levels, normalise
+    img, a, c = _blurred_bars(width, sigma)
+    n0, (b_med, f_med) = normalise(1.0 - img, np.ones_like(img), "dark", edge_px=1)
+    runs = row_runs(n0, min_width_px=1.0)
+    (b, f), s = bar_levels(n0, runs, sigma_px=sigma)
+    contrast = (f - b) * (f_med - b_med)
+    assert contrast == pytest.approx(0.97, rel=0.005)
+    assert s == pytest.approx(math.sqrt(sigma ** 2 + 1 / 12), rel=0.03)
+    n = (n0 - b) / (f - b)
+    runs = row_runs(n, min_width_px=1.0)
+    assert runs.row.size == img.shape[0]
+    left, right = bar_edges(n, runs.row, runs.left, runs.right, sigma_px=s)
+    assert np.median(right - left) == pytest.approx(width, rel=0.005)
+    assert np.sqrt(np.mean((left - a) ** 2)) < 0.05
+    # what the levels from the median give: a wider bar, by more than the fit's error
+    half = row_runs(n0, min_width_px=1.0)
+    assert np.median(half.width) - width > 0.01 * width

@@ -847,3 +847,17 @@ def test_the_blur_of_twisted_bands_is_read_across_them(paper_scene, theta0):
         sig = find_view(img, sc).edge_sigma_px
     true = math.sqrt(0.8 ** 2 + PIXEL_BOX_VAR + 1.0)          # optics, pixel, smoothing
     assert abs(sig / true - 1) < 0.015, (sig, true)
+
+
+@pytest.mark.parametrize("px, rel", [(4.0, 0.015), (6.0, 0.005)])
+def test_a_thin_backlit_filaments_diameter_comes_from_fitted_bars(px, rel, paper_scene):
+    # A back-lit filament 4.5 (6.7) px across, blurred by 1.6 px with the
+    # smoothing: the median of its eroded interior lay 15 % (5 %) below its
+    # plateau, and the half-level width came out 12 % (2.7 %) wide; the levels
+    # and edges of fitted blurred bars give -1.0 % (+0.3 %).
+    sc = paper_scene.replace(filament_radius_mm=0.6, camera_px_per_mm=px, render_px_per_mm=px,
+                             render_blur_px=1.2, camera_tone="linear", render_seed=3)
+    v, _ = first_view(sc)
+    assert not v.shaded and v.bar_levels
+    assert v.diameter_px == pytest.approx(2 * stretched_radius_mm(sc) * px, rel=rel)
+    assert "suspect" not in v.calibration
