@@ -307,8 +307,8 @@ def extra_variants():
         "extra_16bit": dict(render_bit_depth=16, render_channels=3, render_seed=25),
         # back-lit filaments a few blur sigmas across (6.7 px, blur 1.6 px with the
         # smoothing): levels and edges from fitted blurred bars
-        "extra_thin": dict(filament_radius_mm=0.6, render_px_per_mm=6.0, render_blur_px=1.2,
-                           render_seed=26),
+        "extra_thin": dict(filament_radius_mm=0.6, render_px_per_mm=6.0, camera_px_per_mm=6.0,
+                           render_blur_px=1.2, render_seed=26),
     }
     for name, kw in variants.items():
         sc = base.replace(**kw)
