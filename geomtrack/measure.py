@@ -75,8 +75,7 @@ import numpy as np
 import geomtrack.model as model
 
 from .errors import check_real, wrong_type
-from .segment import (MeasureError, RowRuns, flatten, keep_runs, level_erosion_px, limb_edges,
-                      plateau_reached, row_runs)
+from .segment import MeasureError, RowRuns, flatten, keep_runs, limb_edges, row_runs
 from .scene import Scene
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions,
                    band_limb_offsets, correlation_time, deskew, deskew_resamples,
@@ -775,9 +774,9 @@ def _prepare(image, view, scene, theta_deg, opt):
     resampled = deskew_resamples(view, v_range=(v_lo, v_hi))
     bundle_px = (view.diameter_px * BUNDLE_FEATURE_DIAMETERS if not view.in_contact_at_start
                  else view.diameter_px * (W / d_mm + BUNDLE_FEATURE_EXTRA_DIAMETERS))
-    n, _, _ = flatten(roi, feature_px=bundle_px / ds, polarity=view.polarity,
-                      levels=view.levels if opt.levels == "view" else None,
-                      smooth_px=opt.smooth_px)
+    n, _, frame_levels = flatten(roi, feature_px=bundle_px / ds, polarity=view.polarity,
+                                 levels=view.levels if opt.levels == "view" else None,
+                                 smooth_px=opt.smooth_px)
     # in contact from the start, a gap of a few pixels between the straight parts is
     # not a second band: merge it so that every row gives the pair's outer width
     # a glossy filament's highlight can split its run in two: merged back
@@ -790,16 +789,16 @@ def _prepare(image, view, scene, theta_deg, opt):
         ro["min_gap_px"] = 2 * MIN_GAP_PX / ds
     runs = _within_reach(row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro),
                          u0, ds, view, W, R_pre)
-    sigma = limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px, resampled=resampled)
-    if (not view.shaded and opt.levels == "frame" and opt.subpixel
-            and not plateau_reached(view.diameter_px / ds, sigma,
-                                    level_erosion_px(bundle_px / ds))):
-        # this frame's levels, like the first frame's, from fitted blurred bars: the
-        # median of a narrow silhouette's interior lies below its plateau
+    if view.bar_levels and opt.levels == "frame":
+        # The first frame's levels came from fitted blurred bars (a silhouette too
+        # narrow for the median of its interior): so do this frame's, or where its
+        # bars do not fit, they are the first frame's
         n, _, runs, _ = narrow_flat_levels(
-            n, (0.0, 1.0), runs, sigma_px=sigma,
-            run_options=dict(subpixel=True, drop_border=True, **ro),
-            rows_with=1 if view.in_contact_at_start else 2)
+            n, frame_levels, runs,
+            sigma_px=limb_sigma_in(view, downsample=ds, smooth_px=opt.smooth_px,
+                                   resampled=resampled),
+            run_options=dict(subpixel=opt.subpixel, drop_border=True, **ro),
+            rows_with=1 if view.in_contact_at_start else 2, fallback=view.levels)
         runs = _within_reach(runs, u0, ds, view, W, R_pre)
     # shaded filaments: the half-level crossings are moved to the fitted limbs
     # (per band edge for the straight bands, per row where R is read)

@@ -671,6 +671,13 @@ PLATEAU_SIGMAS = 3.0
 BAR_SAMPLE_RUNS = 48
 #: Fewest runs on which the levels are fitted (two levels and a blur in common).
 BAR_MIN_RUNS = 8
+#: Narrowest bar (in fitted blur sigmas) whose levels are trusted: below it the
+#: contrast, the width and the blur trade for one another (analytic bars of
+#: sigma 1.56 px: contrast within 0.5 % at 2.9 sigmas across, 16 % high at 1.9).
+BAR_MIN_WIDTH_SIGMAS = 2.5
+#: The fit is made again in windows sized by its own blur where that differs
+#: from the one it started from by more than this share.
+BAR_REFIT_SHARE = 0.2
 #: How far beyond each edge a run's profile is fitted, in blur sigmas: the
 #: blurred bar has settled on the backdrop there.
 BAR_WINDOW_SIGMAS = 4.0
@@ -741,7 +748,8 @@ def bar_levels(n, runs, *, sigma_px):
         Backdrop and filament levels in the units of ``n`` (0 and 1 where its
         levels were right); None where fewer than :data:`BAR_MIN_RUNS` runs
         can be fitted or the fit is not a bar (no positive contrast, a blur
-        outside 0.3 to 3 times the start).
+        outside 0.3 to 3 times the start, bars narrower than
+        :data:`BAR_MIN_WIDTH_SIGMAS`).
     sigma : float
         The fitted blur sigma (px; optics, pixel and smoothing together), NaN
         with None.
@@ -755,10 +763,8 @@ def bar_levels(n, runs, *, sigma_px):
     (:data:`PLATEAU_SIGMAS`); the fit has every run's two edges and the common
     b, A and s as unknowns (least squares over up to :data:`BAR_SAMPLE_RUNS`
     runs, each fitted :data:`BAR_WINDOW_SIGMAS` sigmas beyond its edges and
-    clear of its neighbours).
+    clear of its neighbours, by :func:`_bar_fit`).
     """
-    from scipy.optimize import least_squares
-
     if runs.row.size == 0 or not sigma_px > 0:
         return None, math.nan
     W = n.shape[1]
@@ -773,37 +779,84 @@ def bar_levels(n, runs, *, sigma_px):
         return None, math.nan
     idx = idx[np.unique(np.linspace(0, idx.size - 1, min(BAR_SAMPLE_RUNS, idx.size))
                         .round().astype(np.int64))]
-    x, v, valid = _bar_windows(n, row[idx], left[idx], right[idx], h, h)
-    k, m = x.shape
-
-    def fun(p):
-        f = _bar(x, p[3:3 + k, None], p[3 + k:, None], p[2])[0]
-        return np.where(valid, p[0] + p[1] * f - v, 0.0).ravel()
-
-    def jac(p):
-        f, da, dc, ds = _bar(x, p[3:3 + k, None], p[3 + k:, None], p[2])
-        A = p[1]
-        J = np.zeros((k, m, 3 + 2 * k))
-        J[:, :, 0] = 1.0
-        J[:, :, 1] = f
-        J[:, :, 2] = A * ds
-        j = np.arange(k)
-        J[j, :, 3 + j] = A * da
-        J[j, :, 3 + k + j] = A * dc
-        J *= valid[:, :, None]
-        return J.reshape(k * m, -1)
-
-    p0 = np.concatenate([[0.0, 1.0, sigma_px], left[idx], right[idx]])
-    fit = least_squares(fun, p0, jac=jac, method="lm", x_scale="jac")
-    b, A, s = fit.x[:3]
-    if not (fit.success and A > 0 and 0.3 * sigma_px < s < 3 * sigma_px):
+    b, A, s, a, c = 0.0, 1.0, float(sigma_px), left[idx], right[idx]
+    for _ in range(2):
+        # the windows reach BAR_WINDOW_SIGMAS beyond the edges at the fitted blur:
+        # fitted from a start far off, the fit is made again in its own windows
+        h = BAR_WINDOW_SIGMAS * s + 1.0
+        x, v, valid = _bar_windows(n, row[idx], a, c, h, h)
+        fit = _bar_fit(x, v, valid, b, A, s, a, c)
+        if fit is None:
+            return None, math.nan
+        b, A, s_new, a, c = fit
+        done = abs(s_new - s) < BAR_REFIT_SHARE * s
+        s = s_new
+        if done:
+            break
+    if not (A > 0 and 0.3 * sigma_px < s < 3 * sigma_px
+            and np.median(c - a) >= BAR_MIN_WIDTH_SIGMAS * s):
         return None, math.nan
     return (float(b), float(b + A)), float(s)
 
 
+def _bar_fit(x, v, valid, b, A, s, a, c, *, iters=40):
+    """Levenberg-Marquardt of blurred bars with common b, A, s and per-run edges
+    a, c: the normal equations are block-diagonal in the runs but for the three
+    common unknowns, and are solved through their Schur complement (a 3 x 3
+    system per step, however many runs). Returns (b, A, s, a, c) or None."""
+    a, c = a[:, None].astype(np.float64), c[:, None].astype(np.float64)
+    w = valid.astype(np.float64)
+
+    def resid(b, A, s, a, c):
+        return w * (b + A * _bar(x, a, c, s)[0] - v)
+
+    r = resid(b, A, s, a, c)
+    cost = float(np.sum(r * r))
+    lam = 1e-3
+    for _ in range(iters):
+        f, da, dc, ds = _bar(x, a, c, s)
+        Jg = np.stack([w, w * f, w * A * ds], axis=-1)          # (K, M, 3)
+        Jl = np.stack([w * A * da, w * A * dc], axis=-1)        # (K, M, 2)
+        U = np.einsum("kmi,kmj->ij", Jg, Jg)
+        V = np.einsum("kmi,kmj->kij", Jl, Jl)
+        Wk = np.einsum("kmi,kmj->kij", Jg, Jl)                  # (K, 3, 2)
+        eg = -np.einsum("kmi,km->i", Jg, r)
+        el = -np.einsum("kmi,km->ki", Jl, r)
+        while True:
+            Ud = U + lam * np.diag(np.diag(U))
+            Vd = V + lam * np.einsum("kii->ki", V)[:, :, None] * np.eye(2)
+            Vi = np.linalg.inv(Vd + 1e-12 * np.eye(2))
+            WV = np.einsum("kij,kjl->kil", Wk, Vi)              # (K, 3, 2)
+            S = Ud - np.einsum("kil,kjl->ij", WV, Wk)
+            rhs = eg - np.einsum("kil,kl->i", WV, el)
+            try:
+                dg = np.linalg.solve(S, rhs)
+            except np.linalg.LinAlgError:
+                return None
+            dl = np.einsum("kij,kj->ki", Vi, el - np.einsum("kij,i->kj", Wk, dg))
+            nb, nA, ns = b + dg[0], A + dg[1], s + dg[2]
+            na, nc = a + dl[:, :1], c + dl[:, 1:]
+            if ns > 0:
+                nr = resid(nb, nA, ns, na, nc)
+                ncost = float(np.sum(nr * nr))
+            else:
+                ncost = math.inf
+            if ncost <= cost:
+                break
+            lam *= 10.0
+            if lam > 1e8:
+                return None
+        small = cost - ncost <= 1e-12 * max(cost, 1e-300) + 1e-15
+        b, A, s, a, c, r, cost = nb, nA, ns, na, nc, nr, ncost
+        lam = max(lam / 10.0, 1e-9)
+        if small:
+            break
+    return float(b), float(A), float(s), a[:, 0], c[:, 0]
+
+
 #: Gauss-Newton steps of :func:`bar_edges` (from the half-level crossings, which
-#: are within a few tenths of a pixel: it has converged to 1e-4 px by then).
-BAR_EDGE_STEPS = 6
+#: are within a few tenths of a pixel: three match six to 2e-6 px).
+BAR_EDGE_STEPS = 3
 
 
 def bar_edges(n, row, left, right, *, sigma_px, gap_left=None, gap_right=None):

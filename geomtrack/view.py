@@ -1477,7 +1477,8 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
                     shadow_cut=bool(sharp > 0), cast_shadows=cast, bar_levels=bar)
 
 
-def narrow_flat_levels(n, levels, runs, *, sigma_px, run_options, rows_with=None):
+def narrow_flat_levels(n, levels, runs, *, sigma_px, run_options, rows_with=None,
+                       fallback=None):
     """Normalise a narrow flat silhouette again at the levels of fitted blurred bars.
 
     Parameters
@@ -1497,28 +1498,38 @@ def narrow_flat_levels(n, levels, runs, *, sigma_px, run_options, rows_with=None
         bars' edges (2: a twisted pair's straight bands, whose rows cross both at
         one inclination and so one blur along the row; the helix's strands lean
         by the pitch angle and are softer along a row, and where the pair's
-        outline is widest, two filaments across, its crossings need no bar).
+        outline is widest, two filaments across, its crossings need no bar; 1:
+        a pair in contact from the start, all of whose rows are its outline).
+    fallback : (float, float), optional
+        Contrast levels to normalise at where no bar fits (a frame's: its first
+        frame's fitted ones).
 
     Returns
     -------
     n, levels, runs, sigma_px
-        As given where no bar fits (:func:`geomtrack.segment.bar_levels`); else
-        ``n`` mapped to the fitted levels (an affine map, which commutes with the
-        smoothing already applied), those levels as contrast levels, the runs
-        found again, with the edges of fitted bars
-        (:func:`geomtrack.segment.bar_edges`), and the fitted blur.
+        As given where no bar fits (:func:`geomtrack.segment.bar_levels`) and
+        there is no ``fallback``; else ``n`` mapped to the fitted (or the
+        fallback) levels (an affine map, which commutes with the smoothing
+        already applied), those levels as contrast levels, the runs found again,
+        with the edges of fitted bars where they fitted and the runs are
+        sub-pixel (:func:`geomtrack.segment.bar_edges`), and the fitted blur.
     """
     fit_runs = runs if rows_with is None else keep_runs(runs, runs.count[runs.row] == rows_with)
     fit, s = bar_levels(n, fit_runs, sigma_px=sigma_px)
-    if fit is None:
-        return n, levels, runs, sigma_px
-    b1, f1 = fit
     b0, f0 = levels
+    if fit is None and fallback is None:
+        return n, levels, runs, sigma_px
+    if fit is None:
+        # n at the fallback levels: the same affine map, from contrast levels
+        b1, f1 = ((fallback[0] - b0) / (f0 - b0), (fallback[1] - b0) / (f0 - b0))
+        s = sigma_px
+    else:
+        b1, f1 = fit
     n = ((n - np.float32(b1)) / np.float32(f1 - b1)).astype(np.float32)
     levels = (b0 + b1 * (f0 - b0), b0 + f1 * (f0 - b0))
     runs = row_runs(n, **run_options)
     bars = np.ones(runs.row.size, bool) if rows_with is None else runs.count[runs.row] == rows_with
-    if bars.any():
+    if fit is not None and run_options.get("subpixel", True) and bars.any():
         gap_l, gap_r = run_gaps(runs.row, runs.left, runs.right)
         left, right = runs.left.copy(), runs.right.copy()
         left[bars], right[bars] = bar_edges(n, runs.row[bars], left[bars], right[bars],

@@ -446,3 +446,33 @@ def test_a_narrow_flat_bars_levels_and_edges_are_fitted(width, sigma):
     # what the levels from the median give: a wider bar, by more than the fit's error
     half = row_runs(n0, min_width_px=1.0)
     assert np.median(half.width) - width > 0.01 * width
+
+
+def test_bar_levels_start_far_off_and_refuse_a_bar_too_narrow_for_them():
+    # From a blur 2.6 times too small the windows are sized again at the fitted
+    # blur; a bar under 2.5 sigmas across trades its contrast for its width
+    # (1.9 sigmas: contrast 16 % high), and no levels are given for it.
+    from geomtrack.segment import bar_levels
+    img, _, _ = _blurred_bars(4.5, 1.56)
+    (b, f), s = bar_levels(img, row_runs(img, min_width_px=1.0), sigma_px=0.6)
+    assert f - b == pytest.approx(0.97, rel=0.005)
+    assert s == pytest.approx(math.sqrt(1.56 ** 2 + 1 / 12), rel=0.03)
+    img, _, _ = _blurred_bars(3.0, 1.56)
+    levels, s = bar_levels(img, row_runs(img, min_width_px=1.0), sigma_px=1.56)
+    assert levels is None and math.isnan(s)
+
+
+def test_bar_edges_at_the_image_border_and_beside_a_neighbour():
+    # Windows cut by the border or by half the gap to the next run still fit.
+    from geomtrack.segment import bar_edges, run_gaps
+    img, a, c = _blurred_bars(4.5, 1.56)
+    runs = row_runs(img, min_width_px=1.0)
+    cut = np.ascontiguousarray(img[:, 12:])      # 8 px of backdrop left of the bar
+    both = np.concatenate([cut, cut], axis=1)    # a second bar 48 px to the right
+    r2 = row_runs(both, min_width_px=1.0)
+    gl, gr = run_gaps(r2.row, r2.left, r2.right)
+    left, right = bar_edges(both, r2.row, r2.left, r2.right, sigma_px=1.6,
+                            gap_left=gl, gap_right=gr)
+    assert r2.row.size == 2 * img.shape[0]
+    assert np.median(right - left) == pytest.approx(4.5, rel=0.01)
+    assert np.sqrt(np.mean((left[::2] - (a - 12)) ** 2)) < 0.06

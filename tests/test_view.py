@@ -849,12 +849,13 @@ def test_the_blur_of_twisted_bands_is_read_across_them(paper_scene, theta0):
     assert abs(sig / true - 1) < 0.015, (sig, true)
 
 
-@pytest.mark.parametrize("px, rel", [(4.0, 0.015), (6.0, 0.005)])
+@pytest.mark.parametrize("px, rel", [(4.0, 0.03), (6.0, 0.01)])
 def test_a_thin_backlit_filaments_diameter_comes_from_fitted_bars(px, rel, paper_scene):
     # A back-lit filament 4.5 (6.7) px across, blurred by 1.6 px with the
     # smoothing: the median of its eroded interior lay 15 % (5 %) below its
-    # plateau, and the half-level width came out 12 % (2.7 %) wide; the levels
-    # and edges of fitted blurred bars give -1.0 % (+0.3 %).
+    # plateau, and the half-level width came out 12 % (2.7 %) wide. With the
+    # levels and edges of fitted blurred bars, over render seeds 1 to 12:
+    # -1.2 +- 0.6 % (worst -2.4 %) and +0.30 +- 0.13 % (worst +0.52 %).
     sc = paper_scene.replace(filament_radius_mm=0.6, camera_px_per_mm=px, render_px_per_mm=px,
                              render_blur_px=1.2, camera_tone="linear", render_seed=3)
     v, _ = first_view(sc)
