@@ -193,7 +193,7 @@ def face_row_in(image, view, scene, guess):
             return math.nan
         try:
             row = _face_row(gray, col, row, strips, window, view.polarity,
-                            psf_sigma_px=view.psf_sigma_px)
+                            psf_sigma_px=view.psf_sigma_px, slope=math.tan(t))
         except GeomtrackError:
             return math.nan
     return row

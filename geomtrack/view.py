@@ -910,7 +910,7 @@ def _clamp_rows(mask, f, wide):
     return z0, zL, runs
 
 
-def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px):
+def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, slope=0.0):
     """Sub-pixel row of a clamp face near ``row_guess``.
 
     The grey profile along rows, averaged over the column strips ``strips``
@@ -932,6 +932,11 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px):
     polarity : {"dark", "bright"}
     psf_sigma_px : float
         The camera's blur (Gaussian sigma, px), from the filaments' edges.
+    slope : float
+        The axis' columns per row (its tilt's tangent). A face square to a tilted
+        axis crosses the averaged columns at rows ``slope * offset`` apart, so the
+        averaged profile is the face's step widened by that spread: its variance
+        is added to the blur a face in focus may have.
     """
     H, W = gray.shape
     r0 = max(0, int(row_guess - window))
@@ -962,7 +967,10 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px):
     row = r0 + k + frac
     # the clamp is the darker side once the polarity is undone
     clamp_first = lo_side < hi_side
-    beside = _face_beside_shadow(p if clamp_first else p[::-1], psf_sigma_px)
+    # the face's own spread over the averaged columns, where the axis is tilted
+    smear = slope * slope * float(np.mean((cols - col) ** 2))
+    beside = _face_beside_shadow(p if clamp_first else p[::-1],
+                                 math.sqrt(psf_sigma_px ** 2 + smear))
     if beside is not None:
         row = r0 + (beside if clamp_first else n - 1 - beside)
     return row
@@ -1705,9 +1713,9 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):
         strips = [(0.5 * outer + 0.5 * diam_guess, 0.5 * outer + diam_guess)]
     win = max(FACE_WINDOW_DIAMETERS * diam_guess, FACE_WINDOW_PX)
     z0 = _face_row(gray, col_at(pair.z0c), pair.z0c, strips, win, pair.polarity,
-                   psf_sigma_px=psf_sigma)
+                   psf_sigma_px=psf_sigma, slope=b)
     zL = _face_row(gray, col_at(pair.zLc), pair.zLc, strips, win, pair.polarity,
-                   psf_sigma_px=psf_sigma)
+                   psf_sigma_px=psf_sigma, slope=b)
     return z0, zL
 
 

@@ -448,3 +448,27 @@ def test_thin_backlit_filaments_keep_R_and_every_contact_frame(paper_scene):
     assert np.median(np.abs(dR) / R_true[contact]) < 0.006
     assert np.max(np.abs(dR) / R_true[contact]) < 0.015
     assert np.sqrt(np.mean((dR / res.R_err_mm[contact]) ** 2)) < 2.5
+
+
+def test_a_tilted_thin_pairs_clamp_faces_keep_the_helix_ends_together(paper_scene):
+    # The face profile is averaged over columns on both sides of the axis: with
+    # the axis tilted by 3 degrees, a face square to it spreads over 1.75 px of
+    # rows there, wider than 1.5 blurs, and the two-step fit for a face beside
+    # its shadow took it for one (no shadow here): the turned clamp's face 2 px
+    # (0.34 mm) low, the helix ends 0.35 mm apart, 6 of 8 frames 'suspect'.
+    # The spread now counts as part of the face's blur.
+    import geomtrack
+    sc = paper_scene.replace(filament_radius_mm=0.6, camera_px_per_mm=6.0, render_px_per_mm=6.0,
+                             render_blur_px=1.2, camera_tone="linear", render_seed=5,
+                             twist_start_deg=0.0, twist_step_deg=30.0, twist_count=14,
+                             render_axis_tilt_deg=3.0)
+    imgs, rows = zip(*synth.render_sequence(sc))
+    contact = np.array([r["contact"] for r in rows], bool)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = geomtrack.measure_sequence(sc, list(imgs), progress=False)
+    assert np.all(res.status[contact] == "ok"), res.status[contact]
+    dL = res.L_B_mm[contact] - np.array([r["L_B_mm"] for r in rows])[contact]
+    assert np.max(np.abs(dL)) < 0.1
+    dz = res.z_top_mm[contact] - np.array([r["z_top_mm"] for r in rows])[contact]
+    assert np.max(np.abs(dz)) < 0.05
