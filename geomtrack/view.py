@@ -934,9 +934,9 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
         The camera's blur (Gaussian sigma, px), from the filaments' edges.
     slope : float
         The axis' columns per row (its tilt's tangent). A face square to a tilted
-        axis crosses the averaged columns at rows ``slope * offset`` apart, so the
-        averaged profile is the face's step widened by that spread: its variance
-        is added to the blur a face in focus may have.
+        axis crosses the averaged columns at rows ``slope * offset`` apart: each
+        column's profile is read along the face, so that their mean is the
+        face's step, as sharp as the optics make it.
     """
     H, W = gray.shape
     r0 = max(0, int(row_guess - window))
@@ -949,7 +949,18 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
     cols = np.unique(np.concatenate(cols)) if cols else np.empty(0, int)
     if r1 - r0 < FACE_MIN_ROWS or cols.size < 1:
         raise MeasureError(f"clamp face near row {row_guess:.0f} is too close to the image border")
-    p = gray[r0:r1][:, cols].mean(axis=1).astype(np.float64)
+    if slope:
+        # a face square to a tilted axis lies at rows - slope * (column offset):
+        # each column is read along the face (linear interpolation along rows), so
+        # the averaged step is the face's own, not spread over the offsets' rows
+        rr = np.arange(r0, r1, dtype=np.float64)[:, None] - slope * (cols - col)[None, :]
+        rr = np.clip(rr, 0, H - 1)
+        i0 = np.minimum(np.floor(rr).astype(np.int64), H - 2)
+        f = rr - i0
+        g = gray.astype(np.float64, copy=False)
+        p = ((1 - f) * g[i0, cols[None, :]] + f * g[i0 + 1, cols[None, :]]).mean(axis=1)
+    else:
+        p = gray[r0:r1][:, cols].mean(axis=1).astype(np.float64)
     if polarity == "bright":
         p = -p
     n = len(p)
@@ -967,10 +978,7 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
     row = r0 + k + frac
     # the clamp is the darker side once the polarity is undone
     clamp_first = lo_side < hi_side
-    # the face's own spread over the averaged columns, where the axis is tilted
-    smear = slope * slope * float(np.mean((cols - col) ** 2))
-    beside = _face_beside_shadow(p if clamp_first else p[::-1],
-                                 math.sqrt(psf_sigma_px ** 2 + smear))
+    beside = _face_beside_shadow(p if clamp_first else p[::-1], psf_sigma_px)
     if beside is not None:
         row = r0 + (beside if clamp_first else n - 1 - beside)
     return row

@@ -452,11 +452,11 @@ def test_thin_backlit_filaments_keep_R_and_every_contact_frame(paper_scene):
 
 def test_a_tilted_thin_pairs_clamp_faces_keep_the_helix_ends_together(paper_scene):
     # The face profile is averaged over columns on both sides of the axis: with
-    # the axis tilted by 3 degrees, a face square to it spreads over 1.75 px of
-    # rows there, wider than 1.5 blurs, and the two-step fit for a face beside
-    # its shadow took it for one (no shadow here): the turned clamp's face 2 px
-    # (0.34 mm) low, the helix ends 0.35 mm apart, 6 of 8 frames 'suspect'.
-    # The spread now counts as part of the face's blur.
+    # the axis tilted by 3 degrees, a face square to it spread over 1.75 px of
+    # rows there (RMS), wider than 1.5 blurs, and the two-step fit for a face
+    # beside its shadow took it for one (no shadow here): the turned clamp's face
+    # 2 px (0.34 mm) low, the helix ends 0.35 mm apart, 6 of 8 frames 'suspect'.
+    # Each column is now read along the face.
     import geomtrack
     sc = paper_scene.replace(filament_radius_mm=0.6, camera_px_per_mm=6.0, render_px_per_mm=6.0,
                              render_blur_px=1.2, camera_tone="linear", render_seed=5,
