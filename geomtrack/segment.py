@@ -460,11 +460,7 @@ def row_runs(n, *, level=0.5, min_width_px=2.0, min_gap_px=0.0, subpixel=True,
     if sharp_sigma_px > 0 and subpixel and row.size:
         left, right = sharp_edges(n, row, left, right, sigma_px=sharp_sigma_px)
     if limb_sigma_px > 0 and subpixel and row.size:
-        same = np.concatenate([[False], row[1:] == row[:-1]])
-        gap = np.full(row.size, np.inf)
-        gap[1:] = np.where(same[1:], left[1:] - right[:-1], np.inf)
-        gap_l = gap.copy()
-        gap_r = np.concatenate([gap[1:], [np.inf]])
+        gap_l, gap_r = run_gaps(row, left, right)
         # half the free space to the neighbour: each edge's background window
         left, right = limb_edges(n, row, left, right, sigma_px=limb_sigma_px,
                                  diameter_px=limb_diameter_px, gap_left=0.5 * gap_l, gap_right=0.5 * gap_r)
@@ -664,7 +660,7 @@ def sharp_edges(n, row, left, right, *, sigma_px):
 #: many blur sigmas inside both edges (a blurred step is within 0.14 % of its
 #: plateau there); a narrower flat silhouette never reaches its plateau, and the
 #: median, below it, moves the half level outwards (a back-lit filament 4.5 px
-#: across, blurred by 1.5 px: level 13 % low, diameter 12 % wide).
+#: across, blurred by 1.5 px: contrast 15 % low, diameter 12 % wide).
 PLATEAU_SIGMAS = 3.0
 #: Runs whose profiles :func:`bar_levels` fits (evenly spaced over those that
 #: qualify): enough for the two levels to a few parts in a thousand.
@@ -716,18 +712,12 @@ def _bar_windows(n, row, left, right, reach_l, reach_r):
 def _bar(x, a, c, s):
     """A unit bar from a to c blurred by a Gaussian of sigma s, at x, and its
     derivatives in a, c and s."""
-    u, w = (x - a) / s, (x - c) / s
-    pu = np.exp(-0.5 * u * u) / _RT2PI
-    pw = np.exp(-0.5 * w * w) / _RT2PI
-    return (_ndtr(u) - _ndtr(w), -pu / s, pw / s, (-pu * u + pw * w) / s)
-
-
-def _ndtr(u):
     from scipy.special import ndtr
-    return ndtr(u)
 
-
-_RT2PI = math.sqrt(2 * math.pi)
+    u, w = (x - a) / s, (x - c) / s
+    pu = np.exp(-0.5 * u * u) / math.sqrt(2 * math.pi)
+    pw = np.exp(-0.5 * w * w) / math.sqrt(2 * math.pi)
+    return (ndtr(u) - ndtr(w), -pu / s, pw / s, (-pu * u + pw * w) / s)
 
 
 def bar_levels(n, runs, *, sigma_px):
@@ -887,8 +877,9 @@ def bar_edges(n, row, left, right, *, sigma_px, gap_left=None, gap_right=None):
     A bar narrower than a few sigmas is not two blurred steps: each edge's
     profile carries the other's tail, and its half-level crossing, read by
     linear interpolation between pixels on a curved profile, lies inside the
-    edge (a back-lit filament 4.5 px across blurred by 1.6 px: 2 % narrow, the
-    bar's own fitted width within 1 %). Both edges are fitted with the levels
+    edge, and a level a little off moves it further than it moves a fitted edge
+    (a back-lit filament 4.5 px across blurred by 1.6 px, at its fitted levels:
+    crossings 2 % narrow, the fitted bars 1 %). Both edges are fitted with the levels
     and the blur fixed, :data:`BAR_EDGE_STEPS` Gauss-Newton steps vectorised
     over the runs.
     """
