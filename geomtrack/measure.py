@@ -540,9 +540,11 @@ LIMB_SYSTEMATIC_PX = 0.3
 #: What of it is left on the half separation of the two bands (px): one lamp
 #: shifts both bands' centres alike, and the separation is their difference; the
 #: value brought the L_B pulls of the shaded fixtures to about 1 with the series
-#: limb model (``scripts/accuracy_measure.py``; 0.3 px gave pull RMS 0.05 to
-#: 0.36). With the exact cylinder it gives 0.35 (front_lit) to 1.48
-#: (front_perspective_tilt); 0.05 px would put the latter at 2.5, so it stays.
+#: limb model (0.3 px gave pull RMS 0.05 to 0.36). With the exact cylinder the
+#: pulls are smaller (0.54 over the development set of LIMB_R_RESIDUAL_PX). At
+#: 0.05 px they were 0.88, but the two ends' weights in L_B moved with it: two
+#: sweep cases' median L_B error grew from 0.16 to 0.21 and 0.03 to 0.07 mm, so
+#: it stays (docs/uncertainties.md).
 LIMB_SEPARATION_SYSTEMATIC_PX = 0.1
 #: Systematic error (px) of R from flat (back-lit) silhouettes, which neither the
 #: rows nor the envelope maxima average out: the RMS of R's error over the
@@ -550,24 +552,34 @@ LIMB_SEPARATION_SYSTEMATIC_PX = 0.1
 #: (``scripts/accuracy_measure.py``, "R error RMS px"; jpeg and noisy_blurry
 #: 0.013; 0.0065 to 0.011 px while the renderer's chords lay inside
 #: the helix, which made the truth's silhouette 0.01 px narrow), against
-#: statistical errors of 0.001 to 0.003 px. Shaded
-#: filaments: both limbs of a width carry the limb model's error with one sign
-#: (the lamp's), half of it on R = width / 4 per side: LIMB_SYSTEMATIC_PX / 2.
+#: statistical errors of 0.001 to 0.003 px. Shaded filaments:
+#: :func:`shaded_R_systematic_px`.
 R_SYSTEMATIC_PX = 0.005
 #: Shaded filaments, where the first frame measured the edge model's error on
 #: this view (its straight filament's width against the stretched diameter at a
 #: scale from elsewhere: the clamp separation W, or a given px_per_mm with the
-#: clamps out of view): R's systematic error is at least this share of that
-#: relative disagreement, times R. Until the helix is longer than a period of its
-#: envelope, a frame's R is its straight bands' half width (:func:`_helix`), read
-#: with the first frame's limb model, lamp and blur: its relative error is the
-#: checked width's, a share of 1 by the geometry. Measured (R error / R over the
-#: disagreement): 0.74 on front_bright and 0.90 on front_perspective_tilt (the
-#: fixtures where the term exceeds LIMB_SYSTEMATIC_PX / 2), 1.01 on front_shadow,
-#: 1.15 on front_colour, -0.06 on front_lit (docs/uncertainties.md). Not a
-#: correction: the size of what the check found, where it exceeds the limb
-#: model's usual error (:data:`LIMB_SYSTEMATIC_PX`).
+#: clamps out of view): R's systematic error is that share of the relative
+#: disagreement, times R, with :data:`LIMB_R_RESIDUAL_PX` in quadrature. Not a
+#: correction: the size of the error the check found. The shares follow from the
+#: geometry, each edge of a width moving by the same delta as in the first frame:
+#: a band's half width (a frame's R until the helix is longer than a period of
+#: its envelope, :func:`_helix`) moves by delta, a share of 1; the envelope's 4R
+#: by 2 delta, R by delta / 2, a share of 0.5. Measured (R error / R over the
+#: disagreement): 0.74 on front_bright's band frames, 0.52 and 0.56 on its two envelope frames,
+#: 1.01 on front_shadow, 1.15 on front_colour, -0.06 on front_lit
+#: (docs/uncertainties.md).
 EDGE_BIAS_R_SHARE = 1.0
+ENVELOPE_EDGE_SHARE = 0.5
+#: What of the limb model's error on R (px) the first frame's check does not
+#: predict (its error moves with the twist: the lamp's angle across an inclined
+#: band is another one): the value that gives R's pulls an RMS of 1 over the
+#: development set (the shaded fixtures and the front-lit cases of
+#: ``scripts/appearance_sweep.py``, 326 frames in contact): 0.99, against 0.67
+#: with the bound it replaces (LIMB_SYSTEMATIC_PX / 2 = 0.15 px, or the check's
+#: error where larger). The residual is far from Gaussian: its median over the
+#: cases is 0.04 px, a few side-lit or shadowed cases reach 0.3 to 0.9 px, so
+#: a case's own pull RMS still ranges from 0.14 to 2.9.
+LIMB_R_RESIDUAL_PX = 0.08
 #: Systematic error (px) of L_B from flat silhouettes, likewise: the RMS of L_B's
 #: error over the back-lit fixtures at 15 px/mm with every row analysed is 0.030
 #: to 0.046 px (0.056 to 0.066 px while the renderer's chords lay inside the
@@ -614,15 +626,30 @@ def scale_systematic(view):
     return 4 * r_sys / width if width > 0 else 0.0
 
 
-def shaded_R_systematic_px(view, R_px):
+def edge_check(view):
+    """The first frame's relative diameter disagreement where it measured the
+    edge model's error on this view (the width against the stretched diameter at
+    a scale from elsewhere: the clamp separation W, or a given px_per_mm), else
+    None (a scale from the width itself, or from the outer width of a pair in
+    contact from the start: the check then measured nothing)."""
+    cal = view.calibration or {}
+    if "px_per_mm_from_W" in cal or ("px_per_mm_from_diameter" in cal
+                                     and str(cal.get("method", "")).startswith("given")):
+        return float(cal.get("disagreement", 0.0))
+    return None
+
+
+def shaded_R_systematic_px(view, R_px, *, share=EDGE_BIAS_R_SHARE):
     """R's systematic error (px) for fitted limbs of shaded filaments of radius
-    ``R_px``: :data:`LIMB_SYSTEMATIC_PX` / 2 per side, or more where the first
-    frame's diameter disagreement measured a larger error of the edge model on
-    this view (:data:`EDGE_BIAS_R_SHARE`). Where the scale came from the diameter
-    or the outer width, the check measured nothing and the calibration's
-    disagreement is 0 (:func:`geomtrack.view.find_view`)."""
-    dis = abs(float((view.calibration or {}).get("disagreement", 0.0)))
-    return max(LIMB_SYSTEMATIC_PX / 2, EDGE_BIAS_R_SHARE * dis * R_px)
+    ``R_px``: ``share`` times the error the first frame's check found on this
+    view (:func:`edge_check`; :data:`EDGE_BIAS_R_SHARE` for a band's half width,
+    :data:`ENVELOPE_EDGE_SHARE` for R from the helix envelope), with
+    :data:`LIMB_R_RESIDUAL_PX` in quadrature; where the check measured nothing,
+    the limb model's bound :data:`LIMB_SYSTEMATIC_PX` / 2 per side."""
+    dis = edge_check(view)
+    if dis is None:
+        return LIMB_SYSTEMATIC_PX / 2
+    return math.hypot(share * dis * R_px, LIMB_R_RESIDUAL_PX)
 
 
 def flat_R_systematic_px(view):
@@ -947,6 +974,7 @@ class _TopBands:
     R_band: float
     R_band_err: float
     R_sys: float
+    R_sys_envelope: float
     s_sys_var: float
 
 
@@ -971,14 +999,18 @@ def _top_bands(fr, view):
     b_t = fit_t[1]
     # band width across the band: 2R (the horizontal cut is longer by sqrt(1 + b^2))
     R_band = float(np.median(wb[top]) / 2 / math.sqrt(1 + b_t * b_t))
-    R_sys = (shaded_R_systematic_px(view, R_band * ppm) if fr.limb is not None
-             else flat_R_systematic_px(view)) / ppm
+    if fr.limb is not None:
+        R_sys = shaded_R_systematic_px(view, R_band * ppm) / ppm
+        R_sys_env = shaded_R_systematic_px(view, R_band * ppm, share=ENVELOPE_EDGE_SHARE) / ppm
+    else:
+        R_sys = R_sys_env = flat_R_systematic_px(view) / ppm
     half_w = wb[top] / 2
     R_band_err = float(1.4826 * np.median(np.abs(half_w - np.median(half_w)))
                        * math.sqrt(correlation_time(half_w - np.median(half_w)) / top.size))
     R_band_err = math.hypot(R_band_err, R_sys)
     return _TopBands(z=z, s=s, wb=wb, blocks=blocks, top=top, fit_t=fit_t, R_band=R_band,
-                     R_band_err=R_band_err, R_sys=R_sys, s_sys_var=s_sys_var)
+                     R_band_err=R_band_err, R_sys=R_sys,
+                     R_sys_envelope=R_sys_env, s_sys_var=s_sys_var)
 
 
 @dataclass(frozen=True)
@@ -1127,7 +1159,7 @@ def _helix(fr, tb, e):
                                           ds / ppm, z_lo=zt_c, z_hi=zb_c)
     R_h, R_h_err, pitch = _helix_radius(z1, w1, fr.theta, fr.W, fr.L, zt_c, zb_c, tb.R_band,
                                         fr.dz, margin=fr.margin)
-    R_h_err = math.hypot(R_h_err, tb.R_sys)
+    R_h_err = math.hypot(R_h_err, tb.R_sys_envelope)
     if not np.isfinite(R_h):
         return e, (tb.R_band, tb.R_band_err), pitch
     ends, combined = _ends_combined(e.jn.ends(R_h, R_h_err ** 2), shift=e.shift, L=fr.L,

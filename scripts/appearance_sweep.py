@@ -60,6 +60,8 @@ FIRST_SHADOW_CASE = 28
 #: right behind the filaments, a halo beside both limbs), its camera's tone drawn too.
 FIRST_RING_CASE = 42
 TARGETS = dict(LB_med=0.3, LB_max=1.0, R_med=1.0, theta_c=max(1.0, STEP_DEG / 4))
+#: Where an honest error bar's pull RMS lies over a case's frames (issue 11).
+PULL_BAND = (0.7, 1.5)
 
 
 def draw(k):
@@ -125,6 +127,7 @@ def measure_case(base, k):
         except GeomtrackError as exc:
             return dict(k=k, setup=kw, ok=0, n=len(imgs), shaded=None, LB_med=math.nan,
                         LB_max=math.nan, R_med=math.nan, theta_c=math.nan,
+                        pulls={"L_B_mm": [], "R_mm": []},
                         disagreement=math.nan, others=[f"refused: {exc}"])
     status = np.array(res.status)
     ok = status == "ok"
@@ -135,11 +138,16 @@ def measure_case(base, k):
     tc = rows[0]["theta_c_deg"]
     others = sorted({s.split(":")[0] + (": " + s.split(":")[1].split(" by ")[0].strip()
                                         if ":" in s else "") for s in status if s != "ok"})
+    # pulls: (measured - truth) / reported error, over the same frames
+    pull = {q: ((getattr(res, q) - truth[q]) / getattr(res, q.replace("_mm", "_err_mm")))[m]
+            for q in ("L_B_mm", "R_mm")}
+    pull = {q: p[np.isfinite(p)] for q, p in pull.items()}
     return dict(k=k, setup=kw, ok=int(ok.sum()), n=int(ok.size),
                 shaded=bool(res.view.get("shaded")),
                 LB_med=float(np.median(dL)) if dL.size else math.nan,
                 LB_max=float(np.max(dL)) if dL.size else math.nan,
                 R_med=float(np.median(dR)) if dR.size else math.nan,
+                pulls={q: p.tolist() for q, p in pull.items()},
                 theta_c=float(abs(res.theta_c_deg - tc)),
                 disagreement=100 * float(res.calibration.get("disagreement", math.nan)),
                 others=others)
@@ -155,8 +163,9 @@ def missed(row):
 def table(rows):
     lines = ["| case | px/mm | filaments | lamp az / el deg | ambient | highlight | blur px "
              "| backdrop | shadow mm / mm / depth | tone | frames ok | median / max \\|dL_B\\| mm "
-             "| median \\|dR\\| % | \\|dtheta_c\\| deg | diameter check % | misses |",
-             "|" + "---|" * 16]
+             "| median \\|dR\\| % | \\|dtheta_c\\| deg | diameter check % | pull RMS L_B / R "
+             "| misses |",
+             "|" + "---|" * 17]
     for r in rows:
         s = r["setup"]
         bg = s["render_background"] + (f" {s['render_texture_rms']:g}"
@@ -172,8 +181,35 @@ def table(rows):
             f"| {'srgb (not stated)' if s['camera_tone'] == 'auto' else s['camera_tone']} "
             f"| {r['ok']} of {r['n']} | {r['LB_med']:.3f} / {r['LB_max']:.3f} "
             f"| {r['R_med']:.2f} | {r['theta_c']:.2f} | {r['disagreement']:+.1f} "
+            f"| {_rms(r['pulls']['L_B_mm']):.2f} / {_rms(r['pulls']['R_mm']):.2f} "
             f"| {', '.join(missed(r)) or 'none'} |")
     return "\n".join(lines)
+
+
+def _rms(p):
+    p = np.asarray(p, float)
+    return float(np.sqrt(np.mean(p * p))) if p.size else math.nan
+
+
+def calibration(rows):
+    """The error bars' pulls over the cases measured (>= 90 % of frames ok): pooled
+    over their frames, and how many cases have a pull RMS within 0.7 to 1.5."""
+    sel = [r for r in rows if r["ok"] >= 0.9 * r["n"]]
+    out = []
+    for q, what in (("L_B_mm", "L_B"), ("R_mm", "R")):
+        per = [_rms(r["pulls"][q]) for r in sel if len(r["pulls"][q]) >= 3]
+        allp = np.concatenate([np.asarray(r["pulls"][q], float) for r in sel] or [np.empty(0)])
+        if not allp.size:
+            continue
+        inside = sum(PULL_BAND[0] <= v <= PULL_BAND[1] for v in per)
+        low = sum(v < PULL_BAND[0] for v in per)
+        out.append(f"* {what}'s error bars over the {len(per)} cases measured: pull RMS "
+                   f"{_rms(allp):.2f} over their {allp.size} frames in contact "
+                   f"(|pull| > 2 on {100 * np.mean(np.abs(allp) > 2):.1f} %, > 3 on "
+                   f"{100 * np.mean(np.abs(allp) > 3):.1f} %); {inside} cases with a pull RMS "
+                   f"within {PULL_BAND[0]} to {PULL_BAND[1]}, {low} below, "
+                   f"{len(per) - inside - low} above.")
+    return "\n".join(out)
 
 
 def summary(rows):
@@ -228,6 +264,13 @@ def main(argv=None):
         "",
         summary(rows),
         "",
+        "## Error bars",
+        "",
+        "Pull = (measured - truth) / reported error over the frames `ok` in contact; "
+        "1 for error bars that are the errors' standard deviations (docs/uncertainties.md).",
+        "",
+        calibration(rows),
+        "",
         "## Cases",
         "",
         table(rows),
@@ -235,6 +278,7 @@ def main(argv=None):
     ])
     print()
     print(summary(rows))
+    print(calibration(rows))
     if args.out:
         Path(args.out).write_text(doc)
         print(f"wrote {args.out}")

@@ -90,21 +90,22 @@ def _R_rel_and_pull(name):
     return res, rel, _pull_rms(res.R_mm[c], truth["R_mm"][c], res.R_err_mm[c])[0], R_px
 
 
-def test_R_error_bar_holds_the_limb_models_systematic_error():
+def test_R_error_bar_follows_the_check_that_found_the_edge_model_right():
     # clutter: shaded filaments on a textured backdrop, the axis tilted. R in the
     # helix came out 2.3 % high while the limbs of the resampled (tilted) frames
     # were fitted with the unresampled frame's blur; with the interpolation's
     # blur counted it is within the 1 % target. The first frame's width agrees
-    # with the stretched diameter, so the limb model's usual systematic term
-    # (0.15 px, 1.8 % of R here) sets R's error bar, and it holds the error.
-    # It holds it many times over (pull far below PULL_LO): the term is sized
-    # for the edge errors of appearances this renderer does not make (the
-    # validation set's shaded cases, R up to 3 % off), not for this fixture's.
-    from geomtrack.measure import EDGE_BIAS_R_SHARE, LIMB_SYSTEMATIC_PX
+    # with the stretched diameter (0.04 %), so R's systematic term is what of
+    # the limb model's error that check does not predict (LIMB_R_RESIDUAL_PX,
+    # measured over the development set), not the 0.15 px bound it was without
+    # a check (pull 0.19 then), and it still holds the error.
+    from geomtrack.measure import LIMB_R_RESIDUAL_PX, LIMB_SYSTEMATIC_PX
 
     res, rel, pull, R_px = _R_rel_and_pull("clutter")
-    assert EDGE_BIAS_R_SHARE * abs(res.calibration["disagreement"]) * R_px \
-        < LIMB_SYSTEMATIC_PX / 2
+    assert abs(res.calibration["disagreement"]) * R_px < LIMB_R_RESIDUAL_PX / 2
+    c = (res.status == "ok") & np.isfinite(res.R_err_mm)
+    bar_px = np.median(res.R_err_mm[c]) * res.view["px_per_mm"]
+    assert bar_px < 0.75 * LIMB_SYSTEMATIC_PX / 2, round(bar_px, 3)
     assert np.median(np.abs(rel)) < 0.01, np.round(rel, 3)
     assert pull <= PULL_HI, round(pull, 2)
 
