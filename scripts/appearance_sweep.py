@@ -139,8 +139,9 @@ def measure_case(base, k):
     others = sorted({s.split(":")[0] + (": " + s.split(":")[1].split(" by ")[0].strip()
                                         if ":" in s else "") for s in status if s != "ok"})
     # pulls: (measured - truth) / reported error, over the same frames
-    pull = {q: ((getattr(res, q) - truth[q]) / getattr(res, q.replace("_mm", "_err_mm")))[m]
-            for q in ("L_B_mm", "R_mm")}
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pull = {q: ((getattr(res, q) - truth[q]) / getattr(res, q.replace("_mm", "_err_mm")))[m]
+                for q in ("L_B_mm", "R_mm")}
     pull = {q: p[np.isfinite(p)] for q, p in pull.items()}
     return dict(k=k, setup=kw, ok=int(ok.sum()), n=int(ok.size),
                 shaded=bool(res.view.get("shaded")),
@@ -204,6 +205,7 @@ def calibration(rows):
         inside = sum(PULL_BAND[0] <= v <= PULL_BAND[1] for v in per)
         low = sum(v < PULL_BAND[0] for v in per)
         out.append(f"* {what}'s error bars over the {len(per)} cases measured: pull RMS "
+                   "((measured - truth) / reported error; 1 for honest error bars) "
                    f"{_rms(allp):.2f} over their {allp.size} frames in contact "
                    f"(|pull| > 2 on {100 * np.mean(np.abs(allp) > 2):.1f} %, > 3 on "
                    f"{100 * np.mean(np.abs(allp) > 3):.1f} %); {inside} cases with a pull RMS "
@@ -263,12 +265,6 @@ def main(argv=None):
         "## Summary",
         "",
         summary(rows),
-        "",
-        "## Error bars",
-        "",
-        "Pull = (measured - truth) / reported error over the frames `ok` in contact; "
-        "1 for error bars that are the errors' standard deviations (docs/uncertainties.md).",
-        "",
         calibration(rows),
         "",
         "## Cases",
