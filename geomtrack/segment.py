@@ -34,7 +34,7 @@ import numpy as np
 from .errors import GeomtrackError
 
 __all__ = ["MeasureError", "as_gray", "estimate_background", "detect_polarity",
-           "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "keep_runs", "local_level_edges", "sharp_edges",
+           "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "keep_runs", "highlight_merged", "local_level_edges", "sharp_edges",
            "interior_flatness", "limb_edges", "limb_blur", "level_erosion_px", "plateau_reached",
            "bar_levels", "bar_edges", "run_gaps"]
 
@@ -226,6 +226,11 @@ def normalise(gray, bg, polarity, *, levels=None, edge_px=3):
         fg = cv2.erode(mask, k, borderType=cv2.BORDER_REPLICATE).astype(bool)
         bgm = cv2.erode(1 - mask, k, borderType=cv2.BORDER_REPLICATE).astype(bool)
         fgv, bgv = cs[fg], cs[bgm]
+        if fgv.size < 10 and e > 1:
+            # strips narrower than the erosion (a glossy filament split by its
+            # highlight): their interiors at the smallest erosion
+            k = np.ones((3, 3), np.uint8)
+            fgv = cs[cv2.erode(mask, k, borderType=cv2.BORDER_REPLICATE).astype(bool)]
         if fgv.size < 10 or bgv.size < 10:
             raise MeasureError("no filament found: the image has a single grey level "
                                "(or the filaments are narrower than the blur)")
@@ -346,6 +351,28 @@ def keep_runs(runs, keep):
     keep = np.asarray(keep, bool)
     return RowRuns.from_rows(runs.row[keep], runs.left[keep], runs.right[keep],
                              n_rows=runs.count.size)
+
+
+def highlight_merged(runs):
+    """The runs with each pair of neighbours merged whose gap is narrower than
+    the wider of them: one filament split by a highlight along it (a dark strip
+    either side, the highlight narrower than the wider strip; a lamp aside moves
+    it off the middle). None where nothing merges.
+
+    Two filaments of a pair are at least a gap of a few pixels apart, where a
+    nearly touching pair's runs are each far wider than their gap: such a pair
+    merges too, and :func:`geomtrack.view.find_view` keeps whichever reading agrees with the
+    scene's W / D.
+    """
+    if runs.row.size < 2:
+        return None
+    w = runs.width
+    gap = runs.left[1:] - runs.right[:-1]
+    join = (runs.row[1:] == runs.row[:-1]) & (gap < np.maximum(w[1:], w[:-1]))
+    if not join.any():
+        return None
+    row, left, right = _merge_runs(runs.row, runs.left, runs.right, join)
+    return RowRuns.from_rows(row, left, right, n_rows=runs.count.size)
 
 
 def _merge_runs(row, left, right, join):

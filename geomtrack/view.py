@@ -69,7 +69,8 @@ from .tone import resolve as resolve_tone
 from .scene import Scene
 from .segment import (LIMB_BACKGROUND_LEVEL, MeasureError, RowRuns, as_gray, bar_edges,
                       bar_levels, flatten, interior_flatness, keep_runs, level_erosion_px,
-                      limb_blur, limb_edges, otsu_level, plateau_reached, row_runs, run_gaps)
+                      highlight_merged, limb_blur, limb_edges, otsu_level, plateau_reached,
+                      row_runs, run_gaps)
 
 __all__ = ["View", "find_view", "ViewOptions", "stretched_radius_mm", "deskew",
            "robust_line", "correlation_time", "shaded_run_options", "limb_sigma_in",
@@ -852,6 +853,26 @@ def _axis_consensus(x, y, tol):
     return best
 
 
+#: How much better (a factor on the separation's agreement with W / D) the pair
+#: found on runs merged across highlights must agree, to be taken instead of the
+#: pair on the runs as they are.
+HIGHLIGHT_PREFERENCE = 1.25
+#: Upper percentile of a pair's separation over its width, over the rows: the
+#: rows at the fixed clamp, where it is W / D at any twist.
+SEPARATION_PERCENTILE = 95
+
+
+def _separation_misfit(runs, rows, i, j, ratio):
+    """|log| of the pair's separation over its width at the fixed clamp (the
+    :data:`SEPARATION_PERCENTILE` over its rows) against the scene's W / D; inf
+    for no pair."""
+    if rows.size < MIN_VIEW_ROWS:
+        return math.inf
+    c = 0.5 * (runs.left + runs.right)
+    r = (c[j] - c[i]) / (0.5 * (runs.width[i] + runs.width[j]))
+    return abs(math.log(max(float(np.percentile(r, SEPARATION_PERCENTILE)), 1e-9) / ratio))
+
+
 def _select_pair(runs, ratio):
     """The pair's two bands on the rows that show them: :func:`_pair_on_rows`,
     the axis through the consistent pairs, then the pairs nearest that axis.
@@ -1337,7 +1358,19 @@ def _locate_pair(gray, Wmm, Rmm, opt):
     runs_c = row_runs(mask.astype(np.float32), min_width_px=COARSE_MIN_WIDTH_PX)
     # The pair: two bands W apart on most rows, or one (W ~ D0: in contact from
     # the start).
-    prow, pi, pj = _select_pair(runs_c, Wmm / (2 * Rmm))
+    ratio = Wmm / (2 * Rmm)
+    prow, pi, pj = _select_pair(runs_c, ratio)
+    # A glossy dark filament lit from near the camera shows a highlight down its
+    # middle as bright as the backdrop: each filament is two dark strips, and
+    # two strips of one filament pair as well as the two filaments do. The
+    # scene tells them apart: at the fixed clamp the bands are W apart, W / D of
+    # their widths.
+    split = highlight_merged(runs_c)
+    if split is not None:
+        alt = _select_pair(split, ratio)
+        if (_separation_misfit(split, *alt, ratio) + math.log(HIGHLIGHT_PREFERENCE)
+                < _separation_misfit(runs_c, prow, pi, pj, ratio)):
+            runs_c, (prow, pi, pj) = split, alt
     n_any = int(np.sum(runs_c.count >= 1))
     if n_any < MIN_FILAMENT_ROWS:
         raise MeasureError("no filament found in the first frame")
@@ -1424,12 +1457,15 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
                else CONTACT_FEATURE_SHARE * (Wmm + 2 * Rmm) / (2 * Rmm) * d_full)
     n, polarity, levels = flatten(band, feature_px=feature, polarity=pair.polarity,
                                   smooth_px=opt.smooth_px)
-    runs = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full)
+    # a glossy filament's highlight can split its run in two: merged back (as
+    # every frame's runs are)
+    runs = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, split_width_px=d_full)
     # The optics blur every edge alike; a cast shadow joined to one side of the
     # bands softens that side only: the sharper side's slope is the blur's, and
     # the runs are found again with their soft outer parts cut at the sharp step.
     sharp = _edge_sigma(n, runs, side="sharper")
-    cut = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, sharp_sigma_px=sharp)
+    cut = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, sharp_sigma_px=sharp,
+                   split_width_px=d_full)
     # edge blur from the steepest slope at the crossings (the sharper side's where
     # a soft side was cut), and interior flatness
     if np.array_equal(cut.left, runs.left) and np.array_equal(cut.right, runs.right):
@@ -1476,7 +1512,8 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         # the blur of the limbs, fitted jointly with them on a sample of rows
         edge_sigma = (_limb_sigma(n, runs, d_full, cast) if limb_sigma is None
                       else limb_sigma)
-        runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full, sharp_sigma_px=sharp)
+        runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full, sharp_sigma_px=sharp,
+                        split_width_px=d_full)
     bar = False
     if not shaded and not plateau_reached(d_full, edge_sigma, level_erosion_px(feature)):
         # a flat silhouette too narrow for its eroded interior to reach the plateau:

@@ -739,6 +739,36 @@ def _ring_light(paper_scene, polarity):
         twist_count=2)
 
 
+@pytest.mark.parametrize("elevation", [85.0, 70.0])
+def test_glossy_dark_filaments_split_by_their_highlight_are_measured_whole(
+        paper_scene, elevation):
+    # Black glossy cords under a lamp near the camera's axis: the highlight down
+    # each filament is as bright as the backdrop, so every filament is two dark
+    # strips, and two strips of one filament paired as well as the two
+    # filaments did (the first frame 55 % narrow on the lamp at 85 degrees, no
+    # band fitted at 70, where the highlight lies off the middle). The scene's
+    # W / D tells the readings apart: both are now measured whole.
+    import geomtrack
+    sc = paper_scene.replace(
+        camera_px_per_mm=8.0, render_px_per_mm=8.0, render_lighting="front",
+        render_polarity="dark", render_ambient=0.35, render_specular=0.6,
+        render_specular_exponent=10.0, render_light_elevation_deg=elevation,
+        render_light_azimuth_deg=-48.0, render_blur_px=1.2, render_seed=7,
+        camera_tone="linear", twist_start_deg=0.0, twist_step_deg=300.0, twist_count=2)
+    out = list(synth.render_sequence(sc))
+    # the highlight does split the filament's run at the half level
+    img = out[0][0].astype(np.float32)
+    row = img[img.shape[0] // 2]
+    assert np.sum(np.diff((row < 0.5 * (row.max() + row.min())).astype(int)) == 1) >= 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = geomtrack.measure_sequence(sc, np.stack([o[0] for o in out]), progress=False)
+    assert abs(res.calibration["disagreement"]) < 0.03, res.calibration["disagreement"]
+    assert list(res.status) == ["ok", "ok"], res.status
+    assert abs(res.R_mm[1] / out[1][1]["R_mm"] - 1) < 0.02
+    assert abs(res.L_B_mm[1] - out[1][1]["L_B_mm"]) < 0.2
+
+
 def test_bands_that_disagree_with_the_view_make_every_frame_suspect(paper_scene):
     # Bright filaments in a ring light's halo: the view's limb fits on the first
     # frame and measure's (per block of rows, in its own normalised region) put
