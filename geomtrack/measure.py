@@ -569,6 +569,7 @@ R_SYSTEMATIC_PX = 0.005
 #: 1.01 on front_shadow, 1.15 on front_colour, -0.06 on front_lit
 #: (docs/uncertainties.md).
 EDGE_BIAS_R_SHARE = 1.0
+#: The same share for R from the helix envelope's maxima (4R): half.
 ENVELOPE_EDGE_SHARE = 0.5
 #: What of the limb model's error on R (px) the first frame's check does not
 #: predict (its error moves with the twist: the lamp's angle across an inclined
@@ -630,9 +631,13 @@ def edge_check(view):
     """The first frame's relative diameter disagreement where it measured the
     edge model's error on this view (the width against the stretched diameter at
     a scale from elsewhere: the clamp separation W, or a given px_per_mm), else
-    None (a scale from the width itself, or from the outer width of a pair in
-    contact from the start: the check then measured nothing)."""
+    None (a scale from the width itself, or a pair in contact or nearly so from
+    the start: the check then measured nothing, or not the edge alone)."""
     cal = view.calibration or {}
+    if getattr(view, "in_contact_at_start", False):
+        # bands a few pixels apart pull on each other's centres: W's scale is
+        # off too (0.7 % on a pair 0.4 mm apart), so the check is not the edge's
+        return None
     if "px_per_mm_from_W" in cal or ("px_per_mm_from_diameter" in cal
                                      and str(cal.get("method", "")).startswith("given")):
         return float(cal.get("disagreement", 0.0))
@@ -964,7 +969,9 @@ class _TopBands:
     """The top straight bands (:func:`_top_bands`): the two-band rows (z, half
     separation ``s``, band width ``wb``, mm) and their blocks, the rows of the top
     block, the line fit of ``s`` on them, the bands' radius and its error (mm), the
-    edge model's systematic error on R (mm) and on a band centre (variance, mm^2)."""
+    edge model's systematic error on R from the bands and on R from the helix
+    envelope (mm, :func:`shaded_R_systematic_px`), and on a band centre (variance,
+    mm^2)."""
     z: np.ndarray
     s: np.ndarray
     wb: np.ndarray

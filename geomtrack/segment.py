@@ -228,7 +228,8 @@ def normalise(gray, bg, polarity, *, levels=None, edge_px=3):
         fgv, bgv = cs[fg], cs[bgm]
         if fgv.size < 10 and e > 1:
             # strips narrower than the erosion (a glossy filament split by its
-            # highlight): their interiors at the smallest erosion
+            # highlight): their interiors at the smallest erosion, one pixel of
+            # the subsample (``step`` px of the image)
             k = np.ones((3, 3), np.uint8)
             fgv = cs[cv2.erode(mask, k, borderType=cv2.BORDER_REPLICATE).astype(bool)]
         if fgv.size < 10 or bgv.size < 10:
@@ -359,10 +360,10 @@ def highlight_merged(runs):
     either side, the highlight narrower than the wider strip; a lamp aside moves
     it off the middle). None where nothing merges.
 
-    Two filaments of a pair are at least a gap of a few pixels apart, where a
-    nearly touching pair's runs are each far wider than their gap: such a pair
-    merges too, and :func:`geomtrack.view.find_view` keeps whichever reading agrees with the
-    scene's W / D.
+    Any two runs less than the wider one's width apart merge: a pair with W
+    under twice the diameter, or a band and a ruler beside it, merge too.
+    :func:`geomtrack.view.find_view` tries this reading only where the runs as
+    they are disagree with the scene's W / D, and keeps whichever agrees better.
     """
     if runs.row.size < 2:
         return None

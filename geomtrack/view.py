@@ -853,24 +853,30 @@ def _axis_consensus(x, y, tol):
     return best
 
 
-#: How much better (a factor on the separation's agreement with W / D) the pair
-#: found on runs merged across highlights must agree, to be taken instead of the
-#: pair on the runs as they are.
-HIGHLIGHT_PREFERENCE = 1.25
-#: Upper percentile of a pair's separation over its width, over the rows: the
-#: rows at the fixed clamp, where it is W / D at any twist.
-SEPARATION_PERCENTILE = 95
+#: The pair as read must disagree with the scene's W / D by more than this factor
+#: at the fixed clamp before the reading on runs merged across highlights is
+#: tried (two strips of one filament are 5 to 8 times off; a shading or tone
+#: error moves a width by percents), and that reading must agree this much
+#: better to be taken.
+HIGHLIGHT_MIN_MISFIT, HIGHLIGHT_PREFERENCE = 2.0, 1.25
+#: Share of the pair's rows, nearest the fixed clamp (the top), over which its
+#: separation over its width is compared with W / D: there it is W / D at any
+#: twist, where lower down twisted bands converge.
+SEPARATION_TOP_SHARE = 0.1
 
 
 def _separation_misfit(runs, rows, i, j, ratio):
-    """|log| of the pair's separation over its width at the fixed clamp (the
-    :data:`SEPARATION_PERCENTILE` over its rows) against the scene's W / D; inf
-    for no pair."""
+    """|log| of the pair's separation over its width on its rows nearest the fixed
+    clamp (the median over the top :data:`SEPARATION_TOP_SHARE` of them) against
+    the scene's W / D; inf for no pair. A close-up without the clamps has no
+    such rows: its twisted bands may agree with W / D nowhere."""
     if rows.size < MIN_VIEW_ROWS:
         return math.inf
+    top = np.argsort(rows, kind="stable")[:max(MIN_VIEW_ROWS, int(SEPARATION_TOP_SHARE * rows.size))]
+    i, j = i[top], j[top]
     c = 0.5 * (runs.left + runs.right)
     r = (c[j] - c[i]) / (0.5 * (runs.width[i] + runs.width[j]))
-    return abs(math.log(max(float(np.percentile(r, SEPARATION_PERCENTILE)), 1e-9) / ratio))
+    return abs(math.log(max(float(np.median(r)), 1e-9) / ratio))
 
 
 def _select_pair(runs, ratio):
@@ -1365,11 +1371,11 @@ def _locate_pair(gray, Wmm, Rmm, opt):
     # two strips of one filament pair as well as the two filaments do. The
     # scene tells them apart: at the fixed clamp the bands are W apart, W / D of
     # their widths.
-    split = highlight_merged(runs_c)
+    misfit = _separation_misfit(runs_c, prow, pi, pj, ratio)
+    split = highlight_merged(runs_c) if misfit > math.log(HIGHLIGHT_MIN_MISFIT) else None
     if split is not None:
         alt = _select_pair(split, ratio)
-        if (_separation_misfit(split, *alt, ratio) + math.log(HIGHLIGHT_PREFERENCE)
-                < _separation_misfit(runs_c, prow, pi, pj, ratio)):
+        if _separation_misfit(split, *alt, ratio) + math.log(HIGHLIGHT_PREFERENCE) < misfit:
             runs_c, (prow, pi, pj) = split, alt
     n_any = int(np.sum(runs_c.count >= 1))
     if n_any < MIN_FILAMENT_ROWS:
@@ -1457,15 +1463,17 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
                else CONTACT_FEATURE_SHARE * (Wmm + 2 * Rmm) / (2 * Rmm) * d_full)
     n, polarity, levels = flatten(band, feature_px=feature, polarity=pair.polarity,
                                   smooth_px=opt.smooth_px)
-    # a glossy filament's highlight can split its run in two: merged back (as
-    # every frame's runs are)
-    runs = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, split_width_px=d_full)
+    # a glossy filament's highlight can split its run in two: merged back, as
+    # every frame's runs are, at one filament's width (d_full is the pair's
+    # outer width when it is in contact from the start)
+    d_one = d_full if not pair.in_contact else d_full * 2 * Rmm / (Wmm + 2 * Rmm)
+    runs = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, split_width_px=d_one)
     # The optics blur every edge alike; a cast shadow joined to one side of the
     # bands softens that side only: the sharper side's slope is the blur's, and
     # the runs are found again with their soft outer parts cut at the sharp step.
     sharp = _edge_sigma(n, runs, side="sharper")
     cut = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, sharp_sigma_px=sharp,
-                   split_width_px=d_full)
+                   split_width_px=d_one)
     # edge blur from the steepest slope at the crossings (the sharper side's where
     # a soft side was cut), and interior flatness
     if np.array_equal(cut.left, runs.left) and np.array_equal(cut.right, runs.right):
@@ -1513,7 +1521,7 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         edge_sigma = (_limb_sigma(n, runs, d_full, cast) if limb_sigma is None
                       else limb_sigma)
         runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full, sharp_sigma_px=sharp,
-                        split_width_px=d_full)
+                        split_width_px=d_one)
     bar = False
     if not shaded and not plateau_reached(d_full, edge_sigma, level_erosion_px(feature)):
         # a flat silhouette too narrow for its eroded interior to reach the plateau:

@@ -193,13 +193,16 @@ def _rms(p):
 
 
 def calibration(rows):
-    """The error bars' pulls over the cases measured (>= 90 % of frames ok): pooled
-    over their frames, and how many cases have a pull RMS within 0.7 to 1.5."""
+    """The error bars' pulls over the cases measured (>= 90 % of frames ok, at least
+    three pulls): pooled over their frames, and how many cases have a pull RMS
+    within 0.7 to 1.5."""
     sel = [r for r in rows if r["ok"] >= 0.9 * r["n"]]
     out = []
     for q, what in (("L_B_mm", "L_B"), ("R_mm", "R")):
-        per = [_rms(r["pulls"][q]) for r in sel if len(r["pulls"][q]) >= 3]
-        allp = np.concatenate([np.asarray(r["pulls"][q], float) for r in sel] or [np.empty(0)])
+        sel_q = [r for r in sel if len(r["pulls"][q]) >= 3]
+        per = [_rms(r["pulls"][q]) for r in sel_q]
+        allp = np.concatenate([np.asarray(r["pulls"][q], float) for r in sel_q]
+                              or [np.empty(0)])
         if not allp.size:
             continue
         inside = sum(PULL_BAND[0] <= v <= PULL_BAND[1] for v in per)
