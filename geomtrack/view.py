@@ -1241,8 +1241,9 @@ def _pick_channel(image, Wmm, Rmm, opt, tone="linear"):
     or show in the luma only where its shading darkens it (the limbs, a few px
     of a 12 px cord): then each channel is tried, and among those whose located
     pair is a silhouette (bands wider than the luma's by more than
-    :data:`PAIR_RATIO_TOL`, the spread of one object's widths; any, where the
-    luma shows no pair) the one with the largest contrast-to-noise ratio
+    :data:`PAIR_RATIO_TOL`, the spread of one object's widths; any not read across
+    gaps in its runs, where the luma shows no pair or its pair was read across
+    such gaps) the one with the largest contrast-to-noise ratio
     (:func:`pair_contrast`) is kept. (Taking a channel whenever its ratio beats
     the luma's was tried and made the radius of red cords under coloured lamps
     30 times worse: a single channel carries the lens's lateral colour and the
@@ -1267,13 +1268,17 @@ def _pick_channel(image, Wmm, Rmm, opt, tone="linear"):
             raise luma_error
         return luma
     best = None
+    # a luma pair read across gaps in its runs (a highlight's, or a lit middle at
+    # the backdrop's level between two shaded limbs) does not show the whole
+    # filament: a channel that shows it as one silhouette is taken instead
+    whole = luma is not None and not luma[2].highlight_split
     for channel in CHANNELS[1:]:
         gray = as_gray(to_grey(a, channel=channel, tone=tone))
         try:
             pair = _locate_pair(gray, Wmm, Rmm, opt)
         except MeasureError:
             continue
-        if luma is not None and not pair.d_c > PAIR_RATIO_TOL * luma[2].d_c:
+        if pair.highlight_split or (whole and not pair.d_c > PAIR_RATIO_TOL * luma[2].d_c):
             continue
         score = pair_contrast(gray, pair)
         if best is None or score > best[0]:
@@ -1344,7 +1349,8 @@ class _Pair:
     polarity, whether it shows one silhouette, its width on the coarse copy
     (``d_c``, px of the copy, ``f`` times smaller), the columns kept (full
     resolution) and the coarse rows of the clamp faces (the image's first and
-    last rows when no clamp block is seen)."""
+    last rows when no clamp block is seen), and whether the bands were read on
+    runs merged across a highlight (:func:`geomtrack.segment.highlight_merged`)."""
     polarity: str
     f: int
     in_contact: bool
@@ -1354,6 +1360,7 @@ class _Pair:
     z0c: float
     zLc: float
     clamps_visible: bool
+    highlight_split: bool = False
 
 
 def _locate_pair(gray, Wmm, Rmm, opt):
@@ -1377,6 +1384,8 @@ def _locate_pair(gray, Wmm, Rmm, opt):
         alt = _select_pair(split, ratio)
         if _separation_misfit(split, *alt, ratio) + math.log(HIGHLIGHT_PREFERENCE) < misfit:
             runs_c, (prow, pi, pj) = split, alt
+        else:
+            split = None
     n_any = int(np.sum(runs_c.count >= 1))
     if n_any < MIN_FILAMENT_ROWS:
         raise MeasureError("no filament found in the first frame")
@@ -1407,7 +1416,8 @@ def _locate_pair(gray, Wmm, Rmm, opt):
     if not clamps_visible:
         z0c, zLc = 0, H - 1
     return _Pair(polarity=polarity, f=f, in_contact=in_contact, d_c=d_c, col0=col0, col1=col1,
-                 z0c=z0c, zLc=zLc, clamps_visible=clamps_visible)
+                 z0c=z0c, zLc=zLc, clamps_visible=clamps_visible,
+                 highlight_split=split is not None)
 
 
 @dataclass(frozen=True)

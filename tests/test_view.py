@@ -609,6 +609,32 @@ def test_a_cord_whose_luma_shows_only_its_limbs_is_measured_in_its_channel(
     assert "suspect" not in v.calibration
 
 
+def test_a_cord_whose_grey_shows_only_its_limbs_is_read_whole(paper_scene):
+    # The same tan cords seen by a grey camera (no channel to turn to): the lit
+    # middle at the card's level splits each cord into its two shaded limbs,
+    # which paired as the two cords did (59 % narrow, every frame suspect). Read
+    # across the gaps, as a highlight's split is, the cords are whole again.
+    import cv2
+    import geomtrack
+    sc = paper_scene.replace(
+        camera_px_per_mm=8.0, render_px_per_mm=8.0, render_lighting="front",
+        render_channels=3, render_filament_rgb=[0.95, 0.80, 0.25],
+        render_background_rgb=[0.78, 0.78, 0.78], render_ambient=0.25,
+        render_specular=0.0, render_light_elevation_deg=60.0,
+        render_light_azimuth_deg=30.0, render_photons=0.0, render_read_noise=0.0,
+        twist_start_deg=0.0, twist_step_deg=300.0, twist_count=2)
+    out = list(synth.render_sequence(sc))
+    frames = np.stack([cv2.cvtColor(np.ascontiguousarray(o[0]), cv2.COLOR_RGB2GRAY)
+                       for o in out])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = geomtrack.measure_sequence(sc, frames, progress=False)
+    assert abs(res.calibration["disagreement"]) < 0.03, res.calibration["disagreement"]
+    assert list(res.status) == ["ok", "ok"], res.status
+    assert abs(res.R_mm[1] / out[1][1]["R_mm"] - 1) < 0.02
+    assert abs(res.L_B_mm[1] - out[1][1]["L_B_mm"]) < 0.2
+
+
 @pytest.mark.parametrize("share", [0.3, 0.45])
 def test_a_strip_as_wide_as_a_filament_beside_the_pair_does_not_move_the_axis(
         paper_scene, share):
