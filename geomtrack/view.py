@@ -1160,13 +1160,21 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     stated = scene.camera.tone
     dtype = np.asarray(image).dtype
     tone = resolve_tone(stated, dtype)
-    channel, gray, pair = _pick_channel(image, Wmm, Rmm, opt, tone)
-    H, W = gray.shape
-    prof = _band_profile(gray, pair, Wmm, Rmm, opt)
-    if not pair.in_contact:
-        geo = _straight_bands(prof, pair, Wmm / (2 * Rmm))
-    else:
-        geo = _one_silhouette(prof, pair)
+    try:
+        channel, gray, pair = _pick_channel(image, Wmm, Rmm, opt, tone)
+        H, W = gray.shape
+        prof = _band_profile(gray, pair, Wmm, Rmm, opt)
+        if not pair.in_contact:
+            geo = _straight_bands(prof, pair, Wmm / (2 * Rmm))
+        else:
+            geo = _one_silhouette(prof, pair)
+    except MeasureError as exc:
+        if _pair_runs_across(as_gray(to_grey(np.asarray(image), tone=tone)), Wmm / (2 * Rmm)):
+            raise MeasureError(
+                "the filaments run across the image, not from top to bottom: the frames "
+                "must show the twist axis top to bottom with the fixed clamp at the top "
+                "(rotate them)") from exc
+        raise
     a, b, tilt = geo["a"], geo["b"], geo["tilt"]
     if pair.clamps_visible:
         z0, zL = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma)
@@ -1220,6 +1228,20 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 edge_sigma_px=float(edge_sigma), psf_sigma_px=float(psf_sigma),
                 shadow_cut=prof.shadow_cut, channel=channel, tone=tone,
                 cast_shadows=bool(prof.cast_shadows), bar_levels=bool(prof.bar_levels))
+
+
+def _pair_runs_across(gray, ratio):
+    """Whether the first frame's coarse mask shows the pair along its rows (a
+    camera on its side): its columns then hold two bands W / D of their widths
+    apart (within a factor 2) on most columns with anything on them, the way the
+    rows of an upright frame do."""
+    _, mask, _ = _coarse(gray)
+    runs = row_runs(np.ascontiguousarray(mask.T).astype(np.float32),
+                    min_width_px=COARSE_MIN_WIDTH_PX)
+    rows, i, j = _select_pair(runs, ratio)
+    n_any = int(np.sum(runs.count >= 1))
+    return (rows.size >= max(MIN_VIEW_ROWS, PAIR_MIN_ROW_SHARE * n_any)
+            and _separation_misfit(runs, rows, i, j, ratio) < math.log(HIGHLIGHT_MIN_MISFIT))
 
 
 def _has_colour(image):

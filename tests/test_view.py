@@ -918,3 +918,21 @@ def test_a_thin_backlit_filaments_diameter_comes_from_fitted_bars(px, rel, paper
     assert not v.shaded and v.bar_levels
     assert v.diameter_px == pytest.approx(2 * stretched_radius_mm(sc) * px, rel=rel)
     assert "suspect" not in v.calibration
+
+
+def test_a_camera_on_its_side_is_told_to_rotate_its_frames(paper_scene):
+    # Refused, and rightly: the scene's contract has the twist axis top to
+    # bottom with the fixed clamp at the top, and a frame on its side says
+    # nothing of which clamp is fixed. The message used to be "only -192 rows
+    # between the clamps: cannot find the axis"; it now says what is wrong. An
+    # upright frame is measured, and a blank one keeps its own reason.
+    sc = paper_scene.replace(camera_px_per_mm=5.0, render_px_per_mm=5.0)
+    img, _ = synth.render_frame(sc, 0.0)
+    v, _ = first_view(sc)
+    assert v.diameter_px > 0
+    for k in (1, 3):
+        with pytest.raises(MeasureError, match="run across the image"):
+            find_view(np.ascontiguousarray(np.rot90(img, k)), sc)
+    with pytest.raises(MeasureError) as exc:
+        find_view(np.full_like(img, 128), sc)
+    assert "across" not in str(exc.value)
