@@ -634,7 +634,7 @@ def edge_check(view):
     None (a scale from the width itself, or a pair in contact or nearly so from
     the start: the check then measured nothing, or not the edge alone)."""
     cal = view.calibration or {}
-    if getattr(view, "in_contact_at_start", False):
+    if view.in_contact_at_start:
         # bands a few pixels apart pull on each other's centres: W's scale is
         # off too (0.7 % on a pair 0.4 mm apart), so the check is not the edge's
         return None

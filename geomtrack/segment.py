@@ -34,9 +34,10 @@ import numpy as np
 from .errors import GeomtrackError
 
 __all__ = ["MeasureError", "as_gray", "estimate_background", "detect_polarity",
-           "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "keep_runs", "highlight_merged", "local_level_edges", "sharp_edges",
-           "interior_flatness", "limb_edges", "limb_blur", "level_erosion_px", "plateau_reached",
-           "bar_levels", "bar_edges", "run_gaps"]
+           "normalise", "otsu_level", "flatten", "RowRuns", "row_runs", "keep_runs",
+           "highlight_merged", "local_level_edges", "sharp_edges", "interior_flatness",
+           "limb_edges", "limb_blur", "level_erosion_px", "plateau_reached", "bar_levels",
+           "bar_edges", "run_gaps"]
 
 
 class MeasureError(GeomtrackError, ValueError):

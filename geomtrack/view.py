@@ -853,12 +853,13 @@ def _axis_consensus(x, y, tol):
     return best
 
 
-#: The pair as read must disagree with the scene's W / D by more than this factor
-#: at the fixed clamp before the reading on runs merged across highlights is
-#: tried (two strips of one filament are 5 to 8 times off; a shading or tone
-#: error moves a width by percents), and that reading must agree this much
-#: better to be taken.
-HIGHLIGHT_MIN_MISFIT, HIGHLIGHT_PREFERENCE = 2.0, 1.25
+#: A pair whose separation over its width at the fixed clamp is within this factor
+#: of the scene's W / D is the pair (two strips of one filament are 5 to 8 times
+#: off; a shading or tone error moves a width by percents). Beyond it the reading
+#: on runs merged across highlights is tried, and taken where it agrees
+#: ``HIGHLIGHT_PREFERENCE`` times better; a frame on its side is recognised by
+#: its columns agreeing within it.
+SEPARATION_FACTOR, HIGHLIGHT_PREFERENCE = 2.0, 1.25
 #: Share of the pair's rows, nearest the fixed clamp (the top), over which its
 #: separation over its width is compared with W / D: there it is W / D at any
 #: twist, where lower down twisted bands converge.
@@ -1241,7 +1242,7 @@ def _pair_runs_across(gray, ratio):
     rows, i, j = _select_pair(runs, ratio)
     n_any = int(np.sum(runs.count >= 1))
     return (rows.size >= max(MIN_VIEW_ROWS, PAIR_MIN_ROW_SHARE * n_any)
-            and _separation_misfit(runs, rows, i, j, ratio) < math.log(HIGHLIGHT_MIN_MISFIT))
+            and _separation_misfit(runs, rows, i, j, ratio) < math.log(SEPARATION_FACTOR))
 
 
 def _has_colour(image):
@@ -1401,7 +1402,7 @@ def _locate_pair(gray, Wmm, Rmm, opt):
     # scene tells them apart: at the fixed clamp the bands are W apart, W / D of
     # their widths.
     misfit = _separation_misfit(runs_c, prow, pi, pj, ratio)
-    split = highlight_merged(runs_c) if misfit > math.log(HIGHLIGHT_MIN_MISFIT) else None
+    split = highlight_merged(runs_c) if misfit > math.log(SEPARATION_FACTOR) else None
     if split is not None:
         alt = _select_pair(split, ratio)
         if _separation_misfit(split, *alt, ratio) + math.log(HIGHLIGHT_PREFERENCE) < misfit:
@@ -1498,14 +1499,14 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
     # a glossy filament's highlight can split its run in two: merged back, as
     # every frame's runs are, at one filament's width (d_full is the pair's
     # outer width when it is in contact from the start)
-    d_one = d_full if not pair.in_contact else d_full * 2 * Rmm / (Wmm + 2 * Rmm)
-    runs = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, split_width_px=d_one)
+    split = dict(split_width_px=d_full if not pair.in_contact
+                 else d_full * 2 * Rmm / (Wmm + 2 * Rmm))
+    runs = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, **split)
     # The optics blur every edge alike; a cast shadow joined to one side of the
     # bands softens that side only: the sharper side's slope is the blur's, and
     # the runs are found again with their soft outer parts cut at the sharp step.
     sharp = _edge_sigma(n, runs, side="sharper")
-    cut = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, sharp_sigma_px=sharp,
-                   split_width_px=d_one)
+    cut = row_runs(n, min_width_px=MIN_RUN_SHARE * d_full, sharp_sigma_px=sharp, **split)
     # edge blur from the steepest slope at the crossings (the sharper side's where
     # a soft side was cut), and interior flatness
     if np.array_equal(cut.left, runs.left) and np.array_equal(cut.right, runs.right):
@@ -1553,7 +1554,7 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
         edge_sigma = (_limb_sigma(n, runs, d_full, cast) if limb_sigma is None
                       else limb_sigma)
         runs = row_runs(n, min_width_px=SHADED_MIN_WIDTH_SHARE * d_full, sharp_sigma_px=sharp,
-                        split_width_px=d_one)
+                        **split)
     bar = False
     if not shaded and not plateau_reached(d_full, edge_sigma, level_erosion_px(feature)):
         # a flat silhouette too narrow for its eroded interior to reach the plateau:
