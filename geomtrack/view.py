@@ -953,7 +953,7 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
     ----------
     gray : (H, W) ndarray
     col, row_guess : float
-        The axis' column and the coarse face row, px.
+        The coarse face row and the axis' column on it, px.
     strips : list of (float, float)
     window : float
         Rows searched on either side of ``row_guess``.
@@ -1009,7 +1009,10 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
     beside = _face_beside_shadow(p if clamp_first else p[::-1], psf_sigma_px)
     if beside is not None:
         row = r0 + (beside if clamp_first else n - 1 - beside)
-    return row
+    # the step is the face line through (col, row), which meets the axis
+    # (through (col, row_guess), slope columns per row) slope^2 (row - row_guess)
+    # / (1 + slope^2) further on: 5 px at 15 degrees, 70 px from the guess
+    return (row + slope * slope * row_guess) / (1 + slope * slope)
 
 
 #: Clamp faces beside a cast shadow. A clamp face in focus is a step as wide as
@@ -1798,11 +1801,19 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):
         diam_guess = outer * 2 * Rmm / (Wmm + 2 * Rmm)
         strips = [(0.5 * outer + 0.5 * diam_guess, 0.5 * outer + diam_guess)]
     win = max(FACE_WINDOW_DIAMETERS * diam_guess, FACE_WINDOW_PX)
-    z0 = _face_row(gray, col_at(pair.z0c), pair.z0c, strips, win, pair.polarity,
-                   psf_sigma_px=psf_sigma, slope=b)
-    zL = _face_row(gray, col_at(pair.zLc), pair.zLc, strips, win, pair.polarity,
-                   psf_sigma_px=psf_sigma, slope=b)
-    return z0, zL
+
+    def face(row_c, inward):
+        # The coarse row is the block's wide rows' extreme, which a tilted face
+        # reaches at the far side of the pair's columns, not on the axis: the
+        # axis meets it up to the tilt times that reach further into the block
+        # (15 degrees: 90 px, more than the window).
+        col = col_at(row_c)
+        reach = abs(b) * max(col - pair.col0, pair.col1 - col, 0.0)
+        return _face_row(gray, col_at(row_c - inward * reach / 2), row_c - inward * reach / 2,
+                         strips, win + reach / 2, pair.polarity, psf_sigma_px=psf_sigma,
+                         slope=b)
+
+    return face(pair.z0c, 1), face(pair.zLc, -1)
 
 
 def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):

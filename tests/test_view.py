@@ -29,6 +29,10 @@ CASES = [
     dict(axis_tilt_deg=-2.2, polarity="bright", background="vignetting", seed=6),
     dict(background="gradient", blur_px=2.0, photons=800.0, seed=7),
     dict(camera="perspective", distance_mm=300.0, seed=8),
+    # a camera turned well off the axis: a face square to the axis crosses it
+    # far from where the block's lowest (highest) row is
+    dict(axis_tilt_deg=15.0, seed=9),
+    dict(axis_tilt_deg=-20.0, lighting="front", polarity="bright", seed=10),
 ]
 
 
