@@ -878,7 +878,8 @@ def _band_rows(fr, view):
 class _Junctions:
     """The fits that place the helix ends: the top bands' half separation
     (``fit_t``), optionally their merged outer edge (``fit_o``), the bottom
-    bands' rows, the crop's origin ``shift`` (mm) and the systematic variances."""
+    bands' rows, the crop's origin ``shift`` (mm), the systematic variances and
+    the last row analysed ``z_end`` (mm)."""
     fit_t: tuple
     fit_o: tuple | None
     z_after: np.ndarray
@@ -890,6 +891,7 @@ class _Junctions:
     L: float
     theta: float
     dz: float
+    z_end: float
 
     def top(self, R, R_var):
         """z of the top junction and its variance (without the grid's term)."""
@@ -910,7 +912,7 @@ class _Junctions:
         zb, vb = math.nan, math.inf
         if self.z_after.size >= MIN_BAND_ROWS:
             zb, vb = _bottom_end(self.z_after, self.s_after, self.theta, self.W, self.L, R,
-                                 R_var, self.dz, s_sys_var=self.s_sys_var)
+                                 R_var, self.dz, s_sys_var=self.s_sys_var, z_end=self.z_end)
         return zt, vt + self.end_sys_var, zb, vb + self.end_sys_var
 
 
@@ -1097,7 +1099,7 @@ def _helix_ends(fr, view, opt, tb):
     none = np.empty(0)
     jn = _Junctions(fit_t=tb.fit_t, fit_o=None, z_after=none, s_after=none, shift=shift,
                     s_sys_var=tb.s_sys_var, end_sys_var=end_sys_var, W=W, L=L,
-                    theta=fr.theta, dz=dz)
+                    theta=fr.theta, dz=dz, z_end=min(L - fr.margin, fr.z_vis[1]))
     z_top, v_top = jn.top(R_band, R_var)
     if not (np.isfinite(z_top) and 0 < z_top - shift < L / 2):
         # before contact: the top line reaches 2R^2/W below mid-height, or never
@@ -1468,14 +1470,16 @@ def _limb_widths_near_maxima(limb, rows, left, right, z, w, mm_per_px, *, z_lo, 
     return z[near], (fr - fl) * mm_per_px
 
 
-def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz, *, s_sys_var=0.0):
+def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz, *, s_sys_var=0.0, z_end=math.inf):
     """z_bottom from the bottom bands' half separation |s(z)|, and its variance.
 
     The measured separation is |x1(z)|: where the bottom bands cross in
     projection, x1 changes sign. Each contiguous block of rows gets a sign; the
     sign pattern whose signed values are best fitted by one straight line wins,
     and the overall sign is the one that puts the line through the known clamp
-    point x1(L) = (W/2) cos theta.
+    point x1(L) = (W/2) cos theta. Rows that stop above the middle of the span
+    from the root to ``z_end`` (the last row analysed, mm) are not the bottom
+    segment: no end (NaN, inf).
     """
     blocks = [b for b in _blocks(z, max(BLOCK_GAP_ROWS * dz, BLOCK_GAP_MM))
               if b.size >= BOTTOM_MIN_BLOCK_ROWS]
@@ -1509,6 +1513,14 @@ def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz, *, s_sys_var=0.0):
         -2.0 / math.sqrt(max(W * W - 4 * R * R, 1e-300)))
     zb, vb = _line_root((sgn * a, sgn * b, cov, k), J, dJ * dJ * R_var + s_sys_var)
     if not np.isfinite(zb) or not (0 < zb < L + BOTTOM_END_SLACK_MM):
+        return math.nan, math.inf
+    if z.max() < 0.5 * (zb + z_end):
+        # The straight segment runs from its end to the clamp, and where it is
+        # seen as two bands it is seen down to the clamp (their separation grows
+        # towards it). Rows that stop short of the lower half of that span are two
+        # strands of the helix seen apart while the segment is edge on (theta
+        # near 270 deg, a bright filament's dark rim between them): its end from
+        # them is mm off, and a frame whose segment is hidden there keeps the top.
         return math.nan, math.inf
     return zb, vb
 

@@ -266,6 +266,19 @@ def test_a_frame_measured_at_the_wrong_angle_is_suspect(claimed):
     assert wrong["status"].startswith("suspect: the helix ends disagree")
 
 
+def test_two_strands_of_the_helix_are_not_taken_for_the_bottom_segment():
+    # At 630 degrees the bottom segment is edge on (one band); a bright filament's
+    # dark rim, lit 15 degrees off the axis over a mottled backdrop, shows two
+    # strands of the helix apart over 2 mm just above its end. A line through
+    # them put the bottom end 10 mm off and the frame was suspect.
+    sc = small_scene(axis_tilt_deg=15.0, lighting="front", polarity="bright",
+                     background="texture", texture_rms=0.08)
+    r, t, _ = measure_at(sc, 630.0)
+    assert r["status"] == "ok" and r["contact"]
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.3
+    assert abs(r["z_bottom_mm"] - t["z_bottom_mm"]) <= 0.3
+
+
 @pytest.mark.parametrize("lighting", ["backlit", "front"])
 def test_a_nearly_touching_pair_is_measured_in_both_lightings(lighting):
     # W = 2.6 mm for a 2.38 mm stretched diameter (within 10 %): in contact from the
