@@ -1426,9 +1426,17 @@ def _locate_pair(gray, Wmm, Rmm, opt):
         c_lo = float(np.percentile(runs_c.left[si], EDGE_PERCENTILES[0]))
         c_hi = float(np.percentile(runs_c.right[si], EDGE_PERCENTILES[1]))
     if in_contact and Wmm > ONE_BAND_MAX_DIAMETERS * (2 * Rmm):
+        # a band that runs into the frame's side is most often a framing too tight
+        # (or a camera turned so far that one filament leaves the frame)
+        side = (runs_c.width < CLAMP_WIDE_SHARE * d_c) & (
+            (runs_c.left <= 1) | (runs_c.right >= mask.shape[1] - 1))
+        n_side = np.unique(runs_c.row[side]).size
+        hint = (f"; a filament runs into the frame's side on {n_side} rows: the pair must "
+                "be inside the frame from clamp to clamp" if n_side >= MIN_FILAMENT_ROWS
+                else "")
         raise MeasureError(f"the first frame shows one band, but clamps.separation_mm = "
                            f"{Wmm:g} is {Wmm / (2 * Rmm):.1f} filament diameters: expected "
-                           "two separate straight filaments")
+                           f"two separate straight filaments{hint}")
     # columns of the pair (full resolution), with room for the edges and a tilt
     d_pair = d_c if not in_contact else d_c * 2 * Rmm / (Wmm + 2 * Rmm)
     col0 = max(0, int(math.floor((c_lo - PAIR_COLUMN_MARGIN * d_pair) * f)))

@@ -4,6 +4,7 @@ import math
 import pickle
 import warnings
 
+import cv2
 import numpy as np
 import pytest
 
@@ -940,3 +941,23 @@ def test_a_camera_on_its_side_is_told_to_rotate_its_frames(paper_scene):
     with pytest.raises(MeasureError) as exc:
         find_view(np.full_like(img, 128), sc)
     assert "across" not in str(exc.value)
+
+
+def test_a_pair_that_leaves_the_frame_at_its_side_is_told_so(paper_scene):
+    # Framed so tightly that a turned camera puts one filament out of the frame's
+    # side: nothing can be measured (the straight bands are the view's scale and
+    # axis), and the message says what the frame shows rather than only "one
+    # band". The same frame turned by 5 degrees keeps the pair inside and is
+    # measured, at that tilt.
+    sc = paper_scene.replace(camera_px_per_mm=5.0, render_px_per_mm=5.0)
+    img, _ = synth.render_frame(sc, 0.0)
+    h, w = img.shape[:2]
+
+    def turned(deg):
+        m = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), deg, 1.0)
+        return cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_CUBIC,
+                              borderMode=cv2.BORDER_REPLICATE)
+
+    assert find_view(turned(5.0), sc).axis_tilt_deg == pytest.approx(5.0, abs=0.05)
+    with pytest.raises(MeasureError, match="runs into the frame's side"):
+        find_view(turned(12.0), sc)
