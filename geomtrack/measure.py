@@ -962,8 +962,30 @@ def _measure(image, view, scene, theta_deg, opt):
                                 origin=ends.origin)
     except (MeasureError, np.linalg.LinAlgError) as exc:
         raise _StageFailed(str(exc) or type(exc).__name__, ran, R_band) from exc
+    if not fr.crop and out["status"] == "ok":
+        out["status"] = _top_clamp_status(top, fr)
     out["R_band_mm"] = R_band
     return out
+
+
+#: The top bands' line must meet the fixed clamp's face W apart: farther than a
+#: filament diameter (and this many of its own sigmas), it is not the segment
+#: leaving that clamp. The fixtures' top lines meet it within 0.16 mm, the
+#: appearance sweep's within 0.94 mm (a dark band pulled by its cast shadow) and
+#: one glossy frame's at 1.41 +- 0.36 mm, against diameters of 2.0-3.4 mm;
+#: frames upside down (the turned clamp at the top) miss it by (W/2)(1 - cos theta).
+TOP_CLAMP_SIGMAS = 3.0
+
+
+def _top_clamp_status(tb, fr):
+    """"ok", or suspect where the top bands' half separation at the fixed clamp's
+    face (z = 0) is not W/2."""
+    a, _, cov = tb.fit_t[:3]
+    miss = abs(a - 0.5 * fr.W)
+    if miss <= max(fr.d_mm, TOP_CLAMP_SIGMAS * math.sqrt(max(cov[0, 0], 0.0))):
+        return "ok"
+    return (f"suspect: the top bands meet the fixed clamp {2 * a:.2f} mm apart, not W = "
+            f"{fr.W:g} mm; is the fixed clamp at the top of the frame?")
 
 
 @dataclass(frozen=True)

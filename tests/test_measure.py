@@ -266,6 +266,25 @@ def test_a_frame_measured_at_the_wrong_angle_is_suspect(claimed):
     assert wrong["status"].startswith("suspect: the helix ends disagree")
 
 
+def test_frames_upside_down_are_suspect_before_contact_too():
+    # With the turned clamp at the top, the frames in contact were already
+    # suspect (their ends disagree), but those before contact were "ok", one of
+    # them in contact with L_B = 74 mm (its bands crossing in projection at
+    # 90 degrees): a confident theta_c 67 degrees off on the paper's set-up.
+    # The top bands meet the fixed clamp W apart at every angle; upside down
+    # they meet it W |cos theta| apart.
+    sc = small_scene()
+    img0, _ = synth.render_frame(sc, 0.0)
+    flipped = find_view(np.ascontiguousarray(img0[::-1]), sc)
+    upright, _ = _first_frame_view(sc)
+    for theta in (60.0, 90.0, 120.0):
+        img, t = synth.render_frame(sc, theta, index=1)
+        assert measure_frame(img, upright, sc, theta)["status"] == "ok"
+        r = measure_frame(np.ascontiguousarray(img[::-1]), flipped, sc, theta)
+        assert r["status"].startswith("suspect: the top bands meet the fixed clamp")
+        assert "is the fixed clamp at the top of the frame?" in r["status"]
+
+
 def test_two_strands_of_the_helix_are_not_taken_for_the_bottom_segment():
     # At 630 degrees the bottom segment is edge on (one band); a bright filament's
     # dark rim, lit 15 degrees off the axis over a mottled backdrop, shows two
