@@ -1426,14 +1426,14 @@ def _locate_pair(gray, Wmm, Rmm, opt):
         c_lo = float(np.percentile(runs_c.left[si], EDGE_PERCENTILES[0]))
         c_hi = float(np.percentile(runs_c.right[si], EDGE_PERCENTILES[1]))
     if in_contact and Wmm > ONE_BAND_MAX_DIAMETERS * (2 * Rmm):
-        # a band that runs into the frame's side is most often a framing too tight
-        # (or a camera turned so far that one filament leaves the frame)
+        # a band that runs into the frame's side may be a filament leaving it (a
+        # framing too tight, a camera turned far), or only a dark margin read as
+        # an object (sweep case 34: a bright pair's shadows): asked, not said
         side = (runs_c.width < CLAMP_WIDE_SHARE * d_c) & (
             (runs_c.left <= 1) | (runs_c.right >= mask.shape[1] - 1))
         n_side = np.unique(runs_c.row[side]).size
-        hint = (f"; a filament runs into the frame's side on {n_side} rows: the pair must "
-                "be inside the frame from clamp to clamp" if n_side >= MIN_FILAMENT_ROWS
-                else "")
+        hint = (f"; a band runs into the frame's side on {n_side} rows: is the pair inside "
+                "the frame from clamp to clamp?" if n_side >= MIN_FILAMENT_ROWS else "")
         raise MeasureError(f"the first frame shows one band, but clamps.separation_mm = "
                            f"{Wmm:g} is {Wmm / (2 * Rmm):.1f} filament diameters: expected "
                            f"two separate straight filaments{hint}")
