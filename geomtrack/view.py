@@ -1814,12 +1814,15 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):
         # The coarse row is the block's wide rows' extreme, which a tilted face
         # reaches at the far side of the pair's columns, not on the axis: the
         # axis meets it up to the tilt times that reach further into the block
-        # (15 degrees: 90 px, more than the window).
+        # (15 degrees: 90 px, more than the window). Beyond half the window the
+        # window moves and grows by what is missing; within it, it stays where
+        # it was (a window reaching deeper into a block seen through a lens moves
+        # the plateau's level, and front_perspective_tilt's face by 1.1 px).
         col = col_at(row_c)
-        reach = abs(b) * max(col - pair.col0, pair.col1 - col, 0.0)
-        return _face_row(gray, col_at(row_c - inward * reach / 2), row_c - inward * reach / 2,
-                         strips, win + reach / 2, pair.polarity, psf_sigma_px=psf_sigma,
-                         slope=b)
+        extra = max(abs(b) * max(col - pair.col0, pair.col1 - col, 0.0) - win / 2, 0.0)
+        guess = row_c - inward * extra / 2
+        return _face_row(gray, col_at(guess), guess, strips, win + extra / 2, pair.polarity,
+                         psf_sigma_px=psf_sigma, slope=b)
 
     return face(pair.z0c, 1), face(pair.zLc, -1)
 
