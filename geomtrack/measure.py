@@ -79,7 +79,8 @@ from .segment import MeasureError, RowRuns, flatten, keep_runs, limb_edges, row_
 from .scene import Scene
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions,
                    band_limb_offsets, correlation_time, deskew, deskew_resamples,
-                   limb_sigma_in, narrow_flat_levels, robust_line, stretched_radius_mm)
+                   fixed_face_row, limb_sigma_in, narrow_flat_levels, robust_line,
+                   stretched_radius_mm)
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
            "RESULT_KEYS"]
@@ -774,6 +775,25 @@ def _check_frame(image, view):
     return image
 
 
+def _with_fixed_face(image, view, scene):
+    """``view`` moved with the camera since the first frame: its clamp rows
+    shifted by as much as the fixed clamp's face has moved (found in this frame,
+    :func:`~geomtrack.view.fixed_face_row`), or as it is where no face is found.
+
+    The view is found once, and a camera that sinks by a few px over a run moves
+    the helix's centre off the view's L/2: the two ends then disagree by twice
+    that (6 px at 10 px/mm: frames suspect, L_B 0.14 mm off). Across the axis a
+    drift cancels (s is a difference of the bands' centres)."""
+    if not math.isfinite(view.fixed_face_ref_px):
+        return view
+    try:
+        move = fixed_face_row(image, view, scene) - view.fixed_face_ref_px
+    except MeasureError:
+        return view
+    return replace(view, z0_row_px=float(view.z0_row_px + move),
+                   zL_row_px=float(view.zL_row_px + move))
+
+
 def _prepare(image, view, scene, theta_deg, opt):
     """Stage "flatten": resample the axis region, normalise it and find the runs
     (dropping what cannot be the pair's)."""
@@ -936,6 +956,8 @@ def _measure(image, view, scene, theta_deg, opt):
     R_band = math.nan
     try:
         image = _check_frame(image, view)
+        if view.clamps_visible:
+            view = _with_fixed_face(image, view, scene)
         ran += ("flatten",)
         fr = _prepare(image, view, scene, theta_deg, opt)
         if view.in_contact_at_start:

@@ -778,19 +778,29 @@ class _SlidingClamp:
         if not self.tracked:
             return self.view, self.scene
         from .clamp_track import face_row_in
+        from .view import fixed_face_row
 
         row = face_row_in(image, self.view, self.scene, self.guess)
         if not math.isfinite(row):
             return None, "the sliding clamp's face was not found"
-        self.rows[i] = self.guess = row
+        # the camera's own move since the first frame (the fixed face's), which
+        # the measurement takes out of the view's rows again
+        try:
+            shift = fixed_face_row(image, self.view, self.scene) - self.view.fixed_face_ref_px
+        except GeomtrackError:
+            shift = 0.0
+        if not math.isfinite(shift):
+            shift = 0.0
+        self.guess = row
+        self.rows[i] = row - shift
         t = math.radians(self.view.axis_tilt_deg)
-        L = (row - self.view.z0_row_px) / math.cos(t) / self.view.px_per_mm
+        L = (row - shift - self.view.z0_row_px) / math.cos(t) / self.view.px_per_mm
         # the frame as a pair held at its tracked distance, the view's sliding
-        # face where it was found
+        # face where it was found (in the first frame's rows)
         held = dataclasses.replace(self.scene.clamps, distance_mm=float(L), load_N=None,
                                    distance_from_load=None)
         try:
-            return (dataclasses.replace(self.view, zL_row_px=float(row)),
+            return (dataclasses.replace(self.view, zL_row_px=float(row - shift)),
                     dataclasses.replace(self.scene, clamps=held))
         except GeomtrackError as exc:
             return None, f"the tracked clamp distance {L:.3f} mm: {exc}"

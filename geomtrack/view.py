@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -364,6 +364,10 @@ class View:
         interior to reach its plateau. Its edges then rest on that fit, whose
         error the diameter check measures (R's systematic term,
         :func:`geomtrack.measure.flat_R_systematic_px`).
+    fixed_face_ref_px : float
+        The fixed clamp's face row on the first frame as :func:`fixed_face_row`
+        finds it (NaN without visible clamps, or where it finds none): a frame's
+        own row less this is how far the camera has moved along the rows.
     """
     axis_x_px: float
     axis_tilt_deg: float
@@ -387,6 +391,7 @@ class View:
     tone: str = "linear"
     cast_shadows: bool = True
     bar_levels: bool = False
+    fixed_face_ref_px: float = math.nan
 
     @property
     def L_px(self):
@@ -1202,7 +1207,8 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         z0, zL = mid - Lpx / 2, mid + Lpx / 2
         calib["clamps"] = "not visible: clamp planes assumed symmetric about the middle row"
     else:
-        calib["clamps"] = "visible: faces located on the first frame"
+        calib["clamps"] = ("visible: faces located on the first frame, the fixed one again in "
+                           "every frame (the rows move with the camera)")
         calib["px_per_mm_from_L"] = (zL - z0) / math.cos(tilt) / Lmm
     if doubts:
         calib["suspect"] = "suspect: " + "; ".join(doubts)
@@ -1222,7 +1228,7 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     psf_sigma = _psf_of(edge_sigma, opt.smooth_px)
     # the pair never reaches beyond W/2 + R from the axis; 3 % for a lens's magnification
     half_width = ROI_HALF_W_SHARE * Wmm * ppm + ROI_EXTRA_DIAMETERS * diameter_px + ROI_EXTRA_PX
-    return View(axis_x_px=float(axis_x), axis_tilt_deg=math.degrees(tilt),
+    view = View(axis_x_px=float(axis_x), axis_tilt_deg=math.degrees(tilt),
                 z0_row_px=float(z0), zL_row_px=float(zL), px_per_mm=ppm,
                 polarity=prof.polarity, levels=tuple(prof.levels),
                 diameter_px=float(diameter_px), half_width_px=float(half_width),
@@ -1232,6 +1238,12 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 edge_sigma_px=float(edge_sigma), psf_sigma_px=float(psf_sigma),
                 shadow_cut=prof.shadow_cut, channel=channel, tone=tone,
                 cast_shadows=bool(prof.cast_shadows), bar_levels=bool(prof.bar_levels))
+    if view.clamps_visible:
+        try:
+            view = replace(view, fixed_face_ref_px=float(fixed_face_row(image, view, scene)))
+        except MeasureError:
+            pass
+    return view
 
 
 def _pair_runs_across(gray, ratio):
@@ -1795,20 +1807,69 @@ def _one_silhouette(prof, pair):
     return dict(a=a, b=b, tilt=tilt, outer=outer, close=False)
 
 
+def _face_strips(in_contact, sep_px, d_px):
+    """The column strips (offsets from the axis, px) and the window (rows either
+    side) that a clamp face is read in, for bands ``sep_px`` apart (centre to
+    centre) of width ``d_px`` at the clamp."""
+    if not in_contact:
+        # between the bands, where only the clamp is dark
+        strips = [(0.0, max(1.0, FACE_STRIP_SHARE * (sep_px - d_px)))]
+    else:
+        # just outside the pair (the axis itself is inside it)
+        outer = sep_px + d_px
+        strips = [(0.5 * outer + 0.5 * d_px, 0.5 * outer + d_px)]
+    return strips, max(FACE_WINDOW_DIAMETERS * d_px, FACE_WINDOW_PX)
+
+
+def fixed_face_row(image, view, scene):
+    """Sub-pixel row where the axis meets the fixed clamp's face in ``image``,
+    found as on the first frame (:func:`_face_row`, the same columns, a window
+    about the view's row); the fixed clamp does not turn, so its face looks the
+    same in every frame and moves only with the camera.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, 3) ndarray
+        A frame of the sequence ``view`` was found on.
+    view : View
+        With ``clamps_visible``.
+    scene : geomtrack.scene.Scene
+
+    Returns
+    -------
+    float
+        The row, px. Not the view's ``z0_row_px``: the window reaches less far
+        below the face (a few hundredths of a px apart on the fixtures, 0.1 px
+        on clutter); the frame's move is this less ``view.fixed_face_ref_px``.
+
+    Raises
+    ------
+    MeasureError
+        No face step in the window.
+    """
+    b = math.tan(math.radians(view.axis_tilt_deg))
+    x0, z0 = view.axis_origin
+    strips, win = _face_strips(view.in_contact_at_start,
+                               scene.clamps.separation_mm * view.px_per_mm, view.diameter_px)
+    # the window reaches less far below the face than above it: there the bands
+    # run in towards the axis as the pair twists, and the strips between them
+    # must stay clear of them (a short pair twisted far: 1.9 px off with the
+    # first frame's window)
+    g = z0 - win / 3
+    return _face_row(_frame_grey(image, view), x0 + b * (g - z0), g, strips, 2 * win / 3,
+                     view.polarity, psf_sigma_px=view.psf_sigma_px, slope=b)
+
+
 def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):
     """Stage 4: the clamp faces' rows, sub-pixel, where the axis meets them."""
     a, b = geo["a"], geo["b"]
     col_at = lambda row: a + b * row  # noqa: E731
     if not pair.in_contact:
-        # between the bands, where only the clamp is dark
-        strips = [(0.0, max(1.0, FACE_STRIP_SHARE * (2 * np.median(geo["half_sep"]) - d_full)))]
-        diam_guess = d_full
+        sep, diam_guess = 2 * float(np.median(geo["half_sep"])), d_full
     else:
-        # just outside the pair (the axis itself is inside it)
-        outer = geo["outer"]
-        diam_guess = outer * 2 * Rmm / (Wmm + 2 * Rmm)
-        strips = [(0.5 * outer + 0.5 * diam_guess, 0.5 * outer + diam_guess)]
-    win = max(FACE_WINDOW_DIAMETERS * diam_guess, FACE_WINDOW_PX)
+        diam_guess = geo["outer"] * 2 * Rmm / (Wmm + 2 * Rmm)
+        sep = geo["outer"] - diam_guess
+    strips, win = _face_strips(pair.in_contact, sep, diam_guess)
 
     def face(row_c, inward):
         # The coarse row is the block's wide rows' extreme, which a tilted face

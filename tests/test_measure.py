@@ -11,6 +11,7 @@ import math
 import warnings
 import pickle
 
+import cv2
 import numpy as np
 import pytest
 
@@ -283,6 +284,25 @@ def test_frames_upside_down_are_suspect_before_contact_too():
         r = measure_frame(np.ascontiguousarray(img[::-1]), flipped, sc, theta)
         assert r["status"].startswith("suspect: the top bands meet the fixed clamp")
         assert "is the fixed clamp at the top of the frame?" in r["status"]
+
+
+@pytest.mark.parametrize("lighting", ["backlit", "front"])
+def test_a_camera_that_moves_after_the_first_frame_is_followed(lighting):
+    # The view is found on the first frame; a camera that then sinks by 6 px
+    # (0.6 mm) moved the helix's centre off the view's L/2, and the two ends
+    # disagreed by twice that: every frame in contact suspect. The fixed clamp's
+    # face, found again in each frame, moves the rows with the camera.
+    sc = small_scene(lighting=lighting)
+    view, _ = _first_frame_view(sc)
+    for theta, (dx, dy) in ((300.0, (0, 6)), (500.0, (-3, -5))):
+        img, t = synth.render_frame(sc, theta, index=1)
+        h, w = img.shape[:2]
+        moved = cv2.warpAffine(img, np.float32([[1, 0, dx], [0, 1, dy]]), (w, h),
+                               flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        r = measure_frame(moved, view, sc, theta)
+        assert r["status"] == "ok" and r["contact"]
+        assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.1
+        assert abs(r["z_top_mm"] - t["z_top_mm"]) <= 0.1
 
 
 def test_two_strands_of_the_helix_are_not_taken_for_the_bottom_segment():
