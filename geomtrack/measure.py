@@ -1039,6 +1039,10 @@ def _top_bands(fr, view):
     # does not average out over rows, so it enters every junction's variance
     s_sys_var = (LIMB_SEPARATION_SYSTEMATIC_PX / ppm) ** 2 if fr.limb is not None else 0.0
     z, s, wb, blocks = _band_rows(fr, view)
+    # a few rows of two bands above the top segment's (a band cut by the frame's
+    # side just below the clamp, a speck beside one) are not a segment to fit
+    while len(blocks) > 1 and blocks[0].size < MIN_BAND_ROWS:
+        blocks = blocks[1:]
     if crop and (not blocks or (z[blocks[0][0]] > z_vis[0] + TOP_BLOCK_SLACK_MM
                                 and _filament_above(runs, fr.to_z, z_vis[0], z[blocks[0][0]]))):
         # with nothing above the bands, they start at a clamp the view did not see

@@ -211,3 +211,29 @@ def test_the_readme_of_a_whole_set_is_the_committed_one(tmp_path):
     assert not fixtures.holds_every_fixture(FIXTURE_DIR / SMALLEST)
     fixtures.write_readme(tmp_path)
     assert (tmp_path / "README.md").read_text() == (FIXTURE_DIR / "README.md").read_text()
+
+
+def test_a_band_cut_by_the_frame_side_below_the_clamp_does_not_stop_the_top_fit():
+    # front_bright rolled by 5 degrees: the left filament runs out of the frame's
+    # side for a few mm below the fixed clamp, and what is left of the pair there
+    # was two rows of two bands that the top fit took for its segment ("only 2
+    # rows of the top straight bands: too few to fit" on 13 of 24 frames). The
+    # segment below them is 470 rows long.
+    d = FIXTURE_DIR / "front_bright"
+    sc = load_scene(d / "scene.toml")
+    truth = read_truth(d / "stack.h5")
+    with h5py.File(d / "stack.h5", "r") as f:
+        frames = f["frames"][[0, 10, 14]]
+    h, w = frames.shape[1:3]
+    m = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), 5.0, 1.0)
+    rolled = [cv2.warpAffine(a, m, (w, h), flags=cv2.INTER_CUBIC,
+                             borderMode=cv2.BORDER_REPLICATE) for a in frames]
+    from geomtrack.measure import measure_frame
+    from geomtrack.view import find_view
+    view = find_view(rolled[0], sc)
+    assert view.axis_tilt_deg == pytest.approx(5.0, abs=0.2)
+    angles = sc.angles_deg(len(truth["theta_deg"]))
+    for img, k in zip(rolled[1:], (10, 14)):
+        r = measure_frame(img, view, sc, angles[k])
+        assert r["status"] == "ok"
+        assert abs(r["L_B_mm"] - truth["L_B_mm"][k]) <= 0.3
