@@ -131,6 +131,7 @@ SECTIONS = {
     "validation_tone": lambda: section_validation("--state-tone"),
     "appearance_sweep": lambda: _summary_section("appearance_sweep.py",
                                                  doc="appearance_sweep.md"),
+    "robustness": lambda: _summary_section("robustness.py", doc="robustness.md"),
     "bench_measure": lambda: _script_section("bench_measure.py"),
     "bench_model": lambda: _script_section("bench_model.py"),
     "bench_render": lambda: _script_section("bench_render.py"),
