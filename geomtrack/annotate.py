@@ -138,7 +138,8 @@ def view_from_result(result):
         raise AnnotateError("the result holds no view (it was written by an earlier "
                             "geomtrack, or not by geomtrack measure): measure the frames "
                             "again to annotate them")
-    kw = {k: v for k, v in raw.items() if k in names}
+    # a NaN float is written as null by the JSON-based result files
+    kw = {k: (math.nan if v is None else v) for k, v in raw.items() if k in names}
     for key in ("levels", "image_shape"):
         if key in kw:
             kw[key] = tuple(kw[key])

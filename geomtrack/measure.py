@@ -995,7 +995,8 @@ def _measure(image, view, scene, theta_deg, opt):
 #: leaving that clamp. The fixtures' top lines meet it within 0.16 mm, the
 #: appearance sweep's within 0.94 mm (a dark band pulled by its cast shadow) and
 #: one glossy frame's at 1.41 +- 0.36 mm, against diameters of 2.0-3.4 mm;
-#: frames upside down (the turned clamp at the top) miss it by (W/2)(1 - cos theta).
+#: frames upside down (the turned clamp at the top) miss it by
+#: (W/2)(1 - |cos theta|) (the half separation is read as |s|).
 TOP_CLAMP_SIGMAS = 3.0
 
 
@@ -1040,9 +1041,11 @@ def _top_bands(fr, view):
     s_sys_var = (LIMB_SEPARATION_SYSTEMATIC_PX / ppm) ** 2 if fr.limb is not None else 0.0
     z, s, wb, blocks = _band_rows(fr, view)
     # a few rows of two bands above the top segment's (a band cut by the frame's
-    # side just below the clamp, a speck beside one) are not a segment to fit
-    while len(blocks) > 1 and blocks[0].size < MIN_BAND_ROWS:
-        blocks = blocks[1:]
+    # side just below the clamp, a speck beside one) are not a segment to fit,
+    # where one follows that can be (a full view's: near the fixed clamp)
+    first = next((k for k, b in enumerate(blocks) if b.size >= MIN_BAND_ROWS), None)
+    if first and not crop and z[blocks[first][0]] <= TOP_BANDS_MAX_SHARE * L:
+        blocks = blocks[first:]
     if crop and (not blocks or (z[blocks[0][0]] > z_vis[0] + TOP_BLOCK_SLACK_MM
                                 and _filament_above(runs, fr.to_z, z_vis[0], z[blocks[0][0]]))):
         # with nothing above the bands, they start at a clamp the view did not see

@@ -105,9 +105,12 @@ class MeasureResult:
     calibration : dict
         How ``px_per_mm`` was obtained (see :func:`geomtrack.view.find_view`).
     view : dict
-        The fields of the :class:`geomtrack.view.View` every frame was measured
-        with (axis column and tilt, clamp rows, scale, image shape, ...): what
-        :mod:`geomtrack.annotate` draws from. Empty for a result written before
+        The fields of the :class:`geomtrack.view.View` found on the first frame
+        (axis column and tilt, clamp rows, scale, image shape, ...): what
+        :mod:`geomtrack.annotate` draws from. Each frame was measured with its
+        clamp rows moved by the fixed clamp face's move since the first frame
+        (``fixed_face_ref_px``; the move itself is not stored, and annotations
+        are drawn at the first frame's rows). Empty for a result written before
         it was stored.
     stages_skipped : tuple of str
         Measurement stages that did not run on any frame.

@@ -799,8 +799,13 @@ class _SlidingClamp:
         # face where it was found (in the first frame's rows)
         held = dataclasses.replace(self.scene.clamps, distance_mm=float(L), load_N=None,
                                    distance_from_load=None)
+        # the axis stays where it is: its column is kept at the middle row, which
+        # moves with the sliding face
+        zL = row - shift
+        axis_x = self.view.axis_x_px + math.tan(t) * (zL - self.view.zL_row_px) / 2
         try:
-            return (dataclasses.replace(self.view, zL_row_px=float(row - shift)),
+            return (dataclasses.replace(self.view, zL_row_px=float(zL),
+                                        axis_x_px=float(axis_x)),
                     dataclasses.replace(self.scene, clamps=held))
         except GeomtrackError as exc:
             return None, f"the tracked clamp distance {L:.3f} mm: {exc}"

@@ -958,7 +958,7 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
     ----------
     gray : (H, W) ndarray
     col, row_guess : float
-        The coarse face row and the axis' column on it, px.
+        The axis' column on the coarse face row, and that row, px.
     strips : list of (float, float)
     window : float
         Rows searched on either side of ``row_guess``.
@@ -1016,7 +1016,7 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
         row = r0 + (beside if clamp_first else n - 1 - beside)
     # the step is the face line through (col, row), which meets the axis
     # (through (col, row_guess), slope columns per row) slope^2 (row - row_guess)
-    # / (1 + slope^2) further on: 5 px at 15 degrees, 70 px from the guess
+    # / (1 + slope^2) nearer the guess: 5 px at 15 degrees, 70 px from the guess
     return (row + slope * slope * row_guess) / (1 + slope * slope)
 
 
@@ -1242,7 +1242,9 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         try:
             view = replace(view, fixed_face_ref_px=float(fixed_face_row(image, view, scene)))
         except MeasureError:
-            pass
+            calib = dict(view.calibration, clamps="visible: faces located on the first "
+                         "frame (the fixed one not found again there: not followed)")
+            view = replace(view, calibration=calib)
     return view
 
 
@@ -1822,10 +1824,16 @@ def _face_strips(in_contact, sep_px, d_px):
 
 
 def fixed_face_row(image, view, scene):
-    """Sub-pixel row where the axis meets the fixed clamp's face in ``image``,
-    found as on the first frame (:func:`_face_row`, the same columns, a window
-    about the view's row); the fixed clamp does not turn, so its face looks the
-    same in every frame and moves only with the camera.
+    """Sub-pixel row where the axis meets the fixed clamp's face in ``image``; the
+    fixed clamp does not turn, so its face looks the same in every frame and
+    moves only with the camera.
+
+    The face is read as on the first frame (:func:`_face_row`), in strips
+    between the bands (outside the pair where they touch) sized from W and the
+    view's diameter: first in a window about the view's row, then in a window
+    about that row reaching less far below it, where the bands run in towards
+    the axis as the pair twists and would enter the strips (a short pair twisted
+    far: 1.9 px off in the first window alone).
 
     Parameters
     ----------
@@ -1838,26 +1846,26 @@ def fixed_face_row(image, view, scene):
     Returns
     -------
     float
-        The row, px. Not the view's ``z0_row_px``: the window reaches less far
-        below the face (a few hundredths of a px apart on the fixtures, 0.1 px
-        on clutter); the frame's move is this less ``view.fixed_face_ref_px``.
+        The row, px. Not the view's ``z0_row_px`` (the second window's plateaus
+        differ: a few hundredths of a px on the fixtures, 0.1 px on clutter): a
+        frame's move is this less ``view.fixed_face_ref_px``.
 
     Raises
     ------
     MeasureError
-        No face step in the window.
+        No face step in a window.
     """
     b = math.tan(math.radians(view.axis_tilt_deg))
     x0, z0 = view.axis_origin
     strips, win = _face_strips(view.in_contact_at_start,
                                scene.clamps.separation_mm * view.px_per_mm, view.diameter_px)
-    # the window reaches less far below the face than above it: there the bands
-    # run in towards the axis as the pair twists, and the strips between them
-    # must stay clear of them (a short pair twisted far: 1.9 px off with the
-    # first frame's window)
-    g = z0 - win / 3
-    return _face_row(_frame_grey(image, view), x0 + b * (g - z0), g, strips, 2 * win / 3,
-                     view.polarity, psf_sigma_px=view.psf_sigma_px, slope=b)
+    gray = _frame_grey(image, view)
+    row = z0
+    for guess, half in ((z0, win), (None, 2 * win / 3)):
+        g = row - win / 3 if guess is None else guess
+        row = _face_row(gray, x0 + b * (g - z0), g, strips, half, view.polarity,
+                        psf_sigma_px=view.psf_sigma_px, slope=b)
+    return row
 
 
 def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):

@@ -356,3 +356,15 @@ def test_cli_out_onto_an_input_is_refused_even_with_force(case, capsys):
         assert code == 2 and "input" in err, err
     assert (stack.stat().st_size, stack.stat().st_mtime_ns) == before
     assert read_result(case["path"]).frame.size == COUNT
+
+
+def test_a_view_read_back_keeps_nan_fields_as_nan():
+    # NaN is written as null in the result files; read back as None it made
+    # measure_frame raise a TypeError on math.isfinite
+    import math
+    from types import SimpleNamespace
+    from geomtrack.annotate import view_from_result
+    raw = dict(axis_x_px=10.0, axis_tilt_deg=0.0, z0_row_px=5.0, zL_row_px=95.0,
+               px_per_mm=2.0, image_shape=[100, 20], fixed_face_ref_px=None)
+    v = view_from_result(SimpleNamespace(view=raw, calibration={}))
+    assert math.isnan(v.fixed_face_ref_px)

@@ -294,7 +294,10 @@ def test_a_camera_that_moves_after_the_first_frame_is_followed(lighting):
     # face, found again in each frame, moves the rows with the camera.
     sc = small_scene(lighting=lighting)
     view, _ = _first_frame_view(sc)
-    for theta, (dx, dy) in ((300.0, (0, 6)), (500.0, (-3, -5))):
+    # and a move beyond the reach below the face of the window that reads it
+    # finely (a third of 2.5 diameters): found first in the first frame's window
+    far = int(round(0.45 * 2.5 * view.diameter_px))
+    for theta, (dx, dy) in ((300.0, (0, 6)), (500.0, (-3, -5)), (400.0, (0, far))):
         img, t = synth.render_frame(sc, theta, index=1)
         h, w = img.shape[:2]
         moved = cv2.warpAffine(img, np.float32([[1, 0, dx], [0, 1, dy]]), (w, h),
