@@ -79,17 +79,23 @@ def _strips(gray, view, scene, col, row, window, gap):
     R = view.diameter_px / 2
     reach = scene.clamps.separation_mm / 2 * ppm + 3 * R
     offs = np.arange(0, int(math.ceil(reach)) + 1)
-    top0, top1 = max(0, int(row - window)), max(0, int(math.floor(row - gap)))
-    bot0, bot1 = min(H, int(row + window / 3) + 1), min(H, int(row + window) + 1)
-    if top1 - top0 < 2 or bot1 - bot0 < 2:
-        return None
     c0 = int(round(col))
+    # a face square to a tilted axis crosses column c at row - slope (c - c0):
+    # the rows above and below it are read along it, column by column
+    slope = math.tan(math.radians(view.axis_tilt_deg))
+    face = row - slope * (np.arange(W) - c0)
+    top = np.arange(-window, -gap)[:, None] + face[None, :]
+    bot = np.arange(window / 3, window)[:, None] + face[None, :]
+    if (math.floor(row - gap) - max(0, int(row - window)) < 2
+            or min(H, int(row + window) + 1) - min(H, int(row + window / 3) + 1) < 2):
+        return None
+    cols = np.arange(W)[None, :]
+    block = gray[np.clip(np.round(top).astype(np.int64), 0, H - 1), cols]
     # the farthest from background over those rows, column by column: one dark
     # row (a filament crossing) is enough to leave a column out
-    block = gray[top0:top1]
     med = np.median(block, axis=0)
     dev = np.max(np.abs(block - med), axis=0)
-    below = gray[bot0:bot1].mean(axis=0)
+    below = gray[np.clip(np.round(bot).astype(np.int64), 0, H - 1), cols].mean(axis=0)
     # the clamp covers the axis: its level below the face; the background the
     # median above it beyond the pair's reach (no filament, no clamp there)
     far = np.concatenate([np.arange(max(0, c0 - int(reach) - 4 * int(R) - 2),

@@ -77,3 +77,27 @@ def test_each_frame_is_measured_at_its_tracked_clamp_distance(load_run):
     assert np.max(np.abs(res.L_B_mm[ok] - truth["L_B_mm"][ok])) <= 0.3
     assert np.max(np.abs(res.R_mm[ok] / truth["R_mm"][ok] - 1)) <= 0.01
     assert "its tracked clamp distance" in res.provenance["sliding_clamp"]["how"]
+
+
+def test_the_sliding_face_of_a_tilted_axis_is_tracked():
+    # load_short with its axis tilted by 15 degrees: the columns beside the axis
+    # were judged clear of the filaments on rows taken square to the image, not to
+    # the face, which crosses them 16 px lower 60 px from the axis; the face was
+    # lost from the third frame (4 of 13 frames ok, L 3.4 mm off). Rows are now
+    # read along the face.
+    import math
+
+    from geomtrack import synth
+    from geomtrack.clamp_track import track_sliding_clamp
+    from geomtrack.view import find_view
+
+    sc = load_scene(ROOT / "load_short" / "scene.toml").replace(
+        render_axis_tilt_deg=15.0, twist_count=7)
+    frames, truth = [], []
+    for img, t in synth.render_sequence(sc):
+        frames.append(img)
+        truth.append(t["L_mm"])
+    view = find_view(frames[0], sc)
+    tr = track_sliding_clamp(np.stack(frames), view, sc, sc.angles_deg(len(frames)))
+    assert np.all(np.isfinite(tr.L_mm))
+    assert np.max(np.abs(tr.L_mm - np.array(truth))) <= TARGET_MM
