@@ -53,7 +53,7 @@ from geomtrack import synth  # noqa: E402
 from geomtrack.frames import open_frames  # noqa: E402
 from geomtrack.scene import load_scene  # noqa: E402
 
-FIXTURES = ("paper_coarse", "front_lit", "front_bright")
+FIXTURES = ("paper_coarse", "front_lit", "front_bright", "load_short")
 
 
 def _moved(a, k, n, *, dx=0.0, dy=0.0, roll=0.0, first=False):
