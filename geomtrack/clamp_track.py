@@ -181,7 +181,8 @@ def face_row_in(image, view, scene, guess):
     -------
     row : float
         Sub-pixel image row where the axis meets the face, px; NaN where no face is
-        found (no step, the image border).
+        found (no step, the image border, or a step farther than half the window
+        from ``guess``).
     """
     from .errors import GeomtrackError
 
@@ -202,6 +203,11 @@ def face_row_in(image, view, scene, guess):
                             psf_sigma_px=view.psf_sigma_px, slope=math.tan(t))
         except GeomtrackError:
             return math.nan
+    # the clamp moves by up to about a third of the window between frames: a step
+    # beyond half of it is not this face (load_short tilted by 15 degrees, where
+    # the turned block is edge on: a step 52 px off, then every later frame lost)
+    if abs(row - guess) > window / 2:
+        return math.nan
     return row
 
 
