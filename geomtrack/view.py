@@ -1823,6 +1823,10 @@ def _face_strips(in_contact, sep_px, d_px):
     return strips, max(FACE_WINDOW_DIAMETERS * d_px, FACE_WINDOW_PX)
 
 
+#: Columns (both sides of the axis together) a frame's fixed face is read in.
+FACE_TRACK_COLUMNS = 32
+
+
 def fixed_face_row(image, view, scene):
     """Sub-pixel row where the axis meets the fixed clamp's face in ``image``; the
     fixed clamp does not turn, so its face looks the same in every frame and
@@ -1859,13 +1863,29 @@ def fixed_face_row(image, view, scene):
     x0, z0 = view.axis_origin
     strips, win = _face_strips(view.in_contact_at_start,
                                scene.clamps.separation_mm * view.px_per_mm, view.diameter_px)
-    gray = _frame_grey(image, view)
-    row = z0
-    for guess, half in ((z0, win), (None, 2 * win / 3)):
-        g = row - win / 3 if guess is None else guess
-        row = _face_row(gray, x0 + b * (g - z0), g, strips, half, view.polarity,
+    # every frame pays for this: the strips are read at FACE_TRACK_COLUMNS columns
+    # spread over them rather than at every one (the paper's pair at 20 px/mm:
+    # 380 columns, 3.2 ms a frame; 32: 1.4 ms, against 26 ms for the rest of the
+    # frame), and only what the two windows can read is converted to grey (a
+    # 9.6-megapixel sRGB frame whole: 40 ms)
+    strips = [(o, o) for lo, hi in strips
+              for o in np.unique(np.linspace(lo, hi, FACE_TRACK_COLUMNS // 2).round())]
+    image = np.asarray(image)
+    H, W = image.shape[:2]
+    across = max(hi for _, hi in strips) + abs(b) * 2 * win + 2
+    along = 2 * win + abs(b) * across + 2
+    r0, r1 = max(0, int(z0 - along)), min(H, int(z0 + along) + 1)
+    c0, c1 = max(0, int(x0 - across)), min(W, int(x0 + across) + 1)
+    if r1 - r0 < 2 or c1 - c0 < 1:
+        raise MeasureError(f"clamp face near row {z0:.0f} is outside the frame")
+    gray = _frame_grey(image[r0:r1, c0:c1], view)
+    row = z0 - r0
+    for first in (True, False):
+        g = row if first else row - win / 3
+        row = _face_row(gray, x0 - c0 + b * (g - (z0 - r0)), g, strips,
+                        win if first else 2 * win / 3, view.polarity,
                         psf_sigma_px=view.psf_sigma_px, slope=b)
-    return row
+    return row + r0
 
 
 def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):
