@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .view import _face_row, _frame_grey
+from .view import FACE_WINDOW_DIAMETERS, FACE_WINDOW_PX, _face_row, _frame_grey
 
 __all__ = ["ClampTrack", "track_sliding_clamp", "face_row_in", "clamp_track_from_rows",
            "BACKGROUND_SHARE"]
@@ -189,7 +189,7 @@ def face_row_in(image, view, scene, guess):
     gray = np.asarray(_frame_grey(image, view), dtype=np.float64)
     t = math.radians(view.axis_tilt_deg)
     x0, z0 = view.axis_origin
-    window = max(2.5 * view.diameter_px, 12.0)
+    window = max(FACE_WINDOW_DIAMETERS * view.diameter_px, FACE_WINDOW_PX)
     # twice: columns clear above the last face, the face; then columns clear
     # above this face (a filament just above it would move the crossing)
     row = float(guess)

@@ -78,8 +78,8 @@ from .errors import check_real, wrong_type
 from .segment import MeasureError, RowRuns, flatten, keep_runs, limb_edges, row_runs
 from .scene import Scene
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions,
-                   band_limb_offsets, correlation_time, deskew, deskew_resamples,
-                   fixed_face_row, limb_sigma_in, narrow_flat_levels, robust_line,
+                   band_limb_offsets, camera_move, correlation_time, deskew,
+                   deskew_resamples, limb_sigma_in, narrow_flat_levels, robust_line,
                    stretched_radius_mm)
 
 __all__ = ["MeasureError", "MeasureOptions", "measure_frame", "envelope_half_width", "STAGES",
@@ -778,7 +778,7 @@ def _check_frame(image, view):
 def _with_fixed_face(image, view, scene):
     """``view`` moved with the camera since the first frame: its clamp rows
     shifted by as much as the fixed clamp's face has moved (found in this frame,
-    :func:`~geomtrack.view.fixed_face_row`), or as it is where no face is found.
+    :func:`~geomtrack.view.camera_move`), or as it is where no face is followed.
 
     The view is found once, and a camera that sinks by a few px over a run moves
     the helix's centre off the view's L/2: the two ends then disagree by twice
@@ -786,10 +786,7 @@ def _with_fixed_face(image, view, scene):
     drift cancels (s is a difference of the bands' centres)."""
     if not math.isfinite(view.fixed_face_ref_px):
         return view
-    try:
-        move = fixed_face_row(image, view, scene) - view.fixed_face_ref_px
-    except MeasureError:
-        return view
+    move = camera_move(image, view, scene)
     return replace(view, z0_row_px=float(view.z0_row_px + move),
                    zL_row_px=float(view.zL_row_px + move))
 

@@ -778,19 +778,14 @@ class _SlidingClamp:
         if not self.tracked:
             return self.view, self.scene
         from .clamp_track import face_row_in
-        from .view import fixed_face_row
+        from .view import camera_move
 
         row = face_row_in(image, self.view, self.scene, self.guess)
         if not math.isfinite(row):
             return None, "the sliding clamp's face was not found"
-        # the camera's own move since the first frame (the fixed face's), which
-        # the measurement takes out of the view's rows again
-        try:
-            shift = fixed_face_row(image, self.view, self.scene) - self.view.fixed_face_ref_px
-        except GeomtrackError:
-            shift = 0.0
-        if not math.isfinite(shift):
-            shift = 0.0
+        # the camera's own move since the first frame (the fixed face's): the
+        # sliding face's row is kept in the first frame's rows
+        shift = camera_move(image, self.view, self.scene)
         self.guess = row
         self.rows[i] = row - shift
         t = math.radians(self.view.axis_tilt_deg)
@@ -800,12 +795,14 @@ class _SlidingClamp:
         held = dataclasses.replace(self.scene.clamps, distance_mm=float(L), load_N=None,
                                    distance_from_load=None)
         # the axis stays where it is: its column is kept at the middle row, which
-        # moves with the sliding face
-        zL = row - shift
+        # moves with the sliding face; the view is moved with the camera here,
+        # once (a NaN reference: the measurement does not look for the face again)
+        zL = float(row - shift)
         axis_x = self.view.axis_x_px + math.tan(t) * (zL - self.view.zL_row_px) / 2
         try:
-            return (dataclasses.replace(self.view, zL_row_px=float(zL),
-                                        axis_x_px=float(axis_x)),
+            return (dataclasses.replace(self.view, z0_row_px=float(self.view.z0_row_px + shift),
+                                        zL_row_px=float(zL + shift), axis_x_px=float(axis_x),
+                                        fixed_face_ref_px=math.nan),
                     dataclasses.replace(self.scene, clamps=held))
         except GeomtrackError as exc:
             return None, f"the tracked clamp distance {L:.3f} mm: {exc}"

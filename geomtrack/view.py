@@ -366,8 +366,9 @@ class View:
         :func:`geomtrack.measure.flat_R_systematic_px`).
     fixed_face_ref_px : float
         The fixed clamp's face row on the first frame as :func:`fixed_face_row`
-        finds it (NaN without visible clamps, or where it finds none): a frame's
-        own row less this is how far the camera has moved along the rows.
+        finds it (NaN without visible clamps, where it finds none, or in a view
+        already moved to one frame's face): a frame's own row less this is how
+        far the camera has moved along the rows (:func:`camera_move`).
     """
     axis_x_px: float
     axis_tilt_deg: float
@@ -1886,6 +1887,18 @@ def fixed_face_row(image, view, scene):
                         win if first else 2 * win / 3, view.polarity,
                         psf_sigma_px=view.psf_sigma_px, slope=b)
     return row + r0
+
+
+def camera_move(image, view, scene):
+    """How far (px, along the rows) the camera has moved since the first frame:
+    :func:`fixed_face_row` in ``image`` less ``view.fixed_face_ref_px``; 0 where
+    the face is not followed (NaN reference) or not found in this frame."""
+    if not math.isfinite(view.fixed_face_ref_px):
+        return 0.0
+    try:
+        return fixed_face_row(image, view, scene) - view.fixed_face_ref_px
+    except MeasureError:
+        return 0.0
 
 
 def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):

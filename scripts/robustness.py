@@ -47,11 +47,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
 
 import geomtrack  # noqa: E402
 from geomtrack import synth  # noqa: E402
 from geomtrack.frames import open_frames  # noqa: E402
 from geomtrack.scene import load_scene  # noqa: E402
+from validate_measure import TARGETS, theta_c_target  # noqa: E402
 
 FIXTURES = ("paper_coarse", "front_lit", "front_bright", "load_short")
 
@@ -101,10 +103,6 @@ TILTED = {
 }
 
 
-def _target_deg(step):
-    return 0.5 if step <= 2.0 else max(1.0, step / 4)
-
-
 def measure(scene, frames, truth):
     """One row of the table: the figures and the reasons frames are not ``ok``."""
     t0 = time.perf_counter()
@@ -124,19 +122,19 @@ def measure(scene, frames, truth):
     dth = abs(res.theta_c_deg - truth["theta_c_deg"])
     reasons = collections.Counter(s.split(";")[0][:70] for s in st if s != "ok")
     missed = []
-    if not dL.size or np.median(dL) > 0.3:
+    if not dL.size or np.median(dL) > TARGETS["LB_med_mm"]:
         missed.append("L_B median")
-    if not dL.size or dL.max() > 1.0:
+    if not dL.size or dL.max() > TARGETS["LB_max_mm"]:
         missed.append("L_B max")
-    if not dR.size or np.median(dR) > 1.0:
+    if not dR.size or np.median(dR) > TARGETS["R_med_pct"]:
         missed.append("R median")
-    if not dth <= _target_deg(step):
+    if not dth <= theta_c_target(step):
         missed.append("theta_c")
     return dict(n=len(st), ok=int((st == "ok").sum()),
                 LB_med=float(np.median(dL)) if dL.size else math.nan,
                 LB_max=float(dL.max()) if dL.size else math.nan,
                 R_med=float(np.median(dR)) if dR.size else math.nan,
-                dth=float(dth), target=_target_deg(step), missed=missed,
+                dth=float(dth), target=theta_c_target(step), missed=missed,
                 reasons=reasons.most_common(2), seconds=time.perf_counter() - t0)
 
 
