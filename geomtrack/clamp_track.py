@@ -70,6 +70,28 @@ class ClampTrack:
 _GAP_PX = 3
 
 
+def _face_region(image, view, scene, col, row, window):
+    """The part of ``image`` that :func:`_strips` and the face's profile read about
+    (``row``, ``col``), in grey, and its first row and column.
+
+    Every load-mode frame is read here, and a whole 9.6-megapixel sRGB frame takes
+    about 40 ms to convert (the rest of the frame's measurement: 26 ms). The region
+    reaches every column the strips' background test reads and every row of a
+    window along a tilted face across them, so that what is read, and where the
+    frame's border clips it, is the same as in the whole frame; its corner is on
+    even rows and columns, which keeps the rounding of half-pixel positions (half
+    to even) the same too."""
+    H, W = image.shape[:2]
+    R = view.diameter_px / 2
+    reach = int(math.ceil(scene.clamps.separation_mm / 2 * view.px_per_mm + 3 * R))
+    across = reach + 4 * int(R) + 4
+    along = window + abs(math.tan(math.radians(view.axis_tilt_deg))) * across + 4
+    r0 = max(0, int(math.floor(row - along))) // 2 * 2
+    c0 = max(0, int(round(col)) - across) // 2 * 2
+    r1, c1 = min(H, int(math.ceil(row + along)) + 1), min(W, int(round(col)) + across + 2)
+    return np.asarray(_frame_grey(image[r0:r1, c0:c1], view), dtype=np.float64), r0, c0
+
+
 def _strips(gray, view, scene, col, row, window, gap):
     """Column offsets (lo, hi) = (o, o) from the axis whose rows from ``window``
     above the face ``row`` down to ``gap`` above it are background on both sides
@@ -186,7 +208,7 @@ def face_row_in(image, view, scene, guess):
     """
     from .errors import GeomtrackError
 
-    gray = np.asarray(_frame_grey(image, view), dtype=np.float64)
+    image = np.asarray(image)
     t = math.radians(view.axis_tilt_deg)
     x0, z0 = view.axis_origin
     window = max(FACE_WINDOW_DIAMETERS * view.diameter_px, FACE_WINDOW_PX)
@@ -195,12 +217,13 @@ def face_row_in(image, view, scene, guess):
     row = float(guess)
     for gap in (_GAP_PX + window / 3, _GAP_PX):
         col = x0 + (row - z0) * math.tan(t)          # the axis' column
-        strips = _strips(gray, view, scene, col, row, window, gap)
+        gray, r0, c0 = _face_region(image, view, scene, col, row, window)
+        strips = _strips(gray, view, scene, col - c0, row - r0, window, gap)
         if strips is None:
             return math.nan
         try:
-            row = _face_row(gray, col, row, strips, window, view.polarity,
-                            psf_sigma_px=view.psf_sigma_px, slope=math.tan(t))
+            row = r0 + _face_row(gray, col - c0, row - r0, strips, window, view.polarity,
+                                 psf_sigma_px=view.psf_sigma_px, slope=math.tan(t))
         except GeomtrackError:
             return math.nan
     # the clamp moves by up to about a third of the window between frames: a step

@@ -975,12 +975,17 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
     H, W = gray.shape
     r0 = max(0, int(row_guess - window))
     r1 = min(H, int(row_guess + window) + 1)
-    cols = []
-    for lo, hi in strips:
-        for sgn in (-1, 1):
-            a, b = sorted((col + sgn * lo, col + sgn * hi))
-            cols.append(np.arange(max(0, int(round(a))), min(W, int(round(b)) + 1)))
-    cols = np.unique(np.concatenate(cols)) if cols else np.empty(0, int)
+    # the columns of every strip on both sides, as one set (a load-mode frame's
+    # strips are single columns, about 900 of them at 20 px/mm)
+    st = np.asarray(strips, dtype=np.float64).reshape(-1, 2)
+    ends = np.sort(np.concatenate([col - st, col + st]), axis=1)          # (2S, 2)
+    first = np.maximum(np.rint(ends[:, 0]).astype(np.int64), 0)
+    stop = np.minimum(np.rint(ends[:, 1]).astype(np.int64) + 1, W)
+    live = stop > first
+    mark = np.zeros(W + 1, np.int64)
+    np.add.at(mark, first[live], 1)
+    np.add.at(mark, stop[live], -1)
+    cols = np.flatnonzero(np.cumsum(mark[:W]) > 0)
     if r1 - r0 < FACE_MIN_ROWS or cols.size < 1:
         raise MeasureError(f"clamp face near row {row_guess:.0f} is too close to the image border")
     if slope:

@@ -101,3 +101,35 @@ def test_the_sliding_face_of_a_tilted_axis_is_tracked():
     tr = track_sliding_clamp(np.stack(frames), view, sc, sc.angles_deg(len(frames)))
     assert np.all(np.isfinite(tr.L_mm))
     assert np.max(np.abs(tr.L_mm - np.array(truth))) <= TARGET_MM
+
+
+
+@pytest.mark.parametrize("tilt", [0.0, 15.0])
+def test_the_sliding_face_read_from_its_region_is_the_whole_frames(tilt):
+    # A load-mode frame is read only about the sliding face (a region converted
+    # to grey, not the whole frame); the face must be the one the whole frame
+    # gives, strips, borders and the rounding of half pixels included.
+    import math
+
+    from geomtrack import synth
+    from geomtrack.clamp_track import _GAP_PX, _strips, face_row_in
+    from geomtrack.view import (FACE_WINDOW_DIAMETERS, FACE_WINDOW_PX, _face_row,
+                                _frame_grey, find_view)
+
+    sc = load_scene(ROOT / "load_short" / "scene.toml").replace(
+        render_axis_tilt_deg=tilt, twist_count=4)
+    frames = [img for img, _ in synth.render_sequence(sc)]
+    view = find_view(frames[0], sc)
+    b = math.tan(math.radians(view.axis_tilt_deg))
+    x0, z0 = view.axis_origin
+    window = max(FACE_WINDOW_DIAMETERS * view.diameter_px, FACE_WINDOW_PX)
+    for img in frames[1:]:
+        for guess in (view.zL_row_px - 3.0, view.zL_row_px + 0.5):
+            gray = np.asarray(_frame_grey(img, view), dtype=np.float64)
+            row = guess
+            for gap in (_GAP_PX + window / 3, _GAP_PX):
+                col = x0 + (row - z0) * b
+                strips = _strips(gray, view, sc, col, row, window, gap)
+                row = _face_row(gray, col, row, strips, window, view.polarity,
+                                psf_sigma_px=view.psf_sigma_px, slope=b)
+            assert face_row_in(img, view, sc, guess) == pytest.approx(row, abs=1e-8)
