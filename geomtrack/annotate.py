@@ -10,6 +10,8 @@ table:
   column at mid-height and its tilt);
 * the clamp faces, short bars across the axis at z = 0 and z = L, or, for a
   view without clamps (a close-up), a note that they are out of the frame;
+  where the run followed the camera, each frame's at the rows it was measured
+  at (the view's moved by its ``camera_shift_px``);
 * the edges of the straight bands, in the geometry the measurement implies:
   each band's centre runs from x = W/2 at the fixed clamp to the helix's
   top end at x = 2 R^2 / W (eq. (thetac)), and from x = R cos(theta -
@@ -181,11 +183,10 @@ def scene_from_result(result):
 
 
 def result_row(result, i):
-    """Row ``i`` of a result as a dict of plain values (the keys of its columns)."""
-    from .results import COLUMNS
-
+    """Row ``i`` of a result as a dict of plain values (the keys of its columns,
+    the optional ones it has included)."""
     out = {}
-    for name in COLUMNS:
+    for name in result.columns():
         value = getattr(result, name)[i]
         out[name] = value.item() if isinstance(value, np.generic) else value
     return out
@@ -207,7 +208,9 @@ def overlay(row, view, scene):
     ----------
     row : dict
         One frame of a result (:func:`result_row`): ``frame, theta_deg, contact,
-        L_B_mm, L_B_err_mm, R_mm, R_err_mm, z_top_mm, z_bottom_mm, status``.
+        L_B_mm, L_B_err_mm, R_mm, R_err_mm, z_top_mm, z_bottom_mm, status``, and
+        ``camera_shift_px`` where the run followed the camera: the view's clamp
+        rows are moved by it, as the frame was measured.
     view : geomtrack.view.View
     scene : geomtrack.scene.Scene
 
@@ -215,8 +218,15 @@ def overlay(row, view, scene):
     -------
     Overlay
     """
+    from dataclasses import replace
+
     from .measure import envelope_half_width
     from .view import stretched_radius_mm
+
+    shift = _f(row, "camera_shift_px")
+    if math.isfinite(shift):
+        view = replace(view, z0_row_px=view.z0_row_px + shift,
+                       zL_row_px=view.zL_row_px + shift)
 
     W = scene.clamps.separation_mm
     L = scene.clamps.distance_mm
@@ -244,6 +254,8 @@ def overlay(row, view, scene):
              else f"frame {frame}"]
     if not view.clamps_visible:
         lines.append("clamps: out of the frame (planes assumed about the middle row)")
+    elif math.isfinite(shift) and abs(shift) >= 0.05:
+        lines.append(f"camera: moved {shift:+.1f} px along the rows since the first frame")
     bands, ends, envelope = [], [], []
     if not ok:
         lines += _wrap(f"status: {status}", 60)

@@ -341,8 +341,15 @@ def _run_measure(args):
     for key, value in result.calibration.items():
         print(f"  {key} = {value:.6g}" if isinstance(value, float) else f"  {key} = {value}")
     print(f"R_360_mm = {result.R_360_mm:.6g}")
+    import numpy as np
+
+    if result.camera_shift_px is not None:   # the camera followed by the fixed face
+        s = result.camera_shift_px
+        found = np.isfinite(s)
+        print(f"camera: fixed clamp's face found in {int(found.sum())} of {s.size} frames"
+              + (f", moved by at most {np.max(np.abs(s[found])):.2f} px along the rows"
+                 if found.any() else ""))
     if result.contraction_mm is not None:    # load mode: the sliding clamp's face
-        import numpy as np
 
         c, L = result.contraction_mm, result.L_mm
         found = np.isfinite(L)

@@ -166,7 +166,8 @@ BOTTOM_NOT_MEASURED = ("bottom helix end not measured: too few separate straight
 BOTTOM_INSIDE_SIGMAS = 3.0
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
-               "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm", "partial")
+               "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm", "partial",
+               "camera_shift_px")
 
 
 @dataclass(frozen=True)
@@ -439,7 +440,10 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         ``partial`` (True where the frame is not measured as a whole but what
         it shows is: a close-up's :data:`OUT_OF_VIEW` or
         :data:`BOTTOM_NOT_MEASURED`, with L_B NaN and the visible end's z and R
-        kept).
+        kept); ``camera_shift_px`` (how far the camera has moved along the
+        rows since the first frame, from the fixed clamp's face found in this
+        frame: the clamp rows the frame was measured at are the view's plus
+        this; NaN where the view does not follow the face or it was not found).
         Errors are one standard deviation from the fits: residual variances
         scaled by the residuals' correlation time along the axis
         (:func:`geomtrack.view.correlation_time`), plus the edge model's
@@ -467,7 +471,9 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     except _StageFailed as exc:
         out = _nan_result(exc.reason, exc.stages)
         out["R_band_mm"] = exc.R_band_mm
+        out["camera_shift_px"] = exc.camera_shift_px
     out.setdefault("R_band_mm", math.nan)
+    out.setdefault("camera_shift_px", math.nan)
     out.setdefault("partial", False)
     scale = scale_systematic(view)
     if scale > 0 and math.isfinite(out["L_B_mm"]) and math.isfinite(out["L_B_err_mm"]):
@@ -783,12 +789,13 @@ def _with_fixed_face(image, view, scene):
     The view is found once, and a camera that sinks by a few px over a run moves
     the helix's centre off the view's L/2: the two ends then disagree by twice
     that (6 px at 10 px/mm: frames suspect, L_B 0.14 mm off). Across the axis a
-    drift cancels (s is a difference of the bands' centres)."""
-    if not math.isfinite(view.fixed_face_ref_px):
-        return view
+    drift cancels (s is a difference of the bands' centres). Returns the view and
+    the move (px; NaN where the face is not followed or not found)."""
     move = camera_move(image, view, scene)
+    if not math.isfinite(move):
+        return view, move
     return replace(view, z0_row_px=float(view.z0_row_px + move),
-                   zL_row_px=float(view.zL_row_px + move))
+                   zL_row_px=float(view.zL_row_px + move)), move
 
 
 def _prepare(image, view, scene, theta_deg, opt):
@@ -934,12 +941,13 @@ class _Junctions:
 
 
 class _StageFailed(Exception):
-    """A stage could not measure the frame: why, the stages that ran, and the
-    straight bands' radius if that far was reached."""
+    """A stage could not measure the frame: why, the stages that ran, the
+    straight bands' radius if that far was reached, and the camera's move."""
 
-    def __init__(self, reason, stages, R_band_mm=math.nan):
+    def __init__(self, reason, stages, R_band_mm=math.nan, camera_shift_px=math.nan):
         super().__init__(reason)
         self.reason, self.stages, self.R_band_mm = reason, tuple(stages), float(R_band_mm)
+        self.camera_shift_px = float(camera_shift_px)
 
 
 def _measure(image, view, scene, theta_deg, opt):
@@ -951,19 +959,21 @@ def _measure(image, view, scene, theta_deg, opt):
     """
     ran = ()
     R_band = math.nan
+    shift = math.nan
     try:
         image = _check_frame(image, view)
         if view.clamps_visible:
-            view = _with_fixed_face(image, view, scene)
+            view, shift = _with_fixed_face(image, view, scene)
         ran += ("flatten",)
         fr = _prepare(image, view, scene, theta_deg, opt)
         if view.in_contact_at_start:
-            return _in_contact_from_start(fr, ran, R_flat_sys_px=flat_R_systematic_px(view))
+            out = _in_contact_from_start(fr, ran, R_flat_sys_px=flat_R_systematic_px(view))
+            return dict(out, camera_shift_px=shift)
         ran += ("straight_fit",)
         top = _top_bands(fr, view)
         if top is None:
             # the view starts inside the helix: its top end is above the frame
-            return _out_of_view(ran, z_bottom=math.nan)
+            return dict(_out_of_view(ran, z_bottom=math.nan), camera_shift_px=shift)
         R_band = top.R_band
         ends = _helix_ends(fr, view, opt, top)
         if isinstance(ends, _BeforeContact):
@@ -980,10 +990,11 @@ def _measure(image, view, scene, theta_deg, opt):
                                 combined=ends.combined, R=R, pitch=pitch,
                                 origin=ends.origin)
     except (MeasureError, np.linalg.LinAlgError) as exc:
-        raise _StageFailed(str(exc) or type(exc).__name__, ran, R_band) from exc
+        raise _StageFailed(str(exc) or type(exc).__name__, ran, R_band, shift) from exc
     if not fr.crop and out["status"] == "ok":
         out["status"] = _top_clamp_status(top, fr)
     out["R_band_mm"] = R_band
+    out["camera_shift_px"] = shift
     return out
 
 

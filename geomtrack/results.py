@@ -1,6 +1,7 @@
 """The result of measuring a sequence, and its files (HDF5 and CSV), written atomically.
 
-Layout of the HDF5 file (the per-frame columns of :data:`COLUMNS`):
+Layout of the HDF5 file (the per-frame columns of :data:`COLUMNS`, then those of
+:data:`CAMERA_COLUMNS` and :data:`LOAD_COLUMNS` where the result has them):
 
 - group ``/frames``: one dataset per column, one row per frame; ``contact`` is
   uint8 (1 in contact, 0 not), ``status`` and ``stages`` are UTF-8 strings;
@@ -40,7 +41,8 @@ from .errors import GeomtrackError, OutputExistsError
 from .tables import TableError, read_table, sidecar_path, to_json, write_table_to
 
 __all__ = ["ResultError", "OutputError", "MeasureResult", "write_result", "read_result",
-           "check_writable", "to_json", "COLUMNS", "FLOAT_COLUMNS", "LOAD_COLUMNS", "UNITS",
+           "check_writable", "to_json", "COLUMNS", "FLOAT_COLUMNS", "CAMERA_COLUMNS",
+           "LOAD_COLUMNS", "UNITS",
            "FORMAT"]
 
 #: Per-frame columns, in file order.
@@ -49,6 +51,11 @@ COLUMNS = ("frame", "theta_deg", "contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_e
 #: The per-frame columns that are floats (NaN where not measured).
 FLOAT_COLUMNS = ("theta_deg", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
                  "z_top_mm", "z_bottom_mm")
+#: Per-frame columns of a run that followed the camera (the fixed clamp's face in
+#: view), after :data:`COLUMNS`: how far the camera moved along the image rows
+#: since the first frame (px; NaN where the face was not found in the frame, which
+#: was then measured at the first frame's rows).
+CAMERA_COLUMNS = ("camera_shift_px",)
 #: Per-frame columns of a load-mode measurement only (``[clamps] load_N``), after
 #: :data:`COLUMNS`: the clamp distance from the fixed clamp's face to the sliding
 #: clamp's face tracked in the frame, and the untwisted distance under the load
@@ -58,7 +65,7 @@ LOAD_COLUMNS = ("L_mm", "contraction_mm")
 UNITS = {"frame": "1", "theta_deg": "degree", "contact": "1", "L_B_mm": "mm",
          "L_B_err_mm": "mm", "R_mm": "mm", "R_err_mm": "mm", "pitch_mm": "mm",
          "z_top_mm": "mm", "z_bottom_mm": "mm", "status": "", "stages": "",
-         "L_mm": "mm", "contraction_mm": "mm"}
+         "L_mm": "mm", "contraction_mm": "mm", "camera_shift_px": "px"}
 #: Value of the root attribute ``format`` of a result file.
 FORMAT = "geomtrack.measure/1"
 _SEQUENCE = ("theta_c_deg", "theta_c_err_deg", "px_per_mm", "R_360_mm")
@@ -107,11 +114,15 @@ class MeasureResult:
     view : dict
         The fields of the :class:`geomtrack.view.View` found on the first frame
         (axis column and tilt, clamp rows, scale, image shape, ...): what
-        :mod:`geomtrack.annotate` draws from. Each frame was measured with its
-        clamp rows moved by the fixed clamp face's move since the first frame
-        (``fixed_face_ref_px``; the move itself is not stored, and annotations
-        are drawn at the first frame's rows). Empty for a result written before
-        it was stored.
+        :mod:`geomtrack.annotate` draws from, each frame at its clamp rows moved
+        by ``camera_shift_px``. Empty for a result written before it was stored.
+    camera_shift_px : (N,) ndarray of float, px, or None
+        Where the view follows the fixed clamp's face (``fixed_face_ref_px``):
+        how far the camera moved along the image rows since the first frame,
+        found in each frame; the frame was measured at the view's clamp rows
+        plus this (NaN: not found, the first frame's rows). None where the face
+        is not followed (clamps out of view) and in results written before it
+        was stored.
     stages_skipped : tuple of str
         Measurement stages that did not run on any frame.
     provenance : dict
@@ -140,6 +151,7 @@ class MeasureResult:
     view: dict = field(default_factory=dict)
     L_mm: np.ndarray | None = None
     contraction_mm: np.ndarray | None = None
+    camera_shift_px: np.ndarray | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__  # frozen: normalise once, here
@@ -152,7 +164,7 @@ class MeasureResult:
             set_(self, name, np.asarray(getattr(self, name), dtype=float))
         for name in ("status", "stages"):
             set_(self, name, np.asarray(getattr(self, name), dtype=str))
-        for name in LOAD_COLUMNS:
+        for name in CAMERA_COLUMNS + LOAD_COLUMNS:
             if getattr(self, name) is not None:
                 set_(self, name, np.asarray(getattr(self, name), dtype=float))
         for name in self._names():
@@ -175,12 +187,15 @@ class MeasureResult:
         return self.status == "ok"
 
     def _names(self):
-        """:data:`COLUMNS`, and :data:`LOAD_COLUMNS` when the result has them."""
-        return COLUMNS + tuple(n for n in LOAD_COLUMNS if getattr(self, n) is not None)
+        """:data:`COLUMNS`, then :data:`CAMERA_COLUMNS` and :data:`LOAD_COLUMNS` when
+        the result has them."""
+        return COLUMNS + tuple(n for n in CAMERA_COLUMNS + LOAD_COLUMNS
+                               if getattr(self, n) is not None)
 
     def columns(self):
         """The per-frame columns as a dict of arrays, in :data:`COLUMNS` order (then
-        :data:`LOAD_COLUMNS` in load mode)."""
+        :data:`CAMERA_COLUMNS` where the camera was followed, :data:`LOAD_COLUMNS`
+        in load mode)."""
         return {name: getattr(self, name) for name in self._names()}
 
 
@@ -402,7 +417,8 @@ def _read_csv(p):
     if missing:
         raise ResultError(f"{p} is not a geomtrack measurement result: no column "
                           f"{missing[0]!r}")
-    data = {name: cols[name] for name in COLUMNS + LOAD_COLUMNS if name in cols}
+    data = {name: cols[name] for name in COLUMNS + CAMERA_COLUMNS + LOAD_COLUMNS
+            if name in cols}
     for name in ("frame", "contact"):
         v = data[name]
         if not np.all(np.isfinite(v)):
@@ -444,7 +460,7 @@ def _read_hdf5(p):
                 cols[name] = np.array(ds.asstr()[()], dtype=str)
             else:
                 cols[name] = ds[()]
-        for name in LOAD_COLUMNS:           # a load-mode measurement's
+        for name in CAMERA_COLUMNS + LOAD_COLUMNS:   # a followed camera's, load mode's
             if name in g:
                 cols[name] = g[name][()]
         a = f.attrs

@@ -151,7 +151,7 @@ def failed_row(reason):
         The keys of a ``measure_frame`` result.
     """
     row = {name: math.nan for name in _ROW_FLOATS}
-    row.update(contact=False, status=str(reason), stages=())
+    row.update(contact=False, status=str(reason), stages=(), camera_shift_px=math.nan)
     return row
 
 
@@ -171,10 +171,14 @@ def _clean_row(row):
             return failed_row(f"failed: measure_frame returned {name} = {value!r}")
     out["contact"] = bool(row["contact"])
     out["stages"] = tuple(str(s) for s in row.get("stages", ()))
-    try:    # the straight bands' radius, for the first frame's check against the view
-        out["R_band_mm"] = float(row.get("R_band_mm", math.nan))
-    except (TypeError, ValueError):
-        out["R_band_mm"] = math.nan
+    # the straight bands' radius, for the first frame's check against the view,
+    # and the camera's move (kept whatever the status: it is the camera's, not the
+    # pair's)
+    for name in ("R_band_mm", "camera_shift_px"):
+        try:
+            out[name] = float(row.get(name, math.nan))
+        except (TypeError, ValueError):
+            out[name] = math.nan
     if (out["status"] != "ok" and not out["status"].startswith("suspect")
             and row.get("partial") is not True):
         # A frame that could not be measured carries no measurement, whatever came
@@ -656,6 +660,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                                   pipeline.measure_frame, bar, stats)
         del first
         cols = {name: np.full(n, np.nan) for name in _ROW_FLOATS}
+        shift = np.full(n, np.nan)
         contact = np.zeros(n, dtype=bool)
         status = np.empty(n, dtype=object)
         stages = np.empty(n, dtype=object)
@@ -669,6 +674,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                     band0 = float(row.get("R_band_mm", math.nan))
                 for name in _ROW_FLOATS:
                     cols[name][i] = row[name]
+                shift[i] = row.get("camera_shift_px", math.nan)
                 contact[i] = row["contact"]
                 status[i] = row["status"]
                 stages[i] = "+".join(row["stages"])
@@ -725,6 +731,13 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         "warnings": view_warnings + order_warnings,
         "grey_conversion": _grey_conversion(view),
     }
+    # the camera's move, where the fixed clamp's face was followed (in load mode
+    # the sliding clamp's tracking follows it, and measures each frame at the
+    # moved rows itself)
+    if clamp is not None and clamp.tracked:
+        shift = clamp.shifts
+    elif not math.isfinite(getattr(view, "fixed_face_ref_px", math.nan)):
+        shift = None
     if clamp is not None:       # (a fixed-distance provenance is as it was)
         clamp = clamp.result(angles)
         provenance["sliding_clamp"] = clamp[2]
@@ -734,7 +747,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         theta_c_deg=theta_c, theta_c_err_deg=theta_c_err, theta_c_method=method,
         px_per_mm=float(view_px) if view_px is not None else math.nan,
         R_360_mm=R_360, calibration=calibration, stages_skipped=tuple(skipped),
-        provenance=provenance, view=_view_dict(view),
+        provenance=provenance, view=_view_dict(view), camera_shift_px=shift,
         **({} if clamp is None else {"L_mm": clamp[0], "contraction_mm": clamp[1]}))
 
 
@@ -771,6 +784,9 @@ class _SlidingClamp:
         self.view, self.scene = view, scene
         self.tracked = bool(getattr(view, "clamps_visible", False))
         self.rows = np.full(n, np.nan)
+        # the camera's move found in each frame (px; NaN where the fixed clamp's
+        # face was not found, and the first frame's rows were kept)
+        self.shifts = np.full(n, np.nan)
         self.guess = float(view.zL_row_px)
 
     def at(self, i, image):
@@ -785,7 +801,9 @@ class _SlidingClamp:
             return None, "the sliding clamp's face was not found"
         # the camera's own move since the first frame (the fixed face's): the
         # sliding face's row is kept in the first frame's rows
-        shift = camera_move(image, self.view, self.scene)
+        found = camera_move(image, self.view, self.scene)
+        self.shifts[i] = found
+        shift = found if math.isfinite(found) else 0.0
         self.guess = row
         self.rows[i] = row - shift
         t = math.radians(self.view.axis_tilt_deg)

@@ -1896,14 +1896,15 @@ def fixed_face_row(image, view, scene):
 
 def camera_move(image, view, scene):
     """How far (px, along the rows) the camera has moved since the first frame:
-    :func:`fixed_face_row` in ``image`` less ``view.fixed_face_ref_px``; 0 where
-    the face is not followed (NaN reference) or not found in this frame."""
+    :func:`fixed_face_row` in ``image`` less ``view.fixed_face_ref_px``; NaN where
+    the face is not followed (NaN reference) or not found in this frame, whose
+    rows are then the first frame's."""
     if not math.isfinite(view.fixed_face_ref_px):
-        return 0.0
+        return math.nan
     try:
         return fixed_face_row(image, view, scene) - view.fixed_face_ref_px
     except MeasureError:
-        return 0.0
+        return math.nan
 
 
 def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):

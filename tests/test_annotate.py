@@ -368,3 +368,42 @@ def test_a_view_read_back_keeps_nan_fields_as_nan():
                px_per_mm=2.0, image_shape=[100, 20], fixed_face_ref_px=None)
     v = view_from_result(SimpleNamespace(view=raw, calibration={}))
     assert math.isnan(v.fixed_face_ref_px)
+
+
+def test_a_camera_that_sinks_is_stored_and_drawn_where_it_was(case, tmp_path):
+    # The camera sinks by up to 8 px over the run: each frame is measured at the
+    # clamp rows its fixed clamp's face shows, and that move is now a column of the
+    # result (it was not stored, and annotations were drawn at the first frame's
+    # rows: 8 px off on the last frame).
+    scene, frames, truth = case["scene"], case["frames"], case["truth"]
+    drop = [int(round(8 * k / (COUNT - 1))) for k in range(COUNT)]
+    moved = []
+    for a, dy in zip(frames, drop):
+        h, w = a.shape[:2]
+        moved.append(cv2.warpAffine(a, np.float32([[1, 0, 0], [0, 1, dy]]), (w, h),
+                                    flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE))
+    stack = tmp_path / "sinking.h5"
+    with h5py.File(stack, "w") as f:
+        f["frames"] = np.stack(moved)
+    res = measure_sequence(scene, f"{stack}:/frames", progress=False)
+    assert np.all(res.status == "ok")
+    np.testing.assert_allclose(res.camera_shift_px, drop, atol=0.1)
+    for name in ("r.h5", "r.csv"):
+        write_result(res, tmp_path / name)
+        back = read_result(tmp_path / name)
+        np.testing.assert_array_equal(back.camera_shift_px, res.camera_shift_px)
+    view = view_from_result(back)
+    for k in (0, COUNT // 2, COUNT - 1):
+        ov = overlay(result_row(back, k), view, scene)
+        for bar, face in zip(ov.clamps, ("z0_row_px", "zL_row_px")):
+            # the bar's middle is on the axis (the axis is tilted by 2.5 degrees)
+            assert abs(bar[:, 1].mean() - (truth[k][face] + drop[k])) <= 1.0
+        assert (f"camera: moved {drop[k]:+.1f} px" in " ".join(ov.lines)) == (drop[k] > 0)
+
+
+def test_a_still_camera_has_a_zero_shift(case):
+    res = case["result"]
+    assert res.camera_shift_px is not None
+    assert np.all(np.abs(res.camera_shift_px) <= 0.05)
+    ov = overlay(result_row(res, COUNT - 1), view_from_result(res), case["scene"])
+    assert not any(line.startswith("camera:") for line in ov.lines)
