@@ -11,7 +11,8 @@ table:
 * the clamp faces, short bars across the axis at z = 0 and z = L, or, for a
   view without clamps (a close-up), a note that they are out of the frame;
   where the run followed the camera, each frame's at the rows it was measured
-  at (the view's moved by its ``camera_shift_px``);
+  at (the view's moved by its ``camera_shift_px``), and in load mode the
+  sliding clamp at the frame's tracked distance ``L_mm``;
 * the edges of the straight bands, in the geometry the measurement implies:
   each band's centre runs from x = W/2 at the fixed clamp to the helix's
   top end at x = 2 R^2 / W (eq. (thetac)), and from x = R cos(theta -
@@ -210,7 +211,9 @@ def overlay(row, view, scene):
         One frame of a result (:func:`result_row`): ``frame, theta_deg, contact,
         L_B_mm, L_B_err_mm, R_mm, R_err_mm, z_top_mm, z_bottom_mm, status``, and
         ``camera_shift_px`` where the run followed the camera: the view's clamp
-        rows are moved by it, as the frame was measured.
+        rows are moved by it, as the frame was measured; in load mode ``L_mm``,
+        the frame's tracked clamp distance: the sliding clamp is drawn there,
+        and the pair as held at that distance (as the frame was measured).
     view : geomtrack.view.View
     scene : geomtrack.scene.Scene
 
@@ -223,6 +226,16 @@ def overlay(row, view, scene):
     from .measure import envelope_half_width
     from .view import stretched_radius_mm
 
+    L_frame = _f(row, "L_mm")
+    if math.isfinite(L_frame):
+        # load mode: the frame as measured, a pair held at its tracked distance with
+        # the sliding face at its row and the axis' column kept at mid-height
+        t = math.radians(view.axis_tilt_deg)
+        zL = view.z0_row_px + L_frame * view.px_per_mm * math.cos(t)
+        view = replace(view, zL_row_px=zL,
+                       axis_x_px=view.axis_x_px + math.tan(t) * (zL - view.zL_row_px) / 2)
+        scene = replace(scene, clamps=replace(scene.clamps, distance_mm=L_frame, load_N=None,
+                                              distance_from_load=None))
     shift = _f(row, "camera_shift_px")
     if math.isfinite(shift):
         view = replace(view, z0_row_px=view.z0_row_px + shift,

@@ -407,3 +407,30 @@ def test_a_still_camera_has_a_zero_shift(case):
     assert np.all(np.abs(res.camera_shift_px) <= 0.05)
     ov = overlay(result_row(res, COUNT - 1), view_from_result(res), case["scene"])
     assert not any(line.startswith("camera:") for line in ov.lines)
+
+
+def test_load_mode_draws_the_sliding_clamp_where_it_was_found():
+    # Under a load the sliding clamp moves up as the pair twists (load_short: by
+    # 6.4 mm, 64 px over the run); the annotation drew it, and the pair's
+    # geometry, at the first frame's distance.
+    from pathlib import Path
+
+    from geomtrack.scene import load_scene
+    from geomtrack.synth import read_truth
+
+    folder = Path(__file__).resolve().parent.parent / "fixtures" / "load_short"
+    scene = load_scene(folder / "scene.toml")
+    res = measure_sequence(scene, f"{folder / 'stack.h5'}:/frames", progress=False)
+    truth = read_truth(folder / "stack.h5")
+    view = view_from_result(res)
+    ppm = truth["px_per_mm"]
+    moved = 0.0
+    for k in range(len(res)):
+        if res.status[k] != "ok":
+            continue
+        ov = overlay(result_row(res, k), view, scene_from_result(res))
+        face = truth["z0_row_px"] + truth["L_mm"][k] * ppm      # the axis is upright
+        assert abs(ov.clamps[1][:, 1].mean() - face) <= 1.0
+        assert abs(ov.axis[1, 1] - face) <= 1.0
+        moved = max(moved, abs(face - view.zL_row_px))
+    assert moved > 5.0
