@@ -83,9 +83,11 @@ def _face_region(image, view, scene, col, row, window):
     to even) the same too."""
     H, W = image.shape[:2]
     R = view.diameter_px / 2
+    slope = abs(math.tan(math.radians(view.axis_tilt_deg)))
     reach = int(math.ceil(scene.clamps.separation_mm / 2 * view.px_per_mm + 3 * R))
-    across = reach + 4 * int(R) + 4
-    along = window + abs(math.tan(math.radians(view.axis_tilt_deg))) * across + 4
+    # (the profile reads each strip down along a tilted axis: slope columns a row)
+    across = reach + 4 * int(R) + 4 + int(math.ceil(slope * (window + 2)))
+    along = window + slope * across + 4
     r0 = max(0, int(math.floor(row - along))) // 2 * 2
     c0 = max(0, int(round(col)) - across) // 2 * 2
     r1, c1 = min(H, int(math.ceil(row + along)) + 1), min(W, int(round(col)) + across + 2)
@@ -223,7 +225,8 @@ def face_row_in(image, view, scene, guess):
             return math.nan
         try:
             row = r0 + _face_row(gray, col - c0, row - r0, strips, window, view.polarity,
-                                 psf_sigma_px=view.psf_sigma_px, slope=math.tan(t))
+                                 psf_sigma_px=view.psf_sigma_px, slope=math.tan(t),
+                                 along_axis=True)
         except GeomtrackError:
             return math.nan
     # the clamp moves by up to about a third of the window between frames: a step

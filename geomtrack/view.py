@@ -944,7 +944,8 @@ def _clamp_rows(mask, f, wide):
     return z0, zL, runs
 
 
-def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, slope=0.0):
+def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, slope=0.0,
+              along_axis=False):
     """Sub-pixel row of a clamp face near ``row_guess``.
 
     The grey profile along rows, averaged over the column strips ``strips``
@@ -971,6 +972,10 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
         axis crosses the averaged columns at rows ``slope * offset`` apart: each
         column's profile is read along the face, so that their mean is the
         face's step, as sharp as the optics make it.
+    along_axis : bool
+        Read each strip down along the tilted axis rather than down its image
+        column (see the code); the row returned is then where the face meets the
+        axis directly.
     """
     H, W = gray.shape
     r0 = max(0, int(row_guess - window))
@@ -988,7 +993,28 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
     cols = np.flatnonzero(np.cumsum(mark[:W]) > 0)
     if r1 - r0 < FACE_MIN_ROWS or cols.size < 1:
         raise MeasureError(f"clamp face near row {row_guess:.0f} is too close to the image border")
-    if slope:
+    if slope and along_axis:
+        # The sliding clamp's block turns, and its sides run along the axis: each
+        # strip is read on a grid square to the axis, across along the face and
+        # down along the axis (the sample k rows down is slope k columns over), so
+        # that a column near the block's side stays on one side of it. Read down an
+        # image column it crosses the side, and where the turned block is edge on
+        # (load_short tilted 15 degrees, 1350 degrees) the ramp took the half-level
+        # crossing 16 px off. Sample k meets the axis at row r0 + k. (The first
+        # frame's faces keep the reading below: through a lens, read this way the
+        # turned block's face moved to another edge, front_perspective_tilt's by
+        # 3.6 px, and its L_B by 0.6 mm.)
+        k = np.arange(r0, r1, dtype=np.float64)[:, None]
+        rr = np.clip(k - slope * (cols - col)[None, :], 0, H - 1)
+        cc = np.clip(cols[None, :] + slope * (k - row_guess), 0, W - 1)
+        i0 = np.minimum(np.floor(rr).astype(np.int64), H - 2)
+        j0 = np.minimum(np.floor(cc).astype(np.int64), max(W - 2, 0))
+        f, e = rr - i0, cc - j0
+        g = gray.astype(np.float64, copy=False)
+        j1 = np.minimum(j0 + 1, W - 1)
+        p = ((1 - f) * ((1 - e) * g[i0, j0] + e * g[i0, j1])
+             + f * ((1 - e) * g[i0 + 1, j0] + e * g[i0 + 1, j1])).mean(axis=1)
+    elif slope:
         # a face square to a tilted axis lies at rows - slope * (column offset):
         # each column is read along the face (linear interpolation along rows), so
         # the averaged step is the face's own, not spread over the offsets' rows
@@ -1020,6 +1046,8 @@ def _face_row(gray, col, row_guess, strips, window, polarity, *, psf_sigma_px, s
     beside = _face_beside_shadow(p if clamp_first else p[::-1], psf_sigma_px)
     if beside is not None:
         row = r0 + (beside if clamp_first else n - 1 - beside)
+    if along_axis:
+        return row
     # the step is the face line through (col, row), which meets the axis
     # (through (col, row_guess), slope columns per row) slope^2 (row - row_guess)
     # / (1 + slope^2) nearer the guess: 5 px at 15 degrees, 70 px from the guess

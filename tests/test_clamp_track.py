@@ -131,5 +131,29 @@ def test_the_sliding_face_read_from_its_region_is_the_whole_frames(tilt):
                 col = x0 + (row - z0) * b
                 strips = _strips(gray, view, sc, col, row, window, gap)
                 row = _face_row(gray, col, row, strips, window, view.polarity,
-                                psf_sigma_px=view.psf_sigma_px, slope=b)
+                                psf_sigma_px=view.psf_sigma_px, slope=b, along_axis=True)
             assert face_row_in(img, view, sc, guess) == pytest.approx(row, abs=1e-8)
+
+
+def test_the_sliding_face_is_found_where_the_turned_block_is_edge_on():
+    # load_short tilted by 15 degrees, twisted to 1350 degrees (the turned block
+    # edge on): the strips beside the axis, read down image columns, crossed the
+    # thin block's slanted side, and the ramp put the half level 16 px below the
+    # face; that frame was lost. Read down along the axis they see a step.
+    import math
+
+    from geomtrack import synth
+    from geomtrack.clamp_track import face_row_in
+    from geomtrack.view import find_view
+
+    sc = load_scene(ROOT / "load_short" / "scene.toml").replace(render_axis_tilt_deg=15.0)
+    img0, _ = synth.render_frame(sc, 0.0)
+    view = find_view(img0, sc)
+    rows = {}
+    for theta in (1200.0, 1350.0):
+        img, t = synth.render_frame(sc, theta)
+        rows[theta] = (img, t["z0_row_px"] + t["L_mm"] * t["px_per_mm"]
+                       * math.cos(math.radians(t["axis_tilt_deg"])))
+    img, true_row = rows[1350.0]
+    found = face_row_in(img, view, sc, rows[1200.0][1])
+    assert found == pytest.approx(true_row, abs=0.3)

@@ -83,6 +83,17 @@ def test_bundle_length_and_radius_match_the_truth(render, theta):
     assert abs(r["R_band_mm"] / t["R_mm"] - 1) <= 0.02
 
 
+@pytest.mark.xfail(strict=True, reason="vignetting makes L_B 0.04-0.07 mm long at 800-1000 "
+                   "degrees (2.4-4.5 of its sigmas over seeds 5, 7, 9 and tilts 0, +-1.5 "
+                   "degrees; 0.3-1.3 sigmas without it): a bias not in its error bar; not "
+                   "R's (the true R moves the ends more), nor the clamp faces' (0.1 px: "
+                   "with each plateau a line at the step they were 0.02 px, L_B the same)")
+def test_vignetting_does_not_bias_the_bundle_length():
+    r, t, _ = measure_at(small_scene(seed=5, background="vignetting"), 800.0)
+    assert r["status"] == "ok"
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 3 * r["L_B_err_mm"]
+
+
 def test_pitch_is_the_axial_length_of_one_helix_turn():
     sc = small_scene(seed=8)
     r, t, _ = measure_at(sc, 900.0)
@@ -319,6 +330,17 @@ def test_two_strands_of_the_helix_are_not_taken_for_the_bottom_segment():
     assert r["status"] == "ok" and r["contact"]
     assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.3
     assert abs(r["z_bottom_mm"] - t["z_bottom_mm"]) <= 0.3
+
+
+@pytest.mark.xfail(strict=True, reason="bright filaments over a backdrop textured at 8 % rms: "
+                   "L_B 0.63 mm short at 700 degrees (0.07-0.63 mm over 600-700 degrees, "
+                   "upright or tilted 15 degrees; 0.03 mm or less without the texture)")
+def test_a_textured_backdrop_does_not_bias_bright_bands():
+    sc = small_scene(lighting="front", polarity="bright", background="texture",
+                     texture_rms=0.08)
+    r, t, _ = measure_at(sc, 700.0)
+    assert r["status"] == "ok"
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.3
 
 
 @pytest.mark.parametrize("lighting", ["backlit", "front"])

@@ -961,3 +961,4 @@ def test_a_pair_that_leaves_the_frame_at_its_side_is_told_so(paper_scene):
     assert find_view(turned(5.0), sc).axis_tilt_deg == pytest.approx(5.0, abs=0.05)
     with pytest.raises(MeasureError, match="a band runs into the frame's side on .* rows: is the pair inside"):
         find_view(turned(12.0), sc)
+
