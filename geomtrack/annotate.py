@@ -202,6 +202,11 @@ def _f(row, key):
     return v
 
 
+#: Smallest camera move (px) the corner box mentions: the fixed face's reading
+#: varies by up to 0.2 px as the pair twists on a camera that stands still.
+CAMERA_NOTE_PX = 0.5
+
+
 def overlay(row, view, scene):
     """The lines and text :func:`annotate` draws for one frame.
 
@@ -234,15 +239,20 @@ def overlay(row, view, scene):
         zL = view.z0_row_px + L_frame * view.px_per_mm * math.cos(t)
         view = replace(view, zL_row_px=zL,
                        axis_x_px=view.axis_x_px + math.tan(t) * (zL - view.zL_row_px) / 2)
-        scene = replace(scene, clamps=replace(scene.clamps, distance_mm=L_frame, load_N=None,
-                                              distance_from_load=None))
+        try:
+            scene = replace(scene, clamps=replace(scene.clamps, distance_mm=L_frame,
+                                                  load_N=None, distance_from_load=None))
+        except GeomtrackError:
+            # a distance no pair can be held at (the frame says so in its status):
+            # the clamp is drawn where it was found, the rest as the scene has it
+            pass
     shift = _f(row, "camera_shift_px")
     if math.isfinite(shift):
         view = replace(view, z0_row_px=view.z0_row_px + shift,
                        zL_row_px=view.zL_row_px + shift)
 
     W = scene.clamps.separation_mm
-    L = scene.clamps.distance_mm
+    L = L_frame if math.isfinite(L_frame) else scene.clamps.distance_mm
     ppm = view.px_per_mm
     L_px = view.L_px
     status = str(row.get("status", ""))
@@ -267,7 +277,7 @@ def overlay(row, view, scene):
              else f"frame {frame}"]
     if not view.clamps_visible:
         lines.append("clamps: out of the frame (planes assumed about the middle row)")
-    elif math.isfinite(shift) and abs(shift) >= 0.05:
+    elif math.isfinite(shift) and abs(shift) >= CAMERA_NOTE_PX:
         lines.append(f"camera: moved {shift:+.1f} px along the rows since the first frame")
     bands, ends, envelope = [], [], []
     if not ok:

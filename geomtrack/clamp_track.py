@@ -91,6 +91,8 @@ def _face_region(image, view, scene, col, row, window):
     r0 = max(0, int(math.floor(row - along))) // 2 * 2
     c0 = max(0, int(round(col)) - across) // 2 * 2
     r1, c1 = min(H, int(math.ceil(row + along)) + 1), min(W, int(round(col)) + across + 2)
+    if r1 <= r0 or c1 <= c0:    # the window is outside the frame: nothing to read
+        return np.zeros((0, 0)), r0, c0
     return np.asarray(_frame_grey(image[r0:r1, c0:c1], view), dtype=np.float64), r0, c0
 
 
@@ -220,6 +222,8 @@ def face_row_in(image, view, scene, guess):
     for gap in (_GAP_PX + window / 3, _GAP_PX):
         col = x0 + (row - z0) * math.tan(t)          # the axis' column
         gray, r0, c0 = _face_region(image, view, scene, col, row, window)
+        if gray.size == 0:      # the window is outside the frame
+            return math.nan
         strips = _strips(gray, view, scene, col - c0, row - r0, window, gap)
         if strips is None:
             return math.nan

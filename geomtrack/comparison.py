@@ -1076,7 +1076,7 @@ def _measured(result):
                               for s in cols["status"]])
     out["ok"] = out["status"] == "ok"
     # for annotated frames, and the sliding clamp in load mode; optional
-    for name in ("z_top_mm", "z_bottom_mm", "L_mm", "contraction_mm"):
+    for name in ("z_top_mm", "z_bottom_mm", "L_mm", "contraction_mm", "camera_shift_px"):
         v = np.asarray(getattr(result, name, np.full(n, np.nan)), dtype=float)
         out[name] = v if v.shape == (n,) else np.full(n, np.nan)
     contact = cols["contact"].astype(float)

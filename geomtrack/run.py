@@ -734,10 +734,10 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     # the camera's move, where the fixed clamp's face was followed (in load mode
     # the sliding clamp's tracking follows it, and measures each frame at the
     # moved rows itself)
-    if clamp is not None and clamp.tracked:
-        shift = clamp.shifts
-    elif not math.isfinite(getattr(view, "fixed_face_ref_px", math.nan)):
+    if not math.isfinite(getattr(view, "fixed_face_ref_px", math.nan)):
         shift = None
+    elif clamp is not None and clamp.tracked:
+        shift = clamp.shifts
     if clamp is not None:       # (a fixed-distance provenance is as it was)
         clamp = clamp.result(angles)
         provenance["sliding_clamp"] = clamp[2]
@@ -796,18 +796,22 @@ class _SlidingClamp:
         from .clamp_track import face_row_in
         from .view import camera_move
 
-        row = face_row_in(image, self.view, self.scene, self.guess)
-        if not math.isfinite(row):
-            return None, "the sliding clamp's face was not found"
-        # the camera's own move since the first frame (the fixed face's): the
-        # sliding face's row is kept in the first frame's rows
+        # the camera's own move since the first frame (the fixed face's), found
+        # whether or not the sliding face is
         found = camera_move(image, self.view, self.scene)
         self.shifts[i] = found
         shift = found if math.isfinite(found) else 0.0
+        row = face_row_in(image, self.view, self.scene, self.guess)
+        if not math.isfinite(row):
+            return None, "the sliding clamp's face was not found"
         self.guess = row
-        self.rows[i] = row - shift
         t = math.radians(self.view.axis_tilt_deg)
-        L = (row - shift - self.view.z0_row_px) / math.cos(t) / self.view.px_per_mm
+        # the sliding face's row in the first frame's rows: where it meets the first
+        # frame's axis, a picture moved by shift moved it by shift / (1 + tan^2 t)
+        # (view.camera_move)
+        row = row - shift / (1.0 + math.tan(t) ** 2)
+        self.rows[i] = row
+        L = (row - self.view.z0_row_px) / math.cos(t) / self.view.px_per_mm
         # the frame as a pair held at its tracked distance, the view's sliding
         # face where it was found (in the first frame's rows)
         held = dataclasses.replace(self.scene.clamps, distance_mm=float(L), load_N=None,
@@ -815,7 +819,7 @@ class _SlidingClamp:
         # the axis stays where it is: its column is kept at the middle row, which
         # moves with the sliding face; the view is moved with the camera here,
         # once (a NaN reference: the measurement does not look for the face again)
-        zL = float(row - shift)
+        zL = float(row)
         axis_x = self.view.axis_x_px + math.tan(t) * (zL - self.view.zL_row_px) / 2
         try:
             return (dataclasses.replace(self.view, z0_row_px=float(self.view.z0_row_px + shift),

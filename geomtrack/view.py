@@ -1923,16 +1923,22 @@ def fixed_face_row(image, view, scene):
 
 
 def camera_move(image, view, scene):
-    """How far (px, along the rows) the camera has moved since the first frame:
-    :func:`fixed_face_row` in ``image`` less ``view.fixed_face_ref_px``; NaN where
-    the face is not followed (NaN reference) or not found in this frame, whose
-    rows are then the first frame's."""
+    """How far (px, along the rows) the camera has moved since the first frame;
+    NaN where the face is not followed (NaN reference) or not found in this frame,
+    whose rows are then the first frame's.
+
+    :func:`fixed_face_row` is where the face meets the first frame's axis. A
+    picture moved down by d rows moves the face square to an axis tilted by t,
+    and that point moves by d / (1 + tan^2 t) along it: the move is the reading's
+    difference times 1 + tan^2 t (at 15 degrees the difference alone fell 7 %
+    short, and the ends of a frame 8 px down disagreed by 9 sigma)."""
     if not math.isfinite(view.fixed_face_ref_px):
         return math.nan
     try:
-        return fixed_face_row(image, view, scene) - view.fixed_face_ref_px
+        found = fixed_face_row(image, view, scene) - view.fixed_face_ref_px
     except MeasureError:
         return math.nan
+    return found * (1.0 + math.tan(math.radians(view.axis_tilt_deg)) ** 2)
 
 
 def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):

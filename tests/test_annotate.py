@@ -434,3 +434,21 @@ def test_load_mode_draws_the_sliding_clamp_where_it_was_found():
         assert abs(ov.axis[1, 1] - face) <= 1.0
         moved = max(moved, abs(face - view.zL_row_px))
     assert moved > 5.0
+
+
+def test_a_load_mode_frame_at_a_distance_no_pair_can_have_is_still_drawn():
+    # A sliding face found nearer than the relaxed length (the frame's status
+    # says so) made overlay raise SceneError, and annotate and the report's
+    # contact sheet wrote nothing.
+    from geomtrack.view import View
+
+    scene = scene_from_dict(_raw())
+    L0 = scene.filament.relaxed_length_mm
+    view = View(axis_x_px=100.0, axis_tilt_deg=0.0, z0_row_px=20.0, zL_row_px=20.0 + 10 * 60.0,
+                px_per_mm=10.0, image_shape=(700, 200), polarity="dark", levels=(1.0, 0.0),
+                diameter_px=20.0, half_width_px=80.0, in_contact_at_start=False,
+                clamps_visible=True)
+    row = dict(frame=3, theta_deg=400.0, contact=True, L_B_mm=np.nan, status="failed: the "
+               "tracked clamp distance", L_mm=L0 - 1.0, camera_shift_px=np.nan)
+    ov = overlay(row, view, scene)
+    assert ov.clamps[1][:, 1].mean() == pytest.approx(20.0 + 10 * (L0 - 1.0), abs=1e-6)

@@ -116,10 +116,20 @@ def test_the_sliding_face_read_from_its_region_is_the_whole_frames(tilt):
     from geomtrack.view import (FACE_WINDOW_DIAMETERS, FACE_WINDOW_PX, _face_row,
                                 _frame_grey, find_view)
 
+    import dataclasses
+
     sc = load_scene(ROOT / "load_short" / "scene.toml").replace(
         render_axis_tilt_deg=tilt, twist_count=4)
     frames = [img for img, _ in synth.render_sequence(sc)]
     view = find_view(frames[0], sc)
+    # and in a frame much wider and taller than the region, so that it is cut
+    # on every side (the fixture's frame is narrower than the region at 0 degrees)
+    pad = ((301, 257), (233, 411))
+    frames = [np.pad(a, pad, mode="edge") for a in frames]
+    view = dataclasses.replace(view, axis_x_px=view.axis_x_px + pad[1][0],
+                               z0_row_px=view.z0_row_px + pad[0][0],
+                               zL_row_px=view.zL_row_px + pad[0][0],
+                               image_shape=frames[0].shape[:2])
     b = math.tan(math.radians(view.axis_tilt_deg))
     x0, z0 = view.axis_origin
     window = max(FACE_WINDOW_DIAMETERS * view.diameter_px, FACE_WINDOW_PX)

@@ -83,7 +83,7 @@ def test_bundle_length_and_radius_match_the_truth(render, theta):
     assert abs(r["R_band_mm"] / t["R_mm"] - 1) <= 0.02
 
 
-@pytest.mark.xfail(strict=True, reason="vignetting makes L_B 0.04-0.07 mm long at 800-1000 "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="vignetting makes L_B 0.04-0.07 mm long at 800-1000 "
                    "degrees (2.4-4.5 of its sigmas over seeds 5, 7, 9 and tilts 0, +-1.5 "
                    "degrees; 0.3-1.3 sigmas without it): a bias not in its error bar; not "
                    "R's (the true R moves the ends more), nor the clamp faces' (0.1 px: "
@@ -319,6 +319,21 @@ def test_a_camera_that_moves_after_the_first_frame_is_followed(lighting):
         assert abs(r["z_top_mm"] - t["z_top_mm"]) <= 0.1
 
 
+def test_a_camera_move_along_a_tilted_axis_is_found_whole():
+    # The fixed face is read where it meets the first frame's axis; a picture moved
+    # down by d rows moves that point by d / (1 + tan^2 t) only: at 15 degrees an
+    # 8 px move was found as 7.5 px, and the frame's ends disagreed by 9 sigma.
+    sc = small_scene(axis_tilt_deg=15.0)
+    view, _ = _first_frame_view(sc)
+    img, t = synth.render_frame(sc, 500.0, index=1)
+    h, w = img.shape[:2]
+    moved = cv2.warpAffine(img, np.float32([[1, 0, 0], [0, 1, 8]]), (w, h),
+                           flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    r = measure_frame(moved, view, sc, 500.0)
+    assert r["camera_shift_px"] == pytest.approx(8.0, abs=0.1)
+    assert r["status"] == "ok" and abs(r["L_B_mm"] - t["L_B_mm"]) <= 0.1
+
+
 def test_two_strands_of_the_helix_are_not_taken_for_the_bottom_segment():
     # At 630 degrees the bottom segment is edge on (one band); a bright filament's
     # dark rim, lit 15 degrees off the axis over a mottled backdrop, shows two
@@ -332,7 +347,7 @@ def test_two_strands_of_the_helix_are_not_taken_for_the_bottom_segment():
     assert abs(r["z_bottom_mm"] - t["z_bottom_mm"]) <= 0.3
 
 
-@pytest.mark.xfail(strict=True, reason="bright filaments over a backdrop textured at 8 % rms: "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="bright filaments over a backdrop textured at 8 % rms: "
                    "L_B 0.63 mm short at 700 degrees (0.07-0.63 mm over 600-700 degrees, "
                    "upright or tilted 15 degrees; 0.03 mm or less without the texture)")
 def test_a_textured_backdrop_does_not_bias_bright_bands():
