@@ -85,9 +85,9 @@ def test_bundle_length_and_radius_match_the_truth(render, theta):
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason="vignetting makes L_B 0.04-0.07 mm long at 800-1000 "
                    "degrees (2.4-4.5 of its sigmas over seeds 5, 7, 9 and tilts 0, +-1.5 "
-                   "degrees; 0.3-1.3 sigmas without it): a bias not in its error bar; not "
-                   "R's (the true R moves the ends more), nor the clamp faces' (0.1 px: "
-                   "with each plateau a line at the step they were 0.02 px, L_B the same)")
+                   "degrees; 0.3-1.3 sigmas without it): a bias not in its error bar, from "
+                   "the background estimate's shape (with the rendered field's, L_B within "
+                   "0.002 mm here); not R's, nor the clamp faces' (docs/uncertainties.md)")
 def test_vignetting_does_not_bias_the_bundle_length():
     r, t, _ = measure_at(small_scene(seed=5, background="vignetting"), 800.0)
     assert r["status"] == "ok"
