@@ -452,3 +452,37 @@ def test_a_load_mode_frame_at_a_distance_no_pair_can_have_is_still_drawn():
                "tracked clamp distance", L_mm=L0 - 1.0, camera_shift_px=np.nan)
     ov = overlay(row, view, scene)
     assert ov.clamps[1][:, 1].mean() == pytest.approx(20.0 + 10 * (L0 - 1.0), abs=1e-6)
+
+
+def test_a_tilted_load_mode_run_with_a_sinking_camera_is_drawn_where_it_was():
+    # Both moves at once on a tilted axis: the camera sinks 6 px over the run (its
+    # move along the rows, found whole) and the sliding clamp moves up the axis (its
+    # tracked L_mm); each frame's clamp bars are drawn where the frame shows them.
+    import math
+    from pathlib import Path
+
+    from geomtrack.scene import load_scene
+
+    folder = Path(__file__).resolve().parent.parent / "fixtures" / "load_short"
+    sc = load_scene(folder / "scene.toml").replace(render_axis_tilt_deg=15.0, twist_count=7)
+    frames, truth = zip(*synth.render_sequence(sc))
+    n = len(frames)
+    drop = [6.0 * k / (n - 1) for k in range(n)]
+    moved = [cv2.warpAffine(a, np.float32([[1, 0, 0], [0, 1, dy]]), a.shape[1::-1],
+                            flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+             for a, dy in zip(frames, drop)]
+    res = measure_sequence(sc, np.stack(moved), progress=False)
+    np.testing.assert_allclose(res.camera_shift_px, drop, atol=0.2)
+    view, scene = view_from_result(res), scene_from_result(res)
+    t = math.radians(truth[0]["axis_tilt_deg"])
+    drawn = 0
+    for k in range(n):
+        if res.status[k] != "ok":
+            continue
+        ov = overlay(result_row(res, k), view, scene)
+        z0 = truth[k]["z0_row_px"]
+        faces = (z0, z0 + truth[k]["L_mm"] * truth[k]["px_per_mm"] * math.cos(t))
+        for bar, face in zip(ov.clamps, faces):
+            assert abs(bar[:, 1].mean() - (face + drop[k])) <= 1.0
+        drawn += 1
+    assert drawn >= n - 1
