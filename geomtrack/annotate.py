@@ -226,8 +226,7 @@ def overlay(row, view, scene):
     -------
     Overlay
     """
-    from dataclasses import replace
-
+    from .clamp_track import held_at
     from .measure import envelope_half_width
     from .view import stretched_radius_mm
 
@@ -235,21 +234,17 @@ def overlay(row, view, scene):
     if math.isfinite(L_frame):
         # load mode: the frame as measured, a pair held at its tracked distance with
         # the sliding face at its row and the axis' column kept at mid-height
-        t = math.radians(view.axis_tilt_deg)
-        zL = view.z0_row_px + L_frame * view.px_per_mm * math.cos(t)
-        view = replace(view, zL_row_px=zL,
-                       axis_x_px=view.axis_x_px + math.tan(t) * (zL - view.zL_row_px) / 2)
+        view = view.with_turned_face(
+            view.z0_row_px + L_frame * view.px_per_mm * math.cos(math.radians(view.axis_tilt_deg)))
         try:
-            scene = replace(scene, clamps=replace(scene.clamps, distance_mm=L_frame,
-                                                  load_N=None, distance_from_load=None))
+            scene = held_at(scene, L_frame)
         except GeomtrackError:
             # a distance no pair can be held at (the frame says so in its status):
             # the clamp is drawn where it was found, the rest as the scene has it
             pass
     shift = _f(row, "camera_shift_px")
     if math.isfinite(shift):
-        view = replace(view, z0_row_px=view.z0_row_px + shift,
-                       zL_row_px=view.zL_row_px + shift)
+        view = view.moved(shift)
 
     W = scene.clamps.separation_mm
     L = L_frame if math.isfinite(L_frame) else scene.clamps.distance_mm

@@ -29,7 +29,7 @@ import numpy as np
 from .view import FACE_WINDOW_DIAMETERS, FACE_WINDOW_PX, _face_row, _frame_grey
 
 __all__ = ["ClampTrack", "track_sliding_clamp", "face_row_in", "clamp_track_from_rows",
-           "BACKGROUND_SHARE"]
+           "held_at", "BACKGROUND_SHARE"]
 
 #: A column is background above the face when its mean there is within this share of
 #: the clamp-to-background step from the background's level.
@@ -239,6 +239,21 @@ def face_row_in(image, view, scene, guess):
     if abs(row - guess) > window / 2:
         return math.nan
     return row
+
+
+def held_at(scene, L_mm):
+    """``scene`` as a pair held at the clamp distance ``L_mm`` (mm): a load-mode
+    frame measured, or drawn, at its tracked distance.
+
+    Raises
+    ------
+    geomtrack.scene.SceneError
+        A distance no pair can be held at (below the relaxed length).
+    """
+    from dataclasses import replace
+
+    return replace(scene, clamps=replace(scene.clamps, distance_mm=float(L_mm), load_N=None,
+                                         distance_from_load=None))
 
 
 def clamp_track_from_rows(rows, view, scene, angles_deg):

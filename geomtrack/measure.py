@@ -792,10 +792,7 @@ def _with_fixed_face(image, view, scene):
     drift cancels (s is a difference of the bands' centres). Returns the view and
     the move (px; NaN where the face is not followed or not found)."""
     move = camera_move(image, view, scene)
-    if not math.isfinite(move):
-        return view, move
-    return replace(view, z0_row_px=float(view.z0_row_px + move),
-                   zL_row_px=float(view.zL_row_px + move)), move
+    return (view.moved(move) if math.isfinite(move) else view), move
 
 
 def _prepare(image, view, scene, theta_deg, opt):

@@ -793,7 +793,7 @@ class _SlidingClamp:
         """(view, scene) to measure frame ``i`` with, or (None, the reason)."""
         if not self.tracked:
             return self.view, self.scene
-        from .clamp_track import face_row_in
+        from .clamp_track import face_row_in, held_at
         from .view import camera_move
 
         # the camera's own move since the first frame (the fixed face's), found
@@ -813,19 +813,13 @@ class _SlidingClamp:
         self.rows[i] = row
         L = (row - self.view.z0_row_px) / math.cos(t) / self.view.px_per_mm
         # the frame as a pair held at its tracked distance, the view's sliding
-        # face where it was found (in the first frame's rows)
-        held = dataclasses.replace(self.scene.clamps, distance_mm=float(L), load_N=None,
-                                   distance_from_load=None)
-        # the axis stays where it is: its column is kept at the middle row, which
-        # moves with the sliding face; the view is moved with the camera here,
-        # once (a NaN reference: the measurement does not look for the face again)
-        zL = float(row)
-        axis_x = self.view.axis_x_px + math.tan(t) * (zL - self.view.zL_row_px) / 2
+        # face where it was found (in the first frame's rows), then moved with the
+        # camera, here, once (a NaN reference: the measurement does not look for
+        # the face again)
+        view = dataclasses.replace(self.view.with_turned_face(row).moved(shift),
+                                   fixed_face_ref_px=math.nan)
         try:
-            return (dataclasses.replace(self.view, z0_row_px=float(self.view.z0_row_px + shift),
-                                        zL_row_px=float(zL + shift), axis_x_px=float(axis_x),
-                                        fixed_face_ref_px=math.nan),
-                    dataclasses.replace(self.scene, clamps=held))
+            return view, held_at(self.scene, L)
         except GeomtrackError as exc:
             return None, f"the tracked clamp distance {L:.3f} mm: {exc}"
 

@@ -406,6 +406,21 @@ class View:
         t = math.radians(self.axis_tilt_deg)
         return self.axis_x_px - 0.5 * self.L_px * math.sin(t), self.z0_row_px
 
+    def moved(self, rows):
+        """This view with the camera moved by ``rows`` px along the image rows
+        (:func:`camera_move`): both clamp rows moved, the axis' column at the
+        middle row kept, which translates the axis with them."""
+        return replace(self, z0_row_px=float(self.z0_row_px + rows),
+                       zL_row_px=float(self.zL_row_px + rows))
+
+    def with_turned_face(self, row):
+        """This view with the turned clamp's face at image row ``row`` (load mode:
+        the sliding face tracked in a frame), the axis kept where it is: its column
+        at the middle row moves along it with the face."""
+        t = math.radians(self.axis_tilt_deg)
+        return replace(self, zL_row_px=float(row),
+                       axis_x_px=float(self.axis_x_px + math.tan(t) * (row - self.zL_row_px) / 2))
+
     def to_image(self, u, v):
         """Image (col, row) of axis coordinates (u, v), px."""
         t = math.radians(self.axis_tilt_deg)
