@@ -16,7 +16,11 @@ Cases 28 to 41 (cast shadows) were added and looked at while the edge against
 a shadow's penumbra was changed (2026-12-17, later). Cases 42 to 49 (a lamp
 within 10 degrees of the camera's axis, its shadow a halo behind the pair, and
 the camera's tone drawn: linear, or left out and written through the sRGB
-curve) were added on 2026-12-17 (the next session) and not tuned on. Since
+curve) were added on 2026-12-17 (the next session) and not tuned on. Cases 50
+to 59 (the appearances drawn as for cases 28 to 41, the twist axis tilted by up
+to 10 degrees either way and off the image's centre by up to 40 px) were added
+on 2026-12-18, after a tilt of one degree was seen to move case 11's R from 0.2
+to 1.6 %, and not tuned on. Since
 then the whole sweep has been compared between versions: the limb search's
 grid and a bright filament's window (2026-12-17, last) were chosen on variants
 of the front_bright fixture and then run on all 50 cases (a window from the
@@ -24,7 +28,7 @@ limb for the dark filaments too, worse on the dark cases, was not kept).
 
 Usage::
 
-    python scripts/appearance_sweep.py [--cases 50] [--out docs/appearance_sweep.md]
+    python scripts/appearance_sweep.py [--cases 60] [--out docs/appearance_sweep.md]
 
 Targets as for the fixtures' appearance classes: median |L_B error| <= 0.3 mm,
 max <= 1 mm (frames in contact measured ``ok``), median |R error| <= 1 %,
@@ -59,6 +63,11 @@ FIRST_SHADOW_CASE = 28
 #: The first case lit by a lamp near the camera's axis (a ring light: the shadow
 #: right behind the filaments, a halo beside both limbs), its camera's tone drawn too.
 FIRST_RING_CASE = 42
+#: The first case whose axis is tilted and off centre (the appearance drawn as for
+#: the shadow cases before the ring lights).
+FIRST_FRAMING_CASE = 50
+#: Cases run by default.
+CASES = 60
 TARGETS = dict(LB_med=0.3, LB_max=1.0, R_med=1.0, theta_c=max(1.0, STEP_DEG / 4))
 #: Where an honest error bar's pull RMS lies over a case's frames (issue 11).
 PULL_BAND = (0.7, 1.5)
@@ -86,9 +95,18 @@ def draw(k):
                 render_texture_on="backdrop",
                 twist_start_deg=0.0, twist_step_deg=STEP_DEG, twist_count=COUNT,
                 **(_shadow(k) if k >= FIRST_SHADOW_CASE else {}))
-    if k >= FIRST_RING_CASE:
+    if FIRST_RING_CASE <= k < FIRST_FRAMING_CASE:
         kw.update(_ring(k))
+    if k >= FIRST_FRAMING_CASE:
+        kw.update(_framing(k))
     return kw
+
+
+def _framing(k):
+    # a stream of its own: the axis tilted in the image plane and off centre
+    rng = np.random.default_rng(7000 + k)
+    return dict(render_axis_tilt_deg=float(rng.uniform(-10.0, 10.0)),
+                render_axis_offset_px=float(rng.uniform(-40.0, 40.0)))
 
 
 def _ring(k):
@@ -163,10 +181,10 @@ def missed(row):
 
 def table(rows):
     lines = ["| case | px/mm | filaments | lamp az / el deg | ambient | highlight | blur px "
-             "| backdrop | shadow mm / mm / depth | tone | frames ok | median / max \\|dL_B\\| mm "
+             "| backdrop | shadow mm / mm / depth | tone | tilt deg / offset px | frames ok | median / max \\|dL_B\\| mm "
              "| median \\|dR\\| % | \\|dtheta_c\\| deg | diameter check % | pull RMS L_B / R "
              "| misses |",
-             "|" + "---|" * 17]
+             "|" + "---|" * 18]
     for r in rows:
         s = r["setup"]
         bg = s["render_background"] + (f" {s['render_texture_rms']:g}"
@@ -180,6 +198,7 @@ def table(rows):
             f"| {s['render_ambient']:.2f} | {s['render_specular']:g} / "
             f"{s['render_specular_exponent']:g} | {s['render_blur_px']:.2f} | {bg} | {sh} "
             f"| {'srgb (not stated)' if s['camera_tone'] == 'auto' else s['camera_tone']} "
+            f"| {s.get('render_axis_tilt_deg', 0.0):.1f} / {s.get('render_axis_offset_px', 0.0):.0f} "
             f"| {r['ok']} of {r['n']} | {r['LB_med']:.3f} / {r['LB_max']:.3f} "
             f"| {r['R_med']:.2f} | {r['theta_c']:.2f} | {r['disagreement']:+.1f} "
             f"| {_rms(r['pulls']['L_B_mm']):.2f} / {_rms(r['pulls']['R_mm']):.2f} "
@@ -221,8 +240,11 @@ def summary(rows):
     out = []
     groups = [(f"{pol} filaments", [r for r in rows if r["setup"]["render_polarity"] == pol
                                     and r["k"] < FIRST_RING_CASE]) for pol in ("dark", "bright")]
-    groups.append((f"ring light (cases {FIRST_RING_CASE} on, either polarity)",
-                   [r for r in rows if r["k"] >= FIRST_RING_CASE]))
+    groups.append((f"ring light (cases {FIRST_RING_CASE} to {FIRST_FRAMING_CASE - 1}, "
+                   "either polarity)",
+                   [r for r in rows if FIRST_RING_CASE <= r["k"] < FIRST_FRAMING_CASE]))
+    groups.append((f"tilted, off-centre axis (cases {FIRST_FRAMING_CASE} on, either polarity)",
+                   [r for r in rows if r["k"] >= FIRST_FRAMING_CASE]))
     for what, sel in groups:
         if not sel:
             continue
@@ -236,7 +258,7 @@ def summary(rows):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--cases", type=int, default=50, help="number of cases (seeds 0 on)")
+    p.add_argument("--cases", type=int, default=CASES, help="number of cases (seeds 0 on)")
     p.add_argument("--out", default=str(ROOT / "docs" / "appearance_sweep.md"),
                    help="Markdown output ('' for none)")
     args = p.parse_args(argv)
