@@ -243,6 +243,13 @@ FACE_START_SHADOW_SIGMAS = 1.5
 #: A run wider than this many filament diameters is both filaments seen as one.
 PAIR_RUN_MIN_DIAMETERS = 1.5
 FACE_WINDOW_DIAMETERS, FACE_WINDOW_PX = 2.5, 12
+#: The clamp faces found on the first frame are clamps.distance_mm apart at the
+#: scale (along the axis); a distance off by more than this share is a face
+#: found at another step (a clamp's cast shadow on the backdrop, which a lamp
+#: from above puts below the fixed clamp, its far edge found as the face). On
+#: the fixtures the two agree within 0.8 % (through a lens: the clamps sit off
+#: the axis's plane), 0.05 % without one.
+FACE_L_SHARE = 0.03
 #: Rows of two bands further apart than this (diameters, at least
 #: ``TOP_BLOCK_GAP_PX``) start another block: the self-calibration uses the
 #: block nearest the fixed clamp.
@@ -1247,6 +1254,19 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         hint = ("shaded" if prof.shaded else prof.polarity,
                 "srgb" if tone == "linear" else "linear")
     ppm, doubts, calib = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, hint)
+    if pair.clamps_visible and not scene.clamps.load_mode:
+        # (in load mode the untwisted distance is the model's, not measured)
+        z0_L, zL_L, doubt = _faces_at_L(gray, pair, geo, prof, Wmm, Rmm, z0, zL,
+                                        Lmm * ppm * math.cos(tilt))
+        if doubt:
+            doubts.append(doubt)
+        elif (z0_L, zL_L) != (z0, zL):
+            # W's scale is read at the fixed face on a twisted first frame
+            z0, zL = z0_L, zL_L
+            calib, self_ppm, diameter_px, across = _self_scale(
+                geo, pair, z0, Wmm, Rmm, given, untwisted=theta0 % 360.0 == 0.0)
+            ppm, doubts, calib = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair,
+                                                   opt, hint)
     calib["tone"] = (tone if stated != AUTO_TONE else
                      f"{tone}: camera.tone not stated, and {dtype} frames are taken as "
                      f"{'sRGB-encoded' if tone == 'srgb' else 'linear light'}")
@@ -1956,8 +1976,10 @@ def camera_move(image, view, scene):
     return found * (1.0 + math.tan(math.radians(view.axis_tilt_deg)) ** 2)
 
 
-def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):
-    """Stage 4: the clamp faces' rows, sub-pixel, where the axis meets them."""
+def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma, *, rows=None):
+    """Stage 4: the clamp faces' rows, sub-pixel, where the axis meets them
+    (searched about the coarse rows of the clamp blocks, or about ``rows``,
+    (fixed, turned) px, where one is given: NaN where it is None)."""
     a, b = geo["a"], geo["b"]
     col_at = lambda row: a + b * row  # noqa: E731
     if not pair.in_contact:
@@ -1981,7 +2003,41 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma):
         return _face_row(gray, col_at(guess), guess, strips, win + extra / 2, pair.polarity,
                          psf_sigma_px=psf_sigma, slope=b)
 
-    return face(pair.z0c, 1), face(pair.zLc, -1)
+    if rows is None:
+        return face(pair.z0c, 1), face(pair.zLc, -1)
+    return tuple(math.nan if r is None else face(r, sgn) for r, sgn in zip(rows, (1, -1)))
+
+
+def _faces_at_L(gray, pair, geo, prof, Wmm, Rmm, z0, zL, Lpx):
+    """The clamp faces held to their distance ``Lpx`` (px along the rows):
+    (z0, zL, None) as found where they agree with it within
+    :data:`FACE_L_SHARE`; else each face searched again where the other puts it
+    (a clamp's shadow found as its face leaves the real face a shadow's length
+    away, outside the first search's window), the pair of faces that agrees
+    taken; else (z0, zL, the doubt)."""
+    def agrees(a, b):
+        return math.isfinite(a) and math.isfinite(b) and abs((b - a) / Lpx - 1) <= FACE_L_SHARE
+    if agrees(z0, zL):
+        return z0, zL, None
+    found = []
+    for guess in ((zL - Lpx, None), (None, z0 + Lpx)):
+        if not 0 <= next(g for g in guess if g is not None) < gray.shape[0]:
+            continue
+        try:
+            a, b = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma,
+                                rows=guess)
+        except MeasureError:
+            continue
+        a, b = (a, zL) if guess[1] is None else (z0, b)
+        if agrees(a, b):
+            found.append((a, b))
+    if len(found) == 1:
+        return found[0][0], found[0][1], None
+    share = (zL - z0) / Lpx - 1
+    return z0, zL, (f"the clamp faces are {abs(100 * share):.0f} % "
+                    f"{'further apart' if share > 0 else 'closer'} than clamps.distance_mm "
+                    "at the scale: a face found is not the clamp's (its shadow, or another "
+                    "edge)")
 
 
 def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):

@@ -698,6 +698,54 @@ def test_a_clamp_face_whose_shadow_holds_the_half_level_is_found_at_the_face(
     assert v.zL_row_px == pytest.approx(t0["zL_row_px"], abs=0.1)
 
 
+def _shadow_below_the_clamp(paper_scene, **over):
+    # a lamp 30 degrees above the axis casts the fixed clamp's shadow on a
+    # backdrop 7.7 mm behind the pair: a dark block 13 mm long below the clamp
+    # (appearance_sweep case 57, its axis upright)
+    kw = dict(camera_px_per_mm=10.0, render_px_per_mm=10.0, camera_tone="linear",
+              render_lighting="front", render_polarity="dark", render_light_azimuth_deg=-1.26,
+              render_light_elevation_deg=29.6, render_ambient=0.111, render_specular=0.1,
+              render_specular_exponent=40.0, render_blur_px=1.45, render_contrast=0.861,
+              render_shadow_distance_mm=7.74, render_shadow_softness_mm=0.63,
+              render_shadow_strength=0.462, render_seed=557, twist_start_deg=0.0,
+              twist_step_deg=270.0, twist_count=2)
+    kw.update(over)
+    return paper_scene.replace(**kw)
+
+
+def test_a_fixed_face_whose_shadow_falls_far_below_it_is_found_at_the_face(paper_scene):
+    # The coarse mask took the shadow's far edge for the fixed face (136 px low): every z shifted, L_B 13.6 mm long and the frame 'ok'. The faces
+    # are clamps.distance_mm apart: the fixed one is searched again where the
+    # turned one puts it.
+    from geomtrack.measure import measure_frame
+    sc = _shadow_below_the_clamp(paper_scene)
+    (f0, t0), (f1, t1) = list(synth.render_sequence(sc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(f0, sc)
+        r = measure_frame(f1, v, sc, 270.0)
+    assert v.z0_row_px == pytest.approx(t0["z0_row_px"], abs=0.3)
+    assert v.zL_row_px == pytest.approx(t0["zL_row_px"], abs=0.3)
+    assert "suspect" not in v.calibration
+    assert r["status"] == "ok"
+    assert r["L_B_mm"] == pytest.approx(t1["L_B_mm"], abs=0.3)
+
+
+def test_faces_that_contradict_the_clamp_distance_make_the_view_suspect(paper_scene):
+    # without the shadow, and a scene whose clamps.distance_mm is 8 % long: both
+    # faces are right, neither is where the other would put it, and nothing is
+    # moved; every frame is then 'suspect'
+    sc = _shadow_below_the_clamp(paper_scene, render_shadow_strength=0.0)
+    f0, t0 = synth.render_frame(sc, 0.0)
+    wrong = sc.replace(clamps_distance_mm=1.08 * sc.clamps.distance_mm)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(f0, wrong)
+    assert "clamp faces are 7 % closer" in v.calibration.get("suspect", ""), v.calibration
+    assert v.z0_row_px == pytest.approx(t0["z0_row_px"], abs=0.3)
+    assert v.zL_row_px == pytest.approx(t0["zL_row_px"], abs=0.3)
+
+
 @pytest.mark.parametrize("softness", [
     pytest.param(0.5, marks=pytest.mark.xfail(
         strict=True, reason="a sharp shadow hugging each band leaves two separate "
