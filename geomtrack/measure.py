@@ -75,7 +75,8 @@ import numpy as np
 import geomtrack.model as model
 
 from .errors import check_real, wrong_type
-from .segment import MeasureError, RowRuns, flatten, keep_runs, limb_edges, row_runs
+from .segment import (LIMB_OUTSIDE_SIGMAS, MeasureError, RowRuns, faint_runs, flatten,
+                      keep_runs, limb_edges, row_runs)
 from .scene import Scene
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions,
                    band_limb_offsets, camera_move, correlation_time, deskew,
@@ -114,6 +115,10 @@ BAND_MIN_GAP_PX, BAND_MIN_GAP_SIGMAS = 6.0, 3.5
 #: straight filament's (a speck, or two bands merged): the horizontal cut of a
 #: segment inclined by up to 67 degrees is 2.6 diameters.
 BAND_WIDTH_RANGE = (0.6, 2.6)
+#: Most a row's one band may be wider than the other (the segments are mirror
+#: images about the axis, so their cuts are equally wide): a band merged with a
+#: clamp's cast shadow next to the clamp, 2.5 times its width, is not a band.
+BAND_PAIR_WIDTH_RATIO = 1.5
 #: Fewest rows of straight bands a line is fitted to (the top segment's, the
 #: bottom segment's).
 MIN_BAND_ROWS = 10
@@ -842,6 +847,14 @@ def _prepare(image, view, scene, theta_deg, opt):
         ro["min_gap_px"] = 2 * MIN_GAP_PX / ds
     runs = _within_reach(row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro),
                          u0, ds, view, W, R_pre)
+    if view.polarity == "dark":
+        # a lamp's shadow beside dark filaments, deep enough to be a run of its
+        # own, is not a third band (a bright filament's shadow is darker than
+        # the backdrop: never a run)
+        faint = faint_runs(n, runs, clear_px=(LIMB_OUTSIDE_SIGMAS * view.edge_sigma_px + 2.0)
+                           / ds)
+        if faint.any():
+            runs = keep_runs(runs, ~faint)
     if view.bar_levels and opt.levels == "frame":
         # The first frame's levels came from fitted blurred bars (a silhouette too
         # narrow for the median of its interior): so do this frame's, or where its
@@ -888,6 +901,9 @@ def _band_rows(fr, view):
     min_gap = max(BAND_MIN_GAP_PX, BAND_MIN_GAP_SIGMAS * view.edge_sigma_px) / fr.ppm
     w_lo, w_hi = BAND_WIDTH_RANGE
     ok = ((wb > w_lo * fr.d_mm) & (wb < w_hi * fr.d_mm)).all(axis=1) & (gap > min_gap)
+    # the two straight segments are mirror images about the axis: a row's two
+    # bands are as wide as each other (a lens magnifies the nearer by a few %)
+    ok &= np.abs(np.log(wb[:, 0] / wb[:, 1])) <= math.log(BAND_PAIR_WIDTH_RATIO)
     z, c, wb = z[ok], c[ok], wb[ok]
     s = 0.5 * (c[:, 1] - c[:, 0])
     order = np.argsort(z)

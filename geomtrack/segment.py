@@ -355,6 +355,72 @@ def keep_runs(runs, keep):
                              n_rows=runs.count.size)
 
 
+#: A run whose darkest (most filament-like) point stays below this share of the
+#: way from the half level to the filaments' own peak level is not filament: a
+#: lamp's shadow on the backdrop darkens it by the shadow's depth, not to the
+#: filament's level (see :func:`faint_runs`).
+FAINT_RUN_SHARE = 0.5
+
+
+def run_peaks(n, runs):
+    """The highest normalised level inside each run, (K,) (the run's own pixels,
+    or its nearest pixel where it is narrower than one)."""
+    if runs.row.size == 0:
+        return np.empty(0)
+    H, W = n.shape
+    s = np.clip(np.ceil(runs.left).astype(np.int64), 0, W - 1)
+    e = np.clip(np.floor(runs.right).astype(np.int64) + 1, 1, W)
+    e = np.maximum(e, s + 1)
+    flat = np.ascontiguousarray(n).ravel()
+    base = runs.row.astype(np.int64) * W
+    idx = np.empty(2 * s.size, np.int64)
+    idx[0::2], idx[1::2] = base + s, base + e
+    if idx[-1] >= flat.size:
+        # reduceat needs every index inside the array: the last run ends at the end
+        flat = np.concatenate([flat, flat[-1:]])
+    return np.maximum.reduceat(flat, idx)[0::2].astype(np.float64)
+
+
+def faint_runs(n, runs, *, clear_px=0.0, level=0.5):
+    """Runs that never reach the level of the darkest run on their row, clear of
+    their neighbours: a cast shadow beside the filaments, not filament.
+
+    Parameters
+    ----------
+    n : (H, W) ndarray of float32
+        Normalised image (background 0, filament about 1).
+    runs : RowRuns
+        Runs of ``n > level``.
+    clear_px : float
+        Free space (px) a faint run must leave to the runs beside it: one nearer
+        lies in what their edges are fitted on, and is not counted faint (its row
+        keeps it, and a row of three runs is not read as two bands).
+
+    Returns
+    -------
+    faint : (K,) ndarray of bool
+
+    Notes
+    -----
+    A lamp's shadow on the backdrop a few mm behind dark filaments darkens the
+    backdrop by the shadow's depth, a share of the backdrop's light: deep
+    enough, it crosses the half level and becomes a run of its own beside each
+    band, whose plateau lies at that depth. A filament's run reaches the
+    filament's own level. Each run's peak is compared with the highest on its
+    row (a filament's, wherever the row holds one; a frame darker or lighter
+    than the one that set the levels moves both alike): a run whose peak stays
+    below :data:`FAINT_RUN_SHARE` of the way from ``level`` up to it is faint.
+    """
+    peak = run_peaks(n, runs)
+    if peak.size == 0:
+        return np.zeros(0, bool)
+    rows = np.flatnonzero(runs.count)
+    top = np.maximum.reduceat(peak, runs.first[rows])
+    ref = np.repeat(top, runs.count[rows])
+    gap_l, gap_r = run_gaps(runs.row, runs.left, runs.right)
+    return (peak < level + FAINT_RUN_SHARE * (ref - level)) & (np.minimum(gap_l, gap_r) > clear_px)
+
+
 def highlight_merged(runs):
     """The runs with each pair of neighbours merged whose gap is narrower than
     the wider of them: one filament split by a highlight along it (a dark strip

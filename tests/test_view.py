@@ -698,17 +698,41 @@ def test_a_clamp_face_whose_shadow_holds_the_half_level_is_found_at_the_face(
     assert v.zL_row_px == pytest.approx(t0["zL_row_px"], abs=0.1)
 
 
-@pytest.mark.parametrize("softness", [
-    pytest.param(0.5, marks=pytest.mark.xfail(
-        strict=True, reason="a sharp shadow hugging each band leaves two separate "
-        "bands on only 10 mm of the top segment: the helix ends come out 2.6 mm "
-        "outward each")),
-    1.0, 2.0])
+def test_a_shadow_run_beside_each_band_is_not_a_third_band(paper_scene):
+    # The lamp's shadow on a backdrop 4.6 mm behind dark cords is deep enough to
+    # cross the half level: a run of its own right of each band (its peak 0.63
+    # of the contrast against the bands' 1.1). Rows of three runs were not read
+    # as two bands, the top bands were fitted on their first 9 mm below the
+    # clamp, and L_B came out 3 to 10 mm long on 'ok' frames (appearance_sweep
+    # case 59, upright here)
+    from geomtrack.measure import measure_frame
+    sc = paper_scene.replace(
+        camera_px_per_mm=8.0, render_px_per_mm=8.0, camera_tone="linear",
+        render_lighting="front", render_polarity="dark", render_light_azimuth_deg=-20.9,
+        render_light_elevation_deg=36.0, render_ambient=0.16, render_specular=0.6,
+        render_specular_exponent=40.0, render_blur_px=1.73, render_contrast=0.795,
+        render_background="gradient", render_shadow_distance_mm=4.65,
+        render_shadow_softness_mm=0.59, render_shadow_strength=0.559, render_seed=559,
+        twist_start_deg=0.0, twist_step_deg=270.0, twist_count=2)
+    (f0, _), (f1, t1) = list(synth.render_sequence(sc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(f0, sc)
+        r = measure_frame(f1, v, sc, 270.0)
+    assert r["status"] == "ok"
+    assert r["L_B_mm"] == pytest.approx(t1["L_B_mm"], abs=0.3)
+    assert r["z_top_mm"] == pytest.approx(t1["z_top_mm"], abs=0.3)
+
+
+@pytest.mark.parametrize("softness", [0.5, 1.0, 2.0])
 def test_tan_cords_beside_their_shadow_give_the_helix_length(paper_scene, softness):
     # every z is measured from the faces: with the fixed face found in the
     # penumbra L_B was 1.55 mm long on every frame in contact, those 'suspect'
     # (over five render seeds, against the issue's targets: on one seed the
-    # error is 0.05 or 0.25 mm per end from one noise draw to the next)
+    # error is 0.05 or 0.25 mm per end from one noise draw to the next). The
+    # sharpest shadow (0.5 mm) is a run of its own beside each band: rows of three
+    # runs left two bands on only 10 mm of the top segment, the helix ends 2.6 mm
+    # outward each, until such runs were dropped (segment.faint_runs)
     from geomtrack.measure import measure_frame
     dL = []
     for seed in range(1, 6):
