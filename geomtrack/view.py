@@ -2008,6 +2008,24 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma, *, rows=None):
     return tuple(math.nan if r is None else face(r, sgn) for r, sgn in zip(rows, (1, -1)))
 
 
+def _block_beyond(gray, row, outward, pair, psf_sigma):
+    """Whether the rows beyond ``row`` (``outward``: -1 up, +1 down) look more
+    like the clamp block (the filaments' polarity) than the rows on the pair's
+    side, over the pair's columns: a face has its block outside it, where the
+    far edge of a block has it inside."""
+    H = gray.shape[0]
+    k = int(math.ceil(3 * psf_sigma)) + 2
+    r = int(round(row))
+    beyond = sorted((r + outward * k, r + outward * 2 * k))
+    inside = sorted((r - outward * k, r - outward * 2 * k))
+    if min(beyond + inside) < 0 or max(beyond + inside) > H - 1:
+        return False
+    cols = slice(pair.col0, pair.col1)
+    out = float(np.mean(gray[beyond[0]:beyond[1] + 1, cols]))
+    inn = float(np.mean(gray[inside[0]:inside[1] + 1, cols]))
+    return out < inn if pair.polarity == "dark" else out > inn
+
+
 def _faces_at_L(gray, pair, geo, prof, Wmm, Rmm, z0, zL, Lpx):
     """The clamp faces held to their distance ``Lpx`` (px along the rows):
     (z0, zL, None) as found where they agree with it within
@@ -2028,8 +2046,9 @@ def _faces_at_L(gray, pair, geo, prof, Wmm, Rmm, z0, zL, Lpx):
                                 rows=guess)
         except MeasureError:
             continue
+        moved, outward = (a, -1) if guess[1] is None else (b, 1)
         a, b = (a, zL) if guess[1] is None else (z0, b)
-        if agrees(a, b):
+        if agrees(a, b) and _block_beyond(gray, moved, outward, pair, prof.psf_sigma):
             found.append((a, b))
     if len(found) == 1:
         return found[0][0], found[0][1], None

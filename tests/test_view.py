@@ -731,6 +731,28 @@ def test_a_fixed_face_whose_shadow_falls_far_below_it_is_found_at_the_face(paper
     assert r["L_B_mm"] == pytest.approx(t1["L_B_mm"], abs=0.3)
 
 
+def test_a_fixed_face_is_moved_out_to_its_block_not_past_the_turned_one(paper_scene):
+    # A lamp 48 degrees aside and 34 degrees up (appearance_sweep case 38): the
+    # fixed clamp's shadow put its face 44 px low, and the turned face searched
+    # where that one put it found the turned block's far edge 45 px below its
+    # face, which agrees with L as well. A face has its block outside it: that
+    # edge has the block inside, and only the fixed face is moved.
+    sc = paper_scene.replace(
+        camera_px_per_mm=6.0, render_px_per_mm=6.0, camera_tone="linear",
+        render_lighting="front", render_polarity="dark", render_light_azimuth_deg=-48.2,
+        render_light_elevation_deg=33.6, render_ambient=0.184, render_specular=0.6,
+        render_specular_exponent=40.0, render_blur_px=1.31, render_contrast=0.8,
+        render_background="gradient", render_shadow_distance_mm=7.29,
+        render_shadow_softness_mm=0.58, render_shadow_strength=0.411, render_seed=538)
+    f0, t0 = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(f0, sc)
+    assert v.z0_row_px == pytest.approx(t0["z0_row_px"], abs=0.3)
+    assert v.zL_row_px == pytest.approx(t0["zL_row_px"], abs=0.3)
+    assert "suspect" not in v.calibration, v.calibration
+
+
 def test_faces_that_contradict_the_clamp_distance_make_the_view_suspect(paper_scene):
     # without the shadow, and a scene whose clamps.distance_mm is 8 % long: both
     # faces are right, neither is where the other would put it, and nothing is
