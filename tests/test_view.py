@@ -698,19 +698,30 @@ def test_a_clamp_face_whose_shadow_holds_the_half_level_is_found_at_the_face(
     assert v.zL_row_px == pytest.approx(t0["zL_row_px"], abs=0.1)
 
 
+def _dark_cords_and_shadow(paper_scene, px, lamp, ambient, specular, blur, contrast,
+                           shadow, seed, **over):
+    """The paper's pair as an appearance_sweep case draws it: dark cords front
+    lit by a lamp (azimuth, elevation deg) with a highlight (strength, exponent),
+    its shadow (distance mm, softness mm, depth) on the backdrop behind."""
+    kw = dict(camera_px_per_mm=px, render_px_per_mm=px, camera_tone="linear",
+              render_lighting="front", render_polarity="dark",
+              render_light_azimuth_deg=lamp[0], render_light_elevation_deg=lamp[1],
+              render_ambient=ambient, render_specular=specular[0],
+              render_specular_exponent=specular[1], render_blur_px=blur,
+              render_contrast=contrast, render_shadow_distance_mm=shadow[0],
+              render_shadow_softness_mm=shadow[1], render_shadow_strength=shadow[2],
+              render_seed=seed)
+    kw.update(over)
+    return paper_scene.replace(**kw)
+
+
 def _shadow_below_the_clamp(paper_scene, **over):
     # a lamp 30 degrees above the axis casts the fixed clamp's shadow on a
     # backdrop 7.7 mm behind the pair: a dark block 13 mm long below the clamp
     # (appearance_sweep case 57, its axis upright)
-    kw = dict(camera_px_per_mm=10.0, render_px_per_mm=10.0, camera_tone="linear",
-              render_lighting="front", render_polarity="dark", render_light_azimuth_deg=-1.26,
-              render_light_elevation_deg=29.6, render_ambient=0.111, render_specular=0.1,
-              render_specular_exponent=40.0, render_blur_px=1.45, render_contrast=0.861,
-              render_shadow_distance_mm=7.74, render_shadow_softness_mm=0.63,
-              render_shadow_strength=0.462, render_seed=557, twist_start_deg=0.0,
-              twist_step_deg=270.0, twist_count=2)
-    kw.update(over)
-    return paper_scene.replace(**kw)
+    return _dark_cords_and_shadow(
+        paper_scene, 10.0, (-1.26, 29.6), 0.111, (0.1, 40.0), 1.45, 0.861, (7.74, 0.63, 0.462),
+        557, twist_start_deg=0.0, twist_step_deg=270.0, twist_count=2, **over)
 
 
 def test_a_fixed_face_whose_shadow_falls_far_below_it_is_found_at_the_face(paper_scene):
@@ -738,17 +749,9 @@ def test_a_fixed_face_is_moved_out_to_its_block_not_past_the_turned_one(paper_sc
     # where that one put it found the turned block's far edge 45 px below its
     # face, which agrees with L as well. A face has its block outside it: that
     # edge has the block inside, and only the fixed face is moved.
-    sc = paper_scene.replace(
-        camera_px_per_mm=6.0, render_px_per_mm=6.0, camera_tone="linear",
-        render_lighting="front", render_polarity="dark", render_light_azimuth_deg=-48.2,
-        render_light_elevation_deg=33.6, render_ambient=0.184, render_specular=0.6,
-        render_specular_exponent=40.0, render_blur_px=1.31, render_contrast=0.8,
-        render_background="gradient", render_shadow_distance_mm=7.29,
-        render_shadow_softness_mm=0.58, render_shadow_strength=0.411, render_seed=538)
-    f0, t0 = synth.render_frame(sc, 0.0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        v = find_view(f0, sc)
+    sc = _dark_cords_and_shadow(paper_scene, 6.0, (-48.2, 33.6), 0.184, (0.6, 40.0), 1.31, 0.8,
+                                (7.29, 0.58, 0.411), 538, render_background="gradient")
+    v, t0 = first_view(sc)
     assert v.z0_row_px == pytest.approx(t0["z0_row_px"], abs=0.3)
     assert v.zL_row_px == pytest.approx(t0["zL_row_px"], abs=0.3)
     assert "suspect" not in v.calibration, v.calibration
@@ -777,14 +780,9 @@ def test_a_shadow_run_beside_each_band_is_not_a_third_band(paper_scene):
     # clamp, and L_B came out 3 to 10 mm long on 'ok' frames (appearance_sweep
     # case 59, upright here)
     from geomtrack.measure import measure_frame
-    sc = paper_scene.replace(
-        camera_px_per_mm=8.0, render_px_per_mm=8.0, camera_tone="linear",
-        render_lighting="front", render_polarity="dark", render_light_azimuth_deg=-20.9,
-        render_light_elevation_deg=36.0, render_ambient=0.16, render_specular=0.6,
-        render_specular_exponent=40.0, render_blur_px=1.73, render_contrast=0.795,
-        render_background="gradient", render_shadow_distance_mm=4.65,
-        render_shadow_softness_mm=0.59, render_shadow_strength=0.559, render_seed=559,
-        twist_start_deg=0.0, twist_step_deg=270.0, twist_count=2)
+    sc = _dark_cords_and_shadow(paper_scene, 8.0, (-20.9, 36.0), 0.16, (0.6, 40.0), 1.73, 0.795,
+                                (4.65, 0.59, 0.559), 559, render_background="gradient",
+                                twist_start_deg=0.0, twist_step_deg=270.0, twist_count=2)
     (f0, _), (f1, t1) = list(synth.render_sequence(sc))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
