@@ -1254,8 +1254,9 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         hint = ("shaded" if prof.shaded else prof.polarity,
                 "srgb" if tone == "linear" else "linear")
     ppm, doubts, calib = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, hint)
-    if pair.clamps_visible and not scene.clamps.load_mode:
-        # (in load mode the untwisted distance is the model's, not measured)
+    if pair.clamps_visible and not scene.clamps.load_mode and not doubts:
+        # (in load mode the untwisted distance is the model's, not measured; a
+        # scale the image contradicts would hold the faces to a wrong length)
         z0_L, zL_L, doubt = _faces_at_L(gray, pair, geo, prof, Wmm, Rmm, z0, zL,
                                         Lmm * ppm * math.cos(tilt))
         if doubt:
