@@ -20,7 +20,9 @@ curve) were added on 2026-12-17 (the next session) and not tuned on. Cases 50
 to 59 (the appearances drawn as for cases 28 to 41, the twist axis tilted by up
 to 10 degrees either way and off the image's centre by up to 40 px) were added
 on 2026-12-18, after a tilt of one degree was seen to move case 11's R from 0.2
-to 1.6 %, and not tuned on. Since
+to 1.6 %; their first run found two confidently wrong, 57 and 59, which (with
+case 38) were then looked at while the clamp faces were held to the clamp
+distance and a shadow's own runs were dropped (2026-12-18, later). Since
 then the whole sweep has been compared between versions: the limb search's
 grid and a bright filament's window (2026-12-17, last) were chosen on variants
 of the front_bright fixture and then run on all 50 cases (a window from the
