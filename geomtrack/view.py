@@ -2039,18 +2039,19 @@ def _faces_at_L(gray, pair, geo, prof, Wmm, Rmm, z0, zL, Lpx):
     if agrees(z0, zL):
         return z0, zL, None
     found = []
-    for guess in ((zL - Lpx, None), (None, z0 + Lpx)):
-        if not 0 <= next(g for g in guess if g is not None) < gray.shape[0]:
+    # the fixed face where the turned one puts it (its block above it), then the
+    # turned face where the fixed one puts it (its block below)
+    for side, guess, outward in ((0, zL - Lpx, -1), (1, z0 + Lpx, 1)):
+        if not 0 <= guess < gray.shape[0]:
             continue
         try:
-            a, b = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma,
-                                rows=guess)
+            face = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma,
+                                rows=(guess, None) if side == 0 else (None, guess))[side]
         except MeasureError:
             continue
-        moved, outward = (a, -1) if guess[1] is None else (b, 1)
-        a, b = (a, zL) if guess[1] is None else (z0, b)
-        if agrees(a, b) and _block_beyond(gray, moved, outward, pair, prof.psf_sigma):
-            found.append((a, b))
+        faces = (face, zL) if side == 0 else (z0, face)
+        if agrees(*faces) and _block_beyond(gray, face, outward, pair, prof.psf_sigma):
+            found.append(faces)
     if len(found) == 1:
         return found[0][0], found[0][1], None
     share = (zL - z0) / Lpx - 1
