@@ -164,6 +164,9 @@ CROP_ORIGIN_VAR_MM2 = 0.01
 #: Status of a cropped view's frame whose top end is seen and whose bottom end
 #: lies inside the frame by the top bands' (imprecise) extrapolation, but is not
 #: measured: the bottom straight bands overlap in projection or are too short.
+#: The start of the status of a frame whose two helix ends put the helix off the
+#: middle of the clamps (the model's helix is centred between them).
+ENDS_DISAGREE = "suspect: the helix ends disagree by"
 BOTTOM_NOT_MEASURED = ("bottom helix end not measured: too few separate straight bands "
                        "below the helix in view")
 #: Standard deviations by which that extrapolated bottom end must lie inside the
@@ -1004,8 +1007,11 @@ def _measure(image, view, scene, theta_deg, opt):
                                 origin=ends.origin)
     except (MeasureError, np.linalg.LinAlgError) as exc:
         raise _StageFailed(str(exc) or type(exc).__name__, ran, R_band, shift) from exc
-    if not fr.crop and out["status"] == "ok":
-        out["status"] = _top_clamp_status(top, fr)
+    if not fr.crop and (out["status"] == "ok" or out["status"].startswith(ENDS_DISAGREE)):
+        # (top bands that miss the fixed clamp explain ends that disagree: the
+        # frame is not what the view says, and that is the doubt to report)
+        clamp = _top_clamp_status(top, fr)
+        out["status"] = out["status"] if clamp == "ok" else clamp
     out["R_band_mm"] = R_band
     out["camera_shift_px"] = shift
     return out
@@ -1282,10 +1288,11 @@ def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R
         gap = abs((L / 2 - (z_t - shift)) - ((z_b - shift) - L / 2))
         n_sigma = gap / math.sqrt(v_t + v_b)
         if n_sigma > SUSPECT_END_SIGMA:
-            status = (f"suspect: the helix ends disagree by {gap:.2f} mm "
+            status = (f"{ENDS_DISAGREE} {gap:.2f} mm "
                       f"({n_sigma:.0f} sigma); is the frame's angle right?")
     if LB <= 0:
-        return _no_contact(stages, LB_err)
+        # (ends that disagree leave no reason to believe the helix has no length)
+        return dict(_no_contact(stages, LB_err), status=status)
     return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
             "R_mm": float(R_out), "R_err_mm": float(R_err_out), "pitch_mm": float(pitch),
             "z_top_mm": float(zt_c), "z_bottom_mm": float(zb_c), "status": status,

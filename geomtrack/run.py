@@ -60,6 +60,7 @@ from .frames import FrameError, open_frames, to_grey
 from .frames import _grey_args
 from .results import FLOAT_COLUMNS, MeasureResult
 from .scene import Scene
+from .measure import ENDS_DISAGREE
 from .segment import MeasureError
 from .sequence import theta_c_frames
 from .view import SUSPECT_DIAMETER_SHARE
@@ -73,6 +74,8 @@ CALIBRATION_STAGE = "calibration"
 #: Per-frame stages assumed when the measurement module does not list its own
 #: (``geomtrack.measure.STAGES``); used to report the stages a run skipped.
 DEFAULT_STAGES = ("straight_fit", "helix_search")
+#: The stage that fits the bottom straight bands (its absence: a mirrored end).
+BOTTOM_STAGE = "bottom_fit"
 
 _ROW_FLOATS = tuple(c for c in FLOAT_COLUMNS if c != "theta_deg")
 
@@ -686,6 +689,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     if band_doubt:
         status = np.array([band_doubt if s == "ok" else s for s in status], dtype=object)
         view_doubt = view_doubt or band_doubt
+    status, centring_doubt = _mirrors_against_centring(status, stages, contact)
     ok = status == "ok"
     # suspect frames carry numbers too, and are often exactly the misplaced ones
     measured = ok | np.char.startswith(status.astype(str), "suspect")
@@ -703,6 +707,8 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         calibration["bands_vs_view"] = band_share
     if band_doubt:
         calibration["suspect_bands"] = band_doubt
+    if centring_doubt:
+        calibration["suspect_mirrored_ends"] = centring_doubt
     view_px = getattr(view, "px_per_mm", px_per_mm)
     known = (CALIBRATION_STAGE,) + tuple(pipeline.stages)
     ran = set(stage_counts)
@@ -749,6 +755,30 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         R_360_mm=R_360, calibration=calibration, stages_skipped=tuple(skipped),
         provenance=provenance, view=_view_dict(view), camera_shift_px=shift,
         **({} if clamp is None else {"L_mm": clamp[0], "contraction_mm": clamp[1]}))
+
+
+def _mirrors_against_centring(status, stages, contact):
+    """The frames' status with every ``ok`` frame in contact whose bottom end is
+    the top end's mirror about L/2 (its bottom bands not fitted) made suspect,
+    where most frames with both ends measured put the helix off L/2; and that
+    status (or None).
+
+    The model's helix is centred between the clamps, and a mirrored end rests on
+    that alone: where the frames that measure both ends refute it (a clamp face
+    found at its cast shadow shifts every z), a frame that cannot test it would
+    carry the same shift unseen, with the error bar of one end.
+    """
+    st = np.asarray(status).astype(str)
+    fitted = np.array([BOTTOM_STAGE in str(s).split("+") for s in stages], dtype=bool)
+    both = contact & fitted
+    off = both & np.char.startswith(st, ENDS_DISAGREE)
+    if not 2 * int(off.sum()) > int(both.sum()):
+        return status, None
+    doubt = (f"suspect: the bottom end is the top end's mirror about L/2, but "
+             f"{int(off.sum())} of {int(both.sum())} frames with both ends measured put "
+             "the helix off L/2 (is a clamp face found the clamp's?)")
+    lone = contact & ~fitted & (st == "ok")
+    return np.array([doubt if m else s for s, m in zip(status, lone)], dtype=object), doubt
 
 
 def _bands_against_view(view, R_band_mm):

@@ -564,3 +564,28 @@ def test_a_tilted_thin_pairs_clamp_faces_keep_the_helix_ends_together(paper_scen
     assert np.max(np.abs(dL)) < 0.1
     dz = res.z_top_mm[contact] - np.array([r["z_top_mm"] for r in rows])[contact]
     assert np.max(np.abs(dz)) < 0.05
+
+
+def test_helix_ends_that_disagree_keep_their_doubt_when_they_leave_no_length():
+    # the top end below L/2 and the bottom end 4 mm further down: the ends
+    # disagree about the centre far beyond their errors, and the more precise
+    # one alone would say the helix has no length. The frame keeps the doubt
+    # rather than being an `ok` frame out of contact (a sweep render whose fixed
+    # face was found 21 px low gave that frame, and theta_c 6.7 degrees off).
+    from geomtrack.measure import ENDS_DISAGREE, _combine, _frame_result
+
+    L = 172.0
+    ends = (86.5, 0.01 ** 2, 90.0, 0.05 ** 2)
+    combined = _combine(*ends, L, True)
+    assert combined[2] <= 0
+    r = _frame_result(("flatten", "straight_fit", "bottom_fit"), crop=False, symmetric=True,
+                      shift=0.0, z_vis=(0.0, L), L=L, ends=ends, combined=combined,
+                      R=(1.17, 0.01), pitch=math.nan)
+    assert not r["contact"] and r["L_B_mm"] == 0.0
+    assert r["status"].startswith(ENDS_DISAGREE)
+    # centred ends of no length: out of contact and ok, as before
+    ends = (86.0, 0.01 ** 2, 86.0, 0.05 ** 2)
+    r = _frame_result(("flatten", "straight_fit", "bottom_fit"), crop=False, symmetric=True,
+                      shift=0.0, z_vis=(0.0, L), L=L, ends=ends,
+                      combined=_combine(*ends, L, True), R=(1.17, 0.01), pitch=math.nan)
+    assert not r["contact"] and r["status"] == "ok"

@@ -222,6 +222,44 @@ def test_a_view_doubted_as_a_whole_gives_theta_c_from_the_frames_doubted_by_it_a
     assert res.theta_c_deg == 30.0 and res.theta_c_method == "fake: first contact frame"
 
 
+
+OFF_CENTRE = "suspect: the helix ends disagree by 4.46 mm (41 sigma); is the frame's angle right?"
+
+
+def off_centre_measure_frame(image, view, scene, theta_deg, *, options=None):
+    # frames in contact measure both helix ends (bottom_fit) and find the helix
+    # off L/2 where their level says so; level 90's bottom bands are not fitted
+    # (its bottom end is the top end's mirror about L/2), so it cannot tell
+    out = fake_measure_frame(image, view, scene, theta_deg, options=options)
+    if out["contact"]:
+        level = float(image.mean())
+        out["stages"] = ("straight_fit", "helix_search") if level == 90 else (
+            "straight_fit", "bottom_fit", "helix_search")
+        if level in (50, 60, 70):
+            out["status"] = OFF_CENTRE
+    return out
+
+
+def test_a_mirrored_end_is_suspect_where_most_frames_with_both_ends_find_the_helix_off_centre():
+    # a clamp face found at its cast shadow shifts every z: the frames that
+    # measure both ends see the helix off L/2 and are suspect, and the one frame
+    # whose bottom end is the mirror of its top end about L/2 carries the same
+    # shift unseen, so it must not stay ok
+    pipe = dataclasses.replace(FAKE, measure_frame=off_centre_measure_frame)
+    res = measure_sequence(make_scene(), levels_stack([5, 9, 11, 50, 60, 70, 90, 80]),
+                           pipeline=pipe, progress=False)
+    assert list(res.status[:3]) == ["ok"] * 3              # before contact: nothing to mirror
+    assert all(s == OFF_CENTRE for s in res.status[3:6])
+    assert res.status[6].startswith("suspect: the bottom end is the top end's mirror about L/2")
+    assert "3 of 4 frames with both ends measured" in res.status[6]
+    assert res.status[7] == "ok"                           # both ends measured, centred
+    assert res.calibration["suspect_mirrored_ends"] == res.status[6]
+    # one frame of four off centre is that frame's doubt, not the clamps': the
+    # mirrored frame stays ok
+    res = measure_sequence(make_scene(), levels_stack([5, 9, 11, 50, 80, 80, 90, 80]),
+                           pipeline=pipe, progress=False)
+    assert res.status[6] == "ok" and "suspect_mirrored_ends" not in res.calibration
+
 def test_an_unreadable_file_is_a_status_not_a_crash(tmp_path):
     for i, v in enumerate([5, 50, 60, 70]):
         cv2.imwrite(str(tmp_path / f"f{i}.png"), np.full((20, 30), v, np.uint8))
