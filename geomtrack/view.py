@@ -926,6 +926,26 @@ def _select_pair(runs, ratio):
     return rows[good], i[good], j[good]
 
 
+def _coarse_axis(runs, prow, pi, pj, in_contact, col_off):
+    """The twist axis on the coarse mask, (a, b, h): its column a + b row less
+    ``col_off`` (the columns cut off the mask's left), through the middles of the
+    pair's bands (or of the one silhouette in contact from the start), and h the
+    bands' largest half separation (the silhouette's half width); None where too
+    few rows show it."""
+    if in_contact:
+        rows, si = _single_on_rows(runs)
+        mid = 0.5 * (runs.left[si] + runs.right[si])
+        half = 0.5 * runs.width[si]
+    else:
+        rows = prow
+        mid = 0.25 * (runs.left[pi] + runs.right[pi] + runs.left[pj] + runs.right[pj])
+        half = 0.25 * (runs.left[pj] + runs.right[pj] - runs.left[pi] - runs.right[pi])
+    if rows.size < 3:
+        return None
+    a, b, _, _ = robust_line(rows.astype(float), mid)
+    return a - col_off, b, float(np.max(half))
+
+
 def _single_on_rows(runs, *, centre=None):
     """On every row, the run nearest ``centre`` (a column; default the median of
     all run centres weighted by width): for a pair in contact from the start.
@@ -950,12 +970,25 @@ def _single_on_rows(runs, *, centre=None):
     return runs.row[pick], pick
 
 
-def _clamp_rows(mask, f, wide):
-    """Coarse rows (full-resolution units) of the fixed and turned clamp faces, or None."""
+def _clamp_rows(mask, f, wide, axis=None):
+    """Coarse rows (full-resolution units) of the fixed and turned clamp faces, or None.
+
+    A clamp block holds both filaments, so it reaches in between them: with
+    ``axis`` (a, b, h: the axis' column a + b row in ``mask``'s coarse units, and
+    the bands' largest half separation), a wide run counts only where it overlaps
+    the columns within h of the axis. A ruler as dark as the blocks beside the
+    pair, parallel to a tilted axis, lies inside the pair's columns on many rows,
+    and taken for a block there it put the fixed face below the turned one. (A
+    block's corner next to a tilted face still overlaps them, and stays its
+    extreme row.)"""
     runs = row_runs(mask.astype(np.float32), min_width_px=2)
     H = mask.shape[0]
     wide_row = np.zeros(H, bool)
-    wide_row[runs.row[runs.width > wide]] = True
+    blk = runs.width > wide
+    if axis is not None:
+        col = axis[0] + axis[1] * runs.row
+        blk &= (runs.right >= col - axis[2]) & (runs.left <= col + axis[2])
+    wide_row[runs.row[blk]] = True
     rows = np.flatnonzero(wide_row)
     if rows.size == 0:
         return None, None, runs
@@ -1527,7 +1560,9 @@ def _locate_pair(gray, Wmm, Rmm, opt):
     col1 = min(W, int(math.ceil((c_hi + PAIR_COLUMN_MARGIN * d_pair) * f)) + 1)
     mask = mask[:, max(0, col0 // f): col1 // f + 1]
     wide = CLAMP_WIDE_SHARE * d_c if not in_contact else CLAMP_WIDE_SHARE_CONTACT * d_c
-    z0c, zLc, _ = _clamp_rows(mask, f, wide) if opt.clamps != "hidden" else (None, None, None)
+    axis = _coarse_axis(runs_c, prow, pi, pj, in_contact, max(0, col0 // f))
+    z0c, zLc, _ = (_clamp_rows(mask, f, wide, axis) if opt.clamps != "hidden"
+                   else (None, None, None))
     if opt.clamps == "visible" and (z0c is None or zLc is None):
         raise MeasureError("clamps = 'visible' but no clamp block was found in the first frame")
     clamps_visible = z0c is not None and zLc is not None

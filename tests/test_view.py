@@ -1055,3 +1055,21 @@ def test_a_pair_that_leaves_the_frame_at_its_side_is_told_so(paper_scene):
     with pytest.raises(MeasureError, match="a band runs into the frame's side on .* rows: is the pair inside"):
         find_view(turned(12.0), sc)
 
+
+
+@pytest.mark.parametrize("tilt", [-9.5, -6.0, 9.5])
+def test_a_ruler_beside_a_tilted_pair_is_not_taken_for_a_clamp_block(paper_scene, tilt):
+    # The paper's pair (172 mm long) with its axis tilted: the pair's columns span
+    # W plus 172 sin(tilt) mm, and the ruler parallel to the axis beside it, as
+    # dark as the clamp blocks, lies inside them on many rows. Its rows were read
+    # as a block's: the fixed face's coarse row fell below the turned one's
+    # ("only -78 rows between the clamps"), or no face was found near it.
+    sc = paper_scene.replace(render_px_per_mm=5.0, camera_px_per_mm=5.0, camera_tone="linear",
+                             render_lighting="front", render_axis_tilt_deg=tilt,
+                             render_objects=("ruler",), render_seed=2)
+    img, t = synth.render_frame(sc, 0.0)
+    view = find_view(img, sc)
+    assert abs(view.z0_row_px - t["z0_row_px"]) <= 0.3
+    assert abs(view.zL_row_px - t["zL_row_px"]) <= 0.3
+    assert abs(view.diameter_px / (2 * stretched_radius_mm(sc) * 5.0) - 1) <= 0.02
+    assert "suspect" not in view.calibration
