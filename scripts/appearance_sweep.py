@@ -22,7 +22,12 @@ to 10 degrees either way and off the image's centre by up to 40 px) were added
 on 2026-12-18, after a tilt of one degree was seen to move case 11's R from 0.2
 to 1.6 %; their first run found two confidently wrong, 57 and 59, which (with
 case 38) were then looked at while the clamp faces were held to the clamp
-distance and a shadow's own runs were dropped (2026-12-18, later). Since
+distance and a shadow's own runs were dropped (2026-12-18, later). Cases 60 to
+69 (as 50 to 59, with dark and bright filaments in turn, and the camera and the
+frame's contents drawn too: colour albedos, JPEG quality, photon noise, a ruler,
+a cable or a label in the margins, and half of them through a pinhole lens 200
+to 500 mm away) were added on 2026-12-18 (the next session) and first run
+unchanged. Since
 then the whole sweep has been compared between versions: the limb search's
 grid and a bright filament's window (2026-12-17, last) were chosen on variants
 of the front_bright fixture and then run on all 50 cases (a window from the
@@ -68,8 +73,11 @@ FIRST_RING_CASE = 42
 #: The first case whose axis is tilted and off centre (the appearance drawn as for
 #: the shadow cases before the ring lights).
 FIRST_FRAMING_CASE = 50
+#: The first case whose camera and frame contents are drawn too: colour albedos,
+#: JPEG compression, photon noise, objects in the margins and a pinhole lens.
+FIRST_CAMERA_CASE = 60
 #: Cases run by default.
-CASES = 60
+CASES = 70
 TARGETS = dict(LB_med=0.3, LB_max=1.0, R_med=1.0, theta_c=max(1.0, STEP_DEG / 4))
 #: Where an honest error bar's pull RMS lies over a case's frames (issue 11).
 PULL_BAND = (0.7, 1.5)
@@ -101,6 +109,30 @@ def draw(k):
         kw.update(_ring(k))
     if k >= FIRST_FRAMING_CASE:
         kw.update(_framing(k))
+    if k >= FIRST_CAMERA_CASE:
+        kw.update(_camera(k))
+    return kw
+
+
+def _camera(k):
+    # a stream of its own: dark and bright filaments in turn (half each), colour
+    # albedos of that polarity (a dark or bright filament on a backdrop of another
+    # hue), JPEG compression, the photon noise, things in the margins, and a
+    # pinhole camera 200 to 500 mm from the axis
+    rng = np.random.default_rng(9000 + k)
+    polarity = "dark" if k % 2 == 0 else "bright"
+    lo, hi = rng.uniform(0.08, 0.35, 3), rng.uniform(0.55, 0.95, 3)
+    fil, bg = (lo, hi) if polarity == "dark" else (hi, lo)
+    objects = [o for o in ("ruler", "cable", "label") if rng.random() < 0.5]
+    kw = dict(render_polarity=polarity, render_channels=3,
+              render_filament_rgb=tuple(float(v) for v in fil),
+              render_background_rgb=tuple(float(v) for v in bg),
+              render_jpeg_quality=int(rng.choice([0, 95, 85, 70])),
+              render_photons=float(rng.choice([1000.0, 4000.0, 20000.0])),
+              render_objects=tuple(objects))
+    if rng.random() < 0.5:
+        kw.update(render_camera="perspective",
+                  render_distance_mm=float(rng.uniform(200.0, 500.0)))
     return kw
 
 
@@ -183,10 +215,11 @@ def missed(row):
 
 def table(rows):
     lines = ["| case | px/mm | filaments | lamp az / el deg | ambient | highlight | blur px "
-             "| backdrop | shadow mm / mm / depth | tone | tilt deg / offset px | frames ok | median / max \\|dL_B\\| mm "
+             "| backdrop | shadow mm / mm / depth | tone | tilt deg / offset px | camera "
+             "| frames ok | median / max \\|dL_B\\| mm "
              "| median \\|dR\\| % | \\|dtheta_c\\| deg | diameter check % | pull RMS L_B / R "
              "| misses |",
-             "|" + "---|" * 18]
+             "|" + "---|" * 19]
     for r in rows:
         s = r["setup"]
         bg = s["render_background"] + (f" {s['render_texture_rms']:g}"
@@ -201,11 +234,28 @@ def table(rows):
             f"{s['render_specular_exponent']:g} | {s['render_blur_px']:.2f} | {bg} | {sh} "
             f"| {'srgb (not stated)' if s['camera_tone'] == 'auto' else s['camera_tone']} "
             f"| {s.get('render_axis_tilt_deg', 0.0):.1f} / {s.get('render_axis_offset_px', 0.0):.0f} "
+            f"| {_camera_text(s)} "
             f"| {r['ok']} of {r['n']} | {r['LB_med']:.3f} / {r['LB_max']:.3f} "
             f"| {r['R_med']:.2f} | {r['theta_c']:.2f} | {r['disagreement']:+.1f} "
             f"| {_rms(r['pulls']['L_B_mm']):.2f} / {_rms(r['pulls']['R_mm']):.2f} "
             f"| {', '.join(missed(r)) or 'none'} |")
     return "\n".join(lines)
+
+
+def _camera_text(s):
+    """The camera column: grey frames as before, or the colour case's draws."""
+    if s.get("render_channels", 1) != 3:
+        return "grey"
+    parts = ["colour " + "/".join(f"{v:.2f}" for v in s["render_filament_rgb"]) + " on "
+             + "/".join(f"{v:.2f}" for v in s["render_background_rgb"])]
+    q = s.get("render_jpeg_quality", 0)
+    parts.append(f"JPEG {q}" if q else "no JPEG")
+    parts.append(f"{s['render_photons']:g} e-")
+    if s.get("render_objects"):
+        parts.append("+".join(s["render_objects"]))
+    if s.get("render_camera") == "perspective":
+        parts.append(f"pinhole {s['render_distance_mm']:.0f} mm")
+    return ", ".join(parts)
 
 
 def _rms(p):
@@ -245,8 +295,12 @@ def summary(rows):
     groups.append((f"ring light (cases {FIRST_RING_CASE} to {FIRST_FRAMING_CASE - 1}, "
                    "either polarity)",
                    [r for r in rows if FIRST_RING_CASE <= r["k"] < FIRST_FRAMING_CASE]))
-    groups.append((f"tilted, off-centre axis (cases {FIRST_FRAMING_CASE} on, either polarity)",
-                   [r for r in rows if r["k"] >= FIRST_FRAMING_CASE]))
+    groups.append((f"tilted, off-centre axis (cases {FIRST_FRAMING_CASE} to "
+                   f"{FIRST_CAMERA_CASE - 1}, either polarity)",
+                   [r for r in rows if FIRST_FRAMING_CASE <= r["k"] < FIRST_CAMERA_CASE]))
+    groups.append((f"colour, JPEG, noise, objects, pinhole lens, with a tilted axis (cases "
+                   f"{FIRST_CAMERA_CASE} on, either polarity)",
+                   [r for r in rows if r["k"] >= FIRST_CAMERA_CASE]))
     for what, sel in groups:
         if not sel:
             continue
