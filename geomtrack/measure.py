@@ -763,6 +763,10 @@ class _Frame:
     margin: float
     z_vis: tuple
     crop: bool
+    #: The runs with every shadow run dropped, however near a band (None where that
+    #: drops no more than ``runs``): where the rows without a near one hold no
+    #: segment to fit.
+    shadowless: RowRuns | None = None
 
     @property
     def dz(self):
@@ -850,14 +854,20 @@ def _prepare(image, view, scene, theta_deg, opt):
         ro["min_gap_px"] = 2 * MIN_GAP_PX / ds
     runs = _within_reach(row_runs(n, subpixel=opt.subpixel, drop_border=True, **ro),
                          u0, ds, view, W, R_pre)
+    shadowless = None
     if view.polarity == "dark":
         # a lamp's shadow beside dark filaments, deep enough to be a run of its
         # own, is not a third band (a bright filament's shadow is darker than
-        # the backdrop: never a run)
-        faint = faint_runs(n, runs, clear_px=(LIMB_OUTSIDE_SIGMAS * view.edge_sigma_px + 2.0)
-                           / ds)
-        if faint.any():
-            runs = keep_runs(runs, ~faint)
+        # the backdrop: never a run); one nearer a band than the limb model's
+        # outside window lies in what that edge is fitted on, and its row is
+        # left out, unless no segment is left to fit (_measure)
+        faint = faint_runs(n, runs)
+        clear = faint & faint_runs(n, runs, clear_px=(LIMB_OUTSIDE_SIGMAS * view.edge_sigma_px
+                                                      + 2.0) / ds)
+        if (faint & ~clear).any():
+            shadowless = keep_runs(runs, ~faint)
+        if clear.any():
+            runs = keep_runs(runs, ~clear)
     if view.bar_levels and opt.levels == "frame":
         # The first frame's levels came from fitted blurred bars (a silhouette too
         # narrow for the median of its interior): so do this frame's, or where its
@@ -869,6 +879,7 @@ def _prepare(image, view, scene, theta_deg, opt):
             run_options=dict(subpixel=opt.subpixel, drop_border=True, **ro),
             rows_with=1 if view.in_contact_at_start else 2, fallback=view.levels)
         runs = _within_reach(runs, u0, ds, view, W, R_pre)
+        shadowless = None       # (cut at the levels before)
     # shaded filaments: the half-level crossings are moved to the fitted limbs
     # (per band edge for the straight bands, per row where R is read)
     limb = None
@@ -886,7 +897,8 @@ def _prepare(image, view, scene, theta_deg, opt):
                     cast_shadows=view.cast_shadows)
     return _Frame(runs=runs, limb=limb, W=W, L=L, ppm=ppm, ds=ds, rs=rs, u0=u0, v0=v0,
                   v_mid=v_mid, theta=math.radians(theta_deg), d_mm=d_mm, R_pre=R_pre,
-                  margin=margin, z_vis=z_vis, crop=not view.clamps_visible)
+                  margin=margin, z_vis=z_vis, crop=not view.clamps_visible,
+                  shadowless=shadowless)
 
 
 def _band_rows(fr, view):
@@ -986,7 +998,16 @@ def _measure(image, view, scene, theta_deg, opt):
             out = _in_contact_from_start(fr, ran, R_flat_sys_px=flat_R_systematic_px(view))
             return dict(out, camera_shift_px=shift)
         ran += ("straight_fit",)
-        top = _top_bands(fr, view)
+        try:
+            top = _top_bands(fr, view)
+        except MeasureError:
+            if fr.shadowless is None:
+                raise
+            # A shadow run a few px beside each band leaves every row three runs
+            # and no segment to fit: its rows are read with the shadows dropped,
+            # their edges fitted against the shadow's level and slope
+            fr = replace(fr, runs=fr.shadowless, shadowless=None)
+            top = _top_bands(fr, view)
         if top is None:
             # the view starts inside the helix: its top end is above the frame
             return dict(_out_of_view(ran, z_bottom=math.nan), camera_shift_px=shift)

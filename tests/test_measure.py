@@ -589,3 +589,28 @@ def test_helix_ends_that_disagree_keep_their_doubt_when_they_leave_no_length():
                       shift=0.0, z_vis=(0.0, L), L=L, ends=ends,
                       combined=_combine(*ends, L, True), R=(1.17, 0.01), pitch=math.nan)
     assert not r["contact"] and r["status"] == "ok"
+
+
+def test_a_shadow_run_a_few_px_beside_every_band_leaves_the_bands_measured(paper_scene):
+    # Dark cords on a tilted axis, their lamp's shadow on a backdrop 6.4 mm
+    # behind: at 30 and 60 degrees each band's shadow is a run of its own 4 px
+    # beside it on every row, too near to be dropped with the rows kept clean
+    # (it lies in the limb model's outside window), so no row held just two
+    # bands: 'no pair of straight bands below the fixed clamp'. Those rows are
+    # now read with the shadow runs dropped.
+    sc = paper_scene.replace(
+        render_px_per_mm=6.0, camera_px_per_mm=6.0, camera_tone="linear", render_seed=562,
+        render_lighting="front", render_polarity="dark", render_light_azimuth_deg=-39.08,
+        render_light_elevation_deg=55.86, render_ambient=0.174, render_specular=0.1,
+        render_specular_exponent=120.0, render_blur_px=0.544, render_contrast=0.897,
+        render_background="vignetting", render_shadow_distance_mm=6.38,
+        render_shadow_softness_mm=0.43, render_shadow_strength=0.522,
+        render_axis_tilt_deg=-9.465, render_axis_offset_px=-33.5)
+    img0, _ = synth.render_frame(sc, 0.0)
+    view = find_view(img0, sc)
+    for theta in (30.0, 60.0):
+        img, t = synth.render_frame(sc, theta, index=1)
+        r = measure_frame(img, view, sc, theta)
+        assert r["status"] == "ok" and not r["contact"] and not t["contact"]
+        assert "straight_fit" in r["stages"]
+        assert abs(r["R_band_mm"] / t["R_mm"] - 1) <= 0.03
