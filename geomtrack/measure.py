@@ -161,12 +161,12 @@ TOP_BLOCK_SLACK_MM = 2.0
 #: half separation reaches W/2) places the ends, and mirrors an unfitted bottom
 #: end about L/2, when its variance is below this (mm^2).
 CROP_ORIGIN_VAR_MM2 = 0.01
-#: Status of a cropped view's frame whose top end is seen and whose bottom end
-#: lies inside the frame by the top bands' (imprecise) extrapolation, but is not
-#: measured: the bottom straight bands overlap in projection or are too short.
 #: The start of the status of a frame whose two helix ends put the helix off the
 #: middle of the clamps (the model's helix is centred between them).
 ENDS_DISAGREE = "suspect: the helix ends disagree by"
+#: Status of a cropped view's frame whose top end is seen and whose bottom end
+#: lies inside the frame by the top bands' (imprecise) extrapolation, but is not
+#: measured: the bottom straight bands overlap in projection or are too short.
 BOTTOM_NOT_MEASURED = ("bottom helix end not measured: too few separate straight bands "
                        "below the helix in view")
 #: Standard deviations by which that extrapolated bottom end must lie inside the
@@ -175,7 +175,7 @@ BOTTOM_INSIDE_SIGMAS = 3.0
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
                "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm", "partial",
-               "camera_shift_px")
+               "camera_shift_px", "bottom_mirrored")
 
 
 @dataclass(frozen=True)
@@ -451,7 +451,9 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         kept); ``camera_shift_px`` (how far the camera has moved along the
         rows since the first frame, from the fixed clamp's face found in this
         frame: the clamp rows the frame was measured at are the view's plus
-        this; NaN where the view does not follow the face or it was not found).
+        this; NaN where the view does not follow the face or it was not found);
+        ``bottom_mirrored`` (True in contact where the bottom end was not
+        measured but is the top end's mirror image about L/2).
         Errors are one standard deviation from the fits: residual variances
         scaled by the residuals' correlation time along the axis
         (:func:`geomtrack.view.correlation_time`), plus the edge model's
@@ -1025,7 +1027,7 @@ def _measure(image, view, scene, theta_deg, opt):
             out = _frame_result(ran, crop=fr.crop, symmetric=ends.symmetric,
                                 shift=ends.shift, z_vis=fr.z_vis, L=fr.L, ends=ends.ends,
                                 combined=ends.combined, R=R, pitch=pitch,
-                                origin=ends.origin)
+                                origin=ends.origin, mirrored=ends.bottom_mirrored)
     except (MeasureError, np.linalg.LinAlgError) as exc:
         raise _StageFailed(str(exc) or type(exc).__name__, ran, R_band, shift) from exc
     if not fr.crop and (out["status"] == "ok" or out["status"].startswith(ENDS_DISAGREE)):
@@ -1139,6 +1141,8 @@ class _Ends:
     bottom_seen: bool
     ends: tuple
     combined: tuple
+    #: the bottom end not measured: the top end's mirror about L/2
+    bottom_mirrored: bool = False
 
 
 #: A frame whose bands meet below mid-height is out of contact; where the L_B
@@ -1221,10 +1225,16 @@ def _helix_ends(fr, view, opt, tb):
     after = np.concatenate(blocks[1:]) if len(blocks) > 1 else np.empty(0, int)
     after = after[z[after] > L - z_top - BOTTOM_SLACK_DIAMETERS * d_mm] if after.size else after
     jn = replace(jn, z_after=z[after], s_after=s[after])
-    ends, combined = _ends_combined(jn.ends(R_band, R_var), shift=shift, L=L,
-                                    symmetric=symmetric, mirror=mirror)
+    raw = jn.ends(R_band, R_var)
+    ends, combined = _ends_combined(raw, shift=shift, L=L, symmetric=symmetric, mirror=mirror)
     return _Ends(jn=jn, shift=shift, symmetric=symmetric, mirror=mirror, origin=origin,
-                 bottom_seen=after.size >= MIN_BAND_ROWS, ends=ends, combined=combined)
+                 bottom_seen=after.size >= MIN_BAND_ROWS, ends=ends, combined=combined,
+                 bottom_mirrored=_unmeasured(raw))
+
+
+def _unmeasured(ends):
+    """Whether the bottom end of raw ends (z_t, v_t, z_b, v_b) was not measured."""
+    return not (np.isfinite(ends[2]) and np.isfinite(ends[3]))
 
 
 def _ends_combined(ends, *, shift, L, symmetric, mirror):
@@ -1270,13 +1280,15 @@ def _helix(fr, tb, e):
     R_h_err = math.hypot(R_h_err, tb.R_sys_envelope)
     if not np.isfinite(R_h):
         return e, (tb.R_band, tb.R_band_err), pitch
-    ends, combined = _ends_combined(e.jn.ends(R_h, R_h_err ** 2), shift=e.shift, L=fr.L,
-                                    symmetric=e.symmetric, mirror=e.mirror)
-    return replace(e, ends=ends, combined=combined), (R_h, R_h_err), pitch
+    raw = e.jn.ends(R_h, R_h_err ** 2)
+    ends, combined = _ends_combined(raw, shift=e.shift, L=fr.L, symmetric=e.symmetric,
+                                    mirror=e.mirror)
+    return (replace(e, ends=ends, combined=combined, bottom_mirrored=_unmeasured(raw)),
+            (R_h, R_h_err), pitch)
 
 
 def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R, pitch,
-                  origin=None):
+                  origin=None, mirrored=False):
     """The result dict of a frame in contact, with its status: out of view (a
     close-up whose helix end left the frame), bottom end not measured (a
     close-up whose bottom end is in the frame by the top bands' extrapolation
@@ -1317,7 +1329,7 @@ def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R
     return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
             "R_mm": float(R_out), "R_err_mm": float(R_err_out), "pitch_mm": float(pitch),
             "z_top_mm": float(zt_c), "z_bottom_mm": float(zb_c), "status": status,
-            "stages": tuple(stages)}
+            "stages": tuple(stages), "bottom_mirrored": bool(mirrored)}
 
 
 def envelope_half_width(z, L_B, *, theta, W, L, R, theta_c=None):

@@ -74,8 +74,9 @@ CALIBRATION_STAGE = "calibration"
 #: Per-frame stages assumed when the measurement module does not list its own
 #: (``geomtrack.measure.STAGES``); used to report the stages a run skipped.
 DEFAULT_STAGES = ("straight_fit", "helix_search")
-#: The stage that fits the bottom straight bands (its absence: a mirrored end).
-BOTTOM_STAGE = "bottom_fit"
+#: Frames with both helix ends measured that must find the helix off L/2 (and be
+#: most of them) before a mirrored end is doubted: one frame's doubt is its own.
+MIRROR_MIN_OFF = 2
 
 _ROW_FLOATS = tuple(c for c in FLOAT_COLUMNS if c != "theta_deg")
 
@@ -182,6 +183,7 @@ def _clean_row(row):
             out[name] = float(row.get(name, math.nan))
         except (TypeError, ValueError):
             out[name] = math.nan
+    out["bottom_mirrored"] = row.get("bottom_mirrored") is True
     if (out["status"] != "ok" and not out["status"].startswith("suspect")
             and row.get("partial") is not True):
         # A frame that could not be measured carries no measurement, whatever came
@@ -667,6 +669,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         contact = np.zeros(n, dtype=bool)
         status = np.empty(n, dtype=object)
         stages = np.empty(n, dtype=object)
+        mirrored = np.zeros(n, dtype=bool)
         stage_counts = collections.Counter()
         # closing: on an error or ^C the worker pool is shut down now, not
         # whenever the traceback that holds the generator is freed
@@ -680,6 +683,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                 shift[i] = row.get("camera_shift_px", math.nan)
                 contact[i] = row["contact"]
                 status[i] = row["status"]
+                mirrored[i] = row.get("bottom_mirrored") is True
                 stages[i] = "+".join(row["stages"])
                 stage_counts.update(row["stages"])
 
@@ -689,7 +693,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     if band_doubt:
         status = np.array([band_doubt if s == "ok" else s for s in status], dtype=object)
         view_doubt = view_doubt or band_doubt
-    status, centring_doubt = _mirrors_against_centring(status, stages, contact)
+    status, centring_doubt = _mirrors_against_centring(status, mirrored, contact)
     ok = status == "ok"
     # suspect frames carry numbers too, and are often exactly the misplaced ones
     measured = ok | np.char.startswith(status.astype(str), "suspect")
@@ -757,10 +761,11 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         **({} if clamp is None else {"L_mm": clamp[0], "contraction_mm": clamp[1]}))
 
 
-def _mirrors_against_centring(status, stages, contact):
+def _mirrors_against_centring(status, mirrored, contact):
     """The frames' status with every ``ok`` frame in contact whose bottom end is
-    the top end's mirror about L/2 (its bottom bands not fitted) made suspect,
-    where most frames with both ends measured put the helix off L/2; and that
+    the top end's mirror about L/2 (``mirrored``: measure_frame's
+    ``bottom_mirrored``) made suspect, where most frames with both ends measured,
+    and at least :data:`MIRROR_MIN_OFF` of them, put the helix off L/2; and that
     status (or None).
 
     The model's helix is centred between the clamps, and a mirrored end rests on
@@ -769,15 +774,15 @@ def _mirrors_against_centring(status, stages, contact):
     carry the same shift unseen, with the error bar of one end.
     """
     st = np.asarray(status).astype(str)
-    fitted = np.array([BOTTOM_STAGE in str(s).split("+") for s in stages], dtype=bool)
-    both = contact & fitted
-    off = both & np.char.startswith(st, ENDS_DISAGREE)
-    if not 2 * int(off.sum()) > int(both.sum()):
+    both = contact & ~mirrored
+    # (a frame doubted for another reason first says so first: "...; the helix ends")
+    off = both & (np.char.find(st, ENDS_DISAGREE[len("suspect: "):]) >= 0)
+    if not (2 * int(off.sum()) > int(both.sum()) and int(off.sum()) >= MIRROR_MIN_OFF):
         return status, None
     doubt = (f"suspect: the bottom end is the top end's mirror about L/2, but "
              f"{int(off.sum())} of {int(both.sum())} frames with both ends measured put "
              "the helix off L/2 (is a clamp face found the clamp's?)")
-    lone = contact & ~fitted & (st == "ok")
+    lone = contact & mirrored & (st == "ok")
     return np.array([doubt if m else s for s, m in zip(status, lone)], dtype=object), doubt
 
 

@@ -935,15 +935,19 @@ def _coarse_axis(runs, prow, pi, pj, in_contact, col_off):
     if in_contact:
         rows, si = _single_on_rows(runs)
         mid = 0.5 * (runs.left[si] + runs.right[si])
-        half = 0.5 * runs.width[si]
+        # (the rows nearest the centre include the blocks' own: the median is the
+        # silhouette's)
+        half = float(np.median(0.5 * runs.width[si])) if si.size else 0.0
     else:
         rows = prow
         mid = 0.25 * (runs.left[pi] + runs.right[pi] + runs.left[pj] + runs.right[pj])
-        half = 0.25 * (runs.left[pj] + runs.right[pj] - runs.left[pi] - runs.right[pi])
+        # the largest (at the fixed clamp), short of a row paired wrongly
+        hs = 0.25 * (runs.left[pj] + runs.right[pj] - runs.left[pi] - runs.right[pi])
+        half = float(np.percentile(hs, 95)) if hs.size else 0.0
     if rows.size < 3:
         return None
     a, b, _, _ = robust_line(rows.astype(float), mid)
-    return a - col_off, b, float(np.max(half))
+    return a - col_off, b, half
 
 
 def _single_on_rows(runs, *, centre=None):
@@ -975,7 +979,7 @@ def _clamp_rows(mask, f, wide, axis=None):
 
     A clamp block holds both filaments, so it reaches in between them: with
     ``axis`` (a, b, h: the axis' column a + b row in ``mask``'s coarse units, and
-    the bands' largest half separation), a wide run counts only where it overlaps
+    the bands' half separation at its largest), a wide run counts only where it overlaps
     the columns within h of the axis. A ruler as dark as the blocks beside the
     pair, parallel to a tilted axis, lies inside the pair's columns on many rows,
     and taken for a block there it put the fixed face below the turned one. (A

@@ -227,16 +227,18 @@ OFF_CENTRE = "suspect: the helix ends disagree by 4.46 mm (41 sigma); is the fra
 
 
 def off_centre_measure_frame(image, view, scene, theta_deg, *, options=None):
-    # frames in contact measure both helix ends (bottom_fit) and find the helix
-    # off L/2 where their level says so; level 90's bottom bands are not fitted
-    # (its bottom end is the top end's mirror about L/2), so it cannot tell
+    # frames in contact measure both helix ends and find the helix off L/2 where
+    # their level says so (level 60 after a doubt of its own, as a view's doubt
+    # comes first); level 90's bottom end is the top end's mirror about L/2, so
+    # it cannot tell
     out = fake_measure_frame(image, view, scene, theta_deg, options=options)
     if out["contact"]:
         level = float(image.mean())
-        out["stages"] = ("straight_fit", "helix_search") if level == 90 else (
-            "straight_fit", "bottom_fit", "helix_search")
-        if level in (50, 60, 70):
+        out["bottom_mirrored"] = level == 90
+        if level in (50, 70):
             out["status"] = OFF_CENTRE
+        elif level == 60:
+            out["status"] = DOUBT + "; " + OFF_CENTRE[len("suspect: "):]
     return out
 
 
@@ -249,16 +251,18 @@ def test_a_mirrored_end_is_suspect_where_most_frames_with_both_ends_find_the_hel
     res = measure_sequence(make_scene(), levels_stack([5, 9, 11, 50, 60, 70, 90, 80]),
                            pipeline=pipe, progress=False)
     assert list(res.status[:3]) == ["ok"] * 3              # before contact: nothing to mirror
-    assert all(s == OFF_CENTRE for s in res.status[3:6])
+    assert res.status[3] == res.status[5] == OFF_CENTRE
     assert res.status[6].startswith("suspect: the bottom end is the top end's mirror about L/2")
     assert "3 of 4 frames with both ends measured" in res.status[6]
     assert res.status[7] == "ok"                           # both ends measured, centred
     assert res.calibration["suspect_mirrored_ends"] == res.status[6]
-    # one frame of four off centre is that frame's doubt, not the clamps': the
-    # mirrored frame stays ok
-    res = measure_sequence(make_scene(), levels_stack([5, 9, 11, 50, 80, 80, 90, 80]),
-                           pipeline=pipe, progress=False)
-    assert res.status[6] == "ok" and "suspect_mirrored_ends" not in res.calibration
+    # one frame of four off centre is that frame's doubt, not the clamps', and
+    # so is one frame of one: the mirrored frame stays ok
+    for levels in ([5, 9, 11, 50, 80, 80, 90, 80], [5, 9, 11, 50, 90]):
+        res = measure_sequence(make_scene(), levels_stack(levels), pipeline=pipe,
+                               progress=False)
+        assert res.status[levels.index(90)] == "ok"
+        assert "suspect_mirrored_ends" not in res.calibration
 
 def test_an_unreadable_file_is_a_status_not_a_crash(tmp_path):
     for i, v in enumerate([5, 50, 60, 70]):
