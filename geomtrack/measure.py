@@ -1000,16 +1000,30 @@ def _measure(image, view, scene, theta_deg, opt):
             out = _in_contact_from_start(fr, ran, R_flat_sys_px=flat_R_systematic_px(view))
             return dict(out, camera_shift_px=shift)
         ran += ("straight_fit",)
+        failed = None
         try:
             top = _top_bands(fr, view)
-        except MeasureError:
+        except MeasureError as exc:
             if fr.shadowless is None:
                 raise
+            top, failed = None, exc
+        if top is None and fr.shadowless is not None:
             # A shadow run a few px beside each band leaves every row three runs
-            # and no segment to fit: its rows are read with the shadows dropped,
-            # their edges fitted against the shadow's level and slope
-            fr = replace(fr, runs=fr.shadowless, shadowless=None)
-            top = _top_bands(fr, view)
+            # and no segment to fit (in a close-up: no band below the frame's top,
+            # read as a helix reaching out of it): its rows are read with the
+            # shadows dropped, their edges fitted against the shadow's level and
+            # slope. Where that finds no segment either, the first reading stands.
+            alt = replace(fr, runs=fr.shadowless, shadowless=None)
+            try:
+                top = _top_bands(alt, view)
+            except MeasureError:
+                if failed is not None:
+                    raise failed from None
+            else:
+                if top is not None:
+                    fr = alt
+            if top is None and failed is not None:
+                raise failed
         if top is None:
             # the view starts inside the helix: its top end is above the frame
             return dict(_out_of_view(ran, z_bottom=math.nan), camera_shift_px=shift)

@@ -612,5 +612,16 @@ def test_a_shadow_run_a_few_px_beside_every_band_leaves_the_bands_measured(paper
         img, t = synth.render_frame(sc, theta, index=1)
         r = measure_frame(img, view, sc, theta)
         assert r["status"] == "ok" and not r["contact"] and not t["contact"]
-        assert "straight_fit" in r["stages"]
+        assert abs(r["R_band_mm"] / t["R_mm"] - 1) <= 0.03
+    # A close-up of the middle (no clamps in view) of the same pair: with no row
+    # of just two bands below the frame's top, the frames were read as a helix
+    # reaching out of it ('helix end out of view', in contact, at 30 degrees)
+    crop = sc.replace(render_axis_tilt_deg=-3.0, render_crop_z_mm=(40.0, 132.0))
+    img0, _ = synth.render_frame(crop, 0.0)
+    view = find_view(img0, crop)
+    assert not view.clamps_visible
+    for theta in (30.0, 60.0):
+        img, t = synth.render_frame(crop, theta, index=1)
+        r = measure_frame(img, view, crop, theta)
+        assert r["status"] == "ok" and not r["contact"] and not t["contact"]
         assert abs(r["R_band_mm"] / t["R_mm"] - 1) <= 0.03
