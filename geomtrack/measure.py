@@ -76,7 +76,7 @@ import geomtrack.model as model
 
 from .errors import check_real, wrong_type
 from .segment import (LIMB_OUTSIDE_SIGMAS, MeasureError, RowRuns, faint_runs, flatten,
-                      keep_runs, limb_edges, row_runs)
+                      keep_runs, limb_edges, row_runs, run_gaps)
 from .scene import Scene
 from .view import (MIN_GAP_PX, SHADED_MIN_WIDTH_SHARE, View, ViewOptions,
                    band_limb_offsets, camera_move, correlation_time, deskew,
@@ -864,8 +864,9 @@ def _prepare(image, view, scene, theta_deg, opt):
         # outside window lies in what that edge is fitted on, and its row is
         # left out, unless no segment is left to fit (_measure)
         faint = faint_runs(n, runs)
-        clear = faint & faint_runs(n, runs, clear_px=(LIMB_OUTSIDE_SIGMAS * view.edge_sigma_px
-                                                      + 2.0) / ds)
+        gap_l, gap_r = run_gaps(runs.row, runs.left, runs.right)
+        clear = faint & (np.minimum(gap_l, gap_r)
+                         > (LIMB_OUTSIDE_SIGMAS * view.edge_sigma_px + 2.0) / ds)
         if (faint & ~clear).any():
             shadowless = keep_runs(runs, ~faint)
         if clear.any():
@@ -1000,30 +1001,7 @@ def _measure(image, view, scene, theta_deg, opt):
             out = _in_contact_from_start(fr, ran, R_flat_sys_px=flat_R_systematic_px(view))
             return dict(out, camera_shift_px=shift)
         ran += ("straight_fit",)
-        failed = None
-        try:
-            top = _top_bands(fr, view)
-        except MeasureError as exc:
-            if fr.shadowless is None:
-                raise
-            top, failed = None, exc
-        if top is None and fr.shadowless is not None:
-            # A shadow run a few px beside each band leaves every row three runs
-            # and no segment to fit (in a close-up: no band below the frame's top,
-            # read as a helix reaching out of it): its rows are read with the
-            # shadows dropped, their edges fitted against the shadow's level and
-            # slope. Where that finds no segment either, the first reading stands.
-            alt = replace(fr, runs=fr.shadowless, shadowless=None)
-            try:
-                top = _top_bands(alt, view)
-            except MeasureError:
-                if failed is not None:
-                    raise failed from None
-            else:
-                if top is not None:
-                    fr = alt
-            if top is None and failed is not None:
-                raise failed
+        fr, top = _top_bands_or_shadowless(fr, view)
         if top is None:
             # the view starts inside the helix: its top end is above the frame
             return dict(_out_of_view(ran, z_bottom=math.nan), camera_shift_px=shift)
@@ -1062,6 +1040,33 @@ def _measure(image, view, scene, theta_deg, opt):
 #: frames upside down (the turned clamp at the top) miss it by
 #: (W/2)(1 - |cos theta|) (the half separation is read as |s|).
 TOP_CLAMP_SIGMAS = 3.0
+
+
+def _top_bands_or_shadowless(fr, view):
+    """(frame, :func:`_top_bands`) of ``fr``, or of ``fr`` read with every shadow
+    run dropped (``fr.shadowless``) where the runs as they are give no segment.
+
+    A shadow run a few px beside each band leaves every row three runs and no
+    segment to fit (in a close-up: no band below the frame's top, read as a
+    helix reaching out of it); without the shadow runs the edges are fitted
+    against the shadow's level and slope. Where that finds no segment either,
+    the first reading (its error, or None) stands.
+    """
+    try:
+        top, failed = _top_bands(fr, view), None
+    except MeasureError as exc:
+        top, failed = None, exc
+    if top is None and fr.shadowless is not None:
+        alt = replace(fr, runs=fr.shadowless, shadowless=None)
+        try:
+            alt_top = _top_bands(alt, view)
+        except MeasureError:
+            alt_top = None
+        if alt_top is not None:
+            return alt, alt_top
+    if failed is not None:
+        raise failed
+    return fr, top
 
 
 def _top_clamp_status(tb, fr):

@@ -835,6 +835,11 @@ def _pair_on_rows(runs, ratio, *, max_runs=PAIR_MAX_RUNS, axis=None):
     return rows[keep], bi[keep], bj[keep]
 
 
+def _pair_middle(runs, i, j):
+    """The middle between the bands ``i`` and ``j`` of ``runs`` on their rows (px)."""
+    return 0.25 * (runs.left[i] + runs.right[i] + runs.left[j] + runs.right[j])
+
+
 def _consistent_pair(runs, rows, i, j):
     """The pairs of :func:`_pair_on_rows` that lie on one straight axis with one
     width: the line through the most midpoints (:func:`_axis_consensus`), refined by
@@ -846,7 +851,7 @@ def _consistent_pair(runs, rows, i, j):
     that pulls a fit through all of them between the two."""
     if rows.size < 3:
         return np.zeros(rows.size, bool)
-    mid = 0.25 * (runs.left[i] + runs.right[i] + runs.left[j] + runs.right[j])
+    mid = _pair_middle(runs, i, j)
     wm = 0.5 * (runs.width[i] + runs.width[j])
     w0 = float(np.median(wm))
     tol = max(PAIR_AXIS_TOL_SHARE * w0, 2.0)
@@ -919,7 +924,7 @@ def _select_pair(runs, ratio):
     rows, i, j = _pair_on_rows(runs, ratio)
     good = _consistent_pair(runs, rows, i, j)
     if good.sum() >= 3:
-        mid = 0.25 * (runs.left[i] + runs.right[i] + runs.left[j] + runs.right[j])
+        mid = _pair_middle(runs, i, j)
         a, b, _, _ = robust_line(rows[good].astype(float), mid[good])
         rows, i, j = _pair_on_rows(runs, ratio, axis=(a, b))
         good = _consistent_pair(runs, rows, i, j)
@@ -940,7 +945,7 @@ def _coarse_axis(runs, prow, pi, pj, in_contact, col_off):
         half = float(np.median(0.5 * runs.width[si])) if si.size else 0.0
     else:
         rows = prow
-        mid = 0.25 * (runs.left[pi] + runs.right[pi] + runs.left[pj] + runs.right[pj])
+        mid = _pair_middle(runs, pi, pj)
         # the largest (at the fixed clamp), short of a row paired wrongly
         hs = 0.25 * (runs.left[pj] + runs.right[pj] - runs.left[pi] - runs.right[pi])
         half = float(np.percentile(hs, 95)) if hs.size else 0.0
