@@ -175,7 +175,7 @@ BOTTOM_INSIDE_SIGMAS = 3.0
 #: Keys of the :func:`measure_frame` result.
 RESULT_KEYS = ("contact", "L_B_mm", "L_B_err_mm", "R_mm", "R_err_mm", "pitch_mm",
                "z_top_mm", "z_bottom_mm", "status", "stages", "R_band_mm", "partial",
-               "camera_shift_px", "bottom_mirrored")
+               "camera_shift_px", "bottom_mirrored", "ends")
 
 
 @dataclass(frozen=True)
@@ -453,7 +453,12 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         frame: the clamp rows the frame was measured at are the view's plus
         this; NaN where the view does not follow the face or it was not found);
         ``bottom_mirrored`` (True in contact where the bottom end was not
-        measured but is the top end's mirror image about L/2).
+        measured but is the top end's mirror image about L/2); ``ends`` (in
+        contact with the clamps in view: the two end fits before they are
+        combined, (z_top, its error, z_bottom, its error) in mm from the fixed
+        clamp, the bottom NaN where it was not fitted; the sequence combines
+        them again about the helix's own middle where its frames refute the
+        clamps' one, :func:`ends_about`).
         Errors are one standard deviation from the fits: residual variances
         scaled by the residuals' correlation time along the axis
         (:func:`geomtrack.view.correlation_time`), plus the edge model's
@@ -1337,18 +1342,72 @@ def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R
     if symmetric and np.isfinite(z_b) and np.isfinite(v_b):
         # The helix of the model is centred: ends far apart beyond their errors mean
         # a wrong frame angle or a pair that is not what the scene says.
-        gap = abs((L / 2 - (z_t - shift)) - ((z_b - shift) - L / 2))
-        n_sigma = gap / math.sqrt(v_t + v_b)
-        if n_sigma > SUSPECT_END_SIGMA:
-            status = (f"{ENDS_DISAGREE} {gap:.2f} mm "
-                      f"({n_sigma:.0f} sigma); is the frame's angle right?")
+        status = _centring_status(L / 2 - (z_t - shift), v_t, (z_b - shift) - L / 2, v_b)
+    # the two fits as they are, for the sequence's own middle (run.py)
+    raw = (float(z_t - shift), math.sqrt(v_t), float(z_b - shift), math.sqrt(v_b))
     if LB <= 0:
         # (ends that disagree leave no reason to believe the helix has no length)
-        return dict(_no_contact(stages, LB_err), status=status)
+        return dict(_no_contact(stages, LB_err), status=status, ends=raw)
     return {"contact": True, "L_B_mm": float(LB), "L_B_err_mm": float(LB_err),
             "R_mm": float(R_out), "R_err_mm": float(R_err_out), "pitch_mm": float(pitch),
             "z_top_mm": float(zt_c), "z_bottom_mm": float(zb_c), "status": status,
-            "stages": tuple(stages), "bottom_mirrored": bool(mirrored)}
+            "stages": tuple(stages), "bottom_mirrored": bool(mirrored), "ends": raw}
+
+
+def _centring_status(h_t, v_t, h_b, v_b, extra_var=0.0):
+    """"ok", or :data:`ENDS_DISAGREE` where the helix's half lengths measured from
+    either end (``h_t``, ``h_b``, mm, with their variances, and ``extra_var`` of
+    their difference) differ by more than :data:`SUSPECT_END_SIGMA`: the model's
+    helix is centred, so a wrong frame angle or a pair that is not what the scene
+    says."""
+    gap = abs(h_t - h_b)
+    n_sigma = gap / math.sqrt(v_t + v_b + extra_var)
+    if not n_sigma > SUSPECT_END_SIGMA:
+        return "ok"
+    return f"{ENDS_DISAGREE} {gap:.2f} mm ({n_sigma:.0f} sigma); is the frame's angle right?"
+
+
+def ends_about(ends, L, *, centre_mm=0.0, centre_var=0.0):
+    """A frame's helix ends combined about a middle ``centre_mm`` from L/2.
+
+    Parameters
+    ----------
+    ends : (4,) sequence of float
+        The frame's two end fits as :func:`measure_frame` gives them (``ends``:
+        z_top, its error, z_bottom, its error; mm from the fixed clamp; the
+        bottom NaN where it was not fitted).
+    L : float
+        Clamp distance, mm.
+    centre_mm, centre_var : float
+        Where the helix's middle lies from L/2 (mm) and that middle's variance
+        for this frame (mm^2): measured from the sequence's frames (``run.py``).
+
+    Returns
+    -------
+    z_top, z_bottom, L_B, L_B_var : float
+        As :func:`_combine` gives them about the middle given (mm, mm^2), the
+        ends from a fixed clamp taken L/2 before that middle.
+    status : str
+        "ok" or :data:`ENDS_DISAGREE`: the ends' half lengths about that middle.
+
+    Notes
+    -----
+    The offset moves both ends alike, so it cancels from an L_B of two measured
+    ends that are kept apart; a bottom end mirrored from the top one about the
+    middle carries its variance.
+    """
+    z_t, e_t, z_b, e_b = (float(x) for x in ends)
+    v_t, v_b = e_t * e_t, e_b * e_b
+    zt, zb, LB, var = _combine(z_t - centre_mm, v_t, z_b - centre_mm, v_b, L, True)
+    if not (np.isfinite(z_b) and np.isfinite(v_b)):
+        return zt, zb, LB, var + 4 * centre_var, "ok"
+    h_t, h_b = L / 2 - (z_t - centre_mm), (z_b - centre_mm) - L / 2
+    # a blend weighs the two half lengths, which the middle moves oppositely;
+    # ends kept apart leave the more precise one's, which it moves whole
+    share = (1.0 if (h_t - h_b) ** 2 / (v_t + v_b) > BLEND_MAX_CHI2
+             else (v_b - v_t) / (v_b + v_t))
+    status = _centring_status(h_t, v_t, h_b, v_b, 4 * centre_var)
+    return zt, zb, LB, var + 4 * centre_var * share * share, status
 
 
 def envelope_half_width(z, L_B, *, theta, W, L, R, theta_c=None):
@@ -1674,6 +1733,11 @@ def _combine(z_t, v_t, z_b, v_b, L, symmetric):
         # and widen the error to cover the other.
         h = h_t if v_t <= v_b else h_b
         var = max(min(v_t, v_b), ((h_t - h_b) / 2) ** 2)
+        if not h > 0 and z_b > z_t:
+            # that end's mirror leaves no helix, but there is one between the
+            # two: a middle found off its place (a clamp face at its cast
+            # shadow) moves both ends alike, and their distance not at all
+            return z_t, z_b, z_b - z_t, 4 * var
     return L / 2 - h, L / 2 + h, 2 * h, 4 * var
 
 

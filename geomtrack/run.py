@@ -60,7 +60,7 @@ from .frames import FrameError, open_frames, to_grey
 from .frames import _grey_args
 from .results import FLOAT_COLUMNS, MeasureResult
 from .scene import Scene
-from .measure import ENDS_DISAGREE
+from .measure import ENDS_DISAGREE, ends_about, scale_systematic
 from .segment import MeasureError
 from .sequence import theta_c_frames
 from .view import SUSPECT_DIAMETER_SHARE
@@ -77,6 +77,16 @@ DEFAULT_STAGES = ("straight_fit", "helix_search")
 #: Frames with both helix ends measured that must find the helix off L/2 (and be
 #: most of them) before a mirrored end is doubted: one frame's doubt is its own.
 MIRROR_MIN_OFF = 2
+#: Frames with both helix ends measured needed to place the helix's middle, and
+#: its errors by which the middle must lie off the clamps' middle for the ends
+#: to be combined about it (:func:`_about_helix_centre`). On the appearance
+#: sweep's renders every sequence whose offset was beyond 5 of its errors had a
+#: smaller L_B error about the helix's middle (cases 13, 16, 25, 35, 36, 42, 60,
+#: 65, 68); between 3 and 5 errors, two of four were worse.
+HELIX_CENTRE_MIN_FRAMES, HELIX_CENTRE_SIGMAS = 3, 5.0
+#: Median of a chi-square variable of one degree of freedom: the robust ratio of
+#: the helix middles' scatter to their errors divides by it.
+CHI2_1_MEDIAN = 0.4549
 
 _ROW_FLOATS = tuple(c for c in FLOAT_COLUMNS if c != "theta_deg")
 
@@ -184,6 +194,11 @@ def _clean_row(row):
         except (TypeError, ValueError):
             out[name] = math.nan
     out["bottom_mirrored"] = row.get("bottom_mirrored") is True
+    try:
+        ends = tuple(float(x) for x in row.get("ends", ()))
+    except (TypeError, ValueError):
+        ends = ()
+    out["ends"] = ends if len(ends) == 4 else (math.nan,) * 4
     if (out["status"] != "ok" and not out["status"].startswith("suspect")
             and row.get("partial") is not True):
         # A frame that could not be measured carries no measurement, whatever came
@@ -670,6 +685,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         status = np.empty(n, dtype=object)
         stages = np.empty(n, dtype=object)
         mirrored = np.zeros(n, dtype=bool)
+        ends = np.full((n, 4), np.nan)
         stage_counts = collections.Counter()
         # closing: on an error or ^C the worker pool is shut down now, not
         # whenever the traceback that holds the generator is freed
@@ -684,11 +700,18 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
                 contact[i] = row["contact"]
                 status[i] = row["status"]
                 mirrored[i] = row.get("bottom_mirrored") is True
+                ends[i] = row.get("ends", (math.nan,) * 4)
                 stages[i] = "+".join(row["stages"])
                 stage_counts.update(row["stages"])
 
 
     view_doubt = (getattr(view, "calibration", None) or {}).get("suspect")
+    # (the frames' own doubts first: the bands' doubt below is every ok frame's)
+    centre = None
+    if clamp is None and getattr(view, "clamps_visible", False):
+        status, cols, centre = _about_helix_centre(
+            status, contact, ends, cols, L=scene.clamps.distance_mm,
+            scale=scale_systematic(view))
     band_share, band_doubt = _bands_against_view(view, band0)
     if band_doubt:
         status = np.array([band_doubt if s == "ok" else s for s in status], dtype=object)
@@ -697,7 +720,8 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     ok = status == "ok"
     # suspect frames carry numbers too, and are often exactly the misplaced ones
     measured = ok | np.char.startswith(status.astype(str), "suspect")
-    order_warnings = _order_warnings(angles, contact, cols, measured)
+    order_warnings = ([centre["note"]] if centre and "note" in centre else []) + _order_warnings(
+        angles, contact, cols, measured)
     for text in order_warnings:
         # a UserWarning: the run's own, which `geomtrack measure` prints
         warnings.warn(text, UserWarning, stacklevel=2)
@@ -713,6 +737,8 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         calibration["suspect_bands"] = band_doubt
     if centring_doubt:
         calibration["suspect_mirrored_ends"] = centring_doubt
+    if centre:
+        calibration["helix_ends"] = {k: v for k, v in centre.items() if k != "note"}
     view_px = getattr(view, "px_per_mm", px_per_mm)
     known = (CALIBRATION_STAGE,) + tuple(pipeline.stages)
     ran = set(stage_counts)
@@ -759,6 +785,123 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         R_360_mm=R_360, calibration=calibration, stages_skipped=tuple(skipped),
         provenance=provenance, view=_view_dict(view), camera_shift_px=shift,
         **({} if clamp is None else {"L_mm": clamp[0], "contraction_mm": clamp[1]}))
+
+
+def _about_helix_centre(status, contact, ends, cols, *, L, scale):
+    """Every frame's helix ends combined again about the helix's own middle where
+    the frames put it off the clamps' middle, with their errors scaled up where
+    they scatter about the middle more than those errors allow: (status, cols,
+    the record of it or None).
+
+    Parameters
+    ----------
+    status : (n,) array of str
+    contact : (n,) bool array
+    ends : (n, 4) array of float
+        Each frame's two end fits (measure_frame's ``ends``; NaN where none).
+    cols : dict of (n,) float arrays
+        The frames' columns; ``L_B_mm``, ``L_B_err_mm``, ``z_top_mm`` and
+        ``z_bottom_mm`` are replaced (in copies) where the ends are combined again.
+    L : float
+        Clamp distance, mm.
+    scale : float
+        The relative systematic of a length from the image's scale
+        (:func:`geomtrack.measure.scale_systematic`), added to L_B's error as
+        measure_frame adds it.
+
+    Notes
+    -----
+    The set-up is symmetric, so the helix is centred between the clamps, whose
+    middle is found from their faces. Each frame that measures both ends
+    measures where the helix's middle is; over at least
+    :data:`HELIX_CENTRE_MIN_FRAMES` such frames their median is the offset of
+    the helix's middle, with a variance from their spread (or their own errors,
+    where larger) and the median's efficiency. Where it exceeds
+    :data:`HELIX_CENTRE_SIGMAS` of its error, the helix's middle replaces the
+    clamps': a clamp face found at its own cast shadow moves every z by half its
+    error, and ends biased alike (a lamp above the pair lights the two junctions
+    differently) move the helix's middle without moving L_B. An L_B of two ends
+    kept apart does not depend on the middle; an end mirrored from the other
+    does, and carries the offset's variance.
+
+    The frames' middles scatter about the one used by their ends' errors, and
+    by more where something moves both ends of a frame alike, a little
+    differently from frame to frame (a face, a shading), or those errors are
+    short of the ends': the variance they have beyond their errors
+    (:func:`_excess_variance`) is each frame's middle's, added to the offset's
+    where the ends are combined and their disagreement judged, so that a frame
+    whose ends disagree no more than the others' do is not doubted for it. An
+    L_B of two ends apart does not get it; one that rests on the middle (a
+    mirrored end, a blend of unequal weights, the more precise of two ends that
+    disagree) does. Scaling both ends' errors by the scatter instead (the Birge
+    ratio) put the sweep's L_B pull RMS at 0.47 with 41 of 47 cases below 0.7
+    (0.54 and 38 this way, 0.74 and 36 before); judging the blend against the
+    scatter too gave 0.79 and three cases above 1.5.
+    """
+    st = np.asarray(status).astype(str)
+    e = np.asarray(ends, dtype=float).reshape(-1, 4)
+    contact = np.asarray(contact, bool)
+    both = contact & np.isfinite(e).all(axis=1)
+    if int(both.sum()) < HELIX_CENTRE_MIN_FRAMES:
+        return status, cols, None
+    d = 0.5 * (e[both, 0] + e[both, 2]) - L / 2
+    own = 0.25 * (e[both, 1] ** 2 + e[both, 3] ** 2)
+    c = float(np.median(d))
+    spread2 = (1.4826 * float(np.median(np.abs(d - c)))) ** 2
+    var_c = 0.5 * math.pi * max(spread2, float(np.median(own))) / int(both.sum())
+    moved = abs(c) > HELIX_CENTRE_SIGMAS * math.sqrt(var_c)
+    if not moved:
+        c, var_c = 0.0, 0.0
+    jitter = _excess_variance(d - c, own)
+    if not moved and jitter == 0.0:
+        return status, cols, None
+    cols = {k: np.array(v, copy=True) for k, v in cols.items()}
+    status = np.array(status, dtype=object)
+    for i in np.flatnonzero(contact & np.isfinite(e[:, :2]).all(axis=1)):
+        zt, zb, LB, var, own_status = ends_about(e[i], L, centre_mm=c,
+                                                 centre_var=var_c + jitter)
+        if not (LB > 0 and math.isfinite(var)):
+            continue
+        cols["L_B_mm"][i] = LB
+        cols["L_B_err_mm"][i] = math.hypot(math.sqrt(var), scale * LB)
+        cols["z_top_mm"][i], cols["z_bottom_mm"][i] = zt, zb
+        status[i] = _with_own_centring(str(status[i]), own_status)
+    record = {"offset_mm": c, "offset_err_mm": math.sqrt(var_c), "moved": bool(moved),
+              "middle_scatter_mm": math.sqrt(jitter), "frames_with_both_ends": int(both.sum())}
+    if moved:
+        record["note"] = (f"{int(both.sum())} frames with both helix ends measured put the "
+                          f"helix's middle {c:+.2f} +- {math.sqrt(var_c):.2f} mm from the "
+                          "clamps' middle (a clamp face found off its place, at its "
+                          "shadow?): every frame's ends are combined about the helix's own")
+    return status, cols, record
+
+
+def _excess_variance(r, var):
+    """The variance t >= 0 that residuals ``r`` have beyond their own variances
+    ``var``, robustly: the median of r^2 / (var + t) is that of a chi-square
+    variable of one degree of freedom (:data:`CHI2_1_MEDIAN`); 0 where they
+    scatter no more than their variances say."""
+    r2 = np.asarray(r, float) ** 2
+    var = np.asarray(var, float)
+    if not np.median(r2 / var) > CHI2_1_MEDIAN:
+        return 0.0
+    lo, hi = 0.0, float(np.max(r2)) / CHI2_1_MEDIAN
+    for _ in range(60):
+        t = 0.5 * (lo + hi)
+        lo, hi = (t, hi) if np.median(r2 / (var + t)) > CHI2_1_MEDIAN else (lo, t)
+    return 0.5 * (lo + hi)
+
+
+def _with_own_centring(status, own):
+    """A frame's status with its own centring doubt replaced by ``own`` ("ok" or
+    :data:`ENDS_DISAGREE`), a doubt of another kind before it kept."""
+    mark = ENDS_DISAGREE[len("suspect: "):]
+    if status != "ok" and mark not in status:
+        return status
+    head = status[:status.find(mark)].rstrip("; ") if mark in status else ""
+    if head in ("", "suspect:"):
+        return own
+    return head if own == "ok" else f"{head}; {own[len('suspect: '):]}"
 
 
 def _mirrors_against_centring(status, mirrored, contact):

@@ -567,21 +567,25 @@ def test_a_tilted_thin_pairs_clamp_faces_keep_the_helix_ends_together(paper_scen
 
 
 def test_helix_ends_that_disagree_keep_their_doubt_when_they_leave_no_length():
-    # the top end below L/2 and the bottom end 4 mm further down: the ends
+    # the top end below L/2 and the bottom end 3.5 mm further down: the ends
     # disagree about the centre far beyond their errors, and the more precise
-    # one alone would say the helix has no length. The frame keeps the doubt
+    # one's mirror would say the helix has no length. The frame keeps the doubt
     # rather than being an `ok` frame out of contact (a sweep render whose fixed
-    # face was found 21 px low gave that frame, and theta_c 6.7 degrees off).
+    # face was found 21 px low gave that frame, and theta_c 6.7 degrees off),
+    # and its length is the two ends' distance, which a middle found off its
+    # place does not move (that frame's truth was 0.66 mm, the ends' distance
+    # 0.01 mm from it).
     from geomtrack.measure import ENDS_DISAGREE, _combine, _frame_result
 
     L = 172.0
     ends = (86.5, 0.01 ** 2, 90.0, 0.05 ** 2)
     combined = _combine(*ends, L, True)
-    assert combined[2] <= 0
+    assert combined[:3] == (86.5, 90.0, 3.5)
+    assert combined[3] >= 3.5 ** 2          # the error covers the other end's mirror
     r = _frame_result(("flatten", "straight_fit", "bottom_fit"), crop=False, symmetric=True,
                       shift=0.0, z_vis=(0.0, L), L=L, ends=ends, combined=combined,
                       R=(1.17, 0.01), pitch=math.nan)
-    assert not r["contact"] and r["L_B_mm"] == 0.0
+    assert r["contact"] and r["L_B_mm"] == 3.5
     assert r["status"].startswith(ENDS_DISAGREE)
     # centred ends of no length: out of contact and ok, as before
     ends = (86.0, 0.01 ** 2, 86.0, 0.05 ** 2)
@@ -625,3 +629,34 @@ def test_a_shadow_run_a_few_px_beside_every_band_leaves_the_bands_measured(paper
         r = measure_frame(img, view, crop, theta)
         assert r["status"] == "ok" and not r["contact"] and not t["contact"]
         assert abs(r["R_band_mm"] / t["R_mm"] - 1) <= 0.03
+
+
+def test_a_clamp_face_found_off_its_place_leaves_the_frames_measured_about_the_helix(paper_scene):
+    # The fixed clamp's face found 12 px (2.4 mm) below its place, as at its cast
+    # shadow under a lamp from above: the clamps' middle moves down by half of
+    # that, the frames that measure both ends find the helix 1.2 mm above it, and
+    # the frame at 270 degrees, whose bottom bands overlap in projection, mirrors
+    # its top end about that wrong middle (L_B 2.4 mm short). Measured about the
+    # helix's own middle, every frame in contact is ok and right.
+    import dataclasses
+    from geomtrack.run import default_pipeline, measure_sequence
+
+    sc = paper_scene.replace(render_px_per_mm=5.0, camera_px_per_mm=5.0, twist_start_deg=180.0,
+                             twist_step_deg=30.0, twist_count=8)
+    frames, truth = zip(*synth.render_sequence(sc))
+    pipe = default_pipeline()
+
+    def moved_face(image, scene, **kw):
+        view = pipe.find_view(image, scene, **kw)
+        return dataclasses.replace(view, z0_row_px=view.z0_row_px + 12.0)
+
+    with pytest.warns(UserWarning, match="the helix's middle"):
+        res = measure_sequence(sc, np.stack(frames), progress=False,
+                               pipeline=dataclasses.replace(pipe, find_view=moved_face))
+    assert abs(res.calibration["helix_ends"]["offset_mm"] + 1.2) <= 0.1
+    LB = np.array([t["L_B_mm"] for t in truth])
+    zt = np.array([t["z_top_mm"] for t in truth])
+    assert list(res.status) == ["ok"] * len(frames)
+    assert np.all(np.abs(res.L_B_mm - LB) <= np.maximum(0.1, 2 * res.L_B_err_mm))
+    assert np.median(np.abs(res.L_B_mm - LB)) <= 0.05
+    assert np.all(np.abs(res.z_top_mm - zt) <= 0.15)

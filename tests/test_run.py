@@ -264,6 +264,132 @@ def test_a_mirrored_end_is_suspect_where_most_frames_with_both_ends_find_the_hel
         assert res.status[levels.index(90)] == "ok"
         assert "suspect_mirrored_ends" not in res.calibration
 
+@dataclasses.dataclass(frozen=True)
+class ClampedFakeView(FakeView):
+    clamps_visible: bool = True
+    diameter_px: float = 20.0         # 1 mm radius at the fake's 10 px/mm
+
+
+def clamped_find_view(image, scene, *, px_per_mm=None, options=None):
+    v = fake_find_view(image, scene, px_per_mm=px_per_mm, options=options)
+    return ClampedFakeView(px_per_mm=v.px_per_mm, calibration=v.calibration, level0=v.level0)
+
+
+#: Where the fake frames' helix middle lies from the clamps' middle (mm): as when a
+#: clamp face is found at its cast shadow (every z moves by half its error).
+CENTRE_OFFSET = {"mm": 0.0, "R_band_mm": 1.0, "per_level": {}}
+
+
+def offset_ends_measure_frame(image, view, scene, theta_deg, *, options=None):
+    # the frame's level is its true L_B; both end fits carry the offset, a
+    # little scatter of their own and errors of 0.05 mm; level 90's bottom end
+    # is not fitted (the bottom bands overlap), as a frame at 270 degrees
+    out = fake_measure_frame(image, view, scene, theta_deg, options=options)
+    out["R_band_mm"] = CENTRE_OFFSET["R_band_mm"]
+    if not out["contact"]:
+        return out
+    L, level = scene.clamps.distance_mm, float(image.mean())
+    c = CENTRE_OFFSET["mm"] + CENTRE_OFFSET["per_level"].get(int(level), 0.0)
+    noise = 0.02 if int(level) % 2 else -0.02
+    z_t = L / 2 - level / 2 + c + noise
+    z_b = math.nan if level == 90 else L / 2 + level / 2 + c + noise / 2
+    gap = abs((L / 2 - z_t) - (z_b - L / 2))
+    disagree = gap / math.sqrt(2 * 0.05 ** 2) > 5
+    # as measure_frame combines them: ends that disagree leave the more precise
+    # (here the top) end's mirror
+    LB = 2 * (L / 2 - z_t) if (math.isnan(z_b) or disagree) else z_b - z_t
+    out.update(L_B_mm=LB, L_B_err_mm=0.1 if math.isnan(z_b) else max(0.07, gap / 2) * 2,
+               z_top_mm=z_t, z_bottom_mm=L - z_t if math.isnan(z_b) else z_b,
+               bottom_mirrored=math.isnan(z_b), ends=(z_t, 0.05, z_b, math.inf if math.isnan(z_b) else 0.05),
+               status=(f"suspect: the helix ends disagree by {gap:.2f} mm (57 sigma); is the "
+                       "frame's angle right?" if disagree else "ok"))
+    return out
+
+
+@pytest.mark.parametrize("offset", [2.0, -0.8])
+def test_frames_that_put_the_helix_off_the_clamps_middle_are_measured_about_its_own(offset):
+    # A clamp face found at its cast shadow moves the clamps' middle: every frame
+    # that measures both ends finds the helix off it by as much, and the frame
+    # whose bottom end is the top end's mirror carries the error twice, unseen.
+    # The helix is centred between the clamps, so its middle measured on the
+    # frames is where the clamps' middle is: about it the ends agree, L_B is
+    # the two ends' distance, and the mirrored end is mirrored about it.
+    pipe = dataclasses.replace(FAKE, find_view=clamped_find_view,
+                               measure_frame=offset_ends_measure_frame)
+    levels = [5, 9, 11, 40, 51, 60, 73, 90, 100]
+    CENTRE_OFFSET["mm"] = offset
+    try:
+        with pytest.warns(UserWarning, match="frames with both helix ends measured put the helix's "
+                                             "middle [-+][.0-9]+ \\+- [.0-9]+ mm from the clamps' middle"):
+            res = measure_sequence(make_scene(), levels_stack(levels), pipeline=pipe,
+                                   progress=False)
+    finally:
+        CENTRE_OFFSET["mm"] = 0.0
+    assert list(res.status) == ["ok"] * len(levels)
+    contact = res.contact
+    true = np.array(levels, float)[contact]
+    # two ends apart: exact up to their own scatter; the mirrored one within its error
+    np.testing.assert_allclose(res.L_B_mm[contact], true, atol=0.05)
+    i90 = levels.index(90)
+    assert abs(res.L_B_mm[i90] - 90) <= 2 * res.L_B_err_mm[i90]
+    centre = res.calibration["helix_ends"]
+    assert abs(centre["offset_mm"] - offset) <= 0.03
+    assert centre["moved"] and centre["frames_with_both_ends"] == 5
+    # the z of each end from the fixed clamp, the clamps' middle being the helix's
+    L = make_scene().clamps.distance_mm
+    np.testing.assert_allclose(res.z_top_mm[contact], L / 2 - true / 2, atol=0.05)
+    # centred frames: nothing to do, the ends as they were
+    res = measure_sequence(make_scene(), levels_stack(levels), pipeline=pipe, progress=False)
+    assert list(res.status) == ["ok"] * len(levels) and "helix_ends" not in res.calibration
+    np.testing.assert_allclose(res.L_B_mm[contact], true, atol=0.05)
+    # a doubt of the whole run (the first frame's bands 20 % wider than the view's
+    # fit of them) stays every frame's, those whose ends agree about the helix's
+    # middle too
+    CENTRE_OFFSET.update(mm=offset, R_band_mm=1.2)
+    try:
+        with pytest.warns(UserWarning, match="helix's middle"):
+            res = measure_sequence(make_scene(), levels_stack(levels), pipeline=pipe,
+                                   progress=False)
+    finally:
+        CENTRE_OFFSET.update(mm=0.0, R_band_mm=1.0)
+    assert all(s.startswith("suspect: the first frame's straight bands are 20 % wider")
+               for s in res.status)
+    np.testing.assert_allclose(res.L_B_mm[contact], true, atol=0.05)
+
+
+def test_ends_that_disagree_no_more_than_the_other_frames_do_are_not_doubted_for_it():
+    # Each frame's two ends moved alike by a few tenths of a mm, differently from
+    # frame to frame, about a middle that is the clamps' (as where a shading is
+    # found a little differently per frame): every frame's ends disagree by 8
+    # sigma of their own errors, but by no more than the frames' middles
+    # scatter, which the sequence measures. One frame whose ends are 6 mm apart
+    # about the middle stays doubted. The L_B that rests on the middle (the more
+    # precise end of two that disagree, a mirrored end) carries the scatter.
+    pipe = dataclasses.replace(FAKE, find_view=clamped_find_view,
+                               measure_frame=offset_ends_measure_frame)
+    levels = [5, 9, 11, 40, 51, 60, 73, 90, 100, 110, 121, 130]
+    moves = {40: 0.3, 51: -0.3, 60: 0.25, 73: -0.25, 100: 0.28, 110: -0.28, 121: 0.0,
+             130: 3.0}
+    CENTRE_OFFSET["per_level"] = moves
+    try:
+        res = measure_sequence(make_scene(), levels_stack(levels), pipeline=pipe,
+                               progress=False)
+    finally:
+        CENTRE_OFFSET["per_level"] = {}
+    st = dict(zip(levels, res.status))
+    assert st[130].startswith("suspect: the helix ends disagree by 5.97 mm")
+    assert all(st[v] == "ok" for v in levels if v != 130)
+    ends = res.calibration["helix_ends"]
+    assert not ends["moved"] and 0.15 <= ends["middle_scatter_mm"] <= 0.5
+    for v in (40, 51, 60, 73, 90, 100, 110, 121):
+        i = levels.index(v)
+        assert abs(res.L_B_mm[i] - v) <= 2 * res.L_B_err_mm[i]
+    # the mirrored frame's error, 0.1 mm of its own, now holds the middle's scatter
+    assert res.L_B_err_mm[levels.index(90)] >= 2 * ends["middle_scatter_mm"]
+    # the frame whose ends agree about the middle: their distance, its own error
+    assert abs(res.L_B_mm[levels.index(121)] - 121) <= 0.05
+
+
 def test_an_unreadable_file_is_a_status_not_a_crash(tmp_path):
     for i, v in enumerate([5, 50, 60, 70]):
         cv2.imwrite(str(tmp_path / f"f{i}.png"), np.full((20, 30), v, np.uint8))
