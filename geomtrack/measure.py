@@ -453,12 +453,13 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
         frame: the clamp rows the frame was measured at are the view's plus
         this; NaN where the view does not follow the face or it was not found);
         ``bottom_mirrored`` (True in contact where the bottom end was not
-        measured but is the top end's mirror image about L/2); ``ends`` (in
-        contact with the clamps in view: the two end fits before they are
-        combined, (z_top, its error, z_bottom, its error) in mm from the fixed
-        clamp, the bottom NaN where it was not fitted; the sequence combines
-        them again about the helix's own middle where its frames refute the
-        clamps' one, :func:`ends_about`).
+        measured but is the top end's mirror image about L/2); ``ends`` (where
+        the helix ends were fitted with the clamps in view and the helix taken
+        as centred, ``MeasureOptions.symmetric``: the two end fits
+        before they are combined, (z_top, its error, z_bottom, its error) in mm
+        from the fixed clamp, the bottom NaN where it was not fitted, all NaN
+        otherwise; the sequence combines them again about the helix's own
+        middle, :func:`ends_about`).
         Errors are one standard deviation from the fits: residual variances
         scaled by the residuals' correlation time along the axis
         (:func:`geomtrack.view.correlation_time`), plus the edge model's
@@ -490,6 +491,7 @@ def measure_frame(image, view, scene, theta_deg, *, options=MeasureOptions()):
     out.setdefault("R_band_mm", math.nan)
     out.setdefault("camera_shift_px", math.nan)
     out.setdefault("partial", False)
+    out.setdefault("ends", (math.nan,) * 4)
     scale = scale_systematic(view)
     if scale > 0 and math.isfinite(out["L_B_mm"]) and math.isfinite(out["L_B_err_mm"]):
         # every length scales with px_per_mm; R does not get it, since its own
@@ -1343,8 +1345,10 @@ def _frame_result(stages, *, crop, symmetric, shift, z_vis, L, ends, combined, R
         # The helix of the model is centred: ends far apart beyond their errors mean
         # a wrong frame angle or a pair that is not what the scene says.
         status = _centring_status(L / 2 - (z_t - shift), v_t, (z_b - shift) - L / 2, v_b)
-    # the two fits as they are, for the sequence's own middle (run.py)
-    raw = (float(z_t - shift), math.sqrt(v_t), float(z_b - shift), math.sqrt(v_b))
+    # the two fits as they are, for the sequence's own middle (run.py); a
+    # close-up's bottom may be the top's mirror about its own clamp plane
+    raw = ((math.nan,) * 4 if crop or not symmetric
+           else (float(z_t), math.sqrt(v_t), float(z_b), math.sqrt(v_b)))
     if LB <= 0:
         # (ends that disagree leave no reason to believe the helix has no length)
         return dict(_no_contact(stages, LB_err), status=status, ends=raw)
@@ -1403,9 +1407,12 @@ def ends_about(ends, L, *, centre_mm=0.0, centre_var=0.0):
         return zt, zb, LB, var + 4 * centre_var, "ok"
     h_t, h_b = L / 2 - (z_t - centre_mm), (z_b - centre_mm) - L / 2
     # a blend weighs the two half lengths, which the middle moves oppositely;
-    # ends kept apart leave the more precise one's, which it moves whole
-    share = (1.0 if (h_t - h_b) ** 2 / (v_t + v_b) > BLEND_MAX_CHI2
-             else (v_b - v_t) / (v_b + v_t))
+    # ends kept apart leave the more precise one's, which it moves whole, or
+    # where that leaves no helix their distance, which it does not move
+    if (h_t - h_b) ** 2 / (v_t + v_b) > BLEND_MAX_CHI2:
+        share = 1.0 if (h_t if v_t <= v_b else h_b) > 0 else 0.0
+    else:
+        share = (v_b - v_t) / (v_b + v_t)
     status = _centring_status(h_t, v_t, h_b, v_b, 4 * centre_var)
     return zt, zb, LB, var + 4 * centre_var * share * share, status
 

@@ -206,6 +206,7 @@ def _clean_row(row):
         # and a partial one (a close-up's helix end out of view) what it shows.
         for name in _ROW_FLOATS:
             out[name] = math.nan
+        out["ends"] = (math.nan,) * 4
     return out
 
 
@@ -711,7 +712,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     if clamp is None and getattr(view, "clamps_visible", False):
         status, cols, centre = _about_helix_centre(
             status, contact, ends, cols, L=scene.clamps.distance_mm,
-            scale=scale_systematic(view))
+            scale=scale_systematic(view), view_doubt=view_doubt)
     band_share, band_doubt = _bands_against_view(view, band0)
     if band_doubt:
         status = np.array([band_doubt if s == "ok" else s for s in status], dtype=object)
@@ -787,11 +788,11 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         **({} if clamp is None else {"L_mm": clamp[0], "contraction_mm": clamp[1]}))
 
 
-def _about_helix_centre(status, contact, ends, cols, *, L, scale):
+def _about_helix_centre(status, contact, ends, cols, *, L, scale, view_doubt=None):
     """Every frame's helix ends combined again about the helix's own middle where
-    the frames put it off the clamps' middle, with their errors scaled up where
-    they scatter about the middle more than those errors allow: (status, cols,
-    the record of it or None).
+    the frames put it off the clamps' middle, and judged against how much more
+    the frames' middles scatter than their errors say: (status, cols, the record
+    of it or None).
 
     Parameters
     ----------
@@ -808,6 +809,8 @@ def _about_helix_centre(status, contact, ends, cols, *, L, scale):
         The relative systematic of a length from the image's scale
         (:func:`geomtrack.measure.scale_systematic`), added to L_B's error as
         measure_frame adds it.
+    view_doubt : str, optional
+        The view's doubt, which measure_frame puts first in every frame's status.
 
     Notes
     -----
@@ -841,7 +844,13 @@ def _about_helix_centre(status, contact, ends, cols, *, L, scale):
     st = np.asarray(status).astype(str)
     e = np.asarray(ends, dtype=float).reshape(-1, 4)
     contact = np.asarray(contact, bool)
-    both = contact & np.isfinite(e).all(axis=1)
+    # a frame doubted for another reason of its own (its top bands miss the
+    # fixed clamp: upside down?) places no middle
+    mark = ENDS_DISAGREE[len("suspect: "):]
+    own_doubt_only = (st == "ok") | (np.char.find(st, mark) >= 0)
+    if view_doubt:
+        own_doubt_only |= st == view_doubt
+    both = contact & np.isfinite(e).all(axis=1) & own_doubt_only
     if int(both.sum()) < HELIX_CENTRE_MIN_FRAMES:
         return status, cols, None
     d = 0.5 * (e[both, 0] + e[both, 2]) - L / 2
@@ -861,11 +870,15 @@ def _about_helix_centre(status, contact, ends, cols, *, L, scale):
         zt, zb, LB, var, own_status = ends_about(e[i], L, centre_mm=c,
                                                  centre_var=var_c + jitter)
         if not (LB > 0 and math.isfinite(var)):
+            # (its numbers stay those about the clamps' middle, doubted)
+            status[i] = _with_own_centring(
+                str(status[i]), f"suspect: about the helix's middle its ends leave no helix "
+                f"(L_B {LB:.2f} mm)", view_doubt)
             continue
         cols["L_B_mm"][i] = LB
         cols["L_B_err_mm"][i] = math.hypot(math.sqrt(var), scale * LB)
         cols["z_top_mm"][i], cols["z_bottom_mm"][i] = zt, zb
-        status[i] = _with_own_centring(str(status[i]), own_status)
+        status[i] = _with_own_centring(str(status[i]), own_status, view_doubt)
     record = {"offset_mm": c, "offset_err_mm": math.sqrt(var_c), "moved": bool(moved),
               "middle_scatter_mm": math.sqrt(jitter), "frames_with_both_ends": int(both.sum())}
     if moved:
@@ -892,13 +905,17 @@ def _excess_variance(r, var):
     return 0.5 * (lo + hi)
 
 
-def _with_own_centring(status, own):
-    """A frame's status with its own centring doubt replaced by ``own`` ("ok" or
-    :data:`ENDS_DISAGREE`), a doubt of another kind before it kept."""
+def _with_own_centring(status, own, view_doubt=None):
+    """A frame's status with its own centring doubt replaced by ``own`` ("ok" or a
+    doubt), the view's doubt before it kept (as measure_frame puts it first), and
+    a frame doubted for another reason of its own left as it is."""
     mark = ENDS_DISAGREE[len("suspect: "):]
-    if status != "ok" and mark not in status:
+    if mark in status:
+        head = status[:status.find(mark)].rstrip("; ")
+    elif status == "ok" or (view_doubt and status == view_doubt):
+        head = "" if status == "ok" else status
+    else:
         return status
-    head = status[:status.find(mark)].rstrip("; ") if mark in status else ""
     if head in ("", "suspect:"):
         return own
     return head if own == "ok" else f"{head}; {own[len('suspect: '):]}"

@@ -631,6 +631,40 @@ def test_a_shadow_run_a_few_px_beside_every_band_leaves_the_bands_measured(paper
         assert abs(r["R_band_mm"] / t["R_mm"] - 1) <= 0.03
 
 
+def test_ends_about_a_moved_middle_carry_its_variance_as_far_as_l_b_rests_on_it():
+    # L_B's dependence on the middle, d L_B / d c, by finite differences, against
+    # the variance ends_about adds for the middle's: a blend of unequal weights,
+    # a mirrored end, two ends kept apart, and two ends whose more precise one's
+    # mirror leaves no helix (their distance, which no middle moves)
+    from geomtrack.measure import ends_about
+
+    L, var_c = 172.0, 0.01
+    for ends in [(80.0, 0.02, 92.3, 0.05), (80.0, 0.02, math.nan, math.inf),
+                 (80.0, 0.02, 93.0, 0.02), (86.5, 0.01, 90.0, 0.05)]:
+        lb = [ends_about(ends, L, centre_mm=c)[2] for c in (-1e-4, 1e-4)]
+        slope = (lb[1] - lb[0]) / 2e-4
+        base = ends_about(ends, L)[3]
+        added = ends_about(ends, L, centre_var=var_c)[3] - base
+        assert added == pytest.approx(slope * slope * var_c, rel=1e-6, abs=1e-12)
+
+
+def test_a_frame_measured_without_the_centred_helix_gives_no_ends_to_centre():
+    from geomtrack.measure import _combine, _frame_result
+
+    L = 172.0
+    ends = (80.0, 0.02 ** 2, 92.0, 0.05 ** 2)
+    for symmetric, crop in ((False, False), (True, True)):
+        r = _frame_result(("flatten", "straight_fit", "bottom_fit"), crop=crop,
+                          symmetric=symmetric, shift=0.0, z_vis=(0.0, L), L=L, ends=ends,
+                          combined=_combine(*ends, L, symmetric), R=(1.17, 0.01),
+                          pitch=math.nan)
+        assert all(math.isnan(x) for x in r["ends"])
+    r = _frame_result(("flatten", "straight_fit", "bottom_fit"), crop=False, symmetric=True,
+                      shift=0.0, z_vis=(0.0, L), L=L, ends=ends,
+                      combined=_combine(*ends, L, True), R=(1.17, 0.01), pitch=math.nan)
+    assert r["ends"] == (80.0, 0.02, 92.0, 0.05)
+
+
 def test_a_clamp_face_found_off_its_place_leaves_the_frames_measured_about_the_helix(paper_scene):
     # The fixed clamp's face found 12 px (2.4 mm) below its place, as at its cast
     # shadow under a lamp from above: the clamps' middle moves down by half of

@@ -272,7 +272,8 @@ class ClampedFakeView(FakeView):
 
 def clamped_find_view(image, scene, *, px_per_mm=None, options=None):
     v = fake_find_view(image, scene, px_per_mm=px_per_mm, options=options)
-    return ClampedFakeView(px_per_mm=v.px_per_mm, calibration=v.calibration, level0=v.level0)
+    cal = dict(v.calibration, **CENTRE_OFFSET.get("view_calibration", {}))
+    return ClampedFakeView(px_per_mm=v.px_per_mm, calibration=cal, level0=v.level0)
 
 
 #: Where the fake frames' helix middle lies from the clamps' middle (mm): as when a
@@ -286,9 +287,17 @@ def offset_ends_measure_frame(image, view, scene, theta_deg, *, options=None):
     # is not fitted (the bottom bands overlap), as a frame at 270 degrees
     out = fake_measure_frame(image, view, scene, theta_deg, options=options)
     out["R_band_mm"] = CENTRE_OFFSET["R_band_mm"]
-    if not out["contact"]:
-        return out
-    L, level = scene.clamps.distance_mm, float(image.mean())
+    if out["contact"]:
+        _offset_ends(out, scene, float(image.mean()))
+    # the view's doubt first, as measure_frame puts it
+    doubt = view.calibration.get("suspect")
+    if doubt:
+        out["status"] = doubt if out["status"] == "ok" else f"{doubt}; {out['status'][9:]}"
+    return out
+
+
+def _offset_ends(out, scene, level):
+    L = scene.clamps.distance_mm
     c = CENTRE_OFFSET["mm"] + CENTRE_OFFSET["per_level"].get(int(level), 0.0)
     noise = 0.02 if int(level) % 2 else -0.02
     z_t = L / 2 - level / 2 + c + noise
@@ -303,7 +312,6 @@ def offset_ends_measure_frame(image, view, scene, theta_deg, *, options=None):
                bottom_mirrored=math.isnan(z_b), ends=(z_t, 0.05, z_b, math.inf if math.isnan(z_b) else 0.05),
                status=(f"suspect: the helix ends disagree by {gap:.2f} mm (57 sigma); is the "
                        "frame's angle right?" if disagree else "ok"))
-    return out
 
 
 @pytest.mark.parametrize("offset", [2.0, -0.8])
@@ -388,6 +396,50 @@ def test_ends_that_disagree_no_more_than_the_other_frames_do_are_not_doubted_for
     assert res.L_B_err_mm[levels.index(90)] >= 2 * ends["middle_scatter_mm"]
     # the frame whose ends agree about the middle: their distance, its own error
     assert abs(res.L_B_mm[levels.index(121)] - 121) <= 0.05
+
+
+def test_a_view_doubted_as_a_whole_keeps_its_doubt_and_gets_the_frames_own_about_the_helix():
+    # every frame carries the view's doubt first; about the helix's own middle
+    # (1.5 mm off the clamps') the frames whose ends agree keep that doubt alone,
+    # and the one whose ends were centred on the clamps' middle, 3 mm apart about
+    # the helix's, gets its own after it
+    pipe = dataclasses.replace(FAKE, find_view=clamped_find_view,
+                               measure_frame=offset_ends_measure_frame)
+    levels = [5, 9, 11, 40, 51, 60, 73, 90, 100, 130]
+    CENTRE_OFFSET.update(mm=1.5, per_level={130: -1.5}, view_calibration={"suspect": DOUBT})
+    try:
+        with pytest.warns(UserWarning, match="helix's middle"):
+            res = measure_sequence(make_scene(), levels_stack(levels), pipeline=pipe,
+                                   progress=False)
+    finally:
+        CENTRE_OFFSET.update(mm=0.0, per_level={}, view_calibration={})
+    st = dict(zip(levels, res.status))
+    assert st[130].startswith(DOUBT + "; the helix ends disagree by 3.0")
+    assert all(st[v] == DOUBT for v in levels if v != 130)
+    assert abs(res.calibration["helix_ends"]["offset_mm"] - 1.5) <= 0.03
+
+
+def test_an_end_mirrored_beyond_the_helix_middle_is_doubted_not_given_a_negative_length():
+    # about the helix's middle (1 mm below the clamps' one, from four frames with
+    # both ends) a mirrored frame whose top end lies 0.2 mm below that middle has
+    # no helix: it keeps its numbers and is doubted for it
+    from geomtrack.run import _about_helix_centre
+
+    L = 172.0
+    ends = np.array([[L / 2 - h / 2 + 1.0, 0.05, L / 2 + h / 2 + 1.0, 0.05] for h in (10, 20, 30, 40)]
+                    + [[L / 2 + 1.2, 0.05, math.nan, math.inf]])
+    contact = np.ones(5, bool)
+    status = np.array(["suspect: the helix ends disagree by 2.00 mm (28 sigma); is the "
+                       "frame's angle right?"] * 4 + ["ok"], dtype=object)
+    cols = {k: np.array([8.0, 18.0, 28.0, 38.0, 2 * (L / 2 - ends[4, 0])]) for k in ("L_B_mm",)}
+    cols.update(L_B_err_mm=np.full(5, 0.1), z_top_mm=ends[:, 0].copy(),
+                z_bottom_mm=np.where(np.isfinite(ends[:, 2]), ends[:, 2], L - ends[:, 0]))
+    st, out, rec = _about_helix_centre(status, contact, ends, cols, L=L, scale=0.0)
+    assert rec["moved"] and abs(rec["offset_mm"] - 1.0) < 1e-9
+    assert list(st[:4]) == ["ok"] * 4
+    np.testing.assert_allclose(out["L_B_mm"][:4], [10, 20, 30, 40])
+    assert st[4].startswith("suspect: about the helix's middle its ends leave no helix")
+    assert out["L_B_mm"][4] == cols["L_B_mm"][4]
 
 
 def test_an_unreadable_file_is_a_status_not_a_crash(tmp_path):
