@@ -838,8 +838,9 @@ def _about_helix_centre(status, contact, ends, cols, *, L, scale, view_doubt=Non
     mirrored end, a blend of unequal weights, the more precise of two ends that
     disagree) does. Scaling both ends' errors by the scatter instead (the Birge
     ratio) put the sweep's L_B pull RMS at 0.47 with 41 of 47 cases below 0.7
-    (0.54 and 38 this way, 0.74 and 36 before); judging the blend against the
-    scatter too gave 0.79 and three cases above 1.5.
+    (0.54 and 38 this way; 0.74 and 36 with the middle moved and no scatter);
+    judging the blend against the scatter too gave 0.79 and three cases above
+    1.5.
     """
     st = np.asarray(status).astype(str)
     e = np.asarray(ends, dtype=float).reshape(-1, 4)

@@ -31,7 +31,10 @@ unchanged. Since
 then the whole sweep has been compared between versions: the limb search's
 grid and a bright filament's window (2026-12-17, last) were chosen on variants
 of the front_bright fixture and then run on all 50 cases (a window from the
-limb for the dark filaments too, worse on the dark cases, was not kept).
+limb for the dark filaments too, worse on the dark cases, was not kept). The
+helix ends' middle and its scatter (2026-12-18, the session after) were built on
+the end fits of all 70 cases, and cases 16, 25, 36, 42 and 60 were looked at
+while they were.
 
 Usage::
 
