@@ -711,7 +711,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     centre = None
     if clamp is None and getattr(view, "clamps_visible", False):
         status, cols, centre = _about_helix_centre(
-            status, contact, ends, cols, L=scene.clamps.distance_mm,
+            status, contact, ends, cols, angles, L=scene.clamps.distance_mm,
             scale=scale_systematic(view), view_doubt=view_doubt)
     band_share, band_doubt = _bands_against_view(view, band0)
     if band_doubt:
@@ -788,7 +788,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         **({} if clamp is None else {"L_mm": clamp[0], "contraction_mm": clamp[1]}))
 
 
-def _about_helix_centre(status, contact, ends, cols, *, L, scale, view_doubt=None):
+def _about_helix_centre(status, contact, ends, cols, angles, *, L, scale, view_doubt=None):
     """Every frame's helix ends combined again about the helix's own middle where
     the frames put it off the clamps' middle, and judged against how much more
     the frames' middles scatter than their errors say: (status, cols, the record
@@ -800,6 +800,8 @@ def _about_helix_centre(status, contact, ends, cols, *, L, scale, view_doubt=Non
     contact : (n,) bool array
     ends : (n, 4) array of float
         Each frame's two end fits (measure_frame's ``ends``; NaN where none).
+    angles : (n,) array of float
+        The frames' twist angles, degrees.
     cols : dict of (n,) float arrays
         The frames' columns; ``L_B_mm``, ``L_B_err_mm``, ``z_top_mm`` and
         ``z_bottom_mm`` are replaced (in copies) where the ends are combined again.
@@ -816,12 +818,12 @@ def _about_helix_centre(status, contact, ends, cols, *, L, scale, view_doubt=Non
     -----
     The set-up is symmetric, so the helix is centred between the clamps, whose
     middle is found from their faces. Each frame that measures both ends
-    measures where the helix's middle is; over at least
-    :data:`HELIX_CENTRE_MIN_FRAMES` such frames their median is the offset of
-    the helix's middle, with a variance from their spread (or their own errors,
-    where larger) and the median's efficiency. Where it exceeds
-    :data:`HELIX_CENTRE_SIGMAS` of its error, the helix's middle replaces the
-    clamps': a clamp face found at its own cast shadow moves every z by half its
+    measures where the helix's middle is; over such frames at at least
+    :data:`HELIX_CENTRE_MIN_FRAMES` angles (frames at one angle count once)
+    their median is the offset of the helix's middle, with a variance from their
+    spread (or their own errors, where larger) and the median's efficiency.
+    Where it exceeds :data:`HELIX_CENTRE_SIGMAS` of its error and one frame's
+    own error of its middle, the helix's middle replaces the clamps': a clamp face found at its own cast shadow moves every z by half its
     error, and ends biased alike (a lamp above the pair lights the two junctions
     differently) move the helix's middle without moving L_B. An L_B of two ends
     kept apart does not depend on the middle; an end mirrored from the other
@@ -852,14 +854,20 @@ def _about_helix_centre(status, contact, ends, cols, *, L, scale, view_doubt=Non
     if view_doubt:
         own_doubt_only |= st == view_doubt
     both = contact & np.isfinite(e).all(axis=1) & own_doubt_only
-    if int(both.sum()) < HELIX_CENTRE_MIN_FRAMES:
+    # frames at one angle are one measurement repeated (a camera that holds
+    # still): one middle per angle, or their count would shrink the offset's error
+    theta, group = np.unique(np.round(np.asarray(angles, float)[both], 9), return_inverse=True)
+    if theta.size < HELIX_CENTRE_MIN_FRAMES:
         return status, cols, None
-    d = 0.5 * (e[both, 0] + e[both, 2]) - L / 2
-    own = 0.25 * (e[both, 1] ** 2 + e[both, 3] ** 2)
+    n_g = np.bincount(group)
+    d = np.bincount(group, 0.5 * (e[both, 0] + e[both, 2]) - L / 2) / n_g
+    own = np.bincount(group, 0.25 * (e[both, 1] ** 2 + e[both, 3] ** 2)) / n_g
     c = float(np.median(d))
     spread2 = (1.4826 * float(np.median(np.abs(d - c)))) ** 2
-    var_c = 0.5 * math.pi * max(spread2, float(np.median(own))) / int(both.sum())
-    moved = abs(c) > HELIX_CENTRE_SIGMAS * math.sqrt(var_c)
+    var_c = 0.5 * math.pi * max(spread2, float(np.median(own))) / theta.size
+    # (and by more than one frame's own error of it: less moves no frame's ends
+    # by their error)
+    moved = abs(c) > max(HELIX_CENTRE_SIGMAS * math.sqrt(var_c), math.sqrt(np.median(own)))
     if not moved:
         c, var_c = 0.0, 0.0
     jitter = _excess_variance(d - c, own)
@@ -881,7 +889,8 @@ def _about_helix_centre(status, contact, ends, cols, *, L, scale, view_doubt=Non
         cols["z_top_mm"][i], cols["z_bottom_mm"][i] = zt, zb
         status[i] = _with_own_centring(str(status[i]), own_status, view_doubt)
     record = {"offset_mm": c, "offset_err_mm": math.sqrt(var_c), "moved": bool(moved),
-              "middle_scatter_mm": math.sqrt(jitter), "frames_with_both_ends": int(both.sum())}
+              "middle_scatter_mm": math.sqrt(jitter), "frames_with_both_ends": int(both.sum()),
+              "angles_with_both_ends": int(theta.size)}
     if moved:
         record["note"] = (f"{int(both.sum())} frames with both helix ends measured put the "
                           f"helix's middle {c:+.2f} +- {math.sqrt(var_c):.2f} mm from the "

@@ -434,12 +434,41 @@ def test_an_end_mirrored_beyond_the_helix_middle_is_doubted_not_given_a_negative
     cols = {k: np.array([8.0, 18.0, 28.0, 38.0, 2 * (L / 2 - ends[4, 0])]) for k in ("L_B_mm",)}
     cols.update(L_B_err_mm=np.full(5, 0.1), z_top_mm=ends[:, 0].copy(),
                 z_bottom_mm=np.where(np.isfinite(ends[:, 2]), ends[:, 2], L - ends[:, 0]))
-    st, out, rec = _about_helix_centre(status, contact, ends, cols, L=L, scale=0.0)
+    st, out, rec = _about_helix_centre(status, contact, ends, cols, np.arange(5) * 30.0 + 200,
+                                       L=L, scale=0.0)
     assert rec["moved"] and abs(rec["offset_mm"] - 1.0) < 1e-9
     assert list(st[:4]) == ["ok"] * 4
     np.testing.assert_allclose(out["L_B_mm"][:4], [10, 20, 30, 40])
     assert st[4].startswith("suspect: about the helix's middle its ends leave no helix")
     assert out["L_B_mm"][4] == cols["L_B_mm"][4]
+
+
+def test_frames_repeated_at_a_few_angles_count_once_and_a_micron_moves_no_middle():
+    # 400 frames at four angles (a camera holding each angle for 100 frames, as
+    # bench_measure's memory run): their middles lie a micron or two off the
+    # clamps', a hundredth of each frame's error of it. Counted frame by frame
+    # the offset was "significant" (its error shrunk by sqrt(400)), the middle was
+    # moved by 1.2 um and the frames at one angle doubted at 5 sigma.
+    from geomtrack.run import _about_helix_centre
+
+    L, n = 172.0, 400
+    angles = np.repeat([200.0, 400.0, 900.0, 1500.0], n // 4)
+    offset = np.repeat([-0.0012, -0.0012, 0.0, -0.0025], n // 4)
+    h = np.repeat([1.3, 10.0, 26.2, 39.1], n // 4)
+    ends = np.column_stack([L / 2 - h + offset, np.full(n, 0.004), L / 2 + h + offset,
+                            np.full(n, 0.004)])
+    status = np.array(["ok"] * n, dtype=object)
+    cols = {"L_B_mm": 2 * h, "L_B_err_mm": np.full(n, 0.004), "z_top_mm": ends[:, 0].copy(),
+            "z_bottom_mm": ends[:, 2].copy()}
+    st, out, rec = _about_helix_centre(status, np.ones(n, bool), ends, cols, angles, L=L,
+                                       scale=0.0)
+    assert rec is None and list(st) == ["ok"] * n
+    # the same middles 0.5 mm off: moved, from four angles
+    ends[:, [0, 2]] += 0.5
+    st, out, rec = _about_helix_centre(status, np.ones(n, bool), ends, cols, angles, L=L,
+                                       scale=0.0)
+    assert rec["moved"] and rec["angles_with_both_ends"] == 4 and rec["frames_with_both_ends"] == n
+    assert abs(rec["offset_mm"] - 0.4994) < 0.001
 
 
 def test_an_unreadable_file_is_a_status_not_a_crash(tmp_path):
