@@ -164,6 +164,8 @@ CROP_ORIGIN_VAR_MM2 = 0.01
 #: The start of the status of a frame whose two helix ends put the helix off the
 #: middle of the clamps (the model's helix is centred between them).
 ENDS_DISAGREE = "suspect: the helix ends disagree by"
+#: ... and what of it follows another doubt's ("suspect: <doubt>; the helix ends ...").
+ENDS_DISAGREE_MARK = ENDS_DISAGREE[len("suspect: "):]
 #: Status of a cropped view's frame whose top end is seen and whose bottom end
 #: lies inside the frame by the top bands' (imprecise) extrapolation, but is not
 #: measured: the bottom straight bands overlap in projection or are too short.
@@ -1402,19 +1404,13 @@ def ends_about(ends, L, *, centre_mm=0.0, centre_var=0.0):
     """
     z_t, e_t, z_b, e_b = (float(x) for x in ends)
     v_t, v_b = e_t * e_t, e_b * e_b
-    zt, zb, LB, var = _combine(z_t - centre_mm, v_t, z_b - centre_mm, v_b, L, True)
+    zt, zb, LB, var, share = _combine_share(z_t - centre_mm, v_t, z_b - centre_mm, v_b, L,
+                                            True)
+    var += 4 * centre_var * share * share
     if not (np.isfinite(z_b) and np.isfinite(v_b)):
-        return zt, zb, LB, var + 4 * centre_var, "ok"
-    h_t, h_b = L / 2 - (z_t - centre_mm), (z_b - centre_mm) - L / 2
-    # a blend weighs the two half lengths, which the middle moves oppositely;
-    # ends kept apart leave the more precise one's, which it moves whole, or
-    # where that leaves no helix their distance, which it does not move
-    if (h_t - h_b) ** 2 / (v_t + v_b) > BLEND_MAX_CHI2:
-        share = 1.0 if (h_t if v_t <= v_b else h_b) > 0 else 0.0
-    else:
-        share = (v_b - v_t) / (v_b + v_t)
-    status = _centring_status(h_t, v_t, h_b, v_b, 4 * centre_var)
-    return zt, zb, LB, var + 4 * centre_var * share * share, status
+        return zt, zb, LB, var, "ok"
+    return zt, zb, LB, var, _centring_status(L / 2 - (z_t - centre_mm), v_t,
+                                             (z_b - centre_mm) - L / 2, v_b, 4 * centre_var)
 
 
 def envelope_half_width(z, L_B, *, theta, W, L, R, theta_c=None):
@@ -1724,11 +1720,18 @@ def _bottom_end(z, s_abs, theta, W, L, R, R_var, dz, *, s_sys_var=0.0, z_end=mat
 
 def _combine(z_t, v_t, z_b, v_b, L, symmetric):
     """Helix ends and L_B from the two junction estimates (inverse-variance weights)."""
+    return _combine_share(z_t, v_t, z_b, v_b, L, symmetric)[:4]
+
+
+def _combine_share(z_t, v_t, z_b, v_b, L, symmetric):
+    """:func:`_combine`'s (z_top, z_bottom, L_B, L_B variance) and the share of L_B / 2
+    that a middle moved by c moves by c (+-1 where L_B rests on one end's mirror,
+    0 where on the two ends' distance, the weights' difference in a blend)."""
     h_t = L / 2 - z_t
     if not np.isfinite(z_b) or not np.isfinite(v_b):
-        return z_t, L - z_t, 2 * h_t, 4 * v_t
+        return z_t, L - z_t, 2 * h_t, 4 * v_t, 1.0
     if not symmetric:
-        return z_t, z_b, z_b - z_t, v_t + v_b
+        return z_t, z_b, z_b - z_t, v_t + v_b, 0.0
     h_b = z_b - L / 2
     wt, wb = 1 / max(v_t, 1e-30), 1 / max(v_b, 1e-30)
     h = (wt * h_t + wb * h_b) / (wt + wb)
@@ -1744,8 +1747,9 @@ def _combine(z_t, v_t, z_b, v_b, L, symmetric):
             # that end's mirror leaves no helix, but there is one between the
             # two: a middle found off its place (a clamp face at its cast
             # shadow) moves both ends alike, and their distance not at all
-            return z_t, z_b, z_b - z_t, 4 * var
-    return L / 2 - h, L / 2 + h, 2 * h, 4 * var
+            return z_t, z_b, z_b - z_t, 4 * var, 0.0
+        return L / 2 - h, L / 2 + h, 2 * h, 4 * var, 1.0
+    return L / 2 - h, L / 2 + h, 2 * h, 4 * var, (v_b - v_t) / (v_b + v_t)
 
 
 def helix_searchable(theta, W, R_guess, LB):

@@ -60,7 +60,7 @@ from .frames import FrameError, open_frames, to_grey
 from .frames import _grey_args
 from .results import FLOAT_COLUMNS, MeasureResult
 from .scene import Scene
-from .measure import ENDS_DISAGREE, ends_about, scale_systematic
+from .measure import ENDS_DISAGREE_MARK, ends_about, scale_systematic
 from .segment import MeasureError
 from .sequence import theta_c_frames
 from .view import SUSPECT_DIAMETER_SHARE
@@ -77,8 +77,8 @@ DEFAULT_STAGES = ("straight_fit", "helix_search")
 #: Frames with both helix ends measured that must find the helix off L/2 (and be
 #: most of them) before a mirrored end is doubted: one frame's doubt is its own.
 MIRROR_MIN_OFF = 2
-#: Frames with both helix ends measured needed to place the helix's middle, and
-#: its errors by which the middle must lie off the clamps' middle for the ends
+#: Twist angles with both helix ends measured needed to place the helix's middle,
+#: and its errors by which the middle must lie off the clamps' middle for the ends
 #: to be combined about it (:func:`_about_helix_centre`). On the appearance
 #: sweep's renders every sequence whose offset was beyond 5 of its errors had a
 #: smaller L_B error about the helix's middle (cases 13, 16, 25, 35, 36, 42, 60,
@@ -823,9 +823,9 @@ def _about_helix_centre(status, contact, ends, cols, angles, *, L, scale, view_d
     their median is the offset of the helix's middle, with a variance from their
     spread (or their own errors, where larger) and the median's efficiency.
     Where it exceeds :data:`HELIX_CENTRE_SIGMAS` of its error and one frame's
-    own error of its middle, the helix's middle replaces the clamps': a clamp face found at its own cast shadow moves every z by half its
-    error, and ends biased alike (a lamp above the pair lights the two junctions
-    differently) move the helix's middle without moving L_B. An L_B of two ends
+    own error of its middle, the helix's middle replaces the clamps': a clamp
+    face found at its own cast shadow moves every z by half its error, and ends
+    biased alike at both junctions move the helix's middle without moving L_B. An L_B of two ends
     kept apart does not depend on the middle; an end mirrored from the other
     does, and carries the offset's variance.
 
@@ -849,8 +849,7 @@ def _about_helix_centre(status, contact, ends, cols, angles, *, L, scale, view_d
     contact = np.asarray(contact, bool)
     # a frame doubted for another reason of its own (its top bands miss the
     # fixed clamp: upside down?) places no middle
-    mark = ENDS_DISAGREE[len("suspect: "):]
-    own_doubt_only = (st == "ok") | (np.char.find(st, mark) >= 0)
+    own_doubt_only = (st == "ok") | _ends_doubted(st)
     if view_doubt:
         own_doubt_only |= st == view_doubt
     both = contact & np.isfinite(e).all(axis=1) & own_doubt_only
@@ -915,13 +914,18 @@ def _excess_variance(r, var):
     return 0.5 * (lo + hi)
 
 
+def _ends_doubted(status):
+    """(n,) bool: which statuses doubt the frame's helix ends (after another doubt
+    too: "suspect: <doubt>; the helix ends disagree ...")."""
+    return np.char.find(np.asarray(status).astype(str), ENDS_DISAGREE_MARK) >= 0
+
+
 def _with_own_centring(status, own, view_doubt=None):
     """A frame's status with its own centring doubt replaced by ``own`` ("ok" or a
     doubt), the view's doubt before it kept (as measure_frame puts it first), and
     a frame doubted for another reason of its own left as it is."""
-    mark = ENDS_DISAGREE[len("suspect: "):]
-    if mark in status:
-        head = status[:status.find(mark)].rstrip("; ")
+    if ENDS_DISAGREE_MARK in status:
+        head = status[:status.find(ENDS_DISAGREE_MARK)].rstrip("; ")
     elif status == "ok" or (view_doubt and status == view_doubt):
         head = "" if status == "ok" else status
     else:
@@ -945,8 +949,7 @@ def _mirrors_against_centring(status, mirrored, contact):
     """
     st = np.asarray(status).astype(str)
     both = contact & ~mirrored
-    # (a frame doubted for another reason first says so first: "...; the helix ends")
-    off = both & (np.char.find(st, ENDS_DISAGREE[len("suspect: "):]) >= 0)
+    off = both & _ends_doubted(st)
     if not (2 * int(off.sum()) > int(both.sum()) and int(off.sum()) >= MIRROR_MIN_OFF):
         return status, None
     doubt = (f"suspect: the bottom end is the top end's mirror about L/2, but "
