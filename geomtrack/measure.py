@@ -778,6 +778,8 @@ class _Frame:
     #: drops no more than ``runs``): where the rows without a near one hold no
     #: segment to fit.
     shadowless: RowRuns | None = None
+    #: How ``runs`` were cut from the normalised image (``row_runs``'s options).
+    run_options: dict | None = None
 
     @property
     def dz(self):
@@ -910,7 +912,8 @@ def _prepare(image, view, scene, theta_deg, opt):
     return _Frame(runs=runs, limb=limb, W=W, L=L, ppm=ppm, ds=ds, rs=rs, u0=u0, v0=v0,
                   v_mid=v_mid, theta=math.radians(theta_deg), d_mm=d_mm, R_pre=R_pre,
                   margin=margin, z_vis=z_vis, crop=not view.clamps_visible,
-                  shadowless=shadowless)
+                  shadowless=shadowless, run_options=dict(subpixel=opt.subpixel,
+                                                          drop_border=True, **ro))
 
 
 def _band_rows(fr, view):
@@ -1053,20 +1056,28 @@ TOP_CLAMP_SIGMAS = 3.0
 
 def _top_bands_or_shadowless(fr, view):
     """(frame, :func:`_top_bands`) of ``fr``, or of ``fr`` read with every shadow
-    run dropped (``fr.shadowless``) where the runs as they are give no segment.
+    run dropped (``fr.shadowless``), or of its runs at each band's own level
+    (:func:`_local_level_runs`), where the runs as they are give no segment.
 
     A shadow run a few px beside each band leaves every row three runs and no
     segment to fit (in a close-up: no band below the frame's top, read as a
     helix reaching out of it); without the shadow runs the edges are fitted
-    against the shadow's level and slope. Where that finds no segment either,
-    the first reading (its error, or None) stands.
+    against the shadow's level and slope. A shaded band that faces a lamp from
+    low further away than its mirror does can stay below half the frame's
+    filament level, taken from the brightest: then no row holds two bands. Where
+    no reading finds a segment, the first one (its error, or None) stands.
     """
     try:
         top, failed = _top_bands(fr, view), None
     except MeasureError as exc:
         top, failed = None, exc
-    if top is None and fr.shadowless is not None:
-        alt = replace(fr, runs=fr.shadowless, shadowless=None)
+    if top is not None:
+        return fr, top
+    alts = [fr.shadowless] if fr.shadowless is not None else []
+    if fr.limb is not None and fr.run_options is not None:
+        alts.append(_local_level_runs(fr, view))
+    for runs in alts:
+        alt = replace(fr, runs=runs, shadowless=None)
         try:
             alt_top = _top_bands(alt, view)
         except MeasureError:
@@ -1076,6 +1087,27 @@ def _top_bands_or_shadowless(fr, view):
     if failed is not None:
         raise failed
     return fr, top
+
+
+#: Runs at a band's own level: the normalised image over its largest value
+#: within a diameter along the row, or over this level where that is lower (a
+#: backdrop's texture and noise, a few hundredths, never reach half of it).
+LOCAL_LEVEL_FLOOR = 0.25
+
+
+def _local_level_runs(fr, view):
+    """The frame's runs cut at half of each band's own level (shaded frames).
+
+    The limb model places a shaded edge and the runs only start its search (its
+    levels are fitted per row), so the run of a band lit less than the brightest
+    may be cut at half its own peak: the normalised image over its maximum within
+    a diameter each way along the row (at least :data:`LOCAL_LEVEL_FLOOR`)."""
+    n = fr.limb["n"]
+    reach = 2 * int(math.ceil(view.diameter_px / fr.ds)) + 1
+    peak = cv2.dilate(n, np.ones((1, reach), np.uint8))
+    local = (n / np.maximum(peak, LOCAL_LEVEL_FLOOR)).astype(np.float32)
+    return _within_reach(row_runs(local, **fr.run_options), fr.u0, fr.ds, view, fr.W,
+                         fr.R_pre)
 
 
 def _top_clamp_status(tb, fr):

@@ -40,6 +40,9 @@ each filament is a straight band and the pair is symmetric about the axis):
   blur fitted jointly on this frame (:func:`geomtrack.segment.limb_blur`); the
   width found is compared with the stretched diameter as a check ("suspect"
   beyond :data:`SUSPECT_DIAMETER_SHARE`), never used as a correction;
+* clamp blocks that do not stand out from the backdrop: the faces are where the
+  bands end inside the frame (:func:`_band_end_rows`), if those ends are the
+  clamp distance apart; the fixed face is then not followed frame by frame;
 * clamps out of the frame (a close-up): the image's own scale is the
   filaments' diameter (the bands are W apart only at the clamp, out of view),
   so a given scale is checked against it; the clamp planes are placed
@@ -1255,15 +1258,32 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         raise wrong_type("scene", scene, "a geomtrack.Scene (from geomtrack.load_scene)")
     if px_per_mm is not None:
         check_real("px_per_mm", px_per_mm, "a scale in px/mm, or None")
-    Wmm = scene.clamps.separation_mm
-    Lmm = scene.clamps.distance_mm
     theta0 = float(scene.twist.start_deg) if scene.twist.angles_from_csv is None \
         else float(scene.twist.angles_from_csv[0])
     Rmm = stretched_radius_mm(scene, theta0)
     given = px_per_mm if px_per_mm is not None else scene.camera.px_per_mm
     if given is not None and not (given > 0 and math.isfinite(given)):
         raise MeasureError(f"px_per_mm = {given!r}: expected a positive scale")
+    try:
+        return _find_view(image, scene, px_per_mm, opt, given=given, Rmm=Rmm, theta0=theta0)
+    except _NotFaces as exc:
+        if opt.clamps == "visible":
+            raise MeasureError(f"clamps = 'visible' but no clamp block was found in the first "
+                               f"frame, and its faces not where the bands end: {exc}") from None
+        # the bands ended inside the frame where no clamp stood out, but not at
+        # two faces the clamp distance apart: a close-up after all
+        return _find_view(image, scene, px_per_mm, replace(opt, clamps="hidden"),
+                          given=given, Rmm=Rmm, theta0=theta0)
 
+
+class _NotFaces(MeasureError):
+    """Where the first frame's bands end is not at two clamp faces."""
+
+
+def _find_view(image, scene, px_per_mm, opt, *, given, Rmm, theta0):
+    """:func:`find_view` once its arguments are checked."""
+    Wmm = scene.clamps.separation_mm
+    Lmm = scene.clamps.distance_mm
     stated = scene.camera.tone
     dtype = np.asarray(image).dtype
     tone = resolve_tone(stated, dtype)
@@ -1283,8 +1303,14 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 "(rotate them)") from exc
         raise
     a, b, tilt = geo["a"], geo["b"], geo["tilt"]
+    ended = any(pair.faces_at_band_ends)
     if pair.clamps_visible:
-        z0, zL = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma)
+        try:
+            z0, zL = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma)
+        except MeasureError as exc:
+            if ended:
+                raise _NotFaces(str(exc)) from exc
+            raise
     else:
         z0 = zL = None
     calib, self_ppm, diameter_px, across = _self_scale(geo, pair, z0, Wmm, Rmm, given,
@@ -1296,6 +1322,13 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
         hint = ("shaded" if prof.shaded else prof.polarity,
                 "srgb" if tone == "linear" else "linear")
     ppm, doubts, calib = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, hint)
+    if ended and (scene.clamps.load_mode or opt.clamps != "visible" and abs(
+            (zL - z0) / (Lmm * ppm * math.cos(tilt)) - 1) > FACE_L_SHARE):
+        # a face is read where the bands end only if that end is the clamp's: the
+        # two are the clamp distance apart (in load mode that distance is not
+        # known before the model's; the blocks must show there)
+        raise _NotFaces(f"the bands end {(zL - z0) / math.cos(tilt) / ppm:.1f} mm apart, "
+                        f"not clamps.distance_mm = {Lmm:g}")
     if pair.clamps_visible and not scene.clamps.load_mode and not doubts:
         # (in load mode the untwisted distance is the model's, not measured; a
         # scale the image contradicts would hold the faces to a wrong length)
@@ -1321,6 +1354,9 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     else:
         calib["clamps"] = ("visible: faces located on the first frame, the fixed one again in "
                            "every frame (the rows move with the camera)")
+        if ended:
+            calib["clamps"] += ("; no clamp block stood out from the backdrop in the first "
+                                "frame: its faces were looked for where the bands end")
         calib["px_per_mm_from_L"] = (zL - z0) / math.cos(tilt) / Lmm
     if doubts:
         calib["suspect"] = "suspect: " + "; ".join(doubts)
@@ -1350,7 +1386,12 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
                 edge_sigma_px=float(edge_sigma), psf_sigma_px=float(psf_sigma),
                 shadow_cut=prof.shadow_cut, channel=channel, tone=tone,
                 cast_shadows=bool(prof.cast_shadows), bar_levels=bool(prof.bar_levels))
-    if view.clamps_visible:
+    if view.clamps_visible and ended:
+        # a block that does not stand out gives no face to follow between the bands
+        calib = dict(view.calibration, clamps=view.calibration["clamps"] + "; the fixed face "
+                     "is not followed (the camera is taken to stay still)")
+        view = replace(view, calibration=calib)
+    elif view.clamps_visible:
         try:
             view = replace(view, fixed_face_ref_px=float(fixed_face_row(image, view, scene)))
         except MeasureError:
@@ -1513,6 +1554,24 @@ class _Pair:
     zLc: float
     clamps_visible: bool
     highlight_split: bool = False
+    #: (fixed, turned): the face's coarse row is where the bands end, no block seen
+    faces_at_band_ends: tuple = (False, False)
+
+
+def _band_end_rows(prow, H_c, f, d_c):
+    """Coarse face rows (full resolution) where the pair's bands end inside the
+    frame, (top, bottom), each None where the bands reach the frame's border.
+
+    The filaments run into the clamp blocks, so a face is where they stop even
+    when its block stands out from nothing (an aluminium clamp on white paper, a
+    grey block under a lamp from low). A band that leaves the frame is no face:
+    the rows beyond an end must hold a face's window of rows."""
+    if prow.size == 0:
+        return None, None
+    room = max(FACE_WINDOW_DIAMETERS * d_c, FACE_WINDOW_PX / f) + 1
+    top, bottom = int(prow.min()), int(prow.max())
+    return (top * f if top >= room else None,
+            (bottom + 1) * f if H_c - 1 - bottom >= room else None)
 
 
 def _locate_pair(gray, Wmm, Rmm, opt):
@@ -1572,14 +1631,20 @@ def _locate_pair(gray, Wmm, Rmm, opt):
     axis = _coarse_axis(runs_c, prow, pi, pj, in_contact, max(0, col0 // f))
     z0c, zLc, _ = (_clamp_rows(mask, f, wide, axis) if opt.clamps != "hidden"
                    else (None, None, None))
-    if opt.clamps == "visible" and (z0c is None or zLc is None):
-        raise MeasureError("clamps = 'visible' but no clamp block was found in the first frame")
+    ended = (False, False)
+    if opt.clamps != "hidden" and not in_contact and (z0c is None or zLc is None):
+        t, b = _band_end_rows(prow, mask.shape[0], f, d_c)
+        ended = (z0c is None and t is not None, zLc is None and b is not None)
+        z0c = t if ended[0] else z0c
+        zLc = b if ended[1] else zLc
     clamps_visible = z0c is not None and zLc is not None
+    if opt.clamps == "visible" and not clamps_visible:
+        raise MeasureError("clamps = 'visible' but no clamp block was found in the first frame")
     if not clamps_visible:
-        z0c, zLc = 0, H - 1
+        z0c, zLc, ended = 0, H - 1, (False, False)
     return _Pair(polarity=polarity, f=f, in_contact=in_contact, d_c=d_c, col0=col0, col1=col1,
                  z0c=z0c, zLc=zLc, clamps_visible=clamps_visible,
-                 highlight_split=split is not None)
+                 highlight_split=split is not None, faces_at_band_ends=ended)
 
 
 @dataclass(frozen=True)
@@ -2048,8 +2113,21 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma, *, rows=None):
         return _face_row(gray, col_at(guess), guess, strips, win + extra / 2, pair.polarity,
                          psf_sigma_px=psf_sigma, slope=b)
 
+    def band_end(row_c, inward):
+        # No block stood out: the face is where the bands end, read down the
+        # middle half of each band next to it (at the face they are the clamp's
+        # W apart, whatever the twist; a block that barely stands out between
+        # them would leave the half level to the noise)
+        near = np.argsort(np.abs(geo["rows"] - row_c))[:max(3, geo["rows"].size // 10)]
+        h = float(np.median(geo["half_sep"][near])) / math.cos(geo["tilt"])
+        band = [(max(0.0, h - diam_guess / 4), h + diam_guess / 4)]
+        return _face_row(gray, col_at(row_c), row_c, band, win, pair.polarity,
+                         psf_sigma_px=psf_sigma, slope=b)
+
+    ended = pair.faces_at_band_ends
     if rows is None:
-        return face(pair.z0c, 1), face(pair.zLc, -1)
+        return tuple((band_end if e else face)(r, sgn)
+                     for r, sgn, e in ((pair.z0c, 1, ended[0]), (pair.zLc, -1, ended[1])))
     return tuple(math.nan if r is None else face(r, sgn) for r, sgn in zip(rows, (1, -1)))
 
 

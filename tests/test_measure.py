@@ -694,3 +694,38 @@ def test_a_clamp_face_found_off_its_place_leaves_the_frames_measured_about_the_h
     assert np.all(np.abs(res.L_B_mm - LB) <= np.maximum(0.1, 2 * res.L_B_err_mm))
     assert np.median(np.abs(res.L_B_mm - LB)) <= 0.05
     assert np.all(np.abs(res.z_top_mm - zt) <= 0.15)
+
+
+def test_a_band_lit_less_than_its_mirror_is_measured_at_its_own_level(paper_scene):
+    # Bright cords under a lamp 20 degrees above the backdrop's plane
+    # (appearance_sweep case 25): twisted, the two top bands lean towards and
+    # away from it, and one peaks at a third of the other's level, below half
+    # the frame's filament level (from the brightest band): no row held two
+    # runs ('no pair of straight bands below the fixed clamp' at 240, 270 and 390
+    # degrees). The frame's runs are then cut at half of each band's own level,
+    # and the limbs fitted as ever. (Its helix sits 0.27 mm off the clamps'
+    # middle, which the run finds from the frames' ends: measured as a sequence.)
+    from geomtrack import measure_sequence
+    sc = paper_scene.replace(
+        render_px_per_mm=8.0, camera_px_per_mm=8.0, camera_tone="linear", render_seed=525,
+        render_lighting="front", render_polarity="bright", render_light_azimuth_deg=15.48,
+        render_light_elevation_deg=19.73, render_ambient=0.1402, render_specular=0.1,
+        render_specular_exponent=10.0, render_blur_px=1.3365, render_contrast=0.7606,
+        render_background="gradient", render_texture_rms=0.01, render_texture_on="backdrop",
+        twist_start_deg=0.0, twist_step_deg=30.0, twist_count=14)
+    frames, truth = zip(*synth.render_sequence(sc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = measure_sequence(sc, list(frames), progress=False, workers=1)
+    at = {t["theta_deg"]: i for i, t in enumerate(truth)}
+    for theta in (240.0, 270.0, 390.0):
+        i = at[theta]
+        assert res.contact[i]
+        assert res.status[i] == "ok" or res.status[i].startswith("suspect: the helix ends")
+        assert abs(res.L_B_mm[i] - truth[i]["L_B_mm"]) <= max(0.1, 3 * res.L_B_err_mm[i])
+        # (R is 1.2-2 % wide here: this appearance misses the 1 % target, and
+        # its error bar says so)
+        assert abs(res.R_mm[i] - truth[i]["R_mm"]) <= 2 * res.R_err_mm[i]
+    ok = [i for i, t in enumerate(truth) if res.status[i] == "ok" and t["contact"]]
+    assert len(ok) >= 6
+    assert max(abs(res.L_B_mm[i] - truth[i]["L_B_mm"]) for i in ok) <= 0.1

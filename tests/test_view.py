@@ -1073,3 +1073,78 @@ def test_a_ruler_beside_a_tilted_pair_is_not_taken_for_a_clamp_block(paper_scene
     assert abs(view.zL_row_px - t["zL_row_px"]) <= 0.3
     assert abs(view.diameter_px / (2 * stretched_radius_mm(sc) * 5.0) - 1) <= 0.02
     assert "suspect" not in view.calibration
+
+
+def _faint_clamps(paper_scene, **over):
+    # appearance_sweep case 29: bright cords under a lamp 13 degrees above the
+    # backdrop's plane. The clamp blocks' faces, lit at a grazing angle, stand
+    # 20 grey levels above the backdrop, against the lit cords' 100: no block in
+    # the coarse mask, and the frame was read as a close-up ('helix end out of
+    # view' on every frame in contact, both ends in it)
+    kw = dict(render_px_per_mm=8.0, camera_px_per_mm=8.0, camera_tone="linear",
+              render_seed=529, render_lighting="front", render_polarity="bright",
+              render_light_azimuth_deg=38.75, render_light_elevation_deg=12.95,
+              render_ambient=0.114, render_specular=0.6, render_specular_exponent=40.0,
+              render_blur_px=1.137, render_contrast=0.715, render_background="flat",
+              render_texture_rms=0.01, render_texture_on="backdrop",
+              render_shadow_distance_mm=5.65, render_shadow_softness_mm=0.42,
+              render_shadow_strength=0.257)
+    kw.update(over)
+    return paper_scene.replace(**kw)
+
+
+def test_clamps_that_do_not_stand_out_are_found_where_the_bands_end(paper_scene):
+    sc = _faint_clamps(paper_scene)
+    img, t = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(img, sc)
+    assert v.clamps_visible
+    assert "where the bands end" in v.calibration["clamps"]
+    assert "not followed" in v.calibration["clamps"]
+    assert abs(v.z0_row_px - t["z0_row_px"]) <= 0.3
+    assert abs(v.zL_row_px - t["zL_row_px"]) <= 0.3
+    assert "suspect" not in v.calibration
+
+
+def test_clamps_at_the_backdrops_level_are_found_where_the_bands_end(paper_scene):
+    # the same frame with every pixel that sees a clamp set to the backdrop's
+    # level: between the bands there is no step at all; the bands still end at
+    # the faces
+    # (rendered in focus at 4 times the scale, the clamps' pixels replaced, binned
+    # and blurred as the lens would: replaced at the camera's own scale, a pixel
+    # half on the face loses half a pixel of filament, and the face moves 0.5 px)
+    k = 4
+    fine = _faint_clamps(paper_scene, render_shadow_distance_mm=0.0, render_blur_px=0.0,
+                         render_px_per_mm=8.0 * k, camera_px_per_mm=8.0 * k)
+    img, t = synth.render_frame(fine, 0.0)
+    labels, _ = synth.label_frame(fine, 0.0)
+    img = img.astype(np.float32)
+    img[labels == 3] = np.median(img[labels == 0])
+    h, w = (n // k * k for n in img.shape)
+    img = cv2.resize(img[:h, :w], (w // k, h // k), interpolation=cv2.INTER_AREA)
+    img = cv2.GaussianBlur(img, (0, 0), 1.137)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(img, _faint_clamps(paper_scene, render_shadow_distance_mm=0.0))
+    assert v.clamps_visible
+    for found, fine_row in ((v.z0_row_px, t["z0_row_px"]), (v.zL_row_px, t["zL_row_px"])):
+        assert abs(found - ((fine_row + 0.5) / k - 0.5)) <= 0.3
+    assert "suspect" not in v.calibration
+
+
+def test_bands_that_end_inside_a_close_up_are_not_taken_for_clamp_faces():
+    # a 30 mm crop of a 60 mm pair, padded above and below with the backdrop:
+    # the bands end inside the frame, 30 mm apart, not at clamps 60 mm apart
+    sc = small_scene(crop_z_mm=[15.0, 45.0])
+    img, truth = synth.render_frame(sc, 0.0)
+    pad = np.full((60,) + img.shape[1:], np.median(img), img.dtype)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(np.concatenate([pad, img, pad]), sc)
+    assert not v.clamps_visible
+    assert v.px_per_mm == pytest.approx(truth["px_per_mm"], rel=0.01)
+    # told the clamps are in view, the view takes the ends, and doubts them
+    told = find_view(np.concatenate([pad, img, pad]), sc, options=ViewOptions(clamps="visible"))
+    assert told.clamps_visible
+    assert "closer than clamps.distance_mm" in told.calibration["suspect"]
