@@ -2117,11 +2117,17 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma, *, rows=None):
         # No block stood out: the face is where the bands end, read down the
         # middle half of each band next to it (at the face they are the clamp's
         # W apart, whatever the twist; a block that barely stands out between
-        # them would leave the half level to the noise)
+        # them would leave the half level to the noise). The bands' fitted
+        # widths size it (a side-lit bright band's half-level run can be a third
+        # of it); the coarse row is where both bands show, and a face square to a
+        # tilted axis meets the axis |b| h rows further out than the nearer end.
         near = np.argsort(np.abs(geo["rows"] - row_c))[:max(3, geo["rows"].size // 10)]
         h = float(np.median(geo["half_sep"][near])) / math.cos(geo["tilt"])
-        band = [(max(0.0, h - diam_guess / 4), h + diam_guess / 4)]
-        return _face_row(gray, col_at(row_c), row_c, band, win, pair.polarity,
+        d = float(np.median(geo["w"]))
+        band = [(max(0.0, h - d / 4), h + d / 4)]
+        guess = row_c - inward * abs(b) * h
+        return _face_row(gray, col_at(guess), guess, band,
+                         max(FACE_WINDOW_DIAMETERS * d, FACE_WINDOW_PX), pair.polarity,
                          psf_sigma_px=psf_sigma, slope=b)
 
     ended = pair.faces_at_band_ends

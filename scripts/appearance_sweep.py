@@ -34,7 +34,8 @@ of the front_bright fixture and then run on all 50 cases (a window from the
 limb for the dark filaments too, worse on the dark cases, was not kept). The
 helix ends' middle and its scatter (2026-12-18, the session after) were built on
 the end fits of all 70 cases, and cases 16, 25, 36, 42 and 60 were looked at
-while they were.
+while they were. Clamp faces read where the bands end, and a band's runs at its
+own level (2026-12-18, the next session), came from cases 29 and 25.
 
 Usage::
 
