@@ -1074,7 +1074,10 @@ def _top_bands_or_shadowless(fr, view):
     if top is not None:
         return fr, top
     alts = [fr.shadowless] if fr.shadowless is not None else []
-    if fr.limb is not None and fr.run_options is not None:
+    if failed is not None and fr.limb is not None and view.polarity == "bright":
+        # (not where a close-up starts inside the helix: there a dim strand cut at
+        # its own level would pass for a band; and not for dark filaments, whose
+        # cast shadow beside them is a run at its own level)
         alts.append(_local_level_runs(fr, view))
     for runs in alts:
         alt = replace(fr, runs=runs, shadowless=None)
@@ -1101,12 +1104,14 @@ def _local_level_runs(fr, view):
     The limb model places a shaded edge and the runs only start its search (its
     levels are fitted per row), so the run of a band lit less than the brightest
     may be cut at half its own peak: the normalised image over its maximum within
-    a diameter each way along the row (at least :data:`LOCAL_LEVEL_FLOOR`)."""
+    a diameter each way along the row (at least :data:`LOCAL_LEVEL_FLOOR`). Bands
+    closer than that share the brighter one's peak. The whole frame is read on
+    these runs (its bottom bands face the lamp as its top ones do)."""
     n = fr.limb["n"]
     reach = 2 * int(math.ceil(view.diameter_px / fr.ds)) + 1
     peak = cv2.dilate(n, np.ones((1, reach), np.uint8))
     local = (n / np.maximum(peak, LOCAL_LEVEL_FLOOR)).astype(np.float32)
-    return _within_reach(row_runs(local, **fr.run_options), fr.u0, fr.ds, view, fr.W,
+    return _within_reach(row_runs(local, **(fr.run_options or {})), fr.u0, fr.ds, view, fr.W,
                          fr.R_pre)
 
 

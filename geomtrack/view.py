@@ -1264,20 +1264,34 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     given = px_per_mm if px_per_mm is not None else scene.camera.px_per_mm
     if given is not None and not (given > 0 and math.isfinite(given)):
         raise MeasureError(f"px_per_mm = {given!r}: expected a positive scale")
-    try:
-        return _find_view(image, scene, px_per_mm, opt, given=given, Rmm=Rmm, theta0=theta0)
-    except _NotFaces as exc:
-        if opt.clamps == "visible":
-            raise MeasureError(f"clamps = 'visible' but no clamp block was found in the first "
-                               f"frame, and its faces not where the bands end: {exc}") from None
-        # the bands ended inside the frame where no clamp stood out, but not at
-        # two faces the clamp distance apart: a close-up after all
-        return _find_view(image, scene, px_per_mm, replace(opt, clamps="hidden"),
-                          given=given, Rmm=Rmm, theta0=theta0)
+    args = dict(given=given, Rmm=Rmm, theta0=theta0)
+    if opt.clamps != "auto":
+        return _find_view(image, scene, px_per_mm, opt, **args)
+    # A first try may read the faces where the bands end: its warnings wait
+    # until it is kept
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            view = _find_view(image, scene, px_per_mm, opt, **args)
+        except _NotFaces:
+            view = None
+    if view is None:
+        # the bands end inside the frame where no clamp stands out, but not at two
+        # faces the clamp distance apart: a close-up after all
+        return _find_view(image, scene, px_per_mm, replace(opt, clamps="hidden"), **args)
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return view
 
 
 class _NotFaces(MeasureError):
-    """Where the first frame's bands end is not at two clamp faces."""
+    """The first frame's bands do not end at two clamp faces (``clamps = "auto"``)."""
+
+
+def _tentative_faces(pair, opt):
+    """Whether a face of ``pair`` was read where the bands end, to be confirmed
+    (``clamps = "auto"``; told the clamps are in view, the view takes them)."""
+    return opt.clamps == "auto" and any(pair.faces_at_band_ends)
 
 
 def _find_view(image, scene, px_per_mm, opt, *, given, Rmm, theta0):
@@ -1287,6 +1301,7 @@ def _find_view(image, scene, px_per_mm, opt, *, given, Rmm, theta0):
     stated = scene.camera.tone
     dtype = np.asarray(image).dtype
     tone = resolve_tone(stated, dtype)
+    pair = None
     try:
         channel, gray, pair = _pick_channel(image, Wmm, Rmm, opt, tone)
         H, W = gray.shape
@@ -1296,6 +1311,8 @@ def _find_view(image, scene, px_per_mm, opt, *, given, Rmm, theta0):
         else:
             geo = _one_silhouette(prof, pair)
     except MeasureError as exc:
+        if pair is not None and _tentative_faces(pair, opt):
+            raise _NotFaces(str(exc)) from exc
         if _pair_runs_across(as_gray(to_grey(np.asarray(image), tone=tone)), Wmm / (2 * Rmm)):
             raise MeasureError(
                 "the filaments run across the image, not from top to bottom: the frames "
@@ -1303,32 +1320,34 @@ def _find_view(image, scene, px_per_mm, opt, *, given, Rmm, theta0):
                 "(rotate them)") from exc
         raise
     a, b, tilt = geo["a"], geo["b"], geo["tilt"]
-    ended = any(pair.faces_at_band_ends)
-    if pair.clamps_visible:
-        try:
-            z0, zL = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma)
-        except MeasureError as exc:
-            if ended:
-                raise _NotFaces(str(exc)) from exc
-            raise
-    else:
-        z0 = zL = None
-    calib, self_ppm, diameter_px, across = _self_scale(geo, pair, z0, Wmm, Rmm, given,
-                                                       untwisted=theta0 % 360.0 == 0.0)
+    ended = pair.faces_at_band_ends
+    tentative = _tentative_faces(pair, opt)
     # for the warning's hint: the other curve, where the tone was not stated as
     # sRGB on 8-bit frames, and what the filaments look like
     hint = None
     if dtype == np.uint8 and stated in ("linear", AUTO_TONE):
         hint = ("shaded" if prof.shaded else prof.polarity,
                 "srgb" if tone == "linear" else "linear")
-    ppm, doubts, calib = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, hint)
-    if ended and (scene.clamps.load_mode or opt.clamps != "visible" and abs(
+    try:
+        if pair.clamps_visible:
+            z0, zL = _clamp_faces(gray, pair, geo, prof.d_full, Wmm, Rmm, prof.psf_sigma)
+        else:
+            z0 = zL = None
+        calib, self_ppm, diameter_px, across = _self_scale(geo, pair, z0, Wmm, Rmm, given,
+                                                           untwisted=theta0 % 360.0 == 0.0)
+        ppm, doubts, calib = _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt,
+                                               hint)
+    except MeasureError as exc:
+        if tentative:
+            raise _NotFaces(str(exc)) from exc
+        raise
+    if tentative and (scene.clamps.load_mode or doubts or abs(
             (zL - z0) / (Lmm * ppm * math.cos(tilt)) - 1) > FACE_L_SHARE):
         # a face is read where the bands end only if that end is the clamp's: the
-        # two are the clamp distance apart (in load mode that distance is not
-        # known before the model's; the blocks must show there)
-        raise _NotFaces(f"the bands end {(zL - z0) / math.cos(tilt) / ppm:.1f} mm apart, "
-                        f"not clamps.distance_mm = {Lmm:g}")
+        # two faces are the clamp distance apart at a scale nothing doubts (W's
+        # scale is read at the fixed face; in load mode the distance is the
+        # model's, not known here)
+        raise _NotFaces("the bands' ends are not two clamp faces")
     if pair.clamps_visible and not scene.clamps.load_mode and not doubts:
         # (in load mode the untwisted distance is the model's, not measured; a
         # scale the image contradicts would hold the faces to a wrong length)
@@ -1354,9 +1373,11 @@ def _find_view(image, scene, px_per_mm, opt, *, given, Rmm, theta0):
     else:
         calib["clamps"] = ("visible: faces located on the first frame, the fixed one again in "
                            "every frame (the rows move with the camera)")
-        if ended:
-            calib["clamps"] += ("; no clamp block stood out from the backdrop in the first "
-                                "frame: its faces were looked for where the bands end")
+        if any(ended):
+            which = ("either clamp" if all(ended) else "the fixed clamp" if ended[0]
+                     else "the turned clamp")
+            calib["clamps"] += (f"; no block stood out from the backdrop at {which} in the "
+                                "first frame: its face was looked for where the bands end")
         calib["px_per_mm_from_L"] = (zL - z0) / math.cos(tilt) / Lmm
     if doubts:
         calib["suspect"] = "suspect: " + "; ".join(doubts)
@@ -1386,7 +1407,7 @@ def _find_view(image, scene, px_per_mm, opt, *, given, Rmm, theta0):
                 edge_sigma_px=float(edge_sigma), psf_sigma_px=float(psf_sigma),
                 shadow_cut=prof.shadow_cut, channel=channel, tone=tone,
                 cast_shadows=bool(prof.cast_shadows), bar_levels=bool(prof.bar_levels))
-    if view.clamps_visible and ended:
+    if view.clamps_visible and ended[0]:
         # a block that does not stand out gives no face to follow between the bands
         calib = dict(view.calibration, clamps=view.calibration["clamps"] + "; the fixed face "
                      "is not followed (the camera is taken to stay still)")
@@ -2121,14 +2142,19 @@ def _clamp_faces(gray, pair, geo, d_full, Wmm, Rmm, psf_sigma, *, rows=None):
         # widths size it (a side-lit bright band's half-level run can be a third
         # of it); the coarse row is where both bands show, and a face square to a
         # tilted axis meets the axis |b| h rows further out than the nearer end.
+        # (The strips are column offsets read along the face line, square to the
+        # axis: a band half_sep across from the axis sits half_sep cos(tilt)
+        # columns over, and its width across, w cos(tilt), spans w cos^2(tilt).)
+        ct = math.cos(geo["tilt"])
         near = np.argsort(np.abs(geo["rows"] - row_c))[:max(3, geo["rows"].size // 10)]
-        h = float(np.median(geo["half_sep"][near])) / math.cos(geo["tilt"])
-        d = float(np.median(geo["w"]))
-        band = [(max(0.0, h - d / 4), h + d / 4)]
+        h = float(np.median(geo["half_sep"][near])) * ct
+        d = float(np.median(geo["w"])) * ct
+        band = [(max(0.0, h - d * ct / 4), h + d * ct / 4)]
         guess = row_c - inward * abs(b) * h
+        # (each strip read down along the axis, so that it stays on its band)
         return _face_row(gray, col_at(guess), guess, band,
                          max(FACE_WINDOW_DIAMETERS * d, FACE_WINDOW_PX), pair.polarity,
-                         psf_sigma_px=psf_sigma, slope=b)
+                         psf_sigma_px=psf_sigma, slope=b, along_axis=True)
 
     ended = pair.faces_at_band_ends
     if rows is None:

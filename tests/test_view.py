@@ -1128,8 +1128,27 @@ def test_clamps_at_the_backdrops_level_are_found_where_the_bands_end(paper_scene
         warnings.simplefilter("ignore")
         v = find_view(img, _faint_clamps(paper_scene, render_shadow_distance_mm=0.0))
     assert v.clamps_visible
+    assert "where the bands end" in v.calibration["clamps"]
     for found, fine_row in ((v.z0_row_px, t["z0_row_px"]), (v.zL_row_px, t["zL_row_px"])):
         assert abs(found - ((fine_row + 0.5) / k - 0.5)) <= 0.3
+    assert "suspect" not in v.calibration
+
+
+@pytest.mark.parametrize("tilt", [-12.0, 8.0])
+def test_faces_where_the_bands_end_are_found_on_a_tilted_axis(paper_scene, tilt):
+    # the face square to the axis crosses it |tan(tilt)| W/2 rows from where the
+    # nearer band ends, the bands sit W/2 cos(tilt) columns off the axis along it,
+    # and each band is read down along the axis (down its image column, the strip
+    # left the band and the face came out 19 px off at 8 degrees). Over tilts of
+    # 4 to 12 degrees either way the faces were within 0.34 px (0.04 mm).
+    sc = _faint_clamps(paper_scene, render_axis_tilt_deg=tilt, render_axis_offset_px=-20.0)
+    img, t = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        v = find_view(img, sc)
+    assert "where the bands end" in v.calibration["clamps"]
+    assert abs(v.z0_row_px - t["z0_row_px"]) <= 0.4
+    assert abs(v.zL_row_px - t["zL_row_px"]) <= 0.4
     assert "suspect" not in v.calibration
 
 
@@ -1139,11 +1158,17 @@ def test_bands_that_end_inside_a_close_up_are_not_taken_for_clamp_faces():
     sc = small_scene(crop_z_mm=[15.0, 45.0])
     img, truth = synth.render_frame(sc, 0.0)
     pad = np.full((60,) + img.shape[1:], np.median(img), img.dtype)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        v = find_view(np.concatenate([pad, img, pad]), sc)
+    padded = np.concatenate([pad, img, pad])
+    with warnings.catch_warnings(record=True) as auto:
+        warnings.simplefilter("always")
+        v = find_view(padded, sc)
     assert not v.clamps_visible
     assert v.px_per_mm == pytest.approx(truth["px_per_mm"], rel=0.01)
+    # the try at faces that was given up leaves no warning of its own behind
+    with warnings.catch_warnings(record=True) as hidden:
+        warnings.simplefilter("always")
+        find_view(padded, sc, options=ViewOptions(clamps="hidden"))
+    assert [str(w.message) for w in auto] == [str(w.message) for w in hidden]
     # told the clamps are in view, the view takes the ends, and doubts them
     told = find_view(np.concatenate([pad, img, pad]), sc, options=ViewOptions(clamps="visible"))
     assert told.clamps_visible
