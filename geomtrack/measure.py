@@ -1013,7 +1013,7 @@ def _measure(image, view, scene, theta_deg, opt):
             out = _in_contact_from_start(fr, ran, R_flat_sys_px=flat_R_systematic_px(view))
             return dict(out, camera_shift_px=shift)
         ran += ("straight_fit",)
-        fr, top = _top_bands_or_shadowless(fr, view)
+        fr, top = _top_bands_read_again(fr, view)
         if top is None:
             # the view starts inside the helix: its top end is above the frame
             return dict(_out_of_view(ran, z_bottom=math.nan), camera_shift_px=shift)
@@ -1054,7 +1054,7 @@ def _measure(image, view, scene, theta_deg, opt):
 TOP_CLAMP_SIGMAS = 3.0
 
 
-def _top_bands_or_shadowless(fr, view):
+def _top_bands_read_again(fr, view):
     """(frame, :func:`_top_bands`) of ``fr``, or of ``fr`` read with every shadow
     run dropped (``fr.shadowless``), or of its runs at each band's own level
     (:func:`_local_level_runs`), where the runs as they are give no segment.
@@ -1094,7 +1094,8 @@ def _top_bands_or_shadowless(fr, view):
 
 #: Runs at a band's own level: the normalised image over its largest value
 #: within a diameter along the row, or over this level where that is lower (a
-#: backdrop's texture and noise, a few hundredths, never reach half of it).
+#: backdrop's texture and noise, a few hundredths of the contrast on the sweep's
+#: renders, stay below half of it).
 LOCAL_LEVEL_FLOOR = 0.25
 
 
