@@ -658,7 +658,14 @@ def edge_check(view):
     edge model's error on this view (the width against the stretched diameter at
     a scale from elsewhere: the clamp separation W, or a given px_per_mm), else
     None (a scale from the width itself, or a pair in contact or nearly so from
-    the start: the check then measured nothing, or not the edge alone)."""
+    the start: the check then measured nothing, or not the edge alone).
+
+    It is the RMS over the two straight bands of each one's disagreement
+    (``calibration["band_disagreement"]``), signed as the pooled one: the bands
+    are mirror images of one pair, and a lamp aside can light one's limbs and
+    not the other's, so that one reads wide and the other narrow while their
+    pooled width agrees (appearance_sweep case 29: -2.5 and +1.4 %, pooled
+    +0.4 %, R then 4.4 % wide with pulls of 3.9)."""
     cal = view.calibration or {}
     if view.in_contact_at_start:
         # bands a few pixels apart pull on each other's centres: W's scale is
@@ -666,7 +673,13 @@ def edge_check(view):
         return None
     if "px_per_mm_from_W" in cal or ("px_per_mm_from_diameter" in cal
                                      and str(cal.get("method", "")).startswith("given")):
-        return float(cal.get("disagreement", 0.0))
+        dis = float(cal.get("disagreement", 0.0))
+        bands = cal.get("band_disagreement")
+        if bands is None or not all(math.isfinite(b) for b in bands):
+            return dis
+        # RMS over the two bands: their mean is the pooled disagreement, and a
+        # lamp aside can make one band read wide and its mirror narrow
+        return math.copysign(math.sqrt(float(np.mean(np.square(bands)))), dis)
     return None
 
 

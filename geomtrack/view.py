@@ -2250,6 +2250,9 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):
     # longer by sqrt(1 + (ds/dz)^2)
     diam = float(np.median(wk[top]) * ct / math.sqrt(1 + slope * slope))
     across = ct / math.sqrt(1 + slope * slope)     # the same factor, for the blur
+    # each band's own width: mirror images of one pair under one lamp, whose
+    # edges the model may err on by different amounts (the lamp's side)
+    bands = np.median(wk[top], axis=0) * across
     ppm_D = diam / (2 * Rmm)
     if pair.clamps_visible or untwisted:
         # Untwisted, the half separation is W/2 at every z (s_line's slope is the
@@ -2262,13 +2265,16 @@ def _self_scale(geo, pair, z0, Wmm, Rmm, given, *, untwisted=False):
         W_px = 2 * (s_line[0] + s_line[1] * v_ref)
         ppm_W = W_px / Wmm
         calib.update(px_per_mm_from_W=ppm_W, px_per_mm_from_diameter=ppm_D,
-                     disagreement=ppm_D / ppm_W - 1, W_px=W_px, diameter_px=diam)
+                     disagreement=ppm_D / ppm_W - 1, W_px=W_px, diameter_px=diam,
+                     band_disagreement=[float(w / (2 * Rmm * ppm_W) - 1) for w in bands])
         return calib, ppm_W, diam, across
     # Without the fixed clamp in view the twisted bands' separation is W only at
     # a z the image does not show (and the slope of s(z) is scale-free): the
     # filaments' own diameter is the only scale in the picture.
     calib.update(px_per_mm_from_diameter=ppm_D, diameter_px=diam,
                  disagreement=0.0 if given is None else ppm_D / float(given) - 1)
+    if given is not None:
+        calib["band_disagreement"] = [float(w / (2 * Rmm * float(given)) - 1) for w in bands]
     return calib, ppm_D, diam, across
 
 

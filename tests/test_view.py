@@ -1126,6 +1126,31 @@ def test_clamps_that_do_not_stand_out_are_found_where_the_bands_end(paper_scene)
     assert "suspect" not in v.calibration
 
 
+def test_bands_that_disagree_with_each_other_widen_R_error_bar(paper_scene):
+    # The same case measured: its first frame's two bands, mirror images of one
+    # pair, read 2.6 % narrow and 1.4 % wide (the grazing lamp lights one's limbs
+    # and not the other's); their mean, 0.6 % narrow, said the edge model was
+    # nearly right, and R came out 4 to 5 % wide with error bars of 1 %: pulls
+    # of 4. R's systematic term now takes the RMS of the two bands' disagreements
+    # (geomtrack.measure.edge_check), and the errors are within 2.5 of their
+    # sigmas (the edge model's error itself is not mended: docs/uncertainties.md).
+    from geomtrack import measure_sequence
+
+    sc = _faint_clamps(paper_scene, twist_start_deg=0.0, twist_step_deg=180.0,
+                       twist_count=3)
+    frames, truth = zip(*synth.render_sequence(sc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = measure_sequence(sc, list(frames), progress=False)
+    R_true = np.array([t["R_mm"] for t in truth])
+    c = np.array([bool(t["contact"]) for t in truth]) & (res.status == "ok")
+    assert c.sum() == 2, res.status
+    pull = (res.R_mm[c] - R_true[c]) / res.R_err_mm[c]
+    assert np.all(np.abs(pull) <= 2.5), np.round(pull, 2)
+    bands = res.calibration["band_disagreement"]
+    assert min(bands) < -0.015 and max(bands) > 0.01, bands
+
+
 def test_clamps_at_the_backdrops_level_are_found_where_the_bands_end(paper_scene):
     # the same frame with every pixel that sees a clamp set to the backdrop's
     # level: between the bands there is no step at all; the bands still end at
