@@ -867,7 +867,7 @@ def _prepare(image, view, scene, theta_deg, opt):
                  else view.diameter_px * (W / d_mm + BUNDLE_FEATURE_EXTRA_DIAMETERS))
     n, _, frame_levels = flatten(roi, feature_px=bundle_px / ds, polarity=view.polarity,
                                  levels=view.levels if opt.levels == "view" else None,
-                                 smooth_px=opt.smooth_px)
+                                 smooth_px=opt.smooth_px, row_step=rs)
     # in contact from the start, a gap of a few pixels between the straight parts is
     # not a second band: merge it so that every row gives the pair's outer width
     # a glossy filament's highlight can split its run in two: merged back

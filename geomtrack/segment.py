@@ -254,7 +254,7 @@ def level_erosion_px(feature_px):
     return max(1, min(3, int(feature_px / 10)))
 
 
-def flatten(gray, *, feature_px, polarity=None, levels=None, smooth_px=1.0):
+def flatten(gray, *, feature_px, polarity=None, levels=None, smooth_px=1.0, row_step=1):
     """The whole flattening step: polarity, background, normalisation, smoothing.
 
     Parameters
@@ -271,6 +271,13 @@ def flatten(gray, *, feature_px, polarity=None, levels=None, smooth_px=1.0):
         A symmetric blur does not move a straight edge's half-level crossing, and
         it keeps noise from creating several crossings per edge (which would bias
         the edges inwards once the specks are dropped). 0 turns it off.
+    row_step : int
+        The rows of ``gray`` are this many pixels apart (a region sampled on
+        every ``row_step``-th row): the smoothing along them is ``smooth_px /
+        row_step`` rows, the same blur as across them. Smoothed over whole rows,
+        an inclined edge is blurred along the row by its slope times the
+        smoothing, which the limb model's blur does not hold: front-lit bands
+        inclined by 0.24 read 7 % wide with every 4th row, 16 % with every 8th.
 
     Returns
     -------
@@ -286,8 +293,10 @@ def flatten(gray, *, feature_px, polarity=None, levels=None, smooth_px=1.0):
                           edge_px=level_erosion_px(feature_px))
     if smooth_px > 0:
         # a kernel truncated at 2.5 sigma: still symmetric, so still unbiased, and faster
+        sy = smooth_px / row_step
         k = 2 * int(math.ceil(2.5 * smooth_px)) + 1
-        n = cv2.GaussianBlur(n, (k, k), sigmaX=smooth_px, sigmaY=smooth_px)
+        ky = 2 * int(math.ceil(2.5 * sy)) + 1
+        n = cv2.GaussianBlur(n, (k, ky), sigmaX=smooth_px, sigmaY=sy)
     return n, polarity, levels
 
 

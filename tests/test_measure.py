@@ -729,3 +729,28 @@ def test_a_band_lit_less_than_its_mirror_is_measured_at_its_own_level(paper_scen
     ok = [i for i, t in enumerate(truth) if res.status[i] == "ok" and t["contact"]]
     assert len(ok) >= 6
     assert max(abs(res.L_B_mm[i] - truth[i]["L_B_mm"]) for i in ok) <= 0.1
+
+
+@pytest.mark.parametrize("row_step", [4, 8])
+def test_front_lit_bands_measured_on_every_nth_row_keep_their_width(paper_scene, row_step):
+    # The "fast" preset analyses every 4th row of a frame downsampled by 2 (every
+    # 8th). The normalised region was smoothed over its rows as over its columns,
+    # and with rows row_step px apart an inclined band's edge was blurred along
+    # the row by its slope times row_step px, which the limb model's blur does
+    # not hold: the paper's pair front-lit at 6 px/mm, bands inclined by 0.24 at
+    # 200 degrees, read R 7 % wide at every 4th row and 24 % with the fast
+    # preset, every frame 'ok' with a 1.7 % error bar. The smoothing along the
+    # rows is now the same blur as across them.
+    sc = paper_scene.replace(render_px_per_mm=6.0, camera_px_per_mm=6.0,
+                             render_lighting="front", render_seed=2)
+    first, _ = synth.render_frame(sc, 0.0)
+    img, t = synth.render_frame(sc, 200.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        view = find_view(first, sc)
+    every = measure_frame(img, view, sc, 200.0)
+    sparse = measure_frame(img, view, sc, 200.0, options=MeasureOptions(row_step=row_step))
+    for r in (every, sparse):
+        assert r["status"] == "ok" and r["contact"], r["status"]
+        assert abs(r["R_mm"] / t["R_mm"] - 1) < 0.01, (r["R_mm"], t["R_mm"])
+        assert abs(r["R_mm"] - t["R_mm"]) < 2.5 * r["R_err_mm"]
