@@ -617,7 +617,9 @@ def main(argv=None):
         A usage error exits with 2 from argparse itself (SystemExit).
     """
     from .exitstatus import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
+    from .interrupt import install
 
+    install()
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

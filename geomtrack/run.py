@@ -58,6 +58,7 @@ import numpy as np
 from .errors import GeomtrackError
 from .frames import FrameError, open_frames, to_grey
 from .frames import _grey_args
+from .interrupt import check as check_interrupt
 from .results import FLOAT_COLUMNS, MeasureResult
 from .scene import Scene
 from .measure import ENDS_DISAGREE_MARK, ends_about, scale_systematic
@@ -693,6 +694,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         band0 = math.nan
         with contextlib.closing(rows):
             for i, row in enumerate(rows):
+                check_interrupt()    # a Ctrl-C that a garbage collector's callback swallowed
                 if i == 0:
                     band0 = float(row.get("R_band_mm", math.nan))
                 for name in _ROW_FLOATS:

@@ -283,3 +283,32 @@ def test_ctrl_c_while_workers_start_prints_one_line_and_no_worker_traceback(tmp_
     assert proc.returncode == 130, err
     assert err == "geomtrack measure: interrupted\n", err
     assert not (case / "r.h5").exists()
+
+
+def test_a_ctrl_c_swallowed_by_a_garbage_collectors_callback_is_raised_again():
+    # Python drops a KeyboardInterrupt raised inside a weak reference's callback
+    # ("Exception ignored in ..."), and h5py's objects have such callbacks:
+    # `geomtrack render` interrupted 3 s into an 80-frame HDF5 stack wrote every
+    # frame and exited 0. The CLI's handler remembers the signal, and the frame
+    # loops raise it again (geomtrack.interrupt), with no traceback printed.
+    code = (
+        "import os, signal, time, weakref\n"
+        "from geomtrack.interrupt import install, check\n"
+        "install()\n"
+        "class A: pass\n"
+        "a = A()\n"
+        "def callback(_):\n"
+        "    os.kill(os.getpid(), signal.SIGINT)\n"
+        "    time.sleep(0.5)\n"
+        "r = weakref.ref(a, callback)\n"
+        "del a\n"
+        "print('went on', flush=True)\n"
+        "try:\n"
+        "    check()\n"
+        "except KeyboardInterrupt:\n"
+        "    print('raised again')\n")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60,
+                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert proc.stdout == "went on\nraised again\n", proc.stdout + proc.stderr
+    assert proc.stderr == "", proc.stderr

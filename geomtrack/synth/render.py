@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ..errors import check_real
+from ..interrupt import check as check_interrupt
 from .camera import Camera, _check_scene
 from .geometry import RenderError, _dims, frame_geometry, sequence_geometry
 from .optics import _camera_pipeline, _fields, _object_mask, _optics
@@ -203,4 +204,5 @@ def render_sequence(scene, *, progress=False, workers=1):
 
         it = tqdm(it, total=len(frames), unit="frame", desc="render")
     for i, (g, image) in enumerate(it):
+        check_interrupt()    # a Ctrl-C that a garbage collector's callback swallowed
         yield image, _frame_truth(g, i, v, scene, tc, used)
