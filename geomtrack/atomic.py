@@ -702,12 +702,32 @@ def ensure_parent(path):
     """
     path = Path(path)
     parent = path.absolute().parent
+    missing = [p for p in [parent, *parent.parents] if not p.exists()]
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create the folder {parent} for {path}: "
                           f"{exc.strerror or exc}") from None
+    _MADE.extend(missing)
     return path
+
+
+#: The folders :func:`ensure_parent` created in this process, deepest first
+#: for each call.
+_MADE = []
+
+
+def remove_made_folders():
+    """Remove the folders :func:`ensure_parent` created that are still empty:
+    a verb that stopped on an error or a Ctrl-C leaves nothing on disk, not even
+    the folders it made room in. Folders that hold anything stay."""
+    # deepest first: a parent after its children
+    for folder in sorted(set(_MADE), key=lambda p: len(p.parts), reverse=True):
+        try:
+            folder.rmdir()          # only an empty folder
+        except OSError:
+            pass
+    _MADE.clear()
 
 
 def output_format(path, *, formats=None, what="output"):

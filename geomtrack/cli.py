@@ -626,14 +626,23 @@ def main(argv=None):
     except KeyboardInterrupt:  # ^C during the imports of the parser
         print("geomtrack: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    from .atomic import remove_made_folders
+
+    done = False
     try:
-        return args.run(args) or EXIT_OK
+        code = args.run(args) or EXIT_OK
+        done = True
+        return code
     except _user_errors() as exc:
         print(f"geomtrack {args.verb}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"geomtrack {args.verb}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        if not done:
+            # the output folders made for a run that wrote nothing
+            remove_made_folders()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -21,7 +21,7 @@ import pytest
 
 import geomtrack.run
 from geomtrack.cli import build_parser, main
-from geomtrack.exitstatus import (EXIT_NOT_ALL_OK, EXIT_NOTHING_IN_CONTACT, EXIT_OK,
+from geomtrack.exitstatus import (EXIT_NOT_ALL_OK, EXIT_NOTHING_IN_CONTACT, EXIT_OK, EXIT_USAGE,
                                   run_status, status_groups)
 from geomtrack.results import read_result
 
@@ -312,3 +312,23 @@ def test_a_ctrl_c_swallowed_by_a_garbage_collectors_callback_is_raised_again():
                           preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert proc.stdout == "went on\nraised again\n", proc.stdout + proc.stderr
     assert proc.stderr == "", proc.stderr
+
+
+def test_an_input_error_leaves_no_output_folder_behind(tmp_path, fake, capsys):
+    # The verbs make their outputs' folders before any work (a folder that cannot
+    # be made fails early); a run stopped by an input error wrote nothing and
+    # took them away again, but not a folder that was there already
+    case = fake_case(tmp_path, [5, 50, 60])
+    (tmp_path / "kept").mkdir()
+    for out in (tmp_path / "new" / "sub" / "r.h5", tmp_path / "kept" / "a" / "r.h5"):
+        code, _, err = run(["measure", case / "scene.toml", tmp_path / "no_such_frames",
+                            "--out", out, "--csv", out.with_suffix(".csv"), "--no-progress"],
+                           capsys)
+        assert code == EXIT_USAGE and "no_such_frames" in err, err
+    assert not (tmp_path / "new").exists()
+    assert (tmp_path / "kept").is_dir() and not any((tmp_path / "kept").iterdir())
+    # a run that wrote its result keeps its folder
+    code, _, err = measure(case, capsys)
+    code, _, err = run(["measure", case / "scene.toml", case / "frames", "--out",
+                        tmp_path / "made" / "r.h5", "--no-progress"], capsys)
+    assert (tmp_path / "made" / "r.h5").is_file(), err
