@@ -424,9 +424,9 @@ def annotate(image, row, view, scene, *, max_side=MAX_SIDE_PX):
     """
     shape = tuple(np.shape(image)[:2])
     if shape != tuple(view.image_shape):
-        raise AnnotateError(f"a frame of {shape[1]} x {shape[0]} px, but the result was "
-                            f"measured on frames of {view.image_shape[1]} x "
-                            f"{view.image_shape[0]} px")
+        raise AnnotateError(f"a frame of {shape[0]} x {shape[1]} px (rows x columns), but "
+                            f"the result was measured on frames of {view.image_shape[0]} x "
+                            f"{view.image_shape[1]} px")
     ov = overlay(row, view, scene)
     rgb, f = _display(image, max_side)
     h, w = rgb.shape[:2]
@@ -650,9 +650,10 @@ def _open(result, frames):
                             f"has {n}: expected the frames it was measured on")
     hw = tuple(source.shape[:2])
     if hw != tuple(view.image_shape):
-        raise AnnotateError(f"{source.describe()}: frames of {hw[1]} x {hw[0]} px, but the "
-                            f"result was measured on frames of {view.image_shape[1]} x "
-                            f"{view.image_shape[0]} px")
+        # (describe() gives the size as rows x columns too)
+        raise AnnotateError(f"{source.describe()}: the result was measured on frames of "
+                            f"{view.image_shape[0]} x {view.image_shape[1]} px "
+                            "(rows x columns)")
     source.check_shapes()
     return result, view, scene, source
 

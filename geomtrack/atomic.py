@@ -522,7 +522,7 @@ def refuse_existing(path, *, force):
     """Raise FileExistsError naming ``path`` if it exists and ``force`` is false."""
     path = Path(path)
     if not force and (path.exists() or path.is_symlink()):
-        raise OutputExistsError(f"{path} exists: use --force (force=True) to overwrite it")
+        raise OutputExistsError(f"{path} exists: use --force to overwrite it (force=True in Python)")
 
 
 def commit(tmp, path, *, force):
@@ -539,7 +539,7 @@ def commit(tmp, path, *, force):
     try:
         os.link(tmp, path)
     except FileExistsError:
-        raise OutputExistsError(f"{path} exists: use --force (force=True) to overwrite it") \
+        raise OutputExistsError(f"{path} exists: use --force to overwrite it (force=True in Python)") \
             from None
     except OSError:  # a file system without hard links
         refuse_existing(path, force=False)

@@ -339,6 +339,8 @@ def _run_measure(args):
     print("stages skipped: " + (", ".join(result.stages_skipped) or "none"))
     print(f"calibration: px_per_mm = {result.px_per_mm:.6g}")
     for key, value in result.calibration.items():
+        if isinstance(value, (list, tuple)) and all(isinstance(v, float) for v in value):
+            value = "[" + ", ".join(f"{v:.6g}" for v in value) + "]"
         print(f"  {key} = {value:.6g}" if isinstance(value, float) else f"  {key} = {value}")
     print(f"R_360_mm = {result.R_360_mm:.6g}")
     import numpy as np

@@ -723,8 +723,10 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     ok = status == "ok"
     # suspect frames carry numbers too, and are often exactly the misplaced ones
     measured = ok | np.char.startswith(status.astype(str), "suspect")
-    order_warnings = ([centre["note"]] if centre and "note" in centre else []) + _order_warnings(
-        angles, contact, cols, measured)
+    # (where the view itself is in doubt, a wrong scale say, every frame is
+    # suspect for that reason, and their L_B out of order would blame the angles)
+    order_warnings = ([centre["note"]] if centre and "note" in centre else []) + (
+        [] if view_doubt else _order_warnings(angles, contact, cols, measured))
     for text in order_warnings:
         # a UserWarning: the run's own, which `geomtrack measure` prints
         warnings.warn(text, UserWarning, stacklevel=2)

@@ -201,6 +201,26 @@ def test_frames_in_order_raise_no_order_warning(short_sequence):
     assert not [w for w in caught if "out of order" in str(w.message)]
 
 
+def test_a_wrong_scale_is_blamed_and_not_the_frames_order(paper_scene):
+    # camera.px_per_mm 10 % off (the paper's pair at 6 px/mm, said to be 6.6):
+    # every frame is suspect for the scale (the view says so); their L_B, all
+    # wrong (about 120 mm at 0 to 120 degrees, then 2.6), fell from frame to
+    # frame, and the run also warned that the frames were out of order or their
+    # angles wrong, which sent a new user to look at the frames
+    sc = paper_scene.replace(render_px_per_mm=6.0, camera_px_per_mm=6.0,
+                             twist_step_deg=40.0, twist_count=5)
+    frames = np.stack([img for img, _ in synth.render_sequence(sc)])
+    wrong = sc.replace(camera_px_per_mm=6.6)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = measure_sequence(wrong, frames, progress=False)
+    said = [str(w.message) for w in caught]
+    assert any("disagrees with the image" in t for t in said), said
+    assert all("given, but the clamp separation in the image says" in st
+               for st in res.status), list(res.status)
+    assert not [t for t in said + list(res.provenance["warnings"]) if "out of order" in t]
+
+
 def assert_measured(res, *, thetas=THETAS, R_tol=R_TOL):
     """A measurable frame set: the view is found and every frame is 'ok', with the
     contact flag, L_B (0.3 mm) and R (1 %) of the truth. A refusal fails."""
