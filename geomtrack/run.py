@@ -423,6 +423,38 @@ class _Pool:
             self._ex.shutdown(wait=len(self.up) == self.workers, cancel_futures=True)
 
 
+def _unguarded_script():
+    """Where a script's top-level code, outside ``if __name__ == "__main__":``,
+    calls: (path, line), or None. A worker process is started by importing the
+    main module again ("spawn"): such a call would start a run of its own there,
+    and the worker die in multiprocessing's bootstrapping error, which the parent
+    sees only as a dead worker ("out of memory? a crash in a library?")."""
+    import ast
+
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if path is None or getattr(main, "__spec__", None) is not None:
+        return None          # interactive, -c, or python -m
+    frame = sys._getframe(1)
+    while frame is not None and not (frame.f_code.co_name == "<module>"
+                                     and frame.f_globals is vars(main)):
+        frame = frame.f_back
+    if frame is None:
+        return None
+    line = frame.f_lineno
+    try:
+        with open(path, encoding="utf-8") as f:
+            tree = ast.parse(f.read(), filename=path)
+    except (OSError, SyntaxError, ValueError):
+        return None
+    for node in tree.body:
+        if (isinstance(node, ast.If) and node.lineno <= line <= node.end_lineno
+                and "__name__" in ast.unparse(node.test)
+                and "__main__" in ast.unparse(node.test)):
+            return None      # the guard: a spawned worker's __name__ is "__mp_main__"
+    return path, line
+
+
 def _died(i):
     return RuntimeError(f"a worker process died while measuring frame {i} or a frame "
                         "after it (out of memory? a crash in a library?); run with "
@@ -645,6 +677,15 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
     if scene.clamps.load_N is not None:
         # each frame is measured at its own tracked clamp distance, found near
         # the previous frame's: in this process, in order
+        workers = 1
+    script = _unguarded_script() if workers > 1 else None
+    if script is not None:
+        warnings.warn_explicit(
+            f"measure_sequence(workers={workers}) was called at the top level of "
+            f"{os.path.basename(script[0])}: worker processes import that script again "
+            "and would run it before measuring, so the frames are measured in this "
+            "process alone; call it under `if __name__ == \"__main__\":` to use workers",
+            UserWarning, script[0], script[1])
         workers = 1
 
     from tqdm.auto import tqdm

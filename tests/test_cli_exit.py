@@ -332,3 +332,33 @@ def test_an_input_error_leaves_no_output_folder_behind(tmp_path, fake, capsys):
     code, _, err = run(["measure", case / "scene.toml", case / "frames", "--out",
                         tmp_path / "made" / "r.h5", "--no-progress"], capsys)
     assert (tmp_path / "made" / "r.h5").is_file(), err
+
+
+@pytest.mark.parametrize("guarded", [False, True])
+def test_a_script_calling_with_workers_at_its_top_level_is_measured_and_told(tmp_path, guarded):
+    # A worker process imports the main script again ("spawn"): a call at the
+    # script's top level would start a run of its own in each worker, which died
+    # in multiprocessing's bootstrapping error, and the parent said only "a
+    # worker process died ... (out of memory? a crash in a library?)". The
+    # README's own example did that when saved as a script. Now such a call is
+    # measured in one process, with a warning naming the script's line; under
+    # the guard the workers are used, and nothing is said.
+    scene, stack = str(PAPER_COARSE / "scene.toml"), str(PAPER_COARSE / "stack.h5")
+    call = (f"r = geomtrack.measure_sequence(geomtrack.load_scene({scene!r}), {stack!r}, "
+            "workers=2, progress=False)\n"
+            "print(r.provenance['workers'], int(r.ok.sum()), len(r))\n")
+    body = ("import geomtrack\n" + ("if __name__ == '__main__':\n    " + call.replace("\n", "\n    ")
+                                    if guarded else call))
+    script = tmp_path / "measure_it.py"
+    script.write_text(body)
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    workers, ok, n = map(int, proc.stdout.split())
+    assert ok == n
+    if guarded:
+        assert workers == 2 and "top level" not in proc.stderr, proc.stderr
+    else:
+        assert workers == 1, proc.stdout
+        assert "measure_it.py:2: UserWarning: measure_sequence(workers=2) was called at the " \
+               "top level of measure_it.py" in proc.stderr, proc.stderr
