@@ -94,6 +94,24 @@ ROWS_PER_MM = 10.0
 #: Largest ``downsample`` and ``row_step``: at 16, a 2.4 mm filament filmed at
 #: 20 px/mm is 3 px wide; coarser leaves too few pixels across it to fit an edge.
 MAX_SUBSAMPLE = 16
+#: Fewest pixels across a shaded (front-lit) filament after ``downsample``
+#: (:func:`downsample_used`): the limb model fits the shading across it, and
+#: with too few pixels the shading, the blur and the limb trade for one
+#: another. Bright and dark pairs 11.2 px across met the targets (R 0.71 and
+#: 0.25 %, docs/edge_model.md); a bright pair 19 px across downsampled by 2 (the
+#: "fast" preset at 8 px/mm, 9.5 px) read R 3.9 % wide, every frame 'ok' at
+#: 4 sigmas.
+SHADED_MIN_DIAMETER_PX = 11.0
+
+
+def downsample_used(view, downsample):
+    """The ``downsample`` a frame of ``view`` is analysed at: the one asked for,
+    but for shaded filaments at most what leaves them
+    :data:`SHADED_MIN_DIAMETER_PX` across (a silhouette's half-level edge needs
+    no more than a blurred step's few pixels)."""
+    if not view.shaded:
+        return downsample
+    return max(1, min(downsample, int(view.diameter_px // SHADED_MIN_DIAMETER_PX)))
 #: Chi-square (one degree of freedom) of the two helix-end estimates above which
 #: they are not blended: 9 is three standard deviations.
 BLEND_MAX_CHI2 = 9.0
@@ -189,7 +207,9 @@ class MeasureOptions:
     downsample : int
         Average ``downsample`` x ``downsample`` pixels (INTER_AREA) before the
         analysis; 1 (default) keeps the full resolution. Speed grows about as its
-        square; edge precision degrades roughly in proportion.
+        square; edge precision degrades roughly in proportion. Shaded (front-lit)
+        filaments are downsampled at most to :data:`SHADED_MIN_DIAMETER_PX`
+        across (:func:`downsample_used`).
     subpixel : bool
         True (default): edges from the interpolated half-level crossing of the
         grey levels. False: edges on the mask's pixel boundaries (for comparison).
@@ -839,7 +859,7 @@ def _prepare(image, view, scene, theta_deg, opt):
     W = scene.clamps.separation_mm
     L = scene.clamps.distance_mm
     ppm = view.px_per_mm
-    ds = opt.downsample
+    ds = downsample_used(view, opt.downsample)
     d_mm = view.diameter_px / ppm
     R_pre = stretched_radius_mm(scene, theta_deg)
     margin = (max(d_mm, CLAMP_MARGIN_PX / ppm) if opt.clamp_margin_mm is None

@@ -61,10 +61,11 @@ from .frames import _grey_args
 from .interrupt import check as check_interrupt
 from .results import FLOAT_COLUMNS, MeasureResult
 from .scene import Scene
-from .measure import ENDS_DISAGREE_MARK, ends_about, scale_systematic
+from .measure import (ENDS_DISAGREE_MARK, SHADED_MIN_DIAMETER_PX, downsample_used,
+                      ends_about, scale_systematic)
 from .segment import MeasureError
 from .sequence import theta_c_frames
-from .view import SUSPECT_DIAMETER_SHARE
+from .view import SUSPECT_DIAMETER_SHARE, View
 from .workers import die_with_parent, resolve_workers
 
 __all__ = ["measure_sequence", "MeasureResult", "Pipeline", "default_pipeline",
@@ -709,6 +710,14 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         view_warnings = [str(w.message) for w in caught]
         for w in caught:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        asked = getattr(options, "downsample", 1)
+        used = downsample_used(view, asked) if isinstance(view, View) else asked
+        if used != asked:
+            view_warnings.append(
+                f"downsample = {asked} asked, {used} used: the shaded filaments are "
+                f"{view.diameter_px:.1f} px across, and the limb model needs at least "
+                f"{SHADED_MIN_DIAMETER_PX:g} px across one")
+            warnings.warn(view_warnings[-1], UserWarning, stacklevel=2)
         # load mode: the sliding clamp moves; its face is tracked frame by frame,
         # and every frame is measured at its own clamp distance
         clamp = None if scene.clamps.load_N is None else _SlidingClamp(view, scene, n)
@@ -804,6 +813,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         "n_frames": n,
         "n_ok": int(ok.sum()),
         "options": _options_dict(options),
+        "downsample_used": int(used),
         "workers": workers,
         "workers_requested": requested if isinstance(requested, str) else int(requested),
         "frames_measured_by_workers": int(stats.get("by_workers", 0)),

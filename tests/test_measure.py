@@ -754,3 +754,29 @@ def test_front_lit_bands_measured_on_every_nth_row_keep_their_width(paper_scene,
         assert r["status"] == "ok" and r["contact"], r["status"]
         assert abs(r["R_mm"] / t["R_mm"] - 1) < 0.01, (r["R_mm"], t["R_mm"])
         assert abs(r["R_mm"] - t["R_mm"]) < 2.5 * r["R_err_mm"]
+
+
+def test_the_fast_preset_keeps_a_shaded_filament_wide_enough_for_its_limb_model(paper_scene):
+    # "fast" downsamples by 2. A bright front-lit pair at 8 px/mm (19 px across)
+    # was then analysed 9.5 px across, where the limb model's shading, blur and
+    # limb trade: R 3.4 to 4.9 % wide on every frame in contact, all 'ok' at 4
+    # sigmas, theta_c 3.3 sigmas off. A shaded filament is now downsampled to no
+    # fewer than SHADED_MIN_DIAMETER_PX across, and the run says so.
+    from geomtrack.measure import SHADED_MIN_DIAMETER_PX
+    from geomtrack.presets import pipeline_preset
+    from geomtrack.run import measure_sequence
+
+    sc = paper_scene.replace(render_px_per_mm=8.0, camera_px_per_mm=8.0,
+                             render_lighting="front", render_polarity="bright",
+                             twist_start_deg=0.0, twist_step_deg=240.0, twist_count=3)
+    frames, truth = zip(*synth.render_sequence(sc))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = measure_sequence(sc, list(frames), progress=False,
+                               options=pipeline_preset("fast").measure_options())
+    assert res.view["diameter_px"] / 2 < SHADED_MIN_DIAMETER_PX
+    assert res.provenance["downsample_used"] == 1
+    assert any("downsample = 2 asked, 1 used" in str(w.message) for w in caught)
+    for i in (1, 2):
+        assert res.status[i] == "ok" and truth[i]["contact"]
+        assert abs(res.R_mm[i] / truth[i]["R_mm"] - 1) < 0.01, (res.R_mm[i], truth[i]["R_mm"])
