@@ -333,6 +333,18 @@ def _radius_errors(cmp, sel):
     return err, has, pull
 
 
+def _bars_in_view(ax, y, e):
+    """Widen the y limits to the whole of every error bar (y +- e): the limits
+    the other lines set cut the largest bars off."""
+    ok = np.isfinite(y) & np.isfinite(e)
+    if not ok.any():
+        return
+    lo, hi = ax.get_ylim()
+    lo, hi = min(lo, float(np.min(y[ok] - e[ok]))), max(hi, float(np.max(y[ok] + e[ok])))
+    pad = 0.03 * (hi - lo)
+    ax.set_ylim(lo - pad, hi + pad)
+
+
 def _fig_radius(cmp, path):
     m, d = cmp.measured, cmp.dense
     r360m, r360 = cmp.R_360["measured_mm"], cmp.R_360["model_mm"]
@@ -341,7 +353,7 @@ def _fig_radius(cmp, path):
     bars = "1 sigma bars of the measurement"
     if math.isfinite(pull):
         bars += f", pull RMS vs truth {_g(pull)}"
-    fig, axes = _figure(1, 2, size=(10.0, 4.2))
+    fig, axes = _figure(1, 2, size=(10.0, 5.6))
     a, b = axes[0]
     after = d.contact
     a.plot(d.theta_deg[after], d.R_mm[after] / r360, color=_C["model"], lw=1.8, zorder=3,
@@ -356,7 +368,7 @@ def _fig_radius(cmp, path):
         # frames without an error estimate get no bar, not a bar of zero length
         ax.errorbar(m["theta_deg"][has], m["R_mm"][has] / scale, yerr=err[has] / scale,
                     fmt="o", ms=3.5, mfc="none", mec=_C["measured"], ecolor="0.5",
-                    elinewidth=0.8, zorder=2, label=f"{label} ({bars})")
+                    elinewidth=0.8, zorder=2, label=f"{label}\n({bars})")
         none = sel & ~has
         if none.any():
             ax.plot(m["theta_deg"][none], m["R_mm"][none] / scale, "x", ms=4,
@@ -372,7 +384,9 @@ def _fig_radius(cmp, path):
     a.set_xlabel("twist angle theta (deg)")
     a.set_ylabel("R / R_360 (-)")
     a.set_title("Bundle radius, normalised at one turn")
-    a.legend(fontsize=8, loc="best")
+    _bars_in_view(a, m["R_mm"][has] / r360m, err[has] / r360m)
+    # below the panel: the labels are long, and inside they covered the points
+    a.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False)
     a.grid(alpha=0.3)
 
     b.plot(d.theta_deg, d.R_mm, color=_C["model"], lw=1.8, zorder=3,
@@ -389,7 +403,8 @@ def _fig_radius(cmp, path):
     b.set_xlabel("twist angle theta (deg)")
     b.set_ylabel("radius R (mm)")
     b.set_title("Bundle radius")
-    b.legend(fontsize=8, loc="best")
+    _bars_in_view(b, m["R_mm"][has], err[has])
+    b.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False)
     b.grid(alpha=0.3)
     return _save(fig, path)
 

@@ -740,6 +740,23 @@ def test_radius_error_bars_are_the_measured_errors(report, comparison):
     assert f"pull RMS vs truth {pull:.3g}"[:22] in c.get_label()
 
 
+def test_radius_figure_shows_every_error_bar_and_keeps_its_legends_off_the_points(report):
+    # a new user's report had its legends over the middle of both panels (the
+    # bars' label is long) and the largest bars cut off at the top
+    fig = _FIGURES["radius.png"]
+    fig.canvas.draw()
+    for ax, label in zip(fig.axes, ("measured R / R_360", "measured helix radius")):
+        (bars,) = _errorbar(ax, label).lines[2]
+        ends = np.array([[seg[0][1], seg[1][1]] for seg in bars.get_segments()])
+        lo, hi = ax.get_ylim()
+        assert lo <= ends.min() and ends.max() <= hi, (ax.get_title(), lo, hi)
+        box, legend = ax.get_window_extent(), ax.get_legend().get_window_extent()
+        assert not box.overlaps(legend), ax.get_title()
+        # and inside the figure
+        whole = fig.bbox
+        assert whole.x0 <= legend.x0 and legend.x1 <= whole.x1 and whole.y0 <= legend.y0
+
+
 def test_report_without_frames_says_there_is_no_contact_sheet(report):
     from geomtrack.report import SHEET_FIGURE
 
