@@ -1691,7 +1691,7 @@ def _limb_bands(limb, rows, left, right, z, dz, mm_per_col):
         off_l, off_r = band_limb_offsets(limb["n"], rows[blk], left[blk], right[blk],
                                          sigma_px=limb["sigma_px"] * stretch,
                                          diameter_px=limb["diameter_px"] * stretch,
-                                         cast_shadows=limb["cast_shadows"])
+                                         cast_shadows=limb["cast_shadows"], segment=True)
         left[blk] += off_l
         right[blk] += off_r
     return left, right

@@ -456,7 +456,7 @@ def shaded_run_options(diameter_px, limb_sigma_px):
 
 
 def band_limb_offsets(n, rows, left, right, *, sigma_px, diameter_px,
-                      sample=LIMB_SAMPLE_ROWS, cast_shadows=True):
+                      sample=LIMB_SAMPLE_ROWS, cast_shadows=True, segment=False):
     """Shift from each band edge's half-level crossing to its fitted limb, px.
 
     Parameters
@@ -473,11 +473,17 @@ def band_limb_offsets(n, rows, left, right, *, sigma_px, diameter_px,
         (:func:`geomtrack.segment.limb_edges`; False for bright filaments).
     sample : int
         Rows fitted (evenly spread over ``rows``).
+    segment : bool
+        The rows are one straight segment of each band. Where an edge's
+        crossing wanders about its limb (the sampled shifts scatter by more than
+        the blur ``sigma_px``), that edge is put on the line through its fitted
+        limbs instead.
 
     Returns
     -------
-    off_left, off_right : (k,) ndarray of float, px
-        Median shift of each band's left and right edge (add to the crossings).
+    off_left, off_right : (k,) or (M, k) ndarray of float, px
+        Median shift of each band's left and right edge (add to the crossings);
+        per row, (M, k), where an edge was put on its limbs' line.
 
     Notes
     -----
@@ -503,9 +509,25 @@ def band_limb_offsets(n, rows, left, right, *, sigma_px, diameter_px,
         gl = gr = gap
     fl, fr = limb_edges(n, r, lf, rt, sigma_px=sigma_px, diameter_px=diameter_px,
                         gap_left=0.5 * gl, gap_right=0.5 * gr, cast_shadows=cast_shadows)
-    off_l = np.median((fl - lf).reshape(-1, k), axis=0)
-    off_r = np.median((fr - rt).reshape(-1, k), axis=0)
-    return off_l, off_r
+    out = []
+    for limbs, crossings, edges in ((fl, lf, left), (fr, rt, right)):
+        d = (limbs - crossings).reshape(-1, k)
+        off = np.median(d, axis=0)
+        spread = 1.4826 * np.median(np.abs(d - off), axis=0)
+        jumpy = segment & (spread > sigma_px) & (pick.size >= MIN_FILAMENT_ROWS)
+        if jumpy.any():
+            # A bright filament's shaded side near the half level (a large
+            # diameter, photon noise) puts the crossing at the terminator on some
+            # rows and at the limb on others: 19 or 29 px runs of a band 38 px
+            # across at 16 px/mm, whose widths then came out bimodal with one
+            # shift (a median 21 % narrow). The limb itself is a straight line.
+            off = np.broadcast_to(off, edges.shape).copy()
+            limbs = limbs.reshape(-1, k)
+            for j in np.flatnonzero(jumpy):
+                a, b = robust_line(rows[pick].astype(float), limbs[:, j])[:2]
+                off[:, j] = a + b * rows - edges[:, j]
+        out.append(off)
+    return out[0], out[1]
 
 
 def limb_sigma_in(view, *, downsample=1, smooth_px=1.0, resampled=False):

@@ -780,3 +780,24 @@ def test_the_fast_preset_keeps_a_shaded_filament_wide_enough_for_its_limb_model(
     for i in (1, 2):
         assert res.status[i] == "ok" and truth[i]["contact"]
         assert abs(res.R_mm[i] / truth[i]["R_mm"] - 1) < 0.01, (res.R_mm[i], truth[i]["R_mm"])
+
+
+def test_a_bright_bands_crossings_that_wander_about_its_limb_leave_its_width(paper_scene):
+    # A bright front-lit pair at 16 px/mm (38 px across): the shaded side of a
+    # band lies near the half level, and with the photon noise its crossing sits
+    # at the terminator on some rows and at the limb on others (runs of 19 and
+    # 29 px). The band's crossings were moved to its limbs by one shift, so its
+    # widths came out bimodal (their median 21 % narrow at 330 degrees): L_B
+    # 0.55 mm off, R 1.6 % narrow, 'ok'. Where the sampled shifts scatter by more
+    # than the blur, the edge is now put on the line through its fitted limbs.
+    sc = paper_scene.replace(render_px_per_mm=16.0, camera_px_per_mm=16.0,
+                             render_lighting="front", render_polarity="bright")
+    first, _ = synth.render_frame(sc, 0.0)
+    img, t = synth.render_frame(sc, 330.0, index=11)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        view = find_view(first, sc)
+    r = measure_frame(img, view, sc, 330.0)
+    assert r["status"] == "ok" and r["contact"], r["status"]
+    assert abs(r["L_B_mm"] - t["L_B_mm"]) < 0.1, (r["L_B_mm"], t["L_B_mm"])
+    assert abs(r["R_mm"] / t["R_mm"] - 1) < 0.01, (r["R_mm"], t["R_mm"])
