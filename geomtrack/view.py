@@ -283,8 +283,9 @@ class ViewOptions:
         finding none) places the clamp planes symmetrically about the image's
         middle row, ``L px_per_mm`` apart, and says so in ``calibration``.
     disagreement_warn : float
-        Relative disagreement of the two self-calibration estimates above which
-        a warning is raised (the self-calibration tolerance: 1 %).
+        Relative disagreement of the two self-calibration estimates, or of a
+        given px_per_mm with the image's own from W, above which a warning is
+        raised (the self-calibration tolerance: 1 %).
     smooth_px : float
         Gaussian smoothing of the normalised image before edge location, px.
     """
@@ -1269,7 +1270,9 @@ def find_view(image, scene, *, px_per_mm=None, options=None):
     -----
     UserWarning
         The self-calibration estimates from W and from the diameter disagree by
-        more than ``options.disagreement_warn``.
+        more than ``options.disagreement_warn``; or a given px_per_mm differs
+        from the image's own from W by more than that (above
+        :data:`SUSPECT_SCALE_SHARE` every frame is also suspect).
     """
     opt = ViewOptions() if options is None else options
     if not isinstance(opt, ViewOptions) and isinstance(getattr(opt, "view", None), ViewOptions):
@@ -2352,6 +2355,15 @@ def _scale_and_doubts(calib, self_ppm, given, px_per_mm, pair, opt, tone_hint=No
                           f"{float(self_ppm):.4g}")
             warnings.warn(f"the given px_per_mm = {ppm:g} disagrees with the image's "
                           f"{float(self_ppm):.4g} (from W) by {100 * off:+.1f} %: check "
+                          "camera.px_per_mm", UserWarning, stacklevel=3)
+        elif abs(off) > opt.disagreement_warn and _scale_source(calib) == "px_per_mm_from_W":
+            # Below the share that makes frames suspect, a given scale 2 % off gave
+            # every frame 'ok' and theta_c 0.14 degrees off without a word; W is
+            # measured to a few hundredths of a per cent (0.4 % through the
+            # fixtures' lens at 30 cm)
+            warnings.warn(f"the given px_per_mm = {ppm:g} differs from the image's "
+                          f"{float(self_ppm):.4g} (from W) by {100 * off:+.1f} %: it is used, "
+                          "and every length and radius scales with it; check "
                           "camera.px_per_mm", UserWarning, stacklevel=3)
     else:
         ppm = float(self_ppm)

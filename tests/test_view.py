@@ -313,6 +313,27 @@ def test_a_given_scale_that_contradicts_the_image_makes_frames_suspect():
     assert r["status"].startswith("suspect: px_per_mm = 7 given")
 
 
+@pytest.mark.parametrize("factor, warned", [(1.02, True), (0.98, True), (1.004, False)])
+def test_a_given_scale_a_little_off_is_used_and_said(factor, warned):
+    # 2 % off, below the 5 % that makes every frame suspect: every frame was 'ok'
+    # and theta_c 0.14 degrees off, without a word (a new user's run). The image
+    # measures W to a few hundredths of a per cent: beyond 1 % it is said.
+    from geomtrack.synth import render_frame
+
+    raw = short_pair_raw(count=100, px_per_mm=10.0, render={"px_per_mm": 10.0, "seed": 2})
+    good = scene_from_dict(raw)
+    raw["camera"]["px_per_mm"] = 10.0 * factor
+    given = scene_from_dict(raw)
+    img0, _ = render_frame(good, 0.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        v = find_view(img0, given)
+    said = [str(w.message) for w in caught if "differs from the image's" in str(w.message)]
+    assert bool(said) == warned, said
+    assert v.px_per_mm == pytest.approx(10.0 * factor)
+    assert "suspect" not in v.calibration
+
+
 def _front_shadow():
     import h5py
     from pathlib import Path
