@@ -801,3 +801,26 @@ def test_a_bright_bands_crossings_that_wander_about_its_limb_leave_its_width(pap
     assert r["status"] == "ok" and r["contact"], r["status"]
     assert abs(r["L_B_mm"] - t["L_B_mm"]) < 0.1, (r["L_B_mm"], t["L_B_mm"])
     assert abs(r["R_mm"] / t["R_mm"] - 1) < 0.01, (r["R_mm"], t["R_mm"])
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="filaments touching from the "
+                   "start at exactly W = 2R (a new user's run): the straight parts are as wide "
+                   "as the helix, no step in the outline marks the helix ends, and L_B rests "
+                   "on the envelope's curvature alone: 0.4 to 0.9 mm long at 120 to 210 "
+                   "degrees with error bars of 0.05 to 0.08 mm (6 to 12 sigmas), every frame "
+                   "'ok'; the touching fixture (W = 1.09 D) is within its errors "
+                   "(docs/uncertainties.md)")
+def test_a_pair_touching_from_the_start_at_exactly_its_diameter_has_honest_L_B_errors(
+        paper_scene):
+    sc = paper_scene.replace(clamps_separation_mm=2.378928, render_px_per_mm=10.0,
+                             camera_px_per_mm=10.0)
+    first, _ = synth.render_frame(sc, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        view = find_view(first, sc)
+    for i, theta in ((5, 150.0), (6, 180.0)):
+        img, t = synth.render_frame(sc, theta, index=i)
+        r = measure_frame(img, view, sc, theta)
+        assert r["status"] == "ok" and r["contact"]
+        assert abs(r["L_B_mm"] - t["L_B_mm"]) <= 3 * r["L_B_err_mm"], (
+            theta, r["L_B_mm"], t["L_B_mm"], r["L_B_err_mm"])
