@@ -1740,7 +1740,11 @@ def _band_profile(gray, pair, Wmm, Rmm, opt):
     margin = int(max(BAND_MARGIN_DIAMETERS * d_full, BAND_MARGIN_PX))
     r0, r1 = int(pair.z0c + margin), int(pair.zLc - margin)
     if r1 - r0 < MIN_VIEW_ROWS:
-        raise MeasureError(f"only {r1 - r0} rows between the clamps: cannot find the axis")
+        # (a close-up 14 mm tall said "only -11 rows": the margins alone are wider)
+        span = int(pair.zLc - pair.z0c)
+        raise MeasureError(f"only {max(r1 - r0, 0)} rows between the clamps (or the frame's "
+                           f"edges, {span} px apart, less {margin} px kept clear of each): "
+                           f"cannot find the axis on fewer than {MIN_VIEW_ROWS}")
     band = gray[r0:r1, pair.col0:pair.col1]
     feature = (BAND_FEATURE_DIAMETERS * d_full if not pair.in_contact
                else CONTACT_FEATURE_SHARE * (Wmm + 2 * Rmm) / (2 * Rmm) * d_full)

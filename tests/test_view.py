@@ -1238,3 +1238,17 @@ def test_bands_that_end_inside_a_close_up_are_not_taken_for_clamp_faces():
     told = find_view(np.concatenate([pad, img, pad]), sc, options=ViewOptions(clamps="visible"))
     assert told.clamps_visible
     assert "closer than clamps.distance_mm" in told.calibration["suspect"]
+
+
+def test_a_close_up_too_short_to_find_the_axis_says_how_short(paper_scene):
+    # a crop 14 mm tall said "only -11 rows between the clamps" (the margins kept
+    # clear of the frame's edges alone are wider than it)
+    sc = paper_scene.replace(render_px_per_mm=10.0, camera_px_per_mm=10.0,
+                             render_lighting="front", render_crop_z_mm=(79.0, 93.0))
+    img, _ = synth.render_frame(sc, 0.0)
+    with pytest.raises(MeasureError) as info:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            find_view(img, sc)
+    msg = str(info.value)
+    assert "only 0 rows" in msg and "px apart" in msg and "-" not in msg.split("rows")[0], msg
