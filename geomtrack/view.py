@@ -1457,8 +1457,14 @@ def _pair_runs_across(gray, ratio):
                     min_width_px=COARSE_MIN_WIDTH_PX)
     rows, i, j = _select_pair(runs, ratio)
     n_any = int(np.sum(runs.count >= 1))
-    return (rows.size >= max(MIN_VIEW_ROWS, PAIR_MIN_ROW_SHARE * n_any)
-            and _separation_misfit(runs, rows, i, j, ratio) < math.log(SEPARATION_FACTOR))
+    if not (rows.size >= max(MIN_VIEW_ROWS, PAIR_MIN_ROW_SHARE * n_any)
+            and _separation_misfit(runs, rows, i, j, ratio) < math.log(SEPARATION_FACTOR)):
+        return False
+    # and more plainly so than along the rows: in a noisy frame of low contrast
+    # the speckle pairs up either way, and an upright pair was told to be
+    # rotated (contrast 0.1, 500 photo-electrons, a new user's run)
+    upright = row_runs(mask.astype(np.float32), min_width_px=COARSE_MIN_WIDTH_PX)
+    return rows.size > 2 * _select_pair(upright, ratio)[0].size
 
 
 def _has_colour(image):

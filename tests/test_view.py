@@ -1074,6 +1074,15 @@ def test_a_camera_on_its_side_is_told_to_rotate_its_frames(paper_scene):
     with pytest.raises(MeasureError) as exc:
         find_view(np.full_like(img, 128), sc)
     assert "across" not in str(exc.value)
+    # an upright pair too faint in its noise to be found (contrast 0.1, 500
+    # photo-electrons, 8 px/mm: its speckle pairs up along columns as along
+    # rows) is not told to be rotated (a new user's run)
+    faint = paper_scene.replace(camera_px_per_mm=8.0, render_px_per_mm=8.0,
+                                render_contrast=0.1, render_photons=500.0)
+    img, _ = synth.render_frame(faint, 0.0)
+    with pytest.raises(MeasureError) as exc:
+        find_view(img, faint)
+    assert "across" not in str(exc.value), str(exc.value)
 
 
 def test_a_pair_that_leaves_the_frame_at_its_side_is_told_so(paper_scene):
