@@ -100,8 +100,10 @@ def _add_model(sub):
                     "the sliding clamp under a load) from 0 to --to-deg and write every "
                     "column (mm, degrees, N mm, N, mJ; the clamp distance L_mm, the axial "
                     "force axial_force_N on the turned clamp and the contraction_mm of the "
-                    "clamp distance under the load, 0 at fixed distance, among them) to CSV "
-                    "or HDF5; or, with --hysteresis, print the torque-control loop.")
+                    "clamp distance under the load, 0 at fixed distance, the helices' radius "
+                    "helix_radius_mm, and the energy's parts E_*_mJ, the load's E_load_mJ "
+                    "among them, which add up to energy_mJ) to CSV or HDF5; or, with "
+                    "--hysteresis, print the torque-control loop.")
     p.add_argument("scene", help="scene.toml")
     p.add_argument("--out", help="output file: .csv (with a .json sidecar of the "
                                  "provenance and units) or .h5/.hdf5; missing folders "

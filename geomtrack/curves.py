@@ -60,9 +60,15 @@ COLUMNS = (
     ("axial_force_N", "N, on the turned clamp (dE/dL at fixed twist)", "axial_force", 1.0),
     ("contraction_mm", "mm, untwisted clamp distance under the load minus L (0 at fixed "
                        "distance: the clamp does not move)", "contraction", MM_PER_M),
+    ("helix_radius_mm", "mm, radius of the helices' centre lines (R for a pair in contact, "
+                        "R/sin(pi/n) for a ring of n; 0 before contact)", "helix_radius",
+     MM_PER_M),
     ("energy_mJ", "mJ", "energy", MJ_PER_J),
     # from the model's list of terms, so that a term it gains or renames has its column
     *((f"E_{term}_mJ", "mJ", f"E_{term}", MJ_PER_J) for term in model.TERMS),
+    # energy_mJ is their sum plus this: under a load, the load's potential energy
+    ("E_load_mJ", "mJ, the load's potential energy, load x contraction (0 at fixed distance)",
+     "E_load", MJ_PER_J),
 )
 #: The extra column of ``model_curves(..., with_closed_form=True)``.
 CLOSED_FORM_COLUMN = ("L_B_closed_mm", "mm, closed form eq. (LB), frozen radius")
@@ -217,6 +223,8 @@ def model_curves_rad(pair, theta, *, theta_deg=None, load=None, radius="consiste
         v = getattr(sol, attr)
         if attr == "contraction" and v is None:
             v = np.zeros(theta.shape)    # fixed distance: the clamp does not move
+        if attr == "helix_radius" and v is None:
+            v = np.where(sol.contact, sol.R, 0.0)    # a pair: the helix radius is R
         v = np.asarray(v)
         cols[name] = v.astype(bool) if attr == "contact" else v * factor
         units[name] = unit

@@ -511,7 +511,7 @@ class Scene:
                              + _small_lengths_hint(("clamps.distance_mm", L)))
         d = 2 * R0 / math.sqrt(L / L0)
         where = "at the untwisted clamp distance under clamps.load_N, " \
-            if self.clamps.load_mode else ""
+            if self.clamps.load_mode else "at "
         if n == 2 and W < d:
             raise SceneError(f"clamps.separation_mm = {W!r} is below the stretched filament "
                              f"diameter 2 R0/sqrt(L/L0) = {d:.6g} mm {where}L = {L:.6g} mm: "

@@ -94,3 +94,26 @@ def test_twisted_string_formula_geometry():
         np.testing.assert_allclose(L ** 2 + (np.radians(th) * r) ** 2, 100.0 ** 2,
                                    rtol=1e-13)
     assert np.isnan(twisted_string_contraction([1e5], 100.0, 1.0)[0])
+
+
+def test_the_energy_columns_add_up_and_a_ring_has_its_helix_radius(write_scene, tmp_path):
+    # a new user's run: under a load energy_mJ was 59.93 mJ more than its E_*
+    # columns at 1800 degrees (the load's potential energy had no column), and a
+    # ring of n filaments had no column for its helices' radius R/sin(pi/n)
+    def columns(**over):
+        out = tmp_path / f"c{len(list(tmp_path.iterdir()))}.csv"
+        assert main(["model", str(write_scene(**over)), "--to-deg", "1800", "--step-deg",
+                     "10", "--out", str(out)]) == 0
+        return read_curves_csv(out)[0]
+
+    for c in (columns(), columns(clamps__distance_mm=None, clamps__load_N=LOAD)):
+        parts = sum(v for k, v in c.items() if k.startswith("E_") and k.endswith("_mJ"))
+        np.testing.assert_allclose(parts, c["energy_mJ"], rtol=1e-12, atol=1e-12)
+        on = c["contact"].astype(bool)
+        np.testing.assert_allclose(c["helix_radius_mm"][on], c["R_mm"][on])
+    assert np.max(c["E_load_mJ"]) > 50
+    c = columns(filament__count=3)
+    on = c["contact"].astype(bool)
+    assert on.any() and not on.all()
+    np.testing.assert_allclose(c["helix_radius_mm"][on], c["R_mm"][on] / math.sin(math.pi / 3))
+    assert np.all(c["helix_radius_mm"][~on] == 0)

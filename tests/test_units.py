@@ -57,10 +57,12 @@ def test_a_validation_case_enters_the_model_as_its_scene_file_does(tmp_path):
 
 def test_energy_columns_follow_model_terms():
     energy_rows = [row for row in curves.COLUMNS if row[0].startswith("E_")]
-    assert energy_rows == [(f"E_{t}_mJ", "mJ", f"E_{t}", 1e3) for t in model.TERMS]
-    # the total comes first, then the terms in the model's order
+    assert energy_rows[:-1] == [(f"E_{t}_mJ", "mJ", f"E_{t}", 1e3) for t in model.TERMS]
+    # the total comes first, then the terms in the model's order, then the load's
+    # potential energy (0 at fixed distance), which the total also holds
     names = [row[0] for row in curves.COLUMNS]
-    assert names[names.index("energy_mJ") + 1:] == [f"E_{t}_mJ" for t in model.TERMS]
+    assert names[names.index("energy_mJ") + 1:] == [f"E_{t}_mJ" for t in model.TERMS] + [
+        "E_load_mJ"]
 
 
 def test_energy_columns_are_the_solutions_terms_in_mJ():
