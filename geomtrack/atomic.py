@@ -39,7 +39,7 @@ import re
 import shutil
 import tempfile
 import time
-from contextlib import ExitStack, contextmanager
+from contextlib import ExitStack, contextmanager, suppress
 from pathlib import Path
 
 from .errors import GeomtrackError, OutputExistsError, OutputFolderNotFoundError
@@ -522,7 +522,8 @@ def refuse_existing(path, *, force):
     """Raise FileExistsError naming ``path`` if it exists and ``force`` is false."""
     path = Path(path)
     if not force and (path.exists() or path.is_symlink()):
-        raise OutputExistsError(f"{path} exists: use --force to overwrite it (force=True in Python)")
+        raise OutputExistsError(f"{path} exists: use --force to overwrite it "
+                                "(force=True in Python)")
 
 
 def commit(tmp, path, *, force):
@@ -539,8 +540,8 @@ def commit(tmp, path, *, force):
     try:
         os.link(tmp, path)
     except FileExistsError:
-        raise OutputExistsError(f"{path} exists: use --force to overwrite it (force=True in Python)") \
-            from None
+        raise OutputExistsError(f"{path} exists: use --force to overwrite it "
+                                "(force=True in Python)") from None
     except OSError:  # a file system without hard links
         refuse_existing(path, force=False)
         os.replace(tmp, path)
@@ -708,26 +709,33 @@ def ensure_parent(path):
     except OSError as exc:
         raise OutputError(f"cannot create the folder {parent} for {path}: "
                           f"{exc.strerror or exc}") from None
-    _MADE.extend(missing)
+    if _MADE:
+        _MADE[-1].extend(missing)
     return path
 
 
-#: The folders :func:`ensure_parent` created in this process, deepest first
-#: for each call.
+#: The folders :func:`ensure_parent` created inside each open
+#: :func:`removed_if_failed` block (innermost last).
 _MADE = []
 
 
-def remove_made_folders():
-    """Remove the folders :func:`ensure_parent` created that are still empty:
-    a verb that stopped on an error or a Ctrl-C leaves nothing on disk, not even
-    the folders it made room in. Folders that hold anything stay."""
-    # deepest first: a parent after its children
-    for folder in sorted(set(_MADE), key=lambda p: len(p.parts), reverse=True):
-        try:
-            folder.rmdir()          # only an empty folder
-        except OSError:
-            pass
-    _MADE.clear()
+@contextmanager
+def removed_if_failed():
+    """A block whose failure (any exception, Ctrl-C too) takes away the folders
+    :func:`ensure_parent` made in it, where they are still empty: a verb that
+    stopped leaves nothing on disk, not even the folders it made room in.
+    Folders that were there, or that hold anything, stay."""
+    _MADE.append([])
+    try:
+        yield
+    except BaseException:
+        # deepest first: a parent after its children
+        for folder in sorted(set(_MADE[-1]), key=lambda p: len(p.parts), reverse=True):
+            with suppress(OSError):
+                folder.rmdir()          # only an empty folder
+        raise
+    finally:
+        _MADE.pop()
 
 
 def output_format(path, *, formats=None, what="output"):

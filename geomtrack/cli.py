@@ -630,23 +630,17 @@ def main(argv=None):
     except KeyboardInterrupt:  # ^C during the imports of the parser
         print("geomtrack: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    from .atomic import remove_made_folders
+    from .atomic import removed_if_failed
 
-    done = False
     try:
-        code = args.run(args) or EXIT_OK
-        done = True
-        return code
+        with removed_if_failed():      # the output folders of a run that wrote nothing
+            return args.run(args) or EXIT_OK
     except _user_errors() as exc:
         print(f"geomtrack {args.verb}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"geomtrack {args.verb}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    finally:
-        if not done:
-            # the output folders made for a run that wrote nothing
-            remove_made_folders()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -66,7 +66,7 @@ from .measure import (ENDS_DISAGREE_MARK, SHADED_MIN_DIAMETER_PX, downsample_use
 from .segment import MeasureError
 from .sequence import theta_c_frames
 from .view import SUSPECT_DIAMETER_SHARE, View
-from .workers import die_with_parent, resolve_workers
+from .workers import die_with_parent, resolve_workers, unguarded_script
 
 __all__ = ["measure_sequence", "MeasureResult", "Pipeline", "default_pipeline",
            "failed_row", "CALIBRATION_STAGE", "DEFAULT_STAGES"]
@@ -424,38 +424,6 @@ class _Pool:
             self._ex.shutdown(wait=len(self.up) == self.workers, cancel_futures=True)
 
 
-def _unguarded_script():
-    """Where a script's top-level code, outside ``if __name__ == "__main__":``,
-    calls: (path, line), or None. A worker process is started by importing the
-    main module again ("spawn"): such a call would start a run of its own there,
-    and the worker die in multiprocessing's bootstrapping error, which the parent
-    sees only as a dead worker ("out of memory? a crash in a library?")."""
-    import ast
-
-    main = sys.modules.get("__main__")
-    path = getattr(main, "__file__", None)
-    if path is None or getattr(main, "__spec__", None) is not None:
-        return None          # interactive, -c, or python -m
-    frame = sys._getframe(1)
-    while frame is not None and not (frame.f_code.co_name == "<module>"
-                                     and frame.f_globals is vars(main)):
-        frame = frame.f_back
-    if frame is None:
-        return None
-    line = frame.f_lineno
-    try:
-        with open(path, encoding="utf-8") as f:
-            tree = ast.parse(f.read(), filename=path)
-    except (OSError, SyntaxError, ValueError):
-        return None
-    for node in tree.body:
-        if (isinstance(node, ast.If) and node.lineno <= line <= node.end_lineno
-                and "__name__" in ast.unparse(node.test)
-                and "__main__" in ast.unparse(node.test)):
-            return None      # the guard: a spawned worker's __name__ is "__mp_main__"
-    return path, line
-
-
 def _died(i):
     return RuntimeError(f"a worker process died while measuring frame {i} or a frame "
                         "after it (out of memory? a crash in a library?); run with "
@@ -679,7 +647,7 @@ def measure_sequence(scene, frames, *, workers=1, progress=True, options=None,
         # each frame is measured at its own tracked clamp distance, found near
         # the previous frame's: in this process, in order
         workers = 1
-    script = _unguarded_script() if workers > 1 else None
+    script = unguarded_script() if workers > 1 else None
     if script is not None:
         warnings.warn_explicit(
             f"measure_sequence(workers={workers}) was called at the top level of "

@@ -44,7 +44,7 @@ import time
 from .errors import GeomtrackError
 
 __all__ = ["PIXELS_PER_WORKER", "WorkersError", "usable_cpus", "resolve_workers",
-           "die_with_parent"]
+           "die_with_parent", "unguarded_script"]
 
 #: One measuring process for every this many pixels of frames at most
 #: (``workers="auto"``): 450 megapixels, 47 frames of 9.6 megapixels.
@@ -168,3 +168,35 @@ def die_with_parent(parent_pid):
         threading.Thread(target=_poll_parent, args=(parent_pid,), daemon=True,
                          name="geomtrack-parent-watch").start()
     return how
+
+
+def unguarded_script():
+    """Where a script's top-level code, outside ``if __name__ == "__main__":``,
+    calls: (path, line), or None. A worker process is started by importing the
+    main module again ("spawn"): such a call would start a run of its own there,
+    and the worker die in multiprocessing's bootstrapping error, which the parent
+    sees only as a dead worker ("out of memory? a crash in a library?")."""
+    import ast
+
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if path is None or getattr(main, "__spec__", None) is not None:
+        return None          # interactive, -c, or python -m
+    frame = sys._getframe(1)     # (from the caller up)
+    while frame is not None and not (frame.f_code.co_name == "<module>"
+                                     and frame.f_globals is vars(main)):
+        frame = frame.f_back
+    if frame is None:
+        return None
+    line = frame.f_lineno
+    try:
+        with open(path, encoding="utf-8") as f:
+            tree = ast.parse(f.read(), filename=path)
+    except (OSError, SyntaxError, ValueError):
+        return None
+    for node in tree.body:
+        if (isinstance(node, ast.If) and node.lineno <= line <= node.end_lineno
+                and "__name__" in ast.unparse(node.test)
+                and "__main__" in ast.unparse(node.test)):
+            return None      # the guard: a spawned worker's __name__ is "__mp_main__"
+    return path, line
